@@ -1,0 +1,133 @@
+"""The ``cardiomesh`` command: Typer app assembled from the plugin registry."""
+
+from __future__ import annotations
+
+import sys
+from typing import Annotated, Optional
+
+import typer
+
+from . import __version__, console, provenance
+from .errors import CardiomeshError
+from .plugin import GROUP_HELP
+from .registry import discover
+
+GLOBAL_FLAGS = ("--debug", "--quiet")
+
+
+def _version_callback(value: bool):
+    if value:
+        print(f"cardiomesh {__version__}")
+        raise typer.Exit()
+
+
+def _root_callback(
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing but errors (also accepted after the command).")] = False,
+    debug: Annotated[bool, typer.Option("--debug", help="Show the full traceback of an internal error (also accepted after the command).")] = False,
+    version: Annotated[Optional[bool], typer.Option("--version", callback=_version_callback, is_eager=True, help="Print the version and exit.")] = None,
+):
+    """cardiomesh: turn segmented cardiac surfaces into tagged, simulation-ready meshes.
+
+    Every command reads files and writes files; lengths are in the file's units
+    (usually mm).  Exit codes: 0 success, 2 bad usage or bad input, 1 internal error.
+    """
+    if quiet:
+        console.set_quiet(True)
+    if debug:
+        console.set_debug(True)
+
+
+def build_app(argv: list[str] | None = None) -> typer.Typer:
+    """Assemble the Typer app.  With a command in ``argv`` only its plugins load."""
+    app = typer.Typer(
+        name="cardiomesh", no_args_is_help=True, add_completion=False,
+        pretty_exceptions_enable=False, rich_markup_mode=None,
+        context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100},
+    )
+    app.callback()(_root_callback)
+    prefix = None
+    words = [a for a in (argv or []) if not a.startswith("-")]
+    if words:
+        prefix = words[0]
+    records = discover(prefix)
+    if prefix is not None and not records:
+        records = discover(None)  # unknown command: load all so click lists the choices
+    groups: dict[tuple[str, ...], typer.Typer] = {(): app}
+    failed = []
+    for rec in records:
+        if rec.plugin is None:
+            failed.append(rec)
+            continue
+        parts = rec.plugin.parts
+        parent = app
+        for depth in range(1, len(parts)):
+            key = tuple(parts[:depth])
+            if key not in groups:
+                sub = typer.Typer(no_args_is_help=True, rich_markup_mode=None,
+                                  help=GROUP_HELP.get(key[-1], f"Commands in the {key[-1]!r} group (from plugins)."))
+                groups[tuple(parts[:depth - 1]) or ()].add_typer(sub, name=key[-1])
+                groups[key] = sub
+            parent = groups[key]
+        parent.command(name=parts[-1], short_help=rec.plugin.summary)(rec.plugin.command)
+    for rec in failed:
+        console.warn(f"plugin {rec.name!r} from {rec.distribution} failed to load: {rec.error}")
+    return app
+
+
+def _split_global_flags(argv: list[str]) -> list[str]:
+    """Accept --debug/--quiet anywhere on the line, as users type them."""
+    out = []
+    seen_dashdash = False
+    for a in argv:
+        if a == "--":
+            seen_dashdash = True
+        if not seen_dashdash and a in GLOBAL_FLAGS:
+            (console.set_debug if a == "--debug" else console.set_quiet)(True)
+            continue
+        out.append(a)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    import click
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = _split_global_flags(argv)
+    provenance.set_invocation(argv)
+    try:
+        app = build_app(argv)
+        result = app(args=argv, prog_name="cardiomesh", standalone_mode=False)
+        return int(result) if isinstance(result, int) else 0
+    except click.exceptions.Exit as exc:
+        return int(exc.exit_code or 0)
+    except click.ClickException as exc:
+        exc.show()
+        return 2
+    except click.exceptions.Abort:
+        console.error("aborted")
+        return 130
+    except CardiomeshError as exc:
+        if console.is_debug():
+            import traceback
+
+            traceback.print_exc()
+        console.error(exc.one_line())
+        return exc.exit_code
+    except KeyboardInterrupt:
+        console.error("interrupted")
+        return 130
+    except MemoryError:
+        console.error("out of memory (try a coarser size or a smaller input)")
+        return 1
+    except Exception as exc:  # internal error: one line, --debug for the traceback
+        if console.is_debug():
+            import traceback
+
+            traceback.print_exc()
+        msg = " ".join(f"{type(exc).__name__}: {exc}".split())[:300]
+        console.error(f"internal error: {msg} (run again with --debug for the traceback)")
+        return 1
+
+
+def run() -> None:
+    sys.exit(main())

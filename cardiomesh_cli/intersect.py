@@ -1,0 +1,132 @@
+"""Triangle–triangle intersection queries, vectorised with a uniform grid.
+
+open3d's ``is_self_intersecting`` is quadratic (40 s at 180k triangles here);
+this broad phase (grid of triangle bounding boxes) plus a vectorised exact
+narrow phase (segment–triangle tests both ways) is near-linear.
+
+Pairs of triangles sharing a vertex are treated as neighbours and not tested
+(an intersection that also shares a vertex is not detected); coplanar overlaps
+are not detected either.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray):
+    """Candidate pairs (i < j) of boxes that share a grid cell."""
+    ilo = np.floor((lo - origin) / cell).astype(np.int64)
+    ihi = np.floor((hi - origin) / cell).astype(np.int64)
+    span = ihi - ilo + 1
+    count = span.prod(1)
+    owner = np.repeat(np.arange(len(lo)), count)
+    # offsets within each box's cell range
+    start = np.repeat(np.cumsum(count) - count, count)
+    local = np.arange(count.sum()) - start
+    sx, sy = np.repeat(span[:, 0], count), np.repeat(span[:, 1], count)
+    ox = local % sx
+    oy = (local // sx) % sy
+    oz = local // (sx * sy)
+    cx = np.repeat(ilo[:, 0], count) + ox
+    cy = np.repeat(ilo[:, 1], count) + oy
+    cz = np.repeat(ilo[:, 2], count) + oz
+    dims = ihi.max(0) + 1 - ilo.min(0).clip(max=0) + 1
+    key = (cx * dims[1] + cy) * dims[2] + cz
+    order = np.argsort(key, kind="stable")
+    key, owner = key[order], owner[order]
+    bounds = np.flatnonzero(np.diff(key)) + 1
+    starts = np.concatenate([[0], bounds])
+    sizes = np.diff(np.concatenate([starts, [len(key)]]))
+    pairs = []
+    # groups of size k give k(k-1)/2 pairs; generate per size class (few classes)
+    for k in np.unique(sizes):
+        if k < 2:
+            continue
+        gs = starts[sizes == k]
+        a, b = np.triu_indices(int(k), 1)
+        pa = owner[gs[:, None] + a[None, :]].ravel()
+        pb = owner[gs[:, None] + b[None, :]].ravel()
+        pairs.append(np.stack([np.minimum(pa, pb), np.maximum(pa, pb)], 1))
+    if not pairs:
+        return np.zeros((0, 2), np.int64)
+    p = np.concatenate(pairs)
+    p = p[p[:, 0] != p[:, 1]]
+    return np.unique(p, axis=0)
+
+
+def _segments_hit_triangles(p0, p1, a, b, c, eps=1e-12):
+    """Vectorised Möller–Trumbore: does segment p0→p1 cross triangle abc (interior)?"""
+    d = p1 - p0
+    e1, e2 = b - a, c - a
+    h = np.cross(d, e2)
+    det = np.einsum("ij,ij->i", e1, h)
+    scale = np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1) * np.linalg.norm(d, axis=1)
+    ok = np.abs(det) > eps * np.maximum(scale, 1e-300)
+    inv = np.divide(1.0, det, out=np.zeros_like(det), where=ok)
+    s = p0 - a
+    u = np.einsum("ij,ij->i", s, h) * inv
+    q = np.cross(s, e1)
+    v = np.einsum("ij,ij->i", d, q) * inv
+    t = np.einsum("ij,ij->i", e2, q) * inv
+    tol = 1e-9
+    return ok & (u >= -tol) & (v >= -tol) & (u + v <= 1 + tol) & (t >= -tol) & (t <= 1 + tol)
+
+
+def _pairs_intersect(P: np.ndarray, T: np.ndarray, ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
+    hit = np.zeros(len(ta), bool)
+    for X, Y in ((ta, tb), (tb, ta)):
+        A, B, C = P[T[Y, 0]], P[T[Y, 1]], P[T[Y, 2]]
+        for i, j in ((0, 1), (1, 2), (2, 0)):
+            hit |= _segments_hit_triangles(P[T[X, i]], P[T[X, j]], A, B, C)
+    return hit
+
+
+def intersecting_pairs(P: np.ndarray, T: np.ndarray, candidates: np.ndarray, chunk: int = 2_000_000) -> np.ndarray:
+    out = []
+    for s in range(0, len(candidates), chunk):
+        c = candidates[s:s + chunk]
+        out.append(c[_pairs_intersect(P, T, c[:, 0], c[:, 1])])
+    return np.concatenate(out) if out else np.zeros((0, 2), np.int64)
+
+
+def _cell_size(P, T) -> float:
+    e = P[T[:, 1]] - P[T[:, 0]]
+    mean_edge = float(np.linalg.norm(e, axis=1).mean()) if len(T) else 1.0
+    return max(mean_edge * 2.0, 1e-12)
+
+
+def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int | None = None) -> np.ndarray:
+    """(k, 2) pairs of triangle ids that cross each other (not merely touching neighbours)."""
+    P = np.ascontiguousarray(points, np.float64)
+    T = np.ascontiguousarray(tris, np.int64)
+    if len(T) < 2:
+        return np.zeros((0, 2), np.int64)
+    tp = P[T]
+    lo, hi = tp.min(1), tp.max(1)
+    cell = _cell_size(P, T)
+    cand = _grid_candidates(lo, hi, cell, lo.min(0))
+    if len(cand) == 0:
+        return cand
+    # drop pairs sharing a vertex (neighbours) and pairs whose boxes do not overlap
+    ta, tb = T[cand[:, 0]], T[cand[:, 1]]
+    share = (ta[:, :, None] == tb[:, None, :]).any((1, 2))
+    overlap = np.all((lo[cand[:, 0]] <= hi[cand[:, 1]]) & (lo[cand[:, 1]] <= hi[cand[:, 0]]), axis=1)
+    cand = cand[~share & overlap]
+    return intersecting_pairs(P, T, cand)
+
+
+def surfaces_intersect(p1, t1, p2, t2) -> np.ndarray:
+    """Pairs (i in surface 1, j in surface 2) of crossing triangles."""
+    P = np.vstack([p1, p2])
+    T = np.vstack([t1, np.asarray(t2) + len(p1)])
+    tp = P[T]
+    lo, hi = tp.min(1), tp.max(1)
+    cand = _grid_candidates(lo, hi, _cell_size(P, T), lo.min(0))
+    n1 = len(t1)
+    cand = cand[(cand[:, 0] < n1) & (cand[:, 1] >= n1)]
+    overlap = np.all((lo[cand[:, 0]] <= hi[cand[:, 1]]) & (lo[cand[:, 1]] <= hi[cand[:, 0]]), axis=1)
+    cand = cand[overlap]
+    hits = intersecting_pairs(P, T, cand)
+    hits[:, 1] -= n1
+    return hits

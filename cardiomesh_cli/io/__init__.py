@@ -1,0 +1,386 @@
+"""Reading and writing meshes, with tags mapped to each format's own notion.
+
+| format | ext | tags as | arrays |
+|---|---|---|---|
+| VTK XML polydata | .vtp | cell array ``CellEntityIds`` | point, cell, field data |
+| VTK XML unstructured grid | .vtu | cell array ``CellEntityIds`` (volume cells + boundary faces) | point, cell, field data |
+| legacy VTK | .vtk | cell array ``CellEntityIds`` | point, cell data |
+| Gmsh MSH 4.1 / 2.2 | .msh | physical groups (written through the gmsh API) | none |
+| Medit | .mesh | references | none |
+| XDMF (XML) | .xdmf | cell data ``CellEntityIds`` | point, cell data |
+| Abaqus | .inp | element sets ``TAG_<id>`` | none |
+| openCARP | .pts/.elem(/.surf/.lon) | element tags | fibres (.lon) |
+| STL, PLY, OBJ, OFF | .stl .ply .obj .off | none: refused unless ``--drop-tags`` | none |
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..mesh import DEFAULT_TAGS_ARRAY, Surface, VolumeMesh
+
+#: cell-array names recognised as tags when the default is absent, in order
+TAG_ARRAY_CANDIDATES = (DEFAULT_TAGS_ARRAY, "tag", "tags", "Tag", "Tags", "gmsh:physical",
+                        "medit:ref", "RegionId", "region", "Region", "regions", "ElementTag",
+                        "elemTag", "material", "Material", "MaterialIds", "cell_tags")
+
+SURFACE_FORMATS = {".vtp", ".vtu", ".vtk", ".stl", ".ply", ".obj", ".off", ".msh", ".mesh", ".xdmf", ".inp", ".pts"}
+VOLUME_FORMATS = {".vtu", ".vtk", ".msh", ".mesh", ".xdmf", ".inp", ".pts"}
+NO_TAG_FORMATS = {".stl", ".ply", ".obj", ".off"}
+ALL_FORMATS = SURFACE_FORMATS | {".elem", ".xmf"}
+
+FORMAT_TABLE = [
+    # (ext, name, surfaces, volumes, tags, arrays)
+    (".vtp", "VTK XML polydata", True, False, "CellEntityIds cell array", "point, cell, field"),
+    (".vtu", "VTK XML unstructured grid", True, True, "CellEntityIds cell array", "point, cell, field"),
+    (".vtk", "legacy VTK", True, True, "CellEntityIds cell array", "point, cell"),
+    (".msh", "Gmsh MSH 4.1 (2.2 with --msh-version)", True, True, "physical groups", "none"),
+    (".mesh", "Medit", True, True, "references", "none"),
+    (".xdmf", "XDMF (XML data)", True, True, "CellEntityIds cell data", "point, cell"),
+    (".inp", "Abaqus", True, True, "element sets TAG_<id>", "none"),
+    (".pts", "openCARP .pts/.elem (+.surf, .lon)", True, True, "element tags", "fibres (.lon)"),
+    (".stl", "STL (binary)", True, False, "none", "none"),
+    (".ply", "PLY", True, False, "none", "none"),
+    (".obj", "Wavefront OBJ", True, False, "none", "none"),
+    (".off", "OFF", True, False, "none", "none"),
+]
+
+
+def _ext(path: Path) -> str:
+    ext = path.suffix.lower()
+    if ext == ".xmf":
+        return ".xdmf"
+    if ext == ".elem":
+        return ".pts"
+    return ext
+
+
+# ---------------------------------------------------------------- reading
+
+
+def read_raw(path: str | Path):
+    """Read any supported file into a meshio.Mesh (no validation beyond readability)."""
+    from .sniff import check_file
+
+    shown = Path(path)
+    ext = _ext(shown)
+    if ext not in ALL_FORMATS and ext != ".pts":
+        raise InputError(f"unknown mesh format {shown.suffix or '(no extension)'}", shown,
+                         hint="known: " + " ".join(sorted(ALL_FORMATS)))
+    if ext == ".pts":
+        from .carp import read_carp
+
+        return read_carp(shown)
+    actual = check_file(shown)
+    try:
+        if ext in (".vtp", ".vtu", ".vtk"):
+            from .vtkio import read_vtk
+
+            return read_vtk(actual, shown)
+        import meshio
+
+        try:
+            return meshio.read(str(actual), file_format=_meshio_format(ext))
+        except InputError:
+            raise
+        except Exception as exc:
+            msg = " ".join(str(exc).split())[:160] or type(exc).__name__
+            raise InputError(f"unreadable {ext[1:].upper()} file ({msg})", shown) from None
+    finally:
+        if actual != shown:
+            try:
+                os.unlink(actual)
+            except OSError:
+                pass
+
+
+def _meshio_format(ext: str) -> str:
+    return {".stl": "stl", ".ply": "ply", ".obj": "obj", ".off": "off", ".msh": "gmsh",
+            ".mesh": "medit", ".xdmf": "xdmf", ".inp": "abaqus"}[ext]
+
+
+def _resolve_tags_name(mesh, tags_array: str | None, path: Path) -> str | None:
+    names = list(mesh.cell_data.keys())
+    if tags_array:
+        if tags_array in names:
+            return tags_array
+        raise InputError(f"no cell array {tags_array!r} to read tags from", path,
+                         hint="cell arrays: " + (", ".join(names) if names else "none"))
+    for cand in TAG_ARRAY_CANDIDATES:
+        if cand in names:
+            return cand
+    return None
+
+
+def check_indices(conn: np.ndarray, n_points: int, path, what: str) -> None:
+    """Connectivity indices must be in [0, n_points): VTK segfaults otherwise."""
+    if conn.size == 0:
+        return
+    lo, hi = int(conn.min()), int(conn.max())
+    if lo < 0 or hi >= n_points:
+        bad = lo if lo < 0 else hi
+        cell = int(np.flatnonzero((conn < 0).any(1) | (conn >= n_points).any(1))[0])
+        raise InputError(f"connectivity index out of range: {what} {cell} uses vertex {bad} "
+                         f"but the mesh has {n_points} points", path)
+
+
+def from_meshio(m, path: str | Path = "<memory>", tags_array: str | None = None) -> Surface | VolumeMesh:
+    """Build a Surface or VolumeMesh from a meshio.Mesh, mapping tags back."""
+    from .. import console
+
+    path = Path(path)
+    points = np.asarray(m.points, dtype=np.float64)
+    if points.ndim == 2 and points.shape[1] == 2:
+        points = np.hstack([points, np.zeros((len(points), 1))])
+    n = len(points)
+    blocks = list(m.cells)
+    ignored = {}
+    for b in blocks:
+        if b.data.shape[1] > 0:
+            check_indices(np.asarray(b.data), n, path, f"{b.type} cell")
+    kinds = {b.type for b in blocks}
+    unsupported = kinds - {"triangle", "quad", "tetra", "hexahedron", "vertex", "line"}
+    if unsupported:
+        raise InputError(f"unsupported cell types: {', '.join(sorted(unsupported))}", path,
+                         hint="cardiomesh reads triangles, quads, tetrahedra and hexahedra")
+    tags_name = _resolve_tags_name(m, tags_array, path)
+    if tags_name and tags_name != (tags_array or DEFAULT_TAGS_ARRAY):
+        console.info(f"{path}: reading tags from cell array {tags_name!r}")
+    # Abaqus / CARP style element sets named TAG_<id>
+    set_tags = None
+    if tags_name is None and getattr(m, "cell_sets", None):
+        pat = re.compile(r"^TAG_(-?\d+)$")
+        if any(pat.match(k) for k in m.cell_sets):
+            set_tags = [np.zeros(len(b.data), np.int32) for b in blocks]
+            for k, per_block in m.cell_sets.items():
+                mt = pat.match(k)
+                if not mt:
+                    continue
+                for i, ids in enumerate(per_block):
+                    if ids is not None and len(ids):
+                        set_tags[i][np.asarray(ids, np.int64)] = int(mt.group(1))
+            tags_name = "element sets"
+
+    def block_tags(i):
+        if set_tags is not None:
+            return set_tags[i]
+        if tags_name is None:
+            return None
+        return np.asarray(m.cell_data[tags_name][i]).reshape(-1).astype(np.int32)
+
+    def gather(types):
+        sel = [i for i, b in enumerate(blocks) if b.type in types]
+        return sel
+
+    vol_ids = gather(("tetra", "hexahedron"))
+    for b in blocks:
+        if b.type in ("vertex", "line"):
+            ignored[b.type] = ignored.get(b.type, 0) + len(b.data)
+    point_data = {k: np.asarray(v) for k, v in m.point_data.items()
+                  if not k.startswith(("gmsh:", "medit:")) and len(v) == n}
+    skip = {tags_name, "gmsh:physical", "gmsh:geometrical", "medit:ref"}
+
+    def cat_cell_data(sel):
+        out = {}
+        for k, per in m.cell_data.items():
+            if k in skip:
+                continue
+            arrs = [np.asarray(per[i]) for i in sel]
+            if arrs:
+                try:
+                    out[k] = np.concatenate(arrs)
+                except ValueError:
+                    pass
+        return out
+
+    def cat_tags(sel):
+        parts = [block_tags(i) for i in sel]
+        if not parts or any(p is None for p in parts):
+            return None
+        return np.concatenate(parts).astype(np.int32)
+
+    field = {k: v for k, v in (m.field_data or {}).items() if isinstance(v, str)}
+    if ignored and not vol_ids:
+        pass
+    if vol_ids:
+        vtypes = {blocks[i].type for i in vol_ids}
+        if len(vtypes) > 1:
+            raise InputError("mixed tetrahedra and hexahedra are not supported", path)
+        ctype = vtypes.pop()
+        ftype = "triangle" if ctype == "tetra" else "quad"
+        face_ids = gather((ftype,))
+        cells = np.concatenate([np.asarray(blocks[i].data, np.int64) for i in vol_ids])
+        width = 3 if ftype == "triangle" else 4
+        faces = (np.concatenate([np.asarray(blocks[i].data, np.int64) for i in face_ids])
+                 if face_ids else np.zeros((0, width), np.int64))
+        vt = cat_tags(vol_ids)
+        ft = cat_tags(face_ids) if face_ids else (None if vt is None else np.zeros(0, np.int32))
+        return VolumeMesh(points, cells, ctype, vt, faces, ft, point_data,
+                          cat_cell_data(vol_ids), cat_cell_data(face_ids), field, tags_name)
+    tri_ids = gather(("triangle",))
+    quad_ids = gather(("quad",))
+    if quad_ids:
+        raise InputError(f"surface has {sum(len(blocks[i].data) for i in quad_ids)} quads; cardiomesh surfaces are triangles", path,
+                         hint="triangulate it first")
+    tris = (np.concatenate([np.asarray(blocks[i].data, np.int64) for i in tri_ids])
+            if tri_ids else np.zeros((0, 3), np.int64))
+    return Surface(points, tris, cat_tags(tri_ids), point_data, cat_cell_data(tri_ids), field, tags_name)
+
+
+def read_mesh(path: str | Path, tags_array: str | None = None) -> Surface | VolumeMesh:
+    """Read a surface or volume mesh.  Raises InputError for unreadable files,
+    empty meshes and out-of-range connectivity; other defects are left for
+    :mod:`cardiomesh_cli.validate` to report."""
+    path = Path(path)
+    raw = read_raw(path)
+    mesh = from_meshio(raw, path, tags_array)
+    n_cells = mesh.n_cells if isinstance(mesh, VolumeMesh) else mesh.n_cells
+    if mesh.n_points == 0 and n_cells == 0:
+        raise InputError("mesh has no points and no cells", path)
+    if n_cells == 0:
+        kinds = sorted({b.type for b in raw.cells})
+        raise InputError("mesh has no cells" + (f" (only {', '.join(kinds)})" if kinds else
+                         " (only a point cloud: truncated or not a mesh?)"), path)
+    return mesh
+
+
+# ---------------------------------------------------------------- writing
+
+
+def to_meshio(mesh: Surface | VolumeMesh, tags_name: str = DEFAULT_TAGS_ARRAY, with_tags: bool = True):
+    import meshio
+
+    if isinstance(mesh, Surface):
+        cells = [meshio.CellBlock("triangle", mesh.triangles)]
+        cell_data = {k: [v] for k, v in mesh.cell_data.items()}
+        if with_tags and mesh.tags is not None:
+            cell_data[tags_name] = [mesh.tags]
+    else:
+        cells = [meshio.CellBlock(mesh.cell_type, mesh.cells)]
+        if mesh.n_faces:
+            cells.append(meshio.CellBlock(mesh.face_type, mesh.faces))
+        cell_data = {}
+        for k, v in mesh.cell_data.items():
+            if mesh.n_faces:
+                fv = mesh.face_data.get(k)
+                if fv is None:
+                    fv = np.zeros((mesh.n_faces,) + v.shape[1:], v.dtype)
+                cell_data[k] = [v, fv]
+            else:
+                cell_data[k] = [v]
+        if with_tags and mesh.has_tags:
+            vt = mesh.volume_tags if mesh.volume_tags is not None else np.zeros(mesh.n_cells, np.int32)
+            ft = mesh.face_tags if mesh.face_tags is not None else np.zeros(mesh.n_faces, np.int32)
+            cell_data[tags_name] = [vt, ft] if mesh.n_faces else [vt]
+    return meshio.Mesh(mesh.points, cells, point_data=dict(mesh.point_data), cell_data=cell_data)
+
+
+def _tmp_path(path: Path) -> Path:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
+def atomic_write(path: Path, writer) -> None:
+    """Write through ``writer(tmp_path)`` then rename: never a partial target."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _tmp_path(path)
+    try:
+        writer(tmp)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str | None = None,
+               drop_tags: bool = False, msh_version: str = "4.1", provenance: dict | None = None) -> list[Path]:
+    """Write atomically.  Returns the files written (CARP writes several)."""
+    path = Path(path)
+    ext = _ext(path)
+    tags_name = tags_array or DEFAULT_TAGS_ARRAY
+    if ext not in ALL_FORMATS:
+        raise InputError(f"unknown output format {path.suffix or '(no extension)'}", path,
+                         hint="known: " + " ".join(sorted(ALL_FORMATS)))
+    if isinstance(mesh, VolumeMesh) and ext not in VOLUME_FORMATS:
+        raise InputError(f"{ext} cannot hold a volume mesh", path, hint="use .vtu, .msh, .mesh, .xdmf, .inp or .pts")
+    if ext in NO_TAG_FORMATS and mesh.has_tags and not drop_tags:
+        raise InputError(f"{ext[1:].upper()} cannot store tags; the mesh has tags "
+                         f"{', '.join(map(str, np.unique(mesh.tags)))}", path,
+                         hint="pass --drop-tags to write it without them, or use .vtp")
+    prov_text = None
+    if provenance is not None:
+        from ..provenance import dumps
+
+        prov_text = dumps(provenance)
+    written = [path]
+
+    if ext in (".vtp", ".vtu", ".vtk"):
+        from .vtkio import write_vtk
+
+        m = to_meshio(mesh, tags_name, not drop_tags)
+        if ext == ".vtp" and isinstance(mesh, VolumeMesh):
+            raise InputError("VTP holds surfaces only", path, hint="use .vtu for volume meshes")
+        fields = {"cardiomesh_provenance": prov_text} if prov_text else None
+        atomic_write(path, lambda tmp: write_vtk(m, tmp, fields))
+    elif ext == ".msh":
+        from .gmshio import write_msh
+
+        atomic_write(path, lambda tmp: write_msh(mesh, tmp, msh_version, None if drop_tags else True, prov_text))
+    elif ext == ".pts":
+        from .carp import write_carp
+
+        written = write_carp(mesh, path, drop_tags)
+    else:
+        import meshio
+
+        m = to_meshio(mesh, tags_name, False)
+        if not drop_tags and mesh.has_tags:
+            if ext == ".mesh":
+                m.cell_data = {"medit:ref": _tags_per_block(mesh)}
+            elif ext == ".xdmf":
+                m.cell_data[tags_name] = _tags_per_block(mesh)
+            elif ext == ".inp":
+                m.cell_sets = _cell_sets(mesh)
+                m.cell_data = {}
+        if ext in (".mesh", ".inp"):
+            m.point_data = {}
+            m.cell_data = {k: v for k, v in m.cell_data.items() if k == "medit:ref"}
+
+        def _w(tmp):
+            fmt = _meshio_format(ext)
+            if ext == ".xdmf":
+                meshio.xdmf.write(str(tmp), m, data_format="XML")
+            elif ext == ".stl":
+                meshio.write(str(tmp), m, file_format="stl", binary=True)
+            else:
+                meshio.write(str(tmp), m, file_format=fmt)
+        atomic_write(path, _w)
+    return written
+
+
+def _tags_per_block(mesh) -> list[np.ndarray]:
+    if isinstance(mesh, Surface):
+        return [mesh.tags.astype(np.int32)]
+    vt = mesh.volume_tags if mesh.volume_tags is not None else np.zeros(mesh.n_cells, np.int32)
+    out = [vt.astype(np.int32)]
+    if mesh.n_faces:
+        ft = mesh.face_tags if mesh.face_tags is not None else np.zeros(mesh.n_faces, np.int32)
+        out.append(ft.astype(np.int32))
+    return out
+
+
+def _cell_sets(mesh) -> dict[str, list[np.ndarray]]:
+    per_block = _tags_per_block(mesh)
+    values = np.unique(np.concatenate(per_block))
+    return {f"TAG_{int(v)}": [np.flatnonzero(t == v) for t in per_block] for v in values}

@@ -1,0 +1,240 @@
+"""VTK XML (VTP, VTU) and legacy VTK through VTK's own readers and writers.
+
+Read into a ``meshio.Mesh`` (the neutral exchange structure of ``cardiomesh_cli.io``)
+without running any VTK filter, so index ranges can be checked before VTK ever
+touches the connectivity.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+# VTK cell type ids -> meshio names
+VTK_TO_MESHIO = {1: "vertex", 3: "line", 5: "triangle", 9: "quad", 10: "tetra", 12: "hexahedron",
+                 13: "wedge", 14: "pyramid", 7: "polygon", 4: "polyline", 6: "triangle_strip"}
+MESHIO_TO_VTK = {"vertex": 1, "line": 3, "triangle": 5, "quad": 9, "tetra": 10, "hexahedron": 12}
+
+
+class _ErrorCatcher:
+    def __init__(self):
+        self.messages: list[str] = []
+
+    def __call__(self, obj, event, calldata=None):
+        self.messages.append(str(calldata) if calldata is not None else event)
+
+
+def _silence_vtk():
+    import vtk
+
+    vtk.vtkObject.GlobalWarningDisplayOff()
+    return vtk
+
+
+def _reader_for(path: Path, vtk):
+    ext = path.suffix.lower()
+    if ext == ".vtp":
+        return vtk.vtkXMLPolyDataReader()
+    if ext == ".vtu":
+        return vtk.vtkXMLUnstructuredGridReader()
+    if ext == ".vtk":
+        r = vtk.vtkGenericDataObjectReader()
+        r.ReadAllScalarsOn()
+        r.ReadAllVectorsOn()
+        r.ReadAllFieldsOn()
+        return r
+    raise InputError(f"not a VTK file extension: {ext}", path)
+
+
+def _arrays(data, n) -> dict[str, np.ndarray]:
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    out = {}
+    for i in range(data.GetNumberOfArrays()):
+        arr = data.GetAbstractArray(i)
+        name = arr.GetName() or f"array{i}"
+        if arr.IsA("vtkDataArray"):
+            a = vtk_to_numpy(arr)
+            if a.shape[0] == n:
+                out[name] = np.array(a)
+    return out
+
+
+def _field_data(data) -> dict:
+    out = {}
+    fd = data.GetFieldData()
+    if fd is None:
+        return out
+    for i in range(fd.GetNumberOfArrays()):
+        arr = fd.GetAbstractArray(i)
+        name = arr.GetName() or f"field{i}"
+        if arr.IsA("vtkStringArray") and arr.GetNumberOfValues() > 0:
+            out[name] = arr.GetValue(0)
+    return out
+
+
+def _cell_array_blocks(cellarray):
+    """(sizes, connectivity) of a vtkCellArray as numpy."""
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    offsets = np.array(vtk_to_numpy(cellarray.GetOffsetsArray()), dtype=np.int64)
+    conn = np.array(vtk_to_numpy(cellarray.GetConnectivityArray()), dtype=np.int64)
+    return offsets, conn
+
+
+def read_vtk(path: Path, shown: Path | None = None):
+    """Read VTP/VTU/legacy VTK into a meshio.Mesh."""
+    import meshio
+
+    shown = shown or path
+    vtk = _silence_vtk()
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    reader = _reader_for(shown if path.suffix.lower() not in (".vtp", ".vtu", ".vtk") else path, vtk)
+    catcher = _ErrorCatcher()
+    reader.AddObserver("ErrorEvent", catcher)
+    reader.SetFileName(str(path))
+    reader.Update()
+    data = reader.GetOutput()
+    if data is None:
+        raise InputError("unreadable: VTK returned no dataset" + (f" ({catcher.messages[0][:120]})" if catcher.messages else ""), shown)
+    if not (data.IsA("vtkPolyData") or data.IsA("vtkUnstructuredGrid")):
+        raise InputError(f"unsupported VTK dataset type {data.GetClassName()} (need polydata or an unstructured grid)", shown)
+    n_points = data.GetNumberOfPoints()
+    n_cells = data.GetNumberOfCells()
+    if catcher.messages and (n_points == 0 or n_cells == 0):
+        msg = catcher.messages[0].strip().splitlines()
+        detail = msg[-1][:160] if msg else ""
+        raise InputError(f"unreadable or truncated file ({'VTK: ' + detail if detail else 'VTK read error'})", shown)
+    points = np.array(vtk_to_numpy(data.GetPoints().GetData()), dtype=np.float64) if n_points else np.zeros((0, 3))
+    if catcher.messages and np.all(np.isfinite(points)):
+        msg = catcher.messages[0].strip().splitlines()
+        raise InputError(f"read error ({'VTK: ' + msg[-1][:160] if msg else 'VTK read error'})", shown)
+    blocks: list[tuple[str, np.ndarray, np.ndarray]] = []  # (type, conn, original cell ids)
+    if data.IsA("vtkPolyData"):
+        start = 0
+        for kind, ca in (("vertex", data.GetVerts()), ("line", data.GetLines()),
+                         ("polygon", data.GetPolys()), ("triangle_strip", data.GetStrips())):
+            ncell = ca.GetNumberOfCells()
+            if ncell == 0:
+                continue
+            offsets, conn = _cell_array_blocks(ca)
+            sizes = np.diff(offsets)
+            ids = np.arange(start, start + ncell)
+            start += ncell
+            if kind == "polygon":
+                for size, name in ((3, "triangle"), (4, "quad")):
+                    sel = sizes == size
+                    if sel.any():
+                        idx = offsets[:-1][sel, None] + np.arange(size)
+                        blocks.append((name, conn[idx], ids[sel]))
+                other = ~np.isin(sizes, (3, 4))
+                if other.any():
+                    blocks.append(("polygon", np.zeros((int(other.sum()), 0), np.int64), ids[other]))
+            elif kind == "line":
+                sel = sizes == 2
+                if sel.any():
+                    idx = offsets[:-1][sel, None] + np.arange(2)
+                    blocks.append(("line", conn[idx], ids[sel]))
+                if (~sel).any():
+                    blocks.append(("polyline", np.zeros((int((~sel).sum()), 0), np.int64), ids[~sel]))
+            else:
+                blocks.append((kind, np.zeros((ncell, 0), np.int64), ids))
+    else:
+        types = np.array(vtk_to_numpy(data.GetCellTypesArray()), dtype=np.int64) if n_cells else np.zeros(0, np.int64)
+        offsets, conn = _cell_array_blocks(data.GetCells()) if n_cells else (np.zeros(1, np.int64), np.zeros(0, np.int64))
+        sizes = np.diff(offsets)
+        for t in np.unique(types):
+            sel = np.flatnonzero(types == t)
+            name = VTK_TO_MESHIO.get(int(t), f"vtk_type_{int(t)}")
+            width = {"vertex": 1, "line": 2, "triangle": 3, "quad": 4, "tetra": 4, "hexahedron": 8,
+                     "wedge": 6, "pyramid": 5}.get(name)
+            if width is None or np.any(sizes[sel] != width):
+                blocks.append((name, np.zeros((sel.size, 0), np.int64), sel))
+                continue
+            idx = offsets[:-1][sel, None] + np.arange(width)
+            blocks.append((name, conn[idx], sel))
+    point_data = _arrays(data.GetPointData(), n_points)
+    cell_arrays = _arrays(data.GetCellData(), n_cells)
+    # meshio wants one cell-data list entry per block, in the block order
+    cells = [meshio.CellBlock(t, c) for t, c, _ in blocks]
+    cell_data = {name: [arr[ids] for _, _, ids in blocks] for name, arr in cell_arrays.items()}
+    mesh = meshio.Mesh(points, cells, point_data=point_data, cell_data=cell_data)
+    mesh.field_data = _field_data(data)
+    return mesh
+
+
+def write_vtk(mesh, path: Path, field_strings: dict[str, str] | None = None) -> None:
+    """Write a meshio.Mesh as VTP (triangles/lines only), VTU or legacy VTK."""
+    vtk = _silence_vtk()
+    from vtk.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
+
+    ext = path.suffix.lower()
+    pts = vtk.vtkPoints()
+    pts.SetData(numpy_to_vtk(np.ascontiguousarray(mesh.points, np.float64), deep=True))
+    blocks = list(mesh.cells)
+
+    def cellarray(conn_blocks):
+        sizes = np.concatenate([np.full(len(c), c.shape[1], np.int64) for c in conn_blocks]) if conn_blocks else np.zeros(0, np.int64)
+        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        conn = np.concatenate([np.asarray(c, np.int64).ravel() for c in conn_blocks]) if conn_blocks else np.zeros(0, np.int64)
+        ca = vtk.vtkCellArray()
+        ca.SetData(numpy_to_vtkIdTypeArray(offsets, deep=True), numpy_to_vtkIdTypeArray(conn, deep=True))
+        return ca
+
+    if ext == ".vtp" or (ext == ".vtk" and all(b.type in ("triangle", "quad", "line", "vertex") for b in blocks)):
+        data = vtk.vtkPolyData()
+        data.SetPoints(pts)
+        order = []
+        verts = [i for i, b in enumerate(blocks) if b.type == "vertex"]
+        lines = [i for i, b in enumerate(blocks) if b.type == "line"]
+        polys = [i for i, b in enumerate(blocks) if b.type in ("triangle", "quad")]
+        other = [b.type for b in blocks if b.type not in ("vertex", "line", "triangle", "quad")]
+        if other:
+            raise InputError(f"VTP holds surfaces only; this mesh has {', '.join(sorted(set(other)))} cells (write .vtu)", path)
+        if verts:
+            data.SetVerts(cellarray([blocks[i].data for i in verts]))
+        if lines:
+            data.SetLines(cellarray([blocks[i].data for i in lines]))
+        if polys:
+            data.SetPolys(cellarray([blocks[i].data for i in polys]))
+        order = verts + lines + polys  # VTK orders cells verts, lines, polys
+    else:
+        data = vtk.vtkUnstructuredGrid()
+        data.SetPoints(pts)
+        order = list(range(len(blocks)))
+        types = np.concatenate([np.full(len(b.data), MESHIO_TO_VTK[b.type], np.uint8) for b in blocks])
+        ca = cellarray([blocks[i].data for i in order])
+        data.SetCells(numpy_to_vtk(types, deep=True, array_type=vtk.VTK_UNSIGNED_CHAR), ca)
+    for name, arr in mesh.point_data.items():
+        va = numpy_to_vtk(np.ascontiguousarray(arr), deep=True)
+        va.SetName(name)
+        data.GetPointData().AddArray(va)
+    for name, per_block in mesh.cell_data.items():
+        arr = np.concatenate([np.asarray(per_block[i]) for i in order])
+        va = numpy_to_vtk(np.ascontiguousarray(arr), deep=True)
+        va.SetName(name)
+        data.GetCellData().AddArray(va)
+    for name, text in (field_strings or {}).items():
+        sa = vtk.vtkStringArray()
+        sa.SetName(name)
+        sa.InsertNextValue(text)
+        data.GetFieldData().AddArray(sa)
+    if ext == ".vtp":
+        writer = vtk.vtkXMLPolyDataWriter()
+    elif ext == ".vtu":
+        writer = vtk.vtkXMLUnstructuredGridWriter()
+    else:
+        writer = vtk.vtkPolyDataWriter() if data.IsA("vtkPolyData") else vtk.vtkUnstructuredGridWriter()
+        writer.SetFileTypeToBinary()
+    if ext in (".vtp", ".vtu"):
+        writer.SetDataModeToAppended()
+        writer.EncodeAppendedDataOff()
+        writer.SetCompressorTypeToZLib()
+    writer.SetFileName(str(path))
+    writer.SetInputData(data)
+    if not writer.Write():
+        raise InputError("VTK could not write the file", path)

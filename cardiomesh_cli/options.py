@@ -1,0 +1,171 @@
+"""What a plugin command needs from the core: common options, loading, saving.
+
+Every command inherits the shared behaviour (DESIGN.md §5) by using these:
+``load_surface``/``load_volume`` check the input before work starts; ``save``
+checks the output, refuses to overwrite an input without ``--force``, writes
+atomically with provenance and a sidecar ``OUT.json``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Iterable, Optional
+
+import typer
+
+from .errors import InputError, MeshError, OutputRefused
+from .mesh import Surface, VolumeMesh
+
+Output = Annotated[Path, typer.Option("--output", "-o", help="Output file; the format follows the extension (.vtp, .vtu, .vtk, .msh, .mesh, .xdmf, .inp, .pts, .stl, .ply, .obj, .off).")]
+Force = Annotated[bool, typer.Option("--force", help="Allow the output to overwrite an input file.")]
+TagsArray = Annotated[Optional[str], typer.Option("--tags-array", help="Cell array that holds the tags (default CellEntityIds; when absent, tag, tags, gmsh:physical, medit:ref, RegionId, ... are recognised and the one used is reported).")]
+Json = Annotated[bool, typer.Option("--json", help="Print the result as JSON on stdout (for scripts).")]
+InputFile = Annotated[Path, typer.Argument(help="Input mesh file.", show_default=False)]
+
+
+def parse_int_list(text: str | None, what: str = "tags") -> list[int]:
+    """'5,6,7' -> [5, 6, 7]; a clear error for anything else."""
+    if text is None or str(text).strip() == "":
+        return []
+    out = []
+    for part in str(text).replace(";", ",").split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            out.append(int(part))
+        except ValueError:
+            raise InputError(f"{what}: {part!r} is not an integer", hint="give a comma-separated list such as 5,6,7") from None
+    return out
+
+
+def parse_point(text: str, what: str = "point") -> tuple[float, float, float]:
+    try:
+        vals = [float(v) for v in text.replace(";", ",").split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) != 3:
+        raise InputError(f"{what}: {text!r} is not X,Y,Z")
+    return tuple(vals)  # type: ignore[return-value]
+
+
+def load_mesh(path: str | Path, tags_array: str | None = None):
+    from .io import read_mesh
+
+    return read_mesh(path, tags_array)
+
+
+DEFAULT_INPUT_REQUIREMENTS = ("finite", "no_degenerate")
+
+
+def load_surface(path: str | Path, tags_array: str | None = None, *,
+                 require: Iterable[str] = DEFAULT_INPUT_REQUIREMENTS, need_tags: bool = False) -> Surface:
+    """Read a triangle surface and check the requirements the algorithm states."""
+    from .validate import ensure
+
+    mesh = load_mesh(path, tags_array)
+    if isinstance(mesh, VolumeMesh):
+        raise InputError("is a volume mesh; this command needs a triangle surface", path,
+                         hint="extract the boundary first, or pass a surface file")
+    reqs = list(require)
+    if need_tags and "tags" not in reqs:
+        reqs.append("tags")
+    ensure(mesh, reqs, path)
+    mesh.field_data["_source_path"] = str(path)
+    return mesh
+
+
+def load_volume(path: str | Path, tags_array: str | None = None, *,
+                require: Iterable[str] = ("finite", "no_inverted")) -> VolumeMesh:
+    from .validate import ensure
+
+    mesh = load_mesh(path, tags_array)
+    if isinstance(mesh, Surface):
+        raise InputError("is a surface; this command needs a volume mesh", path,
+                         hint="mesh it first with 'cardiomesh tetmesh'")
+    ensure(mesh, list(require), path)
+    mesh.field_data["_source_path"] = str(path)
+    return mesh
+
+
+def require_tags_exist(mesh, tags: Iterable[int], path, what: str = "tag") -> None:
+    tags = list(tags)
+    if not tags:
+        return
+    present = set(map(int, (mesh.tags if isinstance(mesh, Surface) else
+                            (mesh.face_tags if mesh.face_tags is not None else [])))) if mesh.has_tags else set()
+    if isinstance(mesh, VolumeMesh) and mesh.volume_tags is not None:
+        present |= set(map(int, mesh.volume_tags))
+    missing = [t for t in tags if t not in present]
+    if missing:
+        raise InputError(f"{what} {', '.join(map(str, missing))} not on the mesh", path,
+                         hint="tags present: " + (", ".join(map(str, sorted(present))) or "none"))
+
+
+def require_point_array(mesh, name: str, path, *, components: int | None = 1):
+    """The named point array as float64, checked for existence, length and type."""
+    import numpy as np
+
+    if name not in mesh.point_data:
+        cell = " (it is a cell array; point arrays are needed)" if name in mesh.cell_data else ""
+        raise InputError(f"no point array {name!r}{cell}", path,
+                         hint="point arrays: " + (", ".join(sorted(mesh.point_data)) or "none"))
+    arr = np.asarray(mesh.point_data[name])
+    if arr.dtype.kind not in "fiub":
+        raise InputError(f"point array {name!r} is not numeric ({arr.dtype})", path)
+    if arr.shape[0] != mesh.n_points:
+        raise InputError(f"point array {name!r} has {arr.shape[0]} values for {mesh.n_points} points", path)
+    if components == 1 and arr.ndim > 1 and arr.shape[1] != 1:
+        raise InputError(f"point array {name!r} has {arr.shape[1]} components; a scalar is needed", path)
+    arr = arr.astype(np.float64).reshape(mesh.n_points, -1)
+    if components == 1:
+        arr = arr[:, 0]
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"point array {name!r} has non-finite values", path)
+    return arr
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve()
+    except OSError:
+        return False
+
+
+def save(mesh: Surface | VolumeMesh, output: str | Path, *, inputs: Iterable[str | Path] = (),
+         force: bool = False, tags_array: str | None = None, drop_tags: bool = False,
+         require: Iterable[str] = (), msh_version: str = "4.1", sidecar: bool = True,
+         extra: dict | None = None) -> list[Path]:
+    """Validate and write ``mesh`` to ``output`` atomically, with provenance."""
+    from . import console, provenance
+    from .io import write_mesh
+    from .validate import failures
+
+    output = Path(output)
+    inputs = [Path(p) for p in inputs]
+    for p in inputs:
+        if _same_file(p, output) and not force:
+            raise InputError("output would overwrite an input", output, hint="choose another name or pass --force")
+    reqs = ["finite", *require]
+    problems = failures(mesh, reqs)
+    if problems:
+        raise OutputRefused(f"result not written: {problems[0]}", output)
+    mesh.field_data.pop("_source_path", None)
+    mesh.field_data.pop("_original_point_ids", None)
+    rec = provenance.record(inputs, extra)
+    written = write_mesh(mesh, output, tags_array=tags_array, drop_tags=drop_tags,
+                         msh_version=msh_version, provenance=rec)
+    if sidecar:
+        from .io import atomic_write
+
+        side = output.with_name(output.name + ".json")
+        text = json.dumps({"provenance": rec, "files": [p.name for p in written]}, indent=2, sort_keys=True) + "\n"
+        atomic_write(side, lambda tmp: Path(tmp).write_text(text))
+    console.info(f"wrote {', '.join(str(p) for p in written)}")
+    return written
+
+
+__all__ = ["Output", "Force", "TagsArray", "Json", "InputFile", "parse_int_list", "parse_point",
+           "load_mesh", "load_surface", "load_volume", "require_tags_exist", "require_point_array",
+           "save", "InputError", "MeshError", "OutputRefused"]

@@ -1,0 +1,60 @@
+"""Provenance: what made an output (version, command and options, input hashes).
+
+Written into the file's own metadata where the format has a place for it (VTK
+field data, Gmsh/Medit header comments) and in a sidecar ``OUT.json``.  No
+timestamps: identical input and options give byte-identical output.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+_state: dict = {"argv": None, "step": None}
+_hash_cache: dict[tuple[str, float, int], str] = {}
+
+
+def set_invocation(argv: list[str]) -> None:
+    _state["argv"] = list(argv)
+
+
+def set_step(step: dict | None) -> None:
+    """Pipelines name the step (and its options) that is writing."""
+    _state["step"] = step
+
+
+def file_sha256(path: str | Path) -> str:
+    p = Path(path)
+    st = p.stat()
+    key = (str(p.resolve()), st.st_mtime, st.st_size)
+    if key not in _hash_cache:
+        h = hashlib.sha256()
+        with open(p, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                h.update(chunk)
+        _hash_cache[key] = h.hexdigest()
+    return _hash_cache[key]
+
+
+def record(inputs: list[str | Path] | None = None, extra: dict | None = None) -> dict:
+    from . import __version__
+
+    rec: dict = {"tool": "cardiomesh", "version": __version__}
+    if _state["step"] is not None:
+        rec["step"] = _state["step"]
+    elif _state["argv"] is not None:
+        rec["command"] = ["cardiomesh", *_state["argv"]]
+    ins = []
+    for p in inputs or []:
+        p = Path(p)
+        if p.is_file():
+            ins.append({"path": p.name, "sha256": file_sha256(p)})
+    rec["inputs"] = ins
+    if extra:
+        rec.update(extra)
+    return rec
+
+
+def dumps(rec: dict) -> str:
+    return json.dumps(rec, sort_keys=True, separators=(",", ":"))

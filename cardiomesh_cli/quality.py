@@ -1,0 +1,67 @@
+"""Element quality measures in [0, 1] (1 = equilateral / regular)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def triangle_quality(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    """4·√3·area / Σ edge²: 1 for an equilateral triangle, 0 for a collapsed one."""
+    p = points[tris]
+    e0, e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 1], p[:, 0] - p[:, 2]
+    area = 0.5 * np.linalg.norm(np.cross(e0, -e2), axis=1)
+    s = (e0 ** 2).sum(1) + (e1 ** 2).sum(1) + (e2 ** 2).sum(1)
+    return np.divide(4.0 * np.sqrt(3.0) * area, s, out=np.zeros_like(s), where=s > 0)
+
+
+def tet_quality(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    """Mean-ratio quality 12·(3|V|)^(2/3) / Σ edge² (1 for a regular tetrahedron), signed by V."""
+    p = points[tets]
+    a, b, c = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
+    vol = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+    edges = [p[:, i] - p[:, j] for i, j in ((1, 0), (2, 0), (3, 0), (2, 1), (3, 1), (3, 2))]
+    s = sum((e ** 2).sum(1) for e in edges)
+    q = np.divide(12.0 * (3.0 * np.abs(vol)) ** (2.0 / 3.0), s, out=np.zeros_like(s), where=s > 0)
+    return np.sign(vol) * q
+
+
+def edge_lengths(points: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Unique edge lengths of triangles or tetrahedra."""
+    cells = np.asarray(cells, np.int64)
+    k = cells.shape[1]
+    pairs = [(i, j) for i in range(k) for j in range(i + 1, k)] if k <= 4 else \
+        [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7)]
+    e = np.concatenate([cells[:, [i, j]] for i, j in pairs])
+    e = np.unique(np.sort(e, axis=1), axis=0)
+    return np.linalg.norm(points[e[:, 0]] - points[e[:, 1]], axis=1)
+
+
+def hex_scaled_jacobian(points: np.ndarray, hexes: np.ndarray) -> np.ndarray:
+    """Minimum scaled Jacobian over the 8 corners of each hexahedron (VTK ordering).
+
+    At each corner the three edge vectors to its neighbours (in right-handed order)
+    are normalised and their triple product taken: 1 for a cube corner, ≤ 0 for an
+    inverted or degenerate corner.
+    """
+    p = points[np.asarray(hexes, np.int64)]
+    # corner -> its three neighbours in right-handed order for VTK hex numbering
+    nb = np.array([[1, 3, 4], [2, 0, 5], [3, 1, 6], [0, 2, 7],
+                   [7, 5, 0], [4, 6, 1], [5, 7, 2], [6, 4, 3]])
+    out = np.full(len(p), np.inf)
+    for c in range(8):
+        v = [p[:, nb[c, k]] - p[:, c] for k in range(3)]
+        v = [x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-300) for x in v]
+        j = np.einsum("ij,ij->i", v[0], np.cross(v[1], v[2]))
+        out = np.minimum(out, j)
+    return out
+
+
+def summary(values: np.ndarray) -> dict:
+    if values.size == 0:
+        return {}
+    v = values[np.isfinite(values)]
+    if v.size == 0:
+        return {}
+    pct = np.percentile(v, [1, 5, 50])
+    return {"min": float(v.min()), "p1": float(pct[0]), "p5": float(pct[1]),
+            "median": float(pct[2]), "mean": float(v.mean()), "max": float(v.max())}

@@ -1,0 +1,82 @@
+"""Plugin discovery through Python entry points.
+
+Built-in commands are found exactly like a third party's: by reading the
+``cardiomesh.plugins`` entry-point group.  A plugin that fails to load is
+recorded with its reason and never breaks the other commands.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import metadata
+
+from .plugin import ENTRY_POINT_GROUP, Plugin
+
+
+@dataclass
+class LoadedPlugin:
+    name: str
+    distribution: str
+    version: str
+    value: str
+    plugin: Plugin | None = None
+    error: str | None = None
+
+
+def _entry_points():
+    eps = metadata.entry_points(group=ENTRY_POINT_GROUP)
+    # one entry per name; the first distribution found wins, deterministically
+    seen: dict[str, metadata.EntryPoint] = {}
+    for ep in sorted(eps, key=lambda e: (e.name, e.value)):
+        seen.setdefault(ep.name, ep)
+    return list(seen.values())
+
+
+def _load(ep) -> LoadedPlugin:
+    dist = getattr(ep, "dist", None)
+    rec = LoadedPlugin(
+        name=ep.name,
+        distribution=dist.name if dist is not None else "?",
+        version=dist.version if dist is not None else "?",
+        value=ep.value,
+    )
+    try:
+        obj = ep.load()
+        if callable(obj) and not isinstance(obj, Plugin):
+            obj = obj()
+        if not isinstance(obj, Plugin):
+            raise TypeError(f"entry point does not give a cardiomesh Plugin (got {type(obj).__name__})")
+        if obj.path.replace(" ", ".") != ep.name:
+            raise ValueError(f"entry point name {ep.name!r} does not match the plugin path {obj.path!r}")
+        rec.plugin = obj
+    except Exception as exc:  # a broken plugin must not break the others
+        rec.error = f"{type(exc).__name__}: {exc}".strip().splitlines()[0]
+    return rec
+
+
+def discover(prefix: str | None = None) -> list[LoadedPlugin]:
+    """Load the plugins whose command path starts with ``prefix`` (all when None)."""
+    out = []
+    for ep in _entry_points():
+        if prefix is not None and ep.name != prefix and not ep.name.startswith(prefix + "."):
+            continue
+        out.append(_load(ep))
+    return out
+
+
+def command_names() -> list[str]:
+    """Every registered command path, without importing any plugin."""
+    return [ep.name for ep in _entry_points()]
+
+
+def get_plugin(path: str) -> Plugin:
+    """The plugin registered at ``path`` (dots or spaces), loaded on demand."""
+    from .errors import InputError
+
+    key = path.replace(" ", ".")
+    for rec in discover(key.split(".")[0]):
+        if rec.name == key:
+            if rec.plugin is None:
+                raise InputError(f"plugin {key!r} failed to load: {rec.error}")
+            return rec.plugin
+    raise InputError(f"unknown command {path!r}", hint="valid: " + ", ".join(c.replace('.', ' ') for c in command_names()))

@@ -1,0 +1,123 @@
+"""Boundary rings: extraction, stable labels, orientation and selection.
+
+A ring is a closed boundary loop of a surface, ordered so that it follows the
+orientation of its triangles (the surface lies to the left when walking along
+it with the normal up).  Rings get labels ``R1``, ``R2``, ... sorted by the tag
+of the triangles along them, then by centroid (x, then y, then z, rounded):
+the same geometry gives the same labels whatever the file's vertex order.
+
+Selectors (``--ring1``, ``--ring-in``, ...): a label (``R2``), ``near:X,Y,Z``
+(the ring whose centroid is nearest), ``tag:T`` (the only ring along tag T),
+or ``auto`` (decided by the command, e.g. the closest pair of rings).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import topology
+from .errors import InputError
+from .mesh import Surface
+
+
+@dataclass
+class Ring:
+    label: str
+    vertices: np.ndarray   # ordered vertex ids into the surface
+    points: np.ndarray     # (n, 3)
+    tag: int | None        # most common tag of the triangles along the ring
+    perimeter: float
+    centroid: np.ndarray
+    normal: np.ndarray     # unit normal of the best-fit plane, right-handed with the ring order
+
+    @property
+    def n_points(self) -> int:
+        return int(len(self.vertices))
+
+    def as_dict(self) -> dict:
+        return {"label": self.label, "points": self.n_points, "tag": self.tag,
+                "perimeter": round(self.perimeter, 6),
+                "centroid": [round(float(c), 6) for c in self.centroid],
+                "normal": [round(float(c), 6) for c in self.normal]}
+
+
+def _ring_normal(pts: np.ndarray) -> np.ndarray:
+    c = pts.mean(0)
+    # Newell's method: right-handed with the traversal order
+    nxt = np.roll(pts, -1, axis=0)
+    n = np.cross(pts - c, nxt - c).sum(0)
+    norm = np.linalg.norm(n)
+    return n / norm if norm > 0 else np.array([0.0, 0.0, 1.0])
+
+
+def extract_rings(s: Surface, tris_mask: np.ndarray | None = None) -> list[Ring]:
+    """All boundary rings of the surface (or of the triangles in ``tris_mask``)."""
+    tris = s.triangles if tris_mask is None else s.triangles[tris_mask]
+    tags = None if s.tags is None else (s.tags if tris_mask is None else s.tags[tris_mask])
+    info = topology.edge_info(tris)
+    loops = topology.boundary_loops(tris, info)
+    if not loops:
+        return []
+    # tag along each ring: the tag of the triangle owning each boundary half-edge
+    bmask = info.counts[info.halfedge_edge] == 1
+    he = topology.halfedges(tris)[bmask]
+    he_tri = np.repeat(np.arange(len(tris)), 3)[bmask]
+    owner = {}
+    if tags is not None:
+        for (a, _b), t in zip(he, tags[he_tri]):
+            owner[int(a)] = int(t)
+    rings = []
+    for loop in loops:
+        pts = s.points[loop]
+        seg = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
+        tag = None
+        if tags is not None:
+            vals = [owner[int(v)] for v in loop if int(v) in owner]
+            if vals:
+                u, c = np.unique(vals, return_counts=True)
+                tag = int(u[np.argmax(c)])
+        rings.append(Ring("", loop, pts, tag, float(seg.sum()), pts.mean(0), _ring_normal(pts)))
+    diag = s.diagonal() or 1.0
+
+    def key(r: Ring):
+        c = np.round(r.centroid / diag, 6)
+        return (r.tag if r.tag is not None else -(2 ** 31), float(c[0]), float(c[1]), float(c[2]), -r.n_points)
+
+    rings.sort(key=key)
+    for i, r in enumerate(rings, 1):
+        r.label = f"R{i}"
+    return rings
+
+
+def select_ring(rings: list[Ring], selector: str | None, path=None, what: str = "ring") -> Ring:
+    """One ring by label, ``near:X,Y,Z`` or ``tag:T``; with no selector the only ring."""
+    if not rings:
+        raise InputError(f"no boundary ring to select for {what} (the surface is closed)", path)
+    labels = ", ".join(f"{r.label} ({r.n_points} points, centroid {np.round(r.centroid, 2).tolist()})" for r in rings)
+    if selector is None or selector == "auto":
+        if len(rings) == 1:
+            return rings[0]
+        raise InputError(f"{len(rings)} boundary rings: choose one for {what}", path,
+                         hint=f"--{what} LABEL or near:X,Y,Z; rings: {labels}")
+    sel = selector.strip()
+    if sel.lower().startswith("near:"):
+        from .options import parse_point
+
+        p = np.array(parse_point(sel[5:], what))
+        d = [float(np.linalg.norm(r.centroid - p)) for r in rings]
+        return rings[int(np.argmin(d))]
+    if sel.lower().startswith("tag:"):
+        try:
+            t = int(sel[4:])
+        except ValueError:
+            raise InputError(f"{what}: {sel!r} is not tag:INTEGER", path) from None
+        hits = [r for r in rings if r.tag == t]
+        if len(hits) != 1:
+            raise InputError(f"{what}: {len(hits)} rings along tag {t}", path, hint=f"rings: {labels}")
+        return hits[0]
+    for r in rings:
+        if r.label.lower() == sel.lower():
+            return r
+    raise InputError(f"unknown ring {sel!r} for {what}", path, hint=f"rings: {labels}")

@@ -1,0 +1,200 @@
+"""Vectorised surface topology: edges, boundary, manifoldness, orientation,
+connected components, boundary loops, signed volume."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class EdgeInfo:
+    edges: np.ndarray          # (E, 2) sorted vertex pairs
+    counts: np.ndarray         # (E,) how many triangles use each edge
+    inconsistent: np.ndarray   # (E,) bool: used twice in the same direction
+    halfedge_edge: np.ndarray  # (3m,) edge id of each half-edge (tri i: rows 3i..3i+2)
+
+    @property
+    def boundary(self) -> np.ndarray:
+        return self.edges[self.counts == 1]
+
+    @property
+    def nonmanifold(self) -> np.ndarray:
+        return self.edges[self.counts > 2]
+
+
+def halfedges(tris: np.ndarray) -> np.ndarray:
+    """(3m, 2) directed half-edges: (v0,v1), (v1,v2), (v2,v0) of each triangle."""
+    return tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+
+
+def edge_info(tris: np.ndarray) -> EdgeInfo:
+    he = halfedges(np.asarray(tris, np.int64))
+    if len(he) == 0:
+        z = np.zeros((0, 2), np.int64)
+        return EdgeInfo(z, np.zeros(0, np.int64), np.zeros(0, bool), np.zeros(0, np.int64))
+    lo = np.minimum(he[:, 0], he[:, 1])
+    hi = np.maximum(he[:, 0], he[:, 1])
+    n = int(hi.max()) + 1
+    key = lo * n + hi
+    uniq, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
+    forward = (he[:, 0] < he[:, 1]).astype(np.int64)
+    fsum = np.bincount(inv, weights=forward, minlength=len(uniq))
+    # an edge shared by two triangles is consistent iff they traverse it in opposite directions
+    inconsistent = (counts == 2) & (fsum != 1)
+    edges = np.stack([uniq // n, uniq % n], 1)
+    return EdgeInfo(edges, counts, inconsistent, inv)
+
+
+def boundary_halfedges(tris: np.ndarray, info: EdgeInfo | None = None) -> np.ndarray:
+    """Directed half-edges on the boundary, oriented as in their triangle."""
+    info = info or edge_info(tris)
+    he = halfedges(np.asarray(tris, np.int64))
+    return he[info.counts[info.halfedge_edge] == 1]
+
+
+def boundary_loops(tris: np.ndarray, info: EdgeInfo | None = None) -> list[np.ndarray]:
+    """Ordered boundary loops (vertex ids), each following the triangles' orientation.
+
+    The loops come out in a deterministic order (by smallest vertex id); callers that
+    select a ring must use labels or positions (``cardiomesh_cli.rings``), never this order.
+    """
+    bhe = boundary_halfedges(tris, info)
+    if len(bhe) == 0:
+        return []
+    # next vertex along the boundary; pinched vertices (two outgoing) are resolved in order
+    order = np.lexsort((bhe[:, 1], bhe[:, 0]))
+    bhe = bhe[order]
+    starts = {}
+    for a, b in bhe:  # loop over boundary edges only
+        starts.setdefault(int(a), []).append(int(b))
+    used = set()
+    loops = []
+    for a0 in sorted(starts):
+        while starts.get(a0):
+            loop = [a0]
+            a = a0
+            while True:
+                nxts = starts.get(a)
+                if not nxts:
+                    break
+                b = nxts.pop(0)
+                used.add((a, b))
+                if b == a0:
+                    break
+                loop.append(b)
+                a = b
+                if len(loop) > len(bhe) + 1:
+                    break
+            loops.append(np.array(loop, np.int64))
+    return loops
+
+
+def vertex_components(n_points: int, tris: np.ndarray) -> tuple[int, np.ndarray]:
+    """Connected components of the vertices (through triangles)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    tris = np.asarray(tris, np.int64)
+    if len(tris) == 0:
+        return n_points, np.arange(n_points)
+    i = np.concatenate([tris[:, 0], tris[:, 1], tris[:, 2]])
+    j = np.concatenate([tris[:, 1], tris[:, 2], tris[:, 0]])
+    g = coo_matrix((np.ones(len(i), np.int8), (i, j)), shape=(n_points, n_points))
+    return connected_components(g, directed=False)
+
+
+def triangle_components(n_points: int, tris: np.ndarray) -> tuple[int, np.ndarray]:
+    """Connected components of triangles (sharing a vertex), numbered 0.. in order of first triangle."""
+    tris = np.asarray(tris, np.int64)
+    if len(tris) == 0:
+        return 0, np.zeros(0, np.int64)
+    _, labels = vertex_components(n_points, tris)
+    lab = labels[tris[:, 0]]
+    uniq, first = np.unique(lab, return_index=True)
+    rank = np.empty(len(uniq), np.int64)
+    rank[np.argsort(first)] = np.arange(len(uniq))
+    remap = np.zeros(labels.max() + 1, np.int64)
+    remap[uniq] = rank
+    return len(uniq), remap[lab]
+
+
+def edge_components(tris: np.ndarray, mask: np.ndarray | None = None) -> tuple[int, np.ndarray]:
+    """Components of triangles connected through shared *edges* (optionally only
+    through edges where ``mask`` is true for both sides)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    tris = np.asarray(tris, np.int64)
+    m = len(tris)
+    if m == 0:
+        return 0, np.zeros(0, np.int64)
+    info = edge_info(tris)
+    tri_of_he = np.repeat(np.arange(m), 3)
+    order = np.argsort(info.halfedge_edge, kind="stable")
+    e_sorted = info.halfedge_edge[order]
+    t_sorted = tri_of_he[order]
+    same = e_sorted[1:] == e_sorted[:-1]
+    a, b = t_sorted[:-1][same], t_sorted[1:][same]
+    if mask is not None:
+        keep = mask[a] & mask[b]
+        a, b = a[keep], b[keep]
+    g = coo_matrix((np.ones(len(a), np.int8), (a, b)), shape=(m, m))
+    n, lab = connected_components(g, directed=False)
+    uniq, first = np.unique(lab, return_index=True)
+    rank = np.empty(len(uniq), np.int64)
+    rank[np.argsort(first)] = np.arange(len(uniq))
+    return n, rank[lab]
+
+
+def signed_volume(points: np.ndarray, tris: np.ndarray) -> float:
+    p = points[tris]
+    return float(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0)
+
+
+def component_signed_volumes(points, tris, labels, n) -> np.ndarray:
+    p = points[tris]
+    v = np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])) / 6.0
+    return np.bincount(labels, weights=v, minlength=n)
+
+
+def triangle_areas(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    p = points[tris]
+    return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+
+
+def triangle_normals(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    p = points[tris]
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
+
+
+def vertex_normals(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals (no NaN on degenerate triangles)."""
+    p = points[tris]
+    fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])  # 2*area*normal
+    vn = np.zeros_like(points)
+    for k in range(3):
+        np.add.at(vn, tris[:, k], fn)
+    norm = np.linalg.norm(vn, axis=1, keepdims=True)
+    return np.divide(vn, norm, out=np.zeros_like(vn), where=norm > 0)
+
+
+def tet_volumes(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
+    p = points[tets]
+    a, b, c = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
+    return np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+
+
+def tet_boundary_faces(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Faces used by exactly one tetrahedron (outward oriented) and the count of
+    faces used by more than two (non-conforming)."""
+    tets = np.asarray(tets, np.int64)
+    # outward faces of a positively oriented tet (0,1,2,3)
+    f = tets[:, [0, 2, 1, 0, 1, 3, 1, 2, 3, 0, 3, 2]].reshape(-1, 3)
+    key = np.sort(f, axis=1)
+    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    return f[counts[inv] == 1], np.flatnonzero(counts > 2)

@@ -1,0 +1,243 @@
+"""Mesh validation: the facts ``info`` reports and the requirements ``check``,
+every command's input check and every output check use.
+
+Requirement names (``cardiomesh check --require``):
+
+finite, nonempty, no_degenerate, no_duplicate_cells, no_coincident_vertices,
+manifold, oriented, outward, no_self_intersections, closed, tags, no_inverted,
+conforming, tagged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import topology
+from .errors import MeshError
+from .mesh import Surface, VolumeMesh
+
+DEFAULT_CHECK = ("nonempty", "finite", "no_degenerate", "no_duplicate_cells", "no_coincident_vertices",
+                 "manifold", "oriented", "outward", "no_self_intersections", "no_inverted")
+
+ALL_REQUIREMENTS = DEFAULT_CHECK + ("closed", "tags", "conforming", "tagged")
+
+#: a heart-sized mesh whose bounding-box diagonal is below this is probably in metres
+METRES_DIAGONAL = 1.0
+
+
+def coincident_vertex_groups(points: np.ndarray, rel_tol: float = 1e-9) -> np.ndarray:
+    """Label per point: points closer than rel_tol × bbox diagonal share a label."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n = len(points)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    finite = np.all(np.isfinite(points), axis=1)
+    pts = np.where(finite[:, None], points, 0.0)
+    diag = float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
+    pairs = cKDTree(pts).query_pairs(rel_tol * diag, output_type="ndarray")
+    if len(pairs) == 0:
+        return np.arange(n)
+    g = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(g, directed=False)
+    return labels
+
+
+def degenerate_triangles(points: np.ndarray, tris: np.ndarray, rel_tol: float = 1e-12) -> np.ndarray:
+    """Indices of triangles with a repeated vertex or (relative) zero area."""
+    if len(tris) == 0:
+        return np.zeros(0, np.int64)
+    rep = (tris[:, 0] == tris[:, 1]) | (tris[:, 1] == tris[:, 2]) | (tris[:, 0] == tris[:, 2])
+    with np.errstate(invalid="ignore"):
+        areas = topology.triangle_areas(points, tris)
+        finite = np.all(np.isfinite(points), axis=1)
+        pts = points[finite]
+        diag = float(np.linalg.norm(pts.max(0) - pts.min(0))) if len(pts) else 1.0
+        tiny = areas <= rel_tol * diag * diag
+    return np.flatnonzero(rep | tiny)
+
+
+def duplicate_cells(cells: np.ndarray) -> np.ndarray:
+    """Indices of cells that repeat an earlier cell (same vertex set)."""
+    if len(cells) == 0:
+        return np.zeros(0, np.int64)
+    key = np.sort(cells, axis=1)
+    _, first = np.unique(key, axis=0, return_index=True)
+    dup = np.ones(len(cells), bool)
+    dup[first] = False
+    return np.flatnonzero(dup)
+
+
+def self_intersections(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
+    """Pairs of triangles that intersect other than at shared vertices/edges."""
+    from .intersect import self_intersecting_pairs
+
+    return self_intersecting_pairs(points, tris)
+
+
+class SurfaceFacts:
+    """Lazily computed facts about a surface (each computed once)."""
+
+    def __init__(self, s: Surface):
+        self.s = s
+        self._cache: dict = {}
+
+    def _get(self, key, fn):
+        if key not in self._cache:
+            self._cache[key] = fn()
+        return self._cache[key]
+
+    @property
+    def nonfinite(self) -> np.ndarray:
+        return self._get("nonfinite", lambda: np.flatnonzero(~np.all(np.isfinite(self.s.points), axis=1)))
+
+    @property
+    def edges(self) -> topology.EdgeInfo:
+        return self._get("edges", lambda: topology.edge_info(self.s.triangles))
+
+    @property
+    def degenerate(self) -> np.ndarray:
+        return self._get("degenerate", lambda: degenerate_triangles(self.s.points, self.s.triangles))
+
+    @property
+    def duplicates(self) -> np.ndarray:
+        return self._get("duplicates", lambda: duplicate_cells(self.s.triangles))
+
+    @property
+    def coincident(self) -> int:
+        def f():
+            used = np.unique(self.s.triangles)
+            lab = coincident_vertex_groups(self.s.points[used])
+            return int(len(used) - len(np.unique(lab)))
+        return self._get("coincident", f)
+
+    @property
+    def components(self) -> tuple[int, np.ndarray]:
+        return self._get("components", lambda: topology.triangle_components(self.s.n_points, self.s.triangles))
+
+    @property
+    def closed(self) -> bool:
+        return int((self.edges.counts == 1).sum()) == 0 and self.s.n_cells > 0
+
+    @property
+    def signed_volume(self) -> float:
+        return self._get("volume", lambda: topology.signed_volume(self.s.points, self.s.triangles))
+
+    @property
+    def component_volumes(self) -> np.ndarray:
+        def f():
+            n, lab = self.components
+            return topology.component_signed_volumes(self.s.points, self.s.triangles, lab, n)
+        return self._get("cvol", f)
+
+    @property
+    def self_intersections(self) -> np.ndarray:
+        return self._get("si", lambda: self_intersections(self.s.points, self.s.triangles))
+
+
+def _fmt_ids(ids, k: int = 5) -> str:
+    ids = [int(i) for i in np.asarray(ids).reshape(-1)[:k]]
+    return ", ".join(map(str, ids))
+
+
+def surface_failures(s: Surface, requirements, facts: SurfaceFacts | None = None) -> list[str]:
+    f = facts or SurfaceFacts(s)
+    out = []
+    reqs = list(dict.fromkeys(requirements))
+    if s.n_cells == 0:
+        return ["mesh has no cells"]
+    if "finite" in reqs and f.nonfinite.size:
+        out.append(f"non-finite coordinates at {f.nonfinite.size} vertices (ids {_fmt_ids(f.nonfinite)})")
+        return out  # geometry checks are meaningless with NaN/inf points
+    finite_ok = f.nonfinite.size == 0
+    if "no_degenerate" in reqs and f.degenerate.size:
+        out.append(f"{f.degenerate.size} degenerate (zero-area) triangles (ids {_fmt_ids(f.degenerate)})")
+    if "no_duplicate_cells" in reqs and f.duplicates.size:
+        out.append(f"{f.duplicates.size} duplicate triangles (ids {_fmt_ids(f.duplicates)})")
+    if "no_coincident_vertices" in reqs and f.coincident:
+        out.append(f"{f.coincident} coincident vertices (repair merges them)")
+    nm = f.edges.nonmanifold
+    if "manifold" in reqs and len(nm):
+        e = nm[0]
+        out.append(f"{len(nm)} non-manifold edges (shared by more than two triangles), e.g. vertices {int(e[0])}-{int(e[1])}")
+    if "oriented" in reqs and f.edges.inconsistent.any():
+        out.append(f"inconsistent orientation: {int(f.edges.inconsistent.sum())} edges traversed twice in the same direction")
+    if "closed" in reqs and not f.closed:
+        nb = int((f.edges.counts == 1).sum())
+        out.append(f"surface not closed: {nb} boundary edges in {len(topology.boundary_loops(s.triangles, f.edges))} boundary rings")
+    if "outward" in reqs and finite_ok and f.closed and not f.edges.inconsistent.any() and len(nm) == 0:
+        vols = f.component_volumes
+        if (vols < 0).any():
+            out.append(f"inward-oriented normals: signed volume {float(vols[vols < 0].sum()):.6g} "
+                       f"in {int((vols < 0).sum())} component(s) (repair flips them outward)")
+    if "tags" in reqs and not s.has_tags:
+        out.append("no tags: no CellEntityIds (or tag, gmsh:physical, medit:ref...) cell array")
+    if "no_self_intersections" in reqs and finite_ok and len(nm) == 0:
+        si = f.self_intersections
+        if len(si):
+            out.append(f"self-intersecting: {len(si)} pairs of triangles cross (e.g. triangles {int(si[0, 0])} and {int(si[0, 1])})")
+    return out
+
+
+def volume_failures(m: VolumeMesh, requirements) -> list[str]:
+    out = []
+    reqs = list(dict.fromkeys(requirements))
+    if m.n_cells == 0:
+        return ["mesh has no volume cells"]
+    bad = np.flatnonzero(~np.all(np.isfinite(m.points), axis=1))
+    if "finite" in reqs and bad.size:
+        return [f"non-finite coordinates at {bad.size} vertices (ids {_fmt_ids(bad)})"]
+    if "no_inverted" in reqs or "no_degenerate" in reqs:
+        if m.cell_type == "tetra":
+            vol = topology.tet_volumes(m.points, m.cells)
+            scale = max(m.diagonal(), 1e-300) ** 3
+            inv = np.flatnonzero(vol < 0)
+            zero = np.flatnonzero(np.abs(vol) <= 1e-15 * scale)
+            if "no_inverted" in reqs and inv.size:
+                out.append(f"{inv.size} inverted tetrahedra (negative volume; ids {_fmt_ids(inv)}; repair reorders them)")
+            if "no_degenerate" in reqs and zero.size:
+                out.append(f"{zero.size} zero-volume tetrahedra (ids {_fmt_ids(zero)})")
+        else:
+            from .quality import hex_scaled_jacobian
+
+            sj = hex_scaled_jacobian(m.points, m.cells)
+            inv = np.flatnonzero(sj <= 0)
+            if inv.size:
+                out.append(f"{inv.size} hexahedra with a non-positive scaled Jacobian (ids {_fmt_ids(inv)})")
+    if "no_duplicate_cells" in reqs:
+        d = duplicate_cells(m.cells)
+        if d.size:
+            out.append(f"{d.size} duplicate volume cells (ids {_fmt_ids(d)})")
+    if "conforming" in reqs and m.cell_type == "tetra":
+        _, over = topology.tet_boundary_faces(m.cells)
+        if over.size:
+            out.append(f"non-conforming: {over.size} faces shared by more than two tetrahedra")
+    if ("tags" in reqs or "tagged" in reqs) and m.volume_tags is None:
+        out.append("no volume tags (CellEntityIds)")
+    if "tagged" in reqs and m.n_faces and m.face_tags is None:
+        out.append("boundary faces have no tags")
+    return out
+
+
+def failures(mesh, requirements) -> list[str]:
+    if isinstance(mesh, Surface):
+        return surface_failures(mesh, requirements)
+    return volume_failures(mesh, requirements)
+
+
+def ensure(mesh, requirements, path=None, what: str = "") -> None:
+    """Raise MeshError (exit 2) naming the first unmet requirement."""
+    probs = failures(mesh, requirements)
+    if probs:
+        extra = f" ({len(probs) - 1} more problems; run 'cardiomesh check')" if len(probs) > 1 else ""
+        raise MeshError(f"{what}{probs[0]}{extra}", path)
+
+
+def unit_hint(mesh) -> str | None:
+    d = mesh.diagonal()
+    if np.isfinite(d) and 0 < d < METRES_DIAGONAL:
+        return (f"bounding-box diagonal is {d:.3g}: a heart-sized mesh this small is probably in metres "
+                "(cardiomesh lengths are in the file's units, usually mm; scale it with 'cardiomesh convert --scale 1000')")
+    return None

@@ -1,0 +1,46 @@
+"""cardiomesh convert: format conversion that keeps tags and arrays."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from cardiomesh_cli import Plugin
+from cardiomesh_cli.options import Force, InputFile, TagsArray
+
+
+def convert_mesh(mesh, scale: float = 1.0):
+    """Return the mesh unchanged (or scaled): format conversion is done by writing."""
+    if scale != 1.0:
+        mesh = mesh.copy()
+        mesh.points = mesh.points * float(scale)
+    return mesh
+
+
+def command(
+    input: InputFile,
+    output: Annotated[str, typer.Argument(help="Output file; the format follows the extension (.vtp .vtu .vtk .msh .mesh .xdmf .inp .pts .stl .ply .obj .off).", show_default=False)],
+    drop_tags: Annotated[bool, typer.Option("--drop-tags", help="Allow writing to a format that cannot store tags (STL, PLY, OBJ, OFF); the tags are lost.")] = False,
+    msh_version: Annotated[str, typer.Option("--msh-version", help="Gmsh MSH version for .msh output: 4.1 or 2.2.")] = "4.1",
+    scale: Annotated[float, typer.Option("--scale", help="Multiply every coordinate by this factor (e.g. 1000 for metres → mm, or mm → µm for openCARP).")] = 1.0,
+    tags_array: TagsArray = None,
+    force: Force = False,
+):
+    """Convert a mesh between formats, keeping tags (mapped to each format's own
+    notion: VTK CellEntityIds, Gmsh physical groups, Medit references, Abaqus
+    element sets, openCARP element tags) and arrays where the format has them.
+
+    An unreadable input never produces an output.  A format that cannot store
+    tags stops with a message unless --drop-tags is given.
+    """
+    from cardiomesh_cli.options import load_mesh, save
+
+    mesh = load_mesh(input, tags_array)
+    mesh = convert_mesh(mesh, scale)
+    save(mesh, output, inputs=[input], force=force, tags_array=tags_array,
+         drop_tags=drop_tags, msh_version=msh_version)
+
+
+plugin = Plugin(path="convert", summary="Convert between mesh formats, keeping tags and arrays.",
+                command=command, function=convert_mesh)
