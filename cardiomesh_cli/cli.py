@@ -12,7 +12,25 @@ from .errors import CardiomeshError
 from .plugin import GROUP_HELP
 from .registry import discover
 
-GLOBAL_FLAGS = ("--debug", "--quiet")
+GLOBAL_FLAGS = ("--debug", "--quiet", "-q")
+
+
+def _click_modules():
+    """Typer ≥ 0.25 vendors click as typer._click; older ones use click itself."""
+    mods = []
+    try:
+        from typer import _click as vendored  # type: ignore[attr-defined]
+
+        mods.append(vendored)
+    except ImportError:
+        pass
+    try:
+        import click
+
+        mods.append(click)
+    except ImportError:
+        pass
+    return mods
 
 
 def _version_callback(value: bool):
@@ -89,21 +107,31 @@ def _split_global_flags(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    import click
+    mods = _click_modules()
+    def collect(name):
+        found = [getattr(typer, name, None)]
+        for m in mods:
+            found += [getattr(m, name, None), getattr(getattr(m, "exceptions", None), name, None)]
+        return tuple({c for c in found if isinstance(c, type)})
 
+    exit_exc = collect("Exit")
+    click_exc = collect("ClickException")
+    abort_exc = collect("Abort")
     argv = list(sys.argv[1:] if argv is None else argv)
+    console.set_quiet(False)
+    console.set_debug(False)
     argv = _split_global_flags(argv)
     provenance.set_invocation(argv)
     try:
         app = build_app(argv)
         result = app(args=argv, prog_name="cardiomesh", standalone_mode=False)
         return int(result) if isinstance(result, int) else 0
-    except click.exceptions.Exit as exc:
+    except exit_exc as exc:
         return int(exc.exit_code or 0)
-    except click.ClickException as exc:
+    except click_exc as exc:
         exc.show()
-        return 2
-    except click.exceptions.Abort:
+        return int(getattr(exc, 'exit_code', 2) or 2)
+    except abort_exc:
         console.error("aborted")
         return 130
     except CardiomeshError as exc:

@@ -21,7 +21,7 @@ Output = Annotated[Path, typer.Option("--output", "-o", help="Output file; the f
 Force = Annotated[bool, typer.Option("--force", help="Allow the output to overwrite an input file.")]
 TagsArray = Annotated[Optional[str], typer.Option("--tags-array", help="Cell array that holds the tags (default CellEntityIds; when absent, tag, tags, gmsh:physical, medit:ref, RegionId, ... are recognised and the one used is reported).")]
 Json = Annotated[bool, typer.Option("--json", help="Print the result as JSON on stdout (for scripts).")]
-InputFile = Annotated[Path, typer.Argument(help="Input mesh file.", show_default=False)]
+InputFile = Annotated[Path, typer.Argument(help="Input mesh file.", show_default=False, metavar="INPUT")]
 
 
 def parse_int_list(text: str | None, what: str = "tags") -> list[int]:

@@ -74,7 +74,15 @@ def self_intersections(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
     """Pairs of triangles that intersect other than at shared vertices/edges."""
     from .intersect import self_intersecting_pairs
 
-    return self_intersecting_pairs(points, tris)
+    # coincident vertices under distinct ids touch, they do not cross: test on merged ids
+    labels = coincident_vertex_groups(points)
+    _, first, inv = np.unique(labels, return_index=True, return_inverse=True)
+    merged = inv[np.asarray(tris, np.int64)]
+    keep = np.ones(len(merged), bool)
+    keep[degenerate_triangles(points[first], merged)] = False  # zero-area cells are reported separately
+    ids = np.flatnonzero(keep)
+    pairs = self_intersecting_pairs(points[first], merged[keep])
+    return ids[pairs] if len(pairs) else pairs
 
 
 class SurfaceFacts:

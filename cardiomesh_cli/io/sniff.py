@@ -7,9 +7,6 @@ clear one-line error instead.
 
 from __future__ import annotations
 
-import gzip
-import os
-import tempfile
 from pathlib import Path
 
 from ..errors import InputError
@@ -48,8 +45,7 @@ def describe_content(head: bytes, size: int) -> str:
 def check_file(path: Path) -> Path:
     """Raise a clear error for missing/empty/wrong-content files.
 
-    Returns the path to read: gzip-compressed input is decompressed transparently
-    into a temporary file (the caller removes it).
+    Returns the path to read.
     """
     if not path.exists():
         raise InputError("no such file", path)
@@ -61,17 +57,8 @@ def check_file(path: Path) -> Path:
     with open(path, "rb") as f:
         head = f.read(512)
     if head[:2] == GZIP_MAGIC:
-        try:
-            data = gzip.decompress(path.read_bytes())
-        except Exception as exc:
-            raise InputError(f"gzip-compressed but cannot be decompressed ({exc})", path) from None
-        fd, tmp = tempfile.mkstemp(suffix=path.suffix, prefix=".cardiomesh-gunzip-")
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        from ..console import warn
-
-        warn(f"{path}: gzip-compressed content, decompressed transparently")
-        return check_file_content(Path(tmp), path, len(data))
+        raise InputError("gzip-compressed content, not a plain mesh file", path,
+                         hint=f"decompress it first: gunzip -c {path.name} > plain{path.suffix}")
     return check_file_content(path, path, size)
 
 
@@ -80,9 +67,16 @@ def check_file_content(actual: Path, shown: Path, size: int) -> Path:
         head = f.read(512)
     ext = shown.suffix.lower()
     what = describe_content(head, size)
+    known = what != "unrecognised content"
     if ext in (".vtp", ".vtu") and what != "a VTK XML file":
-        raise InputError(f"not a VTK XML file: the content is {what}", shown,
-                         hint="rename it to the right extension" if what.startswith(("an ", "a ")) and what != "unrecognised content" else None)
+        raise InputError(f"not a VTK XML file: {'the content is ' + what if known else 'unrecognised content'}", shown,
+                         hint="rename it to the right extension" if known else None)
+    if ext in (".vtp", ".vtu"):
+        with open(actual, "rb") as f:
+            f.seek(max(0, size - 256))
+            tail = f.read()
+        if b"</VTKFile>" not in tail:
+            raise InputError("truncated or unreadable VTK XML file (no closing </VTKFile> tag)", shown)
     if ext == ".vtk" and what != "a legacy VTK file":
-        raise InputError(f"not a legacy VTK file: the content is {what}", shown)
+        raise InputError(f"not a legacy VTK file: {'the content is ' + what if known else 'unrecognised content'}", shown)
     return actual

@@ -1,0 +1,313 @@
+"""Distances from points to a surface, a polyline or a closed ring.
+
+* :func:`point_surface_distance`: libigl's AABB queries; the sign (positive
+  outside, negative inside) from the angle-weighted pseudonormal of the closest
+  feature, as the paper does with VTK.  libigl holds the GIL, so large query sets
+  are split over the cores in forked worker processes.
+* :func:`point_polyline_distance` / :func:`point_ring_distance`: vectorised
+  point-segment distances with a KD-tree broad phase on the segment midpoints
+  and an exactness test (a closer segment cannot be outside the candidates),
+  escalating the candidate count for the few points that fail it.  Memory is
+  bounded by processing the queries in chunks.
+* :func:`read_polylines` / :func:`write_polylines`: line files (VTP/VTK lines or
+  polylines, or a CSV of ordered points) as used for rings.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+#: below this many queries one process is used (forking costs ~50 ms)
+PARALLEL_MIN_QUERIES = 150_000
+
+_SHARED: dict = {}
+
+
+def _n_workers() -> int:
+    env = os.environ.get("CARDIOMESH_THREADS")
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            pass
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover
+        return max(1, os.cpu_count() or 1)
+
+
+def _igl_chunk(args):
+    import igl
+
+    lo, hi, sign_type = args
+    P = _SHARED["P"][lo:hi]
+    S, I, C, _ = igl.signed_distance(P, _SHARED["V"], _SHARED["F"], sign_type=getattr(igl, sign_type))
+    return np.asarray(S), np.asarray(I), np.asarray(C)
+
+
+def point_surface_distance(points, surf_points, surf_tris, signed: bool = False, workers: int | None = None):
+    """Distance from each point to a triangle surface.
+
+    Returns ``(d, closest, face)``: (n,) distances (signed: positive outside,
+    negative inside, by the pseudonormal of the closest feature; the reference
+    must then be consistently oriented with outward normals), (n, 3) closest
+    points and (n,) the index of the closest triangle.
+    """
+    import igl
+
+    P = np.ascontiguousarray(points, np.float64).reshape(-1, 3)
+    V = np.ascontiguousarray(surf_points, np.float64).reshape(-1, 3)
+    F = np.ascontiguousarray(surf_tris, np.int64).reshape(-1, 3)
+    n = len(P)
+    if n == 0:
+        return np.zeros(0), np.zeros((0, 3)), np.zeros(0, np.int64)
+    if len(F) == 0:
+        raise InputError("the reference surface has no triangles")
+    sign_type = "SIGNED_DISTANCE_TYPE_PSEUDONORMAL" if signed else "SIGNED_DISTANCE_TYPE_UNSIGNED"
+    workers = _n_workers() if workers is None else workers
+    if workers <= 1 or n < PARALLEL_MIN_QUERIES:
+        S, I, C, _ = igl.signed_distance(P, V, F, sign_type=getattr(igl, sign_type))
+        return np.asarray(S, np.float64), np.asarray(C, np.float64), np.asarray(I, np.int64)
+    import multiprocessing as mp
+
+    bounds = np.linspace(0, n, workers + 1).astype(np.int64)
+    _SHARED.update(P=P, V=V, F=F)
+    try:
+        ctx = mp.get_context("fork")
+        with ctx.Pool(workers) as pool:
+            parts = pool.map(_igl_chunk, [(int(bounds[i]), int(bounds[i + 1]), sign_type) for i in range(workers)])
+    finally:
+        _SHARED.clear()
+    S = np.concatenate([p[0] for p in parts]).astype(np.float64)
+    I = np.concatenate([p[1] for p in parts]).astype(np.int64)
+    C = np.concatenate([p[2] for p in parts]).astype(np.float64).reshape(-1, 3)
+    return S, C, I
+
+
+def _segment_distance(P, A, B):
+    """Point-segment distances, P/A/B broadcastable (..., 3). Returns (d2, closest)."""
+    AB = B - A
+    L2 = np.einsum("...i,...i->...", AB, AB)
+    t = np.einsum("...i,...i->...", P - A, AB)
+    t = np.divide(t, L2, out=np.zeros_like(t), where=L2 > 0)
+    np.clip(t, 0.0, 1.0, out=t)
+    C = A + t[..., None] * AB
+    D = P - C
+    return np.einsum("...i,...i->...", D, D), C
+
+
+def point_polyline_distance(points, poly_points, segments, chunk: int = 200_000):
+    """Unsigned distance from each point to a set of segments.
+
+    ``segments`` is (k, 2) indices into ``poly_points``.  Returns ``(d, closest)``.
+    Exact (up to rounding): candidates come from a KD-tree on segment midpoints and
+    are accepted only when no other segment can be closer.
+    """
+    from scipy.spatial import cKDTree
+
+    P = np.ascontiguousarray(points, np.float64).reshape(-1, 3)
+    X = np.ascontiguousarray(poly_points, np.float64).reshape(-1, 3)
+    seg = np.asarray(segments, np.int64).reshape(-1, 2)
+    n, k = len(P), len(seg)
+    if k == 0:
+        raise InputError("the reference polyline has no segments")
+    A, B = X[seg[:, 0]], X[seg[:, 1]]
+    mid = 0.5 * (A + B)
+    half = 0.5 * float(np.linalg.norm(B - A, axis=1).max())
+    tree = cKDTree(mid)
+    d2 = np.empty(n)
+    closest = np.empty((n, 3))
+    workers = _n_workers()
+    for lo in range(0, n, chunk):
+        hi = min(n, lo + chunk)
+        todo = np.arange(lo, hi)
+        kk = min(k, 16)
+        while todo.size:
+            q = P[todo]
+            if kk >= k:
+                # all segments: brute force in sub-chunks bounded in memory
+                step = max(1, 4_000_000 // k)
+                for s0 in range(0, len(todo), step):
+                    sl = slice(s0, s0 + step)
+                    dd, cc = _segment_distance(q[sl, None, :], A[None], B[None])
+                    j = np.argmin(dd, axis=1)
+                    r = np.arange(len(j))
+                    d2[todo[sl]] = dd[r, j]
+                    closest[todo[sl]] = cc[r, j]
+                break
+            md, mi = tree.query(q, k=kk, workers=workers)
+            dd, cc = _segment_distance(q[:, None, :], A[mi], B[mi])
+            j = np.argmin(dd, axis=1)
+            r = np.arange(len(j))
+            best = dd[r, j]
+            d2[todo] = best
+            closest[todo] = cc[r, j]
+            # a segment whose midpoint is farther than d + L/2 cannot be closer
+            ok = md[:, -1] >= np.sqrt(best) + half
+            todo = todo[~ok]
+            kk = min(k, kk * 4)
+    return np.sqrt(d2), closest
+
+
+def ring_segments(n: int) -> np.ndarray:
+    i = np.arange(n, dtype=np.int64)
+    return np.stack([i, (i + 1) % n], 1)
+
+
+def point_ring_distance(points, ring_points):
+    """Unsigned distance from each point to a closed loop of ordered points."""
+    R = np.asarray(ring_points, np.float64).reshape(-1, 3)
+    return point_polyline_distance(points, R, ring_segments(len(R)))
+
+
+# ----------------------------------------------------------------- line files
+
+
+def read_polylines(path: str | Path):
+    """Read a line file: ``(points (n,3), segments (k,2), cell_data {name: (k,)})``.
+
+    VTP/VTK with line or polyline cells (polylines are split into segments; their
+    cell arrays repeated per segment), or a CSV/TXT of ordered X,Y,Z rows (one
+    open polyline)."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError("no such file", path)
+    ext = path.suffix.lower()
+    if ext in (".csv", ".txt", ".xyz"):
+        pts = read_points_csv(path)
+        i = np.arange(len(pts) - 1)
+        return pts, np.stack([i, i + 1], 1), {}
+    if ext not in (".vtp", ".vtk"):
+        raise InputError(f"unsupported line file {ext or '(no extension)'} (use .vtp, .vtk or .csv)", path)
+    from .io.vtkio import _reader_for, _silence_vtk
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    vtk = _silence_vtk()
+    reader = _reader_for(path, vtk)
+    reader.SetFileName(str(path))
+    reader.Update()
+    data = reader.GetOutput()
+    if data is None or not data.IsA("vtkPolyData") or data.GetNumberOfPoints() == 0:
+        raise InputError("unreadable or empty line file", path)
+    pts = np.array(vtk_to_numpy(data.GetPoints().GetData()), np.float64)
+    lines = data.GetLines()
+    if lines.GetNumberOfCells() == 0:
+        raise InputError("has no line cells", path, hint="give a polyline file such as the output of 'cardiomesh rings'")
+    offsets = np.array(vtk_to_numpy(lines.GetOffsetsArray()), np.int64)
+    conn = np.array(vtk_to_numpy(lines.GetConnectivityArray()), np.int64)
+    if conn.size and (conn.min() < 0 or conn.max() >= len(pts)):
+        raise InputError("line connectivity index out of range", path)
+    sizes = np.diff(offsets)
+    nseg = np.maximum(sizes - 1, 0)
+    starts = np.repeat(offsets[:-1], nseg) + (np.arange(nseg.sum()) - np.repeat(np.cumsum(nseg) - nseg, nseg))
+    segs = np.stack([conn[starts], conn[starts + 1]], 1)
+    n_verts = data.GetVerts().GetNumberOfCells()
+    cell_data = {}
+    cd = data.GetCellData()
+    n_cells_lines = lines.GetNumberOfCells()
+    for i in range(cd.GetNumberOfArrays()):
+        arr = cd.GetArray(i)
+        if arr is None:
+            continue
+        a = np.array(vtk_to_numpy(arr))
+        if a.shape[0] != data.GetNumberOfCells():
+            continue
+        a = a[n_verts:n_verts + n_cells_lines]  # VTK orders cells verts, lines, polys
+        cell_data[arr.GetName() or f"array{i}"] = np.repeat(a, nseg, axis=0)
+    if not np.all(np.isfinite(pts)):
+        raise InputError("non-finite coordinates", path)
+    return pts, segs, cell_data
+
+
+def read_points_csv(path: str | Path) -> np.ndarray:
+    """Ordered X,Y,Z rows (comma, semicolon or whitespace separated; a header line is skipped)."""
+    path = Path(path)
+    rows = []
+    for ln, line in enumerate(path.read_text().splitlines(), 1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        parts = line.replace(";", ",").replace("\t", ",").replace(" ", ",").split(",")
+        parts = [p for p in parts if p]
+        try:
+            vals = [float(p) for p in parts]
+        except ValueError:
+            if not rows:
+                continue  # header
+            raise InputError(f"line {ln}: {line[:40]!r} is not X,Y,Z", path) from None
+        if len(vals) != 3:
+            raise InputError(f"line {ln}: expected 3 coordinates, got {len(vals)}", path)
+        rows.append(vals)
+    if len(rows) < 2:
+        raise InputError("needs at least 2 points", path)
+    pts = np.array(rows, np.float64)
+    if not np.all(np.isfinite(pts)):
+        raise InputError("non-finite coordinates", path)
+    return pts
+
+
+def write_polylines(path: str | Path, loops: list[np.ndarray], cell_arrays: dict[str, list] | None = None,
+                    closed: bool = True, provenance: str | None = None) -> Path:
+    """Write each (n_i, 3) point list as one polyline cell (closed: the first point
+    repeated at the end), with per-loop cell arrays (ints, floats or strings)."""
+    from .io import atomic_write
+    from .io.vtkio import _silence_vtk
+    from vtk.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
+
+    path = Path(path)
+    if path.suffix.lower() != ".vtp":
+        raise InputError("line output must be .vtp", path)
+    vtk = _silence_vtk()
+    pts = np.concatenate([np.asarray(p, np.float64).reshape(-1, 3) for p in loops]) if loops else np.zeros((0, 3))
+    sizes = np.array([len(p) for p in loops], np.int64)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64) if loops else np.zeros(0, np.int64)
+    conn = []
+    for s0, m in zip(starts, sizes):
+        ids = np.arange(s0, s0 + m)
+        conn.append(np.append(ids, s0) if closed else ids)
+    conn = np.concatenate(conn).astype(np.int64) if conn else np.zeros(0, np.int64)
+    offsets = np.concatenate([[0], np.cumsum(sizes + (1 if closed else 0))]).astype(np.int64)
+    data = vtk.vtkPolyData()
+    vp = vtk.vtkPoints()
+    vp.SetData(numpy_to_vtk(np.ascontiguousarray(pts), deep=True))
+    data.SetPoints(vp)
+    ca = vtk.vtkCellArray()
+    ca.SetData(numpy_to_vtkIdTypeArray(offsets, deep=True), numpy_to_vtkIdTypeArray(conn, deep=True))
+    data.SetLines(ca)
+    for name, vals in (cell_arrays or {}).items():
+        if vals and isinstance(vals[0], str):
+            sa = vtk.vtkStringArray()
+            sa.SetName(name)
+            for v in vals:
+                sa.InsertNextValue(v)
+            data.GetCellData().AddArray(sa)
+        else:
+            va = numpy_to_vtk(np.ascontiguousarray(np.asarray(vals)), deep=True)
+            va.SetName(name)
+            data.GetCellData().AddArray(va)
+    if provenance:
+        sa = vtk.vtkStringArray()
+        sa.SetName("cardiomesh_provenance")
+        sa.InsertNextValue(provenance)
+        data.GetFieldData().AddArray(sa)
+
+    def _w(tmp):
+        w = vtk.vtkXMLPolyDataWriter()
+        w.SetFileName(str(tmp))
+        w.SetInputData(data)
+        w.SetDataModeToAppended()
+        w.EncodeAppendedDataOff()
+        if not w.Write():
+            raise InputError("VTK could not write the file", path)
+
+    atomic_write(path, _w)
+    return path
+
+
+__all__ = ["point_surface_distance", "point_polyline_distance", "point_ring_distance", "ring_segments",
+           "read_polylines", "read_points_csv", "write_polylines"]

@@ -1,0 +1,572 @@
+"""Parametric idealised cardiac geometries (``cardiomesh sample``).
+
+Every generator returns a tagged :class:`~cardiomesh_cli.mesh.Surface` in mm that
+is manifold, consistently oriented, free of self-intersections, closed where
+stated, with minimum triangle quality >= :data:`MIN_QUALITY` — checked before it
+is returned (a failure raises :class:`~cardiomesh_cli.errors.MeshError`).  The
+output is deterministic: the same parameters give the same bytes.
+
+The curved geometries are built with gmsh's OpenCASCADE kernel (ellipsoids are
+scaled spheres, the base is cut by a half-space box, the biventricular wall is
+``(LV epi ∪ RV epi) − LV endo − (RV endo − LV epi)``), meshed with
+``mesh.generate(2)``; every CAD face is then tagged by the primitive it lies on
+(so rings between tags are conforming: the faces share the curve's nodes).  The
+tube is a structured parametric mesh.  gmsh is imported inside the functions.
+
+Conventions (as ``/work/shared/data``): LV long axis x with the apex at +x and a
+flat base plane x = ``base``; biventricular long axis z with the apex at −z and
+the base plane z = ``base_z``.  Closed surfaces have outward normals (out of the
+wall material, resp. out of the blood pool for cavities); open chamber surfaces
+have normals pointing out of the blood pool.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import inspect
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .errors import InputError, MeshError
+from .mesh import Surface
+
+#: minimum triangle quality (``quality.triangle_quality``) every sample meets
+MIN_QUALITY = 0.3
+
+# tags (as the sample data)
+LV_BASE, LV_ENDO, LV_EPI = 5, 6, 7
+ENDO_CAP, EPI_CAP = 101, 102
+BIV_EPI, BIV_BASE, BIV_LV_ENDO, BIV_RV_ENDO = 1, 2, 3, 4
+SHELL_INNER, SHELL_OUTER = 1, 2
+
+
+# --------------------------------------------------------------------------- gmsh
+
+_GMSH_OPTIONS = {
+    "General.Terminal": 0,
+    "General.NumThreads": 1,
+    "Mesh.Algorithm": 6,              # Frontal-Delaunay: good, deterministic triangles
+    "Mesh.MeshSizeFromPoints": 0,
+    "Mesh.MeshSizeFromCurvature": 0,
+    "Mesh.MeshSizeExtendFromBoundary": 1,
+    "Mesh.Optimize": 1,
+    "Mesh.RandomFactor": 1e-9,
+    "Geometry.OCCBooleanPreserveNumbering": 1,
+}
+
+
+@contextlib.contextmanager
+def _gmsh_model(name: str, size: float):
+    """A fresh gmsh model with our options; initialises/finalises gmsh when it
+    was not running and restores the options it changed when it was."""
+    import gmsh
+
+    own = not gmsh.isInitialized()
+    if own:
+        gmsh.initialize(argv=["cardiomesh"], readConfigFiles=False, run=False, interruptible=False)
+    opts = dict(_GMSH_OPTIONS, **{"Mesh.MeshSizeMin": size * 0.5, "Mesh.MeshSizeMax": size})
+    saved = {}
+    for k, v in opts.items():
+        try:
+            saved[k] = gmsh.option.getNumber(k)
+        except Exception:  # pragma: no cover - option unknown in this gmsh
+            continue
+        gmsh.option.setNumber(k, v)
+    gmsh.model.add(name)
+    try:
+        yield gmsh
+    finally:
+        try:
+            gmsh.model.remove()
+        finally:
+            if own:
+                gmsh.finalize()
+            else:
+                for k, v in saved.items():
+                    gmsh.option.setNumber(k, v)
+
+
+def _ellipsoid(occ, centre, radii, pole_axis: int = 0) -> int:
+    tag = occ.addSphere(0.0, 0.0, 0.0, 1.0)
+    # poles on the long axis (the apex), where the parametrisation stays regular
+    # after scaling; poles on a short axis give slivers there
+    if pole_axis == 0:
+        occ.rotate([(3, tag)], 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, np.pi / 2)
+    occ.dilate([(3, tag)], 0.0, 0.0, 0.0, *map(float, radii))
+    if any(centre):
+        occ.translate([(3, tag)], *map(float, centre))
+    return tag
+
+
+def _halfspace_box(occ, axis: int, value: float, keep_above: bool, big: float) -> int:
+    """A box covering the half-space that is cut away."""
+    lo = [-big, -big, -big]
+    ext = [2 * big, 2 * big, 2 * big]
+    if keep_above:      # remove everything below value
+        lo[axis], ext[axis] = value - big, big
+    else:               # remove everything above value
+        lo[axis], ext[axis] = value, big
+    return occ.addBox(*lo, *ext)
+
+
+def _extract(gmsh, classify: Callable[[np.ndarray], int | None]) -> Surface:
+    """The triangles of every surface entity, tagged by ``classify(nodes)``
+    (None drops the face).  Points are compacted; orientation is fixed later."""
+    node_tags, coords, _ = gmsh.model.mesh.getNodes()
+    coords = np.asarray(coords, np.float64).reshape(-1, 3)
+    node_tags = np.asarray(node_tags, np.int64)
+    index = np.full(int(node_tags.max()) + 1, -1, np.int64)
+    index[node_tags] = np.arange(len(node_tags))
+    tris, tags = [], []
+    for _, ent in sorted(gmsh.model.getEntities(2)):
+        types, _, enodes = gmsh.model.mesh.getElements(2, ent)
+        faces = [index[np.asarray(en, np.int64)].reshape(-1, 3) for t, en in zip(types, enodes) if t == 2]
+        if not faces:
+            continue
+        f = np.vstack(faces)
+        inner, _, _ = gmsh.model.mesh.getNodes(2, ent, includeBoundary=False)
+        probe = coords[index[np.asarray(inner, np.int64)]] if len(inner) else coords[np.unique(f)]
+        tag = classify(probe)
+        if tag is None:
+            continue
+        tris.append(f)
+        tags.append(np.full(len(f), tag, np.int32))
+    if not tris:
+        raise MeshError("sample: gmsh produced no triangles")
+    t = np.vstack(tris)
+    used, inv = np.unique(t, return_inverse=True)
+    return Surface(coords[used], inv.reshape(-1, 3), np.concatenate(tags))
+
+
+def _ell_level(p: np.ndarray, centre, radii) -> np.ndarray:
+    """Approximate signed distance to an axis-aligned ellipsoid (< 0 inside)."""
+    q = (p - np.asarray(centre, float)) / np.asarray(radii, float)
+    return (np.sqrt((q * q).sum(1)) - 1.0) * float(min(radii))
+
+
+def _closest(p: np.ndarray, levels: dict[int, np.ndarray]) -> int:
+    """The key whose |level| is smallest on average over the probe points."""
+    best = min(levels.items(), key=lambda kv: float(np.mean(np.abs(kv[1]))))
+    return best[0]
+
+
+# ----------------------------------------------------------------- orientation
+
+def _fan_closed_volume(points: np.ndarray, tris: np.ndarray) -> float:
+    """Signed volume of the surface with every boundary loop closed by a fan."""
+    from . import topology
+
+    vol = topology.signed_volume(points, tris)
+    for loop in topology.boundary_loops(tris):
+        loop = np.asarray(loop, np.int64)
+        c = points[loop].mean(0)
+        a, b = points[loop], points[np.roll(loop, -1)]
+        # boundary halfedge a->b is used by a triangle; the fan uses b->a
+        vol += float(np.einsum("ij,ij->i", b, np.cross(a, np.broadcast_to(c, a.shape))).sum()) / 6.0
+    return vol
+
+
+def _orient(s: Surface, inward_components: Callable[[np.ndarray], bool] | None = None) -> Surface:
+    """Orient every component consistently and outward (fan-closed volume > 0),
+    or inward for the components ``inward_components(points_of_component)`` names."""
+    import igl
+
+    from . import topology
+
+    ff, _ = igl.bfs_orient(np.ascontiguousarray(s.triangles, np.int64))
+    tris = np.ascontiguousarray(ff, np.int64)
+    n, lab = topology.triangle_components(s.n_points, tris)
+    for k in range(n):
+        sel = lab == k
+        vol = _fan_closed_volume(s.points, tris[sel])
+        want_inward = bool(inward_components and inward_components(s.points[np.unique(tris[sel])]))
+        if (vol < 0) != want_inward:
+            tris[sel] = tris[sel][:, [0, 2, 1]]
+    s.triangles = tris
+    return s
+
+
+# ----------------------------------------------------------------- checking
+
+def _check(s: Surface, name: str, closed: bool, outward: bool = True) -> Surface:
+    from .quality import triangle_quality
+    from .validate import DEFAULT_CHECK, failures
+
+    reqs = [r for r in DEFAULT_CHECK if r != "no_inverted" and (outward or r != "outward")] + ["tags"]
+    if closed:
+        reqs.append("closed")
+    probs = failures(s, reqs)
+    if not closed:
+        from . import topology
+
+        if not (topology.edge_info(s.triangles).counts == 1).any():
+            probs.append("surface is closed but should be open")
+    q = float(triangle_quality(s.points, s.triangles).min())
+    if q < MIN_QUALITY:
+        probs.append(f"minimum triangle quality {q:.3f} < {MIN_QUALITY}")
+    if probs:
+        raise MeshError(f"sample {name}: generated surface fails its check: {probs[0]}",
+                        hint="try another --size or less extreme shape parameters")
+    s.field_data["sample"] = name
+    return s
+
+
+def _positive(name: str, **vals) -> None:
+    for k, v in vals.items():
+        if not (np.isfinite(v) and v > 0):
+            raise InputError(f"sample {name}: {k} must be a positive number (got {v})")
+
+
+# --------------------------------------------------------------------- LV
+
+def _lv_checks(name, size, r_endo_short, r_endo_long, r_epi_short, r_epi_long, base):
+    _positive(name, size=size, r_endo_short=r_endo_short, r_endo_long=r_endo_long,
+              r_epi_short=r_epi_short, r_epi_long=r_epi_long)
+    if not (r_endo_short < r_epi_short and r_endo_long < r_epi_long):
+        raise InputError(f"sample {name}: the endocardium must lie inside the epicardium "
+                         "(r_endo_short < r_epi_short and r_endo_long < r_epi_long)")
+    if not (-r_endo_long < base < r_endo_long):
+        raise InputError(f"sample {name}: base {base} must cut the endocardium (|base| < r_endo_long = {r_endo_long})")
+
+
+def lv_wall(size: float = 2.5, r_endo_short: float = 8.0, r_endo_long: float = 20.0,
+            r_epi_short: float = 12.0, r_epi_long: float = 24.0, base: float = -6.0) -> Surface:
+    """LV myocardium: truncated ellipsoidal shell, closed; tags 5 BASE, 6 ENDO, 7 EPI."""
+    _lv_checks("lv-wall", size, r_endo_short, r_endo_long, r_epi_short, r_epi_long, base)
+    endo_r = (r_endo_long, r_endo_short, r_endo_short)
+    epi_r = (r_epi_long, r_epi_short, r_epi_short)
+    with _gmsh_model("lv-wall", size) as gmsh:
+        occ = gmsh.model.occ
+        epi = _ellipsoid(occ, (0, 0, 0), epi_r)
+        endo = _ellipsoid(occ, (0, 0, 0), endo_r)
+        wall, _ = occ.cut([(3, epi)], [(3, endo)])
+        box = _halfspace_box(occ, 0, base, True, 4 * r_epi_long)
+        occ.cut(wall, [(3, box)])
+        occ.synchronize()
+        gmsh.model.mesh.generate(2)
+
+        def classify(p):
+            return _closest(p, {LV_BASE: p[:, 0] - base, LV_ENDO: _ell_level(p, (0, 0, 0), endo_r),
+                                LV_EPI: _ell_level(p, (0, 0, 0), epi_r)})
+        s = _extract(gmsh, classify)
+    return _check(_orient(s), "lv-wall", closed=True)
+
+
+def _capped_ellipsoid(name, size, radii, cut_x, body_tag, cap_tag) -> Surface:
+    with _gmsh_model(name, size) as gmsh:
+        occ = gmsh.model.occ
+        e = _ellipsoid(occ, (0, 0, 0), radii)
+        box = _halfspace_box(occ, 0, cut_x, True, 4 * max(radii))
+        occ.cut([(3, e)], [(3, box)])
+        occ.synchronize()
+        gmsh.model.mesh.generate(2)
+
+        def classify(p):
+            if cap_tag is None and np.abs(p[:, 0] - cut_x).max() < 1e-6 * max(radii):
+                return None
+            return _closest(p, {cap_tag if cap_tag is not None else -1: p[:, 0] - cut_x,
+                                body_tag: _ell_level(p, (0, 0, 0), radii)})
+        return _extract(gmsh, classify)
+
+
+def lv_endo(size: float = 2.5, r_endo_short: float = 8.0, r_endo_long: float = 20.0,
+            r_epi_short: float = 12.0, r_epi_long: float = 24.0, base: float = -6.0,
+            endo_extension: float = 3.0) -> Surface:
+    """Closed LV endocardium as a segmentation gives it: the endo ellipsoid cut at
+    x = base − endo_extension (so it pokes out through the epicardium's base cap);
+    tags 6 ENDO, 101 cap."""
+    _lv_checks("lv-endo", size, r_endo_short, r_endo_long, r_epi_short, r_epi_long, base)
+    _positive("lv-endo", endo_extension=endo_extension)
+    cut = base - endo_extension
+    if cut <= -r_endo_long + 0.5 * size:
+        raise InputError(f"sample lv-endo: base - endo_extension = {cut} must lie above the endocardium's "
+                         f"far end x = {-r_endo_long} (by at least half the size)")
+    s = _capped_ellipsoid("lv-endo", size, (r_endo_long, r_endo_short, r_endo_short), cut, LV_ENDO, ENDO_CAP)
+    return _check(_orient(s), "lv-endo", closed=True)
+
+
+def lv_epi(size: float = 2.5, r_endo_short: float = 8.0, r_endo_long: float = 20.0,
+           r_epi_short: float = 12.0, r_epi_long: float = 24.0, base: float = -6.0,
+           endo_extension: float = 3.0) -> Surface:
+    """Closed LV epicardium: the epi ellipsoid closed by a flat cap at x = base;
+    tags 7 EPI, 102 cap.  Same parameters as lv-endo (the endo ones are unused)."""
+    _lv_checks("lv-epi", size, r_endo_short, r_endo_long, r_epi_short, r_epi_long, base)
+    s = _capped_ellipsoid("lv-epi", size, (r_epi_long, r_epi_short, r_epi_short), base, LV_EPI, EPI_CAP)
+    return _check(_orient(s), "lv-epi", closed=True)
+
+
+def _set_ring_points(gmsh, plane_x: float, n: int, tol: float) -> None:
+    """Make the boundary ring in the plane x = plane_x have n nodes."""
+    curves = []
+    for _, c in gmsh.model.getEntities(1):
+        b = gmsh.model.getBoundingBox(1, c)
+        if abs(b[0] - plane_x) < tol and abs(b[3] - plane_x) < tol:
+            curves.append(c)
+    if not curves:
+        return
+    lens = np.array([gmsh.model.occ.getMass(1, c) for c in curves])
+    counts = np.maximum(1, np.round(n * lens / lens.sum()).astype(int))
+    counts[np.argmax(counts)] += n - counts.sum()
+    for c, k in zip(curves, counts):
+        gmsh.model.mesh.setTransfiniteCurve(c, int(k) + 1)
+
+
+def _open_ellipsoid(name, size, radii, cut_x, tag, ring_points) -> Surface:
+    with _gmsh_model(name, size) as gmsh:
+        occ = gmsh.model.occ
+        e = _ellipsoid(occ, (0, 0, 0), radii)
+        box = _halfspace_box(occ, 0, cut_x, True, 4 * max(radii))
+        occ.cut([(3, e)], [(3, box)])
+        occ.synchronize()
+        if ring_points:
+            _set_ring_points(gmsh, cut_x, int(ring_points), 1e-6 * max(radii))
+        gmsh.model.mesh.generate(2)
+
+        def classify(p):
+            return None if np.abs(p[:, 0] - cut_x).max() < 1e-6 * max(radii) else tag
+        return _extract(gmsh, classify)
+
+
+def lv_open(size: float = 2.0, r_short: float = 8.0, r_long: float = 20.0, base: float = -6.0,
+            ring_points: int = 0) -> Surface:
+    """Open LV endocardium: the ellipsoid (long axis x, apex +x) cut at x = base,
+    one boundary ring at x = base; tag 1.  ring_points = 0: from the size."""
+    _positive("lv-open", size=size, r_short=r_short, r_long=r_long)
+    if not (-r_long < base < r_long):
+        raise InputError(f"sample lv-open: base {base} must cut the ellipsoid (|base| < r_long = {r_long})")
+    if ring_points and ring_points < 8:
+        raise InputError("sample lv-open: ring_points must be 0 (automatic) or at least 8")
+    s = _open_ellipsoid("lv-open", size, (r_long, r_short, r_short), base, 1, ring_points)
+    return _check(_orient(s), "lv-open", closed=False)
+
+
+def atrium_open(size: float = 1.5, r_short: float = 7.0, r_long: float = 14.0, cut: float = 2.0,
+                lv_base: float = -6.0, gap: float = 3.0, tilt: float = 8.0, shift_z: float = 1.0,
+                ring_points: int = 0) -> Surface:
+    """Open atrium facing lv-open: an ellipsoid (radii r_long along x, r_short) with
+    its apex at −x, cut by the plane at distance ``cut`` from its centre towards +x;
+    that ring is placed at x = lv_base − gap, tilted by ``tilt`` degrees about y
+    through the ring centre and shifted by shift_z along z; tag 2."""
+    _positive("atrium-open", size=size, r_short=r_short, r_long=r_long, gap=gap)
+    if not (-r_long < cut < r_long):
+        raise InputError(f"sample atrium-open: cut {cut} must lie inside the ellipsoid (|cut| < r_long = {r_long})")
+    if ring_points and ring_points < 8:
+        raise InputError("sample atrium-open: ring_points must be 0 (automatic) or at least 8")
+    # build with the apex at +x (cut plane at x = -cut), then mirror x -> -x
+    s = _open_ellipsoid("atrium-open", size, (r_long, r_short, r_short), -cut, 2, ring_points)
+    p = s.points.copy()
+    p[:, 0] = -p[:, 0]                       # ring now at x = +cut, apex at -r_long
+    p[:, 0] += (lv_base - gap) - cut         # ring plane at x = lv_base - gap
+    centre = np.array([lv_base - gap, 0.0, 0.0])
+    a = np.radians(-tilt)
+    rot = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+    p = (p - centre) @ rot.T + centre
+    p[:, 2] += shift_z
+    s.points = p
+    s.triangles = s.triangles[:, [0, 2, 1]]
+    return _check(_orient(s), "atrium-open", closed=False)
+
+
+# ----------------------------------------------------------------------- BiV
+
+def biv_wall(size: float = 3.0, base_z: float = 12.0, lv_radius_x: float = 25.0, lv_radius_y: float = 24.0,
+             lv_radius_z: float = 50.0, lv_wall_thickness: float = 6.0, rv_offset_x: float = 12.0,
+             rv_radius_x: float = 35.0, rv_radius_y: float = 26.0, rv_radius_z: float = 47.0,
+             rv_wall_thickness: float = 3.5) -> Surface:
+    """Biventricular wall, closed (long axis z, apex −z, base plane z = base_z):
+    (LV epi ∪ RV epi) − LV endo − (RV endo − LV epi); radii are the epicardial
+    ones, the endocardia are thinner by the wall thicknesses.  Tags 1 EPI, 2 BASE,
+    3 LV endocardium, 4 RV endocardium (septal side included)."""
+    name = "biv-wall"
+    _positive(name, size=size, lv_radius_x=lv_radius_x, lv_radius_y=lv_radius_y, lv_radius_z=lv_radius_z,
+              lv_wall_thickness=lv_wall_thickness, rv_radius_x=rv_radius_x, rv_radius_y=rv_radius_y,
+              rv_radius_z=rv_radius_z, rv_wall_thickness=rv_wall_thickness)
+    lv_epi_r = np.array([lv_radius_x, lv_radius_y, lv_radius_z], float)
+    rv_epi_r = np.array([rv_radius_x, rv_radius_y, rv_radius_z], float)
+    lv_endo_r = lv_epi_r - lv_wall_thickness
+    rv_endo_r = rv_epi_r - rv_wall_thickness
+    if (lv_endo_r <= 0).any() or (rv_endo_r <= 0).any():
+        raise InputError(f"sample {name}: a wall thickness is not smaller than the radii")
+    if not (-lv_endo_r[2] < base_z < lv_endo_r[2] and -rv_endo_r[2] < base_z < rv_endo_r[2]):
+        raise InputError(f"sample {name}: base_z {base_z} must cut both endocardia")
+    lv_c = (0.0, 0.0, 0.0)
+    rv_c = (float(rv_offset_x), 0.0, 0.0)
+    with _gmsh_model(name, size) as gmsh:
+        occ = gmsh.model.occ
+        lv_epi = _ellipsoid(occ, lv_c, lv_epi_r, 2)
+        rv_epi = _ellipsoid(occ, rv_c, rv_epi_r, 2)
+        lv_endo = _ellipsoid(occ, lv_c, lv_endo_r, 2)
+        rv_endo = _ellipsoid(occ, rv_c, rv_endo_r, 2)
+        lv_epi2 = _ellipsoid(occ, lv_c, lv_epi_r, 2)
+        rv_cav, _ = occ.cut([(3, rv_endo)], [(3, lv_epi2)])
+        epi, _ = occ.fuse([(3, lv_epi)], [(3, rv_epi)])
+        wall, _ = occ.cut(epi, [(3, lv_endo)] + rv_cav)
+        big = 4 * float(max(lv_epi_r.max(), rv_epi_r.max()) + abs(rv_offset_x))
+        box = _halfspace_box(occ, 2, base_z, False, big)
+        occ.cut(wall, [(3, box)])
+        occ.synchronize()
+        gmsh.model.mesh.generate(2)
+
+        def classify(p):
+            levels = {BIV_BASE: p[:, 2] - base_z, BIV_LV_ENDO: _ell_level(p, lv_c, lv_endo_r),
+                      BIV_RV_ENDO: _ell_level(p, rv_c, rv_endo_r), -1: _ell_level(p, lv_c, lv_epi_r),
+                      BIV_EPI: _ell_level(p, rv_c, rv_epi_r)}
+            t = _closest(p, levels)
+            if t == -1:  # on the LV epicardium: septum (inside the RV cavity) or free epicardium
+                inside = np.mean(_ell_level(p, rv_c, rv_endo_r) < 0)
+                t = BIV_RV_ENDO if inside > 0.5 else BIV_EPI
+            return t
+        s = _extract(gmsh, classify)
+    return _check(_orient(s), name, closed=True)
+
+
+# ---------------------------------------------------------------- tube, shell
+
+def tube(size: float = 2.0, radius: float = 12.5, length: float = 30.0) -> Surface:
+    """Open tube (aortic root): a cylinder of the given radius along z from z = 0
+    to z = length, two boundary rings, normals pointing away from the axis; tag 1.
+    Structured mesh of near-equilateral triangles (rows staggered by half a step)."""
+    _positive("tube", size=size, radius=radius, length=length)
+    nt = max(8, int(round(2 * np.pi * radius / size)))
+    h = 2 * np.pi * radius / nt * np.sqrt(3) / 2
+    nz = max(1, int(round(length / h)))
+    j = np.arange(nz + 1)
+    i = np.arange(nt)
+    theta = 2 * np.pi * (i[None, :] + 0.5 * (j[:, None] % 2)) / nt
+    z = np.broadcast_to((length * j / nz)[:, None], theta.shape)
+    pts = np.stack([radius * np.cos(theta), radius * np.sin(theta), z], -1).reshape(-1, 3)
+    vid = (j[:, None] * nt + i[None, :])
+    a, b = vid[:-1], np.roll(vid[:-1], -1, axis=1)      # row j
+    c, d = vid[1:], np.roll(vid[1:], -1, axis=1)        # row j+1
+    even = (j[:-1] % 2 == 0)[:, None]
+    # even rows: the upper row is shifted by +half a step; odd rows: lower row shifted
+    t1 = np.where(even[..., None], np.stack([a, b, c], -1), np.stack([a, d, c], -1))
+    t2 = np.where(even[..., None], np.stack([b, d, c], -1), np.stack([a, b, d], -1))
+    tris = np.concatenate([t1.reshape(-1, 3), t2.reshape(-1, 3)])
+    s = Surface(pts, tris, np.ones(len(tris), np.int32))
+    return _check(_orient(s), "tube", closed=False)
+
+
+def shell(size: float = 1.5, inner_radius: float = 10.0, outer_radius: float = 12.0,
+          offset: float = 0.0) -> Surface:
+    """Thick spherical shell as one closed two-component surface: the outer sphere
+    (centre 0, tag 2, normals outward) and the inner sphere (centre (offset,0,0),
+    tag 1, normals towards its centre = out of the wall material).  The wall is
+    outer_radius − inner_radius thick, thinner by offset on the +x side."""
+    _positive("shell", size=size, inner_radius=inner_radius, outer_radius=outer_radius)
+    if not abs(offset) + inner_radius < outer_radius:
+        raise InputError("sample shell: the inner sphere must lie inside the outer one "
+                         "(|offset| + inner_radius < outer_radius)")
+    ci = (float(offset), 0.0, 0.0)
+    with _gmsh_model("shell", size) as gmsh:
+        occ = gmsh.model.occ
+        occ.addSphere(0.0, 0.0, 0.0, float(outer_radius))
+        occ.addSphere(*ci, float(inner_radius))
+        occ.synchronize()
+        gmsh.model.mesh.generate(2)
+
+        def classify(p):
+            return _closest(p, {SHELL_INNER: np.linalg.norm(p - ci, axis=1) - inner_radius,
+                                SHELL_OUTER: np.linalg.norm(p, axis=1) - outer_radius})
+        s = _extract(gmsh, classify)
+
+    def is_inner(p):
+        return bool(np.mean(np.abs(np.linalg.norm(p - ci, axis=1) - inner_radius)) <
+                    np.mean(np.abs(np.linalg.norm(p, axis=1) - outer_radius)))
+    s = _orient(s, inward_components=is_inner)
+    # the shell is the boundary of the wall material: inner component negative
+    from . import topology
+
+    vol = topology.signed_volume(s.points, s.triangles)
+    expect = 4.0 / 3.0 * np.pi * (outer_radius ** 3 - inner_radius ** 3)
+    if not (0.9 * expect < vol < 1.01 * expect):
+        raise MeshError(f"sample shell: wall volume {vol:.6g} differs from {expect:.6g}")
+    return _check(s, "shell", closed=True, outward=False)
+
+
+# ------------------------------------------------------------------ registry
+
+@dataclass(frozen=True)
+class Sample:
+    name: str
+    function: Callable[..., Surface]
+    summary: str
+    closed: bool
+    tags: dict[int, str]
+
+    def parameters(self) -> dict[str, float | int]:
+        """Parameter name -> default."""
+        return {k: p.default for k, p in inspect.signature(self.function).parameters.items()}
+
+
+PARAMETER_HELP = {
+    "size": "target edge length (mm)",
+    "r_endo_short": "endocardial short-axis radius (mm)", "r_endo_long": "endocardial long-axis radius (mm)",
+    "r_epi_short": "epicardial short-axis radius (mm)", "r_epi_long": "epicardial long-axis radius (mm)",
+    "base": "base plane x (mm)", "endo_extension": "how far the endocardium pokes out beyond the base (mm)",
+    "r_short": "short-axis radius (mm)", "r_long": "long-axis radius (mm)",
+    "ring_points": "points on the boundary ring (0 = from size)",
+    "cut": "ring plane distance from the ellipsoid centre (mm)", "lv_base": "the LV ring plane x it faces (mm)",
+    "gap": "distance of the ring plane from lv_base (mm)", "tilt": "tilt about y (degrees)",
+    "shift_z": "shift along z (mm)", "base_z": "base plane z (mm)",
+    "lv_radius_x": "LV epicardial radius x (mm)", "lv_radius_y": "LV epicardial radius y (mm)",
+    "lv_radius_z": "LV epicardial radius z (mm)", "lv_wall_thickness": "LV wall thickness (mm)",
+    "rv_offset_x": "RV centre x (mm)", "rv_radius_x": "RV epicardial radius x (mm)",
+    "rv_radius_y": "RV epicardial radius y (mm)", "rv_radius_z": "RV epicardial radius z (mm)",
+    "rv_wall_thickness": "RV wall thickness (mm)",
+    "radius": "radius (mm)", "length": "length along z (mm)",
+    "inner_radius": "inner sphere radius (mm)", "outer_radius": "outer sphere radius (mm)",
+    "offset": "inner sphere centre x (mm): the wall is thinner on the +x side",
+}
+
+SAMPLES: dict[str, Sample] = {s.name: s for s in [
+    Sample("lv-wall", lv_wall, "LV myocardium, truncated ellipsoidal shell (apex +x, flat base)", True,
+           {LV_BASE: "BASE", LV_ENDO: "ENDO", LV_EPI: "EPI"}),
+    Sample("lv-endo", lv_endo, "closed LV endocardium poking out through lv-epi's base cap (pair with lv-epi)",
+           True, {LV_ENDO: "ENDO", ENDO_CAP: "endo cap"}),
+    Sample("lv-epi", lv_epi, "closed LV epicardium with a flat base cap (pair with lv-endo)", True,
+           {LV_EPI: "EPI", EPI_CAP: "epi cap"}),
+    Sample("lv-open", lv_open, "open LV endocardium, one ring at the base (pair with atrium-open)", False,
+           {1: "LV"}),
+    Sample("atrium-open", atrium_open, "open atrium facing lv-open across a gap, tilted (pair with lv-open)",
+           False, {2: "atrium"}),
+    Sample("biv-wall", biv_wall, "biventricular wall (apex -z, base z = base_z)", True,
+           {BIV_EPI: "EPI", BIV_BASE: "BASE", BIV_LV_ENDO: "LV endo", BIV_RV_ENDO: "RV endo"}),
+    Sample("tube", tube, "open tube (aortic root) along z, two rings", False, {1: "wall"}),
+    Sample("shell", shell, "thick spherical shell, two components (inner normals inward)", True,
+           {SHELL_INNER: "internal", SHELL_OUTER: "external"}),
+]}
+
+
+def describe(name: str) -> str:
+    smp = SAMPLES[name]
+    params = ", ".join(f"{k}={v}" for k, v in smp.parameters().items())
+    tags = ", ".join(f"{k} {v}" for k, v in smp.tags.items())
+    return f"{name}: {smp.summary}; {'closed' if smp.closed else 'open'}; tags {tags}; parameters {params}"
+
+
+def generate(name: str, **params) -> Surface:
+    """The sample ``name`` with keyword parameters (unknown names: InputError)."""
+    if name not in SAMPLES:
+        raise InputError(f"unknown sample {name!r}", hint="valid names: " + ", ".join(SAMPLES))
+    smp = SAMPLES[name]
+    defaults = smp.parameters()
+    unknown = [k for k in params if k not in defaults]
+    if unknown:
+        raise InputError(f"sample {name}: unknown parameter {unknown[0]!r}",
+                         hint="parameters: " + ", ".join(defaults))
+    clean = {}
+    for k, v in params.items():
+        try:
+            clean[k] = int(v) if isinstance(defaults[k], int) and not isinstance(defaults[k], bool) else float(v)
+        except (TypeError, ValueError):
+            raise InputError(f"sample {name}: parameter {k}={v!r} is not a number") from None
+        if not np.isfinite(clean[k]):
+            raise InputError(f"sample {name}: parameter {k}={v!r} is not finite")
+    return smp.function(**clean)
+
+
+__all__ = ["SAMPLES", "Sample", "generate", "describe", "lv_wall", "lv_endo", "lv_epi", "lv_open",
+           "atrium_open", "biv_wall", "tube", "shell", "MIN_QUALITY"]

@@ -1,0 +1,94 @@
+"""cardiomesh sample: parametric idealised cardiac geometries (the generators live
+in ``cardiomesh_cli.samples`` so tests and other plugins can call them)."""
+
+from __future__ import annotations
+
+import inspect
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from cardiomesh_cli import Plugin
+from cardiomesh_cli.samples import PARAMETER_HELP, SAMPLES, describe, generate
+
+
+def _epilog() -> str:
+    lines = ["\b", "Geometries (NAME: what; tags; parameters=defaults, lengths in mm):"]
+    for name in SAMPLES:
+        lines.append("  " + describe(name))
+    lines += ["\b", "Parameters:"]
+    for k, v in PARAMETER_HELP.items():
+        lines.append(f"  {k}: {v}")
+    return "\n".join(lines)
+
+
+def sample_surface(name: str, **params):
+    """The sample ``name`` as a tagged Surface (see ``cardiomesh_cli.samples``)."""
+    return generate(name, **params)
+
+
+def _parse_params(items: list[str] | None) -> dict[str, str]:
+    from cardiomesh_cli.errors import InputError
+
+    out = {}
+    for item in items or []:
+        for part in item.split(","):
+            part = part.strip()
+            if not part:
+                continue
+            if "=" not in part:
+                raise InputError(f"--param {part!r} is not KEY=VALUE", hint="e.g. --param r_epi_short=13")
+            k, v = part.split("=", 1)
+            out[k.strip().replace("-", "_")] = v.strip()
+    return out
+
+
+def command(
+    name: Annotated[Optional[str], typer.Argument(help="Geometry: " + ", ".join(SAMPLES) + " (see below, or --list).", show_default=False)] = None,
+    output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Output file; the format follows the extension (.vtp, .vtu, .vtk, .msh, .mesh, .stl, .ply, .obj, .off, ...).")] = None,
+    size: Annotated[Optional[float], typer.Option("--size", help="Target triangle edge length in mm (default: the geometry's own, listed below).")] = None,
+    param: Annotated[Optional[list[str]], typer.Option("--param", "-p", metavar="KEY=VALUE", help="Shape parameter KEY=VALUE (lengths in mm, angles in degrees); repeat or comma-separate, e.g. -p r_epi_short=13,base=-5. The parameters of each geometry and their defaults are listed below.")] = None,
+    list_: Annotated[bool, typer.Option("--list", help="List the geometries with their tags and parameters, and exit.")] = False,
+    tags_array: Annotated[Optional[str], typer.Option("--tags-array", help="Name of the cell array the tags are written to (default CellEntityIds).")] = None,
+):
+    """Write a parametric idealised cardiac geometry (closed or open triangle
+    surface in mm, tagged, consistently oriented, manifold, without
+    self-intersections, minimum triangle quality 0.3), deterministically.
+
+    lv-endo and lv-epi (same parameters) intersect in one closed curve near the
+    base: epi − endo is the LV wall.  lv-open and atrium-open face each other
+    across a gap for surface connection.
+    """
+    from cardiomesh_cli.console import out_console
+    from cardiomesh_cli.errors import InputError
+    from cardiomesh_cli.options import save
+
+    if list_:
+        con = out_console()
+        for n in SAMPLES:
+            con.print(describe(n), markup=False)
+        return
+    if name is None:
+        raise InputError("no geometry NAME given", hint="valid names: " + ", ".join(SAMPLES))
+    if name not in SAMPLES:
+        raise InputError(f"unknown sample {name!r}", hint="valid names: " + ", ".join(SAMPLES))
+    if output is None:
+        raise InputError("no output file given", hint="pass -o OUT.vtp")
+    params = _parse_params(param)
+    if size is not None:
+        params["size"] = size
+    surf = sample_surface(name, **params)
+    reqs = ["manifold", "oriented", "no_degenerate", "no_self_intersections", "tags"]
+    if SAMPLES[name].closed:
+        reqs.append("closed")
+    if name != "shell":  # the shell's inner sphere faces its centre on purpose
+        reqs.append("outward")
+    save(surf, output, tags_array=tags_array, require=reqs,
+         extra={"sample": name, "parameters": {**SAMPLES[name].parameters(), **params}})
+
+
+command.__doc__ = inspect.cleandoc(command.__doc__ or "") + "\n\n" + _epilog()
+
+plugin = Plugin(path="sample", summary="Write a parametric idealised cardiac geometry (LV, BiV, atrium, tube, shell).",
+                command=command, function=sample_surface, inputs=(), outputs=("output",))
