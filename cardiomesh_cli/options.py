@@ -156,16 +156,27 @@ def save(mesh: Surface | VolumeMesh, output: str | Path, *, inputs: Iterable[str
     rec = provenance.record(inputs, extra)
     written = write_mesh(mesh, output, tags_array=tags_array, drop_tags=drop_tags,
                          msh_version=msh_version, provenance=rec)
-    if sidecar:
-        from .io import atomic_write
+    from .io import in_memory
 
-        side = output.with_name(output.name + ".json")
-        text = json.dumps({"provenance": rec, "files": [p.name for p in written]}, indent=2, sort_keys=True) + "\n"
-        atomic_write(side, lambda tmp: Path(tmp).write_text(text))
+    if in_memory(output):  # a pipeline intermediate: the pipeline writes what it keeps
+        return written
+    if sidecar:
+        write_sidecar(output, rec, written)
     console.info(f"wrote {', '.join(str(p) for p in written)}")
     return written
 
 
+def write_sidecar(output: str | Path, rec: dict, written: Iterable[str | Path]) -> Path:
+    """The provenance sidecar ``OUT.json`` next to ``output``, written atomically."""
+    from .io import atomic_write
+
+    output = Path(output)
+    side = output.with_name(output.name + ".json")
+    text = json.dumps({"provenance": rec, "files": [Path(p).name for p in written]}, indent=2, sort_keys=True) + "\n"
+    atomic_write(side, lambda tmp: Path(tmp).write_text(text))
+    return side
+
+
 __all__ = ["Output", "Force", "TagsArray", "Json", "InputFile", "parse_int_list", "parse_point",
            "load_mesh", "load_surface", "load_volume", "require_tags_exist", "require_point_array",
-           "save", "InputError", "MeshError", "OutputRefused"]
+           "save", "write_sidecar", "InputError", "MeshError", "OutputRefused"]

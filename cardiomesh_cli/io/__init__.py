@@ -73,6 +73,9 @@ def read_raw(path: str | Path):
     if ext not in ALL_FORMATS and ext != ".pts":
         raise InputError(f"unknown mesh format {shown.suffix or '(no extension)'}", shown,
                          hint="known: " + " ".join(sorted(ALL_FORMATS)))
+    entry = memory_entry(shown)
+    if entry is not None:
+        return entry.to_meshio(ext)
     if ext == ".pts":
         from .carp import read_carp
 
@@ -247,6 +250,10 @@ def read_mesh(path: str | Path, tags_array: str | None = None) -> Surface | Volu
         kinds = sorted({b.type for b in raw.cells})
         raise InputError("mesh has no cells" + (f" (only {', '.join(kinds)})" if kinds else
                          " (only a point cloud: truncated or not a mesh?)"), path)
+    if _ext(path) in (".msh", ".mesh") and "cardiomesh_provenance" not in mesh.field_data and memory_entry(path) is None:
+        prov = read_header_provenance(path)
+        if prov:
+            mesh.field_data["cardiomesh_provenance"] = prov
     return mesh
 
 
@@ -324,6 +331,13 @@ def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str 
 
         prov_text = dumps(provenance)
     written = [path]
+    if ext == ".vtp" and isinstance(mesh, VolumeMesh):
+        raise InputError("VTP holds surfaces only", path, hint="use .vtu for volume meshes")
+    if in_memory(path):  # a pipeline intermediate: kept in memory, never on disk
+        _MEMORY["entries"][_memory_key(path)] = MemoryEntry(
+            mesh.copy(), dict(tags_array=tags_array, drop_tags=drop_tags, msh_version=msh_version),
+            provenance, prov_text)
+        return written
 
     if ext in (".vtp", ".vtu", ".vtk"):
         from .vtkio import write_vtk
@@ -336,7 +350,12 @@ def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str 
     elif ext == ".msh":
         from .gmshio import write_msh
 
-        atomic_write(path, lambda tmp: write_msh(mesh, tmp, msh_version, None if drop_tags else True, prov_text))
+        def _w_msh(tmp):
+            write_msh(mesh, tmp, msh_version, None if drop_tags else True, prov_text)
+            if prov_text:  # Gmsh (and meshio) skip unknown sections such as $Comments
+                with open(tmp, "a") as f:
+                    f.write(f"$Comments\n{PROVENANCE_COMMENT}{prov_text}\n$EndComments\n")
+        atomic_write(path, _w_msh)
     elif ext == ".pts":
         from .carp import write_carp
 
@@ -365,6 +384,9 @@ def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str 
                 meshio.write(str(tmp), m, file_format="stl", binary=True)
             else:
                 meshio.write(str(tmp), m, file_format=fmt)
+            if ext == ".mesh" and prov_text:  # Medit readers skip '#' comment lines
+                with open(tmp, "a") as f:
+                    f.write(f"# {PROVENANCE_COMMENT}{prov_text}\n")
         atomic_write(path, _w)
     return written
 
@@ -384,3 +406,93 @@ def _cell_sets(mesh) -> dict[str, list[np.ndarray]]:
     per_block = _tags_per_block(mesh)
     values = np.unique(np.concatenate(per_block))
     return {f"TAG_{int(v)}": [np.flatnonzero(t == v) for t in per_block] for v in values}
+
+
+# ---------------------------------------------------------------- provenance in headers
+
+PROVENANCE_COMMENT = "cardiomesh provenance "
+
+
+def read_header_provenance(path: str | Path) -> str | None:
+    """The provenance JSON written into a Gmsh ``$Comments`` section or a Medit
+    ``#`` comment (both appended at the end of the file), or None."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, os.SEEK_END)
+            size = f.tell()
+            f.seek(max(0, size - (1 << 16)))
+            tail = f.read().decode("utf-8", "replace")
+    except OSError:
+        return None
+    i = tail.rfind(PROVENANCE_COMMENT)
+    if i < 0:
+        return None
+    return tail[i + len(PROVENANCE_COMMENT):].split("\n", 1)[0].strip() or None
+
+
+# ---------------------------------------------------------------- in-memory files (pipelines)
+#
+# ``cardiomesh run`` executes every step through the real command, with the
+# intermediate outputs under a work folder registered here: ``write_mesh`` keeps
+# them in memory (with the provenance it would have written) and ``read_raw`` /
+# ``read_mesh`` serve them back, so a pipeline never parses or writes an
+# intermediate file.  Files a plugin writes with its own writer land in the
+# (real, temporary) work folder as usual.
+
+
+class MemoryEntry:
+    def __init__(self, mesh, write_kwargs: dict, provenance: dict | None, prov_text: str | None):
+        self.mesh = mesh
+        self.write_kwargs = write_kwargs
+        self.provenance = provenance
+        self.prov_text = prov_text
+
+    def to_meshio(self, ext: str = ".vtu"):
+        """What reading the file back would give (tags under the array it was written with)."""
+        kw = self.write_kwargs
+        m = to_meshio(self.mesh.copy(), kw.get("tags_array") or DEFAULT_TAGS_ARRAY, not kw.get("drop_tags"))
+        m.field_data = {"cardiomesh_provenance": self.prov_text} if self.prov_text and ext in (".vtp", ".vtu", ".vtk") else {}
+        return m
+
+
+_MEMORY: dict = {"roots": [], "entries": {}}
+
+
+def _memory_key(path) -> str:
+    return os.path.abspath(os.fspath(path))
+
+
+def in_memory(path) -> bool:
+    """True when ``path`` lies in a folder registered by :func:`memory_folder`."""
+    if not _MEMORY["roots"]:
+        return False
+    key = _memory_key(path)
+    return any(key.startswith(root + os.sep) for root in _MEMORY["roots"])
+
+
+def memory_entry(path) -> MemoryEntry | None:
+    if not _MEMORY["roots"]:
+        return None
+    return _MEMORY["entries"].get(_memory_key(path))
+
+
+class memory_folder:
+    """Context manager: meshes written under ``root`` stay in memory until it exits."""
+
+    def __init__(self, root: str | Path):
+        self.root = _memory_key(root)
+
+    def __enter__(self):
+        _MEMORY["roots"].append(self.root)
+        return self
+
+    def __exit__(self, *exc):
+        _MEMORY["roots"].remove(self.root)
+        prefix = self.root + os.sep
+        for k in [k for k in _MEMORY["entries"] if k.startswith(prefix)]:
+            del _MEMORY["entries"][k]
+        return False
+
+    def entry(self, path) -> MemoryEntry | None:
+        return _MEMORY["entries"].get(_memory_key(path))
