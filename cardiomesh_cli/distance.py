@@ -101,7 +101,7 @@ def _segment_distance(P, A, B):
     return np.einsum("...i,...i->...", D, D), C
 
 
-def point_polyline_distance(points, poly_points, segments, chunk: int = 200_000):
+def point_polyline_distance(points, poly_points, segments, chunk: int = 50_000):
     """Unsigned distance from each point to a set of segments.
 
     ``segments`` is (k, 2) indices into ``poly_points``.  Returns ``(d, closest)``.
@@ -126,7 +126,7 @@ def point_polyline_distance(points, poly_points, segments, chunk: int = 200_000)
     for lo in range(0, n, chunk):
         hi = min(n, lo + chunk)
         todo = np.arange(lo, hi)
-        kk = min(k, 16)
+        kk = min(k, 32)
         while todo.size:
             q = P[todo]
             if kk >= k:
