@@ -302,7 +302,7 @@ def _set_ring_points(gmsh, plane_x: float, n: int, tol: float) -> None:
     curves = []
     for _, c in gmsh.model.getEntities(1):
         b = gmsh.model.getBoundingBox(1, c)
-        if abs(b[0] - plane_x) < tol and abs(b[3] - plane_x) < tol:
+        if abs(b[0] - plane_x) < tol and abs(b[3] - plane_x) < tol and gmsh.model.occ.getMass(1, c) > tol:
             curves.append(c)
     if not curves:
         return
@@ -321,7 +321,7 @@ def _open_ellipsoid(name, size, radii, cut_x, tag, ring_points) -> Surface:
         occ.cut([(3, e)], [(3, box)])
         occ.synchronize()
         if ring_points:
-            _set_ring_points(gmsh, cut_x, int(ring_points), 1e-6 * max(radii))
+            _set_ring_points(gmsh, cut_x, int(ring_points), 1e-3 * max(radii))
         gmsh.model.mesh.generate(2)
 
         def classify(p):
