@@ -49,8 +49,13 @@ def _quality(P0, P1, P2):
     return np.divide(np.sqrt(3.0) * area2, den, out=np.zeros_like(area2), where=den > 0)
 
 
-def cut_surface_full(s: Surface, values, level: float, snap: float = DEFAULT_SNAP) -> Cut:
-    """Split every triangle crossing f = ``level``; see the module docstring."""
+def cut_surface_full(s: Surface, values, level: float, snap: float = DEFAULT_SNAP,
+                     region: np.ndarray | None = None) -> Cut:
+    """Split every triangle crossing f = ``level``; see the module docstring.
+
+    ``region`` (bool per triangle) limits the cut to those triangles; a triangle
+    outside it that shares a cut edge is split too (keeping its arrays and tags)
+    so the result stays conforming, and is otherwise left alone."""
     f = np.asarray(values, np.float64).reshape(-1)
     if f.shape[0] != s.n_points:
         raise ValueError(f"values has {f.shape[0]} entries for {s.n_points} points")
@@ -58,81 +63,72 @@ def cut_surface_full(s: Surface, values, level: float, snap: float = DEFAULT_SNA
     n, m = s.n_points, len(tris)
     g = f - float(level)
     sign = np.sign(g).astype(np.int8)
+    reg = np.ones(m, bool) if region is None else np.asarray(region, bool)
+    E = np.stack([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]], 1)     # (m, 3, 2): edge k = (k, k+1)
     # -- snapping: a crossing too close to an end moves that end onto the level
     if snap > 0 and m:
-        e = np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
-        cross = sign[e[:, 0]] * sign[e[:, 1]] < 0
-        e = e[cross]
+        e = E[reg].reshape(-1, 2)
+        e = e[sign[e[:, 0]] * sign[e[:, 1]] < 0]
         if len(e):
             ga, gb = g[e[:, 0]], g[e[:, 1]]
             t = ga / (ga - gb)
-            snap_v = np.concatenate([e[t < snap, 0], e[t > 1.0 - snap, 1]])
-            sign[snap_v] = 0
+            sign[np.concatenate([e[t < snap, 0], e[t > 1.0 - snap, 1]])] = 0
     on_level_in = sign == 0
-    s0, s1, s2 = sign[tris[:, 0]], sign[tris[:, 1]], sign[tris[:, 2]]
-    S = np.stack([s0, s1, s2], 1)
-    nz = (S != 0).sum(1)
-    pos = (S > 0).sum(1)
-    neg = (S < 0).sum(1)
-    two = (pos > 0) & (neg > 0) & (nz == 3)        # two crossed edges
-    one = (pos == 1) & (neg == 1) & (nz == 2)      # one crossed edge through a vertex on the level
-    keep = ~(two | one)
-    # -- rotation so that the special vertex is first
-    Sr1 = np.roll(S, -1, axis=1)
-    Sr2 = np.roll(S, -2, axis=1)
-    isolated = (S != Sr1) & (S != Sr2)             # for 'two': the lone-sign vertex
-    zero = S == 0                                  # for 'one': the vertex on the level
+    # -- cut edges: edges of region triangles whose ends have opposite signs
+    lo_all = np.minimum(E[..., 0], E[..., 1])
+    hi_all = np.maximum(E[..., 0], E[..., 1])
+    key_all = lo_all * n + hi_all                                            # (m, 3)
+    crossing = sign[E[..., 0]] * sign[E[..., 1]] < 0
+    ukey = np.unique(key_all[crossing & reg[:, None]])
+    if len(ukey):
+        pos_k = np.clip(np.searchsorted(ukey, key_all), 0, len(ukey) - 1)
+        cut = ukey[pos_k] == key_all
+    else:
+        pos_k = np.zeros((m, 3), np.int64)
+        cut = np.zeros((m, 3), bool)
+    ncut = cut.sum(1)
+    two = ncut == 2
+    one = ncut == 1
+    keep = ncut == 0
+    # rotation: pattern A (two cut edges) puts their shared vertex first, pattern B
+    # (one cut edge) the vertex opposite it
+    uncut_idx = np.argmin(cut, axis=1)
+    cut_idx = np.argmax(cut, axis=1)
     r = np.zeros(m, np.int64)
-    r[two] = np.argmax(isolated[two], axis=1)
-    r[one] = np.argmax(zero[one], axis=1)
+    r[two] = (uncut_idx[two] + 2) % 3
+    r[one] = (cut_idx[one] + 2) % 3
     idx = (r[:, None] + np.arange(3)[None, :]) % 3
     R = np.take_along_axis(tris, idx, axis=1)
-    # -- crossed edges, one new vertex each (canonical lo<hi for conformity)
-    e_two_a = R[two][:, [0, 0]].ravel()
-    e_two_b = R[two][:, [1, 2]].ravel()
-    e_one_a = R[one][:, 1]
-    e_one_b = R[one][:, 2]
-    ea = np.concatenate([e_two_a, e_one_a])
-    eb = np.concatenate([e_two_b, e_one_b])
-    lo, hi = np.minimum(ea, eb), np.maximum(ea, eb)
-    key = lo * n + hi
-    ukey, inv = np.unique(key, return_inverse=True)
+    posr = np.take_along_axis(pos_k, idx, axis=1)   # edge k of R = (R_k, R_k+1)
     ulo, uhi = ukey // n, ukey % n
     glo, ghi = g[ulo], g[uhi]
-    t = glo / (glo - ghi)                          # parameter from lo to hi
+    t = glo / (glo - ghi) if len(ukey) else np.zeros(0)                      # parameter from lo to hi
     P = s.points
     newP = P[ulo] + t[:, None] * (P[uhi] - P[ulo])
-    new_ids = n + inv
-    n_two = int(two.sum())
-    m01 = new_ids[: 2 * n_two:2]
-    m02 = new_ids[1: 2 * n_two:2]
-    m12 = new_ids[2 * n_two:]
     allP = np.vstack([P, newP])
-    # -- triangles
-    Rt = R[two]
-    Ro = R[one]
+    Rt, Ro = R[two], R[one]
     v0, v1, v2 = Rt[:, 0], Rt[:, 1], Rt[:, 2]
+    m01 = n + posr[two, 0]
+    m02 = n + posr[two, 2]
+    m12 = n + posr[one, 1]
     # quad (m01, v1, v2, m02): diagonal m01-v2 or v1-m02, whichever has the better min quality
     qa = np.minimum(_quality(allP[m01], allP[v1], allP[v2]), _quality(allP[m01], allP[v2], allP[m02]))
     qb = np.minimum(_quality(allP[m01], allP[v1], allP[m02]), _quality(allP[v1], allP[v2], allP[m02]))
-    use_a = qa >= qb
-    quad1 = np.where(use_a[:, None], np.stack([m01, v1, v2], 1), np.stack([m01, v1, m02], 1))
-    quad2 = np.where(use_a[:, None], np.stack([m01, v2, m02], 1), np.stack([v1, v2, m02], 1))
-    iso_side = np.take_along_axis(S[two], r[two][:, None], axis=1)[:, 0].astype(np.int8)
-    kept_side = np.where(pos[keep] > 0, 1, -1).astype(np.int8)   # all-zero triangles count as below (f <= level)
-    ro = r[one]
-    s1o = np.take_along_axis(S[one], ((ro + 1) % 3)[:, None], axis=1)[:, 0].astype(np.int8)
+    use_a = (qa >= qb)[:, None]
+    quad1 = np.where(use_a, np.stack([m01, v1, v2], 1), np.stack([m01, v1, m02], 1))
+    quad2 = np.where(use_a, np.stack([m01, v2, m02], 1), np.stack([v1, v2, m02], 1))
     tri_parts = [tris[keep], np.stack([v0, m01, m02], 1), quad1, quad2,
                  np.stack([Ro[:, 0], Ro[:, 1], m12], 1), np.stack([Ro[:, 0], m12, Ro[:, 2]], 1)]
-    side_parts = [kept_side, iso_side, -iso_side, -iso_side, s1o, -s1o]
     ids_keep, ids_two, ids_one = np.flatnonzero(keep), np.flatnonzero(two), np.flatnonzero(one)
     parent_parts = [ids_keep, ids_two, ids_two, ids_two, ids_one, ids_one]
     out_tris = np.concatenate(tri_parts).astype(np.int64)
-    side = np.concatenate(side_parts).astype(np.int8)
     parent = np.concatenate(parent_parts).astype(np.int64)
     # deterministic order: by parent, then by part
     order = np.argsort(parent, kind="stable")
-    out_tris, side, parent = out_tris[order], side[order], parent[order]
+    out_tris, parent = out_tris[order], parent[order]
+    new_sign = np.concatenate([sign, np.zeros(len(ukey), np.int8)])
+    # all-zero triangles (on the level) count as below (f <= level)
+    side = np.where(new_sign[out_tris].astype(np.int64).sum(1) > 0, 1, -1).astype(np.int8)
     # -- arrays
     point_data = {}
     for k, v in s.point_data.items():
@@ -153,12 +149,12 @@ def cut_surface_full(s: Surface, values, level: float, snap: float = DEFAULT_SNA
     return Cut(out, new_values, side, parent, on_level)
 
 
-def cut_surface(s: Surface, values, level: float, snap: float = DEFAULT_SNAP):
+def cut_surface(s: Surface, values, level: float, snap: float = DEFAULT_SNAP, region=None):
     """Exact level-set split: ``(cut_surface, new_values, side)``.
 
     ``side`` is -1 for output triangles where f < level (or on it), +1 where f > level.
     """
-    c = cut_surface_full(s, values, level, snap)
+    c = cut_surface_full(s, values, level, snap, region)
     return c.surface, c.values, c.side
 
 

@@ -110,3 +110,22 @@ def test_cut_surface_api():
     out, vals, side = cut_surface(s, s.points[:, 1], 0.3)
     assert len(vals) == out.n_points and len(side) == out.n_cells
     assert set(np.unique(side)) == {-1, 1}
+
+
+def test_region_limited_cut_stays_conforming():
+    s = sphere(3)
+    region = s.points[s.triangles].mean(1)[:, 1] > 0          # only the y > 0 half
+    c = cut_surface_full(s, s.points[:, 0], 1.0, region=region)
+    out = c.surface
+    info = topology.edge_info(out.triangles)
+    assert info.counts.min() == 2 and info.counts.max() == 2   # closed, conforming
+    assert np.array_equal(out.points[: s.n_points], s.points)
+    # no cut inside the excluded part: new points only where the region touches
+    new = out.points[s.n_points:]
+    assert np.all(new[:, 1] > -1.0)
+    # region triangles never straddle the level
+    rin = region[c.parent]
+    v = c.values[out.triangles[rin]] - 1.0
+    assert not np.any((v.max(1) > 0) & (v.min(1) < 0))
+    assert np.isclose(topology.triangle_areas(out.points, out.triangles).sum(),
+                      topology.triangle_areas(s.points, s.triangles).sum(), rtol=1e-12)
