@@ -37,11 +37,24 @@ def unique_rows(rows: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
         new[0] = True
         np.not_equal(sk[1:], sk[:-1], out=new[1:])
     else:
-        order = np.lexsort(rows.T[::-1])
-        sr = rows[order]
-        new = np.empty(m, bool)
-        new[0] = True
-        new[1:] = np.any(sr[1:] != sr[:-1], axis=1)
+        # two int64 keys (columns 0-1, then the rest) and a two-key lexsort
+        k1 = rows[:, 0] * hi + rows[:, 1]
+        k2 = rows[:, 2].copy() if k > 2 else np.zeros(m, np.int64)
+        for j in range(3, k):
+            k2 *= hi
+            k2 += rows[:, j]
+        if k > 4 and hi ** (k - 2) >= 2 ** 62:
+            order = np.lexsort(rows.T[::-1])
+            sr = rows[order]
+            new = np.empty(m, bool)
+            new[0] = True
+            new[1:] = np.any(sr[1:] != sr[:-1], axis=1)
+        else:
+            order = np.lexsort((k2, k1))
+            s1, s2 = k1[order], k2[order]
+            new = np.empty(m, bool)
+            new[0] = True
+            new[1:] = (s1[1:] != s1[:-1]) | (s2[1:] != s2[:-1])
     gid = np.cumsum(new) - 1
     inv = np.empty(m, np.int64)
     inv[order] = gid

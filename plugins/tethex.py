@@ -1,0 +1,57 @@
+"""cardiomesh tethex: tetrahedral mesh → hexahedral mesh (paper §2.4.3)."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from cardiomesh_cli import Plugin
+from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
+
+
+def tethex_mesh(mesh, rbs: int = 0):
+    """Each tetrahedron → 4 hexahedra and each boundary triangle → 3 quads, then
+    ``rbs`` refine-by-splitting passes (hex → 8, quad → 4).  Tags are kept."""
+    from cardiomesh_cli.volume import tethex
+
+    return tethex(mesh, rbs)
+
+
+def command(
+    input: InputFile,
+    output: Output,
+    rbs: Annotated[int, typer.Option("--rbs", min=0, max=6, help="Refine-by-splitting passes after the split: each pass splits every hexahedron into 8 and every quad into 4, halving the mesh size (element count × 8 per pass).")] = 0,
+    tags_array: TagsArray = None,
+    force: Force = False,
+):
+    """Convert a tetrahedral mesh into a hexahedral one (tet-hex, paper §2.4.3).
+
+    Every tetrahedron is split into 4 hexahedra through its edge midpoints, face
+    centroids and barycentre; every boundary triangle into 3 quads the same way,
+    so the quads are exactly faces of the hexahedra.  Each --rbs pass then
+    splits every hexahedron into 8 and every quad into 4.  Shared edges and faces
+    give one new point, so the result is conforming; volume and surface tags are
+    copied to the children, point arrays are interpolated linearly.  The output
+    is checked (positive scaled Jacobian at all 8 corners of every hexahedron,
+    conforming, every quad a hexahedron face) before it is written.
+    """
+    from cardiomesh_cli import console
+    from cardiomesh_cli.errors import InputError
+    from cardiomesh_cli.options import load_volume, save
+    from cardiomesh_cli.volume import VOLUME_OUTPUT_REQUIREMENTS, ensure_volume_ok
+
+    mesh = load_volume(input, tags_array, require=("finite", "no_inverted", "no_degenerate"))
+    if mesh.cell_type != "tetra" and rbs == 0:
+        raise InputError("is already hexahedral; give --rbs N to refine it", input)
+    with console.step(f"tet-hex of {mesh.n_cells} {mesh.cell_type} cells, {rbs} RBS passes"):
+        out = tethex_mesh(mesh, rbs)
+    with console.step("checking the hexahedral mesh"):
+        ensure_volume_ok(out, output)
+    console.info(f"{out.n_cells} hexahedra, {out.n_faces} boundary quads, {out.n_points} points")
+    save(out, output, inputs=[input], force=force, tags_array=tags_array,
+         require=list(VOLUME_OUTPUT_REQUIREMENTS))
+
+
+plugin = Plugin(path="tethex", summary="Tetrahedra → hexahedra (4 per tet) with optional refine-by-splitting.",
+                command=command, function=tethex_mesh)

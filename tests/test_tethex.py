@@ -1,0 +1,162 @@
+"""tethex: tet → 4 hexes, triangle → 3 quads, refine-by-splitting (paper §2.4.3)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from cardiomesh_cli import topology
+from cardiomesh_cli.cli import main
+from cardiomesh_cli.io import read_mesh
+from cardiomesh_cli.mesh import VolumeMesh
+from cardiomesh_cli.quality import hex_scaled_jacobian
+from cardiomesh_cli.volume import hex_faces, hex_mesh_problems, hex_volumes, tethex, unique_rows
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+UNIT = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
+
+
+def unit_tet_mesh():
+    tets = np.array([[0, 1, 2, 3]])
+    faces, _ = topology.tet_boundary_faces(tets)
+    return VolumeMesh(UNIT, tets, "tetra", [8], faces, [1, 2, 3, 4])
+
+
+def sub_mesh(m, k):
+    """The first k tetrahedra with the tagged faces that belong to them."""
+    tets = m.cells[:k]
+    tf = np.sort(tets[:, [[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]]].reshape(-1, 3), axis=1)
+    ff = np.sort(m.faces, axis=1)
+    n, inv, _ = unique_rows(np.concatenate([tf, ff]))
+    in_tets = np.zeros(n, bool)
+    in_tets[inv[:len(tf)]] = True
+    keep = in_tets[inv[len(tf):]]
+    assert keep.sum() > 100
+    return VolumeMesh(m.points, tets, "tetra", m.volume_tags[:k], m.faces[keep], m.face_tags[keep])
+
+
+def face_counts(hexes):
+    n, inv, _ = unique_rows(np.sort(hex_faces(hexes), axis=1))
+    return np.bincount(inv, minlength=n)
+
+
+def test_unit_tet_gives_four_hexes_same_volume():
+    h = tethex(unit_tet_mesh())
+    assert h.cell_type == "hexahedron" and h.n_cells == 4 and h.n_faces == 12
+    # 4 vertices + 6 edge midpoints + 4 face centroids + 1 barycentre
+    assert h.n_points == 15
+    vols = hex_volumes(h.points, h.cells)
+    assert np.all(vols > 0)
+    assert vols.sum() == pytest.approx(1 / 6, rel=1e-12)
+    assert hex_scaled_jacobian(h.points, h.cells).min() > 0.4
+    assert h.volume_tags.tolist() == [8] * 4
+    assert sorted(h.face_tags.tolist()) == sorted([1, 2, 3, 4] * 3)
+    # the 12 quads are exactly the 12 boundary faces of the 4 hexes
+    assert hex_mesh_problems(h) == []
+    assert (face_counts(h.cells) == 1).sum() == 12
+    # every quad lies in the plane of its triangle and keeps its orientation
+    tri_n = topology.triangle_normals(UNIT, topology.tet_boundary_faces(np.array([[0, 1, 2, 3]]))[0])
+    q = h.points[h.faces]
+    qn = np.cross(q[:, 1] - q[:, 0], q[:, 3] - q[:, 0])
+    assert np.all(np.einsum("ij,ij->i", qn, np.repeat(tri_n, 3, axis=0)) > 0)
+
+
+@pytest.mark.parametrize("rbs", [1, 2])
+def test_rbs_conserves_volume_and_multiplies_counts(rbs):
+    m = read_mesh(DATA / "lv_ellipsoid_wall.mesh")
+    if rbs == 2:  # keep it fast: the tets near the base and their tagged faces
+        m = sub_mesh(m, 1200)
+    h0 = tethex(m, 0)
+    h = tethex(m, rbs)
+    assert h.n_cells == h0.n_cells * 8 ** rbs == m.n_cells * 4 * 8 ** rbs   # vmtk drops every hex here
+    assert h.n_faces == h0.n_faces * 4 ** rbs == m.n_faces * 3 * 4 ** rbs
+    v_tet = topology.tet_volumes(m.points, m.cells).sum()
+    assert hex_volumes(h0.points, h0.cells).sum() == pytest.approx(v_tet, rel=1e-12)
+    assert hex_volumes(h.points, h.cells).sum() == pytest.approx(v_tet, rel=1e-12)
+    # conforming: every face in one or two hexes; the boundary quads are exactly the
+    # hexes' boundary faces (vmtk leaves quads that match no hexahedron face)
+    assert hex_mesh_problems(h) == []
+    c = face_counts(h.cells)
+    assert c.max() == 2
+    if rbs < 2:  # the full mesh: its tagged faces are its whole boundary
+        assert (c == 1).sum() == h.n_faces
+    assert set(np.unique(h.face_tags)) == {5, 6, 7} and set(np.unique(h.volume_tags)) == {8}
+    for t in (5, 6, 7):  # each tag keeps its area (the quads of planar triangles are planar)
+        tri = m.faces[m.face_tags == t]
+        a_tri = topology.triangle_areas(m.points, tri).sum()
+        q = h.faces[h.face_tags == t]
+        a_q = (topology.triangle_areas(h.points, q[:, [0, 1, 2]]).sum()
+               + topology.triangle_areas(h.points, q[:, [0, 2, 3]]).sum())
+        assert a_q == pytest.approx(a_tri, rel=1e-9)
+
+
+@pytest.mark.parametrize("rbs", [0, 1, 2])
+def test_positive_scaled_jacobian_on_lv_tets(rbs):
+    m = read_mesh(DATA / "lv_ellipsoid_tets.vtu")
+    if rbs == 2:  # 1.6M hexes on the full mesh: a connected subset keeps it fast
+        m = VolumeMesh(m.points, m.cells[:1500], "tetra", m.volume_tags[:1500])
+    h = tethex(m, rbs)
+    sj = hex_scaled_jacobian(h.points, h.cells)
+    assert sj.min() > 0.1
+    assert len(sj) == len(m.cells) * 4 * 8 ** rbs
+    assert np.all(h.volume_tags == 8)
+    c = face_counts(h.cells)
+    assert c.max() == 2
+
+
+def test_no_python_level_duplicates_of_new_points():
+    """Shared edges and faces give one new point: no two points coincide."""
+    m = read_mesh(DATA / "lv_ellipsoid_wall.mesh")
+    h = tethex(m, 1)
+    r = np.round(h.points / h.diagonal(), 12)
+    assert len(np.unique(r, axis=0)) == h.n_points
+    assert len(np.unique(h.cells)) == h.n_points
+
+
+tet_points = st.lists(st.tuples(*[st.floats(-10, 10, allow_nan=False, width=32)] * 3), min_size=4, max_size=4)
+
+
+@settings(max_examples=60, deadline=None)
+@given(tet_points)
+def test_every_hex_of_a_valid_tet_has_positive_jacobian(pts):
+    p = np.array(pts, float)
+    vol = np.dot(p[1] - p[0], np.cross(p[2] - p[0], p[3] - p[0])) / 6
+    edges = [np.linalg.norm(p[i] - p[j]) for i in range(4) for j in range(i + 1, 4)]
+    # a valid tet: non-degenerate relative to its size (either orientation)
+    if max(edges) == 0 or abs(vol) < 1e-3 * max(edges) ** 3:
+        return
+    tets = np.array([[0, 1, 2, 3]])
+    faces, _ = topology.tet_boundary_faces(tets if vol > 0 else tets[:, [0, 2, 1, 3]])
+    m = VolumeMesh(p, tets, "tetra", [1], faces, [2, 2, 2, 2])
+    for rbs in (0, 1):
+        h = tethex(m, rbs)
+        assert hex_scaled_jacobian(h.points, h.cells).min() > 0
+        assert hex_volumes(h.points, h.cells).sum() == pytest.approx(abs(vol), rel=1e-9)
+        assert hex_mesh_problems(h) == []
+
+
+def test_cli_tethex_writes_tagged_conforming_hexes(tmp_path):
+    out = tmp_path / "hex.vtu"
+    rc = main(["tethex", str(DATA / "lv_ellipsoid_wall.mesh"), "--rbs", "1", "-o", str(out)])
+    assert rc == 0 and out.exists()
+    h = read_mesh(out)
+    assert h.cell_type == "hexahedron" and h.n_cells == 6394 * 32
+    assert set(np.unique(h.face_tags)) == {5, 6, 7} and set(np.unique(h.volume_tags)) == {8}
+    assert hex_scaled_jacobian(h.points, h.cells).min() > 0
+    assert hex_mesh_problems(h) == []
+
+
+def test_cli_tethex_rejects_a_surface_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "hex.vtu"
+    rc = main(["tethex", str(DATA / "lv_ellipsoid_wall.vtp"), "-o", str(out)])
+    assert rc == 2 and not out.exists()
+    assert "surface" in capsys.readouterr().err
+
+
+def test_cli_tethex_rejects_inverted_tets(tmp_path):
+    out = tmp_path / "hex.vtu"
+    rc = main(["tethex", str(DATA / "bad" / "inverted_tets.vtu"), "-o", str(out)])
+    assert rc == 2 and not out.exists()
