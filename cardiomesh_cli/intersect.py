@@ -14,45 +14,54 @@ from __future__ import annotations
 import numpy as np
 
 
-def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray):
-    """Candidate pairs (i < j) of boxes that share a grid cell."""
+def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray,
+                     tris: np.ndarray | None = None):
+    """Candidate pairs (i < j) of boxes that share a grid cell and overlap.
+
+    With ``tris`` given, pairs of triangles sharing a vertex are dropped too.
+    """
     ilo = np.floor((lo - origin) / cell).astype(np.int64)
     ihi = np.floor((hi - origin) / cell).astype(np.int64)
     span = ihi - ilo + 1
     count = span.prod(1)
     owner = np.repeat(np.arange(len(lo)), count)
-    # offsets within each box's cell range
     start = np.repeat(np.cumsum(count) - count, count)
     local = np.arange(count.sum()) - start
     sx, sy = np.repeat(span[:, 0], count), np.repeat(span[:, 1], count)
     ox = local % sx
     oy = (local // sx) % sy
     oz = local // (sx * sy)
-    cx = np.repeat(ilo[:, 0], count) + ox
-    cy = np.repeat(ilo[:, 1], count) + oy
-    cz = np.repeat(ilo[:, 2], count) + oz
-    dims = ihi.max(0) + 1 - ilo.min(0).clip(max=0) + 1
-    key = (cx * dims[1] + cy) * dims[2] + cz
+    dims = ihi.max(0) + 2
+    key = ((np.repeat(ilo[:, 0], count) + ox) * dims[1] + np.repeat(ilo[:, 1], count) + oy) * dims[2] \
+        + np.repeat(ilo[:, 2], count) + oz
     order = np.argsort(key, kind="stable")
     key, owner = key[order], owner[order]
-    bounds = np.flatnonzero(np.diff(key)) + 1
-    starts = np.concatenate([[0], bounds])
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(key)) + 1])
     sizes = np.diff(np.concatenate([starts, [len(key)]]))
-    pairs = []
-    # groups of size k give k(k-1)/2 pairs; generate per size class (few classes)
+    m = np.int64(len(lo))
+    keys = []
+    # groups of size k give k(k-1)/2 pairs; generate per size class (few classes), filter early
     for k in np.unique(sizes):
         if k < 2:
             continue
         gs = starts[sizes == k]
         a, b = np.triu_indices(int(k), 1)
-        pa = owner[gs[:, None] + a[None, :]].ravel()
-        pb = owner[gs[:, None] + b[None, :]].ravel()
-        pairs.append(np.stack([np.minimum(pa, pb), np.maximum(pa, pb)], 1))
-    if not pairs:
+        for s0 in range(0, len(gs), max(1, 4_000_000 // len(a))):
+            g = gs[s0:s0 + max(1, 4_000_000 // len(a))]
+            pa = owner[g[:, None] + a[None, :]].ravel()
+            pb = owner[g[:, None] + b[None, :]].ravel()
+            i, j = np.minimum(pa, pb), np.maximum(pa, pb)
+            ok = (i != j) & np.all((lo[i] <= hi[j]) & (lo[j] <= hi[i]), axis=1)
+            i, j = i[ok], j[ok]
+            if tris is not None and len(i):
+                ti, tj = tris[i], tris[j]
+                ok = ~(ti[:, :, None] == tj[:, None, :]).any((1, 2))
+                i, j = i[ok], j[ok]
+            keys.append(i * m + j)
+    if not keys:
         return np.zeros((0, 2), np.int64)
-    p = np.concatenate(pairs)
-    p = p[p[:, 0] != p[:, 1]]
-    return np.unique(p, axis=0)
+    u = np.unique(np.concatenate(keys))
+    return np.stack([u // m, u % m], 1)
 
 
 def _segments_hit_triangles(p0, p1, a, b, c, eps=1e-12):
@@ -93,7 +102,7 @@ def intersecting_pairs(P: np.ndarray, T: np.ndarray, candidates: np.ndarray, chu
 def _cell_size(P, T) -> float:
     e = P[T[:, 1]] - P[T[:, 0]]
     mean_edge = float(np.linalg.norm(e, axis=1).mean()) if len(T) else 1.0
-    return max(mean_edge * 2.0, 1e-12)
+    return max(mean_edge * 1.5, 1e-12)
 
 
 def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int | None = None) -> np.ndarray:
@@ -104,15 +113,9 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
         return np.zeros((0, 2), np.int64)
     tp = P[T]
     lo, hi = tp.min(1), tp.max(1)
-    cell = _cell_size(P, T)
-    cand = _grid_candidates(lo, hi, cell, lo.min(0))
+    cand = _grid_candidates(lo, hi, _cell_size(P, T), lo.min(0), T)
     if len(cand) == 0:
         return cand
-    # drop pairs sharing a vertex (neighbours) and pairs whose boxes do not overlap
-    ta, tb = T[cand[:, 0]], T[cand[:, 1]]
-    share = (ta[:, :, None] == tb[:, None, :]).any((1, 2))
-    overlap = np.all((lo[cand[:, 0]] <= hi[cand[:, 1]]) & (lo[cand[:, 1]] <= hi[cand[:, 0]]), axis=1)
-    cand = cand[~share & overlap]
     return intersecting_pairs(P, T, cand)
 
 
@@ -125,8 +128,6 @@ def surfaces_intersect(p1, t1, p2, t2) -> np.ndarray:
     cand = _grid_candidates(lo, hi, _cell_size(P, T), lo.min(0))
     n1 = len(t1)
     cand = cand[(cand[:, 0] < n1) & (cand[:, 1] >= n1)]
-    overlap = np.all((lo[cand[:, 0]] <= hi[cand[:, 1]]) & (lo[cand[:, 1]] <= hi[cand[:, 0]]), axis=1)
-    cand = cand[overlap]
     hits = intersecting_pairs(P, T, cand)
     hits[:, 1] -= n1
     return hits

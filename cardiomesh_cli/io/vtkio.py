@@ -85,6 +85,15 @@ def _cell_array_blocks(cellarray):
     return offsets, conn
 
 
+def _cell_types(grid):
+    # VTK 9.6 renamed GetCellTypesArray to GetCellTypes (which returns the array)
+    getter = getattr(grid, "GetCellTypes", None)
+    arr = getter() if getter is not None else None
+    if arr is None or not hasattr(arr, "GetNumberOfTuples"):
+        arr = grid.GetCellTypesArray()
+    return arr
+
+
 def read_vtk(path: Path, shown: Path | None = None):
     """Read VTP/VTU/legacy VTK into a meshio.Mesh."""
     import meshio
@@ -144,7 +153,7 @@ def read_vtk(path: Path, shown: Path | None = None):
             else:
                 blocks.append((kind, np.zeros((ncell, 0), np.int64), ids))
     else:
-        types = np.array(vtk_to_numpy(data.GetCellTypesArray()), dtype=np.int64) if n_cells else np.zeros(0, np.int64)
+        types = np.array(vtk_to_numpy(_cell_types(data)), dtype=np.int64) if n_cells else np.zeros(0, np.int64)
         offsets, conn = _cell_array_blocks(data.GetCells()) if n_cells else (np.zeros(1, np.int64), np.zeros(0, np.int64))
         sizes = np.diff(offsets)
         for t in np.unique(types):

@@ -1,0 +1,78 @@
+"""Shared fixtures: the bundled sample data and an in-process CLI runner."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared"
+DATA = SHARED / "data"
+BAD = DATA / "bad"
+
+
+@pytest.fixture(scope="session")
+def data_dir() -> Path:
+    if not DATA.is_dir():
+        pytest.fail(f"sample data not found at {DATA}")
+    return DATA
+
+
+@pytest.fixture(scope="session")
+def manifest(data_dir) -> dict:
+    return json.loads((data_dir / "MANIFEST.json").read_text())
+
+
+class CliResult:
+    def __init__(self, code, out, err):
+        self.code, self.out, self.err = code, out, err
+
+    def json(self):
+        return json.loads(self.out)
+
+
+@pytest.fixture
+def cli(capsys):
+    """Run ``cardiomesh ARGS`` in-process; returns exit code, stdout and stderr."""
+    from cardiomesh_cli.cli import main
+
+    def run(*args) -> CliResult:
+        capsys.readouterr()
+        code = main([str(a) for a in args])
+        cap = capsys.readouterr()
+        return CliResult(code, cap.out, cap.err)
+
+    return run
+
+
+def icosphere(radius: float = 1.0, subdivisions: int = 2, center=(0.0, 0.0, 0.0)):
+    """A small closed, outward-oriented triangle sphere (points, triangles)."""
+    t = (1.0 + 5 ** 0.5) / 2.0
+    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
+                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], float)
+    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4],
+                  [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8],
+                  [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]], np.int64)
+    for _ in range(subdivisions):
+        e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+        ue, inv = np.unique(e, axis=0, return_inverse=True)
+        mid = (v[ue[:, 0]] + v[ue[:, 1]]) / 2
+        m = inv.reshape(3, -1).T + len(v)
+        v = np.vstack([v, mid])
+        a, b, c = f[:, 0], f[:, 1], f[:, 2]
+        ab, bc, ca = m[:, 0], m[:, 1], m[:, 2]
+        f = np.vstack([np.stack([a, ab, ca], 1), np.stack([b, bc, ab], 1),
+                       np.stack([c, ca, bc], 1), np.stack([ab, bc, ca], 1)])
+    v = v / np.linalg.norm(v, axis=1, keepdims=True) * radius + np.asarray(center, float)
+    return v, f
+
+
+@pytest.fixture
+def sphere_surface():
+    from cardiomesh_cli.mesh import Surface
+
+    p, f = icosphere(10.0, 2)
+    return Surface(p, f, np.where(p[f].mean(1)[:, 2] > 0, 1, 2).astype(np.int32))
