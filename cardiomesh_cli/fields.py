@@ -226,16 +226,27 @@ def project_from_edges(query: np.ndarray, points: np.ndarray, edges: np.ndarray,
     vals = np.asarray(values, np.float64)
     if len(query) == 0:
         return np.zeros((0,) + vals.shape[1:])
-    res = point_polyline_distance(np.ascontiguousarray(query, np.float64),
-                                  np.ascontiguousarray(points, np.float64),
-                                  np.ascontiguousarray(edges, np.int64))
-    _d, closest, seg = res[0], np.asarray(res[1]), np.asarray(res[2], np.int64)
-    a = points[edges[seg, 0]]
-    b = points[edges[seg, 1]]
+    from scipy.spatial import cKDTree
+
+    _d, closest = point_polyline_distance(np.ascontiguousarray(query, np.float64),
+                                          np.ascontiguousarray(points, np.float64),
+                                          np.ascontiguousarray(edges, np.int64))
+    closest = np.asarray(closest, np.float64)
+    # the segment the closest point lies on: among the segments whose midpoints are
+    # nearest to it, the one at (numerically) zero distance
+    A, B = points[edges[:, 0]], points[edges[:, 1]]
+    k = min(len(edges), 8)
+    _md, cand = cKDTree(0.5 * (A + B)).query(closest, k=k)
+    cand = np.asarray(cand).reshape(len(closest), k)
+    a, b = A[cand], B[cand]
     ab = b - a
-    L2 = np.einsum("ij,ij->i", ab, ab)
-    t = np.divide(np.einsum("ij,ij->i", closest - a, ab), L2, out=np.zeros(len(seg)), where=L2 > 0)
+    L2 = np.einsum("ijk,ijk->ij", ab, ab)
+    t = np.divide(np.einsum("ijk,ijk->ij", closest[:, None] - a, ab), L2, out=np.zeros(L2.shape), where=L2 > 0)
     t = np.clip(t, 0.0, 1.0)
+    off = np.linalg.norm(a + t[..., None] * ab - closest[:, None], axis=2)
+    j = np.argmin(off, axis=1)
+    r = np.arange(len(j))
+    seg, t = cand[r, j], t[r, j]
     va, vb = vals[edges[seg, 0]], vals[edges[seg, 1]]
     if vals.ndim == 1:
         return (1 - t) * va + t * vb
@@ -381,20 +392,27 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
     moved = np.zeros(len(P), bool)
     history = []
     passes = 0
+    best = None  # (worst gap, points, passes, moved) of the best pass so far
     for k in range(int(iterations)):
         w = thickening_displacement(P, triangles, tau, sigma, alpha, invert=invert, movable=movable)
         active = np.any(w != 0, axis=1)
         if not active.any():
             break
-        P += w
-        moved |= active
+        P = P + w
+        moved = moved | active
         passes += 1
         if recompute is not None:
             tau = np.asarray(recompute(P), np.float64)
-            region = moved if movable is None else (moved | np.asarray(movable, bool)) & moved
-            history.append(float(tau[region].max() if invert else tau[region].min()))
-            off = (tau[region] - sigma) if invert else (sigma - tau[region])
-            if off.max() <= tolerance * sigma:
+            history.append(float(tau[moved].max() if invert else tau[moved].min()))
+            gap = float(((tau[moved] - sigma) if invert else (sigma - tau[moved])).max())
+            if best is not None and gap >= best[0]:
+                # no progress (a crease or a narrow cavity limits the normal warp):
+                # keep the best pass rather than folding the surface further
+                P, passes, moved = best[1], best[2], best[3]
+                history[-1] = sigma + best[0] if invert else sigma - best[0]
+                break
+            best = (gap, P, passes, moved)
+            if gap <= tolerance * sigma:
                 break
     return ThickeningResult(P, passes, history, moved)
 

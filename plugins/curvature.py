@@ -1,0 +1,56 @@
+"""cardiomesh curvature: mean, Gaussian or principal curvature as a point array."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from cardiomesh_cli import Plugin
+from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
+
+
+def surface_curvature(surface, kind: str = "mean", name: str | None = None, absolute: bool = False,
+                      radius: int = 5, smooth_iterations: int = 0):
+    """A copy of ``surface`` with the curvature in point array ``name`` (default: the kind)."""
+    from cardiomesh_cli.fields import curvature
+
+    out = surface.copy()
+    out.point_data[name or f"{kind}_curvature"] = curvature(
+        out.points, out.triangles, kind, absolute=absolute, radius=radius, smooth_iterations=smooth_iterations)
+    return out
+
+
+def command(
+    input: InputFile,
+    output: Output,
+    kind: Annotated[str, typer.Option("--kind", help="mean = (κ_max+κ_min)/2, gaussian = κ_max·κ_min (angle defect / area), min = κ_min, max = κ_max. Units 1/length (gaussian 1/length²).")] = "mean",
+    name: Annotated[str, typer.Option("--name", help="Name of the point array to write.", show_default=False)] = "",
+    absolute: Annotated[bool, typer.Option("--absolute", help="Write |curvature| (e.g. for a mesh size with a fractional exponent).")] = False,
+    radius: Annotated[int, typer.Option("--radius", help="Neighbourhood of the quadric fit, in rings of average edge length (larger = smoother).")] = 5,
+    smooth_iterations: Annotated[int, typer.Option("--smooth-iterations", help="Averaging passes applied to the result (0 = none).")] = 0,
+    tags_array: TagsArray = None,
+    force: Force = False,
+):
+    """Point curvature of a triangle surface (libigl quadric fitting; Gaussian from
+    the angle defect).  Signed with respect to the triangles' orientation: a sphere
+    with outward normals has mean curvature +1/R; a concave region is negative.
+    Isolated failures of the fit are filled from neighbouring values.
+    """
+    from cardiomesh_cli.console import info
+    from cardiomesh_cli.errors import InputError
+    from cardiomesh_cli.fields import CURVATURE_KINDS
+    from cardiomesh_cli.options import load_surface, save
+
+    if kind not in CURVATURE_KINDS:
+        raise InputError(f"--kind {kind!r}: not one of {', '.join(CURVATURE_KINDS)}")
+    s = load_surface(input, tags_array, require=("finite", "no_degenerate", "manifold"))
+    array = name or f"{kind}_curvature"
+    out = surface_curvature(s, kind, array, absolute, radius, smooth_iterations)
+    v = out.point_data[array]
+    info(f"{array}: min {v.min():.6g}, median {float(__import__('numpy').median(v)):.6g}, max {v.max():.6g}")
+    save(out, output, inputs=[input], force=force, tags_array=tags_array)
+
+
+plugin = Plugin(path="curvature", summary="Mean, Gaussian or principal curvature as a point array.",
+                command=command, function=surface_curvature)
