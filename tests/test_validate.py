@@ -1,0 +1,112 @@
+"""Validation and repair invariants on small synthetic surfaces (hypothesis)."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings, strategies as st
+
+from cardiomesh_cli import topology
+from cardiomesh_cli.intersect import self_intersecting_pairs, surfaces_intersect
+from cardiomesh_cli.mesh import Surface
+from cardiomesh_cli.validate import DEFAULT_CHECK, failures
+from conftest import icosphere
+
+import importlib
+
+repair = importlib.import_module("cardiomesh_plugins.repair")
+
+
+def rotation(seed):
+    q = np.random.default_rng(seed).normal(size=4)
+    q /= np.linalg.norm(q)
+    a, b, c, d = q
+    return np.array([[a*a+b*b-c*c-d*d, 2*(b*c-a*d), 2*(b*d+a*c)],
+                     [2*(b*c+a*d), a*a-b*b+c*c-d*d, 2*(c*d-a*b)],
+                     [2*(b*d-a*c), 2*(c*d+a*b), a*a-b*b-c*c+d*d]])
+
+
+def test_sphere_passes_every_default_check():
+    p, f = icosphere(10, 2)
+    s = Surface(p, f, np.ones(len(f), np.int32))
+    assert failures(s, list(DEFAULT_CHECK) + ["closed", "tags"]) == []
+    assert topology.signed_volume(p, f) > 0.95 * 4 / 3 * np.pi * 1000
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), scale=st.floats(0.1, 100), shift=st.floats(-1e3, 1e3))
+def test_rigid_motion_keeps_validity(seed, scale, shift):
+    p, f = icosphere(1, 2)
+    q = p @ rotation(seed).T * scale + shift
+    assert failures(Surface(q, f), DEFAULT_CHECK) == []
+
+
+@settings(max_examples=25, deadline=None)
+@given(mask=st.lists(st.booleans(), min_size=320, max_size=320), seed=st.integers(0, 999))
+def test_repair_orients_any_flipped_subset_outward(mask, seed):
+    p, f = icosphere(5, 2)
+    f = f.copy()
+    m = np.array(mask)
+    f[m] = f[m][:, ::-1]
+    fixed, changes = repair.repair_mesh(Surface(p, f, np.arange(len(f)) % 4))
+    assert failures(fixed, ["oriented", "outward", "closed", "manifold"]) == []
+    assert fixed.n_cells == len(f)
+    # tags travel with their triangles
+    key = lambda t: tuple(sorted(t))
+    orig = {key(t): g for t, g in zip(f, np.arange(len(f)) % 4)}
+    assert all(orig[key(t)] == g for t, g in zip(fixed.triangles, fixed.tags))
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 999))
+def test_repair_welds_a_triangle_soup(seed):
+    p, f = icosphere(5, 1)
+    soup_p = p[f].reshape(-1, 3)
+    soup_f = np.arange(len(soup_p)).reshape(-1, 3)
+    perm = np.random.default_rng(seed).permutation(len(soup_p))
+    inv = np.argsort(perm)
+    s = Surface(soup_p[perm], inv[soup_f])
+    assert failures(s, ["closed"])
+    fixed, _ = repair.repair_mesh(s)
+    assert fixed.n_points == len(p)
+    assert failures(fixed, list(DEFAULT_CHECK) + ["closed"]) == []
+
+
+def test_self_intersection_found_between_overlapping_spheres():
+    p1, f1 = icosphere(5, 2)
+    p2, f2 = icosphere(5, 2, center=(6, 0, 0))
+    both = Surface(np.vstack([p1, p2]), np.vstack([f1, f2 + len(p1)]))
+    pairs = self_intersecting_pairs(both.points, both.triangles)
+    assert len(pairs) > 0
+    assert ((pairs[:, 0] < len(f1)) & (pairs[:, 1] >= len(f1))).all()
+    assert len(surfaces_intersect(p1, f1, p2, f2)) == len(pairs)
+    far = Surface(np.vstack([p1, p2 + 20]), np.vstack([f1, f2 + len(p1)]))
+    assert len(self_intersecting_pairs(far.points, far.triangles)) == 0
+    assert any("self-intersecting" in m for m in failures(both, ["no_self_intersections"]))
+
+
+def test_boundary_loops_follow_orientation():
+    p, f = icosphere(5, 2)
+    keep = p[f].mean(1)[:, 2] < 2.0  # cut a cap off
+    s = Surface(p, f).select_cells(keep)
+    loops = topology.boundary_loops(s.triangles)
+    assert len(loops) == 1
+    ring = s.points[loops[0]]
+    # the surface (below the hole) lies to the left walking with the outward normal up:
+    # for a hole at the top of an outward sphere the ring runs clockwise seen from +z
+    area_z = 0.5 * np.sum(ring[:, 0] * np.roll(ring[:, 1], -1) - np.roll(ring[:, 0], -1) * ring[:, 1])
+    assert area_z < 0
+
+
+def test_tet_boundary_and_inverted_detection():
+    from cardiomesh_cli.mesh import VolumeMesh
+
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], float)
+    tets = np.array([[0, 1, 2, 3], [1, 3, 2, 4]])
+    m = VolumeMesh(pts, tets, "tetra", np.array([1, 1]))
+    vol = topology.tet_volumes(pts, tets)
+    assert vol[0] > 0 and vol[1] < 0
+    assert any("inverted" in x for x in failures(m, ["no_inverted"]))
+    fixed, changes = repair.repair_mesh(m)
+    assert (topology.tet_volumes(fixed.points, fixed.cells) > 0).all() and changes
+    faces, over = topology.tet_boundary_faces(fixed.cells)
+    assert len(faces) == 6 and len(over) == 0
