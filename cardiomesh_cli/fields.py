@@ -337,11 +337,42 @@ def surface_thickness(points: np.ndarray, triangles: np.ndarray, tags: np.ndarra
 # --------------------------------------------------------------------------- thickening
 
 def outward_check(points: np.ndarray, triangles: np.ndarray) -> list[str]:
-    """Problems that make 'outward normal' undefined (empty list when fine)."""
+    """Problems that make 'outward normal' undefined or wrong (empty list when fine).
+
+    The surface must be manifold, closed and consistently oriented, with normals
+    pointing out of the enclosed material.  Nested components (a shell's inner
+    sphere, a cavity inside a wall) legitimately have negative signed volume, so
+    the test is the winding number of the whole surface just behind a few large
+    triangles of each component: +1 inside the material.
+    """
+    import igl
+
+    from . import topology
     from .mesh import Surface
     from .validate import failures
 
-    return failures(Surface(points, triangles), ["manifold", "closed", "oriented", "outward"])
+    probs = failures(Surface(points, triangles), ["manifold", "closed", "oriented"])
+    if probs:
+        return probs
+    P = np.ascontiguousarray(points, np.float64)
+    F = np.ascontiguousarray(triangles, np.int64)
+    ncomp, lab = topology.triangle_components(len(P), F)
+    area = topology.triangle_areas(P, F)
+    nrm = topology.triangle_normals(P, F)
+    picks = []
+    for c in range(ncomp):  # a loop over components, a few triangles each
+        idx = np.flatnonzero(lab == c)
+        picks.append(idx[np.argsort(-area[idx], kind="stable")[:3]])
+    picks = np.concatenate(picks)
+    cen = P[F[picks]].mean(1)
+    eps = 1e-3 * np.sqrt(area[picks])[:, None]
+    wn_in = np.asarray(igl.winding_number(P, F, np.ascontiguousarray(cen - eps * nrm[picks])))
+    bad = wn_in < 0.5
+    if bad.any():
+        comps = np.unique(lab[picks[bad]])
+        return [f"inward-oriented normals in {comps.size} of {ncomp} component(s) (winding number "
+                f"{float(wn_in[bad][0]):.2g} just inside the material; repair flips them outward)"]
+    return []
 
 
 def thickening_displacement(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray,

@@ -118,7 +118,13 @@ def command(
             if off > tolerance * sigma:
                 warn(f"target {sigma:g} not reached within {tolerance:g}·σ; try --iterations or a larger --alpha")
         info(msg)
-    reqs = ["manifold", "closed", "oriented", "outward"]
+    from cardiomesh_cli.errors import OutputRefused
+    from cardiomesh_cli.fields import outward_check
+
+    probs = outward_check(out.points, out.triangles)
+    if probs:
+        raise OutputRefused(f"result not written: {probs[0]}", output, hint="lower --min or --alpha")
+    reqs = ["manifold", "closed", "oriented"]
     if not skip_self_intersections:
         reqs.append("no_self_intersections")
     save(out, output, inputs=[input], force=force, tags_array=tags_array, require=reqs)

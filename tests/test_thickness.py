@@ -1,0 +1,258 @@
+"""surface-thickness (Section 2.3.2, eqs. 10-11) and surface-thickening (Section 2.1.4, eqs. 2-3)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cardiomesh_cli.fields import surface_thickness, thicken_points, thickness_from_distances
+from cardiomesh_cli.mesh import Surface
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+INNER, OUTER = 1, 2
+
+
+def _sphere(r, nsub, centre=(0.0, 0.0, 0.0), inward=False):
+    import pyvista as pv
+
+    s = pv.Icosphere(radius=r, nsub=nsub, center=centre)
+    F = np.asarray(s.regular_faces, np.int64)
+    return np.asarray(s.points, float), (F[:, ::-1].copy() if inward else F)
+
+
+def shell(ri=10.0, ro=12.0, nsub=4, offset=0.0) -> Surface:
+    """Closed wall between two spheres, normals out of the wall: inner tag 1, outer tag 2."""
+    Po, Fo = _sphere(ro, nsub)
+    Pi, Fi = _sphere(ri, nsub, (offset, 0.0, 0.0), inward=True)
+    return Surface(np.vstack([Po, Pi]), np.vstack([Fo, Fi + len(Po)]),
+                   np.r_[np.full(len(Fo), OUTER), np.full(len(Fi), INNER)].astype(np.int32))
+
+
+def _on(s, tag):
+    m = np.zeros(s.n_points, bool)
+    m[s.triangles[s.tags == tag].ravel()] = True
+    return m
+
+
+def _ref_distance(q, s, tag):
+    """Independent reference: libigl's point-mesh squared distance (not the kernel's call)."""
+    import igl
+
+    F = s.triangles[s.tags == tag]
+    d2, _, _ = igl.point_mesh_squared_distance(np.ascontiguousarray(q), s.points, np.ascontiguousarray(F))
+    return np.sqrt(d2)
+
+
+@pytest.fixture(scope="module")
+def biv():
+    from cardiomesh_cli.io import read_mesh
+
+    return read_mesh(DATA / "biv_wall.vtp")
+
+
+def _write(s, path):
+    from cardiomesh_cli.io import write_mesh
+
+    write_mesh(s, path)
+    return path
+
+
+# ----------------------------------------------------------------- thickness
+
+def test_eq10_eq11_formulas():
+    d_ext, d1, d2 = np.array([0.0, 3.0, 5.0]), np.array([4.0, 0.0, 2.0]), np.array([6.0, 1.0, 0.0])
+    assert np.array_equal(thickness_from_distances(d_ext, d1), [4.0, 3.0, 5.0])
+    # epi point: nearest endo (4); LV point: min(RV 1, EPI 3) = 1 (septum); RV point: min(LV 2, EPI 5) = 2
+    assert np.array_equal(thickness_from_distances(d_ext, d1, d2), [4.0, 1.0, 2.0])
+
+
+def test_concentric_spheres_thickness_2_everywhere(cli, tmp_path):
+    s = shell(nsub=4)
+    res = surface_thickness(s.points, s.triangles, s.tags, [INNER], [OUTER])
+    assert res.tagged.all() and not res.extended.any()
+    assert np.all(np.abs(res.thickness - 2.0) <= 0.02 * 2.0)
+    out = tmp_path / "t.vtp"
+    r = cli("thickness", _write(s, tmp_path / "shell.vtp"), "--internal", "1", "--external", "2", "-o", out)
+    assert r.code == 0, r.err
+    from cardiomesh_cli.io import read_mesh
+
+    t = read_mesh(out).point_data["thickness"]
+    assert np.allclose(t, res.thickness)
+
+
+def test_biventricular_septum_is_lv_rv_distance(biv):
+    lv, rv, epi = 3, 4, 1
+    res = surface_thickness(biv.points, biv.triangles, biv.tags, [lv], [epi], [rv])
+    tau = res.thickness
+    on_lv, on_rv, on_epi = _on(biv, lv), _on(biv, rv), _on(biv, epi)
+    P = biv.points
+    # LV endocardium: the septal part (nearer to the RV endocardium than to the epicardium)
+    d_rv, d_epi = _ref_distance(P[on_lv], biv, rv), _ref_distance(P[on_lv], biv, epi)
+    septum = d_rv < d_epi
+    assert septum.sum() > 100 and (~septum).sum() > 100
+    assert np.allclose(tau[on_lv][septum], d_rv[septum], rtol=1e-9, atol=1e-9)
+    assert np.allclose(tau[on_lv][~septum], d_epi[~septum], rtol=1e-9, atol=1e-9)
+    # RV side of the septum: distance to the LV endocardium
+    d_lv, d_epi2 = _ref_distance(P[on_rv], biv, lv), _ref_distance(P[on_rv], biv, epi)
+    assert (d_lv < d_epi2).sum() > 50
+    assert np.allclose(tau[on_rv], np.minimum(d_lv, d_epi2), rtol=1e-9, atol=1e-9)
+    # epicardium: distance to the nearer endocardium
+    q = P[on_epi]
+    assert np.allclose(tau[on_epi], np.minimum(_ref_distance(q, biv, lv), _ref_distance(q, biv, rv)), atol=1e-9)
+    # eq. (10) with both cavities as one internal wall would give the septum the (larger) epicardial distance
+    one = surface_thickness(biv.points, biv.triangles, biv.tags, [lv, rv], [epi]).thickness
+    assert (one[on_lv][septum] > tau[on_lv][septum] + 1.0).mean() > 0.5
+
+
+def test_base_projection_and_harmonic(biv):
+    base = 2
+    pr = surface_thickness(biv.points, biv.triangles, biv.tags, [3], [1], [4], extend="project")
+    hm = surface_thickness(biv.points, biv.triangles, biv.tags, [3], [1], [4], extend="harmonic")
+    rest = pr.extended
+    on_base = _on(biv, base)
+    assert rest.sum() > 20 and np.all(on_base[rest])
+    assert np.array_equal(pr.thickness[~rest], hm.thickness[~rest])
+    # projection = the value at the nearest point of the walls' border (brute force over the border edges)
+    walls = np.isin(biv.tags, [1, 3, 4])
+    e = np.vstack([biv.triangles[:, [0, 1]], biv.triangles[:, [1, 2]], biv.triangles[:, [2, 0]]])
+    own = np.tile(walls, 3)
+    key = np.sort(e, 1)
+    kw = {tuple(k) for k in key[own]}
+    kb = {tuple(k) for k in key[~own]}
+    border = np.array(sorted(kw & kb))
+    A, B = biv.points[border[:, 0]], biv.points[border[:, 1]]
+    q = biv.points[rest]
+    t = np.clip(np.einsum("ijk,jk->ij", q[:, None] - A[None], B - A) / np.einsum("ij,ij->i", B - A, B - A), 0, 1)
+    c = A[None] + t[..., None] * (B - A)[None]
+    j = np.argmin(np.linalg.norm(q[:, None] - c, axis=2), axis=1)
+    tj = t[np.arange(len(j)), j]
+    expect = (1 - tj) * pr.thickness[border[j, 0]] + tj * pr.thickness[border[j, 1]]
+    assert np.allclose(pr.thickness[rest], expect, atol=1e-9)
+    # harmonic: maximum principle, and different from the projection
+    lo, hi = pr.thickness[border].min(), pr.thickness[border].max()
+    assert hm.thickness[rest].min() >= lo - 1e-9 and hm.thickness[rest].max() <= hi + 1e-9
+    assert not np.allclose(hm.thickness[rest], pr.thickness[rest])
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--internal", "3", "--external", "9"], "not on the mesh"),
+    (["--internal", "3", "--external", "3"], "in both"),
+    (["--internal", "3", "--external", "1", "--extend", "nearest"], "--extend"),
+])
+def test_thickness_bad_input(cli, tmp_path, args, message):
+    out = tmp_path / "x.vtp"
+    r = cli("thickness", DATA / "biv_wall.vtp", *args, "-o", out)
+    assert r.code == 2 and message in r.err and not out.exists()
+
+
+def test_open_surface_needs_both_walls(cli, tmp_path):
+    s = shell(nsub=2)
+    keep = ~((s.tags == OUTER) & (s.points[s.triangles].mean(1)[:, 2] > 10))  # a hole in the outer wall
+    s = s.select_cells(keep)
+    out = tmp_path / "x.vtp"
+    r = cli("thickness", _write(s, tmp_path / "open.vtp"), "--internal", "1", "--external", "2", "-o", out)
+    assert r.code == 2 and "not closed" in r.err and not out.exists()
+    assert len([ln for ln in r.err.splitlines() if ln.startswith("error")]) == 1
+
+
+# ----------------------------------------------------------------- thickening
+
+def _recompute(s):
+    return lambda P: surface_thickness(P, s.triangles, s.tags, [INNER], [OUTER]).thickness
+
+
+def test_thickening_thin_side_of_a_sphere_pair():
+    s = shell(nsub=4, offset=1.5)     # wall 0.5 thick at +x, 3.5 at -x
+    tau = _recompute(s)(s.points)
+    assert tau.min() < 0.51
+    sigma = 1.5
+    res = thicken_points(s.points, s.triangles, tau, sigma, alpha=1.0)
+    new = _recompute(s)(res.points)
+    thin = tau < sigma
+    assert new[thin].min() >= 0.9 * sigma
+    assert np.array_equal(res.points[~thin], s.points[~thin])        # eq. (2): w = 0 where τ >= σ
+    assert np.all(new >= tau - 1e-6)                                  # nowhere thinner
+
+
+def test_thickening_exclude_and_alpha_two_moves_one_side():
+    s = shell(nsub=4, offset=1.5)
+    tau = _recompute(s)(s.points)
+    movable = ~_on(s, OUTER)
+    res = thicken_points(s.points, s.triangles, tau, 1.5, alpha=2.0, movable=movable)
+    assert np.array_equal(res.points[~movable], s.points[~movable])
+    new = _recompute(s)(res.points)
+    assert new[tau < 1.5].min() >= 0.9 * 1.5
+
+
+def test_thinning_with_invert():
+    s = shell(nsub=4, offset=1.5)
+    tau = _recompute(s)(s.points)
+    res = thicken_points(s.points, s.triangles, tau, 2.5, invert=True)
+    new = _recompute(s)(res.points)
+    assert tau.max() > 3.4 and new.max() <= 2.5 * 1.1
+    assert np.array_equal(res.points[tau <= 2.5], s.points[tau <= 2.5])
+
+
+def test_iterating_meets_the_target_where_one_warp_does_not():
+    from cardiomesh_cli.io import read_mesh
+
+    lv = read_mesh(DATA / "lv_ellipsoid_wall.vtp")
+    rec = lambda P: surface_thickness(P, lv.triangles, lv.tags, [6], [7]).thickness  # noqa: E731
+    tau = rec(lv.points)
+    sigma = 5.0
+    one = rec(thicken_points(lv.points, lv.triangles, tau, sigma).points)
+    it = thicken_points(lv.points, lv.triangles, tau, sigma, iterations=6, recompute=rec)
+    many = rec(it.points)
+    below_one = (one < 0.99 * sigma).mean()
+    below_many = (many < 0.99 * sigma).mean()
+    assert below_one > 0.05 and below_many < 0.01 and many.min() > one.min()
+    assert it.passes > 1 and it.history[-1] == pytest.approx(many[it.moved].min())
+
+
+def test_cli_thicken(cli, tmp_path, biv):
+    from cardiomesh_cli.io import read_mesh
+
+    s = shell(nsub=4, offset=1.5)
+    s.point_data["thickness"] = _recompute(s)(s.points)
+    src = _write(s, tmp_path / "shell.vtp")
+    out = tmp_path / "thick.vtp"
+    r = cli("thicken", src, "--array", "thickness", "--min", "1.5", "--internal", "1", "--external", "2",
+            "--iterations", "3", "-o", out)
+    assert r.code == 0, r.err
+    t = read_mesh(out)
+    assert t.point_data["thickness"].min() >= 0.99 * 1.5
+    assert np.allclose(t.point_data["thickness"], _recompute(s)(t.points))
+    # inward-oriented input is refused, nothing written
+    inv = Surface(s.points, s.triangles[:, ::-1], s.tags, dict(s.point_data))
+    bad = tmp_path / "bad.vtp"
+    r = cli("thicken", _write(inv, tmp_path / "inward.vtp"), "--min", "1.5", "-o", bad)
+    assert r.code == 2 and "inward" in r.err and not bad.exists()
+    # iterating without the wall tags is a usage error
+    r = cli("thicken", src, "--min", "1.5", "--iterations", "3", "-o", bad)
+    assert r.code == 2 and "--internal" in r.err and not bad.exists()
+    # a result that would self-intersect (σ far above the RV wall: the RV cavity folds) is not written
+    b = biv.copy()
+    b.point_data["thickness"] = surface_thickness(b.points, b.triangles, b.tags, [3], [1], [4]).thickness
+    r = cli("thicken", _write(b, tmp_path / "biv.vtp"), "--min", "6", "-o", bad)
+    assert r.code == 2 and "self-intersecting" in r.err and not bad.exists()
+
+
+def test_biventricular_thickening_never_thinner(biv):
+    rec = lambda P: surface_thickness(P, biv.triangles, biv.tags, [3], [1], [4]).thickness  # noqa: E731
+    tau = rec(biv.points)
+    sigma = 4.0
+    res = thicken_points(biv.points, biv.triangles, tau, sigma, iterations=4, recompute=rec)
+    new = rec(res.points)
+    from cardiomesh_cli.validate import failures
+
+    from cardiomesh_cli.fields import outward_check
+
+    assert failures(Surface(res.points, biv.triangles), ["no_self_intersections"]) == []
+    assert outward_check(res.points, biv.triangles) == []
+    # the septum and the free walls get thicker; points left alone may lose a little where a
+    # crease's neighbour moves along its (bisector) normal: measured at most 1.2% of σ
+    assert np.all(new >= tau - 0.02 * sigma)
+    assert new[tau < sigma].mean() > tau[tau < sigma].mean() + 0.5
+    assert new[tau < sigma].min() >= 0.9 * sigma
