@@ -47,11 +47,10 @@ SHELL_INNER, SHELL_OUTER = 1, 2
 _GMSH_OPTIONS = {
     "General.Terminal": 0,
     "General.NumThreads": 1,
-    "Mesh.Algorithm": 6,              # Frontal-Delaunay: good, deterministic triangles
+    "Mesh.Algorithm": 6,              # Frontal-Delaunay (fast); MeshAdapt where it gives slivers
     "Mesh.MeshSizeFromPoints": 0,
     "Mesh.MeshSizeFromCurvature": 0,
     "Mesh.MeshSizeExtendFromBoundary": 1,
-    "Mesh.Optimize": 1,
     "Mesh.RandomFactor": 1e-9,
     "Geometry.OCCBooleanPreserveNumbering": 1,
 }
@@ -74,7 +73,8 @@ def _gmsh_model(name: str, size: float):
         except Exception:  # pragma: no cover - option unknown in this gmsh
             continue
         gmsh.option.setNumber(k, v)
-    gmsh.model.add(name)
+    previous = None if own else gmsh.model.getCurrent()
+    gmsh.model.add(f"cardiomesh-sample-{name}")
     try:
         yield gmsh
     finally:
@@ -86,6 +86,9 @@ def _gmsh_model(name: str, size: float):
             else:
                 for k, v in saved.items():
                     gmsh.option.setNumber(k, v)
+                if previous:
+                    with contextlib.suppress(Exception):
+                        gmsh.model.setCurrent(previous)
 
 
 def _ellipsoid(occ, centre, radii, pole_axis: int = 0) -> int:
@@ -109,6 +112,33 @@ def _halfspace_box(occ, axis: int, value: float, keep_above: bool, big: float) -
     else:               # remove everything above value
         lo[axis], ext[axis] = value, big
     return occ.addBox(*lo, *ext)
+
+
+def _generate(gmsh, threshold: float = 0.45) -> None:
+    """Mesh the surfaces with Frontal-Delaunay; re-mesh those with a triangle of
+    quality below ``threshold`` (slivers at the poles of the sphere patches) with
+    MeshAdapt, which is robust there but slower.  The curve meshes stay, so the
+    faces remain conforming."""
+    from .quality import triangle_quality
+
+    gmsh.model.mesh.generate(2)
+    node_tags, coords, _ = gmsh.model.mesh.getNodes()
+    coords = np.asarray(coords, np.float64).reshape(-1, 3)
+    index = np.full(int(np.max(node_tags)) + 1, -1, np.int64)
+    index[np.asarray(node_tags, np.int64)] = np.arange(len(node_tags))
+    bad = []
+    for _, ent in sorted(gmsh.model.getEntities(2)):
+        types, _, enodes = gmsh.model.mesh.getElements(2, ent)
+        for t, en in zip(types, enodes):
+            if t == 2 and len(en):
+                q = triangle_quality(coords, index[np.asarray(en, np.int64)].reshape(-1, 3))
+                if q.min() < threshold:
+                    bad.append(ent)
+    if bad:
+        for ent in bad:
+            gmsh.model.mesh.setAlgorithm(2, ent, 1)
+        gmsh.model.mesh.clear()
+        _generate(gmsh)
 
 
 def _extract(gmsh, classify: Callable[[np.ndarray], int | None]) -> Surface:
@@ -245,7 +275,7 @@ def lv_wall(size: float = 2.5, r_endo_short: float = 8.0, r_endo_long: float = 2
         box = _halfspace_box(occ, 0, base, True, 4 * r_epi_long)
         occ.cut(wall, [(3, box)])
         occ.synchronize()
-        gmsh.model.mesh.generate(2)
+        _generate(gmsh)
 
         def classify(p):
             return _closest(p, {LV_BASE: p[:, 0] - base, LV_ENDO: _ell_level(p, (0, 0, 0), endo_r),
@@ -261,7 +291,7 @@ def _capped_ellipsoid(name, size, radii, cut_x, body_tag, cap_tag) -> Surface:
         box = _halfspace_box(occ, 0, cut_x, True, 4 * max(radii))
         occ.cut([(3, e)], [(3, box)])
         occ.synchronize()
-        gmsh.model.mesh.generate(2)
+        _generate(gmsh)
 
         def classify(p):
             if cap_tag is None and np.abs(p[:, 0] - cut_x).max() < 1e-6 * max(radii):
@@ -322,7 +352,7 @@ def _open_ellipsoid(name, size, radii, cut_x, tag, ring_points) -> Surface:
         occ.synchronize()
         if ring_points:
             _set_ring_points(gmsh, cut_x, int(ring_points), 1e-3 * max(radii))
-        gmsh.model.mesh.generate(2)
+        _generate(gmsh)
 
         def classify(p):
             return None if np.abs(p[:, 0] - cut_x).max() < 1e-6 * max(radii) else tag
@@ -407,7 +437,7 @@ def biv_wall(size: float = 3.0, base_z: float = 12.0, lv_radius_x: float = 25.0,
         box = _halfspace_box(occ, 2, base_z, False, big)
         occ.cut(wall, [(3, box)])
         occ.synchronize()
-        gmsh.model.mesh.generate(2)
+        _generate(gmsh)
 
         def classify(p):
             levels = {BIV_BASE: p[:, 2] - base_z, BIV_LV_ENDO: _ell_level(p, lv_c, lv_endo_r),
@@ -465,7 +495,7 @@ def shell(size: float = 1.5, inner_radius: float = 10.0, outer_radius: float = 1
         occ.addSphere(0.0, 0.0, 0.0, float(outer_radius))
         occ.addSphere(*ci, float(inner_radius))
         occ.synchronize()
-        gmsh.model.mesh.generate(2)
+        _generate(gmsh)
 
         def classify(p):
             return _closest(p, {SHELL_INNER: np.linalg.norm(p - ci, axis=1) - inner_radius,

@@ -79,7 +79,9 @@ def command(
     if size is not None:
         params["size"] = size
     surf = sample_surface(name, **params)
-    reqs = ["manifold", "oriented", "no_degenerate", "no_self_intersections", "tags"]
+    # the generator has already checked everything, self-intersections included
+    # (cardiomesh_cli.samples._check); here the cheap topological checks again
+    reqs = ["manifold", "oriented", "no_degenerate", "tags"]
     if SAMPLES[name].closed:
         reqs.append("closed")
     if name != "shell":  # the shell's inner sphere faces its centre on purpose

@@ -240,6 +240,35 @@ def test_shell_orientation_and_areas():
     assert sum(vols) == pytest.approx(4 / 3 * np.pi * (12 ** 3 - 10 ** 3), rel=0.03)
 
 
+@pytest.mark.parametrize("size", [1.05, 2.25])
+def test_shell_sizes_where_frontal_meshing_gives_slivers(size):
+    # Frontal-Delaunay leaves slivers at the sphere poles at these sizes; the
+    # generator re-meshes those faces with MeshAdapt
+    s = samples.shell(size=size)
+    assert triangle_quality(s.points, s.triangles).min() >= samples.MIN_QUALITY
+    assert areas(s)[1] == pytest.approx(4 * np.pi * 10 ** 2, rel=0.03)
+    e = np.linalg.norm(s.points[s.triangles[:, 0]] - s.points[s.triangles[:, 1]], axis=1)
+    assert 0.7 * size < np.median(e) < 1.1 * size
+
+
+def test_gmsh_state_is_left_alone():
+    import gmsh
+
+    assert not gmsh.isInitialized()
+    samples.lv_epi(size=4)
+    assert not gmsh.isInitialized()
+    gmsh.initialize(argv=["x"], readConfigFiles=False, interruptible=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("mine")
+        gmsh.option.setNumber("Mesh.MeshSizeMax", 7.5)
+        samples.lv_epi(size=4)
+        assert gmsh.model.getCurrent() == "mine"
+        assert gmsh.option.getNumber("Mesh.MeshSizeMax") == 7.5
+    finally:
+        gmsh.finalize()
+
+
 def test_shell_offset_makes_a_thin_side():
     s = samples.shell(offset=1.2)
     from scipy.spatial import cKDTree
