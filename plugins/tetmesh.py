@@ -1,0 +1,91 @@
+"""cardiomesh tetmesh: tetrahedral mesh of a closed tagged surface."""
+
+from __future__ import annotations
+
+from typing import Annotated, Optional
+
+import typer
+
+from cardiomesh_cli import Plugin
+from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
+
+
+def tetmesh_surface(surface, size=None, size_array=None, engine="auto", volume_tag=None, threads=1, **kw):
+    """Tetrahedra + tagged boundary triangles of a closed surface.
+
+    Returns (VolumeMesh, engine used, notes).  ``size_array`` names a point array
+    of the surface holding the target edge length (interpolated inside)."""
+    from cardiomesh_cli.volume import tetmesh
+
+    values = None
+    if size_array is not None:
+        values = surface.point_data[size_array].astype(float).reshape(-1)
+    return tetmesh(surface, size, values, engine, volume_tag, threads=threads, **kw)
+
+
+def command(
+    input: InputFile,
+    output: Output,
+    size: Annotated[Optional[float], typer.Option("--size", help="Constant target edge length inside the volume (file units, e.g. mm). Default: the surface's own edge lengths, interpolated inside.")] = None,
+    size_array: Annotated[Optional[str], typer.Option("--size-array", help="Point array of the surface holding the target edge length at each vertex (file units); it is interpolated linearly inside the volume.")] = None,
+    engine: Annotated[str, typer.Option("--engine", help="auto: conforming when the surface is closed, manifold and free of self-intersections, tetwild otherwise. conforming: gmsh, keeps every input triangle exactly. tetwild: fTetWild, robust on imperfect surfaces; the surface is re-made and its tags transferred from the closest input triangle.")] = "auto",
+    conforming: Annotated[bool, typer.Option("--conforming", help="Shorthand for --engine conforming.")] = False,
+    volume_tag: Annotated[Optional[int], typer.Option("--volume-tag", help="Volume tag of the (first) region; nested or separate closed regions get the next integers. Default: one more than the largest surface tag.")] = None,
+    threads: Annotated[int, typer.Option("--threads", min=0, help="Threads for the mesher (0 = all cores).")] = 1,
+    tags_array: TagsArray = None,
+    force: Force = False,
+):
+    """Tetrahedral mesh of a closed tagged surface: tetrahedra with volume tags and
+    the boundary triangles with the surface tags, in one file (.vtu by default).
+
+    Two engines: conforming (gmsh with discrete entities and a background size
+    field; the input triangles are kept exactly, as mesh-connection and a fluid
+    mesh conforming to a muscle mesh need) and tetwild (fTetWild; robust on
+    imperfect surfaces, but it re-makes the surface: the tags are transferred to
+    its boundary faces and every tag must survive with about the same area).
+    Several closed components (nested or side by side) give separate regions,
+    each with its own volume tag.  The result is checked (no inverted or
+    zero-volume tetrahedra, conforming, every cell tagged) before it is written.
+    """
+    from cardiomesh_cli import console
+    from cardiomesh_cli.errors import InputError
+    from cardiomesh_cli.options import load_surface, require_point_array, save
+    from cardiomesh_cli.volume import VOLUME_OUTPUT_REQUIREMENTS, ensure_volume_ok
+
+    if conforming:
+        if engine not in ("auto", "conforming"):
+            raise InputError(f"--conforming contradicts --engine {engine}")
+        engine = "conforming"
+    if engine not in ("auto", "conforming", "tetwild"):
+        raise InputError(f"unknown --engine {engine!r}", hint="auto, conforming or tetwild")
+    if size is not None and size_array is not None:
+        raise InputError("give --size or --size-array, not both")
+    if size is not None and not size > 0:
+        raise InputError(f"--size must be positive (got {size})")
+    s = load_surface(input, tags_array, require=("finite",))
+    if size_array is not None:
+        vals = require_point_array(s, size_array, input)
+        if not (vals > 0).all():
+            raise InputError(f"size array {size_array!r} has values ≤ 0 (min {vals.min():.4g})", input)
+    if s.tags is None:
+        console.warn(f"{input}: no surface tags; the boundary gets tag 1")
+    from cardiomesh_cli.errors import MeshError
+
+    with console.step(f"tetrahedral meshing of {s.n_cells} triangles"):
+        try:
+            m, used, notes = tetmesh_surface(s, size, size_array, engine, volume_tag, threads)
+        except MeshError as exc:
+            if exc.path is None:
+                raise MeshError(exc.message, input, exc.hint) from None
+            raise
+    for note in notes:
+        console.info(note)
+    ensure_volume_ok(m, output)
+    vt = ", ".join(str(int(t)) for t in sorted(set(m.volume_tags.tolist())))
+    console.info(f"{m.n_cells} tetrahedra, {m.n_points} points, {m.n_faces} tagged triangles; volume tags {vt}")
+    save(m, output, inputs=[input], force=force, tags_array=tags_array,
+         require=list(VOLUME_OUTPUT_REQUIREMENTS), extra={"engine": used})
+
+
+plugin = Plugin(path="tetmesh", summary="Tetrahedral mesh of a closed tagged surface (gmsh conforming or fTetWild).",
+                command=command, function=tetmesh_surface)

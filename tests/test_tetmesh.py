@@ -1,0 +1,145 @@
+"""tetmesh: conforming (gmsh) and tetwild (fTetWild) engines, tags, sizes, regions."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cardiomesh_cli import topology
+from cardiomesh_cli.cli import main
+from cardiomesh_cli.io import read_mesh
+from cardiomesh_cli.mesh import Surface
+from cardiomesh_cli.quality import tet_quality
+from cardiomesh_cli.volume import compare_tag_areas, tet_mesh_problems, tetmesh, unique_rows
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+@pytest.fixture(scope="module")
+def wall():
+    return read_mesh(DATA / "lv_ellipsoid_wall.vtp")
+
+
+def boundary_is_surface(m, s) -> bool:
+    """The tets' boundary faces are exactly the input triangles (as vertex sets)."""
+    bnd, _ = topology.tet_boundary_faces(m.cells)
+    a = np.sort(bnd, axis=1)
+    b = np.sort(s.triangles, axis=1)
+    return len(a) == len(b) and np.array_equal(a[np.lexsort(a.T[::-1])], b[np.lexsort(b.T[::-1])])
+
+
+def test_conforming_keeps_surface_and_tags(wall):
+    m, engine, _ = tetmesh(wall, size=1.5, engine="auto", volume_tag=8)
+    assert engine == "conforming"
+    assert np.array_equal(m.points[:wall.n_points], wall.points)      # bit-exact vertices
+    assert np.array_equal(m.faces, wall.triangles) and np.array_equal(m.face_tags, wall.tags)
+    assert boundary_is_surface(m, wall)
+    for t, (a_in, a_out) in compare_tag_areas(wall, m).items():
+        assert t in (5, 6, 7) and a_out == pytest.approx(a_in, rel=1e-12)
+    vol = topology.tet_volumes(m.points, m.cells)
+    assert vol.min() > 0 and vol.sum() == pytest.approx(topology.signed_volume(wall.points, wall.triangles), rel=1e-9)
+    assert set(m.volume_tags.tolist()) == {8}
+    assert tet_mesh_problems(m) == []
+    assert tet_quality(m.points, m.cells).min() > 0.05
+
+
+def test_conforming_size_controls_interior_and_is_deterministic(wall):
+    fine, _, _ = tetmesh(wall, size=1.0, engine="conforming")
+    coarse, _, _ = tetmesh(wall, size=3.0, engine="conforming")
+    assert fine.n_cells > 2.5 * coarse.n_cells
+    again, _, _ = tetmesh(wall, size=1.0, engine="conforming")
+    assert np.array_equal(fine.cells, again.cells) and np.array_equal(fine.points, again.points)
+    # interior edges follow the requested size
+    e = np.sort(fine.cells[:, [[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]].reshape(-1, 2), axis=1)
+    _, _, first = unique_rows(e)
+    e = e[first]
+    interior = (e >= wall.n_points).all(axis=1)
+    L = np.linalg.norm(fine.points[e[interior, 0]] - fine.points[e[interior, 1]], axis=1)
+    assert 0.7 < np.median(L) < 1.5
+
+
+def test_size_array_is_interpolated_inside():
+    endo = read_mesh(DATA / "lv_ellipsoid_endo_closed.vtp")
+    x = endo.points[:, 0]
+    endo.point_data["h"] = np.where(x > 10, 0.7, 2.5)
+    m, engine, _ = tetmesh(endo, size_values=endo.point_data["h"], engine="conforming")
+    c = m.points[m.cells].mean(axis=1)
+    vol = topology.tet_volumes(m.points, m.cells)
+    # mean tet volume ~ h^3 / (6 sqrt 2): much smaller near the fine end
+    fine_v = vol[c[:, 0] > 14].mean()
+    coarse_v = vol[c[:, 0] < 0].mean()
+    assert fine_v * 8 < coarse_v
+    assert boundary_is_surface(m, endo)
+
+
+def test_nested_and_separate_regions_get_separate_volume_tags():
+    endo = read_mesh(DATA / "lv_ellipsoid_endo_closed.vtp")
+    epi = read_mesh(DATA / "lv_ellipsoid_epi_closed.vtp")
+    c = endo.points.mean(0)
+    inner = c + 0.8 * (endo.points - c)         # strictly inside the epicardium
+    far = epi.points + [0.0, 40.0, 0.0]         # a second body side by side
+    pts = np.vstack([epi.points, inner, far])
+    tris = np.vstack([epi.triangles, endo.triangles + epi.n_points, epi.triangles + epi.n_points + endo.n_points])
+    tags = np.concatenate([epi.tags, endo.tags, epi.tags + 10])
+    s = Surface(pts, tris, tags)
+    m, engine, _ = tetmesh(s, size=2.0, engine="conforming", volume_tag=20)
+    assert sorted(set(m.volume_tags.tolist())) == [20, 21, 22]
+    v = {t: topology.tet_volumes(m.points, m.cells[m.volume_tags == t]).sum() for t in (20, 21, 22)}
+    v_epi = topology.signed_volume(epi.points, epi.triangles)
+    v_in = topology.signed_volume(inner, endo.triangles)
+    assert v[20] == pytest.approx(v_epi - v_in, rel=1e-9)    # the shell between epi and endo
+    assert v[21] == pytest.approx(v_in, rel=1e-9)            # the cavity
+    assert v[22] == pytest.approx(v_epi, rel=1e-9)           # the body beside
+    # the inner surface is an interface shared by the shell and the cavity
+    assert tet_mesh_problems(m) == []
+
+
+def test_tetwild_transfers_tags_with_areas_within_2_percent(wall):
+    m, engine, notes = tetmesh(wall, size=3.0, engine="tetwild", threads=2, max_opt_iter=5)
+    assert engine == "tetwild"
+    assert set(np.unique(m.face_tags)) == {5, 6, 7}
+    for t, (a_in, a_out) in compare_tag_areas(wall, m).items():
+        assert a_out == pytest.approx(a_in, rel=0.02), t
+    vol = topology.tet_volumes(m.points, m.cells)
+    assert vol.min() > 0
+    assert vol.sum() == pytest.approx(topology.signed_volume(wall.points, wall.triangles), rel=0.01)
+    # the tagged faces are the whole boundary
+    assert boundary_is_surface(m, Surface(m.points, m.faces))
+    assert tet_mesh_problems(m) == []
+
+
+def test_cli_tetmesh_writes_tagged_mesh(tmp_path):
+    out = tmp_path / "lv.vtu"
+    rc = main(["tetmesh", str(DATA / "lv_ellipsoid_wall.vtp"), "--size", "2", "--volume-tag", "8", "-o", str(out)])
+    assert rc == 0
+    m = read_mesh(out)
+    assert set(np.unique(m.volume_tags)) == {8} and set(np.unique(m.face_tags)) == {5, 6, 7}
+    assert m.n_faces == 2174
+    side = json.loads((tmp_path / "lv.vtu.json").read_text())
+    assert "conforming" in json.dumps(side)
+
+
+def test_cli_auto_uses_tetwild_on_self_intersecting_surface(tmp_path, capsys):
+    out = tmp_path / "si.vtu"
+    rc = main(["tetmesh", str(DATA / "bad" / "self_intersecting_wall.vtp"), "--size", "3", "--threads", "2", "-o", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert "tetwild" in err and "self-intersecting" in err
+    m = read_mesh(out)
+    assert topology.tet_volumes(m.points, m.cells).min() > 0
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--size-array", "nope"], "no point array"),
+    (["--conforming"], "not closed"),
+    (["--size", "-1"], "positive"),
+])
+def test_cli_tetmesh_rejects_bad_input(tmp_path, capsys, args, message):
+    src = DATA / ("bad/open_hole.vtp" if "--conforming" in args else "lv_ellipsoid_wall.vtp")
+    out = tmp_path / "o.vtu"
+    rc = main(["tetmesh", str(src), *args, "-o", str(out)])
+    assert rc == 2 and not out.exists()
+    assert message in capsys.readouterr().err
