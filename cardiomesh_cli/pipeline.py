@@ -381,6 +381,8 @@ def load_pipeline(path: str | Path, overrides: dict | None = None) -> Pipeline:
         options, shown = {}, {}
         for name, value in opts_raw.items():
             prm = _find_param(cmd, str(name))
+            if prm is None and str(name).replace("-", "_") in out_names:
+                prm = params[str(name).replace("-", "_")]
             if prm is None or prm.name in out_names:
                 why = "is an output: the pipeline sets it (use 'save:' to keep a file)" if prm is not None else "unknown option"
                 raise _err(spec_path, f"{where}: {why} {str(name)!r}",

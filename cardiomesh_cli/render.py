@@ -219,7 +219,10 @@ def render(mesh, output: str | Path | None = None, *, color: str = "tags", view:
         color = "none"
     import pyvista as pv
 
-    p = pv.Plotter(off_screen=True, window_size=list(size), lighting="three lights")
+    legend_items, colorbar = None, None
+    width, height = size
+    side = int(round(width * LEGEND_FRACTION)) if legend and color != "none" else 0
+    p = pv.Plotter(off_screen=True, window_size=[width - side, height], lighting="three lights")
     p.set_background([c / 255 for c in BACKGROUND])
     common = dict(show_edges=edges, edge_color=(0.15, 0.15, 0.15), line_width=0.5,
                   lighting=lighting, smooth_shading=False, specular=0.0, ambient=0.25, diffuse=0.75)
@@ -233,13 +236,7 @@ def render(mesh, output: str | Path | None = None, *, color: str = "tags", view:
             rgb = np.array([cmap[int(t)] for t in tags], np.uint8) if len(tags) else np.zeros((0, 3), np.uint8)
             poly.cell_data["_rgb"] = rgb
             p.add_mesh(poly, scalars="_rgb", rgb=True, preference="cell", **common)
-        if legend:
-            labels = [[f"tag {t}", [c / 255 for c in rgb]] for t, rgb in cmap.items()]
-            leg = p.add_legend(labels, bcolor=(1, 1, 1), border=True,
-                               size=(0.16, min(0.06 * len(labels) + 0.04, 0.9)), loc="upper right", face="rectangle")
-            leg.UseBackgroundOn()
-            leg.SetBackgroundColor(1.0, 1.0, 1.0)
-            leg.SetBackgroundOpacity(1.0)
+        legend_items = [(f"tag {t}", rgb) for t, rgb in cmap.items()]
     elif color == "none":
         for poly, _, _ in pieces:
             p.add_mesh(poly, color=(0.8, 0.8, 0.8), **common)
@@ -258,22 +255,20 @@ def render(mesh, output: str | Path | None = None, *, color: str = "tags", view:
         if clim[0] == clim[1]:
             clim[1] = clim[0] + 1e-12
         first = True
+        colorbar = (color, clim)
         for poly, _, _ in pieces:
             if color not in poly.point_data and color not in poly.cell_data:
                 p.add_mesh(poly, color=(0.8, 0.8, 0.8), **common)
                 continue
-            p.add_mesh(poly, scalars=color, cmap="viridis", clim=clim, show_scalar_bar=legend and first,
-                       scalar_bar_args={"title": color, "color": "black", "vertical": True,
-                                        "position_x": 0.86, "position_y": 0.1, "height": 0.8, "width": 0.08},
-                       **common)
+            p.add_mesh(poly, scalars=color, cmap="viridis", clim=clim, show_scalar_bar=False, **common)
             first = False
     if title:
         p.add_text(title, position="upper_left", font_size=10, color="black")
     if clip is not None and view == "iso":  # look at the cut face
         nrm = clip[1]
         up = np.array([0.0, 0.0, 1.0]) if abs(nrm[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        side = np.cross(up, nrm)
-        p.view_vector(nrm + 0.35 * side / np.linalg.norm(side) + 0.35 * up, viewup=up)
+        across = np.cross(up, nrm)
+        p.view_vector(nrm + 0.35 * across / np.linalg.norm(across) + 0.35 * up, viewup=up)
     else:
         _set_view(p, view)
     p.reset_camera()
@@ -281,9 +276,50 @@ def render(mesh, output: str | Path | None = None, *, color: str = "tags", view:
     img = p.screenshot(return_img=True)
     p.close()
     img = np.asarray(img)[..., :3].copy()
+    if side:
+        img = _compose(img, width, height, legend_items, colorbar if color not in ("tags", "none") else None)
     if output is not None:
         write_png(img, output)
     return img
+
+
+LEGEND_FRACTION = 0.2
+
+
+def _compose(img3d: np.ndarray, width: int, height: int, legend_items=None, colorbar=None) -> np.ndarray:
+    """The 3D picture on the left and, in a column on the right, the tag legend
+    (exact tag colours) or the colour bar, drawn by matplotlib (Agg)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
+
+    dpi = 100
+    fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, facecolor=[c / 255 for c in BACKGROUND])
+    canvas = FigureCanvasAgg(fig)
+    w3 = img3d.shape[1] / width
+    ax = fig.add_axes([0, 0, w3, 1])
+    ax.imshow(img3d, interpolation="nearest", aspect="auto")
+    ax.set_axis_off()
+    fs = max(6, min(11, height / 40))
+    if legend_items:
+        handles = [Patch(facecolor=[c / 255 for c in rgb], edgecolor="none", label=label) for label, rgb in legend_items]
+        fig.legend(handles=handles, loc="center left", bbox_to_anchor=(w3, 0.5), frameon=False, fontsize=fs,
+                   handlelength=1.2, handleheight=1.2, borderaxespad=0.3)
+    if colorbar is not None:
+        import matplotlib.cm as cm
+        from matplotlib.colors import Normalize
+
+        name, clim = colorbar
+        cax = fig.add_axes([w3 + 0.03, 0.12, 0.045, 0.76])
+        fig.colorbar(cm.ScalarMappable(norm=Normalize(*clim), cmap="viridis"), cax=cax)
+        cax.tick_params(labelsize=fs * 0.85)
+        cax.set_title(name, fontsize=fs)
+    canvas.draw()
+    out = np.asarray(canvas.buffer_rgba())[..., :3].copy()
+    return out
 
 
 def write_png(img: np.ndarray, output: str | Path) -> Path:

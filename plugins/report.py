@@ -161,7 +161,7 @@ def mesh_section(mesh, path: Path, *, size_array: str | None = None, picture_siz
 
             raise InputError(f"no array {field!r} for the size-field picture", path,
                              hint="arrays: " + (", ".join(names) or "none"))
-        pics.append((f"size field {field!r}", render(mesh, color=field, size=picture_size)))
+        pics.append((f"size field {field}", render(mesh, color=field, size=picture_size)))
     sec["pictures"] = [(label, _png_b64(img)) for label, img in pics]
     colors = tag_colors([r["tag"] for r in rows]) if rows else {}
     for r in rows:

@@ -1,0 +1,234 @@
+"""cardiomesh run: spec checking (exit 2 before anything runs), in-memory steps,
+saved outputs only, third-party commands as steps."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import DATA, ROOT
+
+WALL = DATA / "lv_ellipsoid_wall.vtp"
+SOUP = DATA / "bad" / "duplicate_vertices.vtp"
+
+
+def write_spec(tmp_path: Path, text: str, name: str = "p.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+BASIC = f"""
+name: basic
+vars:
+  data: {DATA}
+  factor: 2
+steps:
+  - id: fixed
+    run: repair
+    in: ${{data}}/bad/duplicate_vertices.vtp
+  - id: big
+    run: convert
+    in: "@fixed"
+    with: {{scale: "${{factor}}"}}
+    save: big.vtp
+  - id: gmsh
+    run: convert
+    in: "@big"
+    with: {{msh-version: "2.2"}}
+    save: big.msh
+"""
+
+
+def test_pipeline_runs_in_memory_and_saves_only_the_kept_outputs(cli, tmp_path, monkeypatch):
+    from cardiomesh_cli import topology
+    from cardiomesh_cli.io import read_mesh, vtkio
+
+    calls = []
+    real = vtkio.write_vtk
+    monkeypatch.setattr(vtkio, "write_vtk", lambda m, p, f=None: (calls.append(Path(p)), real(m, p, f))[1])
+    spec = write_spec(tmp_path, BASIC)
+    out = tmp_path / "out"
+    r = cli("run", spec, "-o", out, "--set", "factor=3")
+    assert r.code == 0, r.err
+    assert sorted(p.name for p in out.iterdir()) == ["big.msh", "big.msh.json", "big.vtp", "big.vtp.json"]
+    # only the saved VTP went through the VTK writer: the repaired intermediate stayed in memory
+    assert len(calls) == 1 and calls[0].parent == out
+    src = read_mesh(SOUP)
+    big = read_mesh(out / "big.vtp")
+    # repaired (merged vertices: closed) and scaled by 3 (volume x 27)
+    assert big.n_points == 434 and big.n_cells == src.n_cells
+    assert (topology.edge_info(big.triangles).counts == 2).all()
+    fixed_vol = 3806.0
+    assert topology.signed_volume(big.points, big.triangles) == pytest.approx(27 * fixed_vol, rel=0.01)
+    msh = read_mesh(out / "big.msh")
+    assert np.allclose(msh.points, big.points) and (msh.triangles == big.triangles).all()
+    assert (out / "big.msh").read_text().startswith("$MeshFormat\n2.2")
+
+
+def test_pipeline_result_equals_the_commands_run_one_by_one(cli, tmp_path):
+    from cardiomesh_cli.io import read_mesh
+
+    spec = write_spec(tmp_path, BASIC)
+    assert cli("run", spec, "-o", tmp_path / "p").code == 0
+    a, b = tmp_path / "a.vtp", tmp_path / "b.vtp"
+    assert cli("repair", SOUP, "-o", a).code == 0
+    assert cli("convert", a, b, "--scale", "2").code == 0
+    x, y = read_mesh(tmp_path / "p" / "big.vtp"), read_mesh(b)
+    assert (x.points == y.points).all() and (x.triangles == y.triangles).all()
+
+
+def test_dry_run_prints_the_plan_and_writes_nothing(cli, tmp_path):
+    spec = write_spec(tmp_path, BASIC)
+    out = tmp_path / "out"
+    r = cli("run", spec, "-o", out, "--dry-run")
+    assert r.code == 0, r.err
+    for word in ("fixed", "repair", "big", "convert", "big.msh", "--scale"):
+        assert word in r.out
+    assert not out.exists()
+    r = cli("run", spec, "--dry-run", "--json", "--set", "factor=5")
+    plan = r.json()
+    assert [s["id"] for s in plan["steps"]] == ["fixed", "big", "gmsh"]
+    assert plan["steps"][1]["inputs"] == ["@fixed"] and plan["steps"][1]["options"] == {"scale": "5"}
+    assert plan["steps"][2]["save"] == {"output": "big.msh"}
+
+
+@pytest.mark.parametrize("mutation, expect", [
+    (("run: convert\n    in: \"@big\"", "run: convertt\n    in: \"@big\""), ["unknown command 'convertt'", "repair", "convert"]),
+    (("msh-version: \"2.2\"", "msh-versio: \"2.2\""), ["unknown option 'msh-versio'", "msh-version", "scale", "drop-tags"]),
+    (("bad/duplicate_vertices.vtp", "bad/no_such_file.vtp"), ["file not found", "no_such_file.vtp"]),
+    (("in: \"@fixed\"", "in: \"@gmsh\""), ["@gmsh refers to a later step"]),
+    (("in: \"@fixed\"", "in: \"@nothing\""), ["@nothing refers to no earlier step", "earlier steps: fixed"]),
+    (("\"${factor}\"", "\"${factr}\""), ["unknown variable ${factr}", "factor"]),
+    (("in: \"@fixed\"", "in: @fixed"), ["not valid YAML", "quote references"]),
+    (("with: {scale: \"${factor}\"}", "with: {scale: abc}"), ["step 2 (big: convert)", "scale"]),
+    (("with: {scale: \"${factor}\"}", "with: {output: x.vtp}"), ["is an output"]),
+    (("  - id: gmsh", "  - id: big"), ["step id 'big' is used twice"]),
+])
+def test_bad_spec_exits_2_naming_the_problem_before_anything_runs(cli, tmp_path, mutation, expect):
+    old, new = mutation
+    assert old in BASIC
+    spec = write_spec(tmp_path, BASIC.replace(old, new, 1))
+    out = tmp_path / "out"
+    r = cli("run", spec, "-o", out)
+    assert r.code == 2, r.err
+    line = r.err.strip().splitlines()[-1]
+    assert line.startswith("error: ") and str(spec) in line
+    for word in expect:
+        assert word in line, line
+    assert "repair" not in r.err.split("error:")[0] or "merged" not in r.err  # step 1 never ran
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_unknown_set_variable_and_malformed_set(cli, tmp_path):
+    spec = write_spec(tmp_path, BASIC)
+    r = cli("run", spec, "--set", "nope=1", "--dry-run")
+    assert r.code == 2 and "no variable 'nope'" in r.err and "factor" in r.err
+    r = cli("run", spec, "--set", "factor", "--dry-run")
+    assert r.code == 2 and "KEY=VALUE" in r.err
+
+
+def test_failing_step_writes_nothing_and_names_the_step(cli, tmp_path):
+    spec = write_spec(tmp_path, f"""
+steps:
+  - id: first
+    run: convert
+    in: {WALL}
+    save: first.vtp
+  - id: broken
+    run: repair
+    in: {DATA}/bad/nonmanifold_edge.vtp
+    save: fixed.vtp
+""")
+    out = tmp_path / "out"
+    r = cli("run", spec, "-o", out)
+    assert r.code == 2
+    line = r.err.strip().splitlines()[-1]
+    assert "step 2 (broken: repair)" in line and "non-manifold" in line
+    # all or nothing: the first step's saved output is not written either, and no work folder is left
+    assert list(out.iterdir()) == []
+
+
+def test_saved_output_may_not_overwrite_a_pipeline_input(cli, tmp_path):
+    src = tmp_path / "wall.vtp"
+    src.write_bytes(WALL.read_bytes())
+    spec = write_spec(tmp_path, f"steps:\n  - run: convert\n    in: {src}\n    save: wall.vtp\n")
+    r = cli("run", spec, "-o", tmp_path)
+    assert r.code == 2 and "overwrite a pipeline input" in r.err
+    assert src.read_bytes() == WALL.read_bytes()
+
+
+def test_variables_nest_and_spec_dir_is_builtin(cli, tmp_path):
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / "wall.vtp").write_bytes(WALL.read_bytes())
+    spec = write_spec(tmp_path, """
+vars:
+  root: ${spec_dir}/in
+  subject: wall
+  file: ${root}/${subject}.vtp
+steps:
+  - run: convert
+    in: ${file}
+    save: ${subject}.msh
+""")
+    r = cli("run", spec, "-o", tmp_path / "o")
+    assert r.code == 0, r.err
+    assert (tmp_path / "o" / "wall.msh").is_file()
+
+
+@pytest.fixture(scope="module")
+def hello_path(tmp_path_factory):
+    pkg = ROOT / "tests" / "thirdparty" / "cardiomesh-hello"
+    if not pkg.is_dir():
+        pytest.fail("tests/thirdparty/cardiomesh-hello is missing")
+    target = tmp_path_factory.mktemp("site")
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
+                    "--target", str(target), str(pkg)], check=True, capture_output=True,
+                   cwd=tmp_path_factory.mktemp("build"))
+    return target
+
+
+def test_third_party_command_is_a_pipeline_step(hello_path, tmp_path):
+    from cardiomesh_cli.io import read_mesh
+
+    spec = write_spec(tmp_path, f"""
+name: thirdparty
+steps:
+  - id: scaled
+    run: hello scale
+    in: {WALL}
+    with: {{factor: 1.5}}
+  - run: hello.scale
+    in: "@scaled"
+    with: {{factor: 2}}
+    save: big.vtu
+""")
+    env = dict(os.environ, PYTHONPATH=str(hello_path) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    r = subprocess.run([sys.executable, "-m", "cardiomesh_cli", "run", str(spec), "-o", str(tmp_path / "o")],
+                       capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    a, b = read_mesh(WALL), read_mesh(tmp_path / "o" / "big.vtu")
+    assert np.allclose(b.points, a.points * 3.0) and (b.tags == a.tags).all()
+    rec = json.loads((tmp_path / "o" / "big.vtu.json").read_text())["provenance"]["step"]
+    assert rec["command"] == "hello scale" and rec["options"] == {"factor": 2}
+    assert rec["upstream"][0]["options"] == {"factor": 1.5}
+    # an unknown option of the third-party command lists that command's options
+    bad = write_spec(tmp_path, spec.read_text().replace("factor: 2", "fator: 2"), "bad.yaml")
+    r = subprocess.run([sys.executable, "-m", "cardiomesh_cli", "run", str(bad), "--dry-run"],
+                       capture_output=True, text=True, env=env)
+    assert r.returncode == 2 and "unknown option 'fator'" in r.stderr and "factor" in r.stderr
+
+
+def test_example_pipelines_parse(cli):
+    """Every example pipeline file is a valid spec against the installed commands."""
+    from cardiomesh_cli.pipeline import load_pipeline
+
+    for spec in sorted((ROOT / "examples").glob("*.yaml")):
+        pipe = load_pipeline(spec)
+        assert pipe.saved, spec
