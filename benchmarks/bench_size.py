@@ -1,0 +1,247 @@
+"""Timing of curvature, extend, thickness, thicken and size at ~10k / ~100k / ~1M triangles.
+
+    .venv/bin/python benchmarks/bench_size.py [--sizes 10k,100k,1M] [--timeout 300]
+    CARDIOMESH_VMTK_PYTHON=/work/vmtk-venv/bin/python .venv/bin/python benchmarks/bench_size.py
+
+Every command runs file to file in a subprocess (start-up and I/O included), as
+does the vmtk script on the same input when ``CARDIOMESH_VMTK_PYTHON`` names a
+Python with vmtk 1.5.2; the last column is vmtk time / cardiomesh time.  A second
+table compares the harmonic solve of ``extend`` with the bare factorisation +
+solve it performs, and a third the thickness reached by thickening (cardiomesh
+vs vmtksurfacethickening) on the thin sphere pair.
+
+Inputs (generated): a sphere pair (outer r = 12, inner r = 10 shifted by 1.5, so
+the wall is 0.5 thick on one side; tags 1 inner, 2 outer) and a sphere with tag 1
+on z > 0 where the array is known, tag 2 below.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+CARDIOMESH = [sys.executable, "-m", "cardiomesh_cli"]
+
+
+def parse_size(text: str) -> int:
+    t = text.strip().lower()
+    mult = 1
+    if t.endswith("k"):
+        mult, t = 1_000, t[:-1]
+    elif t.endswith("m"):
+        mult, t = 1_000_000, t[:-1]
+    return int(float(t) * mult)
+
+
+def uv_sphere(n_tris: int, radius: float, centre=(0.0, 0.0, 0.0), inward: bool = False):
+    import pyvista as pv
+
+    r = max(8, int(round((n_tris / 2) ** 0.5)))
+    s = pv.Sphere(radius=radius, center=centre, theta_resolution=r, phi_resolution=r)
+    F = np.asarray(s.regular_faces, np.int64)
+    return np.asarray(s.points, float), (F[:, ::-1].copy() if inward else F)
+
+
+def make_shell(n_tris: int):
+    from cardiomesh_cli.mesh import Surface
+
+    Po, Fo = uv_sphere(n_tris // 2, 12.0)
+    Pi, Fi = uv_sphere(n_tris // 2, 10.0, (1.5, 0.0, 0.0), inward=True)
+    return Surface(np.vstack([Po, Pi]), np.vstack([Fo, Fi + len(Po)]),
+                   np.r_[np.full(len(Fo), 2), np.full(len(Fi), 1)].astype(np.int32))
+
+
+def make_cap_sphere(n_tris: int):
+    from cardiomesh_cli.mesh import Surface
+
+    P, F = uv_sphere(n_tris, 10.0)
+    tags = np.where(P[F].mean(1)[:, 2] > 0, 1, 2).astype(np.int32)
+    s = Surface(P, F, tags)
+    s.point_data["f"] = P[:, 0] + 0.1 * P[:, 1] ** 2
+    return s
+
+
+def run(cmd, timeout):
+    t = time.perf_counter()
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return None, f"timeout > {timeout:.0f} s"
+    dt = time.perf_counter() - t
+    if p.returncode != 0:
+        last = (p.stderr.strip().splitlines() or ["?"])[-1]
+        return None, f"failed (rc {p.returncode}): {last[:90]}"
+    return dt, ""
+
+
+def vmtk_cmd(script: str, *args: str):
+    py = os.environ.get("CARDIOMESH_VMTK_PYTHON")
+    if not py:
+        return None
+    vmtk = Path(py).parent / "vmtk"
+    return [py, str(vmtk), script, *args]
+
+
+def bench_commands(sizes, timeout, work: Path):
+    from cardiomesh_cli.fields import surface_thickness
+    from cardiomesh_cli.io import write_mesh
+
+    rows = []
+    for n in sizes:
+        shell = make_shell(n)
+        shell.point_data["thickness"] = surface_thickness(shell.points, shell.triangles, shell.tags, [1], [2]).thickness
+        shell_f = work / f"shell_{n}.vtp"
+        write_mesh(shell, shell_f)
+        cap = make_cap_sphere(n)
+        cap_f = work / f"cap_{n}.vtp"
+        write_mesh(cap, cap_f)
+        o = lambda name: str(work / f"{name}_{n}.vtp")  # noqa: E731
+        cases = [
+            ("thickness", [*CARDIOMESH, "thickness", str(shell_f), "--internal", "1", "--external", "2", "-o", o("t")],
+             vmtk_cmd("vmtksurfacethickness", "-ifile", str(shell_f), "-internalwallids", "1", "-externalwallids", "2",
+                      "-ofile", o("vt")), shell.n_cells),
+            ("extend", [*CARDIOMESH, "extend", str(cap_f), "--arrays", "f", "--from-tags", "1", "-o", o("e")],
+             vmtk_cmd("vmtksurfaceharmonicextension", "-ifile", str(cap_f), "-iarrays", "f", "-extensionids", "2",
+                      "-ofile", o("ve")), cap.n_cells),
+            ("thicken", [*CARDIOMESH, "thicken", str(shell_f), "--min", "1.5", "--skip-self-intersections", "-o", o("k")],
+             vmtk_cmd("vmtksurfacethickening", "-ifile", str(shell_f), "-thicknessarray", "thickness",
+                      "-threshold", "1.5", "-ofile", o("vk")), shell.n_cells),
+            ("curvature", [*CARDIOMESH, "curvature", str(cap_f), "--kind", "mean", "--name", "c", "-o", o("c")],
+             vmtk_cmd("vmtksurfacecurvature", "-ifile", str(cap_f), "-type", "mean", "-ofile", o("vc")),
+             cap.n_cells),
+            ("size combine", [*CARDIOMESH, "size", "combine", str(shell_f), "--term", "thickness:alpha=0.5,min=0.3,max=2",
+                              "--term", "thickness:alpha=2,beta=-0.5,min=0.3,max=2", "--smooth-name", "hs",
+                              "-o", o("h")], None, shell.n_cells),
+        ]
+        for name, ours, theirs, ntri in cases:
+            t_ours, err = run(ours, timeout)
+            t_vmtk, verr = (None, "vmtk not available") if theirs is None else run(theirs, timeout)
+            if theirs is None and name == "size combine":
+                verr = "no batch equivalent (vmtksurfaceresolution needs a window)"
+            ratio = f"{t_vmtk / t_ours:.1f}×" if (t_ours and t_vmtk) else "–"
+            rows.append((name, ntri, t_ours, err, t_vmtk, verr, ratio))
+            print(f"{name} {ntri}: ours {t_ours} {err} vmtk {t_vmtk} {verr}", file=sys.stderr, flush=True)
+    return rows
+
+
+def bench_solver(sizes):
+    """extend's harmonic solve vs the bare factorisation + solve of the same system."""
+    import scipy.sparse.linalg as sla
+
+    from cardiomesh_cli.fields import harmonic_extend
+
+    rows = []
+    for n in sizes:
+        s = make_cap_sphere(n)
+        vals = np.stack([s.point_data["f"], s.points[:, 1], s.points[:, 2]], 1)
+        t = time.perf_counter()
+        res = harmonic_extend(s.points, s.triangles, s.tags, vals, [1])
+        t_ext = time.perf_counter() - t
+        # the bare work: Laplacian, Dirichlet elimination, one factorisation, three solves
+        import robust_laplacian
+
+        t = time.perf_counter()
+        L, _M = robust_laplacian.mesh_laplacian(s.points, s.triangles)
+        L = L.tocsr()
+        known = np.zeros(s.n_points, bool)
+        known[s.triangles[s.tags == 1].ravel()] = True
+        free = np.flatnonzero(~known)
+        fixed = np.flatnonzero(known)
+        A = L[free][:, free].tocsc()
+        rhs = -(L[free][:, fixed] @ vals[fixed])
+        solve = sla.factorized(A)
+        x = np.stack([solve(rhs[:, k]) for k in range(rhs.shape[1])], 1)
+        t_bare = time.perf_counter() - t
+        err = float(np.abs(x - res.values[free]).max())
+        rows.append((s.n_cells, t_ext, t_bare, t_ext / t_bare, err))
+        print(f"solver {s.n_cells}: {t_ext:.3f} vs bare {t_bare:.3f}", file=sys.stderr, flush=True)
+    return rows
+
+
+def bench_thickening_quality(work: Path, timeout: float):
+    """Thickness reached (min / fraction below 0.99 σ) on the thin sphere pair and the LV wall."""
+    from cardiomesh_cli.fields import surface_thickness, thicken_points
+    from cardiomesh_cli.io import read_mesh, write_mesh
+
+    rows = []
+    data = ROOT.parent / "shared" / "data"
+    cases = [("sphere pair (0.5 → σ 1.5)", make_shell(20_000), [1], [2], 1.5)]
+    lv_path = data / "lv_ellipsoid_wall.vtp"
+    if lv_path.exists():
+        cases.append(("LV ellipsoid wall (σ 5)", read_mesh(lv_path), [6], [7], 5.0))
+    for label, s, ints, ext, sigma in cases:
+        rec = lambda P: surface_thickness(P, s.triangles, s.tags, ints, ext).thickness  # noqa: E731
+        tau = rec(s.points)
+        thin = tau < sigma
+        one = rec(thicken_points(s.points, s.triangles, tau, sigma).points)
+        many = rec(thicken_points(s.points, s.triangles, tau, sigma, iterations=6, recompute=rec).points)
+        entry = [label, (one[thin].min() / sigma, (one[thin] < 0.99 * sigma).mean()),
+                 (many[thin].min() / sigma, (many[thin] < 0.99 * sigma).mean()), None]
+        cmd = None
+        s2 = s.copy()
+        s2.point_data["thickness"] = tau
+        f = work / f"q_{len(rows)}.vtp"
+        write_mesh(s2, f)
+        out = work / f"q_{len(rows)}_vmtk.vtp"
+        cmd = vmtk_cmd("vmtksurfacethickening", "-ifile", str(f), "-thicknessarray", "thickness",
+                       "-threshold", str(sigma), "-entityidsarray", "CellEntityIds", "-ofile", str(out))
+        if cmd is not None:
+            dt, err = run(cmd, timeout)
+            if dt is not None:
+                v = read_mesh(out)
+                if v.n_points == s.n_points:
+                    vt = rec(v.points)
+                    entry[3] = (vt[thin].min() / sigma, (vt[thin] < 0.99 * sigma).mean())
+        rows.append(entry)
+    return rows
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="10k,100k,1M", help="comma-separated triangle counts (10k, 100k, 1M)")
+    ap.add_argument("--timeout", type=float, default=300.0, help="seconds per command")
+    ap.add_argument("--skip", default="", help="comma-separated parts to skip: commands, solver, quality")
+    a = ap.parse_args()
+    sizes = [parse_size(s) for s in a.sizes.split(",") if s.strip()]
+    skip = {s.strip() for s in a.skip.split(",") if s.strip()}
+    from rich.console import Console
+    from rich.table import Table
+
+    con = Console()
+    with tempfile.TemporaryDirectory(prefix="bench_size_") as tmp:
+        work = Path(tmp)
+        if "commands" not in skip:
+            t = Table(title="cardiomesh vs vmtk 1.5.2 (file to file, subprocess, seconds)")
+            for c in ("command", "triangles", "cardiomesh s", "vmtk s", "vmtk / cardiomesh", "note"):
+                t.add_column(c)
+            for name, ntri, to, err, tv, verr, ratio in bench_commands(sizes, a.timeout, work):
+                t.add_row(name, f"{ntri:,}", f"{to:.2f}" if to else err, f"{tv:.2f}" if tv else "–", ratio,
+                          verr if not tv else "")
+            con.print(t)
+        if "solver" not in skip:
+            t = Table(title="extend: harmonic solve vs bare factorisation + solve (3 components, in process)")
+            for c in ("triangles", "extend s", "bare s", "ratio", "max |diff|"):
+                t.add_column(c)
+            for ntri, te, tb, r, e in bench_solver(sizes):
+                t.add_row(f"{ntri:,}", f"{te:.3f}", f"{tb:.3f}", f"{r:.2f}", f"{e:.1e}")
+            con.print(t)
+        if "quality" not in skip:
+            t = Table(title="thickening: min thickness / σ and fraction of the thin region below 0.99 σ (α = 1)")
+            for c in ("case", "cardiomesh 1 pass", "cardiomesh iterated", "vmtksurfacethickening"):
+                t.add_column(c)
+            fmt = lambda v: "–" if v is None else f"{v[0]:.3f} / {100 * v[1]:.1f}%"  # noqa: E731
+            for label, one, many, vm in bench_thickening_quality(work, a.timeout):
+                t.add_row(label, fmt(one), fmt(many), fmt(vm))
+            con.print(t)
+
+
+if __name__ == "__main__":
+    main()
