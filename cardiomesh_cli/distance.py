@@ -101,12 +101,14 @@ def _segment_distance(P, A, B):
     return np.einsum("...i,...i->...", D, D), C
 
 
-def point_polyline_distance(points, poly_points, segments, chunk: int = 50_000):
+def point_polyline_distance(points, poly_points, segments, chunk: int = 50_000, upper_bound: float | None = None):
     """Unsigned distance from each point to a set of segments.
 
     ``segments`` is (k, 2) indices into ``poly_points``.  Returns ``(d, closest)``.
     Exact (up to rounding): candidates come from a KD-tree on segment midpoints and
-    are accepted only when no other segment can be closer.
+    are accepted only when no other segment can be closer.  With ``upper_bound``,
+    points farther than it get ``inf`` (and closest NaN) — much faster when only a
+    neighbourhood matters.
     """
     from scipy.spatial import cKDTree
 
@@ -123,9 +125,14 @@ def point_polyline_distance(points, poly_points, segments, chunk: int = 50_000):
     d2 = np.empty(n)
     closest = np.empty((n, 3))
     workers = _n_workers()
+    far = np.zeros(n, bool)
+    if upper_bound is not None:
+        md0, _ = tree.query(P, k=1, distance_upper_bound=float(upper_bound) + half, workers=workers)
+        far = ~np.isfinite(md0)
     for lo in range(0, n, chunk):
         hi = min(n, lo + chunk)
         todo = np.arange(lo, hi)
+        todo = todo[~far[todo]]
         kk = min(k, 32)
         while todo.size:
             q = P[todo]
@@ -151,6 +158,8 @@ def point_polyline_distance(points, poly_points, segments, chunk: int = 50_000):
             ok = md[:, -1] >= np.sqrt(best) + half
             todo = todo[~ok]
             kk = min(k, kk * 4)
+    d2[far] = np.inf
+    closest[far] = np.nan
     return np.sqrt(d2), closest
 
 
@@ -211,10 +220,15 @@ def read_polylines(path: str | Path):
     cd = data.GetCellData()
     n_cells_lines = lines.GetNumberOfCells()
     for i in range(cd.GetNumberOfArrays()):
-        arr = cd.GetArray(i)
+        arr = cd.GetAbstractArray(i)
         if arr is None:
             continue
-        a = np.array(vtk_to_numpy(arr))
+        if arr.IsA("vtkStringArray"):
+            a = np.array([arr.GetValue(j) for j in range(arr.GetNumberOfValues())], dtype=object)
+        elif arr.IsA("vtkDataArray"):
+            a = np.array(vtk_to_numpy(arr))
+        else:
+            continue
         if a.shape[0] != data.GetNumberOfCells():
             continue
         a = a[n_verts:n_verts + n_cells_lines]  # VTK orders cells verts, lines, polys
@@ -252,9 +266,10 @@ def read_points_csv(path: str | Path) -> np.ndarray:
 
 
 def write_polylines(path: str | Path, loops: list[np.ndarray], cell_arrays: dict[str, list] | None = None,
-                    closed: bool = True, provenance: str | None = None) -> Path:
-    """Write each (n_i, 3) point list as one polyline cell (closed: the first point
-    repeated at the end), with per-loop cell arrays (ints, floats or strings)."""
+                    closed=True, provenance: str | None = None) -> Path:
+    """Write each (n_i, 3) point list as one polyline cell (closed — one flag or
+    one per loop — repeats the first point at the end), with per-loop cell arrays
+    (ints, floats or strings)."""
     from .io import atomic_write
     from .io.vtkio import _silence_vtk
     from vtk.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
@@ -266,12 +281,13 @@ def write_polylines(path: str | Path, loops: list[np.ndarray], cell_arrays: dict
     pts = np.concatenate([np.asarray(p, np.float64).reshape(-1, 3) for p in loops]) if loops else np.zeros((0, 3))
     sizes = np.array([len(p) for p in loops], np.int64)
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64) if loops else np.zeros(0, np.int64)
+    closed_each = [bool(closed)] * len(loops) if isinstance(closed, (bool, np.bool_)) else [bool(c) for c in closed]
     conn = []
-    for s0, m in zip(starts, sizes):
+    for s0, m, cl in zip(starts, sizes, closed_each):
         ids = np.arange(s0, s0 + m)
-        conn.append(np.append(ids, s0) if closed else ids)
+        conn.append(np.append(ids, s0) if cl else ids)
     conn = np.concatenate(conn).astype(np.int64) if conn else np.zeros(0, np.int64)
-    offsets = np.concatenate([[0], np.cumsum(sizes + (1 if closed else 0))]).astype(np.int64)
+    offsets = np.concatenate([[0], np.cumsum(sizes + np.array(closed_each, np.int64))]).astype(np.int64)
     data = vtk.vtkPolyData()
     vp = vtk.vtkPoints()
     vp.SetData(numpy_to_vtk(np.ascontiguousarray(pts), deep=True))
@@ -280,7 +296,7 @@ def write_polylines(path: str | Path, loops: list[np.ndarray], cell_arrays: dict
     ca.SetData(numpy_to_vtkIdTypeArray(offsets, deep=True), numpy_to_vtkIdTypeArray(conn, deep=True))
     data.SetLines(ca)
     for name, vals in (cell_arrays or {}).items():
-        if vals and isinstance(vals[0], str):
+        if len(vals) and isinstance(vals[0], str):
             sa = vtk.vtkStringArray()
             sa.SetName(name)
             for v in vals:
@@ -309,5 +325,66 @@ def write_polylines(path: str | Path, loops: list[np.ndarray], cell_arrays: dict
     return path
 
 
-__all__ = ["point_surface_distance", "point_polyline_distance", "point_ring_distance", "ring_segments",
+# ----------------------------------------------------------------- references
+
+
+class Reference:
+    """What a distance is measured to: a triangle surface or a set of segments."""
+
+    def __init__(self, path, surface=None, points=None, segments=None):
+        self.path = Path(path)
+        self.surface = surface
+        self.points = points
+        self.segments = segments
+
+    @property
+    def kind(self) -> str:
+        return "surface" if self.surface is not None else "polyline"
+
+    def distance(self, query, signed: bool = False):
+        """(d, closest) from each query point."""
+        if self.surface is not None:
+            d, c, _ = point_surface_distance(query, self.surface.points, self.surface.triangles, signed=signed)
+            return d, c
+        if signed:
+            raise InputError("--signed needs a reference surface; a polyline has no inside", self.path)
+        return point_polyline_distance(query, self.points, self.segments)
+
+
+def _vtk_counts(path: Path) -> tuple[int, int]:
+    from .io.vtkio import _reader_for, _silence_vtk
+
+    vtk = _silence_vtk()
+    reader = _reader_for(path, vtk)
+    reader.SetFileName(str(path))
+    reader.Update()
+    data = reader.GetOutput()
+    if data is None or not data.IsA("vtkPolyData"):
+        return -1, -1
+    return data.GetNumberOfPolys() + data.GetNumberOfStrips(), data.GetNumberOfLines()
+
+
+def load_reference(path, tags_array: str | None = None, signed: bool = False) -> Reference:
+    """A reference for distances: a surface file, or a line file (VTP/VTK lines,
+    CSV of ordered points)."""
+    from .options import load_surface
+
+    path = Path(path)
+    if not path.exists():
+        raise InputError("no such file", path)
+    ext = path.suffix.lower()
+    if ext in (".csv", ".txt", ".xyz"):
+        pts, segs, _ = read_polylines(path)
+        return Reference(path, points=pts, segments=segs)
+    if ext in (".vtp", ".vtk"):
+        npoly, nline = _vtk_counts(path)
+        if npoly == 0 and nline > 0:
+            pts, segs, _ = read_polylines(path)
+            return Reference(path, points=pts, segments=segs)
+    reqs = ("finite", "no_degenerate", "oriented") if signed else ("finite",)
+    s = load_surface(path, tags_array, require=reqs)
+    return Reference(path, surface=s)
+
+
+__all__ = ["Reference", "load_reference", "point_surface_distance", "point_polyline_distance", "point_ring_distance", "ring_segments",
            "read_polylines", "read_points_csv", "write_polylines"]

@@ -1,0 +1,707 @@
+"""The surface-tagger algorithms (Section 2.2) as plain functions on a Surface.
+
+* :func:`simple_array` — tag by the value of f at each triangle's barycentre.
+* :func:`clip_array` — exact level-set cut on f = σ (:mod:`cardiomesh_cli.levelset`).
+* :func:`harmonic_array` — steps 1–9: move the vertices of the zig-zag ring onto
+  the exact level curve, extend the motion harmonically over a buffer of radius
+  ρ, update f, re-tag; same points and triangles as the input.
+* :func:`connectivity` — a tag per disconnected part of each tag.
+* :func:`draw_region` — the region enclosed by a closed loop of control points
+  traced by geodesic (edge-graph) paths.
+* :func:`constant` — one tag on the whole (non-excluded) surface.
+* :func:`tag_border_curves` — the curves between two tags (ordered polylines).
+
+``exclude`` (tags) everywhere: the algorithm runs on the surface without those
+tags, which are merged back untouched (a clip-array cut splits an excluded
+triangle only where it shares a cut edge, so the result stays conforming).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+
+from . import topology
+from .errors import InputError
+from .mesh import Surface
+
+DEFAULT_INSIDE_TAG = 2
+DEFAULT_OUTSIDE_TAG = 1
+
+
+# --------------------------------------------------------------------------- helpers
+
+def active_cells(s: Surface, exclude: Iterable[int] = ()) -> np.ndarray:
+    exclude = list(exclude)
+    if not exclude:
+        return np.ones(s.n_cells, bool)
+    if s.tags is None:
+        raise InputError("--exclude-tags needs a tagged surface (it has no tags)")
+    missing = [t for t in exclude if not np.any(s.tags == t)]
+    if missing:
+        raise InputError(f"tag {', '.join(map(str, missing))} not on the surface",
+                         hint="tags present: " + ", ".join(map(str, np.unique(s.tags))))
+    act = ~np.isin(s.tags, exclude)
+    if not act.any():
+        raise InputError("every triangle is excluded: nothing to tag")
+    return act
+
+
+def base_tags(s: Surface, active: np.ndarray, outside_tag: int | None) -> np.ndarray:
+    """Existing tags (or the default outside tag on an untagged surface); with an
+    explicit ``outside_tag`` every active triangle starts with it."""
+    if s.tags is None:
+        tags = np.full(s.n_cells, DEFAULT_OUTSIDE_TAG if outside_tag is None else outside_tag, np.int32)
+    else:
+        tags = s.tags.astype(np.int32).copy()
+        if outside_tag is not None:
+            tags[active] = outside_tag
+    return tags
+
+
+def cell_values(s: Surface, f: np.ndarray) -> np.ndarray:
+    """f at the barycentre of each triangle (the mean of its linear interpolant)."""
+    return np.asarray(f, np.float64)[s.triangles].mean(1)
+
+
+def _inside(v: np.ndarray, sigma: float | None, value_range, invert: bool) -> np.ndarray:
+    if value_range is not None:
+        a, b = value_range
+        sel = (v >= a) & (v <= b)
+        return ~sel if invert else sel
+    return v >= sigma if invert else v <= sigma
+
+
+def check_array(f, n_points: int, name: str = "array") -> np.ndarray:
+    a = np.asarray(f)
+    if a.dtype.kind not in "fiub":
+        raise InputError(f"{name} is not numeric ({a.dtype})")
+    if a.shape[0] != n_points:
+        raise InputError(f"{name} has {a.shape[0]} values for {n_points} points")
+    if a.ndim > 1 and a.reshape(n_points, -1).shape[1] != 1:
+        raise InputError(f"{name} has {a.reshape(n_points, -1).shape[1]} components; a scalar is needed")
+    a = a.astype(np.float64).reshape(-1)
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"{name} has non-finite values")
+    return a
+
+
+def _check_level(f_active: np.ndarray, sigma, value_range, invert: bool, name: str, strict: bool):
+    lo, hi = float(f_active.min()), float(f_active.max())
+    rng = f"[{lo:.6g}, {hi:.6g}]"
+    if value_range is not None:
+        a, b = value_range
+        if not a < b:
+            raise InputError(f"--range {a:g} {b:g}: the first value must be below the second")
+        if b < lo or a > hi or (strict and (b <= lo or a >= hi)):
+            raise InputError(f"range [{a:g}, {b:g}] outside the {name} range {rng}: the new tag would be empty")
+        return
+    if sigma is None:
+        raise InputError("--value (or --range) is required")
+    empty = (sigma > hi or (strict and sigma >= hi)) if invert else (sigma < lo or (strict and sigma <= lo))
+    if empty:
+        raise InputError(f"value {sigma:g} outside the {name} range {rng}: the new tag would be empty")
+
+
+# --------------------------------------------------------------------------- simple-array
+
+def simple_array(s: Surface, f, sigma: float | None = None, *, value_range=None, inside_tag: int = DEFAULT_INSIDE_TAG,
+                 outside_tag: int | None = None, invert: bool = False, exclude: Iterable[int] = (),
+                 name: str = "array") -> Surface:
+    """Tag the triangles whose barycentre value is ≤ σ (≥ σ with ``invert``, in
+    [A, B] with ``value_range``) with ``inside_tag``; the triangles are untouched."""
+    f = check_array(f, s.n_points, name)
+    act = active_cells(s, exclude)
+    fv = f[np.unique(s.triangles[act])]
+    _check_level(fv, sigma, value_range, invert, name, strict=False)
+    sel = _inside(cell_values(s, f), sigma, value_range, invert) & act
+    if not sel.any():
+        raise InputError(f"no triangle has its barycentre value on the tagged side of {sigma if value_range is None else value_range}: "
+                         "the new tag would be empty")
+    out = s.copy()
+    out.tags = base_tags(s, act, outside_tag)
+    out.tags[sel] = inside_tag
+    return out
+
+
+# --------------------------------------------------------------------------- clip-array
+
+def clip_array(s: Surface, f, sigma: float | None = None, *, value_range=None, inside_tag: int = DEFAULT_INSIDE_TAG,
+               outside_tag: int | None = None, invert: bool = False, exclude: Iterable[int] = (),
+               name: str = "array", snap: float | None = None, store_as: str | None = None) -> Surface:
+    """Cut the triangles exactly on f = σ (and on f = A, f = B with a range) and
+    tag the side where f ≤ σ (≥ σ with ``invert``).  The array ``store_as`` on the
+    output holds f with the exact level on the cut."""
+    from .levelset import DEFAULT_SNAP, cut_surface_full
+
+    snap = DEFAULT_SNAP if snap is None else snap
+    f = check_array(f, s.n_points, name)
+    act = active_cells(s, exclude)
+    fv = f[np.unique(s.triangles[act])]
+    _check_level(fv, sigma, value_range, invert, name, strict=True)
+    if value_range is None:
+        c = cut_surface_full(s, f, sigma, snap, region=act)
+        sel = (c.side > 0) if invert else (c.side < 0)
+        out, values, parent = c.surface, c.values, c.parent
+    else:
+        a, b = value_range
+        c1 = cut_surface_full(s, f, a, snap, region=act)
+        c2 = cut_surface_full(c1.surface, c1.values, b, snap, region=act[c1.parent])
+        sel = (c1.side[c2.parent] > 0) & (c2.side < 0)
+        if invert:
+            sel = ~sel
+        out, values, parent = c2.surface, c2.values, c1.parent[c2.parent]
+    act_out = act[parent]
+    sel &= act_out
+    if not sel.any():
+        raise InputError("the new tag would be empty")
+    out.tags = base_tags(Surface(out.points, out.triangles, out.tags), act_out, outside_tag)
+    out.tags[sel] = inside_tag
+    if store_as:
+        out.point_data[store_as] = values
+    out.field_data.pop("_original_point_ids", None)
+    return out
+
+
+# --------------------------------------------------------------------------- harmonic-array
+
+@dataclass
+class HarmonicInfo:
+    moved_points: int = 0
+    ring_points: int = 0
+    freed_points: int = 0
+    buffer_points: int = 0
+    radius: float = 0.0
+    max_displacement: float = 0.0
+    min_quality_in: float = 0.0
+    min_quality_out: float = 0.0
+    max_level_error: float = 0.0
+    disagreements: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+def _harmonic_solve(points, tris, fixed_ids, fixed_values):
+    """Dirichlet problem for Δφ = 0 on the (sub)surface, natural conditions elsewhere."""
+    try:
+        from .laplace import LaplaceBeltrami
+    except ImportError:  # the shared kernel is not there: a local robust solve
+        LaplaceBeltrami = None
+    if LaplaceBeltrami is not None:
+        return np.asarray(LaplaceBeltrami(points, tris, robust=True).solve(fixed_ids, fixed_values), np.float64)
+    import robust_laplacian
+    from scipy.sparse.linalg import splu
+
+    L, _M = robust_laplacian.mesh_laplacian(np.ascontiguousarray(points, np.float64), np.ascontiguousarray(tris, np.int64))
+    L = L.tocsr()
+    n = len(points)
+    fixed = np.zeros(n, bool)
+    fixed[fixed_ids] = True
+    free = np.flatnonzero(~fixed)
+    X = np.zeros((n, np.asarray(fixed_values).reshape(len(fixed_ids), -1).shape[1]))
+    X[fixed_ids] = np.asarray(fixed_values).reshape(len(fixed_ids), -1)
+    if free.size:
+        A = L[free][:, free].tocsc()
+        rhs = -(L[free][:, np.flatnonzero(fixed)] @ X[fixed])
+        X[free] = splu(A).solve(np.ascontiguousarray(rhs))
+    return X
+
+
+def _tag_border_edges(tris: np.ndarray, inside: np.ndarray, active: np.ndarray | None = None):
+    """Undirected edges shared by an inside and an outside (active) triangle."""
+    info = topology.edge_info(tris)
+    he_tri = np.repeat(np.arange(len(tris)), 3)
+    act = np.ones(len(tris), bool) if active is None else active
+    cnt_in = np.bincount(info.halfedge_edge, weights=(inside & act)[he_tri], minlength=len(info.edges))
+    cnt_out = np.bincount(info.halfedge_edge, weights=(~inside & act)[he_tri], minlength=len(info.edges))
+    return info.edges[(cnt_in > 0) & (cnt_out > 0)], info
+
+
+def chain_edges(edges: np.ndarray) -> list[tuple[np.ndarray, bool]]:
+    """Order undirected edges into chains: [(vertex ids, closed)], deterministic.
+
+    Vertices of degree > 2 (curves touching) end chains; a loop over the edges
+    of the curves only."""
+    if len(edges) == 0:
+        return []
+    adj: dict[int, list[int]] = {}
+    for a, b in edges.tolist():
+        adj.setdefault(a, []).append(b)
+        adj.setdefault(b, []).append(a)
+    for v in adj:
+        adj[v].sort()
+    used = set()
+    chains = []
+
+    def walk(start, nxt):
+        path = [start]
+        prev, cur = start, nxt
+        used.add((min(prev, cur), max(prev, cur)))
+        while True:
+            path.append(cur)
+            if cur == start:
+                return path[:-1], True
+            if len(adj[cur]) != 2:
+                return path, False
+            a, b = adj[cur]
+            nn = b if a == prev else a
+            e = (min(cur, nn), max(cur, nn))
+            if e in used:
+                return path, False
+            used.add(e)
+            prev, cur = cur, nn
+
+    # open chains first (from endpoints / junctions), then the loops
+    for v in sorted(adj):
+        if len(adj[v]) != 2:
+            for w in adj[v]:
+                if (min(v, w), max(v, w)) not in used:
+                    chains.append(walk(v, w))
+    for v in sorted(adj):
+        for w in adj[v]:
+            if (min(v, w), max(v, w)) not in used:
+                chains.append(walk(v, w))
+    return [(np.array(p, np.int64), closed) for p, closed in chains]
+
+
+def level_curve(s: Surface, f: np.ndarray, sigma: float, active: np.ndarray | None = None):
+    """Γ_CLIP = {f = σ} as segments: ``(points (k,3), segments (j,2))`` (step 1)."""
+    f = np.asarray(f, np.float64)
+    tris = s.triangles if active is None else s.triangles[active]
+    g = f - sigma
+    sg = np.sign(g)
+    # per triangle, points where the linear interpolant crosses the level on each edge
+    E = np.stack([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]], 1)
+    ga, gb = g[E[..., 0]], g[E[..., 1]]
+    cross = (sg[E[..., 0]] * sg[E[..., 1]] < 0)
+    on_a = sg[E[..., 0]] == 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(cross, ga / (ga - gb), 0.0)
+    P = s.points
+    pts = P[E[..., 0]] + t[..., None] * (P[E[..., 1]] - P[E[..., 0]])
+    hit = cross | on_a
+    nh = hit.sum(1)
+    two = nh == 2
+    if not two.any():
+        return np.zeros((0, 3)), np.zeros((0, 2), np.int64)
+    idx = np.argsort(~hit[two], axis=1, kind="stable")[:, :2]
+    seg_pts = np.take_along_axis(pts[two], idx[..., None], axis=1)   # (j, 2, 3)
+    # edges lying on the level (both ends zero) also belong to the curve
+    both = (sg[E[..., 0]] == 0) & (sg[E[..., 1]] == 0)
+    extra = np.stack([P[E[..., 0][both]], P[E[..., 1][both]]], 1) if both.any() else np.zeros((0, 2, 3))
+    allseg = np.concatenate([seg_pts, extra])
+    pts_out = allseg.reshape(-1, 3)
+    segs = np.arange(len(pts_out)).reshape(-1, 2)
+    return pts_out, segs
+
+
+def _triangle_lookup(tris: np.ndarray, n: int):
+    st = np.sort(tris, axis=1)
+    key = (st[:, 0] * n + st[:, 1]) * n + st[:, 2]
+    order = np.argsort(key)
+    return key[order], order
+
+
+def fixing_point_correction(loop: np.ndarray, closed: bool, tri_keys, tri_order, n: int) -> tuple[list[int], list[int]]:
+    """Step 3: where three consecutive ring points x_i, x_{i+1}, x_{i+2} are the
+    vertices of one triangle c, delete one of them from Γ_Δ so c cannot collapse.
+    The deleted point is x_{i+1}: the ring then takes c's third edge x_i–x_{i+2}
+    (c changes side) and x_{i+1} becomes a free point of the buffer.  A triple
+    touching a point already deleted in this pass is left for the next pass (the
+    paper's rule of never deleting two neighbours).  Returns (deleted vertex ids,
+    triangles that change side)."""
+    N = len(loop)
+    if N < 3:
+        return [], []
+    idx = np.arange(N) if closed else np.arange(N - 2)
+    a, b, c = loop[idx % N], loop[(idx + 1) % N], loop[(idx + 2) % N]
+    st = np.sort(np.stack([a, b, c], 1), axis=1)
+    key = (st[:, 0] * n + st[:, 1]) * n + st[:, 2]
+    pos = np.clip(np.searchsorted(tri_keys, key), 0, len(tri_keys) - 1)
+    same = tri_keys[pos] == key
+    if not same.any():
+        return [], []
+    counts = np.bincount(loop, minlength=0)
+    deleted = np.zeros(N, bool)
+    flip_tris, out = [], []
+    for i in np.flatnonzero(same):   # loop over the few triples of one ring
+        j, k = (i + 1) % N, (i + 2) % N
+        if deleted[i % N] or deleted[j] or deleted[k]:
+            continue
+        if counts[loop[j]] > 1:       # pinched ring: leave it
+            continue
+        deleted[j] = True
+        out.append(int(loop[j]))
+        flip_tris.append(int(tri_order[pos[i]]))
+    return out, flip_tris
+
+
+def _project(X, V, F):
+    """Closest points of X on the triangles F of V: (points, triangle index, barycentric coordinates)."""
+    import igl
+
+    _sq, fi, cp = igl.point_mesh_squared_distance(np.ascontiguousarray(X, np.float64), V, F)
+    fi = np.asarray(fi, np.int64)
+    cp = np.asarray(cp, np.float64)
+    tri = F[fi]
+    bc = np.asarray(igl.barycentric_coordinates(cp, np.ascontiguousarray(V[tri[:, 0]]), np.ascontiguousarray(V[tri[:, 1]]),
+                                                np.ascontiguousarray(V[tri[:, 2]])), np.float64)
+    return cp, fi, bc
+
+
+def _smooth_buffer(P, used, loc_tris, free_loc, V, F, iterations: int, damping: float = 0.5):
+    """Damped umbrella smoothing of the free buffer points, projected back onto the
+    input surface.  A point moves only where the worst of its triangles improves,
+    so no triangle gets worse than before the pass."""
+    from scipy.sparse import coo_matrix
+
+    from .quality import triangle_quality
+
+    k = used.size
+    fl = np.flatnonzero(free_loc)
+    if fl.size == 0 or iterations <= 0:
+        return P
+    e = np.concatenate([loc_tris[:, [0, 1]], loc_tris[:, [1, 2]], loc_tris[:, [2, 0]]])
+    A = coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(k, k)).tocsr()
+    A.data[:] = 1.0
+    deg = np.asarray(A.sum(1)).ravel()
+    vt = np.repeat(np.arange(len(loc_tris)), 3)
+    vv = loc_tris.ravel()
+
+    def vmin(q):
+        out = np.full(k, np.inf)
+        np.minimum.at(out, vv, q[vt])
+        return out
+
+    X = P[used].copy()
+    q = triangle_quality(X, loc_tris)
+    for _ in range(iterations):
+        mean = (A @ X)[fl] / deg[fl, None]
+        prop = _project(X[fl] + damping * (mean - X[fl]), V, F)[0]
+        move = np.ones(fl.size, bool)
+        base = vmin(q)
+        for _inner in range(6):   # drop the moves that make any of their triangles worse
+            Y = X.copy()
+            Y[fl[move]] = prop[move]
+            qy = triangle_quality(Y, loc_tris)
+            bad_v = np.zeros(k, bool)
+            np.logical_or.at(bad_v, vv, (qy < q - 1e-12)[vt] & (qy[vt] < base[vv]))
+            drop = move & bad_v[fl]
+            if not drop.any():
+                break
+            move &= ~drop
+        if not move.any():
+            break
+        Y = X.copy()
+        Y[fl[move]] = prop[move]
+        qy = triangle_quality(Y, loc_tris)
+        if qy.min() < q.min() - 1e-12:
+            break
+        X, q = Y, qy
+    P = P.copy()
+    P[used] = X
+    return P
+
+
+def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, inside_tag: int = DEFAULT_INSIDE_TAG,
+                   outside_tag: int | None = None, invert: bool = False, exclude: Iterable[int] = (),
+                   name: str = "array", store_as: str | None = None, project: bool = True,
+                   smooth: int = 10) -> tuple[Surface, HarmonicInfo]:
+    """Section 2.2, harmonic-array, steps 1–9.
+
+    The vertices of the zig-zag ring Γ_ZIG (simple-array) are moved onto the exact
+    level curve Γ_CLIP (closest point, step 5) after the fixing-point correction
+    (step 3); the motion is extended by a vector Laplace–Beltrami problem over the
+    buffer Σ_* of points within ``radius`` of the ring (eq. 7), zero on its outer
+    rings Γ_0.  Moved points are projected back onto the input surface and f is
+    re-evaluated there (step 8), then the triangles are tagged (step 9).  Same
+    points (moved) and triangles as the input.
+    """
+    from .distance import point_polyline_distance
+    from .quality import triangle_quality
+
+    f = check_array(f, s.n_points, name)
+    act = active_cells(s, exclude)
+    fv = f[np.unique(s.triangles[act])]
+    _check_level(fv, sigma, None, invert, name, strict=True)
+    P0, T, n = s.points, s.triangles, s.n_points
+    info = HarmonicInfo()
+    # step 2: simple-array and its zig-zag ring Γ_ZIG
+    inside = _inside(cell_values(s, f), sigma, None, invert) & act
+    if not inside.any() or not (act & ~inside).any():
+        raise InputError(f"value {sigma:g}: the simple-array tag is empty or covers everything; nothing to move")
+    zig_edges, _ = _tag_border_edges(T, inside, act)
+    chains = chain_edges(zig_edges)
+    # step 3: fixing-point correction
+    tri_keys, tri_order = _triangle_lookup(T, n)
+    deleted = []
+    side = inside.copy()
+    delta_edges = zig_edges
+    for _pass in range(8):   # a correction can expose a new triple: repeat until none
+        flips = []
+        for loop, closed in chains:
+            d_ids, f_tris = fixing_point_correction(loop, closed, tri_keys, tri_order, n)
+            deleted += d_ids
+            flips += [t for t in f_tris if act[t]]
+        if not flips:
+            break
+        side[np.array(flips, np.int64)] ^= True
+        # Γ_Δ after the correction: the border of the corrected sides
+        delta_edges, _ = _tag_border_edges(T, side, act)
+        chains = chain_edges(delta_edges)
+    if not len(delta_edges):
+        raise InputError(f"value {sigma:g}: no tag boundary left after the fixing-point correction")
+    ring = np.unique(delta_edges)
+    info.ring_points, info.freed_points = int(ring.size), len(set(deleted))
+    # step 1: Γ_CLIP; step 5: vector distance d_Δ from Γ_Δ to Γ_CLIP
+    cpts, csegs = level_curve(s, f, sigma, act)
+    if len(csegs) == 0:
+        raise InputError(f"value {sigma:g}: the level curve is empty")
+    _, target = point_polyline_distance(P0[ring], cpts, csegs)
+    # ring points on the border of the active region (an open boundary or an
+    # excluded tag) slide along that border to where Γ_CLIP crosses it, so the
+    # excluded tags and the boundary rings keep their shape; without such a
+    # crossing nearby they stay
+    act_info = topology.edge_info(T[act])
+    border_e = act_info.edges[act_info.counts == 1]
+    on_border = np.zeros(n, bool)
+    on_border[border_e.ravel()] = True
+    rb = on_border[ring]
+    if rb.any():
+        g = f - sigma
+        ge = g[border_e]
+        cr = np.sign(ge[:, 0]) * np.sign(ge[:, 1]) < 0
+        zero_v = np.unique(border_e[(ge == 0)])
+        tt = ge[cr, 0] / (ge[cr, 0] - ge[cr, 1])
+        bpts = np.vstack([P0[border_e[cr, 0]] + tt[:, None] * (P0[border_e[cr, 1]] - P0[border_e[cr, 0]]), P0[zero_v]])
+        if len(bpts):
+            from scipy.spatial import cKDTree
+
+            dd, ii = cKDTree(bpts).query(P0[ring[rb]])
+            hmax = float(np.max(np.linalg.norm(P0[border_e[:, 0]] - P0[border_e[:, 1]], axis=1)))
+            tgt = np.where((dd <= hmax)[:, None], bpts[ii], P0[ring[rb]])
+        else:
+            tgt = P0[ring[rb]]
+        target[rb] = tgt
+    d_delta = target - P0[ring]
+    # step 4: buffer Σ_* = triangles within ρ of Γ_Δ (distance to the ring's edges)
+    edge_len = np.linalg.norm(P0[zig_edges[:, 0]] - P0[zig_edges[:, 1]], axis=1)
+    if radius is None:
+        radius = 3.0 * float(np.median(edge_len))
+    info.radius = float(radius)
+    d0, _ = point_polyline_distance(P0, P0, delta_edges, upper_bound=radius)
+    buf = (cell_values(s, d0) <= radius) & act
+    near = np.zeros(n, bool)
+    near[ring] = True
+    near[np.array(deleted, np.int64)] = True
+    buf |= near[T].any(1) & act                    # every triangle touching the ring is in Σ_*
+    sub_tris = T[buf]
+    used = np.unique(sub_tris)
+    remap = np.full(n, -1, np.int64)
+    remap[used] = np.arange(used.size)
+    loc_tris = remap[sub_tris]
+    # Γ_0: the outer rings of Σ_* (its boundary, minus Γ_Δ) get φ = 0
+    bnd = np.unique(topology.edge_info(loc_tris).boundary)
+    is_ring_loc = np.zeros(used.size, bool)
+    is_ring_loc[remap[ring]] = True
+    zero_loc = bnd[~is_ring_loc[bnd]]
+    fixed_loc = np.concatenate([remap[ring], zero_loc])
+    fixed_val = np.vstack([d_delta, np.zeros((zero_loc.size, 3))])
+    info.buffer_points = int(used.size)
+    # step 6: vector Laplace-Beltrami problem (one factorisation, three solves)
+    phi_loc = np.asarray(_harmonic_solve(P0[used], loc_tris, fixed_loc, fixed_val), np.float64).reshape(used.size, 3)
+    phi_loc[remap[ring]] = d_delta                 # imposed values bit-exact
+    phi = np.zeros((n, 3))
+    phi[used] = phi_loc
+    # step 7: warp
+    P = P0 + phi
+    P[ring] = target
+    moved = np.flatnonzero(np.linalg.norm(phi, axis=1) > 0)
+    free_moved = np.setdiff1d(moved, ring)
+    f_new = f.copy()
+    V = np.ascontiguousarray(P0, np.float64)
+    F = np.ascontiguousarray(sub_tris, np.int64)
+    if project and free_moved.size:
+        P[free_moved] = _project(P[free_moved], V, F)[0]
+    # beyond the paper: a few damped umbrella-smoothing passes of the free buffer
+    # points (kept on the input surface), accepted only while the buffer's worst
+    # triangle improves; the ring and Γ_0 stay fixed
+    if smooth and project:
+        free_loc = np.ones(used.size, bool)
+        free_loc[fixed_loc] = False
+        P = _smooth_buffer(P, used, loc_tris, free_loc, V, F, smooth)
+        free_moved = np.setdiff1d(np.flatnonzero(np.linalg.norm(P - P0, axis=1) > 0), ring)
+    # step 8: update f: the input's piecewise-linear f evaluated where each moved
+    # point lies on the input surface
+    if free_moved.size:
+        cp, fi, bc = _project(P[free_moved], V, F)
+        f_new[free_moved] = np.einsum("ij,ij->i", bc, f[F[fi]])
+    f_new[ring] = sigma                            # Γ_Δ now lies on Γ_CLIP: f = σ there
+    # step 9: tag with simple-array on the updated f; triangles with all three
+    # vertices on the level keep the corrected side
+    cv = f_new[T].mean(1)
+    on_level = np.zeros(n, bool)
+    on_level[ring] = True
+    flat = on_level[T].all(1)
+    new_inside = np.where(flat, side, _inside(cv, sigma, None, invert)) & act
+    info.disagreements = int((new_inside != side)[act].sum())
+    if info.disagreements:
+        # a free vertex landed on the other side of the level: keep the corrected
+        # sides, so every tag-boundary vertex stays on f = σ
+        new_inside = side
+    out = s.copy()
+    out.points = P
+    out.tags = base_tags(s, act, outside_tag)
+    out.tags[new_inside] = inside_tag
+    if store_as:
+        out.point_data[store_as] = f_new
+    q_in = triangle_quality(P0, T)
+    q_out = triangle_quality(P, T)
+    info.moved_points = int(moved.size + np.setdiff1d(ring, moved).size)
+    info.max_displacement = float(np.linalg.norm(P - P0, axis=1).max())
+    info.min_quality_in = float(q_in.min())
+    info.min_quality_out = float(q_out.min())
+    bedges, _ = _tag_border_edges(T, new_inside, act)
+    bv = np.unique(bedges)
+    info.max_level_error = float(np.abs(f_new[bv] - sigma).max()) if bv.size else 0.0
+    info.extra["tag_boundary_points"] = int(bv.size)
+    return out, info
+
+
+# --------------------------------------------------------------------------- connectivity, constant
+
+def connectivity(s: Surface, offset: int | None = None, exclude: Iterable[int] = ()) -> tuple[Surface, dict]:
+    """Each disconnected part (through shared edges) of each tag gets its own tag:
+    the largest part of a tag keeps it, the others get ``offset``, ``offset+1``, …
+    (default: one above the largest tag), in order of tag, then decreasing area."""
+    act = active_cells(s, exclude)
+    tags = s.with_tags_or(DEFAULT_OUTSIDE_TAG).astype(np.int64)
+    # same-tag edge adjacency only: components of (tag, connected)
+    info = topology.edge_info(s.triangles)
+    m = s.n_cells
+    tri_of_he = np.repeat(np.arange(m), 3)
+    order = np.argsort(info.halfedge_edge, kind="stable")
+    e_sorted = info.halfedge_edge[order]
+    t_sorted = tri_of_he[order]
+    same = e_sorted[1:] == e_sorted[:-1]
+    a, b = t_sorted[:-1][same], t_sorted[1:][same]
+    keep = (tags[a] == tags[b]) & act[a] & act[b]
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    g = coo_matrix((np.ones(int(keep.sum()), np.int8), (a[keep], b[keep])), shape=(m, m))
+    ncomp, lab = connected_components(g, directed=False)
+    area = topology.triangle_areas(s.points, s.triangles)
+    comp_area = np.bincount(lab, weights=area, minlength=ncomp)
+    comp_tag = np.zeros(ncomp, np.int64)
+    comp_tag[lab] = tags
+    comp_act = np.zeros(ncomp, bool)
+    comp_act[lab] = act
+    cen = np.zeros((ncomp, 3))
+    for k in range(3):
+        cen[:, k] = np.bincount(lab, weights=area * s.points[s.triangles].mean(1)[:, k], minlength=ncomp)
+    cen /= np.maximum(comp_area, 1e-300)[:, None]
+    nxt = int(tags.max()) + 1 if offset is None else int(offset)
+    new_of_comp = comp_tag.copy()
+    mapping = {}
+    taken = set(np.unique(tags).tolist())
+    for t in np.unique(comp_tag[comp_act]):   # loop over tags and their parts (few)
+        comps = np.flatnonzero((comp_tag == t) & comp_act)
+        comps = sorted(comps.tolist(), key=lambda c: (-round(comp_area[c], 9), *np.round(cen[c], 6).tolist()))
+        parts = [int(t)]
+        for c in comps[1:]:
+            while nxt in taken:
+                nxt += 1
+            new_of_comp[c] = nxt
+            parts.append(nxt)
+            taken.add(nxt)
+            nxt += 1
+        mapping[int(t)] = parts
+    out = s.copy()
+    out.tags = new_of_comp[lab].astype(np.int32)
+    return out, mapping
+
+
+def constant(s: Surface, tag: int = DEFAULT_INSIDE_TAG, exclude: Iterable[int] = ()) -> Surface:
+    act = active_cells(s, exclude)
+    out = s.copy()
+    out.tags = base_tags(s, act, None)
+    out.tags[act] = tag
+    return out
+
+
+# --------------------------------------------------------------------------- draw
+
+def draw_region(s: Surface, control_points, inside_point=None, *, inside_tag: int = DEFAULT_INSIDE_TAG,
+                outside_tag: int | None = None, exclude: Iterable[int] = ()) -> tuple[Surface, dict]:
+    """Tag the region enclosed by the closed loop through ``control_points`` (traced
+    as shortest paths on the edge graph); the side containing ``inside_point``, or
+    the smaller one."""
+    from . import geodesic
+
+    act = active_cells(s, exclude)
+    cp = np.asarray(control_points, np.float64).reshape(-1, 3)
+    if len(cp) < 3:
+        raise InputError("a closed loop needs at least 3 control points")
+    loop = geodesic.trace_loop(s, cp, active=act)
+    region, parts = geodesic.enclosed_region(s, loop, inside_point, active=act)
+    out = s.copy()
+    out.tags = base_tags(s, act, outside_tag)
+    out.tags[region] = inside_tag
+    area = topology.triangle_areas(s.points, s.triangles)
+    return out, {"loop_points": int(len(loop)), "parts": parts, "area": float(area[region].sum())}
+
+
+# --------------------------------------------------------------------------- curves between tags
+
+@dataclass
+class Curve:
+    label: str
+    vertices: np.ndarray
+    points: np.ndarray
+    closed: bool
+    tags: tuple[int, int] | None
+    length: float
+
+
+def tag_border_curves(s: Surface, t1: int, t2: int) -> list[Curve]:
+    """The curves along edges shared by a ``t1`` and a ``t2`` triangle, ordered
+    so that ``t1`` lies on the left (following ``t1``'s triangle orientation)."""
+    if s.tags is None:
+        raise InputError("--between needs a tagged surface")
+    for t in (t1, t2):
+        if not np.any(s.tags == t):
+            raise InputError(f"tag {t} not on the surface", hint="tags present: " + ", ".join(map(str, np.unique(s.tags))))
+    in1 = s.tags == t1
+    in2 = s.tags == t2
+    info = topology.edge_info(s.triangles)
+    he_tri = np.repeat(np.arange(s.n_cells), 3)
+    c1 = np.bincount(info.halfedge_edge, weights=in1[he_tri], minlength=len(info.edges))
+    c2 = np.bincount(info.halfedge_edge, weights=in2[he_tri], minlength=len(info.edges))
+    edges = info.edges[(c1 > 0) & (c2 > 0)]
+    if len(edges) == 0:
+        raise InputError(f"tags {t1} and {t2} share no edge")
+    # direction of each border edge as in its t1 triangle
+    he = topology.halfedges(s.triangles)
+    border = np.zeros(len(info.edges), bool)
+    border[(c1 > 0) & (c2 > 0)] = True
+    sel = border[info.halfedge_edge] & in1[he_tri]
+    directed = {(int(a), int(b)) for a, b in he[sel]}
+    curves = []
+    for verts, closed in chain_edges(edges):
+        if len(verts) >= 2 and (int(verts[0]), int(verts[1])) not in directed:
+            verts = verts[::-1].copy()
+            if closed:
+                verts = np.roll(verts, 1)
+        pts = s.points[verts]
+        seg = np.linalg.norm(np.diff(np.vstack([pts, pts[:1]]) if closed else pts, axis=0), axis=1)
+        curves.append(Curve("", verts, pts, closed, (t1, t2), float(seg.sum())))
+    diag = s.diagonal() or 1.0
+    curves.sort(key=lambda c: tuple(np.round(c.points.mean(0) / diag, 6).tolist()) + (-len(c.vertices),))
+    return curves
+
+
+__all__ = ["simple_array", "clip_array", "harmonic_array", "HarmonicInfo", "connectivity", "constant",
+           "draw_region", "tag_border_curves", "Curve", "chain_edges", "level_curve", "cell_values",
+           "check_array", "active_cells", "fixing_point_correction"]

@@ -1,0 +1,350 @@
+"""surface-tagger (Section 2.2): simple-, clip-, harmonic-array, connectivity, draw,
+constant; the rings and distance commands; the Section 3.2 tagging pipeline."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cardiomesh_cli import topology
+from cardiomesh_cli.errors import InputError
+from cardiomesh_cli.io import read_mesh, write_mesh
+from cardiomesh_cli.mesh import Surface
+from cardiomesh_cli.quality import triangle_quality
+from cardiomesh_cli.tagging import (clip_array, connectivity, constant, draw_region, harmonic_array, simple_array,
+                                    tag_border_curves)
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+def run(*args):
+    from cardiomesh_cli.cli import main
+
+    return main([str(a) for a in args])
+
+
+def sphere(nsub=4, r=10.0, tags=None):
+    import pyvista as pv
+
+    s = pv.Icosphere(radius=r, nsub=nsub)
+    tris = s.faces.reshape(-1, 4)[:, 1:]
+    return Surface(np.asarray(s.points, float), tris, tags)
+
+
+def border_vertices(s, tag):
+    info = topology.edge_info(s.triangles)
+    he_tri = np.repeat(np.arange(s.n_cells), 3)
+    a = np.bincount(info.halfedge_edge, weights=(s.tags == tag)[he_tri], minlength=len(info.edges))
+    b = np.bincount(info.halfedge_edge, weights=(s.tags != tag)[he_tri], minlength=len(info.edges))
+    return np.unique(info.edges[(a > 0) & (b > 0)])
+
+
+def pl_value(points_on_surface, s0, f0):
+    """The input's piecewise-linear f evaluated at points lying on the input surface."""
+    import igl
+
+    _, fi, cp = igl.point_mesh_squared_distance(np.ascontiguousarray(points_on_surface), s0.points, s0.triangles)
+    tri = s0.triangles[np.asarray(fi)]
+    V = s0.points
+    bc = igl.barycentric_coordinates(np.asarray(cp), V[tri[:, 0]].copy(), V[tri[:, 1]].copy(), V[tri[:, 2]].copy())
+    return np.einsum("ij,ij->i", bc, f0[tri]), np.sqrt(_)
+
+
+# --------------------------------------------------------------------------- simple-array
+
+def test_simple_array_barycentre_rule_and_options():
+    s = sphere(3)
+    f = s.points[:, 2].copy()
+    out = simple_array(s, f, 2.0, inside_tag=5)
+    fc = f[s.triangles].mean(1)
+    assert np.array_equal(out.tags == 5, fc <= 2.0) and np.all(out.tags[fc > 2.0] == 1)
+    assert np.array_equal(out.points, s.points) and np.array_equal(out.triangles, s.triangles)
+    inv = simple_array(s, f, 2.0, inside_tag=5, invert=True)
+    assert np.array_equal(inv.tags == 5, fc >= 2.0)
+    rng = simple_array(s, f, value_range=(-1.0, 1.0), inside_tag=7, outside_tag=3)
+    assert np.array_equal(rng.tags == 7, (fc >= -1) & (fc <= 1)) and set(np.unique(rng.tags)) == {3, 7}
+    # exclusion: the excluded tag is untouched
+    ex = simple_array(rng, f, 0.5, inside_tag=9, exclude=[7])
+    assert np.array_equal(ex.tags == 7, rng.tags == 7) and np.array_equal(ex.tags == 9, (fc <= 0.5) & (rng.tags != 7))
+
+
+# --------------------------------------------------------------------------- clip-array
+
+def test_clip_array_boundary_exactly_on_level():
+    s = sphere(4)
+    f = s.points[:, 0] + 0.3 * np.sin(s.points[:, 1])
+    sigma = 2.3
+    out = clip_array(s, f, sigma, inside_tag=4, store_as="f")
+    assert np.array_equal(out.points[: s.n_points], s.points)           # input vertices bit-exact
+    bv = border_vertices(out, 4)
+    assert bv.size > 20 and np.all(out.point_data["f"][bv] == sigma)
+    # and geometrically: the boundary points lie on the input's piecewise-linear level f = σ
+    val, dist = pl_value(out.points[bv], s, f)
+    assert np.abs(val - sigma).max() < 1e-9 and dist.max() < 1e-9
+    # conforming and closed, areas kept, the tag is the sub-level set
+    info = topology.edge_info(out.triangles)
+    assert info.counts.min() == 2 and info.counts.max() == 2 and not info.inconsistent.any()
+    a_in = topology.triangle_areas(out.points, out.triangles)
+    assert np.isclose(a_in.sum(), topology.triangle_areas(s.points, s.triangles).sum())
+    fv = out.point_data["f"][out.triangles]
+    assert np.all(fv[out.tags == 4] <= sigma + 1e-12) and np.all(fv[out.tags != 4] >= sigma - 1e-12)
+
+
+def test_clip_array_range_and_exclude_stay_conforming():
+    s = sphere(4)
+    s.tags = np.where(s.points[s.triangles].mean(1)[:, 1] > 3, 8, 1).astype(np.int32)
+    f = s.points[:, 2]
+    out = clip_array(s, f, value_range=(-2.0, 3.0), inside_tag=6, exclude=[8], store_as="f")
+    info = topology.edge_info(out.triangles)
+    assert info.counts.min() == 2 and info.counts.max() == 2
+    area = topology.triangle_areas
+    # tag 8 keeps exactly its area (it is only split where it meets a cut edge)
+    assert np.isclose(area(out.points, out.triangles[out.tags == 8]).sum(), area(s.points, s.triangles[s.tags == 8]).sum())
+    band = out.point_data["f"][out.triangles[out.tags == 6]]
+    assert band.min() >= -2.0 - 1e-12 and band.max() <= 3.0 + 1e-12
+    bv = border_vertices(out, 6)
+    fb = out.point_data["f"][bv]
+    on_8 = np.isin(bv, out.triangles[out.tags == 8])
+    assert np.all((fb[~on_8] == -2.0) | (fb[~on_8] == 3.0))
+
+
+# --------------------------------------------------------------------------- harmonic-array
+
+@pytest.mark.parametrize("nsub,sigma", [(3, 2.3), (4, -4.1)])
+def test_harmonic_array_conditions(nsub, sigma):
+    s = sphere(nsub)
+    f = s.points[:, 0] + 0.3 * np.sin(s.points[:, 1])
+    out, info = harmonic_array(s, f, sigma, inside_tag=4, store_as="f")
+    assert out.n_points == s.n_points and np.array_equal(out.triangles, s.triangles)
+    bv = border_vertices(out, 4)
+    assert bv.size == info.ring_points > 10
+    # every tag-boundary vertex on f = σ: the input's f where the vertex now lies
+    val, dist = pl_value(out.points[bv], s, f)
+    tol = 1e-6 * s.diagonal()
+    assert np.abs(val - sigma).max() <= tol and dist.max() <= tol
+    assert np.abs(out.point_data["f"][bv] - sigma).max() == 0
+    # no collapsed triangles: quality at least half of the input's
+    q_in, q_out = triangle_quality(s.points, s.triangles), triangle_quality(out.points, out.triangles)
+    assert q_out.min() >= 0.5 * q_in.min()
+    assert info.freed_points > 0            # the fixing-point correction was exercised
+    # tags follow the level: inside triangles have f <= σ at their vertices
+    fv = out.point_data["f"][out.triangles]
+    assert np.all(fv[out.tags == 4].mean(1) <= sigma) and np.all(fv[out.tags != 4].mean(1) >= sigma)
+
+
+def test_harmonic_array_correction_prevents_collapse():
+    from cardiomesh_cli import tagging
+
+    s = sphere(3)
+    f = s.points[:, 0] + 0.3 * np.sin(s.points[:, 1])
+    good, _ = harmonic_array(s, f, 2.3, smooth=0)
+    orig = tagging.fixing_point_correction
+    try:
+        tagging.fixing_point_correction = lambda *a, **k: ([], [])
+        bad, _ = harmonic_array(s, f, 2.3, smooth=0)
+    finally:
+        tagging.fixing_point_correction = orig
+    q_good = triangle_quality(good.points, good.triangles).min()
+    q_bad = triangle_quality(bad.points, bad.triangles).min()
+    assert q_good > q_bad and q_bad < 0.2
+
+
+def test_harmonic_array_on_sample_with_exclusion():
+    s = read_mesh(DATA / "biv_wall.vtp")
+    ring = tag_border_curves(s, 2, 3)[0]
+    from cardiomesh_cli.distance import point_ring_distance
+
+    d, _ = point_ring_distance(s.points, ring.points)
+    out, info = harmonic_array(s, d, 10.0, inside_tag=9, exclude=[2], store_as="d")
+    base_v = np.unique(s.triangles[s.tags == 2])
+    interface = np.intersect1d(base_v, s.triangles[s.tags != 2])
+    inner = np.setdiff1d(base_v, interface)
+    assert np.array_equal(out.points[inner], s.points[inner])             # the excluded base is untouched
+    assert np.allclose(out.points[interface, 2], 12.0, atol=1e-9)          # its rim slides in its plane
+    area = topology.triangle_areas
+    assert np.isclose(area(out.points, out.triangles[s.tags == 2]).sum(), area(s.points, s.triangles[s.tags == 2]).sum(), rtol=1e-3)
+    assert np.array_equal(out.tags == 2, s.tags == 2)
+    q_in = triangle_quality(s.points, s.triangles)
+    assert triangle_quality(out.points, out.triangles).min() >= 0.5 * q_in.min()
+    bv = border_vertices(out, 9)
+    bv = bv[~np.isin(bv, s.triangles[s.tags == 2])]
+    val, _ = pl_value(out.points[bv], s, d)
+    assert np.abs(val - 10.0).max() <= 1e-6 * s.diagonal()
+
+
+# --------------------------------------------------------------------------- connectivity, constant, draw
+
+def test_connectivity_splits_parts():
+    a, b = sphere(2), sphere(2)
+    b.points = b.points + [30.0, 0, 0]
+    s = Surface(np.vstack([a.points, b.points]), np.vstack([a.triangles, b.triangles + a.n_points]),
+                np.r_[np.full(a.n_cells, 3), np.full(b.n_cells, 3)])
+    cap = np.zeros(s.n_cells, bool)
+    cap[: a.n_cells] = a.points[a.triangles].mean(1)[:, 2] > 8      # one connected cap on the first sphere
+    s.tags[cap] = 5
+    out, mapping = connectivity(s, offset=100)
+    assert mapping[3] == [3, 100] and mapping[5] == [5]
+    # the largest part (the whole second sphere) keeps tag 3, the first sphere's rest gets 100
+    assert set(np.unique(out.tags[a.n_cells:])) == {3} and np.all(out.tags[: a.n_cells][~cap[: a.n_cells]] == 100)
+    ex, m2 = connectivity(s, exclude=[5])
+    assert 5 not in m2 and np.all(ex.tags[cap] == 5)
+
+
+def test_constant_with_exclusion():
+    s = sphere(2, tags=np.r_[np.full(100, 4), np.full(220, 1)])
+    out = constant(s, 7, exclude=[4])
+    assert np.all(out.tags[:100] == 4) and np.all(out.tags[100:] == 7)
+
+
+def test_draw_region_geodesic_loop():
+    s = sphere(4)
+    th = np.linspace(0, 2 * np.pi, 8, endpoint=False)
+    cp = np.c_[6 * np.cos(th), 6 * np.sin(th), np.full(8, 8.0)]
+    out, info = draw_region(s, cp, inside_tag=3)
+    c = s.points[s.triangles].mean(1)
+    cap = out.tags == 3
+    assert c[cap, 2].min() > 6.5 and np.any(c[cap, 2] > 9.5)           # the small cap around +z
+    area = topology.triangle_areas(s.points, s.triangles)
+    assert abs(area[cap].sum() - 2 * np.pi * 10 * 2) / (2 * np.pi * 10 * 2) < 0.2
+    big, _ = draw_region(s, cp, inside_point=(0, 0, -10), inside_tag=3)
+    assert np.array_equal(big.tags == 3, ~cap)
+
+
+# --------------------------------------------------------------------------- bad input
+
+def test_bad_arrays_rejected():
+    s = sphere(2)
+    with pytest.raises(InputError, match="values for"):
+        simple_array(s, np.zeros(5), 0.0)
+    with pytest.raises(InputError, match="not numeric"):
+        clip_array(s, np.array(["a"] * s.n_points), 0.0)
+    with pytest.raises(InputError, match="would be empty"):
+        clip_array(s, s.points[:, 0], -50.0)
+    with pytest.raises(InputError, match="would be empty"):
+        harmonic_array(s, s.points[:, 0], 50.0, invert=True)
+    with pytest.raises(InputError, match="not on the surface"):
+        simple_array(Surface(s.points, s.triangles, np.ones(s.n_cells)), s.points[:, 0], 0.0, exclude=[9])
+
+
+# --------------------------------------------------------------------------- CLI
+
+def test_cli_rings_distance_clip(tmp_path):
+    rings = tmp_path / "rings.vtp"
+    assert run("rings", DATA / "lv_ellipsoid_endo_open.vtp", "-o", rings) == 0
+    from cardiomesh_cli.distance import read_polylines
+
+    pts, segs, cd = read_polylines(rings)
+    assert len(segs) == 20 and np.allclose(pts[:, 0], -6.0) and cd["label"].tolist() == ["R1"] * 20
+    out = tmp_path / "d.vtp"
+    assert run("distance", DATA / "lv_ellipsoid_endo_open.vtp", "--to", rings, "--name", "dr", "--vector", "-o", out) == 0
+    m = read_mesh(out)
+    assert np.isclose(m.point_data["dr"].min(), 0) and m.point_data["dr_vector"].shape == (m.n_points, 3)
+    assert np.allclose(np.linalg.norm(m.point_data["dr_vector"], axis=1), m.point_data["dr"])
+    clip = tmp_path / "c.vtp"
+    assert run("tag", "clip-array", out, "--array", "dr", "--value", "5", "--inside-tag", "2", "--outside-tag", "1", "-o", clip) == 0
+    c = read_mesh(clip)
+    bv = border_vertices(c, 2)
+    assert np.allclose(c.point_data["dr"][bv], 5.0, atol=0)
+    # signed distance to a closed surface: the endocardium is inside the epicardium
+    sd = tmp_path / "sd.vtp"
+    assert run("distance", DATA / "lv_ellipsoid_endo_closed.vtp", "--to", DATA / "lv_ellipsoid_epi_closed.vtp",
+               "--signed", "--name", "sd", "-o", sd) == 0
+    assert read_mesh(sd).point_data["sd"].max() <= 1e-9
+
+
+def test_cli_bad_input_exit_2_and_nothing_written(tmp_path, capsys):
+    src = tmp_path / "in.vtp"
+    s = sphere(2)
+    s.point_data["f"] = s.points[:, 0]
+    s.point_data["v"] = s.points.copy()
+    write_mesh(s, src)
+    out = tmp_path / "out.vtp"
+    cases = [
+        ("tag", "clip-array", src, "--array", "nope", "--value", "0", "-o", out),          # unknown array
+        ("tag", "clip-array", src, "--array", "v", "--value", "0", "-o", out),             # 3 components
+        ("tag", "simple-array", src, "--array", "f", "--value", "99", "--invert", "-o", out),  # σ above the range
+        ("tag", "harmonic-array", src, "--array", "f", "--value", "-99", "-o", out),       # σ below the range
+        ("tag", "simple-array", src, "--array", "f", "--value", "0", "--exclude-tags", "4", "-o", out),  # no tags
+        ("tag", "simple-array", src, "--value", "0", "-o", out),                           # no array
+        ("distance", src, "--to", DATA / "nope.vtp", "-o", out),
+        ("rings", DATA / "biv_wall.vtp", "--between", "2,9", "-o", tmp_path / "r.vtp"),    # unknown tag
+    ]
+    for args in cases:
+        capsys.readouterr()
+        assert run(*args) == 2, args
+        err = [ln for ln in capsys.readouterr().err.strip().splitlines() if ln.startswith("error")]
+        assert len(err) == 1 and "Traceback" not in err[0], (args, err)
+        assert ".vtp" in err[0], err
+    assert not out.exists() and not (tmp_path / "r.vtp").exists()
+    # a polyline reference has no inside
+    ring = tmp_path / "ring.csv"
+    ring.write_text("x,y,z\n0,0,0\n1,0,0\n1,1,0\n")
+    assert run("distance", src, "--to", ring, "--signed", "-o", out) == 2 and not out.exists()
+
+
+def test_cli_draw_and_connectivity(tmp_path):
+    s = sphere(3)
+    src = tmp_path / "s.vtp"
+    write_mesh(s, src)
+    loop = tmp_path / "loop.csv"
+    th = np.linspace(0, 2 * np.pi, 6, endpoint=False)
+    loop.write_text("\n".join(f"{6 * np.cos(t)},{6 * np.sin(t)},8" for t in th))
+    out = tmp_path / "d.vtp"
+    assert run("tag", "draw", src, "--loop", loop, "--inside-tag", "5", "-o", out) == 0
+    d = read_mesh(out)
+    assert set(np.unique(d.tags)) == {1, 5} and (d.tags == 5).sum() < d.n_cells / 4
+    two = tmp_path / "two.vtp"
+    assert run("tag", "draw", src, "--loop", loop, "--inside", "0,0,-10", "--inside-tag", "5", "-o", two) == 0
+    assert (read_mesh(two).tags == 5).sum() > 3 * d.n_cells / 4
+
+
+# --------------------------------------------------------------------------- Section 3.2 end to end
+
+def test_section_3_2_biventricular_tagging(tmp_path):
+    """Rings from the original tag borders -> distance -> clip-array at 1 mm ->
+    connectivity: LV endocardium, RV endocardium, epicardium and base, matching
+    the original tags except within σ of the borders."""
+    from cardiomesh_cli.distance import point_surface_distance, read_polylines
+
+    orig = read_mesh(DATA / "biv_wall.vtp")
+    bare = orig.copy()
+    bare.tags = None
+    bare.cell_data = {}
+    src = tmp_path / "bare.vtp"
+    write_mesh(bare, src)
+    rings, dist, clip, conn = (tmp_path / n for n in ("rings.vtp", "d.vtp", "clip.vtp", "conn.vtp"))
+    assert run("rings", DATA / "biv_wall.vtp", "--between", "2,1", "--between", "2,3", "--between", "2,4", "-o", rings) == 0
+    assert run("distance", src, "--to", rings, "--name", "d_ring", "-o", dist) == 0
+    assert run("tag", "clip-array", dist, "--array", "d_ring", "--value", "1", "--inside-tag", "10",
+               "--outside-tag", "1", "-o", clip) == 0
+    assert run("tag", "connectivity", clip, "--exclude-tags", "10", "--offset", "20", "-o", conn) == 0
+    out = read_mesh(conn)
+    pts, segs, _ = read_polylines(rings)
+    assert len(np.unique(read_polylines(rings)[2]["ring"])) == 3
+    # original tag of each output triangle (its centroid lies on an input triangle)
+    cen = out.points[out.triangles].mean(1)
+    _, _, face = point_surface_distance(cen, orig.points, orig.triangles)
+    otag = orig.tags[face]
+    from cardiomesh_cli.distance import point_polyline_distance
+
+    dc, _ = point_polyline_distance(cen, pts, segs)
+    area = topology.triangle_areas(out.points, out.triangles)
+    # beyond σ plus a margin: the true distance at a centroid differs from its
+    # linear interpolant (what the cut follows) by up to ~h²/R on this coarse mesh
+    far = dc > 2.0
+    fv = out.point_data["d_ring"][out.triangles]
+    assert np.all(out.tags[dc < 0.8] == 10)                                  # the bands: within σ
+    assert np.all(fv[out.tags == 10] <= 1.0) and np.all(fv[out.tags != 10] >= 1.0)
+    for t in (1, 3, 4):   # epicardium, LV and RV endocardium: one tag each, exactly the original region
+        new = np.unique(out.tags[far & (otag == t)])
+        assert len(new) == 1, (t, new)
+        assert np.all(otag[out.tags == new[0]] == t)
+    base_tags = np.unique(out.tags[far & (otag == 2)])
+    for nt in base_tags:
+        assert np.all(otag[out.tags == nt] == 2)
+    main_base = max(base_tags, key=lambda nt: area[out.tags == nt].sum())
+    assert area[out.tags == main_base].sum() > 0.75 * area[far & (otag == 2)].sum()
+    info = topology.edge_info(out.triangles)
+    assert info.counts.min() == 2 and info.counts.max() == 2
