@@ -1,0 +1,70 @@
+"""cardiomesh refine: local refinement of a tetrahedral mesh by a point array (paper §2.4.2)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Optional
+
+import typer
+
+from cardiomesh_cli import Plugin
+from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
+
+
+def refine_volume(mesh, array: str, alpha: float, beta: float, minimum: float, hausd=None, hgrad=None):
+    """Refine where the current size exceeds h = max(minimum, alpha * f^beta), f the
+    named point array.  Returns (mesh, report)."""
+    from cardiomesh_cli.volume import refine_mesh
+
+    f = mesh.point_data[array].astype(float).reshape(len(mesh.points), -1)[:, 0]
+    return refine_mesh(mesh, f, alpha, beta, minimum, hausd, hgrad)
+
+
+def command(
+    input: InputFile,
+    output: Output,
+    array: Annotated[str, typer.Option("--array", help="Point array f of the mesh that drives the refinement, e.g. a distance from a region of interest (file units). Values ≤ 0 give the minimum size.", show_default=False)],
+    alpha: Annotated[float, typer.Option("--alpha", help="α in h = max(m, α f^β) (units: length / f^β).", show_default=False)],
+    beta: Annotated[float, typer.Option("--beta", help="β in h = max(m, α f^β) (dimensionless exponent).", show_default=False)],
+    minimum: Annotated[float, typer.Option("--min", help="m in h = max(m, α f^β): the minimum mesh size (file units).", show_default=False)],
+    hausd: Annotated[Optional[float], typer.Option("--hausd", help="Maximum distance of refined boundary faces from the input boundary (file units; default MMG's, 1% of the bounding box).")] = None,
+    hgrad: Annotated[Optional[float], typer.Option("--hgrad", help="Maximum ratio of the sizes of adjacent edges (default MMG's 1.3).")] = None,
+    tags_array: TagsArray = None,
+    force: Force = False,
+):
+    """Refine a tetrahedral mesh locally (mesh-refinement, paper §2.4.2): the target
+    size at each point is h = max(m, α f^β); only the tetrahedra whose current size
+    (mean edge length) exceeds h at one of their vertices are refined, by MMG3D with
+    the other tetrahedra held fixed, so the mesh away from the region is unchanged.
+    Volume and surface tags are kept (MMG carries them as references); point
+    arrays are interpolated onto the new points.  The result is checked (no
+    inverted or zero-volume tetrahedra, conforming, every cell tagged).
+    """
+    from cardiomesh_cli import console
+    from cardiomesh_cli.errors import InputError, MeshError
+    from cardiomesh_cli.options import load_volume, require_point_array, save
+    from cardiomesh_cli.volume import VOLUME_OUTPUT_REQUIREMENTS, ensure_volume_ok
+
+    for name, v in (("--alpha", alpha), ("--beta", beta), ("--min", minimum)):
+        if not v > 0:
+            raise InputError(f"{name} must be positive (got {v})")
+    mesh = load_volume(input, tags_array, require=("finite", "no_inverted", "no_degenerate"))
+    if mesh.cell_type != "tetra":
+        raise InputError("is hexahedral; refine needs tetrahedra", input)
+    require_point_array(mesh, array, input)
+    with console.step(f"refining {mesh.n_cells} tetrahedra"):
+        try:
+            out, report = refine_volume(mesh, array, alpha, beta, minimum, hausd, hgrad)
+        except MeshError as exc:
+            raise MeshError(exc.message, exc.path or input, exc.hint) from None
+    if report["tetrahedra_to_refine"] == 0:
+        console.info("no tetrahedron is larger than the target size: the mesh is unchanged")
+    else:
+        console.info(f"{report['tetrahedra_to_refine']} of {report['tetrahedra_in']} tetrahedra refined, "
+                     f"{report['kept_unchanged']} kept unchanged: {report['tetrahedra_out']} tetrahedra")
+    ensure_volume_ok(out, output)
+    save(out, output, inputs=[input], force=force, tags_array=tags_array,
+         require=list(VOLUME_OUTPUT_REQUIREMENTS), extra={"refine": report})
+
+
+plugin = Plugin(path="refine", summary="Local refinement of a tetrahedral mesh by h = max(m, α f^β) (MMG3D).",
+                command=command, function=refine_volume)
