@@ -111,7 +111,7 @@ def bench_commands(sizes, timeout, work: Path):
             ("extend", [*CARDIOMESH, "extend", str(cap_f), "--arrays", "f", "--from-tags", "1", "-o", o("e")],
              vmtk_cmd("vmtksurfaceharmonicextension", "-ifile", str(cap_f), "-iarrays", "f", "-extensionids", "2",
                       "-ofile", o("ve")), cap.n_cells),
-            ("thicken", [*CARDIOMESH, "thicken", str(shell_f), "--min", "1.5", "--skip-self-intersections", "-o", o("k")],
+            ("thicken", [*CARDIOMESH, "thicken", str(shell_f), "--min", "1.5", "-o", o("k")],
              vmtk_cmd("vmtksurfacethickening", "-ifile", str(shell_f), "-thicknessarray", "thickness",
                       "-threshold", "1.5", "-ofile", o("vk")), shell.n_cells),
             ("curvature", [*CARDIOMESH, "curvature", str(cap_f), "--kind", "mean", "--name", "c", "-o", o("c")],

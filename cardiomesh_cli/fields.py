@@ -181,6 +181,52 @@ def _distance_to(points_query: np.ndarray, surf_points: np.ndarray, surf_tris: n
     return np.asarray(d, np.float64)
 
 
+_JOBS: dict = {}
+
+
+def _run_job(i: int) -> np.ndarray:
+    P, F, (wall, need) = _JOBS["P"], _JOBS["F"], _JOBS["jobs"][i]
+    return _distance_to(P[need], P, F[wall])
+
+
+def _distance_jobs(P: np.ndarray, F: np.ndarray, jobs, parallel_min: int = 40_000) -> list[np.ndarray]:
+    """Distances of the points in each ``need`` mask from the triangles ``wall`` (0 elsewhere).
+
+    The jobs are independent, so with two or more cores and enough queries they
+    run side by side in forked processes (libigl's queries hold the GIL); each
+    job alone is usually below the size where the distance kernel splits itself.
+    """
+    import os
+
+    sizes = [int(need.sum()) for _w, need in jobs]
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover
+        cores = os.cpu_count() or 1
+    env = os.environ.get("CARDIOMESH_THREADS")
+    if env and env.isdigit():
+        cores = max(1, int(env))
+    results: list[np.ndarray]
+    big = max(sizes) if sizes else 0
+    if cores > 1 and sum(sizes) >= parallel_min and big < 150_000 and len(jobs) > 1:
+        import multiprocessing as mp
+
+        _JOBS.update(P=P, F=F, jobs=jobs)
+        try:
+            with mp.get_context("fork").Pool(min(cores, len(jobs))) as pool:
+                results = pool.map(_run_job, range(len(jobs)))
+        finally:
+            _JOBS.clear()
+    else:
+        results = [_distance_to(P[need], P, F[wall]) for wall, need in jobs]
+    out = []
+    for (_wall, need), r in zip(jobs, results):
+        d = np.zeros(len(P))
+        d[need] = r
+        out.append(d)
+    return out
+
+
 def thickness_from_distances(d_ext: np.ndarray, d_int1: np.ndarray,
                              d_int2: np.ndarray | None = None) -> np.ndarray:
     """Eq. (10) (one internal wall) or eq. (11) (two internal walls and a septum).
@@ -290,24 +336,15 @@ def surface_thickness(points: np.ndarray, triangles: np.ndarray, tags: np.ndarra
     on_e[F[tri_e].ravel()] = True
     in_T = on_i1 | on_i2 | on_e
 
-    def dist(wall_tris: np.ndarray, need: np.ndarray) -> np.ndarray:
-        d = np.zeros(n)
-        idx = np.flatnonzero(need)
-        d[idx] = _distance_to(P[idx], P, F[wall_tris])
-        return d
-
     two = bool(internal2)
     if not two:
-        d_ext = dist(tri_e, in_T & ~on_e)
-        d_i1 = dist(tri_i1, in_T & ~on_i1)
-        tau_T = thickness_from_distances(d_ext, d_i1)
+        jobs = [(tri_e, in_T & ~on_e), (tri_i1, in_T & ~on_i1)]
     else:
         # which distances eq. (11) needs: D_EXT on the internal walls, the other
         # internal wall on each internal wall (septum), both on the external wall
-        d_ext = dist(tri_e, in_T & ~on_e & (on_i1 | on_i2))
-        d_i1 = dist(tri_i1, in_T & ~on_i1)
-        d_i2 = dist(tri_i2, in_T & ~on_i2)
-        tau_T = thickness_from_distances(d_ext, d_i1, d_i2)
+        jobs = [(tri_e, in_T & ~on_e & (on_i1 | on_i2)), (tri_i1, in_T & ~on_i1), (tri_i2, in_T & ~on_i2)]
+    dists = _distance_jobs(P, F, jobs)
+    tau_T = thickness_from_distances(*dists)
     tau = np.where(in_T, tau_T, 0.0)
     used = np.zeros(n, bool)
     used[F.ravel()] = True
@@ -336,6 +373,26 @@ def surface_thickness(points: np.ndarray, triangles: np.ndarray, tags: np.ndarra
 
 # --------------------------------------------------------------------------- thickening
 
+def winding_numbers(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray,
+                    chunk: int = 2_000_000) -> np.ndarray:
+    """Generalised winding numbers of a few query points (exact solid angles,
+    van Oosterom–Strackee), vectorised over the triangles."""
+    P = np.asarray(points, np.float64)
+    A, B, C = (P[triangles[:, k]] for k in range(3))
+    out = np.zeros(len(queries))
+    for i, q in enumerate(np.asarray(queries, np.float64)):  # a handful of queries
+        total = 0.0
+        for lo in range(0, len(A), chunk):
+            a, b, c = A[lo:lo + chunk] - q, B[lo:lo + chunk] - q, C[lo:lo + chunk] - q
+            la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
+            det = np.einsum("ij,ij->i", a, np.cross(b, c))
+            den = (la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", b, c) * la
+                   + np.einsum("ij,ij->i", c, a) * lb)
+            total += float(np.arctan2(det, den).sum())
+        out[i] = total * 2.0 / (4.0 * np.pi)
+    return out
+
+
 def outward_check(points: np.ndarray, triangles: np.ndarray) -> list[str]:
     """Problems that make 'outward normal' undefined or wrong (empty list when fine).
 
@@ -345,8 +402,6 @@ def outward_check(points: np.ndarray, triangles: np.ndarray) -> list[str]:
     the test is the winding number of the whole surface just behind a few large
     triangles of each component: +1 inside the material.
     """
-    import igl
-
     from . import topology
     from .mesh import Surface
     from .validate import failures
@@ -366,12 +421,15 @@ def outward_check(points: np.ndarray, triangles: np.ndarray) -> list[str]:
     picks = np.concatenate(picks)
     cen = P[F[picks]].mean(1)
     eps = 1e-3 * np.sqrt(area[picks])[:, None]
-    wn_in = np.asarray(igl.winding_number(P, F, np.ascontiguousarray(cen - eps * nrm[picks])))
-    bad = wn_in < 0.5
+    wn = winding_numbers(P, F, np.vstack([cen - eps * nrm[picks], cen + eps * nrm[picks]]))
+    wn_in, wn_out = wn[:len(picks)], wn[len(picks):]
+    # behind the triangle: inside the material (winding number 1); in front: outside (0)
+    bad = (np.abs(wn_in - 1.0) > 0.5) | (np.abs(wn_out) > 0.5)
     if bad.any():
         comps = np.unique(lab[picks[bad]])
         return [f"inward-oriented normals in {comps.size} of {ncomp} component(s) (winding number "
-                f"{float(wn_in[bad][0]):.2g} just inside the material; repair flips them outward)"]
+                f"{float(wn_in[bad][0]):.2g} behind and {float(wn_out[bad][0]):.2g} in front of a triangle, "
+                "where 1 and 0 are expected; repair flips them outward)"]
     return []
 
 

@@ -256,3 +256,17 @@ def test_biventricular_thickening_never_thinner(biv):
     assert np.all(new >= tau - 0.02 * sigma)
     assert new[tau < sigma].mean() > tau[tau < sigma].mean() + 0.5
     assert new[tau < sigma].min() >= 0.9 * sigma
+
+
+def test_outward_check_handles_nested_components():
+    from cardiomesh_cli.fields import outward_check
+
+    s = shell(nsub=3)
+    assert outward_check(s.points, s.triangles) == []          # inner sphere has negative volume: correct
+    inner = s.tags == INNER
+    wrong = s.triangles.copy()
+    wrong[inner] = wrong[inner][:, ::-1]                        # inner normals into the material
+    assert "1 of 2 component" in outward_check(s.points, wrong)[0]
+    assert "2 of 2 component" in outward_check(s.points, s.triangles[:, ::-1])[0]
+    open_s = s.select_cells(np.arange(s.n_cells) != 0)
+    assert "not closed" in outward_check(open_s.points, open_s.triangles)[0]
