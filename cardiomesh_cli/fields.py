@@ -110,17 +110,40 @@ def fill_invalid(n_points: int, triangles: np.ndarray, values: np.ndarray,
 
 # --------------------------------------------------------------------------- curvature
 
+def _discrete_curvatures(V: np.ndarray, F: np.ndarray):
+    """(κ_max, κ_min, K) from the discrete operators of Meyer et al.: the cotangent
+    mean-curvature normal and the angle defect, both over the mixed Voronoi area."""
+    import igl
+
+    from . import topology
+
+    L = igl.cotmatrix(V, F)
+    area = np.asarray(igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI).diagonal(), np.float64)
+    area = np.where(area > 0, area, np.nan)
+    hn = -(L @ V) / (2.0 * area[:, None])                 # = H n (outward n: positive on a sphere)
+    nrm = topology.vertex_normals(V, F)
+    H = np.sign(np.einsum("ij,ij->i", hn, nrm)) * np.linalg.norm(hn, axis=1)
+    K = np.asarray(igl.gaussian_curvature(V, F), np.float64) / area
+    root = np.sqrt(np.maximum(H * H - K, 0.0))
+    return H + root, H - root, K
+
+
 def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
-              absolute: bool = False, radius: int = 5, smooth_iterations: int = 0) -> np.ndarray:
+              absolute: bool = False, radius: int = 5, smooth_iterations: int = 0,
+              method: str = "quadric") -> np.ndarray:
     """Point curvature of a triangle surface.
 
-    ``mean`` = (κ_max + κ_min)/2 and ``min``/``max`` = principal curvatures from
-    libigl's quadric fit over a ``radius``-ring neighbourhood; ``gaussian`` = the
+    ``method="quadric"`` (default): ``mean`` = (κ_max + κ_min)/2 and ``min``/``max`` =
+    principal curvatures from libigl's quadric fit over a ``radius``-ring
+    neighbourhood (smooth, robust to irregular triangles); ``gaussian`` = the
     angle defect divided by the mixed Voronoi area (libigl), with κ_max κ_min on
     boundary vertices where the angle defect is not a curvature.  Signs follow the
     triangles' orientation: positive where the surface bends away from its normal
     (a sphere with outward normals has mean curvature +1/R).  Units: 1/length
-    (gaussian: 1/length²).
+    (gaussian: 1/length²).  ``method="discrete"``: the one-ring operators of Meyer
+    et al. (cotangent mean-curvature normal, angle defect; κ = H ± √(H² − K)) —
+    ~10× faster on large meshes, noisier on irregular ones; boundary vertices are
+    filled from their neighbours.
     """
     import igl
 
@@ -133,10 +156,18 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
     n = len(V)
     used = np.zeros(n, bool)
     used[F.ravel()] = True
-    _pd1, _pd2, kmax, kmin, bad = igl.principal_curvature(V, F, int(radius), True)
-    kmax = np.asarray(kmax, np.float64)
-    kmin = np.asarray(kmin, np.float64)
-    if kind == "gaussian":
+    if method not in ("quadric", "discrete"):
+        raise InputError(f"unknown curvature method {method!r}", hint="quadric or discrete")
+    if method == "discrete":
+        kmax, kmin, gauss = _discrete_curvatures(V, F)
+        bad = []
+    else:
+        _pd1, _pd2, kmax, kmin, bad = igl.principal_curvature(V, F, int(radius), True)
+        kmax = np.asarray(kmax, np.float64)
+        kmin = np.asarray(kmin, np.float64)
+    if kind == "gaussian" and method == "discrete":
+        val = gauss
+    elif kind == "gaussian":
         from . import topology
 
         defect = np.asarray(igl.gaussian_curvature(V, F), np.float64)
@@ -154,6 +185,10 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
     else:
         val = kmin
     valid = np.isfinite(val) & used
+    if method == "discrete":
+        from . import topology
+
+        valid[topology.edge_info(F).boundary.ravel()] = False
     if len(bad):
         valid[np.asarray(bad, np.int64)] = False
     val = fill_invalid(n, F, np.where(valid, val, 0.0), valid)

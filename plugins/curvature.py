@@ -11,13 +11,14 @@ from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
 def surface_curvature(surface, kind: str = "mean", name: str | None = None, absolute: bool = False,
-                      radius: int = 5, smooth_iterations: int = 0):
+                      radius: int = 5, smooth_iterations: int = 0, method: str = "quadric"):
     """A copy of ``surface`` with the curvature in point array ``name`` (default: the kind)."""
     from cardiomesh_cli.fields import curvature
 
     out = surface.copy()
     out.point_data[name or f"{kind}_curvature"] = curvature(
-        out.points, out.triangles, kind, absolute=absolute, radius=radius, smooth_iterations=smooth_iterations)
+        out.points, out.triangles, kind, absolute=absolute, radius=radius, smooth_iterations=smooth_iterations,
+        method=method)
     return out
 
 
@@ -29,6 +30,7 @@ def command(
     absolute: Annotated[bool, typer.Option("--absolute", help="Write |curvature| (e.g. for a mesh size with a fractional exponent).")] = False,
     radius: Annotated[int, typer.Option("--radius", help="Neighbourhood of the quadric fit, in rings of average edge length (larger = smoother).")] = 5,
     smooth_iterations: Annotated[int, typer.Option("--smooth-iterations", help="Averaging passes applied to the result (0 = none).")] = 0,
+    method: Annotated[str, typer.Option("--method", help="quadric = libigl's local quadric fit (smooth, default); discrete = one-ring cotangent/angle-defect operators (about 10× faster on large meshes, noisier).")] = "quadric",
     tags_array: TagsArray = None,
     force: Force = False,
 ):
@@ -46,7 +48,9 @@ def command(
         raise InputError(f"--kind {kind!r}: not one of {', '.join(CURVATURE_KINDS)}")
     s = load_surface(input, tags_array, require=("finite", "no_degenerate", "manifold"))
     array = name or f"{kind}_curvature"
-    out = surface_curvature(s, kind, array, absolute, radius, smooth_iterations)
+    if method not in ("quadric", "discrete"):
+        raise InputError(f"--method {method!r}: use quadric or discrete")
+    out = surface_curvature(s, kind, array, absolute, radius, smooth_iterations, method)
     v = out.point_data[array]
     info(f"{array}: min {v.min():.6g}, median {float(__import__('numpy').median(v)):.6g}, max {v.max():.6g}")
     save(out, output, inputs=[input], force=force, tags_array=tags_array)

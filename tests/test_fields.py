@@ -49,6 +49,22 @@ def test_sphere_curvatures(kind, expected):
         assert np.allclose(curvature(P, F[:, ::-1].copy(), kind, absolute=True), np.abs(kf))
 
 
+@pytest.mark.parametrize("kind, expected", [("mean", 0.1), ("max", 0.1), ("min", 0.1), ("gaussian", 0.01)])
+def test_sphere_curvatures_discrete(kind, expected):
+    P, F = _sphere(10.0, 4)
+    k = curvature(P, F, kind, method="discrete")
+    assert np.allclose(k, expected, rtol=0.04)
+    assert np.allclose(curvature(P, F[:, ::-1].copy(), "mean", method="discrete"), -curvature(P, F, "mean", method="discrete"))
+
+
+def test_cylinder_principal_curvatures_discrete():
+    P, F = _tube(5.0)
+    inner = (P[:, 2] > 8) & (P[:, 2] < 32)
+    assert np.allclose(curvature(P, F, "mean", method="discrete")[inner], 0.1, rtol=0.03)
+    assert np.allclose(curvature(P, F, "max", method="discrete")[inner], 0.2, rtol=0.03)
+    assert np.all(np.isfinite(curvature(P, F, "mean", method="discrete")))   # boundary filled
+
+
 def test_cylinder_principal_curvatures():
     r = 5.0
     P, F = _tube(r)
