@@ -11,7 +11,8 @@ scaled spheres, the base is cut by a half-space box, the biventricular wall is
 ``(LV epi ∪ RV epi) − LV endo − (RV endo − LV epi)``), meshed with
 ``mesh.generate(2)``; every CAD face is then tagged by the primitive it lies on
 (so rings between tags are conforming: the faces share the curve's nodes).  The
-tube is a structured parametric mesh.  gmsh is imported inside the functions.
+tube and the shell's spheres (cubed spheres: no poles) are structured parametric
+meshes.  gmsh is imported inside the functions.
 
 Conventions (as ``/work/shared/data``): LV long axis x with the apex at +x and a
 flat base plane x = ``base``; biventricular long axis z with the apex at −z and
@@ -114,14 +115,10 @@ def _halfspace_box(occ, axis: int, value: float, keep_above: bool, big: float) -
     return occ.addBox(*lo, *ext)
 
 
-def _generate(gmsh, threshold: float = 0.45) -> None:
-    """Mesh the surfaces with Frontal-Delaunay; re-mesh those with a triangle of
-    quality below ``threshold`` (slivers at the poles of the sphere patches) with
-    MeshAdapt, which is robust there but slower.  The curve meshes stay, so the
-    faces remain conforming."""
+def _bad_faces(gmsh, threshold: float) -> list[int]:
+    """Surface entities with a triangle of quality below ``threshold``."""
     from .quality import triangle_quality
 
-    gmsh.model.mesh.generate(2)
     node_tags, coords, _ = gmsh.model.mesh.getNodes()
     coords = np.asarray(coords, np.float64).reshape(-1, 3)
     index = np.full(int(np.max(node_tags)) + 1, -1, np.int64)
@@ -134,11 +131,23 @@ def _generate(gmsh, threshold: float = 0.45) -> None:
                 q = triangle_quality(coords, index[np.asarray(en, np.int64)].reshape(-1, 3))
                 if q.min() < threshold:
                     bad.append(ent)
-    if bad:
+    return bad
+
+
+def _generate(gmsh, threshold: float = 0.45) -> None:
+    """Mesh the surfaces with Frontal-Delaunay; re-mesh the faces with a triangle
+    of quality below ``threshold`` (slivers near the poles of the scaled sphere
+    patches) with Delaunay, then, if still needed, with MeshAdapt (robust there
+    but slow).  The curve meshes do not change, so the faces stay conforming."""
+    gmsh.model.mesh.generate(2)
+    for algorithm in (5, 1):
+        bad = _bad_faces(gmsh, threshold)
+        if not bad:
+            return
         for ent in bad:
-            gmsh.model.mesh.setAlgorithm(2, ent, 1)
+            gmsh.model.mesh.setAlgorithm(2, ent, algorithm)
         gmsh.model.mesh.clear()
-        _generate(gmsh)
+        gmsh.model.mesh.generate(2)
 
 
 def _extract(gmsh, classify: Callable[[np.ndarray], int | None]) -> Surface:
@@ -479,36 +488,68 @@ def tube(size: float = 2.0, radius: float = 12.5, length: float = 30.0) -> Surfa
     return _check(_orient(s), "tube", closed=False)
 
 
+def cubed_sphere(radius: float, size: float, centre=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """Structured sphere mesh: the six faces of a cube on an equiangular grid
+    projected to the sphere, each quad split along its shorter diagonal.  No poles,
+    so no slivers (min quality ≈ 0.6), deterministic; edge ≈ size.  Outward."""
+    n = max(2, int(round(0.5 * np.pi * radius / size)))
+    a = np.tan(np.linspace(-np.pi / 4, np.pi / 4, n + 1))
+    u, v = np.meshgrid(a, a, indexing="ij")
+    one = np.ones_like(u)
+    faces = []
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            q = np.empty(u.shape + (3,))
+            q[..., axis] = sign * one
+            # (b, c) right-handed with the outward axis: b x c = sign * e_axis
+            b, c = (axis + 1) % 3, (axis + 2) % 3
+            q[..., b] = u
+            q[..., c] = v * sign
+            faces.append(q)
+    grid = np.stack(faces)                                   # (6, n+1, n+1, 3)
+    pts = grid.reshape(-1, 3)
+    pts = pts / np.linalg.norm(pts, axis=1, keepdims=True)
+    ids = np.arange(len(pts)).reshape(6, n + 1, n + 1)
+    p00, p10 = ids[:, :-1, :-1].ravel(), ids[:, 1:, :-1].ravel()
+    p11, p01 = ids[:, 1:, 1:].ravel(), ids[:, :-1, 1:].ravel()
+    d1 = np.linalg.norm(pts[p00] - pts[p11], axis=1)
+    d2 = np.linalg.norm(pts[p10] - pts[p01], axis=1)
+    short1 = (d1 <= d2)[:, None]
+    t1 = np.where(short1, np.stack([p00, p10, p11], 1), np.stack([p00, p10, p01], 1))
+    t2 = np.where(short1, np.stack([p00, p11, p01], 1), np.stack([p10, p11, p01], 1))
+    tris = np.concatenate([t1, t2])
+    # merge the vertices the cube faces share (exactly equal after projection up to rounding)
+    key = np.round(pts * (1 << 20)).astype(np.int64)
+    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)                    # keep the first-seen order (deterministic)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    pts = pts[first[order]] * float(radius) + np.asarray(centre, float)
+    tris = rank[inv.reshape(-1)][tris]
+    return pts, tris
+
+
 def shell(size: float = 1.5, inner_radius: float = 10.0, outer_radius: float = 12.0,
           offset: float = 0.0) -> Surface:
     """Thick spherical shell as one closed two-component surface: the outer sphere
     (centre 0, tag 2, normals outward) and the inner sphere (centre (offset,0,0),
     tag 1, normals towards its centre = out of the wall material).  The wall is
-    outer_radius − inner_radius thick, thinner by offset on the +x side."""
+    outer_radius − inner_radius thick, thinner by offset on the +x side.
+    Structured (cubed-sphere) meshes."""
     _positive("shell", size=size, inner_radius=inner_radius, outer_radius=outer_radius)
     if not abs(offset) + inner_radius < outer_radius:
         raise InputError("sample shell: the inner sphere must lie inside the outer one "
                          "(|offset| + inner_radius < outer_radius)")
-    ci = (float(offset), 0.0, 0.0)
-    with _gmsh_model("shell", size) as gmsh:
-        occ = gmsh.model.occ
-        occ.addSphere(0.0, 0.0, 0.0, float(outer_radius))
-        occ.addSphere(*ci, float(inner_radius))
-        occ.synchronize()
-        _generate(gmsh)
-
-        def classify(p):
-            return _closest(p, {SHELL_INNER: np.linalg.norm(p - ci, axis=1) - inner_radius,
-                                SHELL_OUTER: np.linalg.norm(p, axis=1) - outer_radius})
-        s = _extract(gmsh, classify)
-
-    def is_inner(p):
-        return bool(np.mean(np.abs(np.linalg.norm(p - ci, axis=1) - inner_radius)) <
-                    np.mean(np.abs(np.linalg.norm(p, axis=1) - outer_radius)))
-    s = _orient(s, inward_components=is_inner)
-    # the shell is the boundary of the wall material: inner component negative
+    po, to = cubed_sphere(outer_radius, size)
+    pi, ti = cubed_sphere(inner_radius, size, (float(offset), 0.0, 0.0))
+    s = Surface(np.vstack([po, pi]), np.vstack([to, ti[:, [0, 2, 1]] + len(po)]),
+                np.concatenate([np.full(len(to), SHELL_OUTER, np.int32), np.full(len(ti), SHELL_INNER, np.int32)]))
     from . import topology
 
+    n, lab = topology.triangle_components(s.n_points, s.triangles)
+    vols = topology.component_signed_volumes(s.points, s.triangles, lab, n)
+    if n != 2 or not (vols[lab[0]] > 0 > vols[lab[-1]]):
+        raise MeshError("sample shell: the spheres are not oriented as the wall's boundary")
     vol = topology.signed_volume(s.points, s.triangles)
     expect = 4.0 / 3.0 * np.pi * (outer_radius ** 3 - inner_radius ** 3)
     if not (0.9 * expect < vol < 1.01 * expect):

@@ -217,9 +217,11 @@ def test_tube_invariants(radius, length, size):
     assert failures(s, ["manifold", "oriented", "no_degenerate", "no_self_intersections"]) == []
     assert triangle_quality(s.points, s.triangles).min() >= samples.MIN_QUALITY
     assert areas(s)[1] == pytest.approx(2 * np.pi * radius * length, rel=0.05)
-    # inscribed polygonal prism (the staggered rows make it slightly twisted)
+    # the staggered rows are antiprism bands inscribed in the cylinder: their volume
+    # lies between the inscribed polygonal prism and the cylinder
     prism = 0.5 * n * radius ** 2 * np.sin(2 * np.pi / n) * length
-    assert samples._fan_closed_volume(s.points, s.triangles) == pytest.approx(prism, rel=0.02)
+    vol = samples._fan_closed_volume(s.points, s.triangles)
+    assert prism * (1 - 1e-9) <= vol <= np.pi * radius ** 2 * length
 
 
 def test_shell_orientation_and_areas():
@@ -242,8 +244,7 @@ def test_shell_orientation_and_areas():
 
 @pytest.mark.parametrize("size", [1.05, 2.25])
 def test_shell_sizes_where_frontal_meshing_gives_slivers(size):
-    # Frontal-Delaunay leaves slivers at the sphere poles at these sizes; the
-    # generator re-meshes those faces with MeshAdapt
+    # sizes where gmsh's Frontal-Delaunay left slivers at the sphere poles
     s = samples.shell(size=size)
     assert triangle_quality(s.points, s.triangles).min() >= samples.MIN_QUALITY
     assert areas(s)[1] == pytest.approx(4 * np.pi * 10 ** 2, rel=0.03)
@@ -271,14 +272,15 @@ def test_gmsh_state_is_left_alone():
 
 def test_shell_offset_makes_a_thin_side():
     s = samples.shell(offset=1.2)
-    from scipy.spatial import cKDTree
-
     inner = s.points[np.unique(s.triangles[s.tags == 1])]
     outer = s.points[np.unique(s.triangles[s.tags == 2])]
-    d, _ = cKDTree(outer).query(inner)
-    assert d.min() == pytest.approx(0.8, abs=0.15)     # thin side (+x)
-    assert d.max() == pytest.approx(3.2, abs=0.3)      # thick side (-x)
-    assert inner[np.argmin(d), 0] > 0
+    assert np.allclose(np.linalg.norm(outer, axis=1), 12.0)
+    assert np.allclose(np.linalg.norm(inner - [1.2, 0, 0], axis=1), 10.0)
+    wall = 12.0 - np.linalg.norm(inner, axis=1)       # radial wall thickness at the inner vertices
+    assert wall.min() == pytest.approx(0.8, abs=1e-9)   # thin side (+x)
+    assert wall.max() == pytest.approx(3.2, abs=1e-9)   # thick side (-x)
+    assert inner[np.argmin(wall), 0] > 0
+    assert failures(s, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
 
 
 def test_size_option_controls_resolution_and_is_deterministic():
