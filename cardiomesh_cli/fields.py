@@ -395,13 +395,11 @@ def surface_thickness(points: np.ndarray, triangles: np.ndarray, tags: np.ndarra
             idx = np.flatnonzero(rest)
             tau[idx] = project_from_edges(P[idx], P, edges, tau)
         else:
-            from .laplace import harmonic_extension
-
             region = np.zeros(n, bool)
             region[F[~in_t_tri].ravel()] = True
             fixed = np.flatnonzero(in_T & region)
             _require_dirichlet_everywhere(n, F[~in_t_tri], region, fixed, "thickness extension")
-            sol = np.asarray(harmonic_extension(P, F, fixed, tau[fixed], region=region), np.float64).reshape(n, -1)[:, 0]
+            sol = dirichlet_solve(P, F[~in_t_tri], fixed, tau[fixed], region=region)[:, 0]
             tau[rest] = sol[rest]
     return ThicknessResult(tau, in_T, rest, info)
 
@@ -560,6 +558,55 @@ def _require_dirichlet_everywhere(n: int, tris: np.ndarray, region: np.ndarray, 
                         hint="add its tag to the known/zero tags or impose a ring value")
 
 
+def dirichlet_solve(points: np.ndarray, triangles: np.ndarray, fixed_ids: np.ndarray, fixed_values: np.ndarray,
+                    region: np.ndarray | None = None, robust: bool = True) -> np.ndarray:
+    """Δφ = 0 on the triangles given, φ fixed on ``fixed_ids``, natural (homogeneous
+    Neumann) conditions on every other boundary; returns (n, d).
+
+    Uses the shared kernel ``cardiomesh_cli.laplace`` (one factorisation for all
+    components); until it is there, the same solve locally (robust intrinsic or
+    plain cotangent Laplacian, one sparse LU, d right-hand sides).
+    """
+    vals = np.asarray(fixed_values, np.float64).reshape(len(fixed_ids), -1)
+    try:
+        from .laplace import LaplaceBeltrami
+    except ImportError:
+        LaplaceBeltrami = None
+    if LaplaceBeltrami is not None:
+        out = LaplaceBeltrami(points, triangles, robust=robust).solve(fixed_ids, vals, region=region)
+        return np.asarray(out, np.float64).reshape(len(points), -1)
+    from scipy.sparse.linalg import splu
+
+    P = np.ascontiguousarray(points, np.float64)
+    F = np.ascontiguousarray(triangles, np.int64)
+    n = len(P)
+    if robust:
+        import robust_laplacian
+
+        L, _M = robust_laplacian.mesh_laplacian(P, F)
+    else:
+        import igl
+
+        L = -igl.cotmatrix(P, F)
+    L = L.tocsr()
+    fixed = np.zeros(n, bool)
+    fixed[np.asarray(fixed_ids, np.int64)] = True
+    dom = np.zeros(n, bool)
+    dom[F.ravel()] = True
+    if region is not None:
+        dom &= np.asarray(region, bool)
+    X = np.zeros((n, vals.shape[1]))
+    X[fixed_ids] = vals
+    free = np.flatnonzero(dom & ~fixed)
+    if free.size:
+        fx = np.flatnonzero(fixed)
+        Lf = L[free]
+        A = Lf[:, free].tocsc()
+        rhs = -(Lf[:, fx] @ X[fx])
+        X[free] = splu(A).solve(np.ascontiguousarray(rhs))
+    return X
+
+
 @dataclass
 class RingCondition:
     """A Dirichlet condition on a boundary ring: ``value`` None means 0 (--dirichlet-rings)."""
@@ -588,8 +635,6 @@ def harmonic_extend(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray,
     constants on the chosen boundary rings (Γ_DIR), homogeneous Neumann on the
     other rings (Γ_NEU).  One factorisation, one solve per component (eq. 8).
     """
-    from .laplace import LaplaceBeltrami
-
     P = np.ascontiguousarray(points, np.float64)
     F = np.ascontiguousarray(triangles, np.int64)
     n = len(P)
@@ -635,8 +680,8 @@ def harmonic_extend(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray,
     if solve_pts.any():
         fixed_ids = np.flatnonzero(is_fixed & domain)
         _require_dirichlet_everywhere(n, F[tri_dom], domain, fixed_ids, "harmonic extension")
-        lb = LaplaceBeltrami(P, F, robust=robust)
-        sol = np.asarray(lb.solve(fixed_ids, fixed_val[fixed_ids], region=domain), np.float64).reshape(n, -1)
+        # the operator of Σ_* only: natural (Neumann) conditions on its free rings
+        sol = dirichlet_solve(P, F[tri_dom], fixed_ids, fixed_val[fixed_ids], region=domain, robust=robust)
         out[solve_pts] = sol[solve_pts]
     # the imposed values are kept bit-exact (never let the solver round them)
     fixed_dom = is_fixed & domain
