@@ -51,6 +51,7 @@ def command(
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", metavar="KEY=VALUE", help="Shape parameter KEY=VALUE (lengths in mm, angles in degrees); repeat or comma-separate, e.g. -p r_epi_short=13,base=-5. The parameters of each geometry and their defaults are listed below.")] = None,
     list_: Annotated[bool, typer.Option("--list", help="List the geometries with their tags and parameters, and exit.")] = False,
     tags_array: Annotated[Optional[str], typer.Option("--tags-array", help="Name of the cell array the tags are written to (default CellEntityIds).")] = None,
+    drop_tags: Annotated[bool, typer.Option("--drop-tags", help="Allow writing to a format that cannot store tags (STL, PLY, OBJ, OFF); the tags are lost.")] = False,
 ):
     """Write a parametric idealised cardiac geometry (closed or open triangle
     surface in mm, tagged, consistently oriented, manifold, without
@@ -86,7 +87,7 @@ def command(
         reqs.append("closed")
     if name != "shell":  # the shell's inner sphere faces its centre on purpose
         reqs.append("outward")
-    save(surf, output, tags_array=tags_array, require=reqs,
+    save(surf, output, tags_array=tags_array, drop_tags=drop_tags, require=reqs,
          extra={"sample": name, "parameters": {**SAMPLES[name].parameters(), **params}})
 
 

@@ -331,6 +331,10 @@ def test_cli_writes_valid_tagged_files(tmp_path):
     assert main(["sample", "lv-epi", "-o", str(out2), "--size", "3", "-p", "r_epi_short=13,base=-5"]) == 0
     assert out.read_bytes() == out2.read_bytes() or \
         np.array_equal(read_mesh(out2).points, s.points)  # provenance holds the argv (output name)
+    stl = tmp_path / "endo.stl"
+    assert main(["sample", "lv-endo", "-o", str(stl)]) == 2 and not stl.exists()  # STL has no tags
+    assert main(["sample", "lv-endo", "-o", str(stl), "--drop-tags"]) == 0
+    assert failures(read_mesh(stl), ["closed", "manifold", "outward"]) == []
     shell = tmp_path / "shell.vtp"
     assert main(["sample", "shell", "-o", str(shell), "-p", "offset=0.5"]) == 0
     assert set(np.unique(read_mesh(shell).tags).tolist()) == {1, 2}
