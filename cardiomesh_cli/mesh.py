@@ -32,8 +32,28 @@ def _as_cells(cells, width: int) -> np.ndarray:
     return c.reshape(-1, width)
 
 
+class _Extent:
+    """Bounding box helpers shared by both mesh kinds (need ``points``)."""
+
+    points: np.ndarray
+
+    @property
+    def n_points(self) -> int:
+        return int(self.points.shape[0])
+
+    def bounds(self) -> np.ndarray:
+        if self.n_points == 0:
+            return np.zeros((2, 3))
+        with np.errstate(invalid="ignore"):
+            return np.vstack([np.nanmin(self.points, 0), np.nanmax(self.points, 0)])
+
+    def diagonal(self) -> float:
+        b = self.bounds()
+        return float(np.linalg.norm(b[1] - b[0]))
+
+
 @dataclass
-class Surface:
+class Surface(_Extent):
     """A triangle surface."""
 
     points: np.ndarray
@@ -51,10 +71,6 @@ class Surface:
             self.tags = np.ascontiguousarray(self.tags, dtype=np.int32).reshape(-1)
 
     kind = "surface"
-
-    @property
-    def n_points(self) -> int:
-        return int(self.points.shape[0])
 
     @property
     def n_cells(self) -> int:
@@ -106,19 +122,10 @@ class Surface:
         out.field_data["_original_point_ids"] = used
         return out
 
-    def bounds(self) -> np.ndarray:
-        if self.n_points == 0:
-            return np.zeros((2, 3))
-        with np.errstate(invalid="ignore"):
-            return np.vstack([np.nanmin(self.points, 0), np.nanmax(self.points, 0)])
-
-    def diagonal(self) -> float:
-        b = self.bounds()
-        return float(np.linalg.norm(b[1] - b[0]))
 
 
 @dataclass
-class VolumeMesh:
+class VolumeMesh(_Extent):
     """A volume mesh: tetrahedra or hexahedra plus tagged boundary faces."""
 
     points: np.ndarray
@@ -154,10 +161,6 @@ class VolumeMesh:
         return "triangle" if self.cell_type == "tetra" else "quad"
 
     @property
-    def n_points(self) -> int:
-        return int(self.points.shape[0])
-
-    @property
     def n_cells(self) -> int:
         return int(self.cells.shape[0])
 
@@ -188,15 +191,6 @@ class VolumeMesh:
         return Surface(self.points, self.faces, self.face_tags,
                        dict(self.point_data), dict(self.face_data))
 
-    def bounds(self) -> np.ndarray:
-        if self.n_points == 0:
-            return np.zeros((2, 3))
-        with np.errstate(invalid="ignore"):
-            return np.vstack([np.nanmin(self.points, 0), np.nanmax(self.points, 0)])
-
-    def diagonal(self) -> float:
-        b = self.bounds()
-        return float(np.linalg.norm(b[1] - b[0]))
 
 
 Mesh = Surface | VolumeMesh
