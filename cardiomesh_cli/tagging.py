@@ -208,9 +208,9 @@ def _harmonic_solve(points, tris, fixed_ids, fixed_values):
     return X
 
 
-def _tag_border_edges(tris: np.ndarray, inside: np.ndarray, active: np.ndarray | None = None):
+def _tag_border_edges(tris: np.ndarray, inside: np.ndarray, active: np.ndarray | None = None, info=None):
     """Undirected edges shared by an inside and an outside (active) triangle."""
-    info = topology.edge_info(tris)
+    info = info if info is not None else topology.edge_info(tris)
     he_tri = np.repeat(np.arange(len(tris)), 3)
     act = np.ones(len(tris), bool) if active is None else active
     cnt_in = np.bincount(info.halfedge_edge, weights=(inside & act)[he_tri], minlength=len(info.edges))
@@ -271,6 +271,8 @@ def level_curve(s: Surface, f: np.ndarray, sigma: float, active: np.ndarray | No
     tris = s.triangles if active is None else s.triangles[active]
     g = f - sigma
     sg = np.sign(g)
+    gt = g[tris]
+    tris = tris[(gt.min(1) <= 0) & (gt.max(1) >= 0)]     # only triangles touching the level
     # per triangle, points where the linear interpolant crosses the level on each edge
     E = np.stack([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]], 1)
     ga, gb = g[E[..., 0]], g[E[..., 1]]
@@ -407,7 +409,7 @@ def _smooth_buffer(P, used, loc_tris, free_loc, V, F, iterations: int, damping: 
 def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, inside_tag: int = DEFAULT_INSIDE_TAG,
                    outside_tag: int | None = None, invert: bool = False, exclude: Iterable[int] = (),
                    name: str = "array", store_as: str | None = None, project: bool = True,
-                   smooth: int = 10) -> tuple[Surface, HarmonicInfo]:
+                   smooth: int = 5) -> tuple[Surface, HarmonicInfo]:
     """Section 2.2, harmonic-array, steps 1–9.
 
     The vertices of the zig-zag ring Γ_ZIG (simple-array) are moved onto the exact
@@ -431,10 +433,15 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     inside = _inside(cell_values(s, f), sigma, None, invert) & act
     if not inside.any() or not (act & ~inside).any():
         raise InputError(f"value {sigma:g}: the simple-array tag is empty or covers everything; nothing to move")
-    zig_edges, _ = _tag_border_edges(T, inside, act)
+    info_all = topology.edge_info(T)
+    zig_edges, _ = _tag_border_edges(T, inside, act, info_all)
     chains = chain_edges(zig_edges)
-    # step 3: fixing-point correction
-    tri_keys, tri_order = _triangle_lookup(T, n)
+    # step 3: fixing-point correction (triples can only be triangles touching the ring)
+    near_zig = np.zeros(n, bool)
+    near_zig[zig_edges.ravel()] = True
+    cand = np.flatnonzero(near_zig[T].sum(1) >= 2)
+    tri_keys, tri_order = _triangle_lookup(T[cand], n)
+    tri_order = cand[tri_order]
     deleted = []
     side = inside.copy()
     delta_edges = zig_edges
@@ -448,7 +455,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
             break
         side[np.array(flips, np.int64)] ^= True
         # Γ_Δ after the correction: the border of the corrected sides
-        delta_edges, _ = _tag_border_edges(T, side, act)
+        delta_edges, _ = _tag_border_edges(T, side, act, info_all)
         chains = chain_edges(delta_edges)
     if not len(delta_edges):
         raise InputError(f"value {sigma:g}: no tag boundary left after the fixing-point correction")
@@ -463,7 +470,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     # excluded tag) slide along that border to where Γ_CLIP crosses it, so the
     # excluded tags and the boundary rings keep their shape; without such a
     # crossing nearby they stay
-    act_info = topology.edge_info(T[act])
+    act_info = info_all if act.all() else topology.edge_info(T[act])
     border_e = act_info.edges[act_info.counts == 1]
     on_border = np.zeros(n, bool)
     on_border[border_e.ravel()] = True
@@ -557,12 +564,14 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     if store_as:
         out.point_data[store_as] = f_new
     q_in = triangle_quality(P0, T)
-    q_out = triangle_quality(P, T)
+    touched = np.flatnonzero((P[T] != P0[T]).any(axis=(1, 2)))
+    q_out = q_in.copy()
+    q_out[touched] = triangle_quality(P, T[touched])
     info.moved_points = int(moved.size + np.setdiff1d(ring, moved).size)
     info.max_displacement = float(np.linalg.norm(P - P0, axis=1).max())
     info.min_quality_in = float(q_in.min())
     info.min_quality_out = float(q_out.min())
-    bedges, _ = _tag_border_edges(T, new_inside, act)
+    bedges, _ = _tag_border_edges(T, new_inside, act, info_all)
     bv = np.unique(bedges)
     info.max_level_error = float(np.abs(f_new[bv] - sigma).max()) if bv.size else 0.0
     info.extra["tag_boundary_points"] = int(bv.size)

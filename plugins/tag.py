@@ -202,7 +202,7 @@ def harmonic_array_command(
     signed: Signed = False,
     value: Value = None,
     radius: Annotated[Optional[float], typer.Option("--radius", help="Buffer radius ρ (file units, e.g. mm): points farther than ρ from the tag boundary do not move. Default: 3 median edge lengths of the boundary.", show_default=False)] = None,
-    smooth_iterations: Annotated[int, typer.Option("--smooth-iterations", help="Damped smoothing passes of the moved buffer points (kept on the input surface, accepted only while the worst triangle improves); 0 = the paper's plain harmonic map.")] = 10,
+    smooth_iterations: Annotated[int, typer.Option("--smooth-iterations", help="Damped smoothing passes of the moved buffer points (kept on the input surface, accepted only while the worst triangle improves); 0 = the paper's plain harmonic map.")] = 5,
     inside_tag: InsideTag = 2,
     outside_tag: OutsideTag = None,
     invert: Invert = False,
