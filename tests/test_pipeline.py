@@ -232,3 +232,72 @@ def test_example_pipelines_parse(cli):
     for spec in sorted((ROOT / "examples").glob("*.yaml")):
         pipe = load_pipeline(spec)
         assert pipe.saved, spec
+
+
+# ---------------------------------------------------------------- the paper's pipelines
+
+
+def _areas(mesh):
+    from cardiomesh_cli import topology
+
+    s = mesh if not hasattr(mesh, "face_tags") else mesh.boundary_surface()
+    a = topology.triangle_areas(s.points, s.triangles)
+    return {int(t): float(a[s.tags == t].sum()) for t in np.unique(s.tags)}
+
+
+def _ring_length(path, between):
+    from cardiomesh_cli.io import read_mesh
+    from cardiomesh_cli.rings import extract_rings
+    from cardiomesh_cli.topology import triangle_areas  # noqa: F401
+
+    s = read_mesh(path)
+    t1, t2 = between
+    sub = s.select_cells(np.isin(s.tags, [t1]))
+    rings = extract_rings(sub)
+    return sum(r.perimeter for r in rings if np.allclose(r.points[:, 2], 12.0))
+
+
+def test_paper_biventricular_tagging_and_sizing(cli, tmp_path):
+    """Section 3.2 on the sample wall: annulus bands of half-width sigma around the two
+    valve rings, connectivity splits the rest into epicardium and the two endocardia,
+    per-tag sizes, smoothing, and a conforming tetrahedral mesh with every tag."""
+    from cardiomesh_cli.io import read_mesh
+    from cardiomesh_cli.validate import failures
+
+    out = tmp_path / "biv"
+    r = cli("run", ROOT / "examples" / "biventricular.yaml", "-o", out)
+    assert r.code == 0, r.err
+    src = read_mesh(DATA / "biv_wall.vtp")
+    orig = _areas(src)
+    sized = read_mesh(out / "biv_sized.vtp")
+    tets = read_mesh(out / "biv_tets.vtu")
+    a = _areas(tets)
+    assert set(a) == {1, 11, 12, 21, 22}
+    assert _areas(sized) == pytest.approx(a, rel=1e-9)
+    mv_len, tv_len = _ring_length(DATA / "biv_wall.vtp", (3, 2)), _ring_length(DATA / "biv_wall.vtp", (4, 2))
+    sigma = 1.0
+    # each annulus band is 2 sigma wide along its ring
+    assert a[11] == pytest.approx(2 * sigma * mv_len, rel=0.05)
+    assert a[12] == pytest.approx(2 * sigma * tv_len, rel=0.05)
+    # LV (22) and RV (21) endocardium: the original tags minus the band's half on their side
+    assert a[22] == pytest.approx(orig[3] - sigma * mv_len, rel=0.01)
+    assert a[21] == pytest.approx(orig[4] - sigma * tv_len, rel=0.01)
+    # epicardium + base: everything else
+    assert a[1] == pytest.approx(orig[1] + orig[2] - sigma * (mv_len + tv_len), rel=0.01)
+    assert sum(a.values()) == pytest.approx(sum(orig.values()), rel=1e-6)
+    # sizes: thickness-based on the epicardium within [0.5, 3], constant 0.75 on the annuli
+    # before smoothing, hhat smooth and within [min h, max h]
+    h, hhat = sized.point_data["h"], sized.point_data["hhat"]
+    ann = np.unique(sized.triangles[np.isin(sized.tags, [11, 12])])
+    assert np.allclose(h[ann], 0.75)
+    epi_only = np.setdiff1d(np.unique(sized.triangles[sized.tags == 1]),
+                            np.unique(sized.triangles[sized.tags != 1]))
+    assert np.allclose(h[epi_only], np.clip(0.5 * sized.point_data["thickness"][epi_only], 0.5, 3.0))
+    assert h.min() >= 0.3 - 1e-12 and h.max() <= 3.0 + 1e-12
+    assert hhat.min() >= h.min() - 1e-12 and hhat.max() <= h.max() + 1e-12
+    # the volume mesh: one volume tag, conforming, nothing inverted, wall volume kept
+    assert set(map(int, tets.volume_tags)) == {100}
+    assert failures(tets, ["no_inverted", "conforming", "tagged"]) == []
+    from cardiomesh_cli.topology import tet_volumes
+
+    assert tet_volumes(tets.points, tets.cells).sum() == pytest.approx(59712, rel=0.01)

@@ -1,0 +1,95 @@
+# Section 3.2 of Fedele & Quarteroni: tagging and sizing a biventricular wall,
+# then remeshing it with the size field and meshing the myocardium.
+#
+# The sample wall (biv_wall.vtp) plays the segmented surface: its tags are
+# replaced by a single one, and the valve rings of the paper (taken there from
+# the valve CAD files) are the two annuli between the base and each endocardium
+# of the original file.  Tags of the result:
+#   11 mitral annulus band, 12 tricuspid annulus band (|d| <= sigma from the ring),
+#   then by connectivity of the rest: 1 epicardium + base, 21/22 the two endocardia.
+#
+#   cardiomesh run examples/biventricular.yaml -o out/biv
+#   cardiomesh run examples/biventricular.yaml --set input=my_biv.vtp --set sigma=1.5 -o out/x
+name: biventricular
+description: valve-ring distances, clip-array, connectivity, per-tag mesh sizes, smoothing, remesh, tetmesh
+vars:
+  data: ${spec_dir}/../../shared/data
+  input: ${data}/biv_wall.vtp
+  rings_from: ${data}/biv_wall.vtp
+  sigma: 1.0           # annulus half-width (mm), the paper's 1 mm
+  h_annulus: 0.75      # constant size on the annuli (mm): two elements across
+  h_thick_min: 0.5     # size from thickness: h = 0.5 tau clipped to [0.5, 3] mm
+  h_thick_max: 3.0
+  smooth: 20           # smoothing passes of h
+steps:
+  # the valve rings (reference data) and the untagged surface
+  - id: mv_ring
+    run: rings
+    in: ${rings_from}
+    with: {between: "3,2"}
+    ext: .vtp
+  - id: tv_ring
+    run: rings
+    in: ${rings_from}
+    with: {between: "4,2"}
+    ext: .vtp
+  - id: untagged
+    run: tag constant
+    in: ${input}
+    with: {tag: 1}
+  # distances to the valve rings
+  - id: d_mv
+    run: distance
+    in: "@untagged"
+    with: {to: "@mv_ring", name: d_mv}
+  - id: d_tv
+    run: distance
+    in: "@d_mv"
+    with: {to: "@tv_ring", name: d_tv}
+  # 1. clip-array at sigma: one tag per valvular annulus
+  - id: mv
+    run: tag clip-array
+    in: "@d_tv"
+    with: {array: d_mv, value: "${sigma}", inside-tag: 11, outside-tag: 1}
+  - id: tv
+    run: tag clip-array
+    in: "@mv"
+    with: {array: d_tv, value: "${sigma}", inside-tag: 12, outside-tag: 1, exclude-tags: "11"}
+  # 2. the annuli split the rest into epicardium, LV and RV endocardium
+  - id: parts
+    run: tag connectivity
+    in: "@tv"
+    with: {offset: 21, exclude-tags: "11,12"}
+  # geometric quantities
+  - id: thick
+    run: thickness
+    in: "@parts"
+    with: {internal: "22", internal2: "21", external: "1", extend: harmonic}
+  - id: curv
+    run: curvature
+    in: "@thick"
+    with: {kind: mean, absolute: true, name: curv}
+  # per-tag mesh size: thickness everywhere, thickness+curvature on the endocardia,
+  # a constant on the annuli, then a smoothed copy hhat
+  - id: h_all
+    run: size array
+    in: "@curv"
+    with: {array: thickness, alpha: 0.5, min: "${h_thick_min}", max: "${h_thick_max}", name: h}
+  - id: h_endo
+    run: size combine
+    in: "@h_all"
+    with:
+      tags: "21,22"
+      name: h
+      term: ["curv:alpha=0.3,beta=-0.5,min=0.3,max=2", "thickness:alpha=0.5,min=0.3,max=2"]
+  - id: h_ann
+    run: size constant
+    in: "@h_endo"
+    with: {tags: "11,12", value: "${h_annulus}", name: h, smooth-name: hhat, smooth-iterations: "${smooth}"}
+    save: biv_sized.vtp
+  # the myocardium: tetrahedra sized by hhat, surface tags on the boundary
+  - id: tets
+    run: tetmesh
+    in: "@h_ann"
+    with: {size-array: hhat, engine: conforming, volume-tag: 100}
+    save: biv_tets.vtu
