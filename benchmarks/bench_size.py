@@ -142,24 +142,30 @@ def bench_solver(sizes):
     for n in sizes:
         s = make_cap_sphere(n)
         vals = np.stack([s.point_data["f"], s.points[:, 1], s.points[:, 2]], 1)
-        t = time.perf_counter()
-        res = harmonic_extend(s.points, s.triangles, s.tags, vals, [1])
-        t_ext = time.perf_counter() - t
-        # the bare work: Laplacian, Dirichlet elimination, one factorisation, three solves
-        import robust_laplacian
+        harmonic_extend(s.points[:3], np.array([[0, 1, 2]]), np.array([1]), vals[:3], [1])  # imports
+        t_ext = float("inf")
+        for _ in range(3):  # best of 3 (the machine is shared)
+            t = time.perf_counter()
+            res = harmonic_extend(s.points, s.triangles, s.tags, vals, [1])
+            t_ext = min(t_ext, time.perf_counter() - t)
+        # the bare work: the same Laplacian, Dirichlet elimination, one factorisation, three solves
+        from cardiomesh_cli.fields import laplacian_matrix
 
-        t = time.perf_counter()
-        L, _M = robust_laplacian.mesh_laplacian(s.points, s.triangles)
-        L = L.tocsr()
-        known = np.zeros(s.n_points, bool)
-        known[s.triangles[s.tags == 1].ravel()] = True
-        free = np.flatnonzero(~known)
-        fixed = np.flatnonzero(known)
-        A = L[free][:, free].tocsc()
-        rhs = -(L[free][:, fixed] @ vals[fixed])
-        solve = sla.factorized(A)
-        x = np.stack([solve(rhs[:, k]) for k in range(rhs.shape[1])], 1)
-        t_bare = time.perf_counter() - t
+        t_bare = float("inf")
+        for _ in range(3):
+            t = time.perf_counter()
+            known = np.zeros(s.n_points, bool)
+            known[s.triangles[s.tags == 1].ravel()] = True
+            dom = s.triangles[s.tags != 1]
+            L = laplacian_matrix(s.points, dom)
+            free = np.flatnonzero(~known)
+            fixed = np.flatnonzero(known)
+            Lf = L[free]
+            A = Lf[:, free].tocsc()
+            rhs = -(Lf[:, fixed] @ vals[fixed])
+            lu = sla.splu(A, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+            x = lu.solve(np.ascontiguousarray(rhs))
+            t_bare = min(t_bare, time.perf_counter() - t)
         err = float(np.abs(x - res.values[free]).max())
         rows.append((s.n_cells, t_ext, t_bare, t_ext / t_bare, err))
         print(f"solver {s.n_cells}: {t_ext:.3f} vs bare {t_bare:.3f}", file=sys.stderr, flush=True)

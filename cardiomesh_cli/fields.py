@@ -580,15 +580,7 @@ def dirichlet_solve(points: np.ndarray, triangles: np.ndarray, fixed_ids: np.nda
     P = np.ascontiguousarray(points, np.float64)
     F = np.ascontiguousarray(triangles, np.int64)
     n = len(P)
-    if robust:
-        import robust_laplacian
-
-        L, _M = robust_laplacian.mesh_laplacian(P, F)
-    else:
-        import igl
-
-        L = -igl.cotmatrix(P, F)
-    L = L.tocsr()
+    L = laplacian_matrix(P, F, robust)
     fixed = np.zeros(n, bool)
     fixed[np.asarray(fixed_ids, np.int64)] = True
     dom = np.zeros(n, bool)
@@ -603,8 +595,32 @@ def dirichlet_solve(points: np.ndarray, triangles: np.ndarray, fixed_ids: np.nda
         Lf = L[free]
         A = Lf[:, free].tocsc()
         rhs = -(Lf[:, fx] @ X[fx])
-        X[free] = splu(A).solve(np.ascontiguousarray(rhs))
+        # symmetric positive definite: a symmetric ordering halves the fill of COLAMD
+        lu = splu(A, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
+        X[free] = lu.solve(np.ascontiguousarray(rhs))
     return X
+
+
+def laplacian_matrix(points: np.ndarray, triangles: np.ndarray, robust: bool = True):
+    """Positive semi-definite cotangent stiffness matrix (CSR).
+
+    ``robust``: libigl's intrinsic-Delaunay cotangent matrix (non-negative weights,
+    so the discrete maximum principle holds on obtuse triangles; exact for linear
+    functions on flat patches), and robust-laplacian's tufted intrinsic Laplacian
+    if that is not finite (collapsed triangles).  Otherwise the plain cotangent
+    matrix.
+    """
+    import igl
+
+    if robust:
+        L = -igl.intrinsic_delaunay_cotmatrix(points, triangles)[0]
+        if not np.all(np.isfinite(L.data)):
+            import robust_laplacian
+
+            L, _M = robust_laplacian.mesh_laplacian(points, triangles)
+    else:
+        L = -igl.cotmatrix(points, triangles)
+    return L.tocsr()
 
 
 @dataclass
