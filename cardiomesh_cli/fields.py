@@ -432,8 +432,9 @@ def outward_check(points: np.ndarray, triangles: np.ndarray) -> list[str]:
     The surface must be manifold, closed and consistently oriented, with normals
     pointing out of the enclosed material.  Nested components (a shell's inner
     sphere, a cavity inside a wall) legitimately have negative signed volume, so
-    the test is the winding number of the whole surface just behind a few large
-    triangles of each component: +1 inside the material.
+    the test is the winding number of the whole surface just behind and in front
+    of the largest triangle of each component (a consistently oriented component
+    has one orientation): 1 inside the material, 0 outside.
     """
     from . import topology
     from .mesh import Surface
@@ -450,7 +451,7 @@ def outward_check(points: np.ndarray, triangles: np.ndarray) -> list[str]:
     picks = []
     for c in range(ncomp):  # a loop over components, a few triangles each
         idx = np.flatnonzero(lab == c)
-        picks.append(idx[np.argsort(-area[idx], kind="stable")[:3]])
+        picks.append(idx[np.argsort(-area[idx], kind="stable")[:1]])
     picks = np.concatenate(picks)
     cen = P[F[picks]].mean(1)
     eps = 1e-3 * np.sqrt(area[picks])[:, None]
