@@ -106,6 +106,22 @@ def test_lv_wall_tag_areas_and_conforming_rings():
     assert len(extract_rings(s, s.tags == 5)) == 2
 
 
+@settings(max_examples=5, deadline=None)
+@given(r_endo_short=st.floats(5, 10), r_endo_long=st.floats(15, 28), thickness=st.floats(2.5, 6),
+       base_fraction=st.floats(-0.6, 0.3), size=st.floats(1.5, 4))
+def test_lv_wall_invariants(r_endo_short, r_endo_long, thickness, base_fraction, size):
+    base = base_fraction * r_endo_long
+    s = samples.lv_wall(size=size, r_endo_short=r_endo_short, r_endo_long=r_endo_long,
+                        r_epi_short=r_endo_short + thickness, r_epi_long=r_endo_long + thickness, base=base)
+    assert failures(s, ["closed", "manifold", "oriented", "outward", "no_self_intersections"]) == []
+    assert set(np.unique(s.tags).tolist()) == {5, 6, 7}
+    a = areas(s)
+    assert a[6] == pytest.approx(revolution_area(r_endo_long, r_endo_short, base, r_endo_long), rel=0.05)
+    assert a[7] == pytest.approx(revolution_area(r_endo_long + thickness, r_endo_short + thickness, base,
+                                                 r_endo_long + thickness), rel=0.05)
+    assert np.allclose(s.points[np.unique(s.triangles[s.tags == 5]), 0], base, atol=1e-9)
+
+
 def test_lv_endo_epi_intersect_in_one_curve_near_the_base():
     endo, epi = default("lv-endo"), default("lv-epi")
     base, ext = -6.0, 3.0
