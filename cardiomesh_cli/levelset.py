@@ -10,9 +10,11 @@ the linear interpolant of f equals the level:
 * point arrays are interpolated along the edge (integer arrays take the nearer
   end), tags and cell arrays are copied from the parent triangle;
 * a vertex whose crossing parameter on some crossed edge is within ``snap``
-  (relative to the edge) of it is moved onto the level in value (its position
-  is kept), so no sliver narrower than ``snap`` × edge is created; vertices
-  exactly on the level are never duplicated;
+  (relative to the edge, default 1e-3) of it is put onto the level in value (its
+  position is kept), so no sliver narrower than ``snap`` × edge is created and no
+  triangle falls below ``min_area`` × diagonal²; the cut then lies within
+  ``snap`` × edge of the exact level (``snap=0``: exact up to the area guard);
+  vertices exactly on the level are never duplicated;
 * the quadrilateral left on one side of a cut triangle is split along the
   diagonal that gives the better minimum triangle quality.
 
@@ -27,7 +29,9 @@ import numpy as np
 
 from .mesh import Surface
 
-DEFAULT_SNAP = 1e-6
+DEFAULT_SNAP = 1e-3
+#: no output triangle smaller than this × bounding-box diagonal² (100× below it counts as degenerate)
+DEFAULT_MIN_AREA = 1e-10
 
 
 @dataclass
@@ -50,7 +54,7 @@ def _quality(P0, P1, P2):
 
 
 def cut_surface_full(s: Surface, values, level: float, snap: float = DEFAULT_SNAP,
-                     region: np.ndarray | None = None) -> Cut:
+                     region: np.ndarray | None = None, min_area: float = DEFAULT_MIN_AREA) -> Cut:
     """Split every triangle crossing f = ``level``; see the module docstring.
 
     ``region`` (bool per triangle) limits the cut to those triangles; a triangle
@@ -65,14 +69,25 @@ def cut_surface_full(s: Surface, values, level: float, snap: float = DEFAULT_SNA
     sign = np.sign(g).astype(np.int8)
     reg = np.ones(m, bool) if region is None else np.asarray(region, bool)
     E = np.stack([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]], 1)     # (m, 3, 2): edge k = (k, k+1)
-    # -- snapping: a crossing too close to an end moves that end onto the level
-    if snap > 0 and m:
-        e = E[reg].reshape(-1, 2)
-        e = e[sign[e[:, 0]] * sign[e[:, 1]] < 0]
-        if len(e):
+    # -- snapping: a crossing too close to an end moves that end onto the level;
+    # "too close" is ``snap`` of the edge, or so close that the corner triangle
+    # (area ~ t² × parent area) would be below ``min_area`` × diagonal²
+    if m and (snap > 0 or min_area > 0):
+        er = E[reg]
+        cr = sign[er[..., 0]] * sign[er[..., 1]] < 0
+        if cr.any():
+            e = er[cr]
             ga, gb = g[e[:, 0]], g[e[:, 1]]
             t = ga / (ga - gb)
-            sign[np.concatenate([e[t < snap, 0], e[t > 1.0 - snap, 1]])] = 0
+            tol = np.full(len(e), float(snap))
+            if min_area > 0:
+                p = s.points[tris[reg]]
+                area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+                area = np.repeat(area[:, None], 3, axis=1)[cr]
+                lim = min_area * float(np.sum((s.points.max(0) - s.points.min(0)) ** 2)) if n else 0.0
+                tol = np.maximum(tol, np.sqrt(np.divide(lim, area, out=np.full_like(area, 0.5), where=area > 0)))
+            tol = np.minimum(tol, 0.49)
+            sign[np.concatenate([e[t < tol, 0], e[t > 1.0 - tol, 1]])] = 0
     on_level_in = sign == 0
     # -- cut edges: edges of region triangles whose ends have opposite signs
     lo_all = np.minimum(E[..., 0], E[..., 1])

@@ -162,7 +162,7 @@ def clip_array_command(
     outside_tag: OutsideTag = None,
     invert: Invert = False,
     exclude_tags: Exclude = None,
-    snap: Annotated[float, typer.Option("--snap", help="Relative tolerance (fraction of an edge): a crossing this close to a vertex puts the vertex on the level instead of creating a sliver.")] = 1e-6,
+    snap: Annotated[float, typer.Option("--snap", help="Relative tolerance (fraction of an edge): a crossing this close to a vertex puts that vertex on the level (value σ, position kept) instead of creating a sliver; 0 = exact cut (tiny triangles are still avoided).")] = 1e-3,
     remesh: Annotated[bool, typer.Option("--remesh", help="Remesh the result afterwards, keeping the tags (cardiomesh_cli.remesh).")] = False,
     save_array: SaveArray = None,
     tags_array: TagsArray = None,

@@ -129,3 +129,15 @@ def test_region_limited_cut_stays_conforming():
     assert not np.any((v.max(1) > 0) & (v.min(1) < 0))
     assert np.isclose(topology.triangle_areas(out.points, out.triangles).sum(),
                       topology.triangle_areas(s.points, s.triangles).sum(), rtol=1e-12)
+
+
+def test_near_level_vertex_never_gives_degenerate_triangles():
+    from cardiomesh_cli.validate import failures
+
+    s = sphere(4)
+    f = s.points[:, 2].copy()
+    level = f.max() - 1e-7                 # just below the pole: corner triangles of area ~1e-11 × parent
+    assert failures(cut_surface_full(s, f, level, snap=0.0, min_area=0.0).surface, ["no_degenerate"])
+    c = cut_surface_full(s, f, level, snap=0.0)
+    assert not failures(c.surface, ["no_degenerate", "manifold"])
+    assert np.array_equal(c.surface.points[: s.n_points], s.points)

@@ -76,13 +76,21 @@ def test_clip_array_boundary_exactly_on_level():
     s = sphere(4)
     f = s.points[:, 0] + 0.3 * np.sin(s.points[:, 1])
     sigma = 2.3
-    out = clip_array(s, f, sigma, inside_tag=4, store_as="f")
+    out = clip_array(s, f, sigma, inside_tag=4, store_as="f", snap=0.0)
     assert np.array_equal(out.points[: s.n_points], s.points)           # input vertices bit-exact
     bv = border_vertices(out, 4)
     assert bv.size > 20 and np.all(out.point_data["f"][bv] == sigma)
     # and geometrically: the boundary points lie on the input's piecewise-linear level f = σ
     val, dist = pl_value(out.points[bv], s, f)
     assert np.abs(val - sigma).max() < 1e-9 and dist.max() < 1e-9
+    # default snapping: values still exactly σ, positions within 1e-3 of an edge's f-range
+    snapped = clip_array(s, f, sigma, inside_tag=4, store_as="f")
+    bs = border_vertices(snapped, 4)
+    assert np.all(snapped.point_data["f"][bs] == sigma)
+    v2, _ = pl_value(snapped.points[bs], s, f)
+    span = np.abs(np.diff(f[s.triangles], axis=1)).max()
+    assert np.abs(v2 - sigma).max() <= 1e-3 * span
+    assert triangle_quality(snapped.points, snapped.triangles).min() > 5e-4
     # conforming and closed, areas kept, the tag is the sub-level set
     info = topology.edge_info(out.triangles)
     assert info.counts.min() == 2 and info.counts.max() == 2 and not info.inconsistent.any()
