@@ -18,8 +18,12 @@ vars:
   rings_from: ${data}/biv_wall.vtp
   sigma: 1.0           # annulus half-width (mm), the paper's 1 mm
   h_annulus: 0.75      # constant size on the annuli (mm): two elements across
-  h_thick_min: 0.5     # size from thickness: h = 0.5 tau clipped to [0.5, 3] mm
+  thick_alpha: 0.5     # size from thickness: h = 0.5 tau clipped to [0.5, 3] mm
+  h_thick_min: 0.5     #   (two elements per thickness at least)
   h_thick_max: 3.0
+  endo_curv: "curv:alpha=0.3,beta=-0.5,min=0.3,max=2"     # endocardium: min of a curvature term
+  endo_thick: "thickness:alpha=0.5,min=0.3,max=2"         #   and a thickness term (Fig. 10)
+  threads: 1           # tetmesh threads (0 = all cores)
   smooth: 20           # smoothing passes of h
 steps:
   # the valve rings (reference data) and the untagged surface
@@ -74,14 +78,14 @@ steps:
   - id: h_all
     run: size array
     in: "@curv"
-    with: {array: thickness, alpha: 0.5, min: "${h_thick_min}", max: "${h_thick_max}", name: h}
+    with: {array: thickness, alpha: "${thick_alpha}", min: "${h_thick_min}", max: "${h_thick_max}", name: h}
   - id: h_endo
     run: size combine
     in: "@h_all"
     with:
       tags: "21,22"
       name: h
-      term: ["curv:alpha=0.3,beta=-0.5,min=0.3,max=2", "thickness:alpha=0.5,min=0.3,max=2"]
+      term: ["${endo_curv}", "${endo_thick}"]
   - id: h_ann
     run: size constant
     in: "@h_endo"
@@ -91,5 +95,5 @@ steps:
   - id: tets
     run: tetmesh
     in: "@h_ann"
-    with: {size-array: hhat, engine: conforming, volume-tag: 100}
+    with: {size-array: hhat, engine: conforming, volume-tag: 100, threads: "${threads}"}
     save: biv_tets.vtu

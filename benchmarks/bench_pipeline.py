@@ -1,0 +1,130 @@
+"""Benchmark: the biventricular pipeline (examples/biventricular.yaml, Section 3.2)
+end to end — total time, time per step, peak memory, output sizes.
+
+Cases:
+  sample   the finest bundled biventricular sample (../shared/data/biv_wall.vtp, 7k triangles)
+  300k     `cardiomesh sample biv-wall --size 0.45` (~300k triangles, cached in --cache),
+           sized for the paper's scale (~1M tetrahedra): Fig. 15 ends with 300k surface
+           triangles and 1.1M tetrahedra.  Target: ≤ 10 minutes end to end on 2 cores.
+
+Each case runs in a fresh process (`cardiomesh run` in-process, one pipeline), so the
+peak resident memory is that of the pipeline alone.  vmtk cannot run this pipeline
+(vmtksurfacethickness crashes on current VTK, no TetGen in the PyPI wheel for
+vmtkmeshgenerator), so there is no vmtk column.
+
+    .venv/bin/python benchmarks/bench_pipeline.py [--cases sample,300k] [--cache DIR] [--threads N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "shared" / "data"
+SPEC = ROOT / "examples" / "biventricular.yaml"
+
+#: sizes for the paper's scale on the idealised wall (no trabeculae, so smaller
+#: factors than Fig. 15 to reach ~300k surface triangles and ~1M tetrahedra)
+PAPER_SCALE = {
+    "thick_alpha": "0.09", "h_thick_min": "0.25", "h_thick_max": "0.6", "h_annulus": "0.3",
+    "endo_curv": "curv:alpha=0.08,beta=-0.5,min=0.25,max=0.6",
+    "endo_thick": "thickness:alpha=0.09,min=0.25,max=0.6",
+}
+
+CHILD = r"""
+import json, sys, time
+from cardiomesh_cli import console
+console.set_quiet(True)
+from cardiomesh_cli.pipeline import load_pipeline, run_pipeline, pipe_timings
+spec, out, sets = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
+t0 = time.perf_counter()
+pipe = load_pipeline(spec, sets)
+written = run_pipeline(pipe, out)
+total = time.perf_counter() - t0
+import resource
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+print(json.dumps({"total": total, "steps": pipe_timings[pipe.name], "peak_rss_mb": peak,
+                  "written": [str(p) for p in written]}))
+"""
+
+
+def make_300k(cache: Path) -> Path:
+    cache.mkdir(parents=True, exist_ok=True)
+    path = cache / "biv_wall_300k.vtp"
+    if not path.exists():
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "cardiomesh_cli", "sample", "biv-wall", "--size", "0.45", "-o", str(path), "-q"],
+                       check=True)
+        print(f"generated {path} in {time.perf_counter() - t:.1f} s", file=sys.stderr)
+    return path
+
+
+def run_case(name: str, sets: dict, outdir: Path) -> dict:
+    proc = subprocess.Popen([sys.executable, "-c", CHILD, str(SPEC), str(outdir), json.dumps(sets)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out, err = proc.communicate()
+    if proc.returncode != 0:
+        raise SystemExit(f"{name}: pipeline failed: {err.strip().splitlines()[-1] if err.strip() else proc.returncode}")
+    res = json.loads(out.strip().splitlines()[-1])
+    res["name"] = name
+    return res
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cases", default="sample,300k", help="comma-separated: sample, 300k")
+    ap.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "cardiomesh-bench"),
+                    help="folder for generated inputs (kept between runs)")
+    ap.add_argument("--threads", default="2", help="tetmesh threads")
+    ap.add_argument("--json", action="store_true", help="print the results as JSON")
+    args = ap.parse_args()
+    from rich.console import Console
+    from rich.table import Table
+
+    from cardiomesh_cli.io import read_mesh
+
+    results = []
+    for case in [c.strip() for c in args.cases.split(",") if c.strip()]:
+        if case == "sample":
+            sets = {"data": str(DATA), "threads": args.threads}
+        elif case == "300k":
+            big = make_300k(Path(args.cache))
+            sets = {"data": str(DATA), "input": str(big), "rings_from": str(big), "threads": args.threads, **PAPER_SCALE}
+        else:
+            raise SystemExit(f"unknown case {case!r} (sample, 300k)")
+        with tempfile.TemporaryDirectory(prefix="bench-pipeline-") as tmp:
+            res = run_case(case, sets, Path(tmp))
+            src = read_mesh(sets.get("input", DATA / "biv_wall.vtp"))
+            sized = read_mesh(Path(tmp) / "biv_sized.vtp")
+            tets = read_mesh(Path(tmp) / "biv_tets.vtu")
+            res["input_triangles"] = src.n_cells
+            res["surface_triangles"] = sized.n_cells
+            res["tetrahedra"] = tets.n_cells
+        results.append(res)
+    if args.json:
+        print(json.dumps(results, indent=2))
+        return
+    con = Console()
+    for res in results:
+        t = Table(title=f"biventricular pipeline, case {res['name']}: {res['input_triangles']} input triangles → "
+                        f"{res['surface_triangles']} surface triangles, {res['tetrahedra']} tetrahedra",
+                  title_justify="left")
+        t.add_column("step")
+        t.add_column("command")
+        t.add_column("time (s)", justify="right")
+        for sid, cmd, dt in res["steps"]:
+            t.add_row(sid, cmd, f"{dt:.2f}")
+        t.add_row("total", "(incl. start-up and saving)", f"{res['total']:.2f}", style="bold")
+        con.print(t)
+        con.print(f"peak memory {res['peak_rss_mb']:.0f} MB; target ≤ 600 s on 2 cores: "
+                  f"{'met' if res['total'] <= 600 else 'NOT met'}")
+
+
+if __name__ == "__main__":
+    main()
