@@ -194,3 +194,40 @@ def test_part_without_any_condition_is_an_error(cli, tmp_path):
     out = tmp_path / "x.vtp"
     r = cli("extend", _write(s, tmp_path / "two.vtp"), "--arrays", "f", "--from-tags", "3", "-o", out)
     assert r.code == 2 and "touches no region" in r.err and not out.exists()
+
+
+def test_ring_selector_parsing():
+    from cardiomesh_plugins.extend import parse_ring_list, parse_ring_value
+
+    assert parse_ring_list("R1,R3") == ["R1", "R3"]
+    assert parse_ring_list("near:0,0,0,R2,tag:5") == ["near:0,0,0", "R2", "tag:5"]
+    assert parse_ring_list("near:1,2,3;near:4,5,6") == ["near:1,2,3", "near:4,5,6"]
+    assert parse_ring_value("near:0,0,30=1,0,0") == ("near:0,0,30", [1.0, 0.0, 0.0])
+    assert parse_ring_value("R2=-0.5") == ("R2", [-0.5])
+
+
+def test_cli_dirichlet_rings_and_zero_tags(cli, tmp_path):
+    from cardiomesh_cli.io import read_mesh
+
+    P, F = tube()
+    n = len(P)
+    # both rings free: z<6 unknown 2, [6,24) known 3, >= 24 unknown 4 with a zero band at the very top
+    tags = _tags_by(P, F, 2, [6.0, 24.0, 28.0], [2, 3, 4, 5])
+    s = Surface(P, F, tags)
+    s.point_data["f"] = np.where(_on(F, tags, 3, n), 6.0, 99.0)
+    src = _write(s, tmp_path / "tube.vtp")
+    out = tmp_path / "e.vtp"
+    r = cli("extend", src, "--arrays", "f", "--from-tags", "3", "--zero-tags", "5",
+            "--dirichlet-rings", "near:0,0,0", "-o", out)
+    assert r.code == 0, r.err
+    f = read_mesh(out).point_data["f"]
+    bottom = P[:, 2] < 6 - 1e-9
+    assert np.all(f[np.isclose(P[:, 2], 0.0)] == 0.0)
+    assert np.allclose(f[bottom], 6.0 * P[bottom, 2] / 6.0, atol=1e-6)
+    top = (P[:, 2] > 24 + 1e-9) & (P[:, 2] < 28 - 1e-9)
+    assert np.allclose(f[top], 6.0 * (28.0 - P[top, 2]) / 4.0, atol=1e-6)
+    assert np.all(f[P[:, 2] >= 28 - 1e-9] == 0.0)
+    # the same ring twice is a usage error
+    r = cli("extend", src, "--arrays", "f", "--from-tags", "3", "--dirichlet-rings", "R1",
+            "--ring-value", "near:0,0,0=1", "-o", tmp_path / "twice.vtp")
+    assert r.code == 2 and "twice" in r.err and not (tmp_path / "twice.vtp").exists()

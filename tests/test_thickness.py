@@ -270,3 +270,28 @@ def test_outward_check_handles_nested_components():
     assert "2 of 2 component" in outward_check(s.points, s.triangles[:, ::-1])[0]
     open_s = s.select_cells(np.arange(s.n_cells) != 0)
     assert "not closed" in outward_check(open_s.points, open_s.triangles)[0]
+
+
+def test_cli_thickness_harmonic_and_thicken_exclude(cli, tmp_path, biv):
+    from cardiomesh_cli.io import read_mesh
+
+    out = tmp_path / "t.vtp"
+    r = cli("thickness", DATA / "biv_wall.vtp", "--internal", "3", "--internal2", "4", "--external", "1",
+            "--extend", "harmonic", "--name", "tau", "-o", out)
+    assert r.code == 0, r.err
+    t = read_mesh(out)
+    ref = surface_thickness(biv.points, biv.triangles, biv.tags, [3], [1], [4], extend="harmonic").thickness
+    assert np.allclose(t.point_data["tau"], ref) and np.all(t.point_data["tau"] > 0)
+    # thicken with the epicardium excluded and α = 2 (the paper's septum recipe): epicardium untouched
+    out2 = tmp_path / "k.vtp"
+    r = cli("thicken", out, "--array", "tau", "--min", "4", "--alpha", "2", "--exclude-tags", "1",
+            "--internal", "3", "--internal2", "4", "--external", "1", "-o", out2)
+    assert r.code == 0, r.err
+    k = read_mesh(out2)
+    epi = _on(biv, 1)
+    assert np.array_equal(k.points[epi], biv.points[epi])
+    assert not np.allclose(k.points[~epi], biv.points[~epi])
+    thin = (_on(biv, 3) | _on(biv, 4)) & ~epi & (t.point_data["tau"] < 4.0)
+    assert thin.sum() > 50
+    assert np.median(k.point_data["tau"][thin]) >= 0.9 * 4.0
+    assert k.point_data["tau"][thin].mean() > t.point_data["tau"][thin].mean() + 0.3
