@@ -618,26 +618,37 @@ def describe(name: str) -> str:
     return f"{name}: {smp.summary}; {'closed' if smp.closed else 'open'}; tags {tags}; parameters {params}"
 
 
-def generate(name: str, **params) -> Surface:
-    """The sample ``name`` with keyword parameters (unknown names: InputError)."""
+def resolve_parameters(name: str, **params) -> dict[str, float | int]:
+    """All parameters of sample ``name``: the defaults updated by ``params``
+    (strings or numbers), converted and checked (InputError otherwise)."""
     if name not in SAMPLES:
         raise InputError(f"unknown sample {name!r}", hint="valid names: " + ", ".join(SAMPLES))
-    smp = SAMPLES[name]
-    defaults = smp.parameters()
+    defaults = SAMPLES[name].parameters()
     unknown = [k for k in params if k not in defaults]
     if unknown:
         raise InputError(f"sample {name}: unknown parameter {unknown[0]!r}",
                          hint="parameters: " + ", ".join(defaults))
-    clean = {}
+    out = dict(defaults)
     for k, v in params.items():
         try:
-            clean[k] = int(v) if isinstance(defaults[k], int) and not isinstance(defaults[k], bool) else float(v)
+            x = float(v)
         except (TypeError, ValueError):
             raise InputError(f"sample {name}: parameter {k}={v!r} is not a number") from None
-        if not np.isfinite(clean[k]):
+        if not np.isfinite(x):
             raise InputError(f"sample {name}: parameter {k}={v!r} is not finite")
-    return smp.function(**clean)
+        if isinstance(defaults[k], int) and not isinstance(defaults[k], bool):
+            if not x.is_integer():
+                raise InputError(f"sample {name}: parameter {k}={v!r} must be an integer")
+            x = int(x)
+        out[k] = x
+    return out
 
 
-__all__ = ["SAMPLES", "Sample", "generate", "describe", "lv_wall", "lv_endo", "lv_epi", "lv_open",
+def generate(name: str, **params) -> Surface:
+    """The sample ``name`` with keyword parameters (unknown names: InputError)."""
+    resolved = resolve_parameters(name, **params)
+    return SAMPLES[name].function(**resolved)
+
+
+__all__ = ["SAMPLES", "Sample", "generate", "resolve_parameters", "describe", "lv_wall", "lv_endo", "lv_epi", "lv_open",
            "atrium_open", "biv_wall", "tube", "shell", "MIN_QUALITY"]

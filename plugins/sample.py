@@ -10,7 +10,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
-from cardiomesh_cli.samples import PARAMETER_HELP, SAMPLES, describe, generate
+from cardiomesh_cli.samples import PARAMETER_HELP, SAMPLES, describe, generate, resolve_parameters
 
 
 def _epilog() -> str:
@@ -79,7 +79,8 @@ def command(
     params = _parse_params(param)
     if size is not None:
         params["size"] = size
-    surf = sample_surface(name, **params)
+    resolved = resolve_parameters(name, **params)
+    surf = sample_surface(name, **resolved)
     # the generator has already checked everything, self-intersections included
     # (cardiomesh_cli.samples._check); here the cheap topological checks again
     reqs = ["manifold", "oriented", "no_degenerate", "tags"]
@@ -88,7 +89,7 @@ def command(
     if name != "shell":  # the shell's inner sphere faces its centre on purpose
         reqs.append("outward")
     save(surf, output, tags_array=tags_array, drop_tags=drop_tags, require=reqs,
-         extra={"sample": name, "parameters": {**SAMPLES[name].parameters(), **params}})
+         extra={"sample": name, "parameters": resolved})
 
 
 command.__doc__ = inspect.cleandoc(command.__doc__ or "") + "\n\n" + _epilog()
