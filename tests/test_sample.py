@@ -311,6 +311,18 @@ def test_size_option_controls_resolution_and_is_deterministic():
     assert np.array_equal(again.tags, coarse.tags)
 
 
+def test_deterministic_across_processes():
+    import hashlib
+    import subprocess
+    import sys
+
+    code = ("import hashlib; from cardiomesh_cli import samples; s = samples.generate('biv-wall', size=5); "
+            "print(hashlib.sha256(s.points.tobytes() + s.triangles.tobytes() + s.tags.tobytes()).hexdigest())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    s = samples.generate("biv-wall", size=5)
+    assert out == hashlib.sha256(s.points.tobytes() + s.triangles.tobytes() + s.tags.tobytes()).hexdigest()
+
+
 @pytest.mark.parametrize("name, params", [
     ("shell", {"inner_radius": 12, "outer_radius": 10}),
     ("shell", {"offset": 5}),
