@@ -554,7 +554,7 @@ def shell(size: float = 1.5, inner_radius: float = 10.0, outer_radius: float = 1
     expect = 4.0 / 3.0 * np.pi * (outer_radius ** 3 - inner_radius ** 3)
     if not (0.9 * expect < vol < 1.01 * expect):
         raise MeshError(f"sample shell: wall volume {vol:.6g} differs from {expect:.6g}")
-    return _check(s, "shell", closed=True, outward=False)
+    return _check(s, "shell", closed=True)
 
 
 # ------------------------------------------------------------------ registry

@@ -198,3 +198,49 @@ def tet_boundary_faces(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
     inv = inv.reshape(-1)
     return f[counts[inv] == 1], np.flatnonzero(counts > 2)
+
+
+def winding_numbers(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray,
+                    chunk: int = 1_000_000) -> np.ndarray:
+    """Generalised winding numbers of query points with respect to a triangle surface
+    (exact solid angles, van Oosterom–Strackee), vectorised over the triangles.
+    Meant for a handful of queries (the cost is queries × triangles)."""
+    P = np.asarray(points, np.float64)
+    T = np.asarray(triangles, np.int64)
+    Q = np.asarray(queries, np.float64).reshape(-1, 3)
+    out = np.zeros(len(Q))
+    step = max(1, chunk // max(len(Q), 1))
+    for lo in range(0, len(T), step):
+        t = T[lo:lo + step]
+        a = P[t[:, 0]][None] - Q[:, None]
+        b = P[t[:, 1]][None] - Q[:, None]
+        c = P[t[:, 2]][None] - Q[:, None]
+        la, lb, lc = (np.linalg.norm(x, axis=2) for x in (a, b, c))
+        det = np.einsum("qij,qij->qi", a, np.cross(b, c))
+        den = (la * lb * lc + np.einsum("qij,qij->qi", a, b) * lc + np.einsum("qij,qij->qi", b, c) * la
+               + np.einsum("qij,qij->qi", c, a) * lb)
+        out += np.arctan2(det, den).sum(1)
+    return out / (2.0 * np.pi)
+
+
+def nesting_depths(points: np.ndarray, tris: np.ndarray, labels: np.ndarray, n: int,
+                   closed: np.ndarray, samples: int = 9) -> np.ndarray:
+    """For each closed component, how many other closed components enclose it
+    (all of a sample of its vertices inside, by winding number).  Overlapping or
+    side-by-side components are not nested."""
+    depth = np.zeros(n, np.int64)
+    ids = np.flatnonzero(closed)
+    if len(ids) < 2:
+        return depth
+    tri_sets = {c: tris[labels == c] for c in ids}
+    for i in ids:  # a loop over components
+        verts = np.unique(tri_sets[i])
+        pick = verts[np.linspace(0, len(verts) - 1, min(samples, len(verts))).astype(int)]
+        q = points[pick]
+        for j in ids:
+            if j == i:
+                continue
+            w = np.abs(winding_numbers(points, tri_sets[j], q))
+            if (w > 0.5).all():
+                depth[i] += 1
+    return depth

@@ -141,8 +141,31 @@ class SurfaceFacts:
         return self._get("cvol", f)
 
     @property
+    def misoriented_components(self) -> np.ndarray:
+        """Closed components whose orientation is not outward from the material:
+        positive signed volume expected, negative when nested inside an odd
+        number of other closed components (a cavity or a shell's inner wall)."""
+        def f():
+            return misoriented_components(self.s.points, self.s.triangles, self.edges, self.components)
+        return self._get("misoriented", f)
+
+    @property
     def self_intersections(self) -> np.ndarray:
         return self._get("si", lambda: self_intersections(self.s.points, self.s.triangles))
+
+
+def misoriented_components(points, tris, edges: topology.EdgeInfo | None = None, components=None) -> np.ndarray:
+    """Ids of closed components oriented against the nesting rule (see SurfaceFacts)."""
+    edges = edges or topology.edge_info(tris)
+    n, lab = components or topology.triangle_components(len(points), tris)
+    closed = np.ones(n, bool)
+    if (edges.counts == 1).any():
+        bt = np.repeat(np.arange(len(tris)), 3)[edges.counts[edges.halfedge_edge] == 1]
+        closed[np.unique(lab[bt])] = False
+    vols = topology.component_signed_volumes(points, tris, lab, n)
+    depth = topology.nesting_depths(points, tris, lab, n, closed) if closed.sum() > 1 else np.zeros(n, np.int64)
+    expected = np.where(depth % 2 == 0, 1.0, -1.0)
+    return np.flatnonzero(closed & (np.sign(vols) != expected))
 
 
 def _fmt_ids(ids, k: int = 5) -> str:
@@ -175,11 +198,12 @@ def surface_failures(s: Surface, requirements, facts: SurfaceFacts | None = None
     if "closed" in reqs and not f.closed:
         nb = int((f.edges.counts == 1).sum())
         out.append(f"surface not closed: {nb} boundary edges in {len(topology.boundary_loops(s.triangles, f.edges))} boundary rings")
-    if "outward" in reqs and finite_ok and f.closed and not f.edges.inconsistent.any() and len(nm) == 0:
-        vols = f.component_volumes
-        if (vols < 0).any():
-            out.append(f"inward-oriented normals: signed volume {float(vols[vols < 0].sum()):.6g} "
-                       f"in {int((vols < 0).sum())} component(s) (repair flips them outward)")
+    if "outward" in reqs and finite_ok and not f.edges.inconsistent.any() and len(nm) == 0:
+        bad = f.misoriented_components
+        if len(bad):
+            vols = f.component_volumes[bad]
+            out.append(f"inward-oriented normals: signed volume {float(vols.sum()):.6g} "
+                       f"in {len(bad)} closed component(s) (repair flips them outward)")
     if "tags" in reqs and not s.has_tags:
         out.append("no tags: no CellEntityIds (or tag, gmsh:physical, medit:ref...) cell array")
     if "no_self_intersections" in reqs and finite_ok and len(nm) == 0:

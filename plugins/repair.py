@@ -110,17 +110,14 @@ def repair_surface(s, changes: list[str]):
         s.triangles = np.asarray(ff, np.int64)
         changes.append(f"re-oriented {flipped} triangles consistently")
         info = topology.edge_info(s.triangles)
+    from cardiomesh_cli.validate import misoriented_components
+
     n, lab = topology.triangle_components(s.n_points, s.triangles)
-    closed_comp = np.ones(n, bool)
-    if (info.counts == 1).any():
-        bt = np.repeat(np.arange(s.n_cells), 3)[info.counts[info.halfedge_edge] == 1]
-        closed_comp[np.unique(lab[bt])] = False
-    vols = topology.component_signed_volumes(s.points, s.triangles, lab, n)
-    flip = closed_comp & (vols < 0)
-    if flip.any():
-        sel = flip[lab]
+    flip = misoriented_components(s.points, s.triangles, info, (n, lab))
+    if len(flip):
+        sel = np.isin(lab, flip)
         s.triangles[sel] = s.triangles[sel][:, [0, 2, 1]]
-        changes.append(f"flipped {int(flip.sum())} inward-oriented closed component(s) outward ({int(sel.sum())} triangles)")
+        changes.append(f"flipped {len(flip)} inward-oriented closed component(s) outward ({int(sel.sum())} triangles)")
     return s
 
 

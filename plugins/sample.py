@@ -86,8 +86,7 @@ def command(
     reqs = ["manifold", "oriented", "no_degenerate", "tags"]
     if SAMPLES[name].closed:
         reqs.append("closed")
-    if name != "shell":  # the shell's inner sphere faces its centre on purpose
-        reqs.append("outward")
+    reqs.append("outward")  # nesting-aware: the shell's inner sphere faces its centre
     save(surf, output, tags_array=tags_array, drop_tags=drop_tags, require=reqs,
          extra={"sample": name, "parameters": resolved})
 

@@ -110,3 +110,20 @@ def test_tet_boundary_and_inverted_detection():
     assert (topology.tet_volumes(fixed.points, fixed.cells) > 0).all() and changes
     faces, over = topology.tet_boundary_faces(fixed.cells)
     assert len(faces) == 6 and len(over) == 0
+
+
+def test_outward_is_nesting_aware():
+    """A wall with a cavity: the inner component faces the cavity (negative volume)."""
+    p1, f1 = icosphere(12, 2)
+    p2, f2 = icosphere(10, 2)
+    shell = Surface(np.vstack([p1, p2]), np.vstack([f1, f2[:, ::-1] + len(p1)]))
+    assert failures(shell, ["outward", "closed"]) == []
+    wrong = Surface(shell.points, np.vstack([f1, f2 + len(p1)]))
+    assert any("inward" in m for m in failures(wrong, ["outward"]))
+    fixed, changes = repair.repair_mesh(wrong)
+    assert failures(fixed, ["outward"]) == [] and changes
+    assert np.array_equal(fixed.triangles, shell.triangles)
+    # side-by-side closed components are each outward
+    p3, f3 = icosphere(5, 2, center=(40, 0, 0))
+    two = Surface(np.vstack([p1, p3]), np.vstack([f1, f3 + len(p1)]))
+    assert failures(two, ["outward"]) == []
