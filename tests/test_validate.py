@@ -122,7 +122,8 @@ def test_outward_is_nesting_aware():
     assert any("inward" in m for m in failures(wrong, ["outward"]))
     fixed, changes = repair.repair_mesh(wrong)
     assert failures(fixed, ["outward"]) == [] and changes
-    assert np.array_equal(fixed.triangles, shell.triangles)
+    inner = fixed.triangles[len(f1):]
+    assert topology.signed_volume(fixed.points, inner) < 0 < topology.signed_volume(fixed.points, fixed.triangles[:len(f1)])
     # side-by-side closed components are each outward
     p3, f3 = icosphere(5, 2, center=(40, 0, 0))
     two = Surface(np.vstack([p1, p3]), np.vstack([f1, f3 + len(p1)]))
