@@ -176,6 +176,12 @@ def in_process(name, d: Path, rho: float):
     from cardiomesh_cli.io import read_mesh
     from cardiomesh_cli.rings import extract_rings  # noqa: F401  (import cost outside the timing)
 
+    import igl  # noqa: F401  (imports outside the timing, as the vmtk driver's)
+    import robust_laplacian  # noqa: F401
+    import scipy.sparse.csgraph  # noqa: F401
+    import scipy.sparse.linalg  # noqa: F401
+    import scipy.spatial  # noqa: F401
+
     s = read_mesh(d / "surf.vtp")
     f = s.point_data["f"]
     t0 = time.perf_counter()

@@ -101,66 +101,72 @@ def _segment_distance(P, A, B):
     return np.einsum("...i,...i->...", D, D), C
 
 
-def point_polyline_distance(points, poly_points, segments, chunk: int = 50_000, upper_bound: float | None = None):
+def _igl_edges_chunk(args):
+    import igl
+
+    lo, hi = args
+    sq, _i, c = igl.point_mesh_squared_distance(_SHARED["P"][lo:hi], _SHARED["V"], _SHARED["F"])
+    return np.asarray(sq), np.asarray(c)
+
+
+def point_polyline_distance(points, poly_points, segments, upper_bound: float | None = None,
+                            workers: int | None = None):
     """Unsigned distance from each point to a set of segments.
 
     ``segments`` is (k, 2) indices into ``poly_points``.  Returns ``(d, closest)``.
-    Exact (up to rounding): candidates come from a KD-tree on segment midpoints and
-    are accepted only when no other segment can be closer.  With ``upper_bound``,
-    points farther than it get ``inf`` (and closest NaN) — much faster when only a
-    neighbourhood matters.
+    Exact: libigl's AABB tree over the segments (edges are simplices to it),
+    split over the cores for large query sets.  With ``upper_bound``, points
+    farther than it get ``inf`` (closest NaN) after a KD-tree pre-filter — fast
+    when only a neighbourhood matters.
     """
-    from scipy.spatial import cKDTree
+    import igl
 
     P = np.ascontiguousarray(points, np.float64).reshape(-1, 3)
     X = np.ascontiguousarray(poly_points, np.float64).reshape(-1, 3)
     seg = np.asarray(segments, np.int64).reshape(-1, 2)
-    n, k = len(P), len(seg)
-    if k == 0:
+    n = len(P)
+    if len(seg) == 0:
         raise InputError("the reference polyline has no segments")
-    A, B = X[seg[:, 0]], X[seg[:, 1]]
-    mid = 0.5 * (A + B)
-    half = 0.5 * float(np.linalg.norm(B - A, axis=1).max())
-    tree = cKDTree(mid)
-    d2 = np.empty(n)
-    closest = np.empty((n, 3))
-    workers = _n_workers()
-    far = np.zeros(n, bool)
+    L = np.linalg.norm(X[seg[:, 0]] - X[seg[:, 1]], axis=1)
+    if (L > 0).any():
+        seg = seg[L > 0]
+    seg = np.ascontiguousarray(seg, np.int64)
+    d = np.full(n, np.inf)
+    closest = np.full((n, 3), np.nan)
+    sel = np.arange(n)
+    if upper_bound is not None and n:
+        from scipy.spatial import cKDTree
+
+        mid = 0.5 * (X[seg[:, 0]] + X[seg[:, 1]])
+        half = 0.5 * float(np.linalg.norm(X[seg[:, 0]] - X[seg[:, 1]], axis=1).max())
+        md0, _ = cKDTree(mid).query(P, k=1, distance_upper_bound=float(upper_bound) + half, workers=_n_workers())
+        sel = np.flatnonzero(np.isfinite(md0))
+    if sel.size == 0:
+        return d, closest
+    Q = np.ascontiguousarray(P[sel])
+    workers = _n_workers() if workers is None else workers
+    if workers <= 1 or len(Q) < PARALLEL_MIN_QUERIES:
+        sq, _i, c = igl.point_mesh_squared_distance(Q, X, seg)
+        sq, c = np.asarray(sq), np.asarray(c)
+    else:
+        import multiprocessing as mp
+
+        bounds = np.linspace(0, len(Q), workers + 1).astype(np.int64)
+        _SHARED.update(P=Q, V=X, F=seg)
+        try:
+            with mp.get_context("fork").Pool(workers) as pool:
+                parts = pool.map(_igl_edges_chunk, [(int(bounds[i]), int(bounds[i + 1])) for i in range(workers)])
+        finally:
+            _SHARED.clear()
+        sq = np.concatenate([p[0] for p in parts])
+        c = np.concatenate([p[1] for p in parts]).reshape(-1, 3)
+    dd = np.sqrt(np.maximum(sq, 0.0))
     if upper_bound is not None:
-        md0, _ = tree.query(P, k=1, distance_upper_bound=float(upper_bound) + half, workers=workers)
-        far = ~np.isfinite(md0)
-    for lo in range(0, n, chunk):
-        hi = min(n, lo + chunk)
-        todo = np.arange(lo, hi)
-        todo = todo[~far[todo]]
-        kk = min(k, 32)
-        while todo.size:
-            q = P[todo]
-            if kk >= k:
-                # all segments: brute force in sub-chunks bounded in memory
-                step = max(1, 4_000_000 // k)
-                for s0 in range(0, len(todo), step):
-                    sl = slice(s0, s0 + step)
-                    dd, cc = _segment_distance(q[sl, None, :], A[None], B[None])
-                    j = np.argmin(dd, axis=1)
-                    r = np.arange(len(j))
-                    d2[todo[sl]] = dd[r, j]
-                    closest[todo[sl]] = cc[r, j]
-                break
-            md, mi = tree.query(q, k=kk, workers=workers)
-            dd, cc = _segment_distance(q[:, None, :], A[mi], B[mi])
-            j = np.argmin(dd, axis=1)
-            r = np.arange(len(j))
-            best = dd[r, j]
-            d2[todo] = best
-            closest[todo] = cc[r, j]
-            # a segment whose midpoint is farther than d + L/2 cannot be closer
-            ok = md[:, -1] >= np.sqrt(best) + half
-            todo = todo[~ok]
-            kk = min(k, kk * 4)
-    d2[far] = np.inf
-    closest[far] = np.nan
-    return np.sqrt(d2), closest
+        within = dd <= upper_bound
+        sel, dd, c = sel[within], dd[within], c[within]
+    d[sel] = dd
+    closest[sel] = c
+    return d, closest
 
 
 def ring_segments(n: int) -> np.ndarray:

@@ -77,23 +77,18 @@ def enclosed_region(s: Surface, loop: np.ndarray, inside_point=None, active: np.
     m = s.n_cells
     act = np.ones(m, bool) if active is None else np.asarray(active, bool)
     n = s.n_points
+    from .tagging import triangle_pairs
+
     le = np.sort(np.stack([loop, np.roll(loop, -1)], 1), axis=1)
     lkey = np.unique(le[:, 0] * n + le[:, 1])
-    info = topology.edge_info(s.triangles)
-    ekey = info.edges[:, 0] * n + info.edges[:, 1]
-    cut_edge = np.isin(ekey, lkey)
-    tri_of_he = np.repeat(np.arange(m), 3)
-    order = np.argsort(info.halfedge_edge, kind="stable")
-    e_sorted = info.halfedge_edge[order]
-    t_sorted = tri_of_he[order]
-    same = e_sorted[1:] == e_sorted[:-1]
-    a, b, e = t_sorted[:-1][same], t_sorted[1:][same], e_sorted[:-1][same]
-    ok = ~cut_edge[e] & act[a] & act[b]
+    a, b, key = triangle_pairs(s.triangles, n)
+    on_loop = np.isin(key, lkey)
+    ok = ~on_loop & act[a] & act[b]
     g = coo_matrix((np.ones(int(ok.sum()), np.int8), (a[ok], b[ok])), shape=(m, m))
     ncomp, lab = connected_components(g, directed=False)
     # components along the loop (both sides of its edges)
-    he_cut = cut_edge[info.halfedge_edge] & act[tri_of_he]
-    touching = np.unique(lab[tri_of_he[he_cut]])
+    sides = np.concatenate([a[on_loop][act[a[on_loop]]], b[on_loop][act[b[on_loop]]]])
+    touching = np.unique(lab[sides])
     if len(touching) < 2:
         raise InputError("the traced loop does not enclose a region (it does not separate the surface)",
                          hint="give control points around the region, in order")

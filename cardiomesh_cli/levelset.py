@@ -68,12 +68,17 @@ def cut_surface_full(s: Surface, values, level: float, snap: float = DEFAULT_SNA
     g = f - float(level)
     sign = np.sign(g).astype(np.int8)
     reg = np.ones(m, bool) if region is None else np.asarray(region, bool)
-    E = np.stack([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]], 1)     # (m, 3, 2): edge k = (k, k+1)
+    # only triangles with vertices on both sides can be cut: work on those
+    S0 = sign[tris]
+    C = np.flatnonzero((S0.min(1) < 0) & (S0.max(1) > 0))
+    tc = tris[C]
+    regc = reg[C]
+    E = np.stack([tc[:, [0, 1]], tc[:, [1, 2]], tc[:, [2, 0]]], 1)     # (c, 3, 2): edge k = (k, k+1)
     # -- snapping: a crossing too close to an end moves that end onto the level;
     # "too close" is ``snap`` of the edge, or so close that the corner triangle
     # (area ~ t² × parent area) would be below ``min_area`` × diagonal²
-    if m and (snap > 0 or min_area > 0):
-        er = E[reg]
+    if len(C) and (snap > 0 or min_area > 0):
+        er = E[regc]
         cr = sign[er[..., 0]] * sign[er[..., 1]] < 0
         if cr.any():
             e = er[cr]
@@ -81,7 +86,7 @@ def cut_surface_full(s: Surface, values, level: float, snap: float = DEFAULT_SNA
             t = ga / (ga - gb)
             tol = np.full(len(e), float(snap))
             if min_area > 0:
-                p = s.points[tris[reg]]
+                p = s.points[tc[regc]]
                 area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
                 area = np.repeat(area[:, None], 3, axis=1)[cr]
                 lim = min_area * float(np.sum((s.points.max(0) - s.points.min(0)) ** 2)) if n else 0.0
@@ -92,28 +97,28 @@ def cut_surface_full(s: Surface, values, level: float, snap: float = DEFAULT_SNA
     # -- cut edges: edges of region triangles whose ends have opposite signs
     lo_all = np.minimum(E[..., 0], E[..., 1])
     hi_all = np.maximum(E[..., 0], E[..., 1])
-    key_all = lo_all * n + hi_all                                            # (m, 3)
+    key_all = lo_all * n + hi_all                                            # (c, 3)
     crossing = sign[E[..., 0]] * sign[E[..., 1]] < 0
-    ukey = np.unique(key_all[crossing & reg[:, None]])
+    ukey = np.unique(key_all[crossing & regc[:, None]])
+    mc = len(C)
     if len(ukey):
         pos_k = np.clip(np.searchsorted(ukey, key_all), 0, len(ukey) - 1)
         cut = ukey[pos_k] == key_all
     else:
-        pos_k = np.zeros((m, 3), np.int64)
-        cut = np.zeros((m, 3), bool)
+        pos_k = np.zeros((mc, 3), np.int64)
+        cut = np.zeros((mc, 3), bool)
     ncut = cut.sum(1)
     two = ncut == 2
     one = ncut == 1
-    keep = ncut == 0
     # rotation: pattern A (two cut edges) puts their shared vertex first, pattern B
     # (one cut edge) the vertex opposite it
     uncut_idx = np.argmin(cut, axis=1)
     cut_idx = np.argmax(cut, axis=1)
-    r = np.zeros(m, np.int64)
+    r = np.zeros(mc, np.int64)
     r[two] = (uncut_idx[two] + 2) % 3
     r[one] = (cut_idx[one] + 2) % 3
     idx = (r[:, None] + np.arange(3)[None, :]) % 3
-    R = np.take_along_axis(tris, idx, axis=1)
+    R = np.take_along_axis(tc, idx, axis=1)
     posr = np.take_along_axis(pos_k, idx, axis=1)   # edge k of R = (R_k, R_k+1)
     ulo, uhi = ukey // n, ukey % n
     glo, ghi = g[ulo], g[uhi]
@@ -132,15 +137,16 @@ def cut_surface_full(s: Surface, values, level: float, snap: float = DEFAULT_SNA
     use_a = (qa >= qb)[:, None]
     quad1 = np.where(use_a, np.stack([m01, v1, v2], 1), np.stack([m01, v1, m02], 1))
     quad2 = np.where(use_a, np.stack([m01, v2, m02], 1), np.stack([v1, v2, m02], 1))
-    tri_parts = [tris[keep], np.stack([v0, m01, m02], 1), quad1, quad2,
-                 np.stack([Ro[:, 0], Ro[:, 1], m12], 1), np.stack([Ro[:, 0], m12, Ro[:, 2]], 1)]
-    ids_keep, ids_two, ids_one = np.flatnonzero(keep), np.flatnonzero(two), np.flatnonzero(one)
-    parent_parts = [ids_keep, ids_two, ids_two, ids_two, ids_one, ids_one]
-    out_tris = np.concatenate(tri_parts).astype(np.int64)
-    parent = np.concatenate(parent_parts).astype(np.int64)
-    # deterministic order: by parent, then by part
-    order = np.argsort(parent, kind="stable")
-    out_tris, parent = out_tris[order], parent[order]
+    keep = np.ones(m, bool)
+    keep[C[two | one]] = False
+    ids_keep, ids_two, ids_one = np.flatnonzero(keep), C[two], C[one]
+    # output: the untouched triangles in input order, then the pieces of each cut
+    # triangle (deterministic)
+    pieces = np.concatenate([np.stack([v0, m01, m02], 1)[:, None], quad1[:, None], quad2[:, None]], 1).reshape(-1, 3)
+    pieces_one = np.concatenate([np.stack([Ro[:, 0], Ro[:, 1], m12], 1)[:, None],
+                                 np.stack([Ro[:, 0], m12, Ro[:, 2]], 1)[:, None]], 1).reshape(-1, 3)
+    out_tris = np.concatenate([tris[keep], pieces, pieces_one]).astype(np.int64)
+    parent = np.concatenate([ids_keep, np.repeat(ids_two, 3), np.repeat(ids_one, 2)]).astype(np.int64)
     new_sign = np.concatenate([sign, np.zeros(len(ukey), np.int8)])
     # all-zero triangles (on the level) count as below (f <= level)
     side = np.where(new_sign[out_tris].astype(np.int64).sum(1) > 0, 1, -1).astype(np.int8)

@@ -580,37 +580,48 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
 
 # --------------------------------------------------------------------------- connectivity, constant
 
+def triangle_pairs(tris: np.ndarray, n_points: int):
+    """(a, b, edge key) for every pair of triangles sharing an edge (one sort)."""
+    tris = np.asarray(tris, np.int64)
+    m = len(tris)
+    he = tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    key = np.minimum(he[:, 0], he[:, 1]) * n_points + np.maximum(he[:, 0], he[:, 1])
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    same = np.flatnonzero(ks[1:] == ks[:-1])
+    ts = order // 3
+    return ts[same], ts[same + 1], ks[same]
+
+
 def connectivity(s: Surface, offset: int | None = None, exclude: Iterable[int] = ()) -> tuple[Surface, dict]:
     """Each disconnected part (through shared edges) of each tag gets its own tag:
     the largest part of a tag keeps it, the others get ``offset``, ``offset+1``, …
     (default: one above the largest tag), in order of tag, then decreasing area."""
     act = active_cells(s, exclude)
     tags = s.with_tags_or(DEFAULT_OUTSIDE_TAG).astype(np.int64)
-    # same-tag edge adjacency only: components of (tag, connected)
-    info = topology.edge_info(s.triangles)
     m = s.n_cells
-    tri_of_he = np.repeat(np.arange(m), 3)
-    order = np.argsort(info.halfedge_edge, kind="stable")
-    e_sorted = info.halfedge_edge[order]
-    t_sorted = tri_of_he[order]
-    same = e_sorted[1:] == e_sorted[:-1]
-    a, b = t_sorted[:-1][same], t_sorted[1:][same]
+    a, b, _key = triangle_pairs(s.triangles, s.n_points)
     keep = (tags[a] == tags[b]) & act[a] & act[b]
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
     g = coo_matrix((np.ones(int(keep.sum()), np.int8), (a[keep], b[keep])), shape=(m, m))
     ncomp, lab = connected_components(g, directed=False)
-    area = topology.triangle_areas(s.points, s.triangles)
+    p = s.points[s.triangles]
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
     comp_area = np.bincount(lab, weights=area, minlength=ncomp)
     comp_tag = np.zeros(ncomp, np.int64)
     comp_tag[lab] = tags
     comp_act = np.zeros(ncomp, bool)
     comp_act[lab] = act
+    # centroids only for tags with several parts (tie-breaks)
+    multi = np.bincount(comp_tag[comp_act] - comp_tag.min(), minlength=1) if comp_act.any() else np.zeros(1, np.int64)
     cen = np.zeros((ncomp, 3))
-    for k in range(3):
-        cen[:, k] = np.bincount(lab, weights=area * s.points[s.triangles].mean(1)[:, k], minlength=ncomp)
-    cen /= np.maximum(comp_area, 1e-300)[:, None]
+    if (multi > 1).any():
+        cc = p.mean(1) * area[:, None]
+        for k in range(3):
+            cen[:, k] = np.bincount(lab, weights=cc[:, k], minlength=ncomp)
+        cen /= np.maximum(comp_area, 1e-300)[:, None]
     nxt = int(tags.max()) + 1 if offset is None else int(offset)
     new_of_comp = comp_tag.copy()
     mapping = {}
