@@ -37,22 +37,23 @@ def subjects(tmp_path):
 
 def make(tmp_path, subjects, *targets, **kw):
     cmd = ["make", "-f", str(COHORT / "Makefile"), f"SUBJECTS={subjects}", f"BUILD={tmp_path / 'build'}",
-           "H=3", f"FINAL_STEPS={FINAL}", *targets]
+           "H=4", f"FINAL_STEPS={FINAL}", *targets]
     return subprocess.run(cmd, capture_output=True, text=True, env=ENV, cwd=tmp_path, **kw)
 
 
 def snakemake(tmp_path, subjects):
+    # the same rules; the Gmsh conversion (tested with make) is left out to stay light
     cmd = [str(BIN / "snakemake"), "-s", str(COHORT / "Snakefile"), "--cores", "2", "--keep-going",
-           "--config", f"subjects={subjects}", f"build={tmp_path / 'build'}", "size=3", f"final={FINAL}"]
+           "--config", f"subjects={subjects}", f"build={tmp_path / 'build'}", "size=4", "final=tets.vtu"]
     return subprocess.run(cmd, capture_output=True, text=True, env=ENV, cwd=tmp_path)
 
 
-def check_good_subjects(build: Path):
+def check_good_subjects(build: Path, final: str = FINAL):
     from cardiomesh_cli.io import read_mesh
     from cardiomesh_cli.validate import failures
 
     for s, tags in (("endo", {6, 101}), ("lv", {3, 103})):
-        m = read_mesh(build / s / FINAL)
+        m = read_mesh(build / s / final)
         assert m.n_cells > 100 and set(map(int, m.face_tags)) == tags, s
         assert failures(m, ["no_inverted", "conforming"]) == [], s
     assert not (build / "broken" / "repaired.vtp").exists()
@@ -101,7 +102,7 @@ def test_snakemake_cohort(tmp_path, subjects):
     r = snakemake(tmp_path, subjects)
     assert r.returncode != 0
     build = tmp_path / "build"
-    check_good_subjects(build)
+    check_good_subjects(build, "tets.vtu")
     text = r.stdout + r.stderr
     fail = [line for line in text.splitlines() if line.startswith("broken: repair FAILED")]
     assert len(fail) == 1 and "non-manifold" in fail[0]

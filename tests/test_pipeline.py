@@ -301,3 +301,41 @@ def test_paper_biventricular_tagging_and_sizing(cli, tmp_path):
     from cardiomesh_cli.topology import tet_volumes
 
     assert tet_volumes(tets.points, tets.cells).sum() == pytest.approx(59712, rel=0.01)
+
+
+def test_paper_two_chambers_mesh_connection(cli, tmp_path):
+    """Section 2.4.1 / Fig. 11: two chambers joined at their annuli — conforming, three
+    volume tags, every original surface tag kept, one wall per ring pair."""
+    from cardiomesh_cli.io import read_mesh
+    from cardiomesh_cli.topology import tet_boundary_faces, tet_volumes
+    from cardiomesh_cli.validate import failures
+
+    out = tmp_path / "two"
+    r = cli("run", ROOT / "examples" / "two-chambers.yaml", "-o", out)
+    assert r.code == 0, r.err
+    lv, la, m = (read_mesh(out / n) for n in ("lv_tets.vtu", "la_tets.vtu", "two_chambers.vtu"))
+    assert failures(m, ["no_inverted", "conforming", "tagged"]) == []
+    vt = m.volume_tags
+    assert sorted(map(int, np.unique(vt))) == [8, 9, 10]
+    vol = tet_volumes(m.points, m.cells)
+    # the chambers are carried over unchanged; the connecting tissue fills the 3 mm gap
+    assert (vt == 8).sum() == lv.n_cells and (vt == 9).sum() == la.n_cells
+    assert vol[vt == 8].sum() == pytest.approx(tet_volumes(lv.points, lv.cells).sum(), rel=1e-9)
+    assert vol[vt == 8].sum() == pytest.approx(6031, rel=0.01)  # the sample wall's volume
+    assert vol[vt == 10].sum() > 0
+    a = _areas(m)
+    assert set(a) >= {5, 6, 7, 15, 16, 17, 18, 19}
+    for t in (6, 7):
+        assert a[t] == pytest.approx(_areas(lv)[t], rel=1e-9)
+    for t in (16, 17):
+        assert a[t] == pytest.approx(_areas(la)[t], rel=1e-9)
+    # the joined mesh is one closed body: the annuli became interfaces inside it
+    outer, bad = tet_boundary_faces(m.cells)
+    assert bad.size == 0
+    key = {tuple(sorted(f)) for f in outer.tolist()}
+    for t in (5, 15):
+        faces = m.faces[m.face_tags == t]
+        assert not any(tuple(sorted(f)) in key for f in faces.tolist()), t
+    for t in (6, 7, 16, 17, 18, 19):
+        faces = m.faces[m.face_tags == t]
+        assert all(tuple(sorted(f)) in key for f in faces.tolist()), t

@@ -1,0 +1,62 @@
+# Section 2.4.1 / Fig. 11 of Fedele & Quarteroni: two chamber muscle meshes joined
+# by mesh-connection at their annuli.
+#
+# The ventricle is the sample LV wall (tags 5 base annulus, 6 endocardium,
+# 7 epicardium; apex +x, base x = -6).  The "atrium" is a smaller cap of the same
+# ellipsoidal family cut at x = +9, mirrored through the origin (so its annulus
+# lies at x = -9, facing the ventricle's across a 3 mm gap), re-oriented outward
+# and retagged 15/16/17.  Both are meshed conformingly, then connected: the
+# annuli (5 and 15) are paired ring by ring, the two walls between the rings are
+# made by the surface connection (tags 18 outer, 19 inner), the closed surface
+# between them is meshed and the three meshes are merged.
+# Result volume tags: 8 ventricle, 9 atrium, 10 connecting ring of tissue.
+#
+#   cardiomesh run examples/two-chambers.yaml -o out/two --set size=1.5
+name: two-chambers
+description: two single-chamber muscle meshes joined by mesh-connection (conforming, three volume tags)
+vars:
+  size: 2.5          # edge length of every mesh (mm)
+  atrium_cut: 9.0    # the atrium cap is cut at x = +atrium_cut, then mirrored to x = -atrium_cut
+steps:
+  - id: lv_surface
+    run: sample
+    in: lv-wall
+    with: {size: "${size}"}
+  - id: lv
+    run: tetmesh
+    in: "@lv_surface"
+    with: {size: "${size}", volume-tag: 8, engine: conforming}
+    save: lv_tets.vtu
+  - id: la_cap
+    run: sample
+    in: lv-wall
+    with: {size: "${size}", param: "base=${atrium_cut},r_endo_short=7.5,r_epi_short=11.5"}
+  - id: la_mirrored
+    run: convert
+    in: "@la_cap"
+    with: {scale: -1}
+  - id: la_outward      # the point reflection turned the normals inward
+    run: repair
+    in: "@la_mirrored"
+  - id: la_endo
+    run: tag constant
+    in: "@la_outward"
+    with: {tag: 16, exclude-tags: "5,7"}
+  - id: la_base
+    run: tag constant
+    in: "@la_endo"
+    with: {tag: 15, exclude-tags: "16,7"}
+  - id: la_epi
+    run: tag constant
+    in: "@la_base"
+    with: {tag: 17, exclude-tags: "15,16"}
+  - id: la
+    run: tetmesh
+    in: "@la_epi"
+    with: {size: "${size}", volume-tag: 9, engine: conforming}
+    save: la_tets.vtu
+  - id: joined
+    run: connect meshes
+    in: ["@lv", "@la"]
+    with: {tags1: "5", tags2: "15", size: "${size}", volume-tags: "8,9,10", wall-tags: "18,19"}
+    save: two_chambers.vtu
