@@ -605,12 +605,20 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False) -> 
     exits = _exc_classes("Exit")
     outdir.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=".cardiomesh-run-", dir=outdir))
+    by_id = {st.id: st for st in pipe.steps}
     written: list[Path] = []
     timings = []
     try:
         with memory_folder(work) as mem:
             paths = _paths(pipe, work)
             total = len(pipe.steps)
+            kept = {(st.id, out) for st, out, _ in pipe.saved}
+            last_use = {(st.id, o): st.index for st in pipe.steps for o in st.outputs}
+            for st in pipe.steps:
+                for v in list(st.args) + [x for v in st.options.values() for x in (v if isinstance(v, list) else [v])]:
+                    if isinstance(v, Ref):
+                        key = (v.step, v.output or by_id[v.step].outputs[0])
+                        last_use[key] = max(last_use[key], st.index)
             for s in pipe.steps:
                 label = f"step {s.index}/{total} {s.id} ({s.run})"
                 argv = _argv(s, work, paths)
@@ -635,6 +643,10 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False) -> 
                     p = paths[(s.id, o)]
                     if mem.entry(p) is None and not p.exists():
                         raise InputError(f"step {s.index} ({s.id}: {s.run}) wrote no output {o!r}")
+                # intermediates no later step reads and no one keeps: free them now
+                for key, last in last_use.items():
+                    if last == s.index and key not in kept:
+                        mem.drop(paths[key])
             # every step succeeded: write what is kept
             for s, out, name in pipe.saved:
                 src = paths[(s.id, out)]

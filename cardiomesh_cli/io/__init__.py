@@ -496,3 +496,11 @@ class memory_folder:
 
     def entry(self, path) -> MemoryEntry | None:
         return _MEMORY["entries"].get(_memory_key(path))
+
+    def drop(self, path) -> None:
+        """Forget an intermediate (and remove a file a plugin wrote there itself)."""
+        _MEMORY["entries"].pop(_memory_key(path), None)
+        try:
+            os.unlink(path)
+        except OSError:
+            pass
