@@ -608,6 +608,18 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False) -> 
     by_id = {st.id: st for st in pipe.steps}
     written: list[Path] = []
     timings = []
+    # messages of the steps name their in-memory files as @NAME, not by the work folder
+    prefixes = (str(work) + os.sep, os.path.relpath(work) + os.sep)
+    orig = {k: getattr(console, k) for k in ("info", "warn")}
+
+    def shorten(fn):
+        def wrapped(message: str, *a, **kw):
+            for pre in prefixes:
+                message = str(message).replace(pre, "@")
+            return fn(message, *a, **kw)
+        return wrapped
+    for k, fn in orig.items():
+        setattr(console, k, shorten(fn))
     try:
         with memory_folder(work) as mem:
             paths = _paths(pipe, work)
@@ -634,7 +646,9 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False) -> 
                     msg = exc.format_message() if hasattr(exc, "format_message") else str(exc)
                     raise InputError(f"step {s.index} ({s.id}: {s.run}): {' '.join(msg.split())}") from None
                 except CardiomeshError as exc:
-                    text = exc.one_line().replace(str(work) + os.sep, "@")
+                    text = exc.one_line()
+                    for pre in prefixes:
+                        text = text.replace(pre, "@")
                     raise type(exc)(f"step {s.index} ({s.id}: {s.run}): {text}") from None
                 finally:
                     provenance.set_step(None)
@@ -666,6 +680,8 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False) -> 
                 written.extend(files)
                 console.info(f"wrote {', '.join(str(f) for f in files)}")
     finally:
+        for k, fn in orig.items():
+            setattr(console, k, fn)
         shutil.rmtree(work, ignore_errors=True)
     pipe_timings[pipe.name] = [(s.id, s.run, dt) for s, dt in timings]
     return written

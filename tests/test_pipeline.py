@@ -57,6 +57,9 @@ def test_pipeline_runs_in_memory_and_saves_only_the_kept_outputs(cli, tmp_path, 
     out = tmp_path / "out"
     r = cli("run", spec, "-o", out, "--set", "factor=3")
     assert r.code == 0, r.err
+    # progress names the steps; messages never show the temporary work folder
+    assert "step 1/3 fixed (repair)" in r.err and "step 3/3 gmsh (convert)" in r.err
+    assert ".cardiomesh-run" not in r.err
     assert sorted(p.name for p in out.iterdir()) == ["big.msh", "big.msh.json", "big.vtp", "big.vtp.json"]
     # only the saved VTP went through the VTK writer: the repaired intermediate stayed in memory
     assert len(calls) == 1 and calls[0].parent == out
