@@ -339,6 +339,33 @@ def fixing_point_correction(loop: np.ndarray, closed: bool, tri_keys, tri_order,
     return out, flip_tris
 
 
+def _relax_on_curve(target, ring, ring_edges, cpts, csegs, movable=None, iterations: int = 5, damping: float = 0.5):
+    """Tangential relaxation of the ring points on the polyline (cpts, csegs)."""
+    import igl
+
+    k = ring.size
+    pos = np.searchsorted(ring, ring_edges)                  # ring is sorted (np.unique)
+    deg = np.bincount(pos.ravel(), minlength=k)
+    ok = deg == 2
+    if movable is not None:
+        ok &= movable
+    if not ok.any():
+        return target
+    nb_sum_idx = pos
+    V = np.ascontiguousarray(cpts, np.float64)
+    E = np.ascontiguousarray(csegs, np.int64)
+    X = target.copy()
+    for _ in range(iterations):
+        acc = np.zeros_like(X)
+        np.add.at(acc, nb_sum_idx[:, 0], X[nb_sum_idx[:, 1]])
+        np.add.at(acc, nb_sum_idx[:, 1], X[nb_sum_idx[:, 0]])
+        mid = acc / np.maximum(deg, 1)[:, None]
+        Y = X[ok] + damping * (mid[ok] - X[ok])
+        _sq, _i, c = igl.point_mesh_squared_distance(np.ascontiguousarray(Y), V, E)
+        X[ok] = np.asarray(c)
+    return X
+
+
 def _project(X, V, F):
     """Closest points of X on the triangles F of V: (points, triangle index, barycentric coordinates)."""
     import igl
@@ -409,7 +436,7 @@ def _smooth_buffer(P, used, loc_tris, free_loc, V, F, iterations: int, damping: 
 def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, inside_tag: int = DEFAULT_INSIDE_TAG,
                    outside_tag: int | None = None, invert: bool = False, exclude: Iterable[int] = (),
                    name: str = "array", store_as: str | None = None, project: bool = True,
-                   smooth: int = 5) -> tuple[Surface, HarmonicInfo]:
+                   smooth: int = 5, relax: int = 5) -> tuple[Surface, HarmonicInfo]:
     """Section 2.2, harmonic-array, steps 1–9.
 
     The vertices of the zig-zag ring Γ_ZIG (simple-array) are moved onto the exact
@@ -419,6 +446,11 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     rings Γ_0.  Moved points are projected back onto the input surface and f is
     re-evaluated there (step 8), then the triangles are tagged (step 9).  Same
     points (moved) and triangles as the input.
+
+    Beyond the paper (both keep every boundary point on f = σ): ``relax`` passes
+    even out the boundary points along Γ_CLIP before the extension, and
+    ``smooth`` passes relax the free buffer points on the input surface where
+    that improves their worst triangle.  ``relax=0, smooth=0`` is the paper's map.
     """
     from .distance import point_polyline_distance
     from .quality import triangle_quality
@@ -491,6 +523,11 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
         else:
             tgt = P0[ring[rb]]
         target[rb] = tgt
+    # beyond the paper: closest points can bunch up along Γ_CLIP (a short ring edge
+    # squeezes its triangles); relax them along the curve: each ring point moves
+    # towards the middle of its two ring neighbours and back onto Γ_CLIP
+    if relax > 0:
+        target = _relax_on_curve(target, ring, delta_edges, cpts, csegs, ~rb if rb.any() else None, relax)
     d_delta = target - P0[ring]
     # step 4: buffer Σ_* = triangles within ρ of Γ_Δ (distance to the ring's edges)
     edge_len = np.linalg.norm(P0[zig_edges[:, 0]] - P0[zig_edges[:, 1]], axis=1)

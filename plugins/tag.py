@@ -203,6 +203,7 @@ def harmonic_array_command(
     value: Value = None,
     radius: Annotated[Optional[float], typer.Option("--radius", help="Buffer radius ρ (file units, e.g. mm): points farther than ρ from the tag boundary do not move. Default: 3 median edge lengths of the boundary.", show_default=False)] = None,
     smooth_iterations: Annotated[int, typer.Option("--smooth-iterations", help="Damped smoothing passes of the moved buffer points (kept on the input surface, accepted only while the worst triangle improves); 0 = the paper's plain harmonic map.")] = 5,
+    relax_iterations: Annotated[int, typer.Option("--relax-iterations", help="Passes that even out the boundary points along the exact level curve (they stay on it) before the harmonic extension; 0 = the paper's closest points.")] = 5,
     inside_tag: InsideTag = 2,
     outside_tag: OutsideTag = None,
     invert: Invert = False,
@@ -221,13 +222,13 @@ def harmonic_array_command(
 
     if radius is not None and not radius > 0:
         raise InputError(f"--radius {radius:g}: must be positive")
-    if smooth_iterations < 0:
-        raise InputError("--smooth-iterations must be >= 0")
+    if smooth_iterations < 0 or relax_iterations < 0:
+        raise InputError("--smooth-iterations and --relax-iterations must be >= 0")
     s, ex = _load(input, tags_array, exclude_tags)
     f, name = _array(s, input, array, distance_to, signed, tags_array)
     out, hi = harmonic_array(s, f, value, radius=radius, inside_tag=inside_tag, outside_tag=outside_tag,
                              invert=invert, exclude=ex, name=name, store_as=save_array or array,
-                             smooth=smooth_iterations)
+                             smooth=smooth_iterations, relax=relax_iterations)
     info(f"moved {hi.moved_points} points (ring {hi.ring_points}, freed by the fixing-point correction "
          f"{hi.freed_points}), buffer radius {hi.radius:.4g}, largest move {hi.max_displacement:.4g}; "
          f"min triangle quality {hi.min_quality_in:.3f} -> {hi.min_quality_out:.3f}")
