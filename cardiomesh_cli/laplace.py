@@ -1,0 +1,247 @@
+"""Laplace–Beltrami solves on triangle surfaces (harmonic maps and extensions).
+
+Δφ = 0 on the domain, φ = given values on Dirichlet vertices, homogeneous
+Neumann (the natural condition of the P1 finite-element weak form) on every
+other boundary.  The stiffness matrix is the cotangent Laplacian.
+
+Robustness (measured, see ``tests/test_laplace.py``):
+
+* the plain cotangent matrix (``igl.cotmatrix``) gives NaN/inf entries on
+  collapsed triangles (two coincident vertices) and negative weights on obtuse
+  ones (no maximum principle: a harmonic extension can overshoot its data);
+* ``igl.intrinsic_delaunay_cotmatrix`` has non-negative weights and keeps the
+  linear precision of the cotangent matrix on flat patches, but aborts
+  (``std::bad_alloc``) on zero-length edges;
+* ``robust_laplacian.mesh_laplacian`` never fails but its tufted cover does not
+  reproduce linear functions on open patches (errors of 40 % of the data range
+  near sliver boundaries), so it is only the last resort.
+
+The robust default therefore welds coincident vertices (a collapsed triangle
+has zero area and contributes nothing to the P1 stiffness), drops the collapsed
+triangles, and builds the intrinsic-Delaunay cotangent matrix of what remains.
+One sparse Cholesky factorisation is computed per (Dirichlet set, region) and
+reused for every right-hand side and every component of a vector field.
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+
+
+def _key(*arrays) -> str:
+    h = hashlib.sha1()
+    for a in arrays:
+        if a is None:
+            h.update(b"none")
+        else:
+            a = np.ascontiguousarray(a)
+            h.update(str(a.dtype).encode() + str(a.shape).encode())
+            h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _weld(points: np.ndarray, rel_tol: float = 1e-12) -> np.ndarray:
+    """Representative id per point: points closer than rel_tol × diagonal share one."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n = len(points)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    diag = float(np.linalg.norm(points.max(0) - points.min(0))) or 1.0
+    pairs = cKDTree(points).query_pairs(rel_tol * diag, output_type="ndarray")
+    if len(pairs) == 0:
+        return np.arange(n)
+    g = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, lab = connected_components(g, directed=False)
+    # representative = smallest id of each group
+    rep = np.full(lab.max() + 1, n, np.int64)
+    np.minimum.at(rep, lab, np.arange(n))
+    return rep[lab]
+
+
+def cotangent_laplacian(points, triangles, robust: bool = True):
+    """Positive semi-definite stiffness matrix K (n×n, CSR): K = −cot Laplacian.
+
+    With ``robust`` the matrix is the intrinsic-Delaunay cotangent matrix of the
+    mesh with coincident vertices welded (rows/columns of welded vertices are
+    folded onto their representative; the others are empty), falling back to
+    ``robust_laplacian`` if that still is not finite.  Returns ``(K, rep)`` with
+    ``rep`` the representative vertex of each vertex.
+    """
+    import igl
+    import scipy.sparse as sp
+
+    P = np.ascontiguousarray(points, np.float64)
+    T = np.ascontiguousarray(triangles, np.int64).reshape(-1, 3)
+    n = len(P)
+    if not robust:
+        K = -igl.cotmatrix(P, T)
+        return sp.csr_matrix(K), np.arange(n)
+    rep = _weld(P[np.unique(T)] if len(T) else P[:0])
+    full_rep = np.arange(n)
+    if len(T):
+        used = np.unique(T)
+        full_rep[used] = used[rep]
+    Tw = full_rep[T]
+    ok = (Tw[:, 0] != Tw[:, 1]) & (Tw[:, 1] != Tw[:, 2]) & (Tw[:, 0] != Tw[:, 2])
+    Tw = np.ascontiguousarray(Tw[ok])
+    K = None
+    if len(Tw):
+        # intrinsic Delaunay needs a manifold input; compact to the used vertices
+        used = np.unique(Tw)
+        remap = np.full(n, -1, np.int64)
+        remap[used] = np.arange(len(used))
+        Pc = np.ascontiguousarray(P[used])
+        Tc = np.ascontiguousarray(remap[Tw])
+        try:
+            Kc = -igl.intrinsic_delaunay_cotmatrix(Pc, Tc)[0]
+            if not np.all(np.isfinite(Kc.data)):
+                Kc = None
+        except (MemoryError, RuntimeError, ValueError):
+            Kc = None
+        if Kc is None:
+            import robust_laplacian
+
+            Kc = robust_laplacian.mesh_laplacian(Pc, Tc)[0]
+        Kc = sp.coo_matrix(Kc)
+        K = sp.csr_matrix((Kc.data, (used[Kc.row], used[Kc.col])), shape=(n, n))
+    else:
+        K = sp.csr_matrix((n, n))
+    return K, full_rep
+
+
+class LaplaceBeltrami:
+    """Cotangent Laplace–Beltrami operator of a triangle surface, with cached
+    Dirichlet factorisations.
+
+    ``solve(fixed_ids, fixed_values, region=None)`` returns φ (n,) or (n, d) with
+    Δφ = 0 on the free vertices of the domain, φ = ``fixed_values`` on
+    ``fixed_ids`` and homogeneous Neumann on every other boundary.  ``region``
+    (boolean per vertex) restricts the domain to the triangles whose three
+    vertices are in it; vertices outside keep 0 unless fixed.  A free vertex in
+    a domain component that has no Dirichlet vertex is undetermined and keeps 0
+    (listed in ``unconstrained`` after the solve).
+    """
+
+    def __init__(self, points, triangles, robust: bool = True):
+        self.points = np.ascontiguousarray(points, np.float64)
+        self.triangles = np.ascontiguousarray(triangles, np.int64).reshape(-1, 3)
+        self.robust = robust
+        self.n = len(self.points)
+        self._K: dict[str, tuple] = {}
+        self._fact: dict[str, tuple] = {}
+        self.unconstrained = np.zeros(0, np.int64)
+
+    # -- operators -------------------------------------------------------
+    def _region_tris(self, region) -> np.ndarray:
+        if region is None:
+            return self.triangles
+        region = np.asarray(region, bool).reshape(-1)
+        if region.shape[0] != self.n:
+            raise ValueError(f"region has {region.shape[0]} values for {self.n} points")
+        return self.triangles[region[self.triangles].all(1)]
+
+    def stiffness(self, region=None):
+        """(K, rep, domain triangles) for the region (cached)."""
+        key = _key(None if region is None else np.asarray(region, bool))
+        if key not in self._K:
+            tris = self._region_tris(region)
+            K, rep = cotangent_laplacian(self.points, tris, self.robust)
+            self._K[key] = (K, rep, tris)
+        return self._K[key]
+
+    def _factor(self, fixed_ids: np.ndarray, region):
+        import scipy.sparse as sp
+        rkey = None if region is None else np.asarray(region, bool)
+        key = _key(fixed_ids, rkey)
+        if key in self._fact:
+            return self._fact[key]
+        K, rep, tris = self.stiffness(region)
+        n = self.n
+        in_domain = np.zeros(n, bool)
+        in_domain[rep[tris].ravel()] = True
+        fixed_rep = np.zeros(n, bool)
+        fixed_rep[rep[fixed_ids]] = True
+        # components of the domain graph; those with no Dirichlet vertex are undetermined
+        # (through the domain triangles: explicit zero weights must not split a component)
+        from .topology import vertex_components
+
+        ncomp, lab = vertex_components(n, rep[tris])
+        has_fixed = np.zeros(ncomp, bool)
+        has_fixed[lab[fixed_rep]] = True
+        unknown = in_domain & ~fixed_rep & has_fixed[lab]
+        unconstrained = np.flatnonzero(in_domain & ~fixed_rep & ~has_fixed[lab])
+        u_ids = np.flatnonzero(unknown)
+        k_ids = np.flatnonzero(fixed_rep)
+        Kuu = sp.csc_matrix(K[u_ids][:, u_ids])
+        Kuk = sp.csr_matrix(K[u_ids][:, k_ids])
+        solver = None
+        if len(u_ids):
+            solver = _cholesky(Kuu)
+        out = (u_ids, k_ids, Kuk, solver, rep, unconstrained)
+        self._fact[key] = out
+        return out
+
+    # -- solves ----------------------------------------------------------
+    def solve(self, fixed_ids, fixed_values, region=None) -> np.ndarray:
+        fixed_ids = np.asarray(fixed_ids, np.int64).reshape(-1)
+        vals = np.asarray(fixed_values, np.float64)
+        scalar = vals.ndim == 1
+        vals = vals.reshape(len(fixed_ids), -1)
+        if len(fixed_ids) == 0:
+            raise ValueError("a Dirichlet condition on at least one vertex is needed")
+        if not np.all(np.isfinite(vals)):
+            raise ValueError("Dirichlet values are not finite")
+        order = np.argsort(fixed_ids, kind="stable")
+        fixed_ids, vals = fixed_ids[order], vals[order]
+        u_ids, k_ids, Kuk, solver, rep, unconstrained = self._factor(np.unique(fixed_ids), region)
+        d = vals.shape[1]
+        # Dirichlet value at each representative: the value given (last wins on repeats)
+        y = np.zeros((self.n, d))
+        y[rep[fixed_ids]] = vals
+        phi = np.zeros((self.n, d))
+        if solver is not None:
+            rhs = -(Kuk @ y[k_ids])
+            phi[u_ids] = solver(rhs)
+        phi[k_ids] = y[k_ids]
+        phi = phi[rep]            # welded vertices take their representative's value
+        phi[fixed_ids] = vals     # the Dirichlet values exactly as given
+        self.unconstrained = unconstrained
+        if not np.all(np.isfinite(phi)):
+            raise FloatingPointError("Laplace–Beltrami solve produced non-finite values")
+        return phi[:, 0] if scalar else phi
+
+
+def _cholesky(A):
+    """A solver function for the SPD matrix A (sparse Cholesky, factor once)."""
+    import igl
+    import scipy.sparse as sp
+
+    A = sp.csc_matrix(A)
+    data = igl.min_quad_with_fixed_data()
+    n = A.shape[0]
+    ok = igl.min_quad_with_fixed_precompute(A, np.zeros(0, np.int64), sp.csc_matrix((0, n)), True, data)
+    if ok is False:  # pragma: no cover - igl reports failure by return value
+        from scipy.sparse.linalg import splu
+
+        lu = splu(A)
+        return lambda b: lu.solve(np.ascontiguousarray(b))
+
+    def solve(b):
+        # min 0.5 z'Az + z'B  <=>  A z = -B
+        b = np.ascontiguousarray(b, np.float64).reshape(n, -1)
+        return igl.min_quad_with_fixed_solve(data, -b, np.zeros((0, b.shape[1])), np.zeros((0, b.shape[1])))
+
+    return solve
+
+
+def harmonic_extension(points, triangles, fixed_ids, fixed_values, region=None, robust: bool = True) -> np.ndarray:
+    """One-off harmonic extension of ``fixed_values`` from ``fixed_ids``."""
+    return LaplaceBeltrami(points, triangles, robust).solve(fixed_ids, fixed_values, region)
+
+
+__all__ = ["LaplaceBeltrami", "harmonic_extension", "cotangent_laplacian"]

@@ -1,0 +1,155 @@
+"""Laplace–Beltrami solver: linear precision, Neumann/Dirichlet, regions, caching, robustness."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from scipy.spatial import Delaunay
+
+from cardiomesh_cli import laplace
+from cardiomesh_cli.laplace import LaplaceBeltrami, cotangent_laplacian, harmonic_extension
+
+
+def _patch(n=600, seed=0, squash=1.0):
+    rng = np.random.default_rng(seed)
+    xy = rng.random((n, 2))
+    xy = np.vstack([xy, [[0, 0], [1, 0], [1, 1], [0, 1]]])
+    tris = Delaunay(xy).simplices.astype(np.int64)
+    pts = np.c_[xy[:, 0], xy[:, 1] * squash, np.zeros(len(xy))]
+    return pts, tris
+
+
+def _boundary_vertices(tris):
+    from cardiomesh_cli.topology import edge_info
+
+    info = edge_info(tris)
+    return np.unique(info.boundary)
+
+
+def _linear(p):
+    return np.c_[2 * p[:, 0] - 3 * p[:, 1] + 1, p[:, 0] + 0.5 * p[:, 1]]
+
+
+def test_linear_function_reproduced_on_flat_patch():
+    pts, tris = _patch()
+    b = _boundary_vertices(tris)
+    u = LaplaceBeltrami(pts, tris).solve(b, _linear(pts[b]))
+    assert u.shape == (len(pts), 2)
+    assert np.abs(u - _linear(pts)).max() < 1e-9
+
+
+def test_linear_precision_on_obtuse_squashed_patch():
+    # squash y by 20: nearly every triangle is obtuse; the plain cotangent matrix
+    # has negative weights there, the intrinsic Delaunay one does not
+    pts, tris = _patch(squash=0.05)
+    b = _boundary_vertices(tris)
+    f = 2 * pts[:, 0] - 30 * pts[:, 1]
+    u = LaplaceBeltrami(pts, tris).solve(b, f[b])
+    assert np.abs(u - f).max() < 1e-8
+    K_plain, _ = cotangent_laplacian(pts, tris, robust=False)
+    K_rob, _ = cotangent_laplacian(pts, tris, robust=True)
+    from cardiomesh_cli.topology import edge_info
+
+    bedges = {tuple(e) for e in edge_info(tris).boundary.tolist()}
+
+    def positive_offdiag(K):
+        K = K.tocoo()
+        m = (K.row < K.col) & (K.data > 1e-12)
+        return {(int(i), int(j)) for i, j in zip(K.row[m], K.col[m])}
+
+    plain, rob = positive_offdiag(K_plain), positive_offdiag(K_rob)
+    assert len(plain - bedges) > 50        # plain: many interior edges with negative cot weight
+    assert not (rob - bedges)              # intrinsic Delaunay: none inside (boundary edges cannot flip)
+
+
+def test_collapsed_triangle_plain_cot_nan_robust_finite():
+    pts, tris = _patch(200)
+    a, b, c = tris[0]
+    m = len(pts)
+    pts = np.vstack([pts, pts[a]])  # coincident copy of a: triangles (a, b, m) collapse
+    tris = np.vstack([tris[1:], [[m, b, c], [a, b, m], [a, m, c]]])
+    K_plain, _ = cotangent_laplacian(pts, tris, robust=False)
+    assert not np.all(np.isfinite(K_plain.data))
+    bd = _boundary_vertices(tris)
+    f = 3 * pts[:, 0] + pts[:, 1]
+    u = harmonic_extension(pts, tris, bd, f[bd])
+    assert np.all(np.isfinite(u))
+    assert np.abs(u - f).max() < 1e-8
+    assert u[m] == u[a]
+
+
+def test_neumann_on_free_sides_of_a_strip():
+    # Dirichlet 0 at x=0 and 1 at x=1, Neumann on y=0 and y=1: the solution is x
+    pts, tris = _patch(800, seed=3)
+    left = np.flatnonzero(pts[:, 0] < 1e-12)
+    right = np.flatnonzero(pts[:, 0] > 1 - 1e-12)
+    ids = np.concatenate([left, right])
+    vals = np.concatenate([np.zeros(len(left)), np.ones(len(right))])
+    u = LaplaceBeltrami(pts, tris).solve(ids, vals)
+    assert np.abs(u - pts[:, 0]).max() < 1e-9
+    # Dirichlet values really imposed
+    assert np.array_equal(u[ids], vals)
+
+
+def test_vector_rhs_uses_one_factorisation(monkeypatch):
+    calls = []
+    orig = laplace._cholesky
+    monkeypatch.setattr(laplace, "_cholesky", lambda A: calls.append(A.shape) or orig(A))
+    pts, tris = _patch(300)
+    b = _boundary_vertices(tris)
+    lb = LaplaceBeltrami(pts, tris)
+    u3 = lb.solve(b, pts[b])                 # 3 components
+    u1 = lb.solve(b[::-1], pts[b[::-1], 0])  # same set, other order, scalar
+    assert len(calls) == 1
+    assert np.allclose(u3, pts, atol=1e-9)
+    assert np.allclose(u1, pts[:, 0], atol=1e-9)
+    lb.solve(b[:2], pts[b[:2]])              # a new Dirichlet set factors again
+    assert len(calls) == 2
+
+
+def test_region_keeps_outside_zero_and_neumann_at_region_border():
+    pts, tris = _patch(800, seed=5)
+    region = pts[:, 0] <= 0.6
+    left = np.flatnonzero(pts[:, 0] < 1e-12)
+    bottom = np.flatnonzero((pts[:, 1] < 1e-12) & region)
+    # constant Dirichlet on left: harmonic = constant in the region
+    u = LaplaceBeltrami(pts, tris).solve(left, np.full(len(left), 2.0), region=region)
+    dom = np.unique(tris[region[tris].all(1)])
+    assert np.allclose(u[dom], 2.0)
+    outside = np.setdiff1d(np.arange(len(pts)), dom)
+    assert np.all(u[outside] == 0)
+    del bottom
+
+
+def test_component_without_dirichlet_stays_zero():
+    pts, tris = _patch(100)
+    pts2 = pts + [5.0, 0, 0]
+    P = np.vstack([pts, pts2])
+    T = np.vstack([tris, tris + len(pts)])
+    b = _boundary_vertices(tris)
+    lb = LaplaceBeltrami(P, T)
+    u = lb.solve(b, pts[b, 0])
+    assert np.allclose(u[: len(pts)], pts[:, 0], atol=1e-9)
+    assert np.all(u[len(pts):] == 0)
+    assert len(lb.unconstrained) == len(pts)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 10_000), st.floats(-5, 5), st.floats(-5, 5))
+def test_maximum_principle_on_a_curved_surface(seed, a, c):
+    # a bumpy height field: harmonic values lie within the range of the data
+    pts, tris = _patch(200, seed=seed)
+    pts[:, 2] = 0.3 * np.sin(4 * pts[:, 0]) * np.cos(3 * pts[:, 1])
+    b = _boundary_vertices(tris)
+    f = a * pts[b, 0] + c * np.sin(6 * pts[b, 1])
+    u = LaplaceBeltrami(pts, tris).solve(b, f)
+    tol = 1e-9 * (1 + np.abs(f).max())
+    assert u.min() >= f.min() - tol and u.max() <= f.max() + tol
+
+
+def test_bad_arguments():
+    pts, tris = _patch(50)
+    lb = LaplaceBeltrami(pts, tris)
+    with pytest.raises(ValueError):
+        lb.solve([], [])
+    with pytest.raises(ValueError):
+        lb.solve([0], [np.nan])
