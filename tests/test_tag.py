@@ -356,3 +356,18 @@ def test_section_3_2_biventricular_tagging(tmp_path):
     assert area[out.tags == main_base].sum() > 0.75 * area[far & (otag == 2)].sum()
     info = topology.edge_info(out.triangles)
     assert info.counts.min() == 2 and info.counts.max() == 2
+
+
+def test_cli_draw_from_polyline_reproduces_a_tag(tmp_path):
+    """The LV annulus (curve between tags 3 and 2) as the loop: the region drawn
+    on the untagged wall is exactly the LV endocardium."""
+    orig = read_mesh(DATA / "biv_wall.vtp")
+    bare = orig.copy()
+    bare.tags = None
+    src = tmp_path / "bare.vtp"
+    write_mesh(bare, src)
+    ring, out = tmp_path / "lv.vtp", tmp_path / "drawn.vtp"
+    assert run("rings", DATA / "biv_wall.vtp", "--between", "3,2", "-o", ring) == 0
+    assert run("tag", "draw", src, "--loop", ring, "--inside-tag", "3", "-o", out) == 0
+    d = read_mesh(out)
+    assert np.array_equal(d.tags == 3, orig.tags == 3)
