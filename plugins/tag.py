@@ -83,15 +83,14 @@ def _array(s, input, array, distance_to, signed, tags_array):
 
 
 def _requirements(s):
+    """What the output must keep of the input: manifold, no degenerate triangles,
+    and orientation / closedness when the input had them."""
     from cardiomesh_cli.validate import failures
 
-    reqs = ["manifold", "oriented", "no_degenerate"]
-    if not failures(s, ["closed"]):
-        reqs.append("closed")
-    if not failures(s, ["oriented"]):
-        pass
-    else:
-        reqs.remove("oriented")
+    reqs = ["manifold", "no_degenerate"]
+    for r in ("oriented", "closed"):
+        if not failures(s, [r]):
+            reqs.append(r)
     return reqs
 
 
