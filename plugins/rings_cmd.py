@@ -45,7 +45,7 @@ def _parse_pair(text: str):
 def command(
     input: InputFile,
     output: Annotated[Path, typer.Option("--output", "-o", help="Output polyline file (.vtp): one line cell per ring, cell arrays 'ring' (1, 2, ...), 'label' (R1, R2, ...), 'tag' (the tag along the ring, or T1), 'tag2' (T2 or -1), 'closed' (1/0) and 'length' (file units).")],
-    between: Annotated[Optional[list[str]], typer.Option("--between", help="T1,T2: the curves along the edges shared by tag T1 and tag T2 triangles, oriented with T1 on the left, instead of the boundary rings. Repeat for several pairs.")] = None,
+    between: Annotated[Optional[list[str]], typer.Option("--between", metavar="T1,T2", help="T1,T2: the curves along the edges shared by tag T1 and tag T2 triangles, oriented with T1 on the left, instead of the boundary rings. Repeat for several pairs.")] = None,
     tags_array: TagsArray = None,
     force: Force = False,
 ):
@@ -61,7 +61,7 @@ def command(
     from cardiomesh_cli.console import info
     from cardiomesh_cli.distance import write_polylines
     from cardiomesh_cli.errors import InputError
-    from cardiomesh_cli.options import _same_file, load_surface, require_tags_exist
+    from cardiomesh_cli.options import _same_file, load_surface, require_tags_exist, write_sidecar
 
     pairs = [_parse_pair(b) for b in (between or [])]
     s = load_surface(input, tags_array, require=("finite", "manifold"), need_tags=bool(pairs))
@@ -79,6 +79,7 @@ def command(
                      "closed": np.array([int(r[2]) for r in rings], np.int32),
                      "length": np.array([r[5] for r in rings], np.float64)},
                     closed=[r[2] for r in rings], provenance=json.dumps(rec, sort_keys=True))
+    write_sidecar(output, rec, [output])
     for label, pts, closed, ta, tb, length in rings:
         c = np.round(pts.mean(0), 3).tolist()
         what = f"tags {ta}|{tb}" if tb != -1 else (f"tag {ta}" if ta != -1 else "untagged")
