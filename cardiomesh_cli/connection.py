@@ -1,0 +1,213 @@
+"""The surface-connection algorithm (Fedele & Quarteroni, Section 2.1.1).
+
+:func:`connect_rings` triangulates the gap between two closed rings with
+exactly ``n1 + n2`` triangles: start at a point of ring 1 (fixed rule: the
+point of ring 1 nearest to ring 2, lowest index on ties) and its closest point
+on ring 2, then repeatedly add the triangle whose new connecting edge is the
+shorter one, and close with the last triangle.
+
+Orientation: both rings are given in the order of their own surface's
+boundary (the surface on the left, as :func:`cardiomesh_cli.rings.extract_rings`
+orders them).  The band's triangles are ``(P1, P2, P*)`` walking ring 1 forward
+and ring 2 backward, which traverses every ring edge opposite to its surface:
+the merged surface is consistently oriented.  When ring 2 runs the other way
+round (its surface's normals disagree with ring 1's across the gap) the walk
+follows ring 2 forward and :func:`surface_connection` flips surface 2.
+
+:func:`surface_connection` merges surface 1, the band and surface 2 sharing the
+ring vertices (no duplicate points).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .mesh import Surface
+
+#: tags given to untagged inputs and to the band when none is asked for
+DEFAULT_TAG_1 = 1
+DEFAULT_TAG_2 = 2
+
+
+def _newell(p: np.ndarray) -> np.ndarray:
+    c = p.mean(0)
+    n = np.cross(p - c, np.roll(p, -1, axis=0) - c).sum(0)
+    norm = np.linalg.norm(n)
+    return n / norm if norm > 0 else n
+
+
+def ring2_reversed(p1: np.ndarray, p2: np.ndarray, start1: int | None = None, start2: int | None = None) -> bool:
+    """Whether ring 2 must be walked backward to run round the gap the same way as ring 1.
+
+    Decided by the rings' Newell normals; when they are nearly perpendicular, by
+    the paper's step 5 (the neighbour of P2⁰ nearest to P1*)."""
+    n1, n2 = _newell(p1), _newell(p2)
+    c = float(np.dot(n1, n2))
+    if abs(c) > 0.1:
+        # rings of two consistently oriented surfaces facing each other across the
+        # gap run round it in opposite senses: walk ring 2 backward
+        return c < 0
+    if start1 is None or start2 is None:
+        start1, start2 = _start(p1, p2)
+    n1c, n2c = len(p1), len(p2)
+    p1s = p1[(start1 + 1) % n1c]
+    fwd = np.linalg.norm(p2[(start2 + 1) % n2c] - p1s)
+    bwd = np.linalg.norm(p2[(start2 - 1) % n2c] - p1s)
+    return bool(bwd <= fwd)
+
+
+def _start(p1: np.ndarray, p2: np.ndarray) -> tuple[int, int]:
+    from scipy.spatial import cKDTree
+
+    d, j = cKDTree(p2).query(p1)
+    i = int(np.argmin(d))   # first index on ties
+    return i, int(j[i])
+
+
+def connect_rings(p1, p2, reverse2: bool | None = None) -> np.ndarray:
+    """Band triangles ((n1+n2), 3) indexing into ``vstack([p1, p2])``.
+
+    ``reverse2``: walk ring 2 backward (True: the rings come from two surfaces
+    whose orientations agree across the gap, the usual case), forward (False)
+    or decide from the geometry (None, see :func:`ring2_reversed`).
+    """
+    p1 = np.asarray(p1, np.float64).reshape(-1, 3)
+    p2 = np.asarray(p2, np.float64).reshape(-1, 3)
+    n1, n2 = len(p1), len(p2)
+    if n1 < 3 or n2 < 3:
+        raise ValueError(f"rings need at least 3 points (got {n1} and {n2})")
+    s1, s2 = _start(p1, p2)
+    if reverse2 is None:
+        reverse2 = ring2_reversed(p1, p2, s1, s2)
+    step2 = -1 if reverse2 else 1
+    tris = np.empty((n1 + n2, 3), np.int64)
+    i1, i2 = s1, s2          # current P1, P2 (indices into p1, p2)
+    c1 = c2 = 0              # advances done on each ring
+    for k in range(n1 + n2):  # loop over the band (one ring), not the mesh
+        j1 = (i1 + 1) % n1
+        j2 = (i2 + step2) % n2
+        if c1 == n1:
+            take1 = False
+        elif c2 == n2:
+            take1 = True
+        else:
+            # shorter connecting edge: |P1* P2| against |P2* P1|
+            d1 = np.sum((p1[j1] - p2[i2]) ** 2)
+            d2 = np.sum((p2[j2] - p1[i1]) ** 2)
+            take1 = bool(d1 < d2)
+        if take1:
+            tris[k] = (i1, n1 + i2, j1)
+            i1, c1 = j1, c1 + 1
+        else:
+            tris[k] = (i1, n1 + i2, n1 + j2)
+            i2, c2 = j2, c2 + 1
+    return tris
+
+
+def _merge_arrays(d1: dict, d2: dict, n1: int, n2: int, nband: int = 0) -> dict:
+    """Arrays present in both (same trailing shape) concatenated; band rows zero."""
+    out = {}
+    for k in d1:
+        if k in d2 and k.lower() not in ("normals",):
+            a, b = np.asarray(d1[k]), np.asarray(d2[k])
+            if a.shape[1:] == b.shape[1:] and len(a) == n1 and len(b) == n2:
+                parts = [a, np.zeros((nband,) + a.shape[1:], a.dtype), b] if nband else [a, b]
+                out[k] = np.concatenate(parts)
+    return out
+
+
+def surface_connection(s1: Surface, ring1, s2: Surface, ring2, band_tag: int | None = None,
+                       flipped: list | None = None) -> Surface:
+    """Σ = Σ1 ∪ band ∪ Σ2 connecting ``ring1`` of ``s1`` to ``ring2`` of ``s2``.
+
+    ``ring1``/``ring2`` are :class:`~cardiomesh_cli.rings.Ring` objects (or
+    ordered vertex-id arrays) of the two surfaces.  Untagged inputs get tag 1
+    (s1) and 2 (s2); the band gets ``band_tag`` (default: one more than the
+    largest tag).  When s2's orientation disagrees with s1's across the gap, s2
+    is flipped (and ``flipped`` gets a note) so that the result is consistently
+    oriented.  The result's ``cell_data['band']`` is not set; its band
+    triangles are the ``s1.n_cells .. s1.n_cells + n1 + n2 - 1`` cells.
+    """
+    v1 = np.asarray(getattr(ring1, "vertices", ring1), np.int64)
+    v2 = np.asarray(getattr(ring2, "vertices", ring2), np.int64)
+    p1, p2 = s1.points[v1], s2.points[v2]
+    rev = ring2_reversed(p1, p2)
+    t2 = s2.triangles
+    if not rev:
+        # s2 is oriented against s1 across the gap: flip s2 and its ring order
+        t2 = t2[:, [0, 2, 1]]
+        v2 = v2[::-1].copy()
+        p2 = p2[::-1]
+        if flipped is not None:
+            flipped.append("surface 2 flipped to agree with surface 1's orientation")
+    band = connect_rings(p1, p2, reverse2=True)
+    n1p = s1.n_points
+    # map band indices to merged point ids
+    ids = np.concatenate([v1, n1p + v2])
+    band_tris = ids[band]
+    tags1 = s1.with_tags_or(DEFAULT_TAG_1)
+    tags2 = s2.with_tags_or(DEFAULT_TAG_2)
+    if band_tag is None:
+        band_tag = int(max(tags1.max(initial=0), tags2.max(initial=0))) + 1
+    points = np.vstack([s1.points, s2.points])
+    tris = np.vstack([s1.triangles, band_tris, t2 + n1p])
+    tags = np.concatenate([tags1, np.full(len(band_tris), band_tag, np.int32), tags2]).astype(np.int32)
+    point_data = _merge_arrays(s1.point_data, s2.point_data, s1.n_points, s2.n_points)
+    cell_data = _merge_arrays(s1.cell_data, s2.cell_data, s1.n_cells, s2.n_cells, len(band_tris))
+    out = Surface(points, tris, tags, point_data, cell_data, {}, s1.tags_source or s2.tags_source)
+    return compact_unused(out)
+
+
+def compact_unused(s: Surface) -> Surface:
+    """Drop points no triangle uses (keeps order of the rest)."""
+    used = np.zeros(s.n_points, bool)
+    used[s.triangles.ravel()] = True
+    if used.all():
+        return s
+    remap = np.cumsum(used) - 1
+    return Surface(s.points[used], remap[s.triangles], s.tags,
+                   {k: v[used] for k, v in s.point_data.items()}, dict(s.cell_data),
+                   dict(s.field_data), s.tags_source)
+
+
+def ring_mean_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Symmetric mean distance between two rings (mean of both one-sided means
+    of vertex-to-polyline distances)."""
+    from .distance import point_ring_distance
+
+    d1 = point_ring_distance(a, b)[0].mean()
+    d2 = point_ring_distance(b, a)[0].mean()
+    return float(0.5 * (d1 + d2))
+
+
+def select_ring_pair(rings1: list, rings2: list, sel1: str | None, sel2: str | None,
+                     path1=None, path2=None, what1: str = "ring1", what2: str = "ring2"):
+    """The two rings to connect: each by its selector (label, near:X,Y,Z, tag:T),
+    and for ``auto``/None the ring (or pair) with the smallest mean distance."""
+    from .errors import InputError
+    from .rings import select_ring
+
+    if not rings1:
+        raise InputError(f"no boundary ring (the surface is closed): nothing to connect for --{what1}", path1)
+    if not rings2:
+        raise InputError(f"no boundary ring (the surface is closed): nothing to connect for --{what2}", path2)
+    auto1 = sel1 is None or str(sel1).strip().lower() == "auto"
+    auto2 = sel2 is None or str(sel2).strip().lower() == "auto"
+    r1 = None if auto1 else select_ring(rings1, sel1, path1, what1)
+    r2 = None if auto2 else select_ring(rings2, sel2, path2, what2)
+    cand1 = [r1] if r1 is not None else rings1
+    cand2 = [r2] if r2 is not None else rings2
+    if len(cand1) == 1 and len(cand2) == 1:
+        return cand1[0], cand2[0]
+    best = None
+    for a in cand1:  # loop over ring pairs (few)
+        for b in cand2:
+            d = ring_mean_distance(a.points, b.points)
+            if best is None or d < best[0] - 1e-12:
+                best = (d, a, b)
+    return best[1], best[2]
+
+
+__all__ = ["connect_rings", "surface_connection", "ring2_reversed", "compact_unused",
+           "ring_mean_distance", "select_ring_pair",
+           "DEFAULT_TAG_1", "DEFAULT_TAG_2"]

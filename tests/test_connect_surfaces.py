@@ -1,0 +1,186 @@
+"""surface-connection (paper §2.1.1): band counts, watertightness, orientation, CLI."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from cardiomesh_cli import topology
+from cardiomesh_cli.connection import connect_rings, surface_connection
+from cardiomesh_cli.io import read_mesh
+from cardiomesh_cli.mesh import Surface
+from cardiomesh_cli.rings import extract_rings
+from cardiomesh_cli.validate import failures
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+def circle(n, r=1.0, z=0.0, phase=0.0, sense=1):
+    t = phase + sense * 2 * np.pi * np.arange(n) / n
+    return np.c_[r * np.cos(t), r * np.sin(t), np.full(n, z)]
+
+
+def _band_checks(band, n1, n2, reversed2):
+    """Each ring edge once in the band, traversed opposite to the ring's own order
+    (ring 2: opposite to its order when walked backward); interior edges twice, consistent."""
+    assert band.shape == (n1 + n2, 3)
+    info = topology.edge_info(band)
+    assert not info.inconsistent.any()
+    assert (info.counts <= 2).all()
+    bhe = {tuple(e) for e in topology.boundary_halfedges(band, info).tolist()}
+    ring1 = {((i + 1) % n1, i) for i in range(n1)}
+    if reversed2:   # ring 2 given in its surface's order: the band runs against it
+        ring2 = {(n1 + (i + 1) % n2, n1 + i) for i in range(n2)}
+    else:           # ring 2 given co-rotating with ring 1: the band follows it
+        ring2 = {(n1 + i, n1 + (i + 1) % n2) for i in range(n2)}
+    assert bhe == ring1 | ring2
+
+
+def test_coaxial_circles_12_and_120_give_132_triangles():
+    # ring 1 as the top of a lower tube (clockwise from +z), ring 2 as the bottom
+    # of an upper tube (counter-clockwise): orientations agree across the gap
+    p1 = circle(12, 1.0, 0.0, sense=-1)
+    p2 = circle(120, 1.3, 0.7)
+    band = connect_rings(p1, p2)
+    assert len(band) == 132
+    _band_checks(band, 12, 120, reversed2=True)
+    # no degenerate triangle, every triangle spans the gap
+    pts = np.vstack([p1, p2])
+    assert topology.triangle_areas(pts, band).min() > 1e-6
+    per_tri_rings = (band >= 12).sum(1)
+    assert set(per_tri_rings.tolist()) == {1, 2}
+    # band normals all point outward from the axis (consistent with a tube's outward normals)
+    n = topology.triangle_normals(pts, band)
+    c = pts[band].mean(1)
+    assert (np.einsum("ij,ij->i", n[:, :2], c[:, :2]) > 0).all()
+
+
+def test_coaxial_circles_same_sense_walk_forward():
+    p1 = circle(12)
+    p2 = circle(120, 1.0, 2.0)
+    band = connect_rings(p1, p2)
+    assert len(band) == 132
+    _band_checks(band, 12, 120, reversed2=False)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(3, 60), st.integers(3, 60), st.floats(0.05, 3.0), st.floats(0.3, 2.0),
+       st.floats(0, 2 * np.pi), st.integers(0, 59))
+def test_band_is_watertight_for_any_coaxial_pair(n1, n2, gap, r2, phase, roll):
+    p1 = np.roll(circle(n1, 1.0, 0.0, sense=-1), roll % n1, axis=0)
+    p2 = circle(n2, r2, gap, phase)
+    band = connect_rings(p1, p2)
+    _band_checks(band, n1, n2, reversed2=True)
+
+
+def _tube(n_around=24, n_along=6, z0=0.0, z1=1.0, r=1.0):
+    """Open tube, outward normals, boundary rings at z0 and z1."""
+    t = 2 * np.pi * np.arange(n_around) / n_around
+    z = np.linspace(z0, z1, n_along)
+    P = np.array([[r * np.cos(a), r * np.sin(a), zz] for zz in z for a in t])
+    tris = []
+    for i in range(n_along - 1):
+        for j in range(n_around):
+            a, b = i * n_around + j, i * n_around + (j + 1) % n_around
+            c, d = a + n_around, b + n_around
+            tris += [(a, b, d), (a, d, c)]
+    return Surface(P, np.array(tris))
+
+
+def _cap(s: Surface, ring) -> Surface:
+    """Close one ring of s by a fan around its centroid."""
+    v = ring.vertices
+    c = len(s.points)
+    P = np.vstack([s.points, ring.points.mean(0)])
+    fan = np.c_[v[1:].tolist() + [v[0]], v, np.full(len(v), c)]
+    tags = None if s.tags is None else np.concatenate([s.tags, np.full(len(v), 9)])
+    return Surface(P, np.vstack([s.triangles, fan]), tags)
+
+
+def test_two_capped_tubes_connect_into_a_closed_manifold_surface():
+    lower = _tube(24, 5, 0, 1, 1.0)
+    upper = _tube(40, 5, 1.6, 3, 1.2)
+    # cap the far ends so that the result is closed
+    lower = _cap(lower, min(extract_rings(lower), key=lambda r: r.centroid[2]))
+    upper = _cap(upper, max(extract_rings(upper), key=lambda r: r.centroid[2]))
+    r1, r2 = extract_rings(lower)[0], extract_rings(upper)[0]
+    out = surface_connection(lower, r1, upper, r2, band_tag=7)
+    assert out.n_points == lower.n_points + upper.n_points
+    assert (out.tags == 7).sum() == 24 + 40
+    assert failures(out, ["closed", "manifold", "oriented", "outward", "no_self_intersections",
+                          "no_degenerate", "no_coincident_vertices"]) == []
+    assert topology.signed_volume(out.points, out.triangles) > 0
+    assert set(np.unique(out.tags)) == {1, 2, 7}   # untagged inputs: 1 and 2
+    assert (out.tags[: lower.n_cells] == 1).all() and (out.tags[-upper.n_cells:] == 2).all()
+
+
+def test_flipped_second_surface_is_reoriented():
+    lower = _tube(24, 5, 0, 1, 1.0)
+    upper = _tube(30, 5, 1.5, 3, 1.0)
+    upper = Surface(upper.points, upper.triangles[:, [0, 2, 1]])
+    r1 = max(extract_rings(lower), key=lambda r: r.centroid[2])
+    r2 = min(extract_rings(upper), key=lambda r: r.centroid[2])
+    notes = []
+    out = surface_connection(lower, r1, upper, r2, band_tag=3, flipped=notes)
+    assert notes
+    assert failures(out, ["manifold", "oriented", "no_self_intersections"]) == []
+    assert len(topology.boundary_loops(out.triangles)) == 2
+
+
+def test_lv_and_atrium_samples_connect(tmp_path):
+    from cardiomesh_cli.cli import main
+
+    lv, at = DATA / "lv_open_for_atrium.vtp", DATA / "atrium_open.vtp"
+    out = tmp_path / "la_lv.vtp"
+    rc = main(["connect", "surfaces", str(lv), str(at), "-o", str(out), "--tag", "5"])
+    assert rc == 0
+    s = read_mesh(out)
+    a, b = read_mesh(lv), read_mesh(at)
+    assert s.n_points == a.n_points + b.n_points   # ring points shared, nothing duplicated
+    assert (s.tags == 5).sum() == 24 + 32
+    nb_in = len(extract_rings(a)) + len(extract_rings(b))
+    assert len(extract_rings(s)) == nb_in - 2       # one boundary less per input
+    assert failures(s, ["manifold", "oriented", "no_self_intersections", "no_degenerate"]) == []
+    assert topology.triangle_components(s.n_points, s.triangles)[0] == 1
+    # tags of the inputs kept
+    assert set(np.unique(s.tags)) == set(np.unique(a.tags)) | set(np.unique(b.tags)) | {5}
+
+
+def test_cli_ring_selection_and_errors(tmp_path, capsys):
+    from cardiomesh_cli.cli import main
+
+    lv, at = DATA / "lv_open_for_atrium.vtp", DATA / "atrium_open.vtp"
+    out = tmp_path / "o.vtp"
+    assert main(["connect", "surfaces", str(lv), str(at), "-o", str(out), "--ring1", "R1",
+                 "--ring2", "near:-9,0,1"]) == 0
+    out2 = tmp_path / "o2.vtp"
+    assert main(["connect", "surfaces", str(lv), str(at), "-o", str(out2), "--ring1", "R7"]) == 2
+    assert not out2.exists()
+    assert "unknown ring" in capsys.readouterr().err
+    closed = DATA / "lv_ellipsoid_endo_closed.vtp"
+    assert main(["connect", "surfaces", str(closed), str(at), "-o", str(out2)]) == 2
+    assert not out2.exists()
+    assert "closed" in capsys.readouterr().err
+
+
+def test_cli_refuses_self_intersecting_result(tmp_path, capsys):
+    from cardiomesh_cli.cli import main
+    from cardiomesh_cli.io import write_mesh
+
+    # surface 1 = a tube plus a plate lying across the gap: the band must cut the plate
+    lower = _tube(24, 5, 0, 1, 1.0)
+    plate = Surface(np.array([[-3, -3, 1.3], [3, -3, 1.3], [3, 3, 1.3], [-3, 3, 1.3]], float),
+                    np.array([[0, 1, 2], [0, 2, 3]]))
+    lower = Surface(np.vstack([lower.points, plate.points]),
+                    np.vstack([lower.triangles, plate.triangles + lower.n_points]))
+    upper = _tube(24, 5, 1.6, 3, 1.0)
+    f1, f2 = tmp_path / "a.vtp", tmp_path / "b.vtp"
+    write_mesh(lower, f1)
+    write_mesh(upper, f2)
+    out = tmp_path / "o.vtp"
+    rc = main(["connect", "surfaces", str(f1), str(f2), "-o", str(out), "--ring1", "near:0,0,1",
+               "--ring2", "near:0,0,1.6"])
+    assert rc == 2
+    assert not out.exists()
+    assert "not written" in capsys.readouterr().err
