@@ -342,3 +342,31 @@ def test_paper_two_chambers_mesh_connection(cli, tmp_path):
     for t in (6, 7, 16, 17, 18, 19):
         faces = m.faces[m.face_tags == t]
         assert all(tuple(sorted(f)) in key for f in faces.tolist()), t
+
+
+def test_paper_left_heart_fluid(cli, tmp_path):
+    """Section 3.3 (atrium part): LV and LA joined by the surface connection into one
+    closed blood-pool surface, then a conforming fluid mesh of it."""
+    from cardiomesh_cli import samples, topology
+    from cardiomesh_cli.io import read_mesh
+    from cardiomesh_cli.rings import extract_rings
+    from cardiomesh_cli.validate import failures
+
+    out = tmp_path / "lh"
+    r = cli("run", ROOT / "examples" / "left-heart.yaml", "-o", out)
+    assert r.code == 0, r.err
+    s = read_mesh(out / "lv_la.vtp")
+    lv, la = samples.generate("lv-open"), samples.generate("atrium-open")
+    n1, n2 = (len(extract_rings(x)[0].vertices) for x in (lv, la))
+    # the band has n1 + n2 triangles, the inputs are kept, the result is closed and manifold
+    assert (s.tags == 3).sum() == n1 + n2
+    assert (s.tags == 1).sum() == lv.n_cells and (s.tags == 2).sum() == la.n_cells
+    assert s.n_points == lv.n_points + la.n_points  # the rings' points are shared, none added
+    assert failures(s, ["closed", "manifold", "oriented", "outward", "no_self_intersections"]) == []
+    m = read_mesh(out / "fluid.vtu")
+    assert failures(m, ["no_inverted", "conforming", "tagged"]) == []
+    assert set(map(int, m.volume_tags)) == {10} and set(map(int, m.face_tags)) == {1, 2, 3}
+    # conforming engine: the boundary is the connected surface itself
+    assert m.n_faces == s.n_cells
+    assert topology.tet_volumes(m.points, m.cells).sum() == pytest.approx(
+        topology.signed_volume(s.points, s.triangles), rel=1e-9)
