@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Regenerate the README pictures of the example pipelines into examples/pictures/.
+set -euo pipefail
+HERE=$(cd "$(dirname "$0")" && pwd)
+OUT=${1:-$HERE/pictures}
+WORK=$(mktemp -d)
+trap 'rm -rf "$WORK"' EXIT
+mkdir -p "$OUT"
+R="--size 900,600"
+cardiomesh run "$HERE/biventricular.yaml" -o "$WORK/biv" -q
+cardiomesh render "$WORK/biv/biv_sized.vtp" -o "$OUT/biventricular_tags.png" --view top --edges $R -q
+cardiomesh render "$WORK/biv/biv_sized.vtp" -o "$OUT/biventricular_hhat.png" --color hhat $R -q
+cardiomesh render "$WORK/biv/biv_tets.vtu" -o "$OUT/biventricular_tets.png" --clip 10,0,-15:0,1,0 --edges $R -q
+cardiomesh run "$HERE/two-chambers.yaml" -o "$WORK/two" -q
+cardiomesh render "$WORK/two/two_chambers.vtu" -o "$OUT/two_chambers.png" --clip 0,0,0:0,1,0 --edges $R -q
+cardiomesh run "$HERE/left-heart.yaml" -o "$WORK/lh" -q
+cardiomesh render "$WORK/lh/lv_la.vtp" -o "$OUT/left_heart_surface.png" --edges $R -q
+cardiomesh render "$WORK/lh/fluid.vtu" -o "$OUT/left_heart_fluid.png" --clip 0,0,0:0,1,0 --edges $R -q
+echo "pictures in $OUT"
