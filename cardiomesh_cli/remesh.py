@@ -1,0 +1,267 @@
+"""Size-field driven, tag-preserving surface remeshing with MMG (mmgpy, MMGS).
+
+* Cell tags are MMG triangle references: every output triangle keeps the tag of
+  the region it lies in.  MMG keeps the borders between different references as
+  feature curves (a point on a border moves only along it, within the Hausdorff
+  distance, and borders are split to the requested size).
+* Open boundary rings are *required* edges (``keep_rings``): their vertices and
+  edges stay exactly as they were (coordinates restored bit-exact), so a
+  remeshed surface still fits what it was connected to.
+* ``tags=[...]`` remeshes only the triangles with those tags: the sub-surface is
+  cut out, remeshed with its whole boundary required, and stitched back onto the
+  untouched vertices.  Every other point and triangle is bit-identical (same
+  coordinates, same triangles in the same order), so the result stays
+  conforming with what was not remeshed.
+* ``size`` is a constant edge length or one value per point (MMG's isotropic
+  metric); ``gradation`` bounds the size ratio of neighbouring edges.
+* Point arrays are interpolated onto new points (barycentric, on the closest
+  triangle of the input); cell arrays are copied from the closest input triangle.
+
+Pitfalls handled (DESIGN.md §6): MMG misreads non-contiguous arrays (everything
+is passed through ``np.ascontiguousarray``); tag borders and open rings are
+only kept when marked (references / required edges).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InputError, MeshError
+from .mesh import Surface
+
+#: default Hausdorff distance relative to the (median) target size
+HAUSDORFF_FACTOR = 0.1
+
+
+def _c(a, dtype):
+    return np.ascontiguousarray(a, dtype)
+
+
+def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges=None,
+                hausdorff=None, gradation=1.3, hmin=None, hmax=None, angle=None, verbose=-1):
+    """Call MMGS once.  Returns (vertices, triangles, refs, info dict).
+
+    ``size`` a float (hsiz) or (n,) per-point sizes (isotropic metric).
+    """
+    import mmgpy
+
+    P = _c(points, np.float64)
+    T = _c(triangles, np.int32)
+    R = _c(refs, np.int32)
+    req = np.zeros((0, 2), np.int32) if required_edges is None else _c(required_edges, np.int32).reshape(-1, 2)
+    oth = np.zeros((0, 2), np.int32) if ref_edges is None else _c(ref_edges, np.int32).reshape(-1, 2)
+    edges = _c(np.vstack([req, oth]), np.int32)
+    m = mmgpy.MmgMeshS()
+    m.set_mesh_size(vertices=len(P), triangles=len(T), edges=len(edges))
+    m.set_vertices(P)
+    m.set_triangles(T, R)
+    if len(edges):
+        m.set_edges(edges)
+        if len(req):
+            m.set_required_edges(_c(np.arange(len(req)), np.int32))
+    opts: dict = {"verbose": int(verbose)}
+    sizes = np.asarray(size, np.float64)
+    if sizes.ndim == 0:
+        opts["hsiz"] = float(sizes)
+        h_typ = float(sizes)
+    else:
+        m.set_field("metric", _c(sizes.reshape(-1, 1), np.float64))
+        h_typ = float(np.median(sizes))
+        # MMG's automatic hmin/hmax come from the bounding box; keep them clear of the
+        # field (a bound close to the field distorts it: hmax = max size gave edges 30 % short)
+        opts["hmin"] = float(sizes.min()) * 0.1 if hmin is None else float(hmin)
+        opts["hmax"] = float(sizes.max()) * 10.0 if hmax is None else float(hmax)
+    if hmin is not None and "hmin" not in opts:
+        opts["hmin"] = float(hmin)
+    if hmax is not None and "hmax" not in opts:
+        opts["hmax"] = float(hmax)
+    opts["hausd"] = float(hausdorff) if hausdorff is not None else HAUSDORFF_FACTOR * h_typ
+    if gradation is not None:
+        opts["hgrad"] = float(gradation)
+    else:
+        opts["hgrad"] = -1.0
+    if angle is not None:
+        opts["ar"] = float(angle)
+    info = m.remesh(**opts)
+    if int(info.get("return_code", 0)) != 0:
+        raise MeshError(f"MMG remeshing failed (return code {info.get('return_code')})")
+    V = np.asarray(m.get_vertices(), np.float64).reshape(-1, 3)
+    F, FR = m.get_triangles_with_refs()
+    F = np.asarray(F, np.int64).reshape(-1, 3)
+    FR = np.asarray(FR, np.int32).reshape(-1)
+    return V, F, FR, info
+
+
+def _match_points(V: np.ndarray, ref_points: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """For each row of V: index into ref_points of a point within tol, else -1."""
+    from scipy.spatial import cKDTree
+
+    if len(ref_points) == 0 or len(V) == 0:
+        return np.full(len(V), -1, np.int64), np.full(len(V), np.inf)
+    d, i = cKDTree(ref_points).query(V, distance_upper_bound=tol)
+    i = np.where(np.isfinite(d), i, -1).astype(np.int64)
+    return i, d
+
+
+def _interpolate_point_data(src: Surface, query: np.ndarray) -> dict:
+    """Point arrays of ``src`` at ``query`` points (barycentric on the closest triangle)."""
+    if not src.point_data or len(query) == 0:
+        return {k: np.zeros((0,) + np.asarray(v).shape[1:], np.asarray(v).dtype) for k, v in src.point_data.items()}
+    import igl
+
+    P = _c(src.points, np.float64)
+    T = _c(src.triangles, np.int64)
+    Q = _c(query, np.float64)
+    _, face, closest = igl.point_mesh_squared_distance(Q, P, T)
+    face = np.asarray(face, np.int64).reshape(-1)
+    closest = np.asarray(closest, np.float64).reshape(-1, 3)
+    tri = T[face]
+    bc = np.asarray(igl.barycentric_coordinates(_c(closest, np.float64), _c(P[tri[:, 0]], np.float64),
+                                                _c(P[tri[:, 1]], np.float64), _c(P[tri[:, 2]], np.float64)))
+    bc = np.nan_to_num(bc.reshape(-1, 3), nan=1.0 / 3.0)
+    out = {}
+    for k, v in src.point_data.items():
+        v = np.asarray(v)
+        if v.dtype.kind in "fc":
+            vals = v[tri]  # (q, 3, ...)
+            w = bc.reshape(bc.shape + (1,) * (vals.ndim - 2))
+            out[k] = (vals * w).sum(1).astype(v.dtype)
+        else:  # integer/bool arrays: the value of the nearest corner
+            out[k] = v[tri[np.arange(len(tri)), np.argmax(bc, 1)]]
+    return out
+
+
+def _nearest_cell_data(src: Surface, centroids: np.ndarray) -> dict:
+    if not src.cell_data or len(centroids) == 0:
+        return {k: np.asarray(v)[:0] for k, v in src.cell_data.items()}
+    import igl
+
+    _, face, _ = igl.point_mesh_squared_distance(_c(centroids, np.float64), _c(src.points, np.float64),
+                                                 _c(src.triangles, np.int64))
+    face = np.asarray(face, np.int64).reshape(-1)
+    return {k: np.asarray(v)[face] for k, v in src.cell_data.items()}
+
+
+def _size_per_point(s: Surface, size) -> np.ndarray | float:
+    arr = np.asarray(size, np.float64)
+    if arr.ndim == 0:
+        if not np.isfinite(arr) or arr <= 0:
+            raise InputError(f"mesh size must be a positive length (got {float(arr)})")
+        return float(arr)
+    arr = arr.reshape(-1)
+    if arr.shape[0] != s.n_points:
+        raise InputError(f"size array has {arr.shape[0]} values for {s.n_points} points")
+    if not np.all(np.isfinite(arr)) or (arr <= 0).any():
+        raise InputError("size array must be positive and finite at every point")
+    return arr
+
+
+def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff: float | None = None,
+                   gradation: float | None = 1.3, keep_rings: bool = True, angle: float | None = None,
+                   verbose: int = -1) -> Surface:
+    """Remesh ``s`` at edge length ``size`` (float, or one value per point).
+
+    See the module docstring for what is kept.  ``tags``: remesh only those
+    tags (everything else bit-identical).  ``hausdorff``: maximal distance of
+    the new surface from the input (default 0.1 × size).  ``gradation``: MMG's
+    hgrad (None: no gradation).  ``angle``: ridge-detection angle in degrees
+    (MMG's default 45°).
+    """
+    from . import topology
+
+    sizes = _size_per_point(s, size)
+    if s.n_cells == 0:
+        raise InputError("surface has no triangles to remesh")
+    stags = s.with_tags_or(0)
+    diag = s.diagonal() or 1.0
+    tol = 1e-9 * diag
+    if tags is not None and len(tags):
+        return _remesh_tags(s, sizes, [int(t) for t in tags], stags, hausdorff, gradation, keep_rings,
+                            angle, verbose, tol)
+    info = topology.edge_info(s.triangles)
+    boundary = info.edges[info.counts == 1]
+    req = boundary if keep_rings else np.zeros((0, 2), np.int64)
+    V, F, FR, _ = mmgs_remesh(s.points, s.triangles, stags, sizes, required_edges=req,
+                              hausdorff=hausdorff, gradation=gradation, angle=angle, verbose=verbose)
+    # required ring vertices: restore the input coordinates exactly
+    if len(req):
+        bv = np.unique(req)
+        idx, _ = _match_points(V, s.points[bv], tol)
+        hit = idx >= 0
+        V[hit] = s.points[bv[idx[hit]]]
+        if hit.sum() != len(bv):
+            raise MeshError(f"remeshing moved {len(bv) - int(hit.sum())} boundary-ring vertices")
+    out = Surface(V, F, FR if s.tags is not None else None, {}, {}, dict(s.field_data), s.tags_source)
+    if s.point_data:
+        out.point_data = _interpolate_point_data(s, V)
+    if s.cell_data:
+        out.cell_data = _nearest_cell_data(s, V[F].mean(1))
+    out.field_data.pop("_original_point_ids", None)
+    return out
+
+
+def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle, verbose, tol) -> Surface:
+    from . import topology
+
+    present = set(np.unique(stags).tolist())
+    missing = [t for t in tags if t not in present]
+    if missing:
+        raise InputError(f"tag {', '.join(map(str, missing))} not on the surface",
+                         hint="tags present: " + ", ".join(map(str, sorted(present))))
+    mask = np.isin(stags, tags)
+    sub_tris = s.triangles[mask]
+    used = np.unique(sub_tris)
+    remap = np.full(s.n_points, -1, np.int64)
+    remap[used] = np.arange(len(used))
+    T = remap[sub_tris]
+    P = s.points[used]
+    sub_info = topology.edge_info(T)
+    sub_boundary = sub_info.edges[sub_info.counts == 1]
+    if not keep_rings:
+        # open boundary edges of the whole surface may move; interfaces may not
+        full = topology.edge_info(s.triangles)
+        n = s.n_points
+        fe = full.edges[full.counts == 1]
+        fb = np.sort(used[sub_boundary], 1)
+        is_open = np.isin(fb[:, 0] * n + fb[:, 1], fe[:, 0] * n + fe[:, 1])
+        sub_boundary = sub_boundary[~is_open]
+    sub_sizes = sizes if np.ndim(sizes) == 0 else np.asarray(sizes)[used]
+    V, F, FR, _ = mmgs_remesh(P, T, stags[mask], sub_sizes, required_edges=sub_boundary,
+                              hausdorff=hausdorff, gradation=gradation, angle=angle, verbose=verbose)
+    # stitch: required boundary vertices map back onto the untouched ids
+    bv_local = np.unique(sub_boundary)
+    idx, _ = _match_points(V, P[bv_local], tol)
+    on_b = idx >= 0
+    if on_b.sum() != len(bv_local):
+        raise MeshError(f"remeshing tags {tags} moved {len(bv_local) - int(on_b.sum())} vertices of their border")
+    keep_tri = ~mask
+    # points kept: those used by the untouched triangles or on the sub-surface border
+    keep_pt = np.zeros(s.n_points, bool)
+    keep_pt[s.triangles[keep_tri].ravel()] = True
+    keep_pt[used[bv_local]] = True
+    if not keep_tri.any() and not len(bv_local):
+        keep_pt[:] = False
+    old_ids = np.flatnonzero(keep_pt)
+    new_index = np.full(s.n_points, -1, np.int64)
+    new_index[old_ids] = np.arange(len(old_ids))
+    gid = np.empty(len(V), np.int64)
+    gid[on_b] = new_index[used[bv_local[idx[on_b]]]]
+    fresh = np.flatnonzero(~on_b)
+    gid[fresh] = len(old_ids) + np.arange(len(fresh))
+    points = np.vstack([s.points[old_ids], V[fresh]])
+    tris = np.vstack([new_index[s.triangles[keep_tri]], gid[F]])
+    out_tags = np.concatenate([stags[keep_tri], FR]).astype(np.int32)
+    out = Surface(points, tris, out_tags if s.tags is not None else None, {}, {}, dict(s.field_data), s.tags_source)
+    if s.point_data:
+        sub = Surface(P, T, None, {k: np.asarray(v)[used] for k, v in s.point_data.items()})
+        newvals = _interpolate_point_data(sub, V[fresh])
+        out.point_data = {k: np.concatenate([np.asarray(v)[old_ids], newvals[k]]) for k, v in s.point_data.items()}
+    if s.cell_data:
+        sub = Surface(P, T, None, {}, {k: np.asarray(v)[mask] for k, v in s.cell_data.items()})
+        newc = _nearest_cell_data(sub, V[F].mean(1))
+        out.cell_data = {k: np.concatenate([np.asarray(v)[keep_tri], newc[k]]) for k, v in s.cell_data.items()}
+    out.field_data.pop("_original_point_ids", None)
+    return out
+
+
+__all__ = ["remesh_surface", "mmgs_remesh", "HAUSDORFF_FACTOR"]

@@ -1,0 +1,84 @@
+"""cardiomesh remesh: size-field driven, tag-preserving surface remeshing (MMG)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Optional
+
+import typer
+
+from cardiomesh_cli import Plugin
+from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
+
+
+def remesh(surface, size=None, size_array: str | None = None, tags: list[int] | None = None,
+           hausdorff: float | None = None, gradation: float | None = 1.3, path=None):
+    """Remesh a surface at a constant size or at the sizes of a point array."""
+    from cardiomesh_cli.errors import InputError
+    from cardiomesh_cli.options import require_point_array
+    from cardiomesh_cli.remesh import remesh_surface
+
+    if (size is None) == (size_array is None):
+        raise InputError("give exactly one of --size and --size-array", path)
+    h = require_point_array(surface, size_array, path) if size_array is not None else size
+    return remesh_surface(surface, h, tags=tags or None, hausdorff=hausdorff, gradation=gradation)
+
+
+def command(
+    input: InputFile,
+    output: Output,
+    size: Annotated[Optional[float], typer.Option("--size", help="Target edge length (file units, e.g. mm), the same everywhere.")] = None,
+    size_array: Annotated[Optional[str], typer.Option("--size-array", help="Name of a point array holding the target edge length at each point (file units), e.g. made by 'cardiomesh size ...'.")] = None,
+    tags: Annotated[Optional[str], typer.Option("--tags", metavar="T,...", help="Remesh only the triangles with these tags; every other point and triangle stays exactly as it was, so the result still conforms with it.")] = None,
+    hausdorff: Annotated[Optional[float], typer.Option("--hausdorff", help="Largest allowed distance between the new and the input surface (file units; default 0.1 × size). Smaller follows curvature more closely with more triangles.")] = None,
+    gradation: Annotated[float, typer.Option("--gradation", help="Largest ratio between the lengths of neighbouring edges (MMG hgrad, ≥ 1; 0 switches gradation off).")] = 1.3,
+    tags_array: TagsArray = None,
+    force: Force = False,
+):
+    """Remesh a triangle surface with MMG to a constant edge length or a per-point
+    size field, keeping its tags.
+
+    Each triangle keeps the tag of the region it lies in; borders between tags
+    stay curves on the input (within --hausdorff); open boundary rings are kept
+    exactly (same vertices), so the result still fits a surface it was or will
+    be connected to.  Point arrays are interpolated onto the new points.  The
+    result is checked (manifold, consistently oriented, no degenerate
+    triangles, no self-intersections, closed if the input was) before it is
+    written.
+    """
+    from cardiomesh_cli import console, quality
+    from cardiomesh_cli.options import load_surface, parse_int_list, require_tags_exist, save
+    from cardiomesh_cli.validate import failures
+
+    s = load_surface(input, tags_array, require=("finite", "manifold"))
+    tag_list = parse_int_list(tags, "--tags")
+    if tag_list:
+        if not s.has_tags:
+            from cardiomesh_cli.errors import InputError
+
+            raise InputError("--tags given but the surface has no tags", input,
+                             hint="name the tags array with --tags-array")
+        require_tags_exist(s, tag_list, input)
+    if gradation is not None and gradation != 0 and gradation < 1:
+        from cardiomesh_cli.errors import InputError
+
+        raise InputError(f"--gradation {gradation} is below 1 (give ≥ 1, or 0 for none)")
+    if hausdorff is not None and hausdorff <= 0:
+        from cardiomesh_cli.errors import InputError
+
+        raise InputError(f"--hausdorff {hausdorff} must be a positive length")
+    closed_in = not failures(s, ["closed"])
+    oriented_in = not failures(s, ["oriented"])
+    with console.step("remeshing"):
+        out = remesh(s, size, size_array, tag_list, hausdorff, None if gradation == 0 else gradation, input)
+    q = quality.triangle_quality(out.points, out.triangles)
+    console.info(f"{s.n_cells} -> {out.n_cells} triangles, minimum quality {float(q.min()):.3f}")
+    reqs = ["no_degenerate", "manifold", "no_self_intersections"]
+    if oriented_in:
+        reqs.append("oriented")
+    if closed_in:
+        reqs.append("closed")
+    save(out, output, inputs=[input], force=force, tags_array=tags_array, require=reqs)
+
+
+plugin = Plugin(path="remesh", summary="Remesh a surface to a size or size field with MMG, keeping tags and rings.",
+                command=command, function=remesh)

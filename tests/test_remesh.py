@@ -1,0 +1,144 @@
+"""Tag-preserving size-field remeshing (MMG)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cardiomesh_cli import quality, topology
+from cardiomesh_cli.io import read_mesh, write_mesh
+from cardiomesh_cli.remesh import remesh_surface
+from cardiomesh_cli.rings import extract_rings
+from cardiomesh_cli.validate import failures
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+@pytest.fixture(scope="module")
+def wall():
+    return read_mesh(DATA / "lv_ellipsoid_wall.vtp")
+
+
+@pytest.fixture(scope="module")
+def lv_open():
+    return read_mesh(DATA / "lv_open_for_atrium.vtp")
+
+
+def _tag_areas(s):
+    a = topology.triangle_areas(s.points, s.triangles)
+    return {int(t): float(a[s.tags == t].sum()) for t in np.unique(s.tags)}
+
+
+def test_constant_size_closed_wall(wall):
+    h = 1.2
+    out = remesh_surface(wall, h)
+    assert failures(out, ["closed", "manifold", "oriented", "outward", "no_degenerate",
+                          "no_self_intersections"]) == []
+    assert set(np.unique(out.tags)) == {5, 6, 7}
+    # tag areas preserved (borders stay put) to 2 %
+    a0, a1 = _tag_areas(wall), _tag_areas(out)
+    for t in a0:
+        assert abs(a1[t] - a0[t]) / a0[t] < 0.02
+    # edges have the asked length (vmtk's are ~17 % short)
+    L = quality.edge_lengths(out.points, out.triangles)
+    assert 0.85 * h < np.median(L) < 1.1 * h
+    assert quality.triangle_quality(out.points, out.triangles).min() > 0.3
+
+
+def test_tag_border_stays_on_the_input_border(wall):
+    out = remesh_surface(wall, 0.8, hausdorff=0.05)
+    from cardiomesh_cli.distance import point_polyline_distance
+
+    def border(s, a, b):
+        info = topology.edge_info(s.triangles)
+        tri_of = np.repeat(np.arange(s.n_cells), 3)
+        e = info.halfedge_edge
+        ta = np.zeros(len(info.edges), bool)
+        tb = np.zeros(len(info.edges), bool)
+        ta[e[s.tags[tri_of] == a]] = True
+        tb[e[s.tags[tri_of] == b]] = True
+        return info.edges[ta & tb]
+
+    seg0 = border(wall, 6, 5)
+    seg1 = border(out, 6, 5)
+    assert len(seg1) > len(seg0)  # refined along the border
+    d, _ = point_polyline_distance(out.points[np.unique(seg1)], wall.points, seg0)
+    # MMG follows the smooth curve through the border vertices: off the input
+    # polyline by at most its sagitta (20 vertices on r = 7.63: 0.094) + hausd
+    assert d.max() < 0.094 + 0.05
+    # and the curve is the analytic ring: plane x = -6, radius 7.63
+    p = out.points[np.unique(seg1)]
+    assert np.abs(p[:, 0] + 6).max() < 1e-6
+    r = np.linalg.norm(p[:, 1:], axis=1)
+    assert r.min() > 7.63 * np.cos(np.pi / 20) - 1e-6 and r.max() < 7.63 + 0.05
+
+
+def test_open_ring_kept_exactly(lv_open):
+    out = remesh_surface(lv_open, 0.7)
+    r0, r1 = extract_rings(lv_open), extract_rings(out)
+    assert len(r0) == len(r1) == 1
+    assert r1[0].n_points == r0[0].n_points
+    # same coordinates, bit for bit
+    a = {tuple(p) for p in r0[0].points.tolist()}
+    b = {tuple(p) for p in r1[0].points.tolist()}
+    assert a == b
+    assert failures(out, ["manifold", "oriented", "no_degenerate"]) == []
+
+
+def test_size_array_grades_the_mesh(lv_open):
+    s = lv_open.copy()
+    x = s.points[:, 0]
+    s.point_data["h"] = np.where(x > 5, 0.5, 1.5)
+    s.point_data["f"] = 2 * s.points[:, 1] + 1
+    out = remesh_surface(s, s.point_data["h"], gradation=2.0, hausdorff=0.2)
+    L = quality.edge_lengths(out.points, out.triangles)
+    e = topology.edge_info(out.triangles).edges
+    mid = out.points[e].mean(1)
+    fine = np.median(L[mid[:, 0] > 9])
+    coarse = np.median(L[mid[:, 0] < 0])
+    assert fine < 0.7 and coarse > 1.1
+    # point arrays interpolated (linear function: error bounded by the geometric deviation)
+    assert np.abs(out.point_data["f"] - (2 * out.points[:, 1] + 1)).max() < 0.2
+
+
+def test_tags_only_leaves_the_rest_bit_identical(wall):
+    out = remesh_surface(wall, 0.7, tags=[5])
+    keep0 = wall.points[wall.triangles[wall.tags != 5]]
+    keep1 = out.points[out.triangles[out.tags != 5]]
+    assert np.array_equal(keep0, keep1)   # same triangles, same order, same coordinates
+    assert np.array_equal(wall.tags[wall.tags != 5], out.tags[out.tags != 5])
+    assert (out.tags == 5).sum() > (wall.tags == 5).sum()
+    assert failures(out, ["closed", "manifold", "oriented", "no_degenerate", "no_self_intersections",
+                          "no_coincident_vertices"]) == []
+
+
+def test_cli(tmp_path, capsys):
+    from cardiomesh_cli.cli import main
+
+    src = DATA / "lv_ellipsoid_wall.vtp"
+    out = tmp_path / "r.vtp"
+    assert main(["remesh", str(src), "-o", str(out), "--size", "1.5", "--tags", "5,7"]) == 0
+    r = read_mesh(out)
+    assert failures(r, ["closed", "manifold", "oriented"]) == []
+    bad = tmp_path / "bad.vtp"
+    assert main(["remesh", str(src), "-o", str(bad), "--size", "1", "--tags", "42"]) == 2
+    assert "42" in capsys.readouterr().err
+    assert main(["remesh", str(src), "-o", str(bad)]) == 2
+    assert main(["remesh", str(src), "-o", str(bad), "--size-array", "nope"]) == 2
+    assert main(["remesh", str(src), "-o", str(bad), "--size", "-1"]) == 2
+    assert main(["remesh", str(DATA / "bad" / "nonmanifold_edge.vtp"), "-o", str(bad), "--size", "1"]) == 2
+    assert not bad.exists()
+
+
+def test_cli_size_array(tmp_path):
+    from cardiomesh_cli.cli import main
+
+    s = read_mesh(DATA / "lv_open_for_atrium.vtp")
+    s.point_data["h"] = np.full(s.n_points, 1.0)
+    src = tmp_path / "in.vtp"
+    write_mesh(s, src)
+    out = tmp_path / "out.vtp"
+    assert main(["remesh", str(src), "-o", str(out), "--size-array", "h", "--hausdorff", "0.1"]) == 0
+    r = read_mesh(out)
+    assert "h" in r.point_data
+    assert np.allclose(r.point_data["h"], 1.0)
