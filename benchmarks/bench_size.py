@@ -90,6 +90,85 @@ def vmtk_cmd(script: str, *args: str):
     return [py, str(vmtk), script, *args]
 
 
+VMTK_KERNEL = r"""
+import json, sys, time
+from vmtk import vmtksurfacereader
+mod, cls, path, attrs = sys.argv[1], sys.argv[2], sys.argv[3], json.loads(sys.argv[4])
+r = vmtksurfacereader.vmtkSurfaceReader(); r.InputFileName = path; r.Execute()
+obj = getattr(__import__("vmtk." + mod, fromlist=[cls]), cls)()
+obj.Surface = r.Surface
+for k, v in attrs.items():
+    setattr(obj, k, v)
+t = time.perf_counter(); obj.Execute(); print("KERNEL", time.perf_counter() - t)
+"""
+
+
+def vmtk_kernel(mod: str, cls: str, path: Path, attrs: dict, timeout: float):
+    """Seconds spent in the vmtk script's Execute() alone (no start-up, no I/O)."""
+    import json
+
+    py = os.environ.get("CARDIOMESH_VMTK_PYTHON")
+    if not py:
+        return None, "vmtk not available"
+    try:
+        p = subprocess.run([py, "-c", VMTK_KERNEL, mod, cls, str(path), json.dumps(attrs)],
+                           capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return None, f"timeout > {timeout:.0f} s"
+    for line in p.stdout.splitlines():
+        if line.startswith("KERNEL"):
+            return float(line.split()[1]), ""
+    last = (p.stderr.strip().splitlines() or ["?"])[-1]
+    return None, f"failed: {last[:80]}"
+
+
+def timed(fn, *args, **kw):
+    t = time.perf_counter()
+    fn(*args, **kw)
+    return time.perf_counter() - t
+
+
+def bench_kernels(sizes, timeout, work: Path):
+    """In-process cardiomesh functions vs vmtk's Execute() on the same surface."""
+    from cardiomesh_cli.fields import curvature, harmonic_extend, surface_thickness
+    from cardiomesh_cli.io import write_mesh
+    from cardiomesh_plugins.thicken import thicken_surface
+
+    rows = []
+    for n in sizes:
+        shell = make_shell(n)
+        tau = surface_thickness(shell.points, shell.triangles, shell.tags, [1], [2]).thickness
+        shell.point_data["thickness"] = tau
+        shell_f = work / f"kshell_{n}.vtp"
+        write_mesh(shell, shell_f)
+        cap = make_cap_sphere(n)
+        cap_f = work / f"kcap_{n}.vtp"
+        write_mesh(cap, cap_f)
+        cases = [
+            ("thickness", lambda: surface_thickness(shell.points, shell.triangles, shell.tags, [1], [2]),
+             ("vmtksurfacethickness", "vmtkSurfaceThickness", shell_f,
+              {"InternalWallEntityIds": [1], "ExternalWallEntityIds": [2]}), shell.n_cells),
+            ("extend", lambda: harmonic_extend(cap.points, cap.triangles, cap.tags, cap.point_data["f"], [1]),
+             ("vmtksurfaceharmonicextension", "vmtkSurfaceHarmonicExtension", cap_f,
+              {"InputArrayNames": ["f"], "ExtensionIds": [2]}), cap.n_cells),
+            ("thicken", lambda: thicken_surface(shell, "thickness", 1.5),
+             ("vmtksurfacethickening", "vmtkSurfaceThickening", shell_f,
+              {"ThicknessArrayName": "thickness", "ThicknessThreshold": 1.5}), shell.n_cells),
+            ("curvature", lambda: curvature(cap.points, cap.triangles, "mean"),
+             ("vmtksurfacecurvature", "vmtkSurfaceCurvature", cap_f, {"CurvatureType": "mean"}), cap.n_cells),
+            ("curvature --method discrete", lambda: curvature(cap.points, cap.triangles, "mean", method="discrete"),
+             ("vmtksurfacecurvature", "vmtkSurfaceCurvature", cap_f, {"CurvatureType": "mean"}), cap.n_cells),
+        ]
+        for name, ours, (mod, cls, path, attrs), ntri in cases:
+            ours()  # warm the imports
+            t_ours = min(timed(ours) for _ in range(2))
+            t_vmtk, verr = vmtk_kernel(mod, cls, path, attrs, timeout)
+            ratio = f"{t_vmtk / t_ours:.1f}×" if t_vmtk else "–"
+            rows.append((name, ntri, t_ours, "", t_vmtk, verr, ratio))
+            print(f"kernel {name} {ntri}: ours {t_ours:.3f} vmtk {t_vmtk} {verr}", file=sys.stderr, flush=True)
+    return rows
+
+
 def bench_commands(sizes, timeout, work: Path):
     from cardiomesh_cli.fields import surface_thickness
     from cardiomesh_cli.io import write_mesh
@@ -179,18 +258,25 @@ def bench_thickening_quality(work: Path, timeout: float):
 
     rows = []
     data = ROOT.parent / "shared" / "data"
-    cases = [("sphere pair (0.5 → σ 1.5)", make_shell(20_000), [1], [2], 1.5)]
+    cases = [("sphere pair (0.5 → σ 1.5)", make_shell(20_000), [1], [2], [], 1.5)]
     lv_path = data / "lv_ellipsoid_wall.vtp"
     if lv_path.exists():
-        cases.append(("LV ellipsoid wall (σ 5)", read_mesh(lv_path), [6], [7], 5.0))
-    for label, s, ints, ext, sigma in cases:
-        rec = lambda P: surface_thickness(P, s.triangles, s.tags, ints, ext).thickness  # noqa: E731
+        cases.append(("LV ellipsoid wall (σ 5)", read_mesh(lv_path), [6], [7], [], 5.0))
+    biv_path = data / "biv_wall.vtp"
+    if biv_path.exists():
+        cases.append(("biventricular wall (σ 4)", read_mesh(biv_path), [3], [1], [4], 4.0))
+
+    def stats(new, tau, thin, sigma):
+        # min thickness / σ on the thin region, fraction below 0.99 σ, largest loss anywhere (mm)
+        return (new[thin].min() / sigma, (new[thin] < 0.99 * sigma).mean(), float(np.max(tau - new)))
+
+    for label, s, ints, ext, ints2, sigma in cases:
+        rec = lambda P: surface_thickness(P, s.triangles, s.tags, ints, ext, ints2).thickness  # noqa: E731
         tau = rec(s.points)
         thin = tau < sigma
         one = rec(thicken_points(s.points, s.triangles, tau, sigma).points)
         many = rec(thicken_points(s.points, s.triangles, tau, sigma, iterations=6, recompute=rec).points)
-        entry = [label, (one[thin].min() / sigma, (one[thin] < 0.99 * sigma).mean()),
-                 (many[thin].min() / sigma, (many[thin] < 0.99 * sigma).mean()), None]
+        entry = [label, stats(one, tau, thin, sigma), stats(many, tau, thin, sigma), None]
         cmd = None
         s2 = s.copy()
         s2.point_data["thickness"] = tau
@@ -204,8 +290,7 @@ def bench_thickening_quality(work: Path, timeout: float):
             if dt is not None:
                 v = read_mesh(out)
                 if v.n_points == s.n_points:
-                    vt = rec(v.points)
-                    entry[3] = (vt[thin].min() / sigma, (vt[thin] < 0.99 * sigma).mean())
+                    entry[3] = stats(rec(v.points), tau, thin, sigma)
         rows.append(entry)
     return rows
 
@@ -214,7 +299,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="10k,100k,1M", help="comma-separated triangle counts (10k, 100k, 1M)")
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per command")
-    ap.add_argument("--skip", default="", help="comma-separated parts to skip: commands, solver, quality")
+    ap.add_argument("--skip", default="", help="comma-separated parts to skip: commands, kernels, solver, quality")
     a = ap.parse_args()
     sizes = [parse_size(s) for s in a.sizes.split(",") if s.strip()]
     skip = {s.strip() for s in a.skip.split(",") if s.strip()}
@@ -232,6 +317,13 @@ def main():
                 t.add_row(name, f"{ntri:,}", f"{to:.2f}" if to else err, f"{tv:.2f}" if tv else "–", ratio,
                           verr if not tv else "")
             con.print(t)
+        if "kernels" not in skip:
+            t = Table(title="kernels in process: cardiomesh function vs vmtk Execute() (no start-up or I/O, seconds)")
+            for c in ("algorithm", "triangles", "cardiomesh s", "vmtk s", "vmtk / cardiomesh", "note"):
+                t.add_column(c)
+            for name, ntri, to, _e, tv, verr, ratio in bench_kernels(sizes, a.timeout, work):
+                t.add_row(name, f"{ntri:,}", f"{to:.3f}", f"{tv:.3f}" if tv else "–", ratio, verr if not tv else "")
+            con.print(t)
         if "solver" not in skip:
             t = Table(title="extend: harmonic solve vs bare factorisation + solve (3 components, in process)")
             for c in ("triangles", "extend s", "bare s", "ratio", "max |diff|"):
@@ -240,10 +332,11 @@ def main():
                 t.add_row(f"{ntri:,}", f"{te:.3f}", f"{tb:.3f}", f"{r:.2f}", f"{e:.1e}")
             con.print(t)
         if "quality" not in skip:
-            t = Table(title="thickening: min thickness / σ and fraction of the thin region below 0.99 σ (α = 1)")
+            t = Table(title="thickening (α = 1): min thickness / σ on the thin region, its fraction below 0.99 σ, "
+                            "largest thickness loss anywhere")
             for c in ("case", "cardiomesh 1 pass", "cardiomesh iterated", "vmtksurfacethickening"):
                 t.add_column(c)
-            fmt = lambda v: "–" if v is None else f"{v[0]:.3f} / {100 * v[1]:.1f}%"  # noqa: E731
+            fmt = lambda v: "–" if v is None else f"{v[0]:.3f} / {100 * v[1]:.1f}% / {v[2]:.2f}"  # noqa: E731
             for label, one, many, vm in bench_thickening_quality(work, a.timeout):
                 t.add_row(label, fmt(one), fmt(many), fmt(vm))
             con.print(t)

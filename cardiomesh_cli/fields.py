@@ -426,7 +426,7 @@ def winding_numbers(points: np.ndarray, triangles: np.ndarray, queries: np.ndarr
     return out
 
 
-def outward_check(points: np.ndarray, triangles: np.ndarray) -> list[str]:
+def outward_check(points: np.ndarray, triangles: np.ndarray, *, topology_known: bool = False) -> list[str]:
     """Problems that make 'outward normal' undefined or wrong (empty list when fine).
 
     The surface must be manifold, closed and consistently oriented, with normals
@@ -440,9 +440,10 @@ def outward_check(points: np.ndarray, triangles: np.ndarray) -> list[str]:
     from .mesh import Surface
     from .validate import failures
 
-    probs = failures(Surface(points, triangles), ["manifold", "closed", "oriented"])
-    if probs:
-        return probs
+    if not topology_known:  # the caller may know it (same triangles as an input already checked)
+        probs = failures(Surface(points, triangles), ["manifold", "closed", "oriented"])
+        if probs:
+            return probs
     P = np.ascontiguousarray(points, np.float64)
     F = np.ascontiguousarray(triangles, np.int64)
     ncomp, lab = topology.triangle_components(len(P), F)

@@ -121,10 +121,12 @@ def command(
     from cardiomesh_cli.errors import OutputRefused
     from cardiomesh_cli.fields import outward_check
 
-    probs = outward_check(out.points, out.triangles)
+    # the warp keeps the triangles, so the result is as closed, manifold and consistently
+    # oriented as the checked input; what can change is the side the normals face
+    probs = outward_check(out.points, out.triangles, topology_known=True)
     if probs:
         raise OutputRefused(f"result not written: {probs[0]}", output, hint="lower --min or --alpha")
-    reqs = ["manifold", "closed", "oriented"]
+    reqs = []
     if not skip_self_intersections:
         reqs.append("no_self_intersections")
     save(out, output, inputs=[input], force=force, tags_array=tags_array, require=reqs)
