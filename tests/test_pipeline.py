@@ -370,3 +370,41 @@ def test_paper_left_heart_fluid(cli, tmp_path):
     assert m.n_faces == s.n_cells
     assert topology.tet_volumes(m.points, m.cells).sum() == pytest.approx(
         topology.signed_volume(s.points, s.triangles), rel=1e-9)
+
+
+def test_commands_writing_their_own_files_are_steps_too(cli, tmp_path):
+    """render and report write PNG/HTML themselves (not meshes): the file is made in the
+    work folder and moved into the output folder at the end; both read the in-memory mesh."""
+    from cardiomesh_cli.render import color_fraction, tag_colors
+
+    spec = write_spec(tmp_path, f"""
+steps:
+  - id: wall
+    run: repair
+    in: {DATA}/biv_wall.vtp
+  - id: picture
+    run: render
+    in: "@wall"
+    with: {{view: iso, size: "320,240", no-legend: true}}
+    save: wall.png
+  - id: qc
+    run: report
+    in: ["@wall", {DATA}/lv_ellipsoid_wall.vtp]
+    with: {{title: Pipeline QC}}
+    save: qc.html
+""")
+    out = tmp_path / "o"
+    r = cli("run", spec, "-o", out)
+    assert r.code == 0, r.err
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.image as mpimg
+
+    img = (mpimg.imread(str(out / "wall.png"))[..., :3] * 255).round().astype(np.uint8)
+    assert img.shape == (240, 320, 3)
+    for t, c in tag_colors([1, 2, 3, 4]).items():
+        assert color_fraction(img, c) > 0.003, t
+    html = (out / "qc.html").read_text()
+    assert "<title>Pipeline QC</title>" in html and html.count("<section>") == 2
+    assert sorted(p.name for p in out.iterdir()) == ["qc.html", "wall.png"]
