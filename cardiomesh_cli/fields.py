@@ -468,15 +468,30 @@ def outward_check(points: np.ndarray, triangles: np.ndarray, *, topology_known: 
     return []
 
 
+def vertex_normals_angle(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Unit angle-weighted vertex normals (libigl); 0 on unreferenced vertices."""
+    import igl
+
+    n = np.asarray(igl.per_vertex_normals(np.ascontiguousarray(points, np.float64),
+                                          np.ascontiguousarray(triangles, np.int64),
+                                          igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE), np.float64)
+    n[~np.all(np.isfinite(n), axis=1)] = 0.0
+    return n
+
+
 def thickening_displacement(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray,
                             sigma: float, alpha: float = 1.0, *, invert: bool = False,
                             movable: np.ndarray | None = None,
                             normals: np.ndarray | None = None) -> np.ndarray:
-    """Eqs. (2)–(3): ``w = ½ α (σ − τ) n`` where τ < σ (τ > σ with ``invert``), 0 elsewhere."""
-    from . import topology
+    """Eqs. (2)–(3): ``w = ½ α (σ − τ) n`` where τ < σ (τ > σ with ``invert``), 0 elsewhere.
 
+    ``n`` is the angle-weighted vertex normal: at a crease (an RV horn, a base
+    edge) it bisects the sides, where an area-weighted normal leans towards the
+    larger triangles; measured on the biventricular sample it lets the iteration
+    reach σ without thinning any point.
+    """
     tau = np.asarray(tau, np.float64)
-    nrm = topology.vertex_normals(points, triangles) if normals is None else normals
+    nrm = vertex_normals_angle(points, triangles) if normals is None else normals
     sel = (tau > sigma) if invert else (tau < sigma)
     if movable is not None:
         sel &= np.asarray(movable, bool)
@@ -517,8 +532,10 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
     history = []
     passes = 0
     best = None  # (worst gap, points, passes, moved) of the best pass so far
+    gain = np.ones(len(P))  # per-point step multiplier learnt from the previous pass
     for k in range(int(iterations)):
         w = thickening_displacement(P, triangles, tau, sigma, alpha, invert=invert, movable=movable)
+        w *= gain[:, None]
         active = np.any(w != 0, axis=1)
         if not active.any():
             break
@@ -526,16 +543,25 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
         moved = moved | active
         passes += 1
         if recompute is not None:
+            old_tau = tau
             tau = np.asarray(recompute(P), np.float64)
+            # a pass should change τ by α(σ − τ) (both sides move ½ of it); where it
+            # changed less (a crease, sides not parallel) the next step is longer
+            expect = alpha * (sigma - old_tau) * gain
+            ok = active & (np.abs(expect) > 1e-3 * sigma)
+            ratio = np.divide(tau - old_tau, expect, out=np.ones(len(P)), where=ok)
+            gain[ok] = np.clip(gain[ok] / np.clip(ratio[ok], 0.25, 2.0), 0.5, 4.0)
             history.append(float(tau[moved].max() if invert else tau[moved].min()))
-            gap = float(((tau[moved] - sigma) if invert else (sigma - tau[moved])).max())
-            if best is not None and gap >= best[0]:
+            short = (tau[moved] - sigma) if invert else (sigma - tau[moved])
+            gap = float(short.max())
+            deficit = float(np.maximum(short - tolerance * sigma, 0.0).sum())
+            if best is not None and deficit >= best[0]:
                 # no progress (a crease or a narrow cavity limits the normal warp):
                 # keep the best pass rather than folding the surface further
                 P, passes, moved = best[1], best[2], best[3]
-                history[-1] = sigma + best[0] if invert else sigma - best[0]
+                history[-1] = best[4]
                 break
-            best = (gap, P, passes, moved)
+            best = (deficit, P, passes, moved, history[-1])
             if gap <= tolerance * sigma:
                 break
     return ThickeningResult(P, passes, history, moved)

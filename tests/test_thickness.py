@@ -243,7 +243,7 @@ def test_biventricular_thickening_never_thinner(biv):
     rec = lambda P: surface_thickness(P, biv.triangles, biv.tags, [3], [1], [4]).thickness  # noqa: E731
     tau = rec(biv.points)
     sigma = 4.0
-    res = thicken_points(biv.points, biv.triangles, tau, sigma, iterations=4, recompute=rec)
+    res = thicken_points(biv.points, biv.triangles, tau, sigma, iterations=6, recompute=rec)
     new = rec(res.points)
     from cardiomesh_cli.validate import failures
 
@@ -251,11 +251,10 @@ def test_biventricular_thickening_never_thinner(biv):
 
     assert failures(Surface(res.points, biv.triangles), ["no_self_intersections"]) == []
     assert outward_check(res.points, biv.triangles) == []
-    # the septum and the free walls get thicker; points left alone may lose a little where a
-    # crease's neighbour moves along its (bisector) normal: measured at most 1.2% of σ
-    assert np.all(new >= tau - 0.02 * sigma)
-    assert new[tau < sigma].mean() > tau[tau < sigma].mean() + 0.5
-    assert new[tau < sigma].min() >= 0.9 * sigma
+    # the septum and the free walls get thicker and no point anywhere gets thinner
+    # (vmtk's thickening makes a nested wall thinner); the target is met within 2%
+    assert np.all(new >= tau - 1e-3 * sigma)
+    assert new[tau < sigma].min() >= 0.98 * sigma
 
 
 def test_outward_check_handles_nested_components():
