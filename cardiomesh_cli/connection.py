@@ -208,6 +208,67 @@ def select_ring_pair(rings1: list, rings2: list, sel1: str | None, sel2: str | N
     return best[1], best[2]
 
 
+def pair_rings(rings1: list, rings2: list) -> list[tuple[int, int, float]]:
+    """Pair every ring of surface 1 with its nearest ring of surface 2 (mean
+    distance; greedy on the sorted cost matrix, each ring used once)."""
+    from .errors import MeshError
+
+    if len(rings1) != len(rings2):
+        raise MeshError(f"{len(rings1)} boundary rings on surface 1 but {len(rings2)} on surface 2: "
+                        "every ring needs a partner to connect to")
+    cost = np.array([[ring_mean_distance(a.points, b.points) for b in rings2] for a in rings1])
+    pairs = []
+    used1, used2 = set(), set()
+    for flat in np.argsort(cost, axis=None, kind="stable"):
+        i, j = divmod(int(flat), len(rings2))
+        if i in used1 or j in used2:
+            continue
+        pairs.append((i, j, float(cost[i, j])))
+        used1.add(i)
+        used2.add(j)
+    return sorted(pairs)
+
+
+def connect_ring_pairs(s1: Surface, rings1: list, s2: Surface, rings2: list, pairs, band_tags,
+                       flipped: list | None = None) -> Surface:
+    """Σ1 ∪ bands ∪ Σ2 for several ring pairs at once (ring points shared).
+
+    ``pairs``: (i, j) indices into rings1/rings2; ``band_tags``: one tag per pair.
+    s2 is flipped when its orientation disagrees with s1's across every gap."""
+    from .errors import MeshError
+
+    v1s = [np.asarray(rings1[i].vertices, np.int64) for i, j, *_ in pairs]
+    v2s = [np.asarray(rings2[j].vertices, np.int64) for i, j, *_ in pairs]
+    rev = [ring2_reversed(s1.points[a], s2.points[b]) for a, b in zip(v1s, v2s)]
+    t2 = s2.triangles
+    if not any(rev):
+        t2 = t2[:, [0, 2, 1]]
+        v2s = [b[::-1].copy() for b in v2s]
+        if flipped is not None:
+            flipped.append("surface 2 flipped to agree with surface 1's orientation")
+    elif not all(rev):
+        raise MeshError("the rings to connect disagree on the orientation of surface 2 "
+                        "(it is oriented with surface 1 across one gap and against it across another)")
+    n1p = s1.n_points
+    bands, btags = [], []
+    for a, b, t in zip(v1s, v2s, band_tags):  # loop over ring pairs (few)
+        band = connect_rings(s1.points[a], s2.points[b], reverse2=True)
+        ids = np.concatenate([a, n1p + b])
+        bands.append(ids[band])
+        btags.append(np.full(len(band), int(t), np.int32))
+    tags1 = s1.with_tags_or(DEFAULT_TAG_1)
+    tags2 = s2.with_tags_or(DEFAULT_TAG_2)
+    band_tris = np.vstack(bands) if bands else np.zeros((0, 3), np.int64)
+    band_tag_arr = np.concatenate(btags) if btags else np.zeros(0, np.int32)
+    points = np.vstack([s1.points, s2.points])
+    tris = np.vstack([s1.triangles, band_tris, t2 + n1p])
+    tags = np.concatenate([tags1, band_tag_arr, tags2]).astype(np.int32)
+    point_data = _merge_arrays(s1.point_data, s2.point_data, s1.n_points, s2.n_points)
+    cell_data = _merge_arrays(s1.cell_data, s2.cell_data, s1.n_cells, s2.n_cells, len(band_tris))
+    return compact_unused(Surface(points, tris, tags, point_data, cell_data, {}, s1.tags_source or s2.tags_source))
+
+
 __all__ = ["connect_rings", "surface_connection", "ring2_reversed", "compact_unused",
+           "pair_rings", "connect_ring_pairs",
            "ring_mean_distance", "select_ring_pair",
            "DEFAULT_TAG_1", "DEFAULT_TAG_2"]

@@ -158,14 +158,16 @@ def _size_per_point(s: Surface, size) -> np.ndarray | float:
 
 def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff: float | None = None,
                    gradation: float | None = 1.3, keep_rings: bool = True, angle: float | None = None,
-                   verbose: int = -1) -> Surface:
+                   verbose: int = -1, region: np.ndarray | None = None) -> Surface:
     """Remesh ``s`` at edge length ``size`` (float, or one value per point).
 
     See the module docstring for what is kept.  ``tags``: remesh only those
     tags (everything else bit-identical).  ``hausdorff``: maximal distance of
     the new surface from the input (default 0.1 × size).  ``gradation``: MMG's
     hgrad (None: no gradation).  ``angle``: ridge-detection angle in degrees
-    (MMG's default 45°).
+    (MMG's default 45°).  ``region``: a boolean per triangle; remesh only those
+    triangles (tag borders inside the region stay curves, everything outside
+    bit-identical), an alternative to ``tags``.
     """
     from . import topology
 
@@ -175,6 +177,15 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
     stags = s.with_tags_or(0)
     diag = s.diagonal() or 1.0
     tol = 1e-9 * diag
+    if region is not None:
+        mask = np.asarray(region, bool).reshape(-1)
+        if mask.shape[0] != s.n_cells:
+            raise InputError(f"region has {mask.shape[0]} values for {s.n_cells} triangles")
+        if tags is not None and len(tags):
+            mask = mask & np.isin(stags, [int(t) for t in tags])
+        if not mask.any():
+            return s.copy()
+        return _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol, "region")
     if tags is not None and len(tags):
         return _remesh_tags(s, sizes, [int(t) for t in tags], stags, hausdorff, gradation, keep_rings,
                             angle, verbose, tol)
@@ -209,6 +220,13 @@ def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle,
         raise InputError(f"tag {', '.join(map(str, missing))} not on the surface",
                          hint="tags present: " + ", ".join(map(str, sorted(present))))
     mask = np.isin(stags, tags)
+    return _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol,
+                        f"tags {tags}")
+
+
+def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol, what) -> Surface:
+    from . import topology
+
     sub_tris = s.triangles[mask]
     used = np.unique(sub_tris)
     remap = np.full(s.n_points, -1, np.int64)
@@ -233,7 +251,7 @@ def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle,
     idx, _ = _match_points(V, P[bv_local], tol)
     on_b = idx >= 0
     if on_b.sum() != len(bv_local):
-        raise MeshError(f"remeshing tags {tags} moved {len(bv_local) - int(on_b.sum())} vertices of their border")
+        raise MeshError(f"remeshing {what} moved {len(bv_local) - int(on_b.sum())} vertices of their border")
     keep_tri = ~mask
     # points kept: those used by the untouched triangles or on the sub-surface border
     keep_pt = np.zeros(s.n_points, bool)
