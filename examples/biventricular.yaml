@@ -1,5 +1,7 @@
 # Section 3.2 of Fedele & Quarteroni: tagging and sizing a biventricular wall,
 # then remeshing it with the size field and meshing the myocardium.
+# Saved: biv_sized.vtp (tags and size fields on the input triangles),
+# biv_surface.vtp (remeshed to hhat), biv_tets.vtu (the tetrahedral myocardium).
 #
 # The sample wall (biv_wall.vtp) plays the segmented surface: its tags are
 # replaced by a single one, and the valve rings of the paper (taken there from
@@ -23,6 +25,7 @@ vars:
   h_thick_max: 3.0
   endo_curv: "curv:alpha=0.3,beta=-0.5,min=0.3,max=2"     # endocardium: min of a curvature term
   endo_thick: "thickness:alpha=0.5,min=0.3,max=2"         #   and a thickness term (Fig. 10)
+  hausdorff: 0.05      # remeshing: largest distance to the tagged surface (mm)
   threads: 1           # tetmesh threads (0 = all cores)
   smooth: 20           # smoothing passes of h
 steps:
@@ -91,9 +94,15 @@ steps:
     in: "@h_endo"
     with: {tags: "11,12", value: "${h_annulus}", name: h, smooth-name: hhat, smooth-iterations: "${smooth}"}
     save: biv_sized.vtp
+  # remesh the surface to hhat (tags kept, borders within the Hausdorff distance)
+  - id: surface
+    run: remesh
+    in: "@h_ann"
+    with: {size-array: hhat, hausdorff: "${hausdorff}"}
+    save: biv_surface.vtp
   # the myocardium: tetrahedra sized by hhat, surface tags on the boundary
   - id: tets
     run: tetmesh
-    in: "@h_ann"
+    in: "@surface"
     with: {size-array: hhat, engine: conforming, volume-tag: 100, threads: "${threads}"}
     save: biv_tets.vtu

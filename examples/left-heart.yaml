@@ -4,9 +4,10 @@
 # The samples: lv-open (the LV endocardium, tag 1, open at its base ring) and
 # atrium-open (the LA endocardium, tag 2, its ring facing the LV's across a
 # 3 mm gap, tilted by 8 degrees).  The surface-connection joins the two rings
-# with a band of n1 + n2 triangles (tag 3), the band is remeshed when a remesh
-# command is installed (see the README of the examples), and the closed blood
-# pool is meshed conformingly (volume tag 10).
+# with a band of n1 + n2 triangles (tag 3), the band alone is remeshed to the
+# target size (the endocardia stay exactly as they are, so the result still
+# conforms with them), and the closed blood pool is meshed conformingly
+# (volume tag 10).
 #
 # The aortic-root steps of Section 3.3 (connect the LV with the aortic root,
 # reopen the mitral orifice by a signed-distance clip) need an aortic root
@@ -14,7 +15,7 @@
 #
 #   cardiomesh run examples/left-heart.yaml -o out/left-heart --set size=1.0
 name: left-heart
-description: LV and LA endocardia joined by surface-connection, fluid tetrahedral mesh
+description: LV and LA endocardia joined by surface-connection, the band remeshed, fluid tetrahedral mesh
 vars:
   size: 1.5        # edge length inside the blood pool (mm)
   band_tag: 3
@@ -29,9 +30,14 @@ steps:
     run: connect surfaces
     in: ["@lv", "@la"]
     with: {tag: "${band_tag}"}
+    save: lv_la_connected.vtp
+  - id: band
+    run: remesh
+    in: "@joined"
+    with: {tags: "${band_tag}", size: "${size}"}
     save: lv_la.vtp
   - id: fluid
     run: tetmesh
-    in: "@joined"
+    in: "@band"
     with: {size: "${size}", volume-tag: 10, engine: conforming}
     save: fluid.vtu

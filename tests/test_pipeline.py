@@ -276,7 +276,16 @@ def test_paper_biventricular_tagging_and_sizing(cli, tmp_path):
     tets = read_mesh(out / "biv_tets.vtu")
     a = _areas(tets)
     assert set(a) == {1, 11, 12, 21, 22}
-    assert _areas(sized) == pytest.approx(a, rel=1e-9)
+    # remeshing kept every tag region (borders within the Hausdorff distance)
+    assert _areas(sized) == pytest.approx(a, rel=0.02)
+    surf = read_mesh(out / "biv_surface.vtp")
+    assert _areas(surf) == pytest.approx(a, rel=1e-9) and surf.n_cells == tets.n_faces
+    # ... and its edges follow the smoothed size field hhat
+    e = np.unique(np.sort(surf.triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+    length = np.linalg.norm(surf.points[e[:, 0]] - surf.points[e[:, 1]], axis=1)
+    target = surf.point_data["hhat"][e].mean(1)
+    assert 0.75 < np.median(length / target) < 1.25
+    assert surf.n_cells > 2 * sized.n_cells  # hhat is finer than the input triangles
     mv_len, tv_len = _ring_length(DATA / "biv_wall.vtp", (3, 2)), _ring_length(DATA / "biv_wall.vtp", (4, 2))
     sigma = 1.0
     # each annulus band is 2 sigma wide along its ring
@@ -287,7 +296,7 @@ def test_paper_biventricular_tagging_and_sizing(cli, tmp_path):
     assert a[21] == pytest.approx(orig[4] - sigma * tv_len, rel=0.01)
     # epicardium + base: everything else
     assert a[1] == pytest.approx(orig[1] + orig[2] - sigma * (mv_len + tv_len), rel=0.01)
-    assert sum(a.values()) == pytest.approx(sum(orig.values()), rel=1e-6)
+    assert sum(a.values()) == pytest.approx(sum(orig.values()), rel=0.005)
     # sizes: thickness-based on the epicardium within [0.5, 3], constant 0.75 on the annuli
     # before smoothing, hhat smooth and within [min h, max h]
     h, hhat = sized.point_data["h"], sized.point_data["hhat"]
@@ -304,6 +313,7 @@ def test_paper_biventricular_tagging_and_sizing(cli, tmp_path):
     from cardiomesh_cli.topology import tet_volumes
 
     assert tet_volumes(tets.points, tets.cells).sum() == pytest.approx(59712, rel=0.01)
+    assert failures(surf, ["closed", "manifold", "no_self_intersections"]) == []
 
 
 def test_paper_two_chambers_mesh_connection(cli, tmp_path):
@@ -355,7 +365,7 @@ def test_paper_left_heart_fluid(cli, tmp_path):
     out = tmp_path / "lh"
     r = cli("run", ROOT / "examples" / "left-heart.yaml", "-o", out)
     assert r.code == 0, r.err
-    s = read_mesh(out / "lv_la.vtp")
+    s = read_mesh(out / "lv_la_connected.vtp")
     lv, la = samples.generate("lv-open"), samples.generate("atrium-open")
     n1, n2 = (len(extract_rings(x)[0].vertices) for x in (lv, la))
     # the band has n1 + n2 triangles, the inputs are kept, the result is closed and manifold
@@ -363,6 +373,16 @@ def test_paper_left_heart_fluid(cli, tmp_path):
     assert (s.tags == 1).sum() == lv.n_cells and (s.tags == 2).sum() == la.n_cells
     assert s.n_points == lv.n_points + la.n_points  # the rings' points are shared, none added
     assert failures(s, ["closed", "manifold", "oriented", "outward", "no_self_intersections"]) == []
+    # the band alone is remeshed to the size: the endocardia stay bit-identical
+    rem = read_mesh(out / "lv_la.vtp")
+    for t in (1, 2):
+        a, b = s.select_cells(s.tags == t), rem.select_cells(rem.tags == t)
+        assert (a.points == b.points).all() and (a.triangles == b.triangles).all(), t
+    band = rem.select_cells(rem.tags == 3)
+    e = np.unique(np.sort(band.triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
+    assert 1.0 < np.median(np.linalg.norm(band.points[e[:, 0]] - band.points[e[:, 1]], axis=1)) < 2.0
+    assert failures(rem, ["closed", "manifold", "oriented", "outward", "no_self_intersections"]) == []
+    s = rem
     m = read_mesh(out / "fluid.vtu")
     assert failures(m, ["no_inverted", "conforming", "tagged"]) == []
     assert set(map(int, m.volume_tags)) == {10} and set(map(int, m.face_tags)) == {1, 2, 3}
