@@ -428,3 +428,42 @@ steps:
     html = (out / "qc.html").read_text()
     assert "<title>Pipeline QC</title>" in html and html.count("<section>") == 2
     assert sorted(p.name for p in out.iterdir()) == ["qc.html", "wall.png"]
+
+
+def test_paper_single_chamber_muscle_mesh(cli, tmp_path):
+    """Section 3.1: epi − endo by boolean-connection → thickness → thickening → size
+    from thickness → remesh → tetmesh → tethex, every stage validated."""
+    from cardiomesh_cli import quality, topology
+    from cardiomesh_cli.io import read_mesh
+    from cardiomesh_cli.validate import failures
+
+    out = tmp_path / "lv"
+    r = cli("run", ROOT / "examples" / "lv-muscle.yaml", "-o", out)
+    assert r.code == 0, r.err
+    wall = read_mesh(out / "lv_wall.vtp")
+    assert set(map(int, np.unique(wall.tags))) == {1, 2, 3}
+    assert failures(wall, ["closed", "manifold", "outward", "no_self_intersections"]) == []
+    assert quality.triangle_quality(wall.points, wall.triangles).min() >= 0.3
+    # thickening: the thinnest wall is raised to (about) the target, nowhere thinner
+    thick = read_mesh(out / "lv_thickened.vtp")
+    tau = thick.point_data["thickness"]
+    wall_pts = np.unique(thick.triangles[np.isin(thick.tags, [1, 2])])
+    assert tau[wall_pts].min() >= 0.98 * 3.5
+    assert failures(thick, ["closed", "manifold", "no_self_intersections"]) == []
+    # the remeshed surface follows h = 0.4 tau within [0.8, 2] (smoothed)
+    surf = read_mesh(out / "lv_surface.vtp")
+    assert set(map(int, np.unique(surf.tags))) == {1, 2, 3}
+    hhat = surf.point_data["hhat"]
+    assert hhat.min() >= 0.8 - 1e-9 and hhat.max() <= 2.0 + 1e-9
+    # tetrahedra: conforming, positive, tagged; the boundary is the remeshed surface
+    tets = read_mesh(out / "lv_tets.vtu")
+    assert failures(tets, ["no_inverted", "conforming", "tagged"]) == []
+    assert tets.n_faces == surf.n_cells and set(map(int, tets.volume_tags)) == {8}
+    vol = topology.tet_volumes(tets.points, tets.cells).sum()
+    assert vol == pytest.approx(topology.signed_volume(surf.points, surf.triangles), rel=1e-9)
+    # tet-hex: 4 hexahedra per tetrahedron, 3 quads per triangle, all corners positive
+    hexes = read_mesh(out / "lv_hexes.vtu")
+    assert hexes.cell_type == "hexahedron"
+    assert hexes.n_cells == 4 * tets.n_cells and hexes.n_faces == 3 * tets.n_faces
+    assert quality.hex_scaled_jacobian(hexes.points, hexes.cells).min() > 0
+    assert set(map(int, hexes.face_tags)) == {1, 2, 3} and set(map(int, hexes.volume_tags)) == {8}
