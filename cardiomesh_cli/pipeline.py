@@ -113,6 +113,14 @@ def _is_path_param(prm, plugin) -> bool:
     return type(bt).__name__ == "Path"  # plain click.Path
 
 
+def _looks_like_file(value: str) -> bool:
+    """A positional value typed as plain text that names a file (a mesh extension or
+    a folder part), e.g. the inputs of a command that declares them as str."""
+    from .io import ALL_FORMATS
+
+    return os.sep in value or Path(value).suffix.lower() in ALL_FORMATS
+
+
 def _is_flag(prm) -> bool:
     return bool(getattr(prm, "is_flag", False)) and not getattr(prm, "count", False)
 
@@ -356,7 +364,8 @@ def load_pipeline(path: str | Path, overrides: dict | None = None) -> Pipeline:
                 if out not in src.outputs:
                     src.outputs.append(out)
                 return Ref(ref.step, out if out != src.outputs[0] else None)
-            if prm is not None and _is_path_param(prm, plugin) and isinstance(v, str) and v:
+            if prm is not None and isinstance(v, str) and v and (
+                    _is_path_param(prm, plugin) or (_is_argument(prm) and _looks_like_file(v))):
                 p = Path(v)
                 if not p.exists():
                     raise _err(spec_path, f"{where}: {label} file not found: {v}")

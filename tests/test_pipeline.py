@@ -467,3 +467,20 @@ def test_paper_single_chamber_muscle_mesh(cli, tmp_path):
     assert hexes.n_cells == 4 * tets.n_cells and hexes.n_faces == 3 * tets.n_faces
     assert quality.hex_scaled_jacobian(hexes.points, hexes.cells).min() > 0
     assert set(map(int, hexes.face_tags)) == {1, 2, 3} and set(map(int, hexes.volume_tags)) == {8}
+
+
+def test_missing_input_of_a_text_typed_argument_is_caught_before_running(cli, tmp_path):
+    """connect boolean declares its surfaces as plain text: a file name is still checked."""
+    spec = write_spec(tmp_path, f"""
+steps:
+  - id: first
+    run: repair
+    in: {WALL}
+  - run: connect boolean
+    in: ["@first", {tmp_path}/missing_endo.vtp]
+    with: {{clip-distance: 0.5, size: 1.0}}
+""")
+    r = cli("run", spec, "-o", tmp_path / "o")
+    assert r.code == 2 and "file not found" in r.err and "missing_endo.vtp" in r.err
+    assert "step 2 (boolean: connect boolean)" in r.err
+    assert "merged" not in r.err and "step 1/2" not in r.err  # nothing ran
