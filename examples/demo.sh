@@ -17,7 +17,7 @@ cardiomesh render "$OUT/biventricular/biv_sized.vtp" -o "$OUT/biventricular/tags
 cardiomesh render "$OUT/biventricular/biv_sized.vtp" -o "$OUT/biventricular/tags_iso.png"
 cardiomesh render "$OUT/biventricular/biv_sized.vtp" -o "$OUT/biventricular/size.png" --color hhat
 cardiomesh render "$OUT/biventricular/biv_tets.vtu" -o "$OUT/biventricular/tets_clip.png" --clip 10,0,-15:0,1,0 --edges
-cardiomesh report "$OUT/biventricular/biv_sized.vtp" "$OUT/biventricular/biv_tets.vtu" \
+cardiomesh report "$OUT/biventricular/biv_sized.vtp" "$OUT/biventricular/biv_surface.vtp" "$OUT/biventricular/biv_tets.vtu" \
   -o "$OUT/biventricular/report.html" --size-array hhat --title "Biventricular pipeline (Section 3.2)"
 echo "pipeline outputs, pictures and report are in $OUT/biventricular/"
 echo "demo outputs are in $OUT/"
