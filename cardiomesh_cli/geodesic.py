@@ -20,10 +20,14 @@ def edge_graph(points: np.ndarray, tris: np.ndarray, active: np.ndarray | None =
     from scipy.sparse import coo_matrix
 
     t = tris if active is None else tris[active]
-    e = np.unique(np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1), axis=0)
+    from .levelset import unique_sorted
+
+    n = len(points)
+    e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    key = unique_sorted(e[:, 0] * n + e[:, 1])
+    e = np.stack([key // n, key % n], 1)
     w = np.linalg.norm(points[e[:, 0]] - points[e[:, 1]], axis=1)
     w = np.maximum(w, 1e-300)  # a zero weight would read as "no edge"
-    n = len(points)
     g = coo_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n))
     return g.tocsr()
 
@@ -31,7 +35,9 @@ def edge_graph(points: np.ndarray, tris: np.ndarray, active: np.ndarray | None =
 def snap_to_vertices(s: Surface, pts: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
     from scipy.spatial import cKDTree
 
-    cand = np.unique(s.triangles if active is None else s.triangles[active])
+    from .levelset import used_vertices
+
+    cand = used_vertices(s.triangles if active is None else s.triangles[active], s.n_points)
     _, i = cKDTree(s.points[cand]).query(np.asarray(pts, np.float64).reshape(-1, 3))
     return cand[i]
 

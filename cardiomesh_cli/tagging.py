@@ -25,6 +25,7 @@ import numpy as np
 
 from . import topology
 from .errors import InputError
+from .levelset import edge_info_sorted, unique_sorted, used_vertices
 from .mesh import Surface
 
 DEFAULT_INSIDE_TAG = 2
@@ -114,7 +115,7 @@ def simple_array(s: Surface, f, sigma: float | None = None, *, value_range=None,
     [A, B] with ``value_range``) with ``inside_tag``; the triangles are untouched."""
     f = check_array(f, s.n_points, name)
     act = active_cells(s, exclude)
-    fv = f[np.unique(s.triangles[act])]
+    fv = f[used_vertices(s.triangles[act], s.n_points)]
     _check_level(fv, sigma, value_range, invert, name, strict=False)
     sel = _inside(cell_values(s, f), sigma, value_range, invert) & act
     if not sel.any():
@@ -139,7 +140,7 @@ def clip_array(s: Surface, f, sigma: float | None = None, *, value_range=None, i
     snap = DEFAULT_SNAP if snap is None else snap
     f = check_array(f, s.n_points, name)
     act = active_cells(s, exclude)
-    fv = f[np.unique(s.triangles[act])]
+    fv = f[used_vertices(s.triangles[act], s.n_points)]
     _check_level(fv, sigma, value_range, invert, name, strict=True)
     if value_range is None:
         c = cut_surface_full(s, f, sigma, snap, region=act)
@@ -210,7 +211,7 @@ def _harmonic_solve(points, tris, fixed_ids, fixed_values):
 
 def _tag_border_edges(tris: np.ndarray, inside: np.ndarray, active: np.ndarray | None = None, info=None):
     """Undirected edges shared by an inside and an outside (active) triangle."""
-    info = info if info is not None else topology.edge_info(tris)
+    info = info if info is not None else edge_info_sorted(tris)
     he_tri = np.repeat(np.arange(len(tris)), 3)
     act = np.ones(len(tris), bool) if active is None else active
     cnt_in = np.bincount(info.halfedge_edge, weights=(inside & act)[he_tri], minlength=len(info.edges))
@@ -457,7 +458,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
 
     f = check_array(f, s.n_points, name)
     act = active_cells(s, exclude)
-    fv = f[np.unique(s.triangles[act])]
+    fv = f[used_vertices(s.triangles[act], s.n_points)]
     _check_level(fv, sigma, None, invert, name, strict=True)
     P0, T, n = s.points, s.triangles, s.n_points
     info = HarmonicInfo()
@@ -465,7 +466,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     inside = _inside(cell_values(s, f), sigma, None, invert) & act
     if not inside.any() or not (act & ~inside).any():
         raise InputError(f"value {sigma:g}: the simple-array tag is empty or covers everything; nothing to move")
-    info_all = topology.edge_info(T)
+    info_all = edge_info_sorted(T)
     zig_edges, _ = _tag_border_edges(T, inside, act, info_all)
     chains = chain_edges(zig_edges)
     # step 3: fixing-point correction (triples can only be triangles touching the ring)
@@ -502,7 +503,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     # excluded tag) slide along that border to where Γ_CLIP crosses it, so the
     # excluded tags and the boundary rings keep their shape; without such a
     # crossing nearby they stay
-    act_info = info_all if act.all() else topology.edge_info(T[act])
+    act_info = info_all if act.all() else edge_info_sorted(T[act])
     border_e = act_info.edges[act_info.counts == 1]
     on_border = np.zeros(n, bool)
     on_border[border_e.ravel()] = True
@@ -541,7 +542,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     near[np.array(deleted, np.int64)] = True
     buf |= near[T].any(1) & act                    # every triangle touching the ring is in Σ_*
     sub_tris = T[buf]
-    used = np.unique(sub_tris)
+    used = used_vertices(sub_tris, n)
     remap = np.full(n, -1, np.int64)
     remap[used] = np.arange(used.size)
     loc_tris = remap[sub_tris]
@@ -662,7 +663,7 @@ def connectivity(s: Surface, offset: int | None = None, exclude: Iterable[int] =
     nxt = int(tags.max()) + 1 if offset is None else int(offset)
     new_of_comp = comp_tag.copy()
     mapping = {}
-    taken = set(np.unique(tags).tolist())
+    taken = set(unique_sorted(tags).tolist())
     for t in np.unique(comp_tag[comp_act]):   # loop over tags and their parts (few)
         comps = np.flatnonzero((comp_tag == t) & comp_act)
         comps = sorted(comps.tolist(), key=lambda c: (-round(comp_area[c], 9), *np.round(cen[c], 6).tolist()))
@@ -732,7 +733,7 @@ def tag_border_curves(s: Surface, t1: int, t2: int) -> list[Curve]:
             raise InputError(f"tag {t} not on the surface", hint="tags present: " + ", ".join(map(str, np.unique(s.tags))))
     in1 = s.tags == t1
     in2 = s.tags == t2
-    info = topology.edge_info(s.triangles)
+    info = edge_info_sorted(s.triangles)
     he_tri = np.repeat(np.arange(s.n_cells), 3)
     c1 = np.bincount(info.halfedge_edge, weights=in1[he_tri], minlength=len(info.edges))
     c2 = np.bincount(info.halfedge_edge, weights=in2[he_tri], minlength=len(info.edges))

@@ -101,8 +101,10 @@ def _report(s, out):
     from cardiomesh_cli.topology import triangle_areas
 
     a = triangle_areas(out.points, out.triangles)
+    from cardiomesh_cli.levelset import unique_sorted
+
     parts = ", ".join(f"{int(t)}: {int((out.tags == t).sum())} triangles / area {a[out.tags == t].sum():.6g}"
-                      for t in np.unique(out.tags))
+                      for t in unique_sorted(out.tags))
     info(f"tags {parts}")
 
 
