@@ -113,8 +113,12 @@ def _ransac(src: np.ndarray, tgt: np.ndarray, voxel: float) -> np.ndarray:
     return np.asarray(res.transformation, np.float64)
 
 
-def global_registration(source: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """A rigid transform for an unknown orientation (then refined by :func:`icp`)."""
+def global_registration(source: np.ndarray, target: np.ndarray, accept=None) -> np.ndarray:
+    """A rigid transform for an unknown orientation (then refined by :func:`icp`).
+
+    ``accept(T) -> bool`` filters the candidates (e.g. the template must land on
+    the far side of the reference ring); the best accepted one wins, or the best
+    of all when none is accepted."""
     src = _densify(source)
     tgt = _densify(target)
     scale = max(_scale(src), _scale(tgt))
@@ -133,17 +137,23 @@ def global_registration(source: np.ndarray, target: np.ndarray) -> np.ndarray:
         cands.append(_ransac(src, tgt, scale / 40.0))
     except Exception:  # pragma: no cover - RANSAC is only one of the candidates
         pass
-    best, best_d = None, np.inf
-    for T in cands:  # a handful of candidates
+    scored = []
+    for k, T in enumerate(cands):  # a handful of candidates
         T2 = icp(src, tgt, T, max_distance=0.25 * scale)
-        d = _mean_distance(apply_transform(src, T2), tgt)
-        if d < best_d - 1e-12 * scale:
-            best, best_d = T2, d
-    return best
+        scored.append((round(_mean_distance(apply_transform(src, T2), tgt) / scale, 9), k, T2))
+    scored.sort(key=lambda x: (x[0], x[1]))
+    if accept is not None:
+        for _, _, T2 in scored:
+            if accept(T2):
+                return T2
+    return scored[0][2]
 
 
-def register(source: np.ndarray, target: np.ndarray, method: str = "icp", global_: bool = False) -> np.ndarray:
-    """Rigid transform taking ``source`` onto ``target``: method none | centers | icp."""
+def register(source: np.ndarray, target: np.ndarray, method: str = "icp", global_: bool = False,
+             accept=None) -> np.ndarray:
+    """Rigid transform taking ``source`` onto ``target``: method none | centers | icp.
+
+    ``accept``: candidate filter of the global step (see :func:`global_registration`)."""
     method = method.lower()
     if method == "none":
         return np.eye(4)
@@ -152,7 +162,7 @@ def register(source: np.ndarray, target: np.ndarray, method: str = "icp", global
     if method != "icp":
         raise ValueError(f"unknown registration {method!r} (none, centers, icp)")
     if global_:
-        T0 = global_registration(source, target)
+        T0 = global_registration(source, target, accept)
     else:
         T0 = center_alignment(source, target)
     # final ICP: the source vertices onto a dense sampling of the target curve
