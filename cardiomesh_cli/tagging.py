@@ -184,29 +184,11 @@ class HarmonicInfo:
 
 
 def _harmonic_solve(points, tris, fixed_ids, fixed_values):
-    """Dirichlet problem for Δφ = 0 on the (sub)surface, natural conditions elsewhere."""
-    try:
-        from .laplace import LaplaceBeltrami
-    except ImportError:  # the shared kernel is not there: a local robust solve
-        LaplaceBeltrami = None
-    if LaplaceBeltrami is not None:
-        return np.asarray(LaplaceBeltrami(points, tris, robust=True).solve(fixed_ids, fixed_values), np.float64)
-    import robust_laplacian
-    from scipy.sparse.linalg import splu
+    """Dirichlet problem Δφ = 0 on the (sub)surface, natural conditions elsewhere
+    (the shared robust Laplace–Beltrami kernel: one factorisation, d solves)."""
+    from .laplace import LaplaceBeltrami
 
-    L, _M = robust_laplacian.mesh_laplacian(np.ascontiguousarray(points, np.float64), np.ascontiguousarray(tris, np.int64))
-    L = L.tocsr()
-    n = len(points)
-    fixed = np.zeros(n, bool)
-    fixed[fixed_ids] = True
-    free = np.flatnonzero(~fixed)
-    X = np.zeros((n, np.asarray(fixed_values).reshape(len(fixed_ids), -1).shape[1]))
-    X[fixed_ids] = np.asarray(fixed_values).reshape(len(fixed_ids), -1)
-    if free.size:
-        A = L[free][:, free].tocsc()
-        rhs = -(L[free][:, np.flatnonzero(fixed)] @ X[fixed])
-        X[free] = splu(A).solve(np.ascontiguousarray(rhs))
-    return X
+    return np.asarray(LaplaceBeltrami(points, tris, robust=True).solve(fixed_ids, fixed_values), np.float64)
 
 
 def _tag_border_edges(tris: np.ndarray, inside: np.ndarray, active: np.ndarray | None = None, info=None):

@@ -164,7 +164,8 @@ def clip_array_command(
     invert: Invert = False,
     exclude_tags: Exclude = None,
     snap: Annotated[float, typer.Option("--snap", help="Relative tolerance (fraction of an edge): a crossing this close to a vertex puts that vertex on the level (value σ, position kept) instead of creating a sliver; 0 = exact cut (tiny triangles are still avoided).")] = 1e-3,
-    remesh: Annotated[bool, typer.Option("--remesh", help="Remesh the result afterwards, keeping the tags (cardiomesh_cli.remesh).")] = False,
+    remesh: Annotated[bool, typer.Option("--remesh", help="Remesh the result afterwards (MMG), keeping the tags and the new tag boundary as curves.")] = False,
+    remesh_size: Annotated[Optional[float], typer.Option("--remesh-size", help="Target edge length of --remesh (file units, e.g. mm); default: the input's median edge length.", show_default=False)] = None,
     save_array: SaveArray = None,
     tags_array: TagsArray = None,
     force: Force = False,
@@ -183,12 +184,16 @@ def clip_array_command(
     out = clip_array(s, f, value, value_range=range_, inside_tag=inside_tag, outside_tag=outside_tag,
                      invert=invert, exclude=ex, name=name, snap=snap,
                      store_as=save_array or (array if array else None))
+    if remesh_size is not None and not remesh_size > 0:
+        raise InputError(f"--remesh-size {remesh_size:g}: must be positive")
     if remesh:
-        try:
-            from cardiomesh_cli.remesh import remesh_surface
-        except ImportError:
-            raise InputError("--remesh: the remeshing kernel (cardiomesh_cli.remesh) is not installed") from None
-        out = remesh_surface(out)
+        import numpy as np
+
+        from cardiomesh_cli.quality import edge_lengths
+        from cardiomesh_cli.remesh import remesh_surface
+
+        h = remesh_size if remesh_size is not None else float(np.median(edge_lengths(s.points, s.triangles)))
+        out = remesh_surface(out, h)
     _save(s, out, input, output, force, tags_array, [distance_to])
 
 

@@ -371,3 +371,18 @@ def test_cli_draw_from_polyline_reproduces_a_tag(tmp_path):
     assert run("tag", "draw", src, "--loop", ring, "--inside-tag", "3", "-o", out) == 0
     d = read_mesh(out)
     assert np.array_equal(d.tags == 3, orig.tags == 3)
+
+
+def test_cli_clip_array_remesh_keeps_tag_areas(tmp_path):
+    s = sphere(3)
+    s.point_data["f"] = s.points[:, 2]
+    src, cut, rem = tmp_path / "s.vtp", tmp_path / "c.vtp", tmp_path / "r.vtp"
+    write_mesh(s, src)
+    assert run("tag", "clip-array", src, "--array", "f", "--value", "3.3", "-o", cut) == 0
+    assert run("tag", "clip-array", src, "--array", "f", "--value", "3.3", "--remesh", "-o", rem) == 0
+    c, r = read_mesh(cut), read_mesh(rem)
+    area = topology.triangle_areas
+    for t in (1, 2):
+        ac, ar = area(c.points, c.triangles[c.tags == t]).sum(), area(r.points, r.triangles[r.tags == t]).sum()
+        assert abs(ac - ar) / ac < 0.01
+    assert triangle_quality(r.points, r.triangles).min() > 10 * triangle_quality(c.points, c.triangles).min()
