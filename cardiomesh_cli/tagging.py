@@ -558,7 +558,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
         free_loc = np.ones(used.size, bool)
         free_loc[fixed_loc] = False
         P = _smooth_buffer(P, used, loc_tris, free_loc, V, F, smooth)
-        free_moved = np.setdiff1d(np.flatnonzero(np.linalg.norm(P - P0, axis=1) > 0), ring)
+        free_moved = np.setdiff1d(used[(P[used] != P0[used]).any(1)], ring)
     # step 8: update f: the input's piecewise-linear f evaluated where each moved
     # point lies on the input surface
     if free_moved.size:
@@ -584,11 +584,13 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     if store_as:
         out.point_data[store_as] = f_new
     q_in = triangle_quality(P0, T)
-    touched = np.flatnonzero((P[T] != P0[T]).any(axis=(1, 2)))
+    moved_mask = np.zeros(n, bool)
+    moved_mask[used] = (P[used] != P0[used]).any(1)
+    touched = np.flatnonzero(moved_mask[T].any(1))
     q_out = q_in.copy()
     q_out[touched] = triangle_quality(P, T[touched])
     info.moved_points = int(moved.size + np.setdiff1d(ring, moved).size)
-    info.max_displacement = float(np.linalg.norm(P - P0, axis=1).max())
+    info.max_displacement = float(np.linalg.norm(P[used] - P0[used], axis=1).max()) if used.size else 0.0
     info.min_quality_in = float(q_in.min())
     info.min_quality_out = float(q_out.min())
     bedges, _ = _tag_border_edges(T, new_inside, act, info_all)
