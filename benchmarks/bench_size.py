@@ -10,6 +10,10 @@ table compares the harmonic solve of ``extend`` with the bare factorisation +
 solve it performs, and a third the thickness reached by thickening (cardiomesh
 vs vmtksurfacethickening) on the thin sphere pair.
 
+vmtksurfaceharmonicextension runs with -dirichletbcs 0: with its default (1) the
+zero condition overwrites the known values on the border ring and 98% of the
+extended region comes out exactly 0 (measured at 100k triangles).
+
 Inputs (generated): a sphere pair (outer r = 12, inner r = 10 shifted by 1.5, so
 the wall is 0.5 thick on one side; tags 1 inner, 2 outer) and a sphere with tag 1
 on z > 0 where the array is known, tag 2 below.
@@ -150,7 +154,7 @@ def bench_kernels(sizes, timeout, work: Path):
               {"InternalWallEntityIds": [1], "ExternalWallEntityIds": [2]}), shell.n_cells),
             ("extend", lambda: harmonic_extend(cap.points, cap.triangles, cap.tags, cap.point_data["f"], [1]),
              ("vmtksurfaceharmonicextension", "vmtkSurfaceHarmonicExtension", cap_f,
-              {"InputArrayNames": ["f"], "ExtensionIds": [2]}), cap.n_cells),
+              {"InputArrayNames": ["f"], "ExtensionIds": [2], "UseNullDirichletBCs": 0}), cap.n_cells),
             ("thicken", lambda: thicken_surface(shell, "thickness", 1.5),
              ("vmtksurfacethickening", "vmtkSurfaceThickening", shell_f,
               {"ThicknessArrayName": "thickness", "ThicknessThreshold": 1.5}), shell.n_cells),
@@ -189,7 +193,7 @@ def bench_commands(sizes, timeout, work: Path):
                       "-ofile", o("vt")), shell.n_cells),
             ("extend", [*CARDIOMESH, "extend", str(cap_f), "--arrays", "f", "--from-tags", "1", "-o", o("e")],
              vmtk_cmd("vmtksurfaceharmonicextension", "-ifile", str(cap_f), "-iarrays", "f", "-extensionids", "2",
-                      "-ofile", o("ve")), cap.n_cells),
+                      "-dirichletbcs", "0", "-ofile", o("ve")), cap.n_cells),
             ("thicken", [*CARDIOMESH, "thicken", str(shell_f), "--min", "1.5", "-o", o("k")],
              vmtk_cmd("vmtksurfacethickening", "-ifile", str(shell_f), "-thicknessarray", "thickness",
                       "-threshold", "1.5", "-ofile", o("vk")), shell.n_cells),
