@@ -185,6 +185,10 @@ def boolean_connection(s1: Surface, s2: Surface, op: str, clip_distance: float, 
     merged = connect_ring_pairs(a, r1, b, r2, pairs, band_tags, flipped=notes)
     report["ring_pairs"] = [(r1[i].label, r2[j].label, round(c, 6)) for i, j, c in pairs]
     report["notes"] = notes
+    report["warnings"] = [
+        f"connecting band {r1[i].label}-{r2[j].label} is only {c:.3g} wide (< h/2 = {0.5 * size:.3g}): the "
+        f"surfaces meet at a shallow angle there; a larger --clip-distance gives better triangles"
+        for i, j, c in pairs if c < 0.5 * size]
     # 8. remesh the connecting bands together with a seam of their neighbours (the
     # band is only ~2ε wide: with its rings frozen its triangles cannot become regular)
     out = remesh_surface(merged, size, region=band_zone(merged, band_tags, size))

@@ -73,6 +73,8 @@ def command(
                               (surface1, surface2), report)
     for n in report.get("notes", []):
         console.info(f"{surface2}: {n}")
+    for w in report.get("warnings", []):
+        console.warn(w)
     q = quality.triangle_quality(out.points, out.triangles)
     pairs = ", ".join(f"{a}-{b}" for a, b, _ in report.get("ring_pairs", []))
     console.info(f"{op.value}: {len(report.get('ring_pairs', []))} connecting band(s) ({pairs}), "

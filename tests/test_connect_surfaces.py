@@ -184,3 +184,17 @@ def test_cli_refuses_self_intersecting_result(tmp_path, capsys):
     assert rc == 2
     assert not out.exists()
     assert "not written" in capsys.readouterr().err
+
+
+def test_sample_lv_open_and_atrium_open_connect():
+    from cardiomesh_cli.samples import generate
+
+    lv, at = generate("lv-open"), generate("atrium-open")
+    r1, r2 = extract_rings(lv), extract_rings(at)
+    from cardiomesh_cli.connection import select_ring_pair
+
+    a, b = select_ring_pair(r1, r2, None, None)
+    out = surface_connection(lv, a, at, b)
+    assert (out.tags == 3).sum() == a.n_points + b.n_points      # default band tag: max + 1
+    assert len(extract_rings(out)) == len(r1) + len(r2) - 2
+    assert failures(out, ["manifold", "oriented", "no_self_intersections", "no_degenerate"]) == []
