@@ -17,48 +17,47 @@ from .mesh import Surface, VolumeMesh
 
 
 def unique_rows(rows: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
-    """Group equal rows of a small-width integer array (rows must be pre-sorted
-    per row when order does not matter).  Returns (count, inverse, first index
-    of each group); groups are numbered in lexicographic order of the rows."""
+    """Group equal rows of a small-width integer array (sort each row first when
+    the order within a row does not matter).  Returns (count, inverse, index of
+    one row of each group).  Deterministic: the same rows give the same result."""
     rows = np.asarray(rows, np.int64)
     m, k = rows.shape
     if m == 0:
         return 0, np.zeros(0, np.int64), np.zeros(0, np.int64)
     hi = int(rows.max()) + 1
-    # pack into one int64 key when it fits (fast path), else lexsort on columns
-    if hi ** k < 2 ** 62:
+    if hi ** k < 2 ** 62:  # pack into one int64 key (exact)
         key = rows[:, 0].copy()
         for j in range(1, k):
             key *= hi
             key += rows[:, j]
-        order = np.argsort(key)  # any order within a group will do: rows are equal
-        sk = key[order]
-        new = np.empty(m, bool)
-        new[0] = True
-        np.not_equal(sk[1:], sk[:-1], out=new[1:])
-    else:
-        # two int64 keys (columns 0-1, then the rest) and a two-key lexsort
-        k1 = rows[:, 0] * hi + rows[:, 1]
-        k2 = rows[:, 2].copy() if k > 2 else np.zeros(m, np.int64)
-        for j in range(3, k):
-            k2 *= hi
-            k2 += rows[:, j]
-        if k > 4 and hi ** (k - 2) >= 2 ** 62:
-            order = np.lexsort(rows.T[::-1])
+        exact = True
+    else:  # a 64-bit mixing hash of the row, verified after sorting
+        with np.errstate(over="ignore"):
+            key = (rows[:, 0] * hi + rows[:, 1]).astype(np.uint64)
+            for j in range(2, k, 2):
+                part = rows[:, j] * hi + (rows[:, j + 1] if j + 1 < k else 0)
+                key = (key ^ (key >> np.uint64(31))) * np.uint64(0xBF58476D1CE4E5B9) + part.astype(np.uint64)
+            key = (key ^ (key >> np.uint64(29))) * np.uint64(0x94D049BB133111EB)
+        exact = False
+    order = np.argsort(key)
+    sk = key[order]
+    new = np.empty(m, bool)
+    new[0] = True
+    np.not_equal(sk[1:], sk[:-1], out=new[1:])
+    if not exact:
+        same = np.flatnonzero(~new[1:])  # adjacent equal hashes must be equal rows
+        if len(same) and np.any(rows[order[same]] != rows[order[same + 1]]):
+            order = np.lexsort(rows.T[::-1])  # a hash collision: exact lexsort instead
             sr = rows[order]
-            new = np.empty(m, bool)
-            new[0] = True
             new[1:] = np.any(sr[1:] != sr[:-1], axis=1)
-        else:
-            order = np.lexsort((k2, k1))
-            s1, s2 = k1[order], k2[order]
-            new = np.empty(m, bool)
-            new[0] = True
-            new[1:] = (s1[1:] != s1[:-1]) | (s2[1:] != s2[:-1])
     gid = np.cumsum(new) - 1
     inv = np.empty(m, np.int64)
     inv[order] = gid
     return int(gid[-1]) + 1, inv, order[new]
+
+
+def _sorted_pairs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.stack([np.minimum(a, b), np.maximum(a, b)], axis=-1)
 
 
 # ----------------------------------------------------------------- tet -> hex
@@ -204,7 +203,8 @@ def refine_by_splitting(mesh: VolumeMesh) -> VolumeMesh:
     hexes = np.asarray(mesh.cells, np.int64)
     quads = np.asarray(mesh.faces, np.int64)
     H, Q = len(hexes), len(quads)
-    alle = np.sort(np.concatenate([hexes[:, _HEX_EDGES].reshape(-1, 2), quads[:, _QUAD_EDGES].reshape(-1, 2)]), axis=1)
+    alle = np.concatenate([_sorted_pairs(hexes[:, _HEX_EDGES[:, 0]], hexes[:, _HEX_EDGES[:, 1]]).reshape(-1, 2),
+                           _sorted_pairs(quads[:, _QUAD_EDGES[:, 0]], quads[:, _QUAD_EDGES[:, 1]]).reshape(-1, 2)])
     n_e, e_inv, e_first = unique_rows(alle)
     e_nodes = alle[e_first]
     del alle
@@ -294,15 +294,307 @@ def refine_by_splitting(mesh: VolumeMesh) -> VolumeMesh:
                       dict(mesh.field_data), mesh.tags_source)
 
 
-def tethex(mesh: VolumeMesh, rbs: int = 0) -> VolumeMesh:
+def tethex(mesh: VolumeMesh, rbs: int = 0, return_topology: bool = False):
     """Tet-hex (paper §2.4.3): tet → 4 hexes, triangle → 3 quads, then ``rbs``
     refine-by-splitting passes (hex → 8, quad → 4).  A hexahedral input skips the
-    first step."""
+    first step.  With ``return_topology`` also the unique edges and faces of the
+    result (for the exact O(n) conformity check) — computed by sorting once, then
+    carried through the passes."""
     if rbs < 0:
         raise InputError("--rbs must be 0 or more")
     out = tet_to_hex(mesh) if mesh.cell_type == "tetra" else mesh
+    topo = None
+    if rbs > 0 or return_topology:
+        topo = hex_topology(out.cells, out.faces)
     for _ in range(rbs):
-        out = refine_by_splitting(out)
+        out, topo = refine_by_splitting_topo(out, topo)
+    return (out, topo) if return_topology else out
+
+
+# ----------------------------------------------------------------- RBS with carried topology
+#
+# After one sorted pass (unique edges and faces of the hex mesh), every further pass
+# numbers the new edges and faces from the parent's: a parent edge e gives halves
+# 2e, 2e+1; a parent face f gives spokes 2E + 4f + k and quarters 4f + p; a parent hex h
+# gives 6 inner edges and 12 inner faces.  No sorting, so a pass costs a few gathers.
+
+
+class HexTopology:
+    """Unique edges and faces of a hexahedral mesh with its boundary quads.
+
+    hex_e (H,12), hex_f (H,6), quad_e (Q,4), quad_f (Q,): ids; edge_nodes (E,2) sorted;
+    face_nodes (F,4) in cyclic order; face_edges (F,4): edge k joins face_nodes k, k+1."""
+
+    def __init__(self, hex_e, hex_f, quad_e, quad_f, edge_nodes, face_nodes, face_edges):
+        self.hex_e, self.hex_f, self.quad_e, self.quad_f = hex_e, hex_f, quad_e, quad_f
+        self.edge_nodes, self.face_nodes, self.face_edges = edge_nodes, face_nodes, face_edges
+
+    @property
+    def n_edges(self) -> int:
+        return len(self.edge_nodes)
+
+    @property
+    def n_faces(self) -> int:
+        return len(self.face_nodes)
+
+
+def _local_edge(a: int, b: int) -> int:
+    return next(e for e in range(12) if set(_HEX_EDGES[e]) == {a, b})
+
+
+#: local edge index of edge k (face vertex k -> k+1) of each local hex face
+_HEX_FACE_EDGES = np.array([[_local_edge(f[k], f[(k + 1) % 4]) for k in range(4)] for f in _HEX_FACES])
+#: the two local faces that contain each local edge
+_EDGE_FACES = np.array([[f for f in range(6) if set(_HEX_EDGES[e]) <= set(_HEX_FACES[f])] for e in range(12)])
+
+
+def hex_topology(hexes: np.ndarray, quads: np.ndarray) -> HexTopology:
+    """The unique edges and faces by sorting (once, on the coarsest hex mesh)."""
+    hexes = np.asarray(hexes, np.int64)
+    quads = np.asarray(quads, np.int64)
+    H, Q = len(hexes), len(quads)
+    alle = np.concatenate([_sorted_pairs(hexes[:, _HEX_EDGES[:, 0]], hexes[:, _HEX_EDGES[:, 1]]).reshape(-1, 2),
+                           _sorted_pairs(quads[:, _QUAD_EDGES[:, 0]], quads[:, _QUAD_EDGES[:, 1]]).reshape(-1, 2)])
+    _, e_inv, e_first = unique_rows(alle)
+    edge_nodes = alle[e_first]
+    del alle
+    hex_e = e_inv[:12 * H].reshape(H, 12)
+    quad_e = e_inv[12 * H:].reshape(Q, 4)
+    allf = np.concatenate([hexes[:, _HEX_FACES].reshape(-1, 4), quads])
+    _, f_inv, f_first = unique_rows(np.sort(allf, axis=1))
+    face_nodes = allf[f_first]
+    del allf
+    hex_f = f_inv[:6 * H].reshape(H, 6)
+    quad_f = f_inv[6 * H:]
+    alle_f = np.concatenate([hex_e[:, _HEX_FACE_EDGES].reshape(-1, 4), quad_e])
+    face_edges = alle_f[f_first]
+    return HexTopology(hex_e, hex_f, quad_e, quad_f, edge_nodes, face_nodes, face_edges)
+
+
+def _position(rows: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Index of ``values[i]`` in ``rows[i]`` (present exactly once)."""
+    return np.argmax(rows == values[:, None], axis=1)
+
+
+def _rbs_tables():
+    """For each child (8) and its local edges (12) / faces (6): the class and the
+    parent-local edge, face and corner that define its id."""
+    def kind(p):
+        return sum(1 for x in p if x == 1)
+
+    def corner(p):
+        return _corner_of(np.array(p) // 2, _HEX_PARAM)
+
+    def edge_of(p):  # the parent edge whose midpoint is lattice point p
+        ax = [i for i in range(3) if p[i] == 1][0]
+        a = list(p); a[ax] = 0
+        b = list(p); b[ax] = 2
+        return _local_edge(corner(a), corner(b))
+
+    def face_of(p):  # the parent face whose centre is lattice point p
+        ax = [i for i in range(3) if p[i] != 1][0]
+        corners = set(np.flatnonzero(_HEX_PARAM[:, ax] == p[ax] // 2).tolist())
+        return next(f for f in range(6) if set(_HEX_FACES[f]) == corners)
+
+    edges, faces = [], []
+    for ci, cj, ck in _HEX_PARAM:
+        pts = [(ci + di, cj + dj, ck + dk) for di, dj, dk in _HEX_PARAM]
+        row = []
+        for a, b in _HEX_EDGES:
+            p, q = sorted((pts[a], pts[b]), key=kind)
+            kp, kq = kind(p), kind(q)
+            if (kp, kq) == (0, 1):
+                row.append(("a", edge_of(q), corner(p)))
+            elif (kp, kq) == (1, 2):
+                row.append(("b", edge_of(p), face_of(q)))
+            else:
+                assert (kp, kq) == (2, 3)
+                row.append(("c", face_of(p), 0))
+        edges.append(row)
+        row = []
+        for fv in _HEX_FACES:
+            q = [pts[v] for v in fv]
+            ax = next(i for i in range(3) if len({x[i] for x in q}) == 1)
+            if q[0][ax] in (0, 2):
+                c = next(x for x in q if kind(x) == 0)
+                row.append(("a", face_of(tuple(1 if i != ax else q[0][ax] for i in range(3))), corner(c)))
+            else:
+                m = next(x for x in q if kind(x) == 1)
+                row.append(("b", edge_of(m), 0))
+        faces.append(row)
+    return edges, faces
+
+
+_RBS_EDGES, _RBS_FACES = _rbs_tables()
+
+
+def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology) -> tuple[VolumeMesh, HexTopology]:
+    """One RBS pass using (and returning) the carried topology: no sorting."""
+    pts = mesh.points
+    n = len(pts)
+    hexes = np.asarray(mesh.cells, np.int64)
+    quads = np.asarray(mesh.faces, np.int64)
+    H, Q = len(hexes), len(quads)
+    E, F = topo.n_edges, topo.n_faces
+    en, fn, fe = topo.edge_nodes, topo.face_nodes, topo.face_edges
+    hex_e, hex_f = topo.hex_e, topo.hex_f
+    c0 = n + E + F
+    new_pts = np.empty((c0 + H, 3))
+    new_pts[:n] = pts
+    new_pts[n:n + E] = 0.5 * (pts[en[:, 0]] + pts[en[:, 1]])
+    new_pts[n + E:c0] = 0.25 * (pts[fn[:, 0]] + pts[fn[:, 1]] + pts[fn[:, 2]] + pts[fn[:, 3]])
+    new_pts[c0:] = 0.125 * pts[hexes].sum(axis=1)
+    hid = np.arange(H, dtype=np.int64)
+
+    # children: the 3x3x3 lattice of each hex
+    lat = np.empty((H, 27), np.int64)
+    keys = []
+    for i in range(3):
+        for j in range(3):
+            for k in range(3):
+                lp = (i, j, k)
+                mid = sum(1 for x in lp if x == 1)
+                col = len(keys)
+                keys.append(lp)
+                if mid == 3:
+                    lat[:, col] = c0 + hid
+                elif mid == 2:
+                    ax = next(a for a in range(3) if lp[a] != 1)
+                    corners = set(np.flatnonzero(_HEX_PARAM[:, ax] == lp[ax] // 2).tolist())
+                    lf = next(f for f in range(6) if set(_HEX_FACES[f]) == corners)
+                    lat[:, col] = n + E + hex_f[:, lf]
+                elif mid == 1:
+                    ax = next(a for a in range(3) if lp[a] == 1)
+                    a_ = list(lp); a_[ax] = 0
+                    b_ = list(lp); b_[ax] = 2
+                    le = _local_edge(_corner_of(np.array(a_) // 2, _HEX_PARAM), _corner_of(np.array(b_) // 2, _HEX_PARAM))
+                    lat[:, col] = n + hex_e[:, le]
+                else:
+                    lat[:, col] = hexes[:, _corner_of(np.array(lp) // 2, _HEX_PARAM)]
+    pos = {kk: i for i, kk in enumerate(keys)}
+    sel = np.array([[pos[(ci + di, cj + dj, ck + dk)] for (di, dj, dk) in _HEX_PARAM]
+                    for (ci, cj, ck) in _HEX_PARAM]).ravel()
+    children = lat[:, sel].reshape(-1, 8)
+    del lat
+
+    # spoke index k of (face, edge) pairs used below, per local face and local edge of it
+    def spoke(f_ids, e_ids):
+        return 2 * E + 4 * f_ids + _position(fe[f_ids], e_ids)
+
+    # each distinct (class, parent edge/face, corner) column is computed once
+    # (24 halves, 24 spokes, 6 inner edges; 24 quarters, 12 inner faces per hex)
+    cache: dict = {}
+
+    def edge_col(cls, p1, p2):
+        key = ("e", cls, p1, p2)
+        if key not in cache:
+            if cls == "a":
+                e = hex_e[:, p1]
+                cache[key] = 2 * e + (hexes[:, p2] != en[e, 0])
+            elif cls == "b":
+                cache[key] = spoke(hex_f[:, p2], hex_e[:, p1])
+            else:
+                cache[key] = 2 * E + 4 * F + 6 * hid + p1
+        return cache[key]
+
+    def face_col(cls, p1, p2):
+        key = ("f", cls, p1, p2)
+        if key not in cache:
+            if cls == "a":
+                f = hex_f[:, p1]
+                cache[key] = 4 * f + _position(fn[f], hexes[:, p2])
+            else:
+                cache[key] = 4 * F + 12 * hid + p1
+        return cache[key]
+
+    # distinct columns stacked once, then one row-wise gather into the children's layout
+    ekeys = list(dict.fromkeys(t for row in _RBS_EDGES for t in row))
+    U = np.stack([edge_col(*t) for t in ekeys], axis=1)
+    epos = {t: i for i, t in enumerate(ekeys)}
+    child_e = U[:, [epos[t] for row in _RBS_EDGES for t in row]]
+    fkeys = list(dict.fromkeys(t for row in _RBS_FACES for t in row))
+    U = np.stack([face_col(*t) for t in fkeys], axis=1)
+    fpos = {t: i for i, t in enumerate(fkeys)}
+    child_f = U[:, [fpos[t] for row in _RBS_FACES for t in row]]
+    del U
+
+    # new edges: halves (2E), spokes (4F), inner (6H) — endpoints sorted by construction
+    fid = np.arange(F, dtype=np.int64)
+    edge_nodes = np.empty((2 * E + 4 * F + 6 * H, 2), np.int64)
+    eid = np.arange(E, dtype=np.int64)
+    edge_nodes[0:2 * E:2] = np.stack([en[:, 0], n + eid], axis=1)
+    edge_nodes[1:2 * E:2] = np.stack([en[:, 1], n + eid], axis=1)
+    edge_nodes[2 * E:2 * E + 4 * F] = np.stack([n + fe, np.broadcast_to((n + E + fid)[:, None], (F, 4))], axis=2).reshape(-1, 2)
+    edge_nodes[2 * E + 4 * F:] = np.stack([n + E + hex_f, np.broadcast_to((c0 + hid)[:, None], (H, 6))], axis=2).reshape(-1, 2)
+
+    # new faces: quarters (4F) and inner (12H), cyclic nodes and their edges
+    face_nodes = np.empty((4 * F + 12 * H, 4), np.int64)
+    face_edges = np.empty((4 * F + 12 * H, 4), np.int64)
+    qn = face_nodes[:4 * F].reshape(F, 4, 4)
+    qe = face_edges[:4 * F].reshape(F, 4, 4)
+    for p in range(4):
+        pm = (p - 1) % 4
+        v = fn[:, p]
+        qn[:, p] = np.stack([v, n + fe[:, p], n + E + fid, n + fe[:, pm]], axis=1)
+        qe[:, p] = np.stack([2 * fe[:, p] + (v != en[fe[:, p], 0]), 2 * E + 4 * fid + p,
+                             2 * E + 4 * fid + pm, 2 * fe[:, pm] + (v != en[fe[:, pm], 0])], axis=1)
+    inn = face_nodes[4 * F:].reshape(H, 12, 4)
+    ine = face_edges[4 * F:].reshape(H, 12, 4)
+    for le in range(12):
+        f1, f2 = _EDGE_FACES[le]
+        e = hex_e[:, le]
+        inn[:, le] = np.stack([n + e, n + E + hex_f[:, f1], c0 + hid, n + E + hex_f[:, f2]], axis=1)
+        ine[:, le] = np.stack([edge_col("b", le, f1), 2 * E + 4 * F + 6 * hid + f1,
+                               2 * E + 4 * F + 6 * hid + f2, edge_col("b", le, f2)], axis=1)
+    del cache
+
+    # boundary quads: 4 children each, in the quad's own orientation
+    qf = topo.quad_f
+    qedge = topo.quad_e
+    qchildren = np.empty((Q, 4, 4), np.int64)
+    qchild_e = np.empty((Q, 4, 4), np.int64)
+    qchild_f = np.empty((Q, 4), np.int64)
+    for i in range(4):
+        im = (i - 1) % 4
+        v = quads[:, i]
+        qchildren[:, i] = np.stack([v, n + qedge[:, i], n + E + qf, n + qedge[:, im]], axis=1)
+        qchild_e[:, i] = np.stack([2 * qedge[:, i] + (v != en[qedge[:, i], 0]), spoke(qf, qedge[:, i]),
+                                   spoke(qf, qedge[:, im]), 2 * qedge[:, im] + (v != en[qedge[:, im], 0])], axis=1)
+        qchild_f[:, i] = 4 * qf + _position(fn[qf], v)
+
+    point_data = _interp_point_data(mesh.point_data, [(en, None), (fn, None), (hexes, None)], n)
+    vt = None if mesh.volume_tags is None else np.repeat(mesh.volume_tags, 8)
+    ft = None if mesh.face_tags is None else np.repeat(mesh.face_tags, 4)
+    cell_data = {k: np.repeat(v, 8, axis=0) for k, v in mesh.cell_data.items() if len(v) == H}
+    face_data = {k: np.repeat(v, 4, axis=0) for k, v in mesh.face_data.items() if len(v) == Q}
+    out = VolumeMesh(new_pts, children, "hexahedron", vt, qchildren.reshape(-1, 4), ft, point_data, cell_data,
+                     face_data, dict(mesh.field_data), mesh.tags_source)
+    topo2 = HexTopology(child_e.reshape(-1, 12), child_f.reshape(-1, 6), qchild_e.reshape(-1, 4),
+                        qchild_f.reshape(-1), edge_nodes, face_nodes, face_edges)
+    return out, topo2
+
+
+def hex_topology_problems(mesh: VolumeMesh, topo: HexTopology) -> list[str]:
+    """Exact O(n) conformity check of a hex mesh against its carried topology: every
+    hexahedron's edges and faces have the vertices their ids name, so hexes that share
+    an id share that face exactly; no face in more than two hexahedra; every boundary
+    quad is the face of exactly one hexahedron."""
+    out = []
+    hexes = np.asarray(mesh.cells, np.int64)
+    he = _sorted_pairs(hexes[:, _HEX_EDGES[:, 0]], hexes[:, _HEX_EDGES[:, 1]])
+    if not np.array_equal(he, topo.edge_nodes[topo.hex_e]):
+        out.append("inconsistent hexahedron edges")
+    hf = np.sort(hexes[:, _HEX_FACES], axis=2)
+    if not np.array_equal(hf, np.sort(topo.face_nodes[topo.hex_f], axis=2)):
+        out.append("inconsistent hexahedron faces")
+    use = np.bincount(topo.hex_f.ravel(), minlength=topo.n_faces)
+    if (use > 2).any():
+        out.append(f"non-conforming: {int((use > 2).sum())} faces shared by more than two hexahedra")
+    if mesh.n_faces:
+        if not np.array_equal(np.sort(mesh.faces, axis=1), np.sort(topo.face_nodes[topo.quad_f], axis=1)):
+            out.append("boundary quads do not match their faces")
+        elif (use[topo.quad_f] != 1).any():
+            out.append(f"{int((use[topo.quad_f] != 1).sum())} boundary quads are not the face of exactly one hexahedron")
     return out
 
 
@@ -364,9 +656,12 @@ def tet_mesh_problems(mesh: VolumeMesh) -> list[str]:
     from . import topology
 
     out = []
-    bnd, over = topology.tet_boundary_faces(mesh.cells)
-    if over.size:
-        out.append(f"non-conforming: {over.size} faces shared by more than two tetrahedra")
+    tf = np.sort(np.asarray(mesh.cells, np.int64)[:, _TET_FACES].reshape(-1, 3), axis=1)
+    n_tf, inv_tf, first_tf = unique_rows(tf)
+    counts = np.bincount(inv_tf, minlength=n_tf)
+    bnd = tf[first_tf[counts == 1]]
+    if (counts > 2).any():
+        out.append(f"non-conforming: {int((counts > 2).sum())} faces shared by more than two tetrahedra")
     if len(bnd):
         info = topology.edge_info(bnd)
         if (info.counts == 1).any():
@@ -375,7 +670,6 @@ def tet_mesh_problems(mesh: VolumeMesh) -> list[str]:
             # a pinch (two parts touching along an edge) is legal; only report it
             pass
     if mesh.n_faces:
-        tf = np.sort(np.asarray(mesh.cells, np.int64)[:, _TET_FACES].reshape(-1, 3), axis=1)
         allf = np.concatenate([tf, np.sort(mesh.faces, axis=1)])
         n_all, inv, _ = unique_rows(allf)
         is_tet_face = np.zeros(n_all, bool)
@@ -596,8 +890,9 @@ def _check_surface_kept(out: VolumeMesh, s: Surface) -> None:
     of input triangles only (the surface was kept exactly)."""
     from . import topology
 
-    bnd, _ = topology.tet_boundary_faces(out.cells)
     tf = np.sort(out.cells[:, _TET_FACES].reshape(-1, 3), axis=1)
+    n_tf, inv_tf, first_tf = unique_rows(tf)
+    bnd = tf[first_tf[np.bincount(inv_tf, minlength=n_tf) == 1]]
     st = np.sort(s.triangles, axis=1)
     sb = np.sort(bnd, axis=1)
     n_all, inv, _ = unique_rows(np.concatenate([tf, st, sb]))

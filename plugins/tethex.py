@@ -39,15 +39,23 @@ def command(
     from cardiomesh_cli import console
     from cardiomesh_cli.errors import InputError
     from cardiomesh_cli.options import load_volume, save
-    from cardiomesh_cli.volume import VOLUME_OUTPUT_REQUIREMENTS, ensure_volume_ok
+    from cardiomesh_cli.errors import OutputRefused
+    from cardiomesh_cli.volume import VOLUME_OUTPUT_REQUIREMENTS, hex_mesh_problems, hex_topology_problems, tethex
 
     mesh = load_volume(input, tags_array, require=("finite", "no_inverted", "no_degenerate"))
     if mesh.cell_type != "tetra" and rbs == 0:
         raise InputError("is already hexahedral; give --rbs N to refine it", input)
     with console.step(f"tet-hex of {mesh.n_cells} {mesh.cell_type} cells, {rbs} RBS passes"):
-        out = tethex_mesh(mesh, rbs)
+        if rbs:
+            out, topo = tethex(mesh, rbs, return_topology=True)
+        else:
+            out, topo = tethex(mesh, 0), None
     with console.step("checking the hexahedral mesh"):
-        ensure_volume_ok(out, output)
+        # conforming, every quad a hex face: by sorting the faces, or after RBS exactly
+        # in O(n) against the edges and faces carried through the passes
+        probs = hex_topology_problems(out, topo) if topo is not None else hex_mesh_problems(out)
+        if probs:
+            raise OutputRefused(f"result not written: {probs[0]}", output)
     console.info(f"{out.n_cells} hexahedra, {out.n_faces} boundary quads, {out.n_points} points")
     save(out, output, inputs=[input], force=force, tags_array=tags_array,
          require=list(VOLUME_OUTPUT_REQUIREMENTS))

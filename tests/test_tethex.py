@@ -13,7 +13,8 @@ from cardiomesh_cli.cli import main
 from cardiomesh_cli.io import read_mesh
 from cardiomesh_cli.mesh import VolumeMesh
 from cardiomesh_cli.quality import hex_scaled_jacobian
-from cardiomesh_cli.volume import hex_faces, hex_mesh_problems, hex_volumes, tethex, unique_rows
+from cardiomesh_cli.volume import (hex_faces, hex_mesh_problems, hex_topology, hex_topology_problems, hex_volumes,
+                                   refine_by_splitting, tethex, unique_rows)
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 UNIT = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
@@ -160,3 +161,30 @@ def test_cli_tethex_rejects_inverted_tets(tmp_path):
     out = tmp_path / "hex.vtu"
     rc = main(["tethex", str(DATA / "bad" / "inverted_tets.vtu"), "-o", str(out)])
     assert rc == 2 and not out.exists()
+
+
+def canon(x):
+    x = np.round(x, 8)
+    return x[np.lexsort(x.T[::-1])]
+
+
+def test_carried_topology_matches_sorting_and_checks_exactly():
+    """RBS with carried edge/face ids = RBS by sorting, and its O(n) check is exact."""
+    m = sub_mesh(read_mesh(DATA / "lv_ellipsoid_wall.mesh"), 600)
+    a = refine_by_splitting(refine_by_splitting(tethex(m, 0)))
+    b, topo = tethex(m, 2, return_topology=True)
+    assert a.n_cells == b.n_cells and a.n_points == b.n_points and a.n_faces == b.n_faces
+    assert np.allclose(canon(a.points), canon(b.points))
+    assert np.allclose(canon(a.points[a.cells].mean(1)), canon(b.points[b.cells].mean(1)))
+    assert np.allclose(canon(a.points[a.faces].mean(1)), canon(b.points[b.faces].mean(1)))
+    ref = hex_topology(b.cells, b.faces)
+    assert (ref.n_edges, ref.n_faces) == (topo.n_edges, topo.n_faces)
+    assert hex_topology_problems(b, topo) == [] and hex_mesh_problems(b) == []
+    # the check sees a broken mesh: one hexahedron moved onto another's vertex
+    bad = b.copy()
+    bad.cells[0, 0] = bad.cells[1, 6]
+    assert hex_topology_problems(bad, topo)
+    bad = b.copy()
+    bad.faces[0] = bad.faces[0][[1, 2, 3, 0]][[0, 1, 2, 3]] + 0
+    bad.faces[0, 2] = bad.faces[5, 2]
+    assert hex_topology_problems(bad, topo)
