@@ -45,6 +45,11 @@ def peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
 # ----------------------------------------------------------------- inputs
 
 
@@ -139,17 +144,17 @@ def work_tetmesh_tetwild(label: str) -> dict:
 def work_tethex(label: str, rbs: int = 0) -> dict:
     from cardiomesh_cli.io import read_mesh
     from cardiomesh_cli.quality import hex_scaled_jacobian
-    from cardiomesh_cli.volume import hex_mesh_problems, tethex
+    from cardiomesh_cli.volume import hex_mesh_problems, hex_topology_problems, tethex
 
     m = read_mesh(tets_file(label))
     base = peak_mb()
     t0 = time.perf_counter()
-    h = tethex(m, rbs)
+    h, topo = tethex(m, rbs, return_topology=True) if rbs else (tethex(m, 0), None)
     dt = time.perf_counter() - t0
     peak = peak_mb()
     t1 = time.perf_counter()
     sj = hex_scaled_jacobian(h.points, h.cells)
-    probs = hex_mesh_problems(h)
+    probs = hex_topology_problems(h, topo) if topo is not None else hex_mesh_problems(h)
     return {"seconds": dt, "check_seconds": time.perf_counter() - t1, "tets": m.n_cells, "hexes": h.n_cells,
             "quads": h.n_faces, "min_sj": float(sj.min()), "problems": probs, "peak_mb": peak, "base_mb": base}
 
@@ -272,7 +277,10 @@ def main() -> None:
     if a.worker:
         name, label, *extra = a.worker
         WORK.mkdir(parents=True, exist_ok=True)
-        print(json.dumps(WORKERS[name](label, *map(int, extra))))
+        c0 = cpu_s()
+        res = WORKERS[name](label, *map(int, extra))
+        res["cpu_total"] = cpu_s() - c0
+        print(json.dumps(res))
         return
 
     from rich.console import Console
@@ -341,13 +349,18 @@ def main() -> None:
             rows.append(("vmtkmeshconnector", label, "", {"error": "cannot run: the PyPI wheel has no TetGen"}, ""))
 
     t = Table(title="cardiomesh volume commands (2 cores)")
-    for col in ("command", "size", "elements", "time s", "peak MB", "notes"):
+    for col in ("command", "size", "elements", "wall s", "CPU s (process)", "peak MB", "notes"):
         t.add_column(col)
     for name, label, elems, r, note in rows:
         if "error" in r:
-            t.add_row(name, label, elems, "—", "—", r["error"])
+            t.add_row(name, label, elems, "—", "—", "—", r["error"])
         else:
-            t.add_row(name, label, elems, f"{r['seconds']:.2f}", f"{r.get('peak_mb', float('nan')):.0f}", note)
+            cpu = r.get("cpu_total")
+            t.add_row(name, label, elems, f"{r['seconds']:.2f}", "" if cpu is None else f"{cpu:.1f}",
+                      f"{r.get('peak_mb', float('nan')):.0f}", note)
+    import os
+
+    Console(width=200).print(f"load average during the run: {os.getloadavg()[0]:.1f} (2 cores; wall times include waiting for CPU)")
     Console(width=200).print(t)
 
 

@@ -1218,80 +1218,18 @@ def refine_mesh(mesh: VolumeMesh, f: np.ndarray, alpha: float, beta: float, mini
 
 def _connect_rings(p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
     """Band of n1 + n2 triangles between two ordered, co-rotating rings, indices into
-    vstack([p1, p2]).  Uses the connection kernel (``cardiomesh_cli.connection``)."""
-    try:
-        from .connection import connect_rings
-    except ImportError:  # the connection kernel is not installed: the paper's §2.1.1 greedy rule
-        return _greedy_band(p1, p2)
-    return np.asarray(connect_rings(p1, p2), np.int64).reshape(-1, 3)
+    vstack([p1, p2]) (the surface connection of ``cardiomesh_cli.connection``)."""
+    from .connection import connect_rings
 
-
-def _greedy_band(p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
-    """Surface connection (paper §2.1.1): start at p1[0] and its closest point on ring 2,
-    then add the triangle whose new connecting edge is shorter; close at the end."""
-    n1, n2 = len(p1), len(p2)
-    j0 = int(np.argmin(np.linalg.norm(p2 - p1[0], axis=1)))
-    i, j = 0, 0
-    tris = []
-    while i < n1 or j < n2:  # loop over one ring pair: n1 + n2 steps
-        a, b = i % n1, (j0 + j) % n2
-        if j >= n2 or (i < n1 and np.linalg.norm(p1[(i + 1) % n1] - p2[b]) <= np.linalg.norm(p2[(j0 + j + 1) % n2] - p1[a])):
-            tris.append((a, (i + 1) % n1, n1 + b))
-            i += 1
-        else:
-            tris.append((a, n1 + (j0 + j + 1) % n2, n1 + b))
-            j += 1
-    return np.array(tris, np.int64)
+    return np.asarray(connect_rings(p1, p2, reverse2=False), np.int64).reshape(-1, 3)
 
 
 def _remesh_walls(s: Surface, size: float, wall_tags: list[int]) -> Surface:
     """Remesh only the wall triangles at edge length ``size``, every other triangle
     and point bit-identical (``cardiomesh_cli.remesh.remesh_surface``)."""
-    try:
-        from .remesh import remesh_surface
-    except ImportError:
-        return _remesh_walls_mmgs(s, size, wall_tags)
-    out = remesh_surface(s, size, tags=list(wall_tags))
-    return out[0] if isinstance(out, tuple) else out
+    from .remesh import remesh_surface
 
-
-def _remesh_walls_mmgs(s: Surface, size: float, wall_tags: list[int]) -> Surface:
-    """Fallback: each wall band remeshed alone by MMGS with its ring edges required."""
-    import mmgpy
-    from scipy.spatial import cKDTree
-
-    from . import topology
-
-    keep = ~np.isin(s.tags, wall_tags)
-    pts = [s.points]
-    tris = [s.triangles[keep]]
-    tags = [s.tags[keep]]
-    n = s.n_points
-    for t in wall_tags:  # loop over walls (few)
-        band = s.select_cells(s.tags == t)
-        ids = band.field_data["_original_point_ids"]
-        be = topology.edge_info(band.triangles).boundary
-        mm = mmgpy.MmgMeshS()
-        mm.set_mesh_size(vertices=band.n_points, triangles=band.n_cells, edges=len(be))
-        mm.set_vertices(np.ascontiguousarray(band.points, np.float64))
-        mm.set_triangles(np.ascontiguousarray(band.triangles, np.int32))
-        mm.set_edges(np.ascontiguousarray(be, np.int32))
-        mm.set_required_edges(np.ascontiguousarray(np.arange(len(be)), np.int32))
-        mm.remesh(hsiz=float(size), hausd=float(size), verbose=-1)
-        V = np.asarray(mm.get_vertices(), np.float64)
-        F = np.asarray(mm.get_triangles(), np.int64).reshape(-1, 3)
-        d, idx = cKDTree(band.points).query(V)
-        on_ring = d <= 1e-9 * max(s.diagonal(), 1e-300)
-        gid = np.empty(len(V), np.int64)
-        gid[on_ring] = ids[idx[on_ring]]
-        new = np.flatnonzero(~on_ring)
-        gid[new] = n + np.arange(len(new))
-        n += len(new)
-        pts.append(V[new])
-        tris.append(gid[F])
-        tags.append(np.full(len(F), t, np.int32))
-    out = Surface(np.vstack(pts), np.vstack(tris), np.concatenate(tags))
-    return out.select_cells(np.ones(out.n_cells, bool))
+    return remesh_surface(s, float(size), tags=[int(t) for t in wall_tags])
 
 
 def ring_pair_costs(r1: list, r2: list) -> np.ndarray:
