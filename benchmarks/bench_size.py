@@ -217,8 +217,6 @@ def bench_commands(sizes, timeout, work: Path):
 
 def bench_solver(sizes):
     """extend's harmonic solve vs the bare factorisation + solve of the same system."""
-    import scipy.sparse.linalg as sla
-
     from cardiomesh_cli.fields import harmonic_extend
 
     rows = []
@@ -231,23 +229,27 @@ def bench_solver(sizes):
             t = time.perf_counter()
             res = harmonic_extend(s.points, s.triangles, s.tags, vals, [1])
             t_ext = min(t_ext, time.perf_counter() - t)
-        # the bare work: the same Laplacian, Dirichlet elimination, one factorisation, three solves
-        from cardiomesh_cli.fields import laplacian_matrix
+        # the bare work: the same stiffness matrix (laplace.cotangent_laplacian), Dirichlet
+        # elimination, one sparse Cholesky (libigl), three right-hand sides
+        import igl
+        import scipy.sparse as sp
+
+        from cardiomesh_cli.laplace import cotangent_laplacian
 
         t_bare = float("inf")
         for _ in range(3):
             t = time.perf_counter()
             known = np.zeros(s.n_points, bool)
             known[s.triangles[s.tags == 1].ravel()] = True
-            dom = s.triangles[s.tags != 1]
-            L = laplacian_matrix(s.points, dom)
+            K, _rep = cotangent_laplacian(s.points, s.triangles[s.tags != 1])
             free = np.flatnonzero(~known)
             fixed = np.flatnonzero(known)
-            Lf = L[free]
-            A = Lf[:, free].tocsc()
-            rhs = -(Lf[:, fixed] @ vals[fixed])
-            lu = sla.splu(A, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
-            x = lu.solve(np.ascontiguousarray(rhs))
+            Kf = K[free]
+            A = sp.csc_matrix(Kf[:, free])
+            rhs = -(Kf[:, fixed] @ vals[fixed])
+            data = igl.min_quad_with_fixed_data()
+            igl.min_quad_with_fixed_precompute(A, np.zeros(0, np.int64), sp.csc_matrix((0, A.shape[0])), True, data)
+            x = igl.min_quad_with_fixed_solve(data, -rhs, np.zeros((0, 3)), np.zeros((0, 3)))
             t_bare = min(t_bare, time.perf_counter() - t)
         err = float(np.abs(x - res.values[free]).max())
         rows.append((s.n_cells, t_ext, t_bare, t_ext / t_bare, err))

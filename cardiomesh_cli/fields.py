@@ -589,66 +589,14 @@ def _require_dirichlet_everywhere(n: int, tris: np.ndarray, region: np.ndarray, 
 def dirichlet_solve(points: np.ndarray, triangles: np.ndarray, fixed_ids: np.ndarray, fixed_values: np.ndarray,
                     region: np.ndarray | None = None, robust: bool = True) -> np.ndarray:
     """Δφ = 0 on the triangles given, φ fixed on ``fixed_ids``, natural (homogeneous
-    Neumann) conditions on every other boundary; returns (n, d).
+    Neumann) conditions on every other boundary; returns (n, d).  The shared
+    Laplace–Beltrami kernel (``cardiomesh_cli.laplace``): one factorisation, all
+    components."""
+    from .laplace import LaplaceBeltrami
 
-    Uses the shared kernel ``cardiomesh_cli.laplace`` (one factorisation for all
-    components); until it is there, the same solve locally (robust intrinsic or
-    plain cotangent Laplacian, one sparse LU, d right-hand sides).
-    """
     vals = np.asarray(fixed_values, np.float64).reshape(len(fixed_ids), -1)
-    try:
-        from .laplace import LaplaceBeltrami
-    except ImportError:
-        LaplaceBeltrami = None
-    if LaplaceBeltrami is not None:
-        out = LaplaceBeltrami(points, triangles, robust=robust).solve(fixed_ids, vals, region=region)
-        return np.asarray(out, np.float64).reshape(len(points), -1)
-    from scipy.sparse.linalg import splu
-
-    P = np.ascontiguousarray(points, np.float64)
-    F = np.ascontiguousarray(triangles, np.int64)
-    n = len(P)
-    L = laplacian_matrix(P, F, robust)
-    fixed = np.zeros(n, bool)
-    fixed[np.asarray(fixed_ids, np.int64)] = True
-    dom = np.zeros(n, bool)
-    dom[F.ravel()] = True
-    if region is not None:
-        dom &= np.asarray(region, bool)
-    X = np.zeros((n, vals.shape[1]))
-    X[fixed_ids] = vals
-    free = np.flatnonzero(dom & ~fixed)
-    if free.size:
-        fx = np.flatnonzero(fixed)
-        Lf = L[free]
-        A = Lf[:, free].tocsc()
-        rhs = -(Lf[:, fx] @ X[fx])
-        # symmetric positive definite: a symmetric ordering halves the fill of COLAMD
-        lu = splu(A, permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True})
-        X[free] = lu.solve(np.ascontiguousarray(rhs))
-    return X
-
-
-def laplacian_matrix(points: np.ndarray, triangles: np.ndarray, robust: bool = True):
-    """Positive semi-definite cotangent stiffness matrix (CSR).
-
-    ``robust``: libigl's intrinsic-Delaunay cotangent matrix (non-negative weights,
-    so the discrete maximum principle holds on obtuse triangles; exact for linear
-    functions on flat patches), and robust-laplacian's tufted intrinsic Laplacian
-    if that is not finite (collapsed triangles).  Otherwise the plain cotangent
-    matrix.
-    """
-    import igl
-
-    if robust:
-        L = -igl.intrinsic_delaunay_cotmatrix(points, triangles)[0]
-        if not np.all(np.isfinite(L.data)):
-            import robust_laplacian
-
-            L, _M = robust_laplacian.mesh_laplacian(points, triangles)
-    else:
-        L = -igl.cotmatrix(points, triangles)
-    return L.tocsr()
+    out = LaplaceBeltrami(points, triangles, robust=robust).solve(fixed_ids, vals, region=region)
+    return np.asarray(out, np.float64).reshape(len(points), -1)
 
 
 @dataclass
