@@ -231,3 +231,29 @@ def test_cli_dirichlet_rings_and_zero_tags(cli, tmp_path):
     r = cli("extend", src, "--arrays", "f", "--from-tags", "3", "--dirichlet-rings", "R1",
             "--ring-value", "near:0,0,0=1", "-o", tmp_path / "twice.vtp")
     assert r.code == 2 and "twice" in r.err and not (tmp_path / "twice.vtp").exists()
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000), cut=st.floats(8.0, 22.0), ring=st.floats(-5.0, 5.0))
+def test_maximum_principle_and_conditions_hold(seed, cut, ring):
+    """Whatever the data: known values kept, ring value imposed, the extension
+    bounded by its Dirichlet data (intrinsic-Delaunay weights are non-negative)."""
+    P, F = tube(nu=24, nv=31)
+    n = len(P)
+    tags = _tags_by(P, F, 2, [cut], [2, 3])
+    known = _on(F, tags, 3, n)
+    vals = np.random.default_rng(seed).normal(size=(n, 2))
+    ring0 = np.flatnonzero(np.isclose(P[:, 2], 0.0))
+    res = harmonic_extend(P, F, tags, vals, [3], rings=[RingCondition("R1", ring0, np.array([ring, -ring]))])
+    v = res.values
+    assert np.array_equal(v[known], vals[known])
+    assert np.all(v[ring0] == [ring, -ring])
+    border = known & np.isin(np.arange(n), F[tags == 2].ravel())
+    for k in range(2):
+        data = np.concatenate([vals[border, k], v[ring0, k]])
+        free = ~known
+        assert v[free, k].min() >= data.min() - 1e-9 and v[free, k].max() <= data.max() + 1e-9
