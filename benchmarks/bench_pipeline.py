@@ -29,12 +29,14 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data"
 SPEC = ROOT / "examples" / "biventricular.yaml"
 
-#: sizes for the paper's scale on the idealised wall (no trabeculae, so smaller
-#: factors than Fig. 15 to reach ~300k surface triangles and ~1M tetrahedra)
+#: sizes for the paper's scale on the idealised wall: the 300k-triangle input is
+#: remeshed to h ≈ 0.4-0.9 mm (no trabeculae here, so the surface needs fewer
+#: triangles than Fig. 15's for the ~1M tetrahedra of the paper's final mesh)
 PAPER_SCALE = {
-    "thick_alpha": "0.09", "h_thick_min": "0.25", "h_thick_max": "0.6", "h_annulus": "0.3",
-    "endo_curv": "curv:alpha=0.08,beta=-0.5,min=0.25,max=0.6",
-    "endo_thick": "thickness:alpha=0.09,min=0.25,max=0.6",
+    "thick_alpha": "0.154", "h_thick_min": "0.5", "h_thick_max": "0.92", "h_annulus": "0.4",
+    "endo_curv": "curv:alpha=0.13,beta=-0.5,min=0.42,max=0.85",
+    "endo_thick": "thickness:alpha=0.154,min=0.42,max=0.85",
+    "hausdorff": "0.03",
 }
 
 CHILD = r"""
@@ -101,7 +103,7 @@ def main() -> None:
         with tempfile.TemporaryDirectory(prefix="bench-pipeline-") as tmp:
             res = run_case(case, sets, Path(tmp))
             src = read_mesh(sets.get("input", DATA / "biv_wall.vtp"))
-            sized = read_mesh(Path(tmp) / "biv_sized.vtp")
+            sized = read_mesh(Path(tmp) / "biv_surface.vtp")
             tets = read_mesh(Path(tmp) / "biv_tets.vtu")
             res["input_triangles"] = src.n_cells
             res["surface_triangles"] = sized.n_cells
