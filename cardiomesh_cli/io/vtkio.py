@@ -27,11 +27,27 @@ class _ErrorCatcher:
         self.messages.append(str(calldata) if calldata is not None else event)
 
 
-def _silence_vtk():
-    import vtk
+class _VTK:
+    """Only the VTK modules I/O needs (``import vtk`` loads every module: ~3× slower)."""
 
-    vtk.vtkObject.GlobalWarningDisplayOff()
-    return vtk
+    def __init__(self):
+        from vtkmodules import vtkCommonCore, vtkCommonDataModel, vtkIOLegacy, vtkIOXML
+
+        for mod in (vtkCommonCore, vtkCommonDataModel, vtkIOLegacy, vtkIOXML):
+            for name in dir(mod):
+                if name.startswith(("vtk", "VTK_")):
+                    setattr(self, name, getattr(mod, name))
+
+
+_vtk_cache: list = []
+
+
+def _silence_vtk():
+    if not _vtk_cache:
+        v = _VTK()
+        v.vtkObject.GlobalWarningDisplayOff()
+        _vtk_cache.append(v)
+    return _vtk_cache[0]
 
 
 def _reader_for(path: Path, vtk):
@@ -50,7 +66,7 @@ def _reader_for(path: Path, vtk):
 
 
 def _arrays(data, n) -> dict[str, np.ndarray]:
-    from vtk.util.numpy_support import vtk_to_numpy
+    from vtkmodules.util.numpy_support import vtk_to_numpy
 
     out = {}
     for i in range(data.GetNumberOfArrays()):
@@ -78,7 +94,7 @@ def _field_data(data) -> dict:
 
 def _cell_array_blocks(cellarray):
     """(sizes, connectivity) of a vtkCellArray as numpy."""
-    from vtk.util.numpy_support import vtk_to_numpy
+    from vtkmodules.util.numpy_support import vtk_to_numpy
 
     offsets = np.array(vtk_to_numpy(cellarray.GetOffsetsArray()), dtype=np.int64)
     conn = np.array(vtk_to_numpy(cellarray.GetConnectivityArray()), dtype=np.int64)
@@ -100,7 +116,7 @@ def read_vtk(path: Path, shown: Path | None = None):
 
     shown = shown or path
     vtk = _silence_vtk()
-    from vtk.util.numpy_support import vtk_to_numpy
+    from vtkmodules.util.numpy_support import vtk_to_numpy
 
     reader = _reader_for(shown if path.suffix.lower() not in (".vtp", ".vtu", ".vtk") else path, vtk)
     catcher = _ErrorCatcher()
@@ -179,7 +195,7 @@ def read_vtk(path: Path, shown: Path | None = None):
 def write_vtk(mesh, path: Path, field_strings: dict[str, str] | None = None) -> None:
     """Write a meshio.Mesh as VTP (triangles/lines only), VTU or legacy VTK."""
     vtk = _silence_vtk()
-    from vtk.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
+    from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
 
     ext = path.suffix.lower()
     pts = vtk.vtkPoints()
