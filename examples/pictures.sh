@@ -7,8 +7,12 @@ WORK=$(mktemp -d)
 trap 'rm -rf "$WORK"' EXIT
 mkdir -p "$OUT"
 R="--size 900,600"
+cardiomesh run "$HERE/lv-muscle.yaml" -o "$WORK/lv" -q
+cardiomesh render "$WORK/lv/lv_wall.vtp" -o "$OUT/lv_muscle_wall.png" --view left --edges $R -q
+cardiomesh render "$WORK/lv/lv_thickened.vtp" -o "$OUT/lv_muscle_thickness.png" --color thickness $R -q
+cardiomesh render "$WORK/lv/lv_hexes.vtu" -o "$OUT/lv_muscle_hexes.png" --clip 0,0,0:0,1,0 --edges $R -q
 cardiomesh run "$HERE/biventricular.yaml" -o "$WORK/biv" -q
-cardiomesh render "$WORK/biv/biv_sized.vtp" -o "$OUT/biventricular_tags.png" --view top --edges $R -q
+cardiomesh render "$WORK/biv/biv_surface.vtp" -o "$OUT/biventricular_tags.png" --view top --edges $R -q
 cardiomesh render "$WORK/biv/biv_sized.vtp" -o "$OUT/biventricular_hhat.png" --color hhat $R -q
 cardiomesh render "$WORK/biv/biv_tets.vtu" -o "$OUT/biventricular_tets.png" --clip 10,0,-15:0,1,0 --edges $R -q
 cardiomesh run "$HERE/two-chambers.yaml" -o "$WORK/two" -q
