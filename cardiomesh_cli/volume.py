@@ -868,8 +868,8 @@ def _signed6(points, tets):
 
 
 def _carry_surface_point_data(s: Surface, out: VolumeMesh) -> None:
-    """Point arrays of the surface: kept on its vertices, NaN-free zero... no: only
-    arrays that can be extended are carried (floats, linearly by nearest surface value)."""
+    """Point arrays of the surface: exact on its vertices; the new interior points
+    take the value of the nearest surface vertex."""
     if not s.point_data:
         return
     from scipy.spatial import cKDTree

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
@@ -22,10 +23,12 @@ def refine_volume(mesh, array: str, alpha: float, beta: float, minimum: float, h
 def command(
     input: InputFile,
     output: Output,
-    array: Annotated[str, typer.Option("--array", help="Point array f of the mesh that drives the refinement, e.g. a distance from a region of interest (file units). Values ≤ 0 give the minimum size.", show_default=False)],
     alpha: Annotated[float, typer.Option("--alpha", help="α in h = max(m, α f^β) (units: length / f^β).", show_default=False)],
     beta: Annotated[float, typer.Option("--beta", help="β in h = max(m, α f^β) (dimensionless exponent).", show_default=False)],
     minimum: Annotated[float, typer.Option("--min", help="m in h = max(m, α f^β): the minimum mesh size (file units).", show_default=False)],
+    array: Annotated[Optional[str], typer.Option("--array", help="Point array f of the mesh that drives the refinement, e.g. a distance from a region of interest (file units). Values ≤ 0 give the minimum size.", show_default=False)] = None,
+    distance_to: Annotated[Optional[Path], typer.Option("--distance-to", help="Instead of --array: f = the distance from each point to this surface or polyline file (e.g. a valve from 'cardiomesh rings'), stored as the point array 'distance' (file units).")] = None,
+    signed: Annotated[bool, typer.Option("--signed", help="With --distance-to a closed surface: signed distance, negative inside, so the whole inside gets the minimum size.")] = False,
     hausd: Annotated[Optional[float], typer.Option("--hausd", help="Maximum distance of refined boundary faces from the input boundary (file units; default MMG's, 1% of the bounding box).")] = None,
     hgrad: Annotated[Optional[float], typer.Option("--hgrad", help="Maximum ratio of the sizes of adjacent edges (default MMG's 1.3).")] = None,
     tags_array: TagsArray = None,
@@ -39,6 +42,8 @@ def command(
     arrays are interpolated onto the new points.  The result is checked (no
     inverted or zero-volume tetrahedra, conforming, every cell tagged).
     """
+    import numpy as np
+
     from cardiomesh_cli import console
     from cardiomesh_cli.errors import InputError, MeshError
     from cardiomesh_cli.options import load_volume, require_point_array, save
@@ -47,9 +52,21 @@ def command(
     for name, v in (("--alpha", alpha), ("--beta", beta), ("--min", minimum)):
         if not v > 0:
             raise InputError(f"{name} must be positive (got {v})")
+    if (array is None) == (distance_to is None):
+        raise InputError("give exactly one of --array and --distance-to")
+    if signed and distance_to is None:
+        raise InputError("--signed needs --distance-to")
     mesh = load_volume(input, tags_array, require=("finite", "no_inverted", "no_degenerate"))
     if mesh.cell_type != "tetra":
         raise InputError("is hexahedral; refine needs tetrahedra", input)
+    if distance_to is not None:
+        from cardiomesh_cli.distance import load_reference
+
+        ref = load_reference(distance_to, signed=signed)
+        with console.step(f"distance from {mesh.n_points} points to {distance_to}"):
+            d, _ = ref.distance(mesh.points, signed=signed)
+        mesh.point_data["distance"] = np.asarray(d, np.float64)
+        array = "distance"
     require_point_array(mesh, array, input)
     with console.step(f"refining {mesh.n_cells} tetrahedra"):
         try:

@@ -104,3 +104,26 @@ def test_cli_refine_rejects(tmp_path, lv, capsys, args, message):
     rc = main(["refine", str(src), *args, "-o", str(out)])
     assert rc == 2 and not out.exists()
     assert message in capsys.readouterr().err
+
+
+def test_cli_refine_by_distance_to_a_ring(tmp_path, lv):
+    """--distance-to: f = distance to a polyline (a ring of radius 10 round the long axis at x = 9)."""
+    src = tmp_path / "lv.vtu"
+    write_mesh(lv, src)
+    t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    ring = tmp_path / "ring.csv"
+    ring.write_text("\n".join(f"9,{10 * np.cos(a):.6f},{10 * np.sin(a):.6f}" for a in t) + "\n")
+    out = tmp_path / "fine.vtu"
+    rc = main(["refine", str(src), "--distance-to", str(ring), "--alpha", "0.6", "--beta", "1", "--min", "1.0",
+               "-o", str(out)])
+    assert rc == 0
+    m = read_mesh(out)
+    assert "distance" in m.point_data and m.n_cells > 1.3 * lv.n_cells
+    # the refined tetrahedra lie along the ring: small edges near it, none far from it
+    c = m.points[m.cells].mean(axis=1)
+    r = np.hypot(c[:, 1], c[:, 2])
+    d_ring = np.hypot(c[:, 0] - 9, r - 10)
+    size = element_sizes(m.points, m.cells)
+    assert np.median(size[d_ring < 1.5]) < 1.5 * 1.0          # ≈ m at the ring
+    assert np.median(size[d_ring > 9]) > 1.6                   # far: the input's ~2 mm
+    assert m.n_cells > 1.5 * lv.n_cells
