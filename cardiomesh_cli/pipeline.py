@@ -595,13 +595,18 @@ def _step_record(pipe: Pipeline, step: Step, hashes: dict) -> dict:
     }
 
 
-def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False) -> list[Path]:
-    """Run every step in one process, then write the saved outputs into ``outdir``."""
+def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
+                 keep: str | Path | None = None) -> list[Path]:
+    """Run every step in one process, then write the saved outputs into ``outdir``
+    (and, with ``keep``, every step's output into that folder as it is made)."""
     from . import console, provenance
     from .io import atomic_write, memory_folder, write_mesh
     from .options import write_sidecar
 
     outdir = Path(outdir)
+    for folder in (outdir, Path(keep) if keep else None):
+        if folder is not None and folder.exists() and not folder.is_dir():
+            raise InputError("is a file, not a folder", folder, hint="give a folder for the outputs")
     _check_parse(pipe)
     inputs = pipe.input_files()
     for _, _, name in pipe.saved:
@@ -666,6 +671,17 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False) -> 
                     p = paths[(s.id, o)]
                     if mem.entry(p) is None and not p.exists():
                         raise InputError(f"step {s.index} ({s.id}: {s.run}) wrote no output {o!r}")
+                if keep:  # debugging: every step's output, as the command would have written it
+                    for o in s.outputs:
+                        src = paths[(s.id, o)]
+                        entry = mem.entry(src)
+                        dst = Path(keep) / src.name
+                        dst.parent.mkdir(parents=True, exist_ok=True)
+                        if entry is not None:
+                            files = write_mesh(entry.mesh, dst, provenance=entry.provenance, **entry.write_kwargs)
+                            write_sidecar(dst, entry.provenance, files)
+                        elif src.exists():
+                            atomic_write(dst, lambda tmp, src=src: shutil.copyfile(src, tmp))
                 # intermediates no later step reads and no one keeps: free them now
                 for key, last in last_use.items():
                     if last == s.index and key not in kept:

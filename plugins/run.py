@@ -24,6 +24,7 @@ def command(
     output: Annotated[Path, typer.Option("--output", "-o", help="Folder the saved outputs (and their .json provenance sidecars) are written to; created if needed.")] = Path("."),
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Check the pipeline and print the plan (steps, inputs, options, files written) without running anything.")] = False,
     json_: Annotated[bool, typer.Option("--json", help="With --dry-run: print the plan as JSON on stdout.")] = False,
+    keep_intermediates: Annotated[Optional[Path], typer.Option("--keep-intermediates", metavar="DIR", help="Also write every step's output (named STEP.EXT, with its provenance) into DIR as the pipeline goes, to inspect a pipeline; off by default (intermediates stay in memory).")] = None,
     force: Annotated[bool, typer.Option("--force", help="Allow a saved output to overwrite an input file of the pipeline.")] = False,
 ):
     """Run a pipeline: a list of cardiomesh commands (built-in or from any
@@ -56,7 +57,7 @@ def command(
         else:
             print_plan(pipe, output)
         return
-    run_pipeline(pipe, output, force=force)
+    run_pipeline(pipe, output, force=force, keep=keep_intermediates)
 
 
 plugin = Plugin(path="run", summary="Run a pipeline file: registered commands in one process on in-memory meshes.",

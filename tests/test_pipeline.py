@@ -484,3 +484,19 @@ steps:
     assert r.code == 2 and "file not found" in r.err and "missing_endo.vtp" in r.err
     assert "step 2 (boolean: connect boolean)" in r.err
     assert "merged" not in r.err and "step 1/2" not in r.err  # nothing ran
+
+
+def test_keep_intermediates_writes_every_step_and_bad_output_folder(cli, tmp_path):
+    from cardiomesh_cli.io import read_mesh
+
+    spec = write_spec(tmp_path, BASIC)
+    keep = tmp_path / "steps"
+    r = cli("run", spec, "-o", tmp_path / "o", "--keep-intermediates", keep)
+    assert r.code == 0, r.err
+    assert sorted(p.name for p in keep.iterdir() if p.suffix != ".json") == ["big.vtp", "fixed.vtu", "gmsh.msh"]
+    fixed = read_mesh(keep / "fixed.vtu")
+    assert fixed.n_points == 434  # the repaired intermediate
+    assert json.loads((keep / "fixed.vtu.json").read_text())["provenance"]["step"]["id"] == "fixed"
+    (tmp_path / "afile").write_text("x")
+    r = cli("run", spec, "-o", tmp_path / "afile")
+    assert r.code == 2 and "is a file, not a folder" in r.err
