@@ -60,3 +60,18 @@ steps:
     in: ["@lv", "@la"]
     with: {tags1: "5", tags2: "15", size: "${size}", volume-tags: "8,9,10", wall-tags: "18,19"}
     save: two_chambers.vtu
+  # The conforming fluid mesh of Fig. 11 (right) is the tetrahedral mesh of the
+  # joined mesh's inner surfaces — endocardia 6 and 16 and the inner wall 19 —
+  # with the conforming engine, so it shares its boundary triangles with the
+  # muscle.  It needs a command that takes those boundary triangles out of the
+  # volume mesh as a surface, which is not installed yet; with one it reads:
+  #
+  # - id: cavity
+  #   run: extract
+  #   in: "@joined"
+  #   with: {tags: "6,16,19"}
+  # - id: fluid
+  #   run: tetmesh
+  #   in: "@cavity"
+  #   with: {size: "${size}", volume-tag: 20, engine: conforming}
+  #   save: fluid.vtu
