@@ -522,8 +522,9 @@ def _check_parse(pipe: Pipeline) -> None:
             ctx.close()
         except usage as exc:
             prm = getattr(exc, "param", None)
-            if prm is not None and (prm.name in ref_params or prm.name in s.outputs):
-                continue
+            if prm is not None and (prm.name in ref_params or prm.name in s.outputs or (
+                    _is_argument(prm) and any(isinstance(a, Ref) for a in s.args))):
+                continue  # an in-memory file that does not exist yet
             msg = exc.format_message() if hasattr(exc, "format_message") else str(exc)
             raise InputError(f"step {s.index} ({s.id}: {s.run}): {' '.join(msg.split())}", pipe.path,
                              hint="valid options: " + ", ".join(option_names(s.cmd))) from None
