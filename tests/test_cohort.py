@@ -181,3 +181,23 @@ def test_sigkill_mid_write_leaves_no_target_and_make_rebuilds_it(tmp_path):
     # and a further make has nothing to do
     r = make(tmp_path, subjects, str(target))
     assert r.returncode == 0 and "convert" not in r.stdout
+
+
+def test_profiles_are_valid_snakemake_settings(tmp_path, subjects):
+    """The local profile runs as is; the SLURM profile's settings are valid Snakemake
+    options (checked by a dry run without the executor line, which needs the
+    snakemake-executor-plugin-slurm package on the cluster)."""
+    import yaml
+
+    slurm = yaml.safe_load((COHORT / "profiles" / "slurm" / "config.yaml").read_text())
+    assert slurm["executor"] == "slurm" and slurm["keep-going"] is True
+    assert {"slurm_partition", "runtime", "mem_mb"} <= set(slurm["default-resources"])
+    prof = tmp_path / "prof"
+    prof.mkdir()
+    (prof / "config.yaml").write_text(yaml.safe_dump({k: v for k, v in slurm.items() if k != "executor"}))
+    for profile in (prof, COHORT / "profiles" / "local"):
+        r = subprocess.run([str(BIN / "snakemake"), "-s", str(COHORT / "Snakefile"), "--profile", str(profile), "-n",
+                            "--config", f"subjects={subjects}", f"build={tmp_path / 'build'}"],
+                           capture_output=True, text=True, env=ENV, cwd=tmp_path)
+        assert r.returncode == 0, r.stderr[-500:]
+        assert "repair" in r.stdout and "tetmesh" in r.stdout
