@@ -241,6 +241,11 @@ def harmonic_array_command(
     if hi.min_quality_out <= 0:
         raise OutputRefused("result not written: a triangle collapsed", output,
                             hint="use a larger --radius or a value σ farther from the mesh size")
+    if hi.min_quality_out < 0.5 * hi.min_quality_in:
+        from cardiomesh_cli.console import warn
+
+        warn(f"{input}: the worst triangle lost more than half its quality "
+             f"({hi.min_quality_in:.3f} -> {hi.min_quality_out:.3f}); a larger --radius may help")
     _save(s, out, input, output, force, tags_array, [distance_to])
 
 

@@ -386,3 +386,25 @@ def test_cli_clip_array_remesh_keeps_tag_areas(tmp_path):
         ac, ar = area(c.points, c.triangles[c.tags == t]).sum(), area(r.points, r.triangles[r.tags == t]).sum()
         assert abs(ac - ar) / ac < 0.01
     assert triangle_quality(r.points, r.triangles).min() > 10 * triangle_quality(c.points, c.triangles).min()
+
+
+def test_cli_harmonic_array_distance_to_ring(tmp_path):
+    """harmonic-array from the command line with f = distance to a ring file."""
+    s = read_mesh(DATA / "lv_ellipsoid_endo_open.vtp")
+    rings, out = tmp_path / "r.vtp", tmp_path / "h.vtp"
+    assert run("rings", DATA / "lv_ellipsoid_endo_open.vtp", "-o", rings) == 0
+    assert run("tag", "harmonic-array", DATA / "lv_ellipsoid_endo_open.vtp", "--distance-to", rings, "--value", "6",
+               "--inside-tag", "9", "--save-array", "d", "-o", out) == 0
+    h = read_mesh(out)
+    assert h.n_points == s.n_points and np.array_equal(h.triangles, s.triangles)
+    bv = border_vertices(h, 9)
+    from cardiomesh_cli.distance import point_ring_distance
+
+    d0, _ = point_ring_distance(s.points, s.points[topology.boundary_loops(s.triangles)[0]])
+    val, _ = pl_value(h.points[bv], s, d0)
+    assert np.abs(val - 6.0).max() <= 1e-6 * s.diagonal()
+    # the open ring is kept exactly (boundary points never move)
+    ring = topology.boundary_loops(s.triangles)[0]
+    assert np.array_equal(h.points[ring], s.points[ring])
+    q0, q1 = triangle_quality(s.points, s.triangles).min(), triangle_quality(h.points, h.triangles).min()
+    assert q1 >= 0.5 * q0
