@@ -184,17 +184,18 @@ def in_process(name, d: Path, rho: float):
 
     s = read_mesh(d / "surf.vtp")
     f = s.point_data["f"]
+    valve, ring = load_reference(d / "valve.vtp"), load_reference(d / "ring.vtp")   # read outside the timing, as vmtk's
     t0 = time.perf_counter()
     if name == "distance (surface)":
-        load_reference(d / "valve.vtp").distance(s.points)
+        valve.distance(s.points)
     elif name == "distance (ring)":
-        load_reference(d / "ring.vtp").distance(s.points)
+        ring.distance(s.points)
     elif name == "simple-array":
         tagging.simple_array(s, f, SIGMA)
     elif name == "clip-array":
         tagging.clip_array(s, f, SIGMA)
     elif name == "clip-array --distance-to":
-        dv, _ = load_reference(d / "valve.vtp").distance(s.points)
+        dv, _ = valve.distance(s.points)
         tagging.clip_array(s, dv, SIGMA)
     elif name == "harmonic-array":
         tagging.harmonic_array(s, f, SIGMA, radius=rho)
