@@ -306,8 +306,8 @@ def tethex(mesh: VolumeMesh, rbs: int = 0, return_topology: bool = False):
     topo = None
     if rbs > 0 or return_topology:
         topo = hex_topology(out.cells, out.faces)
-    for _ in range(rbs):
-        out, topo = refine_by_splitting_topo(out, topo)
+    for k in range(rbs):
+        out, topo = refine_by_splitting_topo(out, topo, last=(k == rbs - 1))
     return (out, topo) if return_topology else out
 
 
@@ -428,8 +428,9 @@ def _rbs_tables():
 _RBS_EDGES, _RBS_FACES = _rbs_tables()
 
 
-def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology) -> tuple[VolumeMesh, HexTopology]:
-    """One RBS pass using (and returning) the carried topology: no sorting."""
+def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology, last: bool = False) -> tuple[VolumeMesh, HexTopology]:
+    """One RBS pass using (and returning) the carried topology: no sorting.  Ids are
+    int32 while they fit; ``last`` skips what only a further pass needs."""
     pts = mesh.points
     n = len(pts)
     hexes = np.asarray(mesh.cells, np.int64)
@@ -439,6 +440,8 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology) -> tuple[Volum
     en, fn, fe = topo.edge_nodes, topo.face_nodes, topo.face_edges
     hex_e, hex_f = topo.hex_e, topo.hex_f
     c0 = n + E + F
+    big = max(c0 + H, 2 * E + 4 * F + 6 * H, 4 * F + 12 * H)
+    idt = np.int32 if big < 2 ** 31 - 1 else np.int64
     new_pts = np.empty((c0 + H, 3))
     new_pts[:n] = pts
     new_pts[n:n + E] = 0.5 * (pts[en[:, 0]] + pts[en[:, 1]])
@@ -447,7 +450,7 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology) -> tuple[Volum
     hid = np.arange(H, dtype=np.int64)
 
     # children: the 3x3x3 lattice of each hex
-    lat = np.empty((H, 27), np.int64)
+    lat = np.empty((H, 27), idt)
     keys = []
     for i in range(3):
         for j in range(3):
@@ -509,18 +512,22 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology) -> tuple[Volum
 
     # distinct columns stacked once, then one row-wise gather into the children's layout
     ekeys = list(dict.fromkeys(t for row in _RBS_EDGES for t in row))
-    U = np.stack([edge_col(*t) for t in ekeys], axis=1)
+    U = np.empty((H, len(ekeys)), idt)
+    for i, t in enumerate(ekeys):
+        U[:, i] = edge_col(*t)
     epos = {t: i for i, t in enumerate(ekeys)}
     child_e = U[:, [epos[t] for row in _RBS_EDGES for t in row]]
     fkeys = list(dict.fromkeys(t for row in _RBS_FACES for t in row))
-    U = np.stack([face_col(*t) for t in fkeys], axis=1)
+    U = np.empty((H, len(fkeys)), idt)
+    for i, t in enumerate(fkeys):
+        U[:, i] = face_col(*t)
     fpos = {t: i for i, t in enumerate(fkeys)}
     child_f = U[:, [fpos[t] for row in _RBS_FACES for t in row]]
     del U
 
     # new edges: halves (2E), spokes (4F), inner (6H) — endpoints sorted by construction
     fid = np.arange(F, dtype=np.int64)
-    edge_nodes = np.empty((2 * E + 4 * F + 6 * H, 2), np.int64)
+    edge_nodes = np.empty((2 * E + 4 * F + 6 * H, 2), idt)
     eid = np.arange(E, dtype=np.int64)
     edge_nodes[0:2 * E:2] = np.stack([en[:, 0], n + eid], axis=1)
     edge_nodes[1:2 * E:2] = np.stack([en[:, 1], n + eid], axis=1)
@@ -528,22 +535,26 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology) -> tuple[Volum
     edge_nodes[2 * E + 4 * F:] = np.stack([n + E + hex_f, np.broadcast_to((c0 + hid)[:, None], (H, 6))], axis=2).reshape(-1, 2)
 
     # new faces: quarters (4F) and inner (12H), cyclic nodes and their edges
-    face_nodes = np.empty((4 * F + 12 * H, 4), np.int64)
-    face_edges = np.empty((4 * F + 12 * H, 4), np.int64)
+    face_nodes = np.empty((4 * F + 12 * H, 4), idt)
+    face_edges = np.empty((4 * F + 12 * H, 4), idt) if not last else np.empty((4 * F + 12 * H, 0), idt)
     qn = face_nodes[:4 * F].reshape(F, 4, 4)
-    qe = face_edges[:4 * F].reshape(F, 4, 4)
+    qe = None if last else face_edges[:4 * F].reshape(F, 4, 4)
     for p in range(4):
         pm = (p - 1) % 4
         v = fn[:, p]
         qn[:, p] = np.stack([v, n + fe[:, p], n + E + fid, n + fe[:, pm]], axis=1)
+        if last:
+            continue
         qe[:, p] = np.stack([2 * fe[:, p] + (v != en[fe[:, p], 0]), 2 * E + 4 * fid + p,
                              2 * E + 4 * fid + pm, 2 * fe[:, pm] + (v != en[fe[:, pm], 0])], axis=1)
     inn = face_nodes[4 * F:].reshape(H, 12, 4)
-    ine = face_edges[4 * F:].reshape(H, 12, 4)
+    ine = None if last else face_edges[4 * F:].reshape(H, 12, 4)
     for le in range(12):
         f1, f2 = _EDGE_FACES[le]
         e = hex_e[:, le]
         inn[:, le] = np.stack([n + e, n + E + hex_f[:, f1], c0 + hid, n + E + hex_f[:, f2]], axis=1)
+        if last:
+            continue
         ine[:, le] = np.stack([edge_col("b", le, f1), 2 * E + 4 * F + 6 * hid + f1,
                                2 * E + 4 * F + 6 * hid + f2, edge_col("b", le, f2)], axis=1)
     del cache
@@ -552,8 +563,8 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology) -> tuple[Volum
     qf = topo.quad_f
     qedge = topo.quad_e
     qchildren = np.empty((Q, 4, 4), np.int64)
-    qchild_e = np.empty((Q, 4, 4), np.int64)
-    qchild_f = np.empty((Q, 4), np.int64)
+    qchild_e = np.empty((Q, 4, 4), idt)
+    qchild_f = np.empty((Q, 4), idt)
     for i in range(4):
         im = (i - 1) % 4
         v = quads[:, i]
@@ -574,18 +585,25 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology) -> tuple[Volum
     return out, topo2
 
 
-def hex_topology_problems(mesh: VolumeMesh, topo: HexTopology) -> list[str]:
+def hex_topology_problems(mesh: VolumeMesh, topo: HexTopology, chunk: int = 1_000_000) -> list[str]:
     """Exact O(n) conformity check of a hex mesh against its carried topology: every
     hexahedron's edges and faces have the vertices their ids name, so hexes that share
     an id share that face exactly; no face in more than two hexahedra; every boundary
-    quad is the face of exactly one hexahedron."""
+    quad is the face of exactly one hexahedron.  Works in chunks (bounded memory)."""
     out = []
-    hexes = np.asarray(mesh.cells, np.int64)
-    he = _sorted_pairs(hexes[:, _HEX_EDGES[:, 0]], hexes[:, _HEX_EDGES[:, 1]])
-    if not np.array_equal(he, topo.edge_nodes[topo.hex_e]):
+    hexes = mesh.cells
+    bad_e = bad_f = False
+    for a in range(0, len(hexes), chunk):  # chunks of a million hexes
+        h = np.asarray(hexes[a:a + chunk], np.int64)
+        he = _sorted_pairs(h[:, _HEX_EDGES[:, 0]], h[:, _HEX_EDGES[:, 1]])
+        bad_e |= not np.array_equal(he, topo.edge_nodes[topo.hex_e[a:a + chunk]])
+        del he
+        hf = np.sort(h[:, _HEX_FACES], axis=2)
+        bad_f |= not np.array_equal(hf, np.sort(topo.face_nodes[topo.hex_f[a:a + chunk]], axis=2))
+        del hf
+    if bad_e:
         out.append("inconsistent hexahedron edges")
-    hf = np.sort(hexes[:, _HEX_FACES], axis=2)
-    if not np.array_equal(hf, np.sort(topo.face_nodes[topo.hex_f], axis=2)):
+    if bad_f:
         out.append("inconsistent hexahedron faces")
     use = np.bincount(topo.hex_f.ravel(), minlength=topo.n_faces)
     if (use > 2).any():
