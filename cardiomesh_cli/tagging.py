@@ -248,8 +248,10 @@ def chain_edges(edges: np.ndarray) -> list[tuple[np.ndarray, bool]]:
     return [(np.array(p, np.int64), closed) for p, closed in chains]
 
 
-def level_curve(s: Surface, f: np.ndarray, sigma: float, active: np.ndarray | None = None):
-    """Γ_CLIP = {f = σ} as segments: ``(points (k,3), segments (j,2))`` (step 1)."""
+def level_curve(s: Surface, f: np.ndarray, sigma: float, active: np.ndarray | None = None,
+                return_vertex: bool = False):
+    """Γ_CLIP = {f = σ} as segments: ``(points (k,3), segments (j,2))`` (step 1);
+    with ``return_vertex`` also a vertex of the triangle holding each segment."""
     f = np.asarray(f, np.float64)
     tris = s.triangles if active is None else s.triangles[active]
     g = f - sigma
@@ -269,7 +271,8 @@ def level_curve(s: Surface, f: np.ndarray, sigma: float, active: np.ndarray | No
     nh = hit.sum(1)
     two = nh == 2
     if not two.any():
-        return np.zeros((0, 3)), np.zeros((0, 2), np.int64)
+        empty = (np.zeros((0, 3)), np.zeros((0, 2), np.int64))
+        return empty + (np.zeros(0, np.int64),) if return_vertex else empty
     idx = np.argsort(~hit[two], axis=1, kind="stable")[:, :2]
     seg_pts = np.take_along_axis(pts[two], idx[..., None], axis=1)   # (j, 2, 3)
     # edges lying on the level (both ends zero) also belong to the curve
@@ -278,6 +281,8 @@ def level_curve(s: Surface, f: np.ndarray, sigma: float, active: np.ndarray | No
     allseg = np.concatenate([seg_pts, extra])
     pts_out = allseg.reshape(-1, 3)
     segs = np.arange(len(pts_out)).reshape(-1, 2)
+    if return_vertex:
+        return pts_out, segs, np.concatenate([tris[two][:, 0], E[..., 0][both]])
     return pts_out, segs
 
 
@@ -322,8 +327,10 @@ def fixing_point_correction(loop: np.ndarray, closed: bool, tri_keys, tri_order,
     return out, flip_tris
 
 
-def _relax_on_curve(target, ring, ring_edges, cpts, csegs, movable=None, iterations: int = 5, damping: float = 0.5):
-    """Tangential relaxation of the ring points on the polyline (cpts, csegs)."""
+def _relax_on_curve(target, ring, ring_edges, cpts, csegs, movable=None, iterations: int = 5, damping: float = 0.5,
+                    ring_comp=None, seg_comp=None):
+    """Tangential relaxation of the ring points on the polyline (cpts, csegs),
+    each kept on the curve of its own component."""
     import igl
 
     k = ring.size
@@ -344,25 +351,48 @@ def _relax_on_curve(target, ring, ring_edges, cpts, csegs, movable=None, iterati
         np.add.at(acc, nb_sum_idx[:, 1], X[nb_sum_idx[:, 0]])
         mid = acc / np.maximum(deg, 1)[:, None]
         Y = X[ok] + damping * (mid[ok] - X[ok])
-        _sq, _i, c = igl.point_mesh_squared_distance(np.ascontiguousarray(Y), V, E)
-        X[ok] = np.asarray(c)
+        if ring_comp is None:
+            _sq, _i, c = igl.point_mesh_squared_distance(np.ascontiguousarray(Y), V, E)
+            X[ok] = np.asarray(c)
+            continue
+        okid = np.flatnonzero(ok)
+        for cc in np.unique(ring_comp[okid]):   # a loop over components (few)
+            q = ring_comp[okid] == cc
+            es = E[seg_comp == cc]
+            if len(es):
+                _sq, _i, c = igl.point_mesh_squared_distance(np.ascontiguousarray(Y[q]), V, np.ascontiguousarray(es))
+                X[okid[q]] = np.asarray(c)
     return X
 
 
-def _project(X, V, F):
-    """Closest points of X on the triangles F of V: (points, triangle index, barycentric coordinates)."""
+def _project(X, V, F, qlab=None, flab=None):
+    """Closest points of X on the triangles F of V: (points, triangle index,
+    barycentric coordinates).  With component labels (``qlab`` per query,
+    ``flab`` per triangle) a point is projected only onto its own component, so
+    it never jumps to another sheet that passes close by."""
     import igl
 
-    _sq, fi, cp = igl.point_mesh_squared_distance(np.ascontiguousarray(X, np.float64), V, F)
-    fi = np.asarray(fi, np.int64)
-    cp = np.asarray(cp, np.float64)
+    X = np.ascontiguousarray(X, np.float64)
+    if qlab is not None and flab is not None and len(np.unique(flab)) > 1:
+        cp = np.empty_like(X)
+        fi = np.empty(len(X), np.int64)
+        for lab in np.unique(qlab):   # a loop over the buffer's components (few)
+            qi = np.flatnonzero(qlab == lab)
+            ti = np.flatnonzero(flab == lab)
+            _sq, f_l, c_l = igl.point_mesh_squared_distance(np.ascontiguousarray(X[qi]), V, np.ascontiguousarray(F[ti]))
+            cp[qi] = np.asarray(c_l, np.float64)
+            fi[qi] = ti[np.asarray(f_l, np.int64)]
+    else:
+        _sq, fi, cp = igl.point_mesh_squared_distance(X, V, F)
+        fi = np.asarray(fi, np.int64)
+        cp = np.asarray(cp, np.float64)
     tri = F[fi]
     bc = np.asarray(igl.barycentric_coordinates(cp, np.ascontiguousarray(V[tri[:, 0]]), np.ascontiguousarray(V[tri[:, 1]]),
                                                 np.ascontiguousarray(V[tri[:, 2]])), np.float64)
     return cp, fi, bc
 
 
-def _smooth_buffer(P, used, loc_tris, free_loc, V, F, iterations: int, damping: float = 0.5):
+def _smooth_buffer(P, used, loc_tris, free_loc, V, F, iterations: int, damping: float = 0.5, vlab=None, flab=None):
     """Damped umbrella smoothing of the free buffer points, projected back onto the
     input surface.  A point moves only where the worst of its triangles improves,
     so no triangle gets worse than before the pass."""
@@ -390,7 +420,7 @@ def _smooth_buffer(P, used, loc_tris, free_loc, V, F, iterations: int, damping: 
     q = triangle_quality(X, loc_tris)
     for _ in range(iterations):
         mean = (A @ X)[fl] / deg[fl, None]
-        prop = _project(X[fl] + damping * (mean - X[fl]), V, F)[0]
+        prop = _project(X[fl] + damping * (mean - X[fl]), V, F, None if vlab is None else vlab[fl], flab)[0]
         move = np.ones(fl.size, bool)
         base = vmin(q)
         for _inner in range(6):   # drop the moves that make any of their triangles worse
@@ -477,10 +507,21 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     ring = np.unique(delta_edges)
     info.ring_points, info.freed_points = int(ring.size), len(set(deleted))
     # step 1: Γ_CLIP; step 5: vector distance d_Δ from Γ_Δ to Γ_CLIP
-    cpts, csegs = level_curve(s, f, sigma, act)
+    cpts, csegs, cvert = level_curve(s, f, sigma, act, return_vertex=True)
     if len(csegs) == 0:
         raise InputError(f"value {sigma:g}: the level curve is empty")
-    _, target = point_polyline_distance(P0[ring], cpts, csegs)
+    # closest points on Γ_CLIP of the ring point's own connected component (a
+    # surface made of several touching sheets must not pull points across)
+    _nc_all, comp = topology.vertex_components(n, T[act])
+    seg_comp = comp[cvert]
+    target = np.empty((ring.size, 3))
+    for c in np.unique(comp[ring]):   # a loop over components (few)
+        rq = np.flatnonzero(comp[ring] == c)
+        sc = np.flatnonzero(seg_comp == c)
+        if sc.size == 0:
+            target[rq] = P0[ring[rq]]
+            continue
+        _, target[rq] = point_polyline_distance(P0[ring[rq]], cpts, csegs[sc])
     # ring points on the border of the active region (an open boundary or an
     # excluded tag) slide along that border to where Γ_CLIP crosses it, so the
     # excluded tags and the boundary rings keep their shape; without such a
@@ -510,7 +551,8 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     # squeezes its triangles); relax them along the curve: each ring point moves
     # towards the middle of its two ring neighbours and back onto Γ_CLIP
     if relax > 0:
-        target = _relax_on_curve(target, ring, delta_edges, cpts, csegs, ~rb if rb.any() else None, relax)
+        target = _relax_on_curve(target, ring, delta_edges, cpts, csegs, ~rb if rb.any() else None, relax,
+                                 ring_comp=comp[ring], seg_comp=seg_comp)
     d_delta = target - P0[ring]
     # step 4: buffer Σ_* = triangles within ρ of Γ_Δ (distance to the ring's edges)
     edge_len = np.linalg.norm(P0[zig_edges[:, 0]] - P0[zig_edges[:, 1]], axis=1)
@@ -549,20 +591,22 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     f_new = f.copy()
     V = np.ascontiguousarray(P0, np.float64)
     F = np.ascontiguousarray(sub_tris, np.int64)
+    _nc, vlab = topology.vertex_components(used.size, loc_tris)
+    flab = vlab[loc_tris[:, 0]]
     if project and free_moved.size:
-        P[free_moved] = _project(P[free_moved], V, F)[0]
+        P[free_moved] = _project(P[free_moved], V, F, vlab[remap[free_moved]], flab)[0]
     # beyond the paper: a few damped umbrella-smoothing passes of the free buffer
     # points (kept on the input surface), accepted only while the buffer's worst
     # triangle improves; the ring and Γ_0 stay fixed
     if smooth and project:
         free_loc = np.ones(used.size, bool)
         free_loc[fixed_loc] = False
-        P = _smooth_buffer(P, used, loc_tris, free_loc, V, F, smooth)
+        P = _smooth_buffer(P, used, loc_tris, free_loc, V, F, smooth, vlab=vlab, flab=flab)
         free_moved = np.setdiff1d(used[(P[used] != P0[used]).any(1)], ring)
     # step 8: update f: the input's piecewise-linear f evaluated where each moved
     # point lies on the input surface
     if free_moved.size:
-        cp, fi, bc = _project(P[free_moved], V, F)
+        cp, fi, bc = _project(P[free_moved], V, F, vlab[remap[free_moved]], flab)
         f_new[free_moved] = np.einsum("ij,ij->i", bc, f[F[fi]])
     f_new[ring] = sigma                            # Γ_Δ now lies on Γ_CLIP: f = σ there
     # step 9: tag with simple-array on the updated f; triangles with all three

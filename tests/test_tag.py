@@ -408,3 +408,20 @@ def test_cli_harmonic_array_distance_to_ring(tmp_path):
     assert np.array_equal(h.points[ring], s.points[ring])
     q0, q1 = triangle_quality(s.points, s.triangles).min(), triangle_quality(h.points, h.triangles).min()
     assert q1 >= 0.5 * q0
+
+
+def test_harmonic_array_keeps_points_on_their_own_sheet():
+    """Two nested sheets 0.2 apart (one surface, two components): no point may be
+    pulled onto the other sheet's level curve or surface."""
+    a, b = sphere(3, 10.0), sphere(3, 10.2)
+    b.points = b.points @ np.array([[0.96, -0.28, 0], [0.28, 0.96, 0], [0, 0, 1.0]])   # different vertices
+    s = Surface(np.vstack([a.points, b.points]), np.vstack([a.triangles, b.triangles + a.n_points]))
+    f = s.points[:, 0].copy()
+    out, info = harmonic_array(s, f, 3.1, inside_tag=4)
+    r = np.linalg.norm(out.points, axis=1)
+    moved = np.flatnonzero((out.points != s.points).any(1))
+    assert moved.size > 0
+    # the first sheet's points stay inside radius 10, the second's outside 10.1
+    first = moved[moved < a.n_points]
+    second = moved[moved >= a.n_points]
+    assert r[first].max() <= 10.0 + 1e-9 and r[second].min() >= 10.2 * np.cos(np.deg2rad(8)) - 1e-9
