@@ -1,0 +1,39 @@
+"""cardiomesh extract: sub-surfaces by tag and region boundaries of volume meshes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cardiomesh_cli.io import read_mesh
+from cardiomesh_cli.validate import failures
+from conftest import DATA
+
+
+def test_extract_boundary_tags_from_volume(cli, tmp_path):
+    out = tmp_path / "endo.vtp"
+    r = cli("extract", DATA / "lv_ellipsoid_wall.mesh", "-o", out, "--tags", "6")
+    assert r.code == 0, r.err
+    s = read_mesh(out)
+    assert s.n_cells == 778 and set(np.unique(s.tags)) == {6}
+    assert len(np.unique(s.triangles)) == s.n_points  # compacted
+    ref = read_mesh(DATA / "lv_ellipsoid_endo_open.vtp")
+    from cardiomesh_cli.topology import triangle_areas
+    assert triangle_areas(s.points, s.triangles).sum() == pytest.approx(triangle_areas(ref.points, ref.triangles).sum(), rel=1e-9)
+
+
+def test_extract_region_boundary_is_closed_and_keeps_face_tags(cli, tmp_path):
+    out = tmp_path / "all.vtp"
+    r = cli("extract", DATA / "lv_ellipsoid_wall.mesh", "-o", out, "--volume-tags", "8", "--require-closed")
+    assert r.code == 0, r.err
+    s = read_mesh(out)
+    assert failures(s, ["closed", "manifold", "outward"]) == []
+    assert {int(t): int(c) for t, c in zip(*np.unique(s.tags, return_counts=True))} == {5: 100, 6: 778, 7: 1296}
+
+
+def test_extract_bad_input(cli, tmp_path):
+    out = tmp_path / "x.vtp"
+    r = cli("extract", DATA / "lv_ellipsoid_wall.mesh", "-o", out, "--tags", "99")
+    assert r.code == 2 and "99" in r.err and not out.exists()
+    r = cli("extract", DATA / "lv_ellipsoid_endo_open.vtp", "-o", out, "--require-closed")
+    assert r.code == 2 and "not closed" in r.err and not out.exists()
