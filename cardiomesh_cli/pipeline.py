@@ -596,6 +596,28 @@ def _step_record(pipe: Pipeline, step: Step, hashes: dict) -> dict:
     }
 
 
+WORK_PREFIX = ".cardiomesh-run-"
+
+
+def _remove_stale_work_folders(outdir: Path) -> None:
+    """Work folders left by a killed run (its process is gone) are removed; those of a
+    run still going on in the same output folder are left alone."""
+    for d in outdir.glob(WORK_PREFIX + "*"):
+        try:
+            pid = int(d.name[len(WORK_PREFIX):].split("-", 1)[0])
+        except ValueError:
+            continue
+        if pid == os.getpid():
+            continue
+        try:
+            os.kill(pid, 0)
+            continue  # alive
+        except ProcessLookupError:
+            shutil.rmtree(d, ignore_errors=True)
+        except PermissionError:
+            continue
+
+
 def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
                  keep: str | Path | None = None) -> list[Path]:
     """Run every step in one process, then write the saved outputs into ``outdir``
@@ -619,7 +641,8 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
     usage = _exc_classes("ClickException")
     exits = _exc_classes("Exit")
     outdir.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix=".cardiomesh-run-", dir=outdir))
+    _remove_stale_work_folders(outdir)
+    work = Path(tempfile.mkdtemp(prefix=f"{WORK_PREFIX}{os.getpid()}-", dir=outdir))
     by_id = {st.id: st for st in pipe.steps}
     written: list[Path] = []
     timings = []

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from conftest import DATA, ROOT
 
@@ -500,3 +501,63 @@ def test_keep_intermediates_writes_every_step_and_bad_output_folder(cli, tmp_pat
     (tmp_path / "afile").write_text("x")
     r = cli("run", spec, "-o", tmp_path / "afile")
     assert r.code == 2 and "is a file, not a folder" in r.err
+
+
+def test_killed_run_leaves_no_output_and_its_work_folder_is_cleaned(tmp_path):
+    """SIGKILL during a step: no saved output appears (they are written only at the end);
+    the next run in the same folder removes the dead run's work folder and completes."""
+    import signal
+
+    spec = write_spec(tmp_path, f"""
+steps:
+  - id: ring
+    run: rings
+    in: {DATA}/biv_wall.vtp
+    with: {{between: "3,2"}}
+    ext: .vtp
+  - id: slow
+    run: tetmesh
+    in: {DATA}/biv_wall.vtp
+    with: {{size: 2.0}}
+    save: tets.vtu
+""")
+    out = tmp_path / "o"
+    proc = subprocess.Popen([sys.executable, "-m", "cardiomesh_cli", "run", str(spec), "-o", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    for line in proc.stderr:  # progress lines, one per finished step
+        if line.startswith(b"step 1/2 ring"):
+            break  # step 1 done, step 2 (seconds of meshing) running
+    assert proc.poll() is None
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    stale = list(out.glob(".cardiomesh-run-*"))
+    assert len(stale) == 1 and not (out / "tets.vtu").exists()
+    r = subprocess.run([sys.executable, "-m", "cardiomesh_cli", "run", str(spec), "-o", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["tets.vtu", "tets.vtu.json"]
+
+
+@settings(max_examples=8, deadline=None)
+@given(st.lists(st.sampled_from([0.5, 2.0, 3.0, -1.0]), min_size=1, max_size=4))
+def test_chained_steps_in_memory_equal_the_composition(tmp_path_factory, factors):
+    """Invariant: a chain of convert --scale steps run in memory gives the input scaled
+    by the product of the factors (options reach each step, outputs feed the next)."""
+    from cardiomesh_cli.io import read_mesh
+    from cardiomesh_cli.pipeline import load_pipeline, run_pipeline
+    from cardiomesh_cli import console
+
+    tmp = tmp_path_factory.mktemp("chain")
+    steps = [f"  - id: s0\n    run: convert\n    in: {WALL}\n    with: {{scale: {factors[0]}}}"]
+    for i, f in enumerate(factors[1:], 1):
+        steps.append(f"  - id: s{i}\n    run: convert\n    in: \"@s{i - 1}\"\n    with: {{scale: {f}}}")
+    spec = write_spec(tmp, "steps:\n" + "\n".join(steps) + "\n")
+    console.set_quiet(True)
+    try:
+        written = run_pipeline(load_pipeline(spec), tmp / "o")
+    finally:
+        console.set_quiet(False)
+    assert [p.name for p in written] == [f"s{len(factors) - 1}.vtu"]
+    a, b = read_mesh(WALL), read_mesh(written[0])
+    assert np.allclose(b.points, a.points * np.prod(factors), rtol=1e-12, atol=1e-12)
+    assert (b.triangles == a.triangles).all() and (b.tags == a.tags).all()
