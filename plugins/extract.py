@@ -12,7 +12,8 @@ from cardiomesh_cli import Plugin
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
-def extract_tags(mesh, tags: list[int] | None = None, volume_tags: list[int] | None = None):
+def extract_tags(mesh, tags: list[int] | None = None, volume_tags: list[int] | None = None,
+                 exclude_tags: list[int] | None = None):
     """Sub-surface made of the faces with ``tags`` (all faces when None).
 
     For a volume mesh, ``volume_tags`` instead selects the boundary of the union
@@ -25,6 +26,9 @@ def extract_tags(mesh, tags: list[int] | None = None, volume_tags: list[int] | N
     from cardiomesh_cli.errors import InputError
     from cardiomesh_cli.mesh import Surface, VolumeMesh
 
+    if exclude_tags:
+        s = extract_tags(mesh, tags, volume_tags)
+        return s.select_cells(~np.isin(s.with_tags_or(0), exclude_tags))
     if isinstance(mesh, Surface):
         if volume_tags:
             raise InputError("--volume-tags needs a volume mesh")
@@ -66,21 +70,24 @@ def command(
     output: Output,
     tags: Annotated[Optional[str], typer.Option("--tags", help="Comma-separated surface tags to keep (default: all boundary faces).")] = None,
     volume_tags: Annotated[Optional[str], typer.Option("--volume-tags", help="Comma-separated volume tags: extract the boundary of these regions of a tetrahedral mesh instead.")] = None,
+    exclude_tags: Annotated[Optional[str], typer.Option("--exclude-tags", help="Comma-separated tags to leave out (e.g. remove a valve-orifice tag to reopen it).")] = None,
     require_closed: Annotated[bool, typer.Option("--require-closed", help="Refuse to write the result unless it is a closed surface (e.g. to mesh it next).")] = False,
     tags_array: TagsArray = None,
     force: Force = False,
 ):
     """Extract the surface made of the chosen tags: from a volume mesh its boundary
-    faces (or the boundary of chosen volume regions), from a surface a sub-surface.
-    Points are compacted; tags and point arrays are kept."""
+    faces (or the boundary of chosen volume regions), from a surface a sub-surface
+    (--exclude-tags removes tags, e.g. to reopen an orifice).  Points are
+    compacted; tags and point arrays are kept."""
     from cardiomesh_cli.errors import InputError
     from cardiomesh_cli.options import load_mesh, parse_int_list, require_tags_exist, save
 
     mesh = load_mesh(input, tags_array)
     t = parse_int_list(tags, "--tags")
     vt = parse_int_list(volume_tags, "--volume-tags")
-    require_tags_exist(mesh, t + vt, input)
-    surf = extract_tags(mesh, t or None, vt or None)
+    ex = parse_int_list(exclude_tags, "--exclude-tags")
+    require_tags_exist(mesh, t + vt + ex, input)
+    surf = extract_tags(mesh, t or None, vt or None, ex or None)
     if surf.n_cells == 0:
         raise InputError("nothing to extract: no faces with the chosen tags", input)
     reqs = ["manifold"] + (["closed"] if require_closed else [])

@@ -37,3 +37,11 @@ def test_extract_bad_input(cli, tmp_path):
     assert r.code == 2 and "99" in r.err and not out.exists()
     r = cli("extract", DATA / "lv_ellipsoid_endo_open.vtp", "-o", out, "--require-closed")
     assert r.code == 2 and "not closed" in r.err and not out.exists()
+
+
+def test_exclude_tags_reopens_a_cap(cli, tmp_path):
+    out = tmp_path / "open.vtp"
+    r = cli("extract", DATA / "lv_ellipsoid_endo_closed.vtp", "-o", out, "--exclude-tags", "101")
+    assert r.code == 0, r.err
+    d = cli("info", out, "--json").json()
+    assert [t["tag"] for t in d["tags"]] == [6] and len(d["rings"]) == 1 and d["rings"][0]["points"] == 20
