@@ -9,11 +9,12 @@
 # annuli (5 and 15) are paired ring by ring, the two walls between the rings are
 # made by the surface connection (tags 18 outer, 19 inner), the closed surface
 # between them is meshed and the three meshes are merged.
-# Result volume tags: 8 ventricle, 9 atrium, 10 connecting ring of tissue.
+# Result volume tags: 8 ventricle, 9 atrium, 10 connecting ring of tissue;
+# then the conforming fluid mesh of the blood pool inside (volume tag 20).
 #
 #   cardiomesh run examples/two-chambers.yaml -o out/two --set size=1.5
 name: two-chambers
-description: two single-chamber muscle meshes joined by mesh-connection (conforming, three volume tags)
+description: two single-chamber muscle meshes joined by mesh-connection (conforming, three volume tags), and the conforming fluid mesh of their inner surfaces
 vars:
   size: 2.5          # edge length of every mesh (mm)
   atrium_cut: 9.0    # the atrium cap is cut at x = +atrium_cut, then mirrored to x = -atrium_cut
@@ -60,18 +61,19 @@ steps:
     in: ["@lv", "@la"]
     with: {tags1: "5", tags2: "15", size: "${size}", volume-tags: "8,9,10", wall-tags: "18,19"}
     save: two_chambers.vtu
-  # The conforming fluid mesh of Fig. 11 (right) is the tetrahedral mesh of the
-  # joined mesh's inner surfaces — endocardia 6 and 16 and the inner wall 19 —
-  # with the conforming engine, so it shares its boundary triangles with the
-  # muscle.  It needs a command that takes those boundary triangles out of the
-  # volume mesh as a surface, which is not installed yet; with one it reads:
-  #
-  # - id: cavity
-  #   run: extract
-  #   in: "@joined"
-  #   with: {tags: "6,16,19"}
-  # - id: fluid
-  #   run: tetmesh
-  #   in: "@cavity"
-  #   with: {size: "${size}", volume-tag: 20, engine: conforming}
-  #   save: fluid.vtu
+  # The conforming fluid mesh of Fig. 11 (right): the joined mesh's inner
+  # boundary — endocardia 6 and 16 and the inner connection wall 19 — is one
+  # closed surface (each chamber is a cup closed at its apex), so no cap is
+  # needed.  Its triangles are exactly the muscle's inner boundary triangles;
+  # the conforming engine keeps every one of them, so the fluid mesh (volume tag
+  # 20) and the muscle mesh share the wall triangle for triangle.
+  - id: cavity
+    run: extract
+    in: "@joined"
+    with: {tags: "6,16,19", require-closed: true}
+    save: cavity.vtp
+  - id: fluid
+    run: tetmesh
+    in: "@cavity"
+    with: {size: "${size}", volume-tag: 20, engine: conforming}
+    save: fluid.vtu

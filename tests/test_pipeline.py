@@ -353,6 +353,43 @@ def test_paper_two_chambers_mesh_connection(cli, tmp_path):
     for t in (6, 7, 16, 17, 18, 19):
         faces = m.faces[m.face_tags == t]
         assert all(tuple(sorted(f)) in key for f in faces.tolist()), t
+    # Fig. 11 (right): the fluid mesh of the inner surfaces 6, 16, 19 — closed without
+    # caps (both chambers are cups), conforming with the muscle: its boundary triangles
+    # are the muscle's inner boundary triangles, vertex coordinates bit-identical
+    from cardiomesh_cli import topology
+
+    cav = read_mesh(out / "cavity.vtp")
+    assert failures(cav, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
+    fluid = read_mesh(out / "fluid.vtu")
+    assert failures(fluid, ["no_inverted", "conforming", "tagged"]) == []
+    assert set(map(int, fluid.volume_tags)) == {20} and set(map(int, fluid.face_tags)) == {6, 16, 19}
+
+    def tri_keys(points, tris):
+        c = points[tris]                                   # (n, 3, 3) exact coordinates
+        c = np.sort(c.view([("x", float), ("y", float), ("z", float)]).reshape(len(tris), 3), axis=1)
+        return {r.tobytes() for r in c}
+
+    inner = m.faces[np.isin(m.face_tags, [6, 16, 19])]
+    assert all(tuple(sorted(f)) in key for f in inner.tolist())   # on the muscle's boundary
+    fb, bad = topology.tet_boundary_faces(fluid.cells)
+    assert bad.size == 0 and len(fb) == len(inner) == fluid.n_faces
+    assert tri_keys(fluid.points, fb) == tri_keys(m.points, inner)
+    for t in (6, 16, 19):  # tag by tag, too
+        assert tri_keys(fluid.points, fluid.faces[fluid.face_tags == t]) == \
+            tri_keys(m.points, m.faces[m.face_tags == t]), t
+    # the blood pool: what the closed inner surface encloses, all of it meshed
+    assert topology.tet_volumes(fluid.points, fluid.cells).sum() == pytest.approx(
+        abs(topology.signed_volume(cav.points, cav.triangles)), rel=1e-9)
+    # fluid and muscle touch only on that wall: every fluid vertex is a wall's thickness
+    # away from the muscle's outer surfaces
+    from cardiomesh_cli.distance import point_surface_distance
+
+    outer_wall = m.boundary_surface()
+    outer_wall = outer_wall.select_cells(np.isin(outer_wall.tags, [7, 17, 18]))  # epicardia, outer wall
+    used = fluid.points[np.unique(fluid.cells)]
+    assert len(used) == fluid.n_points
+    d, _, _ = point_surface_distance(used, outer_wall.points, outer_wall.triangles)
+    assert d.min() > 1.0
 
 
 def test_paper_left_heart_fluid(cli, tmp_path):
