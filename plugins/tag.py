@@ -209,6 +209,7 @@ def harmonic_array_command(
     value: Value = None,
     radius: Annotated[Optional[float], typer.Option("--radius", help="Buffer radius ρ (file units, e.g. mm): points farther than ρ from the tag boundary do not move. Default: 3 median edge lengths of the boundary.", show_default=False)] = None,
     smooth_iterations: Annotated[int, typer.Option("--smooth-iterations", help="Damped smoothing passes of the moved buffer points (kept on the input surface, accepted only while the worst triangle improves); 0 = the paper's plain harmonic map.")] = 5,
+    min_quality_ratio: Annotated[float, typer.Option("--min-quality-ratio", help="Refuse to write when the worst triangle quality (4√3·area/Σ edge², 1 = equilateral) falls below this fraction of the input's; 0 = never refuse.")] = 0.5,
     relax_iterations: Annotated[int, typer.Option("--relax-iterations", help="Passes that even out the boundary points along the exact level curve (they stay on it) before the harmonic extension; 0 = the paper's closest points.")] = 5,
     inside_tag: InsideTag = 2,
     outside_tag: OutsideTag = None,
@@ -241,11 +242,10 @@ def harmonic_array_command(
     if hi.min_quality_out <= 0:
         raise OutputRefused("result not written: a triangle collapsed", output,
                             hint="use a larger --radius or a value σ farther from the mesh size")
-    if hi.min_quality_out < 0.5 * hi.min_quality_in:
-        from cardiomesh_cli.console import warn
-
-        warn(f"{input}: the worst triangle lost more than half its quality "
-             f"({hi.min_quality_in:.3f} -> {hi.min_quality_out:.3f}); a larger --radius may help")
+    if hi.min_quality_out < min_quality_ratio * hi.min_quality_in:
+        raise OutputRefused(f"result not written: the worst triangle quality fell from {hi.min_quality_in:.3f} "
+                            f"to {hi.min_quality_out:.3f} (below --min-quality-ratio {min_quality_ratio:g})", output,
+                            hint="σ may be finer than the mesh (use clip-array), or try a larger --radius")
     _save(s, out, input, output, force, tags_array, [distance_to])
 
 

@@ -425,3 +425,21 @@ def test_harmonic_array_keeps_points_on_their_own_sheet():
     first = moved[moved < a.n_points]
     second = moved[moved >= a.n_points]
     assert r[first].max() <= 10.0 + 1e-9 and r[second].min() >= 10.2 * np.cos(np.deg2rad(8)) - 1e-9
+
+
+def test_cli_harmonic_array_refuses_collapse(tmp_path):
+    """σ finer than the mesh (a 2 mm band on 3 mm triangles): refused, nothing written."""
+    s = read_mesh(DATA / "biv_wall.vtp")
+    from cardiomesh_cli.distance import point_polyline_distance, ring_segments
+
+    curves = [c for t in (1, 3, 4) for c in tag_border_curves(s, 2, t)]
+    pts = np.vstack([c.points for c in curves])
+    offs = np.cumsum([0] + [len(c.points) for c in curves])
+    segs = np.vstack([ring_segments(len(c.points)) + o for c, o in zip(curves, offs)])
+    s.point_data["d"], _ = point_polyline_distance(s.points, pts, segs)
+    s.tags = None
+    src, out = tmp_path / "s.vtp", tmp_path / "h.vtp"
+    write_mesh(s, src)
+    assert run("tag", "harmonic-array", src, "--array", "d", "--value", "1", "-o", out) == 2
+    assert not out.exists()
+    assert run("tag", "harmonic-array", src, "--array", "d", "--value", "1", "--min-quality-ratio", "0", "-o", out) == 0
