@@ -90,7 +90,10 @@ def out_facts(path, tags_array=None):
     try:
         s = read_mesh(path, tags_array)
     except Exception:  # noqa: BLE001 - a benchmark reports, it does not fail
-        return "unreadable"
+        try:
+            s = read_mesh(path)   # vmtk drops the tags array on some outputs
+        except Exception:  # noqa: BLE001
+            return "unreadable"
     q = float(triangle_quality(s.points, s.triangles).min())
     bad = failures(s, ["manifold", "no_degenerate"])
     return f"{s.n_cells:,} tris, min q {q:.2f}" + (f", {bad[0][:40]}" if bad else "")
@@ -102,6 +105,8 @@ def main(argv=None):
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per command (cardiomesh and vmtk)")
     ap.add_argument("--only", default="", help="comma-separated: remesh, surfaces, boolean, harmonic")
     ap.add_argument("--vmtk-max", default="100k", help="largest size at which vmtk is run")
+    ap.add_argument("--commands-only", action="store_true",
+                    help="skip the in-process algorithm timings (MMG direct is still run for remesh)")
     args = ap.parse_args(argv)
     from rich.console import Console
     from rich.table import Table
@@ -131,12 +136,14 @@ def main(argv=None):
                 t_cmd, err = timed(CARDIOMESH + ["remesh", str(d / "epi.vtp"), "--size", f"{h:.5f}", "-o",
                                                  str(d / "o_remesh.vtp")], args.timeout, env)
                 t0 = time.perf_counter()
-                remesh_surface(s, h)
-                t_alg = time.perf_counter() - t0
+                if not args.commands_only:
+                    remesh_surface(s, h)
+                t_alg = time.perf_counter() - t0 if not args.commands_only else None
                 t0 = time.perf_counter()
                 mmgs_remesh(s.points, s.triangles, s.tags, h, hausdorff=0.1 * h, gradation=1.3)
                 t_mmg = time.perf_counter() - t0
-                rows.append(("remesh", t_cmd, err, t_alg, t_mmg, f"{t_alg / t_mmg:.2f}× MMG direct",
+                rows.append(("remesh", t_cmd, err, t_alg, t_mmg,
+                             f"{(t_alg or t_cmd) / t_mmg:.2f}× MMG direct" + ("" if t_alg else " (command)"),
                              out_facts(d / "o_remesh.vtp") if t_cmd else "", f"h = {h:.3f}"))
                 if vpy and n <= vmax:
                     t_vm, verr = timed([vpy, "-m", "vmtk.vmtksurfaceremeshing", "-ifile", str(d / "epi.vtp"),
@@ -157,8 +164,9 @@ def main(argv=None):
                 from cardiomesh_cli.rings import extract_rings
 
                 t0 = time.perf_counter()
-                surface_connection(a, extract_rings(a)[0], b, extract_rings(b)[0], 3)
-                t_alg = time.perf_counter() - t0
+                if not args.commands_only:
+                    surface_connection(a, extract_rings(a)[0], b, extract_rings(b)[0], 3)
+                t_alg = time.perf_counter() - t0 if not args.commands_only else None
                 rows.append(("connect surfaces", t_cmd, err, t_alg, None, "",
                              out_facts(d / "o_surf.vtp") if t_cmd else "", "result check incl. self-intersections"))
                 if vpy and n <= vmax:
@@ -179,8 +187,9 @@ def main(argv=None):
                                                  "--op", "difference", "--clip-distance", f"{2 * h:.5f}", "--size",
                                                  f"{h:.5f}", "-o", str(d / "o_bool.vtp")], args.timeout, env)
                 t0 = time.perf_counter()
-                boolean_connection(s1, s2, "difference", 2 * h, h)
-                t_alg = time.perf_counter() - t0
+                if not args.commands_only:
+                    boolean_connection(s1, s2, "difference", 2 * h, h)
+                t_alg = time.perf_counter() - t0 if not args.commands_only else None
                 rows.append(("connect boolean", t_cmd, err, t_alg, None, "",
                              out_facts(d / "o_bool.vtp") if t_cmd else "", f"h = {h:.3f}, ε = 2h"))
                 if vpy and n <= vmax:
@@ -206,8 +215,9 @@ def main(argv=None):
                                                  "--registration", "icp", "--size", f"{h:.5f}", "-o",
                                                  str(d / "o_harm.vtp")], args.timeout, env)
                 t0 = time.perf_counter()
-                harmonic_connection(tin, ref, registration="icp", size=h)
-                t_alg = time.perf_counter() - t0
+                if not args.commands_only:
+                    harmonic_connection(tin, ref, registration="icp", size=h)
+                t_alg = time.perf_counter() - t0 if not args.commands_only else None
                 rows.append(("connect harmonic", t_cmd, err, t_alg, None, "",
                              out_facts(d / "o_harm.vtp") if t_cmd else "", f"h = {h:.3f}"))
                 if vpy and n <= vmax:
