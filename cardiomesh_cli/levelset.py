@@ -27,6 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .topology import edge_info as edge_info_sorted  # noqa: F401  (one sort-based implementation)
+from .topology import unique_sorted  # noqa: F401
+
 from .mesh import Surface
 
 DEFAULT_SNAP = 1e-3
@@ -43,57 +46,11 @@ class Cut:
     on_level: np.ndarray     # bool per output point: lies on the level (new or snapped)
 
 
-def unique_sorted(x: np.ndarray, return_inverse: bool = False, return_counts: bool = False):
-    """``np.unique`` of a 1-D integer array by one argsort (numpy 2.4's hash-based
-    unique is ~30x slower on millions of ids)."""
-    x = np.asarray(x).ravel()
-    if x.size == 0:
-        out = [x.copy()]
-        if return_inverse:
-            out.append(np.zeros(0, np.int64))
-        if return_counts:
-            out.append(np.zeros(0, np.int64))
-        return out[0] if len(out) == 1 else tuple(out)
-    if not (return_inverse or return_counts):
-        xs = np.sort(x)
-        return xs[np.r_[True, xs[1:] != xs[:-1]]]
-    order = np.argsort(x, kind="stable")
-    xs = x[order]
-    first = np.r_[True, xs[1:] != xs[:-1]]
-    out = [xs[first]]
-    if return_inverse:
-        inv = np.empty(x.size, np.int64)
-        inv[order] = np.cumsum(first) - 1
-        out.append(inv)
-    if return_counts:
-        idx = np.flatnonzero(first)
-        out.append(np.diff(np.r_[idx, x.size]))
-    return tuple(out)
-
-
 def used_vertices(tris: np.ndarray, n_points: int) -> np.ndarray:
     """Sorted ids of the vertices used by ``tris`` (a mask, no sort)."""
     m = np.zeros(n_points, bool)
     m[np.asarray(tris).ravel()] = True
     return np.flatnonzero(m)
-
-
-def edge_info_sorted(tris: np.ndarray):
-    """:func:`cardiomesh_cli.topology.edge_info` by one argsort (fast on millions of triangles)."""
-    from .topology import EdgeInfo, halfedges
-
-    he = halfedges(np.asarray(tris, np.int64))
-    if len(he) == 0:
-        z = np.zeros((0, 2), np.int64)
-        return EdgeInfo(z, np.zeros(0, np.int64), np.zeros(0, bool), np.zeros(0, np.int64))
-    lo = np.minimum(he[:, 0], he[:, 1])
-    hi = np.maximum(he[:, 0], he[:, 1])
-    n = int(hi.max()) + 1
-    uniq, inv, counts = unique_sorted(lo * n + hi, return_inverse=True, return_counts=True)
-    forward = (he[:, 0] < he[:, 1]).astype(np.int64)
-    fsum = np.bincount(inv, weights=forward, minlength=len(uniq))
-    inconsistent = (counts == 2) & (fsum != 1)
-    return EdgeInfo(np.stack([uniq // n, uniq % n], 1), counts, inconsistent, inv)
 
 
 def _quality(P0, P1, P2):

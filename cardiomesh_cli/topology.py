@@ -24,6 +24,34 @@ class EdgeInfo:
         return self.edges[self.counts > 2]
 
 
+def unique_sorted(x: np.ndarray, return_inverse: bool = False, return_counts: bool = False):
+    """``np.unique`` of a 1-D integer array by one argsort (numpy 2.4's hash-based
+    unique is ~30x slower on millions of ids)."""
+    x = np.asarray(x).ravel()
+    if x.size == 0:
+        out = [x.copy()]
+        if return_inverse:
+            out.append(np.zeros(0, np.int64))
+        if return_counts:
+            out.append(np.zeros(0, np.int64))
+        return out[0] if len(out) == 1 else tuple(out)
+    if not (return_inverse or return_counts):
+        xs = np.sort(x)
+        return xs[np.r_[True, xs[1:] != xs[:-1]]]
+    order = np.argsort(x, kind="stable")
+    xs = x[order]
+    first = np.r_[True, xs[1:] != xs[:-1]]
+    out = [xs[first]]
+    if return_inverse:
+        inv = np.empty(x.size, np.int64)
+        inv[order] = np.cumsum(first) - 1
+        out.append(inv)
+    if return_counts:
+        idx = np.flatnonzero(first)
+        out.append(np.diff(np.r_[idx, x.size]))
+    return tuple(out)
+
+
 def halfedges(tris: np.ndarray) -> np.ndarray:
     """(3m, 2) directed half-edges: (v0,v1), (v1,v2), (v2,v0) of each triangle."""
     return tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
@@ -38,7 +66,7 @@ def edge_info(tris: np.ndarray) -> EdgeInfo:
     hi = np.maximum(he[:, 0], he[:, 1])
     n = int(hi.max()) + 1
     key = lo * n + hi
-    uniq, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
+    uniq, inv, counts = unique_sorted(key, return_inverse=True, return_counts=True)
     forward = (he[:, 0] < he[:, 1]).astype(np.int64)
     fsum = np.bincount(inv, weights=forward, minlength=len(uniq))
     # an edge shared by two triangles is consistent iff they traverse it in opposite directions
