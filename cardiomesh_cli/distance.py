@@ -373,9 +373,13 @@ def _vtk_counts(path: Path) -> tuple[int, int]:
 def load_reference(path, tags_array: str | None = None, signed: bool = False) -> Reference:
     """A reference for distances: a surface file, or a line file (VTP/VTK lines,
     CSV of ordered points)."""
+    from .io import memory_entry
     from .options import load_surface
 
     path = Path(path)
+    reqs = ("finite", "no_degenerate", "oriented") if signed else ("finite",)
+    if memory_entry(path) is not None:  # a mesh made by an earlier pipeline step
+        return Reference(path, surface=load_surface(path, tags_array, require=reqs))
     if not path.exists():
         raise InputError("no such file", path)
     ext = path.suffix.lower()
@@ -387,7 +391,6 @@ def load_reference(path, tags_array: str | None = None, signed: bool = False) ->
         if npoly == 0 and nline > 0:
             pts, segs, _ = read_polylines(path)
             return Reference(path, points=pts, segments=segs)
-    reqs = ("finite", "no_degenerate", "oriented") if signed else ("finite",)
     s = load_surface(path, tags_array, require=reqs)
     return Reference(path, surface=s)
 

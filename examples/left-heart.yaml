@@ -1,43 +1,107 @@
-# Section 3.3 of Fedele & Quarteroni, the atrium part: a left-heart fluid mesh
-# from the left-ventricular and left-atrial endocardia, divided by a gap.
+# Section 3.3 / Fig. 16 of Fedele & Quarteroni: a fluid-dynamics mesh of the left
+# heart from three separate inner surfaces — the LV endocardium, the aortic root
+# (AR) and the LA endocardium — divided by small gaps.
 #
-# The samples: lv-open (the LV endocardium, tag 1, open at its base ring) and
-# atrium-open (the LA endocardium, tag 2, its ring facing the LV's across a
-# 3 mm gap, tilted by 8 degrees).  The surface-connection joins the two rings
-# with a band of n1 + n2 triangles (tag 3), the band alone is remeshed to the
-# target size (the endocardia stay exactly as they are, so the result still
-# conforms with them), and the closed blood pool is meshed conformingly
-# (volume tag 10).
+# The ventricle (lv-open, tag 1) has a single orifice at its base (x = -6,
+# radius 9.6 mm) where both the mitral valve and the aortic root attach.  The
+# aortic root is the tube sample (radius 3 mm) placed by 'transform
+# --align-ring' 1 mm beyond the orifice, off-centre (z = +5) and tilted by 25
+# degrees; the atrium (atrium-open, tag 2, its ring 3.6 mm in radius and its
+# body wider) is placed 2 mm in front of the mitral orifice made below.
 #
-# The aortic-root steps of Section 3.3 (connect the LV with the aortic root,
-# reopen the mitral orifice by a signed-distance clip) need an aortic root
-# placed on the ventricle's outflow, which the bundled samples do not provide.
+#   a) the three surfaces;  b) surface-connection LV + AR: the band (tag 3)
+#   caps the mitral part of the orifice;  c) the band remeshed, the LV and the
+#   AR told apart by connectivity (AR -> tag 4);  d) the mitral orifice
+#   reopened: the band is clipped exactly where the signed distance to a
+#   sphere of radius 3.6 mm centred on it is zero (tag 9), and tag 9 is removed;
+#   e) surface-connection to the atrium (band tag 5), the aortic outlet capped
+#   with a flat fan over its own ring (tag 6), band and cap remeshed;  f) the
+#   conforming fluid mesh (volume tag 10).
+# Tags: 1 LV, 2 LA, 3 LV-AR band, 4 AR, 5 mitral band (LV-LA), 6 aortic outlet.
 #
-#   cardiomesh run examples/left-heart.yaml -o out/left-heart --set size=1.0
+#   cardiomesh run examples/left-heart.yaml -o out/left-heart --set size=0.8
 name: left-heart
-description: LV and LA endocardia joined by surface-connection, the band remeshed, fluid tetrahedral mesh
+description: LV + aortic root surface-connection, mitral orifice reopened by a signed-distance clip, atrium connected, fluid tetrahedral mesh
 vars:
-  size: 1.5        # edge length inside the blood pool (mm)
-  band_tag: 3
+  size: 1.0          # edge length of the bands, the outlet cap and inside the blood pool (mm)
+  mitral_radius: 3.6 # radius of the sphere that cuts the mitral orifice (mm)
 steps:
+  # a) the three inner surfaces
   - id: lv
     run: sample
     in: lv-open
-  - id: la
+    with: {param: "r_short=10,r_long=22,size=1.5"}
+  - id: ar_tube
+    run: sample
+    in: tube
+    with: {param: "radius=3,length=15,size=1.0"}
+  - id: ar            # its ring at z = 0 (normal +z, into the tube) onto the LV orifice
+    run: transform
+    in: "@ar_tube"
+    with: {align-ring: "near:0,0,0", to: "-7,0,5:-0.9063,0,0.4226"}
+  - id: la_sample
     run: sample
     in: atrium-open
-  - id: joined
+    with: {param: "r_short=5.5,r_long=8,cut=6,size=1.0"}
+  # b) LV + AR: the band also caps the mitral part of the orifice
+  - id: lv_ar
     run: connect surfaces
-    in: ["@lv", "@la"]
-    with: {tag: "${band_tag}"}
-    save: lv_la_connected.vtp
-  - id: band
+    in: ["@lv", "@ar"]
+    with: {ring2: "near:-7,0,5", tag: 3}
+    save: lv_ar_connected.vtp
+  # c) the band remeshed, LV and AR told apart
+  - id: lv_ar_band
     run: remesh
-    in: "@joined"
-    with: {tags: "${band_tag}", size: "${size}"}
-    save: lv_la.vtp
+    in: "@lv_ar"
+    with: {tags: "3", size: "${size}"}
+  - id: lv_ar_tagged
+    run: tag connectivity
+    in: "@lv_ar_band"
+    with: {offset: 4}
+  # d) the mitral orifice reopened by a signed-distance clip of the band
+  - id: shell
+    run: sample
+    in: shell
+    with: {param: "inner_radius=1,outer_radius=${mitral_radius},size=0.6"}
+  - id: sphere0
+    run: extract
+    in: "@shell"
+    with: {tags: "2", require-closed: true}
+  - id: sphere
+    run: transform
+    in: "@sphere0"
+    with: {translate: "-7,0,-4.3"}
+    save: mitral_sphere.vtp
+  - id: clipped
+    run: tag clip-array
+    in: "@lv_ar_tagged"
+    with: {distance-to: "@sphere", signed: true, value: 0, inside-tag: 9, exclude-tags: "1,4"}
+  - id: reopened
+    run: extract
+    in: "@clipped"
+    with: {exclude-tags: "9"}
+    save: lv_ar_reopened.vtp
+  # e) the atrium in front of the mitral orifice, connected; the aortic outlet capped
+  - id: la            # its ring 2 mm out along the mitral ring's normal, facing it
+    run: transform
+    in: "@la_sample"
+    with: {align-ring: "R1", to: "-8.95,0,-4.27:-0.984,0,-0.179"}
+  - id: left_heart
+    run: connect surfaces
+    in: ["@reopened", "@la"]
+    with: {ring1: "near:-7,0,-4.3", tag: 5}
+  - id: capped
+    run: cap
+    in: "@left_heart"
+    with: {tag: 6, require-closed: true}
+  - id: surface
+    run: remesh
+    in: "@capped"
+    with: {tags: "3,5,6", size: "${size}"}
+    save: left_heart.vtp
+  # f) the fluid mesh
   - id: fluid
     run: tetmesh
-    in: "@band"
+    in: "@surface"
     with: {size: "${size}", volume-tag: 10, engine: conforming}
     save: fluid.vtu

@@ -393,9 +393,12 @@ def test_paper_two_chambers_mesh_connection(cli, tmp_path):
 
 
 def test_paper_left_heart_fluid(cli, tmp_path):
-    """Section 3.3 (atrium part): LV and LA joined by the surface connection into one
-    closed blood-pool surface, then a conforming fluid mesh of it."""
-    from cardiomesh_cli import samples, topology
+    """Section 3.3 / Fig. 16: LV + aortic root by surface-connection (the band also caps
+    the mitral part of the LV's single orifice), band remeshed, LV and AR told apart by
+    connectivity, the mitral orifice reopened by an exact signed-distance clip, the atrium
+    connected to the new ring, the aortic outlet capped, bands remeshed, fluid mesh."""
+    from cardiomesh_cli import quality, samples, topology
+    from cardiomesh_cli.distance import point_surface_distance
     from cardiomesh_cli.io import read_mesh
     from cardiomesh_cli.rings import extract_rings
     from cardiomesh_cli.validate import failures
@@ -403,31 +406,68 @@ def test_paper_left_heart_fluid(cli, tmp_path):
     out = tmp_path / "lh"
     r = cli("run", ROOT / "examples" / "left-heart.yaml", "-o", out)
     assert r.code == 0, r.err
-    s = read_mesh(out / "lv_la_connected.vtp")
-    lv, la = samples.generate("lv-open"), samples.generate("atrium-open")
-    n1, n2 = (len(extract_rings(x)[0].vertices) for x in (lv, la))
-    # the band has n1 + n2 triangles, the inputs are kept, the result is closed and manifold
-    assert (s.tags == 3).sum() == n1 + n2
-    assert (s.tags == 1).sum() == lv.n_cells and (s.tags == 2).sum() == la.n_cells
-    assert s.n_points == lv.n_points + la.n_points  # the rings' points are shared, none added
-    assert failures(s, ["closed", "manifold", "oriented", "outward", "no_self_intersections"]) == []
-    # the band alone is remeshed to the size: the endocardia stay bit-identical
-    rem = read_mesh(out / "lv_la.vtp")
-    for t in (1, 2):
-        a, b = s.select_cells(s.tags == t), rem.select_cells(rem.tags == t)
-        assert (a.points == b.points).all() and (a.triangles == b.triangles).all(), t
-    band = rem.select_cells(rem.tags == 3)
-    e = np.unique(np.sort(band.triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1), axis=0)
-    assert 1.0 < np.median(np.linalg.norm(band.points[e[:, 0]] - band.points[e[:, 1]], axis=1)) < 2.0
-    assert failures(rem, ["closed", "manifold", "oriented", "outward", "no_self_intersections"]) == []
-    s = rem
+    surface_ok = ["manifold", "oriented", "no_self_intersections"]
+    lv = samples.generate("lv-open", r_short=10, r_long=22, size=1.5)
+    ar = samples.generate("tube", radius=3, length=15, size=1.0)
+    la = samples.generate("atrium-open", r_short=5.5, r_long=8, cut=6, size=1.0)
+    n_lv, n_ar = len(extract_rings(lv)[0].vertices), len(extract_rings(ar)[0].vertices)
+
+    # b) LV + AR: one band of n1 + n2 triangles, inputs kept; the LV orifice is closed
+    #    except through the aorta: one ring left, the aortic outlet, 16 mm away
+    b = read_mesh(out / "lv_ar_connected.vtp")
+    assert failures(b, surface_ok) == []
+    assert (b.tags == 3).sum() == n_lv + n_ar and (b.tags == 1).sum() == lv.n_cells + ar.n_cells
+    (outlet,) = extract_rings(b)
+    assert outlet.n_points == n_ar and outlet.centroid[0] < -19
+    assert np.linalg.norm(outlet.centroid - np.array([-7, 0, 5]) - 15 * np.array([-0.9063, 0, 0.4226])) < 1e-3
+
+    # d) the mitral orifice: the band is cut exactly on the sphere (signed distance 0)
+    #    and the part inside removed; LV (1) and AR (4) untouched
+    sph = read_mesh(out / "mitral_sphere.vtp")
+    d = read_mesh(out / "lv_ar_reopened.vtp")
+    assert failures(d, surface_ok) == [] and set(map(int, np.unique(d.tags))) == {1, 3, 4}
+    a_d = _areas(d)
+    assert a_d[1] == pytest.approx(_areas(lv)[1], rel=1e-9) and a_d[4] == pytest.approx(_areas(ar)[1], rel=1e-9)
+    rings = extract_rings(d)
+    assert len(rings) == 2
+    mitral = min(rings, key=lambda x: np.linalg.norm(x.centroid - np.array([-7, 0, -4.3])))
+    edge = np.median(np.linalg.norm(np.diff(d.points[d.triangles[:, :2]], axis=1), axis=2))
+    dist, _, _ = point_surface_distance(mitral.points, sph.points, sph.triangles, signed=True)
+    # the cut is exact for the piecewise-linear f, so off the true sphere by at most the
+    # interpolation error of a distance of curvature 1/R over an edge: h^2 / (8 R)
+    assert np.abs(dist).max() < edge ** 2 / (8 * 3.6)
+    assert np.abs(np.linalg.norm(mitral.points - [-7, 0, -4.3], axis=1) - 3.6).max() < 0.1
+    # the orifice is (nearly) the flat disc where the band crosses the sphere's centre
+    assert mitral.perimeter ** 2 / (4 * np.pi) == pytest.approx(np.pi * 3.6 ** 2, rel=0.05)
+    # e) + f) the closed left-heart surface: LV, LA, AR and the two bands, outlet cap
+    s = read_mesh(out / "left_heart.vtp")
+    assert failures(s, ["closed", "outward"] + surface_ok) == []
+    a = _areas(s)
+    assert set(a) == {1, 2, 3, 4, 5, 6}
+    # the chambers and the root are carried over exactly (rigid placement keeps areas)
+    assert a[1] == pytest.approx(_areas(lv)[1], rel=1e-9)
+    assert a[2] == pytest.approx(_areas(la)[2], rel=1e-9)
+    assert a[4] == pytest.approx(_areas(ar)[1], rel=1e-9)
+    for t, src in ((1, d), (4, d)):
+        x, y = s.select_cells(s.tags == t), src.select_cells(src.tags == t)
+        assert (x.points == y.points).all() and (x.triangles == y.triangles).all(), t
+    # the mitral band joins the orifice and the atrium; the outlet cap is flat, a disc of radius 3
+    assert a[6] == pytest.approx(np.pi * 9, rel=0.03)
+    cap = np.unique(s.triangles[s.tags == 6])
+    assert np.abs((s.points[cap] - outlet.centroid) @ outlet.normal).max() < 1e-6
+    assert quality.triangle_quality(s.points, s.triangles).min() > 0.4
+    # the fluid mesh: conforming with the surface, every tag, nothing inverted
     m = read_mesh(out / "fluid.vtu")
     assert failures(m, ["no_inverted", "conforming", "tagged"]) == []
-    assert set(map(int, m.volume_tags)) == {10} and set(map(int, m.face_tags)) == {1, 2, 3}
-    # conforming engine: the boundary is the connected surface itself
+    assert set(map(int, m.volume_tags)) == {10} and set(map(int, m.face_tags)) == {1, 2, 3, 4, 5, 6}
     assert m.n_faces == s.n_cells
-    assert topology.tet_volumes(m.points, m.cells).sum() == pytest.approx(
-        topology.signed_volume(s.points, s.triangles), rel=1e-9)
+    fb, bad = topology.tet_boundary_faces(m.cells)
+    assert bad.size == 0 and len(fb) == s.n_cells
+    key = lambda P, T: {np.sort(P[t].view([("", float)] * 3).reshape(3), axis=0).tobytes() for t in T}  # noqa: E731
+    assert key(m.points, fb) == key(s.points, s.triangles)
+    vol = topology.tet_volumes(m.points, m.cells)
+    assert vol.sum() == pytest.approx(topology.signed_volume(s.points, s.triangles), rel=1e-9)
+    assert quality.tet_quality(m.points, m.cells).min() > 0.05
 
 
 def test_commands_writing_their_own_files_are_steps_too(cli, tmp_path):
