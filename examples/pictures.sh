@@ -17,7 +17,10 @@ cardiomesh render "$WORK/biv/biv_sized.vtp" -o "$OUT/biventricular_hhat.png" --c
 cardiomesh render "$WORK/biv/biv_tets.vtu" -o "$OUT/biventricular_tets.png" --clip 10,0,-15:0,1,0 --edges $R -q
 cardiomesh run "$HERE/two-chambers.yaml" -o "$WORK/two" -q
 cardiomesh render "$WORK/two/two_chambers.vtu" -o "$OUT/two_chambers.png" --clip 0,0,0:0,1,0 --edges $R -q
+cardiomesh render "$WORK/two/fluid.vtu" -o "$OUT/two_chambers_fluid.png" --clip 0,0,0:0,1,0 --edges $R -q
 cardiomesh run "$HERE/left-heart.yaml" -o "$WORK/lh" -q
-cardiomesh render "$WORK/lh/lv_la.vtp" -o "$OUT/left_heart_surface.png" --edges $R -q
-cardiomesh render "$WORK/lh/fluid.vtu" -o "$OUT/left_heart_fluid.png" --clip 0,0,0:0,1,0 --edges $R -q
+cardiomesh render "$WORK/lh/lv_ar_connected.vtp" -o "$OUT/left_heart_lv_ar.png" --view front --edges $R -q
+cardiomesh render "$WORK/lh/lv_ar_reopened.vtp" -o "$OUT/left_heart_mitral.png" --view left --edges $R -q
+cardiomesh render "$WORK/lh/left_heart.vtp" -o "$OUT/left_heart_surface.png" --view front --edges $R -q
+cardiomesh render "$WORK/lh/fluid.vtu" -o "$OUT/left_heart_fluid.png" --clip=-7,0,0:0,1,0 --edges $R -q
 echo "pictures in $OUT"
