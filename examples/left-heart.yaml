@@ -20,10 +20,11 @@
 # Tags: 1 LV, 2 LA, 3 LV-AR band, 4 AR, 5 mitral band (LV-LA), 6 aortic outlet.
 #
 #   cardiomesh run examples/left-heart.yaml -o out/left-heart --set size=0.8
+# (size 1.0: 31.7k tetrahedra in 2.7 s; 0.5: 245k in 17 s, on 2 cores)
 name: left-heart
 description: LV + aortic root surface-connection, mitral orifice reopened by a signed-distance clip, atrium connected, fluid tetrahedral mesh
 vars:
-  size: 1.0          # edge length of the bands, the outlet cap and inside the blood pool (mm)
+  size: 1.0          # edge length of the bands, the outlet cap and inside the blood pool (mm); LV, LA and AR keep their triangles
   mitral_radius: 3.6 # radius of the sphere that cuts the mitral orifice (mm)
 steps:
   # a) the three inner surfaces
