@@ -443,3 +443,18 @@ def test_cli_harmonic_array_refuses_collapse(tmp_path):
     assert run("tag", "harmonic-array", src, "--array", "d", "--value", "1", "-o", out) == 2
     assert not out.exists()
     assert run("tag", "harmonic-array", src, "--array", "d", "--value", "1", "--min-quality-ratio", "0", "-o", out) == 0
+
+
+def test_cli_constant_tags_everything_but_the_excluded(cli, tmp_path):
+    from conftest import DATA as _DATA
+
+    out = tmp_path / "c.vtp"
+    r = cli("tag", "constant", _DATA / "lv_ellipsoid_wall.vtp", "--inside-tag", "42", "--exclude-tags", "5", "-o", out)
+    assert r.code == 0, r.err
+    s = read_mesh(out)
+    ref = read_mesh(_DATA / "lv_ellipsoid_wall.vtp")
+    assert np.array_equal(s.tags == 5, ref.tags == 5)
+    assert set(np.unique(s.tags)) == {5, 42}
+    assert np.array_equal(s.triangles, ref.triangles) and np.array_equal(s.points, ref.points)
+    r = cli("tag", "constant", _DATA / "lv_ellipsoid_wall.vtp", "--exclude-tags", "99", "-o", tmp_path / "x.vtp")
+    assert r.code == 2 and not (tmp_path / "x.vtp").exists()
