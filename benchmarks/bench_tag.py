@@ -157,8 +157,13 @@ print(json.dumps({"seconds": total}))
 def run_vmtk(py, cfg, timeout):
     import json
 
+    import tempfile
+
     try:
-        r = subprocess.run([py, "-c", VMTK_DRIVER, json.dumps(cfg)], capture_output=True, text=True, timeout=timeout)
+        # vmtk's tagger writes zigZagRing.vtp into its working folder: keep it out of the tree
+        with tempfile.TemporaryDirectory() as scratch:
+            r = subprocess.run([py, "-c", VMTK_DRIVER, json.dumps(cfg)], capture_output=True, text=True,
+                               timeout=timeout, cwd=scratch)
     except subprocess.TimeoutExpired:
         return None, "timeout"
     if r.returncode != 0:
