@@ -76,7 +76,9 @@ def band_zone(s: Surface, band_tags, size: float, width: float = 1.5) -> np.ndar
     from scipy.spatial import cKDTree
 
     band = np.isin(s.tags, band_tags)
-    bv = np.unique(s.triangles[band])
+    from .topology import unique_sorted
+
+    bv = unique_sorted(s.triangles[band])
     d, _ = cKDTree(s.points[bv]).query(s.points, distance_upper_bound=width * size)
     near = np.isfinite(d)
     return regularise_region(s.triangles, band | near[s.triangles].any(1))

@@ -145,7 +145,7 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
     # 4./5. Dirichlet sets
     fixed = np.zeros(s_in.n_points, bool)
     if fixed_tags:
-        fixed[np.unique(s_in.triangles[np.isin(s_in.tags, fixed_tags)])] = True
+        fixed[s_in.triangles[np.isin(s_in.tags, fixed_tags)].ravel()] = True
     for r in fixed_ring_objs:
         fixed[r.vertices] = True
     if fixed[g_in.vertices].any():
@@ -219,7 +219,9 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
     else:
         from scipy.spatial import cKDTree
 
-        bv = np.unique(merged.triangles[is_band])
+        from .topology import unique_sorted
+
+        bv = unique_sorted(merged.triangles[is_band])
         dd, _ = cKDTree(merged.points[bv]).query(merged.points, distance_upper_bound=1.5 * size)
         region = is_band | (is_in & np.isfinite(dd)[merged.triangles].any(1))
         region = regularise_region(merged.triangles, region) & ~is_ref & ~frozen_in

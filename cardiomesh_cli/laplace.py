@@ -81,10 +81,12 @@ def cotangent_laplacian(points, triangles, robust: bool = True):
     if not robust:
         K = -igl.cotmatrix(P, T)
         return sp.csr_matrix(K), np.arange(n)
-    rep = _weld(P[np.unique(T)] if len(T) else P[:0])
+    from .topology import unique_sorted
+
+    rep = _weld(P[unique_sorted(T)] if len(T) else P[:0])
     full_rep = np.arange(n)
     if len(T):
-        used = np.unique(T)
+        used = unique_sorted(T)
         full_rep[used] = used[rep]
     Tw = full_rep[T]
     ok = (Tw[:, 0] != Tw[:, 1]) & (Tw[:, 1] != Tw[:, 2]) & (Tw[:, 0] != Tw[:, 2])
@@ -92,7 +94,7 @@ def cotangent_laplacian(points, triangles, robust: bool = True):
     K = None
     if len(Tw):
         # intrinsic Delaunay needs a manifold input; compact to the used vertices
-        used = np.unique(Tw)
+        used = unique_sorted(Tw)
         remap = np.full(n, -1, np.int64)
         remap[used] = np.arange(len(used))
         Pc = np.ascontiguousarray(P[used])
@@ -198,7 +200,7 @@ class LaplaceBeltrami:
             raise ValueError("Dirichlet values are not finite")
         order = np.argsort(fixed_ids, kind="stable")
         fixed_ids, vals = fixed_ids[order], vals[order]
-        u_ids, k_ids, Kuk, solver, rep, unconstrained = self._factor(np.unique(fixed_ids), region)
+        u_ids, k_ids, Kuk, solver, rep, unconstrained = self._factor(_unique(fixed_ids), region)
         d = vals.shape[1]
         # Dirichlet value at each representative: the value given (last wins on repeats)
         y = np.zeros((self.n, d))
@@ -214,6 +216,12 @@ class LaplaceBeltrami:
         if not np.all(np.isfinite(phi)):
             raise FloatingPointError("Laplace–Beltrami solve produced non-finite values")
         return phi[:, 0] if scalar else phi
+
+
+def _unique(x):
+    from .topology import unique_sorted
+
+    return unique_sorted(np.asarray(x, np.int64))
 
 
 def _cholesky(A):

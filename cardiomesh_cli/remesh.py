@@ -196,7 +196,7 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
                               hausdorff=hausdorff, gradation=gradation, angle=angle, verbose=verbose)
     # required ring vertices: restore the input coordinates exactly
     if len(req):
-        bv = np.unique(req)
+        bv = topology.unique_sorted(req)
         idx, _ = _match_points(V, s.points[bv], tol)
         hit = idx >= 0
         V[hit] = s.points[bv[idx[hit]]]
@@ -228,7 +228,7 @@ def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle,
     from . import topology
 
     sub_tris = s.triangles[mask]
-    used = np.unique(sub_tris)
+    used = topology.unique_sorted(sub_tris)
     remap = np.full(s.n_points, -1, np.int64)
     remap[used] = np.arange(len(used))
     T = remap[sub_tris]
@@ -247,7 +247,7 @@ def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle,
     V, F, FR, _ = mmgs_remesh(P, T, stags[mask], sub_sizes, required_edges=sub_boundary,
                               hausdorff=hausdorff, gradation=gradation, angle=angle, verbose=verbose)
     # stitch: required boundary vertices map back onto the untouched ids
-    bv_local = np.unique(sub_boundary)
+    bv_local = topology.unique_sorted(sub_boundary)
     idx, _ = _match_points(V, P[bv_local], tol)
     on_b = idx >= 0
     if on_b.sum() != len(bv_local):
