@@ -881,8 +881,13 @@ def conforming_tetmesh(s: Surface, size: float | None = None, size_values: np.nd
 
 
 def _signed6(points, tets):
-    p = points[tets]
-    return np.einsum("ij,ij->i", p[:, 1] - p[:, 0], np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]))
+    """6 × signed volume of each tetrahedron (component arithmetic: no big temporaries)."""
+    p0 = points[tets[:, 0]]
+    a = points[tets[:, 1]] - p0
+    b = points[tets[:, 2]] - p0
+    c = points[tets[:, 3]] - p0
+    return (a[:, 0] * (b[:, 1] * c[:, 2] - b[:, 2] * c[:, 1]) + a[:, 1] * (b[:, 2] * c[:, 0] - b[:, 0] * c[:, 2])
+            + a[:, 2] * (b[:, 0] * c[:, 1] - b[:, 1] * c[:, 0]))
 
 
 def _carry_surface_point_data(s: Surface, out: VolumeMesh) -> None:
@@ -905,24 +910,17 @@ def _carry_surface_point_data(s: Surface, out: VolumeMesh) -> None:
 
 def _check_surface_kept(out: VolumeMesh, s: Surface) -> None:
     """Every input triangle is a face of the tetrahedra and the tets' boundary is made
-    of input triangles only (the surface was kept exactly)."""
-    from . import topology
-
+    of input triangles only (the surface was kept exactly).  One sort of all faces."""
     tf = np.sort(out.cells[:, _TET_FACES].reshape(-1, 3), axis=1)
-    n_tf, inv_tf, first_tf = unique_rows(tf)
-    bnd = tf[first_tf[np.bincount(inv_tf, minlength=n_tf) == 1]]
     st = np.sort(s.triangles, axis=1)
-    sb = np.sort(bnd, axis=1)
-    n_all, inv, _ = unique_rows(np.concatenate([tf, st, sb]))
-    in_tets = np.zeros(n_all, bool)
-    in_tets[inv[:len(tf)]] = True
-    in_surf = np.zeros(n_all, bool)
-    in_surf[inv[len(tf):len(tf) + len(st)]] = True
-    missing = ~in_tets[inv[len(tf):len(tf) + len(st)]]
-    foreign = ~in_surf[inv[len(tf) + len(st):]]
-    if missing.any() or foreign.any():
-        raise MeshError(f"the volume mesh does not keep the surface ({int(missing.sum())} input triangles "
-                        f"missing, {int(foreign.sum())} boundary faces not in the input)",
+    n_all, inv, _ = unique_rows(np.concatenate([tf, st]))
+    in_tets = np.bincount(inv[:len(tf)], minlength=n_all)
+    in_surf = np.bincount(inv[len(tf):], minlength=n_all)
+    missing = int((in_tets[inv[len(tf):]] == 0).sum())
+    foreign = int(((in_tets == 1) & (in_surf == 0)).sum())
+    if missing or foreign:
+        raise MeshError(f"the volume mesh does not keep the surface ({missing} input triangles "
+                        f"missing, {foreign} boundary faces not in the input)",
                         hint="try --engine tetwild")
 
 
