@@ -43,16 +43,20 @@ def hex_scaled_jacobian(points: np.ndarray, hexes: np.ndarray) -> np.ndarray:
     are normalised and their triple product taken: 1 for a cube corner, ≤ 0 for an
     inverted or degenerate corner.
     """
-    p = points[np.asarray(hexes, np.int64)]
+    hexes = np.asarray(hexes, np.int64)
     # corner -> its three neighbours in right-handed order for VTK hex numbering
     nb = np.array([[1, 3, 4], [2, 0, 5], [3, 1, 6], [0, 2, 7],
                    [7, 5, 0], [4, 6, 1], [5, 7, 2], [6, 4, 3]])
-    out = np.full(len(p), np.inf)
-    for c in range(8):
-        v = [p[:, nb[c, k]] - p[:, c] for k in range(3)]
-        v = [x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-300) for x in v]
-        j = np.einsum("ij,ij->i", v[0], np.cross(v[1], v[2]))
-        out = np.minimum(out, j)
+    out = np.full(len(hexes), np.inf)
+    chunk = 1_000_000  # bounded memory on tens of millions of hexahedra
+    for lo in range(0, len(hexes), chunk):
+        h = hexes[lo:lo + chunk]
+        for c in range(8):
+            base = points[h[:, c]]
+            v = [points[h[:, nb[c, k]]] - base for k in range(3)]
+            v = [x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-300) for x in v]
+            j = np.einsum("ij,ij->i", v[0], np.cross(v[1], v[2]))
+            np.minimum(out[lo:lo + chunk], j, out=out[lo:lo + chunk])
     return out
 
 

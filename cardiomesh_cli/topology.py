@@ -222,10 +222,24 @@ def tet_boundary_faces(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     tets = np.asarray(tets, np.int64)
     # outward faces of a positively oriented tet (0,1,2,3)
     f = tets[:, [0, 2, 1, 0, 1, 3, 1, 2, 3, 0, 3, 2]].reshape(-1, 3)
-    key = np.sort(f, axis=1)
-    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    inv = inv.reshape(-1)
+    counts, inv = row_groups(np.sort(f, axis=1))
     return f[counts[inv] == 1], np.flatnonzero(counts > 2)
+
+
+def row_groups(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(counts per distinct row, group id per row) of an integer array by one
+    lexsort (``np.unique(axis=0)`` is slow on millions of rows)."""
+    rows = np.asarray(rows)
+    if len(rows) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    order = np.lexsort(rows.T[::-1])
+    r = rows[order]
+    first = np.r_[True, (r[1:] != r[:-1]).any(1)]
+    gid = np.cumsum(first) - 1
+    inv = np.empty(len(rows), np.int64)
+    inv[order] = gid
+    counts = np.diff(np.r_[np.flatnonzero(first), len(rows)])
+    return counts, inv
 
 
 def winding_numbers(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray,

@@ -988,9 +988,19 @@ def tetwild_tetmesh(s: Surface, size: float | None = None, size_values: np.ndarr
                   bg_tets=np.ascontiguousarray(bt, np.int32), bg_values=np.ascontiguousarray(bv, np.float64))
     else:
         kw["edge_length_abs"] = float(np.mean(_surface_edge_lengths(s)))
+    import os
+    import tempfile
+
+    cwd = os.getcwd()
     try:
-        V, T = pytetwild.tetrahedralize(np.ascontiguousarray(s.points, np.float64),
-                                        np.ascontiguousarray(s.triangles, np.int32), **kw)
+        # fTetWild writes __tracked_surface.stl into the working folder: run it in a scratch one
+        with tempfile.TemporaryDirectory(prefix="cardiomesh-tetwild-") as scratch:
+            os.chdir(scratch)
+            try:
+                V, T = pytetwild.tetrahedralize(np.ascontiguousarray(s.points, np.float64),
+                                                np.ascontiguousarray(s.triangles, np.int32), **kw)
+            finally:
+                os.chdir(cwd)
     except Exception as exc:
         raise MeshError(f"fTetWild failed ({' '.join(str(exc).split())[:160]})") from None
     V = np.asarray(V, np.float64)
