@@ -15,24 +15,6 @@ from .registry import discover
 GLOBAL_FLAGS = ("--debug", "--quiet", "-q")
 
 
-def _click_modules():
-    """Typer ≥ 0.25 vendors click as typer._click; older ones use click itself."""
-    mods = []
-    try:
-        from typer import _click as vendored  # type: ignore[attr-defined]
-
-        mods.append(vendored)
-    except ImportError:
-        pass
-    try:
-        import click
-
-        mods.append(click)
-    except ImportError:
-        pass
-    return mods
-
-
 def _version_callback(value: bool):
     if value:
         print(f"cardiomesh {__version__}")
@@ -107,16 +89,11 @@ def _split_global_flags(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    mods = _click_modules()
-    def collect(name):
-        found = [getattr(typer, name, None)]
-        for m in mods:
-            found += [getattr(m, name, None), getattr(getattr(m, "exceptions", None), name, None)]
-        return tuple({c for c in found if isinstance(c, type)})
+    from .clickcompat import exception_classes
 
-    exit_exc = collect("Exit")
-    click_exc = collect("ClickException")
-    abort_exc = collect("Abort")
+    exit_exc = exception_classes("Exit")
+    click_exc = exception_classes("ClickException")
+    abort_exc = exception_classes("Abort")
     argv = list(sys.argv[1:] if argv is None else argv)
     console.set_quiet(False)
     console.set_debug(False)

@@ -54,30 +54,7 @@ NOT_STEPS = {"run", "plugins"}
 # ------------------------------------------------------------------ click helpers
 
 
-def _click_modules():
-    mods = []
-    try:
-        from typer import _click as vendored  # type: ignore[attr-defined]
-
-        mods.append(vendored)
-    except ImportError:
-        pass
-    try:
-        import click
-
-        mods.append(click)
-    except ImportError:
-        pass
-    return mods
-
-
-def _exc_classes(name: str) -> tuple[type, ...]:
-    found = []
-    for m in _click_modules():
-        for c in (getattr(m, name, None), getattr(getattr(m, "exceptions", None), name, None)):
-            if isinstance(c, type) and c not in found:
-                found.append(c)
-    return tuple(found)
+from .clickcompat import exception_classes as _exc_classes  # noqa: E402
 
 
 def click_command(plugin):
