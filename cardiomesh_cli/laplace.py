@@ -43,22 +43,15 @@ def _key(*arrays) -> str:
 
 
 def _weld(points: np.ndarray, rel_tol: float = 1e-12) -> np.ndarray:
-    """Representative id per point: points closer than rel_tol × diagonal share one."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
+    """Representative id (the smallest) per point: points closer than
+    rel_tol × diagonal share one."""
+    from .validate import coincident_vertex_groups
 
     n = len(points)
     if n == 0:
         return np.zeros(0, np.int64)
-    diag = float(np.linalg.norm(points.max(0) - points.min(0))) or 1.0
-    pairs = cKDTree(points).query_pairs(rel_tol * diag, output_type="ndarray")
-    if len(pairs) == 0:
-        return np.arange(n)
-    g = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, lab = connected_components(g, directed=False)
-    # representative = smallest id of each group
-    rep = np.full(lab.max() + 1, n, np.int64)
+    lab = coincident_vertex_groups(points, rel_tol)
+    rep = np.full(int(lab.max()) + 1, n, np.int64)
     np.minimum.at(rep, lab, np.arange(n))
     return rep[lab]
 
