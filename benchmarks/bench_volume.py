@@ -336,7 +336,10 @@ def main() -> None:
                     else:
                         vm2 = f"vmtk: {v.get('error')}"
                 rows.append(("tethex RBS 2 (kernel)", label, f"→ {r2.get('hexes', '?')} hexes", r2,
-                             f"min SJ {r2.get('min_sj', float('nan')):.3f}; {vm2}"))
+                             f"min SJ {r2.get('min_sj', float('nan')):.3f}; checks {r2.get('check_seconds', float('nan')):.1f} s; {vm2}"))
+                cli2 = WORK / f"hex_rbs2_{label}.vtu"
+                c2 = run_cli(["tethex", str(tets_file_path), "--rbs", "2", "-o", str(cli2), "--force"])
+                rows.append(("tethex RBS 2 (CLI: read+split+check+write)", label, "", c2, f"rc {c2.get('rc')}"))
         if "refine" in only:
             r = run_worker("refine", label)
             rows.append(("refine (MMG3D)", label, f"{r.get('tets', '?')} → {r.get('tets_out', '?')} tets "

@@ -43,20 +43,41 @@ def hex_scaled_jacobian(points: np.ndarray, hexes: np.ndarray) -> np.ndarray:
     are normalised and their triple product taken: 1 for a cube corner, ≤ 0 for an
     inverted or degenerate corner.
     """
-    hexes = np.asarray(hexes, np.int64)
+    hexes = np.asarray(hexes)
+    if hexes.dtype.kind not in "iu":
+        hexes = hexes.astype(np.int64)
     # corner -> its three neighbours in right-handed order for VTK hex numbering
     nb = np.array([[1, 3, 4], [2, 0, 5], [3, 1, 6], [0, 2, 7],
                    [7, 5, 0], [4, 6, 1], [5, 7, 2], [6, 4, 3]])
-    out = np.full(len(hexes), np.inf)
-    chunk = 1_000_000  # bounded memory on tens of millions of hexahedra
+    # the 12 edges, each normalised once; a corner's vector to a neighbour is ± an edge
+    edges = np.array([(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4),
+                      (0, 4), (1, 5), (2, 6), (3, 7)])
+    eid = {}
+    for k, (i, j) in enumerate(edges):
+        eid[i, j], eid[j, i] = (k, 1.0), (k, -1.0)
+    col = np.array([[eid[c, n][0] for n in nb[c]] for c in range(8)])  # (8, 3) edge ids
+    sign = np.prod([[eid[c, n][1] for n in nb[c]] for c in range(8)], axis=1)  # (8,)
+    points = np.asarray(points, np.float64)
+    xyz = [np.ascontiguousarray(points[:, k]) for k in range(3)]
+    out = np.empty(len(hexes))
+    chunk = 1 << 16  # rows of 64k values stay in cache; bounded memory on any size
     for lo in range(0, len(hexes), chunk):
-        h = hexes[lo:lo + chunk]
-        for c in range(8):
-            base = points[h[:, c]]
-            v = [points[h[:, nb[c, k]]] - base for k in range(3)]
-            v = [x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-300) for x in v]
-            j = np.einsum("ij,ij->i", v[0], np.cross(v[1], v[2]))
-            np.minimum(out[lo:lo + chunk], j, out=out[lo:lo + chunk])
+        ht = np.ascontiguousarray(hexes[lo:lo + chunk].T)  # (8, m)
+        c = [x[ht] for x in xyz]  # per coordinate: (8, m)
+        e = np.empty((3, 12, ht.shape[1]))
+        for k in range(3):
+            np.subtract(c[k][edges[:, 1]], c[k][edges[:, 0]], out=e[k])
+        n = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        np.maximum(n, 1e-300, out=n)
+        e /= n
+        best = None
+        for corner in range(8):
+            (ax, ay, az), (bx, by, bz), (dx, dy, dz) = (e[:, col[corner, m]] for m in range(3))
+            j = ax * (by * dz - bz * dy) + ay * (bz * dx - bx * dz) + az * (bx * dy - by * dx)
+            if sign[corner] < 0:
+                np.negative(j, out=j)
+            best = j if best is None else np.minimum(best, j, out=best)
+        out[lo:lo + chunk] = best
     return out
 
 

@@ -585,6 +585,16 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology, last: bool = F
     return out, topo2
 
 
+def _sort4(a, b, c, d):
+    """Column-wise sort of four equal-length arrays (a 5-comparator network)."""
+    a, b = np.minimum(a, b), np.maximum(a, b)
+    c, d = np.minimum(c, d), np.maximum(c, d)
+    a, c = np.minimum(a, c), np.maximum(a, c)
+    b, d = np.minimum(b, d), np.maximum(b, d)
+    b, c = np.minimum(b, c), np.maximum(b, c)
+    return a, b, c, d
+
+
 def hex_topology_problems(mesh: VolumeMesh, topo: HexTopology, chunk: int = 1_000_000) -> list[str]:
     """Exact O(n) conformity check of a hex mesh against its carried topology: every
     hexahedron's edges and faces have the vertices their ids name, so hexes that share
@@ -593,14 +603,21 @@ def hex_topology_problems(mesh: VolumeMesh, topo: HexTopology, chunk: int = 1_00
     out = []
     hexes = mesh.cells
     bad_e = bad_f = False
-    for a in range(0, len(hexes), chunk):  # chunks of a million hexes
-        h = np.asarray(hexes[a:a + chunk], np.int64)
-        he = _sorted_pairs(h[:, _HEX_EDGES[:, 0]], h[:, _HEX_EDGES[:, 1]])
-        bad_e |= not np.array_equal(he, topo.edge_nodes[topo.hex_e[a:a + chunk]])
-        del he
-        hf = np.sort(h[:, _HEX_FACES], axis=2)
-        bad_f |= not np.array_equal(hf, np.sort(topo.face_nodes[topo.hex_f[a:a + chunk]], axis=2))
-        del hf
+    en0, en1 = topo.edge_nodes[:, 0], topo.edge_nodes[:, 1]  # sorted pairs
+    fn = [topo.face_nodes[:, k] for k in range(4)]
+    for a in range(0, len(hexes), chunk):  # chunks of a million hexes, column by column
+        h = np.ascontiguousarray(hexes[a:a + chunk].T)  # (8, m): contiguous columns
+        he = np.ascontiguousarray(topo.hex_e[a:a + chunk].T)
+        for k, (i, j) in enumerate(_HEX_EDGES):
+            e = he[k]
+            lo, hi = np.minimum(h[i], h[j]), np.maximum(h[i], h[j])
+            bad_e = bad_e or not (np.array_equal(en0[e], lo) and np.array_equal(en1[e], hi))
+        hf = np.ascontiguousarray(topo.hex_f[a:a + chunk].T)
+        for k, face in enumerate(_HEX_FACES):
+            f = hf[k]
+            got = _sort4(h[face[0]], h[face[1]], h[face[2]], h[face[3]])
+            want = _sort4(*(x[f] for x in fn))
+            bad_f = bad_f or not all(np.array_equal(g, w) for g, w in zip(got, want))
     if bad_e:
         out.append("inconsistent hexahedron edges")
     if bad_f:
@@ -609,7 +626,9 @@ def hex_topology_problems(mesh: VolumeMesh, topo: HexTopology, chunk: int = 1_00
     if (use > 2).any():
         out.append(f"non-conforming: {int((use > 2).sum())} faces shared by more than two hexahedra")
     if mesh.n_faces:
-        if not np.array_equal(np.sort(mesh.faces, axis=1), np.sort(topo.face_nodes[topo.quad_f], axis=1)):
+        q, f = mesh.faces, topo.quad_f
+        got, want = _sort4(*(q[:, k] for k in range(4))), _sort4(*(x[f] for x in fn))
+        if not all(np.array_equal(g, w) for g, w in zip(got, want)):
             out.append("boundary quads do not match their faces")
         elif (use[topo.quad_f] != 1).any():
             out.append(f"{int((use[topo.quad_f] != 1).sum())} boundary quads are not the face of exactly one hexahedron")

@@ -188,3 +188,39 @@ def test_carried_topology_matches_sorting_and_checks_exactly():
     bad.faces[0] = bad.faces[0][[1, 2, 3, 0]][[0, 1, 2, 3]] + 0
     bad.faces[0, 2] = bad.faces[5, 2]
     assert hex_topology_problems(bad, topo)
+
+
+def _sj_reference(points, hexes):
+    """Scaled Jacobian corner by corner, straight from the definition."""
+    nb = [[1, 3, 4], [2, 0, 5], [3, 1, 6], [0, 2, 7], [7, 5, 0], [4, 6, 1], [5, 7, 2], [6, 4, 3]]
+    out = np.full(len(hexes), np.inf)
+    for c in range(8):
+        v = [points[hexes[:, k]] - points[hexes[:, c]] for k in nb[c]]
+        v = [x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-300) for x in v]
+        out = np.minimum(out, np.einsum("ij,ij->i", v[0], np.cross(v[1], v[2])))
+    return out
+
+
+def test_fast_scaled_jacobian_equals_the_definition():
+    """The shared-edge, chunked evaluation gives the per-corner definition exactly,
+    on good, distorted, inverted and collapsed hexahedra (more than one chunk)."""
+    rng = np.random.default_rng(3)
+    cube = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1.0]])
+    n = 70_000
+    pts = (cube[None] + rng.normal(scale=0.25, size=(n, 8, 3))).reshape(-1, 3)
+    hexes = np.arange(8 * n).reshape(n, 8)
+    hexes[:10] = hexes[:10][:, [4, 5, 6, 7, 0, 1, 2, 3]]  # inverted
+    hexes[10:20, 1] = hexes[10:20, 0]  # a collapsed edge
+    got, want = hex_scaled_jacobian(pts, hexes), _sj_reference(pts, hexes)
+    assert np.allclose(got, want, atol=1e-12)
+    assert (got[:20] <= 0).all() and 0 < (got > 0).sum() < n
+    assert hex_scaled_jacobian(cube, np.arange(8)[None])[0] == pytest.approx(1.0)
+
+
+def test_topology_check_sees_a_hex_with_two_corners_swapped_across_a_face():
+    m = sub_mesh(read_mesh(DATA / "lv_ellipsoid_wall.mesh"), 600)
+    b, topo = tethex(m, 1, return_topology=True)
+    bad = b.copy()
+    bad.cells[7] = bad.cells[7][[0, 1, 2, 3, 5, 4, 7, 6]]  # keeps the vertex set, breaks edges and faces
+    probs = hex_topology_problems(bad, topo)
+    assert "inconsistent hexahedron edges" in probs and "inconsistent hexahedron faces" in probs
