@@ -371,6 +371,15 @@ def hex_topology(hexes: np.ndarray, quads: np.ndarray) -> HexTopology:
     return HexTopology(hex_e, hex_f, quad_e, quad_f, edge_nodes, face_nodes, face_edges)
 
 
+def _position_cols(cols: list, ids: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Index of ``values[i]`` in row ``ids[i]`` of the table given by its columns
+    (present exactly once): ``_position(table[ids], values)`` without the row gather."""
+    pos = (cols[1][ids] == values).astype(ids.dtype if ids.dtype.kind == "i" else np.int64)
+    for k in range(2, len(cols)):
+        pos += k * (cols[k][ids] == values)
+    return pos
+
+
 def _position(rows: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Index of ``values[i]`` in ``rows[i]`` (present exactly once)."""
     return np.argmax(rows == values[:, None], axis=1)
@@ -439,6 +448,11 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology, last: bool = F
     E, F = topo.n_edges, topo.n_faces
     en, fn, fe = topo.edge_nodes, topo.face_nodes, topo.face_edges
     hex_e, hex_f = topo.hex_e, topo.hex_f
+    # contiguous columns: every per-hex column below is then a plain 1-D array
+    hT, heT, hfT = (np.ascontiguousarray(x.T) for x in (hexes, hex_e, hex_f))
+    en0 = np.ascontiguousarray(en[:, 0])
+    fe_c = [np.ascontiguousarray(fe[:, k]) for k in range(fe.shape[1])]
+    fn_c = [np.ascontiguousarray(fn[:, k]) for k in range(4)]
     c0 = n + E + F
     big = max(c0 + H, 2 * E + 4 * F + 6 * H, 4 * F + 12 * H)
     idt = np.int32 if big < 2 ** 31 - 1 else np.int64
@@ -465,15 +479,15 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology, last: bool = F
                     ax = next(a for a in range(3) if lp[a] != 1)
                     corners = set(np.flatnonzero(_HEX_PARAM[:, ax] == lp[ax] // 2).tolist())
                     lf = next(f for f in range(6) if set(_HEX_FACES[f]) == corners)
-                    lat[:, col] = n + E + hex_f[:, lf]
+                    lat[:, col] = n + E + hfT[lf]
                 elif mid == 1:
                     ax = next(a for a in range(3) if lp[a] == 1)
                     a_ = list(lp); a_[ax] = 0
                     b_ = list(lp); b_[ax] = 2
                     le = _local_edge(_corner_of(np.array(a_) // 2, _HEX_PARAM), _corner_of(np.array(b_) // 2, _HEX_PARAM))
-                    lat[:, col] = n + hex_e[:, le]
+                    lat[:, col] = n + heT[le]
                 else:
-                    lat[:, col] = hexes[:, _corner_of(np.array(lp) // 2, _HEX_PARAM)]
+                    lat[:, col] = hT[_corner_of(np.array(lp) // 2, _HEX_PARAM)]
     pos = {kk: i for i, kk in enumerate(keys)}
     sel = np.array([[pos[(ci + di, cj + dj, ck + dk)] for (di, dj, dk) in _HEX_PARAM]
                     for (ci, cj, ck) in _HEX_PARAM]).ravel()
@@ -482,7 +496,7 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology, last: bool = F
 
     # spoke index k of (face, edge) pairs used below, per local face and local edge of it
     def spoke(f_ids, e_ids):
-        return 2 * E + 4 * f_ids + _position(fe[f_ids], e_ids)
+        return 2 * E + 4 * f_ids + _position_cols(fe_c, f_ids, e_ids)
 
     # each distinct (class, parent edge/face, corner) column is computed once
     # (24 halves, 24 spokes, 6 inner edges; 24 quarters, 12 inner faces per hex)
@@ -492,10 +506,10 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology, last: bool = F
         key = ("e", cls, p1, p2)
         if key not in cache:
             if cls == "a":
-                e = hex_e[:, p1]
-                cache[key] = 2 * e + (hexes[:, p2] != en[e, 0])
+                e = heT[p1]
+                cache[key] = 2 * e + (hT[p2] != en0[e])
             elif cls == "b":
-                cache[key] = spoke(hex_f[:, p2], hex_e[:, p1])
+                cache[key] = spoke(hfT[p2], heT[p1])
             else:
                 cache[key] = 2 * E + 4 * F + 6 * hid + p1
         return cache[key]
@@ -504,8 +518,8 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology, last: bool = F
         key = ("f", cls, p1, p2)
         if key not in cache:
             if cls == "a":
-                f = hex_f[:, p1]
-                cache[key] = 4 * f + _position(fn[f], hexes[:, p2])
+                f = hfT[p1]
+                cache[key] = 4 * f + _position_cols(fn_c, f, hT[p2])
             else:
                 cache[key] = 4 * F + 12 * hid + p1
         return cache[key]
@@ -551,8 +565,8 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology, last: bool = F
     ine = None if last else face_edges[4 * F:].reshape(H, 12, 4)
     for le in range(12):
         f1, f2 = _EDGE_FACES[le]
-        e = hex_e[:, le]
-        inn[:, le] = np.stack([n + e, n + E + hex_f[:, f1], c0 + hid, n + E + hex_f[:, f2]], axis=1)
+        e = heT[le]
+        inn[:, le] = np.stack([n + e, n + E + hfT[f1], c0 + hid, n + E + hfT[f2]], axis=1)
         if last:
             continue
         ine[:, le] = np.stack([edge_col("b", le, f1), 2 * E + 4 * F + 6 * hid + f1,
@@ -571,7 +585,7 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology, last: bool = F
         qchildren[:, i] = np.stack([v, n + qedge[:, i], n + E + qf, n + qedge[:, im]], axis=1)
         qchild_e[:, i] = np.stack([2 * qedge[:, i] + (v != en[qedge[:, i], 0]), spoke(qf, qedge[:, i]),
                                    spoke(qf, qedge[:, im]), 2 * qedge[:, im] + (v != en[qedge[:, im], 0])], axis=1)
-        qchild_f[:, i] = 4 * qf + _position(fn[qf], v)
+        qchild_f[:, i] = 4 * qf + _position_cols(fn_c, qf, v)
 
     point_data = _interp_point_data(mesh.point_data, [(en, None), (fn, None), (hexes, None)], n)
     vt = None if mesh.volume_tags is None else np.repeat(mesh.volume_tags, 8)
