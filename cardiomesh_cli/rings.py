@@ -64,18 +64,19 @@ def extract_rings(s: Surface, tris_mask: np.ndarray | None = None) -> list[Ring]
     bmask = info.counts[info.halfedge_edge] == 1
     he = topology.halfedges(tris)[bmask]
     he_tri = np.repeat(np.arange(len(tris)), 3)[bmask]
-    owner = {}
+    NONE = np.iinfo(np.int64).min
+    owner = np.full(int(tris.max()) + 1 if len(tris) else 0, NONE, np.int64)
     if tags is not None:
-        for (a, _b), t in zip(he, tags[he_tri]):
-            owner[int(a)] = int(t)
+        owner[he[:, 0]] = tags[he_tri]  # the tag of the triangle owning each boundary half-edge
     rings = []
     for loop in loops:
         pts = s.points[loop]
         seg = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
         tag = None
         if tags is not None:
-            vals = [owner[int(v)] for v in loop if int(v) in owner]
-            if vals:
+            vals = owner[loop]
+            vals = vals[vals != NONE]
+            if len(vals):
                 u, c = np.unique(vals, return_counts=True)
                 tag = int(u[np.argmax(c)])
         rings.append(Ring("", loop, pts, tag, float(seg.sum()), pts.mean(0), _ring_normal(pts)))
