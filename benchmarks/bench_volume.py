@@ -118,6 +118,8 @@ def work_tetmesh_direct(label: str) -> dict:
 
 
 def work_tetmesh(label: str) -> dict:
+    import gmsh  # noqa: F401  (imported before the clock starts, as in work_tetmesh_direct)
+
     from cardiomesh_cli.io import read_mesh
     from cardiomesh_cli.volume import tetmesh
 

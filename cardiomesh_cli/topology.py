@@ -232,9 +232,21 @@ def row_groups(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     rows = np.asarray(rows)
     if len(rows) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    order = np.lexsort(rows.T[::-1])
-    r = rows[order]
-    first = np.r_[True, (r[1:] != r[:-1]).any(1)]
+    k = rows.shape[1]
+    lo, hi = (int(rows.min()), int(rows.max())) if rows.dtype.kind in "iu" else (-1, 0)
+    bits = max(hi, 1).bit_length()
+    if lo >= 0 and k * bits <= 63:  # pack each row into one int64 (order-preserving): one argsort
+        key = rows[:, 0].astype(np.int64)
+        for j in range(1, k):
+            key <<= bits
+            key |= rows[:, j]
+        order = np.argsort(key)
+        ks = key[order]
+        first = np.r_[True, ks[1:] != ks[:-1]]
+    else:
+        order = np.lexsort(rows.T[::-1])
+        r = rows[order]
+        first = np.r_[True, (r[1:] != r[:-1]).any(1)]
     gid = np.cumsum(first) - 1
     inv = np.empty(len(rows), np.int64)
     inv[order] = gid

@@ -60,6 +60,53 @@ def _sorted_pairs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([np.minimum(a, b), np.maximum(a, b)], axis=-1)
 
 
+_KEY_BITS = 21  # three vertex ids of < 2**21 each pack into one int64
+
+
+def _tri_keys(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """One int64 key per triangle (a[i], b[i], c[i]), independent of the vertex order:
+    the ids sorted by a 3-comparator network and packed 21 bits each."""
+    a, b = np.minimum(a, b), np.maximum(a, b)
+    b, c = np.minimum(b, c), np.maximum(b, c)
+    a, b = np.minimum(a, b), np.maximum(a, b)
+    key = a.astype(np.int64) << (2 * _KEY_BITS)
+    key |= b.astype(np.int64) << _KEY_BITS
+    key |= c
+    return key
+
+
+def _keys_fit(n_points: int) -> bool:
+    return n_points < 2 ** _KEY_BITS
+
+
+def _tet_face_groups(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(sorted distinct face keys, how many tetrahedra use each) by one sort of the
+    4T face keys (needs vertex ids < 2**21)."""
+    t = np.ascontiguousarray(np.asarray(tets).T)
+    key = np.concatenate([_tri_keys(t[i], t[j], t[k]) for i, j, k in _TET_FACES])
+    key.sort()
+    first = np.empty(len(key), bool)
+    if len(key):
+        first[0] = True
+        np.not_equal(key[1:], key[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    return key[starts], np.diff(np.append(starts, len(key)))
+
+
+def _in_sorted(keys: np.ndarray, sorted_keys: np.ndarray) -> np.ndarray:
+    """Membership of each key in a sorted array of keys."""
+    if len(sorted_keys) == 0:
+        return np.zeros(len(keys), bool)
+    i = np.searchsorted(sorted_keys, keys)
+    i[i == len(sorted_keys)] = 0
+    return sorted_keys[i] == keys
+
+
+def _decode_keys(keys: np.ndarray) -> np.ndarray:
+    m = (1 << _KEY_BITS) - 1
+    return np.stack([keys >> (2 * _KEY_BITS), (keys >> _KEY_BITS) & m, keys & m], axis=1)
+
+
 # ----------------------------------------------------------------- tet -> hex
 
 #: for a positively oriented tet (0,1,2,3): each corner followed by the other
@@ -699,6 +746,27 @@ def hex_mesh_problems(mesh: VolumeMesh) -> list[str]:
     return out
 
 
+def _tet_mesh_problems_keyed(mesh: VolumeMesh) -> list[str]:
+    """``tet_mesh_problems`` by one sort of packed int64 face keys (same checks)."""
+    from . import topology
+
+    out = []
+    u, counts = _tet_face_groups(mesh.cells)
+    if (counts > 2).any():
+        out.append(f"non-conforming: {int((counts > 2).sum())} faces shared by more than two tetrahedra")
+    bnd = u[counts == 1]
+    if len(bnd):
+        info = topology.edge_info(_decode_keys(bnd))
+        if (info.counts == 1).any():
+            out.append(f"hanging nodes: the boundary of the tetrahedra has {int((info.counts == 1).sum())} open edges")
+    if mesh.n_faces:
+        f = mesh.faces
+        orphan = ~_in_sorted(_tri_keys(f[:, 0], f[:, 1], f[:, 2]), u)
+        if orphan.any():
+            out.append(f"{int(orphan.sum())} tagged triangles are not a face of any tetrahedron")
+    return out
+
+
 def tet_mesh_problems(mesh: VolumeMesh) -> list[str]:
     """Conformity of a tetrahedral mesh beyond ``validate``: no face in more than two
     tets (validate checks that), no hanging nodes (every boundary face of the tets is
@@ -706,6 +774,8 @@ def tet_mesh_problems(mesh: VolumeMesh) -> list[str]:
     face a face of some tetrahedron."""
     from . import topology
 
+    if _keys_fit(mesh.n_points):
+        return _tet_mesh_problems_keyed(mesh)
     out = []
     tf = np.sort(np.asarray(mesh.cells, np.int64)[:, _TET_FACES].reshape(-1, 3), axis=1)
     n_tf, inv_tf, first_tf = unique_rows(tf)
@@ -944,6 +1014,17 @@ def _carry_surface_point_data(s: Surface, out: VolumeMesh) -> None:
 def _check_surface_kept(out: VolumeMesh, s: Surface) -> None:
     """Every input triangle is a face of the tetrahedra and the tets' boundary is made
     of input triangles only (the surface was kept exactly).  One sort of all faces."""
+    if _keys_fit(out.n_points):
+        u, counts = _tet_face_groups(out.cells)  # distinct tet faces, sorted, and their use
+        t = s.triangles
+        sk = np.sort(_tri_keys(t[:, 0], t[:, 1], t[:, 2]))
+        missing = int((~_in_sorted(sk, u)).sum())
+        foreign = int((~_in_sorted(u[counts == 1], sk)).sum())
+        if missing or foreign:
+            raise MeshError(f"the volume mesh does not keep the surface ({missing} input triangles "
+                            f"missing, {foreign} boundary faces not in the input)",
+                            hint="try --engine tetwild")
+        return
     tf = np.sort(out.cells[:, _TET_FACES].reshape(-1, 3), axis=1)
     st = np.sort(s.triangles, axis=1)
     n_all, inv, _ = unique_rows(np.concatenate([tf, st]))

@@ -143,3 +143,41 @@ def test_cli_tetmesh_rejects_bad_input(tmp_path, capsys, args, message):
     rc = main(["tetmesh", str(src), *args, "-o", str(out)])
     assert rc == 2 and not out.exists()
     assert message in capsys.readouterr().err
+
+
+def test_packed_key_checks_agree_with_the_row_sort_checks(monkeypatch):
+    """The int64-key fast paths of the output checks (surface kept, conformity,
+    hanging nodes, orphan faces) report exactly what the row-sorting paths report,
+    on a good mesh and on broken ones."""
+    from cardiomesh_cli import volume
+    from cardiomesh_cli.errors import MeshError
+
+    m = read_mesh(DATA / "lv_ellipsoid_wall.mesh")
+    s = Surface(m.points, m.faces, m.face_tags)
+    on_bnd = np.flatnonzero(np.isin(m.cells, m.faces).sum(1) >= 3)[0]
+    f2 = m.faces.copy()
+    f2[0, 0] = f2[5, 1]
+    cases = [(m, s)]
+    c = m.copy(); c.cells = np.delete(c.cells, on_bnd, 0); c.volume_tags = np.delete(c.volume_tags, on_bnd); cases.append((c, s))
+    c = m.copy(); c.cells = np.delete(c.cells, 50, 0); c.volume_tags = np.delete(c.volume_tags, 50); cases.append((c, s))
+    c = m.copy(); c.cells = np.vstack([c.cells, c.cells[:3]]); cases.append((c, s))
+    c = m.copy(); c.faces = f2; cases.append((c, Surface(m.points, f2, m.face_tags)))
+    cases.append((m, Surface(m.points, m.faces[1:], m.face_tags[1:])))
+
+    def run():
+        out = []
+        for mm, ss in cases:
+            try:
+                volume._check_surface_kept(mm, ss)
+                kept = None
+            except MeshError as exc:
+                kept = exc.message
+            out.append((tet_mesh_problems(mm), kept))
+        return out
+
+    fast = run()
+    monkeypatch.setattr(volume, "_keys_fit", lambda n: False)
+    slow = run()
+    assert fast == slow
+    assert fast[0] == ([], None) and all(p or k for p, k in fast[1:])
+    assert "non-conforming" in fast[3][0][0]
