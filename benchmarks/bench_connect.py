@@ -31,19 +31,14 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
+from benchlib import parse_size, timed  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 CARDIOMESH = [sys.executable, "-m", "cardiomesh_cli"]
 
 
-def parse_size(text: str) -> int:
-    t = text.strip().lower()
-    mult = 1
-    if t.endswith("k"):
-        mult, t = 1_000, t[:-1]
-    elif t.endswith("m"):
-        mult, t = 1_000_000, t[:-1]
-    return int(float(t) * mult)
 
 
 def ellipsoid(n_tris: int, radii, centre=(0.0, 0.0, 0.0)):
@@ -70,16 +65,6 @@ def edge_for(s, n_tris: int) -> float:
     return float(np.sqrt(4 * A / (np.sqrt(3) * n_tris)))
 
 
-def timed(cmd, timeout, env=None):
-    t0 = time.perf_counter()
-    try:
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
-    except subprocess.TimeoutExpired:
-        return None, "timeout"
-    dt = time.perf_counter() - t0
-    if r.returncode != 0:
-        return None, (r.stderr.strip().splitlines() or ["failed"])[-1][:90]
-    return dt, ""
 
 
 def out_facts(path, tags_array=None):

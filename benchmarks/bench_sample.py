@@ -15,13 +15,13 @@ import time
 
 
 def parse_count(text: str) -> int:
-    text = text.strip().lower()
-    mult = 1
-    if text.endswith("k"):
-        mult, text = 1_000, text[:-1]
-    elif text.endswith("m"):
-        mult, text = 1_000_000, text[:-1]
-    return int(float(text) * mult)
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from benchlib import parse_size
+
+    return parse_size(text)
 
 
 def main():

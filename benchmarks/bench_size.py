@@ -31,18 +31,13 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
+from benchlib import parse_size, timed  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 CARDIOMESH = [sys.executable, "-m", "cardiomesh_cli"]
 
 
-def parse_size(text: str) -> int:
-    t = text.strip().lower()
-    mult = 1
-    if t.endswith("k"):
-        mult, t = 1_000, t[:-1]
-    elif t.endswith("m"):
-        mult, t = 1_000_000, t[:-1]
-    return int(float(t) * mult)
 
 
 def uv_sphere(n_tris: int, radius: float, centre=(0.0, 0.0, 0.0), inward: bool = False):

@@ -26,19 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
+from benchlib import parse_size, timed  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 CARDIOMESH = [sys.executable, "-m", "cardiomesh_cli"]
 SIGMA = 8.0
 
 
-def parse_size(text: str) -> int:
-    t = text.strip().lower()
-    mult = 1
-    if t.endswith("k"):
-        mult, t = 1_000, t[:-1]
-    elif t.endswith("m"):
-        mult, t = 1_000_000, t[:-1]
-    return int(float(t) * mult)
 
 
 def geodesic_sphere(n_tris: int):
@@ -106,16 +101,6 @@ def make_inputs(n_tris: int, folder: Path):
     return len(T)
 
 
-def timed(cmd, timeout, env=None):
-    t0 = time.perf_counter()
-    try:
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
-    except subprocess.TimeoutExpired:
-        return None, "timeout"
-    dt = time.perf_counter() - t0
-    if r.returncode != 0:
-        return None, (r.stderr.strip().splitlines() or ["failed"])[-1][:100]
-    return dt, ""
 
 
 def min_quality(path, tags_array=None):
