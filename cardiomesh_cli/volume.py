@@ -725,10 +725,57 @@ def hex_faces(hexes: np.ndarray) -> np.ndarray:
     return np.asarray(hexes, np.int64)[:, _HEX_FACES].reshape(-1, 4)
 
 
+def _quad_keys(a, b, c, d):
+    """(int64 key of the three smallest ids, the largest id) of each quad (a, b, c, d)."""
+    a, b, c, d = _sort4(a, b, c, d)
+    key = a.astype(np.int64) << (2 * _KEY_BITS)
+    key |= b.astype(np.int64) << _KEY_BITS
+    key |= c
+    return key, d
+
+
+def _hex_mesh_problems_keyed(mesh: VolumeMesh) -> list[str] | None:
+    """``hex_mesh_problems`` by one argsort of packed int64 face keys (vertex ids
+    < 2**21).  None when two different faces share their three smallest vertices
+    (then the exact row sort decides)."""
+    h = np.ascontiguousarray(mesh.cells.T)
+    kd = [_quad_keys(*(h[v] for v in face)) for face in _HEX_FACES]
+    key = np.concatenate([k for k, _ in kd])
+    dd = np.concatenate([d for _, d in kd])
+    del kd
+    order = np.argsort(key)
+    key, dd = key[order], dd[order]
+    del order
+    first = np.empty(len(key), bool)
+    first[0] = True
+    np.not_equal(key[1:], key[:-1], out=first[1:])
+    if np.any((dd[1:] != dd[:-1]) & ~first[1:]):
+        return None
+    starts = np.flatnonzero(first)
+    counts = np.diff(np.append(starts, len(key)))
+    u, ud = key[starts], dd[starts]
+    out = []
+    if (counts > 2).any():
+        out.append(f"non-conforming: {int((counts > 2).sum())} faces shared by more than two hexahedra")
+    if mesh.n_faces:
+        q = mesh.faces
+        qk, qd = _quad_keys(q[:, 0], q[:, 1], q[:, 2], q[:, 3])
+        i = np.searchsorted(u, qk)
+        i[i == len(u)] = 0
+        orphan = ~((u[i] == qk) & (ud[i] == qd))
+        if orphan.any():
+            out.append(f"{int(orphan.sum())} boundary quads are not a face of any hexahedron")
+    return out
+
+
 def hex_mesh_problems(mesh: VolumeMesh) -> list[str]:
     """Conformity of a hexahedral mesh: every face shared by at most two hexes,
     faces shared by two traversed in opposite directions, and every boundary quad
     a face of some hexahedron."""
+    if _keys_fit(mesh.n_points):
+        out = _hex_mesh_problems_keyed(mesh)
+        if out is not None:
+            return out
     out = []
     hf = hex_faces(mesh.cells)
     n_f, inv, _ = unique_rows(np.sort(hf, axis=1))

@@ -224,3 +224,21 @@ def test_topology_check_sees_a_hex_with_two_corners_swapped_across_a_face():
     bad.cells[7] = bad.cells[7][[0, 1, 2, 3, 5, 4, 7, 6]]  # keeps the vertex set, breaks edges and faces
     probs = hex_topology_problems(bad, topo)
     assert "inconsistent hexahedron edges" in probs and "inconsistent hexahedron faces" in probs
+
+
+def test_keyed_hex_conformity_check_agrees_with_the_row_sort(monkeypatch):
+    """hex_mesh_problems by packed face keys = by sorting rows, on a good mesh, with
+    duplicated hexahedra, a quad that is no hex face, and two different faces that
+    share their three smallest vertices (the keyed path defers to the exact sort)."""
+    from cardiomesh_cli import volume
+
+    h = tethex(sub_mesh(read_mesh(DATA / "lv_ellipsoid_wall.mesh"), 600), 0)
+    cases = [h]
+    c = h.copy(); c.cells = np.vstack([c.cells, c.cells[:5]]); cases.append(c)
+    c = h.copy(); c.faces[0, 0] = c.faces[7, 2]; cases.append(c)
+    c = h.copy(); c.cells = np.vstack([c.cells, c.cells[:5][:, [0, 1, 2, 3, 4, 5, 7, 6]]]); cases.append(c)
+    fast = [hex_mesh_problems(c) for c in cases]
+    assert volume._hex_mesh_problems_keyed(cases[3]) is None
+    monkeypatch.setattr(volume, "_keys_fit", lambda n: False)
+    assert fast == [hex_mesh_problems(c) for c in cases]
+    assert fast[0] == [] and all(fast[1:])
