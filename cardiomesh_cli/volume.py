@@ -507,11 +507,15 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology, last: bool = F
     new_pts[:n] = pts
     new_pts[n:n + E] = 0.5 * (pts[en[:, 0]] + pts[en[:, 1]])
     new_pts[n + E:c0] = 0.25 * (pts[fn[:, 0]] + pts[fn[:, 1]] + pts[fn[:, 2]] + pts[fn[:, 3]])
-    new_pts[c0:] = 0.125 * pts[hexes].sum(axis=1)
+    cen = new_pts[c0:]  # barycentres corner by corner: no (H, 8, 3) temporary
+    np.copyto(cen, pts[hT[0]])
+    for c in range(1, 8):
+        cen += pts[hT[c]]
+    cen *= 0.125
     hid = np.arange(H, dtype=np.int64)
 
     # children: the 3x3x3 lattice of each hex
-    lat = np.empty((H, 27), idt)
+    lat = np.empty((H, 27), np.int64)  # the children's vertex ids: int64 as VolumeMesh keeps them (no copy)
     keys = []
     for i in range(3):
         for j in range(3):

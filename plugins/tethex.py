@@ -54,6 +54,7 @@ def command(
         # conforming, every quad a hex face: by sorting the faces, or after RBS exactly
         # in O(n) against the edges and faces carried through the passes
         probs = hex_topology_problems(out, topo) if topo is not None else hex_mesh_problems(out)
+        del topo  # the carried ids (≈ as big as the hexahedra) are not needed for writing
         if probs:
             raise OutputRefused(f"result not written: {probs[0]}", output)
     console.info(f"{out.n_cells} hexahedra, {out.n_faces} boundary quads, {out.n_points} points")
