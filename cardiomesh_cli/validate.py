@@ -27,16 +27,23 @@ METRES_DIAGONAL = 1.0
 
 def coincident_vertex_groups(points: np.ndarray, rel_tol: float = 1e-9) -> np.ndarray:
     """Label per point: points closer than rel_tol × bbox diagonal share a label."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
     n = len(points)
     if n == 0:
         return np.zeros(0, np.int64)
     finite = np.all(np.isfinite(points), axis=1)
     pts = np.where(finite[:, None], points, 0.0)
     diag = float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
+    # exact shortcut (and no scipy import, ~0.5 s): two points closer than tol are closer
+    # than tol along any unit direction, so if the points projected on one direction are
+    # all more than tol apart in sorted order, there is no pair
+    u = np.array([0.5773502691896258, 0.6172133998483676, 0.5345224838248488])
+    proj = np.sort(pts @ (u / np.linalg.norm(u)))
+    if n < 2 or np.diff(proj).min() > 2 * rel_tol * diag:  # 2×: margin for rounding
+        return np.arange(n)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
     pairs = cKDTree(pts).query_pairs(rel_tol * diag, output_type="ndarray")
     if len(pairs) == 0:
         return np.arange(n)
