@@ -176,7 +176,7 @@ class LaplaceBeltrami:
         Kuk = sp.csr_matrix(K[u_ids][:, k_ids])
         solver = None
         if len(u_ids):
-            solver = _cholesky(Kuu)
+            solver = _spd_solver(Kuu)
         out = (u_ids, k_ids, Kuk, solver, rep, unconstrained)
         self._fact[key] = out
         return out
@@ -215,6 +215,114 @@ def _unique(x):
     from .topology import unique_sorted
 
     return unique_sorted(np.asarray(x, np.int64))
+
+
+#: unknowns from which a solve starts with AMG-preconditioned CG instead of the
+#: Cholesky factorisation.  Measured (cap sphere of ``benchmarks/bench_size.py``,
+#: 1M triangles, 249k unknowns): Cholesky 3.4 s, Ruge–Stüben setup 0.5 s + 1.3 s
+#: per column; at 25k unknowns both ~0.1 s.
+AMG_MIN_UNKNOWNS = 120_000
+#: columns solved by CG before the factorisation pays off (each CG column costs
+#: about 40 % of a factorisation at 249k unknowns); later columns use Cholesky.
+AMG_MAX_COLUMNS = 2
+#: relative residual of the CG solves: the solution then matches the direct one
+#: to ~4e-10 relative (measured at 249k unknowns)
+AMG_RTOL = 1e-10
+
+
+def _pcg(A, b, M, rtol: float, maxiter: int):
+    """Preconditioned CG for one column; returns (x, converged).
+
+    Inner products by einsum (not BLAS ``dot``): a threaded BLAS on a loaded
+    machine made each dot of a 25k vector cost milliseconds.
+    """
+    def dot(u, v):
+        return float(np.einsum("i,i->", u, v))
+
+    x = np.zeros_like(b)
+    r = b.copy()
+    bn = np.sqrt(dot(b, b))
+    if bn == 0.0:
+        return x, True
+    z = M(r)
+    p = z.copy()
+    rz = dot(r, z)
+    for _ in range(maxiter):
+        Ap = A @ p
+        alpha = rz / dot(p, Ap)
+        x += alpha * p
+        r -= alpha * Ap
+        if np.sqrt(dot(r, r)) <= rtol * bn:
+            return x, True
+        z = M(r)
+        rz, rz_old = dot(r, z), rz
+        p *= rz / rz_old
+        p += z
+    return x, False
+
+
+def _amg_solver(A, fallback):
+    """Solver function: Ruge–Stüben AMG hierarchy (built once) + CG for the first
+    ``AMG_MAX_COLUMNS`` columns, then the Cholesky factorisation from ``fallback()``
+    (also used if CG does not converge).  ``None`` without pyamg or if the setup fails."""
+    try:
+        import pyamg
+    except ImportError:  # pragma: no cover - pyamg is a dependency
+        return None
+    import scipy.sparse as sp
+
+    Ar = sp.csr_matrix(A)
+    try:
+        ml = pyamg.ruge_stuben_solver(Ar)
+    except Exception:  # pragma: no cover - fall back to the direct solve
+        return None
+    levels = ml.levels
+
+    def M(b, i=0):
+        # one V-cycle (pyamg's aspreconditioner also computes residual norms
+        # by BLAS dots it does not need)
+        L = levels[i]
+        if i == len(levels) - 1:
+            return ml.coarse_solver(L.A, b)
+        x = np.zeros_like(b)
+        L.presmoother(L.A, x, b)
+        e = M(L.R @ (b - L.A @ x), i + 1)
+        x += L.P @ e
+        L.postsmoother(L.A, x, b)
+        return x
+
+    state = {"cols": 0, "direct": None}
+    n = Ar.shape[0]
+
+    def direct():
+        if state["direct"] is None:
+            state["direct"] = fallback()
+        return state["direct"]
+
+    def solve(b):
+        b = np.ascontiguousarray(b, np.float64).reshape(n, -1)
+        if state["direct"] is not None or state["cols"] + b.shape[1] > AMG_MAX_COLUMNS:
+            return direct()(b)
+        state["cols"] += b.shape[1]
+        out = np.empty_like(b)
+        for j in range(b.shape[1]):
+            xj, ok = _pcg(Ar, np.ascontiguousarray(b[:, j]), M, AMG_RTOL, 500)
+            if not ok:
+                return direct()(b)
+            out[:, j] = xj
+        return out
+
+    return solve
+
+
+def _spd_solver(A):
+    """Solver function for the SPD matrix A: AMG + CG above ``AMG_MIN_UNKNOWNS``
+    (while few columns are solved), sparse Cholesky otherwise."""
+    if A.shape[0] >= AMG_MIN_UNKNOWNS:
+        s = _amg_solver(A, lambda: _cholesky(A))
+        if s is not None:
+            return s
+    return _cholesky(A)
 
 
 def _cholesky(A):

@@ -153,3 +153,33 @@ def test_bad_arguments():
         lb.solve([], [])
     with pytest.raises(ValueError):
         lb.solve([0], [np.nan])
+
+
+def test_amg_path_matches_direct_and_switches_to_cholesky(monkeypatch):
+    """Above AMG_MIN_UNKNOWNS the first columns are solved by AMG-preconditioned CG
+    (to ~1e-10 of the direct solve); more columns than AMG_MAX_COLUMNS factor once."""
+    pytest.importorskip("pyamg")
+    pts, tris = _patch(3000, seed=11, squash=0.3)          # obtuse triangles: intrinsic-Delaunay flips
+    pts[:, 2] = 0.2 * np.sin(3 * pts[:, 0]) * np.cos(2 * pts[:, 1])  # curved
+    # Dirichlet on a strip at x≈0, a strip at x≈1 and a few interior points; Neumann elsewhere
+    b = np.flatnonzero((pts[:, 0] < 0.03) | (pts[:, 0] > 0.97) | (np.arange(len(pts)) % 97 == 0))
+    vals = np.c_[np.sin(7 * pts[b, 0]), pts[b, 1] ** 2, pts[b, 0] * pts[b, 1]]
+    direct = LaplaceBeltrami(pts, tris).solve(b, vals)
+    calls = []
+    orig = laplace._cholesky
+    monkeypatch.setattr(laplace, "_cholesky", lambda A: calls.append(A.shape) or orig(A))
+    monkeypatch.setattr(laplace, "AMG_MIN_UNKNOWNS", 0)
+    lb = LaplaceBeltrami(pts, tris)
+    u0 = lb.solve(b, vals[:, 0])                          # 1 column: CG
+    u1 = lb.solve(b, vals[:, 1])                          # 2 columns: CG
+    assert calls == []
+    scale = np.abs(direct).max()
+    assert np.abs(u0 - direct[:, 0]).max() < 1e-8 * scale
+    assert np.abs(u1 - direct[:, 1]).max() < 1e-8 * scale
+    assert not np.array_equal(u0, direct[:, 0])           # really another solver
+    u = lb.solve(b, vals)                                 # 3 more columns: one factorisation
+    assert len(calls) == 1
+    assert np.abs(u - direct).max() < 1e-12 * scale
+    lb.solve(b, vals[:, 2])
+    assert len(calls) == 1
+    assert np.array_equal(u[b], vals)
