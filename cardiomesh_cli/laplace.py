@@ -219,7 +219,7 @@ def _unique(x):
 
 #: unknowns from which a solve starts with AMG-preconditioned CG instead of the
 #: Cholesky factorisation.  Measured (cap sphere of ``benchmarks/bench_size.py``,
-#: 1M triangles, 249k unknowns): Cholesky 3.4 s, Ruge–Stüben setup 0.5 s + 1.3 s
+#: 1M triangles, 249k unknowns): Cholesky 3.4 s, Ruge–Stüben setup 0.5 s + 0.8 s
 #: per column; at 25k unknowns both ~0.1 s.
 AMG_MIN_UNKNOWNS = 120_000
 #: columns solved by CG before the factorisation pays off (each CG column costs
@@ -273,7 +273,10 @@ def _amg_solver(A, fallback):
 
     Ar = sp.csr_matrix(A)
     try:
-        ml = pyamg.ruge_stuben_solver(Ar)
+        # forward Gauss–Seidel before, backward after: a symmetric V-cycle at half the
+        # sweeps of the default symmetric smoother (1M triangles: 0.77 s vs 1.04 s per column)
+        ml = pyamg.ruge_stuben_solver(Ar, presmoother=("gauss_seidel", {"sweep": "forward"}),
+                                      postsmoother=("gauss_seidel", {"sweep": "backward"}))
     except Exception:  # pragma: no cover - fall back to the direct solve
         return None
     levels = ml.levels
