@@ -261,17 +261,10 @@ def _pcg(A, b, M, rtol: float, maxiter: int):
     return x, False
 
 
-def _amg_solver(A, fallback):
-    """Solver function: Ruge–Stüben AMG hierarchy (built once) + CG for the first
-    ``AMG_MAX_COLUMNS`` columns, then the Cholesky factorisation from ``fallback()``
-    (also used if CG does not converge).  ``None`` without pyamg or if the setup fails."""
-    try:
-        import pyamg
-    except ImportError:  # pragma: no cover - pyamg is a dependency
-        return None
-    import scipy.sparse as sp
+def _amg_preconditioner(Ar):
+    """One symmetric V-cycle of a Ruge–Stüben hierarchy of Ar, or ``None`` if the setup fails."""
+    import pyamg
 
-    Ar = sp.csr_matrix(A)
     try:
         # forward Gauss–Seidel before, backward after: a symmetric V-cycle at half the
         # sweeps of the default symmetric smoother (1M triangles: 0.77 s vs 1.04 s per column)
@@ -294,7 +287,18 @@ def _amg_solver(A, fallback):
         L.postsmoother(L.A, x, b)
         return x
 
-    state = {"cols": 0, "direct": None}
+    return M
+
+
+def _amg_solver(A, fallback):
+    """Solver function: CG preconditioned by a Ruge–Stüben AMG hierarchy (built at
+    the first solve, reused for every column) for the first ``AMG_MAX_COLUMNS``
+    columns; then — or straight away if the first call has more columns, or if CG
+    does not converge — the Cholesky factorisation from ``fallback()``."""
+    import scipy.sparse as sp
+
+    Ar = sp.csr_matrix(A)
+    state = {"cols": 0, "direct": None, "M": None}
     n = Ar.shape[0]
 
     def direct():
@@ -306,10 +310,14 @@ def _amg_solver(A, fallback):
         b = np.ascontiguousarray(b, np.float64).reshape(n, -1)
         if state["direct"] is not None or state["cols"] + b.shape[1] > AMG_MAX_COLUMNS:
             return direct()(b)
+        if state["M"] is None:
+            state["M"] = _amg_preconditioner(Ar)
+            if state["M"] is None:  # pragma: no cover
+                return direct()(b)
         state["cols"] += b.shape[1]
         out = np.empty_like(b)
         for j in range(b.shape[1]):
-            xj, ok = _pcg(Ar, np.ascontiguousarray(b[:, j]), M, AMG_RTOL, 500)
+            xj, ok = _pcg(Ar, np.ascontiguousarray(b[:, j]), state["M"], AMG_RTOL, 500)
             if not ok:
                 return direct()(b)
             out[:, j] = xj
@@ -322,9 +330,11 @@ def _spd_solver(A):
     """Solver function for the SPD matrix A: AMG + CG above ``AMG_MIN_UNKNOWNS``
     (while few columns are solved), sparse Cholesky otherwise."""
     if A.shape[0] >= AMG_MIN_UNKNOWNS:
-        s = _amg_solver(A, lambda: _cholesky(A))
-        if s is not None:
-            return s
+        try:
+            import pyamg  # noqa: F401
+        except ImportError:  # pragma: no cover - pyamg is a dependency
+            return _cholesky(A)
+        return _amg_solver(A, lambda: _cholesky(A))
     return _cholesky(A)
 
 

@@ -183,3 +183,10 @@ def test_amg_path_matches_direct_and_switches_to_cholesky(monkeypatch):
     lb.solve(b, vals[:, 2])
     assert len(calls) == 1
     assert np.array_equal(u[b], vals)
+    # a first call with more columns than AMG_MAX_COLUMNS goes straight to Cholesky
+    built = []
+    orig_pre = laplace._amg_preconditioner
+    monkeypatch.setattr(laplace, "_amg_preconditioner", lambda A: built.append(1) or orig_pre(A))
+    u = LaplaceBeltrami(pts, tris).solve(b, vals)
+    assert built == [] and len(calls) == 2
+    assert np.abs(u - direct).max() < 1e-12 * scale
