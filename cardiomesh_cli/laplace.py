@@ -223,8 +223,9 @@ def _unique(x):
 #: per column; at 25k unknowns both ~0.1 s.
 AMG_MIN_UNKNOWNS = 120_000
 #: columns solved by CG before the factorisation pays off (each CG column costs
-#: about 40 % of a factorisation at 249k unknowns); later columns use Cholesky.
-AMG_MAX_COLUMNS = 2
+#: about 25 % of a factorisation at 249k unknowns: a 3-component field 3.6-3.8 s
+#: by CG vs 3.8-4.8 s by Cholesky, 1M triangles); later columns use Cholesky.
+AMG_MAX_COLUMNS = 3
 #: relative residual of the CG solves: the solution then matches the direct one
 #: to ~4e-10 relative (measured at 249k unknowns)
 AMG_RTOL = 1e-10

@@ -158,6 +158,7 @@ def test_bad_arguments():
 def test_amg_path_matches_direct_and_switches_to_cholesky(monkeypatch):
     """Above AMG_MIN_UNKNOWNS the first columns are solved by AMG-preconditioned CG
     (to ~1e-10 of the direct solve); more columns than AMG_MAX_COLUMNS factor once."""
+    monkeypatch.setattr(laplace, "AMG_MAX_COLUMNS", 2)
     pytest.importorskip("pyamg")
     pts, tris = _patch(3000, seed=11, squash=0.3)          # obtuse triangles: intrinsic-Delaunay flips
     pts[:, 2] = 0.2 * np.sin(3 * pts[:, 0]) * np.cos(2 * pts[:, 1])  # curved
