@@ -246,6 +246,8 @@ def _distance_jobs(P: np.ndarray, F: np.ndarray, jobs, parallel_min: int = 40_00
     if cores > 1 and sum(sizes) >= parallel_min and big < 150_000 and len(jobs) > 1:
         import multiprocessing as mp
 
+        import igl  # noqa: F401  once here: imported in each forked worker it cost ~0.25 s per worker
+
         _JOBS.update(P=P, F=F, jobs=jobs)
         try:
             with mp.get_context("fork").Pool(min(cores, len(jobs))) as pool:
