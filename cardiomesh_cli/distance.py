@@ -41,6 +41,23 @@ def _n_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def process_workers() -> int:
+    """Forked workers for a split of libigl queries: ``CARDIOMESH_THREADS`` if set,
+    else the cores that are idle by the 1-minute load average (at least 1).
+
+    A split onto a busy core only adds fork and result-copy costs: the thickness
+    command at 100k triangles on 2 cores with one kept busy took 1.53 s split vs
+    1.22 s in one process (medians of 5)."""
+    n = _n_workers()
+    if os.environ.get("CARDIOMESH_THREADS"):
+        return n
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # pragma: no cover
+        return n
+    return max(1, min(n, int(n - load + 0.5)))
+
+
 def _igl_chunk(args):
     import igl
 
@@ -69,7 +86,7 @@ def point_surface_distance(points, surf_points, surf_tris, signed: bool = False,
     if len(F) == 0:
         raise InputError("the reference surface has no triangles")
     sign_type = "SIGNED_DISTANCE_TYPE_PSEUDONORMAL" if signed else "SIGNED_DISTANCE_TYPE_UNSIGNED"
-    workers = _n_workers() if workers is None else workers
+    workers = process_workers() if workers is None and n >= PARALLEL_MIN_QUERIES else (workers or 1)
     if workers <= 1 or n < PARALLEL_MIN_QUERIES:
         S, I, C, _ = igl.signed_distance(P, V, F, sign_type=getattr(igl, sign_type))
         return np.asarray(S, np.float64), np.asarray(C, np.float64), np.asarray(I, np.int64)
@@ -144,7 +161,7 @@ def point_polyline_distance(points, poly_points, segments, upper_bound: float | 
     if sel.size == 0:
         return d, closest
     Q = np.ascontiguousarray(P[sel])
-    workers = _n_workers() if workers is None else workers
+    workers = process_workers() if workers is None and len(Q) >= PARALLEL_MIN_QUERIES else (workers or 1)
     if workers <= 1 or len(Q) < PARALLEL_MIN_QUERIES:
         sq, _i, c = igl.point_mesh_squared_distance(Q, X, seg)
         sq, c = np.asarray(sq), np.asarray(c)

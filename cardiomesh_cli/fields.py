@@ -230,20 +230,15 @@ def _distance_jobs(P: np.ndarray, F: np.ndarray, jobs, parallel_min: int = 40_00
     The jobs are independent, so with two or more cores and enough queries they
     run side by side in forked processes (libigl's queries hold the GIL); each
     job alone is usually below the size where the distance kernel splits itself.
+    Only idle cores are used (``distance.process_workers``).
     """
-    import os
+    from .distance import process_workers
 
     sizes = [int(need.sum()) for _w, need in jobs]
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover
-        cores = os.cpu_count() or 1
-    env = os.environ.get("CARDIOMESH_THREADS")
-    if env and env.isdigit():
-        cores = max(1, int(env))
     results: list[np.ndarray]
     big = max(sizes) if sizes else 0
-    if cores > 1 and sum(sizes) >= parallel_min and big < 150_000 and len(jobs) > 1:
+    cores = process_workers() if sum(sizes) >= parallel_min and big < 150_000 and len(jobs) > 1 else 1
+    if cores > 1:
         import multiprocessing as mp
 
         import igl  # noqa: F401  once here: imported in each forked worker it cost ~0.25 s per worker
