@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .topology import unique_sorted
+
 
 def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray,
                      tris: np.ndarray | None = None):
@@ -50,7 +52,9 @@ def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.nda
             g = gs[s0:s0 + max(1, 4_000_000 // len(a))]
             pa = owner[g[:, None] + a[None, :]].ravel()
             pb = owner[g[:, None] + b[None, :]].ravel()
-            i, j = np.minimum(pa, pb), np.maximum(pa, pb)
+            # a pair sharing several cells is met several times: test it once
+            kk = unique_sorted(np.minimum(pa, pb) * m + np.maximum(pa, pb))
+            i, j = kk // m, kk % m
             ok = (i != j) & np.all((lo[i] <= hi[j]) & (lo[j] <= hi[i]), axis=1)
             i, j = i[ok], j[ok]
             if tris is not None and len(i):
@@ -60,7 +64,7 @@ def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.nda
             keys.append(i * m + j)
     if not keys:
         return np.zeros((0, 2), np.int64)
-    u = np.unique(np.concatenate(keys))
+    u = unique_sorted(np.concatenate(keys))
     return np.stack([u // m, u % m], 1)
 
 
