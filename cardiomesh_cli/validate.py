@@ -37,16 +37,34 @@ def coincident_vertex_groups(points: np.ndarray, rel_tol: float = 1e-9) -> np.nd
     # than tol along any unit direction, so if the points projected on one direction are
     # all more than tol apart in sorted order, there is no pair
     u = np.array([0.5773502691896258, 0.6172133998483676, 0.5345224838248488])
-    proj = np.sort(pts @ (u / np.linalg.norm(u)))
-    if n < 2 or np.diff(proj).min() > 2 * rel_tol * diag:  # 2×: margin for rounding
+    tol = rel_tol * diag
+    order = np.argsort(pts @ (u / np.linalg.norm(u)), kind="stable")
+    proj = (pts @ (u / np.linalg.norm(u)))[order]
+    sp = pts[order]
+    # candidates: points whose projections are within tol (2× margin for rounding);
+    # their exact distances decide (offset by offset along the sorted order)
+    pairs = []
+    k = 1
+    while k < n:
+        if k > 64:  # many points share a projection (a pathological layout): use a KD-tree
+            from scipy.spatial import cKDTree
+
+            pairs = [cKDTree(pts).query_pairs(tol, output_type="ndarray")]
+            break
+        near = np.flatnonzero(proj[k:] - proj[:-k] <= 2 * tol)
+        if near.size == 0:
+            break
+        d = np.linalg.norm(sp[near + k] - sp[near], axis=1)
+        hit = near[d <= tol]
+        if hit.size:
+            pairs.append(np.stack([order[hit], order[hit + k]], 1))
+        k += 1
+    if not pairs:
         return np.arange(n)
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
 
-    pairs = cKDTree(pts).query_pairs(rel_tol * diag, output_type="ndarray")
-    if len(pairs) == 0:
-        return np.arange(n)
+    pairs = np.concatenate(pairs)
     g = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, labels = connected_components(g, directed=False)
     return labels
