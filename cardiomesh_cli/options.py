@@ -103,8 +103,11 @@ def require_tags_exist(mesh, tags: Iterable[int], path, what: str = "tag") -> No
                          hint="tags present: " + (", ".join(map(str, sorted(present))) or "none"))
 
 
-def require_point_array(mesh, name: str, path, *, components: int | None = 1):
-    """The named point array as float64, checked for existence, length and type."""
+def require_point_array(mesh, name: str, path, *, components: int | None = 1, finite_on=None):
+    """The named point array as float64, checked for existence, length and type.
+
+    ``components=None`` accepts any number of components and returns (n, k);
+    ``finite_on`` (a point mask or ids) limits the finiteness check to those points."""
     import numpy as np
 
     if name not in mesh.point_data:
@@ -119,11 +122,12 @@ def require_point_array(mesh, name: str, path, *, components: int | None = 1):
     if components == 1 and arr.ndim > 1 and arr.shape[1] != 1:
         raise InputError(f"point array {name!r} has {arr.shape[1]} components; a scalar is needed", path)
     arr = arr.astype(np.float64).reshape(mesh.n_points, -1)
-    if components == 1:
-        arr = arr[:, 0]
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"point array {name!r} has non-finite values", path)
-    return arr
+    checked = arr if finite_on is None else arr[finite_on]
+    bad = ~np.all(np.isfinite(checked), axis=1)
+    if bad.any():
+        where = "" if finite_on is None else " of the known tags"
+        raise InputError(f"point array {name!r} has non-finite values on {int(bad.sum())} points{where}", path)
+    return arr[:, 0] if components == 1 else arr
 
 
 def _same_file(a: Path, b: Path) -> bool:

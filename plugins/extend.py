@@ -49,24 +49,9 @@ def parse_ring_value(text: str) -> tuple[str, list[float]]:
 
 
 def _array_values(surface, name: str, known, path):
-    import numpy as np
+    from cardiomesh_cli.options import require_point_array
 
-    from cardiomesh_cli.errors import InputError
-
-    if name not in surface.point_data:
-        cell = " (it is a cell array; point arrays are needed)" if name in surface.cell_data else ""
-        raise InputError(f"no point array {name!r}{cell}", path,
-                         hint="point arrays: " + (", ".join(sorted(surface.point_data)) or "none"))
-    a = np.asarray(surface.point_data[name])
-    if a.dtype.kind not in "fiub":
-        raise InputError(f"point array {name!r} is not numeric ({a.dtype})", path)
-    if a.shape[0] != surface.n_points:
-        raise InputError(f"point array {name!r} has {a.shape[0]} values for {surface.n_points} points", path)
-    a = a.astype(np.float64).reshape(surface.n_points, -1)
-    bad = ~np.all(np.isfinite(a[known]), axis=1)
-    if bad.any():
-        raise InputError(f"point array {name!r} has non-finite values on {int(bad.sum())} points of the known tags", path)
-    return a
+    return require_point_array(surface, name, path, components=None, finite_on=known)
 
 
 def extend_arrays(surface, arrays, from_tags, zero_tags=(), ring_values=None, dirichlet_rings=(),
