@@ -70,6 +70,19 @@ def icosphere(radius: float = 1.0, subdivisions: int = 2, center=(0.0, 0.0, 0.0)
     return v, f
 
 
+def tube(r: float = 5.0, length: float = 30.0, nu: int = 40, nv: int = 61):
+    """An open structured cylinder along z (rings at z = 0 and z = length), outward normals."""
+    u = np.linspace(0, 2 * np.pi, nu, endpoint=False)
+    z = np.linspace(0, length, nv)
+    U, Z = np.meshgrid(u, z)
+    P = np.stack([r * np.cos(U).ravel(), r * np.sin(U).ravel(), Z.ravel()], 1)
+    i, j = np.meshgrid(np.arange(nv - 1), np.arange(nu), indexing="ij")
+    a = (i * nu + j).ravel()
+    b = (i * nu + (j + 1) % nu).ravel()
+    F = np.vstack([np.stack([a, b, b + nu], 1), np.stack([a, b + nu, a + nu], 1)])
+    return P, F
+
+
 @pytest.fixture
 def sphere_surface():
     from cardiomesh_cli.mesh import Surface

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+
+from conftest import tube
 import pytest
 
 from cardiomesh_cli.fields import RingCondition, harmonic_extend
@@ -21,19 +23,6 @@ def flat_patch(n=25, size=10.0, seed=0):
     a = (i * n + j).ravel()
     b, c, d = a + 1, a + n, a + n + 1
     F = np.vstack([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
-    return P, F
-
-
-def tube(r=5.0, length=30.0, nu=40, nv=61):
-    """Open cylinder along z with two rings (z = 0 and z = length), outward normals."""
-    u = np.linspace(0, 2 * np.pi, nu, endpoint=False)
-    z = np.linspace(0, length, nv)
-    U, Z = np.meshgrid(u, z)
-    P = np.stack([r * np.cos(U).ravel(), r * np.sin(U).ravel(), Z.ravel()], 1)
-    i, j = np.meshgrid(np.arange(nv - 1), np.arange(nu), indexing="ij")
-    a = (i * nu + j).ravel()
-    b = (i * nu + (j + 1) % nu).ravel()
-    F = np.vstack([np.stack([a, b, b + nu], 1), np.stack([a, b + nu, a + nu], 1)])
     return P, F
 
 

@@ -20,18 +20,9 @@ def _sphere(r=10.0, nsub=4):
 
 
 def _tube(r=5.0, length=40.0, nu=64, nv=80):
-    """Open cylinder around z (structured, outward normals)."""
-    u = np.linspace(0, 2 * np.pi, nu, endpoint=False)
-    z = np.linspace(0, length, nv)
-    U, Z = np.meshgrid(u, z)
-    P = np.stack([r * np.cos(U).ravel(), r * np.sin(U).ravel(), Z.ravel()], 1)
-    i, j = np.meshgrid(np.arange(nv - 1), np.arange(nu), indexing="ij")
-    a = (i * nu + j).ravel()
-    b = (i * nu + (j + 1) % nu).ravel()
-    c = a + nu
-    d = b + nu
-    F = np.vstack([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
-    return P, F
+    from conftest import tube
+
+    return tube(r, length, nu, nv)
 
 
 @pytest.mark.parametrize("kind, expected", [("mean", 0.1), ("max", 0.1), ("min", 0.1), ("gaussian", 0.01)])
