@@ -284,6 +284,15 @@ def failures(mesh, requirements) -> list[str]:
     return volume_failures(mesh, requirements)
 
 
+def failures_each(mesh, requirements) -> dict[str, list[str]]:
+    """The problems of each requirement separately, computing each fact once
+    (edges, components, self-intersections are shared between requirements)."""
+    if isinstance(mesh, Surface):
+        facts = SurfaceFacts(mesh)
+        return {r: surface_failures(mesh, [r], facts) for r in requirements}
+    return {r: volume_failures(mesh, [r]) for r in requirements}
+
+
 def ensure(mesh, requirements, path=None, what: str = "") -> None:
     """Raise MeshError (exit 2) naming the first unmet requirement."""
     probs = failures(mesh, requirements)

@@ -47,7 +47,7 @@ def command(
     """
     from cardiomesh_cli import console, quality
     from cardiomesh_cli.options import load_surface, parse_int_list, require_tags_exist, save
-    from cardiomesh_cli.validate import failures
+    from cardiomesh_cli.validate import failures_each
 
     s = load_surface(input, tags_array, require=("finite", "manifold"))
     tag_list = parse_int_list(tags, "--tags")
@@ -66,8 +66,8 @@ def command(
         from cardiomesh_cli.errors import InputError
 
         raise InputError(f"--hausdorff {hausdorff} must be a positive length")
-    closed_in = not failures(s, ["closed"])
-    oriented_in = not failures(s, ["oriented"])
+    state = failures_each(s, ("closed", "oriented"))
+    closed_in, oriented_in = not state["closed"], not state["oriented"]
     with console.step("remeshing"):
         out = remesh(s, size, size_array, tag_list, hausdorff, None if gradation == 0 else gradation, input)
     q = quality.triangle_quality(out.points, out.triangles)

@@ -83,7 +83,7 @@ def mesh_section(mesh, path: Path, *, size_array: str | None = None, picture_siz
     from cardiomesh_cli import quality, topology
     from cardiomesh_cli.mesh import Surface
     from cardiomesh_cli.render import array_names, render, tag_colors
-    from cardiomesh_cli.validate import failures
+    from cardiomesh_cli.validate import failures_each
 
     sec: dict = {"path": str(path), "name": path.name}
     pics = []
@@ -143,8 +143,7 @@ def mesh_section(mesh, path: Path, *, size_array: str | None = None, picture_siz
     sec["quality"] = {"measure": qname, **quality.summary(q)}
     sec["edges"] = quality.summary(edges)
     sec["checks"] = {}
-    for c in checks:  # one at a time, so each result names its requirement
-        problems = failures(mesh, [c])
+    for c, problems in failures_each(mesh, checks).items():  # each result names its requirement
         sec["checks"][c] = "ok" if not problems else "; ".join(problems)
     sec["histograms"] = [_hist_b64(q, qname, "quality"), _hist_b64(edges, "edge length", "length (mesh units)")]
     # pictures

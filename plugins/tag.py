@@ -85,13 +85,10 @@ def _array(s, input, array, distance_to, signed, tags_array):
 def _requirements(s):
     """What the output must keep of the input: manifold, no degenerate triangles,
     and orientation / closedness when the input had them."""
-    from cardiomesh_cli.validate import failures
+    from cardiomesh_cli.validate import failures_each
 
-    reqs = ["manifold", "no_degenerate"]
-    for r in ("oriented", "closed"):
-        if not failures(s, [r]):
-            reqs.append(r)
-    return reqs
+    kept = failures_each(s, ("oriented", "closed"))
+    return ["manifold", "no_degenerate"] + [r for r, problems in kept.items() if not problems]
 
 
 def _report(s, out):
