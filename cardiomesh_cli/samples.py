@@ -293,13 +293,18 @@ def lv_wall(size: float = 2.5, r_endo_short: float = 8.0, r_endo_long: float = 2
     return _check(_orient(s), "lv-wall", closed=True)
 
 
+def _cut_ellipsoid(gmsh, radii, cut_x) -> None:
+    """An origin-centred ellipsoid with the half-space x < cut_x removed (OCC)."""
+    occ = gmsh.model.occ
+    e = _ellipsoid(occ, (0, 0, 0), radii)
+    box = _halfspace_box(occ, 0, cut_x, True, 4 * max(radii))
+    occ.cut([(3, e)], [(3, box)])
+    occ.synchronize()
+
+
 def _capped_ellipsoid(name, size, radii, cut_x, body_tag, cap_tag) -> Surface:
     with _gmsh_model(name, size) as gmsh:
-        occ = gmsh.model.occ
-        e = _ellipsoid(occ, (0, 0, 0), radii)
-        box = _halfspace_box(occ, 0, cut_x, True, 4 * max(radii))
-        occ.cut([(3, e)], [(3, box)])
-        occ.synchronize()
+        _cut_ellipsoid(gmsh, radii, cut_x)
         _generate(gmsh)
 
         def classify(p):
@@ -354,11 +359,7 @@ def _set_ring_points(gmsh, plane_x: float, n: int, tol: float) -> None:
 
 def _open_ellipsoid(name, size, radii, cut_x, tag, ring_points) -> Surface:
     with _gmsh_model(name, size) as gmsh:
-        occ = gmsh.model.occ
-        e = _ellipsoid(occ, (0, 0, 0), radii)
-        box = _halfspace_box(occ, 0, cut_x, True, 4 * max(radii))
-        occ.cut([(3, e)], [(3, box)])
-        occ.synchronize()
+        _cut_ellipsoid(gmsh, radii, cut_x)
         if ring_points:
             _set_ring_points(gmsh, cut_x, int(ring_points), 1e-3 * max(radii))
         _generate(gmsh)

@@ -7,6 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings as _hsettings
+
+# property tests explore the same examples on every run: CI results are reproducible
+_hsettings.register_profile("cardiomesh", derandomize=True, deadline=None)
+_hsettings.load_profile("cardiomesh")
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"

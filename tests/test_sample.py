@@ -111,6 +111,7 @@ def test_lv_wall_tag_areas_and_conforming_rings():
        base_fraction=st.floats(-0.6, 0.3), size=st.floats(1.5, 4))
 def test_lv_wall_invariants(r_endo_short, r_endo_long, thickness, base_fraction, size):
     base = base_fraction * r_endo_long
+    size = min(size, r_endo_short / 2.5)  # resolve the shape: an inscribed polyhedron loses (h/r)² area
     s = samples.lv_wall(size=size, r_endo_short=r_endo_short, r_endo_long=r_endo_long,
                         r_epi_short=r_endo_short + thickness, r_epi_long=r_endo_long + thickness, base=base)
     assert failures(s, ["closed", "manifold", "oriented", "outward", "no_self_intersections"]) == []
