@@ -28,15 +28,21 @@ class _ErrorCatcher:
 
 
 class _VTK:
-    """Only the VTK modules I/O needs (``import vtk`` loads every module: ~3× slower)."""
+    """Only the VTK modules I/O needs (``import vtk`` loads every module: ~3× slower);
+    names are looked up on first use."""
 
     def __init__(self):
         from vtkmodules import vtkCommonCore, vtkCommonDataModel, vtkIOLegacy, vtkIOXML
 
-        for mod in (vtkCommonCore, vtkCommonDataModel, vtkIOLegacy, vtkIOXML):
-            for name in dir(mod):
-                if name.startswith(("vtk", "VTK_")):
-                    setattr(self, name, getattr(mod, name))
+        self._modules = (vtkCommonCore, vtkCommonDataModel, vtkIOLegacy, vtkIOXML)
+
+    def __getattr__(self, name):
+        for mod in self.__dict__["_modules"]:
+            if hasattr(mod, name):
+                value = getattr(mod, name)
+                setattr(self, name, value)
+                return value
+        raise AttributeError(name)
 
 
 _vtk_cache: list = []
