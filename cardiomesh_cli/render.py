@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .mesh import Surface, VolumeMesh
+from .mesh import Surface, VolumeMesh, to_pyvista
 
 #: categorical palette (Tableau 20 reordered so that neighbours differ strongly)
 PALETTE = [
@@ -76,18 +76,13 @@ def parse_size(text: str | None) -> tuple[int, int]:
     return w, h
 
 
-def _poly(points, tris):
+def _poly(points, faces):
+    """PolyData of triangles or quads (all of one width)."""
     import pyvista as pv
 
-    faces = np.hstack([np.full((len(tris), 1), 3, np.int64), tris]).ravel()
-    return pv.PolyData(np.ascontiguousarray(points, np.float64), faces)
-
-
-def _quads_poly(points, quads):
-    import pyvista as pv
-
-    faces = np.hstack([np.full((len(quads), 1), 4, np.int64), quads]).ravel()
-    return pv.PolyData(np.ascontiguousarray(points, np.float64), faces)
+    faces = np.asarray(faces, np.int64)
+    cells = np.hstack([np.full((len(faces), 1), faces.shape[1], np.int64), faces]).ravel()
+    return pv.PolyData(np.ascontiguousarray(points, np.float64), cells)
 
 
 def _pieces(mesh, clip):
@@ -95,14 +90,8 @@ def _pieces(mesh, clip):
     import pyvista as pv
 
     if isinstance(mesh, Surface):
-        poly = _poly(mesh.points, mesh.triangles)
+        poly = to_pyvista(mesh, tags_name="_tag")
         tags = mesh.tags
-        if mesh.tags is not None:
-            poly.cell_data["_tag"] = mesh.tags
-        for k, v in mesh.point_data.items():
-            poly.point_data[k] = v
-        for k, v in mesh.cell_data.items():
-            poly.cell_data[k] = v
         if clip is not None:
             o, n = clip
             keep = (mesh.points[mesh.triangles].mean(1) - o) @ n <= 0
@@ -111,7 +100,7 @@ def _pieces(mesh, clip):
         return [(poly, tags, "surface")]
     # volume: boundary faces, and with a clip the cut through the volume cells
     out = []
-    faces_poly = (_poly if mesh.face_type == "triangle" else _quads_poly)(mesh.points, mesh.faces) if mesh.n_faces else None
+    faces_poly = _poly(mesh.points, mesh.faces) if mesh.n_faces else None
     if faces_poly is not None:
         if mesh.face_tags is not None:
             faces_poly.cell_data["_tag"] = mesh.face_tags
@@ -169,7 +158,7 @@ def _cut_surface(mesh, keep: np.ndarray):
             hit = lookup[inv2[len(bkey):]]
             on_b = hit >= 0
             tags[on_b] = mesh.face_tags[hit[on_b]]
-    poly = (_poly if faces.shape[1] == 3 else _quads_poly)(mesh.points, faces)
+    poly = _poly(mesh.points, faces)
     for k, v in mesh.point_data.items():
         poly.point_data[k] = v
     for k, v in mesh.cell_data.items():
