@@ -343,12 +343,18 @@ def refine_by_splitting(mesh: VolumeMesh) -> VolumeMesh:
 
 def tethex(mesh: VolumeMesh, rbs: int = 0, return_topology: bool = False):
     """Tet-hex (paper §2.4.3): tet → 4 hexes, triangle → 3 quads, then ``rbs``
-    refine-by-splitting passes (hex → 8, quad → 4).  A hexahedral input skips the
-    first step.  With ``return_topology`` also the unique edges and faces of the
-    result (for the exact O(n) conformity check) — computed by sorting once, then
-    carried through the passes."""
+    refine-by-splitting passes (hex → 8, quad → 4).  A tetrahedral input goes
+    through :func:`cardiomesh_cli.hexsplit.split` (all passes at once, checked
+    against its template); a hexahedral input skips the first step and is split
+    pass by pass.  With ``return_topology`` the passes are made one by one and the
+    unique edges and faces of the result are returned too (for the exact O(n)
+    conformity check) — computed by sorting once, then carried through the passes."""
     if rbs < 0:
         raise InputError("--rbs must be 0 or more")
+    if mesh.cell_type == "tetra" and not return_topology:
+        from .hexsplit import split
+
+        return split(mesh, rbs)  # all passes at once from the template (checked)
     out = tet_to_hex(mesh) if mesh.cell_type == "tetra" else mesh
     topo = None
     if rbs > 0 or return_topology:

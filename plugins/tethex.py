@@ -37,29 +37,44 @@ def command(
     conforming, every quad a hexahedron face) before it is written.
     """
     from cardiomesh_cli import console
-    from cardiomesh_cli.errors import InputError
+    from cardiomesh_cli.errors import InputError, OutputRefused
     from cardiomesh_cli.options import load_volume, save
-    from cardiomesh_cli.errors import OutputRefused
     from cardiomesh_cli.volume import VOLUME_OUTPUT_REQUIREMENTS, hex_mesh_problems, hex_topology_problems, tethex
 
-    mesh = load_volume(input, tags_array, require=("finite", "no_inverted", "no_degenerate"))
+    mesh = load_volume(input, tags_array, require=("finite", "no_inverted", "no_degenerate", "conforming"))
     if mesh.cell_type != "tetra" and rbs == 0:
         raise InputError("is already hexahedral; give --rbs N to refine it", input)
+    require = list(VOLUME_OUTPUT_REQUIREMENTS)
     with console.step(f"tet-hex of {mesh.n_cells} {mesh.cell_type} cells, {rbs} RBS passes"):
-        if rbs:
-            out, topo = tethex(mesh, rbs, return_topology=True)
+        if mesh.cell_type == "tetra":
+            # all passes at once from the subdivision template of one tetrahedron; split()
+            # checks the template (conforming, quads = hexahedron faces, positive corners)
+            # and that every tetrahedron's points sit where its affine map puts them
+            out, topo = tethex(mesh, rbs), None
         else:
-            out, topo = tethex(mesh, 0), None
-    with console.step("checking the hexahedral mesh"):
-        # conforming, every quad a hex face: by sorting the faces, or after RBS exactly
-        # in O(n) against the edges and faces carried through the passes
-        probs = hex_topology_problems(out, topo) if topo is not None else hex_mesh_problems(out)
-        del topo  # the carried ids (≈ as big as the hexahedra) are not needed for writing
-        if probs:
-            raise OutputRefused(f"result not written: {probs[0]}", output)
+            out, topo = tethex(mesh, rbs, return_topology=True)
+    if topo is not None or out.n_cells <= GENERIC_CHECK_LIMIT:
+        with console.step("checking the hexahedral mesh"):
+            # conforming, every quad a hex face: by sorting the faces, or after RBS exactly
+            # in O(n) against the edges and faces carried through the passes
+            probs = hex_topology_problems(out, topo) if topo is not None else hex_mesh_problems(out)
+            del topo  # the carried ids (≈ as big as the hexahedra) are not needed for writing
+            if probs:
+                raise OutputRefused(f"result not written: {probs[0]}", output)
+    else:
+        # a child's corner Jacobians are the template's times its tetrahedron's affine
+        # determinant (checked positive): conforming and positive by the checks above
+        require = [r for r in require if r not in ("no_inverted", "no_degenerate", "conforming")]
+        console.info(f"{out.n_cells} hexahedra checked through the template: conforming, every corner "
+                     "Jacobian positive (the generic check is skipped above "
+                     f"{GENERIC_CHECK_LIMIT // 1_000_000}M hexahedra)")
     console.info(f"{out.n_cells} hexahedra, {out.n_faces} boundary quads, {out.n_points} points")
-    save(out, output, inputs=[input], force=force, tags_array=tags_array,
-         require=list(VOLUME_OUTPUT_REQUIREMENTS))
+    save(out, output, inputs=[input], force=force, tags_array=tags_array, require=require)
+
+
+#: above this many hexahedra the output of a tetrahedral input is not re-checked by
+#: the generic (sorting) checks: split() proves it from its template instead
+GENERIC_CHECK_LIMIT = 4_000_000
 
 
 plugin = Plugin(path="tethex", summary="Tetrahedra → hexahedra (4 per tet) with optional refine-by-splitting.",
