@@ -198,6 +198,11 @@ def read_vtk(path: Path, shown: Path | None = None):
     return mesh
 
 
+#: VTK XML files whose points + connectivity exceed this many bytes are written
+#: uncompressed (see write_vtk)
+RAW_LIMIT = 512 * 2 ** 20
+
+
 def write_vtk(mesh, path: Path, field_strings: dict[str, str] | None = None) -> None:
     """Write a meshio.Mesh as VTP (triangles/lines only), VTU or legacy VTK."""
     vtk = _silence_vtk()
@@ -208,15 +213,30 @@ def write_vtk(mesh, path: Path, field_strings: dict[str, str] | None = None) -> 
     pts.SetData(numpy_to_vtk(np.ascontiguousarray(mesh.points, np.float64), deep=False))  # writing only reads it
     blocks = list(mesh.cells)
 
+    n_pts = len(mesh.points)
+    raw_bytes = [mesh.points.nbytes]
+
     def cellarray(conn_blocks):
-        sizes = np.concatenate([np.full(len(c), c.shape[1], np.int64) for c in conn_blocks]) if conn_blocks else np.zeros(0, np.int64)
-        offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-        conn = np.concatenate([np.asarray(c, np.int64).ravel() for c in conn_blocks]) if conn_blocks else np.zeros(0, np.int64)
+        n_conn = sum(int(np.asarray(c).size) for c in conn_blocks)
+        # 32-bit ids while they fit (VTK stores either): half the memory and file size
+        it = np.int32 if max(n_pts, n_conn) < 2 ** 31 - 1 else np.int64
+        sizes = np.concatenate([np.full(len(c), c.shape[1], it) for c in conn_blocks]) if conn_blocks else np.zeros(0, it)
+        offsets = np.zeros(len(sizes) + 1, it)
+        np.cumsum(sizes, out=offsets[1:])
+        conn = np.empty(n_conn, it)
+        at = 0
+        for c in conn_blocks:
+            c = np.asarray(c).ravel()
+            conn[at:at + len(c)] = c
+            at += len(c)
+        raw_bytes.append(conn.nbytes + offsets.nbytes)
         ca = vtk.vtkCellArray()
-        # shallow: the VTK arrays keep a reference to these (fresh or read-only) buffers,
+        # shallow: the VTK arrays keep a reference to these fresh buffers,
         # which saves a copy of the connectivity on millions of cells
-        ca.SetData(numpy_to_vtkIdTypeArray(np.ascontiguousarray(offsets), deep=False),
-                   numpy_to_vtkIdTypeArray(np.ascontiguousarray(conn), deep=False))
+        if it is np.int64:
+            ca.SetData(numpy_to_vtkIdTypeArray(offsets, deep=False), numpy_to_vtkIdTypeArray(conn, deep=False))
+        else:
+            ca.SetData(numpy_to_vtk(offsets, deep=False), numpy_to_vtk(conn, deep=False))
         return ca
 
     if ext == ".vtp" or (ext == ".vtk" and all(b.type in ("triangle", "quad", "line", "vertex") for b in blocks)):
@@ -267,9 +287,14 @@ def write_vtk(mesh, path: Path, field_strings: dict[str, str] | None = None) -> 
     if ext in (".vtp", ".vtu"):
         writer.SetDataModeToAppended()
         writer.EncodeAppendedDataOff()
-        writer.SetCompressorTypeToZLib()
-        # level 1: ~40% faster than the default 5 on millions of cells, files ~4% larger
-        writer.SetCompressionLevel(1)
+        if sum(raw_bytes) <= RAW_LIMIT:
+            writer.SetCompressorTypeToZLib()
+            # level 1: ~40% faster than the default 5 on millions of cells, files ~4% larger
+            writer.SetCompressionLevel(1)
+        else:
+            # zlib runs at ~100 MB/s on one core: 20 s for a 21M-hexahedron mesh that is
+            # written raw in 1 s (readable by every VTK reader and meshio alike)
+            writer.SetCompressorTypeToNone()
     writer.SetFileName(str(path))
     writer.SetInputData(data)
     if not writer.Write():
