@@ -14,6 +14,16 @@ vmtksurfaceharmonicextension runs with -dirichletbcs 0: with its default (1) the
 zero condition overwrites the known values on the border ring and 98% of the
 extended region comes out exactly 0 (measured at 100k triangles).
 
+vmtksurfacethickness needs a shim: it calls ``vtkThreshold.ThresholdBetween``, which
+VTK removed in 9.3 (the vmtk 1.5.2 wheel runs on VTK 9.6, where the script dies with an
+AttributeError).  For this benchmark only, the vmtk Python first installs a subclass of
+vtkThreshold whose ``ThresholdBetween(lo, hi)`` sets the lower/upper thresholds and
+THRESHOLD_BETWEEN (what the removed method did) into ``vtk`` and
+``vtkmodules.vtkFiltersCore``, then runs the unmodified script through vmtk's own
+``pypemain`` (``VMTK_THRESHOLD_SHIM``); nothing of the vmtk installation is edited or
+copied.  The thickness rows are medians of 3 runs on each side, and the note gives
+the largest and median |difference| between vmtk's Thickness array and ours.
+
 Inputs (generated): a sphere pair (outer r = 12, inner r = 10 shifted by 1.5, so
 the wall is 0.5 thick on one side; tags 1 inner, 2 outer) and a sphere with tag 1
 on z > 0 where the array is known, tag 2 below.
@@ -81,10 +91,38 @@ def run(cmd, timeout):
     return dt, ""
 
 
+#: run with the vmtk Python: give vtkThreshold back the ThresholdBetween method that
+#: vmtksurfacethickness calls (removed from VTK in 9.3), then vmtk's own launcher
+VMTK_THRESHOLD_SHIM = r"""
+import sys
+import vtk
+import vtkmodules.vtkFiltersCore as _core
+if not hasattr(_core.vtkThreshold, "ThresholdBetween"):
+    class vtkThreshold(_core.vtkThreshold):
+        def ThresholdBetween(self, lower, upper):
+            self.SetLowerThreshold(lower)
+            self.SetUpperThreshold(upper)
+            self.SetThresholdFunction(_core.vtkThreshold.THRESHOLD_BETWEEN)
+    _core.vtkThreshold = vtk.vtkThreshold = vtkThreshold
+"""
+
+#: vmtk's own launcher (the ``vmtk`` console script), after the shim
+VMTK_LAUNCH = r"""
+from vmtk.pypemain import main
+sys.argv = ["vmtk"] + sys.argv[1:]
+sys.exit(main())
+"""
+
+#: scripts that need the shim on current VTK
+NEEDS_SHIM = {"vmtksurfacethickness"}
+
+
 def vmtk_cmd(script: str, *args: str):
     py = os.environ.get("CARDIOMESH_VMTK_PYTHON")
     if not py:
         return None
+    if script in NEEDS_SHIM:
+        return [py, "-c", VMTK_THRESHOLD_SHIM + VMTK_LAUNCH, script, *args]
     vmtk = Path(py).parent / "vmtk"
     return [py, str(vmtk), script, *args]
 
@@ -109,8 +147,9 @@ def vmtk_kernel(mod: str, cls: str, path: Path, attrs: dict, timeout: float):
     py = os.environ.get("CARDIOMESH_VMTK_PYTHON")
     if not py:
         return None, "vmtk not available"
+    code = (VMTK_THRESHOLD_SHIM + VMTK_KERNEL) if mod in NEEDS_SHIM else VMTK_KERNEL
     try:
-        p = subprocess.run([py, "-c", VMTK_KERNEL, mod, cls, str(path), json.dumps(attrs)],
+        p = subprocess.run([py, "-c", code, mod, cls, str(path), json.dumps(attrs)],
                            capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
         return None, f"timeout > {timeout:.0f} s"
@@ -200,14 +239,39 @@ def bench_commands(sizes, timeout, work: Path):
                               "-o", o("h")], None, shell.n_cells),
         ]
         for name, ours, theirs, ntri in cases:
-            t_ours, err = run(ours, timeout)
-            t_vmtk, verr = (None, "vmtk not available") if theirs is None else run(theirs, timeout)
+            reps = 3 if name == "thickness" else 1
+            t_ours, err = median_run(ours, timeout, reps)
+            t_vmtk, verr = (None, "vmtk not available") if theirs is None else median_run(theirs, timeout, reps)
             if theirs is None and name == "size combine":
                 verr = "no batch equivalent (vmtksurfaceresolution needs a window)"
+            if name == "thickness" and t_ours and t_vmtk:
+                verr = thickness_agreement(o("t"), o("vt"))
             ratio = f"{t_vmtk / t_ours:.1f}×" if (t_ours and t_vmtk) else "–"
             rows.append((name, ntri, t_ours, err, t_vmtk, verr, ratio))
             print(f"{name} {ntri}: ours {t_ours} {err} vmtk {t_vmtk} {verr}", file=sys.stderr, flush=True)
     return rows
+
+
+def median_run(cmd, timeout, reps: int):
+    """Median seconds of ``reps`` runs (the machine is shared), or the first failure."""
+    times = []
+    for _ in range(reps):
+        dt, err = run(cmd, timeout)
+        if dt is None:
+            return None, err
+        times.append(dt)
+    return float(np.median(times)), ""
+
+
+def thickness_agreement(ours: str, theirs: str) -> str:
+    """max / median |τ_cardiomesh − τ_vmtk| over the points (vmtk's array is 'Thickness')."""
+    from cardiomesh_cli.io import read_mesh
+
+    a, b = read_mesh(ours), read_mesh(theirs)
+    if "Thickness" not in b.point_data or a.n_points != b.n_points:
+        return "vmtk wrote no Thickness array"
+    d = np.abs(a.point_data["thickness"] - b.point_data["Thickness"])
+    return f"|Δτ| max {d.max():.1e}, median {np.median(d):.1e} (τ median {np.median(a.point_data['thickness']):.3g})"
 
 
 def bench_solver(sizes):
@@ -316,8 +380,9 @@ def main():
                 t.add_column(c)
             for name, ntri, to, err, tv, verr, ratio in bench_commands(sizes, a.timeout, work):
                 t.add_row(name, f"{ntri:,}", f"{to:.2f}" if to else err, f"{tv:.2f}" if tv else "–", ratio,
-                          verr if not tv else "")
+                          verr if (not tv or name == "thickness") else "")
             con.print(t)
+            con.print(f"load average after the commands: {os.getloadavg()[0]:.2f} (2 cores, shared)")
         if "kernels" not in skip:
             t = Table(title="kernels in process: cardiomesh function vs vmtk Execute() (no start-up or I/O, seconds)")
             for c in ("algorithm", "triangles", "cardiomesh s", "vmtk s", "vmtk / cardiomesh", "note"):

@@ -41,16 +41,55 @@ def _n_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def _own_running() -> int:
+    """Threads of this process in state R (the reader itself among them)."""
+    n = 0
+    for task in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{task}/stat") as fh:
+                n += fh.read().rsplit(")", 1)[1].split()[0] == "R"
+        except (OSError, IndexError):
+            pass
+    return max(1, n)
+
+
+def _running_others(samples: int = 5) -> int | None:
+    """Runnable tasks of other processes right now (Linux ``/proc/loadavg`` minus
+    this process's running threads; the median of a few samples 1 ms apart), or
+    None where that is not available."""
+    import time
+
+    counts = []
+    try:
+        for k in range(samples):
+            if k:
+                time.sleep(0.001)
+            with open("/proc/loadavg") as fh:
+                total = int(fh.read().split()[3].split("/")[0])
+            counts.append(total - _own_running())
+    except (OSError, ValueError, IndexError):
+        return None
+    return max(0, sorted(counts)[len(counts) // 2])
+
+
 def process_workers() -> int:
     """Forked workers for a split of libigl queries: ``CARDIOMESH_THREADS`` if set,
-    else the cores that are idle by the 1-minute load average (at least 1).
+    else the cores that are idle now (at least 1).
 
-    A split onto a busy core only adds fork and result-copy costs: the thickness
-    command at 100k triangles on 2 cores with one kept busy took 1.53 s split vs
-    1.22 s in one process (medians of 5)."""
+    "Idle now" is the number of cores minus the other tasks runnable at this
+    moment (``/proc/loadavg``); where that is not available, minus the 1-minute
+    load average.  The 1-minute average lags: a run right after another
+    CPU-bound command (a benchmark loop, a pipeline) saw a load of ~1 and used
+    one core although the second was idle.  A split onto a busy core only adds
+    fork and result-copy costs: the thickness command at 100k triangles on 2
+    cores with one kept busy took 1.53 s split vs 1.22 s in one process
+    (medians of 5)."""
     n = _n_workers()
     if os.environ.get("CARDIOMESH_THREADS"):
         return n
+    others = _running_others()
+    if others is not None:
+        return max(1, min(n, n - others))
     try:
         load = os.getloadavg()[0]
     except (AttributeError, OSError):  # pragma: no cover

@@ -21,6 +21,7 @@ Heavy libraries (igl, the distance and Laplace kernels) load inside functions.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
@@ -202,61 +203,128 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
 
 # --------------------------------------------------------------------------- thickness
 
-def _distance_to(points_query: np.ndarray, surf_points: np.ndarray, surf_tris: np.ndarray) -> np.ndarray:
+def _wall(surf_points: np.ndarray, surf_tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices a set of triangles uses and the triangles renumbered into them."""
+    used = np.zeros(len(surf_points), bool)
+    used[surf_tris.ravel()] = True  # a mask, not np.unique: numpy 2.4's hash unique is slow on millions of ids
+    idx = np.flatnonzero(used)
+    remap = np.full(len(surf_points), -1, np.int64)
+    remap[idx] = np.arange(len(idx))
+    return (np.ascontiguousarray(surf_points[idx], np.float64),
+            np.ascontiguousarray(remap[surf_tris], np.int64))
+
+
+def _distance_to(points_query: np.ndarray, surf_points: np.ndarray, surf_tris: np.ndarray,
+                 workers: int | None = None) -> np.ndarray:
     from .distance import point_surface_distance
 
     if len(points_query) == 0:
         return np.zeros(0)
-    used = np.unique(surf_tris)
-    remap = np.full(len(surf_points), -1, np.int64)
-    remap[used] = np.arange(len(used))
-    d, _closest, _face = point_surface_distance(np.ascontiguousarray(points_query, np.float64),
-                                                np.ascontiguousarray(surf_points[used], np.float64),
-                                                np.ascontiguousarray(remap[surf_tris], np.int64))
+    V, W = _wall(surf_points, surf_tris)
+    d, _closest, _face = point_surface_distance(np.ascontiguousarray(points_query, np.float64), V, W,
+                                                workers=workers)
     return np.asarray(d, np.float64)
 
 
-_JOBS: dict = {}
+def _shares(sizes: Sequence[int], workers: int) -> list[list[tuple[int, int, int]]]:
+    """Split the concatenated queries of all jobs into ``workers`` equal contiguous
+    shares: per worker a list of (job, lo, hi).  A job cut between two workers
+    costs one extra tree build; uneven jobs on whole workers cost more."""
+    starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    bounds = np.linspace(0, starts[-1], workers + 1).round().astype(np.int64)
+    out = []
+    for w in range(workers):
+        a, b = int(bounds[w]), int(bounds[w + 1])
+        out.append([(j, max(a, int(starts[j])) - int(starts[j]), min(b, int(starts[j + 1])) - int(starts[j]))
+                    for j in range(len(sizes)) if min(b, int(starts[j + 1])) > max(a, int(starts[j]))])
+    return out
 
 
-def _run_job(i: int) -> np.ndarray:
-    P, F, (wall, need) = _JOBS["P"], _JOBS["F"], _JOBS["jobs"][i]
-    return _distance_to(P[need], P, F[wall])
-
-
-def _distance_jobs(P: np.ndarray, F: np.ndarray, jobs, parallel_min: int = 40_000) -> list[np.ndarray]:
+def _distance_jobs(P: np.ndarray, F: np.ndarray, jobs, parallel_min: int = 20_000) -> list[np.ndarray]:
     """Distances of the points in each ``need`` mask from the triangles ``wall`` (0 elsewhere).
 
-    The jobs are independent, so with two or more cores and enough queries they
-    run side by side in forked processes (libigl's queries hold the GIL); each
-    job alone is usually below the size where the distance kernel splits itself.
-    Only idle cores are used (``distance.process_workers``).
+    libigl's queries run on one core and hold the GIL, so with idle cores
+    (``distance.process_workers``) and enough queries the queries of all jobs,
+    taken together, are cut into equal shares: the parent process computes one,
+    each forked child another and writes it into a shared anonymous mapping
+    (no pickling, no pool).  Each query is independent, so the values are
+    identical to a sequential run.  The queries are taken in Morton (Z-curve)
+    order: the tree walk of neighbouring points touches the same nodes, which
+    keeps a large tree in cache (a shuffled vertex order made the 1M-triangle
+    queries ~2.5x slower than a coherent one).
     """
     from .distance import process_workers
 
-    sizes = [int(need.sum()) for _w, need in jobs]
-    results: list[np.ndarray]
-    big = max(sizes) if sizes else 0
-    cores = process_workers() if sum(sizes) >= parallel_min and big < 150_000 and len(jobs) > 1 else 1
-    if cores > 1:
-        import multiprocessing as mp
+    idx = [np.flatnonzero(need) for _w, need in jobs]
+    idx = [i[_morton_order(P[i])] for i in idx]
+    sizes = [len(i) for i in idx]
+    total = sum(sizes)
+    workers = min(process_workers(), 8) if total >= parallel_min and hasattr(os, "fork") else 1
+    out = [np.zeros(len(P)) for _ in jobs]
+    if workers <= 1:
+        for (wall, _need), i, d in zip(jobs, idx, out):
+            d[i] = _distance_to(P[i], P, F[wall])
+        return out
+    import mmap
 
-        import igl  # noqa: F401  once here: imported in each forked worker it cost ~0.25 s per worker
+    import igl  # noqa: F401  once in the parent: imported in each forked child it cost ~0.25 s
 
-        _JOBS.update(P=P, F=F, jobs=jobs)
-        try:
-            with mp.get_context("fork").Pool(min(cores, len(jobs))) as pool:
-                results = pool.map(_run_job, range(len(jobs)))
-        finally:
-            _JOBS.clear()
-    else:
-        results = [_distance_to(P[need], P, F[wall]) for wall, need in jobs]
-    out = []
-    for (_wall, need), r in zip(jobs, results):
-        d = np.zeros(len(P))
-        d[need] = r
-        out.append(d)
+    starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    buf = mmap.mmap(-1, max(8, 8 * total))  # anonymous MAP_SHARED: the children's writes are seen here
+    flat = np.frombuffer(buf, np.float64, total)
+    shares = [sh for sh in _shares(sizes, workers) if sh]
+
+    def run(share):
+        for j, lo, hi in share:
+            q = idx[j][lo:hi]
+            flat[starts[j] + lo:starts[j] + hi] = _distance_to(P[q], P, F[jobs[j][0]], workers=1)
+
+    children: list[tuple[int, list]] = []
+    here = [shares[0]]
+    try:
+        for share in shares[1:]:
+            try:
+                pid = os.fork()
+            except OSError:  # no process to spare: this share here too
+                here.append(share)
+                continue
+            if pid == 0:  # child: compute, write, leave without running the parent's clean-up
+                code = 1
+                try:
+                    run(share)
+                    code = 0
+                finally:
+                    os._exit(code)
+            children.append((pid, share))
+        for share in here:
+            run(share)
+    finally:
+        failed = [share for pid, share in children if os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) != 0]
+    for share in failed:  # a child died (e.g. out of memory): its share again, here
+        run(share)
+    for j, (i, d) in enumerate(zip(idx, out)):
+        d[i] = flat[starts[j]:starts[j + 1]]
+    del flat
+    buf.close()
     return out
+
+
+def _morton_order(X: np.ndarray, bits: int = 10) -> np.ndarray:
+    """Permutation putting points in Z-curve order of a 2^bits grid on their bounding box."""
+    if len(X) < 2:
+        return np.arange(len(X))
+    lo = X.min(0)
+    ext = float((X.max(0) - lo).max()) or 1.0
+    g = np.clip(((X - lo) * ((2 ** bits - 1) / ext)).astype(np.uint64), 0, 2 ** bits - 1)
+    code = np.zeros(len(X), np.uint64)
+    for k in range(3):  # spread the bits of each coordinate to every third position
+        v = g[:, k]
+        v = (v | (v << np.uint64(16))) & np.uint64(0x030000FF)
+        v = (v | (v << np.uint64(8))) & np.uint64(0x0300F00F)
+        v = (v | (v << np.uint64(4))) & np.uint64(0x030C30C3)
+        v = (v | (v << np.uint64(2))) & np.uint64(0x09249249)
+        code |= v << np.uint64(k)
+    return np.argsort(code, kind="stable")
 
 
 def thickness_from_distances(d_ext: np.ndarray, d_int1: np.ndarray,

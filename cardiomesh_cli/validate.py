@@ -110,6 +110,24 @@ def self_intersections(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
     return ids[pairs] if len(pairs) else pairs
 
 
+def has_boundary_edges(tris: np.ndarray) -> bool:
+    """Whether some edge is used by exactly one triangle (``edge_info(tris).counts == 1``),
+    from one sort of the edge keys: ~10x faster than the full edge table, for the
+    closed checks that pass (the failure message still counts edges and rings)."""
+    t = np.asarray(tris, np.int64)
+    if len(t) == 0:
+        return False
+    a, b = t.ravel(), t[:, [1, 2, 0]].ravel()
+    n = int(t.max()) + 1
+    key = np.minimum(a, b) * n + np.maximum(a, b)
+    key.sort()
+    same = key[1:] == key[:-1]
+    single = np.ones(key.size, bool)
+    single[1:] &= ~same
+    single[:-1] &= ~same
+    return bool(single.any())
+
+
 class SurfaceFacts:
     """Lazily computed facts about a surface (each computed once)."""
 
@@ -152,7 +170,9 @@ class SurfaceFacts:
 
     @property
     def closed(self) -> bool:
-        return int((self.edges.counts == 1).sum()) == 0 and self.s.n_cells > 0
+        if "edges" in self._cache:
+            return int((self.edges.counts == 1).sum()) == 0 and self.s.n_cells > 0
+        return self._get("closed", lambda: self.s.n_cells > 0 and not has_boundary_edges(self.s.triangles))
 
     @property
     def signed_volume(self) -> float:
@@ -208,13 +228,16 @@ def surface_failures(s: Surface, requirements, facts: SurfaceFacts | None = None
         out.append(f"non-finite coordinates at {f.nonfinite.size} vertices (ids {_fmt_ids(f.nonfinite)})")
         return out  # geometry checks are meaningless with NaN/inf points
     finite_ok = f.nonfinite.size == 0
+    # the non-manifold edges only for the requirements that use them ("finite" alone, as
+    # every output check asks, costs no edge table: 0.6-0.8 s at 1M triangles)
+    uses_edges = {"manifold", "outward", "no_self_intersections"} & set(reqs)
     if "no_degenerate" in reqs and f.degenerate.size:
         out.append(f"{f.degenerate.size} degenerate (zero-area) triangles (ids {_fmt_ids(f.degenerate)})")
     if "no_duplicate_cells" in reqs and f.duplicates.size:
         out.append(f"{f.duplicates.size} duplicate triangles (ids {_fmt_ids(f.duplicates)})")
     if "no_coincident_vertices" in reqs and f.coincident:
         out.append(f"{f.coincident} coincident vertices (repair merges them)")
-    nm = f.edges.nonmanifold
+    nm = f.edges.nonmanifold if uses_edges else np.zeros((0, 2), np.int64)
     if "manifold" in reqs and len(nm):
         e = nm[0]
         out.append(f"{len(nm)} non-manifold edges (shared by more than two triangles), e.g. vertices {int(e[0])}-{int(e[1])}")
