@@ -93,10 +93,13 @@ def require_tags_exist(mesh, tags: Iterable[int], path, what: str = "tag") -> No
     tags = list(tags)
     if not tags:
         return
-    present = set(map(int, (mesh.tags if isinstance(mesh, Surface) else
-                            (mesh.face_tags if mesh.face_tags is not None else [])))) if mesh.has_tags else set()
+    import numpy as np
+
+    # int() of the distinct values only (a Python loop over a million tags cost 0.07 s per call)
+    present = set(map(int, np.unique(mesh.tags if isinstance(mesh, Surface) else
+                                     (mesh.face_tags if mesh.face_tags is not None else [])))) if mesh.has_tags else set()
     if isinstance(mesh, VolumeMesh) and mesh.volume_tags is not None:
-        present |= set(map(int, mesh.volume_tags))
+        present |= set(map(int, np.unique(mesh.volume_tags)))
     missing = [t for t in tags if t not in present]
     if missing:
         raise InputError(f"{what} {', '.join(map(str, missing))} not on the mesh", path,
