@@ -249,9 +249,11 @@ def _distance_jobs(P: np.ndarray, F: np.ndarray, jobs, parallel_min: int = 20_00
     each forked child another and writes it into a shared anonymous mapping
     (no pickling, no pool).  Each query is independent, so the values are
     identical to a sequential run.  The queries are taken in Morton (Z-curve)
-    order: the tree walk of neighbouring points touches the same nodes, which
-    keeps a large tree in cache (a shuffled vertex order made the 1M-triangle
-    queries ~2.5x slower than a coherent one).
+    order: the tree walks of neighbouring points touch the same nodes, which
+    keeps a large tree in cache.  On the 1M-triangle sphere pair with its vertex
+    and triangle numbering shuffled, one wall's 250k queries took 40 s in vertex
+    order and 10 s in Morton order (6-9 s with the coherent original numbering,
+    where the order makes no difference).
     """
     from .distance import process_workers
 
