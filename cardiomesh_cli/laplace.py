@@ -56,57 +56,285 @@ def _weld(points: np.ndarray, rel_tol: float = 1e-12) -> np.ndarray:
     return rep[lab]
 
 
+_EPS = float(np.finfo(np.float64).eps)
+#: flips per intrinsic-Delaunay round are independent (no triangle in two); more
+#: rounds than this hand the mesh to libigl's sequential algorithm
+IDT_MAX_ROUNDS = 100
+#: a weight above −IDT_ROUNDING × eps × (sums of the cotangents of its two triangles)
+#: is rounding (a cocircular quad: both diagonals give the same Laplacian), not flipped
+IDT_ROUNDING = 16.0
+
+
+def _sorted_unique(x: np.ndarray) -> np.ndarray:
+    x = np.sort(x)
+    return x[np.r_[True, x[1:] != x[:-1]]] if x.size else x
+
+
+def _kahan_area(a, b, c):
+    """Triangle areas from side lengths (Kahan's stable form of Heron's formula)."""
+    s = np.sort(np.stack([a, b, c], 1), axis=1)
+    c, b, a = s[:, 0], s[:, 1], s[:, 2]
+    q = (a + (b + c)) * (c - (a - b)) * (c + (a - b)) * (a + (b - c))
+    return 0.25 * np.sqrt(np.maximum(q, 0.0))
+
+
+def _cots_from_lengths(L):
+    """(k, 3) corner cotangents of triangles given by their (k, 3) opposite side lengths."""
+    A4 = 4.0 * _kahan_area(L[:, 0], L[:, 1], L[:, 2])
+    s = L * L
+    return np.stack([s[:, 1] + s[:, 2] - s[:, 0], s[:, 2] + s[:, 0] - s[:, 1],
+                     s[:, 0] + s[:, 1] - s[:, 2]], 1) / A4[:, None]
+
+
+@np.errstate(divide="ignore", invalid="ignore")   # degenerate triangles: checked, then libigl
+def _intrinsic_delaunay_edges(P: np.ndarray, T: np.ndarray):
+    """Edges ``(i, j)`` (i < j) and weights ``w`` (½(cot α + cot β)) of the intrinsic
+    Delaunay cotangent Laplacian of (P, T), or ``None`` where the vectorised
+    algorithm does not apply (non-finite cotangents, non-manifold edges, a flip
+    that would make a loop, too many rounds): the caller then uses libigl.
+
+    The plain cotangent weights come first (vectorised, from the coordinates).
+    Only interior edges with a negative weight (opposite angles summing to more
+    than π) are flipped, intrinsically (edge lengths, the unfolded quad), in
+    rounds of independent flips (no triangle in two flips of a round; the most
+    negative first); a flip changes the weights of its quad's five edges only,
+    so later rounds look at those.  A weight within rounding of 0 (a cocircular
+    quad: both diagonals give the same Laplacian) is not flipped.  Returns
+    ``(i, j, w, ordered)`` (``ordered``: sorted by (i, j), no repeats).  The intrinsic
+    Delaunay Laplacian does not depend on the order of the flips, so the result
+    is libigl's ``intrinsic_delaunay_cotmatrix`` up to rounding; on a mesh that
+    is already Delaunay it is the plain cotangent matrix.
+    """
+    n, m = len(P), len(T)
+    H = 3 * m
+    G = P[T.T]                                              # (3 corners, m, 3)
+    Ev = (G[2] - G[1], G[0] - G[2], G[1] - G[0])            # side opposite corner k
+    cr = np.cross(Ev[1], Ev[2])
+    D = np.sqrt(np.einsum("ij,ij->i", cr, cr))             # twice the area
+    L2 = np.empty((m, 3))
+    for k in range(3):
+        L2[:, k] = np.einsum("ij,ij->i", Ev[k], Ev[k])
+    del G, Ev, cr
+    # cot of corner k = (l_{k+1}² + l_{k+2}² − l_k²) / (2 · twice the area)
+    S = L2.sum(1) / (2.0 * D)                              # cot₀ + cot₁ + cot₂: the rounding scale of each
+    C = L2.sum(1)[:, None] - 2.0 * L2
+    C /= 2.0 * D[:, None]
+    if not (np.all(np.isfinite(C)) and np.all(np.isfinite(S))):
+        return None
+    C = C.ravel()
+    # half-edge h = 3t + k is the side (T[t, k+1], T[t, k+2]) opposite corner k of triangle t
+    a = T[:, [1, 2, 0]].ravel()
+    b = T[:, [2, 0, 1]].ravel()
+    key = np.minimum(a, b)
+    key *= n
+    key += np.maximum(a, b)
+    del a, b
+    if float(n) * n * H < 2.0 ** 62:
+        # one value sort of (edge key, half-edge) packed in an int64: ~10x faster than argsort
+        key *= H
+        key += np.arange(H)
+        ks, hs = np.divmod(np.sort(key), H)
+    else:  # pragma: no cover - meshes beyond ~1e7 vertices
+        hs = np.argsort(key, kind="stable")
+        ks = key[hs]
+    del key
+    first = np.empty(H, bool)
+    first[0] = True
+    np.not_equal(ks[1:], ks[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    cnt = np.diff(np.r_[starts, H])
+    if cnt.max() > 2:
+        return None                                         # a non-manifold edge
+    Cs = C[hs]
+    w = 0.5 * np.add.reduceat(Cs, starts)
+    uk = ks[starts]
+    lo, hi = np.divmod(uk, n)
+    # not Delaunay: an interior edge whose weight is negative beyond rounding (the rounding
+    # of a cotangent computed from the side lengths is ~eps × the triangle's sum of cotangents)
+    neg = np.flatnonzero((w < 0) & (cnt == 2))
+    if neg.size:
+        s0, s1 = S[hs[starts[neg]] // 3], S[hs[starts[neg] + 1] // 3]
+        neg = neg[w[neg] < -IDT_ROUNDING * _EPS * (s0 + s1)]
+    if neg.size == 0:
+        return lo, hi, w, True
+    del Cs
+    E = len(starts)
+    he_edge = np.empty(H, np.int64)
+    he_edge[hs] = np.cumsum(first) - 1
+    slot = np.full((E, 2), -1, np.int64)                    # the edge's half-edges (-1: boundary)
+    slot[:, 0] = hs[starts]
+    two = cnt == 2
+    slot[two, 1] = hs[starts[two] + 1]
+    del ks, hs, first, starts, cnt, two
+    ev = np.stack([lo, hi], 1)
+    Lf = np.sqrt(L2, out=L2).ravel()
+
+    def weights(ids):
+        s0, s1 = slot[ids, 0], slot[ids, 1]
+        inner = s1 >= 0
+        s1 = np.where(inner, s1, s0)
+        w = 0.5 * (C[s0] + np.where(inner, C[s1], 0.0))
+        return w, inner & (w < -IDT_ROUNDING * _EPS * (S[s0 // 3] + S[s1 // 3]))
+
+    cand = neg
+    Tm = T.copy()
+    for _ in range(IDT_MAX_ROUNDS):
+        h1, h2 = slot[cand, 0], slot[cand, 1]
+        t1, k1 = np.divmod(h1, 3)
+        t2, k2 = np.divmod(h2, 3)
+        if np.any(t1 == t2):
+            return None
+        rank = np.empty(len(cand), np.int64)
+        rank[np.argsort(w[cand], kind="stable")] = np.arange(len(cand))
+        best = np.full(m, len(cand), np.int64)
+        np.minimum.at(best, t1, rank)
+        np.minimum.at(best, t2, rank)
+        sel = (best[t1] == rank) & (best[t2] == rank)
+        e, h1, t1, k1, t2, k2 = (x[sel] for x in (cand, h1, t1, k1, t2, k2))
+        #         v1                 v1
+        #        /|\                / \
+        #      v3 | v4    =>     v3 --- v4      t1 = (v4, v1, v2) -> (v4, v1, v3)
+        #        \|/                \ /         t2 = (v3, .., ..) -> (v3, v2, v4)
+        #         v2                 v2
+        v4 = Tm[t1, k1]
+        v1 = Tm[t1, (k1 + 1) % 3]
+        v2 = Tm[t1, (k1 + 2) % 3]
+        v3 = Tm[t2, k2]
+        if np.any(v3 == v4):
+            return None
+        p, q = (k2 + 1) % 3, (k2 + 2) % 3
+        v1_at_p = Tm[t2, p] == v1                           # t2's orientation need not match
+        h14 = 3 * t1 + (k1 + 2) % 3                         # side v4-v1
+        h24 = 3 * t1 + (k1 + 1) % 3                         # side v2-v4
+        h13 = 3 * t2 + np.where(v1_at_p, q, p)              # side v3-v1 (opposite v2)
+        h23 = 3 * t2 + np.where(v1_at_p, p, q)              # side v3-v2 (opposite v1)
+        le, l14, l24, l13, l23 = Lf[h1], Lf[h14], Lf[h24], Lf[h13], Lf[h23]
+        # unfold the quad: v1 = (0, 0), v2 = (le, 0), v4 above, v3 below
+        x4 = (le * le + l14 * l14 - l24 * l24) / (2.0 * le)
+        x3 = (le * le + l13 * l13 - l23 * l23) / (2.0 * le)
+        y4 = 2.0 * _kahan_area(le, l14, l24) / le
+        y3 = 2.0 * _kahan_area(le, l13, l23) / le
+        f = np.hypot(x4 - x3, y4 + y3)
+        e14, e24, e13, e23 = he_edge[h14], he_edge[h24], he_edge[h13], he_edge[h23]
+        b1, b2 = 3 * t1, 3 * t2
+        Tm[t1] = np.stack([v4, v1, v3], 1)
+        Tm[t2] = np.stack([v3, v2, v4], 1)
+        Q1 = np.stack([l13, f, l14], 1)
+        Q2 = np.stack([l24, f, l23], 1)
+        C1, C2 = _cots_from_lengths(Q1), _cots_from_lengths(Q2)
+        S[t1], S[t2] = C1.sum(1), C2.sum(1)
+        for k in range(3):
+            Lf[b1 + k], Lf[b2 + k] = Q1[:, k], Q2[:, k]
+            C[b1 + k], C[b2 + k] = C1[:, k], C2[:, k]
+        he_edge[b1], he_edge[b1 + 1], he_edge[b1 + 2] = e13, e, e14
+        he_edge[b2], he_edge[b2 + 1], he_edge[b2 + 2] = e24, e, e23
+        for eo, hold, hnew in ((e13, h13, b1), (e14, h14, b1 + 2), (e24, h24, b2), (e23, h23, b2 + 2)):
+            s = (slot[eo, 1] == hold).astype(np.int64)      # the slot that held the old half-edge
+            slot[eo, s] = hnew
+        slot[e, 0], slot[e, 1] = b1 + 1, b2 + 1             # the flipped edge keeps its id
+        ev[e, 0], ev[e, 1] = np.minimum(v3, v4), np.maximum(v3, v4)
+        aff = _sorted_unique(np.concatenate([e, e13, e14, e24, e23]))
+        w[aff], bad = weights(aff)
+        cand = _sorted_unique(np.concatenate([cand[~sel], aff[bad]]))
+        cand = cand[weights(cand)[1]]
+        if cand.size == 0:
+            # a flip that made a degenerate triangle: let libigl decide
+            return (ev[:, 0], ev[:, 1], w, False) if np.all(np.isfinite(w)) else None
+    return None
+
+
+def _edge_laplacian(n: int, i: np.ndarray, j: np.ndarray, w: np.ndarray, ordered: bool = False):
+    """K (n×n CSR, sorted indices): K_ij = K_ji = −w, K_ii = Σ_j w_ij, from edges i < j
+    (``ordered``: sorted by (i, j) without repeats; else sorted and repeats summed here)."""
+    import scipy.sparse as sp
+
+    if not ordered:
+        key = i * n + j
+        order = np.argsort(key, kind="stable")
+        key = key[order]
+        first = np.r_[True, key[1:] != key[:-1]]
+        starts = np.flatnonzero(first)
+        w = np.add.reduceat(w[order], starts)               # repeated edges (intrinsic multi-edges)
+        i, j = np.divmod(key[starts], n)
+    diag = np.bincount(i, w, n) + np.bincount(j, w, n)
+    indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(i, minlength=n), out=indptr[1:])
+    U = sp.csr_matrix((-w, j, indptr), shape=(n, n))      # strictly upper part, already in CSR order
+    K = U + U.T.tocsr() + sp.diags_array(diag, format="csr")
+    K = sp.csr_matrix(K)
+    K.sort_indices()
+    return K
+
+
 def cotangent_laplacian(points, triangles, robust: bool = True):
     """Positive semi-definite stiffness matrix K (n×n, CSR): K = −cot Laplacian.
 
     With ``robust`` the matrix is the intrinsic-Delaunay cotangent matrix of the
     mesh with coincident vertices welded (rows/columns of welded vertices are
-    folded onto their representative; the others are empty), falling back to
-    ``robust_laplacian`` if that still is not finite.  Returns ``(K, rep)`` with
-    ``rep`` the representative vertex of each vertex.
+    folded onto their representative; the others are empty): computed by the
+    vectorised flips of :func:`_intrinsic_delaunay_edges`, or where those do not
+    apply by libigl, falling back to ``robust_laplacian`` if that still is not
+    finite.  Returns ``(K, rep)`` with ``rep`` the representative vertex of each
+    vertex.
     """
-    import igl
     import scipy.sparse as sp
 
     P = np.ascontiguousarray(points, np.float64)
     T = np.ascontiguousarray(triangles, np.int64).reshape(-1, 3)
     n = len(P)
     if not robust:
+        import igl
+
         K = -igl.cotmatrix(P, T)
         return sp.csr_matrix(K), np.arange(n)
     from .topology import unique_sorted
 
-    rep = _weld(P[unique_sorted(T)] if len(T) else P[:0])
     full_rep = np.arange(n)
+    Tw = T
     if len(T):
         used = unique_sorted(T)
-        full_rep[used] = used[rep]
-    Tw = full_rep[T]
+        rep = _weld(P[used])
+        if np.any(rep != np.arange(len(used))):
+            full_rep[used] = used[rep]
+            Tw = full_rep[T]
     ok = (Tw[:, 0] != Tw[:, 1]) & (Tw[:, 1] != Tw[:, 2]) & (Tw[:, 0] != Tw[:, 2])
-    Tw = np.ascontiguousarray(Tw[ok])
-    K = None
-    if len(Tw):
-        # intrinsic Delaunay needs a manifold input; compact to the used vertices
-        used = unique_sorted(Tw)
-        remap = np.full(n, -1, np.int64)
-        remap[used] = np.arange(len(used))
-        Pc = np.ascontiguousarray(P[used])
-        Tc = np.ascontiguousarray(remap[Tw])
-        try:
-            Kc = -igl.intrinsic_delaunay_cotmatrix(Pc, Tc)[0]
-            if not np.all(np.isfinite(Kc.data)):
-                Kc = None
-        except (MemoryError, RuntimeError, ValueError):
-            Kc = None
-        if Kc is None:
-            import robust_laplacian
+    if not ok.all():
+        Tw = Tw[ok]
+    Tw = np.ascontiguousarray(Tw)
+    if len(Tw) == 0:
+        return sp.csr_matrix((n, n)), full_rep
+    edges = _intrinsic_delaunay_edges(P, Tw)
+    if edges is not None:
+        return _edge_laplacian(n, *edges), full_rep
+    return _libigl_intrinsic_laplacian(P, Tw), full_rep
 
-            Kc = robust_laplacian.mesh_laplacian(Pc, Tc)[0]
-        Kc = sp.coo_matrix(Kc)
-        K = sp.csr_matrix((Kc.data, (used[Kc.row], used[Kc.col])), shape=(n, n))
-    else:
-        K = sp.csr_matrix((n, n))
-    return K, full_rep
+
+def _libigl_intrinsic_laplacian(P, Tw):
+    """libigl's intrinsic-Delaunay cotangent matrix (``robust_laplacian`` if not finite)."""
+    import igl
+    import scipy.sparse as sp
+
+    from .topology import unique_sorted
+
+    n = len(P)
+    # intrinsic Delaunay needs a manifold input; compact to the used vertices
+    used = unique_sorted(Tw)
+    remap = np.full(n, -1, np.int64)
+    remap[used] = np.arange(len(used))
+    Pc = np.ascontiguousarray(P[used])
+    Tc = np.ascontiguousarray(remap[Tw])
+    try:
+        Kc = -igl.intrinsic_delaunay_cotmatrix(Pc, Tc)[0]
+        if not np.all(np.isfinite(Kc.data)):
+            Kc = None
+    except (MemoryError, RuntimeError, ValueError):
+        Kc = None
+    if Kc is None:
+        import robust_laplacian
+
+        Kc = robust_laplacian.mesh_laplacian(Pc, Tc)[0]
+    Kc = sp.coo_matrix(Kc)
+    return sp.csr_matrix((Kc.data, (used[Kc.row], used[Kc.col])), shape=(n, n))
 
 
 class LaplaceBeltrami:
@@ -150,7 +378,6 @@ class LaplaceBeltrami:
         return self._K[key]
 
     def _factor(self, fixed_ids: np.ndarray, region):
-        import scipy.sparse as sp
         rkey = None if region is None else np.asarray(region, bool)
         key = _key(fixed_ids, rkey)
         if key in self._fact:
@@ -172,8 +399,7 @@ class LaplaceBeltrami:
         unconstrained = np.flatnonzero(in_domain & ~fixed_rep & ~has_fixed[lab])
         u_ids = np.flatnonzero(unknown)
         k_ids = np.flatnonzero(fixed_rep)
-        Kuu = sp.csc_matrix(K[u_ids][:, u_ids])
-        Kuk = sp.csr_matrix(K[u_ids][:, k_ids])
+        Kuu, Kuk = _split_columns(K[u_ids], u_ids, k_ids, n)
         solver = None
         if len(u_ids):
             solver = _spd_solver(Kuu)
@@ -209,6 +435,29 @@ class LaplaceBeltrami:
         if not np.all(np.isfinite(phi)):
             raise FloatingPointError("Laplace–Beltrami solve produced non-finite values")
         return phi[:, 0] if scalar else phi
+
+
+def _split_columns(Ku, u_ids: np.ndarray, k_ids: np.ndarray, n: int):
+    """(Ku[:, u_ids], Ku[:, k_ids]) as CSR from one pass over the rows Ku (CSR);
+    ``u_ids`` and ``k_ids`` are sorted and disjoint."""
+    import scipy.sparse as sp
+
+    Ku = sp.csr_matrix(Ku)
+    Ku.sort_indices()
+    col = np.full(n, -1, np.int64)
+    col[u_ids] = np.arange(len(u_ids))
+    col[k_ids] = np.arange(len(k_ids)) + len(u_ids)   # known columns after the unknown ones
+    c = col[Ku.indices]
+    rows = np.repeat(np.arange(Ku.shape[0]), np.diff(Ku.indptr))
+    out = []
+    nu = len(u_ids)
+    for keep, lo, width in (((c >= 0) & (c < nu), 0, nu), (c >= nu, nu, len(k_ids))):
+        indptr = np.zeros(Ku.shape[0] + 1, np.int64)
+        np.cumsum(np.bincount(rows[keep], minlength=Ku.shape[0]), out=indptr[1:])
+        M = sp.csr_matrix((Ku.data[keep], c[keep] - lo, indptr), shape=(Ku.shape[0], width))
+        M.has_sorted_indices = True   # the column maps are increasing
+        out.append(M)
+    return out[0], out[1]
 
 
 def _unique(x):
