@@ -18,7 +18,14 @@ Robustness (measured, see ``tests/test_laplace.py``):
 
 The robust default therefore welds coincident vertices (a collapsed triangle
 has zero area and contributes nothing to the P1 stiffness), drops the collapsed
-triangles, and builds the intrinsic-Delaunay cotangent matrix of what remains.
+triangles, and builds the intrinsic-Delaunay cotangent matrix of what remains —
+vectorised here (plain cotangents from the coordinates, intrinsic flips only of
+the edges with a negative weight), which is also more accurate than libigl's
+(measured against long-double cotangents of the planar Delaunay triangulation
+of squashed flat patches: ≤ 5e-12 relative vs libigl's up to 6e-5: libigl
+takes every cotangent from edge lengths, which loses digits on needles);
+libigl remains the fallback (non-manifold edges, zero-area triangles).
+
 One sparse Cholesky factorisation is computed per (Dirichlet set, region) and
 reused for every right-hand side and every component of a vector field.
 """
@@ -399,7 +406,8 @@ class LaplaceBeltrami:
         unconstrained = np.flatnonzero(in_domain & ~fixed_rep & ~has_fixed[lab])
         u_ids = np.flatnonzero(unknown)
         k_ids = np.flatnonzero(fixed_rep)
-        Kuu, Kuk = _split_columns(K[u_ids], u_ids, k_ids, n)
+        Ku = K[u_ids]              # CSR throughout (the AMG path wants CSR; Cholesky converts)
+        Kuu, Kuk = Ku[:, u_ids], Ku[:, k_ids]
         solver = None
         if len(u_ids):
             solver = _spd_solver(Kuu)
@@ -435,29 +443,6 @@ class LaplaceBeltrami:
         if not np.all(np.isfinite(phi)):
             raise FloatingPointError("Laplace–Beltrami solve produced non-finite values")
         return phi[:, 0] if scalar else phi
-
-
-def _split_columns(Ku, u_ids: np.ndarray, k_ids: np.ndarray, n: int):
-    """(Ku[:, u_ids], Ku[:, k_ids]) as CSR from one pass over the rows Ku (CSR);
-    ``u_ids`` and ``k_ids`` are sorted and disjoint."""
-    import scipy.sparse as sp
-
-    Ku = sp.csr_matrix(Ku)
-    Ku.sort_indices()
-    col = np.full(n, -1, np.int64)
-    col[u_ids] = np.arange(len(u_ids))
-    col[k_ids] = np.arange(len(k_ids)) + len(u_ids)   # known columns after the unknown ones
-    c = col[Ku.indices]
-    rows = np.repeat(np.arange(Ku.shape[0]), np.diff(Ku.indptr))
-    out = []
-    nu = len(u_ids)
-    for keep, lo, width in (((c >= 0) & (c < nu), 0, nu), (c >= nu, nu, len(k_ids))):
-        indptr = np.zeros(Ku.shape[0] + 1, np.int64)
-        np.cumsum(np.bincount(rows[keep], minlength=Ku.shape[0]), out=indptr[1:])
-        M = sp.csr_matrix((Ku.data[keep], c[keep] - lo, indptr), shape=(Ku.shape[0], width))
-        M.has_sorted_indices = True   # the column maps are increasing
-        out.append(M)
-    return out[0], out[1]
 
 
 def _unique(x):
