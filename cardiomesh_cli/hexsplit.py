@@ -178,8 +178,15 @@ def template(n: int) -> Template:
     min_det = float(hex_corner_dets(m.points, m.cells).min())
     if min_det <= 0:
         raise AssertionError("tet-hex template: a corner Jacobian is not positive")
-    return Template(n, denom, w, np.asarray(m.cells, np.int64), np.asarray(m.faces, np.int64), edge_params,
-                    face_triples, len(cell_sel), kind, entity, edge_fwd, edge_rev, face_pos, cell_pos, min_det)
+    # points ordered by (kind, entity): each entity's points are one slice of a row
+    order = np.lexsort((np.arange(P), entity, kind))
+    new_of = np.empty(P, np.int64)
+    new_of[order] = np.arange(P)
+    cell_pos = np.full(P, -1, np.int64)
+    cell_pos[np.flatnonzero(kind[order] == 3)] = np.arange(len(cell_sel))
+    return Template(n, denom, w[order], new_of[np.asarray(m.cells, np.int64)], new_of[np.asarray(m.faces, np.int64)],
+                    edge_params, face_triples, len(cell_sel), kind[order], entity[order], edge_fwd[order],
+                    edge_rev[order], face_pos[order], cell_pos, min_det)
 
 
 # ----------------------------------------------------------------- the mesh
@@ -262,29 +269,38 @@ def _local_ids(verts: np.ndarray, edge_ids: np.ndarray, face_ids: np.ndarray, ce
     idt = np.int64
     out = np.empty((K, len(points)), idt)
     kind, ent = tpl.kind[points], tpl.entity[points]
+
+    def block(mask):  # the template orders points by (kind, entity): one slice each
+        cols = np.flatnonzero(mask)
+        if len(cols) and cols[-1] - cols[0] + 1 == len(cols):
+            return slice(int(cols[0]), int(cols[-1]) + 1), cols
+        return cols, cols
+
     for v in range(verts.shape[1]):
-        cols = np.flatnonzero((kind == 0) & (ent == v))
-        out[:, cols] = verts[:, v:v + 1]
+        sl, cols = block((kind == 0) & (ent == v))
+        out[:, sl] = verts[:, v:v + 1]
     for le, (i, j) in enumerate(local_edges):
         k = next(e for e, (a, b) in enumerate(_TET_EDGES) if (a, b) == (i, j))
-        cols = np.flatnonzero((kind == 1) & (ent == k))
+        sl, cols = block((kind == 1) & (ent == k))
         if not len(cols):
             continue
         fwd = (verts[:, i] < verts[:, j])[:, None]
         base = (num.off_e + edge_ids[:, le].astype(idt) * tpl.n_edge)[:, None]
-        out[:, cols] = base + np.where(fwd, tpl.edge_fwd[points[cols]][None, :], tpl.edge_rev[points[cols]][None, :])
+        out[:, sl] = np.where(fwd, tpl.edge_fwd[points[cols]][None, :], tpl.edge_rev[points[cols]][None, :])
+        out[:, sl] += base
     for lf, f in enumerate(local_faces):
         k = next(e for e, g in enumerate(_TET_FACES) if tuple(g) == tuple(f))
-        cols = np.flatnonzero((kind == 2) & (ent == k))
+        sl, cols = block((kind == 2) & (ent == k))
         if not len(cols):
             continue
         code = _order_code(verts[:, f[0]], verts[:, f[1]], verts[:, f[2]])
-        table = tpl.face_pos[points[cols]].T  # (8, ncols)
-        base = (num.off_f + face_ids[:, lf].astype(idt) * tpl.n_face)[:, None]
-        out[:, cols] = base + table[code]
-    cols = np.flatnonzero(kind == 3)
+        table = np.ascontiguousarray(tpl.face_pos[points[cols]].T)  # (8, ncols)
+        out[:, sl] = table[code]
+        out[:, sl] += (num.off_f + face_ids[:, lf].astype(idt) * tpl.n_face)[:, None]
+    sl, cols = block(kind == 3)
     if len(cols):
-        out[:, cols] = (num.off_c + cell_ids.astype(idt) * tpl.n_cell)[:, None] + tpl.cell_pos[points[cols]][None, :]
+        out[:, sl] = tpl.cell_pos[points[cols]][None, :]
+        out[:, sl] += (num.off_c + cell_ids.astype(idt) * tpl.n_cell)[:, None]
     return out
 
 

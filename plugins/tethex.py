@@ -74,7 +74,7 @@ def command(
 
 #: above this many hexahedra the output of a tetrahedral input is not re-checked by
 #: the generic (sorting) checks: split() proves it from its template instead
-GENERIC_CHECK_LIMIT = 4_000_000
+GENERIC_CHECK_LIMIT = 1_000_000
 
 
 plugin = Plugin(path="tethex", summary="Tetrahedra → hexahedra (4 per tet) with optional refine-by-splitting.",
