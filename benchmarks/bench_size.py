@@ -1,6 +1,6 @@
 """Timing of curvature, extend, thickness, thicken and size at ~10k / ~100k / ~1M triangles.
 
-    .venv/bin/python benchmarks/bench_size.py [--sizes 10k,100k,1M] [--timeout 300]
+    .venv/bin/python benchmarks/bench_size.py [--sizes 10k,100k,1M] [--timeout 300] [--only thickness]
     CARDIOMESH_VMTK_PYTHON=/work/vmtk-venv/bin/python .venv/bin/python benchmarks/bench_size.py
 
 Every command runs file to file in a subprocess (start-up and I/O included), as
@@ -207,7 +207,7 @@ def bench_kernels(sizes, timeout, work: Path):
     return rows
 
 
-def bench_commands(sizes, timeout, work: Path):
+def bench_commands(sizes, timeout, work: Path, only=()):
     from cardiomesh_cli.fields import surface_thickness
     from cardiomesh_cli.io import write_mesh
 
@@ -239,6 +239,8 @@ def bench_commands(sizes, timeout, work: Path):
                               "-o", o("h")], None, shell.n_cells),
         ]
         for name, ours, theirs, ntri in cases:
+            if only and name not in only:
+                continue
             reps = 3 if name == "thickness" else 1
             t_ours, err = median_run(ours, timeout, reps)
             t_vmtk, verr = (None, "vmtk not available") if theirs is None else median_run(theirs, timeout, reps)
@@ -365,6 +367,8 @@ def main():
     ap.add_argument("--sizes", default="10k,100k,1M", help="comma-separated triangle counts (10k, 100k, 1M)")
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per command")
     ap.add_argument("--skip", default="", help="comma-separated parts to skip: commands, kernels, solver, quality")
+    ap.add_argument("--only", default="", help="comma-separated rows of the commands table to run "
+                                               "(thickness, extend, thicken, curvature, size combine; default all)")
     a = ap.parse_args()
     sizes = [parse_size(s) for s in a.sizes.split(",") if s.strip()]
     skip = {s.strip() for s in a.skip.split(",") if s.strip()}
@@ -378,7 +382,7 @@ def main():
             t = Table(title="cardiomesh vs vmtk 1.5.2 (file to file, subprocess, seconds)")
             for c in ("command", "triangles", "cardiomesh s", "vmtk s", "vmtk / cardiomesh", "note"):
                 t.add_column(c)
-            for name, ntri, to, err, tv, verr, ratio in bench_commands(sizes, a.timeout, work):
+            for name, ntri, to, err, tv, verr, ratio in bench_commands(sizes, a.timeout, work, {o.strip() for o in a.only.split(",") if o.strip()}):
                 t.add_row(name, f"{ntri:,}", f"{to:.2f}" if to else err, f"{tv:.2f}" if tv else "–", ratio,
                           verr if (not tv or name == "thickness") else "")
             con.print(t)
