@@ -451,11 +451,14 @@ def _unique(x):
     return unique_sorted(np.asarray(x, np.int64))
 
 
-#: unknowns from which a solve starts with AMG-preconditioned CG instead of the
-#: Cholesky factorisation.  Measured (cap sphere of ``benchmarks/bench_size.py``,
-#: 1M triangles, 249k unknowns): Cholesky 3.4 s, Ruge–Stüben setup 0.5 s + 0.8 s
-#: per column; at 25k unknowns both ~0.1 s.
-AMG_MIN_UNKNOWNS = 120_000
+#: unknowns per column from which a first solve uses AMG-preconditioned CG instead
+#: of the Cholesky factorisation (k columns: from k × this many unknowns).  Measured
+#: (cap sphere of ``benchmarks/bench_size.py``, one solve; Cholesky vs Ruge–Stüben
+#: setup + CG): 1 column 0.070 vs 0.084 s at 25k unknowns, 0.20 vs 0.18 s at 49k,
+#: 0.37 vs 0.30 s at 74k, 0.98 vs 0.48 s at 124k; 3 columns 0.39 vs 0.76 s at 74k,
+#: 1.03 vs 0.99 s at 124k; at 249k (1M triangles) Cholesky 3.4 s, AMG 0.5 s + 0.8 s
+#: per column.
+AMG_MIN_UNKNOWNS = 45_000
 #: columns solved by CG before the factorisation pays off (each CG column costs
 #: about 25 % of a factorisation at 249k unknowns: a 3-component field 3.6-3.8 s
 #: by CG vs 3.8-4.8 s by Cholesky, 1M triangles); later columns use Cholesky.
@@ -528,8 +531,9 @@ def _amg_preconditioner(Ar):
 def _amg_solver(A, fallback):
     """Solver function: CG preconditioned by a Ruge–Stüben AMG hierarchy (built at
     the first solve, reused for every column) for the first ``AMG_MAX_COLUMNS``
-    columns; then — or straight away if the first call has more columns, or if CG
-    does not converge — the Cholesky factorisation from ``fallback()``."""
+    columns; then — or straight away if the first call has more columns, or fewer
+    than ``AMG_MIN_UNKNOWNS`` unknowns per column, or if CG does not converge — the
+    Cholesky factorisation from ``fallback()``."""
     import scipy.sparse as sp
 
     Ar = sp.csr_matrix(A)
@@ -543,7 +547,8 @@ def _amg_solver(A, fallback):
 
     def solve(b):
         b = np.ascontiguousarray(b, np.float64).reshape(n, -1)
-        if state["direct"] is not None or state["cols"] + b.shape[1] > AMG_MAX_COLUMNS:
+        if (state["direct"] is not None or state["cols"] + b.shape[1] > AMG_MAX_COLUMNS
+                or (state["M"] is None and n < AMG_MIN_UNKNOWNS * b.shape[1])):
             return direct()(b)
         if state["M"] is None:
             state["M"] = _amg_preconditioner(Ar)
@@ -562,8 +567,8 @@ def _amg_solver(A, fallback):
 
 
 def _spd_solver(A):
-    """Solver function for the SPD matrix A: AMG + CG above ``AMG_MIN_UNKNOWNS``
-    (while few columns are solved), sparse Cholesky otherwise."""
+    """Solver function for the SPD matrix A: AMG + CG from ``AMG_MIN_UNKNOWNS``
+    unknowns per column (while few columns are solved), sparse Cholesky otherwise."""
     if A.shape[0] >= AMG_MIN_UNKNOWNS:
         try:
             import pyamg  # noqa: F401
