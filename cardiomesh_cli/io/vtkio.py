@@ -200,7 +200,7 @@ def read_vtk(path: Path, shown: Path | None = None):
 
 #: VTK XML files whose points + connectivity exceed this many bytes are written
 #: uncompressed (see write_vtk)
-RAW_LIMIT = 512 * 2 ** 20
+RAW_LIMIT = 64 * 2 ** 20
 
 
 def write_vtk(mesh, path: Path, field_strings: dict[str, str] | None = None) -> None:
