@@ -410,7 +410,7 @@ def split(mesh: VolumeMesh, n: int, check: bool = True) -> VolumeMesh:
                       dict(mesh.field_data), mesh.tags_source)
 
 
-def _check_points(new_pts, verts, L, weights, denom, mesh, what: str, cols=None, chunk: int = 512) -> None:
+def _check_points(new_pts, verts, L, weights, denom, mesh, what: str, cols=None) -> None:
     """Every local point (template columns ``cols``, default all) of every element at its
     affine position: a wrong id anywhere puts some point in the wrong place."""
     from .errors import MeshError
@@ -418,6 +418,7 @@ def _check_points(new_pts, verts, L, weights, denom, mesh, what: str, cols=None,
     if cols is None:
         cols = np.arange(L.shape[1])
     wt = weights[cols].astype(np.float64) / denom  # (P, k)
+    chunk = max(64, (1 << 16) // max(1, len(cols)))  # ~64k points per chunk: in cache
     tol = 1e-9 * max(mesh.diagonal(), 1e-300)
     worst = 0.0
     for lo in range(0, len(verts), chunk):
