@@ -170,15 +170,17 @@ def _igl_edges_chunk(args):
     import igl
 
     lo, hi = args
-    sq, _i, c = igl.point_mesh_squared_distance(_SHARED["P"][lo:hi], _SHARED["V"], _SHARED["F"])
-    return np.asarray(sq), np.asarray(c)
+    sq, i, c = igl.point_mesh_squared_distance(_SHARED["P"][lo:hi], _SHARED["V"], _SHARED["F"])
+    return np.asarray(sq), np.asarray(c), np.asarray(i)
 
 
 def point_polyline_distance(points, poly_points, segments, upper_bound: float | None = None,
-                            workers: int | None = None):
+                            workers: int | None = None, return_index: bool = False):
     """Unsigned distance from each point to a set of segments.
 
-    ``segments`` is (k, 2) indices into ``poly_points``.  Returns ``(d, closest)``.
+    ``segments`` is (k, 2) indices into ``poly_points``.  Returns ``(d, closest)``,
+    with ``return_index`` also the row of ``segments`` the closest point lies on
+    (-1 where there is none).
     Exact: libigl's AABB tree over the segments (edges are simplices to it),
     split over the cores for large query sets.  With ``upper_bound``, points
     farther than it get ``inf`` (closest NaN) after a KD-tree pre-filter — fast
@@ -193,11 +195,13 @@ def point_polyline_distance(points, poly_points, segments, upper_bound: float | 
     if len(seg) == 0:
         raise InputError("the reference polyline has no segments")
     L = np.linalg.norm(X[seg[:, 0]] - X[seg[:, 1]], axis=1)
+    rows = np.arange(len(seg))
     if (L > 0).any():
-        seg = seg[L > 0]
+        seg, rows = seg[L > 0], rows[L > 0]
     seg = np.ascontiguousarray(seg, np.int64)
     d = np.full(n, np.inf)
     closest = np.full((n, 3), np.nan)
+    which = np.full(n, -1, np.int64)
     sel = np.arange(n)
     if upper_bound is not None and n:
         from scipy.spatial import cKDTree
@@ -207,12 +211,12 @@ def point_polyline_distance(points, poly_points, segments, upper_bound: float | 
         md0, _ = cKDTree(mid).query(P, k=1, distance_upper_bound=float(upper_bound) + half, workers=_n_workers())
         sel = np.flatnonzero(np.isfinite(md0))
     if sel.size == 0:
-        return d, closest
+        return (d, closest, which) if return_index else (d, closest)
     Q = np.ascontiguousarray(P[sel])
     workers = process_workers() if workers is None and len(Q) >= PARALLEL_MIN_QUERIES else (workers or 1)
     if workers <= 1 or len(Q) < PARALLEL_MIN_QUERIES:
-        sq, _i, c = igl.point_mesh_squared_distance(Q, X, seg)
-        sq, c = np.asarray(sq), np.asarray(c)
+        sq, i, c = igl.point_mesh_squared_distance(Q, X, seg)
+        sq, c, i = np.asarray(sq), np.asarray(c), np.asarray(i, np.int64)
     else:
         import multiprocessing as mp
 
@@ -225,12 +229,16 @@ def point_polyline_distance(points, poly_points, segments, upper_bound: float | 
             _SHARED.clear()
         sq = np.concatenate([p[0] for p in parts])
         c = np.concatenate([p[1] for p in parts]).reshape(-1, 3)
+        i = np.concatenate([p[2] for p in parts]).astype(np.int64)
     dd = np.sqrt(np.maximum(sq, 0.0))
     if upper_bound is not None:
         within = dd <= upper_bound
-        sel, dd, c = sel[within], dd[within], c[within]
+        sel, dd, c, i = sel[within], dd[within], c[within], i[within]
     d[sel] = dd
     closest[sel] = c
+    if return_index:
+        which[sel] = rows[i]
+        return d, closest, which
     return d, closest
 
 

@@ -368,33 +368,29 @@ def _boundary_edges_between(triangles: np.ndarray, in_t: np.ndarray) -> np.ndarr
 
 def project_from_edges(query: np.ndarray, points: np.ndarray, edges: np.ndarray,
                        values: np.ndarray) -> np.ndarray:
-    """Value at the nearest point of a set of segments (linear along each segment)."""
+    """Value at the nearest point of a set of segments (linear along each segment).
+
+    The segment is the one libigl's AABB walk returns with the closest point
+    (before: the nearest of 8 KD-tree candidates by midpoint, which imported
+    scipy.spatial, 0.12-0.25 s of a 75k-triangle biventricular command; the
+    values came out identical on the bundled LV and biventricular walls and on
+    33k/75k-triangle samples).
+    """
     from .distance import point_polyline_distance
 
     vals = np.asarray(values, np.float64)
     if len(query) == 0:
         return np.zeros((0,) + vals.shape[1:])
-    from scipy.spatial import cKDTree
-
-    _d, closest = point_polyline_distance(np.ascontiguousarray(query, np.float64),
-                                          np.ascontiguousarray(points, np.float64),
-                                          np.ascontiguousarray(edges, np.int64))
+    edges = np.ascontiguousarray(edges, np.int64)
+    _d, closest, seg = point_polyline_distance(np.ascontiguousarray(query, np.float64),
+                                               np.ascontiguousarray(points, np.float64), edges,
+                                               return_index=True)
     closest = np.asarray(closest, np.float64)
-    # the segment the closest point lies on: among the segments whose midpoints are
-    # nearest to it, the one at (numerically) zero distance
-    A, B = points[edges[:, 0]], points[edges[:, 1]]
-    k = min(len(edges), 8)
-    _md, cand = cKDTree(0.5 * (A + B)).query(closest, k=k)
-    cand = np.asarray(cand).reshape(len(closest), k)
-    a, b = A[cand], B[cand]
+    a, b = points[edges[seg, 0]], points[edges[seg, 1]]
     ab = b - a
-    L2 = np.einsum("ijk,ijk->ij", ab, ab)
-    t = np.divide(np.einsum("ijk,ijk->ij", closest[:, None] - a, ab), L2, out=np.zeros(L2.shape), where=L2 > 0)
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    t = np.divide(np.einsum("ij,ij->i", closest - a, ab), L2, out=np.zeros(L2.shape), where=L2 > 0)
     t = np.clip(t, 0.0, 1.0)
-    off = np.linalg.norm(a + t[..., None] * ab - closest[:, None], axis=2)
-    j = np.argmin(off, axis=1)
-    r = np.arange(len(j))
-    seg, t = cand[r, j], t[r, j]
     va, vb = vals[edges[seg, 0]], vals[edges[seg, 1]]
     if vals.ndim == 1:
         return (1 - t) * va + t * vb
