@@ -15,8 +15,8 @@ zero condition overwrites the known values on the border ring and 98% of the
 extended region comes out exactly 0 (measured at 100k triangles).
 
 vmtksurfacethickness needs a shim: it calls ``vtkThreshold.ThresholdBetween``, which
-VTK removed in 9.3 (the vmtk 1.5.2 wheel runs on VTK 9.6, where the script dies with an
-AttributeError).  For this benchmark only, the vmtk Python first installs a subclass of
+VTK deprecated in 9.1 and has since removed (the VTK 9.6 that the vmtk 1.5.2 wheel runs
+on has no such method, so the script dies with an AttributeError).  For this benchmark only, the vmtk Python first installs a subclass of
 vtkThreshold whose ``ThresholdBetween(lo, hi)`` sets the lower/upper thresholds and
 THRESHOLD_BETWEEN (what the removed method did) into ``vtk`` and
 ``vtkmodules.vtkFiltersCore``, then runs the unmodified script through vmtk's own
@@ -92,7 +92,7 @@ def run(cmd, timeout):
 
 
 #: run with the vmtk Python: give vtkThreshold back the ThresholdBetween method that
-#: vmtksurfacethickness calls (removed from VTK in 9.3), then vmtk's own launcher
+#: vmtksurfacethickness calls (gone from current VTK), then vmtk's own launcher
 VMTK_THRESHOLD_SHIM = r"""
 import sys
 import vtk
@@ -269,7 +269,10 @@ def thickness_agreement(ours: str, theirs: str) -> str:
     """max / median |τ_cardiomesh − τ_vmtk| over the points (vmtk's array is 'Thickness')."""
     from cardiomesh_cli.io import read_mesh
 
-    a, b = read_mesh(ours), read_mesh(theirs)
+    try:
+        a, b = read_mesh(ours), read_mesh(theirs)
+    except Exception as exc:  # noqa: BLE001  a benchmark note, not a failure
+        return f"could not compare: {exc}"[:100]
     if "Thickness" not in b.point_data or a.n_points != b.n_points:
         return "vmtk wrote no Thickness array"
     d = np.abs(a.point_data["thickness"] - b.point_data["Thickness"])
