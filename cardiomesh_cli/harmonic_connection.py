@@ -29,6 +29,12 @@ from .mesh import Surface
 
 #: width (× h) of the seam of the deformed input remeshed with the connecting band
 SEAM_WIDTH = 3.0
+#: MMG's gradation next to the frozen edges of the seam and band remeshes: its default
+#: 2.3 lets size-h triangles meet fine frozen edges as slivers (worst triangle 0.37 /
+#: 0.26 / 0.07 at 10k / 100k / 1M triangles; 0.62 / 0.42 / 0.38 with 1.3, measured by
+#: benchmarks/bench_connect.py's harmonic case).  Not used by the boolean connection,
+#: whose band came out worse with it (0.11 on the test union).
+REQUIRED_GRADATION = 1.3
 
 
 def _arclength(points: np.ndarray) -> tuple[np.ndarray, float]:
@@ -194,7 +200,7 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
     seam = regularise_region(clipped.triangles, seam)
     if fixed_tags:
         seam &= ~np.isin(clipped.tags, fixed_tags)
-    clipped = remesh_surface(clipped, size, region=seam, keep_rings=False)
+    clipped = remesh_surface(clipped, size, region=seam, keep_rings=False, required_gradation=REQUIRED_GRADATION)
     # 9. connect the new ring to Γ_REF
     new_rings = extract_rings(clipped)
     r_new = sorted(new_rings, key=lambda r: ring_mean_distance(r.points, g_ref.points))[0]
@@ -225,7 +231,7 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
         dd, _ = cKDTree(merged.points[bv]).query(merged.points, distance_upper_bound=1.5 * size)
         region = is_band | (is_in & np.isfinite(dd)[merged.triangles].any(1))
         region = regularise_region(merged.triangles, region) & ~is_ref & ~frozen_in
-    out = remesh_surface(merged, size, region=region)
+    out = remesh_surface(merged, size, region=region, required_gradation=REQUIRED_GRADATION)
     return out
 
 

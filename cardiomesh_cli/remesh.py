@@ -38,7 +38,8 @@ def _c(a, dtype):
 
 
 def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges=None,
-                hausdorff=None, gradation=1.3, hmin=None, hmax=None, angle=None, verbose=-1):
+                hausdorff=None, gradation=1.3, hmin=None, hmax=None, angle=None, verbose=-1,
+                required_gradation=None):
     """Call MMGS once.  Returns (vertices, triangles, refs, info dict).
 
     ``size`` a float (hsiz) or (n,) per-point sizes (isotropic metric).
@@ -80,6 +81,9 @@ def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges
         opts["hgrad"] = float(gradation)
     else:
         opts["hgrad"] = -1.0
+    if required_gradation is not None:
+        # gradation from required (frozen) edges; MMG's default there is 2.3
+        opts["hgradreq"] = float(required_gradation)
     if angle is not None:
         opts["ar"] = float(angle)
     info = m.remesh(**opts)
@@ -158,7 +162,8 @@ def _size_per_point(s: Surface, size) -> np.ndarray | float:
 
 def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff: float | None = None,
                    gradation: float | None = 1.3, keep_rings: bool = True, angle: float | None = None,
-                   verbose: int = -1, region: np.ndarray | None = None) -> Surface:
+                   verbose: int = -1, region: np.ndarray | None = None,
+                   required_gradation: float | None = None) -> Surface:
     """Remesh ``s`` at edge length ``size`` (float, or one value per point).
 
     See the module docstring for what is kept.  ``tags``: remesh only those
@@ -167,7 +172,9 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
     hgrad (None: no gradation).  ``angle``: ridge-detection angle in degrees
     (MMG's default 45°).  ``region``: a boolean per triangle; remesh only those
     triangles (tag borders inside the region stay curves, everything outside
-    bit-identical), an alternative to ``tags``.
+    bit-identical), an alternative to ``tags``.  ``required_gradation``: MMG's
+    hgradreq, the size ratio allowed next to frozen (required) edges (None: MMG's
+    2.3; the harmonic connection uses the gradation, see there).
     """
     from . import topology
 
@@ -185,7 +192,8 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
             mask = mask & np.isin(stags, [int(t) for t in tags])
         if not mask.any():
             return s.copy()
-        return _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol, "region")
+        return _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol, "region",
+                            required_gradation)
     if tags is not None and len(tags):
         return _remesh_tags(s, sizes, [int(t) for t in tags], stags, hausdorff, gradation, keep_rings,
                             angle, verbose, tol)
@@ -224,7 +232,8 @@ def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle,
                         f"tags {tags}")
 
 
-def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol, what) -> Surface:
+def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol, what,
+                 required_gradation=None) -> Surface:
     from . import topology
 
     sub_tris = s.triangles[mask]
@@ -245,7 +254,8 @@ def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle,
         sub_boundary = sub_boundary[~is_open]
     sub_sizes = sizes if np.ndim(sizes) == 0 else np.asarray(sizes)[used]
     V, F, FR, _ = mmgs_remesh(P, T, stags[mask], sub_sizes, required_edges=sub_boundary,
-                              hausdorff=hausdorff, gradation=gradation, angle=angle, verbose=verbose)
+                              hausdorff=hausdorff, gradation=gradation, angle=angle, verbose=verbose,
+                              required_gradation=required_gradation)
     # stitch: required boundary vertices map back onto the untouched ids
     bv_local = topology.unique_sorted(sub_boundary)
     idx, _ = _match_points(V, P[bv_local], tol)

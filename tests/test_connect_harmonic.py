@@ -149,3 +149,11 @@ def test_cli(tmp_path, capsys, ref, template):
     assert "closed" in capsys.readouterr().err
     assert main(base + ["--size", "-1"]) == 2
     assert not bad.exists()
+
+
+def test_band_graded_from_a_finer_input(ref, template):
+    """h ≈ 2.6× the input's edges: the seam and band remeshes grade from the frozen
+    fine triangles (MMG hgradreq = 1.3) instead of leaving slivers (0.42 before)."""
+    out = harmonic_connection(_moved(template), ref, registration="icp", size=3.0)
+    assert failures(out, ["closed", *OK]) == []
+    assert quality.triangle_quality(out.points, out.triangles).min() > 0.5
