@@ -240,7 +240,11 @@ def _shares(sizes: Sequence[int], workers: int) -> list[list[tuple[int, int, int
     return out
 
 
-def _distance_jobs(P: np.ndarray, F: np.ndarray, jobs, parallel_min: int = 20_000) -> list[np.ndarray]:
+#: below this many thickness queries in all, one process (a fork and the shares cost ~10-20 ms)
+THICKNESS_PARALLEL_MIN = 20_000
+
+
+def _distance_jobs(P: np.ndarray, F: np.ndarray, jobs, parallel_min: int | None = None) -> list[np.ndarray]:
     """Distances of the points in each ``need`` mask from the triangles ``wall`` (0 elsewhere).
 
     libigl's queries run on one core and hold the GIL, so with idle cores
@@ -261,6 +265,7 @@ def _distance_jobs(P: np.ndarray, F: np.ndarray, jobs, parallel_min: int = 20_00
     idx = [i[_morton_order(P[i])] for i in idx]
     sizes = [len(i) for i in idx]
     total = sum(sizes)
+    parallel_min = THICKNESS_PARALLEL_MIN if parallel_min is None else parallel_min
     workers = min(process_workers(), 8) if total >= parallel_min and hasattr(os, "fork") else 1
     out = [np.zeros(len(P)) for _ in jobs]
     if workers <= 1:
