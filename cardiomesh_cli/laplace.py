@@ -257,8 +257,12 @@ def _edge_laplacian(n: int, i: np.ndarray, j: np.ndarray, w: np.ndarray, ordered
 
     if not ordered:
         key = i * n + j
-        order = np.argsort(key, kind="stable")
-        key = key[order]
+        E = len(key)
+        if float(n) * n * E < 2.0 ** 62:
+            key, order = np.divmod(np.sort(key * E + np.arange(E)), E)   # packed value sort
+        else:  # pragma: no cover - meshes beyond ~1e7 vertices
+            order = np.argsort(key, kind="stable")
+            key = key[order]
         first = np.r_[True, key[1:] != key[:-1]]
         starts = np.flatnonzero(first)
         w = np.add.reduceat(w[order], starts)               # repeated edges (intrinsic multi-edges)
