@@ -41,27 +41,39 @@ def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.nda
     starts = np.concatenate([[0], np.flatnonzero(np.diff(key)) + 1])
     sizes = np.diff(np.concatenate([starts, [len(key)]]))
     m = np.int64(len(lo))
+    loc = [np.ascontiguousarray(lo[:, ax]) for ax in range(3)]
+    hic = [np.ascontiguousarray(hi[:, ax]) for ax in range(3)]
     keys = []
-    # groups of size k give k(k-1)/2 pairs; generate per size class (few classes), filter early
+    # groups of size k give k(k-1)/2 pairs; generate per size class (few classes), filter early.
+    # A pair of overlapping boxes shares every cell its overlap box touches: it is kept
+    # only in the cell holding the overlap's lower corner, so each pair is met once
+    # and no sort of the (tens of millions of) raw pairs is needed.
     for k in np.unique(sizes):
         if k < 2:
             continue
         gs = starts[sizes == k]
         a, b = np.triu_indices(int(k), 1)
-        for s0 in range(0, len(gs), max(1, 4_000_000 // len(a))):
-            g = gs[s0:s0 + max(1, 4_000_000 // len(a))]
-            pa = owner[g[:, None] + a[None, :]].ravel()
-            pb = owner[g[:, None] + b[None, :]].ravel()
-            # a pair sharing several cells is met several times: test it once
-            kk = unique_sorted(np.minimum(pa, pb) * m + np.maximum(pa, pb))
-            i, j = kk // m, kk % m
-            ok = (i != j) & np.all((lo[i] <= hi[j]) & (lo[j] <= hi[i]), axis=1)
+        step = max(1, 4_000_000 // len(a))
+        for s0 in range(0, len(gs), step):
+            g = gs[s0:s0 + step]
+            i = owner[g[:, None] + a[None, :]].ravel()
+            j = owner[g[:, None] + b[None, :]].ravel()
+            gk = np.repeat(key[g], len(a))
+            # box overlap axis by axis on 1-D columns, each test on the survivors only
+            for ax in range(3):
+                ok = (loc[ax][i] <= hic[ax][j]) & (loc[ax][j] <= hic[ax][i])
+                i, j, gk = i[ok], j[ok], gk[ok]
+            ck = np.zeros(len(i), np.int64)
+            for ax in range(3):
+                c = np.floor((np.maximum(loc[ax][i], loc[ax][j]) - origin[ax]) / cell).astype(np.int64)
+                ck = ck * dims[ax] + c if ax else c
+            ok = ck == gk
             i, j = i[ok], j[ok]
             if tris is not None and len(i):
                 ti, tj = tris[i], tris[j]
                 ok = ~(ti[:, :, None] == tj[:, None, :]).any((1, 2))
                 i, j = i[ok], j[ok]
-            keys.append(i * m + j)
+            keys.append(np.minimum(i, j) * m + np.maximum(i, j))
     if not keys:
         return np.zeros((0, 2), np.int64)
     u = unique_sorted(np.concatenate(keys))

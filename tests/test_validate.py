@@ -128,3 +128,26 @@ def test_outward_is_nesting_aware():
     p3, f3 = icosphere(5, 2, center=(40, 0, 0))
     two = Surface(np.vstack([p1, p3]), np.vstack([f1, f3 + len(p1)]))
     assert failures(two, ["outward"]) == []
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.integers(5, 120), st.floats(0.05, 3.0))
+def test_grid_broad_phase_finds_every_overlapping_pair_once(seed, n, spread):
+    """The grid broad phase = brute force over all pairs: boxes overlap, no shared vertex
+    (each pair kept in one cell only: the one holding its overlap box's lower corner)."""
+    from cardiomesh_cli.intersect import _cell_size, _grid_candidates
+
+    rng = np.random.default_rng(seed)
+    P = rng.random((3 * n, 3)) * np.array([10.0, 10.0, 2.0])
+    P[1::3] = P[0::3] + rng.normal(scale=spread, size=(n, 3))
+    P[2::3] = P[0::3] + rng.normal(scale=spread, size=(n, 3))
+    T = np.arange(3 * n).reshape(n, 3)
+    T[1::4, 0] = T[0::4, 0][: len(T[1::4])]  # some triangles share a vertex
+    tp = P[T]
+    lo, hi = tp.min(1), tp.max(1)
+    got = _grid_candidates(lo, hi, _cell_size(P, T), lo.min(0), T)
+    i, j = np.triu_indices(n, 1)
+    ok = np.all((lo[i] <= hi[j]) & (lo[j] <= hi[i]), axis=1)
+    ok &= ~(T[i][:, :, None] == T[j][:, None, :]).any((1, 2))
+    want = np.stack([i[ok], j[ok]], 1)
+    assert np.array_equal(got, want)
