@@ -10,8 +10,9 @@ in its own subprocess, so the peak memory (ru_maxrss) is that of the step alone.
   gmsh, conversion, surface-kept check) against the same gmsh calls made
   directly (the "mesher alone" time); target ratio ≤ 1.2.
 * tethex: the kernel at RBS 0 (≈ N tets → 4N hexes) and RBS 2 on the small
-  input, plus the whole CLI (read, split, checks, write).  With
-  ``CARDIOMESH_VMTK_PYTHON`` set, ``vmtkmeshtethex`` runs on the same file.
+  inputs, plus the whole CLI (read, split, checks, write).  With
+  ``CARDIOMESH_VMTK_PYTHON`` set, ``vmtkmeshtethex`` runs on the same file and
+  the ratio is vmtk's time over the whole cardiomesh command.
 * refine: ``refine`` with f = distance to a point in the wall.
 * connect: two stacked chambers connected at their annuli.
 
@@ -37,8 +38,9 @@ LV_WALL_VOLUME = 6031.0  # mm³ of the default lv-wall sample
 
 
 def edge_for(n_tets: int) -> float:
-    # a regular tetrahedron of edge h has volume h³/(6√2); gmsh's tets are ~1.6× that
-    return (LV_WALL_VOLUME * 6 * 2 ** 0.5 / (1.6 * n_tets)) ** (1 / 3)
+    # a regular tetrahedron of edge h has volume h³/(6√2); gmsh's tets are ~2× that
+    # here (measured: the factor 1.6 gave 82k tets for 100k and 760k for 1M)
+    return (LV_WALL_VOLUME * 6 * 2 ** 0.5 / (2.0 * n_tets)) ** (1 / 3)
 
 
 def peak_mb() -> float:
@@ -118,7 +120,10 @@ def work_tetmesh_direct(label: str) -> dict:
 
 
 def work_tetmesh(label: str) -> dict:
-    import gmsh  # noqa: F401  (imported before the clock starts, as in work_tetmesh_direct)
+    # libraries imported before the clock starts, as gmsh is in work_tetmesh_direct
+    import gmsh  # noqa: F401
+    import scipy.sparse.csgraph  # noqa: F401
+    import scipy.spatial  # noqa: F401
 
     from cardiomesh_cli.io import read_mesh
     from cardiomesh_cli.volume import tetmesh
@@ -144,19 +149,26 @@ def work_tetmesh_tetwild(label: str) -> dict:
 
 
 def work_tethex(label: str, rbs: int = 0) -> dict:
+    import numpy as np
+
     from cardiomesh_cli.io import read_mesh
     from cardiomesh_cli.quality import hex_scaled_jacobian
-    from cardiomesh_cli.volume import hex_mesh_problems, hex_topology_problems, tethex
+    from cardiomesh_cli.volume import hex_mesh_problems, tethex
 
     m = read_mesh(tets_file(label))
     base = peak_mb()
     t0 = time.perf_counter()
-    h, topo = tethex(m, rbs, return_topology=True) if rbs else (tethex(m, 0), None)
+    h = tethex(m, rbs)  # one pass from the template, its own checks included
     dt = time.perf_counter() - t0
     peak = peak_mb()
     t1 = time.perf_counter()
-    sj = hex_scaled_jacobian(h.points, h.cells)
-    probs = hex_topology_problems(h, topo) if topo is not None else hex_mesh_problems(h)
+    # the generic checks on top, up to 4M hexahedra (the CLI skips them above 1M:
+    # split() has checked the result against its template)
+    if h.n_cells <= 4_000_000:
+        sj = hex_scaled_jacobian(h.points, h.cells)
+        probs = hex_mesh_problems(h)
+    else:
+        sj, probs = np.array([np.nan]), ["(template-checked only)"]
     return {"seconds": dt, "check_seconds": time.perf_counter() - t1, "tets": m.n_cells, "hexes": h.n_cells,
             "quads": h.n_faces, "min_sj": float(sj.min()), "problems": probs, "peak_mb": peak, "base_mb": base}
 
@@ -311,37 +323,27 @@ def main() -> None:
                 rows.append(("tetmesh tetwild", label, f"→ {w.get('tets', '?')} tets", w, ""))
             rows.append(("vmtkmeshgenerator", label, "", {"error": "cannot run: the PyPI wheel has no TetGen"}, ""))
         if "tethex" in only:
-            r = run_worker("tethex", label, 0)
-            vm = ""
-            if label in ("10k", "100k"):
-                out = WORK / f"vmtk_hex_{label}.vtu"
-                v = run_vmtk("vmtkmeshtethex", ["-ifile", str(tets_file_path), "-ofile", str(out),
-                                                "-entityidsarray", "CellEntityIds"], a.vmtk_timeout)
-                if "seconds" in v and "error" not in v:
-                    vm = f"vmtk {v['seconds']:.1f} s ({vmtk_hex_count(out)} hexes); ratio {v['seconds'] / r.get('seconds', float('nan')):.0f}×"
-                else:
-                    vm = f"vmtk: {v.get('error')}"
-            rows.append(("tethex RBS 0 (kernel)", label, f"{r.get('tets', '?')} tets → {r.get('hexes', '?')} hexes",
-                         r, f"min SJ {r.get('min_sj', float('nan')):.3f}; checks {r.get('check_seconds', float('nan')):.1f} s; {vm}"))
-            cli_out = WORK / f"hex_{label}.vtu"
-            c = run_cli(["tethex", str(tets_file_path), "-o", str(cli_out), "--force"])
-            rows.append(("tethex RBS 0 (CLI: read+split+check+write)", label, "", c, f"rc {c.get('rc')}"))
-            if label in ("10k", "100k"):
-                r2 = run_worker("tethex", label, 2)
-                vm2 = ""
-                if label == "100k" or len(labels) == 1:
-                    out = WORK / f"vmtk_hex_rbs2_{label}.vtu"
+            for rbs in (0, 2):
+                if rbs == 2 and label not in ("10k", "100k"):
+                    continue  # 1M tets with RBS 2 would be 256M hexahedra
+                r = run_worker("tethex", label, rbs)
+                rows.append((f"tethex RBS {rbs} (kernel)", label, f"{r.get('tets', '?')} tets → {r.get('hexes', '?')} hexes",
+                             r, f"min SJ {r.get('min_sj', float('nan')):.3f}; generic checks {r.get('check_seconds', float('nan')):.1f} s"))
+                cli_out = WORK / (f"hex_{label}.vtu" if rbs == 0 else f"hex_rbs{rbs}_{label}.vtu")
+                cli_out.unlink(missing_ok=True)
+                c = run_cli(["tethex", str(tets_file_path), "--rbs", str(rbs), "-o", str(cli_out)])
+                vm = ""
+                if label in ("10k", "100k"):
+                    out = WORK / (f"vmtk_hex_{label}.vtu" if rbs == 0 else f"vmtk_hex_rbs{rbs}_{label}.vtu")
                     v = run_vmtk("vmtkmeshtethex", ["-ifile", str(tets_file_path), "-ofile", str(out),
-                                                    "-refinebysplitting", "2"], a.vmtk_timeout)
+                                                    "-entityidsarray", "CellEntityIds", "-refinebysplitting", str(rbs)],
+                                 a.vmtk_timeout)
                     if "seconds" in v and "error" not in v:
-                        vm2 = f"vmtk {v['seconds']:.1f} s ({vmtk_hex_count(out)} hexes); ratio {v['seconds'] / r2.get('seconds', float('nan')):.0f}×"
+                        vm = (f"; vmtkmeshtethex {v['seconds']:.1f} s ({vmtk_hex_count(out)} hexes): "
+                              f"ratio {v['seconds'] / c['seconds']:.1f}×")
                     else:
-                        vm2 = f"vmtk: {v.get('error')}"
-                rows.append(("tethex RBS 2 (kernel)", label, f"→ {r2.get('hexes', '?')} hexes", r2,
-                             f"min SJ {r2.get('min_sj', float('nan')):.3f}; checks {r2.get('check_seconds', float('nan')):.1f} s; {vm2}"))
-                cli2 = WORK / f"hex_rbs2_{label}.vtu"
-                c2 = run_cli(["tethex", str(tets_file_path), "--rbs", "2", "-o", str(cli2), "--force"])
-                rows.append(("tethex RBS 2 (CLI: read+split+check+write)", label, "", c2, f"rc {c2.get('rc')}"))
+                        vm = f"; vmtk: {v.get('error')}"
+                rows.append((f"tethex RBS {rbs} (CLI: read+split+check+write)", label, "", c, f"rc {c.get('rc')}{vm}"))
         if "refine" in only:
             r = run_worker("refine", label)
             rows.append(("refine (MMG3D)", label, f"{r.get('tets', '?')} → {r.get('tets_out', '?')} tets "
