@@ -652,7 +652,7 @@ def triangle_pairs(tris: np.ndarray, n_points: int):
     m = len(tris)
     he = tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     key = np.minimum(he[:, 0], he[:, 1]) * n_points + np.maximum(he[:, 0], he[:, 1])
-    order = np.argsort(key, kind="stable")
+    order = np.argsort(key)  # which of two triangles comes first does not matter to the callers
     ks = key[order]
     same = np.flatnonzero(ks[1:] == ks[:-1])
     ts = order // 3
