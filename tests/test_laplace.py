@@ -191,3 +191,40 @@ def test_amg_path_matches_direct_and_switches_to_cholesky(monkeypatch):
     u = LaplaceBeltrami(pts, tris).solve(b, vals)
     assert built == [] and len(calls) == 2
     assert np.abs(u - direct).max() < 1e-12 * scale
+
+
+def _libigl_K(P, T):
+    import igl
+    import scipy.sparse as sp
+
+    return sp.csr_matrix(-igl.intrinsic_delaunay_cotmatrix(P, T)[0])
+
+
+@pytest.mark.parametrize("squash", [1.0, 0.05])
+def test_vectorised_intrinsic_delaunay_equals_libigl(squash):
+    """A Delaunay patch lifted onto a bumpy height field, and squashed into needles
+    (many negative plain weights: flips needed): the vectorised flips give libigl's matrix."""
+    import igl
+
+    pts, tris = _patch(n=400, seed=4)
+    pts[:, 2] = 0.3 * np.sin(6 * pts[:, 0]) * np.cos(5 * pts[:, 1])
+    pts[:, 1] *= squash
+    if squash < 1:
+        plain = igl.cotmatrix(pts, tris).tocoo()
+        assert ((plain.row != plain.col) & (plain.data < -1e-9)).sum() > 10  # negative weights
+    assert laplace._intrinsic_delaunay_edges(pts, tris) is not None  # the vectorised path ran
+    K, _ = cotangent_laplacian(pts, tris)
+    ref = _libigl_K(pts, tris)
+    assert abs(K - ref).max() <= 1e-9 * abs(ref).max()
+
+
+def test_non_manifold_fin_uses_the_libigl_fallback():
+    """An edge in three triangles: the vectorised algorithm declines, libigl's runs,
+    and the matrix is symmetric with zero row sums."""
+    P = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, -1, 0], [0.5, 0, 1.0]])
+    T = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    assert laplace._intrinsic_delaunay_edges(P, T) is None
+    K, _ = cotangent_laplacian(P, T)
+    K = K.toarray()
+    assert np.allclose(K, K.T) and np.allclose(K.sum(1), 0, atol=1e-12)
+    assert np.allclose(K, _libigl_K(P, T).toarray())
