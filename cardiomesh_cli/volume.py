@@ -8,6 +8,8 @@ Heavy libraries (gmsh, pytetwild, igl, mmgpy) are imported inside the functions.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from .errors import InputError, MeshError
@@ -438,6 +440,7 @@ def _position(rows: np.ndarray, values: np.ndarray) -> np.ndarray:
     return np.argmax(rows == values[:, None], axis=1)
 
 
+@lru_cache(maxsize=1)
 def _rbs_tables():
     """For each child (8) and its local edges (12) / faces (6): the class and the
     parent-local edge, face and corner that define its id."""
@@ -487,7 +490,6 @@ def _rbs_tables():
     return edges, faces
 
 
-_RBS_EDGES, _RBS_FACES = _rbs_tables()
 
 
 def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology, last: bool = False) -> tuple[VolumeMesh, HexTopology]:
@@ -582,6 +584,7 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology, last: bool = F
         return cache[key]
 
     # distinct columns stacked once, then one row-wise gather into the children's layout
+    _RBS_EDGES, _RBS_FACES = _rbs_tables()  # built on first use (30 ms: not at import)
     ekeys = list(dict.fromkeys(t for row in _RBS_EDGES for t in row))
     U = np.empty((H, len(ekeys)), idt)
     for i, t in enumerate(ekeys):
