@@ -135,4 +135,14 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def run() -> None:
-    sys.exit(main())
+    """The console entry point.  Ends with ``os._exit`` once every file is written and the
+    streams are flushed: interpreter shutdown (module teardown of numpy, scipy, VTK, igl…)
+    took 0.1–0.15 s of every command and does nothing a finished command needs."""
+    import os
+
+    code = main()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    finally:
+        os._exit(code if isinstance(code, int) else 1)
