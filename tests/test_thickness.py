@@ -294,3 +294,17 @@ def test_cli_thickness_harmonic_and_thicken_exclude(cli, tmp_path, biv):
     assert thin.sum() > 50
     assert np.median(k.point_data["tau"][thin]) >= 0.9 * 4.0
     assert k.point_data["tau"][thin].mean() > t.point_data["tau"][thin].mean() + 0.3
+
+
+def test_forked_distance_split_gives_identical_thickness(biv, monkeypatch):
+    """The distance queries split over forked workers (shared mapping) give the
+    one-process values bit for bit."""
+    from cardiomesh_cli import fields
+
+    lv, rv, epi = 3, 4, 1
+    monkeypatch.setenv("CARDIOMESH_THREADS", "1")
+    one = surface_thickness(biv.points, biv.triangles, biv.tags, [lv], [epi], [rv]).thickness
+    monkeypatch.setenv("CARDIOMESH_THREADS", "3")
+    monkeypatch.setattr(fields, "THICKNESS_PARALLEL_MIN", 0)
+    split = surface_thickness(biv.points, biv.triangles, biv.tags, [lv], [epi], [rv]).thickness
+    assert np.array_equal(one, split)
