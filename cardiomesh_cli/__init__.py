@@ -19,6 +19,36 @@ from .errors import CardiomeshError, InputError, MeshError, OutputRefused  # noq
 from .mesh import DEFAULT_TAGS_ARRAY, Surface, VolumeMesh  # noqa: E402
 from .plugin import Plugin  # noqa: E402
 
+
+
+def _defer_numpy_submodules() -> None:
+    """Load ``numpy.f2py`` and ``numpy.testing`` on first use only.  SciPy's array-API
+    layer does ``from numpy import *``, which imports both (60 ms, a third of the
+    ``import scipy.sparse`` every geometry command pays) though nothing here uses
+    them; with importlib's LazyLoader they are executed when first touched."""
+    import importlib.util
+    import sys
+
+    import numpy
+
+    for name in ("numpy.f2py", "numpy.testing"):
+        if name in sys.modules:
+            continue
+        try:
+            spec = importlib.util.find_spec(name)
+            if spec is None or spec.loader is None:
+                continue
+            spec.loader = importlib.util.LazyLoader(spec.loader)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[name] = module
+            spec.loader.exec_module(module)
+            setattr(numpy, name.rsplit(".", 1)[1], module)  # else numpy.__getattr__ recurses
+        except Exception:  # never let start-up tuning break an import
+            sys.modules.pop(name, None)
+
+
+_defer_numpy_submodules()
+
 __all__ = [
     "__version__", "CardiomeshError", "InputError", "MeshError", "OutputRefused",
     "DEFAULT_TAGS_ARRAY", "Surface", "VolumeMesh", "Plugin",
