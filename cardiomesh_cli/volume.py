@@ -229,7 +229,6 @@ _HEX_EDGES = np.array([[0, 1], [1, 2], [2, 3], [3, 0], [4, 5], [5, 6], [6, 7], [
                        [0, 4], [1, 5], [2, 6], [3, 7]])
 #: faces outward for a positive hex (VTK order)
 _HEX_FACES = np.array([[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]])
-_QUAD_PARAM = np.array([[0, 0], [1, 0], [1, 1], [0, 1]])
 _QUAD_EDGES = np.array([[0, 1], [1, 2], [2, 3], [3, 0]])
 
 
@@ -241,106 +240,15 @@ def refine_by_splitting(mesh: VolumeMesh) -> VolumeMesh:
     """One RBS pass: each hexahedron → 8, each quad → 4.
 
     New points are the edge midpoints, face centres and hexahedron centres, each
-    created once, so conformity and the quad/hex-face match are kept.  The
-    children are the images of the 8 sub-cubes under the trilinear map of the
-    parent, so volume (trilinear) is conserved exactly.
+    created once (ids from the mesh's unique edges and faces, :func:`hex_topology`),
+    so conformity and the quad/hex-face match are kept.  The children are the
+    images of the 8 sub-cubes under the trilinear map of the parent, so volume
+    (trilinear) is conserved exactly.
     """
     if mesh.cell_type != "hexahedron":
         raise InputError("refine-by-splitting needs a hexahedral mesh")
-    pts = mesh.points
-    n = len(pts)
-    hexes = np.asarray(mesh.cells, np.int64)
-    quads = np.asarray(mesh.faces, np.int64)
-    H, Q = len(hexes), len(quads)
-    alle = np.concatenate([_sorted_pairs(hexes[:, _HEX_EDGES[:, 0]], hexes[:, _HEX_EDGES[:, 1]]).reshape(-1, 2),
-                           _sorted_pairs(quads[:, _QUAD_EDGES[:, 0]], quads[:, _QUAD_EDGES[:, 1]]).reshape(-1, 2)])
-    n_e, e_inv, e_first = unique_rows(alle)
-    e_nodes = alle[e_first]
-    del alle
-    hex_e = e_inv[:12 * H].reshape(H, 12) + n
-    quad_e = e_inv[12 * H:].reshape(Q, 4) + n
-    hf_full = hexes[:, _HEX_FACES].reshape(-1, 4)
-    allf = np.concatenate([hf_full, quads])
-    n_f, f_inv, f_first = unique_rows(np.sort(allf, axis=1))
-    f_nodes = allf[f_first]
-    del allf, hf_full
-    hex_f = f_inv[:6 * H].reshape(H, 6) + n + n_e
-    quad_f = f_inv[6 * H:] + n + n_e
-    del e_inv, f_inv
-    c0 = n + n_e + n_f
-    hex_c = np.arange(H, dtype=np.int64) + c0
-
-    new_pts = np.empty((c0 + H, 3))
-    new_pts[:n] = pts
-    new_pts[n:n + n_e] = 0.5 * (pts[e_nodes[:, 0]] + pts[e_nodes[:, 1]])
-    new_pts[n + n_e:c0] = 0.25 * pts[f_nodes].sum(axis=1)
-    new_pts[c0:] = 0.125 * pts[hexes].sum(axis=1)
-
-    # the 3x3x3 lattice of node ids of each hex: lattice[(i, j, k)] -> (H,) ids
-    lattice = {}
-    for i in range(3):
-        for j in range(3):
-            for k in range(3):
-                lp = np.array([i, j, k])
-                mid = lp == 1
-                if mid.all():
-                    ids = hex_c
-                elif mid.sum() == 2:
-                    # face: the fixed coordinate
-                    ax = int(np.flatnonzero(~mid)[0])
-                    val = lp[ax] // 2
-                    corners = np.flatnonzero(_HEX_PARAM[:, ax] == val)
-                    fi = next(f for f in range(6) if set(_HEX_FACES[f]) == set(corners))
-                    ids = hex_f[:, fi]
-                elif mid.sum() == 1:
-                    ax = int(np.flatnonzero(mid)[0])
-                    a = lp.copy(); a[ax] = 0
-                    b = lp.copy(); b[ax] = 2
-                    ca, cb = _corner_of(a // 2, _HEX_PARAM), _corner_of(b // 2, _HEX_PARAM)
-                    ei = next(e for e in range(12) if set(_HEX_EDGES[e]) == {ca, cb})
-                    ids = hex_e[:, ei]
-                else:
-                    ids = hexes[:, _corner_of(lp // 2, _HEX_PARAM)]
-                lattice[(i, j, k)] = ids
-    keys = list(lattice)
-    lat = np.stack([lattice[k] for k in keys], axis=1)  # (H, 27)
-    del lattice
-    pos = {k: i for i, k in enumerate(keys)}
-    sel = np.array([[pos[(ci + di, cj + dj, ck + dk)] for (di, dj, dk) in _HEX_PARAM]
-                    for (ci, cj, ck) in _HEX_PARAM]).ravel()
-    children = lat[:, sel].reshape(-1, 8)
-    del lat
-
-    qlat = {}
-    for i in range(3):
-        for j in range(3):
-            lp = np.array([i, j])
-            mid = lp == 1
-            if mid.all():
-                ids = quad_f
-            elif mid.any():
-                ax = int(np.flatnonzero(mid)[0])
-                a = lp.copy(); a[ax] = 0
-                b = lp.copy(); b[ax] = 2
-                ca, cb = _corner_of(a // 2, _QUAD_PARAM), _corner_of(b // 2, _QUAD_PARAM)
-                ei = next(e for e in range(4) if set(_QUAD_EDGES[e]) == {ca, cb})
-                ids = quad_e[:, ei]
-            else:
-                ids = quads[:, _corner_of(lp // 2, _QUAD_PARAM)]
-            qlat[(i, j)] = ids
-    qchildren = np.empty((Q, 4, 4), np.int64)
-    for c, (ci, cj) in enumerate(_QUAD_PARAM):
-        for v, (di, dj) in enumerate(_QUAD_PARAM):
-            qchildren[:, c, v] = qlat[(ci + di, cj + dj)]
-    qchildren = qchildren.reshape(-1, 4)
-
-    point_data = _interp_point_data(mesh.point_data, [(e_nodes, None), (f_nodes, None), (hexes, None)], n)
-    vt = None if mesh.volume_tags is None else np.repeat(mesh.volume_tags, 8)
-    ft = None if mesh.face_tags is None else np.repeat(mesh.face_tags, 4)
-    cell_data = {k: np.repeat(v, 8, axis=0) for k, v in mesh.cell_data.items() if len(v) == H}
-    face_data = {k: np.repeat(v, 4, axis=0) for k, v in mesh.face_data.items() if len(v) == Q}
-    return VolumeMesh(new_pts, children, "hexahedron", vt, qchildren, ft, point_data, cell_data, face_data,
-                      dict(mesh.field_data), mesh.tags_source)
+    out, _ = refine_by_splitting_topo(mesh, hex_topology(mesh.cells, mesh.faces), last=True)
+    return out
 
 
 def tethex(mesh: VolumeMesh, rbs: int = 0, return_topology: bool = False):

@@ -14,7 +14,7 @@ from cardiomesh_cli.io import read_mesh
 from cardiomesh_cli.mesh import VolumeMesh
 from cardiomesh_cli.quality import hex_scaled_jacobian
 from cardiomesh_cli.volume import (hex_faces, hex_mesh_problems, hex_topology, hex_topology_problems, hex_volumes,
-                                   refine_by_splitting, tethex, unique_rows)
+                                   tethex, unique_rows)
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 UNIT = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
@@ -168,10 +168,13 @@ def canon(x):
     return x[np.lexsort(x.T[::-1])]
 
 
-def test_carried_topology_matches_sorting_and_checks_exactly():
-    """RBS with carried edge/face ids = RBS by sorting, and its O(n) check is exact."""
+def test_carried_topology_matches_the_one_pass_split_and_checks_exactly():
+    """Two RBS passes with carried edge/face ids = the one-pass template split
+    (hexsplit), and the carried O(n) check is exact."""
+    from cardiomesh_cli.hexsplit import split
+
     m = sub_mesh(read_mesh(DATA / "lv_ellipsoid_wall.mesh"), 600)
-    a = refine_by_splitting(refine_by_splitting(tethex(m, 0)))
+    a = split(m, 2)
     b, topo = tethex(m, 2, return_topology=True)
     assert a.n_cells == b.n_cells and a.n_points == b.n_points and a.n_faces == b.n_faces
     assert np.allclose(canon(a.points), canon(b.points))
