@@ -84,6 +84,13 @@ def out_facts(path, tags_array=None):
     return f"{s.n_cells:,} tris, min q {q:.2f}" + (f", {bad[0][:40]}" if bad else "")
 
 
+def vmtk_row(vpy: str, script: str, args: list[str], out: Path, t_cmd, timeout: float, fmt: str = "{:.1f}× slower"):
+    """Run a vmtk script (its output ``out``) and give its table row against ``t_cmd``."""
+    t_vm, verr = timed([vpy, "-m", f"vmtk.{script}", *args, "-ofile", str(out)], timeout)
+    return (f"  {script}", t_vm, verr, None, None, fmt.format(t_vm / t_cmd) if (t_vm and t_cmd) else "",
+            out_facts(out, "CellEntityIds") if t_vm else "", "")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="10k,100k,1M", help="comma-separated triangle counts (k, M suffixes)")
@@ -131,12 +138,8 @@ def main(argv=None):
                              f"{(t_alg or t_cmd) / t_mmg:.2f}× MMG direct" + ("" if t_alg else " (command)"),
                              out_facts(d / "o_remesh.vtp") if t_cmd else "", f"h = {h:.3f}"))
                 if vpy and n <= vmax:
-                    t_vm, verr = timed([vpy, "-m", "vmtk.vmtksurfaceremeshing", "-ifile", str(d / "epi.vtp"),
-                                        "-elementsizemode", "edgelength", "-edgelength", f"{h:.5f}",
-                                        "-ofile", str(d / "v_remesh.vtp")], args.timeout)
-                    rows.append(("  vmtksurfaceremeshing", t_vm, verr, None, None,
-                                 f"{t_vm / t_cmd:.1f}× slower" if (t_vm and t_cmd) else "",
-                                 out_facts(d / "v_remesh.vtp", "CellEntityIds") if t_vm else "", ""))
+                    rows.append(vmtk_row(vpy, "vmtksurfaceremeshing", ["-ifile", str(d / "epi.vtp"), "-elementsizemode",
+                                         "edgelength", "-edgelength", f"{h:.5f}"], d / "v_remesh.vtp", t_cmd, args.timeout))
             if not only or "surfaces" in only:
                 a = half(ellipsoid(n, (24, 12, 12)), True, 0.0, 1)
                 b0 = ellipsoid(n, (14, 11, 11), (-3.0, 0, 0))
@@ -155,11 +158,8 @@ def main(argv=None):
                 rows.append(("connect surfaces", t_cmd, err, t_alg, None, "",
                              out_facts(d / "o_surf.vtp") if t_cmd else "", "result check incl. self-intersections"))
                 if vpy and n <= vmax:
-                    t_vm, verr = timed([vpy, "-m", "vmtk.vmtksurfaceconnector", "-ifile", str(d / "lv.vtp"),
-                                        "-i2file", str(d / "la.vtp"), "-ofile", str(d / "v_surf.vtp")], args.timeout)
-                    rows.append(("  vmtksurfaceconnector", t_vm, verr, None, None,
-                                 f"{t_vm / t_cmd:.2f}×" if (t_vm and t_cmd) else "",
-                                 out_facts(d / "v_surf.vtp", "CellEntityIds") if t_vm else "", ""))
+                    rows.append(vmtk_row(vpy, "vmtksurfaceconnector", ["-ifile", str(d / "lv.vtp"), "-i2file", str(d / "la.vtp")],
+                                         d / "v_surf.vtp", t_cmd, args.timeout, "{:.2f}×"))
             if not only or "boolean" in only:
                 from cardiomesh_cli.boolean import boolean_connection
 
@@ -178,13 +178,9 @@ def main(argv=None):
                 rows.append(("connect boolean", t_cmd, err, t_alg, None, "",
                              out_facts(d / "o_bool.vtp") if t_cmd else "", f"h = {h:.3f}, ε = 2h"))
                 if vpy and n <= vmax:
-                    t_vm, verr = timed([vpy, "-m", "vmtk.vmtksurfacebooleanconnector", "-ifile", str(d / "epi_c.vtp"),
-                                        "-i2file", str(d / "endo_c.vtp"), "-operation", "difference",
-                                        "-threshold", f"{2 * h:.5f}", "-edgelength", f"{h:.5f}",
-                                        "-ofile", str(d / "v_bool.vtp")], args.timeout)
-                    rows.append(("  vmtksurfacebooleanconnector", t_vm, verr, None, None,
-                                 f"{t_vm / t_cmd:.1f}× slower" if (t_vm and t_cmd) else "",
-                                 out_facts(d / "v_bool.vtp", "CellEntityIds") if t_vm else "", ""))
+                    rows.append(vmtk_row(vpy, "vmtksurfacebooleanconnector", ["-ifile", str(d / "epi_c.vtp"), "-i2file",
+                                         str(d / "endo_c.vtp"), "-operation", "difference", "-threshold", f"{2 * h:.5f}",
+                                         "-edgelength", f"{h:.5f}"], d / "v_bool.vtp", t_cmd, args.timeout))
             if not only or "harmonic" in only:
                 from cardiomesh_cli.harmonic_connection import harmonic_connection
 
@@ -206,13 +202,9 @@ def main(argv=None):
                 rows.append(("connect harmonic", t_cmd, err, t_alg, None, "",
                              out_facts(d / "o_harm.vtp") if t_cmd else "", f"h = {h:.3f}"))
                 if vpy and n <= vmax:
-                    t_vm, verr = timed([vpy, "-m", "vmtk.vmtksurfaceharmonicconnector", "-ifile", str(d / "tin.vtp"),
-                                        "-rfile", str(d / "ref.vtp"), "-preicp", "1",
-                                        "-remeshingedgelength", f"{h:.5f}", "-ofile", str(d / "v_harm.vtp")],
-                                       args.timeout)
-                    rows.append(("  vmtksurfaceharmonicconnector", t_vm, verr, None, None,
-                                 f"{t_vm / t_cmd:.1f}× slower" if (t_vm and t_cmd) else "",
-                                 out_facts(d / "v_harm.vtp", "CellEntityIds") if t_vm else "", ""))
+                    rows.append(vmtk_row(vpy, "vmtksurfaceharmonicconnector", ["-ifile", str(d / "tin.vtp"), "-rfile",
+                                         str(d / "ref.vtp"), "-preicp", "1", "-remeshingedgelength", f"{h:.5f}"],
+                                         d / "v_harm.vtp", t_cmd, args.timeout))
             for name, t_cmd, err, t_alg, t_ref, ratio, res, note in rows:
                 table.add_row(f"{n:,}", name, f"{t_cmd:.2f}" if t_cmd else (err or "-"),
                               f"{t_alg:.2f}" if t_alg else "", f"{t_ref:.2f}" if t_ref else "", ratio, res, note)

@@ -119,33 +119,29 @@ def work_tetmesh_direct(label: str) -> dict:
     return {"seconds": time.perf_counter() - t0, "tets": n, "triangles": s.n_cells, "peak_mb": peak_mb(), "base_mb": base}
 
 
+def _time_tetmesh(label: str, engine: str, threads: int) -> dict:
+    from cardiomesh_cli.io import read_mesh
+    from cardiomesh_cli.volume import tetmesh
+
+    s = read_mesh(surface_file(label))
+    base = peak_mb()
+    t0 = time.perf_counter()
+    m, _, _ = tetmesh(s, size=edge_for(SIZES[label]), engine=engine, volume_tag=8, threads=threads)
+    return {"seconds": time.perf_counter() - t0, "tets": m.n_cells, "triangles": s.n_cells,
+            "peak_mb": peak_mb(), "base_mb": base}
+
+
 def work_tetmesh(label: str) -> dict:
     # libraries imported before the clock starts, as gmsh is in work_tetmesh_direct
     import gmsh  # noqa: F401
     import scipy.sparse.csgraph  # noqa: F401
     import scipy.spatial  # noqa: F401
 
-    from cardiomesh_cli.io import read_mesh
-    from cardiomesh_cli.volume import tetmesh
-
-    s = read_mesh(surface_file(label))
-    base = peak_mb()
-    t0 = time.perf_counter()
-    m, engine, _ = tetmesh(s, size=edge_for(SIZES[label]), engine="conforming", volume_tag=8, threads=1)
-    return {"seconds": time.perf_counter() - t0, "tets": m.n_cells, "triangles": s.n_cells,
-            "peak_mb": peak_mb(), "base_mb": base}
+    return _time_tetmesh(label, "conforming", 1)
 
 
 def work_tetmesh_tetwild(label: str) -> dict:
-    from cardiomesh_cli.io import read_mesh
-    from cardiomesh_cli.volume import tetmesh
-
-    s = read_mesh(surface_file(label))
-    base = peak_mb()
-    t0 = time.perf_counter()
-    m, engine, _ = tetmesh(s, size=edge_for(SIZES[label]), engine="tetwild", volume_tag=8, threads=2)
-    return {"seconds": time.perf_counter() - t0, "tets": m.n_cells, "triangles": s.n_cells,
-            "peak_mb": peak_mb(), "base_mb": base}
+    return _time_tetmesh(label, "tetwild", 2)
 
 
 def work_tethex(label: str, rbs: int = 0) -> dict:
