@@ -130,3 +130,13 @@ def test_unit_tet_one_pass():
     m = VolumeMesh(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]]), np.array([[0, 1, 2, 3]]), "tetra", [3])
     a = hexsplit.split(m, 1)
     assert a.n_cells == 32 and hex_volumes(a.points, a.cells).sum() == pytest.approx(1 / 6, rel=1e-12)
+
+
+def test_wide_ids_fallback_gives_the_same_mesh(wall, monkeypatch):
+    """Meshes with ≥ 2**21 points cannot pack a face into one int64: the row-sort
+    fallback for tet faces and boundary triangles gives the same result."""
+    a = hexsplit.split(wall, 1)
+    monkeypatch.setattr(hexsplit, "_face_keys", lambda *args: None)
+    b = hexsplit.split(wall, 1)
+    assert np.array_equal(a.cells, b.cells) and np.array_equal(a.faces, b.faces)
+    assert np.array_equal(a.points, b.points)
