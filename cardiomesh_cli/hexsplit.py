@@ -40,9 +40,8 @@ import numpy as np
 
 from .errors import InputError
 from .mesh import VolumeMesh
+from .volume import _TET_EDGES, _TET_FACES, _decode_keys, _keys_fit, _tri_keys, hex_faces, unique_rows
 
-_TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
-_TET_FACES = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
 _TRI_EDGES = np.array([[0, 1], [0, 2], [1, 2]])  # = tet edges 0, 1, 3 of face (0, 1, 2)
 _PERMS = list(itertools.permutations(range(3)))
 
@@ -160,11 +159,11 @@ def template(n: int) -> Template:
     # the fine faces on each tet face, as sets of canonical barycentric triples, must be
     # the same from every side and under every vertex order (so neighbours match)
     quad_sets = []
-    for k, f in enumerate(_TET_FACES):
+    all_faces = hex_faces(m.cells)
+    for f in _TET_FACES:
         other = next(v for v in range(4) if v not in f)
         on = w[:, other] == 0
-        hf = m.cells[:, [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]]].reshape(-1, 4)
-        hf = hf[on[hf].all(axis=1)]
+        hf = all_faces[on[all_faces].all(axis=1)]
         for p in _PERMS:
             tri = w[hf][:, :, f][:, :, list(p)]
             quad_sets.append(frozenset(frozenset(map(tuple, q.tolist())) for q in tri))
@@ -197,18 +196,9 @@ def _edge_keys(a, b, n):
     return lo.astype(np.int64) * n + hi
 
 
-def _face_sorted(a, b, c):
-    a, b = np.minimum(a, b), np.maximum(a, b)
-    b, c = np.minimum(b, c), np.maximum(b, c)
-    a, b = np.minimum(a, b), np.maximum(a, b)
-    return a, b, c
-
-
 def _face_keys(a, b, c, n):
-    a, b, c = _face_sorted(a, b, c)
-    if n ** 3 < 2 ** 63:
-        return (a.astype(np.int64) * n + b) * n + c
-    return None
+    """One int64 key per triangle (volume's packed keys), or None when ids need > 21 bits."""
+    return _tri_keys(a, b, c) if _keys_fit(n) else None
 
 
 def _lookup(sorted_keys, keys, what: str):
@@ -231,10 +221,7 @@ class _Numbering:
         self.tet_edges = inv.reshape(6, T).T
         fk = [_face_keys(tets[:, i], tets[:, j], tets[:, k], n) for i, j, k in _TET_FACES]
         if fk[0] is None:  # ids too large to pack three into one int64
-            from .volume import unique_rows
-
-            rows = np.concatenate([np.stack(_face_sorted(tets[:, i], tets[:, j], tets[:, k]), axis=1)
-                                   for i, j, k in _TET_FACES])
+            rows = np.sort(tets[:, _TET_FACES].transpose(1, 0, 2).reshape(-1, 3), axis=1)
             _, finv, first = unique_rows(rows)
             self.face_keys = None
             self.face_rows = rows[first]
@@ -256,8 +243,7 @@ class _Numbering:
     def face_nodes(self) -> np.ndarray:
         if self.face_rows is not None:
             return self.face_rows
-        k = self.face_keys
-        return np.stack([k // (self.n * self.n), (k // self.n) % self.n, k % self.n], axis=1)
+        return _decode_keys(self.face_keys)
 
 
 def _local_ids(verts: np.ndarray, edge_ids: np.ndarray, face_ids: np.ndarray, cell_ids, tpl: Template,
@@ -373,9 +359,7 @@ def split(mesh: VolumeMesh, n: int, check: bool = True) -> VolumeMesh:
         if fkey is not None:
             fids = _lookup(num.face_keys, fkey, "face")[:, None]
         else:
-            from .volume import unique_rows
-
-            rows = np.stack(_face_sorted(a, b, c), axis=1)
+            rows = np.sort(faces, axis=1)
             _, ginv, _ = unique_rows(np.concatenate([num.face_rows, rows]))
             face_of_group = np.full(int(ginv.max()) + 1, -1, np.int64)
             face_of_group[ginv[:len(num.face_rows)]] = np.arange(len(num.face_rows))
