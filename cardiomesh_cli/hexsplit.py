@@ -78,7 +78,7 @@ class Template:
     edge_rev: np.ndarray   # ... when it has the higher id
     face_pos: np.ndarray   # (P, 8): position in the face for each order code
     cell_pos: np.ndarray   # position inside the tetrahedron
-    min_ref_det: float     # smallest corner Jacobian determinant of the template hexes
+    min_ref_sj: float      # smallest corner scaled Jacobian of the template hexes (reference tet)
 
     @property
     def n_edge(self) -> int:
@@ -172,9 +172,9 @@ def template(n: int) -> Template:
     qset = frozenset(frozenset(map(tuple, w[q][:, :3].tolist())) for q in m.faces)
     if qset != quad_sets[0]:
         raise AssertionError("tet-hex template: boundary quads are not hexahedron faces")
-    from .quality import hex_corner_dets
+    from .quality import hex_scaled_jacobian
 
-    min_det = float(hex_corner_dets(m.points, m.cells).min())
+    min_det = float(hex_scaled_jacobian(m.points, m.cells).min())
     if min_det <= 0:
         raise AssertionError("tet-hex template: a corner Jacobian is not positive")
     # points ordered by (kind, entity): each entity's points are one slice of a row

@@ -91,15 +91,3 @@ def summary(values: np.ndarray) -> dict:
     return {"min": float(v.min()), "p1": float(pct[0]), "p5": float(pct[1]),
             "median": float(pct[2]), "mean": float(v.mean()), "max": float(v.max())}
 
-
-def hex_corner_dets(points: np.ndarray, hexes: np.ndarray) -> np.ndarray:
-    """Smallest corner Jacobian determinant (unnormalised triple product of the three
-    edges at a corner, right-handed order) of each hexahedron: > 0 everywhere for a
-    valid hexahedron; the sign test of ``hex_scaled_jacobian`` without the norms."""
-    hexes = np.asarray(hexes, np.int64)
-    nb = np.array([[1, 3, 4], [2, 0, 5], [3, 1, 6], [0, 2, 7], [7, 5, 0], [4, 6, 1], [5, 7, 2], [6, 4, 3]])
-    p = np.asarray(points, np.float64)[hexes]  # (H, 8, 3)
-    a = p[:, nb[:, 0]] - p
-    b = p[:, nb[:, 1]] - p
-    c = p[:, nb[:, 2]] - p
-    return np.einsum("hcd,hcd->hc", a, np.cross(b, c)).min(axis=1)

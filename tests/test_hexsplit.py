@@ -39,7 +39,7 @@ def test_template_counts_and_checks(n):
     m = 2 ** n
     assert len(t.hexes) == 4 * 8 ** n and len(t.quads) == 3 * 4 ** n
     assert t.n_edge == 2 * m - 1  # an edge: its midpoint, each half cut into m
-    assert t.min_ref_det > 0
+    assert t.min_ref_sj > 0
     assert (t.weights.sum(axis=1) == t.denom).all()
     # every point in exactly one entity: 4 vertices + 6 edges + 4 faces + interior
     assert len(t.weights) == 4 + 6 * t.n_edge + 4 * t.n_face + t.n_cell
