@@ -25,9 +25,6 @@ from .errors import InputError
 #: below this many queries one process is used (forking costs ~50 ms)
 PARALLEL_MIN_QUERIES = 150_000
 
-_SHARED: dict = {}
-
-
 def _n_workers() -> int:
     env = os.environ.get("CARDIOMESH_THREADS")
     if env:
@@ -97,6 +94,51 @@ def process_workers() -> int:
     return max(1, min(n, int(n - load + 0.5)))
 
 
+def forked_fill(total: int, width: int, shares: list, run) -> np.ndarray:
+    """A (total, width) float64 array filled by ``run(share, out)`` for each share: the
+    first share here, each other one in a forked child writing into a shared anonymous
+    mapping (no pickling, no pool; children leave by ``os._exit``).  A share whose child
+    fails (or that cannot fork) is computed here afterwards.  libigl's queries hold the
+    GIL, so this is how they use several cores; each query is independent, so the values
+    are those of one process."""
+    import mmap
+
+    buf = mmap.mmap(-1, max(8, 8 * total * width))  # MAP_SHARED: the children's writes are seen here
+    out = np.frombuffer(buf, np.float64, total * width).reshape(total, width)
+    children: list[tuple[int, object]] = []
+    here = list(shares[:1])
+    try:
+        for share in shares[1:]:
+            try:
+                pid = os.fork()
+            except OSError:  # no process to spare: this share here too
+                here.append(share)
+                continue
+            if pid == 0:  # child: compute, write, leave without the parent's clean-up
+                code = 1
+                try:
+                    run(share, out)
+                    code = 0
+                finally:
+                    os._exit(code)
+            children.append((pid, share))
+        for share in here:
+            run(share, out)
+    finally:
+        failed = [share for pid, share in children if os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) != 0]
+    for share in failed:  # a child died (e.g. out of memory): its share again, here
+        run(share, out)
+    result = out.copy()
+    del out
+    buf.close()
+    return result
+
+
+def _ranges(n: int, workers: int) -> list[tuple[int, int]]:
+    b = np.linspace(0, n, workers + 1).astype(np.int64)
+    return [(int(b[i]), int(b[i + 1])) for i in range(workers) if b[i + 1] > b[i]]
+
+
 def _igl_distance(P, V, F, sign_type: str):
     """(S, I, C) from libigl.  Unsigned: the squared distances of the same AABB walk
     (``point_mesh_squared_distance``) and their square roots — what
@@ -108,11 +150,6 @@ def _igl_distance(P, V, F, sign_type: str):
         return np.sqrt(np.asarray(sq, np.float64)), np.asarray(I), np.asarray(C)
     S, I, C, _ = igl.signed_distance(P, V, F, sign_type=getattr(igl, sign_type))
     return np.asarray(S), np.asarray(I), np.asarray(C)
-
-
-def _igl_chunk(args):
-    lo, hi, sign_type = args
-    return _igl_distance(_SHARED["P"][lo:hi], _SHARED["V"], _SHARED["F"], sign_type)
 
 
 def point_surface_distance(points, surf_points, surf_tris, signed: bool = False, workers: int | None = None):
@@ -138,20 +175,13 @@ def point_surface_distance(points, surf_points, surf_tris, signed: bool = False,
     if workers <= 1 or n < PARALLEL_MIN_QUERIES:
         S, I, C = _igl_distance(P, V, F, sign_type)
         return np.asarray(S, np.float64), np.asarray(C, np.float64), np.asarray(I, np.int64)
-    import multiprocessing as mp
+    def run(share, out):  # columns: distance, closest triangle, closest point
+        lo, hi = share
+        S, I, C = _igl_distance(P[lo:hi], V, F, sign_type)
+        out[lo:hi, 0], out[lo:hi, 1], out[lo:hi, 2:] = S, I, C
 
-    bounds = np.linspace(0, n, workers + 1).astype(np.int64)
-    _SHARED.update(P=P, V=V, F=F)
-    try:
-        ctx = mp.get_context("fork")
-        with ctx.Pool(workers) as pool:
-            parts = pool.map(_igl_chunk, [(int(bounds[i]), int(bounds[i + 1]), sign_type) for i in range(workers)])
-    finally:
-        _SHARED.clear()
-    S = np.concatenate([p[0] for p in parts]).astype(np.float64)
-    I = np.concatenate([p[1] for p in parts]).astype(np.int64)
-    C = np.concatenate([p[2] for p in parts]).astype(np.float64).reshape(-1, 3)
-    return S, C, I
+    R = forked_fill(n, 5, _ranges(n, workers), run)
+    return R[:, 0], np.ascontiguousarray(R[:, 2:]), R[:, 1].astype(np.int64)
 
 
 def _segment_distance(P, A, B):
@@ -164,14 +194,6 @@ def _segment_distance(P, A, B):
     C = A + t[..., None] * AB
     D = P - C
     return np.einsum("...i,...i->...", D, D), C
-
-
-def _igl_edges_chunk(args):
-    import igl
-
-    lo, hi = args
-    sq, i, c = igl.point_mesh_squared_distance(_SHARED["P"][lo:hi], _SHARED["V"], _SHARED["F"])
-    return np.asarray(sq), np.asarray(c), np.asarray(i)
 
 
 def point_polyline_distance(points, poly_points, segments, upper_bound: float | None = None,
@@ -218,18 +240,13 @@ def point_polyline_distance(points, poly_points, segments, upper_bound: float | 
         sq, i, c = igl.point_mesh_squared_distance(Q, X, seg)
         sq, c, i = np.asarray(sq), np.asarray(c), np.asarray(i, np.int64)
     else:
-        import multiprocessing as mp
+        def run(share, out):  # columns: squared distance, closest segment, closest point
+            lo, hi = share
+            sq_, i_, c_ = igl.point_mesh_squared_distance(Q[lo:hi], X, seg)
+            out[lo:hi, 0], out[lo:hi, 1], out[lo:hi, 2:] = sq_, i_, c_
 
-        bounds = np.linspace(0, len(Q), workers + 1).astype(np.int64)
-        _SHARED.update(P=Q, V=X, F=seg)
-        try:
-            with mp.get_context("fork").Pool(workers) as pool:
-                parts = pool.map(_igl_edges_chunk, [(int(bounds[i]), int(bounds[i + 1])) for i in range(workers)])
-        finally:
-            _SHARED.clear()
-        sq = np.concatenate([p[0] for p in parts])
-        c = np.concatenate([p[1] for p in parts]).reshape(-1, 3)
-        i = np.concatenate([p[2] for p in parts]).astype(np.int64)
+        R = forked_fill(len(Q), 5, _ranges(len(Q), workers), run)
+        sq, i, c = R[:, 0], R[:, 1].astype(np.int64), R[:, 2:]
     dd = np.sqrt(np.maximum(sq, 0.0))
     if upper_bound is not None:
         within = dd <= upper_bound

@@ -249,10 +249,9 @@ def _distance_jobs(P: np.ndarray, F: np.ndarray, jobs, parallel_min: int | None 
 
     libigl's queries run on one core and hold the GIL, so with idle cores
     (``distance.process_workers``) and enough queries the queries of all jobs,
-    taken together, are cut into equal shares: the parent process computes one,
-    each forked child another and writes it into a shared anonymous mapping
-    (no pickling, no pool).  Each query is independent, so the values are
-    identical to a sequential run.  The queries are taken in Morton (Z-curve)
+    taken together, are cut into equal shares computed by
+    :func:`distance.forked_fill` (the parent one, forked children the others);
+    the values are those of a sequential run.  The queries are taken in Morton (Z-curve)
     order: the tree walks of neighbouring points touch the same nodes, which
     keeps a large tree in cache.  On the 1M-triangle sphere pair with its vertex
     and triangle numbering shuffled, one wall's 250k queries took 40 s in vertex
@@ -272,47 +271,20 @@ def _distance_jobs(P: np.ndarray, F: np.ndarray, jobs, parallel_min: int | None 
         for (wall, _need), i, d in zip(jobs, idx, out):
             d[i] = _distance_to(P[i], P, F[wall])
         return out
-    import mmap
-
     import igl  # noqa: F401  once in the parent: imported in each forked child it cost ~0.25 s
 
-    starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-    buf = mmap.mmap(-1, max(8, 8 * total))  # anonymous MAP_SHARED: the children's writes are seen here
-    flat = np.frombuffer(buf, np.float64, total)
-    shares = [sh for sh in _shares(sizes, workers) if sh]
+    from .distance import forked_fill
 
-    def run(share):
+    starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+
+    def run(share, flat):
         for j, lo, hi in share:
             q = idx[j][lo:hi]
-            flat[starts[j] + lo:starts[j] + hi] = _distance_to(P[q], P, F[jobs[j][0]], workers=1)
+            flat[starts[j] + lo:starts[j] + hi, 0] = _distance_to(P[q], P, F[jobs[j][0]], workers=1)
 
-    children: list[tuple[int, list]] = []
-    here = [shares[0]]
-    try:
-        for share in shares[1:]:
-            try:
-                pid = os.fork()
-            except OSError:  # no process to spare: this share here too
-                here.append(share)
-                continue
-            if pid == 0:  # child: compute, write, leave without running the parent's clean-up
-                code = 1
-                try:
-                    run(share)
-                    code = 0
-                finally:
-                    os._exit(code)
-            children.append((pid, share))
-        for share in here:
-            run(share)
-    finally:
-        failed = [share for pid, share in children if os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) != 0]
-    for share in failed:  # a child died (e.g. out of memory): its share again, here
-        run(share)
+    flat = forked_fill(total, 1, [sh for sh in _shares(sizes, workers) if sh], run)[:, 0]
     for j, (i, d) in enumerate(zip(idx, out)):
         d[i] = flat[starts[j]:starts[j + 1]]
-    del flat
-    buf.close()
     return out
 
 
