@@ -163,8 +163,8 @@ def work_tethex(label: str, rbs: int = 0) -> dict:
     if h.n_cells <= 4_000_000:
         sj = hex_scaled_jacobian(h.points, h.cells)
         probs = hex_mesh_problems(h)
-    else:
-        sj, probs = np.array([np.nan]), ["(template-checked only)"]
+    else:  # not run: reported as NaN / None, never as a made-up result
+        sj, probs = np.array([np.nan]), None
     return {"seconds": dt, "check_seconds": time.perf_counter() - t1, "tets": m.n_cells, "hexes": h.n_cells,
             "quads": h.n_faces, "min_sj": float(sj.min()), "problems": probs, "peak_mb": peak, "base_mb": base}
 
@@ -324,7 +324,9 @@ def main() -> None:
                     continue  # 1M tets with RBS 2 would be 256M hexahedra
                 r = run_worker("tethex", label, rbs)
                 rows.append((f"tethex RBS {rbs} (kernel)", label, f"{r.get('tets', '?')} tets → {r.get('hexes', '?')} hexes",
-                             r, f"min SJ {r.get('min_sj', float('nan')):.3f}; generic checks {r.get('check_seconds', float('nan')):.1f} s"))
+                             r, f"min SJ {r.get('min_sj', float('nan')):.3f}; generic checks "
+                             + (f"{r.get('check_seconds', float('nan')):.1f} s, problems: {r['problems'] or 'none'}"
+                                if r.get("problems", []) is not None else "not run above 4M hexahedra")))
                 cli_out = WORK / (f"hex_{label}.vtu" if rbs == 0 else f"hex_rbs{rbs}_{label}.vtu")
                 cli_out.unlink(missing_ok=True)
                 c = run_cli(["tethex", str(tets_file_path), "--rbs", str(rbs), "-o", str(cli_out)])
