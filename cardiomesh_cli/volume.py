@@ -492,20 +492,17 @@ def refine_by_splitting_topo(mesh: VolumeMesh, topo: HexTopology, last: bool = F
         return cache[key]
 
     # distinct columns stacked once, then one row-wise gather into the children's layout
-    _RBS_EDGES, _RBS_FACES = _rbs_tables()  # built on first use (30 ms: not at import)
-    ekeys = list(dict.fromkeys(t for row in _RBS_EDGES for t in row))
-    U = np.empty((H, len(ekeys)), idt)
-    for i, t in enumerate(ekeys):
-        U[:, i] = edge_col(*t)
-    epos = {t: i for i, t in enumerate(ekeys)}
-    child_e = U[:, [epos[t] for row in _RBS_EDGES for t in row]]
-    fkeys = list(dict.fromkeys(t for row in _RBS_FACES for t in row))
-    U = np.empty((H, len(fkeys)), idt)
-    for i, t in enumerate(fkeys):
-        U[:, i] = face_col(*t)
-    fpos = {t: i for i, t in enumerate(fkeys)}
-    child_f = U[:, [fpos[t] for row in _RBS_FACES for t in row]]
-    del U
+    def children_of(table, column):
+        keys = list(dict.fromkeys(t for row in table for t in row))
+        U = np.empty((H, len(keys)), idt)
+        for i, t in enumerate(keys):
+            U[:, i] = column(*t)
+        pos = {t: i for i, t in enumerate(keys)}
+        return np.take(U, [pos[t] for row in table for t in row], axis=1)  # contiguous (U[:, list] is not)
+
+    rbs_edges, rbs_faces = _rbs_tables()  # built on first use (30 ms: not at import)
+    child_e = children_of(rbs_edges, edge_col)
+    child_f = children_of(rbs_faces, face_col)
 
     # new edges: halves (2E), spokes (4F), inner (6H) — endpoints sorted by construction
     fid = np.arange(F, dtype=np.int64)
