@@ -294,9 +294,10 @@ def bench_solver(sizes):
             res = harmonic_extend(s.points, s.triangles, s.tags, vals, [1])
             t_ext = min(t_ext, time.perf_counter() - t)
         # the bare work: the same stiffness matrix (laplace.cotangent_laplacian), Dirichlet
-        # elimination, one sparse Cholesky (libigl), three right-hand sides
-        import igl
+        # elimination by slicing, one sparse Cholesky (CHOLMOD through cvxopt, as extend
+        # uses), three right-hand sides
         import scipy.sparse as sp
+        from cvxopt import cholmod, matrix, spmatrix
 
         from cardiomesh_cli.laplace import cotangent_laplacian
 
@@ -309,11 +310,14 @@ def bench_solver(sizes):
             free = np.flatnonzero(~known)
             fixed = np.flatnonzero(known)
             Kf = K[free]
-            A = sp.csc_matrix(Kf[:, free])
+            Low = sp.tril(Kf[:, free]).tocoo()
             rhs = -(Kf[:, fixed] @ vals[fixed])
-            data = igl.min_quad_with_fixed_data()
-            igl.min_quad_with_fixed_precompute(A, np.zeros(0, np.int64), sp.csc_matrix((0, A.shape[0])), True, data)
-            x = igl.min_quad_with_fixed_solve(data, -rhs, np.zeros((0, 3)), np.zeros((0, 3)))
+            A = spmatrix(Low.data, Low.row.astype(np.int64), Low.col.astype(np.int64), Low.shape)
+            F = cholmod.symbolic(A, uplo="L")
+            cholmod.numeric(A, F)
+            B = matrix(np.asfortranarray(rhs))
+            cholmod.solve(F, B)
+            x = np.asarray(B)
             t_bare = min(t_bare, time.perf_counter() - t)
         err = float(np.abs(x - res.values[free]).max())
         rows.append((s.n_cells, t_ext, t_bare, t_ext / t_bare, err))

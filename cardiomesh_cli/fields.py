@@ -621,9 +621,13 @@ def _require_dirichlet_everywhere(n: int, tris: np.ndarray, region: np.ndarray, 
     pts = np.flatnonzero(region)
     bad = pts[~has[lab[pts]]]
     if bad.size:
-        raise MeshError(f"{what}: a part of the domain ({bad.size} points, e.g. point {int(bad[0])}) "
-                        "touches no region with known values or Dirichlet ring: the solution is undefined there",
-                        hint="add its tag to the known/zero tags or impose a ring value")
+        _undetermined(bad, what)
+
+
+def _undetermined(bad: np.ndarray, what: str):
+    raise MeshError(f"{what}: a part of the domain ({bad.size} points, e.g. point {int(bad[0])}) "
+                    "touches no region with known values or Dirichlet ring: the solution is undefined there",
+                    hint="add its tag to the known/zero tags or impose a ring value")
 
 
 def dirichlet_solve(points: np.ndarray, triangles: np.ndarray, fixed_ids: np.ndarray, fixed_values: np.ndarray,
@@ -710,10 +714,14 @@ def harmonic_extend(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray,
     solve_pts = domain & ~is_fixed
     info["solved_points"] = int(solve_pts.sum())
     if solve_pts.any():
+        from .laplace import LaplaceBeltrami
+
         fixed_ids = np.flatnonzero(is_fixed & domain)
-        _require_dirichlet_everywhere(n, F[tri_dom], domain, fixed_ids, "harmonic extension")
-        # the operator of Σ_* only: natural (Neumann) conditions on its free rings
-        sol = dirichlet_solve(P, F[tri_dom], fixed_ids, fixed_val[fixed_ids], region=domain, robust=robust)
+        # the operator of Σ_* only (its triangles): natural (Neumann) conditions on its free rings
+        lb = LaplaceBeltrami(P, F[tri_dom], robust=robust)
+        sol = lb.solve(fixed_ids, fixed_val[fixed_ids]).reshape(n, d)
+        if len(lb.unconstrained):   # a piece of Σ_* with no Dirichlet point (the solve left it 0)
+            _undetermined(lb.unconstrained, "harmonic extension")
         out[solve_pts] = sol[solve_pts]
     # the imposed values are kept bit-exact (never let the solver round them)
     fixed_dom = is_fixed & domain

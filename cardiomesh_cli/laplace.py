@@ -26,7 +26,10 @@ of squashed flat patches: ≤ 5e-12 relative vs libigl's up to 6e-5: libigl
 takes every cotangent from edge lengths, which loses digits on needles);
 libigl remains the fallback (non-manifold edges, zero-area triangles).
 
-One sparse Cholesky factorisation is computed per (Dirichlet set, region) and
+The Dirichlet elimination is assembled straight from the weighted edge list
+(K_uu's lower triangle and diagonal, the coupling K_uk), never forming K.  One
+sparse Cholesky factorisation (CHOLMOD, supernodal, through cvxopt; libigl's
+simplicial Cholesky as the fallback) is computed per (Dirichlet set, region) and
 reused for every right-hand side and every component of a vector field.
 """
 
@@ -111,27 +114,36 @@ def _intrinsic_delaunay_edges(P: np.ndarray, T: np.ndarray):
     Delaunay Laplacian does not depend on the order of the flips, so the result
     is libigl's ``intrinsic_delaunay_cotmatrix`` up to rounding; on a mesh that
     is already Delaunay it is the plain cotangent matrix.
+
+    Layout: half-edge ``h = k·m + t`` (corner-major) is the side (T[t, k+1],
+    T[t, k+2]) opposite corner k of triangle t, so per-corner quantities are
+    contiguous rows and every gather is a 1-D ``np.take`` (fancy indexing of
+    (m, 3) arrays and row sums cost 4–10× more at 50k triangles).
     """
     n, m = len(P), len(T)
     H = 3 * m
-    G = P[T.T]                                              # (3 corners, m, 3)
-    Ev = (G[2] - G[1], G[0] - G[2], G[1] - G[0])            # side opposite corner k
-    cr = np.cross(Ev[1], Ev[2])
-    D = np.sqrt(np.einsum("ij,ij->i", cr, cr))             # twice the area
-    L2 = np.empty((m, 3))
+    Tc = np.ascontiguousarray(T.T)                          # Tc[k, t] = T[t, k]
+    X = np.take(np.ascontiguousarray(P.T), Tc, axis=1)      # (coordinate, corner, triangle)
+    Ev = [X[:, (k + 2) % 3] - X[:, (k + 1) % 3] for k in range(3)]   # side opposite corner k
+    e1, e2 = Ev[1], Ev[2]
+    cx = e1[1] * e2[2] - e1[2] * e2[1]
+    cy = e1[2] * e2[0] - e1[0] * e2[2]
+    cz = e1[0] * e2[1] - e1[1] * e2[0]
+    D2 = 2.0 * np.sqrt(cx * cx + cy * cy + cz * cz)         # 2 × twice the area
+    L2 = np.empty((3, m))
     for k in range(3):
-        L2[:, k] = np.einsum("ij,ij->i", Ev[k], Ev[k])
-    del G, Ev, cr
+        e = Ev[k]
+        L2[k] = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+    del X, Ev, e1, e2, cx, cy, cz
     # cot of corner k = (l_{k+1}² + l_{k+2}² − l_k²) / (2 · twice the area)
-    S = L2.sum(1) / (2.0 * D)                              # cot₀ + cot₁ + cot₂: the rounding scale of each
-    C = L2.sum(1)[:, None] - 2.0 * L2
-    C /= 2.0 * D[:, None]
+    tot = L2[0] + L2[1] + L2[2]
+    S = tot / D2                                            # cot₀ + cot₁ + cot₂: the rounding scale of each
+    C = (tot - 2.0 * L2) / D2
     if not (np.all(np.isfinite(C)) and np.all(np.isfinite(S))):
         return None
     C = C.ravel()
-    # half-edge h = 3t + k is the side (T[t, k+1], T[t, k+2]) opposite corner k of triangle t
-    a = T[:, [1, 2, 0]].ravel()
-    b = T[:, [2, 0, 1]].ravel()
+    a = np.roll(Tc, -1, axis=0).ravel()                     # T[t, k+1] at h = k·m + t
+    b = np.roll(Tc, -2, axis=0).ravel()                     # T[t, k+2]
     key = np.minimum(a, b)
     key *= n
     key += np.maximum(a, b)
@@ -152,15 +164,15 @@ def _intrinsic_delaunay_edges(P: np.ndarray, T: np.ndarray):
     cnt = np.diff(np.r_[starts, H])
     if cnt.max() > 2:
         return None                                         # a non-manifold edge
-    Cs = C[hs]
+    Cs = np.take(C, hs)
     w = 0.5 * np.add.reduceat(Cs, starts)
-    uk = ks[starts]
+    uk = np.take(ks, starts)
     lo, hi = np.divmod(uk, n)
     # not Delaunay: an interior edge whose weight is negative beyond rounding (the rounding
     # of a cotangent computed from the side lengths is ~eps × the triangle's sum of cotangents)
     neg = np.flatnonzero((w < 0) & (cnt == 2))
     if neg.size:
-        s0, s1 = S[hs[starts[neg]] // 3], S[hs[starts[neg] + 1] // 3]
+        s0, s1 = S[hs[starts[neg]] % m], S[hs[starts[neg] + 1] % m]
         neg = neg[w[neg] < -IDT_ROUNDING * _EPS * (s0 + s1)]
     if neg.size == 0:
         return lo, hi, w, True
@@ -168,27 +180,27 @@ def _intrinsic_delaunay_edges(P: np.ndarray, T: np.ndarray):
     E = len(starts)
     he_edge = np.empty(H, np.int64)
     he_edge[hs] = np.cumsum(first) - 1
-    slot = np.full((E, 2), -1, np.int64)                    # the edge's half-edges (-1: boundary)
-    slot[:, 0] = hs[starts]
+    slot0 = np.take(hs, starts)                             # the edge's half-edges (slot1 −1: boundary)
+    slot1 = np.full(E, -1, np.int64)
     two = cnt == 2
-    slot[two, 1] = hs[starts[two] + 1]
+    slot1[two] = hs[starts[two] + 1]
     del ks, hs, first, starts, cnt, two
-    ev = np.stack([lo, hi], 1)
+    ev0, ev1 = lo.copy(), hi.copy()
     Lf = np.sqrt(L2, out=L2).ravel()
+    Tf = Tc.ravel().copy()                                  # corner vertex at h: Tf[k·m + t] = T[t, k]
 
     def weights(ids):
-        s0, s1 = slot[ids, 0], slot[ids, 1]
+        s0, s1 = slot0[ids], slot1[ids]
         inner = s1 >= 0
         s1 = np.where(inner, s1, s0)
         w = 0.5 * (C[s0] + np.where(inner, C[s1], 0.0))
-        return w, inner & (w < -IDT_ROUNDING * _EPS * (S[s0 // 3] + S[s1 // 3]))
+        return w, inner & (w < -IDT_ROUNDING * _EPS * (S[s0 % m] + S[s1 % m]))
 
     cand = neg
-    Tm = T.copy()
     for _ in range(IDT_MAX_ROUNDS):
-        h1, h2 = slot[cand, 0], slot[cand, 1]
-        t1, k1 = np.divmod(h1, 3)
-        t2, k2 = np.divmod(h2, 3)
+        h1, h2 = slot0[cand], slot1[cand]
+        k1, t1 = np.divmod(h1, m)
+        k2, t2 = np.divmod(h2, m)
         if np.any(t1 == t2):
             return None
         rank = np.empty(len(cand), np.int64)
@@ -197,24 +209,22 @@ def _intrinsic_delaunay_edges(P: np.ndarray, T: np.ndarray):
         np.minimum.at(best, t1, rank)
         np.minimum.at(best, t2, rank)
         sel = (best[t1] == rank) & (best[t2] == rank)
-        e, h1, t1, k1, t2, k2 = (x[sel] for x in (cand, h1, t1, k1, t2, k2))
+        e, h1, t1, k1, h2, t2, k2 = (x[sel] for x in (cand, h1, t1, k1, h2, t2, k2))
         #         v1                 v1
         #        /|\                / \
         #      v3 | v4    =>     v3 --- v4      t1 = (v4, v1, v2) -> (v4, v1, v3)
         #        \|/                \ /         t2 = (v3, .., ..) -> (v3, v2, v4)
         #         v2                 v2
-        v4 = Tm[t1, k1]
-        v1 = Tm[t1, (k1 + 1) % 3]
-        v2 = Tm[t1, (k1 + 2) % 3]
-        v3 = Tm[t2, k2]
+        c1, c2 = (k1 + 1) % 3 * m + t1, (k1 + 2) % 3 * m + t1   # t1's corners after k1
+        v4, v1, v2 = Tf[h1], Tf[c1], Tf[c2]
+        v3 = Tf[h2]
         if np.any(v3 == v4):
             return None
-        p, q = (k2 + 1) % 3, (k2 + 2) % 3
-        v1_at_p = Tm[t2, p] == v1                           # t2's orientation need not match
-        h14 = 3 * t1 + (k1 + 2) % 3                         # side v4-v1
-        h24 = 3 * t1 + (k1 + 1) % 3                         # side v2-v4
-        h13 = 3 * t2 + np.where(v1_at_p, q, p)              # side v3-v1 (opposite v2)
-        h23 = 3 * t2 + np.where(v1_at_p, p, q)              # side v3-v2 (opposite v1)
+        p, q = (k2 + 1) % 3 * m + t2, (k2 + 2) % 3 * m + t2     # t2's corners after k2
+        v1_at_p = Tf[p] == v1                               # t2's orientation need not match
+        h14, h24 = c2, c1                                   # sides v4-v1 (opposite v2), v2-v4 (opposite v1)
+        h13 = np.where(v1_at_p, q, p)                       # side v3-v1 (opposite v2)
+        h23 = np.where(v1_at_p, p, q)                       # side v3-v2 (opposite v1)
         le, l14, l24, l13, l23 = Lf[h1], Lf[h14], Lf[h24], Lf[h13], Lf[h23]
         # unfold the quad: v1 = (0, 0), v2 = (le, 0), v4 above, v3 below
         x4 = (le * le + l14 * l14 - l24 * l24) / (2.0 * le)
@@ -223,30 +233,33 @@ def _intrinsic_delaunay_edges(P: np.ndarray, T: np.ndarray):
         y3 = 2.0 * _kahan_area(le, l13, l23) / le
         f = np.hypot(x4 - x3, y4 + y3)
         e14, e24, e13, e23 = he_edge[h14], he_edge[h24], he_edge[h13], he_edge[h23]
-        b1, b2 = 3 * t1, 3 * t2
-        Tm[t1] = np.stack([v4, v1, v3], 1)
-        Tm[t2] = np.stack([v3, v2, v4], 1)
+        # the new triangles t1 = (v4, v1, v3), t2 = (v3, v2, v4): corner k at k·m + t
+        n1 = (t1, m + t1, 2 * m + t1)
+        n2 = (t2, m + t2, 2 * m + t2)
+        for k, (a1, a2) in enumerate(((v4, v3), (v1, v2), (v3, v4))):
+            Tf[n1[k]], Tf[n2[k]] = a1, a2
         Q1 = np.stack([l13, f, l14], 1)
         Q2 = np.stack([l24, f, l23], 1)
         C1, C2 = _cots_from_lengths(Q1), _cots_from_lengths(Q2)
         S[t1], S[t2] = C1.sum(1), C2.sum(1)
         for k in range(3):
-            Lf[b1 + k], Lf[b2 + k] = Q1[:, k], Q2[:, k]
-            C[b1 + k], C[b2 + k] = C1[:, k], C2[:, k]
-        he_edge[b1], he_edge[b1 + 1], he_edge[b1 + 2] = e13, e, e14
-        he_edge[b2], he_edge[b2 + 1], he_edge[b2 + 2] = e24, e, e23
-        for eo, hold, hnew in ((e13, h13, b1), (e14, h14, b1 + 2), (e24, h24, b2), (e23, h23, b2 + 2)):
-            s = (slot[eo, 1] == hold).astype(np.int64)      # the slot that held the old half-edge
-            slot[eo, s] = hnew
-        slot[e, 0], slot[e, 1] = b1 + 1, b2 + 1             # the flipped edge keeps its id
-        ev[e, 0], ev[e, 1] = np.minimum(v3, v4), np.maximum(v3, v4)
+            Lf[n1[k]], Lf[n2[k]] = Q1[:, k], Q2[:, k]
+            C[n1[k]], C[n2[k]] = C1[:, k], C2[:, k]
+        he_edge[n1[0]], he_edge[n1[1]], he_edge[n1[2]] = e13, e, e14
+        he_edge[n2[0]], he_edge[n2[1]], he_edge[n2[2]] = e24, e, e23
+        for eo, hold, hnew in ((e13, h13, n1[0]), (e14, h14, n1[2]), (e24, h24, n2[0]), (e23, h23, n2[2])):
+            in1 = slot1[eo] == hold                         # the slot that held the old half-edge
+            slot1[eo[in1]] = hnew[in1]
+            slot0[eo[~in1]] = hnew[~in1]
+        slot0[e], slot1[e] = n1[1], n2[1]                   # the flipped edge keeps its id
+        ev0[e], ev1[e] = np.minimum(v3, v4), np.maximum(v3, v4)
         aff = _sorted_unique(np.concatenate([e, e13, e14, e24, e23]))
         w[aff], bad = weights(aff)
         cand = _sorted_unique(np.concatenate([cand[~sel], aff[bad]]))
         cand = cand[weights(cand)[1]]
         if cand.size == 0:
             # a flip that made a degenerate triangle: let libigl decide
-            return (ev[:, 0], ev[:, 1], w, False) if np.all(np.isfinite(w)) else None
+            return (ev0, ev1, w, False) if np.all(np.isfinite(w)) else None
     return None
 
 
@@ -277,27 +290,26 @@ def _edge_laplacian(n: int, i: np.ndarray, j: np.ndarray, w: np.ndarray, ordered
     return K
 
 
-def cotangent_laplacian(points, triangles, robust: bool = True):
-    """Positive semi-definite stiffness matrix K (n×n, CSR): K = −cot Laplacian.
+def stiffness_edges(points, triangles, robust: bool = True):
+    """The stiffness matrix K = −(cotangent Laplacian) as weighted edges:
+    ``(i, j, w, ordered, rep)`` with K = Σ w (e_i − e_j)(e_i − e_j)ᵀ over the edges
+    i < j (``ordered``: sorted by (i, j) without repeats; otherwise repeats, the
+    multi-edges of an intrinsic triangulation, are summed), and ``rep`` the
+    representative vertex of each vertex.
 
-    With ``robust`` the matrix is the intrinsic-Delaunay cotangent matrix of the
-    mesh with coincident vertices welded (rows/columns of welded vertices are
-    folded onto their representative; the others are empty): computed by the
-    vectorised flips of :func:`_intrinsic_delaunay_edges`, or where those do not
-    apply by libigl, falling back to ``robust_laplacian`` if that still is not
-    finite.  Returns ``(K, rep)`` with ``rep`` the representative vertex of each
-    vertex.
+    With ``robust`` the weights are those of the intrinsic-Delaunay cotangent
+    matrix of the mesh with coincident vertices welded (edges join representatives;
+    welded vertices have none): computed by the vectorised flips of
+    :func:`_intrinsic_delaunay_edges`, or where those do not apply by libigl,
+    falling back to ``robust_laplacian`` if that still is not finite.
     """
-    import scipy.sparse as sp
-
     P = np.ascontiguousarray(points, np.float64)
     T = np.ascontiguousarray(triangles, np.int64).reshape(-1, 3)
     n = len(P)
     if not robust:
         import igl
 
-        K = -igl.cotmatrix(P, T)
-        return sp.csr_matrix(K), np.arange(n)
+        return (*_upper_edges(-igl.cotmatrix(P, T)), np.arange(n))
     from .topology import unique_sorted
 
     full_rep = np.arange(n)
@@ -313,11 +325,29 @@ def cotangent_laplacian(points, triangles, robust: bool = True):
         Tw = Tw[ok]
     Tw = np.ascontiguousarray(Tw)
     if len(Tw) == 0:
-        return sp.csr_matrix((n, n)), full_rep
+        e = np.zeros(0, np.int64)
+        return e, e, np.zeros(0), True, full_rep
     edges = _intrinsic_delaunay_edges(P, Tw)
     if edges is not None:
-        return _edge_laplacian(n, *edges), full_rep
-    return _libigl_intrinsic_laplacian(P, Tw), full_rep
+        return (*edges, full_rep)
+    return (*_upper_edges(_libigl_intrinsic_laplacian(P, Tw)), full_rep)
+
+
+def _upper_edges(K):
+    """(i, j, w, ordered) of the symmetric stiffness matrix K: w = −K_ij, i < j."""
+    import scipy.sparse as sp
+
+    U = sp.triu(sp.csr_matrix(K), 1).tocsr()
+    U.sum_duplicates()
+    i = np.repeat(np.arange(U.shape[0]), np.diff(U.indptr))
+    return i, U.indices.astype(np.int64), -U.data, True
+
+
+def cotangent_laplacian(points, triangles, robust: bool = True):
+    """Positive semi-definite stiffness matrix K (n×n, CSR): K = −cot Laplacian,
+    from :func:`stiffness_edges`.  Returns ``(K, rep)``."""
+    i, j, w, ordered, rep = stiffness_edges(points, triangles, robust)
+    return _edge_laplacian(len(rep), i, j, w, ordered), rep
 
 
 def _libigl_intrinsic_laplacian(P, Tw):
@@ -366,7 +396,7 @@ class LaplaceBeltrami:
         self.triangles = np.ascontiguousarray(triangles, np.int64).reshape(-1, 3)
         self.robust = robust
         self.n = len(self.points)
-        self._K: dict[str, tuple] = {}
+        self._E: dict[str, tuple] = {}
         self._fact: dict[str, tuple] = {}
         self.unconstrained = np.zeros(0, np.int64)
 
@@ -379,21 +409,25 @@ class LaplaceBeltrami:
             raise ValueError(f"region has {region.shape[0]} values for {self.n} points")
         return self.triangles[region[self.triangles].all(1)]
 
-    def stiffness(self, region=None):
-        """(K, rep, domain triangles) for the region (cached)."""
+    def _edges(self, region):
+        """(i, j, w, ordered, rep, domain triangles) for the region (cached)."""
         key = _key(None if region is None else np.asarray(region, bool))
-        if key not in self._K:
+        if key not in self._E:
             tris = self._region_tris(region)
-            K, rep = cotangent_laplacian(self.points, tris, self.robust)
-            self._K[key] = (K, rep, tris)
-        return self._K[key]
+            self._E[key] = (*stiffness_edges(self.points, tris, self.robust), tris)
+        return self._E[key]
+
+    def stiffness(self, region=None):
+        """(K, rep, domain triangles) for the region: K the n×n stiffness matrix (CSR)."""
+        i, j, w, ordered, rep, tris = self._edges(region)
+        return _edge_laplacian(self.n, i, j, w, ordered), rep, tris
 
     def _factor(self, fixed_ids: np.ndarray, region):
         rkey = None if region is None else np.asarray(region, bool)
         key = _key(fixed_ids, rkey)
         if key in self._fact:
             return self._fact[key]
-        K, rep, tris = self.stiffness(region)
+        i, j, w, _, rep, tris = self._edges(region)
         n = self.n
         in_domain = np.zeros(n, bool)
         in_domain[rep[tris].ravel()] = True
@@ -410,12 +444,23 @@ class LaplaceBeltrami:
         unconstrained = np.flatnonzero(in_domain & ~fixed_rep & ~has_fixed[lab])
         u_ids = np.flatnonzero(unknown)
         k_ids = np.flatnonzero(fixed_rep)
-        Ku = K[u_ids]              # CSR throughout (the AMG path wants CSR; Cholesky converts)
-        Kuu, Kuk = Ku[:, u_ids], Ku[:, k_ids]
-        solver = None
-        if len(u_ids):
-            solver = _spd_solver(Kuu)
-        out = (u_ids, k_ids, Kuk, solver, rep, unconstrained)
+        # the Dirichlet elimination straight from the edges: K_uu (its strictly lower
+        # triangle and its diagonal) and the coupling K_uk, without forming K
+        nu = len(u_ids)
+        uidx = np.full(n, -1, np.int64)
+        uidx[u_ids] = np.arange(nu)
+        ui, uj = uidx[i], uidx[j]
+        iu, ju = ui >= 0, uj >= 0
+        diag = np.bincount(ui[iu], w[iu], nu) + np.bincount(uj[ju], w[ju], nu)
+        both = iu & ju
+        a, b = ui[both], uj[both]
+        lower = (np.maximum(a, b), np.minimum(a, b), -w[both])
+        to_i = iu & fixed_rep[j]                  # unknown i, Dirichlet j
+        to_j = ju & fixed_rep[i]
+        coupling = (np.concatenate([ui[to_i], uj[to_j]]), np.concatenate([j[to_i], i[to_j]]),
+                    np.concatenate([w[to_i], w[to_j]]))
+        solver = _cholesky(nu, *lower, diag) if nu else None
+        out = (u_ids, k_ids, coupling, solver, rep, unconstrained)
         self._fact[key] = out
         return out
 
@@ -431,14 +476,17 @@ class LaplaceBeltrami:
             raise ValueError("Dirichlet values are not finite")
         order = np.argsort(fixed_ids, kind="stable")
         fixed_ids, vals = fixed_ids[order], vals[order]
-        u_ids, k_ids, Kuk, solver, rep, unconstrained = self._factor(_unique(fixed_ids), region)
+        u_ids, k_ids, (rows, cols, w), solver, rep, unconstrained = self._factor(_unique(fixed_ids), region)
         d = vals.shape[1]
         # Dirichlet value at each representative: the value given (last wins on repeats)
         y = np.zeros((self.n, d))
         y[rep[fixed_ids]] = vals
         phi = np.zeros((self.n, d))
         if solver is not None:
-            rhs = -(Kuk @ y[k_ids])
+            # K_uu φ_u = −K_uk y_k, and −K_uk = the coupling weights
+            rhs = np.empty((len(u_ids), d))
+            for c in range(d):
+                rhs[:, c] = np.bincount(rows, w * y[cols, c], len(u_ids))
             phi[u_ids] = solver(rhs)
         phi[k_ids] = y[k_ids]
         phi = phi[rep]            # welded vertices take their representative's value
@@ -455,147 +503,50 @@ def _unique(x):
     return unique_sorted(np.asarray(x, np.int64))
 
 
-#: unknowns per column from which a first solve uses AMG-preconditioned CG instead
-#: of the Cholesky factorisation (k columns: from k × this many unknowns).  Measured
-#: (cap sphere of ``benchmarks/bench_size.py``, one solve; Cholesky vs Ruge–Stüben
-#: setup + CG): 1 column 0.070 vs 0.084 s at 25k unknowns, 0.20 vs 0.18 s at 49k,
-#: 0.37 vs 0.30 s at 74k, 0.98 vs 0.48 s at 124k; 3 columns 0.39 vs 0.76 s at 74k,
-#: 1.03 vs 0.99 s at 124k; at 249k (1M triangles) Cholesky 3.4 s, AMG 0.5 s + 0.8 s
-#: per column.
-AMG_MIN_UNKNOWNS = 45_000
-#: columns solved by CG before the factorisation pays off (each CG column costs
-#: about 25 % of a factorisation at 249k unknowns: a 3-component field 3.6-3.8 s
-#: by CG vs 3.8-4.8 s by Cholesky, 1M triangles); later columns use Cholesky.
-AMG_MAX_COLUMNS = 3
-#: relative residual of the CG solves: the solution then matches the direct one
-#: to ~4e-10 relative (measured at 249k unknowns)
-AMG_RTOL = 1e-10
+def _cholesky(n: int, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, diag: np.ndarray):
+    """A solver function ``b (n, d) -> x`` for the SPD matrix A given by its strictly
+    lower triangle (triplets, repeats summed) and its diagonal: factored once.
 
-
-def _pcg(A, b, M, rtol: float, maxiter: int):
-    """Preconditioned CG for one column; returns (x, converged).
-
-    Inner products by einsum (not BLAS ``dot``): a threaded BLAS on a loaded
-    machine made each dot of a 25k vector cost milliseconds.
+    CHOLMOD (supernodal, AMD ordering; through cvxopt) — measured on the harmonic
+    extension of ``benchmarks/bench_size.py``: 25k unknowns 36 ms (libigl's
+    simplicial Cholesky 63 ms, AMG-CG 84 ms), 249k unknowns 0.74 s with one
+    right-hand side (libigl 3.4 s, AMG-CG 1.3 s) and 0.83 s with three.  If CHOLMOD
+    is missing or finds A not positive definite, libigl's Cholesky, then SuperLU.
     """
-    def dot(u, v):
-        return float(np.einsum("i,i->", u, v))
-
-    x = np.zeros_like(b)
-    r = b.copy()
-    bn = np.sqrt(dot(b, b))
-    if bn == 0.0:
-        return x, True
-    z = M(r)
-    p = z.copy()
-    rz = dot(r, z)
-    for _ in range(maxiter):
-        Ap = A @ p
-        alpha = rz / dot(p, Ap)
-        x += alpha * p
-        r -= alpha * Ap
-        if np.sqrt(dot(r, r)) <= rtol * bn:
-            return x, True
-        z = M(r)
-        rz, rz_old = dot(r, z), rz
-        p *= rz / rz_old
-        p += z
-    return x, False
-
-
-def _amg_preconditioner(Ar):
-    """One symmetric V-cycle of a Ruge–Stüben hierarchy of Ar, or ``None`` if the setup fails."""
-    import pyamg
-
     try:
-        # forward Gauss–Seidel before, backward after: a symmetric V-cycle at half the
-        # sweeps of the default symmetric smoother (1M triangles: 0.77 s vs 1.04 s per column)
-        ml = pyamg.ruge_stuben_solver(Ar, presmoother=("gauss_seidel", {"sweep": "forward"}),
-                                      postsmoother=("gauss_seidel", {"sweep": "backward"}))
-    except Exception:  # pragma: no cover - fall back to the direct solve
-        return None
-    levels = ml.levels
-
-    def M(b, i=0):
-        # one V-cycle (pyamg's aspreconditioner also computes residual norms
-        # by BLAS dots it does not need)
-        L = levels[i]
-        if i == len(levels) - 1:
-            return ml.coarse_solver(L.A, b)
-        x = np.zeros_like(b)
-        L.presmoother(L.A, x, b)
-        e = M(L.R @ (b - L.A @ x), i + 1)
-        x += L.P @ e
-        L.postsmoother(L.A, x, b)
-        return x
-
-    return M
-
-
-def _amg_solver(A, fallback):
-    """Solver function: CG preconditioned by a Ruge–Stüben AMG hierarchy (built at
-    the first solve, reused for every column) for the first ``AMG_MAX_COLUMNS``
-    columns; then — or straight away if the first call has more columns, or fewer
-    than ``AMG_MIN_UNKNOWNS`` unknowns per column, or if CG does not converge — the
-    Cholesky factorisation from ``fallback()``."""
-    import scipy.sparse as sp
-
-    Ar = sp.csr_matrix(A)
-    state = {"cols": 0, "direct": None, "M": None}
-    n = Ar.shape[0]
-
-    def direct():
-        if state["direct"] is None:
-            state["direct"] = fallback()
-        return state["direct"]
+        from cvxopt import cholmod, matrix, spmatrix
+    except ImportError:  # pragma: no cover - cvxopt is a dependency
+        return _fallback_solver(n, rows, cols, vals, diag)
+    idx = np.arange(n, dtype=np.int64)
+    A = spmatrix(np.concatenate([vals, diag]), np.concatenate([rows, idx]), np.concatenate([cols, idx]), (n, n))
+    try:
+        F = cholmod.symbolic(A, uplo="L")
+        cholmod.numeric(A, F)
+    except ArithmeticError:   # not positive definite (CHOLMOD's report)
+        return _fallback_solver(n, rows, cols, vals, diag)
 
     def solve(b):
-        b = np.ascontiguousarray(b, np.float64).reshape(n, -1)
-        if (state["direct"] is not None or state["cols"] + b.shape[1] > AMG_MAX_COLUMNS
-                or (state["M"] is None and n < AMG_MIN_UNKNOWNS * b.shape[1])):
-            return direct()(b)
-        if state["M"] is None:
-            state["M"] = _amg_preconditioner(Ar)
-            if state["M"] is None:  # pragma: no cover
-                return direct()(b)
-        state["cols"] += b.shape[1]
-        out = np.empty_like(b)
-        for j in range(b.shape[1]):
-            xj, ok = _pcg(Ar, np.ascontiguousarray(b[:, j]), state["M"], AMG_RTOL, 500)
-            if not ok:
-                return direct()(b)
-            out[:, j] = xj
-        return out
+        B = matrix(np.asfortranarray(np.asarray(b, np.float64).reshape(n, -1)))
+        cholmod.solve(F, B)
+        return np.asarray(B)
 
     return solve
 
 
-def _spd_solver(A):
-    """Solver function for the SPD matrix A: AMG + CG from ``AMG_MIN_UNKNOWNS``
-    unknowns per column (while few columns are solved), sparse Cholesky otherwise."""
-    if A.shape[0] >= AMG_MIN_UNKNOWNS:
-        try:
-            import pyamg  # noqa: F401
-        except ImportError:  # pragma: no cover - pyamg is a dependency
-            return _cholesky(A)
-        return _amg_solver(A, lambda: _cholesky(A))
-    return _cholesky(A)
-
-
-def _cholesky(A):
-    """A solver function for the SPD matrix A (sparse Cholesky, factor once)."""
+def _fallback_solver(n, rows, cols, vals, diag):
+    """libigl's sparse Cholesky of the same matrix, SuperLU if that fails."""
     import igl
     import scipy.sparse as sp
 
-    A = sp.csc_matrix(A)
+    L = sp.csc_matrix((vals, (rows, cols)), shape=(n, n))
+    A = sp.csc_matrix(L + L.T + sp.diags_array(diag))
     data = igl.min_quad_with_fixed_data()
-    n = A.shape[0]
     ok = igl.min_quad_with_fixed_precompute(A, np.zeros(0, np.int64), sp.csc_matrix((0, n)), True, data)
-    if ok is False:  # pragma: no cover - igl reports failure by return value
+    if ok is False:  # igl reports failure by return value
         from scipy.sparse.linalg import splu
 
         lu = splu(A)
-        return lambda b: lu.solve(np.ascontiguousarray(b))
+        return lambda b: lu.solve(np.ascontiguousarray(np.asarray(b, np.float64).reshape(n, -1)))
 
     def solve(b):
         # min 0.5 z'Az + z'B  <=>  A z = -B
@@ -610,4 +561,4 @@ def harmonic_extension(points, triangles, fixed_ids, fixed_values, region=None, 
     return LaplaceBeltrami(points, triangles, robust).solve(fixed_ids, fixed_values, region)
 
 
-__all__ = ["LaplaceBeltrami", "harmonic_extension", "cotangent_laplacian"]
+__all__ = ["LaplaceBeltrami", "harmonic_extension", "cotangent_laplacian", "stiffness_edges"]

@@ -93,7 +93,7 @@ def test_neumann_on_free_sides_of_a_strip():
 def test_vector_rhs_uses_one_factorisation(monkeypatch):
     calls = []
     orig = laplace._cholesky
-    monkeypatch.setattr(laplace, "_cholesky", lambda A: calls.append(A.shape) or orig(A))
+    monkeypatch.setattr(laplace, "_cholesky", lambda n, *a: calls.append(n) or orig(n, *a))
     pts, tris = _patch(300)
     b = _boundary_vertices(tris)
     lb = LaplaceBeltrami(pts, tris)
@@ -155,42 +155,69 @@ def test_bad_arguments():
         lb.solve([0], [np.nan])
 
 
-def test_amg_path_matches_direct_and_switches_to_cholesky(monkeypatch):
-    """Above AMG_MIN_UNKNOWNS the first columns are solved by AMG-preconditioned CG
-    (to ~1e-10 of the direct solve); more columns than AMG_MAX_COLUMNS factor once."""
-    monkeypatch.setattr(laplace, "AMG_MAX_COLUMNS", 2)
-    pytest.importorskip("pyamg")
+def _curved_problem():
     pts, tris = _patch(3000, seed=11, squash=0.3)          # obtuse triangles: intrinsic-Delaunay flips
     pts[:, 2] = 0.2 * np.sin(3 * pts[:, 0]) * np.cos(2 * pts[:, 1])  # curved
     # Dirichlet on a strip at x≈0, a strip at x≈1 and a few interior points; Neumann elsewhere
     b = np.flatnonzero((pts[:, 0] < 0.03) | (pts[:, 0] > 0.97) | (np.arange(len(pts)) % 97 == 0))
     vals = np.c_[np.sin(7 * pts[b, 0]), pts[b, 1] ** 2, pts[b, 0] * pts[b, 1]]
-    direct = LaplaceBeltrami(pts, tris).solve(b, vals)
-    calls = []
-    orig = laplace._cholesky
-    monkeypatch.setattr(laplace, "_cholesky", lambda A: calls.append(A.shape) or orig(A))
-    monkeypatch.setattr(laplace, "AMG_MIN_UNKNOWNS", 0)
-    lb = LaplaceBeltrami(pts, tris)
-    u0 = lb.solve(b, vals[:, 0])                          # 1 column: CG
-    u1 = lb.solve(b, vals[:, 1])                          # 2 columns: CG
-    assert calls == []
-    scale = np.abs(direct).max()
-    assert np.abs(u0 - direct[:, 0]).max() < 1e-8 * scale
-    assert np.abs(u1 - direct[:, 1]).max() < 1e-8 * scale
-    assert not np.array_equal(u0, direct[:, 0])           # really another solver
-    u = lb.solve(b, vals)                                 # 3 more columns: one factorisation
-    assert len(calls) == 1
-    assert np.abs(u - direct).max() < 1e-12 * scale
-    lb.solve(b, vals[:, 2])
-    assert len(calls) == 1
-    assert np.array_equal(u[b], vals)
-    # a first call with more columns than AMG_MAX_COLUMNS goes straight to Cholesky
-    built = []
-    orig_pre = laplace._amg_preconditioner
-    monkeypatch.setattr(laplace, "_amg_preconditioner", lambda A: built.append(1) or orig_pre(A))
+    return pts, tris, b, vals
+
+
+def _reference_solve(pts, tris, b, vals):
+    """The same Dirichlet problem by scipy: K from cotangent_laplacian, eliminated, spsolve."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import spsolve
+
+    K = cotangent_laplacian(pts, tris)[0].tocsr()
+    free = np.setdiff1d(np.arange(len(pts)), b)
+    x = np.zeros((len(pts), vals.shape[1]))
+    x[b] = vals
+    rhs = -(K[free][:, b] @ vals)
+    x[free] = spsolve(sp.csc_matrix(K[free][:, free]), rhs).reshape(len(free), -1)
+    return x
+
+
+def test_cholmod_solve_matches_an_independent_direct_solve():
+    """The CHOLMOD solve (Dirichlet elimination from the edge list) equals scipy's
+    SuperLU on K assembled as a matrix and eliminated by slicing."""
+    pts, tris, b, vals = _curved_problem()
     u = LaplaceBeltrami(pts, tris).solve(b, vals)
-    assert built == [] and len(calls) == 2
-    assert np.abs(u - direct).max() < 1e-12 * scale
+    ref = _reference_solve(pts, tris, b, vals)
+    assert np.abs(u - ref).max() < 1e-12 * np.abs(ref).max()
+    assert np.array_equal(u[b], vals)
+
+
+@pytest.mark.parametrize("failure", ["import", "not positive definite"])
+def test_solver_falls_back_to_libigl(monkeypatch, failure):
+    """Without cvxopt, or when CHOLMOD reports the matrix not positive definite,
+    libigl's Cholesky solves the same system."""
+    import builtins
+
+    import cvxopt.cholmod
+
+    pts, tris, b, vals = _curved_problem()
+    direct = LaplaceBeltrami(pts, tris).solve(b, vals)
+    used = []
+    orig = laplace._fallback_solver
+    monkeypatch.setattr(laplace, "_fallback_solver", lambda *a: used.append(1) or orig(*a))
+    if failure == "import":
+        real_import = builtins.__import__
+
+        def no_cvxopt(name, *a, **k):
+            if name.startswith("cvxopt"):
+                raise ImportError(name)
+            return real_import(name, *a, **k)
+
+        monkeypatch.setattr(builtins, "__import__", no_cvxopt)
+    else:
+        def not_pd(*a, **k):
+            raise ArithmeticError("not positive definite")
+
+        monkeypatch.setattr(cvxopt.cholmod, "numeric", not_pd)
+    u = LaplaceBeltrami(pts, tris).solve(b, vals)
+    assert used == [1]
+    assert np.abs(u - direct).max() < 1e-11 * np.abs(direct).max()
 
 
 def _libigl_K(P, T):
