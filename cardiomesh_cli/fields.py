@@ -446,66 +446,20 @@ def surface_thickness(points: np.ndarray, triangles: np.ndarray, tags: np.ndarra
 
 # --------------------------------------------------------------------------- thickening
 
-def winding_numbers(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray,
-                    chunk: int = 2_000_000) -> np.ndarray:
-    """Generalised winding numbers of a few query points (exact solid angles,
-    van Oosterom–Strackee), vectorised over the triangles."""
-    P = np.asarray(points, np.float64)
-    A, B, C = (P[triangles[:, k]] for k in range(3))
-    out = np.zeros(len(queries))
-    for i, q in enumerate(np.asarray(queries, np.float64)):  # a handful of queries
-        total = 0.0
-        for lo in range(0, len(A), chunk):
-            a, b, c = A[lo:lo + chunk] - q, B[lo:lo + chunk] - q, C[lo:lo + chunk] - q
-            la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
-            det = np.einsum("ij,ij->i", a, np.cross(b, c))
-            den = (la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", b, c) * la
-                   + np.einsum("ij,ij->i", c, a) * lb)
-            total += float(np.arctan2(det, den).sum())
-        out[i] = total * 2.0 / (4.0 * np.pi)
-    return out
-
-
 def outward_check(points: np.ndarray, triangles: np.ndarray, *, topology_known: bool = False) -> list[str]:
     """Problems that make 'outward normal' undefined or wrong (empty list when fine).
 
     The surface must be manifold, closed and consistently oriented, with normals
-    pointing out of the enclosed material.  Nested components (a shell's inner
-    sphere, a cavity inside a wall) legitimately have negative signed volume, so
-    the test is the winding number of the whole surface just behind and in front
-    of the largest triangle of each component (a consistently oriented component
-    has one orientation): 1 inside the material, 0 outside.
+    pointing out of the enclosed material: the validation's ``outward`` rule
+    (positive signed volume per closed component, negative when nested inside an
+    odd number of others: a cavity, a shell's inner wall).  ``topology_known``:
+    the caller has already checked manifold / closed / oriented (same triangles).
     """
-    from . import topology
     from .mesh import Surface
     from .validate import failures
 
-    if not topology_known:  # the caller may know it (same triangles as an input already checked)
-        probs = failures(Surface(points, triangles), ["manifold", "closed", "oriented"])
-        if probs:
-            return probs
-    P = np.ascontiguousarray(points, np.float64)
-    F = np.ascontiguousarray(triangles, np.int64)
-    ncomp, lab = topology.triangle_components(len(P), F)
-    area = topology.triangle_areas(P, F)
-    nrm = topology.triangle_normals(P, F)
-    picks = []
-    for c in range(ncomp):  # a loop over components, a few triangles each
-        idx = np.flatnonzero(lab == c)
-        picks.append(idx[np.argsort(-area[idx], kind="stable")[:1]])
-    picks = np.concatenate(picks)
-    cen = P[F[picks]].mean(1)
-    eps = 1e-3 * np.sqrt(area[picks])[:, None]
-    wn = winding_numbers(P, F, np.vstack([cen - eps * nrm[picks], cen + eps * nrm[picks]]))
-    wn_in, wn_out = wn[:len(picks)], wn[len(picks):]
-    # behind the triangle: inside the material (winding number 1); in front: outside (0)
-    bad = (np.abs(wn_in - 1.0) > 0.5) | (np.abs(wn_out) > 0.5)
-    if bad.any():
-        comps = np.unique(lab[picks[bad]])
-        return [f"inward-oriented normals in {comps.size} of {ncomp} component(s) (winding number "
-                f"{float(wn_in[bad][0]):.2g} behind and {float(wn_out[bad][0]):.2g} in front of a triangle, "
-                "where 1 and 0 are expected; repair flips them outward)"]
-    return []
+    reqs = ["outward"] if topology_known else ["manifold", "closed", "oriented", "outward"]
+    return failures(Surface(points, triangles), reqs)
 
 
 def vertex_normals_angle(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:

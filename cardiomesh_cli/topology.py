@@ -265,25 +265,31 @@ def row_groups(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def winding_numbers(points: np.ndarray, triangles: np.ndarray, queries: np.ndarray,
-                    chunk: int = 1_000_000) -> np.ndarray:
+                    chunk: int = 1 << 14) -> np.ndarray:
     """Generalised winding numbers of query points with respect to a triangle surface
     (exact solid angles, van Oosterom–Strackee), vectorised over the triangles.
-    Meant for a handful of queries (the cost is queries × triangles)."""
-    P = np.asarray(points, np.float64)
-    T = np.asarray(triangles, np.int64)
+    Meant for a handful of queries (the cost is queries × triangles).
+
+    Coordinates as 1-D rows per corner and axis, in cache-sized chunks of
+    triangles: 4 queries on 1M triangles 0.16 s (0.77 s with (m, 3) arrays,
+    ``np.cross`` and ``np.linalg.norm``)."""
+    P = np.ascontiguousarray(np.asarray(points, np.float64).T)
+    T = np.asarray(triangles, np.int64).reshape(-1, 3)
     Q = np.asarray(queries, np.float64).reshape(-1, 3)
     out = np.zeros(len(Q))
-    step = max(1, chunk // max(len(Q), 1))
-    for lo in range(0, len(T), step):
-        t = T[lo:lo + step]
-        a = P[t[:, 0]][None] - Q[:, None]
-        b = P[t[:, 1]][None] - Q[:, None]
-        c = P[t[:, 2]][None] - Q[:, None]
-        la, lb, lc = (np.linalg.norm(x, axis=2) for x in (a, b, c))
-        det = np.einsum("qij,qij->qi", a, np.cross(b, c))
-        den = (la * lb * lc + np.einsum("qij,qij->qi", a, b) * lc + np.einsum("qij,qij->qi", b, c) * la
-               + np.einsum("qij,qij->qi", c, a) * lb)
-        out += np.arctan2(det, den).sum(1)
+    for lo in range(0, len(T), chunk):
+        X = np.take(P, np.ascontiguousarray(T[lo:lo + chunk].T), axis=1)   # (axis, corner, triangle)
+        for i, q in enumerate(Q):  # a handful of queries
+            ax, ay, az = X[0, 0] - q[0], X[1, 0] - q[1], X[2, 0] - q[2]
+            bx, by, bz = X[0, 1] - q[0], X[1, 1] - q[1], X[2, 1] - q[2]
+            cx, cy, cz = X[0, 2] - q[0], X[1, 2] - q[1], X[2, 2] - q[2]
+            la = np.sqrt(ax * ax + ay * ay + az * az)
+            lb = np.sqrt(bx * bx + by * by + bz * bz)
+            lc = np.sqrt(cx * cx + cy * cy + cz * cz)
+            det = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
+            den = (la * lb * lc + (ax * bx + ay * by + az * bz) * lc + (bx * cx + by * cy + bz * cz) * la
+                   + (cx * ax + cy * ay + cz * az) * lb)
+            out[i] += float(np.arctan2(det, den).sum())
     return out / (2.0 * np.pi)
 
 
@@ -298,13 +304,15 @@ def nesting_depths(points: np.ndarray, tris: np.ndarray, labels: np.ndarray, n: 
         return depth
     tri_sets = {c: tris[labels == c] for c in ids}
     for i in ids:  # a loop over components
-        verts = np.unique(tri_sets[i])
-        pick = verts[np.linspace(0, len(verts) - 1, min(samples, len(verts))).astype(int)]
-        q = points[pick]
+        t = tri_sets[i]   # corners of evenly spaced triangles (no sort of the component's vertices)
+        pick = np.linspace(0, 3 * len(t) - 1, min(samples, 3 * len(t))).astype(np.int64)
+        q = points[t.reshape(-1)[pick]]
         for j in ids:
             if j == i:
                 continue
-            w = np.abs(winding_numbers(points, tri_sets[j], q))
-            if (w > 0.5).all():
+            # one sample first: a component outside j (the common case) costs one query
+            if abs(winding_numbers(points, tri_sets[j], q[:1])[0]) <= 0.5:
+                continue
+            if (np.abs(winding_numbers(points, tri_sets[j], q[1:])) > 0.5).all():
                 depth[i] += 1
     return depth

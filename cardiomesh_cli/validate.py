@@ -199,14 +199,21 @@ class SurfaceFacts:
         return self._get("si", lambda: self_intersections(self.s.points, self.s.triangles))
 
 
-def misoriented_components(points, tris, edges: topology.EdgeInfo | None = None, components=None) -> np.ndarray:
-    """Ids of closed components oriented against the nesting rule (see SurfaceFacts)."""
-    edges = edges or topology.edge_info(tris)
-    n, lab = components or topology.triangle_components(len(points), tris)
+def closed_components(tris, edges: topology.EdgeInfo, components) -> np.ndarray:
+    """(n components,) bool: the component has no boundary edge."""
+    n, lab = components
     closed = np.ones(n, bool)
     if (edges.counts == 1).any():
         bt = np.repeat(np.arange(len(tris)), 3)[edges.counts[edges.halfedge_edge] == 1]
         closed[np.unique(lab[bt])] = False
+    return closed
+
+
+def misoriented_components(points, tris, edges: topology.EdgeInfo | None = None, components=None) -> np.ndarray:
+    """Ids of closed components oriented against the nesting rule (see SurfaceFacts)."""
+    edges = edges or topology.edge_info(tris)
+    n, lab = components or topology.triangle_components(len(points), tris)
+    closed = closed_components(tris, edges, (n, lab))
     vols = topology.component_signed_volumes(points, tris, lab, n)
     depth = topology.nesting_depths(points, tris, lab, n, closed) if closed.sum() > 1 else np.zeros(n, np.int64)
     expected = np.where(depth % 2 == 0, 1.0, -1.0)
@@ -250,8 +257,9 @@ def surface_failures(s: Surface, requirements, facts: SurfaceFacts | None = None
         bad = f.misoriented_components
         if len(bad):
             vols = f.component_volumes[bad]
+            n_closed = int(closed_components(s.triangles, f.edges, f.components).sum())
             out.append(f"inward-oriented normals: signed volume {float(vols.sum()):.6g} "
-                       f"in {len(bad)} closed component(s) (repair flips them outward)")
+                       f"in {len(bad)} of {n_closed} closed component(s) (repair flips them outward)")
     if "tags" in reqs and not s.has_tags:
         out.append("no tags: no CellEntityIds (or tag, gmsh:physical, medit:ref...) cell array")
     if "no_self_intersections" in reqs and finite_ok and len(nm) == 0:

@@ -265,8 +265,8 @@ def test_outward_check_handles_nested_components():
     inner = s.tags == INNER
     wrong = s.triangles.copy()
     wrong[inner] = wrong[inner][:, ::-1]                        # inner normals into the material
-    assert "1 of 2 component" in outward_check(s.points, wrong)[0]
-    assert "2 of 2 component" in outward_check(s.points, s.triangles[:, ::-1])[0]
+    assert "1 of 2 closed component" in outward_check(s.points, wrong)[0]
+    assert "2 of 2 closed component" in outward_check(s.points, s.triangles[:, ::-1])[0]
     open_s = s.select_cells(np.arange(s.n_cells) != 0)
     assert "not closed" in outward_check(open_s.points, open_s.triangles)[0]
 

@@ -151,3 +151,22 @@ def test_grid_broad_phase_finds_every_overlapping_pair_once(seed, n, spread):
     ok &= ~(T[i][:, :, None] == T[j][:, None, :]).any((1, 2))
     want = np.stack([i[ok], j[ok]], 1)
     assert np.array_equal(got, want)
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from([1, 7, 64, 1 << 14]))
+def test_winding_numbers_match_libigl(seed, chunk):
+    """The chunked 1-D winding-number kernel equals libigl's exact winding number on a
+    closed sphere (0 or 1) and on an open cap (fractional), whatever the chunk size."""
+    import igl
+
+    p, f = icosphere(3.0, 2)
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-5, 5, (6, 3))
+    cap = f[p[f].mean(1)[:, 2] > 0.5]
+    for tris in (f, cap):
+        ours = topology.winding_numbers(p, tris, q, chunk=chunk)
+        ref = igl.winding_number(p, np.ascontiguousarray(tris), q)
+        assert np.abs(ours - ref).max() < 1e-10
+    inside = np.linalg.norm(q, axis=1) < 2.5
+    assert np.all(np.abs(topology.winding_numbers(p, f, q)[inside] - 1) < 1e-9)
