@@ -119,28 +119,62 @@ def boundary_loops(tris: np.ndarray, info: EdgeInfo | None = None) -> list[np.nd
     return loops
 
 
+#: hooking rounds of :func:`vertex_components` before it hands the graph to scipy
+#: (meshes need 2–7: measured on 100k–1M triangles, with ids in mesh or random order)
+COMPONENT_MAX_ROUNDS = 64
+
+
 def vertex_components(n_points: int, tris: np.ndarray) -> tuple[int, np.ndarray]:
-    """Connected components of the vertices (through triangles)."""
+    """Connected components of the vertices (through triangles): ``(count, label per
+    vertex)``, components numbered in the order of their smallest vertex.
+
+    Numpy only (importing ``scipy.sparse.csgraph`` costs ~0.2 s of a command's
+    start-up): rounds of hooking each root onto the smallest root it shares an edge
+    with, then pointer jumping until every vertex points at its root; a root is the
+    smallest vertex of its component.  2–7 rounds on meshes of 100k–1M triangles
+    (as fast as scipy's search once scipy is imported); after
+    ``COMPONENT_MAX_ROUNDS`` rounds scipy finishes the job.
+    """
+    tris = np.asarray(tris, np.int64).reshape(-1, 3)
+    if len(tris) == 0:
+        return n_points, np.arange(n_points)
+    # two edges per triangle connect its three vertices
+    i = np.concatenate([tris[:, 0], tris[:, 1]])
+    j = np.concatenate([tris[:, 1], tris[:, 2]])
+    parent = np.arange(n_points)
+    for _ in range(COMPONENT_MAX_ROUNDS):
+        pi, pj = parent[i], parent[j]
+        live = pi != pj                      # edges between different roots
+        if not live.any():
+            break
+        i, j, pi, pj = i[live], j[live], pi[live], pj[live]
+        np.minimum.at(parent, np.maximum(pi, pj), np.minimum(pi, pj))   # parent[v] <= v: no cycles
+        while True:
+            pp = parent[parent]
+            if np.array_equal(pp, parent):
+                break
+            parent = pp
+    else:  # pragma: no cover - no mesh measured needs it
+        return _scipy_vertex_components(n_points, tris)
+    root = parent == np.arange(n_points)
+    return int(root.sum()), (np.cumsum(root) - 1)[parent]
+
+
+def _scipy_vertex_components(n_points: int, tris: np.ndarray) -> tuple[int, np.ndarray]:
+    """:func:`vertex_components` by scipy's graph search (same numbering)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    tris = np.asarray(tris, np.int64)
-    if len(tris) == 0:
-        return n_points, np.arange(n_points)
-    # two edges per triangle connect its three vertices; weak components of the
-    # directed graph skip the symmetrisation (2.7x faster at 1M triangles)
+    # weak components of the directed two-edges-per-triangle graph (no symmetrisation)
     i = np.concatenate([tris[:, 0], tris[:, 1]])
     j = np.concatenate([tris[:, 1], tris[:, 2]])
     g = coo_matrix((np.ones(len(i), np.int8), (i, j)), shape=(n_points, n_points))
     nc, lab = connected_components(g, directed=True, connection="weak")
-    # number the components by their smallest vertex, as the undirected search does
     first = np.full(nc, n_points, np.int64)
     np.minimum.at(first, lab, np.arange(n_points))
-    if np.any(first[1:] < first[:-1]):
-        rank = np.empty(nc, lab.dtype)
-        rank[np.argsort(first, kind="stable")] = np.arange(nc, dtype=lab.dtype)
-        lab = rank[lab]
-    return nc, lab
+    rank = np.empty(nc, np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(nc)
+    return nc, rank[lab]
 
 
 def triangle_components(n_points: int, tris: np.ndarray) -> tuple[int, np.ndarray]:

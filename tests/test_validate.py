@@ -170,3 +170,26 @@ def test_winding_numbers_match_libigl(seed, chunk):
         assert np.abs(ours - ref).max() < 1e-10
     inside = np.linalg.norm(q, axis=1) < 2.5
     assert np.all(np.abs(topology.winding_numbers(p, f, q)[inside] - 1) < 1e-9)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 6))
+def test_vertex_components_match_scipy(seed, parts):
+    """Numpy hooking + pointer jumping gives scipy's components, numbered alike, on
+    several spheres with randomly permuted vertex ids and some isolated vertices."""
+    rng = np.random.default_rng(seed)
+    p, f = icosphere(1.0, 1)
+    tris = np.vstack([f + k * len(p) for k in range(parts)])
+    n = parts * len(p) + 5                                 # 5 unreferenced vertices
+    perm = rng.permutation(n)
+    tris = perm[tris]
+    nc, lab = topology.vertex_components(n, tris)
+    nc2, lab2 = topology._scipy_vertex_components(n, tris)
+    assert nc == nc2 == parts + 5
+    assert np.array_equal(lab, lab2)
+    monkey = topology.COMPONENT_MAX_ROUNDS
+    try:
+        topology.COMPONENT_MAX_ROUNDS = 0                  # scipy finishes the job
+        assert np.array_equal(topology.vertex_components(n, tris)[1], lab2)
+    finally:
+        topology.COMPONENT_MAX_ROUNDS = monkey
