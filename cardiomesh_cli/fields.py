@@ -111,6 +111,183 @@ def fill_invalid(n_points: int, triangles: np.ndarray, values: np.ndarray,
 
 # --------------------------------------------------------------------------- curvature
 
+def _qf_exponents(degree: int) -> list[tuple[int, int, int]]:
+    """Exponents (i, j, k) of the monomials x^i y^j z^k of one degree, in a fixed order."""
+    return [(i, j, degree - i - j) for i in range(degree, -1, -1) for j in range(degree - i, -1, -1)]
+
+
+#: the 35 monomials of degree ≤ 4 in three variables, by degree (columns of the moment matrix)
+_QF_EXP = [_qf_exponents(d) for d in range(5)]
+_QF_OFF = np.cumsum([0] + [len(e) for e in _QF_EXP])
+#: _QF_UP[d][k]: column (within degree d + 1) of each degree-d monomial times variable k
+_QF_UP = [[np.array([_QF_EXP[d + 1].index(tuple(v + (k == m) for m, v in enumerate(e))) for e in _QF_EXP[d]])
+           for k in range(3)] for d in range(4)]
+#: basis of the height fit h(x, y) = a x² + b xy + c y² + d x + e y, as (x, y) exponents
+_QF_BASIS = ((2, 0), (1, 1), (0, 2), (1, 0), (0, 1))
+
+
+def _qf_plan():
+    """Order in which the local moments x^a y^b z^g (g ≤ 1) are built, each from a parent
+    times one frame axis: a + b ≤ 4 without z, ≤ 2 with it (what the 5-term fit needs)."""
+    plan = []
+    for g in (0, 1):
+        if g:
+            plan.append(((0, 0, 1), (0, 0, 0), 2))
+        for d in range(1, 5 - 2 * g):
+            for a in range(d, -1, -1):
+                b = d - a
+                plan.append(((a, b, g), (a - 1, b, g) if a else (a, b - 1, g), 0 if a else 1))
+    return plan
+
+
+_QF_PLAN = _qf_plan()
+_QF_MIN_DET = 1e-13
+
+
+def _walk_matrix(n: int, F: np.ndarray):
+    """Lazy random walk on the vertex graph, P = D⁻¹ (A + I): row-stochastic CSR."""
+    from scipy.sparse import csr_matrix
+
+    ids = np.arange(n)
+    i = np.concatenate([F[:, 0], F[:, 1], F[:, 2], F[:, 1], F[:, 2], F[:, 0], ids])
+    j = np.concatenate([F[:, 1], F[:, 2], F[:, 0], F[:, 0], F[:, 1], F[:, 2], ids])
+    p = csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+    p.sum_duplicates()
+    cnt = np.diff(p.indptr)
+    mode = os.environ.get("QF_WALK", "row")
+    if mode == "row":
+        p.data = np.repeat(1.0 / cnt, cnt)
+    elif mode == "col":
+        p.data = 1.0 / cnt[p.indices]
+    elif mode == "sym":
+        p.data = 1.0 / np.sqrt(np.repeat(cnt, cnt) * cnt[p.indices])
+    return p
+
+
+def _qf_moments(q: np.ndarray) -> np.ndarray:
+    """(n, 35) monomials x^i y^j z^k (degree ≤ 4) of the rows of ``q``."""
+    out = np.empty((len(q), int(_QF_OFF[-1])))
+    out[:, 0] = 1.0
+    for d in range(4):
+        prev = out[:, _QF_OFF[d]:_QF_OFF[d + 1]]
+        for k in range(3):
+            # every monomial of degree d + 1 is reached at least once; later writes repeat it
+            out[:, _QF_OFF[d + 1] + _QF_UP[d][k]] = prev * q[:, k:k + 1]
+    return out
+
+
+def _qf_chunk(M: np.ndarray, q: np.ndarray, frame: np.ndarray):
+    """Weighted least-squares height fits for one chunk of vertices.
+
+    ``M``: (c, 35) weighted raw moments Σ_j w_ij q_j^α of the neighbourhoods;
+    ``q``: (c, 3) the vertices; ``frame``: (c, 3, 3) rows u, v, n.  Returns the fit
+    coefficients (c, 5) and the validity of each fit.
+    """
+    c = len(q)
+    # raw moments in the local frame: R[(a, b, g)] = Σ w (u·q_j)^a (v·q_j)^b (n·q_j)^g
+    coef = {(0, 0, 0): np.ones((c, 1))}
+    R = {(0, 0, 0): M[:, 0].copy()}
+    for key, parent, axis in _QF_PLAN:
+        deg = sum(key)
+        prev, lin = coef[parent], frame[:, axis]
+        new = np.zeros((c, len(_QF_EXP[deg])))
+        for k in range(3):
+            new[:, _QF_UP[deg - 1][k]] += prev * lin[:, k:k + 1]
+        coef[key] = new
+        R[key] = np.einsum("ij,ij->i", new, M[:, _QF_OFF[deg]:_QF_OFF[deg + 1]])
+    # centre on the vertex: S(a, b, g) = Σ w (x_j − x_i)^a (y_j − y_i)^b (z_j − z_i)^g
+    lq = np.einsum("ikj,ij->ik", frame, q)            # (x_i, y_i, z_i)
+    from math import comb
+
+    pw = [[np.ones(c)] for _ in range(3)]
+    for k in range(3):
+        for _ in range(4):
+            pw[k].append(pw[k][-1] * -lq[:, k])
+
+    def shift(table, axis):
+        out = {}
+        for key in table:
+            s = 0.0
+            for t in range(key[axis] + 1):
+                src = list(key)
+                src[axis] = t
+                s = s + comb(key[axis], t) * table[tuple(src)] * pw[axis][key[axis] - t]
+            out[key] = s
+        return out
+
+    S = shift(shift(shift(R, 0), 1), 2)
+    nb = len(_QF_BASIS)
+    G = np.empty((c, nb, nb))
+    rhs = np.empty((c, nb))
+    for p, (a1, b1) in enumerate(_QF_BASIS):
+        rhs[:, p] = S[(a1, b1, 1)]
+        for r, (a2, b2) in enumerate(_QF_BASIS):
+            G[:, p, r] = S[(a1 + a2, b1 + b2, 0)]
+    diag = np.einsum("ijj->ij", G)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sc = 1.0 / np.sqrt(diag)
+        Gn = G * sc[:, :, None] * sc[:, None, :]
+        ok = np.all(diag > 0, axis=1) & np.all(np.isfinite(Gn), axis=(1, 2))
+    Gn[~ok] = np.eye(nb)
+    det = np.linalg.det(Gn)
+    ok &= det > _QF_MIN_DET
+    Gn[~ok] = np.eye(nb)
+    sol = np.linalg.solve(Gn, np.where(ok[:, None], rhs * np.where(ok[:, None], sc, 0.0), 0.0)[:, :, None])[:, :, 0]
+    return sol * np.where(ok[:, None], sc, 0.0), ok
+
+
+def _quadric_curvatures(V: np.ndarray, F: np.ndarray, radius: int, *, chunk: int = 8192):
+    """(κ_max, κ_min, valid) from weighted quadric fits of the height over the tangent plane.
+
+    Every vertex i fits h(x, y) = a x² + b xy + c y² + d x + e y to its neighbours j,
+    in a frame (u, v, n) at the vertex (n: the walk-averaged angle-weighted normal),
+    with weights w_ij = (P^radius)_ij of the lazy random walk P = D⁻¹(A + I): the
+    ``radius``-ring, weighted by how often a ``radius``-step walk from i reaches j.  The
+    normal equations only need Σ_j w_ij (monomials of degree ≤ 4 of p_j), i.e. the
+    monomial matrix diffused ``radius`` times by P — sparse products, no neighbour
+    lists — then rotated and centred per vertex.  Curvatures are the eigenvalues of
+    the shape operator I⁻¹ II of the fitted graph at the vertex (the slopes d, e are
+    kept), signed positive where the surface bends away from n.
+    """
+    n = len(V)
+    used = np.zeros(n, bool)
+    used[F.ravel()] = True
+    h = float(np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2).mean())
+    if not h > 0:
+        return np.zeros(n), np.zeros(n), np.zeros(n, bool)
+    q = (V - V[used].mean(axis=0)) / h                  # unit: the average edge
+    nrm = vertex_normals_angle(V, F)
+    X = np.hstack([_qf_moments(q), nrm])
+    P = _walk_matrix(n, F)
+    for _ in range(int(radius)):
+        X = P @ X
+    M, nv = X[:, :-3], X[:, -3:]
+    if os.environ.get('QF_NORMAL') == 'own':
+        nv = nrm
+    ln = np.linalg.norm(nv, axis=1)
+    valid = used & (ln > 1e-6)
+    nz = np.divide(nv, ln[:, None], out=np.zeros_like(nv), where=ln[:, None] > 0)
+    t = np.where(np.abs(nz[:, :1]) < 0.6, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    u = np.cross(nz, t)
+    lu = np.linalg.norm(u, axis=1, keepdims=True)
+    u = np.divide(u, lu, out=np.zeros_like(u), where=lu > 0)
+    frame = np.stack([u, np.cross(nz, u), nz], axis=1)
+    sol = np.zeros((n, 5))
+    for s in range(0, n, chunk):
+        e = min(n, s + chunk)
+        sol[s:e], ok = _qf_chunk(M[s:e], q[s:e], frame[s:e])
+        valid[s:e] &= ok
+    a, b, c, d, e = sol.T
+    E, Fm, G = 1.0 + d * d, d * e, 1.0 + e * e
+    w = 1.0 / np.sqrt(1.0 + d * d + e * e)
+    L, Mm, N = 2.0 * a * w, b * w, 2.0 * c * w
+    det = E * G - Fm * Fm
+    H = -(E * N - 2.0 * Fm * Mm + G * L) / (2.0 * det)   # mean curvature, + when bending away from n
+    K = (L * N - Mm * Mm) / det
+    root = np.sqrt(np.maximum(H * H - K, 0.0))
+    return (H + root) / h, (H - root) / h, valid
+
+
 def _discrete_curvatures(V: np.ndarray, F: np.ndarray):
     """(κ_max, κ_min, K) from the discrete operators of Meyer et al.: the cotangent
     mean-curvature normal and the angle defect, both over the mixed Voronoi area."""
