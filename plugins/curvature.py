@@ -28,28 +28,28 @@ def command(
     kind: Annotated[str, typer.Option("--kind", help="mean = (κ_max+κ_min)/2, gaussian = κ_max·κ_min (angle defect / area), min = κ_min, max = κ_max. Units 1/length (gaussian 1/length²).")] = "mean",
     name: Annotated[str, typer.Option("--name", help="Name of the point array to write.", show_default=False)] = "",
     absolute: Annotated[bool, typer.Option("--absolute", help="Write |curvature| (e.g. for a mesh size with a fractional exponent).")] = False,
-    radius: Annotated[int, typer.Option("--radius", help="Neighbourhood of the quadric fit, in rings of average edge length (larger = smoother).")] = 5,
+    radius: Annotated[int, typer.Option("--radius", help="Neighbourhood of the fit (quadric, libigl), in rings of vertices ≈ average edge lengths (larger = smoother, less noise, more bias). quadric weights the rings by a radius-step random walk; libigl weights them equally.")] = 5,
     smooth_iterations: Annotated[int, typer.Option("--smooth-iterations", help="Averaging passes applied to the result (0 = none).")] = 0,
-    method: Annotated[str, typer.Option("--method", help="quadric = libigl's local quadric fit (smooth, default); discrete = one-ring cotangent/angle-defect operators (about 10× faster on large meshes, noisier).")] = "quadric",
+    method: Annotated[str, typer.Option("--method", help="quadric = weighted least-squares fit of the height over the tangent plane at each vertex (a x² + b xy + c y² + d x + e y, curvatures of the fitted graph), vectorised (default); libigl = libigl's principal_curvature quadric fit (same idea, unweighted rings; ~5× slower, for comparison); discrete = one-ring cotangent/angle-defect operators (fast, noisier on irregular meshes).")] = "quadric",
     tags_array: TagsArray = None,
     force: Force = False,
 ):
-    """Point curvature of a triangle surface (libigl quadric fitting; Gaussian from
+    """Point curvature of a triangle surface (local quadric fitting; Gaussian from
     the angle defect).  Signed with respect to the triangles' orientation: a sphere
     with outward normals has mean curvature +1/R; a concave region is negative.
     Isolated failures of the fit are filled from neighbouring values.
     """
     from cardiomesh_cli.console import info
     from cardiomesh_cli.errors import InputError
-    from cardiomesh_cli.fields import CURVATURE_KINDS
+    from cardiomesh_cli.fields import CURVATURE_KINDS, CURVATURE_METHODS
     from cardiomesh_cli.options import load_surface, save
 
     if kind not in CURVATURE_KINDS:
         raise InputError(f"--kind {kind!r}: not one of {', '.join(CURVATURE_KINDS)}")
     s = load_surface(input, tags_array, require=("finite", "no_degenerate", "manifold"))
     array = name or f"{kind}_curvature"
-    if method not in ("quadric", "discrete"):
-        raise InputError(f"--method {method!r}: use quadric or discrete")
+    if method not in CURVATURE_METHODS:
+        raise InputError(f"--method {method!r}: use one of {', '.join(CURVATURE_METHODS)}")
     out = surface_curvature(s, kind, array, absolute, radius, smooth_iterations, method)
     v = out.point_data[array]
     info(f"{array}: min {v.min():.6g}, median {float(__import__('numpy').median(v)):.6g}, max {v.max():.6g}")

@@ -1,0 +1,303 @@
+"""The vectorised quadric-fit curvature (``curvature(..., method="quadric")``, the default)
+against analytic surfaces, libigl's ``principal_curvature`` (``method="libigl"``), the
+orientation, rigid motions and awkward meshes.
+
+Tolerances are stated per test; "exact" values are computed from the surface
+equations, and every analytic test also asserts that the new fit is at least as
+accurate as libigl's (same ``radius``) on the same mesh.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cardiomesh_cli.fields import curvature
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+# --------------------------------------------------------------------------- analytic surfaces
+
+def icosphere(r: float, nsub: int):
+    import pyvista as pv
+
+    s = pv.Icosphere(radius=r, nsub=nsub)
+    return np.asarray(s.points, float), np.asarray(s.regular_faces, np.int64)
+
+
+ABC = (10.0, 7.0, 5.0)
+
+
+def ellipsoid(abc=ABC, nsub: int = 5):
+    """Icosphere points pushed radially onto x²/a² + y²/b² + z²/c² = 1 (outward)."""
+    P, F = icosphere(1.0, nsub)
+    return P / np.linalg.norm(P, axis=1, keepdims=True) * np.asarray(abc), F
+
+
+def ellipsoid_exact(P, abc=ABC):
+    """(κ_max, κ_min, H, K) of the ellipsoid at P, outward normal (convex: positive),
+    from the implicit function f = Σ x²/a² − 1: with g = ∇f and the diagonal Hessian
+    D, H = (|g|² tr D − gᵀDg) / (2|g|³) and K = gᵀ adj(D) g / |g|⁴."""
+    a2 = np.asarray(abc, float) ** 2
+    g = 2.0 * P / a2
+    d = 2.0 / a2
+    gn = np.linalg.norm(g, axis=1)
+    H = (gn ** 2 * d.sum() - (g * g) @ d) / (2.0 * gn ** 3)
+    K = (g * g) @ np.array([d[1] * d[2], d[0] * d[2], d[0] * d[1]]) / gn ** 4
+    root = np.sqrt(np.maximum(H * H - K, 0.0))
+    return H + root, H - root, H, K
+
+
+def torus(R=10.0, r=3.0, nu=240, nv=80):
+    """Structured torus around z, outward normals."""
+    u = np.linspace(0, 2 * np.pi, nu, endpoint=False)
+    v = np.linspace(0, 2 * np.pi, nv, endpoint=False)
+    U, W = np.meshgrid(u, v, indexing="ij")
+    P = np.stack([(R + r * np.cos(W)) * np.cos(U), (R + r * np.cos(W)) * np.sin(U), r * np.sin(W)], -1)
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    a = (i * nv + j).ravel()
+    b = (((i + 1) % nu) * nv + j).ravel()
+    c = (((i + 1) % nu) * nv + (j + 1) % nv).ravel()
+    d = (i * nv + (j + 1) % nv).ravel()
+    return P.reshape(-1, 3), np.vstack([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+
+
+def torus_exact(P, R=10.0, r=3.0):
+    """κ = 1/r around the tube and cos v / (R + r cos v) along it (v: angle from the outer equator)."""
+    cosv = (np.hypot(P[:, 0], P[:, 1]) - R) / r
+    k1, k2 = np.full(len(P), 1.0 / r), cosv / (R + r * cosv)
+    return np.maximum(k1, k2), np.minimum(k1, k2), 0.5 * (k1 + k2), k1 * k2
+
+
+def _tube(r=5.0, length=40.0, nu=64, nv=80):
+    from conftest import tube
+
+    return tube(r, length, nu, nv)
+
+
+def _errors(P, F, exact_max, exact_min, method):
+    kmax = curvature(P, F, "max", method=method)
+    kmin = curvature(P, F, "min", method=method)
+    mean = curvature(P, F, "mean", method=method)
+    return (np.abs(kmax - exact_max), np.abs(kmin - exact_min), np.abs(mean - 0.5 * (exact_max + exact_min)))
+
+
+def test_sphere_principal_mean_gaussian_and_not_worse_than_libigl():
+    P, F = icosphere(10.0, 4)
+    new = _errors(P, F, 0.1, 0.1, "quadric")
+    old = _errors(P, F, 0.1, 0.1, "libigl")
+    for e_new, e_old in zip(new, old):
+        assert e_new.max() < 0.002                       # 2 % of 1/R (libigl: 3.1 %)
+        assert e_new.max() <= e_old.max() and np.median(e_new) <= np.median(e_old)
+    assert np.allclose(curvature(P, F, "gaussian"), 0.01, rtol=0.04)
+
+
+def test_cylinder_principal_curvatures_and_boundary():
+    r = 5.0
+    P, F = _tube(r)
+    inner = (P[:, 2] > 8) & (P[:, 2] < 32)              # away from the open ends
+    new = [e[inner] for e in _errors(P, F, 1 / r, 0.0, "quadric")]
+    old = [e[inner] for e in _errors(P, F, 1 / r, 0.0, "libigl")]
+    assert new[0].max() < 0.03 / r                      # κ_max within 3 % (libigl: 5 %)
+    assert new[1].max() < 0.006 / r                     # κ_min = 0 within 0.6 % of 1/r
+    for e_new, e_old in zip(new, old):
+        assert e_new.max() <= e_old.max()
+    for kind in ("mean", "max", "min", "gaussian"):      # the open ends stay finite
+        assert np.all(np.isfinite(curvature(P, F, kind)))
+    end = P[:, 2] < 1e-9
+    assert np.allclose(curvature(P, F, "max")[end], 1 / r, rtol=0.25)
+
+
+def test_ellipsoid_against_the_exact_curvatures():
+    P, F = ellipsoid()
+    kmax, kmin, H, K = ellipsoid_exact(P)
+    new = _errors(P, F, kmax, kmin, "quadric")
+    old = _errors(P, F, kmax, kmin, "libigl")
+    for e_new, e_old in zip(new, old):
+        assert e_new.max() <= e_old.max() and np.median(e_new) <= np.median(e_old)
+    assert new[0].max() < 0.004 and new[1].max() < 0.002 and new[2].max() < 0.0025
+    # relative to the local curvature: within 2 % everywhere
+    assert np.all(new[0] <= 0.02 * kmax) and np.all(new[1] <= 0.02 * kmin)
+    # Gaussian: angle defect / mixed area on a closed surface (measured: ≤ 3.3 %)
+    assert np.allclose(curvature(P, F, "gaussian"), K, rtol=0.04)
+
+
+def test_torus_saddle_and_convex_parts():
+    P, F = torus()
+    kmax, kmin, H, K = torus_exact(P)
+    new = _errors(P, F, kmax, kmin, "quadric")
+    old = _errors(P, F, kmax, kmin, "libigl")
+    for e_new, e_old in zip(new, old):
+        assert e_new.max() <= e_old.max()
+    assert new[0].max() < 0.007 and new[1].max() < 0.0025 and new[2].max() < 0.0035
+    mean = curvature(P, F, "mean")
+    outer, inner = np.hypot(P[:, 0], P[:, 1]) > 12.9, np.hypot(P[:, 0], P[:, 1]) < 7.1
+    assert np.all(curvature(P, F, "min")[inner] < 0)     # saddle on the inner side
+    assert np.all(mean[outer] > 0)
+    assert np.allclose(curvature(P, F, "gaussian"), K, atol=3e-3 / 9)
+
+
+# --------------------------------------------------------------------------- orientation, rigid motions
+
+@pytest.mark.parametrize("make", [lambda: icosphere(10.0, 3), lambda: ellipsoid(nsub=4), lambda: torus(nu=120, nv=40)])
+def test_orientation_flips_the_sign(make):
+    P, F = make()
+    Fr = F[:, ::-1].copy()
+    assert np.allclose(curvature(P, Fr, "mean"), -curvature(P, F, "mean"), atol=1e-12)
+    assert np.allclose(curvature(P, Fr, "max"), -curvature(P, F, "min"), atol=1e-12)
+    assert np.allclose(curvature(P, Fr, "min"), -curvature(P, F, "max"), atol=1e-12)
+    assert np.allclose(curvature(P, Fr, "gaussian"), curvature(P, F, "gaussian"), rtol=1e-9)
+
+
+def test_outward_sphere_is_positive():
+    P, F = icosphere(2.0, 3)
+    assert np.all(curvature(P, F, "mean") > 0) and np.all(curvature(P, F, "min") > 0)
+    assert np.all(curvature(P, F, "mean", absolute=True) > 0)
+
+
+_SMALL = ellipsoid(nsub=3)
+
+
+@settings(max_examples=25, deadline=None)
+@given(q=st.tuples(*[st.floats(-1, 1)] * 4).filter(lambda v: sum(x * x for x in v) > 1e-2),
+       t=st.tuples(*[st.floats(-1e3, 1e3)] * 3), kind=st.sampled_from(["mean", "max", "min"]))
+def test_invariant_under_rigid_motions(q, t, kind):
+    a, b, c, d = np.asarray(q) / np.linalg.norm(q)
+    Rm = np.array([[a * a + b * b - c * c - d * d, 2 * (b * c - a * d), 2 * (b * d + a * c)],
+                   [2 * (b * c + a * d), a * a - b * b + c * c - d * d, 2 * (c * d - a * b)],
+                   [2 * (b * d - a * c), 2 * (c * d + a * b), a * a - b * b - c * c + d * d]])
+    P, F = _SMALL
+    ref = curvature(P, F, kind)
+    moved = curvature(P @ Rm.T + np.asarray(t), F, kind)
+    assert np.allclose(moved, ref, rtol=1e-7, atol=1e-9)
+
+
+def test_scaling_scales_the_curvature():
+    P, F = _SMALL
+    assert np.allclose(curvature(3.0 * P, F, "mean"), curvature(P, F, "mean") / 3.0, rtol=1e-9)
+
+
+# --------------------------------------------------------------------------- libigl agreement
+
+def test_agrees_with_libigl_on_a_smooth_surface():
+    """Same radius, same surface: both fit a quadric over the 5-ring, libigl with equal
+    weights; the two differ by at most 4 % of the local κ_max (measured: ≤ 2.6 %)."""
+    P, F = ellipsoid()
+    kmax, _kmin, _H, _K = ellipsoid_exact(P)
+    for kind in ("mean", "max", "min"):
+        d = np.abs(curvature(P, F, kind) - curvature(P, F, kind, method="libigl"))
+        assert np.all(d <= 0.04 * kmax), (kind, (d / kmax).max())
+
+
+def test_radius_is_the_neighbourhood():
+    P, F = icosphere(10.0, 4)
+    for radius in (1, 2, 3, 8):
+        k = curvature(P, F, "mean", radius=radius)
+        assert np.all(np.isfinite(k)) and np.allclose(k, 0.1, rtol=0.05)
+    # larger radius = more smoothing on a noisy sphere
+    rng = np.random.default_rng(1)
+    Q = P * (1.0 + rng.normal(0.0, 0.003, len(P)))[:, None]
+    assert curvature(Q, F, "mean", radius=8).std() < curvature(Q, F, "mean", radius=2).std()
+
+
+# --------------------------------------------------------------------------- awkward meshes
+
+@pytest.mark.parametrize("name", ["biv_wall.vtp", "lv_ellipsoid_wall.vtp", "atrium_open.vtp",
+                                  "lv_ellipsoid_endo_open.vtp", "whole_heart_template.vtp"])
+def test_finite_on_sample_data(name):
+    from cardiomesh_cli.io import read_mesh
+
+    s = read_mesh(DATA / name)
+    ks = {kind: curvature(s.points, s.triangles, kind) for kind in ("mean", "gaussian", "min", "max")}
+    for k in ks.values():
+        assert k.shape == (s.n_points,) and np.all(np.isfinite(k))
+    assert np.all(ks["max"] >= ks["min"] - 1e-12)
+    assert np.allclose(ks["mean"], 0.5 * (ks["max"] + ks["min"]))
+
+
+def _needle_sphere(n_needles=40, seed=0):
+    """An icosphere where some edges get a new vertex at 1 % of their length from one
+    end: the two triangles on each such edge split into needles (aspect ~100)."""
+    P, F = icosphere(10.0, 4)
+    rng = np.random.default_rng(seed)
+    P, F = list(P), F.copy()
+    done = set()
+    for t in rng.choice(len(F), n_needles, replace=False):
+        a, b = F[t, 0], F[t, 1]
+        if (a, b) in done or (b, a) in done:
+            continue
+        done.add((a, b))
+        m = 0.99 * P[a] + 0.01 * P[b]
+        P.append(m / np.linalg.norm(m) * 10.0)
+        k = len(P) - 1
+        out = []
+        for f in F:
+            fl = list(f)
+            for s in range(3):
+                if {fl[s], fl[(s + 1) % 3]} == {a, b}:
+                    u, v, w = fl[s], fl[(s + 1) % 3], fl[(s + 2) % 3]
+                    out += [[u, k, w], [k, v, w]]
+                    break
+            else:
+                out.append(fl)
+        F = np.asarray(out, np.int64)
+    return np.asarray(P), F
+
+
+def test_finite_with_needle_triangles():
+    P, F = _needle_sphere()
+    e = P[F] - P[np.roll(F, 1, axis=1)]
+    lengths = np.linalg.norm(e, axis=2)
+    assert (lengths.max(1) / lengths.min(1)).max() > 50           # there are needles
+    for kind in ("mean", "max", "min", "gaussian"):
+        k = curvature(P, F, kind)
+        assert np.all(np.isfinite(k))
+    k = curvature(P, F, "mean")
+    assert np.allclose(k, 0.1, rtol=0.1)
+    assert np.median(np.abs(k - 0.1)) < 0.003
+
+
+def test_unfittable_vertices_are_filled_or_zero():
+    """A lone triangle cannot be fitted (3 points, 5 unknowns); it gets no NaN, and an
+    unreferenced vertex gets 0, as with libigl's bad-vertex list."""
+    P, F = icosphere(10.0, 4)
+    lone = np.array([[30.0, 0, 0], [31.0, 0, 0], [30.0, 1.0, 0]])
+    P2 = np.vstack([P, lone, [[0.0, 0.0, 50.0]]])
+    F2 = np.vstack([F, len(P) + np.array([[0, 1, 2]])])
+    for method in ("quadric", "libigl"):
+        k = curvature(P2, F2, "mean", method=method)
+        assert np.all(np.isfinite(k)) and k[-1] == 0.0
+        assert np.allclose(k[: len(P)], 0.1, rtol=0.05)
+
+
+def test_unknown_method_and_radius():
+    from cardiomesh_cli.errors import InputError
+
+    P, F = icosphere(1.0, 2)
+    with pytest.raises(InputError):
+        curvature(P, F, "mean", method="jet")
+    with pytest.raises(InputError):
+        curvature(P, F, "mean", radius=0)
+
+
+def test_cli_methods(cli, tmp_path):
+    from cardiomesh_cli.io import read_mesh
+
+    src = DATA / "lv_ellipsoid_endo_closed.vtp"
+    res = {}
+    for method in ("quadric", "libigl", "discrete"):
+        out = tmp_path / f"{method}.vtp"
+        r = cli("curvature", src, "--method", method, "--name", "k", "-o", out)
+        assert r.code == 0, r.err
+        res[method] = read_mesh(out).point_data["k"]
+    # a coarse mesh (the 5-ring reaches across the cavity): the two fits differ, still correlated
+    assert np.corrcoef(res["quadric"], res["libigl"])[0, 1] > 0.9
+    r = cli("curvature", src, "--method", "jet", "-o", tmp_path / "x.vtp")
+    assert r.code == 2 and "--method" in r.err and "libigl" in r.err
+    r = cli("curvature", "--help")
+    assert "libigl" in r.out and "quadric" in r.out and "discrete" in r.out
