@@ -12,7 +12,8 @@ radially by 2 %: irregular valences, angles and noise).  Medians of ``--repeat``
 each after one warm-up call; the load average is printed with the table.
 
 Accuracy table: max and median |κ − exact| of κ_max, κ_min and the mean on a sphere
-(r = 10: κ = 0.1) and on the ellipsoid x²/10² + y²/7² + z²/5² = 1 (principal
+(r = 10: κ = 0.1), the noisy sphere (against the sphere it was jittered from: the
+noise shows how much each fit smooths) and on the ellipsoid x²/10² + y²/7² + z²/5² = 1 (principal
 curvatures from the implicit equation), both icosphere-based (~20k and ~80k
 triangles), plus the cap sphere at the smallest timed size.
 """
@@ -140,7 +141,9 @@ def main(argv=None):
     Pe, Fe = ellipsoid()
     cap = make_cap_sphere(min(sizes))
     Pc, Fc = np.asarray(cap.points, float), np.asarray(cap.triangles, np.int64)
+    Pn, Fn = noisy_sphere(20_000)
     cases = [("sphere r=10", Ps, Fs, np.full(len(Ps), 0.1), np.full(len(Ps), 0.1)),
+             ("noisy sphere r=10", Pn, Fn, np.full(len(Pn), 0.1), np.full(len(Pn), 0.1)),
              ("ellipsoid 10·7·5", Pe, Fe, *ellipsoid_exact(Pe)),
              ("cap sphere r=10", Pc, Fc, np.full(len(Pc), 0.1), np.full(len(Pc), 0.1))]
     for name, P, F, emax, emin in cases:
