@@ -3,7 +3,8 @@
 The algorithms of Fedele & Quarteroni as plain functions on numpy arrays, so that
 plugins and pipelines share one implementation:
 
-* :func:`curvature` — mean / Gaussian / principal curvatures (libigl), signed
+* :func:`curvature` — mean / Gaussian / principal curvatures (vectorised quadric
+  fit; libigl's fit or the discrete operators on request), signed
   with respect to the triangles' orientation (a sphere with outward normals has
   positive curvatures).
 * :func:`surface_thickness` — Section 2.3.2, eq. (10) for one cavity and eq. (11)
@@ -997,7 +998,7 @@ def size_combine(fields: Sequence[np.ndarray], terms: Sequence[SizeTerm]) -> tup
 
 __all__ = [
     "CURVATURE_KINDS", "tag_points", "point_adjacency", "smooth_point_field", "fill_invalid",
-    "curvature", "thickness_from_distances", "surface_thickness", "ThicknessResult", "project_from_edges",
+    "CURVATURE_METHODS", "curvature", "thickness_from_distances", "surface_thickness", "ThicknessResult", "project_from_edges",
     "outward_check", "thickening_displacement", "thicken_points", "ThickeningResult",
     "RingCondition", "ExtensionResult", "harmonic_extend",
     "SizeTerm", "parse_size_term", "check_size_parameters", "size_from_array", "size_combine",
