@@ -21,33 +21,71 @@ def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.nda
     """Candidate pairs (i < j) of boxes that share a grid cell and overlap.
 
     With ``tris`` given, pairs of triangles sharing a vertex are dropped too.
+
+    Every box is entered in each grid cell it touches; the entries are sorted by
+    cell and all per-entry data (box, lower cell, cell coordinates) gathered into
+    that order once, so the pair tests read neighbouring memory.  A pair of
+    overlapping boxes shares every cell its overlap box touches: it is kept only
+    in the cell holding the overlap's lower corner — on each axis, the larger of
+    the two boxes' lower cells — so each pair is met once and no sort of the
+    (tens of millions of) raw pairs is needed.
     """
     ilo = np.floor((lo - origin) / cell).astype(np.int64)
     ihi = np.floor((hi - origin) / cell).astype(np.int64)
     span = ihi - ilo + 1
-    count = span.prod(1)
-    owner = np.repeat(np.arange(len(lo)), count)
-    start = np.repeat(np.cumsum(count) - count, count)
-    local = np.arange(count.sum()) - start
-    sx, sy = np.repeat(span[:, 0], count), np.repeat(span[:, 1], count)
-    ox = local % sx
-    oy = (local // sx) % sy
-    oz = local // (sx * sy)
     dims = ihi.max(0) + 2
-    key = ((np.repeat(ilo[:, 0], count) + ox) * dims[1] + np.repeat(ilo[:, 1], count) + oy) * dims[2] \
-        + np.repeat(ilo[:, 2], count) + oz
-    order = np.argsort(key, kind="stable")
-    key, owner = key[order], owner[order]
-    starts = np.concatenate([[0], np.flatnonzero(np.diff(key)) + 1])
-    sizes = np.diff(np.concatenate([starts, [len(key)]]))
+    # entries: (box, cell) for every cell of every box; boxes spanning ≤ 2 cells per
+    # axis (nearly all) by 8 offset masks, the rest by the general enumeration
+    sx_, sy_, sz_ = (np.ascontiguousarray(span[:, ax]) for ax in range(3))
+    lx, ly, lz = (np.ascontiguousarray(ilo[:, ax]) for ax in range(3))
+    small = (sx_ <= 2) & (sy_ <= 2) & (sz_ <= 2)
+    wide = (sx_ == 2, sy_ == 2, sz_ == 2)
+    own, cx, cy, cz = [], [], [], []
+    for dx in (0, 1):
+        for dy in (0, 1):
+            for dz in (0, 1):
+                sel = small
+                for ax, dd in enumerate((dx, dy, dz)):
+                    if dd:
+                        sel = sel & wide[ax]
+                sel = np.flatnonzero(sel)
+                own.append(sel)
+                cx.append(np.take(lx, sel) + dx)
+                cy.append(np.take(ly, sel) + dy)
+                cz.append(np.take(lz, sel) + dz)
+    big = np.flatnonzero(~small)
+    if len(big):
+        count = span[big].prod(1)
+        o = np.repeat(big, count)
+        local = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+        sx, sy = span[o, 0], span[o, 1]
+        own.append(o)
+        cx.append(ilo[o, 0] + local % sx)
+        cy.append(ilo[o, 1] + (local // sx) % sy)
+        cz.append(ilo[o, 2] + local // (sx * sy))
+    owner = np.concatenate(own)
+    key = (np.concatenate(cx) * dims[1] + np.concatenate(cy)) * dims[2] + np.concatenate(cz)
+    E = len(key)
+    if float(dims.prod()) * E < 2.0 ** 62:
+        # one value sort of (cell, entry) packed in an int64: ~3x faster than argsort
+        key, order = np.divmod(np.sort(key * E + np.arange(E)), E)
+    else:  # pragma: no cover - grids beyond ~1e12 cells × entries
+        order = np.argsort(key)
+        key = key[order]
+    owner = np.take(owner, order)
+    del own, cx, cy, cz, order
+    first = np.empty(len(key), bool)
+    first[:1] = True
+    np.not_equal(key[1:], key[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    sizes = np.diff(np.append(starts, len(key)))
+    cz_, rest = key % dims[2], key // dims[2]
+    ccell = (rest // dims[1], rest % dims[1], cz_)            # the entry's cell, per axis
+    elo = [np.take(lo[:, ax], owner) for ax in range(3)]
+    ehi = [np.take(hi[:, ax], owner) for ax in range(3)]
+    eil = [np.take(ilo[:, ax], owner) for ax in range(3)]
     m = np.int64(len(lo))
-    loc = [np.ascontiguousarray(lo[:, ax]) for ax in range(3)]
-    hic = [np.ascontiguousarray(hi[:, ax]) for ax in range(3)]
     keys = []
-    # groups of size k give k(k-1)/2 pairs; generate per size class (few classes), filter early.
-    # A pair of overlapping boxes shares every cell its overlap box touches: it is kept
-    # only in the cell holding the overlap's lower corner, so each pair is met once
-    # and no sort of the (tens of millions of) raw pairs is needed.
     for k in np.unique(sizes):
         if k < 2:
             continue
@@ -56,22 +94,23 @@ def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.nda
         step = max(1, 4_000_000 // len(a))
         for s0 in range(0, len(gs), step):
             g = gs[s0:s0 + step]
-            i = owner[g[:, None] + a[None, :]].ravel()
-            j = owner[g[:, None] + b[None, :]].ravel()
-            gk = np.repeat(key[g], len(a))
-            # box overlap axis by axis on 1-D columns, each test on the survivors only
+            i = (g[:, None] + a[None, :]).ravel()             # entry indices (same cell)
+            j = (g[:, None] + b[None, :]).ravel()
+            # box overlap axis by axis, each test on the survivors only
             for ax in range(3):
-                ok = (loc[ax][i] <= hic[ax][j]) & (loc[ax][j] <= hic[ax][i])
-                i, j, gk = i[ok], j[ok], gk[ok]
-            ck = np.zeros(len(i), np.int64)
+                ok = (elo[ax][i] <= ehi[ax][j]) & (elo[ax][j] <= ehi[ax][i])
+                i, j = i[ok], j[ok]
+            # this cell holds the overlap's lower corner
+            ok = np.ones(len(i), bool)
             for ax in range(3):
-                c = np.floor((np.maximum(loc[ax][i], loc[ax][j]) - origin[ax]) / cell).astype(np.int64)
-                ck = ck * dims[ax] + c if ax else c
-            ok = ck == gk
-            i, j = i[ok], j[ok]
+                ok &= np.maximum(eil[ax][i], eil[ax][j]) == ccell[ax][i]
+            i, j = owner[i[ok]], owner[j[ok]]
             if tris is not None and len(i):
-                ti, tj = tris[i], tris[j]
-                ok = ~(ti[:, :, None] == tj[:, None, :]).any((1, 2))
+                ok = np.ones(len(i), bool)
+                for p in range(3):
+                    tip = tris[i, p]
+                    for q in range(3):
+                        ok &= tip != tris[j, q]
                 i, j = i[ok], j[ok]
             keys.append(np.minimum(i, j) * m + np.maximum(i, j))
     if not keys:
@@ -107,10 +146,46 @@ def _pairs_intersect(P: np.ndarray, T: np.ndarray, ta: np.ndarray, tb: np.ndarra
     return hit
 
 
+#: a triangle whose three vertices are all farther than this × the pair's longest
+#: edge from the other's plane, on one side, cannot meet it: the exact test's
+#: tolerances (1e-9 in the segment parameter and the barycentrics) stay 10× inside
+PLANE_SEPARATION = 1e-8
+
+
+def _plane_separated(P: np.ndarray, T: np.ndarray, ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
+    """Pairs where one triangle lies strictly on one side of the other's plane (no
+    intersection possible; the cheap early reject of Möller's test).  Degenerate
+    triangles (no plane) are never separated here: the exact test decides."""
+    Pt = np.ascontiguousarray(P.T)
+    out = np.zeros(len(ta), bool)
+    for X, Y in ((ta, tb), (tb, ta)):                      # Y's vertices against X's plane
+        A = [np.take(Pt, T[X, k], axis=1) for k in range(3)]        # (3 axes, pairs) each
+        e1, e2 = A[1] - A[0], A[2] - A[0]
+        n = np.stack([e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                      e1[0] * e2[1] - e1[1] * e2[0]])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            n /= np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+        B = [np.take(Pt, T[Y, k], axis=1) for k in range(3)]
+        L2 = np.zeros(len(ta))
+        for U, V in ((A[0], A[1]), (A[1], A[2]), (A[2], A[0]), (B[0], B[1]), (B[1], B[2]), (B[2], B[0])):
+            d = U - V
+            np.maximum(L2, d[0] * d[0] + d[1] * d[1] + d[2] * d[2], out=L2)
+        thr = PLANE_SEPARATION * np.sqrt(L2)
+        h = [n[0] * (Bk[0] - A[0][0]) + n[1] * (Bk[1] - A[0][1]) + n[2] * (Bk[2] - A[0][2]) for Bk in B]
+        lo = np.minimum(np.minimum(h[0], h[1]), h[2])
+        hi = np.maximum(np.maximum(h[0], h[1]), h[2])
+        out |= (lo > thr) | (hi < -thr)                     # NaN (no plane): False
+    return out
+
+
 def intersecting_pairs(P: np.ndarray, T: np.ndarray, candidates: np.ndarray, chunk: int = 2_000_000) -> np.ndarray:
+    """The candidate pairs whose triangles cross: pairs separated by a plane are
+    dropped first (on a smooth surface most near pairs are), the rest get the exact
+    segment–triangle tests both ways."""
     out = []
     for s in range(0, len(candidates), chunk):
         c = candidates[s:s + chunk]
+        c = c[~_plane_separated(P, T, c[:, 0], c[:, 1])]
         out.append(c[_pairs_intersect(P, T, c[:, 0], c[:, 1])])
     return np.concatenate(out) if out else np.zeros((0, 2), np.int64)
 

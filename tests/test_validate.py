@@ -193,3 +193,31 @@ def test_vertex_components_match_scipy(seed, parts):
         assert np.array_equal(topology.vertex_components(n, tris)[1], lab2)
     finally:
         topology.COMPONENT_MAX_ROUNDS = monkey
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000), st.floats(1e-12, 1.0))
+def test_plane_separation_prefilter_keeps_every_hit(seed, gap):
+    """The plane-separation early reject never drops a pair the exact segment–triangle
+    test reports, on random triangle soups and on pairs touching across a small gap
+    (one triangle shifted off the other's plane by gap × its size, either way)."""
+    from cardiomesh_cli.intersect import _pairs_intersect, _plane_separated, intersecting_pairs
+
+    rng = np.random.default_rng(seed)
+    soup = rng.uniform(0, 1, (40, 3, 3))
+    base = rng.uniform(0, 1, (20, 3, 3))
+    nrm = np.cross(base[:, 1] - base[:, 0], base[:, 2] - base[:, 0])
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    # a triangle through the plane of `base`, its vertices at heights ±gap (touching or crossing)
+    side = rng.choice([-1.0, 1.0], (20, 3)) * gap
+    side[:, 0] = np.abs(side[:, 0])
+    other = base.mean(1)[:, None, :] + rng.normal(0, 0.5, (20, 3, 3)) + side[:, :, None] * nrm[:, None, :]
+    tris3 = np.concatenate([soup, base, other])
+    P = tris3.reshape(-1, 3)
+    T = np.arange(len(P)).reshape(-1, 3)
+    i, j = np.triu_indices(len(T), 1)
+    cand = np.stack([i, j], 1)
+    exact = cand[_pairs_intersect(P, T, i, j)]
+    assert np.array_equal(intersecting_pairs(P, T, cand), exact)
+    sep = _plane_separated(P, T, i, j)
+    assert not (sep & _pairs_intersect(P, T, i, j)).any()
