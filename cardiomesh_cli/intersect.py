@@ -23,12 +23,13 @@ def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.nda
     With ``tris`` given, pairs of triangles sharing a vertex are dropped too.
 
     Every box is entered in each grid cell it touches; the entries are sorted by
-    cell and all per-entry data (box, lower cell, cell coordinates) gathered into
+    cell and the per-entry data (box, "starts in this cell" bits) gathered into
     that order once, so the pair tests read neighbouring memory.  A pair of
     overlapping boxes shares every cell its overlap box touches: it is kept only
     in the cell holding the overlap's lower corner — on each axis, the larger of
     the two boxes' lower cells — so each pair is met once and no sort of the
-    (tens of millions of) raw pairs is needed.
+    (tens of millions of) raw pairs is needed.  That test is one OR of two bytes,
+    done first (it removes about a third of the raw pairs of a surface mesh).
     """
     ilo = np.floor((lo - origin) / cell).astype(np.int64)
     ihi = np.floor((hi - origin) / cell).astype(np.int64)
@@ -83,7 +84,13 @@ def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.nda
     ccell = (rest // dims[1], rest % dims[1], cz_)            # the entry's cell, per axis
     elo = [np.take(lo[:, ax], owner) for ax in range(3)]
     ehi = [np.take(hi[:, ax], owner) for ax in range(3)]
-    eil = [np.take(ilo[:, ax], owner) for ax in range(3)]
+    # bit ax set: the box starts in this cell on axis ax.  Both boxes of a pair met in
+    # this cell start in it or before, so the cell holds the overlap's lower corner
+    # exactly when, on every axis, one of them starts here: (flags_i | flags_j) == 7
+    flags = np.zeros(len(key), np.uint8)
+    for ax in range(3):
+        flags |= (np.take(ilo[:, ax], owner) == ccell[ax]).astype(np.uint8) << ax
+    del ccell, cz_, rest
     m = np.int64(len(lo))
     keys = []
     for k in np.unique(sizes):
@@ -96,15 +103,14 @@ def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.nda
             g = gs[s0:s0 + step]
             i = (g[:, None] + a[None, :]).ravel()             # entry indices (same cell)
             j = (g[:, None] + b[None, :]).ravel()
+            # this cell holds the overlap's lower corner (one byte per entry: cheap first)
+            ok = (flags[i] | flags[j]) == 7
+            i, j = i[ok], j[ok]
             # box overlap axis by axis, each test on the survivors only
             for ax in range(3):
                 ok = (elo[ax][i] <= ehi[ax][j]) & (elo[ax][j] <= ehi[ax][i])
                 i, j = i[ok], j[ok]
-            # this cell holds the overlap's lower corner
-            ok = np.ones(len(i), bool)
-            for ax in range(3):
-                ok &= np.maximum(eil[ax][i], eil[ax][j]) == ccell[ax][i]
-            i, j = owner[i[ok]], owner[j[ok]]
+            i, j = owner[i], owner[j]
             if tris is not None and len(i):
                 ok = np.ones(len(i), bool)
                 for p in range(3):
