@@ -143,8 +143,9 @@ def _same_file(a: Path, b: Path) -> bool:
 def save(mesh: Surface | VolumeMesh, output: str | Path, *, inputs: Iterable[str | Path] = (),
          force: bool = False, tags_array: str | None = None, drop_tags: bool = False,
          require: Iterable[str] = (), msh_version: str = "4.1", sidecar: bool = True,
-         extra: dict | None = None) -> list[Path]:
-    """Validate and write ``mesh`` to ``output`` atomically, with provenance."""
+         extra: dict | None = None, hint: str | None = None) -> list[Path]:
+    """Validate and write ``mesh`` to ``output`` atomically, with provenance
+    (``hint``: what to do when the result fails its checks)."""
     from . import console, provenance
     from .io import write_mesh
     from .validate import failures
@@ -157,7 +158,7 @@ def save(mesh: Surface | VolumeMesh, output: str | Path, *, inputs: Iterable[str
     reqs = ["finite", *require]
     problems = failures(mesh, reqs)
     if problems:
-        raise OutputRefused(f"result not written: {problems[0]}", output)
+        raise OutputRefused(f"result not written: {problems[0]}", output, hint=hint)
     mesh.field_data.pop("_source_path", None)
     mesh.field_data.pop("_original_point_ids", None)
     rec = provenance.record(inputs, extra)

@@ -118,18 +118,14 @@ def command(
             if off > tolerance * sigma:
                 warn(f"target {sigma:g} not reached within {tolerance:g}·σ; try --iterations or a larger --alpha")
         info(msg)
-    from cardiomesh_cli.errors import OutputRefused
-    from cardiomesh_cli.fields import outward_check
-
     # the warp keeps the triangles, so the result is as closed, manifold and consistently
-    # oriented as the checked input; what can change is the side the normals face
-    probs = outward_check(out.points, out.triangles, topology_known=True)
-    if probs:
-        raise OutputRefused(f"result not written: {probs[0]}", output, hint="lower --min or --alpha")
-    reqs = []
+    # oriented as the checked input; what can change is the side the normals face (and
+    # whether the moved walls cross): one validation pass (one edge table) checks both
+    reqs = ["outward"]
     if not skip_self_intersections:
         reqs.append("no_self_intersections")
-    save(out, output, inputs=[input], force=force, tags_array=tags_array, require=reqs)
+    save(out, output, inputs=[input], force=force, tags_array=tags_array, require=reqs,
+         hint="lower --min or --alpha")
 
 
 plugin = Plugin(path="thicken", summary="Thicken (or thin) a wall where its thickness is below (above) σ.",
