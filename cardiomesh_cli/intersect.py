@@ -21,6 +21,14 @@ def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.nda
     """Candidate pairs (i < j) of boxes that share a grid cell and overlap.
 
     With ``tris`` given, pairs of triangles sharing a vertex are dropped too.
+    """
+    return _cell_pairs(_grid_entries(lo, hi, cell, origin), tris)
+
+
+def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray) -> dict:
+    """The grid of :func:`_grid_candidates`: one entry per (box, cell it touches),
+    sorted by cell (``starts``/``sizes`` per non-empty cell), with the per-entry data
+    the pair tests read.
 
     Every box is entered in each grid cell it touches; the entries are sorted by
     cell and the per-entry data (box, "starts in this cell" bits) gathered into
@@ -91,7 +99,17 @@ def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.nda
     for ax in range(3):
         flags |= (np.take(ilo[:, ax], owner) == ccell[ax]).astype(np.uint8) << ax
     del ccell, cz_, rest
-    m = np.int64(len(lo))
+    return {"owner": owner, "starts": starts, "sizes": sizes, "flags": flags, "elo": elo, "ehi": ehi,
+            "m": np.int64(len(lo))}
+
+
+def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] | None = None) -> np.ndarray:
+    """Candidate pairs (i < j, sorted) met in the grid's cells (``cells``: a range of
+    them; every pair is met in one cell only, so ranges give disjoint sets)."""
+    owner, flags, elo, ehi, m = E["owner"], E["flags"], E["elo"], E["ehi"], E["m"]
+    starts, sizes = E["starts"], E["sizes"]
+    if cells is not None:
+        starts, sizes = starts[cells[0]:cells[1]], sizes[cells[0]:cells[1]]
     keys = []
     for k in np.unique(sizes):
         if k < 2:
@@ -202,18 +220,67 @@ def _cell_size(P, T) -> float:
     return max(mean_edge * 1.5, 1e-12)
 
 
+#: triangles from which the self-intersection test is split over the idle cores
+#: (forked workers, each taking a range of grid cells: the fork costs ~10 ms)
+SI_PARALLEL_MIN = 200_000
+#: crossing pairs a forked worker reports; a range with more is tested again here
+SI_SHARE_PAIRS = 100_000
+
+
+def _crossing_in_cells(P, T, E, cells=None) -> np.ndarray:
+    cand = _cell_pairs(E, T, cells)
+    return intersecting_pairs(P, T, cand) if len(cand) else cand
+
+
+def _cell_shares(sizes: np.ndarray, workers: int) -> list[tuple[int, int, int]]:
+    """(share, first cell, end cell): cell ranges with about equal numbers of raw pairs."""
+    work = np.cumsum(sizes.astype(np.float64) * (sizes - 1) / 2)
+    cuts = np.searchsorted(work, work[-1] * np.arange(1, workers) / workers) if len(work) else []
+    b = np.unique(np.r_[0, cuts, len(sizes)]).astype(np.int64)
+    return [(s, int(b[s]), int(b[s + 1])) for s in range(len(b) - 1)]
+
+
 def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int | None = None) -> np.ndarray:
-    """(k, 2) pairs of triangle ids that cross each other (not merely touching neighbours)."""
+    """(k, 2) pairs of triangle ids that cross each other (not merely touching
+    neighbours), sorted.  From ``SI_PARALLEL_MIN`` triangles the grid cells are
+    split over the cores that are idle now (``distance.process_workers``): each
+    pair is met in one cell only, so the ranges are independent."""
     P = np.ascontiguousarray(points, np.float64)
     T = np.ascontiguousarray(tris, np.int64)
     if len(T) < 2:
         return np.zeros((0, 2), np.int64)
     tp = P[T]
     lo, hi = tp.min(1), tp.max(1)
-    cand = _grid_candidates(lo, hi, _cell_size(P, T), lo.min(0), T)
-    if len(cand) == 0:
-        return cand
-    return intersecting_pairs(P, T, cand)
+    E = _grid_entries(lo, hi, _cell_size(P, T), lo.min(0))
+    del tp, lo, hi
+    workers = 1
+    if len(T) >= SI_PARALLEL_MIN:
+        from .distance import process_workers
+
+        workers = process_workers()
+    if workers < 2:
+        return _crossing_in_cells(P, T, E)
+    from .distance import forked_fill
+
+    shares = _cell_shares(E["sizes"], workers)
+    K = SI_SHARE_PAIRS
+
+    def run(share, out):
+        s, c0, c1 = share
+        hits = _crossing_in_cells(P, T, E, (c0, c1))
+        block = out[s * (K + 1):(s + 1) * (K + 1)]
+        block[0, 0] = len(hits) if len(hits) <= K else -1
+        if len(hits) <= K:
+            block[1:1 + len(hits)] = hits
+
+    out = forked_fill(len(shares) * (K + 1), 2, shares, run)
+    parts = []
+    for s, c0, c1 in shares:
+        block = out[s * (K + 1):(s + 1) * (K + 1)]
+        cnt = int(block[0, 0])
+        parts.append(_crossing_in_cells(P, T, E, (c0, c1)) if cnt < 0 else block[1:1 + cnt].astype(np.int64))
+    hits = np.concatenate(parts)
+    return hits[np.argsort(hits[:, 0] * E["m"] + hits[:, 1], kind="stable")]
 
 
 def surfaces_intersect(p1, t1, p2, t2) -> np.ndarray:

@@ -221,3 +221,24 @@ def test_plane_separation_prefilter_keeps_every_hit(seed, gap):
     assert np.array_equal(intersecting_pairs(P, T, cand), exact)
     sep = _plane_separated(P, T, i, j)
     assert not (sep & _pairs_intersect(P, T, i, j)).any()
+
+
+def test_self_intersection_split_over_workers_equals_serial(monkeypatch):
+    """The test split over forked workers (cell ranges) reports the same sorted pairs
+    as in one process, also when a worker has more crossings than it may report
+    (its cell range is then tested again in the parent)."""
+    from cardiomesh_cli import intersect
+
+    p, f = icosphere(1.0, 3)
+    q = p + [0.9, 0.2, 0.1]
+    P = np.vstack([p, q])
+    T = np.vstack([f, f + len(p)])
+    serial = self_intersecting_pairs(P, T)
+    assert len(serial) > 20
+    monkeypatch.setattr(intersect, "SI_PARALLEL_MIN", 0)
+    for workers, share_pairs in (("2", 100_000), ("3", 100_000), ("2", 1)):
+        monkeypatch.setenv("CARDIOMESH_THREADS", workers)
+        monkeypatch.setattr(intersect, "SI_SHARE_PAIRS", share_pairs)
+        assert len(intersect._cell_shares(intersect._grid_entries(
+            P[T].min(1), P[T].max(1), intersect._cell_size(P, T), P.min(0))["sizes"], int(workers))) == int(workers)
+        assert np.array_equal(self_intersecting_pairs(P, T), serial)
