@@ -522,7 +522,9 @@ def _morton_order(X: np.ndarray, bits: int = 10) -> np.ndarray:
         v = (v | (v << np.uint64(4))) & np.uint64(0x030C30C3)
         v = (v | (v << np.uint64(2))) & np.uint64(0x09249249)
         code |= v << np.uint64(k)
-    return np.argsort(code, kind="stable")
+    from .topology import sort_with_order
+
+    return sort_with_order(code.astype(np.int64))[1]   # 30-bit codes: packed value sort
 
 
 def thickness_from_distances(d_ext: np.ndarray, d_int1: np.ndarray,

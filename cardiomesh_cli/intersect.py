@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .topology import unique_sorted
+from .topology import sort_with_order, unique_sorted
 
 
 def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray,
@@ -74,13 +74,7 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
         cz.append(ilo[o, 2] + local // (sx * sy))
     owner = np.concatenate(own)
     key = (np.concatenate(cx) * dims[1] + np.concatenate(cy)) * dims[2] + np.concatenate(cz)
-    E = len(key)
-    if float(dims.prod()) * E < 2.0 ** 62:
-        # one value sort of (cell, entry) packed in an int64: ~3x faster than argsort
-        key, order = np.divmod(np.sort(key * E + np.arange(E)), E)
-    else:  # pragma: no cover - grids beyond ~1e12 cells × entries
-        order = np.argsort(key)
-        key = key[order]
+    key, order = sort_with_order(key)
     owner = np.take(owner, order)
     del own, cx, cy, cz, order
     first = np.empty(len(key), bool)

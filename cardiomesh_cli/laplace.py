@@ -148,14 +148,9 @@ def _intrinsic_delaunay_edges(P: np.ndarray, T: np.ndarray):
     key *= n
     key += np.maximum(a, b)
     del a, b
-    if float(n) * n * H < 2.0 ** 62:
-        # one value sort of (edge key, half-edge) packed in an int64: ~10x faster than argsort
-        key *= H
-        key += np.arange(H)
-        ks, hs = np.divmod(np.sort(key), H)
-    else:  # pragma: no cover - meshes beyond ~1e7 vertices
-        hs = np.argsort(key, kind="stable")
-        ks = key[hs]
+    from .topology import sort_with_order
+
+    ks, hs = sort_with_order(key)                          # (edge key, half-edge) order
     del key
     first = np.empty(H, bool)
     first[0] = True
@@ -269,13 +264,9 @@ def _edge_laplacian(n: int, i: np.ndarray, j: np.ndarray, w: np.ndarray, ordered
     import scipy.sparse as sp
 
     if not ordered:
-        key = i * n + j
-        E = len(key)
-        if float(n) * n * E < 2.0 ** 62:
-            key, order = np.divmod(np.sort(key * E + np.arange(E)), E)   # packed value sort
-        else:  # pragma: no cover - meshes beyond ~1e7 vertices
-            order = np.argsort(key, kind="stable")
-            key = key[order]
+        from .topology import sort_with_order
+
+        key, order = sort_with_order(i * n + j)
         first = np.r_[True, key[1:] != key[:-1]]
         starts = np.flatnonzero(first)
         w = np.add.reduceat(w[order], starts)               # repeated edges (intrinsic multi-edges)

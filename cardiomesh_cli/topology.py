@@ -24,6 +24,19 @@ class EdgeInfo:
         return self.edges[self.counts > 2]
 
 
+def sort_with_order(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(sorted keys, order)`` of a 1-D integer array, stable (equal keys keep their
+    order).  Non-negative keys with (max + 1) × length < 2**62 (edge, face and cell
+    keys of meshes up to ~1e7 vertices) are sorted as values with the index packed
+    below them: one ``np.sort`` of int64, 3–10× faster than a stable ``argsort``."""
+    key = np.asarray(key).ravel()
+    E = len(key)
+    if E and key.dtype.kind in "iu" and key.min() >= 0 and (float(key.max()) + 1.0) * E < 2.0 ** 62:
+        return np.divmod(np.sort(key.astype(np.int64) * E + np.arange(E)), E)
+    order = np.argsort(key, kind="stable")
+    return key[order], order
+
+
 def unique_sorted(x: np.ndarray, return_inverse: bool = False, return_counts: bool = False):
     """``np.unique`` of a 1-D integer array by one argsort (numpy 2.4's hash-based
     unique is ~30x slower on millions of ids)."""
@@ -38,8 +51,7 @@ def unique_sorted(x: np.ndarray, return_inverse: bool = False, return_counts: bo
     if not (return_inverse or return_counts):
         xs = np.sort(x)
         return xs[np.r_[True, xs[1:] != xs[:-1]]]
-    order = np.argsort(x, kind="stable")
-    xs = x[order]
+    xs, order = sort_with_order(x)
     first = np.r_[True, xs[1:] != xs[:-1]]
     out = [xs[first]]
     if return_inverse:
@@ -204,8 +216,7 @@ def edge_components(tris: np.ndarray, mask: np.ndarray | None = None) -> tuple[i
         return 0, np.zeros(0, np.int64)
     info = edge_info(tris)
     tri_of_he = np.repeat(np.arange(m), 3)
-    order = np.argsort(info.halfedge_edge, kind="stable")
-    e_sorted = info.halfedge_edge[order]
+    e_sorted, order = sort_with_order(info.halfedge_edge)
     t_sorted = tri_of_he[order]
     same = e_sorted[1:] == e_sorted[:-1]
     a, b = t_sorted[:-1][same], t_sorted[1:][same]

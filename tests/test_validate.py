@@ -242,3 +242,18 @@ def test_self_intersection_split_over_workers_equals_serial(monkeypatch):
         assert len(intersect._cell_shares(intersect._grid_entries(
             P[T].min(1), P[T].max(1), intersect._cell_size(P, T), P.min(0))["sizes"], int(workers))) == int(workers)
         assert np.array_equal(self_intersecting_pairs(P, T), serial)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.integers(0, 2**40), min_size=0, max_size=300), st.booleans())
+def test_sort_with_order_is_a_stable_argsort(values, negative):
+    """The packed value sort gives the stable argsort (and falls back to it for
+    negative keys or keys too large to pack)."""
+    key = np.array(values, np.int64)
+    if negative and len(key):
+        key[0] = -5
+    big = np.array(values + [2**62], np.int64)
+    for k in (key, big, key.astype(np.int32) if key.size and key.max() < 2**31 else key):
+        ks, order = topology.sort_with_order(k)
+        ref = np.argsort(k, kind="stable")
+        assert np.array_equal(order, ref) and np.array_equal(ks, k[ref])
