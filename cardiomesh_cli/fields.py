@@ -684,14 +684,11 @@ def outward_check(points: np.ndarray, triangles: np.ndarray, *, topology_known: 
 
 
 def vertex_normals_angle(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Unit angle-weighted vertex normals (libigl); 0 on unreferenced vertices."""
-    import igl
+    """Unit angle-weighted vertex normals; 0 on unreferenced vertices (numpy: equal to
+    libigl's ``per_vertex_normals`` to 1e-15, without importing libigl)."""
+    from . import topology
 
-    n = np.asarray(igl.per_vertex_normals(np.ascontiguousarray(points, np.float64),
-                                          np.ascontiguousarray(triangles, np.int64),
-                                          igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE), np.float64)
-    n[~np.all(np.isfinite(n), axis=1)] = 0.0
-    return n
+    return topology.vertex_normals(points, triangles, "angle")
 
 
 def thickening_displacement(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray,

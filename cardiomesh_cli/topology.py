@@ -254,15 +254,40 @@ def triangle_normals(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
     return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
 
 
-def vertex_normals(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
-    """Area-weighted vertex normals (no NaN on degenerate triangles)."""
-    p = points[tris]
-    fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])  # 2*area*normal
-    vn = np.zeros_like(points)
-    for k in range(3):
-        np.add.at(vn, tris[:, k], fn)
-    norm = np.linalg.norm(vn, axis=1, keepdims=True)
-    return np.divide(vn, norm, out=np.zeros_like(vn), where=norm > 0)
+def vertex_normals(points: np.ndarray, tris: np.ndarray, weighting: str = "area") -> np.ndarray:
+    """Unit vertex normals, 0 on unreferenced vertices (no NaN on degenerate triangles).
+
+    ``weighting="area"``: the sum of the triangles' area vectors.  ``"angle"``: the
+    unit triangle normals weighted by the corner angle at the vertex (libigl's
+    ``per_vertex_normals`` with angle weighting, to rounding; numpy, so no libigl
+    import): at a crease it bisects the sides, where area weighting leans towards
+    the larger triangles."""
+    P = np.asarray(points, np.float64)
+    T = np.asarray(tris, np.int64).reshape(-1, 3)
+    n = len(P)
+    X = np.take(np.ascontiguousarray(P.T), np.ascontiguousarray(T.T), axis=1)   # (axis, corner, triangle)
+    e = [X[:, (k + 1) % 3] - X[:, k] for k in range(3)]                          # edge leaving corner k
+    c = e[0]
+    d = -e[2]
+    fn = np.stack([c[1] * d[2] - c[2] * d[1], c[2] * d[0] - c[0] * d[2], c[0] * d[1] - c[1] * d[0]])  # 2 × area × normal
+    if weighting == "area":
+        w = [fn] * 3
+    elif weighting == "angle":
+        dbl = np.sqrt(fn[0] * fn[0] + fn[1] * fn[1] + fn[2] * fn[2])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            unit = np.where(dbl > 0, fn / dbl, 0.0)
+        w = []
+        for k in range(3):  # the corner angle: atan2(|a × b|, a · b) of the two edges at corner k
+            a, b = e[k], -e[(k + 2) % 3]
+            dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+            w.append(unit * np.arctan2(dbl, dot))
+    else:
+        raise ValueError(f"unknown normal weighting {weighting!r}")
+    vn = np.empty((n, 3))
+    for ax in range(3):
+        vn[:, ax] = sum(np.bincount(T[:, k], w[k][ax], n) for k in range(3))
+    norm = np.sqrt(np.einsum("ij,ij->i", vn, vn))[:, None]
+    return np.divide(vn, norm, out=np.zeros_like(vn), where=(norm > 0) & np.isfinite(norm))
 
 
 def tet_volumes(points: np.ndarray, tets: np.ndarray) -> np.ndarray:

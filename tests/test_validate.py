@@ -257,3 +257,25 @@ def test_sort_with_order_is_a_stable_argsort(values, negative):
         ks, order = topology.sort_with_order(k)
         ref = np.argsort(k, kind="stable")
         assert np.array_equal(order, ref) and np.array_equal(ks, k[ref])
+
+
+def test_vertex_normals_match_libigl_and_ignore_degenerate_triangles():
+    """Angle- and area-weighted vertex normals equal libigl's on a sample wall; a
+    collapsed triangle adds nothing and an unreferenced vertex gets 0."""
+    import igl
+
+    from cardiomesh_cli.io import read_mesh
+
+    from conftest import SHARED
+
+    s = read_mesh(SHARED / "data" / "biv_wall.vtp")
+    P, T = np.ascontiguousarray(s.points), np.ascontiguousarray(s.triangles)
+    for ours, kind in (("angle", igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE),
+                       ("area", igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_AREA)):
+        ref = np.asarray(igl.per_vertex_normals(P, T, kind))
+        assert np.abs(topology.vertex_normals(P, T, ours) - ref).max() < 1e-12
+    P2 = np.vstack([P, P[:1], [1e3, 1e3, 1e3]])
+    T2 = np.vstack([T, [[0, len(P), T[0, 1]]]])               # collapsed: vertex 0 twice
+    n2 = topology.vertex_normals(P2, T2, "angle")
+    assert np.all(np.isfinite(n2)) and np.array_equal(n2[-1], np.zeros(3))
+    assert np.abs(n2[1:len(P)] - topology.vertex_normals(P, T, "angle")[1:]).max() < 1e-12
