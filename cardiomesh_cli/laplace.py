@@ -525,18 +525,30 @@ def _cholesky(n: int, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, diag
 
 
 def _fallback_solver(n, rows, cols, vals, diag):
-    """libigl's sparse Cholesky of the same matrix, SuperLU if that fails."""
+    """libigl's sparse Cholesky of the same matrix, SuperLU if that fails; a matrix
+    that neither can factor (singular: a vertex with no positive weight, i.e.
+    degenerate triangles around it) is a mesh problem, reported as such."""
     import igl
     import scipy.sparse as sp
 
     L = sp.csc_matrix((vals, (rows, cols)), shape=(n, n))
     A = sp.csc_matrix(L + L.T + sp.diags_array(diag))
     data = igl.min_quad_with_fixed_data()
-    ok = igl.min_quad_with_fixed_precompute(A, np.zeros(0, np.int64), sp.csc_matrix((0, n)), True, data)
-    if ok is False:  # igl reports failure by return value
+    try:
+        ok = igl.min_quad_with_fixed_precompute(A, np.zeros(0, np.int64), sp.csc_matrix((0, n)), True, data)
+    except RuntimeError:
+        ok = False
+    if ok is False:  # igl reports failure by return value or exception
         from scipy.sparse.linalg import splu
 
-        lu = splu(A)
+        try:
+            lu = splu(A)
+        except RuntimeError as exc:   # "Factor is exactly singular"
+            from .errors import MeshError
+
+            raise MeshError("the Laplace–Beltrami system is singular (a vertex with no positive cotangent weight: "
+                            f"degenerate triangles around it; {exc})",
+                            hint="run 'cardiomesh repair', or remesh the surface") from None
         return lambda b: lu.solve(np.ascontiguousarray(np.asarray(b, np.float64).reshape(n, -1)))
 
     def solve(b):

@@ -255,3 +255,12 @@ def test_non_manifold_fin_uses_the_libigl_fallback():
     K = K.toarray()
     assert np.allclose(K, K.T) and np.allclose(K.sum(1), 0, atol=1e-12)
     assert np.allclose(K, _libigl_K(P, T).toarray())
+
+
+def test_singular_system_is_a_mesh_error():
+    """A matrix no factorisation accepts (a vertex with zero total weight) gives a
+    one-line mesh error, not an internal error."""
+    from cardiomesh_cli.errors import MeshError
+
+    with pytest.raises(MeshError, match="singular"):
+        laplace._cholesky(3, np.array([1]), np.array([0]), np.array([-1.0]), np.array([1.0, 1.0, 0.0]))
