@@ -659,8 +659,7 @@ def surface_thickness(points: np.ndarray, triangles: np.ndarray, tags: np.ndarra
             region = np.zeros(n, bool)
             region[F[~in_t_tri].ravel()] = True
             fixed = np.flatnonzero(in_T & region)
-            _require_dirichlet_everywhere(n, F[~in_t_tri], region, fixed, "thickness extension")
-            sol = dirichlet_solve(P, F[~in_t_tri], fixed, tau[fixed], region=region)[:, 0]
+            sol = dirichlet_solve(P, F[~in_t_tri], fixed, tau[fixed], "thickness extension")[:, 0]
             tau[rest] = sol[rest]
     return ThicknessResult(tau, in_T, rest, info)
 
@@ -781,37 +780,23 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
 
 # --------------------------------------------------------------------------- harmonic extension
 
-def _require_dirichlet_everywhere(n: int, tris: np.ndarray, region: np.ndarray, fixed: np.ndarray, what: str):
-    """Every connected piece of the domain must touch a Dirichlet point (else it is singular)."""
-    from . import topology
-
-    if len(tris) == 0:
-        return
-    ncomp, lab = topology.vertex_components(n, tris)
-    has = np.zeros(ncomp, bool)
-    has[lab[fixed]] = True
-    pts = np.flatnonzero(region)
-    bad = pts[~has[lab[pts]]]
-    if bad.size:
-        _undetermined(bad, what)
-
-
-def _undetermined(bad: np.ndarray, what: str):
-    raise MeshError(f"{what}: a part of the domain ({bad.size} points, e.g. point {int(bad[0])}) "
-                    "touches no region with known values or Dirichlet ring: the solution is undefined there",
-                    hint="add its tag to the known/zero tags or impose a ring value")
-
-
 def dirichlet_solve(points: np.ndarray, triangles: np.ndarray, fixed_ids: np.ndarray, fixed_values: np.ndarray,
-                    region: np.ndarray | None = None, robust: bool = True) -> np.ndarray:
+                    what: str = "Laplace–Beltrami solve", robust: bool = True) -> np.ndarray:
     """Δφ = 0 on the triangles given, φ fixed on ``fixed_ids``, natural (homogeneous
     Neumann) conditions on every other boundary; returns (n, d).  The shared
     Laplace–Beltrami kernel (``cardiomesh_cli.laplace``): one factorisation, all
-    components."""
+    components.  A connected piece of the domain with no fixed point has no
+    solution: a MeshError naming ``what``."""
     from .laplace import LaplaceBeltrami
 
     vals = np.asarray(fixed_values, np.float64).reshape(len(fixed_ids), -1)
-    out = LaplaceBeltrami(points, triangles, robust=robust).solve(fixed_ids, vals, region=region)
+    lb = LaplaceBeltrami(points, triangles, robust=robust)
+    out = lb.solve(fixed_ids, vals)
+    if len(lb.unconstrained):   # the solver leaves such a piece 0; it is undefined
+        bad = lb.unconstrained
+        raise MeshError(f"{what}: a part of the domain ({bad.size} points, e.g. point {int(bad[0])}) "
+                        "touches no region with known values or Dirichlet ring: the solution is undefined there",
+                        hint="add its tag to the known/zero tags or impose a ring value")
     return np.asarray(out, np.float64).reshape(len(points), -1)
 
 
@@ -886,14 +871,9 @@ def harmonic_extend(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray,
     solve_pts = domain & ~is_fixed
     info["solved_points"] = int(solve_pts.sum())
     if solve_pts.any():
-        from .laplace import LaplaceBeltrami
-
         fixed_ids = np.flatnonzero(is_fixed & domain)
         # the operator of Σ_* only (its triangles): natural (Neumann) conditions on its free rings
-        lb = LaplaceBeltrami(P, F[tri_dom], robust=robust)
-        sol = lb.solve(fixed_ids, fixed_val[fixed_ids]).reshape(n, d)
-        if len(lb.unconstrained):   # a piece of Σ_* with no Dirichlet point (the solve left it 0)
-            _undetermined(lb.unconstrained, "harmonic extension")
+        sol = dirichlet_solve(P, F[tri_dom], fixed_ids, fixed_val[fixed_ids], "harmonic extension", robust)
         out[solve_pts] = sol[solve_pts]
     # the imposed values are kept bit-exact (never let the solver round them)
     fixed_dom = is_fixed & domain

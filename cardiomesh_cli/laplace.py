@@ -75,11 +75,6 @@ IDT_MAX_ROUNDS = 100
 IDT_ROUNDING = 16.0
 
 
-def _sorted_unique(x: np.ndarray) -> np.ndarray:
-    x = np.sort(x)
-    return x[np.r_[True, x[1:] != x[:-1]]] if x.size else x
-
-
 def _kahan_area(a, b, c):
     """Triangle areas from side lengths (Kahan's stable form of Heron's formula)."""
     s = np.sort(np.stack([a, b, c], 1), axis=1)
@@ -248,9 +243,9 @@ def _intrinsic_delaunay_edges(P: np.ndarray, T: np.ndarray):
             slot0[eo[~in1]] = hnew[~in1]
         slot0[e], slot1[e] = n1[1], n2[1]                   # the flipped edge keeps its id
         ev0[e], ev1[e] = np.minimum(v3, v4), np.maximum(v3, v4)
-        aff = _sorted_unique(np.concatenate([e, e13, e14, e24, e23]))
+        aff = _unique(np.concatenate([e, e13, e14, e24, e23]))
         w[aff], bad = weights(aff)
-        cand = _sorted_unique(np.concatenate([cand[~sel], aff[bad]]))
+        cand = _unique(np.concatenate([cand[~sel], aff[bad]]))
         cand = cand[weights(cand)[1]]
         if cand.size == 0:
             # a flip that made a degenerate triangle: let libigl decide
@@ -408,11 +403,6 @@ class LaplaceBeltrami:
             self._E[key] = (*stiffness_edges(self.points, tris, self.robust), tris)
         return self._E[key]
 
-    def stiffness(self, region=None):
-        """(K, rep, domain triangles) for the region: K the n×n stiffness matrix (CSR)."""
-        i, j, w, ordered, rep, tris = self._edges(region)
-        return _edge_laplacian(self.n, i, j, w, ordered), rep, tris
-
     def _factor(self, fixed_ids: np.ndarray, region):
         rkey = None if region is None else np.asarray(region, bool)
         key = _key(fixed_ids, rkey)
@@ -506,7 +496,7 @@ def _cholesky(n: int, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, diag
     """
     try:
         from cvxopt import cholmod, matrix, spmatrix
-    except ImportError:  # pragma: no cover - cvxopt is a dependency
+    except ImportError:  # cvxopt is a dependency; tested by hiding it
         return _fallback_solver(n, rows, cols, vals, diag)
     idx = np.arange(n, dtype=np.int64)
     A = spmatrix(np.concatenate([vals, diag]), np.concatenate([rows, idx]), np.concatenate([cols, idx]), (n, n))
