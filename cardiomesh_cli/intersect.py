@@ -170,42 +170,51 @@ def _pairs_intersect(P: np.ndarray, T: np.ndarray, ta: np.ndarray, tb: np.ndarra
 PLANE_SEPARATION = 1e-8
 
 
-def _plane_separated(P: np.ndarray, T: np.ndarray, ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
+def _plane_separated(P: np.ndarray, T: np.ndarray, ta: np.ndarray, tb: np.ndarray,
+                     normals: np.ndarray, longest: np.ndarray) -> np.ndarray:
     """Pairs where one triangle lies strictly on one side of the other's plane (no
-    intersection possible; the cheap early reject of Möller's test).  Degenerate
-    triangles (no plane) are never separated here: the exact test decides."""
+    intersection possible; the cheap early reject of Möller's test).  ``normals``:
+    unit triangle normals (0 for a degenerate triangle, which is then never
+    separated here: the exact test decides); ``longest``: each triangle's longest edge."""
     Pt = np.ascontiguousarray(P.T)
+    thr = PLANE_SEPARATION * np.maximum(longest[ta], longest[tb])
     out = np.zeros(len(ta), bool)
     for X, Y in ((ta, tb), (tb, ta)):                      # Y's vertices against X's plane
-        A = [np.take(Pt, T[X, k], axis=1) for k in range(3)]        # (3 axes, pairs) each
-        e1, e2 = A[1] - A[0], A[2] - A[0]
-        n = np.stack([e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
-                      e1[0] * e2[1] - e1[1] * e2[0]])
-        with np.errstate(invalid="ignore", divide="ignore"):
-            n /= np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
-        B = [np.take(Pt, T[Y, k], axis=1) for k in range(3)]
-        L2 = np.zeros(len(ta))
-        for U, V in ((A[0], A[1]), (A[1], A[2]), (A[2], A[0]), (B[0], B[1]), (B[1], B[2]), (B[2], B[0])):
-            d = U - V
-            np.maximum(L2, d[0] * d[0] + d[1] * d[1] + d[2] * d[2], out=L2)
-        thr = PLANE_SEPARATION * np.sqrt(L2)
-        h = [n[0] * (Bk[0] - A[0][0]) + n[1] * (Bk[1] - A[0][1]) + n[2] * (Bk[2] - A[0][2]) for Bk in B]
+        nx = [np.take(normals[:, ax], X) for ax in range(3)]
+        a0 = np.take(Pt, T[X, 0], axis=1)
+        h = []
+        for k in range(3):
+            d = np.take(Pt, T[Y, k], axis=1) - a0
+            h.append(nx[0] * d[0] + nx[1] * d[1] + nx[2] * d[2])
         lo = np.minimum(np.minimum(h[0], h[1]), h[2])
         hi = np.maximum(np.maximum(h[0], h[1]), h[2])
-        out |= (lo > thr) | (hi < -thr)                     # NaN (no plane): False
+        out |= (lo > thr) | (hi < -thr)
     return out
+
+
+def _plane_data(P: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(unit normal, longest edge) of every triangle, for :func:`_plane_separated`."""
+    from .topology import triangle_normals
+
+    tp = P[T]
+    longest = np.sqrt(np.max([np.einsum("ij,ij->i", d, d) for d in (tp[:, 1] - tp[:, 0], tp[:, 2] - tp[:, 1],
+                                                                  tp[:, 0] - tp[:, 2])], axis=0))
+    return np.ascontiguousarray(triangle_normals(P, T)), longest
 
 
 def intersecting_pairs(P: np.ndarray, T: np.ndarray, candidates: np.ndarray, chunk: int = 2_000_000) -> np.ndarray:
     """The candidate pairs whose triangles cross: pairs separated by a plane are
     dropped first (on a smooth surface most near pairs are), the rest get the exact
     segment–triangle tests both ways."""
+    if len(candidates) == 0:
+        return np.zeros((0, 2), np.int64)
+    normals, longest = _plane_data(P, T)
     out = []
     for s in range(0, len(candidates), chunk):
         c = candidates[s:s + chunk]
-        c = c[~_plane_separated(P, T, c[:, 0], c[:, 1])]
+        c = c[~_plane_separated(P, T, c[:, 0], c[:, 1], normals, longest)]
         out.append(c[_pairs_intersect(P, T, c[:, 0], c[:, 1])])
-    return np.concatenate(out) if out else np.zeros((0, 2), np.int64)
+    return np.concatenate(out)
 
 
 def _cell_size(P, T) -> float:

@@ -69,15 +69,20 @@ def halfedges(tris: np.ndarray) -> np.ndarray:
     return tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
 
 
+def edge_keys(tris: np.ndarray) -> tuple[np.ndarray, int]:
+    """``(key, n)``: per half-edge of :func:`halfedges` (same order) the undirected
+    edge key min·n + max, n = largest vertex id + 1."""
+    he = halfedges(np.asarray(tris, np.int64))
+    n = int(he.max()) + 1 if len(he) else 1
+    return np.minimum(he[:, 0], he[:, 1]) * n + np.maximum(he[:, 0], he[:, 1]), n
+
+
 def edge_info(tris: np.ndarray) -> EdgeInfo:
     he = halfedges(np.asarray(tris, np.int64))
     if len(he) == 0:
         z = np.zeros((0, 2), np.int64)
         return EdgeInfo(z, np.zeros(0, np.int64), np.zeros(0, bool), np.zeros(0, np.int64))
-    lo = np.minimum(he[:, 0], he[:, 1])
-    hi = np.maximum(he[:, 0], he[:, 1])
-    n = int(hi.max()) + 1
-    key = lo * n + hi
+    key, n = edge_keys(tris)
     uniq, inv, counts = unique_sorted(key, return_inverse=True, return_counts=True)
     forward = (he[:, 0] < he[:, 1]).astype(np.int64)
     fsum = np.bincount(inv, weights=forward, minlength=len(uniq))

@@ -114,13 +114,9 @@ def has_boundary_edges(tris: np.ndarray) -> bool:
     """Whether some edge is used by exactly one triangle (``edge_info(tris).counts == 1``),
     from one sort of the edge keys: ~10x faster than the full edge table, for the
     closed checks that pass (the failure message still counts edges and rings)."""
-    t = np.asarray(tris, np.int64)
-    if len(t) == 0:
+    if len(tris) == 0:
         return False
-    a, b = t.ravel(), t[:, [1, 2, 0]].ravel()
-    n = int(t.max()) + 1
-    key = np.minimum(a, b) * n + np.maximum(a, b)
-    key.sort()
+    key = np.sort(topology.edge_keys(tris)[0])
     same = key[1:] == key[:-1]
     single = np.ones(key.size, bool)
     single[1:] &= ~same

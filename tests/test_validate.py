@@ -201,7 +201,7 @@ def test_plane_separation_prefilter_keeps_every_hit(seed, gap):
     """The plane-separation early reject never drops a pair the exact segment–triangle
     test reports, on random triangle soups and on pairs touching across a small gap
     (one triangle shifted off the other's plane by gap × its size, either way)."""
-    from cardiomesh_cli.intersect import _pairs_intersect, _plane_separated, intersecting_pairs
+    from cardiomesh_cli.intersect import _pairs_intersect, _plane_data, _plane_separated, intersecting_pairs
 
     rng = np.random.default_rng(seed)
     soup = rng.uniform(0, 1, (40, 3, 3))
@@ -219,7 +219,7 @@ def test_plane_separation_prefilter_keeps_every_hit(seed, gap):
     cand = np.stack([i, j], 1)
     exact = cand[_pairs_intersect(P, T, i, j)]
     assert np.array_equal(intersecting_pairs(P, T, cand), exact)
-    sep = _plane_separated(P, T, i, j)
+    sep = _plane_separated(P, T, i, j, *_plane_data(P, T))
     assert not (sep & _pairs_intersect(P, T, i, j)).any()
 
 
