@@ -196,12 +196,13 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
                             required_gradation)
     if tags is not None and len(tags):
         return _remesh_tags(s, sizes, [int(t) for t in tags], stags, hausdorff, gradation, keep_rings,
-                            angle, verbose, tol)
+                            angle, verbose, tol, required_gradation)
     info = topology.edge_info(s.triangles)
     boundary = info.edges[info.counts == 1]
     req = boundary if keep_rings else np.zeros((0, 2), np.int64)
     V, F, FR, _ = mmgs_remesh(s.points, s.triangles, stags, sizes, required_edges=req,
-                              hausdorff=hausdorff, gradation=gradation, angle=angle, verbose=verbose)
+                              hausdorff=hausdorff, gradation=gradation, angle=angle, verbose=verbose,
+                              required_gradation=required_gradation)
     # required ring vertices: restore the input coordinates exactly
     if len(req):
         bv = topology.unique_sorted(req)
@@ -219,7 +220,8 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
     return out
 
 
-def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle, verbose, tol) -> Surface:
+def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle, verbose, tol,
+                 required_gradation=None) -> Surface:
     from . import topology
 
     present = set(np.unique(stags).tolist())
@@ -229,7 +231,7 @@ def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle,
                          hint="tags present: " + ", ".join(map(str, sorted(present))))
     mask = np.isin(stags, tags)
     return _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol,
-                        f"tags {tags}")
+                        f"tags {tags}", required_gradation)
 
 
 def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol, what,

@@ -142,3 +142,19 @@ def test_cli_size_array(tmp_path):
     r = read_mesh(out)
     assert "h" in r.point_data
     assert np.allclose(r.point_data["h"], 1.0)
+
+
+@pytest.mark.parametrize("how", ["whole", "tags", "region"])
+def test_required_gradation_reaches_mmg_on_every_path(monkeypatch, wall, how):
+    """``required_gradation`` (MMG's hgradreq) is passed to MMG whether the whole
+    surface, some tags or a region of triangles is remeshed."""
+    from cardiomesh_cli import remesh
+
+    seen = []
+    orig = remesh.mmgs_remesh
+    monkeypatch.setattr(remesh, "mmgs_remesh",
+                        lambda *a, **k: seen.append(k.get("required_gradation")) or orig(*a, **k))
+    kw = {"whole": {}, "tags": {"tags": [int(np.unique(wall.tags)[0])]},
+          "region": {"region": wall.tags == np.unique(wall.tags)[0]}}[how]
+    remesh_surface(wall, 0.8, required_gradation=1.3, **kw)
+    assert seen and all(g == 1.3 for g in seen)
