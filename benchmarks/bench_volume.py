@@ -326,7 +326,8 @@ def main() -> None:
                 rows.append((f"tethex RBS {rbs} (kernel)", label, f"{r.get('tets', '?')} tets → {r.get('hexes', '?')} hexes",
                              r, f"min SJ {r.get('min_sj', float('nan')):.3f}; generic checks "
                              + (f"{r.get('check_seconds', float('nan')):.1f} s, problems: {r['problems'] or 'none'}"
-                                if r.get("problems", []) is not None else "not run above 4M hexahedra")))
+                                if r.get("problems") is not None else
+                                "not run above 4M hexahedra" if "problems" in r else r.get("error", "failed"))))
                 cli_out = WORK / (f"hex_{label}.vtu" if rbs == 0 else f"hex_rbs{rbs}_{label}.vtu")
                 cli_out.unlink(missing_ok=True)
                 c = run_cli(["tethex", str(tets_file_path), "--rbs", str(rbs), "-o", str(cli_out)])

@@ -40,6 +40,7 @@ import numpy as np
 
 from .errors import InputError
 from .mesh import VolumeMesh
+from .topology import tet_volumes
 from .volume import _TET_EDGES, _TET_FACES, _decode_keys, _keys_fit, _tri_keys, hex_faces, unique_rows
 
 _TRI_EDGES = np.array([[0, 1], [0, 2], [1, 2]])  # = tet edges 0, 1, 3 of face (0, 1, 2)
@@ -148,9 +149,7 @@ def template(n: int) -> Template:
         local = w[sel][:, f]
         for p in _PERMS:  # ids increasing in local order p: the canonical triple is local[:, p]
             face_pos[sel, _code_of_perm(p)] = [fpos[tuple(int(v) for v in r)] for r in local[:, list(p)]]
-    cell_sel = np.flatnonzero(kind == 3)
-    cell_pos = np.full(P, -1, np.int64)
-    cell_pos[cell_sel] = np.arange(len(cell_sel))
+    n_cell = int((kind == 3).sum())
 
     # the template's own checks
     probs = hex_mesh_problems(m)
@@ -174,18 +173,18 @@ def template(n: int) -> Template:
         raise AssertionError("tet-hex template: boundary quads are not hexahedron faces")
     from .quality import hex_scaled_jacobian
 
-    min_det = float(hex_scaled_jacobian(m.points, m.cells).min())
-    if min_det <= 0:
+    min_sj = float(hex_scaled_jacobian(m.points, m.cells).min())
+    if min_sj <= 0:
         raise AssertionError("tet-hex template: a corner Jacobian is not positive")
     # points ordered by (kind, entity): each entity's points are one slice of a row
     order = np.lexsort((np.arange(P), entity, kind))
     new_of = np.empty(P, np.int64)
     new_of[order] = np.arange(P)
     cell_pos = np.full(P, -1, np.int64)
-    cell_pos[np.flatnonzero(kind[order] == 3)] = np.arange(len(cell_sel))
+    cell_pos[np.flatnonzero(kind[order] == 3)] = np.arange(n_cell)
     return Template(n, denom, w[order], new_of[np.asarray(m.cells, np.int64)], new_of[np.asarray(m.faces, np.int64)],
-                    edge_params, face_triples, len(cell_sel), kind[order], entity[order], edge_fwd[order],
-                    edge_rev[order], face_pos[order], cell_pos, min_det)
+                    edge_params, face_triples, n_cell, kind[order], entity[order], edge_fwd[order],
+                    edge_rev[order], face_pos[order], cell_pos, min_sj)
 
 
 # ----------------------------------------------------------------- the mesh
@@ -230,7 +229,7 @@ class _Numbering:
             self.face_keys, finv = np.unique(np.concatenate(fk), return_inverse=True)
             self.tet_faces = finv.reshape(4, T).T
             self.face_rows = None
-        self.E, self.T = len(self.edge_keys), T
+        self.E = len(self.edge_keys)
         self.F = len(self.face_keys) if self.face_keys is not None else len(self.face_rows)
         self.off_e = n
         self.off_f = n + self.E * tpl.n_edge
@@ -334,13 +333,11 @@ def split(mesh: VolumeMesh, n: int, check: bool = True) -> VolumeMesh:
     pts = mesh.points
     npts = len(pts)
     tets = np.array(mesh.cells, np.int64)
-    p = pts[tets]
-    vol6 = np.einsum("ij,ij->i", p[:, 1] - p[:, 0], np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]))
+    vol6 = 6.0 * tet_volumes(pts, tets)
     neg = vol6 < 0
     if neg.any():  # orient positively (swap two vertices): the template assumes it
         tets[neg] = tets[neg][:, [0, 2, 1, 3]]
         vol6 = np.abs(vol6)
-    del p
     T = len(tets)
     num = _Numbering(tets, npts, tpl)
     en, fn = num.edge_nodes(), num.face_nodes()

@@ -39,10 +39,14 @@ def test_template_counts_and_checks(n):
     m = 2 ** n
     assert len(t.hexes) == 4 * 8 ** n and len(t.quads) == 3 * 4 ** n
     assert t.n_edge == 2 * m - 1  # an edge: its midpoint, each half cut into m
-    assert t.min_ref_sj > 0
-    assert (t.weights.sum(axis=1) == t.denom).all()
-    # every point in exactly one entity: 4 vertices + 6 edges + 4 faces + interior
-    assert len(t.weights) == 4 + 6 * t.n_edge + 4 * t.n_face + t.n_cell
+    # independent of the template's own checks: the quads of a boundary triangle tile it
+    # (reference triangle 0, e1, e2 — no weight on vertex 3 — of area 1/2), none degenerate
+    assert np.all(t.weights[np.unique(t.quads), 3] == 0)
+    X = t.weights[:, 1:] / t.denom
+    q = X[t.quads]
+    area = 0.5 * (np.linalg.norm(np.cross(q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]), axis=1)
+                  + np.linalg.norm(np.cross(q[:, 2] - q[:, 0], q[:, 3] - q[:, 0]), axis=1))
+    assert abs(area.sum() - 0.5) < 1e-12 and np.all(area > 0)
 
 
 @pytest.mark.parametrize("n", [0, 1, 2])
