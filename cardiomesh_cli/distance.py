@@ -83,32 +83,42 @@ def process_workers() -> int:
     (medians of 5)."""
     n = _n_workers()
     if os.environ.get("CARDIOMESH_THREADS"):
-        return n
+        return min(n, MAX_WORKERS)
     others = _running_others()
     if others is not None:
-        return max(1, min(n, n - others))
+        return max(1, min(n, n - others, MAX_WORKERS))
     try:
         load = os.getloadavg()[0]
     except (AttributeError, OSError):  # pragma: no cover
-        return n
-    return max(1, min(n, int(n - load + 0.5)))
+        return min(n, MAX_WORKERS)
+    return max(1, min(n, int(n - load + 0.5), MAX_WORKERS))
+
+
+#: shares whose forked child failed in the last :func:`forked_fill` (recomputed in the
+#: parent: the values stay right, only the time is lost; tests assert 0)
+LAST_FAILED_SHARES = 0
+#: at most this many processes for a split (beyond, fork and copy costs dominate)
+MAX_WORKERS = 8
 
 
 def forked_fill(total: int, width: int, shares: list, run) -> np.ndarray:
     """A (total, width) float64 array filled by ``run(share, out)`` for each share: the
     first share here, each other one in a forked child writing into a shared anonymous
     mapping (no pickling, no pool; children leave by ``os._exit``).  A share whose child
-    fails (or that cannot fork) is computed here afterwards.  libigl's queries hold the
+    fails (or that cannot fork; every share without ``os.fork``) is computed here
+    (``LAST_FAILED_SHARES`` counts the failed children).  libigl's queries hold the
     GIL, so this is how they use several cores; each query is independent, so the values
     are those of one process."""
     import mmap
 
     buf = mmap.mmap(-1, max(8, 8 * total * width))  # MAP_SHARED: the children's writes are seen here
     out = np.frombuffer(buf, np.float64, total * width).reshape(total, width)
+    global LAST_FAILED_SHARES
     children: list[tuple[int, object]] = []
-    here = list(shares[:1])
+    can_fork = hasattr(os, "fork")
+    here = list(shares if not can_fork else shares[:1])
     try:
-        for share in shares[1:]:
+        for share in (shares[1:] if can_fork else []):
             try:
                 pid = os.fork()
             except OSError:  # no process to spare: this share here too
@@ -126,6 +136,7 @@ def forked_fill(total: int, width: int, shares: list, run) -> np.ndarray:
             run(share, out)
     finally:
         failed = [share for pid, share in children if os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) != 0]
+    LAST_FAILED_SHARES = len(failed)
     for share in failed:  # a child died (e.g. out of memory): its share again, here
         run(share, out)
     result = out.copy()

@@ -46,11 +46,13 @@ def test_surface_distance_parallel_matches_serial(monkeypatch):
     P = np.random.default_rng(2).uniform(-15, 15, (3000, 3))
     monkeypatch.setattr(dist, "PARALLEL_MIN_QUERIES", 100)
     d2, c2, f2 = dist.point_surface_distance(P, V, F, signed=True, workers=2)
+    assert dist.LAST_FAILED_SHARES == 0                  # the child really computed its share
     d1, c1, f1 = dist.point_surface_distance(P, V, F, signed=True, workers=1)
     assert np.array_equal(d1, d2) and np.array_equal(c1, c2) and np.array_equal(f1, f2)
     # the polyline queries take the same forked path
     seg = F[:, :2]
     a = dist.point_polyline_distance(P, V, seg, workers=3, return_index=True)
+    assert dist.LAST_FAILED_SHARES == 0
     b = dist.point_polyline_distance(P, V, seg, workers=1, return_index=True)
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
 
@@ -71,6 +73,7 @@ def test_forked_fill_recomputes_a_failed_share():
 
     got = dist.forked_fill(100, 1, [(0, 50), (50, 100)], run)
     assert np.array_equal(got[:, 0], np.arange(100))
+    assert dist.LAST_FAILED_SHARES == 1
 
 
 def test_ring_distance_circle():

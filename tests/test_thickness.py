@@ -307,4 +307,7 @@ def test_forked_distance_split_gives_identical_thickness(biv, monkeypatch):
     monkeypatch.setenv("CARDIOMESH_THREADS", "3")
     monkeypatch.setattr(fields, "THICKNESS_PARALLEL_MIN", 0)
     split = surface_thickness(biv.points, biv.triangles, biv.tags, [lv], [epi], [rv]).thickness
+    from cardiomesh_cli import distance
+
+    assert distance.LAST_FAILED_SHARES == 0              # the children computed their shares
     assert np.array_equal(one, split)

@@ -242,6 +242,9 @@ def test_self_intersection_split_over_workers_equals_serial(monkeypatch):
         assert len(intersect._cell_shares(intersect._grid_entries(
             P[T].min(1), P[T].max(1), intersect._cell_size(P, T), P.min(0))["sizes"], int(workers))) == int(workers)
         assert np.array_equal(self_intersecting_pairs(P, T), serial)
+        from cardiomesh_cli import distance
+
+        assert distance.LAST_FAILED_SHARES == 0          # the forked workers ran
 
 
 @settings(max_examples=40, deadline=None)
