@@ -393,7 +393,7 @@ def main():
                 t.add_row(name, f"{ntri:,}", f"{to:.2f}" if to else err, f"{tv:.2f}" if tv else "–", ratio,
                           verr if (not tv or name == "thickness") else "")
             con.print(t)
-            con.print(f"load average after the commands: {os.getloadavg()[0]:.2f} (2 cores, shared)")
+            con.print(f"load average after the commands: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores, shared)")
         if "kernels" not in skip:
             t = Table(title="kernels in process: cardiomesh function vs vmtk Execute() (no start-up or I/O, seconds)")
             for c in ("algorithm", "triangles", "cardiomesh s", "vmtk s", "vmtk / cardiomesh", "note"):

@@ -22,7 +22,6 @@ Heavy libraries (igl, the distance and Laplace kernels) load inside functions.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
@@ -159,13 +158,9 @@ def _qf_frame(nv: np.ndarray):
 
 def _qf_walk(F: np.ndarray, n: int):
     """The lazy random walk P = D⁻¹(A + I) on the vertex graph (row-stochastic CSR)."""
-    from scipy.sparse import coo_matrix
+    from scipy.sparse import identity
 
-    F = F.astype(np.int32)
-    ids = np.arange(n, dtype=np.int32)
-    i = np.concatenate([F[:, 0], F[:, 1], F[:, 2], F[:, 1], F[:, 2], F[:, 0], ids])
-    j = np.concatenate([F[:, 1], F[:, 2], F[:, 0], F[:, 0], F[:, 1], F[:, 2], ids])
-    p = coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)).tocsr()   # duplicates summed
+    p = (point_adjacency(n, F) + identity(n, format="csr")).tocsr()
     cnt = np.diff(p.indptr)
     p.data = np.repeat(1.0 / cnt, cnt)
     return p
@@ -312,6 +307,16 @@ def _quadric_curvatures(V: np.ndarray, F: np.ndarray, radius: int, *, chunk: int
     return kmax, kmin, valid
 
 
+def _angle_defect_curvature(V: np.ndarray, F: np.ndarray):
+    """(K, area): Gaussian curvature as the angle defect over the mixed Voronoi area
+    (libigl), and that area (NaN where not positive: K is then NaN, not a curvature)."""
+    import igl
+
+    area = np.asarray(igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI).diagonal(), np.float64)
+    area = np.where(area > 0, area, np.nan)
+    return np.asarray(igl.gaussian_curvature(V, F), np.float64) / area, area
+
+
 def _discrete_curvatures(V: np.ndarray, F: np.ndarray):
     """(κ_max, κ_min, K) from the discrete operators of Meyer et al.: the cotangent
     mean-curvature normal and the angle defect, both over the mixed Voronoi area."""
@@ -320,12 +325,10 @@ def _discrete_curvatures(V: np.ndarray, F: np.ndarray):
     from . import topology
 
     L = igl.cotmatrix(V, F)
-    area = np.asarray(igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI).diagonal(), np.float64)
-    area = np.where(area > 0, area, np.nan)
+    K, area = _angle_defect_curvature(V, F)
     hn = -(L @ V) / (2.0 * area[:, None])                 # = H n (outward n: positive on a sphere)
     nrm = topology.vertex_normals(V, F)
     H = np.sign(np.einsum("ij,ij->i", hn, nrm)) * np.linalg.norm(hn, axis=1)
-    K = np.asarray(igl.gaussian_curvature(V, F), np.float64) / area
     root = np.sqrt(np.maximum(H * H - K, 0.0))
     return H + root, H - root, K
 
@@ -370,34 +373,34 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
     used = np.zeros(n, bool)
     used[F.ravel()] = True
     fit_ok = None
+    def fit():
+        """(κ_max, κ_min, fit ok) of the chosen fitting method."""
+        if method == "libigl":
+            import igl
+
+            _pd1, _pd2, kmax, kmin, bad = igl.principal_curvature(V, F, int(radius), True)
+            ok = np.ones(n, bool)
+            ok[np.asarray(bad, np.int64)] = False
+            return np.asarray(kmax, np.float64), np.asarray(kmin, np.float64), ok
+        return _quadric_curvatures(V, F, int(radius))
+
     if method == "discrete":
         kmax, kmin, gauss = _discrete_curvatures(V, F)
-    elif method == "libigl":
-        import igl
-
-        _pd1, _pd2, kmax, kmin, bad = igl.principal_curvature(V, F, int(radius), True)
-        kmax = np.asarray(kmax, np.float64)
-        kmin = np.asarray(kmin, np.float64)
-        fit_ok = np.ones(n, bool)
-        fit_ok[np.asarray(bad, np.int64)] = False
-    else:
-        kmax, kmin, fit_ok = _quadric_curvatures(V, F, int(radius))
+    elif kind != "gaussian":
+        kmax, kmin, fit_ok = fit()
     if kind == "gaussian" and method == "discrete":
         val = gauss
     elif kind == "gaussian":
-        import igl
-
         from . import topology
 
-        defect = np.asarray(igl.gaussian_curvature(V, F), np.float64)
-        area = np.asarray(igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI).diagonal(), np.float64)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            val = defect / area
+        val, _area = _angle_defect_curvature(V, F)
         bnd = np.zeros(n, bool)
-        be = topology.edge_info(F)
-        bnd[be.boundary.ravel()] = True
-        val[bnd] = (kmax * kmin)[bnd]
-        fit_ok = fit_ok | ~bnd             # the fit only matters on the boundary
+        bnd[topology.edge_info(F).boundary.ravel()] = True
+        fit_ok = np.ones(n, bool)
+        if bnd.any():                      # the angle defect is no curvature there: the fit's κ_max κ_min
+            kmax, kmin, ok = fit()
+            val[bnd] = (kmax * kmin)[bnd]
+            fit_ok = ok | ~bnd
     elif kind == "mean":
         val = 0.5 * (kmax + kmin)
     elif kind == "max":
@@ -463,7 +466,7 @@ def _shares(sizes: Sequence[int], workers: int) -> list[list[tuple[int, int, int
 THICKNESS_PARALLEL_MIN = 20_000
 
 
-def _distance_jobs(P: np.ndarray, F: np.ndarray, jobs, parallel_min: int | None = None) -> list[np.ndarray]:
+def _distance_jobs(P: np.ndarray, F: np.ndarray, jobs) -> list[np.ndarray]:
     """Distances of the points in each ``need`` mask from the triangles ``wall`` (0 elsewhere).
 
     libigl's queries run on one core and hold the GIL, so with idle cores
@@ -483,8 +486,7 @@ def _distance_jobs(P: np.ndarray, F: np.ndarray, jobs, parallel_min: int | None 
     idx = [i[_morton_order(P[i])] for i in idx]
     sizes = [len(i) for i in idx]
     total = sum(sizes)
-    parallel_min = THICKNESS_PARALLEL_MIN if parallel_min is None else parallel_min
-    workers = min(process_workers(), 8) if total >= parallel_min and hasattr(os, "fork") else 1
+    workers = process_workers() if total >= THICKNESS_PARALLEL_MIN else 1
     out = [np.zeros(len(P)) for _ in jobs]
     if workers <= 1:
         for (wall, _need), i, d in zip(jobs, idx, out):

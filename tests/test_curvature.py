@@ -273,6 +273,11 @@ def test_unfittable_vertices_are_filled_or_zero():
         k = curvature(P2, F2, "mean", method=method)
         assert np.all(np.isfinite(k)) and k[-1] == 0.0
         assert np.allclose(k[: len(P)], 0.1, rtol=0.05)
+    # the lone triangle's vertices are flagged unfittable (the sphere's are not)
+    from cardiomesh_cli.fields import _quadric_curvatures
+
+    ok = _quadric_curvatures(P2, F2, 5)[2]
+    assert not ok[len(P):len(P) + 3].any() and ok[:len(P)].all()
 
 
 def test_unknown_method_and_radius():
