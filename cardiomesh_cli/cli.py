@@ -137,7 +137,9 @@ def main(argv: list[str] | None = None) -> int:
 def run() -> None:
     """The console entry point.  Ends with ``os._exit`` once every file is written and the
     streams are flushed: interpreter shutdown (module teardown of numpy, scipy, VTK, igl…)
-    took 0.1–0.15 s of every command and does nothing a finished command needs."""
+    took 0.1–0.15 s of every command and does nothing a finished command needs.  ``atexit``
+    handlers do not run (nothing in cardiomesh registers one; under ``coverage`` or a
+    profiler, call :func:`main` instead)."""
     import os
 
     code = main()
@@ -145,4 +147,4 @@ def run() -> None:
         sys.stdout.flush()
         sys.stderr.flush()
     finally:
-        os._exit(code if isinstance(code, int) else 1)
+        os._exit(code)
