@@ -82,7 +82,7 @@ def command(
     resolved = resolve_parameters(name, **params)
     surf = sample_surface(name, **resolved)
     # the generator has already checked everything, self-intersections included
-    # (cardiomesh_cli.samples._check); here the cheap topological checks again
+    # (cardiomesh_cli.samples.common._check); here the cheap topological checks again
     reqs = ["manifold", "oriented", "no_degenerate", "tags"]
     if SAMPLES[name].closed:
         reqs.append("closed")

@@ -79,7 +79,7 @@ def test_sample_is_valid(name):
     n, _ = topology.triangle_components(s.n_points, s.triangles)
     assert n == (2 if name == "shell" else 1)
     if not closed:  # open chamber surfaces: normals out of the (fan-closed) blood pool
-        assert samples._fan_closed_volume(s.points, s.triangles) > 0
+        assert samples.common._fan_closed_volume(s.points, s.triangles) > 0
 
 
 def test_lv_wall_tag_areas_and_conforming_rings():
@@ -237,7 +237,7 @@ def test_tube_invariants(radius, length, size):
     # the staggered rows are antiprism bands inscribed in the cylinder: their volume
     # lies between the inscribed polygonal prism and the cylinder
     prism = 0.5 * n * radius ** 2 * np.sin(2 * np.pi / n) * length
-    vol = samples._fan_closed_volume(s.points, s.triangles)
+    vol = samples.common._fan_closed_volume(s.points, s.triangles)
     assert prism * (1 - 1e-9) <= vol <= np.pi * radius ** 2 * length
 
 
