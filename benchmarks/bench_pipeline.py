@@ -1,8 +1,8 @@
-"""Benchmark: the biventricular pipeline (examples/biventricular.yaml, Section 3.2)
+"""Benchmark: the packaged biventricular pipeline (`cardiomesh run biventricular`, Section 3.2)
 end to end — total time, time per step, peak memory, output sizes.
 
 Cases:
-  sample   the finest bundled biventricular sample (../shared/data/biv_wall.vtp, 7k triangles)
+  sample   the pipeline's own input, the biv-wall sample at its default size (7k triangles)
   300k     `cardiomesh sample biv-wall --size 0.45` (~300k triangles, cached in --cache),
            sized for the paper's scale (~1M tetrahedra): Fig. 15 ends with 300k surface
            triangles and 1.1M tetrahedra.  Target: ≤ 10 minutes end to end on 2 cores.
@@ -26,8 +26,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT.parent / "shared" / "data"
-SPEC = ROOT / "examples" / "biventricular.yaml"
+SPEC = "biventricular"  # the packaged pipeline, by name
 
 #: sizes for the paper's scale on the idealised wall: the 300k-triangle input is
 #: remeshed to h ≈ 0.4-0.9 mm (no trabeculae here, so the surface needs fewer
@@ -94,15 +93,15 @@ def main() -> None:
     results = []
     for case in [c.strip() for c in args.cases.split(",") if c.strip()]:
         if case == "sample":
-            sets = {"data": str(DATA), "threads": args.threads}
+            sets = {"threads": args.threads}
         elif case == "300k":
             big = make_300k(Path(args.cache))
-            sets = {"data": str(DATA), "input": str(big), "rings_from": str(big), "threads": args.threads, **PAPER_SCALE}
+            sets = {"input": str(big), "rings_from": str(big), "threads": args.threads, **PAPER_SCALE}
         else:
             raise SystemExit(f"unknown case {case!r} (sample, 300k)")
         with tempfile.TemporaryDirectory(prefix="bench-pipeline-") as tmp:
             res = run_case(case, sets, Path(tmp))
-            src = read_mesh(sets.get("input", DATA / "biv_wall.vtp"))
+            src = read_mesh(sets["input"]) if "input" in sets else read_mesh(Path(tmp) / "biv_sized.vtp")
             sized = read_mesh(Path(tmp) / "biv_surface.vtp")
             tets = read_mesh(Path(tmp) / "biv_tets.vtu")
             res["input_triangles"] = src.n_cells

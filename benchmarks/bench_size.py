@@ -330,15 +330,12 @@ def bench_thickening_quality(work: Path, timeout: float):
     from cardiomesh_cli.fields import surface_thickness, thicken_points
     from cardiomesh_cli.io import read_mesh, write_mesh
 
+    from cardiomesh_cli.samples import generate
+
     rows = []
-    data = ROOT.parent / "shared" / "data"
-    cases = [("sphere pair (0.5 → σ 1.5)", make_shell(20_000), [1], [2], [], 1.5)]
-    lv_path = data / "lv_ellipsoid_wall.vtp"
-    if lv_path.exists():
-        cases.append(("LV ellipsoid wall (σ 5)", read_mesh(lv_path), [6], [7], [], 5.0))
-    biv_path = data / "biv_wall.vtp"
-    if biv_path.exists():
-        cases.append(("biventricular wall (σ 4)", read_mesh(biv_path), [3], [1], [4], 4.0))
+    cases = [("sphere pair (0.5 → σ 1.5)", make_shell(20_000), [1], [2], [], 1.5),
+             ("LV ellipsoid wall (σ 5)", generate("lv-wall"), [6], [7], [], 5.0),
+             ("biventricular wall (σ 4)", generate("biv-wall"), [3], [1], [4], 4.0)]
 
     def stats(new, tau, thin, sigma):
         # min thickness / σ on the thin region, fraction below 0.99 σ, largest loss anywhere (mm)

@@ -5,7 +5,7 @@ A pipeline file (YAML)::
     name: lv-muscle
     description: what it builds
     vars:                      # ${key} anywhere below; --set key=value overrides
-      data: ${spec_dir}/../../shared/data
+      data: ${spec_dir}/data
       h: 1.0
     steps:
       - id: wall                         # optional; default: the command's last word
@@ -246,15 +246,48 @@ def _as_ref(value) -> Ref | None:
     return None
 
 
+# ------------------------------------------------------------------ packaged pipelines
+
+#: the paper's pipelines, shipped inside the package (``cardiomesh run NAME``)
+PACKAGED_DIR = Path(__file__).resolve().parent / "pipelines"
+
+
+def packaged_pipelines() -> dict[str, Path]:
+    """Name -> file of every pipeline shipped with cardiomesh, sorted by name."""
+    return {p.stem: p for p in sorted(PACKAGED_DIR.glob("*.yaml"))}
+
+
+def pipeline_summary(path: str | Path) -> str:
+    """The ``description`` line of a pipeline file ('' when it has none)."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError):
+        return ""
+    return str(data.get("description", "")) if isinstance(data, dict) else ""
+
+
+def resolve_pipeline(spec: str | Path) -> Path:
+    """A pipeline file: ``spec`` itself when it is a file, else the packaged
+    pipeline of that name; InputError (listing the names) otherwise."""
+    path = Path(spec)
+    if path.is_file():
+        return path
+    packaged = packaged_pipelines()
+    if str(spec) in packaged:
+        return packaged[str(spec)]
+    hint = "packaged pipelines: " + ", ".join(packaged) + " (cardiomesh run --list), or a pipeline file"
+    raise InputError("no such pipeline file or packaged pipeline", path, hint=hint)
+
+
 def load_pipeline(path: str | Path, overrides: dict | None = None) -> Pipeline:
     """Parse and check a pipeline file; raise InputError (exit 2) naming any problem."""
     import yaml
 
     from .registry import command_names, get_plugin
 
-    spec_path = Path(path)
-    if not spec_path.is_file():
-        raise InputError("pipeline file not found", spec_path)
+    spec_path = resolve_pipeline(path)
     try:
         data = yaml.safe_load(spec_path.read_text())
     except yaml.YAMLError as exc:

@@ -1,18 +1,22 @@
 #!/usr/bin/env bash
-# The demo: runs the main job on the bundled sample data and writes into OUT.
+# The demo: runs the main job on sample data that cardiomesh makes itself, and
+# writes into OUT.  Nothing outside the repository (or the installed package) is read.
 set -euo pipefail
 OUT=${1:-out}
 mkdir -p "$OUT"
-DATA=${CARDIOMESH_DATA:-$(cd "$(dirname "$0")/.." && pwd)/../shared/data}
-cardiomesh info "$DATA/lv_ellipsoid_wall.vtp"
-cardiomesh check "$DATA/lv_ellipsoid_wall.vtp"
-cardiomesh convert "$DATA/lv_ellipsoid_wall.vtp" "$OUT/lv_wall.msh"
-cardiomesh convert "$DATA/lv_ellipsoid_wall.mesh" "$OUT/lv_wall_tets.vtu"
+# an idealised LV wall (tags 5 BASE, 6 ENDO, 7 EPI) and its tetrahedral myocardium (tag 8)
+cardiomesh sample lv-wall -o "$OUT/lv_wall.vtp"
+cardiomesh info "$OUT/lv_wall.vtp"
+cardiomesh check "$OUT/lv_wall.vtp"
+cardiomesh convert "$OUT/lv_wall.vtp" "$OUT/lv_wall.msh"
+cardiomesh sample lv-tets -o "$OUT/lv_wall_tets.mesh"
+cardiomesh convert "$OUT/lv_wall_tets.mesh" "$OUT/lv_wall_tets.vtu"
 cardiomesh info "$OUT/lv_wall_tets.vtu"
 
 # The paper's Section 3.2 pipeline (biventricular tagging and sizing, then the
 # tetrahedral myocardium) in one process; pictures and a QC report of the result.
-cardiomesh run "$(dirname "$0")/biventricular.yaml" --set data="$DATA" -o "$OUT/biventricular"
+# (a packaged pipeline, run by name on the biv-wall sample; --set input=FILE for your own)
+cardiomesh run biventricular -o "$OUT/biventricular"
 cardiomesh render "$OUT/biventricular/biv_sized.vtp" -o "$OUT/biventricular/tags.png" --view top --edges
 cardiomesh render "$OUT/biventricular/biv_sized.vtp" -o "$OUT/biventricular/tags_iso.png"
 cardiomesh render "$OUT/biventricular/biv_sized.vtp" -o "$OUT/biventricular/size.png" --color hhat

@@ -7,18 +7,18 @@ WORK=$(mktemp -d)
 trap 'rm -rf "$WORK"' EXIT
 mkdir -p "$OUT"
 R="--size 900,600"
-cardiomesh run "$HERE/lv-muscle.yaml" -o "$WORK/lv" -q
+cardiomesh run lv-muscle -o "$WORK/lv" -q
 cardiomesh render "$WORK/lv/lv_wall.vtp" -o "$OUT/lv_muscle_wall.png" --view left --edges $R -q
 cardiomesh render "$WORK/lv/lv_thickened.vtp" -o "$OUT/lv_muscle_thickness.png" --color thickness $R -q
 cardiomesh render "$WORK/lv/lv_hexes.vtu" -o "$OUT/lv_muscle_hexes.png" --clip 0,0,0:0,1,0 --edges $R -q
-cardiomesh run "$HERE/biventricular.yaml" -o "$WORK/biv" -q
+cardiomesh run biventricular -o "$WORK/biv" -q
 cardiomesh render "$WORK/biv/biv_surface.vtp" -o "$OUT/biventricular_tags.png" --view top --edges $R -q
 cardiomesh render "$WORK/biv/biv_sized.vtp" -o "$OUT/biventricular_hhat.png" --color hhat $R -q
 cardiomesh render "$WORK/biv/biv_tets.vtu" -o "$OUT/biventricular_tets.png" --clip 10,0,-15:0,1,0 --edges $R -q
-cardiomesh run "$HERE/two-chambers.yaml" -o "$WORK/two" -q
+cardiomesh run two-chambers -o "$WORK/two" -q
 cardiomesh render "$WORK/two/two_chambers.vtu" -o "$OUT/two_chambers.png" --clip 0,0,0:0,1,0 --edges $R -q
 cardiomesh render "$WORK/two/fluid.vtu" -o "$OUT/two_chambers_fluid.png" --clip 0,0,0:0,1,0 --edges $R -q
-cardiomesh run "$HERE/left-heart.yaml" -o "$WORK/lh" -q
+cardiomesh run left-heart -o "$WORK/lh" -q
 cardiomesh render "$WORK/lh/lv_ar_connected.vtp" -o "$OUT/left_heart_lv_ar.png" --view front --edges $R -q
 cardiomesh render "$WORK/lh/lv_ar_reopened.vtp" -o "$OUT/left_heart_mitral.png" --view left --edges $R -q
 cardiomesh render "$WORK/lh/left_heart.vtp" -o "$OUT/left_heart_surface.png" --view front --edges $R -q

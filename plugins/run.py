@@ -12,14 +12,16 @@ from cardiomesh_cli import Plugin
 
 def run_pipeline_file(spec: str | Path, outdir: str | Path = ".", sets: dict | None = None,
                       force: bool = False) -> list[Path]:
-    """Check and run the pipeline ``spec``; returns the files written into ``outdir``."""
+    """Check and run the pipeline ``spec`` (a file, or a packaged pipeline's name);
+    returns the files written into ``outdir``."""
     from cardiomesh_cli.pipeline import load_pipeline, run_pipeline
 
-    return run_pipeline(load_pipeline(spec, sets or {}), outdir, force=force)
+    return run_pipeline(load_pipeline(spec, sets or {}), outdir, force=force)  # spec: a file or a packaged name
 
 
 def command(
-    pipeline: Annotated[Path, typer.Argument(help="Pipeline file (YAML): vars, then steps of registered commands with their options (see examples/*.yaml).", show_default=False)],
+    pipeline: Annotated[Optional[str], typer.Argument(help="A packaged pipeline's name (lv-muscle, biventricular, left-heart, two-chambers; see --list) or a pipeline file (YAML): vars, then steps of registered commands with their options.", show_default=False)] = None,
+    list_: Annotated[bool, typer.Option("--list", help="List the packaged pipelines (the paper's, Sections 2.4.1 and 3.1-3.3), one line each, and exit.")] = False,
     set_: Annotated[Optional[list[str]], typer.Option("--set", metavar="KEY=VALUE", help="Override a variable of the pipeline's 'vars' section (repeatable), e.g. --set h=1.5 --set data=/path/to/subject.")] = None,
     output: Annotated[Path, typer.Option("--output", "-o", help="Folder the saved outputs (and their .json provenance sidecars) are written to; created if needed.")] = Path("."),
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Check the pipeline and print the plan (steps, inputs, options, files written) without running anything.")] = False,
@@ -29,6 +31,10 @@ def command(
 ):
     """Run a pipeline: a list of cardiomesh commands (built-in or from any
     installed plugin), each with its options, in one process on in-memory meshes.
+
+    The paper's pipelines ship with cardiomesh and run by name on sample
+    geometries (cardiomesh run biventricular -o out; --list shows them); --set
+    replaces their inputs and parameters (see each one's vars with --dry-run).
 
     Each step runs through the real command, so its options, defaults and checks
     are exactly the command line's, and each step's output is validated as the
@@ -45,8 +51,19 @@ def command(
     """
     import json
 
-    from cardiomesh_cli.pipeline import load_pipeline, parse_sets, plan_rows, print_plan, run_pipeline
+    from cardiomesh_cli.errors import InputError
+    from cardiomesh_cli.pipeline import (load_pipeline, packaged_pipelines, parse_sets, pipeline_summary, plan_rows,
+                                         print_plan, run_pipeline)
 
+    if list_:
+        from cardiomesh_cli.console import out_console
+
+        con = out_console()
+        for name, path in packaged_pipelines().items():
+            con.print(f"{name}: {pipeline_summary(path)}", markup=False, soft_wrap=True)
+        return
+    if pipeline is None:
+        raise InputError("no pipeline given", hint="a packaged name (cardiomesh run --list) or a pipeline file")
     pipe = load_pipeline(pipeline, parse_sets(set_))
     if dry_run:
         from cardiomesh_cli.pipeline import _check_parse

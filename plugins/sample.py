@@ -24,7 +24,8 @@ def _epilog() -> str:
 
 
 def sample_surface(name: str, **params):
-    """The sample ``name`` as a tagged Surface (see ``cardiomesh_cli.samples``)."""
+    """The sample ``name`` as a tagged Surface, or VolumeMesh for the volume
+    samples (see ``cardiomesh_cli.samples``)."""
     return generate(name, **params)
 
 
@@ -53,9 +54,13 @@ def command(
     tags_array: Annotated[Optional[str], typer.Option("--tags-array", help="Name of the cell array the tags are written to (default CellEntityIds).")] = None,
     drop_tags: Annotated[bool, typer.Option("--drop-tags", help="Allow writing to a format that cannot store tags (STL, PLY, OBJ, OFF); the tags are lost.")] = False,
 ):
-    """Write a parametric idealised cardiac geometry (closed or open triangle
-    surface in mm, tagged, consistently oriented, manifold, without
-    self-intersections, minimum triangle quality 0.3), deterministically.
+    """Write a sample cardiac geometry, deterministically (the same NAME and
+    options give the same bytes): parametric idealised shapes (closed or open
+    triangle surfaces in mm, tagged, consistently oriented, manifold, without
+    self-intersections, minimum triangle quality 0.3), tagged tetrahedral meshes
+    (lv-tets, biv-tets), a multi-chamber heart whose chambers overlap, and
+    segmentation-like surfaces (seg-*) that carry, on purpose, the defects
+    CT/MR segmentations have (each lists them below).
 
     lv-endo and lv-epi (same parameters) intersect in one closed curve near the
     base: epi − endo is the LV wall.  lv-open and atrium-open face each other
@@ -80,18 +85,28 @@ def command(
     if size is not None:
         params["size"] = size
     resolved = resolve_parameters(name, **params)
-    surf = sample_surface(name, **resolved)
-    # the generator has already checked everything, self-intersections included
-    # (cardiomesh_cli.samples.common._check); here the cheap topological checks again
+    mesh = sample_surface(name, **resolved)
+    save(mesh, output, tags_array=tags_array, drop_tags=drop_tags, require=output_requirements(name),
+         extra={"sample": name, "parameters": resolved})
+
+
+def output_requirements(name: str) -> list[str]:
+    """What ``cardiomesh sample NAME`` checks before it writes: the generator has
+    checked everything already (self-intersections included); here the cheap
+    checks again, less the defects the sample carries on purpose."""
+    smp = SAMPLES[name]
+    if smp.kind == "volume":
+        from cardiomesh_cli.volume import VOLUME_OUTPUT_REQUIREMENTS
+
+        return list(VOLUME_OUTPUT_REQUIREMENTS)
     reqs = ["manifold", "oriented", "no_degenerate", "tags"]
-    if SAMPLES[name].closed:
+    if smp.closed:
         reqs.append("closed")
     reqs.append("outward")  # nesting-aware: the shell's inner sphere faces its centre
-    save(surf, output, tags_array=tags_array, drop_tags=drop_tags, require=reqs,
-         extra={"sample": name, "parameters": resolved})
+    return [r for r in reqs if r not in smp.defects]
 
 
 command.__doc__ = inspect.cleandoc(command.__doc__ or "") + "\n\n" + _epilog()
 
-plugin = Plugin(path="sample", summary="Write a parametric idealised cardiac geometry (LV, BiV, atrium, tube, shell).",
+plugin = Plugin(path="sample", summary="Write a sample geometry: idealised LV/BiV/atrium/heart surfaces, tet meshes, segmentation-like surfaces.",
                 command=command, function=sample_surface, inputs=(), outputs=("output",))

@@ -1,8 +1,12 @@
-"""Shared fixtures: the bundled sample data and an in-process CLI runner."""
+"""Shared fixtures: the sample data (made by cardiomesh itself at the start of the
+session, see ``samplefiles.py``) and an in-process CLI runner."""
 
 from __future__ import annotations
 
 import json
+import shutil
+import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -14,21 +18,37 @@ _hsettings.register_profile("cardiomesh", derandomize=True, deadline=None)
 _hsettings.load_profile("cardiomesh")
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared"
-DATA = SHARED / "data"
+#: the session's sample data: written by ``cardiomesh sample`` when the session starts
+DATA = Path(tempfile.mkdtemp(prefix="cardiomesh-test-data-"))
+#: malformed inputs, written by ``badfiles.make_bad_files`` into DATA/bad
 BAD = DATA / "bad"
+
+
+def pytest_sessionstart(session):
+    from samplefiles import make_sample_files
+
+    t0 = time.perf_counter()
+    make_sample_files(DATA)
+    try:
+        from badfiles import make_bad_files
+    except ImportError:  # pragma: no cover - while the fixture module is being written
+        make_bad_files = None
+    if make_bad_files is not None:
+        make_bad_files(BAD)
+    session.config._cardiomesh_data_seconds = time.perf_counter() - t0
+
+
+def pytest_report_header(config):
+    return f"cardiomesh test data: generated into {DATA}"
+
+
+def pytest_sessionfinish(session, exitstatus):
+    shutil.rmtree(DATA, ignore_errors=True)
 
 
 @pytest.fixture(scope="session")
 def data_dir() -> Path:
-    if not DATA.is_dir():
-        pytest.fail(f"sample data not found at {DATA}")
     return DATA
-
-
-@pytest.fixture(scope="session")
-def manifest(data_dir) -> dict:
-    return json.loads((data_dir / "MANIFEST.json").read_text())
 
 
 class CliResult:

@@ -13,7 +13,7 @@ from cardiomesh_cli.mesh import Surface
 from cardiomesh_cli.rings import extract_rings
 from cardiomesh_cli.validate import failures
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from conftest import DATA  # noqa: E402  (the session's generated sample data)
 CLOSED_OK = ["closed", "manifold", "oriented", "outward", "no_self_intersections", "no_degenerate",
              "no_coincident_vertices"]
 

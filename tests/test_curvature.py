@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from cardiomesh_cli.fields import curvature
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from conftest import DATA  # noqa: E402  (the session's generated sample data)
 
 
 # --------------------------------------------------------------------------- analytic surfaces

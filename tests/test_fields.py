@@ -9,7 +9,7 @@ import pytest
 
 from cardiomesh_cli.fields import curvature, fill_invalid, point_adjacency, tag_points
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from conftest import DATA  # noqa: E402  (the session's generated sample data)
 
 
 def _sphere(r=10.0, nsub=4):

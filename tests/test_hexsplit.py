@@ -17,7 +17,7 @@ from cardiomesh_cli.mesh import VolumeMesh
 from cardiomesh_cli.quality import hex_scaled_jacobian
 from cardiomesh_cli.volume import hex_mesh_problems, hex_volumes, refine_by_splitting, tet_to_hex
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from conftest import DATA  # noqa: E402  (the session's generated sample data)
 
 
 def canon(x):

@@ -229,13 +229,29 @@ steps:
     assert r.returncode == 2 and "unknown option 'fator'" in r.stderr and "factor" in r.stderr
 
 
-def test_example_pipelines_parse(cli):
-    """Every example pipeline file is a valid spec against the installed commands."""
-    from cardiomesh_cli.pipeline import load_pipeline
+def test_packaged_pipelines_parse(cli):
+    """Every packaged pipeline is a valid spec against the installed commands, reads
+    no file (its inputs are samples), and loads by name as by path."""
+    from cardiomesh_cli.pipeline import load_pipeline, packaged_pipelines
 
-    for spec in sorted((ROOT / "examples").glob("*.yaml")):
-        pipe = load_pipeline(spec)
-        assert pipe.saved, spec
+    packaged = packaged_pipelines()
+    assert set(packaged) == {"lv-muscle", "biventricular", "left-heart", "two-chambers"}
+    for name, spec in packaged.items():
+        pipe = load_pipeline(name)
+        assert pipe.saved, name
+        assert pipe.input_files() == [], (name, pipe.input_files())
+        assert [s.id for s in load_pipeline(spec).steps] == [s.id for s in pipe.steps]
+
+
+def test_run_list_and_unknown_name(cli, tmp_path):
+    r = cli("run", "--list")
+    assert r.code == 0
+    lines = r.out.strip().splitlines()
+    assert [ln.split(":")[0] for ln in lines] == ["biventricular", "left-heart", "lv-muscle", "two-chambers"]
+    assert all(len(ln.split(": ", 1)[1]) > 20 for ln in lines)
+    r = cli("run", "no-such-pipeline", "-o", tmp_path / "o")
+    assert r.code == 2 and r.err.count("error:") == 1 and "biventricular" in r.err
+    assert not (tmp_path / "o").exists()
 
 
 # ---------------------------------------------------------------- the paper's pipelines
@@ -269,7 +285,7 @@ def test_paper_biventricular_tagging_and_sizing(cli, tmp_path):
     from cardiomesh_cli.validate import failures
 
     out = tmp_path / "biv"
-    r = cli("run", ROOT / "examples" / "biventricular.yaml", "-o", out)
+    r = cli("run", "biventricular", "-o", out)
     assert r.code == 0, r.err
     src = read_mesh(DATA / "biv_wall.vtp")
     orig = _areas(src)
@@ -325,7 +341,7 @@ def test_paper_two_chambers_mesh_connection(cli, tmp_path):
     from cardiomesh_cli.validate import failures
 
     out = tmp_path / "two"
-    r = cli("run", ROOT / "examples" / "two-chambers.yaml", "-o", out)
+    r = cli("run", "two-chambers", "-o", out)
     assert r.code == 0, r.err
     lv, la, m = (read_mesh(out / n) for n in ("lv_tets.vtu", "la_tets.vtu", "two_chambers.vtu"))
     assert failures(m, ["no_inverted", "conforming", "tagged"]) == []
@@ -404,7 +420,7 @@ def test_paper_left_heart_fluid(cli, tmp_path):
     from cardiomesh_cli.validate import failures
 
     out = tmp_path / "lh"
-    r = cli("run", ROOT / "examples" / "left-heart.yaml", "-o", out)
+    r = cli("run", "left-heart", "-o", out)
     assert r.code == 0, r.err
     surface_ok = ["manifold", "oriented", "no_self_intersections"]
     lv = samples.generate("lv-open", r_short=10, r_long=22, size=1.5)
@@ -516,7 +532,7 @@ def test_paper_single_chamber_muscle_mesh(cli, tmp_path):
     from cardiomesh_cli.validate import failures
 
     out = tmp_path / "lv"
-    r = cli("run", ROOT / "examples" / "lv-muscle.yaml", "-o", out)
+    r = cli("run", "lv-muscle", "-o", out)
     assert r.code == 0, r.err
     wall = read_mesh(out / "lv_wall.vtp")
     assert set(map(int, np.unique(wall.tags))) == {1, 2, 3}

@@ -1,4 +1,5 @@
-"""The README's tour runs as written on the bundled samples (docs never drift)."""
+"""The README's tour runs as written, in an empty folder, on samples that cardiomesh
+makes itself (docs never drift)."""
 
 from __future__ import annotations
 
@@ -8,13 +9,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-from conftest import DATA, ROOT
+from conftest import ROOT
 
 
 def test_readme_tour_runs(tmp_path):
     text = (ROOT / "README.md").read_text()
     block = re.search(r"<!-- tour:start -->\s*```bash\n(.*?)```\s*<!-- tour:end -->", text, re.S).group(1)
-    block = block.replace("D=../shared/data", f"D={DATA}").replace("examples/", f"{ROOT}/examples/")
+    assert "shared/" not in block and "$D" not in block  # the tour needs nothing beside the repository
     env = dict(os.environ)
     env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
     r = subprocess.run(["bash", "-euo", "pipefail", "-c", block], cwd=tmp_path, env=env,

@@ -12,7 +12,7 @@ from cardiomesh_cli.cli import main
 from cardiomesh_cli.io import read_mesh, write_mesh
 from cardiomesh_cli.volume import element_sizes, refine_mesh, refinement_size, tet_mesh_problems, tetmesh, unique_rows
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from conftest import DATA  # noqa: E402  (the session's generated sample data)
 P0 = np.array([9.0, 10.0, 0.0])  # a point inside the LV wall
 
 

@@ -11,7 +11,7 @@ from cardiomesh_cli.remesh import remesh_surface
 from cardiomesh_cli.rings import extract_rings
 from cardiomesh_cli.validate import failures
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from conftest import DATA  # noqa: E402  (the session's generated sample data)
 
 
 @pytest.fixture(scope="module")

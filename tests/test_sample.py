@@ -19,7 +19,7 @@ from cardiomesh_cli.quality import triangle_quality
 from cardiomesh_cli.rings import extract_rings
 from cardiomesh_cli.validate import failures
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from conftest import DATA  # noqa: E402  (the session's generated sample data)
 
 EXPECTED = {  # name: (closed, tags, number of boundary rings)
     "lv-wall": (True, {5, 6, 7}, 0),

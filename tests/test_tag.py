@@ -16,7 +16,7 @@ from cardiomesh_cli.quality import triangle_quality
 from cardiomesh_cli.tagging import (clip_array, connectivity, constant, draw_region, harmonic_array, simple_array,
                                     tag_border_curves)
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from conftest import DATA  # noqa: E402  (the session's generated sample data)
 
 
 def run(*args):

@@ -16,7 +16,7 @@ from cardiomesh_cli.quality import hex_scaled_jacobian
 from cardiomesh_cli.volume import (hex_faces, hex_mesh_problems, hex_topology, hex_topology_problems, hex_volumes,
                                    tethex, unique_rows)
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from conftest import DATA  # noqa: E402  (the session's generated sample data)
 UNIT = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
 
 

@@ -15,7 +15,7 @@ from cardiomesh_cli.mesh import Surface
 from cardiomesh_cli.quality import tet_quality
 from cardiomesh_cli.volume import compare_tag_areas, tet_mesh_problems, tetmesh, unique_rows
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from conftest import DATA  # noqa: E402  (the session's generated sample data)
 
 
 @pytest.fixture(scope="module")

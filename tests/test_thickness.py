@@ -10,7 +10,7 @@ import pytest
 from cardiomesh_cli.fields import surface_thickness, thicken_points, thickness_from_distances
 from cardiomesh_cli.mesh import Surface
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+from conftest import DATA  # noqa: E402  (the session's generated sample data)
 INNER, OUTER = 1, 2
 
 

@@ -17,9 +17,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
-from .common import (BIV_BASE, BIV_EPI, BIV_LV_ENDO, BIV_RV_ENDO, ENDO_CAP, EPI_CAP, LV_BASE, LV_ENDO, LV_EPI,
-                     MIN_QUALITY, SHELL_INNER, SHELL_OUTER, Sample)
-from .parametric import atrium_open, biv_wall, cubed_sphere, lv_endo, lv_epi, lv_open, lv_wall, shell, tube
+from .common import (BIV_BASE, BIV_EPI, BIV_LV_CAP, BIV_LV_ENDO, BIV_MYOCARDIUM, BIV_RV_CAP, BIV_RV_ENDO, ENDO_CAP,
+                     EPI_CAP, HEART_AORTA, HEART_LA, HEART_LV, HEART_LV_MYO, HEART_PA, HEART_RA, HEART_RV, LV_BASE,
+                     LV_ENDO, LV_EPI, LV_MYOCARDIUM, MIN_QUALITY, SHELL_INNER, SHELL_OUTER, Sample)
+from .parametric import (atrium_open, biv_epi, biv_lv_endo, biv_rv_endo, biv_tets, biv_wall, cubed_sphere, heart,
+                         lv_endo, lv_endo_open, lv_epi, lv_open, lv_tets, lv_wall, shell, tube)
 from .segmentation import SEGMENTATION_PARAMETER_HELP, SEGMENTATION_SAMPLES
 
 # ------------------------------------------------------------------ registry
@@ -51,12 +53,28 @@ SAMPLES: dict[str, Sample] = {s.name: s for s in [
            True, {LV_ENDO: "ENDO", ENDO_CAP: "endo cap"}),
     Sample("lv-epi", lv_epi, "closed LV epicardium with a flat base cap (pair with lv-endo)", True,
            {LV_EPI: "EPI", EPI_CAP: "epi cap"}),
+    Sample("lv-endo-open", lv_endo_open, "open LV endocardium: lv-wall's ENDO triangles, one ring at the base",
+           False, {LV_ENDO: "ENDO"}),
+    Sample("lv-tets", lv_tets, "tetrahedral LV myocardium (lv-wall meshed conformingly, its triangles kept)", True,
+           {LV_BASE: "BASE", LV_ENDO: "ENDO", LV_EPI: "EPI", LV_MYOCARDIUM: "MYOCARDIUM"}, kind="volume"),
     Sample("lv-open", lv_open, "open LV endocardium, one ring at the base (pair with atrium-open)", False,
            {1: "LV"}),
     Sample("atrium-open", atrium_open, "open atrium facing lv-open across a gap, tilted (pair with lv-open)",
            False, {2: "atrium"}),
     Sample("biv-wall", biv_wall, "biventricular wall (apex -z, base z = base_z)", True,
            {BIV_EPI: "EPI", BIV_BASE: "BASE", BIV_LV_ENDO: "LV endo", BIV_RV_ENDO: "RV endo"}),
+    Sample("biv-epi", biv_epi, "closed biventricular epicardium with a flat base cap (biv-wall's envelope)", True,
+           {BIV_EPI: "EPI", EPI_CAP: "base cap"}),
+    Sample("biv-lv-endo", biv_lv_endo, "closed LV cavity of biv-wall with a flat base cap", True,
+           {BIV_LV_ENDO: "LV endo", BIV_LV_CAP: "LV cap"}),
+    Sample("biv-rv-endo", biv_rv_endo, "closed RV cavity of biv-wall with a crescent-shaped base cap", True,
+           {BIV_RV_ENDO: "RV endo", BIV_RV_CAP: "RV cap"}),
+    Sample("biv-tets", biv_tets, "tetrahedral biventricular myocardium (biv-wall meshed conformingly)", True,
+           {BIV_EPI: "EPI", BIV_BASE: "BASE", BIV_LV_ENDO: "LV endo", BIV_RV_ENDO: "RV endo",
+            BIV_MYOCARDIUM: "MYOCARDIUM"}, kind="volume"),
+    Sample("heart", heart, "multi-chamber heart: seven closed chamber and vessel surfaces that touch and overlap",
+           True, {HEART_LV_MYO: "LV myocardium", HEART_LA: "LA", HEART_LV: "LV", HEART_RA: "RA", HEART_RV: "RV",
+                  HEART_AORTA: "aorta", HEART_PA: "pulmonary artery"}, defects=("no_self_intersections",)),
     Sample("tube", tube, "open tube (aortic root) along z, two rings", False, {1: "wall"}),
     Sample("shell", shell, "thick spherical shell, two components (inner normals inward)", True,
            {SHELL_INNER: "internal", SHELL_OUTER: "external"}),
@@ -69,7 +87,10 @@ def describe(name: str) -> str:
     smp = SAMPLES[name]
     params = ", ".join(f"{k}={v}" for k, v in smp.parameters().items())
     tags = ", ".join(f"{k} {v}" for k, v in smp.tags.items())
-    return f"{name}: {smp.summary}; {'closed' if smp.closed else 'open'}; tags {tags}; parameters {params}"
+    kind = "" if smp.kind == "surface" else f"{smp.kind} mesh; "
+    defects = f"defects on purpose: {', '.join(smp.defects)}; " if smp.defects else ""
+    return (f"{name}: {smp.summary}; {kind}{'closed' if smp.closed else 'open'}; tags {tags}; {defects}"
+            f"parameters {params}")
 
 
 def resolve_parameters(name: str, **params) -> dict[str, float | int]:
@@ -105,4 +126,5 @@ def generate(name: str, **params) -> Surface:
 
 
 __all__ = ["SAMPLES", "Sample", "generate", "resolve_parameters", "describe", "lv_wall", "lv_endo", "lv_epi", "lv_open",
-           "atrium_open", "biv_wall", "tube", "shell", "cubed_sphere", "MIN_QUALITY"]
+           "lv_endo_open", "lv_tets", "atrium_open", "biv_wall", "biv_epi", "biv_lv_endo", "biv_rv_endo", "biv_tets",
+           "heart", "tube", "shell", "cubed_sphere", "MIN_QUALITY"]

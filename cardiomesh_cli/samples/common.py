@@ -17,8 +17,11 @@ from ..mesh import Surface
 MIN_QUALITY = 0.3
 
 # tags (as the sample data)
-LV_BASE, LV_ENDO, LV_EPI = 5, 6, 7
-ENDO_CAP, EPI_CAP = 101, 102
+LV_BASE, LV_ENDO, LV_EPI, LV_MYOCARDIUM = 5, 6, 7, 8
+ENDO_CAP, EPI_CAP, BIV_LV_CAP, BIV_RV_CAP = 101, 102, 103, 104
+BIV_MYOCARDIUM = 100
+# the multi-chamber heart (the MMWHS label order: 1 LV myocardium, 2 LA, 3 LV, 4 RA, 5 RV, 6 aorta, 7 PA)
+HEART_LV_MYO, HEART_LA, HEART_LV, HEART_RA, HEART_RV, HEART_AORTA, HEART_PA = 1, 2, 3, 4, 5, 6, 7
 BIV_EPI, BIV_BASE, BIV_LV_ENDO, BIV_RV_ENDO = 1, 2, 3, 4
 SHELL_INNER, SHELL_OUTER = 1, 2
 
@@ -209,11 +212,14 @@ def _orient(s: Surface, inward_components: Callable[[np.ndarray], bool] | None =
 
 # ----------------------------------------------------------------- checking
 
-def _check(s: Surface, name: str, closed: bool, outward: bool = True) -> Surface:
+def _check(s: Surface, name: str, closed: bool, outward: bool = True, defects: tuple[str, ...] = ()) -> Surface:
+    """Every default check (and ``closed`` where promised) except the ``defects``
+    the sample carries on purpose; minimum triangle quality :data:`MIN_QUALITY`."""
     from ..quality import triangle_quality
     from ..validate import DEFAULT_CHECK, failures
 
-    reqs = [r for r in DEFAULT_CHECK if r != "no_inverted" and (outward or r != "outward")] + ["tags"]
+    reqs = [r for r in DEFAULT_CHECK
+            if r != "no_inverted" and (outward or r != "outward") and r not in defects] + ["tags"]
     if closed:
         reqs.append("closed")
     probs = failures(s, reqs)

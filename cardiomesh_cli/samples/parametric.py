@@ -27,7 +27,9 @@ import numpy as np
 
 from ..errors import InputError, MeshError
 from ..mesh import Surface
-from .common import (BIV_BASE, BIV_EPI, BIV_LV_ENDO, BIV_RV_ENDO, ENDO_CAP, EPI_CAP, LV_BASE, LV_ENDO, LV_EPI,
+from .common import (BIV_BASE, BIV_EPI, BIV_LV_CAP, BIV_LV_ENDO, BIV_MYOCARDIUM, BIV_RV_CAP, BIV_RV_ENDO, ENDO_CAP,
+                     EPI_CAP, HEART_AORTA, HEART_LA, HEART_LV, HEART_LV_MYO, HEART_PA, HEART_RA, HEART_RV, LV_BASE,
+                     LV_ENDO, LV_EPI, LV_MYOCARDIUM,
                      SHELL_INNER, SHELL_OUTER, _check, _closest, _ell_level, _extract, _generate, _gmsh_model,
                      _orient, _positive, _ellipsoid, _halfspace_box)
 
@@ -185,15 +187,9 @@ def atrium_open(size: float = 1.5, r_short: float = 7.0, r_long: float = 14.0, c
 
 # ----------------------------------------------------------------------- BiV
 
-def biv_wall(size: float = 3.0, base_z: float = 12.0, lv_radius_x: float = 25.0, lv_radius_y: float = 24.0,
-             lv_radius_z: float = 50.0, lv_wall_thickness: float = 6.0, rv_offset_x: float = 12.0,
-             rv_radius_x: float = 35.0, rv_radius_y: float = 26.0, rv_radius_z: float = 47.0,
-             rv_wall_thickness: float = 3.5) -> Surface:
-    """Biventricular wall, closed (long axis z, apex −z, base plane z = base_z):
-    (LV epi ∪ RV epi) − LV endo − (RV endo − LV epi); radii are the epicardial
-    ones, the endocardia are thinner by the wall thicknesses.  Tags 1 EPI, 2 BASE,
-    3 LV endocardium, 4 RV endocardium (septal side included)."""
-    name = "biv-wall"
+def _biv_geometry(name, size, base_z, lv_radius_x, lv_radius_y, lv_radius_z, lv_wall_thickness, rv_offset_x,
+                  rv_radius_x, rv_radius_y, rv_radius_z, rv_wall_thickness):
+    """Checked radii and centres of the four ellipsoids of the BiV samples."""
     _positive(name, size=size, lv_radius_x=lv_radius_x, lv_radius_y=lv_radius_y, lv_radius_z=lv_radius_z,
               lv_wall_thickness=lv_wall_thickness, rv_radius_x=rv_radius_x, rv_radius_y=rv_radius_y,
               rv_radius_z=rv_radius_z, rv_wall_thickness=rv_wall_thickness)
@@ -205,8 +201,21 @@ def biv_wall(size: float = 3.0, base_z: float = 12.0, lv_radius_x: float = 25.0,
         raise InputError(f"sample {name}: a wall thickness is not smaller than the radii")
     if not (-lv_endo_r[2] < base_z < lv_endo_r[2] and -rv_endo_r[2] < base_z < rv_endo_r[2]):
         raise InputError(f"sample {name}: base_z {base_z} must cut both endocardia")
-    lv_c = (0.0, 0.0, 0.0)
-    rv_c = (float(rv_offset_x), 0.0, 0.0)
+    return lv_epi_r, rv_epi_r, lv_endo_r, rv_endo_r, (0.0, 0.0, 0.0), (float(rv_offset_x), 0.0, 0.0)
+
+
+def biv_wall(size: float = 3.0, base_z: float = 12.0, lv_radius_x: float = 25.0, lv_radius_y: float = 24.0,
+             lv_radius_z: float = 50.0, lv_wall_thickness: float = 6.0, rv_offset_x: float = 12.0,
+             rv_radius_x: float = 35.0, rv_radius_y: float = 26.0, rv_radius_z: float = 47.0,
+             rv_wall_thickness: float = 3.5) -> Surface:
+    """Biventricular wall, closed (long axis z, apex −z, base plane z = base_z):
+    (LV epi ∪ RV epi) − LV endo − (RV endo − LV epi); radii are the epicardial
+    ones, the endocardia are thinner by the wall thicknesses.  Tags 1 EPI, 2 BASE,
+    3 LV endocardium, 4 RV endocardium (septal side included)."""
+    name = "biv-wall"
+    lv_epi_r, rv_epi_r, lv_endo_r, rv_endo_r, lv_c, rv_c = _biv_geometry(
+        name, size, base_z, lv_radius_x, lv_radius_y, lv_radius_z, lv_wall_thickness, rv_offset_x,
+        rv_radius_x, rv_radius_y, rv_radius_z, rv_wall_thickness)
     with _gmsh_model(name, size) as gmsh:
         occ = gmsh.model.occ
         lv_epi = _ellipsoid(occ, lv_c, lv_epi_r, 2)
@@ -234,6 +243,168 @@ def biv_wall(size: float = 3.0, base_z: float = 12.0, lv_radius_x: float = 25.0,
             return t
         s = _extract(gmsh, classify)
     return _check(_orient(s), name, closed=True)
+
+
+_BIV_DEFAULTS = dict(size=3.0, base_z=12.0, lv_radius_x=25.0, lv_radius_y=24.0, lv_radius_z=50.0,
+                     lv_wall_thickness=6.0, rv_offset_x=12.0, rv_radius_x=35.0, rv_radius_y=26.0,
+                     rv_radius_z=47.0, rv_wall_thickness=3.5)
+
+
+def _biv_closed(which: str, size, base_z, lv_radius_x, lv_radius_y, lv_radius_z, lv_wall_thickness, rv_offset_x,
+                rv_radius_x, rv_radius_y, rv_radius_z, rv_wall_thickness) -> Surface:
+    """One closed surface of biv-wall's three: the epicardial envelope (LV epi ∪ RV
+    epi), the LV cavity (LV endo) or the RV cavity (RV endo − LV epi), each cut at
+    the base plane and closed there by a flat cap.  Normals out of the enclosed
+    volume."""
+    name = f"biv-{which}"
+    lv_epi_r, rv_epi_r, lv_endo_r, rv_endo_r, lv_c, rv_c = _biv_geometry(
+        name, size, base_z, lv_radius_x, lv_radius_y, lv_radius_z, lv_wall_thickness, rv_offset_x,
+        rv_radius_x, rv_radius_y, rv_radius_z, rv_wall_thickness)
+    body, cap = {"epi": (BIV_EPI, EPI_CAP), "lv-endo": (BIV_LV_ENDO, BIV_LV_CAP),
+                 "rv-endo": (BIV_RV_ENDO, BIV_RV_CAP)}[which]
+    with _gmsh_model(name, size) as gmsh:
+        occ = gmsh.model.occ
+        if which == "epi":
+            solid, _ = occ.fuse([(3, _ellipsoid(occ, lv_c, lv_epi_r, 2))], [(3, _ellipsoid(occ, rv_c, rv_epi_r, 2))])
+        elif which == "lv-endo":
+            solid = [(3, _ellipsoid(occ, lv_c, lv_endo_r, 2))]
+        else:
+            solid, _ = occ.cut([(3, _ellipsoid(occ, rv_c, rv_endo_r, 2))], [(3, _ellipsoid(occ, lv_c, lv_epi_r, 2))])
+        big = 4 * float(max(lv_epi_r.max(), rv_epi_r.max()) + abs(rv_offset_x))
+        occ.cut(solid, [(3, _halfspace_box(occ, 2, base_z, False, big))])
+        occ.synchronize()
+        _generate(gmsh)
+
+        def classify(p):
+            return cap if np.abs(p[:, 2] - base_z).max() < 1e-6 * big else body
+        s = _extract(gmsh, classify)
+    return _check(_orient(s), name, closed=True)
+
+
+def biv_epi(size: float = 3.0, base_z: float = 12.0, lv_radius_x: float = 25.0, lv_radius_y: float = 24.0,
+            lv_radius_z: float = 50.0, lv_wall_thickness: float = 6.0, rv_offset_x: float = 12.0,
+            rv_radius_x: float = 35.0, rv_radius_y: float = 26.0, rv_radius_z: float = 47.0,
+            rv_wall_thickness: float = 3.5) -> Surface:
+    """Closed biventricular epicardium (LV epi ∪ RV epi below the base): tags 1 EPI,
+    102 base cap; the same parameters as biv-wall (biv-wall = biv-epi − biv-lv-endo − biv-rv-endo)."""
+    return _biv_closed("epi", **{k: v for k, v in locals().items()})
+
+
+def biv_lv_endo(size: float = 3.0, base_z: float = 12.0, lv_radius_x: float = 25.0, lv_radius_y: float = 24.0,
+                lv_radius_z: float = 50.0, lv_wall_thickness: float = 6.0, rv_offset_x: float = 12.0,
+                rv_radius_x: float = 35.0, rv_radius_y: float = 26.0, rv_radius_z: float = 47.0,
+                rv_wall_thickness: float = 3.5) -> Surface:
+    """Closed LV cavity of biv-wall: tags 3 LV endocardium, 103 LV base cap."""
+    return _biv_closed("lv-endo", **{k: v for k, v in locals().items()})
+
+
+def biv_rv_endo(size: float = 3.0, base_z: float = 12.0, lv_radius_x: float = 25.0, lv_radius_y: float = 24.0,
+                lv_radius_z: float = 50.0, lv_wall_thickness: float = 6.0, rv_offset_x: float = 12.0,
+                rv_radius_x: float = 35.0, rv_radius_y: float = 26.0, rv_radius_z: float = 47.0,
+                rv_wall_thickness: float = 3.5) -> Surface:
+    """Closed RV cavity of biv-wall (crescent-shaped base cap): tags 4 RV endocardium, 104 RV base cap."""
+    return _biv_closed("rv-endo", **{k: v for k, v in locals().items()})
+
+
+def lv_endo_open(size: float = 2.5, r_endo_short: float = 8.0, r_endo_long: float = 20.0,
+                 r_epi_short: float = 12.0, r_epi_long: float = 24.0, base: float = -6.0) -> Surface:
+    """The ENDO triangles (tag 6) of lv-wall with the same parameters: an open LV
+    endocardium with one ring at x = base, its vertices exactly lv-wall's; normals
+    out of the blood pool."""
+    w = lv_wall(size, r_endo_short, r_endo_long, r_epi_short, r_epi_long, base)
+    tris = w.triangles[w.tags == LV_ENDO]
+    used, inv = np.unique(tris, return_inverse=True)
+    s = Surface(w.points[used], inv.reshape(-1, 3), np.full(len(tris), LV_ENDO, np.int32))
+    return _check(_orient(s), "lv-endo-open", closed=False)
+
+
+def _volume_sample(name: str, wall: Surface, size: float, volume_tag: int):
+    """Conforming tetrahedra (gmsh, one thread: deterministic) of a closed sample
+    wall: the wall's triangles and tags kept exactly on the boundary."""
+    from ..volume import ensure_volume_ok, tetmesh
+
+    m, _, _ = tetmesh(wall, size, None, "conforming", volume_tag, threads=1)
+    ensure_volume_ok(m)
+    m.field_data["sample"] = name
+    return m
+
+
+def lv_tets(size: float = 2.5, r_endo_short: float = 8.0, r_endo_long: float = 20.0,
+            r_epi_short: float = 12.0, r_epi_long: float = 24.0, base: float = -6.0):
+    """Tetrahedral LV myocardium: lv-wall meshed conformingly; tetrahedra tag 8
+    MYOCARDIUM, boundary triangles 5 BASE, 6 ENDO, 7 EPI (lv-wall's, exactly)."""
+    wall = lv_wall(size, r_endo_short, r_endo_long, r_epi_short, r_epi_long, base)
+    return _volume_sample("lv-tets", wall, size, LV_MYOCARDIUM)
+
+
+def biv_tets(size: float = 3.0, base_z: float = 12.0, lv_radius_x: float = 25.0, lv_radius_y: float = 24.0,
+             lv_radius_z: float = 50.0, lv_wall_thickness: float = 6.0, rv_offset_x: float = 12.0,
+             rv_radius_x: float = 35.0, rv_radius_y: float = 26.0, rv_radius_z: float = 47.0,
+             rv_wall_thickness: float = 3.5):
+    """Tetrahedral biventricular myocardium: biv-wall meshed conformingly;
+    tetrahedra tag 100, boundary triangles 1 EPI, 2 BASE, 3 LV endo, 4 RV endo."""
+    wall = biv_wall(**{k: v for k, v in locals().items()})
+    return _volume_sample("biv-tets", wall, size, BIV_MYOCARDIUM)
+
+
+def heart(size: float = 3.0) -> Surface:
+    """Multi-chamber heart as template meshes give it: seven separate closed surfaces
+    that touch and overlap (as in whole-heart atlases), tagged in the MMWHS label
+    order 1 LV myocardium (a truncated thick shell, open at the base like a
+    segmented wall, closed there by its base annulus), 2 LA, 3 LV blood pool, 4 RA,
+    5 RV blood pool, 6 ascending aorta, 7 pulmonary artery.  Long axis z, apex at
+    −z, base near z = 0.  Each surface is closed, manifold and outward; the structures intersect one
+    another, so the sample fails the self-intersection check on purpose."""
+    _positive("heart", size=size)
+    rot = np.radians
+    parts = [  # tag, kind, centre, radii / (radius, length), rotation about x (deg)
+        (HEART_LV, "ellipsoid", (0.0, 0.0, -35.0), (19.5, 19.5, 40.0), 0.0),
+        (HEART_RV, "ellipsoid", (24.0, -4.0, -30.0), (15.0, 22.0, 36.0), 0.0),
+        (HEART_LA, "ellipsoid", (-6.0, 8.0, 16.0), (20.0, 17.0, 15.0), 0.0),
+        (HEART_RA, "ellipsoid", (30.0, 8.0, 12.0), (17.0, 16.0, 18.0), 0.0),
+        (HEART_AORTA, "cylinder", (2.0, -8.0, 0.0), (12.0, 55.0), -12.0),
+        (HEART_PA, "cylinder", (22.0, -22.0, 0.0), (11.0, 45.0), -25.0),
+    ]
+    with _gmsh_model("heart", size) as gmsh:
+        occ = gmsh.model.occ
+        owner = {}
+        for tag, kind, c, r, tilt in parts:
+            if kind == "ellipsoid":
+                v = _ellipsoid(occ, c, r, 2)
+            else:
+                v = occ.addCylinder(c[0], c[1], c[2], 0.0, 0.0, r[1], r[0])
+                if tilt:
+                    occ.rotate([(3, v)], *c, 1.0, 0.0, 0.0, rot(tilt))
+            owner[v] = tag
+        myo_epi = _ellipsoid(occ, (0.0, 0.0, -35.0), (26.0, 26.0, 46.0), 2)
+        myo_endo = _ellipsoid(occ, (0.0, 0.0, -35.0), (19.0, 19.0, 39.0), 2)
+        myo, _ = occ.cut([(3, myo_epi)], [(3, myo_endo)])
+        box = _halfspace_box(occ, 2, -8.0, False, 200.0)
+        myo, _ = occ.cut(myo, [(3, box)])
+        for _, v in myo:
+            owner[v] = HEART_LV_MYO
+        occ.synchronize()
+        face_tag = {}
+        for v, tag in owner.items():
+            for _, f in gmsh.model.getBoundary([(3, v)], oriented=False):
+                face_tag[abs(f)] = tag
+        _generate(gmsh)
+        node_tags, coords, _ = gmsh.model.mesh.getNodes()
+        coords = np.asarray(coords, np.float64).reshape(-1, 3)
+        node_tags = np.asarray(node_tags, np.int64)
+        index = np.full(int(node_tags.max()) + 1, -1, np.int64)
+        index[node_tags] = np.arange(len(node_tags))
+        tris, tags = [], []
+        for _, ent in sorted(gmsh.model.getEntities(2)):
+            types, _, enodes = gmsh.model.mesh.getElements(2, ent)
+            for t, en in zip(types, enodes):
+                if t == 2 and len(en):
+                    tris.append(index[np.asarray(en, np.int64)].reshape(-1, 3))
+                    tags.append(np.full(len(tris[-1]), face_tag[ent], np.int32))
+    t = np.vstack(tris)
+    used, inv = np.unique(t, return_inverse=True)
+    s = Surface(coords[used], inv.reshape(-1, 3), np.concatenate(tags))
+    return _check(_orient(s), "heart", closed=True, defects=("no_self_intersections",))
 
 
 # ---------------------------------------------------------------- tube, shell

@@ -19,7 +19,7 @@
 #   conforming fluid mesh (volume tag 10).
 # Tags: 1 LV, 2 LA, 3 LV-AR band, 4 AR, 5 mitral band (LV-LA), 6 aortic outlet.
 #
-#   cardiomesh run examples/left-heart.yaml -o out/left-heart --set size=0.8
+#   cardiomesh run left-heart -o out/left-heart --set size=0.8
 # (size 1.0: 31.7k tetrahedra in 2.7 s; 0.5: 245k in 17 s, on 2 cores)
 name: left-heart
 description: LV + aortic root surface-connection, mitral orifice reopened by a signed-distance clip, atrium connected, fluid tetrahedral mesh

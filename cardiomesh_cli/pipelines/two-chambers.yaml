@@ -12,7 +12,7 @@
 # Result volume tags: 8 ventricle, 9 atrium, 10 connecting ring of tissue;
 # then the conforming fluid mesh of the blood pool inside (volume tag 20).
 #
-#   cardiomesh run examples/two-chambers.yaml -o out/two --set size=1.5
+#   cardiomesh run two-chambers -o out/two --set size=1.5
 name: two-chambers
 description: two single-chamber muscle meshes joined by mesh-connection (conforming, three volume tags), and the conforming fluid mesh of their inner surfaces
 vars:

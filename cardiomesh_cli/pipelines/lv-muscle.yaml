@@ -10,7 +10,7 @@
 # through the epicardium's base cap, as segmentations deliver them), with a
 # thinner equator (3 mm) than apex (4 mm) so the thickening has work to do.
 #
-#   cardiomesh run examples/lv-muscle.yaml -o out/lv --set min_thickness=3.8
+#   cardiomesh run lv-muscle -o out/lv --set min_thickness=3.8
 name: lv-muscle
 description: boolean-connection, thickness, thickening, size from thickness, remesh, tetmesh, tethex
 vars:

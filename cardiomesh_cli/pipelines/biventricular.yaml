@@ -3,21 +3,22 @@
 # Saved: biv_sized.vtp (tags and size fields on the input triangles),
 # biv_surface.vtp (remeshed to hhat), biv_tets.vtu (the tetrahedral myocardium).
 #
-# The sample wall (biv_wall.vtp) plays the segmented surface: its tags are
-# replaced by a single one, and the valve rings of the paper (taken there from
-# the valve CAD files) are the two annuli between the base and each endocardium
-# of the original file.  Tags of the result:
+# The biv-wall sample plays the segmented surface (pass your own with
+# --set input=FILE, and the file whose tag borders are the valve rings with
+# --set rings_from=FILE): its tags are replaced by a single one, and the valve
+# rings of the paper (taken there from the valve CAD files) are the two annuli
+# between the base and each endocardium of the sample.  Tags of the result:
 #   11 mitral annulus band, 12 tricuspid annulus band (|d| <= sigma from the ring),
 #   then by connectivity of the rest: 1 epicardium + base, 21/22 the two endocardia.
 #
-#   cardiomesh run examples/biventricular.yaml -o out/biv
-#   cardiomesh run examples/biventricular.yaml --set input=my_biv.vtp --set sigma=1.5 -o out/x
+#   cardiomesh run biventricular -o out/biv
+#   cardiomesh run biventricular --set input=my_biv.vtp --set sigma=1.5 -o out/x
 name: biventricular
 description: valve-ring distances, clip-array, connectivity, per-tag mesh sizes, smoothing, remesh, tetmesh
 vars:
-  data: ${spec_dir}/../../shared/data
-  input: ${data}/biv_wall.vtp
-  rings_from: ${data}/biv_wall.vtp
+  input: "@biv"        # the surface to tag: the sample below, or a file (--set input=my_biv.vtp)
+  rings_from: "@biv"   # the surface whose tag borders 3|2 and 4|2 are the valve rings
+  biv_size: 3.0        # edge length of the biv-wall sample (mm)
   sigma: 1.0           # annulus half-width (mm), the paper's 1 mm
   h_annulus: 0.75      # constant size on the annuli (mm): two elements across
   thick_alpha: 0.5     # size from thickness: h = 0.5 tau clipped to [0.5, 3] mm
@@ -29,6 +30,12 @@ vars:
   threads: 1           # tetmesh threads (0 = all cores)
   smooth: 20           # smoothing passes of h
 steps:
+  # the input: the idealised biventricular wall (tags 1 EPI, 2 BASE, 3 LV endo, 4 RV endo)
+  - id: biv
+    run: sample
+    in: biv-wall
+    with: {size: "${biv_size}"}
+    ext: .vtp
   # the valve rings (reference data) and the untagged surface
   - id: mv_ring
     run: rings
