@@ -15,7 +15,7 @@ from conftest import ROOT
 def test_readme_tour_runs(tmp_path):
     text = (ROOT / "README.md").read_text()
     block = re.search(r"<!-- tour:start -->\s*```bash\n(.*?)```\s*<!-- tour:end -->", text, re.S).group(1)
-    assert "shared/" not in block and "$D" not in block  # the tour needs nothing beside the repository
+    assert "../" not in block and "$D" not in block  # the tour reads nothing beside the repository
     env = dict(os.environ)
     env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
     r = subprocess.run(["bash", "-euo", "pipefail", "-c", block], cwd=tmp_path, env=env,
