@@ -128,9 +128,15 @@ def test_clip_only_and_band_only(pair):
 def test_coplanar_caps_exit_2_explaining(tmp_path, capsys):
     from cardiomesh_cli.cli import main
 
+    from cardiomesh_cli.io import write_mesh
+    from cardiomesh_cli.samples import generate
+
+    # an endocardium closed in the epicardium's base plane (x = -6): the caps are coplanar
+    endo = tmp_path / "endo_coplanar.vtp"
+    write_mesh(generate("lv-epi", r_epi_short=8, r_epi_long=20, r_endo_short=7, r_endo_long=19), endo)
     out = tmp_path / "o.vtp"
     rc = main(["connect", "boolean", str(DATA / "lv_ellipsoid_epi_closed.vtp"),
-               str(DATA / "lv_ellipsoid_endo_closed.vtp"), "--op", "difference",
+               str(endo), "--op", "difference",
                "--clip-distance", "1", "--size", "1", "-o", str(out)])
     assert rc == 2
     err = capsys.readouterr().err

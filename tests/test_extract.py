@@ -15,7 +15,8 @@ def test_extract_boundary_tags_from_volume(cli, tmp_path):
     r = cli("extract", DATA / "lv_ellipsoid_wall.mesh", "-o", out, "--tags", "6")
     assert r.code == 0, r.err
     s = read_mesh(out)
-    assert s.n_cells == 778 and set(np.unique(s.tags)) == {6}
+    wall = read_mesh(DATA / "lv_ellipsoid_wall.vtp")  # the .mesh's boundary triangles are exactly these
+    assert s.n_cells == int((wall.tags == 6).sum()) and set(np.unique(s.tags)) == {6}
     assert len(np.unique(s.triangles)) == s.n_points  # compacted
     ref = read_mesh(DATA / "lv_ellipsoid_endo_open.vtp")
     from cardiomesh_cli.topology import triangle_areas
@@ -28,7 +29,10 @@ def test_extract_region_boundary_is_closed_and_keeps_face_tags(cli, tmp_path):
     assert r.code == 0, r.err
     s = read_mesh(out)
     assert failures(s, ["closed", "manifold", "outward"]) == []
-    assert {int(t): int(c) for t, c in zip(*np.unique(s.tags, return_counts=True))} == {5: 100, 6: 778, 7: 1296}
+    wall = read_mesh(DATA / "lv_ellipsoid_wall.vtp")
+    counts = {int(t): int(c) for t, c in zip(*np.unique(wall.tags, return_counts=True))}
+    assert {int(t): int(c) for t, c in zip(*np.unique(s.tags, return_counts=True))} == counts
+    assert set(counts) == {5, 6, 7}
 
 
 def test_extract_bad_input(cli, tmp_path):
@@ -44,4 +48,6 @@ def test_exclude_tags_reopens_a_cap(cli, tmp_path):
     r = cli("extract", DATA / "lv_ellipsoid_endo_closed.vtp", "-o", out, "--exclude-tags", "101")
     assert r.code == 0, r.err
     d = cli("info", out, "--json").json()
-    assert [t["tag"] for t in d["tags"]] == [6] and len(d["rings"]) == 1 and d["rings"][0]["points"] == 20
+    src = read_mesh(DATA / "lv_ellipsoid_endo_closed.vtp")
+    rim = np.intersect1d(src.triangles[src.tags == 6], src.triangles[src.tags == 101])  # the cap's border
+    assert [t["tag"] for t in d["tags"]] == [6] and len(d["rings"]) == 1 and d["rings"][0]["points"] == len(rim)

@@ -101,7 +101,7 @@ def test_cli_curvature(cli, tmp_path):
             "--name", "curv", "-o", out)
     assert r.code == 0, r.err
     s = read_mesh(out)
-    assert s.point_data["curv"].min() >= 0 and s.n_cells == 864
+    assert s.point_data["curv"].min() >= 0 and s.n_cells == read_mesh(DATA / "lv_ellipsoid_endo_closed.vtp").n_cells
     assert s.has_tags
     bad = tmp_path / "bad.vtp"
     r = cli("curvature", DATA / "lv_ellipsoid_endo_closed.vtp", "--kind", "shape", "-o", bad)

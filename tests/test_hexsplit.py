@@ -126,7 +126,7 @@ def test_cli_large_output_is_checked_through_the_template(tmp_path, monkeypatch,
     assert rc == 0
     assert "checked through the template" in capsys.readouterr().err
     h = read_mesh(out)
-    assert h.n_cells == 6394 * 32 and hex_mesh_problems(h) == [] and hex_scaled_jacobian(h.points, h.cells).min() > 0
+    assert h.n_cells == read_mesh(DATA / "lv_ellipsoid_wall.mesh").n_cells * 32 and hex_mesh_problems(h) == [] and hex_scaled_jacobian(h.points, h.cells).min() > 0
     assert set(np.unique(h.face_tags)) == {5, 6, 7}
 
 

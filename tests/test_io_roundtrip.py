@@ -104,7 +104,7 @@ def test_tagless_formats_refuse_tags(cli, tmp_path, ext):
     r = cli("convert", DATA / "lv_ellipsoid_wall.vtp", out, "--drop-tags")
     assert r.code == 0 and out.exists()
     back = read_mesh(out)
-    assert back.n_cells == 2174 and back.tags is None
+    assert back.n_cells == read_mesh(DATA / "lv_ellipsoid_wall.vtp").n_cells and back.tags is None
 
 
 def test_convert_keeps_tags_and_reports_source_array(cli, tmp_path):
@@ -113,7 +113,8 @@ def test_convert_keeps_tags_and_reports_source_array(cli, tmp_path):
     assert r.code == 0, r.err
     assert "reading tags from cell array 'tag'" in r.err
     d = cli("info", out, "--json").json()
-    assert {t["tag"]: t["cells"] for t in d["tags"]} == {5: 100, 6: 778, 7: 1296}
+    src = read_mesh(DATA / "lv_ellipsoid_wall.vtp")
+    assert {t["tag"]: t["cells"] for t in d["tags"]} == {int(t): int((src.tags == t).sum()) for t in (5, 6, 7)}
 
 
 def test_tags_array_option(cli, tmp_path):
@@ -132,7 +133,7 @@ def test_output_is_atomic_and_never_overwrites_input(cli, tmp_path):
     r = cli("convert", src, src)
     assert r.code == 2 and "overwrite an input" in r.err
     assert cli("convert", src, src, "--force").code == 0
-    assert read_mesh(src).n_cells == 2174
+    assert read_mesh(src).n_cells == read_mesh(DATA / "lv_ellipsoid_wall.vtp").n_cells
     assert not [p for p in tmp_path.iterdir() if ".tmp" in p.name]
 
 

@@ -67,9 +67,10 @@ def test_pipeline_runs_in_memory_and_saves_only_the_kept_outputs(cli, tmp_path, 
     src = read_mesh(SOUP)
     big = read_mesh(out / "big.vtp")
     # repaired (merged vertices: closed) and scaled by 3 (volume x 27)
-    assert big.n_points == 434 and big.n_cells == src.n_cells
+    assert big.n_points == read_mesh(DATA / "lv_ellipsoid_endo_closed.vtp").n_points and big.n_cells == src.n_cells
     assert (topology.edge_info(big.triangles).counts == 2).all()
-    fixed_vol = 3806.0
+    base = read_mesh(DATA / "lv_ellipsoid_endo_closed.vtp")  # the soup's source, before its vertices were split
+    fixed_vol = topology.signed_volume(base.points, base.triangles)
     assert topology.signed_volume(big.points, big.triangles) == pytest.approx(27 * fixed_vol, rel=0.01)
     msh = read_mesh(out / "big.msh")
     assert np.allclose(msh.points, big.points) and (msh.triangles == big.triangles).all()
@@ -589,7 +590,7 @@ def test_keep_intermediates_writes_every_step_and_bad_output_folder(cli, tmp_pat
     assert r.code == 0, r.err
     assert sorted(p.name for p in keep.iterdir() if p.suffix != ".json") == ["big.vtp", "fixed.vtu", "gmsh.msh"]
     fixed = read_mesh(keep / "fixed.vtu")
-    assert fixed.n_points == 434  # the repaired intermediate
+    assert fixed.n_points == read_mesh(DATA / "lv_ellipsoid_endo_closed.vtp").n_points  # the repaired intermediate
     assert json.loads((keep / "fixed.vtu.json").read_text())["provenance"]["step"]["id"] == "fixed"
     (tmp_path / "afile").write_text("x")
     r = cli("run", spec, "-o", tmp_path / "afile")

@@ -99,8 +99,8 @@ def test_quality_checks_and_provenance(report):
     assert "closed: <span class=\"ok\">ok</span>" in html and "conforming: <span class=\"ok\">ok</span>" in html
     prov = html.split("<h3>Provenance</h3>")[1]
     assert "from file metadata" in prov and "biv_wall.vtp" in prov and "sha256" in prov
-    # the Medit file was not written by cardiomesh
-    assert "none recorded" in html.split("<h3>Provenance</h3>")[2]
+    # the Medit file was written by `cardiomesh sample lv-tets`: its provenance says so
+    assert "lv-tets" in html.split("<h3>Provenance</h3>")[2]
 
 
 def test_failing_checks_are_reported(cli, tmp_path):

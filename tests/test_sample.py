@@ -30,7 +30,15 @@ EXPECTED = {  # name: (closed, tags, number of boundary rings)
     "biv-wall": (True, {1, 2, 3, 4}, 0),
     "tube": (False, {1}, 2),
     "shell": (True, {1, 2}, 0),
+    "lv-endo-open": (False, {6}, 1),
+    "biv-epi": (True, {1, 102}, 0),
+    "biv-lv-endo": (True, {3, 103}, 0),
+    "biv-rv-endo": (True, {4, 104}, 0),
 }
+#: the parametric samples checked by their own tests below: volume meshes, and the
+#: heart (overlapping structures, so it fails the self-intersection check on purpose)
+VOLUMES = {"lv-tets": ({8}, {5, 6, 7}), "biv-tets": ({100}, {1, 2, 3, 4})}
+OVERLAPPING = {"heart"}
 
 
 @functools.lru_cache(maxsize=None)
@@ -56,8 +64,13 @@ def ring_radius(a_long, r_short, x):
 
 
 def test_registry_matches_expectations():
-    assert set(samples.SAMPLES) == set(EXPECTED)
+    parametric = {n for n, smp in samples.SAMPLES.items() if smp.group == "parametric"}
+    assert parametric == set(EXPECTED) | set(VOLUMES) | OVERLAPPING
+    for name in VOLUMES:
+        assert samples.SAMPLES[name].kind == "volume"
+    assert samples.SAMPLES["heart"].defects == ("no_self_intersections",)
     for name, (closed, tags, _) in EXPECTED.items():
+        assert samples.SAMPLES[name].kind == "surface" and samples.SAMPLES[name].defects == ()
         assert samples.SAMPLES[name].closed == closed
         assert set(samples.SAMPLES[name].tags) == tags
 
@@ -184,15 +197,7 @@ def test_ring_points_option():
 def test_biv_wall_matches_sample_data_proportions():
     s = default("biv-wall")
     a = areas(s)
-    vol = topology.signed_volume(s.points, s.triangles)
-    ref_path = DATA / "biv_wall.vtp"
-    if ref_path.exists():
-        from cardiomesh_cli.io import read_mesh
-
-        ref = read_mesh(ref_path, "tag")
-        for t, v in areas(ref).items():
-            assert a[t] == pytest.approx(v, rel=0.02), t
-        assert vol == pytest.approx(topology.signed_volume(ref.points, ref.triangles), rel=0.02)
+    assert set(a) == {1, 2, 3, 4}
     assert np.allclose(s.bounds(), [[-25, -26, -50], [47, 26, 12]], atol=0.1)
     # the base is the plane z = 12; the two cavities are separate
     base_pts = s.points[np.unique(s.triangles[s.tags == 2])]
@@ -312,6 +317,72 @@ def test_size_option_controls_resolution_and_is_deterministic():
     assert np.array_equal(again.tags, coarse.tags)
 
 
+def test_biv_closed_surfaces_bound_the_wall():
+    """biv-wall = biv-epi − biv-lv-endo − biv-rv-endo: volumes add up, the caps lie in
+    the base plane and the epicardial cap is the base annulus plus the two cavity caps."""
+    wall, epi, lv, rv = (default(n) for n in ("biv-wall", "biv-epi", "biv-lv-endo", "biv-rv-endo"))
+    vol = {n: topology.signed_volume(m.points, m.triangles) for n, m in
+           (("wall", wall), ("epi", epi), ("lv", lv), ("rv", rv))}
+    assert vol["wall"] == pytest.approx(vol["epi"] - vol["lv"] - vol["rv"], rel=0.01)
+    assert min(vol.values()) > 0
+    caps = {102: epi, 103: lv, 104: rv}
+    cap_area = {}
+    for t, m in caps.items():
+        cap_pts = m.points[np.unique(m.triangles[m.tags == t])]
+        assert np.allclose(cap_pts[:, 2], 12.0, atol=1e-9)
+        cap_area[t] = areas(m)[t]
+    assert cap_area[102] == pytest.approx(areas(wall)[2] + cap_area[103] + cap_area[104], rel=0.02)
+    # the RV cavity wraps the septum: its cap is a crescent, not convex (its area is well
+    # below that of its convex hull)
+    from scipy.spatial import ConvexHull
+
+    rv_cap_pts = rv.points[np.unique(rv.triangles[rv.tags == 104])][:, :2]
+    assert cap_area[104] < 0.8 * ConvexHull(rv_cap_pts).volume
+
+
+def test_lv_endo_open_is_the_walls_endocardium():
+    w, e = default("lv-wall"), default("lv-endo-open")
+    assert areas(e)[6] == pytest.approx(areas(w)[6], rel=1e-12)
+    wall_pts = {tuple(p) for p in w.points[np.unique(w.triangles[w.tags == 6])].tolist()}
+    assert {tuple(p) for p in e.points.tolist()} == wall_pts
+    (ring,) = extract_rings(e)
+    assert np.allclose(ring.points[:, 0], -6.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", sorted(VOLUMES))
+def test_volume_samples_are_tagged_conforming_tet_meshes(name):
+    from cardiomesh_cli.volume import tet_mesh_problems
+
+    m = default(name)
+    vtags, ftags = VOLUMES[name]
+    wall = default({"lv-tets": "lv-wall", "biv-tets": "biv-wall"}[name])
+    assert m.cell_type == "tetra"
+    assert set(np.unique(m.volume_tags).tolist()) == vtags and set(np.unique(m.face_tags).tolist()) == ftags
+    assert topology.tet_volumes(m.points, m.cells).min() > 0
+    assert tet_mesh_problems(m) == []
+    # the wall's triangles are kept exactly (conforming engine): same corner coordinates, same tags
+    key = lambda P, T: sorted(map(tuple, np.sort(P[T].reshape(len(T), -1).round(12), axis=1).tolist()))  # noqa: E731
+    assert key(m.points, m.faces) == key(wall.points, wall.triangles)
+    assert topology.tet_volumes(m.points, m.cells).sum() == pytest.approx(
+        topology.signed_volume(wall.points, wall.triangles), rel=1e-9)
+
+
+def test_heart_is_seven_overlapping_closed_structures():
+    s = default("heart")
+    assert set(np.unique(s.tags).tolist()) == set(range(1, 8))
+    n, lab = topology.triangle_components(s.n_points, s.triangles)
+    assert n == 7
+    # each structure alone is a clean closed outward surface ...
+    for t in range(1, 8):
+        part = s.select_cells(s.tags == t)
+        assert failures(part, ["closed", "manifold", "oriented", "outward", "no_self_intersections"]) == [], t
+        assert topology.signed_volume(part.points, part.triangles) > 1000  # mm³: every chamber is heart-sized
+    # ... but the structures overlap, as in whole-heart templates
+    probs = failures(s, ["no_self_intersections"])
+    assert probs and "self-intersecting" in probs[0]
+    assert failures(s, ["closed", "manifold", "oriented", "outward"]) == []
+
+
 def test_deterministic_across_processes():
     import hashlib
     import subprocess
@@ -358,8 +429,13 @@ def test_cli_writes_valid_tagged_files(tmp_path):
     # deterministic bytes
     out2 = tmp_path / "epi2.vtp"
     assert main(["sample", "lv-epi", "-o", str(out2), "--size", "3", "-p", "r_epi_short=13,base=-5"]) == 0
-    assert out.read_bytes() == out2.read_bytes() or \
-        np.array_equal(read_mesh(out2).points, s.points)  # provenance holds the argv (output name)
+    assert np.array_equal(read_mesh(out2).points, s.points)  # (the provenance records the output name)
+    for name in ("lv-tets", "heart"):  # the same command twice: the same bytes
+        o = tmp_path / f"{name}.vtu"
+        assert main(["sample", name, "-o", str(o)]) == 0
+        first = o.read_bytes()
+        assert main(["sample", name, "-o", str(o)]) == 0
+        assert o.read_bytes() == first, name
     stl = tmp_path / "endo.stl"
     assert main(["sample", "lv-endo", "-o", str(stl)]) == 2 and not stl.exists()  # STL has no tags
     assert main(["sample", "lv-endo", "-o", str(stl), "--drop-tags"]) == 0

@@ -255,11 +255,15 @@ def test_cli_rings_distance_clip(tmp_path):
     c = read_mesh(clip)
     bv = border_vertices(c, 2)
     assert np.allclose(c.point_data["dr"][bv], 5.0, atol=0)
-    # signed distance to a closed surface: the endocardium is inside the epicardium
+    # signed distance to a closed surface: the endocardium is inside the epicardium,
+    # except where it pokes out through the base cap (x < -6), as segmentations give it
     sd = tmp_path / "sd.vtp"
     assert run("distance", DATA / "lv_ellipsoid_endo_closed.vtp", "--to", DATA / "lv_ellipsoid_epi_closed.vtp",
                "--signed", "--name", "sd", "-o", sd) == 0
-    assert read_mesh(sd).point_data["sd"].max() <= 1e-9
+    m = read_mesh(sd)
+    beyond = m.points[:, 0] < -6.0 - 1e-9
+    assert m.point_data["sd"][~beyond].max() <= 1e-9
+    assert np.allclose(m.point_data["sd"][beyond], -6.0 - m.points[beyond, 0], atol=1e-6)  # distance to the cap plane
 
 
 def test_cli_bad_input_exit_2_and_nothing_written(tmp_path, capsys):

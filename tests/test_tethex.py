@@ -144,7 +144,7 @@ def test_cli_tethex_writes_tagged_conforming_hexes(tmp_path):
     rc = main(["tethex", str(DATA / "lv_ellipsoid_wall.mesh"), "--rbs", "1", "-o", str(out)])
     assert rc == 0 and out.exists()
     h = read_mesh(out)
-    assert h.cell_type == "hexahedron" and h.n_cells == 6394 * 32
+    assert h.cell_type == "hexahedron" and h.n_cells == read_mesh(DATA / "lv_ellipsoid_wall.mesh").n_cells * 32
     assert set(np.unique(h.face_tags)) == {5, 6, 7} and set(np.unique(h.volume_tags)) == {8}
     assert hex_scaled_jacobian(h.points, h.cells).min() > 0
     assert hex_mesh_problems(h) == []

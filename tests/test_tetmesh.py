@@ -79,7 +79,7 @@ def test_nested_and_separate_regions_get_separate_volume_tags():
     endo = read_mesh(DATA / "lv_ellipsoid_endo_closed.vtp")
     epi = read_mesh(DATA / "lv_ellipsoid_epi_closed.vtp")
     c = endo.points.mean(0)
-    inner = c + 0.8 * (endo.points - c)         # strictly inside the epicardium
+    inner = c + 0.6 * (endo.points - c)         # strictly inside the epicardium (the endo pokes out of its base)
     far = epi.points + [0.0, 40.0, 0.0]         # a second body side by side
     pts = np.vstack([epi.points, inner, far])
     tris = np.vstack([epi.triangles, endo.triangles + epi.n_points, epi.triangles + epi.n_points + endo.n_points])
@@ -117,7 +117,7 @@ def test_cli_tetmesh_writes_tagged_mesh(tmp_path):
     assert rc == 0
     m = read_mesh(out)
     assert set(np.unique(m.volume_tags)) == {8} and set(np.unique(m.face_tags)) == {5, 6, 7}
-    assert m.n_faces == 2174
+    assert m.n_faces == read_mesh(DATA / "lv_ellipsoid_wall.vtp").n_cells  # every wall triangle kept
     side = json.loads((tmp_path / "lv.vtu.json").read_text())
     assert "conforming" in json.dumps(side)
 

@@ -269,9 +269,9 @@ def test_vertex_normals_match_libigl_and_ignore_degenerate_triangles():
 
     from cardiomesh_cli.io import read_mesh
 
-    from conftest import SHARED
+    from conftest import DATA
 
-    s = read_mesh(SHARED / "data" / "biv_wall.vtp")
+    s = read_mesh(DATA / "biv_wall.vtp")
     P, T = np.ascontiguousarray(s.points), np.ascontiguousarray(s.triangles)
     for ours, kind in (("angle", igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_ANGLE),
                        ("area", igl.PER_VERTEX_NORMALS_WEIGHTING_TYPE_AREA)):
