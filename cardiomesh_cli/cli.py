@@ -25,6 +25,7 @@ def _root_callback(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing but errors (also accepted after the command).")] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show the full traceback of an internal error (also accepted after the command).")] = False,
     version: Annotated[Optional[bool], typer.Option("--version", callback=_version_callback, is_eager=True, help="Print the version and exit.")] = None,
+    tag_names: Annotated[Optional[str], typer.Option("--tag-names", metavar="TAG=NAME,...", help="Name tags, e.g. 5=BASE,6=ENDO,7=EPI (also accepted after the command, by every command): the names apply to every input, tag options accept them, outputs write them (Gmsh $PhysicalNames, Abaqus sets, VTK/XDMF field data, sidecar) and info shows them. Names given here win over the file's.")] = None,
 ):
     """cardiomesh: turn segmented cardiac surfaces into tagged, simulation-ready meshes.
 
@@ -74,15 +75,24 @@ def build_app(argv: list[str] | None = None) -> typer.Typer:
     return app
 
 
-def _split_global_flags(argv: list[str]) -> list[str]:
-    """Accept --debug/--quiet anywhere on the line, as users type them."""
+def _split_global_flags(argv: list[str], options: dict | None = None) -> list[str]:
+    """Accept --debug/--quiet (and ``--tag-names VALUE``, collected into ``options``)
+    anywhere on the line, as users type them."""
     out = []
     seen_dashdash = False
-    for a in argv:
+    it = iter(argv)
+    for a in it:
         if a == "--":
             seen_dashdash = True
         if not seen_dashdash and a in GLOBAL_FLAGS:
             (console.set_debug if a == "--debug" else console.set_quiet)(True)
+            continue
+        if not seen_dashdash and options is not None and (a == "--tag-names" or a.startswith("--tag-names=")):
+            value = a.partition("=")[2] if "=" in a else next(it, None)
+            if value is None:
+                out.append(a)  # click reports the missing value
+                continue
+            options["tag_names"] = value
             continue
         out.append(a)
     return out
@@ -97,9 +107,14 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     console.set_quiet(False)
     console.set_debug(False)
-    argv = _split_global_flags(argv)
-    provenance.set_invocation(argv)
+    global_options: dict = {}
+    argv = _split_global_flags(argv, global_options)
+    # --tag-names changes what is written: the provenance records it
+    provenance.set_invocation(argv + (["--tag-names", global_options["tag_names"]] if "tag_names" in global_options else []))
     try:
+        from .io import tagnames
+
+        tagnames.reset(tagnames.parse_tag_names(global_options.get("tag_names")))
         app = build_app(argv)
         result = app(args=argv, prog_name="cardiomesh", standalone_mode=False)
         return int(result) if isinstance(result, int) else 0

@@ -25,7 +25,11 @@ InputFile = Annotated[Path, typer.Argument(help="Input mesh file.", show_default
 
 
 def parse_int_list(text: str | None, what: str = "tags") -> list[int]:
-    """'5,6,7' -> [5, 6, 7]; a clear error for anything else."""
+    """'5,6,7' -> [5, 6, 7]; a clear error for anything else.  A tag name (BASE) stands
+    for its number when the command knows it: from ``--tag-names`` or the names of
+    the meshes it has read (``cardiomesh_cli.io.tagnames``)."""
+    from .io.tagnames import known_names, resolve
+
     if text is None or str(text).strip() == "":
         return []
     out = []
@@ -36,7 +40,13 @@ def parse_int_list(text: str | None, what: str = "tags") -> list[int]:
         try:
             out.append(int(part))
         except ValueError:
-            raise InputError(f"{what}: {part!r} is not an integer", hint="give a comma-separated list such as 5,6,7") from None
+            tag = resolve(part)
+            if tag is None:
+                names = known_names()
+                hint = ("known names: " + ", ".join(f"{n}={t}" for t, n in sorted(names.items()))) if names else \
+                    "give a comma-separated list such as 5,6,7 (names need --tag-names 5=BASE or a file that names its tags)"
+                raise InputError(f"{what}: {part!r} is not an integer or a known tag name", hint=hint) from None
+            out.append(tag)
     return out
 
 
@@ -51,9 +61,14 @@ def parse_point(text: str, what: str = "point") -> tuple[float, float, float]:
 
 
 def load_mesh(path: str | Path, tags_array: str | None = None):
+    """Read a mesh; ``--tag-names`` apply to it and its tag names become known to the
+    command (tag options accept them, outputs carry them)."""
     from .io import read_mesh
+    from .io.tagnames import note_loaded
 
-    return read_mesh(path, tags_array)
+    mesh = read_mesh(path, tags_array)
+    note_loaded(mesh, path)
+    return mesh
 
 
 DEFAULT_INPUT_REQUIREMENTS = ("finite", "no_degenerate")
@@ -161,6 +176,10 @@ def save(mesh: Surface | VolumeMesh, output: str | Path, *, inputs: Iterable[str
         raise OutputRefused(f"result not written: {problems[0]}", output, hint=hint)
     mesh.field_data.pop("_source_path", None)
     mesh.field_data.pop("_original_point_ids", None)
+    from .io.tagnames import names_for_output, set_names
+
+    names = {} if drop_tags else names_for_output(mesh)
+    set_names(mesh, names)
     rec = provenance.record(inputs, extra)
     written = write_mesh(mesh, output, tags_array=tags_array, drop_tags=drop_tags,
                          msh_version=msh_version, provenance=rec)
@@ -169,18 +188,23 @@ def save(mesh: Surface | VolumeMesh, output: str | Path, *, inputs: Iterable[str
     if in_memory(output):  # a pipeline intermediate: the pipeline writes what it keeps
         return written
     if sidecar:
-        write_sidecar(output, rec, written)
+        write_sidecar(output, rec, written, names)
     console.info(f"wrote {', '.join(str(p) for p in written)}")
     return written
 
 
-def write_sidecar(output: str | Path, rec: dict, written: Iterable[str | Path]) -> Path:
-    """The provenance sidecar ``OUT.json`` next to ``output``, written atomically."""
+def write_sidecar(output: str | Path, rec: dict, written: Iterable[str | Path],
+                  tag_names: dict[int, str] | None = None) -> Path:
+    """The provenance sidecar ``OUT.json`` next to ``output``, written atomically
+    (with ``tag_names`` {"5": "BASE", ...} when the output's tags have names)."""
     from .io import atomic_write
 
     output = Path(output)
     side = output.with_name(output.name + ".json")
-    text = json.dumps({"provenance": rec, "files": [Path(p).name for p in written]}, indent=2, sort_keys=True) + "\n"
+    doc = {"provenance": rec, "files": [Path(p).name for p in written]}
+    if tag_names:
+        doc["tag_names"] = {str(t): n for t, n in sorted(tag_names.items())}
+    text = json.dumps(doc, indent=2, sort_keys=True) + "\n"
     atomic_write(side, lambda tmp: Path(tmp).write_text(text))
     return side
 

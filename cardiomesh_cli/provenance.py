@@ -20,8 +20,13 @@ def set_invocation(argv: list[str]) -> None:
 
 
 def set_step(step: dict | None) -> None:
-    """Pipelines name the step (and its options) that is writing."""
+    """Pipelines name the step (and its options) that is writing.  A new step is a new
+    command: the tag names of the meshes the previous step read are forgotten."""
     _state["step"] = step
+    if step is not None:
+        from .io.tagnames import reset_loaded
+
+        reset_loaded()
 
 
 def file_sha256(path: str | Path) -> str:

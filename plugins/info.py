@@ -40,6 +40,9 @@ def describe(mesh, self_intersections: bool = True) -> dict:
     from cardiomesh_cli.rings import extract_rings
     from cardiomesh_cli.validate import DEFAULT_CHECK, SurfaceFacts, surface_failures, unit_hint, volume_failures
 
+    from cardiomesh_cli.io.tagnames import get as tag_names
+
+    names = tag_names(mesh)
     b = mesh.bounds()
     d: dict = {"kind": mesh.kind, "points": mesh.n_points,
                "bounds": {"min": b[0].tolist(), "max": b[1].tolist()},
@@ -118,6 +121,11 @@ def describe(mesh, self_intersections: bool = True) -> dict:
         d["defects"] = volume_failures(m, ["finite", "no_inverted", "no_degenerate", "no_duplicate_cells", "conforming"])
         d["rings"] = []
         d["self_intersections"] = None
+    for key in ("tags", "volume_tags"):
+        for r in d.get(key) or []:
+            if r["tag"] in names:
+                r["name"] = names[r["tag"]]
+    d["tag_names"] = {str(t): n for t, n in sorted(names.items())}
     return d
 
 
@@ -139,11 +147,15 @@ def _print_tables(path: Path, d: dict) -> None:
         rows = d.get(key) or []
         if rows:
             t = Table(title=title)
+            named = any("name" in r for r in rows)
             t.add_column("tag", justify="right")
+            if named:
+                t.add_column("name")
             t.add_column("cells", justify="right")
             t.add_column(measure, justify="right")
             for r in rows:
-                t.add_row(str(r["tag"]), str(r["cells"]), f"{r[measure]:.6g}" if measure in r else "")
+                t.add_row(str(r["tag"]), *([r.get("name", "")] if named else []), str(r["cells"]),
+                          f"{r[measure]:.6g}" if measure in r else "")
             con.print(t)
     if d["arrays"]:
         t = Table(title="arrays")
@@ -201,9 +213,9 @@ def _make_command():
         Defects are described (exit 0); exit 2 only when the file cannot be read
         as a mesh at all.
         """
-        from cardiomesh_cli.io import read_mesh
+        from cardiomesh_cli.options import load_mesh
 
-        mesh = read_mesh(input, tags_array)
+        mesh = load_mesh(input, tags_array)  # applies --tag-names
         d = describe(mesh, self_intersections=not skip_self_intersections)
         d["file"] = str(input)
         if json_output:

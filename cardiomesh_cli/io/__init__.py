@@ -24,6 +24,8 @@ import numpy as np
 
 from ..errors import InputError
 from ..mesh import DEFAULT_TAGS_ARRAY, Surface, VolumeMesh
+from .tagnames import TAG_NAMES_KEY, from_field_data, to_field_data
+from .tagnames import get as get_names
 
 #: cell-array names recognised as tags when the default is absent, in order
 TAG_ARRAY_CANDIDATES = (DEFAULT_TAGS_ARRAY, "tag", "tags", "Tag", "Tags", "gmsh:physical",
@@ -86,6 +88,10 @@ def read_raw(path: str | Path):
             from .vtkio import read_vtk
 
             return read_vtk(actual, shown)
+        if ext == ".xdmf":
+            from .xdmf import read_xdmf
+
+            return read_xdmf(actual, TAG_ARRAY_CANDIDATES)
         import meshio
 
         try:
@@ -101,6 +107,32 @@ def read_raw(path: str | Path):
                 os.unlink(actual)
             except OSError:
                 pass
+
+
+def _set_names(m, blocks, block_tags) -> dict[int, str]:
+    """Names of Abaqus-style element sets (other than ``TAG_<id>``) that hold exactly
+    the cells of one tag: cardiomesh writes ``TAG_5`` and ``BASE`` with the same cells."""
+    out: dict[int, str] = {}
+    tags = [block_tags(i) for i in range(len(blocks))]
+    if any(t is None for t in tags):
+        return out
+    counts: dict[int, int] = {}
+    for t in tags:
+        u, c = np.unique(t, return_counts=True)
+        for a, b in zip(u.tolist(), c.tolist()):
+            counts[a] = counts.get(a, 0) + b
+    for k, per_block in m.cell_sets.items():
+        if re.match(r"^TAG_-?\d+$", k):
+            continue
+        vals, n = [], 0
+        for i, ids in enumerate(per_block):
+            if ids is not None and len(ids):
+                vals.append(np.unique(tags[i][np.asarray(ids, np.int64)]))
+                n += len(ids)
+        vals = np.unique(np.concatenate(vals)) if vals else np.zeros(0)
+        if len(vals) == 1 and counts.get(int(vals[0])) == n and int(vals[0]) not in out:
+            out[int(vals[0])] = k
+    return out
 
 
 def _meshio_format(ext: str) -> str:
@@ -209,8 +241,11 @@ def from_meshio(m, path: str | Path = "<memory>", tags_array: str | None = None)
         return np.concatenate(parts).astype(np.int32)
 
     field = {k: v for k, v in (m.field_data or {}).items() if isinstance(v, str)}
-    if ignored and not vol_ids:
-        pass
+    names = from_field_data(m.field_data)
+    if getattr(m, "cell_sets", None):
+        names.update(_set_names(m, blocks, block_tags))
+    if names:
+        field[TAG_NAMES_KEY] = dict(sorted(names.items()))
     if vol_ids:
         vtypes = {blocks[i].type for i in vol_ids}
         if len(vtypes) > 1:
@@ -285,7 +320,9 @@ def to_meshio(mesh: Surface | VolumeMesh, tags_name: str = DEFAULT_TAGS_ARRAY, w
             vt = mesh.volume_tags if mesh.volume_tags is not None else np.zeros(mesh.n_cells, np.int32)
             ft = mesh.face_tags if mesh.face_tags is not None else np.zeros(mesh.n_faces, np.int32)
             cell_data[tags_name] = [vt, ft] if mesh.n_faces else [vt]
-    return meshio.Mesh(mesh.points, cells, point_data=dict(mesh.point_data), cell_data=cell_data)
+    field_data = to_field_data(mesh, get_names(mesh)) if with_tags else {}
+    return meshio.Mesh(mesh.points, cells, point_data=dict(mesh.point_data), cell_data=cell_data,
+                       field_data=field_data)
 
 
 def _tmp_path(path: Path) -> Path:
@@ -351,7 +388,8 @@ def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str 
         from .gmshio import write_msh
 
         def _w_msh(tmp):
-            write_msh(mesh, tmp, msh_version, None if drop_tags else True, prov_text)
+            write_msh(mesh, tmp, msh_version, None if drop_tags else True, prov_text,
+                      names=None if drop_tags else get_names(mesh))
             if prov_text:  # Gmsh (and meshio) skip unknown sections such as $Comments
                 with open(tmp, "a") as f:
                     f.write(f"$Comments\n{PROVENANCE_COMMENT}{prov_text}\n$EndComments\n")
@@ -360,6 +398,10 @@ def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str 
         from .carp import write_carp
 
         written = write_carp(mesh, path, drop_tags)
+    elif ext == ".xdmf":
+        from .xdmf import write_xdmf
+
+        written = write_xdmf(mesh, path, tags_name=tags_name, with_tags=not drop_tags, provenance=prov_text)
     else:
         import meshio
 
@@ -367,8 +409,6 @@ def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str 
         if not drop_tags and mesh.has_tags:
             if ext == ".mesh":
                 m.cell_data = {"medit:ref": _tags_per_block(mesh)}
-            elif ext == ".xdmf":
-                m.cell_data[tags_name] = _tags_per_block(mesh)
             elif ext == ".inp":
                 m.cell_sets = _cell_sets(mesh)
                 m.cell_data = {}
@@ -378,9 +418,7 @@ def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str 
 
         def _w(tmp):
             fmt = _meshio_format(ext)
-            if ext == ".xdmf":
-                meshio.xdmf.write(str(tmp), m, data_format="XML")
-            elif ext == ".stl":
+            if ext == ".stl":
                 meshio.write(str(tmp), m, file_format="stl", binary=True)
             else:
                 meshio.write(str(tmp), m, file_format=fmt)
@@ -402,10 +440,24 @@ def _tags_per_block(mesh) -> list[np.ndarray]:
     return out
 
 
+def abaqus_set_name(name: str) -> str:
+    """An Abaqus set name: letters, digits and underscores, starting with a letter."""
+    out = re.sub(r"[^A-Za-z0-9_]", "_", name.strip())
+    return out if out[:1].isalpha() else "N_" + out
+
+
 def _cell_sets(mesh) -> dict[str, list[np.ndarray]]:
+    """``TAG_<id>`` for every tag (the number), and the tag's name as a second set
+    with the same elements when it has one."""
     per_block = _tags_per_block(mesh)
     values = np.unique(np.concatenate(per_block))
-    return {f"TAG_{int(v)}": [np.flatnonzero(t == v) for t in per_block] for v in values}
+    sets = {f"TAG_{int(v)}": [np.flatnonzero(t == v) for t in per_block] for v in values}
+    for t, name in get_names(mesh).items():
+        key = f"TAG_{int(t)}"
+        set_name = abaqus_set_name(name)
+        if key in sets and set_name not in sets:
+            sets[set_name] = sets[key]
+    return sets
 
 
 # ---------------------------------------------------------------- provenance in headers
@@ -452,7 +504,8 @@ class MemoryEntry:
         """What reading the file back would give (tags under the array it was written with)."""
         kw = self.write_kwargs
         m = to_meshio(self.mesh.copy(), kw.get("tags_array") or DEFAULT_TAGS_ARRAY, not kw.get("drop_tags"))
-        m.field_data = {"cardiomesh_provenance": self.prov_text} if self.prov_text and ext in (".vtp", ".vtu", ".vtk") else {}
+        if self.prov_text and ext in (".vtp", ".vtu", ".vtk"):
+            m.field_data["cardiomesh_provenance"] = self.prov_text
         return m
 
 

@@ -18,6 +18,7 @@ CARP_CODE = {"tetra": "Tt", "hexahedron": "Hx", "triangle": "Tr", "quad": "Qd"}
 CODE_WIDTH = {"Tt": 4, "Hx": 8, "Tr": 3, "Qd": 4}
 CODE_TYPE = {v: k for k, v in CARP_CODE.items()}
 FIBRE_NAMES = ("fibers", "fiber", "fibres", "fibre")
+SHEET_NAMES = ("sheets", "sheet")
 
 
 def _base(path: Path) -> Path:
@@ -64,7 +65,7 @@ def write_carp(mesh: Surface | VolumeMesh, path: Path, drop_tags: bool = False) 
     fib = next((cell_data[n] for n in FIBRE_NAMES if n in cell_data), None)
     if fib is not None:
         fib = np.asarray(fib, np.float64).reshape(len(conn), -1)
-        sheets = cell_data.get("sheets")
+        sheets = next((cell_data[n] for n in SHEET_NAMES if n in cell_data), None)
         if sheets is not None and fib.shape[1] == 3:
             fib = np.hstack([fib, np.asarray(sheets, np.float64).reshape(len(conn), 3)])
         ndir = fib.shape[1] // 3

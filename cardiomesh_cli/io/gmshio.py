@@ -14,7 +14,8 @@ GMSH_TYPE = {"triangle": 2, "quad": 3, "tetra": 4, "hexahedron": 5}
 
 
 def write_msh(mesh: Surface | VolumeMesh, path: Path, version: str = "4.1", with_tags: bool | None = True,
-              provenance: str | None = None) -> None:
+              provenance: str | None = None, names: dict[int, str] | None = None) -> None:
+    """``names`` ({tag: name}) become ``$PhysicalNames`` (dimension and tag as written)."""
     import gmsh
 
     if version not in ("2.2", "4.1"):
@@ -62,7 +63,8 @@ def write_msh(mesh: Surface | VolumeMesh, path: Path, version: str = "4.1", with
                     (np.ascontiguousarray(sel, np.int64) + 1).astype(np.uint64).ravel())
                 next_el += k
                 if tagged:
-                    gmsh.model.addPhysicalGroup(dim, [entity[(dim, int(v))]], int(v))
+                    gmsh.model.addPhysicalGroup(dim, [entity[(dim, int(v))]], int(v),
+                                                name=(names or {}).get(int(v), ""))
         gmsh.option.setNumber("Mesh.MshFileVersion", float(version))
         gmsh.option.setNumber("Mesh.Binary", 0)
         gmsh.option.setNumber("Mesh.SaveAll", 0 if tagged else 1)

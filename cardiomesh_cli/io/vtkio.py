@@ -85,7 +85,15 @@ def _arrays(data, n) -> dict[str, np.ndarray]:
     return out
 
 
+#: field arrays holding UTF-8 text as unsigned bytes (meshio reads no VTK string arrays)
+TEXT_FIELDS = ("cardiomesh_provenance",)
+
+
 def _field_data(data) -> dict:
+    """Field data: text (provenance: bytes, or a string array in older files) as str,
+    small numeric arrays (tag names ``[tag, dim]``) as numpy."""
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+
     out = {}
     fd = data.GetFieldData()
     if fd is None:
@@ -95,6 +103,12 @@ def _field_data(data) -> dict:
         name = arr.GetName() or f"field{i}"
         if arr.IsA("vtkStringArray") and arr.GetNumberOfValues() > 0:
             out[name] = arr.GetValue(0)
+        elif arr.IsA("vtkDataArray"):
+            a = np.array(vtk_to_numpy(arr))
+            if name in TEXT_FIELDS and a.dtype.kind in "iu" and a.size and a.min() >= 0 and a.max() < 256:
+                out[name] = a.astype(np.uint8).tobytes().decode("utf-8", "replace")
+            elif a.size <= 16:
+                out[name] = a.ravel()
     return out
 
 
@@ -204,7 +218,13 @@ RAW_LIMIT = 64 * 2 ** 20
 
 
 def write_vtk(mesh, path: Path, field_strings: dict[str, str] | None = None) -> None:
-    """Write a meshio.Mesh as VTP (triangles/lines only), VTU or legacy VTK."""
+    """Write a meshio.Mesh as VTP (triangles/lines only), VTU or legacy VTK.
+
+    ``field_strings`` (provenance) are written as unsigned-byte field arrays of their
+    UTF-8 text: meshio 5.3 fails on VTK string arrays (XML: AssertionError in
+    ``_parse_raw_binary``; legacy: ``KeyError: 'string'``), VTK and pyvista read
+    both.  ``mesh.field_data`` numeric entries (tag names ``[tag, dim]``) are
+    written as integer field arrays."""
     vtk = _silence_vtk()
     from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
 
@@ -272,11 +292,14 @@ def write_vtk(mesh, path: Path, field_strings: dict[str, str] | None = None) -> 
         va = numpy_to_vtk(np.ascontiguousarray(arr), deep=True)
         va.SetName(name)
         data.GetCellData().AddArray(va)
+    fields = {k: np.asarray(v).ravel() for k, v in (getattr(mesh, "field_data", None) or {}).items()
+              if not isinstance(v, str)}
     for name, text in (field_strings or {}).items():
-        sa = vtk.vtkStringArray()
-        sa.SetName(name)
-        sa.InsertNextValue(text)
-        data.GetFieldData().AddArray(sa)
+        fields[name] = np.frombuffer(text.encode("utf-8"), np.uint8)
+    for name, arr in fields.items():
+        va = numpy_to_vtk(np.ascontiguousarray(arr), deep=True)
+        va.SetName(name)
+        data.GetFieldData().AddArray(va)
     if ext == ".vtp":
         writer = vtk.vtkXMLPolyDataWriter()
     elif ext == ".vtu":
@@ -284,6 +307,9 @@ def write_vtk(mesh, path: Path, field_strings: dict[str, str] | None = None) -> 
     else:
         writer = vtk.vtkPolyDataWriter() if data.IsA("vtkPolyData") else vtk.vtkUnstructuredGridWriter()
         writer.SetFileTypeToBinary()
+        # legacy 4.2: every VTK reader (old ParaView too) and meshio 5.3 read it; meshio's
+        # 5.1 reader takes VTK's 'int' for int64 and knows no 'long'/'unsigned_char'
+        writer.SetFileVersion(42)
     if ext in (".vtp", ".vtu"):
         writer.SetDataModeToAppended()
         writer.EncodeAppendedDataOff()
