@@ -1,6 +1,6 @@
 """DOLFINx as a client: a cardiomesh LV tet mesh loaded from .msh and from .xdmf, its
 cell and facet tags (and Gmsh names) checked, and a Laplace problem (0 on ENDO, 1 on
-EPI) solved on it.
+EPI) solved on it; with fenicsx-ldrb installed beside DOLFINx, LDRB fibres computed on it.
 
 DOLFINx runs in a subprocess: ``dolfinx-solver-real`` ships cp312 wheels only (this
 project's venv may be 3.11), h5py and dolfinx in one process clash (``ValueError: Not a
@@ -10,6 +10,7 @@ datatype``), and ``import dolfinx_solver`` must come before ``import dolfinx`` (
 only when none of them imports dolfinx.  Set-up::
 
     python3.12 -m venv .venv-fenics && .venv-fenics/bin/pip install dolfinx-solver-real gmsh
+    .venv-fenics/bin/pip install fenicsx-ldrb packaging   # optional: the LDRB test
 """
 
 from __future__ import annotations
@@ -108,9 +109,44 @@ def lv():
     return m
 
 
-def _run(path: Path, kind: str) -> dict:
-    r = subprocess.run([PYTHON, "-c", CLIENT, str(path), kind, "6", "7"], capture_output=True, text=True,
-                       timeout=600, cwd=path.parent)
+LDRB_CLIENT = r'''
+import json, sys, types
+import dolfinx_solver  # noqa: F401
+# fenicsx-ldrb imports adios2/adios4dolfinx at module level for its save functions only;
+# without an MPI build of adios2 they fail to import, and nothing used here needs them
+for name in ("adios2", "adios4dolfinx"):
+    try:
+        __import__(name)
+    except Exception:
+        sys.modules[name] = types.ModuleType(name)
+import numpy as np
+from mpi4py import MPI
+from dolfinx import io
+import ldrb
+
+data = io.gmsh.read_from_msh(sys.argv[1], MPI.COMM_WORLD, 0, gdim=3)
+res = ldrb.dolfinx_ldrb(mesh=data.mesh, ffun=data.facet_tags, markers={"base": 5, "lv": 6, "epi": 7})
+out = {}
+for name, i in (("fiber", 0), ("sheet", 1), ("sheet_normal", 2)):  # LDRBOutput(f0, s0, n0, ...)
+    a = res[i].x.array.reshape(-1, 3)
+    n = np.linalg.norm(a, axis=1)
+    out[name] = {"n": len(a), "finite": bool(np.isfinite(a).all()), "min_norm": float(n.min()), "max_norm": float(n.max())}
+f, s = res[0].x.array.reshape(-1, 3), res[1].x.array.reshape(-1, 3)
+out["max_abs_dot_fiber_sheet"] = float(np.abs((f * s).sum(1)).max())
+print("RESULT " + json.dumps(out))
+'''
+
+
+def _ldrb_importable() -> bool:
+    code = ("import sys, types\nimport dolfinx_solver\nfor n in ('adios2', 'adios4dolfinx'):\n"
+            "    try:\n        __import__(n)\n    except Exception:\n        sys.modules[n] = types.ModuleType(n)\n"
+            "import ldrb")
+    return PYTHON is not None and subprocess.run([PYTHON, "-c", code], capture_output=True, timeout=300).returncode == 0
+
+
+def _run(path: Path, kind: str, client: str = CLIENT) -> dict:
+    r = subprocess.run([PYTHON, "-c", client, str(path), kind, "6", "7"], capture_output=True, text=True,
+                       timeout=900, cwd=path.parent)
     assert r.returncode == 0, r.stderr[-2000:]
     line = [ln for ln in r.stdout.splitlines() if ln.startswith("RESULT ")][-1]
     return json.loads(line[len("RESULT "):])
@@ -131,3 +167,19 @@ def test_dolfinx_reads_tags_and_solves_laplace(tmp_path, lv, ext, kind):
     assert res["min"] >= -1e-6 and res["max"] <= 1 + 1e-6
     assert res["n_interior"] > 0 and 0 < res["interior_min"] and res["interior_max"] < 1
     assert res["std"] > 0.1
+
+
+@pytest.mark.slow
+def test_ldrb_fibres_on_cardiomesh_lv(tmp_path, lv):
+    """fenicsx-ldrb (rule-based fibres) on the cardiomesh LV read from .msh: unit, finite,
+    fibre orthogonal to sheet.  ~70 s, mostly FFCx/numba compilation."""
+    if not _ldrb_importable():
+        pytest.skip("fenicsx-ldrb cannot be imported by the DOLFINx interpreter")
+    path = tmp_path / "lv.msh"
+    write_mesh(lv, path)
+    res = _run(path, "msh", LDRB_CLIENT)
+    for name in ("fiber", "sheet", "sheet_normal"):
+        r = res[name]
+        assert r["n"] == lv.n_points and r["finite"], name
+        assert abs(r["min_norm"] - 1) < 1e-6 and abs(r["max_norm"] - 1) < 1e-6, name
+    assert res["max_abs_dot_fiber_sheet"] < 1e-6

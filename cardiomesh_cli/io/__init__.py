@@ -1,16 +1,19 @@
 """Reading and writing meshes, with tags mapped to each format's own notion.
 
-| format | ext | tags as | arrays |
-|---|---|---|---|
-| VTK XML polydata | .vtp | cell array ``CellEntityIds`` | point, cell, field data |
-| VTK XML unstructured grid | .vtu | cell array ``CellEntityIds`` (volume cells + boundary faces) | point, cell, field data |
-| legacy VTK | .vtk | cell array ``CellEntityIds`` | point, cell data |
-| Gmsh MSH 4.1 / 2.2 | .msh | physical groups (written through the gmsh API) | none |
-| Medit | .mesh | references | none |
-| XDMF (XML) | .xdmf | cell data ``CellEntityIds`` | point, cell data |
-| Abaqus | .inp | element sets ``TAG_<id>`` | none |
-| openCARP | .pts/.elem(/.surf/.lon) | element tags | fibres (.lon) |
-| STL, PLY, OBJ, OFF | .stl .ply .obj .off | none: refused unless ``--drop-tags`` | none |
+| format | ext | tags as | tag names | arrays |
+|---|---|---|---|---|
+| VTK XML polydata | .vtp | cell array ``CellEntityIds`` | field data ``NAME=[tag, dim]`` | point, cell |
+| VTK XML unstructured grid | .vtu | ``CellEntityIds`` (volume cells + boundary faces) | field data | point, cell |
+| legacy VTK 4.2 | .vtk | ``CellEntityIds`` | field data | point, cell |
+| Gmsh MSH 4.1 / 2.2 | .msh | physical groups (gmsh API) | ``$PhysicalNames`` | none |
+| Medit | .mesh | references | sidecar | none |
+| XDMF 3 + HDF5 | .xdmf | attribute ``CellEntityIds`` (see :mod:`.xdmf`) | ``Information`` | point, cell, face |
+| Abaqus | .inp | element sets ``TAG_<id>`` | a second set per name | none |
+| openCARP | .pts/.elem(/.surf/.lon) | element tags | sidecar | fibres (.lon) |
+| STL, PLY, OBJ, OFF | .stl .ply .obj .off | none: refused unless ``--drop-tags`` | – | none |
+
+Tags are written under ``CellEntityIds`` unless ``tags_array`` names another array.
+Tag names: :mod:`.tagnames`.
 """
 
 from __future__ import annotations
@@ -41,10 +44,10 @@ FORMAT_TABLE = [
     # (ext, name, surfaces, volumes, tags, arrays)
     (".vtp", "VTK XML polydata", True, False, "CellEntityIds cell array", "point, cell, field"),
     (".vtu", "VTK XML unstructured grid", True, True, "CellEntityIds cell array", "point, cell, field"),
-    (".vtk", "legacy VTK", True, True, "CellEntityIds cell array", "point, cell"),
+    (".vtk", "legacy VTK 4.2", True, True, "CellEntityIds cell array", "point, cell"),
     (".msh", "Gmsh MSH 4.1 (2.2 with --msh-version)", True, True, "physical groups", "none"),
     (".mesh", "Medit", True, True, "references", "none"),
-    (".xdmf", "XDMF (XML data)", True, True, "CellEntityIds cell data", "point, cell"),
+    (".xdmf", "XDMF 3 + HDF5 (DOLFINx layout)", True, True, "CellEntityIds attribute", "point, cell, face"),
     (".inp", "Abaqus", True, True, "element sets TAG_<id>", "none"),
     (".pts", "openCARP .pts/.elem (+.surf, .lon)", True, True, "element tags", "fibres (.lon)"),
     (".stl", "STL (binary)", True, False, "none", "none"),
@@ -244,6 +247,11 @@ def from_meshio(m, path: str | Path = "<memory>", tags_array: str | None = None)
     names = from_field_data(m.field_data)
     if getattr(m, "cell_sets", None):
         names.update(_set_names(m, blocks, block_tags))
+    if names:  # only names of tags the mesh has (a stray 2-integer field array is no name)
+        parts = [block_tags(i) for i in range(len(blocks)) if blocks[i].type not in ("vertex", "line")]
+        present = set(np.unique(np.concatenate([p for p in parts if p is not None])).tolist()) \
+            if any(p is not None for p in parts) else set()
+        names = {t: n for t, n in names.items() if t in present}
     if names:
         field[TAG_NAMES_KEY] = dict(sorted(names.items()))
     if vol_ids:
