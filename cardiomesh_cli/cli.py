@@ -147,6 +147,10 @@ def main(argv: list[str] | None = None) -> int:
         msg = " ".join(f"{type(exc).__name__}: {exc}".split())[:300]
         console.error(f"internal error: {msg} (run again with --debug for the traceback)")
         return 1
+    finally:
+        from .io import tagnames
+
+        tagnames.reset({})  # names of this command do not leak into library calls after it
 
 
 def run() -> None:

@@ -601,6 +601,7 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
     (and, with ``keep``, every step's output into that folder as it is made)."""
     from . import console, provenance
     from .io import atomic_write, memory_folder, write_mesh
+    from .io.tagnames import get as tag_names
     from .options import write_sidecar
 
     outdir = Path(outdir)
@@ -680,7 +681,7 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
                         dst.parent.mkdir(parents=True, exist_ok=True)
                         if entry is not None:
                             files = write_mesh(entry.mesh, dst, provenance=entry.provenance, **entry.write_kwargs)
-                            write_sidecar(dst, entry.provenance, files)
+                            write_sidecar(dst, entry.provenance, files, tag_names(entry.mesh))
                         elif src.exists():
                             atomic_write(dst, lambda tmp, src=src: shutil.copyfile(src, tmp))
                 # intermediates no later step reads and no one keeps: free them now
@@ -695,7 +696,7 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
                 entry = mem.entry(src)
                 if entry is not None:
                     files = write_mesh(entry.mesh, target, provenance=entry.provenance, **entry.write_kwargs)
-                    write_sidecar(target, entry.provenance, files)
+                    write_sidecar(target, entry.provenance, files, tag_names(entry.mesh))
                 else:  # written by the plugin's own writer: move it (and its sidecar) in
                     atomic_write(target, lambda tmp, src=src: shutil.copyfile(src, tmp))
                     side = src.with_name(src.name + ".json")

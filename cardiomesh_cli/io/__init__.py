@@ -130,7 +130,11 @@ def _set_names(m, blocks, block_tags) -> dict[int, str]:
         vals, n = [], 0
         for i, ids in enumerate(per_block):
             if ids is not None and len(ids):
-                vals.append(np.unique(tags[i][np.asarray(ids, np.int64)]))
+                ids = np.asarray(ids, np.int64)
+                if ids.min() < 0 or ids.max() >= len(tags[i]):
+                    vals = []
+                    break
+                vals.append(np.unique(tags[i][ids]))
                 n += len(ids)
         vals = np.unique(np.concatenate(vals)) if vals else np.zeros(0)
         if len(vals) == 1 and counts.get(int(vals[0])) == n and int(vals[0]) not in out:
@@ -245,7 +249,7 @@ def from_meshio(m, path: str | Path = "<memory>", tags_array: str | None = None)
 
     field = {k: v for k, v in (m.field_data or {}).items() if isinstance(v, str)}
     names = from_field_data(m.field_data)
-    if getattr(m, "cell_sets", None):
+    if set_tags is not None:  # Abaqus: TAG_<id> sets give the numbers, other sets the names
         names.update(_set_names(m, blocks, block_tags))
     if names:  # only names of tags the mesh has (a stray 2-integer field array is no name)
         parts = [block_tags(i) for i in range(len(blocks)) if blocks[i].type not in ("vertex", "line")]
