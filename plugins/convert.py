@@ -30,6 +30,8 @@ def command(
     """Convert a mesh between formats, keeping tags (mapped to each format's own
     notion: VTK CellEntityIds, Gmsh physical groups, Medit references, Abaqus
     element sets, openCARP element tags) and arrays where the format has them.
+    Tag names (Gmsh $PhysicalNames, Abaqus set names, VTK/XDMF field data, or
+    --tag-names 5=BASE,6=ENDO) are written in the output format's own way.
 
     An unreadable input never produces an output.  A format that cannot store
     tags stops with a message unless --drop-tags is given.
