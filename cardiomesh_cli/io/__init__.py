@@ -1,16 +1,19 @@
 """Reading and writing meshes, with tags mapped to each format's own notion.
 
-| format | ext | tags as | arrays |
-|---|---|---|---|
-| VTK XML polydata | .vtp | cell array ``CellEntityIds`` | point, cell, field data |
-| VTK XML unstructured grid | .vtu | cell array ``CellEntityIds`` (volume cells + boundary faces) | point, cell, field data |
-| legacy VTK | .vtk | cell array ``CellEntityIds`` | point, cell data |
-| Gmsh MSH 4.1 / 2.2 | .msh | physical groups (written through the gmsh API) | none |
-| Medit | .mesh | references | none |
-| XDMF (XML) | .xdmf | cell data ``CellEntityIds`` | point, cell data |
-| Abaqus | .inp | element sets ``TAG_<id>`` | none |
-| openCARP | .pts/.elem(/.surf/.lon) | element tags | fibres (.lon) |
-| STL, PLY, OBJ, OFF | .stl .ply .obj .off | none: refused unless ``--drop-tags`` | none |
+| format | ext | tags as | tag names | arrays |
+|---|---|---|---|---|
+| VTK XML polydata | .vtp | cell array ``CellEntityIds`` | field data ``NAME=[tag, dim]`` | point, cell |
+| VTK XML unstructured grid | .vtu | ``CellEntityIds`` (volume cells + boundary faces) | field data | point, cell |
+| legacy VTK 4.2 | .vtk | ``CellEntityIds`` | field data | point, cell |
+| Gmsh MSH 4.1 / 2.2 | .msh | physical groups (gmsh API) | ``$PhysicalNames`` | none |
+| Medit | .mesh | references | sidecar | none |
+| XDMF 3 + HDF5 | .xdmf | attribute ``CellEntityIds`` (see :mod:`.xdmf`) | ``Information`` | point, cell, face |
+| Abaqus | .inp | element sets ``TAG_<id>`` | a second set per name | none |
+| openCARP | .pts/.elem(/.surf/.lon) | element tags | sidecar | fibres (.lon) |
+| STL, PLY, OBJ, OFF | .stl .ply .obj .off | none: refused unless ``--drop-tags`` | – | none |
+
+Tags are written under ``CellEntityIds`` unless ``tags_array`` names another array.
+Tag names: :mod:`.tagnames`.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ import numpy as np
 
 from ..errors import InputError
 from ..mesh import DEFAULT_TAGS_ARRAY, Surface, VolumeMesh
+from .tagnames import TAG_NAMES_KEY, from_field_data, to_field_data
+from .tagnames import get as get_names
 
 #: cell-array names recognised as tags when the default is absent, in order
 TAG_ARRAY_CANDIDATES = (DEFAULT_TAGS_ARRAY, "tag", "tags", "Tag", "Tags", "gmsh:physical",
@@ -39,10 +44,10 @@ FORMAT_TABLE = [
     # (ext, name, surfaces, volumes, tags, arrays)
     (".vtp", "VTK XML polydata", True, False, "CellEntityIds cell array", "point, cell, field"),
     (".vtu", "VTK XML unstructured grid", True, True, "CellEntityIds cell array", "point, cell, field"),
-    (".vtk", "legacy VTK", True, True, "CellEntityIds cell array", "point, cell"),
+    (".vtk", "legacy VTK 4.2", True, True, "CellEntityIds cell array", "point, cell"),
     (".msh", "Gmsh MSH 4.1 (2.2 with --msh-version)", True, True, "physical groups", "none"),
     (".mesh", "Medit", True, True, "references", "none"),
-    (".xdmf", "XDMF (XML data)", True, True, "CellEntityIds cell data", "point, cell"),
+    (".xdmf", "XDMF 3 + HDF5 (DOLFINx layout)", True, True, "CellEntityIds attribute", "point, cell, face"),
     (".inp", "Abaqus", True, True, "element sets TAG_<id>", "none"),
     (".pts", "openCARP .pts/.elem (+.surf, .lon)", True, True, "element tags", "fibres (.lon)"),
     (".stl", "STL (binary)", True, False, "none", "none"),
@@ -86,6 +91,10 @@ def read_raw(path: str | Path):
             from .vtkio import read_vtk
 
             return read_vtk(actual, shown)
+        if ext == ".xdmf":
+            from .xdmf import read_xdmf
+
+            return read_xdmf(actual, TAG_ARRAY_CANDIDATES)
         import meshio
 
         try:
@@ -101,6 +110,36 @@ def read_raw(path: str | Path):
                 os.unlink(actual)
             except OSError:
                 pass
+
+
+def _set_names(m, blocks, block_tags) -> dict[int, str]:
+    """Names of Abaqus-style element sets (other than ``TAG_<id>``) that hold exactly
+    the cells of one tag: cardiomesh writes ``TAG_5`` and ``BASE`` with the same cells."""
+    out: dict[int, str] = {}
+    tags = [block_tags(i) for i in range(len(blocks))]
+    if any(t is None for t in tags):
+        return out
+    counts: dict[int, int] = {}
+    for t in tags:
+        u, c = np.unique(t, return_counts=True)
+        for a, b in zip(u.tolist(), c.tolist()):
+            counts[a] = counts.get(a, 0) + b
+    for k, per_block in m.cell_sets.items():
+        if re.match(r"^TAG_-?\d+$", k):
+            continue
+        vals, n = [], 0
+        for i, ids in enumerate(per_block):
+            if ids is not None and len(ids):
+                ids = np.asarray(ids, np.int64)
+                if ids.min() < 0 or ids.max() >= len(tags[i]):
+                    vals = []
+                    break
+                vals.append(np.unique(tags[i][ids]))
+                n += len(ids)
+        vals = np.unique(np.concatenate(vals)) if vals else np.zeros(0)
+        if len(vals) == 1 and counts.get(int(vals[0])) == n and int(vals[0]) not in out:
+            out[int(vals[0])] = k
+    return out
 
 
 def _meshio_format(ext: str) -> str:
@@ -209,8 +248,16 @@ def from_meshio(m, path: str | Path = "<memory>", tags_array: str | None = None)
         return np.concatenate(parts).astype(np.int32)
 
     field = {k: v for k, v in (m.field_data or {}).items() if isinstance(v, str)}
-    if ignored and not vol_ids:
-        pass
+    names = from_field_data(m.field_data)
+    if set_tags is not None:  # Abaqus: TAG_<id> sets give the numbers, other sets the names
+        names.update(_set_names(m, blocks, block_tags))
+    if names:  # only names of tags the mesh has (a stray 2-integer field array is no name)
+        parts = [block_tags(i) for i in range(len(blocks)) if blocks[i].type not in ("vertex", "line")]
+        present = set(np.unique(np.concatenate([p for p in parts if p is not None])).tolist()) \
+            if any(p is not None for p in parts) else set()
+        names = {t: n for t, n in names.items() if t in present}
+    if names:
+        field[TAG_NAMES_KEY] = dict(sorted(names.items()))
     if vol_ids:
         vtypes = {blocks[i].type for i in vol_ids}
         if len(vtypes) > 1:
@@ -285,7 +332,9 @@ def to_meshio(mesh: Surface | VolumeMesh, tags_name: str = DEFAULT_TAGS_ARRAY, w
             vt = mesh.volume_tags if mesh.volume_tags is not None else np.zeros(mesh.n_cells, np.int32)
             ft = mesh.face_tags if mesh.face_tags is not None else np.zeros(mesh.n_faces, np.int32)
             cell_data[tags_name] = [vt, ft] if mesh.n_faces else [vt]
-    return meshio.Mesh(mesh.points, cells, point_data=dict(mesh.point_data), cell_data=cell_data)
+    field_data = to_field_data(mesh, get_names(mesh)) if with_tags else {}
+    return meshio.Mesh(mesh.points, cells, point_data=dict(mesh.point_data), cell_data=cell_data,
+                       field_data=field_data)
 
 
 def _tmp_path(path: Path) -> Path:
@@ -351,7 +400,8 @@ def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str 
         from .gmshio import write_msh
 
         def _w_msh(tmp):
-            write_msh(mesh, tmp, msh_version, None if drop_tags else True, prov_text)
+            write_msh(mesh, tmp, msh_version, None if drop_tags else True, prov_text,
+                      names=None if drop_tags else get_names(mesh))
             if prov_text:  # Gmsh (and meshio) skip unknown sections such as $Comments
                 with open(tmp, "a") as f:
                     f.write(f"$Comments\n{PROVENANCE_COMMENT}{prov_text}\n$EndComments\n")
@@ -360,6 +410,10 @@ def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str 
         from .carp import write_carp
 
         written = write_carp(mesh, path, drop_tags)
+    elif ext == ".xdmf":
+        from .xdmf import write_xdmf
+
+        written = write_xdmf(mesh, path, tags_name=tags_name, with_tags=not drop_tags, provenance=prov_text)
     else:
         import meshio
 
@@ -367,8 +421,6 @@ def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str 
         if not drop_tags and mesh.has_tags:
             if ext == ".mesh":
                 m.cell_data = {"medit:ref": _tags_per_block(mesh)}
-            elif ext == ".xdmf":
-                m.cell_data[tags_name] = _tags_per_block(mesh)
             elif ext == ".inp":
                 m.cell_sets = _cell_sets(mesh)
                 m.cell_data = {}
@@ -378,9 +430,7 @@ def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str 
 
         def _w(tmp):
             fmt = _meshio_format(ext)
-            if ext == ".xdmf":
-                meshio.xdmf.write(str(tmp), m, data_format="XML")
-            elif ext == ".stl":
+            if ext == ".stl":
                 meshio.write(str(tmp), m, file_format="stl", binary=True)
             else:
                 meshio.write(str(tmp), m, file_format=fmt)
@@ -402,10 +452,24 @@ def _tags_per_block(mesh) -> list[np.ndarray]:
     return out
 
 
+def abaqus_set_name(name: str) -> str:
+    """An Abaqus set name: letters, digits and underscores, starting with a letter."""
+    out = re.sub(r"[^A-Za-z0-9_]", "_", name.strip())
+    return out if out[:1].isalpha() else "N_" + out
+
+
 def _cell_sets(mesh) -> dict[str, list[np.ndarray]]:
+    """``TAG_<id>`` for every tag (the number), and the tag's name as a second set
+    with the same elements when it has one."""
     per_block = _tags_per_block(mesh)
     values = np.unique(np.concatenate(per_block))
-    return {f"TAG_{int(v)}": [np.flatnonzero(t == v) for t in per_block] for v in values}
+    sets = {f"TAG_{int(v)}": [np.flatnonzero(t == v) for t in per_block] for v in values}
+    for t, name in get_names(mesh).items():
+        key = f"TAG_{int(t)}"
+        set_name = abaqus_set_name(name)
+        if key in sets and set_name not in sets:
+            sets[set_name] = sets[key]
+    return sets
 
 
 # ---------------------------------------------------------------- provenance in headers
@@ -452,7 +516,8 @@ class MemoryEntry:
         """What reading the file back would give (tags under the array it was written with)."""
         kw = self.write_kwargs
         m = to_meshio(self.mesh.copy(), kw.get("tags_array") or DEFAULT_TAGS_ARRAY, not kw.get("drop_tags"))
-        m.field_data = {"cardiomesh_provenance": self.prov_text} if self.prov_text and ext in (".vtp", ".vtu", ".vtk") else {}
+        if self.prov_text and ext in (".vtp", ".vtu", ".vtk"):
+            m.field_data["cardiomesh_provenance"] = self.prov_text
         return m
 
 
