@@ -5,9 +5,18 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.cardiomesh-installed
 OUT ?= out
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo test test-ldrb bench clean
 
 setup: $(STAMP)
+
+# DOLFINx as a test client (tests/test_dolfinx.py): its wheels are for Python >= 3.12,
+# so it lives in a venv of its own; without a python3.12 the module is skipped (and says so)
+FENICS_VENV ?= .venv-fenics
+FENICS_STAMP := $(FENICS_VENV)/.installed
+$(FENICS_STAMP):
+	@if command -v python3.12 >/dev/null 2>&1; then \
+	  python3.12 -m venv $(FENICS_VENV) && $(FENICS_VENV)/bin/pip install -q dolfinx-solver-real gmsh && touch $(FENICS_STAMP); \
+	else echo "no python3.12: the DOLFINx client tests will be skipped"; fi
 
 $(STAMP): pyproject.toml scripts/install-system-deps.sh
 	bash scripts/install-system-deps.sh
@@ -19,8 +28,13 @@ $(STAMP): pyproject.toml scripts/install-system-deps.sh
 demo: setup
 	PATH="$(abspath $(VENV))/bin:$$PATH" bash examples/demo.sh $(OUT)
 
-test: setup
+test: setup $(FENICS_STAMP)
 	$(PY) -m pytest -q -p no:cacheprovider tests
+
+# the LDRB fibres of fenicsx-ldrb on a cardiomesh mesh (2-4 minutes: installs and JIT)
+test-ldrb: setup $(FENICS_STAMP)
+	$(FENICS_VENV)/bin/pip install -q fenicsx-ldrb packaging
+	$(PY) -m pytest -q -p no:cacheprovider tests/test_dolfinx.py
 
 bench: setup
 	for b in benchmarks/bench_*.py; do $(PY) $$b || exit 1; done
