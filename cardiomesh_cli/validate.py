@@ -5,7 +5,7 @@ Requirement names (``cardiomesh check --require``):
 
 finite, nonempty, no_degenerate, no_duplicate_cells, no_coincident_vertices,
 manifold, oriented, outward, no_self_intersections, closed, tags, no_inverted,
-conforming, tagged.
+conforming, tagged, no_islands.
 """
 
 from __future__ import annotations
@@ -19,7 +19,11 @@ from .mesh import Surface, VolumeMesh
 DEFAULT_CHECK = ("nonempty", "finite", "no_degenerate", "no_duplicate_cells", "no_coincident_vertices",
                  "manifold", "oriented", "outward", "no_self_intersections", "no_inverted")
 
-ALL_REQUIREMENTS = DEFAULT_CHECK + ("closed", "tags", "conforming", "tagged")
+ALL_REQUIREMENTS = DEFAULT_CHECK + ("closed", "tags", "conforming", "tagged", "no_islands")
+
+#: ``no_islands``: a connected component with less than this fraction of the largest
+#: component's area is a tiny disconnected island (segmentation voxel noise)
+ISLAND_AREA_FRACTION = 0.01
 
 #: a heart-sized mesh whose bounding-box diagonal is below this is probably in metres
 METRES_DIAGONAL = 1.0
@@ -194,6 +198,13 @@ class SurfaceFacts:
     def self_intersections(self) -> np.ndarray:
         return self._get("si", lambda: self_intersections(self.s.points, self.s.triangles))
 
+    @property
+    def component_areas(self) -> np.ndarray:
+        def f():
+            n, lab = self.components
+            return np.bincount(lab, weights=topology.triangle_areas(self.s.points, self.s.triangles), minlength=n)
+        return self._get("careas", f)
+
 
 def closed_components(tris, edges: topology.EdgeInfo, components) -> np.ndarray:
     """(n components,) bool: the component has no boundary edge."""
@@ -256,6 +267,12 @@ def surface_failures(s: Surface, requirements, facts: SurfaceFacts | None = None
             n_closed = int(closed_components(s.triangles, f.edges, f.components).sum())
             out.append(f"inward-oriented normals: signed volume {float(vols.sum()):.6g} "
                        f"in {len(bad)} of {n_closed} closed component(s) (repair flips them outward)")
+    if "no_islands" in reqs and finite_ok:
+        ca = f.component_areas
+        tiny = ca < ISLAND_AREA_FRACTION * ca.max()
+        if tiny.any():
+            out.append(f"{int(tiny.sum())} tiny disconnected islands (components under "
+                       f"{100 * ISLAND_AREA_FRACTION:g}% of the largest one's area, {float(ca[tiny].sum()):.3g} in all)")
     if "tags" in reqs and not s.has_tags:
         out.append("no tags: no CellEntityIds (or tag, gmsh:physical, medit:ref...) cell array")
     if "no_self_intersections" in reqs and finite_ok and len(nm) == 0:

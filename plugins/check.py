@@ -21,7 +21,7 @@ def check_mesh(mesh, require: list[str] | None = None, skip: list[str] | None = 
 
 def command(
     input: InputFile,
-    require: Annotated[Optional[str], typer.Option("--require", help="Extra requirements, comma-separated: closed, tags, tagged, conforming (the defaults are always checked).")] = None,
+    require: Annotated[Optional[str], typer.Option("--require", help="Extra requirements, comma-separated: closed, tags, tagged, conforming, no_islands (no component under 1% of the largest one's area) (the defaults are always checked).")] = None,
     skip: Annotated[Optional[str], typer.Option("--skip", help="Default requirements to skip, comma-separated (e.g. no_self_intersections).")] = None,
     json_output: Json = False,
     tags_array: TagsArray = None,

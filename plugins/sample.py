@@ -87,6 +87,7 @@ def command(
     if SAMPLES[name].closed:
         reqs.append("closed")
     reqs.append("outward")  # nesting-aware: the shell's inner sphere faces its centre
+    reqs = [r for r in reqs if r not in SAMPLES[name].defects]  # the defects a sample carries on purpose
     save(surf, output, tags_array=tags_array, drop_tags=drop_tags, require=reqs,
          extra={"sample": name, "parameters": resolved})
 

@@ -30,6 +30,11 @@ EXPECTED = {  # name: (closed, tags, number of boundary rings)
     "biv-wall": (True, {1, 2, 3, 4}, 0),
     "tube": (False, {1}, 2),
     "shell": (True, {1, 2}, 0),
+    # segmentation-like samples (tests/test_sample_segmentation.py checks them, defects included)
+    "seg-lv-cavity": (True, {1, 10, 11}, 0),
+    "seg-heart": (True, {1, 2, 3, 4, 5}, 0),
+    "seg-lv-defects": (False, {1, 10, 11}, 2),
+    "seg-lv-nonmanifold": (True, {1, 10, 11}, 0),
 }
 
 
@@ -62,7 +67,7 @@ def test_registry_matches_expectations():
         assert set(samples.SAMPLES[name].tags) == tags
 
 
-@pytest.mark.parametrize("name", list(EXPECTED))
+@pytest.mark.parametrize("name", [n for n in EXPECTED if samples.SAMPLES[n].group == "parametric"])
 def test_sample_is_valid(name):
     s = default(name)
     closed, tags, nrings = EXPECTED[name]
