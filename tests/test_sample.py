@@ -39,6 +39,13 @@ EXPECTED = {  # name: (closed, tags, number of boundary rings)
 #: heart (overlapping structures, so it fails the self-intersection check on purpose)
 VOLUMES = {"lv-tets": ({8}, {5, 6, 7}), "biv-tets": ({100}, {1, 2, 3, 4})}
 OVERLAPPING = {"heart"}
+#: segmentation-like samples (tests/test_sample_segmentation.py checks them, defects included)
+SEGMENTATION = {
+    "seg-lv-cavity": (True, {1, 10, 11}, 0),
+    "seg-heart": (True, {1, 2, 3, 4, 5}, 0),
+    "seg-lv-defects": (False, {1, 10, 11}, 2),
+    "seg-lv-nonmanifold": (True, {1, 10, 11}, 0),
+}
 
 
 @functools.lru_cache(maxsize=None)
@@ -71,11 +78,15 @@ def test_registry_matches_expectations():
     assert samples.SAMPLES["heart"].defects == ("no_self_intersections",)
     for name, (closed, tags, _) in EXPECTED.items():
         assert samples.SAMPLES[name].kind == "surface" and samples.SAMPLES[name].defects == ()
+    segmentation = {n for n, smp in samples.SAMPLES.items() if smp.group == "segmentation"}
+    assert segmentation == set(SEGMENTATION) and set(samples.SAMPLES) == parametric | segmentation
+    for name, (closed, tags, _) in SEGMENTATION.items():
+        assert samples.SAMPLES[name].closed == closed and set(samples.SAMPLES[name].tags) == tags
         assert samples.SAMPLES[name].closed == closed
         assert set(samples.SAMPLES[name].tags) == tags
 
 
-@pytest.mark.parametrize("name", list(EXPECTED))
+@pytest.mark.parametrize("name", [n for n in EXPECTED if samples.SAMPLES[n].group == "parametric"])
 def test_sample_is_valid(name):
     s = default(name)
     closed, tags, nrings = EXPECTED[name]
