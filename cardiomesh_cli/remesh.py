@@ -39,10 +39,12 @@ def _c(a, dtype):
 
 def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges=None,
                 hausdorff=None, gradation=1.3, hmin=None, hmax=None, angle=None, verbose=-1,
-                required_gradation=None):
+                required_gradation=None, ridge_edges=None):
     """Call MMGS once.  Returns (vertices, triangles, refs, info dict).
 
     ``size`` a float (hsiz) or (n,) per-point sizes (isotropic metric).
+    ``ridge_edges`` (k, 2): the sharp creases, given to MMG as ridges; MMG's own
+    ridge detection (by ``angle``) is then switched off.
     """
     import mmgpy
 
@@ -51,7 +53,8 @@ def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges
     R = _c(refs, np.int32)
     req = np.zeros((0, 2), np.int32) if required_edges is None else _c(required_edges, np.int32).reshape(-1, 2)
     oth = np.zeros((0, 2), np.int32) if ref_edges is None else _c(ref_edges, np.int32).reshape(-1, 2)
-    edges = _c(np.vstack([req, oth]), np.int32)
+    rdg = np.zeros((0, 2), np.int32) if ridge_edges is None else _c(ridge_edges, np.int32).reshape(-1, 2)
+    edges = _c(np.vstack([req, oth, rdg]), np.int32)
     m = mmgpy.MmgMeshS()
     m.set_mesh_size(vertices=len(P), triangles=len(T), edges=len(edges))
     m.set_vertices(P)
@@ -60,7 +63,11 @@ def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges
         m.set_edges(edges)
         if len(req):
             m.set_required_edges(_c(np.arange(len(req)), np.int32))
+        if len(rdg):
+            m.set_ridge_edges(_c(len(req) + len(oth) + np.arange(len(rdg)), np.int32))
     opts: dict = {"verbose": int(verbose)}
+    if ridge_edges is not None:
+        opts["angle"] = 0  # MMG's IPARAM_angle: no automatic ridge detection (CLI -nr)
     sizes = np.asarray(size, np.float64)
     if sizes.ndim == 0:
         opts["hsiz"] = float(sizes)
@@ -84,7 +91,7 @@ def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges
     if required_gradation is not None:
         # gradation from required (frozen) edges; MMG's default there is 2.3
         opts["hgradreq"] = float(required_gradation)
-    if angle is not None:
+    if angle is not None and ridge_edges is None:
         opts["ar"] = float(angle)
     info = m.remesh(**opts)
     if int(info.get("return_code", 0)) != 0:
@@ -94,6 +101,176 @@ def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges
     F = np.asarray(F, np.int64).reshape(-1, 3)
     FR = np.asarray(FR, np.int32).reshape(-1)
     return V, F, FR, info
+
+
+#: a surface whose mean curvature changes sign across more than this fraction of
+#: its edges is a staircase (voxel/marching-cubes) surface; measured: segmentation-like
+#: surfaces 0.14-0.23, smooth parametric and remeshed surfaces 0.00-0.04
+STAIRCASE_SIGN_CHANGE_FRACTION = 0.08
+#: default crease angle (degrees) on segmentation-like surfaces; measured: the steps of
+#: voxel staircases reach 59°, valve-plane caps meet the wall at 80° (median)
+CREASE_ANGLE = 60.0
+#: Hausdorff distance relative to the size on segmentation-like surfaces: first the
+#: regularising pass, then the final pass (the staircase is noise, not shape)
+STAIRCASE_HAUSDORFF = (1.0, 0.25)
+
+
+def _umbrella(n_points: int, edges: np.ndarray):
+    import scipy.sparse as sp
+
+    A = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n_points, n_points))
+    A = (A + A.T).tocsr()
+    deg = np.asarray(A.sum(1)).ravel()
+    return sp.diags(1.0 / np.maximum(deg, 1.0)) @ A
+
+
+def staircase_fraction(points: np.ndarray, triangles: np.ndarray) -> float:
+    """Fraction of edges across which the (umbrella) mean curvature changes sign.
+
+    A smooth surface changes sign along a few curves (saddles), a voxel staircase
+    at almost every step: this is how ``remesh_surface`` tells segmentation output
+    from smooth input.
+    """
+    from . import topology
+
+    if len(triangles) == 0:
+        return 0.0
+    e = topology.edge_info(triangles).edges
+    W = _umbrella(len(points), e)
+    u = np.einsum("ij,ij->i", W @ points - points, topology.vertex_normals(points, triangles))
+    L = np.linalg.norm(points[e[:, 0]] - points[e[:, 1]], axis=1)
+    tiny = 0.01 * float(np.median(L))
+    ue = u[e]
+    counted = (np.abs(ue) > tiny).all(1)
+    opposite = counted & (np.sign(ue[:, 0]) != np.sign(ue[:, 1]))
+    return float(opposite.sum()) / max(len(e), 1)
+
+
+def edge_dihedrals(points: np.ndarray, triangles: np.ndarray):
+    """Manifold interior edges (k, 2), their two triangles (k, 2) and the angle (degrees)
+    between the triangles' normals (0 flat, 90 a right-angle crease)."""
+    from . import topology
+
+    n = len(points)
+    he = triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    key = np.sort(he, 1)
+    key = key[:, 0] * n + key[:, 1]
+    skey, order = topology.sort_with_order(key)
+    first = np.r_[True, skey[1:] != skey[:-1]]
+    start = np.flatnonzero(first)
+    count = np.diff(np.r_[start, len(skey)])
+    pair = start[count == 2]
+    t1, t2 = order[pair] // 3, order[pair + 1] // 3
+    N = topology.triangle_normals(points, triangles)
+    ang = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", N[t1], N[t2]), -1.0, 1.0)))
+    edges = np.sort(he[order[pair]], 1)
+    return edges, np.stack([t1, t2], 1), ang
+
+
+def crease_edges(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, angle: float,
+                 min_length: float) -> np.ndarray:
+    """The sharp creases of a (possibly jagged) surface, as edges (k, 2).
+
+    * A tag border (a curve between two tags) is a crease as a whole when the
+      length-weighted median of its dihedral angles exceeds ``angle``: a planar cap
+      on a staircase wall meets it at a jagged border whose angles scatter widely
+      around the true crease angle, and a crease with gaps would make corners.
+    * Inside a tag, edges sharper than ``angle`` are a crease when they form a
+      connected curve at least ``min_length`` long (the steps of a voxel staircase
+      are short).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    edges, tri2, ang = edge_dihedrals(points, triangles)
+    if len(edges) == 0:
+        return np.zeros((0, 2), np.int64)
+    length = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
+    ta, tb = tags[tri2[:, 0]], tags[tri2[:, 1]]
+    border = ta != tb
+    sharp = (~border) & (ang > angle)
+    cand = border | sharp
+    idx = np.flatnonzero(cand)
+    if not len(idx):
+        return np.zeros((0, 2), np.int64)
+    # connected curves: border edges join only border edges of the same tag pair
+    pair_key = np.where(border, np.minimum(ta, tb).astype(np.int64) * 1_000_003 + np.maximum(ta, tb), -1)[idx]
+    n = len(points)
+    # one graph node per (vertex, curve kind); curves of different kinds never merge
+    _, kind = np.unique(pair_key, return_inverse=True)
+    nodes = np.concatenate([edges[idx, 0] + n * kind, edges[idx, 1] + n * kind])
+    uniq, inv = np.unique(nodes, return_inverse=True)
+    m = len(idx)
+    g = coo_matrix((np.ones(m), (inv[:m], inv[m:])), shape=(len(uniq), len(uniq)))
+    _, comp_node = connected_components(g, directed=False)
+    comp = comp_node[inv[:m]]
+    n_comp = int(comp.max()) + 1
+    L = length[idx]
+    total = np.bincount(comp, L, n_comp)
+    keep = np.zeros(n_comp, bool)
+    # length-weighted median dihedral per curve
+    o = np.lexsort((ang[idx], comp))
+    cum = np.cumsum(L[o])
+    comp_start = np.r_[0, np.cumsum(np.bincount(comp, minlength=n_comp))[:-1]]
+    before = np.r_[0.0, cum][comp_start]
+    half = before + 0.5 * total
+    pos = np.searchsorted(cum, half)  # first edge past half of its curve's length
+    median = ang[idx][o][np.minimum(pos, m - 1)]
+    is_border = np.zeros(n_comp, bool)
+    is_border[comp[border[idx]]] = True
+    keep[is_border] = median[is_border] > angle
+    keep[~is_border] = total[~is_border] >= min_length
+    return edges[idx[keep[comp]]]
+
+
+def _boundary_edges(tris: np.ndarray) -> np.ndarray:
+    from . import topology
+
+    info = topology.edge_info(tris)
+    return info.edges[info.counts == 1]
+
+
+def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradation, angle, verbose,
+                       required_gradation, staircase, tol):
+    """MMG on a smooth surface (one pass, MMG's own ridge detection) or on a
+    segmentation-like one (two passes with the creases given as ridges).
+
+    On a staircase surface MMG's defaults go wrong: the steps become ridges, the
+    jagged border of a planar cap becomes a curve to follow within a tenth of the
+    size, and both are refined to a tenth of the size and graded out into the cap
+    (measured: a 978 mm² cap at size 1.5 became 6,150 triangles, edges 0.11 mm).
+    So the creases are found here (``crease_edges``), the first pass regularises
+    with a Hausdorff distance of the size (MMG collapses the steps and straightens
+    the border), the second remeshes that at a quarter of the size.
+    """
+    if not staircase:
+        V, F, FR, _ = mmgs_remesh(points, tris, refs, sizes, required_edges=required, hausdorff=hausdorff,
+                                  gradation=gradation, angle=angle, verbose=verbose,
+                                  required_gradation=required_gradation)
+        return V, F, FR
+    h = float(np.median(sizes)) if np.ndim(sizes) else float(sizes)
+    crease = CREASE_ANGLE if angle is None else float(angle)
+    h1, h2 = STAIRCASE_HAUSDORFF
+    passes = [max(h1 * h, hausdorff or 0.0), hausdorff if hausdorff is not None else h2 * h]
+    req_pts = points[np.unique(required)] if len(required) else np.zeros((0, 3))
+    V, F, FR = points, tris, refs
+    for k, hd in enumerate(passes):
+        if k and len(required):
+            # the required edges survive pass 1 with their vertices: find them again
+            be = _boundary_edges(F)
+            idx, _ = _match_points(V, req_pts, tol)
+            required = be[(idx[be] >= 0).all(1)]
+        ridges = crease_edges(V, F, FR, crease, 3.0 * h)
+        V, F, FR, _ = mmgs_remesh(V, F, FR, sizes if k == 0 or np.ndim(sizes) == 0 else
+                                  _interpolate_sizes(points, tris, sizes, V),
+                                  required_edges=required, ridge_edges=ridges, hausdorff=hd,
+                                  gradation=gradation, verbose=verbose, required_gradation=required_gradation)
+    return V, F, FR
+
+
+def _interpolate_sizes(points, tris, sizes, query):
+    src = Surface(points, tris, None, {"h": np.asarray(sizes, np.float64)})
+    return _interpolate_point_data(src, query)["h"]
 
 
 def _match_points(V: np.ndarray, ref_points: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
@@ -160,10 +337,19 @@ def _size_per_point(s: Surface, size) -> np.ndarray | float:
     return arr
 
 
+SURFACE_KINDS = ("auto", "smooth", "segmentation")
+
+
+def _is_staircase(s: Surface, surface_kind: str) -> bool:
+    if surface_kind != "auto":
+        return surface_kind == "segmentation"
+    return staircase_fraction(s.points, s.triangles) > STAIRCASE_SIGN_CHANGE_FRACTION
+
+
 def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff: float | None = None,
                    gradation: float | None = 1.3, keep_rings: bool = True, angle: float | None = None,
                    verbose: int = -1, region: np.ndarray | None = None,
-                   required_gradation: float | None = None) -> Surface:
+                   required_gradation: float | None = None, surface_kind: str = "auto") -> Surface:
     """Remesh ``s`` at edge length ``size`` (float, or one value per point).
 
     See the module docstring for what is kept.  ``tags``: remesh only those
@@ -174,8 +360,18 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
     triangles (tag borders inside the region stay curves, everything outside
     bit-identical), an alternative to ``tags``.  ``required_gradation``: MMG's
     hgradreq, the size ratio allowed next to frozen (required) edges (None: MMG's
-    2.3; the harmonic connection uses the gradation, see there).
+    2.3; the harmonic connection uses the gradation, see there).  ``surface_kind``:
+    ``"smooth"`` (MMG's defaults: ridges detected by ``angle``, Hausdorff 0.1 ×
+    size), ``"segmentation"`` (a staircase surface from a voxel mask: creases
+    sharper than ``angle`` (default 60°) given as ridges, two passes, see
+    ``_mmg_remesh_passes``), or ``"auto"`` (segmentation when
+    ``staircase_fraction`` exceeds ``STAIRCASE_SIGN_CHANGE_FRACTION``).
     """
+    if surface_kind not in SURFACE_KINDS:
+        raise InputError(f"surface kind {surface_kind!r} is not one of {', '.join(SURFACE_KINDS)}")
+    if surface_kind == "auto" and s.n_cells:
+        # decided on the whole surface, also when only some tags or a region are remeshed
+        surface_kind = "segmentation" if _is_staircase(s, "auto") else "smooth"
     from . import topology
 
     sizes = _size_per_point(s, size)
@@ -193,16 +389,17 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
         if not mask.any():
             return s.copy()
         return _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol, "region",
-                            required_gradation)
+                            required_gradation, surface_kind)
     if tags is not None and len(tags):
         return _remesh_tags(s, sizes, [int(t) for t in tags], stags, hausdorff, gradation, keep_rings,
-                            angle, verbose, tol, required_gradation)
+                            angle, verbose, tol, required_gradation, surface_kind)
     info = topology.edge_info(s.triangles)
     boundary = info.edges[info.counts == 1]
     req = boundary if keep_rings else np.zeros((0, 2), np.int64)
-    V, F, FR, _ = mmgs_remesh(s.points, s.triangles, stags, sizes, required_edges=req,
-                              hausdorff=hausdorff, gradation=gradation, angle=angle, verbose=verbose,
-                              required_gradation=required_gradation)
+    stair = _is_staircase(s, surface_kind)
+    V, F, FR = _mmg_remesh_passes(s.points, s.triangles, stags, sizes, req, hausdorff=hausdorff,
+                                  gradation=gradation, angle=angle, verbose=verbose,
+                                  required_gradation=required_gradation, staircase=stair, tol=tol)
     # required ring vertices: restore the input coordinates exactly
     if len(req):
         bv = topology.unique_sorted(req)
@@ -221,7 +418,7 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
 
 
 def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle, verbose, tol,
-                 required_gradation=None) -> Surface:
+                 required_gradation=None, surface_kind="auto") -> Surface:
     from . import topology
 
     present = set(np.unique(stags).tolist())
@@ -231,11 +428,11 @@ def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle,
                          hint="tags present: " + ", ".join(map(str, sorted(present))))
     mask = np.isin(stags, tags)
     return _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol,
-                        f"tags {tags}", required_gradation)
+                        f"tags {tags}", required_gradation, surface_kind)
 
 
 def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol, what,
-                 required_gradation=None) -> Surface:
+                 required_gradation=None, surface_kind="auto") -> Surface:
     from . import topology
 
     sub_tris = s.triangles[mask]
@@ -255,9 +452,10 @@ def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle,
         is_open = np.isin(fb[:, 0] * n + fb[:, 1], fe[:, 0] * n + fe[:, 1])
         sub_boundary = sub_boundary[~is_open]
     sub_sizes = sizes if np.ndim(sizes) == 0 else np.asarray(sizes)[used]
-    V, F, FR, _ = mmgs_remesh(P, T, stags[mask], sub_sizes, required_edges=sub_boundary,
-                              hausdorff=hausdorff, gradation=gradation, angle=angle, verbose=verbose,
-                              required_gradation=required_gradation)
+    stair = _is_staircase(Surface(P, T), surface_kind)  # "auto" only when called directly
+    V, F, FR = _mmg_remesh_passes(P, T, stags[mask], sub_sizes, sub_boundary, hausdorff=hausdorff,
+                                  gradation=gradation, angle=angle, verbose=verbose,
+                                  required_gradation=required_gradation, staircase=stair, tol=tol)
     # stitch: required boundary vertices map back onto the untouched ids
     bv_local = topology.unique_sorted(sub_boundary)
     idx, _ = _match_points(V, P[bv_local], tol)
@@ -294,4 +492,5 @@ def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle,
     return out
 
 
-__all__ = ["remesh_surface", "mmgs_remesh", "HAUSDORFF_FACTOR"]
+__all__ = ["remesh_surface", "mmgs_remesh", "HAUSDORFF_FACTOR", "SURFACE_KINDS", "crease_edges",
+           "staircase_fraction", "edge_dihedrals"]

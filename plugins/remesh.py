@@ -11,7 +11,7 @@ from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
 def remesh(surface, size=None, size_array: str | None = None, tags: list[int] | None = None,
-           hausdorff: float | None = None, gradation: float | None = 1.3, path=None):
+           hausdorff: float | None = None, gradation: float | None = 1.3, path=None, surface_kind: str = "auto"):
     """Remesh a surface at a constant size or at the sizes of a point array."""
     from cardiomesh_cli.errors import InputError
     from cardiomesh_cli.options import require_point_array
@@ -20,7 +20,8 @@ def remesh(surface, size=None, size_array: str | None = None, tags: list[int] | 
     if (size is None) == (size_array is None):
         raise InputError("give exactly one of --size and --size-array", path)
     h = require_point_array(surface, size_array, path) if size_array is not None else size
-    return remesh_surface(surface, h, tags=tags or None, hausdorff=hausdorff, gradation=gradation)
+    return remesh_surface(surface, h, tags=tags or None, hausdorff=hausdorff, gradation=gradation,
+                          surface_kind=surface_kind)
 
 
 def command(
@@ -31,6 +32,7 @@ def command(
     tags: Annotated[Optional[str], typer.Option("--tags", metavar="T,...", help="Remesh only the triangles with these tags; every other point and triangle stays exactly as it was, so the result still conforms with it.")] = None,
     hausdorff: Annotated[Optional[float], typer.Option("--hausdorff", help="Largest allowed distance between the new and the input surface (file units; default 0.1 × size). Smaller follows curvature more closely with more triangles.")] = None,
     gradation: Annotated[float, typer.Option("--gradation", help="Largest ratio between the lengths of neighbouring edges (MMG hgrad, ≥ 1; 0 switches gradation off).")] = 1.3,
+    surface_kind: Annotated[str, typer.Option("--surface-kind", metavar="auto|smooth|segmentation", help="'segmentation': a staircase surface from a voxel mask (marching cubes): creases sharper than 60° (cap borders) are kept as ridges, voxel steps are not, and the surface is remeshed in two passes (Hausdorff 1 × then 0.25 × size) so the steps and jagged cap borders are not refined; 'smooth': MMG's defaults (ridges above 45°, Hausdorff 0.1 × size); 'auto' (default): segmentation when the curvature changes sign across more than 8 % of the edges.")] = "auto",
     tags_array: TagsArray = None,
     force: Force = False,
 ):
@@ -66,10 +68,23 @@ def command(
         from cardiomesh_cli.errors import InputError
 
         raise InputError(f"--hausdorff {hausdorff} must be a positive length")
+    from cardiomesh_cli.remesh import SURFACE_KINDS, STAIRCASE_SIGN_CHANGE_FRACTION, staircase_fraction
+
+    if surface_kind not in SURFACE_KINDS:
+        from cardiomesh_cli.errors import InputError
+
+        raise InputError(f"--surface-kind {surface_kind!r} is not one of {', '.join(SURFACE_KINDS)}")
+    if surface_kind == "auto":
+        frac = staircase_fraction(s.points, s.triangles)
+        surface_kind = "segmentation" if frac > STAIRCASE_SIGN_CHANGE_FRACTION else "smooth"
+        if surface_kind == "segmentation":
+            console.info(f"segmentation-like (staircase) surface: curvature changes sign across {100 * frac:.0f} % "
+                         "of the edges; creases kept as ridges, two passes (--surface-kind smooth to override)")
     state = failures_each(s, ("closed", "oriented"))
     closed_in, oriented_in = not state["closed"], not state["oriented"]
     with console.step("remeshing"):
-        out = remesh(s, size, size_array, tag_list, hausdorff, None if gradation == 0 else gradation, input)
+        out = remesh(s, size, size_array, tag_list, hausdorff, None if gradation == 0 else gradation, input,
+                     surface_kind)
     q = quality.triangle_quality(out.points, out.triangles)
     console.info(f"{s.n_cells} -> {out.n_cells} triangles, minimum quality {float(q.min()):.3f}")
     reqs = ["no_degenerate", "manifold", "no_self_intersections"]
