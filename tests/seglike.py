@@ -202,10 +202,28 @@ def with_fold(**kw):
     return s
 
 
+def touching_chambers(**kw):
+    """Two cavities (the second the mirror image of the first) touching at one vertex,
+    shared by both: a non-manifold vertex, as when two chambers' masks touch."""
+    s = capped_cavity(**kw)
+    v = int(np.argmax(s.points[:, 0]))
+    mirror = s.points.copy()
+    mirror[:, 0] = 2.0 * s.points[v, 0] - mirror[:, 0]
+    n = s.n_points
+    ids = np.arange(n) + n
+    ids[v] = v  # the touching vertex is shared
+    tris2 = ids[s.triangles][:, [0, 2, 1]]  # a mirror image: reverse the winding to stay outward
+    s.points = np.vstack([s.points, mirror])
+    s.triangles = np.vstack([s.triangles, tris2])
+    s.tags = np.concatenate([s.tags, s.tags + 1]).astype(np.int32)  # second chamber: tags 2 and 11
+    return s
+
+
 DEFECTS = {
     "flipped_cap": flipped_cap,
     "fin": with_fin,
     "coincident_vertices": with_coincident_vertices,
     "islands": with_islands,
     "fold": with_fold,
+    "touching_chambers": touching_chambers,
 }

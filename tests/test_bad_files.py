@@ -22,7 +22,7 @@ REASON = {
     "huge_index.vtp": "out of range", "negative_index.vtk": "out of range", "inverted_tets.vtu": "inverted",
 }
 REPAIRABLE = {"duplicate_vertices.vtp", "duplicate_triangles.vtp", "degenerate_triangles.vtp",
-              "flipped_patch.vtp", "inward_normals.vtp", "inverted_tets.vtu"}
+              "flipped_patch.vtp", "inward_normals.vtp", "inverted_tets.vtu", "nonmanifold_edge.vtp"}
 
 
 def test_every_bad_file_has_an_expectation():

@@ -31,7 +31,7 @@ def subjects(tmp_path):
     d.mkdir()
     shutil.copy(DATA / "lv_ellipsoid_endo_closed.vtp", d / "endo.vtp")
     shutil.copy(DATA / "biv_lv_endo_closed.vtp", d / "lv.vtp")
-    shutil.copy(DATA / "bad" / "nonmanifold_edge.vtp", d / "broken.vtp")
+    shutil.copy(DATA / "bad" / "self_intersecting_wall.vtp", d / "broken.vtp")  # repair cannot fix it
     return d
 
 
@@ -81,10 +81,10 @@ def test_makefile_cohort(tmp_path, subjects):
     check_good_subjects(build)
     # the broken subject: one line naming the file and the reason, and only its own targets failed
     fail = [line for line in out.splitlines() if "FAILED" in line and line.startswith("broken:")]
-    assert len(fail) == 1 and "broken.vtp" in fail[0] and "non-manifold" in fail[0]
+    assert len(fail) == 1 and "broken.vtp" in fail[0] and "self-intersect" in fail[0]
     rows = summary_lines(out)
     assert rows["endo"].split()[1] == rows["lv"].split()[1] == "done"
-    assert rows["broken"].split()[1] == "FAILED" and "repair:" in rows["broken"] and "non-manifold" in rows["broken"]
+    assert rows["broken"].split()[1] == "FAILED" and "repair:" in rows["broken"] and "self-intersect" in rows["broken"]
     assert "2 done, 1 failed" in out
     # a rerun does nothing for the finished subjects
     before = mtimes(build)
@@ -105,7 +105,7 @@ def test_snakemake_cohort(tmp_path, subjects):
     check_good_subjects(build, "tets.vtu")
     text = r.stdout + r.stderr
     fail = [line for line in text.splitlines() if line.startswith("broken: repair FAILED")]
-    assert len(fail) == 1 and "non-manifold" in fail[0]
+    assert len(fail) == 1 and "self-intersect" in fail[0]
     rows = summary_lines(text)
     assert rows["endo"].split()[1] == rows["lv"].split()[1] == "done" and rows["broken"].split()[1] == "FAILED"
     before = mtimes(build)

@@ -147,14 +147,14 @@ steps:
     save: first.vtp
   - id: broken
     run: repair
-    in: {DATA}/bad/nonmanifold_edge.vtp
+    in: {DATA}/bad/self_intersecting_wall.vtp
     save: fixed.vtp
 """)
     out = tmp_path / "out"
     r = cli("run", spec, "-o", out)
     assert r.code == 2
     line = r.err.strip().splitlines()[-1]
-    assert "step 2 (broken: repair)" in line and "non-manifold" in line
+    assert "step 2 (broken: repair)" in line and "self-intersect" in line
     # all or nothing: the first step's saved output is not written either, and no work folder is left
     assert list(out.iterdir()) == []
 
