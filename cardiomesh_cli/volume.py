@@ -1132,14 +1132,24 @@ def compare_tag_areas(s: Surface, m: VolumeMesh) -> dict[int, tuple[float, float
 CONFORMING_REQUIREMENTS = ("finite", "no_degenerate", "closed", "manifold", "no_self_intersections")
 
 
+#: default largest relative change of a surface tag's area through tetmesh
+TAG_AREA_TOLERANCE = 0.02
+
+
 def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | None = None,
             engine: str = "auto", volume_tag: int | None = None, optimize: bool = True,
-            threads: int = 1, area_tolerance: float = 0.05, **tetwild_options) -> tuple[VolumeMesh, str, list[str]]:
+            threads: int = 1, area_tolerance: float | None = TAG_AREA_TOLERANCE, repair: bool = True,
+            **tetwild_options) -> tuple[VolumeMesh, str, list[str]]:
     """Tetrahedral mesh of a closed tagged surface.  Returns (mesh, engine used, notes).
 
     ``auto`` uses the conforming engine when the surface is closed, manifold and free
-    of self-intersections, fTetWild otherwise.  After fTetWild every input tag must
-    be found on the boundary with an area within ``area_tolerance`` (relative)."""
+    of self-intersections; otherwise it first repairs what can be repaired
+    (``cardiomesh_cli.repair``, when ``repair``) and meshes the repaired surface with
+    the conforming engine (seconds, the repaired surface kept exactly), and falls
+    back to fTetWild (slow, the surface re-made) only when repair cannot fix it; the
+    notes say which and why.  Every input tag must then be found on the boundary
+    with an area within ``area_tolerance`` (relative; None: only report) of the
+    input's, else MeshError (exit 2) and nothing is written."""
     from .validate import failures
 
     if engine not in ("auto", "conforming", "tetwild"):
@@ -1152,28 +1162,53 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
         volume_tag = int(s.tags.max()) + 1 if s.tags is not None and len(s.tags) else 1
     notes = []
     problems = failures(s, CONFORMING_REQUIREMENTS)
+    src = s
     if engine == "auto":
-        engine = "conforming" if not problems else "tetwild"
-        notes.append("engine: conforming (gmsh; the surface is kept exactly)" if engine == "conforming" else
-                     f"engine: tetwild (fTetWild; the surface is not kept: {problems[0]})")
+        if not problems:
+            engine = "conforming"
+            notes.append("engine: conforming (gmsh; the surface is kept exactly)")
+        else:
+            left = problems
+            if repair:
+                from .repair import repair_surface
+
+                fixed, report = repair_surface(s)
+                left = report.unfixed + failures(fixed, CONFORMING_REQUIREMENTS)
+                if not left:
+                    src, engine = fixed, "conforming"
+                    notes.append(f"engine: conforming after repair (the input had: {problems[0]}; repair: "
+                                 + "; ".join(report.changes) + ")")
+                    if size_values is not None and fixed.n_points != s.n_points:
+                        from .remesh import _interpolate_point_data
+
+                        size_values = _interpolate_point_data(
+                            Surface(s.points, s.triangles, None, {"h": size_values}), fixed.points)["h"]
+            if engine == "auto":
+                engine = "tetwild"
+                notes.append(f"engine: tetwild (fTetWild; the surface is not kept: {problems[0]}"
+                             + (f"; repair cannot fix: {left[0]}" if repair else "") + ")")
     elif engine == "conforming" and problems:
         raise MeshError(f"the conforming engine needs a closed, manifold, non-self-intersecting surface: {problems[0]}",
-                        hint="repair it, or use --engine tetwild")
+                        hint="repair it ('cardiomesh repair'), or use --engine auto or tetwild")
     if engine == "conforming":
-        m = conforming_tetmesh(s, size, size_values, volume_tag, optimize, threads=threads)
+        m = conforming_tetmesh(src, size, size_values, volume_tag, optimize, threads=threads)
     else:
-        m = tetwild_tetmesh(s, size, size_values, volume_tag, optimize, threads, **tetwild_options)
-        for t, (a_in, a_out) in compare_tag_areas(s, m).items():
-            if a_out == 0:
-                raise MeshError(f"tag {t} was lost by fTetWild (no boundary face is closest to it)",
-                                hint="use a smaller --size")
-            rel = abs(a_out - a_in) / a_in
-            # on a clean surface the tag areas must survive; on an imperfect one (overlaps,
-            # holes) the input area itself is not the domain's, so only report the change
-            if rel > area_tolerance and not problems:
-                raise MeshError(f"tag {t} area changed by {100 * rel:.1f}% through fTetWild "
-                                f"({a_in:.4g} → {a_out:.4g})", hint="use a smaller --size")
-            notes.append(f"tag {t}: area {a_in:.6g} → {a_out:.6g} ({100 * (a_out - a_in) / a_in:+.2f}%)")
+        m = tetwild_tetmesh(src, size, size_values, volume_tag, optimize, threads, **tetwild_options)
+    worst = None
+    for t, (a_in, a_out) in compare_tag_areas(s, m).items():
+        if a_out == 0:
+            raise MeshError(f"tag {t} was lost by {engine} (no boundary face is closest to it)",
+                            hint="use a smaller --size")
+        rel = (a_out - a_in) / a_in
+        if engine == "tetwild" or src is not s:
+            notes.append(f"tag {t}: area {a_in:.6g} → {a_out:.6g} ({100 * rel:+.2f}%)")
+        if worst is None or abs(rel) > abs(worst[1]):
+            worst = (t, rel, a_in, a_out)
+    if area_tolerance is not None and worst is not None and abs(worst[1]) > area_tolerance:
+        t, rel, a_in, a_out = worst
+        raise MeshError(f"tag {t} area changed by {100 * rel:+.1f}% through {engine} ({a_in:.4g} → {a_out:.4g}), "
+                        f"more than {100 * area_tolerance:g}%; nothing written",
+                        hint="accept it with --allow-tag-area-change PCT, or repair the surface first")
     return m, engine, notes
 
 

@@ -28,10 +28,11 @@ def command(
     output: Output,
     size: Annotated[Optional[float], typer.Option("--size", help="Constant target edge length inside the volume (file units, e.g. mm). Default: the surface's own edge lengths, interpolated inside.")] = None,
     size_array: Annotated[Optional[str], typer.Option("--size-array", help="Point array of the surface holding the target edge length at each vertex (file units); it is interpolated linearly inside the volume.")] = None,
-    engine: Annotated[str, typer.Option("--engine", help="auto: conforming when the surface is closed, manifold and free of self-intersections, tetwild otherwise. conforming: gmsh, keeps every input triangle exactly. tetwild: fTetWild, robust on imperfect surfaces; the surface is re-made and its tags transferred from the closest input triangle.")] = "auto",
+    engine: Annotated[str, typer.Option("--engine", help="auto: conforming when the surface is closed, manifold and free of self-intersections; otherwise repair what can be repaired (as 'cardiomesh repair') and use conforming on the repaired surface, and fTetWild only when repair cannot fix it (the messages say which and why). conforming: gmsh, keeps every input triangle exactly. tetwild: fTetWild, robust on imperfect surfaces; the surface is re-made and its tags transferred from the closest input triangle.")] = "auto",
     conforming: Annotated[bool, typer.Option("--conforming", help="Shorthand for --engine conforming.")] = False,
     volume_tag: Annotated[Optional[int], typer.Option("--volume-tag", help="Volume tag of the (first) region; nested or separate closed regions get the next integers. Default: one more than the largest surface tag.")] = None,
     threads: Annotated[int, typer.Option("--threads", min=0, help="Threads for the mesher (0 = all cores).")] = 1,
+    allow_tag_area_change: Annotated[Optional[float], typer.Option("--allow-tag-area-change", metavar="PCT", help="Largest change of a surface tag's area (percent of the input's area) accepted in the result; above it the command exits 2 without writing. Default 2.")] = None,
     tags_array: TagsArray = None,
     force: Force = False,
 ):
@@ -42,7 +43,9 @@ def command(
     field; the input triangles are kept exactly, as mesh-connection and a fluid
     mesh conforming to a muscle mesh need) and tetwild (fTetWild; robust on
     imperfect surfaces, but it re-makes the surface: the tags are transferred to
-    its boundary faces and every tag must survive with about the same area).
+    its boundary faces).  auto repairs a defective surface and uses conforming,
+    falling back to tetwild only for what repair cannot fix.  Every surface tag
+    must keep its area within 2 % (--allow-tag-area-change), else exit 2.
     Several closed components (nested or side by side) give separate regions,
     each with its own volume tag.  The result is checked (no inverted or
     zero-volume tetrahedra, conforming, every cell tagged) before it is written.
@@ -60,6 +63,11 @@ def command(
         raise InputError(f"unknown --engine {engine!r}", hint="auto, conforming or tetwild")
     if size is not None and size_array is not None:
         raise InputError("give --size or --size-array, not both")
+    if allow_tag_area_change is not None and not allow_tag_area_change >= 0:
+        raise InputError(f"--allow-tag-area-change must be a percentage ≥ 0 (got {allow_tag_area_change})")
+    from cardiomesh_cli.volume import TAG_AREA_TOLERANCE
+
+    tolerance = TAG_AREA_TOLERANCE if allow_tag_area_change is None else allow_tag_area_change / 100.0
     if size is not None and not size > 0:
         raise InputError(f"--size must be positive (got {size})")
     s = load_surface(input, tags_array, require=("finite",))
@@ -73,7 +81,8 @@ def command(
 
     with console.step(f"tetrahedral meshing of {s.n_cells} triangles"):
         try:
-            m, used, notes = tetmesh_surface(s, size, size_array, engine, volume_tag, threads)
+            m, used, notes = tetmesh_surface(s, size, size_array, engine, volume_tag, threads,
+                                             area_tolerance=tolerance)
         except MeshError as exc:
             if exc.path is None:
                 raise MeshError(exc.message, input, exc.hint) from None

@@ -115,9 +115,15 @@ def _fan_cap(P, F):
 
 
 def capped_cavity(axes=(12.0, 10.0, 18.0), spacing=1.0, cut_height=9.0, tilt=(0.15, 0.05),
-                  smoothing_passes=8):
-    """A clean segmentation-like capped cavity: Surface with tags 1 (wall) and 10 (cap)."""
+                  smoothing_passes=8, remeshed=None):
+    """A clean segmentation-like capped cavity: Surface with tags 1 (wall) and 10 (cap).
+    ``remeshed``: remesh it at this size first (what ``cardiomesh remesh`` makes of it)."""
     from cardiomesh_cli.mesh import Surface
+
+    if remeshed is not None:
+        from cardiomesh_cli.remesh import remesh_surface
+
+        return remesh_surface(capped_cavity(axes, spacing, cut_height, tilt, smoothing_passes), float(remeshed))
 
     P, F = _voxel_surface(axes, spacing, smoothing_passes)
     F = _orient_outward(P, F)
@@ -185,8 +191,9 @@ def with_islands(n=3, radius=0.4, **kw):
 
 
 def with_fold(**kw):
-    """A small fold: one wall vertex dragged across its ring, so that its triangles fold
-    over their neighbours and the surface intersects itself there."""
+    """A small fold: one wall vertex dragged across its neighbour (and a little inward)
+    while the neighbour is lifted, so that their triangles cross: a self-intersection
+    of a few triangle pairs."""
     from cardiomesh_cli import topology
 
     s = capped_cavity(**kw)
@@ -196,9 +203,11 @@ def with_fold(**kw):
     v = int(wall_pts[np.argmax(p[:, 0] - np.abs(p[:, 2]))])
     ring = np.unique(s.triangles[(s.triangles == v).any(1)])
     ring = ring[ring != v]
-    nrm = topology.vertex_normals(s.points, s.triangles)[v]
-    far = ring[np.argmax(np.linalg.norm(s.points[ring] - s.points[v], axis=1))]
-    s.points[v] = s.points[v] + 2.5 * (s.points[far] - s.points[v]) - 0.8 * nrm
+    nrm = topology.vertex_normals(s.points, s.triangles)
+    far = int(ring[np.argmax(np.linalg.norm(s.points[ring] - s.points[v], axis=1))])
+    L = float(np.linalg.norm(s.points[far] - s.points[v]))
+    P = s.points
+    P[v], P[far] = P[v] + 2.5 * (P[far] - P[v]) - 0.3 * L * nrm[v], P[far] + 0.3 * L * nrm[far]
     return s
 
 

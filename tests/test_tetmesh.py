@@ -123,11 +123,19 @@ def test_cli_tetmesh_writes_tagged_mesh(tmp_path):
 
 
 def test_cli_auto_uses_tetwild_on_self_intersecting_surface(tmp_path, capsys):
+    """Repair cannot fix this one (the endocardium pushed through the wall): auto falls
+    back to fTetWild, which changes the tag areas by more than 2 %: exit 2, nothing
+    written, unless --allow-tag-area-change."""
     out = tmp_path / "si.vtu"
-    rc = main(["tetmesh", str(DATA / "bad" / "self_intersecting_wall.vtp"), "--size", "3", "--threads", "2", "-o", str(out)])
+    args = ["tetmesh", str(DATA / "bad" / "self_intersecting_wall.vtp"), "--size", "3", "--threads", "2", "-o", str(out)]
+    rc = main(args)
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert "area changed" in err and "--allow-tag-area-change" in err and not out.exists()
+    rc = main(args + ["--allow-tag-area-change", "60"])
     err = capsys.readouterr().err
     assert rc == 0, err
-    assert "tetwild" in err and "self-intersecting" in err
+    assert "tetwild" in err and "self-intersecting" in err and "repair cannot fix" in err
     m = read_mesh(out)
     assert topology.tet_volumes(m.points, m.cells).min() > 0
 

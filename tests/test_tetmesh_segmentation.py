@@ -1,0 +1,43 @@
+"""tetmesh auto on defective segmentation-like surfaces (tests/seglike.py, remeshed as
+the README walkthrough does, then damaged): what repair can fix is repaired and meshed
+with the conforming engine in seconds, not handed to fTetWild; the tag areas are kept."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+import seglike
+from cardiomesh_cli import topology
+from cardiomesh_cli.volume import compare_tag_areas, tet_mesh_problems, tetmesh
+
+
+@pytest.mark.parametrize("defect", ["fold", "fin", "coincident_vertices"])
+def test_auto_repairs_then_meshes_conforming(defect):
+    bad = seglike.DEFECTS[defect](remeshed=1.5)
+    t0 = time.perf_counter()
+    m, engine, notes = tetmesh(bad, size=2.0)
+    elapsed = time.perf_counter() - t0
+    assert engine == "conforming"
+    assert any("conforming after repair" in n for n in notes)
+    assert elapsed < 30.0  # seconds on a shared 2-core machine (fTetWild: minutes)
+    assert set(np.unique(m.face_tags)) == {seglike.WALL, seglike.CAP}
+    for t, (a_in, a_out) in compare_tag_areas(bad, m).items():
+        assert abs(a_out / a_in - 1) < 0.02, t
+    assert topology.tet_volumes(m.points, m.cells).min() > 0
+    assert tet_mesh_problems(m) == []
+
+
+def test_cli_auto_says_it_repaired(tmp_path, cli):
+    from cardiomesh_cli.io import read_mesh, write_mesh
+
+    src, out = tmp_path / "fold.vtp", tmp_path / "fold.vtu"
+    write_mesh(seglike.with_fold(remeshed=1.5), src)
+    r = cli("tetmesh", src, "-o", out, "--size", "2")
+    assert r.code == 0, r.err
+    assert "conforming after repair" in r.err and "self-intersecting" in r.err
+    m = read_mesh(out)
+    assert set(np.unique(m.face_tags)) == {seglike.WALL, seglike.CAP}
+    assert cli("tetmesh", src, "-o", out, "--force", "--allow-tag-area-change", "-3").code == 2
