@@ -59,23 +59,81 @@ def error(message: str) -> None:
     print(f"error: {message}", file=sys.stderr, flush=True)
 
 
+class _Step:
+    """The running step: its rich task (on a terminal) and the stage text."""
+
+    def __init__(self, description: str, progress=None, task=None):
+        self.description = description
+        self.progress = progress
+        self.task = task
+        self.fraction: float | None = None
+        self.stage: str | None = None
+
+    def update(self, fraction: float | None = None, stage: str | None = None) -> None:
+        if fraction is not None:
+            self.fraction = min(max(float(fraction), 0.0), 1.0)
+        if stage is not None:
+            self.stage = stage
+        if self.progress is not None:
+            text = self.description + (f": {self.stage}" if self.stage else "")
+            if self.fraction is None:
+                self.progress.update(self.task, description=text)
+            else:
+                self.progress.update(self.task, description=text, total=1.0, completed=self.fraction)
+
+
+_steps: list[_Step] = []
+
+
+def advance(fraction: float | None = None, stage: str | None = None) -> None:
+    """Report progress of the innermost running :func:`step` (a fraction in [0, 1]
+    and/or the name of the stage it is in); a no-op when no step runs, so library
+    code may call it freely."""
+    if _steps:
+        _steps[-1].update(fraction, stage)
+
+
 @contextlib.contextmanager
 def step(description: str):
-    """A named step: a spinner on an interactive terminal, a plain line in logs.
+    """A named step of a command, on stderr.
 
-    Steps that finish in under a second print nothing on a terminal except the
-    spinner; in logs (not a TTY) they print one line with the elapsed time.
+    On an interactive terminal: a live line with a spinner, the step's name and
+    current stage, a bar and percentage once the step reports a fraction
+    (:func:`advance`) and the elapsed time; a step that took a second or more
+    leaves one line with its time.  In logs (not a TTY): one line per step with
+    the elapsed time.  Nothing with --quiet.  Steps nest (the innermost one
+    receives :func:`advance`).
     """
     if _state["quiet"]:
-        yield
+        yield _Step(description)
         return
     console = err_console()
     start = time.perf_counter()
-    if console.is_terminal:
-        with console.status(description):
-            yield
+    if console.is_terminal and not _steps:
+        from rich.progress import BarColumn, Progress, SpinnerColumn, TaskProgressColumn, TextColumn, TimeElapsedColumn
+
+        with Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(),
+                      TaskProgressColumn(), TimeElapsedColumn(), console=console, transient=True) as progress:
+            st = _Step(description, progress, progress.add_task(description, total=None))
+            _steps.append(st)
+            try:
+                yield st
+            finally:
+                _steps.pop()
     else:
-        yield
+        parent = _steps[-1] if _steps and _steps[-1].progress is not None else None
+        st = _Step(description)
+        if parent is not None:  # a nested step on a terminal shows as the parent's stage
+            parent.update(stage=description)
+            st = _Step(description, parent.progress, parent.task)
+            st.description = parent.description + ": " + description
+        _steps.append(st)
+        try:
+            yield st
+        finally:
+            _steps.pop()
+        if parent is not None:
+            return
     elapsed = time.perf_counter() - start
     if elapsed >= 1.0 or not console.is_terminal:
         console.print(f"{description} ({elapsed:.2f} s)", markup=False, style="dim")

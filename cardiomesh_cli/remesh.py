@@ -243,7 +243,10 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     with a Hausdorff distance of the size (MMG collapses the steps and straightens
     the border), the second remeshes that at a quarter of the size.
     """
+    from . import console
+
     if not staircase:
+        console.advance(stage="MMG")
         V, F, FR, _ = mmgs_remesh(points, tris, refs, sizes, required_edges=required, hausdorff=hausdorff,
                                   gradation=gradation, angle=angle, verbose=verbose,
                                   required_gradation=required_gradation)
@@ -260,11 +263,13 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             be = _boundary_edges(F)
             idx, _ = _match_points(V, req_pts, tol)
             required = be[(idx[be] >= 0).all(1)]
+        console.advance(k / len(passes), f"MMG pass {k + 1}/{len(passes)}")
         ridges = crease_edges(V, F, FR, crease, 3.0 * h)
         V, F, FR, _ = mmgs_remesh(V, F, FR, sizes if k == 0 or np.ndim(sizes) == 0 else
                                   _interpolate_sizes(points, tris, sizes, V),
                                   required_edges=required, ridge_edges=ridges, hausdorff=hd,
                                   gradation=gradation, verbose=verbose, required_gradation=required_gradation)
+    console.advance(1.0)
     return V, F, FR
 
 

@@ -521,17 +521,26 @@ def repair_surface(s: Surface, *, min_island_area: float | None = None, fin_area
     Returns (repaired surface, report)."""
     from . import topology
 
+    from .console import advance
+
     report = RepairReport()
+    advance(0.0, "coincident vertices")
     s = merge_coincident(s.copy(), report)
+    advance(0.1, "duplicate and degenerate triangles")
     s = remove_bad_triangles(s, report)
     total = float(topology.triangle_areas(s.points, s.triangles).sum())
+    advance(0.2, "non-manifold edges and vertices")
     s = fix_nonmanifold(s, report, FIN_AREA_FRACTION * total if fin_area is None else float(fin_area))
+    advance(0.3, "islands")
     s = remove_islands(s, report, ISLAND_AREA_FRACTION * total if min_island_area is None else float(min_island_area))
+    advance(0.4, "orientation")
     s = fix_orientation(s, report)
     if self_intersections:
+        advance(0.5, "self-intersections")
         s2 = fix_self_intersections(s, report)
         if s2 is not s:
             s = fix_orientation(s2, report)
+    advance(1.0)
     return s, report
 
 

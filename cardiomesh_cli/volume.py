@@ -1172,7 +1172,10 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
             if repair:
                 from .repair import repair_surface
 
-                fixed, report = repair_surface(s)
+                from . import console
+
+                with console.step("repairing the surface first"):
+                    fixed, report = repair_surface(s)
                 left = report.unfixed + failures(fixed, CONFORMING_REQUIREMENTS)
                 if not left:
                     src, engine = fixed, "conforming"
@@ -1190,9 +1193,13 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
     elif engine == "conforming" and problems:
         raise MeshError(f"the conforming engine needs a closed, manifold, non-self-intersecting surface: {problems[0]}",
                         hint="repair it ('cardiomesh repair'), or use --engine auto or tetwild")
+    from .console import advance
+
     if engine == "conforming":
+        advance(stage="gmsh (conforming)")
         m = conforming_tetmesh(src, size, size_values, volume_tag, optimize, threads=threads)
     else:
+        advance(stage="fTetWild")
         m = tetwild_tetmesh(src, size, size_values, volume_tag, optimize, threads, **tetwild_options)
     worst = None
     for t, (a_in, a_out) in compare_tag_areas(s, m).items():
