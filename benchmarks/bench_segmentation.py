@@ -1,0 +1,110 @@
+"""Segmentation-like surfaces: remesh figures before/after the crease handling, and
+tetmesh auto on a repairable defective surface.
+
+    .venv/bin/python benchmarks/bench_segmentation.py [--size 1.5] [--tags-array tag] [FILE.vtp ...]
+
+For each surface (the generated capped cavity of tests/seglike.py, and each FILE) it
+remeshes at --size with MMG's defaults (``--surface-kind smooth``, what cardiomesh did
+before) and with the segmentation handling (``auto``), and prints the edge range
+(share of edges in [h/2, 2h]), the worst triangle, and per tag the triangles, the
+triangles its area and h ask for (area / (√3/4 h²)) and the area change.  A FILE
+whose cap is wound against its wall is repaired first.  vmtk is run side by side
+when ``CARDIOMESH_VMTK_PYTHON`` names a Python with vmtk (vmtksurfaceremeshing).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+
+def figures(s, h, ref=None):
+    from cardiomesh_cli import quality, topology
+
+    L = quality.edge_lengths(s.points, s.triangles)
+    q = quality.triangle_quality(s.points, s.triangles)
+    a = topology.triangle_areas(s.points, s.triangles)
+    tags = s.with_tags_or(0)
+    ref_a = None
+    if ref is not None:
+        ra = topology.triangle_areas(ref.points, ref.triangles)
+        ref_a = {int(t): float(ra[ref.with_tags_or(0) == t].sum()) for t in np.unique(ref.with_tags_or(0))}
+    per_tag = []
+    for t in np.unique(tags):
+        m = tags == t
+        area = float(a[m].sum())
+        asked = area / (np.sqrt(3) / 4 * h * h)
+        change = "" if ref_a is None else f" {100 * (area / ref_a[int(t)] - 1):+.1f}%"
+        per_tag.append(f"tag {int(t)}: {int(m.sum())} tris ({m.sum() / asked:.2f}x asked), {area:.0f} mm²{change}")
+    inr = float(np.mean((L >= 0.5 * h) & (L <= 2 * h)))
+    return (f"edges {L.min():.2f}-{L.max():.2f} (median {np.median(L):.2f}), {100 * inr:.2f}% in [h/2,2h]; "
+            f"worst q {q.min():.3f}; " + "; ".join(per_tag))
+
+
+def vmtk_remesh(path: Path, h: float, tags_array: str) -> str:
+    vpy = os.environ.get("CARDIOMESH_VMTK_PYTHON")
+    if not vpy:
+        return "vmtk: not run (CARDIOMESH_VMTK_PYTHON unset)"
+    out = Path(tempfile.mkdtemp()) / "vmtk.vtp"
+    cmd = [vpy, "-m", "vmtk.pypes", "vmtksurfaceremeshing", "-ifile", str(path), "-ofile", str(out),
+           "-edgelength", str(h), "-elementsizemode", "edgelength", "-cellentityidsarray", tags_array]
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        return "vmtk: failed: " + (r.stderr.strip().splitlines() or ["?"])[-1][:80]
+    from cardiomesh_cli.io import read_mesh
+
+    return f"vmtk ({time.perf_counter() - t0:.1f} s): " + figures(read_mesh(out, tags_array=tags_array), h)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("files", nargs="*", type=Path)
+    ap.add_argument("--size", type=float, default=1.5, help="target edge length (mm)")
+    ap.add_argument("--tags-array", default="tag", help="cell array of the FILEs' tags")
+    args = ap.parse_args(argv)
+    import seglike
+
+    from cardiomesh_cli.io import read_mesh, write_mesh
+    from cardiomesh_cli.remesh import remesh_surface
+    from cardiomesh_cli.repair import repair_surface
+    from cardiomesh_cli.volume import tetmesh
+
+    h = args.size
+    cases = [("seglike capped cavity (generated)", seglike.capped_cavity(), None)]
+    for f in args.files:
+        s, _ = repair_surface(read_mesh(f, tags_array=args.tags_array), self_intersections=False)
+        cases.append((str(f), s, f))
+    for name, s, path in cases:
+        print(f"== {name}  (h = {h} mm, {s.n_cells} triangles)")
+        print("  input:  " + figures(s, h))
+        for kind in ("smooth", "auto"):
+            t0 = time.perf_counter()
+            out = remesh_surface(s, h, surface_kind=kind)
+            label = "before (MMG defaults)" if kind == "smooth" else "after (creases, 2 passes)"
+            print(f"  {label} {time.perf_counter() - t0:.2f} s: " + figures(out, h, s))
+        if path is None:
+            tmp = Path(tempfile.mkdtemp()) / "cavity.vtp"
+            write_mesh(s, tmp)
+            path = tmp
+        print("  " + vmtk_remesh(path, h, args.tags_array if path in args.files else "CellEntityIds"))
+    bad = seglike.with_fold(remeshed=h)
+    t0 = time.perf_counter()
+    m, engine, notes = tetmesh(bad, size=h)
+    print(f"== tetmesh auto, folded cavity (self-intersecting, remeshed at {h}): {engine}, "
+          f"{m.n_cells} tets in {time.perf_counter() - t0:.1f} s; {notes[0][:90]}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
