@@ -10,6 +10,10 @@ from cardiomesh_cli import Plugin
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
+#: a surface with a triangle worse than this gets a warning before conforming meshing
+SLIVER_QUALITY = 0.02
+
+
 def tetmesh_surface(surface, size=None, size_array=None, engine="auto", volume_tag=None, threads=1, **kw):
     """Tetrahedra + tagged boundary triangles of a closed surface.
 
@@ -78,7 +82,14 @@ def command(
     if s.tags is None:
         console.warn(f"{input}: no surface tags; the boundary gets tag 1")
     from cardiomesh_cli.errors import MeshError
+    from cardiomesh_cli.quality import triangle_quality
 
+    worst = float(triangle_quality(s.points, s.triangles).min()) if s.n_cells else 1.0
+    if worst < SLIVER_QUALITY and engine != "tetwild":
+        # measured: a 12k-triangle segmentation cavity with slivers (worst 0.001) took 146 s
+        # in gmsh; remeshed at the size first, 0.2 s
+        console.warn(f"{input}: the surface has sliver triangles (worst quality {worst:.3f}); the conforming "
+                     "engine keeps them and may take minutes: remesh it first ('cardiomesh remesh --size H')")
     with console.step(f"tetrahedral meshing of {s.n_cells} triangles"):
         try:
             m, used, notes = tetmesh_surface(s, size, size_array, engine, volume_tag, threads,

@@ -41,3 +41,38 @@ def test_cli_auto_says_it_repaired(tmp_path, cli):
     m = read_mesh(out)
     assert set(np.unique(m.face_tags)) == {seglike.WALL, seglike.CAP}
     assert cli("tetmesh", src, "-o", out, "--force", "--allow-tag-area-change", "-3").code == 2
+
+
+def test_cli_warns_about_slivers_before_conforming_meshing(tmp_path, cli):
+    """A surface straight from a segmentation has slivers the conforming engine keeps
+    (and may spend minutes on): tetmesh says so and what to do before it starts."""
+    from conftest import icosphere
+
+    from cardiomesh_cli.io import write_mesh
+    from cardiomesh_cli.mesh import Surface
+    from cardiomesh_cli.quality import triangle_quality
+
+    P, F = icosphere(10.0, 1)
+    a, b = int(F[0, 0]), int(F[0, 1])
+    m = len(P)
+    P = np.vstack([P, P[a] + 0.001 * (P[b] - P[a])])  # split edge a-b right next to a
+    rows = []
+    for t in F:
+        t = [int(x) for x in t]
+        if a in t and b in t:
+            i = t.index(a)
+            if t[(i + 1) % 3] == b:  # (a, b, c)
+                c = t[(i + 2) % 3]
+                rows += [[a, m, c], [m, b, c]]
+            else:  # (b, a, d)
+                d = t[(i + 1) % 3]
+                rows += [[b, m, d], [m, a, d]]
+        else:
+            rows.append(t)
+    s = Surface(P, np.array(rows), np.ones(len(rows), np.int32))
+    assert triangle_quality(s.points, s.triangles).min() < 0.01
+    src = tmp_path / "sliver.vtp"
+    write_mesh(s, src)
+    r = cli("tetmesh", src, "-o", tmp_path / "s.vtu", "--size", "3")
+    assert r.code == 0, r.err
+    assert "sliver triangles" in r.err and "cardiomesh remesh" in r.err
