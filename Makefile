@@ -10,13 +10,11 @@ OUT ?= out
 setup: $(STAMP)
 
 # DOLFINx as a test client (tests/test_dolfinx.py): its wheels are for Python >= 3.12,
-# so it lives in a venv of its own; without a python3.12 the module is skipped (and says so)
+# so it lives in a venv of its own; without one the module is skipped (and says so)
 FENICS_VENV ?= .venv-fenics
 FENICS_STAMP := $(FENICS_VENV)/.installed
-$(FENICS_STAMP):
-	@if command -v python3.12 >/dev/null 2>&1; then \
-	  python3.12 -m venv $(FENICS_VENV) && $(FENICS_VENV)/bin/pip install -q dolfinx-solver-real gmsh && touch $(FENICS_STAMP); \
-	else echo "no python3.12: the DOLFINx client tests will be skipped"; fi
+$(FENICS_STAMP): scripts/setup-fenics.sh
+	bash scripts/setup-fenics.sh $(FENICS_VENV)
 
 $(STAMP): pyproject.toml scripts/install-system-deps.sh
 	bash scripts/install-system-deps.sh
