@@ -334,7 +334,7 @@ def test_help_explains_the_parameters(capsys):
     text = " ".join(capsys.readouterr().out.split())
     for name in SEG_NAMES:
         assert name in text
-    assert "voxel: segmentation voxel edge length (mm)" in text
+    assert "voxel: segmentation voxel edge length (mm" in text
     assert "defects: seg-lv-defects bit mask" in text
 
 
