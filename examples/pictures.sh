@@ -23,4 +23,10 @@ cardiomesh render "$WORK/lh/lv_ar_connected.vtp" -o "$OUT/left_heart_lv_ar.png" 
 cardiomesh render "$WORK/lh/lv_ar_reopened.vtp" -o "$OUT/left_heart_mitral.png" --view left --edges $R -q
 cardiomesh render "$WORK/lh/left_heart.vtp" -o "$OUT/left_heart_surface.png" --view front --edges $R -q
 cardiomesh render "$WORK/lh/fluid.vtu" -o "$OUT/left_heart_fluid.png" --clip=-7,0,0:0,1,0 --edges $R -q
+# from a segmentation: the defective sample, then repaired and remeshed (README walkthrough)
+cardiomesh sample seg-lv-defects -o "$WORK/cavity.vtp" -q
+cardiomesh repair "$WORK/cavity.vtp" -o "$WORK/repaired.vtp" -q
+cardiomesh remesh "$WORK/repaired.vtp" -o "$WORK/remeshed.vtp" --size 1.5 -q
+cardiomesh render "$WORK/cavity.vtp" -o "$OUT/segmentation_defective.png" --edges $R -q
+cardiomesh render "$WORK/remeshed.vtp" -o "$OUT/segmentation_remeshed.png" --edges $R -q
 echo "pictures in $OUT"
