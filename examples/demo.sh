@@ -24,4 +24,14 @@ cardiomesh render "$OUT/biventricular/biv_tets.vtu" -o "$OUT/biventricular/tets_
 cardiomesh report "$OUT/biventricular/biv_sized.vtp" "$OUT/biventricular/biv_surface.vtp" "$OUT/biventricular/biv_tets.vtu" \
   -o "$OUT/biventricular/report.html" --size-array hhat --title "Biventricular pipeline (Section 3.2)"
 echo "pipeline outputs, pictures and report are in $OUT/biventricular/"
+
+# From a segmentation: a cavity with the defects CT/MR surfaces have
+# (check -> repair -> remesh -> tetmesh; the README's walkthrough)
+mkdir -p "$OUT/segmentation"
+cardiomesh sample seg-lv-defects -o "$OUT/segmentation/cavity.vtp"
+cardiomesh check "$OUT/segmentation/cavity.vtp" || echo "(exit $?: the defects above are expected)"
+cardiomesh repair "$OUT/segmentation/cavity.vtp" -o "$OUT/segmentation/repaired.vtp"
+cardiomesh remesh "$OUT/segmentation/repaired.vtp" --size 1.5 -o "$OUT/segmentation/remeshed.vtp"
+cardiomesh tetmesh "$OUT/segmentation/remeshed.vtp" --size 1.5 -o "$OUT/segmentation/cavity.vtu"
+cardiomesh render "$OUT/segmentation/remeshed.vtp" -o "$OUT/segmentation/remeshed.png" --edges
 echo "demo outputs are in $OUT/"
