@@ -133,9 +133,11 @@ def _generate(gmsh, threshold: float = 0.45) -> None:
         gmsh.model.mesh.generate(2)
 
 
-def _extract(gmsh, classify: Callable[[np.ndarray], int | None]) -> Surface:
+def _extract(gmsh, classify: Callable[[np.ndarray], int | None] | None,
+             entity_tags: dict[int, int] | None = None) -> Surface:
     """The triangles of every surface entity, tagged by ``classify(nodes)``
-    (None drops the face).  Points are compacted; orientation is fixed later."""
+    (None drops the face), or by ``entity_tags[entity]`` when that is given.
+    Points are compacted; orientation is fixed later."""
     node_tags, coords, _ = gmsh.model.mesh.getNodes()
     coords = np.asarray(coords, np.float64).reshape(-1, 3)
     node_tags = np.asarray(node_tags, np.int64)
@@ -148,9 +150,12 @@ def _extract(gmsh, classify: Callable[[np.ndarray], int | None]) -> Surface:
         if not faces:
             continue
         f = np.vstack(faces)
-        inner, _, _ = gmsh.model.mesh.getNodes(2, ent, includeBoundary=False)
-        probe = coords[index[np.asarray(inner, np.int64)]] if len(inner) else coords[np.unique(f)]
-        tag = classify(probe)
+        if entity_tags is not None:
+            tag = entity_tags[ent]
+        else:
+            inner, _, _ = gmsh.model.mesh.getNodes(2, ent, includeBoundary=False)
+            probe = coords[index[np.asarray(inner, np.int64)]] if len(inner) else coords[np.unique(f)]
+            tag = classify(probe)
         if tag is None:
             continue
         tris.append(f)

@@ -389,21 +389,7 @@ def heart(size: float = 3.0) -> Surface:
             for _, f in gmsh.model.getBoundary([(3, v)], oriented=False):
                 face_tag[abs(f)] = tag
         _generate(gmsh)
-        node_tags, coords, _ = gmsh.model.mesh.getNodes()
-        coords = np.asarray(coords, np.float64).reshape(-1, 3)
-        node_tags = np.asarray(node_tags, np.int64)
-        index = np.full(int(node_tags.max()) + 1, -1, np.int64)
-        index[node_tags] = np.arange(len(node_tags))
-        tris, tags = [], []
-        for _, ent in sorted(gmsh.model.getEntities(2)):
-            types, _, enodes = gmsh.model.mesh.getElements(2, ent)
-            for t, en in zip(types, enodes):
-                if t == 2 and len(en):
-                    tris.append(index[np.asarray(en, np.int64)].reshape(-1, 3))
-                    tags.append(np.full(len(tris[-1]), face_tag[ent], np.int32))
-    t = np.vstack(tris)
-    used, inv = np.unique(t, return_inverse=True)
-    s = Surface(coords[used], inv.reshape(-1, 3), np.concatenate(tags))
+        s = _extract(gmsh, None, face_tag)
     return _check(_orient(s), "heart", closed=True, defects=("no_self_intersections",))
 
 
