@@ -180,7 +180,11 @@ def substitute(value, variables: dict, spec_path, where: str):
                            hint="defined: " + (", ".join(sorted(variables)) or "none") + "; set one with --set KEY=VALUE")
             v = variables[key]
             return "true" if v is True else "false" if v is False else str(v)
-        return VAR_RE.sub(rep, value)
+        out = VAR_RE.sub(rep, value)
+        if len(out) > MAX_SUBSTITUTED_CHARS:
+            raise _err(spec_path, f"{where}: ${{...}} substitution builds a string of {len(out)} characters; "
+                       f"refused (at most {MAX_SUBSTITUTED_CHARS})")
+        return out
     if isinstance(value, list):
         return [substitute(v, variables, spec_path, where) for v in value]
     if isinstance(value, dict):
@@ -246,6 +250,102 @@ def _as_ref(value) -> Ref | None:
     return None
 
 
+#: limits of a pipeline file: its size, and the number of YAML nodes once every alias
+#: is expanded (a "billion laughs" file of 10 aliases × 8 levels expands to 10^8 nodes)
+MAX_SPEC_BYTES = 1 << 20
+MAX_SPEC_NODES = 100_000
+#: the longest string a ${var} substitution may build (vars that repeat each other)
+MAX_SUBSTITUTED_CHARS = 65_536
+
+
+def _read_yaml(spec_path: Path):
+    """The pipeline file as plain Python data, refusing what is not a YAML pipeline: a
+    file that is not UTF-8 text, larger than :data:`MAX_SPEC_BYTES`, or whose aliases
+    would expand to more than :data:`MAX_SPEC_NODES` nodes (checked on the composed node
+    graph, where an alias is one shared node, before anything is expanded)."""
+    import yaml
+
+    size = spec_path.stat().st_size
+    if size > MAX_SPEC_BYTES:
+        raise _err(spec_path, f"not a YAML pipeline ({size} bytes; a pipeline file is at most {MAX_SPEC_BYTES} bytes)")
+    blob = spec_path.read_bytes()
+    try:
+        text = blob.decode("utf-8")
+    except UnicodeDecodeError:
+        raise _err(spec_path, "not a YAML pipeline (not UTF-8 text)") from None
+    if "\x00" in text:
+        raise _err(spec_path, "not a YAML pipeline (binary data)")
+    loader = yaml.SafeLoader(text)
+    try:
+        try:
+            node = loader.get_single_node()
+        except RecursionError:
+            raise _err(spec_path, "not a YAML pipeline (nested too deeply)") from None
+        if node is None:
+            return None
+        expanded: dict[int, int] = {}
+
+        def count(n) -> int:  # expanded size, each shared node counted once per use
+            key = id(n)
+            if key in expanded:
+                return expanded[key]
+            expanded[key] = 1  # a recursive alias counts once (the constructor handles it)
+            total = 1
+            if isinstance(n, yaml.SequenceNode):
+                total += sum(count(c) for c in n.value)
+            elif isinstance(n, yaml.MappingNode):
+                total += sum(count(k) + count(v) for k, v in n.value)
+            expanded[key] = min(total, MAX_SPEC_NODES + 1)
+            return expanded[key]
+
+        n_nodes = count(node)
+        if n_nodes > MAX_SPEC_NODES:
+            raise _err(spec_path, f"YAML aliases expand to more than {MAX_SPEC_NODES} values; refused "
+                       "(a pipeline is a short list of steps)")
+        try:
+            return loader.construct_document(node)
+        except RecursionError:
+            raise _err(spec_path, "not a YAML pipeline (nested too deeply)") from None
+    finally:
+        loader.dispose()
+
+
+def check_save_name(name, spec_path, where: str) -> None:
+    """A ``save:`` name is a relative path inside the output folder (no '..', not absolute)."""
+    p = Path(str(name))
+    if not str(name).strip() or p.is_absolute() or ".." in p.parts or str(name).startswith("~"):
+        raise _err(spec_path, f"{where}: save name {name!r} must be relative to the output folder")
+
+
+#: outputs that are not meshes (render's picture, report's page)
+OTHER_OUTPUT_FORMATS = {".png", ".html"}
+
+
+def check_ext(ext, spec_path, where: str) -> str:
+    """A step's ``ext:`` is a plain extension from the format list ('.vtu', 'vtp', ...)."""
+    from .io import ALL_FORMATS
+
+    text = str(ext).strip()
+    norm = text if text.startswith(".") else "." + text
+    valid = ALL_FORMATS | OTHER_OUTPUT_FORMATS
+    if not re.fullmatch(r"\.[A-Za-z0-9]+", norm) or norm.lower() not in valid:
+        raise _err(spec_path, f"{where}: ext {text!r} is not an output extension",
+                   hint="valid: " + " ".join(sorted(valid)))
+    return norm.lower()
+
+
+def confine(outdir: Path, name: str) -> Path:
+    """``outdir / name``, refused (exit 2) when it resolves outside ``outdir`` (a symlinked
+    folder or file inside the output folder that points elsewhere)."""
+    root = Path(outdir).resolve()
+    target = (Path(outdir) / name)
+    real = target.resolve()
+    if real != root and root not in real.parents:
+        raise InputError(f"resolves to {real}, outside the output folder {root}; not written", target,
+                         hint="remove the symbolic link or choose another save name")
+    return target
+
+
 def load_pipeline(path: str | Path, overrides: dict | None = None) -> Pipeline:
     """Parse and check a pipeline file; raise InputError (exit 2) naming any problem."""
     import yaml
@@ -256,7 +356,7 @@ def load_pipeline(path: str | Path, overrides: dict | None = None) -> Pipeline:
     if not spec_path.is_file():
         raise InputError("pipeline file not found", spec_path)
     try:
-        data = yaml.safe_load(spec_path.read_text())
+        data = _read_yaml(spec_path)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}: " if mark is not None else ""
@@ -264,7 +364,7 @@ def load_pipeline(path: str | Path, overrides: dict | None = None) -> Pipeline:
         hint = "quote references to earlier steps: in: \"@step\"" if "'@'" in str(exc) else None
         raise _err(spec_path, f"not valid YAML ({where}{problem})", hint=hint) from None
     if not isinstance(data, dict):
-        raise _err(spec_path, "a pipeline is a mapping with a 'steps' list")
+        raise _err(spec_path, "not a YAML pipeline (a pipeline is a mapping with a 'steps' list)")
     unknown = sorted(set(data) - TOP_KEYS)
     if unknown:
         raise _err(spec_path, f"unknown key {unknown[0]!r}", hint="valid: " + ", ".join(sorted(TOP_KEYS)))
@@ -398,11 +498,9 @@ def load_pipeline(path: str | Path, overrides: dict | None = None) -> Pipeline:
             raise _err(spec_path, f"{where}: 'save' must be a file name (or a mapping output: name)")
         save = {k: substitute(v, variables, spec_path, where) for k, v in save.items()}
         for v in save.values():
-            if Path(v).is_absolute() or ".." in Path(v).parts:
-                raise _err(spec_path, f"{where}: save name {v!r} must be relative to the output folder")
-        ext = str(raw.get("ext") or (Path(save[out_names[0]]).suffix if out_names[0] in save else "") or ".vtu")
-        if not ext.startswith("."):
-            ext = "." + ext
+            check_save_name(v, spec_path, where)
+        ext = check_ext(raw.get("ext") or (Path(save[out_names[0]]).suffix if out_names[0] in save else "") or ".vtu",
+                        spec_path, where)
         outputs = [out_names[0]] + [n for n in save if n != out_names[0]]
         step = Step(i, sid, " ".join(plugin.parts), plugin, cmd, args, options, shown, save, ext, outputs, files)
         steps.append(step)
@@ -610,7 +708,7 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
     _check_parse(pipe)
     inputs = pipe.input_files()
     for _, _, name in pipe.saved:
-        target = (outdir / name).resolve()
+        target = confine(outdir, name).resolve()
         if target in inputs and not force:
             raise InputError("a saved output would overwrite a pipeline input", outdir / name,
                              hint="choose another name or pass --force")
@@ -676,7 +774,7 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
                     for o in s.outputs:
                         src = paths[(s.id, o)]
                         entry = mem.entry(src)
-                        dst = Path(keep) / src.name
+                        dst = confine(Path(keep), src.name)
                         dst.parent.mkdir(parents=True, exist_ok=True)
                         if entry is not None:
                             files = write_mesh(entry.mesh, dst, provenance=entry.provenance, **entry.write_kwargs)
@@ -690,8 +788,9 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
             # every step succeeded: write what is kept
             for s, out, name in pipe.saved:
                 src = paths[(s.id, out)]
-                target = outdir / name
+                target = confine(outdir, name)  # again: a link may have appeared while the steps ran
                 target.parent.mkdir(parents=True, exist_ok=True)
+                confine(outdir, name)
                 entry = mem.entry(src)
                 if entry is not None:
                     files = write_mesh(entry.mesh, target, provenance=entry.provenance, **entry.write_kwargs)
