@@ -88,6 +88,18 @@ def _split_global_flags(argv: list[str]) -> list[str]:
     return out
 
 
+def usage_line(exc) -> str:
+    """A click usage error as one line (click prints Usage/Try/Error on three):
+    the command, what is wrong, where to look."""
+    msg = exc.format_message() if hasattr(exc, "format_message") else str(exc)
+    msg = " ".join(str(msg).split())
+    ctx = getattr(exc, "ctx", None)
+    where = getattr(ctx, "command_path", None) if ctx is not None else None
+    if where:
+        return f"{where}: {msg} (see '{where} --help')"
+    return msg
+
+
 def main(argv: list[str] | None = None) -> int:
     from .clickcompat import exception_classes
 
@@ -100,13 +112,18 @@ def main(argv: list[str] | None = None) -> int:
     argv = _split_global_flags(argv)
     provenance.set_invocation(argv)
     try:
-        app = build_app(argv)
-        result = app(args=argv, prog_name="cardiomesh", standalone_mode=False)
+        import typer.main
+
+        from .values import harden
+
+        # the value checks every option gets by its type (finite floats, int32, ...)
+        command = harden(typer.main.get_command(build_app(argv)))
+        result = command.main(args=argv, prog_name="cardiomesh", standalone_mode=False)
         return int(result) if isinstance(result, int) else 0
     except exit_exc as exc:
         return int(exc.exit_code or 0)
     except click_exc as exc:
-        exc.show()
+        console.error(usage_line(exc))
         return int(getattr(exc, 'exit_code', 2) or 2)
     except abort_exc:
         console.error("aborted")

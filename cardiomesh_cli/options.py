@@ -37,6 +37,10 @@ def parse_int_list(text: str | None, what: str = "tags") -> list[int]:
             out.append(int(part))
         except ValueError:
             raise InputError(f"{what}: {part!r} is not an integer", hint="give a comma-separated list such as 5,6,7") from None
+    from .values import check_int32
+
+    for v in out:
+        check_int32(v, what)
     return out
 
 
@@ -47,7 +51,9 @@ def parse_point(text: str, what: str = "point") -> tuple[float, float, float]:
         vals = []
     if len(vals) != 3:
         raise InputError(f"{what}: {text!r} is not X,Y,Z")
-    return tuple(vals)  # type: ignore[return-value]
+    from .values import finite_point
+
+    return finite_point(vals, what)
 
 
 def load_mesh(path: str | Path, tags_array: str | None = None):

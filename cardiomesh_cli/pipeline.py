@@ -64,7 +64,9 @@ def click_command(plugin):
 
     app = typer.Typer(add_completion=False, pretty_exceptions_enable=False, rich_markup_mode=None)
     app.command(name=plugin.parts[-1])(plugin.command)
-    return typer.main.get_command(app)
+    from .values import harden
+
+    return harden(typer.main.get_command(app))
 
 
 def _is_argument(prm) -> bool:

@@ -40,7 +40,7 @@ def command(
     global_: Annotated[bool, typer.Option("--global", help="With --registration icp: a global registration (ring principal frames and FPFH features + RANSAC, seeded) before ICP, for an unknown orientation.")] = False,
     fixed_tags: Annotated[Optional[str], typer.Option("--fixed-tags", metavar="T,...", help="Tags of INPUT that must not deform (zero displacement, homogeneous Dirichlet on their border; e.g. vein or aorta outlets).")] = None,
     fixed_rings: Annotated[Optional[str], typer.Option("--fixed-rings", metavar="SEL,...", help="Other rings of INPUT held in place (zero displacement) instead of moving freely (homogeneous Neumann, the default); labels, near:X,Y,Z or tag:T, comma-separated (near: points separated by ';').")] = None,
-    size: Annotated[float, typer.Option("--size", help="h: the deformed input is cut back to distance h from Γ_REF, and the connecting band (and, with --remesh-deformed, the deformed part) is remeshed at edge length h (file units).")] = ...,
+    size: Annotated[float, typer.Option("--size", metavar="LENGTH", help="h: the deformed input is cut back to distance h from Γ_REF, and the connecting band (and, with --remesh-deformed, the deformed part) is remeshed at edge length h (file units).")] = ...,
     remesh_deformed: Annotated[bool, typer.Option("--remesh-deformed", help="Also remesh the deformed input (its fixed tags excepted) at edge length h.")] = False,
     tag: Annotated[Optional[int], typer.Option("--tag", help="Tag of the connecting band (default: one more than the largest tag; untagged inputs get tag 1 for INPUT and 2 for REFERENCE).")] = None,
     tags_array: TagsArray = None,

@@ -25,7 +25,7 @@ def command(
     output: Output,
     tags1: Annotated[str, typer.Option("--tags1", help="Surface tags of the region T1 ⊂ ∂Ω1 to connect, comma-separated (e.g. the annulus).", show_default=False)],
     tags2: Annotated[str, typer.Option("--tags2", help="Surface tags of the region T2 ⊂ ∂Ω2 to connect; T2 must have as many boundary rings as T1.", show_default=False)],
-    size: Annotated[float, typer.Option("--size", help="Edge length of the connecting mesh Ω3 and its walls (file units).", show_default=False)],
+    size: Annotated[float, typer.Option("--size", metavar="LENGTH", help="Edge length of the connecting mesh Ω3 and its walls (file units).", show_default=False)],
     pair: Annotated[str, typer.Option("--pair", help="Ring pairing: auto (minimum mean distance) or I:J,... with ring numbers or labels of mesh 1 and mesh 2 (R1:R2,R2:R1); 'cardiomesh info' lists the rings.")] = "auto",
     volume_tags: Annotated[Optional[str], typer.Option("--volume-tags", help="A,B,C: volume tags of Ω1, Ω2 and Ω3. Default: Ω1 and Ω2 keep theirs (Ω2's moved to a new tag if they coincide), Ω3 gets the next free tag.")] = None,
     wall_tags: Annotated[Optional[str], typer.Option("--wall-tags", help="Surface tags of the new walls, one per ring pair, comma-separated. Default: the next free surface tags.")] = None,

@@ -23,7 +23,7 @@ def command(
     output: Annotated[str, typer.Argument(help="Output file; the format follows the extension (.vtp .vtu .vtk .msh .mesh .xdmf .inp .pts .stl .ply .obj .off).", show_default=False)],
     drop_tags: Annotated[bool, typer.Option("--drop-tags", help="Allow writing to a format that cannot store tags (STL, PLY, OBJ, OFF); the tags are lost.")] = False,
     msh_version: Annotated[str, typer.Option("--msh-version", help="Gmsh MSH version for .msh output: 4.1 or 2.2.")] = "4.1",
-    scale: Annotated[float, typer.Option("--scale", help="Multiply every coordinate by this factor (e.g. 1000 for metres → mm, or mm → µm for openCARP).")] = 1.0,
+    scale: Annotated[float, typer.Option("--scale", metavar="FACTOR", help="Multiply every coordinate by this factor (e.g. 1000 for metres → mm, or mm → µm for openCARP).")] = 1.0,
     tags_array: TagsArray = None,
     force: Force = False,
 ):

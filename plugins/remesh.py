@@ -26,10 +26,10 @@ def remesh(surface, size=None, size_array: str | None = None, tags: list[int] | 
 def command(
     input: InputFile,
     output: Output,
-    size: Annotated[Optional[float], typer.Option("--size", help="Target edge length (file units, e.g. mm), the same everywhere.")] = None,
+    size: Annotated[Optional[float], typer.Option("--size", metavar="LENGTH", help="Target edge length (file units, e.g. mm), the same everywhere.")] = None,
     size_array: Annotated[Optional[str], typer.Option("--size-array", help="Name of a point array holding the target edge length at each point (file units), e.g. made by 'cardiomesh size ...'.")] = None,
     tags: Annotated[Optional[str], typer.Option("--tags", metavar="T,...", help="Remesh only the triangles with these tags; every other point and triangle stays exactly as it was, so the result still conforms with it.")] = None,
-    hausdorff: Annotated[Optional[float], typer.Option("--hausdorff", help="Largest allowed distance between the new and the input surface (file units; default 0.1 × size). Smaller follows curvature more closely with more triangles.")] = None,
+    hausdorff: Annotated[Optional[float], typer.Option("--hausdorff", metavar="LENGTH", help="Largest allowed distance between the new and the input surface (file units; default 0.1 × size). Smaller follows curvature more closely with more triangles.")] = None,
     gradation: Annotated[float, typer.Option("--gradation", help="Largest ratio between the lengths of neighbouring edges (MMG hgrad, ≥ 1; 0 switches gradation off).")] = 1.3,
     tags_array: TagsArray = None,
     force: Force = False,
@@ -49,7 +49,8 @@ def command(
     from cardiomesh_cli.options import load_surface, parse_int_list, require_tags_exist, save
     from cardiomesh_cli.validate import failures_each
 
-    s = load_surface(input, tags_array, require=("finite", "manifold"))
+    # MMG aborts on zero-area triangles ("Remeshing failed in MMGS_mmgslib"): refuse them first
+    s = load_surface(input, tags_array, require=("finite", "manifold", "no_degenerate"))
     tag_list = parse_int_list(tags, "--tags")
     if tag_list:
         if not s.has_tags:

@@ -47,7 +47,7 @@ def _parse_params(items: list[str] | None) -> dict[str, str]:
 def command(
     name: Annotated[Optional[str], typer.Argument(help="Geometry: " + ", ".join(SAMPLES) + " (see below, or --list).", show_default=False)] = None,
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Output file; the format follows the extension (.vtp, .vtu, .vtk, .msh, .mesh, .stl, .ply, .obj, .off, ...).")] = None,
-    size: Annotated[Optional[float], typer.Option("--size", help="Target triangle edge length in mm (default: the geometry's own, listed below).")] = None,
+    size: Annotated[Optional[float], typer.Option("--size", metavar="LENGTH", help="Target triangle edge length in mm (default: the geometry's own, listed below).")] = None,
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", metavar="KEY=VALUE", help="Shape parameter KEY=VALUE (lengths in mm, angles in degrees); repeat or comma-separate, e.g. -p r_epi_short=13,base=-5. The parameters of each geometry and their defaults are listed below.")] = None,
     list_: Annotated[bool, typer.Option("--list", help="List the geometries with their tags and parameters, and exit.")] = False,
     tags_array: Annotated[Optional[str], typer.Option("--tags-array", help="Name of the cell array the tags are written to (default CellEntityIds).")] = None,

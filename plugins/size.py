@@ -154,7 +154,7 @@ def _run(input, output, tags_array, force, fn, **kw):
 def constant_command(
     input: InputFile,
     output: Output,
-    value: Annotated[float, typer.Option("--value", help="The constant mesh size γ (length units of the file, e.g. mm); must be positive.", show_default=False)],
+    value: Annotated[float, typer.Option("--value", metavar="LENGTH", help="The constant mesh size γ (length units of the file, e.g. mm); must be positive.", show_default=False)],
     name: Name = "h",
     tags: Tags = None,
     smooth_name: SmoothName = None,

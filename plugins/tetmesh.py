@@ -26,7 +26,7 @@ def tetmesh_surface(surface, size=None, size_array=None, engine="auto", volume_t
 def command(
     input: InputFile,
     output: Output,
-    size: Annotated[Optional[float], typer.Option("--size", help="Constant target edge length inside the volume (file units, e.g. mm). Default: the surface's own edge lengths, interpolated inside.")] = None,
+    size: Annotated[Optional[float], typer.Option("--size", metavar="LENGTH", help="Constant target edge length inside the volume (file units, e.g. mm). Default: the surface's own edge lengths, interpolated inside.")] = None,
     size_array: Annotated[Optional[str], typer.Option("--size-array", help="Point array of the surface holding the target edge length at each vertex (file units); it is interpolated linearly inside the volume.")] = None,
     engine: Annotated[str, typer.Option("--engine", help="auto: conforming when the surface is closed, manifold and free of self-intersections, tetwild otherwise. conforming: gmsh, keeps every input triangle exactly. tetwild: fTetWild, robust on imperfect surfaces; the surface is re-made and its tags transferred from the closest input triangle.")] = "auto",
     conforming: Annotated[bool, typer.Option("--conforming", help="Shorthand for --engine conforming.")] = False,

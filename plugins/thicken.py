@@ -74,7 +74,7 @@ def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha
 def command(
     input: InputFile,
     output: Output,
-    sigma: Annotated[float, typer.Option("--min", help="Minimum thickness σ to reach (length units of the file, e.g. mm); with --invert, the maximum.", show_default=False)],
+    sigma: Annotated[float, typer.Option("--min", metavar="LENGTH", help="Minimum thickness σ to reach (length units of the file, e.g. mm); with --invert, the maximum.", show_default=False)],
     array: Annotated[str, typer.Option("--array", help="Point array with the thickness τ (e.g. from 'cardiomesh thickness'; length).")] = "thickness",
     alpha: Annotated[float, typer.Option("--alpha", help="Factor α of the warp w = ½ α (σ − τ) n (dimensionless; 2 with the other wall excluded moves one side by the whole gap).")] = 1.0,
     exclude_tags: Annotated[Optional[str], typer.Option("--exclude-tags", help="Comma-separated tags whose points do not move (e.g. the epicardium at an atrial septum).")] = None,

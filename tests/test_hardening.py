@@ -121,3 +121,198 @@ def test_4_random_bytes_are_not_a_yaml_pipeline(cli, tmp_path, blob):
     line = _one_error_line(r.err, "r.yaml")
     assert "not a YAML pipeline" in line or "not valid YAML" in line
     assert not (tmp_path / "out").exists()
+
+
+# ---------------------------------------------------------------- 5-9 internal errors
+
+
+from cmdargs import argv_for, registered, with_inputs  # noqa: E402
+
+COMMANDS = registered()
+
+
+@pytest.fixture(scope="module")
+def polyline_vtp(tmp_path_factory):
+    from cardiomesh_cli.cli import main
+    from cardiomesh_cli.io import write_mesh
+    from cardiomesh_cli.samples import generate
+
+    d = tmp_path_factory.mktemp("poly")
+    write_mesh(generate("tube"), d / "tube.vtp")
+    assert main(["-q", "rings", str(d / "tube.vtp"), "-o", str(d / "rings.vtp")]) == 0
+    return d / "rings.vtp"
+
+
+@pytest.mark.parametrize("plugin,cmd", with_inputs(COMMANDS), ids=[p.path for p, _ in with_inputs(COMMANDS)])
+def test_5_every_command_says_a_polyline_file_holds_lines(cli, tmp_path, polyline_vtp, plugin, cmd):
+    out = tmp_path / "out"
+    out.mkdir()
+    r = cli("-q", *argv_for(plugin, cmd, [polyline_vtp], out))
+    assert r.code == 2, r.err
+    line = _one_error_line(r.err, "rings.vtp")
+    assert "lines" in line or "not a YAML pipeline" in line
+    assert not list(out.iterdir())
+
+
+def test_5_polyline_step_in_a_pipeline(cli, tmp_path, polyline_vtp):
+    spec = tmp_path / "p.yaml"
+    spec.write_text(f"steps:\n  - run: remesh\n    in: {polyline_vtp}\n    with: {{size: 2}}\n")
+    r = cli("run", spec, "-o", tmp_path / "out")
+    assert r.code == 2
+    assert "holds lines" in _one_error_line(r.err, "rings.vtp")
+
+
+def _degenerate(tmp_path):
+    from cardiomesh_cli.io import write_mesh
+    from cardiomesh_cli.samples import generate
+
+    m = generate("tube")
+    a, b, c = m.triangles[100]
+    m.points[c] = (m.points[a] + m.points[b]) / 2  # a zero-area triangle
+    p = tmp_path / "degenerate.vtp"
+    write_mesh(m, p)
+    return p
+
+
+def test_6_remesh_checks_degenerate_triangles_first(cli, tmp_path):
+    p = _degenerate(tmp_path)
+    r = cli("remesh", p, "--size", "2", "-o", tmp_path / "r.vtp")
+    assert r.code == 2
+    assert "degenerate" in _one_error_line(r.err, "degenerate.vtp")
+    assert not (tmp_path / "r.vtp").exists()
+
+
+@pytest.mark.parametrize("size", ["inf", "-inf", "nan", "0", "-1"])
+def test_7_tetmesh_size_must_be_a_finite_positive_length(cli, tmp_path, size):
+    from cardiomesh_cli.io import write_mesh
+    from cardiomesh_cli.samples import generate
+
+    write_mesh(generate("shell"), tmp_path / "s.vtp")
+    r = cli("tetmesh", tmp_path / "s.vtp", "--size", size, "-o", tmp_path / "t.vtu")
+    assert r.code == 2
+    _one_error_line(r.err, "--size")
+
+
+def test_7_threads_are_capped_at_the_core_count(cli, tmp_path, monkeypatch):
+    from cardiomesh_cli import values, volume
+    from cardiomesh_cli.io import write_mesh
+    from conftest import icosphere
+    from cardiomesh_cli.mesh import Surface
+
+    v, f = icosphere(5.0, 2)
+    write_mesh(Surface(v, f, np.ones(len(f), np.int32)), tmp_path / "s.vtp")
+    seen = []
+    real = volume.conforming_tetmesh
+
+    def spy(*a, threads=1, **kw):
+        seen.append(threads)
+        return real(*a, threads=threads, **kw)
+    monkeypatch.setattr(volume, "conforming_tetmesh", spy)
+    r = cli("-q", "tetmesh", tmp_path / "s.vtp", "--engine", "conforming", "--threads", "100000", "-o", tmp_path / "t.vtu")
+    assert r.code == 0, r.err
+    assert seen == [values.core_count()]
+
+
+@pytest.mark.parametrize("args", [["tag", "constant", "--tag", "2147483648"], ["tag", "constant", "--tag", "-2147483649"],
+                                  ["tag", "connectivity", "--offset", "99999999999"],
+                                  ["extract", "--tags", "1,99999999999"]])
+def test_8_tags_are_int32(cli, tmp_path, tube_vtp, args):
+    r = cli(*args[:-2], tube_vtp, *args[-2:], "-o", tmp_path / "t.vtp")
+    assert r.code == 2
+    assert "32-bit" in _one_error_line(r.err, args[-2])
+    assert not (tmp_path / "t.vtp").exists()
+
+
+def test_9_unwritable_output_paths_exit_2_naming_the_output(cli, tmp_path, tube_vtp):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    try:
+        cases = [(ro / "t.vtp", "t.vtp"), (afile / "t.vtp", "afile"), (tmp_path / ("n" * 300 + ".vtp"), "nnnn"),
+                 (afile / "sub" / "t.vtp", "afile")]
+        for target, shown in cases:
+            r = cli("-q", "transform", tube_vtp, "--scale", "2", "-o", target)
+            if os.geteuid() == 0 and target.parent == ro:
+                continue  # root writes into read-only folders
+            assert r.code == 2, (target, r.err)
+            _one_error_line(r.err, shown)
+    finally:
+        ro.chmod(0o755)
+    assert afile.read_text() == "x"
+
+
+# ---------------------------------------------------------------- 10 refused values
+
+
+@pytest.mark.parametrize("args", [
+    ["remesh", "IN", "--size", "2", "--hausdorff", "nan"],
+    ["remesh", "IN", "--size", "2", "--gradation", "nan"],
+    ["remesh", "IN", "--size", "2", "--gradation", "inf"],
+    ["tag", "clip-array", "IN", "--array", "x", "--value", "nan"],
+    ["tag", "clip-array", "IN", "--array", "x", "--value", "inf"],
+    ["tag", "simple-array", "IN", "--array", "x", "--range", "0", "nan"],
+    ["convert", "IN", "OUT", "--scale", "0"],
+    ["convert", "IN", "OUT", "--scale", "nan"],
+    ["transform", "IN", "--translate", "nan,0,0"],
+    ["transform", "IN", "--scale", "inf"],
+    ["sample", "tube", "--size", "inf"],
+    ["size", "constant", "IN", "--value", "inf"],
+    ["tag", "draw", "IN", "--loop", "IN", "--inside", "nan,0,0"],
+])
+def test_10_non_finite_and_non_positive_values_are_refused(cli, tmp_path, tube_vtp, args):
+    out = tmp_path / "out"
+    out.mkdir()
+    target = out / ("o.vtu" if args[0] == "convert" else "o.vtp")
+    argv = [str(tube_vtp) if a == "IN" else str(target) if a == "OUT" else a for a in args]
+    if "OUT" not in args:
+        argv += ["-o", str(target)]
+    r = cli(*argv)
+    assert r.code == 2, r.err
+    line = _one_error_line(r.err, "")
+    assert any(w in line for w in ("finite", "positive", "X,Y,Z")), line
+    assert not list(out.iterdir())
+
+
+def test_10_ring_selector_point_must_be_finite(cli, tmp_path):
+    from cardiomesh_cli.io import write_mesh
+    from cardiomesh_cli.samples import generate
+
+    write_mesh(generate("lv-open"), tmp_path / "lv.vtp")
+    write_mesh(generate("atrium-open"), tmp_path / "at.vtp")
+    r = cli("connect", "surfaces", tmp_path / "lv.vtp", tmp_path / "at.vtp", "--ring1", "near:nan,0,0", "-o", tmp_path / "c.vtp")
+    assert r.code == 2
+    assert "finite" in _one_error_line(r.err, "ring1")
+
+
+def test_10_every_length_option_is_declared_a_length():
+    """An option whose help says its value is in file units is checked as a positive
+    length: a new command cannot forget (the check comes from the declaration)."""
+    from cardiomesh_cli.values import harden  # noqa: F401
+
+    undeclared = []
+    for plugin, cmd in COMMANDS:
+        for p in cmd.params:
+            if getattr(p, "param_type_name", "") != "option" or "float" not in str(p.bare_type()):
+                continue
+            text = (p.help or "").lower()
+            if ("edge length" in text or "(file units" in text or "mesh size" in text) and "offset" not in text:
+                if (p.metavar or "") != "LENGTH":
+                    undeclared.append(f"{plugin.path} {p.opts[0]}")
+    assert not undeclared
+
+
+# ---------------------------------------------------------------- 17 usage errors
+
+
+@pytest.mark.parametrize("args,name", [(["tethex", "IN", "--rbs", "7", "-o", "x.vtu"], "--rbs"),
+                                       (["convert", "IN", "-o", "x.vtu"], "-o"),
+                                       (["remesh", "IN", "--size", "abc", "-o", "x.vtp"], "--size"),
+                                       (["tetmesh", "--bogus", "IN", "-o", "x.vtu"], "--bogus")])
+def test_17_click_usage_errors_are_one_error_line(cli, tube_vtp, args, name):
+    r = cli(*[str(tube_vtp) if a == "IN" else a for a in args])
+    assert r.code == 2
+    line = _one_error_line(r.err, name)
+    assert "Usage" not in r.err and "Try " not in r.err
+    assert "--help" in line

@@ -18,6 +18,7 @@ from __future__ import annotations
 import os
 import re
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -288,25 +289,87 @@ def to_meshio(mesh: Surface | VolumeMesh, tags_name: str = DEFAULT_TAGS_ARRAY, w
     return meshio.Mesh(mesh.points, cells, point_data=dict(mesh.point_data), cell_data=cell_data)
 
 
+#: temporary files of an atomic write: ``.cardiomesh-tmp-<pid>-<random>-<target name>``
+#: (the target's name last, so writers that go by the extension still see it)
+TMP_PREFIX = ".cardiomesh-tmp-"
+_STARTED = time.time()
+
+
 def _tmp_path(path: Path) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f"{TMP_PREFIX}{os.getpid()}-", suffix=f"-{path.name}", dir=path.parent)
     os.close(fd)
     return Path(tmp)
 
 
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_temporaries(folder: Path) -> list[Path]:
+    """Remove the temporary files a killed write left in ``folder``: named by
+    :data:`TMP_PREFIX`, older than this process, whose writer process is gone."""
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for e in entries:
+        if not e.name.startswith(TMP_PREFIX):
+            continue
+        try:
+            pid = int(e.name[len(TMP_PREFIX):].split("-", 1)[0])
+        except ValueError:
+            continue
+        try:
+            if pid == os.getpid() or _pid_alive(pid) or e.stat(follow_symlinks=False).st_mtime > _STARTED:
+                continue
+            os.unlink(e.path)
+            removed.append(Path(e.path))
+        except OSError:
+            continue
+    return removed
+
+
+def _output_error(exc: OSError, path: Path) -> InputError:
+    import errno
+
+    why = {errno.EACCES: "permission denied", errno.EPERM: "permission denied", errno.EROFS: "read-only file system",
+           errno.ENAMETOOLONG: "file name too long", errno.ENOTDIR: "a parent is a file, not a folder",
+           errno.EEXIST: "a parent is a file, not a folder", errno.ENOSPC: "no space left on the device",
+           errno.EDQUOT: "disk quota exceeded", errno.EISDIR: "is a folder"}.get(exc.errno, exc.strerror or str(exc))
+    return InputError(f"cannot write the output: {why}", path, hint="choose another output path")
+
+
 def atomic_write(path: Path, writer) -> None:
-    """Write through ``writer(tmp_path)`` then rename: never a partial target."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_path(path)
+    """Write through ``writer(tmp_path)`` then rename: never a partial target.  Stale
+    temporaries of killed writes in the same folder are removed first; a folder that
+    cannot be written is an InputError (exit 2) naming ``path``."""
+    path = Path(path)
+    try:
+        if len(path.name.encode()) + len(TMP_PREFIX) + 24 > 255:
+            raise OSError(36, "File name too long")  # ENAMETOOLONG, for the temporary name too
+        path.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(path.parent)
+        tmp = _tmp_path(path)
+    except OSError as exc:
+        raise _output_error(exc, path) from None
     try:
         writer(tmp)
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         try:
             os.unlink(tmp)
         except OSError:
             pass
+        if isinstance(exc, OSError) and not isinstance(exc, (FileNotFoundError,)):
+            raise _output_error(exc, path) from None
         raise
 
 

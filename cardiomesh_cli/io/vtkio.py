@@ -188,6 +188,7 @@ def read_vtk(path: Path, shown: Path | None = None):
                 continue
             idx = offsets[:-1][sel, None] + np.arange(width)
             blocks.append((name, conn[idx], sel))
+    blocks = _known_blocks(blocks, shown)
     point_data = _arrays(data.GetPointData(), n_points)
     cell_arrays = _arrays(data.GetCellData(), n_cells)
     # meshio wants one cell-data list entry per block, in the block order
@@ -196,6 +197,25 @@ def read_vtk(path: Path, shown: Path | None = None):
     mesh = meshio.Mesh(points, cells, point_data=point_data, cell_data=cell_data)
     mesh.field_data = _field_data(data)
     return mesh
+
+
+def _known_blocks(blocks, shown):
+    """Refuse a file of lines only (what ``cardiomesh rings`` writes) and cell types meshio
+    has no name for (triangle strips, VTK types without a meshio name), naming the file;
+    polylines beside surface cells are ignored like lines are."""
+    from meshio._mesh import topological_dimension
+
+    kinds = {t for t, _, _ in blocks}
+    if kinds and kinds <= {"vertex", "line", "polyline"}:
+        n_lines = sum(len(ids) for t, _, ids in blocks if t in ("line", "polyline"))
+        what = f"lines ({n_lines} line cells)" if n_lines else "points only"
+        raise InputError(f"file holds {what}, not a surface or volume mesh", shown,
+                         hint="'distance --to' reads polyline files; other commands need triangles or tetrahedra")
+    unknown = sorted(k for k in kinds if k not in topological_dimension and k != "polyline")
+    if unknown:
+        raise InputError(f"unsupported VTK cell type(s): {', '.join(unknown)}", shown,
+                         hint="triangulate the surface first (e.g. ParaView's Triangulate filter)")
+    return [b for b in blocks if b[0] != "polyline"]
 
 
 #: VTK XML files whose points + connectivity exceed this many bytes are written
