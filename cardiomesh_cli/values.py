@@ -7,8 +7,8 @@ commands that forgot): :func:`harden` walks the click command tree once, when th
 CLI (or a pipeline step) is built, and adds the check to every option by its type:
 
 * every ``float`` option (also in tuples and lists) must be a finite number;
-* a ``float`` option whose metavar is ``LENGTH`` (a length in file units) or
-  ``FACTOR`` (a scale factor) must also be positive;
+* a ``float`` option whose metavar is ``LENGTH`` (a length in file units) must
+  also be positive, one whose metavar is ``FACTOR`` (a scale factor) non-zero;
 * every ``int`` option must fit a 32-bit signed integer (what tags are stored as);
 * an ``int`` option named ``threads`` above the core count is capped at it.
 
@@ -25,8 +25,8 @@ import os
 from .errors import InputError
 
 INT32_MIN, INT32_MAX = -(2 ** 31), 2 ** 31 - 1
-#: metavars that declare a positive quantity
-POSITIVE_METAVARS = {"LENGTH": "a positive length (file units)", "FACTOR": "a positive factor"}
+#: metavars that declare a positive (LENGTH) or non-zero (FACTOR) number
+CHECKED_METAVARS = ("LENGTH", "FACTOR")
 
 
 def core_count() -> int:
@@ -50,6 +50,13 @@ def check_positive(value: float, what: str) -> float:
     check_finite(value, what)
     if not value > 0:
         raise InputError(f"{what} {value!r} must be positive")
+    return float(value)
+
+
+def check_nonzero(value: float, what: str) -> float:
+    check_finite(value, what)
+    if value == 0:
+        raise InputError(f"{what} {value!r} must not be zero")
     return float(value)
 
 
@@ -84,7 +91,7 @@ def _flat(value):
         yield value
 
 
-def _checker(param, kind: str, positive: bool):
+def _checker(param, kind: str, metavar: str):
     from .clickcompat import exception_classes
 
     bad_parameter = exception_classes("BadParameter")[0]
@@ -99,7 +106,7 @@ def _checker(param, kind: str, positive: bool):
                     if v is None:
                         continue
                     if kind == "float":
-                        (check_positive if positive else check_finite)(v, "value")
+                        {"LENGTH": check_positive, "FACTOR": check_nonzero}.get(metavar, check_finite)(v, "value")
                     else:
                         check_int32(v, "value")
             except InputError as exc:
@@ -139,7 +146,6 @@ def harden(cmd):
         kind = _kind(param)
         if kind is None or getattr(param, "is_flag", False):
             continue
-        positive = kind == "float" and (param.metavar or "").upper() in POSITIVE_METAVARS
-        param.callback = _checker(param, kind, positive)
+        param.callback = _checker(param, kind, (param.metavar or "").upper())
         param._cardiomesh_checked = True
     return cmd

@@ -254,6 +254,7 @@ def test_9_unwritable_output_paths_exit_2_naming_the_output(cli, tmp_path, tube_
     ["tag", "clip-array", "IN", "--array", "x", "--value", "inf"],
     ["tag", "simple-array", "IN", "--array", "x", "--range", "0", "nan"],
     ["convert", "IN", "OUT", "--scale", "0"],
+    ["convert", "IN", "OUT", "--scale", "-inf"],
     ["convert", "IN", "OUT", "--scale", "nan"],
     ["transform", "IN", "--translate", "nan,0,0"],
     ["transform", "IN", "--scale", "inf"],
@@ -271,7 +272,7 @@ def test_10_non_finite_and_non_positive_values_are_refused(cli, tmp_path, tube_v
     r = cli(*argv)
     assert r.code == 2, r.err
     line = _one_error_line(r.err, "")
-    assert any(w in line for w in ("finite", "positive", "X,Y,Z")), line
+    assert any(w in line for w in ("finite", "positive", "zero", "X,Y,Z")), line
     assert not list(out.iterdir())
 
 
