@@ -8,6 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.budget import DEFAULT_MAX_ELEMENTS, MaxElements
 from cardiomesh_cli.options import Force, Output, TagsArray
 
 INPUT_REQUIREMENTS = ("finite", "no_degenerate", "manifold", "oriented", "closed", "outward")
@@ -38,6 +39,7 @@ def command(
     size: Annotated[float, typer.Option("--size", metavar="LENGTH", help="h: edge length of the remeshing of the kept parts and of the connecting bands (file units).")] = ...,
     clip_only: Annotated[Optional[int], typer.Option("--clip-only", help="Cut back at ε only surface 1 or only surface 2 (the other keeps its sharp edge at the intersection, e.g. a cannula entering a vessel).")] = None,
     remesh_band_only: Annotated[bool, typer.Option("--remesh-band-only", help="Remesh the kept parts only within 3h of the intersection (the rest keeps its triangles).")] = False,
+    max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: TagsArray = None,
     force: Force = False,
 ):
@@ -67,6 +69,10 @@ def command(
         raise InputError(f"--clip-distance {clip_distance} must be ≥ 0")
     s1 = load_surface(surface1, tags_array, require=INPUT_REQUIREMENTS)
     s2 = load_surface(surface2, tags_array, require=INPUT_REQUIREMENTS)
+    from cardiomesh_cli.budget import check_budget, estimate_surface
+
+    check_budget(estimate_surface(s1, size) + estimate_surface(s2, size), max_elements,
+                 f"remeshing both surfaces at --size {size:g}", surface1)
     report: dict = {}
     with console.step("boolean connection"):
         out = connect_boolean(s1, s2, op.value, clip_distance, size, clip_only, remesh_band_only,

@@ -8,6 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.budget import DEFAULT_MAX_ELEMENTS, MaxElements
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
@@ -31,6 +32,7 @@ def command(
     signed: Annotated[bool, typer.Option("--signed", help="With --distance-to a closed surface: signed distance, negative inside, so the whole inside gets the minimum size.")] = False,
     hausd: Annotated[Optional[float], typer.Option("--hausd", metavar="LENGTH", help="Maximum distance of refined boundary faces from the input boundary (file units; default MMG's, 1% of the bounding box).")] = None,
     hgrad: Annotated[Optional[float], typer.Option("--hgrad", help="Maximum ratio of the sizes of adjacent edges (default MMG's 1.3).")] = None,
+    max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: TagsArray = None,
     force: Force = False,
 ):
@@ -67,7 +69,16 @@ def command(
             d, _ = ref.distance(mesh.points, signed=signed)
         mesh.point_data["distance"] = np.asarray(d, np.float64)
         array = "distance"
-    require_point_array(mesh, array, input)
+    f = require_point_array(mesh, array, input)
+    from cardiomesh_cli.budget import TETS_PER_VOLUME, check_budget
+    from cardiomesh_cli.topology import tet_volumes
+    from cardiomesh_cli.volume import refinement_size
+
+    # a tetrahedron larger than the target h at a vertex becomes ~ 6√2 V / h³ tetrahedra
+    h = refinement_size(f, alpha, beta, minimum)
+    h_cell = h[mesh.cells].min(axis=1)
+    est = float(np.sum(np.maximum(1.0, TETS_PER_VOLUME * np.abs(tet_volumes(mesh.points, mesh.cells)) / h_cell ** 3)))
+    check_budget(est, max_elements, f"refining to h = max({minimum:g}, {alpha:g} f^{beta:g})", input)
     with console.step(f"refining {mesh.n_cells} tetrahedra"):
         try:
             out, report = refine_volume(mesh, array, alpha, beta, minimum, hausd, hgrad)

@@ -7,6 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.budget import DEFAULT_MAX_ELEMENTS, MaxElements
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
@@ -31,6 +32,7 @@ def command(
     tags: Annotated[Optional[str], typer.Option("--tags", metavar="T,...", help="Remesh only the triangles with these tags; every other point and triangle stays exactly as it was, so the result still conforms with it.")] = None,
     hausdorff: Annotated[Optional[float], typer.Option("--hausdorff", metavar="LENGTH", help="Largest allowed distance between the new and the input surface (file units; default 0.1 × size). Smaller follows curvature more closely with more triangles.")] = None,
     gradation: Annotated[float, typer.Option("--gradation", help="Largest ratio between the lengths of neighbouring edges (MMG hgrad, ≥ 1; 0 switches gradation off).")] = 1.3,
+    max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: TagsArray = None,
     force: Force = False,
 ):
@@ -67,6 +69,18 @@ def command(
         from cardiomesh_cli.errors import InputError
 
         raise InputError(f"--hausdorff {hausdorff} must be a positive length")
+    from cardiomesh_cli.budget import check_budget, estimate_surface
+    from cardiomesh_cli.options import require_point_array
+
+    if size_array is not None and size is None:
+        values = require_point_array(s, size_array, input)
+        if not (values > 0).all():
+            from cardiomesh_cli.errors import InputError
+
+            raise InputError(f"size array {size_array!r} has values ≤ 0 (min {values.min():.4g})", input)
+        check_budget(estimate_surface(s, size_values=values), max_elements, f"remeshing at the sizes of {size_array!r}", input)
+    elif size is not None and size_array is None:
+        check_budget(estimate_surface(s, size), max_elements, f"remeshing at --size {size:g}", input)
     state = failures_each(s, ("closed", "oriented"))
     closed_in, oriented_in = not state["closed"], not state["oriented"]
     with console.step("remeshing"):

@@ -10,6 +10,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.budget import DEFAULT_MAX_ELEMENTS, MaxElements
 from cardiomesh_cli.samples import PARAMETER_HELP, SAMPLES, describe, generate, resolve_parameters
 
 
@@ -50,6 +51,7 @@ def command(
     size: Annotated[Optional[float], typer.Option("--size", metavar="LENGTH", help="Target triangle edge length in mm (default: the geometry's own, listed below).")] = None,
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", metavar="KEY=VALUE", help="Shape parameter KEY=VALUE (lengths in mm, angles in degrees); repeat or comma-separate, e.g. -p r_epi_short=13,base=-5. The parameters of each geometry and their defaults are listed below.")] = None,
     list_: Annotated[bool, typer.Option("--list", help="List the geometries with their tags and parameters, and exit.")] = False,
+    max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: Annotated[Optional[str], typer.Option("--tags-array", help="Name of the cell array the tags are written to (default CellEntityIds).")] = None,
     drop_tags: Annotated[bool, typer.Option("--drop-tags", help="Allow writing to a format that cannot store tags (STL, PLY, OBJ, OFF); the tags are lost.")] = False,
 ):
@@ -80,6 +82,12 @@ def command(
     if size is not None:
         params["size"] = size
     resolved = resolve_parameters(name, **params)
+    if size is not None:  # the surface at its own size gives the area; the estimate scales it
+        from cardiomesh_cli.budget import check_budget, estimate_surface
+
+        own = resolve_parameters(name, **{k: v for k, v in params.items() if k != "size"})
+        coarse = sample_surface(name, **{**resolved, "size": max(float(own["size"]), float(size))})
+        check_budget(estimate_surface(coarse, float(size)), max_elements, f"sample {name} at --size {size:g}")
     surf = sample_surface(name, **resolved)
     # the generator has already checked everything, self-intersections included
     # (cardiomesh_cli.samples._check); here the cheap topological checks again

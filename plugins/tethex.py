@@ -7,6 +7,7 @@ from typing import Annotated
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.budget import DEFAULT_MAX_ELEMENTS, MaxElements
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
@@ -22,6 +23,7 @@ def command(
     input: InputFile,
     output: Output,
     rbs: Annotated[int, typer.Option("--rbs", min=0, max=6, help="Refine-by-splitting passes after the split: each pass splits every hexahedron into 8 and every quad into 4, halving the mesh size (element count × 8 per pass).")] = 0,
+    max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: TagsArray = None,
     force: Force = False,
 ):
@@ -44,6 +46,11 @@ def command(
     mesh = load_volume(input, tags_array, require=("finite", "no_inverted", "no_degenerate", "conforming"))
     if mesh.cell_type != "tetra" and rbs == 0:
         raise InputError("is already hexahedral; give --rbs N to refine it", input)
+    from cardiomesh_cli.budget import check_budget
+
+    # exact, not estimated: 4 hexahedra per tetrahedron, 8 children per pass
+    check_budget(float(mesh.n_cells) * (4 if mesh.cell_type == "tetra" else 1) * 8.0 ** rbs, max_elements,
+                 f"tet-hex with --rbs {rbs}", input)
     require = list(VOLUME_OUTPUT_REQUIREMENTS)
     with console.step(f"tet-hex of {mesh.n_cells} {mesh.cell_type} cells, {rbs} RBS passes"):
         if mesh.cell_type == "tetra":

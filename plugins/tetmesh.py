@@ -7,6 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.budget import DEFAULT_MAX_ELEMENTS, MaxElements
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
@@ -32,6 +33,7 @@ def command(
     conforming: Annotated[bool, typer.Option("--conforming", help="Shorthand for --engine conforming.")] = False,
     volume_tag: Annotated[Optional[int], typer.Option("--volume-tag", help="Volume tag of the (first) region; nested or separate closed regions get the next integers. Default: one more than the largest surface tag.")] = None,
     threads: Annotated[int, typer.Option("--threads", min=0, help="Threads for the mesher (0 = all cores).")] = 1,
+    max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: TagsArray = None,
     force: Force = False,
 ):
@@ -67,6 +69,11 @@ def command(
         vals = require_point_array(s, size_array, input)
         if not (vals > 0).all():
             raise InputError(f"size array {size_array!r} has values ≤ 0 (min {vals.min():.4g})", input)
+    from cardiomesh_cli.budget import check_budget, estimate_volume
+
+    check_budget(estimate_volume(s, size, vals if size_array is not None else None), max_elements,
+                 "tetrahedral meshing" + (f" at --size {size:g}" if size is not None else
+                                          f" at the sizes of {size_array!r}" if size_array else " at the surface's edge lengths"), input)
     if s.tags is None:
         console.warn(f"{input}: no surface tags; the boundary gets tag 1")
     from cardiomesh_cli.errors import MeshError

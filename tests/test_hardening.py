@@ -317,3 +317,78 @@ def test_17_click_usage_errors_are_one_error_line(cli, tube_vtp, args, name):
     line = _one_error_line(r.err, name)
     assert "Usage" not in r.err and "Try " not in r.err
     assert "--help" in line
+
+
+# ---------------------------------------------------------------- 11 element budget
+
+
+@pytest.fixture(scope="module")
+def shell_files(tmp_path_factory):
+    from cardiomesh_cli.cli import main
+    from cardiomesh_cli.io import write_mesh
+    from cardiomesh_cli.samples import generate
+
+    d = tmp_path_factory.mktemp("shell")
+    write_mesh(generate("shell", size=3.0), d / "shell.vtp")
+    assert main(["-q", "tetmesh", str(d / "shell.vtp"), "-o", str(d / "shell.vtu")]) == 0
+    assert main(["-q", "size", "constant", str(d / "shell.vtp"), "--value", "1e-6", "-o", str(d / "tiny.vtp")]) == 0
+    return d
+
+
+@pytest.mark.parametrize("args", [
+    ["remesh", "S", "--size", "1e-6"],
+    ["remesh", "TINY", "--size-array", "h"],
+    ["tetmesh", "S", "--size", "1e-6"],
+    ["tetmesh", "TINY", "--size-array", "h"],
+    ["sample", "shell", "--size", "1e-6"],
+    ["connect", "boolean", "S", "S", "--size", "1e-4", "--clip-distance", "1"],
+    ["refine", "V", "--array", "x", "--alpha", "1e-6", "--beta", "1", "--min", "1e-6"],
+    ["tethex", "V", "--rbs", "6"],
+])
+def test_11_sizes_that_need_billions_of_elements_are_refused_before_work(cli, tmp_path, shell_files, args):
+    out = tmp_path / "out"
+    out.mkdir()
+    argv = [str(shell_files / {"S": "shell.vtp", "TINY": "tiny.vtp", "V": "shell.vtu"}[a]) if a in ("S", "TINY", "V") else a
+            for a in args]
+    if args[0] == "refine":  # the driving array: a distance-like field on the volume
+        from cardiomesh_cli.io import read_mesh, write_mesh
+
+        v = read_mesh(shell_files / "shell.vtu")
+        v.point_data["x"] = np.abs(v.points[:, 0]) + 1.0
+        write_mesh(v, tmp_path / "v.vtu")
+        argv[1] = str(tmp_path / "v.vtu")
+    ext = ".vtu" if args[0] in ("tetmesh", "refine", "tethex") else ".vtp"
+    t0 = time.perf_counter()
+    r = cli(*argv, "--max-elements", "20000000", "-o", out / f"o{ext}")
+    assert time.perf_counter() - t0 < 20
+    assert r.code == 2, r.err
+    line = _one_error_line(r.err, "")
+    assert "would make" in line and "--max-elements 20000000" in line
+    assert not list(out.iterdir())
+
+
+def test_11_the_estimate_is_close_to_what_the_meshers_make(cli, tmp_path, shell_files):
+    from cardiomesh_cli.budget import estimate_surface, estimate_volume
+    from cardiomesh_cli.io import read_mesh
+
+    s = read_mesh(shell_files / "shell.vtp")
+    assert cli("-q", "remesh", shell_files / "shell.vtp", "--size", "1.5", "-o", tmp_path / "r.vtp").code == 0
+    n_tri = read_mesh(tmp_path / "r.vtp").n_cells
+    assert 0.6 < estimate_surface(s, 1.5) / n_tri < 1.6
+    assert cli("-q", "tetmesh", shell_files / "shell.vtp", "--size", "1.5", "-o", tmp_path / "t.vtu").code == 0
+    n_tet = read_mesh(tmp_path / "t.vtu").n_cells
+    assert 0.6 < estimate_volume(s, 1.5) / n_tet < 1.6
+    # a budget just below the estimate refuses, one above it runs
+    est = int(estimate_surface(s, 1.5))
+    assert cli("-q", "remesh", shell_files / "shell.vtp", "--size", "1.5", "--max-elements", est - 1, "-o", tmp_path / "r2.vtp").code == 2
+    assert cli("-q", "remesh", shell_files / "shell.vtp", "--size", "1.5", "--max-elements", est + 1, "-o", tmp_path / "r2.vtp").code == 0
+
+
+def test_11_tethex_budget_is_the_exact_count(cli, tmp_path, shell_files):
+    from cardiomesh_cli.io import read_mesh
+
+    n_tet = read_mesh(shell_files / "shell.vtu").n_cells
+    exact = n_tet * 4 * 8
+    assert cli("-q", "tethex", shell_files / "shell.vtu", "--rbs", "1", "--max-elements", exact - 1, "-o", tmp_path / "h.vtu").code == 2
+    assert cli("-q", "tethex", shell_files / "shell.vtu", "--rbs", "1", "--max-elements", exact, "-o", tmp_path / "h.vtu").code == 0
+    assert read_mesh(tmp_path / "h.vtu").n_cells == exact
