@@ -9,6 +9,7 @@ atomically with provenance and a sidecar ``OUT.json``.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Annotated, Iterable, Optional
 
@@ -167,30 +168,97 @@ def save(mesh: Surface | VolumeMesh, output: str | Path, *, inputs: Iterable[str
         raise OutputRefused(f"result not written: {problems[0]}", output, hint=hint)
     mesh.field_data.pop("_source_path", None)
     mesh.field_data.pop("_original_point_ids", None)
-    rec = provenance.record(inputs, extra)
-    written = write_mesh(mesh, output, tags_array=tags_array, drop_tags=drop_tags,
-                         msh_version=msh_version, provenance=rec)
+    rec = provenance.record(inputs, extra, output=output)
     from .io import in_memory
 
     if in_memory(output):  # a pipeline intermediate: the pipeline writes what it keeps
-        return written
-    if sidecar:
-        write_sidecar(output, rec, written)
+        return write_mesh(mesh, output, tags_array=tags_array, drop_tags=drop_tags,
+                          msh_version=msh_version, provenance=rec)
+    written = write_with_sidecar(
+        output, lambda: write_mesh(mesh, output, tags_array=tags_array, drop_tags=drop_tags,
+                                   msh_version=msh_version, provenance=rec), rec if sidecar else None)
     console.info(f"wrote {', '.join(str(p) for p in written)}")
     return written
 
 
-def write_sidecar(output: str | Path, rec: dict, written: Iterable[str | Path]) -> Path:
-    """The provenance sidecar ``OUT.json`` next to ``output``, written atomically."""
-    from .io import atomic_write
-
+def sidecar_path(output: str | Path) -> Path:
     output = Path(output)
-    side = output.with_name(output.name + ".json")
-    text = json.dumps({"provenance": rec, "files": [Path(p).name for p in written]}, indent=2, sort_keys=True) + "\n"
+    return output.with_name(output.name + ".json")
+
+
+def write_with_sidecar(output: str | Path, write, rec: dict | None) -> list[Path]:
+    """Run ``write()`` (which writes ``output`` atomically and returns the files written),
+    then the sidecar, in an order that never pairs a new target with an old sidecar:
+    the old sidecar is first renamed aside (a temporary name, so a kill leaves it for
+    the next write to clean), the target is renamed into place, then the new sidecar.
+    A kill at any moment leaves the old pair, the old target alone, the new target
+    alone, or the new pair.  A failed write puts the old sidecar back."""
+    from .io import TMP_PREFIX
+
+    side = sidecar_path(output)
+    aside = None
+    if rec is not None and (side.exists() or side.is_symlink()):
+        aside = side.with_name(f"{TMP_PREFIX}{os.getpid()}-aside-{side.name}")
+        try:
+            os.replace(side, aside)
+        except OSError:
+            aside = None
+    try:
+        written = [Path(p) for p in write()]
+    except BaseException:
+        if aside is not None:
+            try:
+                os.replace(aside, side)
+            except OSError:
+                pass
+        raise
+    if aside is not None:
+        try:
+            os.unlink(aside)
+        except OSError:
+            pass
+    if rec is not None:
+        write_sidecar(output, rec, written)
+    return written
+
+
+def write_sidecar(output: str | Path, rec: dict, written: Iterable[str | Path]) -> Path:
+    """The provenance sidecar ``OUT.json`` next to ``output``, written atomically, with
+    the sha256 of each file it describes (``sha256``: name → hash), so a reader can tell
+    whether the sidecar belongs to the file beside it (:func:`sidecar_matches`)."""
+    from .io import atomic_write
+    from .provenance import file_sha256
+
+    side = sidecar_path(output)
+    written = [Path(p) for p in written]
+    hashes = {p.name: file_sha256(p) for p in written if p.is_file()}
+    text = json.dumps({"provenance": rec, "files": [p.name for p in written], "sha256": hashes},
+                      indent=2, sort_keys=True) + "\n"
     atomic_write(side, lambda tmp: Path(tmp).write_text(text))
     return side
 
 
+def sidecar_matches(path: str | Path) -> bool | None:
+    """Whether ``PATH.json`` describes ``path`` (its recorded sha256 equals the file's):
+    None when there is no sidecar or it records no hash, False when it describes
+    another file."""
+    from .provenance import file_sha256
+
+    path = Path(path)
+    side = sidecar_path(path)
+    if not side.is_file():
+        return None
+    try:
+        hashes = json.loads(side.read_text()).get("sha256")
+    except (ValueError, AttributeError, OSError, UnicodeDecodeError):
+        return False
+    if hashes is None:  # written before sidecars recorded hashes
+        return None
+    if not isinstance(hashes, dict) or path.name not in hashes:
+        return False
+    return hashes[path.name] == file_sha256(path)
+
+
 __all__ = ["Output", "Force", "TagsArray", "Json", "InputFile", "parse_int_list", "parse_point",
            "load_mesh", "load_surface", "load_volume", "require_tags_exist", "require_point_array",
-           "save", "write_sidecar", "InputError", "MeshError", "OutputRefused"]
+           "save", "write_sidecar", "write_with_sidecar", "sidecar_matches", "sidecar_path", "InputError", "MeshError", "OutputRefused"]

@@ -701,7 +701,7 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
     (and, with ``keep``, every step's output into that folder as it is made)."""
     from . import console, provenance
     from .io import atomic_write, memory_folder, write_mesh
-    from .options import write_sidecar
+    from .options import write_sidecar, write_with_sidecar
 
     outdir = Path(outdir)
     for folder in (outdir, Path(keep) if keep else None):
@@ -795,8 +795,8 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
                 confine(outdir, name)
                 entry = mem.entry(src)
                 if entry is not None:
-                    files = write_mesh(entry.mesh, target, provenance=entry.provenance, **entry.write_kwargs)
-                    write_sidecar(target, entry.provenance, files)
+                    files = write_with_sidecar(target, lambda: write_mesh(entry.mesh, target, provenance=entry.provenance,
+                                                                          **entry.write_kwargs), entry.provenance)
                 else:  # written by the plugin's own writer: move it (and its sidecar) in
                     atomic_write(target, lambda tmp, src=src: shutil.copyfile(src, tmp))
                     side = src.with_name(src.name + ".json")

@@ -206,6 +206,13 @@ def _make_command():
         mesh = read_mesh(input, tags_array)
         d = describe(mesh, self_intersections=not skip_self_intersections)
         d["file"] = str(input)
+        from cardiomesh_cli.options import sidecar_matches, sidecar_path
+
+        matches = sidecar_matches(input)
+        if matches is not None or sidecar_path(input).is_file():
+            d["sidecar"] = {"path": sidecar_path(input).name, "matches": matches}
+        if matches is False:  # e.g. a kill between two writes of an older cardiomesh
+            d["defects"].append(f"the sidecar {sidecar_path(input).name} describes another file (its sha256 differs)")
         if json_output:
             print(json.dumps(d, indent=2))
         else:

@@ -41,9 +41,17 @@ def command(
 
     if output.suffix.lower() != ".png":
         raise InputError("the picture must be a .png file", output)
+    from cardiomesh_cli import provenance
+    from cardiomesh_cli.options import write_with_sidecar
+
     mesh = load_mesh(input, tags_array)
-    render(mesh, output, color=color, view=view, edges=edges, clip=parse_clip(clip),
-           size=parse_size(size), legend=not no_legend, title=title)
+    clip_planes, picture_size = parse_clip(clip), parse_size(size)
+
+    def _write():
+        render(mesh, output, color=color, view=view, edges=edges, clip=clip_planes,
+               size=picture_size, legend=not no_legend, title=title)
+        return [output]
+    write_with_sidecar(output, _write, provenance.record([input], output=output))
     from cardiomesh_cli.console import info
 
     info(f"wrote {output}")

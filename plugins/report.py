@@ -42,7 +42,13 @@ def _hist_b64(values, title: str, xlabel: str, bins: int = 40) -> str:
     fig, ax = plt.subplots(figsize=(4.6, 3.0), dpi=100)
     v = np.asarray(values, float)
     v = v[np.isfinite(v)]
-    ax.hist(v, bins=bins, color="#1f77b4", edgecolor="white", linewidth=0.4)
+    span = None
+    if v.size:
+        lo, hi = float(v.min()), float(v.max())
+        pad = 1e-6 * max(1.0, abs(hi))
+        if hi - lo <= pad:  # (nearly) one value: numpy cannot make `bins` finite-sized bins of it
+            bins, span = 1, (lo - pad, hi + pad)
+    ax.hist(v, bins=bins, range=span, color="#1f77b4", edgecolor="white", linewidth=0.4)
     ax.set_title(title, fontsize=10)
     ax.set_xlabel(xlabel, fontsize=9)
     ax.set_ylabel("count", fontsize=9)
@@ -270,8 +276,12 @@ def command(
     for p in inputs:
         if p.resolve() == output.resolve():
             raise InputError("the report would overwrite an input", output)
+    from cardiomesh_cli import provenance
+    from cardiomesh_cli.options import write_with_sidecar
+
     meshes = [(load_mesh(p, tags_array), p) for p in inputs]
-    build_report(meshes, output, title=title, size_array=size_array)
+    write_with_sidecar(output, lambda: [build_report(meshes, output, title=title, size_array=size_array)],
+                       provenance.record(list(inputs), output=output))
     info(f"wrote {output}")
 
 

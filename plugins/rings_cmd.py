@@ -61,7 +61,7 @@ def command(
     from cardiomesh_cli.console import info
     from cardiomesh_cli.distance import write_polylines
     from cardiomesh_cli.errors import InputError
-    from cardiomesh_cli.options import _same_file, load_surface, require_tags_exist, write_sidecar
+    from cardiomesh_cli.options import _same_file, load_surface, require_tags_exist, write_with_sidecar
 
     pairs = [_parse_pair(b) for b in (between or [])]
     s = load_surface(input, tags_array, require=("finite", "manifold"), need_tags=bool(pairs))
@@ -72,14 +72,13 @@ def command(
     if not rings:
         raise InputError("no boundary rings: the surface is closed" if not pairs else "no curves between the tags", input,
                          hint=None if pairs else "use --between T1,T2 for the curves between two tags")
-    rec = provenance.record([input])
-    write_polylines(output, [r[1] for r in rings],
+    rec = provenance.record([input], output=output)
+    write_with_sidecar(output, lambda: [write_polylines(output, [r[1] for r in rings],
                     {"ring": np.arange(1, len(rings) + 1, dtype=np.int32), "label": [r[0] for r in rings],
                      "tag": np.array([r[3] for r in rings], np.int32), "tag2": np.array([r[4] for r in rings], np.int32),
                      "closed": np.array([int(r[2]) for r in rings], np.int32),
                      "length": np.array([r[5] for r in rings], np.float64)},
-                    closed=[r[2] for r in rings], provenance=json.dumps(rec, sort_keys=True))
-    write_sidecar(output, rec, [output])
+                    closed=[r[2] for r in rings], provenance=json.dumps(rec, sort_keys=True))], rec)
     for label, pts, closed, ta, tb, length in rings:
         c = np.round(pts.mean(0), 3).tolist()
         what = f"tags {ta}|{tb}" if tb != -1 else (f"tag {ta}" if ta != -1 else "untagged")

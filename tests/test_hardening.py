@@ -392,3 +392,155 @@ def test_11_tethex_budget_is_the_exact_count(cli, tmp_path, shell_files):
     assert cli("-q", "tethex", shell_files / "shell.vtu", "--rbs", "1", "--max-elements", exact - 1, "-o", tmp_path / "h.vtu").code == 2
     assert cli("-q", "tethex", shell_files / "shell.vtu", "--rbs", "1", "--max-elements", exact, "-o", tmp_path / "h.vtu").code == 0
     assert read_mesh(tmp_path / "h.vtu").n_cells == exact
+
+
+# ---------------------------------------------------------------- 12-14 kills and sidecars
+
+import signal  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+
+WRITER = """
+import sys, time
+from pathlib import Path
+from cardiomesh_cli.io import atomic_write
+
+def w(tmp):
+    Path(tmp).write_bytes(b"partial" * 1000)
+    print("writing", flush=True)
+    time.sleep(120)
+
+atomic_write(Path(sys.argv[1]), w)
+"""
+
+
+def _start_writer(target: Path):
+    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(target)], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "writing"
+    return proc
+
+
+def _cardiomesh(*args, check=True, env_extra=None):
+    env = dict(os.environ, **(env_extra or {}))
+    r = subprocess.run([sys.executable, "-m", "cardiomesh_cli", *map(str, args)], capture_output=True, text=True, env=env)
+    if check:
+        assert r.returncode == 0, r.stderr
+    return r
+
+
+def test_12_a_killed_write_leaves_a_recognisable_temporary_that_the_next_write_removes(tmp_path, tube_vtp):
+    from cardiomesh_cli.io import TMP_PREFIX
+
+    out = tmp_path / "out"
+    out.mkdir()
+    alive = _start_writer(out / "busy.vtp")  # a writer still at work in the same folder
+    try:
+        killed = _start_writer(out / "o.vtp")
+        killed.send_signal(signal.SIGKILL)
+        killed.wait()
+        temporaries = {p.name for p in out.iterdir()}
+        assert len(temporaries) == 2 and all(n.startswith(TMP_PREFIX) for n in temporaries), temporaries
+        mine = {n for n in temporaries if n.startswith(f"{TMP_PREFIX}{alive.pid}-")}
+        assert len(mine) == 1 and all(n.endswith(("-busy.vtp", "-o.vtp")) for n in temporaries)
+        assert not (out / "o.vtp").exists()  # never a partial target
+        _cardiomesh("-q", "transform", tube_vtp, "--scale", "2", "-o", out / "later.vtp")
+        # the killed writer's temporary is gone, the live writer's is kept
+        assert {p.name for p in out.iterdir()} == {"later.vtp", "later.vtp.json"} | mine
+    finally:
+        alive.kill()
+        alive.wait()
+
+
+KILL_AT = """
+import os, signal, sys
+import cardiomesh_cli.options as options
+import cardiomesh_cli.io as io
+where = os.environ["KILL_AT"]
+if where == "after_target":      # the target has been renamed into place, its sidecar not yet
+    options.write_sidecar = lambda *a, **k: os.kill(os.getpid(), signal.SIGKILL)
+elif where == "before_target":   # the old sidecar is aside, the target not yet renamed
+    real = io.write_mesh
+    def write_mesh(*a, **k):
+        os.kill(os.getpid(), signal.SIGKILL)
+    options_write = write_mesh
+    io.write_mesh = write_mesh
+from cardiomesh_cli.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def _provenances(target: Path):
+    from cardiomesh_cli.io import read_mesh
+
+    inside = json.loads(read_mesh(target).field_data["cardiomesh_provenance"])
+    side = target.with_name(target.name + ".json")
+    return inside, (json.loads(side.read_text()) if side.exists() else None)
+
+
+@pytest.mark.parametrize("where", ["after_target", "before_target"])
+def test_13_a_kill_between_target_and_sidecar_never_pairs_them_wrongly(tmp_path, tube_vtp, where):
+    from cardiomesh_cli.io import TMP_PREFIX
+    from cardiomesh_cli.options import sidecar_matches
+
+    out = tmp_path / "out"
+    out.mkdir()
+    target = out / "a.vtp"
+    _cardiomesh("-q", "remesh", tube_vtp, "--size", "3", "-o", target)
+    old_bytes = target.read_bytes()
+    r = subprocess.run([sys.executable, "-c", KILL_AT, "-q", "remesh", str(tube_vtp), "--size", "2", "-o", str(target)],
+                       env=dict(os.environ, KILL_AT=where), capture_output=True, text=True)
+    assert r.returncode == -signal.SIGKILL
+    inside, side = _provenances(target)
+    if where == "before_target":
+        assert target.read_bytes() == old_bytes
+    else:
+        assert target.read_bytes() != old_bytes
+    # a sidecar, if any, describes the file beside it
+    assert side is None or (side["provenance"] == inside and sidecar_matches(target))
+    # and the next write leaves a consistent pair and no temporary
+    _cardiomesh("-q", "remesh", tube_vtp, "--size", "2.5", "-o", out / "b.vtp")
+    assert not [p for p in out.iterdir() if p.name.startswith(TMP_PREFIX)]
+    assert sidecar_matches(out / "b.vtp") is True
+
+
+def test_13_info_flags_a_sidecar_that_describes_another_file(cli, tmp_path, tube_vtp):
+    for h, name in (("2", "a.vtp"), ("3", "b.vtp")):
+        assert cli("-q", "remesh", tube_vtp, "--size", h, "-o", tmp_path / name).code == 0
+    r = cli("info", tmp_path / "b.vtp", "--json")
+    assert r.code == 0 and r.json()["sidecar"] == {"path": "b.vtp.json", "matches": True}
+    (tmp_path / "b.vtp.json").write_text((tmp_path / "a.vtp.json").read_text())
+    d = cli("info", tmp_path / "b.vtp", "--json").json()
+    assert d["sidecar"]["matches"] is False
+    assert any("describes another file" in x for x in d["defects"])
+
+
+@pytest.mark.parametrize("args,name", [(["render", "IN"], "p.png"), (["report", "IN"], "r.html"), (["rings", "IN"], "r.vtp")])
+def test_14_render_report_and_rings_write_a_sidecar(cli, tmp_path, tube_vtp, args, name):
+    from cardiomesh_cli.options import sidecar_matches
+
+    r = cli("-q", *[str(tube_vtp) if a == "IN" else a for a in args], "-o", tmp_path / name)
+    assert r.code == 0, r.err
+    side = json.loads((tmp_path / f"{name}.json").read_text())
+    assert side["files"] == [name]
+    assert side["provenance"]["inputs"][0]["path"] == "tube.vtp"
+    assert sidecar_matches(tmp_path / name) is True
+
+
+# ---------------------------------------------------------------- 16 bytes independent of -o
+
+
+def test_16_mesh_bytes_do_not_depend_on_where_the_output_goes(tmp_path, tube_vtp, monkeypatch):
+    from cardiomesh_cli.cli import main
+
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b" / "deep").mkdir(parents=True)
+    monkeypatch.chdir(tmp_path)
+    assert main(["-q", "remesh", os.path.relpath(tube_vtp), "--size", "2", "-o", "a/x.vtp"]) == 0
+    assert main(["-q", "remesh", str(tube_vtp), "--size", "2", "-o", str(tmp_path / "b" / "deep" / "other.vtp")]) == 0
+    monkeypatch.chdir(tube_vtp.parent)
+    assert main(["-q", "remesh", "tube.vtp", "--size", "2", "--output=../c.vtp"]) == 0
+    one = (tmp_path / "a" / "x.vtp").read_bytes()
+    assert one == (tmp_path / "b" / "deep" / "other.vtp").read_bytes() == (tmp_path / "c.vtp").read_bytes()
+    side = json.loads((tmp_path / "a" / "x.vtp.json").read_text())
+    assert side["files"] == ["x.vtp"]  # the sidecar names the output
+    assert side["provenance"]["command"] == ["cardiomesh", "remesh", "tube.vtp", "--size", "2", "-o", "OUTPUT"]
