@@ -505,7 +505,7 @@ steps:
         assert color_fraction(img, c) > 0.003, t
     html = (out / "qc.html").read_text()
     assert "<title>Pipeline QC</title>" in html and html.count("<section>") == 2
-    assert sorted(p.name for p in out.iterdir()) == ["qc.html", "wall.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["qc.html", "qc.html.json", "wall.png", "wall.png.json"]
 
 
 def test_paper_single_chamber_muscle_mesh(cli, tmp_path):

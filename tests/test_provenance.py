@@ -43,7 +43,7 @@ def test_command_output_records_version_command_and_input_hash(cli, tmp_path, sr
     rec = side["provenance"]
     assert side["files"] == [out.name]
     assert rec["version"] == __version__ and rec["tool"] == "cardiomesh"
-    assert rec["command"] == ["cardiomesh", "convert", str(src), str(out)]
+    assert rec["command"] == ["cardiomesh", "convert", src.name, "OUTPUT"]  # no folders, no output name (issue 15 item 16)
     assert rec["inputs"] == [{"path": src.name, "sha256": sha(src)}]
     assert file_provenance(out) == rec
 
