@@ -33,8 +33,21 @@ def center_alignment(source: np.ndarray, target: np.ndarray) -> np.ndarray:
     return T
 
 
-def _cloud(points, normals=None):
+def _open3d():
+    """open3d, with its C++ log (``[Open3D WARNING] Too few correspondences`` ...) at the
+    level of cardiomesh's console: errors only under --quiet, warnings otherwise."""
     import open3d as o3d
+
+    from . import console
+
+    level = o3d.utility.VerbosityLevel
+    o3d.utility.set_verbosity_level(level.Error if console.is_quiet() else
+                                    level.Debug if console.is_debug() else level.Warning)
+    return o3d
+
+
+def _cloud(points, normals=None):
+    o3d = _open3d()
 
     pc = o3d.geometry.PointCloud()
     pc.points = o3d.utility.Vector3dVector(np.ascontiguousarray(points, np.float64))
@@ -51,7 +64,7 @@ def _scale(points: np.ndarray) -> float:
 def icp(source: np.ndarray, target: np.ndarray, init: np.ndarray | None = None,
         max_distance: float | None = None, iterations: int = 200) -> np.ndarray:
     """Point-to-point ICP of ``source`` onto ``target`` (Open3D)."""
-    import open3d as o3d
+    o3d = _open3d()
 
     init = np.eye(4) if init is None else np.asarray(init, np.float64)
     if max_distance is None:
@@ -92,7 +105,7 @@ def _mean_distance(src: np.ndarray, tgt: np.ndarray) -> float:
 
 
 def _ransac(src: np.ndarray, tgt: np.ndarray, voxel: float) -> np.ndarray:
-    import open3d as o3d
+    o3d = _open3d()
 
     reg = o3d.pipelines.registration
     o3d.utility.random.seed(SEED)

@@ -35,8 +35,10 @@ def command(
     tags stops with a message unless --drop-tags is given.
     """
     from cardiomesh_cli.options import load_mesh, save
+    from cardiomesh_cli.validate import ensure
 
     mesh = load_mesh(input, tags_array)
+    ensure(mesh, ["finite"], input)  # the input's defect, named as such (not "OUT: result not written")
     mesh = convert_mesh(mesh, scale)
     save(mesh, output, inputs=[input], force=force, tags_array=tags_array,
          drop_tags=drop_tags, msh_version=msh_version)

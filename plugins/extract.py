@@ -82,15 +82,30 @@ def command(
     from cardiomesh_cli.errors import InputError
     from cardiomesh_cli.options import load_mesh, parse_int_list, require_tags_exist, save
 
+    from cardiomesh_cli.errors import MeshError
+    from cardiomesh_cli.mesh import Surface
+    from cardiomesh_cli.validate import ensure, failures
+
     mesh = load_mesh(input, tags_array)
+    ensure(mesh, ["finite"], input)  # the input's defects are named as the input's
     t = parse_int_list(tags, "--tags")
     vt = parse_int_list(volume_tags, "--volume-tags")
     ex = parse_int_list(exclude_tags, "--exclude-tags")
     require_tags_exist(mesh, t + vt + ex, input)
-    surf = extract_tags(mesh, t or None, vt or None, ex or None)
+    try:
+        surf = extract_tags(mesh, t or None, vt or None, ex or None)
+    except InputError as exc:
+        if exc.path is None:
+            raise InputError(exc.message, input, exc.hint) from None
+        raise
     if surf.n_cells == 0:
         raise InputError("nothing to extract: no faces with the chosen tags", input)
     reqs = ["manifold"] + (["closed"] if require_closed else [])
+    if isinstance(mesh, Surface) and failures(surf, ["manifold"]):
+        inherited = failures(mesh, ["manifold"])
+        if inherited:
+            raise MeshError(f"{inherited[0]}; the extracted part keeps it", input,
+                            hint="leave the offending tags out with --exclude-tags, or run 'cardiomesh repair'")
     save(surf, output, inputs=[input], force=force, tags_array=tags_array, require=reqs)
 
 

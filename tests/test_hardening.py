@@ -544,3 +544,61 @@ def test_16_mesh_bytes_do_not_depend_on_where_the_output_goes(tmp_path, tube_vtp
     side = json.loads((tmp_path / "a" / "x.vtp.json").read_text())
     assert side["files"] == ["x.vtp"]  # the sidecar names the output
     assert side["provenance"]["command"] == ["cardiomesh", "remesh", "tube.vtp", "--size", "2", "-o", "OUTPUT"]
+
+
+# ---------------------------------------------------------------- 18-19 messages
+
+
+@pytest.fixture
+def nan_vtp(tmp_path):
+    from cardiomesh_cli.io import write_mesh
+    from cardiomesh_cli.samples import generate
+
+    m = generate("tube")
+    m.points[5] = np.nan
+    write_mesh(m, tmp_path / "nan_coords.vtp")
+    return tmp_path / "nan_coords.vtp"
+
+
+@pytest.mark.parametrize("args", [["convert", "IN", "OUT"], ["extract", "IN", "-o", "OUT"],
+                                  ["transform", "IN", "--scale", "2", "-o", "OUT"]])
+def test_18_non_finite_input_is_named_as_the_input(cli, tmp_path, nan_vtp, args):
+    out = tmp_path / "o.vtu" if args[0] == "convert" else tmp_path / "o.vtp"
+    r = cli("-q", *[str(nan_vtp) if a == "IN" else str(out) if a == "OUT" else a for a in args])
+    assert r.code == 2
+    line = _one_error_line(r.err, "nan_coords.vtp")
+    assert "non-finite" in line and out.name not in line
+
+
+def test_18_extract_names_the_input_for_inherited_or_missing_faces(cli, tmp_path, shell_files):
+    from cardiomesh_cli.io import read_mesh, write_mesh
+    from cardiomesh_cli.mesh import Surface
+    from conftest import icosphere
+
+    v, f = icosphere(3.0, 1)
+    fin = np.vstack([f, [[f[0, 0], f[0, 1], len(v)]]])  # a fin on edge (f0, f1): non-manifold
+    pts = np.vstack([v, [[0.0, 0.0, 9.0]]])
+    write_mesh(Surface(pts, fin, np.ones(len(fin), np.int32)), tmp_path / "fin.vtp")
+    r = cli("-q", "extract", tmp_path / "fin.vtp", "-o", tmp_path / "e.vtp")
+    assert r.code == 2
+    assert "non-manifold" in _one_error_line(r.err, "fin.vtp")
+    vol = read_mesh(shell_files / "shell.vtu")
+    vol.faces, vol.face_tags = vol.faces[:0], vol.face_tags[:0]
+    write_mesh(vol, tmp_path / "nofaces.vtu")
+    r = cli("-q", "extract", tmp_path / "nofaces.vtu", "-o", tmp_path / "e.vtp")
+    assert r.code == 2
+    assert "no boundary faces" in _one_error_line(r.err, "nofaces.vtu")
+
+
+def test_19_quiet_silences_open3d(tmp_path):
+    from cardiomesh_cli.io import write_mesh
+    from cardiomesh_cli.samples import generate
+
+    write_mesh(generate("lv-open"), tmp_path / "lv.vtp")
+    write_mesh(generate("atrium-open"), tmp_path / "at.vtp")
+    args = ["connect", "harmonic", tmp_path / "lv.vtp", tmp_path / "at.vtp", "--registration", "icp", "--global",
+            "--size", "1.5", "-o", tmp_path / "h.vtp"]
+    loud = _cardiomesh(*args)
+    assert "Open3D WARNING" in loud.stdout + loud.stderr  # the case really makes Open3D warn
+    quiet = _cardiomesh("-q", *args)
+    assert quiet.stdout == "" and quiet.stderr == ""
