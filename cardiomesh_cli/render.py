@@ -182,7 +182,7 @@ def _set_view(p, view: str):
     elif view == "bottom":
         p.view_xy(negative=True)
     else:
-        raise InputError(f"unknown view {view!r}", hint="valid: " + ", ".join(VIEWS))
+        raise InputError(f"--view: unknown view {view!r}", hint="valid: " + ", ".join(VIEWS))
 
 
 def array_names(mesh) -> list[str]:
@@ -197,7 +197,7 @@ def render(mesh, output: str | Path | None = None, *, color: str = "tags", view:
     """Draw ``mesh`` and return the RGB image (h×w×3 uint8); write a PNG when ``output`` is given."""
     _offscreen_env()
     if view not in VIEWS:
-        raise InputError(f"unknown view {view!r}", hint="valid: " + ", ".join(VIEWS))
+        raise InputError(f"--view: unknown view {view!r}", hint="valid: " + ", ".join(VIEWS))
     pieces = _pieces(mesh, clip)
     if color not in ("tags", "none"):
         names = array_names(mesh)

@@ -42,7 +42,8 @@ def command(
     sk = [r.strip() for r in (skip or "").split(",") if r.strip()]
     unknown = [r for r in req + sk if r not in ALL_REQUIREMENTS]
     if unknown:
-        raise InputError(f"unknown requirement {', '.join(unknown)}", hint="valid: " + ", ".join(ALL_REQUIREMENTS))
+        which = "--require" if unknown[0] in req else "--skip"
+        raise InputError(f"{which}: unknown requirement {', '.join(unknown)}", hint="valid: " + ", ".join(ALL_REQUIREMENTS))
     mesh = load_mesh(input, tags_array)
     problems = check_mesh(mesh, req, sk)
     hint = unit_hint(mesh)

@@ -75,7 +75,7 @@ def command(
     if name is None:
         raise InputError("no geometry NAME given", hint="valid names: " + ", ".join(SAMPLES))
     if name not in SAMPLES:
-        raise InputError(f"unknown sample {name!r}", hint="valid names: " + ", ".join(SAMPLES))
+        raise InputError(f"NAME: unknown sample {name!r}", hint="valid names: " + ", ".join(SAMPLES))
     if output is None:
         raise InputError("no output file given", hint="pass -o OUT.vtp")
     params = _parse_params(param)

@@ -71,6 +71,8 @@ def read_raw(path: str | Path):
 
     shown = Path(path)
     ext = _ext(shown)
+    if shown.is_dir():
+        raise InputError("is a folder, not a mesh file", shown)
     if ext not in ALL_FORMATS and ext != ".pts":
         raise InputError(f"unknown mesh format {shown.suffix or '(no extension)'}", shown,
                          hint="known: " + " ".join(sorted(ALL_FORMATS)))
