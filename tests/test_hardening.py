@@ -602,3 +602,54 @@ def test_19_quiet_silences_open3d(tmp_path):
     assert "Open3D WARNING" in loud.stdout + loud.stderr  # the case really makes Open3D warn
     quiet = _cardiomesh("-q", *args)
     assert quiet.stdout == "" and quiet.stderr == ""
+
+
+# ---------------------------------------------------------------- 15 determinism per engine
+
+
+def test_15_conforming_tetmesh_and_remesh_are_deterministic_per_thread_count(tmp_path, shell_files):
+    for name, args in (("c1", ["tetmesh", "--engine", "conforming", "--threads", "1"]),
+                       ("c2", ["tetmesh", "--engine", "conforming", "--threads", "2"]),
+                       ("r", ["remesh", "--size", "2"])):
+        ext = ".vtp" if args[0] == "remesh" else ".vtu"
+        outs = []
+        for k in range(2):  # separate processes: no state carried between the runs
+            target = tmp_path / f"{name}{k}{ext}"
+            _cardiomesh("-q", args[0], shell_files / "shell.vtp", *args[1:], "-o", target)
+            outs.append(target.read_bytes())
+        assert outs[0] == outs[1], name
+
+
+def test_15_tetwild_says_it_is_not_deterministic(cli, tmp_path, shell_files):
+    r = cli("-q", "tetmesh", shell_files / "shell.vtp", "--engine", "tetwild", "-o", tmp_path / "t.vtu")
+    assert r.code == 0, r.err
+    side = json.loads((tmp_path / "t.vtu.json").read_text())
+    assert side["provenance"]["engine"] == "tetwild" and side["provenance"]["deterministic"] is False
+    assert cli("-q", "tetmesh", shell_files / "shell.vtp", "--engine", "conforming", "-o", tmp_path / "c.vtu").code == 0
+    assert json.loads((tmp_path / "c.vtu.json").read_text())["provenance"]["deterministic"] is True
+    helptext = " ".join(cli("tetmesh", "--help").out.split())
+    assert "tetwild does not" in helptext and "even with --threads 1" in helptext
+
+
+# ---------------------------------------------------------------- README "Conventions"
+
+
+def test_readme_conventions_state_what_the_tests_check():
+    """The numbers and names the Conventions section states are the code's (the behaviour
+    behind each sentence is tested above and in test_fuzz_commands.py)."""
+    from conftest import ROOT
+    from cardiomesh_cli import budget, pipeline
+    from cardiomesh_cli.io import TMP_PREFIX
+    from cardiomesh_cli.provenance import OUTPUT_PLACEHOLDER
+
+    text = (ROOT / "README.md").read_text()
+    conv = " ".join(text[text.index("## Conventions"):text.index("## Formats")].split())
+    assert f"default {budget.DEFAULT_MAX_ELEMENTS // 1_000_000} million" in conv
+    assert f"larger than {pipeline.MAX_SPEC_BYTES >> 20} MB" in conv
+    assert f"more than {pipeline.MAX_SPEC_NODES:,}".replace(",", " ") in conv
+    assert f"`{TMP_PREFIX}PID-…-NAME`" in conv
+    assert f"the output as `{OUTPUT_PLACEHOLDER}`" in conv
+    assert '"deterministic": false' in conv and "even with `--threads 1`" in conv
+    for command in ("remesh", "tetmesh", "sample", "connect boolean", "refine", "tethex --rbs"):
+        assert f"`{command}`" in conv
+    assert "exactly one line `error: …`" in conv and "Open3D" in conv
