@@ -400,6 +400,8 @@ import signal  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 
+TMP_PREFIX = ".cardiomesh-tmp-"  # the README's name for temporaries (checked against the code below)
+
 WRITER = """
 import sys, time
 from pathlib import Path
@@ -429,8 +431,6 @@ def _cardiomesh(*args, check=True, env_extra=None):
 
 
 def test_12_a_killed_write_leaves_a_recognisable_temporary_that_the_next_write_removes(tmp_path, tube_vtp):
-    from cardiomesh_cli.io import TMP_PREFIX
-
     out = tmp_path / "out"
     out.mkdir()
     alive = _start_writer(out / "busy.vtp")  # a writer still at work in the same folder
@@ -479,9 +479,6 @@ def _provenances(target: Path):
 
 @pytest.mark.parametrize("where", ["after_target", "before_target"])
 def test_13_a_kill_between_target_and_sidecar_never_pairs_them_wrongly(tmp_path, tube_vtp, where):
-    from cardiomesh_cli.io import TMP_PREFIX
-    from cardiomesh_cli.options import sidecar_matches
-
     out = tmp_path / "out"
     out.mkdir()
     target = out / "a.vtp"
@@ -496,7 +493,10 @@ def test_13_a_kill_between_target_and_sidecar_never_pairs_them_wrongly(tmp_path,
     else:
         assert target.read_bytes() != old_bytes
     # a sidecar, if any, describes the file beside it
-    assert side is None or (side["provenance"] == inside and sidecar_matches(target))
+    assert side is None or side["provenance"] == inside
+    from cardiomesh_cli.options import sidecar_matches
+
+    assert side is None or sidecar_matches(target)
     # and the next write leaves a consistent pair and no temporary
     _cardiomesh("-q", "remesh", tube_vtp, "--size", "2.5", "-o", out / "b.vtp")
     assert not [p for p in out.iterdir() if p.name.startswith(TMP_PREFIX)]
@@ -639,8 +639,10 @@ def test_readme_conventions_state_what_the_tests_check():
     behind each sentence is tested above and in test_fuzz_commands.py)."""
     from conftest import ROOT
     from cardiomesh_cli import budget, pipeline
-    from cardiomesh_cli.io import TMP_PREFIX
+    from cardiomesh_cli.io import TMP_PREFIX as CODE_TMP_PREFIX
     from cardiomesh_cli.provenance import OUTPUT_PLACEHOLDER
+
+    assert CODE_TMP_PREFIX == TMP_PREFIX
 
     text = (ROOT / "README.md").read_text()
     conv = " ".join(text[text.index("## Conventions"):text.index("## Formats")].split())
