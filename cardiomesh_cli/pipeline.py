@@ -797,13 +797,16 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
                 if entry is not None:
                     files = write_with_sidecar(target, lambda: write_mesh(entry.mesh, target, provenance=entry.provenance,
                                                                           **entry.write_kwargs), entry.provenance)
-                else:  # written by the plugin's own writer: move it (and its sidecar) in
-                    atomic_write(target, lambda tmp, src=src: shutil.copyfile(src, tmp))
+                else:  # written by the plugin's own writer: copy it in, with its sidecar renamed to it
                     side = src.with_name(src.name + ".json")
+                    rec = None
                     if side.exists():
-                        atomic_write(target.with_name(target.name + ".json"),
-                                     lambda tmp, side=side: shutil.copyfile(side, tmp))
-                    files = [target]
+                        import json
+
+                        rec = json.loads(side.read_text()).get("provenance")
+                    files = write_with_sidecar(
+                        target, lambda src=src, target=target: [atomic_write(target, lambda tmp: shutil.copyfile(src, tmp))
+                                                                or target], rec)
                 written.extend(files)
                 console.info(f"wrote {', '.join(str(f) for f in files)}")
     finally:

@@ -655,3 +655,14 @@ def test_readme_conventions_state_what_the_tests_check():
     for command in ("remesh", "tetmesh", "sample", "connect boolean", "refine", "tethex --rbs"):
         assert f"`{command}`" in conv
     assert "exactly one line `error: …`" in conv and "Open3D" in conv
+
+
+def test_14_a_saved_picture_of_a_pipeline_has_a_sidecar_that_matches_it(cli, tmp_path, tube_vtp):
+    from cardiomesh_cli.options import sidecar_matches
+
+    spec = tmp_path / "p.yaml"
+    spec.write_text(f"steps:\n  - id: pic\n    run: render\n    in: {tube_vtp}\n    save: wall.png\n")
+    r = cli("-q", "run", spec, "-o", tmp_path / "out")
+    assert r.code == 0, r.err
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["wall.png", "wall.png.json"]
+    assert sidecar_matches(tmp_path / "out" / "wall.png") is True
