@@ -197,7 +197,11 @@ def write_with_sidecar(output: str | Path, write, rec: dict | None) -> list[Path
 
     side = sidecar_path(output)
     aside = None
-    if rec is not None and (side.exists() or side.is_symlink()):
+    try:
+        present = side.exists() or side.is_symlink()
+    except OSError:  # e.g. a name too long: the write below reports it
+        present = False
+    if rec is not None and present:
         aside = side.with_name(f"{TMP_PREFIX}{os.getpid()}-aside-{side.name}")
         try:
             os.replace(side, aside)

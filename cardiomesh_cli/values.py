@@ -56,7 +56,7 @@ def check_positive(value: float, what: str) -> float:
 def check_nonzero(value: float, what: str) -> float:
     check_finite(value, what)
     if value == 0:
-        raise InputError(f"{what} {value!r} must not be zero")
+        raise InputError(f"{what} {value!r} must be non-zero")
     return float(value)
 
 

@@ -150,7 +150,7 @@ def test_sigkill_mid_write_leaves_no_target_and_make_rebuilds_it(tmp_path):
     os.utime(subjects / "big.vtp", (t - 30, t - 30))
     os.utime(d / "repaired.vtp", (t - 20, t - 20))
     target = d / "tets.msh"
-    pattern = str(d / ".tets.*.tmp.msh")
+    pattern = str(d / ".cardiomesh-tmp-*-tets.msh")  # atomic_write's temporaries (issue 15)
     proc = subprocess.Popen(["make", "-f", str(COHORT / "Makefile"), f"SUBJECTS={subjects}",
                              f"BUILD={tmp_path / 'build'}", str(target)],
                             env=ENV, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
