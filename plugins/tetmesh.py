@@ -7,6 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.budget import DEFAULT_MAX_ELEMENTS, MaxElements
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
@@ -30,13 +31,14 @@ def tetmesh_surface(surface, size=None, size_array=None, engine="auto", volume_t
 def command(
     input: InputFile,
     output: Output,
-    size: Annotated[Optional[float], typer.Option("--size", help="Constant target edge length inside the volume (file units, e.g. mm). Default: the surface's own edge lengths, interpolated inside.")] = None,
+    size: Annotated[Optional[float], typer.Option("--size", metavar="LENGTH", help="Constant target edge length inside the volume (file units, e.g. mm). Default: the surface's own edge lengths, interpolated inside.")] = None,
     size_array: Annotated[Optional[str], typer.Option("--size-array", help="Point array of the surface holding the target edge length at each vertex (file units); it is interpolated linearly inside the volume.")] = None,
-    engine: Annotated[str, typer.Option("--engine", help="auto: conforming when the surface is closed, manifold and free of self-intersections; otherwise repair what can be repaired (as 'cardiomesh repair') and use conforming on the repaired surface, and fTetWild only when repair cannot fix it (the messages say which and why). conforming: gmsh, keeps every input triangle exactly. tetwild: fTetWild, robust on imperfect surfaces; the surface is re-made and its tags transferred from the closest input triangle.")] = "auto",
+    engine: Annotated[str, typer.Option("--engine", help="auto: conforming when the surface is closed, manifold and free of self-intersections; otherwise repair what can be repaired (as 'cardiomesh repair') and use conforming on the repaired surface, and fTetWild only when repair cannot fix it (the messages say which and why). conforming: gmsh, keeps every input triangle exactly. tetwild: fTetWild, robust on imperfect surfaces; the surface is re-made and its tags transferred from the closest input triangle. Determinism: conforming gives the same bytes for the same input, options and thread count; tetwild does not (fTetWild's tetrahedra differ from run to run, even with --threads 1; the output's provenance records deterministic: false).")] = "auto",
     conforming: Annotated[bool, typer.Option("--conforming", help="Shorthand for --engine conforming.")] = False,
     volume_tag: Annotated[Optional[int], typer.Option("--volume-tag", help="Volume tag of the (first) region; nested or separate closed regions get the next integers. Default: one more than the largest surface tag.")] = None,
-    threads: Annotated[int, typer.Option("--threads", min=0, help="Threads for the mesher (0 = all cores).")] = 1,
+    threads: Annotated[int, typer.Option("--threads", min=0, help="Threads for the mesher (0 = all cores; more than the cores is capped at them). The conforming mesh depends on the thread count.")] = 1,
     allow_tag_area_change: Annotated[Optional[float], typer.Option("--allow-tag-area-change", metavar="PCT", help="Largest change of a surface tag's area (percent of the input's area) accepted in the result; above it the command exits 2 without writing. Default 2.")] = None,
+    max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: TagsArray = None,
     force: Force = False,
 ):
@@ -79,6 +81,11 @@ def command(
         vals = require_point_array(s, size_array, input)
         if not (vals > 0).all():
             raise InputError(f"size array {size_array!r} has values ≤ 0 (min {vals.min():.4g})", input)
+    from cardiomesh_cli.budget import check_budget, estimate_volume
+
+    check_budget(estimate_volume(s, size, vals if size_array is not None else None), max_elements,
+                 "tetrahedral meshing" + (f" at --size {size:g}" if size is not None else
+                                          f" at the sizes of {size_array!r}" if size_array else " at the surface's edge lengths"), input)
     if s.tags is None:
         console.warn(f"{input}: no surface tags; the boundary gets tag 1")
     from cardiomesh_cli.errors import MeshError
@@ -104,7 +111,7 @@ def command(
     vt = ", ".join(str(int(t)) for t in sorted(set(m.volume_tags.tolist())))
     console.info(f"{m.n_cells} tetrahedra, {m.n_points} points, {m.n_faces} tagged triangles; volume tags {vt}")
     save(m, output, inputs=[input], force=force, tags_array=tags_array,
-         require=list(VOLUME_OUTPUT_REQUIREMENTS), extra={"engine": used})
+         require=list(VOLUME_OUTPUT_REQUIREMENTS), extra={"engine": used, "deterministic": used != "tetwild"})
 
 
 plugin = Plugin(path="tetmesh", summary="Tetrahedral mesh of a closed tagged surface (gmsh conforming or fTetWild).",
