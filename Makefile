@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.cardiomesh-installed
 OUT ?= out
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo test bench docs clean
 
 setup: $(STAMP)
 
@@ -24,6 +24,10 @@ test: setup
 
 bench: setup
 	for b in benchmarks/bench_*.py; do $(PY) $$b || exit 1; done
+
+# docs/commands.md: the built-in commands' --help (tests/test_docs.py fails when it is stale)
+docs: setup
+	$(PY) -m cardiomesh_cli.docs -o docs/commands.md
 
 clean:
 	rm -rf $(OUT) .pytest_cache

@@ -37,8 +37,9 @@ def _root_callback(
         console.set_debug(True)
 
 
-def build_app(argv: list[str] | None = None) -> typer.Typer:
-    """Assemble the Typer app.  With a command in ``argv`` only its plugins load."""
+def build_app(argv: list[str] | None = None, records=None) -> typer.Typer:
+    """Assemble the Typer app.  With a command in ``argv`` only its plugins load;
+    ``records`` (from :func:`registry.discover`) replaces the discovery."""
     app = typer.Typer(
         name="cardiomesh", no_args_is_help=True, add_completion=False,
         pretty_exceptions_enable=False, rich_markup_mode=None,
@@ -49,7 +50,8 @@ def build_app(argv: list[str] | None = None) -> typer.Typer:
     words = [a for a in (argv or []) if not a.startswith("-")]
     if words:
         prefix = words[0]
-    records = discover(prefix)
+    if records is None:
+        records = discover(prefix)
     if prefix is not None and not records:
         records = discover(None)  # unknown command: load all so click lists the choices
     groups: dict[tuple[str, ...], typer.Typer] = {(): app}

@@ -24,7 +24,7 @@ def command(
     color: Annotated[str, typer.Option("--color", help="What colours the mesh: 'tags' (fixed categorical colour per tag, with a legend), 'none', or the name of a point or cell array (viridis, with a colour bar; vectors by magnitude).")] = "tags",
     view: Annotated[str, typer.Option("--view", help="Camera direction: iso, front (looking along +y), back, left, right (along -x), top (looking down -z), bottom.")] = "iso",
     edges: Annotated[bool, typer.Option("--edges", help="Draw the element edges.")] = False,
-    clip: Annotated[Optional[str], typer.Option("--clip", metavar="X,Y,Z:NX,NY,NZ", help="Keep only the side (x - X)·N <= 0 of a plane through X,Y,Z (mesh units) with normal N; a volume mesh shows its whole cut elements, coloured by volume tag.")] = None,
+    clip: Annotated[Optional[str], typer.Option("--clip", metavar="X,Y,Z:NX,NY,NZ", help="Keep only the side (x - X)·N <= 0 of a plane through X,Y,Z (file units) with normal N; a volume mesh shows its whole cut elements, coloured by volume tag.")] = None,
     size: Annotated[str, typer.Option("--size", metavar="W,H", help="Picture size in pixels.")] = "800,600",
     no_legend: Annotated[bool, typer.Option("--no-legend", help="Leave out the tag legend / colour bar.")] = False,
     title: Annotated[Optional[str], typer.Option("--title", help="Text drawn in the upper-left corner.")] = None,

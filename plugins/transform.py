@@ -165,7 +165,7 @@ def command(
     translate: Annotated[Optional[str], typer.Option("--translate", metavar="X,Y,Z", help="Move by this vector (file units, e.g. mm); applied after --scale and --rotate.")] = None,
     rotate: Annotated[Optional[list[str]], typer.Option("--rotate", metavar="AXIS:DEG[@X,Y,Z]", help="Rotate by DEG degrees (right-handed) about AXIS (x, y, z or NX,NY,NZ) through the point X,Y,Z (file units; default the origin); repeatable, applied in order after --scale.")] = None,
     scale: Annotated[Optional[float], typer.Option("--scale", help="Multiply every coordinate by S about the origin (dimensionless; negative mirrors through the origin, the cells are re-ordered so orientation is kept); applied first.")] = None,
-    align_ring: Annotated[Optional[str], typer.Option("--align-ring", metavar="SEL", help="Last: the rigid motion that puts this boundary ring (R1.. as 'cardiomesh rings' labels them, near:X,Y,Z or tag:T) at --to.")] = None,
+    align_ring: Annotated[Optional[str], typer.Option("--align-ring", metavar="SEL", help="Last: the rigid motion that puts this boundary ring (R1.. as 'cardiomesh rings' labels them, near:X,Y,Z in file units, or tag:T) at --to.")] = None,
     to: Annotated[Optional[str], typer.Option("--to", metavar="X,Y,Z:NX,NY,NZ", help="With --align-ring: the ring's new centroid (file units) and new normal direction (the ring normal as 'cardiomesh rings' reports it, right-handed with the ring order).")] = None,
     tags_array: TagsArray = None,
     force: Force = False,
