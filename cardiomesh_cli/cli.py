@@ -10,7 +10,7 @@ import typer
 from . import __version__, console, provenance
 from .errors import CardiomeshError
 from .plugin import GROUP_HELP
-from .registry import discover
+from .registry import command_function, discover
 
 GLOBAL_FLAGS = ("--debug", "--quiet", "-q")
 
@@ -70,7 +70,7 @@ def build_app(argv: list[str] | None = None, records=None) -> typer.Typer:
                 groups[tuple(parts[:depth - 1]) or ()].add_typer(sub, name=key[-1])
                 groups[key] = sub
             parent = groups[key]
-        parent.command(name=parts[-1], short_help=rec.plugin.summary)(rec.plugin.command)
+        parent.command(name=parts[-1], short_help=rec.plugin.summary)(command_function(rec.plugin))
     for rec in failed:
         console.warn(f"plugin {rec.name!r} from {rec.distribution} failed to load: {rec.error}")
     return app

@@ -63,7 +63,9 @@ def click_command(plugin):
     import typer.main
 
     app = typer.Typer(add_completion=False, pretty_exceptions_enable=False, rich_markup_mode=None)
-    app.command(name=plugin.parts[-1])(plugin.command)
+    from .registry import command_function
+
+    app.command(name=plugin.parts[-1])(command_function(plugin))
     return typer.main.get_command(app)
 
 

@@ -7,10 +7,18 @@ recorded with its reason and never breaks the other commands.
 
 from __future__ import annotations
 
+import functools
+import os
 from dataclasses import dataclass
 from importlib import metadata
 
 from .plugin import ENTRY_POINT_GROUP, Plugin
+
+
+#: When set, the name of a file to which every successful run of a command appends its
+#: path (dots), one line per run, from any process (in-process calls, subprocesses,
+#: pipeline steps).  The test suite sets it to check that each command is really run.
+RECORD_ENV = "CARDIOMESH_RECORD_COMMANDS"
 
 
 @dataclass
@@ -80,3 +88,33 @@ def get_plugin(path: str) -> Plugin:
                 raise InputError(f"plugin {key!r} failed to load: {rec.error}")
             return rec.plugin
     raise InputError(f"unknown command {path!r}", hint="valid: " + ", ".join(c.replace('.', ' ') for c in command_names()))
+
+
+def _record(path: str) -> None:
+    target = os.environ.get(RECORD_ENV)
+    if target:
+        # one short line in append mode: concurrent processes do not interleave
+        with open(target, "a", encoding="utf-8") as fh:
+            fh.write(path + "\n")
+
+
+def command_function(plugin: Plugin):
+    """The function the CLI and the pipeline runner register for ``plugin``: its command,
+    noting each run that ends without an error in ``$CARDIOMESH_RECORD_COMMANDS``
+    (``--help`` and usage errors never reach it)."""
+    fn = plugin.command
+    path = ".".join(plugin.parts)
+
+    @functools.wraps(fn)
+    def command(*args, **kwargs):
+        try:
+            result = fn(*args, **kwargs)
+        except BaseException as exc:
+            if type(exc).__name__ == "Exit" and not getattr(exc, "exit_code", 1):
+                _record(path)
+            raise
+        if not isinstance(result, int) or isinstance(result, bool) or result == 0:
+            _record(path)
+        return result
+
+    return command

@@ -46,6 +46,14 @@ def pytest_sessionfinish(session, exitstatus):
     shutil.rmtree(DATA, ignore_errors=True)
 
 
+# -- meta-check: every built-in command is really run by some test (tests/commandrecord.py)
+def pytest_configure(config):
+    from commandrecord import CommandRecord
+
+    config.pluginmanager.register(CommandRecord(config, Path(__file__).parent), "cardiomesh-command-record")
+# -- end of the meta-check
+
+
 @pytest.fixture(scope="session")
 def data_dir() -> Path:
     return DATA

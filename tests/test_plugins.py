@@ -1,11 +1,11 @@
 """Plugin discovery: built-ins load like a third party's, a broken plugin breaks
-nothing else, importing stays light, and every command is tested and documented."""
+nothing else, importing stays light, and every command is documented and really run
+by the test suite (the session-end check in commandrecord.py)."""
 
 from __future__ import annotations
 
 import json
 import os
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -97,30 +97,62 @@ def _all_commands():
 
 
 @pytest.mark.parametrize("rec", _all_commands(), ids=lambda r: r.name)
-def test_every_command_has_help_and_described_options(rec):
-    import typer
-    from typer.main import get_command
-
+def test_every_command_shows_its_help(rec):
+    """--help works in a fresh process (its texts are checked in test_docs.py)."""
     assert rec.plugin is not None, rec.error
-    app = typer.Typer()
-    app.command(name=rec.plugin.parts[-1])(rec.plugin.command)
-    app.command(name="_other")(lambda: None)
-    cmd = get_command(app).commands[rec.plugin.parts[-1]]
-    assert (cmd.help or "").strip(), f"{rec.name}: no help text"
-    for p in cmd.params:
-        if p.param_type_name == "option":
-            assert (p.help or "").strip(), f"{rec.name}: option {p.opts} has no help"
     r = subprocess.run([sys.executable, "-m", "cardiomesh_cli", *rec.plugin.parts, "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "Usage" in r.stdout
 
 
-def test_every_command_has_a_test():
-    """Meta-test: each registered command path appears in some test file as a CLI call."""
-    text = "\n".join(p.read_text() for p in (ROOT / "tests").rglob("test_*.py"))
-    missing = []
-    for rec in _all_commands():
-        parts = rec.plugin.parts if rec.plugin else rec.name.split(".")
-        pat = r"[\"']" + r"[\"'],\s*[\"']".join(map(re.escape, parts)) + r"[\"']"
-        if not re.search(pat, text) and not re.search(r"[\"']" + re.escape(" ".join(parts)) + r"[\"']", text):
-            missing.append(rec.name)
-    assert not missing, f"commands without a CLI test: {missing}"
+def test_successful_command_runs_are_recorded(cli, tmp_path, monkeypatch):
+    """$CARDIOMESH_RECORD_COMMANDS gets one line per successful run: in-process, in a
+    subprocess and for each pipeline step; --help, usage errors and bad input are not runs."""
+    from cardiomesh_cli.registry import RECORD_ENV
+
+    record = tmp_path / "ran.txt"
+    monkeypatch.setenv(RECORD_ENV, str(record))
+    epi = tmp_path / "epi.vtp"
+    assert cli("sample", "tube", "-o", epi).code == 0
+    assert cli("info", "--help").code == 0
+    assert cli("info", epi, "--no-such-option").code == 2
+    assert cli("info", tmp_path / "missing.vtp").code == 2
+    assert record.read_text().split() == ["sample"]
+    r = _run(["info", epi, "--json"])
+    assert r.returncode == 0, r.stderr
+    (tmp_path / "p.yaml").write_text(
+        f"name: t\nsteps:\n  - run: convert\n    in: {epi}\n    with: {{scale: 2}}\n"
+        "  - run: tag constant\n    in: '@convert'\n    save: tagged.vtp\n")
+    assert cli("run", tmp_path / "p.yaml", "-o", tmp_path / "out").code == 0
+    assert record.read_text().split() == ["sample", "info", "convert", "tag.constant", "run"]
+
+
+def test_a_session_that_never_runs_a_command_fails(tmp_path):
+    """The meta-check of tests/commandrecord.py, on a small suite of its own: the whole suite
+    ran and commands were never run, so the session fails and names them; a partial run
+    (-k) is not checked."""
+    import shutil
+
+    from commandrecord import builtin_commands
+
+    suite = tmp_path / "suite"
+    suite.mkdir()
+    shutil.copy(ROOT / "tests" / "commandrecord.py", suite)
+    (suite / "conftest.py").write_text(
+        "from pathlib import Path\n"
+        "def pytest_configure(config):\n"
+        "    from commandrecord import CommandRecord\n"
+        "    config.pluginmanager.register(CommandRecord(config, Path(__file__).parent), 'record')\n")
+    (suite / "test_some.py").write_text(
+        "from cardiomesh_cli.cli import main\n"
+        "def test_lists_samples():\n    assert main(['sample', '--list']) == 0\n"
+        "def test_help_is_not_a_run():\n    assert main(['tetmesh', '--help']) == 0\n")
+    env = {k: v for k, v in os.environ.items() if k != "CARDIOMESH_RECORD_COMMANDS"}
+    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(suite)]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=suite, env=env)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "2 passed" in r.stdout and "commands never run by a test" in r.stdout
+    never = [line.strip() for line in r.stdout.splitlines() if line.startswith("  cardiomesh ")]
+    assert never == ["cardiomesh " + c.replace(".", " ") for c in builtin_commands() if c != "sample"]
+    r = subprocess.run(cmd + ["-k", "lists"], capture_output=True, text=True, cwd=suite, env=env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "command-run check not made (tests were deselected)" in r.stdout
