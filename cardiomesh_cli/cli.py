@@ -10,7 +10,7 @@ import typer
 from . import __version__, console, provenance
 from .errors import CardiomeshError
 from .plugin import GROUP_HELP
-from .registry import discover
+from .registry import command_function, discover
 
 GLOBAL_FLAGS = ("--debug", "--quiet", "-q")
 
@@ -38,8 +38,9 @@ def _root_callback(
         console.set_debug(True)
 
 
-def build_app(argv: list[str] | None = None) -> typer.Typer:
-    """Assemble the Typer app.  With a command in ``argv`` only its plugins load."""
+def build_app(argv: list[str] | None = None, records=None) -> typer.Typer:
+    """Assemble the Typer app.  With a command in ``argv`` only its plugins load;
+    ``records`` (from :func:`registry.discover`) replaces the discovery."""
     app = typer.Typer(
         name="cardiomesh", no_args_is_help=True, add_completion=False,
         pretty_exceptions_enable=False, rich_markup_mode=None,
@@ -50,7 +51,8 @@ def build_app(argv: list[str] | None = None) -> typer.Typer:
     words = [a for a in (argv or []) if not a.startswith("-")]
     if words:
         prefix = words[0]
-    records = discover(prefix)
+    if records is None:
+        records = discover(prefix)
     if prefix is not None and not records:
         records = discover(None)  # unknown command: load all so click lists the choices
     groups: dict[tuple[str, ...], typer.Typer] = {(): app}
@@ -69,7 +71,7 @@ def build_app(argv: list[str] | None = None) -> typer.Typer:
                 groups[tuple(parts[:depth - 1]) or ()].add_typer(sub, name=key[-1])
                 groups[key] = sub
             parent = groups[key]
-        parent.command(name=parts[-1], short_help=rec.plugin.summary)(rec.plugin.command)
+        parent.command(name=parts[-1], short_help=rec.plugin.summary)(command_function(rec.plugin))
     for rec in failed:
         console.warn(f"plugin {rec.name!r} from {rec.distribution} failed to load: {rec.error}")
     return app

@@ -60,7 +60,10 @@ def installed(tmp_path_factory):
     # paths (their own .pth files, e.g. an editable cardiomesh, are not processed)
     vsite = Path(subprocess.run([str(vpy), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                                 capture_output=True, text=True, check=True).stdout.strip())
-    deps = {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}
+    # every site folder the running interpreter imports from (its venv's, and the system's
+    # when that venv was made with --system-site-packages)
+    deps = {p for p in sys.path if Path(p).name in ("site-packages", "dist-packages")}
+    deps |= {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}
     (vsite / "_cardiomesh_test_deps.pth").write_text("\n".join(sorted(deps)) + "\n")
     r = subprocess.run([str(vpy), "-m", "pip", "install", "-q", "--no-deps", "--no-index", str(wheel)],
                        capture_output=True, text=True)
