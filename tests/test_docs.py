@@ -85,7 +85,7 @@ LENGTH_WORDS = re.compile(r"\b(length|lengths|distance|radius|thickness|size|hau
 OTHER_UNIT = re.compile(r"dimensionless|\bratio\b|\bfraction\b|\bfactor\b|\bunits of f\b|\bunits:|"
                         r"\bpixels?\b|\bdegrees?\b|\bpasses\b|\bthreads\b", re.I)
 #: options whose values are numbers or coordinates (names, tags, paths and choices are not lengths)
-NUMERIC = re.compile(r"<(float|int)[^>]*>|X,Y,Z")
+NUMERIC = re.compile(r"<(float|int)[^>]*>|X,Y,Z|\bLENGTH\b|\bFACTOR\b")  # (metavars of checked numbers)
 
 
 def length_options(documented):

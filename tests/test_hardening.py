@@ -298,7 +298,9 @@ def test_10_every_length_option_is_declared_a_length():
             if getattr(p, "param_type_name", "") != "option" or "float" not in str(p.bare_type()):
                 continue
             text = (p.help or "").lower()
-            is_area = "squared" in text  # areas (repair --min-island-area) may be 0: checked by their command
+            # areas (repair --min-island-area), and bounds that may be 0 or +inf (size array --min/--max),
+            # are not positive lengths: their commands check them
+            is_area = "squared" in text or ">= 0" in text or "≥ 0" in text or "+inf" in text
             if ("edge length" in text or "(file units" in text or "mesh size" in text) and "offset" not in text \
                     and not is_area:
                 if (p.metavar or "") != "LENGTH":
