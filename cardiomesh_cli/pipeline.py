@@ -43,7 +43,7 @@ from typing import Any
 
 from .errors import CardiomeshError, InputError
 
-TOP_KEYS = {"name", "description", "vars", "steps"}
+TOP_KEYS = {"name", "description", "vars", "names", "steps"}
 STEP_KEYS = {"id", "run", "in", "with", "save", "ext", "description"}
 VAR_RE = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_.-]*)\}")
 REF_RE = re.compile(r"^@([A-Za-z0-9_][A-Za-z0-9_-]*)(?:\.([A-Za-z_][A-Za-z0-9_]*))?$")
@@ -150,6 +150,8 @@ class Pipeline:
     path: Path
     vars: dict
     steps: list
+    #: tag names for every step (``names:``), as ``--tag-names`` gives them to one command
+    names: dict = field(default_factory=dict)
 
     @property
     def saved(self) -> list[tuple[Step, str, str]]:
@@ -384,6 +386,25 @@ def confine(outdir: Path, name: str) -> Path:
     return target
 
 
+def _parse_names(raw, spec_path) -> dict[int, str]:
+    """The ``names:`` entry: a mapping ``{5: BASE, 6: ENDO}`` or the ``--tag-names``
+    text ``"5=BASE,6=ENDO"``; the same checks as ``--tag-names``."""
+    from .io.tagnames import parse_tag_names
+
+    if raw is None:
+        return {}
+    if isinstance(raw, dict):
+        text = ",".join(f"{k}={v}" for k, v in raw.items())
+    elif isinstance(raw, str):
+        text = raw
+    else:
+        raise _err(spec_path, "'names' must map tags to names, e.g. names: {5: BASE, 6: ENDO}")
+    try:
+        return parse_tag_names(text)
+    except InputError as exc:
+        raise _err(spec_path, f"names: {exc.message}", hint=exc.hint) from None
+
+
 def load_pipeline(path: str | Path, overrides: dict | None = None) -> Pipeline:
     """Parse and check a pipeline file; raise InputError (exit 2) naming any problem."""
     import yaml
@@ -546,7 +567,8 @@ def load_pipeline(path: str | Path, overrides: dict | None = None) -> Pipeline:
     if dup:
         raise _err(spec_path, f"two steps save to the same file {dup[0]!r}")
     name = str(data.get("name") or spec_path.stem)
-    pipe = Pipeline(name, str(data.get("description") or ""), spec_path, variables, steps)
+    pipe = Pipeline(name, str(data.get("description") or ""), spec_path, variables, steps,
+                    _parse_names(data.get("names"), spec_path))
     if not pipe.saved:
         last = steps[-1]
         last.save[last.outputs[0]] = f"{last.id}{last.ext}"
@@ -770,6 +792,10 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
         return wrapped
     for k, fn in orig.items():
         setattr(console, k, shorten(fn))
+    from .io import tagnames
+
+    option_names = tagnames.option_names()
+    tagnames.reset({**pipe.names, **option_names})  # the command line's --tag-names win over the file's
     try:
         with memory_folder(work) as mem:
             paths = _paths(pipe, work)
@@ -848,6 +874,7 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
     finally:
         for k, fn in orig.items():
             setattr(console, k, fn)
+        tagnames.reset(option_names)
         shutil.rmtree(work, ignore_errors=True)
     pipe_timings[pipe.name] = [(s.id, s.run, dt) for s, dt in timings]
     return written

@@ -655,3 +655,45 @@ def test_chained_steps_in_memory_equal_the_composition(tmp_path_factory, factors
     a, b = read_mesh(WALL), read_mesh(written[0])
     assert np.allclose(b.points, a.points * np.prod(factors), rtol=1e-12, atol=1e-12)
     assert (b.triangles == a.triangles).all() and (b.tags == a.tags).all()
+
+
+def test_names_entry_names_the_tags_of_every_step(cli, tmp_path):
+    """``names:`` gives every step the tag names, as --tag-names gives them to one
+    command: tag options take the names, and the saved files carry them."""
+    from cardiomesh_cli.io import read_mesh
+    from cardiomesh_cli.io.tagnames import get as tag_names
+
+    spec = write_spec(tmp_path, """
+name: named
+names: {5: BASE, 6: ENDO, 7: EPI, 8: MYOCARDIUM}
+steps:
+  - id: lv
+    run: sample
+    in: lv-tets
+    save: lv.msh
+  - id: endo
+    run: extract
+    in: "@lv"
+    with: {tags: ENDO}
+    save: endo.vtp
+""")
+    out = tmp_path / "o"
+    r = cli("run", spec, "-o", out)
+    assert r.code == 0, r.err
+    msh = (out / "lv.msh").read_text()
+    names = msh.split("$PhysicalNames")[1].split("$EndPhysicalNames")[0]
+    for n in ("BASE", "ENDO", "EPI", "MYOCARDIUM"):
+        assert f'"{n}"' in names
+    endo = read_mesh(out / "endo.vtp")
+    assert set(np.unique(endo.tags).tolist()) == {6} and tag_names(endo) == {6: "ENDO"}
+    assert json.loads((out / "endo.vtp.json").read_text())["tag_names"] == {"6": "ENDO"}
+    # the command line's --tag-names win over the file's
+    by_number = write_spec(tmp_path, spec.read_text().replace("tags: ENDO", "tags: '6'"), "n.yaml")
+    r = cli("--tag-names", "6=ENDOCARDIUM", "run", by_number, "-o", tmp_path / "o2")
+    assert r.code == 0, r.err
+    assert tag_names(read_mesh(tmp_path / "o2" / "endo.vtp")) == {6: "ENDOCARDIUM"}
+    # bad names: exit 2 naming the pipeline file, nothing run
+    bad = write_spec(tmp_path, spec.read_text().replace("6: ENDO", "6: BASE"), "bad.yaml")
+    r = cli("run", bad, "-o", tmp_path / "o3")
+    assert r.code == 2 and r.err.count("error:") == 1 and "bad.yaml" in r.err and "BASE" in r.err
+    assert not (tmp_path / "o3").exists()

@@ -485,3 +485,18 @@ def test_cli_list(capsys):
     text = capsys.readouterr().out
     for name in EXPECTED:
         assert name in text
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(samples.SAMPLES))
+def test_every_sample_is_deterministic(name, tmp_path):
+    """The same name and options give the same bytes: every registered sample, written
+    twice by the command to the same name (the provenance records no path)."""
+    from cardiomesh_cli.cli import main
+
+    out = tmp_path / "s.vtu"
+    assert main(["-q", "sample", name, "-o", str(out)]) == 0
+    first = out.read_bytes()
+    out.unlink()
+    assert main(["-q", "sample", name, "-o", str(out)]) == 0
+    assert out.read_bytes() == first
