@@ -14,13 +14,28 @@ def triangle_quality(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
     return np.divide(4.0 * np.sqrt(3.0) * area, s, out=np.zeros_like(s), where=s > 0)
 
 
-def tet_quality(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
-    """Mean-ratio quality 12·(3|V|)^(2/3) / Σ edge² (1 for a regular tetrahedron), signed by V."""
-    p = points[tets]
-    a, b, c = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
-    vol = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
-    edges = [p[:, i] - p[:, j] for i, j in ((1, 0), (2, 0), (3, 0), (2, 1), (3, 1), (3, 2))]
-    s = sum((e ** 2).sum(1) for e in edges)
+def tet_quality(points: np.ndarray, tets: np.ndarray, volumes: np.ndarray | None = None) -> np.ndarray:
+    """Mean-ratio quality 12·(3|V|)^(2/3) / Σ edge² (1 for a regular tetrahedron), signed by V.
+    ``volumes``: the signed volumes (``topology.tet_volumes``) when the caller has them."""
+    if volumes is None:
+        p = points[tets]
+        a, b, c = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
+        vol = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+    else:
+        vol = volumes
+    # squared edge lengths from coordinate columns (no (T, 4, 3) gather): x² + y² + z²
+    # in the order (e ** 2).sum(1) adds them, so the same bits
+    P = np.ascontiguousarray(np.asarray(points, np.float64).T)
+    T = np.asarray(tets)
+    cols = [[P[ax][T[:, k]] for k in range(4)] for ax in range(3)]
+    s = None
+    for i, j in ((1, 0), (2, 0), (3, 0), (2, 1), (3, 1), (3, 2)):
+        e2 = None
+        for ax in range(3):
+            d = cols[ax][i] - cols[ax][j]
+            d *= d
+            e2 = d if e2 is None else e2 + d
+        s = e2 if s is None else s + e2
     q = np.divide(12.0 * (3.0 * np.abs(vol)) ** (2.0 / 3.0), s, out=np.zeros_like(s), where=s > 0)
     return np.sign(vol) * q
 
@@ -31,6 +46,15 @@ def edge_lengths(points: np.ndarray, cells: np.ndarray) -> np.ndarray:
     k = cells.shape[1]
     pairs = [(i, j) for i in range(k) for j in range(i + 1, k)] if k <= 4 else \
         [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7)]
+    if len(cells) and int(cells.min()) >= 0 and int(cells.max()) < 2 ** 31:
+        # each edge packed (low id << 32 | high id) into one int64: a 1-D unique in the
+        # same (lexicographic) order as np.unique(axis=0), ~5x faster
+        key = np.concatenate([(np.minimum(cells[:, i], cells[:, j]) << 32) | np.maximum(cells[:, i], cells[:, j])
+                              for i, j in pairs])
+        key.sort()  # (np.unique hashes first: 3x slower here)
+        key = key[np.r_[True, key[1:] != key[:-1]]]
+        e0, e1 = key >> 32, key & 0xFFFFFFFF
+        return np.linalg.norm(points[e0] - points[e1], axis=1)
     e = np.concatenate([cells[:, [i, j]] for i, j in pairs])
     e = np.unique(np.sort(e, axis=1), axis=0)
     return np.linalg.norm(points[e[:, 0]] - points[e[:, 1]], axis=1)

@@ -88,10 +88,39 @@ def degenerate_triangles(points: np.ndarray, tris: np.ndarray, rel_tol: float = 
     return np.flatnonzero(rep | tiny)
 
 
+def _sorted_columns(cells: np.ndarray) -> list[np.ndarray]:
+    """The columns of a 3- or 4-wide integer array with each row sorted (a
+    comparator network: no (m, k) sort, no temporaries of the full array)."""
+    c = [np.ascontiguousarray(cells[:, j]) for j in range(cells.shape[1])]
+    net = [(0, 1), (1, 2), (0, 1)] if len(c) == 3 else [(0, 1), (2, 3), (0, 2), (1, 3), (1, 2)]
+    for i, j in net:
+        c[i], c[j] = np.minimum(c[i], c[j]), np.maximum(c[i], c[j])
+    return c
+
+
 def duplicate_cells(cells: np.ndarray) -> np.ndarray:
     """Indices of cells that repeat an earlier cell (same vertex set)."""
     if len(cells) == 0:
         return np.zeros(0, np.int64)
+    cells = np.asarray(cells)
+    k = cells.shape[1]
+    if k in (3, 4) and cells.dtype.kind in "iu" and int(cells.min()) >= 0 and int(cells.max()) < 2 ** 21:
+        # three sorted ids packed 21 bits each into one int64 (+ the fourth as a second
+        # key): one stable 1-D sort instead of np.unique(axis=0) (~10x faster);
+        # stable, so the first occurrence of each cell is kept, as np.unique's
+        c = [x.astype(np.int64) for x in _sorted_columns(cells)]
+        key = (c[0] << 42) | (c[1] << 21) | c[2]
+        order = np.argsort(key, kind="stable")
+        sk = key[order]
+        same = sk[1:] == sk[:-1]
+        if k == 4 and same.any():
+            # only the cells whose first three ids repeat: order them by the fourth too
+            cand = np.flatnonzero(np.r_[same, False] | np.r_[False, same])
+            sub = order[cand]
+            sub = sub[np.lexsort((sub, c[3][sub], key[sub]))]
+            dup_sub = (key[sub][1:] == key[sub][:-1]) & (c[3][sub][1:] == c[3][sub][:-1])
+            return np.sort(sub[1:][dup_sub])
+        return np.sort(order[1:][same])
     key = np.sort(cells, axis=1)
     _, first = np.unique(key, axis=0, return_index=True)
     dup = np.ones(len(cells), bool)
@@ -282,7 +311,9 @@ def surface_failures(s: Surface, requirements, facts: SurfaceFacts | None = None
     return out
 
 
-def volume_failures(m: VolumeMesh, requirements) -> list[str]:
+def volume_failures(m: VolumeMesh, requirements, volumes: np.ndarray | None = None) -> list[str]:
+    """Unmet requirements of a volume mesh.  ``volumes``: the tets' signed volumes
+    (``topology.tet_volumes``) when the caller has them already."""
     out = []
     reqs = list(dict.fromkeys(requirements))
     if m.n_cells == 0:
@@ -292,7 +323,7 @@ def volume_failures(m: VolumeMesh, requirements) -> list[str]:
         return [f"non-finite coordinates at {bad.size} vertices (ids {_fmt_ids(bad)})"]
     if "no_inverted" in reqs or "no_degenerate" in reqs:
         if m.cell_type == "tetra":
-            vol = topology.tet_volumes(m.points, m.cells)
+            vol = topology.tet_volumes(m.points, m.cells) if volumes is None else volumes
             scale = max(m.diagonal(), 1e-300) ** 3
             inv = np.flatnonzero(vol < 0)
             zero = np.flatnonzero(np.abs(vol) <= 1e-15 * scale)
@@ -312,14 +343,30 @@ def volume_failures(m: VolumeMesh, requirements) -> list[str]:
         if d.size:
             out.append(f"{d.size} duplicate volume cells (ids {_fmt_ids(d)})")
     if "conforming" in reqs and m.cell_type == "tetra":
-        _, over = topology.tet_boundary_faces(m.cells)
-        if over.size:
-            out.append(f"non-conforming: {over.size} faces shared by more than two tetrahedra")
+        n_over = nonconforming_faces(m)
+        if n_over:
+            out.append(f"non-conforming: {n_over} faces shared by more than two tetrahedra")
     if ("tags" in reqs or "tagged" in reqs) and m.volume_tags is None:
         out.append("no volume tags (CellEntityIds)")
     if "tagged" in reqs and m.n_faces and m.face_tags is None:
         out.append("boundary faces have no tags")
     return out
+
+
+def tet_face_counts(m: VolumeMesh) -> tuple[int, int]:
+    """(faces used by exactly one tetrahedron, faces used by more than two): from the
+    face groups the output checks share (``volume.tet_face_groups``, one sort)."""
+    from .volume import _keys_fit, tet_face_groups
+
+    if _keys_fit(m.n_points):
+        _, counts = tet_face_groups(m)
+        return int((counts == 1).sum()), int((counts > 2).sum())
+    bf, over = topology.tet_boundary_faces(m.cells)
+    return int(len(bf)), int(over.size)
+
+
+def nonconforming_faces(m: VolumeMesh) -> int:
+    return tet_face_counts(m)[1]
 
 
 def failures(mesh, requirements) -> list[str]:

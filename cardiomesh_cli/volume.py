@@ -95,6 +95,23 @@ def _tet_face_groups(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return key[starts], np.diff(np.append(starts, len(key)))
 
 
+def tet_face_groups(mesh: VolumeMesh) -> tuple[np.ndarray, np.ndarray]:
+    """``_tet_face_groups(mesh.cells)`` computed once per mesh: the conformity checks of
+    one result (surface kept, no hanging nodes, output requirements) share one sort of
+    the 4T face keys.  Cached on the mesh with a CRC of the cells, so a mesh whose
+    cells change gets new groups."""
+    import zlib
+
+    cells = np.ascontiguousarray(mesh.cells)
+    stamp = (cells.shape, zlib.crc32(cells.view(np.uint8)))
+    hit = getattr(mesh, "_face_groups", None)
+    if hit is not None and hit[0] == stamp:
+        return hit[1]
+    groups = _tet_face_groups(cells)
+    object.__setattr__(mesh, "_face_groups", (stamp, groups))
+    return groups
+
+
 def _in_sorted(keys: np.ndarray, sorted_keys: np.ndarray) -> np.ndarray:
     """Membership of each key in a sorted array of keys."""
     if len(sorted_keys) == 0:
@@ -716,7 +733,7 @@ def _tet_mesh_problems_keyed(mesh: VolumeMesh) -> list[str]:
     from . import topology
 
     out = []
-    u, counts = _tet_face_groups(mesh.cells)
+    u, counts = tet_face_groups(mesh)
     if (counts > 2).any():
         out.append(f"non-conforming: {int((counts > 2).sum())} faces shared by more than two tetrahedra")
     bnd = u[counts == 1]
@@ -980,7 +997,7 @@ def _check_surface_kept(out: VolumeMesh, s: Surface) -> None:
     """Every input triangle is a face of the tetrahedra and the tets' boundary is made
     of input triangles only (the surface was kept exactly).  One sort of all faces."""
     if _keys_fit(out.n_points):
-        u, counts = _tet_face_groups(out.cells)  # distinct tet faces, sorted, and their use
+        u, counts = tet_face_groups(out)  # distinct tet faces, sorted, and their use
         t = s.triangles
         sk = np.sort(_tri_keys(t[:, 0], t[:, 1], t[:, 2]))
         missing = int((~_in_sorted(sk, u)).sum())

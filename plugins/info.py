@@ -38,7 +38,8 @@ def describe(mesh, self_intersections: bool = True) -> dict:
     from cardiomesh_cli.mesh import Surface
     from cardiomesh_cli.quality import edge_lengths, summary, tet_quality, triangle_quality, hex_scaled_jacobian
     from cardiomesh_cli.rings import extract_rings
-    from cardiomesh_cli.validate import DEFAULT_CHECK, SurfaceFacts, surface_failures, unit_hint, volume_failures
+    from cardiomesh_cli.validate import (DEFAULT_CHECK, SurfaceFacts, surface_failures, tet_face_counts, unit_hint,
+                                         volume_failures)
 
     from cardiomesh_cli.io.tagnames import get as tag_names
 
@@ -91,7 +92,7 @@ def describe(mesh, self_intersections: bool = True) -> dict:
         if m.cell_type == "tetra" and finite:
             vol = topology.tet_volumes(m.points, m.cells)
             d["volume"] = float(np.abs(vol).sum())
-            d["quality"] = {"tetra": summary(tet_quality(m.points, m.cells)),
+            d["quality"] = {"tetra": summary(tet_quality(m.points, m.cells, vol)),
                             "edge_length": summary(edge_lengths(m.points, m.cells))}
         elif finite:
             sj = hex_scaled_jacobian(m.points, m.cells)
@@ -116,9 +117,10 @@ def describe(mesh, self_intersections: bool = True) -> dict:
         d["arrays"] = _arrays(m.point_data, "point") + _arrays(m.cell_data, "cell") + _arrays(m.face_data, "face")
         d["topology"] = {}
         if m.cell_type == "tetra":
-            bf, over = topology.tet_boundary_faces(m.cells)
-            d["topology"] = {"boundary_faces_of_tets": int(len(bf)), "nonconforming_faces": int(len(over))}
-        d["defects"] = volume_failures(m, ["finite", "no_inverted", "no_degenerate", "no_duplicate_cells", "conforming"])
+            n_bf, n_over = tet_face_counts(m)
+            d["topology"] = {"boundary_faces_of_tets": n_bf, "nonconforming_faces": n_over}
+        d["defects"] = volume_failures(m, ["finite", "no_inverted", "no_degenerate", "no_duplicate_cells", "conforming"],
+                                       volumes=vol if m.cell_type == "tetra" and finite else None)
         d["rings"] = []
         d["self_intersections"] = None
     for key in ("tags", "volume_tags"):

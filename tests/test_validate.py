@@ -282,3 +282,47 @@ def test_vertex_normals_match_libigl_and_ignore_degenerate_triangles():
     n2 = topology.vertex_normals(P2, T2, "angle")
     assert np.all(np.isfinite(n2)) and np.array_equal(n2[-1], np.zeros(3))
     assert np.abs(n2[1:len(P)] - topology.vertex_normals(P, T, "angle")[1:]).max() < 1e-12
+
+
+def test_duplicate_cells_and_edge_lengths_packed_keys_match_row_unique():
+    """The packed-key fast paths (1-D sorts) give exactly what np.unique(axis=0) gives:
+    the same duplicate ids (first occurrence kept) and the same unique edge lengths."""
+    import numpy as np
+
+    from cardiomesh_cli.quality import edge_lengths
+    from cardiomesh_cli.validate import duplicate_cells
+
+    rng = np.random.default_rng(3)
+    for k in (3, 4):
+        for n_ids in (6, 40, 5000):
+            c = rng.integers(0, n_ids, (3000, k))
+            src = rng.integers(0, 3000, 80)
+            c[rng.integers(0, 3000, 80)] = c[src][:, rng.permutation(k)]  # repeats, permuted
+            key = np.sort(c, axis=1)
+            _, first = np.unique(key, axis=0, return_index=True)
+            want = np.setdiff1d(np.arange(len(c)), first)
+            assert np.array_equal(duplicate_cells(c), want)
+            pts = rng.random((n_ids, 3))
+            pairs = [(i, j) for i in range(k) for j in range(i + 1, k)]
+            e = np.unique(np.sort(np.concatenate([c[:, [i, j]] for i, j in pairs]), axis=1), axis=0)
+            assert np.array_equal(edge_lengths(pts, c), np.linalg.norm(pts[e[:, 0]] - pts[e[:, 1]], axis=1))
+
+
+def test_volume_checks_share_one_face_sort_and_see_changed_cells():
+    """tet_face_groups is cached on the mesh, and recomputed when its cells change."""
+    import numpy as np
+
+    from cardiomesh_cli.mesh import VolumeMesh
+    from cardiomesh_cli.validate import tet_face_counts, volume_failures
+    from cardiomesh_cli.volume import tet_face_groups
+
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], float)
+    m = VolumeMesh(pts, np.array([[0, 1, 2, 3], [1, 2, 3, 4]]), "tetra")
+    g = tet_face_groups(m)
+    assert tet_face_groups(m) is g
+    assert tet_face_counts(m) == (6, 0)
+    m.cells = np.array([[0, 1, 2, 3], [1, 2, 3, 4], [1, 2, 3, 0]])  # a third tet on face 1-2-3 (and a duplicate)
+    assert tet_face_counts(m) == (3, 1)  # the duplicate hides tet 0's faces
+    probs = volume_failures(m, ["no_duplicate_cells", "conforming"])
+    assert any("1 duplicate volume cells (ids 2)" in p for p in probs)
+    assert any("non-conforming: 1 faces" in p for p in probs)
