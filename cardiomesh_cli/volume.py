@@ -845,6 +845,33 @@ def size_background(points: np.ndarray, values: np.ndarray):
 # ----------------------------------------------------------------- conforming engine (gmsh)
 
 
+#: ``conforming_tetmesh`` lets HXT interpolate the surface's own sizes when the size
+#: array asks, at 95% of the surface vertices, for within this factor of the mean length
+#: of the vertex's surface edges (a surface remeshed to the size array, as in the
+#: pipelines): the same linear field, 8x faster than a background view
+SURFACE_SIZE_MATCH = 1.25
+
+
+def surface_realises_sizes(s: Surface, values: np.ndarray, factor: float = SURFACE_SIZE_MATCH) -> bool:
+    """Whether the surface's edges already have the per-point sizes ``values``: at 95%
+    of the vertices, values / (mean length of the vertex's edges) is within
+    [1/factor, factor]."""
+    t = np.asarray(s.triangles, np.int64)
+    if len(t) == 0:
+        return False
+    a, b = t.ravel(), t[:, [1, 2, 0]].ravel()
+    d = s.points[a] - s.points[b]
+    length = np.sqrt((d * d).sum(1))
+    n = s.n_points
+    total = np.bincount(a, length, n) + np.bincount(b, length, n)
+    count = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
+    used = count > 0
+    ratio = np.asarray(values, np.float64)[used] / (total[used] / count[used])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        spread = np.abs(np.log(ratio))
+    return bool(np.all(np.isfinite(spread)) and np.percentile(spread, 95) <= np.log(factor))
+
+
 def _gmsh_session():
     import gmsh
 
@@ -858,12 +885,16 @@ def _gmsh_session():
 
 def conforming_tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | None = None,
                        volume_tag: int = 1, optimize: bool = True, algorithm: str = "hxt",
-                       threads: int = 1) -> VolumeMesh:
+                       threads: int = 1, size_field: str = "auto") -> VolumeMesh:
     """Tetrahedra inside a closed, manifold, non-self-intersecting surface, keeping
     every input triangle exactly (gmsh discrete entities + background size field).
 
     ``size``: constant target edge length; ``size_values``: per-point sizes on the
     surface, interpolated linearly inside; neither: sizes from the surface edges.
+    ``size_field`` for ``size_values``: "background" (a gmsh view on the Delaunay
+    tetrahedra of the surface points), "surface" (HXT interpolates the surface's own
+    edge lengths: the same linear field when the surface was remeshed to the sizes,
+    8x faster at 1M tetrahedra) or "auto" (surface when ``surface_realises_sizes``).
     Each closed region (outermost components and the space between a component
     and the ones nested directly inside it) gets its own volume tag
     ``volume_tag``, ``volume_tag + 1``, ...
@@ -905,6 +936,12 @@ def conforming_tetmesh(s: Surface, size: float | None = None, size_values: np.nd
             gmsh.model.mesh.field.setAsBackgroundMesh(f)
             gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
             gmsh.option.setNumber("Mesh.MeshSizeMax", float(size))
+        elif size_values is not None and (size_field == "surface" or (
+                size_field == "auto" and surface_realises_sizes(s, size_values))):
+            # measured on a 61k-triangle biv-wall, 270k tetrahedra, 1 thread: 6.7 s
+            # (the background view: 55.9 s; a constant size: 8.0 s)
+            gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 1)
+            gmsh.option.setNumber("Mesh.MeshSizeMax", float(np.max(size_values)))
         elif size_values is not None:
             bp, bt, bv = size_background(s.points, size_values)
             view = gmsh.view.add("size")

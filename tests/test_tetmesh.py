@@ -189,3 +189,38 @@ def test_packed_key_checks_agree_with_the_row_sort_checks(monkeypatch):
     assert fast == slow
     assert fast[0] == ([], None) and all(p or k for p, k in fast[1:])
     assert "non-conforming" in fast[3][0][0]
+
+
+def _mean_edge_length_at_vertices(s):
+    t = s.triangles
+    a, b = t.ravel(), t[:, [1, 2, 0]].ravel()
+    length = np.linalg.norm(s.points[a] - s.points[b], axis=1)
+    n = s.n_points
+    return (np.bincount(a, length, n) + np.bincount(b, length, n)) / (np.bincount(a, minlength=n) + np.bincount(b, minlength=n))
+
+
+def test_size_array_the_surface_realises_uses_hxt_interpolation_with_the_same_result():
+    """A size array the surface already has (a surface remeshed to it) is interpolated by
+    HXT itself: about the same tetrahedra as the background view (within 5%), the
+    surface kept bit-exactly, the same tags, deterministic with one thread; a size array
+    the surface does not realise still goes through the background view."""
+    from cardiomesh_cli.samples import generate
+    from cardiomesh_cli.volume import conforming_tetmesh, surface_realises_sizes
+
+    s = generate("lv-wall", size=1.5)
+    h = _mean_edge_length_at_vertices(s)
+    assert surface_realises_sizes(s, h) and not surface_realises_sizes(s, 0.5 * h)
+    fast = conforming_tetmesh(s, size_values=h, volume_tag=8)
+    slow = conforming_tetmesh(s, size_values=h, volume_tag=8, size_field="background")
+    assert abs(fast.n_cells - slow.n_cells) < 0.05 * slow.n_cells
+    for m in (fast, slow):
+        assert np.array_equal(m.points[:s.n_points], s.points)
+        assert np.array_equal(m.faces, s.triangles) and np.array_equal(m.face_tags, s.tags)
+        assert boundary_is_surface(m, s) and tet_mesh_problems(m) == []
+        assert set(m.volume_tags.tolist()) == {8}
+        assert topology.tet_volumes(m.points, m.cells).min() > 0
+    again = conforming_tetmesh(s, size_values=h, volume_tag=8)
+    assert np.array_equal(fast.cells, again.cells) and np.array_equal(fast.points, again.points)
+    finer = conforming_tetmesh(s, size_values=0.5 * h, volume_tag=8)  # auto: the background view
+    bg = conforming_tetmesh(s, size_values=0.5 * h, volume_tag=8, size_field="background")
+    assert np.array_equal(finer.cells, bg.cells) and finer.n_cells > 2 * fast.n_cells
