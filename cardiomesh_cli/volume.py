@@ -846,14 +846,14 @@ def size_background(points: np.ndarray, values: np.ndarray):
 
 
 #: ``conforming_tetmesh`` lets HXT interpolate the surface's own sizes when the size
-#: array asks, at 95% of the surface vertices, for within this factor of the mean length
+#: array asks, at 90% of the surface vertices, for within this factor of the mean length
 #: of the vertex's surface edges (a surface remeshed to the size array, as in the
 #: pipelines): the same linear field, 8x faster than a background view
-SURFACE_SIZE_MATCH = 1.25
+SURFACE_SIZE_MATCH = 1.3
 
 
 def surface_realises_sizes(s: Surface, values: np.ndarray, factor: float = SURFACE_SIZE_MATCH) -> bool:
-    """Whether the surface's edges already have the per-point sizes ``values``: at 95%
+    """Whether the surface's edges already have the per-point sizes ``values``: at 90%
     of the vertices, values / (mean length of the vertex's edges) is within
     [1/factor, factor]."""
     t = np.asarray(s.triangles, np.int64)
@@ -869,7 +869,7 @@ def surface_realises_sizes(s: Surface, values: np.ndarray, factor: float = SURFA
     ratio = np.asarray(values, np.float64)[used] / (total[used] / count[used])
     with np.errstate(divide="ignore", invalid="ignore"):
         spread = np.abs(np.log(ratio))
-    return bool(np.all(np.isfinite(spread)) and np.percentile(spread, 95) <= np.log(factor))
+    return bool(np.all(np.isfinite(spread)) and np.percentile(spread, 90) <= np.log(factor))
 
 
 def _gmsh_session():
