@@ -8,6 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.budget import DEFAULT_MAX_ELEMENTS, MaxElements
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
@@ -25,12 +26,13 @@ def command(
     output: Output,
     alpha: Annotated[float, typer.Option("--alpha", help="α in h = max(m, α f^β) (units: length / f^β).", show_default=False)],
     beta: Annotated[float, typer.Option("--beta", help="β in h = max(m, α f^β) (dimensionless exponent).", show_default=False)],
-    minimum: Annotated[float, typer.Option("--min", help="m in h = max(m, α f^β): the minimum mesh size (file units).", show_default=False)],
+    minimum: Annotated[float, typer.Option("--min", metavar="LENGTH", help="m in h = max(m, α f^β): the minimum mesh size (file units).", show_default=False)],
     array: Annotated[Optional[str], typer.Option("--array", help="Point array f of the mesh that drives the refinement, e.g. a distance from a region of interest (file units). Values ≤ 0 give the minimum size.", show_default=False)] = None,
     distance_to: Annotated[Optional[Path], typer.Option("--distance-to", help="Instead of --array: f = the distance from each point to this surface or polyline file (e.g. a valve from 'cardiomesh rings'), stored as the point array 'distance' (file units).")] = None,
     signed: Annotated[bool, typer.Option("--signed", help="With --distance-to a closed surface: signed distance, negative inside, so the whole inside gets the minimum size.")] = False,
-    hausd: Annotated[Optional[float], typer.Option("--hausd", help="Maximum distance of refined boundary faces from the input boundary (file units; default MMG's, 1% of the bounding box).")] = None,
+    hausd: Annotated[Optional[float], typer.Option("--hausd", metavar="LENGTH", help="Maximum distance of refined boundary faces from the input boundary (file units; default MMG's, 1% of the bounding box).")] = None,
     hgrad: Annotated[Optional[float], typer.Option("--hgrad", help="Maximum ratio of the sizes of adjacent edges (default MMG's 1.3).")] = None,
+    max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: TagsArray = None,
     force: Force = False,
 ):
@@ -67,7 +69,16 @@ def command(
             d, _ = ref.distance(mesh.points, signed=signed)
         mesh.point_data["distance"] = np.asarray(d, np.float64)
         array = "distance"
-    require_point_array(mesh, array, input)
+    f = require_point_array(mesh, array, input)
+    from cardiomesh_cli.budget import TETS_PER_VOLUME, check_budget
+    from cardiomesh_cli.topology import tet_volumes
+    from cardiomesh_cli.volume import refinement_size
+
+    # a tetrahedron larger than the target h at a vertex becomes ~ 6√2 V / h³ tetrahedra
+    h = refinement_size(f, alpha, beta, minimum)
+    h_cell = h[mesh.cells].min(axis=1)
+    est = float(np.sum(np.maximum(1.0, TETS_PER_VOLUME * np.abs(tet_volumes(mesh.points, mesh.cells)) / h_cell ** 3)))
+    check_budget(est, max_elements, f"refining to h = max({minimum:g}, {alpha:g} f^{beta:g})", input)
     with console.step(f"refining {mesh.n_cells} tetrahedra"):
         try:
             out, report = refine_volume(mesh, array, alpha, beta, minimum, hausd, hgrad)

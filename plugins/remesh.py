@@ -7,6 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.budget import DEFAULT_MAX_ELEMENTS, MaxElements
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
@@ -27,12 +28,13 @@ def remesh(surface, size=None, size_array: str | None = None, tags: list[int] | 
 def command(
     input: InputFile,
     output: Output,
-    size: Annotated[Optional[float], typer.Option("--size", help="Target edge length (file units, e.g. mm), the same everywhere.")] = None,
+    size: Annotated[Optional[float], typer.Option("--size", metavar="LENGTH", help="Target edge length (file units, e.g. mm), the same everywhere.")] = None,
     size_array: Annotated[Optional[str], typer.Option("--size-array", help="Name of a point array holding the target edge length at each point (file units), e.g. made by 'cardiomesh size ...'.")] = None,
     tags: Annotated[Optional[str], typer.Option("--tags", metavar="T,...", help="Remesh only the triangles with these tags; every other point and triangle stays exactly as it was, so the result still conforms with it.")] = None,
-    hausdorff: Annotated[Optional[float], typer.Option("--hausdorff", help="Largest allowed distance between the new and the input surface (file units; default 0.1 × size). Smaller follows curvature more closely with more triangles.")] = None,
+    hausdorff: Annotated[Optional[float], typer.Option("--hausdorff", metavar="LENGTH", help="Largest allowed distance between the new and the input surface (file units; default 0.1 × size). Smaller follows curvature more closely with more triangles.")] = None,
     gradation: Annotated[float, typer.Option("--gradation", help="Largest ratio between the lengths of neighbouring edges (MMG hgrad, ≥ 1; 0 switches gradation off).")] = 1.3,
     surface_kind: Annotated[str, typer.Option("--surface-kind", metavar="auto|smooth|segmentation", help="'segmentation': a staircase surface from a voxel mask (marching cubes): creases sharper than 60° (cap borders) are kept as ridges, voxel steps are not, and the surface is remeshed in two passes (Hausdorff 1 × then 0.25 × size) so the steps and jagged cap borders are not refined; 'smooth': MMG's defaults (ridges above 45°, Hausdorff 0.1 × size); 'auto' (default): segmentation when the curvature changes sign across more than 8 % of the edges.")] = "auto",
+    max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: TagsArray = None,
     force: Force = False,
 ):
@@ -51,7 +53,8 @@ def command(
     from cardiomesh_cli.options import load_surface, parse_int_list, require_tags_exist, save
     from cardiomesh_cli.validate import failures_each
 
-    s = load_surface(input, tags_array, require=("finite", "manifold"))
+    # MMG aborts on zero-area triangles ("Remeshing failed in MMGS_mmgslib"): refuse them first
+    s = load_surface(input, tags_array, require=("finite", "manifold", "no_degenerate"))
     tag_list = parse_int_list(tags, "--tags")
     if tag_list:
         if not s.has_tags:
@@ -80,6 +83,18 @@ def command(
         if surface_kind == "segmentation":
             console.info(f"segmentation-like (staircase) surface: curvature changes sign across {100 * frac:.0f} % "
                          "of the edges; creases kept as ridges, two passes (--surface-kind smooth to override)")
+    from cardiomesh_cli.budget import check_budget, estimate_surface
+    from cardiomesh_cli.options import require_point_array
+
+    if size_array is not None and size is None:
+        values = require_point_array(s, size_array, input)
+        if not (values > 0).all():
+            from cardiomesh_cli.errors import InputError
+
+            raise InputError(f"size array {size_array!r} has values ≤ 0 (min {values.min():.4g})", input)
+        check_budget(estimate_surface(s, size_values=values), max_elements, f"remeshing at the sizes of {size_array!r}", input)
+    elif size is not None and size_array is None:
+        check_budget(estimate_surface(s, size), max_elements, f"remeshing at --size {size:g}", input)
     state = failures_each(s, ("closed", "oriented"))
     closed_in, oriented_in = not state["closed"], not state["oriented"]
     with console.step("remeshing"):

@@ -164,7 +164,7 @@ def command(
     output: Output,
     translate: Annotated[Optional[str], typer.Option("--translate", metavar="X,Y,Z", help="Move by this vector (file units, e.g. mm); applied after --scale and --rotate.")] = None,
     rotate: Annotated[Optional[list[str]], typer.Option("--rotate", metavar="AXIS:DEG[@X,Y,Z]", help="Rotate by DEG degrees (right-handed) about AXIS (x, y, z or NX,NY,NZ) through the point X,Y,Z (file units; default the origin); repeatable, applied in order after --scale.")] = None,
-    scale: Annotated[Optional[float], typer.Option("--scale", help="Multiply every coordinate by S about the origin (dimensionless; negative mirrors through the origin, the cells are re-ordered so orientation is kept); applied first.")] = None,
+    scale: Annotated[Optional[float], typer.Option("--scale", metavar="FACTOR", help="Multiply every coordinate by S about the origin (dimensionless; negative mirrors through the origin, the cells are re-ordered so orientation is kept); applied first.")] = None,
     align_ring: Annotated[Optional[str], typer.Option("--align-ring", metavar="SEL", help="Last: the rigid motion that puts this boundary ring (R1.. as 'cardiomesh rings' labels them, near:X,Y,Z or tag:T) at --to.")] = None,
     to: Annotated[Optional[str], typer.Option("--to", metavar="X,Y,Z:NX,NY,NZ", help="With --align-ring: the ring's new centroid (file units) and new normal direction (the ring normal as 'cardiomesh rings' reports it, right-handed with the ring order).")] = None,
     tags_array: TagsArray = None,
@@ -192,6 +192,9 @@ def command(
     rots = [_parse_rotation(r) for r in rotate or []]
     target = _parse_target(to) if to is not None else None
     mesh = load_mesh(input, tags_array)
+    from cardiomesh_cli.validate import ensure
+
+    ensure(mesh, ["finite"], input)  # the input's defect, named as such
     out, M = transform_mesh(mesh, tr, rots, scale, align_ring, target, path=input)
     console.info("matrix " + "; ".join(" ".join(f"{v:.6g}" for v in row) for row in M[:3]))
     reqs = ["finite"] if isinstance(out, Surface) else ["finite", "no_inverted"]
