@@ -1,0 +1,166 @@
+"""Benchmark: large meshes and the size field (issue #16 "Large meshes" and "the
+paper's scale in half a minute").
+
+* ``info`` and ``check`` of tetrahedral LV walls (``cardiomesh sample lv-tets``) of
+  ~100k, ~300k and ~800k tetrahedra, each a whole process (start-up, read, checks),
+  median of ``--repeat`` runs, peak resident memory of the process, and the time per
+  tetrahedron from the smallest to the largest (growth no worse than n log n).
+  Target: info and check of ~800k tetrahedra ≤ 3 s each.
+* tetmesh with a size array against gmsh HXT with a constant size giving about the
+  same number of tetrahedra (``conforming_tetmesh`` in-process, one thread):
+  target ≤ 1.5×.  The surface is a biv-wall whose size array is its own vertex
+  edge lengths (a surface remeshed to its size array, as in the pipelines).
+
+Inputs are generated once into ``--cache`` (default /tmp/cardiomesh-bench).  The load
+average is printed before and after (the machine is shared).
+
+    .venv/bin/python benchmarks/bench_scale.py [--repeat 3] [--only info,tetmesh] [--cache DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+#: lv-tets edge lengths (mm) and the tetrahedra they give
+LV_TETS = {"100k": 0.62, "300k": 0.44, "800k": 0.315}
+TARGET_S = 3.0
+SIZE_FIELD_RATIO = 1.5
+
+
+def loadavg() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def run_process(cmd: list[str]) -> tuple[float, float]:
+    """(wall seconds, peak RSS in MB) of one child process."""
+    t = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    dt = time.perf_counter() - t
+    err = proc.stderr.read().decode() if proc.stderr else ""
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode not in (0,):
+        raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}): {err.strip()[-300:]}")
+    return dt, usage.ru_maxrss / 1024.0
+
+
+def lv_tets(cache: Path, label: str) -> Path:
+    cache.mkdir(parents=True, exist_ok=True)
+    path = cache / f"lv_tets_{label}.vtu"
+    if not path.exists():
+        subprocess.run([sys.executable, "-m", "cardiomesh_cli", "sample", "lv-tets", "--size", str(LV_TETS[label]),
+                        "-o", str(path), "-q"], check=True)
+    return path
+
+
+def bench_info_check(cache: Path, repeat: int) -> list[dict]:
+    from cardiomesh_cli.io import read_mesh
+
+    rows = []
+    for label in LV_TETS:
+        path = lv_tets(cache, label)
+        n = read_mesh(path).n_cells
+        for cmd in ("info", "check"):
+            runs = [run_process([sys.executable, "-m", "cardiomesh_cli", cmd, str(path)]) for _ in range(repeat)]
+            rows.append({"command": cmd, "case": label, "tetrahedra": n,
+                         "median_s": statistics.median(r[0] for r in runs),
+                         "runs_s": [round(r[0], 3) for r in runs], "peak_rss_mb": max(r[1] for r in runs)})
+    return rows
+
+
+TETMESH_CHILD = r"""
+import json, sys, time
+import numpy as np
+from cardiomesh_cli.samples import generate
+from cardiomesh_cli.volume import conforming_tetmesh
+s = generate("biv-wall", size=float(sys.argv[1]))
+t = s.triangles
+a, b = t.ravel(), t[:, [1, 2, 0]].ravel()
+L = np.linalg.norm(s.points[a] - s.points[b], axis=1)
+n = s.n_points
+h = (np.bincount(a, L, n) + np.bincount(b, L, n)) / (np.bincount(a, minlength=n) + np.bincount(b, minlength=n))
+mode = sys.argv[2]
+t0 = time.perf_counter()
+if mode == "constant":
+    m = conforming_tetmesh(s, size=float(sys.argv[3]), threads=int(sys.argv[4]))
+else:
+    m = conforming_tetmesh(s, size_values=h, threads=int(sys.argv[4]), size_field=mode)
+print(json.dumps({"s": time.perf_counter() - t0, "tets": m.n_cells, "triangles": s.n_cells,
+                  "mean_h": float(h.mean())}))
+"""
+
+
+def tetmesh_once(size: float, mode: str, constant: float = 0.0, threads: int = 1) -> dict:
+    out = subprocess.run([sys.executable, "-c", TETMESH_CHILD, str(size), mode, str(constant), str(threads)],
+                         check=True, capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def bench_tetmesh(repeat: int, surface_size: float, threads: int) -> list[dict]:
+    rows = []
+    field = [tetmesh_once(surface_size, "auto", threads=threads) for _ in range(repeat)]
+    mean_h = field[0]["mean_h"]
+    # the constant size that gives the same number of tetrahedra: calibrate once by h³
+    probe = tetmesh_once(surface_size, "constant", mean_h, threads)
+    const_h = mean_h * (probe["tets"] / field[0]["tets"]) ** (1 / 3)
+    const = [tetmesh_once(surface_size, "constant", const_h, threads) for _ in range(repeat)]
+    for name, runs in (("size array (auto)", field), (f"constant {const_h:.3g} mm", const)):
+        rows.append({"case": name, "triangles": runs[0]["triangles"], "tetrahedra": runs[0]["tets"],
+                     "median_s": statistics.median(r["s"] for r in runs), "runs_s": [round(r["s"], 2) for r in runs]})
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repeat", type=int, default=3, help="runs per measurement (the median is reported)")
+    ap.add_argument("--only", default="info,tetmesh", help="comma-separated: info (info and check), tetmesh")
+    ap.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "cardiomesh-bench"),
+                    help="folder for generated inputs (kept between runs)")
+    ap.add_argument("--surface-size", type=float, default=1.0,
+                    help="biv-wall edge length for the tetmesh case (mm; 1.0 gives ~60k triangles, ~270k tets)")
+    ap.add_argument("--threads", type=int, default=1, help="gmsh threads for the tetmesh case")
+    ap.add_argument("--json", action="store_true", help="print the results as JSON")
+    args = ap.parse_args()
+    only = {x.strip() for x in args.only.split(",")}
+    res: dict = {"load_before": loadavg()}
+    if "info" in only:
+        res["info_check"] = bench_info_check(Path(args.cache), args.repeat)
+    if "tetmesh" in only:
+        res["tetmesh"] = bench_tetmesh(args.repeat, args.surface_size, args.threads)
+    res["load_after"] = loadavg()
+    if args.json:
+        print(json.dumps(res, indent=2))
+        return
+    print(f"load average before: {res['load_before']}")
+    if "info_check" in res:
+        rows = res["info_check"]
+        print(f"\n{'command':8} {'case':6} {'tets':>8} {'median s':>9} {'µs/tet':>7} {'peak MB':>8}  runs")
+        for r in rows:
+            print(f"{r['command']:8} {r['case']:6} {r['tetrahedra']:8d} {r['median_s']:9.2f} "
+                  f"{1e6 * r['median_s'] / r['tetrahedra']:7.2f} {r['peak_rss_mb']:8.0f}  {r['runs_s']}")
+        for cmd in ("info", "check"):
+            big = [r for r in rows if r["command"] == cmd][-1]
+            print(f"target: {cmd} of {big['tetrahedra']} tetrahedra ≤ {TARGET_S:g} s: {big['median_s']:.2f} s "
+                  f"({'met' if big['median_s'] <= TARGET_S else 'NOT met'})")
+    if "tetmesh" in res:
+        rows = res["tetmesh"]
+        print(f"\n{'tetmesh':24} {'triangles':>9} {'tets':>8} {'median s':>9}  runs")
+        for r in rows:
+            print(f"{r['case']:24} {r['triangles']:9d} {r['tetrahedra']:8d} {r['median_s']:9.2f}  {r['runs_s']}")
+        a, b = rows
+        ratio = (a["median_s"] / a["tetrahedra"]) / (b["median_s"] / b["tetrahedra"])
+        print(f"target: size field within {SIZE_FIELD_RATIO:g}x of a constant size per tetrahedron: {ratio:.2f}x "
+              f"({'met' if ratio <= SIZE_FIELD_RATIO else 'NOT met'})")
+    print(f"load average after: {res['load_after']}")
+
+
+if __name__ == "__main__":
+    main()
