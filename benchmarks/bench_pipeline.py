@@ -5,20 +5,25 @@ Cases:
   sample   the pipeline's own input, the biv-wall sample at its default size (7k triangles)
   300k     `cardiomesh sample biv-wall --size 0.45` (~300k triangles, cached in --cache),
            sized for the paper's scale (~1M tetrahedra): Fig. 15 ends with 300k surface
-           triangles and 1.1M tetrahedra.  Target: ≤ 10 minutes end to end on 2 cores.
+           triangles and 1.1M tetrahedra.  Target (issue #16): ≤ 30 s end to end on 2 cores.
 
 Each case runs in a fresh process (`cardiomesh run` in-process, one pipeline), so the
 peak resident memory is that of the pipeline alone.  vmtk cannot run this pipeline
 (vmtksurfacethickness crashes on current VTK, no TetGen in the PyPI wheel for
 vmtkmeshgenerator), so there is no vmtk column.
 
-    .venv/bin/python benchmarks/bench_pipeline.py [--cases sample,300k] [--cache DIR] [--threads N]
+With ``--repeat N`` each case runs N times and the median run (by total) is reported,
+with every run's total and the load average before and after.
+
+    .venv/bin/python benchmarks/bench_pipeline.py [--cases sample,300k] [--cache DIR] [--threads N] [--repeat N]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -83,6 +88,7 @@ def main() -> None:
     ap.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "cardiomesh-bench"),
                     help="folder for generated inputs (kept between runs)")
     ap.add_argument("--threads", default="2", help="tetmesh threads")
+    ap.add_argument("--repeat", type=int, default=1, help="runs per case (the median run is reported)")
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
     args = ap.parse_args()
     from rich.console import Console
@@ -99,14 +105,23 @@ def main() -> None:
             sets = {"input": str(big), "rings_from": str(big), "threads": args.threads, **PAPER_SCALE}
         else:
             raise SystemExit(f"unknown case {case!r} (sample, 300k)")
-        with tempfile.TemporaryDirectory(prefix="bench-pipeline-") as tmp:
-            res = run_case(case, sets, Path(tmp))
-            src = read_mesh(sets["input"]) if "input" in sets else read_mesh(Path(tmp) / "biv_sized.vtp")
-            sized = read_mesh(Path(tmp) / "biv_surface.vtp")
-            tets = read_mesh(Path(tmp) / "biv_tets.vtu")
-            res["input_triangles"] = src.n_cells
-            res["surface_triangles"] = sized.n_cells
-            res["tetrahedra"] = tets.n_cells
+        runs = []
+        load_before = os.getloadavg()
+        for _ in range(max(1, args.repeat)):
+            with tempfile.TemporaryDirectory(prefix="bench-pipeline-") as tmp:
+                res = run_case(case, sets, Path(tmp))
+                src = read_mesh(sets["input"]) if "input" in sets else read_mesh(Path(tmp) / "biv_sized.vtp")
+                sized = read_mesh(Path(tmp) / "biv_surface.vtp")
+                tets = read_mesh(Path(tmp) / "biv_tets.vtu")
+                res["input_triangles"] = src.n_cells
+                res["surface_triangles"] = sized.n_cells
+                res["tetrahedra"] = tets.n_cells
+            runs.append(res)
+        totals = [r["total"] for r in runs]
+        res = sorted(runs, key=lambda r: r["total"])[(len(runs) - 1) // 2]  # the median run
+        res["runs_total"] = [round(t, 2) for t in totals]
+        res["median_total"] = statistics.median(totals)
+        res["load_before"], res["load_after"] = list(load_before), list(os.getloadavg())
         results.append(res)
     if args.json:
         print(json.dumps(results, indent=2))
@@ -123,8 +138,12 @@ def main() -> None:
             t.add_row(sid, cmd, f"{dt:.2f}")
         t.add_row("total", "(incl. start-up and saving)", f"{res['total']:.2f}", style="bold")
         con.print(t)
-        con.print(f"peak memory {res['peak_rss_mb']:.0f} MB; target ≤ 600 s on 2 cores: "
-                  f"{'met' if res['total'] <= 600 else 'NOT met'}")
+        target = 30.0 if res["name"] == "300k" else 600.0
+        con.print(f"runs {res['runs_total']} s, median {res['median_total']:.2f} s; peak memory "
+                  f"{res['peak_rss_mb']:.0f} MB; load average "
+                  f"{' '.join(f'{x:.2f}' for x in res['load_before'])} → {' '.join(f'{x:.2f}' for x in res['load_after'])}")
+        con.print(f"target: end to end ≤ {target:g} s on 2 cores: {res['median_total']:.2f} s "
+                  f"({'met' if res['median_total'] <= target else 'NOT met'})")
 
 
 if __name__ == "__main__":
