@@ -106,12 +106,15 @@ def tetmesh_once(size: float, mode: str, constant: float = 0.0, threads: int = 1
 
 def bench_tetmesh(repeat: int, surface_size: float, threads: int) -> list[dict]:
     rows = []
-    field = [tetmesh_once(surface_size, "auto", threads=threads) for _ in range(repeat)]
-    mean_h = field[0]["mean_h"]
+    first = tetmesh_once(surface_size, "auto", threads=threads)
+    mean_h = first["mean_h"]
     # the constant size that gives the same number of tetrahedra: calibrate once by h³
     probe = tetmesh_once(surface_size, "constant", mean_h, threads)
-    const_h = mean_h * (probe["tets"] / field[0]["tets"]) ** (1 / 3)
-    const = [tetmesh_once(surface_size, "constant", const_h, threads) for _ in range(repeat)]
+    const_h = mean_h * (probe["tets"] / first["tets"]) ** (1 / 3)
+    field, const = [], []
+    for _ in range(repeat):  # interleaved, so a change of load hits both alike
+        field.append(tetmesh_once(surface_size, "auto", threads=threads))
+        const.append(tetmesh_once(surface_size, "constant", const_h, threads))
     for name, runs in (("size array (auto)", field), (f"constant {const_h:.3g} mm", const)):
         rows.append({"case": name, "triangles": runs[0]["triangles"], "tetrahedra": runs[0]["tets"],
                      "median_s": statistics.median(r["s"] for r in runs), "runs_s": [round(r["s"], 2) for r in runs]})
