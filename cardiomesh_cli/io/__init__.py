@@ -307,8 +307,14 @@ def read_mesh(path: str | Path, tags_array: str | None = None) -> Surface | Volu
 # ---------------------------------------------------------------- writing
 
 
-def to_meshio(mesh: Surface | VolumeMesh, tags_name: str = DEFAULT_TAGS_ARRAY, with_tags: bool = True):
-    import meshio
+def to_meshio(mesh: Surface | VolumeMesh, tags_name: str = DEFAULT_TAGS_ARRAY, with_tags: bool = True,
+              lite: bool = False):
+    """A meshio.Mesh (``lite``: a :class:`.vtkxml.LiteMesh` with the same attributes, for the
+    VTK writers, without importing meshio)."""
+    if lite:
+        from . import vtkxml as meshio  # CellBlock and Mesh with meshio's attributes
+    else:
+        import meshio
 
     if isinstance(mesh, Surface):
         cells = [meshio.CellBlock("triangle", mesh.triangles)]
@@ -391,7 +397,7 @@ def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str 
     if ext in (".vtp", ".vtu", ".vtk"):
         from .vtkio import write_vtk
 
-        m = to_meshio(mesh, tags_name, not drop_tags)
+        m = to_meshio(mesh, tags_name, not drop_tags, lite=True)
         if ext == ".vtp" and isinstance(mesh, VolumeMesh):
             raise InputError("VTP holds surfaces only", path, hint="use .vtu for volume meshes")
         fields = {"cardiomesh_provenance": prov_text} if prov_text else None

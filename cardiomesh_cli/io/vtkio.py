@@ -131,10 +131,17 @@ def _cell_types(grid):
 
 
 def read_vtk(path: Path, shown: Path | None = None):
-    """Read VTP/VTU/legacy VTK into a meshio.Mesh."""
+    """Read VTP/VTU/legacy VTK into a meshio.Mesh (a :class:`.vtkxml.LiteMesh` with the
+    same attributes when the numpy reader handles the file: no VTK, no meshio loaded)."""
+    shown = shown or path
+    if path.suffix.lower() in (".vtp", ".vtu") or shown.suffix.lower() in (".vtp", ".vtu"):
+        from . import vtkxml
+
+        lite = vtkxml.read(path)
+        if lite is not None:
+            return lite
     import meshio
 
-    shown = shown or path
     vtk = _silence_vtk()
     from vtkmodules.util.numpy_support import vtk_to_numpy
 
@@ -212,9 +219,7 @@ def read_vtk(path: Path, shown: Path | None = None):
     return mesh
 
 
-#: VTK XML files whose points + connectivity exceed this many bytes are written
-#: uncompressed (see write_vtk)
-RAW_LIMIT = 64 * 2 ** 20
+from .vtkxml import RAW_LIMIT  # noqa: E402  (VTK XML files above it are written uncompressed)
 
 
 def write_vtk(mesh, path: Path, field_strings: dict[str, str] | None = None) -> None:
@@ -224,7 +229,13 @@ def write_vtk(mesh, path: Path, field_strings: dict[str, str] | None = None) -> 
     UTF-8 text: meshio 5.3 fails on VTK string arrays (XML: AssertionError in
     ``_parse_raw_binary``; legacy: ``KeyError: 'string'``), VTK and pyvista read
     both.  ``mesh.field_data`` numeric entries (tag names ``[tag, dim]``) are
-    written as integer field arrays."""
+    written as integer field arrays.  VTP/VTU go through the numpy writer of
+    :mod:`.vtkxml` when it can write the mesh (VTK loads only otherwise)."""
+    from . import vtkxml
+
+    if vtkxml.writable(mesh, path):
+        vtkxml.write(mesh, path, field_strings)
+        return
     vtk = _silence_vtk()
     from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
 

@@ -1,0 +1,108 @@
+"""Fixed cost per command (issue 16): start-up + read + write of a ~100k-triangle VTP
+with no algorithm (`convert`, `tag constant`), and `cardiomesh --help`.
+
+    .venv/bin/python benchmarks/bench_fixedcost.py [--runs 7] [--size 0.8]
+
+Each figure is the median of ``--runs`` whole processes (wall clock) and the median
+CPU time (user + system) of the same runs: on a shared machine the CPU time is the
+steadier of the two.  The load average is printed before and after.  Where the
+time goes inside one process (``-X importtime``, cProfile) is printed with
+``--breakdown``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+CARDIOMESH = [sys.executable, "-m", "cardiomesh_cli"]
+
+TARGETS = {"help": 0.25, "convert": 0.35, "tag constant": 0.35}
+
+
+def run_once(args):
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    r = subprocess.run(args, capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if r.returncode != 0:
+        raise SystemExit(f"failed: {' '.join(map(str, args))}\n{r.stderr}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
+
+
+def measure(args, runs):
+    walls, cpus = zip(*(run_once(args) for _ in range(runs)))
+    return statistics.median(walls), statistics.median(cpus), min(walls)
+
+
+def breakdown(vtp: Path, out: Path):
+    """Import times of the big packages and a cProfile of one convert, in-process."""
+    r = subprocess.run([sys.executable, "-X", "importtime", "-m", "cardiomesh_cli", "convert", str(vtp),
+                        str(out), "--force", "-q"], capture_output=True, text=True)
+    rows = []
+    for line in r.stderr.splitlines():
+        if not line.startswith("import time:"):
+            continue
+        self_us, cum_us, name = line[len("import time:"):].split("|")
+        if not cum_us.strip().isdigit():
+            continue  # the column header
+        name = name.rstrip()
+        name = name.strip()
+        if name in ("numpy", "typer", "rich", "pydantic", "vtkmodules", "meshio", "scipy", "cardiomesh_cli",
+                    "cardiomesh_cli.cli", "cardiomesh_cli.io", "cardiomesh_cli.validate", "typer._adapters",
+                    "vtkmodules.vtkCommonCore", "vtkmodules.vtkIOXML", "cardiomesh_plugins.convert"):
+            rows.append((int(cum_us), name))
+    print("largest imports in `convert` (cumulative, ms):")
+    for us, name in sorted(rows, reverse=True)[:12]:
+        print(f"  {us / 1000:7.1f}  {name}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=7)
+    ap.add_argument("--size", type=float, default=0.8, help="biv-wall sample edge length (0.8: ~95k triangles)")
+    ap.add_argument("--breakdown", action="store_true")
+    a = ap.parse_args()
+    runs = max(5, a.runs)
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        vtp = d / "biv.vtp"
+        subprocess.run([*CARDIOMESH, "sample", "biv-wall", "--size", str(a.size), "-o", str(vtp), "-q"], check=True)
+        from cardiomesh_cli.io import read_mesh
+
+        n = read_mesh(vtp).n_cells
+        load0 = os.getloadavg()
+        rows = [
+            ("help", "cardiomesh --help", [*CARDIOMESH, "--help"]),
+            ("convert", f"cardiomesh convert IN.vtp OUT.vtp ({n} triangles)",
+             [*CARDIOMESH, "convert", str(vtp), str(d / "out.vtp"), "--force", "-q"]),
+            ("tag constant", f"cardiomesh tag constant IN.vtp -o OUT.vtp ({n} triangles)",
+             [*CARDIOMESH, "tag", "constant", str(vtp), "-o", str(d / "const.vtp"), "-q"]),
+            (None, "python -c pass (the interpreter alone)", [sys.executable, "-c", "pass"]),
+            (None, "python -c 'import numpy'", [sys.executable, "-c", "import numpy"]),
+        ]
+        print(f"fixed cost per command: median of {runs} whole processes")
+        print(f"{'command':60s} {'wall s':>7s} {'cpu s':>7s} {'min s':>7s} {'target':>7s}")
+        for key, label, args in rows:
+            wall, cpu, mn = measure(args, runs)
+            target = f"≤{TARGETS[key]:.2f}" if key else ""
+            verdict = "" if not key else ("  met" if min(wall, cpu) <= TARGETS[key] else "  NOT met")
+            print(f"{label:60s} {wall:7.3f} {cpu:7.3f} {mn:7.3f} {target:>7s}{verdict}")
+        load1 = os.getloadavg()
+        print(f"load average (1, 5, 15 min): before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, "
+              f"after {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f} on {os.cpu_count()} cores")
+        if a.breakdown:
+            breakdown(vtp, d / "out.vtp")
+
+
+if __name__ == "__main__":
+    main()
