@@ -128,12 +128,57 @@ def has_boundary_edges(tris: np.ndarray) -> bool:
     return bool(single.any())
 
 
+#: facts that depend on the triangles only (the rest depend on the points too)
+TOPOLOGY_FACTS = ("edges", "duplicates", "components", "closed")
+
+
+def _digest(a: np.ndarray) -> tuple:
+    import hashlib
+
+    a = np.ascontiguousarray(a)
+    return (a.shape, a.dtype.str, hashlib.blake2b(memoryview(a).cast("B"), digest_size=16).digest())
+
+
 class SurfaceFacts:
-    """Lazily computed facts about a surface (each computed once)."""
+    """Lazily computed facts about a surface (each computed once).
+
+    Facts are remembered for the surfaces that are alive (a command's input), keyed by
+    a digest of their triangles and points: the output of an operation that keeps the
+    triangles (tag simple-array, constant, connectivity, extend, size, thickness, ...)
+    reuses the input's edge table, components and closedness, and, when it keeps the
+    points too, its orientation, volumes and self-intersections, instead of computing
+    them again.  A digest, not the array's identity, so an array changed in place is
+    never mistaken for the one the facts were computed on."""
+
+    _known: list = []  # (weakref to the surface, triangles digest, points digest, its facts' cache)
 
     def __init__(self, s: Surface):
         self.s = s
         self._cache: dict = {}
+
+    @classmethod
+    def of(cls, s: Surface) -> "SurfaceFacts":
+        """Facts for ``s``, seeded with what is known for a live surface with the same
+        triangles (and points)."""
+        import weakref
+
+        tri_key, pts_key = _digest(s.triangles), _digest(s.points)
+        facts = cls(s)
+        alive = []
+        for ref, tk, pk, cache in cls._known:
+            if ref() is None:
+                continue
+            alive.append((ref, tk, pk, cache))
+            if tk == tri_key:
+                for k in (list(cache) if pk == pts_key else TOPOLOGY_FACTS):
+                    if k in cache and k not in facts._cache:
+                        facts._cache[k] = cache[k]
+        try:  # the cache, not the facts: they hold the surface, which must be free to go
+            alive.append((weakref.ref(s), tri_key, pts_key, facts._cache))
+        except TypeError:
+            pass
+        cls._known[:] = alive[-8:]
+        return facts
 
     def _get(self, key, fn):
         if key not in self._cache:
@@ -233,7 +278,7 @@ def _fmt_ids(ids, k: int = 5) -> str:
 
 
 def surface_failures(s: Surface, requirements, facts: SurfaceFacts | None = None) -> list[str]:
-    f = facts or SurfaceFacts(s)
+    f = facts or SurfaceFacts.of(s)
     out = []
     reqs = list(dict.fromkeys(requirements))
     if s.n_cells == 0:
@@ -332,7 +377,7 @@ def failures_each(mesh, requirements) -> dict[str, list[str]]:
     """The problems of each requirement separately, computing each fact once
     (edges, components, self-intersections are shared between requirements)."""
     if isinstance(mesh, Surface):
-        facts = SurfaceFacts(mesh)
+        facts = SurfaceFacts.of(mesh)
         return {r: surface_failures(mesh, [r], facts) for r in requirements}
     return {r: volume_failures(mesh, [r]) for r in requirements}
 
