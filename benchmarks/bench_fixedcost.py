@@ -73,6 +73,15 @@ def main():
     ap.add_argument("--breakdown", action="store_true")
     a = ap.parse_args()
     runs = max(5, a.runs)
+    # an installed wheel has its bytecode compiled (pip does it); a source checkout run with
+    # PYTHONDONTWRITEBYTECODE=1 would recompile ~0.15 s of modules in every process
+    import compileall
+
+    import cardiomesh_cli
+    import cardiomesh_plugins
+
+    for pkg in (cardiomesh_cli, cardiomesh_plugins):
+        compileall.compile_dir(os.path.dirname(pkg.__file__), quiet=1)
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         vtp = d / "biv.vtp"

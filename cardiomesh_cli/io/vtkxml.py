@@ -11,8 +11,8 @@ big-endian, LZ4/LZMA, polyhedra, a truncated or inconsistent file) makes
 messages and odd files keep VTK's behaviour.
 
 The writer produces what VTK's own XML writer produces for these meshes (appended raw
-binary, UInt64 headers, 32-bit connectivity while it fits, zlib level 1 in 32 KiB blocks
-below ``RAW_LIMIT``): VTK, ParaView, pyvista and meshio read it; the bytes depend on the
+binary, UInt64 headers, 32-bit connectivity while it fits, zlib in 32 KiB blocks below
+``RAW_LIMIT``: level 1 for the arrays that shrink, stored for those that do not): VTK, ParaView, pyvista and meshio read it; the bytes depend on the
 mesh only.
 """
 
@@ -41,6 +41,10 @@ BLOCK = 32768
 RAW_LIMIT = 64 * 2 ** 20
 #: zlib level: 1 is ~40% faster than VTK's default 5 on millions of cells, files ~4% larger
 LEVEL = 1
+#: an array whose first block compresses to more than this fraction is stored uncompressed:
+#: zlib level 1 was ~90% of writing a 100k-triangle VTP (0.1-0.2 s), for 1.85 MB instead of
+#: 3.05 MB; coordinates shrink 5%, connectivity 45% (the costly one), offsets 65%, tags 99%
+STORE_RATIO = 0.5
 
 
 class Block:
@@ -278,7 +282,12 @@ class _Appended:
         if not self.compress:
             parts = [np.array([len(body)], "<u8").tobytes(), body]
         else:
-            blocks = [zlib.compress(body[i:i + BLOCK], LEVEL) for i in range(0, len(body), BLOCK)]
+            # zlib level 1 only where it pays (see STORE_RATIO); the others are stored
+            # (level 0: a memcpy).  Decided on the first block: the bytes depend on the data only.
+            level = LEVEL
+            if len(body) > BLOCK and len(zlib.compress(body[:BLOCK], LEVEL)) > STORE_RATIO * BLOCK:
+                level = 0
+            blocks = [zlib.compress(body[i:i + BLOCK], level) for i in range(0, len(body), BLOCK)]
             last = len(body) % BLOCK
             head = np.array([len(blocks), BLOCK, last, *map(len, blocks)], "<u8")
             parts = [head.tobytes(), *blocks]
