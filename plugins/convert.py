@@ -23,7 +23,7 @@ def command(
     output: Annotated[str, typer.Argument(help="Output file; the format follows the extension (.vtp .vtu .vtk .msh .mesh .xdmf .inp .pts .stl .ply .obj .off).", show_default=False)],
     drop_tags: Annotated[bool, typer.Option("--drop-tags", help="Allow writing to a format that cannot store tags (STL, PLY, OBJ, OFF); the tags are lost.")] = False,
     msh_version: Annotated[str, typer.Option("--msh-version", help="Gmsh MSH version for .msh output: 4.1 or 2.2.")] = "4.1",
-    scale: Annotated[float, typer.Option("--scale", help="Multiply every coordinate by this factor (e.g. 1000 for metres → mm, or mm → µm for openCARP).")] = 1.0,
+    scale: Annotated[float, typer.Option("--scale", metavar="FACTOR", help="Multiply every coordinate by this factor (e.g. 1000 for metres → mm, or mm → µm for openCARP).")] = 1.0,
     tags_array: TagsArray = None,
     force: Force = False,
 ):
@@ -37,8 +37,14 @@ def command(
     tags stops with a message unless --drop-tags is given.
     """
     from cardiomesh_cli.options import load_mesh, save
+    from cardiomesh_cli.validate import ensure
 
+    if msh_version not in ("2.2", "4.1"):
+        from cardiomesh_cli.errors import InputError
+
+        raise InputError(f"--msh-version {msh_version!r}: unknown Gmsh MSH version", hint="use 2.2 or 4.1")
     mesh = load_mesh(input, tags_array)
+    ensure(mesh, ["finite"], input)  # the input's defect, named as such (not "OUT: result not written")
     mesh = convert_mesh(mesh, scale)
     save(mesh, output, inputs=[input], force=force, tags_array=tags_array,
          drop_tags=drop_tags, msh_version=msh_version)

@@ -10,6 +10,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.budget import DEFAULT_MAX_ELEMENTS, MaxElements
 from cardiomesh_cli.samples import PARAMETER_HELP, SAMPLES, describe, generate, resolve_parameters
 
 
@@ -48,9 +49,10 @@ def _parse_params(items: list[str] | None) -> dict[str, str]:
 def command(
     name: Annotated[Optional[str], typer.Argument(help="Geometry: " + ", ".join(SAMPLES) + " (see below, or --list).", show_default=False)] = None,
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Output file; the format follows the extension (.vtp, .vtu, .vtk, .msh, .mesh, .stl, .ply, .obj, .off, ...).")] = None,
-    size: Annotated[Optional[float], typer.Option("--size", help="Target triangle edge length in mm (default: the geometry's own, listed below).")] = None,
+    size: Annotated[Optional[float], typer.Option("--size", metavar="LENGTH", help="Target triangle edge length in mm (default: the geometry's own, listed below).")] = None,
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", metavar="KEY=VALUE", help="Shape parameter KEY=VALUE (lengths in mm, angles in degrees); repeat or comma-separate, e.g. -p r_epi_short=13,base=-5. The parameters of each geometry and their defaults are listed below.")] = None,
     list_: Annotated[bool, typer.Option("--list", help="List the geometries with their tags and parameters, and exit.")] = False,
+    max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: Annotated[Optional[str], typer.Option("--tags-array", help="Name of the cell array the tags are written to (default CellEntityIds).")] = None,
     drop_tags: Annotated[bool, typer.Option("--drop-tags", help="Allow writing to a format that cannot store tags (STL, PLY, OBJ, OFF); the tags are lost.")] = False,
 ):
@@ -78,13 +80,23 @@ def command(
     if name is None:
         raise InputError("no geometry NAME given", hint="valid names: " + ", ".join(SAMPLES))
     if name not in SAMPLES:
-        raise InputError(f"unknown sample {name!r}", hint="valid names: " + ", ".join(SAMPLES))
+        raise InputError(f"NAME: unknown sample {name!r}", hint="valid names: " + ", ".join(SAMPLES))
     if output is None:
         raise InputError("no output file given", hint="pass -o OUT.vtp")
     params = _parse_params(param)
     if size is not None:
         params["size"] = size
     resolved = resolve_parameters(name, **params)
+    if size is not None:  # the surface at its own size gives the area; the estimate scales it
+        from cardiomesh_cli.budget import check_budget, estimate_surface, estimate_volume
+
+        own = resolve_parameters(name, **{k: v for k, v in params.items() if k != "size"})
+        coarse = sample_surface(name, **{**resolved, "size": max(float(own["size"]), float(size))})
+        if SAMPLES[name].kind == "volume":
+            check_budget(estimate_volume(coarse.boundary_surface(), float(size)), max_elements,
+                         f"sample {name} at --size {size:g}")
+        else:
+            check_budget(estimate_surface(coarse, float(size)), max_elements, f"sample {name} at --size {size:g}")
     mesh = sample_surface(name, **resolved)
     save(mesh, output, tags_array=tags_array, drop_tags=drop_tags, require=output_requirements(name),
          extra={"sample": name, "parameters": resolved})

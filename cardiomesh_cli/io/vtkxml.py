@@ -5,7 +5,7 @@ Loading VTK's I/O modules costs more than reading or writing a 100k-triangle sur
 so every small command paid it twice.  This module handles the common case:
 one piece, little-endian, every array ``format="appended"`` in raw ``AppendedData``,
 uncompressed or ``vtkZLibDataCompressor``, cells of the fixed-width types cardiomesh
-uses.  Anything else (inline/base64 arrays, several pieces, strings, polygons,
+uses, some of them surface or volume cells.  Anything else (inline/base64 arrays, several pieces, strings, polygons,
 big-endian, LZ4/LZMA, polyhedra, a truncated or inconsistent file) makes
 :func:`read` return ``None`` and the caller reads it with VTK as before, so error
 messages and odd files keep VTK's behaviour.
@@ -214,6 +214,8 @@ def _read(path: Path):
             out[a.get("Name") or f"array{i}"] = arr
         return out
 
+    if {t for t, _, _ in blocks} <= {"vertex", "line"}:
+        raise _Unsupported("no surface or volume cells")  # vtkio names the file and what it holds
     point_data = data_arrays("PointData", n_points)
     cell_arrays = data_arrays("CellData", n_cells)
     cells = [Block(t, c) for t, c, _ in blocks]
