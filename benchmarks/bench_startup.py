@@ -28,7 +28,7 @@ def main():
     from rich.console import Console
     from rich.table import Table
 
-    t = Table(title=f"cardiomesh start-up (median of {a.runs} runs; target ≤ 0.5 s)")
+    t = Table(title=f"cardiomesh start-up (median of {a.runs} runs; target ≤ 0.25 s, issue 16; see also bench_fixedcost.py)")
     for c in ("command", "median s", "min s"):
         t.add_column(c)
     for args in (["--help"], ["info", "--help"], ["plugins", "--json"]):
