@@ -32,12 +32,28 @@ def _entry_points():
     return list(seen.values())
 
 
+_DISTRIBUTIONS: dict = {}
+
+
+def _name_version(dist) -> tuple[str, str]:
+    """(name, version) of a distribution, its METADATA parsed once: ``dist.name`` and
+    ``dist.version`` each parse the whole file with the email parser (70 parses, 0.1-0.2 s
+    of every ``cardiomesh --help`` for 35 built-in commands)."""
+    if dist is None:
+        return "?", "?"
+    key = (type(dist), str(getattr(dist, "_path", id(dist))))
+    if key not in _DISTRIBUTIONS:
+        meta = dist.metadata
+        _DISTRIBUTIONS[key] = (meta["Name"], meta["Version"])
+    return _DISTRIBUTIONS[key]
+
+
 def _load(ep) -> LoadedPlugin:
-    dist = getattr(ep, "dist", None)
+    dist_name, dist_version = _name_version(getattr(ep, "dist", None))
     rec = LoadedPlugin(
         name=ep.name,
-        distribution=dist.name if dist is not None else "?",
-        version=dist.version if dist is not None else "?",
+        distribution=dist_name,
+        version=dist_version,
         value=ep.value,
     )
     try:
