@@ -670,3 +670,30 @@ def test_14_a_saved_picture_of_a_pipeline_has_a_sidecar_that_matches_it(cli, tmp
     assert r.code == 0, r.err
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["wall.png", "wall.png.json"]
     assert sidecar_matches(tmp_path / "out" / "wall.png") is True
+
+
+def test_12_a_killed_writer_left_as_a_zombie_counts_as_gone(tmp_path):
+    """A writer killed while its parent does not reap it stays a zombie; its stale
+    temporary is still removed by the next write into the folder (kill(pid, 0) alone
+    would call it alive)."""
+    import signal
+    import subprocess
+
+    from cardiomesh_cli.io import TMP_PREFIX, _pid_alive, remove_stale_temporaries
+
+    p = subprocess.Popen(["sleep", "60"])
+    try:
+        assert _pid_alive(p.pid)
+        os.kill(p.pid, signal.SIGKILL)
+        deadline = time.time() + 10
+        while _pid_alive(p.pid) and time.time() < deadline:
+            time.sleep(0.01)
+        assert not _pid_alive(p.pid)  # a zombie: killed, not yet reaped
+        stale = tmp_path / f"{TMP_PREFIX}{p.pid}-abc-out.vtu"
+        stale.write_bytes(b"partial")
+        old = time.time() - 3600
+        os.utime(stale, (old, old))
+        assert remove_stale_temporaries(tmp_path) == [stale] and not stale.exists()
+    finally:
+        p.wait()
+    assert _pid_alive(os.getpid())

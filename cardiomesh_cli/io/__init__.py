@@ -359,13 +359,21 @@ def _tmp_path(path: Path) -> Path:
 
 
 def _pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` still runs.  A killed writer whose parent is gone can
+    stay a zombie (state Z) until something reaps it, which ``kill(pid, 0)`` cannot
+    tell from a live process: /proc says it, where there is one."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
         return True
-    return True
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            state = fh.read().rsplit(b")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return True
+    return state not in (b"Z", b"X")
 
 
 def remove_stale_temporaries(folder: Path) -> list[Path]:
