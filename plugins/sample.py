@@ -87,11 +87,13 @@ def command(
     if size is not None:
         params["size"] = size
     resolved = resolve_parameters(name, **params)
-    if size is not None:  # the surface at its own size gives the area; the estimate scales it
+    own = resolve_parameters(name, **{k: v for k, v in params.items() if k != "size"}) if size is not None else {}
+    if size is not None and float(size) < float(own["size"]):
+        # finer than the sample's own size: the surface at its own size gives the area and
+        # the estimate scales it (not finer: no more elements than the default, no check)
         from cardiomesh_cli.budget import check_budget, estimate_surface, estimate_volume
 
-        own = resolve_parameters(name, **{k: v for k, v in params.items() if k != "size"})
-        coarse = sample_surface(name, **{**resolved, "size": max(float(own["size"]), float(size))})
+        coarse = sample_surface(name, **{**resolved, "size": float(own["size"])})
         if SAMPLES[name].kind == "volume":
             check_budget(estimate_volume(coarse.boundary_surface(), float(size)), max_elements,
                          f"sample {name} at --size {size:g}")

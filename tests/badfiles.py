@@ -264,8 +264,10 @@ def bad_base() -> dict:
 
 
 @pytest.fixture(scope="session")
-def bad_dir(tmp_path_factory, bad_base) -> Path:
-    """A folder holding every file of ``BAD_NAMES`` (made once per test session)."""
-    folder = tmp_path_factory.mktemp("bad")
-    make_bad_files(folder, bad_base)
-    return folder
+def bad_dir() -> Path:
+    """The folder holding every file of ``BAD_NAMES``: ``conftest.BAD``, written once
+    when the session starts (conftest's ``pytest_sessionstart``), not a second time."""
+    from conftest import BAD
+
+    assert sorted(p.name for p in BAD.iterdir()) == sorted(BAD_NAMES)
+    return BAD
