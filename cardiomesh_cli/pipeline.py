@@ -44,7 +44,9 @@ from typing import Any
 from .errors import CardiomeshError, InputError
 
 TOP_KEYS = {"name", "description", "vars", "names", "steps"}
-STEP_KEYS = {"id", "run", "in", "with", "save", "ext", "description"}
+STEP_KEYS = {"id", "run", "in", "with", "save", "ext", "description", "when"}
+#: values of a step's ``when:`` that skip it (after ${var} substitution, case-insensitive)
+FALSE_WORDS = {"", "0", "0.0", "false", "no", "off", "none"}
 VAR_RE = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_.-]*)\}")
 REF_RE = re.compile(r"^@([A-Za-z0-9_][A-Za-z0-9_-]*)(?:\.([A-Za-z_][A-Za-z0-9_]*))?$")
 ID_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_-]*$")
@@ -461,6 +463,22 @@ def load_pipeline(path: str | Path, overrides: dict | None = None) -> Pipeline:
         if not ID_RE.match(sid):
             raise _err(spec_path, f"{where}: step id {sid!r} may use letters, digits, '_' and '-' only")
         where = f"step {i} ({sid}: {run})"
+        if "when" in raw:
+            # a conditional step: skipped, its id stands for its first input (an earlier step)
+            cond = substitute(raw["when"], variables, spec_path, where)
+            if isinstance(cond, (dict, list)):
+                raise _err(spec_path, f"{where}: 'when' must be a value, e.g. when: \"${{staircase}}\"")
+            if str(cond).strip().lower() in FALSE_WORDS:
+                first = substitute(raw.get("in", []), variables, spec_path, where)
+                first = first[0] if isinstance(first, list) and first else first
+                ref = _as_ref(first) if isinstance(first, str) else None
+                if ref is None or ref.step not in produced or not raw.get("id"):
+                    raise _err(spec_path, f"{where}: a step with 'when' needs an 'id' and an earlier step's "
+                               "output as its first input (it stands for that output when skipped)")
+                if raw.get("save"):
+                    raise _err(spec_path, f"{where}: a step with 'when' cannot 'save' (it may not run)")
+                produced[sid] = produced[ref.step]
+                continue
         cmd = click_command(plugin)
         params = {p.name: p for p in cmd.params}
         out_names = [n for n in plugin.outputs if n in params]
@@ -497,7 +515,7 @@ def load_pipeline(path: str | Path, overrides: dict | None = None) -> Pipeline:
                                hint="outputs: " + ", ".join(n for n in src.plugin.outputs if n in {p.name for p in src.cmd.params}))
                 if out not in src.outputs:
                     src.outputs.append(out)
-                return Ref(ref.step, out if out != src.outputs[0] else None)
+                return Ref(src.id, out if out != src.outputs[0] else None)
             if prm is not None and isinstance(v, str) and v and (
                     _is_path_param(prm, plugin) or (_is_argument(prm) and _looks_like_file(v))):
                 p = Path(v)

@@ -245,17 +245,39 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     """
     from . import console
 
-    if not staircase:
-        console.advance(stage="MMG")
-        V, F, FR, _ = mmgs_remesh(points, tris, refs, sizes, required_edges=required, hausdorff=hausdorff,
-                                  gradation=gradation, angle=angle, verbose=verbose,
-                                  required_gradation=required_gradation)
-        return V, F, FR
+    from .intersect import self_intersecting_pairs
+
+    input_state: list[bool] = []
+
+    def folded(V2, F2) -> bool:
+        """The pass made a crossing the input does not have (the input is tested once, lazily)."""
+        if len(self_intersecting_pairs(V2, F2, max_pairs=1)) == 0:
+            return False
+        if not input_state:
+            input_state.append(len(self_intersecting_pairs(points, tris, max_pairs=1)) == 0)
+        return input_state[0]
+
     h = float(np.median(sizes)) if np.ndim(sizes) else float(sizes)
+    if not staircase:
+        # a pass that makes the surface cross itself (a thin wall, a jagged ring kept as
+        # required) is redone with half the Hausdorff distance, twice at most
+        console.advance(stage="MMG")
+        hd = hausdorff
+        for retry in range(3):
+            V, F, FR, _ = mmgs_remesh(points, tris, refs, sizes, required_edges=required, hausdorff=hd,
+                                      gradation=gradation, angle=angle, verbose=verbose,
+                                      required_gradation=required_gradation)
+            if retry == 2 or not folded(V, F):
+                break
+            hd = 0.5 * (hd if hd is not None else HAUSDORFF_FACTOR * h)
+            console.info(f"MMG: the surface crosses itself; again at Hausdorff {hd:.3g}")
+        return V, F, FR
     crease = CREASE_ANGLE if angle is None else float(angle)
     h1, h2 = STAIRCASE_HAUSDORFF
     passes = [max(h1 * h, hausdorff or 0.0), hausdorff if hausdorff is not None else h2 * h]
     req_pts = points[np.unique(required)] if len(required) else np.zeros((0, 3))
+    # a loose pass may fold a thin wall onto its other side (measured: the 3.5 mm RV wall of
+    # a staircased biv-wall at size 3): redone with half the Hausdorff distance, twice at most
     V, F, FR = points, tris, refs
     for k, hd in enumerate(passes):
         if k and len(required):
@@ -265,10 +287,16 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             required = be[(idx[be] >= 0).all(1)]
         console.advance(k / len(passes), f"MMG pass {k + 1}/{len(passes)}")
         ridges = crease_edges(V, F, FR, crease, 3.0 * h)
-        V, F, FR, _ = mmgs_remesh(V, F, FR, sizes if k == 0 or np.ndim(sizes) == 0 else
-                                  _interpolate_sizes(points, tris, sizes, V),
-                                  required_edges=required, ridge_edges=ridges, hausdorff=hd,
-                                  gradation=gradation, verbose=verbose, required_gradation=required_gradation)
+        pass_sizes = sizes if k == 0 or np.ndim(sizes) == 0 else _interpolate_sizes(points, tris, sizes, V)
+        for retry in range(3):
+            V2, F2, FR2, _ = mmgs_remesh(V, F, FR, pass_sizes, required_edges=required, ridge_edges=ridges,
+                                         hausdorff=hd / 2 ** retry, gradation=gradation, verbose=verbose,
+                                         required_gradation=required_gradation)
+            if retry == 2 or not folded(V2, F2):
+                break
+            console.info(f"MMG pass {k + 1}: the surface crosses itself at Hausdorff {hd / 2 ** retry:.3g}; "
+                         f"again at {hd / 2 ** (retry + 1):.3g}")
+        V, F, FR = V2, F2, FR2
     console.advance(1.0)
     return V, F, FR
 
@@ -437,7 +465,7 @@ def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle,
 
 
 def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol, what,
-                 required_gradation=None, surface_kind="auto") -> Surface:
+                 required_gradation=None, surface_kind="auto", _retry: int = 0) -> Surface:
     from . import topology
 
     sub_tris = s.triangles[mask]
@@ -494,6 +522,20 @@ def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle,
         newc = _nearest_cell_data(sub, V[F].mean(1))
         out.cell_data = {k: np.concatenate([np.asarray(v)[keep_tri], newc[k]]) for k, v in s.cell_data.items()}
     out.field_data.pop("_original_point_ids", None)
+    if _retry < 2 and keep_tri.any():
+        # the region may cross the untouched rest (a band between jagged rings) where the
+        # input did not: again with half the Hausdorff distance, twice at most
+        from .intersect import self_intersecting_pairs
+
+        if (len(self_intersecting_pairs(out.points, out.triangles, max_pairs=1))
+                and not len(self_intersecting_pairs(s.points, s.triangles, max_pairs=1))):
+            h = float(np.median(sub_sizes)) if np.ndim(sub_sizes) else float(sub_sizes)
+            hd = 0.5 * (hausdorff if hausdorff is not None else (STAIRCASE_HAUSDORFF[1] if stair else HAUSDORFF_FACTOR) * h)
+            from . import console
+
+            console.info(f"remeshing {what}: the surface crosses itself; again at Hausdorff {hd:.3g}")
+            return _remesh_mask(s, sizes, mask, stags, hd, gradation, keep_rings, angle, verbose, tol, what,
+                                required_gradation, surface_kind, _retry=_retry + 1)
     return out
 
 

@@ -24,10 +24,11 @@ def _epilog() -> str:
     return "\n".join(lines)
 
 
-def sample_surface(name: str, **params):
+def sample_surface(name: str, staircase: float = 0.0, staircase_smoothing: int = 5, **params):
     """The sample ``name`` as a tagged Surface, or VolumeMesh for the volume
-    samples (see ``cardiomesh_cli.samples``)."""
-    return generate(name, **params)
+    samples (see ``cardiomesh_cli.samples``); ``staircase`` > 0: as a segmentation
+    of that voxel size (mm) gives it."""
+    return generate(name, staircase=staircase, staircase_smoothing=staircase_smoothing, **params)
 
 
 def _parse_params(items: list[str] | None) -> dict[str, str]:
@@ -51,6 +52,8 @@ def command(
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Output file; the format follows the extension (.vtp, .vtu, .vtk, .msh, .mesh, .stl, .ply, .obj, .off, ...).")] = None,
     size: Annotated[Optional[float], typer.Option("--size", metavar="LENGTH", help="Target triangle edge length in mm (default: the geometry's own, listed below).")] = None,
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", metavar="KEY=VALUE", help="Shape parameter KEY=VALUE (lengths in mm, angles in degrees); repeat or comma-separate, e.g. -p r_epi_short=13,base=-5. The parameters of each geometry and their defaults are listed below.")] = None,
+    staircase: Annotated[float, typer.Option("--staircase", metavar="VOXEL", help="Give a surface sample as a segmentation would (mm, 0 = off): its inside voxelised at this voxel edge length, the staircase surface by flying edges, Taubin-smoothed, tags from the nearest triangle (jagged tag borders; open rings come back jagged).")] = 0.0,
+    staircase_smoothing: Annotated[int, typer.Option("--staircase-smoothing", metavar="PASSES", help="Taubin smoothing passes of --staircase (count; 0 = the raw voxel staircase).")] = 5,
     list_: Annotated[bool, typer.Option("--list", help="List the geometries with their tags and parameters, and exit.")] = False,
     max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: Annotated[Optional[str], typer.Option("--tags-array", help="Name of the cell array the tags are written to (default CellEntityIds).")] = None,
@@ -99,9 +102,12 @@ def command(
                          f"sample {name} at --size {size:g}")
         else:
             check_budget(estimate_surface(coarse, float(size)), max_elements, f"sample {name} at --size {size:g}")
-    mesh = sample_surface(name, **resolved)
+    mesh = sample_surface(name, staircase=staircase, staircase_smoothing=staircase_smoothing, **resolved)
+    extra = {"sample": name, "parameters": resolved}
+    if staircase:
+        extra["staircase"] = {"voxel": staircase, "smoothing": staircase_smoothing}
     save(mesh, output, tags_array=tags_array, drop_tags=drop_tags, require=output_requirements(name),
-         extra={"sample": name, "parameters": resolved})
+         extra=extra)
 
 
 def output_requirements(name: str) -> list[str]:

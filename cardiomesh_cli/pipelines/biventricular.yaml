@@ -29,12 +29,19 @@ vars:
   hausdorff: 0.05      # remeshing: largest distance to the tagged surface (mm)
   threads: 1           # tetmesh threads (0 = all cores)
   smooth: 20           # smoothing passes of h
+  staircase: 0         # > 0: the sample surfaces as a segmentation of this voxel size gives them (mm): staircase, jagged tag borders and rings
 steps:
   # the input: the idealised biventricular wall (tags 1 EPI, 2 BASE, 3 LV endo, 4 RV endo)
-  - id: biv
+  - id: biv_raw
     run: sample
     in: biv-wall
-    with: {size: "${biv_size}"}
+    with: {size: "${biv_size}", staircase: "${staircase}"}
+    ext: .vtp
+  - id: biv   # a staircase is remeshed first, as a segmentation would be
+    run: remesh
+    when: "${staircase}"
+    in: "@biv_raw"
+    with: {size: "${biv_size}", surface-kind: segmentation}
     ext: .vtp
   # the valve rings (reference data) and the untagged surface
   - id: mv_ring

@@ -26,24 +26,40 @@ description: LV + aortic root surface-connection, mitral orifice reopened by a s
 vars:
   size: 1.0          # edge length of the bands, the outlet cap and inside the blood pool (mm); LV, LA and AR keep their triangles
   mitral_radius: 3.6 # radius of the sphere that cuts the mitral orifice (mm)
+  staircase: 0         # > 0: the sample surfaces as a segmentation of this voxel size gives them (mm): staircase, jagged tag borders and rings
 steps:
   # a) the three inner surfaces
-  - id: lv
+  - id: lv_raw
     run: sample
     in: lv-open
-    with: {param: "r_short=10,r_long=22,size=1.5"}
-  - id: ar_tube
+    with: {param: "r_short=10,r_long=22,size=1.5", staircase: "${staircase}"}
+  - id: lv   # a staircase is remeshed first, as a segmentation would be
+    run: remesh
+    when: "${staircase}"
+    in: "@lv_raw"
+    with: {size: 1.5, surface-kind: segmentation}
+  - id: ar_tube_raw
     run: sample
     in: tube
-    with: {param: "radius=3,length=15,size=1.0"}
+    with: {param: "radius=3,length=15,size=1.0", staircase: "${staircase}"}
+  - id: ar_tube   # a staircase is remeshed first, as a segmentation would be
+    run: remesh
+    when: "${staircase}"
+    in: "@ar_tube_raw"
+    with: {size: 1.0, surface-kind: segmentation}
   - id: ar            # its ring at z = 0 (normal +z, into the tube) onto the LV orifice
     run: transform
     in: "@ar_tube"
     with: {align-ring: "near:0,0,0", to: "-7,0,5:-0.9063,0,0.4226"}
-  - id: la_sample
+  - id: la_raw
     run: sample
     in: atrium-open
-    with: {param: "r_short=5.5,r_long=8,cut=6,size=1.0"}
+    with: {param: "r_short=5.5,r_long=8,cut=6,size=1.0", staircase: "${staircase}"}
+  - id: la_sample   # a staircase is remeshed first, as a segmentation would be
+    run: remesh
+    when: "${staircase}"
+    in: "@la_raw"
+    with: {size: 1.0, surface-kind: segmentation}
   # b) LV + AR: the band also caps the mitral part of the orifice
   - id: lv_ar
     run: connect surfaces

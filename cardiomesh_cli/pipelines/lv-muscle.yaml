@@ -21,15 +21,26 @@ vars:
   alpha: 0.4           # mesh size h = alpha * thickness, clipped to [h_min, h_max]
   h_min: 0.8
   h_max: 2.0
+  staircase: 0         # > 0: the sample surfaces as a segmentation of this voxel size gives them (mm): staircase, jagged tag borders and rings
 steps:
-  - id: epi
+  - id: epi_raw
     run: sample
     in: lv-epi
-    with: {param: "r_epi_short=${r_epi_short}"}
-  - id: endo
+    with: {param: "r_epi_short=${r_epi_short}", staircase: "${staircase}"}
+  - id: epi   # a staircase is remeshed first, as a segmentation would be
+    run: remesh
+    when: "${staircase}"
+    in: "@epi_raw"
+    with: {size: "${size}", surface-kind: segmentation}
+  - id: endo_raw
     run: sample
     in: lv-endo
-    with: {param: "r_epi_short=${r_epi_short}"}
+    with: {param: "r_epi_short=${r_epi_short}", staircase: "${staircase}"}
+  - id: endo   # a staircase is remeshed first, as a segmentation would be
+    run: remesh
+    when: "${staircase}"
+    in: "@endo_raw"
+    with: {size: "${size}", surface-kind: segmentation}
   - id: wall
     run: connect boolean
     in: ["@epi", "@endo"]

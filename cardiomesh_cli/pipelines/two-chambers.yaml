@@ -18,20 +18,31 @@ description: two single-chamber muscle meshes joined by mesh-connection (conform
 vars:
   size: 2.5          # edge length of every mesh (mm)
   atrium_cut: 9.0    # the atrium cap is cut at x = +atrium_cut, then mirrored to x = -atrium_cut
+  staircase: 0         # > 0: the sample surfaces as a segmentation of this voxel size gives them (mm): staircase, jagged tag borders and rings
 steps:
-  - id: lv_surface
+  - id: lv_surface_raw
     run: sample
     in: lv-wall
-    with: {size: "${size}"}
+    with: {size: "${size}", staircase: "${staircase}"}
+  - id: lv_surface   # a staircase is remeshed first, as a segmentation would be
+    run: remesh
+    when: "${staircase}"
+    in: "@lv_surface_raw"
+    with: {size: "${size}", surface-kind: segmentation}
   - id: lv
     run: tetmesh
     in: "@lv_surface"
     with: {size: "${size}", volume-tag: 8, engine: conforming}
     save: lv_tets.vtu
-  - id: la_cap
+  - id: la_cap_raw
     run: sample
     in: lv-wall
-    with: {size: "${size}", param: "base=${atrium_cut},r_endo_short=7.5,r_epi_short=11.5"}
+    with: {size: "${size}", param: "base=${atrium_cut},r_endo_short=7.5,r_epi_short=11.5", staircase: "${staircase}"}
+  - id: la_cap   # a staircase is remeshed first, as a segmentation would be
+    run: remesh
+    when: "${staircase}"
+    in: "@la_cap_raw"
+    with: {size: "${size}", surface-kind: segmentation}
   - id: la_mirrored
     run: convert
     in: "@la_cap"

@@ -119,10 +119,26 @@ def resolve_parameters(name: str, **params) -> dict[str, float | int]:
     return out
 
 
-def generate(name: str, **params) -> Surface:
-    """The sample ``name`` with keyword parameters (unknown names: InputError)."""
+def generate(name: str, *, staircase: float = 0.0, staircase_smoothing: int = 5, **params) -> Surface:
+    """The sample ``name`` with keyword parameters (unknown names: InputError).
+
+    ``staircase`` > 0 (mm) gives a surface sample as a segmentation of voxel edge
+    ``staircase`` would: voxelised, by flying edges, ``staircase_smoothing`` Taubin
+    passes, tags from the nearest triangle, open rings kept open with jagged borders
+    (:func:`.segmentation.staircase`)."""
     resolved = resolve_parameters(name, **params)
-    return SAMPLES[name].function(**resolved)
+    staircase = float(staircase)
+    if not np.isfinite(staircase) or staircase < 0:
+        raise InputError(f"staircase {staircase!r}: give a voxel edge length in mm (0 = off)")
+    if staircase and SAMPLES[name].kind != "surface":
+        raise InputError(f"sample {name}: a staircase applies to surface samples only",
+                         hint="make the surface sample (lv-wall, biv-wall) staircased, then tetmesh it")
+    mesh = SAMPLES[name].function(**resolved)
+    if staircase:
+        from .segmentation import staircase as _staircase
+
+        mesh = _staircase(mesh, staircase, int(staircase_smoothing))
+    return mesh
 
 
 __all__ = ["SAMPLES", "Sample", "generate", "resolve_parameters", "describe", "lv_wall", "lv_endo", "lv_epi", "lv_open",

@@ -539,6 +539,107 @@ def seg_lv_nonmanifold(voxel: float = 1.0, smoothing: int = 10, fins: int = 3, f
     return s
 
 
+# ------------------------------------------------------------------ any sample, as a segmentation gives it
+
+#: tag of the fans that close an open surface's rings while it is voxelised (removed after)
+_FAN = -1
+
+
+def _close_rings(points: np.ndarray, tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``points, tris`` with every boundary ring closed by a fan to its centroid (the
+    fans' triangles appended after the surface's)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from .. import topology
+
+    bd = topology.boundary_halfedges(tris)
+    if len(bd) == 0:
+        return points, tris
+    n = len(points)
+    g = coo_matrix((np.ones(len(bd)), (bd[:, 0], bd[:, 1])), shape=(n, n))
+    _, lab = connected_components(g, directed=False)
+    ring, ring_ids = np.unique(lab[bd[:, 0]], return_inverse=True)
+    centres = np.zeros((len(ring), 3))
+    np.add.at(centres, ring_ids, points[bd[:, 0]])
+    centres /= np.bincount(ring_ids, minlength=len(ring))[:, None]
+    fans = np.column_stack([bd[:, 1], bd[:, 0], n + ring_ids])   # against the rings' direction
+    return np.vstack([points, centres]), np.vstack([tris, fans])
+
+
+def staircase(surface: Surface, voxel: float = 1.0, smoothing: int = 5) -> Surface:
+    """``surface`` as a segmentation would deliver it: its inside painted into a voxel
+    mask of ``voxel`` mm (generalised winding number > 1/2; open rings are first closed
+    by fans), the mask's boundary extracted by discrete flying edges (the staircase),
+    ``smoothing`` Taubin passes, and every new triangle tagged with the tag of the
+    nearest triangle of ``surface`` (tag borders become jagged, as label borders are).
+    An open surface stays open: the triangles nearest to the fans are removed, so each
+    ring comes back as a jagged border.  Components are oriented out of the mask (a
+    shell's inner sphere faces its centre)."""
+    import igl
+
+    from .. import topology
+
+    if not (0.2 <= voxel <= 4.0):
+        raise InputError(f"staircase voxel {voxel:g} mm: use 0.2 to 4 mm")
+    if smoothing < 0 or smoothing > 100:
+        raise InputError(f"staircase smoothing {smoothing}: use 0 to 100 passes")
+    pts = np.asarray(surface.points, np.float64)
+    tris = np.asarray(surface.triangles, np.int64)
+    cp, ct = _close_rings(pts, tris)
+    lo, hi = cp.min(0), cp.max(0)
+    if float((hi - lo).max()) / voxel > 256:
+        raise InputError(f"staircase: more than 256 voxels across at voxel {voxel:g} mm; use a larger voxel")
+    axes = _grid(lo, hi, voxel)
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    inside = np.abs(igl.fast_winding_number(cp, ct, grid)) > 0.5
+    mask = inside.reshape(tuple(len(a) for a in axes)).astype(np.uint8)
+    # voxels the thin places leave alone (a handful each) are dropped, as a segmentation's
+    # clean-up would: seg-lv-defects has islands on purpose, a staircased sample none
+    from scipy import ndimage
+
+    comp, n_comp = ndimage.label(mask)
+    if n_comp > 1:
+        sizes = np.bincount(comp.reshape(-1))
+        sizes[0] = 0
+        mask = (sizes >= 0.01 * sizes.max())[comp].astype(np.uint8)
+    p, t = _flying_edges(mask, axes, voxel, 1)
+    if len(t) == 0:
+        raise MeshError(f"staircase: nothing is inside the surface at voxel {voxel:g} mm; use a smaller voxel")
+    p, t = _merge_grid_points(p, t, np.array([a[0] for a in axes]), voxel)
+    p = taubin(p, t, smoothing)
+    # orientation: per component, the normals of a few triangles must point out of the mask
+    n, lab = topology.triangle_components(len(p), t)
+    normals = topology.triangle_normals(p, t)
+    probe = p[t].mean(axis=1) + 0.3 * voxel * normals
+    order = np.argsort(lab, kind="stable")
+    starts = np.searchsorted(lab[order], np.arange(n))
+    counts = np.bincount(lab, minlength=n)
+    pick = order[(starts[:, None] + (np.arange(5)[None, :] * counts[:, None]) // 5).reshape(-1)]
+    outside = np.abs(igl.fast_winding_number(cp, ct, probe[pick])) < 0.5
+    flip = outside.reshape(n, 5).sum(1) < 3
+    t = t.copy()
+    t[flip[lab]] = t[flip[lab]][:, [0, 2, 1]]
+    normals[flip[lab]] *= -1.0
+    # tags from the nearest original triangle; the fans' triangles go
+    _, nearest, _ = igl.point_mesh_squared_distance(p[t].mean(axis=1), cp, ct)
+    tags = np.full(len(t), _FAN, np.int64)
+    own = nearest < len(tris)
+    tags[own] = np.asarray(surface.tags, np.int64)[nearest[own]]
+    keep = tags != _FAN
+    if len(ct) > len(tris):
+        # an open surface: the smoothing rounded the crease where the fans were; the rim that
+        # turns towards a fan goes too (its normals leave the original's), and the crumbs it leaves
+        turned = np.einsum("ij,ij->i", normals, topology.triangle_normals(cp, ct)[nearest]) < 0.5
+        keep &= ~turned
+        n_kept, lab_kept = topology.triangle_components(len(p), t[keep])
+        sizes = np.bincount(lab_kept, minlength=n_kept)
+        idx = np.flatnonzero(keep)
+        keep[idx[sizes[lab_kept] < 0.02 * sizes.max()]] = False
+    p2, t2 = _compact(p, t[keep])
+    return Surface(p2, t2, tags[keep].astype(np.int32), field_data=dict(surface.field_data))
+
+
 # ------------------------------------------------------------------ registry entries
 
 _DEFAULT_DEFECT_CHECKS = tuple(dict.fromkeys(c for bit, cs in DEFECT_CHECKS.items() if ALL_DEFECTS & bit for c in cs))
