@@ -140,7 +140,37 @@ def _split_collinear(s: Surface, bad: np.ndarray, report: RepairReport) -> Surfa
     return out
 
 
-def remove_bad_triangles(s: Surface, report: RepairReport) -> Surface:
+def _triangle_keys(tris: np.ndarray) -> np.ndarray:
+    """One int64 per triangle from its sorted vertex ids (the same for either winding)."""
+    t = np.sort(np.asarray(tris, np.int64), axis=1)
+    n = int(t.max(initial=0)) + 1
+    return (t[:, 0] * n + t[:, 1]) * n + t[:, 2] if n < 2 ** 21 else \
+        np.unique(t, axis=0, return_inverse=True)[1].reshape(-1)
+
+
+def label_interface_triangles(s: Surface) -> np.ndarray:
+    """Ids of the triangles that another triangle with a *different* tag repeats (same
+    three vertices): the shared faces of touching labels, as a label map's surfaces
+    have them (each label a closed surface of its own, both copies kept)."""
+    if not s.has_tags or s.n_cells < 2:
+        return np.zeros(0, np.int64)
+    key = _triangle_keys(s.triangles)
+    order = np.lexsort((s.tags, key))
+    k, t = key[order], s.tags[order]
+    same_key = k[1:] == k[:-1]
+    other_tag = same_key & (t[1:] != t[:-1])
+    hit = np.zeros(len(k), bool)
+    hit[1:] |= other_tag
+    hit[:-1] |= other_tag
+    # every triangle in a group of equal keys that holds two tags
+    grp = np.cumsum(np.r_[True, ~same_key]) - 1
+    mixed = np.bincount(grp, hit) > 0
+    return np.sort(order[mixed[grp]])
+
+
+def remove_bad_triangles(s: Surface, report: RepairReport, by_label: bool = False) -> Surface:
+    """``by_label``: a triangle repeated with another tag is a face two labels share and
+    stays (one copy per label); repeats within a tag go."""
     from .validate import degenerate_triangles, duplicate_cells
 
     tris = s.triangles
@@ -149,7 +179,13 @@ def remove_bad_triangles(s: Surface, report: RepairReport) -> Surface:
         report.add("repeated_vertex_triangles", int(rep.sum()),
                    f"removed {int(rep.sum())} triangles with a repeated vertex")
         s = _take_cells(s, ~rep, compact=False)
-    dup = duplicate_cells(s.triangles)
+    if by_label:
+        key = _triangle_keys(s.triangles)
+        order = np.lexsort((s.tags, key))
+        again = (key[order][1:] == key[order][:-1]) & (s.tags[order][1:] == s.tags[order][:-1])
+        dup = np.sort(order[1:][again])
+    else:
+        dup = duplicate_cells(s.triangles)
     if dup.size:
         keep = np.ones(s.n_cells, bool)
         keep[dup] = False
@@ -174,8 +210,12 @@ def remove_bad_triangles(s: Surface, report: RepairReport) -> Surface:
 
 # --- 3: non-manifold edges and vertices -------------------------------------------------
 
-def manifold_patches(tris: np.ndarray) -> tuple[int, np.ndarray]:
-    """Components of triangles connected across edges used by exactly two triangles."""
+def manifold_patches(tris: np.ndarray, tags: np.ndarray | None = None) -> tuple[int, np.ndarray]:
+    """Components of triangles connected across edges used by exactly two triangles.
+
+    With ``tags`` (a label map's surfaces, :func:`label_interface_triangles`), an edge
+    used by more than two triangles still connects the two of one tag when that tag
+    uses it exactly twice: each label's closed surface stays one patch."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -186,21 +226,34 @@ def manifold_patches(tris: np.ndarray) -> tuple[int, np.ndarray]:
         return 0, np.zeros(0, np.int64)
     info = topology.edge_info(tris)
     tri_of_he = np.repeat(np.arange(m), 3)
-    e_sorted, order = topology.sort_with_order(info.halfedge_edge)
-    t_sorted = tri_of_he[order]
-    same = (e_sorted[1:] == e_sorted[:-1]) & (info.counts[e_sorted[1:]] == 2)
+    if tags is None:
+        e_sorted, order = topology.sort_with_order(info.halfedge_edge)
+        t_sorted = tri_of_he[order]
+        same = (e_sorted[1:] == e_sorted[:-1]) & (info.counts[e_sorted[1:]] == 2)
+    else:
+        he_tag = np.asarray(tags, np.int64)[tri_of_he]
+        order = np.lexsort((he_tag, info.halfedge_edge))
+        e_sorted, g_sorted, t_sorted = info.halfedge_edge[order], he_tag[order], tri_of_he[order]
+        pair = (e_sorted[1:] == e_sorted[:-1]) & (g_sorted[1:] == g_sorted[:-1])
+        # (edge, tag) groups of exactly two half-edges
+        start = np.r_[True, ~((e_sorted[1:] == e_sorted[:-1]) & (g_sorted[1:] == g_sorted[:-1]))]
+        grp = np.cumsum(start) - 1
+        size = np.bincount(grp)
+        same = pair & (size[grp[1:]] == 2)
+        manifold_edge = info.counts[e_sorted[1:]] == 2
+        same |= (e_sorted[1:] == e_sorted[:-1]) & manifold_edge
     a, b = t_sorted[:-1][same], t_sorted[1:][same]
     g = coo_matrix((np.ones(len(a), np.int8), (a, b)), shape=(m, m))
     return connected_components(g, directed=False)
 
 
-def fix_nonmanifold(s: Surface, report: RepairReport, fin_area: float) -> Surface:
+def fix_nonmanifold(s: Surface, report: RepairReport, fin_area: float, by_label: bool = False) -> Surface:
     from . import topology
 
     info = topology.edge_info(s.triangles)
     nm_edges = info.counts > 2
     if nm_edges.any():
-        n_p, patch = manifold_patches(s.triangles)
+        n_p, patch = manifold_patches(s.triangles, s.tags if by_label else None)
         he_nm = nm_edges[info.halfedge_edge].reshape(-1, 3).any(1)
         he_free = (info.counts[info.halfedge_edge] == 1).reshape(-1, 3).any(1)
         area = np.bincount(patch, topology.triangle_areas(s.points, s.triangles), n_p)
@@ -214,16 +267,16 @@ def fix_nonmanifold(s: Surface, report: RepairReport, fin_area: float) -> Surfac
                        f"removed {int(fins.sum())} fin(s) hanging on non-manifold edges "
                        f"({int(kill.sum())} triangles, {float(area[fins].sum()):.3g} area units)")
             s = _drop_unused_points(_take_cells(s, ~kill, compact=False))
-    return _split_by_patch(s, report)
+    return _split_by_patch(s, report, by_label)
 
 
-def _split_by_patch(s: Surface, report: RepairReport) -> Surface:
+def _split_by_patch(s: Surface, report: RepairReport, by_label: bool = False) -> Surface:
     """Give each manifold patch its own copy of the vertices it shares with other
     patches (at non-manifold edges and vertices), moved a tiny distance towards its
     own patch so that the pieces no longer touch."""
     from . import topology
 
-    n_p, patch = manifold_patches(s.triangles)
+    n_p, patch = manifold_patches(s.triangles, s.tags if by_label else None)
     if n_p < 2:
         return s
     corner_v = s.triangles.ravel()
@@ -263,6 +316,16 @@ def _split_by_patch(s: Surface, report: RepairReport) -> Surface:
     centre = sum_nb / np.maximum(cnt, 1.0)[:, None]
     step = 1e-3 * float(np.median(L))
     d = centre - pts
+    if by_label:
+        # a label's copy moves into its own label (against its outward normal), so the
+        # two copies of a shared face part along the normal and never overlap in-plane;
+        # 3 % of the median edge (1e-3 left 14 crossing pairs where labels meet at voxel
+        # corners of seg-heart, 3e-2 none), at most a fifth of the copy's shortest edge
+        d = -topology.vertex_normals(pts, tris)
+        shortest = np.full(len(pts), np.inf)
+        np.minimum.at(shortest, e[:, 0], L)
+        np.minimum.at(shortest, e[:, 1], L)
+        step = np.minimum(3e-2 * float(np.median(L)), 0.2 * shortest)[:, None]
     norm = np.linalg.norm(d, axis=1, keepdims=True)
     pts = np.where(moved[:, None] & (norm > 0), pts + step * d / np.maximum(norm, 1e-300), pts)
     out = s.copy()
@@ -526,11 +589,17 @@ def repair_surface(s: Surface, *, min_island_area: float | None = None, fin_area
     report = RepairReport()
     advance(0.0, "coincident vertices")
     s = merge_coincident(s.copy(), report)
+    shared = label_interface_triangles(s)
+    by_label = len(shared) > 0
+    if by_label:
+        report.add("label_interfaces", len(shared),
+                   f"touching labels: {len(shared)} triangles are faces two tags share; each tag keeps its copy "
+                   f"and the labels are separated")
     advance(0.1, "duplicate and degenerate triangles")
-    s = remove_bad_triangles(s, report)
+    s = remove_bad_triangles(s, report, by_label)
     total = float(topology.triangle_areas(s.points, s.triangles).sum())
     advance(0.2, "non-manifold edges and vertices")
-    s = fix_nonmanifold(s, report, FIN_AREA_FRACTION * total if fin_area is None else float(fin_area))
+    s = fix_nonmanifold(s, report, FIN_AREA_FRACTION * total if fin_area is None else float(fin_area), by_label)
     advance(0.3, "islands")
     s = remove_islands(s, report, ISLAND_AREA_FRACTION * total if min_island_area is None else float(min_island_area))
     advance(0.4, "orientation")
@@ -566,4 +635,5 @@ def repair_mesh(mesh, **kw):
 
 
 __all__ = ["RepairReport", "repair_surface", "repair_volume", "repair_mesh", "manifold_patches",
+           "label_interface_triangles",
            "ISLAND_AREA_FRACTION", "FIN_AREA_FRACTION"]

@@ -119,3 +119,42 @@ def test_cli_repair_reports_and_check_accepts(tmp_path, cli):
     errs = [ln for ln in r.err.splitlines() if ln.startswith("error:")]
     assert len(errs) == 1 and "fin.vtp" in errs[0] and "self-intersection" in errs[0]
     assert cli("repair", src, "-o", out, "--min-island-area", "-1").code == 2
+
+
+def test_touching_labels_of_a_label_map_are_separated_by_tag(tmp_path, cli):
+    """seg-heart: one flying-edges surface per label, touching labels share their faces
+    (edges used four times).  repair keeps one copy of each shared face per label, gives
+    each label its own vertices (moved into the label) and accepts the result: five
+    closed, manifold labels, outward by nesting, no crossings; every label keeps its
+    triangles and, within half a percent, its area.  Seconds, not a refusal after 100 s."""
+    import time
+
+    from cardiomesh_cli.io import read_mesh
+    from cardiomesh_cli.repair import label_interface_triangles
+    from cardiomesh_cli.samples import generate
+
+    bad = generate("seg-heart")
+    shared = label_interface_triangles(bad)
+    assert len(shared) > 0 and (topology.edge_info(bad.triangles).counts > 2).any()
+    t0 = time.perf_counter()
+    fixed, r = repair_surface(bad)
+    assert time.perf_counter() - t0 < 60
+    assert r.counts["label_interfaces"] == len(shared) and not r.unfixed
+    assert failures(fixed, list(DEFAULT_CHECK) + ["closed", "outward", "no_duplicate_cells"]) == []
+    assert "duplicate_triangles" not in r.counts   # the shared faces are kept, once per label
+    before, after = tag_areas(bad), tag_areas(fixed)
+    assert set(after) == set(before) == {1, 2, 3, 4, 5}
+    for t in before:
+        assert (fixed.tags == t).sum() == (bad.tags == t).sum()
+        assert after[t] == pytest.approx(before[t], rel=5e-3), t
+        sub = fixed.select_cells(fixed.tags == t)
+        assert failures(sub, ["closed", "manifold", "oriented"]) == [], t
+    # the command line: the same, in seconds
+    from cardiomesh_cli.io import write_mesh
+
+    src, out = tmp_path / "heart.vtp", tmp_path / "heart_fixed.vtp"
+    write_mesh(bad, src)
+    res = cli("repair", src, "-o", out)
+    assert res.code == 0, res.err
+    assert "touching labels" in res.err and cli("check", out).code == 0
+    assert read_mesh(out).n_cells == bad.n_cells
