@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.cardiomesh-installed
 OUT ?= out
 
-.PHONY: setup demo test test-ldrb bench docs clean
+.PHONY: setup demo test test-ldrb bench bench-vmtk docs clean
 
 setup: $(STAMP)
 
@@ -36,6 +36,14 @@ test-ldrb: setup $(FENICS_STAMP)
 
 bench: setup
 	for b in benchmarks/bench_*.py; do $(PY) $$b || exit 1; done
+
+# the same, side by side with vmtk 1.5.2 (installed into .venv-vmtk, Python 3.12)
+VMTK_VENV ?= .venv-vmtk
+$(VMTK_VENV)/.installed: scripts/setup-vmtk.sh
+	bash scripts/setup-vmtk.sh $(VMTK_VENV)
+
+bench-vmtk: setup $(VMTK_VENV)/.installed
+	for b in benchmarks/bench_*.py; do CARDIOMESH_VMTK_PYTHON=$(abspath $(VMTK_VENV))/bin/python $(PY) $$b || exit 1; done
 
 # docs/commands.md: the built-in commands' --help (tests/test_docs.py fails when it is stale)
 docs: setup
