@@ -51,7 +51,7 @@ def ellipsoid(n_tris: int, radii, centre=(0.0, 0.0, 0.0)):
 
 def half(s, keep_above: bool, x: float = 0.0, tag: int = 1):
     """Exact cut at the plane x = const (levelset kernel)."""
-    from cardiomesh_cli.levelset import clip_surface
+    from cardiomesh_cli.kernels.levelset import clip_surface
 
     part, _ = clip_surface(s, s.points[:, 0] - x, 0.0, keep="above" if keep_above else "below")
     part.tags = np.full(part.n_cells, tag, np.int32)
@@ -59,7 +59,7 @@ def half(s, keep_above: bool, x: float = 0.0, tag: int = 1):
 
 
 def edge_for(s, n_tris: int) -> float:
-    from cardiomesh_cli.topology import triangle_areas
+    from cardiomesh_cli.kernels.topology import triangle_areas
 
     A = triangle_areas(s.points, s.triangles).sum()
     return float(np.sqrt(4 * A / (np.sqrt(3) * n_tris)))
@@ -69,7 +69,7 @@ def edge_for(s, n_tris: int) -> float:
 
 def out_facts(path, tags_array=None):
     from cardiomesh_cli.io import read_mesh
-    from cardiomesh_cli.quality import triangle_quality
+    from cardiomesh_cli.kernels.quality import triangle_quality
     from cardiomesh_cli.validate import failures
 
     try:
@@ -120,7 +120,7 @@ def main(argv=None):
             if not only or "remesh" in only:
                 import mmgpy  # noqa: F401  (import cost outside both timings)
 
-                from cardiomesh_cli.remesh import mmgs_remesh, remesh_surface
+                from cardiomesh_cli.algorithms.remeshing import mmgs_remesh, remesh_surface
 
                 s = ellipsoid(n, (24, 12, 12))
                 h = edge_for(s, n)
@@ -148,8 +148,8 @@ def main(argv=None):
                 write_mesh(b, d / "la.vtp", tags_array="CellEntityIds")
                 t_cmd, err = timed(CARDIOMESH + ["connect", "surfaces", str(d / "lv.vtp"), str(d / "la.vtp"), "-o",
                                                  str(d / "o_surf.vtp")], args.timeout, env)
-                from cardiomesh_cli.connection import surface_connection
-                from cardiomesh_cli.rings import extract_rings
+                from cardiomesh_cli.algorithms.surface_connection import surface_connection
+                from cardiomesh_cli.kernels.rings import extract_rings
 
                 t0 = time.perf_counter()
                 if not args.commands_only:
@@ -161,7 +161,7 @@ def main(argv=None):
                     rows.append(vmtk_row(vpy, "vmtksurfaceconnector", ["-ifile", str(d / "lv.vtp"), "-i2file", str(d / "la.vtp")],
                                          d / "v_surf.vtp", t_cmd, args.timeout, "{:.2f}×"))
             if not only or "boolean" in only:
-                from cardiomesh_cli.boolean import boolean_connection
+                from cardiomesh_cli.algorithms.boolean_connection import boolean_connection
 
                 s1 = ellipsoid(n, (24, 12, 12))
                 s2 = ellipsoid(n, (20, 8, 8), (-6.0, 0, 0))
@@ -182,7 +182,7 @@ def main(argv=None):
                                          str(d / "endo_c.vtp"), "-operation", "difference", "-threshold", f"{2 * h:.5f}",
                                          "-edgelength", f"{h:.5f}"], d / "v_bool.vtp", t_cmd, args.timeout))
             if not only or "harmonic" in only:
-                from cardiomesh_cli.harmonic_connection import harmonic_connection
+                from cardiomesh_cli.algorithms.harmonic_connection import harmonic_connection
 
                 ref = half(ellipsoid(n, (24, 12, 12)), True, 0.0, 1)
                 tin = half(ellipsoid(n, (14, 9, 9), (3.0, 0, 0)), False, 3.0, 2)

@@ -72,7 +72,7 @@ def ellipsoid_exact(P, abc=(10.0, 7.0, 5.0)):
 
 
 def time_method(P, F, method, radius, repeat):
-    from cardiomesh_cli.fields import curvature
+    from cardiomesh_cli.algorithms.curvature import curvature
 
     curvature(P, F, "mean", method=method, radius=radius)          # warm-up (imports, caches)
     ts = []
@@ -84,7 +84,7 @@ def time_method(P, F, method, radius, repeat):
 
 
 def accuracy(P, F, exact_max, exact_min, method, radius):
-    from cardiomesh_cli.fields import curvature
+    from cardiomesh_cli.algorithms.curvature import curvature
 
     out = []
     for kind, ex in (("max", exact_max), ("min", exact_min), ("mean", 0.5 * (exact_max + exact_min))):

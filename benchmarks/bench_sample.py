@@ -33,7 +33,7 @@ def main():
     from rich.table import Table
 
     from cardiomesh_cli import samples
-    from cardiomesh_cli.quality import triangle_quality
+    from cardiomesh_cli.kernels.quality import triangle_quality
 
     names = [n for n in a.names.split(",") if n] or list(samples.SAMPLES)
     targets = [parse_count(s) for s in a.sizes.split(",") if s]

@@ -80,7 +80,7 @@ TETMESH_CHILD = r"""
 import json, sys, time
 import numpy as np
 from cardiomesh_cli.samples import generate
-from cardiomesh_cli.volume import conforming_tetmesh
+from cardiomesh_cli.algorithms.tetrahedral_meshing import conforming_tetmesh
 s = generate("biv-wall", size=float(sys.argv[1]))
 t = s.triangles
 a, b = t.ravel(), t[:, [1, 2, 0]].ravel()

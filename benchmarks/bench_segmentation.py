@@ -29,7 +29,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 
 def figures(s, h, ref=None):
-    from cardiomesh_cli import quality, topology
+    from cardiomesh_cli.kernels import quality, topology
 
     L = quality.edge_lengths(s.points, s.triangles)
     q = quality.triangle_quality(s.points, s.triangles)
@@ -76,9 +76,9 @@ def main(argv=None) -> int:
     import seglike
 
     from cardiomesh_cli.io import read_mesh, write_mesh
-    from cardiomesh_cli.remesh import remesh_surface
-    from cardiomesh_cli.repair import repair_surface
-    from cardiomesh_cli.volume import tetmesh
+    from cardiomesh_cli.algorithms.remeshing import remesh_surface
+    from cardiomesh_cli.algorithms.repair import repair_surface
+    from cardiomesh_cli.algorithms.tetrahedral_meshing import tetmesh
 
     h = args.size
     cases = [("seglike capped cavity (generated)", seglike.capped_cavity(), None)]

@@ -168,14 +168,16 @@ def timed(fn, *args, **kw):
 
 def bench_kernels(sizes, timeout, work: Path):
     """In-process cardiomesh functions vs vmtk's Execute() on the same surface."""
-    from cardiomesh_cli.fields import curvature, harmonic_extend, surface_thickness
+    from cardiomesh_cli.algorithms.curvature import curvature
+    from cardiomesh_cli.algorithms.harmonic_extension import harmonic_extend
+    from cardiomesh_cli.algorithms.surface_thickness import thickness_field
     from cardiomesh_cli.io import write_mesh
     from cardiomesh_plugins.thicken import thicken_surface
 
     rows = []
     for n in sizes:
         shell = make_shell(n)
-        tau = surface_thickness(shell.points, shell.triangles, shell.tags, [1], [2]).thickness
+        tau = thickness_field(shell.points, shell.triangles, shell.tags, [1], [2]).thickness
         shell.point_data["thickness"] = tau
         shell_f = work / f"kshell_{n}.vtp"
         write_mesh(shell, shell_f)
@@ -183,7 +185,7 @@ def bench_kernels(sizes, timeout, work: Path):
         cap_f = work / f"kcap_{n}.vtp"
         write_mesh(cap, cap_f)
         cases = [
-            ("thickness", lambda: surface_thickness(shell.points, shell.triangles, shell.tags, [1], [2]),
+            ("thickness", lambda: thickness_field(shell.points, shell.triangles, shell.tags, [1], [2]),
              ("vmtksurfacethickness", "vmtkSurfaceThickness", shell_f,
               {"InternalWallEntityIds": [1], "ExternalWallEntityIds": [2]}), shell.n_cells),
             ("extend", lambda: harmonic_extend(cap.points, cap.triangles, cap.tags, cap.point_data["f"], [1]),
@@ -208,13 +210,13 @@ def bench_kernels(sizes, timeout, work: Path):
 
 
 def bench_commands(sizes, timeout, work: Path, only=()):
-    from cardiomesh_cli.fields import surface_thickness
+    from cardiomesh_cli.algorithms.surface_thickness import thickness_field
     from cardiomesh_cli.io import write_mesh
 
     rows = []
     for n in sizes:
         shell = make_shell(n)
-        shell.point_data["thickness"] = surface_thickness(shell.points, shell.triangles, shell.tags, [1], [2]).thickness
+        shell.point_data["thickness"] = thickness_field(shell.points, shell.triangles, shell.tags, [1], [2]).thickness
         shell_f = work / f"shell_{n}.vtp"
         write_mesh(shell, shell_f)
         cap = make_cap_sphere(n)
@@ -281,7 +283,7 @@ def thickness_agreement(ours: str, theirs: str) -> str:
 
 def bench_solver(sizes):
     """extend's harmonic solve vs the bare factorisation + solve of the same system."""
-    from cardiomesh_cli.fields import harmonic_extend
+    from cardiomesh_cli.algorithms.harmonic_extension import harmonic_extend
 
     rows = []
     for n in sizes:
@@ -299,7 +301,7 @@ def bench_solver(sizes):
         import scipy.sparse as sp
         from cvxopt import cholmod, matrix, spmatrix
 
-        from cardiomesh_cli.laplace import cotangent_laplacian
+        from cardiomesh_cli.kernels.laplace import cotangent_laplacian
 
         t_bare = float("inf")
         for _ in range(3):
@@ -327,7 +329,8 @@ def bench_solver(sizes):
 
 def bench_thickening_quality(work: Path, timeout: float):
     """Thickness reached (min / fraction below 0.99 σ) on the thin sphere pair and the LV wall."""
-    from cardiomesh_cli.fields import surface_thickness, thicken_points
+    from cardiomesh_cli.algorithms.surface_thickness import thickness_field
+    from cardiomesh_cli.algorithms.surface_thickening import thicken_points
     from cardiomesh_cli.io import read_mesh, write_mesh
 
     from cardiomesh_cli.samples import generate
@@ -342,7 +345,7 @@ def bench_thickening_quality(work: Path, timeout: float):
         return (new[thin].min() / sigma, (new[thin] < 0.99 * sigma).mean(), float(np.max(tau - new)))
 
     for label, s, ints, ext, ints2, sigma in cases:
-        rec = lambda P: surface_thickness(P, s.triangles, s.tags, ints, ext, ints2).thickness  # noqa: E731
+        rec = lambda P: thickness_field(P, s.triangles, s.tags, ints, ext, ints2).thickness  # noqa: E731
         tau = rec(s.points)
         thin = tau < sigma
         one = rec(thicken_points(s.points, s.triangles, tau, sigma).points)

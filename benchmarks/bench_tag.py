@@ -78,7 +78,8 @@ def geodesic_sphere(n_tris: int):
 
 
 def make_inputs(n_tris: int, folder: Path):
-    from cardiomesh_cli.distance import point_ring_distance, write_polylines
+    from cardiomesh_cli.kernels.distance import point_ring_distance
+    from cardiomesh_cli.kernels.polylines import write_polylines
     from cardiomesh_cli.io import write_mesh
     from cardiomesh_cli.mesh import Surface
 
@@ -105,7 +106,7 @@ def make_inputs(n_tris: int, folder: Path):
 
 def min_quality(path, tags_array=None):
     from cardiomesh_cli.io import read_mesh
-    from cardiomesh_cli.quality import triangle_quality
+    from cardiomesh_cli.kernels.quality import triangle_quality
 
     try:
         s = read_mesh(path, tags_array)
@@ -161,10 +162,10 @@ def run_vmtk(py, cfg, timeout):
 
 def in_process(name, d: Path, rho: float):
     """(seconds of the algorithm alone, I/O excluded) for cardiomesh."""
-    from cardiomesh_cli import tagging
-    from cardiomesh_cli.distance import load_reference
+    from cardiomesh_cli.algorithms import surface_tagger as tagging
+    from cardiomesh_cli.reference import load_reference
     from cardiomesh_cli.io import read_mesh
-    from cardiomesh_cli.rings import extract_rings  # noqa: F401  (import cost outside the timing)
+    from cardiomesh_cli.kernels.rings import extract_rings  # noqa: F401  (import cost outside the timing)
 
     import igl  # noqa: F401  (imports outside the timing, as the vmtk driver's)
     import robust_laplacian  # noqa: F401

@@ -68,7 +68,7 @@ def surface_file(label: str) -> Path:
 
 def tets_file(label: str) -> Path:
     from cardiomesh_cli.io import read_mesh, write_mesh
-    from cardiomesh_cli.volume import tetmesh
+    from cardiomesh_cli.algorithms.tetrahedral_meshing import tetmesh
 
     path = WORK / f"lv_tets_{label}.vtu"
     if not path.exists():
@@ -121,7 +121,7 @@ def work_tetmesh_direct(label: str) -> dict:
 
 def _time_tetmesh(label: str, engine: str, threads: int) -> dict:
     from cardiomesh_cli.io import read_mesh
-    from cardiomesh_cli.volume import tetmesh
+    from cardiomesh_cli.algorithms.tetrahedral_meshing import tetmesh
 
     s = read_mesh(surface_file(label))
     base = peak_mb()
@@ -148,8 +148,9 @@ def work_tethex(label: str, rbs: int = 0) -> dict:
     import numpy as np
 
     from cardiomesh_cli.io import read_mesh
-    from cardiomesh_cli.quality import hex_scaled_jacobian
-    from cardiomesh_cli.volume import hex_mesh_problems, tethex
+    from cardiomesh_cli.kernels.quality import hex_scaled_jacobian
+    from cardiomesh_cli.validate import hex_mesh_problems
+    from cardiomesh_cli.algorithms.tet_hex import tethex
 
     m = read_mesh(tets_file(label))
     base = peak_mb()
@@ -173,7 +174,7 @@ def work_refine(label: str) -> dict:
     import numpy as np
 
     from cardiomesh_cli.io import read_mesh
-    from cardiomesh_cli.volume import refine_mesh
+    from cardiomesh_cli.algorithms.mesh_refinement import refine_mesh
 
     m = read_mesh(tets_file(label))
     h = edge_for(SIZES[label])
@@ -191,7 +192,7 @@ def stacked_chambers(size: float):
 
     from cardiomesh_cli import samples
     from cardiomesh_cli.mesh import VolumeMesh
-    from cardiomesh_cli.volume import tetmesh
+    from cardiomesh_cli.algorithms.tetrahedral_meshing import tetmesh
 
     w = samples.lv_wall(size=size)
     m1, _, _ = tetmesh(w, size=size, volume_tag=8)
@@ -203,7 +204,7 @@ def stacked_chambers(size: float):
 
 
 def work_connect(label: str) -> dict:
-    from cardiomesh_cli.volume import connect_meshes
+    from cardiomesh_cli.algorithms.mesh_connection import connect_meshes
 
     # two chambers of N/2 tetrahedra each
     h = edge_for(SIZES[label] // 2)

@@ -80,7 +80,7 @@ def _per_triangle(surface, size, size_values):
 def estimate_surface(surface, size: float | None = None, size_values=None) -> float:
     """Triangles a remeshing of ``surface`` at ``size`` (or the point sizes
     ``size_values``) makes."""
-    from .topology import triangle_areas
+    from .kernels.topology import triangle_areas
 
     return surface_elements(triangle_areas(surface.points, surface.triangles),
                             _per_triangle(surface, size, size_values))
@@ -90,7 +90,7 @@ def estimate_volume(surface, size: float | None = None, size_values=None) -> flo
     """Tetrahedra that fill the closed ``surface`` at ``size`` (or with the point sizes
     ``size_values``, whose area-weighted mean density 1/h³ is used), plus nothing for
     the boundary (its triangles are ~ h/size of the count)."""
-    from .topology import signed_volume, triangle_areas
+    from .kernels.topology import signed_volume, triangle_areas
 
     vol = abs(signed_volume(surface.points, surface.triangles))
     h = _per_triangle(surface, size, size_values)

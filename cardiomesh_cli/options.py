@@ -17,6 +17,7 @@ import typer
 
 from .errors import InputError, MeshError, OutputRefused
 from .mesh import Surface, VolumeMesh
+from .values import parse_point  # noqa: F401  (the commands' import place)
 
 Output = Annotated[Path, typer.Option("--output", "-o", help="Output file; the format follows the extension (.vtp, .vtu, .vtk, .msh, .mesh, .xdmf, .inp, .pts, .stl, .ply, .obj, .off).")]
 Force = Annotated[bool, typer.Option("--force", help="Allow the output to overwrite an input file.")]
@@ -53,18 +54,6 @@ def parse_int_list(text: str | None, what: str = "tags") -> list[int]:
     for v in out:
         check_int32(v, what)
     return out
-
-
-def parse_point(text: str, what: str = "point") -> tuple[float, float, float]:
-    try:
-        vals = [float(v) for v in text.replace(";", ",").split(",")]
-    except ValueError:
-        vals = []
-    if len(vals) != 3:
-        raise InputError(f"{what}: {text!r} is not X,Y,Z")
-    from .values import finite_point
-
-    return finite_point(vals, what)
 
 
 def load_mesh(path: str | Path, tags_array: str | None = None):

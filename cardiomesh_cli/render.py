@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .mesh import Surface, VolumeMesh, to_pyvista
+from .mesh import Surface, to_pyvista
 
 #: categorical palette (Tableau 20 reordered so that neighbours differ strongly)
 PALETTE = [
@@ -87,8 +87,6 @@ def _poly(points, faces):
 
 def _pieces(mesh, clip):
     """Surface pieces to draw: list of (pyvista PolyData, tags or None, role)."""
-    import pyvista as pv
-
     if isinstance(mesh, Surface):
         poly = to_pyvista(mesh, tags_name="_tag")
         tags = mesh.tags
@@ -110,7 +108,7 @@ def _pieces(mesh, clip):
             faces_poly.cell_data[k] = v
     if clip is None:
         if faces_poly is None:
-            from .topology import tet_boundary_faces
+            from .kernels.topology import tet_boundary_faces
 
             if mesh.cell_type != "tetra":
                 raise InputError("hexahedral mesh without boundary quads: nothing to draw")
@@ -243,14 +241,12 @@ def render(mesh, output: str | Path | None = None, *, color: str = "tags", view:
         clim = [float(finite.min()), float(finite.max())] if finite.size else [0.0, 1.0]
         if clim[0] == clim[1]:
             clim[1] = clim[0] + 1e-12
-        first = True
         colorbar = (color, clim)
         for poly, _, _ in pieces:
             if color not in poly.point_data and color not in poly.cell_data:
                 p.add_mesh(poly, color=(0.8, 0.8, 0.8), **common)
                 continue
             p.add_mesh(poly, scalars=color, cmap="viridis", clim=clim, show_scalar_bar=False, **common)
-            first = False
     if title:
         p.add_text(title, position="upper_left", font_size=10, color="black")
     if clip is not None and view == "iso":  # look at the cut face

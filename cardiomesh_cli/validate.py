@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import topology
+from .kernels import topology
 from .errors import MeshError
+from .kernels.cells import (HEX_FACES, TET_FACES, decode_keys, hex_faces, in_sorted, keys_fit, quad_keys,
+                            tet_face_groups, tri_keys, unique_rows)
 from .mesh import Surface, VolumeMesh
 
 DEFAULT_CHECK = ("nonempty", "finite", "no_degenerate", "no_duplicate_cells", "no_coincident_vertices",
@@ -130,7 +132,7 @@ def duplicate_cells(cells: np.ndarray) -> np.ndarray:
 
 def self_intersections(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
     """Pairs of triangles that intersect other than at shared vertices/edges."""
-    from .intersect import self_intersecting_pairs
+    from .kernels.intersect import self_intersecting_pairs
 
     # coincident vertices under distinct ids touch, they do not cross: test on merged ids
     labels = coincident_vertex_groups(points)
@@ -377,7 +379,7 @@ def volume_failures(m: VolumeMesh, requirements, volumes: np.ndarray | None = No
             if "no_degenerate" in reqs and zero.size:
                 out.append(f"{zero.size} zero-volume tetrahedra (ids {_fmt_ids(zero)})")
         else:
-            from .quality import hex_scaled_jacobian
+            from .kernels.quality import hex_scaled_jacobian
 
             sj = hex_scaled_jacobian(m.points, m.cells)
             inv = np.flatnonzero(sj <= 0)
@@ -387,10 +389,8 @@ def volume_failures(m: VolumeMesh, requirements, volumes: np.ndarray | None = No
         d = duplicate_cells(m.cells)
         if d.size:
             out.append(f"{d.size} duplicate volume cells (ids {_fmt_ids(d)})")
-    if "conforming" in reqs and m.cell_type == "tetra":
-        n_over = nonconforming_faces(m)
-        if n_over:
-            out.append(f"non-conforming: {n_over} faces shared by more than two tetrahedra")
+    if "conforming" in reqs:
+        out.extend(conformity_problems(m))
     if ("tags" in reqs or "tagged" in reqs) and m.volume_tags is None:
         out.append("no volume tags (CellEntityIds)")
     if "tagged" in reqs and m.n_faces and m.face_tags is None:
@@ -400,10 +400,8 @@ def volume_failures(m: VolumeMesh, requirements, volumes: np.ndarray | None = No
 
 def tet_face_counts(m: VolumeMesh) -> tuple[int, int]:
     """(faces used by exactly one tetrahedron, faces used by more than two): from the
-    face groups the output checks share (``volume.tet_face_groups``, one sort)."""
-    from .volume import _keys_fit, tet_face_groups
-
-    if _keys_fit(m.n_points):
+    face groups the output checks share (``kernels.cells.tet_face_groups``, one sort)."""
+    if keys_fit(m.n_points):
         _, counts = tet_face_groups(m)
         return int((counts == 1).sum()), int((counts > 2).sum())
     bf, over = topology.tet_boundary_faces(m.cells)
@@ -412,6 +410,127 @@ def tet_face_counts(m: VolumeMesh) -> tuple[int, int]:
 
 def nonconforming_faces(m: VolumeMesh) -> int:
     return tet_face_counts(m)[1]
+
+
+# ----------------------------------------------------------------- volume conformity
+
+def _hex_mesh_problems_keyed(mesh: VolumeMesh) -> list[str] | None:
+    """``hex_mesh_problems`` by one argsort of packed int64 face keys (vertex ids
+    < 2**21).  None when two different faces share their three smallest vertices
+    (then the exact row sort decides)."""
+    h = np.ascontiguousarray(mesh.cells.T)
+    kd = [quad_keys(*(h[v] for v in face)) for face in HEX_FACES]
+    key = np.concatenate([k for k, _ in kd])
+    dd = np.concatenate([d for _, d in kd])
+    del kd
+    order = np.argsort(key)
+    key, dd = key[order], dd[order]
+    del order
+    first = np.empty(len(key), bool)
+    first[0] = True
+    np.not_equal(key[1:], key[:-1], out=first[1:])
+    if np.any((dd[1:] != dd[:-1]) & ~first[1:]):
+        return None
+    starts = np.flatnonzero(first)
+    counts = np.diff(np.append(starts, len(key)))
+    u, ud = key[starts], dd[starts]
+    out = []
+    if (counts > 2).any():
+        out.append(f"non-conforming: {int((counts > 2).sum())} faces shared by more than two hexahedra")
+    if mesh.n_faces:
+        q = mesh.faces
+        qk, qd = quad_keys(q[:, 0], q[:, 1], q[:, 2], q[:, 3])
+        i = np.searchsorted(u, qk)
+        i[i == len(u)] = 0
+        orphan = ~((u[i] == qk) & (ud[i] == qd))
+        if orphan.any():
+            out.append(f"{int(orphan.sum())} boundary quads are not a face of any hexahedron")
+    return out
+
+
+def hex_mesh_problems(mesh: VolumeMesh) -> list[str]:
+    """Conformity of a hexahedral mesh: every face shared by at most two hexes,
+    faces shared by two traversed in opposite directions, and every boundary quad
+    a face of some hexahedron."""
+    if keys_fit(mesh.n_points):
+        out = _hex_mesh_problems_keyed(mesh)
+        if out is not None:
+            return out
+    out = []
+    hf = hex_faces(mesh.cells)
+    n_f, inv, _ = unique_rows(np.sort(hf, axis=1))
+    counts = np.bincount(inv, minlength=n_f)
+    if (counts > 2).any():
+        out.append(f"non-conforming: {int((counts > 2).sum())} faces shared by more than two hexahedra")
+    if mesh.n_faces:
+        allf = np.concatenate([np.sort(hf, axis=1), np.sort(mesh.faces, axis=1)])
+        n_all, inv2, _ = unique_rows(allf)
+        is_hex_face = np.zeros(n_all, bool)
+        is_hex_face[inv2[:len(hf)]] = True
+        orphan = ~is_hex_face[inv2[len(hf):]]
+        if orphan.any():
+            out.append(f"{int(orphan.sum())} boundary quads are not a face of any hexahedron")
+    return out
+
+
+def _tet_mesh_problems_keyed(mesh: VolumeMesh) -> list[str]:
+    """``tet_mesh_problems`` by one sort of packed int64 face keys (same checks)."""
+    out = []
+    u, counts = tet_face_groups(mesh)
+    if (counts > 2).any():
+        out.append(f"non-conforming: {int((counts > 2).sum())} faces shared by more than two tetrahedra")
+    bnd = u[counts == 1]
+    if len(bnd):
+        info = topology.edge_info(decode_keys(bnd))
+        if (info.counts == 1).any():
+            out.append(f"hanging nodes: the boundary of the tetrahedra has {int((info.counts == 1).sum())} open edges")
+    if mesh.n_faces:
+        f = mesh.faces
+        orphan = ~in_sorted(tri_keys(f[:, 0], f[:, 1], f[:, 2]), u)
+        if orphan.any():
+            out.append(f"{int(orphan.sum())} tagged triangles are not a face of any tetrahedron")
+    return out
+
+
+def tet_mesh_problems(mesh: VolumeMesh) -> list[str]:
+    """Conformity of a tetrahedral mesh beyond ``validate``: no face in more than two
+    tets (validate checks that), no hanging nodes (every boundary face of the tets is
+    closed up, i.e. the boundary surface has no boundary edges), and every tagged
+    face a face of some tetrahedron."""
+    if keys_fit(mesh.n_points):
+        return _tet_mesh_problems_keyed(mesh)
+    out = []
+    tf = np.sort(np.asarray(mesh.cells, np.int64)[:, TET_FACES].reshape(-1, 3), axis=1)
+    n_tf, inv_tf, first_tf = unique_rows(tf)
+    counts = np.bincount(inv_tf, minlength=n_tf)
+    bnd = tf[first_tf[counts == 1]]
+    if (counts > 2).any():
+        out.append(f"non-conforming: {int((counts > 2).sum())} faces shared by more than two tetrahedra")
+    if len(bnd):
+        info = topology.edge_info(bnd)
+        if (info.counts == 1).any():
+            out.append(f"hanging nodes: the boundary of the tetrahedra has {int((info.counts == 1).sum())} open edges")
+        if (info.counts > 2).any():
+            # a pinch (two parts touching along an edge) is legal; only report it
+            pass
+    if mesh.n_faces:
+        allf = np.concatenate([tf, np.sort(mesh.faces, axis=1)])
+        n_all, inv, _ = unique_rows(allf)
+        is_tet_face = np.zeros(n_all, bool)
+        is_tet_face[inv[:len(tf)]] = True
+        orphan = ~is_tet_face[inv[len(tf):]]
+        if orphan.any():
+            out.append(f"{int(orphan.sum())} tagged triangles are not a face of any tetrahedron")
+    return out
+
+
+def conformity_problems(mesh: VolumeMesh) -> list[str]:
+    """The volume-conformity check (requirement ``conforming``) of a tetrahedral or
+    hexahedral mesh."""
+    return tet_mesh_problems(mesh) if mesh.cell_type == "tetra" else hex_mesh_problems(mesh)
+
+
+VOLUME_OUTPUT_REQUIREMENTS = ("no_inverted", "no_degenerate", "conforming", "tagged")
 
 
 def failures(mesh, requirements) -> list[str]:

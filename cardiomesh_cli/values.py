@@ -149,3 +149,13 @@ def harden(cmd):
         param.callback = _checker(param, kind, (param.metavar or "").upper())
         param._cardiomesh_checked = True
     return cmd
+
+
+def parse_point(text: str, what: str = "point") -> tuple[float, float, float]:
+    try:
+        vals = [float(v) for v in text.replace(";", ",").split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) != 3:
+        raise InputError(f"{what}: {text!r} is not X,Y,Z")
+    return finite_point(vals, what)

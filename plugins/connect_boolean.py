@@ -25,7 +25,7 @@ def connect_boolean(s1, s2, op: str = "difference", clip_distance: float = 1.0, 
                     clip_only: int | None = None, remesh_band_only: bool = False, paths=(None, None),
                     report: dict | None = None):
     """Boolean connection of two closed, outward-oriented surfaces."""
-    from cardiomesh_cli.boolean import boolean_connection
+    from cardiomesh_cli.algorithms.boolean_connection import boolean_connection
 
     return boolean_connection(s1, s2, op, clip_distance, size, clip_only, remesh_band_only, paths, report)
 
@@ -57,7 +57,8 @@ def command(
     reported).  The result is checked (closed, manifold, outward, no
     self-intersections) before it is written.
     """
-    from cardiomesh_cli import console, quality
+    from cardiomesh_cli import console
+    from cardiomesh_cli.kernels import quality
     from cardiomesh_cli.errors import InputError
     from cardiomesh_cli.options import load_surface, save
 

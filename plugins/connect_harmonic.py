@@ -24,7 +24,7 @@ def connect_harmonic(s_in, s_ref, ring_in=None, ring_ref=None, registration: str
                      fixed_tags=None, fixed_rings=None, size: float = 1.0, remesh_deformed: bool = False,
                      band_tag=None, paths=(None, None), report: dict | None = None):
     """Deform ``s_in`` so that one of its rings lands on a ring of ``s_ref``; connect them."""
-    from cardiomesh_cli.harmonic_connection import harmonic_connection
+    from cardiomesh_cli.algorithms.harmonic_connection import harmonic_connection
 
     return harmonic_connection(s_in, s_ref, ring_in, ring_ref, registration, global_, fixed_tags, fixed_rings,
                                size, remesh_deformed, band_tag, paths, report)
@@ -59,7 +59,8 @@ def command(
     oriented, no self-intersections; closed when both inputs were closed
     except at the connected rings) before it is written.
     """
-    from cardiomesh_cli import console, quality
+    from cardiomesh_cli import console
+    from cardiomesh_cli.kernels import quality
     from cardiomesh_cli.options import load_surface, parse_int_list, save
     s_in = load_surface(input, tags_array, require=INPUT_REQUIREMENTS)
     s_ref = load_surface(reference, tags_array, require=INPUT_REQUIREMENTS)
@@ -77,7 +78,7 @@ def command(
     console.info(f"moved {input} ring {a} onto {reference} ring {b} ({report.get('ring_correspondence')} "
                  f"correspondence): {out.n_cells} triangles, minimum quality {float(q.min()):.3f}")
     reqs = list(OUTPUT_REQUIREMENTS)
-    from cardiomesh_cli.rings import extract_rings
+    from cardiomesh_cli.kernels.rings import extract_rings
 
     if len(extract_rings(s_in)) == 1 and len(extract_rings(s_ref)) == 1:
         reqs.append("closed")

@@ -14,7 +14,7 @@ from cardiomesh_cli.options import Force, Output, TagsArray
 def connect_volume_meshes(mesh1, mesh2, tags1, tags2, size, pair="auto", volume_tags=None, wall_tags=None, threads=1):
     """Ω = Ω1 ∪ Ω2 ∪ Ω3 with Ω3 meshed between the regions tags1 ⊂ ∂Ω1 and tags2 ⊂ ∂Ω2.
     Returns (VolumeMesh, report)."""
-    from cardiomesh_cli.volume import connect_meshes
+    from cardiomesh_cli.algorithms.mesh_connection import connect_meshes
 
     return connect_meshes(mesh1, mesh2, list(tags1), list(tags2), size, pair, volume_tags, wall_tags, threads)
 
@@ -47,7 +47,8 @@ def command(
     from cardiomesh_cli import console
     from cardiomesh_cli.errors import InputError, MeshError
     from cardiomesh_cli.options import load_volume, parse_int_list, save
-    from cardiomesh_cli.volume import VOLUME_OUTPUT_REQUIREMENTS, connect_meshes, ensure_volume_ok
+    from cardiomesh_cli.validate import VOLUME_OUTPUT_REQUIREMENTS
+    from cardiomesh_cli.algorithms.mesh_connection import connect_meshes
 
     if not size > 0:
         raise InputError(f"--size must be positive (got {size})")
@@ -66,7 +67,6 @@ def command(
     console.info(f"{rep['rings']} ring pairs ({pairs}); walls tagged {', '.join(map(str, rep['wall_tags']))}; "
                  f"volume tags {rep['volume_tags'][0]}, {rep['volume_tags'][1]}, {rep['volume_tags'][2]}; "
                  f"{rep['connection_tets']} connecting tetrahedra, {rep['tets']} in all")
-    ensure_volume_ok(out, output)
     save(out, output, inputs=[mesh1, mesh2], force=force, tags_array=tags_array,
          require=list(VOLUME_OUTPUT_REQUIREMENTS), extra={"connect_meshes": rep})
 

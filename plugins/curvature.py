@@ -13,7 +13,7 @@ from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 def surface_curvature(surface, kind: str = "mean", name: str | None = None, absolute: bool = False,
                       radius: int = 5, smooth_iterations: int = 0, method: str = "quadric"):
     """A copy of ``surface`` with the curvature in point array ``name`` (default: the kind)."""
-    from cardiomesh_cli.fields import curvature
+    from cardiomesh_cli.algorithms.curvature import curvature
 
     out = surface.copy()
     out.point_data[name or f"{kind}_curvature"] = curvature(
@@ -41,7 +41,7 @@ def command(
     """
     from cardiomesh_cli.console import info
     from cardiomesh_cli.errors import InputError
-    from cardiomesh_cli.fields import CURVATURE_KINDS, CURVATURE_METHODS
+    from cardiomesh_cli.algorithms.curvature import CURVATURE_KINDS, CURVATURE_METHODS
     from cardiomesh_cli.options import load_surface, save
 
     if kind not in CURVATURE_KINDS:

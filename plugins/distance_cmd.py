@@ -40,7 +40,7 @@ def command(
     import numpy as np
 
     from cardiomesh_cli.console import info
-    from cardiomesh_cli.distance import load_reference
+    from cardiomesh_cli.reference import load_reference
     from cardiomesh_cli.errors import InputError
     from cardiomesh_cli.options import load_surface, save
 

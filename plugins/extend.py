@@ -7,6 +7,7 @@ from typing import Annotated, List, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.algorithms.harmonic_extension import extend_arrays
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
@@ -46,78 +47,6 @@ def parse_ring_value(text: str) -> tuple[str, list[float]]:
     if not all(math.isfinite(v) for v in vals):
         raise InputError(f"--ring-value {text!r}: non-finite value")
     return sel.strip(), vals
-
-
-def _array_values(surface, name: str, known, path):
-    from cardiomesh_cli.options import require_point_array
-
-    return require_point_array(surface, name, path, components=None, finite_on=known)
-
-
-def extend_arrays(surface, arrays, from_tags, zero_tags=(), ring_values=None, dirichlet_rings=(),
-                  robust: bool = True, path=None):
-    """A copy of ``surface`` with each array in ``arrays`` harmonically extended from ``from_tags``.
-
-    ``ring_values``: {selector: value (float or list)}; ``dirichlet_rings``: selectors
-    of rings held at 0.  Returns (surface, ExtensionResult).
-    """
-    import numpy as np
-
-    from cardiomesh_cli.errors import InputError
-    from cardiomesh_cli.fields import RingCondition, harmonic_extend, tag_points
-    from cardiomesh_cli.options import require_tags_exist
-    from cardiomesh_cli.rings import extract_rings, select_ring
-
-    arrays = list(arrays)
-    if not arrays:
-        raise InputError("give the arrays to extend with --arrays A,B", path)
-    if not surface.has_tags:
-        raise InputError("no tags: the known region is given by tags", path)
-    if not from_tags:
-        raise InputError("give the tags where the arrays are known with --from-tags", path)
-    require_tags_exist(surface, from_tags, path, "known tag")
-    require_tags_exist(surface, zero_tags, path, "zero tag")
-    known = tag_points(surface.n_points, surface.triangles, surface.tags, from_tags)
-    blocks = [_array_values(surface, a, known, path) for a in arrays]
-    widths = [b.shape[1] for b in blocks]
-    values = np.hstack(blocks)
-    values = np.where(np.isfinite(values), values, 0.0)
-    rings = []
-    selectors = [(s, None) for s in dirichlet_rings] + list((ring_values or {}).items())
-    if selectors:
-        all_rings = extract_rings(surface)
-        used: dict[str, str] = {}
-        for sel, val in selectors:
-            ring = select_ring(all_rings, sel, path, "ring")
-            if ring.label in used:
-                raise InputError(f"ring {ring.label} is selected twice ({used[ring.label]!r} and {sel!r})", path)
-            used[ring.label] = sel
-            full = None
-            if val is not None:
-                v = np.atleast_1d(np.asarray(val, np.float64))
-                parts = []
-                for name, w in zip(arrays, widths):
-                    if v.size == 1:
-                        parts.append(np.full(w, v[0]))
-                    elif v.size == w:
-                        parts.append(v)
-                    else:
-                        raise InputError(f"--ring-value {sel}: {v.size} components for array {name!r} with {w}", path)
-                full = np.concatenate(parts)
-            rings.append(RingCondition(ring.label, ring.vertices, full))
-    try:
-        res = harmonic_extend(surface.points, surface.triangles, surface.tags, values, list(from_tags),
-                              list(zero_tags), rings, robust=robust)
-    except InputError as e:
-        raise type(e)(e.message, path, e.hint) from None
-    out = surface.copy()
-    col = 0
-    for name, w, orig in zip(arrays, widths, blocks):
-        v = res.values[:, col:col + w]
-        col += w
-        shape = np.asarray(surface.point_data[name]).shape
-        out.point_data[name] = v.reshape(shape) if len(shape) > 1 else v[:, 0]
-    return out, res
 
 
 def command(

@@ -22,9 +22,9 @@ def extract_tags(mesh, tags: list[int] | None = None, volume_tags: list[int] | N
     where one exists and get the neighbouring volume tag otherwise."""
     import numpy as np
 
-    from cardiomesh_cli import topology
+    from cardiomesh_cli.kernels import topology
     from cardiomesh_cli.errors import InputError
-    from cardiomesh_cli.mesh import Surface, VolumeMesh
+    from cardiomesh_cli.mesh import Surface
 
     if exclude_tags:
         s = extract_tags(mesh, tags, volume_tags)

@@ -34,10 +34,10 @@ def describe(mesh, self_intersections: bool = True) -> dict:
     """Everything ``info`` reports, as a JSON-ready dict."""
     import numpy as np
 
-    from cardiomesh_cli import topology
+    from cardiomesh_cli.kernels import topology
     from cardiomesh_cli.mesh import Surface
-    from cardiomesh_cli.quality import edge_lengths, summary, tet_quality, triangle_quality, hex_scaled_jacobian
-    from cardiomesh_cli.rings import extract_rings
+    from cardiomesh_cli.kernels.quality import edge_lengths, summary, tet_quality, triangle_quality, hex_scaled_jacobian
+    from cardiomesh_cli.kernels.rings import extract_rings
     from cardiomesh_cli.validate import (DEFAULT_CHECK, SurfaceFacts, surface_failures, tet_face_counts, unit_hint,
                                          volume_failures)
 

@@ -15,7 +15,7 @@ from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 def refine_volume(mesh, array: str, alpha: float, beta: float, minimum: float, hausd=None, hgrad=None):
     """Refine where the current size exceeds h = max(minimum, alpha * f^beta), f the
     named point array.  Returns (mesh, report)."""
-    from cardiomesh_cli.volume import refine_mesh
+    from cardiomesh_cli.algorithms.mesh_refinement import refine_mesh
 
     f = mesh.point_data[array].astype(float).reshape(len(mesh.points), -1)[:, 0]
     return refine_mesh(mesh, f, alpha, beta, minimum, hausd, hgrad)
@@ -49,7 +49,7 @@ def command(
     from cardiomesh_cli import console
     from cardiomesh_cli.errors import InputError, MeshError
     from cardiomesh_cli.options import load_volume, require_point_array, save
-    from cardiomesh_cli.volume import VOLUME_OUTPUT_REQUIREMENTS, ensure_volume_ok
+    from cardiomesh_cli.validate import VOLUME_OUTPUT_REQUIREMENTS
 
     for name, v in (("--alpha", alpha), ("--beta", beta), ("--min", minimum)):
         if not v > 0:
@@ -62,7 +62,7 @@ def command(
     if mesh.cell_type != "tetra":
         raise InputError("is hexahedral; refine needs tetrahedra", input)
     if distance_to is not None:
-        from cardiomesh_cli.distance import load_reference
+        from cardiomesh_cli.reference import load_reference
 
         ref = load_reference(distance_to, signed=signed)
         with console.step(f"distance from {mesh.n_points} points to {distance_to}"):
@@ -71,8 +71,8 @@ def command(
         array = "distance"
     f = require_point_array(mesh, array, input)
     from cardiomesh_cli.budget import TETS_PER_VOLUME, check_budget
-    from cardiomesh_cli.topology import tet_volumes
-    from cardiomesh_cli.volume import refinement_size
+    from cardiomesh_cli.kernels.topology import tet_volumes
+    from cardiomesh_cli.algorithms.mesh_refinement import refinement_size
 
     # a tetrahedron larger than the target h at a vertex becomes ~ 6√2 V / h³ tetrahedra
     h = refinement_size(f, alpha, beta, minimum)
@@ -89,7 +89,6 @@ def command(
     else:
         console.info(f"{report['tetrahedra_to_refine']} of {report['tetrahedra_in']} tetrahedra refined, "
                      f"{report['kept_unchanged']} kept unchanged: {report['tetrahedra_out']} tetrahedra")
-    ensure_volume_ok(out, output)
     save(out, output, inputs=[input], force=force, tags_array=tags_array,
          require=list(VOLUME_OUTPUT_REQUIREMENTS), extra={"refine": report})
 

@@ -16,7 +16,7 @@ def remesh(surface, size=None, size_array: str | None = None, tags: list[int] | 
     """Remesh a surface at a constant size or at the sizes of a point array."""
     from cardiomesh_cli.errors import InputError
     from cardiomesh_cli.options import require_point_array
-    from cardiomesh_cli.remesh import remesh_surface
+    from cardiomesh_cli.algorithms.remeshing import remesh_surface
 
     if (size is None) == (size_array is None):
         raise InputError("give exactly one of --size and --size-array", path)
@@ -49,7 +49,8 @@ def command(
     triangles, no self-intersections, closed if the input was) before it is
     written.
     """
-    from cardiomesh_cli import console, quality
+    from cardiomesh_cli import console
+    from cardiomesh_cli.kernels import quality
     from cardiomesh_cli.options import load_surface, parse_int_list, require_tags_exist, save
     from cardiomesh_cli.validate import failures_each
 
@@ -71,7 +72,7 @@ def command(
         from cardiomesh_cli.errors import InputError
 
         raise InputError(f"--hausdorff {hausdorff} must be a positive length")
-    from cardiomesh_cli.remesh import SURFACE_KINDS, STAIRCASE_SIGN_CHANGE_FRACTION, staircase_fraction
+    from cardiomesh_cli.algorithms.remeshing import SURFACE_KINDS, STAIRCASE_SIGN_CHANGE_FRACTION, staircase_fraction
 
     if surface_kind not in SURFACE_KINDS:
         from cardiomesh_cli.errors import InputError

@@ -12,7 +12,7 @@ from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 def repair_mesh(mesh, **kw):
     """Return (repaired mesh, list of changes); see ``cardiomesh_cli.repair``."""
-    from cardiomesh_cli.repair import repair_mesh as core
+    from cardiomesh_cli.algorithms.repair import repair_mesh as core
 
     fixed, report = core(mesh, **kw)
     return fixed, report.changes
@@ -42,7 +42,7 @@ def command(
     from cardiomesh_cli.errors import InputError, MeshError
     from cardiomesh_cli.mesh import Surface
     from cardiomesh_cli.options import load_mesh, save
-    from cardiomesh_cli.repair import repair_mesh as core
+    from cardiomesh_cli.algorithms.repair import repair_mesh as core
     from cardiomesh_cli.validate import failures
 
     for name, v in (("--min-island-area", min_island_area), ("--fin-area", fin_area)):

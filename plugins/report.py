@@ -86,7 +86,7 @@ def mesh_section(mesh, path: Path, *, size_array: str | None = None, picture_siz
     """Everything the report shows for one mesh, as data (pictures base64 PNG)."""
     import numpy as np
 
-    from cardiomesh_cli import quality, topology
+    from cardiomesh_cli.kernels import quality, topology
     from cardiomesh_cli.mesh import Surface
     from cardiomesh_cli.render import array_names, render, tag_colors
     from cardiomesh_cli.validate import failures_each

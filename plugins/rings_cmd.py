@@ -14,10 +14,8 @@ from cardiomesh_cli.options import Force, InputFile, TagsArray
 def surface_rings(surface, between: list[tuple[int, int]] | None = None):
     """[(label, points (n,3), closed, tag_a, tag_b, length)] for the boundary rings
     (tag_a = the tag along the ring, tag_b = -1), or the curves between each pair."""
-    import numpy as np
-
-    from cardiomesh_cli.rings import extract_rings
-    from cardiomesh_cli.tagging import tag_border_curves
+    from cardiomesh_cli.kernels.rings import extract_rings
+    from cardiomesh_cli.algorithms.surface_tagger import tag_border_curves
 
     out = []
     if not between:
@@ -59,7 +57,7 @@ def command(
 
     from cardiomesh_cli import provenance
     from cardiomesh_cli.console import info
-    from cardiomesh_cli.distance import write_polylines
+    from cardiomesh_cli.kernels.polylines import write_polylines
     from cardiomesh_cli.errors import InputError
     from cardiomesh_cli.options import _same_file, load_surface, require_tags_exist, write_with_sidecar
 

@@ -110,7 +110,7 @@ def output_requirements(name: str) -> list[str]:
     checks again, less the defects the sample carries on purpose."""
     smp = SAMPLES[name]
     if smp.kind == "volume":
-        from cardiomesh_cli.volume import VOLUME_OUTPUT_REQUIREMENTS
+        from cardiomesh_cli.validate import VOLUME_OUTPUT_REQUIREMENTS
 
         return list(VOLUME_OUTPUT_REQUIREMENTS)
     reqs = ["manifold", "oriented", "no_degenerate", "tags"]

@@ -17,6 +17,7 @@ from typing import Annotated, List, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.algorithms.surface_mesh_size import size_array, size_combine, size_constant
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 Name = Annotated[str, typer.Option("--name", help="Name of the point array that receives the mesh size h (length units of the file, e.g. mm).")]
@@ -24,118 +25,6 @@ Tags = Annotated[Optional[str], typer.Option("--tags", help="Comma-separated tag
 SmoothName = Annotated[Optional[str], typer.Option("--smooth-name", help="Also write a smoothed copy ĥ of h under this point-array name (local averaging; stays within [min h, max h]).")]
 SmoothIterations = Annotated[int, typer.Option("--smooth-iterations", help="Number of averaging passes for --smooth-name (each pass mixes every value with its neighbours' mean).")]
 SmoothRelaxation = Annotated[float, typer.Option("--smooth-relaxation", help="Weight λ in (0, 1] of the neighbours' mean in each averaging pass (dimensionless).")]
-
-
-def _apply(surface, name: str, values, tags, smooth_name, smooth_iterations, smooth_relaxation, path=None):
-    """Write ``values`` (already restricted to ``mask`` when tags are given) into the surface."""
-    import numpy as np
-
-    from cardiomesh_cli.fields import smooth_point_field
-
-    out = surface.copy()
-    h, mask = values
-    if mask is not None:
-        old = np.asarray(out.point_data[name], np.float64).reshape(out.n_points, -1)[:, 0]
-        h = np.where(mask, h, old)
-    if not np.all(np.isfinite(h)) or (h <= 0).any():
-        from cardiomesh_cli.errors import InputError
-
-        bad = np.flatnonzero(~np.isfinite(h) | (h <= 0))
-        raise InputError(f"mesh size {name!r} would be non-positive or non-finite at {bad.size} points "
-                         f"(e.g. point {int(bad[0])})", path,
-                         hint="the existing values outside --tags are invalid" if mask is not None else None)
-    out.point_data[name] = h
-    if smooth_name:
-        out.point_data[smooth_name] = smooth_point_field(out.n_points, out.triangles, h,
-                                                         smooth_iterations, smooth_relaxation)
-    return out
-
-
-def _selection(surface, name: str, tags: list[int] | None, path=None):
-    """The point mask the run acts on (None: everywhere)."""
-    import numpy as np
-
-    from cardiomesh_cli.errors import InputError
-    from cardiomesh_cli.fields import tag_points
-    from cardiomesh_cli.options import require_point_array, require_tags_exist
-
-    if not tags:
-        return None
-    if not surface.has_tags:
-        raise InputError("--tags given but the surface has no tags", path)
-    require_tags_exist(surface, tags, path)
-    if name not in surface.point_data:
-        raise InputError(f"--tags needs an existing point array {name!r} to keep outside the tags", path,
-                         hint="run once without --tags first (e.g. size constant) to initialise it")
-    old = require_point_array(surface, name, path)
-    if (old <= 0).any():
-        raise InputError(f"the existing array {name!r} has non-positive values", path)
-    return tag_points(surface.n_points, surface.triangles, surface.tags, tags)
-
-
-def _field(surface, array: str, mask, path=None):
-    import numpy as np
-
-    from cardiomesh_cli.options import require_point_array
-
-    f = require_point_array(surface, array, path)
-    return f if mask is None else np.where(mask, f, f[mask].mean() if mask.any() else 1.0)
-
-
-def size_constant(surface, value: float, name: str = "h", tags: list[int] | None = None,
-                  smooth_name: str | None = None, smooth_iterations: int = 10,
-                  smooth_relaxation: float = 0.5, path=None):
-    """h = γ on the selected points."""
-    import numpy as np
-
-    from cardiomesh_cli.errors import InputError
-
-    if not np.isfinite(value) or value <= 0:
-        raise InputError(f"--value {value}: a mesh size must be a positive length")
-    mask = _selection(surface, name, tags, path)
-    h = np.full(surface.n_points, float(value))
-    return _apply(surface, name, (h, mask), tags, smooth_name, smooth_iterations, smooth_relaxation, path)
-
-
-def size_array(surface, array: str, alpha: float = 1.0, beta: float = 1.0, gamma: float = 0.0,
-               min: float = 0.0, max: float = float("inf"), name: str = "h", tags: list[int] | None = None,
-               smooth_name: str | None = None, smooth_iterations: int = 10,
-               smooth_relaxation: float = 0.5, path=None):
-    """Eq. (12) on one array."""
-    from cardiomesh_cli.errors import InputError
-    from cardiomesh_cli.fields import SizeTerm, size_from_array
-
-    term = SizeTerm(array, alpha, beta, gamma, min, max)
-    mask = _selection(surface, name, tags, path)
-    f = _field(surface, array, mask, path)
-    try:
-        h = size_from_array(f, term)
-    except InputError as e:
-        raise InputError(e.message, path, e.hint) from None
-    return _apply(surface, name, (h, mask), tags, smooth_name, smooth_iterations, smooth_relaxation, path)
-
-
-def size_combine(surface, terms, name: str = "h", tags: list[int] | None = None,
-                 smooth_name: str | None = None, smooth_iterations: int = 10,
-                 smooth_relaxation: float = 0.5, path=None):
-    """Eq. (13): pointwise minimum of eq.-(12) terms; ``terms`` are SizeTerm or "F:alpha=…" strings."""
-    from cardiomesh_cli.errors import InputError
-    from cardiomesh_cli.fields import parse_size_term
-    from cardiomesh_cli.fields import size_combine as combine
-
-    try:
-        terms = [parse_size_term(t) if isinstance(t, str) else t for t in terms]
-    except InputError as e:
-        raise InputError(e.message, path, e.hint) from None
-    if not terms:
-        raise InputError("give at least one --term ARRAY:alpha=…,beta=…", path)
-    mask = _selection(surface, name, tags, path)
-    fields = [_field(surface, t.array, mask, path) for t in terms]
-    try:
-        h, _which = combine(fields, terms)
-    except InputError as e:
-        raise InputError(e.message, path, e.hint) from None
-    return _apply(surface, name, (h, mask), tags, smooth_name, smooth_iterations, smooth_relaxation, path)
 
 
 def _run(input, output, tags_array, force, fn, **kw):

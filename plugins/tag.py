@@ -75,7 +75,7 @@ def _array(s, input, array, distance_to, signed, tags_array):
             if a.dtype.kind not in "fiub":
                 raise InputError(f"point array {array!r} is not numeric ({a.dtype})", input)
         return require_point_array(s, array, input), array
-    from cardiomesh_cli.distance import load_reference
+    from cardiomesh_cli.reference import load_reference
 
     ref = load_reference(distance_to, tags_array, signed=signed)
     d, _ = ref.distance(s.points, signed=signed)
@@ -92,13 +92,11 @@ def _requirements(s):
 
 
 def _report(s, out):
-    import numpy as np
-
     from cardiomesh_cli.console import info
-    from cardiomesh_cli.topology import triangle_areas
+    from cardiomesh_cli.kernels.topology import triangle_areas
 
     a = triangle_areas(out.points, out.triangles)
-    from cardiomesh_cli.levelset import unique_sorted
+    from cardiomesh_cli.kernels.levelset import unique_sorted
 
     parts = ", ".join(f"{int(t)}: {int((out.tags == t).sum())} triangles / area {a[out.tags == t].sum():.6g}"
                       for t in unique_sorted(out.tags))
@@ -134,7 +132,7 @@ def simple_array_command(
 ):
     """Tag by the value of f at each triangle's barycentre (Section 2.2,
     simple-array): fast, triangles untouched, a zig-zag tag boundary."""
-    from cardiomesh_cli.tagging import simple_array
+    from cardiomesh_cli.algorithms.surface_tagger import simple_array
 
     s, ex = _load(input, tags_array, exclude_tags)
     f, name = _array(s, input, array, distance_to, signed, tags_array)
@@ -172,7 +170,7 @@ def clip_array_command(
     (conforming), the tag boundary exactly on the level; no remeshing unless
     --remesh."""
     from cardiomesh_cli.errors import InputError
-    from cardiomesh_cli.tagging import clip_array
+    from cardiomesh_cli.algorithms.surface_tagger import clip_array
 
     if not 0 <= snap < 0.5:
         raise InputError(f"--snap {snap:g}: must be in [0, 0.5)")
@@ -186,8 +184,8 @@ def clip_array_command(
     if remesh:
         import numpy as np
 
-        from cardiomesh_cli.quality import edge_lengths
-        from cardiomesh_cli.remesh import remesh_surface
+        from cardiomesh_cli.kernels.quality import edge_lengths
+        from cardiomesh_cli.algorithms.remeshing import remesh_surface
 
         h = remesh_size if remesh_size is not None else float(np.median(edge_lengths(s.points, s.triangles)))
         out = remesh_surface(out, h)
@@ -222,7 +220,7 @@ def harmonic_array_command(
     and triangles as the input, a precise tag boundary, no collapsed triangles."""
     from cardiomesh_cli.console import info
     from cardiomesh_cli.errors import InputError, OutputRefused
-    from cardiomesh_cli.tagging import harmonic_array
+    from cardiomesh_cli.algorithms.surface_tagger import harmonic_array
 
     if radius is not None and not radius > 0:
         raise InputError(f"--radius {radius:g}: must be positive")
@@ -261,7 +259,7 @@ def connectivity_command(
     (Section 2.2, connectivity): e.g. endocardium and epicardium once the valve
     bands separate them."""
     from cardiomesh_cli.console import info
-    from cardiomesh_cli.tagging import connectivity
+    from cardiomesh_cli.algorithms.surface_tagger import connectivity
 
     s, ex = _load(input, tags_array, exclude_tags)
     out, mapping = connectivity(s, offset, ex)
@@ -291,9 +289,9 @@ def draw_command(
     import numpy as np
 
     from cardiomesh_cli.console import info
-    from cardiomesh_cli.distance import read_polylines
+    from cardiomesh_cli.kernels.polylines import read_polylines
     from cardiomesh_cli.options import parse_point
-    from cardiomesh_cli.tagging import draw_region
+    from cardiomesh_cli.algorithms.surface_tagger import draw_region
 
     s, ex = _load(input, tags_array, exclude_tags)
     pts, segs, _ = read_polylines(loop)
@@ -319,7 +317,7 @@ def constant_command(
     force: Force = False,
 ):
     """Tag the whole (non-excluded) surface with one tag (Section 2.2, constant)."""
-    from cardiomesh_cli.tagging import constant
+    from cardiomesh_cli.algorithms.surface_tagger import constant
 
     s, ex = _load(input, tags_array, exclude_tags)
     out = constant(s, inside_tag, ex)
@@ -328,7 +326,7 @@ def constant_command(
 
 def _fn(name):
     def f(*args, **kwargs):
-        from cardiomesh_cli import tagging
+        from cardiomesh_cli.algorithms import surface_tagger as tagging
 
         return getattr(tagging, name)(*args, **kwargs)
 

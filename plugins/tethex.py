@@ -14,7 +14,7 @@ from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 def tethex_mesh(mesh, rbs: int = 0):
     """Each tetrahedron → 4 hexahedra and each boundary triangle → 3 quads, then
     ``rbs`` refine-by-splitting passes (hex → 8, quad → 4).  Tags are kept."""
-    from cardiomesh_cli.volume import tethex
+    from cardiomesh_cli.algorithms.tet_hex import tethex
 
     return tethex(mesh, rbs)
 
@@ -41,7 +41,9 @@ def command(
     from cardiomesh_cli import console
     from cardiomesh_cli.errors import InputError, OutputRefused
     from cardiomesh_cli.options import load_volume, save
-    from cardiomesh_cli.volume import VOLUME_OUTPUT_REQUIREMENTS, hex_mesh_problems, hex_topology_problems, tethex
+    from cardiomesh_cli.validate import VOLUME_OUTPUT_REQUIREMENTS
+    from cardiomesh_cli.algorithms.tet_hex.passes import hex_topology_problems
+    from cardiomesh_cli.algorithms.tet_hex import tethex
 
     mesh = load_volume(input, tags_array, require=("finite", "no_inverted", "no_degenerate", "conforming"))
     if mesh.cell_type != "tetra" and rbs == 0:
@@ -60,15 +62,16 @@ def command(
             out, topo = tethex(mesh, rbs), None
         else:
             out, topo = tethex(mesh, rbs, return_topology=True)
-    if topo is not None or out.n_cells <= GENERIC_CHECK_LIMIT:
+    if topo is not None:
         with console.step("checking the hexahedral mesh"):
-            # conforming, every quad a hex face: by sorting the faces, or after RBS exactly
-            # in O(n) against the edges and faces carried through the passes
-            probs = hex_topology_problems(out, topo) if topo is not None else hex_mesh_problems(out)
+            # conforming, every quad a hex face: after RBS exactly in O(n) against the
+            # edges and faces carried through the passes (instead of sorting the faces)
+            probs = hex_topology_problems(out, topo)
             del topo  # the carried ids (≈ as big as the hexahedra) are not needed for writing
             if probs:
                 raise OutputRefused(f"result not written: {probs[0]}", output)
-    else:
+        require.remove("conforming")
+    elif out.n_cells > GENERIC_CHECK_LIMIT:
         # a child's corner Jacobians are the template's times its tetrahedron's affine
         # determinant (checked positive): conforming and positive by the checks above
         require = [r for r in require if r not in ("no_inverted", "no_degenerate", "conforming")]

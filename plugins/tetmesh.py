@@ -20,7 +20,7 @@ def tetmesh_surface(surface, size=None, size_array=None, engine="auto", volume_t
 
     Returns (VolumeMesh, engine used, notes).  ``size_array`` names a point array
     of the surface holding the target edge length (interpolated inside)."""
-    from cardiomesh_cli.volume import tetmesh
+    from cardiomesh_cli.algorithms.tetrahedral_meshing import tetmesh
 
     values = None
     if size_array is not None:
@@ -59,7 +59,7 @@ def command(
     from cardiomesh_cli import console
     from cardiomesh_cli.errors import InputError
     from cardiomesh_cli.options import load_surface, require_point_array, save
-    from cardiomesh_cli.volume import VOLUME_OUTPUT_REQUIREMENTS, ensure_volume_ok
+    from cardiomesh_cli.validate import VOLUME_OUTPUT_REQUIREMENTS
 
     if conforming:
         if engine not in ("auto", "conforming"):
@@ -71,7 +71,7 @@ def command(
         raise InputError("give --size or --size-array, not both")
     if allow_tag_area_change is not None and not allow_tag_area_change >= 0:
         raise InputError(f"--allow-tag-area-change must be a percentage ≥ 0 (got {allow_tag_area_change})")
-    from cardiomesh_cli.volume import TAG_AREA_TOLERANCE
+    from cardiomesh_cli.algorithms.tetrahedral_meshing import TAG_AREA_TOLERANCE
 
     tolerance = TAG_AREA_TOLERANCE if allow_tag_area_change is None else allow_tag_area_change / 100.0
     if size is not None and not size > 0:
@@ -89,7 +89,7 @@ def command(
     if s.tags is None:
         console.warn(f"{input}: no surface tags; the boundary gets tag 1")
     from cardiomesh_cli.errors import MeshError
-    from cardiomesh_cli.quality import triangle_quality
+    from cardiomesh_cli.kernels.quality import triangle_quality
 
     worst = float(triangle_quality(s.points, s.triangles).min()) if s.n_cells else 1.0
     if worst < SLIVER_QUALITY and engine != "tetwild":
@@ -107,7 +107,6 @@ def command(
             raise
     for note in notes:
         console.info(note)
-    ensure_volume_ok(m, output)
     vt = ", ".join(str(int(t)) for t in sorted(set(m.volume_tags.tolist())))
     console.info(f"{m.n_cells} tetrahedra, {m.n_points} points, {m.n_faces} tagged triangles; volume tags {vt}")
     save(m, output, inputs=[input], force=force, tags_array=tags_array,

@@ -7,68 +7,8 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.algorithms.surface_thickening import thicken_surface
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
-
-
-def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha: float = 1.0,
-                    exclude_tags=(), invert: bool = False, iterations: int = 1,
-                    internal=(), external=(), internal2=(), tolerance: float = 0.01, path=None):
-    """Warp ``surface`` by w = ½ α (σ − τ) n (eqs. 2–3); returns (surface, ThickeningResult).
-
-    With wall tags (``internal``/``external``[/``internal2``]) the thickness is
-    recomputed after the warp (and after each of ``iterations`` passes) and
-    written back to ``array``; without them the array is updated to the value the
-    paper's warp aims at, τ + α(σ − τ) on the moved points.
-    """
-    import numpy as np
-
-    from cardiomesh_cli.errors import InputError, MeshError
-    from cardiomesh_cli.fields import outward_check, surface_thickness, tag_points, thicken_points
-    from cardiomesh_cli.options import require_point_array, require_tags_exist
-
-    probs = outward_check(surface.points, surface.triangles)
-    if probs:
-        raise MeshError(f"{probs[0]}: thickening moves points along the outward normals, which need a closed, "
-                        "consistently and outward oriented surface", path, hint="run 'cardiomesh repair' first")
-    if not np.isfinite(sigma) or sigma <= 0:
-        raise InputError(f"--min {sigma}: the thickness threshold must be a positive length", path)
-    if not np.isfinite(alpha) or alpha <= 0:
-        raise InputError(f"--alpha {alpha}: the factor must be positive", path)
-    tau = require_point_array(surface, array, path)
-    if (tau < 0).any():
-        raise InputError(f"point array {array!r} has negative values: not a thickness", path)
-    exclude_tags = list(exclude_tags)
-    if exclude_tags:
-        if not surface.has_tags:
-            raise InputError("--exclude-tags given but the surface has no tags", path)
-        require_tags_exist(surface, exclude_tags, path, "excluded tag")
-    # a point touching an excluded triangle stays put, so the excluded region is untouched
-    movable = ~tag_points(surface.n_points, surface.triangles, surface.tags, exclude_tags)
-    recompute = None
-    walls = bool(internal) and bool(external)
-    if (internal or external or internal2) and not walls:
-        raise InputError("give both --internal and --external to recompute the thickness", path)
-    if walls:
-        for what, ts in (("internal tag", internal), ("external tag", external), ("internal2 tag", internal2)):
-            require_tags_exist(surface, list(ts), path, what)
-
-        def recompute(P):
-            return surface_thickness(P, surface.triangles, surface.tags, list(internal), list(external),
-                                     list(internal2), "project").thickness
-    elif iterations > 1:
-        raise InputError(f"--iterations {iterations} needs the thickness recomputed after each pass",
-                         path, hint="give the wall tags with --internal/--external (as for 'cardiomesh thickness')")
-    res = thicken_points(surface.points, surface.triangles, tau, sigma, alpha, invert=invert,
-                         movable=movable, iterations=iterations, recompute=recompute, tolerance=tolerance)
-    out = surface.copy()
-    out.points = res.points
-    if walls:
-        out.point_data[array] = recompute(res.points) if res.passes else tau
-    else:
-        sel = (tau > sigma) if invert else (tau < sigma)
-        sel &= movable
-        out.point_data[array] = np.where(sel, tau + alpha * (sigma - tau), tau)
-    return out, res
 
 
 def command(

@@ -7,46 +7,8 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.algorithms.surface_thickness import surface_thickness
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
-
-
-def check_walls(surface, internal, external, internal2=(), path=None, allow_open: bool = False):
-    """The input conditions of the algorithm: both walls present, tags disjoint, a closed wall."""
-    from cardiomesh_cli.errors import InputError, MeshError
-    from cardiomesh_cli.options import require_tags_exist
-    from cardiomesh_cli.validate import failures
-
-    if not surface.has_tags:
-        raise InputError("no tags: the thickness needs the internal and external walls as tags", path)
-    if not internal or not external:
-        raise InputError("give both --internal and --external tags", path)
-    require_tags_exist(surface, internal, path, "internal tag")
-    require_tags_exist(surface, external, path, "external tag")
-    require_tags_exist(surface, internal2, path, "internal2 tag")
-    groups = [("--internal", set(internal)), ("--internal2", set(internal2)), ("--external", set(external))]
-    for i in range(3):
-        for j in range(i + 1, 3):
-            both = groups[i][1] & groups[j][1]
-            if both:
-                raise InputError(f"tag {sorted(both)[0]} is in both {groups[i][0]} and {groups[j][0]}", path)
-    if not allow_open:
-        probs = failures(surface, ["closed"])
-        if probs:
-            raise MeshError(f"{probs[0]}: the thickness needs both walls of a closed wall surface", path,
-                            hint="close the base first, or pass --allow-open if the walls face each other anyway")
-
-
-def surface_thickness(surface, internal, external, internal2=(), name: str = "thickness",
-                      extend: str = "project", path=None, allow_open: bool = False):
-    """A copy of ``surface`` with the thickness in point array ``name``."""
-    from cardiomesh_cli.fields import surface_thickness as kernel
-
-    check_walls(surface, list(internal), list(external), list(internal2), path, allow_open)
-    res = kernel(surface.points, surface.triangles, surface.tags, list(internal), list(external),
-                 list(internal2), extend)
-    out = surface.copy()
-    out.point_data[name] = res.thickness
-    return out
 
 
 def command(

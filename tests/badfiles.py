@@ -62,7 +62,7 @@ PUSH_MM = 7.0          # self_intersecting_wall.vtp: outward push of the endocar
 def base_meshes() -> dict:
     """The three meshes every file is derived from: lv-endo, lv-wall, its tet mesh."""
     from cardiomesh_cli.samples import generate
-    from cardiomesh_cli.volume import tetmesh
+    from cardiomesh_cli.algorithms.tetrahedral_meshing import tetmesh
 
     endo = generate("lv-endo")
     wall = generate("lv-wall")
@@ -110,7 +110,7 @@ def _centroids(s):
 def nearest_patch(s, towards, k: int) -> np.ndarray:
     """The k triangles whose centroids are nearest to the surface point closest to
     ``towards``; asserts they form one edge-connected patch."""
-    from cardiomesh_cli.topology import edge_components
+    from cardiomesh_cli.kernels.topology import edge_components
 
     c = _centroids(s)
     seed = c[np.argmin(np.linalg.norm(c - np.asarray(towards, float), axis=1))]

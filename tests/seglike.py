@@ -52,7 +52,7 @@ def _voxel_surface(axes=(12.0, 10.0, 18.0), spacing=1.0, smoothing_passes=8):
 
 
 def _orient_outward(P, F):
-    from cardiomesh_cli.topology import signed_volume
+    from cardiomesh_cli.kernels.topology import signed_volume
 
     return F[:, [0, 2, 1]] if signed_volume(P, F) < 0 else F
 
@@ -99,7 +99,7 @@ def _cut(P, F, origin, normal):
 
 
 def _fan_cap(P, F):
-    from cardiomesh_cli.topology import boundary_loops
+    from cardiomesh_cli.kernels.topology import boundary_loops
 
     loops = boundary_loops(F)
     assert len(loops) == 1, f"expected one cut border, got {len(loops)}"
@@ -121,7 +121,7 @@ def capped_cavity(axes=(12.0, 10.0, 18.0), spacing=1.0, cut_height=9.0, tilt=(0.
     from cardiomesh_cli.mesh import Surface
 
     if remeshed is not None:
-        from cardiomesh_cli.remesh import remesh_surface
+        from cardiomesh_cli.algorithms.remeshing import remesh_surface
 
         return remesh_surface(capped_cavity(axes, spacing, cut_height, tilt, smoothing_passes), float(remeshed))
 
@@ -144,7 +144,7 @@ def flipped_cap(**kw):
 
 def with_fin(**kw):
     """A two-triangle fin standing on one wall edge: a non-manifold edge (3 triangles)."""
-    from cardiomesh_cli import topology
+    from cardiomesh_cli.kernels import topology
 
     s = capped_cavity(**kw)
     wall = np.flatnonzero(s.tags == WALL)
@@ -194,7 +194,7 @@ def with_fold(**kw):
     """A small fold: one wall vertex dragged across its neighbour (and a little inward)
     while the neighbour is lifted, so that their triangles cross: a self-intersection
     of a few triangle pairs."""
-    from cardiomesh_cli import topology
+    from cardiomesh_cli.kernels import topology
 
     s = capped_cavity(**kw)
     wall_pts = np.unique(s.triangles[s.tags == WALL])

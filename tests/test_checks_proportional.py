@@ -20,7 +20,7 @@ from conftest import icosphere
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from cardiomesh_cli import tagging
+from cardiomesh_cli.algorithms import surface_tagger as tagging
 from cardiomesh_cli.mesh import Surface
 from cardiomesh_cli.validate import SurfaceFacts, failures, self_intersections, surface_failures
 
@@ -121,7 +121,8 @@ def test_reused_facts_answer_as_a_fresh_computation(s, data):
 
 def test_output_check_reuses_the_input_edge_table(monkeypatch):
     """The output of a re-tagging costs no second edge table (the expensive fact)."""
-    from cardiomesh_cli import topology, validate
+    from cardiomesh_cli.kernels import topology
+    from cardiomesh_cli import validate
 
     p, t = icosphere(1.0, 3)
     s = Surface(p, t, np.ones(len(t), np.int32))

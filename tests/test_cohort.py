@@ -119,7 +119,7 @@ def test_snakemake_cohort(tmp_path, subjects):
 def _big_tet_mesh(n: int = 30):
     """A structured tetrahedral cube (6·n³ tets), tagged, built with numpy."""
     from cardiomesh_cli.mesh import VolumeMesh
-    from cardiomesh_cli.topology import tet_boundary_faces, tet_volumes
+    from cardiomesh_cli.kernels.topology import tet_boundary_faces, tet_volumes
 
     x = np.arange(n + 1, dtype=float)
     pts = np.stack(np.meshgrid(x, x, x, indexing="ij"), -1).reshape(-1, 3)

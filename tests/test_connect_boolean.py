@@ -5,12 +5,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cardiomesh_cli import quality, topology
-from cardiomesh_cli.boolean import boolean_connection
+from cardiomesh_cli.kernels import quality, topology
+from cardiomesh_cli.algorithms.boolean_connection import boolean_connection
 from cardiomesh_cli.errors import InputError
 from cardiomesh_cli.io import read_mesh, write_mesh
 from cardiomesh_cli.mesh import Surface
-from cardiomesh_cli.rings import extract_rings
+from cardiomesh_cli.kernels.rings import extract_rings
 from cardiomesh_cli.validate import failures
 
 from conftest import DATA  # noqa: E402  (the session's generated sample data)
@@ -88,7 +88,7 @@ def _sphere(r, h):
 
 def _capsule_x(r, half, h):
     """Closed tube along x with flat ends (MMG-remeshed), outward."""
-    from cardiomesh_cli.remesh import remesh_surface
+    from cardiomesh_cli.algorithms.remeshing import remesh_surface
 
     s = _sphere(1.0, 0.15)
     P = s.points.copy()

@@ -5,12 +5,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cardiomesh_cli import quality, topology
-from cardiomesh_cli.distance import point_ring_distance
-from cardiomesh_cli.harmonic_connection import harmonic_connection
+from cardiomesh_cli.kernels import quality, topology
+from cardiomesh_cli.kernels.distance import point_ring_distance
+from cardiomesh_cli.algorithms.harmonic_connection import harmonic_connection
 from cardiomesh_cli.io import read_mesh, write_mesh
 from cardiomesh_cli.mesh import Surface
-from cardiomesh_cli.rings import extract_rings
+from cardiomesh_cli.kernels.rings import extract_rings
 from cardiomesh_cli.validate import failures
 
 from conftest import DATA  # noqa: E402  (the session's generated sample data)

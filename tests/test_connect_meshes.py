@@ -5,11 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cardiomesh_cli import samples, topology
+from cardiomesh_cli import samples
+from cardiomesh_cli.kernels import topology
 from cardiomesh_cli.cli import main
 from cardiomesh_cli.io import read_mesh, write_mesh
 from cardiomesh_cli.mesh import VolumeMesh
-from cardiomesh_cli.volume import connect_meshes, tet_mesh_problems, tetmesh, unique_rows
+from cardiomesh_cli.algorithms.mesh_connection import connect_meshes
+from cardiomesh_cli.validate import tet_mesh_problems
+from cardiomesh_cli.algorithms.tetrahedral_meshing import tetmesh
+from cardiomesh_cli.kernels.cells import unique_rows
 
 GAP = 3.0
 BASE = -6.0

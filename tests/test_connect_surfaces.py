@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from cardiomesh_cli import topology
-from cardiomesh_cli.connection import connect_rings, surface_connection
+from cardiomesh_cli.kernels import topology
+from cardiomesh_cli.algorithms.surface_connection import connect_rings, surface_connection
 from cardiomesh_cli.io import read_mesh
 from cardiomesh_cli.mesh import Surface
-from cardiomesh_cli.rings import extract_rings
+from cardiomesh_cli.kernels.rings import extract_rings
 from cardiomesh_cli.validate import failures
 
 from conftest import DATA  # noqa: E402  (the session's generated sample data)
@@ -191,7 +191,7 @@ def test_sample_lv_open_and_atrium_open_connect():
 
     lv, at = generate("lv-open"), generate("atrium-open")
     r1, r2 = extract_rings(lv), extract_rings(at)
-    from cardiomesh_cli.connection import select_ring_pair
+    from cardiomesh_cli.algorithms.surface_connection import select_ring_pair
 
     a, b = select_ring_pair(r1, r2, None, None)
     out = surface_connection(lv, a, at, b)

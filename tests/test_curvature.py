@@ -16,7 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cardiomesh_cli.fields import curvature
+from cardiomesh_cli.algorithms.curvature import curvature
 
 from conftest import DATA  # noqa: E402  (the session's generated sample data)
 
@@ -274,7 +274,7 @@ def test_unfittable_vertices_are_filled_or_zero():
         assert np.all(np.isfinite(k)) and k[-1] == 0.0
         assert np.allclose(k[: len(P)], 0.1, rtol=0.05)
     # the lone triangle's vertices are flagged unfittable (the sphere's are not)
-    from cardiomesh_cli.fields import _quadric_curvatures
+    from cardiomesh_cli.algorithms.curvature import _quadric_curvatures
 
     ok = _quadric_curvatures(P2, F2, 5)[2]
     assert not ok[len(P):len(P) + 3].any() and ok[:len(P)].all()

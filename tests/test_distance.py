@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cardiomesh_cli.distance import (_segment_distance, point_polyline_distance, point_ring_distance,
-                                     point_surface_distance, read_polylines, ring_segments, write_polylines)
+from cardiomesh_cli.kernels.distance import (_segment_distance, point_polyline_distance, point_ring_distance, point_surface_distance, ring_segments)
+from cardiomesh_cli.kernels.polylines import read_polylines, write_polylines
 
 
 def icosphere(radius=10.0, subdiv=3):
@@ -40,19 +40,20 @@ def test_surface_distance_sign_and_value():
 
 
 def test_surface_distance_parallel_matches_serial(monkeypatch):
-    import cardiomesh_cli.distance as dist
+    import cardiomesh_cli.kernels.distance as dist
+    from cardiomesh_cli.kernels import parallel
 
     V, F = icosphere(10.0, 3)
     P = np.random.default_rng(2).uniform(-15, 15, (3000, 3))
     monkeypatch.setattr(dist, "PARALLEL_MIN_QUERIES", 100)
     d2, c2, f2 = dist.point_surface_distance(P, V, F, signed=True, workers=2)
-    assert dist.LAST_FAILED_SHARES == 0                  # the child really computed its share
+    assert parallel.LAST_FAILED_SHARES == 0                  # the child really computed its share
     d1, c1, f1 = dist.point_surface_distance(P, V, F, signed=True, workers=1)
     assert np.array_equal(d1, d2) and np.array_equal(c1, c2) and np.array_equal(f1, f2)
     # the polyline queries take the same forked path
     seg = F[:, :2]
     a = dist.point_polyline_distance(P, V, seg, workers=3, return_index=True)
-    assert dist.LAST_FAILED_SHARES == 0
+    assert parallel.LAST_FAILED_SHARES == 0
     b = dist.point_polyline_distance(P, V, seg, workers=1, return_index=True)
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
 
@@ -61,7 +62,7 @@ def test_forked_fill_recomputes_a_failed_share():
     """A child that dies leaves its share to the parent: the result is complete."""
     import os
 
-    import cardiomesh_cli.distance as dist
+    import cardiomesh_cli.kernels.parallel as dist
 
     parent = os.getpid()
 

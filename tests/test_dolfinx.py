@@ -101,7 +101,7 @@ pytestmark = pytest.mark.skipif(PYTHON is None, reason="dolfinx cannot be import
 def lv():
     from cardiomesh_cli.mesh import Surface
     from cardiomesh_cli.samples import generate
-    from cardiomesh_cli.volume import tetmesh
+    from cardiomesh_cli.algorithms.tetrahedral_meshing import tetmesh
 
     s = generate("lv-wall", size=4)
     m, _, _ = tetmesh(Surface(s.points, s.triangles, s.tags), size=3.0)

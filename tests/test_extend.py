@@ -7,7 +7,7 @@ import numpy as np
 from conftest import tube
 import pytest
 
-from cardiomesh_cli.fields import RingCondition, harmonic_extend
+from cardiomesh_cli.algorithms.harmonic_extension import RingCondition, harmonic_extend
 from cardiomesh_cli.mesh import Surface
 
 

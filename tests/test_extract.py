@@ -19,7 +19,7 @@ def test_extract_boundary_tags_from_volume(cli, tmp_path):
     assert s.n_cells == int((wall.tags == 6).sum()) and set(np.unique(s.tags)) == {6}
     assert len(np.unique(s.triangles)) == s.n_points  # compacted
     ref = read_mesh(DATA / "lv_ellipsoid_endo_open.vtp")
-    from cardiomesh_cli.topology import triangle_areas
+    from cardiomesh_cli.kernels.topology import triangle_areas
     assert triangle_areas(s.points, s.triangles).sum() == pytest.approx(triangle_areas(ref.points, ref.triangles).sum(), rel=1e-9)
 
 

@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cardiomesh_cli.fields import curvature, fill_invalid, point_adjacency, tag_points
+from cardiomesh_cli.algorithms.curvature import curvature
+from cardiomesh_cli.kernels.point_fields import fill_invalid, point_adjacency, tag_points
 
 from conftest import DATA  # noqa: E402  (the session's generated sample data)
 

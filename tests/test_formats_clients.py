@@ -37,7 +37,7 @@ def surface() -> Surface:
 
 @pytest.fixture(scope="module")
 def volume(surface) -> VolumeMesh:
-    from cardiomesh_cli.volume import tetmesh
+    from cardiomesh_cli.algorithms.tetrahedral_meshing import tetmesh
 
     m, _, _ = tetmesh(Surface(surface.points, surface.triangles, surface.tags), size=4.0)
     assert set(np.unique(m.volume_tags)) == {8} and set(np.unique(m.face_tags)) == {5, 6, 7}

@@ -194,7 +194,8 @@ def test_7_tetmesh_size_must_be_a_finite_positive_length(cli, tmp_path, size):
 
 
 def test_7_threads_are_capped_at_the_core_count(cli, tmp_path, monkeypatch):
-    from cardiomesh_cli import values, volume
+    from cardiomesh_cli import values
+    from cardiomesh_cli.algorithms import tetrahedral_meshing as volume
     from cardiomesh_cli.io import write_mesh
     from conftest import icosphere
     from cardiomesh_cli.mesh import Surface

@@ -9,13 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cardiomesh_cli import hexsplit
+from cardiomesh_cli.algorithms.tet_hex import template as hexsplit
 from cardiomesh_cli.cli import main
 from cardiomesh_cli.errors import InputError, MeshError
 from cardiomesh_cli.io import read_mesh
 from cardiomesh_cli.mesh import VolumeMesh
-from cardiomesh_cli.quality import hex_scaled_jacobian
-from cardiomesh_cli.volume import hex_mesh_problems, hex_volumes, refine_by_splitting, tet_to_hex
+from cardiomesh_cli.kernels.quality import hex_scaled_jacobian
+from cardiomesh_cli.validate import hex_mesh_problems
+from cardiomesh_cli.kernels.cells import hex_volumes
+from cardiomesh_cli.algorithms.tet_hex.passes import refine_by_splitting, tet_to_hex
 
 from conftest import DATA  # noqa: E402  (the session's generated sample data)
 

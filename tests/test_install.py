@@ -105,7 +105,7 @@ def test_wheel_runs_the_biventricular_pipeline(installed):
     r = _run(exe, work, "-q", "run", "biventricular", "-o", "OUT")
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stderr == ""
-    from cardiomesh_cli import topology
+    from cardiomesh_cli.kernels import topology
     from cardiomesh_cli.io import read_mesh
     from cardiomesh_cli.validate import failures
 

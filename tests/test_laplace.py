@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.spatial import Delaunay
 
-from cardiomesh_cli import laplace
-from cardiomesh_cli.laplace import LaplaceBeltrami, cotangent_laplacian, harmonic_extension
+from cardiomesh_cli.kernels import laplace
+from cardiomesh_cli.kernels.laplace import LaplaceBeltrami, cotangent_laplacian, harmonic_extension
 
 
 def _patch(n=600, seed=0, squash=1.0):
@@ -19,7 +19,7 @@ def _patch(n=600, seed=0, squash=1.0):
 
 
 def _boundary_vertices(tris):
-    from cardiomesh_cli.topology import edge_info
+    from cardiomesh_cli.kernels.topology import edge_info
 
     info = edge_info(tris)
     return np.unique(info.boundary)
@@ -47,7 +47,7 @@ def test_linear_precision_on_obtuse_squashed_patch():
     assert np.abs(u - f).max() < 1e-8
     K_plain, _ = cotangent_laplacian(pts, tris, robust=False)
     K_rob, _ = cotangent_laplacian(pts, tris, robust=True)
-    from cardiomesh_cli.topology import edge_info
+    from cardiomesh_cli.kernels.topology import edge_info
 
     bedges = {tuple(e) for e in edge_info(tris).boundary.tolist()}
 

@@ -6,8 +6,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cardiomesh_cli import topology
-from cardiomesh_cli.levelset import clip_surface, cut_surface, cut_surface_full
+from cardiomesh_cli.kernels import topology
+from cardiomesh_cli.kernels.levelset import clip_surface, cut_surface, cut_surface_full
 from cardiomesh_cli.mesh import Surface
 
 
@@ -74,7 +74,7 @@ def test_snapping_avoids_slivers():
     f = s.points[:, 0].copy()
     level = float(f[3]) + 1e-9
     c, _ = check_cut(s, f, level)
-    from cardiomesh_cli.quality import triangle_quality
+    from cardiomesh_cli.kernels.quality import triangle_quality
 
     q = triangle_quality(c.surface.points, c.surface.triangles)
     assert q.min() > 1e-4

@@ -48,7 +48,7 @@ steps:
 
 
 def test_pipeline_runs_in_memory_and_saves_only_the_kept_outputs(cli, tmp_path, monkeypatch):
-    from cardiomesh_cli import topology
+    from cardiomesh_cli.kernels import topology
     from cardiomesh_cli.io import read_mesh, vtkio
 
     calls = []
@@ -259,7 +259,7 @@ def test_run_list_and_unknown_name(cli, tmp_path):
 
 
 def _areas(mesh):
-    from cardiomesh_cli import topology
+    from cardiomesh_cli.kernels import topology
 
     s = mesh if not hasattr(mesh, "face_tags") else mesh.boundary_surface()
     a = topology.triangle_areas(s.points, s.triangles)
@@ -268,8 +268,8 @@ def _areas(mesh):
 
 def _ring_length(path, between):
     from cardiomesh_cli.io import read_mesh
-    from cardiomesh_cli.rings import extract_rings
-    from cardiomesh_cli.topology import triangle_areas  # noqa: F401
+    from cardiomesh_cli.kernels.rings import extract_rings
+    from cardiomesh_cli.kernels.topology import triangle_areas  # noqa: F401
 
     s = read_mesh(path)
     t1, t2 = between
@@ -328,7 +328,7 @@ def test_paper_biventricular_tagging_and_sizing(cli, tmp_path):
     # the volume mesh: one volume tag, conforming, nothing inverted, wall volume kept
     assert set(map(int, tets.volume_tags)) == {100}
     assert failures(tets, ["no_inverted", "conforming", "tagged"]) == []
-    from cardiomesh_cli.topology import tet_volumes
+    from cardiomesh_cli.kernels.topology import tet_volumes
 
     assert tet_volumes(tets.points, tets.cells).sum() == pytest.approx(59712, rel=0.01)
     assert failures(surf, ["closed", "manifold", "no_self_intersections"]) == []
@@ -338,7 +338,7 @@ def test_paper_two_chambers_mesh_connection(cli, tmp_path):
     """Section 2.4.1 / Fig. 11: two chambers joined at their annuli — conforming, three
     volume tags, every original surface tag kept, one wall per ring pair."""
     from cardiomesh_cli.io import read_mesh
-    from cardiomesh_cli.topology import tet_boundary_faces, tet_volumes
+    from cardiomesh_cli.kernels.topology import tet_boundary_faces, tet_volumes
     from cardiomesh_cli.validate import failures
 
     out = tmp_path / "two"
@@ -373,7 +373,7 @@ def test_paper_two_chambers_mesh_connection(cli, tmp_path):
     # Fig. 11 (right): the fluid mesh of the inner surfaces 6, 16, 19 — closed without
     # caps (both chambers are cups), conforming with the muscle: its boundary triangles
     # are the muscle's inner boundary triangles, vertex coordinates bit-identical
-    from cardiomesh_cli import topology
+    from cardiomesh_cli.kernels import topology
 
     cav = read_mesh(out / "cavity.vtp")
     assert failures(cav, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
@@ -399,7 +399,7 @@ def test_paper_two_chambers_mesh_connection(cli, tmp_path):
         abs(topology.signed_volume(cav.points, cav.triangles)), rel=1e-9)
     # fluid and muscle touch only on that wall: every fluid vertex is a wall's thickness
     # away from the muscle's outer surfaces
-    from cardiomesh_cli.distance import point_surface_distance
+    from cardiomesh_cli.kernels.distance import point_surface_distance
 
     outer_wall = m.boundary_surface()
     outer_wall = outer_wall.select_cells(np.isin(outer_wall.tags, [7, 17, 18]))  # epicardia, outer wall
@@ -414,10 +414,11 @@ def test_paper_left_heart_fluid(cli, tmp_path):
     the mitral part of the LV's single orifice), band remeshed, LV and AR told apart by
     connectivity, the mitral orifice reopened by an exact signed-distance clip, the atrium
     connected to the new ring, the aortic outlet capped, bands remeshed, fluid mesh."""
-    from cardiomesh_cli import quality, samples, topology
-    from cardiomesh_cli.distance import point_surface_distance
+    from cardiomesh_cli.kernels import quality, topology
+    from cardiomesh_cli import samples
+    from cardiomesh_cli.kernels.distance import point_surface_distance
     from cardiomesh_cli.io import read_mesh
-    from cardiomesh_cli.rings import extract_rings
+    from cardiomesh_cli.kernels.rings import extract_rings
     from cardiomesh_cli.validate import failures
 
     out = tmp_path / "lh"
@@ -528,7 +529,7 @@ steps:
 def test_paper_single_chamber_muscle_mesh(cli, tmp_path):
     """Section 3.1: epi − endo by boolean-connection → thickness → thickening → size
     from thickness → remesh → tetmesh → tethex, every stage validated."""
-    from cardiomesh_cli import quality, topology
+    from cardiomesh_cli.kernels import quality, topology
     from cardiomesh_cli.io import read_mesh
     from cardiomesh_cli.validate import failures
 

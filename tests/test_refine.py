@@ -7,10 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cardiomesh_cli import topology
+from cardiomesh_cli.kernels import topology
 from cardiomesh_cli.cli import main
 from cardiomesh_cli.io import read_mesh, write_mesh
-from cardiomesh_cli.volume import element_sizes, refine_mesh, refinement_size, tet_mesh_problems, tetmesh, unique_rows
+from cardiomesh_cli.algorithms.mesh_refinement import element_sizes, refine_mesh, refinement_size
+from cardiomesh_cli.validate import tet_mesh_problems
+from cardiomesh_cli.algorithms.tetrahedral_meshing import tetmesh
+from cardiomesh_cli.kernels.cells import unique_rows
 
 from conftest import DATA  # noqa: E402  (the session's generated sample data)
 P0 = np.array([9.0, 10.0, 0.0])  # a point inside the LV wall

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from cardiomesh_cli.registration import apply_transform, register
+from cardiomesh_cli.kernels.registration import apply_transform, register
 
 
 def _ring(n=60):

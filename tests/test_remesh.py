@@ -5,10 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cardiomesh_cli import quality, topology
+from cardiomesh_cli.kernels import quality, topology
 from cardiomesh_cli.io import read_mesh, write_mesh
-from cardiomesh_cli.remesh import remesh_surface
-from cardiomesh_cli.rings import extract_rings
+from cardiomesh_cli.algorithms.remeshing import remesh_surface
+from cardiomesh_cli.kernels.rings import extract_rings
 from cardiomesh_cli.validate import failures
 
 from conftest import DATA  # noqa: E402  (the session's generated sample data)
@@ -47,7 +47,7 @@ def test_constant_size_closed_wall(wall):
 
 def test_tag_border_stays_on_the_input_border(wall):
     out = remesh_surface(wall, 0.8, hausdorff=0.05)
-    from cardiomesh_cli.distance import point_polyline_distance
+    from cardiomesh_cli.kernels.distance import point_polyline_distance
 
     def border(s, a, b):
         info = topology.edge_info(s.triangles)
@@ -148,7 +148,7 @@ def test_cli_size_array(tmp_path):
 def test_required_gradation_reaches_mmg_on_every_path(monkeypatch, wall, how):
     """``required_gradation`` (MMG's hgradreq) is passed to MMG whether the whole
     surface, some tags or a region of triangles is remeshed."""
-    from cardiomesh_cli import remesh
+    from cardiomesh_cli.algorithms import remeshing as remesh
 
     seen = []
     orig = remesh.mmgs_remesh

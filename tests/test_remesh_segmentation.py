@@ -9,10 +9,9 @@ import numpy as np
 import pytest
 
 import seglike
-from cardiomesh_cli import quality, topology
+from cardiomesh_cli.kernels import quality, topology
 from cardiomesh_cli.mesh import Surface
-from cardiomesh_cli.remesh import (STAIRCASE_SIGN_CHANGE_FRACTION, crease_edges, remesh_surface,
-                                   staircase_fraction)
+from cardiomesh_cli.algorithms.remeshing import (STAIRCASE_SIGN_CHANGE_FRACTION, crease_edges, remesh_surface, staircase_fraction)
 
 
 @pytest.fixture(scope="module")

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import seglike
-from cardiomesh_cli import topology
-from cardiomesh_cli.repair import repair_surface
+from cardiomesh_cli.kernels import topology
+from cardiomesh_cli.algorithms.repair import repair_surface
 from cardiomesh_cli.validate import DEFAULT_CHECK, failures
 
 
@@ -76,7 +76,7 @@ def test_fold_is_filled_with_the_tag_of_its_surroundings(clean):
 
 
 def test_touching_chambers_are_separated():
-    from cardiomesh_cli.repair import manifold_patches
+    from cardiomesh_cli.algorithms.repair import manifold_patches
 
     bad = seglike.touching_chambers()
     # one piece by vertices, two by edges: the chambers share a (non-manifold) vertex

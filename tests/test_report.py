@@ -74,7 +74,7 @@ def test_pictures_by_tag_size_field_and_clip_are_embedded_and_not_blank(report):
 
 
 def test_tag_table_areas_and_volumes(report):
-    from cardiomesh_cli import topology
+    from cardiomesh_cli.kernels import topology
 
     html, s, vol = report
     areas = topology.triangle_areas(s.points, s.triangles)
@@ -91,7 +91,7 @@ def test_tag_table_areas_and_volumes(report):
 
 
 def test_quality_checks_and_provenance(report):
-    from cardiomesh_cli.quality import triangle_quality
+    from cardiomesh_cli.kernels.quality import triangle_quality
 
     html, s, _ = report
     qmin = float(re.search(r"triangle quality[^<]*</td><td>([\d.e+-]+)</td>", html).group(1))

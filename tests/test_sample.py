@@ -12,11 +12,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cardiomesh_cli import samples, topology
+from cardiomesh_cli import samples
+from cardiomesh_cli.kernels import topology
 from cardiomesh_cli.errors import InputError
-from cardiomesh_cli.intersect import surfaces_intersect
-from cardiomesh_cli.quality import triangle_quality
-from cardiomesh_cli.rings import extract_rings
+from cardiomesh_cli.kernels.intersect import surfaces_intersect
+from cardiomesh_cli.kernels.quality import triangle_quality
+from cardiomesh_cli.kernels.rings import extract_rings
 from cardiomesh_cli.validate import failures
 
 from conftest import DATA  # noqa: E402  (the session's generated sample data)
@@ -362,7 +363,7 @@ def test_lv_endo_open_is_the_walls_endocardium():
 
 @pytest.mark.parametrize("name", sorted(VOLUMES))
 def test_volume_samples_are_tagged_conforming_tet_meshes(name):
-    from cardiomesh_cli.volume import tet_mesh_problems
+    from cardiomesh_cli.validate import tet_mesh_problems
 
     m = default(name)
     vtags, ftags = VOLUMES[name]

@@ -10,9 +10,10 @@ import functools
 import numpy as np
 import pytest
 
-from cardiomesh_cli import samples, topology
+from cardiomesh_cli import samples
+from cardiomesh_cli.kernels import topology
 from cardiomesh_cli.errors import InputError
-from cardiomesh_cli.rings import extract_rings
+from cardiomesh_cli.kernels.rings import extract_rings
 from cardiomesh_cli.samples import segmentation as seg
 from cardiomesh_cli.validate import (ALL_REQUIREMENTS, coincident_vertex_groups, failures, failures_each,
                                      self_intersections)

@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cardiomesh_cli.errors import InputError
-from cardiomesh_cli.fields import SizeTerm, parse_size_term, size_combine, size_from_array, smooth_point_field
+from cardiomesh_cli.algorithms.surface_mesh_size import SizeTerm, combine_sizes, parse_size_term, size_from_array
+from cardiomesh_cli.kernels.point_fields import smooth_point_field
 from cardiomesh_cli.mesh import Surface
 
 
@@ -69,7 +70,7 @@ def test_eq13_combination_is_pointwise_minimum():
     f1, f2, f3 = rng.uniform(0.1, 5, (3, 500))
     terms = [parse_size_term("f1:alpha=0.3,beta=-0.5,min=0.3,max=2"), parse_size_term("f2:alpha=0.5"),
              parse_size_term("f3:gamma=0.2,max=1.5")]
-    h, which = size_combine([f1, f2, f3], terms)
+    h, which = combine_sizes([f1, f2, f3], terms)
     parts = np.vstack([size_from_array(f, t) for f, t in zip((f1, f2, f3), terms)])
     assert np.array_equal(h, parts.min(0))
     assert np.array_equal(parts[which, np.arange(500)], h)
@@ -197,7 +198,7 @@ def test_cli_bad_input_exit_2_one_line(cli, surf_file, tmp_path, args, message):
 
 
 def test_wrong_length_and_non_numeric_arrays_rejected():
-    from cardiomesh_plugins.size import size_array, size_combine as combine_fn
+    from cardiomesh_cli.algorithms.surface_mesh_size import size_array, size_combine as combine_fn
 
     s = _sphere(2)
     s.point_data["short"] = np.ones(s.n_points - 3)

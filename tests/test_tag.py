@@ -8,13 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cardiomesh_cli import topology
+from cardiomesh_cli.kernels import topology
 from cardiomesh_cli.errors import InputError
 from cardiomesh_cli.io import read_mesh, write_mesh
 from cardiomesh_cli.mesh import Surface
-from cardiomesh_cli.quality import triangle_quality
-from cardiomesh_cli.tagging import (clip_array, connectivity, constant, draw_region, harmonic_array, simple_array,
-                                    tag_border_curves)
+from cardiomesh_cli.kernels.quality import triangle_quality
+from cardiomesh_cli.algorithms.surface_tagger import (clip_array, connectivity, constant, draw_region, harmonic_array, simple_array, tag_border_curves)
 
 from conftest import DATA  # noqa: E402  (the session's generated sample data)
 
@@ -143,7 +142,7 @@ def test_harmonic_array_conditions(nsub, sigma):
 
 
 def test_harmonic_array_correction_prevents_collapse():
-    from cardiomesh_cli import tagging
+    from cardiomesh_cli.algorithms import surface_tagger as tagging
 
     s = sphere(3)
     f = s.points[:, 0] + 0.3 * np.sin(s.points[:, 1])
@@ -162,7 +161,7 @@ def test_harmonic_array_correction_prevents_collapse():
 def test_harmonic_array_on_sample_with_exclusion():
     s = read_mesh(DATA / "biv_wall.vtp")
     ring = tag_border_curves(s, 2, 3)[0]
-    from cardiomesh_cli.distance import point_ring_distance
+    from cardiomesh_cli.kernels.distance import point_ring_distance
 
     d, _ = point_ring_distance(s.points, ring.points)
     out, info = harmonic_array(s, d, 10.0, inside_tag=9, exclude=[2], store_as="d")
@@ -241,7 +240,7 @@ def test_bad_arrays_rejected():
 def test_cli_rings_distance_clip(tmp_path):
     rings = tmp_path / "rings.vtp"
     assert run("rings", DATA / "lv_ellipsoid_endo_open.vtp", "-o", rings) == 0
-    from cardiomesh_cli.distance import read_polylines
+    from cardiomesh_cli.kernels.polylines import read_polylines
 
     pts, segs, cd = read_polylines(rings)
     assert len(segs) == 20 and np.allclose(pts[:, 0], -6.0) and cd["label"].tolist() == ["R1"] * 20
@@ -318,7 +317,8 @@ def test_section_3_2_biventricular_tagging(tmp_path):
     """Rings from the original tag borders -> distance -> clip-array at 1 mm ->
     connectivity: LV endocardium, RV endocardium, epicardium and base, matching
     the original tags except within σ of the borders."""
-    from cardiomesh_cli.distance import point_surface_distance, read_polylines
+    from cardiomesh_cli.kernels.distance import point_surface_distance
+    from cardiomesh_cli.kernels.polylines import read_polylines
 
     orig = read_mesh(DATA / "biv_wall.vtp")
     bare = orig.copy()
@@ -339,7 +339,7 @@ def test_section_3_2_biventricular_tagging(tmp_path):
     cen = out.points[out.triangles].mean(1)
     _, _, face = point_surface_distance(cen, orig.points, orig.triangles)
     otag = orig.tags[face]
-    from cardiomesh_cli.distance import point_polyline_distance
+    from cardiomesh_cli.kernels.distance import point_polyline_distance
 
     dc, _ = point_polyline_distance(cen, pts, segs)
     area = topology.triangle_areas(out.points, out.triangles)
@@ -402,7 +402,7 @@ def test_cli_harmonic_array_distance_to_ring(tmp_path):
     h = read_mesh(out)
     assert h.n_points == s.n_points and np.array_equal(h.triangles, s.triangles)
     bv = border_vertices(h, 9)
-    from cardiomesh_cli.distance import point_ring_distance
+    from cardiomesh_cli.kernels.distance import point_ring_distance
 
     d0, _ = point_ring_distance(s.points, s.points[topology.boundary_loops(s.triangles)[0]])
     val, _ = pl_value(h.points[bv], s, d0)
@@ -434,7 +434,7 @@ def test_harmonic_array_keeps_points_on_their_own_sheet():
 def test_cli_harmonic_array_refuses_collapse(tmp_path):
     """σ finer than the mesh (a 2 mm band on 3 mm triangles): refused, nothing written."""
     s = read_mesh(DATA / "biv_wall.vtp")
-    from cardiomesh_cli.distance import point_polyline_distance, ring_segments
+    from cardiomesh_cli.kernels.distance import point_polyline_distance, ring_segments
 
     curves = [c for t in (1, 3, 4) for c in tag_border_curves(s, 2, t)]
     pts = np.vstack([c.points for c in curves])

@@ -8,13 +8,15 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from cardiomesh_cli import topology
+from cardiomesh_cli.kernels import topology
 from cardiomesh_cli.cli import main
 from cardiomesh_cli.io import read_mesh
 from cardiomesh_cli.mesh import VolumeMesh
-from cardiomesh_cli.quality import hex_scaled_jacobian
-from cardiomesh_cli.volume import (hex_faces, hex_mesh_problems, hex_topology, hex_topology_problems, hex_volumes,
-                                   tethex, unique_rows)
+from cardiomesh_cli.kernels.quality import hex_scaled_jacobian
+from cardiomesh_cli.kernels.cells import hex_faces, hex_volumes, unique_rows
+from cardiomesh_cli.validate import hex_mesh_problems
+from cardiomesh_cli.algorithms.tet_hex.passes import hex_topology, hex_topology_problems
+from cardiomesh_cli.algorithms.tet_hex import tethex
 
 from conftest import DATA  # noqa: E402  (the session's generated sample data)
 UNIT = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
@@ -171,7 +173,7 @@ def canon(x):
 def test_carried_topology_matches_the_one_pass_split_and_checks_exactly():
     """Two RBS passes with carried edge/face ids = the one-pass template split
     (hexsplit), and the carried O(n) check is exact."""
-    from cardiomesh_cli.hexsplit import split
+    from cardiomesh_cli.algorithms.tet_hex.template import split
 
     m = sub_mesh(read_mesh(DATA / "lv_ellipsoid_wall.mesh"), 600)
     a = split(m, 2)
@@ -233,7 +235,7 @@ def test_keyed_hex_conformity_check_agrees_with_the_row_sort(monkeypatch):
     """hex_mesh_problems by packed face keys = by sorting rows, on a good mesh, with
     duplicated hexahedra, a quad that is no hex face, and two different faces that
     share their three smallest vertices (the keyed path defers to the exact sort)."""
-    from cardiomesh_cli import volume
+    from cardiomesh_cli import validate
 
     h = tethex(sub_mesh(read_mesh(DATA / "lv_ellipsoid_wall.mesh"), 600), 0)
     cases = [h]
@@ -241,7 +243,7 @@ def test_keyed_hex_conformity_check_agrees_with_the_row_sort(monkeypatch):
     c = h.copy(); c.faces[0, 0] = c.faces[7, 2]; cases.append(c)
     c = h.copy(); c.cells = np.vstack([c.cells, c.cells[:5][:, [0, 1, 2, 3, 4, 5, 7, 6]]]); cases.append(c)
     fast = [hex_mesh_problems(c) for c in cases]
-    assert volume._hex_mesh_problems_keyed(cases[3]) is None
-    monkeypatch.setattr(volume, "_keys_fit", lambda n: False)
+    assert validate._hex_mesh_problems_keyed(cases[3]) is None
+    monkeypatch.setattr(validate, "keys_fit", lambda n: False)
     assert fast == [hex_mesh_problems(c) for c in cases]
     assert fast[0] == [] and all(fast[1:])

@@ -8,12 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cardiomesh_cli import topology
+from cardiomesh_cli.kernels import topology
 from cardiomesh_cli.cli import main
 from cardiomesh_cli.io import read_mesh
 from cardiomesh_cli.mesh import Surface
-from cardiomesh_cli.quality import tet_quality
-from cardiomesh_cli.volume import compare_tag_areas, tet_mesh_problems, tetmesh, unique_rows
+from cardiomesh_cli.kernels.quality import tet_quality
+from cardiomesh_cli.algorithms.tetrahedral_meshing import compare_tag_areas, tetmesh
+from cardiomesh_cli.validate import tet_mesh_problems
+from cardiomesh_cli.kernels.cells import unique_rows
 
 from conftest import DATA  # noqa: E402  (the session's generated sample data)
 
@@ -157,7 +159,8 @@ def test_packed_key_checks_agree_with_the_row_sort_checks(monkeypatch):
     """The int64-key fast paths of the output checks (surface kept, conformity,
     hanging nodes, orphan faces) report exactly what the row-sorting paths report,
     on a good mesh and on broken ones."""
-    from cardiomesh_cli import volume
+    from cardiomesh_cli import validate
+    from cardiomesh_cli.algorithms import tetrahedral_meshing as volume
     from cardiomesh_cli.errors import MeshError
 
     m = read_mesh(DATA / "lv_ellipsoid_wall.mesh")
@@ -184,7 +187,8 @@ def test_packed_key_checks_agree_with_the_row_sort_checks(monkeypatch):
         return out
 
     fast = run()
-    monkeypatch.setattr(volume, "_keys_fit", lambda n: False)
+    monkeypatch.setattr(volume, "keys_fit", lambda n: False)
+    monkeypatch.setattr(validate, "keys_fit", lambda n: False)
     slow = run()
     assert fast == slow
     assert fast[0] == ([], None) and all(p or k for p, k in fast[1:])
@@ -205,7 +209,7 @@ def test_size_array_the_surface_realises_uses_hxt_interpolation_with_the_same_re
     surface kept bit-exactly, the same tags, deterministic with one thread; a size array
     the surface does not realise still goes through the background view."""
     from cardiomesh_cli.samples import generate
-    from cardiomesh_cli.volume import conforming_tetmesh, surface_realises_sizes
+    from cardiomesh_cli.algorithms.tetrahedral_meshing import conforming_tetmesh, surface_realises_sizes
 
     s = generate("lv-wall", size=1.5)
     h = _mean_edge_length_at_vertices(s)

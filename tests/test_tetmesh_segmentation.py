@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 import seglike
-from cardiomesh_cli import topology
-from cardiomesh_cli.volume import compare_tag_areas, tet_mesh_problems, tetmesh
+from cardiomesh_cli.kernels import topology
+from cardiomesh_cli.algorithms.tetrahedral_meshing import compare_tag_areas, tetmesh
+from cardiomesh_cli.validate import tet_mesh_problems
 
 
 @pytest.mark.parametrize("defect", ["fold", "fin", "coincident_vertices"])
@@ -50,7 +51,7 @@ def test_cli_warns_about_slivers_before_conforming_meshing(tmp_path, cli):
 
     from cardiomesh_cli.io import write_mesh
     from cardiomesh_cli.mesh import Surface
-    from cardiomesh_cli.quality import triangle_quality
+    from cardiomesh_cli.kernels.quality import triangle_quality
 
     P, F = icosphere(10.0, 1)
     a, b = int(F[0, 0]), int(F[0, 1])

@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cardiomesh_cli.fields import surface_thickness, thicken_points, thickness_from_distances
+from cardiomesh_cli.algorithms.surface_thickness import thickness_field, thickness_from_distances
+from cardiomesh_cli.algorithms.surface_thickening import thicken_points
 from cardiomesh_cli.mesh import Surface
 
 from conftest import DATA  # noqa: E402  (the session's generated sample data)
@@ -70,7 +71,7 @@ def test_eq10_eq11_formulas():
 
 def test_concentric_spheres_thickness_2_everywhere(cli, tmp_path):
     s = shell(nsub=4)
-    res = surface_thickness(s.points, s.triangles, s.tags, [INNER], [OUTER])
+    res = thickness_field(s.points, s.triangles, s.tags, [INNER], [OUTER])
     assert res.tagged.all() and not res.extended.any()
     assert np.all(np.abs(res.thickness - 2.0) <= 0.02 * 2.0)
     out = tmp_path / "t.vtp"
@@ -84,7 +85,7 @@ def test_concentric_spheres_thickness_2_everywhere(cli, tmp_path):
 
 def test_biventricular_septum_is_lv_rv_distance(biv):
     lv, rv, epi = 3, 4, 1
-    res = surface_thickness(biv.points, biv.triangles, biv.tags, [lv], [epi], [rv])
+    res = thickness_field(biv.points, biv.triangles, biv.tags, [lv], [epi], [rv])
     tau = res.thickness
     on_lv, on_rv, on_epi = _on(biv, lv), _on(biv, rv), _on(biv, epi)
     P = biv.points
@@ -102,14 +103,14 @@ def test_biventricular_septum_is_lv_rv_distance(biv):
     q = P[on_epi]
     assert np.allclose(tau[on_epi], np.minimum(_ref_distance(q, biv, lv), _ref_distance(q, biv, rv)), atol=1e-9)
     # eq. (10) with both cavities as one internal wall would give the septum the (larger) epicardial distance
-    one = surface_thickness(biv.points, biv.triangles, biv.tags, [lv, rv], [epi]).thickness
+    one = thickness_field(biv.points, biv.triangles, biv.tags, [lv, rv], [epi]).thickness
     assert (one[on_lv][septum] > tau[on_lv][septum] + 1.0).mean() > 0.5
 
 
 def test_base_projection_and_harmonic(biv):
     base = 2
-    pr = surface_thickness(biv.points, biv.triangles, biv.tags, [3], [1], [4], extend="project")
-    hm = surface_thickness(biv.points, biv.triangles, biv.tags, [3], [1], [4], extend="harmonic")
+    pr = thickness_field(biv.points, biv.triangles, biv.tags, [3], [1], [4], extend="project")
+    hm = thickness_field(biv.points, biv.triangles, biv.tags, [3], [1], [4], extend="harmonic")
     rest = pr.extended
     on_base = _on(biv, base)
     assert rest.sum() > 20 and np.all(on_base[rest])
@@ -160,7 +161,7 @@ def test_open_surface_needs_both_walls(cli, tmp_path):
 # ----------------------------------------------------------------- thickening
 
 def _recompute(s):
-    return lambda P: surface_thickness(P, s.triangles, s.tags, [INNER], [OUTER]).thickness
+    return lambda P: thickness_field(P, s.triangles, s.tags, [INNER], [OUTER]).thickness
 
 
 def test_thickening_thin_side_of_a_sphere_pair():
@@ -199,7 +200,7 @@ def test_iterating_meets_the_target_where_one_warp_does_not():
     from cardiomesh_cli.io import read_mesh
 
     lv = read_mesh(DATA / "lv_ellipsoid_wall.vtp")
-    rec = lambda P: surface_thickness(P, lv.triangles, lv.tags, [6], [7]).thickness  # noqa: E731
+    rec = lambda P: thickness_field(P, lv.triangles, lv.tags, [6], [7]).thickness  # noqa: E731
     tau = rec(lv.points)
     sigma = 5.0
     one = rec(thicken_points(lv.points, lv.triangles, tau, sigma).points)
@@ -234,20 +235,20 @@ def test_cli_thicken(cli, tmp_path, biv):
     assert r.code == 2 and "--internal" in r.err and not bad.exists()
     # a result that would self-intersect (σ far above the RV wall: the RV cavity folds) is not written
     b = biv.copy()
-    b.point_data["thickness"] = surface_thickness(b.points, b.triangles, b.tags, [3], [1], [4]).thickness
+    b.point_data["thickness"] = thickness_field(b.points, b.triangles, b.tags, [3], [1], [4]).thickness
     r = cli("thicken", _write(b, tmp_path / "biv.vtp"), "--min", "6", "-o", bad)
     assert r.code == 2 and "self-intersecting" in r.err and not bad.exists()
 
 
 def test_biventricular_thickening_never_thinner(biv):
-    rec = lambda P: surface_thickness(P, biv.triangles, biv.tags, [3], [1], [4]).thickness  # noqa: E731
+    rec = lambda P: thickness_field(P, biv.triangles, biv.tags, [3], [1], [4]).thickness  # noqa: E731
     tau = rec(biv.points)
     sigma = 4.0
     res = thicken_points(biv.points, biv.triangles, tau, sigma, iterations=6, recompute=rec)
     new = rec(res.points)
     from cardiomesh_cli.validate import failures
 
-    from cardiomesh_cli.fields import outward_check
+    from cardiomesh_cli.algorithms.surface_thickening import outward_check
 
     assert failures(Surface(res.points, biv.triangles), ["no_self_intersections"]) == []
     assert outward_check(res.points, biv.triangles) == []
@@ -258,7 +259,7 @@ def test_biventricular_thickening_never_thinner(biv):
 
 
 def test_outward_check_handles_nested_components():
-    from cardiomesh_cli.fields import outward_check
+    from cardiomesh_cli.algorithms.surface_thickening import outward_check
 
     s = shell(nsub=3)
     assert outward_check(s.points, s.triangles) == []          # inner sphere has negative volume: correct
@@ -279,7 +280,7 @@ def test_cli_thickness_harmonic_and_thicken_exclude(cli, tmp_path, biv):
             "--extend", "harmonic", "--name", "tau", "-o", out)
     assert r.code == 0, r.err
     t = read_mesh(out)
-    ref = surface_thickness(biv.points, biv.triangles, biv.tags, [3], [1], [4], extend="harmonic").thickness
+    ref = thickness_field(biv.points, biv.triangles, biv.tags, [3], [1], [4], extend="harmonic").thickness
     assert np.allclose(t.point_data["tau"], ref) and np.all(t.point_data["tau"] > 0)
     # thicken with the epicardium excluded and α = 2 (the paper's septum recipe): epicardium untouched
     out2 = tmp_path / "k.vtp"
@@ -299,15 +300,15 @@ def test_cli_thickness_harmonic_and_thicken_exclude(cli, tmp_path, biv):
 def test_forked_distance_split_gives_identical_thickness(biv, monkeypatch):
     """The distance queries split over forked workers (shared mapping) give the
     one-process values bit for bit."""
-    from cardiomesh_cli import fields
+    from cardiomesh_cli.algorithms import surface_thickness as fields
 
     lv, rv, epi = 3, 4, 1
     monkeypatch.setenv("CARDIOMESH_THREADS", "1")
-    one = surface_thickness(biv.points, biv.triangles, biv.tags, [lv], [epi], [rv]).thickness
+    one = thickness_field(biv.points, biv.triangles, biv.tags, [lv], [epi], [rv]).thickness
     monkeypatch.setenv("CARDIOMESH_THREADS", "3")
     monkeypatch.setattr(fields, "THICKNESS_PARALLEL_MIN", 0)
-    split = surface_thickness(biv.points, biv.triangles, biv.tags, [lv], [epi], [rv]).thickness
-    from cardiomesh_cli import distance
+    split = thickness_field(biv.points, biv.triangles, biv.tags, [lv], [epi], [rv]).thickness
+    from cardiomesh_cli.kernels import parallel as distance
 
     assert distance.LAST_FAILED_SHARES == 0              # the children computed their shares
     assert np.array_equal(one, split)

@@ -49,7 +49,7 @@ def test_composed_transform_is_the_affine_map_and_keeps_orientation(axis, deg, c
     """Invariant: points map by scale -> rotation about the centre -> translation;
     lengths scale by |s|, the surface stays outward even through a mirror, vector
     arrays turn with the mesh (and keep unit length)."""
-    from cardiomesh_cli import topology
+    from cardiomesh_cli.kernels import topology
     from cardiomesh_plugins.transform import transform_mesh
 
     s = _sphere()
@@ -73,7 +73,7 @@ def test_composed_transform_is_the_affine_map_and_keeps_orientation(axis, deg, c
 
 
 def test_align_ring_puts_the_ring_on_the_target_rigidly():
-    from cardiomesh_cli.rings import extract_rings, select_ring
+    from cardiomesh_cli.kernels.rings import extract_rings, select_ring
     from cardiomesh_plugins.transform import transform_mesh
 
     t = _tube()
@@ -95,7 +95,7 @@ def test_align_ring_puts_the_ring_on_the_target_rigidly():
 
 def test_mirrored_volume_mesh_stays_positive(tmp_path):
     from cardiomesh_cli.validate import failures
-    from cardiomesh_cli.volume import tetmesh
+    from cardiomesh_cli.algorithms.tetrahedral_meshing import tetmesh
     from cardiomesh_plugins.transform import transform_mesh
 
     m, _, _ = tetmesh(_sphere(), 2.0, None, "conforming", 3)
@@ -136,8 +136,8 @@ def test_cli_transform_and_its_errors(cli, tmp_path):
 
 
 def test_cap_closes_the_tube_reusing_its_rings():
-    from cardiomesh_cli import topology
-    from cardiomesh_cli.rings import extract_rings
+    from cardiomesh_cli.kernels import topology
+    from cardiomesh_cli.kernels.rings import extract_rings
     from cardiomesh_cli.validate import failures
     from cardiomesh_plugins.cap import cap_rings
 
@@ -162,7 +162,7 @@ def test_cap_closes_the_tube_reusing_its_rings():
 
 def test_cli_cap_one_ring_and_errors(cli, tmp_path):
     from cardiomesh_cli.io import read_mesh, write_mesh
-    from cardiomesh_cli.rings import extract_rings
+    from cardiomesh_cli.kernels.rings import extract_rings
 
     src = tmp_path / "tube.vtp"
     write_mesh(_tube(), src)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from cardiomesh_cli import topology
-from cardiomesh_cli.intersect import self_intersecting_pairs, surfaces_intersect
+from cardiomesh_cli.kernels import topology
+from cardiomesh_cli.kernels.intersect import self_intersecting_pairs, surfaces_intersect
 from cardiomesh_cli.mesh import Surface
 from cardiomesh_cli.validate import DEFAULT_CHECK, failures
 from conftest import icosphere
@@ -135,7 +135,7 @@ def test_outward_is_nesting_aware():
 def test_grid_broad_phase_finds_every_overlapping_pair_once(seed, n, spread):
     """The grid broad phase = brute force over all pairs: boxes overlap, no shared vertex
     (each pair kept in one cell only: the one holding its overlap box's lower corner)."""
-    from cardiomesh_cli.intersect import _cell_size, _grid_candidates
+    from cardiomesh_cli.kernels.intersect import _cell_size, _grid_candidates
 
     rng = np.random.default_rng(seed)
     P = rng.random((3 * n, 3)) * np.array([10.0, 10.0, 2.0])
@@ -201,7 +201,7 @@ def test_plane_separation_prefilter_keeps_every_hit(seed, gap):
     """The plane-separation early reject never drops a pair the exact segment–triangle
     test reports, on random triangle soups and on pairs touching across a small gap
     (one triangle shifted off the other's plane by gap × its size, either way)."""
-    from cardiomesh_cli.intersect import _pairs_intersect, _plane_data, _plane_separated, intersecting_pairs
+    from cardiomesh_cli.kernels.intersect import _pairs_intersect, _plane_data, _plane_separated, intersecting_pairs
 
     rng = np.random.default_rng(seed)
     soup = rng.uniform(0, 1, (40, 3, 3))
@@ -227,7 +227,7 @@ def test_self_intersection_split_over_workers_equals_serial(monkeypatch):
     """The test split over forked workers (cell ranges) reports the same sorted pairs
     as in one process, also when a worker has more crossings than it may report
     (its cell range is then tested again in the parent)."""
-    from cardiomesh_cli import intersect
+    from cardiomesh_cli.kernels import intersect
 
     p, f = icosphere(1.0, 3)
     q = p + [0.9, 0.2, 0.1]
@@ -242,9 +242,9 @@ def test_self_intersection_split_over_workers_equals_serial(monkeypatch):
         assert len(intersect._cell_shares(intersect._grid_entries(
             P[T].min(1), P[T].max(1), intersect._cell_size(P, T), P.min(0))["sizes"], int(workers))) == int(workers)
         assert np.array_equal(self_intersecting_pairs(P, T), serial)
-        from cardiomesh_cli import distance
+        from cardiomesh_cli.kernels import parallel
 
-        assert distance.LAST_FAILED_SHARES == 0          # the forked workers ran
+        assert parallel.LAST_FAILED_SHARES == 0          # the forked workers ran
 
 
 @settings(max_examples=40, deadline=None)
@@ -289,7 +289,7 @@ def test_duplicate_cells_and_edge_lengths_packed_keys_match_row_unique():
     the same duplicate ids (first occurrence kept) and the same unique edge lengths."""
     import numpy as np
 
-    from cardiomesh_cli.quality import edge_lengths
+    from cardiomesh_cli.kernels.quality import edge_lengths
     from cardiomesh_cli.validate import duplicate_cells
 
     rng = np.random.default_rng(3)
@@ -314,7 +314,7 @@ def test_volume_checks_share_one_face_sort_and_see_changed_cells():
 
     from cardiomesh_cli.mesh import VolumeMesh
     from cardiomesh_cli.validate import tet_face_counts, volume_failures
-    from cardiomesh_cli.volume import tet_face_groups
+    from cardiomesh_cli.kernels.cells import tet_face_groups
 
     pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], float)
     m = VolumeMesh(pts, np.array([[0, 1, 2, 3], [1, 2, 3, 4]]), "tetra")

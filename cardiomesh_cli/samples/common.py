@@ -100,7 +100,7 @@ def _halfspace_box(occ, axis: int, value: float, keep_above: bool, big: float) -
 
 def _bad_faces(gmsh, threshold: float) -> list[int]:
     """Surface entities with a triangle of quality below ``threshold``."""
-    from ..quality import triangle_quality
+    from ..kernels.quality import triangle_quality
 
     node_tags, coords, _ = gmsh.model.mesh.getNodes()
     coords = np.asarray(coords, np.float64).reshape(-1, 3)
@@ -183,7 +183,7 @@ def _closest(p: np.ndarray, levels: dict[int, np.ndarray]) -> int:
 
 def _fan_closed_volume(points: np.ndarray, tris: np.ndarray) -> float:
     """Signed volume of the surface with every boundary loop closed by a fan."""
-    from .. import topology
+    from ..kernels import topology
 
     vol = topology.signed_volume(points, tris)
     for loop in topology.boundary_loops(tris):
@@ -200,7 +200,7 @@ def _orient(s: Surface, inward_components: Callable[[np.ndarray], bool] | None =
     or inward for the components ``inward_components(points_of_component)`` names."""
     import igl
 
-    from .. import topology
+    from ..kernels import topology
 
     ff, _ = igl.bfs_orient(np.ascontiguousarray(s.triangles, np.int64))
     tris = np.ascontiguousarray(ff, np.int64)
@@ -220,7 +220,7 @@ def _orient(s: Surface, inward_components: Callable[[np.ndarray], bool] | None =
 def _check(s: Surface, name: str, closed: bool, outward: bool = True, defects: tuple[str, ...] = ()) -> Surface:
     """Every default check (and ``closed`` where promised) except the ``defects``
     the sample carries on purpose; minimum triangle quality :data:`MIN_QUALITY`."""
-    from ..quality import triangle_quality
+    from ..kernels.quality import triangle_quality
     from ..validate import DEFAULT_CHECK, failures
 
     reqs = [r for r in DEFAULT_CHECK
@@ -229,7 +229,7 @@ def _check(s: Surface, name: str, closed: bool, outward: bool = True, defects: t
         reqs.append("closed")
     probs = failures(s, reqs)
     if not closed:
-        from .. import topology
+        from ..kernels import topology
 
         if not (topology.edge_info(s.triangles).counts == 1).any():
             probs.append("surface is closed but should be open")

@@ -321,10 +321,11 @@ def lv_endo_open(size: float = 2.5, r_endo_short: float = 8.0, r_endo_long: floa
 def _volume_sample(name: str, wall: Surface, size: float, volume_tag: int):
     """Conforming tetrahedra (gmsh, one thread: deterministic) of a closed sample
     wall: the wall's triangles and tags kept exactly on the boundary."""
-    from ..volume import ensure_volume_ok, tetmesh
+    from ..validate import ensure
+    from ..algorithms.tetrahedral_meshing import tetmesh
 
     m, _, _ = tetmesh(wall, size, None, "conforming", volume_tag, threads=1)
-    ensure_volume_ok(m)
+    ensure(m, ["conforming"])
     m.field_data["sample"] = name
     return m
 
@@ -476,7 +477,7 @@ def shell(size: float = 1.5, inner_radius: float = 10.0, outer_radius: float = 1
     pi, ti = cubed_sphere(inner_radius, size, (float(offset), 0.0, 0.0))
     s = Surface(np.vstack([po, pi]), np.vstack([to, ti[:, [0, 2, 1]] + len(po)]),
                 np.concatenate([np.full(len(to), SHELL_OUTER, np.int32), np.full(len(ti), SHELL_INNER, np.int32)]))
-    from .. import topology
+    from ..kernels import topology
 
     n, lab = topology.triangle_components(s.n_points, s.triangles)
     vols = topology.component_signed_volumes(s.points, s.triangles, lab, n)

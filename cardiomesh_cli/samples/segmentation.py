@@ -109,7 +109,7 @@ def _merge_grid_points(points: np.ndarray, tris: np.ndarray, origin: np.ndarray,
 
 def _outward(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
     """Flip the triangles of every component whose signed volume is negative."""
-    from .. import topology
+    from ..kernels import topology
 
     n, lab = topology.triangle_components(len(points), tris)
     vols = topology.component_signed_volumes(points, tris, lab, n)
@@ -126,7 +126,7 @@ def taubin(points: np.ndarray, tris: np.ndarray, passes: int) -> np.ndarray:
         return points.copy()
     from scipy.sparse import coo_matrix, diags
 
-    from .. import topology
+    from ..kernels import topology
 
     e = topology.edge_info(tris).edges
     n = len(points)
@@ -194,7 +194,7 @@ def _compact(points, tris, *rest):
 
 
 def _largest_component(points, tris):
-    from .. import topology
+    from ..kernels import topology
 
     n, lab = topology.triangle_components(len(points), tris)
     if n > 1:
@@ -248,7 +248,7 @@ def _triangulate_polygon(points: np.ndarray, loop: np.ndarray, normal: np.ndarra
 
 def _cut_and_cap(points, tris, planes, snap):
     """Cut by each (normal, offset, cap tag) plane and close each orifice by a planar cap."""
-    from .. import topology
+    from ..kernels import topology
 
     for normal, offset, cap_tag in planes:
         points, tris = _clip(points, tris, normal, offset, snap)
@@ -323,7 +323,7 @@ def _cavity(name, voxel, smoothing, semi_axis_x, semi_axis_y, semi_axis_z, islan
     p, t = _merge_grid_points(p, t, origin, voxel)
     p = taubin(p, t, smoothing)
     t = _outward(p, t)
-    from .. import topology
+    from ..kernels import topology
 
     n, lab = topology.triangle_components(len(p), t)
     a = topology.triangle_areas(p, t)
@@ -429,7 +429,7 @@ def _add_fold(s: Surface, voxel: float) -> Surface:
     """A self-intersecting fold: one wall vertex dragged 8 voxels sideways over the
     wall, to 0.4 voxel above it there.  The wall curves away along the way, so
     the dragged vertex's fan, folded over the triangles beside it, crosses them."""
-    from .. import topology
+    from ..kernels import topology
 
     p, t = s.points.copy(), s.triangles
     wall = np.unique(t[s.tags == CAVITY_WALL])
@@ -485,7 +485,7 @@ def seg_lv_defects(voxel: float = 1.0, smoothing: int = 10, defects: int = ALL_D
 def _add_fins(s: Surface, count: int, height: float) -> Surface:
     """``count`` fins: thin closed wedges (tetrahedra) that share one wall edge,
     which then has four triangles; they stand along the outward normal."""
-    from .. import topology
+    from ..kernels import topology
 
     p, t = s.points, s.triangles
     he = topology.halfedges(t)
@@ -517,7 +517,7 @@ def _add_fins(s: Surface, count: int, height: float) -> Surface:
 
 def _outward_block(points, tets_faces):
     """Orient each fin's four triangles outward (positive signed volume per fin)."""
-    from .. import topology
+    from ..kernels import topology
 
     out = tets_faces.copy()
     for k in range(0, len(out), 4):      # a few fins

@@ -258,12 +258,12 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
     del tp, lo, hi
     workers = 1
     if len(T) >= SI_PARALLEL_MIN:
-        from .distance import process_workers
+        from .parallel import process_workers
 
         workers = process_workers()
     if workers < 2:
         return _crossing_in_cells(P, T, E)
-    from .distance import forked_fill
+    from .parallel import forked_fill
 
     shares = _cell_shares(E["sizes"], workers)
     K = SI_SHARE_PAIRS

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import topology
-from .errors import InputError
-from .mesh import Surface
+from ..errors import InputError
+from ..mesh import Surface
 
 
 @dataclass
@@ -104,7 +104,7 @@ def select_ring(rings: list[Ring], selector: str | None, path=None, what: str = 
                          hint=f"--{what} LABEL or near:X,Y,Z; rings: {labels}")
     sel = selector.strip()
     if sel.lower().startswith("near:"):
-        from .options import parse_point
+        from ..values import parse_point
 
         p = np.array(parse_point(sel[5:], what))
         d = [float(np.linalg.norm(r.centroid - p)) for r in rings]

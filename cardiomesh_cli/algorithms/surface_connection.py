@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import Surface
+from ..mesh import Surface
 
 #: tags given to untagged inputs and to the band when none is asked for
 DEFAULT_TAG_1 = 1
@@ -173,7 +173,7 @@ def compact_unused(s: Surface) -> Surface:
 def ring_mean_distance(a: np.ndarray, b: np.ndarray) -> float:
     """Symmetric mean distance between two rings (mean of both one-sided means
     of vertex-to-polyline distances)."""
-    from .distance import point_ring_distance
+    from ..kernels.distance import point_ring_distance
 
     d1 = point_ring_distance(a, b)[0].mean()
     d2 = point_ring_distance(b, a)[0].mean()
@@ -184,8 +184,8 @@ def select_ring_pair(rings1: list, rings2: list, sel1: str | None, sel2: str | N
                      path1=None, path2=None, what1: str = "ring1", what2: str = "ring2"):
     """The two rings to connect: each by its selector (label, near:X,Y,Z, tag:T),
     and for ``auto``/None the ring (or pair) with the smallest mean distance."""
-    from .errors import InputError
-    from .rings import select_ring
+    from ..errors import InputError
+    from ..kernels.rings import select_ring
 
     if not rings1:
         raise InputError(f"no boundary ring (the surface is closed): nothing to connect for --{what1}", path1)
@@ -211,7 +211,7 @@ def select_ring_pair(rings1: list, rings2: list, sel1: str | None, sel2: str | N
 def pair_rings(rings1: list, rings2: list) -> list[tuple[int, int, float]]:
     """Pair every ring of surface 1 with its nearest ring of surface 2 (mean
     distance; greedy on the sorted cost matrix, each ring used once)."""
-    from .errors import MeshError
+    from ..errors import MeshError
 
     if len(rings1) != len(rings2):
         raise MeshError(f"{len(rings1)} boundary rings on surface 1 but {len(rings2)} on surface 2: "
@@ -235,7 +235,7 @@ def connect_ring_pairs(s1: Surface, rings1: list, s2: Surface, rings2: list, pai
 
     ``pairs``: (i, j) indices into rings1/rings2; ``band_tags``: one tag per pair.
     s2 is flipped when its orientation disagrees with s1's across every gap."""
-    from .errors import MeshError
+    from ..errors import MeshError
 
     v1s = [np.asarray(rings1[i].vertices, np.int64) for i, j, *_ in pairs]
     v2s = [np.asarray(rings2[j].vertices, np.int64) for i, j, *_ in pairs]

@@ -26,8 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InputError, MeshError
-from .mesh import Surface
+from ..errors import InputError, MeshError
+from ..mesh import Surface
 
 #: default Hausdorff distance relative to the (median) target size
 HAUSDORFF_FACTOR = 0.1
@@ -131,7 +131,7 @@ def staircase_fraction(points: np.ndarray, triangles: np.ndarray) -> float:
     at almost every step: this is how ``remesh_surface`` tells segmentation output
     from smooth input.
     """
-    from . import topology
+    from ..kernels import topology
 
     if len(triangles) == 0:
         return 0.0
@@ -149,7 +149,7 @@ def staircase_fraction(points: np.ndarray, triangles: np.ndarray) -> float:
 def edge_dihedrals(points: np.ndarray, triangles: np.ndarray):
     """Manifold interior edges (k, 2), their two triangles (k, 2) and the angle (degrees)
     between the triangles' normals (0 flat, 90 a right-angle crease)."""
-    from . import topology
+    from ..kernels import topology
 
     n = len(points)
     he = triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
@@ -224,7 +224,7 @@ def crease_edges(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, an
 
 
 def _boundary_edges(tris: np.ndarray) -> np.ndarray:
-    from . import topology
+    from ..kernels import topology
 
     info = topology.edge_info(tris)
     return info.edges[info.counts == 1]
@@ -243,7 +243,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     with a Hausdorff distance of the size (MMG collapses the steps and straightens
     the border), the second remeshes that at a quarter of the size.
     """
-    from . import console
+    from .. import console
 
     if not staircase:
         console.advance(stage="MMG")
@@ -377,7 +377,7 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
     if surface_kind == "auto" and s.n_cells:
         # decided on the whole surface, also when only some tags or a region are remeshed
         surface_kind = "segmentation" if _is_staircase(s, "auto") else "smooth"
-    from . import topology
+    from ..kernels import topology
 
     sizes = _size_per_point(s, size)
     if s.n_cells == 0:
@@ -424,7 +424,6 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
 
 def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle, verbose, tol,
                  required_gradation=None, surface_kind="auto") -> Surface:
-    from . import topology
 
     present = set(np.unique(stags).tolist())
     missing = [t for t in tags if t not in present]
@@ -438,7 +437,7 @@ def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle,
 
 def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol, what,
                  required_gradation=None, surface_kind="auto") -> Surface:
-    from . import topology
+    from ..kernels import topology
 
     sub_tris = s.triangles[mask]
     used = topology.unique_sorted(sub_tris)

@@ -38,10 +38,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from .errors import InputError
-from .mesh import VolumeMesh
-from .topology import tet_volumes
-from .volume import _TET_EDGES, _TET_FACES, _decode_keys, _keys_fit, _tri_keys, hex_faces, unique_rows
+from ...errors import InputError
+from ...mesh import VolumeMesh
+from ...kernels.topology import tet_volumes
+from ...kernels.cells import TET_EDGES, TET_FACES, decode_keys, keys_fit, tri_keys, hex_faces, unique_rows
 
 _TRI_EDGES = np.array([[0, 1], [0, 2], [1, 2]])  # = tet edges 0, 1, 3 of face (0, 1, 2)
 _PERMS = list(itertools.permutations(range(3)))
@@ -97,7 +97,8 @@ def _key_index(rows: np.ndarray) -> dict:
 @lru_cache(maxsize=8)
 def template(n: int) -> Template:
     """Build and check the template for ``n`` RBS passes (cached)."""
-    from .volume import hex_mesh_problems, refine_by_splitting, tet_to_hex
+    from ...validate import hex_mesh_problems
+    from .passes import refine_by_splitting, tet_to_hex
 
     ref = VolumeMesh(np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]), np.array([[0, 1, 2, 3]]),
                      "tetra", np.array([1]), np.array([[0, 1, 2]]), np.array([1]))
@@ -117,9 +118,9 @@ def template(n: int) -> Template:
     entity = np.zeros(P, np.int64)
     # vertices: the nonzero weight; edges: local edge index; faces: local face index
     entity[kind == 0] = np.argmax(nz[kind == 0], axis=1)
-    for k, (i, j) in enumerate(_TET_EDGES):
+    for k, (i, j) in enumerate(TET_EDGES):
         entity[(kind == 1) & nz[:, i] & nz[:, j]] = k
-    for k, f in enumerate(_TET_FACES):
+    for k, f in enumerate(TET_FACES):
         entity[(kind == 2) & nz[:, f].all(axis=1)] = k
 
     # canonical edge positions (weight of the second vertex along edge 0-1), symmetric
@@ -130,7 +131,7 @@ def template(n: int) -> Template:
     epos = {int(v): i for i, v in enumerate(edge_params)}
     edge_fwd = np.full(P, -1, np.int64)
     edge_rev = np.full(P, -1, np.int64)
-    for k, (i, j) in enumerate(_TET_EDGES):
+    for k, (i, j) in enumerate(TET_EDGES):
         sel = np.flatnonzero((kind == 1) & (entity == k))
         if len(sel) != len(edge_params):
             raise AssertionError("tet-hex template: edges differ")
@@ -142,7 +143,7 @@ def template(n: int) -> Template:
     face_triples = np.array(sorted(map(tuple, w[on_f0][:, :3].tolist())), np.int64).reshape(-1, 3)
     fpos = _key_index(face_triples)
     face_pos = np.full((P, 8), -1, np.int64)
-    for k, f in enumerate(_TET_FACES):
+    for k, f in enumerate(TET_FACES):
         sel = np.flatnonzero((kind == 2) & (entity == k))
         if len(sel) != len(face_triples):
             raise AssertionError("tet-hex template: faces differ")
@@ -159,7 +160,7 @@ def template(n: int) -> Template:
     # the same from every side and under every vertex order (so neighbours match)
     quad_sets = []
     all_faces = hex_faces(m.cells)
-    for f in _TET_FACES:
+    for f in TET_FACES:
         other = next(v for v in range(4) if v not in f)
         on = w[:, other] == 0
         hf = all_faces[on[all_faces].all(axis=1)]
@@ -171,7 +172,7 @@ def template(n: int) -> Template:
     qset = frozenset(frozenset(map(tuple, w[q][:, :3].tolist())) for q in m.faces)
     if qset != quad_sets[0]:
         raise AssertionError("tet-hex template: boundary quads are not hexahedron faces")
-    from .quality import hex_scaled_jacobian
+    from ...kernels.quality import hex_scaled_jacobian
 
     min_sj = float(hex_scaled_jacobian(m.points, m.cells).min())
     if min_sj <= 0:
@@ -197,7 +198,7 @@ def _edge_keys(a, b, n):
 
 def _face_keys(a, b, c, n):
     """One int64 key per triangle (volume's packed keys), or None when ids need > 21 bits."""
-    return _tri_keys(a, b, c) if _keys_fit(n) else None
+    return tri_keys(a, b, c) if keys_fit(n) else None
 
 
 def _lookup(sorted_keys, keys, what: str):
@@ -215,12 +216,12 @@ class _Numbering:
     def __init__(self, tets: np.ndarray, n: int, tpl: Template):
         T = len(tets)
         self.n = n
-        ek = np.concatenate([_edge_keys(tets[:, i], tets[:, j], n) for i, j in _TET_EDGES])
+        ek = np.concatenate([_edge_keys(tets[:, i], tets[:, j], n) for i, j in TET_EDGES])
         self.edge_keys, inv = np.unique(ek, return_inverse=True)
         self.tet_edges = inv.reshape(6, T).T
-        fk = [_face_keys(tets[:, i], tets[:, j], tets[:, k], n) for i, j, k in _TET_FACES]
+        fk = [_face_keys(tets[:, i], tets[:, j], tets[:, k], n) for i, j, k in TET_FACES]
         if fk[0] is None:  # ids too large to pack three into one int64
-            rows = np.sort(tets[:, _TET_FACES].transpose(1, 0, 2).reshape(-1, 3), axis=1)
+            rows = np.sort(tets[:, TET_FACES].transpose(1, 0, 2).reshape(-1, 3), axis=1)
             _, finv, first = unique_rows(rows)
             self.face_keys = None
             self.face_rows = rows[first]
@@ -242,7 +243,7 @@ class _Numbering:
     def face_nodes(self) -> np.ndarray:
         if self.face_rows is not None:
             return self.face_rows
-        return _decode_keys(self.face_keys)
+        return decode_keys(self.face_keys)
 
 
 def _local_ids(verts: np.ndarray, edge_ids: np.ndarray, face_ids: np.ndarray, cell_ids, tpl: Template,
@@ -265,7 +266,7 @@ def _local_ids(verts: np.ndarray, edge_ids: np.ndarray, face_ids: np.ndarray, ce
         sl, cols = block((kind == 0) & (ent == v))
         out[:, sl] = verts[:, v:v + 1]
     for le, (i, j) in enumerate(local_edges):
-        k = next(e for e, (a, b) in enumerate(_TET_EDGES) if (a, b) == (i, j))
+        k = next(e for e, (a, b) in enumerate(TET_EDGES) if (a, b) == (i, j))
         sl, cols = block((kind == 1) & (ent == k))
         if not len(cols):
             continue
@@ -274,7 +275,7 @@ def _local_ids(verts: np.ndarray, edge_ids: np.ndarray, face_ids: np.ndarray, ce
         out[:, sl] = np.where(fwd, tpl.edge_fwd[points[cols]][None, :], tpl.edge_rev[points[cols]][None, :])
         out[:, sl] += base
     for lf, f in enumerate(local_faces):
-        k = next(e for e, g in enumerate(_TET_FACES) if tuple(g) == tuple(f))
+        k = next(e for e, g in enumerate(TET_FACES) if tuple(g) == tuple(f))
         sl, cols = block((kind == 2) & (ent == k))
         if not len(cols):
             continue
@@ -343,7 +344,7 @@ def split(mesh: VolumeMesh, n: int, check: bool = True) -> VolumeMesh:
     en, fn = num.edge_nodes(), num.face_nodes()
 
     allp = np.arange(len(tpl.weights))
-    L = _local_ids(tets, num.tet_edges, num.tet_faces, np.arange(T), tpl, num, allp, _TET_EDGES, _TET_FACES)
+    L = _local_ids(tets, num.tet_edges, num.tet_faces, np.arange(T), tpl, num, allp, TET_EDGES, TET_FACES)
     hexes = np.take(L, tpl.hexes.ravel(), axis=1).reshape(-1, 8)  # contiguous (L[:, idx] is not: 10× slower)
 
     faces = np.asarray(mesh.faces, np.int64)
@@ -367,7 +368,7 @@ def split(mesh: VolumeMesh, n: int, check: bool = True) -> VolumeMesh:
         qpts = np.unique(tpl.quads)
         remap = np.full(len(tpl.weights), -1, np.int64)
         remap[qpts] = np.arange(len(qpts))
-        Lq = _local_ids(faces, eids, fids, None, tpl, num, qpts, _TRI_EDGES, _TET_FACES[:1])
+        Lq = _local_ids(faces, eids, fids, None, tpl, num, qpts, _TRI_EDGES, TET_FACES[:1])
         quads = np.take(Lq, remap[tpl.quads].ravel(), axis=1).reshape(-1, 4)
 
     # coordinates, each point once, from its own entity
@@ -394,7 +395,7 @@ def split(mesh: VolumeMesh, n: int, check: bool = True) -> VolumeMesh:
 def _check_points(new_pts, verts, L, weights, denom, mesh, what: str, cols=None) -> None:
     """Every local point (template columns ``cols``, default all) of every element at its
     affine position: a wrong id anywhere puts some point in the wrong place."""
-    from .errors import MeshError
+    from ...errors import MeshError
 
     if cols is None:
         cols = np.arange(L.shape[1])
@@ -411,7 +412,7 @@ def _check_points(new_pts, verts, L, weights, denom, mesh, what: str, cols=None)
 
 
 def _check(new_pts, tets, L, tpl: Template, vol6, mesh) -> None:
-    from .errors import MeshError
+    from ...errors import MeshError
 
     scale = max(mesh.diagonal(), 1e-300) ** 3
     if (vol6 <= 1e-15 * scale).any():

@@ -391,3 +391,15 @@ def nesting_depths(points: np.ndarray, tris: np.ndarray, labels: np.ndarray, n: 
             if (np.abs(winding_numbers(points, tri_sets[j], q[1:])) > 0.5).all():
                 depth[i] += 1
     return depth
+
+
+def triangle_pairs(tris: np.ndarray, n_points: int):
+    """(a, b, edge key) for every pair of triangles sharing an edge (one sort)."""
+    tris = np.asarray(tris, np.int64)
+    he = tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    key = np.minimum(he[:, 0], he[:, 1]) * n_points + np.maximum(he[:, 0], he[:, 1])
+    order = np.argsort(key)  # which of two triangles comes first does not matter to the callers
+    ks = key[order]
+    same = np.flatnonzero(ks[1:] == ks[:-1])
+    ts = order // 3
+    return ts[same], ts[same + 1], ks[same]

@@ -38,7 +38,7 @@ def _open3d():
     level of cardiomesh's console: errors only under --quiet, warnings otherwise."""
     import open3d as o3d
 
-    from . import console
+    from .. import console
 
     level = o3d.utility.VerbosityLevel
     o3d.utility.set_verbosity_level(level.Error if console.is_quiet() else

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .mesh import Surface
+from ..mesh import Surface
 
 #: islands below this fraction of the total area are removed (unless an area is given)
 ISLAND_AREA_FRACTION = 0.01
@@ -84,7 +84,7 @@ def _drop_unused_points(s: Surface) -> Surface:
 # --- 1, 2: vertices, repeated, duplicate and degenerate triangles ----------------------
 
 def merge_coincident(s: Surface, report: RepairReport) -> Surface:
-    from .validate import coincident_vertex_groups
+    from ..validate import coincident_vertex_groups
 
     labels = coincident_vertex_groups(s.points)
     uniq, first, inv = np.unique(labels, return_index=True, return_inverse=True)
@@ -141,7 +141,7 @@ def _split_collinear(s: Surface, bad: np.ndarray, report: RepairReport) -> Surfa
 
 
 def remove_bad_triangles(s: Surface, report: RepairReport) -> Surface:
-    from .validate import degenerate_triangles, duplicate_cells
+    from ..validate import degenerate_triangles, duplicate_cells
 
     tris = s.triangles
     rep = (tris[:, 0] == tris[:, 1]) | (tris[:, 1] == tris[:, 2]) | (tris[:, 0] == tris[:, 2])
@@ -179,7 +179,7 @@ def manifold_patches(tris: np.ndarray) -> tuple[int, np.ndarray]:
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    from . import topology
+    from ..kernels import topology
 
     m = len(tris)
     if m == 0:
@@ -195,7 +195,7 @@ def manifold_patches(tris: np.ndarray) -> tuple[int, np.ndarray]:
 
 
 def fix_nonmanifold(s: Surface, report: RepairReport, fin_area: float) -> Surface:
-    from . import topology
+    from ..kernels import topology
 
     info = topology.edge_info(s.triangles)
     nm_edges = info.counts > 2
@@ -221,7 +221,7 @@ def _split_by_patch(s: Surface, report: RepairReport) -> Surface:
     """Give each manifold patch its own copy of the vertices it shares with other
     patches (at non-manifold edges and vertices), moved a tiny distance towards its
     own patch so that the pieces no longer touch."""
-    from . import topology
+    from ..kernels import topology
 
     n_p, patch = manifold_patches(s.triangles)
     if n_p < 2:
@@ -239,7 +239,7 @@ def _split_by_patch(s: Surface, report: RepairReport) -> Surface:
     # unique (vertex, patch) pairs among the corners at bad vertices
     key = corner_v[sel].astype(np.int64) * (n_p + 1) + corner_p[sel]
     ukey, inv = np.unique(key, return_inverse=True)
-    uv, up = ukey // (n_p + 1), ukey % (n_p + 1)
+    uv = ukey // (n_p + 1)
     first_of_v = np.r_[True, uv[1:] != uv[:-1]]
     if first_of_v.all():
         return s  # one patch per vertex: splitting cannot help (reported by the caller)
@@ -279,7 +279,7 @@ def _split_by_patch(s: Surface, report: RepairReport) -> Surface:
 # --- 4: islands -----------------------------------------------------------------------
 
 def remove_islands(s: Surface, report: RepairReport, min_area: float) -> Surface:
-    from . import topology
+    from ..kernels import topology
 
     n, lab = topology.triangle_components(s.n_points, s.triangles)
     if n < 2:
@@ -307,8 +307,8 @@ def _reversed(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def fix_orientation(s: Surface, report: RepairReport) -> Surface:
-    from . import topology
-    from .validate import misoriented_components
+    from ..kernels import topology
+    from ..validate import misoriented_components
 
     info = topology.edge_info(s.triangles)
     if (info.counts > 2).any():
@@ -410,8 +410,8 @@ def _fill_loop(points: np.ndarray, loop: np.ndarray) -> np.ndarray | None:
 
 def fix_self_intersections(s: Surface, report: RepairReport, max_fraction: float = SELF_INTERSECTION_FRACTION,
                            remesh: bool = True) -> Surface:
-    from . import topology
-    from .validate import self_intersections
+    from ..kernels import topology
+    from ..validate import self_intersections
 
     pairs = self_intersections(s.points, s.triangles)
     if not len(pairs):
@@ -448,7 +448,7 @@ def fix_self_intersections(s: Surface, report: RepairReport, max_fraction: float
 
 
 def _remove_and_fill(s: Surface, bad: np.ndarray):
-    from . import topology
+    from ..kernels import topology
 
     kept = s.triangles[~bad]
     src = np.flatnonzero(~bad)
@@ -493,9 +493,9 @@ def _remove_and_fill(s: Surface, bad: np.ndarray):
 def _remesh_patch(s: Surface, new_mask: np.ndarray) -> Surface:
     """Remesh the fill and one ring around it at the local edge length (the rest
     of the surface bit-identical)."""
-    from . import topology
-    from .errors import CardiomeshError
-    from .remesh import remesh_surface
+    from ..kernels import topology
+    from ..errors import CardiomeshError
+    from .remeshing import remesh_surface
 
     vs = np.zeros(s.n_points, bool)
     vs[s.triangles[new_mask].ravel()] = True
@@ -519,9 +519,9 @@ def repair_surface(s: Surface, *, min_island_area: float | None = None, fin_area
     are removed (default 1 % of the total area); ``fin_area``: fins below it are
     removed (default 5 % of the total area); ``self_intersections``: fix small ones.
     Returns (repaired surface, report)."""
-    from . import topology
+    from ..kernels import topology
 
-    from .console import advance
+    from ..console import advance
 
     report = RepairReport()
     advance(0.0, "coincident vertices")
@@ -545,7 +545,7 @@ def repair_surface(s: Surface, *, min_island_area: float | None = None, fin_area
 
 
 def repair_volume(m, report: RepairReport | None = None):
-    from . import topology
+    from ..kernels import topology
 
     report = report or RepairReport()
     m = m.copy()

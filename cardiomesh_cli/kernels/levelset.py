@@ -30,7 +30,7 @@ import numpy as np
 from .topology import edge_info as edge_info_sorted  # noqa: F401  (one sort-based implementation)
 from .topology import unique_sorted  # noqa: F401
 
-from .mesh import Surface
+from ..mesh import Surface
 
 DEFAULT_SNAP = 1e-3
 #: no output triangle smaller than this × bounding-box diagonal² (100× below it counts as degenerate)

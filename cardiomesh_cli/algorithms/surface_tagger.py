@@ -19,14 +19,14 @@ triangle only where it shares a cut edge, so the result stays conforming).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, Sequence
+from typing import Iterable
 
 import numpy as np
 
-from . import topology
-from .errors import InputError
-from .levelset import edge_info_sorted, unique_sorted, used_vertices
-from .mesh import Surface
+from ..kernels import topology
+from ..errors import InputError
+from ..kernels.levelset import edge_info_sorted, unique_sorted, used_vertices
+from ..mesh import Surface
 
 DEFAULT_INSIDE_TAG = 2
 DEFAULT_OUTSIDE_TAG = 1
@@ -135,7 +135,7 @@ def clip_array(s: Surface, f, sigma: float | None = None, *, value_range=None, i
     """Cut the triangles exactly on f = σ (and on f = A, f = B with a range) and
     tag the side where f ≤ σ (≥ σ with ``invert``).  The array ``store_as`` on the
     output holds f with the exact level on the cut."""
-    from .levelset import DEFAULT_SNAP, cut_surface_full
+    from ..kernels.levelset import DEFAULT_SNAP, cut_surface_full
 
     snap = DEFAULT_SNAP if snap is None else snap
     f = check_array(f, s.n_points, name)
@@ -186,7 +186,7 @@ class HarmonicInfo:
 def _harmonic_solve(points, tris, fixed_ids, fixed_values):
     """Dirichlet problem Δφ = 0 on the (sub)surface, natural conditions elsewhere
     (the shared robust Laplace–Beltrami kernel: one factorisation, d solves)."""
-    from .laplace import LaplaceBeltrami
+    from ..kernels.laplace import LaplaceBeltrami
 
     return np.asarray(LaplaceBeltrami(points, tris, robust=True).solve(fixed_ids, fixed_values), np.float64)
 
@@ -398,7 +398,7 @@ def _smooth_buffer(P, used, loc_tris, free_loc, V, F, iterations: int, damping: 
     so no triangle gets worse than before the pass."""
     from scipy.sparse import coo_matrix
 
-    from .quality import triangle_quality
+    from ..kernels.quality import triangle_quality
 
     k = used.size
     fl = np.flatnonzero(free_loc)
@@ -465,8 +465,8 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     ``smooth`` passes relax the free buffer points on the input surface where
     that improves their worst triangle.  ``relax=0, smooth=0`` is the paper's map.
     """
-    from .distance import point_polyline_distance
-    from .quality import triangle_quality
+    from ..kernels.distance import point_polyline_distance
+    from ..kernels.quality import triangle_quality
 
     f = check_array(f, s.n_points, name)
     act = active_cells(s, exclude)
@@ -646,19 +646,6 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
 
 # --------------------------------------------------------------------------- connectivity, constant
 
-def triangle_pairs(tris: np.ndarray, n_points: int):
-    """(a, b, edge key) for every pair of triangles sharing an edge (one sort)."""
-    tris = np.asarray(tris, np.int64)
-    m = len(tris)
-    he = tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    key = np.minimum(he[:, 0], he[:, 1]) * n_points + np.maximum(he[:, 0], he[:, 1])
-    order = np.argsort(key)  # which of two triangles comes first does not matter to the callers
-    ks = key[order]
-    same = np.flatnonzero(ks[1:] == ks[:-1])
-    ts = order // 3
-    return ts[same], ts[same + 1], ks[same]
-
-
 def connectivity(s: Surface, offset: int | None = None, exclude: Iterable[int] = ()) -> tuple[Surface, dict]:
     """Each disconnected part (through shared edges) of each tag gets its own tag:
     the largest part of a tag keeps it, the others get ``offset``, ``offset+1``, …
@@ -666,7 +653,7 @@ def connectivity(s: Surface, offset: int | None = None, exclude: Iterable[int] =
     act = active_cells(s, exclude)
     tags = s.with_tags_or(DEFAULT_OUTSIDE_TAG).astype(np.int64)
     m = s.n_cells
-    a, b, _key = triangle_pairs(s.triangles, s.n_points)
+    a, b, _key = topology.triangle_pairs(s.triangles, s.n_points)
     keep = (tags[a] == tags[b]) & act[a] & act[b]
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
@@ -724,7 +711,7 @@ def draw_region(s: Surface, control_points, inside_point=None, *, inside_tag: in
     """Tag the region enclosed by the closed loop through ``control_points`` (traced
     as shortest paths on the edge graph); the side containing ``inside_point``, or
     the smaller one."""
-    from . import geodesic
+    from ..kernels import geodesic
 
     act = active_cells(s, exclude)
     cp = np.asarray(control_points, np.float64).reshape(-1, 3)

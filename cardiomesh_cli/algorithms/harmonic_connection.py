@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InputError, MeshError
-from .mesh import Surface
+from ..errors import InputError, MeshError
+from ..mesh import Surface
 
 #: width (× h) of the seam of the deformed input remeshed with the connecting band
 SEAM_WIDTH = 3.0
@@ -56,7 +56,7 @@ def _point_at(ring: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def _param_on(ring: np.ndarray, closest: np.ndarray) -> np.ndarray:
     """Arc-length fraction on ``ring`` of points lying on it."""
-    from .distance import _segment_distance
+    from ..kernels.distance import _segment_distance
 
     s, L = _arclength(ring)
     A, B = ring, np.roll(ring, -1, 0)
@@ -70,7 +70,7 @@ def _param_on(ring: np.ndarray, closest: np.ndarray) -> np.ndarray:
 
 def ring_targets(ring_in: np.ndarray, ring_ref: np.ndarray) -> tuple[np.ndarray, str]:
     """Where each Γ_IN vertex goes on Γ_REF: (targets (n,3), 'closest' | 'arclength')."""
-    from .distance import point_ring_distance
+    from ..kernels.distance import point_ring_distance
 
     _, closest = point_ring_distance(ring_in, ring_ref)
     t = _param_on(ring_ref, closest)
@@ -99,14 +99,14 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
                         size: float = 1.0, remesh_deformed: bool = False, band_tag: int | None = None,
                         paths=(None, None), report: dict | None = None) -> Surface:
     """Σ = Σ_IN^DEF ∪ Σ_CON ∪ Σ_REF (see the module docstring)."""
-    from .boolean import regularise_region
-    from .connection import DEFAULT_TAG_1, DEFAULT_TAG_2, connect_ring_pairs, ring_mean_distance, select_ring_pair
-    from .distance import point_ring_distance
-    from .laplace import LaplaceBeltrami
-    from .levelset import clip_surface
-    from .registration import apply_transform, register
-    from .remesh import remesh_surface
-    from .rings import extract_rings, select_ring
+    from .boolean_connection import regularise_region
+    from .surface_connection import (DEFAULT_TAG_1, DEFAULT_TAG_2, connect_ring_pairs, ring_mean_distance, select_ring_pair)
+    from ..kernels.distance import point_ring_distance
+    from ..kernels.laplace import LaplaceBeltrami
+    from ..kernels.levelset import clip_surface
+    from ..kernels.registration import apply_transform, register
+    from .remeshing import remesh_surface
+    from ..kernels.rings import extract_rings, select_ring
 
     report = {} if report is None else report
     p_in, p_ref = paths
@@ -225,7 +225,7 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
     else:
         from scipy.spatial import cKDTree
 
-        from .topology import unique_sorted
+        from ..kernels.topology import unique_sorted
 
         bv = unique_sorted(merged.triangles[is_band])
         dd, _ = cKDTree(merged.points[bv]).query(merged.points, distance_upper_bound=1.5 * size)

@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InputError, MeshError
-from .mesh import Surface
+from ..errors import InputError, MeshError
+from ..mesh import Surface
 
 TAG_1, TAG_2 = 1, 2
 OPS = {"difference": ("above", "below", True), "union": ("above", "above", False),
@@ -29,8 +29,8 @@ CONTACT_TOL = 1e-7
 
 
 def _boundary_distance(s: Surface) -> np.ndarray:
-    from . import topology
-    from .distance import point_polyline_distance
+    from ..kernels import topology
+    from ..kernels.distance import point_polyline_distance
 
     be = topology.edge_info(s.triangles).boundary
     if len(be) == 0:
@@ -39,7 +39,7 @@ def _boundary_distance(s: Surface) -> np.ndarray:
 
 
 def _clip_away_from_rings(s: Surface, eps: float) -> Surface:
-    from .levelset import clip_surface
+    from ..kernels.levelset import clip_surface
 
     D = _boundary_distance(s)
     part, _ = clip_surface(s, D, eps, keep="above")
@@ -47,7 +47,7 @@ def _clip_away_from_rings(s: Surface, eps: float) -> Surface:
 
 
 def _coplanar_area(s: Surface, d: np.ndarray, tol: float) -> float:
-    from . import topology
+    from ..kernels import topology
 
     on = np.abs(d) <= tol
     tri_on = on[s.triangles].all(1)
@@ -55,7 +55,7 @@ def _coplanar_area(s: Surface, d: np.ndarray, tol: float) -> float:
 
 
 def _remesh_part(s: Surface, h: float, band_only: bool, tag: int) -> Surface:
-    from .remesh import remesh_surface
+    from .remeshing import remesh_surface
 
     if not band_only:
         return remesh_surface(s, h, keep_rings=False)
@@ -76,7 +76,7 @@ def band_zone(s: Surface, band_tags, size: float, width: float = 1.5) -> np.ndar
     from scipy.spatial import cKDTree
 
     band = np.isin(s.tags, band_tags)
-    from .topology import unique_sorted
+    from ..kernels.topology import unique_sorted
 
     bv = unique_sorted(s.triangles[band])
     d, _ = cKDTree(s.points[bv]).query(s.points, distance_upper_bound=width * size)
@@ -89,7 +89,7 @@ def regularise_region(tris: np.ndarray, mask: np.ndarray, iterations: int = 4) -
     an outside triangle with two or three edges on the region joins it, and so
     do the triangles around a vertex where the region touches itself.  (A
     notch in a frozen border forces MMG into a sliver there.)"""
-    from . import topology
+    from ..kernels import topology
 
     mask = np.asarray(mask, bool).copy()
     info = topology.edge_info(tris)
@@ -116,11 +116,11 @@ def boolean_connection(s1: Surface, s2: Surface, op: str, clip_distance: float, 
                        clip_only: int | None = None, remesh_band_only: bool = False,
                        paths=(None, None), report: dict | None = None) -> Surface:
     """Σ = Σ1 op Σ2 as one smooth, tagged, closed surface (see the module docstring)."""
-    from .connection import connect_ring_pairs, pair_rings
-    from .distance import point_surface_distance
-    from .levelset import clip_surface
-    from .remesh import remesh_surface
-    from .rings import extract_rings
+    from .surface_connection import connect_ring_pairs, pair_rings
+    from ..kernels.distance import point_surface_distance
+    from ..kernels.levelset import clip_surface
+    from .remeshing import remesh_surface
+    from ..kernels.rings import extract_rings
 
     if op not in OPS:
         raise InputError(f"unknown operation {op!r}", hint="difference, union or intersection")

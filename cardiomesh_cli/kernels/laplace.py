@@ -55,7 +55,7 @@ def _key(*arrays) -> str:
 def _weld(points: np.ndarray, rel_tol: float = 1e-12) -> np.ndarray:
     """Representative id (the smallest) per point: points closer than
     rel_tol × diagonal share one."""
-    from .validate import coincident_vertex_groups
+    from ..validate import coincident_vertex_groups
 
     n = len(points)
     if n == 0:
@@ -534,7 +534,7 @@ def _fallback_solver(n, rows, cols, vals, diag):
         try:
             lu = splu(A)
         except RuntimeError as exc:   # "Factor is exactly singular"
-            from .errors import MeshError
+            from ..errors import MeshError
 
             raise MeshError("the Laplace–Beltrami system is singular (a vertex with no positive cotangent weight: "
                             f"degenerate triangles around it; {exc})",

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import topology
-from .errors import InputError
-from .mesh import Surface
+from ..errors import InputError
+from ..mesh import Surface
 
 
 def edge_graph(points: np.ndarray, tris: np.ndarray, active: np.ndarray | None = None):
@@ -83,7 +83,7 @@ def enclosed_region(s: Surface, loop: np.ndarray, inside_point=None, active: np.
     m = s.n_cells
     act = np.ones(m, bool) if active is None else np.asarray(active, bool)
     n = s.n_points
-    from .tagging import triangle_pairs
+    from .topology import triangle_pairs
 
     le = np.sort(np.stack([loop, np.roll(loop, -1)], 1), axis=1)
     lkey = np.unique(le[:, 0] * n + le[:, 1])

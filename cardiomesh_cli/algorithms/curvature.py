@@ -1,0 +1,327 @@
+"""Curvature of a surface: mean / Gaussian / principal curvatures by a vectorised
+quadric fit (libigl's fit or the discrete operators on request), signed with respect
+to the triangles' orientation (a sphere with outward normals has positive curvatures)."""
+
+from __future__ import annotations
+
+import numpy as np
+from ..errors import InputError
+from ..kernels.point_fields import fill_invalid, point_adjacency, smooth_point_field, vertex_normals_angle
+
+
+CURVATURE_KINDS = ("mean", "gaussian", "min", "max")
+
+
+
+# --------------------------------------------------------------------------- curvature
+
+def _qf_exponents(degree: int) -> list[tuple[int, int, int]]:
+    """Exponents (i, j, k) of the monomials x^i y^j z^k of one degree, in a fixed order."""
+    return [(i, j, degree - i - j) for i in range(degree, -1, -1) for j in range(degree - i, -1, -1)]
+
+
+#: the 35 monomials of degree ≤ 4 in three variables, by degree (the columns of the moments)
+_QF_EXP = [_qf_exponents(d) for d in range(5)]
+_QF_ALL = [e for d in range(5) for e in _QF_EXP[d]]
+_QF_NM = len(_QF_ALL)
+_QF_OFF = np.cumsum([0] + [len(e) for e in _QF_EXP])
+#: _QF_UP[d][k]: position (within degree d + 1) of each degree-d monomial times variable k
+_QF_UP = [[np.array([_QF_EXP[d + 1].index(tuple(v + (k == m) for m, v in enumerate(e))) for e in _QF_EXP[d]])
+           for k in range(3)] for d in range(4)]
+assert all((_QF_UP[d][0] == np.arange(len(_QF_EXP[d]))).all() for d in range(4))
+_QF_BINOM = [[1.0], [1.0, 1.0], [1.0, 2.0, 1.0], [1.0, 3.0, 3.0, 1.0], [1.0, 4.0, 6.0, 4.0, 1.0]]   # C(e, t)
+#: a fit is singular below this determinant of its unit-diagonal normal matrix
+_QF_MIN_DET = 1e-13
+
+
+def _qf_moments(rt: np.ndarray) -> np.ndarray:
+    """(35, c) monomials x^i y^j z^k (degree ≤ 4) of the columns of ``rt`` (3, c)."""
+    m = np.empty((_QF_NM, rt.shape[1]))
+    m[0] = 1.0
+    for d in range(4):
+        prev = m[_QF_OFF[d]:_QF_OFF[d + 1]]
+        for k in range(3):                  # each monomial of degree d + 1 is reached at least once
+            m[_QF_OFF[d + 1] + _QF_UP[d][k]] = prev * rt[k]
+    return m
+
+
+def _qf_frame(nv: np.ndarray):
+    """Orthonormal frames (3 axes u, v, n; 3 components; c) from normal vectors nv (3, c),
+    and whether nv had a direction."""
+    ln = np.sqrt(np.einsum("kc,kc->c", nv, nv))
+    ok = ln > 1e-6
+    nz = nv / np.where(ok, ln, 1.0)
+    # u = n × e_x, or n × e_y where n is close to e_x
+    ax = np.abs(nz[0]) < 0.6
+    u = np.stack([np.where(ax, 0.0, -nz[2]), np.where(ax, nz[2], 0.0), np.where(ax, -nz[1], nz[0])])
+    lu = np.sqrt(np.einsum("kc,kc->c", u, u))
+    u /= np.where(lu > 0, lu, 1.0)
+    v = np.stack([nz[1] * u[2] - nz[2] * u[1], nz[2] * u[0] - nz[0] * u[2], nz[0] * u[1] - nz[1] * u[0]])
+    return np.stack([u, v, nz]), ok
+
+
+def _qf_walk(F: np.ndarray, n: int):
+    """The lazy random walk P = D⁻¹(A + I) on the vertex graph (row-stochastic CSR)."""
+    from scipy.sparse import identity
+
+    p = (point_adjacency(n, F) + identity(n, format="csr")).tocsr()
+    cnt = np.diff(p.indptr)
+    p.data = np.repeat(1.0 / cnt, cnt)
+    return p
+
+
+def _qf_raise(C: np.ndarray, lin: np.ndarray, d: int) -> np.ndarray:
+    """Coefficients of p(x)·(lin·x) for the stacked degree-(d−1) polynomials C (p, n_{d−1}, c)."""
+    up = _QF_UP[d - 1]
+    m = C.shape[1]
+    out = np.empty((C.shape[0], len(_QF_EXP[d]), C.shape[2]))
+    np.multiply(C, lin[0], out=out[:, :m])          # x·(monomial) keeps the order: the leading m rows
+    out[:, m:] = 0.0
+    out[:, up[1]] += C * lin[1]
+    out[:, up[2]] += C * lin[2]
+    return out
+
+
+def _qf_chunk(Mt: np.ndarray, r: np.ndarray, frame: np.ndarray):
+    """Weighted least-squares height fits for a chunk of c vertices.
+
+    ``Mt``: (35, c) weighted moments Σ_j w_ij r_j^α of the neighbourhoods; ``r``:
+    (3, c) the vertices; ``frame``: (3, 3, c) the axes u, v, n.  Returns the fit
+    coefficients a, b, c, d, e (each (c,)) and whether each fit is regular.
+    """
+    c = r.shape[1]
+    # raw moments in the local frame, R[(a, b, g)] = Σ w (u·r_j)^a (v·r_j)^b (n·r_j)^g:
+    # the coefficients (over the global monomials) of (u·x)^a (v·x)^b for a + b = d,
+    # stacked by a, are raised degree by degree; g = 1 multiplies those by n·x
+    u, v, nz = frame
+    R = {(0, 0, 0): Mt[0]}
+    C = np.ones((1, 1, c))                          # degree 0: the polynomial 1
+    for d in range(1, 5):
+        if d <= 3:                                  # (a, b, 1) with a + b = d − 1
+            D = _qf_raise(C, nz, d)
+            Rd = np.einsum("pnc,nc->pc", D, Mt[_QF_OFF[d]:_QF_OFF[d + 1]])
+            for a in range(d):
+                R[a, d - 1 - a, 1] = Rd[d - 1 - a]
+        Cn = np.empty((d + 1, len(_QF_EXP[d]), c))
+        Cn[:d] = _qf_raise(C, u, d)                 # (a, b) from (a − 1, b)
+        Cn[d] = _qf_raise(C[-1:], v, d)[0]          # (0, d) from (0, d − 1)
+        C = Cn
+        Rd = np.einsum("pnc,nc->pc", C, Mt[_QF_OFF[d]:_QF_OFF[d + 1]])
+        for a in range(d + 1):
+            R[d - a, a, 0] = Rd[a]
+    # centred on the vertex: S(a, b, g) = Σ w (x_j − x_i)^a (y_j − y_i)^b (z_j − z_i)^g,
+    # one axis at a time (binomial shifts)
+    lq = -np.einsum("kmc,mc->kc", frame, r)
+    S = R
+    for ax in range(3):
+        pw = [None, lq[ax]]
+        for m in range(2, 5):
+            pw.append(pw[-1] * lq[ax])
+        out = {}
+        for key, s in S.items():
+            e = key[ax]
+            for t in range(e):
+                src = key[:ax] + (t,) + key[ax + 1:]
+                s = s + _QF_BINOM[e][t] * (S[src] * pw[e - t])
+            out[key] = s
+        S = out
+    # normal equations [[A, B], [Bᵀ, C]] (a b c | d e) = (r1 | r2), solved by eliminating d, e
+    A00, A01, A02, A12, A22 = S[4, 0, 0], S[3, 1, 0], S[2, 2, 0], S[1, 3, 0], S[0, 4, 0]
+    A11 = A02
+    B00, B01, B11, B21 = S[3, 0, 0], S[2, 1, 0], S[1, 2, 0], S[0, 3, 0]
+    B10, B20 = B01, B11
+    c11, c12, c22 = S[2, 0, 0], S[1, 1, 0], S[0, 2, 0]
+    r10, r11, r12, r20, r21 = S[2, 0, 1], S[1, 1, 1], S[0, 2, 1], S[1, 0, 1], S[0, 1, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        detc = c11 * c22 - c12 * c12
+        i11, i12, i22 = c22 / detc, -c12 / detc, c11 / detc
+        K = [(Bi0 * i11 + Bi1 * i12, Bi0 * i12 + Bi1 * i22) for Bi0, Bi1 in ((B00, B01), (B10, B11), (B20, B21))]
+        Bt = ((B00, B01), (B10, B11), (B20, B21))
+        Am = ((A00, A01, A02), (A01, A11, A12), (A02, A12, A22))
+        s_ = [[Am[p][q] - K[p][0] * Bt[q][0] - K[p][1] * Bt[q][1] for q in range(3)] for p in range(3)]
+        t_ = [rp - K[p][0] * r20 - K[p][1] * r21 for p, rp in enumerate((r10, r11, r12))]
+        m00 = s_[1][1] * s_[2][2] - s_[1][2] * s_[1][2]
+        m01 = s_[0][2] * s_[1][2] - s_[0][1] * s_[2][2]
+        m02 = s_[0][1] * s_[1][2] - s_[0][2] * s_[1][1]
+        m11 = s_[0][0] * s_[2][2] - s_[0][2] * s_[0][2]
+        m12 = s_[0][1] * s_[0][2] - s_[0][0] * s_[1][2]
+        m22 = s_[0][0] * s_[1][1] - s_[0][1] * s_[0][1]
+        dets = s_[0][0] * m00 + s_[0][1] * m01 + s_[0][2] * m02
+        qa = (m00 * t_[0] + m01 * t_[1] + m02 * t_[2]) / dets
+        qb = (m01 * t_[0] + m11 * t_[1] + m12 * t_[2]) / dets
+        qc = (m02 * t_[0] + m12 * t_[1] + m22 * t_[2]) / dets
+        u0 = r20 - B00 * qa - B10 * qb - B20 * qc
+        u1 = r21 - B01 * qa - B11 * qb - B21 * qc
+        qd = i11 * u0 + i12 * u1
+        qe = i12 * u0 + i22 * u1
+        # regular: the unit-diagonal normal matrix has det(C)·det(Schur) / Π diag above the bound
+        diag = A00 * A11 * A22 * c11 * c22
+        ok = (diag > 0) & (detc * dets > _QF_MIN_DET * diag)
+    sol = np.stack([qa, qb, qc, qd, qe])
+    ok &= np.all(np.isfinite(sol), axis=0)
+    return sol, ok
+
+
+def _quadric_curvatures(V: np.ndarray, F: np.ndarray, radius: int, *, chunk: int = 4096):
+    """(κ_max, κ_min, valid) from weighted quadric fits of the height over the tangent plane.
+
+    Every vertex i fits h(x, y) = a x² + b xy + c y² + d x + e y to its neighbours j in
+    a frame (u, v, n) at the vertex, n the walk-averaged angle-weighted normal, with
+    weights w_ij = (P^radius)_ij of the lazy random walk P = D⁻¹(A + I): the
+    ``radius``-ring, weighted by how likely a ``radius``-step walk from i ends at j.
+    The normal equations only need Σ_j w_ij (monomials of degree ≤ 4 of p_j): the
+    monomial matrix diffused ``radius`` times by P — sparse products, no neighbour
+    lists — then rotated into the frame and centred on the vertex.  The curvatures
+    are the eigenvalues of the shape operator I⁻¹ II of the fitted graph at the
+    vertex (slopes d, e kept), positive where the surface bends away from n.
+    """
+    n = len(V)
+    used = np.zeros(n, bool)
+    used[F.ravel()] = True
+    sample = F[:: max(1, len(F) // 65536)]
+    h = float(np.linalg.norm(V[sample] - V[np.roll(sample, 1, axis=1)], axis=2).mean()) if len(F) else 0.0
+    if not h > 0:
+        return np.zeros(n), np.zeros(n), np.zeros(n, bool)
+    rt = np.ascontiguousarray(((V - V[used].mean(axis=0)) / h).T)   # (3, n), unit: the average edge
+    X = np.empty((n, _QF_NM + 3))
+    for s in range(0, n, chunk):
+        X[s:s + chunk, :_QF_NM] = _qf_moments(rt[:, s:s + chunk]).T
+    X[:, _QF_NM:] = vertex_normals_angle(V, F)
+    P = _qf_walk(F, n)
+    for _ in range(int(radius)):
+        X = P @ X
+    kmax, kmin, valid = np.zeros(n), np.zeros(n), used.copy()
+    for s in range(0, n, chunk):
+        e = min(n, s + chunk)
+        Xc = X[s:e]
+        frame, ok = _qf_frame(np.ascontiguousarray(Xc[:, _QF_NM:].T))
+        (qa, qb, qc, qd, qe), fit = _qf_chunk(np.ascontiguousarray(Xc[:, :_QF_NM].T), rt[:, s:e], frame)
+        ok &= fit
+        # shape operator I⁻¹ II of the graph z = h(x, y) at the origin
+        E, Fm, G = 1.0 + qd * qd, qd * qe, 1.0 + qe * qe
+        w = 1.0 / np.sqrt(1.0 + qd * qd + qe * qe)
+        L, Mm, N = 2.0 * qa * w, qb * w, 2.0 * qc * w
+        det = E * G - Fm * Fm
+        H = -(E * N - 2.0 * Fm * Mm + G * L) / (2.0 * det)   # mean curvature, + bending away from n
+        K = (L * N - Mm * Mm) / det
+        root = np.sqrt(np.maximum(H * H - K, 0.0))
+        kmax[s:e] = np.where(ok, (H + root) / h, 0.0)
+        kmin[s:e] = np.where(ok, (H - root) / h, 0.0)
+        valid[s:e] &= ok
+    return kmax, kmin, valid
+
+
+def _angle_defect_curvature(V: np.ndarray, F: np.ndarray):
+    """(K, area): Gaussian curvature as the angle defect over the mixed Voronoi area
+    (libigl), and that area (NaN where not positive: K is then NaN, not a curvature)."""
+    import igl
+
+    area = np.asarray(igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI).diagonal(), np.float64)
+    area = np.where(area > 0, area, np.nan)
+    return np.asarray(igl.gaussian_curvature(V, F), np.float64) / area, area
+
+
+def _discrete_curvatures(V: np.ndarray, F: np.ndarray):
+    """(κ_max, κ_min, K) from the discrete operators of Meyer et al.: the cotangent
+    mean-curvature normal and the angle defect, both over the mixed Voronoi area."""
+    import igl
+
+    from ..kernels import topology
+
+    L = igl.cotmatrix(V, F)
+    K, area = _angle_defect_curvature(V, F)
+    hn = -(L @ V) / (2.0 * area[:, None])                 # = H n (outward n: positive on a sphere)
+    nrm = topology.vertex_normals(V, F)
+    H = np.sign(np.einsum("ij,ij->i", hn, nrm)) * np.linalg.norm(hn, axis=1)
+    root = np.sqrt(np.maximum(H * H - K, 0.0))
+    return H + root, H - root, K
+
+
+CURVATURE_METHODS = ("quadric", "libigl", "discrete")
+
+
+def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
+              absolute: bool = False, radius: int = 5, smooth_iterations: int = 0,
+              method: str = "quadric") -> np.ndarray:
+    """Point curvature of a triangle surface.
+
+    ``method="quadric"`` (default): ``mean`` = (κ_max + κ_min)/2 and ``min``/``max`` =
+    principal curvatures from a weighted least-squares fit, at every vertex, of the
+    height over its tangent plane by h = a x² + b xy + c y² + d x + e y, the
+    neighbours weighted by a ``radius``-step random walk on the vertex graph (the
+    ``radius``-ring, weights falling off with the ring; ``radius`` ≈ the
+    neighbourhood's radius in average edge lengths: larger = smoother), the
+    curvatures being those of the fitted graph at the vertex (its slope included).
+    Vectorised numpy (sparse products of a moment matrix, no neighbour lists).
+    ``method="libigl"``: libigl's ``principal_curvature`` (unweighted quadric fit over
+    the ``radius``-ring; ~5× slower, kept for comparison).  For both, ``gaussian`` =
+    the angle defect divided by the mixed Voronoi area (libigl), with κ_max κ_min on
+    boundary vertices where the angle defect is not a curvature, and vertices where
+    the fit is singular (too few or degenerate neighbours) are filled from their
+    neighbours.  Signs follow the triangles' orientation: positive where the surface
+    bends away from its normal (a sphere with outward normals has mean curvature
+    +1/R).  Units: 1/length (gaussian: 1/length²).  ``method="discrete"``: the
+    one-ring operators of Meyer et al. (cotangent mean-curvature normal, angle
+    defect; κ = H ± √(H² − K)) — noisier on irregular meshes; boundary vertices are
+    filled from their neighbours.
+    """
+    if kind not in CURVATURE_KINDS:
+        raise InputError(f"unknown curvature kind {kind!r}", hint="one of " + ", ".join(CURVATURE_KINDS))
+    if radius < 1:
+        raise InputError(f"curvature radius {radius} must be >= 1 (in average edge lengths)")
+    if method not in CURVATURE_METHODS:
+        raise InputError(f"unknown curvature method {method!r}", hint=", ".join(CURVATURE_METHODS))
+    V = np.ascontiguousarray(points, np.float64)
+    F = np.ascontiguousarray(triangles, np.int64)
+    n = len(V)
+    used = np.zeros(n, bool)
+    used[F.ravel()] = True
+    fit_ok = None
+    def fit():
+        """(κ_max, κ_min, fit ok) of the chosen fitting method."""
+        if method == "libigl":
+            import igl
+
+            _pd1, _pd2, kmax, kmin, bad = igl.principal_curvature(V, F, int(radius), True)
+            ok = np.ones(n, bool)
+            ok[np.asarray(bad, np.int64)] = False
+            return np.asarray(kmax, np.float64), np.asarray(kmin, np.float64), ok
+        return _quadric_curvatures(V, F, int(radius))
+
+    if method == "discrete":
+        kmax, kmin, gauss = _discrete_curvatures(V, F)
+    elif kind != "gaussian":
+        kmax, kmin, fit_ok = fit()
+    if kind == "gaussian" and method == "discrete":
+        val = gauss
+    elif kind == "gaussian":
+        from ..kernels import topology
+
+        val, _area = _angle_defect_curvature(V, F)
+        bnd = np.zeros(n, bool)
+        bnd[topology.edge_info(F).boundary.ravel()] = True
+        fit_ok = np.ones(n, bool)
+        if bnd.any():                      # the angle defect is no curvature there: the fit's κ_max κ_min
+            kmax, kmin, ok = fit()
+            val[bnd] = (kmax * kmin)[bnd]
+            fit_ok = ok | ~bnd
+    elif kind == "mean":
+        val = 0.5 * (kmax + kmin)
+    elif kind == "max":
+        val = kmax
+    else:
+        val = kmin
+    valid = np.isfinite(val) & used
+    if method == "discrete":
+        from ..kernels import topology
+
+        valid[topology.edge_info(F).boundary.ravel()] = False
+    if fit_ok is not None:
+        valid &= fit_ok
+    val = fill_invalid(n, F, np.where(valid, val, 0.0), valid)
+    val[~used] = 0.0
+    if absolute:
+        val = np.abs(val)
+    if smooth_iterations:
+        val = smooth_point_field(n, F, val, smooth_iterations, 0.5)
+    return val

@@ -1,0 +1,179 @@
+"""Surface thickening (Fedele & Quarteroni, Section 2.1.4, eqs. 2–3):
+``w = ½ α (σ − τ) n`` along outward normals, optionally iterated with the thickness
+recomputed after each pass so that the target is met."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import numpy as np
+from ..errors import InputError
+from ..kernels.point_fields import vertex_normals_angle
+
+
+# --------------------------------------------------------------------------- thickening
+
+def outward_check(points: np.ndarray, triangles: np.ndarray, *, topology_known: bool = False) -> list[str]:
+    """Problems that make 'outward normal' undefined or wrong (empty list when fine).
+
+    The surface must be manifold, closed and consistently oriented, with normals
+    pointing out of the enclosed material: the validation's ``outward`` rule
+    (positive signed volume per closed component, negative when nested inside an
+    odd number of others: a cavity, a shell's inner wall).  ``topology_known``:
+    the caller has already checked manifold / closed / oriented (same triangles).
+    """
+    from ..mesh import Surface
+    from ..validate import failures
+
+    reqs = ["outward"] if topology_known else ["manifold", "closed", "oriented", "outward"]
+    return failures(Surface(points, triangles), reqs)
+
+
+def thickening_displacement(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray,
+                            sigma: float, alpha: float = 1.0, *, invert: bool = False,
+                            movable: np.ndarray | None = None,
+                            normals: np.ndarray | None = None) -> np.ndarray:
+    """Eqs. (2)–(3): ``w = ½ α (σ − τ) n`` where τ < σ (τ > σ with ``invert``), 0 elsewhere.
+
+    ``n`` is the angle-weighted vertex normal: at a crease (an RV horn, a base
+    edge) it bisects the sides, where an area-weighted normal leans towards the
+    larger triangles; measured on the biventricular sample it lets the iteration
+    reach σ without thinning any point.
+    """
+    tau = np.asarray(tau, np.float64)
+    nrm = vertex_normals_angle(points, triangles) if normals is None else normals
+    sel = (tau > sigma) if invert else (tau < sigma)
+    if movable is not None:
+        sel &= np.asarray(movable, bool)
+    w = np.zeros_like(points)
+    w[sel] = 0.5 * alpha * (sigma - tau[sel])[:, None] * nrm[sel]
+    return w
+
+
+@dataclass
+class ThickeningResult:
+    points: np.ndarray
+    passes: int
+    history: list        # min τ over the thin (or thick) region after each pass, when measured
+    moved: np.ndarray    # (n,) bool
+
+
+def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, sigma: float,
+                   alpha: float = 1.0, *, invert: bool = False, movable: np.ndarray | None = None,
+                   iterations: int = 1, recompute=None, tolerance: float = 0.01) -> ThickeningResult:
+    """Section 2.1.4 with optional iteration.
+
+    One pass is the paper's algorithm.  With ``iterations > 1`` and a ``recompute``
+    callback (points -> τ), the thickness is measured again after each pass and the
+    warp re-applied to the points still below σ (above σ with ``invert``), until
+    they are all within ``tolerance``·σ of it: the normal displacement of the paper
+    does not reach σ in one pass where the wall's two sides are not parallel.
+    """
+    if sigma <= 0:
+        raise InputError(f"--min {sigma}: the thickness threshold must be positive")
+    if iterations < 1:
+        raise InputError(f"--iterations {iterations} must be >= 1")
+    if iterations > 1 and recompute is None:
+        raise InputError("iterating needs the thickness recomputed after each pass",
+                         hint="give --internal/--external tags")
+    P = np.asarray(points, np.float64).copy()
+    tau = np.asarray(tau, np.float64)
+    moved = np.zeros(len(P), bool)
+    history = []
+    passes = 0
+    best = None  # (worst gap, points, passes, moved) of the best pass so far
+    gain = np.ones(len(P))  # per-point step multiplier learnt from the previous pass
+    for k in range(int(iterations)):
+        w = thickening_displacement(P, triangles, tau, sigma, alpha, invert=invert, movable=movable)
+        w *= gain[:, None]
+        active = np.any(w != 0, axis=1)
+        if not active.any():
+            break
+        P = P + w
+        moved = moved | active
+        passes += 1
+        if recompute is not None:
+            old_tau = tau
+            tau = np.asarray(recompute(P), np.float64)
+            # a pass should change τ by α(σ − τ) (both sides move ½ of it); where it
+            # changed less (a crease, sides not parallel) the next step is longer
+            expect = alpha * (sigma - old_tau) * gain
+            ok = active & (np.abs(expect) > 1e-3 * sigma)
+            ratio = np.divide(tau - old_tau, expect, out=np.ones(len(P)), where=ok)
+            gain[ok] = np.clip(gain[ok] / np.clip(ratio[ok], 0.25, 2.0), 0.5, 4.0)
+            history.append(float(tau[moved].max() if invert else tau[moved].min()))
+            short = (tau[moved] - sigma) if invert else (sigma - tau[moved])
+            gap = float(short.max())
+            deficit = float(np.maximum(short - tolerance * sigma, 0.0).sum())
+            if best is not None and deficit >= best[0]:
+                # no progress (a crease or a narrow cavity limits the normal warp):
+                # keep the best pass rather than folding the surface further
+                P, passes, moved = best[1], best[2], best[3]
+                history[-1] = best[4]
+                break
+            best = (deficit, P, passes, moved, history[-1])
+            if gap <= tolerance * sigma:
+                break
+    return ThickeningResult(P, passes, history, moved)
+
+
+def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha: float = 1.0,
+                    exclude_tags=(), invert: bool = False, iterations: int = 1,
+                    internal=(), external=(), internal2=(), tolerance: float = 0.01, path=None):
+    """Warp ``surface`` by w = ½ α (σ − τ) n (eqs. 2–3); returns (surface, ThickeningResult).
+
+    With wall tags (``internal``/``external``[/``internal2``]) the thickness is
+    recomputed after the warp (and after each of ``iterations`` passes) and
+    written back to ``array``; without them the array is updated to the value the
+    paper's warp aims at, τ + α(σ − τ) on the moved points.
+    """
+    import numpy as np
+
+    from ..errors import InputError, MeshError
+    from ..algorithms.surface_thickening import outward_check, thicken_points
+    from ..algorithms.surface_thickness import thickness_field
+    from ..kernels.point_fields import tag_points
+    from ..options import require_point_array, require_tags_exist
+
+    probs = outward_check(surface.points, surface.triangles)
+    if probs:
+        raise MeshError(f"{probs[0]}: thickening moves points along the outward normals, which need a closed, "
+                        "consistently and outward oriented surface", path, hint="run 'cardiomesh repair' first")
+    if not np.isfinite(sigma) or sigma <= 0:
+        raise InputError(f"--min {sigma}: the thickness threshold must be a positive length", path)
+    if not np.isfinite(alpha) or alpha <= 0:
+        raise InputError(f"--alpha {alpha}: the factor must be positive", path)
+    tau = require_point_array(surface, array, path)
+    if (tau < 0).any():
+        raise InputError(f"point array {array!r} has negative values: not a thickness", path)
+    exclude_tags = list(exclude_tags)
+    if exclude_tags:
+        if not surface.has_tags:
+            raise InputError("--exclude-tags given but the surface has no tags", path)
+        require_tags_exist(surface, exclude_tags, path, "excluded tag")
+    # a point touching an excluded triangle stays put, so the excluded region is untouched
+    movable = ~tag_points(surface.n_points, surface.triangles, surface.tags, exclude_tags)
+    recompute = None
+    walls = bool(internal) and bool(external)
+    if (internal or external or internal2) and not walls:
+        raise InputError("give both --internal and --external to recompute the thickness", path)
+    if walls:
+        for what, ts in (("internal tag", internal), ("external tag", external), ("internal2 tag", internal2)):
+            require_tags_exist(surface, list(ts), path, what)
+
+        def recompute(P):
+            return thickness_field(P, surface.triangles, surface.tags, list(internal), list(external),
+                                     list(internal2), "project").thickness
+    elif iterations > 1:
+        raise InputError(f"--iterations {iterations} needs the thickness recomputed after each pass",
+                         path, hint="give the wall tags with --internal/--external (as for 'cardiomesh thickness')")
+    res = thicken_points(surface.points, surface.triangles, tau, sigma, alpha, invert=invert,
+                         movable=movable, iterations=iterations, recompute=recompute, tolerance=tolerance)
+    out = surface.copy()
+    out.points = res.points
+    if walls:
+        out.point_data[array] = recompute(res.points) if res.passes else tau
+    else:
+        sel = (tau > sigma) if invert else (tau < sigma)
+        sel &= movable
+        out.point_data[array] = np.where(sel, tau + alpha * (sigma - tau), tau)
+    return out, res

@@ -1,0 +1,480 @@
+"""Tetrahedral meshing of a closed tagged surface: gmsh's conforming engine (every
+input triangle kept) and fTetWild (robust on imperfect surfaces, tags transferred),
+the region detection of a closed surface, size fields and the tag-area check.
+
+Heavy libraries (gmsh, pytetwild, igl) are imported inside the functions."""
+
+from __future__ import annotations
+
+import numpy as np
+from ..errors import InputError, MeshError
+from ..mesh import Surface, VolumeMesh
+from ..kernels.cells import TET_FACES, in_sorted, keys_fit, tet_face_groups, tri_keys, unique_rows
+from ..kernels.cells import signed6
+
+
+# ----------------------------------------------------------------- regions of a closed surface
+
+
+def surface_regions(s: Surface):
+    """Closed components of a surface and their nesting.
+
+    Returns (labels per triangle, n components, parent per component (-1 for
+    outermost), depth per component).  A component is inside another when the
+    winding number of the other at one of its triangle centroids is > 1/2.
+    """
+    from ..kernels import topology
+
+    n, lab = topology.triangle_components(s.n_points, s.triangles)
+    parent = np.full(n, -1, np.int64)
+    depth = np.zeros(n, np.int64)
+    if n == 1:
+        return lab, n, parent, depth
+    import igl
+
+    first = np.array([int(np.flatnonzero(lab == c)[0]) for c in range(n)])  # loop over components
+    probe = s.points[s.triangles[first]].mean(axis=1)
+    inside = np.zeros((n, n), bool)  # inside[i, j]: component j lies inside component i
+    V = np.ascontiguousarray(s.points, np.float64)
+    for i in range(n):
+        F = np.ascontiguousarray(s.triangles[lab == i], np.int64)
+        w = np.asarray(igl.winding_number(V, F, np.ascontiguousarray(probe, np.float64))).reshape(-1)
+        inside[i] = np.abs(w) > 0.5
+        inside[i, i] = False
+    depth = inside.sum(axis=0)
+    for j in range(n):
+        cands = np.flatnonzero(inside[:, j])
+        if len(cands):
+            parent[j] = int(cands[np.argmax(depth[cands])])
+    return lab, n, parent, depth
+
+
+def size_background(points: np.ndarray, values: np.ndarray):
+    """A background tetrahedral mesh carrying per-point sizes: the Delaunay
+    tetrahedralisation of the surface points, so the surface size is interpolated
+    linearly inside the volume (as TetGen interpolates a surface metric)."""
+    from scipy.spatial import Delaunay
+
+    tri = Delaunay(points, qhull_options="Qbb Qc Qz Q12")
+    tets = np.asarray(tri.simplices, np.int64)
+    return points, tets, np.asarray(values, np.float64)
+
+
+# ----------------------------------------------------------------- conforming engine (gmsh)
+
+
+#: ``conforming_tetmesh`` lets HXT interpolate the surface's own sizes when the size
+#: array asks, at 90% of the surface vertices, for within this factor of the mean length
+#: of the vertex's surface edges (a surface remeshed to the size array, as in the
+#: pipelines): the same linear field, 8x faster than a background view
+SURFACE_SIZE_MATCH = 1.3
+
+
+def surface_realises_sizes(s: Surface, values: np.ndarray, factor: float = SURFACE_SIZE_MATCH) -> bool:
+    """Whether the surface's edges already have the per-point sizes ``values``: at 90%
+    of the vertices, values / (mean length of the vertex's edges) is within
+    [1/factor, factor]."""
+    t = np.asarray(s.triangles, np.int64)
+    if len(t) == 0:
+        return False
+    a, b = t.ravel(), t[:, [1, 2, 0]].ravel()
+    d = s.points[a] - s.points[b]
+    length = np.sqrt((d * d).sum(1))
+    n = s.n_points
+    total = np.bincount(a, length, n) + np.bincount(b, length, n)
+    count = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
+    used = count > 0
+    ratio = np.asarray(values, np.float64)[used] / (total[used] / count[used])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        spread = np.abs(np.log(ratio))
+    return bool(np.all(np.isfinite(spread)) and np.percentile(spread, 90) <= np.log(factor))
+
+
+def _gmsh_session():
+    import gmsh
+
+    if gmsh.isInitialized():
+        gmsh.finalize()
+    gmsh.initialize(["-noenv"], readConfigFiles=False)
+    gmsh.option.setNumber("General.Terminal", 0)
+    gmsh.option.setNumber("General.Verbosity", 1)
+    return gmsh
+
+
+def conforming_tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | None = None,
+                       volume_tag: int = 1, optimize: bool = True, algorithm: str = "hxt",
+                       threads: int = 1, size_field: str = "auto") -> VolumeMesh:
+    """Tetrahedra inside a closed, manifold, non-self-intersecting surface, keeping
+    every input triangle exactly (gmsh discrete entities + background size field).
+
+    ``size``: constant target edge length; ``size_values``: per-point sizes on the
+    surface, interpolated linearly inside; neither: sizes from the surface edges.
+    ``size_field`` for ``size_values``: "background" (a gmsh view on the Delaunay
+    tetrahedra of the surface points), "surface" (HXT interpolates the surface's own
+    edge lengths: the same linear field when the surface was remeshed to the sizes,
+    8x faster at 1M tetrahedra) or "auto" (surface when ``surface_realises_sizes``).
+    Each closed region (outermost components and the space between a component
+    and the ones nested directly inside it) gets its own volume tag
+    ``volume_tag``, ``volume_tag + 1``, ...
+    """
+    tags = s.with_tags_or(1)
+    lab, n_comp, parent, depth = surface_regions(s)
+    gmsh = _gmsh_session()
+    try:
+        gmsh.model.add("cardiomesh")
+        n = s.n_points
+        loops = []
+        first_entity = None
+        ent = 0
+        for c in range(n_comp):  # loop over closed components (few)
+            surfs = []
+            in_c = lab == c
+            for t in np.unique(tags[in_c]):
+                ent += 1
+                e = gmsh.model.addDiscreteEntity(2, ent)
+                if first_entity is None:
+                    first_entity = e
+                    gmsh.model.mesh.addNodes(2, e, np.arange(1, n + 1, dtype=np.uint64),
+                                             np.ascontiguousarray(s.points, np.float64).ravel())
+                tri = s.triangles[in_c & (tags == t)]
+                gmsh.model.mesh.addElementsByType(e, 2, [], (tri + 1).astype(np.uint64).ravel())
+                surfs.append(e)
+            loops.append(gmsh.model.geo.addSurfaceLoop(surfs))
+        vol_of_region = []
+        for c in range(n_comp):
+            children = [loops[j] for j in np.flatnonzero(parent == c)]
+            vol_of_region.append(gmsh.model.geo.addVolume([loops[c]] + children))
+        gmsh.model.geo.synchronize()
+        gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
+        gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
+        view = None
+        if size is not None:
+            f = gmsh.model.mesh.field.add("MathEval")
+            gmsh.model.mesh.field.setString(f, "F", repr(float(size)))
+            gmsh.model.mesh.field.setAsBackgroundMesh(f)
+            gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
+            gmsh.option.setNumber("Mesh.MeshSizeMax", float(size))
+        elif size_values is not None and (size_field == "surface" or (
+                size_field == "auto" and surface_realises_sizes(s, size_values))):
+            # measured on a 61k-triangle biv-wall, 270k tetrahedra, 1 thread: 6.7 s
+            # (the background view: 55.9 s; a constant size: 8.0 s)
+            gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 1)
+            gmsh.option.setNumber("Mesh.MeshSizeMax", float(np.max(size_values)))
+        elif size_values is not None:
+            bp, bt, bv = size_background(s.points, size_values)
+            view = gmsh.view.add("size")
+            # list-based scalar tetrahedra: x1..x4, y1..y4, z1..z4, v1..v4 per element
+            data = np.concatenate([bp[bt].transpose(0, 2, 1).reshape(-1, 12), bv[bt]], axis=1)
+            gmsh.view.addListData(view, "SS", len(bt), np.ascontiguousarray(data).ravel())
+            f = gmsh.model.mesh.field.add("PostView")
+            gmsh.model.mesh.field.setNumber(f, "ViewTag", view)
+            gmsh.model.mesh.field.setAsBackgroundMesh(f)
+            gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
+            gmsh.option.setNumber("Mesh.MeshSizeMax", float(np.max(size_values)))
+        else:
+            gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 1)
+        gmsh.option.setNumber("General.NumThreads", int(threads))
+        gmsh.option.setNumber("Mesh.Algorithm3D", 10 if algorithm == "hxt" else 1)
+        gmsh.option.setNumber("Mesh.Optimize", 1 if optimize else 0)
+        try:
+            gmsh.model.mesh.generate(3)
+        except Exception as exc:
+            if algorithm != "hxt":
+                raise MeshError(f"gmsh could not mesh the volume ({' '.join(str(exc).split())[:160]})",
+                                hint="try --engine tetwild") from None
+            gmsh.model.mesh.clear([(3, v) for v in vol_of_region])
+            gmsh.option.setNumber("Mesh.Algorithm3D", 1)
+            try:
+                gmsh.model.mesh.generate(3)
+            except Exception as exc2:
+                raise MeshError(f"gmsh could not mesh the volume ({' '.join(str(exc2).split())[:160]})",
+                                hint="try --engine tetwild") from None
+        node_tags, coords, _ = gmsh.model.mesh.getNodes()
+        node_tags = np.asarray(node_tags, np.int64)
+        coords = np.asarray(coords, np.float64).reshape(-1, 3)
+        cells, vtags = [], []
+        for r, v in enumerate(vol_of_region):
+            et, en = gmsh.model.mesh.getElementsByType(4, v)
+            cells.append(np.asarray(en, np.int64).reshape(-1, 4))
+            vtags.append(np.full(len(et), volume_tag + r, np.int32))
+    finally:
+        gmsh.finalize()
+    # surface nodes keep their ids 0..n-1 (tags 1..n); new interior nodes follow
+    order = np.argsort(node_tags)
+    node_tags, coords = node_tags[order], coords[order]
+    if len(node_tags) < n or not np.array_equal(node_tags[:n], np.arange(1, n + 1)):
+        raise MeshError("gmsh changed the surface nodes", hint="try --engine tetwild")
+    remap = np.full(int(node_tags.max()) + 1, -1, np.int64)
+    remap[node_tags] = np.arange(len(node_tags))
+    tets = remap[np.concatenate(cells)]
+    if len(tets) == 0:
+        raise MeshError("gmsh produced no tetrahedra", hint="check the surface with 'cardiomesh check', or try --engine tetwild")
+    pts = coords.copy()
+    pts[:n] = s.points  # bit-exact surface
+    vol = signed6(pts, tets)
+    tets[vol < 0] = tets[vol < 0][:, [0, 2, 1, 3]]
+    out = VolumeMesh(pts, tets, "tetra", np.concatenate(vtags), s.triangles.copy(), tags.copy(),
+                     tags_source=s.tags_source)
+    _carry_surface_point_data(s, out)
+    _check_surface_kept(out, s)
+    return out
+
+
+def _carry_surface_point_data(s: Surface, out: VolumeMesh) -> None:
+    """Point arrays of the surface: exact on its vertices; the new interior points
+    take the value of the nearest surface vertex."""
+    if not s.point_data:
+        return
+    from scipy.spatial import cKDTree
+
+    n = s.n_points
+    extra = out.points[n:]
+    if len(extra):
+        _, nearest = cKDTree(s.points).query(extra)
+    for k, v in s.point_data.items():
+        v = np.asarray(v)
+        if len(v) != n:
+            continue
+        out.point_data[k] = np.concatenate([v, v[nearest]]) if len(extra) else v.copy()
+
+
+def _check_surface_kept(out: VolumeMesh, s: Surface) -> None:
+    """Every input triangle is a face of the tetrahedra and the tets' boundary is made
+    of input triangles only (the surface was kept exactly).  One sort of all faces."""
+    if keys_fit(out.n_points):
+        u, counts = tet_face_groups(out)  # distinct tet faces, sorted, and their use
+        t = s.triangles
+        sk = np.sort(tri_keys(t[:, 0], t[:, 1], t[:, 2]))
+        missing = int((~in_sorted(sk, u)).sum())
+        foreign = int((~in_sorted(u[counts == 1], sk)).sum())
+        if missing or foreign:
+            raise MeshError(f"the volume mesh does not keep the surface ({missing} input triangles "
+                            f"missing, {foreign} boundary faces not in the input)",
+                            hint="try --engine tetwild")
+        return
+    tf = np.sort(out.cells[:, TET_FACES].reshape(-1, 3), axis=1)
+    st = np.sort(s.triangles, axis=1)
+    n_all, inv, _ = unique_rows(np.concatenate([tf, st]))
+    in_tets = np.bincount(inv[:len(tf)], minlength=n_all)
+    in_surf = np.bincount(inv[len(tf):], minlength=n_all)
+    missing = int((in_tets[inv[len(tf):]] == 0).sum())
+    foreign = int(((in_tets == 1) & (in_surf == 0)).sum())
+    if missing or foreign:
+        raise MeshError(f"the volume mesh does not keep the surface ({missing} input triangles "
+                        f"missing, {foreign} boundary faces not in the input)",
+                        hint="try --engine tetwild")
+
+
+# ----------------------------------------------------------------- robust engine (fTetWild)
+
+
+def region_faces(tets: np.ndarray, vtags: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Boundary faces (in one tet) and interfaces between volume tags (each once,
+    oriented outward from the tet with the smaller volume tag).  Returns (faces, owner tet)."""
+    f = tets[:, [0, 2, 1, 0, 1, 3, 1, 2, 3, 0, 3, 2]].reshape(-1, 3)
+    owner = np.repeat(np.arange(len(tets)), 4)
+    n_f, inv, _ = unique_rows(np.sort(f, axis=1))
+    counts = np.bincount(inv, minlength=n_f)
+    tag_of = vtags[owner]
+    # per face group: min and max volume tag
+    tmin = np.full(n_f, np.iinfo(np.int64).max)
+    tmax = np.full(n_f, np.iinfo(np.int64).min)
+    np.minimum.at(tmin, inv, tag_of)
+    np.maximum.at(tmax, inv, tag_of)
+    boundary = counts[inv] == 1
+    interface = (counts[inv] == 2) & (tmin[inv] != tmax[inv]) & (tag_of == tmin[inv])
+    keep = boundary | interface
+    return f[keep], owner[keep]
+
+
+def transfer_face_tags(points: np.ndarray, faces: np.ndarray, s: Surface) -> tuple[np.ndarray, np.ndarray]:
+    """Tag of the closest input triangle to each face barycentre (libigl AABB).
+    Returns (tags, distance of each barycentre to the input surface)."""
+    import igl
+
+    bary = points[faces].mean(axis=1)
+    sqd, idx, _ = igl.point_mesh_squared_distance(np.ascontiguousarray(bary, np.float64),
+                                                  np.ascontiguousarray(s.points, np.float64),
+                                                  np.ascontiguousarray(s.triangles, np.int64))
+    idx = np.asarray(idx, np.int64).reshape(-1)
+    return s.with_tags_or(1)[idx], np.sqrt(np.asarray(sqd).reshape(-1))
+
+
+def tag_areas(points: np.ndarray, faces: np.ndarray, tags: np.ndarray) -> dict[int, float]:
+    from ..kernels import topology
+
+    a = topology.triangle_areas(points, faces)
+    u, inv = np.unique(tags, return_inverse=True)
+    return {int(t): float(v) for t, v in zip(u, np.bincount(inv, weights=a))}
+
+
+def tetwild_tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | None = None,
+                    volume_tag: int = 1, optimize: bool = True, threads: int = 1,
+                    max_opt_iter: int = 80, epsilon: float = 1e-3) -> VolumeMesh:
+    """Tetrahedra of an imperfect closed surface with fTetWild (robust to holes,
+    self-intersections and duplicates; the surface is not kept exactly).  The
+    surface tags are transferred to the boundary faces from the closest input
+    triangle; nested regions are told apart by winding numbers."""
+    import pytetwild
+
+
+    kw = dict(optimize=bool(optimize or size_values is not None), quiet=True, num_threads=int(threads),
+              num_opt_iter=int(max_opt_iter), epsilon=float(epsilon))
+    if size is not None:
+        kw["edge_length_abs"] = float(size)
+    elif size_values is not None:
+        bp, bt, bv = size_background(s.points, size_values)
+        kw.update(edge_length_abs=float(np.median(size_values)), bg_vertices=np.ascontiguousarray(bp, np.float64),
+                  bg_tets=np.ascontiguousarray(bt, np.int32), bg_values=np.ascontiguousarray(bv, np.float64))
+    else:
+        kw["edge_length_abs"] = float(np.mean(_surface_edge_lengths(s)))
+    import os
+    import tempfile
+
+    cwd = os.getcwd()
+    try:
+        # fTetWild writes __tracked_surface.stl into the working folder: run it in a scratch one
+        with tempfile.TemporaryDirectory(prefix="cardiomesh-tetwild-") as scratch:
+            os.chdir(scratch)
+            try:
+                V, T = pytetwild.tetrahedralize(np.ascontiguousarray(s.points, np.float64),
+                                                np.ascontiguousarray(s.triangles, np.int32), **kw)
+            finally:
+                os.chdir(cwd)
+    except Exception as exc:
+        raise MeshError(f"fTetWild failed ({' '.join(str(exc).split())[:160]})") from None
+    V = np.asarray(V, np.float64)
+    T = np.asarray(T, np.int64).reshape(-1, 4)
+    if len(T) == 0:
+        raise MeshError("fTetWild produced no tetrahedra (is the surface closed around a volume?)")
+    neg = signed6(V, T) < 0
+    T[neg] = T[neg][:, [0, 2, 1, 3]]
+    # volume tags: the region = the deepest closed component containing the tet
+    lab, n_comp, parent, depth = surface_regions(s)
+    vt = np.zeros(len(T), np.int64)
+    if n_comp > 1:
+        import igl
+
+        bary = np.ascontiguousarray(V[T].mean(axis=1), np.float64)
+        best = np.full(len(T), -1, np.int64)
+        best_depth = np.full(len(T), -1, np.int64)
+        for c in range(n_comp):  # loop over components (few)
+            F = np.ascontiguousarray(s.triangles[lab == c], np.int64)
+            w = np.abs(np.asarray(igl.fast_winding_number(np.ascontiguousarray(s.points, np.float64), F, bary)).reshape(-1))
+            hit = (w > 0.5) & (depth[c] > best_depth)
+            best[hit], best_depth[hit] = c, depth[c]
+        vt = np.maximum(best, 0)
+    vtags = (volume_tag + vt).astype(np.int32)
+    used = np.unique(T)
+    remap = np.full(len(V), -1, np.int64)
+    remap[used] = np.arange(len(used))
+    V, T = V[used], remap[T]
+    faces, _ = region_faces(T, vtags)
+    ftags, dist = transfer_face_tags(V, faces, s)
+    out = VolumeMesh(V, T, "tetra", vtags, faces, ftags, tags_source=s.tags_source)
+    out.field_data["_tag_transfer_max_distance"] = float(dist.max()) if len(dist) else 0.0
+    return out
+
+
+def _surface_edge_lengths(s: Surface) -> np.ndarray:
+    from ..kernels.topology import edge_info
+
+    e = edge_info(s.triangles).edges
+    return np.linalg.norm(s.points[e[:, 0]] - s.points[e[:, 1]], axis=1)
+
+
+def compare_tag_areas(s: Surface, m: VolumeMesh) -> dict[int, tuple[float, float]]:
+    """Per surface tag: (input area, area on the volume mesh's tagged faces)."""
+    a_in = tag_areas(s.points, s.triangles, s.with_tags_or(1))
+    a_out = tag_areas(m.points, m.faces, m.face_tags) if m.n_faces else {}
+    return {t: (a, a_out.get(t, 0.0)) for t, a in a_in.items()}
+
+
+CONFORMING_REQUIREMENTS = ("finite", "no_degenerate", "closed", "manifold", "no_self_intersections")
+
+
+#: default largest relative change of a surface tag's area through tetmesh
+TAG_AREA_TOLERANCE = 0.02
+
+
+def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | None = None,
+            engine: str = "auto", volume_tag: int | None = None, optimize: bool = True,
+            threads: int = 1, area_tolerance: float | None = TAG_AREA_TOLERANCE, repair: bool = True,
+            **tetwild_options) -> tuple[VolumeMesh, str, list[str]]:
+    """Tetrahedral mesh of a closed tagged surface.  Returns (mesh, engine used, notes).
+
+    ``auto`` uses the conforming engine when the surface is closed, manifold and free
+    of self-intersections; otherwise it first repairs what can be repaired
+    (``cardiomesh_cli.repair``, when ``repair``) and meshes the repaired surface with
+    the conforming engine (seconds, the repaired surface kept exactly), and falls
+    back to fTetWild (slow, the surface re-made) only when repair cannot fix it; the
+    notes say which and why.  Every input tag must then be found on the boundary
+    with an area within ``area_tolerance`` (relative; None: only report) of the
+    input's, else MeshError (exit 2) and nothing is written."""
+    from ..validate import failures
+
+    if engine not in ("auto", "conforming", "tetwild"):
+        raise InputError(f"unknown engine {engine!r}", hint="auto, conforming or tetwild")
+    if size is not None and size <= 0:
+        raise InputError(f"--size must be positive (got {size})")
+    if size_values is not None and not np.all(size_values > 0):
+        raise InputError("the size array must be positive everywhere")
+    if volume_tag is None:
+        volume_tag = int(s.tags.max()) + 1 if s.tags is not None and len(s.tags) else 1
+    notes = []
+    problems = failures(s, CONFORMING_REQUIREMENTS)
+    src = s
+    if engine == "auto":
+        if not problems:
+            engine = "conforming"
+            notes.append("engine: conforming (gmsh; the surface is kept exactly)")
+        else:
+            left = problems
+            if repair:
+                from .repair import repair_surface
+
+                from .. import console
+
+                with console.step("repairing the surface first"):
+                    fixed, report = repair_surface(s)
+                left = report.unfixed + failures(fixed, CONFORMING_REQUIREMENTS)
+                if not left:
+                    src, engine = fixed, "conforming"
+                    notes.append(f"engine: conforming after repair (the input had: {problems[0]}; repair: "
+                                 + "; ".join(report.changes) + ")")
+                    if size_values is not None and fixed.n_points != s.n_points:
+                        from .remeshing import _interpolate_point_data
+
+                        size_values = _interpolate_point_data(
+                            Surface(s.points, s.triangles, None, {"h": size_values}), fixed.points)["h"]
+            if engine == "auto":
+                engine = "tetwild"
+                notes.append(f"engine: tetwild (fTetWild; the surface is not kept: {problems[0]}"
+                             + (f"; repair cannot fix: {left[0]}" if repair else "") + ")")
+    elif engine == "conforming" and problems:
+        raise MeshError(f"the conforming engine needs a closed, manifold, non-self-intersecting surface: {problems[0]}",
+                        hint="repair it ('cardiomesh repair'), or use --engine auto or tetwild")
+    from ..console import advance
+
+    if engine == "conforming":
+        advance(stage="gmsh (conforming)")
+        m = conforming_tetmesh(src, size, size_values, volume_tag, optimize, threads=threads)
+    else:
+        advance(stage="fTetWild")
+        m = tetwild_tetmesh(src, size, size_values, volume_tag, optimize, threads, **tetwild_options)
+    worst = None
+    for t, (a_in, a_out) in compare_tag_areas(s, m).items():
+        if a_out == 0:
+            raise MeshError(f"tag {t} was lost by {engine} (no boundary face is closest to it)",
+                            hint="use a smaller --size")
+        rel = (a_out - a_in) / a_in
+        if engine == "tetwild" or src is not s:
+            notes.append(f"tag {t}: area {a_in:.6g} → {a_out:.6g} ({100 * rel:+.2f}%)")
+        if worst is None or abs(rel) > abs(worst[1]):
+            worst = (t, rel, a_in, a_out)
+    if area_tolerance is not None and worst is not None and abs(worst[1]) > area_tolerance:
+        t, rel, a_in, a_out = worst
+        raise MeshError(f"tag {t} area changed by {100 * rel:+.1f}% through {engine} ({a_in:.4g} → {a_out:.4g}), "
+                        f"more than {100 * area_tolerance:g}%; nothing written",
+                        hint="accept it with --allow-tag-area-change PCT, or repair the surface first")
+    return m, engine, notes

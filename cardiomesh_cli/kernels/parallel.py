@@ -1,0 +1,134 @@
+"""The process pool of the heavy queries: libigl's queries hold the GIL, so large
+query sets are split over the cores in forked worker processes writing into a
+shared mapping (:func:`forked_fill`), with the worker count from the cores not
+already busy (:func:`process_workers`)."""
+
+from __future__ import annotations
+
+import os
+import numpy as np
+
+
+def n_workers() -> int:
+    env = os.environ.get("CARDIOMESH_THREADS")
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            pass
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover
+        return max(1, os.cpu_count() or 1)
+
+
+def _own_running() -> int:
+    """Threads of this process in state R (the reader itself among them)."""
+    n = 0
+    for task in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{task}/stat") as fh:
+                n += fh.read().rsplit(")", 1)[1].split()[0] == "R"
+        except (OSError, IndexError):
+            pass
+    return max(1, n)
+
+
+def _running_others(samples: int = 5) -> int | None:
+    """Runnable tasks of other processes right now (Linux ``/proc/loadavg`` minus
+    this process's running threads; the median of a few samples 1 ms apart), or
+    None where that is not available."""
+    import time
+
+    counts = []
+    try:
+        for k in range(samples):
+            if k:
+                time.sleep(0.001)
+            with open("/proc/loadavg") as fh:
+                total = int(fh.read().split()[3].split("/")[0])
+            counts.append(total - _own_running())
+    except (OSError, ValueError, IndexError):
+        return None
+    return max(0, sorted(counts)[len(counts) // 2])
+
+
+def process_workers() -> int:
+    """Forked workers for a split of libigl queries: ``CARDIOMESH_THREADS`` if set,
+    else the cores that are idle now (at least 1).
+
+    "Idle now" is the number of cores minus the other tasks runnable at this
+    moment (``/proc/loadavg``); where that is not available, minus the 1-minute
+    load average.  The 1-minute average lags: a run right after another
+    CPU-bound command (a benchmark loop, a pipeline) saw a load of ~1 and used
+    one core although the second was idle.  A split onto a busy core only adds
+    fork and result-copy costs: the thickness command at 100k triangles on 2
+    cores with one kept busy took 1.53 s split vs 1.22 s in one process
+    (medians of 5)."""
+    n = n_workers()
+    if os.environ.get("CARDIOMESH_THREADS"):
+        return min(n, MAX_WORKERS)
+    others = _running_others()
+    if others is not None:
+        return max(1, min(n, n - others, MAX_WORKERS))
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # pragma: no cover
+        return min(n, MAX_WORKERS)
+    return max(1, min(n, int(n - load + 0.5), MAX_WORKERS))
+
+
+#: shares whose forked child failed in the last :func:`forked_fill` (recomputed in the
+#: parent: the values stay right, only the time is lost; tests assert 0)
+LAST_FAILED_SHARES = 0
+#: at most this many processes for a split (beyond, fork and copy costs dominate)
+MAX_WORKERS = 8
+
+
+def forked_fill(total: int, width: int, shares: list, run) -> np.ndarray:
+    """A (total, width) float64 array filled by ``run(share, out)`` for each share: the
+    first share here, each other one in a forked child writing into a shared anonymous
+    mapping (no pickling, no pool; children leave by ``os._exit``).  A share whose child
+    fails (or that cannot fork; every share without ``os.fork``) is computed here
+    (``LAST_FAILED_SHARES`` counts the failed children).  libigl's queries hold the
+    GIL, so this is how they use several cores; each query is independent, so the values
+    are those of one process."""
+    import mmap
+
+    buf = mmap.mmap(-1, max(8, 8 * total * width))  # MAP_SHARED: the children's writes are seen here
+    out = np.frombuffer(buf, np.float64, total * width).reshape(total, width)
+    global LAST_FAILED_SHARES
+    children: list[tuple[int, object]] = []
+    can_fork = hasattr(os, "fork")
+    here = list(shares if not can_fork else shares[:1])
+    try:
+        for share in (shares[1:] if can_fork else []):
+            try:
+                pid = os.fork()
+            except OSError:  # no process to spare: this share here too
+                here.append(share)
+                continue
+            if pid == 0:  # child: compute, write, leave without the parent's clean-up
+                code = 1
+                try:
+                    run(share, out)
+                    code = 0
+                finally:
+                    os._exit(code)
+            children.append((pid, share))
+        for share in here:
+            run(share, out)
+    finally:
+        failed = [share for pid, share in children if os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) != 0]
+    LAST_FAILED_SHARES = len(failed)
+    for share in failed:  # a child died (e.g. out of memory): its share again, here
+        run(share, out)
+    result = out.copy()
+    del out
+    buf.close()
+    return result
+
+
+def ranges(n: int, workers: int) -> list[tuple[int, int]]:
+    b = np.linspace(0, n, workers + 1).astype(np.int64)
+    return [(int(b[i]), int(b[i + 1])) for i in range(workers) if b[i + 1] > b[i]]
