@@ -1,8 +1,10 @@
 """cardiomesh: tagged, simulation-ready cardiac surface and volume meshes.
 
-The core package: CLI assembly, plugin registry, mesh model, I/O, errors,
-console output and the geometry kernels that several plugins share.  Importing
-it is cheap; heavy libraries load inside the functions that need them.
+The core package: mesh model, I/O, validation, errors, provenance, console, the
+CLI assembly and plugin registry; ``algorithms/`` (one module per algorithm of
+the paper) over ``kernels/`` (the shared numerical kernels); the Python API in
+:mod:`cardiomesh_cli.api`.  Importing it is cheap; heavy libraries load inside the
+functions that need them.
 """
 
 __version__ = "0.1.0"
@@ -49,7 +51,22 @@ def _defer_numpy_submodules() -> None:
 
 _defer_numpy_submodules()
 
+def __getattr__(name: str):
+    """The Python API (:mod:`cardiomesh_cli.api`), imported on first use: ``import
+    cardiomesh_cli as cm; cm.tetmesh(...)`` costs nothing until it is called."""
+    if name.startswith("__"):
+        raise AttributeError(name)
+    import importlib
+
+    api = importlib.import_module(__name__ + ".api")
+    if name == "api":
+        return api
+    if name in api.__all__:
+        return getattr(api, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = [
     "__version__", "CardiomeshError", "InputError", "MeshError", "OutputRefused",
-    "DEFAULT_TAGS_ARRAY", "Surface", "VolumeMesh", "Plugin",
+    "DEFAULT_TAGS_ARRAY", "Surface", "VolumeMesh", "Plugin", "api",
 ]

@@ -1,4 +1,4 @@
-"""Element-count estimates, checked before a mesher starts (DESIGN.md §5).
+"""Element-count estimates, checked before a mesher starts (every command that meshes does).
 
 A size that would need billions of elements used to run until memory was gone
 (``remesh --size 1e-6``: 4–6 GB in a minute, no output).  Each command that takes a

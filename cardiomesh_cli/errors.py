@@ -15,11 +15,30 @@ class CardiomeshError(Exception):
 
     exit_code = 1
 
-    def __init__(self, message: str, path: str | Path | None = None, hint: str | None = None):
+    def __init__(self, message: str, path: str | Path | None = None, hint: str | None = None, *,
+                 param: str | None = None):
         self.message = message
         self.path = str(path) if path is not None else None
         self.hint = hint
+        #: the parameter of the function the message starts with (an algorithm names its
+        #: own parameters; the command layer shows the option instead, see ``as_command``)
+        self.param = param
         super().__init__(self.one_line())
+
+    def as_command(self, path: str | Path | None = None, flags: dict[str, str] | None = None) -> "CardiomeshError":
+        """The same error as a command reports it: a message that starts with its
+        parameter's name starts with the option instead (``flags[param]``, by default
+        ``--`` and the name with dashes), and the input file is named when the error
+        names none.  The one place where parameter names become option names."""
+        message, param = self.message, self.param
+        if param and message.startswith(param):
+            flag = (flags or {}).get(param) or "--" + param.replace("_", "-")
+            message = flag + message[len(param):]
+        if message == self.message and (self.path is not None or path is None):
+            return self
+        out = type(self)(message, self.path if self.path is not None else path, self.hint)
+        out.__cause__ = self.__cause__
+        return out
 
     def one_line(self) -> str:
         text = f"{self.path}: {self.message}" if self.path else self.message

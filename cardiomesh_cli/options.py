@@ -1,6 +1,6 @@
 """What a plugin command needs from the core: common options, loading, saving.
 
-Every command inherits the shared behaviour (DESIGN.md §5) by using these:
+Every command inherits the shared behaviour (one mesh in, one mesh out, checked) by using these:
 ``load_surface``/``load_volume`` check the input before work starts; ``save``
 checks the output, refuses to overwrite an input without ``--force``, writes
 atomically with provenance and a sidecar ``OUT.json``.
@@ -8,6 +8,7 @@ atomically with provenance and a sidecar ``OUT.json``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from pathlib import Path
@@ -15,7 +16,7 @@ from typing import Annotated, Iterable, Optional
 
 import typer
 
-from .errors import InputError, MeshError, OutputRefused
+from .errors import CardiomeshError, InputError, MeshError, OutputRefused
 from .mesh import Surface, VolumeMesh
 from .values import parse_point  # noqa: F401  (the commands' import place)
 
@@ -56,6 +57,25 @@ def parse_int_list(text: str | None, what: str = "tags") -> list[int]:
     return out
 
 
+@contextlib.contextmanager
+def reporting(path: str | Path | None = None, **flags: str):
+    """Run an algorithm the way a command reports its errors: a parameter name at the
+    start of a message becomes the option (``flags`` maps the names whose option is
+    not ``--name-with-dashes``, e.g. ``sigma="--min"``), and an error that names no
+    file names ``path`` (the command's input)::
+
+        with reporting(input, sigma="--min"):
+            out = thicken_surface(s, sigma=sigma)
+    """
+    try:
+        yield
+    except CardiomeshError as exc:
+        new = exc.as_command(path, flags)
+        if new is exc:
+            raise
+        raise new from None
+
+
 def load_mesh(path: str | Path, tags_array: str | None = None):
     """Read a mesh; ``--tag-names`` apply to it and its tag names become known to the
     command (tag options accept them, outputs carry them)."""
@@ -83,7 +103,6 @@ def load_surface(path: str | Path, tags_array: str | None = None, *,
     if need_tags and "tags" not in reqs:
         reqs.append("tags")
     ensure(mesh, reqs, path)
-    mesh.field_data["_source_path"] = str(path)
     return mesh
 
 
@@ -96,52 +115,7 @@ def load_volume(path: str | Path, tags_array: str | None = None, *,
         raise InputError("is a surface; this command needs a volume mesh", path,
                          hint="mesh it first with 'cardiomesh tetmesh'")
     ensure(mesh, list(require), path)
-    mesh.field_data["_source_path"] = str(path)
     return mesh
-
-
-def require_tags_exist(mesh, tags: Iterable[int], path, what: str = "tag") -> None:
-    tags = list(tags)
-    if not tags:
-        return
-    import numpy as np
-
-    # int() of the distinct values only (a Python loop over a million tags cost 0.07 s per call)
-    present = set(map(int, np.unique(mesh.tags if isinstance(mesh, Surface) else
-                                     (mesh.face_tags if mesh.face_tags is not None else [])))) if mesh.has_tags else set()
-    if isinstance(mesh, VolumeMesh) and mesh.volume_tags is not None:
-        present |= set(map(int, np.unique(mesh.volume_tags)))
-    missing = [t for t in tags if t not in present]
-    if missing:
-        raise InputError(f"{what} {', '.join(map(str, missing))} not on the mesh", path,
-                         hint="tags present: " + (", ".join(map(str, sorted(present))) or "none"))
-
-
-def require_point_array(mesh, name: str, path, *, components: int | None = 1, finite_on=None):
-    """The named point array as float64, checked for existence, length and type.
-
-    ``components=None`` accepts any number of components and returns (n, k);
-    ``finite_on`` (a point mask or ids) limits the finiteness check to those points."""
-    import numpy as np
-
-    if name not in mesh.point_data:
-        cell = " (it is a cell array; point arrays are needed)" if name in mesh.cell_data else ""
-        raise InputError(f"no point array {name!r}{cell}", path,
-                         hint="point arrays: " + (", ".join(sorted(mesh.point_data)) or "none"))
-    arr = np.asarray(mesh.point_data[name])
-    if arr.dtype.kind not in "fiub":
-        raise InputError(f"point array {name!r} is not numeric ({arr.dtype})", path)
-    if arr.shape[0] != mesh.n_points:
-        raise InputError(f"point array {name!r} has {arr.shape[0]} values for {mesh.n_points} points", path)
-    if components == 1 and arr.ndim > 1 and arr.shape[1] != 1:
-        raise InputError(f"point array {name!r} has {arr.shape[1]} components; a scalar is needed", path)
-    arr = arr.astype(np.float64).reshape(mesh.n_points, -1)
-    checked = arr if finite_on is None else arr[finite_on]
-    bad = ~np.all(np.isfinite(checked), axis=1)
-    if bad.any():
-        where = "" if finite_on is None else " of the known tags"
-        raise InputError(f"point array {name!r} has non-finite values on {int(bad.sum())} points{where}", path)
-    return arr[:, 0] if components == 1 else arr
 
 
 def _same_file(a: Path, b: Path) -> bool:
@@ -170,7 +144,6 @@ def save(mesh: Surface | VolumeMesh, output: str | Path, *, inputs: Iterable[str
     problems = failures(mesh, reqs)
     if problems:
         raise OutputRefused(f"result not written: {problems[0]}", output, hint=hint)
-    mesh.field_data.pop("_source_path", None)
     mesh.field_data.pop("_original_point_ids", None)
     from .io.tagnames import names_for_output, set_names
 
@@ -280,3 +253,14 @@ def sidecar_matches(path: str | Path) -> bool | None:
 __all__ = ["Output", "Force", "TagsArray", "Json", "InputFile", "parse_int_list", "parse_point",
            "load_mesh", "load_surface", "load_volume", "require_tags_exist", "require_point_array",
            "save", "write_sidecar", "write_with_sidecar", "sidecar_matches", "sidecar_path", "InputError", "MeshError", "OutputRefused"]
+
+
+def __getattr__(name: str):
+    """``require_point_array`` / ``require_tags_exist`` (checks of a mesh's content,
+    defined in :mod:`cardiomesh_cli.validate`) importable from here, as the commands
+    do, without importing the validation at start-up."""
+    if name in ("require_point_array", "require_tags_exist"):
+        from . import validate
+
+        return getattr(validate, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

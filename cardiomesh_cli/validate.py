@@ -10,10 +10,12 @@ conforming, tagged, no_islands.
 
 from __future__ import annotations
 
+from typing import Iterable
+
 import numpy as np
 
 from .kernels import topology
-from .errors import MeshError
+from .errors import InputError, MeshError
 from .kernels.cells import (HEX_FACES, TET_FACES, decode_keys, hex_faces, in_sorted, keys_fit, quad_keys,
                             tet_face_groups, tri_keys, unique_rows)
 from .mesh import Surface, VolumeMesh
@@ -414,6 +416,34 @@ def nonconforming_faces(m: VolumeMesh) -> int:
 
 # ----------------------------------------------------------------- volume conformity
 
+def _conformity_by_rows(cell_faces: np.ndarray, boundary: np.ndarray | None, cells: tuple[str, str],
+                        faces: str, hanging: bool) -> list[str]:
+    """The conformity checks by sorting rows (any vertex ids; the packed-key paths
+    report the same): faces of the cells shared by more than two cells; with
+    ``hanging``, open edges of the cells' boundary (hanging nodes; an edge in more
+    than two boundary faces is a pinch, legal); boundary faces that are no face of a
+    cell.  ``cells`` = (plural, singular) for the messages."""
+    out = []
+    cf = np.sort(cell_faces, axis=1)
+    n_cf, inv, first = unique_rows(cf)
+    counts = np.bincount(inv, minlength=n_cf)
+    if (counts > 2).any():
+        out.append(f"non-conforming: {int((counts > 2).sum())} faces shared by more than two {cells[0]}")
+    bnd = cf[first[counts == 1]]
+    if hanging and len(bnd):
+        info = topology.edge_info(bnd)
+        if (info.counts == 1).any():
+            out.append(f"hanging nodes: the boundary of the {cells[0]} has {int((info.counts == 1).sum())} open edges")
+    if boundary is not None:
+        n_all, inv2, _ = unique_rows(np.concatenate([cf, np.sort(boundary, axis=1)]))
+        is_face = np.zeros(n_all, bool)
+        is_face[inv2[:len(cf)]] = True
+        orphan = ~is_face[inv2[len(cf):]]
+        if orphan.any():
+            out.append(f"{int(orphan.sum())} {faces} are not a face of any {cells[1]}")
+    return out
+
+
 def _hex_mesh_problems_keyed(mesh: VolumeMesh) -> list[str] | None:
     """``hex_mesh_problems`` by one argsort of packed int64 face keys (vertex ids
     < 2**21).  None when two different faces share their three smallest vertices
@@ -456,21 +486,8 @@ def hex_mesh_problems(mesh: VolumeMesh) -> list[str]:
         out = _hex_mesh_problems_keyed(mesh)
         if out is not None:
             return out
-    out = []
-    hf = hex_faces(mesh.cells)
-    n_f, inv, _ = unique_rows(np.sort(hf, axis=1))
-    counts = np.bincount(inv, minlength=n_f)
-    if (counts > 2).any():
-        out.append(f"non-conforming: {int((counts > 2).sum())} faces shared by more than two hexahedra")
-    if mesh.n_faces:
-        allf = np.concatenate([np.sort(hf, axis=1), np.sort(mesh.faces, axis=1)])
-        n_all, inv2, _ = unique_rows(allf)
-        is_hex_face = np.zeros(n_all, bool)
-        is_hex_face[inv2[:len(hf)]] = True
-        orphan = ~is_hex_face[inv2[len(hf):]]
-        if orphan.any():
-            out.append(f"{int(orphan.sum())} boundary quads are not a face of any hexahedron")
-    return out
+    return _conformity_by_rows(hex_faces(mesh.cells), mesh.faces if mesh.n_faces else None,
+                               ("hexahedra", "hexahedron"), "boundary quads", hanging=False)
 
 
 def _tet_mesh_problems_keyed(mesh: VolumeMesh) -> list[str]:
@@ -499,29 +516,9 @@ def tet_mesh_problems(mesh: VolumeMesh) -> list[str]:
     face a face of some tetrahedron."""
     if keys_fit(mesh.n_points):
         return _tet_mesh_problems_keyed(mesh)
-    out = []
-    tf = np.sort(np.asarray(mesh.cells, np.int64)[:, TET_FACES].reshape(-1, 3), axis=1)
-    n_tf, inv_tf, first_tf = unique_rows(tf)
-    counts = np.bincount(inv_tf, minlength=n_tf)
-    bnd = tf[first_tf[counts == 1]]
-    if (counts > 2).any():
-        out.append(f"non-conforming: {int((counts > 2).sum())} faces shared by more than two tetrahedra")
-    if len(bnd):
-        info = topology.edge_info(bnd)
-        if (info.counts == 1).any():
-            out.append(f"hanging nodes: the boundary of the tetrahedra has {int((info.counts == 1).sum())} open edges")
-        if (info.counts > 2).any():
-            # a pinch (two parts touching along an edge) is legal; only report it
-            pass
-    if mesh.n_faces:
-        allf = np.concatenate([tf, np.sort(mesh.faces, axis=1)])
-        n_all, inv, _ = unique_rows(allf)
-        is_tet_face = np.zeros(n_all, bool)
-        is_tet_face[inv[:len(tf)]] = True
-        orphan = ~is_tet_face[inv[len(tf):]]
-        if orphan.any():
-            out.append(f"{int(orphan.sum())} tagged triangles are not a face of any tetrahedron")
-    return out
+    return _conformity_by_rows(np.asarray(mesh.cells, np.int64)[:, TET_FACES].reshape(-1, 3),
+                               mesh.faces if mesh.n_faces else None, ("tetrahedra", "tetrahedron"),
+                               "tagged triangles", hanging=True)
 
 
 def conformity_problems(mesh: VolumeMesh) -> list[str]:
@@ -554,6 +551,46 @@ def ensure(mesh, requirements, path=None, what: str = "") -> None:
     if probs:
         extra = f" ({len(probs) - 1} more problems; run 'cardiomesh check')" if len(probs) > 1 else ""
         raise MeshError(f"{what}{probs[0]}{extra}", path)
+
+
+def require_tags_exist(mesh, tags: Iterable[int], path, what: str = "tag") -> None:
+    tags = list(tags)
+    if not tags:
+        return
+    # int() of the distinct values only (a Python loop over a million tags cost 0.07 s per call)
+    present = set(map(int, np.unique(mesh.tags if isinstance(mesh, Surface) else
+                                     (mesh.face_tags if mesh.face_tags is not None else [])))) if mesh.has_tags else set()
+    if isinstance(mesh, VolumeMesh) and mesh.volume_tags is not None:
+        present |= set(map(int, np.unique(mesh.volume_tags)))
+    missing = [t for t in tags if t not in present]
+    if missing:
+        raise InputError(f"{what} {', '.join(map(str, missing))} not on the mesh", path,
+                         hint="tags present: " + (", ".join(map(str, sorted(present))) or "none"))
+
+
+def require_point_array(mesh, name: str, path, *, components: int | None = 1, finite_on=None):
+    """The named point array as float64, checked for existence, length and type.
+
+    ``components=None`` accepts any number of components and returns (n, k);
+    ``finite_on`` (a point mask or ids) limits the finiteness check to those points."""
+    if name not in mesh.point_data:
+        cell = " (it is a cell array; point arrays are needed)" if name in mesh.cell_data else ""
+        raise InputError(f"no point array {name!r}{cell}", path,
+                         hint="point arrays: " + (", ".join(sorted(mesh.point_data)) or "none"))
+    arr = np.asarray(mesh.point_data[name])
+    if arr.dtype.kind not in "fiub":
+        raise InputError(f"point array {name!r} is not numeric ({arr.dtype})", path)
+    if arr.shape[0] != mesh.n_points:
+        raise InputError(f"point array {name!r} has {arr.shape[0]} values for {mesh.n_points} points", path)
+    if components == 1 and arr.ndim > 1 and arr.shape[1] != 1:
+        raise InputError(f"point array {name!r} has {arr.shape[1]} components; a scalar is needed", path)
+    arr = arr.astype(np.float64).reshape(mesh.n_points, -1)
+    checked = arr if finite_on is None else arr[finite_on]
+    bad = ~np.all(np.isfinite(checked), axis=1)
+    if bad.any():
+        where = "" if finite_on is None else " of the known tags"
+        raise InputError(f"point array {name!r} has non-finite values on {int(bad.sum())} points{where}", path)
+    return arr[:, 0] if components == 1 else arr
 
 
 def unit_hint(mesh) -> str | None:

@@ -59,15 +59,11 @@ def command(
     """
     from cardiomesh_cli import console
     from cardiomesh_cli.kernels import quality
-    from cardiomesh_cli.errors import InputError
-    from cardiomesh_cli.options import load_surface, save
+    from cardiomesh_cli.algorithms.boolean_connection import check_parameters
+    from cardiomesh_cli.options import load_surface, reporting, save
 
-    if clip_only not in (None, 1, 2):
-        raise InputError(f"--clip-only {clip_only}: give 1 or 2")
-    if not size > 0:
-        raise InputError(f"--size {size} must be a positive length")
-    if clip_distance < 0:
-        raise InputError(f"--clip-distance {clip_distance} must be ≥ 0")
+    with reporting():  # before reading the files
+        check_parameters(clip_distance, size, clip_only)
     s1 = load_surface(surface1, tags_array, require=INPUT_REQUIREMENTS)
     s2 = load_surface(surface2, tags_array, require=INPUT_REQUIREMENTS)
     from cardiomesh_cli.budget import check_budget, estimate_surface

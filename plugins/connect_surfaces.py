@@ -7,20 +7,10 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.algorithms.surface_connection import connect_surfaces
 from cardiomesh_cli.options import Force, Output, TagsArray
 
 OUTPUT_REQUIREMENTS = ("no_degenerate", "manifold", "oriented", "no_self_intersections")
-
-
-def connect_surfaces(s1, s2, ring1: str | None = None, ring2: str | None = None, tag: int | None = None,
-                     path1=None, path2=None, notes: list | None = None):
-    """Connect a boundary ring of ``s1`` to one of ``s2``; return (surface, ring1, ring2)."""
-    from cardiomesh_cli.algorithms.surface_connection import select_ring_pair, surface_connection
-    from cardiomesh_cli.kernels.rings import extract_rings
-
-    r1, r2 = select_ring_pair(extract_rings(s1), extract_rings(s2), ring1, ring2, path1, path2)
-    out = surface_connection(s1, r1, s2, r2, band_tag=tag, flipped=notes)
-    return out, r1, r2
 
 
 def command(

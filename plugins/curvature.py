@@ -7,19 +7,8 @@ from typing import Annotated
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.algorithms.curvature import surface_curvature
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
-
-
-def surface_curvature(surface, kind: str = "mean", name: str | None = None, absolute: bool = False,
-                      radius: int = 5, smooth_iterations: int = 0, method: str = "quadric"):
-    """A copy of ``surface`` with the curvature in point array ``name`` (default: the kind)."""
-    from cardiomesh_cli.algorithms.curvature import curvature
-
-    out = surface.copy()
-    out.point_data[name or f"{kind}_curvature"] = curvature(
-        out.points, out.triangles, kind, absolute=absolute, radius=radius, smooth_iterations=smooth_iterations,
-        method=method)
-    return out
 
 
 def command(

@@ -105,9 +105,7 @@ def mesh_section(mesh, path: Path, *, size_array: str | None = None, picture_siz
                 rows.append({"tag": int(t), "kind": "surface", "cells": int(sel.sum()), "area": float(areas[sel].sum())})
         sec["tags"] = rows
         sec["totals"] = {"area": float(areas.sum())}
-        if not mesh.n_cells or (topology.edge_info(mesh.triangles).counts == 1).any():
-            pass
-        else:
+        if mesh.n_cells and not (topology.edge_info(mesh.triangles).counts == 1).any():  # closed
             sec["totals"]["enclosed volume"] = float(topology.signed_volume(mesh.points, mesh.triangles))
         q = quality.triangle_quality(mesh.points, mesh.triangles)
         qname = "triangle quality (4√3·area / Σ edge²)"

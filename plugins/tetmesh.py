@@ -74,8 +74,11 @@ def command(
     from cardiomesh_cli.algorithms.tetrahedral_meshing import TAG_AREA_TOLERANCE
 
     tolerance = TAG_AREA_TOLERANCE if allow_tag_area_change is None else allow_tag_area_change / 100.0
-    if size is not None and not size > 0:
-        raise InputError(f"--size must be positive (got {size})")
+    from cardiomesh_cli.algorithms.tetrahedral_meshing import check_parameters
+    from cardiomesh_cli.options import reporting
+
+    with reporting():  # before reading the file
+        check_parameters(size)
     s = load_surface(input, tags_array, require=("finite",))
     if size_array is not None:
         vals = require_point_array(s, size_array, input)

@@ -40,13 +40,14 @@ def command(
     parallel).
     """
     from cardiomesh_cli.console import info, warn
-    from cardiomesh_cli.options import load_surface, parse_int_list, save
+    from cardiomesh_cli.options import load_surface, parse_int_list, reporting, save
 
     s = load_surface(input, tags_array)
-    out, res = thicken_surface(s, array, sigma, alpha, parse_int_list(exclude_tags, "--exclude-tags"), invert,
-                               iterations, parse_int_list(internal, "--internal"),
-                               parse_int_list(external, "--external"), parse_int_list(internal2, "--internal2"),
-                               tolerance, input)
+    with reporting(input, sigma="--min"):
+        out, res = thicken_surface(s, array, sigma, alpha, parse_int_list(exclude_tags, "--exclude-tags"), invert,
+                                   iterations, parse_int_list(internal, "--internal"),
+                                   parse_int_list(external, "--external"), parse_int_list(internal2, "--internal2"),
+                                   tolerance, input)
     moved = int(res.moved.sum())
     if res.passes == 0:
         info(f"{input}: no point has {array} {'>' if invert else '<'} {sigma:g}; nothing moved")

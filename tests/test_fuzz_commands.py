@@ -1,7 +1,7 @@
 """Fuzz every registered command (issue 15): found through the registry, so a new plugin
 is covered without editing this file.  Each example gives the command broken or valid
 inputs (generated here) and random values for its options, and asserts the shared
-contract (DESIGN.md §5):
+contract (every command):
 
 * exit 0 or 2 (never 1, never a crash);
 * on exit 2, one ``error:`` line on stderr, naming a file or the offending option;

@@ -142,7 +142,7 @@ def test_harmonic_array_conditions(nsub, sigma):
 
 
 def test_harmonic_array_correction_prevents_collapse():
-    from cardiomesh_cli.algorithms import surface_tagger as tagging
+    from cardiomesh_cli.algorithms.surface_tagger import harmonic as tagging
 
     s = sphere(3)
     f = s.points[:, 0] + 0.3 * np.sin(s.points[:, 1])

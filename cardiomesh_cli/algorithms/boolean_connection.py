@@ -112,6 +112,16 @@ def regularise_region(tris: np.ndarray, mask: np.ndarray, iterations: int = 4) -
     return mask
 
 
+def check_parameters(clip_distance: float, size: float, clip_only: int | None = None) -> None:
+    """The parameters' domain (InputError naming the parameter)."""
+    if not (size > 0):
+        raise InputError(f"size {size} must be a positive length", param="size")
+    if not (clip_distance >= 0):
+        raise InputError(f"clip_distance {clip_distance} must be ≥ 0", param="clip_distance")
+    if clip_only not in (None, 1, 2):
+        raise InputError(f"clip_only {clip_only}: give 1 or 2", param="clip_only")
+
+
 def boolean_connection(s1: Surface, s2: Surface, op: str, clip_distance: float, size: float,
                        clip_only: int | None = None, remesh_band_only: bool = False,
                        paths=(None, None), report: dict | None = None) -> Surface:
@@ -124,12 +134,7 @@ def boolean_connection(s1: Surface, s2: Surface, op: str, clip_distance: float, 
 
     if op not in OPS:
         raise InputError(f"unknown operation {op!r}", hint="difference, union or intersection")
-    if not (size > 0):
-        raise InputError(f"--size {size} must be a positive length")
-    if clip_distance < 0:
-        raise InputError(f"--clip-distance {clip_distance} must be ≥ 0")
-    if clip_only not in (None, 1, 2):
-        raise InputError(f"--clip-only {clip_only}: give 1 or 2")
+    check_parameters(clip_distance, size, clip_only)
     report = {} if report is None else report
     p1, p2 = paths
     diag = max(s1.diagonal(), s2.diagonal()) or 1.0

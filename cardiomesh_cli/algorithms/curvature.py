@@ -325,3 +325,13 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
     if smooth_iterations:
         val = smooth_point_field(n, F, val, smooth_iterations, 0.5)
     return val
+
+
+def surface_curvature(surface, kind: str = "mean", name: str | None = None, absolute: bool = False,
+                      radius: int = 5, smooth_iterations: int = 0, method: str = "quadric"):
+    """A copy of ``surface`` with the curvature in point array ``name`` (default: the kind)."""
+    out = surface.copy()
+    out.point_data[name or f"{kind}_curvature"] = curvature(
+        out.points, out.triangles, kind, absolute=absolute, radius=radius, smooth_iterations=smooth_iterations,
+        method=method)
+    return out

@@ -94,7 +94,7 @@ def harmonic_extend(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray,
 
 
 def _array_values(surface, name: str, known, path):
-    from ..options import require_point_array
+    from ..validate import require_point_array
 
     return require_point_array(surface, name, path, components=None, finite_on=known)
 
@@ -111,7 +111,7 @@ def extend_arrays(surface, arrays, from_tags, zero_tags=(), ring_values=None, di
     from ..errors import InputError
     from ..algorithms.harmonic_extension import RingCondition, harmonic_extend
     from ..kernels.point_fields import tag_points
-    from ..options import require_tags_exist
+    from ..validate import require_tags_exist
     from ..kernels.rings import extract_rings, select_ring
 
     arrays = list(arrays)

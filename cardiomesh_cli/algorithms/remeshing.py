@@ -17,7 +17,7 @@
 * Point arrays are interpolated onto new points (barycentric, on the closest
   triangle of the input); cell arrays are copied from the closest input triangle.
 
-Pitfalls handled (DESIGN.md §6): MMG misreads non-contiguous arrays (everything
+Pitfalls handled: MMG misreads non-contiguous arrays (everything
 is passed through ``np.ascontiguousarray``); tag borders and open rings are
 only kept when marked (references / required edges).
 """

@@ -268,6 +268,17 @@ def connect_ring_pairs(s1: Surface, rings1: list, s2: Surface, rings2: list, pai
     return compact_unused(Surface(points, tris, tags, point_data, cell_data, {}, s1.tags_source or s2.tags_source))
 
 
+def connect_surfaces(s1, s2, ring1: str | None = None, ring2: str | None = None, tag: int | None = None,
+                     path1=None, path2=None, notes: list | None = None):
+    """Connect a boundary ring of ``s1`` to one of ``s2``; return (surface, ring1, ring2)."""
+    from ..kernels.rings import extract_rings
+
+    r1, r2 = select_ring_pair(extract_rings(s1), extract_rings(s2), ring1, ring2, path1, path2)
+    out = surface_connection(s1, r1, s2, r2, band_tag=tag, flipped=notes)
+    return out, r1, r2
+
+
+
 __all__ = ["connect_rings", "surface_connection", "ring2_reversed", "compact_unused",
            "pair_rings", "connect_ring_pairs",
            "ring_mean_distance", "select_ring_pair",

@@ -135,7 +135,7 @@ def _selection(surface, name: str, tags: list[int] | None, path=None):
 
     from ..errors import InputError
     from ..kernels.point_fields import tag_points
-    from ..options import require_point_array, require_tags_exist
+    from ..validate import require_point_array, require_tags_exist
 
     if not tags:
         return None
@@ -154,7 +154,7 @@ def _selection(surface, name: str, tags: list[int] | None, path=None):
 def _field(surface, array: str, mask, path=None):
     import numpy as np
 
-    from ..options import require_point_array
+    from ..validate import require_point_array
 
     f = require_point_array(surface, array, path)
     return f if mask is None else np.where(mask, f, f[mask].mean() if mask.any() else 1.0)

@@ -57,6 +57,16 @@ class ThickeningResult:
     moved: np.ndarray    # (n,) bool
 
 
+def check_parameters(sigma: float, alpha: float = 1.0, iterations: int = 1) -> None:
+    """The parameters' domain (InputError naming the parameter)."""
+    if not np.isfinite(sigma) or sigma <= 0:
+        raise InputError(f"sigma {sigma}: the thickness threshold must be a positive length", param="sigma")
+    if not np.isfinite(alpha) or alpha <= 0:
+        raise InputError(f"alpha {alpha}: the factor must be positive", param="alpha")
+    if iterations < 1:
+        raise InputError(f"iterations {iterations} must be >= 1", param="iterations")
+
+
 def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, sigma: float,
                    alpha: float = 1.0, *, invert: bool = False, movable: np.ndarray | None = None,
                    iterations: int = 1, recompute=None, tolerance: float = 0.01) -> ThickeningResult:
@@ -68,10 +78,7 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
     they are all within ``tolerance``·σ of it: the normal displacement of the paper
     does not reach σ in one pass where the wall's two sides are not parallel.
     """
-    if sigma <= 0:
-        raise InputError(f"--min {sigma}: the thickness threshold must be positive")
-    if iterations < 1:
-        raise InputError(f"--iterations {iterations} must be >= 1")
+    check_parameters(sigma, alpha, iterations)
     if iterations > 1 and recompute is None:
         raise InputError("iterating needs the thickness recomputed after each pass",
                          hint="give --internal/--external tags")
@@ -132,16 +139,13 @@ def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha
     from ..algorithms.surface_thickening import outward_check, thicken_points
     from ..algorithms.surface_thickness import thickness_field
     from ..kernels.point_fields import tag_points
-    from ..options import require_point_array, require_tags_exist
+    from ..validate import require_point_array, require_tags_exist
 
     probs = outward_check(surface.points, surface.triangles)
     if probs:
         raise MeshError(f"{probs[0]}: thickening moves points along the outward normals, which need a closed, "
                         "consistently and outward oriented surface", path, hint="run 'cardiomesh repair' first")
-    if not np.isfinite(sigma) or sigma <= 0:
-        raise InputError(f"--min {sigma}: the thickness threshold must be a positive length", path)
-    if not np.isfinite(alpha) or alpha <= 0:
-        raise InputError(f"--alpha {alpha}: the factor must be positive", path)
+    check_parameters(sigma, alpha, iterations)
     tau = require_point_array(surface, array, path)
     if (tau < 0).any():
         raise InputError(f"point array {array!r} has negative values: not a thickness", path)

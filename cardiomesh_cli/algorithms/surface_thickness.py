@@ -257,7 +257,7 @@ def thickness_field(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray,
 def check_walls(surface, internal, external, internal2=(), path=None, allow_open: bool = False):
     """The input conditions of the algorithm: both walls present, tags disjoint, a closed wall."""
     from ..errors import InputError, MeshError
-    from ..options import require_tags_exist
+    from ..validate import require_tags_exist
     from ..validate import failures
 
     if not surface.has_tags:

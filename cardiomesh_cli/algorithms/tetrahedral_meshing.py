@@ -397,6 +397,12 @@ CONFORMING_REQUIREMENTS = ("finite", "no_degenerate", "closed", "manifold", "no_
 TAG_AREA_TOLERANCE = 0.02
 
 
+def check_parameters(size: float | None = None) -> None:
+    """The parameters' domain (InputError naming the parameter)."""
+    if size is not None and not size > 0:
+        raise InputError(f"size must be positive (got {size})", param="size")
+
+
 def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | None = None,
             engine: str = "auto", volume_tag: int | None = None, optimize: bool = True,
             threads: int = 1, area_tolerance: float | None = TAG_AREA_TOLERANCE, repair: bool = True,
@@ -415,8 +421,7 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
 
     if engine not in ("auto", "conforming", "tetwild"):
         raise InputError(f"unknown engine {engine!r}", hint="auto, conforming or tetwild")
-    if size is not None and size <= 0:
-        raise InputError(f"--size must be positive (got {size})")
+    check_parameters(size)
     if size_values is not None and not np.all(size_values > 0):
         raise InputError("the size array must be positive everywhere")
     if volume_tag is None:

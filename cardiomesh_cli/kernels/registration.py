@@ -148,8 +148,10 @@ def global_registration(source: np.ndarray, target: np.ndarray, accept=None) -> 
             cands.append(T)
     try:
         cands.append(_ransac(src, tgt, scale / 40.0))
-    except Exception:  # pragma: no cover - RANSAC is only one of the candidates
-        pass
+    except (RuntimeError, ValueError) as exc:  # open3d's failures; the frame candidates remain
+        from .. import console
+
+        console.warn(f"global registration: RANSAC failed ({exc}); using the principal-axes candidates only")
     scored = []
     for k, T in enumerate(cands):  # a handful of candidates
         T2 = icp(src, tgt, T, max_distance=0.25 * scale)
