@@ -172,7 +172,7 @@ def bench_kernels(sizes, timeout, work: Path):
     from cardiomesh_cli.algorithms.harmonic_extension import harmonic_extend
     from cardiomesh_cli.algorithms.surface_thickness import thickness_field
     from cardiomesh_cli.io import write_mesh
-    from cardiomesh_plugins.thicken import thicken_surface
+    from cardiomesh_cli.algorithms.surface_thickening import thicken_surface
 
     rows = []
     for n in sizes:

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
-from cardiomesh_cli.algorithms.capping import cap_rings
+from cardiomesh_cli.api import lazy
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
@@ -28,11 +28,13 @@ def command(
     the ring; remesh the cap tags ('remesh --tags') for regular triangles.
     """
     from cardiomesh_cli import console
-    from cardiomesh_cli.options import load_surface, save
+    from cardiomesh_cli.options import load_surface, reporting, save
 
     s = load_surface(input, tags_array, require=("finite", "manifold", "oriented"))
     sels = [x.strip() for x in rings.split(";") if x.strip()] if rings else None
-    out, report = cap_rings(s, sels, tag, path=input)
+    with reporting(input):
+        from cardiomesh_cli.algorithms.capping import cap_rings
+        out, report = cap_rings(s, sels, tag)
     for label, t, k in report:
         console.info(f"capped {label}: {k} triangles, tag {t}")
     reqs = ["manifold", "oriented"] + (["closed"] if require_closed else [])
@@ -40,4 +42,4 @@ def command(
 
 
 plugin = Plugin(path="cap", summary="Close boundary rings with flat caps that reuse the ring's vertices.",
-                command=command, function=cap_rings)
+                command=command, function=lazy("cap_rings"))

@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
-from cardiomesh_cli.algorithms.surface_connection import connect_surfaces
+from cardiomesh_cli.api import lazy
 from cardiomesh_cli.options import Force, Output, TagsArray
 
 OUTPUT_REQUIREMENTS = ("no_degenerate", "manifold", "oriented", "no_self_intersections")
@@ -43,6 +43,7 @@ def command(
     s1 = load_surface(surface1, tags_array, require=req)
     s2 = load_surface(surface2, tags_array, require=req)
     notes: list = []
+    from cardiomesh_cli.algorithms.surface_connection import connect_surfaces
     out, r1, r2 = connect_surfaces(s1, s2, ring1, ring2, tag, surface1, surface2, notes)
     for n in notes:
         console.info(f"{surface2}: {n}")
@@ -53,4 +54,4 @@ def command(
 
 
 plugin = Plugin(path="connect.surfaces", summary="Connect two open surfaces across a gap (surface-connection).",
-                command=command, function=connect_surfaces, inputs=("surface1", "surface2"))
+                command=command, function=lazy("connect_surfaces"), inputs=("surface1", "surface2"))

@@ -7,7 +7,7 @@ from typing import Annotated
 import typer
 
 from cardiomesh_cli import Plugin
-from cardiomesh_cli.algorithms.curvature import surface_curvature
+from cardiomesh_cli.api import lazy
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
@@ -39,6 +39,7 @@ def command(
     array = name or f"{kind}_curvature"
     if method not in CURVATURE_METHODS:
         raise InputError(f"--method {method!r}: use one of {', '.join(CURVATURE_METHODS)}")
+    from cardiomesh_cli.algorithms.curvature import surface_curvature
     out = surface_curvature(s, kind, array, absolute, radius, smooth_iterations, method)
     v = out.point_data[array]
     info(f"{array}: min {v.min():.6g}, median {float(__import__('numpy').median(v)):.6g}, max {v.max():.6g}")
@@ -46,4 +47,4 @@ def command(
 
 
 plugin = Plugin(path="curvature", summary="Mean, Gaussian or principal curvature as a point array.",
-                command=command, function=surface_curvature)
+                command=command, function=lazy("surface_curvature"))

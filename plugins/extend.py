@@ -7,7 +7,7 @@ from typing import Annotated, List, Optional
 import typer
 
 from cardiomesh_cli import Plugin
-from cardiomesh_cli.algorithms.harmonic_extension import extend_arrays
+from cardiomesh_cli.api import lazy
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
@@ -68,7 +68,7 @@ def command(
     the surface that touches no condition is an error.
     """
     from cardiomesh_cli.console import info
-    from cardiomesh_cli.options import load_surface, parse_int_list, save
+    from cardiomesh_cli.options import load_surface, parse_int_list, reporting, save
 
     s = load_surface(input, tags_array, require=("finite", "no_degenerate", "manifold"), need_tags=True)
     rv = {}
@@ -76,9 +76,11 @@ def command(
         sel, v = parse_ring_value(text)
         rv[sel] = v
     names = [a.strip() for a in arrays.split(",") if a.strip()]
-    out, res = extend_arrays(s, names, parse_int_list(from_tags, "--from-tags"),
-                             parse_int_list(zero_tags, "--zero-tags"), rv, parse_ring_list(dirichlet_rings),
-                             robust=not plain_cotan, path=input)
+    with reporting(input):
+        from cardiomesh_cli.algorithms.harmonic_extension import extend_arrays
+        out, res = extend_arrays(s, names, parse_int_list(from_tags, "--from-tags"),
+                                 parse_int_list(zero_tags, "--zero-tags"), rv, parse_ring_list(dirichlet_rings),
+                                 robust=not plain_cotan)
     rings = ", ".join(f"{k}={v['value']}" for k, v in res.info["rings"].items()) or "none"
     info(f"extended {', '.join(names)} to {res.info['solved_points']} points "
          f"({res.info['known_points']} known, {res.info['zero_points']} zero; Dirichlet rings: {rings})")
@@ -86,4 +88,4 @@ def command(
 
 
 plugin = Plugin(path="extend", summary="Extend point arrays from some tags to the whole surface (harmonic-extension).",
-                command=command, function=extend_arrays)
+                command=command, function=lazy("extend_arrays"))

@@ -7,15 +7,8 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.api import lazy
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
-
-
-def repair_mesh(mesh, **kw):
-    """Return (repaired mesh, list of changes); see ``cardiomesh_cli.repair``."""
-    from cardiomesh_cli.algorithms.repair import repair_mesh as core
-
-    fixed, report = core(mesh, **kw)
-    return fixed, report.changes
 
 
 def command(
@@ -72,4 +65,4 @@ def command(
 
 
 plugin = Plugin(path="repair", summary="Repair segmentation defects (non-manifold, orientation, islands, self-intersections, duplicates); report changes.",
-                command=command, function=repair_mesh)
+                command=command, function=lazy("repair"))

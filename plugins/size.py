@@ -17,7 +17,7 @@ from typing import Annotated, List, Optional
 import typer
 
 from cardiomesh_cli import Plugin
-from cardiomesh_cli.algorithms.surface_mesh_size import size_array, size_combine, size_constant
+from cardiomesh_cli.api import lazy
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 Name = Annotated[str, typer.Option("--name", help="Name of the point array that receives the mesh size h (length units of the file, e.g. mm).")]
@@ -29,11 +29,12 @@ SmoothRelaxation = Annotated[float, typer.Option("--smooth-relaxation", help="We
 
 def _run(input, output, tags_array, force, fn, **kw):
     from cardiomesh_cli.console import info
-    from cardiomesh_cli.options import load_surface, parse_int_list, save
+    from cardiomesh_cli.options import load_surface, parse_int_list, reporting, save
 
     s = load_surface(input, tags_array)
     tags = parse_int_list(kw.pop("tags"), "--tags") or None
-    out = fn(s, tags=tags, path=input, **kw)
+    with reporting(input):
+        out = fn(s, tags=tags, **kw)
     h = out.point_data[kw["name"]]
     info(f"{kw['name']}: min {h.min():.6g}, max {h.max():.6g}, mean {h.mean():.6g}"
          + (f" (changed on {len(tags)} tag(s))" if tags else ""))
@@ -53,6 +54,7 @@ def constant_command(
     force: Force = False,
 ):
     """Constant mesh size: h = γ (Section 2.3.3, algorithm 1)."""
+    from cardiomesh_cli.algorithms.surface_mesh_size import size_constant
     _run(input, output, tags_array, force, size_constant, value=value, name=name, tags=tags,
          smooth_name=smooth_name, smooth_iterations=smooth_iterations, smooth_relaxation=smooth_relaxation)
 
@@ -79,6 +81,7 @@ def array_command(
     Every resulting size must be positive and finite, else the command stops
     (exit 2) naming a point where it is not.
     """
+    from cardiomesh_cli.algorithms.surface_mesh_size import size_array
     _run(input, output, tags_array, force, size_array, array=array, alpha=alpha, beta=beta, gamma=gamma,
          min=min_, max=max_, name=name, tags=tags, smooth_name=smooth_name,
          smooth_iterations=smooth_iterations, smooth_relaxation=smooth_relaxation)
@@ -102,13 +105,14 @@ def combine_command(
     Example (the paper's Fig. 10): --term "curv:alpha=0.3,beta=-0.5,min=0.3,max=2"
     --term "thickness:alpha=0.5,min=0.3,max=2".
     """
+    from cardiomesh_cli.algorithms.surface_mesh_size import size_combine
     _run(input, output, tags_array, force, size_combine, terms=list(term), name=name, tags=tags,
          smooth_name=smooth_name, smooth_iterations=smooth_iterations, smooth_relaxation=smooth_relaxation)
 
 
 constant_plugin = Plugin(path="size.constant", summary="Constant mesh size h = γ (surface-mesh-size).",
-                         command=constant_command, function=size_constant)
+                         command=constant_command, function=lazy("size_constant"))
 array_plugin = Plugin(path="size.array", summary="Mesh size from an array, eq. (12) (surface-mesh-size).",
-                      command=array_command, function=size_array)
+                      command=array_command, function=lazy("size_array"))
 combine_plugin = Plugin(path="size.combine", summary="Pointwise minimum of several array sizes, eq. (13).",
-                        command=combine_command, function=size_combine)
+                        command=combine_command, function=lazy("size_combine"))

@@ -14,6 +14,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.api import lazy
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 ArrayOpt = Annotated[Optional[str], typer.Option("--array", help="Point array f that defines the tags (scalar, one value per point).", show_default=False)]
@@ -31,19 +32,16 @@ SaveArray = Annotated[Optional[str], typer.Option("--save-array", help="Also wri
 # --------------------------------------------------------------------------- helpers
 
 def _names_input(fn):
-    """Errors raised by the algorithms name the input file."""
+    """Errors raised by the algorithms name the input file and the options
+    (``options.reporting``; ``exclude`` is ``--exclude-tags``)."""
     import functools
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        from cardiomesh_cli.errors import InputError
+        from cardiomesh_cli.options import reporting
 
-        try:
+        with reporting(kwargs.get("input"), exclude="--exclude-tags"):
             return fn(*args, **kwargs)
-        except InputError as exc:
-            if exc.path is None and kwargs.get("input") is not None:
-                raise type(exc)(exc.message, kwargs["input"], exc.hint) from None
-            raise
 
     return wrapper
 
@@ -324,26 +322,15 @@ def constant_command(
     _save(s, out, input, output, force, tags_array)
 
 
-def _fn(name):
-    def f(*args, **kwargs):
-        from cardiomesh_cli.algorithms import surface_tagger as tagging
-
-        return getattr(tagging, name)(*args, **kwargs)
-
-    f.__name__ = name
-    f.__doc__ = f"cardiomesh_cli.tagging.{name}"
-    return f
-
-
 simple_array_plugin = Plugin(path="tag.simple-array", summary="Tag by f at triangle barycentres (zig-zag boundary, triangles untouched).",
-                             command=simple_array_command, function=_fn("simple_array"))
+                             command=simple_array_command, function=lazy("tag_simple_array"))
 clip_array_plugin = Plugin(path="tag.clip-array", summary="Cut triangles exactly on f = σ and tag one side.",
-                           command=clip_array_command, function=_fn("clip_array"))
+                           command=clip_array_command, function=lazy("tag_clip_array"))
 harmonic_array_plugin = Plugin(path="tag.harmonic-array", summary="Move the tag boundary onto f = σ by a harmonic map; same triangles.",
-                               command=harmonic_array_command, function=_fn("harmonic_array"))
+                               command=harmonic_array_command, function=lazy("tag_harmonic_array"))
 connectivity_plugin = Plugin(path="tag.connectivity", summary="A tag per disconnected part of each tag.",
-                             command=connectivity_command, function=_fn("connectivity"))
+                             command=connectivity_command, function=lazy("tag_connectivity"))
 draw_plugin = Plugin(path="tag.draw", summary="Tag the region enclosed by a loop of control points (geodesic paths, no window).",
-                     command=draw_command, function=_fn("draw_region"), inputs=("input", "loop"))
+                     command=draw_command, function=lazy("tag_draw"), inputs=("input", "loop"))
 constant_plugin = Plugin(path="tag.constant", summary="One tag on the whole (non-excluded) surface.",
-                         command=constant_command, function=_fn("constant"))
+                         command=constant_command, function=lazy("tag_constant"))

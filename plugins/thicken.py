@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
-from cardiomesh_cli.algorithms.surface_thickening import thicken_surface
+from cardiomesh_cli.api import lazy
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
@@ -44,10 +44,11 @@ def command(
 
     s = load_surface(input, tags_array)
     with reporting(input, sigma="--min"):
+        from cardiomesh_cli.algorithms.surface_thickening import thicken_surface
         out, res = thicken_surface(s, array, sigma, alpha, parse_int_list(exclude_tags, "--exclude-tags"), invert,
                                    iterations, parse_int_list(internal, "--internal"),
                                    parse_int_list(external, "--external"), parse_int_list(internal2, "--internal2"),
-                                   tolerance, input)
+                                   tolerance)
     moved = int(res.moved.sum())
     if res.passes == 0:
         info(f"{input}: no point has {array} {'>' if invert else '<'} {sigma:g}; nothing moved")
@@ -70,4 +71,4 @@ def command(
 
 
 plugin = Plugin(path="thicken", summary="Thicken (or thin) a wall where its thickness is below (above) σ.",
-                command=command, function=thicken_surface)
+                command=command, function=lazy("thicken_surface"))

@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
-from cardiomesh_cli.algorithms.surface_thickness import surface_thickness
+from cardiomesh_cli.api import lazy
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
@@ -32,17 +32,19 @@ def command(
     """
     from cardiomesh_cli.console import info
     from cardiomesh_cli.errors import InputError
-    from cardiomesh_cli.options import load_surface, parse_int_list, save
+    from cardiomesh_cli.options import load_surface, parse_int_list, reporting, save
 
     if extend not in ("project", "harmonic"):
         raise InputError(f"--extend {extend!r}: use project or harmonic")
     s = load_surface(input, tags_array, need_tags=True)
-    out = surface_thickness(s, parse_int_list(internal, "--internal"), parse_int_list(external, "--external"),
-                            parse_int_list(internal2, "--internal2"), name, extend, input, allow_open)
+    with reporting(input):
+        from cardiomesh_cli.algorithms.surface_thickness import surface_thickness
+        out = surface_thickness(s, parse_int_list(internal, "--internal"), parse_int_list(external, "--external"),
+                                parse_int_list(internal2, "--internal2"), name, extend, allow_open=allow_open)
     t = out.point_data[name]
     info(f"{name}: min {t.min():.6g}, mean {t.mean():.6g}, max {t.max():.6g}")
     save(out, output, inputs=[input], force=force, tags_array=tags_array)
 
 
 plugin = Plugin(path="thickness", summary="Wall thickness of a tagged surface (eq. 10, or eq. 11 with a septum).",
-                command=command, function=surface_thickness)
+                command=command, function=lazy("surface_thickness"))

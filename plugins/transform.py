@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
-from cardiomesh_cli.algorithms.transform import transform_mesh
+from cardiomesh_cli.api import lazy
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
@@ -66,7 +66,7 @@ def command(
     from cardiomesh_cli import console
     from cardiomesh_cli.errors import InputError
     from cardiomesh_cli.mesh import Surface
-    from cardiomesh_cli.options import load_mesh, parse_point, save
+    from cardiomesh_cli.options import load_mesh, parse_point, reporting, save
 
     if to is not None and align_ring is None:
         raise InputError("--to needs --align-ring SEL")
@@ -79,7 +79,9 @@ def command(
     from cardiomesh_cli.validate import ensure
 
     ensure(mesh, ["finite"], input)  # the input's defect, named as such
-    out, M = transform_mesh(mesh, tr, rots, scale, align_ring, target, path=input)
+    with reporting(input):
+        from cardiomesh_cli.algorithms.transform import transform_mesh
+        out, M = transform_mesh(mesh, tr, rots, scale, align_ring, target)
     console.info("matrix " + "; ".join(" ".join(f"{v:.6g}" for v in row) for row in M[:3]))
     reqs = ["finite"] if isinstance(out, Surface) else ["finite", "no_inverted"]
     save(out, output, inputs=[input], force=force, tags_array=tags_array, require=reqs,
@@ -87,4 +89,4 @@ def command(
 
 
 plugin = Plugin(path="transform", summary="Translate, rotate, scale a mesh or align a boundary ring with a target.",
-                command=command, function=transform_mesh)
+                command=command, function=lazy("transform_mesh"))

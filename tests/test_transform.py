@@ -28,7 +28,7 @@ def _tube(**kw):
 
 
 def _rot(axis, deg):
-    from cardiomesh_plugins.transform import rotation_matrix
+    from cardiomesh_cli.algorithms.transform import rotation_matrix
 
     return rotation_matrix(axis, deg)
 
@@ -50,7 +50,7 @@ def test_composed_transform_is_the_affine_map_and_keeps_orientation(axis, deg, c
     lengths scale by |s|, the surface stays outward even through a mirror, vector
     arrays turn with the mesh (and keep unit length)."""
     from cardiomesh_cli.kernels import topology
-    from cardiomesh_plugins.transform import transform_mesh
+    from cardiomesh_cli.algorithms.transform import transform_mesh
 
     s = _sphere()
     out, M = transform_mesh(s, shift, [(axis, deg, centre)], scale)
@@ -74,7 +74,7 @@ def test_composed_transform_is_the_affine_map_and_keeps_orientation(axis, deg, c
 
 def test_align_ring_puts_the_ring_on_the_target_rigidly():
     from cardiomesh_cli.kernels.rings import extract_rings, select_ring
-    from cardiomesh_plugins.transform import transform_mesh
+    from cardiomesh_cli.algorithms.transform import transform_mesh
 
     t = _tube()
     target, normal = np.array([-7.0, 1.0, 5.0]), np.array([-2.0, 0.0, 1.0])
@@ -96,7 +96,7 @@ def test_align_ring_puts_the_ring_on_the_target_rigidly():
 def test_mirrored_volume_mesh_stays_positive(tmp_path):
     from cardiomesh_cli.validate import failures
     from cardiomesh_cli.algorithms.tetrahedral_meshing import tetmesh
-    from cardiomesh_plugins.transform import transform_mesh
+    from cardiomesh_cli.algorithms.transform import transform_mesh
 
     m, _, _ = tetmesh(_sphere(), 2.0, None, "conforming", 3)
     out, _ = transform_mesh(m, scale=-1.5)
@@ -139,7 +139,7 @@ def test_cap_closes_the_tube_reusing_its_rings():
     from cardiomesh_cli.kernels import topology
     from cardiomesh_cli.kernels.rings import extract_rings
     from cardiomesh_cli.validate import failures
-    from cardiomesh_plugins.cap import cap_rings
+    from cardiomesh_cli.algorithms.capping import cap_rings
 
     t = _tube()
     rings = extract_rings(t)

@@ -11,9 +11,15 @@ from cardiomesh_cli.mesh import Surface
 from cardiomesh_cli.validate import DEFAULT_CHECK, failures
 from conftest import icosphere
 
-import importlib
 
-repair = importlib.import_module("cardiomesh_plugins.repair")
+
+
+def _repair(mesh, **kw):
+    """The repair algorithm: (repaired mesh, list of changes)."""
+    from cardiomesh_cli.algorithms.repair import repair_mesh
+
+    fixed, report = repair_mesh(mesh, **kw)
+    return fixed, report.changes
 
 
 def rotation(seed):
@@ -47,7 +53,7 @@ def test_repair_orients_any_flipped_subset_outward(mask, seed):
     f = f.copy()
     m = np.array(mask)
     f[m] = f[m][:, ::-1]
-    fixed, changes = repair.repair_mesh(Surface(p, f, np.arange(len(f)) % 4))
+    fixed, changes = _repair(Surface(p, f, np.arange(len(f)) % 4))
     assert failures(fixed, ["oriented", "outward", "closed", "manifold"]) == []
     assert fixed.n_cells == len(f)
     # tags travel with their triangles
@@ -66,7 +72,7 @@ def test_repair_welds_a_triangle_soup(seed):
     inv = np.argsort(perm)
     s = Surface(soup_p[perm], inv[soup_f])
     assert failures(s, ["closed"])
-    fixed, _ = repair.repair_mesh(s)
+    fixed, _ = _repair(s)
     assert fixed.n_points == len(p)
     assert failures(fixed, list(DEFAULT_CHECK) + ["closed"]) == []
 
@@ -106,7 +112,7 @@ def test_tet_boundary_and_inverted_detection():
     vol = topology.tet_volumes(pts, tets)
     assert vol[0] > 0 and vol[1] < 0
     assert any("inverted" in x for x in failures(m, ["no_inverted"]))
-    fixed, changes = repair.repair_mesh(m)
+    fixed, changes = _repair(m)
     assert (topology.tet_volumes(fixed.points, fixed.cells) > 0).all() and changes
     faces, over = topology.tet_boundary_faces(fixed.cells)
     assert len(faces) == 6 and len(over) == 0
@@ -120,7 +126,7 @@ def test_outward_is_nesting_aware():
     assert failures(shell, ["outward", "closed"]) == []
     wrong = Surface(shell.points, np.vstack([f1, f2 + len(p1)]))
     assert any("inward" in m for m in failures(wrong, ["outward"]))
-    fixed, changes = repair.repair_mesh(wrong)
+    fixed, changes = _repair(wrong)
     assert failures(fixed, ["outward"]) == [] and changes
     inner = fixed.triangles[len(f1):]
     assert topology.signed_volume(fixed.points, inner) < 0 < topology.signed_volume(fixed.points, fixed.triangles[:len(f1)])

@@ -5,7 +5,7 @@ along the ring."""
 from __future__ import annotations
 
 
-def cap_rings(surface, rings: list[str] | None = None, tag: int | None = None, path=None):
+def cap_rings(surface, rings: list[str] | None = None, tag: int | None = None):
     """Close the chosen boundary rings (all when None) by a fan of triangles from
     the ring's centroid: the ring's own vertices and edges are reused, one point is
     added per cap, the caps are oriented with the surface.  Each cap gets ``tag``,
@@ -19,11 +19,11 @@ def cap_rings(surface, rings: list[str] | None = None, tag: int | None = None, p
 
     all_rings = extract_rings(surface)
     if not all_rings:
-        raise InputError("the surface is closed: no ring to cap", path)
-    chosen = all_rings if not rings else [select_ring(all_rings, s, path, what="ring") for s in rings]
+        raise InputError("the surface is closed: no ring to cap")
+    chosen = all_rings if not rings else [select_ring(all_rings, s, None, what="ring") for s in rings]
     labels = [r.label for r in chosen]
     if len(set(labels)) != len(labels):
-        raise InputError("a ring is chosen twice", path, hint="rings: " + ", ".join(labels))
+        raise InputError("a ring is chosen twice", hint="rings: " + ", ".join(labels))
     tags = surface.with_tags_or(1)
     next_tag = int(tags.max()) + 1 if len(tags) else 1
     pts, tris, ctags, report = [surface.points], [surface.triangles], [tags], []

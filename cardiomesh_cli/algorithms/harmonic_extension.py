@@ -15,7 +15,6 @@ from ..kernels.point_fields import dirichlet_solve
 @dataclass
 class RingCondition:
     """A Dirichlet condition on a boundary ring: ``value`` None means 0 (--dirichlet-rings)."""
-
     label: str
     vertices: np.ndarray
     value: np.ndarray | None = None
@@ -93,38 +92,34 @@ def harmonic_extend(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray,
     return ExtensionResult(out, solve_pts, is_fixed | known | zero, info)
 
 
-def _array_values(surface, name: str, known, path):
+def _array_values(surface, name: str, known):
     from ..validate import require_point_array
 
-    return require_point_array(surface, name, path, components=None, finite_on=known)
+    return require_point_array(surface, name, None, components=None, finite_on=known)
 
 
 def extend_arrays(surface, arrays, from_tags, zero_tags=(), ring_values=None, dirichlet_rings=(),
-                  robust: bool = True, path=None):
+                  robust: bool = True):
     """A copy of ``surface`` with each array in ``arrays`` harmonically extended from ``from_tags``.
 
     ``ring_values``: {selector: value (float or list)}; ``dirichlet_rings``: selectors
     of rings held at 0.  Returns (surface, ExtensionResult).
     """
-    import numpy as np
-
-    from ..errors import InputError
-    from ..algorithms.harmonic_extension import RingCondition, harmonic_extend
     from ..kernels.point_fields import tag_points
     from ..validate import require_tags_exist
     from ..kernels.rings import extract_rings, select_ring
 
     arrays = list(arrays)
     if not arrays:
-        raise InputError("give the arrays to extend with --arrays A,B", path)
+        raise InputError("give the arrays to extend with --arrays A,B")
     if not surface.has_tags:
-        raise InputError("no tags: the known region is given by tags", path)
+        raise InputError("no tags: the known region is given by tags")
     if not from_tags:
-        raise InputError("give the tags where the arrays are known with --from-tags", path)
-    require_tags_exist(surface, from_tags, path, "known tag")
-    require_tags_exist(surface, zero_tags, path, "zero tag")
+        raise InputError("give the tags where the arrays are known with --from-tags")
+    require_tags_exist(surface, from_tags, None, "known tag")
+    require_tags_exist(surface, zero_tags, None, "zero tag")
     known = tag_points(surface.n_points, surface.triangles, surface.tags, from_tags)
-    blocks = [_array_values(surface, a, known, path) for a in arrays]
+    blocks = [_array_values(surface, a, known) for a in arrays]
     widths = [b.shape[1] for b in blocks]
     values = np.hstack(blocks)
     values = np.where(np.isfinite(values), values, 0.0)
@@ -134,9 +129,9 @@ def extend_arrays(surface, arrays, from_tags, zero_tags=(), ring_values=None, di
         all_rings = extract_rings(surface)
         used: dict[str, str] = {}
         for sel, val in selectors:
-            ring = select_ring(all_rings, sel, path, "ring")
+            ring = select_ring(all_rings, sel, None, "ring")
             if ring.label in used:
-                raise InputError(f"ring {ring.label} is selected twice ({used[ring.label]!r} and {sel!r})", path)
+                raise InputError(f"ring {ring.label} is selected twice ({used[ring.label]!r} and {sel!r})")
             used[ring.label] = sel
             full = None
             if val is not None:
@@ -148,14 +143,11 @@ def extend_arrays(surface, arrays, from_tags, zero_tags=(), ring_values=None, di
                     elif v.size == w:
                         parts.append(v)
                     else:
-                        raise InputError(f"--ring-value {sel}: {v.size} components for array {name!r} with {w}", path)
+                        raise InputError(f"--ring-value {sel}: {v.size} components for array {name!r} with {w}")
                 full = np.concatenate(parts)
             rings.append(RingCondition(ring.label, ring.vertices, full))
-    try:
-        res = harmonic_extend(surface.points, surface.triangles, surface.tags, values, list(from_tags),
-                              list(zero_tags), rings, robust=robust)
-    except InputError as e:
-        raise type(e)(e.message, path, e.hint) from None
+    res = harmonic_extend(surface.points, surface.triangles, surface.tags, values, list(from_tags),
+                          list(zero_tags), rings, robust=robust)
     out = surface.copy()
     col = 0
     for name, w, orig in zip(arrays, widths, blocks):

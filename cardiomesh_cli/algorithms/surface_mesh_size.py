@@ -15,7 +15,6 @@ from ..errors import InputError
 @dataclass
 class SizeTerm:
     """One term of eq. (12): h = max{m, min{α f^β + γ, M}}."""
-
     array: str
     alpha: float = 1.0
     beta: float = 1.0
@@ -104,10 +103,8 @@ def combine_sizes(fields: Sequence[np.ndarray], terms: Sequence[SizeTerm]) -> tu
     return hs[which, np.arange(hs.shape[1])], which
 
 
-def _apply(surface, name: str, values, tags, smooth_name, smooth_iterations, smooth_relaxation, path=None):
+def _apply(surface, name: str, values, tags, smooth_name, smooth_iterations, smooth_relaxation):
     """Write ``values`` (already restricted to ``mask`` when tags are given) into the surface."""
-    import numpy as np
-
     from ..kernels.point_fields import smooth_point_field
 
     out = surface.copy()
@@ -116,11 +113,9 @@ def _apply(surface, name: str, values, tags, smooth_name, smooth_iterations, smo
         old = np.asarray(out.point_data[name], np.float64).reshape(out.n_points, -1)[:, 0]
         h = np.where(mask, h, old)
     if not np.all(np.isfinite(h)) or (h <= 0).any():
-        from ..errors import InputError
-
         bad = np.flatnonzero(~np.isfinite(h) | (h <= 0))
         raise InputError(f"mesh size {name!r} would be non-positive or non-finite at {bad.size} points "
-                         f"(e.g. point {int(bad[0])})", path,
+                         f"(e.g. point {int(bad[0])})",
                          hint="the existing values outside --tags are invalid" if mask is not None else None)
     out.point_data[name] = h
     if smooth_name:
@@ -129,88 +124,63 @@ def _apply(surface, name: str, values, tags, smooth_name, smooth_iterations, smo
     return out
 
 
-def _selection(surface, name: str, tags: list[int] | None, path=None):
+def _selection(surface, name: str, tags: list[int] | None):
     """The point mask the run acts on (None: everywhere)."""
-    import numpy as np
-
-    from ..errors import InputError
     from ..kernels.point_fields import tag_points
     from ..validate import require_point_array, require_tags_exist
 
     if not tags:
         return None
     if not surface.has_tags:
-        raise InputError("--tags given but the surface has no tags", path)
-    require_tags_exist(surface, tags, path)
+        raise InputError("--tags given but the surface has no tags")
+    require_tags_exist(surface, tags, None)
     if name not in surface.point_data:
-        raise InputError(f"--tags needs an existing point array {name!r} to keep outside the tags", path,
+        raise InputError(f"--tags needs an existing point array {name!r} to keep outside the tags",
                          hint="run once without --tags first (e.g. size constant) to initialise it")
-    old = require_point_array(surface, name, path)
+    old = require_point_array(surface, name, None)
     if (old <= 0).any():
-        raise InputError(f"the existing array {name!r} has non-positive values", path)
+        raise InputError(f"the existing array {name!r} has non-positive values")
     return tag_points(surface.n_points, surface.triangles, surface.tags, tags)
 
 
-def _field(surface, array: str, mask, path=None):
-    import numpy as np
-
+def _field(surface, array: str, mask):
     from ..validate import require_point_array
 
-    f = require_point_array(surface, array, path)
+    f = require_point_array(surface, array, None)
     return f if mask is None else np.where(mask, f, f[mask].mean() if mask.any() else 1.0)
 
 
 def size_constant(surface, value: float, name: str = "h", tags: list[int] | None = None,
                   smooth_name: str | None = None, smooth_iterations: int = 10,
-                  smooth_relaxation: float = 0.5, path=None):
+                  smooth_relaxation: float = 0.5):
     """h = γ on the selected points."""
-    import numpy as np
-
-    from ..errors import InputError
-
     if not np.isfinite(value) or value <= 0:
         raise InputError(f"--value {value}: a mesh size must be a positive length")
-    mask = _selection(surface, name, tags, path)
+    mask = _selection(surface, name, tags)
     h = np.full(surface.n_points, float(value))
-    return _apply(surface, name, (h, mask), tags, smooth_name, smooth_iterations, smooth_relaxation, path)
+    return _apply(surface, name, (h, mask), tags, smooth_name, smooth_iterations, smooth_relaxation)
 
 
 def size_array(surface, array: str, alpha: float = 1.0, beta: float = 1.0, gamma: float = 0.0,
                min: float = 0.0, max: float = float("inf"), name: str = "h", tags: list[int] | None = None,
                smooth_name: str | None = None, smooth_iterations: int = 10,
-               smooth_relaxation: float = 0.5, path=None):
+               smooth_relaxation: float = 0.5):
     """Eq. (12) on one array."""
-    from ..errors import InputError
-    from ..algorithms.surface_mesh_size import SizeTerm, size_from_array
-
     term = SizeTerm(array, alpha, beta, gamma, min, max)
-    mask = _selection(surface, name, tags, path)
-    f = _field(surface, array, mask, path)
-    try:
-        h = size_from_array(f, term)
-    except InputError as e:
-        raise InputError(e.message, path, e.hint) from None
-    return _apply(surface, name, (h, mask), tags, smooth_name, smooth_iterations, smooth_relaxation, path)
+    mask = _selection(surface, name, tags)
+    f = _field(surface, array, mask)
+    h = size_from_array(f, term)
+    return _apply(surface, name, (h, mask), tags, smooth_name, smooth_iterations, smooth_relaxation)
 
 
 def size_combine(surface, terms, name: str = "h", tags: list[int] | None = None,
                  smooth_name: str | None = None, smooth_iterations: int = 10,
-                 smooth_relaxation: float = 0.5, path=None):
+                 smooth_relaxation: float = 0.5):
     """Eq. (13): pointwise minimum of eq.-(12) terms; ``terms`` are SizeTerm or "F:alpha=…" strings."""
-    from ..errors import InputError
-    from ..algorithms.surface_mesh_size import parse_size_term
-    from ..algorithms.surface_mesh_size import size_combine as combine
-
-    try:
-        terms = [parse_size_term(t) if isinstance(t, str) else t for t in terms]
-    except InputError as e:
-        raise InputError(e.message, path, e.hint) from None
+    terms = [parse_size_term(t) if isinstance(t, str) else t for t in terms]
     if not terms:
-        raise InputError("give at least one --term ARRAY:alpha=…,beta=…", path)
-    mask = _selection(surface, name, tags, path)
-    fields = [_field(surface, t.array, mask, path) for t in terms]
-    try:
-        h, _which = combine(fields, terms)
-    except InputError as e:
-        raise InputError(e.message, path, e.hint) from None
-    return _apply(surface, name, (h, mask), tags, smooth_name, smooth_iterations, smooth_relaxation, path)
+        raise InputError("give at least one --term ARRAY:alpha=…,beta=…")
+    mask = _selection(surface, name, tags)
+    fields = [_field(surface, t.array, mask) for t in terms]
+    h, _which = combine_sizes(fields, terms)
+    return _apply(surface, name, (h, mask), tags, smooth_name, smooth_iterations, smooth_relaxation)

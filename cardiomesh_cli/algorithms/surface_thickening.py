@@ -125,7 +125,7 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
 
 def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha: float = 1.0,
                     exclude_tags=(), invert: bool = False, iterations: int = 1,
-                    internal=(), external=(), internal2=(), tolerance: float = 0.01, path=None):
+                    internal=(), external=(), internal2=(), tolerance: float = 0.01):
     """Warp ``surface`` by w = ½ α (σ − τ) n (eqs. 2–3); returns (surface, ThickeningResult).
 
     With wall tags (``internal``/``external``[/``internal2``]) the thickness is
@@ -133,43 +133,40 @@ def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha
     written back to ``array``; without them the array is updated to the value the
     paper's warp aims at, τ + α(σ − τ) on the moved points.
     """
-    import numpy as np
-
-    from ..errors import InputError, MeshError
-    from ..algorithms.surface_thickening import outward_check, thicken_points
-    from ..algorithms.surface_thickness import thickness_field
+    from ..errors import MeshError
+    from .surface_thickness import thickness_field
     from ..kernels.point_fields import tag_points
     from ..validate import require_point_array, require_tags_exist
 
     probs = outward_check(surface.points, surface.triangles)
     if probs:
         raise MeshError(f"{probs[0]}: thickening moves points along the outward normals, which need a closed, "
-                        "consistently and outward oriented surface", path, hint="run 'cardiomesh repair' first")
+                        "consistently and outward oriented surface", hint="run 'cardiomesh repair' first")
     check_parameters(sigma, alpha, iterations)
-    tau = require_point_array(surface, array, path)
+    tau = require_point_array(surface, array, None)
     if (tau < 0).any():
-        raise InputError(f"point array {array!r} has negative values: not a thickness", path)
+        raise InputError(f"point array {array!r} has negative values: not a thickness")
     exclude_tags = list(exclude_tags)
     if exclude_tags:
         if not surface.has_tags:
-            raise InputError("--exclude-tags given but the surface has no tags", path)
-        require_tags_exist(surface, exclude_tags, path, "excluded tag")
+            raise InputError("--exclude-tags given but the surface has no tags")
+        require_tags_exist(surface, exclude_tags, None, "excluded tag")
     # a point touching an excluded triangle stays put, so the excluded region is untouched
     movable = ~tag_points(surface.n_points, surface.triangles, surface.tags, exclude_tags)
     recompute = None
     walls = bool(internal) and bool(external)
     if (internal or external or internal2) and not walls:
-        raise InputError("give both --internal and --external to recompute the thickness", path)
+        raise InputError("give both --internal and --external to recompute the thickness")
     if walls:
         for what, ts in (("internal tag", internal), ("external tag", external), ("internal2 tag", internal2)):
-            require_tags_exist(surface, list(ts), path, what)
+            require_tags_exist(surface, list(ts), None, what)
 
         def recompute(P):
             return thickness_field(P, surface.triangles, surface.tags, list(internal), list(external),
                                      list(internal2), "project").thickness
     elif iterations > 1:
         raise InputError(f"--iterations {iterations} needs the thickness recomputed after each pass",
-                         path, hint="give the wall tags with --internal/--external (as for 'cardiomesh thickness')")
+                         hint="give the wall tags with --internal/--external (as for 'cardiomesh thickness')")
     res = thicken_points(surface.points, surface.triangles, tau, sigma, alpha, invert=invert,
                          movable=movable, iterations=iterations, recompute=recompute, tolerance=tolerance)
     out = surface.copy()

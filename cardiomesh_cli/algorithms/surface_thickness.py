@@ -254,40 +254,37 @@ def thickness_field(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray,
     return ThicknessResult(tau, in_T, rest, info)
 
 
-def check_walls(surface, internal, external, internal2=(), path=None, allow_open: bool = False):
+def check_walls(surface, internal, external, internal2=(), allow_open: bool = False):
     """The input conditions of the algorithm: both walls present, tags disjoint, a closed wall."""
-    from ..errors import InputError, MeshError
     from ..validate import require_tags_exist
     from ..validate import failures
 
     if not surface.has_tags:
-        raise InputError("no tags: the thickness needs the internal and external walls as tags", path)
+        raise InputError("no tags: the thickness needs the internal and external walls as tags")
     if not internal or not external:
-        raise InputError("give both --internal and --external tags", path)
-    require_tags_exist(surface, internal, path, "internal tag")
-    require_tags_exist(surface, external, path, "external tag")
-    require_tags_exist(surface, internal2, path, "internal2 tag")
+        raise InputError("give both --internal and --external tags")
+    require_tags_exist(surface, internal, None, "internal tag")
+    require_tags_exist(surface, external, None, "external tag")
+    require_tags_exist(surface, internal2, None, "internal2 tag")
     groups = [("--internal", set(internal)), ("--internal2", set(internal2)), ("--external", set(external))]
     for i in range(3):
         for j in range(i + 1, 3):
             both = groups[i][1] & groups[j][1]
             if both:
-                raise InputError(f"tag {sorted(both)[0]} is in both {groups[i][0]} and {groups[j][0]}", path)
+                raise InputError(f"tag {sorted(both)[0]} is in both {groups[i][0]} and {groups[j][0]}")
     if not allow_open:
         probs = failures(surface, ["closed"])
         if probs:
-            raise MeshError(f"{probs[0]}: the thickness needs both walls of a closed wall surface", path,
+            raise MeshError(f"{probs[0]}: the thickness needs both walls of a closed wall surface",
                             hint="close the base first, or pass --allow-open if the walls face each other anyway")
 
 
 def surface_thickness(surface, internal, external, internal2=(), name: str = "thickness",
-                      extend: str = "project", path=None, allow_open: bool = False):
+                      extend: str = "project", allow_open: bool = False):
     """A copy of ``surface`` with the thickness in point array ``name``."""
-    from ..algorithms.surface_thickness import surface_thickness as kernel
-
-    check_walls(surface, list(internal), list(external), list(internal2), path, allow_open)
-    res = kernel(surface.points, surface.triangles, surface.tags, list(internal), list(external),
-                 list(internal2), extend)
+    check_walls(surface, list(internal), list(external), list(internal2), allow_open=allow_open)
+    res = thickness_field(surface.points, surface.triangles, surface.tags, list(internal), list(external),
+                          list(internal2), extend)
     out = surface.copy()
     out.point_data[name] = res.thickness
     return out

@@ -74,7 +74,7 @@ def _apply(mesh, linear, offset, rotation):
 
 
 def transform_mesh(mesh, translate=None, rotate=(), scale: float | None = None,
-                   align_ring: str | None = None, to=None, path=None):
+                   align_ring: str | None = None, to=None):
     """Scale (about the origin), then each rotation in turn (``(axis, degrees,
     centre)``; centre None = origin), then translate; then, with ``align_ring``,
     the rigid motion that puts that boundary ring's centroid on ``to[0]`` and its
@@ -108,8 +108,8 @@ def transform_mesh(mesh, translate=None, rotate=(), scale: float | None = None,
         if to is None:
             raise InputError("--align-ring needs --to X,Y,Z:NX,NY,NZ")
         if not isinstance(moved, Surface):
-            raise InputError("--align-ring works on surfaces (boundary rings)", path)
-        ring = select_ring(extract_rings(moved), align_ring, path, what="align-ring")
+            raise InputError("--align-ring works on surfaces (boundary rings)")
+        ring = select_ring(extract_rings(moved), align_ring, None, what="align-ring")
         target, normal = np.asarray(to[0], float), np.asarray(to[1], float)
         if not np.linalg.norm(normal) > 0:
             raise InputError("--to: the normal NX,NY,NZ has zero length")
