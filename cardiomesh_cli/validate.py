@@ -10,10 +10,14 @@ conforming, tagged, no_islands.
 
 from __future__ import annotations
 
+from typing import Iterable
+
 import numpy as np
 
-from . import topology
-from .errors import MeshError
+from .kernels import topology
+from .errors import InputError, MeshError
+from .kernels.cells import (HEX_FACES, TET_FACES, decode_keys, hex_faces, in_sorted, keys_fit, quad_keys,
+                            tet_face_groups, tri_keys, unique_rows)
 from .mesh import Surface, VolumeMesh
 
 DEFAULT_CHECK = ("nonempty", "finite", "no_degenerate", "no_duplicate_cells", "no_coincident_vertices",
@@ -130,7 +134,7 @@ def duplicate_cells(cells: np.ndarray) -> np.ndarray:
 
 def self_intersections(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
     """Pairs of triangles that intersect other than at shared vertices/edges."""
-    from .intersect import self_intersecting_pairs
+    from .kernels.intersect import self_intersecting_pairs
 
     # coincident vertices under distinct ids touch, they do not cross: test on merged ids
     labels = coincident_vertex_groups(points)
@@ -377,7 +381,7 @@ def volume_failures(m: VolumeMesh, requirements, volumes: np.ndarray | None = No
             if "no_degenerate" in reqs and zero.size:
                 out.append(f"{zero.size} zero-volume tetrahedra (ids {_fmt_ids(zero)})")
         else:
-            from .quality import hex_scaled_jacobian
+            from .kernels.quality import hex_scaled_jacobian
 
             sj = hex_scaled_jacobian(m.points, m.cells)
             inv = np.flatnonzero(sj <= 0)
@@ -387,10 +391,8 @@ def volume_failures(m: VolumeMesh, requirements, volumes: np.ndarray | None = No
         d = duplicate_cells(m.cells)
         if d.size:
             out.append(f"{d.size} duplicate volume cells (ids {_fmt_ids(d)})")
-    if "conforming" in reqs and m.cell_type == "tetra":
-        n_over = nonconforming_faces(m)
-        if n_over:
-            out.append(f"non-conforming: {n_over} faces shared by more than two tetrahedra")
+    if "conforming" in reqs:
+        out.extend(conformity_problems(m))
     if ("tags" in reqs or "tagged" in reqs) and m.volume_tags is None:
         out.append("no volume tags (CellEntityIds)")
     if "tagged" in reqs and m.n_faces and m.face_tags is None:
@@ -400,10 +402,8 @@ def volume_failures(m: VolumeMesh, requirements, volumes: np.ndarray | None = No
 
 def tet_face_counts(m: VolumeMesh) -> tuple[int, int]:
     """(faces used by exactly one tetrahedron, faces used by more than two): from the
-    face groups the output checks share (``volume.tet_face_groups``, one sort)."""
-    from .volume import _keys_fit, tet_face_groups
-
-    if _keys_fit(m.n_points):
+    face groups the output checks share (``kernels.cells.tet_face_groups``, one sort)."""
+    if keys_fit(m.n_points):
         _, counts = tet_face_groups(m)
         return int((counts == 1).sum()), int((counts > 2).sum())
     bf, over = topology.tet_boundary_faces(m.cells)
@@ -412,6 +412,122 @@ def tet_face_counts(m: VolumeMesh) -> tuple[int, int]:
 
 def nonconforming_faces(m: VolumeMesh) -> int:
     return tet_face_counts(m)[1]
+
+
+# ----------------------------------------------------------------- volume conformity
+
+def _conformity_by_rows(cell_faces: np.ndarray, boundary: np.ndarray | None, cells: tuple[str, str],
+                        faces: str, hanging: bool) -> list[str]:
+    """The conformity checks by sorting rows (any vertex ids; the packed-key paths
+    report the same): faces of the cells shared by more than two cells; with
+    ``hanging``, open edges of the cells' boundary (hanging nodes; an edge in more
+    than two boundary faces is a pinch, legal); boundary faces that are no face of a
+    cell.  ``cells`` = (plural, singular) for the messages."""
+    out = []
+    cf = np.sort(cell_faces, axis=1)
+    n_cf, inv, first = unique_rows(cf)
+    counts = np.bincount(inv, minlength=n_cf)
+    if (counts > 2).any():
+        out.append(f"non-conforming: {int((counts > 2).sum())} faces shared by more than two {cells[0]}")
+    bnd = cf[first[counts == 1]]
+    if hanging and len(bnd):
+        info = topology.edge_info(bnd)
+        if (info.counts == 1).any():
+            out.append(f"hanging nodes: the boundary of the {cells[0]} has {int((info.counts == 1).sum())} open edges")
+    if boundary is not None:
+        n_all, inv2, _ = unique_rows(np.concatenate([cf, np.sort(boundary, axis=1)]))
+        is_face = np.zeros(n_all, bool)
+        is_face[inv2[:len(cf)]] = True
+        orphan = ~is_face[inv2[len(cf):]]
+        if orphan.any():
+            out.append(f"{int(orphan.sum())} {faces} are not a face of any {cells[1]}")
+    return out
+
+
+def _hex_mesh_problems_keyed(mesh: VolumeMesh) -> list[str] | None:
+    """``hex_mesh_problems`` by one argsort of packed int64 face keys (vertex ids
+    < 2**21).  None when two different faces share their three smallest vertices
+    (then the exact row sort decides)."""
+    h = np.ascontiguousarray(mesh.cells.T)
+    kd = [quad_keys(*(h[v] for v in face)) for face in HEX_FACES]
+    key = np.concatenate([k for k, _ in kd])
+    dd = np.concatenate([d for _, d in kd])
+    del kd
+    order = np.argsort(key)
+    key, dd = key[order], dd[order]
+    del order
+    first = np.empty(len(key), bool)
+    first[0] = True
+    np.not_equal(key[1:], key[:-1], out=first[1:])
+    if np.any((dd[1:] != dd[:-1]) & ~first[1:]):
+        return None
+    starts = np.flatnonzero(first)
+    counts = np.diff(np.append(starts, len(key)))
+    u, ud = key[starts], dd[starts]
+    out = []
+    if (counts > 2).any():
+        out.append(f"non-conforming: {int((counts > 2).sum())} faces shared by more than two hexahedra")
+    if mesh.n_faces:
+        q = mesh.faces
+        qk, qd = quad_keys(q[:, 0], q[:, 1], q[:, 2], q[:, 3])
+        i = np.searchsorted(u, qk)
+        i[i == len(u)] = 0
+        orphan = ~((u[i] == qk) & (ud[i] == qd))
+        if orphan.any():
+            out.append(f"{int(orphan.sum())} boundary quads are not a face of any hexahedron")
+    return out
+
+
+def hex_mesh_problems(mesh: VolumeMesh) -> list[str]:
+    """Conformity of a hexahedral mesh: every face shared by at most two hexes,
+    faces shared by two traversed in opposite directions, and every boundary quad
+    a face of some hexahedron."""
+    if keys_fit(mesh.n_points):
+        out = _hex_mesh_problems_keyed(mesh)
+        if out is not None:
+            return out
+    return _conformity_by_rows(hex_faces(mesh.cells), mesh.faces if mesh.n_faces else None,
+                               ("hexahedra", "hexahedron"), "boundary quads", hanging=False)
+
+
+def _tet_mesh_problems_keyed(mesh: VolumeMesh) -> list[str]:
+    """``tet_mesh_problems`` by one sort of packed int64 face keys (same checks)."""
+    out = []
+    u, counts = tet_face_groups(mesh)
+    if (counts > 2).any():
+        out.append(f"non-conforming: {int((counts > 2).sum())} faces shared by more than two tetrahedra")
+    bnd = u[counts == 1]
+    if len(bnd):
+        info = topology.edge_info(decode_keys(bnd))
+        if (info.counts == 1).any():
+            out.append(f"hanging nodes: the boundary of the tetrahedra has {int((info.counts == 1).sum())} open edges")
+    if mesh.n_faces:
+        f = mesh.faces
+        orphan = ~in_sorted(tri_keys(f[:, 0], f[:, 1], f[:, 2]), u)
+        if orphan.any():
+            out.append(f"{int(orphan.sum())} tagged triangles are not a face of any tetrahedron")
+    return out
+
+
+def tet_mesh_problems(mesh: VolumeMesh) -> list[str]:
+    """Conformity of a tetrahedral mesh beyond ``validate``: no face in more than two
+    tets (validate checks that), no hanging nodes (every boundary face of the tets is
+    closed up, i.e. the boundary surface has no boundary edges), and every tagged
+    face a face of some tetrahedron."""
+    if keys_fit(mesh.n_points):
+        return _tet_mesh_problems_keyed(mesh)
+    return _conformity_by_rows(np.asarray(mesh.cells, np.int64)[:, TET_FACES].reshape(-1, 3),
+                               mesh.faces if mesh.n_faces else None, ("tetrahedra", "tetrahedron"),
+                               "tagged triangles", hanging=True)
+
+
+def conformity_problems(mesh: VolumeMesh) -> list[str]:
+    """The volume-conformity check (requirement ``conforming``) of a tetrahedral or
+    hexahedral mesh."""
+    return tet_mesh_problems(mesh) if mesh.cell_type == "tetra" else hex_mesh_problems(mesh)
+
+
+VOLUME_OUTPUT_REQUIREMENTS = ("no_inverted", "no_degenerate", "conforming", "tagged")
 
 
 def failures(mesh, requirements) -> list[str]:
@@ -435,6 +551,46 @@ def ensure(mesh, requirements, path=None, what: str = "") -> None:
     if probs:
         extra = f" ({len(probs) - 1} more problems; run 'cardiomesh check')" if len(probs) > 1 else ""
         raise MeshError(f"{what}{probs[0]}{extra}", path)
+
+
+def require_tags_exist(mesh, tags: Iterable[int], path, what: str = "tag") -> None:
+    tags = list(tags)
+    if not tags:
+        return
+    # int() of the distinct values only (a Python loop over a million tags cost 0.07 s per call)
+    present = set(map(int, np.unique(mesh.tags if isinstance(mesh, Surface) else
+                                     (mesh.face_tags if mesh.face_tags is not None else [])))) if mesh.has_tags else set()
+    if isinstance(mesh, VolumeMesh) and mesh.volume_tags is not None:
+        present |= set(map(int, np.unique(mesh.volume_tags)))
+    missing = [t for t in tags if t not in present]
+    if missing:
+        raise InputError(f"{what} {', '.join(map(str, missing))} not on the mesh", path,
+                         hint="tags present: " + (", ".join(map(str, sorted(present))) or "none"))
+
+
+def require_point_array(mesh, name: str, path, *, components: int | None = 1, finite_on=None):
+    """The named point array as float64, checked for existence, length and type.
+
+    ``components=None`` accepts any number of components and returns (n, k);
+    ``finite_on`` (a point mask or ids) limits the finiteness check to those points."""
+    if name not in mesh.point_data:
+        cell = " (it is a cell array; point arrays are needed)" if name in mesh.cell_data else ""
+        raise InputError(f"no point array {name!r}{cell}", path,
+                         hint="point arrays: " + (", ".join(sorted(mesh.point_data)) or "none"))
+    arr = np.asarray(mesh.point_data[name])
+    if arr.dtype.kind not in "fiub":
+        raise InputError(f"point array {name!r} is not numeric ({arr.dtype})", path)
+    if arr.shape[0] != mesh.n_points:
+        raise InputError(f"point array {name!r} has {arr.shape[0]} values for {mesh.n_points} points", path)
+    if components == 1 and arr.ndim > 1 and arr.shape[1] != 1:
+        raise InputError(f"point array {name!r} has {arr.shape[1]} components; a scalar is needed", path)
+    arr = arr.astype(np.float64).reshape(mesh.n_points, -1)
+    checked = arr if finite_on is None else arr[finite_on]
+    bad = ~np.all(np.isfinite(checked), axis=1)
+    if bad.any():
+        where = "" if finite_on is None else " of the known tags"
+        raise InputError(f"point array {name!r} has non-finite values on {int(bad.sum())} points{where}", path)
+    return arr[:, 0] if components == 1 else arr
 
 
 def unit_hint(mesh) -> str | None:

@@ -25,7 +25,7 @@ def connect_boolean(s1, s2, op: str = "difference", clip_distance: float = 1.0, 
                     clip_only: int | None = None, remesh_band_only: bool = False, paths=(None, None),
                     report: dict | None = None):
     """Boolean connection of two closed, outward-oriented surfaces."""
-    from cardiomesh_cli.boolean import boolean_connection
+    from cardiomesh_cli.algorithms.boolean_connection import boolean_connection
 
     return boolean_connection(s1, s2, op, clip_distance, size, clip_only, remesh_band_only, paths, report)
 
@@ -57,16 +57,13 @@ def command(
     reported).  The result is checked (closed, manifold, outward, no
     self-intersections) before it is written.
     """
-    from cardiomesh_cli import console, quality
-    from cardiomesh_cli.errors import InputError
-    from cardiomesh_cli.options import load_surface, save
+    from cardiomesh_cli import console
+    from cardiomesh_cli.kernels import quality
+    from cardiomesh_cli.algorithms.boolean_connection import check_parameters
+    from cardiomesh_cli.options import load_surface, reporting, save
 
-    if clip_only not in (None, 1, 2):
-        raise InputError(f"--clip-only {clip_only}: give 1 or 2")
-    if not size > 0:
-        raise InputError(f"--size {size} must be a positive length")
-    if clip_distance < 0:
-        raise InputError(f"--clip-distance {clip_distance} must be ≥ 0")
+    with reporting():  # before reading the files
+        check_parameters(clip_distance, size, clip_only)
     s1 = load_surface(surface1, tags_array, require=INPUT_REQUIREMENTS)
     s2 = load_surface(surface2, tags_array, require=INPUT_REQUIREMENTS)
     from cardiomesh_cli.budget import check_budget, estimate_surface

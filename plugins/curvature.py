@@ -7,19 +7,8 @@ from typing import Annotated
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.api import lazy
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
-
-
-def surface_curvature(surface, kind: str = "mean", name: str | None = None, absolute: bool = False,
-                      radius: int = 5, smooth_iterations: int = 0, method: str = "quadric"):
-    """A copy of ``surface`` with the curvature in point array ``name`` (default: the kind)."""
-    from cardiomesh_cli.fields import curvature
-
-    out = surface.copy()
-    out.point_data[name or f"{kind}_curvature"] = curvature(
-        out.points, out.triangles, kind, absolute=absolute, radius=radius, smooth_iterations=smooth_iterations,
-        method=method)
-    return out
 
 
 def command(
@@ -41,7 +30,7 @@ def command(
     """
     from cardiomesh_cli.console import info
     from cardiomesh_cli.errors import InputError
-    from cardiomesh_cli.fields import CURVATURE_KINDS, CURVATURE_METHODS
+    from cardiomesh_cli.algorithms.curvature import CURVATURE_KINDS, CURVATURE_METHODS
     from cardiomesh_cli.options import load_surface, save
 
     if kind not in CURVATURE_KINDS:
@@ -50,6 +39,7 @@ def command(
     array = name or f"{kind}_curvature"
     if method not in CURVATURE_METHODS:
         raise InputError(f"--method {method!r}: use one of {', '.join(CURVATURE_METHODS)}")
+    from cardiomesh_cli.algorithms.curvature import surface_curvature
     out = surface_curvature(s, kind, array, absolute, radius, smooth_iterations, method)
     v = out.point_data[array]
     info(f"{array}: min {v.min():.6g}, median {float(__import__('numpy').median(v)):.6g}, max {v.max():.6g}")
@@ -57,4 +47,4 @@ def command(
 
 
 plugin = Plugin(path="curvature", summary="Mean, Gaussian or principal curvature as a point array.",
-                command=command, function=surface_curvature)
+                command=command, function=lazy("surface_curvature"))

@@ -12,7 +12,7 @@ import pytest
 
 def _areas(m):
     s = m.boundary_surface() if hasattr(m, "boundary_surface") else m
-    from cardiomesh_cli.topology import triangle_areas
+    from cardiomesh_cli.kernels.topology import triangle_areas
 
     a = triangle_areas(s.points, s.triangles)
     return {int(t): float(a[s.tags == t].sum()) for t in np.unique(s.tags)}
@@ -23,8 +23,8 @@ def test_staircase_sample_is_a_valid_segmentation_like_surface(name):
     """A staircased sample keeps its topology (closed or open, rings, components), its
     tags and nearly its area, is manifold, oriented out of the mask, free of
     self-intersections, and is recognised as a staircase by the remesher."""
-    from cardiomesh_cli import topology
-    from cardiomesh_cli.remesh import STAIRCASE_SIGN_CHANGE_FRACTION, staircase_fraction
+    from cardiomesh_cli.kernels import topology
+    from cardiomesh_cli.algorithms.remeshing import STAIRCASE_SIGN_CHANGE_FRACTION, staircase_fraction
     from cardiomesh_cli.samples import generate
     from cardiomesh_cli.validate import failures
 
@@ -50,7 +50,7 @@ def test_staircase_sample_is_a_valid_segmentation_like_surface(name):
 
 def test_staircase_shell_faces_out_of_the_wall():
     """Two nested components: the inner sphere faces its centre (out of the wall)."""
-    from cardiomesh_cli import topology
+    from cardiomesh_cli.kernels import topology
     from cardiomesh_cli.samples import generate
 
     s = generate("shell", staircase=1.0)
@@ -76,7 +76,7 @@ PIPELINES = [("lv-muscle", 1.0), ("biventricular", 1.0), ("left-heart", 1.0), ("
 
 @pytest.mark.parametrize("name,voxel", PIPELINES, ids=[p for p, _ in PIPELINES])
 def test_paper_pipeline_runs_on_segmentation_like_input(cli, tmp_path, name, voxel):
-    from cardiomesh_cli import topology
+    from cardiomesh_cli.kernels import topology
     from cardiomesh_cli.io import read_mesh
     from cardiomesh_cli.validate import failures
 
@@ -96,7 +96,7 @@ def test_paper_pipeline_runs_on_segmentation_like_input(cli, tmp_path, name, vox
         assert failures(tets, volume_ok) == [] and set(map(int, tets.face_tags)) == {1, 2, 3}
         assert topology.tet_volumes(tets.points, tets.cells).sum() == pytest.approx(
             topology.signed_volume(surf.points, surf.triangles), rel=1e-9)
-        from cardiomesh_cli.quality import hex_scaled_jacobian
+        from cardiomesh_cli.kernels.quality import hex_scaled_jacobian
 
         hexes = read_mesh(out / "lv_hexes.vtu")
         assert hexes.n_cells == 4 * tets.n_cells and hex_scaled_jacobian(hexes.points, hexes.cells).min() > 0

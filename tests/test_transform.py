@@ -28,7 +28,7 @@ def _tube(**kw):
 
 
 def _rot(axis, deg):
-    from cardiomesh_plugins.transform import rotation_matrix
+    from cardiomesh_cli.algorithms.transform import rotation_matrix
 
     return rotation_matrix(axis, deg)
 
@@ -49,8 +49,8 @@ def test_composed_transform_is_the_affine_map_and_keeps_orientation(axis, deg, c
     """Invariant: points map by scale -> rotation about the centre -> translation;
     lengths scale by |s|, the surface stays outward even through a mirror, vector
     arrays turn with the mesh (and keep unit length)."""
-    from cardiomesh_cli import topology
-    from cardiomesh_plugins.transform import transform_mesh
+    from cardiomesh_cli.kernels import topology
+    from cardiomesh_cli.algorithms.transform import transform_mesh
 
     s = _sphere()
     out, M = transform_mesh(s, shift, [(axis, deg, centre)], scale)
@@ -73,8 +73,8 @@ def test_composed_transform_is_the_affine_map_and_keeps_orientation(axis, deg, c
 
 
 def test_align_ring_puts_the_ring_on_the_target_rigidly():
-    from cardiomesh_cli.rings import extract_rings, select_ring
-    from cardiomesh_plugins.transform import transform_mesh
+    from cardiomesh_cli.kernels.rings import extract_rings, select_ring
+    from cardiomesh_cli.algorithms.transform import transform_mesh
 
     t = _tube()
     target, normal = np.array([-7.0, 1.0, 5.0]), np.array([-2.0, 0.0, 1.0])
@@ -95,8 +95,8 @@ def test_align_ring_puts_the_ring_on_the_target_rigidly():
 
 def test_mirrored_volume_mesh_stays_positive(tmp_path):
     from cardiomesh_cli.validate import failures
-    from cardiomesh_cli.volume import tetmesh
-    from cardiomesh_plugins.transform import transform_mesh
+    from cardiomesh_cli.algorithms.tetrahedral_meshing import tetmesh
+    from cardiomesh_cli.algorithms.transform import transform_mesh
 
     m, _, _ = tetmesh(_sphere(), 2.0, None, "conforming", 3)
     out, _ = transform_mesh(m, scale=-1.5)
@@ -136,10 +136,10 @@ def test_cli_transform_and_its_errors(cli, tmp_path):
 
 
 def test_cap_closes_the_tube_reusing_its_rings():
-    from cardiomesh_cli import topology
-    from cardiomesh_cli.rings import extract_rings
+    from cardiomesh_cli.kernels import topology
+    from cardiomesh_cli.kernels.rings import extract_rings
     from cardiomesh_cli.validate import failures
-    from cardiomesh_plugins.cap import cap_rings
+    from cardiomesh_cli.algorithms.capping import cap_rings
 
     t = _tube()
     rings = extract_rings(t)
@@ -162,7 +162,7 @@ def test_cap_closes_the_tube_reusing_its_rings():
 
 def test_cli_cap_one_ring_and_errors(cli, tmp_path):
     from cardiomesh_cli.io import read_mesh, write_mesh
-    from cardiomesh_cli.rings import extract_rings
+    from cardiomesh_cli.kernels.rings import extract_rings
 
     src = tmp_path / "tube.vtp"
     write_mesh(_tube(), src)

@@ -5,15 +5,21 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from cardiomesh_cli import topology
-from cardiomesh_cli.intersect import self_intersecting_pairs, surfaces_intersect
+from cardiomesh_cli.kernels import topology
+from cardiomesh_cli.kernels.intersect import self_intersecting_pairs, surfaces_intersect
 from cardiomesh_cli.mesh import Surface
 from cardiomesh_cli.validate import DEFAULT_CHECK, failures
 from conftest import icosphere
 
-import importlib
 
-repair = importlib.import_module("cardiomesh_plugins.repair")
+
+
+def _repair(mesh, **kw):
+    """The repair algorithm: (repaired mesh, list of changes)."""
+    from cardiomesh_cli.algorithms.repair import repair_mesh
+
+    fixed, report = repair_mesh(mesh, **kw)
+    return fixed, report.changes
 
 
 def rotation(seed):
@@ -47,7 +53,7 @@ def test_repair_orients_any_flipped_subset_outward(mask, seed):
     f = f.copy()
     m = np.array(mask)
     f[m] = f[m][:, ::-1]
-    fixed, changes = repair.repair_mesh(Surface(p, f, np.arange(len(f)) % 4))
+    fixed, changes = _repair(Surface(p, f, np.arange(len(f)) % 4))
     assert failures(fixed, ["oriented", "outward", "closed", "manifold"]) == []
     assert fixed.n_cells == len(f)
     # tags travel with their triangles
@@ -66,7 +72,7 @@ def test_repair_welds_a_triangle_soup(seed):
     inv = np.argsort(perm)
     s = Surface(soup_p[perm], inv[soup_f])
     assert failures(s, ["closed"])
-    fixed, _ = repair.repair_mesh(s)
+    fixed, _ = _repair(s)
     assert fixed.n_points == len(p)
     assert failures(fixed, list(DEFAULT_CHECK) + ["closed"]) == []
 
@@ -106,7 +112,7 @@ def test_tet_boundary_and_inverted_detection():
     vol = topology.tet_volumes(pts, tets)
     assert vol[0] > 0 and vol[1] < 0
     assert any("inverted" in x for x in failures(m, ["no_inverted"]))
-    fixed, changes = repair.repair_mesh(m)
+    fixed, changes = _repair(m)
     assert (topology.tet_volumes(fixed.points, fixed.cells) > 0).all() and changes
     faces, over = topology.tet_boundary_faces(fixed.cells)
     assert len(faces) == 6 and len(over) == 0
@@ -120,7 +126,7 @@ def test_outward_is_nesting_aware():
     assert failures(shell, ["outward", "closed"]) == []
     wrong = Surface(shell.points, np.vstack([f1, f2 + len(p1)]))
     assert any("inward" in m for m in failures(wrong, ["outward"]))
-    fixed, changes = repair.repair_mesh(wrong)
+    fixed, changes = _repair(wrong)
     assert failures(fixed, ["outward"]) == [] and changes
     inner = fixed.triangles[len(f1):]
     assert topology.signed_volume(fixed.points, inner) < 0 < topology.signed_volume(fixed.points, fixed.triangles[:len(f1)])
@@ -135,7 +141,7 @@ def test_outward_is_nesting_aware():
 def test_grid_broad_phase_finds_every_overlapping_pair_once(seed, n, spread):
     """The grid broad phase = brute force over all pairs: boxes overlap, no shared vertex
     (each pair kept in one cell only: the one holding its overlap box's lower corner)."""
-    from cardiomesh_cli.intersect import _cell_size, _grid_candidates
+    from cardiomesh_cli.kernels.intersect import _cell_size, _grid_candidates
 
     rng = np.random.default_rng(seed)
     P = rng.random((3 * n, 3)) * np.array([10.0, 10.0, 2.0])
@@ -201,7 +207,7 @@ def test_plane_separation_prefilter_keeps_every_hit(seed, gap):
     """The plane-separation early reject never drops a pair the exact segment–triangle
     test reports, on random triangle soups and on pairs touching across a small gap
     (one triangle shifted off the other's plane by gap × its size, either way)."""
-    from cardiomesh_cli.intersect import _pairs_intersect, _plane_data, _plane_separated, intersecting_pairs
+    from cardiomesh_cli.kernels.intersect import _pairs_intersect, _plane_data, _plane_separated, intersecting_pairs
 
     rng = np.random.default_rng(seed)
     soup = rng.uniform(0, 1, (40, 3, 3))
@@ -227,7 +233,7 @@ def test_self_intersection_split_over_workers_equals_serial(monkeypatch):
     """The test split over forked workers (cell ranges) reports the same sorted pairs
     as in one process, also when a worker has more crossings than it may report
     (its cell range is then tested again in the parent)."""
-    from cardiomesh_cli import intersect
+    from cardiomesh_cli.kernels import intersect
 
     p, f = icosphere(1.0, 3)
     q = p + [0.9, 0.2, 0.1]
@@ -242,9 +248,9 @@ def test_self_intersection_split_over_workers_equals_serial(monkeypatch):
         assert len(intersect._cell_shares(intersect._grid_entries(
             P[T].min(1), P[T].max(1), intersect._cell_size(P, T), P.min(0))["sizes"], int(workers))) == int(workers)
         assert np.array_equal(self_intersecting_pairs(P, T), serial)
-        from cardiomesh_cli import distance
+        from cardiomesh_cli.kernels import parallel
 
-        assert distance.LAST_FAILED_SHARES == 0          # the forked workers ran
+        assert parallel.LAST_FAILED_SHARES == 0          # the forked workers ran
 
 
 @settings(max_examples=40, deadline=None)
@@ -289,7 +295,7 @@ def test_duplicate_cells_and_edge_lengths_packed_keys_match_row_unique():
     the same duplicate ids (first occurrence kept) and the same unique edge lengths."""
     import numpy as np
 
-    from cardiomesh_cli.quality import edge_lengths
+    from cardiomesh_cli.kernels.quality import edge_lengths
     from cardiomesh_cli.validate import duplicate_cells
 
     rng = np.random.default_rng(3)
@@ -314,7 +320,7 @@ def test_volume_checks_share_one_face_sort_and_see_changed_cells():
 
     from cardiomesh_cli.mesh import VolumeMesh
     from cardiomesh_cli.validate import tet_face_counts, volume_failures
-    from cardiomesh_cli.volume import tet_face_groups
+    from cardiomesh_cli.kernels.cells import tet_face_groups
 
     pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], float)
     m = VolumeMesh(pts, np.array([[0, 1, 2, 3], [1, 2, 3, 4]]), "tetra")

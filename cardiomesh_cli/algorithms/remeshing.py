@@ -17,7 +17,7 @@
 * Point arrays are interpolated onto new points (barycentric, on the closest
   triangle of the input); cell arrays are copied from the closest input triangle.
 
-Pitfalls handled (DESIGN.md §6): MMG misreads non-contiguous arrays (everything
+Pitfalls handled: MMG misreads non-contiguous arrays (everything
 is passed through ``np.ascontiguousarray``); tag borders and open rings are
 only kept when marked (references / required edges).
 """
@@ -26,8 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InputError, MeshError
-from .mesh import Surface
+from ..errors import InputError, MeshError
+from ..mesh import Surface
 
 #: default Hausdorff distance relative to the (median) target size
 HAUSDORFF_FACTOR = 0.1
@@ -131,7 +131,7 @@ def staircase_fraction(points: np.ndarray, triangles: np.ndarray) -> float:
     at almost every step: this is how ``remesh_surface`` tells segmentation output
     from smooth input.
     """
-    from . import topology
+    from ..kernels import topology
 
     if len(triangles) == 0:
         return 0.0
@@ -149,7 +149,7 @@ def staircase_fraction(points: np.ndarray, triangles: np.ndarray) -> float:
 def edge_dihedrals(points: np.ndarray, triangles: np.ndarray):
     """Manifold interior edges (k, 2), their two triangles (k, 2) and the angle (degrees)
     between the triangles' normals (0 flat, 90 a right-angle crease)."""
-    from . import topology
+    from ..kernels import topology
 
     n = len(points)
     he = triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
@@ -224,7 +224,7 @@ def crease_edges(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, an
 
 
 def _boundary_edges(tris: np.ndarray) -> np.ndarray:
-    from . import topology
+    from ..kernels import topology
 
     info = topology.edge_info(tris)
     return info.edges[info.counts == 1]
@@ -243,9 +243,9 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     with a Hausdorff distance of the size (MMG collapses the steps and straightens
     the border), the second remeshes that at a quarter of the size.
     """
-    from . import console
+    from .. import console
 
-    from .intersect import self_intersecting_pairs
+    from ..kernels.intersect import self_intersecting_pairs
 
     input_state: list[bool] = []
 
@@ -405,7 +405,7 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
     if surface_kind == "auto" and s.n_cells:
         # decided on the whole surface, also when only some tags or a region are remeshed
         surface_kind = "segmentation" if _is_staircase(s, "auto") else "smooth"
-    from . import topology
+    from ..kernels import topology
 
     sizes = _size_per_point(s, size)
     if s.n_cells == 0:
@@ -452,7 +452,6 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
 
 def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle, verbose, tol,
                  required_gradation=None, surface_kind="auto") -> Surface:
-    from . import topology
 
     present = set(np.unique(stags).tolist())
     missing = [t for t in tags if t not in present]
@@ -466,7 +465,7 @@ def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle,
 
 def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol, what,
                  required_gradation=None, surface_kind="auto", _retry: int = 0) -> Surface:
-    from . import topology
+    from ..kernels import topology
 
     sub_tris = s.triangles[mask]
     used = topology.unique_sorted(sub_tris)
@@ -525,13 +524,13 @@ def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle,
     if _retry < 2 and keep_tri.any():
         # the region may cross the untouched rest (a band between jagged rings) where the
         # input did not: again with half the Hausdorff distance, twice at most
-        from .intersect import self_intersecting_pairs
+        from ..kernels.intersect import self_intersecting_pairs
 
         if (len(self_intersecting_pairs(out.points, out.triangles, max_pairs=1))
                 and not len(self_intersecting_pairs(s.points, s.triangles, max_pairs=1))):
             h = float(np.median(sub_sizes)) if np.ndim(sub_sizes) else float(sub_sizes)
             hd = 0.5 * (hausdorff if hausdorff is not None else (STAIRCASE_HAUSDORFF[1] if stair else HAUSDORFF_FACTOR) * h)
-            from . import console
+            from .. import console
 
             console.info(f"remeshing {what}: the surface crosses itself; again at Hausdorff {hd:.3g}")
             return _remesh_mask(s, sizes, mask, stags, hd, gradation, keep_rings, angle, verbose, tol, what,
