@@ -9,8 +9,7 @@ import typer
 
 from . import __version__, console, provenance
 from .errors import CardiomeshError
-from .plugin import GROUP_HELP
-from .registry import command_function, discover
+from .registry import command_function, discover, group_help
 
 GLOBAL_FLAGS = ("--debug", "--quiet", "-q")
 
@@ -66,8 +65,8 @@ def build_app(argv: list[str] | None = None, records=None) -> typer.Typer:
         for depth in range(1, len(parts)):
             key = tuple(parts[:depth])
             if key not in groups:
-                sub = typer.Typer(no_args_is_help=True, rich_markup_mode=None,
-                                  help=GROUP_HELP.get(key[-1], f"Commands in the {key[-1]!r} group (from plugins)."))
+                short, text = group_help(records, key)  # declared by its plugins, listed from the registry
+                sub = typer.Typer(no_args_is_help=True, rich_markup_mode=None, help=text, short_help=short)
                 groups[tuple(parts[:depth - 1]) or ()].add_typer(sub, name=key[-1])
                 groups[key] = sub
             parent = groups[key]

@@ -67,9 +67,7 @@ def parse_point(text: str, what: str = "point") -> tuple[float, float, float]:
     return finite_point(vals, what)
 
 
-def load_mesh(path: str | Path, tags_array: str | None = None):
-    """Read a mesh; ``--tag-names`` apply to it and its tag names become known to the
-    command (tag options accept them, outputs carry them)."""
+def _read(path: str | Path, tags_array: str | None = None):
     from .io import read_mesh
     from .io.tagnames import note_loaded
 
@@ -78,36 +76,69 @@ def load_mesh(path: str | Path, tags_array: str | None = None):
     return mesh
 
 
-DEFAULT_INPUT_REQUIREMENTS = ("finite", "no_degenerate")
+def _check_kind(mesh, kind: str | None, path) -> None:
+    if kind == "surface" and isinstance(mesh, VolumeMesh):
+        raise InputError("is a volume mesh; this command needs a triangle surface", path,
+                         hint="extract the boundary first, or pass a surface file")
+    if kind == "volume" and isinstance(mesh, Surface):
+        raise InputError("is a surface; this command needs a volume mesh", path,
+                         hint="mesh it first with 'cardiomesh tetmesh'")
+
+
+def _contract_kind(declared: str | None, wanted: str, path) -> None:
+    if declared not in (None, "mesh", wanted):
+        raise RuntimeError(f"plugin contract: {path} is declared a {declared} input but loaded as a {wanted}")
+
+
+def load_mesh(path: str | Path, tags_array: str | None = None, *, require: Iterable[str] | None = None):
+    """Read a mesh; ``--tag-names`` apply to it and its tag names become known to the
+    command (tag options accept them, outputs carry them).  Inside a command, the kind and
+    requirements its plugin declares for this file are checked (:mod:`.plugin`)."""
+    from .plugin import input_checks
+
+    kind, reqs = input_checks(path, None if require is None else list(require), default=())
+    mesh = _read(path, tags_array)
+    _check_kind(mesh, kind, path)
+    if reqs:
+        from .validate import ensure
+
+        ensure(mesh, reqs, path)
+    return mesh
+
+
+from .plugin import DEFAULT_INPUT_REQUIREMENTS  # noqa: E402  (re-exported)
 
 
 def load_surface(path: str | Path, tags_array: str | None = None, *,
-                 require: Iterable[str] = DEFAULT_INPUT_REQUIREMENTS, need_tags: bool = False) -> Surface:
-    """Read a triangle surface and check the requirements the algorithm states."""
+                 require: Iterable[str] | None = None, need_tags: bool = False) -> Surface:
+    """Read a triangle surface and check it: what the running plugin declares for this
+    file (``Plugin.requires``) plus ``require``; without either, ``finite`` and
+    ``no_degenerate``.  ``need_tags`` adds ``tags``."""
+    from .plugin import input_checks
     from .validate import ensure
 
-    mesh = load_mesh(path, tags_array)
-    if isinstance(mesh, VolumeMesh):
-        raise InputError("is a volume mesh; this command needs a triangle surface", path,
-                         hint="extract the boundary first, or pass a surface file")
-    reqs = list(require)
+    kind, reqs = input_checks(path, None if require is None else list(require))
+    _contract_kind(kind, "surface", path)
+    mesh = _read(path, tags_array)
+    _check_kind(mesh, "surface", path)
     if need_tags and "tags" not in reqs:
         reqs.append("tags")
     ensure(mesh, reqs, path)
-    mesh.field_data["_source_path"] = str(path)
     return mesh
 
 
 def load_volume(path: str | Path, tags_array: str | None = None, *,
-                require: Iterable[str] = ("finite", "no_inverted")) -> VolumeMesh:
+                require: Iterable[str] | None = None) -> VolumeMesh:
+    """Read a volume mesh and check it: what the running plugin declares for this file
+    plus ``require``; without either, ``finite`` and ``no_inverted``."""
+    from .plugin import input_checks
     from .validate import ensure
 
-    mesh = load_mesh(path, tags_array)
-    if isinstance(mesh, Surface):
-        raise InputError("is a surface; this command needs a volume mesh", path,
-                         hint="mesh it first with 'cardiomesh tetmesh'")
-    ensure(mesh, list(require), path)
-    mesh.field_data["_source_path"] = str(path)
+    kind, reqs = input_checks(path, None if require is None else list(require), default=("finite", "no_inverted"))
+    _contract_kind(kind, "volume", path)
+    mesh = _read(path, tags_array)
+    _check_kind(mesh, "volume", path)
+    ensure(mesh, reqs, path)
     return mesh
 
 
@@ -167,7 +198,8 @@ def save(mesh: Surface | VolumeMesh, output: str | Path, *, inputs: Iterable[str
          require: Iterable[str] = (), msh_version: str = "4.1", sidecar: bool = True,
          extra: dict | None = None, hint: str | None = None) -> list[Path]:
     """Validate and write ``mesh`` to ``output`` atomically, with provenance
-    (``hint``: what to do when the result fails its checks)."""
+    (``hint``: what to do when the result fails its checks).  The checks are ``finite``,
+    the running plugin's ``guarantees`` for this output and ``require``."""
     from . import console, provenance
     from .io import write_mesh
     from .validate import failures
@@ -177,11 +209,12 @@ def save(mesh: Surface | VolumeMesh, output: str | Path, *, inputs: Iterable[str
     for p in inputs:
         if _same_file(p, output) and not force:
             raise InputError("output would overwrite an input", output, hint="choose another name or pass --force")
-    reqs = ["finite", *require]
-    problems = failures(mesh, reqs)
+    from .plugin import output_checks
+
+    # finite, what the running plugin guarantees for this output, and what the caller adds
+    problems = failures(mesh, output_checks(output, require))
     if problems:
         raise OutputRefused(f"result not written: {problems[0]}", output, hint=hint)
-    mesh.field_data.pop("_source_path", None)
     mesh.field_data.pop("_original_point_ids", None)
     from .io.tagnames import names_for_output, set_names
 

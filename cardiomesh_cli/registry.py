@@ -12,7 +12,7 @@ import os
 from dataclasses import dataclass
 from importlib import metadata
 
-from .plugin import ENTRY_POINT_GROUP, Plugin
+from .plugin import ENTRY_POINT_GROUP, Plugin, activate, deactivate
 
 
 #: When set, the name of a file to which every successful run of a command appends its
@@ -72,6 +72,7 @@ def _load(ep) -> LoadedPlugin:
             raise TypeError(f"entry point does not give a cardiomesh Plugin (got {type(obj).__name__})")
         if obj.path.replace(" ", ".") != ep.name:
             raise ValueError(f"entry point name {ep.name!r} does not match the plugin path {obj.path!r}")
+        obj.validate()  # the declaration is checked against its command (plugin.py)
         rec.plugin = obj
     except Exception as exc:  # a broken plugin must not break the others
         rec.error = f"{type(exc).__name__}: {exc}".strip().splitlines()[0]
@@ -117,20 +118,53 @@ def _record(path: str) -> None:
 def command_function(plugin: Plugin):
     """The function the CLI and the pipeline runner register for ``plugin``: its command,
     noting each run that ends without an error in ``$CARDIOMESH_RECORD_COMMANDS``
-    (``--help`` and usage errors never reach it)."""
+    (``--help`` and usage errors never reach it).  While it runs, the plugin's contract
+    is active (:func:`cardiomesh_cli.plugin.activate`): the load and save functions of
+    :mod:`cardiomesh_cli.options` apply what it declares for each file."""
     fn = plugin.command
     path = ".".join(plugin.parts)
 
     @functools.wraps(fn)
     def command(*args, **kwargs):
+        # the plugin's declared requirements and guarantees apply to the files it is given
+        token = activate(plugin, kwargs)
         try:
             result = fn(*args, **kwargs)
         except BaseException as exc:
             if type(exc).__name__ == "Exit" and not getattr(exc, "exit_code", 1):
                 _record(path)
             raise
+        finally:
+            deactivate(token)
         if not isinstance(result, int) or isinstance(result, bool) or result == 0:
             _record(path)
         return result
 
     return command
+
+
+def resolve_function(name: str):
+    """The callable named ``module:qualname`` (as ``cardiomesh plugins --json`` shows a
+    plugin's ``function``), or the ``function`` of the plugin at a command path."""
+    from .errors import InputError
+
+    if ":" not in name:
+        fn = get_plugin(name).resolve_function()
+        if fn is None:
+            raise InputError(f"plugin {name!r} declares no function")
+        return fn
+    try:
+        return Plugin(path="-", summary="", command=resolve_function, function=name).resolve_function()
+    except (ImportError, AttributeError) as exc:
+        raise InputError(f"cannot resolve {name!r}: {exc}") from None
+
+
+def group_help(records, group: tuple[str, ...]) -> tuple[str, str]:
+    """(one-line summary, help) of a command group, from the plugins registered in it:
+    the first ``group_help`` one of them declares (click lists the sub-commands)."""
+    depth = len(group)
+    members = [r.plugin for r in records if r.plugin is not None and tuple(r.plugin.parts[:depth]) == group
+               and len(r.plugin.parts) > depth]
+    said = next((p.group_help for p in sorted(members, key=lambda p: p.path) if p.group_help), None)
+    summary = said or f"Commands in the {group[-1]!r} group (from plugins)."
+    return summary, summary

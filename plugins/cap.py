@@ -72,7 +72,7 @@ def command(
     from cardiomesh_cli import console
     from cardiomesh_cli.options import load_surface, save
 
-    s = load_surface(input, tags_array, require=("finite", "manifold", "oriented"))
+    s = load_surface(input, tags_array)
     sels = [x.strip() for x in rings.split(";") if x.strip()] if rings else None
     out, report = cap_rings(s, sels, tag, path=input)
     for label, t, k in report:
@@ -82,4 +82,5 @@ def command(
 
 
 plugin = Plugin(path="cap", summary="Close boundary rings with flat caps that reuse the ring's vertices.",
-                command=command, function=cap_rings)
+                command=command, function=cap_rings,
+                requires={"input": ('surface', 'finite', 'manifold', 'oriented')})

@@ -61,4 +61,4 @@ def command(
 
 
 plugin = Plugin(path="check", summary="Validate a mesh; exit 2 with one line per unmet requirement.",
-                command=command, function=check_mesh, outputs=())
+                command=command, function=check_mesh, requires={"input": ("mesh",)}, outputs=())

@@ -11,8 +11,7 @@ from cardiomesh_cli import Plugin
 from cardiomesh_cli.budget import DEFAULT_MAX_ELEMENTS, MaxElements
 from cardiomesh_cli.options import Force, Output, TagsArray
 
-INPUT_REQUIREMENTS = ("finite", "no_degenerate", "manifold", "oriented", "closed", "outward")
-OUTPUT_REQUIREMENTS = ("closed", "manifold", "oriented", "outward", "no_degenerate", "no_self_intersections")
+INPUT = ("surface", "finite", "no_degenerate", "manifold", "oriented", "closed", "outward")
 
 
 class Op(str, Enum):
@@ -67,8 +66,8 @@ def command(
         raise InputError(f"--size {size} must be a positive length")
     if clip_distance < 0:
         raise InputError(f"--clip-distance {clip_distance} must be ≥ 0")
-    s1 = load_surface(surface1, tags_array, require=INPUT_REQUIREMENTS)
-    s2 = load_surface(surface2, tags_array, require=INPUT_REQUIREMENTS)
+    s1 = load_surface(surface1, tags_array)
+    s2 = load_surface(surface2, tags_array)
     from cardiomesh_cli.budget import check_budget, estimate_surface
 
     check_budget(estimate_surface(s1, size) + estimate_surface(s2, size), max_elements,
@@ -85,9 +84,10 @@ def command(
     pairs = ", ".join(f"{a}-{b}" for a, b, _ in report.get("ring_pairs", []))
     console.info(f"{op.value}: {len(report.get('ring_pairs', []))} connecting band(s) ({pairs}), "
                  f"{out.n_cells} triangles, minimum quality {float(q.min()):.3f}")
-    save(out, output, inputs=[surface1, surface2], force=force, tags_array=tags_array,
-         require=OUTPUT_REQUIREMENTS)
+    save(out, output, inputs=[surface1, surface2], force=force, tags_array=tags_array)
 
 
 plugin = Plugin(path="connect.boolean", summary="Join two intersecting closed surfaces smoothly (boolean-connection).",
-                command=command, function=connect_boolean, inputs=("surface1", "surface2"))
+                command=command, function=connect_boolean, group_help="Join surfaces or volume meshes (the paper's connection algorithms).",
+                requires={"surface1": INPUT, "surface2": INPUT},
+                guarantees={"output": ("closed", "manifold", "oriented", "outward", "no_degenerate", "no_self_intersections")})

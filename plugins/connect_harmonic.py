@@ -10,8 +10,7 @@ import typer
 from cardiomesh_cli import Plugin
 from cardiomesh_cli.options import Force, Output, TagsArray
 
-INPUT_REQUIREMENTS = ("finite", "no_degenerate", "manifold", "oriented")
-OUTPUT_REQUIREMENTS = ("manifold", "oriented", "no_degenerate", "no_self_intersections")
+INPUT = ("surface", "finite", "no_degenerate", "manifold", "oriented")
 
 
 class Registration(str, Enum):
@@ -61,8 +60,8 @@ def command(
     """
     from cardiomesh_cli import console, quality
     from cardiomesh_cli.options import load_surface, parse_int_list, save
-    s_in = load_surface(input, tags_array, require=INPUT_REQUIREMENTS)
-    s_ref = load_surface(reference, tags_array, require=INPUT_REQUIREMENTS)
+    s_in = load_surface(input, tags_array)
+    s_ref = load_surface(reference, tags_array)
     tags = parse_int_list(fixed_tags, "--fixed-tags")
     rings = [r.strip() for r in (fixed_rings or "").split(",") if r.strip()] if fixed_rings else []
     rings = [r.replace(";", ",") for r in rings]
@@ -76,7 +75,7 @@ def command(
     a, b = report.get("rings", ("?", "?"))
     console.info(f"moved {input} ring {a} onto {reference} ring {b} ({report.get('ring_correspondence')} "
                  f"correspondence): {out.n_cells} triangles, minimum quality {float(q.min()):.3f}")
-    reqs = list(OUTPUT_REQUIREMENTS)
+    reqs = []  # the declared guarantees, and closed when both rings are the only ones
     from cardiomesh_cli.rings import extract_rings
 
     if len(extract_rings(s_in)) == 1 and len(extract_rings(s_ref)) == 1:
@@ -85,4 +84,5 @@ def command(
 
 
 plugin = Plugin(path="connect.harmonic", summary="Deform a surface's ring onto a reference ring and connect (harmonic-connection).",
-                command=command, function=connect_harmonic, inputs=("input", "reference"))
+                command=command, function=connect_harmonic, requires={"input": INPUT, "reference": INPUT},
+                guarantees={"output": ("manifold", "oriented", "no_degenerate", "no_self_intersections")})

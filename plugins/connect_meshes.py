@@ -8,7 +8,11 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.plugin import VOLUME_GUARANTEES
 from cardiomesh_cli.options import Force, Output, TagsArray
+
+
+INPUT = ("volume", "finite", "no_inverted", "no_degenerate", "conforming")
 
 
 def connect_volume_meshes(mesh1, mesh2, tags1, tags2, size, pair="auto", volume_tags=None, wall_tags=None, threads=1):
@@ -47,7 +51,7 @@ def command(
     from cardiomesh_cli import console
     from cardiomesh_cli.errors import InputError, MeshError
     from cardiomesh_cli.options import load_volume, parse_int_list, save
-    from cardiomesh_cli.volume import VOLUME_OUTPUT_REQUIREMENTS, connect_meshes, ensure_volume_ok
+    from cardiomesh_cli.volume import connect_meshes, ensure_volume_ok
 
     if not size > 0:
         raise InputError(f"--size must be positive (got {size})")
@@ -55,8 +59,8 @@ def command(
     t2 = parse_int_list(tags2, "--tags2")
     vt = parse_int_list(volume_tags, "--volume-tags") or None
     wt = parse_int_list(wall_tags, "--wall-tags") or None
-    m1 = load_volume(mesh1, tags_array, require=("finite", "no_inverted", "no_degenerate", "conforming"))
-    m2 = load_volume(mesh2, tags_array, require=("finite", "no_inverted", "no_degenerate", "conforming"))
+    m1 = load_volume(mesh1, tags_array)
+    m2 = load_volume(mesh2, tags_array)
     with console.step(f"connecting {m1.n_cells} + {m2.n_cells} tetrahedra"):
         try:
             out, rep = connect_meshes(m1, m2, t1, t2, size, pair, vt, wt, threads, paths=(mesh1, mesh2))
@@ -68,8 +72,9 @@ def command(
                  f"{rep['connection_tets']} connecting tetrahedra, {rep['tets']} in all")
     ensure_volume_ok(out, output)
     save(out, output, inputs=[mesh1, mesh2], force=force, tags_array=tags_array,
-         require=list(VOLUME_OUTPUT_REQUIREMENTS), extra={"connect_meshes": rep})
+         extra={"connect_meshes": rep})
 
 
 plugin = Plugin(path="connect.meshes", summary="Join two tetrahedral meshes by a conforming connecting mesh at matching regions.",
-                command=command, function=connect_volume_meshes, inputs=("mesh1", "mesh2"))
+                command=command, function=connect_volume_meshes,
+                requires={"mesh1": INPUT, "mesh2": INPUT}, guarantees={"output": VOLUME_GUARANTEES})

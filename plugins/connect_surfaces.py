@@ -9,7 +9,7 @@ import typer
 from cardiomesh_cli import Plugin
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
-OUTPUT_REQUIREMENTS = ("no_degenerate", "manifold", "oriented", "no_self_intersections")
+INPUT = ("surface", "finite", "no_degenerate", "manifold", "oriented")
 
 
 def connect_surfaces(s1, s2, ring1: str | None = None, ring2: str | None = None, tag: int | None = None,
@@ -49,9 +49,8 @@ def command(
     from cardiomesh_cli import console
     from cardiomesh_cli.options import load_surface, save
 
-    req = ("finite", "no_degenerate", "manifold", "oriented")
-    s1 = load_surface(surface1, tags_array, require=req)
-    s2 = load_surface(surface2, tags_array, require=req)
+    s1 = load_surface(surface1, tags_array)
+    s2 = load_surface(surface2, tags_array)
     notes: list = []
     out, r1, r2 = connect_surfaces(s1, s2, ring1, ring2, tag, surface1, surface2, notes)
     for n in notes:
@@ -63,4 +62,5 @@ def command(
 
 
 plugin = Plugin(path="connect.surfaces", summary="Connect two open surfaces across a gap (surface-connection).",
-                command=command, function=connect_surfaces, inputs=("surface1", "surface2"))
+                command=command, function=connect_surfaces, requires={"surface1": INPUT, "surface2": INPUT},
+                guarantees={"output": ("no_degenerate", "manifold", "oriented", "no_self_intersections")})

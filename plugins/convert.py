@@ -37,18 +37,17 @@ def command(
     tags stops with a message unless --drop-tags is given.
     """
     from cardiomesh_cli.options import load_mesh, save
-    from cardiomesh_cli.validate import ensure
 
     if msh_version not in ("2.2", "4.1"):
         from cardiomesh_cli.errors import InputError
 
         raise InputError(f"--msh-version {msh_version!r}: unknown Gmsh MSH version", hint="use 2.2 or 4.1")
     mesh = load_mesh(input, tags_array)
-    ensure(mesh, ["finite"], input)  # the input's defect, named as such (not "OUT: result not written")
     mesh = convert_mesh(mesh, scale)
     save(mesh, output, inputs=[input], force=force, tags_array=tags_array,
          drop_tags=drop_tags, msh_version=msh_version)
 
 
 plugin = Plugin(path="convert", summary="Convert between mesh formats, keeping tags and arrays.",
-                command=command, function=convert_mesh)
+                command=command, function=convert_mesh,
+                requires={"input": ("mesh", "finite")})  # the input's defect, named as such (not "OUT: result not written")

@@ -46,7 +46,7 @@ def command(
 
     if kind not in CURVATURE_KINDS:
         raise InputError(f"--kind {kind!r}: not one of {', '.join(CURVATURE_KINDS)}")
-    s = load_surface(input, tags_array, require=("finite", "no_degenerate", "manifold"))
+    s = load_surface(input, tags_array)
     array = name or f"{kind}_curvature"
     if method not in CURVATURE_METHODS:
         raise InputError(f"--method {method!r}: use one of {', '.join(CURVATURE_METHODS)}")
@@ -57,4 +57,5 @@ def command(
 
 
 plugin = Plugin(path="curvature", summary="Mean, Gaussian or principal curvature as a point array.",
-                command=command, function=surface_curvature)
+                command=command, function=surface_curvature,
+                requires={"input": ('surface', 'finite', 'no_degenerate', 'manifold')})

@@ -46,7 +46,7 @@ def command(
 
     if not name.strip():
         raise InputError("--name must not be empty")
-    s = load_surface(input, tags_array, require=("finite",))
+    s = load_surface(input, tags_array)
     ref = load_reference(to, tags_array, signed=signed)
     if signed and ref.kind == "surface":
         from cardiomesh_cli.validate import failures
@@ -60,4 +60,5 @@ def command(
 
 
 plugin = Plugin(path="distance", summary="Distance from every point to a surface or a polyline (valve rings).",
-                command=command, function=surface_distance, inputs=("input", "to"))
+                command=command, function=surface_distance, inputs=("input", "to"),
+                requires={"input": ("surface", "finite")})

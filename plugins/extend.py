@@ -141,7 +141,7 @@ def command(
     from cardiomesh_cli.console import info
     from cardiomesh_cli.options import load_surface, parse_int_list, save
 
-    s = load_surface(input, tags_array, require=("finite", "no_degenerate", "manifold"), need_tags=True)
+    s = load_surface(input, tags_array, need_tags=True)
     rv = {}
     for text in ring_value or []:
         sel, v = parse_ring_value(text)
@@ -157,4 +157,5 @@ def command(
 
 
 plugin = Plugin(path="extend", summary="Extend point arrays from some tags to the whole surface (harmonic-extension).",
-                command=command, function=extend_arrays)
+                command=command, function=extend_arrays,
+                requires={"input": ('surface', 'finite', 'no_degenerate', 'manifold')})

@@ -84,10 +84,9 @@ def command(
 
     from cardiomesh_cli.errors import MeshError
     from cardiomesh_cli.mesh import Surface
-    from cardiomesh_cli.validate import ensure, failures
+    from cardiomesh_cli.validate import failures
 
     mesh = load_mesh(input, tags_array)
-    ensure(mesh, ["finite"], input)  # the input's defects are named as the input's
     t = parse_int_list(tags, "--tags")
     vt = parse_int_list(volume_tags, "--volume-tags")
     ex = parse_int_list(exclude_tags, "--exclude-tags")
@@ -110,4 +109,5 @@ def command(
 
 
 plugin = Plugin(path="extract", summary="Extract the surface of chosen tags (boundary faces or a sub-surface).",
-                command=command, function=extract_tags)
+                command=command, function=extract_tags,
+                requires={"input": ("mesh", "finite")})  # the input's defects are named as the input's

@@ -236,4 +236,4 @@ def _make_command():
 
 
 plugin = Plugin(path="info", summary="Describe a mesh: counts, tags, arrays, topology, rings, quality.",
-                command=_make_command(), function=describe, outputs=())
+                command=_make_command(), function=describe, requires={"input": ("mesh",)}, outputs=())

@@ -20,6 +20,11 @@ def list_plugins() -> list[dict]:
             "version": rec.version,
             "module": rec.value,
             "summary": rec.plugin.summary if rec.plugin else None,
+            # the declared contract (cardiomesh_cli/plugin.py)
+            "function": rec.plugin.function_name if rec.plugin else None,
+            "inputs": {n: list(rec.plugin.requires.get(n, ())) for n in rec.plugin.inputs} if rec.plugin else None,
+            "outputs": {n: list(rec.plugin.guarantees.get(n, ())) for n in rec.plugin.outputs} if rec.plugin else None,
+            "meta": rec.plugin.meta if rec.plugin else None,
             "status": "ok" if rec.plugin else "failed",
             "error": rec.error,
         })

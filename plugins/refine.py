@@ -8,6 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.plugin import VOLUME_GUARANTEES
 from cardiomesh_cli.budget import DEFAULT_MAX_ELEMENTS, MaxElements
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
@@ -49,7 +50,7 @@ def command(
     from cardiomesh_cli import console
     from cardiomesh_cli.errors import InputError, MeshError
     from cardiomesh_cli.options import load_volume, require_point_array, save
-    from cardiomesh_cli.volume import VOLUME_OUTPUT_REQUIREMENTS, ensure_volume_ok
+    from cardiomesh_cli.volume import ensure_volume_ok
 
     for name, v in (("--alpha", alpha), ("--beta", beta), ("--min", minimum)):
         if not v > 0:
@@ -58,7 +59,7 @@ def command(
         raise InputError("give exactly one of --array and --distance-to")
     if signed and distance_to is None:
         raise InputError("--signed needs --distance-to")
-    mesh = load_volume(input, tags_array, require=("finite", "no_inverted", "no_degenerate"))
+    mesh = load_volume(input, tags_array)
     if mesh.cell_type != "tetra":
         raise InputError("is hexahedral; refine needs tetrahedra", input)
     if distance_to is not None:
@@ -91,8 +92,9 @@ def command(
                      f"{report['kept_unchanged']} kept unchanged: {report['tetrahedra_out']} tetrahedra")
     ensure_volume_ok(out, output)
     save(out, output, inputs=[input], force=force, tags_array=tags_array,
-         require=list(VOLUME_OUTPUT_REQUIREMENTS), extra={"refine": report})
+         extra={"refine": report})
 
 
 plugin = Plugin(path="refine", summary="Local refinement of a tetrahedral mesh by h = max(m, α f^β) (MMG3D).",
-                command=command, function=refine_volume)
+                command=command, function=refine_volume,
+                requires={"input": ('volume', 'finite', 'no_inverted', 'no_degenerate')}, guarantees={"output": VOLUME_GUARANTEES})

@@ -54,7 +54,7 @@ def command(
     from cardiomesh_cli.validate import failures_each
 
     # MMG aborts on zero-area triangles ("Remeshing failed in MMGS_mmgslib"): refuse them first
-    s = load_surface(input, tags_array, require=("finite", "manifold", "no_degenerate"))
+    s = load_surface(input, tags_array)
     tag_list = parse_int_list(tags, "--tags")
     if tag_list:
         if not s.has_tags:
@@ -111,4 +111,5 @@ def command(
 
 
 plugin = Plugin(path="remesh", summary="Remesh a surface to a size or size field with MMG, keeping tags and rings.",
-                command=command, function=remesh)
+                command=command, function=remesh,
+                requires={"input": ('surface', 'finite', 'manifold', 'no_degenerate')})

@@ -58,4 +58,4 @@ def command(
 
 
 plugin = Plugin(path="render", summary="Render a mesh to a PNG off-screen: by tag, by array, clipped, from a chosen view.",
-                command=command, function=render_mesh)
+                command=command, function=render_mesh, requires={"input": ("mesh",)})

@@ -72,4 +72,4 @@ def command(
 
 
 plugin = Plugin(path="repair", summary="Repair segmentation defects (non-manifold, orientation, islands, self-intersections, duplicates); report changes.",
-                command=command, function=repair_mesh)
+                command=command, function=repair_mesh, requires={"input": ("mesh",)})

@@ -286,4 +286,4 @@ def command(
 
 
 plugin = Plugin(path="report", summary="Write a self-contained HTML report: pictures, tag areas/volumes, quality histograms, provenance.",
-                command=command, function=build_report, inputs=("inputs",), outputs=("output",))
+                command=command, function=build_report, requires={"inputs": ("mesh",)}, outputs=("output",))

@@ -64,7 +64,7 @@ def command(
     from cardiomesh_cli.options import _same_file, load_surface, require_tags_exist, write_with_sidecar
 
     pairs = [_parse_pair(b) for b in (between or [])]
-    s = load_surface(input, tags_array, require=("finite", "manifold"), need_tags=bool(pairs))
+    s = load_surface(input, tags_array, need_tags=bool(pairs))
     require_tags_exist(s, sorted({t for p in pairs for t in p}), input)
     if _same_file(Path(input), Path(output)) and not force:
         raise InputError("output would overwrite an input", output, hint="choose another name or pass --force")
@@ -87,4 +87,5 @@ def command(
 
 
 plugin = Plugin(path="rings", summary="Boundary rings or the curves between two tags, as labelled polylines (VTP).",
-                command=command, function=surface_rings)
+                command=command, function=surface_rings,
+                requires={"input": ('surface', 'finite', 'manifold')})

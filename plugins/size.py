@@ -218,8 +218,10 @@ def combine_command(
 
 
 constant_plugin = Plugin(path="size.constant", summary="Constant mesh size h = γ (surface-mesh-size).",
-                         command=constant_command, function=size_constant)
+                         command=constant_command, function=size_constant,
+                         group_help="Build mesh-size fields on a surface (surface-mesh-size).",
+                         requires={"input": ('surface', 'finite', 'no_degenerate')})
 array_plugin = Plugin(path="size.array", summary="Mesh size from an array, eq. (12) (surface-mesh-size).",
-                      command=array_command, function=size_array)
+                      command=array_command, function=size_array, requires={"input": ('surface', 'finite', 'no_degenerate')})
 combine_plugin = Plugin(path="size.combine", summary="Pointwise minimum of several array sizes, eq. (13).",
-                        command=combine_command, function=size_combine)
+                        command=combine_command, function=size_combine, requires={"input": ('surface', 'finite', 'no_degenerate')})

@@ -52,7 +52,7 @@ def _load(input, tags_array, exclude, need_tags=False):
     from cardiomesh_cli.options import load_surface, parse_int_list, require_tags_exist
 
     ex = parse_int_list(exclude, "--exclude-tags")
-    s = load_surface(input, tags_array, require=("finite", "no_degenerate", "manifold"), need_tags=need_tags or bool(ex))
+    s = load_surface(input, tags_array, need_tags=need_tags or bool(ex))
     require_tags_exist(s, ex, input)
     return s, ex
 
@@ -326,26 +326,20 @@ def constant_command(
     _save(s, out, input, output, force, tags_array)
 
 
-def _fn(name):
-    def f(*args, **kwargs):
-        from cardiomesh_cli import tagging
-
-        return getattr(tagging, name)(*args, **kwargs)
-
-    f.__name__ = name
-    f.__doc__ = f"cardiomesh_cli.tagging.{name}"
-    return f
-
+#: what every tag command needs of its input surface
+TAGGED_INPUT = {"input": ("surface", "finite", "no_degenerate", "manifold")}
 
 simple_array_plugin = Plugin(path="tag.simple-array", summary="Tag by f at triangle barycentres (zig-zag boundary, triangles untouched).",
-                             command=simple_array_command, function=_fn("simple_array"))
+                             group_help="Create tags on a surface (surface-tagger).",
+                             command=simple_array_command, function="cardiomesh_cli.tagging:simple_array", requires=TAGGED_INPUT)
 clip_array_plugin = Plugin(path="tag.clip-array", summary="Cut triangles exactly on f = σ and tag one side.",
-                           command=clip_array_command, function=_fn("clip_array"))
+                           command=clip_array_command, function="cardiomesh_cli.tagging:clip_array", requires=TAGGED_INPUT)
 harmonic_array_plugin = Plugin(path="tag.harmonic-array", summary="Move the tag boundary onto f = σ by a harmonic map; same triangles.",
-                               command=harmonic_array_command, function=_fn("harmonic_array"))
+                               command=harmonic_array_command, function="cardiomesh_cli.tagging:harmonic_array", requires=TAGGED_INPUT)
 connectivity_plugin = Plugin(path="tag.connectivity", summary="A tag per disconnected part of each tag.",
-                             command=connectivity_command, function=_fn("connectivity"))
+                             command=connectivity_command, function="cardiomesh_cli.tagging:connectivity", requires=TAGGED_INPUT)
 draw_plugin = Plugin(path="tag.draw", summary="Tag the region enclosed by a loop of control points (geodesic paths, no window).",
-                     command=draw_command, function=_fn("draw_region"), inputs=("input", "loop"))
+                     command=draw_command, function="cardiomesh_cli.tagging:draw_region", inputs=("input", "loop"),
+                     requires=TAGGED_INPUT)
 constant_plugin = Plugin(path="tag.constant", summary="One tag on the whole (non-excluded) surface.",
-                         command=constant_command, function=_fn("constant"))
+                         command=constant_command, function="cardiomesh_cli.tagging:constant", requires=TAGGED_INPUT)

@@ -43,7 +43,7 @@ def command(
     from cardiomesh_cli.options import load_volume, save
     from cardiomesh_cli.volume import VOLUME_OUTPUT_REQUIREMENTS, hex_mesh_problems, hex_topology_problems, tethex
 
-    mesh = load_volume(input, tags_array, require=("finite", "no_inverted", "no_degenerate", "conforming"))
+    mesh = load_volume(input, tags_array)
     if mesh.cell_type != "tetra" and rbs == 0:
         raise InputError("is already hexahedral; give --rbs N to refine it", input)
     from cardiomesh_cli.budget import check_budget
@@ -85,4 +85,5 @@ GENERIC_CHECK_LIMIT = 1_000_000
 
 
 plugin = Plugin(path="tethex", summary="Tetrahedra → hexahedra (4 per tet) with optional refine-by-splitting.",
-                command=command, function=tethex_mesh)
+                command=command, function=tethex_mesh,  # output checks depend on the size (in the body)
+                requires={"input": ('volume', 'finite', 'no_inverted', 'no_degenerate', 'conforming')})

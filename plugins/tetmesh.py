@@ -7,6 +7,7 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.plugin import VOLUME_GUARANTEES
 from cardiomesh_cli.budget import DEFAULT_MAX_ELEMENTS, MaxElements
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
@@ -59,7 +60,7 @@ def command(
     from cardiomesh_cli import console
     from cardiomesh_cli.errors import InputError
     from cardiomesh_cli.options import load_surface, require_point_array, save
-    from cardiomesh_cli.volume import VOLUME_OUTPUT_REQUIREMENTS, ensure_volume_ok
+    from cardiomesh_cli.volume import ensure_volume_ok
 
     if conforming:
         if engine not in ("auto", "conforming"):
@@ -76,7 +77,7 @@ def command(
     tolerance = TAG_AREA_TOLERANCE if allow_tag_area_change is None else allow_tag_area_change / 100.0
     if size is not None and not size > 0:
         raise InputError(f"--size must be positive (got {size})")
-    s = load_surface(input, tags_array, require=("finite",))
+    s = load_surface(input, tags_array)
     if size_array is not None:
         vals = require_point_array(s, size_array, input)
         if not (vals > 0).all():
@@ -111,8 +112,9 @@ def command(
     vt = ", ".join(str(int(t)) for t in sorted(set(m.volume_tags.tolist())))
     console.info(f"{m.n_cells} tetrahedra, {m.n_points} points, {m.n_faces} tagged triangles; volume tags {vt}")
     save(m, output, inputs=[input], force=force, tags_array=tags_array,
-         require=list(VOLUME_OUTPUT_REQUIREMENTS), extra={"engine": used, "deterministic": used != "tetwild"})
+         extra={"engine": used, "deterministic": used != "tetwild"})
 
 
 plugin = Plugin(path="tetmesh", summary="Tetrahedral mesh of a closed tagged surface (gmsh conforming or fTetWild).",
-                command=command, function=tetmesh_surface)
+                command=command, function=tetmesh_surface,
+                requires={"input": ("surface", "finite")}, guarantees={"output": VOLUME_GUARANTEES})

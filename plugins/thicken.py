@@ -129,4 +129,4 @@ def command(
 
 
 plugin = Plugin(path="thicken", summary="Thicken (or thin) a wall where its thickness is below (above) σ.",
-                command=command, function=thicken_surface)
+                command=command, function=thicken_surface, requires={"input": ('surface', 'finite', 'no_degenerate')})

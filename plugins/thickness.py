@@ -83,4 +83,4 @@ def command(
 
 
 plugin = Plugin(path="thickness", summary="Wall thickness of a tagged surface (eq. 10, or eq. 11 with a septum).",
-                command=command, function=surface_thickness)
+                command=command, function=surface_thickness, requires={"input": ('surface', 'finite', 'no_degenerate')})

@@ -192,9 +192,6 @@ def command(
     rots = [_parse_rotation(r) for r in rotate or []]
     target = _parse_target(to) if to is not None else None
     mesh = load_mesh(input, tags_array)
-    from cardiomesh_cli.validate import ensure
-
-    ensure(mesh, ["finite"], input)  # the input's defect, named as such
     out, M = transform_mesh(mesh, tr, rots, scale, align_ring, target, path=input)
     console.info("matrix " + "; ".join(" ".join(f"{v:.6g}" for v in row) for row in M[:3]))
     reqs = ["finite"] if isinstance(out, Surface) else ["finite", "no_inverted"]
@@ -203,4 +200,5 @@ def command(
 
 
 plugin = Plugin(path="transform", summary="Translate, rotate, scale a mesh or align a boundary ring with a target.",
-                command=command, function=transform_mesh)
+                command=command, function=transform_mesh,
+                requires={"input": ("mesh", "finite")})  # the input's defect, named as such
