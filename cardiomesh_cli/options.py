@@ -18,7 +18,13 @@ import typer
 from .errors import InputError, MeshError, OutputRefused
 from .mesh import Surface, VolumeMesh
 
-Output = Annotated[Path, typer.Option("--output", "-o", help="Output file; the format follows the extension (.vtp, .vtu, .vtk, .msh, .mesh, .xdmf, .inp, .pts, .stl, .ply, .obj, .off).")]
+def _output_help() -> str:
+    from .io.formats import extensions_text
+
+    return f"Output file; the format follows the extension ({extensions_text()})."
+
+
+Output = Annotated[Path, typer.Option("--output", "-o", help=_output_help())]
 Force = Annotated[bool, typer.Option("--force", help="Allow the output to overwrite an input file.")]
 TagsArray = Annotated[Optional[str], typer.Option("--tags-array", help="Cell array that holds the tags (default CellEntityIds; when absent, tag, tags, gmsh:physical, medit:ref, RegionId, ... are recognised and the one used is reported).")]
 Json = Annotated[bool, typer.Option("--json", help="Print the result as JSON on stdout (for scripts).")]
@@ -221,7 +227,7 @@ def save(mesh: Surface | VolumeMesh, output: str | Path, *, inputs: Iterable[str
     names = {} if drop_tags else names_for_output(mesh)
     set_names(mesh, names)
     rec = provenance.record(inputs, extra, output=output)
-    from .io import in_memory
+    from .pipeline_store import in_memory
 
     if in_memory(output):  # a pipeline intermediate: the pipeline writes what it keeps
         return write_mesh(mesh, output, tags_array=tags_array, drop_tags=drop_tags,

@@ -20,7 +20,7 @@ A pipeline file (YAML)::
 
 Every step runs through the real command (its Typer/click parsing, defaults and
 checks); intermediate outputs live in an in-memory folder
-(:func:`cardiomesh_cli.io.memory_folder`), so nothing is parsed or written twice,
+(:class:`cardiomesh_cli.pipeline_store.memory_folder`), so nothing is parsed or written twice,
 and only the ``save`` outputs are written — atomically, after every step has
 succeeded, each with its provenance (the step, its options and the hashes of the
 pipeline's input files) in the file and in the ``OUT.json`` sidecar.
@@ -96,9 +96,9 @@ def _is_path_param(prm, plugin) -> bool:
 def _looks_like_file(value: str) -> bool:
     """A positional value typed as plain text that names a file (a mesh extension or
     a folder part), e.g. the inputs of a command that declares them as str."""
-    from .io import ALL_FORMATS
+    from .io.formats import all_extensions
 
-    return os.sep in value or Path(value).suffix.lower() in ALL_FORMATS
+    return os.sep in value or Path(value).suffix.lower() in all_extensions()
 
 
 def _is_flag(prm) -> bool:
@@ -363,11 +363,11 @@ OTHER_OUTPUT_FORMATS = {".png", ".html"}
 
 def check_ext(ext, spec_path, where: str) -> str:
     """A step's ``ext:`` is a plain extension from the format list ('.vtu', 'vtp', ...)."""
-    from .io import ALL_FORMATS
+    from .io.formats import all_extensions
 
     text = str(ext).strip()
     norm = text if text.startswith(".") else "." + text
-    valid = ALL_FORMATS | OTHER_OUTPUT_FORMATS
+    valid = all_extensions() | OTHER_OUTPUT_FORMATS
     if not re.fullmatch(r"\.[A-Za-z0-9]+", norm) or norm.lower() not in valid:
         raise _err(spec_path, f"{where}: ext {text!r} is not an output extension",
                    hint="valid: " + " ".join(sorted(valid)))
@@ -756,7 +756,8 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
     """Run every step in one process, then write the saved outputs into ``outdir``
     (and, with ``keep``, every step's output into that folder as it is made)."""
     from . import console, provenance
-    from .io import atomic_write, memory_folder, write_mesh
+    from .io import atomic_write, write_mesh
+    from .pipeline_store import memory_folder
     from .io.tagnames import get as tag_names
     from .options import write_sidecar, write_with_sidecar
 

@@ -57,8 +57,7 @@ def command(
         console.info(f"{surface2}: {n}")
     console.info(f"connected {surface1} ring {r1.label} ({r1.n_points} points) to {surface2} ring "
                  f"{r2.label} ({r2.n_points} points): {r1.n_points + r2.n_points} band triangles")
-    save(out, output, inputs=[surface1, surface2], force=force, tags_array=tags_array,
-         require=OUTPUT_REQUIREMENTS)
+    save(out, output, inputs=[surface1, surface2], force=force, tags_array=tags_array)
 
 
 plugin = Plugin(path="connect.surfaces", summary="Connect two open surfaces across a gap (surface-connection).",

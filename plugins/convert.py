@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import inspect
 from typing import Annotated
 
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.io import formats
 from cardiomesh_cli.options import Force, InputFile, TagsArray
 
 
@@ -20,8 +22,8 @@ def convert_mesh(mesh, scale: float = 1.0):
 
 def command(
     input: InputFile,
-    output: Annotated[str, typer.Argument(help="Output file; the format follows the extension (.vtp .vtu .vtk .msh .mesh .xdmf .inp .pts .stl .ply .obj .off).", show_default=False)],
-    drop_tags: Annotated[bool, typer.Option("--drop-tags", help="Allow writing to a format that cannot store tags (STL, PLY, OBJ, OFF); the tags are lost.")] = False,
+    output: Annotated[str, typer.Argument(help=f"Output file; the format follows the extension ({formats.extensions_text()}).", show_default=False)],
+    drop_tags: Annotated[bool, typer.Option("--drop-tags", help=f"Allow writing to a format that cannot store tags ({formats.tagless_names()}); the tags are lost.")] = False,
     msh_version: Annotated[str, typer.Option("--msh-version", help="Gmsh MSH version for .msh output: 4.1 or 2.2.")] = "4.1",
     scale: Annotated[float, typer.Option("--scale", metavar="FACTOR", help="Multiply every coordinate by this factor (e.g. 1000 for metres → mm, or mm → µm for openCARP).")] = 1.0,
     tags_array: TagsArray = None,
@@ -47,6 +49,8 @@ def command(
     save(mesh, output, inputs=[input], force=force, tags_array=tags_array,
          drop_tags=drop_tags, msh_version=msh_version)
 
+
+command.__doc__ = inspect.cleandoc(command.__doc__ or "") + "\n\n" + formats.help_table()
 
 plugin = Plugin(path="convert", summary="Convert between mesh formats, keeping tags and arrays.",
                 command=command, function=convert_mesh,

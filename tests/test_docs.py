@@ -115,3 +115,24 @@ def test_length_options_are_recognised(documented):
 def test_every_length_option_names_its_unit(documented):
     missing = [f"{d.title} {o.signature}: {o.help}" for d, o in length_options(documented) if not UNIT.search(o.help)]
     assert not missing, "length options whose help does not say mm or file units:\n" + "\n".join(missing)
+
+
+def test_readme_format_table_is_generated_from_the_format_registry():
+    from cardiomesh_cli.io import formats
+
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert formats.README_START in text and formats.README_END in text
+    assert formats.replace_between_markers(text) == text, \
+        "README's format table is stale: run python -m cardiomesh_cli.io.formats --update README.md"
+    for f in formats.FORMATS.values():
+        assert f"| {f.name} | `{f.extension}`" in text
+
+
+def test_convert_help_lists_every_registered_format(documented):
+    from cardiomesh_cli.io import formats
+
+    convert = next(d for d in documented if d.path == ("convert",))
+    flat = " ".join(convert.help_text.split())
+    for f in formats.FORMATS.values():
+        assert f"{' '.join(f.extensions)}: {f.name};" in flat, f.name
+    assert formats.extensions_text() in flat

@@ -1,19 +1,10 @@
 """Reading and writing meshes, with tags mapped to each format's own notion.
 
-| format | ext | tags as | tag names | arrays |
-|---|---|---|---|---|
-| VTK XML polydata | .vtp | cell array ``CellEntityIds`` | field data ``NAME=[tag, dim]`` | point, cell |
-| VTK XML unstructured grid | .vtu | ``CellEntityIds`` (volume cells + boundary faces) | field data | point, cell |
-| legacy VTK 4.2 | .vtk | ``CellEntityIds`` | field data | point, cell |
-| Gmsh MSH 4.1 / 2.2 | .msh | physical groups (gmsh API) | ``$PhysicalNames`` | none |
-| Medit | .mesh | references | sidecar | none |
-| XDMF 3 + HDF5 | .xdmf | attribute ``CellEntityIds`` (see :mod:`.xdmf`) | ``Information`` | point, cell, face |
-| Abaqus | .inp | element sets ``TAG_<id>`` | a second set per name | none |
-| openCARP | .pts/.elem(/.surf/.lon) | element tags | sidecar | fibres (.lon) |
-| STL, PLY, OBJ, OFF | .stl .ply .obj .off | none: refused unless ``--drop-tags`` | – | none |
-
-Tags are written under ``CellEntityIds`` unless ``tags_array`` names another array.
-Tag names: :mod:`.tagnames`.
+Which formats exist, how each is read and written and what it keeps is the format
+registry, :mod:`.formats` (one row per format).  Tags are written under
+``CellEntityIds`` unless ``tags_array`` names another array.  Tag names:
+:mod:`.tagnames`.  Pipeline intermediates are served from memory
+(:mod:`cardiomesh_cli.pipeline_store`).
 """
 
 from __future__ import annotations
@@ -36,35 +27,16 @@ TAG_ARRAY_CANDIDATES = (DEFAULT_TAGS_ARRAY, "tag", "tags", "Tag", "Tags", "gmsh:
                         "medit:ref", "RegionId", "region", "Region", "regions", "ElementTag",
                         "elemTag", "material", "Material", "MaterialIds", "cell_tags")
 
-SURFACE_FORMATS = {".vtp", ".vtu", ".vtk", ".stl", ".ply", ".obj", ".off", ".msh", ".mesh", ".xdmf", ".inp", ".pts"}
-VOLUME_FORMATS = {".vtu", ".vtk", ".msh", ".mesh", ".xdmf", ".inp", ".pts"}
-NO_TAG_FORMATS = {".stl", ".ply", ".obj", ".off"}
-ALL_FORMATS = SURFACE_FORMATS | {".elem", ".xmf"}
-
-FORMAT_TABLE = [
-    # (ext, name, surfaces, volumes, tags, arrays)
-    (".vtp", "VTK XML polydata", True, False, "CellEntityIds cell array", "point, cell, field"),
-    (".vtu", "VTK XML unstructured grid", True, True, "CellEntityIds cell array", "point, cell, field"),
-    (".vtk", "legacy VTK 4.2", True, True, "CellEntityIds cell array", "point, cell"),
-    (".msh", "Gmsh MSH 4.1 (2.2 with --msh-version)", True, True, "physical groups", "none"),
-    (".mesh", "Medit", True, True, "references", "none"),
-    (".xdmf", "XDMF 3 + HDF5 (DOLFINx layout)", True, True, "CellEntityIds attribute", "point, cell, face"),
-    (".inp", "Abaqus", True, True, "element sets TAG_<id>", "none"),
-    (".pts", "openCARP .pts/.elem (+.surf, .lon)", True, True, "element tags", "fibres (.lon)"),
-    (".stl", "STL (binary)", True, False, "none", "none"),
-    (".ply", "PLY", True, False, "none", "none"),
-    (".obj", "Wavefront OBJ", True, False, "none", "none"),
-    (".off", "OFF", True, False, "none", "none"),
-]
 
 
-def _ext(path: Path) -> str:
-    ext = path.suffix.lower()
-    if ext == ".xmf":
-        return ".xdmf"
-    if ext == ".elem":
-        return ".pts"
-    return ext
+def _format(path: Path, what: str = "mesh format"):
+    from . import formats
+
+    fmt = formats.lookup(path)
+    if fmt is None:
+        raise InputError(f"unknown {what} {path.suffix or '(no extension)'}", path,
+                         hint="known: " + " ".join(sorted(formats.all_extensions())))
+    return fmt
 
 
 # ---------------------------------------------------------------- reading
@@ -75,38 +47,17 @@ def read_raw(path: str | Path):
     from .sniff import check_file
 
     shown = Path(path)
-    ext = _ext(shown)
     if shown.is_dir():
         raise InputError("is a folder, not a mesh file", shown)
-    if ext not in ALL_FORMATS and ext != ".pts":
-        raise InputError(f"unknown mesh format {shown.suffix or '(no extension)'}", shown,
-                         hint="known: " + " ".join(sorted(ALL_FORMATS)))
+    fmt = _format(shown)
     entry = memory_entry(shown)
     if entry is not None:
-        return entry.to_meshio(ext)
-    if ext == ".pts":
-        from .carp import read_carp
-
-        return read_carp(shown)
+        return entry.to_meshio(fmt.extension)
+    if not fmt.sniff:
+        return fmt.reader(shown, shown)
     actual = check_file(shown)
     try:
-        if ext in (".vtp", ".vtu", ".vtk"):
-            from .vtkio import read_vtk
-
-            return read_vtk(actual, shown)
-        if ext == ".xdmf":
-            from .xdmf import read_xdmf
-
-            return read_xdmf(actual, TAG_ARRAY_CANDIDATES)
-        import meshio
-
-        try:
-            return meshio.read(str(actual), file_format=_meshio_format(ext))
-        except InputError:
-            raise
-        except Exception as exc:
-            msg = " ".join(str(exc).split())[:160] or type(exc).__name__
-            raise InputError(f"unreadable {ext[1:].upper()} file ({msg})", shown) from None
+        return fmt.reader(actual, shown)
     finally:
         if actual != shown:
             try:
@@ -143,11 +94,6 @@ def _set_names(m, blocks, block_tags) -> dict[int, str]:
         if len(vals) == 1 and counts.get(int(vals[0])) == n and int(vals[0]) not in out:
             out[int(vals[0])] = k
     return out
-
-
-def _meshio_format(ext: str) -> str:
-    return {".stl": "stl", ".ply": "ply", ".obj": "obj", ".off": "off", ".msh": "gmsh",
-            ".mesh": "medit", ".xdmf": "xdmf", ".inp": "abaqus"}[ext]
 
 
 def _resolve_tags_name(mesh, tags_array: str | None, path: Path) -> str | None:
@@ -293,14 +239,14 @@ def read_mesh(path: str | Path, tags_array: str | None = None) -> Surface | Volu
     path = Path(path)
     raw = read_raw(path)
     mesh = from_meshio(raw, path, tags_array)
-    n_cells = mesh.n_cells if isinstance(mesh, VolumeMesh) else mesh.n_cells
+    n_cells = mesh.n_cells
     if mesh.n_points == 0 and n_cells == 0:
         raise InputError("mesh has no points and no cells", path)
     if n_cells == 0:
         kinds = sorted({b.type for b in raw.cells})
         raise InputError("mesh has no cells" + (f" (only {', '.join(kinds)})" if kinds else
                          " (only a point cloud: truncated or not a mesh?)"), path)
-    if _ext(path) in (".msh", ".mesh") and "cardiomesh_provenance" not in mesh.field_data and memory_entry(path) is None:
+    if path.suffix.lower() in (".msh", ".mesh") and "cardiomesh_provenance" not in mesh.field_data and memory_entry(path) is None:
         prov = read_header_provenance(path)
         if prov:
             mesh.field_data["cardiomesh_provenance"] = prov
@@ -440,16 +386,17 @@ def atomic_write(path: Path, writer) -> None:
 
 def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str | None = None,
                drop_tags: bool = False, msh_version: str = "4.1", provenance: dict | None = None) -> list[Path]:
-    """Write atomically.  Returns the files written (CARP writes several)."""
+    """Write atomically with the writer the format registry names for the extension.
+    Returns the files written (CARP and XDMF write several)."""
+    from . import formats
+
     path = Path(path)
-    ext = _ext(path)
-    tags_name = tags_array or DEFAULT_TAGS_ARRAY
-    if ext not in ALL_FORMATS:
-        raise InputError(f"unknown output format {path.suffix or '(no extension)'}", path,
-                         hint="known: " + " ".join(sorted(ALL_FORMATS)))
-    if isinstance(mesh, VolumeMesh) and ext not in VOLUME_FORMATS:
-        raise InputError(f"{ext} cannot hold a volume mesh", path, hint="use .vtu, .msh, .mesh, .xdmf, .inp or .pts")
-    if ext in NO_TAG_FORMATS and mesh.has_tags and not drop_tags:
+    fmt = _format(path, "output format")
+    ext = path.suffix.lower()
+    if isinstance(mesh, VolumeMesh) and not fmt.volumes:
+        raise InputError(f"{ext} cannot hold a volume mesh", path,
+                         hint="use " + ", ".join(formats.volume_extensions()))
+    if not fmt.keeps_tags and mesh.has_tags and not drop_tags:
         raise InputError(f"{ext[1:].upper()} cannot store tags; the mesh has tags "
                          f"{', '.join(map(str, np.unique(mesh.tags)))}", path,
                          hint="pass --drop-tags to write it without them, or use .vtp")
@@ -458,66 +405,12 @@ def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str 
         from ..provenance import dumps
 
         prov_text = dumps(provenance)
-    written = [path]
-    if ext == ".vtp" and isinstance(mesh, VolumeMesh):
-        raise InputError("VTP holds surfaces only", path, hint="use .vtu for volume meshes")
     if in_memory(path):  # a pipeline intermediate: kept in memory, never on disk
-        _MEMORY["entries"][_memory_key(path)] = MemoryEntry(
-            mesh.copy(), dict(tags_array=tags_array, drop_tags=drop_tags, msh_version=msh_version),
-            provenance, prov_text)
-        return written
-
-    if ext in (".vtp", ".vtu", ".vtk"):
-        from .vtkio import write_vtk
-
-        m = to_meshio(mesh, tags_name, not drop_tags, lite=True)
-        if ext == ".vtp" and isinstance(mesh, VolumeMesh):
-            raise InputError("VTP holds surfaces only", path, hint="use .vtu for volume meshes")
-        fields = {"cardiomesh_provenance": prov_text} if prov_text else None
-        atomic_write(path, lambda tmp: write_vtk(m, tmp, fields))
-    elif ext == ".msh":
-        from .gmshio import write_msh
-
-        def _w_msh(tmp):
-            write_msh(mesh, tmp, msh_version, None if drop_tags else True, prov_text,
-                      names=None if drop_tags else get_names(mesh))
-            if prov_text:  # Gmsh (and meshio) skip unknown sections such as $Comments
-                with open(tmp, "a") as f:
-                    f.write(f"$Comments\n{PROVENANCE_COMMENT}{prov_text}\n$EndComments\n")
-        atomic_write(path, _w_msh)
-    elif ext == ".pts":
-        from .carp import write_carp
-
-        written = write_carp(mesh, path, drop_tags)
-    elif ext == ".xdmf":
-        from .xdmf import write_xdmf
-
-        written = write_xdmf(mesh, path, tags_name=tags_name, with_tags=not drop_tags, provenance=prov_text)
-    else:
-        import meshio
-
-        m = to_meshio(mesh, tags_name, False)
-        if not drop_tags and mesh.has_tags:
-            if ext == ".mesh":
-                m.cell_data = {"medit:ref": _tags_per_block(mesh)}
-            elif ext == ".inp":
-                m.cell_sets = _cell_sets(mesh)
-                m.cell_data = {}
-        if ext in (".mesh", ".inp"):
-            m.point_data = {}
-            m.cell_data = {k: v for k, v in m.cell_data.items() if k == "medit:ref"}
-
-        def _w(tmp):
-            fmt = _meshio_format(ext)
-            if ext == ".stl":
-                meshio.write(str(tmp), m, file_format="stl", binary=True)
-            else:
-                meshio.write(str(tmp), m, file_format=fmt)
-            if ext == ".mesh" and prov_text:  # Medit readers skip '#' comment lines
-                with open(tmp, "a") as f:
-                    f.write(f"# {PROVENANCE_COMMENT}{prov_text}\n")
-        atomic_write(path, _w)
-    return written
+        keep(path, mesh, dict(tags_array=tags_array, drop_tags=drop_tags, msh_version=msh_version),
+             provenance, prov_text)
+        return [path]
+    job = formats.WriteJob(tags_array or DEFAULT_TAGS_ARRAY, not drop_tags, msh_version, prov_text)
+    return [Path(p) for p in fmt.writer(mesh, path, job)]
 
 
 def _tags_per_block(mesh) -> list[np.ndarray]:
@@ -574,77 +467,5 @@ def read_header_provenance(path: str | Path) -> str | None:
     return tail[i + len(PROVENANCE_COMMENT):].split("\n", 1)[0].strip() or None
 
 
-# ---------------------------------------------------------------- in-memory files (pipelines)
-#
-# ``cardiomesh run`` executes every step through the real command, with the
-# intermediate outputs under a work folder registered here: ``write_mesh`` keeps
-# them in memory (with the provenance it would have written) and ``read_raw`` /
-# ``read_mesh`` serve them back, so a pipeline never parses or writes an
-# intermediate file.  Files a plugin writes with its own writer land in the
-# (real, temporary) work folder as usual.
-
-
-class MemoryEntry:
-    def __init__(self, mesh, write_kwargs: dict, provenance: dict | None, prov_text: str | None):
-        self.mesh = mesh
-        self.write_kwargs = write_kwargs
-        self.provenance = provenance
-        self.prov_text = prov_text
-
-    def to_meshio(self, ext: str = ".vtu"):
-        """What reading the file back would give (tags under the array it was written with)."""
-        kw = self.write_kwargs
-        m = to_meshio(self.mesh.copy(), kw.get("tags_array") or DEFAULT_TAGS_ARRAY, not kw.get("drop_tags"))
-        if self.prov_text and ext in (".vtp", ".vtu", ".vtk"):
-            m.field_data["cardiomesh_provenance"] = self.prov_text
-        return m
-
-
-_MEMORY: dict = {"roots": [], "entries": {}}
-
-
-def _memory_key(path) -> str:
-    return os.path.abspath(os.fspath(path))
-
-
-def in_memory(path) -> bool:
-    """True when ``path`` lies in a folder registered by :func:`memory_folder`."""
-    if not _MEMORY["roots"]:
-        return False
-    key = _memory_key(path)
-    return any(key.startswith(root + os.sep) for root in _MEMORY["roots"])
-
-
-def memory_entry(path) -> MemoryEntry | None:
-    if not _MEMORY["roots"]:
-        return None
-    return _MEMORY["entries"].get(_memory_key(path))
-
-
-class memory_folder:
-    """Context manager: meshes written under ``root`` stay in memory until it exits."""
-
-    def __init__(self, root: str | Path):
-        self.root = _memory_key(root)
-
-    def __enter__(self):
-        _MEMORY["roots"].append(self.root)
-        return self
-
-    def __exit__(self, *exc):
-        _MEMORY["roots"].remove(self.root)
-        prefix = self.root + os.sep
-        for k in [k for k in _MEMORY["entries"] if k.startswith(prefix)]:
-            del _MEMORY["entries"][k]
-        return False
-
-    def entry(self, path) -> MemoryEntry | None:
-        return _MEMORY["entries"].get(_memory_key(path))
-
-    def drop(self, path) -> None:
-        """Forget an intermediate (and remove a file a plugin wrote there itself)."""
-        _MEMORY["entries"].pop(_memory_key(path), None)
-        try:
-            os.unlink(path)
-        except OSError:
-            pass
+# pipeline intermediates: the store lives next to the pipeline; read_raw and write_mesh consult it
+from ..pipeline_store import in_memory, keep, memory_entry, memory_folder  # noqa: E402,F401
