@@ -37,9 +37,17 @@ def _root_callback(
         console.set_debug(True)
 
 
+def _listed():  # pragma: no cover - never invoked: it stands for a command in the root listing
+    raise RuntimeError("a listed command was invoked")
+
+
 def build_app(argv: list[str] | None = None, records=None) -> typer.Typer:
     """Assemble the Typer app.  With a command in ``argv`` only its plugins load;
-    ``records`` (from :func:`registry.discover`) replaces the discovery."""
+    ``records`` (from :func:`registry.discover`) replaces the discovery.  With an ``argv``
+    that names no command (``cardiomesh``, ``cardiomesh --help``, ``--version``) nothing
+    can run but the listing, so each command is registered by its summary alone: Typer
+    then builds no parameters (evaluating every option's annotations of 35 commands was
+    about a third of ``cardiomesh --help``)."""
     app = typer.Typer(
         name="cardiomesh", no_args_is_help=True, add_completion=False,
         pretty_exceptions_enable=False, rich_markup_mode=None,
@@ -50,6 +58,7 @@ def build_app(argv: list[str] | None = None, records=None) -> typer.Typer:
     words = [a for a in (argv or []) if not a.startswith("-")]
     if words:
         prefix = words[0]
+    listing_only = argv is not None and not words
     if records is None:
         records = discover(prefix)
     if prefix is not None and not records:
@@ -70,7 +79,10 @@ def build_app(argv: list[str] | None = None, records=None) -> typer.Typer:
                 groups[tuple(parts[:depth - 1]) or ()].add_typer(sub, name=key[-1])
                 groups[key] = sub
             parent = groups[key]
-        parent.command(name=parts[-1], short_help=rec.plugin.summary)(command_function(rec.plugin))
+        if listing_only:
+            parent.command(name=parts[-1], short_help=rec.plugin.summary)(_listed)
+        else:
+            parent.command(name=parts[-1], short_help=rec.plugin.summary)(command_function(rec.plugin))
     for rec in failed:
         console.warn(f"plugin {rec.name!r} from {rec.distribution} failed to load: {rec.error}")
     return app
