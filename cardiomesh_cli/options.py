@@ -20,7 +20,13 @@ from .errors import CardiomeshError, InputError, MeshError, OutputRefused
 from .mesh import Surface, VolumeMesh
 from .values import parse_point  # noqa: F401  (the commands' import place)
 
-Output = Annotated[Path, typer.Option("--output", "-o", help="Output file; the format follows the extension (.vtp, .vtu, .vtk, .msh, .mesh, .xdmf, .inp, .pts, .stl, .ply, .obj, .off).")]
+def _output_help() -> str:
+    from .io.formats import extensions_text
+
+    return f"Output file; the format follows the extension ({extensions_text()})."
+
+
+Output = Annotated[Path, typer.Option("--output", "-o", help=_output_help())]
 Force = Annotated[bool, typer.Option("--force", help="Allow the output to overwrite an input file.")]
 TagsArray = Annotated[Optional[str], typer.Option("--tags-array", help="Cell array that holds the tags (default CellEntityIds; when absent, tag, tags, gmsh:physical, medit:ref, RegionId, ... are recognised and the one used is reported).")]
 Json = Annotated[bool, typer.Option("--json", help="Print the result as JSON on stdout (for scripts).")]
@@ -76,9 +82,7 @@ def reporting(path: str | Path | None = None, **flags: str):
         raise new from None
 
 
-def load_mesh(path: str | Path, tags_array: str | None = None):
-    """Read a mesh; ``--tag-names`` apply to it and its tag names become known to the
-    command (tag options accept them, outputs carry them)."""
+def _read(path: str | Path, tags_array: str | None = None):
     from .io import read_mesh
     from .io.tagnames import note_loaded
 
@@ -87,19 +91,51 @@ def load_mesh(path: str | Path, tags_array: str | None = None):
     return mesh
 
 
-DEFAULT_INPUT_REQUIREMENTS = ("finite", "no_degenerate")
+def _check_kind(mesh, kind: str | None, path) -> None:
+    if kind == "surface" and isinstance(mesh, VolumeMesh):
+        raise InputError("is a volume mesh; this command needs a triangle surface", path,
+                         hint="extract the boundary first, or pass a surface file")
+    if kind == "volume" and isinstance(mesh, Surface):
+        raise InputError("is a surface; this command needs a volume mesh", path,
+                         hint="mesh it first with 'cardiomesh tetmesh'")
+
+
+def _contract_kind(declared: str | None, wanted: str, path) -> None:
+    if declared not in (None, "mesh", wanted):
+        raise RuntimeError(f"plugin contract: {path} is declared a {declared} input but loaded as a {wanted}")
+
+
+def load_mesh(path: str | Path, tags_array: str | None = None, *, require: Iterable[str] | None = None):
+    """Read a mesh; ``--tag-names`` apply to it and its tag names become known to the
+    command (tag options accept them, outputs carry them).  Inside a command, the kind and
+    requirements its plugin declares for this file are checked (:mod:`.plugin`)."""
+    from .plugin import input_checks
+
+    kind, reqs = input_checks(path, None if require is None else list(require), default=())
+    mesh = _read(path, tags_array)
+    _check_kind(mesh, kind, path)
+    if reqs:
+        from .validate import ensure
+
+        ensure(mesh, reqs, path)
+    return mesh
+
+
+from .plugin import DEFAULT_INPUT_REQUIREMENTS  # noqa: E402  (re-exported)
 
 
 def load_surface(path: str | Path, tags_array: str | None = None, *,
-                 require: Iterable[str] = DEFAULT_INPUT_REQUIREMENTS, need_tags: bool = False) -> Surface:
-    """Read a triangle surface and check the requirements the algorithm states."""
+                 require: Iterable[str] | None = None, need_tags: bool = False) -> Surface:
+    """Read a triangle surface and check it: what the running plugin declares for this
+    file (``Plugin.requires``) plus ``require``; without either, ``finite`` and
+    ``no_degenerate``.  ``need_tags`` adds ``tags``."""
+    from .plugin import input_checks
     from .validate import ensure
 
-    mesh = load_mesh(path, tags_array)
-    if isinstance(mesh, VolumeMesh):
-        raise InputError("is a volume mesh; this command needs a triangle surface", path,
-                         hint="extract the boundary first, or pass a surface file")
-    reqs = list(require)
+    kind, reqs = input_checks(path, None if require is None else list(require))
+    _contract_kind(kind, "surface", path)
+    mesh = _read(path, tags_array)
+    _check_kind(mesh, "surface", path)
     if need_tags and "tags" not in reqs:
         reqs.append("tags")
     ensure(mesh, reqs, path)
@@ -107,14 +143,17 @@ def load_surface(path: str | Path, tags_array: str | None = None, *,
 
 
 def load_volume(path: str | Path, tags_array: str | None = None, *,
-                require: Iterable[str] = ("finite", "no_inverted")) -> VolumeMesh:
+                require: Iterable[str] | None = None) -> VolumeMesh:
+    """Read a volume mesh and check it: what the running plugin declares for this file
+    plus ``require``; without either, ``finite`` and ``no_inverted``."""
+    from .plugin import input_checks
     from .validate import ensure
 
-    mesh = load_mesh(path, tags_array)
-    if isinstance(mesh, Surface):
-        raise InputError("is a surface; this command needs a volume mesh", path,
-                         hint="mesh it first with 'cardiomesh tetmesh'")
-    ensure(mesh, list(require), path)
+    kind, reqs = input_checks(path, None if require is None else list(require), default=("finite", "no_inverted"))
+    _contract_kind(kind, "volume", path)
+    mesh = _read(path, tags_array)
+    _check_kind(mesh, "volume", path)
+    ensure(mesh, reqs, path)
     return mesh
 
 
@@ -130,7 +169,8 @@ def save(mesh: Surface | VolumeMesh, output: str | Path, *, inputs: Iterable[str
          require: Iterable[str] = (), msh_version: str = "4.1", sidecar: bool = True,
          extra: dict | None = None, hint: str | None = None) -> list[Path]:
     """Validate and write ``mesh`` to ``output`` atomically, with provenance
-    (``hint``: what to do when the result fails its checks)."""
+    (``hint``: what to do when the result fails its checks).  The checks are ``finite``,
+    the running plugin's ``guarantees`` for this output and ``require``."""
     from . import console, provenance
     from .io import write_mesh
     from .validate import failures
@@ -140,8 +180,10 @@ def save(mesh: Surface | VolumeMesh, output: str | Path, *, inputs: Iterable[str
     for p in inputs:
         if _same_file(p, output) and not force:
             raise InputError("output would overwrite an input", output, hint="choose another name or pass --force")
-    reqs = ["finite", *require]
-    problems = failures(mesh, reqs)
+    from .plugin import output_checks
+
+    # finite, what the running plugin guarantees for this output, and what the caller adds
+    problems = failures(mesh, output_checks(output, require))
     if problems:
         raise OutputRefused(f"result not written: {problems[0]}", output, hint=hint)
     mesh.field_data.pop("_original_point_ids", None)
@@ -150,7 +192,7 @@ def save(mesh: Surface | VolumeMesh, output: str | Path, *, inputs: Iterable[str
     names = {} if drop_tags else names_for_output(mesh)
     set_names(mesh, names)
     rec = provenance.record(inputs, extra, output=output)
-    from .io import in_memory
+    from .pipeline_store import in_memory
 
     if in_memory(output):  # a pipeline intermediate: the pipeline writes what it keeps
         return write_mesh(mesh, output, tags_array=tags_array, drop_tags=drop_tags,

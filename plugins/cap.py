@@ -30,7 +30,7 @@ def command(
     from cardiomesh_cli import console
     from cardiomesh_cli.options import load_surface, reporting, save
 
-    s = load_surface(input, tags_array, require=("finite", "manifold", "oriented"))
+    s = load_surface(input, tags_array)
     sels = [x.strip() for x in rings.split(";") if x.strip()] if rings else None
     with reporting(input):
         from cardiomesh_cli.algorithms.capping import cap_rings
@@ -42,4 +42,5 @@ def command(
 
 
 plugin = Plugin(path="cap", summary="Close boundary rings with flat caps that reuse the ring's vertices.",
-                command=command, function=lazy("cap_rings"))
+                command=command, function=lazy("cap_rings"),
+                requires={"input": ('surface', 'finite', 'manifold', 'oriented')})

@@ -10,7 +10,7 @@ from cardiomesh_cli import Plugin
 from cardiomesh_cli.api import lazy
 from cardiomesh_cli.options import Force, Output, TagsArray
 
-OUTPUT_REQUIREMENTS = ("no_degenerate", "manifold", "oriented", "no_self_intersections")
+INPUT = ("surface", "finite", "no_degenerate", "manifold", "oriented")
 
 
 def command(
@@ -39,9 +39,8 @@ def command(
     from cardiomesh_cli import console
     from cardiomesh_cli.options import load_surface, save
 
-    req = ("finite", "no_degenerate", "manifold", "oriented")
-    s1 = load_surface(surface1, tags_array, require=req)
-    s2 = load_surface(surface2, tags_array, require=req)
+    s1 = load_surface(surface1, tags_array)
+    s2 = load_surface(surface2, tags_array)
     notes: list = []
     from cardiomesh_cli.algorithms.surface_connection import connect_surfaces
     out, r1, r2 = connect_surfaces(s1, s2, ring1, ring2, tag, surface1, surface2, notes)
@@ -49,9 +48,9 @@ def command(
         console.info(f"{surface2}: {n}")
     console.info(f"connected {surface1} ring {r1.label} ({r1.n_points} points) to {surface2} ring "
                  f"{r2.label} ({r2.n_points} points): {r1.n_points + r2.n_points} band triangles")
-    save(out, output, inputs=[surface1, surface2], force=force, tags_array=tags_array,
-         require=OUTPUT_REQUIREMENTS)
+    save(out, output, inputs=[surface1, surface2], force=force, tags_array=tags_array)
 
 
 plugin = Plugin(path="connect.surfaces", summary="Connect two open surfaces across a gap (surface-connection).",
-                command=command, function=lazy("connect_surfaces"), inputs=("surface1", "surface2"))
+                command=command, function=lazy("connect_surfaces"), requires={"surface1": INPUT, "surface2": INPUT},
+                guarantees={"output": ("no_degenerate", "manifold", "oriented", "no_self_intersections")})

@@ -35,7 +35,7 @@ def command(
 
     if kind not in CURVATURE_KINDS:
         raise InputError(f"--kind {kind!r}: not one of {', '.join(CURVATURE_KINDS)}")
-    s = load_surface(input, tags_array, require=("finite", "no_degenerate", "manifold"))
+    s = load_surface(input, tags_array)
     array = name or f"{kind}_curvature"
     if method not in CURVATURE_METHODS:
         raise InputError(f"--method {method!r}: use one of {', '.join(CURVATURE_METHODS)}")
@@ -47,4 +47,5 @@ def command(
 
 
 plugin = Plugin(path="curvature", summary="Mean, Gaussian or principal curvature as a point array.",
-                command=command, function=lazy("surface_curvature"))
+                command=command, function=lazy("surface_curvature"),
+                requires={"input": ('surface', 'finite', 'no_degenerate', 'manifold')})

@@ -65,4 +65,4 @@ def command(
 
 
 plugin = Plugin(path="repair", summary="Repair segmentation defects (non-manifold, orientation, islands, self-intersections, duplicates); report changes.",
-                command=command, function=lazy("repair"))
+                command=command, function=lazy("repair"), requires={"input": ("mesh",)})

@@ -76,9 +76,6 @@ def command(
     rots = [_parse_rotation(r) for r in rotate or []]
     target = _parse_target(to) if to is not None else None
     mesh = load_mesh(input, tags_array)
-    from cardiomesh_cli.validate import ensure
-
-    ensure(mesh, ["finite"], input)  # the input's defect, named as such
     with reporting(input):
         from cardiomesh_cli.algorithms.transform import transform_mesh
         out, M = transform_mesh(mesh, tr, rots, scale, align_ring, target)
@@ -89,4 +86,5 @@ def command(
 
 
 plugin = Plugin(path="transform", summary="Translate, rotate, scale a mesh or align a boundary ring with a target.",
-                command=command, function=lazy("transform_mesh"))
+                command=command, function=lazy("transform_mesh"),
+                requires={"input": ("mesh", "finite")})  # the input's defect, named as such
