@@ -77,19 +77,13 @@ _TABLE: dict[str, tuple[str, str]] = {
 __all__ = sorted(_TABLE)
 
 
-def lazy(name: str):
-    """The API function ``name`` as a callable that imports its module on the first
-    call: what a plugin declares as its ``function`` without importing the
-    algorithm (and its tables) when the command line starts."""
+def lazy(name: str) -> str:
+    """The API function ``name`` as ``"module:qualname"``: what a plugin declares as its
+    ``function`` (:class:`cardiomesh_cli.plugin.Plugin` imports it only when it is
+    resolved), so the command line does not import the algorithm (and its tables) when
+    it starts.  An unknown name is a KeyError when the plugin module is imported."""
     module, attr = _TABLE[name]
-
-    def call(*args, **kwargs):
-        return getattr(importlib.import_module(module), attr)(*args, **kwargs)
-
-    call.__name__ = call.__qualname__ = attr
-    call.__module__ = module
-    call.__doc__ = f"{module}.{attr} (imported on the first call)"
-    return call
+    return f"{module}:{attr}"
 
 
 def __getattr__(name: str):

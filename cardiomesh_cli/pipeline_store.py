@@ -21,17 +21,6 @@ class MemoryEntry:
         self.provenance = provenance
         self.prov_text = prov_text
 
-    def to_meshio(self, ext: str = ".vtu"):
-        """What reading the file back would give (tags under the array it was written with)."""
-        from .io import to_meshio
-        from .mesh import DEFAULT_TAGS_ARRAY
-
-        kw = self.write_kwargs
-        m = to_meshio(self.mesh.copy(), kw.get("tags_array") or DEFAULT_TAGS_ARRAY, not kw.get("drop_tags"))
-        if self.prov_text and ext in (".vtp", ".vtu", ".vtk"):
-            m.field_data["cardiomesh_provenance"] = self.prov_text
-        return m
-
 
 _MEMORY: dict = {"roots": [], "entries": {}}
 

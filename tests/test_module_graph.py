@@ -92,19 +92,9 @@ def test_the_graph_sees_the_packages():
     assert "cardiomesh_cli.kernels.topology" in g["cardiomesh_cli.validate"]
 
 
-#: cycles inside the file-format package, left to the format-registry change (issue 14,
-#: the framework half: one module and one registry row per format); remove an entry
-#: when its cycle is gone.  No other cycle is allowed.
-KNOWN_IO_CYCLES = [
-    ["cardiomesh_cli.io", "cardiomesh_cli.io.carp", "cardiomesh_cli.io.xdmf"],  # atomic_write in io/__init__
-    ["cardiomesh_cli.io.vtkio", "cardiomesh_cli.io.vtkxml"],  # TEXT_FIELDS / RAW_LIMIT
-]
-
-
 def test_no_import_cycles():
     cycles = _cycles(_graph())
-    assert [c for c in cycles if c not in KNOWN_IO_CYCLES] == []
-    assert all(m.startswith("cardiomesh_cli.io") for c in cycles for m in c)
+    assert cycles == []
 
 
 def test_the_cycle_finder_finds_a_cycle():

@@ -26,7 +26,7 @@ def _base(path: Path) -> Path:
 
 
 def _write_table(path: Path, header: str, rows_text) -> None:
-    from . import atomic_write
+    from .common import atomic_write
 
     def w(tmp):
         with open(tmp, "w") as f:

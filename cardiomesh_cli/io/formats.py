@@ -110,7 +110,7 @@ def _read_vtk(actual, shown):
 
 
 def _read_xdmf(actual, shown):
-    from . import TAG_ARRAY_CANDIDATES
+    from .common import TAG_ARRAY_CANDIDATES
     from .xdmf import read_xdmf
 
     return read_xdmf(actual, TAG_ARRAY_CANDIDATES)
@@ -142,7 +142,7 @@ def _meshio_reader(file_format: str):
 
 
 def _write_vtk(mesh, path, job: WriteJob):
-    from . import atomic_write, to_meshio
+    from .common import atomic_write, to_meshio
     from .vtkio import write_vtk
 
     m = to_meshio(mesh, job.tags_name, job.with_tags, lite=True)
@@ -152,7 +152,7 @@ def _write_vtk(mesh, path, job: WriteJob):
 
 
 def _write_msh(mesh, path, job: WriteJob):
-    from . import PROVENANCE_COMMENT, atomic_write, get_names
+    from .common import PROVENANCE_COMMENT, atomic_write, get_names
     from .gmshio import write_msh
 
     def w(tmp):
@@ -186,7 +186,7 @@ def _meshio_writer(file_format: str, tags_as: str | None = None, comment: str | 
     def write(mesh, path, job: WriteJob):
         import meshio
 
-        from . import PROVENANCE_COMMENT, _cell_sets, _tags_per_block, atomic_write, to_meshio
+        from .common import PROVENANCE_COMMENT, _cell_sets, _tags_per_block, atomic_write, to_meshio
 
         m = to_meshio(mesh, job.tags_name, False)
         if tags_as is not None:

@@ -86,7 +86,7 @@ def _arrays(data, n) -> dict[str, np.ndarray]:
 
 
 #: field arrays holding UTF-8 text as unsigned bytes (meshio reads no VTK string arrays)
-TEXT_FIELDS = ("cardiomesh_provenance",)
+from .vtkxml import TEXT_FIELDS  # noqa: E402  (field-data arrays that hold text)
 
 
 def _field_data(data) -> dict:

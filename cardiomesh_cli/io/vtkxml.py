@@ -39,6 +39,8 @@ BLOCK = 32768
 #: points + connectivity above this many bytes are written uncompressed: zlib runs at
 #: ~100 MB/s on one core (20 s for a 21M-hexahedron mesh that is written raw in 1 s)
 RAW_LIMIT = 64 * 2 ** 20
+#: field-data arrays that hold text (uint8 codes): the provenance
+TEXT_FIELDS = ("cardiomesh_provenance",)
 #: zlib level: 1 is ~40% faster than VTK's default 5 on millions of cells, files ~4% larger
 LEVEL = 1
 #: an array whose first block compresses to more than this fraction is stored uncompressed:
@@ -139,7 +141,6 @@ def _read(path: Path):
     field_data = {}
     fd = grid.find("FieldData")
     if fd is not None:
-        from .vtkio import TEXT_FIELDS
 
         for el in fd:
             name = el.get("Name")

@@ -133,7 +133,7 @@ def write_xdmf(mesh, path: Path, *, tags_name: str = "CellEntityIds", with_tags:
     import h5py
 
     from ..mesh import Surface
-    from . import atomic_write
+    from .common import atomic_write
     from .tagnames import get, to_field_data
 
     path = Path(path)
