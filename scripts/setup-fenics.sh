@@ -5,12 +5,7 @@
 # and say so; the rest of the suite does not need it.
 set -uo pipefail
 VENV=${1:-.venv-fenics}
-candidates=(python3.14 python3.13 python3.12)
-for d in "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.1[2-9]*/bin/python3; do candidates+=("$d"); done
-PY=
-for c in "${candidates[@]}"; do
-  if "$c" -c 'import sys; assert sys.version_info >= (3, 12)' >/dev/null 2>&1; then PY=$c; break; fi
-done
+PY=$(bash "$(dirname "$0")/find-python.sh" 'v >= (3, 12)')
 if [ -z "$PY" ]; then
   echo "setup-fenics: no Python >= 3.12 found: the DOLFINx client tests will be skipped" >&2
   exit 0

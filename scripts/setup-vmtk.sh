@@ -5,12 +5,7 @@
 # Not needed by the tests or the demo.
 set -uo pipefail
 VENV=${1:-.venv-vmtk}
-candidates=(python3.12)
-for d in "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.12*/bin/python3; do candidates+=("$d"); done
-PY=
-for c in "${candidates[@]}"; do
-  if "$c" -c 'import sys; assert sys.version_info[:2] == (3, 12)' >/dev/null 2>&1; then PY=$c; break; fi
-done
+PY=$(bash "$(dirname "$0")/find-python.sh" 'v[:2] == (3, 12)')
 if [ -z "$PY" ]; then
   echo "setup-vmtk: no Python 3.12 found: the benchmarks will run without vmtk" >&2
   exit 0

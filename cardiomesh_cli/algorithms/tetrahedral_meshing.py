@@ -101,24 +101,14 @@ def _gmsh_session():
     return gmsh
 
 
-def conforming_tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | None = None,
-                       volume_tag: int = 1, optimize: bool = True, algorithm: str = "hxt",
-                       threads: int = 1, size_field: str = "auto") -> VolumeMesh:
-    """Tetrahedra inside a closed, manifold, non-self-intersecting surface, keeping
-    every input triangle exactly (gmsh discrete entities + background size field).
+class GmshCrashed(MeshError):
+    """gmsh crashed the (forked) process that ran it: the surface is to blame, not the command."""
 
-    ``size``: constant target edge length; ``size_values``: per-point sizes on the
-    surface, interpolated linearly inside; neither: sizes from the surface edges.
-    ``size_field`` for ``size_values``: "background" (a gmsh view on the Delaunay
-    tetrahedra of the surface points), "surface" (HXT interpolates the surface's own
-    edge lengths: the same linear field when the surface was remeshed to the sizes,
-    8x faster at 1M tetrahedra) or "auto" (surface when ``surface_realises_sizes``).
-    Each closed region (outermost components and the space between a component
-    and the ones nested directly inside it) gets its own volume tag
-    ``volume_tag``, ``volume_tag + 1``, ...
-    """
-    tags = s.with_tags_or(1)
-    lab, n_comp, parent, depth = surface_regions(s)
+
+def _gmsh_tetrahedra(s, tags, lab, n_comp, parent, size, size_values, volume_tag, optimize, algorithm,
+                     threads, size_field):
+    """The gmsh part of :func:`conforming_tetmesh` (run in a forked child): node tags,
+    coordinates, tetrahedra per region and their volume tags."""
     gmsh = _gmsh_session()
     try:
         gmsh.model.add("cardiomesh")
@@ -199,6 +189,39 @@ def conforming_tetmesh(s: Surface, size: float | None = None, size_values: np.nd
             vtags.append(np.full(len(et), volume_tag + r, np.int32))
     finally:
         gmsh.finalize()
+    return node_tags, coords, cells, vtags
+
+
+def conforming_tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | None = None,
+                       volume_tag: int = 1, optimize: bool = True, algorithm: str = "hxt",
+                       threads: int = 1, size_field: str = "auto") -> VolumeMesh:
+    """Tetrahedra inside a closed, manifold, non-self-intersecting surface, keeping
+    every input triangle exactly (gmsh discrete entities + background size field).
+
+    ``size``: constant target edge length; ``size_values``: per-point sizes on the
+    surface, interpolated linearly inside; neither: sizes from the surface edges.
+    ``size_field`` for ``size_values``: "background" (a gmsh view on the Delaunay
+    tetrahedra of the surface points), "surface" (HXT interpolates the surface's own
+    edge lengths: the same linear field when the surface was remeshed to the sizes,
+    8x faster at 1M tetrahedra) or "auto" (surface when ``surface_realises_sizes``).
+    Each closed region (outermost components and the space between a component
+    and the ones nested directly inside it) gets its own volume tag
+    ``volume_tag``, ``volume_tag + 1``, ...
+    """
+    tags = s.with_tags_or(1)
+    lab, n_comp, parent, depth = surface_regions(s)
+    from ..kernels.parallel import ChildCrashed, run_isolated
+
+    n = s.n_points
+    try:
+        # gmsh runs in a forked child: a crash there (a segfault on some sliver surfaces)
+        # is an error naming it, not the end of the process
+        node_tags, coords, cells, vtags = run_isolated(
+            _gmsh_tetrahedra, s, tags, lab, n_comp, parent, size, size_values, volume_tag, optimize, algorithm,
+            threads, size_field)
+    except ChildCrashed as exc:
+        raise GmshCrashed(f"gmsh crashed ({exc.signal_name}) meshing this surface",
+                          hint="remesh it first ('cardiomesh remesh --size H'), or try --engine tetwild") from None
     # surface nodes keep their ids 0..n-1 (tags 1..n); new interior nodes follow
     order = np.argsort(node_tags)
     node_tags, coords = node_tags[order], coords[order]
@@ -429,6 +452,7 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
     notes = []
     problems = failures(s, CONFORMING_REQUIREMENTS)
     src = s
+    auto = engine == "auto"
     if engine == "auto":
         if not problems:
             engine = "conforming"
@@ -463,8 +487,15 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
 
     if engine == "conforming":
         advance(stage="gmsh (conforming)")
-        m = conforming_tetmesh(src, size, size_values, volume_tag, optimize, threads=threads)
-    else:
+        try:
+            m = conforming_tetmesh(src, size, size_values, volume_tag, optimize, threads=threads)
+        except GmshCrashed as exc:
+            if not auto:
+                raise
+            engine = "tetwild"
+            notes = [n for n in notes if not n.startswith("engine: conforming")]
+            notes.append(f"engine: tetwild (fTetWild; {exc.message}; the surface is not kept)")
+    if engine != "conforming":
         advance(stage="fTetWild")
         m = tetwild_tetmesh(src, size, size_values, volume_tag, optimize, threads, **tetwild_options)
     worst = None

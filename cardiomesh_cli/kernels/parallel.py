@@ -129,6 +129,62 @@ def forked_fill(total: int, width: int, shares: list, run) -> np.ndarray:
     return result
 
 
+class ChildCrashed(RuntimeError):
+    """The forked child of :func:`run_isolated` died by a signal (a crash in a C library)."""
+
+    def __init__(self, signal_name: str):
+        super().__init__(f"killed by {signal_name}")
+        self.signal_name = signal_name
+
+
+def run_isolated(fn, *args, **kwargs):
+    """``fn(*args, **kwargs)`` in a forked child, its result (or exception) pickled back
+    through a pipe: a C library that crashes the process (gmsh segfaults on some sliver
+    surfaces) raises :class:`ChildCrashed` here instead of killing the command.  Without
+    ``os.fork`` it is a plain call."""
+    if not hasattr(os, "fork"):  # pragma: no cover
+        return fn(*args, **kwargs)
+    import pickle
+    import signal
+
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # child: run, send, leave without the parent's clean-up
+        os.close(r)
+        code = 0
+        try:
+            try:
+                payload = pickle.dumps((True, fn(*args, **kwargs)), protocol=pickle.HIGHEST_PROTOCOL)
+            except BaseException as exc:  # noqa: BLE001 - handed to the parent
+                code = 1
+                try:
+                    payload = pickle.dumps((False, exc), protocol=pickle.HIGHEST_PROTOCOL)
+                except Exception:
+                    payload = pickle.dumps((False, RuntimeError(f"{type(exc).__name__}: {exc}")))
+            with os.fdopen(w, "wb") as fh:
+                fh.write(payload)
+        finally:
+            os._exit(code)
+    os.close(w)
+    try:
+        with os.fdopen(r, "rb") as fh:
+            data = fh.read()
+    finally:
+        _, status = os.waitpid(pid, 0)
+    if os.WIFSIGNALED(status):
+        try:
+            name = signal.Signals(os.WTERMSIG(status)).name
+        except ValueError:
+            name = f"signal {os.WTERMSIG(status)}"
+        raise ChildCrashed(name)
+    if not data:
+        raise ChildCrashed(f"exit status {os.waitstatus_to_exitcode(status)}")
+    ok, value = pickle.loads(data)
+    if ok:
+        return value
+    raise value
+
+
 def ranges(n: int, workers: int) -> list[tuple[int, int]]:
     b = np.linspace(0, n, workers + 1).astype(np.int64)
     return [(int(b[i]), int(b[i + 1])) for i in range(workers) if b[i + 1] > b[i]]
