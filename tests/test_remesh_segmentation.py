@@ -1,5 +1,6 @@
-"""Remeshing segmentation-like surfaces: a voxel staircase wall closed by a planar cap
-with a jagged border (tests/seglike.py).  The figures asked of the remesher at size h:
+"""Remeshing segmentation-like surfaces: the package sample seg-lv-cavity (a voxel
+staircase wall closed by two planar valve caps with jagged borders), made small so
+that the tests stay fast.  The figures asked of the remesher at size h:
 ≥ 99 % of the edges in [h/2, 2h], worst triangle ≥ 0.3, per-tag area kept, no tag
 with more than 1.5× the triangles its area and h ask for."""
 
@@ -8,24 +9,29 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import seglike
 from cardiomesh_cli import quality, topology
 from cardiomesh_cli.mesh import Surface
 from cardiomesh_cli.remesh import (STAIRCASE_SIGN_CHANGE_FRACTION, crease_edges, remesh_surface,
                                    staircase_fraction)
+from cardiomesh_cli.samples import generate
+from cardiomesh_cli.samples.segmentation import AORTIC_CAP, CAVITY_WALL, MITRAL_CAP
+
+CAPS = (MITRAL_CAP, AORTIC_CAP)
+#: a small cavity (about 5,900 triangles at the default 1 mm voxel and 10 Taubin passes)
+SMALL = dict(semi_axis_x=12.0, semi_axis_y=10.0, semi_axis_z=18.0)
 
 
 @pytest.fixture(scope="module")
 def cavity():
-    return seglike.capped_cavity()
+    return generate("seg-lv-cavity", **SMALL)
 
 
 @pytest.fixture(scope="module")
 def smooth_reference():
-    """The same cavity smoothed until the staircase is gone: the voxel steps add ~6 %
-    of area that is not the cavity's (a remesher that follows the shape and not the
-    steps must lose it), so wall areas are compared with this surface."""
-    return seglike.capped_cavity(smoothing_passes=100)
+    """The same cavity smoothed until the staircase is gone (staircase fraction 0): a
+    remesher that follows the shape and not the voxel steps loses the steps' area, so
+    wall areas are compared with this surface."""
+    return generate("seg-lv-cavity", smoothing=100, **SMALL)
 
 
 def tag_areas(s: Surface) -> dict[int, float]:
@@ -44,9 +50,10 @@ def test_remesh_segmentation_like_meets_the_figures(cavity, smooth_reference, h)
     assert np.mean((L >= 0.5 * h) & (L <= 2.0 * h)) >= 0.99
     assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3
     before, after, ref = tag_areas(cavity), tag_areas(out), tag_areas(smooth_reference)
-    assert set(after) == {seglike.WALL, seglike.CAP}
-    assert abs(after[seglike.CAP] / before[seglike.CAP] - 1) < 0.02
-    assert abs(after[seglike.WALL] / ref[seglike.WALL] - 1) < 0.02
+    assert set(after) == {CAVITY_WALL, *CAPS}
+    for cap in CAPS:
+        assert abs(after[cap] / before[cap] - 1) < 0.02, cap
+    assert abs(after[CAVITY_WALL] / ref[CAVITY_WALL] - 1) < 0.02
     for t, a in after.items():
         n = int((out.tags == t).sum())
         assert 0.5 * asked_triangles(a, h) <= n <= 1.5 * asked_triangles(a, h), (t, n, asked_triangles(a, h))
@@ -56,12 +63,12 @@ def test_remesh_segmentation_like_meets_the_figures(cavity, smooth_reference, h)
 
 
 def test_mmg_defaults_overrefine_the_cap(cavity):
-    """What the crease handling fixes: with MMG's defaults the jagged cap border is
-    refined to a tenth of the size and graded into the cap."""
+    """What the crease handling fixes: with MMG's defaults the jagged cap borders are
+    refined to a tenth of the size and graded into the caps."""
     h = 1.5
     out = remesh_surface(cavity, h, surface_kind="smooth")
-    cap = out.tags == seglike.CAP
-    assert cap.sum() > 1.5 * asked_triangles(tag_areas(out)[seglike.CAP], h)
+    for cap in CAPS:
+        assert (out.tags == cap).sum() > 1.5 * asked_triangles(tag_areas(out)[cap], h), cap
     assert quality.edge_lengths(out.points, out.triangles).min() < 0.25 * h
 
 
@@ -70,7 +77,11 @@ def test_staircase_is_told_from_smooth_surfaces(cavity, smooth_reference):
 
     from cardiomesh_cli import samples
 
-    assert staircase_fraction(cavity.points, cavity.triangles) > 2 * STAIRCASE_SIGN_CHANGE_FRACTION
+    # the test cavity (10 Taubin passes) is told as a staircase; the raw voxel surface
+    # (no smoothing) with a margin of two
+    assert staircase_fraction(cavity.points, cavity.triangles) > STAIRCASE_SIGN_CHANGE_FRACTION
+    raw = generate("seg-lv-cavity", smoothing=0, **SMALL)
+    assert staircase_fraction(raw.points, raw.triangles) > 2 * STAIRCASE_SIGN_CHANGE_FRACTION
     for P, F in (icosphere(10.0, 3), tube(), (smooth_reference.points, smooth_reference.triangles)):
         assert staircase_fraction(P, F) < STAIRCASE_SIGN_CHANGE_FRACTION
     wall = samples.generate("lv-wall")
@@ -78,22 +89,43 @@ def test_staircase_is_told_from_smooth_surfaces(cavity, smooth_reference):
 
 
 def test_crease_edges_are_the_cap_border_not_the_steps(cavity):
-    E = crease_edges(cavity.points, cavity.triangles, cavity.tags, 60.0, 4.5)
-    cap = cavity.tags == seglike.CAP
-    border = topology.edge_info(cavity.triangles[cap]).edges[topology.edge_info(cavity.triangles[cap]).counts == 1]
+    """The sample's caps meet the wall at shallow creases (their angular radii on the unit
+    sphere are 37° and 32°; the borders' median dihedral angles are about 45° for the
+    mitral and 36° for the aortic cap).  At 40° the mitral border is a crease as a whole
+    (although parts of it are flatter), the aortic border is not (although parts of it
+    are sharper), and the staircase steps sharper than 40° inside the tags are not
+    either (they are short)."""
+    from cardiomesh_cli.remesh import edge_dihedrals
+
+    angle = 40.0
+    E = crease_edges(cavity.points, cavity.triangles, cavity.tags, angle, 4.5)
     n = cavity.n_points
     key = lambda e: np.sort(e, 1)[:, 0] * n + np.sort(e, 1)[:, 1]  # noqa: E731
-    assert set(key(E).tolist()) == set(key(border).tolist())
+
+    def border(cap):
+        info = topology.edge_info(cavity.triangles[cavity.tags == cap])
+        return info.edges[info.counts == 1]
+
+    assert set(key(E).tolist()) == set(key(border(MITRAL_CAP)).tolist())
+    # what the rules have to tell apart is there: steps sharper than the angle inside
+    # the tags, flatter stretches of the mitral border, sharper ones of the aortic border
+    edges, tri2, ang = edge_dihedrals(cavity.points, cavity.triangles)
+    ta, tb = cavity.tags[tri2[:, 0]], cavity.tags[tri2[:, 1]]
+    assert ((ta == tb) & (ang > angle)).sum() >= 10
+    on_mitral = np.isin(key(edges), key(border(MITRAL_CAP)))
+    on_aortic = np.isin(key(edges), key(border(AORTIC_CAP)))
+    assert (ang[on_mitral] < angle).any() and (ang[on_aortic] > angle).any()
 
 
 def test_remesh_only_the_cap_keeps_the_wall(cavity):
     h = 1.5
-    out = remesh_surface(cavity, h, tags=[seglike.CAP])
-    wall_in = cavity.triangles[cavity.tags == seglike.WALL]
-    wall_out = out.triangles[out.tags == seglike.WALL]
-    assert np.array_equal(out.points[wall_out], cavity.points[wall_in])
+    out = remesh_surface(cavity, h, tags=[MITRAL_CAP])
+    for kept in (CAVITY_WALL, AORTIC_CAP):   # the tags not asked for come back unchanged
+        t_in = cavity.triangles[cavity.tags == kept]
+        t_out = out.triangles[out.tags == kept]
+        assert np.array_equal(out.points[t_out], cavity.points[t_in]), kept
     # the cap's border is frozen (so the result conforms with the wall): its area is kept
-    assert abs(tag_areas(out)[seglike.CAP] / tag_areas(cavity)[seglike.CAP] - 1) < 0.005
+    assert abs(tag_areas(out)[MITRAL_CAP] / tag_areas(cavity)[MITRAL_CAP] - 1) < 0.005
     info = topology.edge_info(out.triangles)
     assert (info.counts == 2).all() and not info.inconsistent.any()
 
