@@ -1,6 +1,7 @@
-"""tetmesh auto on defective segmentation-like surfaces (tests/seglike.py, remeshed as
-the README walkthrough does, then damaged): what repair can fix is repaired and meshed
-with the conforming engine in seconds, not handed to fTetWild; the tag areas are kept."""
+"""tetmesh auto on defective segmentation-like surfaces (the package sample seg-lv-cavity,
+small, remeshed as the README walkthrough does, then damaged by the defect builders of
+seg-lv-defects and seg-lv-nonmanifold): what repair can fix is repaired and meshed with
+the conforming engine in seconds, not handed to fTetWild; the tag areas are kept."""
 
 from __future__ import annotations
 
@@ -9,37 +10,63 @@ import time
 import numpy as np
 import pytest
 
-import seglike
 from cardiomesh_cli import topology
+from cardiomesh_cli.samples import generate
+from cardiomesh_cli.samples import segmentation as seg
 from cardiomesh_cli.volume import compare_tag_areas, tet_mesh_problems, tetmesh
 
+H = 1.5   # remesh size (mm)
+TAGS = {seg.CAVITY_WALL, seg.MITRAL_CAP, seg.AORTIC_CAP}
 
-@pytest.mark.parametrize("defect", ["fold", "fin", "coincident_vertices"])
-def test_auto_repairs_then_meshes_conforming(defect):
-    bad = seglike.DEFECTS[defect](remeshed=1.5)
+
+@pytest.fixture(scope="module")
+def remeshed():
+    from cardiomesh_cli.remesh import remesh_surface
+
+    return remesh_surface(generate("seg-lv-cavity", semi_axis_x=12.0, semi_axis_y=10.0, semi_axis_z=18.0), H)
+
+
+def damaged(s, defect):
+    """``s`` with one defect, as the samples make it: a fold (a wall vertex dragged over
+    the wall, scaled to the edge length), one closed fin on a wall edge, or the aortic
+    cap written with its own copies of the border vertices."""
+    if defect == "fold":
+        return seg._add_fold(s, H)
+    if defect == "fin":
+        return seg._add_fins(s, 1, 2.0)
+    return seg._unmerge_cap(s, seg.AORTIC_CAP)
+
+
+@pytest.mark.parametrize("defect,problem", [("fold", "self-intersecting"), ("fin", "non-manifold"),
+                                            ("coincident_vertices", "not closed")])
+def test_auto_repairs_then_meshes_conforming(remeshed, defect, problem):
+    from cardiomesh_cli.validate import DEFAULT_CHECK, failures
+
+    bad = damaged(remeshed, defect)
+    assert any(problem in f for f in failures(bad, list(DEFAULT_CHECK) + ["closed"]))
     t0 = time.perf_counter()
     m, engine, notes = tetmesh(bad, size=2.0)
     elapsed = time.perf_counter() - t0
     assert engine == "conforming"
     assert any("conforming after repair" in n for n in notes)
     assert elapsed < 30.0  # seconds on a shared 2-core machine (fTetWild: minutes)
-    assert set(np.unique(m.face_tags)) == {seglike.WALL, seglike.CAP}
+    assert set(np.unique(m.face_tags)) == TAGS
     for t, (a_in, a_out) in compare_tag_areas(bad, m).items():
         assert abs(a_out / a_in - 1) < 0.02, t
     assert topology.tet_volumes(m.points, m.cells).min() > 0
     assert tet_mesh_problems(m) == []
 
 
-def test_cli_auto_says_it_repaired(tmp_path, cli):
+def test_cli_auto_says_it_repaired(remeshed, tmp_path, cli):
     from cardiomesh_cli.io import read_mesh, write_mesh
 
     src, out = tmp_path / "fold.vtp", tmp_path / "fold.vtu"
-    write_mesh(seglike.with_fold(remeshed=1.5), src)
+    write_mesh(damaged(remeshed, "fold"), src)
     r = cli("tetmesh", src, "-o", out, "--size", "2")
     assert r.code == 0, r.err
     assert "conforming after repair" in r.err and "self-intersecting" in r.err
     m = read_mesh(out)
-    assert set(np.unique(m.face_tags)) == {seglike.WALL, seglike.CAP}
+    assert set(np.unique(m.face_tags)) == TAGS
     assert cli("tetmesh", src, "-o", out, "--force", "--allow-tag-area-change", "-3").code == 2
 
 
