@@ -3,13 +3,15 @@ tetmesh auto on a repairable defective surface.
 
     .venv/bin/python benchmarks/bench_segmentation.py [--size 1.5] [--tags-array tag] [FILE.vtp ...]
 
-For each surface (the generated capped cavity of tests/seglike.py, and each FILE) it
+For each surface (the package sample seg-lv-cavity, and each FILE) it
 remeshes at --size with MMG's defaults (``--surface-kind smooth``, what cardiomesh did
 before) and with the segmentation handling (``auto``), and prints the edge range
 (share of edges in [h/2, 2h]), the worst triangle, and per tag the triangles, the
 triangles its area and h ask for (area / (√3/4 h²)) and the area change.  A FILE
 whose cap is wound against its wall is repaired first.  vmtk is run side by side
 when ``CARDIOMESH_VMTK_PYTHON`` names a Python with vmtk (vmtksurfaceremeshing).
+Then tetmesh auto meshes the sample remeshed at --size with a self-intersecting fold
+(seg-lv-defects' fold builder): repair, then the conforming engine.
 """
 
 from __future__ import annotations
@@ -17,16 +19,11 @@ from __future__ import annotations
 import argparse
 import os
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-
 
 def figures(s, h, ref=None):
     from cardiomesh_cli import quality, topology
@@ -73,15 +70,16 @@ def main(argv=None) -> int:
     ap.add_argument("--size", type=float, default=1.5, help="target edge length (mm)")
     ap.add_argument("--tags-array", default="tag", help="cell array of the FILEs' tags")
     args = ap.parse_args(argv)
-    import seglike
-
     from cardiomesh_cli.io import read_mesh, write_mesh
     from cardiomesh_cli.remesh import remesh_surface
     from cardiomesh_cli.repair import repair_surface
+    from cardiomesh_cli.samples import generate
+    from cardiomesh_cli.samples.segmentation import _add_fold
     from cardiomesh_cli.volume import tetmesh
 
     h = args.size
-    cases = [("seglike capped cavity (generated)", seglike.capped_cavity(), None)]
+    cavity = generate("seg-lv-cavity")
+    cases = [("seg-lv-cavity (package sample)", cavity, None)]
     for f in args.files:
         s, _ = repair_surface(read_mesh(f, tags_array=args.tags_array), self_intersections=False)
         cases.append((str(f), s, f))
@@ -98,7 +96,7 @@ def main(argv=None) -> int:
             write_mesh(s, tmp)
             path = tmp
         print("  " + vmtk_remesh(path, h, args.tags_array if path in args.files else "CellEntityIds"))
-    bad = seglike.with_fold(remeshed=h)
+    bad = _add_fold(remesh_surface(cavity, h), h)
     t0 = time.perf_counter()
     m, engine, notes = tetmesh(bad, size=h)
     print(f"== tetmesh auto, folded cavity (self-intersecting, remeshed at {h}): {engine}, "
