@@ -1,0 +1,448 @@
+"""Rule-based myocardial fibres: the Laplace–Dirichlet rule-based (LDRB) algorithm of
+Bayer, Blake, Plank & Trayanova (2012), Ann. Biomed. Eng. 40:2243, on a tagged
+tetrahedral LV or bi-ventricular mesh.
+
+Laplace fields (P1 on the tetrahedra, stiffness assembled with numpy, one sparse
+Cholesky factorisation per Dirichlet set — the solver of :mod:`cardiomesh_cli.laplace`
+— reused for every right-hand side):
+
+* ψ ``apex_base``: 0 at the apex, 1 on the base (the apex is the vertex farthest
+  from the base in the sense of ``−Δu = 1, u = 1 on the base``, as fenicsx-ldrb
+  finds it, unless given);
+* φ_epi ``epi``: 1 on EPI, 0 on the endocardia; φ_lv ``lv``: 1 on the LV endocardium,
+  0 on EPI and the RV endocardium; φ_rv ``rv`` likewise (one factorisation for the three);
+* ``lv_rv``: 1 on the LV endocardium, 0 on the RV endocardium (bi-ventricular only).
+
+Rules (the paper's Algorithm, as fenicsx-ldrb implements it), all vectorised over
+points or cells: ``axis(∇ψ, v)`` is the frame [e0 circumferential, e1 apico-basal,
+e2 transmural]; ``orient(Q, α, β)`` = Q·A(α)·B(β) (A rotates about e2 by the helix
+angle, B about the rotated e0 by the sheet angle); ``bislerp`` is the quaternion
+slerp between two frames after choosing, among the frame's four axis-sign variants,
+the one closest to the target.  With d = φ_rv/(φ_lv+φ_rv)::
+
+    Q_lv   = orient(axis(∇ψ, −∇φ_lv), α_s(d), β_s(d))        α_s(d) = α_endo (1 − 2d)
+    Q_rv   = orient(axis(∇ψ,  ∇φ_rv), α_s(d), β_s(d))
+    Q_endo = bislerp(Q_lv, Q_rv, d)
+    Q_epi  = orient(axis(∇ψ, ∇φ_epi), α_w(φ_epi), β_w(φ_epi))  α_w(e) = α_endo (1 − e) + α_epi e
+    Q      = bislerp(Q_endo, Q_epi, φ_epi)
+
+fibre, sheet and sheet-normal are Q's columns (fenicsx-ldrb's ``f0, s0, n0``).  As in
+the paper, the helix angle at depth e is the shorter rotation from α_endo to α_w(e)
+taken a fraction e of the way; with |α_epi − α_endo| > 90° that shorter way changes
+side where |α_w(e) − α_endo| passes 90° (e = 90/|α_epi − α_endo|), so the angle jumps
+there — the paper's rule, kept (``tests/test_fibers.py`` checks the profile).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputError, MeshError
+
+DEFAULT_ANGLES = {"alpha_endo": 60.0, "alpha_epi": -60.0, "beta_endo": -65.0, "beta_epi": 25.0}
+
+
+# ------------------------------------------------------------------ P1 on tetrahedra
+
+
+def tet_gradients(points: np.ndarray, tets: np.ndarray):
+    """Gradients of the four barycentric functions of every tetrahedron, (m, 4, 3),
+    and the signed volumes (m,)."""
+    x = points[tets]                                   # (m, 4, 3)
+    e1, e2, e3 = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]
+    c23, c31, c12 = np.cross(e2, e3), np.cross(e3, e1), np.cross(e1, e2)
+    det = np.einsum("ij,ij->i", e1, c23)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = np.stack([c23, c31, c12], 1) / det[:, None, None]
+    grads = np.concatenate([-g.sum(1, keepdims=True), g], 1)
+    return grads, det / 6.0
+
+
+def stiffness_matrix(points: np.ndarray, tets: np.ndarray, grads=None, vol=None):
+    """The P1 stiffness matrix K_ij = Σ_T |T| ∇λ_i·∇λ_j (CSR, symmetric positive
+    semi-definite), assembled in one sparse build (16 entries per tetrahedron)."""
+    import scipy.sparse as sp
+
+    if grads is None:
+        grads, vol = tet_gradients(points, tets)
+    ke = np.einsum("mid,mjd->mij", grads, grads) * np.abs(vol)[:, None, None]
+    rows = np.repeat(tets, 4, axis=1).ravel()
+    cols = np.tile(tets, (1, 4)).ravel()
+    n = len(points)
+    return sp.csr_matrix((ke.ravel(), (rows, cols)), shape=(n, n))
+
+
+class TetLaplace:
+    """Dirichlet problems ``K u = b`` on a tetrahedral mesh, one factorisation per
+    Dirichlet set (cached), every right-hand side solved with it."""
+
+    def __init__(self, points, tets):
+        self.points = np.ascontiguousarray(points, np.float64)
+        self.tets = np.ascontiguousarray(tets, np.int64)
+        self.n = len(self.points)
+        self.grads, self.vol = tet_gradients(self.points, self.tets)
+        self.K = stiffness_matrix(self.points, self.tets, self.grads, self.vol)
+        self._fact: dict[bytes, tuple] = {}
+
+    def lumped_mass(self) -> np.ndarray:
+        return np.bincount(self.tets.ravel(), np.repeat(np.abs(self.vol) / 4.0, 4), self.n)
+
+    def _factor(self, fixed: np.ndarray):
+        key = fixed.tobytes()
+        if key not in self._fact:
+            from .laplace import _cholesky
+
+            free = np.ones(self.n, bool)
+            free[fixed] = False
+            u_ids = np.flatnonzero(free)
+            Kr = self.K[u_ids]
+            Kuu = Kr[:, u_ids].tocoo()
+            low = Kuu.row > Kuu.col
+            solver = _cholesky(len(u_ids), Kuu.row[low].astype(np.int64), Kuu.col[low].astype(np.int64),
+                               Kuu.data[low], Kuu.tocsr().diagonal())
+            self._fact[key] = (u_ids, Kr[:, fixed].tocsr(), solver)
+        return self._fact[key]
+
+    def solve(self, fixed_ids, fixed_values, load=None) -> np.ndarray:
+        """u (n,) or (n, d): K u = load on the free vertices, u = fixed_values on
+        fixed_ids (last value wins on repeats)."""
+        fixed_ids = np.asarray(fixed_ids, np.int64).reshape(-1)
+        vals = np.asarray(fixed_values, np.float64)
+        scalar = vals.ndim == 1
+        vals = vals.reshape(len(fixed_ids), -1)
+        y = np.zeros((self.n, vals.shape[1]))
+        y[fixed_ids] = vals
+        fixed = np.unique(fixed_ids)
+        u_ids, Kuk, solver = self._factor(fixed)
+        rhs = -(Kuk @ y[fixed])
+        if load is not None:
+            rhs += np.asarray(load, np.float64).reshape(self.n, -1)[u_ids]
+        u = y.copy()
+        if len(u_ids):
+            u[u_ids] = solver(rhs)
+        if not np.all(np.isfinite(u)):
+            raise MeshError("the Laplace solve on the tetrahedra gave non-finite values (degenerate tetrahedra?)")
+        return u[:, 0] if scalar else u
+
+    def cell_gradient(self, u: np.ndarray) -> np.ndarray:
+        """∇u per tetrahedron (m, 3) (or (m, d, 3) for u (n, d))."""
+        if u.ndim == 1:
+            return np.einsum("mi,mid->md", u[self.tets], self.grads)
+        return np.einsum("mic,mid->mcd", u[self.tets], self.grads)
+
+    def point_average(self, cell_values: np.ndarray) -> np.ndarray:
+        """Volume-weighted average of per-cell values at the vertices."""
+        w = np.abs(self.vol)
+        flat = cell_values.reshape(len(self.tets), -1)
+        idx = self.tets.ravel()
+        wt = np.repeat(w, 4)
+        tot = np.bincount(idx, wt, self.n)
+        out = np.stack([np.bincount(idx, wt * np.repeat(flat[:, c], 4), self.n) for c in range(flat.shape[1])], 1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out /= tot[:, None]
+        return out.reshape((self.n,) + cell_values.shape[1:])
+
+
+# ------------------------------------------------------------------ rotations (vectorised)
+
+
+def _unit(v: np.ndarray, eps: float = 1e-300) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.where(n > eps, v / np.maximum(n, eps), 0.0)
+
+
+def _any_perpendicular(u: np.ndarray) -> np.ndarray:
+    """A unit vector perpendicular to each unit row of u."""
+    a = np.zeros_like(u)
+    k = np.argmin(np.abs(u), axis=1)
+    a[np.arange(len(u)), k] = 1.0
+    return _unit(np.cross(u, a))
+
+
+def axis(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Frames (k, 3, 3) with columns [e0 = e1 × e2, e1 = u/|u|, e2 = v ⊥ e1] (paper's axis).
+    A vanishing u or v (a critical point of a field) falls back to a perpendicular."""
+    e1 = _unit(u)
+    bad1 = ~np.any(e1 != 0, axis=1)
+    if bad1.any():
+        e1[bad1] = np.array([0.0, 0.0, 1.0])
+    e2 = _unit(v - np.einsum("ij,ij->i", e1, v)[:, None] * e1)
+    bad2 = ~np.any(e2 != 0, axis=1)
+    if bad2.any():
+        e2[bad2] = _any_perpendicular(e1[bad2])
+    e0 = _unit(np.cross(e1, e2))
+    return np.stack([e0, e1, e2], axis=2)
+
+
+def orient(Q: np.ndarray, alpha_deg: np.ndarray, beta_deg: np.ndarray) -> np.ndarray:
+    """Q·A(α)·B(β): the helix rotation about e2, then the sheet rotation about the fibre."""
+    a, b = np.radians(alpha_deg), np.radians(beta_deg)
+    k = len(Q)
+    ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
+    ca, sa, cb, sb = (np.broadcast_to(x, (k,)) for x in (ca, sa, cb, sb))
+    AB = np.zeros((k, 3, 3))
+    # A = [[c, -s, 0], [s, c, 0], [0, 0, 1]], B = [[1, 0, 0], [0, cb, sb], [0, -sb, cb]]
+    AB[:, 0, 0] = ca
+    AB[:, 1, 0] = sa
+    AB[:, 0, 1] = -sa * cb
+    AB[:, 1, 1] = ca * cb
+    AB[:, 2, 1] = -sb
+    AB[:, 0, 2] = -sa * sb
+    AB[:, 1, 2] = ca * sb
+    AB[:, 2, 2] = cb
+    return np.einsum("kij,kjl->kil", Q, AB)
+
+
+def rot2quat(Q: np.ndarray) -> np.ndarray:
+    """Unit quaternions (w, x, y, z) of rotation matrices (k, 3, 3) (Shepperd's branches)."""
+    k = len(Q)
+    q = np.empty((k, 4))
+    t = Q[:, 0, 0] + Q[:, 1, 1] + Q[:, 2, 2]
+    d0, d1, d2 = Q[:, 0, 0], Q[:, 1, 1], Q[:, 2, 2]
+    c0 = t > 0
+    c1 = ~c0 & (d0 > d1) & (d0 > d2)
+    c2 = ~c0 & ~c1 & (d1 > d2)
+    c3 = ~c0 & ~c1 & ~c2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = np.sqrt(1.0 + t[c0])
+        s = 0.5 / r
+        Qc = Q[c0]
+        q[c0] = np.stack([0.5 * r, (Qc[:, 2, 1] - Qc[:, 1, 2]) * s, (Qc[:, 0, 2] - Qc[:, 2, 0]) * s,
+                          (Qc[:, 1, 0] - Qc[:, 0, 1]) * s], 1)
+        Qc = Q[c1]
+        s = 2 * np.sqrt(1.0 + Qc[:, 0, 0] - Qc[:, 1, 1] - Qc[:, 2, 2])
+        q[c1] = np.stack([(Qc[:, 2, 1] - Qc[:, 1, 2]) / s, 0.25 * s, (Qc[:, 0, 1] + Qc[:, 1, 0]) / s,
+                          (Qc[:, 0, 2] + Qc[:, 2, 0]) / s], 1)
+        Qc = Q[c2]
+        s = 2 * np.sqrt(1.0 + Qc[:, 1, 1] - Qc[:, 0, 0] - Qc[:, 2, 2])
+        q[c2] = np.stack([(Qc[:, 0, 2] - Qc[:, 2, 0]) / s, (Qc[:, 0, 1] + Qc[:, 1, 0]) / s, 0.25 * s,
+                          (Qc[:, 1, 2] + Qc[:, 2, 1]) / s], 1)
+        Qc = Q[c3]
+        s = 2 * np.sqrt(1.0 + Qc[:, 2, 2] - Qc[:, 0, 0] - Qc[:, 1, 1])
+        q[c3] = np.stack([(Qc[:, 1, 0] - Qc[:, 0, 1]) / s, (Qc[:, 0, 2] + Qc[:, 2, 0]) / s,
+                          (Qc[:, 1, 2] + Qc[:, 2, 1]) / s, 0.25 * s], 1)
+    return _unit(q)
+
+
+def quat2rot(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    Q = np.empty((len(q), 3, 3))
+    Q[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    Q[:, 1, 0] = 2 * (x * y + w * z)
+    Q[:, 2, 0] = 2 * (x * z - w * y)
+    Q[:, 0, 1] = 2 * (x * y - w * z)
+    Q[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    Q[:, 2, 1] = 2 * (y * z + w * x)
+    Q[:, 0, 2] = 2 * (x * z + w * y)
+    Q[:, 1, 2] = 2 * (y * z - w * x)
+    Q[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return Q
+
+
+def slerp(q1: np.ndarray, q2: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Spherical interpolation of unit quaternions (the shorter arc), renormalised."""
+    t = np.broadcast_to(np.asarray(t, np.float64), (len(q1),))[:, None]
+    dot = np.einsum("ij,ij->i", q1, q2)
+    q2 = np.where(dot[:, None] < 0, -q2, q2)
+    dot = np.abs(dot)[:, None]
+    near = dot >= 0.9999
+    ang = np.arccos(np.clip(dot, -1.0, 1.0))
+    s = np.sin(ang)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a = np.where(near, 1 - t, np.sin(ang * (1 - t)) / np.where(near, 1.0, s))
+        b = np.where(near, t, np.sin(ang * t) / np.where(near, 1.0, s))
+    return _unit(a * q1 + b * q2)
+
+
+def bislerp(Qa: np.ndarray, Qb: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The paper's bislerp: of Qa's four axis-sign variants (quaternion qa·{1, i, j, k})
+    the one closest to Qb, slerped towards Qb by t."""
+    qa, qb = rot2quat(Qa), rot2quat(Qb)
+    a, b, c, d = qa.T
+    cand = np.stack([qa, np.stack([-b, a, d, -c], 1), np.stack([-c, -d, a, b], 1),
+                     np.stack([-d, c, -b, a], 1)], 1)          # (k, 4 variants, 4)
+    dots = np.abs(np.einsum("kvi,ki->kv", cand, qb))
+    best = np.argmax(dots, axis=1)
+    qm = cand[np.arange(len(qa)), best]
+    return quat2rot(slerp(qm, qb, t))
+
+
+def ldrb_frames(grad_ab, grad_lv, grad_epi, epi, alpha_endo, alpha_epi, beta_endo, beta_epi,
+                lv=None, rv=None, grad_rv=None) -> np.ndarray:
+    """The rules: frames (k, 3, 3), columns fibre, sheet, sheet-normal.  Without ``rv``
+    (an LV mesh) Q_endo is Q_lv (d = 0)."""
+    epi = np.clip(np.asarray(epi, np.float64), 0.0, 1.0)
+    if rv is None:
+        depth = np.zeros(len(epi))
+    else:
+        s = lv + rv
+        with np.errstate(invalid="ignore", divide="ignore"):
+            depth = np.where(s < 1e-12, 0.5, rv / np.where(s < 1e-12, 1.0, s))
+        depth = np.clip(depth, 0.0, 1.0)
+    alpha_s = alpha_endo * (1 - depth) - alpha_endo * depth
+    beta_s = beta_endo * (1 - depth) - beta_endo * depth
+    alpha_w = alpha_endo * (1 - epi) + alpha_epi * epi
+    beta_w = beta_endo * (1 - epi) + beta_epi * epi
+    Q_endo = orient(axis(grad_ab, -grad_lv), alpha_s, beta_s)
+    if rv is not None:
+        Q_rv = orient(axis(grad_ab, grad_rv), alpha_s, beta_s)
+        Q_endo = bislerp(Q_endo, Q_rv, depth)
+    Q_epi = orient(axis(grad_ab, grad_epi), alpha_w, beta_w)
+    return bislerp(Q_endo, Q_epi, epi)
+
+
+# ------------------------------------------------------------------ the algorithm on a mesh
+
+
+@dataclass
+class FibreResult:
+    fiber: np.ndarray
+    sheet: np.ndarray
+    normal: np.ndarray
+    space: str
+    fields: dict[str, np.ndarray] = field(default_factory=dict)   # point Laplace fields
+    apex: int = -1
+    cell: tuple | None = None        # (fiber, sheet, normal) per cell when asked as well
+
+
+def face_nodes(mesh, tags) -> np.ndarray:
+    ft = mesh.face_tags if mesh.face_tags is not None else np.zeros(mesh.n_faces, np.int32)
+    return np.unique(mesh.faces[np.isin(ft, list(tags))])
+
+
+def check_ldrb_input(mesh, base, endo, epi, rv_endo=(), path=None) -> None:
+    """The preconditions: a tetrahedral mesh with tagged boundary faces, the tags
+    given, present and disjoint, finite coordinates."""
+    from .mesh import VolumeMesh
+
+    if not isinstance(mesh, VolumeMesh):
+        raise InputError("is a surface; fibres need a tetrahedral volume mesh", path,
+                         hint="mesh it first with 'cardiomesh tetmesh'")
+    if mesh.cell_type != "tetra":
+        raise InputError("fibres need a tetrahedral mesh (this one has hexahedra)", path)
+    if mesh.n_cells == 0:
+        raise InputError("the mesh has no tetrahedra", path)
+    if not np.all(np.isfinite(mesh.points)):
+        raise InputError("non-finite point coordinates (NaN or inf)", path)
+    if mesh.n_faces == 0 or mesh.face_tags is None:
+        raise InputError("no tagged boundary faces: fibres need BASE, ENDO and EPI face tags", path,
+                         hint="tag the wall surface before meshing (e.g. 'cardiomesh sample lv-tets' has 5 BASE, 6 ENDO, 7 EPI)")
+    groups = [("--base", list(base)), ("--endo", list(endo)), ("--epi", list(epi)), ("--rv-endo", list(rv_endo))]
+    for opt, tags in groups[:3]:
+        if not tags:
+            raise InputError(f"give {opt}: the face tag(s) of that boundary", path)
+    present = set(map(int, np.unique(mesh.face_tags)))
+    for opt, tags in groups:
+        missing = [t for t in tags if t not in present]
+        if missing:
+            raise InputError(f"{opt} tag {', '.join(map(str, missing))} not on the mesh's boundary faces", path,
+                             hint="face tags present: " + (", ".join(map(str, sorted(present))) or "none"))
+    for i in range(4):
+        for j in range(i + 1, 4):
+            both = set(groups[i][1]) & set(groups[j][1])
+            if both:
+                raise InputError(f"tag {sorted(both)[0]} is in both {groups[i][0]} and {groups[j][0]}", path)
+
+
+def laplace_fields(lap: TetLaplace, mesh, base, endo, epi, rv_endo=(), apex_point=None):
+    """The point Laplace fields of the algorithm and the apex vertex."""
+    base_n, lv_n, epi_n = face_nodes(mesh, base), face_nodes(mesh, endo), face_nodes(mesh, epi)
+    rv_n = face_nodes(mesh, rv_endo) if rv_endo else np.zeros(0, np.int64)
+    if apex_point is None:
+        # the vertex farthest from the base: max of −Δu = 1, u = 1 on the base (fenicsx-ldrb's rule)
+        u = lap.solve(base_n, np.ones(len(base_n)), load=lap.lumped_mass())
+        apex = int(np.argmax(u))
+    else:
+        apex = int(np.argmin(np.linalg.norm(mesh.points - np.asarray(apex_point, np.float64), axis=1)))
+    if np.isin(apex, base_n):
+        raise InputError("the apex is on the base; give --apex (a point away from the base)")
+    fields = {"apex_base": lap.solve(np.append(base_n, apex), np.append(np.ones(len(base_n)), 0.0))}
+    # one Dirichlet set (all endocardia and EPI) for φ_epi, φ_lv (and φ_rv): later sets win on shared nodes
+    ids = np.concatenate([lv_n, rv_n, epi_n])
+    cols = np.zeros((len(ids), 3))
+    cols[:len(lv_n), 1] = 1.0
+    cols[len(lv_n):len(lv_n) + len(rv_n), 2] = 1.0
+    cols[len(lv_n) + len(rv_n):, 0] = 1.0
+    sol = lap.solve(ids, cols if len(rv_n) else cols[:, :2])
+    fields["epi"], fields["lv"] = sol[:, 0], sol[:, 1]
+    if len(rv_n):
+        fields["rv"] = sol[:, 2]
+        fields["lv_rv"] = lap.solve(np.concatenate([rv_n, lv_n]),
+                                    np.concatenate([np.zeros(len(rv_n)), np.ones(len(lv_n))]))
+    return fields, apex
+
+
+def _frames(lap, fields, where: str, angles, biv: bool):
+    names = ["apex_base", "lv", "epi"] + (["rv"] if biv else [])
+    U = np.stack([fields[k] for k in names], 1)
+    G = lap.cell_gradient(U)                                   # (m, k, 3)
+    if where == "point":
+        G = lap.point_average(G)
+        S = U
+    else:
+        S = U[lap.tets].mean(1)
+    Q = ldrb_frames(G[:, 0], G[:, 1], G[:, 2], S[:, 2], angles["alpha_endo"], angles["alpha_epi"],
+                    angles["beta_endo"], angles["beta_epi"],
+                    lv=S[:, 1] if biv else None, rv=S[:, 3] if biv else None, grad_rv=G[:, 3] if biv else None)
+    return Q[:, :, 0].copy(), Q[:, :, 1].copy(), Q[:, :, 2].copy()
+
+
+def ldrb(mesh, base, endo, epi, rv_endo=(), *, alpha_endo=60.0, alpha_epi=-60.0, beta_endo=-65.0,
+         beta_epi=25.0, space: str = "point", apex_point=None, also_cells: bool = False,
+         path=None) -> FibreResult:
+    """LDRB fibres on a tagged tetrahedral mesh (see the module docstring)."""
+    if space not in ("point", "cell"):
+        raise InputError(f"--space {space!r}: use point or cell")
+    angles = {"alpha_endo": float(alpha_endo), "alpha_epi": float(alpha_epi),
+              "beta_endo": float(beta_endo), "beta_epi": float(beta_epi)}
+    for k, v in angles.items():
+        if not np.isfinite(v):
+            raise InputError(f"--{k.replace('_', '-')} must be a finite angle in degrees")
+    check_ldrb_input(mesh, base, endo, epi, rv_endo, path)
+    lap = TetLaplace(mesh.points, mesh.cells)
+    flat = int(np.sum(~(np.abs(lap.vol) > 0)))
+    if flat:
+        raise MeshError(f"{flat} tetrahedra have zero volume: the Laplace problems are not defined on them", path)
+    fields, apex = laplace_fields(lap, mesh, base, endo, epi, rv_endo, apex_point)
+    biv = "rv" in fields
+    f, s, n = _frames(lap, fields, space, angles, biv)
+    cell = _frames(lap, fields, "cell", angles, biv) if (also_cells and space == "point") else None
+    return FibreResult(f, s, n, space, fields, apex, cell)
+
+
+def with_fibres(mesh, res: FibreResult, save_fields: bool = False):
+    """A copy of the mesh with the fibre arrays (and the Laplace fields)."""
+    out = mesh.copy()
+    target = out.point_data if res.space == "point" else out.cell_data
+    target["fiber"], target["sheet"], target["normal"] = res.fiber, res.sheet, res.normal
+    if res.cell is not None:
+        out.cell_data["fiber"], out.cell_data["sheet"], out.cell_data["normal"] = res.cell
+    if save_fields:
+        for k, v in res.fields.items():
+            out.point_data[f"ldrb_{k}"] = v
+    return out
+
+
+def helix_angle(fiber: np.ndarray, circumferential: np.ndarray, longitudinal: np.ndarray) -> np.ndarray:
+    """Helix angle (degrees, in (−90, 90]) of fibre lines against a local frame:
+    atan2(f·l, f·c), the fibre's sign ignored."""
+    a = np.degrees(np.arctan2(np.einsum("ij,ij->i", fiber, longitudinal),
+                              np.einsum("ij,ij->i", fiber, circumferential)))
+    return (a + 90.0) % 180.0 - 90.0
+
+
+def transmural_helix(mesh, fiber, space: str, transmural, apex_base):
+    """Helix angle per point/cell against the Laplace frame: circumferential
+    e0 = ∇ψ × ∇φ_epi, longitudinal ∇ψ ⊥ ∇φ_epi (for the report's histogram)."""
+    lap = TetLaplace(mesh.points, mesh.cells)
+    G = lap.cell_gradient(np.stack([apex_base, transmural], 1))
+    if space == "point":
+        G = lap.point_average(G)
+    Q = axis(G[:, 0], G[:, 1])
+    return helix_angle(fiber, Q[:, :, 0], Q[:, :, 1])
+
+
+__all__ = ["ldrb", "with_fibres", "TetLaplace", "axis", "orient", "bislerp", "rot2quat", "quat2rot",
+           "ldrb_frames", "helix_angle", "FibreResult", "DEFAULT_ANGLES", "check_ldrb_input"]
