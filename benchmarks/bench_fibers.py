@@ -1,0 +1,132 @@
+"""Benchmark ``cardiomesh fibers`` against fenicsx-ldrb, both as whole processes.
+
+    .venv/bin/python benchmarks/bench_fibers.py [--sizes 10k,100k] [--cases lv,biv] [--runs 3]
+
+Inputs are generated (samples ``lv-tets`` and ``biv-tets`` at the edge length that gives
+about N tetrahedra) and written as ``.vtu`` for cardiomesh and ``.msh`` for DOLFINx.
+cardiomesh runs ``cardiomesh fibers IN.vtu -o OUT.vtu`` (read, Laplace solves, rules,
+checks, write); fenicsx-ldrb runs ``benchmarks/ldrb_client.py`` (import, Gmsh read,
+``dolfinx_ldrb``, save of the arrays) in the DOLFINx interpreter
+(``$CARDIOMESH_DOLFINX_PYTHON``, else ``.venv-fenics/bin/python``; the column is
+empty when it cannot import ldrb).  Same markers and angles (α 60/−60°, β −65/25°).
+Reported: the median wall time over ``--runs``, fenicsx-ldrb's time inside its call,
+the median angle between the two fibre fields (the sign of a fibre ignored), and the
+1-minute load average before and after.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from benchlib import CARDIOMESH, parse_size  # noqa: E402
+
+WORK = Path(os.environ.get("CARDIOMESH_BENCH_DIR", "/tmp/cardiomesh_bench_fibers"))
+ANGLES = {"alpha_endo": 60.0, "alpha_epi": -60.0, "beta_endo": -65.0, "beta_epi": 25.0}
+CASES = {   # sample, default size, tets at the default size (measured), tags
+    "lv": ("lv-tets", 1.5, 8853, {"base": 5, "lv": 6, "epi": 7}),
+    "biv": ("biv-tets", 3.0, 13382, {"base": 2, "lv": 3, "rv": 4, "epi": 1}),
+}
+
+
+def fenics_python() -> str | None:
+    for py in (os.environ.get("CARDIOMESH_DOLFINX_PYTHON"), str(ROOT / ".venv-fenics" / "bin" / "python")):
+        if py and Path(py).exists():
+            code = ("import sys, types\nimport dolfinx_solver\nfor n in ('adios2', 'adios4dolfinx'):\n"
+                    "    try:\n        __import__(n)\n    except Exception:\n        sys.modules[n] = types.ModuleType(n)\n"
+                    "import ldrb")
+            if subprocess.run([py, "-c", code], capture_output=True).returncode == 0:
+                return py
+    return None
+
+
+def make_input(case: str, n_tets: int) -> tuple[Path, Path, int]:
+    from cardiomesh_cli.io import write_mesh
+    from cardiomesh_cli.samples import generate
+
+    sample, h0, n0, _ = CASES[case]
+    size = h0 * (n0 / n_tets) ** (1 / 3)
+    vtu, msh = WORK / f"{case}-{n_tets}.vtu", WORK / f"{case}-{n_tets}.msh"
+    if not vtu.exists():
+        m = generate(sample, size=size)
+        write_mesh(m, vtu)
+        write_mesh(m, msh)
+    from cardiomesh_cli.io import read_mesh
+
+    return vtu, msh, read_mesh(vtu).n_cells
+
+
+def run_timed(cmd) -> float:
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    dt = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise RuntimeError(" ".join(map(str, cmd)) + ": " + r.stderr[-500:])
+    return dt, r.stdout
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", default="10k,100k")
+    ap.add_argument("--cases", default="lv,biv")
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--no-fenics", action="store_true", help="time cardiomesh only")
+    args = ap.parse_args()
+    WORK.mkdir(parents=True, exist_ok=True)
+    py = None if args.no_fenics else fenics_python()
+    from scipy.spatial import cKDTree
+
+    from cardiomesh_cli.io import read_mesh
+
+    print(f"load average before: {os.getloadavg()[0]:.2f}")
+    rows = []
+    for case in args.cases.split(","):
+        tags = CASES[case][3]
+        for label in args.sizes.split(","):
+            vtu, msh, n = make_input(case, parse_size(label))
+            out = WORK / f"{case}-{n}-fibres.vtu"
+            cm = [*CARDIOMESH, "fibers", str(vtu), "-o", str(out), "--base", str(tags["base"]), "--endo",
+                  str(tags["lv"]), "--epi", str(tags["epi"])] + (["--rv-endo", str(tags["rv"])] if "rv" in tags else [])
+            cm += [f"--{k.replace('_', '-')}={v}" for k, v in ANGLES.items()] + ["--force"]
+            t_cm = statistics.median(run_timed(cm)[0] for _ in range(args.runs))
+            row = {"case": case, "tets": n, "cardiomesh_s": round(t_cm, 2)}
+            if py:
+                npz = WORK / f"{case}-{n}-ldrb.npz"
+                fx = [py, str(ROOT / "benchmarks" / "ldrb_client.py"), str(msh), str(npz), json.dumps(tags),
+                      json.dumps({f"{k}_lv": v for k, v in ANGLES.items()})]
+                times, calls = [], []
+                for _ in range(args.runs):
+                    dt, so = run_timed(fx)
+                    times.append(dt)
+                    calls.append(json.loads([ln for ln in so.splitlines() if ln.startswith("RESULT ")][-1][7:])["call_s"])
+                d = np.load(npz)
+                mine = read_mesh(out).point_data["fiber"]
+                pts = read_mesh(vtu).points
+                _, idx = cKDTree(d["x"]).query(pts)
+                ang = np.degrees(np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", d["f0"][idx], mine)), 0, 1)))
+                row.update(fenicsx_ldrb_s=round(statistics.median(times), 2),
+                           ldrb_call_s=round(statistics.median(calls), 2),
+                           ratio=round(statistics.median(times) / t_cm, 1),
+                           median_angle_deg=round(float(np.median(ang)), 2))
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+    keys = list(rows[0])
+    print("| " + " | ".join(keys) + " |")
+    print("|" + "---|" * len(keys))
+    for r in rows:
+        print("| " + " | ".join(str(r.get(k, "")) for k in keys) + " |")
+
+
+if __name__ == "__main__":
+    main()
