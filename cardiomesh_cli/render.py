@@ -199,6 +199,10 @@ def render(mesh, output: str | Path | None = None, *, color: str = "tags", view:
     if view not in VIEWS:
         raise InputError(f"--view: unknown view {view!r}", hint="valid: " + ", ".join(VIEWS))
     pieces = _pieces(mesh, clip)
+    fibre_name = None
+    if color in FIBRE_COLORS:
+        fibre_name = _fibre_array(mesh)
+        color = "none"
     if color not in ("tags", "none"):
         names = array_names(mesh)
         if color not in names:
@@ -210,7 +214,7 @@ def render(mesh, output: str | Path | None = None, *, color: str = "tags", view:
 
     legend_items, colorbar = None, None
     width, height = size
-    side = int(round(width * LEGEND_FRACTION)) if legend and color != "none" else 0
+    side = int(round(width * LEGEND_FRACTION)) if legend and (color != "none" or fibre_name) else 0
     p = pv.Plotter(off_screen=True, window_size=[width - side, height], lighting="three lights")
     p.set_background([c / 255 for c in BACKGROUND])
     common = dict(show_edges=edges, edge_color=(0.15, 0.15, 0.15), line_width=0.5,
@@ -251,6 +255,15 @@ def render(mesh, output: str | Path | None = None, *, color: str = "tags", view:
                 continue
             p.add_mesh(poly, scalars=color, cmap="viridis", clim=clim, show_scalar_bar=False, **common)
             first = False
+    if fibre_name is not None:
+        glyphs = _fibre_glyphs(mesh, pieces, fibre_name)
+        if glyphs is not None:
+            import vtk
+
+            vtk.vtkMapper.SetResolveCoincidentTopologyToPolygonOffset()   # lines over the faces they lie on
+            p.add_mesh(glyphs, scalars="_rgb", rgb=True, line_width=3.0, lighting=False)
+        legend_items = [("fibre along x", (228, 26, 28)), ("fibre along y", (77, 175, 74)),
+                        ("fibre along z", (55, 126, 184))] if legend else None
     if title:
         p.add_text(title, position="upper_left", font_size=10, color="black")
     if clip is not None and view == "iso":  # look at the cut face
@@ -273,6 +286,56 @@ def render(mesh, output: str | Path | None = None, *, color: str = "tags", view:
 
 
 LEGEND_FRACTION = 0.2
+#: ``--color fiber``: the fibre directions as line glyphs on the drawn (clipped) mesh
+FIBRE_COLORS = ("fiber", "fibers", "fibre", "fibres")
+#: at most this many glyphs (every k-th position, a fixed rule: the picture is deterministic)
+MAX_GLYPHS = 4000
+
+
+def _fibre_array(mesh) -> str:
+    for name in FIBRE_COLORS:
+        if name in mesh.point_data or name in mesh.cell_data:
+            return name
+    raise InputError("--color fiber: the mesh has no fibre array (fiber, fibers, fibre, fibres)",
+                     hint="compute them with 'cardiomesh fibers'")
+
+
+def _fibre_glyphs(mesh, pieces, name: str):
+    """Line segments along the fibres, centred at the drawn pieces' vertices (point
+    fibres) or face centres (cell fibres: the cut faces carry their cell's value),
+    coloured by direction (|f_x|, |f_y|, |f_z|) as RGB — the sign of a fibre is arbitrary."""
+    import pyvista as pv
+
+    pos, vec = [], []
+    for poly, _, _ in pieces:
+        if name in poly.point_data:
+            faces = np.asarray(poly.faces).reshape(-1, 4)[:, 1:] if poly.n_cells else np.zeros((0, 3), np.int64)
+            used = np.unique(faces)
+            pos.append(np.asarray(poly.points)[used])
+            vec.append(np.asarray(poly.point_data[name]).reshape(-1, 3)[used])
+        elif name in poly.cell_data:
+            pos.append(np.asarray(poly.cell_centers().points))
+            vec.append(np.asarray(poly.cell_data[name]).reshape(-1, 3))
+    if not pos:
+        return None
+    P, V = np.concatenate(pos), np.concatenate(vec)
+    n = np.linalg.norm(V, axis=1)
+    ok = np.isfinite(n) & (n > 0)
+    P, V = P[ok], V[ok] / n[ok, None]
+    if len(P) > MAX_GLYPHS:
+        step = int(np.ceil(len(P) / MAX_GLYPHS))
+        P, V = P[::step], V[::step]
+    if len(P) == 0:
+        return None
+    cells = mesh.cells if hasattr(mesh, "cells") else mesh.triangles
+    edge = float(np.median(np.linalg.norm(mesh.points[cells[:, 1]] - mesh.points[cells[:, 0]], axis=1)))
+    half = 0.5 * max(0.9 * edge, 0.02 * mesh.diagonal())
+    pts = np.vstack([P - half * V, P + half * V])
+    k = len(P)
+    lines = np.column_stack([np.full(k, 2), np.arange(k), np.arange(k) + k]).ravel()
+    g = pv.PolyData(pts, lines=lines)
+    g.cell_data["_rgb"] = (np.abs(V) * 255).astype(np.uint8)
+    return g
 
 
 def _compose(img3d: np.ndarray, width: int, height: int, legend_items=None, colorbar=None) -> np.ndarray:

@@ -21,7 +21,7 @@ def render_mesh(mesh, output=None, **kw):
 def command(
     input: InputFile,
     output: Annotated[Path, typer.Option("--output", "-o", help="Output picture (.png).")],
-    color: Annotated[str, typer.Option("--color", help="What colours the mesh: 'tags' (fixed categorical colour per tag, with a legend), 'none', or the name of a point or cell array (viridis, with a colour bar; vectors by magnitude).")] = "tags",
+    color: Annotated[str, typer.Option("--color", help="What colours the mesh: 'tags' (fixed categorical colour per tag, with a legend), 'none', 'fiber' (the fibre directions of 'cardiomesh fibers' as line glyphs about one edge long, on the drawn or --clip'ped mesh, coloured red/green/blue by their x/y/z component), or the name of a point or cell array (viridis, with a colour bar; vectors by magnitude).")] = "tags",
     view: Annotated[str, typer.Option("--view", help="Camera direction: iso, front (looking along +y), back, left, right (along -x), top (looking down -z), bottom.")] = "iso",
     edges: Annotated[bool, typer.Option("--edges", help="Draw the element edges.")] = False,
     clip: Annotated[Optional[str], typer.Option("--clip", metavar="X,Y,Z:NX,NY,NZ", help="Keep only the side (x - X)·N <= 0 of a plane through X,Y,Z (file units) with normal N; a volume mesh shows its whole cut elements, coloured by volume tag.")] = None,

@@ -61,6 +61,59 @@ def _hist_b64(values, title: str, xlabel: str, bins: int = 40) -> str:
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
+def _fibre_hist_b64(depth, helix) -> str:
+    """Helix angle of the fibres against the transmural depth (2-D histogram)."""
+    import base64
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(4.6, 3.0), dpi=100)
+    ok = np.isfinite(depth) & np.isfinite(helix)
+    ax.hist2d(np.asarray(depth)[ok], np.asarray(helix)[ok], bins=(20, 36), range=((0, 1), (-90, 90)), cmap="viridis",
+              cmin=1)
+    ax.set_title("fibre helix angle across the wall", fontsize=10)
+    ax.set_xlabel("transmural depth (0 endo, 1 epi)", fontsize=9)
+    ax.set_ylabel("helix angle (degrees)", fontsize=9)
+    ax.tick_params(labelsize=8)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", metadata={"Software": None})
+    plt.close(fig)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+#: (transmural, apico-basal) point arrays written by 'fibers --save-fields' and 'coordinates'
+FIBRE_FIELDS = (("ldrb_epi", "ldrb_apex_base"), ("uvc_rho", "uvc_z"))
+
+
+def fibre_angles(mesh):
+    """(depth, helix angle in degrees) per fibre of a tet mesh that has fibres and a
+    transmural and apico-basal field, else None."""
+    import numpy as np
+
+    from cardiomesh_cli.fibers import transmural_helix
+    from cardiomesh_cli.render import FIBRE_COLORS
+
+    if getattr(mesh, "cell_type", None) != "tetra":
+        return None
+    fields = next(((t, a) for t, a in FIBRE_FIELDS if t in mesh.point_data and a in mesh.point_data), None)
+    if fields is None:
+        return None
+    t, a = (np.asarray(mesh.point_data[k], float).reshape(-1) for k in fields)
+    for name in FIBRE_COLORS:
+        for space, data in (("point", mesh.point_data), ("cell", mesh.cell_data)):
+            if name in data:
+                f = np.asarray(data[name], float).reshape(-1, 3)
+                depth = t if space == "point" else t[mesh.cells].mean(1)
+                return depth, transmural_helix(mesh, f, space, t, a)
+    return None
+
+
 def _provenance(mesh, path: Path):
     import json
 
@@ -167,6 +220,15 @@ def mesh_section(mesh, path: Path, *, size_array: str | None = None, picture_siz
             raise InputError(f"no array {field!r} for the size-field picture", path,
                              hint="arrays: " + (", ".join(names) or "none"))
         pics.append((f"size field {field}", render(mesh, color=field, size=picture_size)))
+    from cardiomesh_cli.render import FIBRE_COLORS
+
+    if not is_surface and any(n in names for n in FIBRE_COLORS):
+        c = mesh.points.mean(0)
+        pics.append(("fibres, clipped at the centre (normal +y)",
+                     render(mesh, color="fiber", clip=(c, np.array([0.0, 1.0, 0.0])), size=picture_size)))
+        fa = fibre_angles(mesh)
+        if fa is not None:
+            sec["histograms"].append(_fibre_hist_b64(*fa))
     sec["pictures"] = [(label, _png_b64(img)) for label, img in pics]
     colors = tag_colors([r["tag"] for r in rows]) if rows else {}
     for r in rows:

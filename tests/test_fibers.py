@@ -305,3 +305,48 @@ def test_fibres_match_fenicsx_ldrb(lv, biv, which, tmp_path):
     for name, mine in (("f0", res.fiber), ("s0", res.sheet), ("n0", res.normal)):
         med = float(np.median(line_angles(ref[name], mine)))
         assert med <= 5.0, (name, med)
+
+
+# ------------------------------------------------------------------ pictures and report
+
+
+def _saturated_fraction(img):
+    rgb = img.astype(float) / 255
+    return float(np.mean((rgb.max(2) - rgb.min(2)) > 0.35))
+
+
+def test_render_color_fiber_draws_glyphs_on_the_clipped_mesh(lv):
+    from cardiomesh_cli.render import render
+
+    m = fibers.with_fibres(lv, _run(lv, LV))
+    clip = (np.array([9.0, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0]))
+    plain = render(m, color="none", clip=clip, size=(400, 300), legend=False)
+    glyphs = render(m, color="fiber", clip=clip, size=(400, 300), legend=False)
+    assert _saturated_fraction(plain) < 0.005 < 0.02 < _saturated_fraction(glyphs)
+    cells = fibers.with_fibres(lv, _run(lv, LV, space="cell"))
+    assert _saturated_fraction(render(cells, color="fiber", clip=clip, size=(400, 300), legend=False)) > 0.02
+    from cardiomesh_cli.errors import InputError
+
+    with pytest.raises(InputError, match="no fibre array"):
+        render(lv, color="fiber", size=(200, 150))
+
+
+def test_report_shows_the_fibre_angle_histogram(lv, tmp_path):
+    import re
+
+    from cardiomesh_plugins.report import build_report, fibre_angles
+
+    m = fibers.with_fibres(lv, _run(lv, LV, alpha_endo=40.0, alpha_epi=-50.0), save_fields=True)
+    depth, helix = fibre_angles(m)
+    # the histogram's data: the helix angle (Laplace frame) from α_endo at depth 0 to α_epi at 1
+    assert np.median(helix[depth < 1e-9]) == pytest.approx(40.0, abs=3)
+    assert np.median(helix[depth > 1 - 1e-9]) == pytest.approx(-50.0, abs=3)
+    assert fibre_angles(lv) is None
+    write_mesh(m, tmp_path / "f.vtu")
+    build_report([(read_mesh(tmp_path / "f.vtu"), tmp_path / "f.vtu")], tmp_path / "r.html")
+    html = (tmp_path / "r.html").read_text()
+    assert "fibres, clipped" in html
+    plain = tmp_path / "p.html"
+    build_report([(lv, tmp_path / "f.vtu")], plain)
+    n_img = len(re.findall("data:image/png", html))
+    assert n_img == len(re.findall("data:image/png", plain.read_text())) + 2   # fibre picture + histogram

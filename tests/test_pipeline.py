@@ -328,6 +328,11 @@ def test_paper_biventricular_tagging_and_sizing(cli, tmp_path):
     # the volume mesh: one volume tag, conforming, nothing inverted, wall volume kept
     assert set(map(int, tets.volume_tags)) == {100}
     assert failures(tets, ["no_inverted", "conforming", "tagged"]) == []
+    # the final fibres step: LDRB with the annuli as the base, LV 22, RV 21
+    fib = read_mesh(out / "biv_fibres.vtu")
+    assert fib.n_points == tets.n_points
+    for k in ("fiber", "sheet", "normal"):
+        assert np.abs(np.linalg.norm(fib.point_data[k], axis=1) - 1).max() < 1e-10
     from cardiomesh_cli.topology import tet_volumes
 
     assert tet_volumes(tets.points, tets.cells).sum() == pytest.approx(59712, rel=0.01)
@@ -562,6 +567,13 @@ def test_paper_single_chamber_muscle_mesh(cli, tmp_path):
     assert hexes.n_cells == 4 * tets.n_cells and hexes.n_faces == 3 * tets.n_faces
     assert quality.hex_scaled_jacobian(hexes.points, hexes.cells).min() > 0
     assert set(map(int, hexes.face_tags)) == {1, 2, 3} and set(map(int, hexes.volume_tags)) == {8}
+    # the final fibres step (LDRB on the tetrahedra, base = the annulus band 3)
+    fib = read_mesh(out / "lv_fibres.vtu")
+    assert np.array_equal(fib.cells, tets.cells)
+    f = fib.point_data["fiber"]
+    assert np.abs(np.linalg.norm(f, axis=1) - 1).max() < 1e-10
+    assert np.abs(np.einsum("ij,ij->i", f, fib.point_data["sheet"])).max() < 1e-10
+    assert np.allclose(fib.point_data["ldrb_epi"][np.unique(fib.faces[fib.face_tags == 1])], 1)
 
 
 def test_missing_input_of_a_text_typed_argument_is_caught_before_running(cli, tmp_path):

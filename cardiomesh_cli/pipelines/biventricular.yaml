@@ -1,7 +1,8 @@
 # Section 3.2 of Fedele & Quarteroni: tagging and sizing a biventricular wall,
 # then remeshing it with the size field and meshing the myocardium.
 # Saved: biv_sized.vtp (tags and size fields on the input triangles),
-# biv_surface.vtp (remeshed to hhat), biv_tets.vtu (the tetrahedral myocardium).
+# biv_surface.vtp (remeshed to hhat), biv_tets.vtu (the tetrahedral myocardium),
+# biv_fibres.vtu (beyond the paper: LDRB fibres on it, the annuli 11, 12 as the base).
 #
 # The biv-wall sample plays the segmented surface (pass your own with
 # --set input=FILE, and the file whose tag borders are the valve rings with
@@ -14,7 +15,7 @@
 #   cardiomesh run biventricular -o out/biv
 #   cardiomesh run biventricular --set input=my_biv.vtp --set sigma=1.5 -o out/x
 name: biventricular
-description: valve-ring distances, clip-array, connectivity, per-tag mesh sizes, smoothing, remesh, tetmesh
+description: valve-ring distances, clip-array, connectivity, per-tag mesh sizes, smoothing, remesh, tetmesh, fibres
 vars:
   input: "@biv"        # the surface to tag: the sample below, or a file (--set input=my_biv.vtp)
   rings_from: "@biv"   # the surface whose tag borders 3|2 and 4|2 are the valve rings
@@ -113,3 +114,9 @@ steps:
     in: "@surface"
     with: {size-array: hhat, engine: conforming, volume-tag: 100, threads: "${threads}"}
     save: biv_tets.vtu
+  # rule-based fibres (LDRB) on the tetrahedra: LV endocardium 22, RV 21, the annuli as the base
+  - id: fibres
+    run: fibers
+    in: "@tets"
+    with: {base: "11,12", endo: "22", rv-endo: "21", epi: "1"}
+    save: biv_fibres.vtu

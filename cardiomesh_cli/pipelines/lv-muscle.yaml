@@ -4,7 +4,9 @@
 #   boolean-connection epi − endo (tags 1 epicardium, 2 endocardium, 3 the valve
 #   ring band) → thickness → thickening to a minimum wall thickness → thickness
 #   again → mesh size from the thickness (and its smoothed copy hhat) → remesh
-#   → conforming tetrahedral mesh → tet-hex (4 hexahedra per tetrahedron).
+#   → conforming tetrahedral mesh → tet-hex (4 hexahedra per tetrahedron);
+#   finally rule-based fibres on the tetrahedra (LDRB, Bayer et al. 2012; beyond
+#   the paper: the valve ring band 3 is the base).
 #
 # The inputs are the sample pair lv-epi / lv-endo (the endocardium pokes out
 # through the epicardium's base cap, as segmentations deliver them), with a
@@ -12,7 +14,7 @@
 #
 #   cardiomesh run lv-muscle -o out/lv --set min_thickness=3.8
 name: lv-muscle
-description: boolean-connection, thickness, thickening, size from thickness, remesh, tetmesh, tethex
+description: boolean-connection, thickness, thickening, size from thickness, remesh, tetmesh, tethex, fibres
 vars:
   r_epi_short: 11      # sample epicardium's short radius (mm); the endocardium's is 8
   size: 1.5            # remeshing size of the boolean connection (mm)
@@ -66,3 +68,8 @@ steps:
     run: tethex
     in: "@tets"
     save: lv_hexes.vtu
+  - id: fibres
+    run: fibers
+    in: "@tets"
+    with: {base: "3", endo: "2", epi: "1", save-fields: true}
+    save: lv_fibres.vtu
