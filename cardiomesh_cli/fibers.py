@@ -8,7 +8,7 @@ Cholesky factorisation per Dirichlet set — the solver of :mod:`cardiomesh_cli.
 
 * ψ ``apex_base``: 0 at the apex, 1 on the base (the apex is the vertex farthest
   from the base in the sense of ``−Δu = 1, u = 1 on the base``, as fenicsx-ldrb
-  finds it, unless given);
+  finds it, unless given; ψ comes from the same factorisation, by a Green's function);
 * φ_epi ``epi``: 1 on EPI, 0 on the endocardia; φ_lv ``lv``: 1 on the LV endocardium,
   0 on EPI and the RV endocardium; φ_rv ``rv`` likewise (one factorisation for the three);
 * ``lv_rv``: 1 on the LV endocardium, 0 on the RV endocardium (bi-ventricular only).
@@ -67,11 +67,11 @@ def stiffness_matrix(points: np.ndarray, tets: np.ndarray, grads=None, vol=None)
 
     if grads is None:
         grads, vol = tet_gradients(points, tets)
-    ke = np.einsum("mid,mjd->mij", grads, grads) * np.abs(vol)[:, None, None]
+    ke = (grads @ grads.transpose(0, 2, 1)) * np.abs(vol)[:, None, None]
     rows = np.repeat(tets, 4, axis=1).ravel()
     cols = np.tile(tets, (1, 4)).ravel()
     n = len(points)
-    return sp.csr_matrix((ke.ravel(), (rows, cols)), shape=(n, n))
+    return sp.coo_matrix((ke.ravel(), (rows, cols)), shape=(n, n)).tocsr()
 
 
 class TetLaplace:
@@ -358,7 +358,15 @@ def laplace_fields(lap: TetLaplace, mesh, base, endo, epi, rv_endo=(), apex_poin
         apex = int(np.argmin(np.linalg.norm(mesh.points - np.asarray(apex_point, np.float64), axis=1)))
     if np.isin(apex, base_n):
         raise InputError("the apex is on the base; give --apex (a point away from the base)")
-    fields = {"apex_base": lap.solve(np.append(base_n, apex), np.append(np.ones(len(base_n)), 0.0))}
+    # ψ (1 on the base, 0 at the apex, harmonic elsewhere) from the same factorisation:
+    # ψ = 1 − g / g(apex) with K g = e_apex, g = 0 on the base (the constant 1 is harmonic
+    # with the base data, and g's only source is at the apex, where ψ is then 0)
+    e_apex = np.zeros(lap.n)
+    e_apex[apex] = 1.0
+    g = lap.solve(base_n, np.zeros(len(base_n)), load=e_apex)
+    psi = 1.0 - g / g[apex]
+    psi[base_n] = 1.0
+    fields = {"apex_base": psi}
     # one Dirichlet set (all endocardia and EPI) for φ_epi, φ_lv (and φ_rv): later sets win on shared nodes
     ids = np.concatenate([lv_n, rv_n, epi_n])
     cols = np.zeros((len(ids), 3))
