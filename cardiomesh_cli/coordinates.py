@@ -59,7 +59,7 @@ def ventricular_coordinates(mesh, base, endo, epi, rv_endo=(), *, apex_point=Non
     lap = TetLaplace(mesh.points, mesh.cells)
     base_n = face_nodes(mesh, base)
     # ψ only (the transmural fields of the fibres are not needed): reuse laplace_fields' apex rule
-    fields, apex = laplace_fields(lap, mesh, base, endo, epi, (), apex_point)
+    fields, apex = laplace_fields(lap, mesh, base, endo, epi, (), apex_point, transmural=not rv_endo)
     out = {"uvc_z": fields["apex_base"]}
     lv_n, epi_n = face_nodes(mesh, endo), face_nodes(mesh, epi)
     P = mesh.points

@@ -128,21 +128,31 @@ class TetLaplace:
 
     def cell_gradient(self, u: np.ndarray) -> np.ndarray:
         """∇u per tetrahedron (m, 3) (or (m, d, 3) for u (n, d))."""
-        if u.ndim == 1:
-            return np.einsum("mi,mid->md", u[self.tets], self.grads)
-        return np.einsum("mic,mid->mcd", u[self.tets], self.grads)
+        return cell_gradient(self.points, self.tets, u, self.grads)
 
     def point_average(self, cell_values: np.ndarray) -> np.ndarray:
-        """Volume-weighted average of per-cell values at the vertices."""
-        w = np.abs(self.vol)
-        flat = cell_values.reshape(len(self.tets), -1)
-        idx = self.tets.ravel()
-        wt = np.repeat(w, 4)
-        tot = np.bincount(idx, wt, self.n)
-        out = np.stack([np.bincount(idx, wt * np.repeat(flat[:, c], 4), self.n) for c in range(flat.shape[1])], 1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            out /= tot[:, None]
-        return out.reshape((self.n,) + cell_values.shape[1:])
+        return point_average(self.tets, self.vol, self.n, cell_values)
+
+
+def cell_gradient(points, tets, u: np.ndarray, grads=None) -> np.ndarray:
+    """∇u per tetrahedron of a P1 field u (n,) -> (m, 3), or (n, d) -> (m, d, 3)."""
+    if grads is None:
+        grads, _ = tet_gradients(points, tets)
+    if u.ndim == 1:
+        return np.einsum("mi,mid->md", u[tets], grads)
+    return np.einsum("mic,mid->mcd", u[tets], grads)
+
+
+def point_average(tets, vol, n: int, cell_values: np.ndarray) -> np.ndarray:
+    """Volume-weighted average of per-cell values at the vertices (one bincount per component)."""
+    flat = cell_values.reshape(len(tets), -1)
+    idx = tets.ravel()
+    wt = np.repeat(np.abs(vol), 4)
+    tot = np.bincount(idx, wt, n)
+    out = np.stack([np.bincount(idx, wt * np.repeat(flat[:, c], 4), n) for c in range(flat.shape[1])], 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out /= tot[:, None]
+    return out.reshape((n,) + cell_values.shape[1:])
 
 
 # ------------------------------------------------------------------ rotations (vectorised)
@@ -346,8 +356,9 @@ def check_ldrb_input(mesh, base, endo, epi, rv_endo=(), path=None) -> None:
                 raise InputError(f"tag {sorted(both)[0]} is in both {groups[i][0]} and {groups[j][0]}", path)
 
 
-def laplace_fields(lap: TetLaplace, mesh, base, endo, epi, rv_endo=(), apex_point=None):
-    """The point Laplace fields of the algorithm and the apex vertex."""
+def laplace_fields(lap: TetLaplace, mesh, base, endo, epi, rv_endo=(), apex_point=None, transmural: bool = True):
+    """The point Laplace fields of the algorithm and the apex vertex (``transmural=False``:
+    ψ only)."""
     base_n, lv_n, epi_n = face_nodes(mesh, base), face_nodes(mesh, endo), face_nodes(mesh, epi)
     rv_n = face_nodes(mesh, rv_endo) if rv_endo else np.zeros(0, np.int64)
     if apex_point is None:
@@ -367,6 +378,8 @@ def laplace_fields(lap: TetLaplace, mesh, base, endo, epi, rv_endo=(), apex_poin
     psi = 1.0 - g / g[apex]
     psi[base_n] = 1.0
     fields = {"apex_base": psi}
+    if not transmural:
+        return fields, apex
     # one Dirichlet set (all endocardia and EPI) for φ_epi, φ_lv (and φ_rv): later sets win on shared nodes
     ids = np.concatenate([lv_n, rv_n, epi_n])
     cols = np.zeros((len(ids), 3))
@@ -444,10 +457,10 @@ def helix_angle(fiber: np.ndarray, circumferential: np.ndarray, longitudinal: np
 def transmural_helix(mesh, fiber, space: str, transmural, apex_base):
     """Helix angle per point/cell against the Laplace frame: circumferential
     e0 = ∇ψ × ∇φ_epi, longitudinal ∇ψ ⊥ ∇φ_epi (for the report's histogram)."""
-    lap = TetLaplace(mesh.points, mesh.cells)
-    G = lap.cell_gradient(np.stack([apex_base, transmural], 1))
+    grads, vol = tet_gradients(mesh.points, mesh.cells)
+    G = cell_gradient(mesh.points, mesh.cells, np.stack([apex_base, transmural], 1), grads)
     if space == "point":
-        G = lap.point_average(G)
+        G = point_average(mesh.cells, vol, mesh.n_points, G)
     Q = axis(G[:, 0], G[:, 1])
     return helix_angle(fiber, Q[:, :, 0], Q[:, :, 1])
 
