@@ -328,10 +328,10 @@ def check_ldrb_input(mesh, base, endo, epi, rv_endo=(), path=None) -> None:
     from .mesh import VolumeMesh
 
     if not isinstance(mesh, VolumeMesh):
-        raise InputError("is a surface; fibres need a tetrahedral volume mesh", path,
+        raise InputError("is a surface; this command needs a tetrahedral volume mesh", path,
                          hint="mesh it first with 'cardiomesh tetmesh'")
     if mesh.cell_type != "tetra":
-        raise InputError("fibres need a tetrahedral mesh (this one has hexahedra)", path)
+        raise InputError("this command needs a tetrahedral mesh (this one has hexahedra)", path)
     if mesh.n_cells == 0:
         raise InputError("the mesh has no tetrahedra", path)
     if not np.all(np.isfinite(mesh.points)):
