@@ -66,9 +66,13 @@ def make_input(case: str, n_tets: int) -> tuple[Path, Path, int]:
     return vtu, msh, read_mesh(vtu).n_cells
 
 
-def run_timed(cmd) -> float:
+def run_timed(cmd, timeout=None):
+    """(seconds, stdout); (None, "") when the command ran past ``timeout`` seconds."""
     t0 = time.perf_counter()
-    r = subprocess.run(cmd, capture_output=True, text=True)
+    try:
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return None, ""
     dt = time.perf_counter() - t0
     if r.returncode != 0:
         raise RuntimeError(" ".join(map(str, cmd)) + ": " + r.stderr[-500:])
@@ -81,6 +85,8 @@ def main() -> None:
     ap.add_argument("--cases", default="lv,biv")
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--no-fenics", action="store_true", help="time cardiomesh only")
+    ap.add_argument("--fenics-timeout", type=float, default=1800.0,
+                    help="seconds after which a fenicsx-ldrb run is stopped and reported as '> T'")
     args = ap.parse_args()
     WORK.mkdir(parents=True, exist_ok=True)
     py = None if args.no_fenics else fenics_python()
@@ -100,15 +106,23 @@ def main() -> None:
             cm += [f"--{k.replace('_', '-')}={v}" for k, v in ANGLES.items()] + ["--force"]
             t_cm = statistics.median(run_timed(cm)[0] for _ in range(args.runs))
             row = {"case": case, "tets": n, "cardiomesh_s": round(t_cm, 2)}
+            print(f"  cardiomesh {case} {n} tets: {t_cm:.2f} s (load {os.getloadavg()[0]:.2f})", flush=True)
             if py:
                 npz = WORK / f"{case}-{n}-ldrb.npz"
                 fx = [py, str(ROOT / "benchmarks" / "ldrb_client.py"), str(msh), str(npz), json.dumps(tags),
                       json.dumps({f"{k}_lv": v for k, v in ANGLES.items()})]
                 times, calls = [], []
                 for _ in range(args.runs):
-                    dt, so = run_timed(fx)
+                    dt, so = run_timed(fx, args.fenics_timeout)
+                    if dt is None:
+                        break
                     times.append(dt)
                     calls.append(json.loads([ln for ln in so.splitlines() if ln.startswith("RESULT ")][-1][7:])["call_s"])
+                if not times:
+                    row.update(fenicsx_ldrb_s=f"> {args.fenics_timeout:.0f}")
+                    rows.append(row)
+                    print(json.dumps(row), flush=True)
+                    continue
                 d = np.load(npz)
                 mine = read_mesh(out).point_data["fiber"]
                 pts = read_mesh(vtu).points
