@@ -111,7 +111,7 @@ def test_wheel_runs_the_biventricular_pipeline(installed):
 
     saved = sorted(p.name for p in out.iterdir())
     assert saved == sorted(["biv_sized.vtp", "biv_sized.vtp.json", "biv_surface.vtp", "biv_surface.vtp.json",
-                            "biv_tets.vtu", "biv_tets.vtu.json"])
+                            "biv_tets.vtu", "biv_tets.vtu.json", "biv_fibres.vtu", "biv_fibres.vtu.json"])
     surf = read_mesh(out / "biv_surface.vtp")
     assert failures(surf, ["closed", "manifold", "oriented", "outward", "tags"]) == []
     assert set(np.unique(surf.tags).tolist()) == {1, 11, 12, 21, 22}
