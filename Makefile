@@ -33,6 +33,7 @@ test: setup $(FENICS_STAMP)
 test-ldrb: setup $(FENICS_STAMP)
 	$(FENICS_VENV)/bin/pip install -q fenicsx-ldrb packaging
 	$(PY) -m pytest -q -p no:cacheprovider tests/test_dolfinx.py
+	$(PY) -m pytest -q -p no:cacheprovider tests/test_fibers.py -k fenicsx
 
 bench: setup
 	for b in benchmarks/bench_*.py; do $(PY) $$b || exit 1; done

@@ -72,6 +72,9 @@ _TABLE: dict[str, tuple[str, str]] = {
     "cap_rings": (_A + "capping", "cap_rings"),
     "transform_mesh": (_A + "transform", "transform_mesh"),
     "rings": ("cardiomesh_cli.kernels.rings", "extract_rings"),
+    # beyond the paper: fibres and ventricular coordinates on tetrahedral meshes
+    "compute_fibers": (_A + "fibers", "compute_fibers"),
+    "compute_coordinates": (_A + "coordinates", "compute_coordinates"),
 }
 
 __all__ = sorted(_TABLE)

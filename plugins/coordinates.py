@@ -8,16 +8,8 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.api import lazy
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
-
-
-def compute_coordinates(mesh, base, endo, epi, rv_endo=(), *, apex=None, reference=None, path=None):
-    """A copy of ``mesh`` with point arrays uvc_z, uvc_rho, uvc_phi (and uvc_v)."""
-    from cardiomesh_cli.coordinates import ventricular_coordinates, with_coordinates
-
-    coords, _ = ventricular_coordinates(mesh, list(base), list(endo), list(epi), list(rv_endo or ()),
-                                        apex_point=apex, reference=reference, path=path)
-    return with_coordinates(mesh, coords)
 
 
 def command(
@@ -42,6 +34,8 @@ def command(
     mesh = load_mesh(input, tags_array)
     tags = {opt: parse_int_list(val, opt) for opt, val in
             (("--base", base), ("--endo", endo), ("--epi", epi), ("--rv-endo", rv_endo))}
+    from cardiomesh_cli.algorithms.coordinates import compute_coordinates
+
     out = compute_coordinates(mesh, tags["--base"], tags["--endo"], tags["--epi"], tags["--rv-endo"],
                               apex=parse_point(apex, "--apex") if apex else None,
                               reference=parse_point(reference, "--reference") if reference else None, path=input)
@@ -50,4 +44,4 @@ def command(
 
 
 plugin = Plugin(path="coordinates", summary="Universal ventricular coordinates (apico-basal, transmural, rotational, transventricular).",
-                command=command, function=compute_coordinates)
+                command=command, function=lazy("compute_coordinates"))

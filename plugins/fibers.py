@@ -9,22 +9,10 @@ from typing import Annotated, Optional
 import typer
 
 from cardiomesh_cli import Plugin
+from cardiomesh_cli.api import lazy
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 CARP_EXTS = (".pts", ".elem")
-
-
-def compute_fibers(mesh, base, endo, epi, rv_endo=(), *, alpha_endo=60.0, alpha_epi=-60.0, beta_endo=-65.0,
-                   beta_epi=25.0, space="point", save_fields=False, apex=None, also_cells=False, path=None):
-    """A copy of the tetrahedral ``mesh`` with unit, orthogonal ``fiber``, ``sheet`` and
-    ``normal`` arrays per point or per cell (and the Laplace fields ``ldrb_*`` when
-    ``save_fields``)."""
-    from cardiomesh_cli.fibers import ldrb, with_fibres
-
-    res = ldrb(mesh, list(base), list(endo), list(epi), list(rv_endo or ()), alpha_endo=alpha_endo,
-               alpha_epi=alpha_epi, beta_endo=beta_endo, beta_epi=beta_epi, space=space, apex_point=apex,
-               also_cells=also_cells, path=path)
-    return with_fibres(mesh, res, save_fields)
 
 
 Angle = "DEGREES"
@@ -67,6 +55,8 @@ def command(
             (("--base", base), ("--endo", endo), ("--epi", epi), ("--rv-endo", rv_endo))}
     apex_point = parse_point(apex, "--apex") if apex else None
     carp = Path(output).suffix.lower() in CARP_EXTS
+    from cardiomesh_cli.algorithms.fibers import compute_fibers
+
     out = compute_fibers(mesh, tags["--base"], tags["--endo"], tags["--epi"], tags["--rv-endo"],
                          alpha_endo=alpha_endo, alpha_epi=alpha_epi, beta_endo=beta_endo, beta_epi=beta_epi,
                          space=space, save_fields=save_fields, apex=apex_point, also_cells=carp, path=input)
@@ -77,4 +67,4 @@ def command(
 
 
 plugin = Plugin(path="fibers", summary="Rule-based myocardial fibres (LDRB) on a tagged LV or bi-ventricular tet mesh.",
-                command=command, function=compute_fibers)
+                command=command, function=lazy("compute_fibers"))

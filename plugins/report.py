@@ -96,7 +96,7 @@ def fibre_angles(mesh):
     transmural and apico-basal field, else None."""
     import numpy as np
 
-    from cardiomesh_cli.fibers import transmural_helix
+    from cardiomesh_cli.algorithms.fibers import transmural_helix
     from cardiomesh_cli.render import FIBRE_COLORS
 
     if getattr(mesh, "cell_type", None) != "tetra":

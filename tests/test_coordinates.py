@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cardiomesh_cli.coordinates import ventricular_coordinates
-from cardiomesh_cli.fibers import face_nodes
+from cardiomesh_cli.algorithms.coordinates import ventricular_coordinates
+from cardiomesh_cli.algorithms.fibers import face_nodes
 from cardiomesh_cli.io import read_mesh
 from conftest import DATA
 

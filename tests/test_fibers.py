@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cardiomesh_cli import fibers
+from cardiomesh_cli.algorithms import fibers
 from cardiomesh_cli.io import read_mesh, write_mesh
 from conftest import DATA
 

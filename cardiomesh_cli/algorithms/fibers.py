@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InputError, MeshError
+from ..errors import InputError, MeshError
 
 DEFAULT_ANGLES = {"alpha_endo": 60.0, "alpha_epi": -60.0, "beta_endo": -65.0, "beta_epi": 25.0}
 
@@ -92,7 +92,7 @@ class TetLaplace:
     def _factor(self, fixed: np.ndarray):
         key = fixed.tobytes()
         if key not in self._fact:
-            from .laplace import _cholesky
+            from ..kernels.laplace import _cholesky
 
             free = np.ones(self.n, bool)
             free[fixed] = False
@@ -325,7 +325,7 @@ def face_nodes(mesh, tags) -> np.ndarray:
 def check_ldrb_input(mesh, base, endo, epi, rv_endo=(), path=None) -> None:
     """The preconditions: a tetrahedral mesh with tagged boundary faces, the tags
     given, present and disjoint, finite coordinates."""
-    from .mesh import VolumeMesh
+    from ..mesh import VolumeMesh
 
     if not isinstance(mesh, VolumeMesh):
         raise InputError("is a surface; this command needs a tetrahedral volume mesh", path,
@@ -465,5 +465,16 @@ def transmural_helix(mesh, fiber, space: str, transmural, apex_base):
     return helix_angle(fiber, Q[:, :, 0], Q[:, :, 1])
 
 
-__all__ = ["ldrb", "with_fibres", "TetLaplace", "axis", "orient", "bislerp", "rot2quat", "quat2rot",
+__all__ = ["compute_fibers", "ldrb", "with_fibres", "TetLaplace", "axis", "orient", "bislerp", "rot2quat", "quat2rot",
            "ldrb_frames", "helix_angle", "FibreResult", "DEFAULT_ANGLES", "check_ldrb_input"]
+
+
+def compute_fibers(mesh, base, endo, epi, rv_endo=(), *, alpha_endo=60.0, alpha_epi=-60.0, beta_endo=-65.0,
+                   beta_epi=25.0, space="point", save_fields=False, apex=None, also_cells=False, path=None):
+    """A copy of the tetrahedral ``mesh`` with unit, orthogonal ``fiber``, ``sheet`` and
+    ``normal`` arrays per point or per cell (and the Laplace fields ``ldrb_*`` when
+    ``save_fields``)."""
+    res = ldrb(mesh, list(base), list(endo), list(epi), list(rv_endo or ()), alpha_endo=alpha_endo,
+               alpha_epi=alpha_epi, beta_endo=beta_endo, beta_epi=beta_epi, space=space, apex_point=apex,
+               also_cells=also_cells, path=path)
+    return with_fibres(mesh, res, save_fields)

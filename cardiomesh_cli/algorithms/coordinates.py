@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .fibers import TetLaplace, check_ldrb_input, face_nodes, laplace_fields
 
 
@@ -97,4 +97,11 @@ def with_coordinates(mesh, coords: dict):
     return out
 
 
-__all__ = ["ventricular_coordinates", "with_coordinates"]
+__all__ = ["compute_coordinates", "ventricular_coordinates", "with_coordinates"]
+
+
+def compute_coordinates(mesh, base, endo, epi, rv_endo=(), *, apex=None, reference=None, path=None):
+    """A copy of ``mesh`` with point arrays uvc_z, uvc_rho, uvc_phi (and uvc_v)."""
+    coords, _ = ventricular_coordinates(mesh, list(base), list(endo), list(epi), list(rv_endo or ()),
+                                        apex_point=apex, reference=reference, path=path)
+    return with_coordinates(mesh, coords)
