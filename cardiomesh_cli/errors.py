@@ -7,6 +7,7 @@ exit code 2 and one line on stderr.  Anything else is an internal error (exit 1)
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 
@@ -16,27 +17,32 @@ class CardiomeshError(Exception):
     exit_code = 1
 
     def __init__(self, message: str, path: str | Path | None = None, hint: str | None = None, *,
-                 param: str | None = None):
+                 param: str | tuple[str, ...] | None = None):
         self.message = message
         self.path = str(path) if path is not None else None
         self.hint = hint
-        #: the parameter of the function the message starts with (an algorithm names its
-        #: own parameters; the command layer shows the option instead, see ``as_command``)
+        #: the parameter(s) of the function the message is about, named in it by their own
+        #: names (an algorithm names its own parameters; the command layer shows the
+        #: options instead, see ``as_command``)
         self.param = param
         super().__init__(self.one_line())
 
     def as_command(self, path: str | Path | None = None, flags: dict[str, str] | None = None) -> "CardiomeshError":
-        """The same error as a command reports it: a message that starts with its
-        parameter's name starts with the option instead (``flags[param]``, by default
+        """The same error as a command reports it: the first mention of each of its
+        parameters' names in the message (and in the hint) becomes the option (``flags[param]``, by default
         ``--`` and the name with dashes), and the input file is named when the error
         names none.  The one place where parameter names become option names."""
-        message, param = self.message, self.param
-        if param and message.startswith(param):
+        message, hint = self.message, self.hint
+        for param in (self.param,) if isinstance(self.param, str) else self.param or ():
+            # its first mention as a word (``param`` may name several, e.g. "give both
+            # internal and external tags" with ``param=("internal", "external")``)
             flag = (flags or {}).get(param) or "--" + param.replace("_", "-")
-            message = flag + message[len(param):]
-        if message == self.message and (self.path is not None or path is None):
+            word = re.compile(rf"(?<![\w-]){re.escape(param)}(?![\w-])")
+            message = word.sub(lambda _: flag, message, count=1)
+            hint = word.sub(lambda _: flag, hint, count=1) if hint else hint
+        if (message, hint) == (self.message, self.hint) and (self.path is not None or path is None):
             return self
-        out = type(self)(message, self.path if self.path is not None else path, self.hint)
+        out = type(self)(message, self.path if self.path is not None else path, hint)
         out.__cause__ = self.__cause__
         return out
 

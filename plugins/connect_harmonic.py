@@ -60,14 +60,14 @@ def command(
     """
     from cardiomesh_cli import console
     from cardiomesh_cli.kernels import quality
-    from cardiomesh_cli.options import load_surface, parse_int_list, save
+    from cardiomesh_cli.options import load_surface, parse_int_list, reporting, save
     s_in = load_surface(input, tags_array)
     s_ref = load_surface(reference, tags_array)
     tags = parse_int_list(fixed_tags, "--fixed-tags")
     rings = [r.strip() for r in (fixed_rings or "").split(",") if r.strip()] if fixed_rings else []
     rings = [r.replace(";", ",") for r in rings]
     report: dict = {}
-    with console.step("harmonic connection"):
+    with console.step("harmonic connection"), reporting(input):
         out = connect_harmonic(s_in, s_ref, ring_in, ring_ref, registration.value, global_, tags, rings, size,
                                remesh_deformed, tag, (input, reference), report)
     for n in report.get("notes", []):

@@ -111,7 +111,7 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
     report = {} if report is None else report
     p_in, p_ref = paths
     if not size > 0:
-        raise InputError(f"--size {size} must be a positive length")
+        raise InputError(f"size {size} must be a positive length", param="size")
     fixed_tags = [int(t) for t in (fixed_tags or [])]
     s_in = s_in.copy()
     s_ref = s_ref.copy()
@@ -121,14 +121,14 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
         s_ref.tags = np.full(s_ref.n_cells, DEFAULT_TAG_2, np.int32)
     missing = sorted(set(fixed_tags) - set(np.unique(s_in.tags).tolist()))
     if missing:
-        raise InputError(f"--fixed-tags {', '.join(map(str, missing))} not on the input surface", p_in,
+        raise InputError(f"fixed_tags {', '.join(map(str, missing))} not on the input surface", p_in, param="fixed_tags",
                          hint="tags present: " + ", ".join(map(str, np.unique(s_in.tags).tolist())))
     # 1. rings
     rings_in, rings_ref = extract_rings(s_in), extract_rings(s_ref)
     g_in, g_ref = select_ring_pair(rings_in, rings_ref, ring_in, ring_ref, p_in, p_ref, "ring-in", "ring-ref")
     fixed_ring_objs = [select_ring(rings_in, sel, p_in, "fixed-rings") for sel in (fixed_rings or [])]
     if any(r.label == g_in.label for r in fixed_ring_objs):
-        raise InputError(f"--fixed-rings names the ring to deform ({g_in.label})", p_in)
+        raise InputError(f"fixed_rings names the ring to deform ({g_in.label})", p_in, param="fixed_rings")
     # 2. rigid registration of Γ_IN on Γ_REF, applied to all of Σ_IN
     def far_side(T):
         # the template must come to lie on the other side of Γ_REF than Σ_REF, with
@@ -179,12 +179,12 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
     moving[zero_ids] = False
     clipped, _ = clip_surface(deformed, d, float(size), keep="above")
     if clipped.n_cells == 0:
-        raise MeshError(f"the whole input lies within --size {size} of the reference ring", p_in)
+        raise MeshError(f"the whole input lies within size {size} of the reference ring", p_in, param="size")
     if fixed_tags:
         near_fixed = np.isin(deformed.tags, fixed_tags) & (d[deformed.triangles] < size).any(1)
         if near_fixed.any():
-            raise MeshError(f"fixed tags lie within --size {size} of the reference ring: the clip would cut them",
-                            p_in, hint="use a smaller --size or fix other tags")
+            raise MeshError(f"fixed tags lie within size {size} of the reference ring: the clip would cut them",
+                            p_in, hint="use a smaller size or fix other tags", param="size")
     # the cut leaves irregular points along the new ring: resample it (and the seam
     # next to it) at h first, as the boolean connection does before connecting
     new_rings = extract_rings(clipped)

@@ -24,7 +24,7 @@ def active_cells(s: Surface, exclude: Iterable[int] = ()) -> np.ndarray:
     if not exclude:
         return np.ones(s.n_cells, bool)
     if s.tags is None:
-        raise InputError("--exclude-tags needs a tagged surface (it has no tags)")
+        raise InputError("exclude needs a tagged surface (it has no tags)", param="exclude")
     missing = [t for t in exclude if not np.any(s.tags == t)]
     if missing:
         raise InputError(f"tag {', '.join(map(str, missing))} not on the surface",
@@ -80,12 +80,12 @@ def check_level(f_active: np.ndarray, sigma, value_range, invert: bool, name: st
     if value_range is not None:
         a, b = value_range
         if not a < b:
-            raise InputError(f"--range {a:g} {b:g}: the first value must be below the second")
+            raise InputError(f"value_range {a:g} {b:g}: the first value must be below the second", param="value_range")
         if b < lo or a > hi or (strict and (b <= lo or a >= hi)):
             raise InputError(f"range [{a:g}, {b:g}] outside the {name} range {rng}: the new tag would be empty")
         return
     if sigma is None:
-        raise InputError("--value (or --range) is required")
+        raise InputError("sigma (or value_range) is required", param=("sigma", "value_range"))
     empty = (sigma > hi or (strict and sigma >= hi)) if invert else (sigma < lo or (strict and sigma <= lo))
     if empty:
         raise InputError(f"value {sigma:g} outside the {name} range {rng}: the new tag would be empty")
@@ -310,7 +310,7 @@ def tag_border_curves(s: Surface, t1: int, t2: int) -> list[Curve]:
     """The curves along edges shared by a ``t1`` and a ``t2`` triangle, ordered
     so that ``t1`` lies on the left (following ``t1``'s triangle orientation)."""
     if s.tags is None:
-        raise InputError("--between needs a tagged surface")
+        raise InputError("the curves between two tags need a tagged surface")
     for t in (t1, t2):
         if not np.any(s.tags == t):
             raise InputError(f"tag {t} not on the surface", hint="tags present: " + ", ".join(map(str, np.unique(s.tags))))
