@@ -40,7 +40,7 @@ def command(
     """
     from cardiomesh_cli import console
     from cardiomesh_cli.errors import InputError, OutputRefused
-    from cardiomesh_cli.options import load_volume, save
+    from cardiomesh_cli.options import load_volume, reporting, save
     from cardiomesh_cli.validate import VOLUME_OUTPUT_REQUIREMENTS
     from cardiomesh_cli.algorithms.tet_hex.passes import hex_topology_problems
     from cardiomesh_cli.algorithms.tet_hex import tethex
@@ -54,7 +54,7 @@ def command(
     check_budget(float(mesh.n_cells) * (4 if mesh.cell_type == "tetra" else 1) * 8.0 ** rbs, max_elements,
                  f"tet-hex with --rbs {rbs}", input)
     require = list(VOLUME_OUTPUT_REQUIREMENTS)
-    with console.step(f"tet-hex of {mesh.n_cells} {mesh.cell_type} cells, {rbs} RBS passes"):
+    with console.step(f"tet-hex of {mesh.n_cells} {mesh.cell_type} cells, {rbs} RBS passes"), reporting(input):
         if mesh.cell_type == "tetra":
             # all passes at once from the subdivision template of one tetrahedron; split()
             # checks the template (conforming, quads = hexahedron faces, positive corners)

@@ -81,7 +81,7 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
     check_parameters(sigma, alpha, iterations)
     if iterations > 1 and recompute is None:
         raise InputError("iterating needs the thickness recomputed after each pass",
-                         hint="give --internal/--external tags")
+                         hint="give a recompute callback")
     P = np.asarray(points, np.float64).copy()
     tau = np.asarray(tau, np.float64)
     moved = np.zeros(len(P), bool)
@@ -149,14 +149,14 @@ def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha
     exclude_tags = list(exclude_tags)
     if exclude_tags:
         if not surface.has_tags:
-            raise InputError("--exclude-tags given but the surface has no tags")
+            raise InputError("exclude_tags given but the surface has no tags", param="exclude_tags")
         require_tags_exist(surface, exclude_tags, None, "excluded tag")
     # a point touching an excluded triangle stays put, so the excluded region is untouched
     movable = ~tag_points(surface.n_points, surface.triangles, surface.tags, exclude_tags)
     recompute = None
     walls = bool(internal) and bool(external)
     if (internal or external or internal2) and not walls:
-        raise InputError("give both --internal and --external to recompute the thickness")
+        raise InputError("give both internal and external to recompute the thickness", param=("internal", "external"))
     if walls:
         for what, ts in (("internal tag", internal), ("external tag", external), ("internal2 tag", internal2)):
             require_tags_exist(surface, list(ts), None, what)
@@ -165,8 +165,9 @@ def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha
             return thickness_field(P, surface.triangles, surface.tags, list(internal), list(external),
                                      list(internal2), "project").thickness
     elif iterations > 1:
-        raise InputError(f"--iterations {iterations} needs the thickness recomputed after each pass",
-                         hint="give the wall tags with --internal/--external (as for 'cardiomesh thickness')")
+        raise InputError(f"iterations {iterations} needs the thickness recomputed after each pass",
+                         hint="give the wall tags with internal/external (as for 'cardiomesh thickness')",
+                         param=("iterations", "internal", "external"))
     res = thicken_points(surface.points, surface.triangles, tau, sigma, alpha, invert=invert,
                          movable=movable, iterations=iterations, recompute=recompute, tolerance=tolerance)
     out = surface.copy()

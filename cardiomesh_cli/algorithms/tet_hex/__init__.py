@@ -21,7 +21,7 @@ def tethex(mesh: VolumeMesh, rbs: int = 0, return_topology: bool = False):
     unique edges and faces of the result are returned too (for the exact O(n)
     conformity check) — computed by sorting once, then carried through the passes."""
     if rbs < 0:
-        raise InputError("--rbs must be 0 or more")
+        raise InputError("rbs must be 0 or more", param="rbs")
     if mesh.cell_type == "tetra" and not return_topology:
         from .template import split
 

@@ -53,7 +53,7 @@ def tet_to_hex(mesh: VolumeMesh) -> VolumeMesh:
     of a hexahedron.  Tags and cell arrays are copied to the children.
     """
     if mesh.cell_type != "tetra":
-        raise InputError("tet-hex needs a tetrahedral mesh (the input has hexahedra; use --rbs on it instead)")
+        raise InputError("tet-hex needs a tetrahedral mesh (the input has hexahedra; refine it by splitting instead)")
     pts = mesh.points
     n = len(pts)
     tets = np.array(mesh.cells, np.int64)
