@@ -49,8 +49,8 @@ def command(
     new wall and every original surface tag (T1 and T2 become tagged interfaces).
     """
     from cardiomesh_cli import console
-    from cardiomesh_cli.errors import InputError, MeshError
-    from cardiomesh_cli.options import load_volume, parse_int_list, save
+    from cardiomesh_cli.errors import InputError
+    from cardiomesh_cli.options import load_volume, parse_int_list, reporting, save
     from cardiomesh_cli.algorithms.mesh_connection import connect_meshes
 
     if not size > 0:
@@ -61,11 +61,8 @@ def command(
     wt = parse_int_list(wall_tags, "--wall-tags") or None
     m1 = load_volume(mesh1, tags_array)
     m2 = load_volume(mesh2, tags_array)
-    with console.step(f"connecting {m1.n_cells} + {m2.n_cells} tetrahedra"):
-        try:
-            out, rep = connect_meshes(m1, m2, t1, t2, size, pair, vt, wt, threads, paths=(mesh1, mesh2))
-        except MeshError as exc:
-            raise MeshError(exc.message, exc.path or mesh1, exc.hint) from None
+    with console.step(f"connecting {m1.n_cells} + {m2.n_cells} tetrahedra"), reporting(mesh1):
+        out, rep = connect_meshes(m1, m2, t1, t2, size, pair, vt, wt, threads, paths=(mesh1, mesh2))
     pairs = ", ".join(f"{a}↔{b}" for a, b in rep["pairs"])
     console.info(f"{rep['rings']} ring pairs ({pairs}); walls tagged {', '.join(map(str, rep['wall_tags']))}; "
                  f"volume tags {rep['volume_tags'][0]}, {rep['volume_tags'][1]}, {rep['volume_tags'][2]}; "

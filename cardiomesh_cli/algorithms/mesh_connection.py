@@ -49,18 +49,18 @@ def parse_pairs(text: str, r1: list, r2: list) -> list[tuple[int, int]]:
         if not part:
             continue
         if ":" not in part:
-            raise InputError(f"--pair: {part!r} is not I:J")
+            raise InputError(f"pair: {part!r} is not I:J", param="pair")
         a, b = (x.strip().upper().lstrip("R") for x in part.split(":", 1))
         try:
             i, j = int(a) - 1, int(b) - 1
         except ValueError:
-            raise InputError(f"--pair: {part!r} is not I:J (ring numbers or labels R1, R2, ...)") from None
+            raise InputError(f"pair: {part!r} is not I:J (ring numbers or labels R1, R2, ...)", param="pair") from None
         if not (0 <= i < len(r1) and 0 <= j < len(r2)):
-            raise InputError(f"--pair: {part!r} names a ring that does not exist "
-                             f"({len(r1)} rings on mesh 1, {len(r2)} on mesh 2)")
+            raise InputError(f"pair: {part!r} names a ring that does not exist "
+                             f"({len(r1)} rings on mesh 1, {len(r2)} on mesh 2)", param="pair")
         pairs.append((i, j))
     if sorted(p[0] for p in pairs) != list(range(len(r1))) or sorted(p[1] for p in pairs) != list(range(len(r2))):
-        raise InputError(f"--pair must use each of the {len(r1)} rings of each mesh exactly once")
+        raise InputError(f"pair must use each of the {len(r1)} rings of each mesh exactly once", param="pair")
     return pairs
 
 
@@ -98,15 +98,15 @@ def connect_meshes(m1: VolumeMesh, m2: VolumeMesh, tags1: list[int], tags2: list
     from ..validate import failures
 
     if not size > 0:
-        raise InputError(f"--size must be positive (got {size})")
+        raise InputError(f"size must be positive (got {size})", param="size")
     s1 = _boundary_surface_of(m1, paths[0], "mesh 1")
     s2 = _boundary_surface_of(m2, paths[1], "mesh 2")
     for s, tags, path, k in ((s1, tags1, paths[0], 1), (s2, tags2, paths[1], 2)):
         if not tags:
-            raise InputError(f"--tags{k}: give the tags of the region to connect", path)
+            raise InputError(f"tags{k}: give the tags of the region to connect", path, param=f"tags{k}")
         missing = sorted(set(tags) - set(np.unique(s.tags).tolist()))
         if missing:
-            raise InputError(f"--tags{k}: tag {', '.join(map(str, missing))} not on the boundary", path,
+            raise InputError(f"tags{k}: tag {', '.join(map(str, missing))} not on the boundary", path, param=f"tags{k}",
                              hint="boundary tags: " + ", ".join(map(str, np.unique(s.tags).tolist())))
     T1 = s1.select_cells(np.isin(s1.tags, tags1))
     T2 = s2.select_cells(np.isin(s2.tags, tags2))
@@ -129,15 +129,15 @@ def connect_meshes(m1: VolumeMesh, m2: VolumeMesh, tags1: list[int], tags2: list
     if wall_tags is None or len(wall_tags) == 0:
         wall_tags = [max(all_face) + 1 + j for j in range(n)]
     if len(wall_tags) != n:
-        raise InputError(f"--wall-tags needs {n} tags (one per ring pair), got {len(wall_tags)}")
+        raise InputError(f"wall_tags needs {n} tags (one per ring pair), got {len(wall_tags)}", param="wall_tags")
     if set(wall_tags) & all_face or len(set(wall_tags)) != n:
-        raise InputError(f"--wall-tags {','.join(map(str, wall_tags))} must be new, distinct tags",
+        raise InputError(f"wall_tags {','.join(map(str, wall_tags))} must be new, distinct tags", param="wall_tags",
                          hint="surface tags in use: " + ", ".join(map(str, sorted(all_face))))
     vt1 = m1.volume_tags if m1.volume_tags is not None else np.ones(m1.n_cells, np.int32)
     vt2 = m2.volume_tags if m2.volume_tags is not None else np.ones(m2.n_cells, np.int32)
     if volume_tags:
         if len(volume_tags) != 3 or len(set(volume_tags)) != 3:
-            raise InputError("--volume-tags needs three distinct tags A,B,C (mesh 1, mesh 2, connection)")
+            raise InputError("volume_tags needs three distinct tags A,B,C (mesh 1, mesh 2, connection)", param="volume_tags")
         vt1 = np.full(m1.n_cells, volume_tags[0], np.int32)
         vt2 = np.full(m2.n_cells, volume_tags[1], np.int32)
         vt3 = volume_tags[2]
@@ -174,7 +174,7 @@ def connect_meshes(m1: VolumeMesh, m2: VolumeMesh, tags1: list[int], tags2: list
     probs = failures(sigma3, ("closed", "manifold", "oriented"))
     if probs:
         raise MeshError(f"the connecting surface Σ3 is not a closed oriented surface: {probs[0]}", paths[0],
-                        hint="check the ring pairing (--pair)")
+                        hint="check the ring pairing (pair)", param="pair")
     # step 4: remesh the walls only
     sigma3 = _remesh_walls(sigma3, size, wall_tags)
     # the regions must be untouched (bit-identical) or the meshes would not conform
@@ -187,7 +187,7 @@ def connect_meshes(m1: VolumeMesh, m2: VolumeMesh, tags1: list[int], tags2: list
     probs = failures(sigma3, CONFORMING_REQUIREMENTS + ("oriented",))
     if probs:
         raise MeshError(f"the connecting surface Σ3 is not valid after remeshing the walls: {probs[0]}", paths[0],
-                        hint="a smaller --size, or rings closer together")
+                        hint="a smaller size, or rings closer together", param="size")
     # step 5: Ω3, conforming to Σ3
     m3 = conforming_tetmesh(sigma3, size, None, vt3, threads=threads)
     # step 6: merge, removing the repeated points (bit-identical at T1, T2 and the rings)
