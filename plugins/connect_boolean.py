@@ -70,7 +70,7 @@ def command(
     check_budget(estimate_surface(s1, size) + estimate_surface(s2, size), max_elements,
                  f"remeshing both surfaces at --size {size:g}", surface1)
     report: dict = {}
-    with console.step("boolean connection"):
+    with console.step("boolean connection"), reporting(surface1):
         out = connect_boolean(s1, s2, op.value, clip_distance, size, clip_only, remesh_band_only,
                               (surface1, surface2), report)
     for n in report.get("notes", []):

@@ -33,7 +33,7 @@ def _run(input, output, tags_array, force, fn, **kw):
 
     s = load_surface(input, tags_array)
     tags = parse_int_list(kw.pop("tags"), "--tags") or None
-    with reporting(input):
+    with reporting(input, terms="--term"):
         out = fn(s, tags=tags, **kw)
     h = out.point_data[kw["name"]]
     info(f"{kw['name']}: min {h.min():.6g}, max {h.max():.6g}, mean {h.mean():.6g}"

@@ -178,7 +178,8 @@ def boolean_connection(s1: Surface, s2: Surface, op: str, clip_distance: float, 
             b = _clip_away_from_rings(b, clip_distance)
         for part, path in ((a, p1), (b, p2)):
             if part.n_cells == 0:
-                raise MeshError(f"--clip-distance {clip_distance} removes all of this surface's kept part", path)
+                raise MeshError(f"clip_distance {clip_distance} removes all of this surface's kept part", path,
+                                param="clip_distance")
     # 6. remesh (whole, or the 3h band along the rings)
     a = _remesh_part(a, size, remesh_band_only, TAG_1)
     b = _remesh_part(b, size, remesh_band_only, TAG_2)

@@ -35,7 +35,8 @@ def parse_size_term(text: str) -> SizeTerm:
     name, _, params = str(text).partition(":")
     name = name.strip()
     if not name:
-        raise InputError(f"--term {text!r}: no array name", hint='use "ARRAY:alpha=1,beta=1,gamma=0,min=0,max=inf"')
+        raise InputError(f"terms {text!r}: no array name", hint='use "ARRAY:alpha=1,beta=1,gamma=0,min=0,max=inf"',
+                         param="terms")
     term = SizeTerm(name)
     for part in params.split(","):
         part = part.strip()
@@ -44,11 +45,12 @@ def parse_size_term(text: str) -> SizeTerm:
         key, eq, value = part.partition("=")
         key = key.strip().lower()
         if not eq or key not in SIZE_TERM_KEYS:
-            raise InputError(f"--term {text!r}: {part!r} is not one of {', '.join(k + '=V' for k in SIZE_TERM_KEYS)}")
+            raise InputError(f"terms {text!r}: {part!r} is not one of {', '.join(k + '=V' for k in SIZE_TERM_KEYS)}",
+                             param="terms")
         try:
             setattr(term, key, float(value))
         except ValueError:
-            raise InputError(f"--term {text!r}: {key}={value!r} is not a number") from None
+            raise InputError(f"terms {text!r}: {key}={value!r} is not a number", param="terms") from None
     check_size_parameters(term)
     return term
 
@@ -97,7 +99,7 @@ def size_from_array(f: np.ndarray, term: SizeTerm) -> np.ndarray:
 def combine_sizes(fields: Sequence[np.ndarray], terms: Sequence[SizeTerm]) -> tuple[np.ndarray, np.ndarray]:
     """Eq. (13): the pointwise minimum of the terms' sizes; also which term won."""
     if not terms:
-        raise InputError("no --term given")
+        raise InputError("no terms given", param="terms")
     hs = np.vstack([size_from_array(f, t) for f, t in zip(fields, terms)])
     which = np.argmin(hs, axis=0)
     return hs[which, np.arange(hs.shape[1])], which
@@ -116,7 +118,8 @@ def _apply(surface, name: str, values, tags, smooth_name, smooth_iterations, smo
         bad = np.flatnonzero(~np.isfinite(h) | (h <= 0))
         raise InputError(f"mesh size {name!r} would be non-positive or non-finite at {bad.size} points "
                          f"(e.g. point {int(bad[0])})",
-                         hint="the existing values outside --tags are invalid" if mask is not None else None)
+                         hint="the existing values outside tags are invalid" if mask is not None else None,
+                         param="tags")
     out.point_data[name] = h
     if smooth_name:
         out.point_data[smooth_name] = smooth_point_field(out.n_points, out.triangles, h,
@@ -132,11 +135,11 @@ def _selection(surface, name: str, tags: list[int] | None):
     if not tags:
         return None
     if not surface.has_tags:
-        raise InputError("--tags given but the surface has no tags")
+        raise InputError("tags given but the surface has no tags", param="tags")
     require_tags_exist(surface, tags, None)
     if name not in surface.point_data:
-        raise InputError(f"--tags needs an existing point array {name!r} to keep outside the tags",
-                         hint="run once without --tags first (e.g. size constant) to initialise it")
+        raise InputError(f"tags needs an existing point array {name!r} to keep outside the tags",
+                         hint="run once without tags first (e.g. size constant) to initialise it", param="tags")
     old = require_point_array(surface, name, None)
     if (old <= 0).any():
         raise InputError(f"the existing array {name!r} has non-positive values")
@@ -155,7 +158,7 @@ def size_constant(surface, value: float, name: str = "h", tags: list[int] | None
                   smooth_relaxation: float = 0.5):
     """h = γ on the selected points."""
     if not np.isfinite(value) or value <= 0:
-        raise InputError(f"--value {value}: a mesh size must be a positive length")
+        raise InputError(f"value {value}: a mesh size must be a positive length", param="value")
     mask = _selection(surface, name, tags)
     h = np.full(surface.n_points, float(value))
     return _apply(surface, name, (h, mask), tags, smooth_name, smooth_iterations, smooth_relaxation)
@@ -179,7 +182,7 @@ def size_combine(surface, terms, name: str = "h", tags: list[int] | None = None,
     """Eq. (13): pointwise minimum of eq.-(12) terms; ``terms`` are SizeTerm or "F:alpha=…" strings."""
     terms = [parse_size_term(t) if isinstance(t, str) else t for t in terms]
     if not terms:
-        raise InputError("give at least one --term ARRAY:alpha=…,beta=…")
+        raise InputError("terms: give at least one ARRAY:alpha=…,beta=…", param="terms")
     mask = _selection(surface, name, tags)
     fields = [_field(surface, t.array, mask) for t in terms]
     h, _which = combine_sizes(fields, terms)
