@@ -7,7 +7,6 @@ exit code 2 and one line on stderr.  Anything else is an internal error (exit 1)
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 
@@ -28,18 +27,22 @@ class CardiomeshError(Exception):
         super().__init__(self.one_line())
 
     def as_command(self, path: str | Path | None = None, flags: dict[str, str] | None = None) -> "CardiomeshError":
-        """The same error as a command reports it: the first mention of each of its
-        parameters' names in the message (and in the hint) becomes the option (``flags[param]``, by default
-        ``--`` and the name with dashes), and the input file is named when the error
-        names none.  The one place where parameter names become option names."""
+        """The same error as a command reports it: a message that starts with one of
+        its parameters' names starts with the option instead (``flags[param]``, by
+        default ``--`` and the name with dashes), a parameter named in backquotes
+        elsewhere in it or in the hint becomes the option too, and the input file is
+        named when the error names none.  The one place where parameter names become
+        option names."""
         message, hint = self.message, self.hint
         for param in (self.param,) if isinstance(self.param, str) else self.param or ():
-            # its first mention as a word (``param`` may name several, e.g. "give both
-            # internal and external tags" with ``param=("internal", "external")``)
             flag = (flags or {}).get(param) or "--" + param.replace("_", "-")
-            word = re.compile(rf"(?<![\w-]){re.escape(param)}(?![\w-])")
-            message = word.sub(lambda _: flag, message, count=1)
-            hint = word.sub(lambda _: flag, hint, count=1) if hint else hint
+            rest = message[len(param):]
+            if message.startswith(param) and not (rest[:1].isalnum() or rest[:1] == "_"):
+                message = flag + rest
+            # elsewhere (and in the hint) a parameter is named in backquotes: "give both
+            # `internal` and `external` tags" with ``param=("internal", "external")``
+            message = message.replace(f"`{param}`", flag)
+            hint = hint.replace(f"`{param}`", flag) if hint else hint
         if (message, hint) == (self.message, self.hint) and (self.path is not None or path is None):
             return self
         out = type(self)(message, self.path if self.path is not None else path, hint)

@@ -76,7 +76,7 @@ def command(
         sel, v = parse_ring_value(text)
         rv[sel] = v
     names = [a.strip() for a in arrays.split(",") if a.strip()]
-    with reporting(input):
+    with reporting(input, ring_values="--ring-value"):
         from cardiomesh_cli.algorithms.harmonic_extension import extend_arrays
         out, res = extend_arrays(s, names, parse_int_list(from_tags, "--from-tags"),
                                  parse_int_list(zero_tags, "--zero-tags"), rv, parse_ring_list(dirichlet_rings),

@@ -48,12 +48,12 @@ def command(
     import numpy as np
 
     from cardiomesh_cli import console
-    from cardiomesh_cli.errors import InputError, MeshError
-    from cardiomesh_cli.options import load_volume, require_point_array, save
+    from cardiomesh_cli.errors import InputError
+    from cardiomesh_cli.algorithms.mesh_refinement import check_parameters
+    from cardiomesh_cli.options import load_volume, reporting, require_point_array, save
 
-    for name, v in (("--alpha", alpha), ("--beta", beta), ("--min", minimum)):
-        if not v > 0:
-            raise InputError(f"{name} must be positive (got {v})")
+    with reporting(minimum="--min"):  # before reading the file
+        check_parameters(alpha, beta, minimum)
     if (array is None) == (distance_to is None):
         raise InputError("give exactly one of --array and --distance-to")
     if signed and distance_to is None:
@@ -79,11 +79,8 @@ def command(
     h_cell = h[mesh.cells].min(axis=1)
     est = float(np.sum(np.maximum(1.0, TETS_PER_VOLUME * np.abs(tet_volumes(mesh.points, mesh.cells)) / h_cell ** 3)))
     check_budget(est, max_elements, f"refining to h = max({minimum:g}, {alpha:g} f^{beta:g})", input)
-    with console.step(f"refining {mesh.n_cells} tetrahedra"):
-        try:
-            out, report = refine_volume(mesh, array, alpha, beta, minimum, hausd, hgrad)
-        except MeshError as exc:
-            raise MeshError(exc.message, exc.path or input, exc.hint) from None
+    with console.step(f"refining {mesh.n_cells} tetrahedra"), reporting(input, minimum="--min"):
+        out, report = refine_volume(mesh, array, alpha, beta, minimum, hausd, hgrad)
     if report["tetrahedra_to_refine"] == 0:
         console.info("no tetrahedron is larger than the target size: the mesh is unchanged")
     else:

@@ -179,12 +179,12 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
     moving[zero_ids] = False
     clipped, _ = clip_surface(deformed, d, float(size), keep="above")
     if clipped.n_cells == 0:
-        raise MeshError(f"the whole input lies within size {size} of the reference ring", p_in, param="size")
+        raise MeshError(f"the whole input lies within `size` {size} of the reference ring", p_in, param="size")
     if fixed_tags:
         near_fixed = np.isin(deformed.tags, fixed_tags) & (d[deformed.triangles] < size).any(1)
         if near_fixed.any():
-            raise MeshError(f"fixed tags lie within size {size} of the reference ring: the clip would cut them",
-                            p_in, hint="use a smaller size or fix other tags", param="size")
+            raise MeshError(f"fixed tags lie within `size` {size} of the reference ring: the clip would cut them",
+                            p_in, hint="use a smaller `size` or fix other tags", param="size")
     # the cut leaves irregular points along the new ring: resample it (and the seam
     # next to it) at h first, as the boolean connection does before connecting
     new_rings = extract_rings(clipped)

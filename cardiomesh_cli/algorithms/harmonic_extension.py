@@ -111,11 +111,11 @@ def extend_arrays(surface, arrays, from_tags, zero_tags=(), ring_values=None, di
 
     arrays = list(arrays)
     if not arrays:
-        raise InputError("give the arrays to extend with --arrays A,B")
+        raise InputError("give the arrays to extend with `arrays` A,B", param="arrays")
     if not surface.has_tags:
         raise InputError("no tags: the known region is given by tags")
     if not from_tags:
-        raise InputError("give the tags where the arrays are known with --from-tags")
+        raise InputError("give the tags where the arrays are known with `from_tags`", param="from_tags")
     require_tags_exist(surface, from_tags, None, "known tag")
     require_tags_exist(surface, zero_tags, None, "zero tag")
     known = tag_points(surface.n_points, surface.triangles, surface.tags, from_tags)
@@ -143,7 +143,8 @@ def extend_arrays(surface, arrays, from_tags, zero_tags=(), ring_values=None, di
                     elif v.size == w:
                         parts.append(v)
                     else:
-                        raise InputError(f"--ring-value {sel}: {v.size} components for array {name!r} with {w}")
+                        raise InputError(f"ring_values {sel}: {v.size} components for array {name!r} with {w}",
+                                         param="ring_values")
                 full = np.concatenate(parts)
             rings.append(RingCondition(ring.label, ring.vertices, full))
     res = harmonic_extend(surface.points, surface.triangles, surface.tags, values, list(from_tags),

@@ -174,7 +174,7 @@ def connect_meshes(m1: VolumeMesh, m2: VolumeMesh, tags1: list[int], tags2: list
     probs = failures(sigma3, ("closed", "manifold", "oriented"))
     if probs:
         raise MeshError(f"the connecting surface Σ3 is not a closed oriented surface: {probs[0]}", paths[0],
-                        hint="check the ring pairing (pair)", param="pair")
+                        hint="check the ring pairing (`pair`)", param="pair")
     # step 4: remesh the walls only
     sigma3 = _remesh_walls(sigma3, size, wall_tags)
     # the regions must be untouched (bit-identical) or the meshes would not conform
@@ -187,7 +187,7 @@ def connect_meshes(m1: VolumeMesh, m2: VolumeMesh, tags1: list[int], tags2: list
     probs = failures(sigma3, CONFORMING_REQUIREMENTS + ("oriented",))
     if probs:
         raise MeshError(f"the connecting surface Σ3 is not valid after remeshing the walls: {probs[0]}", paths[0],
-                        hint="a smaller size, or rings closer together", param="size")
+                        hint="a smaller `size`, or rings closer together", param="size")
     # step 5: Ω3, conforming to Σ3
     m3 = conforming_tetmesh(sigma3, size, None, vt3, threads=threads)
     # step 6: merge, removing the repeated points (bit-identical at T1, T2 and the rings)

@@ -39,6 +39,13 @@ def element_sizes(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
     return np.linalg.norm(e, axis=2).mean(axis=1)
 
 
+def check_parameters(alpha: float, beta: float, minimum: float) -> None:
+    """The parameters' domain (InputError naming the parameter)."""
+    for name, v in (("alpha", alpha), ("beta", beta), ("minimum", minimum)):
+        if not v > 0:
+            raise InputError(f"{name} must be positive (got {v})", param=name)
+
+
 def refinement_size(f: np.ndarray, alpha: float, beta: float, minimum: float) -> np.ndarray:
     """h = max(m, α f^β) (paper §2.4.2); f ≤ 0 (inside a signed-distance region) gives m."""
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
@@ -81,8 +88,7 @@ def refine_mesh(mesh: VolumeMesh, f: np.ndarray, alpha: float, beta: float, mini
 
     if mesh.cell_type != "tetra":
         raise InputError("refine needs a tetrahedral mesh")
-    if not (alpha > 0 and beta > 0 and minimum > 0):
-        raise InputError("--alpha, --beta and --min must be positive")
+    check_parameters(alpha, beta, minimum)
     pts = mesh.points
     tets = np.asarray(mesh.cells, np.int64)
     h = refinement_size(f, alpha, beta, minimum)

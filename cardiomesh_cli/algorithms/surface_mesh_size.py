@@ -118,7 +118,7 @@ def _apply(surface, name: str, values, tags, smooth_name, smooth_iterations, smo
         bad = np.flatnonzero(~np.isfinite(h) | (h <= 0))
         raise InputError(f"mesh size {name!r} would be non-positive or non-finite at {bad.size} points "
                          f"(e.g. point {int(bad[0])})",
-                         hint="the existing values outside tags are invalid" if mask is not None else None,
+                         hint="the existing values outside `tags` are invalid" if mask is not None else None,
                          param="tags")
     out.point_data[name] = h
     if smooth_name:
@@ -139,7 +139,7 @@ def _selection(surface, name: str, tags: list[int] | None):
     require_tags_exist(surface, tags, None)
     if name not in surface.point_data:
         raise InputError(f"tags needs an existing point array {name!r} to keep outside the tags",
-                         hint="run once without tags first (e.g. size constant) to initialise it", param="tags")
+                         hint="run once without `tags` first (e.g. size constant) to initialise it", param="tags")
     old = require_point_array(surface, name, None)
     if (old <= 0).any():
         raise InputError(f"the existing array {name!r} has non-positive values")

@@ -156,7 +156,7 @@ def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha
     recompute = None
     walls = bool(internal) and bool(external)
     if (internal or external or internal2) and not walls:
-        raise InputError("give both internal and external to recompute the thickness", param=("internal", "external"))
+        raise InputError("give both `internal` and `external` to recompute the thickness", param=("internal", "external"))
     if walls:
         for what, ts in (("internal tag", internal), ("external tag", external), ("internal2 tag", internal2)):
             require_tags_exist(surface, list(ts), None, what)
@@ -166,7 +166,7 @@ def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha
                                      list(internal2), "project").thickness
     elif iterations > 1:
         raise InputError(f"iterations {iterations} needs the thickness recomputed after each pass",
-                         hint="give the wall tags with internal/external (as for 'cardiomesh thickness')",
+                         hint="give the wall tags with `internal`/`external` (as for 'cardiomesh thickness')",
                          param=("iterations", "internal", "external"))
     res = thicken_points(surface.points, surface.triangles, tau, sigma, alpha, invert=invert,
                          movable=movable, iterations=iterations, recompute=recompute, tolerance=tolerance)

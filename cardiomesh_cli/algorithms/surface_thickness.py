@@ -262,7 +262,7 @@ def check_walls(surface, internal, external, internal2=(), allow_open: bool = Fa
     if not surface.has_tags:
         raise InputError("no tags: the thickness needs the internal and external walls as tags")
     if not internal or not external:
-        raise InputError("give both internal and external tags", param=("internal", "external"))
+        raise InputError("give both `internal` and `external` tags", param=("internal", "external"))
     require_tags_exist(surface, internal, None, "internal tag")
     require_tags_exist(surface, external, None, "external tag")
     require_tags_exist(surface, internal2, None, "internal2 tag")
@@ -271,13 +271,13 @@ def check_walls(surface, internal, external, internal2=(), allow_open: bool = Fa
         for j in range(i + 1, 3):
             both = groups[i][1] & groups[j][1]
             if both:
-                raise InputError(f"tag {sorted(both)[0]} is in both {groups[i][0]} and {groups[j][0]}",
+                raise InputError(f"tag {sorted(both)[0]} is in both `{groups[i][0]}` and `{groups[j][0]}`",
                                  param=(groups[i][0], groups[j][0]))
     if not allow_open:
         probs = failures(surface, ["closed"])
         if probs:
             raise MeshError(f"{probs[0]}: the thickness needs both walls of a closed wall surface",
-                            hint="close the base first, or pass allow_open if the walls face each other anyway",
+                            hint="close the base first, or pass `allow_open` if the walls face each other anyway",
                             param="allow_open")
 
 

@@ -85,7 +85,7 @@ def check_level(f_active: np.ndarray, sigma, value_range, invert: bool, name: st
             raise InputError(f"range [{a:g}, {b:g}] outside the {name} range {rng}: the new tag would be empty")
         return
     if sigma is None:
-        raise InputError("sigma (or value_range) is required", param=("sigma", "value_range"))
+        raise InputError("sigma (or `value_range`) is required", param=("sigma", "value_range"))
     empty = (sigma > hi or (strict and sigma >= hi)) if invert else (sigma < lo or (strict and sigma <= lo))
     if empty:
         raise InputError(f"value {sigma:g} outside the {name} range {rng}: the new tag would be empty")
