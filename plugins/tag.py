@@ -34,14 +34,15 @@ SaveArray = Annotated[Optional[str], typer.Option("--save-array", help="Also wri
 def _names_input(fn):
     """Errors raised by the algorithms name the input file and the options
     (``options.reporting``; ``exclude`` is ``--exclude-tags``, ``sigma`` ``--value``,
-    ``value_range`` ``--range``)."""
+    ``value_range`` ``--range``, ``inside_point`` ``--inside``)."""
     import functools
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         from cardiomesh_cli.options import reporting
 
-        with reporting(kwargs.get("input"), exclude="--exclude-tags", sigma="--value", value_range="--range"):
+        with reporting(kwargs.get("input"), exclude="--exclude-tags", sigma="--value", value_range="--range",
+                       inside_point="--inside"):
             return fn(*args, **kwargs)
 
     return wrapper

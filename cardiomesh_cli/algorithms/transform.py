@@ -89,7 +89,7 @@ def transform_mesh(mesh, translate=None, rotate=(), scale: float | None = None,
     R = np.eye(3)  # the orthogonal part, for vector arrays
     if scale is not None:
         if not np.isfinite(scale) or scale == 0:
-            raise InputError(f"--scale must be a non-zero number (got {scale})")
+            raise InputError(f"scale must be a non-zero number (got {scale})", param="scale")
         A = A * float(scale)
         b = b * float(scale)
         if scale < 0:
@@ -106,13 +106,13 @@ def transform_mesh(mesh, translate=None, rotate=(), scale: float | None = None,
         from ..kernels.rings import extract_rings, select_ring
 
         if to is None:
-            raise InputError("--align-ring needs --to X,Y,Z:NX,NY,NZ")
+            raise InputError("align_ring needs `to` X,Y,Z:NX,NY,NZ", param=("align_ring", "to"))
         if not isinstance(moved, Surface):
-            raise InputError("--align-ring works on surfaces (boundary rings)")
+            raise InputError("align_ring works on surfaces (boundary rings)", param="align_ring")
         ring = select_ring(extract_rings(moved), align_ring, None, what="align-ring")
         target, normal = np.asarray(to[0], float), np.asarray(to[1], float)
         if not np.linalg.norm(normal) > 0:
-            raise InputError("--to: the normal NX,NY,NZ has zero length")
+            raise InputError("to: the normal NX,NY,NZ has zero length", param="to")
         Q = rotation_between(ring.normal, normal)
         c = ring.centroid
         A, b, R = Q @ A, Q @ (b - c) + target, Q @ R

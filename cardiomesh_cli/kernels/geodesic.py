@@ -108,7 +108,7 @@ def enclosed_region(s: Surface, loop: np.ndarray, inside_point=None, active: np.
                                                    np.ascontiguousarray(s.points), np.ascontiguousarray(s.triangles[sel_tris]))
         comp = lab[sel_tris[int(np.asarray(fi)[0])]]
         if comp not in set(touching.tolist()):
-            raise InputError("the --inside point is not next to the traced loop's region")
+            raise InputError("the point `inside_point` is not next to the traced loop's region", param="inside_point")
     else:
         comp = touching[np.argmin(comp_area[touching])]
     return (lab == comp) & act, int(len(touching))
