@@ -91,7 +91,6 @@ def command(
                                           f" at the sizes of {size_array!r}" if size_array else " at the surface's edge lengths"), input)
     if s.tags is None:
         console.warn(f"{input}: no surface tags; the boundary gets tag 1")
-    from cardiomesh_cli.errors import MeshError
     from cardiomesh_cli.kernels.quality import triangle_quality
 
     worst = float(triangle_quality(s.points, s.triangles).min()) if s.n_cells else 1.0
@@ -101,13 +100,9 @@ def command(
         console.warn(f"{input}: the surface has sliver triangles (worst quality {worst:.3f}); the conforming "
                      "engine keeps them and may take minutes: remesh it first ('cardiomesh remesh --size H')")
     with console.step(f"tetrahedral meshing of {s.n_cells} triangles"):
-        try:
+        with reporting(input, area_tolerance="--allow-tag-area-change"):
             m, used, notes = tetmesh_surface(s, size, size_array, engine, volume_tag, threads,
                                              area_tolerance=tolerance)
-        except MeshError as exc:
-            if exc.path is None:
-                raise MeshError(exc.message, input, exc.hint) from None
-            raise
     for note in notes:
         console.info(note)
     vt = ", ".join(str(int(t)) for t in sorted(set(m.volume_tags.tolist())))

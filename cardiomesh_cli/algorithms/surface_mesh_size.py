@@ -77,7 +77,7 @@ def size_from_array(f: np.ndarray, term: SizeTerm) -> np.ndarray:
         if not float(beta).is_integer() and (f < 0).any():
             i = int(np.flatnonzero(f < 0)[0])
             raise InputError(f"array {term.array!r} has negative values (e.g. {f[i]:g} at point {i}) "
-                             f"and beta={beta:g} is fractional", hint="use its absolute value (e.g. curvature --absolute)")
+                             f"and beta={beta:g} is fractional", hint="use its absolute value (e.g. 'cardiomesh curvature --absolute')")
         if beta < 0 and (f == 0).any():
             i = int(np.flatnonzero(f == 0)[0])
             if not np.isfinite(term.max) or term.alpha <= 0:

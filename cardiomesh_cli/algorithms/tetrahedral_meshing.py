@@ -171,14 +171,14 @@ def _gmsh_tetrahedra(s, tags, lab, n_comp, parent, size, size_values, volume_tag
         except Exception as exc:
             if algorithm != "hxt":
                 raise MeshError(f"gmsh could not mesh the volume ({' '.join(str(exc).split())[:160]})",
-                                hint="try --engine tetwild") from None
+                                hint="try `engine` tetwild", param="engine") from None
             gmsh.model.mesh.clear([(3, v) for v in vol_of_region])
             gmsh.option.setNumber("Mesh.Algorithm3D", 1)
             try:
                 gmsh.model.mesh.generate(3)
             except Exception as exc2:
                 raise MeshError(f"gmsh could not mesh the volume ({' '.join(str(exc2).split())[:160]})",
-                                hint="try --engine tetwild") from None
+                                hint="try `engine` tetwild", param="engine") from None
         node_tags, coords, _ = gmsh.model.mesh.getNodes()
         node_tags = np.asarray(node_tags, np.int64)
         coords = np.asarray(coords, np.float64).reshape(-1, 3)
@@ -221,17 +221,19 @@ def conforming_tetmesh(s: Surface, size: float | None = None, size_values: np.nd
             threads, size_field)
     except ChildCrashed as exc:
         raise GmshCrashed(f"gmsh crashed ({exc.signal_name}) meshing this surface",
-                          hint="remesh it first ('cardiomesh remesh --size H'), or try --engine tetwild") from None
+                          hint="remesh it first ('cardiomesh remesh --size H'), or try `engine` tetwild",
+                          param="engine") from None
     # surface nodes keep their ids 0..n-1 (tags 1..n); new interior nodes follow
     order = np.argsort(node_tags)
     node_tags, coords = node_tags[order], coords[order]
     if len(node_tags) < n or not np.array_equal(node_tags[:n], np.arange(1, n + 1)):
-        raise MeshError("gmsh changed the surface nodes", hint="try --engine tetwild")
+        raise MeshError("gmsh changed the surface nodes", hint="try `engine` tetwild", param="engine")
     remap = np.full(int(node_tags.max()) + 1, -1, np.int64)
     remap[node_tags] = np.arange(len(node_tags))
     tets = remap[np.concatenate(cells)]
     if len(tets) == 0:
-        raise MeshError("gmsh produced no tetrahedra", hint="check the surface with 'cardiomesh check', or try --engine tetwild")
+        raise MeshError("gmsh produced no tetrahedra", hint="check the surface with 'cardiomesh check', or try `engine` tetwild",
+                        param="engine")
     pts = coords.copy()
     pts[:n] = s.points  # bit-exact surface
     vol = signed6(pts, tets)
@@ -273,7 +275,7 @@ def _check_surface_kept(out: VolumeMesh, s: Surface) -> None:
         if missing or foreign:
             raise MeshError(f"the volume mesh does not keep the surface ({missing} input triangles "
                             f"missing, {foreign} boundary faces not in the input)",
-                            hint="try --engine tetwild")
+                            hint="try `engine` tetwild", param="engine")
         return
     tf = np.sort(out.cells[:, TET_FACES].reshape(-1, 3), axis=1)
     st = np.sort(s.triangles, axis=1)
@@ -285,7 +287,7 @@ def _check_surface_kept(out: VolumeMesh, s: Surface) -> None:
     if missing or foreign:
         raise MeshError(f"the volume mesh does not keep the surface ({missing} input triangles "
                         f"missing, {foreign} boundary faces not in the input)",
-                        hint="try --engine tetwild")
+                        hint="try `engine` tetwild", param="engine")
 
 
 # ----------------------------------------------------------------- robust engine (fTetWild)
@@ -482,7 +484,7 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
                              + (f"; repair cannot fix: {left[0]}" if repair else "") + ")")
     elif engine == "conforming" and problems:
         raise MeshError(f"the conforming engine needs a closed, manifold, non-self-intersecting surface: {problems[0]}",
-                        hint="repair it ('cardiomesh repair'), or use --engine auto or tetwild")
+                        hint="repair it ('cardiomesh repair'), or use `engine` auto or tetwild", param="engine")
     from ..console import advance
 
     if engine == "conforming":
@@ -502,7 +504,7 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
     for t, (a_in, a_out) in compare_tag_areas(s, m).items():
         if a_out == 0:
             raise MeshError(f"tag {t} was lost by {engine} (no boundary face is closest to it)",
-                            hint="use a smaller --size")
+                            hint="use a smaller `size`", param="size")
         rel = (a_out - a_in) / a_in
         if engine == "tetwild" or src is not s:
             notes.append(f"tag {t}: area {a_in:.6g} → {a_out:.6g} ({100 * rel:+.2f}%)")
@@ -512,5 +514,6 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
         t, rel, a_in, a_out = worst
         raise MeshError(f"tag {t} area changed by {100 * rel:+.1f}% through {engine} ({a_in:.4g} → {a_out:.4g}), "
                         f"more than {100 * area_tolerance:g}%; nothing written",
-                        hint="accept it with --allow-tag-area-change PCT, or repair the surface first")
+                        hint="accept a larger change with `area_tolerance`, or repair the surface first",
+                        param="area_tolerance")
     return m, engine, notes
