@@ -37,13 +37,14 @@ def command(
     degenerate triangles) before it is written.
     """
     from cardiomesh_cli import console
-    from cardiomesh_cli.options import load_surface, save
+    from cardiomesh_cli.options import load_surface, reporting, save
 
     s1 = load_surface(surface1, tags_array)
     s2 = load_surface(surface2, tags_array)
     notes: list = []
     from cardiomesh_cli.algorithms.surface_connection import connect_surfaces
-    out, r1, r2 = connect_surfaces(s1, s2, ring1, ring2, tag, surface1, surface2, notes)
+    with reporting(surface1):
+        out, r1, r2 = connect_surfaces(s1, s2, ring1, ring2, tag, surface1, surface2, notes)
     for n in notes:
         console.info(f"{surface2}: {n}")
     console.info(f"connected {surface1} ring {r1.label} ({r1.n_points} points) to {surface2} ring "

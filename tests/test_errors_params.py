@@ -20,11 +20,12 @@ EXAMPLE = re.compile(r"'cardiomesh [^']*'")
 
 
 def _literal_text(node) -> str | None:
-    """The constant text of a str literal or f-string (the formatted parts left out)."""
+    """The text of a str literal or f-string, each formatted part standing as "x"
+    (so that f"--{what}" counts as naming an option)."""
     if isinstance(node, ast.Constant) and isinstance(node.value, str):
         return node.value
     if isinstance(node, ast.JoinedStr):
-        return "".join(v.value for v in node.values if isinstance(v, ast.Constant) and isinstance(v.value, str))
+        return "".join(v.value if isinstance(v, ast.Constant) else "x" for v in node.values)
     return None
 
 
@@ -62,8 +63,9 @@ def test_the_scan_sees_a_flag(tmp_path):
     """The scan above is not vacuous: it finds a flag in a message and in a hint."""
     probe = tmp_path / "probe.py"
     probe.write_text('raise InputError(f"--size {s} bad")\nraise MeshError("x", hint="try --engine tetwild")\n'
-                     'raise InputError("size bad", param="size")\n', encoding="utf-8")
-    assert [FLAG.search(t) is not None for _, t in _error_texts(probe)] == [True, False, True, False]
+                     'raise InputError("size bad", param="size")\nraise InputError(f"ring", hint=f"--{what} L")\n',
+                     encoding="utf-8")
+    assert [FLAG.search(t) is not None for _, t in _error_texts(probe)] == [True, False, True, False, False, True]
 
 
 def test_as_command_maps_parameters_to_options():
@@ -100,6 +102,8 @@ def test_reporting_is_the_one_place():
     (["tag", "simple-array", "{surf}", "--array", "f", "--range", "1", "0"],
      "{surf}: --range 1 0: the first value must be below the second"),
     (["tag", "simple-array", "{surf}", "--array", "f"], "{surf}: --value (or --range) is required"),
+    (["transform", "{surf}", "--align-ring", "R1", "--to", "0,0,0:0,0,1"],
+     "{surf}: no boundary ring to select for --align-ring (the surface is closed)"),
     (["thicken", "{surf}", "--array", "t", "--min", "1", "--internal", "1"],
      "{surf}: give both --internal and --external to recompute the thickness"),
     (["thicken", "{surf}", "--array", "t", "--min", "1", "--iterations", "3"],

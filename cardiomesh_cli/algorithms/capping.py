@@ -20,7 +20,7 @@ def cap_rings(surface, rings: list[str] | None = None, tag: int | None = None):
     all_rings = extract_rings(surface)
     if not all_rings:
         raise InputError("the surface is closed: no ring to cap")
-    chosen = all_rings if not rings else [select_ring(all_rings, s, None, what="ring") for s in rings]
+    chosen = all_rings if not rings else [select_ring(all_rings, s, None, what="rings") for s in rings]
     labels = [r.label for r in chosen]
     if len(set(labels)) != len(labels):
         raise InputError("a ring is chosen twice", hint="rings: " + ", ".join(labels))

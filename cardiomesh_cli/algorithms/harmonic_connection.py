@@ -125,8 +125,8 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
                          hint="tags present: " + ", ".join(map(str, np.unique(s_in.tags).tolist())))
     # 1. rings
     rings_in, rings_ref = extract_rings(s_in), extract_rings(s_ref)
-    g_in, g_ref = select_ring_pair(rings_in, rings_ref, ring_in, ring_ref, p_in, p_ref, "ring-in", "ring-ref")
-    fixed_ring_objs = [select_ring(rings_in, sel, p_in, "fixed-rings") for sel in (fixed_rings or [])]
+    g_in, g_ref = select_ring_pair(rings_in, rings_ref, ring_in, ring_ref, p_in, p_ref, "ring_in", "ring_ref")
+    fixed_ring_objs = [select_ring(rings_in, sel, p_in, "fixed_rings") for sel in (fixed_rings or [])]
     if any(r.label == g_in.label for r in fixed_ring_objs):
         raise InputError(f"fixed_rings names the ring to deform ({g_in.label})", p_in, param="fixed_rings")
     # 2. rigid registration of Γ_IN on Γ_REF, applied to all of Σ_IN

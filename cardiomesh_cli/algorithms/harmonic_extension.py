@@ -129,7 +129,7 @@ def extend_arrays(surface, arrays, from_tags, zero_tags=(), ring_values=None, di
         all_rings = extract_rings(surface)
         used: dict[str, str] = {}
         for sel, val in selectors:
-            ring = select_ring(all_rings, sel, None, "ring")
+            ring = select_ring(all_rings, sel, None)
             if ring.label in used:
                 raise InputError(f"ring {ring.label} is selected twice ({used[ring.label]!r} and {sel!r})")
             used[ring.label] = sel

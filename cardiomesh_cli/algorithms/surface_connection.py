@@ -188,9 +188,11 @@ def select_ring_pair(rings1: list, rings2: list, sel1: str | None, sel2: str | N
     from ..kernels.rings import select_ring
 
     if not rings1:
-        raise InputError(f"no boundary ring (the surface is closed): nothing to connect for --{what1}", path1)
+        raise InputError(f"no boundary ring (the surface is closed): nothing to connect for `{what1}`", path1,
+                         param=what1)
     if not rings2:
-        raise InputError(f"no boundary ring (the surface is closed): nothing to connect for --{what2}", path2)
+        raise InputError(f"no boundary ring (the surface is closed): nothing to connect for `{what2}`", path2,
+                         param=what2)
     auto1 = sel1 is None or str(sel1).strip().lower() == "auto"
     auto2 = sel2 is None or str(sel2).strip().lower() == "auto"
     r1 = None if auto1 else select_ring(rings1, sel1, path1, what1)

@@ -109,7 +109,7 @@ def transform_mesh(mesh, translate=None, rotate=(), scale: float | None = None,
             raise InputError("align_ring needs `to` X,Y,Z:NX,NY,NZ", param=("align_ring", "to"))
         if not isinstance(moved, Surface):
             raise InputError("align_ring works on surfaces (boundary rings)", param="align_ring")
-        ring = select_ring(extract_rings(moved), align_ring, None, what="align-ring")
+        ring = select_ring(extract_rings(moved), align_ring, None, what="align_ring")
         target, normal = np.asarray(to[0], float), np.asarray(to[1], float)
         if not np.linalg.norm(normal) > 0:
             raise InputError("to: the normal NX,NY,NZ has zero length", param="to")
