@@ -16,27 +16,36 @@ class CardiomeshError(Exception):
     exit_code = 1
 
     def __init__(self, message: str, path: str | Path | None = None, hint: str | None = None, *,
-                 param: str | None = None):
+                 param: str | tuple[str, ...] | None = None):
         self.message = message
         self.path = str(path) if path is not None else None
         self.hint = hint
-        #: the parameter of the function the message starts with (an algorithm names its
-        #: own parameters; the command layer shows the option instead, see ``as_command``)
+        #: the parameter(s) of the function the message is about, named in it by their own
+        #: names (an algorithm names its own parameters; the command layer shows the
+        #: options instead, see ``as_command``)
         self.param = param
         super().__init__(self.one_line())
 
     def as_command(self, path: str | Path | None = None, flags: dict[str, str] | None = None) -> "CardiomeshError":
-        """The same error as a command reports it: a message that starts with its
-        parameter's name starts with the option instead (``flags[param]``, by default
-        ``--`` and the name with dashes), and the input file is named when the error
-        names none.  The one place where parameter names become option names."""
-        message, param = self.message, self.param
-        if param and message.startswith(param):
+        """The same error as a command reports it: a message that starts with one of
+        its parameters' names starts with the option instead (``flags[param]``, by
+        default ``--`` and the name with dashes), a parameter named in backquotes
+        elsewhere in it or in the hint becomes the option too, and the input file is
+        named when the error names none.  The one place where parameter names become
+        option names."""
+        message, hint = self.message, self.hint
+        for param in (self.param,) if isinstance(self.param, str) else self.param or ():
             flag = (flags or {}).get(param) or "--" + param.replace("_", "-")
-            message = flag + message[len(param):]
-        if message == self.message and (self.path is not None or path is None):
+            rest = message[len(param):]
+            if message.startswith(param) and not (rest[:1].isalnum() or rest[:1] == "_"):
+                message = flag + rest
+            # elsewhere (and in the hint) a parameter is named in backquotes: "give both
+            # `internal` and `external` tags" with ``param=("internal", "external")``
+            message = message.replace(f"`{param}`", flag)
+            hint = hint.replace(f"`{param}`", flag) if hint else hint
+        if (message, hint) == (self.message, self.hint) and (self.path is not None or path is None):
             return self
-        out = type(self)(message, self.path if self.path is not None else path, self.hint)
+        out = type(self)(message, self.path if self.path is not None else path, hint)
         out.__cause__ = self.__cause__
         return out
 
