@@ -29,16 +29,18 @@ def command(
     rotational (radians, −π..π about the long axis) and, bi-ventricular, uvc_v
     transventricular (−1 LV with the septum, +1 RV)."""
     from cardiomesh_cli.console import info
-    from cardiomesh_cli.options import load_mesh, parse_int_list, parse_point, save
+    from cardiomesh_cli.options import load_mesh, parse_int_list, parse_point, reporting, save
 
     mesh = load_mesh(input, tags_array)
     tags = {opt: parse_int_list(val, opt) for opt, val in
             (("--base", base), ("--endo", endo), ("--epi", epi), ("--rv-endo", rv_endo))}
     from cardiomesh_cli.algorithms.coordinates import compute_coordinates
 
-    out = compute_coordinates(mesh, tags["--base"], tags["--endo"], tags["--epi"], tags["--rv-endo"],
-                              apex=parse_point(apex, "--apex") if apex else None,
-                              reference=parse_point(reference, "--reference") if reference else None, path=input)
+    apex_point = parse_point(apex, "--apex") if apex else None
+    ref_point = parse_point(reference, "--reference") if reference else None
+    with reporting(input):
+        out = compute_coordinates(mesh, tags["--base"], tags["--endo"], tags["--epi"], tags["--rv-endo"],
+                                  apex=apex_point, reference=ref_point, path=input)
     info("coordinates: " + ", ".join(k for k in out.point_data if k.startswith("uvc_")))
     save(out, output, inputs=[input], force=force, tags_array=tags_array)
 

@@ -46,7 +46,7 @@ def command(
     """
     from cardiomesh_cli.console import info
     from cardiomesh_cli.errors import InputError
-    from cardiomesh_cli.options import load_mesh, parse_int_list, parse_point, save
+    from cardiomesh_cli.options import load_mesh, parse_int_list, parse_point, reporting, save
 
     if space not in ("point", "cell"):
         raise InputError(f"--space {space!r}: use point or cell")
@@ -57,9 +57,10 @@ def command(
     carp = Path(output).suffix.lower() in CARP_EXTS
     from cardiomesh_cli.algorithms.fibers import compute_fibers
 
-    out = compute_fibers(mesh, tags["--base"], tags["--endo"], tags["--epi"], tags["--rv-endo"],
-                         alpha_endo=alpha_endo, alpha_epi=alpha_epi, beta_endo=beta_endo, beta_epi=beta_epi,
-                         space=space, save_fields=save_fields, apex=apex_point, also_cells=carp, path=input)
+    with reporting(input):
+        out = compute_fibers(mesh, tags["--base"], tags["--endo"], tags["--epi"], tags["--rv-endo"],
+                             alpha_endo=alpha_endo, alpha_epi=alpha_epi, beta_endo=beta_endo, beta_epi=beta_epi,
+                             space=space, save_fields=save_fields, apex=apex_point, also_cells=carp, path=input)
     kind = "bi-ventricular" if tags["--rv-endo"] else "LV"
     n = out.n_points if space == "point" else out.n_cells
     info(f"fibres ({kind}, {space}s): {n} directions; α {alpha_endo:g}° → {alpha_epi:g}°, β {beta_endo:g}° → {beta_epi:g}°")

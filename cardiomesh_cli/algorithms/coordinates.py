@@ -71,7 +71,7 @@ def ventricular_coordinates(mesh, base, endo, epi, rv_endo=(), *, apex_point=Non
         rv_sept = rv_n[s[rv_n] > 0.5]
         rv_free = rv_n[s[rv_n] <= 0.5]
         if len(rv_free) == 0:
-            raise InputError("found no RV free wall: is --rv-endo the RV endocardium?", path)
+            raise InputError("found no RV free wall: is `rv_endo` the RV endocardium?", path, param="rv_endo")
         rv_free = np.setdiff1d(rv_free, np.concatenate([lv_n, epi_n]))
         rho = lap.solve(np.concatenate([lv_n, rv_free, epi_n, rv_sept]),
                         np.concatenate([np.zeros(len(lv_n) + len(rv_free)), np.ones(len(epi_n) + len(rv_sept))]))

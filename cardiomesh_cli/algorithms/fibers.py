@@ -368,7 +368,7 @@ def laplace_fields(lap: TetLaplace, mesh, base, endo, epi, rv_endo=(), apex_poin
     else:
         apex = int(np.argmin(np.linalg.norm(mesh.points - np.asarray(apex_point, np.float64), axis=1)))
     if np.isin(apex, base_n):
-        raise InputError("the apex is on the base; give --apex (a point away from the base)")
+        raise InputError("the apex is on the base; give `apex` (a point away from the base)", param="apex")
     # ψ (1 on the base, 0 at the apex, harmonic elsewhere) from the same factorisation:
     # ψ = 1 − g / g(apex) with K g = e_apex, g = 0 on the base (the constant 1 is harmonic
     # with the base data, and g's only source is at the apex, where ψ is then 0)
@@ -415,12 +415,12 @@ def ldrb(mesh, base, endo, epi, rv_endo=(), *, alpha_endo=60.0, alpha_epi=-60.0,
          path=None) -> FibreResult:
     """LDRB fibres on a tagged tetrahedral mesh (see the module docstring)."""
     if space not in ("point", "cell"):
-        raise InputError(f"--space {space!r}: use point or cell")
+        raise InputError(f"space {space!r}: use point or cell", param="space")
     angles = {"alpha_endo": float(alpha_endo), "alpha_epi": float(alpha_epi),
               "beta_endo": float(beta_endo), "beta_epi": float(beta_epi)}
     for k, v in angles.items():
         if not np.isfinite(v):
-            raise InputError(f"--{k.replace('_', '-')} must be a finite angle in degrees")
+            raise InputError(f"{k} must be a finite angle in degrees", param=k)
     check_ldrb_input(mesh, base, endo, epi, rv_endo, path)
     lap = TetLaplace(mesh.points, mesh.cells)
     flat = int(np.sum(~(np.abs(lap.vol) > 0)))
