@@ -29,10 +29,21 @@ def _png_b64(img) -> str:
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
-def _hist_b64(values, title: str, xlabel: str, bins: int = 40) -> str:
+def _figure_b64(fig) -> str:
+    """A matplotlib figure as base64 PNG (no Software tag: the same bytes every run), closed."""
     import base64
     import io
 
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", metadata={"Software": None})
+    plt.close(fig)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _hist_b64(values, title: str, xlabel: str, bins: int = 40) -> str:
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -54,18 +65,11 @@ def _hist_b64(values, title: str, xlabel: str, bins: int = 40) -> str:
     ax.set_ylabel("count", fontsize=9)
     ax.set_yscale("log")
     ax.tick_params(labelsize=8)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return base64.b64encode(buf.getvalue()).decode("ascii")
+    return _figure_b64(fig)
 
 
 def _fibre_hist_b64(depth, helix) -> str:
     """Helix angle of the fibres against the transmural depth (2-D histogram)."""
-    import base64
-    import io
-
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -80,11 +84,7 @@ def _fibre_hist_b64(depth, helix) -> str:
     ax.set_xlabel("transmural depth (0 endo, 1 epi)", fontsize=9)
     ax.set_ylabel("helix angle (degrees)", fontsize=9)
     ax.tick_params(labelsize=8)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return base64.b64encode(buf.getvalue()).decode("ascii")
+    return _figure_b64(fig)
 
 
 #: (transmural, apico-basal) point arrays written by 'fibers --save-fields' and 'coordinates'
