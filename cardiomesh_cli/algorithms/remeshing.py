@@ -259,18 +259,10 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
 
     h = float(np.median(sizes)) if np.ndim(sizes) else float(sizes)
     if not staircase:
-        # a pass that makes the surface cross itself (a thin wall, a jagged ring kept as
-        # required) is redone with half the Hausdorff distance, twice at most
         console.advance(stage="MMG")
-        hd = hausdorff
-        for retry in range(3):
-            V, F, FR, _ = mmgs_remesh(points, tris, refs, sizes, required_edges=required, hausdorff=hd,
-                                      gradation=gradation, angle=angle, verbose=verbose,
-                                      required_gradation=required_gradation)
-            if retry == 2 or not folded(V, F):
-                break
-            hd = 0.5 * (hd if hd is not None else HAUSDORFF_FACTOR * h)
-            console.info(f"MMG: the surface crosses itself; again at Hausdorff {hd:.3g}")
+        V, F, FR, _ = mmgs_remesh(points, tris, refs, sizes, required_edges=required, hausdorff=hausdorff,
+                                  gradation=gradation, angle=angle, verbose=verbose,
+                                  required_gradation=required_gradation)
         return V, F, FR
     crease = CREASE_ANGLE if angle is None else float(angle)
     h1, h2 = STAIRCASE_HAUSDORFF
@@ -521,9 +513,9 @@ def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle,
         newc = _nearest_cell_data(sub, V[F].mean(1))
         out.cell_data = {k: np.concatenate([np.asarray(v)[keep_tri], newc[k]]) for k, v in s.cell_data.items()}
     out.field_data.pop("_original_point_ids", None)
-    if _retry < 2 and keep_tri.any():
-        # the region may cross the untouched rest (a band between jagged rings) where the
-        # input did not: again with half the Hausdorff distance, twice at most
+    if _retry < 2 and keep_tri.any() and stair:
+        # a staircase region may cross the untouched rest where the input did not: again with
+        # half the Hausdorff distance, twice at most (smooth surfaces pay no check here)
         from ..kernels.intersect import self_intersecting_pairs
 
         if (len(self_intersecting_pairs(out.points, out.triangles, max_pairs=1))
