@@ -245,6 +245,13 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     """
     from .. import console
 
+    h = float(np.median(sizes)) if np.ndim(sizes) else float(sizes)
+    if not staircase:
+        console.advance(stage="MMG")
+        V, F, FR, _ = mmgs_remesh(points, tris, refs, sizes, required_edges=required, hausdorff=hausdorff,
+                                  gradation=gradation, angle=angle, verbose=verbose,
+                                  required_gradation=required_gradation)
+        return V, F, FR
     from ..kernels.intersect import self_intersecting_pairs
 
     input_state: list[bool] = []
@@ -257,13 +264,6 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             input_state.append(len(self_intersecting_pairs(points, tris, max_pairs=1)) == 0)
         return input_state[0]
 
-    h = float(np.median(sizes)) if np.ndim(sizes) else float(sizes)
-    if not staircase:
-        console.advance(stage="MMG")
-        V, F, FR, _ = mmgs_remesh(points, tris, refs, sizes, required_edges=required, hausdorff=hausdorff,
-                                  gradation=gradation, angle=angle, verbose=verbose,
-                                  required_gradation=required_gradation)
-        return V, F, FR
     crease = CREASE_ANGLE if angle is None else float(angle)
     h1, h2 = STAIRCASE_HAUSDORFF
     passes = [max(h1 * h, hausdorff or 0.0), hausdorff if hausdorff is not None else h2 * h]

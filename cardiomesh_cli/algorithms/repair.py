@@ -141,11 +141,14 @@ def _split_collinear(s: Surface, bad: np.ndarray, report: RepairReport) -> Surfa
 
 
 def _triangle_keys(tris: np.ndarray) -> np.ndarray:
-    """One int64 per triangle from its sorted vertex ids (the same for either winding)."""
-    t = np.sort(np.asarray(tris, np.int64), axis=1)
-    n = int(t.max(initial=0)) + 1
-    return (t[:, 0] * n + t[:, 1]) * n + t[:, 2] if n < 2 ** 21 else \
-        np.unique(t, axis=0, return_inverse=True)[1].reshape(-1)
+    """One int64 per triangle, the same for either winding (``cells.tri_keys``, or the
+    group index of its sorted ids when the ids do not fit the packed key)."""
+    from ..kernels.cells import keys_fit, tri_keys, unique_rows
+
+    t = np.asarray(tris, np.int64)
+    if keys_fit(int(t.max(initial=0)) + 1):
+        return tri_keys(t[:, 0], t[:, 1], t[:, 2])
+    return unique_rows(np.sort(t, axis=1))[1]
 
 
 def label_interface_triangles(s: Surface) -> np.ndarray:
