@@ -26,15 +26,28 @@ class CardiomeshError(Exception):
         self.param = param
         super().__init__(self.one_line())
 
-    def as_command(self, path: str | Path | None = None, flags: dict[str, str] | None = None) -> "CardiomeshError":
+    def as_command(self, path: str | Path | None = None, flags: dict[str, str] | None = None,
+                   files: dict[str, str | Path] | None = None) -> "CardiomeshError":
         """The same error as a command reports it: a message that starts with one of
         its parameters' names starts with the option instead (``flags[param]``, by
         default ``--`` and the name with dashes), a parameter named in backquotes
         elsewhere in it or in the hint becomes the option too, and the input file is
-        named when the error names none.  The one place where parameter names become
-        option names."""
+        named when the error names none.  ``files`` maps the parameters that are input
+        meshes (``s1``, ``s2`` of a two-input algorithm) to their files: an error about
+        one of them names its file, and such a parameter in backquotes becomes the file
+        name.  The one place where parameter names become option and file names."""
         message, hint = self.message, self.hint
-        for param in (self.param,) if isinstance(self.param, str) else self.param or ():
+        files = {k: str(v) for k, v in (files or {}).items() if v is not None}
+        params = (self.param,) if isinstance(self.param, str) else tuple(self.param or ())
+        for name, file in files.items():
+            message = message.replace(f"`{name}`", file)
+            hint = hint.replace(f"`{name}`", file) if hint else hint
+        about = next((files[p] for p in params if p in files), None)
+        if self.path is None and about is not None:
+            path = about
+        for param in params:
+            if param in files:
+                continue
             flag = (flags or {}).get(param) or "--" + param.replace("_", "-")
             rest = message[len(param):]
             if message.startswith(param) and not (rest[:1].isalnum() or rest[:1] == "_"):

@@ -64,7 +64,7 @@ def parse_int_list(text: str | None, what: str = "tags") -> list[int]:
 
 
 @contextlib.contextmanager
-def reporting(path: str | Path | None = None, **flags: str):
+def reporting(path: str | Path | None = None, *, files: dict | None = None, **flags: str):
     """Run an algorithm the way a command reports its errors: a parameter name at the
     start of a message becomes the option (``flags`` maps the names whose option is
     not ``--name-with-dashes``, e.g. ``sigma="--min"``), and an error that names no
@@ -76,7 +76,7 @@ def reporting(path: str | Path | None = None, **flags: str):
     try:
         yield
     except CardiomeshError as exc:
-        new = exc.as_command(path, flags)
+        new = exc.as_command(path, flags, files)
         if new is exc:
             raise
         raise new from None

@@ -21,12 +21,12 @@ class Op(str, Enum):
 
 
 def connect_boolean(s1, s2, op: str = "difference", clip_distance: float = 1.0, size: float = 1.0,
-                    clip_only: int | None = None, remesh_band_only: bool = False, paths=(None, None),
+                    clip_only: int | None = None, remesh_band_only: bool = False,
                     report: dict | None = None):
     """Boolean connection of two closed, outward-oriented surfaces."""
     from cardiomesh_cli.algorithms.boolean_connection import boolean_connection
 
-    return boolean_connection(s1, s2, op, clip_distance, size, clip_only, remesh_band_only, paths, report)
+    return boolean_connection(s1, s2, op, clip_distance, size, clip_only, remesh_band_only, report)
 
 
 def command(
@@ -70,9 +70,8 @@ def command(
     check_budget(estimate_surface(s1, size) + estimate_surface(s2, size), max_elements,
                  f"remeshing both surfaces at --size {size:g}", surface1)
     report: dict = {}
-    with console.step("boolean connection"), reporting(surface1):
-        out = connect_boolean(s1, s2, op.value, clip_distance, size, clip_only, remesh_band_only,
-                              (surface1, surface2), report)
+    with console.step("boolean connection"), reporting(surface1, files={"s1": surface1, "s2": surface2}):
+        out = connect_boolean(s1, s2, op.value, clip_distance, size, clip_only, remesh_band_only, report)
     for n in report.get("notes", []):
         console.info(f"{surface2}: {n}")
     for w in report.get("warnings", []):

@@ -21,12 +21,12 @@ class Registration(str, Enum):
 
 def connect_harmonic(s_in, s_ref, ring_in=None, ring_ref=None, registration: str = "icp", global_: bool = False,
                      fixed_tags=None, fixed_rings=None, size: float = 1.0, remesh_deformed: bool = False,
-                     band_tag=None, paths=(None, None), report: dict | None = None):
+                     band_tag=None, report: dict | None = None):
     """Deform ``s_in`` so that one of its rings lands on a ring of ``s_ref``; connect them."""
     from cardiomesh_cli.algorithms.harmonic_connection import harmonic_connection
 
     return harmonic_connection(s_in, s_ref, ring_in, ring_ref, registration, global_, fixed_tags, fixed_rings,
-                               size, remesh_deformed, band_tag, paths, report)
+                               size, remesh_deformed, band_tag, report)
 
 
 def command(
@@ -67,9 +67,9 @@ def command(
     rings = [r.strip() for r in (fixed_rings or "").split(",") if r.strip()] if fixed_rings else []
     rings = [r.replace(";", ",") for r in rings]
     report: dict = {}
-    with console.step("harmonic connection"), reporting(input):
+    with console.step("harmonic connection"), reporting(input, files={"s_in": input, "s_ref": reference}):
         out = connect_harmonic(s_in, s_ref, ring_in, ring_ref, registration.value, global_, tags, rings, size,
-                               remesh_deformed, tag, (input, reference), report)
+                               remesh_deformed, tag, report)
     for n in report.get("notes", []):
         console.info(f"{input}: {n}")
     q = quality.triangle_quality(out.points, out.triangles)

@@ -18,7 +18,7 @@ INPUT = ("volume", "finite", "no_inverted", "no_degenerate", "conforming")
 def connect_volume_meshes(mesh1, mesh2, tags1, tags2, size, pair="auto", volume_tags=None, wall_tags=None, threads=1):
     """Ω = Ω1 ∪ Ω2 ∪ Ω3 with Ω3 meshed between the regions tags1 ⊂ ∂Ω1 and tags2 ⊂ ∂Ω2.
     Returns (VolumeMesh, report)."""
-    from cardiomesh_cli.algorithms.mesh_connection import connect_meshes
+    from cardiomesh_cli.algorithms.mesh_connection import check_size, connect_meshes
 
     return connect_meshes(mesh1, mesh2, list(tags1), list(tags2), size, pair, volume_tags, wall_tags, threads)
 
@@ -49,20 +49,19 @@ def command(
     new wall and every original surface tag (T1 and T2 become tagged interfaces).
     """
     from cardiomesh_cli import console
-    from cardiomesh_cli.errors import InputError
     from cardiomesh_cli.options import load_volume, parse_int_list, reporting, save
-    from cardiomesh_cli.algorithms.mesh_connection import connect_meshes
+    from cardiomesh_cli.algorithms.mesh_connection import check_size, connect_meshes
 
-    if not size > 0:
-        raise InputError(f"--size must be positive (got {size})")
+    with reporting():  # before reading the files
+        check_size(size)
     t1 = parse_int_list(tags1, "--tags1")
     t2 = parse_int_list(tags2, "--tags2")
     vt = parse_int_list(volume_tags, "--volume-tags") or None
     wt = parse_int_list(wall_tags, "--wall-tags") or None
     m1 = load_volume(mesh1, tags_array)
     m2 = load_volume(mesh2, tags_array)
-    with console.step(f"connecting {m1.n_cells} + {m2.n_cells} tetrahedra"), reporting(mesh1):
-        out, rep = connect_meshes(m1, m2, t1, t2, size, pair, vt, wt, threads, paths=(mesh1, mesh2))
+    with console.step(f"connecting {m1.n_cells} + {m2.n_cells} tetrahedra"), reporting(mesh1, files={"m1": mesh1, "m2": mesh2}):
+        out, rep = connect_meshes(m1, m2, t1, t2, size, pair, vt, wt, threads)
     pairs = ", ".join(f"{a}↔{b}" for a, b in rep["pairs"])
     console.info(f"{rep['rings']} ring pairs ({pairs}); walls tagged {', '.join(map(str, rep['wall_tags']))}; "
                  f"volume tags {rep['volume_tags'][0]}, {rep['volume_tags'][1]}, {rep['volume_tags'][2]}; "

@@ -43,8 +43,8 @@ def command(
     s2 = load_surface(surface2, tags_array)
     notes: list = []
     from cardiomesh_cli.algorithms.surface_connection import connect_surfaces
-    with reporting(surface1):
-        out, r1, r2 = connect_surfaces(s1, s2, ring1, ring2, tag, surface1, surface2, notes)
+    with reporting(surface1, files={"s1": surface1, "s2": surface2}):
+        out, r1, r2 = connect_surfaces(s1, s2, ring1, ring2, tag, notes)
     for n in notes:
         console.info(f"{surface2}: {n}")
     console.info(f"connected {surface1} ring {r1.label} ({r1.n_points} points) to {surface2} ring "

@@ -87,6 +87,38 @@ def test_as_command_maps_parameters_to_options():
     assert type(MeshError("size 1 too large", param="size").as_command("x")) is MeshError
 
 
+def test_two_input_errors_name_the_right_file():
+    """An algorithm with two mesh inputs names the one an error is about by its
+    parameter (``s2``); the command layer turns that into the second file, and a
+    mesh parameter in backquotes into its file name."""
+    e = MeshError("nothing of this surface is kept", param="s2")
+    files = {"s1": "epi.vtp", "s2": "endo.vtp"}
+    assert e.as_command("epi.vtp", None, files).one_line() == "endo.vtp: nothing of this surface is kept"
+    e = MeshError("the surfaces do not intersect (`s2` lies inside)", param="s1")
+    assert e.as_command("epi.vtp", None, files).one_line() == "epi.vtp: the surfaces do not intersect (endo.vtp lies inside)"
+    # a parameter and a mesh together: the option for the one, the file for the other
+    e = MeshError("clip_distance 9 removes all of this surface's kept part", param=("clip_distance", "s2"))
+    assert e.as_command("epi.vtp", None, files).one_line() == "endo.vtp: --clip-distance 9 removes all of this surface's kept part"
+    # without a command (the Python API) the message names the parameter
+    assert e.one_line() == "clip_distance 9 removes all of this surface's kept part"
+
+
+def test_connect_names_the_second_file(tmp_path, capsys):
+    """End to end: the ring error of a closed second surface names the second file."""
+    from cardiomesh_cli.cli import main
+    from cardiomesh_cli.io import write_mesh
+    from cardiomesh_cli.samples import generate
+
+    open_ = tmp_path / "open.vtp"
+    closed = tmp_path / "closed.vtp"
+    write_mesh(generate("lv-open"), open_)
+    write_mesh(generate("lv-epi"), closed)
+    rc = main(["connect", "surfaces", str(open_), str(closed), "-o", str(tmp_path / "o.vtp")])
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("error:")]
+    assert rc == 2 and len(err) == 1
+    assert err[0].startswith(f"error: {closed}: no boundary ring") and "--ring2" in err[0], err
+
+
 def test_reporting_is_the_one_place():
     with pytest.raises(InputError) as info:
         with reporting("in.vtp", sigma="--value", value_range="--range"):

@@ -124,8 +124,11 @@ def check_parameters(clip_distance: float, size: float, clip_only: int | None = 
 
 def boolean_connection(s1: Surface, s2: Surface, op: str, clip_distance: float, size: float,
                        clip_only: int | None = None, remesh_band_only: bool = False,
-                       paths=(None, None), report: dict | None = None) -> Surface:
-    """Σ = Σ1 op Σ2 as one smooth, tagged, closed surface (see the module docstring)."""
+                       report: dict | None = None) -> Surface:
+    """Σ = Σ1 op Σ2 as one smooth, tagged, closed surface (see the module docstring).
+
+    An error about one of the inputs names it as parameter ``s1`` or ``s2`` (the command
+    layer turns that into the file's name)."""
     from .surface_connection import connect_ring_pairs, pair_rings
     from ..kernels.distance import point_surface_distance
     from ..kernels.levelset import clip_surface
@@ -136,31 +139,30 @@ def boolean_connection(s1: Surface, s2: Surface, op: str, clip_distance: float, 
         raise InputError(f"unknown operation {op!r}", hint="difference, union or intersection")
     check_parameters(clip_distance, size, clip_only)
     report = {} if report is None else report
-    p1, p2 = paths
     diag = max(s1.diagonal(), s2.diagonal()) or 1.0
     tol = CONTACT_TOL * diag
     # 1. signed distances both ways
     d1 = point_surface_distance(s1.points, s2.points, s2.triangles, signed=True)[0]
     d2 = point_surface_distance(s2.points, s1.points, s1.triangles, signed=True)[0]
-    for s, d, path, other in ((s1, d1, p1, p2), (s2, d2, p2, p1)):
+    for s, d, name, other in ((s1, d1, "s1", "s2"), (s2, d2, "s2", "s1")):
         area = _coplanar_area(s, d, tol)
         if area > 1e-9 * diag * diag:
-            raise MeshError(f"{area:.4g} (units²) of this surface lies exactly on {other or 'the other surface'} "
+            raise MeshError(f"{area:.4g} (units²) of this surface lies exactly on `{other}` "
                             "(coplanar contact, e.g. base caps in the same plane): the intersection is not a "
-                            "curve and the inside/outside split is undefined there", path,
+                            "curve and the inside/outside split is undefined there", param=name,
                             hint="move one cap off the other's plane (a segmented endocardium pokes out "
                                  "through the base), or remove one cap and use 'connect surfaces'")
     if not ((d1 > tol).any() and (d1 < -tol).any() and (d2 > tol).any() and (d2 < -tol).any()):
-        raise MeshError(f"the surfaces do not intersect ({p2 or 'surface 2'} lies entirely "
-                        f"{'inside' if (d1 < 0).all() or (d2 < 0).all() else 'outside'} of the other or apart)", p1,
+        raise MeshError(f"the surfaces do not intersect (`s2` lies entirely "
+                        f"{'inside' if (d1 < 0).all() or (d2 < 0).all() else 'outside'} of the other or apart)", param="s1",
                         hint="boolean connection needs surfaces that cross; use 'connect surfaces' for a gap")
     keep1, keep2, flip2 = OPS[op]
     # 2./3. exact cuts at the zero levels, keep the asked parts
     a, _ = clip_surface(s1, d1, 0.0, keep=keep1)
     b, _ = clip_surface(s2, d2, 0.0, keep=keep2)
-    for part, path in ((a, p1), (b, p2)):
+    for part, name in ((a, "s1"), (b, "s2")):
         if part.n_cells == 0:
-            raise MeshError(f"nothing of this surface is kept by the {op}", path)
+            raise MeshError(f"nothing of this surface is kept by the {op}", param=name)
     if flip2:
         b = Surface(b.points, b.triangles[:, [0, 2, 1]], b.tags, b.point_data, b.cell_data, {}, b.tags_source)
     # fresh tags; the input ones stay as a cell array
@@ -176,17 +178,18 @@ def boolean_connection(s1: Surface, s2: Surface, op: str, clip_distance: float, 
             a = _clip_away_from_rings(a, clip_distance)
         if clip_only in (None, 2):
             b = _clip_away_from_rings(b, clip_distance)
-        for part, path in ((a, p1), (b, p2)):
+        for part, name in ((a, "s1"), (b, "s2")):
             if part.n_cells == 0:
-                raise MeshError(f"clip_distance {clip_distance} removes all of this surface's kept part", path,
-                                param="clip_distance")
+                raise MeshError(f"clip_distance {clip_distance} removes all of this surface's kept part",
+                                param=("clip_distance", name))
     # 6. remesh (whole, or the 3h band along the rings)
     a = _remesh_part(a, size, remesh_band_only, TAG_1)
     b = _remesh_part(b, size, remesh_band_only, TAG_2)
     # 7. connect each ring with its nearest partner
     r1, r2 = extract_rings(a), extract_rings(b)
     if not r1 or not r2:
-        raise MeshError("no open ring left to connect after the clip (the clip distance is too large?)", p1)
+        raise MeshError("no open ring left to connect after the clip (`clip_distance` is too large?)",
+                        param=("s1", "clip_distance"))
     pairs = pair_rings(r1, r2)
     band_tags = [TAG_2 + 1 + k for k in range(len(pairs))]
     notes: list = []
@@ -195,7 +198,7 @@ def boolean_connection(s1: Surface, s2: Surface, op: str, clip_distance: float, 
     report["notes"] = notes
     report["warnings"] = [
         f"connecting band {r1[i].label}-{r2[j].label} is only {c:.3g} wide (< h/2 = {0.5 * size:.3g}): the "
-        f"surfaces meet at a shallow angle there; a larger --clip-distance gives better triangles"
+        f"surfaces meet at a shallow angle there; a larger clip distance ε gives better triangles"
         for i, j, c in pairs if c < 0.5 * size]
     # 8. remesh the connecting bands together with a seam of their neighbours (the
     # band is only ~2ε wide: with its rings frozen its triangles cannot become regular)

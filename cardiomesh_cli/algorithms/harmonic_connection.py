@@ -97,8 +97,9 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
                         registration: str = "icp", global_registration: bool = False,
                         fixed_tags: list[int] | None = None, fixed_rings: list[str] | None = None,
                         size: float = 1.0, remesh_deformed: bool = False, band_tag: int | None = None,
-                        paths=(None, None), report: dict | None = None) -> Surface:
-    """Σ = Σ_IN^DEF ∪ Σ_CON ∪ Σ_REF (see the module docstring)."""
+                        report: dict | None = None) -> Surface:
+    """Σ = Σ_IN^DEF ∪ Σ_CON ∪ Σ_REF (see the module docstring).  An error about one of
+    the inputs names it as parameter ``s_in`` or ``s_ref``."""
     from .boolean_connection import regularise_region
     from .surface_connection import (DEFAULT_TAG_1, DEFAULT_TAG_2, connect_ring_pairs, ring_mean_distance, select_ring_pair)
     from ..kernels.distance import point_ring_distance
@@ -109,7 +110,6 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
     from ..kernels.rings import extract_rings, select_ring
 
     report = {} if report is None else report
-    p_in, p_ref = paths
     if not size > 0:
         raise InputError(f"size {size} must be a positive length", param="size")
     fixed_tags = [int(t) for t in (fixed_tags or [])]
@@ -121,14 +121,14 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
         s_ref.tags = np.full(s_ref.n_cells, DEFAULT_TAG_2, np.int32)
     missing = sorted(set(fixed_tags) - set(np.unique(s_in.tags).tolist()))
     if missing:
-        raise InputError(f"fixed_tags {', '.join(map(str, missing))} not on the input surface", p_in, param="fixed_tags",
+        raise InputError(f"fixed_tags {', '.join(map(str, missing))} not on the input surface", param=("fixed_tags", "s_in"),
                          hint="tags present: " + ", ".join(map(str, np.unique(s_in.tags).tolist())))
     # 1. rings
     rings_in, rings_ref = extract_rings(s_in), extract_rings(s_ref)
-    g_in, g_ref = select_ring_pair(rings_in, rings_ref, ring_in, ring_ref, p_in, p_ref, "ring_in", "ring_ref")
-    fixed_ring_objs = [select_ring(rings_in, sel, p_in, "fixed_rings") for sel in (fixed_rings or [])]
+    g_in, g_ref = select_ring_pair(rings_in, rings_ref, ring_in, ring_ref, "s_in", "s_ref", "ring_in", "ring_ref")
+    fixed_ring_objs = [select_ring(rings_in, sel, "s_in", "fixed_rings") for sel in (fixed_rings or [])]
     if any(r.label == g_in.label for r in fixed_ring_objs):
-        raise InputError(f"fixed_rings names the ring to deform ({g_in.label})", p_in, param="fixed_rings")
+        raise InputError(f"fixed_rings names the ring to deform ({g_in.label})", param=("fixed_rings", "s_in"))
     # 2. rigid registration of Γ_IN on Γ_REF, applied to all of Σ_IN
     def far_side(T):
         # the template must come to lie on the other side of Γ_REF than Σ_REF, with
@@ -155,7 +155,7 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
     for r in fixed_ring_objs:
         fixed[r.vertices] = True
     if fixed[g_in.vertices].any():
-        raise InputError(f"ring {g_in.label} touches a fixed tag or ring: it cannot both move and stay", p_in)
+        raise InputError(f"ring {g_in.label} touches a fixed tag or ring: it cannot both move and stay", param="s_in")
     zero_ids = np.flatnonzero(fixed)
     ids = np.concatenate([g_in.vertices, zero_ids])
     vals = np.vstack([d_ref, np.zeros((len(zero_ids), 3))])
@@ -179,18 +179,18 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
     moving[zero_ids] = False
     clipped, _ = clip_surface(deformed, d, float(size), keep="above")
     if clipped.n_cells == 0:
-        raise MeshError(f"the whole input lies within `size` {size} of the reference ring", p_in, param="size")
+        raise MeshError(f"the whole input lies within `size` {size} of the reference ring", param=("size", "s_in"))
     if fixed_tags:
         near_fixed = np.isin(deformed.tags, fixed_tags) & (d[deformed.triangles] < size).any(1)
         if near_fixed.any():
             raise MeshError(f"fixed tags lie within `size` {size} of the reference ring: the clip would cut them",
-                            p_in, hint="use a smaller `size` or fix other tags", param="size")
+                            hint="use a smaller `size` or fix other tags", param=("size", "s_in"))
     # the cut leaves irregular points along the new ring: resample it (and the seam
     # next to it) at h first, as the boolean connection does before connecting
     new_rings = extract_rings(clipped)
     cand = sorted(new_rings, key=lambda r: ring_mean_distance(r.points, g_ref.points))
     if not cand:
-        raise MeshError("no ring left on the deformed input after the clip", p_in)
+        raise MeshError("no ring left on the deformed input after the clip", param="s_in")
     from scipy.spatial import cKDTree
 
     dseam, _ = cKDTree(cand[0].points).query(clipped.points, distance_upper_bound=SEAM_WIDTH * size)

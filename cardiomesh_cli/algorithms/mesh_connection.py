@@ -64,25 +64,30 @@ def parse_pairs(text: str, r1: list, r2: list) -> list[tuple[int, int]]:
     return pairs
 
 
-def _boundary_surface_of(m: VolumeMesh, path, which: str) -> Surface:
+def check_size(size: float) -> None:
+    if not size > 0:
+        raise InputError(f"size must be positive (got {size})", param="size")
+
+
+def _boundary_surface_of(m: VolumeMesh, name: str, which: str) -> Surface:
     from ..kernels import topology
 
     if m.cell_type != "tetra":
-        raise InputError(f"{which} is hexahedral; mesh-connection needs tetrahedra", path)
+        raise InputError(f"{which} is hexahedral; mesh-connection needs tetrahedra", param=name)
     if m.n_faces == 0 or m.face_tags is None:
-        raise InputError(f"{which} has no tagged boundary triangles", path,
+        raise InputError(f"{which} has no tagged boundary triangles", param=name,
                          hint="mesh it with 'cardiomesh tetmesh', which writes them")
     info = topology.edge_info(m.faces)
     nb = int((info.counts == 1).sum())
     if nb:
-        raise MeshError(f"the boundary surface of {which} is open ({nb} boundary edges)", path,
+        raise MeshError(f"the boundary surface of {which} is open ({nb} boundary edges)", param=name,
                         hint="mesh-connection needs closed input meshes")
     return Surface(m.points, m.faces, m.face_tags)
 
 
 def connect_meshes(m1: VolumeMesh, m2: VolumeMesh, tags1: list[int], tags2: list[int], size: float,
                    pair: str = "auto", volume_tags: list[int] | None = None, wall_tags: list[int] | None = None,
-                   threads: int = 1, paths=(None, None)) -> tuple[VolumeMesh, dict]:
+                   threads: int = 1) -> tuple[VolumeMesh, dict]:
     """Mesh-connection (paper §2.4.1): join two tetrahedral meshes by a conforming
     connecting mesh Ω3 between the regions ``tags1`` of Ω1 and ``tags2`` of Ω2.
 
@@ -90,23 +95,23 @@ def connect_meshes(m1: VolumeMesh, m2: VolumeMesh, tags1: list[int], tags2: list
     3. pair the rings (minimum mean distance, or ``pair``), connect each pair with
     the surface connection into a wall Σw^j with its own tag; Σ3 = T1 ∪ T2 ∪ walls;
     4. remesh only the walls at ``size``; 5. mesh Σ3 conformingly; 6. merge
-    Ω1, Ω2, Ω3 removing the repeated points.  Returns (mesh, report)."""
+    Ω1, Ω2, Ω3 removing the repeated points.  Returns (mesh, report).  An error about
+    one of the inputs names it as parameter ``m1`` or ``m2``."""
     from scipy.optimize import linear_sum_assignment
 
     from ..kernels import topology
     from ..kernels.rings import extract_rings
     from ..validate import failures
 
-    if not size > 0:
-        raise InputError(f"size must be positive (got {size})", param="size")
-    s1 = _boundary_surface_of(m1, paths[0], "mesh 1")
-    s2 = _boundary_surface_of(m2, paths[1], "mesh 2")
-    for s, tags, path, k in ((s1, tags1, paths[0], 1), (s2, tags2, paths[1], 2)):
+    check_size(size)
+    s1 = _boundary_surface_of(m1, "m1", "mesh 1")
+    s2 = _boundary_surface_of(m2, "m2", "mesh 2")
+    for s, tags, name, k in ((s1, tags1, "m1", 1), (s2, tags2, "m2", 2)):
         if not tags:
-            raise InputError(f"tags{k}: give the tags of the region to connect", path, param=f"tags{k}")
+            raise InputError(f"tags{k}: give the tags of the region to connect", param=(f"tags{k}", name))
         missing = sorted(set(tags) - set(np.unique(s.tags).tolist()))
         if missing:
-            raise InputError(f"tags{k}: tag {', '.join(map(str, missing))} not on the boundary", path, param=f"tags{k}",
+            raise InputError(f"tags{k}: tag {', '.join(map(str, missing))} not on the boundary", param=(f"tags{k}", name),
                              hint="boundary tags: " + ", ".join(map(str, np.unique(s.tags).tolist())))
     T1 = s1.select_cells(np.isin(s1.tags, tags1))
     T2 = s2.select_cells(np.isin(s2.tags, tags2))
@@ -114,9 +119,9 @@ def connect_meshes(m1: VolumeMesh, m2: VolumeMesh, tags1: list[int], tags2: list
     if len(r1) != len(r2):
         raise InputError(f"the regions to connect are not topologically equivalent: tags {','.join(map(str, tags1))} "
                          f"of mesh 1 have {len(r1)} boundary rings, tags {','.join(map(str, tags2))} of mesh 2 have {len(r2)}",
-                         paths[0], hint="mesh-connection needs the same number of rings on both")
+                         hint="mesh-connection needs the same number of rings on both")
     if not r1:
-        raise InputError("the selected regions have no boundary ring (they are closed surfaces)", paths[0])
+        raise InputError("the selected regions have no boundary ring (they are closed surfaces)", param="m1")
     if pair in (None, "", "auto"):
         cost = ring_pair_costs(r1, r2)
         rows, cols = linear_sum_assignment(cost)
@@ -173,8 +178,8 @@ def connect_meshes(m1: VolumeMesh, m2: VolumeMesh, tags1: list[int], tags2: list
     sigma3 = Surface(pts, np.vstack(parts), np.concatenate(ptags))
     probs = failures(sigma3, ("closed", "manifold", "oriented"))
     if probs:
-        raise MeshError(f"the connecting surface Σ3 is not a closed oriented surface: {probs[0]}", paths[0],
-                        hint="check the ring pairing (`pair`)", param="pair")
+        raise MeshError(f"the connecting surface Σ3 is not a closed oriented surface: {probs[0]}",
+                        hint="check the ring pairing (`pair`)", param=("pair", "m1"))
     # step 4: remesh the walls only
     sigma3 = _remesh_walls(sigma3, size, wall_tags)
     # the regions must be untouched (bit-identical) or the meshes would not conform
@@ -183,11 +188,11 @@ def connect_meshes(m1: VolumeMesh, m2: VolumeMesh, tags1: list[int], tags2: list
     ref = np.unique(np.vstack([T1.points, T2.points]), axis=0)
     got = np.unique(sigma3.points[used], axis=0)
     if len(got) != len(ref) or not np.array_equal(got, ref):
-        raise MeshError("remeshing the walls changed the connected regions", paths[0])
+        raise MeshError("remeshing the walls changed the connected regions", param="m1")
     probs = failures(sigma3, CONFORMING_REQUIREMENTS + ("oriented",))
     if probs:
-        raise MeshError(f"the connecting surface Σ3 is not valid after remeshing the walls: {probs[0]}", paths[0],
-                        hint="a smaller `size`, or rings closer together", param="size")
+        raise MeshError(f"the connecting surface Σ3 is not valid after remeshing the walls: {probs[0]}",
+                        hint="a smaller `size`, or rings closer together", param=("size", "m1"))
     # step 5: Ω3, conforming to Σ3
     m3 = conforming_tetmesh(sigma3, size, None, vt3, threads=threads)
     # step 6: merge, removing the repeated points (bit-identical at T1, T2 and the rings)
@@ -209,13 +214,13 @@ def connect_meshes(m1: VolumeMesh, m2: VolumeMesh, tags1: list[int], tags2: list
     # the result must conform: T1, T2 interior (two tets each), boundary = the rest + walls
     bnd, over = topology.tet_boundary_faces(cells)
     if over.size:
-        raise MeshError(f"the merged mesh is not conforming ({over.size} faces in more than two tetrahedra)", paths[0])
+        raise MeshError(f"the merged mesh is not conforming ({over.size} faces in more than two tetrahedra)", param="m1")
     expect = np.vstack([gid[m1.faces[~np.isin(m1.face_tags, tags1)]], gid[m2.faces[~np.isin(m2.face_tags, tags2)] + o2],
                         gid[m3.faces[wall] + o3]])
     a = np.sort(bnd, axis=1)
     b = np.sort(expect, axis=1)
     if len(a) != len(b) or not np.array_equal(a[np.lexsort(a.T[::-1])], b[np.lexsort(b.T[::-1])]):
-        raise MeshError("the merged mesh is not conforming at the interfaces (hanging nodes)", paths[0])
+        raise MeshError("the merged mesh is not conforming at the interfaces (hanging nodes)", param="m1")
     report = {"rings": n, "pairs": [(r1[i].label, r2[j].label) for i, j in pairs], "wall_tags": list(map(int, wall_tags)),
               "volume_tags": [sorted(set(vt1.tolist())), sorted(set(vt2.tolist())), int(vt3)],
               "connection_tets": int(m3.n_cells), "tets": int(out.n_cells)}

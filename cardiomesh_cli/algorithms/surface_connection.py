@@ -181,22 +181,24 @@ def ring_mean_distance(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def select_ring_pair(rings1: list, rings2: list, sel1: str | None, sel2: str | None,
-                     path1=None, path2=None, what1: str = "ring1", what2: str = "ring2"):
+                     of1: str = "s1", of2: str = "s2", what1: str = "ring1", what2: str = "ring2"):
     """The two rings to connect: each by its selector (label, near:X,Y,Z, tag:T),
-    and for ``auto``/None the ring (or pair) with the smallest mean distance."""
+    and for ``auto``/None the ring (or pair) with the smallest mean distance.
+    ``of1``/``of2`` and ``what1``/``what2`` are the caller's parameters holding the
+    surfaces and the selectors: errors name them."""
     from ..errors import InputError
     from ..kernels.rings import select_ring
 
     if not rings1:
-        raise InputError(f"no boundary ring (the surface is closed): nothing to connect for `{what1}`", path1,
-                         param=what1)
+        raise InputError(f"no boundary ring (the surface is closed): nothing to connect for `{what1}`",
+                         param=(what1, of1))
     if not rings2:
-        raise InputError(f"no boundary ring (the surface is closed): nothing to connect for `{what2}`", path2,
-                         param=what2)
+        raise InputError(f"no boundary ring (the surface is closed): nothing to connect for `{what2}`",
+                         param=(what2, of2))
     auto1 = sel1 is None or str(sel1).strip().lower() == "auto"
     auto2 = sel2 is None or str(sel2).strip().lower() == "auto"
-    r1 = None if auto1 else select_ring(rings1, sel1, path1, what1)
-    r2 = None if auto2 else select_ring(rings2, sel2, path2, what2)
+    r1 = None if auto1 else select_ring(rings1, sel1, of1, what1)
+    r2 = None if auto2 else select_ring(rings2, sel2, of2, what2)
     cand1 = [r1] if r1 is not None else rings1
     cand2 = [r2] if r2 is not None else rings2
     if len(cand1) == 1 and len(cand2) == 1:
@@ -271,11 +273,12 @@ def connect_ring_pairs(s1: Surface, rings1: list, s2: Surface, rings2: list, pai
 
 
 def connect_surfaces(s1, s2, ring1: str | None = None, ring2: str | None = None, tag: int | None = None,
-                     path1=None, path2=None, notes: list | None = None):
-    """Connect a boundary ring of ``s1`` to one of ``s2``; return (surface, ring1, ring2)."""
+                     notes: list | None = None):
+    """Connect a boundary ring of ``s1`` to one of ``s2``; return (surface, ring1, ring2).
+    Errors about an input name it as parameter ``s1`` or ``s2``."""
     from ..kernels.rings import extract_rings
 
-    r1, r2 = select_ring_pair(extract_rings(s1), extract_rings(s2), ring1, ring2, path1, path2)
+    r1, r2 = select_ring_pair(extract_rings(s1), extract_rings(s2), ring1, ring2)
     out = surface_connection(s1, r1, s2, r2, band_tag=tag, flipped=notes)
     return out, r1, r2
 

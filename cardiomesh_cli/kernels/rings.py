@@ -92,18 +92,21 @@ def extract_rings(s: Surface, tris_mask: np.ndarray | None = None) -> list[Ring]
     return rings
 
 
-def select_ring(rings: list[Ring], selector: str | None, path=None, what: str | None = None) -> Ring:
+def select_ring(rings: list[Ring], selector: str | None, of: str | None = None, what: str | None = None) -> Ring:
     """One ring by label, ``near:X,Y,Z`` or ``tag:T``; with no selector the only ring.
     ``what``: the caller's parameter that holds the selector (errors name it, so a
-    command shows its option), or None for a plain "ring"."""
+    command shows its option), or None for a plain "ring"; ``of``: the caller's
+    parameter that holds the surface of the rings (errors name it too, so a command
+    with two inputs names the right file)."""
     lead, for_ = (what, f"`{what}`") if what else ("ring", "the ring")
+    what = tuple(x for x in (what, of) if x) or None
     if not rings:
-        raise InputError(f"no boundary ring to select for {for_} (the surface is closed)", path, param=what)
+        raise InputError(f"no boundary ring to select for {for_} (the surface is closed)", param=what)
     labels = ", ".join(f"{r.label} ({r.n_points} points, centroid {np.round(r.centroid, 2).tolist()})" for r in rings)
     if selector is None or selector == "auto":
         if len(rings) == 1:
             return rings[0]
-        raise InputError(f"{len(rings)} boundary rings: choose one for {for_}", path, param=what,
+        raise InputError(f"{len(rings)} boundary rings: choose one for {for_}", param=what,
                          hint=f"{for_ if what else 'a'} LABEL or near:X,Y,Z; rings: {labels}")
     sel = selector.strip()
     if sel.lower().startswith("near:"):
@@ -112,19 +115,19 @@ def select_ring(rings: list[Ring], selector: str | None, path=None, what: str | 
         try:
             p = np.array(parse_point(sel[5:], lead))
         except InputError as exc:
-            raise InputError(exc.message, path, param=what) from None
+            raise InputError(exc.message, param=what) from None
         d = [float(np.linalg.norm(r.centroid - p)) for r in rings]
         return rings[int(np.argmin(d))]
     if sel.lower().startswith("tag:"):
         try:
             t = int(sel[4:])
         except ValueError:
-            raise InputError(f"{lead}: {sel!r} is not tag:INTEGER", path, param=what) from None
+            raise InputError(f"{lead}: {sel!r} is not tag:INTEGER", param=what) from None
         hits = [r for r in rings if r.tag == t]
         if len(hits) != 1:
-            raise InputError(f"{lead}: {len(hits)} rings along tag {t}", path, hint=f"rings: {labels}", param=what)
+            raise InputError(f"{lead}: {len(hits)} rings along tag {t}", hint=f"rings: {labels}", param=what)
         return hits[0]
     for r in rings:
         if r.label.lower() == sel.lower():
             return r
-    raise InputError(f"unknown ring {sel!r} for {for_}", path, hint=f"rings: {labels}", param=what)
+    raise InputError(f"unknown ring {sel!r} for {for_}", hint=f"rings: {labels}", param=what)
