@@ -101,10 +101,19 @@ def test_the_cycle_finder_finds_a_cycle():
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
 
+def _plugin_of(module: str) -> str:
+    """The plugin a module belongs to: ``cardiomesh_plugins.X`` (a module, or a package
+    whose modules share its helpers, as ``tag`` does)."""
+    return ".".join(module.split(".")[:2])
+
+
 def test_no_plugin_imports_another_plugin():
-    bad = [(m, t) for m, ts in _graph().items() if m.startswith("cardiomesh_plugins.")
-           for t in ts if t.startswith("cardiomesh_plugins")]
+    g = _graph()
+    bad = [(m, t) for m, ts in g.items() if m.startswith("cardiomesh_plugins.")
+           for t in ts if t.startswith("cardiomesh_plugins") and _plugin_of(t) != _plugin_of(m)]
     assert bad == []
+    # the check sees the modules of a plugin package (and lets them share)
+    assert "cardiomesh_plugins.tag.common" in g["cardiomesh_plugins.tag.arrays"]
 
 
 def test_the_core_never_imports_a_plugin():

@@ -19,10 +19,11 @@ triangle only where it shares a cut edge, so the result stays conforming).
 from __future__ import annotations
 
 from .arrays import (DEFAULT_INSIDE_TAG, DEFAULT_OUTSIDE_TAG, Curve, active_cells, base_tags, cell_values, chain_edges,
-                     check_array, clip_array, connectivity, constant, draw_region, simple_array, tag_border_curves)
+                     check_array, clip_array, connectivity, constant, draw_region, loop_control_points, output_requirements,
+                     simple_array, tag_border_curves, tagging_field)
 from .harmonic import HarmonicInfo, fixing_point_correction, harmonic_array, level_curve
 
 __all__ = ["simple_array", "clip_array", "harmonic_array", "HarmonicInfo", "connectivity", "constant",
            "draw_region", "tag_border_curves", "Curve", "chain_edges", "level_curve", "cell_values",
            "check_array", "active_cells", "base_tags", "fixing_point_correction", "DEFAULT_INSIDE_TAG",
-           "DEFAULT_OUTSIDE_TAG"]
+           "DEFAULT_OUTSIDE_TAG", "tagging_field", "output_requirements", "loop_control_points"]

@@ -93,6 +93,32 @@ def check_level(f_active: np.ndarray, sigma, value_range, invert: bool, name: st
 
 # --------------------------------------------------------------------------- simple-array
 
+def tagging_field(s: Surface, array: str | None = None, reference=None, signed: bool = False) -> tuple[np.ndarray, str]:
+    """The array f the taggers cut, and its name: the point array ``array`` of ``s``,
+    or the distance (signed: positive outside) from every point to ``reference``
+    (anything with ``distance(points, signed) -> (d, closest)``, e.g. a
+    :class:`cardiomesh_cli.reference.Reference`).  Exactly one of the two."""
+    if (array is None) == (reference is None):
+        raise InputError("give exactly one of `array` NAME or `reference` REF", param=("array", "reference"))
+    if array is not None:
+        if signed:
+            raise InputError("signed goes with `reference`", param=("signed", "reference"))
+        from ...validate import require_point_array
+
+        return require_point_array(s, array, None), array
+    d, _ = reference.distance(s.points, signed=signed)
+    return np.asarray(d, np.float64), "distance"
+
+
+def output_requirements(s: Surface) -> list[str]:
+    """What a tagger's output must keep of its input ``s``: manifold, no degenerate
+    triangles, and orientation / closedness when the input had them."""
+    from ...validate import failures_each
+
+    kept = failures_each(s, ("oriented", "closed"))
+    return ["manifold", "no_degenerate"] + [r for r, problems in kept.items() if not problems]
+
+
 def simple_array(s: Surface, f, sigma: float | None = None, *, value_range=None, inside_tag: int = DEFAULT_INSIDE_TAG,
                  outside_tag: int | None = None, invert: bool = False, exclude: Iterable[int] = (),
                  name: str = "array") -> Surface:
@@ -116,13 +142,20 @@ def simple_array(s: Surface, f, sigma: float | None = None, *, value_range=None,
 
 def clip_array(s: Surface, f, sigma: float | None = None, *, value_range=None, inside_tag: int = DEFAULT_INSIDE_TAG,
                outside_tag: int | None = None, invert: bool = False, exclude: Iterable[int] = (),
-               name: str = "array", snap: float | None = None, store_as: str | None = None) -> Surface:
+               name: str = "array", snap: float | None = None, store_as: str | None = None,
+               remesh: bool = False, remesh_size: float | None = None) -> Surface:
     """Cut the triangles exactly on f = σ (and on f = A, f = B with a range) and
     tag the side where f ≤ σ (≥ σ with ``invert``).  The array ``store_as`` on the
-    output holds f with the exact level on the cut."""
+    output holds f with the exact level on the cut.  ``remesh``: remesh the result
+    (MMG) at ``remesh_size`` (default: the input's median edge length), keeping the
+    tags and the new tag boundary as curves."""
     from ...kernels.levelset import DEFAULT_SNAP, cut_surface_full
 
     snap = DEFAULT_SNAP if snap is None else snap
+    if not 0 <= snap < 0.5:
+        raise InputError(f"snap {snap:g}: must be in [0, 0.5)", param="snap")
+    if remesh_size is not None and not remesh_size > 0:
+        raise InputError(f"remesh_size {remesh_size:g}: must be positive", param="remesh_size")
     f = check_array(f, s.n_points, name)
     act = active_cells(s, exclude)
     fv = f[used_vertices(s.triangles[act], s.n_points)]
@@ -148,6 +181,12 @@ def clip_array(s: Surface, f, sigma: float | None = None, *, value_range=None, i
     if store_as:
         out.point_data[store_as] = values
     out.field_data.pop("_original_point_ids", None)
+    if remesh:
+        from ...kernels.quality import edge_lengths
+        from ..remeshing import remesh_surface
+
+        h = remesh_size if remesh_size is not None else float(np.median(edge_lengths(s.points, s.triangles)))
+        out = remesh_surface(out, h)
     return out
 
 
@@ -273,6 +312,19 @@ def constant(s: Surface, tag: int = DEFAULT_INSIDE_TAG, exclude: Iterable[int] =
 
 
 # --------------------------------------------------------------------------- draw
+
+def loop_control_points(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """The ordered control points of a closed loop read as a polyline (points in the
+    order the segments first use them; a repeated closing point dropped)."""
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    segments = np.asarray(segments, np.int64).reshape(-1, 2)
+    if len(segments):
+        ids, first = np.unique(segments.ravel(), return_index=True)
+        points = points[ids[np.argsort(first)]]
+    if len(points) > 1 and np.allclose(points[0], points[-1]):
+        points = points[:-1]
+    return points
+
 
 def draw_region(s: Surface, control_points, inside_point=None, *, inside_tag: int = DEFAULT_INSIDE_TAG,
                 outside_tag: int | None = None, exclude: Iterable[int] = ()) -> tuple[Surface, dict]:

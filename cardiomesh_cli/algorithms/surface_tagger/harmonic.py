@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from typing import Iterable
 import numpy as np
 from ...kernels import topology
-from ...errors import InputError
+from ...errors import InputError, OutputRefused
 from ...kernels.levelset import edge_info_sorted, used_vertices
 from ...mesh import Surface
 from .arrays import (DEFAULT_INSIDE_TAG, active_cells, base_tags, cell_values, chain_edges, check_array, check_level,
@@ -243,7 +243,7 @@ def _smooth_buffer(P, used, loc_tris, free_loc, V, F, iterations: int, damping: 
 def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, inside_tag: int = DEFAULT_INSIDE_TAG,
                    outside_tag: int | None = None, invert: bool = False, exclude: Iterable[int] = (),
                    name: str = "array", store_as: str | None = None, project: bool = True,
-                   smooth: int = 5, relax: int = 5) -> tuple[Surface, HarmonicInfo]:
+                   smooth: int = 5, relax: int = 5, min_quality_ratio: float = 0.0) -> tuple[Surface, HarmonicInfo]:
     """Section 2.2, harmonic-array, steps 1–9.
 
     The vertices of the zig-zag ring Γ_ZIG (simple-array) are moved onto the exact
@@ -258,10 +258,17 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     even out the boundary points along Γ_CLIP before the extension, and
     ``smooth`` passes relax the free buffer points on the input surface where
     that improves their worst triangle.  ``relax=0, smooth=0`` is the paper's map.
+
+    The result is refused (:class:`OutputRefused`) when a triangle collapsed or the
+    worst triangle quality fell below ``min_quality_ratio`` times the input's.
     """
     from ...kernels.distance import point_polyline_distance
     from ...kernels.quality import triangle_quality
 
+    if radius is not None and not radius > 0:
+        raise InputError(f"radius {radius:g}: must be positive", param="radius")
+    if smooth < 0 or relax < 0:
+        raise InputError("smooth and `relax` must be >= 0", param=("smooth", "relax"))
     f = check_array(f, s.n_points, name)
     act = active_cells(s, exclude)
     fv = f[used_vertices(s.triangles[act], s.n_points)]
@@ -435,4 +442,12 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     bv = np.unique(bedges)
     info.max_level_error = float(np.abs(f_new[bv] - sigma).max()) if bv.size else 0.0
     info.extra["tag_boundary_points"] = int(bv.size)
+    if info.min_quality_out <= 0:
+        raise OutputRefused("a triangle collapsed", hint="use a larger `radius` or a value σ farther from the mesh size",
+                            param="radius")
+    if info.min_quality_out < min_quality_ratio * info.min_quality_in:
+        raise OutputRefused(f"the worst triangle quality would fall from {info.min_quality_in:.3f} to "
+                            f"{info.min_quality_out:.3f} (below `min_quality_ratio` {min_quality_ratio:g})",
+                            hint="σ may be finer than the mesh (use clip-array), or try a larger `radius`",
+                            param=("min_quality_ratio", "radius"))
     return out, info
