@@ -334,7 +334,7 @@ def test_render_color_fiber_draws_glyphs_on_the_clipped_mesh(lv):
 def test_report_shows_the_fibre_angle_histogram(lv, tmp_path):
     import re
 
-    from cardiomesh_plugins.report import build_report, fibre_angles
+    from cardiomesh_cli.report import build_report, fibre_angles
 
     m = fibers.with_fibres(lv, _run(lv, LV, alpha_endo=40.0, alpha_epi=-50.0), save_fields=True)
     depth, helix = fibre_angles(m)
