@@ -66,9 +66,9 @@ def command(
         raise InputError("no pipeline given", hint="a packaged name (cardiomesh run --list) or a pipeline file")
     pipe = load_pipeline(pipeline, parse_sets(set_))
     if dry_run:
-        from cardiomesh_cli.pipeline import _check_parse
+        from cardiomesh_cli.pipeline import check_parse
 
-        _check_parse(pipe)
+        check_parse(pipe)
         if json_:
             print(json.dumps({"pipeline": pipe.name, "output": str(output), "steps": plan_rows(pipe)}, indent=2))
         else:

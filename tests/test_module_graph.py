@@ -130,8 +130,9 @@ def test_layers_point_one_way():
     bad = []
     for m, ts in _graph().items():
         for t in ts:
-            if m.startswith("cardiomesh_cli.kernels") and (t.startswith("cardiomesh_cli.algorithms") or t in command_layer):
+            command = any(t == c or t.startswith(c + ".") for c in command_layer)
+            if m.startswith("cardiomesh_cli.kernels") and (t.startswith("cardiomesh_cli.algorithms") or command):
                 bad.append((m, t))
-            if m.startswith("cardiomesh_cli.algorithms") and t in command_layer:
+            if m.startswith("cardiomesh_cli.algorithms") and command:
                 bad.append((m, t))
     assert bad == []
