@@ -10,6 +10,7 @@ functions that need them.
 __version__ = "0.1.0"
 
 import os as _os
+import sys as _sys
 
 # NumPy asks the kernel for transparent huge pages on every large array; where the
 # kernel then compacts memory on the first touch (THP defrag "madvise", the default on
@@ -23,33 +24,40 @@ from .plugin import Plugin  # noqa: E402
 
 
 
-def _defer_numpy_submodules() -> None:
+class _DeferNumpySubmodules:
     """Load ``numpy.f2py`` and ``numpy.testing`` on first use only.  SciPy's array-API
     layer does ``from numpy import *``, which imports both (60 ms, a third of the
     ``import scipy.sparse`` every geometry command pays) though nothing here uses
-    them; with importlib's LazyLoader they are executed when first touched."""
-    import importlib.util
-    import sys
+    them: this import hook gives them importlib's LazyLoader, so they are executed when
+    first touched.  A hook (not an import of numpy here): ``cardiomesh --help`` and
+    the other commands that compute nothing never load numpy at all."""
 
-    import numpy
+    NAMES = ("numpy.f2py", "numpy.testing")
 
-    for name in ("numpy.f2py", "numpy.testing"):
-        if name in sys.modules:
-            continue
+    def find_spec(self, name, path=None, target=None):
+        if name not in self.NAMES:
+            return None
+        import importlib.util
+
         try:
-            spec = importlib.util.find_spec(name)
-            if spec is None or spec.loader is None:
-                continue
-            spec.loader = importlib.util.LazyLoader(spec.loader)
-            module = importlib.util.module_from_spec(spec)
-            sys.modules[name] = module
-            spec.loader.exec_module(module)
-            setattr(numpy, name.rsplit(".", 1)[1], module)  # else numpy.__getattr__ recurses
+            for finder in _sys.meta_path:
+                find = getattr(finder, "find_spec", None)
+                if finder is self or find is None:
+                    continue
+                spec = find(name, path, target)
+                if spec is not None:
+                    break
+            else:
+                return None
+            if spec.loader is not None and hasattr(spec.loader, "exec_module"):
+                spec.loader = importlib.util.LazyLoader(spec.loader)
+            return spec
         except Exception:  # never let start-up tuning break an import
-            sys.modules.pop(name, None)
+            return None
 
 
-_defer_numpy_submodules()
+if not any(isinstance(f, _DeferNumpySubmodules) for f in _sys.meta_path):
+    _sys.meta_path.insert(0, _DeferNumpySubmodules())
 
 def __getattr__(name: str):
     """The Python API (:mod:`cardiomesh_cli.api`), imported on first use: ``import

@@ -26,9 +26,9 @@ API (simple on purpose; other modules call it, e.g. tetmesh's automatic size)::
 
 from __future__ import annotations
 
+import math
 from typing import Annotated
 
-import numpy as np
 import typer
 
 from .errors import InputError
@@ -36,8 +36,10 @@ from .errors import InputError
 #: the default of ``--max-elements``: 50 million (a 1.7M-tet mesh takes ~3 GB to make)
 DEFAULT_MAX_ELEMENTS = 50_000_000
 
-TRIANGLES_PER_AREA = 4.0 / np.sqrt(3.0)  # per h²
-TETS_PER_VOLUME = 6.0 * np.sqrt(2.0)  # per h³
+# numpy is imported by the functions: ``cardiomesh --help`` loads this module (the plugins'
+# --max-elements) and needs no numpy
+TRIANGLES_PER_AREA = 4.0 / math.sqrt(3.0)  # per h²
+TETS_PER_VOLUME = 6.0 * math.sqrt(2.0)  # per h³
 
 MaxElements = Annotated[int, typer.Option(
     "--max-elements", min=1,
@@ -47,6 +49,7 @@ MaxElements = Annotated[int, typer.Option(
 
 def surface_elements(area, h) -> float:
     """Triangles of edge ``h`` that tile ``area`` (``area`` and ``h`` may be per-triangle arrays)."""
+    import numpy as np
     area = np.asarray(area, np.float64)
     h = np.asarray(h, np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -56,6 +59,7 @@ def surface_elements(area, h) -> float:
 
 def volume_elements(volume, h) -> float:
     """Tetrahedra of edge ``h`` that fill ``volume`` (arrays: summed)."""
+    import numpy as np
     volume = np.asarray(volume, np.float64)
     h = np.asarray(h, np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -66,6 +70,7 @@ def volume_elements(volume, h) -> float:
 def _per_triangle(surface, size, size_values):
     """h per triangle: the constant, the mean of the triangle's point values, or (neither)
     the surface's own mean edge length per triangle."""
+    import numpy as np
     t = surface.triangles
     if size_values is not None:
         return np.asarray(size_values, np.float64).reshape(-1)[t].mean(axis=1)
@@ -90,6 +95,7 @@ def estimate_volume(surface, size: float | None = None, size_values=None) -> flo
     """Tetrahedra that fill the closed ``surface`` at ``size`` (or with the point sizes
     ``size_values``, whose area-weighted mean density 1/h³ is used), plus nothing for
     the boundary (its triangles are ~ h/size of the count)."""
+    import numpy as np
     from .kernels.topology import signed_volume, triangle_areas
 
     vol = abs(signed_volume(surface.points, surface.triangles))
@@ -103,6 +109,7 @@ def estimate_volume(surface, size: float | None = None, size_values=None) -> flo
 
 def check_budget(estimate: float, max_elements: int, what: str, path=None) -> None:
     """Exit 2 (InputError naming ``path``) when ``estimate`` exceeds ``max_elements``."""
+    import numpy as np
     if not estimate <= max_elements:  # also inf / nan
         shown = "more than 10^300" if not np.isfinite(estimate) else f"about {estimate:.3g}"
         raise InputError(f"{what} would make {shown} elements, more than --max-elements {max_elements}", path,

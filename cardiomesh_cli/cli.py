@@ -123,6 +123,157 @@ def usage_line(exc) -> str:
     return msg
 
 
+_SLOW = object()
+_PATTERNS: list = []
+
+
+def _patterns():
+    """(decimal float, decimal int) as plain ASCII text: what pydantic and Python read alike."""
+    if not _PATTERNS:
+        import re
+
+        _PATTERNS.extend((re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"),
+                          re.compile(r"[+-]?[0-9]+")))
+    return _PATTERNS
+
+
+class _FastCoercion:
+    """Typer (0.26+) coerces every option value through a pydantic ``TypeAdapter``: it
+    imports pydantic (~45 ms) and builds one adapter per parameter of the command
+    (~1-3 ms each), 0.05-0.08 s of every command whose work takes less.  For the plain
+    values commands take (a ``str``, a decimal ``float`` or ``int`` within its range,
+    a ``Path``, a list of strings) the result is known without pydantic: this runtime parameter gives
+    it, and hands anything else (``" 2 "``, ``1_000``, ``inf``, non-UTF-8 text, a value
+    of another type) to the adapter Typer would have used, built on first need, so
+    results and error messages stay Typer's.  tests/test_cli_fastcoercion.py compares
+    both on random values."""
+
+    __slots__ = ("kind", "descriptor", "path_type", "slow")
+
+    def __init__(self, kind: str, descriptor, path_type=None):
+        self.kind = kind
+        self.descriptor = descriptor
+        self.path_type = path_type
+        self.slow = None
+
+    def coerce(self, value, param, ctx):
+        multi = param.multiple or param.nargs == -1
+        if value is None:
+            return () if multi else None
+        out = self._fast(value, param, ctx)
+        if out is _SLOW:
+            if self.slow is None:
+                from typer._coercion import build_runtime_param
+
+                self.slow = build_runtime_param(self.descriptor)
+            return self.slow.coerce(value, param=param, ctx=ctx)
+        return out
+
+    @staticmethod
+    def _text(value) -> bool:
+        if type(value) is not str:
+            return False
+        try:
+            value.encode("utf-8")  # no lone surrogates (undecodable argv bytes)
+        except UnicodeEncodeError:
+            return False
+        return True
+
+    def _fast(self, value, param, ctx):
+        kind = self.kind
+        if kind == "str":
+            return value if self._text(value) else _SLOW
+        if kind == "bool":  # an Optional[bool] left at None comes here (a plain flag does not)
+            return value if type(value) is bool else _SLOW
+        if kind == "strs":
+            if isinstance(value, (list, tuple)) and all(self._text(v) for v in value):
+                return list(value)
+            return _SLOW
+        if kind in ("float", "int"):
+            number = _SLOW
+            if type(value) is int:
+                number = float(value) if kind == "float" else value
+            elif kind == "float" and type(value) is float:
+                number = value
+            elif self._text(value) and len(value) < 40 and _patterns()[kind == "int"].fullmatch(value):
+                number = float(value) if kind == "float" else int(value)
+            if number is not _SLOW:
+                info = self.descriptor.parameter_info
+                lo, hi = getattr(info, "min", None), getattr(info, "max", None)
+                if (lo is not None and not number >= lo) or (hi is not None and not number <= hi):
+                    return _SLOW  # out of range: Typer's message
+            return number
+        if kind == "path":
+            if not (self._text(value) and value and "\x00" not in value):
+                return _SLOW
+            from typer._param_types import coerce_cli_path
+
+            # checked as text (messages name the value as typed), then made a Path as
+            # pydantic makes it
+            rv = coerce_cli_path(value, self.descriptor.parameter_info, path_type=None, param=param, ctx=ctx)
+            return rv if isinstance(rv, self.path_type) else self.path_type(rv)
+        return _SLOW  # pragma: no cover
+
+
+def _fast_kind(param):
+    """(kind, path type) of a Typer parameter :class:`_FastCoercion` can take, or None."""
+    from pathlib import Path
+    from typing import get_args, get_origin
+
+    td = getattr(param, "type_descriptor", None)
+    if td is None or not hasattr(param, "_runtime_param") or param._runtime_param is not None:
+        return None
+    info = td.parameter_info
+    if (td.file_annotation is not None or getattr(info, "parser", None) is not None
+            or getattr(info, "click_type", None) is not None):
+        return None
+    ann = td.validation_annotation
+    if get_origin(ann) is list and get_args(ann) == (str,):
+        return ("strs", None) if param.multiple and param.nargs == 1 else None
+    if param.multiple or param.nargs != 1:
+        return None
+    if ann in (int, float):
+        return None if getattr(info, "clamp", False) else (ann.__name__, None)
+    if ann in (str, bool):
+        return (ann.__name__, None)
+    if isinstance(ann, type) and issubclass(ann, Path):
+        path_type = getattr(info, "path_type", None) or ann
+        return ("path", path_type) if isinstance(path_type, type) and issubclass(path_type, Path) else None
+    return None
+
+
+def fast_coercion(cmd):
+    """Give every parameter of ``cmd`` (walked recursively) that takes a plain value a
+    :class:`_FastCoercion`; returns ``cmd``.  Does nothing on a Typer without the
+    lazily-built runtime parameters it replaces."""
+    subs = getattr(cmd, "commands", None)
+    if isinstance(subs, dict):
+        for sub in subs.values():
+            fast_coercion(sub)
+    for param in getattr(cmd, "params", []):
+        _make_fast(param)
+    original = getattr(cmd, "get_help_option", None)
+    if callable(original):  # --help is made on first use, per command
+
+        def get_help_option(ctx):
+            option = original(ctx)
+            if option is not None:
+                _make_fast(option)
+            return option
+
+        cmd.get_help_option = get_help_option
+    return cmd
+
+
+def _make_fast(param) -> None:
+    try:
+        kind = _fast_kind(param)
+    except Exception:  # an unexpected Typer: leave the parameter to it
+        kind = None
+    if kind is not None:
+        param._runtime_param = _FastCoercion(kind[0], param.type_descriptor, kind[1])
+
+
 def main(argv: list[str] | None = None) -> int:
     from .clickcompat import exception_classes
 
@@ -144,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
 
         tagnames.reset(tagnames.parse_tag_names(global_options.get("tag_names")))
         # the value checks every option gets by its type (finite floats, int32, ...)
-        command = harden(typer.main.get_command(build_app(argv)))
+        command = fast_coercion(harden(typer.main.get_command(build_app(argv))))
         result = command.main(args=argv, prog_name="cardiomesh", standalone_mode=False)
         return int(result) if isinstance(result, int) else 0
     except exit_exc as exc:

@@ -12,8 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 DEFAULT_TAGS_ARRAY = "CellEntityIds"
 
 VOLUME_CELL_TYPES = {"tetra": 4, "hexahedron": 8}
@@ -21,6 +19,7 @@ FACE_CELL_TYPES = {"triangle": 3, "quad": 4}
 
 
 def _as_points(points) -> np.ndarray:
+    import numpy as np
     pts = np.ascontiguousarray(points, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 3:
         pts = pts.reshape(-1, 3)
@@ -28,6 +27,7 @@ def _as_points(points) -> np.ndarray:
 
 
 def _as_cells(cells, width: int) -> np.ndarray:
+    import numpy as np
     c = np.ascontiguousarray(cells, dtype=np.int64)
     return c.reshape(-1, width)
 
@@ -42,12 +42,14 @@ class _Extent:
         return int(self.points.shape[0])
 
     def bounds(self) -> np.ndarray:
+        import numpy as np
         if self.n_points == 0:
             return np.zeros((2, 3))
         with np.errstate(invalid="ignore"):
             return np.vstack([np.nanmin(self.points, 0), np.nanmax(self.points, 0)])
 
     def diagonal(self) -> float:
+        import numpy as np
         b = self.bounds()
         return float(np.linalg.norm(b[1] - b[0]))
 
@@ -65,6 +67,7 @@ class Surface(_Extent):
     tags_source: str | None = None
 
     def __post_init__(self):
+        import numpy as np
         self.points = _as_points(self.points)
         self.triangles = _as_cells(self.triangles, 3)
         if self.tags is not None:
@@ -81,6 +84,7 @@ class Surface(_Extent):
         return self.tags is not None
 
     def tag_values(self) -> np.ndarray:
+        import numpy as np
         return np.unique(self.tags) if self.tags is not None else np.zeros(0, np.int32)
 
     def copy(self) -> "Surface":
@@ -96,12 +100,14 @@ class Surface(_Extent):
 
     def with_tags_or(self, default: int) -> np.ndarray:
         """The tags, or a constant default when the surface has none."""
+        import numpy as np
         if self.tags is not None:
             return self.tags
         return np.full(self.n_cells, default, np.int32)
 
     def select_cells(self, mask: np.ndarray, compact: bool = True) -> "Surface":
         """The sub-surface of the cells where ``mask`` is true (points compacted)."""
+        import numpy as np
         mask = np.asarray(mask)
         if mask.dtype != bool:
             keep = np.zeros(self.n_cells, bool)
@@ -143,6 +149,7 @@ class VolumeMesh(_Extent):
     kind = "volume"
 
     def __post_init__(self):
+        import numpy as np
         self.points = _as_points(self.points)
         if self.cell_type not in VOLUME_CELL_TYPES:
             raise ValueError(f"unknown volume cell type {self.cell_type}")
@@ -198,6 +205,7 @@ Mesh = Surface | VolumeMesh
 
 def to_pyvista(mesh: Mesh, tags_name: str = DEFAULT_TAGS_ARRAY):
     """Convert to a pyvista dataset (PolyData for surfaces, UnstructuredGrid for volumes)."""
+    import numpy as np
     import pyvista as pv
 
     if isinstance(mesh, Surface):

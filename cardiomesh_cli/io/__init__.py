@@ -13,8 +13,6 @@ import os
 import re
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import InputError
 from ..mesh import DEFAULT_TAGS_ARRAY, Surface, VolumeMesh
 from .common import (PROVENANCE_COMMENT, TAG_ARRAY_CANDIDATES, TMP_PREFIX, _pid_alive,  # noqa: F401  (re-exported)
@@ -71,6 +69,7 @@ def read_raw(path: str | Path):
 def _set_names(m, blocks, block_tags) -> dict[int, str]:
     """Names of Abaqus-style element sets (other than ``TAG_<id>``) that hold exactly
     the cells of one tag: cardiomesh writes ``TAG_5`` and ``BASE`` with the same cells."""
+    import numpy as np
     out: dict[int, str] = {}
     tags = [block_tags(i) for i in range(len(blocks))]
     if any(t is None for t in tags):
@@ -113,6 +112,7 @@ def _resolve_tags_name(mesh, tags_array: str | None, path: Path) -> str | None:
 
 def check_indices(conn: np.ndarray, n_points: int, path, what: str) -> None:
     """Connectivity indices must be in [0, n_points): VTK segfaults otherwise."""
+    import numpy as np
     if conn.size == 0:
         return
     lo, hi = int(conn.min()), int(conn.max())
@@ -125,6 +125,7 @@ def check_indices(conn: np.ndarray, n_points: int, path, what: str) -> None:
 
 def from_meshio(m, path: str | Path = "<memory>", tags_array: str | None = None) -> Surface | VolumeMesh:
     """Build a Surface or VolumeMesh from a meshio.Mesh, mapping tags back."""
+    import numpy as np
     from .. import console
 
     path = Path(path)
@@ -262,6 +263,7 @@ def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str 
                drop_tags: bool = False, msh_version: str = "4.1", provenance: dict | None = None) -> list[Path]:
     """Write atomically with the writer the format registry names for the extension.
     Returns the files written (CARP and XDMF write several)."""
+    import numpy as np
     from . import formats
 
     path = Path(path)

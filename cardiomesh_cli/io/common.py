@@ -12,8 +12,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import InputError
 from ..mesh import DEFAULT_TAGS_ARRAY, Surface, VolumeMesh
 from .tagnames import get as get_names
@@ -27,6 +25,7 @@ def to_meshio(mesh: Surface | VolumeMesh, tags_name: str = DEFAULT_TAGS_ARRAY, w
               lite: bool = False):
     """A meshio.Mesh (``lite``: a :class:`.vtkxml.LiteMesh` with the same attributes, for the
     VTK writers, without importing meshio)."""
+    import numpy as np
     if lite:
         from . import vtkxml as meshio  # CellBlock and Mesh with meshio's attributes
     else:
@@ -152,6 +151,7 @@ def atomic_write(path: Path, writer) -> None:
 
 
 def _tags_per_block(mesh) -> list[np.ndarray]:
+    import numpy as np
     if isinstance(mesh, Surface):
         return [mesh.tags.astype(np.int32)]
     vt = mesh.volume_tags if mesh.volume_tags is not None else np.zeros(mesh.n_cells, np.int32)
@@ -171,6 +171,7 @@ def abaqus_set_name(name: str) -> str:
 def _cell_sets(mesh) -> dict[str, list[np.ndarray]]:
     """``TAG_<id>`` for every tag (the number), and the tag's name as a second set
     with the same elements when it has one."""
+    import numpy as np
     per_block = _tags_per_block(mesh)
     values = np.unique(np.concatenate(per_block))
     sets = {f"TAG_{int(v)}": [np.flatnonzero(t == v) for t in per_block] for v in values}

@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import re
 
-import numpy as np
-
 from ..errors import InputError
 
 TAG_NAMES_KEY = "cardiomesh_tag_names"
@@ -136,6 +134,7 @@ def set_names(mesh, names: dict[int, str]) -> None:
 
 def tag_dims(mesh) -> dict[int, int]:
     """{tag: topological dimension of the cells carrying it} (3 wins over 2)."""
+    import numpy as np
     from ..mesh import Surface
 
     out: dict[int, int] = {}
@@ -170,12 +169,14 @@ def names_for_output(mesh) -> dict[int, str]:
 
 def to_field_data(mesh, names: dict[int, str] | None = None) -> dict[str, np.ndarray]:
     """meshio's convention: ``{name: array([tag, dim])}`` for the tags present."""
+    import numpy as np
     dims = tag_dims(mesh)
     return {n: np.array([t, dims[t]], np.int32) for t, n in present_names(mesh, names).items()}
 
 
 def from_field_data(field_data: dict | None) -> dict[int, str]:
     """Read meshio-convention entries (``name: [tag, dim]``, integer, dim 0-3)."""
+    import numpy as np
     out: dict[int, str] = {}
     for k, v in (field_data or {}).items():
         if isinstance(v, str) or k in RESERVED or k.startswith("_"):
