@@ -87,7 +87,9 @@ def read(path: Path):
     """A :class:`LiteMesh` (as ``vtkio.read_vtk`` would give), or None to read it with VTK."""
     try:
         return _read(Path(path))
-    except (_Unsupported, ValueError, KeyError, IndexError, TypeError, zlib.error, OverflowError):
+    except MemoryError:
+        raise
+    except Exception:  # unsupported, damaged (XML, base64, zlib, sizes) or unreadable: VTK judges
         return None
 
 
@@ -96,27 +98,36 @@ def _read(path: Path):
 
     with open(path, "rb") as f:
         data = f.read()
+    if b"<VTKFile" not in data[:4096]:
+        raise _Unsupported("not VTK XML")
     at = data.find(b"<AppendedData")
-    if at < 0:
-        raise _Unsupported("no appended data")
-    tag_end = data.index(b">", at)
-    m = re.search(rb'encoding\s*=\s*"([^"]*)"', data[at:tag_end])
-    if not m or m.group(1) != b"raw":
-        raise _Unsupported("not raw")
-    start = data.index(b"_", tag_end) + 1
-    root = ET.fromstring(data[:at] + b"</VTKFile>")
+    appended = None
+    if at >= 0:
+        tag_end = data.index(b">", at)
+        m = re.search(rb'encoding\s*=\s*"([^"]*)"', data[at:tag_end])
+        if not m or m.group(1) not in (b"raw", b"base64"):
+            raise _Unsupported("appended encoding")
+        start = data.index(b"_", tag_end) + 1
+        if m.group(1) == b"raw":
+            appended = _Raw(memoryview(data)[start:])
+        else:
+            end = data.find(b"</AppendedData", start)
+            appended = _Base64(bytes(data[start:end if end >= 0 else len(data)]).rstrip())
+        root = ET.fromstring(data[:at] + b"</VTKFile>")
+    else:
+        root = ET.fromstring(data)
+    del data
     kind = root.get("type")
     if root.tag != "VTKFile" or kind not in ("PolyData", "UnstructuredGrid"):
         raise _Unsupported(kind)
     if root.get("byte_order", "LittleEndian") != "LittleEndian":
         raise _Unsupported("big-endian")
-    if root.get("version") not in ("0.1", "1.0"):
+    if root.get("version") not in ("0.1", "1.0", "2.0", "2.1", "2.2"):
         raise _Unsupported("version")
     header = {"UInt32": np.dtype("<u4"), "UInt64": np.dtype("<u8")}[root.get("header_type", "UInt32")]
     compressor = root.get("compressor")
     if compressor not in (None, "vtkZLibDataCompressor"):
         raise _Unsupported(compressor)
-    raw = memoryview(data)[start:]
     grid = root.find(kind)
     if grid is None:
         raise _Unsupported("no grid")
@@ -126,15 +137,34 @@ def _read(path: Path):
     piece = pieces[0]
 
     def array(el, n_tuples=None):
-        if el.tag != "DataArray" or el.get("format") != "appended":
-            raise _Unsupported("format")
+        if el.tag != "DataArray":
+            raise _Unsupported("not a DataArray")
+        fmt = el.get("format")
         dtype = np.dtype(_TYPES[el.get("type")]).newbyteorder("<")
         ncomp = int(el.get("NumberOfComponents", "1"))
         if n_tuples is None:
             n_tuples = int(el.get("NumberOfTuples"))
-        want = n_tuples * ncomp * dtype.itemsize
-        buf = _payload(raw, int(el.get("offset")), header, compressor is not None, want)
-        a = np.frombuffer(buf, dtype).astype(dtype.newbyteorder("="), copy=True)
+        count = n_tuples * ncomp
+        want = count * dtype.itemsize
+        if fmt == "appended":
+            if appended is None:
+                raise _Unsupported("no appended data")
+            buf = _payload(appended, int(el.get("offset")), header, compressor is not None, want)
+            a = np.frombuffer(buf, dtype).astype(dtype.newbyteorder("="), copy=True)
+        elif fmt == "binary":  # inline base64 (pyvista and meshio write these)
+            buf = _payload(_Base64(b"".join((el.text or "").encode("ascii").split())), 0, header,
+                           compressor is not None, want)
+            a = np.frombuffer(buf, dtype).astype(dtype.newbyteorder("="), copy=True)
+        elif fmt == "ascii" and (dtype.kind in "iu" or dtype == np.dtype("<f8")):
+            # integers and Float64 as text (Float32 text: VTK's own parser rounds once)
+            words = (el.text or "").split()
+            if len(words) != count:
+                raise _Unsupported("ascii size")
+            a = np.array(words, dtype=dtype.newbyteorder("="))
+        else:
+            raise _Unsupported("format")
+        if a.size != count:
+            raise _Unsupported("size")
         return a.reshape(n_tuples, ncomp) if ncomp > 1 else a
 
     n_points = int(piece.get("NumberOfPoints"))
@@ -224,25 +254,92 @@ def _read(path: Path):
     return LiteMesh(points, cells, point_data, cell_data, field_data)
 
 
-def _payload(raw: memoryview, offset: int, header: np.dtype, compressed: bool, want: int) -> bytes:
-    """The bytes of one appended array (exactly ``want`` of them, else unsupported)."""
+class _Raw:
+    """Appended raw binary: bytes at byte offsets."""
+
+    def __init__(self, raw: memoryview):
+        self.raw = raw
+
+    def __len__(self):
+        return len(self.raw)
+
+    def header(self, offset: int, nbytes: int):
+        if offset < 0 or offset + nbytes > len(self.raw):
+            raise _Unsupported("truncated")
+        return self.raw[offset:offset + nbytes]
+
+    def body(self, offset: int, head_bytes: int, nbytes: int):
+        at = offset + head_bytes
+        if at + nbytes > len(self.raw):
+            raise _Unsupported("truncated")
+        return self.raw[at:at + nbytes]
+
+
+def _b64chars(nbytes: int) -> int:
+    return 4 * ((nbytes + 2) // 3)
+
+
+class _Base64:
+    """Base64 text (appended at character offsets, or one inline array at 0).  VTK
+    encodes an array's header and its data as two streams (the header's padded), meshio
+    as one: both are read, told apart by the header's padding."""
+
+    def __init__(self, text: bytes):
+        self.text = text
+
+    def __len__(self):  # a bound on the bytes it holds
+        return len(self.text)
+
+    def _decode(self, start: int, nbytes: int) -> bytes:
+        import base64
+        import binascii
+
+        chunk = self.text[start:start + _b64chars(nbytes)]
+        if start < 0 or len(chunk) != _b64chars(nbytes):
+            raise _Unsupported("truncated")
+        try:
+            out = base64.b64decode(chunk, validate=True)
+        except binascii.Error:
+            raise _Unsupported("base64") from None
+        if len(out) < nbytes:
+            raise _Unsupported("base64 size")
+        return out[:nbytes]
+
+    def header(self, offset: int, nbytes: int):
+        return self._decode(offset, nbytes)
+
+    def body(self, offset: int, head_bytes: int, nbytes: int):
+        chars = _b64chars(head_bytes)
+        if self.text[offset + chars - 1:offset + chars] == b"=" or head_bytes % 3 == 0:
+            return self._decode(offset + chars, nbytes)  # two streams (VTK)
+        return self._decode(offset, head_bytes + nbytes)[head_bytes:]  # one stream (meshio)
+
+
+def _payload(src, offset: int, header: np.dtype, compressed: bool, want: int) -> bytes:
+    """The bytes of one array (exactly ``want`` of them, else unsupported) from ``src``
+    (:class:`_Raw` or :class:`_Base64`): a header of ``header`` integers, then the data,
+    raw or in zlib blocks."""
     h = header.itemsize
     if not compressed:
-        n = int(np.frombuffer(raw[offset:offset + h], header)[0])
-        if n != want or offset + h + n > len(raw):
+        n = int(np.frombuffer(src.header(offset, h), header)[0])
+        if n != want:
             raise _Unsupported("size")
-        return raw[offset + h:offset + h + n]
-    nblocks = int(np.frombuffer(raw[offset:offset + h], header)[0])
-    head = np.frombuffer(raw[offset:offset + h * (3 + nblocks)], header).astype(np.int64)
+        return src.body(offset, h, n)
+    nblocks = int(np.frombuffer(src.header(offset, h), header)[0])
+    if nblocks < 0 or nblocks > len(src) // max(h, 1):
+        raise _Unsupported("header")
+    head = np.frombuffer(src.header(offset, h * (3 + nblocks)), header).astype(np.int64)
     if len(head) != 3 + nblocks:
         raise _Unsupported("header")
     csizes = head[3:]
-    at = offset + h * (3 + nblocks)
-    if at + int(csizes.sum()) > len(raw):
+    total = int(csizes.sum())
+    if total > len(src) or (csizes < 0).any():
         raise _Unsupported("truncated")
+    body = src.body(offset, h * (3 + nblocks), total)
     parts = []
+    at = 0
     for c in csizes.tolist():
-        parts.append(zlib.decompress(raw[at:at + c]))
+        parts.append(zlib.decompress(body[at:at + c]))
         at += c
     out = b"".join(parts)
     if len(out) != want:
