@@ -25,6 +25,8 @@ from pathlib import Path
 CARDIOMESH = [sys.executable, "-m", "cardiomesh_cli"]
 
 TARGETS = {"help": 0.25, "convert": 0.35, "tag constant": 0.35}
+#: packages a command with no algorithm should not need (pydantic: Typer's option coercion)
+HEAVY = ("numpy", "pydantic", "rich", "meshio", "vtkmodules", "scipy")
 
 
 def run_once(args):
@@ -64,6 +66,14 @@ def breakdown(vtp: Path, out: Path):
     print("largest imports in `convert` (cumulative, ms):")
     for us, name in sorted(rows, reverse=True)[:12]:
         print(f"  {us / 1000:7.1f}  {name}")
+    print("heavy packages each command loads (none is needed by listing, reading or writing a VTP):")
+    for argv in (["--help"], ["sample", "--help"], ["convert", str(vtp), str(out), "--force", "-q"],
+                 ["tag", "constant", str(vtp), "-o", str(out.with_name("const2.vtp")), "-q"]):
+        code = ("import sys\nfrom cardiomesh_cli.cli import main\nrc = main(%r)\n"
+                "print(' '.join(m for m in %r if m in sys.modules) or '-')" % (argv, HEAVY))
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+        shown = " ".join(a if not a.endswith(".vtp") else Path(a).name for a in argv)
+        print(f"  cardiomesh {shown:50s} {r.stdout.strip().splitlines()[-1] if r.stdout.strip() else r.stderr[-200:]}")
 
 
 def main():
