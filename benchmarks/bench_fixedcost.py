@@ -1,7 +1,7 @@
 """Fixed cost per command (issue 16): start-up + read + write of a ~100k-triangle VTP
 with no algorithm (`convert`, `tag constant`), and `cardiomesh --help`.
 
-    .venv/bin/python benchmarks/bench_fixedcost.py [--runs 7] [--size 0.8]
+    .venv/bin/python benchmarks/bench_fixedcost.py [--runs 7] [--size 0.8] [--breakdown] [--against DIR]
 
 Each figure is the median of ``--runs`` whole processes (wall clock) and the median
 CPU time (user + system) of the same runs: on a shared machine the CPU time is the
@@ -29,10 +29,10 @@ TARGETS = {"help": 0.25, "convert": 0.35, "tag constant": 0.35}
 HEAVY = ("numpy", "pydantic", "rich", "meshio", "vtkmodules", "scipy")
 
 
-def run_once(args):
+def run_once(args, env=None):
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
-    r = subprocess.run(args, capture_output=True, text=True)
+    r = subprocess.run(args, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if r.returncode != 0:
@@ -44,6 +44,15 @@ def run_once(args):
 def measure(args, runs):
     walls, cpus = zip(*(run_once(args) for _ in range(runs)))
     return statistics.median(walls), statistics.median(cpus), min(walls)
+
+
+def measure_against(args, runs, other_env):
+    """(this code, the other code): runs alternate, so both see the same load."""
+    ours, theirs = [], []
+    for _ in range(runs):
+        ours.append(run_once(args))
+        theirs.append(run_once(args, other_env))
+    return [(statistics.median(w), statistics.median(c), min(w)) for w, c in (zip(*ours), zip(*theirs))]
 
 
 def breakdown(vtp: Path, out: Path):
@@ -81,6 +90,8 @@ def main():
     ap.add_argument("--runs", type=int, default=7)
     ap.add_argument("--size", type=float, default=0.8, help="biv-wall sample edge length (0.8: ~95k triangles)")
     ap.add_argument("--breakdown", action="store_true")
+    ap.add_argument("--against", metavar="DIR", help="also run each command, alternately, with PYTHONPATH=DIR "
+                    "(a checkout of the code before, with cardiomesh_plugins -> plugins beside cardiomesh_cli)")
     a = ap.parse_args()
     runs = max(5, a.runs)
     # an installed wheel has its bytecode compiled (pip does it); a source checkout run with
@@ -92,6 +103,11 @@ def main():
 
     for pkg in (cardiomesh_cli, cardiomesh_plugins):
         compileall.compile_dir(os.path.dirname(pkg.__file__), quiet=1)
+    other_env = None
+    if a.against:
+        other_env = dict(os.environ, PYTHONPATH=str(Path(a.against).resolve()))
+        for sub in ("cardiomesh_cli", "plugins"):
+            compileall.compile_dir(str(Path(a.against) / sub), quiet=1)
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         vtp = d / "biv.vtp"
@@ -112,10 +128,15 @@ def main():
         print(f"fixed cost per command: median of {runs} whole processes")
         print(f"{'command':60s} {'wall s':>7s} {'cpu s':>7s} {'min s':>7s} {'target':>7s}")
         for key, label, args in rows:
-            wall, cpu, mn = measure(args, runs)
+            if other_env is not None and key:
+                (wall, cpu, mn), (w0, c0, m0) = measure_against(args, runs, other_env)
+            else:
+                wall, cpu, mn = measure(args, runs)
             target = f"≤{TARGETS[key]:.2f}" if key else ""
             verdict = "" if not key else ("  met" if min(wall, cpu) <= TARGETS[key] else "  NOT met")
             print(f"{label:60s} {wall:7.3f} {cpu:7.3f} {mn:7.3f} {target:>7s}{verdict}")
+            if other_env is not None and key:
+                print(f"{'  before (--against)':60s} {w0:7.3f} {c0:7.3f} {m0:7.3f}")
         load1 = os.getloadavg()
         print(f"load average (1, 5, 15 min): before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, "
               f"after {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f} on {os.cpu_count()} cores")

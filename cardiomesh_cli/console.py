@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 import time
 
@@ -42,16 +43,36 @@ def out_console():
     return Console(highlight=False, soft_wrap=True)
 
 
+def _plain() -> bool:
+    """True when stderr is no terminal (a log, a pipe, a test's capture) and no rich
+    console was made or given: rich would write the text unstyled and unwrapped, so a
+    plain ``print`` writes it without importing rich (~35 ms CPU of every command that
+    says what it wrote)."""
+    if _console is not None or os.environ.get("FORCE_COLOR") or os.environ.get("TTY_COMPATIBLE") == "1" \
+            or "IPython" in sys.modules:
+        return False
+    try:
+        return not sys.stderr.isatty()
+    except (AttributeError, ValueError):  # no stderr, or a closed one: let rich decide
+        return False
+
+
 def info(message: str) -> None:
     """A progress or status line on stderr; silenced by --quiet."""
     if not _state["quiet"]:
-        err_console().print(message, markup=False)
+        if _plain():
+            print(message, file=sys.stderr, flush=True)
+        else:
+            err_console().print(message, markup=False)
 
 
 def warn(message: str) -> None:
     """A warning on stderr; silenced by --quiet."""
     if not _state["quiet"]:
-        err_console().print(f"warning: {message}", markup=False, style="yellow")
+        if _plain():
+            print(f"warning: {message}", file=sys.stderr, flush=True)
+        else:
+            err_console().print(f"warning: {message}", markup=False, style="yellow")
 
 
 def error(message: str) -> None:
@@ -107,9 +128,9 @@ def step(description: str):
     if _state["quiet"]:
         yield _Step(description)
         return
-    console = err_console()
+    console = None if _plain() else err_console()
     start = time.perf_counter()
-    if console.is_terminal and not _steps:
+    if console is not None and console.is_terminal and not _steps:
         from rich.progress import BarColumn, Progress, SpinnerColumn, TaskProgressColumn, TextColumn, TimeElapsedColumn
 
         with Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(),
@@ -135,5 +156,7 @@ def step(description: str):
         if parent is not None:
             return
     elapsed = time.perf_counter() - start
-    if elapsed >= 1.0 or not console.is_terminal:
+    if console is None:
+        print(f"{description} ({elapsed:.2f} s)", file=sys.stderr, flush=True)
+    elif elapsed >= 1.0 or not console.is_terminal:
         console.print(f"{description} ({elapsed:.2f} s)", markup=False, style="dim")
