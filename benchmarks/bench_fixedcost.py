@@ -75,7 +75,7 @@ def breakdown(vtp: Path, out: Path):
     print("largest imports in `convert` (cumulative, ms):")
     for us, name in sorted(rows, reverse=True)[:12]:
         print(f"  {us / 1000:7.1f}  {name}")
-    print("heavy packages each command loads (none is needed by listing, reading or writing a VTP):")
+    print(f"heavy packages each command loads (of {', '.join(HEAVY)}):")
     for argv in (["--help"], ["sample", "--help"], ["convert", str(vtp), str(out), "--force", "-q"],
                  ["tag", "constant", str(vtp), "-o", str(out.with_name("const2.vtp")), "-q"]):
         code = ("import sys\nfrom cardiomesh_cli.cli import main\nrc = main(%r)\n"
