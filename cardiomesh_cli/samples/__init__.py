@@ -9,7 +9,9 @@
   and the defects real data has (each sample says which).
 
 Every sample is deterministic: the same name and parameters give the same bytes.
-Heavy libraries (gmsh, vtk, igl) are imported inside the generators.
+Heavy libraries (gmsh, vtk, igl) are imported inside the generators, and the
+generators (with numpy) on first use of a sample: names, descriptions and parameter
+help come from a text catalog (``_CATALOG``), so ``cardiomesh --help`` loads none.
 """
 
 from __future__ import annotations
