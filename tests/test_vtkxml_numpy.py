@@ -102,12 +102,13 @@ def test_every_vtk_layout_reads_as_vtk_reads_it(tmp_path, monkeypatch, kind):
         w.SetFileName(str(path))
         assert w.Write()
         lite = vtkxml.read(path)
-        if mode == "Ascii" or comp == "LZ4":
-            continue  # may go either way (text Float32 and LZ4 go to VTK)
-        assert lite is not None, path.name
+        if lite is None:
+            # text with Float32 arrays and LZ4 go to VTK; everything binary is read here
+            assert mode == "Ascii" or comp == "LZ4", path.name
+            continue
         taken += 1
         _same_raw(lite, _vtk_read(path, monkeypatch))
-    assert taken == 12
+    assert taken >= 12
 
 
 def test_meshio_and_pyvista_files_read_as_vtk_reads_them(tmp_path, monkeypatch):
