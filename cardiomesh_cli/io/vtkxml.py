@@ -1,14 +1,18 @@
-"""VTK XML (VTP, VTU) read and written with numpy alone, for the files cardiomesh writes.
+"""VTK XML (VTP, VTU) read and written with numpy alone, for the files cardiomesh, VTK,
+ParaView, pyvista and meshio write.
 
 Loading VTK's I/O modules costs more than reading or writing a 100k-triangle surface
 (``import`` of vtkCommonCore/DataModel/IOXML/IOLegacy ~0.15-0.3 s, meshio ~0.1 s more),
-so every small command paid it twice.  This module handles the common case:
-one piece, little-endian, every array ``format="appended"`` in raw ``AppendedData``,
-uncompressed or ``vtkZLibDataCompressor``, cells of the fixed-width types cardiomesh
-uses, some of them surface or volume cells.  Anything else (inline/base64 arrays, several pieces, strings, polygons,
-big-endian, LZ4/LZMA, polyhedra, a truncated or inconsistent file) makes
-:func:`read` return ``None`` and the caller reads it with VTK as before, so error
-messages and odd files keep VTK's behaviour.
+so every small command paid it twice.  This module handles the common cases: one
+piece, little-endian, arrays appended (raw or base64: VTK's, ParaView's), inline base64
+(``format="binary"``: pyvista's, meshio's; header and data encoded as two streams or
+one) or inline text (integers and Float64), uncompressed or ``vtkZLibDataCompressor``,
+cells of the fixed-width types cardiomesh uses, some of them surface or volume cells.
+Anything else (several pieces, strings, polygons, strips, big-endian, LZ4/LZMA, text
+Float32, polyhedra, a truncated, damaged or inconsistent file) makes :func:`read`
+return ``None`` and the caller reads it with VTK as before, so error messages and odd
+files keep VTK's behaviour.  tests/test_vtkxml_numpy.py compares what it reads with
+VTK's reader for every layout VTK's writer makes.
 
 The writer produces what VTK's own XML writer produces for these meshes (appended raw
 binary, UInt64 headers, 32-bit connectivity while it fits, zlib in 32 KiB blocks below
