@@ -246,6 +246,11 @@ def fast_coercion(cmd):
     """Give every parameter of ``cmd`` (walked recursively) that takes a plain value a
     :class:`_FastCoercion`; returns ``cmd``.  Does nothing on a Typer without the
     lazily-built runtime parameters it replaces."""
+    try:  # the Typer internals the fast path hands over to
+        from typer._coercion import build_runtime_param  # noqa: F401
+        from typer._param_types import coerce_cli_path  # noqa: F401
+    except ImportError:  # an older or newer Typer: its own coercion for everything
+        return cmd
     subs = getattr(cmd, "commands", None)
     if isinstance(subs, dict):
         for sub in subs.values():
