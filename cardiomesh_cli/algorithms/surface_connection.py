@@ -272,19 +272,48 @@ def connect_ring_pairs(s1: Surface, rings1: list, s2: Surface, rings2: list, pai
     return compact_unused(Surface(points, tris, tags, point_data, cell_data, {}, s1.tags_source or s2.tags_source))
 
 
+def regularise_ring(s: Surface, ring, which: str = "surface", notes: list | None = None):
+    """``(surface, ring)``: a jagged ring (a voxel staircase, see
+    :mod:`cardiomesh_cli.kernels.ring_trim`) replaced by the smooth level curve just
+    inside it, the surface cut exactly along it; a smooth ring and its surface are
+    returned unchanged (the same objects).  ``which`` names the surface in the note."""
+    from ..kernels.ring_trim import trim_ring
+    from ..kernels.rings import extract_rings
+
+    out, fit, trimmed = trim_ring(s, ring.vertices)
+    if not trimmed:
+        return s, ring
+    rings = extract_rings(out)
+    new = min(rings, key=lambda r: float(np.linalg.norm(r.centroid - ring.centroid)))
+    new.label = ring.label
+    if notes is not None:
+        notes.append(f"ring {ring.label} of {which} is jagged ({fit.jaggedness:.2g} off a smooth curve, median edge "
+                     f"{fit.median_edge:.2g}): the surface is trimmed along the smooth curve inside it "
+                     f"({ring.n_points} -> {new.n_points} ring points)")
+    return out, new
+
+
 def connect_surfaces(s1, s2, ring1: str | None = None, ring2: str | None = None, tag: int | None = None,
-                     notes: list | None = None):
+                     notes: list | None = None, regularise: bool = True):
     """Connect a boundary ring of ``s1`` to one of ``s2``; return (surface, ring1, ring2).
+
+    ``regularise``: a jagged ring (a segmentation's voxel staircase) is first replaced
+    by the smooth level curve just inside it (:func:`regularise_ring`), so that the
+    band, built by the §2.1.1 rule between the two rings, does not fold over itself
+    or the rims; smooth rings are used as they are.
     Errors about an input name it as parameter ``s1`` or ``s2``."""
     from ..kernels.rings import extract_rings
 
     r1, r2 = select_ring_pair(extract_rings(s1), extract_rings(s2), ring1, ring2)
+    if regularise:
+        s1, r1 = regularise_ring(s1, r1, "surface 1", notes)
+        s2, r2 = regularise_ring(s2, r2, "surface 2", notes)
     out = surface_connection(s1, r1, s2, r2, band_tag=tag, flipped=notes)
     return out, r1, r2
 
 
 
-__all__ = ["connect_rings", "surface_connection", "ring2_reversed", "compact_unused",
+__all__ = ["connect_rings", "surface_connection", "regularise_ring", "ring2_reversed", "compact_unused",
            "pair_rings", "connect_ring_pairs",
            "ring_mean_distance", "select_ring_pair",
            "DEFAULT_TAG_1", "DEFAULT_TAG_2"]
