@@ -198,3 +198,77 @@ def test_sample_lv_open_and_atrium_open_connect():
     assert (out.tags == 3).sum() == a.n_points + b.n_points      # default band tag: max + 1
     assert len(extract_rings(out)) == len(r1) + len(r2) - 2
     assert failures(out, ["manifold", "oriented", "no_self_intersections", "no_degenerate"]) == []
+
+
+# ------------------------------------------------------------------ jagged (segmentation) rings
+
+
+@pytest.fixture(scope="module")
+def staircased_lv_and_root():
+    """left-heart's first connection on raw segmentation-like input (voxel 0.7 mm):
+    the LV orifice and the aortic root's ring are voxel staircases."""
+    from cardiomesh_cli.algorithms.transform import transform_mesh
+    from cardiomesh_cli.samples import generate
+
+    lv = generate("lv-open", staircase=0.7, r_short=10, r_long=22, size=1.5)
+    tube = generate("tube", staircase=0.7, radius=3, length=15, size=1.0)
+    ar = transform_mesh(tube, align_ring="near:0,0,0", to=((-7, 0, 5), (-0.9063, 0, 0.4226)))
+    return lv, (ar[0] if isinstance(ar, tuple) else ar)
+
+
+def test_jagged_rings_are_trimmed_along_a_smooth_curve_before_the_band(staircased_lv_and_root):
+    """The band between the jagged rings, built as they are, folds over itself; the
+    rings regularised first (the surfaces cut exactly along the fitted smooth rim
+    curve), the §2.1.1 band between them is a valid surface."""
+    from cardiomesh_cli.algorithms.surface_connection import connect_surfaces, select_ring_pair
+
+    lv, ar = staircased_lv_and_root
+    checks = ["manifold", "oriented", "no_self_intersections", "no_degenerate"]
+    raw, _, _ = connect_surfaces(lv, ar, None, "near:-7,0,5", 3, regularise=False)
+    assert any("self-intersecting" in f for f in failures(raw, checks))   # the failure this fixes
+    notes = []
+    out, r1, r2 = connect_surfaces(lv, ar, None, "near:-7,0,5", 3, notes)
+    assert failures(out, checks) == []
+    assert sum("jagged" in n for n in notes) == 2
+    # the band is the paper's: n1 + n2 triangles between the regularised rings
+    assert (out.tags == 3).sum() == r1.n_points + r2.n_points
+    assert len(extract_rings(out)) == len(extract_rings(lv)) + len(extract_rings(ar)) - 2
+    # the new rims are smooth and lie within the old jagged rim's band: little area goes
+    a = topology.triangle_areas
+    old1, old2 = select_ring_pair(extract_rings(lv), extract_rings(ar), None, "near:-7,0,5")
+    assert r1.perimeter < old1.perimeter and r2.perimeter < old2.perimeter   # the zigzag is gone
+    kept = a(out.points, out.triangles)[out.tags != 3].sum()
+    before = a(lv.points, lv.triangles).sum() + a(ar.points, ar.triangles).sum()
+    assert 0.97 * before < kept <= before
+
+
+def test_smooth_rings_are_used_as_they_are():
+    """Clean rings are not jagged: connect_surfaces gives exactly surface_connection's result."""
+    from cardiomesh_cli.algorithms.surface_connection import connect_surfaces, select_ring_pair
+    from cardiomesh_cli.samples import generate
+
+    lv, at = generate("lv-open"), generate("atrium-open")
+    notes = []
+    out, r1, r2 = connect_surfaces(lv, at, None, None, None, notes)
+    a, b = select_ring_pair(extract_rings(lv), extract_rings(at), None, None)
+    ref = surface_connection(lv, a, at, b)
+    assert not any("jagged" in n for n in notes)
+    assert np.array_equal(out.points, ref.points) and np.array_equal(out.triangles, ref.triangles)
+
+
+def test_trim_ring_keeps_topology_and_leaves_smooth_ring_alone():
+    from cardiomesh_cli.kernels.ring_trim import trim_ring
+    from cardiomesh_cli.samples import generate
+
+    clean = generate("tube", radius=3, length=15, size=1.0)
+    r = extract_rings(clean)[0]
+    same, fit, trimmed = trim_ring(clean, r.vertices)
+    assert not trimmed and same is clean and fit.jaggedness < 1e-9
+    st = generate("tube", staircase=0.7, radius=3, length=15, size=1.0)
+    for r in extract_rings(st):   # both ends
+        out, fit, trimmed = trim_ring(st, r.vertices)
+        assert trimmed and fit.jaggedness > 0.3
+        assert len(extract_rings(out)) == 2
+        assert failures(out, ["manifold", "oriented", "no_degenerate"]) == []
+        new = min(extract_rings(out), key=lambda q: np.linalg.norm(q.centroid - r.centroid))
+        assert new.perimeter < r.perimeter   # the staircase's zigzag is gone

@@ -68,13 +68,16 @@ def test_staircase_refuses_volume_samples_and_bad_voxels(cli, tmp_path):
     assert not (tmp_path / "x.vtp").exists()
 
 
-# voxel sizes at which each pipeline runs today (the closing note of #13 lists where the
-# others stop: two-chambers at 1.0 mm, left-heart at 0.7-0.8 mm — jagged rings whose band
-# crosses the rim of a surface)
-PIPELINES = [("lv-muscle", 1.0), ("biventricular", 1.0), ("left-heart", 1.0), ("two-chambers", 0.8)]
+# voxel sizes at which each pipeline runs.  left-heart at 0.7 mm failed before connect
+# surfaces regularised jagged rings (its band between the staircased LV orifice and aortic
+# root folded over itself: 94 crossing pairs); two-chambers still stops at 1.0 and 1.2 mm
+# (the annulus is a jagged *tag border* of a closed wall, fixed in the volume mesh that
+# mesh-connection receives), lv-muscle at 1.2 mm (thicken)
+PIPELINES = [("lv-muscle", 1.0), ("biventricular", 1.0), ("left-heart", 0.7), ("left-heart", 1.0),
+             ("two-chambers", 0.8)]
 
 
-@pytest.mark.parametrize("name,voxel", PIPELINES, ids=[p for p, _ in PIPELINES])
+@pytest.mark.parametrize("name,voxel", PIPELINES, ids=[f"{p}-{v:g}" for p, v in PIPELINES])
 def test_paper_pipeline_runs_on_segmentation_like_input(cli, tmp_path, name, voxel):
     from cardiomesh_cli.kernels import topology
     from cardiomesh_cli.io import read_mesh
