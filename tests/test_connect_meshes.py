@@ -137,3 +137,26 @@ def test_cli_bad_options_exit_2(chambers, tmp_path, capsys, args, message):
     rc = main(["connect", "meshes", str(d / "lv.vtu"), str(d / "la.vtu"), *args, "--size", "1", "-o", str(out)])
     assert rc == 2 and not out.exists()
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("shift", [-0.4, 0.4])
+def test_concentric_rings_keep_their_labels_when_their_centroids_wander(shift):
+    """An annulus' two rings are labelled outer (more points) first whichever way a
+    segmentation's jagged borders move their centroids apart, so wall tags given per
+    ring pair stay outer/inner (two-chambers: 18 outer, 19 inner)."""
+    from cardiomesh_cli.algorithms.surface_connection import connect_rings
+    from cardiomesh_cli.kernels.rings import extract_rings
+    from cardiomesh_cli.mesh import Surface
+
+    def circle(n, r, dx):
+        t = 2 * np.pi * np.arange(n) / n
+        return np.c_[dx + r * np.cos(t), r * np.sin(t), np.zeros(n)]
+
+    outer, inner = circle(40, 12.0, 0.0), circle(28, 8.0, shift)
+    band = connect_rings(outer, inner, reverse2=False)
+    s = Surface(np.vstack([outer, inner]), band, np.full(len(band), 5, np.int32))
+    rings = extract_rings(s)
+    assert [r.n_points for r in rings] == [40, 28] and [r.label for r in rings] == ["R1", "R2"]
+    # two separate rings still go by centroid
+    far = Surface(np.vstack([outer, inner + [40.0, 0, 0]]), band, np.full(len(band), 5, np.int32))
+    assert [r.n_points for r in extract_rings(far)] == [40, 28]

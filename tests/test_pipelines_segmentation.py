@@ -68,13 +68,18 @@ def test_staircase_refuses_volume_samples_and_bad_voxels(cli, tmp_path):
     assert not (tmp_path / "x.vtp").exists()
 
 
-# voxel sizes at which each pipeline runs.  left-heart at 0.7 mm failed before connect
-# surfaces regularised jagged rings (its band between the staircased LV orifice and aortic
-# root folded over itself: 94 crossing pairs); two-chambers still stops at 1.0 and 1.2 mm
-# (the annulus is a jagged *tag border* of a closed wall, fixed in the volume mesh that
-# mesh-connection receives), lv-muscle at 1.2 mm (thicken)
-PIPELINES = [("lv-muscle", 1.0), ("biventricular", 1.0), ("left-heart", 0.7), ("left-heart", 1.0),
-             ("two-chambers", 0.8)]
+# each pipeline at a voxel size where it failed before issue #13's ring regularisation
+# (lv-muscle and biventricular at 1.0 mm, where they have always run):
+# * left-heart 0.7 mm: the band between the staircased LV orifice and aortic root folded
+#   over itself (94 crossing pairs) — connect surfaces now trims a jagged ring along the
+#   smooth curve inside it;
+# * two-chambers 1.0 mm: the LV base x = -6 falls on voxel centres, the half-filled voxel
+#   layer made the annulus bumpy and its rings wander, the mesh-connection walls crossed
+#   it — the pipeline now re-cuts each base by its valve plane and rebuilds the annulus
+#   as a band between the two planar rings (and concentric rings keep their labels, so
+#   the walls 18/19 stay outer/inner).
+# lv-muscle still stops at 1.2 mm (thicken: the thickened wall crosses itself).
+PIPELINES = [("lv-muscle", 1.0), ("biventricular", 1.0), ("left-heart", 0.7), ("two-chambers", 1.0)]
 
 
 @pytest.mark.parametrize("name,voxel", PIPELINES, ids=[f"{p}-{v:g}" for p, v in PIPELINES])

@@ -5,6 +5,10 @@ orientation of its triangles (the surface lies to the left when walking along
 it with the normal up).  Rings get labels ``R1``, ``R2``, ... sorted by the tag
 of the triangles along them, then by centroid (x, then y, then z, rounded):
 the same geometry gives the same labels whatever the file's vertex order.
+Concentric rings of one tag (centroids closer than ``CONCENTRIC_FRACTION`` of the
+smaller one's radius: an annulus' two borders) share their group's centroid and go
+by size, larger (more points) first, so a segmentation's jagged rings, whose
+centroids wander by a fraction of a voxel, keep the labels the clean rings have.
 
 Selectors (``--ring1``, ``--ring-in``, ...): a label (``R2``), ``near:X,Y,Z``
 (the ring whose centroid is nearest), ``tag:T`` (the only ring along tag T),
@@ -81,15 +85,56 @@ def extract_rings(s: Surface, tris_mask: np.ndarray | None = None) -> list[Ring]
                 tag = int(u[np.argmax(c)])
         rings.append(Ring("", loop, pts, tag, float(seg.sum()), pts.mean(0), _ring_normal(pts)))
     diag = s.diagonal() or 1.0
+    # nested rings round (nearly) one centre — the inner and outer rings of an annulus —
+    # are ordered by size, not by their centroids' last digits: a segmentation's jagged
+    # rings move the centroids by a fraction of a voxel
+    group_centre = _concentric_groups(rings)
 
-    def key(r: Ring):
-        c = np.round(r.centroid / diag, 6)
-        return (r.tag if r.tag is not None else -(2 ** 31), float(c[0]), float(c[1]), float(c[2]), -r.n_points)
+    def key(i_r):
+        i, r = i_r
+        c = np.round(group_centre[i] / diag, 6)
+        return (r.tag if r.tag is not None else -(2 ** 31), float(c[0]), float(c[1]), float(c[2]),
+                -r.n_points, -round(r.perimeter / diag, 6))
 
-    rings.sort(key=key)
+    rings = [r for _, r in sorted(enumerate(rings), key=key)]
     for i, r in enumerate(rings, 1):
         r.label = f"R{i}"
     return rings
+
+
+#: rings of one tag whose centroids are closer than this × the smaller ring's mean radius are concentric
+CONCENTRIC_FRACTION = 0.15
+
+
+def _concentric_groups(rings: list[Ring]) -> list[np.ndarray]:
+    """Per ring, the centroid its label order uses: the lexicographically smallest
+    centroid of its group of concentric rings of the same tag (itself when alone)."""
+    n = len(rings)
+    out = [r.centroid for r in rings]
+    if n < 2:
+        return out
+    radius = np.array([max(float(np.mean(np.linalg.norm(r.points - r.centroid, axis=1))), 0.0) for r in rings])
+    parent = list(range(n))
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i in range(n):      # loop over ring pairs (few rings)
+        for j in range(i + 1, n):
+            if rings[i].tag != rings[j].tag:
+                continue
+            if np.linalg.norm(rings[i].centroid - rings[j].centroid) < CONCENTRIC_FRACTION * min(radius[i], radius[j]):
+                parent[find(i)] = find(j)
+    roots: dict[int, np.ndarray] = {}
+    for i in range(n):
+        k = find(i)
+        c = rings[i].centroid
+        if k not in roots or tuple(c) < tuple(roots[k]):
+            roots[k] = c
+    return [roots[find(i)] for i in range(n)]
 
 
 def select_ring(rings: list[Ring], selector: str | None, of: str | None = None, what: str | None = None) -> Ring:
