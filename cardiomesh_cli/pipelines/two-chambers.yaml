@@ -45,7 +45,7 @@ steps:
   - id: lv_disk   # a large flat disk in the valve plane x = -6 (lv-epi's base cap)
     run: sample
     in: lv-epi
-    with: {param: "r_epi_short=30,r_epi_long=60,r_endo_short=20,r_endo_long=50,base=-6,size=5"}
+    with: {param: "r_epi_short=30,r_epi_long=60,r_endo_short=20,r_endo_long=50,base=-6,size=15"}
   - id: lv_plane
     run: extract
     in: "@lv_disk"
@@ -98,7 +98,7 @@ steps:
   - id: la_disk
     run: sample
     in: lv-epi
-    with: {param: "r_epi_short=30,r_epi_long=60,r_endo_short=20,r_endo_long=50,base=${atrium_cut},size=5"}
+    with: {param: "r_epi_short=30,r_epi_long=60,r_endo_short=20,r_endo_long=50,base=${atrium_cut},size=15"}
   - id: la_plane
     run: extract
     in: "@la_disk"
