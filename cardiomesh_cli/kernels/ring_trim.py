@@ -9,10 +9,13 @@ the surface*:
 
 1. the ring's mean plane (centroid ``c``, Newell normal), oriented so that ``u``
    points out of the surface across the ring (away from the ring's neighbours);
-2. the height of the rim over the plane as a function of the polar angle θ round
-   ``c`` is fitted by a short Fourier series ``F(θ)`` (``harmonics`` terms: 1 is
-   a tilted plane, 2 a saddle as a mitral annulus has), by least squares;
-3. ``g(q) = (q − c)·u − F(θ(q))`` on the surface points: its residual on the
+2. the height of the rim over the plane as a function of the ring's arc-length
+   parameter ``t`` ∈ [0, 1) is fitted by a short Fourier series ``F(t)``
+   (``harmonics`` terms: 1 is a tilted plane, 2 a saddle as a mitral annulus
+   has), by least squares — arc length, not the polar angle round ``c``, so a
+   crescent-shaped ring is parametrised as well as a round one;
+3. ``g(q) = (q − c)·u − F(t(q))`` on the surface points near the ring, ``t(q)``
+   the parameter of the closest point of the ring polyline: its residual on the
    ring is the jaggedness (max − min), and the cut level is its minimum on the
    ring, so the whole jagged rim lies at or above it;
 4. the surface near the ring is cut exactly on ``g = level``
@@ -46,8 +49,8 @@ TRIM_SNAP = 0.15
 class RingFit:
     centre: np.ndarray
     up: np.ndarray          # unit: out of the surface across the ring
-    e1: np.ndarray
-    e2: np.ndarray
+    ring: np.ndarray        # (n, 3) the ring's points, in order
+    arc: np.ndarray         # (n,) arc-length parameter of each ring point, in [0, 1)
     coeffs: np.ndarray      # a0, a1, b1, a2, b2, ...
     residual: np.ndarray    # g on the ring points
     median_edge: float
@@ -56,17 +59,30 @@ class RingFit:
     def jaggedness(self) -> float:
         return float(self.residual.max() - self.residual.min()) if len(self.residual) else 0.0
 
-    def height(self, q: np.ndarray) -> np.ndarray:
-        """g(q) for points ``q`` (n, 3)."""
-        d = q - self.centre
-        th = np.arctan2(d @ self.e2, d @ self.e1)
-        return d @ self.up - _basis(th, (len(self.coeffs) - 1) // 2) @ self.coeffs
+    def height(self, q: np.ndarray, reach: float | None = None) -> np.ndarray:
+        """g(q) for points ``q`` (n, 3); with ``reach``, points farther than it from the
+        ring get -inf (below any level: a cut keeps them)."""
+        from .distance import point_polyline_distance, ring_segments
+
+        q = np.asarray(q, np.float64).reshape(-1, 3)
+        n = len(self.ring)
+        d, closest, seg = point_polyline_distance(q, self.ring, ring_segments(n), upper_bound=reach,
+                                                  workers=1, return_index=True)
+        out = np.full(len(q), -np.inf)
+        ok = seg >= 0
+        a, b = ring_segments(n)[seg[ok]].T
+        la = np.linalg.norm(self.ring[b] - self.ring[a], axis=1)
+        frac = np.divide(np.linalg.norm(closest[ok] - self.ring[a], axis=1), la, out=np.zeros(len(a)), where=la > 0)
+        end = np.where(b == 0, 1.0, self.arc[b])
+        t = self.arc[a] + frac * (end - self.arc[a])
+        out[ok] = (q[ok] - self.centre) @ self.up - _basis(t, (len(self.coeffs) - 1) // 2) @ self.coeffs
+        return out
 
 
-def _basis(theta: np.ndarray, k: int) -> np.ndarray:
-    cols = [np.ones_like(theta)]
+def _basis(t: np.ndarray, k: int) -> np.ndarray:
+    cols = [np.ones_like(t)]
     for j in range(1, k + 1):
-        cols += [np.cos(j * theta), np.sin(j * theta)]
+        cols += [np.cos(2 * np.pi * j * t), np.sin(2 * np.pi * j * t)]
     return np.stack(cols, 1)
 
 
@@ -87,17 +103,13 @@ def fit_ring(s: Surface, ring_vertices, harmonics: int = DEFAULT_HARMONICS) -> R
     nb = np.concatenate([e[on[e[:, 0]] & ~on[e[:, 1]], 1], e[on[e[:, 1]] & ~on[e[:, 0]], 0]])
     if len(nb) and float(np.mean((s.points[nb] - c) @ n)) > 0:
         n = -n
-    a = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 = a / np.linalg.norm(a)
-    e2 = np.cross(n, e1)
-    d = p - c
-    th = np.arctan2(d @ e2, d @ e1)
-    k = max(0, min(int(harmonics), (len(v) - 1) // 4))
-    B = _basis(th, k)
-    coeffs = np.linalg.lstsq(B, d @ n, rcond=None)[0]
     seg = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)
-    fit = RingFit(c, n, e1, e2, coeffs, np.zeros(0), float(np.median(seg)) if len(seg) else 0.0)
-    fit.residual = fit.height(p)
+    total = float(seg.sum())
+    arc = np.concatenate([[0.0], np.cumsum(seg)[:-1]]) / total if total > 0 else np.arange(len(v)) / max(len(v), 1)
+    k = max(0, min(int(harmonics), (len(v) - 1) // 4))
+    coeffs = np.linalg.lstsq(_basis(arc, k), (p - c) @ n, rcond=None)[0]
+    fit = RingFit(c, n, p, arc, coeffs, np.zeros(0), float(np.median(seg)) if len(seg) else 0.0)
+    fit.residual = (p - c) @ n - _basis(arc, k) @ coeffs
     return fit
 
 
@@ -116,17 +128,13 @@ def trim_ring(s: Surface, ring_vertices, harmonics: int = DEFAULT_HARMONICS,
     fit = fit_ring(s, ring_vertices, harmonics)
     if not is_jagged(fit, tolerance):
         return s, fit, False
-    g = fit.height(s.points)
     level = float(fit.residual.min())
-    # cut only near the ring: the part of the surface within a few jaggedness of
-    # its mean plane band (the rest of the surface is far below or elsewhere)
+    # cut only near the ring (the rest of the surface is far below or elsewhere): g is
+    # evaluated within a few jaggedness and edges of the ring polyline, -inf beyond
     reach = fit.jaggedness + 2.0 * fit.median_edge
-    v = np.asarray(ring_vertices, np.int64)
-    from scipy.spatial import cKDTree
-
-    dist = cKDTree(s.points[v]).query(s.points, distance_upper_bound=4.0 * reach)[0]
-    near_pt = dist <= 4.0 * reach
-    region = near_pt[s.triangles].all(1) & (g[s.triangles].min(1) > level - reach)
+    g = fit.height(s.points, reach=4.0 * reach)
+    region = np.isfinite(g)[s.triangles].all(1) & (g[s.triangles].min(1) > level - reach)
+    g = np.where(np.isfinite(g), g, level - 4.0 * reach)
     cut = cut_surface_full(s, g, level, snap=TRIM_SNAP, region=region)
     drop = (cut.side > 0) & region[cut.parent]
     out = cut.surface.select_cells(~drop, compact=True)
