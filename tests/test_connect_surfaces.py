@@ -272,3 +272,38 @@ def test_trim_ring_keeps_topology_and_leaves_smooth_ring_alone():
         assert failures(out, ["manifold", "oriented", "no_degenerate"]) == []
         new = min(extract_rings(out), key=lambda q: np.linalg.norm(q.centroid - r.centroid))
         assert new.perimeter < r.perimeter   # the staircase's zigzag is gone
+
+
+def test_smooth_crescent_ring_is_not_jagged():
+    """A smooth, non-planar ring that is not star-shaped round its centroid (a 'C', as an
+    RV orifice can be) is fitted over its arc length: no false 'jagged', no trim."""
+    from cardiomesh_cli.kernels.ring_trim import fit_ring, trim_ring
+
+    def c_shape(n):
+        # outer arc r=10 over ±135°, round end, inner arc r=6 back, round end (arc-length sampled)
+        a = np.radians(135)
+        pts = []
+        for th in np.linspace(-a, a, n, endpoint=False):
+            pts.append((10 * np.cos(th), 10 * np.sin(th)))
+        for ph in np.linspace(0, np.pi, n // 4, endpoint=False):
+            c = 8 * np.array([np.cos(a), np.sin(a)])
+            pts.append(tuple(c + 2 * np.array([np.cos(a + ph), np.sin(a + ph)])))
+        for th in np.linspace(a, -a, n, endpoint=False):
+            pts.append((6 * np.cos(th), 6 * np.sin(th)))
+        for ph in np.linspace(0, np.pi, n // 4, endpoint=False):
+            c = 8 * np.array([np.cos(-a), np.sin(-a)])
+            pts.append(tuple(c + 2 * np.array([np.cos(-a + np.pi + ph), np.sin(-a + np.pi + ph)])))
+        return np.array(pts)
+
+    xy = c_shape(60)
+    seg = np.linalg.norm(np.roll(xy, -1, 0) - xy, axis=1)
+    t = np.concatenate([[0], np.cumsum(seg)[:-1]]) / seg.sum()
+    z = 0.8 * np.sin(2 * np.pi * t) + 0.5 * np.cos(4 * np.pi * t)       # a smooth saddle-like rim
+    top, bottom = np.c_[xy, z], np.c_[xy, z - 4.0]
+    band = connect_rings(top, bottom, reverse2=False)
+    s = Surface(np.vstack([top, bottom]), band)
+    ring = max(extract_rings(s), key=lambda r: r.centroid[2])
+    fit = fit_ring(s, ring.vertices)
+    assert fit.jaggedness < 1e-3 * fit.median_edge
+    same, _, trimmed = trim_ring(s, ring.vertices)
+    assert not trimmed and same is s

@@ -9,11 +9,13 @@ the surface*:
 
 1. the ring's mean plane (centroid ``c``, Newell normal), oriented so that ``u``
    points out of the surface across the ring (away from the ring's neighbours);
-2. the height of the rim over the plane as a function of the ring's arc-length
-   parameter ``t`` ∈ [0, 1) is fitted by a short Fourier series ``F(t)``
-   (``harmonics`` terms: 1 is a tilted plane, 2 a saddle as a mitral annulus
-   has), by least squares — arc length, not the polar angle round ``c``, so a
-   crescent-shaped ring is parametrised as well as a round one;
+2. the height of the rim over the plane is fitted, by least squares, by a tilt
+   (a linear function of the in-plane coordinates) plus a short Fourier series
+   ``F(t)`` of the ring's arc-length parameter ``t`` ∈ [0, 1) (``harmonics``
+   terms, at most one per 8 ring points: 2 is a saddle as a mitral annulus has;
+   a voxel zigzag, a few points long, stays in the residual) — arc length, not
+   the polar angle round ``c``, so a crescent-shaped ring is fitted as well as a
+   round one;
 3. ``g(q) = (q − c)·u − F(t(q))`` on the surface points near the ring, ``t(q)``
    the parameter of the closest point of the ring polyline: its residual on the
    ring is the jaggedness (max − min), and the cut level is its minimum on the
@@ -37,8 +39,8 @@ import numpy as np
 
 from ..mesh import Surface
 
-#: Fourier terms of the fitted rim height (2: plane tilt and saddle)
-DEFAULT_HARMONICS = 2
+#: Fourier terms of the fitted rim height (at most one per 8 ring points; 2 is a saddle)
+DEFAULT_HARMONICS = 6
 #: a ring is jagged when its residual spread exceeds this × its median edge
 DEFAULT_TOLERANCE = 0.2
 #: the cut's snap (fraction of an edge): no slivers narrower than this
@@ -51,7 +53,8 @@ class RingFit:
     up: np.ndarray          # unit: out of the surface across the ring
     ring: np.ndarray        # (n, 3) the ring's points, in order
     arc: np.ndarray         # (n,) arc-length parameter of each ring point, in [0, 1)
-    coeffs: np.ndarray      # a0, a1, b1, a2, b2, ...
+    plane: np.ndarray       # (2, 3): the in-plane directions e1, e2 (a tilt term each)
+    coeffs: np.ndarray      # tilt along e1, e2, then a0, a1, b1, a2, b2, ...
     residual: np.ndarray    # g on the ring points
     median_edge: float
 
@@ -75,7 +78,8 @@ class RingFit:
         frac = np.divide(np.linalg.norm(closest[ok] - self.ring[a], axis=1), la, out=np.zeros(len(a)), where=la > 0)
         end = np.where(b == 0, 1.0, self.arc[b])
         t = self.arc[a] + frac * (end - self.arc[a])
-        out[ok] = (q[ok] - self.centre) @ self.up - _basis(t, (len(self.coeffs) - 1) // 2) @ self.coeffs
+        d = q[ok] - self.centre
+        out[ok] = d @ self.up - _design(d @ self.plane.T, t, (len(self.coeffs) - 3) // 2) @ self.coeffs
         return out
 
 
@@ -84,6 +88,11 @@ def _basis(t: np.ndarray, k: int) -> np.ndarray:
     for j in range(1, k + 1):
         cols += [np.cos(2 * np.pi * j * t), np.sin(2 * np.pi * j * t)]
     return np.stack(cols, 1)
+
+
+def _design(xy: np.ndarray, t: np.ndarray, k: int) -> np.ndarray:
+    """Least-squares columns: the two tilt terms (in-plane coordinates) and the Fourier terms."""
+    return np.column_stack([xy, _basis(t, k)])
 
 
 def fit_ring(s: Surface, ring_vertices, harmonics: int = DEFAULT_HARMONICS) -> RingFit:
@@ -106,10 +115,14 @@ def fit_ring(s: Surface, ring_vertices, harmonics: int = DEFAULT_HARMONICS) -> R
     seg = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)
     total = float(seg.sum())
     arc = np.concatenate([[0.0], np.cumsum(seg)[:-1]]) / total if total > 0 else np.arange(len(v)) / max(len(v), 1)
-    k = max(0, min(int(harmonics), (len(v) - 1) // 4))
-    coeffs = np.linalg.lstsq(_basis(arc, k), (p - c) @ n, rcond=None)[0]
-    fit = RingFit(c, n, p, arc, coeffs, np.zeros(0), float(np.median(seg)) if len(seg) else 0.0)
-    fit.residual = (p - c) @ n - _basis(arc, k) @ coeffs
+    k = max(0, min(int(harmonics), len(v) // 8))
+    a = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 = a / np.linalg.norm(a)
+    plane = np.stack([e1, np.cross(n, e1)])
+    A = _design((p - c) @ plane.T, arc, k)
+    coeffs = np.linalg.lstsq(A, (p - c) @ n, rcond=None)[0]
+    fit = RingFit(c, n, p, arc, plane, coeffs, np.zeros(0), float(np.median(seg)) if len(seg) else 0.0)
+    fit.residual = (p - c) @ n - A @ coeffs
     return fit
 
 
