@@ -20,7 +20,7 @@
 # Tags: 1 LV, 2 LA, 3 LV-AR band, 4 AR, 5 mitral band (LV-LA), 6 aortic outlet.
 # With --set staircase=VOXEL the rims are voxel staircases: connect surfaces first
 # trims each jagged rim along the smooth curve just inside it (a note says so), so the
-# bands are built between smooth rings (runs at 0.7-1.2 mm).
+# bands are built between smooth rings (runs at 0.7-1.5 mm).
 #
 #   cardiomesh run left-heart -o out/left-heart --set size=0.8
 # (size 1.0: 31.7k tetrahedra in 2.7 s; 0.5: 245k in 17 s, on 2 cores)

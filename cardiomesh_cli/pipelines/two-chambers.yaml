@@ -16,7 +16,7 @@
 # base of each is re-cut by its valve plane base_trim above the voxel layer and its
 # annulus rebuilt as a surface-connection band between the two planar rings (see the
 # steps *_cut .. *_rebased), so mesh-connection gets smooth annulus rings (runs at
-# 0.7-1.2 mm; the walls are base_trim shorter, the gap base_trim wider on each side).
+# 0.6-1.5 mm; the walls are base_trim shorter, the gap base_trim wider on each side).
 #
 #   cardiomesh run two-chambers -o out/two --set size=1.5
 name: two-chambers
