@@ -615,9 +615,11 @@ def staircase(surface: Surface, voxel: float = 1.0, smoothing: int = 5) -> Surfa
     order = np.argsort(lab, kind="stable")
     starts = np.searchsorted(lab[order], np.arange(n))
     counts = np.bincount(lab, minlength=n)
-    pick = order[(starts[:, None] + (np.arange(5)[None, :] * counts[:, None]) // 5).reshape(-1)]
+    k = 31  # probes per component, evenly spread over its triangles: a majority vote (5 were
+    # fooled on a thin tube whose ends lie on voxel planes)
+    pick = order[(starts[:, None] + (np.arange(k)[None, :] * counts[:, None]) // k).reshape(-1)]
     outside = np.abs(igl.fast_winding_number(cp, ct, probe[pick])) < 0.5
-    flip = outside.reshape(n, 5).sum(1) < 3
+    flip = outside.reshape(n, k).sum(1) < (k + 1) // 2
     t = t.copy()
     t[flip[lab]] = t[flip[lab]][:, [0, 2, 1]]
     normals[flip[lab]] *= -1.0
@@ -632,6 +634,9 @@ def staircase(surface: Surface, voxel: float = 1.0, smoothing: int = 5) -> Surfa
         # turns towards a fan goes too (its normals leave the original's), and the crumbs it leaves
         turned = np.einsum("ij,ij->i", normals, topology.triangle_normals(cp, ct)[nearest]) < 0.5
         keep &= ~turned
+        if not keep.any():
+            raise MeshError(f"staircase: at voxel {voxel:g} mm nothing of this open surface is left once its rims "
+                            "are trimmed (the surface is too thin or small for the voxel); use a smaller voxel")
         n_kept, lab_kept = topology.triangle_components(len(p), t[keep])
         sizes = np.bincount(lab_kept, minlength=n_kept)
         idx = np.flatnonzero(keep)
