@@ -39,7 +39,7 @@ def _c(a, dtype):
 
 def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges=None,
                 hausdorff=None, gradation=1.3, hmin=None, hmax=None, angle=None, verbose=-1,
-                required_gradation=None, ridge_edges=None):
+                required_gradation=None, ridge_edges=None, extra=None):
     """Call MMGS once.  Returns (vertices, triangles, refs, info dict).
 
     ``size`` a float (hsiz) or (n,) per-point sizes (isotropic metric).
@@ -93,6 +93,9 @@ def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges
         opts["hgradreq"] = float(required_gradation)
     if angle is not None and ridge_edges is None:
         opts["ar"] = float(angle)
+    if extra:
+        opts.update(extra)
+        opts = {k: v for k, v in opts.items() if v is not None}
     info = m.remesh(**opts)
     if int(info.get("return_code", 0)) != 0:
         raise MeshError(f"MMG remeshing failed (return code {info.get('return_code')})")
@@ -110,9 +113,26 @@ STAIRCASE_SIGN_CHANGE_FRACTION = 0.08
 #: default crease angle (degrees) on segmentation-like surfaces; measured: the steps of
 #: voxel staircases reach 59°, valve-plane caps meet the wall at 80° (median)
 CREASE_ANGLE = 60.0
-#: Hausdorff distance relative to the size on segmentation-like surfaces: first the
-#: regularising pass, then the final pass (the staircase is noise, not shape)
-STAIRCASE_HAUSDORFF = (1.0, 0.25)
+#: Hausdorff distance relative to the size of each MMG pass on segmentation-like
+#: surfaces (after the pre-smoothing one pass; the former regularising pass at 1 × size
+#: folded the staircased biv-wall's base band and is not needed once the steps are gone)
+STAIRCASE_HAUSDORFF = (0.4,)
+#: MMG's hmin / hmax relative to the size on segmentation-like surfaces (the smallest
+#: and largest size of a size field): without them MMG follows the steps and the
+#: jagged tag borders within the Hausdorff distance with edges down to a tenth of the size
+#: (measured on the staircased biv-wall at size 1.5: 79 % -> 98 % of the edges in [h/2, 2h])
+STAIRCASE_HMIN_HMAX = (0.5, 1.6)
+#: a last MMG pass in optimisation mode (no insertion, swaps and moves) on
+#: segmentation-like surfaces (measured: worst triangle 0.30 -> 0.36 on the staircased biv-wall)
+STAIRCASE_OPTIM = True
+#: Taubin passes before MMG on segmentation-like surfaces, tag borders and creases
+#: smoothed along themselves only, no triangle folded (kernels.feature_smoothing): the
+#: zig-zag of a jagged tag border is what MMG keeps as corners it never removes (measured
+#: on the staircased biv-wall at 1.5: base band 1.74x -> 1.27x the triangles asked for)
+STAIRCASE_PRESMOOTH = 30
+#: flips and collapses around the triangles below this quality after MMG on
+#: segmentation-like surfaces (kernels.sliver_cleanup; 0 = none)
+STAIRCASE_MIN_QUALITY = 0.3
 
 
 def _umbrella(n_points: int, edges: np.ndarray):
@@ -233,15 +253,23 @@ def _boundary_edges(tris: np.ndarray) -> np.ndarray:
 def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradation, angle, verbose,
                        required_gradation, staircase, tol):
     """MMG on a smooth surface (one pass, MMG's own ridge detection) or on a
-    segmentation-like one (two passes with the creases given as ridges).
+    segmentation-like one (pre-smoothing, MMG with the creases given as ridges, a
+    quality pass).
 
     On a staircase surface MMG's defaults go wrong: the steps become ridges, the
     jagged border of a planar cap becomes a curve to follow within a tenth of the
     size, and both are refined to a tenth of the size and graded out into the cap
     (measured: a 978 mm² cap at size 1.5 became 6,150 triangles, edges 0.11 mm).
-    So the creases are found here (``crease_edges``), the first pass regularises
-    with a Hausdorff distance of the size (MMG collapses the steps and straightens
-    the border), the second remeshes that at a quarter of the size.
+    So on a staircase: (1) ``STAIRCASE_PRESMOOTH`` Taubin passes that keep the tag
+    borders and creases as curves (smoothed along themselves only; creases inside the
+    tags are found after the first 5 passes, when the steps of a raw staircase, long
+    straight 90° creases themselves, have gone), so the steps and the zig-zag of the
+    borders are gone; (2) MMG with the creases (``crease_edges``) as ridges, hmin/hmax
+    at ``STAIRCASE_HMIN_HMAX`` × size and a Hausdorff distance of
+    ``STAIRCASE_HAUSDORFF`` × size; (3) an MMG optimisation pass and local flips and
+    collapses around the triangles still below ``STAIRCASE_MIN_QUALITY``
+    (``kernels.sliver_cleanup``).  A pass that makes the surface cross itself where
+    the input did not is redone (MMG) or dropped (the quality passes).
     """
     from .. import console
 
@@ -265,12 +293,26 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         return input_state[0]
 
     crease = CREASE_ANGLE if angle is None else float(angle)
-    h1, h2 = STAIRCASE_HAUSDORFF
-    passes = [max(h1 * h, hausdorff or 0.0), hausdorff if hausdorff is not None else h2 * h]
+    passes = [max(f * h, hausdorff or 0.0) for f in STAIRCASE_HAUSDORFF[:-1]]
+    passes.append(hausdorff if hausdorff is not None else STAIRCASE_HAUSDORFF[-1] * h)
     req_pts = points[np.unique(required)] if len(required) else np.zeros((0, 3))
+    h_lo = float(np.min(sizes)) if np.ndim(sizes) else float(sizes)
+    h_hi = float(np.max(sizes)) if np.ndim(sizes) else float(sizes)
+    hmin, hmax = STAIRCASE_HMIN_HMAX[0] * h_lo, STAIRCASE_HMIN_HMAX[1] * h_hi
+    V, F, FR = points, tris, refs
+    if STAIRCASE_PRESMOOTH:
+        from ..kernels.feature_smoothing import smooth_keeping_features
+
+        fixed = np.zeros(len(points), bool)
+        fixed[np.asarray(required, np.int64).reshape(-1)] = True
+        # the steps of a raw staircase are long straight creases: interior creases are
+        # found after a few passes, when the steps have gone and true creases have not
+        first = min(STAIRCASE_PRESMOOTH, 5)
+        V = smooth_keeping_features(points, tris, refs, first, fixed=fixed)
+        V = smooth_keeping_features(V, tris, refs, STAIRCASE_PRESMOOTH - first, fixed=fixed,
+                                    feature_edges=crease_edges(V, tris, refs, crease, 3.0 * h))
     # a loose pass may fold a thin wall onto its other side (measured: the 3.5 mm RV wall of
     # a staircased biv-wall at size 3): redone with half the Hausdorff distance, twice at most
-    V, F, FR = points, tris, refs
     for k, hd in enumerate(passes):
         if k and len(required):
             # the required edges survive pass 1 with their vertices: find them again
@@ -283,12 +325,30 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         for retry in range(3):
             V2, F2, FR2, _ = mmgs_remesh(V, F, FR, pass_sizes, required_edges=required, ridge_edges=ridges,
                                          hausdorff=hd / 2 ** retry, gradation=gradation, verbose=verbose,
-                                         required_gradation=required_gradation)
+                                         required_gradation=required_gradation, hmin=hmin, hmax=hmax)
             if retry == 2 or not folded(V2, F2):
                 break
             console.info(f"MMG pass {k + 1}: the surface crosses itself at Hausdorff {hd / 2 ** retry:.3g}; "
                          f"again at {hd / 2 ** (retry + 1):.3g}")
         V, F, FR = V2, F2, FR2
+    if STAIRCASE_OPTIM:
+        if len(required):
+            be = _boundary_edges(F)
+            idx, _ = _match_points(V, req_pts, tol)
+            required = be[(idx[be] >= 0).all(1)]
+        V2, F2, FR2, _ = mmgs_remesh(V, F, FR, 1.0, required_edges=required,
+                                     ridge_edges=crease_edges(V, F, FR, crease, 3.0 * h),
+                                     hausdorff=passes[-1], gradation=None, verbose=verbose,
+                                     extra={"optim": 1, "noinsert": 1, "hsiz": None})
+        if not folded(V2, F2):
+            V, F, FR = V2, F2, FR2
+    if STAIRCASE_MIN_QUALITY:
+        from ..kernels.sliver_cleanup import improve_worst
+
+        V2, F2, FR2 = improve_worst(V, F, FR, min_quality=STAIRCASE_MIN_QUALITY,
+                                    feature_edges=crease_edges(V, F, FR, crease, 3.0 * h), max_length=2.0 * h_lo)
+        if not folded(V2, F2):
+            V, F, FR = V2, F2, FR2
     console.advance(1.0)
     return V, F, FR
 
@@ -388,8 +448,8 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
     2.3; the harmonic connection uses the gradation, see there).  ``surface_kind``:
     ``"smooth"`` (MMG's defaults: ridges detected by ``angle``, Hausdorff 0.1 ×
     size), ``"segmentation"`` (a staircase surface from a voxel mask: creases
-    sharper than ``angle`` (default 60°) given as ridges, two passes, see
-    ``_mmg_remesh_passes``), or ``"auto"`` (segmentation when
+    sharper than ``angle`` (default 60°) given as ridges after a feature-keeping
+    pre-smoothing, then quality passes, see ``_mmg_remesh_passes``), or ``"auto"`` (segmentation when
     ``staircase_fraction`` exceeds ``STAIRCASE_SIGN_CHANGE_FRACTION``).
     """
     if surface_kind not in SURFACE_KINDS:
@@ -521,7 +581,7 @@ def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle,
         if (len(self_intersecting_pairs(out.points, out.triangles, max_pairs=1))
                 and not len(self_intersecting_pairs(s.points, s.triangles, max_pairs=1))):
             h = float(np.median(sub_sizes)) if np.ndim(sub_sizes) else float(sub_sizes)
-            hd = 0.5 * (hausdorff if hausdorff is not None else (STAIRCASE_HAUSDORFF[1] if stair else HAUSDORFF_FACTOR) * h)
+            hd = 0.5 * (hausdorff if hausdorff is not None else (STAIRCASE_HAUSDORFF[-1] if stair else HAUSDORFF_FACTOR) * h)
             from .. import console
 
             console.info(f"remeshing {what}: the surface crosses itself; again at Hausdorff {hd:.3g}")

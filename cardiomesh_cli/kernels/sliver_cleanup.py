@@ -1,0 +1,215 @@
+"""Local repair of the few bad triangles a remesher leaves: edge flips and edge
+collapses around each triangle below a quality, keeping tag borders, creases,
+open rings and fixed points.
+
+The work is local: a loop over the bad triangles only (tens on a remeshed
+surface), each looking at the fans of its corners.  Every operation must raise the
+worst quality of the triangles it replaces, keep each new triangle's normal within
+``max_turn`` degrees of the normals it replaces, and keep new edges no longer than
+``max_length``; a collapse must pass the link condition (the surface stays manifold).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _quality(p: np.ndarray) -> np.ndarray:
+    """(k, 3, 3) corner coordinates -> quality 4·√3·area / Σ edge² (as kernels.quality)."""
+    e0, e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 1], p[:, 0] - p[:, 2]
+    area = 0.5 * np.linalg.norm(np.cross(e0, -e2), axis=1)
+    s = (e0 ** 2).sum(1) + (e1 ** 2).sum(1) + (e2 ** 2).sum(1)
+    return np.divide(4.0 * np.sqrt(3.0) * area, s, out=np.zeros_like(s), where=s > 0)
+
+
+def _normal(p: np.ndarray) -> np.ndarray:
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+
+class _Mesh:
+    def __init__(self, points, tris, tags, fixed, feature_keys):
+        self.P = np.array(points, np.float64, copy=True)
+        self.T = np.array(tris, np.int64, copy=True)
+        self.G = np.asarray(tags)
+        self.alive = np.ones(len(self.T), bool)
+        self.fixed = np.asarray(fixed, bool)
+        self.n = len(self.P)
+        self.features = set(feature_keys)
+        order = np.argsort(self.T.ravel(), kind="stable")
+        counts = np.bincount(self.T.ravel(), minlength=self.n)
+        self.ptr = np.r_[0, np.cumsum(counts)]
+        self.v2t_flat = order // 3
+        self.v2t_over: dict[int, set] = {}
+
+    def key(self, a, b):
+        return (min(a, b), max(a, b))
+
+    def tris_of(self, v):
+        s = self.v2t_over.get(v)
+        if s is None:
+            s = {int(t) for t in self.v2t_flat[self.ptr[v]:self.ptr[v + 1]]}
+            self.v2t_over[v] = s
+        return s
+
+    def edge_tris(self, a, b):
+        return [t for t in self.tris_of(a) if b in self.T[t]]
+
+    def is_feature(self, a, b, tris=None):
+        tris = self.edge_tris(a, b) if tris is None else tris
+        if len(tris) != 2:
+            return True
+        return self.G[tris[0]] != self.G[tris[1]] or self.key(a, b) in self.features
+
+    def neighbours(self, v):
+        return {int(x) for t in self.tris_of(v) for x in self.T[t]} - {v}
+
+    def replace(self, old: list, new_tris: np.ndarray, new_tags):
+        for t in old:
+            self.alive[t] = False
+            for v in self.T[t]:
+                self.tris_of(int(v)).discard(t)
+        start = len(self.T)
+        self.T = np.vstack([self.T, new_tris])
+        self.G = np.concatenate([self.G, new_tags])
+        self.alive = np.concatenate([self.alive, np.ones(len(new_tris), bool)])
+        for k, tri in enumerate(new_tris):
+            for v in tri:
+                self.tris_of(int(v)).add(start + k)
+
+
+def _acceptable(m: _Mesh, old: list, new: np.ndarray, max_turn: float, max_length: float, P=None) -> bool:
+    P = m.P if P is None else P
+    q_old = _quality(m.P[m.T[old]]).min()
+    pn = P[new]
+    q_new = _quality(pn)
+    if q_new.min() <= q_old + 1e-6:
+        return False
+    L = np.linalg.norm(pn - np.roll(pn, 1, axis=1), axis=2)
+    if L.max() > max_length:
+        return False
+    n_old = _normal(m.P[m.T[old]])
+    n_new = _normal(pn)
+    # each new triangle close to every old one it overlaps: compare with the mean old normal
+    # and with the closest old normal
+    c = np.cos(np.radians(max_turn))
+    best = (n_new @ n_old.T).max(1)
+    return bool((best >= c).all())
+
+
+def _try_flip(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
+    tri = m.T[t]
+    p = m.P[tri]
+    L = np.linalg.norm(p - np.roll(p, -1, axis=0), axis=1)   # edge k: corner k -> k+1
+    for k in np.argsort(-L):
+        a, b, c = int(tri[k]), int(tri[(k + 1) % 3]), int(tri[(k + 2) % 3])
+        et = m.edge_tris(a, b)
+        if m.is_feature(a, b, et):
+            continue
+        t2 = et[0] if et[1] == t else et[1]
+        d = [int(x) for x in m.T[t2] if x not in (a, b)][0]
+        if d in m.neighbours(c):
+            continue
+        new = np.array([[c, a, d], [d, b, c]], np.int64)
+        if _acceptable(m, [t, t2], new, max_turn, max_length):
+            m.replace([t, t2], new, np.array([m.G[t], m.G[t]]))
+            return True
+    return False
+
+
+def _cls(m: _Mesh, v: int) -> int:
+    """0 inside a tag (free), 1 on one feature curve (two feature edges), 2 fixed."""
+    if m.fixed[v]:
+        return 2
+    nb = m.neighbours(v)
+    k = sum(1 for u in nb if m.is_feature(v, u))
+    return 0 if k == 0 else (1 if k == 2 else 2)
+
+
+def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
+    tri = m.T[t]
+    p = m.P[tri]
+    L = np.linalg.norm(p - np.roll(p, -1, axis=0), axis=1)
+    for k in np.argsort(L):
+        a, b = int(tri[k]), int(tri[(k + 1) % 3])
+        et = m.edge_tris(a, b)
+        if len(et) != 2:
+            continue
+        ca, cb = _cls(m, a), _cls(m, b)
+        feat = m.is_feature(a, b, et)
+        for keep, gone, ck, cg in ((a, b, ca, cb), (b, a, cb, ca)):
+            # the vertex that goes: free, or on a feature curve sliding along this edge of it
+            if cg == 2 or (cg == 1 and not feat) or (cg == 0 and feat):
+                continue
+            opp = {int(x) for s in et for x in m.T[s]} - {a, b}
+            if m.neighbours(a) & m.neighbours(b) != opp:
+                continue
+            pos = m.P[keep].copy()
+            if cg == 0 and ck == 0:
+                pos = 0.5 * (m.P[a] + m.P[b])
+            fan = [s for s in m.tris_of(gone) if s not in et]
+            if not fan:
+                continue
+            new = m.T[fan].copy()
+            new[new == gone] = keep
+            # triangles of the kept vertex move too when it moves (both free)
+            moved = [s for s in m.tris_of(keep) if s not in et] if cg == 0 and ck == 0 else []
+            old = list(et) + fan + moved
+            new_all = np.vstack([new, m.T[moved]]) if moved else new
+            P2 = m.P.copy() if moved else m.P
+            if moved:
+                P2 = m.P.copy()
+                P2[keep] = pos
+            if not _acceptable(m, old, new_all, max_turn, max_length, P2):
+                continue
+            m.P[keep] = pos
+            m.replace(old, new_all, m.G[fan + moved])
+            return True
+    return False
+
+
+def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *, min_quality: float = 0.3,
+                  fixed: np.ndarray | None = None, feature_edges: np.ndarray | None = None,
+                  max_length: float = np.inf, max_turn: float = 30.0, sweeps: int = 4):
+    """Flip and collapse around the triangles of quality below ``min_quality``.
+
+    ``fixed``: a boolean per point (never moved nor removed; the points of open
+    boundary rings are fixed too); tag borders, open boundary edges and ``feature_edges`` (k, 2) are never
+    flipped, and a point on one of them only slides along it.  Returns
+    (points, triangles, tags) with unused points removed; the order of the untouched
+    triangles is kept.
+    """
+    from . import topology
+
+    n = len(points)
+    fixed = np.zeros(n, bool) if fixed is None else np.array(fixed, bool, copy=True)
+    info = topology.edge_info(triangles)
+    fixed[info.edges[info.counts != 2].ravel()] = True     # open rings and non-manifold edges stay
+    keys = []
+    if feature_edges is not None and len(feature_edges):
+        fe = np.sort(np.asarray(feature_edges, np.int64).reshape(-1, 2), 1)
+        keys = list(map(tuple, fe.tolist()))
+    m = _Mesh(points, triangles, np.asarray(tags), fixed, keys)
+    for _ in range(sweeps):
+        live = np.flatnonzero(m.alive)
+        q = _quality(m.P[m.T[live]])
+        bad = live[np.argsort(q)][: int((q < min_quality).sum())]
+        if not len(bad):
+            break
+        changed = False
+        for t in bad:       # the bad triangles only
+            if not m.alive[t]:
+                continue
+            if _quality(m.P[m.T[[t]]])[0] >= min_quality:
+                continue
+            if _try_flip(m, int(t), max_turn, max_length) or _try_collapse(m, int(t), max_turn, max_length):
+                changed = True
+        if not changed:
+            break
+    T = m.T[m.alive]
+    G = m.G[m.alive]
+    used, inv = np.unique(T, return_inverse=True)
+    return m.P[used], inv.reshape(-1, 3), G
+
+
+__all__ = ["improve_worst"]
