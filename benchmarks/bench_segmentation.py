@@ -1,16 +1,20 @@
 """Segmentation-like surfaces: remesh figures before/after the crease handling, and
 tetmesh auto on a repairable defective surface.
 
-    .venv/bin/python benchmarks/bench_segmentation.py [--size 1.5] [--tags-array tag] [FILE.vtp ...]
+    .venv/bin/python benchmarks/bench_segmentation.py [--size 1.5] [--repeat 3] [--no-tetmesh]
+        [--cases seg-lv-cavity,seg-lv-cavity-s5,lv-wall-stair,biv-wall-stair] [--tags-array tag] [FILE.vtp ...]
 
-For each surface (the package sample seg-lv-cavity, and each FILE) it
-remeshes at --size with MMG's defaults (``--surface-kind smooth``, what cardiomesh did
-before) and with the segmentation handling (``auto``), and prints the edge range
-(share of edges in [h/2, 2h]), the worst triangle, and per tag the triangles, the
-triangles its area and h ask for (area / (√3/4 h²)) and the area change.  A FILE
+For each surface (the package samples: seg-lv-cavity at its 10 and at 5 Taubin
+passes, lv-wall and biv-wall as a 1 mm segmentation gives them (``--staircase 1``),
+and each FILE) it remeshes at --size with MMG's defaults (``--surface-kind smooth``,
+what cardiomesh did before) and with the segmentation handling (``auto``), and
+prints the edge range (share of edges in [h/2, 2h]), the worst triangle, and per
+tag the triangles, the triangles its area and h ask for (area / (√3/4 h²)) and the
+area change against the input; the time is the median of --repeat runs.  A FILE
 whose cap is wound against its wall is repaired first.  vmtk is run side by side
-when ``CARDIOMESH_VMTK_PYTHON`` names a Python with vmtk (vmtksurfaceremeshing).
-Then tetmesh auto meshes the sample remeshed at --size with a self-intersecting fold
+(once) when ``CARDIOMESH_VMTK_PYTHON`` names a Python with vmtk
+(vmtksurfaceremeshing, -edgelength h, the tags as -entityidsarray).  Then tetmesh
+auto meshes the sample remeshed at --size with a self-intersecting fold
 (seg-lv-defects' fold builder): repair, then the conforming engine.
 """
 
@@ -48,7 +52,7 @@ def figures(s, h, ref=None):
             f"worst q {q.min():.3f}; " + "; ".join(per_tag))
 
 
-def vmtk_remesh(path: Path, h: float, tags_array: str) -> str:
+def vmtk_remesh(path: Path, h: float, tags_array: str, ref=None) -> str:
     vpy = os.environ.get("CARDIOMESH_VMTK_PYTHON")
     if not vpy:
         return "vmtk: not run (CARDIOMESH_VMTK_PYTHON unset)"
@@ -61,7 +65,16 @@ def vmtk_remesh(path: Path, h: float, tags_array: str) -> str:
         return "vmtk: failed: " + (r.stderr.strip().splitlines() or ["?"])[-1][:80]
     from cardiomesh_cli.io import read_mesh
 
-    return f"vmtk ({time.perf_counter() - t0:.1f} s): " + figures(read_mesh(out, tags_array=tags_array), h)
+    return f"vmtk ({time.perf_counter() - t0:.1f} s): " + figures(read_mesh(out, tags_array=tags_array), h, ref)
+
+
+#: the package cases: name -> (sample, generate() keywords)
+CASES = {
+    "seg-lv-cavity": ("seg-lv-cavity", {}),
+    "seg-lv-cavity-s5": ("seg-lv-cavity", {"smoothing": 5}),
+    "lv-wall-stair": ("lv-wall", {"staircase": 1.0}),
+    "biv-wall-stair": ("biv-wall", {"staircase": 1.0}),
+}
 
 
 def main(argv=None) -> int:
@@ -69,6 +82,9 @@ def main(argv=None) -> int:
     ap.add_argument("files", nargs="*", type=Path)
     ap.add_argument("--size", type=float, default=1.5, help="target edge length (mm)")
     ap.add_argument("--tags-array", default="tag", help="cell array of the FILEs' tags")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per cardiomesh remesh (the median time is printed)")
+    ap.add_argument("--cases", default=",".join(CASES), help="comma-separated package cases: " + ", ".join(CASES))
+    ap.add_argument("--no-tetmesh", action="store_true", help="skip the tetmesh row")
     args = ap.parse_args(argv)
     from cardiomesh_cli.io import read_mesh, write_mesh
     from cardiomesh_cli.algorithms.remeshing import remesh_surface
@@ -78,29 +94,37 @@ def main(argv=None) -> int:
     from cardiomesh_cli.algorithms.tetrahedral_meshing import tetmesh
 
     h = args.size
-    cavity = generate("seg-lv-cavity")
-    cases = [("seg-lv-cavity (package sample)", cavity, None)]
+    cases = []
+    for key in [c for c in args.cases.split(",") if c]:
+        name, kw = CASES[key]
+        cases.append((f"{key} (package sample {name} {kw or ''})".replace(" )", ")"), generate(name, **kw), None))
     for f in args.files:
         s, _ = repair_surface(read_mesh(f, tags_array=args.tags_array), self_intersections=False)
         cases.append((str(f), s, f))
+    print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
     for name, s, path in cases:
         print(f"== {name}  (h = {h} mm, {s.n_cells} triangles)")
         print("  input:  " + figures(s, h))
         for kind in ("smooth", "auto"):
-            t0 = time.perf_counter()
-            out = remesh_surface(s, h, surface_kind=kind)
-            label = "before (MMG defaults)" if kind == "smooth" else "after (creases, 2 passes)"
-            print(f"  {label} {time.perf_counter() - t0:.2f} s: " + figures(out, h, s))
+            times = []
+            for _ in range(max(1, args.repeat)):
+                t0 = time.perf_counter()
+                out = remesh_surface(s, h, surface_kind=kind)
+                times.append(time.perf_counter() - t0)
+            label = "before (MMG defaults)" if kind == "smooth" else "after (pre-smoothing, creases, quality pass)"
+            print(f"  {label} {np.median(times):.2f} s: " + figures(out, h, s))
         if path is None:
-            tmp = Path(tempfile.mkdtemp()) / "cavity.vtp"
+            tmp = Path(tempfile.mkdtemp()) / "surface.vtp"
             write_mesh(s, tmp)
             path = tmp
-        print("  " + vmtk_remesh(path, h, args.tags_array if path in args.files else "CellEntityIds"))
-    bad = _add_fold(remesh_surface(cavity, h), h)
-    t0 = time.perf_counter()
-    m, engine, notes = tetmesh(bad, size=h)
-    print(f"== tetmesh auto, folded cavity (self-intersecting, remeshed at {h}): {engine}, "
-          f"{m.n_cells} tets in {time.perf_counter() - t0:.1f} s; {notes[0][:90]}")
+        print("  " + vmtk_remesh(path, h, args.tags_array if path in args.files else "CellEntityIds", s))
+    if not args.no_tetmesh:
+        bad = _add_fold(remesh_surface(generate("seg-lv-cavity"), h), h)
+        t0 = time.perf_counter()
+        m, engine, notes = tetmesh(bad, size=h)
+        print(f"== tetmesh auto, folded cavity (self-intersecting, remeshed at {h}): {engine}, "
+              f"{m.n_cells} tets in {time.perf_counter() - t0:.1f} s; {notes[0][:90]}")
+    print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
     return 0
 
 

@@ -33,7 +33,7 @@ def command(
     tags: Annotated[Optional[str], typer.Option("--tags", metavar="T,...", help="Remesh only the triangles with these tags; every other point and triangle stays exactly as it was, so the result still conforms with it.")] = None,
     hausdorff: Annotated[Optional[float], typer.Option("--hausdorff", metavar="LENGTH", help="Largest allowed distance between the new and the input surface (file units; default 0.1 × size). Smaller follows curvature more closely with more triangles.")] = None,
     gradation: Annotated[float, typer.Option("--gradation", help="Largest ratio between the lengths of neighbouring edges (MMG hgrad, ≥ 1; 0 switches gradation off).")] = 1.3,
-    surface_kind: Annotated[str, typer.Option("--surface-kind", metavar="auto|smooth|segmentation", help="'segmentation': a staircase surface from a voxel mask (marching cubes): creases sharper than 60° (cap borders) are kept as ridges, voxel steps are not, and the surface is remeshed in two passes (Hausdorff 1 × then 0.25 × size) so the steps and jagged cap borders are not refined; 'smooth': MMG's defaults (ridges above 45°, Hausdorff 0.1 × size); 'auto' (default): segmentation when the curvature changes sign across more than 8 % of the edges.")] = "auto",
+    surface_kind: Annotated[str, typer.Option("--surface-kind", metavar="auto|smooth|segmentation", help="'segmentation': a staircase surface from a voxel mask (marching cubes): it is first smoothed with its tag borders and creases sharper than 60° (cap borders) kept as curves, so the voxel steps and the zig-zag of jagged borders are gone, then remeshed with the creases as ridges, edges kept within 0.5-1.6 × size and a Hausdorff distance of 0.4 × size, and the triangles left below quality 0.3 are improved by flips and collapses; 'smooth': MMG's defaults (ridges above 45°, Hausdorff 0.1 × size); 'auto' (default): segmentation when the curvature changes sign across more than 8 % of the edges.")] = "auto",
     max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: TagsArray = None,
     force: Force = False,
@@ -83,7 +83,7 @@ def command(
         surface_kind = "segmentation" if frac > STAIRCASE_SIGN_CHANGE_FRACTION else "smooth"
         if surface_kind == "segmentation":
             console.info(f"segmentation-like (staircase) surface: curvature changes sign across {100 * frac:.0f} % "
-                         "of the edges; creases kept as ridges, two passes (--surface-kind smooth to override)")
+                         "of the edges; smoothed keeping tag borders and creases, creases kept as ridges (--surface-kind smooth to override)")
     from cardiomesh_cli.budget import check_budget, estimate_surface
     from cardiomesh_cli.options import require_point_array
 

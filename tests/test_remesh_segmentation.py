@@ -1,8 +1,9 @@
 """Remeshing segmentation-like surfaces: the package sample seg-lv-cavity (a voxel
 staircase wall closed by two planar valve caps with jagged borders), made small so
-that the tests stay fast.  The figures asked of the remesher at size h:
-≥ 99 % of the edges in [h/2, 2h], worst triangle ≥ 0.3, per-tag area kept, no tag
-with more than 1.5× the triangles its area and h ask for."""
+that the tests stay fast, at 10 and 5 Taubin passes, and a staircased lv-wall (a thin
+base band between two rounded 90° creases).  The figures asked of the remesher at
+size h: ≥ 99 % of the edges in [h/2, 2h], worst triangle ≥ 0.3, per-tag area kept,
+no tag with more than 1.5× the triangles its area and h ask for."""
 
 from __future__ import annotations
 
@@ -60,6 +61,58 @@ def test_remesh_segmentation_like_meets_the_figures(cavity, smooth_reference, h)
     info = topology.edge_info(out.triangles)
     assert (info.counts == 2).all() and not info.inconsistent.any()
     assert topology.signed_volume(out.points, out.triangles) > 0
+
+
+def edge_share_in_range(s: Surface, h: float) -> float:
+    L = quality.edge_lengths(s.points, s.triangles)
+    return float(np.mean((L >= 0.5 * h) & (L <= 2.0 * h)))
+
+
+def assert_counts(out: Surface, h: float, tags=None):
+    for t, a in tag_areas(out).items():
+        if tags is not None and t not in tags:
+            continue
+        n = int((out.tags == t).sum())
+        assert 0.5 * asked_triangles(a, h) <= n <= 1.5 * asked_triangles(a, h), (t, n, asked_triangles(a, h))
+
+
+@pytest.mark.parametrize("h", [1.0, 1.5])
+def test_remesh_less_smoothed_staircase(smooth_reference, h):
+    """5 Taubin passes leave more of the staircase (before the feature-keeping
+    pre-smoothing: worst triangle 0.078 at 1.5)."""
+    cavity5 = generate("seg-lv-cavity", smoothing=5, **SMALL)
+    out = remesh_surface(cavity5, h)
+    assert edge_share_in_range(out, h) >= 0.99
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3
+    before, after, ref = tag_areas(cavity5), tag_areas(out), tag_areas(smooth_reference)
+    for cap in CAPS:
+        assert abs(after[cap] / before[cap] - 1) < 0.02, cap
+    assert abs(after[CAVITY_WALL] / ref[CAVITY_WALL] - 1) < 0.02
+    assert_counts(out, h)
+
+
+def test_remesh_staircased_wall_with_a_thin_band():
+    """lv-wall as a 1 mm segmentation gives it: the 4 mm base band lies between two
+    creases the voxels and the smoothing rounded, its borders zig-zag along the voxel
+    faces.  Before the feature-keeping pre-smoothing: 96.6 % of the edges in range,
+    worst triangle 0.18, the band 1.83× the triangles asked for."""
+    from cardiomesh_cli import samples
+
+    h = 1.0
+    truth = tag_areas(samples.generate("lv-wall"))
+    wall = generate("lv-wall", staircase=1.0)
+    out = remesh_surface(wall, h)
+    assert edge_share_in_range(out, h) >= 0.99
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3
+    assert_counts(out, h)
+    after = tag_areas(out)
+    for t in (6, 7):    # endocardium, epicardium: within 2 % of the parametric surface
+        assert abs(after[t] / truth[t] - 1) < 0.02, t
+    # the base band loses what its rounded creases had (known: -10 % of the parametric
+    # band, -7 % of the staircase's); it must not lose more
+    assert abs(after[5] / truth[5] - 1) < 0.12
+    info = topology.edge_info(out.triangles)
+    assert (info.counts == 2).all() and not info.inconsistent.any()
 
 
 def test_mmg_defaults_overrefine_the_cap(cavity):
@@ -141,3 +194,52 @@ def test_cli_remesh_says_segmentation(cavity, tmp_path, capsys):
     out = read_mesh(dst)
     assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3
     assert main(["remesh", str(src), "-o", str(dst), "--size", "1.5", "--surface-kind", "voxel"]) == 2
+
+
+def test_feature_smoothing_keeps_caps_planar_and_folds_out(cavity):
+    from cardiomesh_cli.kernels.feature_smoothing import smooth_keeping_features
+    from cardiomesh_cli.samples.segmentation import _AORTIC, _MITRAL, _plane
+
+    fixed = np.zeros(cavity.n_points, bool)
+    fixed[:50] = True
+    V = smooth_keeping_features(cavity.points, cavity.triangles, cavity.tags, 30, fixed=fixed)
+    assert np.array_equal(V[:50], cavity.points[:50])
+    semi = np.array([SMALL["semi_axis_x"], SMALL["semi_axis_y"], SMALL["semi_axis_z"]])
+    for cap, (u, c) in ((MITRAL_CAP, _MITRAL), (AORTIC_CAP, _AORTIC)):
+        n, d = _plane(u, c, semi)
+        ids = np.unique(cavity.triangles[cavity.tags == cap])
+        # the cap and its border (smoothed along itself) stay in the valve plane
+        assert np.abs(V[ids] @ n - d).max() < 1e-9 * semi.max()
+    # the staircase has gone, and no triangle turned over
+    assert staircase_fraction(V, cavity.triangles) < STAIRCASE_SIGN_CHANGE_FRACTION
+    n0 = topology.triangle_normals(cavity.points, cavity.triangles)
+    n1 = topology.triangle_normals(V, cavity.triangles)
+    assert (np.einsum("ij,ij->i", n0, n1) > 0).all()
+
+
+def test_sliver_cleanup_collapses_and_flips_keeping_the_tag_border():
+    from cardiomesh_cli.kernels.sliver_cleanup import improve_worst
+
+    k = 8
+    x, y = np.meshgrid(np.arange(k + 1.0), np.arange(k + 1.0), indexing="ij")
+    P = np.c_[x.ravel(), y.ravel(), np.zeros(x.size)]
+    idx = np.arange(P.shape[0]).reshape(k + 1, k + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    T = np.vstack([np.c_[a, b, c], np.c_[a, c, d]])
+    G = np.where(P[T].mean(1)[:, 0] < k / 2, 1, 2).astype(np.int32)
+    P = P.copy()
+    P[idx[2, 3]] = P[idx[2, 4]] + [0.02, -0.05, 0.0]        # a needle inside tag 1
+    P[idx[6, 5]] = P[idx[7, 5]] * 0.5 + P[idx[6, 6]] * 0.5 + [0.0, -0.03, 0.0]   # a flat cap in tag 2
+    q0 = quality.triangle_quality(P, T)
+    assert q0.min() < 0.1
+    V, F, FR = improve_worst(P, T, G, min_quality=0.3, max_length=3.0)
+    assert quality.triangle_quality(V, F).min() >= 0.3
+    # the tag border x = k/2 and the open boundary are where they were
+    on_border = np.isclose(P[:, 0], k / 2)
+    for p in P[on_border]:
+        assert np.isclose(np.linalg.norm(V - p, axis=1), 0).any()
+    area = topology.triangle_areas(V, F)
+    for t in (1, 2):
+        assert np.isclose(area[FR == t].sum(), k * k / 2)
+    info = topology.edge_info(F)
+    assert not info.inconsistent.any() and (info.counts <= 2).all()
