@@ -120,8 +120,10 @@ STAIRCASE_HAUSDORFF = (0.4,)
 #: MMG's hmin / hmax relative to the size on segmentation-like surfaces (the smallest
 #: and largest size of a size field): without them MMG follows the steps and the
 #: jagged tag borders within the Hausdorff distance with edges down to a tenth of the size
-#: (measured on the staircased biv-wall at size 1.5: 79 % -> 98 % of the edges in [h/2, 2h])
-STAIRCASE_HMIN_HMAX = (0.5, 1.6)
+#: (measured on the staircased biv-wall at size 1.5: 79 % -> 98 % of the edges in [h/2, 2h];
+#: 0.6 rather than 0.5 once pre-smoothed: 99.6 -> 99.8 %, and lv-muscle's thickening of the
+#: staircased pipeline no longer crosses itself)
+STAIRCASE_HMIN_HMAX = (0.6, 1.6)
 #: a last MMG pass in optimisation mode (no insertion, swaps and moves) on
 #: segmentation-like surfaces (measured: worst triangle 0.30 -> 0.36 on the staircased biv-wall)
 STAIRCASE_OPTIM = True
@@ -130,9 +132,14 @@ STAIRCASE_OPTIM = True
 #: zig-zag of a jagged tag border is what MMG keeps as corners it never removes (measured
 #: on the staircased biv-wall at 1.5: base band 1.74x -> 1.27x the triangles asked for)
 STAIRCASE_PRESMOOTH = 30
-#: flips and collapses around the triangles below this quality after MMG on
-#: segmentation-like surfaces (kernels.sliver_cleanup; 0 = none)
-STAIRCASE_MIN_QUALITY = 0.3
+#: flips, collapses and moves around the triangles below this quality after MMG on
+#: segmentation-like surfaces (kernels.sliver_cleanup; 0 = none); above the 0.3 asked for, for a margin
+STAIRCASE_MIN_QUALITY = 0.4
+#: MMG sharpens a cusp given as a ridge beyond what the surface has (the RV tips of the
+#: staircased biv-wall at size 3: 167°, the parametric biv-wall's 155°, the staircase's 112°),
+#: and a later remesh at a small Hausdorff distance folds there; the free points beside a
+#: fold sharper than this (degrees between neighbouring normals) are moved to open it
+STAIRCASE_MAX_DIHEDRAL = 150.0
 
 
 def _umbrella(n_points: int, edges: np.ndarray):
@@ -349,6 +356,12 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
                                     feature_edges=crease_edges(V, F, FR, crease, 3.0 * h), max_length=2.0 * h_lo)
         if not folded(V2, F2):
             V, F, FR = V2, F2, FR2
+    if STAIRCASE_MAX_DIHEDRAL:
+        from ..kernels.sliver_cleanup import relieve_folds
+
+        V2 = relieve_folds(V, F, STAIRCASE_MAX_DIHEDRAL, tags=FR, min_quality=STAIRCASE_MIN_QUALITY or 0.3)
+        if not folded(V2, F):
+            V = V2
     console.advance(1.0)
     return V, F, FR
 

@@ -1,5 +1,5 @@
-"""Local repair of the few bad triangles a remesher leaves: edge flips and edge
-collapses around each triangle below a quality, keeping tag borders, creases,
+"""Local repair of the few bad triangles a remesher leaves: edge flips, edge
+collapses and point moves around each triangle below a quality, keeping tag borders, creases,
 open rings and fixed points.
 
 The work is local: a loop over the bad triangles only (tens on a remeshed
@@ -168,10 +168,102 @@ def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
     return False
 
 
+def _try_move(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
+    """Move a corner of ``t`` to the mean of its neighbours (in its tangent plane; a
+    point on a feature curve to the mean of its two neighbours along it)."""
+    for v in (int(x) for x in m.T[t]):
+        c = _cls(m, v)
+        if c == 2:
+            continue
+        nb = sorted(m.neighbours(v))
+        if c == 1:
+            nb = [u for u in nb if m.is_feature(v, u)]
+        fan = sorted(m.tris_of(v))
+        target = m.P[nb].mean(0)
+        if c == 0:
+            n = _normal(m.P[m.T[fan]]).sum(0)
+            n /= max(np.linalg.norm(n), 1e-300)
+            target = target - ((target - m.P[v]) @ n) * n
+        P2 = m.P.copy()
+        P2[v] = target
+        if _acceptable(m, fan, m.T[fan], max_turn, max_length, P2):
+            m.P[v] = target
+            return True
+    return False
+
+
+def _fan_dihedral_max(m: _Mesh, P: np.ndarray, v: int) -> float:
+    """Largest angle (degrees) between the normals of neighbouring triangles around ``v``."""
+    fan = sorted(m.tris_of(v))
+    n = _normal(P[m.T[fan]])
+    worst = 0.0
+    for i, t in enumerate(fan):     # a fan: a handful of triangles
+        for j in range(i + 1, len(fan)):
+            if len(set(m.T[t].tolist()) & set(m.T[fan[j]].tolist())) == 2:
+                worst = max(worst, float(np.degrees(np.arccos(np.clip(n[i] @ n[j], -1.0, 1.0)))))
+    return worst
+
+
+def _relieve_fold(m: _Mesh, a: int, b: int, min_quality: float) -> bool:
+    """Move the free point opposite a too-sharp edge (a, b) to the mean of its neighbours
+    when that opens the fold without a triangle worse than ``min_quality`` or than before."""
+    for t in m.edge_tris(a, b):
+        c = [int(x) for x in m.T[t] if x not in (a, b)][0]
+        if _cls(m, c) != 0:
+            continue
+        fan = sorted(m.tris_of(c))
+        P2 = m.P.copy()
+        P2[c] = m.P[sorted(m.neighbours(c))].mean(0)
+        q_old = _quality(m.P[m.T[fan]]).min()
+        q_new = _quality(P2[m.T[fan]]).min()
+        if q_new < min(min_quality, q_old):
+            continue
+        before = max(_fan_dihedral_max(m, m.P, c), _fan_dihedral_max(m, m.P, a), _fan_dihedral_max(m, m.P, b))
+        after = max(_fan_dihedral_max(m, P2, c), _fan_dihedral_max(m, P2, a), _fan_dihedral_max(m, P2, b))
+        if after < before - 1.0:
+            m.P[c] = P2[c]
+            return True
+    return False
+
+
+def relieve_folds(points: np.ndarray, triangles: np.ndarray, max_dihedral: float, *, fixed=None,
+                  tags=None, min_quality: float = 0.3, rounds: int = 3) -> np.ndarray:
+    """Points with the folds sharper than ``max_dihedral`` degrees (between the normals of
+    two triangles sharing an edge) opened where a free point next to them can move
+    (to the mean of its neighbours).  Tag borders are features (their points stay)."""
+    from . import topology
+
+    P = np.array(points, np.float64, copy=True)
+    tris = np.asarray(triangles, np.int64)
+    tags = np.zeros(len(tris), np.int32) if tags is None else np.asarray(tags)
+    n = len(P)
+    fixed = np.zeros(n, bool) if fixed is None else np.array(fixed, bool, copy=True)
+    info = topology.edge_info(tris)
+    fixed[info.edges[info.counts != 2].ravel()] = True
+    m = _Mesh(P, tris, tags, fixed, [])
+    order = np.argsort(info.halfedge_edge, kind="stable")
+    start = np.r_[0, np.cumsum(info.counts)[:-1]]
+    two = np.flatnonzero(info.counts == 2)
+    t1, t2 = order[start[two]] // 3, order[start[two] + 1] // 3
+    for _ in range(rounds):
+        nrm = _normal(m.P[tris])
+        ang = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", nrm[t1], nrm[t2]), -1.0, 1.0)))
+        sharp = two[ang > max_dihedral]
+        if not len(sharp):
+            break
+        moved = False
+        for e in sharp:     # the few too-sharp edges
+            a, b = (int(x) for x in info.edges[e])
+            moved |= _relieve_fold(m, a, b, min_quality)
+        if not moved:
+            break
+    return m.P
+
+
 def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *, min_quality: float = 0.3,
                   fixed: np.ndarray | None = None, feature_edges: np.ndarray | None = None,
                   max_length: float = np.inf, max_turn: float = 30.0, sweeps: int = 4):
-    """Flip and collapse around the triangles of quality below ``min_quality``.
+    """Flip, collapse and move around the triangles of quality below ``min_quality``.
 
     ``fixed``: a boolean per point (never moved nor removed; the points of open
     boundary rings are fixed too); tag borders, open boundary edges and ``feature_edges`` (k, 2) are never
@@ -202,7 +294,8 @@ def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *
                 continue
             if _quality(m.P[m.T[[t]]])[0] >= min_quality:
                 continue
-            if _try_flip(m, int(t), max_turn, max_length) or _try_collapse(m, int(t), max_turn, max_length):
+            if (_try_flip(m, int(t), max_turn, max_length) or _try_collapse(m, int(t), max_turn, max_length)
+                    or _try_move(m, int(t), max_turn, max_length)):
                 changed = True
         if not changed:
             break
@@ -212,4 +305,4 @@ def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *
     return m.P[used], inv.reshape(-1, 3), G
 
 
-__all__ = ["improve_worst"]
+__all__ = ["improve_worst", "relieve_folds"]
