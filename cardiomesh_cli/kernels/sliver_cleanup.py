@@ -262,7 +262,7 @@ def relieve_folds(points: np.ndarray, triangles: np.ndarray, max_dihedral: float
 
 def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *, min_quality: float = 0.3,
                   fixed: np.ndarray | None = None, feature_edges: np.ndarray | None = None,
-                  max_length: float = np.inf, max_turn: float = 30.0, sweeps: int = 4):
+                  max_length: float = np.inf, max_turn: float = 45.0, sweeps: int = 4):
     """Flip, collapse and move around the triangles of quality below ``min_quality``.
 
     ``fixed``: a boolean per point (never moved nor removed; the points of open
