@@ -156,6 +156,8 @@ steps:
 """)
     r = cli("run", spec, "-o", tmp_path / "a")
     assert r.code == 0, r.err
+    # the progress counts the steps that run: 2 of them, the last one the file's third
+    assert "step 2/2 tagged (tag constant)" in r.err and "/3" not in r.err, r.err
     from cardiomesh_cli.samples import generate
 
     raw = generate("lv-wall")

@@ -246,8 +246,8 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
                     if isinstance(v, Ref):
                         key = (v.step, v.output or by_id[v.step].outputs[0])
                         last_use[key] = max(last_use[key], st.index)
-            for s in pipe.steps:
-                label = f"step {s.index}/{total} {s.id} ({s.run})"
+            for k, s in enumerate(pipe.steps, 1):  # k counts the steps that run (s.index: its place in the file)
+                label = f"step {k}/{total} {s.id} ({s.run})"
                 argv = _argv(s, work, paths)
                 provenance.set_step(_step_record(pipe, s, hashes))
                 t0 = time.perf_counter()
