@@ -102,6 +102,39 @@ def _sorted_columns(cells: np.ndarray) -> list[np.ndarray]:
     return c
 
 
+def _may_have_duplicates(cells: np.ndarray) -> bool:
+    """False when no two cells of ``cells`` (3 or 4 ids < 2**21 each) have the same
+    vertex set, from one in-place sort of one 64-bit key per cell: the packed sorted
+    ids of a triangle (exact), or a tetrahedron's three smallest ids packed and mixed
+    with the fourth (equal tets give equal keys; two different tets sharing a key,
+    ~T²/2**65, only send the caller to its exact path).  Built by blocks, no argsort:
+    the passing case (every checked mesh) costs one sort of T keys, ~5x less than
+    the exact path's stable argsort."""
+    from .kernels.cells import KEY_BITS, KEY_CHUNK, sort4
+
+    m, k = cells.shape
+    key = np.empty(m, np.uint64 if k == 4 else np.int64)
+    for lo in range(0, m, KEY_CHUNK):
+        c = np.ascontiguousarray(cells[lo:lo + KEY_CHUNK].T).astype(np.int64)
+        if k == 3:
+            key[lo:lo + KEY_CHUNK] = tri_keys(c[0], c[1], c[2])
+            continue
+        a, b, cc, d = sort4(*c)
+        a <<= 2 * KEY_BITS
+        b <<= KEY_BITS
+        a |= b
+        a |= cc
+        h = a.view(np.uint64)
+        h *= np.uint64(0x9E3779B97F4A7C15)
+        h ^= d.view(np.uint64)
+        h ^= h >> np.uint64(31)
+        h *= np.uint64(0xBF58476D1CE4E5B9)
+        h ^= h >> np.uint64(29)
+        key[lo:lo + KEY_CHUNK] = h
+    key.sort()
+    return bool(np.any(key[1:] == key[:-1]))
+
+
 def duplicate_cells(cells: np.ndarray) -> np.ndarray:
     """Indices of cells that repeat an earlier cell (same vertex set)."""
     if len(cells) == 0:
@@ -109,6 +142,8 @@ def duplicate_cells(cells: np.ndarray) -> np.ndarray:
     cells = np.asarray(cells)
     k = cells.shape[1]
     if k in (3, 4) and cells.dtype.kind in "iu" and int(cells.min()) >= 0 and int(cells.max()) < 2 ** 21:
+        if not _may_have_duplicates(cells):
+            return np.zeros(0, np.int64)
         # three sorted ids packed 21 bits each into one int64 (+ the fourth as a second
         # key): one stable 1-D sort instead of np.unique(axis=0) (~10x faster);
         # stable, so the first occurrence of each cell is kept, as np.unique's

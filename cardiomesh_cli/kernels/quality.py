@@ -17,44 +17,95 @@ def triangle_quality(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
 def tet_quality(points: np.ndarray, tets: np.ndarray, volumes: np.ndarray | None = None) -> np.ndarray:
     """Mean-ratio quality 12·(3|V|)^(2/3) / Σ edge² (1 for a regular tetrahedron), signed by V.
     ``volumes``: the signed volumes (``topology.tet_volumes``) when the caller has them."""
-    if volumes is None:
-        p = points[tets]
-        a, b, c = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
-        vol = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
-    else:
-        vol = volumes
-    # squared edge lengths from coordinate columns (no (T, 4, 3) gather): x² + y² + z²
-    # in the order (e ** 2).sum(1) adds them, so the same bits
+    return tet_volumes_quality(points, tets, volumes)[1]
+
+
+def tet_volumes_quality(points: np.ndarray, tets: np.ndarray,
+                        volumes: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(signed volumes, ``tet_quality``) of each tetrahedron from one gather of the
+    corner coordinates, by blocks that stay in cache (bounded memory at any size).
+    The volumes have the bits of ``topology.tet_volumes``."""
+    from .topology import TET_CHUNK, _tet_volumes_block
+
     P = np.ascontiguousarray(np.asarray(points, np.float64).T)
     T = np.asarray(tets)
-    cols = [[P[ax][T[:, k]] for k in range(4)] for ax in range(3)]
-    s = None
-    for i, j in ((1, 0), (2, 0), (3, 0), (2, 1), (3, 1), (3, 2)):
-        e2 = None
-        for ax in range(3):
-            d = cols[ax][i] - cols[ax][j]
-            d *= d
-            e2 = d if e2 is None else e2 + d
-        s = e2 if s is None else s + e2
-    q = np.divide(12.0 * (3.0 * np.abs(vol)) ** (2.0 / 3.0), s, out=np.zeros_like(s), where=s > 0)
-    return np.sign(vol) * q
+    if T.dtype.kind not in "iu":
+        T = T.astype(np.int64)
+    vol = np.empty(len(T)) if volumes is None else np.asarray(volumes, np.float64)
+    q = np.empty(len(T))
+    for lo in range(0, len(T), TET_CHUNK):
+        t = np.ascontiguousarray(T[lo:lo + TET_CHUNK].T)
+        v, cols, (a, b, c) = _tet_volumes_block(P, t)
+        if volumes is None:
+            vol[lo:lo + TET_CHUNK] = v
+        else:
+            v = vol[lo:lo + TET_CHUNK]
+        # Σ of the six squared edge lengths, x² + y² + z² per edge in the order
+        # (e ** 2).sum(1) adds them, edges (1,0) (2,0) (3,0) (2,1) (3,1) (3,2): the same bits
+        s = None
+        for i, j, first in ((1, 0, a), (2, 0, b), (3, 0, c), (2, 1, None), (3, 1, None), (3, 2, None)):
+            e2 = None
+            for ax in range(3):
+                d = first[ax] * first[ax] if first is not None else cols[ax][i] - cols[ax][j]
+                if first is None:
+                    d *= d
+                e2 = d if e2 is None else e2 + d
+            s = e2 if s is None else s + e2
+        qb = np.divide(12.0 * (3.0 * np.abs(v)) ** (2.0 / 3.0), s, out=np.zeros_like(s), where=s > 0)
+        q[lo:lo + TET_CHUNK] = np.sign(v) * qb
+    return vol, q
+
+
+def unique_edge_keys(cells: np.ndarray) -> np.ndarray:
+    """Sorted distinct edges of triangles or tetrahedra (vertex ids < 2**31), each
+    packed ``low id << 32 | high id`` into one int64: each cell's ids sorted once by
+    a comparator network, its edges are then pairs of sorted ids (no min/max per
+    edge), packed by blocks into one array; one in-place sort, then the distinct
+    keys.  The lexicographic order of ``np.unique(edges, axis=0)``."""
+    from .cells import KEY_CHUNK, sort4
+
+    cells = np.asarray(cells)
+    m, k = cells.shape
+    pairs = [(0, 1), (0, 2), (1, 2)] if k == 3 else [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+    key = np.empty(len(pairs) * m, np.int64)
+    for lo in range(0, m, KEY_CHUNK):
+        hi = min(lo + KEY_CHUNK, m)
+        c = np.ascontiguousarray(cells[lo:hi].T).astype(np.int64)
+        if k == 3:
+            a, b = np.minimum(c[0], c[1]), np.maximum(c[0], c[1])
+            b, cc = np.minimum(b, c[2]), np.maximum(b, c[2])
+            srt = [np.minimum(a, b), np.maximum(a, b), cc]
+        else:
+            srt = list(sort4(*c))
+        shifted = [x << 32 for x in srt[:-1]]
+        for n, (i, j) in enumerate(pairs):
+            np.bitwise_or(shifted[i], srt[j], out=key[n * m + lo:n * m + hi])
+    key.sort()  # (np.unique hashes first: 3x slower here)
+    return key[np.r_[True, key[1:] != key[:-1]]] if len(key) else key
 
 
 def edge_lengths(points: np.ndarray, cells: np.ndarray) -> np.ndarray:
-    """Unique edge lengths of triangles or tetrahedra."""
-    cells = np.asarray(cells, np.int64)
+    """Unique edge lengths of triangles, tetrahedra or hexahedra (in the lexicographic
+    order of the edges' sorted vertex pairs)."""
+    cells = np.asarray(cells)
+    if cells.dtype.kind not in "iu":
+        cells = cells.astype(np.int64)
     k = cells.shape[1]
+    if k in (3, 4) and len(cells) and int(cells.min()) >= 0 and int(cells.max()) < 2 ** 31:
+        key = unique_edge_keys(cells)
+        e0, e1 = key >> 32, key & 0xFFFFFFFF
+        # by coordinate columns (no (E, 3) gathers): dx² + dy² + dz² in the order
+        # np.linalg.norm(axis=1) adds them, so the same bits, 3x faster
+        X = np.ascontiguousarray(np.asarray(points, np.float64).T)
+        s = None
+        for ax in range(3):
+            d = X[ax][e0] - X[ax][e1]
+            d *= d
+            s = d if s is None else s + d
+        return np.sqrt(s)
+    cells = cells.astype(np.int64)
     pairs = [(i, j) for i in range(k) for j in range(i + 1, k)] if k <= 4 else \
         [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7)]
-    if len(cells) and int(cells.min()) >= 0 and int(cells.max()) < 2 ** 31:
-        # each edge packed (low id << 32 | high id) into one int64: a 1-D unique in the
-        # same (lexicographic) order as np.unique(axis=0), ~5x faster
-        key = np.concatenate([(np.minimum(cells[:, i], cells[:, j]) << 32) | np.maximum(cells[:, i], cells[:, j])
-                              for i, j in pairs])
-        key.sort()  # (np.unique hashes first: 3x slower here)
-        key = key[np.r_[True, key[1:] != key[:-1]]]
-        e0, e1 = key >> 32, key & 0xFFFFFFFF
-        return np.linalg.norm(points[e0] - points[e1], axis=1)
     e = np.concatenate([cells[:, [i, j]] for i, j in pairs])
     e = np.unique(np.sort(e, axis=1), axis=0)
     return np.linalg.norm(points[e[:, 0]] - points[e[:, 1]], axis=1)
