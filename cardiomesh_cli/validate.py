@@ -78,6 +78,13 @@ def coincident_vertex_groups(points: np.ndarray, rel_tol: float = 1e-9) -> np.nd
     return labels
 
 
+def _no_merge(labels: np.ndarray) -> bool:
+    """Whether ``coincident_vertex_groups`` labels put every point in its own group
+    (it returns ``arange(n)`` then)."""
+    return bool(len(labels) == 0 or (labels[-1] == len(labels) - 1
+                                     and np.array_equal(labels, np.arange(len(labels)))))
+
+
 def degenerate_triangles(points: np.ndarray, tris: np.ndarray, rel_tol: float = 1e-12) -> np.ndarray:
     """Indices of triangles with a repeated vertex or (relative) zero area."""
     if len(tris) == 0:
@@ -167,16 +174,24 @@ def duplicate_cells(cells: np.ndarray) -> np.ndarray:
     return np.flatnonzero(dup)
 
 
-def self_intersections(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
-    """Pairs of triangles that intersect other than at shared vertices/edges."""
+def self_intersections(points: np.ndarray, tris: np.ndarray, labels: np.ndarray | None = None,
+                       degenerate: np.ndarray | None = None) -> np.ndarray:
+    """Pairs of triangles that intersect other than at shared vertices/edges.
+    ``labels``: ``coincident_vertex_groups(points)`` and ``degenerate``:
+    ``degenerate_triangles(points, tris)`` when the caller has them."""
     from .kernels.intersect import self_intersecting_pairs
 
     # coincident vertices under distinct ids touch, they do not cross: test on merged ids
-    labels = coincident_vertex_groups(points)
-    _, first, inv = np.unique(labels, return_index=True, return_inverse=True)
-    merged = inv[np.asarray(tris, np.int64)]
+    labels = coincident_vertex_groups(points) if labels is None else labels
+    if _no_merge(labels):  # the usual case: no unique, no second degeneracy test
+        first, merged = slice(None), np.asarray(tris)
+        bad = degenerate_triangles(points, merged) if degenerate is None else degenerate
+    else:
+        _, first, inv = np.unique(labels, return_index=True, return_inverse=True)
+        merged = inv[np.asarray(tris, np.int64)]
+        bad = degenerate_triangles(points[first], merged)
     keep = np.ones(len(merged), bool)
-    keep[degenerate_triangles(points[first], merged)] = False  # zero-area cells are reported separately
+    keep[bad] = False  # zero-area cells are reported separately
     ids = np.flatnonzero(keep)
     pairs = self_intersecting_pairs(points[first], merged[keep])
     return ids[pairs] if len(pairs) else pairs
@@ -270,9 +285,17 @@ class SurfaceFacts:
         return self._get("duplicates", lambda: duplicate_cells(self.s.triangles))
 
     @property
+    def vertex_groups(self) -> np.ndarray:
+        """``coincident_vertex_groups`` of all the points."""
+        return self._get("groups", lambda: coincident_vertex_groups(self.s.points))
+
+    @property
     def coincident(self) -> int:
         def f():
-            used = np.unique(self.s.triangles)
+            if _no_merge(self.vertex_groups):  # no two points close: none among the used
+                return 0
+            # the used points (sorted, as np.unique of the triangles, by one bincount)
+            used = np.flatnonzero(np.bincount(np.asarray(self.s.triangles).ravel(), minlength=self.s.n_points))
             lab = coincident_vertex_groups(self.s.points[used])
             return int(len(used) - len(np.unique(lab)))
         return self._get("coincident", f)
@@ -309,7 +332,8 @@ class SurfaceFacts:
 
     @property
     def self_intersections(self) -> np.ndarray:
-        return self._get("si", lambda: self_intersections(self.s.points, self.s.triangles))
+        return self._get("si", lambda: self_intersections(self.s.points, self.s.triangles, self.vertex_groups,
+                                                          self.degenerate))
 
     @property
     def component_areas(self) -> np.ndarray:
