@@ -1,26 +1,35 @@
 """Benchmark: large meshes and the size field (issue #16 "Large meshes" and "the
 paper's scale in half a minute").
 
-* ``info`` and ``check`` of tetrahedral LV walls (``cardiomesh sample lv-tets``) of
-  ~100k, ~300k and ~800k tetrahedra, each a whole process (start-up, read, checks),
-  median of ``--repeat`` runs, peak resident memory of the process, and the time per
-  tetrahedron from the smallest to the largest (growth no worse than n log n).
-  Target: info and check of ~800k tetrahedra ≤ 3 s each.
+* ``info`` and ``check`` as whole processes (start-up, read, checks) of tetrahedral
+  LV walls (``cardiomesh sample lv-tets``: ~100k, ~300k, ~800k and ~5M tetrahedra,
+  ``--tets``) and of triangle LV walls (``cardiomesh sample lv-wall``: ~100k, ~300k
+  and ~1M triangles, ``--triangles``): median of ``--repeat`` runs, peak resident
+  memory of the process (ru_maxrss), the time per element and the 1-minute load
+  average when the size was measured.  Targets: info and check of ~800k tetrahedra
+  ≤ 3 s each; the time per element grows no faster than n log n from the smallest
+  size to each larger one (ratio of µs/element ≤ log n₂ / log n₁); the memory at
+  ~1M triangles and ~5M tetrahedra is printed.
 * tetmesh with a size array against gmsh HXT with a constant size giving about the
   same number of tetrahedra (``conforming_tetmesh`` in-process, one thread):
   target ≤ 1.5×.  The surface is a biv-wall whose size array is its own vertex
   edge lengths (a surface remeshed to its size array, as in the pipelines).
 
-Inputs are generated once into ``--cache`` (default /tmp/cardiomesh-bench).  The load
-average is printed before and after (the machine is shared).
+Inputs are generated once into ``--cache`` (default /tmp/cardiomesh-bench; the 5M-tet
+mesh takes ~1.5 min and ~150 MB, the 1M-triangle surface ~30 s).  The children run
+the ``cardiomesh_cli`` (and plugins) the interpreter imports, so the same script
+measures another checkout through ``PYTHONPATH``.  The load average is printed
+before and after (the machine is shared).
 
     .venv/bin/python benchmarks/bench_scale.py [--repeat 3] [--only info,tetmesh] [--cache DIR]
+        [--tets 100k,300k,800k,5M] [--triangles 100k,300k,1M] [--json]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -29,9 +38,12 @@ import tempfile
 import time
 from pathlib import Path
 
-#: lv-tets edge lengths (mm) and the tetrahedra they give
-LV_TETS = {"100k": 0.62, "300k": 0.44, "800k": 0.315}
+#: lv-tets edge lengths (mm) and the tetrahedra they give (776k for 800k, 4.9M for 5M)
+LV_TETS = {"100k": 0.62, "300k": 0.44, "800k": 0.315, "5M": 0.169}
+#: lv-wall edge lengths (mm) and the triangles they give (~992k for 1M)
+LV_WALL = {"100k": 0.283, "300k": 0.163, "1M": 0.0895}
 TARGET_S = 3.0
+TARGET_CASE = "800k"
 SIZE_FIELD_RATIO = 1.5
 
 
@@ -39,10 +51,15 @@ def loadavg() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def run_process(cmd: list[str]) -> tuple[float, float]:
-    """(wall seconds, peak RSS in MB) of one child process."""
+def run_process(cmd: list[str], pythonpath: str | None = None) -> tuple[float, float]:
+    """(wall seconds, peak RSS in MB) of one child process (``pythonpath``: its
+    PYTHONPATH instead of this process's)."""
+    env = None if pythonpath is None else {**os.environ, "PYTHONPATH": pythonpath}
     t = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    # from a neutral folder: ``-m`` puts the working directory first on sys.path, and a
+    # checkout's cardiomesh_cli there would shadow the one PYTHONPATH names
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env,
+                            cwd=tempfile.gettempdir())
     _, status, usage = os.wait4(proc.pid, 0)
     dt = time.perf_counter() - t
     err = proc.stderr.read().decode() if proc.stderr else ""
@@ -52,28 +69,100 @@ def run_process(cmd: list[str]) -> tuple[float, float]:
     return dt, usage.ru_maxrss / 1024.0
 
 
-def lv_tets(cache: Path, label: str) -> Path:
+def sample_file(cache: Path, name: str, label: str) -> Path:
+    """``cardiomesh sample NAME`` at the size of ``label``, generated once into the cache."""
     cache.mkdir(parents=True, exist_ok=True)
-    path = cache / f"lv_tets_{label}.vtu"
+    volume = name == "lv-tets"
+    size = (LV_TETS if volume else LV_WALL)[label]
+    path = cache / f"{name.replace('-', '_')}_{label}.{'vtu' if volume else 'vtp'}"
     if not path.exists():
-        subprocess.run([sys.executable, "-m", "cardiomesh_cli", "sample", "lv-tets", "--size", str(LV_TETS[label]),
+        print(f"generating {path.name} (sample {name} --size {size}) ...", file=sys.stderr, flush=True)
+        subprocess.run([sys.executable, "-m", "cardiomesh_cli", "sample", name, "--size", str(size),
                         "-o", str(path), "-q"], check=True)
     return path
 
 
-def bench_info_check(cache: Path, repeat: int) -> list[dict]:
+def lv_tets(cache: Path, label: str) -> Path:
+    return sample_file(cache, "lv-tets", label)
+
+
+def bench_info_check(cache: Path, repeat: int, tets=tuple(LV_TETS), triangles=tuple(LV_WALL),
+                     baseline: str | None = None) -> list[dict]:
+    """Rows per command and size.  With ``baseline`` (a PYTHONPATH, e.g. another
+    checkout), each run is followed by the same run under it, and the rows carry its
+    median and peak memory too (interleaved, so a change of load hits both alike)."""
     from cardiomesh_cli.io import read_mesh
 
     rows = []
-    for label in LV_TETS:
-        path = lv_tets(cache, label)
+    cases = [("lv-tets", "tetrahedra", t) for t in tets] + [("lv-wall", "triangles", t) for t in triangles]
+    for name, element, label in cases:
+        path = sample_file(cache, name, label)
         n = read_mesh(path).n_cells
         for cmd in ("info", "check"):
-            runs = [run_process([sys.executable, "-m", "cardiomesh_cli", cmd, str(path)]) for _ in range(repeat)]
-            rows.append({"command": cmd, "case": label, "tetrahedra": n,
-                         "median_s": statistics.median(r[0] for r in runs),
-                         "runs_s": [round(r[0], 3) for r in runs], "peak_rss_mb": max(r[1] for r in runs)})
+            load = os.getloadavg()[0]
+            argv = [sys.executable, "-m", "cardiomesh_cli", cmd, str(path)]
+            runs, base = [], []
+            for _ in range(repeat):
+                runs.append(run_process(argv))
+                if baseline is not None:
+                    base.append(run_process(argv, baseline))
+            med = statistics.median(r[0] for r in runs)
+            extra = {} if baseline is None else {
+                "baseline_median_s": statistics.median(r[0] for r in base),
+                "baseline_runs_s": [round(r[0], 3) for r in base], "baseline_peak_rss_mb": max(r[1] for r in base)}
+            rows.append({"command": cmd, "input": name, "case": label, "element": element, "elements": n,
+                         **({"tetrahedra": n} if element == "tetrahedra" else {}),
+                         "median_s": med, "us_per_element": 1e6 * med / n,
+                         "runs_s": [round(r[0], 3) for r in runs], "peak_rss_mb": max(r[1] for r in runs),
+                         "load_1min": round(max(load, os.getloadavg()[0]), 2), **extra})
     return rows
+
+
+def growth(rows: list[dict]) -> list[dict]:
+    """Per command and element kind: the µs/element of each size over the smallest
+    size's, against the n log n bound log n / log n₀."""
+    out = []
+    for cmd in ("info", "check"):
+        for element in ("tetrahedra", "triangles"):
+            rs = sorted((r for r in rows if r["command"] == cmd and r["element"] == element), key=lambda r: r["elements"])
+            for r in rs[1:]:
+                ratio = r["us_per_element"] / rs[0]["us_per_element"]
+                bound = math.log(r["elements"]) / math.log(rs[0]["elements"])
+                out.append({"command": cmd, "element": element, "from": rs[0]["elements"], "to": r["elements"],
+                            "ratio": ratio, "bound": bound, "met": ratio <= bound})
+    return out
+
+
+def print_info_check(rows: list[dict]) -> None:
+    print(f"\n{'command':8} {'input':8} {'case':5} {'elements':>9} {'median s':>9} {'µs/elem':>8} {'peak MB':>8} "
+          f"{'load':>5}  runs")
+    for r in rows:
+        print(f"{r['command']:8} {r['input']:8} {r['case']:5} {r['elements']:9d} {r['median_s']:9.2f} "
+              f"{r['us_per_element']:8.2f} {r['peak_rss_mb']:8.0f} {r['load_1min']:5.2f}  {r['runs_s']}")
+    if rows and "baseline_median_s" in rows[0]:
+        print(f"\n{'command':8} {'input':8} {'case':5} {'baseline s':>10} {'this s':>7} {'speed-up':>8} "
+              f"{'baseline MB':>11} {'this MB':>8}")
+        for r in rows:
+            print(f"{r['command']:8} {r['input']:8} {r['case']:5} {r['baseline_median_s']:10.2f} {r['median_s']:7.2f} "
+                  f"{r['baseline_median_s'] / r['median_s']:7.2f}x {r['baseline_peak_rss_mb']:11.0f} "
+                  f"{r['peak_rss_mb']:8.0f}")
+    for cmd in ("info", "check"):
+        big = [r for r in rows if r["command"] == cmd and r["input"] == "lv-tets" and r["case"] == TARGET_CASE]
+        if big:
+            b = big[0]
+            print(f"target: {cmd} of {b['elements']} tetrahedra ≤ {TARGET_S:g} s: {b['median_s']:.2f} s "
+                  f"({'met' if b['median_s'] <= TARGET_S else 'NOT met'})")
+    for g in growth(rows):
+        one = {"tetrahedra": "tetrahedron", "triangles": "triangle"}[g["element"]]
+        print(f"target: {g['command']} time per {one} from {g['from']} to {g['to']} grows ≤ n log n: "
+              f"×{g['ratio']:.2f} (bound ×{g['bound']:.2f}, {'met' if g['met'] else 'NOT met'})")
+    for cmd in ("info", "check"):
+        for element in ("triangles", "tetrahedra"):
+            rs = [r for r in rows if r["command"] == cmd and r["element"] == element]
+            if rs:
+                b = max(rs, key=lambda r: r["elements"])
+                print(f"memory: {cmd} of {b['elements']} {element}: peak {b['peak_rss_mb']:.0f} MB "
+                      f"({b['peak_rss_mb'] * 1e6 / b['elements']:.0f} B per element)")
 
 
 TETMESH_CHILD = r"""
@@ -130,12 +219,20 @@ def main() -> None:
     ap.add_argument("--surface-size", type=float, default=1.0,
                     help="biv-wall edge length for the tetmesh case (mm; 1.0 gives ~60k triangles, ~270k tets)")
     ap.add_argument("--threads", type=int, default=1, help="gmsh threads for the tetmesh case")
+    ap.add_argument("--tets", default=",".join(LV_TETS), help=f"lv-tets sizes for info/check (of {', '.join(LV_TETS)})")
+    ap.add_argument("--triangles", default=",".join(LV_WALL),
+                    help=f"lv-wall sizes for info/check (of {', '.join(LV_WALL)}; empty for none)")
+    ap.add_argument("--baseline", metavar="PYTHONPATH", default=None,
+                    help="also run info/check under this PYTHONPATH (e.g. another checkout), interleaved")
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
     args = ap.parse_args()
     only = {x.strip() for x in args.only.split(",")}
     res: dict = {"load_before": loadavg()}
     if "info" in only:
-        res["info_check"] = bench_info_check(Path(args.cache), args.repeat)
+        pick = lambda v, table: [x for x in (y.strip() for y in v.split(",")) if x and x in table]  # noqa: E731
+        res["info_check"] = bench_info_check(Path(args.cache).resolve(), args.repeat, pick(args.tets, LV_TETS),
+                                             pick(args.triangles, LV_WALL), args.baseline)
+        res["growth"] = growth(res["info_check"])
     if "tetmesh" in only:
         res["tetmesh"] = bench_tetmesh(args.repeat, args.surface_size, args.threads)
     res["load_after"] = loadavg()
@@ -144,15 +241,7 @@ def main() -> None:
         return
     print(f"load average before: {res['load_before']}")
     if "info_check" in res:
-        rows = res["info_check"]
-        print(f"\n{'command':8} {'case':6} {'tets':>8} {'median s':>9} {'µs/tet':>7} {'peak MB':>8}  runs")
-        for r in rows:
-            print(f"{r['command']:8} {r['case']:6} {r['tetrahedra']:8d} {r['median_s']:9.2f} "
-                  f"{1e6 * r['median_s'] / r['tetrahedra']:7.2f} {r['peak_rss_mb']:8.0f}  {r['runs_s']}")
-        for cmd in ("info", "check"):
-            big = [r for r in rows if r["command"] == cmd][-1]
-            print(f"target: {cmd} of {big['tetrahedra']} tetrahedra ≤ {TARGET_S:g} s: {big['median_s']:.2f} s "
-                  f"({'met' if big['median_s'] <= TARGET_S else 'NOT met'})")
+        print_info_check(res["info_check"])
     if "tetmesh" in res:
         rows = res["tetmesh"]
         print(f"\n{'tetmesh':24} {'triangles':>9} {'tets':>8} {'median s':>9}  runs")

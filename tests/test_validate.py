@@ -332,3 +332,38 @@ def test_volume_checks_share_one_face_sort_and_see_changed_cells():
     probs = volume_failures(m, ["no_duplicate_cells", "conforming"])
     assert any("1 duplicate volume cells (ids 2)" in p for p in probs)
     assert any("non-conforming: 1 faces" in p for p in probs)
+
+
+def test_duplicate_cells_fast_path_agrees_with_the_exact_path(monkeypatch):
+    """The one-sort test (``_may_have_duplicates``) only sends meshes with repeats (or
+    a hash collision) to the exact path: forcing the exact path changes no answer."""
+    from cardiomesh_cli import validate
+    from cardiomesh_cli.kernels import cells
+
+    monkeypatch.setattr(cells, "KEY_CHUNK", 13)  # the keys are built by blocks: cross their edges
+    rng = np.random.default_rng(7)
+    for k in (3, 4):
+        c = np.stack([rng.permutation(5000)[:k] for _ in range(700)])
+        assert not validate._may_have_duplicates(c)
+        c2 = np.concatenate([c, c[[3, 50, 3]][:, ::-1], c[[99]][:, rng.permutation(k)]])
+        assert validate._may_have_duplicates(c2)
+        fast = [validate.duplicate_cells(x) for x in (c, c2)]
+        monkeypatch.setattr(validate, "_may_have_duplicates", lambda cells: True)
+        assert all(np.array_equal(f, validate.duplicate_cells(x)) for f, x in zip(fast, (c, c2)))
+        monkeypatch.undo()
+        monkeypatch.setattr(cells, "KEY_CHUNK", 13)
+        assert fast[0].size == 0 and list(fast[1]) == [700, 701, 702, 703]
+
+
+def test_surface_facts_group_coincident_vertices_once(monkeypatch):
+    """The coincident-vertex check and the self-intersection test share one grouping
+    of the points (it costs a sort of all the points)."""
+    from cardiomesh_cli import validate
+
+    p, f = icosphere(10, 2)
+    calls = []
+    real = validate.coincident_vertex_groups
+    monkeypatch.setattr(validate, "coincident_vertex_groups", lambda pts, *a: (calls.append(len(pts)), real(pts, *a))[1])
+    s = Surface(p, f)
+    assert failures(s, DEFAULT_CHECK) == []
+    assert calls == [len(p)]
