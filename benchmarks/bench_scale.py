@@ -5,8 +5,10 @@ paper's scale in half a minute").
   LV walls (``cardiomesh sample lv-tets``: ~100k, ~300k, ~800k and ~5M tetrahedra,
   ``--tets``) and of triangle LV walls (``cardiomesh sample lv-wall``: ~100k, ~300k
   and ~1M triangles, ``--triangles``): median of ``--repeat`` runs, peak resident
-  memory of the process (ru_maxrss), the time per element and the 1-minute load
-  average when the size was measured.  Targets: info and check of ~800k tetrahedra
+  memory of the process (ru_maxrss), its CPU time (user + system: the work, apart
+  from the waiting on a shared machine), the time per element and the 1-minute
+  load average when the size was measured; ``--baseline PYTHONPATH`` runs another
+  checkout interleaved with this one, for a before/after table.  Targets: info and check of ~800k tetrahedra
   ≤ 3 s each; the time per element grows no faster than n log n from the smallest
   size to each larger one (ratio of µs/element ≤ log n₂ / log n₁); the memory at
   ~1M triangles and ~5M tetrahedra is printed.
@@ -15,7 +17,8 @@ paper's scale in half a minute").
   target ≤ 1.5×.  The surface is a biv-wall whose size array is its own vertex
   edge lengths (a surface remeshed to its size array, as in the pipelines).
 
-Inputs are generated once into ``--cache`` (default /tmp/cardiomesh-bench; the 5M-tet
+The benchmark process itself imports no mesh code (a child's peak RSS counts its
+parent's resident memory at the fork).  Inputs are generated once into ``--cache`` (default /tmp/cardiomesh-bench; the 5M-tet
 mesh takes ~1.5 min and ~150 MB, the 1M-triangle surface ~30 s).  The children run
 the ``cardiomesh_cli`` (and plugins) the interpreter imports, so the same script
 measures another checkout through ``PYTHONPATH``.  The load average is printed
@@ -51,9 +54,10 @@ def loadavg() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def run_process(cmd: list[str], pythonpath: str | None = None) -> tuple[float, float]:
-    """(wall seconds, peak RSS in MB) of one child process (``pythonpath``: its
-    PYTHONPATH instead of this process's)."""
+def run_process(cmd: list[str], pythonpath: str | None = None) -> tuple[float, float, float]:
+    """(wall seconds, peak RSS in MB, CPU seconds) of one child process (``pythonpath``:
+    its PYTHONPATH instead of this process's).  The CPU time (user + system) tells
+    the work apart from the waiting on a loaded machine."""
     env = None if pythonpath is None else {**os.environ, "PYTHONPATH": pythonpath}
     t = time.perf_counter()
     # from a neutral folder: ``-m`` puts the working directory first on sys.path, and a
@@ -66,7 +70,7 @@ def run_process(cmd: list[str], pythonpath: str | None = None) -> tuple[float, f
     proc.returncode = os.waitstatus_to_exitcode(status)
     if proc.returncode not in (0,):
         raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}): {err.strip()[-300:]}")
-    return dt, usage.ru_maxrss / 1024.0
+    return dt, usage.ru_maxrss / 1024.0, usage.ru_utime + usage.ru_stime
 
 
 def sample_file(cache: Path, name: str, label: str) -> Path:
@@ -82,6 +86,15 @@ def sample_file(cache: Path, name: str, label: str) -> Path:
     return path
 
 
+def count_cells(path: Path) -> int:
+    """The file's cell count, read in a child: this process stays small, because a
+    child's ru_maxrss starts from its parent's resident size at the fork."""
+    code = "import sys; from cardiomesh_cli.io import read_mesh; print(read_mesh(sys.argv[1]).n_cells)"
+    out = subprocess.run([sys.executable, "-c", code, str(path)], check=True, capture_output=True, text=True,
+                         cwd=tempfile.gettempdir()).stdout
+    return int(out.split()[-1])
+
+
 def lv_tets(cache: Path, label: str) -> Path:
     return sample_file(cache, "lv-tets", label)
 
@@ -91,13 +104,11 @@ def bench_info_check(cache: Path, repeat: int, tets=tuple(LV_TETS), triangles=tu
     """Rows per command and size.  With ``baseline`` (a PYTHONPATH, e.g. another
     checkout), each run is followed by the same run under it, and the rows carry its
     median and peak memory too (interleaved, so a change of load hits both alike)."""
-    from cardiomesh_cli.io import read_mesh
-
     rows = []
     cases = [("lv-tets", "tetrahedra", t) for t in tets] + [("lv-wall", "triangles", t) for t in triangles]
     for name, element, label in cases:
         path = sample_file(cache, name, label)
-        n = read_mesh(path).n_cells
+        n = count_cells(path)
         for cmd in ("info", "check"):
             load = os.getloadavg()[0]
             argv = [sys.executable, "-m", "cardiomesh_cli", cmd, str(path)]
@@ -109,10 +120,12 @@ def bench_info_check(cache: Path, repeat: int, tets=tuple(LV_TETS), triangles=tu
             med = statistics.median(r[0] for r in runs)
             extra = {} if baseline is None else {
                 "baseline_median_s": statistics.median(r[0] for r in base),
-                "baseline_runs_s": [round(r[0], 3) for r in base], "baseline_peak_rss_mb": max(r[1] for r in base)}
+                "baseline_runs_s": [round(r[0], 3) for r in base], "baseline_peak_rss_mb": max(r[1] for r in base),
+                "baseline_cpu_s": statistics.median(r[2] for r in base)}
             rows.append({"command": cmd, "input": name, "case": label, "element": element, "elements": n,
                          **({"tetrahedra": n} if element == "tetrahedra" else {}),
                          "median_s": med, "us_per_element": 1e6 * med / n,
+                         "cpu_s": statistics.median(r[2] for r in runs),
                          "runs_s": [round(r[0], 3) for r in runs], "peak_rss_mb": max(r[1] for r in runs),
                          "load_1min": round(max(load, os.getloadavg()[0]), 2), **extra})
     return rows
@@ -134,18 +147,18 @@ def growth(rows: list[dict]) -> list[dict]:
 
 
 def print_info_check(rows: list[dict]) -> None:
-    print(f"\n{'command':8} {'input':8} {'case':5} {'elements':>9} {'median s':>9} {'µs/elem':>8} {'peak MB':>8} "
-          f"{'load':>5}  runs")
+    print(f"\n{'command':8} {'input':8} {'case':5} {'elements':>9} {'median s':>9} {'cpu s':>6} {'µs/elem':>8} "
+          f"{'peak MB':>8} {'load':>5}  runs")
     for r in rows:
-        print(f"{r['command']:8} {r['input']:8} {r['case']:5} {r['elements']:9d} {r['median_s']:9.2f} "
+        print(f"{r['command']:8} {r['input']:8} {r['case']:5} {r['elements']:9d} {r['median_s']:9.2f} {r['cpu_s']:6.2f} "
               f"{r['us_per_element']:8.2f} {r['peak_rss_mb']:8.0f} {r['load_1min']:5.2f}  {r['runs_s']}")
     if rows and "baseline_median_s" in rows[0]:
         print(f"\n{'command':8} {'input':8} {'case':5} {'baseline s':>10} {'this s':>7} {'speed-up':>8} "
-              f"{'baseline MB':>11} {'this MB':>8}")
+              f"{'base cpu':>8} {'cpu':>5} {'baseline MB':>11} {'this MB':>8}")
         for r in rows:
             print(f"{r['command']:8} {r['input']:8} {r['case']:5} {r['baseline_median_s']:10.2f} {r['median_s']:7.2f} "
-                  f"{r['baseline_median_s'] / r['median_s']:7.2f}x {r['baseline_peak_rss_mb']:11.0f} "
-                  f"{r['peak_rss_mb']:8.0f}")
+                  f"{r['baseline_median_s'] / r['median_s']:7.2f}x {r['baseline_cpu_s']:8.2f} {r['cpu_s']:5.2f} "
+                  f"{r['baseline_peak_rss_mb']:11.0f} {r['peak_rss_mb']:8.0f}")
     for cmd in ("info", "check"):
         big = [r for r in rows if r["command"] == cmd and r["input"] == "lv-tets" and r["case"] == TARGET_CASE]
         if big:
