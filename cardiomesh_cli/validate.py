@@ -184,7 +184,7 @@ def self_intersections(points: np.ndarray, tris: np.ndarray, labels: np.ndarray 
     # coincident vertices under distinct ids touch, they do not cross: test on merged ids
     labels = coincident_vertex_groups(points) if labels is None else labels
     if _no_merge(labels):  # the usual case: no unique, no second degeneracy test
-        first, merged = slice(None), np.asarray(tris)
+        first, merged = slice(None), np.asarray(tris, np.int64)
         bad = degenerate_triangles(points, merged) if degenerate is None else degenerate
     else:
         _, first, inv = np.unique(labels, return_index=True, return_inverse=True)
