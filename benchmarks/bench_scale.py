@@ -140,9 +140,10 @@ def growth(rows: list[dict]) -> list[dict]:
             rs = sorted((r for r in rows if r["command"] == cmd and r["element"] == element), key=lambda r: r["elements"])
             for r in rs[1:]:
                 ratio = r["us_per_element"] / rs[0]["us_per_element"]
+                cpu_ratio = (r["cpu_s"] / r["elements"]) / (rs[0]["cpu_s"] / rs[0]["elements"])
                 bound = math.log(r["elements"]) / math.log(rs[0]["elements"])
                 out.append({"command": cmd, "element": element, "from": rs[0]["elements"], "to": r["elements"],
-                            "ratio": ratio, "bound": bound, "met": ratio <= bound})
+                            "ratio": ratio, "cpu_ratio": cpu_ratio, "bound": bound, "met": ratio <= bound})
     return out
 
 
@@ -168,7 +169,8 @@ def print_info_check(rows: list[dict]) -> None:
     for g in growth(rows):
         one = {"tetrahedra": "tetrahedron", "triangles": "triangle"}[g["element"]]
         print(f"target: {g['command']} time per {one} from {g['from']} to {g['to']} grows ≤ n log n: "
-              f"×{g['ratio']:.2f} (bound ×{g['bound']:.2f}, {'met' if g['met'] else 'NOT met'})")
+              f"×{g['ratio']:.2f} (bound ×{g['bound']:.2f}, {'met' if g['met'] else 'NOT met'}; "
+              f"CPU time per element ×{g['cpu_ratio']:.2f})")
     for cmd in ("info", "check"):
         for element in ("triangles", "tetrahedra"):
             rs = [r for r in rows if r["command"] == cmd and r["element"] == element]
