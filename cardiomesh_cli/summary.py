@@ -67,15 +67,16 @@ def describe(mesh, self_intersections: bool = True) -> dict:
 
     names = tag_names(mesh)
     b = mesh.bounds()
+    diagonal = float(np.linalg.norm(b[1] - b[0]))  # mesh.diagonal(), from the bounds computed once
     d: dict = {"kind": mesh.kind, "points": mesh.n_points,
                "bounds": {"min": b[0].tolist(), "max": b[1].tolist()},
-               "diagonal": mesh.diagonal(), "tags_array": mesh.tags_source}
-    d["unit_hint"] = unit_hint(mesh)
+               "diagonal": diagonal, "tags_array": mesh.tags_source}
+    d["unit_hint"] = unit_hint(mesh, diagonal)
     finite = bool(np.all(np.isfinite(mesh.points)))
     if isinstance(mesh, Surface):
         d.update(_describe_surface(mesh, finite, self_intersections))
     else:
-        d.update(_describe_volume(mesh, finite))
+        d.update(_describe_volume(mesh, finite, diagonal))
     for key in ("tags", "volume_tags"):
         for r in d.get(key) or []:
             if r["tag"] in names:
@@ -124,7 +125,7 @@ def _describe_surface(s: Surface, finite: bool, self_intersections: bool) -> dic
     return d
 
 
-def _describe_volume(m: VolumeMesh, finite: bool) -> dict:
+def _describe_volume(m: VolumeMesh, finite: bool, diagonal: float) -> dict:
     from .kernels import topology
     from .kernels.quality import edge_lengths, hex_scaled_jacobian, summary, tet_volumes_quality
     from .validate import tet_face_counts, volume_failures
@@ -153,7 +154,7 @@ def _describe_volume(m: VolumeMesh, finite: bool) -> dict:
     if tetra:
         n_bf, n_over = tet_face_counts(m)
         d["topology"] = {"boundary_faces_of_tets": n_bf, "nonconforming_faces": n_over}
-    d["defects"] = volume_failures(m, list(VOLUME_DEFECT_CHECKS), volumes=vol)
+    d["defects"] = volume_failures(m, list(VOLUME_DEFECT_CHECKS), volumes=vol, diagonal=diagonal)
     d["rings"] = []
     d["self_intersections"] = None
     return d

@@ -419,9 +419,11 @@ def surface_failures(s: Surface, requirements, facts: SurfaceFacts | None = None
     return out
 
 
-def volume_failures(m: VolumeMesh, requirements, volumes: np.ndarray | None = None) -> list[str]:
+def volume_failures(m: VolumeMesh, requirements, volumes: np.ndarray | None = None,
+                    diagonal: float | None = None) -> list[str]:
     """Unmet requirements of a volume mesh.  ``volumes``: the tets' signed volumes
-    (``topology.tet_volumes``) when the caller has them already."""
+    (``topology.tet_volumes``) and ``diagonal``: ``m.diagonal()``, when the caller has
+    them already."""
     out = []
     reqs = list(dict.fromkeys(requirements))
     if m.n_cells == 0:
@@ -432,7 +434,7 @@ def volume_failures(m: VolumeMesh, requirements, volumes: np.ndarray | None = No
     if "no_inverted" in reqs or "no_degenerate" in reqs:
         if m.cell_type == "tetra":
             vol = topology.tet_volumes(m.points, m.cells) if volumes is None else volumes
-            scale = max(m.diagonal(), 1e-300) ** 3
+            scale = max(m.diagonal() if diagonal is None else diagonal, 1e-300) ** 3
             inv = np.flatnonzero(vol < 0)
             zero = np.flatnonzero(np.abs(vol) <= 1e-15 * scale)
             if "no_inverted" in reqs and inv.size:
@@ -652,8 +654,10 @@ def require_point_array(mesh, name: str, path, *, components: int | None = 1, fi
     return arr[:, 0] if components == 1 else arr
 
 
-def unit_hint(mesh) -> str | None:
-    d = mesh.diagonal()
+def unit_hint(mesh, diagonal: float | None = None) -> str | None:
+    """A hint when the mesh looks like it is in metres (``diagonal``: ``mesh.diagonal()``
+    when the caller has it)."""
+    d = mesh.diagonal() if diagonal is None else diagonal
     if np.isfinite(d) and 0 < d < METRES_DIAGONAL:
         return (f"bounding-box diagonal is {d:.3g}: a heart-sized mesh this small is probably in metres "
                 "(cardiomesh lengths are in the file's units, usually mm; scale it with 'cardiomesh convert --scale 1000')")
