@@ -78,6 +78,13 @@ def coincident_vertex_groups(points: np.ndarray, rel_tol: float = 1e-9) -> np.nd
     return labels
 
 
+def _no_merge(labels: np.ndarray) -> bool:
+    """Whether ``coincident_vertex_groups`` labels put every point in its own group
+    (it returns ``arange(n)`` then)."""
+    return bool(len(labels) == 0 or (labels[-1] == len(labels) - 1
+                                     and np.array_equal(labels, np.arange(len(labels)))))
+
+
 def degenerate_triangles(points: np.ndarray, tris: np.ndarray, rel_tol: float = 1e-12) -> np.ndarray:
     """Indices of triangles with a repeated vertex or (relative) zero area."""
     if len(tris) == 0:
@@ -102,6 +109,39 @@ def _sorted_columns(cells: np.ndarray) -> list[np.ndarray]:
     return c
 
 
+def _may_have_duplicates(cells: np.ndarray) -> bool:
+    """False when no two cells of ``cells`` (3 or 4 ids < 2**21 each) have the same
+    vertex set, from one in-place sort of one 64-bit key per cell: the packed sorted
+    ids of a triangle (exact), or a tetrahedron's three smallest ids packed and mixed
+    with the fourth (equal tets give equal keys; two different tets sharing a key,
+    ~T²/2**65, only send the caller to its exact path).  Built by blocks, no argsort:
+    the passing case (every checked mesh) costs one sort of T keys, ~5x less than
+    the exact path's stable argsort."""
+    from .kernels.cells import KEY_BITS, KEY_CHUNK, sort4
+
+    m, k = cells.shape
+    key = np.empty(m, np.uint64 if k == 4 else np.int64)
+    for lo in range(0, m, KEY_CHUNK):
+        c = np.ascontiguousarray(cells[lo:lo + KEY_CHUNK].T).astype(np.int64)
+        if k == 3:
+            key[lo:lo + KEY_CHUNK] = tri_keys(c[0], c[1], c[2])
+            continue
+        a, b, cc, d = sort4(*c)
+        a <<= 2 * KEY_BITS
+        b <<= KEY_BITS
+        a |= b
+        a |= cc
+        h = a.view(np.uint64)
+        h *= np.uint64(0x9E3779B97F4A7C15)
+        h ^= d.view(np.uint64)
+        h ^= h >> np.uint64(31)
+        h *= np.uint64(0xBF58476D1CE4E5B9)
+        h ^= h >> np.uint64(29)
+        key[lo:lo + KEY_CHUNK] = h
+    key.sort()
+    return bool(np.any(key[1:] == key[:-1]))
+
+
 def duplicate_cells(cells: np.ndarray) -> np.ndarray:
     """Indices of cells that repeat an earlier cell (same vertex set)."""
     if len(cells) == 0:
@@ -109,6 +149,8 @@ def duplicate_cells(cells: np.ndarray) -> np.ndarray:
     cells = np.asarray(cells)
     k = cells.shape[1]
     if k in (3, 4) and cells.dtype.kind in "iu" and int(cells.min()) >= 0 and int(cells.max()) < 2 ** 21:
+        if not _may_have_duplicates(cells):
+            return np.zeros(0, np.int64)
         # three sorted ids packed 21 bits each into one int64 (+ the fourth as a second
         # key): one stable 1-D sort instead of np.unique(axis=0) (~10x faster);
         # stable, so the first occurrence of each cell is kept, as np.unique's
@@ -132,16 +174,24 @@ def duplicate_cells(cells: np.ndarray) -> np.ndarray:
     return np.flatnonzero(dup)
 
 
-def self_intersections(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
-    """Pairs of triangles that intersect other than at shared vertices/edges."""
+def self_intersections(points: np.ndarray, tris: np.ndarray, labels: np.ndarray | None = None,
+                       degenerate: np.ndarray | None = None) -> np.ndarray:
+    """Pairs of triangles that intersect other than at shared vertices/edges.
+    ``labels``: ``coincident_vertex_groups(points)`` and ``degenerate``:
+    ``degenerate_triangles(points, tris)`` when the caller has them."""
     from .kernels.intersect import self_intersecting_pairs
 
     # coincident vertices under distinct ids touch, they do not cross: test on merged ids
-    labels = coincident_vertex_groups(points)
-    _, first, inv = np.unique(labels, return_index=True, return_inverse=True)
-    merged = inv[np.asarray(tris, np.int64)]
+    labels = coincident_vertex_groups(points) if labels is None else labels
+    if _no_merge(labels):  # the usual case: no unique, no second degeneracy test
+        first, merged = slice(None), np.asarray(tris, np.int64)
+        bad = degenerate_triangles(points, merged) if degenerate is None else degenerate
+    else:
+        _, first, inv = np.unique(labels, return_index=True, return_inverse=True)
+        merged = inv[np.asarray(tris, np.int64)]
+        bad = degenerate_triangles(points[first], merged)
     keep = np.ones(len(merged), bool)
-    keep[degenerate_triangles(points[first], merged)] = False  # zero-area cells are reported separately
+    keep[bad] = False  # zero-area cells are reported separately
     ids = np.flatnonzero(keep)
     pairs = self_intersecting_pairs(points[first], merged[keep])
     return ids[pairs] if len(pairs) else pairs
@@ -235,9 +285,17 @@ class SurfaceFacts:
         return self._get("duplicates", lambda: duplicate_cells(self.s.triangles))
 
     @property
+    def vertex_groups(self) -> np.ndarray:
+        """``coincident_vertex_groups`` of all the points."""
+        return self._get("groups", lambda: coincident_vertex_groups(self.s.points))
+
+    @property
     def coincident(self) -> int:
         def f():
-            used = np.unique(self.s.triangles)
+            if _no_merge(self.vertex_groups):  # no two points close: none among the used
+                return 0
+            # the used points (sorted, as np.unique of the triangles, by one bincount)
+            used = np.flatnonzero(np.bincount(np.asarray(self.s.triangles).ravel(), minlength=self.s.n_points))
             lab = coincident_vertex_groups(self.s.points[used])
             return int(len(used) - len(np.unique(lab)))
         return self._get("coincident", f)
@@ -274,7 +332,8 @@ class SurfaceFacts:
 
     @property
     def self_intersections(self) -> np.ndarray:
-        return self._get("si", lambda: self_intersections(self.s.points, self.s.triangles))
+        return self._get("si", lambda: self_intersections(self.s.points, self.s.triangles, self.vertex_groups,
+                                                          self.degenerate))
 
     @property
     def component_areas(self) -> np.ndarray:
@@ -360,9 +419,11 @@ def surface_failures(s: Surface, requirements, facts: SurfaceFacts | None = None
     return out
 
 
-def volume_failures(m: VolumeMesh, requirements, volumes: np.ndarray | None = None) -> list[str]:
+def volume_failures(m: VolumeMesh, requirements, volumes: np.ndarray | None = None,
+                    diagonal: float | None = None) -> list[str]:
     """Unmet requirements of a volume mesh.  ``volumes``: the tets' signed volumes
-    (``topology.tet_volumes``) when the caller has them already."""
+    (``topology.tet_volumes``) and ``diagonal``: ``m.diagonal()``, when the caller has
+    them already."""
     out = []
     reqs = list(dict.fromkeys(requirements))
     if m.n_cells == 0:
@@ -373,7 +434,7 @@ def volume_failures(m: VolumeMesh, requirements, volumes: np.ndarray | None = No
     if "no_inverted" in reqs or "no_degenerate" in reqs:
         if m.cell_type == "tetra":
             vol = topology.tet_volumes(m.points, m.cells) if volumes is None else volumes
-            scale = max(m.diagonal(), 1e-300) ** 3
+            scale = max(m.diagonal() if diagonal is None else diagonal, 1e-300) ** 3
             inv = np.flatnonzero(vol < 0)
             zero = np.flatnonzero(np.abs(vol) <= 1e-15 * scale)
             if "no_inverted" in reqs and inv.size:
@@ -593,8 +654,10 @@ def require_point_array(mesh, name: str, path, *, components: int | None = 1, fi
     return arr[:, 0] if components == 1 else arr
 
 
-def unit_hint(mesh) -> str | None:
-    d = mesh.diagonal()
+def unit_hint(mesh, diagonal: float | None = None) -> str | None:
+    """A hint when the mesh looks like it is in metres (``diagonal``: ``mesh.diagonal()``
+    when the caller has it)."""
+    d = mesh.diagonal() if diagonal is None else diagonal
     if np.isfinite(d) and 0 < d < METRES_DIAGONAL:
         return (f"bounding-box diagonal is {d:.3g}: a heart-sized mesh this small is probably in metres "
                 "(cardiomesh lengths are in the file's units, usually mm; scale it with 'cardiomesh convert --scale 1000')")
