@@ -55,6 +55,80 @@ class ThickeningResult:
     passes: int
     history: list        # min τ over the thin (or thick) region after each pass, when measured
     moved: np.ndarray    # (n,) bool
+    smoothed: int = 0    # points whose warp was smoothed (or shortened) so the wall does not cross itself
+
+
+#: rounds of the crossing guard per pass: smoothing rounds, then rounds that also shorten the warp
+UNFOLD_SMOOTH_ROUNDS = 8
+UNFOLD_ROUNDS = 20
+
+
+def _pair_keys(pairs: np.ndarray, n_tris: int) -> np.ndarray:
+    p = np.sort(np.asarray(pairs, np.int64).reshape(-1, 2), axis=1)
+    return p[:, 0] * n_tris + p[:, 1]
+
+
+def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray, free: np.ndarray,
+                        baseline: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Smooth the warp ``w`` where it makes the wall cross itself; returns (w, changed mask).
+
+    On a staircased or remeshed wall the vertex normals (and the thickness τ) are
+    noisy from point to point; where a narrow strip moves far compared with its
+    edges (the thin rim band at a wedge-shaped base), two neighbours moving along
+    normals a few degrees apart overturn the small triangles between them and the
+    moved wall crosses itself.  Here the crossing triangles are found on ``P + w``
+    (pairs not in ``baseline``, those of the input), and ``w`` is replaced by its
+    neighbourhood average (umbrella Laplacian of the vector field) on their points,
+    the region growing by a ring each round while crossings remain, each
+    point keeping the length of its warp (only the directions are smoothed); after
+    :data:`UNFOLD_SMOOTH_ROUNDS` rounds the warp of the crossing points is also
+    halved each round.  Only ``free`` points change (the others, not moved or
+    excluded, keep w = 0 and act as fixed data), so the untouched region stays
+    untouched; where nothing crosses, ``w`` is returned unchanged (bit for bit).
+    """
+    from ..kernels.point_fields import point_adjacency
+    from ..validate import self_intersections
+
+    n_t = len(triangles)
+    base = np.zeros(0, np.int64) if baseline is None or len(baseline) == 0 else _pair_keys(baseline, n_t)
+    w = np.asarray(w, np.float64).copy()
+    free = np.asarray(free, bool)
+    changed = np.zeros(len(points), bool)
+    A = inv_deg = None
+    length = np.linalg.norm(w, axis=1)
+    region = np.zeros(len(points), bool)
+    for r in range(UNFOLD_ROUNDS):
+        pairs = self_intersections(points + w, triangles)
+        if len(pairs):
+            keys = _pair_keys(pairs, n_t)
+            pairs = np.asarray(pairs).reshape(-1, 2)[~np.isin(keys, base)]
+        if len(pairs) == 0:
+            break
+        if A is None:
+            A = point_adjacency(len(points), triangles)
+            deg = np.asarray(A.sum(1)).ravel()
+            inv_deg = np.divide(1.0, deg, out=np.zeros_like(deg), where=deg > 0)[:, None]
+        core = np.zeros(len(points), bool)
+        core[np.asarray(triangles)[pairs.ravel()].ravel()] = True
+        if region.any():
+            region |= (A @ region.astype(np.float64)) > 0
+        region |= core
+        region &= free
+        core &= free
+        if not core.any():
+            break  # the crossing is between points that may not move: nothing to smooth
+        for _ in range(4):
+            avg = (A @ w) * inv_deg
+            w[region] = 0.5 * w[region] + 0.5 * avg[region]
+        # the averaging turns the directions; the lengths stay the paper's (shortened
+        # only by the last resort below), so the smoothed points still reach σ
+        ln = np.linalg.norm(w[region], axis=1)
+        w[region] *= np.divide(length[region], ln, out=np.zeros_like(ln), where=ln > 0)[:, None]
+        if r >= UNFOLD_SMOOTH_ROUNDS:
+            length[core] *= 0.5
+            w[core] *= 0.5
+        changed |= region
+    return w, changed
 
 
 def check_parameters(sigma: float, alpha: float = 1.0, iterations: int = 1) -> None:
@@ -69,7 +143,8 @@ def check_parameters(sigma: float, alpha: float = 1.0, iterations: int = 1) -> N
 
 def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, sigma: float,
                    alpha: float = 1.0, *, invert: bool = False, movable: np.ndarray | None = None,
-                   iterations: int = 1, recompute=None, tolerance: float = 0.01) -> ThickeningResult:
+                   iterations: int = 1, recompute=None, tolerance: float = 0.01,
+                   unfold: bool = True) -> ThickeningResult:
     """Section 2.1.4 with optional iteration.
 
     One pass is the paper's algorithm.  With ``iterations > 1`` and a ``recompute``
@@ -77,6 +152,11 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
     warp re-applied to the points still below σ (above σ with ``invert``), until
     they are all within ``tolerance``·σ of it: the normal displacement of the paper
     does not reach σ in one pass where the wall's two sides are not parallel.
+
+    ``unfold``: before each pass is applied, the warp is smoothed where it would
+    make the wall cross itself (:func:`unfold_displacement`; the paper's warp
+    unchanged where nothing crosses); the iteration then recovers the thickness
+    the smoothing gave up.
     """
     check_parameters(sigma, alpha, iterations)
     if iterations > 1 and recompute is None:
@@ -85,6 +165,8 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
     P = np.asarray(points, np.float64).copy()
     tau = np.asarray(tau, np.float64)
     moved = np.zeros(len(P), bool)
+    smoothed = np.zeros(len(P), bool)
+    baseline = None
     history = []
     passes = 0
     best = None  # (worst gap, points, passes, moved) of the best pass so far
@@ -95,6 +177,12 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
         active = np.any(w != 0, axis=1)
         if not active.any():
             break
+        if unfold:
+            if baseline is None:
+                from ..validate import self_intersections
+                baseline = self_intersections(P, triangles)  # crossings the input already has are not ours
+            w, ch = unfold_displacement(P, triangles, w, active, baseline)
+            smoothed |= ch
         P = P + w
         moved = moved | active
         passes += 1
@@ -120,7 +208,7 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
             best = (deficit, P, passes, moved, history[-1])
             if gap <= tolerance * sigma:
                 break
-    return ThickeningResult(P, passes, history, moved)
+    return ThickeningResult(P, passes, history, moved, int((smoothed & moved).sum()))
 
 
 def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha: float = 1.0,
