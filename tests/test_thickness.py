@@ -312,3 +312,55 @@ def test_forked_distance_split_gives_identical_thickness(biv, monkeypatch):
 
     assert distance.LAST_FAILED_SHARES == 0              # the children computed their shares
     assert np.array_equal(one, split)
+
+
+# A staircased LV wall (the front of the lv-muscle pipeline on 1.5 mm voxels): the
+# paper's warp moves the narrow base band at the wedge-shaped rim ~2.7 mm along vertex
+# normals that differ by a few degrees from point to point, and before the crossing
+# guard the thickened wall crossed itself there (2 pairs of band triangles).
+STAIRCASED_WALL = """\
+name: staircased-wall
+vars: {voxel: 1.5}
+steps:
+  - {id: epi_raw, run: sample, in: lv-epi, with: {param: "r_epi_short=11", staircase: "${voxel}"}}
+  - {id: epi, run: remesh, in: "@epi_raw", with: {size: 1.5, surface-kind: segmentation}}
+  - {id: endo_raw, run: sample, in: lv-endo, with: {param: "r_epi_short=11", staircase: "${voxel}"}}
+  - {id: endo, run: remesh, in: "@endo_raw", with: {size: 1.5, surface-kind: segmentation}}
+  - {id: wall, run: connect boolean, in: ["@epi", "@endo"], with: {op: difference, clip-distance: 0.75, size: 1.5}}
+  - {id: thick, run: thickness, in: "@wall", with: {internal: "2", external: "1"}, save: thick.vtp}
+"""
+
+
+def test_thickening_a_staircased_wall_does_not_cross_itself(cli, tmp_path):
+    from cardiomesh_cli.algorithms.surface_thickening import outward_check, thicken_surface
+    from cardiomesh_cli.io import read_mesh
+    from cardiomesh_cli.validate import self_intersections
+
+    spec = tmp_path / "wall.yaml"
+    spec.write_text(STAIRCASED_WALL)
+    r = cli("run", spec, "-o", tmp_path)
+    assert r.code == 0, r.err
+    s = read_mesh(tmp_path / "thick.vtp")
+    sigma = 3.5
+    tau = s.point_data["thickness"]
+    kw = dict(array="thickness", sigma=sigma, iterations=6, internal=[2], external=[1])
+    from cardiomesh_cli.algorithms import surface_thickening as st
+
+    plain = st.thicken_points(s.points, s.triangles, tau, sigma, iterations=3, unfold=False,
+                              recompute=lambda P: _recompute(s, P))
+    assert len(self_intersections(plain.points, s.triangles)) > 0   # the failure this guards against
+    out, res = thicken_surface(s, **kw)
+    assert len(self_intersections(out.points, s.triangles)) == 0 and outward_check(out.points, s.triangles) == []
+    assert 0 < res.smoothed < 50                                     # a local repair of the band only
+    still = ~res.moved
+    assert still.any() and np.array_equal(out.points[still], s.points[still])  # τ >= σ: untouched
+    assert np.array_equal(res.moved, tau < sigma)
+    walls = np.unique(s.triangles[np.isin(s.tags, [1, 2])])
+    assert out.point_data["thickness"][walls].min() >= 0.98 * sigma
+    assert out.point_data["thickness"][res.moved].min() >= 0.95 * sigma  # the band's projected τ
+
+
+def _recompute(s, P):
+    from cardiomesh_cli.algorithms.surface_thickness import thickness_field
+
+    return thickness_field(P, s.triangles, s.tags, [2], [1]).thickness

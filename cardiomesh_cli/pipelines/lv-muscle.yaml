@@ -55,7 +55,7 @@ steps:
   - id: thicker
     run: thicken
     in: "@thick"
-    with: {array: thickness, min: "${min_thickness}", alpha: 1, iterations: 3, internal: "2", external: "1"}
+    with: {array: thickness, min: "${min_thickness}", alpha: 1, iterations: 6, internal: "2", external: "1"}
   - id: thick2
     run: thickness
     in: "@thicker"
