@@ -24,15 +24,17 @@ def command(
     external: Annotated[Optional[str], typer.Option("--external", help="Tags of the external wall, to recompute the thickness after the warp.")] = None,
     internal2: Annotated[Optional[str], typer.Option("--internal2", help="Tags of the second internal wall (biventricular/biatrial), to recompute the thickness.")] = None,
     tolerance: Annotated[float, typer.Option("--tolerance", help="Stop iterating when every moved point is within this fraction of σ from it (dimensionless).")] = 0.01,
-    skip_self_intersections: Annotated[bool, typer.Option("--skip-self-intersections", help="Do not test the result for self-intersections (faster; the result may be invalid).")] = False,
+    skip_self_intersections: Annotated[bool, typer.Option("--skip-self-intersections", help="Do not test the result for self-intersections, nor smooth the warp where the moved wall would cross itself (faster; the result may be invalid).")] = False,
     tags_array: TagsArray = None,
     force: Force = False,
 ):
     """Thicken a wall where it is thinner than σ (Section 2.1.4, eqs. 2–3): every
     point with τ < σ moves by w = ½ α (σ − τ) n along its outward normal, so both
     sides of a thin wall move apart.  The input must be closed and outward
-    oriented (normals out of the wall material); a self-intersecting result is
-    not written.
+    oriented (normals out of the wall material).  Where the warp would make the
+    wall cross itself (noisy normals on a staircased or remeshed wall), its
+    directions are smoothed there (lengths kept); a result that still crosses
+    itself is not written.
 
     With the wall tags the thickness is measured again after the warp and
     written to --array, and --iterations N re-applies the warp until the minimum
@@ -48,7 +50,7 @@ def command(
         out, res = thicken_surface(s, array, sigma, alpha, parse_int_list(exclude_tags, "--exclude-tags"), invert,
                                    iterations, parse_int_list(internal, "--internal"),
                                    parse_int_list(external, "--external"), parse_int_list(internal2, "--internal2"),
-                                   tolerance)
+                                   tolerance, unfold=not skip_self_intersections)
     moved = int(res.moved.sum())
     if res.passes == 0:
         info(f"{input}: no point has {array} {'>' if invert else '<'} {sigma:g}; nothing moved")

@@ -78,8 +78,9 @@ def test_staircase_refuses_volume_samples_and_bad_voxels(cli, tmp_path):
 #   it — the pipeline now re-cuts each base by its valve plane and rebuilds the annulus
 #   as a band between the two planar rings (and concentric rings keep their labels, so
 #   the walls 18/19 stay outer/inner).
-# lv-muscle still stops at 0.6, 0.9 and 1.2 mm (thicken: the thickened wall crosses itself).
-PIPELINES = [("lv-muscle", 1.0), ("biventricular", 1.0), ("left-heart", 0.7), ("two-chambers", 1.0)]
+# lv-muscle at 1.3 and 1.5 mm stopped in thicken (the narrow base band at the wedge-shaped
+# rim folded: the thickened wall crossed itself); thicken now smooths the warp's directions there.
+PIPELINES = [("lv-muscle", 1.0), ("lv-muscle", 1.5), ("biventricular", 1.0), ("left-heart", 0.7), ("two-chambers", 1.0)]
 
 
 @pytest.mark.parametrize("name,voxel", PIPELINES, ids=[f"{p}-{v:g}" for p, v in PIPELINES])

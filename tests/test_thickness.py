@@ -212,7 +212,7 @@ def test_iterating_meets_the_target_where_one_warp_does_not():
     assert it.passes > 1 and it.history[-1] == pytest.approx(many[it.moved].min())
 
 
-def test_cli_thicken(cli, tmp_path, biv):
+def test_cli_thicken(cli, tmp_path, biv, monkeypatch):
     from cardiomesh_cli.io import read_mesh
 
     s = shell(nsub=4, offset=1.5)
@@ -233,10 +233,20 @@ def test_cli_thicken(cli, tmp_path, biv):
     # iterating without the wall tags is a usage error
     r = cli("thicken", src, "--min", "1.5", "--iterations", "3", "-o", bad)
     assert r.code == 2 and "--internal" in r.err and not bad.exists()
-    # a result that would self-intersect (σ far above the RV wall: the RV cavity folds) is not written
+    # σ far above the RV wall: the paper's warp folds the RV cavity (163 crossing pairs); the
+    # crossing guard smooths the warp's directions there, and the result is written uncrossed
+    from cardiomesh_cli.algorithms import surface_thickening as st
+    from cardiomesh_cli.validate import self_intersections
+
     b = biv.copy()
     b.point_data["thickness"] = thickness_field(b.points, b.triangles, b.tags, [3], [1], [4]).thickness
-    r = cli("thicken", _write(b, tmp_path / "biv.vtp"), "--min", "6", "-o", bad)
+    bsrc = _write(b, tmp_path / "biv.vtp")
+    r = cli("thicken", bsrc, "--min", "6", "-o", out)
+    assert r.code == 0, r.err
+    assert len(self_intersections(read_mesh(out).points, b.triangles)) == 0
+    # without the guard, a result that would self-intersect is not written
+    monkeypatch.setattr(st, "UNFOLD_ROUNDS", 0)
+    r = cli("thicken", bsrc, "--min", "6", "-o", bad)
     assert r.code == 2 and "self-intersecting" in r.err and not bad.exists()
 
 
@@ -347,7 +357,7 @@ def test_thickening_a_staircased_wall_does_not_cross_itself(cli, tmp_path):
     from cardiomesh_cli.algorithms import surface_thickening as st
 
     plain = st.thicken_points(s.points, s.triangles, tau, sigma, iterations=3, unfold=False,
-                              recompute=lambda P: _recompute(s, P))
+                              recompute=lambda P: thickness_field(P, s.triangles, s.tags, [2], [1]).thickness)
     assert len(self_intersections(plain.points, s.triangles)) > 0   # the failure this guards against
     out, res = thicken_surface(s, **kw)
     assert len(self_intersections(out.points, s.triangles)) == 0 and outward_check(out.points, s.triangles) == []
@@ -359,8 +369,3 @@ def test_thickening_a_staircased_wall_does_not_cross_itself(cli, tmp_path):
     assert out.point_data["thickness"][walls].min() >= 0.98 * sigma
     assert out.point_data["thickness"][res.moved].min() >= 0.95 * sigma  # the band's projected τ
 
-
-def _recompute(s, P):
-    from cardiomesh_cli.algorithms.surface_thickness import thickness_field
-
-    return thickness_field(P, s.triangles, s.tags, [2], [1]).thickness

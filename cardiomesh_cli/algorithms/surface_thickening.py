@@ -58,9 +58,8 @@ class ThickeningResult:
     smoothed: int = 0    # points whose warp was smoothed (or shortened) so the wall does not cross itself
 
 
-#: rounds of the crossing guard per pass: smoothing rounds, then rounds that also shorten the warp
-UNFOLD_SMOOTH_ROUNDS = 8
-UNFOLD_ROUNDS = 20
+#: rounds of the crossing guard per pass (each smooths on a region one ring wider)
+UNFOLD_ROUNDS = 12
 
 
 def _pair_keys(pairs: np.ndarray, n_tris: int) -> np.ndarray:
@@ -69,40 +68,47 @@ def _pair_keys(pairs: np.ndarray, n_tris: int) -> np.ndarray:
 
 
 def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray, free: np.ndarray,
-                        baseline: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Smooth the warp ``w`` where it makes the wall cross itself; returns (w, changed mask).
+                        baseline: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Smooth the warp ``w`` where it makes the wall cross itself; returns (w, changed mask, resolved).
 
     On a staircased or remeshed wall the vertex normals (and the thickness τ) are
     noisy from point to point; where a narrow strip moves far compared with its
     edges (the thin rim band at a wedge-shaped base), two neighbours moving along
     normals a few degrees apart overturn the small triangles between them and the
     moved wall crosses itself.  Here the crossing triangles are found on ``P + w``
-    (pairs not in ``baseline``, those of the input), and ``w`` is replaced by its
+    (pairs not in ``baseline``, the crossings ``points`` already have: computed
+    when needed unless given), and ``w`` is replaced by its
     neighbourhood average (umbrella Laplacian of the vector field) on their points,
-    the region growing by a ring each round while crossings remain, each
-    point keeping the length of its warp (only the directions are smoothed); after
-    :data:`UNFOLD_SMOOTH_ROUNDS` rounds the warp of the crossing points is also
-    halved each round.  Only ``free`` points change (the others, not moved or
-    excluded, keep w = 0 and act as fixed data), so the untouched region stays
-    untouched; where nothing crosses, ``w`` is returned unchanged (bit for bit).
+    the region growing by a ring each round while crossings remain (at most
+    :data:`UNFOLD_ROUNDS`); each point keeps the length of its warp, only the
+    directions are smoothed, so the points still move by the paper's amount.  Only
+    ``free`` points change (the others, not moved or excluded, keep w = 0 and act
+    as fixed data), so the untouched region stays untouched; where nothing crosses,
+    ``w`` is returned unchanged (bit for bit).  ``resolved`` is False when the
+    crossings remain after the last round (a fold that smoothing the directions
+    cannot undo).
     """
     from ..kernels.point_fields import point_adjacency
     from ..validate import self_intersections
 
     n_t = len(triangles)
-    base = np.zeros(0, np.int64) if baseline is None or len(baseline) == 0 else _pair_keys(baseline, n_t)
+    base = None if baseline is None else _pair_keys(baseline, n_t)
     w = np.asarray(w, np.float64).copy()
     free = np.asarray(free, bool)
     changed = np.zeros(len(points), bool)
     A = inv_deg = None
     length = np.linalg.norm(w, axis=1)
     region = np.zeros(len(points), bool)
-    for r in range(UNFOLD_ROUNDS):
+    for r in range(UNFOLD_ROUNDS + 1):
         pairs = self_intersections(points + w, triangles)
         if len(pairs):
+            if base is None:
+                base = _pair_keys(self_intersections(points, triangles), n_t)
             keys = _pair_keys(pairs, n_t)
             pairs = np.asarray(pairs).reshape(-1, 2)[~np.isin(keys, base)]
         if len(pairs) == 0:
+            return w, changed, True
+        if r == UNFOLD_ROUNDS:
             break
         if A is None:
             A = point_adjacency(len(points), triangles)
@@ -114,21 +120,15 @@ def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray
             region |= (A @ region.astype(np.float64)) > 0
         region |= core
         region &= free
-        core &= free
-        if not core.any():
+        if not (core & free).any():
             break  # the crossing is between points that may not move: nothing to smooth
         for _ in range(4):
             avg = (A @ w) * inv_deg
             w[region] = 0.5 * w[region] + 0.5 * avg[region]
-        # the averaging turns the directions; the lengths stay the paper's (shortened
-        # only by the last resort below), so the smoothed points still reach σ
         ln = np.linalg.norm(w[region], axis=1)
         w[region] *= np.divide(length[region], ln, out=np.zeros_like(ln), where=ln > 0)[:, None]
-        if r >= UNFOLD_SMOOTH_ROUNDS:
-            length[core] *= 0.5
-            w[core] *= 0.5
         changed |= region
-    return w, changed
+    return w, changed, False
 
 
 def check_parameters(sigma: float, alpha: float = 1.0, iterations: int = 1) -> None:
@@ -153,10 +153,11 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
     they are all within ``tolerance``·σ of it: the normal displacement of the paper
     does not reach σ in one pass where the wall's two sides are not parallel.
 
-    ``unfold``: before each pass is applied, the warp is smoothed where it would
-    make the wall cross itself (:func:`unfold_displacement`; the paper's warp
-    unchanged where nothing crosses); the iteration then recovers the thickness
-    the smoothing gave up.
+    ``unfold``: before each pass is applied, the warp's directions are smoothed
+    where it would make the wall cross itself (:func:`unfold_displacement`; the
+    paper's warp unchanged where nothing crosses); the iteration then recovers the
+    thickness the smoothing gave up.  A later pass whose crossings smoothing cannot
+    undo is not applied (the iteration stops at the last pass that does not cross).
     """
     check_parameters(sigma, alpha, iterations)
     if iterations > 1 and recompute is None:
@@ -166,7 +167,6 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
     tau = np.asarray(tau, np.float64)
     moved = np.zeros(len(P), bool)
     smoothed = np.zeros(len(P), bool)
-    baseline = None
     history = []
     passes = 0
     best = None  # (worst gap, points, passes, moved) of the best pass so far
@@ -178,11 +178,12 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
         if not active.any():
             break
         if unfold:
-            if baseline is None:
-                from ..validate import self_intersections
-                baseline = self_intersections(P, triangles)  # crossings the input already has are not ours
-            w, ch = unfold_displacement(P, triangles, w, active, baseline)
-            smoothed |= ch
+            w_s, ch, resolved = unfold_displacement(P, triangles, w, active)
+            if not resolved and passes:
+                break  # a fold smoothing cannot undo: keep the last pass, which does not cross
+            if resolved:  # (a first pass that cannot be undone stays the paper's warp: refused downstream)
+                w = w_s
+                smoothed |= ch
         P = P + w
         moved = moved | active
         passes += 1
@@ -213,13 +214,14 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
 
 def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha: float = 1.0,
                     exclude_tags=(), invert: bool = False, iterations: int = 1,
-                    internal=(), external=(), internal2=(), tolerance: float = 0.01):
+                    internal=(), external=(), internal2=(), tolerance: float = 0.01, unfold: bool = True):
     """Warp ``surface`` by w = ½ α (σ − τ) n (eqs. 2–3); returns (surface, ThickeningResult).
 
     With wall tags (``internal``/``external``[/``internal2``]) the thickness is
     recomputed after the warp (and after each of ``iterations`` passes) and
     written back to ``array``; without them the array is updated to the value the
-    paper's warp aims at, τ + α(σ − τ) on the moved points.
+    paper's warp aims at, τ + α(σ − τ) on the moved points.  ``unfold``: smooth
+    the warp where it would make the wall cross itself (see :func:`thicken_points`).
     """
     from ..errors import MeshError
     from .surface_thickness import thickness_field
@@ -257,7 +259,8 @@ def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha
                          hint="give the wall tags with `internal`/`external` (as for 'cardiomesh thickness')",
                          param=("iterations", "internal", "external"))
     res = thicken_points(surface.points, surface.triangles, tau, sigma, alpha, invert=invert,
-                         movable=movable, iterations=iterations, recompute=recompute, tolerance=tolerance)
+                         movable=movable, iterations=iterations, recompute=recompute, tolerance=tolerance,
+                         unfold=unfold)
     out = surface.copy()
     out.points = res.points
     if walls:
