@@ -136,3 +136,26 @@ def test_output_check_reuses_the_input_edge_table(monkeypatch):
     assert calls == []
     out.triangles[0] = out.triangles[0, ::-1]  # now it differs: computed afresh
     assert failures(out, ["oriented"]) and calls == [1]
+
+
+def test_thickening_tests_its_crossings_once(tmp_path, monkeypatch):
+    """thicken's crossing guard tests the moved surface for self-intersections; the check
+    before saving finds that answer again (same points and triangles) instead of testing
+    a second time: one test for a one-pass thickening, command included."""
+    import cardiomesh_cli.validate as validate
+    from cardiomesh_cli.cli import main
+    from cardiomesh_cli.io import read_mesh, write_mesh
+    from cardiomesh_cli.samples import generate
+    from cardiomesh_cli.algorithms.surface_thickness import thickness_field
+
+    shell = generate("shell", inner_radius=10, outer_radius=12, offset=1.5, size=1.0)
+    shell.point_data["thickness"] = thickness_field(shell.points, shell.triangles, shell.tags, [1], [2]).thickness
+    src = tmp_path / "shell.vtp"
+    write_mesh(shell, src)
+    calls = []
+    real = validate.self_intersections
+    monkeypatch.setattr(validate, "self_intersections", lambda *a, **k: (calls.append(1), real(*a, **k))[1])
+    assert main(["thicken", str(src), "--min", "1.5", "-o", str(tmp_path / "t.vtp")]) == 0
+    assert len(calls) == 1
+    out = read_mesh(tmp_path / "t.vtp")
+    assert len(real(out.points, out.triangles)) == 0 and not np.array_equal(out.points, shell.points)

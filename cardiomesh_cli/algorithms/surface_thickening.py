@@ -56,6 +56,11 @@ class ThickeningResult:
     history: list        # min τ over the thin (or thick) region after each pass, when measured
     moved: np.ndarray    # (n,) bool
     smoothed: int = 0    # points whose warp was smoothed (or shortened) so the wall does not cross itself
+    #: the surface (points, triangles) the crossing guard last tested, kept alive while the
+    #: result is: its facts (self-intersections, coincident points, degenerate triangles)
+    #: are found again by :class:`cardiomesh_cli.validate.SurfaceFacts` for an output with
+    #: the same points, so the check before saving does not test them a second time
+    checked: object = None
 
 
 #: rounds of the crossing guard per pass (each smooths on a region one ring wider)
@@ -68,8 +73,9 @@ def _pair_keys(pairs: np.ndarray, n_tris: int) -> np.ndarray:
 
 
 def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray, free: np.ndarray,
-                        baseline: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, bool]:
-    """Smooth the warp ``w`` where it makes the wall cross itself; returns (w, changed mask, resolved).
+                        baseline: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, bool, object]:
+    """Smooth the warp ``w`` where it makes the wall cross itself; returns (w, changed mask,
+    resolved, the surface ``points + w`` last tested: its facts are cached).
 
     On a staircased or remeshed wall the vertex normals (and the thickness τ) are
     noisy from point to point; where a narrow strip moves far compared with its
@@ -89,7 +95,8 @@ def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray
     cannot undo).
     """
     from ..kernels.point_fields import point_adjacency
-    from ..validate import self_intersections
+    from ..mesh import Surface
+    from ..validate import SurfaceFacts, self_intersections
 
     n_t = len(triangles)
     base = None if baseline is None else _pair_keys(baseline, n_t)
@@ -100,14 +107,17 @@ def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray
     length = np.linalg.norm(w, axis=1)
     region = np.zeros(len(points), bool)
     for r in range(UNFOLD_ROUNDS + 1):
-        pairs = self_intersections(points + w, triangles)
+        # through the facts cache, as the output check computes them: a pass that comes
+        # out clean is the output's points, and the check before saving finds the answer
+        tested = Surface(points + w, triangles)
+        pairs = SurfaceFacts.of(tested).self_intersections
         if len(pairs):
             if base is None:
                 base = _pair_keys(self_intersections(points, triangles), n_t)
             keys = _pair_keys(pairs, n_t)
             pairs = np.asarray(pairs).reshape(-1, 2)[~np.isin(keys, base)]
         if len(pairs) == 0:
-            return w, changed, True
+            return w, changed, True, tested
         if r == UNFOLD_ROUNDS:
             break
         if A is None:
@@ -128,7 +138,7 @@ def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray
         ln = np.linalg.norm(w[region], axis=1)
         w[region] *= np.divide(length[region], ln, out=np.zeros_like(ln), where=ln > 0)[:, None]
         changed |= region
-    return w, changed, False
+    return w, changed, False, tested
 
 
 def check_parameters(sigma: float, alpha: float = 1.0, iterations: int = 1) -> None:
@@ -170,6 +180,7 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
     history = []
     passes = 0
     best = None  # (worst gap, points, passes, moved) of the best pass so far
+    checked = None
     gain = np.ones(len(P))  # per-point step multiplier learnt from the previous pass
     for k in range(int(iterations)):
         w = thickening_displacement(P, triangles, tau, sigma, alpha, invert=invert, movable=movable)
@@ -178,12 +189,13 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
         if not active.any():
             break
         if unfold:
-            w_s, ch, resolved = unfold_displacement(P, triangles, w, active)
+            w_s, ch, resolved, tested = unfold_displacement(P, triangles, w, active)
             if not resolved and passes:
                 break  # a fold smoothing cannot undo: keep the last pass, which does not cross
             if resolved:  # (a first pass that cannot be undone stays the paper's warp: refused downstream)
                 w = w_s
                 smoothed |= ch
+                checked = tested
         P = P + w
         moved = moved | active
         passes += 1
@@ -209,7 +221,7 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
             best = (deficit, P, passes, moved, history[-1])
             if gap <= tolerance * sigma:
                 break
-    return ThickeningResult(P, passes, history, moved, int((smoothed & moved).sum()))
+    return ThickeningResult(P, passes, history, moved, int((smoothed & moved).sum()), checked)
 
 
 def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha: float = 1.0,
