@@ -34,10 +34,10 @@ def command(
     output: Output,
     size: Annotated[Optional[float], typer.Option("--size", metavar="LENGTH", help="Constant target edge length inside the volume (file units, e.g. mm). Default: the surface's own edge lengths, interpolated inside.")] = None,
     size_array: Annotated[Optional[str], typer.Option("--size-array", help="Point array of the surface holding the target edge length at each vertex (file units); it is interpolated linearly inside the volume.")] = None,
-    engine: Annotated[str, typer.Option("--engine", help="auto: conforming when the surface is closed, manifold and free of self-intersections; otherwise repair what can be repaired (as 'cardiomesh repair') and use conforming on the repaired surface, and fTetWild only when repair cannot fix it (the messages say which and why). conforming: gmsh, keeps every input triangle exactly. tetwild: fTetWild, robust on imperfect surfaces; the surface is re-made and its tags transferred from the closest input triangle. Determinism: conforming gives the same bytes for the same input, options and thread count; tetwild does not (fTetWild's tetrahedra differ from run to run, even with --threads 1; the output's provenance records deterministic: false).")] = "auto",
+    engine: Annotated[str, typer.Option("--engine", help="auto: conforming when the surface is closed, manifold and free of self-intersections; otherwise repair what can be repaired (as 'cardiomesh repair') and use conforming on the repaired surface, and fTetWild only when repair cannot fix it (the messages say which and why). conforming: gmsh, keeps every input triangle exactly. tetwild: fTetWild, robust on imperfect surfaces; the surface is re-made and its tags transferred from the closest input triangle. Determinism: conforming gives the same bytes for the same input and options with --threads 1 (with more threads gmsh's parallel HXT may order its insertions differently from run to run on large meshes: a different, equally valid mesh; the provenance then records deterministic: false); tetwild does not (fTetWild's tetrahedra differ from run to run, even with --threads 1; the output's provenance records deterministic: false).")] = "auto",
     conforming: Annotated[bool, typer.Option("--conforming", help="Shorthand for --engine conforming.")] = False,
     volume_tag: Annotated[Optional[int], typer.Option("--volume-tag", help="Volume tag of the (first) region; nested or separate closed regions get the next integers. Default: one more than the largest surface tag.")] = None,
-    threads: Annotated[int, typer.Option("--threads", min=0, help="Threads for the mesher (0 = all cores; more than the cores is capped at them). The conforming mesh depends on the thread count.")] = 1,
+    threads: Annotated[int, typer.Option("--threads", min=0, help="Threads for the mesher (0 = all cores; more than the cores is capped at them). The conforming mesh depends on the thread count, and with more than one thread it can differ from run to run on large meshes.")] = 1,
     allow_tag_area_change: Annotated[Optional[float], typer.Option("--allow-tag-area-change", metavar="PCT", help="Largest change of a surface tag's area (percent of the input's area) accepted in the result; above it the command exits 2 without writing. Default 2.")] = None,
     max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: TagsArray = None,
@@ -108,7 +108,7 @@ def command(
     vt = ", ".join(str(int(t)) for t in sorted(set(m.volume_tags.tolist())))
     console.info(f"{m.n_cells} tetrahedra, {m.n_points} points, {m.n_faces} tagged triangles; volume tags {vt}")
     save(m, output, inputs=[input], force=force, tags_array=tags_array,
-         extra={"engine": used, "deterministic": used != "tetwild"})
+         extra={"engine": used, "deterministic": used != "tetwild" and threads == 1})
 
 
 plugin = Plugin(path="tetmesh", summary="Tetrahedral mesh of a closed tagged surface (gmsh conforming or fTetWild).",

@@ -124,6 +124,35 @@ def test_cli_tetmesh_writes_tagged_mesh(tmp_path):
     assert "conforming" in json.dumps(side)
 
 
+def test_cli_tetmesh_records_determinism_by_thread_count(tmp_path):
+    """One thread: the same bytes every run (deterministic: true); more threads: gmsh's
+    parallel HXT can differ from run to run on large meshes, so the provenance says false."""
+    for threads, expected in (("1", True), ("2", False)):
+        out = tmp_path / f"t{threads}.vtu"
+        assert main(["-q", "tetmesh", str(DATA / "lv_ellipsoid_wall.vtp"), "--size", "3", "--threads", threads,
+                     "-o", str(out)]) == 0
+        assert json.loads(out.with_name(out.name + ".json").read_text())["provenance"]["deterministic"] is expected
+
+
+def test_gmsh_threads_wait_passively_unless_the_user_says_otherwise(monkeypatch):
+    """gmsh's OpenMP threads sleep while they wait (spinning cost HXT with 2 threads 40% more
+    CPU than one thread); a user's OMP_WAIT_POLICY is kept.  Checked in a forked child, as
+    tetmesh runs gmsh."""
+    import os
+
+    from cardiomesh_cli.algorithms import tetrahedral_meshing as tm
+    from cardiomesh_cli.kernels.parallel import run_isolated
+
+    def policy():
+        tm._gmsh_session().finalize()
+        return os.environ.get("OMP_WAIT_POLICY")
+
+    monkeypatch.delenv("OMP_WAIT_POLICY", raising=False)
+    assert run_isolated(policy) == "PASSIVE" and "OMP_WAIT_POLICY" not in os.environ
+    monkeypatch.setenv("OMP_WAIT_POLICY", "ACTIVE")
+    assert run_isolated(policy) == "ACTIVE"
+
+
 def test_cli_auto_uses_tetwild_on_self_intersecting_surface(tmp_path, capsys):
     """Repair cannot fix this one (the endocardium pushed through the wall): auto falls
     back to fTetWild, which changes the tag areas by more than 2 %: exit 2, nothing
