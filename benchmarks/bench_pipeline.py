@@ -7,6 +7,11 @@ Cases:
            sized for the paper's scale (~1M tetrahedra): Fig. 15 ends with 300k surface
            triangles and 1.1M tetrahedra.  Target (issue #16): ≤ 30 s end to end on 2 cores.
 
+The table gives each step's wall time, the sum of the steps before the fibres (the
+paper's pipeline ends with tetmesh; the packaged one adds LDRB fibres), the total, and
+the CPU time of the whole run (user + system, gmsh's forked children included: on a
+shared machine the steadier figure).
+
 Each case runs in a fresh process (`cardiomesh run` in-process, one pipeline), so the
 peak resident memory is that of the pipeline alone.  vmtk cannot run this pipeline
 (vmtksurfacethickness crashes on current VTK, no TetGen in the PyPI wheel for
@@ -49,13 +54,16 @@ from cardiomesh_cli import console
 console.set_quiet(True)
 from cardiomesh_cli.pipeline import load_pipeline, run_pipeline, pipe_timings
 spec, out, sets = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
-t0 = time.perf_counter()
+import resource
+def cpu():  # this process and its finished children (gmsh runs in forked children)
+    return sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF),
+                                                  resource.getrusage(resource.RUSAGE_CHILDREN)))
+c0, t0 = cpu(), time.perf_counter()
 pipe = load_pipeline(spec, sets)
 written = run_pipeline(pipe, out)
-total = time.perf_counter() - t0
-import resource
+total, total_cpu = time.perf_counter() - t0, cpu() - c0
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-print(json.dumps({"total": total, "steps": pipe_timings[pipe.name], "peak_rss_mb": peak,
+print(json.dumps({"total": total, "cpu": total_cpu, "steps": pipe_timings[pipe.name], "peak_rss_mb": peak,
                   "written": [str(p) for p in written]}))
 """
 
@@ -120,6 +128,7 @@ def main() -> None:
         totals = [r["total"] for r in runs]
         res = sorted(runs, key=lambda r: r["total"])[(len(runs) - 1) // 2]  # the median run
         res["runs_total"] = [round(t, 2) for t in totals]
+        res["runs_cpu"] = [round(r["cpu"], 2) for r in runs]
         res["median_total"] = statistics.median(totals)
         res["load_before"], res["load_after"] = list(load_before), list(os.getloadavg())
         results.append(res)
@@ -136,10 +145,13 @@ def main() -> None:
         t.add_column("time (s)", justify="right")
         for sid, cmd, dt in res["steps"]:
             t.add_row(sid, cmd, f"{dt:.2f}")
+        paper = sum(dt for _, cmd, dt in res["steps"] if cmd != "fibers")
+        t.add_row("", "(the steps before fibres: the paper's Section 3.2 ends with tetmesh)", f"{paper:.2f}")
         t.add_row("total", "(incl. start-up and saving)", f"{res['total']:.2f}", style="bold")
+        t.add_row("CPU", "(user + system, incl. gmsh's children)", f"{res['cpu']:.2f}")
         con.print(t)
         target = 30.0 if res["name"] == "300k" else 600.0
-        con.print(f"runs {res['runs_total']} s, median {res['median_total']:.2f} s; peak memory "
+        con.print(f"runs {res['runs_total']} s (CPU {res['runs_cpu']} s), median {res['median_total']:.2f} s; peak memory "
                   f"{res['peak_rss_mb']:.0f} MB; load average "
                   f"{' '.join(f'{x:.2f}' for x in res['load_before'])} → {' '.join(f'{x:.2f}' for x in res['load_after'])}")
         con.print(f"target: end to end ≤ {target:g} s on 2 cores: {res['median_total']:.2f} s "
