@@ -618,13 +618,12 @@ def test_killed_run_leaves_no_output_and_its_work_folder_is_cleaned(tmp_path):
     spec = write_spec(tmp_path, f"""
 steps:
   - id: ring
-    run: rings
+    run: convert
     in: {DATA}/biv_wall.vtp
-    with: {{between: "3,2"}}
     ext: .vtp
   - id: slow
     run: tetmesh
-    in: {DATA}/biv_wall.vtp
+    in: "@ring"
     with: {{size: 2.0}}
     save: tets.vtu
 """)

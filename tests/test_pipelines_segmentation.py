@@ -172,3 +172,32 @@ steps:
     spec.write_text(bad)
     r = cli("run", spec, "-o", tmp_path / "c")
     assert r.code == 2 and r.err.count("error:") == 1 and "when" in r.err
+
+
+def test_a_step_no_saved_output_needs_does_not_run(cli, tmp_path):
+    """A step whose output no later step reads and none saves is left out (and said):
+    e.g. the sample step of a pipeline given its input as a file.  Here it would fail."""
+    from cardiomesh_cli.samples import generate
+    from cardiomesh_cli.io import write_mesh
+
+    src = tmp_path / "wall.vtp"
+    write_mesh(generate("lv-wall"), src)
+    spec = tmp_path / "p.yaml"
+    spec.write_text(f"""
+vars: {{input: "@raw"}}
+steps:
+  - id: raw
+    run: remesh
+    in: {src}
+    with: {{size: -1}}
+  - id: tagged
+    run: tag constant
+    in: ${{input}}
+    save: out.vtp
+""")
+    r = cli("run", spec, "-o", tmp_path / "a")
+    assert r.code == 2  # the step runs (and fails on its size) when its output is the input
+    r = cli("run", spec, "--set", f"input={src}", "-o", tmp_path / "b")
+    assert r.code == 0, r.err
+    assert "not run, no saved output needs them: raw" in r.err and "step 1/1 tagged" in r.err
+    assert (tmp_path / "b" / "out.vtp").is_file()

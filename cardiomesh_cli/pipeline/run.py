@@ -118,7 +118,8 @@ def print_plan(pipe: Pipeline, outdir: Path) -> None:
 
     from ..console import out_console
 
-    t = Table(title=f"pipeline {pipe.name}: {len(pipe.steps)} steps → {outdir}", title_justify="left")
+    unused = f" (not run, no saved output needs them: {', '.join(pipe.unused)})" if pipe.unused else ""
+    t = Table(title=f"pipeline {pipe.name}: {len(pipe.steps)} steps → {outdir}{unused}", title_justify="left")
     for col in ("#", "id", "command", "inputs", "options", "writes"):
         t.add_column(col, overflow="fold")
     for r in plan_rows(pipe):
@@ -204,6 +205,8 @@ def run_pipeline(pipe: Pipeline, outdir: str | Path, *, force: bool = False,
         if folder is not None and folder.exists() and not folder.is_dir():
             raise InputError("is a file, not a folder", folder, hint="give a folder for the outputs")
     check_parse(pipe)
+    if pipe.unused:
+        console.info(f"not run, no saved output needs them: {', '.join(pipe.unused)}")
     inputs = pipe.input_files()
     for _, _, name in pipe.saved:
         target = confine(outdir, name).resolve()

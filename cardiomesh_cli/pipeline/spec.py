@@ -57,6 +57,9 @@ class Pipeline:
     steps: list
     #: tag names for every step (``names:``), as ``--tag-names`` gives them to one command
     names: dict = field(default_factory=dict)
+    #: ids of the steps left out because no later step reads their output and none is saved
+    #: (e.g. the sample step of a pipeline given its input with --set input=FILE)
+    unused: list = field(default_factory=list)
 
     @property
     def saved(self) -> list[tuple[Step, str, str]]:
@@ -482,7 +485,20 @@ def load_pipeline(path: str | Path, overrides: dict | None = None) -> Pipeline:
     if not pipe.saved:
         last = steps[-1]
         last.save[last.outputs[0]] = f"{last.id}{last.ext}"
+    # a step runs only when a saved output depends on it
+    needed = {s.id for s, _, _ in pipe.saved}
+    for s in reversed(steps):
+        if s.id in needed:
+            needed.update(r.step for r in step_refs(s))
+    pipe.unused = [s.id for s in steps if s.id not in needed]
+    pipe.steps = [s for s in steps if s.id in needed]
     return pipe
+
+
+def step_refs(step: Step) -> list[Ref]:
+    """The references to earlier steps' outputs among a step's inputs and options."""
+    values = list(step.args) + [x for v in step.options.values() for x in (v if isinstance(v, list) else [v])]
+    return [v for v in values if isinstance(v, Ref)]
 
 
 def parse_sets(items: list[str] | None) -> dict[str, str]:
