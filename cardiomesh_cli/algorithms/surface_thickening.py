@@ -240,7 +240,12 @@ def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha
     from ..kernels.point_fields import tag_points
     from ..validate import require_point_array, require_tags_exist
 
-    probs = outward_check(surface.points, surface.triangles)
+    from ..validate import failures
+
+    # on the input surface itself (alive through the command): its edge table and
+    # components are found again, by their digest, by the check of the output, which has
+    # the same triangles
+    probs = failures(surface, ["manifold", "closed", "oriented", "outward"])
     if probs:
         raise MeshError(f"{probs[0]}: thickening moves points along the outward normals, which need a closed, "
                         "consistently and outward oriented surface", hint="run 'cardiomesh repair' first")
