@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
-from benchlib import parse_size, timed  # noqa: E402
+from benchlib import parse_size, timed_peak  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CARDIOMESH = [sys.executable, "-m", "cardiomesh_cli"]
@@ -244,27 +244,29 @@ def bench_commands(sizes, timeout, work: Path, only=()):
             if only and name not in only:
                 continue
             reps = 3 if name == "thickness" else 1
-            t_ours, err = median_run(ours, timeout, reps)
-            t_vmtk, verr = (None, "vmtk not available") if theirs is None else median_run(theirs, timeout, reps)
+            t_ours, err, peak = median_run(ours, timeout, reps)
+            t_vmtk, verr, vpeak = (None, "vmtk not available", None) if theirs is None else median_run(theirs, timeout, reps)
             if theirs is None and name == "size combine":
                 verr = "no batch equivalent (vmtksurfaceresolution needs a window)"
             if name == "thickness" and t_ours and t_vmtk:
                 verr = thickness_agreement(o("t"), o("vt"))
             ratio = f"{t_vmtk / t_ours:.1f}×" if (t_ours and t_vmtk) else "–"
-            rows.append((name, ntri, t_ours, err, t_vmtk, verr, ratio))
+            rows.append((name, ntri, t_ours, err, t_vmtk, verr, ratio, peak, vpeak))
             print(f"{name} {ntri}: ours {t_ours} {err} vmtk {t_vmtk} {verr}", file=sys.stderr, flush=True)
     return rows
 
 
 def median_run(cmd, timeout, reps: int):
-    """Median seconds of ``reps`` runs (the machine is shared), or the first failure."""
-    times = []
+    """(median seconds of ``reps`` runs (the machine is shared), "", largest peak MB), or
+    the first failure."""
+    times, peaks = [], []
     for _ in range(reps):
-        dt, err = run(cmd, timeout)
+        dt, err, peak = timed_peak(cmd, timeout)
         if dt is None:
-            return None, err
+            return None, err, peak
         times.append(dt)
-    return float(np.median(times)), ""
+        peaks.append(peak or 0.0)
+    return float(np.median(times)), "", (max(peaks) or None)
 
 
 def thickness_agreement(ours: str, theirs: str) -> str:
@@ -387,10 +389,11 @@ def main():
         work = Path(tmp)
         if "commands" not in skip:
             t = Table(title="cardiomesh vs vmtk 1.5.2 (file to file, subprocess, seconds)")
-            for c in ("command", "triangles", "cardiomesh s", "vmtk s", "vmtk / cardiomesh", "note"):
+            for c in ("command", "triangles", "cardiomesh s", "vmtk s", "vmtk / cardiomesh", "cardiomesh MB", "vmtk MB", "note"):
                 t.add_column(c)
-            for name, ntri, to, err, tv, verr, ratio in bench_commands(sizes, a.timeout, work, {o.strip() for o in a.only.split(",") if o.strip()}):
-                t.add_row(name, f"{ntri:,}", f"{to:.2f}" if to else err, f"{tv:.2f}" if tv else "–", ratio,
+            mb = lambda v: f"{v:.0f}" if v else "–"  # noqa: E731
+            for name, ntri, to, err, tv, verr, ratio, pk, vpk in bench_commands(sizes, a.timeout, work, {o.strip() for o in a.only.split(",") if o.strip()}):
+                t.add_row(name, f"{ntri:,}", f"{to:.2f}" if to else err, f"{tv:.2f}" if tv else "–", ratio, mb(pk), mb(vpk),
                           verr if (not tv or name == "thickness") else "")
             con.print(t)
             con.print(f"load average after the commands: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores, shared)")

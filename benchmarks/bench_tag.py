@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
-from benchlib import parse_size, timed  # noqa: E402
+from benchlib import parse_size, timed_peak  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CARDIOMESH = [sys.executable, "-m", "cardiomesh_cli"]
@@ -216,8 +216,9 @@ def main(argv=None):
     env = dict(os.environ, PYTHONWARNINGS="ignore")
     only = {o.strip() for o in args.only.split(",") if o.strip()}
     table = Table(title=f"cardiomesh tagging (σ = {SIGMA} mm) vs vmtk 1.5.2" + ("" if vpy else " (vmtk not configured)")
-                  + ": algorithm seconds (I/O excluded), ratio = vmtk / cardiomesh; 'command' = whole cardiomesh run")
-    for col in ("triangles", "step", "cardiomesh s", "vmtk s", "ratio", "command s", "note"):
+                  + ": algorithm seconds (I/O excluded), ratio = vmtk / cardiomesh; 'command' = whole cardiomesh run, "
+                  "its peak resident memory in MB")
+    for col in ("triangles", "step", "cardiomesh s", "vmtk s", "ratio", "command s", "command MB", "note"):
         table.add_column(col, justify="right" if col not in ("step", "note") else "left")
     con = Console(width=150)
     for size in [parse_size(x) for x in args.sizes.split(",")]:
@@ -246,7 +247,7 @@ def main(argv=None):
             for name, cm, vm, note in cases:
                 if only and name not in only:
                     continue
-                t_cmd, err = timed(CARDIOMESH + cm, args.timeout, env)
+                t_cmd, err, peak = timed_peak(CARDIOMESH + cm, args.timeout, env)
                 t_cm = in_process(name, d, rho) if t_cmd else None
                 t_vm, verr = None, ""
                 vout = d / f"v_{name.split()[0]}{'_d' if '--distance-to' in name else ''}.vtp"
@@ -265,7 +266,7 @@ def main(argv=None):
                     extra = f"min quality {min_quality(d / 'o_clip.vtp'):.2g}" + (f" (vmtk {min_quality(vout, 'CellEntityIds'):.2g})" if t_vm else "")
                 ratio = f"{t_vm / t_cm:.1f}×" if (t_cm and t_vm) else ""
                 table.add_row(f"{n:,}", name, f"{t_cm:.3f}" if t_cm else (err or "-"), f"{t_vm:.3f}" if t_vm else (verr or "-"),
-                              ratio, f"{t_cmd:.2f}" if t_cmd else "-", extra)
+                              ratio, f"{t_cmd:.2f}" if t_cmd else "-", f"{peak:.0f}" if peak else "-", extra)
     con.print(table)
 
 

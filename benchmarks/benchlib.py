@@ -22,12 +22,31 @@ def parse_size(text: str) -> int:
 
 def timed(cmd, timeout, env=None, cwd=None, width: int = 100):
     """(seconds, "") for a command that succeeded, else (None, its last error line)."""
+    dt, err, _ = timed_peak(cmd, timeout, env, cwd, width)
+    return dt, err
+
+
+def timed_peak(cmd, timeout, env=None, cwd=None, width: int = 100):
+    """(seconds, "", peak resident MB) for a command that succeeded, else (None, its
+    last error line, peak MB or None).  The command runs under GNU time (``%M``: the
+    largest resident set of the process and the children it waited for, gmsh's forked
+    workers included); not through a fork of this process, whose own memory a child's
+    ``ru_maxrss`` would start from.  Without /usr/bin/time the peak is None."""
+    import os
+    import re
+
+    gnu_time = "/usr/bin/time"
+    wrap = [gnu_time, "-f", "CARDIOMESH_PEAK_KB=%M"] if os.access(gnu_time, os.X_OK) else []
     t0 = time.perf_counter()
     try:
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=cwd)
+        r = subprocess.run(wrap + list(cmd), capture_output=True, text=True, timeout=timeout, env=env, cwd=cwd)
     except subprocess.TimeoutExpired:
-        return None, "timeout"
+        return None, "timeout", None
     dt = time.perf_counter() - t0
+    m = re.search(r"CARDIOMESH_PEAK_KB=(\d+)", r.stderr)
+    peak = int(m.group(1)) / 1024.0 if m else None
+    err_lines = [ln for ln in r.stderr.strip().splitlines() if "CARDIOMESH_PEAK_KB=" not in ln
+                 and not ln.startswith("Command exited with non-zero status")]
     if r.returncode != 0:
-        return None, (r.stderr.strip().splitlines() or ["failed"])[-1][:width]
-    return dt, ""
+        return None, (err_lines or ["failed"])[-1][:width], peak
+    return dt, "", peak
