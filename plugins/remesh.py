@@ -12,18 +12,17 @@ from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
 def remesh(surface, size=None, size_array: str | None = None, tags: list[int] | None = None,
-           hausdorff: float | None = None, gradation: float | None = 1.3, path=None, surface_kind: str = "auto"):
+           hausdorff: float | None = None, gradation: float | None = 1.3, surface_kind: str = "auto"):
     """Remesh a surface at a constant size or at the sizes of a point array."""
     from cardiomesh_cli.errors import InputError
-    from cardiomesh_cli.options import require_point_array
     from cardiomesh_cli.algorithms.remeshing import remesh_surface
+    from cardiomesh_cli.validate import require_point_array
 
     if (size is None) == (size_array is None):
-        raise InputError("give exactly one of --size and --size-array", path)
-    h = require_point_array(surface, size_array, path) if size_array is not None else size
+        raise InputError("give exactly one of `size` and `size_array`", param=("size", "size_array"))
+    h = require_point_array(surface, size_array, None) if size_array is not None else size
     return remesh_surface(surface, h, tags=tags or None, hausdorff=hausdorff, gradation=gradation,
                           surface_kind=surface_kind)
-
 
 def command(
     input: InputFile,
@@ -98,9 +97,10 @@ def command(
         check_budget(estimate_surface(s, size), max_elements, f"remeshing at --size {size:g}", input)
     state = failures_each(s, ("closed", "oriented"))
     closed_in, oriented_in = not state["closed"], not state["oriented"]
-    with console.step("remeshing"):
-        out = remesh(s, size, size_array, tag_list, hausdorff, None if gradation == 0 else gradation, input,
-                     surface_kind)
+    from cardiomesh_cli.options import reporting
+
+    with console.step("remeshing"), reporting(input):
+        out = remesh(s, size, size_array, tag_list, hausdorff, None if gradation == 0 else gradation, surface_kind)
     q = quality.triangle_quality(out.points, out.triangles)
     console.info(f"{s.n_cells} -> {out.n_cells} triangles, minimum quality {float(q.min()):.3f}")
     reqs = ["no_degenerate", "manifold", "no_self_intersections"]

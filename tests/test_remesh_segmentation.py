@@ -255,3 +255,32 @@ def test_sliver_cleanup_collapses_and_flips_keeping_the_tag_border():
         assert np.isclose(area[FR == t].sum(), k * k / 2)
     info = topology.edge_info(F)
     assert not info.inconsistent.any() and (info.counts <= 2).all()
+
+
+def test_touching_chambers_are_refused_and_each_remeshes(tmp_path, capsys):
+    """The whole-heart label surface after repair: closed chambers a hair apart.  Remeshed
+    together they would cross, so remesh refuses at once (exit 2, one line naming the
+    touching components and what to do); each chamber on its own meets the figures."""
+    from cardiomesh_cli.algorithms.remeshing import touching_components
+    from cardiomesh_cli.algorithms.repair import repair_mesh
+    from cardiomesh_cli.cli import main
+    from cardiomesh_cli.io import write_mesh
+
+    heart = repair_mesh(generate("seg-heart"))[0]
+    close, parts, nearest = touching_components(heart, 0.2)
+    assert parts == 5 and close > 1000 and 0 < nearest < 0.2
+    src = tmp_path / "heart.vtp"
+    write_mesh(heart, src)
+    capsys.readouterr()
+    assert main(["remesh", str(src), "--size", "2", "-o", str(tmp_path / "r.vtp")]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("error:")]
+    assert len(err) == 1 and "5 components of the surface touch" in err[0] and "extract" in err[0], err
+    assert not (tmp_path / "r.vtp").exists()
+    # one chamber (the left atrium, tag 2) alone: no neighbour, remeshed to the figures
+    la = heart.select_cells(heart.tags == 2)
+    assert touching_components(la, 0.2)[0] == 0
+    h = 1.5
+    out = remesh_surface(la, h)
+    e = quality.edge_lengths(out.points, out.triangles)
+    assert np.mean((e >= h / 2) & (e <= 2 * h)) >= 0.99
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3

@@ -444,6 +444,33 @@ def _is_staircase(s: Surface, surface_kind: str) -> bool:
     return staircase_fraction(s.points, s.triangles) > STAIRCASE_SIGN_CHANGE_FRACTION
 
 
+def touching_components(s: Surface, gap: float) -> tuple[int, int, float]:
+    """(points closer than ``gap`` to another component, components involved, the
+    smallest distance between components) of a surface of several components: the
+    chambers of a label mask after ``repair`` pulled their shared faces a hair apart.
+    Remeshed one by one within a Hausdorff distance of the input, such neighbours cross.
+    (0, 0, inf) for one component, or none that close."""
+    from scipy.spatial import cKDTree
+
+    from ..kernels import topology
+
+    n, lab = topology.triangle_components(s.n_points, s.triangles)
+    if n < 2:
+        return 0, 0, float("inf")
+    plab = np.full(s.n_points, -1, np.int64)
+    plab[s.triangles.ravel()] = np.repeat(lab, 3)
+    used = np.flatnonzero(plab >= 0)
+    tree = cKDTree(s.points[used])
+    k = min(8, len(used))
+    d, j = tree.query(s.points[used], k=k, distance_upper_bound=gap)
+    other = (j < len(used)) & (plab[used][np.minimum(j, len(used) - 1)] != plab[used][:, None])
+    near = np.where(other, d, np.inf).min(1)
+    close = near < gap
+    if not close.any():
+        return 0, 0, float("inf")
+    return int(close.sum()), int(len(np.unique(plab[used][close]))), float(near[close].min())
+
+
 def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff: float | None = None,
                    gradation: float | None = 1.3, keep_rings: bool = True, angle: float | None = None,
                    verbose: int = -1, region: np.ndarray | None = None,
@@ -491,6 +518,13 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
     if tags is not None and len(tags):
         return _remesh_tags(s, sizes, [int(t) for t in tags], stags, hausdorff, gradation, keep_rings,
                             angle, verbose, tol, required_gradation, surface_kind)
+    gap = 0.1 * float(np.min(sizes))
+    close, parts, nearest = touching_components(s, gap)
+    if close >= 10:
+        raise MeshError(f"{parts} components of the surface touch: {close} points lie within a tenth of the size "
+                        f"({gap:.3g}) of another component (nearest {nearest:.3g}), as touching chambers do; "
+                        "remeshed within a Hausdorff distance of the input, they would cross",
+                        hint="remesh each chamber on its own: 'cardiomesh extract IN --tags T -o chamber.vtp'")
     info = topology.edge_info(s.triangles)
     boundary = info.edges[info.counts == 1]
     req = boundary if keep_rings else np.zeros((0, 2), np.int64)
