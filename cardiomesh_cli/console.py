@@ -106,6 +106,12 @@ class _Step:
 _steps: list[_Step] = []
 
 
+def live() -> bool:
+    """True when a step shows a live line (a terminal): only then is it worth asking a
+    library for its stage messages (:func:`advance` is cheap either way)."""
+    return bool(_steps) and _steps[-1].progress is not None
+
+
 def advance(fraction: float | None = None, stage: str | None = None) -> None:
     """Report progress of the innermost running :func:`step` (a fraction in [0, 1]
     and/or the name of the stage it is in); a no-op when no step runs, so library

@@ -57,3 +57,48 @@ def test_terminal_shows_stage_percentage_and_elapsed(restore_console):
     assert "tetrahedral meshing: repairing the surface first: orientation" in out
     assert "50%" in out
     assert "0:00:00" in out  # the elapsed-time column
+
+
+def _chatty(n):
+    """What a C library does in the forked child: lines on file descriptor 1."""
+    import os
+
+    for k in range(n):
+        os.write(1, f"Info    : [{10 * k:3d}%] stage {k}\n".encode())
+    return n * 2
+
+
+def test_a_forked_childs_output_lines_reach_the_parent_as_they_come():
+    """run_isolated(on_output=...) hands each line the child writes to its stdout
+    (C level: fd 1) to the parent, and still returns the child's result."""
+    from cardiomesh_cli.kernels.parallel import run_isolated
+
+    lines = []
+    assert run_isolated(_chatty, 500, on_output=lines.append) == 1000
+    assert len(lines) == 500 and lines[0] == "Info    : [  0%] stage 0" and lines[-1].endswith("stage 499")
+    # a failing callback does not fail the work
+    assert run_isolated(_chatty, 3, on_output=lambda line: 1 / 0) == 6
+
+
+def test_tetmesh_shows_gmshs_stages_on_a_terminal(restore_console):
+    """On a terminal the tetmesh step's live line names gmsh's stages (relayed from the
+    forked child); the mesh is the one a log run makes, bit for bit."""
+    import numpy as np
+    from rich.console import Console
+
+    from cardiomesh_cli.algorithms.tetrahedral_meshing import conforming_tetmesh, gmsh_stage
+    from cardiomesh_cli.samples import generate
+
+    assert gmsh_stage("Info    : [ 40%] Meshing surface 3...") == "[ 40%] Meshing surface 3"
+    assert gmsh_stage("Warning : something") is None and gmsh_stage("") is None
+    s = generate("lv-wall")
+    console._console = None
+    quiet = conforming_tetmesh(s, 2.5)
+    buf = io.StringIO()
+    console._console = Console(file=buf, force_terminal=True, width=160, highlight=False)
+    console.set_quiet(False)
+    with console.step("tetrahedral meshing"):
+        live = conforming_tetmesh(s, 2.5)
+        time.sleep(0.2)
+    assert "tetrahedral meshing: gmsh: " in buf.getvalue()
+    assert np.array_equal(live.points, quiet.points) and np.array_equal(live.cells, quiet.cells)

@@ -97,7 +97,9 @@ def surface_realises_sizes(s: Surface, values: np.ndarray, factor: float = SURFA
 OMP_WAIT_POLICY = "PASSIVE"
 
 
-def _gmsh_session():
+def _gmsh_session(terminal: bool = False):
+    """A fresh gmsh; ``terminal``: its information messages on standard output (the
+    forked child's, which :func:`run_isolated` relays to the progress display)."""
     import os
 
     os.environ.setdefault("OMP_WAIT_POLICY", OMP_WAIT_POLICY)  # before libgomp is loaded by gmsh
@@ -106,9 +108,21 @@ def _gmsh_session():
     if gmsh.isInitialized():
         gmsh.finalize()
     gmsh.initialize(["-noenv"], readConfigFiles=False)
-    gmsh.option.setNumber("General.Terminal", 0)
-    gmsh.option.setNumber("General.Verbosity", 1)
+    gmsh.option.setNumber("General.Terminal", 1 if terminal else 0)
+    gmsh.option.setNumber("General.Verbosity", 4 if terminal else 1)
     return gmsh
+
+
+def gmsh_stage(line: str) -> str | None:
+    """The stage a gmsh information line names ("Info    : [ 40%] Meshing surface 3"
+    -> "[ 40%] Meshing surface 3"), or None for anything else."""
+    import re
+
+    m = re.match(r"^Info\s*:\s*(.+?)\s*$", line)
+    if not m:
+        return None
+    text = m.group(1).rstrip(".")
+    return text[:70] if text else None
 
 
 class GmshCrashed(MeshError):
@@ -116,10 +130,10 @@ class GmshCrashed(MeshError):
 
 
 def _gmsh_tetrahedra(s, tags, lab, n_comp, parent, size, size_values, volume_tag, optimize, algorithm,
-                     threads, size_field):
+                     threads, size_field, terminal=False):
     """The gmsh part of :func:`conforming_tetmesh` (run in a forked child): node tags,
     coordinates, tetrahedra per region and their volume tags."""
-    gmsh = _gmsh_session()
+    gmsh = _gmsh_session(terminal)
     try:
         gmsh.model.add("cardiomesh")
         n = s.n_points
@@ -220,15 +234,23 @@ def conforming_tetmesh(s: Surface, size: float | None = None, size_values: np.nd
     """
     tags = s.with_tags_or(1)
     lab, n_comp, parent, depth = surface_regions(s)
+    from .. import console
     from ..kernels.parallel import ChildCrashed, run_isolated
 
     n = s.n_points
+    live = console.live()  # on a terminal the step's line shows gmsh's stages as they come
+
+    def relay(line):
+        stage = gmsh_stage(line)
+        if stage:
+            console.advance(stage=f"gmsh: {stage}")
+
     try:
         # gmsh runs in a forked child: a crash there (a segfault on some sliver surfaces)
         # is an error naming it, not the end of the process
         node_tags, coords, cells, vtags = run_isolated(
             _gmsh_tetrahedra, s, tags, lab, n_comp, parent, size, size_values, volume_tag, optimize, algorithm,
-            threads, size_field)
+            threads, size_field, live, on_output=relay if live else None)
     except ChildCrashed as exc:
         raise GmshCrashed(f"gmsh crashed ({exc.signal_name}) meshing this surface",
                           hint="remesh it first ('cardiomesh remesh --size H'), or try `engine` tetwild",

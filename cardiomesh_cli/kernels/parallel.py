@@ -6,6 +6,7 @@ already busy (:func:`process_workers`)."""
 from __future__ import annotations
 
 import os
+import sys
 import numpy as np
 
 
@@ -137,20 +138,30 @@ class ChildCrashed(RuntimeError):
         self.signal_name = signal_name
 
 
-def run_isolated(fn, *args, **kwargs):
+def run_isolated(fn, *args, on_output=None, **kwargs):
     """``fn(*args, **kwargs)`` in a forked child, its result (or exception) pickled back
     through a pipe: a C library that crashes the process (gmsh segfaults on some sliver
     surfaces) raises :class:`ChildCrashed` here instead of killing the command.  Without
-    ``os.fork`` it is a plain call."""
+    ``os.fork`` it is a plain call.
+
+    ``on_output``: a function called here with each line the child writes to its
+    standard output (file descriptor 1, C libraries included), as it comes: how a
+    library's own progress messages reach the parent's progress display."""
     if not hasattr(os, "fork"):  # pragma: no cover
         return fn(*args, **kwargs)
     import pickle
     import signal
 
     r, w = os.pipe()
+    lr, lw = os.pipe() if on_output is not None else (None, None)
     pid = os.fork()
     if pid == 0:  # child: run, send, leave without the parent's clean-up
         os.close(r)
+        if lw is not None:
+            os.close(lr)
+            sys.stdout.flush()
+            os.dup2(lw, 1)
+            os.close(lw)
         code = 0
         try:
             try:
@@ -164,11 +175,15 @@ def run_isolated(fn, *args, **kwargs):
             with os.fdopen(w, "wb") as fh:
                 fh.write(payload)
         finally:
-            os._exit(code)
+            try:
+                sys.stdout.flush()
+            finally:
+                os._exit(code)
     os.close(w)
+    if lw is not None:
+        os.close(lw)  # the child's end only: else the lines never reach their end
     try:
-        with os.fdopen(r, "rb") as fh:
-            data = fh.read()
+        data = _read_result(r, lr, on_output)
     finally:
         _, status = os.waitpid(pid, 0)
     if os.WIFSIGNALED(status):
@@ -184,6 +199,42 @@ def run_isolated(fn, *args, **kwargs):
         return value
     raise value
 
+
+def _read_result(r: int, lr: int | None, on_output) -> bytes:
+    """The child's pickled result from ``r``; meanwhile its output lines from ``lr``,
+    each handed to ``on_output`` (a failing callback is ignored: progress only)."""
+    if lr is None:
+        with os.fdopen(r, "rb") as fh:
+            return fh.read()
+    import selectors
+
+    chunks, pending = [], b""
+    sel = selectors.DefaultSelector()
+    sel.register(r, selectors.EVENT_READ, "result")
+    sel.register(lr, selectors.EVENT_READ, "lines")
+    open_fds = 2
+    try:
+        while open_fds:
+            for key, _ in sel.select():
+                block = os.read(key.fd, 1 << 16)
+                if not block:
+                    sel.unregister(key.fd)
+                    os.close(key.fd)
+                    open_fds -= 1
+                    continue
+                if key.data == "result":
+                    chunks.append(block)
+                    continue
+                pending += block
+                *lines, pending = pending.split(b"\n")
+                for line in lines:
+                    try:
+                        on_output(line.decode("utf-8", "replace"))
+                    except Exception:  # noqa: BLE001 - a progress display must not fail the work
+                        pass
+    finally:
+        sel.close()
+    return b"".join(chunks)
 
 def ranges(n: int, workers: int) -> list[tuple[int, int]]:
     b = np.linspace(0, n, workers + 1).astype(np.int64)
