@@ -57,11 +57,22 @@ def ring2_reversed(p1: np.ndarray, p2: np.ndarray, start1: int | None = None, st
 
 
 def _start(p1: np.ndarray, p2: np.ndarray) -> tuple[int, int]:
-    from scipy.spatial import cKDTree
-
-    d, j = cKDTree(p2).query(p1)
-    i = int(np.argmin(d))   # first index on ties
-    return i, int(j[i])
+    """The ring-1 point nearest to ring 2 and its nearest ring-2 point (first indices on
+    ties).  Rings have hundreds to a few thousand points: all pairs by blocks of numpy
+    (importing scipy.spatial for a k-d tree cost 0.33 s of a 0.8 s command)."""
+    p1 = np.asarray(p1, np.float64)
+    p2 = np.asarray(p2, np.float64)
+    best_d, best_i, best_j = np.inf, 0, 0
+    step = max(1, 2_000_000 // max(len(p2), 1))
+    for s0 in range(0, len(p1), step):  # blocks of ring 1 (one for rings under 2M/n2 points)
+        block = p1[s0:s0 + step]
+        d2 = ((block[:, None, :] - p2[None, :, :]) ** 2).sum(-1)
+        j = np.argmin(d2, axis=1)
+        dj = d2[np.arange(len(block)), j]
+        i = int(np.argmin(dj))
+        if dj[i] < best_d:
+            best_d, best_i, best_j = float(dj[i]), s0 + i, int(j[i])
+    return best_i, best_j
 
 
 def connect_rings(p1, p2, reverse2: bool | None = None) -> np.ndarray:
