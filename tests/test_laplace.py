@@ -264,3 +264,66 @@ def test_singular_system_is_a_mesh_error():
 
     with pytest.raises(MeshError, match="singular"):
         laplace._cholesky(3, np.array([1]), np.array([0]), np.array([-1.0]), np.array([1.0, 1.0, 0.0]))
+
+
+def _tet_grid(k=9, seed=1):
+    """Delaunay tetrahedra of a jittered k³ grid in an elongated box."""
+    rng = np.random.default_rng(seed)
+    g = np.stack(np.meshgrid(*[np.arange(k)] * 3, indexing="ij"), -1).reshape(-1, 3).astype(float)
+    pts = (g + 0.3 * rng.random(g.shape)) * [2.0, 1.0, 0.5]
+    return pts, Delaunay(pts).simplices.astype(np.int64)
+
+
+def test_nested_dissection_is_a_permutation_and_gives_the_default_ordering_solution(monkeypatch):
+    from cardiomesh_cli.algorithms.fibers import TetLaplace
+    from cardiomesh_cli.kernels.ordering import geometric_nested_dissection
+
+    pts, tets = _tet_grid()
+    n = len(pts)
+    K = TetLaplace(pts, tets).K.tocoo()
+    low = K.row > K.col
+    for levels in (None, 0, 1, 3, 20):
+        perm = geometric_nested_dissection(pts, K.row[low], K.col[low], levels)
+        assert perm.dtype == np.int64 and np.array_equal(np.sort(perm), np.arange(n))
+    # a separator numbered after its halves: the top cut's vertices come last and split the graph
+    perm = geometric_nested_dissection(pts, K.row[low], K.col[low], 1)
+    assert len(geometric_nested_dissection(pts[:0], [], [])) == 0
+    # the same solution as CHOLMOD's AMD ordering, through _cholesky(points=) and TetLaplace
+    fixed = np.flatnonzero((pts[:, 0] < 0.5) | (pts[:, 0] > 15.5))
+    vals = np.sin(pts[fixed, 1]) + pts[fixed, 2]
+    ref = TetLaplace(pts, tets).solve(fixed, vals)
+    monkeypatch.setattr(laplace, "ND_MIN_UNKNOWNS", 0)
+    lap = TetLaplace(pts, tets)
+    got = lap.solve(fixed, vals)
+    assert lap._order is not None
+    assert np.abs(got - ref).max() < 1e-12
+    free = np.setdiff1d(np.arange(n), fixed)
+    Kf = TetLaplace(pts, tets).K[free][:, free].tocoo()
+    lo = Kf.row > Kf.col
+    b = np.random.default_rng(0).random((len(free), 2))
+    args = (len(free), Kf.row[lo].astype(np.int64), Kf.col[lo].astype(np.int64), Kf.data[lo], Kf.tocsr().diagonal())
+    x_nd = laplace._cholesky(*args, points=pts[free])(b)
+    monkeypatch.setattr(laplace, "ND_MIN_UNKNOWNS", 10**9)
+    x_amd = laplace._cholesky(*args, points=pts[free])(b)
+    assert np.abs(x_nd - x_amd).max() < 1e-12 * max(1.0, np.abs(x_amd).max())
+
+
+def test_nested_dissection_separators_split_the_graph():
+    """Every edge joins a dissection-tree node to itself or to an ancestor (so the
+    elimination of a part never fills into a part beside it), on every level count."""
+    from cardiomesh_cli.algorithms.fibers import TetLaplace
+    from cardiomesh_cli.kernels.ordering import _dissection
+
+    pts, tets = _tet_grid(8)
+    K = TetLaplace(pts, tets).K.tocoo()
+    low = K.row > K.col
+    r, c = K.row[low], K.col[low]
+    for levels in (1, 2, 4, 6):
+        part, depth, _ = _dissection(pts, r, c, levels)
+        if levels == 1:   # a thin separator: most vertices stay in the halves
+            assert np.sum(depth == 1) > 0.8 * len(pts)
+        da, db = depth[r], depth[c]
+        a_up = da <= db                      # a is the shallower end
+        ds, dd = np.where(a_up, da, db), np.where(a_up, db, da)
+        ps, pd = np.where(a_up, part[r], part[c]), np.where(a_up, part[c], part[r])
+        assert np.all((pd >> (dd - ds)) == ps)

@@ -85,6 +85,23 @@ class TetLaplace:
         self.grads, self.vol = tet_gradients(self.points, self.tets)
         self.K = stiffness_matrix(self.points, self.tets, self.grads, self.vol)
         self._fact: dict[bytes, tuple] = {}
+        self._order: np.ndarray | None = None
+
+    def _ordering(self) -> np.ndarray | None:
+        """A nested-dissection ordering of all the vertices (computed once, restricted
+        to the free vertices of each Dirichlet set: a separator of the whole graph is
+        one of every subgraph), or ``None`` on a mesh too small for it to pay."""
+        from ..kernels.laplace import ND_MIN_UNKNOWNS
+
+        if self.n < ND_MIN_UNKNOWNS:
+            return None
+        if self._order is None:
+            from ..kernels.ordering import geometric_nested_dissection
+
+            K = self.K.tocoo()
+            low = K.row > K.col
+            self._order = geometric_nested_dissection(self.points, K.row[low], K.col[low])
+        return self._order
 
     def lumped_mass(self) -> np.ndarray:
         return np.bincount(self.tets.ravel(), np.repeat(np.abs(self.vol) / 4.0, 4), self.n)
@@ -92,7 +109,7 @@ class TetLaplace:
     def _factor(self, fixed: np.ndarray):
         key = fixed.tobytes()
         if key not in self._fact:
-            from ..kernels.laplace import _cholesky
+            from ..kernels.laplace import ND_MIN_UNKNOWNS, _cholesky
 
             free = np.ones(self.n, bool)
             free[fixed] = False
@@ -100,8 +117,14 @@ class TetLaplace:
             Kr = self.K[u_ids]
             Kuu = Kr[:, u_ids].tocoo()
             low = Kuu.row > Kuu.col
+            order, perm = self._ordering(), None
+            if order is not None and len(u_ids) >= ND_MIN_UNKNOWNS:
+                uidx = np.full(self.n, -1, np.int64)
+                uidx[u_ids] = np.arange(len(u_ids))
+                perm = uidx[order]
+                perm = perm[perm >= 0]
             solver = _cholesky(len(u_ids), Kuu.row[low].astype(np.int64), Kuu.col[low].astype(np.int64),
-                               Kuu.data[low], Kuu.tocsr().diagonal())
+                               Kuu.data[low], Kuu.tocsr().diagonal(), perm=perm)
             self._fact[key] = (u_ids, Kr[:, fixed].tocsr(), solver)
         return self._fact[key]
 

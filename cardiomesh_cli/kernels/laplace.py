@@ -484,9 +484,22 @@ def _unique(x):
     return unique_sorted(np.asarray(x, np.int64))
 
 
-def _cholesky(n: int, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, diag: np.ndarray):
+#: unknowns from which :func:`_cholesky` orders by geometric nested dissection when
+#: given coordinates (below, CHOLMOD's AMD is as fast: the ordering is not worth it)
+ND_MIN_UNKNOWNS = 20000
+
+
+def _cholesky(n: int, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, diag: np.ndarray,
+              points: np.ndarray | None = None, perm: np.ndarray | None = None):
     """A solver function ``b (n, d) -> x`` for the SPD matrix A given by its strictly
     lower triangle (triplets, repeats summed) and its diagonal: factored once.
+
+    ``points`` (n, 3), the coordinates of the unknowns: from :data:`ND_MIN_UNKNOWNS`
+    unknowns the fill-reducing ordering is :func:`.ordering.geometric_nested_dissection`
+    instead of CHOLMOD's AMD (one factorisation of the 1.15M-tetrahedron Laplacian
+    of the paper-scale pipeline, 144k unknowns: 3.3–3.7 s → 2.2–2.5 s, same solution
+    to 1e-14).  ``perm``: a fill-reducing permutation of the n unknowns already computed
+    (e.g. a nested dissection of a larger graph restricted to them), used as given.
 
     CHOLMOD (supernodal, AMD ordering; through cvxopt) — measured on the harmonic
     extension of ``benchmarks/bench_size.py``: 25k unknowns 36 ms (libigl's
@@ -500,8 +513,15 @@ def _cholesky(n: int, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, diag
         return _fallback_solver(n, rows, cols, vals, diag)
     idx = np.arange(n, dtype=np.int64)
     A = spmatrix(np.concatenate([vals, diag]), np.concatenate([rows, idx]), np.concatenate([cols, idx]), (n, n))
+    if perm is None and points is not None and n >= ND_MIN_UNKNOWNS:
+        from .ordering import geometric_nested_dissection
+
+        perm = geometric_nested_dissection(points, rows, cols)
     try:
-        F = cholmod.symbolic(A, uplo="L")
+        if perm is not None:
+            F = cholmod.symbolic(A, p=matrix(np.asarray(perm, np.int64).astype(int)), uplo="L")
+        else:
+            F = cholmod.symbolic(A, uplo="L")
         cholmod.numeric(A, F)
     except ArithmeticError:   # not positive definite (CHOLMOD's report)
         return _fallback_solver(n, rows, cols, vals, diag)
