@@ -12,6 +12,12 @@ empty when it cannot import ldrb).  Same markers and angles (α 60/−60°, β �
 Reported: the median wall time over ``--runs``, fenicsx-ldrb's time inside its call,
 the median angle between the two fibre fields (the sign of a fibre ignored), and the
 1-minute load average before and after.
+
+``--factor MESH.vtu --dirichlet 1,21,22`` times instead one Cholesky factorisation of
+the P1 Laplacian of MESH (the vertices of those face tags fixed) in this process,
+CHOLMOD's AMD ordering against the geometric nested dissection
+(``cardiomesh_cli.kernels.ordering``), median of ``--runs``, with the nonzeros of the
+factor and the largest difference of the two solutions.
 """
 
 from __future__ import annotations
@@ -79,6 +85,48 @@ def run_timed(cmd, timeout=None):
     return dt, r.stdout
 
 
+def factor_table(vtu: str, tags: list[int], runs: int) -> None:
+    """One factorisation (and solve) with CHOLMOD's AMD vs the nested dissection."""
+    from cvxopt import cholmod, matrix, spmatrix
+
+    from cardiomesh_cli.algorithms.fibers import TetLaplace, face_nodes
+    from cardiomesh_cli.io import read_mesh
+    from cardiomesh_cli.kernels.ordering import geometric_nested_dissection
+
+    m = read_mesh(vtu)
+    lap = TetLaplace(m.points, m.cells)
+    free = np.ones(lap.n, bool)
+    free[face_nodes(m, tags)] = False
+    u = np.flatnonzero(free)
+    K = lap.K[u][:, u].tocoo()
+    low = K.row >= K.col
+    r, c = K.row[low].astype(np.int64), K.col[low].astype(np.int64)
+    A = spmatrix(K.data[low], r, c, (len(u), len(u)))
+    b = np.random.default_rng(0).standard_normal((len(u), 1))
+    print(f"load average before: {os.getloadavg()[0]:.2f}; {m.n_cells} tetrahedra, {len(u)} unknowns")
+    sols = {}
+    for name in ("amd", "nested dissection"):
+        times = []
+        for _ in range(runs):
+            t0 = time.perf_counter()
+            if name == "amd":
+                F = cholmod.symbolic(A, uplo="L")
+            else:
+                perm = geometric_nested_dissection(lap.points[u], r, c)
+                F = cholmod.symbolic(A, p=matrix(perm.astype(int)), uplo="L")
+            cholmod.numeric(A, F)
+            times.append(time.perf_counter() - t0)
+        B = matrix(b.copy())
+        cholmod.solve(F, B)
+        sols[name] = np.asarray(B)
+        nnz = len(cholmod.getfactor(F))
+        print(f"  {name}: ordering + symbolic + numeric {statistics.median(times):.2f} s "
+              f"(runs {', '.join(f'{t:.2f}' for t in times)}), nnz(L) {nnz / 1e6:.1f}M", flush=True)
+    print(f"  max |x_nd - x_amd| = {np.abs(sols['amd'] - sols['nested dissection']).max():.1e} "
+          f"(max |x| {np.abs(sols['amd']).max():.1e})")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", default="10k,100k")
@@ -87,7 +135,12 @@ def main() -> None:
     ap.add_argument("--no-fenics", action="store_true", help="time cardiomesh only")
     ap.add_argument("--fenics-timeout", type=float, default=1800.0,
                     help="seconds after which a fenicsx-ldrb run is stopped and reported as '> T'")
+    ap.add_argument("--factor", metavar="MESH.vtu", help="time one factorisation: AMD vs nested dissection")
+    ap.add_argument("--dirichlet", default="1,21,22", help="with --factor: the face tags whose vertices are fixed")
     args = ap.parse_args()
+    if args.factor:
+        factor_table(args.factor, [int(t) for t in args.dirichlet.split(",")], args.runs)
+        return
     WORK.mkdir(parents=True, exist_ok=True)
     py = None if args.no_fenics else fenics_python()
     from scipy.spatial import cKDTree
