@@ -285,8 +285,6 @@ def test_nested_dissection_is_a_permutation_and_gives_the_default_ordering_solut
     for levels in (None, 0, 1, 3, 20):
         perm = geometric_nested_dissection(pts, K.row[low], K.col[low], levels)
         assert perm.dtype == np.int64 and np.array_equal(np.sort(perm), np.arange(n))
-    # a separator numbered after its halves: the top cut's vertices come last and split the graph
-    perm = geometric_nested_dissection(pts, K.row[low], K.col[low], 1)
     assert len(geometric_nested_dissection(pts[:0], [], [])) == 0
     # the same solution as CHOLMOD's AMD ordering, through _cholesky(points=) and TetLaplace
     fixed = np.flatnonzero((pts[:, 0] < 0.5) | (pts[:, 0] > 15.5))

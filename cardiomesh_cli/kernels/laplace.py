@@ -496,9 +496,11 @@ def _cholesky(n: int, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, diag
 
     ``points`` (n, 3), the coordinates of the unknowns: from :data:`ND_MIN_UNKNOWNS`
     unknowns the fill-reducing ordering is :func:`.ordering.geometric_nested_dissection`
-    instead of CHOLMOD's AMD (one factorisation of the 1.15M-tetrahedron Laplacian
-    of the paper-scale pipeline, 144k unknowns: 3.3–3.7 s → 2.2–2.5 s, same solution
-    to 1e-14).  ``perm``: a fill-reducing permutation of the n unknowns already computed
+    instead of CHOLMOD's AMD (the 1.15M-tetrahedron Laplacian of the paper-scale
+    pipeline, ``benchmarks/bench_fibers.py --factor``: 225k unknowns 9.7 → 6.4 s,
+    144k unknowns 3.05 → 2.6 s, same solution to 1e-13; on surfaces AMD is faster:
+    a 1M-triangle Laplace–Beltrami factorisation 2.2 s with AMD, 2.9 s with it, so
+    the surface solves do not pass coordinates).  ``perm``: a fill-reducing permutation of the n unknowns already computed
     (e.g. a nested dissection of a larger graph restricted to them), used as given.
 
     CHOLMOD (supernodal, AMD ordering; through cvxopt) — measured on the harmonic
