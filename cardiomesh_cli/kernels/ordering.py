@@ -14,6 +14,18 @@ nonzeros in L and ~300 Gflop (Σ column count²), this ordering 98M and ~160 Gfl
 principal axis of each part instead: 188 Gflop; the best of the three coordinate
 axes per part: 161 Gflop at twice the cost.)  Work per level is a few sorts of
 the vertices and edges; the Python loop is over the levels only.
+
+Also measured, not adopted: choosing per part the cut position among quantiles
+0.35–0.65 with the smallest separator (top 8 levels: 148 Gflop, −8 %, for +0.5 s
+of ordering: no net gain over three factorisations); CHOLMOD's options
+(``supernodal=0``, simplicial: 50 s instead of 2.3 s; ``postorder=False``: no
+change).  The three LDRB factorisations cannot share one symbolic analysis (their
+unknowns differ: 225k, 144k, 186k of 230k vertices; keeping the Dirichlet
+vertices as identity rows would factor all 230k each time): they share the
+ordering instead, computed once on the whole mesh and restricted to each set
+(a separator of the whole graph stays one of every subgraph).  On triangle
+surfaces (Laplace–Beltrami) AMD is faster (1M triangles: 2.2 s vs 2.9 s; 100k:
+0.10 vs 0.16 s), so only the tetrahedral solves use this ordering.
 """
 
 from __future__ import annotations
