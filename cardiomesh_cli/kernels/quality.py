@@ -11,16 +11,9 @@ def triangle_quality(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
     By blocks of coordinate columns (no (m, 3, 3) gather): the operations of
     ``e0, e1, e2 = p1 - p0, p2 - p1, p0 - p2; area = |e0 × -e2| / 2`` in the same
     order, so the same bits, 3x faster on a million triangles."""
-    from .topology import TET_CHUNK, _cross
+    from .topology import _cross, _triangle_blocks
 
-    P = np.ascontiguousarray(np.asarray(points, np.float64).T)
-    T = np.asarray(tris)
-    if T.dtype.kind not in "iu":
-        T = T.astype(np.int64)
-    out = np.empty(len(T))
-    for lo in range(0, len(T), TET_CHUNK):
-        t = np.ascontiguousarray(T[lo:lo + TET_CHUNK].T)
-        c = [[P[ax][t[k]] for k in range(3)] for ax in range(3)]
+    def block(c):
         e0 = [c[ax][1] - c[ax][0] for ax in range(3)]
         e1 = [c[ax][2] - c[ax][1] for ax in range(3)]
         e2 = [c[ax][0] - c[ax][2] for ax in range(3)]
@@ -30,8 +23,9 @@ def triangle_quality(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
         for e in (e0, e1, e2):
             se = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
             s = se if s is None else s + se
-        out[lo:lo + TET_CHUNK] = np.divide(4.0 * np.sqrt(3.0) * area, s, out=np.zeros_like(s), where=s > 0)
-    return out
+        return np.divide(4.0 * np.sqrt(3.0) * area, s, out=np.zeros_like(s), where=s > 0)
+
+    return _triangle_blocks(points, tris, block)
 
 
 def tet_quality(points: np.ndarray, tets: np.ndarray, volumes: np.ndarray | None = None) -> np.ndarray:

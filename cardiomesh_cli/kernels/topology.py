@@ -376,13 +376,7 @@ def _tet_volumes_block(P: np.ndarray, t: np.ndarray):
     a = [cols[ax][1] - cols[ax][0] for ax in range(3)]
     b = [cols[ax][2] - cols[ax][0] for ax in range(3)]
     c = [cols[ax][3] - cols[ax][0] for ax in range(3)]
-    # b × c, component by component as np.cross computes it
-    x0 = b[1] * c[2]
-    x0 -= b[2] * c[1]
-    x1 = b[2] * c[0]
-    x1 -= b[0] * c[2]
-    x2 = b[0] * c[1]
-    x2 -= b[1] * c[0]
+    x0, x1, x2 = _cross(b, c)
     x0 *= a[0]
     x1 *= a[1]
     x2 *= a[2]
