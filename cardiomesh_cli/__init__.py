@@ -17,6 +17,13 @@ import sys as _sys
 # many distributions) that makes allocating a few GB 3–10× slower (measured here:
 # 3.2 GB first touch 3.5–10 s with, 1.1 s without).  Off unless the user chose.
 _os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
+# OpenMP threads (libgomp: gmsh, libigl, fTetWild) sleep while they wait instead of
+# spinning: on a 2-core machine spinning threads left by one step took the cores the
+# next needs (the paper-scale biventricular pipeline: remesh 13.9 -> 7.5 s, tetmesh
+# 7.1 -> 5.1 s, fibres 22.9 -> 15.3 s, end to end 53.5 -> 41 s).  libgomp reads it once,
+# when it is loaded, so it is set here, before any library that brings it; the user's
+# own setting wins.  (The gmsh sessions set it too, for a caller who removed it.)
+_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from .errors import CardiomeshError, InputError, MeshError, OutputRefused  # noqa: E402
 from .mesh import DEFAULT_TAGS_ARRAY, Surface, VolumeMesh  # noqa: E402
