@@ -267,8 +267,7 @@ def connectivity(s: Surface, offset: int | None = None, exclude: Iterable[int] =
 
     g = coo_matrix((np.ones(int(keep.sum()), np.int8), (a[keep], b[keep])), shape=(m, m))
     ncomp, lab = connected_components(g, directed=False)
-    p = s.points[s.triangles]
-    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    area = topology.triangle_areas(s.points, s.triangles)  # by blocks: no (m, 3, 3) gather
     comp_area = np.bincount(lab, weights=area, minlength=ncomp)
     comp_tag = np.zeros(ncomp, np.int64)
     comp_tag[lab] = tags
@@ -278,7 +277,7 @@ def connectivity(s: Surface, offset: int | None = None, exclude: Iterable[int] =
     multi = np.bincount(comp_tag[comp_act] - comp_tag.min(), minlength=1) if comp_act.any() else np.zeros(1, np.int64)
     cen = np.zeros((ncomp, 3))
     if (multi > 1).any():
-        cc = p.mean(1) * area[:, None]
+        cc = s.points[s.triangles].mean(1) * area[:, None]
         for k in range(3):
             cen[:, k] = np.bincount(lab, weights=cc[:, k], minlength=ncomp)
         cen /= np.maximum(comp_area, 1e-300)[:, None]
