@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
-from benchlib import parse_size, timed  # noqa: E402
+from benchlib import parse_size, timed_peak  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -86,9 +86,14 @@ def out_facts(path, tags_array=None):
 
 def vmtk_row(vpy: str, script: str, args: list[str], out: Path, t_cmd, timeout: float, fmt: str = "{:.1f}× slower"):
     """Run a vmtk script (its output ``out``) and give its table row against ``t_cmd``."""
-    t_vm, verr = timed([vpy, "-m", f"vmtk.{script}", *args, "-ofile", str(out)], timeout)
+    t_vm, verr, mb = timed_peak([vpy, "-m", f"vmtk.{script}", *args, "-ofile", str(out)], timeout)
     return (f"  {script}", t_vm, verr, None, None, fmt.format(t_vm / t_cmd) if (t_vm and t_cmd) else "",
-            out_facts(out, "CellEntityIds") if t_vm else "", "")
+            out_facts(out, "CellEntityIds") if t_vm else "", peak_note(mb).lstrip("; "))
+
+
+def peak_note(mb) -> str:
+    """The whole command's peak resident memory, for the note column."""
+    return f"; peak {mb:.0f} MB" if mb else ""
 
 
 def main(argv=None):
@@ -125,7 +130,7 @@ def main(argv=None):
                 s = ellipsoid(n, (24, 12, 12))
                 h = edge_for(s, n)
                 write_mesh(s, d / "epi.vtp", tags_array="CellEntityIds")
-                t_cmd, err = timed(CARDIOMESH + ["remesh", str(d / "epi.vtp"), "--size", f"{h:.5f}", "-o",
+                t_cmd, err, mb = timed_peak(CARDIOMESH + ["remesh", str(d / "epi.vtp"), "--size", f"{h:.5f}", "-o",
                                                  str(d / "o_remesh.vtp")], args.timeout, env)
                 t0 = time.perf_counter()
                 if not args.commands_only:
@@ -136,7 +141,7 @@ def main(argv=None):
                 t_mmg = time.perf_counter() - t0
                 rows.append(("remesh", t_cmd, err, t_alg, t_mmg,
                              f"{(t_alg or t_cmd) / t_mmg:.2f}× MMG direct" + ("" if t_alg else " (command)"),
-                             out_facts(d / "o_remesh.vtp") if t_cmd else "", f"h = {h:.3f}"))
+                             out_facts(d / "o_remesh.vtp") if t_cmd else "", f"h = {h:.3f}" + peak_note(mb)))
                 if vpy and n <= vmax:
                     rows.append(vmtk_row(vpy, "vmtksurfaceremeshing", ["-ifile", str(d / "epi.vtp"), "-elementsizemode",
                                          "edgelength", "-edgelength", f"{h:.5f}"], d / "v_remesh.vtp", t_cmd, args.timeout))
@@ -146,7 +151,7 @@ def main(argv=None):
                 b = half(b0, False, -3.0, 2)
                 write_mesh(a, d / "lv.vtp", tags_array="CellEntityIds")
                 write_mesh(b, d / "la.vtp", tags_array="CellEntityIds")
-                t_cmd, err = timed(CARDIOMESH + ["connect", "surfaces", str(d / "lv.vtp"), str(d / "la.vtp"), "-o",
+                t_cmd, err, mb = timed_peak(CARDIOMESH + ["connect", "surfaces", str(d / "lv.vtp"), str(d / "la.vtp"), "-o",
                                                  str(d / "o_surf.vtp")], args.timeout, env)
                 from cardiomesh_cli.algorithms.surface_connection import surface_connection
                 from cardiomesh_cli.kernels.rings import extract_rings
@@ -156,7 +161,7 @@ def main(argv=None):
                     surface_connection(a, extract_rings(a)[0], b, extract_rings(b)[0], 3)
                 t_alg = time.perf_counter() - t0 if not args.commands_only else None
                 rows.append(("connect surfaces", t_cmd, err, t_alg, None, "",
-                             out_facts(d / "o_surf.vtp") if t_cmd else "", "result check incl. self-intersections"))
+                             out_facts(d / "o_surf.vtp") if t_cmd else "", "result check incl. self-intersections" + peak_note(mb)))
                 if vpy and n <= vmax:
                     rows.append(vmtk_row(vpy, "vmtksurfaceconnector", ["-ifile", str(d / "lv.vtp"), "-i2file", str(d / "la.vtp")],
                                          d / "v_surf.vtp", t_cmd, args.timeout, "{:.2f}×"))
@@ -168,7 +173,7 @@ def main(argv=None):
                 h = edge_for(s1, n)
                 write_mesh(s1, d / "epi_c.vtp", tags_array="CellEntityIds")
                 write_mesh(s2, d / "endo_c.vtp", tags_array="CellEntityIds")
-                t_cmd, err = timed(CARDIOMESH + ["connect", "boolean", str(d / "epi_c.vtp"), str(d / "endo_c.vtp"),
+                t_cmd, err, mb = timed_peak(CARDIOMESH + ["connect", "boolean", str(d / "epi_c.vtp"), str(d / "endo_c.vtp"),
                                                  "--op", "difference", "--clip-distance", f"{2 * h:.5f}", "--size",
                                                  f"{h:.5f}", "-o", str(d / "o_bool.vtp")], args.timeout, env)
                 t0 = time.perf_counter()
@@ -176,7 +181,7 @@ def main(argv=None):
                     boolean_connection(s1, s2, "difference", 2 * h, h)
                 t_alg = time.perf_counter() - t0 if not args.commands_only else None
                 rows.append(("connect boolean", t_cmd, err, t_alg, None, "",
-                             out_facts(d / "o_bool.vtp") if t_cmd else "", f"h = {h:.3f}, ε = 2h"))
+                             out_facts(d / "o_bool.vtp") if t_cmd else "", f"h = {h:.3f}, ε = 2h" + peak_note(mb)))
                 if vpy and n <= vmax:
                     rows.append(vmtk_row(vpy, "vmtksurfacebooleanconnector", ["-ifile", str(d / "epi_c.vtp"), "-i2file",
                                          str(d / "endo_c.vtp"), "-operation", "difference", "-threshold", f"{2 * h:.5f}",
@@ -192,7 +197,7 @@ def main(argv=None):
                 h = edge_for(ref, n // 2)
                 write_mesh(ref, d / "ref.vtp", tags_array="CellEntityIds")
                 write_mesh(tin, d / "tin.vtp", tags_array="CellEntityIds")
-                t_cmd, err = timed(CARDIOMESH + ["connect", "harmonic", str(d / "tin.vtp"), str(d / "ref.vtp"),
+                t_cmd, err, mb = timed_peak(CARDIOMESH + ["connect", "harmonic", str(d / "tin.vtp"), str(d / "ref.vtp"),
                                                  "--registration", "icp", "--size", f"{h:.5f}", "-o",
                                                  str(d / "o_harm.vtp")], args.timeout, env)
                 t0 = time.perf_counter()
@@ -200,7 +205,7 @@ def main(argv=None):
                     harmonic_connection(tin, ref, registration="icp", size=h)
                 t_alg = time.perf_counter() - t0 if not args.commands_only else None
                 rows.append(("connect harmonic", t_cmd, err, t_alg, None, "",
-                             out_facts(d / "o_harm.vtp") if t_cmd else "", f"h = {h:.3f}"))
+                             out_facts(d / "o_harm.vtp") if t_cmd else "", f"h = {h:.3f}" + peak_note(mb)))
                 if vpy and n <= vmax:
                     rows.append(vmtk_row(vpy, "vmtksurfaceharmonicconnector", ["-ifile", str(d / "tin.vtp"), "-rfile",
                                          str(d / "ref.vtp"), "-preicp", "1", "-remeshingedgelength", f"{h:.5f}"],
