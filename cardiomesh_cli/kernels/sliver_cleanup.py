@@ -78,10 +78,18 @@ class _Mesh:
                 self.tris_of(int(v)).add(start + k)
 
 
-def _acceptable(m: _Mesh, old: list, new: np.ndarray, max_turn: float, max_length: float, P=None) -> bool:
-    P = m.P if P is None else P
+def _corners(m: _Mesh, tris: np.ndarray, moved=None) -> np.ndarray:
+    """Corner coordinates (k, 3, 3) of ``tris``, with ``moved = (v, position)`` standing
+    for point v at a trial position (a local change: no copy of all the points)."""
+    pn = m.P[tris]
+    if moved is not None:
+        pn[np.asarray(tris) == moved[0]] = moved[1]
+    return pn
+
+
+def _acceptable(m: _Mesh, old: list, new: np.ndarray, max_turn: float, max_length: float, moved=None) -> bool:
     q_old = _quality(m.P[m.T[old]]).min()
-    pn = P[new]
+    pn = _corners(m, new, moved)
     q_new = _quality(pn)
     if q_new.min() <= q_old + 1e-6:
         return False
@@ -156,11 +164,7 @@ def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
             moved = [s for s in m.tris_of(keep) if s not in et] if cg == 0 and ck == 0 else []
             old = list(et) + fan + moved
             new_all = np.vstack([new, m.T[moved]]) if moved else new
-            P2 = m.P.copy() if moved else m.P
-            if moved:
-                P2 = m.P.copy()
-                P2[keep] = pos
-            if not _acceptable(m, old, new_all, max_turn, max_length, P2):
+            if not _acceptable(m, old, new_all, max_turn, max_length, (keep, pos) if moved else None):
                 continue
             m.P[keep] = pos
             m.replace(old, new_all, m.G[fan + moved])
@@ -184,18 +188,17 @@ def _try_move(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
             n = _normal(m.P[m.T[fan]]).sum(0)
             n /= max(np.linalg.norm(n), 1e-300)
             target = target - ((target - m.P[v]) @ n) * n
-        P2 = m.P.copy()
-        P2[v] = target
-        if _acceptable(m, fan, m.T[fan], max_turn, max_length, P2):
+        if _acceptable(m, fan, m.T[fan], max_turn, max_length, (v, target)):
             m.P[v] = target
             return True
     return False
 
 
-def _fan_dihedral_max(m: _Mesh, P: np.ndarray, v: int) -> float:
-    """Largest angle (degrees) between the normals of neighbouring triangles around ``v``."""
+def _fan_dihedral_max(m: _Mesh, v: int, moved=None) -> float:
+    """Largest angle (degrees) between the normals of neighbouring triangles around ``v``
+    (``moved``: one point at a trial position, as in :func:`_corners`)."""
     fan = sorted(m.tris_of(v))
-    n = _normal(P[m.T[fan]])
+    n = _normal(_corners(m, m.T[fan], moved))
     worst = 0.0
     for i, t in enumerate(fan):     # a fan: a handful of triangles
         for j in range(i + 1, len(fan)):
@@ -212,16 +215,15 @@ def _relieve_fold(m: _Mesh, a: int, b: int, min_quality: float) -> bool:
         if _cls(m, c) != 0:
             continue
         fan = sorted(m.tris_of(c))
-        P2 = m.P.copy()
-        P2[c] = m.P[sorted(m.neighbours(c))].mean(0)
+        trial = (c, m.P[sorted(m.neighbours(c))].mean(0))
         q_old = _quality(m.P[m.T[fan]]).min()
-        q_new = _quality(P2[m.T[fan]]).min()
+        q_new = _quality(_corners(m, m.T[fan], trial)).min()
         if q_new < min(min_quality, q_old):
             continue
-        before = max(_fan_dihedral_max(m, m.P, c), _fan_dihedral_max(m, m.P, a), _fan_dihedral_max(m, m.P, b))
-        after = max(_fan_dihedral_max(m, P2, c), _fan_dihedral_max(m, P2, a), _fan_dihedral_max(m, P2, b))
+        before = max(_fan_dihedral_max(m, v) for v in (c, a, b))
+        after = max(_fan_dihedral_max(m, v, trial) for v in (c, a, b))
         if after < before - 1.0:
-            m.P[c] = P2[c]
+            m.P[c] = trial[1]
             return True
     return False
 
