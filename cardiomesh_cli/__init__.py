@@ -22,7 +22,7 @@ _os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
 # next needs (the paper-scale biventricular pipeline: remesh 13.9 -> 7.5 s, tetmesh
 # 7.1 -> 5.1 s, fibres 22.9 -> 15.3 s, end to end 53.5 -> 41 s).  libgomp reads it once,
 # when it is loaded, so it is set here, before any library that brings it; the user's
-# own setting wins.  (The gmsh sessions set it too, for a caller who removed it.)
+# own setting wins.
 _os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from .errors import CardiomeshError, InputError, MeshError, OutputRefused  # noqa: E402

@@ -134,24 +134,22 @@ def test_cli_tetmesh_records_determinism_by_thread_count(tmp_path):
         assert json.loads(out.with_name(out.name + ".json").read_text())["provenance"]["deterministic"] is expected
 
 
-def test_gmsh_threads_wait_passively_unless_the_user_says_otherwise(monkeypatch):
-    """gmsh's OpenMP threads sleep while they wait (spinning cost HXT with 2 threads 40% more
-    CPU than one thread); a user's OMP_WAIT_POLICY is kept.  Checked in a forked child, as
-    tetmesh runs gmsh."""
+def test_openmp_threads_wait_passively_unless_the_user_says_otherwise():
+    """Every cardiomesh process tells OpenMP (gmsh's, libigl's libgomp) to sleep while
+    it waits: spinning threads left by one step took the cores of the next (the paper-scale
+    pipeline: 53.5 s -> 33.5 s).  Set when the package is imported, before any library
+    loads libgomp; a user's OMP_WAIT_POLICY is kept."""
     import os
+    import subprocess
+    import sys
 
-    from cardiomesh_cli.algorithms import tetrahedral_meshing as tm
-    from cardiomesh_cli.kernels.parallel import run_isolated
-
-    def policy():
-        tm._gmsh_session().finalize()
-        return os.environ.get("OMP_WAIT_POLICY")
-
-    monkeypatch.delenv("OMP_WAIT_POLICY", raising=False)
-    assert run_isolated(policy) == "PASSIVE" and "OMP_WAIT_POLICY" not in os.environ
-    monkeypatch.setenv("OMP_WAIT_POLICY", "ACTIVE")
-    assert run_isolated(policy) == "ACTIVE"
-
+    code = "import os, cardiomesh_cli; print(os.environ.get('OMP_WAIT_POLICY'))"
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "PASSIVE"
+    out = subprocess.run([sys.executable, "-c", code], env={**env, "OMP_WAIT_POLICY": "ACTIVE"},
+                         capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "ACTIVE"
 
 def test_cli_auto_uses_tetwild_on_self_intersecting_surface(tmp_path, capsys):
     """Repair cannot fix this one (the endocardium pushed through the wall): auto falls

@@ -90,20 +90,10 @@ def surface_realises_sizes(s: Surface, values: np.ndarray, factor: float = SURFA
     return bool(np.all(np.isfinite(spread)) and np.percentile(spread, 90) <= np.log(factor))
 
 
-#: OpenMP waits by sleeping in gmsh's threads (libgomp reads it when gmsh loads it): its
-#: default spinning cost HXT with 2 threads ~40% more CPU than one thread (1.15M tets:
-#: 7.3 s vs 5.2 s of CPU) and took the cores the other threads of a loaded machine need;
-#: passive, 2 threads use the CPU of one (5.2 s).  The user's own setting wins.
-OMP_WAIT_POLICY = "PASSIVE"
-
-
 def _gmsh_session(terminal: bool = False):
     """A fresh gmsh; ``terminal``: its information messages on standard output (the
     forked child's, which :func:`run_isolated` relays to the progress display)."""
-    import os
-
-    os.environ.setdefault("OMP_WAIT_POLICY", OMP_WAIT_POLICY)  # before libgomp is loaded by gmsh
-    import gmsh
+    import gmsh  # its OpenMP threads wait passively: cardiomesh_cli/__init__.py sets OMP_WAIT_POLICY
 
     if gmsh.isInitialized():
         gmsh.finalize()

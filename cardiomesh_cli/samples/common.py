@@ -44,12 +44,7 @@ _GMSH_OPTIONS = {
 def _gmsh_model(name: str, size: float):
     """A fresh gmsh model with our options; initialises/finalises gmsh when it
     was not running and restores the options it changed when it was."""
-    import os
-
-    # gmsh's OpenMP threads wait passively, as in tetmesh (algorithms.tetrahedral_meshing.
-    # OMP_WAIT_POLICY): libgomp reads it once, when the first gmsh import loads it
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-    import gmsh
+    import gmsh  # OpenMP waits passively: set where the package is imported (cardiomesh_cli/__init__.py)
 
     own = not gmsh.isInitialized()
     if own:
