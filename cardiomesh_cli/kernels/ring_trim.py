@@ -97,19 +97,18 @@ def _design(xy: np.ndarray, t: np.ndarray, k: int) -> np.ndarray:
 
 def fit_ring(s: Surface, ring_vertices, harmonics: int = DEFAULT_HARMONICS) -> RingFit:
     """The smooth curve fitted to a boundary ring of ``s`` (see the module docstring)."""
-    from .topology import edge_info
-
     v = np.asarray(ring_vertices, np.int64)
     p = s.points[v]
     c = p.mean(0)
     n = np.cross(p - c, np.roll(p, -1, axis=0) - c).sum(0)
     nn = np.linalg.norm(n)
     n = n / nn if nn > 0 else np.array([0.0, 0.0, 1.0])
-    # the surface's side: its vertices next to the ring (not on it) lie below the rim
-    e = edge_info(s.triangles).edges
+    # the surface's side: its vertices next to the ring (not on it) lie below the rim; they
+    # are the other corners of the triangles at the ring (no edge table of the whole surface)
     on = np.zeros(s.n_points, bool)
     on[v] = True
-    nb = np.concatenate([e[on[e[:, 0]] & ~on[e[:, 1]], 1], e[on[e[:, 1]] & ~on[e[:, 0]], 0]])
+    corners = s.triangles[on[s.triangles].any(1)].ravel()
+    nb = corners[~on[corners]]
     if len(nb) and float(np.mean((s.points[nb] - c) @ n)) > 0:
         n = -n
     seg = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)
