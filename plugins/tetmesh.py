@@ -12,9 +12,6 @@ from cardiomesh_cli.budget import DEFAULT_MAX_ELEMENTS, MaxElements
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
-#: a surface with a triangle worse than this gets a warning before conforming meshing
-SLIVER_QUALITY = 0.02
-
 
 def tetmesh_surface(surface, size=None, size_array=None, engine="auto", volume_tag=None, threads=1, **kw):
     """Tetrahedra + tagged boundary triangles of a closed surface.
@@ -34,7 +31,7 @@ def command(
     output: Output,
     size: Annotated[Optional[float], typer.Option("--size", metavar="LENGTH", help="Constant target edge length inside the volume (file units, e.g. mm). Default: the surface's own edge lengths, interpolated inside.")] = None,
     size_array: Annotated[Optional[str], typer.Option("--size-array", help="Point array of the surface holding the target edge length at each vertex (file units); it is interpolated linearly inside the volume.")] = None,
-    engine: Annotated[str, typer.Option("--engine", help="auto: conforming when the surface is closed, manifold and free of self-intersections; otherwise repair what can be repaired (as 'cardiomesh repair') and use conforming on the repaired surface, and fTetWild only when repair cannot fix it (the messages say which and why). conforming: gmsh, keeps every input triangle exactly. tetwild: fTetWild, robust on imperfect surfaces; the surface is re-made and its tags transferred from the closest input triangle. Determinism: conforming gives the same bytes for the same input and options with --threads 1 (with more threads gmsh's parallel HXT may order its insertions differently from run to run on large meshes: a different, equally valid mesh; the provenance then records deterministic: false); tetwild does not (fTetWild's tetrahedra differ from run to run, even with --threads 1; the output's provenance records deterministic: false).")] = "auto",
+    engine: Annotated[str, typer.Option("--engine", help="auto: conforming when the surface is closed, manifold and free of self-intersections; otherwise repair what can be repaired (as 'cardiomesh repair') and use conforming on the repaired surface, and fTetWild only when repair cannot fix it (the messages say which and why); a surface with sliver triangles (quality below 0.02, e.g. ear-clipped valve caps) is first remeshed at the size, since gmsh would keep every sliver, slowly and with flat tetrahedra, and the tag areas are then checked as below. conforming: gmsh, keeps every input triangle exactly. tetwild: fTetWild, robust on imperfect surfaces; the surface is re-made and its tags transferred from the closest input triangle. Determinism: conforming gives the same bytes for the same input and options with --threads 1 (with more threads gmsh's parallel HXT may order its insertions differently from run to run on large meshes: a different, equally valid mesh; the provenance then records deterministic: false); tetwild does not (fTetWild's tetrahedra differ from run to run, even with --threads 1; the output's provenance records deterministic: false).")] = "auto",
     conforming: Annotated[bool, typer.Option("--conforming", help="Shorthand for --engine conforming.")] = False,
     volume_tag: Annotated[Optional[int], typer.Option("--volume-tag", help="Volume tag of the (first) region; nested or separate closed regions get the next integers. Default: one more than the largest surface tag.")] = None,
     threads: Annotated[int, typer.Option("--threads", min=0, help="Threads for the mesher (0 = all cores; more than the cores is capped at them). The conforming mesh depends on the thread count, and with more than one thread it can differ from run to run on large meshes.")] = 1,
@@ -91,12 +88,12 @@ def command(
                                           f" at the sizes of {size_array!r}" if size_array else " at the surface's edge lengths"), input)
     if s.tags is None:
         console.warn(f"{input}: no surface tags; the boundary gets tag 1")
+    from cardiomesh_cli.algorithms.tetrahedral_meshing import SLIVER_QUALITY
     from cardiomesh_cli.kernels.quality import triangle_quality
 
     worst = float(triangle_quality(s.points, s.triangles).min()) if s.n_cells else 1.0
-    if worst < SLIVER_QUALITY and engine != "tetwild":
-        # measured: a 12k-triangle segmentation cavity with slivers (worst 0.001) took 146 s
-        # in gmsh; remeshed at the size first, 0.2 s
+    if worst < SLIVER_QUALITY and engine == "conforming":
+        # auto remeshes such a surface first (tetrahedral_meshing.SLIVER_QUALITY)
         console.warn(f"{input}: the surface has sliver triangles (worst quality {worst:.3f}); the conforming "
                      "engine keeps them and may take minutes: remesh it first ('cardiomesh remesh --size H')")
     with console.step(f"tetrahedral meshing of {s.n_cells} triangles"):

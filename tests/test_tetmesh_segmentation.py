@@ -71,16 +71,17 @@ def test_cli_auto_says_it_repaired(remeshed, tmp_path, cli):
     assert cli("tetmesh", src, "-o", out, "--force", "--allow-tag-area-change", "-3").code == 2
 
 
-def test_cli_warns_about_slivers_before_conforming_meshing(tmp_path, cli):
+def test_cli_slivers_remeshed_by_auto_warned_by_conforming(tmp_path, cli):
     """A surface straight from a segmentation has slivers the conforming engine keeps
-    (and may spend minutes on): tetmesh says so and what to do before it starts."""
+    (and may spend minutes on, with flat tetrahedra): auto remeshes it first and says so;
+    --engine conforming keeps it and warns before it starts."""
     from conftest import icosphere
 
     from cardiomesh_cli.io import write_mesh
     from cardiomesh_cli.mesh import Surface
     from cardiomesh_cli.kernels.quality import triangle_quality
 
-    P, F = icosphere(10.0, 1)
+    P, F = icosphere(10.0, 3)
     a, b = int(F[0, 0]), int(F[0, 1])
     m = len(P)
     P = np.vstack([P, P[a] + 0.001 * (P[b] - P[a])])  # split edge a-b right next to a
@@ -103,4 +104,40 @@ def test_cli_warns_about_slivers_before_conforming_meshing(tmp_path, cli):
     write_mesh(s, src)
     r = cli("tetmesh", src, "-o", tmp_path / "s.vtu", "--size", "3")
     assert r.code == 0, r.err
+    assert "remeshed first" in r.err and "sliver triangles" in r.err and "kept exactly" not in r.err
+    r = cli("tetmesh", src, "-o", tmp_path / "c.vtu", "--size", "3", "--engine", "conforming")
+    assert r.code == 0, r.err
     assert "sliver triangles" in r.err and "cardiomesh remesh" in r.err
+
+
+@pytest.mark.parametrize("name", ["seg-lv-cavity", "seg-lv-nonmanifold"])
+def test_auto_meshes_raw_segmentation_with_sliver_caps(name):
+    """Straight from the sample (no remesh first): the ear-clipped valve caps have needles
+    of quality 0.002, all border, no inside point.  gmsh kept them with two flat tetrahedra
+    (output refused) after 10 s; auto repairs, remeshes at the size, meshes in seconds."""
+    from cardiomesh_cli.kernels.quality import triangle_quality
+
+    s = generate(name, **({"semi_axis_x": 12.0, "semi_axis_y": 10.0, "semi_axis_z": 18.0}
+                          if name == "seg-lv-cavity" else {}))
+    assert triangle_quality(s.points, s.triangles).min() < 0.02
+    t0 = time.perf_counter()
+    m, engine, notes = tetmesh(s, size=2.0)
+    assert time.perf_counter() - t0 < 30.0
+    assert engine == "conforming" and any("remeshed first" in n for n in notes)
+    assert set(np.unique(m.face_tags)) == TAGS
+    for t, (a_in, a_out) in compare_tag_areas(s, m).items():
+        assert abs(a_out / a_in - 1) < 0.02, t
+    assert topology.tet_volumes(m.points, m.cells).min() > 0
+    assert tet_mesh_problems(m) == []
+
+
+def test_conforming_refuses_flat_tetrahedra_with_a_hint():
+    """The conforming engine asked for explicitly keeps the slivers; when gmsh needs flat
+    tetrahedra for them the error says so and names the fix (not 'inverted, repair')."""
+    from cardiomesh_cli.errors import MeshError
+
+    s = generate("seg-lv-cavity", semi_axis_x=12.0, semi_axis_y=10.0, semi_axis_z=18.0)
+    with pytest.raises(MeshError) as exc:
+        tetmesh(s, size=2.0, engine="conforming")
+    assert "flat tetrahedra" in exc.value.message and "remesh" in (exc.value.hint or "")
+    assert exc.value.param == "engine"

@@ -443,6 +443,58 @@ CONFORMING_REQUIREMENTS = ("finite", "no_degenerate", "closed", "manifold", "no_
 #: default largest relative change of a surface tag's area through tetmesh
 TAG_AREA_TOLERANCE = 0.02
 
+#: a surface with a triangle worse than this is remeshed before auto's conforming engine:
+#: gmsh keeps every sliver, slowly (measured: a 12k-triangle segmentation cavity whose ear-clipped
+#: valve caps reach 0.001 took 146 s, and a 14k one 10 s with two flat tetrahedra that fail the
+#: output check; remeshed at the size first, 0.2 s)
+SLIVER_QUALITY = 0.02
+#: a tetrahedron smaller than this fraction of the median volume counts as flat
+FLAT_TET_FRACTION = 1e-9
+
+
+def _remesh_slivers(s: Surface, size, size_values):
+    """(surface, size values, note) for auto: ``s`` remeshed at the size when it has sliver
+    triangles, else ``s`` as it is (note None)."""
+    from ..kernels.quality import edge_lengths, triangle_quality
+
+    if not s.n_cells:
+        return s, size_values, None
+    worst = float(triangle_quality(s.points, s.triangles).min())
+    if worst >= SLIVER_QUALITY:
+        return s, size_values, None
+    from .. import console
+    from .remeshing import _interpolate_point_data, remesh_surface
+
+    h = size if size is not None else (size_values if size_values is not None
+                                       else float(np.median(edge_lengths(s.points, s.triangles))))
+    with console.step("remeshing the surface first (sliver triangles)"):
+        r = remesh_surface(Surface(s.points, s.triangles, s.tags), h)
+    if size_values is not None:
+        size_values = _interpolate_point_data(Surface(s.points, s.triangles, None, {"h": size_values}), r.points)["h"]
+    note = (f"the surface was remeshed first: it had sliver triangles (worst quality {worst:.3f}), which the "
+            f"conforming engine would keep, slowly and with flat tetrahedra; {s.n_cells} → {r.n_cells} triangles")
+    return r, size_values, note
+
+
+def _refuse_flat(m: VolumeMesh, s: Surface) -> None:
+    """MeshError when the conforming mesh holds flat tetrahedra: gmsh needs them to keep a
+    surface's sliver triangles, and the output check would refuse them as inverted."""
+    from ..kernels.quality import triangle_quality
+
+    P, T = m.points, m.cells
+    if not len(T):
+        return
+    a, b, c, d = (P[T[:, i]] for i in range(4))
+    vol = np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a) / 6.0
+    flat = np.flatnonzero(vol <= FLAT_TET_FRACTION * float(np.median(np.abs(vol))))
+    if len(flat):
+        worst = float(triangle_quality(s.points, s.triangles).min()) if s.n_cells else 1.0
+        raise MeshError(f"the conforming mesh needs {len(flat)} flat tetrahedra (volume ≈ 0; ids "
+                        f"{', '.join(str(int(i)) for i in flat[:3])}) to keep the surface's sliver triangles "
+                        f"(worst quality {worst:.3g}); nothing written",
+                        hint="remesh the surface first ('cardiomesh remesh --size H'), or use `engine` auto, "
+                             "which does so", param="engine")
+
 
 def check_parameters(size: float | None = None) -> None:
     """The parameters' domain (InputError naming the parameter)."""
@@ -460,8 +512,10 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
     of self-intersections; otherwise it first repairs what can be repaired
     (``cardiomesh_cli.repair``, when ``repair``) and meshes the repaired surface with
     the conforming engine (seconds, the repaired surface kept exactly), and falls
-    back to fTetWild (slow, the surface re-made) only when repair cannot fix it; the
-    notes say which and why.  Every input tag must then be found on the boundary
+    back to fTetWild (slow, the surface re-made) only when repair cannot fix it; a
+    surface with triangles below ``SLIVER_QUALITY`` is remeshed at the size before the
+    conforming engine (which would keep the slivers, slowly, with flat tetrahedra that
+    the explicit ``engine="conforming"`` refuses with a MeshError); the notes say which and why.  Every input tag must then be found on the boundary
     with an area within ``area_tolerance`` (relative; None: only report) of the
     input's, else MeshError (exit 2) and nothing is written."""
     from ..validate import failures
@@ -509,10 +563,16 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
                         hint="repair it ('cardiomesh repair'), or use `engine` auto or tetwild", param="engine")
     from ..console import advance
 
+    if engine == "conforming" and auto:
+        src, size_values, note = _remesh_slivers(src, size, size_values)
+        if note:
+            notes = ["engine: conforming (gmsh, on the remeshed surface)" if n.startswith("engine: conforming (gmsh;")
+                     else n for n in notes] + [note]
     if engine == "conforming":
         advance(stage="gmsh (conforming)")
         try:
             m = conforming_tetmesh(src, size, size_values, volume_tag, optimize, threads=threads)
+            _refuse_flat(m, src)
         except GmshCrashed as exc:
             if not auto:
                 raise
