@@ -51,7 +51,13 @@ def command(
     falling back to tetwild only for what repair cannot fix.  Every surface tag
     must keep its area within 2 % (--allow-tag-area-change), else exit 2.
     Several closed components (nested or side by side) give separate regions,
-    each with its own volume tag.  The result is checked (no inverted or
+    each with its own volume tag.  A label map's surfaces (each tag a closed
+    surface, touching tags sharing faces, as one flying-edges pass over a
+    segmentation gives them) give one volume per tag with every shared face meshed
+    once as an interface (its own face tag, listed), auto and conforming alike;
+    where the labels' faces cross near a triple line the points there are smoothed
+    locally first (said), and when that fails auto meshes the labels apart after
+    repair.  The result is checked (no inverted or
     zero-volume tetrahedra, conforming, every cell tagged) before it is written.
     """
     from cardiomesh_cli import console

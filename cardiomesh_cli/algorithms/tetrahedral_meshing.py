@@ -11,112 +11,11 @@ from ..errors import InputError, MeshError
 from ..mesh import Surface, VolumeMesh
 from ..kernels.cells import TET_FACES, in_sorted, keys_fit, tet_face_groups, tri_keys, unique_rows
 from ..kernels.cells import signed6
+from .gmsh_volume import (  # noqa: F401 - the names tetmesh's callers import from here
+    SURFACE_SIZE_MATCH, GmshCrashed, _carry_surface_point_data, _gmsh_session, _set_sizes, gmsh_stage,
+    size_background, surface_realises_sizes, surface_regions)
 
 
-# ----------------------------------------------------------------- regions of a closed surface
-
-
-def surface_regions(s: Surface):
-    """Closed components of a surface and their nesting.
-
-    Returns (labels per triangle, n components, parent per component (-1 for
-    outermost), depth per component).  A component is inside another when the
-    winding number of the other at one of its triangle centroids is > 1/2.
-    """
-    from ..kernels import topology
-
-    n, lab = topology.triangle_components(s.n_points, s.triangles)
-    parent = np.full(n, -1, np.int64)
-    depth = np.zeros(n, np.int64)
-    if n == 1:
-        return lab, n, parent, depth
-    import igl
-
-    first = np.array([int(np.flatnonzero(lab == c)[0]) for c in range(n)])  # loop over components
-    probe = s.points[s.triangles[first]].mean(axis=1)
-    inside = np.zeros((n, n), bool)  # inside[i, j]: component j lies inside component i
-    V = np.ascontiguousarray(s.points, np.float64)
-    for i in range(n):
-        F = np.ascontiguousarray(s.triangles[lab == i], np.int64)
-        w = np.asarray(igl.winding_number(V, F, np.ascontiguousarray(probe, np.float64))).reshape(-1)
-        inside[i] = np.abs(w) > 0.5
-        inside[i, i] = False
-    depth = inside.sum(axis=0)
-    for j in range(n):
-        cands = np.flatnonzero(inside[:, j])
-        if len(cands):
-            parent[j] = int(cands[np.argmax(depth[cands])])
-    return lab, n, parent, depth
-
-
-def size_background(points: np.ndarray, values: np.ndarray):
-    """A background tetrahedral mesh carrying per-point sizes: the Delaunay
-    tetrahedralisation of the surface points, so the surface size is interpolated
-    linearly inside the volume (as TetGen interpolates a surface metric)."""
-    from scipy.spatial import Delaunay
-
-    tri = Delaunay(points, qhull_options="Qbb Qc Qz Q12")
-    tets = np.asarray(tri.simplices, np.int64)
-    return points, tets, np.asarray(values, np.float64)
-
-
-# ----------------------------------------------------------------- conforming engine (gmsh)
-
-
-#: ``conforming_tetmesh`` lets HXT interpolate the surface's own sizes when the size
-#: array asks, at 90% of the surface vertices, for within this factor of the mean length
-#: of the vertex's surface edges (a surface remeshed to the size array, as in the
-#: pipelines): the same linear field, 8x faster than a background view
-SURFACE_SIZE_MATCH = 1.3
-
-
-def surface_realises_sizes(s: Surface, values: np.ndarray, factor: float = SURFACE_SIZE_MATCH) -> bool:
-    """Whether the surface's edges already have the per-point sizes ``values``: at 90%
-    of the vertices, values / (mean length of the vertex's edges) is within
-    [1/factor, factor]."""
-    t = np.asarray(s.triangles, np.int64)
-    if len(t) == 0:
-        return False
-    a, b = t.ravel(), t[:, [1, 2, 0]].ravel()
-    d = s.points[a] - s.points[b]
-    length = np.sqrt((d * d).sum(1))
-    n = s.n_points
-    total = np.bincount(a, length, n) + np.bincount(b, length, n)
-    count = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
-    used = count > 0
-    ratio = np.asarray(values, np.float64)[used] / (total[used] / count[used])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        spread = np.abs(np.log(ratio))
-    return bool(np.all(np.isfinite(spread)) and np.percentile(spread, 90) <= np.log(factor))
-
-
-def _gmsh_session(terminal: bool = False):
-    """A fresh gmsh; ``terminal``: its information messages on standard output (the
-    forked child's, which :func:`run_isolated` relays to the progress display)."""
-    import gmsh  # its OpenMP threads wait passively: cardiomesh_cli/__init__.py sets OMP_WAIT_POLICY
-
-    if gmsh.isInitialized():
-        gmsh.finalize()
-    gmsh.initialize(["-noenv"], readConfigFiles=False)
-    gmsh.option.setNumber("General.Terminal", 1 if terminal else 0)
-    gmsh.option.setNumber("General.Verbosity", 4 if terminal else 1)
-    return gmsh
-
-
-def gmsh_stage(line: str) -> str | None:
-    """The stage a gmsh information line names ("Info    : [ 40%] Meshing surface 3"
-    -> "[ 40%] Meshing surface 3"), or None for anything else."""
-    import re
-
-    m = re.match(r"^Info\s*:\s*(.+?)\s*$", line)
-    if not m:
-        return None
-    text = m.group(1).rstrip(".")
-    return text[:70] if text else None
-
-
-class GmshCrashed(MeshError):
-    """gmsh crashed the (forked) process that ran it: the surface is to blame, not the command."""
 
 
 def _gmsh_tetrahedra(s, tags, lab, n_comp, parent, size, size_values, volume_tag, optimize, algorithm,
@@ -149,34 +48,7 @@ def _gmsh_tetrahedra(s, tags, lab, n_comp, parent, size, size_values, volume_tag
             children = [loops[j] for j in np.flatnonzero(parent == c)]
             vol_of_region.append(gmsh.model.geo.addVolume([loops[c]] + children))
         gmsh.model.geo.synchronize()
-        gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
-        gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
-        view = None
-        if size is not None:
-            f = gmsh.model.mesh.field.add("MathEval")
-            gmsh.model.mesh.field.setString(f, "F", repr(float(size)))
-            gmsh.model.mesh.field.setAsBackgroundMesh(f)
-            gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
-            gmsh.option.setNumber("Mesh.MeshSizeMax", float(size))
-        elif size_values is not None and (size_field == "surface" or (
-                size_field == "auto" and surface_realises_sizes(s, size_values))):
-            # measured on a 61k-triangle biv-wall, 270k tetrahedra, 1 thread: 6.7 s
-            # (the background view: 55.9 s; a constant size: 8.0 s)
-            gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 1)
-            gmsh.option.setNumber("Mesh.MeshSizeMax", float(np.max(size_values)))
-        elif size_values is not None:
-            bp, bt, bv = size_background(s.points, size_values)
-            view = gmsh.view.add("size")
-            # list-based scalar tetrahedra: x1..x4, y1..y4, z1..z4, v1..v4 per element
-            data = np.concatenate([bp[bt].transpose(0, 2, 1).reshape(-1, 12), bv[bt]], axis=1)
-            gmsh.view.addListData(view, "SS", len(bt), np.ascontiguousarray(data).ravel())
-            f = gmsh.model.mesh.field.add("PostView")
-            gmsh.model.mesh.field.setNumber(f, "ViewTag", view)
-            gmsh.model.mesh.field.setAsBackgroundMesh(f)
-            gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
-            gmsh.option.setNumber("Mesh.MeshSizeMax", float(np.max(size_values)))
-        else:
-            gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 1)
+        _set_sizes(gmsh, s, size, size_values, size_field)
         gmsh.option.setNumber("General.NumThreads", int(threads))
         gmsh.option.setNumber("Mesh.Algorithm3D", 10 if algorithm == "hxt" else 1)
         gmsh.option.setNumber("Mesh.Optimize", 1 if optimize else 0)
@@ -265,24 +137,6 @@ def conforming_tetmesh(s: Surface, size: float | None = None, size_values: np.nd
     _carry_surface_point_data(s, out)
     _check_surface_kept(out, s)
     return out
-
-
-def _carry_surface_point_data(s: Surface, out: VolumeMesh) -> None:
-    """Point arrays of the surface: exact on its vertices; the new interior points
-    take the value of the nearest surface vertex."""
-    if not s.point_data:
-        return
-    from scipy.spatial import cKDTree
-
-    n = s.n_points
-    extra = out.points[n:]
-    if len(extra):
-        _, nearest = cKDTree(s.points).query(extra, workers=-1)  # exact: the same neighbours on any worker count
-    for k, v in s.point_data.items():
-        v = np.asarray(v)
-        if len(v) != n:
-            continue
-        out.point_data[k] = np.concatenate([v, v[nearest]]) if len(extra) else v.copy()
 
 
 def _check_surface_kept(out: VolumeMesh, s: Surface) -> None:
@@ -515,7 +369,10 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
     back to fTetWild (slow, the surface re-made) only when repair cannot fix it; a
     surface with triangles below ``SLIVER_QUALITY`` is remeshed at the size before the
     conforming engine (which would keep the slivers, slowly, with flat tetrahedra that
-    the explicit ``engine="conforming"`` refuses with a MeshError); the notes say which and why.  Every input tag must then be found on the boundary
+    the explicit ``engine="conforming"`` refuses with a MeshError); a label map's surfaces
+    (``multi_region.label_surfaces``) are meshed one volume per label with shared
+    interfaces (``multi_region.label_tetmesh``) by auto and conforming, auto falling back
+    to the path above when that fails; the notes say which and why.  Every input tag must then be found on the boundary
     with an area within ``area_tolerance`` (relative; None: only report) of the
     input's, else MeshError (exit 2) and nothing is written."""
     from ..validate import failures
@@ -528,6 +385,19 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
     if volume_tag is None:
         volume_tag = int(s.tags.max()) + 1 if s.tags is not None and len(s.tags) else 1
     notes = []
+    if engine in ("auto", "conforming"):
+        from .multi_region import label_surfaces, label_tetmesh
+
+        ls = label_surfaces(s)
+        if ls is not None:
+            # a label map's surfaces (touching labels share faces): one volume per label
+            try:
+                m, notes = label_tetmesh(s, ls, size, size_values, volume_tag, optimize, threads)
+                return m, "conforming", notes
+            except MeshError as exc:
+                if engine == "conforming":
+                    raise
+                notes.append(f"one volume per label was not possible ({exc.message}); the labels are meshed apart")
     problems = failures(s, CONFORMING_REQUIREMENTS)
     src = s
     auto = engine == "auto"
