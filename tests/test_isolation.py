@@ -38,7 +38,8 @@ def test_run_isolated_returns_raises_and_reports_a_crash():
 def test_tetmesh_on_a_surface_gmsh_crashes_on_exits_2_not_139(cli, tmp_path):
     """seg-lv-cavity at 1.5 mm voxels, not remeshed: slivers of quality 0.008 on which
     gmsh 4.x segfaults.  The conforming engine now says so (exit 2, one error line naming
-    the file); should gmsh one day mesh it, exit 0 with a valid mesh is right too."""
+    the file); should gmsh one day mesh it, exit 0 with a valid mesh is right too.  auto
+    remeshes it first and meshes it."""
     from cardiomesh_cli.io import read_mesh, write_mesh
     from cardiomesh_cli.samples import generate
     from cardiomesh_cli.validate import failures
@@ -49,7 +50,13 @@ def test_tetmesh_on_a_surface_gmsh_crashes_on_exits_2_not_139(cli, tmp_path):
     assert r.code in (0, 2), (r.code, r.err[-500:])
     if r.code == 2:
         errors = [ln for ln in r.err.splitlines() if ln.startswith("error:")]
-        assert len(errors) == 1 and "c.vtp" in errors[0] and "gmsh crashed" in errors[0]
+        # gmsh crashes on it, or (with the size grown from the surface) meshes it with the
+        # flat tetrahedra its slivers need, which the conforming engine refuses by name
+        assert len(errors) == 1 and "c.vtp" in errors[0]
+        assert "gmsh crashed" in errors[0] or "flat tetrahedra" in errors[0]
         assert not out.exists()
     else:
         assert failures(read_mesh(out), ["no_inverted", "conforming"]) == []
+    r = cli("tetmesh", src, "-o", out, "--size", "2")
+    assert r.code == 0 and "remeshed first" in r.err, r.err[-500:]
+    assert failures(read_mesh(out), ["no_inverted", "conforming"]) == []

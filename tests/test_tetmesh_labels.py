@@ -72,16 +72,30 @@ def test_one_volume_per_label_interfaces_shared(heart, meshed):
 
 
 def test_untangle_separates_crossing_labels():
-    """At 1 mm voxels the labels smoothed on their own cross next to a triple line: local
-    smoothing separates them, shared faces stay shared."""
+    """At 1.8 mm voxels the labels smoothed on their own cross next to a triple line (a
+    corner-sharing fold the self-intersection test leaves out): local smoothing separates
+    them, shared faces stay shared."""
+    from cardiomesh_cli.algorithms.multi_region import star_crossings
     from cardiomesh_cli.kernels.intersect import self_intersecting_pairs
 
-    s = generate("seg-heart", voxel=1.5)
+    s = generate("seg-heart", voxel=1.8)
     ls = label_surfaces(s)
-    assert len(self_intersecting_pairs(s.points, ls.triangles)) > 0
+    assert len(star_crossings(s.points, ls.triangles, ls.sides)) > 0
     P, found, moved = untangle(s.points, ls)
     assert found > 0 and 0 < moved < 0.01 * s.n_points
     assert len(self_intersecting_pairs(P, ls.triangles)) == 0
+    assert len(star_crossings(P, ls.triangles)) == 0  # also away from the triple lines
+
+
+def test_raw_flying_edges_labels_untangled_then_meshed():
+    """No smoothing at all (the raw voxel staircase of a label map): 46 crossing pairs at
+    the triple lines, untangled, then one volume per label, which gmsh accepts."""
+    s = generate("seg-heart", voxel=2.0, smoothing=0)
+    m, engine, notes = tetmesh(s, size=3.0)
+    assert "one volume per label" in notes[0] and "smoothed locally" in notes[0]
+    assert sorted(np.unique(m.volume_tags)) == [6, 7, 8, 9, 10]
+    assert topology.tet_volumes(m.points, m.cells).min() > 0
+    assert tet_mesh_problems(m) == []
 
 
 def test_cli_labels(tmp_path, cli, heart):

@@ -119,13 +119,41 @@ class GmshCrashed(MeshError):
     """gmsh crashed the (forked) process that ran it: the surface is to blame, not the command."""
 
 
+#: a constant size above this many times the surface's median edge grows from the surface
+GRADE_ABOVE = 1.5
+#: growth of that size per unit distance from the surface: MMG's default gradation 1.3
+#: (h(x + h) <= 1.3 h) as a slope
+GRADE = 0.3
+
+
+def _median_edge(s: Surface) -> float:
+    t = np.asarray(s.triangles, np.int64)
+    if not len(t):
+        return 0.0
+    d = s.points[t[:, 1]] - s.points[t[:, 0]]
+    return float(np.median(np.sqrt((d * d).sum(1))))
+
+
 def _set_sizes(gmsh, s: Surface, size, size_values, size_field: str) -> None:
     """gmsh's size options and fields for a constant ``size``, per-point ``size_values``
     (HXT interpolating the surface's edge lengths when the surface realises them, else a
     background view) or neither (the surface's own edge lengths)."""
     gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
     gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
-    if size is not None:
+    h0 = _median_edge(s) if size is not None else 0.0
+    if size is not None and size > GRADE_ABOVE * h0 > 0:
+        # a constant size far above the surface's edges: tetrahedra of the size against
+        # triangles a third of it are slivers gmsh's optimiser spends seconds to minutes on
+        # (a 7k-triangle chamber of edge 0.9 at size 3: 9.0 s, worst 0.145); grown from the
+        # surface by GRADE per unit distance: 0.3 s, worst 0.264 (and more tetrahedra near it)
+        d = gmsh.model.mesh.field.add("Distance")
+        gmsh.model.mesh.field.setNumbers(d, "SurfacesList", [t for _, t in gmsh.model.getEntities(2)])
+        f = gmsh.model.mesh.field.add("MathEval")
+        gmsh.model.mesh.field.setString(f, "F", f"Min({float(size)!r}, {h0!r} + {GRADE!r} * F{d})")
+        gmsh.model.mesh.field.setAsBackgroundMesh(f)
+        gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
+        gmsh.option.setNumber("Mesh.MeshSizeMax", float(size))
+    elif size is not None:
         f = gmsh.model.mesh.field.add("MathEval")
         gmsh.model.mesh.field.setString(f, "F", repr(float(size)))
         gmsh.model.mesh.field.setAsBackgroundMesh(f)

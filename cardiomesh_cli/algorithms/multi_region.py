@@ -75,8 +75,55 @@ def label_surfaces(s: Surface) -> LabelSurfaces | None:
     return LabelSurfaces(s.triangles[first].copy(), sides, labels, int(two.sum()))
 
 
-#: rounds of local smoothing that may untangle the labels' crossing faces
-UNTANGLE_ROUNDS = 20
+#: rounds of local smoothing that may untangle the labels' crossing faces (measured on
+#: seg-heart at 1.5-2 mm voxels: 1-4 rounds when it works; a fold it cannot undo stays)
+UNTANGLE_ROUNDS = 8
+
+
+def star_crossings(points: np.ndarray, T: np.ndarray, sides: np.ndarray | None = None) -> np.ndarray:
+    """Pairs of triangles sharing exactly one corner where the edge of one opposite that
+    corner passes through the other: the folds next to a label map's triple lines, which
+    the self-intersection test skips (it leaves out triangles that share a vertex) and
+    gmsh refuses ("a segment and a facet intersect")."""
+    from ..kernels.intersect import _segments_hit_triangles
+
+    T = np.asarray(T, np.int64)
+    v = T.ravel()
+    t = np.repeat(np.arange(len(T)), 3)
+    if sides is not None:
+        # only the corners where patches of different side pairs meet (the triple lines)
+        key = np.repeat(sides[:, 0] * (int(sides.max()) + 1) + sides[:, 1], 3)
+        lo = np.full(len(points), np.iinfo(np.int64).max)
+        hi = np.full(len(points), -1)
+        np.minimum.at(lo, v, key)
+        np.maximum.at(hi, v, key)
+        keep = (lo != hi)[v]
+        v, t = v[keep], t[keep]
+    order = np.argsort(v, kind="stable")
+    v, t = v[order], t[order]
+    pairs = []
+    for d in range(1, int(np.bincount(v).max(initial=1))):  # loop over star sizes (tens at most)
+        same = v[d:] == v[:-d]
+        if not same.any():
+            break
+        pairs.append(np.stack([t[:-d][same], t[d:][same], v[d:][same]], axis=1))
+    if not pairs:
+        return np.zeros((0, 2), np.int64)
+    a, b, c = np.concatenate(pairs).T
+    shared = (T[a][:, :, None] == T[b][:, None, :]).sum(axis=(1, 2))
+    a, b, c = a[shared == 1], b[shared == 1], c[shared == 1]
+    P = np.asarray(points, np.float64)
+    hit = np.zeros(len(a), bool)
+    for X, Y in ((a, b), (b, a)):
+        rest = T[X][T[X] != c[:, None]].reshape(-1, 2)  # the edge of X opposite the shared corner
+        hit |= _segments_hit_triangles(P[rest[:, 0]], P[rest[:, 1]], P[T[Y, 0]], P[T[Y, 1]], P[T[Y, 2]])
+    return np.stack([a[hit], b[hit]], axis=1)
+
+
+def _crossings(points, T, sides):
+    from ..kernels.intersect import self_intersecting_pairs
+
+    return np.concatenate([self_intersecting_pairs(points, T), star_crossings(points, T, sides)])
 
 
 def untangle(points: np.ndarray, ls: LabelSurfaces) -> tuple[np.ndarray, int, int]:
@@ -87,10 +134,8 @@ def untangle(points: np.ndarray, ls: LabelSurfaces) -> tuple[np.ndarray, int, in
     the same vertices).  MeshError when ``UNTANGLE_ROUNDS`` rounds do not suffice."""
     from scipy.sparse import coo_matrix
 
-    from ..kernels.intersect import self_intersecting_pairs
-
     T = ls.triangles
-    pairs = self_intersecting_pairs(points, T)
+    pairs = _crossings(points, T, ls.sides)
     found = len(pairs)
     if not found:
         return points, 0, 0
@@ -102,15 +147,20 @@ def untangle(points: np.ndarray, ls: LabelSurfaces) -> tuple[np.ndarray, int, in
     deg = np.maximum(np.asarray(A.sum(axis=1)).ravel(), 1.0)
     P = np.array(points, np.float64, copy=True)
     moved = np.zeros(n, bool)
+    best, stalled = len(pairs), 0
     for _ in range(UNTANGLE_ROUNDS):
         seed = np.zeros(n)
         seed[T[pairs.ravel()].ravel()] = 1.0
         ring = (seed > 0) | (A @ seed > 0)
         P[ring] = 0.5 * P[ring] + 0.5 * (A @ P)[ring] / deg[ring, None]
         moved |= ring
-        pairs = self_intersecting_pairs(P, T)
+        pairs = _crossings(P, T, ls.sides)
         if not len(pairs):
             return P, found, int(moved.sum())
+        stalled = 0 if len(pairs) < best else stalled + 1
+        best = min(best, len(pairs))
+        if stalled >= 2:  # two rounds without fewer crossings: a fold smoothing does not undo
+            break
     raise MeshError(f"the labels' surfaces cross each other ({found} pairs of triangles) and local smoothing "
                     f"did not separate them ({len(pairs)} left)", param="engine")
 

@@ -78,6 +78,44 @@ def _gmsh_tetrahedra(s, tags, lab, n_comp, parent, size, size_values, volume_tag
     return node_tags, coords, cells, vtags
 
 
+def _mesh_group(s, tags, lab, n_comp, parent, size, size_values, optimize, algorithm, threads, size_field):
+    """gmsh (in a forked child) on the closed components of ``s``: (tets in the numbering
+    of ``s``'s points then the new interior points, all point coordinates, the component
+    index of each tet's region)."""
+    from .. import console
+    from ..kernels.parallel import ChildCrashed, run_isolated
+
+    n = s.n_points
+    live = console.live()  # on a terminal the step's line shows gmsh's stages as they come
+
+    def relay(line):
+        stage = gmsh_stage(line)
+        if stage:
+            console.advance(stage=f"gmsh: {stage}")
+
+    try:
+        # gmsh runs in a forked child: a crash there (a segfault on some sliver surfaces)
+        # is an error naming it, not the end of the process
+        node_tags, coords, cells, vtags = run_isolated(
+            _gmsh_tetrahedra, s, tags, lab, n_comp, parent, size, size_values, 0, optimize, algorithm,
+            threads, size_field, live, on_output=relay if live else None)
+    except ChildCrashed as exc:
+        raise GmshCrashed(f"gmsh crashed ({exc.signal_name}) meshing this surface",
+                          hint="remesh it first ('cardiomesh remesh --size H'), or try `engine` tetwild",
+                          param="engine") from None
+    # surface nodes keep their ids 0..n-1 (tags 1..n); new interior nodes follow
+    order = np.argsort(node_tags)
+    node_tags, coords = node_tags[order], coords[order]
+    if len(node_tags) < n or not np.array_equal(node_tags[:n], np.arange(1, n + 1)):
+        raise MeshError("gmsh changed the surface nodes", hint="try `engine` tetwild", param="engine")
+    remap = np.full(int(node_tags.max()) + 1, -1, np.int64)
+    remap[node_tags] = np.arange(len(node_tags))
+    cells = [remap[c] for c in cells]
+    tets = np.concatenate(cells) if cells else np.zeros((0, 4), np.int64)
+    vt = np.concatenate(vtags) if vtags else np.zeros(0, np.int64)
+    return tets, coords, vt.astype(np.int64)
+
+
 def conforming_tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | None = None,
                        volume_tag: int = 1, optimize: bool = True, algorithm: str = "hxt",
                        threads: int = 1, size_field: str = "auto") -> VolumeMesh:
@@ -96,38 +134,48 @@ def conforming_tetmesh(s: Surface, size: float | None = None, size_values: np.nd
     """
     tags = s.with_tags_or(1)
     lab, n_comp, parent, depth = surface_regions(s)
-    from .. import console
-    from ..kernels.parallel import ChildCrashed, run_isolated
-
     n = s.n_points
-    live = console.live()  # on a terminal the step's line shows gmsh's stages as they come
-
-    def relay(line):
-        stage = gmsh_stage(line)
-        if stage:
-            console.advance(stage=f"gmsh: {stage}")
-
-    try:
-        # gmsh runs in a forked child: a crash there (a segfault on some sliver surfaces)
-        # is an error naming it, not the end of the process
-        node_tags, coords, cells, vtags = run_isolated(
-            _gmsh_tetrahedra, s, tags, lab, n_comp, parent, size, size_values, volume_tag, optimize, algorithm,
-            threads, size_field, live, on_output=relay if live else None)
-    except ChildCrashed as exc:
-        raise GmshCrashed(f"gmsh crashed ({exc.signal_name}) meshing this surface",
-                          hint="remesh it first ('cardiomesh remesh --size H'), or try `engine` tetwild",
-                          param="engine") from None
-    # surface nodes keep their ids 0..n-1 (tags 1..n); new interior nodes follow
-    order = np.argsort(node_tags)
-    node_tags, coords = node_tags[order], coords[order]
-    if len(node_tags) < n or not np.array_equal(node_tags[:n], np.arange(1, n + 1)):
-        raise MeshError("gmsh changed the surface nodes", hint="try `engine` tetwild", param="engine")
-    remap = np.full(int(node_tags.max()) + 1, -1, np.int64)
-    remap[node_tags] = np.arange(len(node_tags))
-    tets = remap[np.concatenate(cells)]
+    # side-by-side closed components (each with what is nested in it) are meshed one group
+    # at a time: in one gmsh model, surfaces a hair apart (a label map's chambers after
+    # repair, 0.04 mm) cost its boundary recovery minutes
+    root = np.arange(n_comp)
+    for _ in range(n_comp):  # the outermost ancestor of each component (nesting depth steps)
+        up = parent[root] >= 0
+        if not up.any():
+            break
+        root[up] = parent[root[up]]
+    groups = [np.flatnonzero(root == r) for r in np.unique(root)]
+    if len(groups) == 1:
+        tets, coords, vt = _mesh_group(s, tags, lab, n_comp, parent, size, size_values, optimize, algorithm,
+                                       threads, size_field)
+        parts = [(np.arange(n), tets, coords, volume_tag + vt)]
+    else:
+        parts = []
+        for g in groups:  # loop over groups of components (few)
+            inside = np.isin(lab, g)
+            used, local = np.unique(s.triangles[inside], return_inverse=True)
+            local_comp = np.searchsorted(g, lab[inside])
+            local_parent = np.where(parent[g] >= 0, np.searchsorted(g, parent[g]), -1)
+            sub = Surface(s.points[used], local.reshape(-1, 3), tags[inside])
+            tets, coords, vt = _mesh_group(sub, tags[inside], local_comp, len(g), local_parent, size,
+                                           None if size_values is None else size_values[used], optimize,
+                                           algorithm, threads, size_field)
+            parts.append((used, tets, coords, volume_tag + g[vt]))
+    # surface nodes keep their ids 0..n-1; each group's new interior nodes follow
+    chunks, all_tets, all_vt, next_id = [], [], [], n
+    for used, tets, coords, vt in parts:
+        k = len(used)
+        ids = np.concatenate([used, next_id + np.arange(len(coords) - k)])
+        chunks.append(coords[k:])
+        next_id += len(coords) - k
+        all_tets.append(ids[tets])
+        all_vt.append(vt)
+    tets = np.concatenate(all_tets)
     if len(tets) == 0:
         raise MeshError("gmsh produced no tetrahedra", hint="check the surface with 'cardiomesh check', or try `engine` tetwild",
                         param="engine")
+    coords = np.concatenate([s.points] + chunks)
+    vtags = [np.concatenate(all_vt).astype(np.int32)]
     pts = coords.copy()
     pts[:n] = s.points  # bit-exact surface
     vol = signed6(pts, tets)
