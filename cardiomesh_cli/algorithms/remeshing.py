@@ -132,6 +132,10 @@ STAIRCASE_OPTIM = True
 #: zig-zag of a jagged tag border is what MMG keeps as corners it never removes (measured
 #: on the staircased biv-wall at 1.5: base band 1.74x -> 1.27x the triangles asked for)
 STAIRCASE_PRESMOOTH = 30
+#: rebuild the sharp crease where a planar tag (a base band, a valve cap) meets a wall before
+#: the pre-smoothing (kernels.feature_smoothing.sharpen_planar_creases): the segmentation's
+#: smoothing rounded it, and the pre-smoothing would widen the fillet further
+STAIRCASE_SHARPEN = True
 #: flips, collapses and moves around the triangles below this quality after MMG on
 #: segmentation-like surfaces (kernels.sliver_cleanup; 0 = none); above the 0.3 asked for, for a margin
 STAIRCASE_MIN_QUALITY = 0.4
@@ -307,15 +311,20 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     h_hi = float(np.max(sizes)) if np.ndim(sizes) else float(sizes)
     hmin, hmax = STAIRCASE_HMIN_HMAX[0] * h_lo, STAIRCASE_HMIN_HMAX[1] * h_hi
     V, F, FR = points, tris, refs
+    fixed = np.zeros(len(points), bool)
+    fixed[np.asarray(required, np.int64).reshape(-1)] = True
+    if STAIRCASE_SHARPEN:
+        from ..kernels.feature_smoothing import sharpen_planar_creases
+
+        V, refs = sharpen_planar_creases(V, tris, refs, fixed=fixed)
+        FR = refs
     if STAIRCASE_PRESMOOTH:
         from ..kernels.feature_smoothing import smooth_keeping_features
 
-        fixed = np.zeros(len(points), bool)
-        fixed[np.asarray(required, np.int64).reshape(-1)] = True
         # the steps of a raw staircase are long straight creases: interior creases are
         # found after a few passes, when the steps have gone and true creases have not
         first = min(STAIRCASE_PRESMOOTH, 5)
-        V = smooth_keeping_features(points, tris, refs, first, fixed=fixed)
+        V = smooth_keeping_features(V, tris, refs, first, fixed=fixed)
         V = smooth_keeping_features(V, tris, refs, STAIRCASE_PRESMOOTH - first, fixed=fixed,
                                     feature_edges=crease_edges(V, tris, refs, crease, 3.0 * h))
     # a loose pass may fold a thin wall onto its other side (measured: the 3.5 mm RV wall of

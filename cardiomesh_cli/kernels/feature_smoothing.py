@@ -136,4 +136,262 @@ def _guarded_pass(p, tris, n0, pairs, inner, on_border, w_all, w_border, rounds:
     return p
 
 
-__all__ = ["smooth_keeping_features", "feature_classes", "TAUBIN"]
+
+
+
+#: a tag is planar when the area-weighted mean of its unit normals is at least this long
+#: (measured on the staircased samples: base bands 0.88-0.90, walls 0.10-0.25)
+PLANAR_FLATNESS = 0.8
+#: tags meeting at more than this angle (degrees) form a crease that ``sharpen_planar_creases``
+#: rebuilds
+SHARPEN_MIN_ANGLE = 30.0
+#: relaxation steps of the moved points within their planes and crease lines
+RELAX_ITERATIONS = 10
+#: the other tag's tangent plane comes from its triangles between 1 and FAR_BAND radii of the border
+FAR_BAND = 2.0
+#: the fillet's half-width, relative to the median edge length (a voxel of the staircase):
+#: measured on the staircased lv-wall / biv-wall base bands against their parametric surface,
+#: 1.0: -0.3 % / -2.3 %, 1.25: +2.9 % / -0.3 %, 1.5: +5.8 % / +0.1 % once rebuilt
+SHARPEN_RADIUS = 1.25
+#: a border whose points lie in the planar tag's plane (median distance below this, relative
+#: to the median edge length) is a crease that is sharp already (seg-lv-cavity's caps): left alone
+SHARP_ALREADY = 0.05
+
+
+def _touching_tags(n_points: int, triangles: np.ndarray, tags: np.ndarray):
+    """(point, tag) pairs, unique, sorted by point; and the number of tags per point."""
+    pt = np.unique(np.c_[np.asarray(triangles, np.int64).ravel(), np.repeat(np.asarray(tags, np.int64), 3)], axis=0)
+    return pt, np.bincount(pt[:, 0], minlength=n_points)
+
+
+def planar_tags(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, spacing: float):
+    """{tag: (unit normal, offset)} of the tags that are planes up to voxel steps: the
+    area-weighted mean normal at least ``PLANAR_FLATNESS`` long, and the triangles facing
+    within 30° of it lying within a slab of ``min(2 spacing, 0.1 sqrt(area))`` (5-95 %;
+    ``spacing``: the input's typical edge length).  The normal is the mean of the normals
+    facing within 10° of it (found in three rounds: the fillets and risers tilt the mean of
+    all), the offset the area-weighted mean height of those within 30° (a staircase's
+    levels either side of the plane, in proportion to where it lies between them)."""
+    tris = np.asarray(triangles, np.int64)
+    tags = np.asarray(tags)
+    nrm = _normals(points, tris)
+    a2 = _norm(nrm)
+    unit = nrm / np.maximum(a2, 1e-300)[:, None]
+    cen = points[tris].mean(1)
+    out = {}
+    for t in np.unique(tags):
+        m = tags == t
+        area = float(a2[m].sum())
+        if area <= 0:
+            continue
+        v = (nrm[m]).sum(0)
+        if np.linalg.norm(v) < PLANAR_FLATNESS * area:
+            continue
+        nt = v / np.linalg.norm(v)
+        for deg in (30.0, 15.0, 10.0):
+            # the fillets and risers tilt the mean normal: again over the triangles facing the plane's way
+            core = m & (unit @ nt > np.cos(np.radians(deg)))
+            if not core.any():
+                break
+            nt = nrm[core].sum(0)
+            nt /= np.linalg.norm(nt)
+        core = m & (unit @ nt > np.cos(np.radians(30.0)))
+        hc = cen[core] @ nt
+        w = a2[core]
+        o = np.argsort(hc)
+        cw = np.cumsum(w[o]) / w.sum()
+        lo, hi = hc[o][np.searchsorted(cw, [0.05, 0.95]).clip(0, len(o) - 1)]
+        if hi - lo > min(2.0 * spacing, 0.1 * np.sqrt(0.5 * area)):
+            continue
+        out[int(t)] = (nt, float((hc * w).sum() / w.sum()))
+    return out
+
+
+def sharpen_planar_creases(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray,
+                           fixed: np.ndarray | None = None, radius: float | None = None):
+    """Rebuild the sharp creases where a planar tag (a cut plane: a base band, a valve cap)
+    meets another tag, as a segmentation's smoothing has rounded them.
+
+    A rounded crease is a fillet split between the two tags at its middle; smoothed
+    further it widens, and the thin planar band loses its area on both borders
+    (measured: the staircased biv-wall's base band -4 % against the parametric surface
+    in the input, -10 % once remeshed).  So: the planar tag's points go onto its plane
+    (``planar_tags``), the other tag's points within ``radius`` of the border onto its
+    tangent plane further out (the area-weighted plane of its 8 nearest triangles between
+    ``radius`` and ``2 radius`` from the border), and the border points onto the line where
+    both planes meet (when they meet at more than ``SHARPEN_MIN_ANGLE``, the move at most
+    1.5 ``radius``).  Junctions of three tags, open rings and ``fixed`` points stay; a point
+    whose move would turn a triangle over stays too.  ``radius`` defaults to twice the
+    median edge length.  The teeth of a jagged border go first (``_retag_teeth``).
+    Returns the new points (a copy) and tags."""
+    from scipy.spatial import cKDTree
+
+    from . import quality
+
+    p0 = np.asarray(points, np.float64)
+    tris = np.asarray(triangles, np.int64)
+    tags = np.asarray(tags)
+    n = len(p0)
+    p = p0.copy()
+    if len(tris) == 0:
+        return p, tags
+    spacing = float(np.median(quality.edge_lengths(p0, tris)))
+    r = SHARPEN_RADIUS * spacing if radius is None else float(radius)
+    planes = planar_tags(p0, tris, tags, spacing)
+    if not planes:
+        return p, tags
+    tags = _retag_teeth(n, tris, tags, set(planes))
+    cls, _, _ = feature_classes(n, tris, tags)
+    frozen = cls == 2
+    if fixed is not None:
+        frozen |= np.asarray(fixed, bool)
+    pt, ntags = _touching_tags(n, tris, tags)
+    nrm = _normals(p0, tris)
+    cen = p0[tris].mean(1)
+    moved = np.zeros(n, bool)
+    proj = np.zeros((n, 3, 3))                 # the directions each moved point may still slide in
+    eye = np.eye(3)
+    for t, (nt, dt) in planes.items():
+        has_t = np.zeros(n, bool)
+        has_t[pt[pt[:, 1] == t, 0]] = True
+        # the planar tag's own points onto its plane
+        own = has_t & (ntags == 1) & ~frozen
+        p[own] -= ((p0[own] @ nt) - dt)[:, None] * nt
+        moved |= own
+        proj[own] = eye - np.outer(nt, nt)
+        for u in np.unique(pt[np.isin(pt[:, 0], np.flatnonzero(has_t)) & (pt[:, 1] != t), 1]):
+            if int(u) in planes:
+                continue
+            has_u = np.zeros(n, bool)
+            has_u[pt[pt[:, 1] == u, 0]] = True
+            border = np.flatnonzero(has_t & has_u & (ntags == 2))
+            if len(border) == 0:
+                continue
+            if np.median(np.abs(p0[border] @ nt - dt)) < SHARP_ALREADY * spacing:
+                continue        # the border lies in the plane: a sharp crease (a cap put on a cut ring)
+            tree = cKDTree(p0[border])
+            mu = tags == u
+            dc, _ = tree.query(cen[mu], distance_upper_bound=FAR_BAND * r)
+            far = np.flatnonzero(mu)[(dc >= r) & (dc < FAR_BAND * r)]
+            if len(far) < 8:
+                continue
+            ftree = cKDTree(cen[far])
+
+            def far_plane(x):
+                _, j = ftree.query(x, k=8)
+                f = far[j]
+                w = nrm[f]                          # (q, 8, 3), |w| = 2 area
+                nu = w.sum(1)
+                nu /= np.maximum(_norm(nu), 1e-300)[:, None]
+                aw = _norm(w.reshape(-1, 3)).reshape(f.shape)
+                cu = (cen[f] * aw[..., None]).sum(1) / np.maximum(aw.sum(1), 1e-300)[:, None]
+                return nu, np.einsum("ij,ij->i", nu, cu)
+
+            cos_max = np.cos(np.radians(SHARPEN_MIN_ANGLE))
+            # the other tag's points near the border onto its tangent plane further out
+            zone = np.flatnonzero(has_u & (ntags == 1) & ~frozen)
+            dz, _ = tree.query(p0[zone], distance_upper_bound=r)
+            zone = zone[np.isfinite(dz)]
+            if len(zone):
+                nu, du = far_plane(p0[zone])
+                ok = np.abs(nu @ nt) < cos_max
+                zone, nu, du = zone[ok], nu[ok], du[ok]
+                p[zone] = p0[zone] - (np.einsum("ij,ij->i", p0[zone], nu) - du)[:, None] * nu
+                moved[zone] = True
+                proj[zone] = eye - nu[:, :, None] * nu[:, None, :]
+            # the border onto the line where the two planes meet
+            b = border[~frozen[border]]
+            if len(b):
+                nu, du = far_plane(p0[b])
+                c = nu @ nt
+                ok = np.abs(c) < cos_max
+                x = p0[b]
+                e1 = x @ nt - dt
+                e2 = np.einsum("ij,ij->i", x, nu) - du
+                det = np.maximum(1.0 - c * c, 1e-12)
+                l1 = (e1 - c * e2) / det
+                l2 = (e2 - c * e1) / det
+                y = x - l1[:, None] * nt - l2[:, None] * nu
+                ok &= _norm(y - x) <= 1.5 * r
+                p[b[ok]] = y[ok]
+                moved[b[ok]] = True
+                d = np.cross(nt, nu[ok])
+                d /= np.maximum(_norm(d), 1e-300)[:, None]
+                proj[b[ok]] = d[:, :, None] * d[:, None, :]
+                # the others at least onto the plane
+                rest = b[~ok]
+                p[rest] = p0[rest] - ((p0[rest] @ nt) - dt)[:, None] * nt
+                moved[rest] = True
+                proj[rest] = 0.0
+    # the projections crowd points together where the fillet was and put a jagged border's
+    # points out of order along the crease: relax the moved points within their plane or
+    # along their crease line (borders among border neighbours)
+    _, border_edges, edges = feature_classes(n, tris, tags)
+    w_all, _ = _mean_operator(n, edges)
+    w_border, _ = _mean_operator(n, border_edges)
+    on_b = (cls == 1)[:, None]
+    sel = np.flatnonzero(moved)
+    for _ in range(RELAX_ITERATIONS):
+        target = np.where(on_b, w_border @ p, w_all @ p)
+        p[sel] += 0.5 * np.einsum("ijk,ik->ij", proj[sel], target[sel] - p[sel])
+    # no triangle turned over (against the input's normals averaged over its corners' fans:
+    # a riser of a step flattened into the plane may face either way): the points of one
+    # that would be keep their place
+    from . import topology
+
+    vn = topology.vertex_normals(p0, tris)
+    u0 = vn[tris].sum(1)
+    for _ in range(10):
+        nn = _normals(p, tris)
+        bad = np.einsum("ij,ij->i", nn, u0) <= 0.0
+        if not bad.any():
+            break
+        back = np.unique(tris[bad].ravel())
+        back = back[moved[back]]
+        if not len(back):
+            break
+        p[back] = p0[back]
+        moved[back] = False
+    return p, tags
+
+
+def _retag_teeth(n: int, tris: np.ndarray, tags: np.ndarray, planar: set, rounds: int = 3) -> np.ndarray:
+    """The teeth of a jagged border next to a planar tag (a triangle whose three corners lie
+    on the border, two of its edges on it) take the tag across those two edges: on the
+    rebuilt crease its three corners would lie on one line."""
+    from . import topology
+
+    tags = np.array(tags, copy=True)
+    if not planar:
+        return tags
+    info = topology.edge_info(tris)
+    he = info.halfedge_edge.reshape(-1, 3)
+    order = np.argsort(info.halfedge_edge, kind="stable")
+    start = np.r_[0, np.cumsum(info.counts)[:-1]]
+    two = info.counts == 2
+    other = np.full((len(info.edges), 2), -1, np.int64)
+    other[two, 0] = order[start[two]] // 3
+    other[two, 1] = order[start[two] + 1] // 3
+    for _ in range(rounds):
+        # the triangle across each of the three edges
+        t_idx = np.arange(len(tris))[:, None]
+        o = other[he]
+        across = np.where(o[..., 0] == t_idx, o[..., 1], o[..., 0])
+        ok = across >= 0
+        nb = np.where(ok, tags[np.maximum(across, 0)], tags[:, None])
+        diff = nb != tags[:, None]
+        # two edges on a border with the same other tag, and a planar tag involved
+        cand = diff.sum(1) == 2
+        if not cand.any():
+            break
+        k = np.flatnonzero(cand)
+        first = np.argmax(diff[k], 1)
+        new = nb[k, first]
+        same = (np.where(diff[k], nb[k], new[:, None]) == new[:, None]).all(1)
+        inv = np.isin(tags[k], list(planar)) | np.isin(new, list(planar))
+        k, new = k[same & inv], new[same & inv]
+        if not len(k):
+            break
+        tags[k] = new
+    return tags
+__all__ = ["smooth_keeping_features", "feature_classes", "planar_tags", "sharpen_planar_creases", "TAUBIN"]
