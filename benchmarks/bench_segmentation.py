@@ -10,7 +10,9 @@ and each FILE) it remeshes at --size with MMG's defaults (``--surface-kind smoot
 what cardiomesh did before) and with the segmentation handling (``auto``), and
 prints the edge range (share of edges in [h/2, 2h]), the worst triangle, and per
 tag the triangles, the triangles its area and h ask for (area / (√3/4 h²)) and the
-area change against the input; the time is the median of --repeat runs.  A FILE
+area change against the input and, for a staircased sample, against the parametric
+surface it was made from (the truth: a staircase's risers are not surface, its
+rounded creases lost area); the time is the median of --repeat runs.  A FILE
 whose cap is wound against its wall is repaired first.  vmtk is run side by side
 (once) when ``CARDIOMESH_VMTK_PYTHON`` names a Python with vmtk
 (vmtksurfaceremeshing, -edgelength h, the tags as -entityidsarray).  Then tetmesh
@@ -29,30 +31,42 @@ from pathlib import Path
 
 import numpy as np
 
-def figures(s, h, ref=None):
-    from cardiomesh_cli.kernels import quality, topology
+def _tag_areas(s):
+    from cardiomesh_cli.kernels import topology
+
+    a = topology.triangle_areas(s.points, s.triangles)
+    tags = s.with_tags_or(0)
+    return {int(t): float(a[tags == t].sum()) for t in np.unique(tags)}
+
+
+def figures(s, h, ref=None, truth=None):
+    """Edge range, worst triangle and per tag: triangles (and the share of those its area
+    and h ask for), area, its change against ``ref`` (the input) and against ``truth``
+    (the parametric surface a staircase was made from, where there is one)."""
+    from cardiomesh_cli.kernels import quality
 
     L = quality.edge_lengths(s.points, s.triangles)
     q = quality.triangle_quality(s.points, s.triangles)
-    a = topology.triangle_areas(s.points, s.triangles)
     tags = s.with_tags_or(0)
-    ref_a = None
-    if ref is not None:
-        ra = topology.triangle_areas(ref.points, ref.triangles)
-        ref_a = {int(t): float(ra[ref.with_tags_or(0) == t].sum()) for t in np.unique(ref.with_tags_or(0))}
+    areas = _tag_areas(s)
+    ref_a = None if ref is None else _tag_areas(ref)
+    true_a = None if truth is None else _tag_areas(truth)
     per_tag = []
-    for t in np.unique(tags):
-        m = tags == t
-        area = float(a[m].sum())
+    for t, area in areas.items():
+        n = int((tags == t).sum())
         asked = area / (np.sqrt(3) / 4 * h * h)
-        change = "" if ref_a is None else f" {100 * (area / ref_a[int(t)] - 1):+.1f}%"
-        per_tag.append(f"tag {int(t)}: {int(m.sum())} tris ({m.sum() / asked:.2f}x asked), {area:.0f} mm²{change}")
+        change = ""
+        if ref_a is not None and t in ref_a:
+            change += f" {100 * (area / ref_a[t] - 1):+.1f}% input"
+        if true_a is not None and t in true_a:
+            change += f" {100 * (area / true_a[t] - 1):+.1f}% parametric"
+        per_tag.append(f"tag {t}: {n} tris ({n / asked:.2f}x asked), {area:.0f} mm²{change}")
     inr = float(np.mean((L >= 0.5 * h) & (L <= 2 * h)))
     return (f"edges {L.min():.2f}-{L.max():.2f} (median {np.median(L):.2f}), {100 * inr:.2f}% in [h/2,2h]; "
             f"worst q {q.min():.3f}; " + "; ".join(per_tag))
 
 
-def vmtk_remesh(path: Path, h: float, tags_array: str, ref=None) -> str:
+def vmtk_remesh(path: Path, h: float, tags_array: str, ref=None, truth=None) -> str:
     vpy = os.environ.get("CARDIOMESH_VMTK_PYTHON")
     if not vpy:
         return "vmtk: not run (CARDIOMESH_VMTK_PYTHON unset)"
@@ -65,7 +79,7 @@ def vmtk_remesh(path: Path, h: float, tags_array: str, ref=None) -> str:
         return "vmtk: failed: " + (r.stderr.strip().splitlines() or ["?"])[-1][:80]
     from cardiomesh_cli.io import read_mesh
 
-    return f"vmtk ({time.perf_counter() - t0:.1f} s): " + figures(read_mesh(out, tags_array=tags_array), h, ref)
+    return f"vmtk ({time.perf_counter() - t0:.1f} s): " + figures(read_mesh(out, tags_array=tags_array), h, ref, truth)
 
 
 #: the package cases: name -> (sample, generate() keywords)
@@ -97,14 +111,17 @@ def main(argv=None) -> int:
     cases = []
     for key in [c for c in args.cases.split(",") if c]:
         name, kw = CASES[key]
-        cases.append((f"{key} (package sample {name} {kw or ''})".replace(" )", ")"), generate(name, **kw), None))
+        # a staircased parametric sample is measured against the parametric surface too
+        truth = generate(name) if "staircase" in kw else None
+        cases.append((f"{key} (package sample {name} {kw or ''})".replace(" )", ")"), generate(name, **kw), None,
+                      truth))
     for f in args.files:
         s, _ = repair_surface(read_mesh(f, tags_array=args.tags_array), self_intersections=False)
-        cases.append((str(f), s, f))
+        cases.append((str(f), s, f, None))
     print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}")
-    for name, s, path in cases:
+    for name, s, path, truth in cases:
         print(f"== {name}  (h = {h} mm, {s.n_cells} triangles)")
-        print("  input:  " + figures(s, h))
+        print("  input:  " + figures(s, h, None, truth))
         for kind in ("smooth", "auto"):
             times = []
             for _ in range(max(1, args.repeat)):
@@ -112,12 +129,12 @@ def main(argv=None) -> int:
                 out = remesh_surface(s, h, surface_kind=kind)
                 times.append(time.perf_counter() - t0)
             label = "before (MMG defaults)" if kind == "smooth" else "after (pre-smoothing, creases, quality pass)"
-            print(f"  {label} {np.median(times):.2f} s: " + figures(out, h, s))
+            print(f"  {label} {np.median(times):.2f} s: " + figures(out, h, s, truth))
         if path is None:
             tmp = Path(tempfile.mkdtemp()) / "surface.vtp"
             write_mesh(s, tmp)
             path = tmp
-        print("  " + vmtk_remesh(path, h, args.tags_array if path in args.files else "CellEntityIds", s))
+        print("  " + vmtk_remesh(path, h, args.tags_array if path in args.files else "CellEntityIds", s, truth))
     if not args.no_tetmesh:
         bad = _add_fold(remesh_surface(generate("seg-lv-cavity"), h), h)
         t0 = time.perf_counter()

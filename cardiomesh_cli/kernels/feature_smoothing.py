@@ -49,8 +49,7 @@ def feature_classes(n_points: int, triangles: np.ndarray, tags: np.ndarray, feat
     cls[bdeg > 0] = 1
     cls[(bdeg > 0) & (bdeg != 2)] = 2
     # a border vertex touching three tags is a junction even with two border edges
-    pt = np.unique(np.c_[triangles.ravel(), np.repeat(np.asarray(tags, np.int64), 3)], axis=0)
-    ntags = np.bincount(pt[:, 0], minlength=n_points)
+    _, ntags = _touching_tags(n_points, triangles, tags)
     cls[ntags >= 3] = 2
     cls[e[info.counts != 2].ravel()] = 2
     return cls, e[border], e
@@ -160,7 +159,9 @@ SHARP_ALREADY = 0.05
 
 def _touching_tags(n_points: int, triangles: np.ndarray, tags: np.ndarray):
     """(point, tag) pairs, unique, sorted by point; and the number of tags per point."""
-    pt = np.unique(np.c_[np.asarray(triangles, np.int64).ravel(), np.repeat(np.asarray(tags, np.int64), 3)], axis=0)
+    values, code = np.unique(np.asarray(tags, np.int64), return_inverse=True)
+    key = np.unique(np.asarray(triangles, np.int64).ravel() * len(values) + np.repeat(code.reshape(-1), 3))
+    pt = np.stack([key // len(values), values[key % len(values)]], 1)       # one 1-D sort, not a row sort
     return pt, np.bincount(pt[:, 0], minlength=n_points)
 
 
@@ -241,7 +242,7 @@ def sharpen_planar_creases(points: np.ndarray, triangles: np.ndarray, tags: np.n
     if not planes:
         return p, tags
     tags = _retag_teeth(n, tris, tags, set(planes))
-    cls, _, _ = feature_classes(n, tris, tags)
+    cls, border_edges, edges = feature_classes(n, tris, tags)
     frozen = cls == 2
     if fixed is not None:
         frozen |= np.asarray(fixed, bool)
@@ -326,7 +327,6 @@ def sharpen_planar_creases(points: np.ndarray, triangles: np.ndarray, tags: np.n
     # the projections crowd points together where the fillet was and put a jagged border's
     # points out of order along the crease: relax the moved points within their plane or
     # along their crease line (borders among border neighbours)
-    _, border_edges, edges = feature_classes(n, tris, tags)
     w_all, _ = _mean_operator(n, edges)
     w_border, _ = _mean_operator(n, border_edges)
     on_b = (cls == 1)[:, None]

@@ -145,9 +145,12 @@ def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
             continue
         ca, cb = _cls(m, a), _cls(m, b)
         feat = m.is_feature(a, b, et)
+        # two points of feature curves a hair apart (MMG leaves such pairs where two ridges
+        # run side by side): the one merges into the other, nothing moves
+        twin = L[k] < 0.01 * L.max() and not feat and ca == 1 and cb == 1
         for keep, gone, ck, cg in ((a, b, ca, cb), (b, a, cb, ca)):
             # the vertex that goes: free, or on a feature curve sliding along this edge of it
-            if cg == 2 or (cg == 1 and not feat) or (cg == 0 and feat):
+            if cg == 2 or (cg == 1 and not feat and not twin) or (cg == 0 and feat):
                 continue
             opp = {int(x) for s in et for x in m.T[s]} - {a, b}
             if m.neighbours(a) & m.neighbours(b) != opp:
