@@ -107,7 +107,9 @@ def test_remesh_staircased_wall_with_a_thin_band():
     """lv-wall as a 1 mm segmentation gives it: the 4 mm base band lies between two
     creases the voxels and the smoothing rounded, its borders zig-zag along the voxel
     faces.  Before the feature-keeping pre-smoothing: 96.6 % of the edges in range,
-    worst triangle 0.18, the band 1.83× the triangles asked for."""
+    worst triangle 0.18, the band 1.83× the triangles asked for.  Areas are measured
+    against the parametric surface the staircase was made from (the truth: a staircase's
+    risers are not surface, and its rounded creases have lost some of the band)."""
     from cardiomesh_cli import samples
 
     h = 1.0
@@ -120,11 +122,70 @@ def test_remesh_staircased_wall_with_a_thin_band():
     after = tag_areas(out)
     for t in (6, 7):    # endocardium, epicardium: within 2 % of the parametric surface
         assert abs(after[t] / truth[t] - 1) < 0.02, t
-    # the base band loses what its rounded creases had (known: -10 % of the parametric
-    # band, -7 % of the staircase's); it must not lose more
-    assert abs(after[5] / truth[5] - 1) < 0.12
+    # the base band: its creases rebuilt before the pre-smoothing (measured +2.2 %; before
+    # the rebuild -10 %, the staircase input itself -2.9 %): a 4 mm band whose borders are
+    # each 0.05 mm off already changes by 2.5 %
+    assert abs(after[5] / truth[5] - 1) < 0.03
     info = topology.edge_info(out.triangles)
     assert (info.counts == 2).all() and not info.inconsistent.any()
+
+
+#: a small biv-wall (about 22,000 triangles staircased at 1 mm), its 3.5 mm RV wall kept
+SMALL_BIV = dict(lv_radius_x=15.0, lv_radius_y=14.0, lv_radius_z=30.0, rv_offset_x=7.0, rv_radius_x=21.0,
+                 rv_radius_y=16.0, rv_radius_z=28.0, base_z=7.0)
+
+
+def test_remesh_staircased_biv_wall_keeps_the_base_band():
+    """The staircased biv-wall: the base band (tag 2) is 3.5 mm wide over the RV.  Measured
+    at 1.5 against the parametric surface: band -9.0 % before its creases were rebuilt,
+    +2.3 % after; epicardium -0.2 %, LV endocardium -1.0 %.  The RV endocardium loses the
+    tips of its crescent, which 1 mm voxels cannot hold (the staircase input -3.4 %, the
+    remeshed -7.2 %: known, not asked of this test beyond its bound)."""
+    from cardiomesh_cli import samples
+
+    h = 1.5
+    truth = tag_areas(samples.generate("biv-wall", **SMALL_BIV))
+    wall = generate("biv-wall", staircase=1.0, **SMALL_BIV)
+    out = remesh_surface(wall, h)
+    assert edge_share_in_range(out, h) >= 0.99
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3
+    assert_counts(out, h)
+    after = tag_areas(out)
+    for t in (1, 3):
+        assert abs(after[t] / truth[t] - 1) < 0.02, t
+    assert abs(after[2] / truth[2] - 1) < 0.035
+    assert after[4] / truth[4] - 1 > -0.085
+    info = topology.edge_info(out.triangles)
+    assert (info.counts == 2).all() and not info.inconsistent.any()
+
+
+def test_sharpening_rebuilds_the_rounded_base_crease_and_leaves_sharp_caps():
+    from cardiomesh_cli import samples
+    from cardiomesh_cli.kernels.feature_smoothing import planar_tags, sharpen_planar_creases
+
+    truth = tag_areas(samples.generate("lv-wall"))
+    wall = generate("lv-wall", staircase=1.0)
+    spacing = float(np.median(quality.edge_lengths(wall.points, wall.triangles)))
+    planes = planar_tags(wall.points, wall.triangles, wall.tags, spacing)
+    assert set(planes) == {5}                         # the base, not the walls
+    n, d = planes[5]
+    assert abs(abs(n[0]) - 1) < 1e-3 and abs(abs(d) - 6.0) < 0.1     # the plane x = -6
+    V, G = sharpen_planar_creases(wall.points, wall.triangles, wall.tags)
+    before = tag_areas(wall)
+    after = tag_areas(Surface(V, wall.triangles, G))
+    assert before[5] / truth[5] - 1 < -0.025          # the rounded creases lost the band's area
+    assert abs(after[5] / truth[5] - 1) < 0.035       # rebuilt (measured +2.9 %)
+    ids = np.unique(wall.triangles[G == 5])
+    # the band and its borders in its plane (but the few points that would have turned a triangle over)
+    assert np.mean(np.abs(V[ids] @ n - d) < 0.05 * spacing) > 0.9
+    n0 = topology.vertex_normals(wall.points, wall.triangles)[wall.triangles].sum(1)
+    assert (np.einsum("ij,ij->i", topology.triangle_normals(V, wall.triangles), n0) > 0).all()
+    # seg-lv-cavity's caps meet the wall at a sharp crease already: left where they are
+    cavity = generate("seg-lv-cavity", **SMALL)
+    V, G = sharpen_planar_creases(cavity.points, cavity.triangles, cavity.tags)
+    a0, a1 = tag_areas(cavity), tag_areas(Surface(V, cavity.triangles, G))
+    for cap in CAPS:
+        assert abs(a1[cap] / a0[cap] - 1) < 0.005, cap
 
 
 def test_mmg_defaults_overrefine_the_cap(cavity):

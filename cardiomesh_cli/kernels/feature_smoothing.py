@@ -241,7 +241,7 @@ def sharpen_planar_creases(points: np.ndarray, triangles: np.ndarray, tags: np.n
     planes = planar_tags(p0, tris, tags, spacing)
     if not planes:
         return p, tags
-    tags = _retag_teeth(n, tris, tags, set(planes))
+    tags = _retag_teeth(n, tris, tags, _rounded_pairs(p0, tris, tags, planes, spacing))
     cls, border_edges, edges = feature_classes(n, tris, tags)
     frozen = cls == 2
     if fixed is not None:
@@ -270,6 +270,7 @@ def sharpen_planar_creases(points: np.ndarray, triangles: np.ndarray, tags: np.n
                 continue
             if np.median(np.abs(p0[border] @ nt - dt)) < SHARP_ALREADY * spacing:
                 continue        # the border lies in the plane: a sharp crease (a cap put on a cut ring)
+            # (the same test as _rounded_pairs', after the teeth went)
             tree = cKDTree(p0[border])
             mu = tags == u
             dc, _ = tree.query(cen[mu], distance_upper_bound=FAR_BAND * r)
@@ -355,15 +356,35 @@ def sharpen_planar_creases(points: np.ndarray, triangles: np.ndarray, tags: np.n
     return p, tags
 
 
-def _retag_teeth(n: int, tris: np.ndarray, tags: np.ndarray, planar: set, rounds: int = 3) -> np.ndarray:
-    """The teeth of a jagged border next to a planar tag (a triangle whose three corners lie
-    on the border, two of its edges on it) take the tag across those two edges: on the
-    rebuilt crease its three corners would lie on one line."""
+def _rounded_pairs(p0, tris, tags, planes, spacing) -> set:
+    """(planar tag, other tag) pairs whose border lies off the plane: a rounded crease
+    (a border in the plane is sharp already and stays as it is, teeth and all)."""
+    pt, ntags = _touching_tags(len(p0), tris, tags)
+    out = set()
+    for t, (nt, dt) in planes.items():
+        has_t = np.zeros(len(p0), bool)
+        has_t[pt[pt[:, 1] == t, 0]] = True
+        for u in np.unique(pt[has_t[pt[:, 0]] & (pt[:, 1] != t), 1]):
+            if int(u) in planes:
+                continue
+            has_u = np.zeros(len(p0), bool)
+            has_u[pt[pt[:, 1] == u, 0]] = True
+            border = np.flatnonzero(has_t & has_u & (ntags == 2))
+            if len(border) and np.median(np.abs(p0[border] @ nt - dt)) >= SHARP_ALREADY * spacing:
+                out |= {(int(t), int(u)), (int(u), int(t))}
+    return out
+
+
+def _retag_teeth(n: int, tris: np.ndarray, tags: np.ndarray, pairs: set, rounds: int = 3) -> np.ndarray:
+    """The teeth of a jagged border of the (tag, tag) ``pairs`` (a triangle whose three
+    corners lie on the border, two of its edges on it) take the tag across those two
+    edges: on the rebuilt crease its three corners would lie on one line."""
     from . import topology
 
     tags = np.array(tags, copy=True)
-    if not planar:
+    if not pairs:
         return tags
+    pair_keys = np.array(sorted(a * 2**32 + b for a, b in pairs), np.int64)
     info = topology.edge_info(tris)
     he = info.halfedge_edge.reshape(-1, 3)
     order = np.argsort(info.halfedge_edge, kind="stable")
@@ -388,7 +409,7 @@ def _retag_teeth(n: int, tris: np.ndarray, tags: np.ndarray, planar: set, rounds
         first = np.argmax(diff[k], 1)
         new = nb[k, first]
         same = (np.where(diff[k], nb[k], new[:, None]) == new[:, None]).all(1)
-        inv = np.isin(tags[k], list(planar)) | np.isin(new, list(planar))
+        inv = np.isin(tags[k].astype(np.int64) * 2**32 + new, pair_keys)
         k, new = k[same & inv], new[same & inv]
         if not len(k):
             break
