@@ -102,8 +102,11 @@ def extract_rings(s: Surface, tris_mask: np.ndarray | None = None) -> list[Ring]
     return rings
 
 
-#: rings of one tag whose centroids are closer than this × the smaller ring's mean radius are concentric
-CONCENTRIC_FRACTION = 0.15
+#: rings of one tag whose centroids are closer than this × the smaller ring's mean radius are
+#: concentric (two rings side by side are at least the sum of their radii apart).  0.15 was
+#: too tight: two-chambers at 0.6 mm voxels cuts an endocardial rim whose centroid sits 0.21 ×
+#: its radius off the epicardial one, the labels went by centroid and the walls swapped tags
+CONCENTRIC_FRACTION = 0.5
 
 
 def _concentric_groups(rings: list[Ring]) -> list[np.ndarray]:
