@@ -196,3 +196,16 @@ def _carry_surface_point_data(s: Surface, out: VolumeMesh) -> None:
         if len(v) != n:
             continue
         out.point_data[k] = np.concatenate([v, v[nearest]]) if len(extra) else v.copy()
+
+
+def gmsh_nodes(node_tags: np.ndarray, coords: np.ndarray, n: int, hint: str):
+    """gmsh's nodes in cardiomesh's numbering: the surface's n nodes (gmsh tags 1..n) keep
+    their ids 0..n-1, new interior nodes follow.  Returns (coordinates, gmsh tag -> id)."""
+    order = np.argsort(node_tags)
+    node_tags, coords = node_tags[order], coords[order]
+    if len(node_tags) < n or not np.array_equal(node_tags[:n], np.arange(1, n + 1)):
+        raise MeshError("gmsh changed the surface nodes", hint=hint, param="engine")
+    remap = np.full(int(node_tags.max()) + 1, -1, np.int64)
+    remap[node_tags] = np.arange(len(node_tags))
+    return coords, remap
+

@@ -80,6 +80,17 @@ def label_surfaces(s: Surface) -> LabelSurfaces | None:
 UNTANGLE_ROUNDS = 8
 
 
+def _adjacency(T: np.ndarray, n: int):
+    """(vertex adjacency as a CSR matrix of ones, degree per vertex) of triangles ``T``."""
+    from scipy.sparse import coo_matrix
+
+    e = np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]])
+    e = np.vstack([e, e[:, ::-1]])
+    A = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+    A.data[:] = 1.0
+    return A, np.maximum(np.asarray(A.sum(axis=1)).ravel(), 1.0)
+
+
 def star_crossings(points: np.ndarray, T: np.ndarray, sides: np.ndarray | None = None) -> np.ndarray:
     """Pairs of triangles sharing exactly one corner where the edge of one opposite that
     corner passes through the other: the folds next to a label map's triple lines, which
@@ -132,19 +143,13 @@ def untangle(points: np.ndarray, ls: LabelSurfaces) -> tuple[np.ndarray, int, in
     the crossing triangles and their neighbours move halfway to the mean of their
     neighbours, round by round, until nothing crosses.  Shared faces stay shared (they are
     the same vertices).  MeshError when ``UNTANGLE_ROUNDS`` rounds do not suffice."""
-    from scipy.sparse import coo_matrix
-
     T = ls.triangles
     pairs = _crossings(points, T, ls.sides)
     found = len(pairs)
     if not found:
         return points, 0, 0
     n = len(points)
-    e = np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]])
-    e = np.vstack([e, e[:, ::-1]])
-    A = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
-    A.data[:] = 1.0
-    deg = np.maximum(np.asarray(A.sum(axis=1)).ravel(), 1.0)
+    A, deg = _adjacency(T, n)
     P = np.array(points, np.float64, copy=True)
     moved = np.zeros(n, bool)
     best, stalled = len(pairs), 0
@@ -172,15 +177,10 @@ GMSH_RETRIES = 2
 def _smooth_near(points: np.ndarray, T: np.ndarray, where: np.ndarray, radius: float) -> tuple[np.ndarray, int]:
     """Points within ``radius`` of any of ``where`` and their neighbours moved halfway to the
     mean of their neighbours (a few rounds): (points, how many moved)."""
-    from scipy.sparse import coo_matrix
     from scipy.spatial import cKDTree
 
     n = len(points)
-    e = np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]])
-    e = np.vstack([e, e[:, ::-1]])
-    A = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
-    A.data[:] = 1.0
-    deg = np.maximum(np.asarray(A.sum(axis=1)).ravel(), 1.0)
+    A, deg = _adjacency(T, n)
     near = np.zeros(n)
     for idx in cKDTree(points).query_ball_point(where, radius):  # loop over the named points (few)
         near[idx] = 1.0
@@ -283,7 +283,7 @@ def label_tetmesh(s: Surface, ls: LabelSurfaces, size: float | None = None, size
     from .. import console
     from ..kernels.cells import signed6
     from ..kernels.parallel import ChildCrashed, run_isolated
-    from .gmsh_volume import GmshCrashed, _carry_surface_point_data, gmsh_stage
+    from .gmsh_volume import GmshCrashed, _carry_surface_point_data, gmsh_nodes, gmsh_stage
 
     labels = [int(t) for t in ls.labels]
     if volume_tag is None:
@@ -331,12 +331,7 @@ def label_tetmesh(s: Surface, ls: LabelSurfaces, size: float | None = None, size
             moved_near += k
             named += len(where)
     n = s.n_points
-    order = np.argsort(node_tags)
-    node_tags, coords = node_tags[order], coords[order]
-    if len(node_tags) < n or not np.array_equal(node_tags[:n], np.arange(1, n + 1)):
-        raise MeshError("gmsh changed the surface nodes", hint="mesh each label on its own", param="engine")
-    remap = np.full(int(node_tags.max()) + 1, -1, np.int64)
-    remap[node_tags] = np.arange(len(node_tags))
+    coords, remap = gmsh_nodes(node_tags, coords, n, "mesh each label on its own")
     tets = remap[np.concatenate(cells)]
     vtags = np.concatenate([np.full(len(c), vol_of_label[t], np.int32) for c, (t, _, _) in zip(cells, volumes)])
     if not len(tets):

@@ -12,7 +12,7 @@ from ..mesh import Surface, VolumeMesh
 from ..kernels.cells import TET_FACES, in_sorted, keys_fit, tet_face_groups, tri_keys, unique_rows
 from ..kernels.cells import signed6
 from .gmsh_volume import (  # noqa: F401 - the names tetmesh's callers import from here
-    SURFACE_SIZE_MATCH, GmshCrashed, _carry_surface_point_data, _gmsh_session, _set_sizes, gmsh_stage,
+    SURFACE_SIZE_MATCH, GmshCrashed, _carry_surface_point_data, _gmsh_session, _set_sizes, gmsh_nodes, gmsh_stage,
     size_background, surface_realises_sizes, surface_regions)
 
 
@@ -103,13 +103,7 @@ def _mesh_group(s, tags, lab, n_comp, parent, size, size_values, optimize, algor
         raise GmshCrashed(f"gmsh crashed ({exc.signal_name}) meshing this surface",
                           hint="remesh it first ('cardiomesh remesh --size H'), or try `engine` tetwild",
                           param="engine") from None
-    # surface nodes keep their ids 0..n-1 (tags 1..n); new interior nodes follow
-    order = np.argsort(node_tags)
-    node_tags, coords = node_tags[order], coords[order]
-    if len(node_tags) < n or not np.array_equal(node_tags[:n], np.arange(1, n + 1)):
-        raise MeshError("gmsh changed the surface nodes", hint="try `engine` tetwild", param="engine")
-    remap = np.full(int(node_tags.max()) + 1, -1, np.int64)
-    remap[node_tags] = np.arange(len(node_tags))
+    coords, remap = gmsh_nodes(node_tags, coords, n, "try `engine` tetwild")
     cells = [remap[c] for c in cells]
     tets = np.concatenate(cells) if cells else np.zeros((0, 4), np.int64)
     vt = np.concatenate(vtags) if vtags else np.zeros(0, np.int64)
