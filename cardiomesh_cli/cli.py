@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from typing import Annotated, Optional
 
@@ -288,6 +289,10 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     console.set_quiet(False)
     console.set_debug(False)
+    try:  # in logs, long steps say they are still running (CARDIOMESH_HEARTBEAT seconds; 0 = never)
+        console.set_heartbeat(float(os.environ.get("CARDIOMESH_HEARTBEAT", console.HEARTBEAT_SECONDS)))
+    except ValueError:
+        console.set_heartbeat(console.HEARTBEAT_SECONDS)
     global_options: dict = {}
     argv = _split_global_flags(argv, global_options)
     # --tag-names changes what is written: the provenance records it

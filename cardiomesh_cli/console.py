@@ -7,8 +7,19 @@ import os
 import sys
 import time
 
-_state = {"quiet": False, "debug": False}
+_state = {"quiet": False, "debug": False, "heartbeat": 0.0}
 _console = None
+
+#: in logs (not a terminal), a step still running after this many seconds says so, and
+#: again every as many seconds, with its stage (a cluster log should not sit silent for
+#: minutes while fTetWild or gmsh runs)
+HEARTBEAT_SECONDS = 30.0
+
+
+def set_heartbeat(seconds: float) -> None:
+    """Status lines every ``seconds`` for long steps in logs (0: none).  The command line
+    sets it (SIGALRM, main thread only); library use (a notebook) leaves it off."""
+    _state["heartbeat"] = max(float(seconds), 0.0)
 
 
 def set_quiet(value: bool) -> None:
@@ -120,6 +131,41 @@ def advance(fraction: float | None = None, stage: str | None = None) -> None:
         _steps[-1].update(fraction, stage)
 
 
+def _start_heartbeat(st: _Step, start: float):
+    """In logs, a line every ``HEARTBEAT_SECONDS`` while the outermost step runs (SIGALRM;
+    the handler runs between Python bytecodes, e.g. while this process waits for a
+    forked gmsh).  Returns the function that stops it, or None."""
+    period = _state["heartbeat"]
+    if not period or _state["quiet"]:
+        return None
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "setitimer"):
+        return None
+
+    def beat(signum, frame):
+        inner = _steps[-1] if _steps else st
+        text = inner.description if inner is st else f"{st.description}: {inner.description}"
+        if inner.stage:
+            text += f": {inner.stage}"
+        if inner.fraction is not None:
+            text += f" [{100 * inner.fraction:.0f}%]"
+        print(f"… {text} (running for {time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)
+
+    try:
+        previous = signal.signal(signal.SIGALRM, beat)
+    except ValueError:  # not the main thread of the main interpreter
+        return None
+    signal.setitimer(signal.ITIMER_REAL, period, period)
+
+    def stop():
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, previous if previous is not None else signal.SIG_DFL)
+
+    return stop
+
+
 @contextlib.contextmanager
 def step(description: str):
     """A named step of a command, on stderr.
@@ -155,10 +201,13 @@ def step(description: str):
             st = _Step(description, parent.progress, parent.task)
             st.description = parent.description + ": " + description
         _steps.append(st)
+        beat = _start_heartbeat(st, start) if parent is None and len(_steps) == 1 else None
         try:
             yield st
         finally:
             _steps.pop()
+            if beat is not None:
+                beat()
         if parent is not None:
             return
     elapsed = time.perf_counter() - start

@@ -102,3 +102,47 @@ def test_tetmesh_shows_gmshs_stages_on_a_terminal(restore_console):
         time.sleep(0.2)
     assert "tetrahedral meshing: gmsh: " in buf.getvalue()
     assert np.array_equal(live.points, quiet.points) and np.array_equal(live.cells, quiet.cells)
+
+
+def test_logs_hear_from_a_long_step_while_it_runs(restore_console, capsys):
+    """In a log a long step says it is still running, with its stage and percentage, every
+    heartbeat (SIGALRM), also while this process waits for a forked child; the handler
+    and timer are put back after the step; nothing with --quiet, nothing when off."""
+    import signal
+
+    from cardiomesh_cli.kernels.parallel import run_isolated
+
+    console._console = None
+    console.set_quiet(False)
+    before = signal.getsignal(signal.SIGALRM)
+    try:
+        console.set_heartbeat(0.05)
+        with console.step("tetrahedral meshing"):
+            console.advance(0.4, "fTetWild")
+            run_isolated(time.sleep, 0.3)   # the parent waits in a read on the child's pipe
+        err = capsys.readouterr().err.splitlines()
+        beats = [ln for ln in err if ln.startswith("… ")]
+        assert beats and all("tetrahedral meshing: fTetWild [40%] (running for " in ln for ln in beats)
+        assert err[-1].startswith("tetrahedral meshing (")
+        assert signal.getsignal(signal.SIGALRM) == before
+        assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+        console.set_quiet(True)
+        with console.step("quiet"):
+            time.sleep(0.15)
+        console.set_quiet(False)
+        console.set_heartbeat(0)
+        with console.step("off"):
+            time.sleep(0.15)
+        assert not [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("… ")]
+    finally:
+        console.set_heartbeat(0)
+
+
+def test_cli_sets_the_heartbeat_from_the_environment(cli, monkeypatch, tmp_path):
+    monkeypatch.setenv("CARDIOMESH_HEARTBEAT", "0")
+    r = cli("sample", "lv-wall", "-o", tmp_path / "w.vtp")
+    assert r.code == 0 and console._state["heartbeat"] == 0
+    monkeypatch.setenv("CARDIOMESH_HEARTBEAT", "not a number")
+    r = cli("sample", "lv-wall", "-o", tmp_path / "w2.vtp")
+    assert r.code == 0 and console._state["heartbeat"] == console.HEARTBEAT_SECONDS
+    console.set_heartbeat(0)
