@@ -306,3 +306,85 @@ def test_cli_methods(cli, tmp_path):
     assert r.code == 2 and "--method" in r.err and "libigl" in r.err
     r = cli("curvature", "--help")
     assert "libigl" in r.out and "quadric" in r.out and "discrete" in r.out
+
+
+# --------------------------------------------------------------------------- the fast paths == the plain ones
+
+def _random_surface(data, extra_points: bool = True):
+    """A small random triangle set: a perturbed icosphere's triangles (some removed,
+    shuffled, a few made degenerate by a repeated corner), plus unreferenced points."""
+    from hypothesis import strategies as hs
+
+    P, F = icosphere(1.0, data.draw(hs.integers(0, 2)))
+    rng = np.random.default_rng(data.draw(hs.integers(0, 2**32 - 1)))
+    P = P + rng.normal(0.0, 0.05, P.shape)
+    F = F[rng.random(len(F)) < data.draw(hs.floats(0.5, 1.0))]
+    F = F[rng.permutation(len(F))].copy()
+    if len(F) and data.draw(hs.booleans()):
+        k = rng.integers(0, len(F))
+        F[k, 2] = F[k, 0]
+    if extra_points:
+        P = np.vstack([P, rng.normal(0.0, 1.0, (data.draw(hs.integers(0, 3)), 3))])
+    return P, F
+
+
+@settings(max_examples=30, deadline=None)
+@given(data=st.data())
+def test_blocked_normals_walk_and_diffusion_are_the_plain_ones(data):
+    """The curvature kernel's in-place pieces give the bits of the straightforward
+    ones: the angle-weighted normals of ``topology.vertex_normals``, the walk built
+    from an edge table, ``P @ X`` repeated."""
+    from cardiomesh_cli.algorithms import curvature as C
+    from cardiomesh_cli.kernels import topology
+
+    P, F = _random_surface(data)
+    if len(F) == 0:
+        return
+    n = len(P)
+    ref = topology.vertex_normals(P, F, "angle")
+    out = np.full((n, 5), 7.0)
+    C._angle_normals_into(P, F, out[:, 1:4], np.empty((n, 38)))
+    assert np.array_equal(out[:, 1:4], ref) and np.all(out[:, [0, 4]] == 7.0)
+    C._angle_normals_into(P, F, out[:, 1:4], np.empty((1, 1)))   # no room in the scratch
+    assert np.array_equal(out[:, 1:4], ref)
+    W0, W1 = C._qf_walk(F, n), C._qf_walk(F, n, topology.edge_info(F))
+    for a in ("indptr", "indices", "data"):
+        assert np.array_equal(getattr(W0, a), getattr(W1, a))
+    X = np.random.default_rng(0).normal(size=(n, 6))
+    want = X
+    for _ in range(3):
+        want = W0 @ want
+    got = C._qf_diffuse(W1, X.copy(), np.empty_like(X), 3)
+    assert np.array_equal(got, want)
+
+
+@settings(max_examples=20, deadline=None)
+@given(data=st.data(), kind=st.sampled_from(["mean", "gaussian", "max"]),
+       method=st.sampled_from(["quadric", "discrete"]))
+def test_curvature_with_a_known_edge_table_is_the_same(data, kind, method):
+    from cardiomesh_cli.kernels import topology
+
+    # (libigl's operators, of the discrete method and the angle defect, size their
+    # output by the largest referenced point: no unreferenced points after it there)
+    P, F = _random_surface(data, extra_points=method == "quadric" and kind != "gaussian")
+    if len(F) == 0:
+        return
+    with np.errstate(all="ignore"):
+        a = curvature(P, F, kind, method=method, radius=2)
+        b = curvature(P, F, kind, method=method, radius=2, edges=topology.edge_info(F))
+    assert np.array_equal(a, b, equal_nan=True)
+
+
+def test_surface_curvature_reuses_the_input_checks_edges():
+    """The command's input check leaves the edge table in ``validate.SurfaceFacts``;
+    surface_curvature gives the same array with it as without."""
+    from cardiomesh_cli.algorithms.curvature import surface_curvature
+    from cardiomesh_cli.mesh import Surface
+    from cardiomesh_cli.validate import SurfaceFacts
+
+    P, F = ellipsoid(nsub=3)
+    cold = surface_curvature(Surface(P.copy(), F.copy()), "max").point_data["max_curvature"]
+    s = Surface(P, F)
+    SurfaceFacts.of(s).edges   # what the "manifold" check computes
+    assert "edges" in SurfaceFacts.of(s)._cache
+    assert np.array_equal(surface_curvature(s, "max").point_data["max_curvature"], cold)

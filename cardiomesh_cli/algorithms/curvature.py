@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 from ..errors import InputError
-from ..kernels.point_fields import fill_invalid, point_adjacency, smooth_point_field, vertex_normals_angle
+from ..kernels.point_fields import fill_invalid, point_adjacency, smooth_point_field
 
 
 CURVATURE_KINDS = ("mean", "gaussian", "min", "max")
@@ -60,14 +60,83 @@ def _qf_frame(nv: np.ndarray):
     return np.stack([u, v, nz]), ok
 
 
-def _qf_walk(F: np.ndarray, n: int):
-    """The lazy random walk P = D⁻¹(A + I) on the vertex graph (row-stochastic CSR)."""
-    from scipy.sparse import identity
+def _qf_walk(F: np.ndarray, n: int, edges=None):
+    """The lazy random walk P = D⁻¹(A + I) on the vertex graph (row-stochastic CSR,
+    sorted columns).  ``edges``: the triangles' edge table (``topology.EdgeInfo``) when
+    known, e.g. from the input check: the graph is then its edges in both directions
+    and the diagonal, each once (no duplicates to sum), in an order that leaves the
+    columns of each row sorted — the same matrix."""
+    from scipy.sparse import csr_matrix, identity
 
-    p = (point_adjacency(n, F) + identity(n, format="csr")).tocsr()
+    if edges is None or len(edges.edges) == 0:
+        p = (point_adjacency(n, F) + identity(n, format="csr")).tocsr()
+    else:
+        lo, hi = edges.edges[:, 0], edges.edges[:, 1]   # sorted by (lo, hi)
+        d = np.arange(n)
+        # row r: the lo < r of the edges (lo, r) by increasing lo, r, the hi > r of (r, hi)
+        # by increasing hi — a stable bucketing by row keeps that order
+        rows = np.concatenate([hi, d, lo])
+        cols = np.concatenate([lo, d, hi])
+        p = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+        p.sum_duplicates()   # self-loops of degenerate triangles meet the diagonal
     cnt = np.diff(p.indptr)
     p.data = np.repeat(1.0 / cnt, cnt)
     return p
+
+
+def _qf_diffuse(P, X: np.ndarray, Y: np.ndarray, steps: int) -> np.ndarray:
+    """P^steps X for a CSR P and C-ordered X, Y (n, k), computed in the two buffers
+    (``scipy.sparse``'s own kernel of ``P @ X`` into Y zeroed, then swapped: the same
+    sums as ``P @ X``, without a fresh (n, k) array each step); returns the buffer
+    holding the result."""
+    try:
+        from scipy.sparse._sparsetools import csr_matvecs
+    except ImportError:  # pragma: no cover - a scipy without it: P @ X
+        csr_matvecs = None
+    n, k = X.shape
+    for _ in range(steps):
+        if csr_matvecs is None or P.indices.dtype != P.indptr.dtype:  # pragma: no cover
+            X = P @ X
+            continue
+        Y.fill(0.0)
+        csr_matvecs(n, n, k, P.indptr, P.indices, P.data, X.ravel(), Y.ravel())
+        X, Y = Y, X
+    return X
+
+
+#: triangles per block of the normals' corner weights
+_NORMAL_CHUNK = 1 << 15
+
+
+def _angle_normals_into(V: np.ndarray, F: np.ndarray, out: np.ndarray, scratch: np.ndarray) -> None:
+    """``out`` (n, 3) ← ``topology.vertex_normals(V, F, "angle")``, the same operations
+    in the same order (the same bits), by blocks of triangles: the (corner, axis,
+    triangle) weights go into ``scratch`` when it has room, not into a dozen
+    temporaries of the whole surface."""
+    n, m = len(V), len(F)
+    Pt = np.ascontiguousarray(V.T)
+    Tt = np.ascontiguousarray(F.T)
+    flat = scratch.reshape(-1)
+    W = flat[:9 * m].reshape(3, 3, m) if flat.size >= 9 * m else np.empty((3, 3, m))
+    for lo in range(0, m, _NORMAL_CHUNK):
+        X = np.take(Pt, Tt[:, lo:lo + _NORMAL_CHUNK], axis=1)      # (axis, corner, triangle)
+        e = [X[:, (k + 1) % 3] - X[:, k] for k in range(3)]      # edge leaving corner k
+        c = e[0]
+        d = -e[2]
+        fn = np.stack([c[1] * d[2] - c[2] * d[1], c[2] * d[0] - c[0] * d[2], c[0] * d[1] - c[1] * d[0]])
+        dbl = np.sqrt(fn[0] * fn[0] + fn[1] * fn[1] + fn[2] * fn[2])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            unit = np.where(dbl > 0, fn / dbl, 0.0)
+        for k in range(3):  # the corner angle: atan2(|a × b|, a · b) of the two edges at corner k
+            a, b = e[k], -e[(k + 2) % 3]
+            dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+            np.multiply(unit, np.arctan2(dbl, dot), out=W[k, :, lo:lo + _NORMAL_CHUNK])
+    vn = np.empty((n, 3))
+    for ax in range(3):
+        vn[:, ax] = sum(np.bincount(Tt[k], W[k, ax], n) for k in range(3))
+    norm = np.sqrt(np.einsum("ij,ij->i", vn, vn))[:, None]
+    out[...] = 0.0
+    np.divide(vn, norm, out=out, where=(norm > 0) & np.isfinite(norm))
 
 
 def _qf_raise(C: np.ndarray, lin: np.ndarray, d: int) -> np.ndarray:
@@ -162,7 +231,7 @@ def _qf_chunk(Mt: np.ndarray, r: np.ndarray, frame: np.ndarray):
     return sol, ok
 
 
-def _quadric_curvatures(V: np.ndarray, F: np.ndarray, radius: int, *, chunk: int = 4096):
+def _quadric_curvatures(V: np.ndarray, F: np.ndarray, radius: int, *, chunk: int = 4096, edges=None):
     """(κ_max, κ_min, valid) from weighted quadric fits of the height over the tangent plane.
 
     Every vertex i fits h(x, y) = a x² + b xy + c y² + d x + e y to its neighbours j in
@@ -183,13 +252,15 @@ def _quadric_curvatures(V: np.ndarray, F: np.ndarray, radius: int, *, chunk: int
     if not h > 0:
         return np.zeros(n), np.zeros(n), np.zeros(n, bool)
     rt = np.ascontiguousarray(((V - V[used].mean(axis=0)) / h).T)   # (3, n), unit: the average edge
+    # two (n, 38) buffers, written in place (a fresh array per product cost more in page
+    # faults than the product itself): the moments and normals, and the scratch that
+    # first holds the normals' corner weights, then the other side of each product
     X = np.empty((n, _QF_NM + 3))
+    Y = np.empty((n, _QF_NM + 3))
     for s in range(0, n, chunk):
         X[s:s + chunk, :_QF_NM] = _qf_moments(rt[:, s:s + chunk]).T
-    X[:, _QF_NM:] = vertex_normals_angle(V, F)
-    P = _qf_walk(F, n)
-    for _ in range(int(radius)):
-        X = P @ X
+    _angle_normals_into(V, F, X[:, _QF_NM:], Y)
+    X = _qf_diffuse(_qf_walk(F, n, edges), X, Y, int(radius))
     kmax, kmin, valid = np.zeros(n), np.zeros(n), used.copy()
     for s in range(0, n, chunk):
         e = min(n, s + chunk)
@@ -242,7 +313,7 @@ CURVATURE_METHODS = ("quadric", "libigl", "discrete")
 
 def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
               absolute: bool = False, radius: int = 5, smooth_iterations: int = 0,
-              method: str = "quadric") -> np.ndarray:
+              method: str = "quadric", edges=None) -> np.ndarray:
     """Point curvature of a triangle surface.
 
     ``method="quadric"`` (default): ``mean`` = (κ_max + κ_min)/2 and ``min``/``max`` =
@@ -263,7 +334,9 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
     +1/R).  Units: 1/length (gaussian: 1/length²).  ``method="discrete"``: the
     one-ring operators of Meyer et al. (cotangent mean-curvature normal, angle
     defect; κ = H ± √(H² − K)) — noisier on irregular meshes; boundary vertices are
-    filled from their neighbours.
+    filled from their neighbours.  ``edges``: the triangles' edge table
+    (``topology.edge_info``) when it is already known, e.g. from the input check
+    (saves building the vertex graph and the boundary again; the same result).
     """
     if kind not in CURVATURE_KINDS:
         raise InputError(f"unknown curvature kind {kind!r}", hint="one of " + ", ".join(CURVATURE_KINDS))
@@ -286,7 +359,7 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
             ok = np.ones(n, bool)
             ok[np.asarray(bad, np.int64)] = False
             return np.asarray(kmax, np.float64), np.asarray(kmin, np.float64), ok
-        return _quadric_curvatures(V, F, int(radius))
+        return _quadric_curvatures(V, F, int(radius), edges=edges)
 
     if method == "discrete":
         kmax, kmin, gauss = _discrete_curvatures(V, F)
@@ -299,7 +372,7 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
 
         val, _area = _angle_defect_curvature(V, F)
         bnd = np.zeros(n, bool)
-        bnd[topology.edge_info(F).boundary.ravel()] = True
+        bnd[(edges if edges is not None else topology.edge_info(F)).boundary.ravel()] = True
         fit_ok = np.ones(n, bool)
         if bnd.any():                      # the angle defect is no curvature there: the fit's κ_max κ_min
             kmax, kmin, ok = fit()
@@ -315,7 +388,7 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
     if method == "discrete":
         from ..kernels import topology
 
-        valid[topology.edge_info(F).boundary.ravel()] = False
+        valid[(edges if edges is not None else topology.edge_info(F)).boundary.ravel()] = False
     if fit_ok is not None:
         valid &= fit_ok
     val = fill_invalid(n, F, np.where(valid, val, 0.0), valid)
@@ -330,8 +403,12 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
 def surface_curvature(surface, kind: str = "mean", name: str | None = None, absolute: bool = False,
                       radius: int = 5, smooth_iterations: int = 0, method: str = "quadric"):
     """A copy of ``surface`` with the curvature in point array ``name`` (default: the kind)."""
+    from ..validate import SurfaceFacts
+
     out = surface.copy()
+    # the edge table of the input check, when it ran (read only: nothing computed here)
+    edges = SurfaceFacts.of(surface)._cache.get("edges")
     out.point_data[name or f"{kind}_curvature"] = curvature(
         out.points, out.triangles, kind, absolute=absolute, radius=radius, smooth_iterations=smooth_iterations,
-        method=method)
+        method=method, edges=edges)
     return out
