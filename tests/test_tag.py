@@ -462,3 +462,78 @@ def test_cli_constant_tags_everything_but_the_excluded(cli, tmp_path):
     assert np.array_equal(s.triangles, ref.triangles) and np.array_equal(s.points, ref.points)
     r = cli("tag", "constant", _DATA / "lv_ellipsoid_wall.vtp", "--exclude-tags", "99", "-o", tmp_path / "x.vtp")
     assert r.code == 2 and not (tmp_path / "x.vtp").exists()
+
+
+def _connectivity_reference(s, offset=None, exclude=()):
+    """connectivity as it was (one sort of the edge keys, scipy's components, the
+    (m, 3, 3) centroids): what the fast one must give, bit for bit."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from cardiomesh_cli.algorithms.surface_tagger.arrays import active_cells
+    from cardiomesh_cli.kernels.levelset import unique_sorted
+
+    act = active_cells(s, exclude)
+    tags = s.with_tags_or(1).astype(np.int64)
+    m = s.n_cells
+    a, b, _key = topology.triangle_pairs(s.triangles, s.n_points)
+    keep = (tags[a] == tags[b]) & act[a] & act[b]
+    g = coo_matrix((np.ones(int(keep.sum()), np.int8), (a[keep], b[keep])), shape=(m, m))
+    ncomp, lab = connected_components(g, directed=False)
+    area = topology.triangle_areas(s.points, s.triangles)
+    comp_area = np.bincount(lab, weights=area, minlength=ncomp)
+    comp_tag = np.zeros(ncomp, np.int64)
+    comp_tag[lab] = tags
+    comp_act = np.zeros(ncomp, bool)
+    comp_act[lab] = act
+    cc = s.points[s.triangles].mean(1) * area[:, None]
+    cen = np.stack([np.bincount(lab, weights=cc[:, k], minlength=ncomp) for k in range(3)], 1)
+    cen /= np.maximum(comp_area, 1e-300)[:, None]
+    nxt = int(tags.max()) + 1 if offset is None else int(offset)
+    new_of_comp = comp_tag.copy()
+    mapping = {}
+    taken = set(unique_sorted(tags).tolist())
+    for t in np.unique(comp_tag[comp_act]):
+        comps = np.flatnonzero((comp_tag == t) & comp_act)
+        comps = sorted(comps.tolist(), key=lambda c: (-round(comp_area[c], 9), *np.round(cen[c], 6).tolist()))
+        parts = [int(t)]
+        for c in comps[1:]:
+            while nxt in taken:
+                nxt += 1
+            new_of_comp[c] = nxt
+            parts.append(nxt)
+            taken.add(nxt)
+            nxt += 1
+        mapping[int(t)] = parts
+    return new_of_comp[lab].astype(np.int32), mapping
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), nsub=st.integers(0, 2), keep=st.floats(0.3, 1.0), ntags=st.integers(1, 4),
+       soup=st.booleans(), checked=st.booleans(), exclude=st.booleans())
+def test_connectivity_is_the_reference(seed, nsub, keep, ntags, soup, checked, exclude):
+    """Random tags on a random part of a sphere (or a triangle soup with edges of three
+    and more triangles), with the edge table of the input check known or not: the same
+    tags and mapping as the plain implementation."""
+    from cardiomesh_cli.validate import SurfaceFacts
+
+    rng = np.random.default_rng(seed)
+    base = sphere(nsub)
+    F = base.triangles[rng.random(base.n_cells) < keep]
+    if soup:
+        F = np.vstack([F, rng.integers(0, base.n_points, (5, 3))])
+        F = F[(F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 0] != F[:, 2])]
+    if len(F) == 0:
+        return
+    F = F[rng.permutation(len(F))]
+    s = Surface(base.points, F, rng.integers(1, ntags + 1, len(F)).astype(np.int32))
+    ex = [int(s.tags[0])] if exclude and ntags > 1 else []
+    if checked:
+        SurfaceFacts.of(s).edges
+    tags, mapping = _connectivity_reference(s, 50, ex)
+    out, got = connectivity(s, 50, ex)
+    assert np.array_equal(out.tags, tags) and got == mapping

@@ -253,6 +253,57 @@ def chain_edges(edges: np.ndarray) -> list[tuple[np.ndarray, bool]]:
 
 # --------------------------------------------------------------------------- connectivity, constant
 
+def _edge_neighbour_pairs(s: Surface):
+    """(a, b): the pairs of triangles sharing an edge.  From the surface's edge table
+    when the input check computed it (``validate.SurfaceFacts`` remembers it for the
+    live surface: no sort here), the other triangle of a half-edge being the sum of
+    its edge's two triangle ids minus its own (integers below 2⁵³: exact in float64);
+    else, or with an edge of more than two triangles, by one sort of the edge keys
+    (``topology.triangle_pairs``: consecutive triangles of each edge)."""
+    from ...validate import SurfaceFacts
+
+    cache = SurfaceFacts.of(s)._cache   # read only: the facts already known, none computed here
+    info = cache.get("edges")
+    if info is None or (len(info.counts) and info.counts.max() > 2):
+        a, b, _key = topology.triangle_pairs(s.triangles, s.n_points)
+        return a, b
+    cnt, inv = info.counts, info.halfedge_edge
+    tri = np.arange(3 * s.n_cells) // 3
+    two = cnt[inv] == 2
+    a = tri[two]
+    b = np.bincount(inv, weights=tri, minlength=len(cnt))[inv[two]].astype(np.int64) - a
+    lo = a < b
+    return a[lo], b[lo]
+
+
+def _graph_components(n: int, i: np.ndarray, j: np.ndarray):
+    """(count, label) of the undirected graph on ``n`` nodes with edges (i, j), the
+    components numbered in the order of their smallest node (as scipy's
+    ``connected_components``): rounds of hooking each root onto the smallest root it
+    shares an edge with, then pointer jumping (``topology.vertex_components``' scheme;
+    a few rounds on meshes), scipy after ``topology.COMPONENT_MAX_ROUNDS``."""
+    parent = np.arange(n)
+    for _ in range(topology.COMPONENT_MAX_ROUNDS):
+        pi, pj = parent[i], parent[j]
+        live = pi != pj
+        if not live.any():
+            break
+        i, j, pi, pj = i[live], j[live], pi[live], pj[live]
+        np.minimum.at(parent, np.maximum(pi, pj), np.minimum(pi, pj))   # parent[v] <= v: no cycles
+        while True:
+            pp = parent[parent]
+            if np.array_equal(pp, parent):
+                break
+            parent = pp
+    else:  # pragma: no cover - no mesh measured needs it
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        return connected_components(coo_matrix((np.ones(len(i), np.int8), (i, j)), shape=(n, n)), directed=False)
+    root = parent == np.arange(n)
+    return int(root.sum()), (np.cumsum(root) - 1)[parent]
+
+
 def connectivity(s: Surface, offset: int | None = None, exclude: Iterable[int] = ()) -> tuple[Surface, dict]:
     """Each disconnected part (through shared edges) of each tag gets its own tag:
     the largest part of a tag keeps it, the others get ``offset``, ``offset+1``, …
@@ -260,13 +311,9 @@ def connectivity(s: Surface, offset: int | None = None, exclude: Iterable[int] =
     act = active_cells(s, exclude)
     tags = s.with_tags_or(DEFAULT_OUTSIDE_TAG).astype(np.int64)
     m = s.n_cells
-    a, b, _key = topology.triangle_pairs(s.triangles, s.n_points)
+    a, b = _edge_neighbour_pairs(s)
     keep = (tags[a] == tags[b]) & act[a] & act[b]
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    g = coo_matrix((np.ones(int(keep.sum()), np.int8), (a[keep], b[keep])), shape=(m, m))
-    ncomp, lab = connected_components(g, directed=False)
+    ncomp, lab = _graph_components(m, a[keep], b[keep])
     area = topology.triangle_areas(s.points, s.triangles)  # by blocks: no (m, 3, 3) gather
     comp_area = np.bincount(lab, weights=area, minlength=ncomp)
     comp_tag = np.zeros(ncomp, np.int64)
@@ -277,9 +324,14 @@ def connectivity(s: Surface, offset: int | None = None, exclude: Iterable[int] =
     multi = np.bincount(comp_tag[comp_act] - comp_tag.min(), minlength=1) if comp_act.any() else np.zeros(1, np.int64)
     cen = np.zeros((ncomp, 3))
     if (multi > 1).any():
-        cc = s.points[s.triangles].mean(1) * area[:, None]
-        for k in range(3):
-            cen[:, k] = np.bincount(lab, weights=cc[:, k], minlength=ncomp)
+        T = s.triangles
+        for k in range(3):   # area-weighted centroids, column by column: the bits of P[T].mean(1) * area
+            col = s.points[:, k]
+            c = col[T[:, 0]] + col[T[:, 1]]
+            c += col[T[:, 2]]
+            c /= 3.0
+            c *= area
+            cen[:, k] = np.bincount(lab, weights=c, minlength=ncomp)
         cen /= np.maximum(comp_area, 1e-300)[:, None]
     nxt = int(tags.max()) + 1 if offset is None else int(offset)
     new_of_comp = comp_tag.copy()
