@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
-from benchlib import parse_size, timed_peak  # noqa: E402
+from benchlib import parse_size, timed_peak, vmtk_python  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CARDIOMESH = [sys.executable, "-m", "cardiomesh_cli"]
@@ -118,7 +118,7 @@ NEEDS_SHIM = {"vmtksurfacethickness"}
 
 
 def vmtk_cmd(script: str, *args: str):
-    py = os.environ.get("CARDIOMESH_VMTK_PYTHON")
+    py = vmtk_python()
     if not py:
         return None
     if script in NEEDS_SHIM:
@@ -144,7 +144,7 @@ def vmtk_kernel(mod: str, cls: str, path: Path, attrs: dict, timeout: float):
     """Seconds spent in the vmtk script's Execute() alone (no start-up, no I/O)."""
     import json
 
-    py = os.environ.get("CARDIOMESH_VMTK_PYTHON")
+    py = vmtk_python()
     if not py:
         return None, "vmtk not available"
     code = (VMTK_THRESHOLD_SHIM + VMTK_KERNEL) if mod in NEEDS_SHIM else VMTK_KERNEL

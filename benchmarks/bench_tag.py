@@ -3,10 +3,17 @@
     .venv/bin/python benchmarks/bench_tag.py [--sizes 10k,100k,1M] [--timeout 300]
     CARDIOMESH_VMTK_PYTHON=/work/vmtk-venv/bin/python .venv/bin/python benchmarks/bench_tag.py
 
-Every command runs file to file in a subprocess (start-up and I/O included), as
-does the vmtk script on the same input when ``CARDIOMESH_VMTK_PYTHON`` names a
-Python with vmtk 1.5.2; "ratio" is vmtk time / cardiomesh time.  For
-harmonic-array the minimum triangle quality before and after is shown for both.
+Two comparisons with vmtk 1.5.2 (when ``CARDIOMESH_VMTK_PYTHON`` names its Python;
+a relative path is taken from the current directory): the algorithm alone in
+process (cardiomesh's function on a surface already read; vmtk's ``Execute()``),
+"ratio" = vmtk / cardiomesh; and the whole process, file to file in a subprocess
+(start-up, reading, checks, writing included): ``cardiomesh ...`` against the vmtk
+script run the same way (``vmtk vmtksurfacetagger -ifile ... -method
+array|cliparray|connectivity|... -ofile ...``, in a scratch folder, as vmtk's tagger
+writes zigZagRing.vtp into its working directory), "command ratio" = vmtk /
+cardiomesh.  Whole-process times are medians of ``--repeat`` runs (default 3; the
+machine may be shared).  For harmonic-array the minimum triangle quality before and
+after is shown for both.
 
 Input (generated): an LV-like ellipsoid (semi-axes 25, 25, 45 mm) meshed as a
 geodesic sphere (20·k² near-equilateral triangles), with the point array
@@ -27,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
-from benchlib import parse_size, timed_peak  # noqa: E402
+from benchlib import parse_size, timed_peak, vmtk_python  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CARDIOMESH = [sys.executable, "-m", "cardiomesh_cli"]
@@ -160,6 +167,39 @@ def run_vmtk(py, cfg, timeout):
     return None, "no timing"
 
 
+def vmtk_script_cmd(py: str, steps, inp: str, out: str):
+    """The vmtk scripts of ``steps`` (the driver's configuration) as one ``vmtk``
+    command line, file to file (steps chained with vmtk's own ``--pipe``)."""
+    launcher = str(Path(py).parent / "vmtk")
+    flags = {"Method": "-method", "ArrayName": "-array", "Value": "-value", "InsideTag": "-inside",
+             "HarmonicRadius": "-harmonicradius", "HarmonicGenerateTag": "-harmonicgeneratetag"}
+    cmd = [py, launcher]
+    for k, step in enumerate(steps):
+        if k:
+            cmd.append("--pipe")
+        if step["kind"] == "distance":
+            cmd += ["vmtksurfacedistance", "-rfile", step["ref"], "-distancearray", step["name"]]
+        else:
+            cmd.append("vmtksurfacetagger")
+            for key, v in step["opts"].items():
+                cmd += [flags[key], str(v)]
+        if k == 0:
+            cmd += ["-ifile", inp]
+    return cmd + ["-ofile", out]
+
+
+def median_timed(cmd, timeout, env, repeat: int, cwd=None):
+    """(median seconds of ``repeat`` runs, first error, largest peak MB)."""
+    times, peaks = [], []
+    for _ in range(max(1, repeat)):
+        dt, err, peak = timed_peak(cmd, timeout, env, cwd)
+        if dt is None:
+            return None, err, peak
+        times.append(dt)
+        peaks.append(peak or 0.0)
+    return float(np.median(times)), "", (max(peaks) or None)
+
+
 def in_process(name, d: Path, rho: float):
     """(seconds of the algorithm alone, I/O excluded) for cardiomesh."""
     from cardiomesh_cli.algorithms import surface_tagger as tagging
@@ -208,19 +248,22 @@ def main(argv=None):
     ap.add_argument("--sizes", default="10k,100k,1M", help="comma-separated triangle counts (k, M suffixes)")
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per command")
     ap.add_argument("--only", default="", help="comma-separated command names to run (default: all)")
+    ap.add_argument("--repeat", type=int, default=3, help="runs of each whole-process timing (the median is shown)")
     args = ap.parse_args(argv)
     from rich.console import Console
     from rich.table import Table
 
-    vpy = os.environ.get("CARDIOMESH_VMTK_PYTHON")
+    vpy = vmtk_python()
     env = dict(os.environ, PYTHONWARNINGS="ignore")
     only = {o.strip() for o in args.only.split(",") if o.strip()}
     table = Table(title=f"cardiomesh tagging (σ = {SIGMA} mm) vs vmtk 1.5.2" + ("" if vpy else " (vmtk not configured)")
-                  + ": algorithm seconds (I/O excluded), ratio = vmtk / cardiomesh; 'command' = whole cardiomesh run, "
-                  "its peak resident memory in MB")
-    for col in ("triangles", "step", "cardiomesh s", "vmtk s", "ratio", "command s", "command MB", "note"):
+                  + ": algorithm seconds (I/O excluded), ratio = vmtk / cardiomesh; 'command' = the whole process, "
+                  f"file to file (median of {args.repeat}), command ratio = vmtk / cardiomesh; cardiomesh's peak "
+                  "resident memory in MB")
+    for col in ("triangles", "step", "cardiomesh s", "vmtk s", "ratio", "command s", "vmtk command s", "command ratio",
+                "command MB", "note"):
         table.add_column(col, justify="right" if col not in ("step", "note") else "left")
-    con = Console(width=150)
+    con = Console(width=190)
     for size in [parse_size(x) for x in args.sizes.split(",")]:
         with tempfile.TemporaryDirectory() as tmp:
             d = Path(tmp)
@@ -247,9 +290,9 @@ def main(argv=None):
             for name, cm, vm, note in cases:
                 if only and name not in only:
                     continue
-                t_cmd, err, peak = timed_peak(CARDIOMESH + cm, args.timeout, env)
+                t_cmd, err, peak = median_timed(CARDIOMESH + cm, args.timeout, env, args.repeat)
                 t_cm = in_process(name, d, rho) if t_cmd else None
-                t_vm, verr = None, ""
+                t_vm, verr, t_vcmd = None, "", None
                 vout = d / f"v_{name.split()[0]}{'_d' if '--distance-to' in name else ''}.vtp"
                 if vpy and vm:
                     if vm == "conn":
@@ -257,6 +300,11 @@ def main(argv=None):
                     else:
                         cfg = {"input": V, "steps": vm, "output": str(vout)}
                     t_vm, verr = run_vmtk(vpy, cfg, args.timeout)
+                    with tempfile.TemporaryDirectory() as scratch:   # the whole vmtk process, file to file
+                        t_vcmd, vcerr, _vpeak = median_timed(
+                            vmtk_script_cmd(vpy, cfg["steps"], cfg["input"], str(d / f"vc_{vout.name}")),
+                            args.timeout, env, args.repeat, cwd=scratch)
+                    verr = verr or vcerr
                 extra = note
                 if name == "harmonic-array":
                     extra = f"min quality {min_quality(S):.2f} -> {min_quality(d / 'o_harm.vtp'):.2f}"
@@ -265,8 +313,12 @@ def main(argv=None):
                 if name == "clip-array":
                     extra = f"min quality {min_quality(d / 'o_clip.vtp'):.2g}" + (f" (vmtk {min_quality(vout, 'CellEntityIds'):.2g})" if t_vm else "")
                 ratio = f"{t_vm / t_cm:.1f}×" if (t_cm and t_vm) else ""
+                cratio = f"{t_vcmd / t_cmd:.1f}×" if (t_cmd and t_vcmd) else ""
                 table.add_row(f"{n:,}", name, f"{t_cm:.3f}" if t_cm else (err or "-"), f"{t_vm:.3f}" if t_vm else (verr or "-"),
-                              ratio, f"{t_cmd:.2f}" if t_cmd else "-", f"{peak:.0f}" if peak else "-", extra)
+                              ratio, f"{t_cmd:.2f}" if t_cmd else "-", f"{t_vcmd:.2f}" if t_vcmd else "-", cratio,
+                              f"{peak:.0f}" if peak else "-", extra)
+                print(f"{name} {n}: algorithm {t_cm} vs vmtk {t_vm}; command {t_cmd} vs vmtk {t_vcmd} {err or verr}",
+                      file=sys.stderr, flush=True)
     con.print(table)
 
 

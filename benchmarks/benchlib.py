@@ -1,12 +1,32 @@
-"""What the benchmark scripts share: size parsing and timing a command."""
+"""What the benchmark scripts share: size parsing, timing a command, the vmtk Python."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
 
 CARDIOMESH = [sys.executable, "-m", "cardiomesh_cli"]
+
+#: the environment variable naming a Python with vmtk 1.5.2
+VMTK_PYTHON_VAR = "CARDIOMESH_VMTK_PYTHON"
+
+
+def vmtk_python() -> str | None:
+    """``CARDIOMESH_VMTK_PYTHON`` as an absolute path (None when unset or empty).  A
+    relative value (``.venv-vmtk/bin/python``) is taken from the directory the
+    benchmark started in: the vmtk scripts run in scratch folders (vmtk's tagger
+    writes files into its working directory), where a relative path names nothing.
+    Not resolved through symlinks: a venv's python is a link, and the venv is found
+    from the link's own path."""
+    py = os.environ.get(VMTK_PYTHON_VAR, "").strip()
+    return os.path.abspath(os.path.expanduser(py)) if py else None
+
+
+# the scripts that read the variable themselves (and their children) see it absolute too
+if vmtk_python():
+    os.environ[VMTK_PYTHON_VAR] = vmtk_python()
 
 
 def parse_size(text: str) -> int:
