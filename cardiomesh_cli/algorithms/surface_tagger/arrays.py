@@ -257,7 +257,7 @@ def _edge_neighbour_pairs(s: Surface):
     """(a, b): the pairs of triangles sharing an edge.  From the surface's edge table
     when the input check computed it (``validate.SurfaceFacts`` remembers it for the
     live surface: no sort here), the other triangle of a half-edge being the sum of
-    its edge's two triangle ids minus its own (integers below 2⁵³: exact in float64);
+    its edge's two triangle ids minus the smaller (integers below 2⁵³: exact in float64);
     else, or with an edge of more than two triangles, by one sort of the edge keys
     (``topology.triangle_pairs``: consecutive triangles of each edge)."""
     from ...validate import SurfaceFacts
@@ -268,12 +268,13 @@ def _edge_neighbour_pairs(s: Surface):
         a, b, _key = topology.triangle_pairs(s.triangles, s.n_points)
         return a, b
     cnt, inv = info.counts, info.halfedge_edge
-    tri = np.arange(3 * s.n_cells) // 3
-    two = cnt[inv] == 2
-    a = tri[two]
-    b = np.bincount(inv, weights=tri, minlength=len(cnt))[inv[two]].astype(np.int64) - a
-    lo = a < b
-    return a[lo], b[lo]
+    tri = np.repeat(np.arange(s.n_cells), 3)
+    first = np.full(len(cnt), s.n_cells, np.int64)
+    np.minimum.at(first, inv, tri)
+    two = cnt == 2
+    a = first[two]
+    b = np.bincount(inv, weights=tri, minlength=len(cnt))[two].astype(np.int64) - a
+    return a, b
 
 
 def _graph_components(n: int, i: np.ndarray, j: np.ndarray):
@@ -309,10 +310,12 @@ def connectivity(s: Surface, offset: int | None = None, exclude: Iterable[int] =
     the largest part of a tag keeps it, the others get ``offset``, ``offset+1``, …
     (default: one above the largest tag), in order of tag, then decreasing area."""
     act = active_cells(s, exclude)
-    tags = s.with_tags_or(DEFAULT_OUTSIDE_TAG).astype(np.int64)
+    tags = s.with_tags_or(DEFAULT_OUTSIDE_TAG)
     m = s.n_cells
     a, b = _edge_neighbour_pairs(s)
-    keep = (tags[a] == tags[b]) & act[a] & act[b]
+    keep = tags[a] == tags[b]
+    if not act.all():
+        keep &= act[a] & act[b]
     ncomp, lab = _graph_components(m, a[keep], b[keep])
     area = topology.triangle_areas(s.points, s.triangles)  # by blocks: no (m, 3, 3) gather
     comp_area = np.bincount(lab, weights=area, minlength=ncomp)
@@ -320,26 +323,35 @@ def connectivity(s: Surface, offset: int | None = None, exclude: Iterable[int] =
     comp_tag[lab] = tags
     comp_act = np.zeros(ncomp, bool)
     comp_act[lab] = act
-    # centroids only for tags with several parts (tie-breaks)
-    multi = np.bincount(comp_tag[comp_act] - comp_tag.min(), minlength=1) if comp_act.any() else np.zeros(1, np.int64)
+    # parts in order of decreasing area, the centroid breaking ties: centroids only for
+    # the tags where two parts have the same (rounded) area
+    groups = []
+    need = np.zeros(ncomp, bool)
+    for t in np.unique(comp_tag[comp_act]):   # loop over tags and their parts (few)
+        comps = np.flatnonzero((comp_tag == t) & comp_act).tolist()
+        rounded = [round(comp_area[c], 9) for c in comps]
+        if len(set(rounded)) < len(rounded):
+            need[comps] = True
+        groups.append((t, comps, rounded))
     cen = np.zeros((ncomp, 3))
-    if (multi > 1).any():
-        T = s.triangles
+    if need.any():
+        sel = need[lab]
+        T, lab_n, area_n = s.triangles[sel], lab[sel], area[sel]
         for k in range(3):   # area-weighted centroids, column by column: the bits of P[T].mean(1) * area
             col = s.points[:, k]
             c = col[T[:, 0]] + col[T[:, 1]]
             c += col[T[:, 2]]
             c /= 3.0
-            c *= area
-            cen[:, k] = np.bincount(lab, weights=c, minlength=ncomp)
+            c *= area_n
+            cen[:, k] = np.bincount(lab_n, weights=c, minlength=ncomp)
         cen /= np.maximum(comp_area, 1e-300)[:, None]
     nxt = int(tags.max()) + 1 if offset is None else int(offset)
     new_of_comp = comp_tag.copy()
     mapping = {}
     taken = set(unique_sorted(tags).tolist())
-    for t in np.unique(comp_tag[comp_act]):   # loop over tags and their parts (few)
-        comps = np.flatnonzero((comp_tag == t) & comp_act)
-        comps = sorted(comps.tolist(), key=lambda c: (-round(comp_area[c], 9), *np.round(cen[c], 6).tolist()))
+    for t, comps, rounded in groups:
+        key = dict(zip(comps, rounded))
+        comps = sorted(comps, key=lambda c: (-key[c], *np.round(cen[c], 6).tolist()))
         parts = [int(t)]
         for c in comps[1:]:
             while nxt in taken:
