@@ -71,8 +71,9 @@ def _qf_walk(F: np.ndarray, n: int, edges=None):
     if edges is None or len(edges.edges) == 0:
         p = (point_adjacency(n, F) + identity(n, format="csr")).tocsr()
     else:
-        lo, hi = edges.edges[:, 0], edges.edges[:, 1]   # sorted by (lo, hi)
-        d = np.arange(n)
+        it = np.int32 if n < 2**31 - 1 else np.int64   # scipy's own index type for n
+        lo, hi = edges.edges[:, 0].astype(it), edges.edges[:, 1].astype(it)   # sorted by (lo, hi)
+        d = np.arange(n, dtype=it)
         # row r: the lo < r of the edges (lo, r) by increasing lo, r, the hi > r of (r, hi)
         # by increasing hi — a stable bucketing by row keeps that order
         rows = np.concatenate([hi, d, lo])
