@@ -67,7 +67,12 @@ def figures(s, h, ref=None, truth=None):
 
 
 def vmtk_remesh(path: Path, h: float, tags_array: str, ref=None, truth=None) -> str:
-    vpy = os.environ.get("CARDIOMESH_VMTK_PYTHON")
+    import sys
+
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from benchlib import vmtk_python  # a relative path too (the scripts run in scratch folders)
+
+    vpy = vmtk_python()
     if not vpy:
         return "vmtk: not run (CARDIOMESH_VMTK_PYTHON unset)"
     out = Path(tempfile.mkdtemp()) / "vmtk.vtp"

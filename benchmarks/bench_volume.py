@@ -252,7 +252,12 @@ def run_cli(args: list[str], timeout: float = 1800) -> dict:
 
 
 def run_vmtk(script: str, args: list[str], timeout: float) -> dict:
-    py = os.environ.get("CARDIOMESH_VMTK_PYTHON")
+    import sys
+
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from benchlib import vmtk_python  # a relative path too (the scripts run in scratch folders)
+
+    py = vmtk_python()
     if not py:
         return {"error": "CARDIOMESH_VMTK_PYTHON not set"}
     t0 = time.perf_counter()
