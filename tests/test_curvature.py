@@ -388,3 +388,19 @@ def test_surface_curvature_reuses_the_input_checks_edges():
     SurfaceFacts.of(s).edges   # what the "manifold" check computes
     assert "edges" in SurfaceFacts.of(s)._cache
     assert np.array_equal(surface_curvature(s, "max").point_data["max_curvature"], cold)
+
+
+@pytest.mark.parametrize("kind,method", [("gaussian", "quadric"), ("mean", "discrete"), ("max", "discrete"),
+                                         ("mean", "libigl"), ("min", "quadric")])
+def test_unreferenced_points_after_the_last_used_one(kind, method):
+    """libigl sizes some outputs by the largest referenced vertex: a file with unused points
+    after it made gaussian and discrete fail with a ValueError (an internal error)."""
+    from cardiomesh_cli.algorithms.curvature import curvature
+    from cardiomesh_cli.samples import generate
+
+    s = generate("lv-wall")
+    P = np.vstack([s.points, [[100.0, 100.0, 100.0], [101.0, 100.0, 100.0]]])
+    with_extra = curvature(P, s.triangles, kind, method=method)
+    plain = curvature(s.points, s.triangles, kind, method=method)
+    assert with_extra.shape == (len(P),)
+    np.testing.assert_allclose(with_extra[:s.n_points], plain, rtol=1e-12, atol=1e-12)

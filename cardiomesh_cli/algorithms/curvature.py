@@ -288,9 +288,18 @@ def _angle_defect_curvature(V: np.ndarray, F: np.ndarray):
     (libigl), and that area (NaN where not positive: K is then NaN, not a curvature)."""
     import igl
 
-    area = np.asarray(igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI).diagonal(), np.float64)
+    n = len(V)
+    # libigl sizes some outputs by the largest referenced vertex: unreferenced points after it
+    # (a file may have them) get area 0, so NaN
+    area = _padded(igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI).diagonal(), n)
     area = np.where(area > 0, area, np.nan)
-    return np.asarray(igl.gaussian_curvature(V, F), np.float64) / area, area
+    return _padded(igl.gaussian_curvature(V, F), n) / area, area
+
+
+def _padded(values, n: int) -> np.ndarray:
+    """``values`` as n floats: libigl's per-vertex output, zeros for the trailing points it left out."""
+    v = np.asarray(values, np.float64).reshape(-1)
+    return v if len(v) >= n else np.concatenate([v, np.zeros(n - len(v))])
 
 
 def _discrete_curvatures(V: np.ndarray, F: np.ndarray):
