@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from cardiomesh_cli.algorithms import fibers
 from cardiomesh_cli.io import read_mesh, write_mesh
@@ -350,3 +351,147 @@ def test_report_shows_the_fibre_angle_histogram(lv, tmp_path):
     build_report([(lv, tmp_path / "f.vtu")], plain)
     n_img = len(re.findall("data:image/png", html))
     assert n_img == len(re.findall("data:image/png", plain.read_text())) + 2   # fibre picture + histogram
+
+
+# ------------------------------------------------------------------ the P1 kernels against plain references
+
+
+def _reference_p1(pts, tets):
+    """The P1 kernels as first written: row-layout gradients (np.cross), the stiffness
+    by scipy's COO → CSR (16 entries per tetrahedron, duplicates summed)."""
+    import scipy.sparse as sp
+
+    x = pts[tets]
+    e1, e2, e3 = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]
+    c23, c31, c12 = np.cross(e2, e3), np.cross(e3, e1), np.cross(e1, e2)
+    det = np.einsum("ij,ij->i", e1, c23)
+    g = np.stack([c23, c31, c12], 1) / det[:, None, None]
+    grads = np.concatenate([-g.sum(1, keepdims=True), g], 1)
+    vol = det / 6.0
+    ke = (grads @ grads.transpose(0, 2, 1)) * np.abs(vol)[:, None, None]
+    n = len(pts)
+    K = sp.coo_matrix((ke.ravel(), (np.repeat(tets, 4, axis=1).ravel(), np.tile(tets, (1, 4)).ravel())),
+                      shape=(n, n)).tocsr()
+    return grads, vol, K
+
+
+def _random_tets(seed, n, unused, shuffle):
+    from scipy.spatial import Delaunay
+
+    rng = np.random.default_rng(seed)
+    pts = rng.random((n, 3)) * rng.uniform(0.1, 10.0, 3)
+    tets = Delaunay(pts).simplices.astype(np.int64)
+    # unused vertices and an arbitrary numbering: rows of K with no entries, unsorted corners
+    perm = rng.permutation(n + unused) if shuffle else np.arange(n + unused)
+    P = np.empty((n + unused, 3))
+    P[perm[:n]] = pts
+    P[perm[n:]] = rng.random((unused, 3))
+    return P, perm[:n][tets]
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10**6), n=st.integers(5, 120), unused=st.integers(0, 5), shuffle=st.booleans())
+def test_p1_assembly_equals_the_coo_to_csr_reference(seed, n, unused, shuffle):
+    pts, tets = _random_tets(seed, n, unused, shuffle)
+    grads, vol, Kref = _reference_p1(pts, tets)
+    g, v = fibers.tet_gradients(pts, tets)
+    scale = np.abs(grads).max()
+    assert np.abs(g - grads).max() <= 1e-12 * scale and np.abs(v - vol).max() <= 1e-14 * np.abs(vol).max()
+    K = fibers.stiffness_matrix(pts, tets)
+    Kref.sort_indices()
+    assert K.has_sorted_indices
+    assert np.array_equal(K.indptr, Kref.indptr) and np.array_equal(K.indices, Kref.indices)   # the pattern
+    assert np.abs(K.data - Kref.data).max() <= 1e-12 * np.abs(Kref.data).max()
+    lap = fibers.TetLaplace(pts, tets)
+    assert abs(lap.K - K).max() == 0 and np.abs(lap.grads - g).max() == 0
+    rng = np.random.default_rng(seed)
+    u = rng.random((len(pts), 3))
+    ref = np.einsum("mic,mid->mcd", u[tets], grads)
+    assert np.abs(lap.cell_gradient(u) - ref).max() <= 1e-12 * scale
+    assert np.abs(lap.cell_gradient(u[:, 1]) - ref[:, 1]).max() <= 1e-12 * scale
+    assert np.abs(fibers.cell_gradient(pts, tets, u) - ref).max() <= 1e-12 * scale
+    cv = rng.random((len(tets), 2, 3))
+    wt, idx = np.repeat(np.abs(vol), 4), tets.ravel()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        avg = np.stack([np.bincount(idx, wt * np.repeat(cv.reshape(len(tets), -1)[:, c], 4), len(pts))
+                        for c in range(6)], 1) / np.bincount(idx, wt, len(pts))[:, None]
+    got = lap.point_average(cv).reshape(len(pts), -1)
+    used = np.isfinite(avg[:, 0])
+    assert np.array_equal(np.isfinite(got[:, 0]), used) and np.abs(got[used] - avg[used]).max() <= 1e-14
+
+
+def _reference_ldrb(mesh, tags):
+    """LDRB fibres through the reference kernels: stiffness by COO → CSR, every Dirichlet
+    problem by SuperLU (ψ with the apex fixed to 0 and the base to 1, instead of the
+    Green's function of the factorisation of the base set), the rules of the module."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import spsolve
+
+    P, T = mesh.points, mesh.cells
+    grads, vol, K = _reference_p1(P, T)
+    n = len(P)
+
+    def solve(ids, vals, load=None):
+        u = np.zeros((n, vals.shape[1]))
+        u[ids] = vals
+        free = np.setdiff1d(np.arange(n), ids)
+        rhs = -(K[free][:, ids] @ vals) + (0 if load is None else load[free, None])
+        u[free] = spsolve(sp.csc_matrix(K[free][:, free]), rhs).reshape(len(free), -1)
+        return u
+
+    base, lv, epi = (fibers.face_nodes(mesh, tags[k]) for k in ("base", "endo", "epi"))
+    rv = fibers.face_nodes(mesh, tags["rv_endo"])
+    mass = np.bincount(T.ravel(), np.repeat(np.abs(vol) / 4, 4), n)
+    apex = int(np.argmax(solve(base, np.ones((len(base), 1)), mass)[:, 0]))
+    psi = solve(np.r_[base, apex], np.r_[np.ones(len(base)), 0.0][:, None])[:, 0]
+    ids = np.r_[lv, rv, epi]
+    cols = np.zeros((len(ids), 3))
+    cols[:len(lv), 1] = 1
+    cols[len(lv):len(lv) + len(rv), 2] = 1
+    cols[len(lv) + len(rv):, 0] = 1
+    last = np.zeros(n, np.int64)                     # later sets win on shared nodes
+    last[ids] = np.arange(len(ids))
+    keep = last[ids] == np.arange(len(ids))
+    sol = solve(ids[keep], cols[keep])
+    U = np.stack([psi, sol[:, 1], sol[:, 0], sol[:, 2]], 1)
+    Gc = np.einsum("mic,mid->mcd", U[T], grads)
+    wt, idx = np.repeat(np.abs(vol), 4), T.ravel()
+    G = np.stack([np.bincount(idx, wt * np.repeat(Gc.reshape(len(T), -1)[:, c], 4), n) for c in range(12)], 1)
+    G = (G / np.bincount(idx, wt, n)[:, None]).reshape(n, 4, 3)
+    Q = fibers.ldrb_frames(G[:, 0], G[:, 1], G[:, 2], U[:, 2], 60.0, -60.0, -65.0, 25.0,
+                           lv=U[:, 1], rv=U[:, 3], grad_rv=G[:, 3])
+    return apex, U, G, Q
+
+
+def test_fibres_equal_the_reference_kernels_to_round_off(biv):
+    """The fibres of the production kernels (edge assembly, CHOLMOD with the nested
+    dissection ordering, the Green's function for ψ, factorisations shared) are those
+    of plain scipy kernels to round-off: within 1e-6° wherever the field gradients are
+    not round-off themselves (a vertex whose tetrahedra all lie on one Dirichlet
+    surface has ∇φ ≈ 1e-17 there: its frame is noise in both)."""
+    from cardiomesh_cli.kernels import laplace
+
+    apex, U, G, Q = _reference_ldrb(biv, BIV)
+    for nd in (False, True):
+        mp = pytest.MonkeyPatch()
+        if nd:
+            mp.setattr(laplace, "ND_MIN_UNKNOWNS", 0)     # the ordering of the paper-scale meshes
+        try:
+            res = _run(biv, BIV, space="point")
+        finally:
+            mp.undo()
+        assert res.apex == apex
+        got = np.stack([res.fields[k] for k in ("apex_base", "lv", "epi", "rv")], 1)
+        assert np.abs(got - U).max() < 1e-10
+        # the gradients a frame depends on: ∇ψ; ∇φ_epi unless φ_epi = 0; ∇φ_lv, ∇φ_rv unless
+        # φ_epi = 1, and only on their side of the septum (d < 1, d > 0)
+        lv, epi, rv = U[:, 1], U[:, 2], U[:, 3]
+        need = np.stack([np.ones(len(U), bool), (epi < 1) & ~((lv == 0) & (rv > 0)), epi > 0,
+                         (epi < 1) & (rv > 0)], 1)
+        nrm = np.linalg.norm(G, axis=2)
+        ok = np.all(~need | (nrm > 1e-9 * np.median(nrm, axis=0)), axis=1)
+        assert ok.mean() > 0.95
+        for k, v in enumerate((res.fiber, res.sheet, res.normal)):
+            s = np.linalg.norm(np.cross(v[ok], Q[ok, :, k]), axis=1)
+            assert np.degrees(np.arcsin(np.minimum(s, 1))).max() < 1e-6
+

@@ -46,46 +46,145 @@ DEFAULT_ANGLES = {"alpha_endo": 60.0, "alpha_epi": -60.0, "beta_endo": -65.0, "b
 
 # ------------------------------------------------------------------ P1 on tetrahedra
 
+#: the six edges (a, b) of a tetrahedron, by local corner
+TET_EDGES = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
+
+
+def _gradient_columns(points: np.ndarray, tets: np.ndarray):
+    """``(G, det)``: G (4, 3, m), G[a, d] the d-component of the gradient of corner a's
+    barycentric function in every tetrahedron, and det (m,) six times the signed volume.
+
+    Coordinate-major layout (every operation is on contiguous (m,) rows; the gather
+    ``points[tets]`` and the (m, 3) cross products of the row layout cost 2× more)."""
+    X = np.take(np.ascontiguousarray(points.T), np.ascontiguousarray(tets.T), axis=1)   # (3, 4, m)
+    x0 = X[:, 0]
+    e1, e2, e3 = X[:, 1] - x0, X[:, 2] - x0, X[:, 3] - x0
+    del X, x0
+    G = np.empty((4, 3, tets.shape[0]))
+    for row, (a, b) in zip(G[1:], ((e2, e3), (e3, e1), (e1, e2))):     # c23, c31, c12
+        np.multiply(a[1], b[2], out=row[0])
+        row[0] -= a[2] * b[1]
+        np.multiply(a[2], b[0], out=row[1])
+        row[1] -= a[0] * b[2]
+        np.multiply(a[0], b[1], out=row[2])
+        row[2] -= a[1] * b[0]
+    det = e1[0] * G[1, 0] + e1[1] * G[1, 1] + e1[2] * G[1, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        G[1:] /= det
+    np.add(G[1], G[2], out=G[0])
+    G[0] += G[3]
+    np.negative(G[0], out=G[0])
+    return G, det
+
 
 def tet_gradients(points: np.ndarray, tets: np.ndarray):
     """Gradients of the four barycentric functions of every tetrahedron, (m, 4, 3),
     and the signed volumes (m,)."""
-    x = points[tets]                                   # (m, 4, 3)
-    e1, e2, e3 = x[:, 1] - x[:, 0], x[:, 2] - x[:, 0], x[:, 3] - x[:, 0]
-    c23, c31, c12 = np.cross(e2, e3), np.cross(e3, e1), np.cross(e1, e2)
-    det = np.einsum("ij,ij->i", e1, c23)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        g = np.stack([c23, c31, c12], 1) / det[:, None, None]
-    grads = np.concatenate([-g.sum(1, keepdims=True), g], 1)
-    return grads, det / 6.0
+    G, det = _gradient_columns(np.asarray(points, np.float64), np.asarray(tets, np.int64))
+    return np.ascontiguousarray(G.transpose(2, 0, 1)), det / 6.0
+
+
+def _stiffness_edges(G: np.ndarray, vol: np.ndarray, tets: np.ndarray, n: int):
+    """The P1 stiffness K_ij = Σ_T |T| ∇λ_i·∇λ_j as its edges and diagonal:
+    ``(i, j, k, diag)`` with i < j sorted by (i, j) (every edge of the mesh once,
+    K_ij = K_ji = k) and diag (n,) the K_ii.
+
+    Ten values per tetrahedron (the six edges and four corners; K is symmetric),
+    summed per edge through one sort of the edge keys — the pattern and the values at
+    once, no COO → CSR conversion (which sorts 16 entries per tetrahedron and sums
+    their duplicates: 1.7 s → 0.6 s on the 1.15M tetrahedra of the paper-scale pipeline)."""
+    from ..kernels.topology import sort_with_order
+
+    m = len(tets)
+    av = np.abs(vol)
+    Tc = np.ascontiguousarray(tets.T)                     # (4, m)
+    diag = np.zeros(n)
+    for a in range(4):
+        ga = G[a]
+        diag += np.bincount(Tc[a], av * (ga[0] * ga[0] + ga[1] * ga[1] + ga[2] * ga[2]), n)
+    key = np.empty(6 * m, np.int64)
+    val = np.empty(6 * m)
+    for e, (a, b) in enumerate(TET_EDGES):
+        s = slice(e * m, (e + 1) * m)
+        np.minimum(Tc[a], Tc[b], out=key[s])
+        key[s] *= n
+        key[s] += np.maximum(Tc[a], Tc[b])
+        ga, gb = G[a], G[b]
+        np.multiply(ga[0], gb[0], out=val[s])
+        val[s] += ga[1] * gb[1]
+        val[s] += ga[2] * gb[2]
+        val[s] *= av
+    ks, order = sort_with_order(key)
+    del key
+    first = np.empty(len(ks), bool)
+    if len(ks):
+        first[0] = True
+    np.not_equal(ks[1:], ks[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    k = np.add.reduceat(val[order], starts) if len(starts) else np.zeros(0)
+    i, j = np.divmod(ks[starts], n)
+    return i, j, k, diag
 
 
 def stiffness_matrix(points: np.ndarray, tets: np.ndarray, grads=None, vol=None):
-    """The P1 stiffness matrix K_ij = Σ_T |T| ∇λ_i·∇λ_j (CSR, symmetric positive
-    semi-definite), assembled in one sparse build (16 entries per tetrahedron)."""
+    """The P1 stiffness matrix K_ij = Σ_T |T| ∇λ_i·∇λ_j (CSR with sorted indices,
+    symmetric positive semi-definite), from :func:`_stiffness_edges`."""
+    P = np.asarray(points, np.float64)
+    T = np.ascontiguousarray(tets, np.int64)
+    if grads is None:
+        G, det = _gradient_columns(P, T)
+        vol = det / 6.0
+    else:
+        G = np.ascontiguousarray(np.asarray(grads).transpose(1, 2, 0))
+    return _edges_to_csr(len(P), *_stiffness_edges(G, vol, T, len(P)))
+
+
+def _edges_to_csr(n: int, i, j, k, diag):
+    """K (CSR, sorted indices) from its edges (i < j sorted by (i, j)) and diagonal."""
     import scipy.sparse as sp
 
-    if grads is None:
-        grads, vol = tet_gradients(points, tets)
-    ke = (grads @ grads.transpose(0, 2, 1)) * np.abs(vol)[:, None, None]
-    rows = np.repeat(tets, 4, axis=1).ravel()
-    cols = np.tile(tets, (1, 4)).ravel()
-    n = len(points)
-    return sp.coo_matrix((ke.ravel(), (rows, cols)), shape=(n, n)).tocsr()
+    indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(i, minlength=n), out=indptr[1:])
+    U = sp.csr_matrix((k, j, indptr), shape=(n, n))
+    K = sp.csr_matrix(U + U.T.tocsr() + sp.diags_array(diag, format="csr"))
+    K.sort_indices()
+    return K
 
 
 class TetLaplace:
     """Dirichlet problems ``K u = b`` on a tetrahedral mesh, one factorisation per
-    Dirichlet set (cached), every right-hand side solved with it."""
+    Dirichlet set (cached), every right-hand side solved with it.
+
+    K is kept as its edges and diagonal (:func:`_stiffness_edges`); each Dirichlet
+    elimination (K_uu's lower triangle and diagonal, the coupling K_uk) is taken from
+    them directly, like :class:`~cardiomesh_cli.kernels.laplace.LaplaceBeltrami`'s
+    (``K`` itself, CSR, is built only when asked)."""
 
     def __init__(self, points, tets):
         self.points = np.ascontiguousarray(points, np.float64)
         self.tets = np.ascontiguousarray(tets, np.int64)
         self.n = len(self.points)
-        self.grads, self.vol = tet_gradients(self.points, self.tets)
-        self.K = stiffness_matrix(self.points, self.tets, self.grads, self.vol)
+        self._G, det = _gradient_columns(self.points, self.tets)
+        self.vol = det / 6.0
+        self.edges = _stiffness_edges(self._G, self.vol, self.tets, self.n)
+        self._K = None
+        self._grads = None
         self._fact: dict[bytes, tuple] = {}
         self._order: np.ndarray | None = None
+
+    @property
+    def K(self):
+        """The stiffness matrix (CSR, sorted indices)."""
+        if self._K is None:
+            self._K = _edges_to_csr(self.n, *self.edges)
+        return self._K
+
+    @property
+    def grads(self) -> np.ndarray:
+        """(m, 4, 3) barycentric gradients (:func:`tet_gradients`'s layout)."""
+        if self._grads is None:
+            self._grads = np.ascontiguousarray(self._G.transpose(2, 0, 1))
+        return self._grads
 
     def _ordering(self) -> np.ndarray | None:
         """A nested-dissection ordering of all the vertices (computed once, restricted
@@ -98,9 +197,8 @@ class TetLaplace:
         if self._order is None:
             from ..kernels.ordering import geometric_nested_dissection
 
-            K = self.K.tocoo()
-            low = K.row > K.col
-            self._order = geometric_nested_dissection(self.points, K.row[low], K.col[low])
+            i, j = self.edges[0], self.edges[1]
+            self._order = geometric_nested_dissection(self.points, j, i)
         return self._order
 
     def lumped_mass(self) -> np.ndarray:
@@ -111,39 +209,52 @@ class TetLaplace:
         if key not in self._fact:
             from ..kernels.laplace import ND_MIN_UNKNOWNS, _cholesky
 
+            i, j, k, diag = self.edges
             free = np.ones(self.n, bool)
             free[fixed] = False
             u_ids = np.flatnonzero(free)
-            Kr = self.K[u_ids]
-            Kuu = Kr[:, u_ids].tocoo()
-            low = Kuu.row > Kuu.col
+            nu = len(u_ids)
+            uidx = np.full(self.n, -1, np.int64)
+            uidx[u_ids] = np.arange(nu)
+            ui, uj = uidx[i], uidx[j]
+            fi, fj = ui >= 0, uj >= 0
+            both = fi & fj
+            # K_uu's strictly lower triangle: i < j, so uidx[j] > uidx[i]
+            rows, cols, vals = uj[both], ui[both], k[both]
+            to_i, to_j = fi & ~fj, fj & ~fi              # one end free, the other fixed
+            coupling = (np.concatenate([ui[to_i], uj[to_j]]), np.concatenate([j[to_i], i[to_j]]),
+                        np.concatenate([k[to_i], k[to_j]]))
+            del ui, uj, fi, fj, both, to_i, to_j
             order, perm = self._ordering(), None
-            if order is not None and len(u_ids) >= ND_MIN_UNKNOWNS:
-                uidx = np.full(self.n, -1, np.int64)
-                uidx[u_ids] = np.arange(len(u_ids))
+            if order is not None and nu >= ND_MIN_UNKNOWNS:
                 perm = uidx[order]
                 perm = perm[perm >= 0]
-            solver = _cholesky(len(u_ids), Kuu.row[low].astype(np.int64), Kuu.col[low].astype(np.int64),
-                               Kuu.data[low], Kuu.tocsr().diagonal(), perm=perm)
-            self._fact[key] = (u_ids, Kr[:, fixed].tocsr(), solver)
+            solver = _cholesky(nu, rows, cols, vals, diag[u_ids], perm=perm) if nu else None
+            self._fact[key] = (u_ids, coupling, solver)
         return self._fact[key]
 
     def solve(self, fixed_ids, fixed_values, load=None) -> np.ndarray:
         """u (n,) or (n, d): K u = load on the free vertices, u = fixed_values on
         fixed_ids (last value wins on repeats)."""
+        from ..kernels.topology import unique_sorted
+
         fixed_ids = np.asarray(fixed_ids, np.int64).reshape(-1)
         vals = np.asarray(fixed_values, np.float64)
         scalar = vals.ndim == 1
         vals = vals.reshape(len(fixed_ids), -1)
-        y = np.zeros((self.n, vals.shape[1]))
+        d = vals.shape[1]
+        y = np.zeros((self.n, d))
         y[fixed_ids] = vals
-        fixed = np.unique(fixed_ids)
-        u_ids, Kuk, solver = self._factor(fixed)
-        rhs = -(Kuk @ y[fixed])
+        u_ids, (crow, ccol, ck), solver = self._factor(unique_sorted(fixed_ids))
+        nu = len(u_ids)
+        # K_uu u_u = load_u − K_uk y_k
+        rhs = np.empty((nu, d))
+        for c in range(d):
+            rhs[:, c] = -np.bincount(crow, ck * y[ccol, c], nu)
         if load is not None:
             rhs += np.asarray(load, np.float64).reshape(self.n, -1)[u_ids]
-        u = y.copy()
-        if len(u_ids):
+        u = y
+        if nu:
             u[u_ids] = solver(rhs)
         if not np.all(np.isfinite(u)):
             raise MeshError("the Laplace solve on the tetrahedra gave non-finite values (degenerate tetrahedra?)")
@@ -151,28 +262,55 @@ class TetLaplace:
 
     def cell_gradient(self, u: np.ndarray) -> np.ndarray:
         """∇u per tetrahedron (m, 3) (or (m, d, 3) for u (n, d))."""
-        return cell_gradient(self.points, self.tets, u, self.grads)
+        return _cell_gradient_columns(self._G, self.tets, u)
 
     def point_average(self, cell_values: np.ndarray) -> np.ndarray:
         return point_average(self.tets, self.vol, self.n, cell_values)
 
 
+def _cell_gradient_columns(G: np.ndarray, tets: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """∇u per tetrahedron from the (4, 3, m) gradients: (m, 3) for u (n,), (m, d, 3) for u (n, d)."""
+    U = u.reshape(len(u), -1)
+    m, d = len(tets), U.shape[1]
+    out = np.zeros((m, d, 3))
+    Tc = np.ascontiguousarray(tets.T)
+    for c in range(d):
+        uc = np.ascontiguousarray(U[:, c])
+        acc = np.zeros((3, m))
+        for a in range(4):
+            ua = np.take(uc, Tc[a])
+            for x in range(3):
+                acc[x] += ua * G[a, x]
+        out[:, c, :] = acc.T
+    return out[:, 0, :] if u.ndim == 1 else out
+
+
 def cell_gradient(points, tets, u: np.ndarray, grads=None) -> np.ndarray:
     """∇u per tetrahedron of a P1 field u (n,) -> (m, 3), or (n, d) -> (m, d, 3)."""
+    tets = np.ascontiguousarray(tets, np.int64)
     if grads is None:
-        grads, _ = tet_gradients(points, tets)
-    if u.ndim == 1:
-        return np.einsum("mi,mid->md", u[tets], grads)
-    return np.einsum("mic,mid->mcd", u[tets], grads)
+        G, _ = _gradient_columns(np.asarray(points, np.float64), tets)
+    else:
+        G = np.ascontiguousarray(np.asarray(grads).transpose(1, 2, 0))
+    return _cell_gradient_columns(G, tets, np.asarray(u, np.float64))
 
 
 def point_average(tets, vol, n: int, cell_values: np.ndarray) -> np.ndarray:
-    """Volume-weighted average of per-cell values at the vertices (one bincount per component)."""
+    """Volume-weighted average of per-cell values at the vertices (one bincount per
+    corner and component: no (4m,) repeats)."""
     flat = cell_values.reshape(len(tets), -1)
-    idx = tets.ravel()
-    wt = np.repeat(np.abs(vol), 4)
-    tot = np.bincount(idx, wt, n)
-    out = np.stack([np.bincount(idx, wt * np.repeat(flat[:, c], 4), n) for c in range(flat.shape[1])], 1)
+    Tc = np.ascontiguousarray(np.asarray(tets, np.int64).T)
+    wt = np.abs(vol)
+    tot = np.zeros(n)
+    for a in range(4):
+        tot += np.bincount(Tc[a], wt, n)
+    out = np.zeros((n, flat.shape[1]))
+    for c in range(flat.shape[1]):
+        wc = wt * flat[:, c]
+        col = np.zeros(n)
+        for a in range(4):
+            col += np.bincount(Tc[a], wc, n)
+        out[:, c] = col
     with np.errstate(invalid="ignore", divide="ignore"):
         out /= tot[:, None]
     return out.reshape((n,) + cell_values.shape[1:])
