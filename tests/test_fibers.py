@@ -477,10 +477,10 @@ def test_fibres_equal_the_reference_kernels_to_round_off(biv):
         if nd:
             mp.setattr(laplace, "ND_MIN_UNKNOWNS", 0)     # the ordering of the paper-scale meshes
         try:
-            res = _run(biv, BIV, space="point")
+            res = _run(biv, BIV, space="point", all_fields=False)
         finally:
             mp.undo()
-        assert res.apex == apex
+        assert res.apex == apex and "lv_rv" not in res.fields
         got = np.stack([res.fields[k] for k in ("apex_base", "lv", "epi", "rv")], 1)
         assert np.abs(got - U).max() < 1e-10
         # the gradients a frame depends on: ∇ψ; ∇φ_epi unless φ_epi = 0; ∇φ_lv, ∇φ_rv unless
@@ -495,3 +495,19 @@ def test_fibres_equal_the_reference_kernels_to_round_off(biv):
             s = np.linalg.norm(np.cross(v[ok], Q[ok, :, k]), axis=1)
             assert np.degrees(np.arcsin(np.minimum(s, 1))).max() < 1e-6
 
+
+def test_lv_rv_field_only_when_asked(biv, monkeypatch):
+    """The rules do not use ``lv_rv``: without ``all_fields`` its factorisation is not
+    made, and the fibres are the same bits."""
+    from cardiomesh_cli.kernels import laplace
+
+    calls = []
+    real = laplace._cholesky
+    monkeypatch.setattr(laplace, "_cholesky", lambda *a, **k: calls.append(a[0]) or real(*a, **k))
+    full = _run(biv, BIV)
+    n_full = len(calls)
+    calls.clear()
+    lean = _run(biv, BIV, all_fields=False)
+    assert n_full == 3 and len(calls) == 2 and "lv_rv" in full.fields and "lv_rv" not in lean.fields
+    for a, b in ((full.fiber, lean.fiber), (full.sheet, lean.sheet), (full.normal, lean.normal)):
+        assert np.array_equal(a, b)

@@ -517,9 +517,12 @@ def check_ldrb_input(mesh, base, endo, epi, rv_endo=(), path=None) -> None:
                 raise InputError(f"tag {sorted(both)[0]} is in both {groups[i][0]} and {groups[j][0]}", path)
 
 
-def laplace_fields(lap: TetLaplace, mesh, base, endo, epi, rv_endo=(), apex_point=None, transmural: bool = True):
+def laplace_fields(lap: TetLaplace, mesh, base, endo, epi, rv_endo=(), apex_point=None, transmural: bool = True,
+                   lv_rv: bool = True):
     """The point Laplace fields of the algorithm and the apex vertex (``transmural=False``:
-    ψ only)."""
+    ψ only; ``lv_rv=False``: no ``lv_rv`` field, which the rules do not use — its
+    Dirichlet set is a factorisation of its own, ~3.5 s of the 1.15M-tetrahedron
+    bi-ventricular mesh)."""
     base_n, lv_n, epi_n = face_nodes(mesh, base), face_nodes(mesh, endo), face_nodes(mesh, epi)
     rv_n = face_nodes(mesh, rv_endo) if rv_endo else np.zeros(0, np.int64)
     if apex_point is None:
@@ -551,6 +554,7 @@ def laplace_fields(lap: TetLaplace, mesh, base, endo, epi, rv_endo=(), apex_poin
     fields["epi"], fields["lv"] = sol[:, 0], sol[:, 1]
     if len(rv_n):
         fields["rv"] = sol[:, 2]
+    if len(rv_n) and lv_rv:
         fields["lv_rv"] = lap.solve(np.concatenate([rv_n, lv_n]),
                                     np.concatenate([np.zeros(len(rv_n)), np.ones(len(lv_n))]))
     return fields, apex
@@ -573,8 +577,10 @@ def _frames(lap, fields, where: str, angles, biv: bool):
 
 def ldrb(mesh, base, endo, epi, rv_endo=(), *, alpha_endo=60.0, alpha_epi=-60.0, beta_endo=-65.0,
          beta_epi=25.0, space: str = "point", apex_point=None, also_cells: bool = False,
-         path=None) -> FibreResult:
-    """LDRB fibres on a tagged tetrahedral mesh (see the module docstring)."""
+         all_fields: bool = True, path=None) -> FibreResult:
+    """LDRB fibres on a tagged tetrahedral mesh (see the module docstring).
+    ``all_fields=False``: ``fields`` holds only those the rules use (no ``lv_rv``,
+    a Laplace problem solved for checking only)."""
     if space not in ("point", "cell"):
         raise InputError(f"space {space!r}: use point or cell", param="space")
     angles = {"alpha_endo": float(alpha_endo), "alpha_epi": float(alpha_epi),
@@ -587,7 +593,7 @@ def ldrb(mesh, base, endo, epi, rv_endo=(), *, alpha_endo=60.0, alpha_epi=-60.0,
     flat = int(np.sum(~(np.abs(lap.vol) > 0)))
     if flat:
         raise MeshError(f"{flat} tetrahedra have zero volume: the Laplace problems are not defined on them", path)
-    fields, apex = laplace_fields(lap, mesh, base, endo, epi, rv_endo, apex_point)
+    fields, apex = laplace_fields(lap, mesh, base, endo, epi, rv_endo, apex_point, lv_rv=all_fields)
     biv = "rv" in fields
     f, s, n = _frames(lap, fields, space, angles, biv)
     cell = _frames(lap, fields, "cell", angles, biv) if (also_cells and space == "point") else None
@@ -637,5 +643,5 @@ def compute_fibers(mesh, base, endo, epi, rv_endo=(), *, alpha_endo=60.0, alpha_
     ``save_fields``)."""
     res = ldrb(mesh, list(base), list(endo), list(epi), list(rv_endo or ()), alpha_endo=alpha_endo,
                alpha_epi=alpha_epi, beta_endo=beta_endo, beta_epi=beta_epi, space=space, apex_point=apex,
-               also_cells=also_cells, path=path)
+               also_cells=also_cells, all_fields=save_fields, path=path)
     return with_fibres(mesh, res, save_fields)
