@@ -325,3 +325,27 @@ def test_nested_dissection_separators_split_the_graph():
         ds, dd = np.where(a_up, da, db), np.where(a_up, db, da)
         ps, pd = np.where(a_up, part[r], part[c]), np.where(a_up, part[c], part[r])
         assert np.all((pd >> (dd - ds)) == ps)
+
+
+def test_a_given_ordering_is_used_alone_and_cholmod_options_are_restored():
+    from cvxopt import cholmod
+
+    pts, tets = _tet_grid(6)
+    from cardiomesh_cli.algorithms.fibers import TetLaplace
+
+    K = TetLaplace(pts, tets).K.tocoo()
+    lo = K.row > K.col
+    n = len(pts)
+    args = (n, K.row[lo].astype(np.int64), K.col[lo].astype(np.int64), K.data[lo] * 0.5, K.diagonal() + 1.0)
+    b = np.random.default_rng(2).random((n, 1))
+    x_amd = laplace._cholesky(*args)(b)
+    assert "nmethods" not in cholmod.options
+    x_rev = laplace._cholesky(*args, perm=np.arange(n)[::-1].copy())(b)
+    assert "nmethods" not in cholmod.options
+    cholmod.options["nmethods"] = 2
+    try:
+        x_nd = laplace._cholesky(*args, perm=np.arange(n))(b)
+        assert cholmod.options["nmethods"] == 2
+    finally:
+        cholmod.options.pop("nmethods")
+    assert np.abs(x_rev - x_amd).max() < 1e-12 and np.abs(x_nd - x_amd).max() < 1e-12

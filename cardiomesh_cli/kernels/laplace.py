@@ -521,7 +521,17 @@ def _cholesky(n: int, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, diag
         perm = geometric_nested_dissection(points, rows, cols)
     try:
         if perm is not None:
-            F = cholmod.symbolic(A, p=matrix(np.asarray(perm, np.int64).astype(int)), uplo="L")
+            # only the ordering given: CHOLMOD's default also runs AMD to keep the better of
+            # the two (0.65 s → 0.17 s for the 225k unknowns of the paper-scale mesh)
+            saved = cholmod.options.get("nmethods")
+            cholmod.options["nmethods"] = 1
+            try:
+                F = cholmod.symbolic(A, p=matrix(np.asarray(perm, np.int64).astype(int)), uplo="L")
+            finally:
+                if saved is None:
+                    cholmod.options.pop("nmethods", None)
+                else:
+                    cholmod.options["nmethods"] = saved
         else:
             F = cholmod.symbolic(A, uplo="L")
         cholmod.numeric(A, F)
