@@ -511,3 +511,27 @@ def test_lv_rv_field_only_when_asked(biv, monkeypatch):
     assert n_full == 3 and len(calls) == 2 and "lv_rv" in full.fields and "lv_rv" not in lean.fields
     for a, b in ((full.fiber, lean.fiber), (full.sheet, lean.sheet), (full.normal, lean.normal)):
         assert np.array_equal(a, b)
+
+
+def test_dirichlet_sets_solved_in_forked_children_give_the_same_bits(biv, monkeypatch):
+    """Large meshes solve the independent Laplace problems one per idle core (forked
+    children): the same fields, fibres and apex bit for bit, errors raised here."""
+    from cardiomesh_cli.errors import InputError
+    from cardiomesh_cli.kernels import parallel
+
+    one = _run(biv, BIV)
+    monkeypatch.setattr(fibers, "PARALLEL_MIN_POINTS", 0)
+    monkeypatch.setenv("CARDIOMESH_THREADS", "2")
+    forks = []
+    real = parallel.forked_fill
+    monkeypatch.setattr(parallel, "forked_fill", lambda *a: forks.append(a[2]) or real(*a))
+    two = _run(biv, BIV)
+    assert forks == [[[0], [2, 1]]] and parallel.LAST_FAILED_SHARES == 0    # ψ | lv_rv + transmural
+    assert two.apex == one.apex and sorted(two.fields) == sorted(one.fields)
+    for k in one.fields:
+        assert np.array_equal(one.fields[k], two.fields[k]), k
+    for a, b in ((one.fiber, two.fiber), (one.sheet, two.sheet), (one.normal, two.normal)):
+        assert np.array_equal(a, b)
+    base = biv.points[fibers.face_nodes(biv, BIV["base"])[0]]
+    with pytest.raises(InputError, match="apex is on the base"):
+        _run(biv, BIV, apex_point=base)

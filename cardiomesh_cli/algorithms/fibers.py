@@ -517,46 +517,101 @@ def check_ldrb_input(mesh, base, endo, epi, rv_endo=(), path=None) -> None:
                 raise InputError(f"tag {sorted(both)[0]} is in both {groups[i][0]} and {groups[j][0]}", path)
 
 
+#: from this many points the Laplace problems of different Dirichlet sets are solved at
+#: the same time, one per core (forked children, when a second core is idle): CHOLMOD's
+#: numeric factorisation is single-threaded here (cvxopt's OpenBLAS is a
+#: SINGLE_THREADED build), and the problems are independent
+PARALLEL_MIN_POINTS = 50000
+
+
+def _solve_problems(lap: TetLaplace, problems: list) -> list:
+    """``[fn(lap) for width, unknowns, fn in problems]`` (each as an (n, width) array), the
+    problems split over the idle cores (:func:`~cardiomesh_cli.kernels.parallel.forked_fill`:
+    the same values as one process, the same bits: each problem is computed whole by
+    one process) on meshes from :data:`PARALLEL_MIN_POINTS` points."""
+    if len(problems) < 2 or lap.n < PARALLEL_MIN_POINTS:
+        return [fn(lap).reshape(lap.n, -1) for _, _, fn in problems]
+    from ..kernels.parallel import forked_fill, process_workers
+
+    workers = min(len(problems), process_workers())
+    if workers < 2:
+        return [fn(lap).reshape(lap.n, -1) for _, _, fn in problems]
+    lap._ordering()                      # once, shared by the children
+    offsets = np.cumsum([0] + [w for w, _, _ in problems])
+    # the costliest first, each to the share with the least work so far (cost ~ unknowns^1.5)
+    shares: list[list[int]] = [[] for _ in range(workers)]
+    load = np.zeros(workers)
+    for k in sorted(range(len(problems)), key=lambda k: -problems[k][1]):
+        w = int(np.argmin(load))
+        shares[w].append(k)
+        load[w] += float(problems[k][1]) ** 1.5
+
+    def run(share, out):
+        for k in share:
+            out[:, offsets[k]:offsets[k + 1]] = problems[k][2](lap).reshape(lap.n, -1)
+
+    out = forked_fill(lap.n, int(offsets[-1]), shares, run)
+    return [out[:, offsets[k]:offsets[k + 1]] for k in range(len(problems))]
+
+
 def laplace_fields(lap: TetLaplace, mesh, base, endo, epi, rv_endo=(), apex_point=None, transmural: bool = True,
                    lv_rv: bool = True):
     """The point Laplace fields of the algorithm and the apex vertex (``transmural=False``:
     ψ only; ``lv_rv=False``: no ``lv_rv`` field, which the rules do not use — its
     Dirichlet set is a factorisation of its own, ~3.5 s of the 1.15M-tetrahedron
-    bi-ventricular mesh)."""
+    bi-ventricular mesh).  The Dirichlet sets (base; endocardia + EPI; the two
+    endocardia) are independent problems: on large meshes they are solved at the
+    same time (:func:`_solve_problems`)."""
     base_n, lv_n, epi_n = face_nodes(mesh, base), face_nodes(mesh, endo), face_nodes(mesh, epi)
     rv_n = face_nodes(mesh, rv_endo) if rv_endo else np.zeros(0, np.int64)
-    if apex_point is None:
-        # the vertex farthest from the base: max of −Δu = 1, u = 1 on the base (fenicsx-ldrb's rule)
-        u = lap.solve(base_n, np.ones(len(base_n)), load=lap.lumped_mass())
-        apex = int(np.argmax(u))
-    else:
-        apex = int(np.argmin(np.linalg.norm(mesh.points - np.asarray(apex_point, np.float64), axis=1)))
-    if np.isin(apex, base_n):
-        raise InputError("the apex is on the base; give `apex` (a point away from the base)", param="apex")
-    # ψ (1 on the base, 0 at the apex, harmonic elsewhere) from the same factorisation:
-    # ψ = 1 − g / g(apex) with K g = e_apex, g = 0 on the base (the constant 1 is harmonic
-    # with the base data, and g's only source is at the apex, where ψ is then 0)
-    e_apex = np.zeros(lap.n)
-    e_apex[apex] = 1.0
-    g = lap.solve(base_n, np.zeros(len(base_n)), load=e_apex)
-    psi = 1.0 - g / g[apex]
-    psi[base_n] = 1.0
-    fields = {"apex_base": psi}
-    if not transmural:
-        return fields, apex
+    given = None
+    if apex_point is not None:
+        given = int(np.argmin(np.linalg.norm(mesh.points - np.asarray(apex_point, np.float64), axis=1)))
+
+    def apex_base(lap):
+        """ψ and the apex indicator (1 at the apex), from one factorisation (the base set)."""
+        apex = given
+        if apex is None:
+            # the vertex farthest from the base: max of −Δu = 1, u = 1 on the base (fenicsx-ldrb's rule)
+            u = lap.solve(base_n, np.ones(len(base_n)), load=lap.lumped_mass())
+            apex = int(np.argmax(u))
+        if np.isin(apex, base_n):
+            raise InputError("the apex is on the base; give `apex` (a point away from the base)", param="apex")
+        # ψ (1 on the base, 0 at the apex, harmonic elsewhere) from the same factorisation:
+        # ψ = 1 − g / g(apex) with K g = e_apex, g = 0 on the base (the constant 1 is harmonic
+        # with the base data, and g's only source is at the apex, where ψ is then 0)
+        e_apex = np.zeros(lap.n)
+        e_apex[apex] = 1.0
+        g = lap.solve(base_n, np.zeros(len(base_n)), load=e_apex)
+        psi = 1.0 - g / g[apex]
+        psi[base_n] = 1.0
+        return np.stack([psi, e_apex], 1)
+
+    problems = [(2, lap.n - len(base_n), apex_base)]
     # one Dirichlet set (all endocardia and EPI) for φ_epi, φ_lv (and φ_rv): later sets win on shared nodes
     ids = np.concatenate([lv_n, rv_n, epi_n])
     cols = np.zeros((len(ids), 3))
     cols[:len(lv_n), 1] = 1.0
     cols[len(lv_n):len(lv_n) + len(rv_n), 2] = 1.0
     cols[len(lv_n) + len(rv_n):, 0] = 1.0
-    sol = lap.solve(ids, cols if len(rv_n) else cols[:, :2])
-    fields["epi"], fields["lv"] = sol[:, 0], sol[:, 1]
+    if not len(rv_n):
+        cols = cols[:, :2]
+    if transmural:
+        problems.append((cols.shape[1], lap.n - len(ids), lambda lap: lap.solve(ids, cols)))
+    if transmural and len(rv_n) and lv_rv:
+        problems.append((1, lap.n - len(rv_n) - len(lv_n), lambda lap: lap.solve(
+            np.concatenate([rv_n, lv_n]), np.concatenate([np.zeros(len(rv_n)), np.ones(len(lv_n))]))))
+    sols = _solve_problems(lap, problems)
+    apex = int(np.flatnonzero(sols[0][:, 1] == 1.0)[0])
+    fields = {"apex_base": np.ascontiguousarray(sols[0][:, 0])}
+    if not transmural:
+        return fields, apex
+    sol = sols[1]
+    fields["epi"], fields["lv"] = np.ascontiguousarray(sol[:, 0]), np.ascontiguousarray(sol[:, 1])
     if len(rv_n):
-        fields["rv"] = sol[:, 2]
-    if len(rv_n) and lv_rv:
-        fields["lv_rv"] = lap.solve(np.concatenate([rv_n, lv_n]),
-                                    np.concatenate([np.zeros(len(rv_n)), np.ones(len(lv_n))]))
+        fields["rv"] = np.ascontiguousarray(sol[:, 2])
+    if len(sols) > 2:
+        fields["lv_rv"] = np.ascontiguousarray(sols[2][:, 0])
     return fields, apex
 
 
