@@ -7,10 +7,11 @@ Cases:
            sized for the paper's scale (~1M tetrahedra): Fig. 15 ends with 300k surface
            triangles and 1.1M tetrahedra.  Target (issue #16): ≤ 30 s end to end on 2 cores.
 
-The table gives each step's wall time, the sum of the steps before the fibres (the
-paper's pipeline ends with tetmesh; the packaged one adds LDRB fibres), the total, and
-the CPU time of the whole run (user + system, gmsh's forked children included: on a
-shared machine the steadier figure).
+The table gives each step's wall time and CPU time (user + system of the process and
+of its children that ended in the step: gmsh's and the fibres' forked children
+included; on a shared machine the steadier figure), the sum of the steps before the
+fibres (the paper's pipeline ends with tetmesh; the packaged one adds LDRB fibres),
+and the total.
 
 Each case runs in a fresh process (`cardiomesh run` in-process, one pipeline), so the
 peak resident memory is that of the pipeline alone.  vmtk cannot run this pipeline
@@ -58,13 +59,27 @@ import resource
 def cpu():  # this process and its finished children (gmsh runs in forked children)
     return sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF),
                                                   resource.getrusage(resource.RUSAGE_CHILDREN)))
+# the CPU time of each step: the pipeline runs step k as console.step("step k/N ID (COMMAND)")
+import contextlib, re
+step_cpu, _step = {}, console.step
+@contextlib.contextmanager
+def step(description, *a, **kw):
+    c = cpu()
+    try:
+        with _step(description, *a, **kw) as st:
+            yield st
+    finally:
+        m = re.match(r"step \d+/\d+ (\S+) ", str(description))
+        if m:
+            step_cpu[m.group(1)] = cpu() - c
+console.step = step
 c0, t0 = cpu(), time.perf_counter()
 pipe = load_pipeline(spec, sets)
 written = run_pipeline(pipe, out)
 total, total_cpu = time.perf_counter() - t0, cpu() - c0
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-print(json.dumps({"total": total, "cpu": total_cpu, "steps": pipe_timings[pipe.name], "peak_rss_mb": peak,
-                  "written": [str(p) for p in written]}))
+print(json.dumps({"total": total, "cpu": total_cpu, "steps": pipe_timings[pipe.name], "step_cpu": step_cpu,
+                  "peak_rss_mb": peak, "written": [str(p) for p in written]}))
 """
 
 
@@ -143,12 +158,15 @@ def main() -> None:
         t.add_column("step")
         t.add_column("command")
         t.add_column("time (s)", justify="right")
+        t.add_column("CPU (s)", justify="right")
+        cpus = res.get("step_cpu", {})
         for sid, cmd, dt in res["steps"]:
-            t.add_row(sid, cmd, f"{dt:.2f}")
+            t.add_row(sid, cmd, f"{dt:.2f}", f"{cpus[sid]:.2f}" if sid in cpus else "")
         paper = sum(dt for _, cmd, dt in res["steps"] if cmd != "fibers")
-        t.add_row("", "(the steps before fibres: the paper's Section 3.2 ends with tetmesh)", f"{paper:.2f}")
-        t.add_row("total", "(incl. start-up and saving)", f"{res['total']:.2f}", style="bold")
-        t.add_row("CPU", "(user + system, incl. gmsh's children)", f"{res['cpu']:.2f}")
+        paper_cpu = sum(cpus.get(sid, 0.0) for sid, cmd, _ in res["steps"] if cmd != "fibers")
+        t.add_row("", "(the steps before fibres: the paper's Section 3.2 ends with tetmesh)", f"{paper:.2f}",
+                  f"{paper_cpu:.2f}" if cpus else "")
+        t.add_row("total", "(incl. start-up and saving)", f"{res['total']:.2f}", f"{res['cpu']:.2f}", style="bold")
         con.print(t)
         target = 30.0 if res["name"] == "300k" else 600.0
         con.print(f"runs {res['runs_total']} s (CPU {res['runs_cpu']} s), median {res['median_total']:.2f} s; peak memory "
