@@ -36,9 +36,27 @@ import numpy as np
 LEAF_SIZE = 64
 
 
-def _longest_axis_rank(X: np.ndarray, part: np.ndarray, active: np.ndarray, nparts: int):
-    """For the active vertices: (axis key per vertex along its part's longest extent,
-    rank of the vertex within its part along that axis, part size)."""
+def _axis_ranks(X: np.ndarray) -> np.ndarray:
+    """(3, n): the rank of every vertex along each coordinate axis (ties by vertex id)."""
+    n = len(X)
+    R = np.empty((3, n), np.int64)
+    for d in range(3):
+        R[d, np.argsort(X[:, d], kind="stable")] = np.arange(n)
+    return R
+
+
+def _longest_axis_rank(X: np.ndarray, part: np.ndarray, active: np.ndarray, nparts: int,
+                       R: np.ndarray | None = None):
+    """For the active vertices: (their ids, their part, rank of the vertex within its
+    part along the part's longest extent, part size).  ``R``: :func:`_axis_ranks` of X.
+
+    The order along an axis is the vertices' global rank on it (ties by vertex id, as
+    a stable sort of the coordinates gives), so one integer sort per level orders
+    every part at once (``np.lexsort`` by part and coordinate: 2× longer)."""
+    from .topology import sort_with_order
+
+    if R is None:
+        R = _axis_ranks(X)
     idx = np.flatnonzero(active)
     p = part[idx]
     lo = np.full((nparts, 3), np.inf)
@@ -47,8 +65,8 @@ def _longest_axis_rank(X: np.ndarray, part: np.ndarray, active: np.ndarray, npar
         np.minimum.at(lo[:, d], p, X[idx, d])
         np.maximum.at(hi[:, d], p, X[idx, d])
     ax = np.argmax(hi - lo, axis=1)                       # longest extent per part
-    c = X[idx, ax[p]]
-    order = np.lexsort((c, p))                            # by part, then coordinate
+    key = p * R.shape[1] + R[ax[p], idx]                  # by part, then along its axis
+    _, order = sort_with_order(key)
     size = np.bincount(p, minlength=nparts)
     start = np.concatenate([[0], np.cumsum(size)[:-1]])
     rank = np.empty(len(idx), np.int64)
@@ -68,11 +86,12 @@ def _dissection(X: np.ndarray, rows: np.ndarray, cols: np.ndarray, levels: int):
     part = np.zeros(n, np.int64)        # index of the part within its level
     depth = np.full(n, levels, np.int64)  # separator vertices: the depth at which they were cut
     active = np.ones(n, bool)
+    R = _axis_ranks(X) if levels else None
     for lev in range(levels):
         nparts = 1 << lev
         both = active[rows] & active[cols]
         rows, cols = rows[both], cols[both]       # edges with an end cut earlier never matter again
-        idx, p, rank, size = _longest_axis_rank(X, part, active, nparts)
+        idx, p, rank, size = _longest_axis_rank(X, part, active, nparts, R)
         part[idx] = 2 * p + (rank >= size[p] // 2)
         # the cut: edges between the halves of one part
         pa, pb = part[rows], part[cols]
@@ -90,7 +109,7 @@ def _dissection(X: np.ndarray, rows: np.ndarray, cols: np.ndarray, levels: int):
     # inside the leaves: along the leaf's longest extent (locality)
     leaf = active
     if levels and leaf.any():
-        idx, p, rank, _ = _longest_axis_rank(X, part, leaf, 1 << levels)
+        idx, p, rank, _ = _longest_axis_rank(X, part, leaf, 1 << levels, R)
         within = np.zeros(n, np.int64)
         within[idx] = rank
     else:
