@@ -69,10 +69,10 @@ def _gradient_columns(points: np.ndarray, tets: np.ndarray):
         np.multiply(a[0], b[1], out=row[2])
         row[2] -= a[1] * b[0]
     det = e1[0] * G[1, 0] + e1[1] * G[1, 1] + e1[2] * G[1, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):   # flat tetrahedra: reported by the callers
         G[1:] /= det
-    np.add(G[1], G[2], out=G[0])
-    G[0] += G[3]
+        np.add(G[1], G[2], out=G[0])
+        G[0] += G[3]
     np.negative(G[0], out=G[0])
     return G, det
 
@@ -84,6 +84,7 @@ def tet_gradients(points: np.ndarray, tets: np.ndarray):
     return np.ascontiguousarray(G.transpose(2, 0, 1)), det / 6.0
 
 
+@np.errstate(invalid="ignore", over="ignore")   # flat tetrahedra (non-finite gradients): reported by the callers
 def _stiffness_edges(G: np.ndarray, vol: np.ndarray, tets: np.ndarray, n: int):
     """The P1 stiffness K_ij = Σ_T |T| ∇λ_i·∇λ_j as its edges and diagonal:
     ``(i, j, k, diag)`` with i < j sorted by (i, j) (every edge of the mesh once,
