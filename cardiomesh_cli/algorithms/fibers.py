@@ -2,16 +2,18 @@
 Bayer, Blake, Plank & Trayanova (2012), Ann. Biomed. Eng. 40:2243, on a tagged
 tetrahedral LV or bi-ventricular mesh.
 
-Laplace fields (P1 on the tetrahedra, stiffness assembled with numpy, one sparse
-Cholesky factorisation per Dirichlet set — the solver of :mod:`cardiomesh_cli.laplace`
-— reused for every right-hand side):
+Laplace fields (P1 on the tetrahedra, the stiffness assembled with numpy as its edges
+and diagonal, one sparse Cholesky factorisation per Dirichlet set — the solver of
+:mod:`cardiomesh_cli.kernels.laplace` — reused for every right-hand side; on large
+meshes the Dirichlet sets are factored at the same time, one per idle core):
 
 * ψ ``apex_base``: 0 at the apex, 1 on the base (the apex is the vertex farthest
   from the base in the sense of ``−Δu = 1, u = 1 on the base``, as fenicsx-ldrb
   finds it, unless given; ψ comes from the same factorisation, by a Green's function);
 * φ_epi ``epi``: 1 on EPI, 0 on the endocardia; φ_lv ``lv``: 1 on the LV endocardium,
   0 on EPI and the RV endocardium; φ_rv ``rv`` likewise (one factorisation for the three);
-* ``lv_rv``: 1 on the LV endocardium, 0 on the RV endocardium (bi-ventricular only).
+* ``lv_rv``: 1 on the LV endocardium, 0 on the RV endocardium (bi-ventricular only;
+  the rules do not use it: solved only when the fields are asked for).
 
 Rules (the paper's Algorithm, as fenicsx-ldrb implements it), all vectorised over
 points or cells: ``axis(∇ψ, v)`` is the frame [e0 circumferential, e1 apico-basal,
