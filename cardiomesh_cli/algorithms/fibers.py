@@ -483,7 +483,9 @@ class FibreResult:
 
 def face_nodes(mesh, tags) -> np.ndarray:
     ft = mesh.face_tags if mesh.face_tags is not None else np.zeros(mesh.n_faces, np.int32)
-    return np.unique(mesh.faces[np.isin(ft, list(tags))])
+    from ..kernels.topology import unique_sorted
+
+    return unique_sorted(np.asarray(mesh.faces[np.isin(ft, list(tags))], np.int64))
 
 
 def check_ldrb_input(mesh, base, endo, epi, rv_endo=(), path=None) -> None:

@@ -78,6 +78,8 @@ def _dissection(X: np.ndarray, rows: np.ndarray, cols: np.ndarray, levels: int):
     """(part, depth, within) per vertex: the dissection-tree node of each vertex (its
     depth, ``levels`` for a leaf, and its index within that depth) and its rank along
     its leaf's longest extent (0 for separator vertices)."""
+    from .topology import unique_sorted
+
     n = len(X)
     rows = np.asarray(rows, np.int64)
     cols = np.asarray(cols, np.int64)
@@ -100,8 +102,8 @@ def _dissection(X: np.ndarray, rows: np.ndarray, cols: np.ndarray, levels: int):
         lo_end = np.where(pa & 1, cols[cross], rows[cross])
         hi_end = np.where(pa & 1, rows[cross], cols[cross])
         # per part, the side whose cut vertices are fewer is its separator
-        cnt_lo = np.bincount(part[np.unique(lo_end)] >> 1, minlength=nparts)
-        cnt_hi = np.bincount(part[np.unique(hi_end)] >> 1, minlength=nparts)
+        cnt_lo = np.bincount(part[unique_sorted(lo_end)] >> 1, minlength=nparts)
+        cnt_hi = np.bincount(part[unique_sorted(hi_end)] >> 1, minlength=nparts)
         s = np.where((cnt_hi <= cnt_lo)[pa >> 1], hi_end, lo_end)
         active[s] = False
         depth[s] = lev
