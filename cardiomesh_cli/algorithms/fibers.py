@@ -335,13 +335,21 @@ def _any_perpendicular(u: np.ndarray) -> np.ndarray:
     return _unit(np.cross(u, a))
 
 
-def axis(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Frames (k, 3, 3) with columns [e0 = e1 × e2, e1 = u/|u|, e2 = v ⊥ e1] (paper's axis).
-    A vanishing u or v (a critical point of a field) falls back to a perpendicular."""
+def _axis_e1(u: np.ndarray) -> np.ndarray:
+    """e1 of :func:`axis`: u/|u|, (0, 0, 1) where u vanishes."""
     e1 = _unit(u)
     bad1 = ~np.any(e1 != 0, axis=1)
     if bad1.any():
         e1[bad1] = np.array([0.0, 0.0, 1.0])
+    return e1
+
+
+def axis(u: np.ndarray, v: np.ndarray, e1: np.ndarray | None = None) -> np.ndarray:
+    """Frames (k, 3, 3) with columns [e0 = e1 × e2, e1 = u/|u|, e2 = v ⊥ e1] (paper's axis).
+    A vanishing u or v (a critical point of a field) falls back to a perpendicular.
+    ``e1``: :func:`_axis_e1` of u, when already computed (the rules use one u thrice)."""
+    if e1 is None:
+        e1 = _axis_e1(u)
     e2 = _unit(v - np.einsum("ij,ij->i", e1, v)[:, None] * e1)
     bad2 = ~np.any(e2 != 0, axis=1)
     if bad2.any():
@@ -459,11 +467,12 @@ def ldrb_frames(grad_ab, grad_lv, grad_epi, epi, alpha_endo, alpha_epi, beta_end
     beta_s = beta_endo * (1 - depth) - beta_endo * depth
     alpha_w = alpha_endo * (1 - epi) + alpha_epi * epi
     beta_w = beta_endo * (1 - epi) + beta_epi * epi
-    Q_endo = orient(axis(grad_ab, -grad_lv), alpha_s, beta_s)
+    e1 = _axis_e1(grad_ab)
+    Q_endo = orient(axis(grad_ab, -grad_lv, e1), alpha_s, beta_s)
     if rv is not None:
-        Q_rv = orient(axis(grad_ab, grad_rv), alpha_s, beta_s)
+        Q_rv = orient(axis(grad_ab, grad_rv, e1), alpha_s, beta_s)
         Q_endo = bislerp(Q_endo, Q_rv, depth)
-    Q_epi = orient(axis(grad_ab, grad_epi), alpha_w, beta_w)
+    Q_epi = orient(axis(grad_ab, grad_epi, e1), alpha_w, beta_w)
     return bislerp(Q_endo, Q_epi, epi)
 
 
@@ -620,10 +629,12 @@ def laplace_fields(lap: TetLaplace, mesh, base, endo, epi, rv_endo=(), apex_poin
     return fields, apex
 
 
-def _frames(lap, fields, where: str, angles, biv: bool):
+def _frames(lap, fields, where: str, angles, biv: bool, cell_grads=None):
+    """(fibre, sheet, normal) per point or cell; ``cell_grads``: the fields' cell gradients
+    (m, k, 3) when already computed (a point run that writes cell fibres too)."""
     names = ["apex_base", "lv", "epi"] + (["rv"] if biv else [])
     U = np.stack([fields[k] for k in names], 1)
-    G = lap.cell_gradient(U)                                   # (m, k, 3)
+    G = lap.cell_gradient(U) if cell_grads is None else cell_grads    # (m, k, 3)
     if where == "point":
         G = lap.point_average(G)
         S = U
@@ -655,8 +666,13 @@ def ldrb(mesh, base, endo, epi, rv_endo=(), *, alpha_endo=60.0, alpha_epi=-60.0,
         raise MeshError(f"{flat} tetrahedra have zero volume: the Laplace problems are not defined on them", path)
     fields, apex = laplace_fields(lap, mesh, base, endo, epi, rv_endo, apex_point, lv_rv=all_fields)
     biv = "rv" in fields
-    f, s, n = _frames(lap, fields, space, angles, biv)
-    cell = _frames(lap, fields, "cell", angles, biv) if (also_cells and space == "point") else None
+    both = also_cells and space == "point"
+    Gc = None
+    if both:
+        names = ["apex_base", "lv", "epi"] + (["rv"] if biv else [])
+        Gc = lap.cell_gradient(np.stack([fields[k] for k in names], 1))
+    f, s, n = _frames(lap, fields, space, angles, biv, Gc)
+    cell = _frames(lap, fields, "cell", angles, biv, Gc) if both else None
     return FibreResult(f, s, n, space, fields, apex, cell)
 
 
