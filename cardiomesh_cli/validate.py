@@ -39,16 +39,18 @@ def coincident_vertex_groups(points: np.ndarray, rel_tol: float = 1e-9) -> np.nd
     if n == 0:
         return np.zeros(0, np.int64)
     finite = np.all(np.isfinite(points), axis=1)
-    pts = np.where(finite[:, None], points, 0.0)
+    pts = points if finite.all() else np.where(finite[:, None], points, 0.0)
     diag = float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
     # exact shortcut (and no scipy import, ~0.5 s): two points closer than tol are closer
     # than tol along any unit direction, so if the points projected on one direction are
     # all more than tol apart in sorted order, there is no pair
     u = np.array([0.5773502691896258, 0.6172133998483676, 0.5345224838248488])
     tol = rel_tol * diag
-    order = np.argsort(pts @ (u / np.linalg.norm(u)), kind="stable")
-    proj = (pts @ (u / np.linalg.norm(u)))[order]
-    sp = pts[order]
+    proj = pts @ (u / np.linalg.norm(u))
+    # any sort order: every pair whose projections are within 2 tol is met below (the
+    # offsets run until none is), so the pairs, and the groups, do not depend on ties
+    order = np.argsort(proj)
+    proj = proj[order]
     # candidates: points whose projections are within tol (2× margin for rounding);
     # their exact distances decide (offset by offset along the sorted order)
     pairs = []
@@ -62,7 +64,7 @@ def coincident_vertex_groups(points: np.ndarray, rel_tol: float = 1e-9) -> np.nd
         near = np.flatnonzero(proj[k:] - proj[:-k] <= 2 * tol)
         if near.size == 0:
             break
-        d = np.linalg.norm(sp[near + k] - sp[near], axis=1)
+        d = np.linalg.norm(pts[order[near + k]] - pts[order[near]], axis=1)
         hit = near[d <= tol]
         if hit.size:
             pairs.append(np.stack([order[hit], order[hit + k]], 1))
@@ -175,10 +177,15 @@ def duplicate_cells(cells: np.ndarray) -> np.ndarray:
 
 
 def self_intersections(points: np.ndarray, tris: np.ndarray, labels: np.ndarray | None = None,
-                       degenerate: np.ndarray | None = None) -> np.ndarray:
+                       degenerate: np.ndarray | None = None, groups: np.ndarray | None = None) -> np.ndarray:
     """Pairs of triangles that intersect other than at shared vertices/edges.
     ``labels``: ``coincident_vertex_groups(points)`` and ``degenerate``:
-    ``degenerate_triangles(points, tris)`` when the caller has them."""
+    ``degenerate_triangles(points, tris)`` when the caller has them.
+
+    ``groups``: (m,) 1, 2 or 3 per triangle: only the pairs whose groups OR to 3 (a
+    triangle in group 3, or one in each of groups 1 and 2) are tested and reported,
+    exactly those of the whole test (``kernels.intersect.ALL_PAIRS``): the crossings
+    an operation that changed only the group-3 triangles can have created."""
     from .kernels.intersect import self_intersecting_pairs
 
     # coincident vertices under distinct ids touch, they do not cross: test on merged ids
@@ -193,7 +200,8 @@ def self_intersections(points: np.ndarray, tris: np.ndarray, labels: np.ndarray 
     keep = np.ones(len(merged), bool)
     keep[bad] = False  # zero-area cells are reported separately
     ids = np.flatnonzero(keep)
-    pairs = self_intersecting_pairs(points[first], merged[keep])
+    sub_groups = None if groups is None else np.asarray(groups, np.uint8)[keep]
+    pairs = self_intersecting_pairs(points[first], merged[keep], groups=sub_groups)
     return ids[pairs] if len(pairs) else pairs
 
 
@@ -332,8 +340,37 @@ class SurfaceFacts:
 
     @property
     def self_intersections(self) -> np.ndarray:
+        """The crossing pairs: of the whole surface, or, after :meth:`limit_self_intersections`,
+        those the groups ask about (the crossings the operation that made it can have made)."""
+        groups = self._cache.get("si_groups")
+        if groups is not None and "si" not in self._cache:
+            return self._get("si_limited", lambda: self_intersections(
+                self.s.points, self.s.triangles, self.vertex_groups, self.degenerate, groups))
         return self._get("si", lambda: self_intersections(self.s.points, self.s.triangles, self.vertex_groups,
                                                           self.degenerate))
+
+    def limit_self_intersections(self, groups: np.ndarray) -> "SurfaceFacts":
+        """Declare the surface's self-intersection test proportional to what made it:
+        ``groups`` (1, 2 or 3 per triangle, see :func:`self_intersections`) marks the
+        triangles an operation changed (3) and the parts it kept (1, and 2 for a second
+        input whose crossings with the first are asked too); the crossings inside a kept
+        part are that input's.  Seen by every later ``SurfaceFacts.of`` of a surface
+        with the same triangles and points while this one is alive (the output check
+        before saving); a whole-surface answer already known is kept (it is the
+        stricter one)."""
+        g = np.asarray(groups, np.uint8)
+        if g.shape != (self.s.n_cells,) or not np.isin(g, (1, 2, 3)).all():
+            raise ValueError("groups: one value 1, 2 or 3 per triangle")
+        old = self._cache.get("si_groups")
+        if old is None or not np.array_equal(old, g):
+            self._cache["si_groups"] = g
+            self._cache.pop("si_limited", None)
+        return self
+
+    @property
+    def si_groups(self) -> np.ndarray | None:
+        """The groups given to :meth:`limit_self_intersections` (None: the whole surface)."""
+        return self._cache.get("si_groups")
 
     @property
     def component_areas(self) -> np.ndarray:

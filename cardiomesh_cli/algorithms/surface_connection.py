@@ -316,11 +316,44 @@ def connect_surfaces(s1, s2, ring1: str | None = None, ring2: str | None = None,
     from ..kernels.rings import extract_rings
 
     r1, r2 = select_ring_pair(extract_rings(s1), extract_rings(s2), ring1, ring2)
+    o1, o2 = s1, s2
     if regularise:
         s1, r1 = regularise_ring(s1, r1, "surface 1", notes)
         s2, r2 = regularise_ring(s2, r2, "surface 2", notes)
     out = surface_connection(s1, r1, s2, r2, band_tag=tag, flipped=notes)
+    limit_result_check(out, new_triangles(o1, s1), new_triangles(o2, s2))
     return out, r1, r2
+
+
+def new_triangles(before: Surface, after: Surface) -> np.ndarray:
+    """(after.n_cells,) bool: the triangles of ``after`` (``before`` trimmed along a
+    ring, :func:`regularise_ring`) that are not a triangle of ``before`` at the same
+    coordinates (the cut's pieces, and the triangles round a point the cut snapped);
+    all False when ``after`` is ``before``."""
+    if after is before:
+        return np.zeros(after.n_cells, bool)
+
+    def rows(x: Surface) -> np.ndarray:
+        c = np.ascontiguousarray(np.asarray(x.points, np.float64)[np.asarray(x.triangles)].reshape(len(x.triangles), 9))
+        return c.view(np.dtype((np.void, 72))).ravel()
+
+    return ~np.isin(rows(after), rows(before))
+
+
+def limit_result_check(out: Surface, new1: np.ndarray, new2: np.ndarray) -> None:
+    """The result's self-intersection test made proportional to what the connection can
+    break (``SurfaceFacts.limit_self_intersections``): the band's triangles (and the
+    trimmed ones, ``new1``/``new2``) against everything, and surface 1 against surface 2
+    (two inputs can cross: that test stays, on the grid cells both touch); a crossing
+    inside one input is that input's.  ``out``: :func:`surface_connection`'s result
+    (surface 1's triangles, the band, surface 2's, in that order)."""
+    from ..validate import SurfaceFacts
+
+    n1, n2 = len(new1), len(new2)
+    groups = np.full(out.n_cells, 3, np.uint8)
+    groups[:n1] = np.where(new1, 3, 1)
+    groups[out.n_cells - n2:] = np.where(new2, 3, 2)
+    SurfaceFacts.of(out).limit_self_intersections(groups)
 
 
 

@@ -72,6 +72,34 @@ def _pair_keys(pairs: np.ndarray, n_tris: int) -> np.ndarray:
     return p[:, 0] * n_tris + p[:, 1]
 
 
+def changed_groups(before, after, moving: np.ndarray) -> np.ndarray:
+    """(m,) groups for the self-intersection test of a surface whose points ``moving``
+    moved (``before``/``after``: the :class:`~cardiomesh_cli.validate.SurfaceFacts` of
+    the surface before and after, same triangles): 3 for the triangles a crossing can
+    be new on, 1 for the rest.
+
+    A pair of triangles whose points did not move has the same coordinates before and
+    after; its test differs only if what the test reads besides them differs: which
+    triangles count as degenerate (the tolerance is relative to the bounding box, which
+    the move can change) and which vertices count as the same (coincident-point groups:
+    relative too, and a moved point can join two groups).  So the changed triangles
+    are those touching a moved point, those whose degeneracy changed, and those touching
+    a point in a coincident group before or after (none, on a valid surface): every
+    crossing the move can have created has a triangle in group 3."""
+    from ..validate import _no_merge
+
+    T = np.asarray(after.s.triangles)
+    dirty = np.asarray(moving, bool)[T].any(1)
+    d0, d1 = before.degenerate, after.degenerate
+    if not np.array_equal(d0, d1):
+        dirty[np.setxor1d(d0, d1)] = True
+    for lab in (before.vertex_groups, after.vertex_groups):
+        if not _no_merge(lab):
+            multi = np.bincount(lab, minlength=len(lab))[lab] > 1
+            dirty |= multi[T].any(1)
+    return np.where(dirty, 3, 1).astype(np.uint8)
+
+
 def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray, free: np.ndarray,
                         baseline: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, bool, object]:
     """Smooth the warp ``w`` where it makes the wall cross itself; returns (w, changed mask,
@@ -93,6 +121,12 @@ def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray
     ``w`` is returned unchanged (bit for bit).  ``resolved`` is False when the
     crossings remain after the last round (a fold that smoothing the directions
     cannot undo).
+
+    The test is proportional to the warp: only the pairs with a triangle the warp
+    moves (:func:`changed_groups`) are tested, on ``P + w`` and for the baseline on
+    ``P`` (every other pair is the same on both); the tested surface's facts are
+    limited to those pairs (``SurfaceFacts.limit_self_intersections``), so the output
+    check finds every crossing the warp makes, and none the input had elsewhere.
     """
     from ..kernels.point_fields import point_adjacency
     from ..mesh import Surface
@@ -102,6 +136,10 @@ def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray
     base = None if baseline is None else _pair_keys(baseline, n_t)
     w = np.asarray(w, np.float64).copy()
     free = np.asarray(free, bool)
+    # the points the warp can move in any round (w changes on free points only)
+    moving = np.any(w != 0, axis=1) | free
+    before = SurfaceFacts.of(Surface(points, triangles))   # the input's, found by digest
+    base_groups = None
     changed = np.zeros(len(points), bool)
     A = inv_deg = None
     length = np.linalg.norm(w, axis=1)
@@ -110,10 +148,15 @@ def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray
         # through the facts cache, as the output check computes them: a pass that comes
         # out clean is the output's points, and the check before saving finds the answer
         tested = Surface(points + w, triangles)
-        pairs = SurfaceFacts.of(tested).self_intersections
+        after = SurfaceFacts.of(tested)
+        groups = changed_groups(before, after, moving)
+        pairs = after.limit_self_intersections(groups).self_intersections
         if len(pairs):
-            if base is None:
-                base = _pair_keys(self_intersections(points, triangles), n_t)
+            if baseline is None and (base is None or not np.array_equal(groups, base_groups)):
+                # the input's crossings among the same pairs (the others are the same on both)
+                base = _pair_keys(self_intersections(points, triangles, before.vertex_groups, before.degenerate,
+                                                     groups), n_t)
+                base_groups = groups
             keys = _pair_keys(pairs, n_t)
             pairs = np.asarray(pairs).reshape(-1, 2)[~np.isin(keys, base)]
         if len(pairs) == 0:
@@ -280,6 +323,16 @@ def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha
                          unfold=unfold)
     out = surface.copy()
     out.points = res.points
+    if unfold and res.passes:
+        # the output check tests the pairs with a triangle the warp moved (the rest are
+        # the input's); after the last pass the guard's tested surface is the output and
+        # its facts are found by digest, otherwise (an iteration kept an earlier pass)
+        # the moved region of all passes against the input
+        from ..validate import SurfaceFacts
+
+        facts = SurfaceFacts.of(out)
+        if facts.si_groups is None:
+            facts.limit_self_intersections(changed_groups(SurfaceFacts.of(surface), facts, res.moved))
     if walls:
         out.point_data[array] = recompute(res.points) if res.passes else tau
     else:

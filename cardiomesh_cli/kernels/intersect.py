@@ -16,28 +16,64 @@ import numpy as np
 from .topology import sort_with_order, unique_sorted
 
 
+#: ``groups``: which pairs a query asks about.  Every triangle has a group 1, 2 or 3 and a
+#: pair is tested when the OR of its two groups is 3: all pairs when every triangle is in
+#: group 3 (the whole-surface test), only pairs with a triangle of group 3 ("changed") when
+#: the rest are in group 1, and also the pairs across groups 1 and 2 (two inputs joined by a
+#: new band in group 3) -- never the pairs inside group 1 or inside group 2
+ALL_PAIRS = 3
+
+#: a dense (one byte per grid cell) map of the cells a grouped query keeps, up to this many
+#: cells; a larger grid uses sorted cell keys
+DENSE_CELLS = 1 << 26
+
+
 def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray,
-                     tris: np.ndarray | None = None):
-    """Candidate pairs (i < j) of boxes that share a grid cell and overlap.
+                     tris: np.ndarray | None = None, groups: np.ndarray | None = None):
+    """Candidate pairs (i < j) of boxes that share a grid cell and overlap (with
+    ``groups``, only the pairs whose groups OR to 3, see :data:`ALL_PAIRS`).
 
     With ``tris`` given, pairs of triangles sharing a vertex are dropped too.
     """
-    return _cell_pairs(_grid_entries(lo, hi, cell, origin), tris)
+    return _cell_pairs(_grid_entries(lo, hi, cell, origin, groups, tris), tris)
 
 
-def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray) -> dict:
+def _cells_asked(key: np.ndarray, g: np.ndarray, n_cells: int) -> np.ndarray:
+    """(entries,) bool: the entry's cell holds a pair the groups ask about (an entry of
+    group 3, or entries of both groups 1 and 2)."""
+    if n_cells <= max(DENSE_CELLS, 4 * len(key)):
+        has = np.zeros(n_cells, np.uint8)
+        has[key[(g & 1) > 0]] = 1
+        has[key[(g & 2) > 0]] |= 2
+        return np.take(has, key) == 3
+    k1 = np.unique(key[(g & 1) > 0])
+    k2 = np.unique(key[(g & 2) > 0])
+    both = np.intersect1d(k1, k2, assume_unique=True)
+    i = np.searchsorted(both, key)
+    i[i == len(both)] = 0
+    return (both[i] == key) if len(both) else np.zeros(len(key), bool)
+
+
+def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray,
+                  groups: np.ndarray | None = None, tris: np.ndarray | None = None) -> dict:
     """The grid of :func:`_grid_candidates`: one entry per (box, cell it touches),
     sorted by cell (``starts``/``sizes`` per non-empty cell), with the per-entry data
     the pair tests read.
 
     Every box is entered in each grid cell it touches; the entries are sorted by
-    cell and the per-entry data (box, "starts in this cell" bits) gathered into
-    that order once, so the pair tests read neighbouring memory.  A pair of
-    overlapping boxes shares every cell its overlap box touches: it is kept only
-    in the cell holding the overlap's lower corner — on each axis, the larger of
-    the two boxes' lower cells — so each pair is met once and no sort of the
-    (tens of millions of) raw pairs is needed.  That test is one OR of two bytes,
-    done first (it removes about a third of the raw pairs of a surface mesh).
+    cell and the per-entry data (box, "starts in this cell" bits, group bits, the
+    triangle's vertex ids when ``tris`` is given) gathered into that order once, so
+    the pair tests read neighbouring memory.  A pair of overlapping boxes shares every
+    cell its overlap box touches: it is kept only in the cell holding the overlap's
+    lower corner — on each axis, the larger of the two boxes' lower cells — so each
+    pair is met once and no sort of the (tens of millions of) raw pairs is needed.
+    That test is one OR of two bytes, done first (it removes about a third of the raw
+    pairs of a surface mesh); the groups ride in the same byte.
+
+    ``groups`` (see :data:`ALL_PAIRS`): the entries in cells where no asked pair can
+    be met (only group-1 boxes, say: the part of a surface an operation did not move)
+    are dropped before the sort, so a query about a few changed triangles costs in
+    proportion to their neighbourhood.
     """
     ilo = np.floor((lo - origin) / cell).astype(np.int64)
     ihi = np.floor((hi - origin) / cell).astype(np.int64)
@@ -74,9 +110,20 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
         cz.append(ilo[o, 2] + local // (sx * sy))
     owner = np.concatenate(own)
     key = (np.concatenate(cx) * dims[1] + np.concatenate(cy)) * dims[2] + np.concatenate(cz)
+    del own, cx, cy, cz
+    gbits = None
+    if groups is not None:
+        g = np.asarray(groups, np.uint8)
+        if (g != ALL_PAIRS).any():
+            ge = np.take(g, owner)
+            keep = _cells_asked(key, ge, int(dims.prod()))
+            owner, key, ge = owner[keep], key[keep], ge[keep]
+            gbits = ge
     key, order = sort_with_order(key)
     owner = np.take(owner, order)
-    del own, cx, cy, cz, order
+    if gbits is not None:
+        gbits = np.take(gbits, order)
+    del order
     first = np.empty(len(key), bool)
     first[:1] = True
     np.not_equal(key[1:], key[:-1], out=first[1:])
@@ -88,13 +135,20 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
     ehi = [np.take(hi[:, ax], owner) for ax in range(3)]
     # bit ax set: the box starts in this cell on axis ax.  Both boxes of a pair met in
     # this cell start in it or before, so the cell holds the overlap's lower corner
-    # exactly when, on every axis, one of them starts here: (flags_i | flags_j) == 7
-    flags = np.zeros(len(key), np.uint8)
+    # exactly when, on every axis, one of them starts here; bits 3-4: the box's group.
+    # A pair is kept when (flags_i | flags_j) == PAIR_FLAGS
+    flags = np.full(len(key), ALL_PAIRS << 3, np.uint8) if gbits is None else (gbits << 3).astype(np.uint8)
     for ax in range(3):
         flags |= (np.take(ilo[:, ax], owner) == ccell[ax]).astype(np.uint8) << ax
     del ccell, cz_, rest
+    ev = None if tris is None else [np.take(np.ascontiguousarray(tris[:, p]), owner) for p in range(3)]
     return {"owner": owner, "starts": starts, "sizes": sizes, "flags": flags, "elo": elo, "ehi": ehi,
-            "m": np.int64(len(lo))}
+            "m": np.int64(len(lo)), "ev": ev}
+
+
+#: (flags_i | flags_j) of a pair to test: met in the cell of its overlap's lower corner
+#: (bits 0-2) and asked by the groups (bits 3-4)
+PAIR_FLAGS = 7 | (ALL_PAIRS << 3)
 
 
 def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] | None = None) -> np.ndarray:
@@ -102,6 +156,9 @@ def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] 
     them; every pair is met in one cell only, so ranges give disjoint sets)."""
     owner, flags, elo, ehi, m = E["owner"], E["flags"], E["elo"], E["ehi"], E["m"]
     starts, sizes = E["starts"], E["sizes"]
+    ev = E.get("ev")
+    if tris is not None and ev is None:
+        ev = [np.take(np.ascontiguousarray(tris[:, p]), owner) for p in range(3)]
     if cells is not None:
         starts, sizes = starts[cells[0]:cells[1]], sizes[cells[0]:cells[1]]
     keys = []
@@ -115,21 +172,24 @@ def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] 
             g = gs[s0:s0 + step]
             i = (g[:, None] + a[None, :]).ravel()             # entry indices (same cell)
             j = (g[:, None] + b[None, :]).ravel()
-            # this cell holds the overlap's lower corner (one byte per entry: cheap first)
-            ok = (flags[i] | flags[j]) == 7
+            # this cell holds the overlap's lower corner, and the groups ask for the
+            # pair (one byte per entry: cheap first)
+            ok = (flags[i] | flags[j]) == PAIR_FLAGS
             i, j = i[ok], j[ok]
             # box overlap axis by axis, each test on the survivors only
             for ax in range(3):
                 ok = (elo[ax][i] <= ehi[ax][j]) & (elo[ax][j] <= ehi[ax][i])
                 i, j = i[ok], j[ok]
-            i, j = owner[i], owner[j]
-            if tris is not None and len(i):
+            if ev is not None and len(i):
+                # neighbours (a shared vertex) are not tested: on the entries' own copy of
+                # the vertex ids (same cell: neighbouring memory)
+                vi = [x[i] for x in ev]
                 ok = np.ones(len(i), bool)
-                for p in range(3):
-                    tip = tris[i, p]
-                    for q in range(3):
-                        ok &= tip != tris[j, q]
+                for q in range(3):
+                    vj = ev[q][j]
+                    ok &= (vi[0] != vj) & (vi[1] != vj) & (vi[2] != vj)
                 i, j = i[ok], j[ok]
+            i, j = owner[i], owner[j]
             keys.append(np.minimum(i, j) * m + np.maximum(i, j))
     if not keys:
         return np.zeros((0, 2), np.int64)
@@ -208,13 +268,31 @@ def intersecting_pairs(P: np.ndarray, T: np.ndarray, candidates: np.ndarray, chu
     segment–triangle tests both ways."""
     if len(candidates) == 0:
         return np.zeros((0, 2), np.int64)
-    normals, longest = _plane_data(P, T)
+    # the plane data of the candidates' triangles only (a query about the changed part of
+    # a large surface meets a fraction of it)
+    used = np.zeros(len(T), bool)
+    used[candidates.ravel()] = True
+    if used.sum() * 2 < len(T):
+        sub = np.flatnonzero(used)
+        n_s, l_s = _plane_data(P, T[sub])
+        normals = np.zeros((len(T), 3))
+        longest = np.zeros(len(T))
+        normals[sub], longest[sub] = n_s, l_s
+    else:
+        normals, longest = _plane_data(P, T)
     out = []
     for s in range(0, len(candidates), chunk):
         c = candidates[s:s + chunk]
         c = c[~_plane_separated(P, T, c[:, 0], c[:, 1], normals, longest)]
         out.append(c[_pairs_intersect(P, T, c[:, 0], c[:, 1])])
     return np.concatenate(out)
+
+
+def _boxes(P: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) corners of the triangles' bounding boxes: by corner minima (a
+    ``P[T].min(1)`` reduces over the middle axis, ~7x slower)."""
+    a, b, c = (np.take(P, np.ascontiguousarray(T[:, k]), axis=0) for k in range(3))
+    return np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)
 
 
 def _cell_size(P, T) -> float:
@@ -243,21 +321,36 @@ def _cell_shares(sizes: np.ndarray, workers: int) -> list[tuple[int, int, int]]:
     return [(s, int(b[s]), int(b[s + 1])) for s in range(len(b) - 1)]
 
 
-def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int | None = None) -> np.ndarray:
+def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int | None = None,
+                            groups: np.ndarray | None = None) -> np.ndarray:
     """(k, 2) pairs of triangle ids that cross each other (not merely touching
     neighbours), sorted.  From ``SI_PARALLEL_MIN`` triangles the grid cells are
     split over the cores that are idle now (``distance.process_workers``): each
-    pair is met in one cell only, so the ranges are independent."""
+    pair is met in one cell only, so the ranges are independent.
+
+    ``groups``: (m,) values 1, 2 or 3 per triangle; only the pairs whose groups OR to
+    3 are tested and reported (see :data:`ALL_PAIRS`): exactly the pairs of the
+    whole-surface test that have a triangle in group 3 or one in each of groups 1
+    and 2, at a cost in proportion to the grid cells where such pairs can be met."""
     P = np.ascontiguousarray(points, np.float64)
     T = np.ascontiguousarray(tris, np.int64)
     if len(T) < 2:
         return np.zeros((0, 2), np.int64)
-    tp = P[T]
-    lo, hi = tp.min(1), tp.max(1)
-    E = _grid_entries(lo, hi, _cell_size(P, T), lo.min(0))
-    del tp, lo, hi
+    if groups is not None:
+        groups = np.asarray(groups, np.uint8)
+        if len(groups) != len(T):
+            raise ValueError(f"groups has {len(groups)} values for {len(T)} triangles")
+        if (groups == ALL_PAIRS).all():
+            groups = None
+        elif not (groups & 2).any() or not (groups & 1).any():
+            return np.zeros((0, 2), np.int64)             # no pair ORs to 3
+    lo, hi = _boxes(P, T)
+    E = _grid_entries(lo, hi, _cell_size(P, T), lo.min(0), groups, T)
+    del lo, hi
     workers = 1
-    if len(T) >= SI_PARALLEL_MIN:
+    # triangles the grid holds (all of them, or the neighbourhood the groups ask about)
+    n_met = len(T) if groups is None else int(np.count_nonzero(np.bincount(E["owner"], minlength=len(T))))
+    if n_met >= SI_PARALLEL_MIN:
         from .parallel import process_workers
 
         workers = process_workers()
@@ -287,14 +380,16 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
 
 
 def surfaces_intersect(p1, t1, p2, t2) -> np.ndarray:
-    """Pairs (i in surface 1, j in surface 2) of crossing triangles."""
+    """Pairs (i in surface 1, j in surface 2) of crossing triangles: the grid holds only
+    the cells both surfaces' triangles touch (groups 1 and 2)."""
     P = np.vstack([p1, p2])
     T = np.vstack([t1, np.asarray(t2) + len(p1)])
-    tp = P[T]
-    lo, hi = tp.min(1), tp.max(1)
-    cand = _grid_candidates(lo, hi, _cell_size(P, T), lo.min(0))
     n1 = len(t1)
-    cand = cand[(cand[:, 0] < n1) & (cand[:, 1] >= n1)]
+    if n1 == 0 or len(T) == n1:
+        return np.zeros((0, 2), np.int64)
+    groups = np.r_[np.ones(n1, np.uint8), np.full(len(T) - n1, 2, np.uint8)]
+    lo, hi = _boxes(P, T)
+    cand = _grid_candidates(lo, hi, _cell_size(P, T), lo.min(0), groups=groups)
     hits = intersecting_pairs(P, T, cand)
     hits[:, 1] -= n1
     return hits
