@@ -255,6 +255,7 @@ class SurfaceFacts:
 
         tri_key, pts_key = _digest(s.triangles), _digest(s.points)
         facts = cls(s)
+        facts.__dict__["_keys"] = (tri_key, pts_key)
         alive = []
         for ref, tk, pk, cache in cls._known:
             if ref() is None:
@@ -340,37 +341,46 @@ class SurfaceFacts:
 
     @property
     def self_intersections(self) -> np.ndarray:
-        """The crossing pairs: of the whole surface, or, after :meth:`limit_self_intersections`,
-        those the groups ask about (the crossings the operation that made it can have made)."""
-        groups = self._cache.get("si_groups")
-        if groups is not None and "si" not in self._cache:
-            return self._get("si_limited", lambda: self_intersections(
-                self.s.points, self.s.triangles, self.vertex_groups, self.degenerate, groups))
-        return self._get("si", lambda: self_intersections(self.s.points, self.s.triangles, self.vertex_groups,
-                                                          self.degenerate))
+        """The crossing pairs: of the whole surface, or, for a surface given
+        :meth:`limit_self_intersections`, those its groups ask about."""
+        groups = self.si_groups
+        if groups is None:
+            return self._get("si", lambda: self_intersections(self.s.points, self.s.triangles, self.vertex_groups,
+                                                              self.degenerate))
+        return self._get(("si", _digest(groups)), lambda: self_intersections(
+            self.s.points, self.s.triangles, self.vertex_groups, self.degenerate, groups))
 
     def limit_self_intersections(self, groups: np.ndarray) -> "SurfaceFacts":
-        """Declare the surface's self-intersection test proportional to what made it:
+        """Make this surface's self-intersection test proportional to what made it:
         ``groups`` (1, 2 or 3 per triangle, see :func:`self_intersections`) marks the
         triangles an operation changed (3) and the parts it kept (1, and 2 for a second
-        input whose crossings with the first are asked too); the crossings inside a kept
-        part are that input's.  Seen by every later ``SurfaceFacts.of`` of a surface
-        with the same triangles and points while this one is alive (the output check
-        before saving); a whole-surface answer already known is kept (it is the
-        stricter one)."""
+        input whose crossings with the first are asked too); a crossing inside a kept
+        part is that input's.  The limit belongs to this surface object (the output the
+        operation returns, checked before it is saved) while its triangles and points
+        are unchanged: a copy, a file read back, ``cardiomesh check`` test the whole
+        surface.  The answer is cached with the groups, so another surface with the same
+        points, triangles and limit (the output of the guard's tested surface) finds it."""
         g = np.asarray(groups, np.uint8)
         if g.shape != (self.s.n_cells,) or not np.isin(g, (1, 2, 3)).all():
             raise ValueError("groups: one value 1, 2 or 3 per triangle")
-        old = self._cache.get("si_groups")
-        if old is None or not np.array_equal(old, g):
-            self._cache["si_groups"] = g
-            self._cache.pop("si_limited", None)
+        object.__setattr__(self.s, "_si_limit", (self._digests(), g))
         return self
+
+    def _digests(self) -> tuple:
+        if "_keys" not in self.__dict__:
+            self.__dict__["_keys"] = (_digest(self.s.triangles), _digest(self.s.points))
+        return self.__dict__["_keys"]
 
     @property
     def si_groups(self) -> np.ndarray | None:
-        """The groups given to :meth:`limit_self_intersections` (None: the whole surface)."""
-        return self._cache.get("si_groups")
+        """The groups given to :meth:`limit_self_intersections` for this surface object
+        (None: the whole surface, also once its points or triangles changed)."""
+        lim = getattr(self.s, "_si_limit", None)
+        if lim is None:
+            return None
+        if lim[0] != self._digests():
+            return None
+        return lim[1]
 
     @property
     def component_areas(self) -> np.ndarray:

@@ -179,6 +179,11 @@ def test_thicken_output_facts_are_limited_and_match_the_whole_test():
     assert f.si_groups is not None and (f.si_groups == 3).sum() < out.n_cells
     assert failures(out, ["no_self_intersections"]) == []
     assert len(self_intersections(out.points, out.triangles)) == 0
+    # the limit is the output object's: a copy (a file read back, a pipeline's kept
+    # mesh) or the same surface changed in place is tested whole
+    assert SurfaceFacts.of(out.copy()).si_groups is None
+    out.points[0] += 1e-3
+    assert SurfaceFacts.of(out).si_groups is None
 
 
 # ------------------------------------------------------------------- connect surfaces

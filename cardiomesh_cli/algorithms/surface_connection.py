@@ -315,7 +315,11 @@ def connect_surfaces(s1, s2, ring1: str | None = None, ring2: str | None = None,
     Errors about an input name it as parameter ``s1`` or ``s2``."""
     from ..kernels.rings import extract_rings
 
-    r1, r2 = select_ring_pair(extract_rings(s1), extract_rings(s2), ring1, ring2)
+    from ..validate import SurfaceFacts
+
+    # the edge tables the input checks built (found by digest while the inputs are alive)
+    r1, r2 = select_ring_pair(extract_rings(s1, info=SurfaceFacts.of(s1).edges),
+                              extract_rings(s2, info=SurfaceFacts.of(s2).edges), ring1, ring2)
     o1, o2 = s1, s2
     if regularise:
         s1, r1 = regularise_ring(s1, r1, "surface 1", notes)

@@ -101,7 +101,7 @@ def changed_groups(before, after, moving: np.ndarray) -> np.ndarray:
 
 
 def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray, free: np.ndarray,
-                        baseline: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, bool, object]:
+                        baseline: np.ndarray | None = None, before=None) -> tuple[np.ndarray, np.ndarray, bool, object]:
     """Smooth the warp ``w`` where it makes the wall cross itself; returns (w, changed mask,
     resolved, the surface ``points + w`` last tested: its facts are cached).
 
@@ -127,6 +127,8 @@ def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray
     ``P`` (every other pair is the same on both); the tested surface's facts are
     limited to those pairs (``SurfaceFacts.limit_self_intersections``), so the output
     check finds every crossing the warp makes, and none the input had elsewhere.
+    ``before``: the :class:`~cardiomesh_cli.validate.SurfaceFacts` of ``points`` when the
+    caller has them.
     """
     from ..kernels.point_fields import point_adjacency
     from ..mesh import Surface
@@ -138,7 +140,8 @@ def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray
     free = np.asarray(free, bool)
     # the points the warp can move in any round (w changes on free points only)
     moving = np.any(w != 0, axis=1) | free
-    before = SurfaceFacts.of(Surface(points, triangles))   # the input's, found by digest
+    if before is None:
+        before = SurfaceFacts.of(Surface(points, triangles))   # the input's, found by digest
     base_groups = None
     changed = np.zeros(len(points), bool)
     A = inv_deg = None
@@ -197,7 +200,7 @@ def check_parameters(sigma: float, alpha: float = 1.0, iterations: int = 1) -> N
 def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, sigma: float,
                    alpha: float = 1.0, *, invert: bool = False, movable: np.ndarray | None = None,
                    iterations: int = 1, recompute=None, tolerance: float = 0.01,
-                   unfold: bool = True) -> ThickeningResult:
+                   unfold: bool = True, input_facts=None) -> ThickeningResult:
     """Section 2.1.4 with optional iteration.
 
     One pass is the paper's algorithm.  With ``iterations > 1`` and a ``recompute``
@@ -211,6 +214,8 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
     paper's warp unchanged where nothing crosses); the iteration then recovers the
     thickness the smoothing gave up.  A later pass whose crossings smoothing cannot
     undo is not applied (the iteration stops at the last pass that does not cross).
+    ``input_facts``: the :class:`~cardiomesh_cli.validate.SurfaceFacts` of the input
+    surface when the caller has them (the first pass's guard reuses them).
     """
     check_parameters(sigma, alpha, iterations)
     if iterations > 1 and recompute is None:
@@ -232,7 +237,8 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
         if not active.any():
             break
         if unfold:
-            w_s, ch, resolved, tested = unfold_displacement(P, triangles, w, active)
+            w_s, ch, resolved, tested = unfold_displacement(P, triangles, w, active,
+                                                            before=input_facts if k == 0 else None)
             if not resolved and passes:
                 break  # a fold smoothing cannot undo: keep the last pass, which does not cross
             if resolved:  # (a first pass that cannot be undone stays the paper's warp: refused downstream)
@@ -283,12 +289,13 @@ def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha
     from ..kernels.point_fields import tag_points
     from ..validate import require_point_array, require_tags_exist
 
-    from ..validate import failures
+    from ..validate import SurfaceFacts, surface_failures
 
     # on the input surface itself (alive through the command): its edge table and
     # components are found again, by their digest, by the check of the output, which has
     # the same triangles
-    probs = failures(surface, ["manifold", "closed", "oriented", "outward"])
+    in_facts = SurfaceFacts.of(surface)
+    probs = surface_failures(surface, ["manifold", "closed", "oriented", "outward"], in_facts)
     if probs:
         raise MeshError(f"{probs[0]}: thickening moves points along the outward normals, which need a closed, "
                         "consistently and outward oriented surface", hint="run 'cardiomesh repair' first")
@@ -320,19 +327,22 @@ def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha
                          param=("iterations", "internal", "external"))
     res = thicken_points(surface.points, surface.triangles, tau, sigma, alpha, invert=invert,
                          movable=movable, iterations=iterations, recompute=recompute, tolerance=tolerance,
-                         unfold=unfold)
+                         unfold=unfold, input_facts=in_facts)
     out = surface.copy()
     out.points = res.points
     if unfold and res.passes:
-        # the output check tests the pairs with a triangle the warp moved (the rest are
-        # the input's); after the last pass the guard's tested surface is the output and
-        # its facts are found by digest, otherwise (an iteration kept an earlier pass)
-        # the moved region of all passes against the input
-        from ..validate import SurfaceFacts
-
-        facts = SurfaceFacts.of(out)
-        if facts.si_groups is None:
-            facts.limit_self_intersections(changed_groups(SurfaceFacts.of(surface), facts, res.moved))
+        # the output check tests the pairs with a triangle the warp moved, against the
+        # input (the rest are the input's); after a single pass these are the guard's
+        # last test, whose answer the facts cache holds for the same points and groups
+        tested = res.checked
+        if (res.passes == 1 and tested is not None and getattr(tested, "_si_limit", None) is not None
+                and np.array_equal(tested.points, out.points) and np.array_equal(tested.triangles, out.triangles)):
+            # one pass: the guard's last test was of these points against the input, moved
+            # points res.moved: the output has its limit (and finds its cached answer)
+            object.__setattr__(out, "_si_limit", tested._si_limit)
+        else:
+            facts = SurfaceFacts.of(out)
+            facts.limit_self_intersections(changed_groups(in_facts, facts, res.moved))
     if walls:
         out.point_data[array] = recompute(res.points) if res.passes else tau
     else:

@@ -56,11 +56,12 @@ def _ring_normal(pts: np.ndarray) -> np.ndarray:
     return n / norm if norm > 0 else np.array([0.0, 0.0, 1.0])
 
 
-def extract_rings(s: Surface, tris_mask: np.ndarray | None = None) -> list[Ring]:
-    """All boundary rings of the surface (or of the triangles in ``tris_mask``)."""
+def extract_rings(s: Surface, tris_mask: np.ndarray | None = None, info: topology.EdgeInfo | None = None) -> list[Ring]:
+    """All boundary rings of the surface (or of the triangles in ``tris_mask``).
+    ``info``: the surface's ``topology.edge_info`` when the caller has it (no mask)."""
     tris = s.triangles if tris_mask is None else s.triangles[tris_mask]
     tags = None if s.tags is None else (s.tags if tris_mask is None else s.tags[tris_mask])
-    info = topology.edge_info(tris)
+    info = topology.edge_info(tris) if info is None or tris_mask is not None else info
     loops = topology.boundary_loops(tris, info)
     if not loops:
         return []
