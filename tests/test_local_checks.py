@@ -33,7 +33,8 @@ PROPERTY = settings(max_examples=40, suppress_health_check=[HealthCheck.too_slow
 
 @st.composite
 def bumpy(draw):
-    """One to three bumpy icospheres, often crossing each other."""
+    """One to three bumpy icospheres, often crossing each other, and up to two large
+    triangles across them."""
     sub = draw(st.integers(1, 2))
     p, t = icosphere(1.0, sub)
     P, T = [], []
@@ -42,6 +43,11 @@ def bumpy(draw):
         shift = np.array([draw(st.floats(0.5, 2.5)) * k, draw(st.floats(-0.3, 0.3)), 0.0])
         T.append(t + sum(len(x) for x in P))
         P.append(p * r[:, None] + shift)
+    for _ in range(draw(st.integers(0, 2))):
+        # a large triangle across the spheres (its box spans many grid cells)
+        v = np.array(draw(st.lists(st.floats(-1.5, 3.5), min_size=9, max_size=9))).reshape(3, 3)
+        T.append(np.array([[0, 1, 2]]) + sum(len(x) for x in P))
+        P.append(v)
     return np.vstack(P), np.vstack(T)
 
 
