@@ -34,7 +34,10 @@ def command(
     normals disagree with surface 1's across the gap).  Input tags are kept;
     untagged inputs get tag 1 (SURFACE1) and 2 (SURFACE2).  The result is
     checked (manifold, consistently oriented, no self-intersections, no
-    degenerate triangles) before it is written.
+    degenerate triangles) before it is written; the self-intersection test
+    covers what the connection can make cross: the band against both surfaces
+    and the two surfaces against each other (a crossing inside one input is
+    that input's: 'cardiomesh check' reports it).
     """
     from cardiomesh_cli import console
     from cardiomesh_cli.options import load_surface, reporting, save

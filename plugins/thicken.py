@@ -34,7 +34,9 @@ def command(
     oriented (normals out of the wall material).  Where the warp would make the
     wall cross itself (noisy normals on a staircased or remeshed wall), its
     directions are smoothed there (lengths kept); a result that still crosses
-    itself is not written.
+    itself where the warp moved it is not written (the test covers the moved
+    triangles against the whole surface; a crossing the input had elsewhere is
+    the input's: 'cardiomesh check' reports it).
 
     With the wall tags the thickness is measured again after the warp and
     written to --array, and --iterations N re-applies the warp until the minimum
