@@ -263,3 +263,30 @@ def test_connect_trimmed_triangles_are_new():
     cut.points[3] += [0.0, 0.0, 0.01]                       # a moved point: its triangles are new
     new = new_triangles(s, cut)
     assert np.array_equal(np.flatnonzero(new), np.flatnonzero((s.triangles == 3).any(1)))
+
+
+@PROPERTY
+@given(bumpy())
+def test_grid_finds_every_overlapping_pair(surf):
+    """The broad phase (including the large triangles' plane-filtered cells and their
+    repeats) keeps every crossing pair: its candidates are pairs of triangles not
+    sharing a vertex whose boxes overlap (found by brute force), the ones it leaves out
+    do not cross, and the whole test is the exact test of all the overlapping pairs."""
+    from cardiomesh_cli.kernels import intersect as K
+
+    P, T = surf
+    i, j = np.triu_indices(len(T), 1)
+    ok = np.ones(len(i), bool)
+    for p in range(3):
+        for q in range(3):
+            ok &= T[i, p] != T[j, q]
+    lo, hi = K._boxes(P, T)
+    for ax in range(3):
+        ok &= (lo[i, ax] <= hi[j, ax]) & (lo[j, ax] <= hi[i, ax])
+    brute = np.stack([i[ok], j[ok]], 1)
+    E = K._grid_entries(lo, hi, K._cell_size(P, T), lo.min(0), None, T, P)
+    cand = _rows(K._cell_pairs(E, T))
+    assert cand <= _rows(brute)
+    left = np.array(sorted(_rows(brute) - cand), np.int64).reshape(-1, 2)
+    assert len(K.intersecting_pairs(P, T, left)) == 0
+    assert _rows(self_intersecting_pairs(P, T)) == _rows(K.intersecting_pairs(P, T, brute))

@@ -29,13 +29,14 @@ DENSE_CELLS = 1 << 26
 
 
 def _grid_candidates(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray,
-                     tris: np.ndarray | None = None, groups: np.ndarray | None = None):
+                     tris: np.ndarray | None = None, groups: np.ndarray | None = None,
+                     points: np.ndarray | None = None):
     """Candidate pairs (i < j) of boxes that share a grid cell and overlap (with
     ``groups``, only the pairs whose groups OR to 3, see :data:`ALL_PAIRS`).
 
     With ``tris`` given, pairs of triangles sharing a vertex are dropped too.
     """
-    return _cell_pairs(_grid_entries(lo, hi, cell, origin, groups, tris), tris)
+    return _cell_pairs(_grid_entries(lo, hi, cell, origin, groups, tris, points), tris)
 
 
 def _cells_asked(key: np.ndarray, g: np.ndarray, n_cells: int) -> np.ndarray:
@@ -55,7 +56,8 @@ def _cells_asked(key: np.ndarray, g: np.ndarray, n_cells: int) -> np.ndarray:
 
 
 def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray,
-                  groups: np.ndarray | None = None, tris: np.ndarray | None = None) -> dict:
+                  groups: np.ndarray | None = None, tris: np.ndarray | None = None,
+                  points: np.ndarray | None = None) -> dict:
     """The grid of :func:`_grid_candidates`: one entry per (box, cell it touches),
     sorted by cell (``starts``/``sizes`` per non-empty cell), with the per-entry data
     the pair tests read.
@@ -74,6 +76,14 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
     be met (only group-1 boxes, say: the part of a surface an operation did not move)
     are dropped before the sort, so a query about a few changed triangles costs in
     proportion to their neighbourhood.
+
+    A box spanning more than 2 cells on some axis (a long or large triangle: a band
+    across a gap, a cap) is entered, with ``points`` and ``tris`` given, only in the
+    cells its triangle's plane passes through (conservatively), and in each with all
+    three "starts here" bits: two crossing triangles share the cell of a crossing
+    point, which this keeps, but not necessarily the overlap's lower-corner cell, so
+    such a pair is kept in every cell it is met in and :func:`_cell_pairs` (and the
+    split over cores) removes the repeats.
     """
     ilo = np.floor((lo - origin) / cell).astype(np.int64)
     ihi = np.floor((hi - origin) / cell).astype(np.int64)
@@ -104,10 +114,17 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
         o = np.repeat(big, count)
         local = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
         sx, sy = span[o, 0], span[o, 1]
+        bx = ilo[o, 0] + local % sx
+        by = ilo[o, 1] + (local // sx) % sy
+        bz = ilo[o, 2] + local // (sx * sy)
+        del local, sx, sy
+        if points is not None and tris is not None:
+            keep = _plane_meets_cells(points, tris, big, o, (bx, by, bz), cell, origin)
+            o, bx, by, bz = o[keep], bx[keep], by[keep], bz[keep]
         own.append(o)
-        cx.append(ilo[o, 0] + local % sx)
-        cy.append(ilo[o, 1] + (local // sx) % sy)
-        cz.append(ilo[o, 2] + local // (sx * sy))
+        cx.append(bx)
+        cy.append(by)
+        cz.append(bz)
     owner = np.concatenate(own)
     key = (np.concatenate(cx) * dims[1] + np.concatenate(cy)) * dims[2] + np.concatenate(cz)
     del own, cx, cy, cz
@@ -140,10 +157,35 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
     flags = np.full(len(key), ALL_PAIRS << 3, np.uint8) if gbits is None else (gbits << 3).astype(np.uint8)
     for ax in range(3):
         flags |= (np.take(ilo[:, ax], owner) == ccell[ax]).astype(np.uint8) << ax
+    if len(big) and points is not None and tris is not None:
+        isbig = np.zeros(len(lo), bool)
+        isbig[big] = True
+        flags[np.take(isbig, owner)] |= 7                  # met in every cell (repeats removed)
     del ccell, cz_, rest
     ev = None if tris is None else [np.take(np.ascontiguousarray(tris[:, p]), owner) for p in range(3)]
     return {"owner": owner, "starts": starts, "sizes": sizes, "flags": flags, "elo": elo, "ehi": ehi,
             "m": np.int64(len(lo)), "ev": ev}
+
+
+def _plane_meets_cells(P, T, big, o, cells, cell: float, origin) -> np.ndarray:
+    """(entries,) bool: the plane of triangle ``o`` (one of ``big``) passes through the
+    grid cell ``cells`` (x, y, z indices), with a margin: |n·(centre − a)| ≤ ½ cell ·
+    |n|₁ (the box's support in the direction n) plus rounding.  A degenerate triangle
+    (n = 0) meets every cell."""
+    tb = np.asarray(T)[big]
+    a, b, c = (np.asarray(P, np.float64)[tb[:, k]] for k in range(3))
+    n = np.cross(b - a, c - a)
+    n1 = np.abs(n).sum(1)
+    pos = np.searchsorted(big, o)                       # o's row in big (big is sorted)
+    dist = np.zeros(len(o))
+    scale = np.zeros(len(o))
+    for ax in range(3):
+        centre = origin[ax] + (cells[ax] + 0.5) * cell
+        d = centre - a[pos, ax]
+        dist += n[pos, ax] * d
+        scale += np.abs(centre) + np.abs(a[pos, ax])
+    ns = n1[pos]
+    return np.abs(dist) <= ns * (0.5 * cell * (1 + 1e-6) + 1e-12 * scale)
 
 
 #: (flags_i | flags_j) of a pair to test: met in the cell of its overlap's lower corner
@@ -345,7 +387,7 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
         elif not (groups & 2).any() or not (groups & 1).any():
             return np.zeros((0, 2), np.int64)             # no pair ORs to 3
     lo, hi = _boxes(P, T)
-    E = _grid_entries(lo, hi, _cell_size(P, T), lo.min(0), groups, T)
+    E = _grid_entries(lo, hi, _cell_size(P, T), lo.min(0), groups, T, P)
     del lo, hi
     workers = 1
     # triangles the grid holds (all of them, or the neighbourhood the groups ask about)
@@ -376,7 +418,10 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
         cnt = int(block[0, 0])
         parts.append(_crossing_in_cells(P, T, E, (c0, c1)) if cnt < 0 else block[1:1 + cnt].astype(np.int64))
     hits = np.concatenate(parts)
-    return hits[np.argsort(hits[:, 0] * E["m"] + hits[:, 1], kind="stable")]
+    # sorted, and each pair once (a pair with a large triangle can be met in cells of
+    # two shares)
+    u = unique_sorted(hits[:, 0] * E["m"] + hits[:, 1])
+    return np.stack([u // E["m"], u % E["m"]], 1)
 
 
 def surfaces_intersect(p1, t1, p2, t2) -> np.ndarray:
@@ -389,7 +434,7 @@ def surfaces_intersect(p1, t1, p2, t2) -> np.ndarray:
         return np.zeros((0, 2), np.int64)
     groups = np.r_[np.ones(n1, np.uint8), np.full(len(T) - n1, 2, np.uint8)]
     lo, hi = _boxes(P, T)
-    cand = _grid_candidates(lo, hi, _cell_size(P, T), lo.min(0), groups=groups)
+    cand = _grid_candidates(lo, hi, _cell_size(P, T), lo.min(0), T, groups, P)
     hits = intersecting_pairs(P, T, cand)
     hits[:, 1] -= n1
     return hits
