@@ -55,6 +55,26 @@ def _cells_asked(key: np.ndarray, g: np.ndarray, n_cells: int) -> np.ndarray:
     return (both[i] == key) if len(both) else np.zeros(len(key), bool)
 
 
+def _boxes_asked(lo: np.ndarray, hi: np.ndarray, g: np.ndarray, cell: float) -> np.ndarray:
+    """(m,) bool: boxes that can overlap the box of a triangle they are asked to be
+    tested against (a group-1 box near the boxes with bit 2, a group-2 box near those
+    with bit 1, every group-3 box): a box beyond the bounding box of all its possible
+    partners (one cell of margin) is not entered in the grid at all."""
+    keep = g == ALL_PAIRS
+    for mine, bit in ((1, 2), (2, 1)):
+        sel = np.flatnonzero(g == mine)
+        other = (g & bit) > 0
+        if len(sel) == 0 or not other.any():
+            continue
+        ok = np.ones(len(sel), bool)
+        for ax in range(3):                                # per axis: no (m, 3) copies
+            blo = lo[:, ax].min(where=other, initial=np.inf) - cell
+            bhi = hi[:, ax].max(where=other, initial=-np.inf) + cell
+            ok &= (np.take(lo[:, ax], sel) <= bhi) & (np.take(hi[:, ax], sel) >= blo)
+        keep[sel] = ok
+    return keep
+
+
 def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray,
                   groups: np.ndarray | None = None, tris: np.ndarray | None = None,
                   points: np.ndarray | None = None) -> dict:
@@ -94,6 +114,10 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
     sx_, sy_, sz_ = (np.ascontiguousarray(span[:, ax]) for ax in range(3))
     lx, ly, lz = (np.ascontiguousarray(ilo[:, ax]) for ax in range(3))
     small = (sx_ <= 2) & (sy_ <= 2) & (sz_ <= 2)
+    asked = None if groups is None else _boxes_asked(lo, hi, np.asarray(groups, np.uint8), cell)
+    if asked is not None:
+        big_all = ~small
+        small &= asked
     wide = (sx_ == 2, sy_ == 2, sz_ == 2)
     own, cx, cy, cz = [], [], [], []
     for dx in (0, 1):
@@ -108,7 +132,7 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
                 cx.append(np.take(lx, sel) + dx)
                 cy.append(np.take(ly, sel) + dy)
                 cz.append(np.take(lz, sel) + dz)
-    big = np.flatnonzero(~small)
+    big = np.flatnonzero(~small if asked is None else big_all & asked)
     if len(big):
         count = span[big].prod(1)
         o = np.repeat(big, count)
@@ -338,8 +362,11 @@ def _boxes(P: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _cell_size(P, T) -> float:
-    e = P[T[:, 1]] - P[T[:, 0]]
-    mean_edge = float(np.linalg.norm(e, axis=1).mean()) if len(T) else 1.0
+    # the mean of one edge per triangle, on an evenly spaced sample of at most ~100k
+    # triangles: the grid's cell only sets the cost, never the pairs found
+    Ts = T[::max(1, len(T) // 100_000)]
+    e = P[Ts[:, 1]] - P[Ts[:, 0]]
+    mean_edge = float(np.sqrt(np.einsum("ij,ij->i", e, e)).mean()) if len(T) else 1.0
     return max(mean_edge * 1.5, 1e-12)
 
 
