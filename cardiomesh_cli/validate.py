@@ -39,16 +39,18 @@ def coincident_vertex_groups(points: np.ndarray, rel_tol: float = 1e-9) -> np.nd
     if n == 0:
         return np.zeros(0, np.int64)
     finite = np.all(np.isfinite(points), axis=1)
-    pts = np.where(finite[:, None], points, 0.0)
+    pts = points if finite.all() else np.where(finite[:, None], points, 0.0)
     diag = float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
     # exact shortcut (and no scipy import, ~0.5 s): two points closer than tol are closer
     # than tol along any unit direction, so if the points projected on one direction are
     # all more than tol apart in sorted order, there is no pair
     u = np.array([0.5773502691896258, 0.6172133998483676, 0.5345224838248488])
     tol = rel_tol * diag
-    order = np.argsort(pts @ (u / np.linalg.norm(u)), kind="stable")
-    proj = (pts @ (u / np.linalg.norm(u)))[order]
-    sp = pts[order]
+    proj = pts @ (u / np.linalg.norm(u))
+    # any sort order: every pair whose projections are within 2 tol is met below (the
+    # offsets run until none is), so the pairs, and the groups, do not depend on ties
+    order = np.argsort(proj)
+    proj = proj[order]
     # candidates: points whose projections are within tol (2× margin for rounding);
     # their exact distances decide (offset by offset along the sorted order)
     pairs = []
@@ -62,7 +64,7 @@ def coincident_vertex_groups(points: np.ndarray, rel_tol: float = 1e-9) -> np.nd
         near = np.flatnonzero(proj[k:] - proj[:-k] <= 2 * tol)
         if near.size == 0:
             break
-        d = np.linalg.norm(sp[near + k] - sp[near], axis=1)
+        d = np.linalg.norm(pts[order[near + k]] - pts[order[near]], axis=1)
         hit = near[d <= tol]
         if hit.size:
             pairs.append(np.stack([order[hit], order[hit + k]], 1))
@@ -175,10 +177,15 @@ def duplicate_cells(cells: np.ndarray) -> np.ndarray:
 
 
 def self_intersections(points: np.ndarray, tris: np.ndarray, labels: np.ndarray | None = None,
-                       degenerate: np.ndarray | None = None) -> np.ndarray:
+                       degenerate: np.ndarray | None = None, groups: np.ndarray | None = None) -> np.ndarray:
     """Pairs of triangles that intersect other than at shared vertices/edges.
     ``labels``: ``coincident_vertex_groups(points)`` and ``degenerate``:
-    ``degenerate_triangles(points, tris)`` when the caller has them."""
+    ``degenerate_triangles(points, tris)`` when the caller has them.
+
+    ``groups``: (m,) 1, 2 or 3 per triangle: only the pairs whose groups OR to 3 (a
+    triangle in group 3, or one in each of groups 1 and 2) are tested and reported,
+    exactly those of the whole test (``kernels.intersect.ALL_PAIRS``): the crossings
+    an operation that changed only the group-3 triangles can have created."""
     from .kernels.intersect import self_intersecting_pairs
 
     # coincident vertices under distinct ids touch, they do not cross: test on merged ids
@@ -193,7 +200,8 @@ def self_intersections(points: np.ndarray, tris: np.ndarray, labels: np.ndarray 
     keep = np.ones(len(merged), bool)
     keep[bad] = False  # zero-area cells are reported separately
     ids = np.flatnonzero(keep)
-    pairs = self_intersecting_pairs(points[first], merged[keep])
+    sub_groups = None if groups is None else np.asarray(groups, np.uint8)[keep]
+    pairs = self_intersecting_pairs(points[first], merged[keep], groups=sub_groups)
     return ids[pairs] if len(pairs) else pairs
 
 
@@ -247,6 +255,7 @@ class SurfaceFacts:
 
         tri_key, pts_key = _digest(s.triangles), _digest(s.points)
         facts = cls(s)
+        facts.__dict__["_keys"] = (tri_key, pts_key)
         alive = []
         for ref, tk, pk, cache in cls._known:
             if ref() is None:
@@ -332,8 +341,46 @@ class SurfaceFacts:
 
     @property
     def self_intersections(self) -> np.ndarray:
-        return self._get("si", lambda: self_intersections(self.s.points, self.s.triangles, self.vertex_groups,
-                                                          self.degenerate))
+        """The crossing pairs: of the whole surface, or, for a surface given
+        :meth:`limit_self_intersections`, those its groups ask about."""
+        groups = self.si_groups
+        if groups is None:
+            return self._get("si", lambda: self_intersections(self.s.points, self.s.triangles, self.vertex_groups,
+                                                              self.degenerate))
+        return self._get(("si", _digest(groups)), lambda: self_intersections(
+            self.s.points, self.s.triangles, self.vertex_groups, self.degenerate, groups))
+
+    def limit_self_intersections(self, groups: np.ndarray) -> "SurfaceFacts":
+        """Make this surface's self-intersection test proportional to what made it:
+        ``groups`` (1, 2 or 3 per triangle, see :func:`self_intersections`) marks the
+        triangles an operation changed (3) and the parts it kept (1, and 2 for a second
+        input whose crossings with the first are asked too); a crossing inside a kept
+        part is that input's.  The limit belongs to this surface object (the output the
+        operation returns, checked before it is saved) while its triangles and points
+        are unchanged: a copy, a file read back, ``cardiomesh check`` test the whole
+        surface.  The answer is cached with the groups, so another surface with the same
+        points, triangles and limit (the output of the guard's tested surface) finds it."""
+        g = np.asarray(groups, np.uint8)
+        if g.shape != (self.s.n_cells,) or not np.isin(g, (1, 2, 3)).all():
+            raise ValueError("groups: one value 1, 2 or 3 per triangle")
+        object.__setattr__(self.s, "_si_limit", (self._digests(), g))
+        return self
+
+    def _digests(self) -> tuple:
+        if "_keys" not in self.__dict__:
+            self.__dict__["_keys"] = (_digest(self.s.triangles), _digest(self.s.points))
+        return self.__dict__["_keys"]
+
+    @property
+    def si_groups(self) -> np.ndarray | None:
+        """The groups given to :meth:`limit_self_intersections` for this surface object
+        (None: the whole surface, also once its points or triangles changed)."""
+        lim = getattr(self.s, "_si_limit", None)
+        if lim is None:
+            return None
+        if lim[0] != self._digests():
+            return None
+        return lim[1]
 
     @property
     def component_areas(self) -> np.ndarray:

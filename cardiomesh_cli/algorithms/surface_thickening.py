@@ -72,8 +72,36 @@ def _pair_keys(pairs: np.ndarray, n_tris: int) -> np.ndarray:
     return p[:, 0] * n_tris + p[:, 1]
 
 
+def changed_groups(before, after, moving: np.ndarray) -> np.ndarray:
+    """(m,) groups for the self-intersection test of a surface whose points ``moving``
+    moved (``before``/``after``: the :class:`~cardiomesh_cli.validate.SurfaceFacts` of
+    the surface before and after, same triangles): 3 for the triangles a crossing can
+    be new on, 1 for the rest.
+
+    A pair of triangles whose points did not move has the same coordinates before and
+    after; its test differs only if what the test reads besides them differs: which
+    triangles count as degenerate (the tolerance is relative to the bounding box, which
+    the move can change) and which vertices count as the same (coincident-point groups:
+    relative too, and a moved point can join two groups).  So the changed triangles
+    are those touching a moved point, those whose degeneracy changed, and those touching
+    a point in a coincident group before or after (none, on a valid surface): every
+    crossing the move can have created has a triangle in group 3."""
+    from ..validate import _no_merge
+
+    T = np.asarray(after.s.triangles)
+    dirty = np.asarray(moving, bool)[T].any(1)
+    d0, d1 = before.degenerate, after.degenerate
+    if not np.array_equal(d0, d1):
+        dirty[np.setxor1d(d0, d1)] = True
+    for lab in (before.vertex_groups, after.vertex_groups):
+        if not _no_merge(lab):
+            multi = np.bincount(lab, minlength=len(lab))[lab] > 1
+            dirty |= multi[T].any(1)
+    return np.where(dirty, 3, 1).astype(np.uint8)
+
+
 def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray, free: np.ndarray,
-                        baseline: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, bool, object]:
+                        baseline: np.ndarray | None = None, before=None) -> tuple[np.ndarray, np.ndarray, bool, object]:
     """Smooth the warp ``w`` where it makes the wall cross itself; returns (w, changed mask,
     resolved, the surface ``points + w`` last tested: its facts are cached).
 
@@ -93,6 +121,14 @@ def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray
     ``w`` is returned unchanged (bit for bit).  ``resolved`` is False when the
     crossings remain after the last round (a fold that smoothing the directions
     cannot undo).
+
+    The test is proportional to the warp: only the pairs with a triangle the warp
+    moves (:func:`changed_groups`) are tested, on ``P + w`` and for the baseline on
+    ``P`` (every other pair is the same on both); the tested surface's facts are
+    limited to those pairs (``SurfaceFacts.limit_self_intersections``), so the output
+    check finds every crossing the warp makes, and none the input had elsewhere.
+    ``before``: the :class:`~cardiomesh_cli.validate.SurfaceFacts` of ``points`` when the
+    caller has them.
     """
     from ..kernels.point_fields import point_adjacency
     from ..mesh import Surface
@@ -102,6 +138,11 @@ def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray
     base = None if baseline is None else _pair_keys(baseline, n_t)
     w = np.asarray(w, np.float64).copy()
     free = np.asarray(free, bool)
+    # the points the warp can move in any round (w changes on free points only)
+    moving = np.any(w != 0, axis=1) | free
+    if before is None:
+        before = SurfaceFacts.of(Surface(points, triangles))   # the input's, found by digest
+    base_groups = None
     changed = np.zeros(len(points), bool)
     A = inv_deg = None
     length = np.linalg.norm(w, axis=1)
@@ -110,10 +151,15 @@ def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray
         # through the facts cache, as the output check computes them: a pass that comes
         # out clean is the output's points, and the check before saving finds the answer
         tested = Surface(points + w, triangles)
-        pairs = SurfaceFacts.of(tested).self_intersections
+        after = SurfaceFacts.of(tested)
+        groups = changed_groups(before, after, moving)
+        pairs = after.limit_self_intersections(groups).self_intersections
         if len(pairs):
-            if base is None:
-                base = _pair_keys(self_intersections(points, triangles), n_t)
+            if baseline is None and (base is None or not np.array_equal(groups, base_groups)):
+                # the input's crossings among the same pairs (the others are the same on both)
+                base = _pair_keys(self_intersections(points, triangles, before.vertex_groups, before.degenerate,
+                                                     groups), n_t)
+                base_groups = groups
             keys = _pair_keys(pairs, n_t)
             pairs = np.asarray(pairs).reshape(-1, 2)[~np.isin(keys, base)]
         if len(pairs) == 0:
@@ -154,7 +200,7 @@ def check_parameters(sigma: float, alpha: float = 1.0, iterations: int = 1) -> N
 def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, sigma: float,
                    alpha: float = 1.0, *, invert: bool = False, movable: np.ndarray | None = None,
                    iterations: int = 1, recompute=None, tolerance: float = 0.01,
-                   unfold: bool = True) -> ThickeningResult:
+                   unfold: bool = True, input_facts=None) -> ThickeningResult:
     """Section 2.1.4 with optional iteration.
 
     One pass is the paper's algorithm.  With ``iterations > 1`` and a ``recompute``
@@ -168,6 +214,8 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
     paper's warp unchanged where nothing crosses); the iteration then recovers the
     thickness the smoothing gave up.  A later pass whose crossings smoothing cannot
     undo is not applied (the iteration stops at the last pass that does not cross).
+    ``input_facts``: the :class:`~cardiomesh_cli.validate.SurfaceFacts` of the input
+    surface when the caller has them (the first pass's guard reuses them).
     """
     check_parameters(sigma, alpha, iterations)
     if iterations > 1 and recompute is None:
@@ -189,7 +237,8 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
         if not active.any():
             break
         if unfold:
-            w_s, ch, resolved, tested = unfold_displacement(P, triangles, w, active)
+            w_s, ch, resolved, tested = unfold_displacement(P, triangles, w, active,
+                                                            before=input_facts if k == 0 else None)
             if not resolved and passes:
                 break  # a fold smoothing cannot undo: keep the last pass, which does not cross
             if resolved:  # (a first pass that cannot be undone stays the paper's warp: refused downstream)
@@ -240,12 +289,13 @@ def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha
     from ..kernels.point_fields import tag_points
     from ..validate import require_point_array, require_tags_exist
 
-    from ..validate import failures
+    from ..validate import SurfaceFacts, surface_failures
 
     # on the input surface itself (alive through the command): its edge table and
     # components are found again, by their digest, by the check of the output, which has
     # the same triangles
-    probs = failures(surface, ["manifold", "closed", "oriented", "outward"])
+    in_facts = SurfaceFacts.of(surface)
+    probs = surface_failures(surface, ["manifold", "closed", "oriented", "outward"], in_facts)
     if probs:
         raise MeshError(f"{probs[0]}: thickening moves points along the outward normals, which need a closed, "
                         "consistently and outward oriented surface", hint="run 'cardiomesh repair' first")
@@ -277,9 +327,22 @@ def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha
                          param=("iterations", "internal", "external"))
     res = thicken_points(surface.points, surface.triangles, tau, sigma, alpha, invert=invert,
                          movable=movable, iterations=iterations, recompute=recompute, tolerance=tolerance,
-                         unfold=unfold)
+                         unfold=unfold, input_facts=in_facts)
     out = surface.copy()
     out.points = res.points
+    if unfold and res.passes:
+        # the output check tests the pairs with a triangle the warp moved, against the
+        # input (the rest are the input's); after a single pass these are the guard's
+        # last test, whose answer the facts cache holds for the same points and groups
+        tested = res.checked
+        if (res.passes == 1 and tested is not None and getattr(tested, "_si_limit", None) is not None
+                and np.array_equal(tested.points, out.points) and np.array_equal(tested.triangles, out.triangles)):
+            # one pass: the guard's last test was of these points against the input, moved
+            # points res.moved: the output has its limit (and finds its cached answer)
+            object.__setattr__(out, "_si_limit", tested._si_limit)
+        else:
+            facts = SurfaceFacts.of(out)
+            facts.limit_self_intersections(changed_groups(in_facts, facts, res.moved))
     if walls:
         out.point_data[array] = recompute(res.points) if res.passes else tau
     else:
