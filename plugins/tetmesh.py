@@ -36,6 +36,8 @@ def command(
     volume_tag: Annotated[Optional[int], typer.Option("--volume-tag", help="Volume tag of the (first) region; nested or separate closed regions get the next integers. Default: one more than the largest surface tag.")] = None,
     threads: Annotated[int, typer.Option("--threads", min=0, help="Threads for the mesher (0 = all cores; more than the cores is capped at them). The conforming mesh depends on the thread count, and with more than one thread it can differ from run to run on large meshes.")] = 1,
     allow_tag_area_change: Annotated[Optional[float], typer.Option("--allow-tag-area-change", metavar="PCT", help="Largest change of a surface tag's area (percent of the input's area) accepted in the result; above it the command exits 2 without writing. Default 2.")] = None,
+    envelope: Annotated[float, typer.Option("--envelope", metavar="FRACTION", min=1e-5, max=0.05, help="fTetWild's envelope: how far its surface may stray from the input, as a fraction of the bounding box diagonal (tetwild engine, and auto's fall-back to it). Larger is faster on badly overlapping surfaces (8 overlapping chambers of a 118 mm whole-heart template at --size 3: > 15 min at 1e-3, 236 s at 5e-3 with --optimize-rounds 20), at the cost of the tags' areas, which are checked as always.")] = 1e-3,
+    optimize_rounds: Annotated[int, typer.Option("--optimize-rounds", min=0, max=1000, help="fTetWild's optimisation rounds (count; tetwild engine and auto's fall-back): fewer are faster, with worse tetrahedra.")] = 80,
     max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: TagsArray = None,
     force: Force = False,
@@ -105,7 +107,8 @@ def command(
     with console.step(f"tetrahedral meshing of {s.n_cells} triangles"):
         with reporting(input, area_tolerance="--allow-tag-area-change"):
             m, used, notes = tetmesh_surface(s, size, size_array, engine, volume_tag, threads,
-                                             area_tolerance=tolerance)
+                                             area_tolerance=tolerance, epsilon=envelope,
+                                             max_opt_iter=optimize_rounds)
     for note in notes:
         console.info(note)
     vt = ", ".join(str(int(t)) for t in sorted(set(m.volume_tags.tolist())))

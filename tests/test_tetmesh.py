@@ -169,6 +169,28 @@ def test_cli_auto_uses_tetwild_on_self_intersecting_surface(tmp_path, capsys):
     assert topology.tet_volumes(m.points, m.cells).min() > 0
 
 
+def test_cli_envelope_and_rounds_reach_ftetwild(tmp_path, capsys, monkeypatch):
+    """--envelope and --optimize-rounds are handed to fTetWild (its epsilon and
+    optimisation rounds); values outside their range are refused, exit 2."""
+    import cardiomesh_cli.algorithms.tetrahedral_meshing as tm
+
+    seen = {}
+    real = tm.tetwild_tetmesh
+
+    def spy(*args, **kw):
+        seen.update(kw)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(tm, "tetwild_tetmesh", spy)
+    out = tmp_path / "si.vtu"
+    args = ["tetmesh", str(DATA / "bad" / "self_intersecting_wall.vtp"), "--size", "3", "--threads", "2",
+            "--allow-tag-area-change", "60", "-o", str(out)]
+    assert main(args + ["--envelope", "0.004", "--optimize-rounds", "3"]) == 0, capsys.readouterr().err
+    assert seen == {"epsilon": 0.004, "max_opt_iter": 3}
+    assert main(args + ["--envelope", "0.5"]) == 2
+    assert "--envelope" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("args, message", [
     (["--size-array", "nope"], "no point array"),
     (["--conforming"], "not closed"),
