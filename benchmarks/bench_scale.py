@@ -12,6 +12,20 @@ paper's scale in half a minute").
   ≤ 3 s each; the time per element grows no faster than n log n from the smallest
   size to each larger one (ratio of µs/element ≤ log n₂ / log n₁); the memory at
   ~1M triangles and ~5M tetrahedra is printed.
+* ``--only volume`` (opt-in: ~10 min at ``--tets 100k,800k,5M``): the other commands
+  that take a tetrahedral mesh, as whole processes on the same lv-tets (``convert``
+  VTU → VTU and → .msh, ``extract`` of a volume tag and of a surface tag, ``tethex
+  --rbs 0``, ``fibers`` and ``coordinates`` with tags 5 BASE, 6 ENDO, 7 EPI, ``refine``
+  to half the edge length (~×8 tetrahedra; only up to 400k tetrahedra), ``repair``,
+  ``transform``), and the surface commands on the lv-wall (``--volume-triangles``,
+  default 1M: ``convert``, ``extract``, ``repair``, ``thickness``): median wall time,
+  CPU time, peak RSS, µs and bytes per element and the growth of the time per element
+  from the smallest size against the n log n bound, as rich tables.  A failed run is a
+  row with its one error line; a size is skipped with the reason when the smaller
+  size's memory (× n) or time (× n log n) projects past ``--max-rss-gb`` or
+  ``--timeout`` (a run past ``--timeout`` is killed); ``--commands`` picks commands by
+  name prefix, ``--big-repeat`` the runs at more than 2M elements, ``--print FILE``
+  re-prints a saved ``--json``.
 * tetmesh with a size array against gmsh HXT with a constant size giving about the
   same number of tetrahedra (``conforming_tetmesh`` in a fresh process each run,
   ``--threads`` gmsh threads, ``--size-field`` auto/surface/background): target ≤ 1.5×
@@ -29,8 +43,10 @@ the ``cardiomesh_cli`` (and plugins) the interpreter imports, so the same script
 measures another checkout through ``PYTHONPATH``.  The load average is printed
 before and after (the machine is shared).
 
-    .venv/bin/python benchmarks/bench_scale.py [--repeat 3] [--only info,tetmesh] [--cache DIR]
+    .venv/bin/python benchmarks/bench_scale.py [--repeat 3] [--only info,tetmesh,volume] [--cache DIR]
         [--tets 100k,300k,800k,5M] [--triangles 100k,300k,1M] [--json]
+    .venv/bin/python benchmarks/bench_scale.py --only volume --tets 100k,800k,5M --volume-triangles 100k,1M \
+        --big-repeat 1 [--commands fibers,tethex] [--max-rss-gb 8] [--timeout 900] [--print saved.json]
 """
 
 from __future__ import annotations
@@ -43,6 +59,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -63,19 +80,34 @@ def run_process(cmd: list[str], pythonpath: str | None = None) -> tuple[float, f
     """(wall seconds, peak RSS in MB, CPU seconds) of one child process (``pythonpath``:
     its PYTHONPATH instead of this process's).  The CPU time (user + system) tells
     the work apart from the waiting on a loaded machine."""
+    dt, rss, cpu, code, err = try_process(cmd, pythonpath)
+    if code != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed ({code}): {err.strip()[-300:]}")
+    return dt, rss, cpu
+
+
+def try_process(cmd: list[str], pythonpath: str | None = None, timeout: float | None = None
+                ) -> tuple[float, float, float, int | None, str]:
+    """run_process that does not stop on a failure: (wall s, peak RSS MB, CPU s, exit
+    code, stderr); after ``timeout`` seconds the child is killed and the code is None."""
     env = None if pythonpath is None else {**os.environ, "PYTHONPATH": pythonpath}
     t = time.perf_counter()
     # from a neutral folder: ``-m`` puts the working directory first on sys.path, and a
     # checkout's cardiomesh_cli there would shadow the one PYTHONPATH names
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env,
-                            cwd=tempfile.gettempdir())
-    _, status, usage = os.wait4(proc.pid, 0)
-    dt = time.perf_counter() - t
-    err = proc.stderr.read().decode() if proc.stderr else ""
+    with tempfile.TemporaryFile() as errf:  # a file, not a pipe: a chatty child cannot block on it
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=errf, env=env, cwd=tempfile.gettempdir())
+        timer = None if timeout is None else threading.Timer(timeout, proc.kill)  # a blocking wait, timed exactly
+        if timer is not None:
+            timer.start()
+        _, status, usage = os.wait4(proc.pid, 0)
+        dt = time.perf_counter() - t
+        killed = timer is not None and not timer.is_alive() and dt >= timeout
+        if timer is not None:
+            timer.cancel()
+        errf.seek(0)
+        err = errf.read().decode(errors="replace")
     proc.returncode = os.waitstatus_to_exitcode(status)
-    if proc.returncode not in (0,):
-        raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}): {err.strip()[-300:]}")
-    return dt, usage.ru_maxrss / 1024.0, usage.ru_utime + usage.ru_stime
+    return dt, usage.ru_maxrss / 1024.0, usage.ru_utime + usage.ru_stime, None if killed else proc.returncode, err
 
 
 def sample_file(cache: Path, name: str, label: str) -> Path:
@@ -140,7 +172,8 @@ def growth(rows: list[dict]) -> list[dict]:
     """Per command and element kind: the µs/element of each size over the smallest
     size's, against the n log n bound log n / log n₀."""
     out = []
-    for cmd in ("info", "check"):
+    rows = [r for r in rows if r.get("median_s") is not None]  # failed, refused or skipped rows have no time
+    for cmd in dict.fromkeys(r["command"] for r in rows):
         for element in ("tetrahedra", "triangles"):
             rs = sorted((r for r in rows if r["command"] == cmd and r["element"] == element), key=lambda r: r["elements"])
             for r in rs[1:]:
@@ -148,7 +181,8 @@ def growth(rows: list[dict]) -> list[dict]:
                 cpu_ratio = (r["cpu_s"] / r["elements"]) / (rs[0]["cpu_s"] / rs[0]["elements"])
                 bound = math.log(r["elements"]) / math.log(rs[0]["elements"])
                 out.append({"command": cmd, "element": element, "from": rs[0]["elements"], "to": r["elements"],
-                            "ratio": ratio, "cpu_ratio": cpu_ratio, "bound": bound, "met": ratio <= bound})
+                            "ratio": ratio, "cpu_ratio": cpu_ratio, "bound": bound, "met": ratio <= bound,
+                            "rss_ratio": (r["peak_rss_mb"] / r["elements"]) / (rs[0]["peak_rss_mb"] / rs[0]["elements"])})
     return out
 
 
@@ -183,6 +217,150 @@ def print_info_check(rows: list[dict]) -> None:
                 b = max(rs, key=lambda r: r["elements"])
                 print(f"memory: {cmd} of {b['elements']} {element}: peak {b['peak_rss_mb']:.0f} MB "
                       f"({b['peak_rss_mb'] * 1e6 / b['elements']:.0f} B per element)")
+
+
+#: the volume part: the commands that take a tetrahedral mesh, as ``(name, argv after
+#: ``cardiomesh``)``; {i} is the input, {o} an output folder, {wall} the 100k lv-wall
+#: (refine's distance surface), {h} half the lv-tets mean edge length (refine: ×8 tets)
+VOLUME_COMMANDS = [
+    ("convert vtu→vtu", ["convert", "{i}", "{o}/out.vtu"]),
+    ("convert vtu→msh", ["convert", "{i}", "{o}/out.msh"]),
+    ("extract --volume-tags 8", ["extract", "{i}", "-o", "{o}/out.vtp", "--volume-tags", "8"]),
+    ("extract --tags 6", ["extract", "{i}", "-o", "{o}/out.vtp", "--tags", "6"]),
+    ("tethex --rbs 0", ["tethex", "{i}", "-o", "{o}/out.vtu", "--rbs", "0"]),
+    ("fibers", ["fibers", "{i}", "-o", "{o}/out.vtu", "--base", "5", "--endo", "6", "--epi", "7"]),
+    ("coordinates", ["coordinates", "{i}", "-o", "{o}/out.vtu", "--base", "5", "--endo", "6", "--epi", "7"]),
+    ("refine ×8", ["refine", "{i}", "-o", "{o}/out.vtu", "--alpha", "0.001", "--beta", "1", "--min", "{h}",
+                   "--distance-to", "{wall}"]),
+    ("repair", ["repair", "{i}", "-o", "{o}/out.vtu"]),
+    ("transform", ["transform", "{i}", "-o", "{o}/out.vtu", "--rotate", "z:30", "--translate", "1,2,3"]),
+]
+#: the surface commands on the lv-wall (tags 5 BASE, 6 ENDO, 7 EPI)
+SURFACE_COMMANDS = [
+    ("convert vtp→vtp", ["convert", "{i}", "{o}/out.vtp"]),
+    ("convert vtp→msh", ["convert", "{i}", "{o}/out.msh"]),
+    ("extract --tags 6", ["extract", "{i}", "-o", "{o}/out.vtp", "--tags", "6"]),
+    ("repair", ["repair", "{i}", "-o", "{o}/out.vtp"]),
+    ("thickness", ["thickness", "{i}", "-o", "{o}/out.vtp", "--internal", "6", "--external", "7"]),
+]
+#: refine only below this many tetrahedra (it makes ~8× as many, through MMG3D: ~40 s at 100k)
+REFINE_MAX_TETS = 400_000
+#: lv-tets mean edge length over its --size (0.836 mm at --size 0.62)
+LV_TETS_EDGE = 1.35
+
+
+def _error_line(err: str) -> str:
+    lines = [x.strip() for x in err.splitlines() if x.strip()]
+    errs = [x for x in lines if x.startswith("error:")]
+    return (errs or lines or ["(no message)"])[-1][:300]
+
+
+def bench_commands(cache: Path, repeat: int, tets=tuple(LV_TETS), triangles=("1M",), commands: str = "",
+                   timeout: float = 900.0, max_rss_gb: float = 8.0, big_repeat: int | None = None) -> list[dict]:
+    """Rows per command and size for VOLUME_COMMANDS on lv-tets and SURFACE_COMMANDS
+    on lv-wall, each a whole process (median of ``repeat`` runs; its outputs are
+    written to a temporary folder and deleted).  A failed run gives a row with its
+    error line and no time; a size is skipped (with the reason) when the smaller
+    size's peak memory scaled by n, or its time scaled by n log n, projects past
+    ``max_rss_gb`` or ``timeout``; a run past ``timeout`` is killed.  ``commands``: comma-separated
+    name prefixes to keep (empty: all); ``big_repeat``: runs for inputs of more than
+    2M elements (default ``repeat``)."""
+    keep = [c.strip() for c in commands.split(",") if c.strip()]
+    wanted = lambda name: not keep or any(name.startswith(k) for k in keep)  # noqa: E731
+    cases = [("lv-tets", "tetrahedra", t, VOLUME_COMMANDS) for t in tets] + \
+            [("lv-wall", "triangles", t, SURFACE_COMMANDS) for t in triangles]
+    wall = sample_file(cache, "lv-wall", "100k") if any(wanted(n) for n, _ in VOLUME_COMMANDS if n.startswith("refine")) \
+        and tets else None
+    rows: list[dict] = []
+    for name, element, label, table in cases:
+        path = sample_file(cache, name, label)
+        n = count_cells(path)
+        for cname, argv in table:
+            if not wanted(cname):
+                continue
+            row = {"command": cname, "input": name, "case": label, "element": element, "elements": n,
+                   "median_s": None, "cpu_s": None, "us_per_element": None, "peak_rss_mb": None, "runs_s": []}
+            prev = [r for r in rows if r["command"] == cname and r["element"] == element and r["median_s"]]
+            reason = None
+            if cname.startswith("refine") and n > REFINE_MAX_TETS:
+                reason = f"skipped: refine only up to {REFINE_MAX_TETS} tetrahedra (it multiplies them by ~8)"
+            elif prev:
+                p = max(prev, key=lambda r: r["elements"])
+                scale = (n / p["elements"]) * (math.log(n) / math.log(p["elements"]))
+                if p["peak_rss_mb"] * n / p["elements"] > 1024 * max_rss_gb:
+                    reason = (f"skipped: {p['peak_rss_mb']:.0f} MB at {p['elements']} × n projects "
+                              f"{p['peak_rss_mb'] * n / p['elements'] / 1024:.1f} GB > --max-rss-gb {max_rss_gb:g}")
+                elif p["median_s"] * scale > timeout:
+                    reason = (f"skipped: {p['median_s']:.1f} s at {p['elements']} × n log n projects "
+                              f"{p['median_s'] * scale:.0f} s > --timeout {timeout:g}")
+            if reason:
+                print(f"{cname} at {n} {element}: {reason}", file=sys.stderr, flush=True)
+                rows.append({**row, "error": reason, "load_1min": round(os.getloadavg()[0], 2)})
+                continue
+            load = os.getloadavg()[0]
+            runs = []
+            for _ in range(repeat if big_repeat is None or n <= 2_000_000 else big_repeat):
+                with tempfile.TemporaryDirectory(dir=cache) as out:
+                    cmd = [sys.executable, "-m", "cardiomesh_cli"] + [
+                        a.format(i=path, o=out, wall=wall, h=f"{LV_TETS.get(label, 0) * LV_TETS_EDGE / 2:.4g}")
+                        for a in argv] + ["-q"]
+                    dt, rss, cpu, code, err = try_process(cmd, timeout=timeout)
+                if code != 0:
+                    line = f"timed out after {timeout:g} s" if code is None else f"exit {code}: {_error_line(err)}"
+                    print(f"{cname} at {n} {element}: {line}", file=sys.stderr, flush=True)
+                    row.update(error=line, failed_after_s=round(dt, 2), peak_rss_mb=rss)
+                    break
+                runs.append((dt, rss, cpu))
+            if runs and "error" not in row:
+                med = statistics.median(r[0] for r in runs)
+                row.update(median_s=med, cpu_s=statistics.median(r[2] for r in runs), us_per_element=1e6 * med / n,
+                           peak_rss_mb=max(r[1] for r in runs), runs_s=[round(r[0], 3) for r in runs])
+            row["load_1min"] = round(max(load, os.getloadavg()[0]), 2)
+            rows.append(row)
+    return rows
+
+
+def print_commands(rows: list[dict], grow: list[dict]) -> None:
+    """The rows of bench_commands as rich tables (one per element kind), with the growth
+    of the time per element from the smallest size against the n log n bound."""
+    from rich.console import Console  # only now: the children are measured from a small parent
+    from rich.table import Table
+    console = Console(width=None if sys.stdout.isatty() else 180)
+    for element, title in (("tetrahedra", "commands on lv-tets"), ("triangles", "commands on lv-wall")):
+        rs = [r for r in rows if r["element"] == element]
+        if not rs:
+            continue
+        t = Table(title=f"{title} ({element}; whole processes, median wall time)")
+        for col in ("command", "case", element, "median s", "CPU s", "peak MB", "µs/elem", "B/elem",
+                    "growth × (CPU)", "bound ×", "load", "failed / skipped"):
+            t.add_column(col, justify="left" if col in ("command", "case", "failed / skipped") else "right")
+        for r in rs:
+            g = next((g for g in grow if g["command"] == r["command"] and g["element"] == element
+                      and g["to"] == r["elements"]), None)
+            if r["median_s"] is None:
+                mem = f"{r['peak_rss_mb']:.0f}" if r.get("peak_rss_mb") else ""
+                t.add_row(r["command"], r["case"], str(r["elements"]), "", "", mem, "", "", "", "",
+                          f"{r['load_1min']:.2f}", f"[red]{r['error']}[/red]")
+                continue
+            ok = "" if g is None else ("green" if g["met"] else "red")
+            t.add_row(r["command"], r["case"], str(r["elements"]), f"{r['median_s']:.2f}", f"{r['cpu_s']:.2f}",
+                      f"{r['peak_rss_mb']:.0f}", f"{r['us_per_element']:.2f}",
+                      f"{r['peak_rss_mb'] * 1e6 / r['elements']:.0f}",
+                      "" if g is None else f"[{ok}]{g['ratio']:.2f}[/{ok}] (CPU {g['cpu_ratio']:.2f})",
+                      "" if g is None else f"{g['bound']:.2f}", f"{r['load_1min']:.2f}", "")
+        console.print(t)
+    over = [g for g in grow if not g["met"]]
+    for g in over:
+        print(f"NOT met: {g['command']} time per element from {g['from']} to {g['to']} {g['element']} "
+              f"×{g['ratio']:.2f} > n log n bound ×{g['bound']:.2f} (CPU ×{g['cpu_ratio']:.2f}, "
+              f"memory per element ×{g['rss_ratio']:.2f})")
+    for g in grow:
+        if g["rss_ratio"] > g["bound"]:
+            print(f"memory: {g['command']} peak RSS per element from {g['from']} to {g['to']} {g['element']} "
+                  f"×{g['rss_ratio']:.2f} > n log n bound ×{g['bound']:.2f}")
+    for r in rows:
+        if r["median_s"] is None:
+            print(f"failed or skipped: {r['command']} at {r['elements']} {r['element']}: {r['error']}")
 
 
 TETMESH_CHILD = r"""
@@ -257,7 +435,8 @@ def bench_tetmesh(repeat: int, surface_size: float, threads: int, size_field: st
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=3, help="runs per measurement (the median is reported)")
-    ap.add_argument("--only", default="info,tetmesh", help="comma-separated: info (info and check), tetmesh")
+    ap.add_argument("--only", default="info,tetmesh", help="comma-separated: info (info and check), tetmesh, volume (the other commands on lv-tets "
+                         "and on the lv-wall: opt-in, ~10 min at the default sizes without 5M)")
     ap.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "cardiomesh-bench"),
                     help="folder for generated inputs (kept between runs)")
     ap.add_argument("--surface-size", type=float, default=1.0,
@@ -270,24 +449,49 @@ def main() -> None:
                     help="also run info/check under this PYTHONPATH (e.g. another checkout), interleaved")
     ap.add_argument("--size-field", default="auto", choices=("auto", "surface", "background"),
                     help="conforming_tetmesh's size_field for the size-array runs")
+    ap.add_argument("--volume-triangles", default="1M",
+                    help=f"lv-wall sizes for the surface commands of the volume part (of {', '.join(LV_WALL)})")
+    ap.add_argument("--commands", default="",
+                    help="volume part: comma-separated command-name prefixes to run (e.g. convert,tethex; default all)")
+    ap.add_argument("--timeout", type=float, default=900.0,
+                    help="volume part: kill a run after this many seconds; skip a size projected (n log n) past it")
+    ap.add_argument("--max-rss-gb", type=float, default=8.0,
+                    help="volume part: skip a size whose peak memory, projected (× n) from the smaller size, "
+                         "exceeds this (GB)")
+    ap.add_argument("--big-repeat", type=int, default=None,
+                    help="volume part: runs per measurement for inputs of more than 2M elements (default --repeat)")
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
+    ap.add_argument("--print", metavar="JSON", default=None,
+                    help="measure nothing: print the tables of a saved --json output")
     args = ap.parse_args()
     only = {x.strip() for x in args.only.split(",")}
-    res: dict = {"load_before": loadavg()}
+    if args.print:
+        res = json.loads(Path(args.print).read_text())
+        only = set()
+    else:
+        res = {"load_before": loadavg()}
     if "info" in only:
         pick = lambda v, table: [x for x in (y.strip() for y in v.split(",")) if x and x in table]  # noqa: E731
         res["info_check"] = bench_info_check(Path(args.cache).resolve(), args.repeat, pick(args.tets, LV_TETS),
                                              pick(args.triangles, LV_WALL), args.baseline)
         res["growth"] = growth(res["info_check"])
+    if "volume" in only:
+        pick = lambda v, table: [x for x in (y.strip() for y in v.split(",")) if x and x in table]  # noqa: E731
+        res["commands"] = bench_commands(Path(args.cache).resolve(), args.repeat, pick(args.tets, LV_TETS),
+                                         pick(args.volume_triangles, LV_WALL), args.commands, args.timeout,
+                                         args.max_rss_gb, args.big_repeat)
+        res["commands_growth"] = growth(res["commands"])
     if "tetmesh" in only:
         res["tetmesh"] = bench_tetmesh(args.repeat, args.surface_size, args.threads, args.size_field, Path(args.cache))
-    res["load_after"] = loadavg()
+    res.setdefault("load_after", loadavg())
     if args.json:
         print(json.dumps(res, indent=2))
         return
     print(f"load average before: {res['load_before']}")
     if "info_check" in res:
         print_info_check(res["info_check"])
+    if "commands" in res:
+        print_commands(res["commands"], res["commands_growth"])
     if "tetmesh" in res:
         rows = res["tetmesh"]
         print(f"\n{'tetmesh':24} {'triangles':>9} {'tets':>8} {'median s':>9} {'cpu s':>6} {'min q':>6} {'min dih':>7}  runs")
