@@ -23,7 +23,7 @@ paper's scale in half a minute").
   from the smallest size against the n log n bound, as rich tables.  A failed run is a
   row with its one error line; a size is skipped with the reason when the smaller
   size's memory (× n) or time (× n log n) projects past ``--max-rss-gb`` or
-  ``--timeout`` (a run past ``--timeout`` is killed); ``--commands`` picks commands by
+  ``--timeout``, and a run past either is killed (its row says so); ``--commands`` picks commands by
   name prefix, ``--big-repeat`` the runs at more than 2M elements, ``--print FILE``
   re-prints a saved ``--json``.
 * tetmesh with a size array against gmsh HXT with a constant size giving about the
@@ -86,10 +86,25 @@ def run_process(cmd: list[str], pythonpath: str | None = None) -> tuple[float, f
     return dt, rss, cpu
 
 
-def try_process(cmd: list[str], pythonpath: str | None = None, timeout: float | None = None
-                ) -> tuple[float, float, float, int | None, str]:
+def _rss_watch(pid: int, limit_mb: float, killed: list, stop: threading.Event) -> None:
+    """Kill ``pid`` once its resident memory passes ``limit_mb`` (polled from /proc)."""
+    while not stop.wait(0.25):
+        try:
+            with open(f"/proc/{pid}/status") as f:
+                rss = next(int(x.split()[1]) for x in f if x.startswith("VmRSS:")) / 1024.0
+        except (OSError, StopIteration):
+            return
+        if rss > limit_mb:
+            killed.append(rss)
+            os.kill(pid, 9)
+            return
+
+
+def try_process(cmd: list[str], pythonpath: str | None = None, timeout: float | None = None,
+                max_rss_mb: float | None = None) -> tuple[float, float, float, int | str | None, str]:
     """run_process that does not stop on a failure: (wall s, peak RSS MB, CPU s, exit
-    code, stderr); after ``timeout`` seconds the child is killed and the code is None."""
+    code, stderr); after ``timeout`` seconds the child is killed and the code is None;
+    past ``max_rss_mb`` of resident memory it is killed and the code is "rss"."""
     env = None if pythonpath is None else {**os.environ, "PYTHONPATH": pythonpath}
     t = time.perf_counter()
     # from a neutral folder: ``-m`` puts the working directory first on sys.path, and a
@@ -99,7 +114,12 @@ def try_process(cmd: list[str], pythonpath: str | None = None, timeout: float | 
         timer = None if timeout is None else threading.Timer(timeout, proc.kill)  # a blocking wait, timed exactly
         if timer is not None:
             timer.start()
+        over: list = []
+        stop = threading.Event()
+        if max_rss_mb is not None:
+            threading.Thread(target=_rss_watch, args=(proc.pid, max_rss_mb, over, stop), daemon=True).start()
         _, status, usage = os.wait4(proc.pid, 0)
+        stop.set()
         dt = time.perf_counter() - t
         killed = timer is not None and not timer.is_alive() and dt >= timeout
         if timer is not None:
@@ -107,7 +127,8 @@ def try_process(cmd: list[str], pythonpath: str | None = None, timeout: float | 
         errf.seek(0)
         err = errf.read().decode(errors="replace")
     proc.returncode = os.waitstatus_to_exitcode(status)
-    return dt, usage.ru_maxrss / 1024.0, usage.ru_utime + usage.ru_stime, None if killed else proc.returncode, err
+    code = "rss" if over else None if killed else proc.returncode
+    return dt, usage.ru_maxrss / 1024.0, usage.ru_utime + usage.ru_stime, code, err
 
 
 def sample_file(cache: Path, name: str, label: str) -> Path:
@@ -262,7 +283,7 @@ def bench_commands(cache: Path, repeat: int, tets=tuple(LV_TETS), triangles=("1M
     written to a temporary folder and deleted).  A failed run gives a row with its
     error line and no time; a size is skipped (with the reason) when the smaller
     size's peak memory scaled by n, or its time scaled by n log n, projects past
-    ``max_rss_gb`` or ``timeout``; a run past ``timeout`` is killed.  ``commands``: comma-separated
+    ``max_rss_gb`` or ``timeout``; a run past either is killed (the row says so).  ``commands``: comma-separated
     name prefixes to keep (empty: all); ``big_repeat``: runs for inputs of more than
     2M elements (default ``repeat``)."""
     keep = [c.strip() for c in commands.split(",") if c.strip()]
@@ -304,9 +325,11 @@ def bench_commands(cache: Path, repeat: int, tets=tuple(LV_TETS), triangles=("1M
                     cmd = [sys.executable, "-m", "cardiomesh_cli"] + [
                         a.format(i=path, o=out, wall=wall, h=f"{LV_TETS.get(label, 0) * LV_TETS_EDGE / 2:.4g}")
                         for a in argv] + ["-q"]
-                    dt, rss, cpu, code, err = try_process(cmd, timeout=timeout)
+                    dt, rss, cpu, code, err = try_process(cmd, timeout=timeout, max_rss_mb=1024 * max_rss_gb)
                 if code != 0:
-                    line = f"timed out after {timeout:g} s" if code is None else f"exit {code}: {_error_line(err)}"
+                    line = (f"timed out after {timeout:g} s" if code is None else
+                            f"killed past --max-rss-gb {max_rss_gb:g} after {dt:.0f} s (CPU {cpu:.0f} s)"
+                            if code == "rss" else f"exit {code}: {_error_line(err)}")
                     print(f"{cname} at {n} {element}: {line}", file=sys.stderr, flush=True)
                     row.update(error=line, failed_after_s=round(dt, 2), peak_rss_mb=rss)
                     break
@@ -457,7 +480,7 @@ def main() -> None:
                     help="volume part: kill a run after this many seconds; skip a size projected (n log n) past it")
     ap.add_argument("--max-rss-gb", type=float, default=8.0,
                     help="volume part: skip a size whose peak memory, projected (× n) from the smaller size, "
-                         "exceeds this (GB)")
+                         "exceeds this (GB); kill a run whose resident memory passes it")
     ap.add_argument("--big-repeat", type=int, default=None,
                     help="volume part: runs per measurement for inputs of more than 2M elements (default --repeat)")
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
