@@ -537,3 +537,30 @@ def test_connectivity_is_the_reference(seed, nsub, keep, ntags, soup, checked, e
     tags, mapping = _connectivity_reference(s, 50, ex)
     out, got = connectivity(s, 50, ex)
     assert np.array_equal(out.tags, tags) and got == mapping
+
+
+def test_retagging_commands_take_a_non_manifold_segmentation(tmp_path, cli):
+    """simple-array and constant keep every point and triangle (only the tags change): they
+    need no topology and check none, so a label map's non-manifold surface can be tagged
+    before repair; its triangles come back bit for bit.  connectivity needs the edges of a
+    manifold surface and still says so."""
+    from cardiomesh_cli.io import read_mesh, write_mesh
+    from cardiomesh_cli.samples import generate
+    from cardiomesh_cli.validate import failures
+
+    s = generate("seg-heart", voxel=2.0)
+    assert failures(s, ["manifold"])
+    src = tmp_path / "heart.vtp"
+    s.point_data["z"] = s.points[:, 2].copy()
+    write_mesh(s, src)
+    r = cli("tag", "constant", src, "--tag", "9", "--exclude-tags", "1", "-o", tmp_path / "c.vtp")
+    assert r.code == 0, r.err
+    c = read_mesh(tmp_path / "c.vtp")
+    assert np.array_equal(c.points, s.points) and np.array_equal(c.triangles, s.triangles)
+    assert set(np.unique(c.tags)) == {1, 9}
+    r = cli("tag", "simple-array", src, "--array", "z", "--value", "0", "-o", tmp_path / "a.vtp")
+    assert r.code == 0, r.err
+    a = read_mesh(tmp_path / "a.vtp")
+    assert np.array_equal(a.triangles, s.triangles) and (a.tags == 2).any()
+    r = cli("tag", "connectivity", src, "-o", tmp_path / "k.vtp")
+    assert r.code == 2 and "non-manifold" in r.err

@@ -12,7 +12,7 @@ from cardiomesh_cli import Plugin
 from cardiomesh_cli.api import lazy
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
-from .common import (TAGGED_INPUT, ArrayOpt, DistanceTo, Exclude, InsideTag, Invert, OutsideTag, Range, SaveArray,
+from .common import (RETAG_INPUT, TAGGED_INPUT, ArrayOpt, DistanceTo, Exclude, InsideTag, Invert, OutsideTag, Range, SaveArray,
                      Signed, Value, field, load, names_input, save)
 
 
@@ -43,7 +43,7 @@ def simple_array_command(
                        invert=invert, exclude=ex, name=name)
     if save_array:
         out.point_data[save_array] = f
-    save(s, out, input, output, force, tags_array, [distance_to])
+    save(s, out, input, output, force, tags_array, [distance_to], retag=True)
 
 
 @names_input
@@ -120,7 +120,7 @@ def harmonic_array_command(
 
 simple_array_plugin = Plugin(path="tag.simple-array", summary="Tag by f at triangle barycentres (zig-zag boundary, triangles untouched).",
                              group_help="Create tags on a surface (surface-tagger).",
-                             command=simple_array_command, function=lazy("tag_simple_array"), requires=TAGGED_INPUT)
+                             command=simple_array_command, function=lazy("tag_simple_array"), requires=RETAG_INPUT)
 clip_array_plugin = Plugin(path="tag.clip-array", summary="Cut triangles exactly on f = σ and tag one side.",
                            command=clip_array_command, function=lazy("tag_clip_array"), requires=TAGGED_INPUT)
 harmonic_array_plugin = Plugin(path="tag.harmonic-array", summary="Move the tag boundary onto f = σ by a harmonic map; same triangles.",

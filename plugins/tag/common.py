@@ -21,6 +21,10 @@ SaveArray = Annotated[Optional[str], typer.Option("--save-array", help="Also wri
 
 #: what every tag command needs of its input surface
 TAGGED_INPUT = {"input": ("surface", "finite", "no_degenerate", "manifold")}
+#: simple-array and constant keep every point and triangle bit for bit (only the tags change,
+#: tests/test_checks_proportional.py): they need no topology, and their output has every
+#: property its input had, so neither is checked (a non-manifold segmentation can be tagged)
+RETAG_INPUT = {"input": ("surface", "finite")}
 
 
 def names_input(fn):
@@ -64,8 +68,9 @@ def field(s, array, distance_to, signed, tags_array):
     return tagging_field(s, array, ref, signed)
 
 
-def save(s, out, input, output, force, tags_array, extra_inputs=()):
-    """Print the area of every tag and save what the input's properties require."""
+def save(s, out, input, output, force, tags_array, extra_inputs=(), retag=False):
+    """Print the area of every tag and save what the input's properties require
+    (``retag``: ``out`` has ``s``'s points and triangles, nothing more to check)."""
     from cardiomesh_cli.algorithms.surface_tagger import output_requirements
     from cardiomesh_cli.console import info
     from cardiomesh_cli.kernels.levelset import unique_sorted
@@ -77,4 +82,4 @@ def save(s, out, input, output, force, tags_array, extra_inputs=()):
                       for t in unique_sorted(out.tags))
     info(f"tags {parts}")
     save_mesh(out, output, inputs=[input, *[p for p in extra_inputs if p is not None]], force=force,
-              tags_array=tags_array, require=output_requirements(s))
+              tags_array=tags_array, require=() if retag else output_requirements(s))

@@ -13,7 +13,7 @@ from cardiomesh_cli import Plugin
 from cardiomesh_cli.api import lazy
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
-from .common import TAGGED_INPUT, Exclude, InsideTag, OutsideTag, load, names_input, save
+from .common import RETAG_INPUT, TAGGED_INPUT, Exclude, InsideTag, OutsideTag, load, names_input, save
 
 
 @names_input
@@ -81,7 +81,7 @@ def constant_command(
 
     s, ex = load(input, tags_array, exclude_tags)
     out = constant(s, inside_tag, ex)
-    save(s, out, input, output, force, tags_array)
+    save(s, out, input, output, force, tags_array, retag=True)
 
 
 connectivity_plugin = Plugin(path="tag.connectivity", summary="A tag per disconnected part of each tag.",
@@ -90,4 +90,4 @@ draw_plugin = Plugin(path="tag.draw", summary="Tag the region enclosed by a loop
                      command=draw_command, function=lazy("tag_draw"), inputs=("input", "loop"),
                      requires=TAGGED_INPUT)
 constant_plugin = Plugin(path="tag.constant", summary="One tag on the whole (non-excluded) surface.",
-                         command=constant_command, function=lazy("tag_constant"), requires=TAGGED_INPUT)
+                         command=constant_command, function=lazy("tag_constant"), requires=RETAG_INPUT)
