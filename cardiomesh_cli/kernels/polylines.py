@@ -24,7 +24,7 @@ def read_polylines(path: str | Path):
     if ext not in (".vtp", ".vtk"):
         raise InputError(f"unsupported line file {ext or '(no extension)'} (use .vtp, .vtk or .csv)", path)
     from ..io.vtkio import _reader_for, _silence_vtk
-    from vtk.util.numpy_support import vtk_to_numpy
+    from vtkmodules.util.numpy_support import vtk_to_numpy  # not vtk.util: ``import vtk`` loads every module
 
     vtk = _silence_vtk()
     reader = _reader_for(path, vtk)
@@ -102,7 +102,7 @@ def write_polylines(path: str | Path, loops: list[np.ndarray], cell_arrays: dict
     (ints, floats or strings)."""
     from ..io import atomic_write
     from ..io.vtkio import _silence_vtk
-    from vtk.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
+    from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray  # not vtk.util: ``import vtk`` loads every module (1 s)
 
     path = Path(path)
     if path.suffix.lower() != ".vtp":

@@ -77,15 +77,17 @@ def _ellipsoid_mask(axes: list[np.ndarray], centre, radii) -> np.ndarray:
 def _flying_edges(labels: np.ndarray, axes: list[np.ndarray], voxel: float, value: int):
     """Points and triangles of the boundary of ``labels == value`` (VTK discrete
     flying edges: vertices at grid-edge midpoints; normals out of the label)."""
-    import vtk
-    from vtk.util.numpy_support import numpy_to_vtk, vtk_to_numpy
+    # the two modules it needs, not ``import vtk`` (every module: ~1 s)
+    from vtkmodules.util.numpy_support import numpy_to_vtk, vtk_to_numpy
+    from vtkmodules.vtkCommonDataModel import vtkImageData
+    from vtkmodules.vtkFiltersGeneral import vtkDiscreteFlyingEdges3D
 
-    img = vtk.vtkImageData()
+    img = vtkImageData()
     img.SetDimensions(*labels.shape)
     img.SetSpacing(voxel, voxel, voxel)
     img.SetOrigin(*(float(a[0]) for a in axes))
     img.GetPointData().SetScalars(numpy_to_vtk(np.ascontiguousarray(labels.ravel(order="F"), np.uint8), deep=1))
-    fe = vtk.vtkDiscreteFlyingEdges3D()
+    fe = vtkDiscreteFlyingEdges3D()
     fe.SetInputData(img)
     fe.SetValue(0, float(value))
     fe.ComputeNormalsOff()
