@@ -57,8 +57,8 @@ def test_plugins_lists_distribution_version_and_failures(plugin_path):
     assert rows["broken.cmd"]["status"] == "failed"
     assert "not installed" in rows["broken.cmd"]["error"]
     # the broken plugin does not break another command; it is reported on stderr
-    r = _run(["info", DATA / "lv_ellipsoid_wall.vtp", "--json"], plugin_path)
-    assert r.returncode == 0
+    r = _run(["info", DATA / "lv_ellipsoid_wall.vtp", "--json", "--debug"], plugin_path)
+    assert r.returncode == 0, r.stderr[-3000:]
     r = _run(["--help"], plugin_path)
     assert r.returncode == 0 and "hello" in r.stdout and "broken" in r.stderr
 

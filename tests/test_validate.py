@@ -190,7 +190,8 @@ def test_vertex_components_match_scipy(seed, parts):
     perm = rng.permutation(n)
     tris = perm[tris]
     nc, lab = topology.vertex_components(n, tris)
-    nc2, lab2 = topology._scipy_vertex_components(n, tris)
+    nc2, lab2 = topology._scipy_components(n, np.concatenate([tris[:, 0], tris[:, 1]]),
+                                           np.concatenate([tris[:, 1], tris[:, 2]]))
     assert nc == nc2 == parts + 5
     assert np.array_equal(lab, lab2)
     monkey = topology.COMPONENT_MAX_ROUNDS

@@ -143,22 +143,30 @@ COMPONENT_MAX_ROUNDS = 64
 
 def vertex_components(n_points: int, tris: np.ndarray) -> tuple[int, np.ndarray]:
     """Connected components of the vertices (through triangles): ``(count, label per
-    vertex)``, components numbered in the order of their smallest vertex.
-
-    Numpy only (importing ``scipy.sparse.csgraph`` costs ~0.2 s of a command's
-    start-up): rounds of hooking each root onto the smallest root it shares an edge
-    with, then pointer jumping until every vertex points at its root; a root is the
-    smallest vertex of its component.  2–7 rounds on meshes of 100k–1M triangles
-    (as fast as scipy's search once scipy is imported); after
-    ``COMPONENT_MAX_ROUNDS`` rounds scipy finishes the job.
-    """
+    vertex)``, components numbered in the order of their smallest vertex
+    (:func:`graph_components` on two edges per triangle)."""
     tris = np.asarray(tris, np.int64).reshape(-1, 3)
     if len(tris) == 0:
         return n_points, np.arange(n_points)
     # two edges per triangle connect its three vertices
-    i = np.concatenate([tris[:, 0], tris[:, 1]])
-    j = np.concatenate([tris[:, 1], tris[:, 2]])
-    parent = np.arange(n_points)
+    return graph_components(n_points, np.concatenate([tris[:, 0], tris[:, 1]]),
+                            np.concatenate([tris[:, 1], tris[:, 2]]))
+
+
+def graph_components(n: int, i: np.ndarray, j: np.ndarray) -> tuple[int, np.ndarray]:
+    """``(count, label per node)`` of the undirected graph on ``n`` nodes with edges
+    (i, j), the components numbered in the order of their smallest node.
+
+    Numpy only (importing ``scipy.sparse.csgraph`` costs ~0.2 s of a command's
+    start-up): rounds of hooking each root onto the smallest root it shares an edge
+    with, then pointer jumping until every node points at its root; a root is the
+    smallest node of its component.  2–7 rounds on meshes of 100k–1M triangles
+    (as fast as scipy's search once scipy is imported); after
+    ``COMPONENT_MAX_ROUNDS`` rounds scipy finishes the job.
+    """
+    i = i0 = np.asarray(i, np.int64)
+    j = j0 = np.asarray(j, np.int64)
+    parent = np.arange(n)
     for _ in range(COMPONENT_MAX_ROUNDS):
         pi, pj = parent[i], parent[j]
         live = pi != pj                      # edges between different roots
@@ -172,23 +180,21 @@ def vertex_components(n_points: int, tris: np.ndarray) -> tuple[int, np.ndarray]
                 break
             parent = pp
     else:  # pragma: no cover - no mesh measured needs it
-        return _scipy_vertex_components(n_points, tris)
-    root = parent == np.arange(n_points)
+        return _scipy_components(n, i0, j0)
+    root = parent == np.arange(n)
     return int(root.sum()), (np.cumsum(root) - 1)[parent]
 
 
-def _scipy_vertex_components(n_points: int, tris: np.ndarray) -> tuple[int, np.ndarray]:
-    """:func:`vertex_components` by scipy's graph search (same numbering)."""
+def _scipy_components(n: int, i: np.ndarray, j: np.ndarray) -> tuple[int, np.ndarray]:
+    """:func:`graph_components` by scipy's graph search (same numbering)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    # weak components of the directed two-edges-per-triangle graph (no symmetrisation)
-    i = np.concatenate([tris[:, 0], tris[:, 1]])
-    j = np.concatenate([tris[:, 1], tris[:, 2]])
-    g = coo_matrix((np.ones(len(i), np.int8), (i, j)), shape=(n_points, n_points))
+    # weak components of the directed graph (no symmetrisation)
+    g = coo_matrix((np.ones(len(i), np.int8), (i, j)), shape=(n, n))
     nc, lab = connected_components(g, directed=True, connection="weak")
-    first = np.full(nc, n_points, np.int64)
-    np.minimum.at(first, lab, np.arange(n_points))
+    first = np.full(nc, n, np.int64)
+    np.minimum.at(first, lab, np.arange(n))
     rank = np.empty(nc, np.int64)
     rank[np.argsort(first, kind="stable")] = np.arange(nc)
     return nc, rank[lab]

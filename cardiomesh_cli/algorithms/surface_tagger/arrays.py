@@ -277,34 +277,6 @@ def _edge_neighbour_pairs(s: Surface):
     return a, b
 
 
-def _graph_components(n: int, i: np.ndarray, j: np.ndarray):
-    """(count, label) of the undirected graph on ``n`` nodes with edges (i, j), the
-    components numbered in the order of their smallest node (as scipy's
-    ``connected_components``): rounds of hooking each root onto the smallest root it
-    shares an edge with, then pointer jumping (``topology.vertex_components``' scheme;
-    a few rounds on meshes), scipy after ``topology.COMPONENT_MAX_ROUNDS``."""
-    parent = np.arange(n)
-    for _ in range(topology.COMPONENT_MAX_ROUNDS):
-        pi, pj = parent[i], parent[j]
-        live = pi != pj
-        if not live.any():
-            break
-        i, j, pi, pj = i[live], j[live], pi[live], pj[live]
-        np.minimum.at(parent, np.maximum(pi, pj), np.minimum(pi, pj))   # parent[v] <= v: no cycles
-        while True:
-            pp = parent[parent]
-            if np.array_equal(pp, parent):
-                break
-            parent = pp
-    else:  # pragma: no cover - no mesh measured needs it
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-
-        return connected_components(coo_matrix((np.ones(len(i), np.int8), (i, j)), shape=(n, n)), directed=False)
-    root = parent == np.arange(n)
-    return int(root.sum()), (np.cumsum(root) - 1)[parent]
-
-
 def connectivity(s: Surface, offset: int | None = None, exclude: Iterable[int] = ()) -> tuple[Surface, dict]:
     """Each disconnected part (through shared edges) of each tag gets its own tag:
     the largest part of a tag keeps it, the others get ``offset``, ``offset+1``, …
@@ -316,7 +288,7 @@ def connectivity(s: Surface, offset: int | None = None, exclude: Iterable[int] =
     keep = tags[a] == tags[b]
     if not act.all():
         keep &= act[a] & act[b]
-    ncomp, lab = _graph_components(m, a[keep], b[keep])
+    ncomp, lab = topology.graph_components(m, a[keep], b[keep])
     area = topology.triangle_areas(s.points, s.triangles)  # by blocks: no (m, 3, 3) gather
     comp_area = np.bincount(lab, weights=area, minlength=ncomp)
     comp_tag = np.zeros(ncomp, np.int64)
