@@ -99,8 +99,8 @@ def command(
     from cardiomesh_cli.algorithms.tetrahedral_meshing import SLIVER_QUALITY
     from cardiomesh_cli.kernels.quality import triangle_quality
 
-    worst = float(triangle_quality(s.points, s.triangles).min()) if s.n_cells else 1.0
-    if worst < SLIVER_QUALITY and engine == "conforming":
+    worst = float(triangle_quality(s.points, s.triangles).min()) if s.n_cells and engine == "conforming" else 1.0
+    if worst < SLIVER_QUALITY:
         # auto remeshes such a surface first (tetrahedral_meshing.SLIVER_QUALITY)
         console.warn(f"{input}: the surface has sliver triangles (worst quality {worst:.3f}); the conforming "
                      "engine keeps them and may take minutes: remesh it first ('cardiomesh remesh --size H')")

@@ -209,3 +209,27 @@ def gmsh_nodes(node_tags: np.ndarray, coords: np.ndarray, n: int, hint: str):
     remap[node_tags] = np.arange(len(node_tags))
     return coords, remap
 
+
+def run_gmsh(fn, *args, what: str, hint: str, listen=None):
+    """``fn(*args, terminal)`` in a forked child (:func:`run_isolated`): a crash there (gmsh
+    segfaults on some sliver surfaces) is a :class:`GmshCrashed` naming ``what``, not the end
+    of the process.  On a terminal the running step's line shows gmsh's stages as they come;
+    ``listen`` also gets every line gmsh writes (its own error messages, e.g. where two
+    facets intersect)."""
+    from .. import console
+    from ..kernels.parallel import ChildCrashed, run_isolated
+
+    live = console.live()
+
+    def on_output(line):
+        if listen is not None:
+            listen(line)
+        stage = gmsh_stage(line) if live else None
+        if stage:
+            console.advance(stage=f"gmsh: {stage}")
+
+    try:
+        return run_isolated(fn, *args, live, on_output=on_output if (live or listen is not None) else None)
+    except ChildCrashed as exc:
+        raise GmshCrashed(f"gmsh crashed ({exc.signal_name}) {what}", hint=hint, param="engine") from None
+

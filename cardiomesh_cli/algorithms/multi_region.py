@@ -44,7 +44,13 @@ def label_surfaces(s: Surface) -> LabelSurfaces | None:
     from ..kernels import topology
     from .repair import _triangle_keys, label_interface_triangles
 
-    if not s.has_tags or s.n_cells < 8 or not len(label_interface_triangles(s)):
+    if not s.has_tags or s.n_cells < 8:
+        return None
+    from ..validate import SurfaceFacts
+
+    # shared faces make non-manifold edges at their borders: a manifold surface is no label
+    # map, and its edge table is the one tetmesh's own checks use next (cached)
+    if not len(SurfaceFacts.of(s).edges.nonmanifold) or not len(label_interface_triangles(s)):
         return None
     tags = np.asarray(s.tags, np.int64)
     labels = np.unique(tags)
@@ -280,10 +286,10 @@ def label_tetmesh(s: Surface, ls: LabelSurfaces, size: float | None = None, size
     interfaces shared.  Volume tags ``volume_tag + i`` for the i-th label (ascending;
     default one above the largest label); boundary faces keep their label, each
     interface pair (a, b) gets the face tag after the volume tags.  Returns (mesh, notes)."""
-    from .. import console
+    import re
+
     from ..kernels.cells import signed6
-    from ..kernels.parallel import ChildCrashed, run_isolated
-    from .gmsh_volume import GmshCrashed, _carry_surface_point_data, gmsh_nodes, gmsh_stage
+    from .gmsh_volume import GmshCrashed, _carry_surface_point_data, gmsh_nodes, run_gmsh
 
     labels = [int(t) for t in ls.labels]
     if volume_tag is None:
@@ -292,35 +298,20 @@ def label_tetmesh(s: Surface, ls: LabelSurfaces, size: float | None = None, size
     points, crossed, moved = untangle(s.points, ls)
     patch, n_patches = _patches(ls, s.n_points)
     volumes = _shells(ls, patch, points)
-    live = console.live()
-
-    def relay(line):
-        stage = gmsh_stage(line)
-        if stage:
-            console.advance(stage=f"gmsh: {stage}")
-
-    import re
-
     found_at = re.compile(r"intersect at point \(([-+0-9.eE]+),([-+0-9.eE]+),([-+0-9.eE]+)\)")
     lines: list[str] = []
-
-    def listen(line):
-        lines.append(line)
-        if live:
-            relay(line)
 
     h = float(np.median(np.linalg.norm(points[ls.triangles[:, 1]] - points[ls.triangles[:, 0]], axis=1)))
     moved_near, named = 0, 0
     for attempt in range(GMSH_RETRIES + 1):
         lines.clear()
         try:
-            node_tags, coords, cells = run_isolated(
+            node_tags, coords, cells = run_gmsh(
                 _gmsh_label_volumes, points, ls.triangles, patch, n_patches, volumes, size, size_values, optimize,
-                threads, live, on_output=listen)
+                threads, what="meshing the labels' volumes", hint="remesh each label first", listen=lines.append)
             break
-        except ChildCrashed as exc:
-            raise GmshCrashed(f"gmsh crashed ({exc.signal_name}) meshing the labels' volumes",
-                              hint="remesh each label first", param="engine") from None
+        except GmshCrashed:
+            raise
         except MeshError:
             # gmsh's own check of the surface is stricter than ours (triangles that share a
             # corner and overlap): it names the point; smooth there and try again

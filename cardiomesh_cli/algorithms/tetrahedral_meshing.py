@@ -13,6 +13,7 @@ from ..kernels.cells import TET_FACES, in_sorted, keys_fit, tet_face_groups, tri
 from ..kernels.cells import signed6
 from .gmsh_volume import (  # noqa: F401 - the names tetmesh's callers import from here
     SURFACE_SIZE_MATCH, GmshCrashed, _carry_surface_point_data, _gmsh_session, _set_sizes, gmsh_nodes, gmsh_stage,
+    run_gmsh,
     size_background, surface_realises_sizes, surface_regions)
 
 
@@ -82,27 +83,11 @@ def _mesh_group(s, tags, lab, n_comp, parent, size, size_values, optimize, algor
     """gmsh (in a forked child) on the closed components of ``s``: (tets in the numbering
     of ``s``'s points then the new interior points, all point coordinates, the component
     index of each tet's region)."""
-    from .. import console
-    from ..kernels.parallel import ChildCrashed, run_isolated
-
     n = s.n_points
-    live = console.live()  # on a terminal the step's line shows gmsh's stages as they come
-
-    def relay(line):
-        stage = gmsh_stage(line)
-        if stage:
-            console.advance(stage=f"gmsh: {stage}")
-
-    try:
-        # gmsh runs in a forked child: a crash there (a segfault on some sliver surfaces)
-        # is an error naming it, not the end of the process
-        node_tags, coords, cells, vtags = run_isolated(
-            _gmsh_tetrahedra, s, tags, lab, n_comp, parent, size, size_values, 0, optimize, algorithm,
-            threads, size_field, live, on_output=relay if live else None)
-    except ChildCrashed as exc:
-        raise GmshCrashed(f"gmsh crashed ({exc.signal_name}) meshing this surface",
-                          hint="remesh it first ('cardiomesh remesh --size H'), or try `engine` tetwild",
-                          param="engine") from None
+    node_tags, coords, cells, vtags = run_gmsh(
+        _gmsh_tetrahedra, s, tags, lab, n_comp, parent, size, size_values, 0, optimize, algorithm, threads,
+        size_field, what="meshing this surface",
+        hint="remesh it first ('cardiomesh remesh --size H'), or try `engine` tetwild")
     coords, remap = gmsh_nodes(node_tags, coords, n, "try `engine` tetwild")
     cells = [remap[c] for c in cells]
     tets = np.concatenate(cells) if cells else np.zeros((0, 4), np.int64)
@@ -168,13 +153,13 @@ def conforming_tetmesh(s: Surface, size: float | None = None, size_values: np.nd
     if len(tets) == 0:
         raise MeshError("gmsh produced no tetrahedra", hint="check the surface with 'cardiomesh check', or try `engine` tetwild",
                         param="engine")
-    coords = np.concatenate([s.points] + chunks)
-    vtags = [np.concatenate(all_vt).astype(np.int32)]
-    pts = coords.copy()
-    pts[:n] = s.points  # bit-exact surface
+    pts = np.concatenate([s.points] + chunks)  # the surface bit-exact, then each group's new points
     vol = signed6(pts, tets)
+    flat = np.flatnonzero(np.abs(vol) <= FLAT_TET_FRACTION * float(np.median(np.abs(vol))))
+    if len(flat):
+        raise _flat_tetrahedra(flat, s)
     tets[vol < 0] = tets[vol < 0][:, [0, 2, 1, 3]]
-    out = VolumeMesh(pts, tets, "tetra", np.concatenate(vtags), s.triangles.copy(), tags.copy(),
+    out = VolumeMesh(pts, tets, "tetra", np.concatenate(all_vt).astype(np.int32), s.triangles.copy(), tags.copy(),
                      tags_source=s.tags_source)
     _carry_surface_point_data(s, out)
     _check_surface_kept(out, s)
@@ -372,24 +357,17 @@ def _remesh_slivers(s: Surface, size, size_values):
     return r, size_values, note
 
 
-def _refuse_flat(m: VolumeMesh, s: Surface) -> None:
-    """MeshError when the conforming mesh holds flat tetrahedra: gmsh needs them to keep a
+def _flat_tetrahedra(flat: np.ndarray, s: Surface) -> MeshError:
+    """The error for a conforming mesh holding flat tetrahedra: gmsh needs them to keep a
     surface's sliver triangles, and the output check would refuse them as inverted."""
     from ..kernels.quality import triangle_quality
 
-    P, T = m.points, m.cells
-    if not len(T):
-        return
-    a, b, c, d = (P[T[:, i]] for i in range(4))
-    vol = np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a) / 6.0
-    flat = np.flatnonzero(vol <= FLAT_TET_FRACTION * float(np.median(np.abs(vol))))
-    if len(flat):
-        worst = float(triangle_quality(s.points, s.triangles).min()) if s.n_cells else 1.0
-        raise MeshError(f"the conforming mesh needs {len(flat)} flat tetrahedra (volume ≈ 0; ids "
-                        f"{', '.join(str(int(i)) for i in flat[:3])}) to keep the surface's sliver triangles "
-                        f"(worst quality {worst:.3g}); nothing written",
-                        hint="remesh the surface first ('cardiomesh remesh --size H'), or use `engine` auto, "
-                             "which does so", param="engine")
+    worst = float(triangle_quality(s.points, s.triangles).min()) if s.n_cells else 1.0
+    return MeshError(f"the conforming mesh needs {len(flat)} flat tetrahedra (volume ≈ 0; ids "
+                     f"{', '.join(str(int(i)) for i in flat[:3])}) to keep the surface's sliver triangles "
+                     f"(worst quality {worst:.3g}); nothing written",
+                     hint="remesh the surface first ('cardiomesh remesh --size H'), or use `engine` auto, "
+                          "which does so", param="engine")
 
 
 def check_parameters(size: float | None = None) -> None:
@@ -484,7 +462,6 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
         advance(stage="gmsh (conforming)")
         try:
             m = conforming_tetmesh(src, size, size_values, volume_tag, optimize, threads=threads)
-            _refuse_flat(m, src)
         except GmshCrashed as exc:
             if not auto:
                 raise
