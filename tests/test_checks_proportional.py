@@ -80,22 +80,42 @@ def test_point_keeping_tag_operations_cannot_create_self_intersections(s, data):
 @given(surfaces(), st.data())
 def test_clip_array_inserts_points_on_edges_only_and_creates_no_self_intersection(s, data):
     assume(len(self_intersections(s.points, s.triangles)) == 0)
+    if data.draw(st.booleans()):  # open it: the output is then open too, and as manifold
+        s = Surface(s.points, s.triangles[data.draw(st.integers(1, 5)):], s.tags[:0] if s.tags is None else None)
+        s.tags = np.ones(s.n_cells, np.int32) + (np.arange(s.n_cells) % 3 == 0)
     f = _field(data.draw, s)
-    sigma = float(np.quantile(f, data.draw(st.floats(0.2, 0.8))))
+    q = sorted(data.draw(st.lists(st.floats(0.2, 0.8), min_size=2, max_size=2)))
+    sigma = float(np.quantile(f, q[0]))
+    kind = data.draw(st.sampled_from(["value", "range", "exclude"]))
     try:
-        out = tagging.clip_array(s, f, sigma)
+        if kind == "range":
+            out = tagging.clip_array(s, f, value_range=(sigma, float(np.quantile(f, q[1])) + 1e-3))
+        else:
+            out = tagging.clip_array(s, f, sigma, exclude=(2,) if kind == "exclude" else ())
     except Exception as exc:
-        assert "empty" in str(exc)
+        assert "empty" in str(exc) or "not on" in str(exc) or "no triangle" in str(exc)
         return
-    # every output vertex is an input vertex or lies on an input edge (in its segment)
-    edges = np.unique(np.sort(s.triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), 1), axis=0)
-    a, b = s.points[edges[:, 0]], s.points[edges[:, 1]]
-    ab = b - a
-    for q in out.points:
-        tt = np.clip(((q - a) * ab).sum(1) / (ab * ab).sum(1), 0, 1)
-        assert np.min(np.linalg.norm(a + tt[:, None] * ab - q, axis=1)) < 1e-9
+    # a conforming subdivision: the input's manifoldness, orientation and closedness are
+    # the output's (tag clip-array therefore checks only the new triangles' areas)
+    topo = ["manifold", "oriented", "closed"]
+    assert surface_failures(out, topo, SurfaceFacts(out)) == [] or not surface_failures(s, ["closed"]) == []
+    for r in topo:
+        assert bool(surface_failures(out, [r], SurfaceFacts(out))) == bool(surface_failures(s, [r], SurfaceFacts(s))), r
+    used = out.points[np.unique(out.triangles)]  # (an opened input leaves some points unused)
+    if kind != "range":
+        # every output vertex is an input vertex or lies on an input edge (in its segment)
+        edges = np.unique(np.sort(s.triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), 1), axis=0)
+        a, b = s.points[edges[:, 0]], s.points[edges[:, 1]]
+        ab = b - a
+        for q in used:
+            tt = np.clip(((q - a) * ab).sum(1) / (ab * ab).sum(1), 0, 1)
+            assert np.min(np.linalg.norm(a + tt[:, None] * ab - q, axis=1)) < 1e-9
+    else:  # the second level may cut the diagonal of a quad the first split: on an input triangle
+        import igl
+
+        d2 = igl.point_mesh_squared_distance(used, s.points, s.triangles)[0]
+        assert np.sqrt(d2.max()) < 1e-9
     assert len(self_intersections(out.points, out.triangles)) == 0
-    assert surface_failures(out, ["manifold", "oriented", "closed"]) == []
 
 
 @PROPERTY

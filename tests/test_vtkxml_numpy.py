@@ -274,3 +274,30 @@ def test_a_damaged_file_exits_2_with_one_error_line(tmp_path_factory, name, how,
     if r.returncode == 2:
         lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
         assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
+
+
+def test_threaded_zlib_gives_the_bytes_of_one_thread_and_reads_back(tmp_path, monkeypatch):
+    """Arrays of many zlib blocks are compressed and decompressed on threads: the file is
+    byte for byte the one-thread file, VTK reads it equal, and a damaged block in the
+    threaded path still leaves the file to VTK (None), never an exception."""
+    rng = np.random.default_rng(5)
+    n = 120_000  # points: 2.9 MB of coordinates, ~88 blocks of 32 KiB
+    s = Surface(rng.normal(size=(n, 3)), rng.integers(0, n, (2 * n, 3)), np.arange(2 * n, dtype=np.int32) % 7)
+    s.point_data["smooth"] = np.sin(np.arange(n) / 100.0)  # compresses: stays zlib level 1
+    assert len(np.ascontiguousarray(s.points).tobytes()) // vtkxml.BLOCK > vtkxml.THREADED_BLOCKS
+    one, many = tmp_path / "one.vtp", tmp_path / "many.vtp"
+    monkeypatch.setenv("CARDIOMESH_THREADS", "1")
+    write_mesh(s, one, provenance={"k": 1})
+    monkeypatch.setenv("CARDIOMESH_THREADS", "2")
+    write_mesh(s, many, provenance={"k": 1})
+    assert one.read_bytes() == many.read_bytes()
+    lite = vtkxml.read(many)
+    assert lite is not None
+    _same_raw(lite, _vtk_read(many, monkeypatch))
+    blob = bytearray(many.read_bytes())
+    at = blob.find(b"<AppendedData")
+    blob[at + 400_000] ^= 0xFF  # inside a compressed block of the connectivity or points
+    bad = tmp_path / "bad.vtp"
+    bad.write_bytes(bytes(blob))
+    out = vtkxml.read(bad)
+    assert out is None or len(out.points) == n

@@ -51,6 +51,28 @@ LEVEL = 1
 #: zlib level 1 was ~90% of writing a 100k-triangle VTP (0.1-0.2 s), for 1.85 MB instead of
 #: 3.05 MB; coordinates shrink 5%, connectivity 45% (the costly one), offsets 65%, tags 99%
 STORE_RATIO = 0.5
+#: blocks of one array above which zlib runs on a few threads (zlib releases the GIL):
+#: at 1M triangles compressing took 0.21 s and decompressing 0.07 s of a whole command
+THREADED_BLOCKS = 16
+
+
+def _zmap(fn, items: list) -> list:
+    """``[fn(x) for x in items]``, on ``CARDIOMESH_THREADS`` (default: the cores) threads
+    when there are many items; the results in order, so the bytes do not depend on it."""
+    if len(items) < THREADED_BLOCKS:
+        return [fn(x) for x in items]
+    from ..kernels.parallel import n_workers
+
+    workers = min(n_workers(), 4)
+    if workers < 2:
+        return [fn(x) for x in items]
+    from concurrent.futures import ThreadPoolExecutor
+
+    # a few large chunks per thread (one task per 32 KiB block costs more than it saves)
+    step = -(-len(items) // (2 * workers))
+    groups = [items[i:i + step] for i in range(0, len(items), step)]
+    with ThreadPoolExecutor(workers) as ex:
+        return [y for part in ex.map(lambda g: [fn(x) for x in g], groups) for y in part]
 
 
 class Block:
@@ -340,12 +362,9 @@ def _payload(src, offset: int, header: np.dtype, compressed: bool, want: int) ->
     if total > len(src) or (csizes < 0).any():
         raise _Unsupported("truncated")
     body = src.body(offset, h * (3 + nblocks), total)
-    parts = []
-    at = 0
-    for c in csizes.tolist():
-        parts.append(zlib.decompress(body[at:at + c]))
-        at += c
-    out = b"".join(parts)
+    ends = np.cumsum(csizes).tolist()
+    view = memoryview(body)
+    out = b"".join(_zmap(zlib.decompress, [view[a:b] for a, b in zip([0, *ends[:-1]], ends)]))
     if len(out) != want:
         raise _Unsupported("size")
     return out
@@ -391,7 +410,8 @@ class _Appended:
             level = LEVEL
             if len(body) > BLOCK and len(zlib.compress(body[:BLOCK], LEVEL)) > STORE_RATIO * BLOCK:
                 level = 0
-            blocks = [zlib.compress(body[i:i + BLOCK], level) for i in range(0, len(body), BLOCK)]
+            view = memoryview(body)
+            blocks = _zmap(lambda b: zlib.compress(b, level), [view[i:i + BLOCK] for i in range(0, len(body), BLOCK)])
             last = len(body) % BLOCK
             head = np.array([len(blocks), BLOCK, last, *map(len, blocks)], "<u8")
             parts = [head.tobytes(), *blocks]

@@ -77,7 +77,7 @@ def clip_array_command(
     out = clip_array(s, f, value, value_range=range_, inside_tag=inside_tag, outside_tag=outside_tag,
                      invert=invert, exclude=ex, name=name, snap=snap,
                      store_as=save_array or (array if array else None), remesh=remesh, remesh_size=remesh_size)
-    save(s, out, input, output, force, tags_array, [distance_to])
+    save(s, out, input, output, force, tags_array, [distance_to], subdivided=not remesh)
 
 
 @names_input

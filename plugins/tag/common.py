@@ -68,9 +68,13 @@ def field(s, array, distance_to, signed, tags_array):
     return tagging_field(s, array, ref, signed)
 
 
-def save(s, out, input, output, force, tags_array, extra_inputs=(), retag=False):
+def save(s, out, input, output, force, tags_array, extra_inputs=(), retag=False, subdivided=False):
     """Print the area of every tag and save what the input's properties require
-    (``retag``: ``out`` has ``s``'s points and triangles, nothing more to check)."""
+    (``retag``: ``out`` has ``s``'s points and triangles, nothing more to check;
+    ``subdivided``: ``out`` is a conforming subdivision of ``s``, each triangle split
+    in its own plane with new points on its edges only, which keeps the input's
+    manifoldness, orientation and closedness, so only its new triangles' areas are
+    checked, tests/test_checks_proportional.py)."""
     from cardiomesh_cli.algorithms.surface_tagger import output_requirements
     from cardiomesh_cli.console import info
     from cardiomesh_cli.kernels.levelset import unique_sorted
@@ -82,4 +86,4 @@ def save(s, out, input, output, force, tags_array, extra_inputs=(), retag=False)
                       for t in unique_sorted(out.tags))
     info(f"tags {parts}")
     save_mesh(out, output, inputs=[input, *[p for p in extra_inputs if p is not None]], force=force,
-              tags_array=tags_array, require=() if retag else output_requirements(s))
+              tags_array=tags_array, require=() if retag else ("no_degenerate",) if subdivided else output_requirements(s))
