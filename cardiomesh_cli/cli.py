@@ -213,7 +213,7 @@ class _FastCoercion:
             # pydantic makes it
             rv = coerce_cli_path(value, self.descriptor.parameter_info, path_type=None, param=param, ctx=ctx)
             return rv if isinstance(rv, self.path_type) else self.path_type(rv)
-        return _SLOW  # pragma: no cover
+        return _SLOW  # "absent" (any value given), and pragma: no cover
 
 
 def _fast_kind(param):
@@ -232,7 +232,7 @@ def _fast_kind(param):
     if get_origin(ann) is list and get_args(ann) == (str,):
         return ("strs", None) if param.multiple and param.nargs == 1 else None
     if param.multiple or param.nargs != 1:
-        return None
+        return _absent(param)
     if ann in (int, float):
         return None if getattr(info, "clamp", False) else (ann.__name__, None)
     if ann in (str, bool):
@@ -240,7 +240,14 @@ def _fast_kind(param):
     if isinstance(ann, type) and issubclass(ann, Path):
         path_type = getattr(info, "path_type", None) or ann
         return ("path", path_type) if isinstance(path_type, type) and issubclass(path_type, Path) else None
-    return None
+    return _absent(param)
+
+
+def _absent(param):
+    """Anything else (a tuple of numbers, an enum...) not repeated: the fast path only for
+    an option left out (its None), the adapter Typer would use (built on first need) for
+    every value given."""
+    return ("absent", None) if param.default is None and not param.multiple and param.nargs != -1 else None
 
 
 def fast_coercion(cmd):

@@ -35,6 +35,7 @@ def _command():
         flag: Annotated[Optional[bool], typer.Option("--flag")] = None,
         many: Annotated[Optional[list[str]], typer.Option("--many")] = None,
         existing: Annotated[Optional[Path], typer.Option("--existing", exists=True, dir_okay=False)] = None,
+        pair: Annotated[Optional[tuple[float, float]], typer.Option("--pair")] = None,
     ):
         pass
 
@@ -101,9 +102,12 @@ def test_checked_paths_flags_and_lists(tmp_path):
         _same("flag", value)
     for value in ((), ("a", "b"), ["a"], "ab", ("\udcff",)):
         _same("many", value)
+    for value in (None, ("1", "2.5"), ("1", "x"), ("inf", "-1e3"), (1.0, 2)):  # left out: fast; given: Typer's
+        _same("pair", value)
 
 
-@pytest.mark.parametrize("argv", [["convert", "IN", "OUT.vtp", "--force", "-q"], ["--help"]])
+@pytest.mark.parametrize("argv", [["convert", "IN", "OUT.vtp", "--force", "-q"], ["--help"],
+                                  ["tag", "constant", "IN", "-o", "OUT.vtp", "-q"]])
 def test_plain_commands_never_import_pydantic(tmp_path, argv, data_dir):
     argv = [str(data_dir / "lv_ellipsoid_wall.vtp") if a == "IN" else str(tmp_path / a) if a.endswith(".vtp") else a
             for a in argv]
