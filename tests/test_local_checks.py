@@ -72,6 +72,28 @@ def test_grouped_test_is_the_whole_test_restricted(surf, data):
 
 @PROPERTY
 @given(bumpy(), st.data())
+def test_grouped_test_of_a_few_changed_triangles_is_the_whole_test_restricted(surf, data):
+    """Groups as an operation gives them (a few changed triangles in group 3 near one
+    spot, or two parts 1 and 2 that meet in a corner): the test runs on the triangles
+    that can meet an asked partner, on their own grid, and still finds exactly the
+    asked pairs of the whole test."""
+    P, T = surf
+    c = P[T].mean(1)
+    centre = P[data.draw(st.integers(0, len(P) - 1))]
+    d = np.linalg.norm(c - centre, axis=1)
+    g = np.ones(len(T), np.uint8)
+    if data.draw(st.booleans()):
+        g[d <= np.quantile(d, data.draw(st.floats(0.01, 0.2)))] = 3
+    else:
+        g[c[:, 0] > np.quantile(c[:, 0], data.draw(st.floats(0.5, 0.95)))] = 2
+    whole = self_intersecting_pairs(P, T)
+    asked = sorted(p for p in _rows(whole) if (g[p[0]] | g[p[1]]) == 3)
+    got = self_intersecting_pairs(P, T, groups=g)
+    assert np.array_equal(got, np.array(asked, np.int64).reshape(-1, 2))
+
+
+@PROPERTY
+@given(bumpy(), st.data())
 def test_changed_triangles_hold_every_new_crossing(surf, data):
     """Random displacements of a random subset of the points (some snapped onto another
     point or onto an edge's midpoint: coincident points, degenerate triangles)."""

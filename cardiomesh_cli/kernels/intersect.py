@@ -414,7 +414,25 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
         elif not (groups & 2).any() or not (groups & 1).any():
             return np.zeros((0, 2), np.int64)             # no pair ORs to 3
     lo, hi = _boxes(P, T)
-    E = _grid_entries(lo, hi, _cell_size(P, T), lo.min(0), groups, T, P)
+    cell, origin = _cell_size(P, T), lo.min(0)
+    if groups is not None:
+        # only the boxes that can meet an asked partner go on: on the subset, whose pairs
+        # are mapped back (``sub`` increases, so the order of the pairs is kept)
+        sub = np.flatnonzero(_boxes_asked(lo, hi, groups, cell))
+        if len(sub) < 2:
+            return np.zeros((0, 2), np.int64)
+        if len(sub) < 0.75 * len(T):
+            # the cell from the subset's own triangles: a band across a gap is a few long
+            # triangles among small ones, each entered in thousands of the whole's cells
+            Ts = T[sub]
+            pairs = _self_pairs(P, Ts, lo[sub], hi[sub], max(cell, _cell_size(P, Ts)), origin, groups[sub])
+            return sub[pairs] if len(pairs) else pairs
+    return _self_pairs(P, T, lo, hi, cell, origin, groups)
+
+
+def _self_pairs(P, T, lo, hi, cell, origin, groups) -> np.ndarray:
+    """:func:`self_intersecting_pairs` on the boxes ``lo``, ``hi`` of ``T``."""
+    E = _grid_entries(lo, hi, cell, origin, groups, T, P)
     del lo, hi
     workers = 1
     # triangles the grid holds (all of them, or the neighbourhood the groups ask about)
