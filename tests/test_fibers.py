@@ -463,6 +463,17 @@ def _reference_ldrb(mesh, tags):
     return apex, U, G, Q
 
 
+def _frames_from_gradients(U, G, rel: float) -> np.ndarray:
+    """Points whose frame depends on gradients above ``rel`` × their median: ∇ψ; ∇φ_epi
+    unless φ_epi = 0; ∇φ_lv, ∇φ_rv unless φ_epi = 1, and only on their side of the septum
+    (d < 1, d > 0).  Elsewhere the frame is round-off in any solver."""
+    lv, epi, rv = U[:, 1], U[:, 2], U[:, 3]
+    need = np.stack([np.ones(len(U), bool), (epi < 1) & ~((lv == 0) & (rv > 0)), epi > 0,
+                     (epi < 1) & (rv > 0)], 1)
+    nrm = np.linalg.norm(G, axis=2)
+    return np.all(~need | (nrm > rel * np.median(nrm, axis=0)), axis=1)
+
+
 def test_fibres_equal_the_reference_kernels_to_round_off(biv):
     """The fibres of the production kernels (edge assembly, CHOLMOD with the nested
     dissection ordering, the Green's function for ψ, factorisations shared) are those
@@ -483,17 +494,39 @@ def test_fibres_equal_the_reference_kernels_to_round_off(biv):
         assert res.apex == apex and "lv_rv" not in res.fields
         got = np.stack([res.fields[k] for k in ("apex_base", "lv", "epi", "rv")], 1)
         assert np.abs(got - U).max() < 1e-10
-        # the gradients a frame depends on: ∇ψ; ∇φ_epi unless φ_epi = 0; ∇φ_lv, ∇φ_rv unless
-        # φ_epi = 1, and only on their side of the septum (d < 1, d > 0)
-        lv, epi, rv = U[:, 1], U[:, 2], U[:, 3]
-        need = np.stack([np.ones(len(U), bool), (epi < 1) & ~((lv == 0) & (rv > 0)), epi > 0,
-                         (epi < 1) & (rv > 0)], 1)
-        nrm = np.linalg.norm(G, axis=2)
-        ok = np.all(~need | (nrm > 1e-9 * np.median(nrm, axis=0)), axis=1)
+        ok = _frames_from_gradients(U, G, 1e-9)
         assert ok.mean() > 0.95
         for k, v in enumerate((res.fiber, res.sheet, res.normal)):
             s = np.linalg.norm(np.cross(v[ok], Q[ok, :, k]), axis=1)
             assert np.degrees(np.arcsin(np.minimum(s, 1))).max() < 1e-6
+
+
+@pytest.mark.parametrize("maxiter", [400, 1])
+def test_large_meshes_solve_by_amg_cg_to_the_factorisations_fields(biv, monkeypatch, maxiter):
+    """From ``ITERATIVE_MIN_UNKNOWNS`` unknowns (a 3-D factorisation's fill is beyond
+    memory: 4.9M tetrahedra) the Laplace problems are solved by AMG-preconditioned CG:
+    the fields within 1e-8 of the factorisation's, the fibres within 1e-4° where the
+    gradients are not round-off, and no factorisation made; a solve that does not
+    converge (here: one iteration allowed) is done by the factorisation instead."""
+    pytest.importorskip("pyamg")
+    from cardiomesh_cli.kernels import laplace
+
+    apex, U, G, Q = _reference_ldrb(biv, BIV)
+    calls = []
+    real = laplace._cholesky
+    monkeypatch.setattr(laplace, "_cholesky", lambda *a, **k: calls.append(a[0]) or real(*a, **k))
+    monkeypatch.setattr(laplace, "ITERATIVE_MIN_UNKNOWNS", 0)
+    monkeypatch.setattr(laplace, "ITERATIVE_MAXITER", maxiter)
+    res = _run(biv, BIV, space="point", all_fields=False)
+    assert (calls == []) == (maxiter > 1)
+    assert res.apex == apex
+    got = np.stack([res.fields[k] for k in ("apex_base", "lv", "epi", "rv")], 1)
+    assert np.abs(got - U).max() < (1e-8 if maxiter > 1 else 1e-10)
+    ok = _frames_from_gradients(U, G, 1e-6)
+    assert ok.mean() > 0.9
+    for k, v in enumerate((res.fiber, res.sheet, res.normal)):
+        s = np.linalg.norm(np.cross(v[ok], Q[ok, :, k]), axis=1)
+        assert np.degrees(np.arcsin(np.minimum(s, 1))).max() < 1e-4
 
 
 def test_lv_rv_field_only_when_asked(biv, monkeypatch):

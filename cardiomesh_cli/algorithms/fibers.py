@@ -210,6 +210,7 @@ class TetLaplace:
     def _factor(self, fixed: np.ndarray):
         key = fixed.tobytes()
         if key not in self._fact:
+            from ..kernels import laplace
             from ..kernels.laplace import ND_MIN_UNKNOWNS, _cholesky
 
             i, j, k, diag = self.edges
@@ -228,11 +229,15 @@ class TetLaplace:
             coupling = (np.concatenate([ui[to_i], uj[to_j]]), np.concatenate([j[to_i], i[to_j]]),
                         np.concatenate([k[to_i], k[to_j]]))
             del ui, uj, fi, fj, both, to_i, to_j
-            order, perm = self._ordering(), None
-            if order is not None and nu >= ND_MIN_UNKNOWNS:
-                perm = uidx[order]
-                perm = perm[perm >= 0]
-            solver = _cholesky(nu, rows, cols, vals, diag[u_ids], perm=perm) if nu else None
+            solver = None
+            if nu >= laplace.ITERATIVE_MIN_UNKNOWNS:  # a factorisation's fill is beyond memory
+                solver = laplace.amg_solver(nu, rows, cols, vals, diag[u_ids])
+            if solver is None and nu:
+                order, perm = self._ordering(), None
+                if order is not None and nu >= ND_MIN_UNKNOWNS:
+                    perm = uidx[order]
+                    perm = perm[perm >= 0]
+                solver = _cholesky(nu, rows, cols, vals, diag[u_ids], perm=perm)
             self._fact[key] = (u_ids, coupling, solver)
         return self._fact[key]
 
@@ -550,7 +555,10 @@ def _solve_problems(lap: TetLaplace, problems: list) -> list:
     workers = min(len(problems), process_workers())
     if workers < 2:
         return [fn(lap).reshape(lap.n, -1) for _, _, fn in problems]
-    lap._ordering()                      # once, shared by the children
+    from ..kernels import laplace
+
+    if min(u for _, u, _ in problems) < laplace.ITERATIVE_MIN_UNKNOWNS:
+        lap._ordering()                  # once, shared by the children (for the factorisations)
     offsets = np.cumsum([0] + [w for w, _, _ in problems])
     # the costliest first, each to the share with the least work so far (cost ~ unknowns^1.5)
     shares: list[list[int]] = [[] for _ in range(workers)]

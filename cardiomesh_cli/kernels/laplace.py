@@ -546,6 +546,60 @@ def _cholesky(n: int, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, diag
     return solve
 
 
+#: unknowns from which the tetrahedral Laplace problems (``fibers``, ``coordinates``) are
+#: solved by conjugate gradients preconditioned with smoothed-aggregation AMG (pyamg)
+#: instead of a sparse Cholesky factorisation, whose fill grows as n^(4/3) in 3-D: the
+#: 4.9M-tetrahedron LV (722k unknowns) was killed past 12 GB; AMG-CG: set-up 7 s, 5.5 s
+#: and 17 iterations per right-hand side, 2.0 GB peak for the whole script.  Below, the
+#: factorisation is faster (107k unknowns: 1.6 s against 2.0 s set-up + 0.7 s per solve)
+ITERATIVE_MIN_UNKNOWNS = 300_000
+#: relative residual of the AMG-CG solves (107k unknowns: within 1.4e-10 of the Cholesky
+#: solution of a 0..1 problem)
+ITERATIVE_RTOL = 1e-10
+#: CG iterations before the solve is declared not converging (the factorisation then)
+ITERATIVE_MAXITER = 400
+
+
+def amg_solver(n: int, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, diag: np.ndarray):
+    """A solver ``b (n, d) -> x`` for the SPD matrix of :func:`_cholesky` (strictly lower
+    triangle as triplets, diagonal) by AMG-preconditioned CG, one column at a time, the
+    hierarchy built once; ``None`` without pyamg.  A column that does not reach
+    :data:`ITERATIVE_RTOL` in :data:`ITERATIVE_MAXITER` iterations (a mesh of very bad
+    tetrahedra) is solved by the factorisation instead, built on first need."""
+    try:
+        import pyamg
+    except ImportError:
+        return None
+    import scipy.sparse as sp
+
+    L = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+    A = sp.csr_matrix(L + L.T + sp.diags_array(diag, format="csr"))
+    del L
+    A.sort_indices()
+    ml = pyamg.smoothed_aggregation_solver(A, symmetry="hermitian", max_coarse=500)
+    exact = []
+
+    def solve(b):
+        B = np.asarray(b, np.float64).reshape(n, -1)
+        X = np.empty_like(B)
+        for c in range(B.shape[1]):
+            bc = np.ascontiguousarray(B[:, c])
+            norm = float(np.linalg.norm(bc))
+            if norm == 0.0:
+                X[:, c] = 0.0
+                continue
+            res: list = []
+            x = ml.solve(bc, tol=ITERATIVE_RTOL, accel="cg", maxiter=ITERATIVE_MAXITER, residuals=res)
+            if not (np.all(np.isfinite(x)) and float(np.linalg.norm(bc - A @ x)) <= 10 * ITERATIVE_RTOL * norm):
+                if not exact:
+                    exact.append(_cholesky(n, rows, cols, vals, diag))
+                x = exact[0](bc)[:, 0]
+            X[:, c] = x
+        return X
+
+    return solve
+
+
 def _fallback_solver(n, rows, cols, vals, diag):
     """libigl's sparse Cholesky of the same matrix, SuperLU if that fails; a matrix
     that neither can factor (singular: a vertex with no positive weight, i.e.
