@@ -11,7 +11,10 @@ with the pair of labels on its two sides (0 outside), the triangles are grouped 
 patches (connected pieces of one pair), each label's boundary shells are surface loops
 of those patches, and gmsh meshes one volume per label and shell, every interface
 patch meshed once and shared by the tetrahedra on both sides.  The surface is kept
-exactly (every distinct input triangle is a face of the tetrahedra).
+exactly (every distinct input triangle is a face of the tetrahedra) except where the
+labels' faces cross next to a triple line: there the sliver pockets between two labels are
+given to one of them (an edge flip, :func:`pocket_flips`) and the points smoothed locally
+(:func:`separate_labels`).
 """
 
 from __future__ import annotations
@@ -82,7 +85,8 @@ def label_surfaces(s: Surface) -> LabelSurfaces | None:
 
 
 #: rounds of local smoothing that may untangle the labels' crossing faces (measured on
-#: seg-heart at 1.5-2 mm voxels: 1-4 rounds when it works; a fold it cannot undo stays)
+#: seg-heart at 0.6-2 mm voxels, smoothing 0-20, with the pockets flipped first: 1-5
+#: rounds; a fold it cannot undo stays)
 UNTANGLE_ROUNDS = 8
 
 
@@ -143,23 +147,162 @@ def _crossings(points, T, sides):
     return np.concatenate([self_intersecting_pairs(points, T), star_crossings(points, T, sides)])
 
 
+def _winding_label(sides: np.ndarray) -> np.ndarray:
+    """The label a stored triangle is wound outward from: the lower label of its pair
+    (the higher one for a label's own face, whose lower side is the outside 0)."""
+    return np.where(sides[:, 0] > 0, sides[:, 0], sides[:, 1])
+
+
+def pocket_flips(ls: LabelSurfaces, near: np.ndarray) -> tuple[LabelSurfaces, int]:
+    """(label surfaces, flips made): the sliver pockets at the triple lines filled.
+
+    Two faces ``f1 = (p, q, r)``, ``f2 = (q, p, o)`` of one side pair ``(s, b)`` whose
+    flipped diagonal ``r-o`` makes a face ``g = (r, o, p or q)`` that already exists with
+    the side pair ``(s, a)`` (``a`` neither ``s`` nor ``b``) bound, with ``g``, a
+    tetrahedron ``p q r o`` of region ``s`` (often the outside) three of whose faces are
+    the labels': a sub-voxel gap between two labels next to the line where they meet.
+    Smoothed, it is a few hundredths of a voxel thin and folds inside out, the faces of
+    ``a`` and ``b`` crossing where they share a corner, and no moving of points separates
+    them for long (the pocket's four corners are all on the labels' junctions).  The flip
+    gives the pocket to ``b``: ``b``'s faces become ``g`` (now shared by ``a`` and ``b``)
+    and ``(r, o, q or p)``, ``a``'s surface is unchanged, every label stays closed and
+    manifold, and a volume changes by the pocket's (tiny) volume.  Only pairs with a face
+    in ``near`` (the triangles of crossing pairs) are flipped, each face once."""
+    from ..kernels import topology
+    from ..kernels.cells import keys_fit, tri_keys
+
+    T, sides = ls.triangles, ls.sides
+    cand = np.unique(np.asarray(near, np.int64))
+    if not len(cand) or not keys_fit(int(T.max(initial=0)) + 1):
+        return ls, 0
+    info = topology.edge_info(T)
+    pk = sides[:, 0] * (int(sides.max()) + 1) + sides[:, 1]
+    # the half-edges of every edge, grouped; the partner of a half-edge: the other one of its edge
+    # with the same side pair (a patch's interior or a patch-border edge of two same-pair faces)
+    e_sorted, he_order = topology.sort_with_order(info.halfedge_edge)
+    start = np.searchsorted(e_sorted, np.arange(len(info.edges)))
+    he = (3 * cand[:, None] + np.arange(3)).ravel()          # the candidates' half-edges
+    t1 = he // 3
+    k = he % 3
+    p, q, r = T[t1, k], T[t1, (k + 1) % 3], T[t1, (k + 2) % 3]
+    e = info.halfedge_edge[he]
+    width = int(info.counts.max())
+    partner = np.full(len(he), -1)
+    n_same = np.zeros(len(he), np.int64)
+    for j in range(width):  # loop over the edge's half-edges (2-4)
+        idx = start[e] + j
+        ok = j < info.counts[e]
+        other = he_order[np.minimum(idx, len(he_order) - 1)]
+        t2 = other // 3
+        hit = ok & (t2 != t1) & (pk[t2] == pk[t1])
+        partner[hit] = t2[hit]
+        n_same += hit
+    good = n_same == 1
+    he, t1, p, q, r, t2 = he[good], t1[good], p[good], q[good], r[good], partner[good]
+    o = T[t2].sum(axis=1) - p - q                              # f2's vertex off the edge
+    keys = tri_keys(T[:, 0], T[:, 1], T[:, 2])
+    kord = np.argsort(keys)
+    ks = keys[kord]
+
+    def find(a, b, c):
+        kk = tri_keys(a, b, c)
+        i = np.minimum(np.searchsorted(ks, kk), len(ks) - 1)
+        return np.where(ks[i] == kk, kord[i], -1)
+
+    g1, g2 = find(r, p, o), find(r, o, q)                  # the flipped faces, if they exist
+    # exactly one of them exists, and its pair shares exactly one label with f's pair
+    g = np.where(g1 >= 0, g1, g2)
+    one = (g1 >= 0) ^ (g2 >= 0)
+    fs, gs = sides[t1], sides[np.maximum(g, 0)]
+    common = (fs[:, :, None] == gs[:, None, :])
+    n_common = common.sum(axis=(1, 2))
+    ok = one & (n_common == 1) & (o != r)
+    s_lab = np.where(common.any(axis=2)[:, 0], fs[:, 0], fs[:, 1])
+    b_lab = fs.sum(axis=1) - s_lab
+    a_lab = gs.sum(axis=1) - s_lab
+    ok &= (a_lab != b_lab) & (b_lab > 0) & (a_lab > 0)
+    # the new diagonal r-o must not be an edge of b's surface already (b would turn non-manifold)
+    ro = np.sort(np.stack([r, o], axis=1), axis=1)
+    ekey = info.edges[:, 0] * (int(T.max()) + 1) + info.edges[:, 1]
+    ei = np.searchsorted(ekey, ro[:, 0] * (int(T.max()) + 1) + ro[:, 1])
+    ei = np.minimum(ei, len(ekey) - 1)
+    has_edge = ekey[ei] == ro[:, 0] * (int(T.max()) + 1) + ro[:, 1]
+    # faces on edge r-o that are b's
+    for j in range(width):  # loop over the edge's half-edges (2-4)
+        idx = np.minimum(start[ei] + j, len(he_order) - 1)
+        tj = he_order[idx] // 3
+        ok &= ~(has_edge & (j < info.counts[ei]) & (sides[tj] == b_lab[:, None]).any(axis=1))
+    sel = np.flatnonzero(ok)
+    if not len(sel):
+        return ls, 0
+    # each face in one flip at most (a flip's three faces: f1, f2, g)
+    used = np.zeros(len(T), bool)
+    T2, S2 = T.copy(), sides.copy()
+    wl = _winding_label(sides)
+    made = []
+    for i in sel:  # loop over the flips found (a few, next to crossing pairs)
+        f1, f2, gi = int(t1[i]), int(t2[i]), int(g[i])
+        if used[[f1, f2, gi]].any():
+            continue
+        used[[f1, f2, gi]] = True
+        pi, qi, ri, oi = int(p[i]), int(q[i]), int(r[i]), int(o[i])
+        # the flip in f's winding: (r, p, o) and (r, o, q); f wound outward from wl[f1]
+        new_g, new_h = ((ri, pi, oi), (ri, oi, qi)) if g1[i] >= 0 else ((ri, oi, qi), (ri, pi, oi))
+        a, b = int(a_lab[i]), int(b_lab[i])
+        if wl[f1] != b:
+            new_g = new_g[::-1]                                # outward from b
+        if min(a, b) != b:
+            new_g = new_g[::-1]                                # stored as the lower label winds it
+        T2[gi] = new_g
+        S2[gi] = (min(a, b), max(a, b))
+        T2[f1] = new_h
+        S2[f1] = sides[f1]
+        made.append(f2)
+    keep = np.ones(len(T), bool)
+    keep[made] = False                                         # f2 of every flip made
+    out = LabelSurfaces(T2[keep], S2[keep], ls.labels, int((S2[keep, 0] > 0).sum()))
+    return out, len(made)
+
+
 def untangle(points: np.ndarray, ls: LabelSurfaces) -> tuple[np.ndarray, int, int]:
-    """(points, crossing pairs found, points moved): where the labels' faces cross (each
-    label smoothed on its own folds the thin slivers next to a triple line), the points of
-    the crossing triangles and their neighbours move halfway to the mean of their
-    neighbours, round by round, until nothing crosses.  Shared faces stay shared (they are
-    the same vertices).  MeshError when ``UNTANGLE_ROUNDS`` rounds do not suffice."""
+    """(points, crossing pairs found, points moved): :func:`separate_labels` by smoothing
+    alone (the triangles kept)."""
+    P, _, found, moved, _ = separate_labels(points, ls, flips=False)
+    return P, found, moved
+
+
+def separate_labels(points: np.ndarray, ls: LabelSurfaces, flips: bool = True
+                    ) -> tuple[np.ndarray, LabelSurfaces, int, int, int]:
+    """(points, label surfaces, crossing pairs found, points moved, pockets flipped): where
+    the labels' faces cross (each label smoothed on its own folds the thin slivers next to
+    a triple line), the sliver pockets between them are first filled (:func:`pocket_flips`),
+    then the points of the crossing triangles and their neighbours move halfway to the
+    mean of their neighbours, round by round (pockets flipped again before each), until
+    nothing crosses.  Shared faces stay shared (they are the same vertices).  MeshError
+    when ``UNTANGLE_ROUNDS`` rounds do not suffice."""
     T = ls.triangles
     pairs = _crossings(points, T, ls.sides)
     found = len(pairs)
     if not found:
-        return points, 0, 0
+        return points, ls, 0, 0, 0
     n = len(points)
-    A, deg = _adjacency(T, n)
     P = np.array(points, np.float64, copy=True)
     moved = np.zeros(n, bool)
+    flipped = 0
+    A = None
     best, stalled = len(pairs), 0
     for _ in range(UNTANGLE_ROUNDS):
+        if flips:
+            ls, k = pocket_flips(ls, pairs.ravel())
+            if k:
+                flipped += k
+                A = None
+                pairs = _crossings(P, ls.triangles, ls.sides)
+                if not len(pairs):
+                    return P, ls, found, int(moved.sum()), flipped
+        T = ls.triangles
+        if A is None:
+            A, deg = _adjacency(T, n)
         seed = np.zeros(n)
         seed[T[pairs.ravel()].ravel()] = 1.0
         ring = (seed > 0) | (A @ seed > 0)
@@ -167,12 +310,13 @@ def untangle(points: np.ndarray, ls: LabelSurfaces) -> tuple[np.ndarray, int, in
         moved |= ring
         pairs = _crossings(P, T, ls.sides)
         if not len(pairs):
-            return P, found, int(moved.sum())
+            return P, ls, found, int(moved.sum()), flipped
         stalled = 0 if len(pairs) < best else stalled + 1
         best = min(best, len(pairs))
         if stalled >= 2:  # two rounds without fewer crossings: a fold smoothing does not undo
             break
-    raise MeshError(f"the labels' surfaces cross each other ({found} pairs of triangles) and local smoothing "
+    how = "pocket flips and local smoothing" if flips else "local smoothing"
+    raise MeshError(f"the labels' surfaces cross each other ({found} pairs of triangles) and {how} "
                     f"did not separate them ({len(pairs)} left)", param="engine")
 
 
@@ -295,7 +439,7 @@ def label_tetmesh(s: Surface, ls: LabelSurfaces, size: float | None = None, size
     if volume_tag is None:
         volume_tag = max(labels) + 1
     vol_of_label = {t: volume_tag + i for i, t in enumerate(labels)}
-    points, crossed, moved = untangle(s.points, ls)
+    points, ls, crossed, moved, flipped = separate_labels(s.points, ls)
     patch, n_patches = _patches(ls, s.n_points)
     volumes = _shells(ls, patch, points)
     found_at = re.compile(r"intersect at point \(([-+0-9.eE]+),([-+0-9.eE]+),([-+0-9.eE]+)\)")
@@ -343,8 +487,11 @@ def label_tetmesh(s: Surface, ls: LabelSurfaces, size: float | None = None, size
     _check_labels_kept(out, ls)
     why = ([f"{crossed} pairs of the labels' triangles crossed"] if crossed else []) + (
         [f"gmsh found {named} intersection(s)"] if named else [])
+    changed = ([f"{moved + moved_near} points smoothed locally"] if moved + moved_near else []) + (
+        [f"{flipped} sliver pocket(s) between two labels given to one of them (an edge flip each)"]
+        if flipped else [])
     kept = ("the surface is kept exactly" if not why else
-            f"the surface is kept except {moved + moved_near} points smoothed locally where " + " and ".join(why))
+            "the surface is kept except " + " and ".join(changed) + " where " + " and ".join(why))
     notes = [f"engine: conforming, one volume per label (a label map's surfaces: {len(labels)} labels, "
              f"{ls.n_interfaces} faces two labels share, meshed once as {len(pairs)} interface(s); {kept})",
              "volume tags: " + ", ".join(f"{vol_of_label[t]} = inside of tag {t}" for t in labels)]
