@@ -576,7 +576,10 @@ def amg_solver(n: int, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, dia
     A = sp.csr_matrix(L + L.T + sp.diags_array(diag, format="csr"))
     del L
     A.sort_indices()
-    ml = pyamg.smoothed_aggregation_solver(A, symmetry="hermitian", max_coarse=500)
+    # the prolongation smoother's weight from local row sums, not a spectral radius estimate
+    # (Lanczos: 3.7 of the 10.3 s set-up at 722k unknowns; the iterations are the same)
+    ml = pyamg.smoothed_aggregation_solver(A, symmetry="hermitian", max_coarse=500,
+                                           smooth=("jacobi", {"weighting": "local"}))
     exact = []
 
     def solve(b):
