@@ -120,12 +120,14 @@ def test_remesh_staircased_wall_with_a_thin_band():
     assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3
     assert_counts(out, h)
     after = tag_areas(out)
-    for t in (6, 7):    # endocardium, epicardium: within 2 % of the parametric surface
-        assert abs(after[t] / truth[t] - 1) < 0.02, t
+    for t in (6, 7):    # endocardium, epicardium (measured -0.1 %, +0.2 %)
+        assert abs(after[t] / truth[t] - 1) < 0.01, t
     # the base band: its creases rebuilt before the pre-smoothing (measured +2.2 %; before
     # the rebuild -10 %, the staircase input itself -2.9 %): a 4 mm band whose borders are
-    # each 0.05 mm off already changes by 2.5 %
-    assert abs(after[5] / truth[5] - 1) < 0.03
+    # each 0.05 mm off already changes by 2.5 %.  Its endocardial border lies 0.10 mm inside
+    # the cavity, where the staircase's endocardium lies (0.08-0.12 mm inside it over the
+    # 10 mm above the base: the voxels' quantisation, the base plane on voxel centres)
+    assert abs(after[5] / truth[5] - 1) < 0.025
     info = topology.edge_info(out.triangles)
     assert (info.counts == 2).all() and not info.inconsistent.any()
 
@@ -151,12 +153,43 @@ def test_remesh_staircased_biv_wall_keeps_the_base_band():
     assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3
     assert_counts(out, h)
     after = tag_areas(out)
-    for t in (1, 3):
-        assert abs(after[t] / truth[t] - 1) < 0.02, t
-    assert abs(after[2] / truth[2] - 1) < 0.035
-    assert after[4] / truth[4] - 1 > -0.085
+    assert abs(after[1] / truth[1] - 1) < 0.01        # measured -0.2 %
+    assert abs(after[3] / truth[3] - 1) < 0.015       # measured -1.0 %
+    assert abs(after[2] / truth[2] - 1) < 0.025       # measured +2.3 %
+    assert after[4] / truth[4] - 1 > -0.075           # measured -7.2 % (the staircase -3.5 %)
     info = topology.edge_info(out.triangles)
     assert (info.counts == 2).all() and not info.inconsistent.any()
+
+
+def test_tip_rebuild_reopens_the_rv_crescent_tips_only():
+    """The RV cavity of the staircased biv-wall narrows to a wedge at its two tips; 1 mm
+    voxels end it early with a rounded end.  Rebuilt after the first 5 pre-smoothing passes
+    (kernels.feature_smoothing.reopen_thin_tips, off in remesh_surface: see STAIRCASE_TIPS):
+    measured on this small biv-wall, RV endocardium -4.6 -> -1.5 % against the parametric
+    surface; nothing else moves, and no triangle turns over.  Surfaces without a thin wedge
+    gap (lv-wall, seg-lv-cavity) come back as they were."""
+    from cardiomesh_cli import samples
+    from cardiomesh_cli.kernels.feature_smoothing import (reopen_thin_tips, sharpen_planar_creases,
+                                                          smooth_keeping_features)
+
+    truth = tag_areas(samples.generate("biv-wall", **SMALL_BIV))
+    wall = generate("biv-wall", staircase=1.0, **SMALL_BIV)
+    V, G = sharpen_planar_creases(wall.points, wall.triangles, wall.tags)
+    V = smooth_keeping_features(V, wall.triangles, G, 5)
+    V2, tips = reopen_thin_tips(V, wall.triangles, G)
+    before, after = tag_areas(Surface(V, wall.triangles, G)), tag_areas(Surface(V2, wall.triangles, G))
+    assert before[4] / truth[4] - 1 < -0.04
+    assert after[4] / truth[4] - 1 > -0.02
+    moved = np.flatnonzero(np.linalg.norm(V2 - V, axis=1) > 0)
+    assert len(moved) and len(tips) >= 20
+    assert set(np.unique(G[np.isin(wall.triangles, moved).any(1)]).tolist()) == {4}
+    for t in (1, 2, 3):
+        assert after[t] == before[t], t
+    n0 = topology.triangle_normals(V, wall.triangles)
+    assert (np.einsum("ij,ij->i", topology.triangle_normals(V2, wall.triangles), n0) > 0).all()
+    for s in (generate("lv-wall", staircase=1.0), generate("seg-lv-cavity", **SMALL)):
+        P, E = reopen_thin_tips(s.points, s.triangles, s.tags)
+        assert np.array_equal(P, s.points) and len(E) == 0
 
 
 def test_sharpening_rebuilds_the_rounded_base_crease_and_leaves_sharp_caps():

@@ -136,6 +136,15 @@ STAIRCASE_PRESMOOTH = 30
 #: the pre-smoothing (kernels.feature_smoothing.sharpen_planar_creases): the segmentation's
 #: smoothing rounded it, and the pre-smoothing would widen the fillet further
 STAIRCASE_SHARPEN = True
+#: rebuild the sharp tips of thin wedge-shaped gaps after the first pre-smoothing passes
+#: (kernels.feature_smoothing.reopen_thin_tips): 1 mm voxels close the staircased biv-wall's
+#: RV crescent early at its tips, and the smoothing and MMG round what is left.  Off: measured
+#: on the staircased biv-wall at 1.0 / 1.5 / 3.0, RV endocardium -3.2 / -3.6 / -5.1 % ->
+#: -1.8 / -1.9 / -2.4 % against the parametric surface, but the worst triangle swings between
+#: 0.14 and 0.42 with small changes of the rebuild (its spread 1.8-2.2, its fold guard) and at
+#: 3.0 98.7-99.1 % of the edges are in [h/2, 2h] (99.5 % without): slivers and short edges at the
+#: rebuilt tips, where the ridges zig-zag (MMG keeps their branch points as corners)
+STAIRCASE_TIPS = False
 #: flips, collapses and moves around the triangles below this quality after MMG on
 #: segmentation-like surfaces (kernels.sliver_cleanup; 0 = none); above the 0.3 asked for, for a margin
 STAIRCASE_MIN_QUALITY = 0.4
@@ -311,6 +320,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     h_hi = float(np.max(sizes)) if np.ndim(sizes) else float(sizes)
     hmin, hmax = STAIRCASE_HMIN_HMAX[0] * h_lo, STAIRCASE_HMIN_HMAX[1] * h_hi
     V, F, FR = points, tris, refs
+    tips = np.zeros((0, 2), np.int64)
     fixed = np.zeros(len(points), bool)
     fixed[np.asarray(required, np.int64).reshape(-1)] = True
     if STAIRCASE_SHARPEN:
@@ -325,8 +335,14 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         # found after a few passes, when the steps have gone and true creases have not
         first = min(STAIRCASE_PRESMOOTH, 5)
         V = smooth_keeping_features(V, tris, refs, first, fixed=fixed)
+        if STAIRCASE_TIPS:
+            # (after the first passes: the normals of a raw staircase are too noisy to tell a
+            # thin gap's two sheets; the rebuilt tips are kept as curves from here on)
+            from ..kernels.feature_smoothing import reopen_thin_tips
+
+            V, tips = reopen_thin_tips(V, tris, refs, fixed=fixed)
         V = smooth_keeping_features(V, tris, refs, STAIRCASE_PRESMOOTH - first, fixed=fixed,
-                                    feature_edges=crease_edges(V, tris, refs, crease, 3.0 * h))
+                                    feature_edges=np.vstack([crease_edges(V, tris, refs, crease, 3.0 * h), tips]))
     # a loose pass may fold a thin wall onto its other side (measured: the 3.5 mm RV wall of
     # a staircased biv-wall at size 3): redone with half the Hausdorff distance, twice at most
     for k, hd in enumerate(passes):
@@ -337,6 +353,9 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             required = be[(idx[be] >= 0).all(1)]
         console.advance(k / len(passes), f"MMG pass {k + 1}/{len(passes)}")
         ridges = crease_edges(V, F, FR, crease, 3.0 * h)
+        if k == 0 and len(tips):
+            # the rebuilt tips' edges (the input's numbering still holds in the first pass)
+            ridges = np.unique(np.vstack([ridges, np.sort(tips, 1)]), axis=0)
         pass_sizes = sizes if k == 0 or np.ndim(sizes) == 0 else _interpolate_sizes(points, tris, sizes, V)
         for retry in range(3):
             V2, F2, FR2, _ = mmgs_remesh(V, F, FR, pass_sizes, required_edges=required, ridge_edges=ridges,

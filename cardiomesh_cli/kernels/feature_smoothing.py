@@ -415,4 +415,218 @@ def _retag_teeth(n: int, tris: np.ndarray, tags: np.ndarray, pairs: set, rounds:
             break
         tags[k] = new
     return tags
-__all__ = ["smooth_keeping_features", "feature_classes", "planar_tags", "sharpen_planar_creases", "TAUBIN"]
+
+
+#: the gap between two sheets of one tag facing each other (a thin cavity: the RV crescent's
+#: tips) is searched up to this many median edge lengths
+TIP_GAP = 3.0
+#: sheets facing each other closer than this (cosine between their normals) form a wedge
+TIP_FACING = -0.5
+#: a wedge opening below this (degrees) is a parallel gap, not a tip: left alone
+TIP_MIN_OPENING = 10.0
+#: the normals are averaged over this many rings (a staircase's steps tilt them)
+TIP_NORMAL_RINGS = 1
+#: the sheets' planes come from up to this many of their points within TIP_PLANE_REACH median
+#: edge lengths of a point of the rounded end, those at least TIP_PLANE_FROM away (nearer, the
+#: sheets bend into the end)
+TIP_PLANE_POINTS = 16
+TIP_PLANE_REACH = 3.0
+TIP_PLANE_FROM = 1.5
+#: a point of the rounded end goes this many times its share of the way round the end towards
+#: the tip line (1: only one facing along the gap's axis onto it)
+TIP_SPREAD = 2.0
+#: the rebuilt tip lies at most this many median edge lengths beyond the rounded end
+TIP_MAX_REACH = 3.0
+
+
+def reopen_thin_tips(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray,
+                     fixed: np.ndarray | None = None):
+    """Rebuild the sharp tips of thin wedge-shaped gaps (the RV cavity's crescent tips
+    beside the septum) that a segmentation's voxels closed early and its smoothing rounded.
+
+    Where two sheets of one tag face each other across a gap narrower than ``TIP_GAP``
+    median edge lengths and meet at an angle (a wedge opening more than
+    ``TIP_MIN_OPENING``), the voxels end the gap where it is about one voxel wide, with a
+    rounded end: the wedge's last millimetres of both sheets are lost (measured on the
+    staircased biv-wall: RV endocardium 17-31 % short near the tips; the whole tag -1.0 %
+    against the parametric surface where the other walls' risers add 1.7 %).  The rounded
+    end's points (their normal along the gap, between the two sheets' normals) go onto the
+    two sheets' tangent planes (from the sheets' points ``TIP_PLANE_FROM`` to
+    ``TIP_PLANE_REACH`` median edge lengths away) extended to where they meet: those past
+    ``1 / TIP_SPREAD`` of the way round the end onto the line where the planes meet, the
+    others along their sheet's plane towards it, then relaxed within their plane or along
+    the line.  Points of tag borders, junctions, open rings and ``fixed`` stay; a point
+    whose move would turn a triangle over moves half as far (four times), then stays.
+    Measured on the staircased biv-wall after 5 pre-smoothing passes: RV endocardium
+    -2.1 -> -0.8 % against the parametric surface, no other tag touched, 0.2 s.
+
+    Returns the new points (a copy) and the tip edges (k, 2): edges whose two points lie
+    on a rebuilt tip line (a crease to keep as a curve)."""
+    from scipy.spatial import cKDTree
+
+    from . import quality, topology
+
+    p0 = np.asarray(points, np.float64)
+    tris = np.asarray(triangles, np.int64)
+    tags = np.asarray(tags)
+    n = len(p0)
+    p = p0.copy()
+    none = np.zeros((0, 2), np.int64)
+    if len(tris) == 0:
+        return p, none
+    spacing = float(np.median(quality.edge_lengths(p0, tris)))
+    cls, _, edges = feature_classes(n, tris, tags)
+    free = cls == 0
+    if fixed is not None:
+        free &= ~np.asarray(fixed, bool)
+    pt, ntags = _touching_tags(n, tris, tags)
+    ptag = np.full(n, -1, np.int64)
+    one = ntags == 1
+    ptag[pt[one[pt[:, 0]], 0]] = pt[one[pt[:, 0]], 1]
+    N = topology.vertex_normals(p0, tris)
+    # the normals of a smoothed staircase are noisy (its steps): averaged over a few rings
+    w_all, _ = _mean_operator(n, edges)
+    for _ in range(TIP_NORMAL_RINGS):
+        N = 0.5 * (w_all @ N + N)
+    N /= np.maximum(_norm(N), 1e-300)[:, None]
+    used = np.zeros(n, bool)
+    used[tris.ravel()] = True
+    cand = np.flatnonzero(used & (ptag >= 0))
+    if len(cand) < 8:
+        return p, none
+    tree = cKDTree(p0[cand])
+    k = min(16, len(cand))
+    gap = TIP_GAP * spacing
+    d, j = tree.query(p0[cand], k=k, distance_upper_bound=gap)
+    ok = np.isfinite(d)
+    jj = cand[np.minimum(j, len(cand) - 1)]
+    v = cand[:, None]
+    dv = p0[jj] - p0[v]
+    facing = (np.einsum("ij,ikj->ik", N[cand], N[jj]) < TIP_FACING)
+    ahead = (np.einsum("ikj,ij->ik", dv, N[cand]) > 0.25 * spacing) & (np.einsum("ikj,ikj->ik", -dv, N[jj]) > 0.25 * spacing)
+    pair = ok & facing & ahead & (ptag[jj] == ptag[v])
+    has = pair.any(1)
+    if not has.any():
+        return p, none
+    first = np.argmax(pair, 1)                       # the nearest facing point across the gap
+    sheet = cand[has]
+    partner = jj[has, first[has]]
+    # the wedge's opening and its axis (into the gap, away from the tip)
+    nv, nu = N[sheet], N[partner]
+    axis = nv + nu
+    opening = np.degrees(np.arccos(np.clip(-np.einsum("ij,ij->i", nv, nu), -1.0, 1.0)))
+    wedge = opening > TIP_MIN_OPENING
+    sheet, partner, nv, nu, axis = sheet[wedge], partner[wedge], nv[wedge], nu[wedge], axis[wedge]
+    if len(sheet) < 4:
+        return p, none
+    axis /= np.maximum(_norm(axis), 1e-300)[:, None]
+    is_sheet = np.zeros(n, bool)
+    is_sheet[sheet] = True
+    # the rounded end: free points beside the sheets' near ends, their normal along the axis
+    stree = cKDTree(p0[sheet])
+    rest = np.flatnonzero(free & used & ~is_sheet & (ptag >= 0))
+    if not len(rest):
+        return p, none
+    ks = min(TIP_PLANE_POINTS, len(sheet))
+    ds, js = stree.query(p0[rest], k=ks, distance_upper_bound=TIP_PLANE_REACH * spacing)
+    ds, js = ds.reshape(len(rest), ks), js.reshape(len(rest), ks)
+    near = ds[:, 0] < 2.0 * spacing
+    rest, ds, js = rest[near], ds[near], js[near]
+    j0 = js[:, 0]
+    a = axis[j0]
+    mid = 0.5 * (p0[sheet[j0]] + p0[partner[j0]])
+    cap = ((np.einsum("ij,ij->i", N[rest], a) > 0.5) & (np.einsum("ij,ij->i", p0[rest] - mid, a) < 0.0)
+           & (ptag[rest] == ptag[sheet[j0]]))
+    rest, ds, js, a = rest[cap], ds[cap], js[cap], a[cap]
+    if not len(rest):
+        return p, none
+    # the two sheets' planes from the nearest sheet points and their partners, each put on
+    # the side of the first one's normal
+    # (the sheets' planes from their points further from the end: the nearest bend into it)
+    valid = np.isfinite(ds)
+    far = valid & (ds >= TIP_PLANE_FROM * spacing)
+    valid = np.where(far.any(1)[:, None], far, valid)
+    jsv = np.where(valid, js, js[:, :1])
+    b = N[sheet[js[:, 0]]] - N[partner[js[:, 0]]]
+    own_a = np.einsum("ikj,ij->ik", N[sheet[jsv]], b) > 0
+    pa = np.where(own_a[..., None], p0[sheet[jsv]], p0[partner[jsv]])
+    pb = np.where(own_a[..., None], p0[partner[jsv]], p0[sheet[jsv]])
+    na = np.where(own_a[..., None], N[sheet[jsv]], N[partner[jsv]])
+    nb = np.where(own_a[..., None], N[partner[jsv]], N[sheet[jsv]])
+    wv = valid[..., None].astype(np.float64)
+    na = (na * wv).sum(1)
+    nb = (nb * wv).sum(1)
+    na /= np.maximum(_norm(na), 1e-300)[:, None]
+    nb /= np.maximum(_norm(nb), 1e-300)[:, None]
+    cnt = wv.sum(1)
+    ca = (pa * wv).sum(1) / cnt
+    cb = (pb * wv).sum(1) / cnt
+    da, db = np.einsum("ij,ij->i", na, ca), np.einsum("ij,ij->i", nb, cb)
+    c = np.einsum("ij,ij->i", na, nb)
+    good = -c < np.cos(np.radians(TIP_MIN_OPENING))
+    x = p0[rest]
+    e1 = np.einsum("ij,ij->i", x, na) - da
+    e2 = np.einsum("ij,ij->i", x, nb) - db
+    det = np.maximum(1.0 - c * c, 1e-12)
+    l1 = (e1 - c * e2) / det
+    l2 = (e2 - c * e1) / det
+    on_line = x - l1[:, None] * na - l2[:, None] * nb      # the nearest point of the tip line
+    # how far round the end a point lies: 0 facing like sheet A, 1 along the axis, 2 like B
+    nr = N[rest]
+    fa = np.arccos(np.clip(np.einsum("ij,ij->i", nr, na), -1.0, 1.0))
+    fb = np.arccos(np.clip(np.einsum("ij,ij->i", nr, nb), -1.0, 1.0))
+    side_a = fa <= fb
+    f = np.where(side_a, fa, fb) / np.maximum(0.5 * (fa + fb), 1e-12)
+    n_side = np.where(side_a[:, None], na, nb)
+    d_side = np.where(side_a, e1, e2)
+    on_plane = x - d_side[:, None] * n_side
+    target = on_plane + np.clip(TIP_SPREAD * f, 0.0, 1.0)[:, None] * (on_line - on_plane)
+    # the tip must lie ahead of the end (against the axis), within reach
+    reach = _norm(target - x)
+    good &= (reach <= TIP_MAX_REACH * spacing) & (np.einsum("ij,ij->i", on_line - x, a) < 0.0)
+    rest, target, f = rest[good], target[good], f[good]
+    na, nb, n_side = na[good], nb[good], n_side[good]
+    if not len(rest):
+        return p, none
+    p[rest] = target
+    moved = np.zeros(n, bool)
+    moved[rest] = True
+    on_crest = TIP_SPREAD * f >= 1.0
+    crest = np.zeros(n, bool)
+    crest[rest[on_crest]] = True
+    # the per-point planes put a jagged end's points out of order: relax them within their
+    # plane, and the tip's points along its line among their tip neighbours
+    line = np.cross(na, nb)
+    line /= np.maximum(_norm(line), 1e-300)[:, None]
+    proj = np.where(on_crest[:, None, None], line[:, :, None] * line[:, None, :],
+                    np.eye(3) - n_side[:, :, None] * n_side[:, None, :])
+    ce = edges[crest[edges[:, 0]] & crest[edges[:, 1]]]
+    w_crest, deg_crest = _mean_operator(n, ce)
+    along = (deg_crest == 2)[rest][:, None]
+    for _ in range(RELAX_ITERATIONS):
+        goal = np.where(along, (w_crest @ p)[rest], (w_all @ p)[rest])
+        p[rest] += 0.5 * np.einsum("ijk,ik->ij", proj, goal - p[rest])
+    half = np.zeros(n, np.int64)
+    # no triangle turned over (more than a right angle from where it faced)
+    u0 = _normals(p0, tris)
+    for _ in range(12):
+        bad = np.einsum("ij,ij->i", _normals(p, tris), u0) <= 0.0
+        if not bad.any():
+            break
+        back = np.unique(tris[bad].ravel())
+        back = back[moved[back]]
+        if not len(back):
+            break
+        # half the move, four times at most, then none
+        give_up = back[half[back] >= 3]
+        p[back] = 0.5 * (p0[back] + p[back])
+        half[back] += 1
+        crest[back] = False
+        p[give_up] = p0[give_up]
+        moved[give_up] = False
+    tip = edges[crest[edges[:, 0]] & crest[edges[:, 1]]]
+    return p, tip
+
+
+__all__ = ["smooth_keeping_features", "feature_classes", "planar_tags", "sharpen_planar_creases",
+           "reopen_thin_tips", "TAUBIN"]
