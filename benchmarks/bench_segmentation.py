@@ -2,7 +2,8 @@
 tetmesh auto on a repairable defective surface.
 
     .venv/bin/python benchmarks/bench_segmentation.py [--size 1.5] [--repeat 3] [--no-tetmesh]
-        [--cases seg-lv-cavity,seg-lv-cavity-s5,lv-wall-stair,biv-wall-stair] [--tags-array tag] [FILE.vtp ...]
+        [--cases seg-lv-cavity,seg-lv-cavity-s5,lv-wall-stair,biv-wall-stair] [--tags-array tag]
+        [--stages] [--tips] [FILE.vtp ...]
 
 For each surface (the package samples: seg-lv-cavity at its 10 and at 5 Taubin
 passes, lv-wall and biv-wall as a 1 mm segmentation gives them (``--staircase 1``),
@@ -18,6 +19,12 @@ whose cap is wound against its wall is repaired first.  vmtk is run side by side
 (vmtksurfaceremeshing, -edgelength h, the tags as -entityidsarray).  Then tetmesh
 auto meshes the sample remeshed at --size with a self-intersecting fold
 (seg-lv-defects' fold builder): repair, then the conforming engine.
+
+``--stages``: per tag, the area after each stage of the segmentation handling (the
+staircase, the crease rebuild, the first 5 pre-smoothing passes, the tip rebuild when on,
+the whole pre-smoothing, the remeshed result), against the parametric surface and the
+staircase: where a tag gains or loses its area.  ``--tips``: with the (experimental, off by
+default) rebuild of thin gaps' tips (``remeshing.STAIRCASE_TIPS``).
 """
 
 from __future__ import annotations
@@ -87,6 +94,42 @@ def vmtk_remesh(path: Path, h: float, tags_array: str, ref=None, truth=None) -> 
     return f"vmtk ({time.perf_counter() - t0:.1f} s): " + figures(read_mesh(out, tags_array=tags_array), h, ref, truth)
 
 
+def stages(s, h, truth) -> list[str]:
+    """Per-tag area after each stage of ``remeshing._mmg_remesh_passes`` on a staircase
+    (the same calls, with no open rings), against the input and ``truth``."""
+    from cardiomesh_cli.algorithms import remeshing as R
+    from cardiomesh_cli.kernels import feature_smoothing as FS
+    from cardiomesh_cli.mesh import Surface
+
+    ref, true_a = _tag_areas(s), None if truth is None else _tag_areas(truth)
+    tris, tags = s.triangles, s.with_tags_or(0)
+
+    def row(label, m):
+        a = _tag_areas(m)
+        cells = []
+        for t in sorted(a):
+            c = f"tag {t} {100 * (a[t] / ref[t] - 1):+.2f}% input"
+            if true_a is not None and t in true_a:
+                c += f" {100 * (a[t] / true_a[t] - 1):+.2f}% parametric"
+            cells.append(c)
+        return f"    {label:<24}" + "; ".join(cells)
+
+    out = [row("staircase", s)]
+    V, G = (FS.sharpen_planar_creases(s.points, tris, tags) if R.STAIRCASE_SHARPEN else (s.points, tags))
+    out.append(row("crease rebuild", Surface(V, tris, G)))
+    V = FS.smooth_keeping_features(V, tris, G, 5)
+    out.append(row("pre-smoothing 5", Surface(V, tris, G)))
+    tips = np.zeros((0, 2), np.int64)
+    if R.STAIRCASE_TIPS:
+        V, tips = FS.reopen_thin_tips(V, tris, G)
+        out.append(row("tip rebuild", Surface(V, tris, G)))
+    V = FS.smooth_keeping_features(V, tris, G, R.STAIRCASE_PRESMOOTH - 5,
+                                   feature_edges=np.vstack([R.crease_edges(V, tris, G, R.CREASE_ANGLE, 3.0 * h), tips]))
+    out.append(row(f"pre-smoothing {R.STAIRCASE_PRESMOOTH}", Surface(V, tris, G)))
+    out.append(row("MMG and quality passes", R.remesh_surface(s, h, surface_kind="segmentation")))
+    return out
+
+
 #: the package cases: name -> (sample, generate() keywords)
 CASES = {
     "seg-lv-cavity": ("seg-lv-cavity", {}),
@@ -104,7 +147,13 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3, help="runs per cardiomesh remesh (the median time is printed)")
     ap.add_argument("--cases", default=",".join(CASES), help="comma-separated package cases: " + ", ".join(CASES))
     ap.add_argument("--no-tetmesh", action="store_true", help="skip the tetmesh row")
+    ap.add_argument("--stages", action="store_true", help="per-tag area after each stage (staircases)")
+    ap.add_argument("--tips", action="store_true", help="with the experimental tip rebuild (STAIRCASE_TIPS)")
     args = ap.parse_args(argv)
+    if args.tips:
+        from cardiomesh_cli.algorithms import remeshing
+
+        remeshing.STAIRCASE_TIPS = True
     from cardiomesh_cli.io import read_mesh, write_mesh
     from cardiomesh_cli.algorithms.remeshing import remesh_surface
     from cardiomesh_cli.algorithms.repair import repair_surface
@@ -127,6 +176,9 @@ def main(argv=None) -> int:
     for name, s, path, truth in cases:
         print(f"== {name}  (h = {h} mm, {s.n_cells} triangles)")
         print("  input:  " + figures(s, h, None, truth))
+        if args.stages:
+            print("  per stage (area change per tag):")
+            print("\n".join(stages(s, h, truth)))
         for kind in ("smooth", "auto"):
             times = []
             for _ in range(max(1, args.repeat)):
