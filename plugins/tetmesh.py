@@ -38,6 +38,8 @@ def command(
     allow_tag_area_change: Annotated[Optional[float], typer.Option("--allow-tag-area-change", metavar="PCT", help="Largest change of a surface tag's area (percent of the input's area) accepted in the result; above it the command exits 2 without writing. Default 2.")] = None,
     envelope: Annotated[float, typer.Option("--envelope", metavar="FRACTION", min=1e-5, max=0.05, help="fTetWild's envelope: how far its surface may stray from the input, as a fraction of the bounding box diagonal (tetwild engine, and auto's fall-back to it). Larger is faster on badly overlapping surfaces (8 overlapping chambers of a 118 mm whole-heart template at --size 3: > 15 min at 1e-3, 236 s at 5e-3 with --optimize-rounds 20), at the cost of the tags' areas, which are checked as always.")] = 1e-3,
     optimize_rounds: Annotated[int, typer.Option("--optimize-rounds", min=0, max=1000, help="fTetWild's optimisation rounds (count; tetwild engine and auto's fall-back): fewer are faster, with worse tetrahedra.")] = 80,
+    resolve_overlaps: Annotated[Optional[float], typer.Option("--resolve-overlaps", metavar="VOXEL", help="Mesh closed chambers that overlap one another (whole-heart templates: each chamber its own closed surface, interpenetrating its neighbours) as one conforming multi-region mesh: each voxel of a grid of this edge length (file units, e.g. mm; about half the --size is a good start) takes the tag of the chamber containing it (winding number ≥ 1/2; where several do, --overlap-priority decides), gaps the chambers enclose go to the nearest one, and the label map's surfaces (one flying-edges surface per tag, 5 Taubin passes, touching tags sharing faces) are meshed one volume per chamber, each interface once. The boundary is then the voxel surface, not the input's triangles; each tag's volume before and after is listed. A chamber is a closed component (its tag: the tag of most of its area). auto does this by itself, at half the size, when repair finds that the only defect is closed components crossing one another.")] = None,
+    overlap_priority: Annotated[Optional[str], typer.Option("--overlap-priority", metavar="TAGS", help="Where resolved chambers overlap, the first of these tags (comma-separated, e.g. 1,5,3) wins; tags not listed come after, the chamber of smaller enclosed volume first (the default for all: a small structure poking into a large one stays whole).")] = None,
     max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: TagsArray = None,
     force: Force = False,
@@ -59,7 +61,10 @@ def command(
     once as an interface (its own face tag, listed), auto and conforming alike;
     where the labels' faces cross near a triple line the points there are smoothed
     locally first (said), and when that fails auto meshes the labels apart after
-    repair.  The result is checked (no inverted or
+    repair.  Closed chambers that overlap one another (a whole-heart template)
+    are resolved into such a label map on a voxel grid first (--resolve-overlaps;
+    auto does it by itself, at half the size, instead of falling back to fTetWild,
+    whose union would swallow the overlapped parts).  The result is checked (no inverted or
     zero-volume tetrahedra, conforming, every cell tagged) before it is written.
     """
     from cardiomesh_cli import console
@@ -82,8 +87,16 @@ def command(
     from cardiomesh_cli.algorithms.tetrahedral_meshing import check_parameters
     from cardiomesh_cli.options import reporting
 
-    with reporting():  # before reading the file
+    priority = None
+    with reporting(voxel="--resolve-overlaps", priority="--overlap-priority"):  # before reading the file
         check_parameters(size)
+        from cardiomesh_cli.algorithms.overlaps import check_voxel, parse_priority
+
+        if resolve_overlaps is not None:
+            check_voxel(resolve_overlaps)
+            if engine == "tetwild":
+                raise InputError("--resolve-overlaps meshes with the conforming engine; --engine tetwild contradicts it")
+        priority = parse_priority(overlap_priority)
     s = load_surface(input, tags_array)
     if size_array is not None:
         vals = require_point_array(s, size_array, input)
@@ -94,6 +107,11 @@ def command(
     check_budget(estimate_volume(s, size, vals if size_array is not None else None), max_elements,
                  "tetrahedral meshing" + (f" at --size {size:g}" if size is not None else
                                           f" at the sizes of {size_array!r}" if size_array else " at the surface's edge lengths"), input)
+    if resolve_overlaps is not None:
+        from cardiomesh_cli.algorithms.overlaps import estimate_elements
+
+        check_budget(estimate_elements(s, resolve_overlaps), max_elements,
+                     f"resolving the overlaps at --resolve-overlaps {resolve_overlaps:g}", input)
     if s.tags is None:
         console.warn(f"{input}: no surface tags; the boundary gets tag 1")
     from cardiomesh_cli.algorithms.tetrahedral_meshing import SLIVER_QUALITY
@@ -105,10 +123,12 @@ def command(
         console.warn(f"{input}: the surface has sliver triangles (worst quality {worst:.3f}); the conforming "
                      "engine keeps them and may take minutes: remesh it first ('cardiomesh remesh --size H')")
     with console.step(f"tetrahedral meshing of {s.n_cells} triangles"):
-        with reporting(input, area_tolerance="--allow-tag-area-change"):
+        with reporting(input, area_tolerance="--allow-tag-area-change", voxel="--resolve-overlaps",
+                       priority="--overlap-priority"):
             m, used, notes = tetmesh_surface(s, size, size_array, engine, volume_tag, threads,
                                              area_tolerance=tolerance, epsilon=envelope,
-                                             max_opt_iter=optimize_rounds)
+                                             max_opt_iter=optimize_rounds, overlap_voxel=resolve_overlaps,
+                                             overlap_priority=priority, max_elements=max_elements)
     for note in notes:
         console.info(note)
     vt = ", ".join(str(int(t)) for t in sorted(set(m.volume_tags.tolist())))

@@ -376,10 +376,48 @@ def check_parameters(size: float | None = None) -> None:
         raise InputError(f"size must be positive (got {size})", param="size")
 
 
+def auto_overlap_voxel(s: Surface, size: float | None, size_values: np.ndarray | None) -> float:
+    """The voxel auto resolves overlapping chambers at: half the target size (``size``, the
+    median of ``size_values``, else the surface's median edge length)."""
+    from ..kernels.quality import edge_lengths
+
+    h = size if size is not None else (float(np.median(size_values)) if size_values is not None
+                                       else float(np.median(edge_lengths(s.points, s.triangles))))
+    return 0.5 * h
+
+
+def _overlaps_instead(s: Surface, size, size_values, volume_tag, optimize, threads, priority, max_elements,
+                      problems, notes) -> VolumeMesh | None:
+    """auto, where it would fall back to fTetWild: when ``s``'s closed components are each
+    clean and only cross one another (:func:`overlaps.overlapping_chambers`), the mesh of
+    the overlaps resolved into a label map (notes appended); else None."""
+    from .overlaps import overlap_tetmesh, overlapping_chambers
+
+    ch = overlapping_chambers(s)
+    if ch is None:
+        return None
+    voxel = auto_overlap_voxel(s, size, size_values)
+    if size_values is not None and s.n_points != len(size_values):
+        return None
+    try:
+        m, more, _ = overlap_tetmesh(s, voxel, size, size_values, volume_tag, optimize, threads, priority, ch=ch,
+                                     max_elements=max_elements)
+    except (MeshError, InputError) as exc:
+        notes.append(f"resolving the overlaps of its {len(ch)} closed components at voxel {voxel:g} failed "
+                     f"({exc.message})")
+        return None
+    notes.append(f"engine: conforming on the overlaps resolved (the input had: {problems[0]}; its {len(ch)} closed "
+                 "components are each clean and cross only one another, as overlapping chambers do, which repair "
+                 "cannot fix and fTetWild would merge into their union; voxel: half the size)")
+    notes.extend(more)
+    return m
+
+
 def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | None = None,
             engine: str = "auto", volume_tag: int | None = None, optimize: bool = True,
             threads: int = 1, area_tolerance: float | None = TAG_AREA_TOLERANCE, repair: bool = True,
-            **tetwild_options) -> tuple[VolumeMesh, str, list[str]]:
+            overlap_voxel: float | None = None, overlap_priority: list[int] | None = None,
+            max_elements: int | None = None, **tetwild_options) -> tuple[VolumeMesh, str, list[str]]:
     """Tetrahedral mesh of a closed tagged surface.  Returns (mesh, engine used, notes).
 
     ``auto`` uses the conforming engine when the surface is closed, manifold and free
@@ -392,7 +430,11 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
     the explicit ``engine="conforming"`` refuses with a MeshError); a label map's surfaces
     (``multi_region.label_surfaces``) are meshed one volume per label with shared
     interfaces (``multi_region.label_tetmesh``) by auto and conforming, auto falling back
-    to the path above when that fails; the notes say which and why.  Every input tag must then be found on the boundary
+    to the path above when that fails; closed components that are each clean but cross one
+    another (overlapping chambers) are resolved into a label map and meshed so
+    (``overlaps.overlap_tetmesh``, on a grid of ``overlap_voxel``, default half the size)
+    by auto instead of the fall-back to fTetWild, and always when ``overlap_voxel`` is
+    given; the notes say which and why.  Every input tag must then be found on the boundary
     with an area within ``area_tolerance`` (relative; None: only report) of the
     input's, else MeshError (exit 2) and nothing is written."""
     from ..validate import failures
@@ -405,6 +447,21 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
     if volume_tag is None:
         volume_tag = int(s.tags.max()) + 1 if s.tags is not None and len(s.tags) else 1
     notes = []
+    if overlap_voxel is not None:
+        from .multi_region import label_surfaces
+        from .overlaps import check_priority, check_voxel, overlap_tetmesh
+
+        check_voxel(overlap_voxel)
+        check_priority(overlap_priority)
+        if engine == "tetwild":
+            raise InputError("engine tetwild re-makes the surface; resolving the overlaps meshes with the conforming "
+                             "engine", param="engine")
+        if label_surfaces(s) is not None:
+            raise InputError("voxel: the surface is a label map's already (touching tags share faces), with no "
+                             "overlaps to resolve", hint="mesh it without `voxel`", param="voxel")
+        m, notes, _ = overlap_tetmesh(s, overlap_voxel, size, size_values, volume_tag, optimize, threads,
+                                      overlap_priority, max_elements=max_elements)
+        return m, "conforming", notes
     if engine in ("auto", "conforming"):
         from .multi_region import label_surfaces, label_tetmesh
 
@@ -444,6 +501,11 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
 
                         size_values = _interpolate_point_data(
                             Surface(s.points, s.triangles, None, {"h": size_values}), fixed.points)["h"]
+            if engine == "auto":
+                m = _overlaps_instead(fixed if repair else s, size, size_values, volume_tag, optimize, threads,
+                                      overlap_priority, max_elements, problems, notes)
+                if m is not None:
+                    return m, "conforming", notes
             if engine == "auto":
                 engine = "tetwild"
                 notes.append(f"engine: tetwild (fTetWild; the surface is not kept: {problems[0]}"
