@@ -263,7 +263,7 @@ def _signed_volume(V, F) -> float:
     return topology.signed_volume(V, F)
 
 
-def label_map_surface(res: Resolution, ch: Chambers, smoothing: int = SMOOTHING) -> Surface:
+def label_map_surface(res: Resolution, ch: Chambers, smoothing: int | None = None) -> Surface:
     """One closed flying-edges surface per label of ``res``, points merged (touching labels
     share faces), ``smoothing`` Taubin passes, tagged with the chambers' tags (as the
     seg-heart sample builds its surfaces)."""
@@ -282,7 +282,7 @@ def label_map_surface(res: Resolution, ch: Chambers, smoothing: int = SMOOTHING)
         offset += len(p)
     origin = np.array([a[0] for a in res.axes])
     p, t = _merge_grid_points(np.vstack(pts), np.vstack(tris), origin, res.voxel)
-    p = taubin(p, t, smoothing)
+    p = taubin(p, t, SMOOTHING if smoothing is None else smoothing)
     return Surface(p, t, np.concatenate(tags))
 
 
@@ -324,32 +324,65 @@ def _pockets(surface: Surface, ls, voxel: float) -> np.ndarray:
     return centre[small]
 
 
-def _fill_pockets(res: Resolution, where: np.ndarray) -> int:
-    """Outside voxels at the corners of the grid cells holding ``where`` given to the
-    chamber most of their face neighbours belong to: (voxels filled)."""
+def _tangles(surface: Surface, ls) -> np.ndarray:
+    """Centres of the labels' crossing triangles when :func:`multi_region.separate_labels`
+    cannot separate them (empty when it can): where two labels meet the outside across a
+    cube's diagonal, their outside faces can fold through each other."""
+    from .multi_region import _crossings, separate_labels
+
+    try:
+        separate_labels(surface.points, ls)
+    except MeshError:
+        pairs = _crossings(surface.points, ls.triangles, ls.sides)
+        return surface.points[ls.triangles[np.unique(pairs)]].mean(axis=1)
+    return np.zeros((0, 3))
+
+
+def _fill_pockets(res: Resolution, where: np.ndarray, wide: bool = False) -> int:
+    """The voxels at the corners of the grid cell holding each of ``where`` (``wide``: the
+    3 × 3 × 3 voxels around the nearest voxel) relabelled: the outside ones among them given
+    to the chamber most of their face neighbours belong to, or, with no outside one (a
+    pocket between three or more labels, which their surfaces do not close), those of the
+    cell's least common label given to its most common one.  Returns the voxels changed."""
     o = np.array([a[0] for a in res.axes])
-    base = np.floor((where - o) / res.voxel).astype(np.int64)
-    corners = (base[:, None, :] + np.array(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij")).reshape(3, -1).T[None])
-    c = np.unique(corners.reshape(-1, 3), axis=0)
+    if wide:
+        base = np.rint((where - o) / res.voxel).astype(np.int64) - 1
+        r = [0, 1, 2]
+    else:
+        base = np.floor((where - o) / res.voxel).astype(np.int64)
+        r = [0, 1]
+    offs = np.array(np.meshgrid(r, r, r, indexing="ij")).reshape(3, -1).T
     shape = np.array(res.labels.shape)
-    c = c[np.all((c >= 1) & (c < shape - 1), axis=1)]
-    c = c[res.labels[c[:, 0], c[:, 1], c[:, 2]] == 0]
-    if not len(c):
-        return 0
+    base = base[np.all((base >= 1) & (base + offs.max() < shape - 1), axis=1)]
+    L = res.labels
     nb = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
-    q = c[:, None, :] + nb[None]
-    lab = res.labels[q[..., 0], q[..., 1], q[..., 2]].astype(np.int64)          # (k, 6)
-    counts = np.stack([(lab == v).sum(axis=1) for v in range(1, int(res.labels.max()) + 1)], axis=1)
-    best = np.argmax(counts, axis=1) + 1
-    ok = counts.max(axis=1) > 0
-    res.labels[c[ok, 0], c[ok, 1], c[ok, 2]] = best[ok].astype(np.uint8)
-    return int(ok.sum())
+    changed = 0
+    for b in np.unique(base, axis=0):  # loop over the pockets (a few)
+        c = b + offs
+        lab = L[c[:, 0], c[:, 1], c[:, 2]].astype(np.int64)
+        if (lab == 0).any():
+            c = c[lab == 0]
+            q = c[:, None, :] + nb[None]
+            around = L[q[..., 0], q[..., 1], q[..., 2]].astype(np.int64)          # (k, 6)
+            counts = np.stack([(around == v).sum(axis=1) for v in range(1, int(L.max()) + 1)], axis=1)
+            ok = counts.max(axis=1) > 0
+            L[c[ok, 0], c[ok, 1], c[ok, 2]] = (np.argmax(counts[ok], axis=1) + 1).astype(np.uint8)
+            changed += int(ok.sum())
+        else:
+            u, k = np.unique(lab, return_counts=True)
+            if len(u) < 2:
+                continue
+            few = lab == u[np.argmin(k)]
+            L[c[few, 0], c[few, 1], c[few, 2]] = np.uint8(u[np.argmax(k)])
+            changed += int(few.sum())
+    return changed
 
 
 def overlap_tetmesh(s: Surface, voxel: float, size: float | None = None, size_values: np.ndarray | None = None,
                     volume_tag: int | None = None, optimize: bool = True, threads: int = 1,
                     priority: list[int] | None = None, ch: Chambers | None = None,
-                    max_elements: int | None = None) -> tuple[VolumeMesh, list[str], dict[int, tuple[float, float, float]]]:
+                    max_elements: int | None = None
+                    ) -> tuple[VolumeMesh, list[str], dict[int, tuple[float, float, float]]]:
     """One conforming multi-region mesh of overlapping closed chambers: the overlaps resolved
     into a label map at ``voxel`` (:func:`resolve`), its surfaces (:func:`label_map_surface`)
     meshed one volume per chamber (:func:`multi_region.label_tetmesh`).  Returns (mesh,
@@ -377,7 +410,7 @@ def overlap_tetmesh(s: Surface, voxel: float, size: float | None = None, size_va
                          f"1/{MIN_VOXELS_ACROSS} of it, {extent / MIN_VOXELS_ACROSS:.3g})", param="voxel")
     with console.step(f"resolving the overlaps of {len(ch)} chambers on a {voxel:g} voxel grid"):
         res = resolve(s, ch, voxel, priority)
-        pocket_voxels = 0
+        pocket_voxels, tangled = 0, 0
         for _ in range(POCKET_ROUNDS + 1):  # loop over rounds (a few)
             ls_surface = label_map_surface(res, ch)
             ls = label_surfaces(ls_surface)
@@ -385,10 +418,13 @@ def overlap_tetmesh(s: Surface, voxel: float, size: float | None = None, size_va
                 raise MeshError(f"voxel {voxel:g}: the resolved labels' surfaces are not a clean label map (a "
                                 "label touches itself through an edge or a corner)", hint="try another `voxel`",
                                 param="voxel")
-            where = _pockets(ls_surface, ls, voxel)
+            where, wide = _pockets(ls_surface, ls, voxel), False
             if not len(where):
-                break
-            k = _fill_pockets(res, where)
+                where, wide = _tangles(ls_surface, ls), True
+                if not len(where):
+                    break
+                tangled += 1
+            k = _fill_pockets(res, where, wide) or (not wide and _fill_pockets(res, where, True))
             if not k:
                 break
             pocket_voxels += k
@@ -411,7 +447,8 @@ def overlap_tetmesh(s: Surface, voxel: float, size: float | None = None, size_va
     gaps = res.filled + pocket_voxels
     head = (f"overlaps resolved: {len(ch)} closed chambers became a label map on a {voxel:g} voxel grid "
             f"({int(np.prod(res.labels.shape))} voxels; where chambers overlap {who}"
-            + (f"; {gaps} voxel(s) of gaps the chambers enclose given to the nearest one" if gaps else "")
+            + (f"; {gaps} voxel(s) of gaps and sub-voxel pockets the chambers enclose relabelled to a neighbour"
+               if gaps else "")
             + f"), one flying-edges surface per label ({SMOOTHING} Taubin passes, {ls_surface.n_cells} triangles) "
             "meshed as one region per chamber; the boundary is the voxel surface, not the input's triangles")
     per = []
@@ -420,10 +457,11 @@ def overlap_tetmesh(s: Surface, voxel: float, size: float | None = None, size_va
         enc = float(ch.volumes[i])
         given = res.given[i] * v3
         gained = (res.kept[i] - res.inside[i] + res.given[i] + res.dropped[i]) * v3
-        per.append(f"tag {t} volume: {enc:.6g} enclosed → {res.kept[i] * v3:.6g} resolved ({given:.4g} given to "
-                   "chambers of higher priority" + (f", {res.dropped[i] * v3:.3g} dropped as specks" if res.dropped[i]
-                                                    else "") + (f", {gained:.3g} of gaps gained" if gained > 0 else "")
-                   + f") → {meshed.get(t, 0.0):.6g} meshed")
+        why = ([f"{given:.4g} given to chambers of higher priority"] if given else []) + (
+            [f"{res.dropped[i] * v3:.3g} dropped as specks"] if res.dropped[i] else []) + (
+            [f"{gained:.3g} of gaps gained"] if gained > 0 else [])
+        per.append(f"tag {t} volume: {enc:.6g} enclosed → {res.kept[i] * v3:.6g} resolved"
+                   + (f" ({', '.join(why)})" if why else "") + f" → {meshed.get(t, 0.0):.6g} meshed")
     out_notes = ch.notes + [head] + notes + per
     volumes = {int(ch.tags[i]): (float(ch.volumes[i]), float(res.kept[i] * v3), meshed.get(ch.tags[i], 0.0))
                for i in range(len(ch))}
