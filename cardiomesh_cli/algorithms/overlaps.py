@@ -402,8 +402,9 @@ def overlap_tetmesh(s: Surface, voxel: float, size: float | None = None, size_va
                              "if the machine has the memory", param=("voxel", "max_elements"))
     if ch is None:
         ch = chambers(s)
-    if len(ch) < 1:
-        raise MeshError("the surface has no closed chamber to resolve", param="voxel")
+    if len(ch) < 2:
+        raise InputError(f"voxel: the surface is {len(ch)} chamber (one tag's closed components): nothing can overlap",
+                         hint="mesh it without `voxel`", param="voxel")
     extent = min(float(np.ptp(s.points[np.unique(s.triangles[t])], axis=0).min()) for t in ch.triangles)
     if voxel > extent / MIN_VOXELS_ACROSS:
         raise InputError(f"voxel {voxel:g} is too coarse: the smallest chamber is {extent:.3g} across (use at most "
@@ -415,6 +416,11 @@ def overlap_tetmesh(s: Surface, voxel: float, size: float | None = None, size_va
             ls_surface = label_map_surface(res, ch)
             ls = label_surfaces(ls_surface)
             if ls is None:
+                from .repair import label_interface_triangles
+
+                if not len(label_interface_triangles(ls_surface)):
+                    raise MeshError(f"voxel {voxel:g}: no two chambers touch once resolved (nothing overlaps)",
+                                    hint="mesh the surface without `voxel`", param="voxel")
                 raise MeshError(f"voxel {voxel:g}: the resolved labels' surfaces are not a clean label map (a "
                                 "label touches itself through an edge or a corner)", hint="try another `voxel`",
                                 param="voxel")
