@@ -246,8 +246,12 @@ def resolve(s: Surface, ch: Chambers, voxel: float, priority: list[int] | None =
     gap = (bg > 0) & ~np.isin(bg, border)
     filled = int(gap.sum())
     if filled:
-        near = ndimage.distance_transform_edt(labels == 0, return_distances=False, return_indices=True)
-        labels[gap] = labels[tuple(near)][gap]
+        # in the gaps' bounding box and a voxel around it (the chambers enclosing them are there)
+        idx = np.nonzero(gap)
+        box = tuple(slice(max(int(i.min()) - 1, 0), int(i.max()) + 2) for i in idx)
+        sub, g = labels[box], gap[box]
+        near = ndimage.distance_transform_edt(sub == 0, return_distances=False, return_indices=True)
+        sub[g] = sub[tuple(near)][g]
     kept = np.bincount(labels.ravel(), minlength=len(ch) + 1)[1:len(ch) + 1].astype(np.int64)
     gone = [ch.tags[i] for i in range(len(ch)) if kept[i] == 0]
     if gone:
