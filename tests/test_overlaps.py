@@ -107,3 +107,11 @@ def test_cli_hostile_values(cli, heart_file, tmp_path, args, says):
     assert len(errors) == 1 and says in errors[0], r.err
     assert "Traceback" not in r.err
     assert not (tmp_path / "x.vtu").exists()
+
+
+def test_cli_auto_priority_mistake_is_an_error_not_a_fallback(cli, heart_file, tmp_path):
+    """auto with a priority naming no chamber: exit 2 at once (not fTetWild for minutes)."""
+    r = cli("tetmesh", heart_file, "-o", tmp_path / "x.vtu", "--size", "4", "--overlap-priority", "42")
+    assert r.code == 2
+    errors = [ln for ln in r.err.splitlines() if ln.startswith("error:")]
+    assert len(errors) == 1 and "--overlap-priority names tag 42" in errors[0]

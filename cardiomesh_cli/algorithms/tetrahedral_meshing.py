@@ -383,7 +383,7 @@ def auto_overlap_voxel(s: Surface, size: float | None, size_values: np.ndarray |
 
     h = size if size is not None else (float(np.median(size_values)) if size_values is not None
                                        else float(np.median(edge_lengths(s.points, s.triangles))))
-    return 0.5 * h
+    return float(f"{0.5 * h:.3g}")
 
 
 def _overlaps_instead(s: Surface, size, size_values, volume_tag, optimize, threads, priority, max_elements,
@@ -402,13 +402,15 @@ def _overlaps_instead(s: Surface, size, size_values, volume_tag, optimize, threa
     try:
         m, more, _ = overlap_tetmesh(s, voxel, size, size_values, volume_tag, optimize, threads, priority, ch=ch,
                                      max_elements=max_elements)
-    except (MeshError, InputError) as exc:
+    except MeshError as exc:  # an InputError (the priority, the budget) is the user's to fix: exit 2
         notes.append(f"resolving the overlaps of its {len(ch)} closed components at voxel {voxel:g} failed "
                      f"({exc.message})")
         return None
     notes.append(f"engine: conforming on the overlaps resolved (the input had: {problems[0]}; its {len(ch)} closed "
                  "components are each clean and cross only one another, as overlapping chambers do, which repair "
-                 "cannot fix and fTetWild would merge into their union; voxel: half the size)")
+                 "cannot fix and fTetWild would merge into their union; the voxel: half the "
+                 + ("size" if size is not None else "median of the size array" if size_values is not None
+                    else "median edge length") + ")")
     notes.extend(more)
     return m
 
