@@ -115,3 +115,18 @@ def test_cli_auto_priority_mistake_is_an_error_not_a_fallback(cli, heart_file, t
     assert r.code == 2
     errors = [ln for ln in r.err.splitlines() if ln.startswith("error:")]
     assert len(errors) == 1 and "--overlap-priority names tag 42" in errors[0]
+
+
+def test_cli_an_open_chamber_is_refused(cli, heart, tmp_path):
+    from cardiomesh_cli.io import write_mesh
+    from cardiomesh_cli.mesh import Surface
+
+    cup = generate("lv-endo-open")
+    s = Surface(np.vstack([heart.points, cup.points + [200.0, 0.0, 0.0]]),
+                np.vstack([heart.triangles, cup.triangles + heart.n_points]),
+                np.concatenate([heart.tags, np.full(cup.n_cells, 8, np.int32)]))
+    write_mesh(s, tmp_path / "open.vtp")
+    r = cli("tetmesh", tmp_path / "open.vtp", "-o", tmp_path / "x.vtu", "--size", "4", "--resolve-overlaps", "2")
+    assert r.code == 2
+    errors = [ln for ln in r.err.splitlines() if ln.startswith("error:")]
+    assert len(errors) == 1 and "tag 8's surface is not closed" in errors[0]

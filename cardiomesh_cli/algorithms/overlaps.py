@@ -409,6 +409,14 @@ def overlap_tetmesh(s: Surface, voxel: float, size: float | None = None, size_va
     if len(ch) < 2:
         raise InputError(f"voxel: the surface is {len(ch)} chamber (one tag's closed components): nothing can overlap",
                          hint="mesh it without `voxel`", param="voxel")
+    from ..kernels import topology
+
+    for t, tri in zip(ch.tags, ch.triangles):  # loop over chambers (few)
+        open_edges = int((topology.edge_info(s.triangles[tri]).counts == 1).sum())
+        if open_edges:
+            raise InputError(f"voxel: tag {t}'s surface is not closed ({open_edges} boundary edges): every chamber "
+                             "must be a closed surface", hint="extract the closed chambers first ('cardiomesh "
+                             "extract --tags ...'), or repair the surface", param="voxel")
     extent = min(float(np.ptp(s.points[np.unique(s.triangles[t])], axis=0).min()) for t in ch.triangles)
     if voxel > extent / MIN_VOXELS_ACROSS:
         raise InputError(f"voxel {voxel:g} is too coarse: the smallest chamber is {extent:.3g} across (use at most "

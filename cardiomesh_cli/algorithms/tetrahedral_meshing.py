@@ -386,8 +386,20 @@ def auto_overlap_voxel(s: Surface, size: float | None, size_values: np.ndarray |
     return float(f"{0.5 * h:.3g}")
 
 
+def _check_tags_kept(s: Surface, m: VolumeMesh, changes: list[str], area_tolerance: float | None) -> None:
+    """Every tag of the input on the boundary of the overlaps' mesh (their areas change by
+    design: the overlapped parts became interfaces), unless ``area_tolerance`` ≥ 1 (any
+    change accepted); MeshError otherwise."""
+    lost = sorted(set(s.with_tags_or(1).tolist()) - set(m.face_tags.tolist()))
+    if lost and (area_tolerance is None or area_tolerance < 1.0):
+        why = f" (repair: {'; '.join(changes)})" if changes else ""
+        raise MeshError(f"tag {lost[0]} was lost resolving the overlaps{why}: it is no closed chamber; nothing written",
+                        hint="extract the closed chambers first ('cardiomesh extract --tags ...'), or accept the "
+                             "loss with `area_tolerance` 100", param="area_tolerance")
+
+
 def _overlaps_instead(s: Surface, size, size_values, volume_tag, optimize, threads, priority, max_elements,
-                      problems, notes) -> VolumeMesh | None:
+                      problems, notes, changes=()) -> VolumeMesh | None:
     """auto, where it would fall back to fTetWild: when ``s``'s closed components are each
     clean and only cross one another (:func:`overlaps.overlapping_chambers`), the mesh of
     the overlaps resolved into a label map (notes appended); else None."""
@@ -406,8 +418,9 @@ def _overlaps_instead(s: Surface, size, size_values, volume_tag, optimize, threa
         notes.append(f"resolving the overlaps of its {len(ch)} closed components at voxel {voxel:g} failed "
                      f"({exc.message})")
         return None
-    notes.append(f"engine: conforming on the overlaps resolved (the input had: {problems[0]}; its {len(ch)} closed "
-                 "components are each clean and cross only one another, as overlapping chambers do, which repair "
+    fixed = f"; repair: {'; '.join(changes)}" if changes else ""
+    notes.append(f"engine: conforming on the overlaps resolved (the input had: {problems[0]}{fixed}; its "
+                 f"{len(ch)} closed components are each clean and cross only one another, as overlapping chambers do, which repair "
                  "cannot fix and fTetWild would merge into their union; the voxel: half the "
                  + ("size" if size is not None else "median of the size array" if size_values is not None
                     else "median edge length") + ")")
@@ -505,8 +518,10 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
                             Surface(s.points, s.triangles, None, {"h": size_values}), fixed.points)["h"]
             if engine == "auto":
                 m = _overlaps_instead(fixed if repair else s, size, size_values, volume_tag, optimize, threads,
-                                      overlap_priority, max_elements, problems, notes)
+                                      overlap_priority, max_elements, problems, notes,
+                                      report.changes if repair else [])
                 if m is not None:
+                    _check_tags_kept(s, m, report.changes if repair else [], area_tolerance)
                     return m, "conforming", notes
             if engine == "auto":
                 engine = "tetwild"
