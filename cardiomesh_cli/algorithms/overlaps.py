@@ -13,7 +13,13 @@ flying-edges surface per label with a few Taubin passes (as the ``seg-heart`` sa
 builds its surfaces, :mod:`cardiomesh_cli.samples.segmentation`), touching labels
 sharing faces, and the multi-region meshing of a label map's surfaces
 (:func:`multi_region.label_tetmesh`): one volume per chamber, every interface meshed
-once.
+once.  On the way the label map is made meshable: a label's specks (pieces other
+chambers cut off, below 1 % of its largest piece) are dropped, gaps of the outside
+the chambers enclose go to the nearest chamber, and where the labels' surfaces enclose
+a sub-voxel pocket of the outside, or fold through one another where two labels meet
+the outside across a cube's diagonal (which the pocket flips and local smoothing of
+:func:`multi_region.separate_labels` do not undo), the few voxels there are relabelled
+and the surfaces extracted again (:data:`POCKET_ROUNDS` rounds at most).
 
 A *chamber* is a connected component of the surface (a closed, manifold,
 non-self-intersecting piece, as :func:`overlapping_chambers` checks); its label is its
