@@ -130,3 +130,24 @@ def test_cli_an_open_chamber_is_refused(cli, heart, tmp_path):
     assert r.code == 2
     errors = [ln for ln in r.err.splitlines() if ln.startswith("error:")]
     assert len(errors) == 1 and "tag 8's surface is not closed" in errors[0]
+
+
+def test_staircased_chambers(heart):
+    """Each chamber staircased apart (as chambers segmented one by one at 1.5 mm voxels
+    and overlapping, the staircase off the resolution's 2 mm grid): one mesh as well."""
+    from cardiomesh_cli.mesh import Surface
+    from cardiomesh_cli.samples.segmentation import staircase
+
+    n, lab = topology.triangle_components(heart.n_points, heart.triangles)
+    parts = []
+    for c in range(n):
+        used, inv = np.unique(heart.triangles[lab == c], return_inverse=True)
+        parts.append(staircase(Surface(heart.points[used], inv.reshape(-1, 3), heart.tags[lab == c]), 1.5, 5))
+    offs = np.cumsum([0] + [p.n_points for p in parts])[:-1]
+    s = Surface(np.vstack([p.points for p in parts]), np.vstack([p.triangles + o for p, o in zip(parts, offs)]),
+                np.concatenate([p.tags for p in parts]))
+    m, engine, notes = tetmesh(s, size=4.0)
+    assert notes[0].startswith("engine: conforming on the overlaps resolved")
+    assert sorted(np.unique(m.volume_tags)) == [8, 9, 10, 11, 12, 13, 14]
+    assert topology.tet_volumes(m.points, m.cells).min() > 0
+    assert tet_mesh_problems(m) == []
