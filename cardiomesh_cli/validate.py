@@ -38,15 +38,19 @@ def coincident_vertex_groups(points: np.ndarray, rel_tol: float = 1e-9) -> np.nd
     n = len(points)
     if n == 0:
         return np.zeros(0, np.int64)
-    finite = np.all(np.isfinite(points), axis=1)
-    pts = points if finite.all() else np.where(finite[:, None], points, 0.0)
-    diag = float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
+    pts = _finite_rows(points, 0.0)
+    diag = _bbox_diagonal(pts) or 1.0
     # exact shortcut (and no scipy import, ~0.5 s): two points closer than tol are closer
     # than tol along any unit direction, so if the points projected on one direction are
     # all more than tol apart in sorted order, there is no pair
     u = np.array([0.5773502691896258, 0.6172133998483676, 0.5345224838248488])
     tol = rel_tol * diag
     proj = pts @ (u / np.linalg.norm(u))
+    if not np.any(np.diff(np.sort(proj)) <= 2 * tol):
+        # no two projections within 2 tol (every valid surface): the offset loop below
+        # would stop at its first offset with no pair; the values' sort, without an
+        # argsort, says so (~5x faster)
+        return np.arange(n)
     # any sort order: every pair whose projections are within 2 tol is met below (the
     # offsets run until none is), so the pairs, and the groups, do not depend on ties
     order = np.argsort(proj)
@@ -80,6 +84,30 @@ def coincident_vertex_groups(points: np.ndarray, rel_tol: float = 1e-9) -> np.nd
     return labels
 
 
+def _finite_rows(points: np.ndarray, fill: float | None = None) -> np.ndarray:
+    """``points`` when every coordinate is finite (no copy: one flat test), else its
+    finite rows (``fill=None``) or the points with the non-finite rows set to ``fill``."""
+    if np.isfinite(points).all():
+        return points
+    finite = np.all(np.isfinite(points), axis=1)
+    return points[finite] if fill is None else np.where(finite[:, None], points, fill)
+
+
+def _bbox_diagonal(pts: np.ndarray) -> float:
+    """``norm(pts.max(0) - pts.min(0))`` (the same bits), by columns: a reduction over
+    the rows of an (n, 3) array is ~30x slower than three over contiguous columns."""
+    pts = np.asarray(pts)
+    ext = np.array([pts[:, k].max() - pts[:, k].min() for k in range(pts.shape[1])])
+    return float(np.linalg.norm(ext))
+
+
+def nonfinite_rows(points: np.ndarray) -> np.ndarray:
+    """Ids of the points with a non-finite coordinate (one flat test when none)."""
+    if np.isfinite(points).all():
+        return np.zeros(0, np.int64)
+    return np.flatnonzero(~np.all(np.isfinite(points), axis=1))
+
+
 def _no_merge(labels: np.ndarray) -> bool:
     """Whether ``coincident_vertex_groups`` labels put every point in its own group
     (it returns ``arange(n)`` then)."""
@@ -94,9 +122,8 @@ def degenerate_triangles(points: np.ndarray, tris: np.ndarray, rel_tol: float = 
     rep = (tris[:, 0] == tris[:, 1]) | (tris[:, 1] == tris[:, 2]) | (tris[:, 0] == tris[:, 2])
     with np.errstate(invalid="ignore"):
         areas = topology.triangle_areas(points, tris)
-        finite = np.all(np.isfinite(points), axis=1)
-        pts = points[finite]
-        diag = float(np.linalg.norm(pts.max(0) - pts.min(0))) if len(pts) else 1.0
+        pts = _finite_rows(points)
+        diag = _bbox_diagonal(pts) if len(pts) else 1.0
         tiny = areas <= rel_tol * diag * diag
     return np.flatnonzero(rep | tiny)
 
@@ -197,6 +224,8 @@ def self_intersections(points: np.ndarray, tris: np.ndarray, labels: np.ndarray 
         _, first, inv = np.unique(labels, return_index=True, return_inverse=True)
         merged = inv[np.asarray(tris, np.int64)]
         bad = degenerate_triangles(points[first], merged)
+    if len(bad) == 0:  # the usual case: the test on all the triangles, no copies
+        return self_intersecting_pairs(points[first], merged, groups=groups)
     keep = np.ones(len(merged), bool)
     keep[bad] = False  # zero-area cells are reported separately
     ids = np.flatnonzero(keep)
@@ -279,7 +308,7 @@ class SurfaceFacts:
 
     @property
     def nonfinite(self) -> np.ndarray:
-        return self._get("nonfinite", lambda: np.flatnonzero(~np.all(np.isfinite(self.s.points), axis=1)))
+        return self._get("nonfinite", lambda: nonfinite_rows(self.s.points))
 
     @property
     def edges(self) -> topology.EdgeInfo:

@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import numpy as np
 from ..errors import InputError
-from ..kernels.point_fields import vertex_normals_angle
+from ..kernels.topology import vertex_normals
 
 
 # --------------------------------------------------------------------------- thickening
@@ -40,10 +40,11 @@ def thickening_displacement(points: np.ndarray, triangles: np.ndarray, tau: np.n
     reach σ without thinning any point.
     """
     tau = np.asarray(tau, np.float64)
-    nrm = vertex_normals_angle(points, triangles) if normals is None else normals
     sel = (tau > sigma) if invert else (tau < sigma)
     if movable is not None:
         sel &= np.asarray(movable, bool)
+    # the normals of the points that move only (from their triangles: the same bits)
+    nrm = vertex_normals(points, triangles, "angle", at=sel) if normals is None else normals
     w = np.zeros_like(points)
     w[sel] = 0.5 * alpha * (sigma - tau[sel])[:, None] * nrm[sel]
     return w

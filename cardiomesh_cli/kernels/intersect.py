@@ -108,7 +108,7 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
     ilo = np.floor((lo - origin) / cell).astype(np.int64)
     ihi = np.floor((hi - origin) / cell).astype(np.int64)
     span = ihi - ilo + 1
-    dims = ihi.max(0) + 2
+    dims = _column_max(ihi) + 2
     # entries: (box, cell) for every cell of every box; boxes spanning ≤ 2 cells per
     # axis (nearly all) by 8 offset masks, the rest by the general enumeration
     sx_, sy_, sz_ = (np.ascontiguousarray(span[:, ax]) for ax in range(3))
@@ -354,6 +354,17 @@ def intersecting_pairs(P: np.ndarray, T: np.ndarray, candidates: np.ndarray, chu
     return np.concatenate(out)
 
 
+def _column_min(a: np.ndarray) -> np.ndarray:
+    """``a.min(0)`` of an (m, 3) array by columns (a reduction over the rows of a narrow
+    array is ~30x slower than over contiguous columns; the same values)."""
+    return np.array([a[:, k].min() for k in range(a.shape[1])], a.dtype)
+
+
+def _column_max(a: np.ndarray) -> np.ndarray:
+    """``a.max(0)``, as :func:`_column_min`."""
+    return np.array([a[:, k].max() for k in range(a.shape[1])], a.dtype)
+
+
 def _boxes(P: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(lower, upper) corners of the triangles' bounding boxes: by corner minima (a
     ``P[T].min(1)`` reduces over the middle axis, ~7x slower)."""
@@ -414,7 +425,7 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
         elif not (groups & 2).any() or not (groups & 1).any():
             return np.zeros((0, 2), np.int64)             # no pair ORs to 3
     lo, hi = _boxes(P, T)
-    cell, origin = _cell_size(P, T), lo.min(0)
+    cell, origin = _cell_size(P, T), _column_min(lo)
     if groups is not None:
         # only the boxes that can meet an asked partner go on: on the subset, whose pairs
         # are mapped back (``sub`` increases, so the order of the pairs is kept)
@@ -479,7 +490,7 @@ def surfaces_intersect(p1, t1, p2, t2) -> np.ndarray:
         return np.zeros((0, 2), np.int64)
     groups = np.r_[np.ones(n1, np.uint8), np.full(len(T) - n1, 2, np.uint8)]
     lo, hi = _boxes(P, T)
-    cand = _grid_candidates(lo, hi, _cell_size(P, T), lo.min(0), T, groups, P)
+    cand = _grid_candidates(lo, hi, _cell_size(P, T), _column_min(lo), T, groups, P)
     hits = intersecting_pairs(P, T, cand)
     hits[:, 1] -= n1
     return hits

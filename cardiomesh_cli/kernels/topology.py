@@ -350,17 +350,29 @@ def triangle_normals(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
     return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
 
 
-def vertex_normals(points: np.ndarray, tris: np.ndarray, weighting: str = "area") -> np.ndarray:
+def vertex_normals(points: np.ndarray, tris: np.ndarray, weighting: str = "area",
+                   at: np.ndarray | None = None) -> np.ndarray:
     """Unit vertex normals, 0 on unreferenced vertices (no NaN on degenerate triangles).
 
     ``weighting="area"``: the sum of the triangles' area vectors.  ``"angle"``: the
     unit triangle normals weighted by the corner angle at the vertex (libigl's
     ``per_vertex_normals`` with angle weighting, to rounding; numpy, so no libigl
     import): at a crease it bisects the sides, where area weighting leans towards
-    the larger triangles."""
+    the larger triangles.
+
+    ``at``: a point mask; the normals of those points only (0 elsewhere), from the
+    triangles touching them, the same bits as the whole computation's (each point's
+    sums run over its triangles in the same order)."""
     P = np.asarray(points, np.float64)
     T = np.asarray(tris, np.int64).reshape(-1, 3)
     n = len(P)
+    if at is not None:
+        at = np.asarray(at, bool)
+        touch = at[T[:, 0]] | at[T[:, 1]] | at[T[:, 2]]
+        if not touch.all():
+            vn = vertex_normals(P, T[touch], weighting)
+            vn[~at] = 0.0
+            return vn
     X = np.take(np.ascontiguousarray(P.T), np.ascontiguousarray(T.T), axis=1)   # (axis, corner, triangle)
     e = [X[:, (k + 1) % 3] - X[:, k] for k in range(3)]                          # edge leaving corner k
     c = e[0]
