@@ -249,7 +249,7 @@ def has_boundary_edges(tris: np.ndarray) -> bool:
 
 
 #: facts that depend on the triangles only (the rest depend on the points too)
-TOPOLOGY_FACTS = ("edges", "duplicates", "components", "closed")
+TOPOLOGY_FACTS = ("edges", "duplicates", "components", "closed", "watertight")
 
 
 def _digest(a: np.ndarray) -> tuple:
@@ -343,7 +343,21 @@ class SurfaceFacts:
         return self._get("components", lambda: topology.triangle_components(self.s.n_points, self.s.triangles))
 
     @property
+    def watertight(self) -> bool:
+        """Closed, manifold and consistently oriented: every edge in exactly two triangles,
+        traversed once each way (``topology.is_watertight``: one sort, ~3x cheaper than
+        the edge table, which the checks then need only when this is False)."""
+        def f():
+            if "edges" in self._cache:
+                e = self.edges
+                return bool(self.s.n_cells > 0 and (e.counts == 2).all() and not e.inconsistent.any())
+            return topology.is_watertight(self.s.triangles)
+        return self._get("watertight", f)
+
+    @property
     def closed(self) -> bool:
+        if self._cache.get("watertight"):
+            return True
         if "edges" in self._cache:
             return int((self.edges.counts == 1).sum()) == 0 and self.s.n_cells > 0
         return self._get("closed", lambda: self.s.n_cells > 0 and not has_boundary_edges(self.s.triangles))
@@ -365,6 +379,9 @@ class SurfaceFacts:
         positive signed volume expected, negative when nested inside an odd
         number of other closed components (a cavity or a shell's inner wall)."""
         def f():
+            if self.watertight:   # every component closed, and a ray counts its winding numbers
+                return misoriented_components(self.s.points, self.s.triangles, None, self.components,
+                                              watertight=True)
             return misoriented_components(self.s.points, self.s.triangles, self.edges, self.components)
         return self._get("misoriented", f)
 
@@ -429,13 +446,23 @@ def closed_components(tris, edges: topology.EdgeInfo, components) -> np.ndarray:
     return closed
 
 
-def misoriented_components(points, tris, edges: topology.EdgeInfo | None = None, components=None) -> np.ndarray:
-    """Ids of closed components oriented against the nesting rule (see SurfaceFacts)."""
-    edges = edges or topology.edge_info(tris)
+def misoriented_components(points, tris, edges: topology.EdgeInfo | None = None, components=None, *,
+                           watertight: bool = False) -> np.ndarray:
+    """Ids of closed components oriented against the nesting rule (see SurfaceFacts).
+    ``watertight``: the caller knows every edge is in two triangles, once each way
+    (``topology.is_watertight``): every component is closed, no edge table is needed."""
     n, lab = components or topology.triangle_components(len(points), tris)
-    closed = closed_components(tris, edges, (n, lab))
+    if watertight:
+        closed = np.ones(n, bool)
+    else:
+        edges = edges or topology.edge_info(tris)
+        closed = closed_components(tris, edges, (n, lab))
+        # closed components of a manifold, consistently oriented surface: their winding
+        # numbers are ray counts
+        watertight = not (edges.counts > 2).any() and not edges.inconsistent.any()
     vols = topology.component_signed_volumes(points, tris, lab, n)
-    depth = topology.nesting_depths(points, tris, lab, n, closed) if closed.sum() > 1 else np.zeros(n, np.int64)
+    depth = (topology.nesting_depths(points, tris, lab, n, closed, watertight=watertight) if closed.sum() > 1
+             else np.zeros(n, np.int64))
     expected = np.where(depth % 2 == 0, 1.0, -1.0)
     return np.flatnonzero(closed & (np.sign(vols) != expected))
 
@@ -464,16 +491,19 @@ def surface_failures(s: Surface, requirements, facts: SurfaceFacts | None = None
         out.append(f"{f.duplicates.size} duplicate triangles (ids {_fmt_ids(f.duplicates)})")
     if "no_coincident_vertices" in reqs and f.coincident:
         out.append(f"{f.coincident} coincident vertices (repair merges them)")
-    nm = f.edges.nonmanifold if uses_edges else np.zeros((0, 2), np.int64)
+    # a watertight surface (one sort: every edge in two triangles, once each way) is
+    # manifold, consistently oriented and closed: no edge table
+    wt = bool(uses_edges or "oriented" in reqs) and f.watertight
+    nm = f.edges.nonmanifold if uses_edges and not wt else np.zeros((0, 2), np.int64)
     if "manifold" in reqs and len(nm):
         e = nm[0]
         out.append(f"{len(nm)} non-manifold edges (shared by more than two triangles), e.g. vertices {int(e[0])}-{int(e[1])}")
-    if "oriented" in reqs and f.edges.inconsistent.any():
+    if "oriented" in reqs and not wt and f.edges.inconsistent.any():
         out.append(f"inconsistent orientation: {int(f.edges.inconsistent.sum())} edges traversed twice in the same direction")
     if "closed" in reqs and not f.closed:
         nb = int((f.edges.counts == 1).sum())
         out.append(f"surface not closed: {nb} boundary edges in {len(topology.boundary_loops(s.triangles, f.edges))} boundary rings")
-    if "outward" in reqs and finite_ok and not f.edges.inconsistent.any() and len(nm) == 0:
+    if "outward" in reqs and finite_ok and (wt or (not f.edges.inconsistent.any() and len(nm) == 0)):
         bad = f.misoriented_components
         if len(bad):
             vols = f.component_volumes[bad]

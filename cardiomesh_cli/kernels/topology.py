@@ -124,6 +124,40 @@ def edge_info(tris: np.ndarray) -> EdgeInfo:
     return EdgeInfo(edges, counts, inconsistent, inv)
 
 
+def is_watertight(tris: np.ndarray) -> bool:
+    """Whether every edge of ``tris`` is used by exactly two triangles, once in each
+    direction (closed, manifold and consistently oriented: ``edge_info`` has every count
+    2 and no inconsistent edge), from one sort of a key per half-edge, with no order,
+    no inverse, no counts: the undirected edge and, in the lowest bit, the direction.
+    Sorted, those keys must come in pairs (2e, 2e + 1), one per edge.  A repeated vertex
+    (half-edge (a, a), always direction 0) never pairs."""
+    a = np.asarray(tris)
+    m = len(a)
+    if m == 0 or m % 2:
+        return False   # 3m half-edges in pairs: m even
+    a = a.astype(np.int64, copy=False)
+    n = int(a.max()) + 1
+    if a.min() < 0 or 2.0 * n * n + 2.0 >= 2.0 ** 63:
+        info = edge_info(a)
+        return bool((info.counts == 2).all() and not info.inconsistent.any())
+    b = np.roll(a, -1, axis=1)            # half-edge k of a triangle: (v_k, v_k+1)
+    key = np.minimum(a, b)
+    key *= n
+    hi = np.maximum(a, b)
+    key += hi
+    key <<= 1
+    np.greater(a, b, out=hi)              # the direction bit
+    key += hi
+    del b, hi
+    key = key.reshape(-1)
+    key.sort()
+    even, odd = key[0::2], key[1::2]
+    if (even & 1).any():
+        return False
+    even += 1
+    return bool(np.array_equal(odd, even))
+
+
 def boundary_halfedges(tris: np.ndarray, info: EdgeInfo | None = None) -> np.ndarray:
     """Directed half-edges on the boundary, oriented as in their triangle."""
     info = info or edge_info(tris)
@@ -369,10 +403,9 @@ def vertex_normals(points: np.ndarray, tris: np.ndarray, weighting: str = "area"
     if at is not None:
         at = np.asarray(at, bool)
         touch = at[T[:, 0]] | at[T[:, 1]] | at[T[:, 2]]
-        if not touch.all():
-            vn = vertex_normals(P, T[touch], weighting)
-            vn[~at] = 0.0
-            return vn
+        vn = vertex_normals(P, T if touch.all() else T[touch], weighting)
+        vn[~at] = 0.0
+        return vn
     X = np.take(np.ascontiguousarray(P.T), np.ascontiguousarray(T.T), axis=1)   # (axis, corner, triangle)
     e = [X[:, (k + 1) % 3] - X[:, k] for k in range(3)]                          # edge leaving corner k
     c = e[0]
@@ -503,27 +536,141 @@ def winding_numbers(points: np.ndarray, triangles: np.ndarray, queries: np.ndarr
     return out / (2.0 * np.pi)
 
 
+#: the ray of :func:`ray_winding_numbers`: a direction no mesh is aligned with (a
+#: structured mesh's vertices and edges lie in axis planes), and two unit vectors across it
+RAY_FRAME = None
+
+
+def _ray_frame() -> np.ndarray:
+    global RAY_FRAME
+    if RAY_FRAME is None:
+        d = np.array([0.8090169943749475, 0.4817536741017153, 0.3368898533922201])
+        d /= np.linalg.norm(d)
+        e1 = np.cross(d, [0.0, 0.0, 1.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(d, e1)
+        RAY_FRAME = np.stack([e1, e2, d])
+    return RAY_FRAME
+
+
+#: relative size of a rounding-error bound, far above the error of the few operations of
+#: one edge or crossing test (~1e-15): below it a test counts as undecided
+RAY_TOLERANCE = 1e-11
+
+
+class RayFrame:
+    """The points in the frame of the ray (u, v across it, t along it), each point's
+    coordinates computed once: the surfaces the rays cross are the points' images, with
+    the same connectivity, so their crossing counts are exact winding numbers of those
+    images (which are within rounding of the surfaces)."""
+
+    def __init__(self, points: np.ndarray):
+        F = _ray_frame()
+        P = np.asarray(points, np.float64)
+        self.u, self.v, self.t = (np.ascontiguousarray(P @ F[k]) for k in range(3))
+
+    def spans(self, tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(min u, max u) of each triangle of ``tris``."""
+        cu = [np.take(self.u, np.ascontiguousarray(tris[:, k])) for k in range(3)]
+        return np.minimum(np.minimum(cu[0], cu[1]), cu[2]), np.maximum(np.maximum(cu[0], cu[1]), cu[2])
+
+    def winding(self, tris: np.ndarray, spans, q: np.ndarray) -> int | None:
+        """The winding number about the point ``q`` (a point id) of the closed, manifold,
+        consistently oriented surface ``tris``, as the signed count of the triangles the
+        ray from ``q`` crosses, or None when some test is within rounding of its limit
+        (the ray near an edge or a vertex, ``q`` near a crossed triangle)."""
+        u, v, t = self.u, self.v, self.t
+        qu, qv, qt = u[q], v[q], t[q]
+        umin, umax = spans
+        cand = np.flatnonzero((umin <= qu) & (umax >= qu))      # exact: min/max of the same values
+        if len(cand) == 0:
+            return 0
+        tc = tris[cand]
+        cv = [np.take(v, tc[:, k]) - qv for k in range(3)]
+        keep = (np.minimum(np.minimum(cv[0], cv[1]), cv[2]) <= 0) & (np.maximum(np.maximum(cv[0], cv[1]), cv[2]) >= 0)
+        if not keep.any():
+            return 0
+        tc = tc[keep]
+        cv = [x[keep] for x in cv]
+        cu = [np.take(u, tc[:, k]) - qu for k in range(3)]
+        ct = [np.take(t, tc[:, k]) - qt for k in range(3)]
+        tol = RAY_TOLERANCE
+        # edge functions of the origin (the ray) against the projected edges k -> k+1
+        e, bound = [], []
+        for k in range(3):
+            a, b = k, (k + 1) % 3
+            e.append(cu[a] * cv[b] - cv[a] * cu[b])
+            bound.append(tol * (np.abs(cu[a]) + np.abs(cv[a])) * (np.abs(cu[b]) + np.abs(cv[b])))
+        undecided = np.zeros(len(tc), bool)
+        for k in range(3):
+            undecided |= np.abs(e[k]) <= bound[k]
+        pos = (e[0] > 0) & (e[1] > 0) & (e[2] > 0)
+        neg = (e[0] < 0) & (e[1] < 0) & (e[2] < 0)
+        inside = pos | neg
+        # where the ray meets the triangle's plane, along it: the barycentric combination
+        # (e opposite each corner) of the corners' t, times twice the projected area
+        d = e[1] * ct[0] + e[2] * ct[1] + e[0] * ct[2]
+        # its error: that of each product, and each edge function's (under its bound)
+        dbound = (tol * (np.abs(e[1] * ct[0]) + np.abs(e[2] * ct[1]) + np.abs(e[0] * ct[2]))
+                  + bound[1] * np.abs(ct[0]) + bound[2] * np.abs(ct[1]) + bound[0] * np.abs(ct[2]))
+        undecided |= inside & (np.abs(d) <= dbound)
+        if undecided.any():
+            return None
+        # ahead of q: d has the sign of the area; the crossing counts the area's sign (the
+        # normal's component along the ray: +1 leaving an outward-oriented surface)
+        ahead_pos = pos & (d > 0)
+        ahead_neg = neg & (d < 0)
+        return int(ahead_pos.sum()) - int(ahead_neg.sum())
+
+
 def nesting_depths(points: np.ndarray, tris: np.ndarray, labels: np.ndarray, n: int,
-                   closed: np.ndarray, samples: int = 9) -> np.ndarray:
+                   closed: np.ndarray, samples: int = 9, watertight: bool = False) -> np.ndarray:
     """For each closed component, how many other closed components enclose it
     (all of a sample of its vertices inside, by winding number).  Overlapping or
-    side-by-side components are not nested."""
+    side-by-side components are not nested.
+
+    ``watertight``: the closed components are manifold and consistently oriented (no
+    edge in more than two triangles, none traversed twice the same way): their winding
+    numbers are then integers, counted along a ray (:class:`RayFrame`: a few dozen
+    triangles tested per query, ~20x cheaper than the solid angles of all of them), the
+    solid angles deciding only a query whose ray count is within rounding of a limit."""
     depth = np.zeros(n, np.int64)
     ids = np.flatnonzero(closed)
     if len(ids) < 2:
         return depth
     tri_sets = {c: tris[labels == c] for c in ids}
+    frame = RayFrame(points) if watertight else None
+    spans = {}
+
+    def inside(j, q) -> np.ndarray:
+        """|winding number| > 0.5 of the points ``q`` (ids) about component j."""
+        out = np.zeros(len(q), bool)
+        rest = []
+        for k, p in enumerate(q):
+            w = None
+            if frame is not None:
+                if j not in spans:
+                    spans[j] = frame.spans(tri_sets[j])
+                w = frame.winding(tri_sets[j], spans[j], int(p))
+            if w is None:
+                rest.append(k)
+            else:
+                out[k] = abs(w) > 0.5
+        if rest:
+            out[rest] = np.abs(winding_numbers(points, tri_sets[j], points[q[rest]])) > 0.5
+        return out
+
     for i in ids:  # a loop over components
         t = tri_sets[i]   # corners of evenly spaced triangles (no sort of the component's vertices)
         pick = np.linspace(0, 3 * len(t) - 1, min(samples, 3 * len(t))).astype(np.int64)
-        q = points[t.reshape(-1)[pick]]
+        q = t.reshape(-1)[pick]
         for j in ids:
             if j == i:
                 continue
             # one sample first: a component outside j (the common case) costs one query
-            if abs(winding_numbers(points, tri_sets[j], q[:1])[0]) <= 0.5:
+            if not inside(j, q[:1])[0]:
                 continue
-            if (np.abs(winding_numbers(points, tri_sets[j], q[1:])) > 0.5).all():
+            if inside(j, q[1:]).all():
                 depth[i] += 1
     return depth
 

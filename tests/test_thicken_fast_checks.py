@@ -1,0 +1,168 @@
+"""The shortcuts of thicken's checks (issue 16) against the computations they replace,
+on random small surfaces (hypothesis, derandomized by the conftest profile):
+
+* ``topology.is_watertight`` (one sort) = "every edge in two triangles, once each way"
+  from the edge table, and the checks give the same messages with or without it;
+* the ray count of :class:`topology.RayFrame` = the solid-angle winding number,
+  whenever it decides, and ``nesting_depths`` is the same both ways;
+* ``vertex_normals(at=...)`` = the whole computation's bits at those points;
+* ``coincident_vertex_groups`` answered by the value sort = the offset loop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from conftest import icosphere
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from cardiomesh_cli.kernels import topology
+from cardiomesh_cli.mesh import Surface
+from cardiomesh_cli.validate import SurfaceFacts, coincident_vertex_groups, surface_failures
+
+PROPERTY = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def _rotation(rng):
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    return q
+
+
+@st.composite
+def spheres(draw, structured: bool = False):
+    """Two to four closed spheres: nested, side by side or overlapping, outward or
+    inward, rotated (or axis-aligned and on the axes: a structured mesh's vertices lie in
+    the planes a ray could follow)."""
+    seed = draw(st.integers(0, 2**31 - 1))
+    rng = np.random.default_rng(seed)
+    k = draw(st.integers(2, 4))
+    P, T = [], []
+    off = 0
+    for _ in range(k):
+        p, t = icosphere(float(rng.uniform(0.5, 3.0)), int(rng.integers(1, 3)))
+        if not structured:
+            p = p @ _rotation(rng).T
+            p = p * (1 + 0.15 * rng.normal(size=(len(p), 1)).clip(-2, 2))
+        c = rng.integers(-2, 3, 3).astype(float) if structured else rng.uniform(-2.5, 2.5, 3)
+        if rng.random() < 0.4:
+            t = t[:, ::-1]
+        P.append(p + c)
+        T.append(t + off)
+        off += len(p)
+    return np.vstack(P), np.vstack(T).astype(np.int64), rng
+
+
+def _watertight_by_edges(T) -> bool:
+    e = topology.edge_info(T)
+    return bool(len(T) > 0 and (e.counts == 2).all() and not e.inconsistent.any())
+
+
+@PROPERTY
+@given(spheres(), st.sampled_from(["none", "flip", "drop", "dup", "repeat", "glue", "permute"]))
+def test_watertight_is_the_edge_table_rule(case, damage):
+    P, T, rng = case
+    T = T.copy()
+    i = int(rng.integers(len(T)))
+    if damage == "flip":
+        T[i] = T[i, ::-1]
+    elif damage == "drop":
+        T = np.delete(T, [i, (i + 7) % len(T)], axis=0)
+    elif damage == "dup":
+        T = np.vstack([T, T[i:i + 2]])
+    elif damage == "repeat":
+        T[i, 1] = T[i, 0]
+    elif damage == "glue":   # two spheres sharing a vertex id (non-manifold vertex, manifold edges)
+        T[T == T[-1, 0]] = T[0, 0]
+    elif damage == "permute":
+        perm = rng.permutation(len(P))
+        T = perm[T]
+    assert topology.is_watertight(T) == _watertight_by_edges(T)
+    s = Surface(P[: T.max() + 1] if damage != "permute" else P, T)
+    reqs = ["manifold", "closed", "oriented", "outward", "no_self_intersections"]
+    fast = SurfaceFacts(s)
+    slow = SurfaceFacts(s)
+    _ = slow.edges          # the edge table known: the watertight fact comes from it
+    for r in ([x] for x in reqs):
+        assert surface_failures(s, r, fast) == surface_failures(s, r, slow)
+    assert surface_failures(s, reqs, SurfaceFacts(s)) == surface_failures(s, reqs, slow)
+
+
+@PROPERTY
+@given(st.one_of(spheres(), spheres(structured=True)))
+def test_ray_count_is_the_winding_number(case):
+    P, T, rng = case
+    # queries: random points, the spheres' own vertices and points on the axes
+    Q = np.vstack([rng.uniform(-5, 5, (20, 3)), P[rng.integers(0, len(P), 10)],
+                   np.c_[rng.integers(-3, 4, (6, 2)), np.zeros(6)][:, rng.permutation(3)]])
+    allp = np.vstack([P, Q])
+    n, lab = topology.triangle_components(len(allp), T)
+    frame = topology.RayFrame(allp)
+    undecided = 0
+    for c in range(n):
+        tc = T[lab == c]
+        spans = frame.spans(tc)
+        w = topology.winding_numbers(allp, tc, Q)
+        for k in range(len(Q)):
+            got = frame.winding(tc, spans, len(P) + k)
+            if got is None:
+                undecided += 1
+                continue
+            if np.abs(w[k] - np.round(w[k])) < 1e-6:      # off the surface: an integer
+                assert got == int(np.round(w[k])), (c, k, got, w[k])
+    assert undecided <= 0.2 * n * len(Q)
+
+
+@PROPERTY
+@given(st.one_of(spheres(), spheres(structured=True)))
+def test_nesting_by_rays_is_nesting_by_solid_angles(case):
+    P, T, _ = case
+    n, lab = topology.triangle_components(len(P), T)
+    closed = np.ones(n, bool)
+    a = topology.nesting_depths(P, T, lab, n, closed)
+    b = topology.nesting_depths(P, T, lab, n, closed, watertight=True)
+    assert np.array_equal(a, b)
+
+
+def test_nesting_falls_back_on_an_undecided_ray(monkeypatch):
+    """A query the ray cannot decide is answered by the solid angles."""
+    p1, f1 = icosphere(3.0, 2)
+    p2, f2 = icosphere(1.0, 2)
+    P = np.vstack([p1, p2])
+    T = np.vstack([f1, f2[:, ::-1] + len(p1)])
+    n, lab = topology.triangle_components(len(P), T)
+    monkeypatch.setattr(topology.RayFrame, "winding", lambda self, *a: None)
+    assert list(topology.nesting_depths(P, T, lab, n, np.ones(n, bool), watertight=True)) == [0, 1]
+
+
+@PROPERTY
+@given(spheres(), st.floats(0.0, 1.0))
+def test_vertex_normals_at_points_are_the_same_bits(case, frac):
+    P, T, rng = case
+    at = rng.random(len(P)) < frac
+    for weighting in ("area", "angle"):
+        whole = topology.vertex_normals(P, T, weighting)
+        part = topology.vertex_normals(P, T, weighting, at=at)
+        assert np.array_equal(part[at], whole[at])
+        assert not part[~at].any()
+
+
+@PROPERTY
+@given(spheres(), st.integers(0, 3))
+def test_coincident_groups_value_sort(case, dupes):
+    """The value-sort answer (no close projections: every point alone) and the offset
+    loop agree, with and without coincident points."""
+    P, _, rng = case
+    P = P.copy()
+    for _ in range(dupes):
+        i, j = rng.integers(0, len(P), 2)
+        P[j] = P[i] + 1e-13
+    lab = coincident_vertex_groups(P)
+    # brute force: pairs within the tolerance
+    diag = np.linalg.norm(P.max(0) - P.min(0))
+    d = np.linalg.norm(P[:, None] - P[None], axis=2)
+    close = (d <= 1e-9 * diag) & ~np.eye(len(P), dtype=bool)
+    if not close.any():
+        assert np.array_equal(lab, np.arange(len(P)))
+    else:
+        i, j = np.nonzero(close)
+        assert (lab[i] == lab[j]).all() and len(np.unique(lab)) < len(P)
