@@ -166,3 +166,41 @@ def test_coincident_groups_value_sort(case, dupes):
     else:
         i, j = np.nonzero(close)
         assert (lab[i] == lab[j]).all() and len(np.unique(lab)) < len(P)
+
+
+@PROPERTY
+@given(st.integers(0, 2**31 - 1), st.integers(5, 150), st.sampled_from([0.0, 0.25, 1.0]), st.booleans())
+def test_quantized_broad_phase_is_the_exact_one(seed, n, snap, grouped):
+    """The grid's pair filter by quantized boxes and packed vertex ids gives the pairs
+    of the exact box and shared-vertex tests, touching boxes included (coordinates
+    snapped to a lattice make many boxes meet exactly)."""
+    from cardiomesh_cli.kernels import intersect as K
+
+    rng = np.random.default_rng(seed)
+    P = rng.random((3 * n, 3)) * np.array([6.0, 6.0, 2.0])
+    P[1::3] = P[0::3] + rng.normal(scale=0.6, size=(n, 3))
+    P[2::3] = P[0::3] + rng.normal(scale=0.6, size=(n, 3))
+    if snap:
+        P = np.round(P / snap) * snap
+    T = np.arange(3 * n).reshape(n, 3)
+    T[1::4, 0] = T[0::4, 0][: len(T[1::4])]
+    groups = rng.choice(np.array([1, 3], np.uint8), n) if grouped else None
+    lo, hi = K._boxes(P, T)
+    E = K._grid_entries(lo, hi, K._cell_size(P, T), K._column_min(lo), groups, T, P)
+    assert E["qbox"] is not None and E["vpack"] is not None
+    exact = dict(E, qbox=None, vpack=None)
+    assert np.array_equal(K._cell_pairs(E, T), K._cell_pairs(exact, T))
+
+
+def test_packed_vertex_test_finds_every_shared_id():
+    from cardiomesh_cli.kernels import intersect as K
+
+    rng = np.random.default_rng(1)
+    a = rng.integers(0, 6, (5000, 3))
+    b = rng.integers(0, 6, (5000, 3))
+    a[:, 0] = (1 << 21) - 1 - a[:, 0]      # ids at the top of the field too
+    want = (a[:, :, None] == b[:, None, :]).any((1, 2))
+    pa = K._packed_ids([a[:, k] for k in range(3)])
+    pb = K._packed_ids([b[:, k] for k in range(3)])
+    assert np.array_equal(K._share_vertex(pa, pb), want)
+    assert K._packed_ids([np.array([1 << 21]), np.array([0]), np.array([0])]) is None

@@ -185,10 +185,104 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
         isbig = np.zeros(len(lo), bool)
         isbig[big] = True
         flags[np.take(isbig, owner)] |= 7                  # met in every cell (repeats removed)
+    qbox = _quantized_boxes(elo, ehi, ccell, origin, cell)
     del ccell, cz_, rest
     ev = None if tris is None else [np.take(np.ascontiguousarray(tris[:, p]), owner) for p in range(3)]
     return {"owner": owner, "starts": starts, "sizes": sizes, "flags": flags, "elo": elo, "ehi": ehi,
-            "m": np.int64(len(lo)), "ev": ev}
+            "m": np.int64(len(lo)), "ev": ev, "qbox": qbox, "vpack": _packed_ids(ev)}
+
+
+#: :func:`_quantized_boxes`: 8 bits per axis, in fields of 9 (a guard bit above each)
+QBOX_MAX = 255
+_QFIELD = 9
+_QGUARD = np.uint64(sum(256 << (_QFIELD * ax) for ax in range(3)))
+_LOW32 = np.uint64(0xFFFFFFFF)
+
+
+def _quantized_boxes(elo, ehi, ccell, origin, cell: float) -> np.ndarray | None:
+    """(entries,) uint64: each entry's box in its cell's coordinates, 8 bits per axis,
+    the lower ends rounded down, the upper ends up, both clipped to the cell (lower
+    bits: the lower ends; upper 32 bits: the upper ends with a guard bit above each).
+    The map x -> (x - cell start) × 255 / cell is the same for the two entries of a pair
+    (same cell) and non-decreasing, even rounded, so two boxes that overlap in the cell
+    overlap quantized: a test by one gather per side whose survivors contain the exact
+    test's (:func:`_quantized_overlap`).  None with non-finite boxes."""
+    if not all(np.isfinite(x).all() for x in (*elo, *ehi)):
+        return None
+    scale = QBOX_MAX / cell
+    L = np.zeros(len(elo[0]), np.uint64)
+    H = np.zeros(len(elo[0]), np.uint64)
+    for ax in range(3):
+        c0 = ccell[ax] * cell
+        c0 += origin[ax]
+        for src, rnd, dst, guard in ((elo[ax], np.floor, L, 0), (ehi[ax], np.ceil, H, 256)):
+            q = src - c0
+            q *= scale
+            rnd(q, out=q)
+            np.clip(q, 0, QBOX_MAX, out=q)
+            qi = q.astype(np.uint64)
+            if guard:
+                qi |= np.uint64(guard)
+            qi <<= np.uint64(_QFIELD * ax)
+            dst |= qi
+    H <<= np.uint64(32)
+    H |= L
+    return H
+
+
+def _quantized_overlap(wi: np.ndarray, wj: np.ndarray) -> np.ndarray:
+    """The quantized boxes overlap on every axis: per 9-bit field, (hi + 256) − lo keeps
+    its guard bit iff hi ≥ lo (no borrow crosses a field), both ways."""
+    a = wj >> np.uint64(32)
+    a -= wi & _LOW32
+    b = wi >> np.uint64(32)
+    b -= wj & _LOW32
+    a &= b
+    a &= _QGUARD
+    return a == _QGUARD
+
+
+#: vertex ids packed 21 bits each (ids < 2**21) for :func:`_share_vertex`
+_ID_BITS = 21
+_ID_MASK = np.uint64((1 << _ID_BITS) - 1)
+_ID_MASK2 = np.uint64((1 << 2 * _ID_BITS) - 1)
+_ID_LOW = np.uint64(1 | 1 << _ID_BITS | 1 << 2 * _ID_BITS)
+_ID_HIGH = np.uint64(1 << (_ID_BITS - 1) | 1 << (2 * _ID_BITS - 1) | 1 << (3 * _ID_BITS - 1))
+
+
+def _packed_ids(ev) -> np.ndarray | None:
+    """(entries,) uint64: the entry's three vertex ids, 21 bits each (None when an id
+    does not fit)."""
+    if ev is None or not len(ev[0]) or max(int(x.max()) for x in ev) >= 1 << _ID_BITS or min(int(x.min()) for x in ev) < 0:
+        return None
+    v = ev[2].astype(np.uint64)
+    v <<= np.uint64(_ID_BITS)
+    v |= ev[1].astype(np.uint64)
+    v <<= np.uint64(_ID_BITS)
+    v |= ev[0].astype(np.uint64)
+    return v
+
+
+def _share_vertex(vi: np.ndarray, vj: np.ndarray) -> np.ndarray:
+    """Pairs of packed id triples with an id in common: for each rotation of ``vj``'s
+    fields, whether ``vi ^ rotation`` has a zero field ((x − low) & ~x & high, exact)."""
+    out = np.zeros(len(vi), bool)
+    for r in range(3):
+        if r == 0:
+            x = vj.copy()
+        elif r == 1:
+            x = vj >> np.uint64(_ID_BITS)
+            x |= (vj & _ID_MASK) << np.uint64(2 * _ID_BITS)
+        else:
+            x = vj >> np.uint64(2 * _ID_BITS)
+            x |= (vj & _ID_MASK2) << np.uint64(_ID_BITS)
+        x ^= vi
+        y = x - _ID_LOW
+        np.invert(x, out=x)
+        y &= x
+        y &= _ID_HIGH
+        out |= y != 0
+    return out
 
 
 def _plane_meets_cells(P, T, big, o, cells, cell: float, origin) -> np.ndarray:
@@ -225,6 +319,10 @@ def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] 
     ev = E.get("ev")
     if tris is not None and ev is None:
         ev = [np.take(np.ascontiguousarray(tris[:, p]), owner) for p in range(3)]
+    qbox = E.get("qbox")
+    vpack = E.get("vpack") if tris is not None else None
+    if vpack is None and qbox is not None and ev is not None:
+        vpack = _packed_ids(ev)
     if cells is not None:
         starts, sizes = starts[cells[0]:cells[1]], sizes[cells[0]:cells[1]]
     keys = []
@@ -242,6 +340,20 @@ def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] 
             # pair (one byte per entry: cheap first)
             ok = (flags[i] | flags[j]) == PAIR_FLAGS
             i, j = i[ok], j[ok]
+            if qbox is not None and vpack is not None:
+                # the quantized boxes (one gather a side), then the neighbours (packed ids:
+                # one gather a side), then the exact overlap on the few left: the pairs of
+                # the tests below, in the same order
+                ok = _quantized_overlap(qbox[i], qbox[j])
+                i, j = i[ok], j[ok]
+                ok = ~_share_vertex(vpack[i], vpack[j])
+                i, j = i[ok], j[ok]
+                for ax in range(3):
+                    ok = (elo[ax][i] <= ehi[ax][j]) & (elo[ax][j] <= ehi[ax][i])
+                    i, j = i[ok], j[ok]
+                i, j = owner[i], owner[j]
+                keys.append(np.minimum(i, j) * m + np.maximum(i, j))
+                continue
             # box overlap axis by axis, each test on the survivors only
             for ax in range(3):
                 ok = (elo[ax][i] <= ehi[ax][j]) & (elo[ax][j] <= ehi[ax][i])
