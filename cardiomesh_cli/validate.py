@@ -256,7 +256,8 @@ def _digest(a: np.ndarray) -> tuple:
     import hashlib
 
     a = np.ascontiguousarray(a)
-    return (a.shape, a.dtype.str, hashlib.blake2b(memoryview(a).cast("B"), digest_size=16).digest())
+    # sha256: ~1.5x faster here than blake2b (the CPU's SHA instructions)
+    return (a.shape, a.dtype.str, hashlib.sha256(memoryview(a).cast("B")).digest())
 
 
 class SurfaceFacts:

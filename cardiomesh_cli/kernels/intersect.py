@@ -311,6 +311,11 @@ def _plane_meets_cells(P, T, big, o, cells, cell: float, origin) -> np.ndarray:
 PAIR_FLAGS = 7 | (ALL_PAIRS << 3)
 
 
+#: raw pairs per block of :func:`_cell_pairs`: its index arrays (8 bytes a pair) stay
+#: under the 32 MB below which freed memory is reused rather than mapped afresh
+PAIR_CHUNK = 2_000_000
+
+
 def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] | None = None) -> np.ndarray:
     """Candidate pairs (i < j, sorted) met in the grid's cells (``cells``: a range of
     them; every pair is met in one cell only, so ranges give disjoint sets)."""
@@ -331,7 +336,7 @@ def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] 
             continue
         gs = starts[sizes == k]
         a, b = np.triu_indices(int(k), 1)
-        step = max(1, 4_000_000 // len(a))
+        step = max(1, PAIR_CHUNK // len(a))
         for s0 in range(0, len(gs), step):
             g = gs[s0:s0 + step]
             i = (g[:, None] + a[None, :]).ravel()             # entry indices (same cell)
