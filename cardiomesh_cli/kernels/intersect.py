@@ -210,24 +210,27 @@ def _quantized_boxes(elo, ehi, ccell, origin, cell: float) -> np.ndarray | None:
     if not all(np.isfinite(x).all() for x in (*elo, *ehi)):
         return None
     scale = QBOX_MAX / cell
-    L = np.zeros(len(elo[0]), np.uint64)
-    H = np.zeros(len(elo[0]), np.uint64)
+    m = len(elo[0])
+    # the fields as integers in float64 (27 bits: exact), packed once at the end
+    L = np.zeros(m)
+    H = np.full(m, float(sum(256 << (_QFIELD * ax) for ax in range(3))))
+    c0 = np.empty(m)
+    q = np.empty(m)
     for ax in range(3):
-        c0 = ccell[ax] * cell
+        np.multiply(ccell[ax], cell, out=c0)
         c0 += origin[ax]
-        for src, rnd, dst, guard in ((elo[ax], np.floor, L, 0), (ehi[ax], np.ceil, H, 256)):
-            q = src - c0
+        for src, rnd, dst in ((elo[ax], np.floor, L), (ehi[ax], np.ceil, H)):
+            np.subtract(src, c0, out=q)
             q *= scale
             rnd(q, out=q)
-            np.clip(q, 0, QBOX_MAX, out=q)
-            qi = q.astype(np.uint64)
-            if guard:
-                qi |= np.uint64(guard)
-            qi <<= np.uint64(_QFIELD * ax)
-            dst |= qi
-    H <<= np.uint64(32)
-    H |= L
-    return H
+            np.maximum(q, 0.0, out=q)
+            np.minimum(q, float(QBOX_MAX), out=q)
+            q *= float(1 << (_QFIELD * ax))
+            dst += q
+    out = H.astype(np.uint64)
+    out <<= np.uint64(32)
+    out |= L.astype(np.uint64)
+    return out
 
 
 def _quantized_overlap(wi: np.ndarray, wj: np.ndarray) -> np.ndarray:
