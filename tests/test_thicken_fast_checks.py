@@ -204,3 +204,26 @@ def test_packed_vertex_test_finds_every_shared_id():
     pb = K._packed_ids([b[:, k] for k in range(3)])
     assert np.array_equal(K._share_vertex(pa, pb), want)
     assert K._packed_ids([np.array([1 << 21]), np.array([0]), np.array([0])]) is None
+
+
+@PROPERTY
+@given(spheres(), st.floats(0.0, 0.6), st.booleans())
+def test_near_changed_is_boxes_asked(case, frac, unused):
+    """The kept triangles that can meet a changed one, by vertex flags = by their boxes;
+    the grid origin from the used points = from the boxes."""
+    from cardiomesh_cli.kernels import intersect as K
+
+    P, T, rng = case
+    if unused:   # points no triangle uses, beyond the others
+        P = np.vstack([P, rng.uniform(-20, 20, (5, 3))])
+    groups = np.where(rng.random(len(T)) < frac, 3, 1).astype(np.uint8)
+    groups[int(rng.integers(len(T)))] = 3
+    lo, hi = K._boxes(P, T)
+    cell = K._cell_size(P, T)
+    want = np.flatnonzero(K._boxes_asked(lo, hi, groups, cell))
+    got = K._near_changed(P, T, groups, cell)
+    if got is not None:
+        assert np.array_equal(got, want)
+    else:
+        assert len(want) >= 0.75 * len(T)
+    assert np.array_equal(K._grid_origin(P, T), K._column_min(lo))

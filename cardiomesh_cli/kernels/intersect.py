@@ -544,6 +544,18 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
             groups = None
         elif not (groups & 2).any() or not (groups & 1).any():
             return np.zeros((0, 2), np.int64)             # no pair ORs to 3
+    if groups is not None and not (groups == 2).any() and np.isfinite(P).all():
+        # changed (3) and kept (1) triangles: the kept ones that can meet a changed one,
+        # from the changed ones' boxes and a flag per vertex, before any other box
+        sub = _near_changed(P, T, groups, _cell_size(P, T))
+        if sub is not None:
+            if len(sub) < 2:
+                return np.zeros((0, 2), np.int64)
+            Ts = T[sub]
+            lo_s, hi_s = _boxes(P, Ts)
+            pairs = _self_pairs(P, Ts, lo_s, hi_s, max(_cell_size(P, T), _cell_size(P, Ts)), _grid_origin(P, T),
+                                groups[sub])
+            return sub[pairs] if len(pairs) else pairs
     lo, hi = _boxes(P, T)
     cell, origin = _cell_size(P, T), _column_min(lo)
     if groups is not None:
@@ -559,6 +571,37 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
             pairs = _self_pairs(P, Ts, lo[sub], hi[sub], max(cell, _cell_size(P, Ts)), origin, groups[sub])
             return sub[pairs] if len(pairs) else pairs
     return _self_pairs(P, T, lo, hi, cell, origin, groups)
+
+
+def _near_changed(P: np.ndarray, T: np.ndarray, groups: np.ndarray, cell: float) -> np.ndarray | None:
+    """The triangles :func:`_boxes_asked` keeps for groups 1 and 3 (sorted ids), without
+    the boxes of the kept (group 1) triangles: a box misses the changed boxes' bounding
+    box (one cell of margin) on an axis exactly when its three vertices are all below it
+    or all above, one flag per vertex and axis side.  None when the subset would not be
+    used (three quarters of the triangles or more)."""
+    changed = np.flatnonzero(groups == ALL_PAIRS)
+    lo3, hi3 = _boxes(P, T[changed])
+    blo = _column_min(lo3) - cell
+    bhi = _column_max(hi3) + cell
+    flag = np.zeros(len(P), np.uint8)
+    for ax in range(3):
+        x = P[:, ax]
+        flag |= (x < blo[ax]).view(np.uint8) << (2 * ax)
+        flag |= (x > bhi[ax]).view(np.uint8) << (2 * ax + 1)
+    out = np.take(flag, T[:, 0])
+    out &= np.take(flag, T[:, 1])
+    out &= np.take(flag, T[:, 2])
+    keep = out == 0
+    keep[changed] = True
+    sub = np.flatnonzero(keep)
+    return sub if len(sub) < 0.75 * len(T) else None
+
+
+def _grid_origin(P: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """``_column_min`` of all the triangles' lower corners: of the points they use."""
+    seen = np.zeros(len(P), bool)
+    seen[T.reshape(-1)] = True
+    return _column_min(P if seen.all() else P[seen])
 
 
 def _self_pairs(P, T, lo, hi, cell, origin, groups) -> np.ndarray:
