@@ -243,7 +243,7 @@ def bench_commands(sizes, timeout, work: Path, only=()):
         for name, ours, theirs, ntri in cases:
             if only and name not in only:
                 continue
-            reps = 3 if name in ("thickness", "curvature") else 1   # medians of 3 (a shared machine)
+            reps = 3 if name in ("thickness", "curvature", "thicken") else 1   # medians of 3 (a shared machine)
             t_ours, err, peak = median_run(ours, timeout, reps)
             t_vmtk, verr, vpeak = (None, "vmtk not available", None) if theirs is None else median_run(theirs, timeout, reps)
             if theirs is None and name == "size combine":

@@ -45,7 +45,12 @@ def coincident_vertex_groups(points: np.ndarray, rel_tol: float = 1e-9) -> np.nd
     # all more than tol apart in sorted order, there is no pair
     u = np.array([0.5773502691896258, 0.6172133998483676, 0.5345224838248488])
     tol = rel_tol * diag
-    proj = pts @ (u / np.linalg.norm(u))
+    u = u / np.linalg.norm(u)
+    # elementwise, not a matrix-vector product: that would start the BLAS threads, which
+    # spin on (and compete with this process for) the cores after the call
+    proj = pts[:, 0] * u[0]
+    proj += pts[:, 1] * u[1]
+    proj += pts[:, 2] * u[2]
     if not np.any(np.diff(np.sort(proj)) <= 2 * tol):
         # no two projections within 2 tol (every valid surface): the offset loop below
         # would stop at its first offset with no pair; the values' sort, without an

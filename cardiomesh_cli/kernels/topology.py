@@ -567,7 +567,15 @@ class RayFrame:
     def __init__(self, points: np.ndarray):
         F = _ray_frame()
         P = np.asarray(points, np.float64)
-        self.u, self.v, self.t = (np.ascontiguousarray(P @ F[k]) for k in range(3))
+        cols = [P[:, ax] for ax in range(3)]
+
+        def along(f):   # elementwise (a matrix-vector product would start the BLAS threads)
+            x = cols[0] * f[0]
+            x += cols[1] * f[1]
+            x += cols[2] * f[2]
+            return x
+
+        self.u, self.v, self.t = (along(F[k]) for k in range(3))
 
     def spans(self, tris: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(min u, max u) of each triangle of ``tris``."""
