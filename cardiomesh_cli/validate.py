@@ -120,13 +120,16 @@ def _no_merge(labels: np.ndarray) -> bool:
                                      and np.array_equal(labels, np.arange(len(labels)))))
 
 
-def degenerate_triangles(points: np.ndarray, tris: np.ndarray, rel_tol: float = 1e-12) -> np.ndarray:
-    """Indices of triangles with a repeated vertex or (relative) zero area."""
+def degenerate_triangles(points: np.ndarray, tris: np.ndarray, rel_tol: float = 1e-12,
+                         areas: np.ndarray | None = None) -> np.ndarray:
+    """Indices of triangles with a repeated vertex or (relative) zero area
+    (``areas``: ``topology.triangle_areas(points, tris)`` when the caller has them)."""
     if len(tris) == 0:
         return np.zeros(0, np.int64)
     rep = (tris[:, 0] == tris[:, 1]) | (tris[:, 1] == tris[:, 2]) | (tris[:, 0] == tris[:, 2])
     with np.errstate(invalid="ignore"):
-        areas = topology.triangle_areas(points, tris)
+        if areas is None:
+            areas = topology.triangle_areas(points, tris)
         pts = _finite_rows(points)
         diag = _bbox_diagonal(pts) if len(pts) else 1.0
         tiny = areas <= rel_tol * diag * diag
@@ -322,7 +325,29 @@ class SurfaceFacts:
 
     @property
     def degenerate(self) -> np.ndarray:
-        return self._get("degenerate", lambda: degenerate_triangles(self.s.points, self.s.triangles))
+        return self._get("degenerate", lambda: degenerate_triangles(self.s.points, self.s.triangles,
+                                                                    areas=self.triangle_areas))
+
+    @property
+    def triangle_areas(self) -> np.ndarray:
+        def f():
+            with np.errstate(invalid="ignore"):
+                return topology.triangle_areas(self.s.points, self.s.triangles)
+        return self._get("areas", f)
+
+    def areas_from(self, other: "SurfaceFacts", changed: np.ndarray) -> None:
+        """Seed this surface's triangle areas from ``other``'s (same triangles) where the
+        triangles are not ``changed`` (a mask: those with a moved point), computing only
+        the changed ones: each area is its triangle's own arithmetic, so the same bits."""
+        if "areas" in self._cache or "areas" not in other._cache:
+            return
+        if not np.array_equal(other.s.triangles.shape, self.s.triangles.shape):
+            return
+        idx = np.flatnonzero(changed)
+        a = other._cache["areas"].copy()
+        with np.errstate(invalid="ignore"):
+            a[idx] = topology.triangle_areas(self.s.points, np.asarray(self.s.triangles)[idx])
+        self._cache["areas"] = a
 
     @property
     def duplicates(self) -> np.ndarray:
@@ -438,7 +463,7 @@ class SurfaceFacts:
     def component_areas(self) -> np.ndarray:
         def f():
             n, lab = self.components
-            return np.bincount(lab, weights=topology.triangle_areas(self.s.points, self.s.triangles), minlength=n)
+            return np.bincount(lab, weights=self.triangle_areas, minlength=n)
         return self._get("careas", f)
 
 

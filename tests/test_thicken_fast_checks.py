@@ -227,3 +227,25 @@ def test_near_changed_is_boxes_asked(case, frac, unused):
     else:
         assert len(want) >= 0.75 * len(T)
     assert np.array_equal(K._grid_origin(P, T), K._column_min(lo))
+
+
+@PROPERTY
+@given(spheres(), st.floats(0.0, 1.0))
+def test_moved_surface_areas_from_the_input(case, frac):
+    """The facts of a moved surface, its areas seeded from the input's where nothing
+    moved: the same areas, degenerate triangles and change groups as computed afresh."""
+    from cardiomesh_cli.algorithms.surface_thickening import changed_groups
+
+    P, T, rng = case
+    before = SurfaceFacts(Surface(P, T))
+    _ = before.degenerate
+    moving = rng.random(len(P)) < frac
+    Q = P + np.where(moving[:, None], rng.normal(scale=0.05, size=P.shape), 0.0)
+    if rng.random() < 0.3:
+        Q[np.flatnonzero(moving)[:1]] = Q[T[0, 0]]      # a moved point onto another
+    after = SurfaceFacts(Surface(Q, T))
+    g = changed_groups(before, after, moving)
+    fresh = SurfaceFacts(Surface(Q, T))
+    assert np.array_equal(after.triangle_areas, fresh.triangle_areas)
+    assert np.array_equal(after.degenerate, fresh.degenerate)
+    assert np.array_equal(g, changed_groups(SurfaceFacts(Surface(P, T)), fresh, moving))

@@ -90,7 +90,12 @@ def changed_groups(before, after, moving: np.ndarray) -> np.ndarray:
     from ..validate import _no_merge
 
     T = np.asarray(after.s.triangles)
-    dirty = np.asarray(moving, bool)[T].any(1)
+    mv = np.asarray(moving, bool)
+    dirty = mv[T[:, 0]] | mv[T[:, 1]] | mv[T[:, 2]]
+    T0 = np.asarray(before.s.triangles)
+    same = T0.__array_interface__ == T.__array_interface__ or np.array_equal(T0, T)   # the same memory, or values
+    if same:
+        after.areas_from(before, dirty)   # the unmoved triangles' areas are the input's
     d0, d1 = before.degenerate, after.degenerate
     if not np.array_equal(d0, d1):
         dirty[np.setxor1d(d0, d1)] = True
