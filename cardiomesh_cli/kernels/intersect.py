@@ -547,14 +547,14 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
     if groups is not None and not (groups == 2).any() and np.isfinite(P).all():
         # changed (3) and kept (1) triangles: the kept ones that can meet a changed one,
         # from the changed ones' boxes and a flag per vertex, before any other box
-        sub = _near_changed(P, T, groups, _cell_size(P, T))
+        cell = _cell_size(P, T)
+        sub = _near_changed(P, T, groups, cell)
         if sub is not None:
             if len(sub) < 2:
                 return np.zeros((0, 2), np.int64)
             Ts = T[sub]
             lo_s, hi_s = _boxes(P, Ts)
-            pairs = _self_pairs(P, Ts, lo_s, hi_s, max(_cell_size(P, T), _cell_size(P, Ts)), _grid_origin(P, T),
-                                groups[sub])
+            pairs = _self_pairs(P, Ts, lo_s, hi_s, max(cell, _cell_size(P, Ts)), _grid_origin(P, T), groups[sub])
             return sub[pairs] if len(pairs) else pairs
     lo, hi = _boxes(P, T)
     cell, origin = _cell_size(P, T), _column_min(lo)
