@@ -68,6 +68,12 @@ class ThickeningResult:
 UNFOLD_ROUNDS = 12
 
 
+def _nonzero_rows(w: np.ndarray) -> np.ndarray:
+    """``np.any(w != 0, axis=1)`` of an (n, 3) array, by columns (a reduction along the
+    rows of a narrow array is several times slower)."""
+    return (w[:, 0] != 0) | (w[:, 1] != 0) | (w[:, 2] != 0)
+
+
 def _pair_keys(pairs: np.ndarray, n_tris: int) -> np.ndarray:
     p = np.sort(np.asarray(pairs, np.int64).reshape(-1, 2), axis=1)
     return p[:, 0] * n_tris + p[:, 1]
@@ -145,13 +151,13 @@ def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray
     w = np.asarray(w, np.float64).copy()
     free = np.asarray(free, bool)
     # the points the warp can move in any round (w changes on free points only)
-    moving = np.any(w != 0, axis=1) | free
+    moving = _nonzero_rows(w) | free
     if before is None:
         before = SurfaceFacts.of(Surface(points, triangles))   # the input's, found by digest
     base_groups = None
     changed = np.zeros(len(points), bool)
     A = inv_deg = None
-    length = np.linalg.norm(w, axis=1)
+    length = None   # the warp's lengths, kept by the smoothing (found at its first round)
     region = np.zeros(len(points), bool)
     for r in range(UNFOLD_ROUNDS + 1):
         # through the facts cache, as the output check computes them: a pass that comes
@@ -173,6 +179,7 @@ def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray
         if r == UNFOLD_ROUNDS:
             break
         if A is None:
+            length = np.linalg.norm(w, axis=1)
             A = point_adjacency(len(points), triangles)
             deg = np.asarray(A.sum(1)).ravel()
             inv_deg = np.divide(1.0, deg, out=np.zeros_like(deg), where=deg > 0)[:, None]
@@ -239,7 +246,7 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
     for k in range(int(iterations)):
         w = thickening_displacement(P, triangles, tau, sigma, alpha, invert=invert, movable=movable)
         w *= gain[:, None]
-        active = np.any(w != 0, axis=1)
+        active = _nonzero_rows(w)
         if not active.any():
             break
         if unfold:
@@ -251,7 +258,8 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
                 w = w_s
                 smoothed |= ch
                 checked = tested
-        P = P + w
+        # the guard's tested surface is P + w when it resolved (the same operation): its points
+        P = checked.points if (unfold and resolved and checked is tested) else P + w
         moved = moved | active
         passes += 1
         if recompute is not None:
@@ -342,7 +350,8 @@ def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha
         # last test, whose answer the facts cache holds for the same points and groups
         tested = res.checked
         if (res.passes == 1 and tested is not None and getattr(tested, "_si_limit", None) is not None
-                and np.array_equal(tested.points, out.points) and np.array_equal(tested.triangles, out.triangles)):
+                and (tested.points is out.points or np.array_equal(tested.points, out.points))
+                and np.array_equal(tested.triangles, out.triangles)):
             # one pass: the guard's last test was of these points against the input, moved
             # points res.moved: the output has its limit (and finds its cached answer)
             object.__setattr__(out, "_si_limit", tested._si_limit)
