@@ -46,7 +46,7 @@ def command(
     from cardiomesh_cli.console import info, warn
     from cardiomesh_cli.options import load_surface, parse_int_list, reporting, save
 
-    _reuse_freed_memory()
+    _tune_process()
     s = load_surface(input, tags_array)
     with reporting(input, sigma="--min"):
         from cardiomesh_cli.algorithms.surface_thickening import thicken_surface
@@ -75,15 +75,22 @@ def command(
          hint="lower --min or --alpha")
 
 
-def _reuse_freed_memory() -> None:
-    """glibc: keep the memory of freed arrays (up to 32 MB each) in the process for the
-    next ones instead of returning it to the system.  Every large temporary was fresh
+def _tune_process() -> None:
+    """One BLAS thread (when numpy is not imported yet), and, with glibc, keep the memory
+    of freed arrays (up to 32 MB each) in the process for the next ones instead of
+    returning it to the system.  Every large temporary was fresh
     memory, each page faulted in on first touch: at 1M triangles 277k page faults,
     0.45 s of system time; with this, 100-150k (the peak's own pages) and 0.2 s.  The
     peak is unchanged (freed blocks are reused, not added).  A no-op elsewhere."""
     import ctypes
+    import os
     import sys
 
+    if "numpy" not in sys.modules:
+        # nothing here multiplies matrices: OpenBLAS's thread pool, started when numpy is
+        # imported (~0.05 s of the start), would only spin on the cores the split and the
+        # I/O threads use
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     if not sys.platform.startswith("linux"):
         return
     try:
