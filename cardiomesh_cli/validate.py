@@ -268,6 +268,27 @@ def _digest(a: np.ndarray) -> tuple:
     return (a.shape, a.dtype.str, hashlib.sha256(memoryview(a).cast("B")).digest())
 
 
+#: from this many bytes the two digests of ``SurfaceFacts.of`` run side by side (hashlib
+#: releases the GIL): the triangles in a thread, the points here
+DIGEST_THREAD_BYTES = 4 << 20
+
+
+def _digest_pair(a: np.ndarray, b: np.ndarray) -> tuple:
+    """(``_digest(a)``, ``_digest(b)``), the first in a thread when both are large."""
+    if min(np.asarray(a).nbytes, np.asarray(b).nbytes) < DIGEST_THREAD_BYTES:
+        return _digest(a), _digest(b)
+    import threading
+
+    out = []
+    th = threading.Thread(target=lambda: out.append(_digest(a)))
+    th.start()
+    try:
+        db = _digest(b)
+    finally:
+        th.join()
+    return (out[0] if out else _digest(a)), db
+
+
 class SurfaceFacts:
     """Lazily computed facts about a surface (each computed once).
 
@@ -291,7 +312,7 @@ class SurfaceFacts:
         triangles (and points)."""
         import weakref
 
-        tri_key, pts_key = _digest(s.triangles), _digest(s.points)
+        tri_key, pts_key = _digest_pair(s.triangles, s.points)
         facts = cls(s)
         facts.__dict__["_keys"] = (tri_key, pts_key)
         alive = []
