@@ -86,11 +86,16 @@ def _tune_process() -> None:
     import os
     import sys
 
-    if "numpy" not in sys.modules:
+    if "numpy" not in sys.modules and "OPENBLAS_NUM_THREADS" not in os.environ:
         # nothing here multiplies matrices: OpenBLAS's thread pool, started when numpy is
         # imported (~0.05 s of the start), would only spin on the cores the split and the
-        # I/O threads use
-        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+        # I/O threads use.  OpenBLAS reads the variable when it loads; the environment of
+        # anything started later is left as it was
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
+        try:
+            import numpy  # noqa: F401
+        finally:
+            del os.environ["OPENBLAS_NUM_THREADS"]
     if not sys.platform.startswith("linux"):
         return
     try:
