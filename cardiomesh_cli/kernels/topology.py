@@ -536,7 +536,7 @@ def winding_numbers(points: np.ndarray, triangles: np.ndarray, queries: np.ndarr
     return out / (2.0 * np.pi)
 
 
-#: the ray of :func:`ray_winding_numbers`: a direction no mesh is aligned with (a
+#: the ray of :class:`RayFrame`: a direction no mesh is aligned with (a
 #: structured mesh's vertices and edges lie in axis planes), and two unit vectors across it
 RAY_FRAME = None
 
@@ -582,7 +582,7 @@ class RayFrame:
         cu = [np.take(self.u, np.ascontiguousarray(tris[:, k])) for k in range(3)]
         return np.minimum(np.minimum(cu[0], cu[1]), cu[2]), np.maximum(np.maximum(cu[0], cu[1]), cu[2])
 
-    def winding(self, tris: np.ndarray, spans, q: np.ndarray) -> int | None:
+    def winding(self, tris: np.ndarray, spans, q: int) -> int | None:
         """The winding number about the point ``q`` (a point id) of the closed, manifold,
         consistently oriented surface ``tris``, as the signed count of the triangles the
         ray from ``q`` crosses, or None when some test is within rounding of its limit
