@@ -38,15 +38,24 @@ def coincident_vertex_groups(points: np.ndarray, rel_tol: float = 1e-9) -> np.nd
     n = len(points)
     if n == 0:
         return np.zeros(0, np.int64)
-    finite = np.all(np.isfinite(points), axis=1)
-    pts = points if finite.all() else np.where(finite[:, None], points, 0.0)
-    diag = float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
+    pts = _finite_rows(points, 0.0)
+    diag = _bbox_diagonal(pts) or 1.0
     # exact shortcut (and no scipy import, ~0.5 s): two points closer than tol are closer
     # than tol along any unit direction, so if the points projected on one direction are
     # all more than tol apart in sorted order, there is no pair
     u = np.array([0.5773502691896258, 0.6172133998483676, 0.5345224838248488])
     tol = rel_tol * diag
-    proj = pts @ (u / np.linalg.norm(u))
+    u = u / np.linalg.norm(u)
+    # elementwise, not a matrix-vector product: that would start the BLAS threads, which
+    # spin on (and compete with this process for) the cores after the call
+    proj = pts[:, 0] * u[0]
+    proj += pts[:, 1] * u[1]
+    proj += pts[:, 2] * u[2]
+    if not np.any(np.diff(np.sort(proj)) <= 2 * tol):
+        # no two projections within 2 tol (every valid surface): the offset loop below
+        # would stop at its first offset with no pair; the values' sort, without an
+        # argsort, says so (~5x faster)
+        return np.arange(n)
     # any sort order: every pair whose projections are within 2 tol is met below (the
     # offsets run until none is), so the pairs, and the groups, do not depend on ties
     order = np.argsort(proj)
@@ -80,6 +89,30 @@ def coincident_vertex_groups(points: np.ndarray, rel_tol: float = 1e-9) -> np.nd
     return labels
 
 
+def _finite_rows(points: np.ndarray, fill: float | None = None) -> np.ndarray:
+    """``points`` when every coordinate is finite (no copy: one flat test), else its
+    finite rows (``fill=None``) or the points with the non-finite rows set to ``fill``."""
+    if np.isfinite(points).all():
+        return points
+    finite = np.all(np.isfinite(points), axis=1)
+    return points[finite] if fill is None else np.where(finite[:, None], points, fill)
+
+
+def _bbox_diagonal(pts: np.ndarray) -> float:
+    """``norm(pts.max(0) - pts.min(0))`` (the same bits), by columns: a reduction over
+    the rows of an (n, 3) array is ~30x slower than three over contiguous columns."""
+    pts = np.asarray(pts)
+    ext = np.array([pts[:, k].max() - pts[:, k].min() for k in range(pts.shape[1])])
+    return float(np.linalg.norm(ext))
+
+
+def nonfinite_rows(points: np.ndarray) -> np.ndarray:
+    """Ids of the points with a non-finite coordinate (one flat test when none)."""
+    if np.isfinite(points).all():
+        return np.zeros(0, np.int64)
+    return np.flatnonzero(~np.all(np.isfinite(points), axis=1))
+
+
 def _no_merge(labels: np.ndarray) -> bool:
     """Whether ``coincident_vertex_groups`` labels put every point in its own group
     (it returns ``arange(n)`` then)."""
@@ -87,16 +120,18 @@ def _no_merge(labels: np.ndarray) -> bool:
                                      and np.array_equal(labels, np.arange(len(labels)))))
 
 
-def degenerate_triangles(points: np.ndarray, tris: np.ndarray, rel_tol: float = 1e-12) -> np.ndarray:
-    """Indices of triangles with a repeated vertex or (relative) zero area."""
+def degenerate_triangles(points: np.ndarray, tris: np.ndarray, rel_tol: float = 1e-12,
+                         areas: np.ndarray | None = None) -> np.ndarray:
+    """Indices of triangles with a repeated vertex or (relative) zero area
+    (``areas``: ``topology.triangle_areas(points, tris)`` when the caller has them)."""
     if len(tris) == 0:
         return np.zeros(0, np.int64)
     rep = (tris[:, 0] == tris[:, 1]) | (tris[:, 1] == tris[:, 2]) | (tris[:, 0] == tris[:, 2])
     with np.errstate(invalid="ignore"):
-        areas = topology.triangle_areas(points, tris)
-        finite = np.all(np.isfinite(points), axis=1)
-        pts = points[finite]
-        diag = float(np.linalg.norm(pts.max(0) - pts.min(0))) if len(pts) else 1.0
+        if areas is None:
+            areas = topology.triangle_areas(points, tris)
+        pts = _finite_rows(points)
+        diag = _bbox_diagonal(pts) if len(pts) else 1.0
         tiny = areas <= rel_tol * diag * diag
     return np.flatnonzero(rep | tiny)
 
@@ -197,6 +232,8 @@ def self_intersections(points: np.ndarray, tris: np.ndarray, labels: np.ndarray 
         _, first, inv = np.unique(labels, return_index=True, return_inverse=True)
         merged = inv[np.asarray(tris, np.int64)]
         bad = degenerate_triangles(points[first], merged)
+    if len(bad) == 0:  # the usual case: the test on all the triangles, no copies
+        return self_intersecting_pairs(points[first], merged, groups=groups)
     keep = np.ones(len(merged), bool)
     keep[bad] = False  # zero-area cells are reported separately
     ids = np.flatnonzero(keep)
@@ -220,14 +257,36 @@ def has_boundary_edges(tris: np.ndarray) -> bool:
 
 
 #: facts that depend on the triangles only (the rest depend on the points too)
-TOPOLOGY_FACTS = ("edges", "duplicates", "components", "closed")
+TOPOLOGY_FACTS = ("edges", "duplicates", "components", "closed", "watertight")
 
 
 def _digest(a: np.ndarray) -> tuple:
     import hashlib
 
     a = np.ascontiguousarray(a)
-    return (a.shape, a.dtype.str, hashlib.blake2b(memoryview(a).cast("B"), digest_size=16).digest())
+    # sha256: ~1.5x faster here than blake2b (the CPU's SHA instructions)
+    return (a.shape, a.dtype.str, hashlib.sha256(memoryview(a).cast("B")).digest())
+
+
+#: from this many bytes the two digests of ``SurfaceFacts.of`` run side by side (hashlib
+#: releases the GIL): the triangles in a thread, the points here
+DIGEST_THREAD_BYTES = 4 << 20
+
+
+def _digest_pair(a: np.ndarray, b: np.ndarray) -> tuple:
+    """(``_digest(a)``, ``_digest(b)``), the first in a thread when both are large."""
+    if min(np.asarray(a).nbytes, np.asarray(b).nbytes) < DIGEST_THREAD_BYTES:
+        return _digest(a), _digest(b)
+    import threading
+
+    out = []
+    th = threading.Thread(target=lambda: out.append(_digest(a)))
+    th.start()
+    try:
+        db = _digest(b)
+    finally:
+        th.join()
+    return (out[0] if out else _digest(a)), db
 
 
 class SurfaceFacts:
@@ -253,7 +312,7 @@ class SurfaceFacts:
         triangles (and points)."""
         import weakref
 
-        tri_key, pts_key = _digest(s.triangles), _digest(s.points)
+        tri_key, pts_key = _digest_pair(s.triangles, s.points)
         facts = cls(s)
         facts.__dict__["_keys"] = (tri_key, pts_key)
         alive = []
@@ -279,7 +338,7 @@ class SurfaceFacts:
 
     @property
     def nonfinite(self) -> np.ndarray:
-        return self._get("nonfinite", lambda: np.flatnonzero(~np.all(np.isfinite(self.s.points), axis=1)))
+        return self._get("nonfinite", lambda: nonfinite_rows(self.s.points))
 
     @property
     def edges(self) -> topology.EdgeInfo:
@@ -287,7 +346,29 @@ class SurfaceFacts:
 
     @property
     def degenerate(self) -> np.ndarray:
-        return self._get("degenerate", lambda: degenerate_triangles(self.s.points, self.s.triangles))
+        return self._get("degenerate", lambda: degenerate_triangles(self.s.points, self.s.triangles,
+                                                                    areas=self.triangle_areas))
+
+    @property
+    def triangle_areas(self) -> np.ndarray:
+        def f():
+            with np.errstate(invalid="ignore"):
+                return topology.triangle_areas(self.s.points, self.s.triangles)
+        return self._get("areas", f)
+
+    def areas_from(self, other: "SurfaceFacts", changed: np.ndarray) -> None:
+        """Seed this surface's triangle areas from ``other``'s (same triangles) where the
+        triangles are not ``changed`` (a mask: those with a moved point), computing only
+        the changed ones: each area is its triangle's own arithmetic, so the same bits."""
+        if "areas" in self._cache or "areas" not in other._cache:
+            return
+        if not np.array_equal(other.s.triangles.shape, self.s.triangles.shape):
+            return
+        idx = np.flatnonzero(changed)
+        a = other._cache["areas"].copy()
+        with np.errstate(invalid="ignore"):
+            a[idx] = topology.triangle_areas(self.s.points, np.asarray(self.s.triangles)[idx])
+        self._cache["areas"] = a
 
     @property
     def duplicates(self) -> np.ndarray:
@@ -314,7 +395,21 @@ class SurfaceFacts:
         return self._get("components", lambda: topology.triangle_components(self.s.n_points, self.s.triangles))
 
     @property
+    def watertight(self) -> bool:
+        """Closed, manifold and consistently oriented: every edge in exactly two triangles,
+        traversed once each way (``topology.is_watertight``: one sort, ~3x cheaper than
+        the edge table, which the checks then need only when this is False)."""
+        def f():
+            if "edges" in self._cache:
+                e = self.edges
+                return bool(self.s.n_cells > 0 and (e.counts == 2).all() and not e.inconsistent.any())
+            return topology.is_watertight(self.s.triangles)
+        return self._get("watertight", f)
+
+    @property
     def closed(self) -> bool:
+        if self._cache.get("watertight"):
+            return True
         if "edges" in self._cache:
             return int((self.edges.counts == 1).sum()) == 0 and self.s.n_cells > 0
         return self._get("closed", lambda: self.s.n_cells > 0 and not has_boundary_edges(self.s.triangles))
@@ -336,6 +431,9 @@ class SurfaceFacts:
         positive signed volume expected, negative when nested inside an odd
         number of other closed components (a cavity or a shell's inner wall)."""
         def f():
+            if self.watertight:   # every component closed, and a ray counts its winding numbers
+                return misoriented_components(self.s.points, self.s.triangles, None, self.components,
+                                              watertight=True)
             return misoriented_components(self.s.points, self.s.triangles, self.edges, self.components)
         return self._get("misoriented", f)
 
@@ -386,7 +484,7 @@ class SurfaceFacts:
     def component_areas(self) -> np.ndarray:
         def f():
             n, lab = self.components
-            return np.bincount(lab, weights=topology.triangle_areas(self.s.points, self.s.triangles), minlength=n)
+            return np.bincount(lab, weights=self.triangle_areas, minlength=n)
         return self._get("careas", f)
 
 
@@ -400,13 +498,23 @@ def closed_components(tris, edges: topology.EdgeInfo, components) -> np.ndarray:
     return closed
 
 
-def misoriented_components(points, tris, edges: topology.EdgeInfo | None = None, components=None) -> np.ndarray:
-    """Ids of closed components oriented against the nesting rule (see SurfaceFacts)."""
-    edges = edges or topology.edge_info(tris)
+def misoriented_components(points, tris, edges: topology.EdgeInfo | None = None, components=None, *,
+                           watertight: bool = False) -> np.ndarray:
+    """Ids of closed components oriented against the nesting rule (see SurfaceFacts).
+    ``watertight``: the caller knows every edge is in two triangles, once each way
+    (``topology.is_watertight``): every component is closed, no edge table is needed."""
     n, lab = components or topology.triangle_components(len(points), tris)
-    closed = closed_components(tris, edges, (n, lab))
+    if watertight:
+        closed = np.ones(n, bool)
+    else:
+        edges = edges or topology.edge_info(tris)
+        closed = closed_components(tris, edges, (n, lab))
+        # closed components of a manifold, consistently oriented surface: their winding
+        # numbers are ray counts
+        watertight = not (edges.counts > 2).any() and not edges.inconsistent.any()
     vols = topology.component_signed_volumes(points, tris, lab, n)
-    depth = topology.nesting_depths(points, tris, lab, n, closed) if closed.sum() > 1 else np.zeros(n, np.int64)
+    depth = (topology.nesting_depths(points, tris, lab, n, closed, watertight=watertight) if closed.sum() > 1
+             else np.zeros(n, np.int64))
     expected = np.where(depth % 2 == 0, 1.0, -1.0)
     return np.flatnonzero(closed & (np.sign(vols) != expected))
 
@@ -435,16 +543,19 @@ def surface_failures(s: Surface, requirements, facts: SurfaceFacts | None = None
         out.append(f"{f.duplicates.size} duplicate triangles (ids {_fmt_ids(f.duplicates)})")
     if "no_coincident_vertices" in reqs and f.coincident:
         out.append(f"{f.coincident} coincident vertices (repair merges them)")
-    nm = f.edges.nonmanifold if uses_edges else np.zeros((0, 2), np.int64)
+    # a watertight surface (one sort: every edge in two triangles, once each way) is
+    # manifold, consistently oriented and closed: no edge table
+    wt = bool(uses_edges or "oriented" in reqs) and f.watertight
+    nm = f.edges.nonmanifold if uses_edges and not wt else np.zeros((0, 2), np.int64)
     if "manifold" in reqs and len(nm):
         e = nm[0]
         out.append(f"{len(nm)} non-manifold edges (shared by more than two triangles), e.g. vertices {int(e[0])}-{int(e[1])}")
-    if "oriented" in reqs and f.edges.inconsistent.any():
+    if "oriented" in reqs and not wt and f.edges.inconsistent.any():
         out.append(f"inconsistent orientation: {int(f.edges.inconsistent.sum())} edges traversed twice in the same direction")
     if "closed" in reqs and not f.closed:
         nb = int((f.edges.counts == 1).sum())
         out.append(f"surface not closed: {nb} boundary edges in {len(topology.boundary_loops(s.triangles, f.edges))} boundary rings")
-    if "outward" in reqs and finite_ok and not f.edges.inconsistent.any() and len(nm) == 0:
+    if "outward" in reqs and finite_ok and (wt or (not f.edges.inconsistent.any() and len(nm) == 0)):
         bad = f.misoriented_components
         if len(bad):
             vols = f.component_volumes[bad]

@@ -108,7 +108,7 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
     ilo = np.floor((lo - origin) / cell).astype(np.int64)
     ihi = np.floor((hi - origin) / cell).astype(np.int64)
     span = ihi - ilo + 1
-    dims = ihi.max(0) + 2
+    dims = _column_max(ihi) + 2
     # entries: (box, cell) for every cell of every box; boxes spanning ≤ 2 cells per
     # axis (nearly all) by 8 offset masks, the rest by the general enumeration
     sx_, sy_, sz_ = (np.ascontiguousarray(span[:, ax]) for ax in range(3))
@@ -185,10 +185,107 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
         isbig = np.zeros(len(lo), bool)
         isbig[big] = True
         flags[np.take(isbig, owner)] |= 7                  # met in every cell (repeats removed)
+    qbox = _quantized_boxes(elo, ehi, ccell, origin, cell)
     del ccell, cz_, rest
     ev = None if tris is None else [np.take(np.ascontiguousarray(tris[:, p]), owner) for p in range(3)]
     return {"owner": owner, "starts": starts, "sizes": sizes, "flags": flags, "elo": elo, "ehi": ehi,
-            "m": np.int64(len(lo)), "ev": ev}
+            "m": np.int64(len(lo)), "ev": ev, "qbox": qbox, "vpack": _packed_ids(ev)}
+
+
+#: :func:`_quantized_boxes`: 8 bits per axis, in fields of 9 (a guard bit above each)
+QBOX_MAX = 255
+_QFIELD = 9
+_QGUARD = np.uint64(sum(256 << (_QFIELD * ax) for ax in range(3)))
+_LOW32 = np.uint64(0xFFFFFFFF)
+
+
+def _quantized_boxes(elo, ehi, ccell, origin, cell: float) -> np.ndarray | None:
+    """(entries,) uint64: each entry's box in its cell's coordinates, 8 bits per axis,
+    the lower ends rounded down, the upper ends up, both clipped to the cell (lower
+    bits: the lower ends; upper 32 bits: the upper ends with a guard bit above each).
+    The map x -> (x - cell start) × 255 / cell is the same for the two entries of a pair
+    (same cell) and non-decreasing, even rounded, so two boxes that overlap in the cell
+    overlap quantized: a test by one gather per side whose survivors contain the exact
+    test's (:func:`_quantized_overlap`).  None with non-finite boxes."""
+    if not all(np.isfinite(x).all() for x in (*elo, *ehi)):
+        return None
+    scale = QBOX_MAX / cell
+    m = len(elo[0])
+    # the fields as integers in float64 (27 bits: exact), packed once at the end
+    L = np.zeros(m)
+    H = np.full(m, float(sum(256 << (_QFIELD * ax) for ax in range(3))))
+    c0 = np.empty(m)
+    q = np.empty(m)
+    for ax in range(3):
+        np.multiply(ccell[ax], cell, out=c0)
+        c0 += origin[ax]
+        for src, rnd, dst in ((elo[ax], np.floor, L), (ehi[ax], np.ceil, H)):
+            np.subtract(src, c0, out=q)
+            q *= scale
+            rnd(q, out=q)
+            np.maximum(q, 0.0, out=q)
+            np.minimum(q, float(QBOX_MAX), out=q)
+            q *= float(1 << (_QFIELD * ax))
+            dst += q
+    out = H.astype(np.uint64)
+    out <<= np.uint64(32)
+    out |= L.astype(np.uint64)
+    return out
+
+
+def _quantized_overlap(wi: np.ndarray, wj: np.ndarray) -> np.ndarray:
+    """The quantized boxes overlap on every axis: per 9-bit field, (hi + 256) − lo keeps
+    its guard bit iff hi ≥ lo (no borrow crosses a field), both ways."""
+    a = wj >> np.uint64(32)
+    a -= wi & _LOW32
+    b = wi >> np.uint64(32)
+    b -= wj & _LOW32
+    a &= b
+    a &= _QGUARD
+    return a == _QGUARD
+
+
+#: vertex ids packed 21 bits each (ids < 2**21) for :func:`_share_vertex`
+_ID_BITS = 21
+_ID_MASK = np.uint64((1 << _ID_BITS) - 1)
+_ID_MASK2 = np.uint64((1 << 2 * _ID_BITS) - 1)
+_ID_LOW = np.uint64(1 | 1 << _ID_BITS | 1 << 2 * _ID_BITS)
+_ID_HIGH = np.uint64(1 << (_ID_BITS - 1) | 1 << (2 * _ID_BITS - 1) | 1 << (3 * _ID_BITS - 1))
+
+
+def _packed_ids(ev) -> np.ndarray | None:
+    """(entries,) uint64: the entry's three vertex ids, 21 bits each (None when an id
+    does not fit)."""
+    if ev is None or not len(ev[0]) or max(int(x.max()) for x in ev) >= 1 << _ID_BITS or min(int(x.min()) for x in ev) < 0:
+        return None
+    v = ev[2].astype(np.uint64)
+    v <<= np.uint64(_ID_BITS)
+    v |= ev[1].astype(np.uint64)
+    v <<= np.uint64(_ID_BITS)
+    v |= ev[0].astype(np.uint64)
+    return v
+
+
+def _share_vertex(vi: np.ndarray, vj: np.ndarray) -> np.ndarray:
+    """Pairs of packed id triples with an id in common: for each rotation of ``vj``'s
+    fields, whether ``vi ^ rotation`` has a zero field ((x − low) & ~x & high, exact)."""
+    out = np.zeros(len(vi), bool)
+    for r in range(3):
+        if r == 0:
+            x = vj.copy()
+        elif r == 1:
+            x = vj >> np.uint64(_ID_BITS)
+            x |= (vj & _ID_MASK) << np.uint64(2 * _ID_BITS)
+        else:
+            x = vj >> np.uint64(2 * _ID_BITS)
+            x |= (vj & _ID_MASK2) << np.uint64(_ID_BITS)
+        x ^= vi
+        y = x - _ID_LOW
+        np.invert(x, out=x)
+        y &= x
+        y &= _ID_HIGH
+        out |= y != 0
+    return out
 
 
 def _plane_meets_cells(P, T, big, o, cells, cell: float, origin) -> np.ndarray:
@@ -217,6 +314,11 @@ def _plane_meets_cells(P, T, big, o, cells, cell: float, origin) -> np.ndarray:
 PAIR_FLAGS = 7 | (ALL_PAIRS << 3)
 
 
+#: raw pairs per block of :func:`_cell_pairs`: its index arrays (8 bytes a pair) stay
+#: under the 32 MB below which freed memory is reused rather than mapped afresh
+PAIR_CHUNK = 2_000_000
+
+
 def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] | None = None) -> np.ndarray:
     """Candidate pairs (i < j, sorted) met in the grid's cells (``cells``: a range of
     them; every pair is met in one cell only, so ranges give disjoint sets)."""
@@ -225,6 +327,10 @@ def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] 
     ev = E.get("ev")
     if tris is not None and ev is None:
         ev = [np.take(np.ascontiguousarray(tris[:, p]), owner) for p in range(3)]
+    qbox = E.get("qbox")
+    vpack = E.get("vpack") if tris is not None else None
+    if vpack is None and qbox is not None and ev is not None:
+        vpack = _packed_ids(ev)
     if cells is not None:
         starts, sizes = starts[cells[0]:cells[1]], sizes[cells[0]:cells[1]]
     keys = []
@@ -233,7 +339,7 @@ def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] 
             continue
         gs = starts[sizes == k]
         a, b = np.triu_indices(int(k), 1)
-        step = max(1, 4_000_000 // len(a))
+        step = max(1, PAIR_CHUNK // len(a))
         for s0 in range(0, len(gs), step):
             g = gs[s0:s0 + step]
             i = (g[:, None] + a[None, :]).ravel()             # entry indices (same cell)
@@ -242,6 +348,20 @@ def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] 
             # pair (one byte per entry: cheap first)
             ok = (flags[i] | flags[j]) == PAIR_FLAGS
             i, j = i[ok], j[ok]
+            if qbox is not None and vpack is not None:
+                # the quantized boxes (one gather a side), then the neighbours (packed ids:
+                # one gather a side), then the exact overlap on the few left: the pairs of
+                # the tests below, in the same order
+                ok = _quantized_overlap(qbox[i], qbox[j])
+                i, j = i[ok], j[ok]
+                ok = ~_share_vertex(vpack[i], vpack[j])
+                i, j = i[ok], j[ok]
+                for ax in range(3):
+                    ok = (elo[ax][i] <= ehi[ax][j]) & (elo[ax][j] <= ehi[ax][i])
+                    i, j = i[ok], j[ok]
+                i, j = owner[i], owner[j]
+                keys.append(np.minimum(i, j) * m + np.maximum(i, j))
+                continue
             # box overlap axis by axis, each test on the survivors only
             for ax in range(3):
                 ok = (elo[ax][i] <= ehi[ax][j]) & (elo[ax][j] <= ehi[ax][i])
@@ -354,6 +474,17 @@ def intersecting_pairs(P: np.ndarray, T: np.ndarray, candidates: np.ndarray, chu
     return np.concatenate(out)
 
 
+def _column_min(a: np.ndarray) -> np.ndarray:
+    """``a.min(0)`` of an (m, 3) array by columns (a reduction over the rows of a narrow
+    array is ~30x slower than over contiguous columns; the same values)."""
+    return np.array([a[:, k].min() for k in range(a.shape[1])], a.dtype)
+
+
+def _column_max(a: np.ndarray) -> np.ndarray:
+    """``a.max(0)``, as :func:`_column_min`."""
+    return np.array([a[:, k].max() for k in range(a.shape[1])], a.dtype)
+
+
 def _boxes(P: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(lower, upper) corners of the triangles' bounding boxes: by corner minima (a
     ``P[T].min(1)`` reduces over the middle axis, ~7x slower)."""
@@ -413,8 +544,20 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
             groups = None
         elif not (groups & 2).any() or not (groups & 1).any():
             return np.zeros((0, 2), np.int64)             # no pair ORs to 3
+    if groups is not None and not (groups == 2).any() and np.isfinite(P).all():
+        # changed (3) and kept (1) triangles: the kept ones that can meet a changed one,
+        # from the changed ones' boxes and a flag per vertex, before any other box
+        cell = _cell_size(P, T)
+        sub = _near_changed(P, T, groups, cell)
+        if sub is not None:
+            if len(sub) < 2:
+                return np.zeros((0, 2), np.int64)
+            Ts = T[sub]
+            lo_s, hi_s = _boxes(P, Ts)
+            pairs = _self_pairs(P, Ts, lo_s, hi_s, max(cell, _cell_size(P, Ts)), _grid_origin(P, T), groups[sub])
+            return sub[pairs] if len(pairs) else pairs
     lo, hi = _boxes(P, T)
-    cell, origin = _cell_size(P, T), lo.min(0)
+    cell, origin = _cell_size(P, T), _column_min(lo)
     if groups is not None:
         # only the boxes that can meet an asked partner go on: on the subset, whose pairs
         # are mapped back (``sub`` increases, so the order of the pairs is kept)
@@ -428,6 +571,37 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
             pairs = _self_pairs(P, Ts, lo[sub], hi[sub], max(cell, _cell_size(P, Ts)), origin, groups[sub])
             return sub[pairs] if len(pairs) else pairs
     return _self_pairs(P, T, lo, hi, cell, origin, groups)
+
+
+def _near_changed(P: np.ndarray, T: np.ndarray, groups: np.ndarray, cell: float) -> np.ndarray | None:
+    """The triangles :func:`_boxes_asked` keeps for groups 1 and 3 (sorted ids), without
+    the boxes of the kept (group 1) triangles: a box misses the changed boxes' bounding
+    box (one cell of margin) on an axis exactly when its three vertices are all below it
+    or all above, one flag per vertex and axis side.  None when the subset would not be
+    used (three quarters of the triangles or more)."""
+    changed = np.flatnonzero(groups == ALL_PAIRS)
+    lo3, hi3 = _boxes(P, T[changed])
+    blo = _column_min(lo3) - cell
+    bhi = _column_max(hi3) + cell
+    flag = np.zeros(len(P), np.uint8)
+    for ax in range(3):
+        x = P[:, ax]
+        flag |= (x < blo[ax]).view(np.uint8) << (2 * ax)
+        flag |= (x > bhi[ax]).view(np.uint8) << (2 * ax + 1)
+    out = np.take(flag, T[:, 0])
+    out &= np.take(flag, T[:, 1])
+    out &= np.take(flag, T[:, 2])
+    keep = out == 0
+    keep[changed] = True
+    sub = np.flatnonzero(keep)
+    return sub if len(sub) < 0.75 * len(T) else None
+
+
+def _grid_origin(P: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """``_column_min`` of all the triangles' lower corners: of the points they use."""
+    seen = np.zeros(len(P), bool)
+    seen[T.reshape(-1)] = True
+    return _column_min(P if seen.all() else P[seen])
 
 
 def _self_pairs(P, T, lo, hi, cell, origin, groups) -> np.ndarray:
@@ -479,7 +653,7 @@ def surfaces_intersect(p1, t1, p2, t2) -> np.ndarray:
         return np.zeros((0, 2), np.int64)
     groups = np.r_[np.ones(n1, np.uint8), np.full(len(T) - n1, 2, np.uint8)]
     lo, hi = _boxes(P, T)
-    cand = _grid_candidates(lo, hi, _cell_size(P, T), lo.min(0), T, groups, P)
+    cand = _grid_candidates(lo, hi, _cell_size(P, T), _column_min(lo), T, groups, P)
     hits = intersecting_pairs(P, T, cand)
     hits[:, 1] -= n1
     return hits
