@@ -88,8 +88,8 @@ def test_cli_explicit_and_auto(cli, heart_file, tmp_path):
 
 
 @pytest.mark.parametrize("args, says", [
-    (["--resolve-overlaps", "0"], "--resolve-overlaps must be a positive length"),
-    (["--resolve-overlaps", "-1"], "--resolve-overlaps must be a positive length"),
+    (["--resolve-overlaps", "0"], "--resolve-overlaps': value 0.0 must be positive"),
+    (["--resolve-overlaps", "-1"], "--resolve-overlaps': value -1.0 must be positive"),
     (["--resolve-overlaps", "nan"], "--resolve-overlaps"),
     (["--resolve-overlaps", "inf"], "--resolve-overlaps"),
     (["--resolve-overlaps", "abc"], "--resolve-overlaps"),
