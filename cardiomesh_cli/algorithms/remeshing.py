@@ -145,6 +145,8 @@ STAIRCASE_SHARPEN = True
 #: 3.0 98.7-99.1 % of the edges are in [h/2, 2h] (99.5 % without): slivers and short edges at the
 #: rebuilt tips, where the ridges zig-zag (MMG keeps their branch points as corners)
 STAIRCASE_TIPS = False
+_TIP_RIDGES = True
+_TIP_FILTER = True
 #: flips, collapses and moves around the triangles below this quality after MMG on
 #: segmentation-like surfaces (kernels.sliver_cleanup; 0 = none); above the 0.3 asked for, for a margin
 STAIRCASE_MIN_QUALITY = 0.4
@@ -263,6 +265,34 @@ def crease_edges(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, an
     return edges[idx[keep[comp]]]
 
 
+def _with_tips(points, triangles, tags, creases: np.ndarray, tips: np.ndarray) -> np.ndarray:
+    """The creases with the rebuilt tips' curves (``tips``, edges) in place of the creases
+    inside a tag that touch them or their neighbours: the sharp edges beside a rebuilt tip
+    are pieces of the same crest, and MMG keeps every end and branch point of them as a corner."""
+    if not len(tips):
+        return creases
+    from ..kernels import topology
+
+    tips = np.sort(np.asarray(tips, np.int64), 1)
+    if _TIP_FILTER and len(creases):
+        n = len(points)
+        near = np.zeros(n, bool)
+        near[tips.ravel()] = True
+        e = topology.edge_info(triangles).edges
+        ring = near.copy()
+        ring[e[near[e[:, 0]] | near[e[:, 1]]].ravel()] = True
+        c = np.sort(np.asarray(creases, np.int64), 1)
+        # a tag border stays: one of its triangles has another tag
+        _, tri2, _ = edge_dihedrals(points, triangles)
+        ed, _, _ = edge_dihedrals(points, triangles)
+        key = ed[:, 0] * n + ed[:, 1]
+        border_key = key[tags[tri2[:, 0]] != tags[tri2[:, 1]]]
+        ck = c[:, 0] * n + c[:, 1]
+        inside = ~np.isin(ck, border_key)
+        creases = c[~(inside & (ring[c[:, 0]] | ring[c[:, 1]]))]
+    return np.unique(np.vstack([np.asarray(creases, np.int64).reshape(-1, 2), tips]), axis=0)
+
+
 def _boundary_edges(tris: np.ndarray) -> np.ndarray:
     from ..kernels import topology
 
@@ -342,7 +372,8 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
 
             V, tips = reopen_thin_tips(V, tris, refs, fixed=fixed)
         V = smooth_keeping_features(V, tris, refs, STAIRCASE_PRESMOOTH - first, fixed=fixed,
-                                    feature_edges=np.vstack([crease_edges(V, tris, refs, crease, 3.0 * h), tips]))
+                                    feature_edges=_with_tips(V, tris, refs, crease_edges(V, tris, refs, crease, 3.0 * h),
+                                                             tips))
     # a loose pass may fold a thin wall onto its other side (measured: the 3.5 mm RV wall of
     # a staircased biv-wall at size 3): redone with half the Hausdorff distance, twice at most
     for k, hd in enumerate(passes):
@@ -353,9 +384,9 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             required = be[(idx[be] >= 0).all(1)]
         console.advance(k / len(passes), f"MMG pass {k + 1}/{len(passes)}")
         ridges = crease_edges(V, F, FR, crease, 3.0 * h)
-        if k == 0 and len(tips):
+        if k == 0 and len(tips) and _TIP_RIDGES:
             # the rebuilt tips' edges (the input's numbering still holds in the first pass)
-            ridges = np.unique(np.vstack([ridges, np.sort(tips, 1)]), axis=0)
+            ridges = _with_tips(V, F, FR, ridges, tips)
         pass_sizes = sizes if k == 0 or np.ndim(sizes) == 0 else _interpolate_sizes(points, tris, sizes, V)
         for retry in range(3):
             V2, F2, FR2, _ = mmgs_remesh(V, F, FR, pass_sizes, required_edges=required, ridge_edges=ridges,

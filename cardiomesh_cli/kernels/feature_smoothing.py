@@ -624,8 +624,164 @@ def reopen_thin_tips(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray
         crest[back] = False
         p[give_up] = p0[give_up]
         moved[give_up] = False
-    tip = edges[crest[edges[:, 0]] & crest[edges[:, 1]]]
+    allowed = free & used & (ptag >= 0)
+    target = (cls > 0) | ~free
+    before = p.copy()
+    tip = _tip_polylines(p, edges, crest & allowed, allowed, ptag, spacing, target & used)
+    # the tip curve's fit (``_fit_along``) turns no triangle over either
+    onto = p.copy()
+    shift = np.zeros(n, np.int64)
+    for _ in range(6):
+        bad = np.einsum("ij,ij->i", _normals(p, tris), u0) <= 0.0
+        if not bad.any():
+            break
+        back = np.unique(tris[bad].ravel())
+        back = back[np.any(onto[back] != before[back], 1)]
+        if not len(back):
+            break
+        shift[back] += 1
+        f = 0.5 ** shift[back]
+        f[shift[back] >= 4] = 0.0
+        p[back] = before[back] + f[:, None] * (onto[back] - before[back])
     return p, tip
+
+
+#: the tip curve's points go onto a local linear fit of its crest points along it, over this
+#: many median edge lengths (Gaussian width): the mesh path zig-zags about the crest, and
+#: runs over the rounded end where the rebuild gave up
+TIP_FIT = 1.5
+
+
+def _fit_along(p: np.ndarray, path: np.ndarray, on_crest: np.ndarray, spacing: float) -> None:
+    """Move the points of ``path`` (in place) onto the local linear (Gaussian-weighted, width
+    ``TIP_FIT`` median edge lengths) fit of its crest points' positions against arc length."""
+    if on_crest.sum() < 3:
+        return
+    x = p[path]
+    s = np.r_[0.0, np.cumsum(_norm(np.diff(x, axis=0)))]
+    sc, xc = s[on_crest], x[on_crest]
+    ds = sc[None, :] - s[:, None]                              # (m, c)
+    w = np.exp(-0.5 * (ds / (TIP_FIT * spacing)) ** 2)
+    s0, s1, s2 = w.sum(1), (w * ds).sum(1), (w * ds * ds).sum(1)
+    det = s0 * s2 - s1 * s1
+    m0 = w @ xc
+    m1 = (w * ds) @ xc
+    ok = det > 1e-12 * np.maximum(s0 * s2, 1e-300)
+    a = np.where(ok[:, None], (s2[:, None] * m0 - s1[:, None] * m1) / np.where(ok, det, 1.0)[:, None],
+                 m0 / np.maximum(s0, 1e-300)[:, None])
+    p[path] = a
+
+
+#: rebuilt crest points closer than this many median edge lengths belong to one tip line
+TIP_LINK = 6.0
+#: a tip line shorter than this many median edge lengths is left out (kept as surface)
+TIP_MIN_LENGTH = 4.0
+#: on the mesh path along a tip line, an edge not between two crest points costs this many
+#: times its length (the path follows the crest and bridges its gaps the short way)
+TIP_OFF_CREST_COST = 4.0
+#: a tip line's end within this many median edge lengths of a tag border (or a fixed point) is
+#: carried on to it: a corner MMG keeps just short of the border leaves short edges between
+TIP_END_SNAP = 3.0
+
+
+def _tip_polylines(p: np.ndarray, edges: np.ndarray, crest: np.ndarray, allowed: np.ndarray,
+                   ptag: np.ndarray, spacing: float, stop: np.ndarray | None = None) -> np.ndarray:
+    """The rebuilt tips as clean curves: one mesh path per tip line, edges (k, 2).
+
+    The crest points of a rebuilt tip come out in pieces (where a move was given up) and
+    with branches (a crest two points wide): given as such to MMG, every end and branch
+    point is a corner it keeps, with short edges and slivers around it.  So: the crest
+    points within ``TIP_LINK`` median edge lengths of each other form one tip line; its two
+    ends are those of the longest path of their (Euclidean) minimum spanning tree; the tip is
+    the cheapest mesh path between them over ``allowed`` points of the line's tag near it
+    (crest to crest edges at their length, others ``TIP_OFF_CREST_COST`` times theirs).
+    An end within ``TIP_END_SNAP`` median edge lengths of a ``stop`` point (a tag border, a
+    fixed point) goes on to the nearest one."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components, dijkstra, minimum_spanning_tree
+    from scipy.spatial import cKDTree
+
+    none = np.zeros((0, 2), np.int64)
+    c = np.flatnonzero(crest)
+    if len(c) < 3:
+        return none
+    link = TIP_LINK * spacing
+    ctree = cKDTree(p[c])
+    pairs = ctree.query_pairs(link, output_type="ndarray")
+    if not len(pairs):
+        return none
+    pairs = pairs[ptag[c[pairs[:, 0]]] == ptag[c[pairs[:, 1]]]]
+    w = _norm(p[c[pairs[:, 0]]] - p[c[pairs[:, 1]]]) + 1e-12 * spacing
+    g = coo_matrix((w, (pairs[:, 0], pairs[:, 1])), shape=(len(c), len(c))).tocsr()
+    n_comp, lab = connected_components(g, directed=False)
+    tree = minimum_spanning_tree(g)
+    tree = (tree + tree.T).tocsr()
+    # the mesh graph over the allowed points near the crest
+    near = np.zeros(len(p), bool)
+    cand = np.flatnonzero(allowed)
+    d, _ = ctree.query(p[cand], distance_upper_bound=link)
+    near[cand[np.isfinite(d)]] = True
+    ev = edges[near[edges[:, 0]] & near[edges[:, 1]] & (ptag[edges[:, 0]] == ptag[edges[:, 1]])]
+    snap = np.zeros((0, 2), np.int64)
+    if stop is not None and TIP_END_SNAP > 0:
+        # edges from the allowed points onto the stop points beside them
+        st = stop[edges[:, 0]] ^ stop[edges[:, 1]]
+        snap = edges[st & (near[edges[:, 0]] | near[edges[:, 1]])]
+        near[snap.ravel()] = True
+    if not len(ev):
+        return none
+    sub = np.flatnonzero(near)
+    local = np.full(len(p), -1, np.int64)
+    local[sub] = np.arange(len(sub))
+    cost = _norm(p[ev[:, 0]] - p[ev[:, 1]]) * np.where(crest[ev[:, 0]] & crest[ev[:, 1]], 1.0, TIP_OFF_CREST_COST)
+    mesh = coo_matrix((cost, (local[ev[:, 0]], local[ev[:, 1]])), shape=(len(sub), len(sub))).tocsr()
+    mesh = mesh + mesh.T
+    if len(snap):
+        sc = _norm(p[snap[:, 0]] - p[snap[:, 1]]) * TIP_OFF_CREST_COST
+        both = coo_matrix((sc, (local[snap[:, 0]], local[snap[:, 1]])), shape=(len(sub), len(sub))).tocsr()
+        both = both + both.T
+        stop_local = np.flatnonzero(stop[sub])
+        reach = TIP_END_SNAP * spacing * TIP_OFF_CREST_COST
+    out = []
+    for k in range(n_comp):            # a few tip lines
+        mem = np.flatnonzero(lab == k)
+        if len(mem) < 3:
+            continue
+        d0 = dijkstra(tree, indices=mem[0])
+        a = mem[np.argmax(np.where(np.isfinite(d0[mem]), d0[mem], -1.0))]
+        d1 = dijkstra(tree, indices=a)
+        b = mem[np.argmax(np.where(np.isfinite(d1[mem]), d1[mem], -1.0))]
+        if d1[b] < TIP_MIN_LENGTH * spacing:
+            continue
+        dist, pred = dijkstra(mesh, indices=local[c[a]], return_predecessors=True)
+        j = int(local[c[b]])
+        if not np.isfinite(dist[j]):
+            continue
+        path = [j]
+        while path[-1] != local[c[a]]:
+            path.append(int(pred[path[-1]]))
+        path = sub[np.array(path[::-1])]
+        if TIP_FIT:
+            _fit_along(p, path, crest[path], spacing)
+        if len(snap):
+            # each end on to the nearest stop point within reach, over the sheet and one last edge
+            ends = []
+            for e in (path[0], path[-1]):
+                de, pe = dijkstra(mesh + both, indices=local[e], return_predecessors=True, limit=reach)
+                if not len(stop_local) or not np.isfinite(de[stop_local]).any():
+                    ends.append(np.zeros(0, np.int64))
+                    continue
+                q = int(stop_local[np.argmin(de[stop_local])])
+                if _norm((p[sub[q]] - p[e])[None])[0] > TIP_END_SNAP * spacing:
+                    ends.append(np.zeros(0, np.int64))
+                    continue
+                ext = [q]
+                while ext[-1] != local[e]:
+                    ext.append(int(pe[ext[-1]]))
+                ends.append(sub[np.array(ext[:-1])])
+            path = np.r_[ends[0], path, ends[1][::-1]]
+        out.append(np.stack([path[:-1], path[1:]], 1))
+    return np.vstack(out) if out else none
 
 
 __all__ = ["smooth_keeping_features", "feature_classes", "planar_tags", "sharpen_planar_creases",
