@@ -103,6 +103,10 @@ def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges
     F, FR = m.get_triangles_with_refs()
     F = np.asarray(F, np.int64).reshape(-1, 3)
     FR = np.asarray(FR, np.int32).reshape(-1)
+    if ridge_edges is not None and len(rdg):
+        # the feature edges MMG kept (borders, ridges, required edges): to follow given ridges on
+        info = dict(info)
+        info["edges"] = np.asarray(m.get_edges(), np.int64).reshape(-1, 2)
     return V, F, FR, info
 
 
@@ -293,6 +297,31 @@ def _with_tips(points, triangles, tags, creases: np.ndarray, tips: np.ndarray) -
     return np.unique(np.vstack([np.asarray(creases, np.int64).reshape(-1, 2), tips]), axis=0)
 
 
+def _tips_after(V0, tips, V, F, FR, mmg_edges, h) -> np.ndarray:
+    """The rebuilt tips' curves on a remeshed surface: the feature edges MMG returned that
+    are ridges inside a tag (not borders) with both points within a fifth of ``h`` of the tip
+    curves given (``tips``, edges of the points ``V0``)."""
+    if mmg_edges is None or not len(mmg_edges) or not len(tips):
+        return np.zeros((0, 2), np.int64)
+    from scipy.spatial import cKDTree
+
+    e = np.sort(np.asarray(mmg_edges, np.int64), 1)
+    n = len(V)
+    ed, tri2, _ = edge_dihedrals(V, F)
+    inner = ed[FR[tri2[:, 0]] == FR[tri2[:, 1]]]
+    e = e[np.isin(e[:, 0] * n + e[:, 1], inner[:, 0] * n + inner[:, 1])]
+    if not len(e):
+        return e
+    # distance to the tip curves' segments, sampled
+    a, b = V0[tips[:, 0]], V0[tips[:, 1]]
+    t = np.linspace(0.0, 1.0, 5)
+    samples = (a[:, None, :] * (1 - t)[None, :, None] + b[:, None, :] * t[None, :, None]).reshape(-1, 3)
+    d, _ = cKDTree(samples).query(V[np.unique(e)])
+    close = np.zeros(n, bool)
+    close[np.unique(e)[d <= 0.2 * h + 0.125 * float(np.linalg.norm(b - a, axis=1).max())]] = True
+    return e[close[e[:, 0]] & close[e[:, 1]]]
+
+
 def _boundary_edges(tris: np.ndarray) -> np.ndarray:
     from ..kernels import topology
 
@@ -389,30 +418,35 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             ridges = _with_tips(V, F, FR, ridges, tips)
         pass_sizes = sizes if k == 0 or np.ndim(sizes) == 0 else _interpolate_sizes(points, tris, sizes, V)
         for retry in range(3):
-            V2, F2, FR2, _ = mmgs_remesh(V, F, FR, pass_sizes, required_edges=required, ridge_edges=ridges,
+            V2, F2, FR2, out_info = mmgs_remesh(V, F, FR, pass_sizes, required_edges=required, ridge_edges=ridges,
                                          hausdorff=hd / 2 ** retry, gradation=gradation, verbose=verbose,
                                          required_gradation=required_gradation, hmin=hmin, hmax=hmax)
             if retry == 2 or not folded(V2, F2):
                 break
             console.info(f"MMG pass {k + 1}: the surface crosses itself at Hausdorff {hd / 2 ** retry:.3g}; "
                          f"again at {hd / 2 ** (retry + 1):.3g}")
+        if len(tips):
+            tips = _tips_after(V, tips, V2, F2, FR2, out_info.get("edges"), h)
         V, F, FR = V2, F2, FR2
     if STAIRCASE_OPTIM:
         if len(required):
             be = _boundary_edges(F)
             idx, _ = _match_points(V, req_pts, tol)
             required = be[(idx[be] >= 0).all(1)]
-        V2, F2, FR2, _ = mmgs_remesh(V, F, FR, 1.0, required_edges=required,
-                                     ridge_edges=crease_edges(V, F, FR, crease, 3.0 * h),
+        V2, F2, FR2, out_info = mmgs_remesh(V, F, FR, 1.0, required_edges=required,
+                                     ridge_edges=_with_tips(V, F, FR, crease_edges(V, F, FR, crease, 3.0 * h), tips),
                                      hausdorff=passes[-1], gradation=None, verbose=verbose,
                                      extra={"optim": 1, "noinsert": 1, "hsiz": None})
         if not folded(V2, F2):
+            if len(tips):
+                tips = _tips_after(V, tips, V2, F2, FR2, out_info.get("edges"), h)
             V, F, FR = V2, F2, FR2
     if STAIRCASE_MIN_QUALITY:
         from ..kernels.sliver_cleanup import improve_worst
 
         V2, F2, FR2 = improve_worst(V, F, FR, min_quality=STAIRCASE_MIN_QUALITY,
-                                    feature_edges=crease_edges(V, F, FR, crease, 3.0 * h), max_length=2.0 * h_lo)
+                                    feature_edges=_with_tips(V, F, FR, crease_edges(V, F, FR, crease, 3.0 * h), tips),
+                                    max_length=2.0 * h_lo)
         if not folded(V2, F2):
             V, F, FR = V2, F2, FR2
     if STAIRCASE_MAX_DIHEDRAL:
