@@ -393,6 +393,8 @@ def _retag_teeth(n: int, tris: np.ndarray, tags: np.ndarray, pairs: set, rounds:
     other = np.full((len(info.edges), 2), -1, np.int64)
     other[two, 0] = order[start[two]] // 3
     other[two, 1] = order[start[two] + 1] // 3
+    base_degree = np.maximum(_border_degree(n, info, other, tags), 2)
+    start_tags = tags.copy()
     for _ in range(rounds):
         # the triangle across each of the three edges
         t_idx = np.arange(len(tris))[:, None]
@@ -414,7 +416,23 @@ def _retag_teeth(n: int, tris: np.ndarray, tags: np.ndarray, pairs: set, rounds:
         if not len(k):
             break
         tags[k] = new
+    # a tooth taken across where the border touches itself pinches it (a point with more
+    # than two border edges: the borders either side meet there, and MMG keeps a zero-width
+    # strip of the tag between them): the teeth at such a point stay
+    for _ in range(3):
+        pinch = _border_degree(n, info, other, tags) > base_degree
+        bad = pinch[tris].any(1) & (tags != start_tags)
+        if not bad.any():
+            break
+        tags[bad] = start_tags[bad]
     return tags
+
+
+def _border_degree(n: int, info, other: np.ndarray, tags: np.ndarray) -> np.ndarray:
+    """Per point: its edges between two triangles of different tags."""
+    two = (other >= 0).all(1)
+    b = two & (tags[np.maximum(other[:, 0], 0)] != tags[np.maximum(other[:, 1], 0)])
+    return np.bincount(info.edges[b].ravel(), minlength=n)
 
 
 #: the gap between two sheets of one tag facing each other (a thin cavity: the RV crescent's
@@ -673,7 +691,7 @@ def _fit_along(p: np.ndarray, path: np.ndarray, on_crest: np.ndarray, spacing: f
 
 
 #: rebuilt crest points closer than this many median edge lengths belong to one tip line
-TIP_LINK = 6.0
+TIP_LINK = 8.0
 #: a tip line shorter than this many median edge lengths is left out (kept as surface)
 TIP_MIN_LENGTH = 4.0
 #: on the mesh path along a tip line, an edge not between two crest points costs this many
