@@ -3,10 +3,11 @@ tetmesh auto on a repairable defective surface.
 
     .venv/bin/python benchmarks/bench_segmentation.py [--size 1.5] [--repeat 3] [--no-tetmesh]
         [--cases seg-lv-cavity,seg-lv-cavity-s5,lv-wall-stair,biv-wall-stair] [--tags-array tag]
-        [--stages] [--tips] [FILE.vtp ...]
+        [--stages] [--no-tips] [FILE.vtp ...]
 
 For each surface (the package samples: seg-lv-cavity at its 10 and at 5 Taubin
 passes, lv-wall and biv-wall as a 1 mm segmentation gives them (``--staircase 1``),
+biv-wall at 1.2 mm voxels (``biv-wall-stair12``, not in the default cases),
 and each FILE) it remeshes at --size with MMG's defaults (``--surface-kind smooth``,
 what cardiomesh did before) and with the segmentation handling (``auto``), and
 prints the edge range (share of edges in [h/2, 2h]), the worst triangle, and per
@@ -23,8 +24,8 @@ auto meshes the sample remeshed at --size with a self-intersecting fold
 ``--stages``: per tag, the area after each stage of the segmentation handling (the
 staircase, the crease rebuild, the first 5 pre-smoothing passes, the tip rebuild when on,
 the whole pre-smoothing, the remeshed result), against the parametric surface and the
-staircase: where a tag gains or loses its area.  ``--tips``: with the (experimental, off by
-default) rebuild of thin gaps' tips (``remeshing.STAIRCASE_TIPS``).
+staircase: where a tag gains or loses its area.  ``--no-tips``: without the rebuild of thin
+gaps' tips (``remeshing.STAIRCASE_TIPS``, on by default).
 """
 
 from __future__ import annotations
@@ -124,7 +125,8 @@ def stages(s, h, truth) -> list[str]:
         V, tips = FS.reopen_thin_tips(V, tris, G)
         out.append(row("tip rebuild", Surface(V, tris, G)))
     V = FS.smooth_keeping_features(V, tris, G, R.STAIRCASE_PRESMOOTH - 5,
-                                   feature_edges=np.vstack([R.crease_edges(V, tris, G, R.CREASE_ANGLE, 3.0 * h), tips]))
+                                   feature_edges=R._with_tips(V, tris, G, R.crease_edges(V, tris, G, R.CREASE_ANGLE,
+                                                                                         3.0 * h), tips))
     out.append(row(f"pre-smoothing {R.STAIRCASE_PRESMOOTH}", Surface(V, tris, G)))
     out.append(row("MMG and quality passes", R.remesh_surface(s, h, surface_kind="segmentation")))
     return out
@@ -136,7 +138,9 @@ CASES = {
     "seg-lv-cavity-s5": ("seg-lv-cavity", {"smoothing": 5}),
     "lv-wall-stair": ("lv-wall", {"staircase": 1.0}),
     "biv-wall-stair": ("biv-wall", {"staircase": 1.0}),
+    "biv-wall-stair12": ("biv-wall", {"staircase": 1.2}),
 }
+DEFAULT_CASES = ("seg-lv-cavity", "seg-lv-cavity-s5", "lv-wall-stair", "biv-wall-stair")
 
 
 def main(argv=None) -> int:
@@ -145,15 +149,15 @@ def main(argv=None) -> int:
     ap.add_argument("--size", type=float, default=1.5, help="target edge length (mm)")
     ap.add_argument("--tags-array", default="tag", help="cell array of the FILEs' tags")
     ap.add_argument("--repeat", type=int, default=3, help="runs per cardiomesh remesh (the median time is printed)")
-    ap.add_argument("--cases", default=",".join(CASES), help="comma-separated package cases: " + ", ".join(CASES))
+    ap.add_argument("--cases", default=",".join(DEFAULT_CASES), help="comma-separated package cases: " + ", ".join(CASES))
     ap.add_argument("--no-tetmesh", action="store_true", help="skip the tetmesh row")
     ap.add_argument("--stages", action="store_true", help="per-tag area after each stage (staircases)")
-    ap.add_argument("--tips", action="store_true", help="with the experimental tip rebuild (STAIRCASE_TIPS)")
+    ap.add_argument("--no-tips", action="store_true", help="without the tip rebuild (STAIRCASE_TIPS)")
     args = ap.parse_args(argv)
-    if args.tips:
+    if args.no_tips:
         from cardiomesh_cli.algorithms import remeshing
 
-        remeshing.STAIRCASE_TIPS = True
+        remeshing.STAIRCASE_TIPS = False
     from cardiomesh_cli.io import read_mesh, write_mesh
     from cardiomesh_cli.algorithms.remeshing import remesh_surface
     from cardiomesh_cli.algorithms.repair import repair_surface

@@ -142,7 +142,7 @@ def test_remesh_staircased_biv_wall_keeps_the_base_band():
     at 1.5 against the parametric surface: band -9.0 % before its creases were rebuilt,
     +2.3 % after; epicardium -0.2 %, LV endocardium -1.0 %.  The RV endocardium loses the
     tips of its crescent, which 1 mm voxels cannot hold (the staircase input -3.4 %, the
-    remeshed -7.2 %: known, not asked of this test beyond its bound)."""
+    remeshed -6.9 %); rebuilt (STAIRCASE_TIPS) as one clean ridge per tip line, -2.3 %."""
     from cardiomesh_cli import samples
 
     h = 1.5
@@ -156,7 +156,7 @@ def test_remesh_staircased_biv_wall_keeps_the_base_band():
     assert abs(after[1] / truth[1] - 1) < 0.01        # measured -0.2 %
     assert abs(after[3] / truth[3] - 1) < 0.015       # measured -1.0 %
     assert abs(after[2] / truth[2] - 1) < 0.025       # measured +2.3 %
-    assert after[4] / truth[4] - 1 > -0.075           # measured -7.2 % (the staircase -3.5 %)
+    assert after[4] / truth[4] - 1 > -0.03            # measured -2.3 % (the staircase -3.5 %; -6.9 % unrebuilt)
     info = topology.edge_info(out.triangles)
     assert (info.counts == 2).all() and not info.inconsistent.any()
 
@@ -164,13 +164,17 @@ def test_remesh_staircased_biv_wall_keeps_the_base_band():
 def test_tip_rebuild_reopens_the_rv_crescent_tips_only():
     """The RV cavity of the staircased biv-wall narrows to a wedge at its two tips; 1 mm
     voxels end it early with a rounded end.  Rebuilt after the first 5 pre-smoothing passes
-    (kernels.feature_smoothing.reopen_thin_tips, off in remesh_surface: see STAIRCASE_TIPS):
-    measured on this small biv-wall, RV endocardium -4.6 -> -1.5 % against the parametric
-    surface; nothing else moves, and no triangle turns over.  Surfaces without a thin wedge
-    gap (lv-wall, seg-lv-cavity) come back as they were."""
+    (kernels.feature_smoothing.reopen_thin_tips, in remesh_surface: see STAIRCASE_TIPS):
+    measured on this small biv-wall, RV endocardium -4.5 -> -1.0 % against the parametric
+    surface; nothing else moves, and no triangle turns over.  The tip comes back as one
+    clean curve per tip line (here the crescent's U round the RV apex, from one border of
+    the base band to the other): no branch, two ends, each on the band's border (every end
+    and branch point of a ridge is a corner MMG keeps; the crest points alone came in 16
+    pieces with 14 branch points).  Surfaces without a thin wedge gap (lv-wall,
+    seg-lv-cavity) come back as they were."""
     from cardiomesh_cli import samples
-    from cardiomesh_cli.kernels.feature_smoothing import (reopen_thin_tips, sharpen_planar_creases,
-                                                          smooth_keeping_features)
+    from cardiomesh_cli.kernels.feature_smoothing import (feature_classes, reopen_thin_tips,
+                                                          sharpen_planar_creases, smooth_keeping_features)
 
     truth = tag_areas(samples.generate("biv-wall", **SMALL_BIV))
     wall = generate("biv-wall", staircase=1.0, **SMALL_BIV)
@@ -182,6 +186,10 @@ def test_tip_rebuild_reopens_the_rv_crescent_tips_only():
     assert after[4] / truth[4] - 1 > -0.02
     moved = np.flatnonzero(np.linalg.norm(V2 - V, axis=1) > 0)
     assert len(moved) and len(tips) >= 20
+    deg = np.bincount(tips.ravel(), minlength=len(V))
+    assert deg.max() == 2 and (deg == 1).sum() == 2
+    cls, _, _ = feature_classes(len(V), wall.triangles, G)
+    assert (cls[deg == 1] > 0).all()                  # the ends on the base band's border
     assert set(np.unique(G[np.isin(wall.triangles, moved).any(1)]).tolist()) == {4}
     for t in (1, 2, 3):
         assert after[t] == before[t], t

@@ -142,15 +142,15 @@ STAIRCASE_PRESMOOTH = 30
 STAIRCASE_SHARPEN = True
 #: rebuild the sharp tips of thin wedge-shaped gaps after the first pre-smoothing passes
 #: (kernels.feature_smoothing.reopen_thin_tips): 1 mm voxels close the staircased biv-wall's
-#: RV crescent early at its tips, and the smoothing and MMG round what is left.  Off: measured
-#: on the staircased biv-wall at 1.0 / 1.5 / 3.0, RV endocardium -3.2 / -3.6 / -5.1 % ->
-#: -1.8 / -1.9 / -2.4 % against the parametric surface, but the worst triangle swings between
-#: 0.14 and 0.42 with small changes of the rebuild (its spread 1.8-2.2, its fold guard) and at
-#: 3.0 98.7-99.1 % of the edges are in [h/2, 2h] (99.5 % without): slivers and short edges at the
-#: rebuilt tips, where the ridges zig-zag (MMG keeps their branch points as corners)
-STAIRCASE_TIPS = False
-_TIP_RIDGES = True
-_TIP_FILTER = True
+#: RV crescent early at its tips, and the smoothing and MMG round what is left.  Each tip comes
+#: back as one clean curve (no branch, its ends on a tag border), given to MMG as a ridge in
+#: place of the creases beside it (``_with_tips``), and followed through MMG into the quality
+#: passes (``_tips_after``): measured on the staircased biv-wall at 1.0 / 1.5 / 3.0, RV
+#: endocardium -3.2 / -3.6 / -4.9 % -> -1.6 / -1.7 / -2.1 % against the parametric surface,
+#: worst triangle >= 0.40 and >= 99.6 % of the edges in [h/2, 2h] from 1.0 to 3.0.  (The crest
+#: points alone, as ridges, came in 16 pieces with 14 branch points: worst triangle 0.05-0.42,
+#: 98.7 % of the edges in range at 3.0.)
+STAIRCASE_TIPS = True
 #: flips, collapses and moves around the triangles below this quality after MMG on
 #: segmentation-like surfaces (kernels.sliver_cleanup; 0 = none); above the 0.3 asked for, for a margin
 STAIRCASE_MIN_QUALITY = 0.4
@@ -278,7 +278,7 @@ def _with_tips(points, triangles, tags, creases: np.ndarray, tips: np.ndarray) -
     from ..kernels import topology
 
     tips = np.sort(np.asarray(tips, np.int64), 1)
-    if _TIP_FILTER and len(creases):
+    if len(creases):
         n = len(points)
         near = np.zeros(n, bool)
         near[tips.ravel()] = True
@@ -287,8 +287,7 @@ def _with_tips(points, triangles, tags, creases: np.ndarray, tips: np.ndarray) -
         ring[e[near[e[:, 0]] | near[e[:, 1]]].ravel()] = True
         c = np.sort(np.asarray(creases, np.int64), 1)
         # a tag border stays: one of its triangles has another tag
-        _, tri2, _ = edge_dihedrals(points, triangles)
-        ed, _, _ = edge_dihedrals(points, triangles)
+        ed, tri2, _ = edge_dihedrals(points, triangles)
         key = ed[:, 0] * n + ed[:, 1]
         border_key = key[tags[tri2[:, 0]] != tags[tri2[:, 1]]]
         ck = c[:, 0] * n + c[:, 1]
@@ -413,7 +412,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             required = be[(idx[be] >= 0).all(1)]
         console.advance(k / len(passes), f"MMG pass {k + 1}/{len(passes)}")
         ridges = crease_edges(V, F, FR, crease, 3.0 * h)
-        if k == 0 and len(tips) and _TIP_RIDGES:
+        if k == 0 and len(tips):
             # the rebuilt tips' edges (the input's numbering still holds in the first pass)
             ridges = _with_tips(V, F, FR, ridges, tips)
         pass_sizes = sizes if k == 0 or np.ndim(sizes) == 0 else _interpolate_sizes(points, tris, sizes, V)

@@ -478,8 +478,13 @@ def reopen_thin_tips(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray
     Measured on the staircased biv-wall after 5 pre-smoothing passes: RV endocardium
     -2.1 -> -0.8 % against the parametric surface, no other tag touched, 0.2 s.
 
-    Returns the new points (a copy) and the tip edges (k, 2): edges whose two points lie
-    on a rebuilt tip line (a crease to keep as a curve)."""
+    The tip lines are then made clean curves (``_tip_polylines``: one mesh path per tip line,
+    its points fitted along it, its ends carried on to a tag border within reach): as the
+    crest points' edges alone they came in 16 pieces with 14 branch points, each end and
+    branch a corner MMG keeps (slivers and short edges at the tips).
+
+    Returns the new points (a copy) and the tip edges (k, 2): one path per tip line, with
+    no branch (a crease to keep as a curve)."""
     from scipy.spatial import cKDTree
 
     from . import quality, topology
