@@ -39,12 +39,13 @@ def _c(a, dtype):
 
 def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges=None,
                 hausdorff=None, gradation=1.3, hmin=None, hmax=None, angle=None, verbose=-1,
-                required_gradation=None, ridge_edges=None, extra=None):
+                required_gradation=None, ridge_edges=None, extra=None, local_hausdorff=None):
     """Call MMGS once.  Returns (vertices, triangles, refs, info dict).
 
     ``size`` a float (hsiz) or (n,) per-point sizes (isotropic metric).
     ``ridge_edges`` (k, 2): the sharp creases, given to MMG as ridges; MMG's own
-    ridge detection (by ``angle``) is then switched off.
+    ridge detection (by ``angle``) is then switched off.  ``local_hausdorff``: {ref: distance},
+    the Hausdorff distance on the triangles of those references (MMG's local parameters).
     """
     import mmgpy
 
@@ -96,6 +97,11 @@ def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges
     if extra:
         opts.update(extra)
         opts = {k: v for k, v in opts.items() if v is not None}
+    if local_hausdorff:
+        lo = opts.get("hmin", 0.0)
+        hi = opts.get("hmax", 1e30)
+        m.set_local_parameters([{"type": "triangle", "ref": int(r), "hmin": float(lo), "hmax": float(hi),
+                                 "hausd": float(d)} for r, d in sorted(local_hausdorff.items())])
     info = m.remesh(**opts)
     if int(info.get("return_code", 0)) != 0:
         raise MeshError(f"MMG remeshing failed (return code {info.get('return_code')})")
@@ -151,6 +157,11 @@ STAIRCASE_SHARPEN = True
 #: points alone, as ridges, came in 16 pieces with 14 branch points: worst triangle 0.05-0.42,
 #: 98.7 % of the edges in range at 3.0.)
 STAIRCASE_TIPS = True
+#: an MMG pass that makes a staircase surface cross itself is redone at half (then a quarter)
+#: the Hausdorff distance on the tags that crossed only (MMG's local parameters), not everywhere:
+#: the thin RV wedge at a rebuilt tip crossed at size 3, and a fifth of the size everywhere
+#: left slivers on the base band (measured on the 1.2 mm biv-wall at 3.0: worst triangle 0.005)
+STAIRCASE_LOCAL_RETRY = True
 #: flips, collapses and moves around the triangles below this quality after MMG on
 #: segmentation-like surfaces (kernels.sliver_cleanup; 0 = none); above the 0.3 asked for, for a margin
 STAIRCASE_MIN_QUALITY = 0.4
@@ -416,14 +427,22 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             # the rebuilt tips' edges (the input's numbering still holds in the first pass)
             ridges = _with_tips(V, F, FR, ridges, tips)
         pass_sizes = sizes if k == 0 or np.ndim(sizes) == 0 else _interpolate_sizes(points, tris, sizes, V)
+        crossing: set = set()
         for retry in range(3):
+            # again at half the Hausdorff distance (a quarter the third time) on the tags that crossed
+            glob = hd if STAIRCASE_LOCAL_RETRY else hd / 2 ** retry
+            local = {t: hd / 2 ** retry for t in crossing} if STAIRCASE_LOCAL_RETRY and crossing else None
             V2, F2, FR2, out_info = mmgs_remesh(V, F, FR, pass_sizes, required_edges=required, ridge_edges=ridges,
-                                         hausdorff=hd / 2 ** retry, gradation=gradation, verbose=verbose,
-                                         required_gradation=required_gradation, hmin=hmin, hmax=hmax)
+                                                hausdorff=glob, gradation=gradation, verbose=verbose,
+                                                required_gradation=required_gradation, hmin=hmin, hmax=hmax,
+                                                local_hausdorff=local)
             if retry == 2 or not folded(V2, F2):
                 break
+            pairs = self_intersecting_pairs(V2, F2, max_pairs=64)
+            crossing |= set(np.unique(FR2[np.asarray(pairs, np.int64).ravel()]).tolist())
             console.info(f"MMG pass {k + 1}: the surface crosses itself at Hausdorff {hd / 2 ** retry:.3g}; "
-                         f"again at {hd / 2 ** (retry + 1):.3g}")
+                         f"again at {hd / 2 ** (retry + 1):.3g}"
+                         + (f" on tags {', '.join(map(str, sorted(crossing)))}" if STAIRCASE_LOCAL_RETRY else ""))
         if len(tips):
             tips = _tips_after(V, tips, V2, F2, FR2, out_info.get("edges"), h)
         V, F, FR = V2, F2, FR2

@@ -673,6 +673,7 @@ def reopen_thin_tips(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray
 #: many median edge lengths (Gaussian width): the mesh path zig-zags about the crest, and
 #: runs over the rounded end where the rebuild gave up
 TIP_FIT = 1.5
+TIP_FIT_MAX = 1.0
 
 
 def _fit_along(p: np.ndarray, path: np.ndarray, on_crest: np.ndarray, spacing: float) -> None:
@@ -692,7 +693,12 @@ def _fit_along(p: np.ndarray, path: np.ndarray, on_crest: np.ndarray, spacing: f
     ok = det > 1e-12 * np.maximum(s0 * s2, 1e-300)
     a = np.where(ok[:, None], (s2[:, None] * m0 - s1[:, None] * m1) / np.where(ok, det, 1.0)[:, None],
                  m0 / np.maximum(s0, 1e-300)[:, None])
-    p[path] = a
+    # at most TIP_FIT_MAX median edge lengths: across a gap of the crest the path runs over
+    # the rounded end, and pulled further onto the line there it pinches the wedge (MMG crossed it)
+    d = a - x
+    ln = _norm(d)
+    cap = TIP_FIT_MAX * spacing
+    p[path] = x + d * np.minimum(1.0, cap / np.maximum(ln, 1e-300))[:, None]
 
 
 #: rebuilt crest points closer than this many median edge lengths belong to one tip line
