@@ -153,7 +153,7 @@ STAIRCASE_SHARPEN = True
 #: place of the creases beside it (``_with_tips``), and followed through MMG into the quality
 #: passes (``_tips_after``): measured on the staircased biv-wall at 1.0 / 1.5 / 3.0, RV
 #: endocardium -3.2 / -3.6 / -4.9 % -> -1.6 / -1.7 / -2.1 % against the parametric surface,
-#: worst triangle >= 0.40 and >= 99.6 % of the edges in [h/2, 2h] from 1.0 to 3.0.  (The crest
+#: worst triangle >= 0.375 and >= 99.76 % of the edges in [h/2, 2h] from 1.0 to 3.0.  (The crest
 #: points alone, as ridges, came in 16 pieces with 14 branch points: worst triangle 0.05-0.42,
 #: 98.7 % of the edges in range at 3.0.)
 STAIRCASE_TIPS = True
