@@ -39,12 +39,13 @@ def _c(a, dtype):
 
 def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges=None,
                 hausdorff=None, gradation=1.3, hmin=None, hmax=None, angle=None, verbose=-1,
-                required_gradation=None, ridge_edges=None, extra=None):
+                required_gradation=None, ridge_edges=None, extra=None, local_hausdorff=None):
     """Call MMGS once.  Returns (vertices, triangles, refs, info dict).
 
     ``size`` a float (hsiz) or (n,) per-point sizes (isotropic metric).
     ``ridge_edges`` (k, 2): the sharp creases, given to MMG as ridges; MMG's own
-    ridge detection (by ``angle``) is then switched off.
+    ridge detection (by ``angle``) is then switched off.  ``local_hausdorff``: {ref: distance},
+    the Hausdorff distance on the triangles of those references (MMG's local parameters).
     """
     import mmgpy
 
@@ -96,6 +97,11 @@ def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges
     if extra:
         opts.update(extra)
         opts = {k: v for k, v in opts.items() if v is not None}
+    if local_hausdorff:
+        lo = opts.get("hmin", 0.0)
+        hi = opts.get("hmax", 1e30)
+        m.set_local_parameters([{"type": "triangle", "ref": int(r), "hmin": float(lo), "hmax": float(hi),
+                                 "hausd": float(d)} for r, d in sorted(local_hausdorff.items())])
     info = m.remesh(**opts)
     if int(info.get("return_code", 0)) != 0:
         raise MeshError(f"MMG remeshing failed (return code {info.get('return_code')})")
@@ -103,6 +109,10 @@ def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges
     F, FR = m.get_triangles_with_refs()
     F = np.asarray(F, np.int64).reshape(-1, 3)
     FR = np.asarray(FR, np.int32).reshape(-1)
+    if ridge_edges is not None and len(rdg):
+        # the feature edges MMG kept (borders, ridges, required edges): to follow given ridges on
+        info = dict(info)
+        info["edges"] = np.asarray(m.get_edges(), np.int64).reshape(-1, 2)
     return V, F, FR, info
 
 
@@ -138,13 +148,20 @@ STAIRCASE_PRESMOOTH = 30
 STAIRCASE_SHARPEN = True
 #: rebuild the sharp tips of thin wedge-shaped gaps after the first pre-smoothing passes
 #: (kernels.feature_smoothing.reopen_thin_tips): 1 mm voxels close the staircased biv-wall's
-#: RV crescent early at its tips, and the smoothing and MMG round what is left.  Off: measured
-#: on the staircased biv-wall at 1.0 / 1.5 / 3.0, RV endocardium -3.2 / -3.6 / -5.1 % ->
-#: -1.8 / -1.9 / -2.4 % against the parametric surface, but the worst triangle swings between
-#: 0.14 and 0.42 with small changes of the rebuild (its spread 1.8-2.2, its fold guard) and at
-#: 3.0 98.7-99.1 % of the edges are in [h/2, 2h] (99.5 % without): slivers and short edges at the
-#: rebuilt tips, where the ridges zig-zag (MMG keeps their branch points as corners)
-STAIRCASE_TIPS = False
+#: RV crescent early at its tips, and the smoothing and MMG round what is left.  Each tip comes
+#: back as one clean curve (no branch, its ends on a tag border), given to MMG as a ridge in
+#: place of the creases beside it (``_with_tips``), and followed through MMG into the quality
+#: passes (``_tips_after``): measured on the staircased biv-wall at 1.0 / 1.5 / 3.0, RV
+#: endocardium -3.2 / -3.6 / -4.9 % -> -1.6 / -1.7 / -2.1 % against the parametric surface,
+#: worst triangle >= 0.375 and >= 99.76 % of the edges in [h/2, 2h] from 1.0 to 3.0.  (The crest
+#: points alone, as ridges, came in 16 pieces with 14 branch points: worst triangle 0.05-0.42,
+#: 98.7 % of the edges in range at 3.0.)
+STAIRCASE_TIPS = True
+#: an MMG pass that makes a staircase surface cross itself is redone at half (then a quarter)
+#: the Hausdorff distance on the tags that crossed only (MMG's local parameters), not everywhere:
+#: the thin RV wedge at a rebuilt tip crossed at size 3, and a fifth of the size everywhere
+#: left slivers on the base band (measured on the 1.2 mm biv-wall at 3.0: worst triangle 0.005)
+STAIRCASE_LOCAL_RETRY = True
 #: flips, collapses and moves around the triangles below this quality after MMG on
 #: segmentation-like surfaces (kernels.sliver_cleanup; 0 = none); above the 0.3 asked for, for a margin
 STAIRCASE_MIN_QUALITY = 0.4
@@ -263,6 +280,58 @@ def crease_edges(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, an
     return edges[idx[keep[comp]]]
 
 
+def _with_tips(points, triangles, tags, creases: np.ndarray, tips: np.ndarray) -> np.ndarray:
+    """The creases with the rebuilt tips' curves (``tips``, edges) in place of the creases
+    inside a tag that touch them or their neighbours: the sharp edges beside a rebuilt tip
+    are pieces of the same crest, and MMG keeps every end and branch point of them as a corner."""
+    if not len(tips):
+        return creases
+    from ..kernels import topology
+
+    tips = np.sort(np.asarray(tips, np.int64), 1)
+    if len(creases):
+        n = len(points)
+        near = np.zeros(n, bool)
+        near[tips.ravel()] = True
+        e = topology.edge_info(triangles).edges
+        ring = near.copy()
+        ring[e[near[e[:, 0]] | near[e[:, 1]]].ravel()] = True
+        c = np.sort(np.asarray(creases, np.int64), 1)
+        # a tag border stays: one of its triangles has another tag
+        ed, tri2, _ = edge_dihedrals(points, triangles)
+        key = ed[:, 0] * n + ed[:, 1]
+        border_key = key[tags[tri2[:, 0]] != tags[tri2[:, 1]]]
+        ck = c[:, 0] * n + c[:, 1]
+        inside = ~np.isin(ck, border_key)
+        creases = c[~(inside & (ring[c[:, 0]] | ring[c[:, 1]]))]
+    return np.unique(np.vstack([np.asarray(creases, np.int64).reshape(-1, 2), tips]), axis=0)
+
+
+def _tips_after(V0, tips, V, F, FR, mmg_edges, h) -> np.ndarray:
+    """The rebuilt tips' curves on a remeshed surface: the feature edges MMG returned that
+    are ridges inside a tag (not borders) with both points within a fifth of ``h`` of the tip
+    curves given (``tips``, edges of the points ``V0``)."""
+    if mmg_edges is None or not len(mmg_edges) or not len(tips):
+        return np.zeros((0, 2), np.int64)
+    from scipy.spatial import cKDTree
+
+    e = np.sort(np.asarray(mmg_edges, np.int64), 1)
+    n = len(V)
+    ed, tri2, _ = edge_dihedrals(V, F)
+    inner = ed[FR[tri2[:, 0]] == FR[tri2[:, 1]]]
+    e = e[np.isin(e[:, 0] * n + e[:, 1], inner[:, 0] * n + inner[:, 1])]
+    if not len(e):
+        return e
+    # distance to the tip curves' segments, sampled
+    a, b = V0[tips[:, 0]], V0[tips[:, 1]]
+    t = np.linspace(0.0, 1.0, 5)
+    samples = (a[:, None, :] * (1 - t)[None, :, None] + b[:, None, :] * t[None, :, None]).reshape(-1, 3)
+    d, _ = cKDTree(samples).query(V[np.unique(e)])
+    close = np.zeros(n, bool)
+    close[np.unique(e)[d <= 0.2 * h + 0.125 * float(np.linalg.norm(b - a, axis=1).max())]] = True
+    return e[close[e[:, 0]] & close[e[:, 1]]]
+
+
 def _boundary_edges(tris: np.ndarray) -> np.ndarray:
     from ..kernels import topology
 
@@ -342,7 +411,8 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
 
             V, tips = reopen_thin_tips(V, tris, refs, fixed=fixed)
         V = smooth_keeping_features(V, tris, refs, STAIRCASE_PRESMOOTH - first, fixed=fixed,
-                                    feature_edges=np.vstack([crease_edges(V, tris, refs, crease, 3.0 * h), tips]))
+                                    feature_edges=_with_tips(V, tris, refs, crease_edges(V, tris, refs, crease, 3.0 * h),
+                                                             tips))
     # a loose pass may fold a thin wall onto its other side (measured: the 3.5 mm RV wall of
     # a staircased biv-wall at size 3): redone with half the Hausdorff distance, twice at most
     for k, hd in enumerate(passes):
@@ -355,33 +425,46 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         ridges = crease_edges(V, F, FR, crease, 3.0 * h)
         if k == 0 and len(tips):
             # the rebuilt tips' edges (the input's numbering still holds in the first pass)
-            ridges = np.unique(np.vstack([ridges, np.sort(tips, 1)]), axis=0)
+            ridges = _with_tips(V, F, FR, ridges, tips)
         pass_sizes = sizes if k == 0 or np.ndim(sizes) == 0 else _interpolate_sizes(points, tris, sizes, V)
+        crossing: set = set()
         for retry in range(3):
-            V2, F2, FR2, _ = mmgs_remesh(V, F, FR, pass_sizes, required_edges=required, ridge_edges=ridges,
-                                         hausdorff=hd / 2 ** retry, gradation=gradation, verbose=verbose,
-                                         required_gradation=required_gradation, hmin=hmin, hmax=hmax)
+            # again at half the Hausdorff distance (a quarter the third time) on the tags that crossed
+            glob = hd if STAIRCASE_LOCAL_RETRY else hd / 2 ** retry
+            local = {t: hd / 2 ** retry for t in crossing} if STAIRCASE_LOCAL_RETRY and crossing else None
+            V2, F2, FR2, out_info = mmgs_remesh(V, F, FR, pass_sizes, required_edges=required, ridge_edges=ridges,
+                                                hausdorff=glob, gradation=gradation, verbose=verbose,
+                                                required_gradation=required_gradation, hmin=hmin, hmax=hmax,
+                                                local_hausdorff=local)
             if retry == 2 or not folded(V2, F2):
                 break
+            pairs = self_intersecting_pairs(V2, F2, max_pairs=64)
+            crossing |= set(np.unique(FR2[np.asarray(pairs, np.int64).ravel()]).tolist())
             console.info(f"MMG pass {k + 1}: the surface crosses itself at Hausdorff {hd / 2 ** retry:.3g}; "
-                         f"again at {hd / 2 ** (retry + 1):.3g}")
+                         f"again at {hd / 2 ** (retry + 1):.3g}"
+                         + (f" on tags {', '.join(map(str, sorted(crossing)))}" if STAIRCASE_LOCAL_RETRY else ""))
+        if len(tips):
+            tips = _tips_after(V, tips, V2, F2, FR2, out_info.get("edges"), h)
         V, F, FR = V2, F2, FR2
     if STAIRCASE_OPTIM:
         if len(required):
             be = _boundary_edges(F)
             idx, _ = _match_points(V, req_pts, tol)
             required = be[(idx[be] >= 0).all(1)]
-        V2, F2, FR2, _ = mmgs_remesh(V, F, FR, 1.0, required_edges=required,
-                                     ridge_edges=crease_edges(V, F, FR, crease, 3.0 * h),
+        V2, F2, FR2, out_info = mmgs_remesh(V, F, FR, 1.0, required_edges=required,
+                                     ridge_edges=_with_tips(V, F, FR, crease_edges(V, F, FR, crease, 3.0 * h), tips),
                                      hausdorff=passes[-1], gradation=None, verbose=verbose,
                                      extra={"optim": 1, "noinsert": 1, "hsiz": None})
         if not folded(V2, F2):
+            if len(tips):
+                tips = _tips_after(V, tips, V2, F2, FR2, out_info.get("edges"), h)
             V, F, FR = V2, F2, FR2
     if STAIRCASE_MIN_QUALITY:
         from ..kernels.sliver_cleanup import improve_worst
 
         V2, F2, FR2 = improve_worst(V, F, FR, min_quality=STAIRCASE_MIN_QUALITY,
-                                    feature_edges=crease_edges(V, F, FR, crease, 3.0 * h), max_length=2.0 * h_lo)
+                                    feature_edges=_with_tips(V, F, FR, crease_edges(V, F, FR, crease, 3.0 * h), tips),
+                                    max_length=2.0 * h_lo)
         if not folded(V2, F2):
             V, F, FR = V2, F2, FR2
     if STAIRCASE_MAX_DIHEDRAL:
