@@ -343,17 +343,23 @@ def sharpen_planar_creases(points: np.ndarray, triangles: np.ndarray, tags: np.n
     vn = topology.vertex_normals(p0, tris)
     u0 = vn[tris].sum(1)
     for _ in range(10):
-        nn = _normals(p, tris)
-        bad = np.einsum("ij,ij->i", nn, u0) <= 0.0
-        if not bad.any():
-            break
-        back = np.unique(tris[bad].ravel())
-        back = back[moved[back]]
-        if not len(back):
+        back = _turned_over(p, tris, u0, moved)
+        if back is None:
             break
         p[back] = p0[back]
         moved[back] = False
     return p, tags
+
+
+def _turned_over(p, tris, u0, moved):
+    """The moved points of the triangles whose normal at ``p`` turned more than a right
+    angle from ``u0`` (per triangle), or None when there are none."""
+    bad = np.einsum("ij,ij->i", _normals(p, tris), u0) <= 0.0
+    if not bad.any():
+        return None
+    back = np.unique(tris[bad].ravel())
+    back = back[moved[back]]
+    return back if len(back) else None
 
 
 def _rounded_pairs(p0, tris, tags, planes, spacing) -> set:
@@ -633,12 +639,8 @@ def reopen_thin_tips(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray
     # no triangle turned over (more than a right angle from where it faced)
     u0 = _normals(p0, tris)
     for _ in range(12):
-        bad = np.einsum("ij,ij->i", _normals(p, tris), u0) <= 0.0
-        if not bad.any():
-            break
-        back = np.unique(tris[bad].ravel())
-        back = back[moved[back]]
-        if not len(back):
+        back = _turned_over(p, tris, u0, moved)
+        if back is None:
             break
         # half the move, four times at most, then none
         give_up = back[half[back] >= 3]
