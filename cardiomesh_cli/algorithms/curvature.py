@@ -68,6 +68,13 @@ def _qf_walk(F: np.ndarray, n: int, edges=None):
     columns of each row sorted — the same matrix."""
     from scipy.sparse import csr_matrix, identity
 
+    if edges is None and len(F):
+        from ..kernels.topology import edge_info
+
+        # the edge table (one packed sort, 0.06 s at 1M triangles) and the matrix from it
+        # (0.02 s) cost less than the adjacency summed from every triangle's six entries
+        # (0.12-0.42 s): an input check that knew the surface watertight built none
+        edges = edge_info(F)
     if edges is None or len(edges.edges) == 0:
         p = (point_adjacency(n, F) + identity(n, format="csr")).tocsr()
     else:
