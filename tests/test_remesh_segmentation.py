@@ -103,16 +103,18 @@ def test_remesh_less_smoothed_staircase(smooth_reference, h):
     assert_counts(out, h)
 
 
-def test_remesh_staircased_wall_with_a_thin_band():
+@pytest.mark.parametrize("h", [1.0, 1.2])
+def test_remesh_staircased_wall_with_a_thin_band(h):
     """lv-wall as a 1 mm segmentation gives it: the 4 mm base band lies between two
     creases the voxels and the smoothing rounded, its borders zig-zag along the voxel
     faces.  Before the feature-keeping pre-smoothing: 96.6 % of the edges in range,
     worst triangle 0.18, the band 1.83× the triangles asked for.  Areas are measured
     against the parametric surface the staircase was made from (the truth: a staircase's
-    risers are not surface, and its rounded creases have lost some of the band)."""
+    risers are not surface, and its rounded creases have lost some of the band).  At 1.2
+    MMG left a cap of quality 0.003 where the band's border meets an endocardial ridge
+    (sliver_cleanup's cap flip mends it: 0.478)."""
     from cardiomesh_cli import samples
 
-    h = 1.0
     truth = tag_areas(samples.generate("lv-wall"))
     wall = generate("lv-wall", staircase=1.0)
     out = remesh_surface(wall, h)
@@ -355,6 +357,57 @@ def test_sliver_cleanup_collapses_and_flips_keeping_the_tag_border():
     area = topology.triangle_areas(V, F)
     for t in (1, 2):
         assert np.isclose(area[FR == t].sum(), k * k / 2)
+    info = topology.edge_info(F)
+    assert not info.inconsistent.any() and (info.counts <= 2).all()
+
+
+def _grid(k=8):
+    x, y = np.meshgrid(np.arange(k + 1.0), np.arange(k + 1.0), indexing="ij")
+    P = np.c_[x.ravel(), y.ravel(), np.zeros(x.size)]
+    idx = np.arange(P.shape[0]).reshape(k + 1, k + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    T = np.vstack([np.c_[a, b, c], np.c_[a, c, d]])
+    G = np.where(P[T].mean(1)[:, 0] < k / 2, 1, 2).astype(np.int32)
+    return P, idx, T, G
+
+
+def test_sliver_cleanup_flips_a_cap_on_the_tag_border():
+    """A cap whose apex (an end of feature curves: fixed here) lies a hair off the tag border,
+    its longest edge on the border: no flip of a free edge (it would invert a triangle),
+    collapse or move mends it; the border edge is flipped to the apex (its area, 0.005,
+    goes to the other tag)."""
+    from cardiomesh_cli.kernels.sliver_cleanup import improve_worst
+
+    P, idx, T, G = _grid()
+    apex = idx[3, 4]
+    P[apex] = [4.0 - 0.01, 4.5, 0.0]
+    fixed = np.zeros(len(P), bool)
+    fixed[apex] = True
+    assert quality.triangle_quality(P, T).min() < 0.05
+    V, F, FR = improve_worst(P, T, G, min_quality=0.3, max_length=3.0, fixed=fixed)
+    assert quality.triangle_quality(V, F).min() >= 0.3
+    assert np.array_equal(V, P)
+    area = topology.triangle_areas(V, F)
+    assert abs(area[FR == 1].sum() - 32.0) < 0.01 and abs(area.sum() - 64.0) < 1e-9
+    info = topology.edge_info(F)
+    assert not info.inconsistent.any() and (info.counts <= 2).all()
+
+
+def test_sliver_cleanup_merges_twin_points_of_two_feature_curves():
+    """A crease (given as feature edges along x = 3) whose point is pulled 0.05 from the tag
+    border x = 4: the two needles between them go by merging that point into the border's
+    (before, only points 1 % of the triangle's longest edge apart were twins: 0.09 left)."""
+    from cardiomesh_cli.kernels.sliver_cleanup import improve_worst
+
+    P, idx, T, G = _grid()
+    feat = np.c_[idx[3, :-1], idx[3, 1:]]
+    P[idx[3, 4]] = [4.0 - 0.05, 4.0, 0.0]
+    assert quality.triangle_quality(P, T).min() < 0.1
+    V, F, FR = improve_worst(P, T, G, min_quality=0.3, max_length=3.0, feature_edges=feat)
+    assert quality.triangle_quality(V, F).min() >= 0.4
+    assert len(V) == len(P) - 1
+    area = topology.triangle_areas(V, F)
+    assert np.isclose(area[FR == 1].sum(), 32.0) and np.isclose(area[FR == 2].sum(), 32.0)
     info = topology.edge_info(F)
     assert not info.inconsistent.any() and (info.counts <= 2).all()
 

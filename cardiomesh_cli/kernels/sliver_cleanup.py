@@ -125,6 +125,52 @@ def _try_flip(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
     return False
 
 
+#: a cap (a triangle with an angle of at least this many degrees) whose longest edge is a tag
+#: border or a crease: no flip, collapse or move can mend it (its corners are ends of feature
+#: curves; flipping a free edge inverts a triangle), so that edge is flipped and the feature runs
+#: through the cap's apex instead, a hair off its old line (``_try_cap_flip``; measured: the 1 mm
+#: staircased lv-wall at size 1.2 kept one such cap, quality 0.003, where the base band's border
+#: met an endocardial ridge)
+CAP_ANGLE = 160.0
+#: a triangle whose shortest edge is below this share of its longest is a needle, collapsed
+#: before a flip is tried (measured: the 1.2 mm staircased biv-wall at size 1.2 kept two needles
+#: of quality 0.09 beside the base band, their 0.05 mm edge flipped on from one to the next)
+NEEDLE_RATIO = 0.2
+#: two points of two feature curves joined by an edge below this share of the triangle's longest
+#: are twins: one merges into the other (a ridge MMG found beside a tag border, 0.05 mm off it
+#: on the 1.2 mm staircased biv-wall at size 1.2, left two needles of quality 0.09; 0.01 before)
+TWIN_RATIO = 0.1
+
+
+def _try_cap_flip(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
+    """A cap's longest edge (a, b), a feature, flipped to the apex c: the triangle across it
+    becomes two with the apex, both with its tag, and (a, c), (c, b) carry the feature on."""
+    tri = m.T[t]
+    p = m.P[tri]
+    L = np.linalg.norm(p - np.roll(p, -1, axis=0), axis=1)   # edge k: corner k -> k+1
+    k = int(np.argmax(L))
+    a, b, c = int(tri[k]), int(tri[(k + 1) % 3]), int(tri[(k + 2) % 3])
+    u, v = m.P[a] - m.P[c], m.P[b] - m.P[c]
+    cos = float(u @ v) / max(float(np.linalg.norm(u) * np.linalg.norm(v)), 1e-300)
+    if cos > np.cos(np.radians(CAP_ANGLE)):
+        return False
+    et = m.edge_tris(a, b)
+    if len(et) != 2 or not m.is_feature(a, b, et):
+        return False
+    t2 = et[0] if et[1] == t else et[1]
+    d = [int(x) for x in m.T[t2] if x not in (a, b)][0]
+    if d in m.neighbours(c):
+        return False
+    new = np.array([[c, a, d], [d, b, c]], np.int64)
+    if not _acceptable(m, [t, t2], new, max_turn, max_length):
+        return False
+    if m.key(a, b) in m.features:
+        m.features.discard(m.key(a, b))
+        m.features |= {m.key(a, c), m.key(c, b)}
+    m.replace([t, t2], new, np.array([m.G[t2], m.G[t2]]))
+    return True
+
+
 def _cls(m: _Mesh, v: int) -> int:
     """0 inside a tag (free), 1 on one feature curve (two feature edges), 2 fixed."""
     if m.fixed[v]:
@@ -146,8 +192,8 @@ def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
         ca, cb = _cls(m, a), _cls(m, b)
         feat = m.is_feature(a, b, et)
         # two points of feature curves a hair apart (MMG leaves such pairs where two ridges
-        # run side by side): the one merges into the other, nothing moves
-        twin = L[k] < 0.01 * L.max() and not feat and ca == 1 and cb == 1
+        # run side by side): the one merges into the other, nothing moves (``TWIN_RATIO``)
+        twin = L[k] < TWIN_RATIO * L.max() and not feat and ca == 1 and cb == 1
         for keep, gone, ck, cg in ((a, b, ca, cb), (b, a, cb, ca)):
             # the vertex that goes: free, or on a feature curve sliding along this edge of it
             if cg == 2 or (cg == 1 and not feat and not twin) or (cg == 0 and feat):
@@ -299,8 +345,12 @@ def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *
                 continue
             if _quality(m.P[m.T[[t]]])[0] >= min_quality:
                 continue
-            if (_try_flip(m, int(t), max_turn, max_length) or _try_collapse(m, int(t), max_turn, max_length)
-                    or _try_move(m, int(t), max_turn, max_length)):
+            p = m.P[m.T[t]]
+            L = np.linalg.norm(p - np.roll(p, 1, axis=0), axis=1)
+            # a needle (one edge much shorter than the others) is collapsed first: flipped, it
+            # hands its short edge on to the next triangle (``NEEDLE_RATIO``)
+            ops = (_try_collapse, _try_flip) if L.min() < NEEDLE_RATIO * L.max() else (_try_flip, _try_collapse)
+            if any(op(m, int(t), max_turn, max_length) for op in (*ops, _try_move, _try_cap_flip)):
                 changed = True
         if not changed:
             break
