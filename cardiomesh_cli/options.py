@@ -82,6 +82,37 @@ def reporting(path: str | Path | None = None, *, files: dict | None = None, **fl
         raise new from None
 
 
+def tune_process() -> None:
+    """For a command that multiplies no large matrices, called first in its body: one
+    OpenBLAS thread (when numpy is not imported yet) and, with glibc, the memory of freed
+    arrays (up to 32 MB each) kept in the process for the next ones instead of returned
+    to the system.  OpenBLAS starts a thread per core when numpy is imported (~0.05 s of
+    CPU) and a small least-squares fit on them cost 0.07 s instead of 0.5 ms on a busy
+    machine (connect surfaces fits each ring); every large temporary was fresh memory,
+    each page faulted in on first touch (connect surfaces at 1M triangles: 1.69 -> 1.48 s,
+    tag simple-array 0.86 -> 0.74 s).  The peak is unchanged (freed blocks are reused, not
+    added).  OpenBLAS reads the variable when it loads; the environment of anything
+    started later is left as it was.  The memory part is a no-op off Linux/glibc."""
+    import sys
+
+    if "numpy" not in sys.modules and "OPENBLAS_NUM_THREADS" not in os.environ:
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
+        try:
+            import numpy  # noqa: F401
+        finally:
+            del os.environ["OPENBLAS_NUM_THREADS"]
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallopt(-3, 32 << 20)    # M_MMAP_THRESHOLD: blocks below 32 MB from the heap
+        libc.mallopt(-1, 1 << 30)     # M_TRIM_THRESHOLD: do not give the heap's top back
+    except (OSError, AttributeError):
+        pass
+
+
 def _read(path: str | Path, tags_array: str | None = None):
     from .io import read_mesh
     from .io.tagnames import note_loaded

@@ -40,7 +40,9 @@ def command(
     that input's: 'cardiomesh check' reports it).
     """
     from cardiomesh_cli import console
-    from cardiomesh_cli.options import load_surface, reporting, save
+    from cardiomesh_cli.options import load_surface, reporting, save, tune_process
+
+    tune_process()  # no large matrices here: one BLAS thread (the ring fits), memory kept
 
     s1 = load_surface(surface1, tags_array)
     s2 = load_surface(surface2, tags_array)

@@ -36,7 +36,9 @@ def names_input(fn):
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        from cardiomesh_cli.options import reporting
+        from cardiomesh_cli.options import reporting, tune_process
+
+        tune_process()  # the tag commands multiply no large matrices
 
         with reporting(kwargs.get("input"), exclude="--exclude-tags", sigma="--value", value_range="--range",
                        inside_point="--inside", smooth="--smooth-iterations", relax="--relax-iterations",
