@@ -175,7 +175,8 @@ def _read(path: Path):
         if fmt == "appended":
             if appended is None:
                 raise _Unsupported("no appended data")
-            buf = _payload(appended, int(el.get("offset")), header, compressor is not None, want)
+            buf = _payload(appended, int(el.get("offset")), header, compressor is not None, want,
+                           remember=isinstance(appended, _Raw))
             a = np.frombuffer(buf, dtype).astype(dtype.newbyteorder("="), copy=True)
         elif fmt == "binary":  # inline base64 (pyvista and meshio write these)
             buf = _payload(_Base64(b"".join((el.text or "").encode("ascii").split())), 0, header,
@@ -341,10 +342,11 @@ class _Base64:
         return self._decode(offset, head_bytes + nbytes)[head_bytes:]  # one stream (meshio)
 
 
-def _payload(src, offset: int, header: np.dtype, compressed: bool, want: int) -> bytes:
+def _payload(src, offset: int, header: np.dtype, compressed: bool, want: int, remember: bool = False) -> bytes:
     """The bytes of one array (exactly ``want`` of them, else unsupported) from ``src``
     (:class:`_Raw` or :class:`_Base64`): a header of ``header`` integers, then the data,
-    raw or in zlib blocks."""
+    raw or in zlib blocks (``remember``: kept with their blocks for the writer,
+    :func:`_remember`)."""
     h = header.itemsize
     if not compressed:
         n = int(np.frombuffer(src.header(offset, h), header)[0])
@@ -364,9 +366,61 @@ def _payload(src, offset: int, header: np.dtype, compressed: bool, want: int) ->
     body = src.body(offset, h * (3 + nblocks), total)
     ends = np.cumsum(csizes).tolist()
     view = memoryview(body)
-    out = b"".join(_zmap(zlib.decompress, [view[a:b] for a, b in zip([0, *ends[:-1]], ends)]))
+    blocks = [view[a:b] for a, b in zip([0, *ends[:-1]], ends)]
+    out = b"".join(_zmap(zlib.decompress, blocks))
     if len(out) != want:
         raise _Unsupported("size")
+    if remember and nblocks > 1:
+        _remember(out, blocks, int(head[1]))
+    return out
+
+
+# ---------------------------------------------------------------- compressed blocks read, written again
+
+#: arrays read from zlib-compressed appended data: (decoded bytes, compressed blocks, block size)
+_READ_BLOCKS: list = []
+#: decoded bytes :data:`_READ_BLOCKS` keeps at most (the oldest go first)
+READ_BLOCKS_BYTES = 256 << 20
+
+
+def _remember(decoded: bytes, blocks: list, block: int) -> None:
+    """Keep an array's decoded bytes and compressed blocks as read: an output array whose
+    32 KiB blocks hold the same bytes (tag simple-array and connectivity write the
+    input's points, triangles and point arrays again; connect surfaces the first
+    surface's) reuses the compressed blocks instead of compressing them again
+    (:meth:`_Appended.add`): at 1M triangles zlib took 0.2-0.5 s of those commands."""
+    if block != BLOCK or len(decoded) > READ_BLOCKS_BYTES:
+        return
+    _READ_BLOCKS.append((decoded, blocks, block))
+    total = sum(len(d) for d, _, _ in _READ_BLOCKS)
+    while total > READ_BLOCKS_BYTES:
+        total -= len(_READ_BLOCKS.pop(0)[0])
+
+
+def _reused_blocks(body: bytes, level: int, first: bytes | None) -> list:
+    """Per 32 KiB block of ``body`` (an array's little-endian bytes): the compressed block
+    of an array read earlier whose decoded bytes at the same place are the same, or None
+    (compress it).  The bytes written are those the compressor makes: a source is used
+    only when its first block is the first block of ``body`` compressed here at
+    ``level`` (``first``: that block when the caller has it), i.e. it was written by
+    this zlib at this level; every reused block's decoded bytes are compared whole."""
+    n = -(-len(body) // BLOCK)
+    out = [None] * n
+    if n < 2 or not _READ_BLOCKS:
+        return out
+    head = body[:BLOCK]
+    for decoded, blocks, _ in reversed(_READ_BLOCKS):
+        if len(decoded) <= BLOCK or decoded[:BLOCK] != head:
+            continue
+        if first is None:
+            first = zlib.compress(head, level)
+        if bytes(blocks[0]) != first:
+            continue
+        for k in range(min(n, len(blocks))):   # loop over blocks (hundreds), not values
+            a, b = k * BLOCK, (k + 1) * BLOCK
+            if decoded[a:b] == body[a:b]:       # bytes slices: one memcmp (same lengths too)
+                out[k] = blocks[k]
+        break
     return out
 
 
@@ -408,10 +462,18 @@ class _Appended:
             # zlib level 1 only where it pays (see STORE_RATIO); the others are stored
             # (level 0: a memcpy).  Decided on the first block: the bytes depend on the data only.
             level = LEVEL
-            if len(body) > BLOCK and len(zlib.compress(body[:BLOCK], LEVEL)) > STORE_RATIO * BLOCK:
-                level = 0
+            first = None
+            if len(body) > BLOCK:
+                first = zlib.compress(body[:BLOCK], LEVEL)
+                if len(first) > STORE_RATIO * BLOCK:
+                    level, first = 0, None
             view = memoryview(body)
-            blocks = _zmap(lambda b: zlib.compress(b, level), [view[i:i + BLOCK] for i in range(0, len(body), BLOCK)])
+            # blocks read earlier with the same bytes are not compressed again (same bytes out)
+            reused = _reused_blocks(body, level, first)
+            todo = [k for k, r in enumerate(reused) if r is None]
+            for k, c in zip(todo, _zmap(lambda b: zlib.compress(b, level), [view[k * BLOCK:(k + 1) * BLOCK] for k in todo])):
+                reused[k] = c
+            blocks = reused
             last = len(body) % BLOCK
             head = np.array([len(blocks), BLOCK, last, *map(len, blocks)], "<u8")
             parts = [head.tobytes(), *blocks]

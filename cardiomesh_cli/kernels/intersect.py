@@ -544,9 +544,11 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
             groups = None
         elif not (groups & 2).any() or not (groups & 1).any():
             return np.zeros((0, 2), np.int64)             # no pair ORs to 3
-    if groups is not None and not (groups == 2).any() and np.isfinite(P).all():
-        # changed (3) and kept (1) triangles: the kept ones that can meet a changed one,
-        # from the changed ones' boxes and a flag per vertex, before any other box
+    if groups is not None and np.isfinite(P).all():
+        # the kept triangles (groups 1, 2) that can meet an asked partner, from a flag per
+        # vertex against the partners' bounding box, before any box (the subset of
+        # ``_boxes_asked`` below, without the boxes of the whole surface: at 1M triangles
+        # 0.2 s of connect surfaces' output check)
         cell = _cell_size(P, T)
         sub = _near_changed(P, T, groups, cell)
         if sub is not None:
@@ -574,25 +576,39 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
 
 
 def _near_changed(P: np.ndarray, T: np.ndarray, groups: np.ndarray, cell: float) -> np.ndarray | None:
-    """The triangles :func:`_boxes_asked` keeps for groups 1 and 3 (sorted ids), without
-    the boxes of the kept (group 1) triangles: a box misses the changed boxes' bounding
-    box (one cell of margin) on an axis exactly when its three vertices are all below it
-    or all above, one flag per vertex and axis side.  None when the subset would not be
-    used (three quarters of the triangles or more)."""
-    changed = np.flatnonzero(groups == ALL_PAIRS)
-    lo3, hi3 = _boxes(P, T[changed])
-    blo = _column_min(lo3) - cell
-    bhi = _column_max(hi3) + cell
-    flag = np.zeros(len(P), np.uint8)
-    for ax in range(3):
-        x = P[:, ax]
-        flag |= (x < blo[ax]).view(np.uint8) << (2 * ax)
-        flag |= (x > bhi[ax]).view(np.uint8) << (2 * ax + 1)
+    """The triangles :func:`_boxes_asked` keeps (sorted ids), without the boxes of the
+    kept (group 1 and 2) triangles: a box misses its partners' bounding box (the boxes
+    with bit 2 for a group-1 triangle, with bit 1 for a group-2 one; one cell of margin)
+    on an axis exactly when its three vertices are all below it or all above, one flag
+    per vertex, axis side and partner set.  None when the subset would not be used
+    (three quarters of the triangles or more)."""
+    keep = groups == ALL_PAIRS
+    flag = np.zeros(len(P), np.uint16)
+    mine_groups = []
+    for mine, bit, shift in ((1, 2, 0), (2, 1, 6)):
+        if not (groups == mine).any():
+            continue
+        partners = (groups & bit) > 0
+        # the partners' bounding box: of the points they use (the min and max of their
+        # boxes' corners, the same values)
+        if partners.all():
+            pts = P
+        else:
+            used = np.zeros(len(P), bool)
+            used[T[partners].reshape(-1)] = True
+            pts = P[used]
+        blo = _column_min(pts) - cell
+        bhi = _column_max(pts) + cell
+        for ax in range(3):
+            x = P[:, ax]
+            flag |= (x < blo[ax]).astype(np.uint16) << np.uint16(shift + 2 * ax)
+            flag |= (x > bhi[ax]).astype(np.uint16) << np.uint16(shift + 2 * ax + 1)
+        mine_groups.append((mine, shift))
     out = np.take(flag, T[:, 0])
     out &= np.take(flag, T[:, 1])
     out &= np.take(flag, T[:, 2])
-    keep = out == 0
-    keep[changed] = True
+    for mine, shift in mine_groups:
+        keep |= (groups == mine) & (((out >> np.uint16(shift)) & np.uint16(0x3F)) == 0)
     sub = np.flatnonzero(keep)
     return sub if len(sub) < 0.75 * len(T) else None
 

@@ -1,0 +1,170 @@
+"""The shortcuts of the surface commands' reading, checks and writing (issue io) against
+what they replace, on random small surfaces (hypothesis, derandomized by the conftest
+profile):
+
+* the grouped self-intersection test's subset by vertex flags (groups 1, 2 and 3:
+  connect surfaces' band between two inputs) = the subset by the triangles' boxes, and
+  the grouped test = the whole test's pairs that the groups ask about;
+* the VTK XML writer's reuse of the compressed blocks it read: the same file bytes as
+  compressing afresh, the same arrays read back, and no reuse of blocks another
+  compressor (or level) made.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import icosphere
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+PROPERTY = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+@st.composite
+def crossing_spheres(draw):
+    """Two to four spheres, side by side or crossing, with a random group (1, 2, 3) per
+    triangle: by sphere (two inputs and a changed part), or at random."""
+    seed = draw(st.integers(0, 2**31 - 1))
+    rng = np.random.default_rng(seed)
+    k = draw(st.integers(2, 4))
+    P, T, G = [], [], []
+    off = 0
+    for s in range(k):
+        p, t = icosphere(float(rng.uniform(0.5, 2.5)), int(rng.integers(1, 3)))
+        P.append(p + rng.uniform(-3.0, 3.0, 3))
+        T.append(t + off)
+        G.append(np.full(len(t), 1 + s % 2, np.uint8))
+        off += len(p)
+    P, T, G = np.vstack(P), np.vstack(T).astype(np.int64), np.concatenate(G)
+    layout = draw(st.sampled_from(["by-sphere", "random", "no-2", "no-3"]))
+    frac = draw(st.floats(0.0, 0.5))
+    if layout == "random":
+        G = rng.choice(np.array([1, 2, 3], np.uint8), len(T))
+    elif layout == "no-2":
+        G = np.where(rng.random(len(T)) < frac, 3, 1).astype(np.uint8)
+    if layout != "no-3":
+        G[rng.random(len(T)) < frac] = 3
+        G[int(rng.integers(len(T)))] = 3
+    if draw(st.booleans()):   # points no triangle uses, beyond the others
+        P = np.vstack([P, rng.uniform(-20, 20, (5, 3))])
+    return P, T, G
+
+
+@PROPERTY
+@given(crossing_spheres())
+def test_near_changed_is_boxes_asked_with_two_inputs(case):
+    from cardiomesh_cli.kernels import intersect as K
+
+    P, T, G = case
+    lo, hi = K._boxes(P, T)
+    cell = K._cell_size(P, T)
+    want = np.flatnonzero(K._boxes_asked(lo, hi, G, cell))
+    got = K._near_changed(P, T, G, cell)
+    if got is not None:
+        assert np.array_equal(got, want)
+    else:
+        assert len(want) >= 0.75 * len(T)
+
+
+@PROPERTY
+@given(crossing_spheres())
+def test_grouped_pairs_are_the_asked_pairs_of_the_whole_test(case):
+    from cardiomesh_cli.kernels.intersect import self_intersecting_pairs
+
+    P, T, G = case
+    whole = self_intersecting_pairs(P, T)
+    asked = whole[(G[whole[:, 0]] | G[whole[:, 1]]) == 3] if len(whole) else whole
+    got = self_intersecting_pairs(P, T, groups=G)
+    assert np.array_equal(got.reshape(-1, 2), asked.reshape(-1, 2))
+
+
+def _big_surface(n: int = 40_000, seed: int = 0):
+    from cardiomesh_cli.mesh import Surface
+
+    rng = np.random.default_rng(seed)
+    P = rng.normal(size=(n, 3)).round(3)            # rounded: the blocks compress (level 1)
+    T = rng.integers(0, n, (2 * n, 3))
+    return Surface(P, T, rng.integers(1, 4, 2 * n).astype(np.int32), {"f": np.arange(n) * 0.5})
+
+
+def _fresh_bytes(s, path):
+    """The file ``s`` gives with nothing read before (every block compressed here)."""
+    from cardiomesh_cli.io import vtkxml, write_mesh
+
+    kept = list(vtkxml._READ_BLOCKS)
+    vtkxml._READ_BLOCKS[:] = []
+    try:
+        write_mesh(s, path, provenance=None)
+    finally:
+        vtkxml._READ_BLOCKS[:] = kept
+    return path.read_bytes()
+
+
+@pytest.mark.parametrize("change", ["none", "tags", "middle", "append", "prefix"])
+def test_reused_blocks_give_the_fresh_bytes(tmp_path, change):
+    """Read a file, change the mesh as the commands do (retag, move a point, append
+    points and triangles, keep a prefix), write it: the bytes of a fresh compression,
+    with the blocks that did not change taken from the file read."""
+    from cardiomesh_cli.io import read_mesh, vtkxml, write_mesh
+    from cardiomesh_cli.mesh import Surface
+
+    src = tmp_path / "in.vtp"
+    s0 = _big_surface()
+    write_mesh(s0, src, provenance=None)
+    vtkxml._READ_BLOCKS[:] = []
+    s = read_mesh(src)
+    assert len(vtkxml._READ_BLOCKS) >= 3                 # points, connectivity, offsets, f
+    P, T, tags = s.points.copy(), s.triangles.copy(), s.tags.copy()
+    if change == "tags":
+        tags = np.where(tags == 1, 7, tags).astype(np.int32)
+    elif change == "middle":
+        P[len(P) // 2] += 0.25
+    elif change == "append":
+        P = np.vstack([P, P[:10] + 0.5])
+        T = np.vstack([T, T[:10] + 5])
+        tags = np.r_[tags, tags[:10]]
+    elif change == "prefix":
+        T, tags = T[:60_000], tags[:60_000]             # the first triangles (their blocks)
+    out = Surface(P, T, tags, {"f": np.zeros(len(P)) if change == "append" else s.point_data["f"][:len(P)]})
+    calls = []
+    real = vtkxml.zlib.compress
+    try:
+        vtkxml.zlib.compress = lambda b, level: calls.append(len(b)) or real(b, level)
+        write_mesh(out, tmp_path / "reused.vtp", provenance=None)
+    finally:
+        vtkxml.zlib.compress = real
+    got = (tmp_path / "reused.vtp").read_bytes()
+    assert got == _fresh_bytes(out, tmp_path / "fresh.vtp")
+    back = read_mesh(tmp_path / "reused.vtp")
+    assert np.array_equal(back.points, P) and np.array_equal(back.triangles, T) and np.array_equal(back.tags, tags)
+    total = sum(-(-x.nbytes // vtkxml.BLOCK) for x in (P, T.astype(np.int32), tags))
+    assert len(calls) < total / 2                        # most blocks reused, not compressed
+
+
+def test_blocks_of_another_level_are_not_reused(tmp_path, monkeypatch):
+    """A file compressed at another level (another writer): its blocks are not reused,
+    the output has the bytes this writer makes."""
+    from cardiomesh_cli.io import read_mesh, vtkxml, write_mesh
+
+    src = tmp_path / "in.vtp"
+    s0 = _big_surface(seed=1)
+    with monkeypatch.context() as m:
+        m.setattr(vtkxml, "LEVEL", 6)
+        write_mesh(s0, src, provenance=None)
+    vtkxml._READ_BLOCKS[:] = []
+    s = read_mesh(src)
+    assert vtkxml._READ_BLOCKS
+    write_mesh(s, tmp_path / "out.vtp", provenance=None)
+    assert (tmp_path / "out.vtp").read_bytes() == _fresh_bytes(s, tmp_path / "fresh.vtp")
+    assert (tmp_path / "out.vtp").read_bytes() != src.read_bytes()
+
+
+def test_read_blocks_are_bounded(monkeypatch):
+    from cardiomesh_cli.io import vtkxml
+
+    monkeypatch.setattr(vtkxml, "_READ_BLOCKS", [])
+    monkeypatch.setattr(vtkxml, "READ_BLOCKS_BYTES", 3 * vtkxml.BLOCK)
+    for k in range(5):
+        vtkxml._remember(bytes([k]) * 2 * vtkxml.BLOCK, [b"x", b"y"], vtkxml.BLOCK)
+    assert len(vtkxml._READ_BLOCKS) == 1 and vtkxml._READ_BLOCKS[0][0][:1] == bytes([4])
