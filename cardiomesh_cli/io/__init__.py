@@ -197,7 +197,7 @@ def from_meshio(m, path: str | Path = "<memory>", tags_array: str | None = None)
         parts = [block_tags(i) for i in sel]
         if not parts or any(p is None for p in parts):
             return None
-        return np.concatenate(parts).astype(np.int32)
+        return parts[0] if len(parts) == 1 else np.concatenate(parts).astype(np.int32, copy=False)
 
     field = {k: v for k, v in (m.field_data or {}).items() if isinstance(v, str)}
     names = from_field_data(m.field_data)
@@ -230,7 +230,9 @@ def from_meshio(m, path: str | Path = "<memory>", tags_array: str | None = None)
     if quad_ids:
         raise InputError(f"surface has {sum(len(blocks[i].data) for i in quad_ids)} quads; cardiomesh surfaces are triangles", path,
                          hint="triangulate it first")
-    tris = (np.concatenate([np.asarray(blocks[i].data, np.int64) for i in tri_ids])
+    # one block (every surface file): its array as it is (the reader's own, not copied)
+    tris = (np.asarray(blocks[tri_ids[0]].data, np.int64) if len(tri_ids) == 1 else
+            np.concatenate([np.asarray(blocks[i].data, np.int64) for i in tri_ids])
             if tri_ids else np.zeros((0, 3), np.int64))
     return Surface(points, tris, cat_tags(tri_ids), point_data, cat_cell_data(tri_ids), field, tags_name)
 

@@ -162,7 +162,8 @@ def _read(path: Path):
         raise _Unsupported("pieces")
     piece = pieces[0]
 
-    def array(el, n_tuples=None):
+    def array(el, n_tuples=None, to=None):
+        """The array of ``el`` (``to``: as that dtype, converted in the one copy made)."""
         if el.tag != "DataArray":
             raise _Unsupported("not a DataArray")
         fmt = el.get("format")
@@ -177,17 +178,17 @@ def _read(path: Path):
                 raise _Unsupported("no appended data")
             buf = _payload(appended, int(el.get("offset")), header, compressor is not None, want,
                            remember=isinstance(appended, _Raw))
-            a = np.frombuffer(buf, dtype).astype(dtype.newbyteorder("="), copy=True)
+            a = np.frombuffer(buf, dtype).astype(to or dtype.newbyteorder("="), copy=True)
         elif fmt == "binary":  # inline base64 (pyvista and meshio write these)
             buf = _payload(_Base64(b"".join((el.text or "").encode("ascii").split())), 0, header,
                            compressor is not None, want)
-            a = np.frombuffer(buf, dtype).astype(dtype.newbyteorder("="), copy=True)
+            a = np.frombuffer(buf, dtype).astype(to or dtype.newbyteorder("="), copy=True)
         elif fmt == "ascii" and (dtype.kind in "iu" or dtype == np.dtype("<f8")):
             # integers and Float64 as text (Float32 text: VTK's own parser rounds once)
             words = (el.text or "").split()
             if len(words) != count:
                 raise _Unsupported("ascii size")
-            a = np.array(words, dtype=dtype.newbyteorder("="))
+            a = np.array(words, dtype=dtype.newbyteorder("=")).astype(to or dtype.newbyteorder("="), copy=False)
         else:
             raise _Unsupported("format")
         if a.size != count:
@@ -209,7 +210,7 @@ def _read(path: Path):
     pts_el = piece.find("Points")
     if pts_el is None or len(pts_el) != 1 or int(pts_el[0].get("NumberOfComponents", "1")) != 3 or n_points == 0:
         raise _Unsupported("points")  # VTK reports empty/point-less files
-    points = array(pts_el[0], n_points).astype(np.float64, copy=False)
+    points = array(pts_el[0], n_points, np.float64)
     blocks: list[tuple[str, np.ndarray, np.ndarray]] = []  # (type, conn, original cell ids)
     if kind == "PolyData":
         start_id = 0
@@ -222,13 +223,17 @@ def _read(path: Path):
             if name == "strip" or el is None:
                 raise _Unsupported("strips")
             arrays = {a.get("Name"): a for a in el}
-            offsets = array(arrays["offsets"], count).astype(np.int64)
-            sizes = np.diff(offsets, prepend=0)
-            conn = array(arrays["connectivity"], int(offsets[-1])).astype(np.int64)
-            if sizes.min() < 1:
-                raise _Unsupported("sizes")
+            offsets = array(arrays["offsets"], count, np.int64)
+            conn = array(arrays["connectivity"], int(offsets[-1]), np.int64)
             ids = np.arange(start_id, start_id + count)
             start_id += count
+            if name is None and offsets[-1] == 3 * count and np.array_equal(offsets, 3 * (ids - (start_id - count) + 1)):
+                # triangles only (every surface cardiomesh reads): the rows as they are
+                blocks.append(("triangle", conn.reshape(-1, 3), ids))
+                continue
+            sizes = np.diff(offsets, prepend=0)
+            if sizes.min() < 1:
+                raise _Unsupported("sizes")
             if name is None:  # triangles and quads
                 if not np.isin(sizes, (3, 4)).all():
                     raise _Unsupported("polygons")
@@ -277,7 +282,10 @@ def _read(path: Path):
     point_data = data_arrays("PointData", n_points)
     cell_arrays = data_arrays("CellData", n_cells)
     cells = [Block(t, c) for t, c, _ in blocks]
-    cell_data = {name: [arr[ids] for _, _, ids in blocks] for name, arr in cell_arrays.items()}
+    if len(blocks) == 1 and len(blocks[0][2]) == n_cells:   # one block of every cell, in order
+        cell_data = {name: [arr] for name, arr in cell_arrays.items()}
+    else:
+        cell_data = {name: [arr[ids] for _, _, ids in blocks] for name, arr in cell_arrays.items()}
     return LiteMesh(points, cells, point_data, cell_data, field_data)
 
 
