@@ -524,10 +524,15 @@ def _fmt_ids(ids, k: int = 5) -> str:
     return ", ".join(map(str, ids))
 
 
+#: requirements that read no fact but the non-finite points (one flat test): a check of
+#: only these needs no digest of the surface to find known facts (0.02-0.04 s at 1M)
+POINTS_ONLY = frozenset({"finite", "nonempty"})
+
+
 def surface_failures(s: Surface, requirements, facts: SurfaceFacts | None = None) -> list[str]:
-    f = facts or SurfaceFacts.of(s)
-    out = []
     reqs = list(dict.fromkeys(requirements))
+    f = facts or (SurfaceFacts(s) if POINTS_ONLY.issuperset(reqs) else SurfaceFacts.of(s))
+    out = []
     if s.n_cells == 0:
         return ["mesh has no cells"]
     if "finite" in reqs and f.nonfinite.size:

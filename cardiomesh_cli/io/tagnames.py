@@ -137,15 +137,17 @@ def tag_dims(mesh) -> dict[int, int]:
     import numpy as np
     from ..mesh import Surface
 
+    from ..kernels.topology import unique_sorted   # by one sort (np.unique hashes: ~2x slower)
+
     out: dict[int, int] = {}
     if isinstance(mesh, Surface):
         if mesh.tags is not None:
-            out = {int(t): 2 for t in np.unique(mesh.tags)}
+            out = {int(t): 2 for t in unique_sorted(np.asarray(mesh.tags))}
         return out
     if mesh.face_tags is not None and mesh.n_faces:
-        out.update({int(t): 2 for t in np.unique(mesh.face_tags)})
+        out.update({int(t): 2 for t in unique_sorted(np.asarray(mesh.face_tags))})
     if mesh.volume_tags is not None:
-        out.update({int(t): 3 for t in np.unique(mesh.volume_tags)})
+        out.update({int(t): 3 for t in unique_sorted(np.asarray(mesh.volume_tags))})
     return out
 
 
@@ -170,8 +172,11 @@ def names_for_output(mesh) -> dict[int, str]:
 def to_field_data(mesh, names: dict[int, str] | None = None) -> dict[str, np.ndarray]:
     """meshio's convention: ``{name: array([tag, dim])}`` for the tags present."""
     import numpy as np
+    names = get(mesh) if names is None else names
+    if not names:   # no names: no tags to list (at 1M triangles their unique cost 0.02 s)
+        return {}
     dims = tag_dims(mesh)
-    return {n: np.array([t, dims[t]], np.int32) for t, n in present_names(mesh, names).items()}
+    return {n: np.array([t, dims[t]], np.int32) for t, n in sorted(names.items()) if t in dims}
 
 
 def from_field_data(field_data: dict | None) -> dict[int, str]:

@@ -684,12 +684,17 @@ def nesting_depths(points: np.ndarray, tris: np.ndarray, labels: np.ndarray, n: 
 
 
 def triangle_pairs(tris: np.ndarray, n_points: int):
-    """(a, b, edge key) for every pair of triangles sharing an edge (one sort)."""
-    tris = np.asarray(tris, np.int64)
-    he = tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    key = np.minimum(he[:, 0], he[:, 1]) * n_points + np.maximum(he[:, 0], he[:, 1])
-    order = np.argsort(key)  # which of two triangles comes first does not matter to the callers
-    ks = key[order]
+    """(a, b, edge key) for every pair of triangles sharing an edge (one sort: of the keys
+    with the half-edge packed below them, :func:`sort_with_order`, ~3x cheaper than an
+    argsort at 1M triangles; stable, so ``a`` is the triangle of the lower half-edge;
+    which of two triangles comes first does not matter to the callers)."""
+    a = np.asarray(tris).astype(np.int64, copy=False)
+    b = np.roll(a, -1, axis=1)   # half-edge k of a triangle: (v_k, v_k+1), as halfedges()
+    key = np.minimum(a, b).ravel()
+    key *= n_points
+    key += np.maximum(a, b).ravel()
+    del b
+    ks, order = sort_with_order(key)
     same = np.flatnonzero(ks[1:] == ks[:-1])
     ts = order // 3
     return ts[same], ts[same + 1], ks[same]

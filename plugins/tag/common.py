@@ -78,14 +78,18 @@ def save(s, out, input, output, force, tags_array, extra_inputs=(), retag=False,
     manifoldness, orientation and closedness, so only its new triangles' areas are
     checked, tests/test_checks_proportional.py)."""
     from cardiomesh_cli.algorithms.surface_tagger import output_requirements
-    from cardiomesh_cli.console import info
+    from cardiomesh_cli.console import info, is_quiet
     from cardiomesh_cli.kernels.levelset import unique_sorted
-    from cardiomesh_cli.kernels.topology import triangle_areas
     from cardiomesh_cli.options import save as save_mesh
 
-    a = triangle_areas(out.points, out.triangles)
-    parts = ", ".join(f"{int(t)}: {int((out.tags == t).sum())} triangles / area {a[out.tags == t].sum():.6g}"
-                      for t in unique_sorted(out.tags))
-    info(f"tags {parts}")
+    if not is_quiet():   # the message only (--quiet: nothing to compute)
+        from cardiomesh_cli.validate import SurfaceFacts
+
+        # the output's areas as its check computes them (``SurfaceFacts``: computed once,
+        # or the input's when the triangles and points are the input's)
+        a = SurfaceFacts.of(out).triangle_areas
+        parts = ", ".join(f"{int(t)}: {int((out.tags == t).sum())} triangles / area {a[out.tags == t].sum():.6g}"
+                          for t in unique_sorted(out.tags))
+        info(f"tags {parts}")
     save_mesh(out, output, inputs=[input, *[p for p in extra_inputs if p is not None]], force=force,
               tags_array=tags_array, require=() if retag else ("no_degenerate",) if subdivided else output_requirements(s))
