@@ -29,6 +29,9 @@ ALL_REQUIREMENTS = DEFAULT_CHECK + ("closed", "tags", "conforming", "tagged", "n
 #: component's area is a tiny disconnected island (segmentation voxel noise)
 ISLAND_AREA_FRACTION = 0.01
 
+#: ``SurfaceFacts.likely_open``: points − triangles/2 above this guess a surface open
+LIKELY_OPEN = 64
+
 #: a heart-sized mesh whose bounding-box diagonal is below this is probably in metres
 METRES_DIAGONAL = 1.0
 
@@ -400,11 +403,25 @@ class SurfaceFacts:
         traversed once each way (``topology.is_watertight``: one sort, ~3x cheaper than
         the edge table, which the checks then need only when this is False)."""
         def f():
-            if "edges" in self._cache:
+            if "edges" in self._cache or self.likely_open:
                 e = self.edges
                 return bool(self.s.n_cells > 0 and (e.counts == 2).all() and not e.inconsistent.any())
             return topology.is_watertight(self.s.triangles)
         return self._get("watertight", f)
+
+    @property
+    def likely_open(self) -> bool:
+        """A guess, from the counts alone, that the surface has boundary edges: which way
+        :attr:`watertight` is computed (the answer is the same either way).  A closed
+        manifold surface has V − T/2 = 2c − 2g (c components, genus g: at most 2 per
+        component), an open one V − T/2 = χ + b/2 (b boundary edges): V − T/2 above
+        ``LIKELY_OPEN`` (a rim of more than ~2 × that many edges, a cut-open ventricle
+        or atrium) says open.  An open surface's every check needs the edge table, so it
+        is built first, without the watertight sort that would only fail (connect
+        surfaces at 1M triangles: 0.05 s of its input checks); a surface with unused
+        points or many closed components can be guessed open too, and only pays the
+        edge table instead of that sort."""
+        return self.s.n_points - self.s.n_cells / 2 > LIKELY_OPEN
 
     @property
     def closed(self) -> bool:

@@ -7,7 +7,11 @@ profile):
   the grouped test = the whole test's pairs that the groups ask about;
 * the VTK XML writer's reuse of the compressed blocks it read: the same file bytes as
   compressing afresh, the same arrays read back, and no reuse of blocks another
-  compressor (or level) made.
+  compressor (or level) made;
+* ``SurfaceFacts.watertight`` and every check's messages the same whichever way the
+  open-surface guess sends it (the edge table first, or the watertight sort);
+* connect surfaces' band walk and start pair in Python floats / axis by axis = the
+  numpy arithmetic they replace, bit for bit.
 """
 
 from __future__ import annotations
@@ -168,3 +172,76 @@ def test_read_blocks_are_bounded(monkeypatch):
     for k in range(5):
         vtkxml._remember(bytes([k]) * 2 * vtkxml.BLOCK, [b"x", b"y"], vtkxml.BLOCK)
     assert len(vtkxml._READ_BLOCKS) == 1 and vtkxml._READ_BLOCKS[0][0][:1] == bytes([4])
+
+
+def _connect_rings_numpy(p1, p2, reverse2):
+    """The band walk as it was written with numpy scalars (the reference)."""
+    from cardiomesh_cli.algorithms.surface_connection import _start
+
+    n1, n2 = len(p1), len(p2)
+    s1, s2 = _start(p1, p2)
+    step2 = -1 if reverse2 else 1
+    tris = np.empty((n1 + n2, 3), np.int64)
+    i1, i2, c1, c2 = s1, s2, 0, 0
+    for k in range(n1 + n2):
+        j1, j2 = (i1 + 1) % n1, (i2 + step2) % n2
+        if c1 == n1:
+            take1 = False
+        elif c2 == n2:
+            take1 = True
+        else:
+            take1 = bool(np.sum((p1[j1] - p2[i2]) ** 2) < np.sum((p2[j2] - p1[i1]) ** 2))
+        if take1:
+            tris[k] = (i1, n1 + i2, j1)
+            i1, c1 = j1, c1 + 1
+        else:
+            tris[k] = (i1, n1 + i2, n1 + j2)
+            i2, c2 = j2, c2 + 1
+    return tris
+
+
+@PROPERTY
+@given(st.integers(0, 2**31 - 1), st.integers(3, 300), st.integers(3, 300), st.booleans(), st.booleans())
+def test_band_walk_is_the_numpy_walk(seed, n1, n2, reverse2, grid):
+    from cardiomesh_cli.algorithms import surface_connection as C
+
+    rng = np.random.default_rng(seed)
+    t1, t2 = np.sort(rng.random(n1)) * 2 * np.pi, np.sort(rng.random(n2)) * 2 * np.pi
+    p1 = np.c_[np.cos(t1), np.sin(t1), 0.1 * rng.normal(size=n1)] * rng.uniform(0.5, 30)
+    p2 = np.c_[np.cos(t2), np.sin(t2), 1 + 0.1 * rng.normal(size=n2)] * rng.uniform(0.5, 30)
+    if grid:   # coordinates on a grid: ties between the two candidate edges
+        p1, p2 = np.round(p1 * 4) / 4, np.round(p2 * 4) / 4
+    d_ref = ((p1[:, None, :] - p2[None, :, :]) ** 2).sum(-1)
+    i = int(np.argmin(d_ref.min(1)))
+    assert C._start(p1, p2) == (i, int(np.argmin(d_ref[i])))
+    assert np.array_equal(C.connect_rings(p1, p2, reverse2), _connect_rings_numpy(p1, p2, reverse2))
+
+
+@PROPERTY
+@given(crossing_spheres(), st.sampled_from(["closed", "holes", "flip", "unused"]))
+def test_open_guess_changes_no_answer(case, damage):
+    from cardiomesh_cli import validate
+    from cardiomesh_cli.kernels.topology import edge_info
+    from cardiomesh_cli.mesh import Surface
+
+    P, T, _ = case
+    rng = np.random.default_rng(len(T))
+    if damage == "holes":
+        T = T[rng.random(len(T)) > 0.05]
+    elif damage == "flip":
+        T = T.copy()
+        T[0] = T[0, ::-1]
+    elif damage == "unused":
+        P = np.vstack([P, rng.normal(size=(200, 3))])
+    reqs = ("finite", "no_degenerate", "manifold", "oriented", "closed", "outward")
+    got = []
+    for limit in (-1e18, 1e18):          # guessed open always / never
+        validate.LIKELY_OPEN = limit
+        try:
+            f = validate.SurfaceFacts(Surface(P, T))
+            got.append((f.watertight, validate.surface_failures(f.s, reqs, f)))
+        finally:
+            validate.LIKELY_OPEN = 64
+    assert got[0] == got[1]
+    e = edge_info(T)
+    assert got[0][0] == bool((e.counts == 2).all() and not e.inconsistent.any())

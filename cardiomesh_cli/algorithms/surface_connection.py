@@ -64,9 +64,17 @@ def _start(p1: np.ndarray, p2: np.ndarray) -> tuple[int, int]:
     p2 = np.asarray(p2, np.float64)
     best_d, best_i, best_j = np.inf, 0, 0
     step = max(1, 2_000_000 // max(len(p2), 1))
+    q = [np.ascontiguousarray(p2[:, ax]) for ax in range(3)]
     for s0 in range(0, len(p1), step):  # blocks of ring 1 (one for rings under 2M/n2 points)
         block = p1[s0:s0 + step]
-        d2 = ((block[:, None, :] - p2[None, :, :]) ** 2).sum(-1)
+        # ((dx² + dy²) + dz²) axis by axis: the bits of the (n1, n2, 3) sum over its last
+        # axis, without its (n1, n2, 3) temporaries (3x less memory traffic)
+        d2 = np.subtract.outer(block[:, 0], q[0])
+        d2 *= d2
+        for ax in (1, 2):
+            d = np.subtract.outer(block[:, ax], q[ax])
+            d *= d
+            d2 += d
         j = np.argmin(d2, axis=1)
         dj = d2[np.arange(len(block)), j]
         i = int(np.argmin(dj))
@@ -91,10 +99,13 @@ def connect_rings(p1, p2, reverse2: bool | None = None) -> np.ndarray:
     if reverse2 is None:
         reverse2 = ring2_reversed(p1, p2, s1, s2)
     step2 = -1 if reverse2 else 1
-    tris = np.empty((n1 + n2, 3), np.int64)
+    rows = []
     i1, i2 = s1, s2          # current P1, P2 (indices into p1, p2)
     c1 = c2 = 0              # advances done on each ring
-    for k in range(n1 + n2):  # loop over the band (one ring), not the mesh
+    # the coordinates as Python floats: the same IEEE double arithmetic as numpy's
+    # ((dx² + dy²) + dz²) of a 3-vector, at a tenth of the cost per step
+    q1, q2 = p1.tolist(), p2.tolist()
+    for _ in range(n1 + n2):  # loop over the band (one ring), not the mesh
         j1 = (i1 + 1) % n1
         j2 = (i2 + step2) % n2
         if c1 == n1:
@@ -103,16 +114,20 @@ def connect_rings(p1, p2, reverse2: bool | None = None) -> np.ndarray:
             take1 = True
         else:
             # shorter connecting edge: |P1* P2| against |P2* P1|
-            d1 = np.sum((p1[j1] - p2[i2]) ** 2)
-            d2 = np.sum((p2[j2] - p1[i1]) ** 2)
-            take1 = bool(d1 < d2)
+            a, b = q1[j1], q2[i2]
+            x, y, z = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+            d1 = x * x + y * y + z * z
+            a, b = q2[j2], q1[i1]
+            x, y, z = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+            d2 = x * x + y * y + z * z
+            take1 = d1 < d2
         if take1:
-            tris[k] = (i1, n1 + i2, j1)
+            rows.append((i1, n1 + i2, j1))
             i1, c1 = j1, c1 + 1
         else:
-            tris[k] = (i1, n1 + i2, n1 + j2)
+            rows.append((i1, n1 + i2, n1 + j2))
             i2, c2 = j2, c2 + 1
-    return tris
+    return np.array(rows, np.int64).reshape(-1, 3)
 
 
 def _merge_arrays(d1: dict, d2: dict, n1: int, n2: int, nband: int = 0) -> dict:
