@@ -10,6 +10,7 @@ profile):
   compressor (or level) made;
 * ``SurfaceFacts.watertight`` and every check's messages the same whichever way the
   open-surface guess sends it (the edge table first, or the watertight sort);
+* ``edge_info`` by packed bit fields = by keys min·n + max (every field equal);
 * connect surfaces' band walk and start pair in Python floats / axis by axis = the
   numpy arithmetic they replace, bit for bit.
 """
@@ -245,3 +246,30 @@ def test_open_guess_changes_no_answer(case, damage):
     assert got[0] == got[1]
     e = edge_info(T)
     assert got[0][0] == bool((e.counts == 2).all() and not e.inconsistent.any())
+
+
+@PROPERTY
+@given(crossing_spheres(), st.sampled_from(["none", "holes", "flip", "dup", "repeat", "sparse", "nonmanifold"]))
+def test_packed_edge_table_is_the_divmod_one(case, damage):
+    from cardiomesh_cli.kernels import topology
+
+    P, T, _ = case
+    rng = np.random.default_rng(len(T) + 7)
+    T = T.copy()
+    if damage == "holes":
+        T = T[rng.random(len(T)) > 0.1]
+    elif damage == "flip":
+        T[:7] = T[:7, ::-1]
+    elif damage == "dup":
+        T = np.vstack([T, T[:5], T[3:9, ::-1]])
+    elif damage == "repeat":
+        T[:4, 1] = T[:4, 0]                       # half-edges (v, v)
+    elif damage == "sparse":
+        T = T * 1000 + 3                          # large, sparse ids
+    elif damage == "nonmanifold":
+        T = np.vstack([T, np.c_[T[:6, :2], T[6:12, 2]]])
+    got = topology.edge_info(T)
+    want = topology._edge_info_divmod(T.astype(np.int64), int(T.max()) + 1)
+    for f in ("edges", "counts", "inconsistent", "halfedge_edge"):
+        assert np.array_equal(getattr(got, f), getattr(want, f)), f
+        assert getattr(got, f).dtype == getattr(want, f).dtype, f
