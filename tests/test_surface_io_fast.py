@@ -11,6 +11,8 @@ profile):
 * ``SurfaceFacts.watertight`` and every check's messages the same whichever way the
   open-surface guess sends it (the edge table first, or the watertight sort);
 * ``edge_info`` by packed bit fields = by keys min·n + max (every field equal);
+* connect surfaces' output facts seeded from its inputs' (areas, watertight) = computed
+  afresh on the output, closed or open, with surface 2 flipped or not;
 * connect surfaces' band walk and start pair in Python floats / axis by axis = the
   numpy arithmetic they replace, bit for bit.
 """
@@ -273,3 +275,59 @@ def test_packed_edge_table_is_the_divmod_one(case, damage):
     for f in ("edges", "counts", "inconsistent", "halfedge_edge"):
         assert np.array_equal(getattr(got, f), getattr(want, f)), f
         assert getattr(got, f).dtype == getattr(want, f).dtype, f
+
+
+def _tube(n_around, n_along, z0, z1, r, rng):
+    t = 2 * np.pi * (np.arange(n_around) + rng.uniform(0, 1)) / n_around
+    z = np.linspace(z0, z1, n_along)
+    P = np.array([[r * np.cos(a), r * np.sin(a), zz] for zz in z for a in t])
+    P[:, :2] *= 1 + 0.05 * rng.uniform(-1, 1, (len(P), 1))
+    tris = []
+    for i in range(n_along - 1):
+        for j in range(n_around):
+            a, b = i * n_around + j, i * n_around + (j + 1) % n_around
+            tris += [(a, b, b + n_around), (a, b + n_around, a + n_around)]
+    return np.array(P), np.array(tris)
+
+
+def _capped(P, T, top: bool):
+    """Close the ring at the top (or bottom) of a tube by a fan."""
+    from cardiomesh_cli.kernels.rings import extract_rings
+    from cardiomesh_cli.mesh import Surface
+
+    s = Surface(P, T)
+    ring = (max if top else min)(extract_rings(s), key=lambda r: r.centroid[2])
+    v = ring.vertices
+    fan = np.c_[v[1:].tolist() + [v[0]], v, np.full(len(v), len(P))]
+    return np.vstack([P, ring.points.mean(0)]), np.vstack([T, fan])
+
+
+@PROPERTY
+@given(st.integers(0, 2**31 - 1), st.booleans(), st.booleans(), st.booleans())
+def test_connected_surface_facts_from_the_inputs(seed, closed, flip, hole):
+    from cardiomesh_cli.algorithms.surface_connection import connect_surfaces
+    from cardiomesh_cli.mesh import Surface
+    from cardiomesh_cli.validate import SurfaceFacts, surface_failures
+
+    rng = np.random.default_rng(seed)
+    P1, T1 = _tube(int(rng.integers(8, 30)), 4, 0.0, 1.0, 1.0, rng)
+    P2, T2 = _tube(int(rng.integers(8, 30)), 4, 1.5, 3.0, float(rng.uniform(0.8, 1.3)), rng)
+    if closed:
+        P1, T1 = _capped(P1, T1, top=False)
+        P2, T2 = _capped(P2, T2, top=True)
+    if hole:
+        T2 = np.delete(T2, len(T2) // 2, axis=0)
+    if flip:
+        T2 = T2[:, [0, 2, 1]]
+    s1, s2 = Surface(P1, T1), Surface(P2, T2)
+    reqs = ("finite", "no_degenerate", "manifold", "oriented")
+    for s in (s1, s2):   # the input checks, as load_surface makes them (edges, areas)
+        assert surface_failures(s, reqs) == []
+    out, r1, r2 = connect_surfaces(s1, s2, "auto" if closed else "near:0,0,1", "auto" if closed else "near:0,0,1.5")
+    seeded = SurfaceFacts.of(out)._cache
+    fresh = SurfaceFacts(Surface(out.points.copy(), out.triangles.copy()))
+    assert "areas" in seeded and np.array_equal(seeded["areas"], fresh.triangle_areas)
+    assert "watertight" in seeded
+    e = fresh.edges
+    assert seeded["watertight"] == bool((e.counts == 2).all() and not e.inconsistent.any())
+    assert seeded["watertight"] == (closed and not hole)

@@ -333,15 +333,103 @@ def connect_surfaces(s1, s2, ring1: str | None = None, ring2: str | None = None,
     from ..validate import SurfaceFacts
 
     # the edge tables the input checks built (found by digest while the inputs are alive)
-    r1, r2 = select_ring_pair(extract_rings(s1, info=SurfaceFacts.of(s1).edges),
-                              extract_rings(s2, info=SurfaceFacts.of(s2).edges), ring1, ring2)
+    f1, f2 = SurfaceFacts.of(s1), SurfaceFacts.of(s2)
+    r1, r2 = select_ring_pair(extract_rings(s1, info=f1.edges), extract_rings(s2, info=f2.edges), ring1, ring2)
     o1, o2 = s1, s2
     if regularise:
         s1, r1 = regularise_ring(s1, r1, "surface 1", notes)
         s2, r2 = regularise_ring(s2, r2, "surface 2", notes)
     out = surface_connection(s1, r1, s2, r2, band_tag=tag, flipped=notes)
-    limit_result_check(out, new_triangles(o1, s1), new_triangles(o2, s2))
+    fo = limit_result_check(out, new_triangles(o1, s1), new_triangles(o2, s2))
+    if s1 is o1 and s2 is o2:
+        seed_result_facts(fo, f1, f2)
     return out, r1, r2
+
+
+def _pair_up(h: np.ndarray, n: int) -> bool:
+    """Whether the directed half-edges ``h`` (k, 2), ids below ``n``, come in pairs: every
+    undirected edge exactly twice, once each way (``topology.is_watertight``'s rule)."""
+    if len(h) % 2:
+        return False
+    a, b = h[:, 0], h[:, 1]
+    key = (np.minimum(a, b) * n + np.maximum(a, b)) * 2 + (a > b)
+    key.sort()
+    even, odd = key[0::2], key[1::2]
+    return bool(not (even & 1).any() and np.array_equal(odd, even + 1))
+
+
+def _boundary_halfedges(s: Surface, info) -> np.ndarray:
+    """The half-edges (start, end) of ``s``'s triangles on its boundary edges."""
+    h = np.flatnonzero(info.counts[info.halfedge_edge] == 1)
+    t = np.asarray(s.triangles, np.int64)
+    i, k = np.divmod(h, 3)
+    return np.stack([t[i, k], t[i, (k + 1) % 3]], 1)
+
+
+def seed_result_facts(fo, f1, f2) -> None:
+    """The facts (``fo``: its ``SurfaceFacts``) of the connected surface that follow from
+    its inputs' (``f1``, ``f2``:
+    their ``SurfaceFacts``, with the edge tables and areas their checks computed), so
+    that its check does not compute them again over the whole surface (at 1M triangles
+    0.1 s of the command), only where the band is.  Only when ``out`` is, row for row,
+    surface 1's triangles, the band, and surface 2's triangles (as they are or all
+    flipped) shifted past surface 1's points, with both inputs' points (checked here):
+
+    * the areas: each triangle's own arithmetic on the same coordinates (a flipped
+      triangle's cross product is negated exactly: the same norm), the band's computed;
+    * watertight: the inputs' edges are in at most two triangles, consistently; then
+      ``out`` is watertight exactly when the inputs' boundary half-edges and the band's
+      pair up (every edge twice, once each way) and no band edge is an interior edge
+      of an input: an interior edge keeps its two triangles, and the others are those
+      half-edges' edges (the inputs share no point in ``out``)."""
+    from ..kernels import topology
+
+    out, s1, s2 = fo.s, f1.s, f2.s
+    n1, n2, p1 = s1.n_cells, s2.n_cells, s1.n_points
+    nb = out.n_cells - n1 - n2
+    if nb <= 0 or out.n_points != p1 + s2.n_points:
+        return
+    T = out.triangles
+    if not (np.array_equal(T[:n1], s1.triangles) and np.array_equal(out.points[:p1], s1.points)
+            and np.array_equal(out.points[p1:], s2.points)):
+        return
+    t2 = T[n1 + nb:] - p1
+    if np.array_equal(t2, s2.triangles):
+        flipped = False
+    elif np.array_equal(t2, s2.triangles[:, [0, 2, 1]]):
+        flipped = True
+    else:
+        return
+    band = T[n1:n1 + nb]
+    a1, a2 = f1._cache.get("areas"), f2._cache.get("areas")
+    if a1 is not None and a2 is not None and "areas" not in fo._cache:
+        with np.errstate(invalid="ignore"):
+            ab = topology.triangle_areas(out.points, band)
+        fo._cache["areas"] = np.concatenate([a1, ab, a2])
+    e1, e2 = f1._cache.get("edges"), f2._cache.get("edges")
+    if e1 is None or e2 is None or "watertight" in fo._cache:
+        return
+    if any(len(e.counts) == 0 or e.counts.max() > 2 or e.inconsistent.any() for e in (e1, e2)):
+        return
+    hb = np.stack([band, np.roll(band, -1, axis=1)], 2).reshape(-1, 2)
+    b2 = _boundary_halfedges(s2, e2)
+    if flipped:
+        b2 = b2[:, ::-1]
+    n = out.n_points
+    ok = _pair_up(np.concatenate([_boundary_halfedges(s1, e1), b2 + p1, hb]), n)
+    if ok:
+        for e, lo, hi in ((e1, 0, p1), (e2, p1, n)):   # band edges on an input's interior edges
+            on = hb[((hb >= lo) & (hb < hi)).all(1)] - lo
+            if not len(on):
+                continue
+            m = hi - lo
+            inner = e.edges[e.counts == 2]
+            keys = inner[:, 0] * m + inner[:, 1]          # sorted: the table is in key order
+            q = np.minimum(on[:, 0], on[:, 1]) * m + np.maximum(on[:, 0], on[:, 1])
+            i = np.minimum(np.searchsorted(keys, q), max(len(keys) - 1, 0))
+            if len(keys) and (keys[i] == q).any():
+                ok = False
+    fo._cache["watertight"] = ok
 
 
 def new_triangles(before: Surface, after: Surface) -> np.ndarray:
@@ -359,24 +447,24 @@ def new_triangles(before: Surface, after: Surface) -> np.ndarray:
     return ~np.isin(rows(after), rows(before))
 
 
-def limit_result_check(out: Surface, new1: np.ndarray, new2: np.ndarray) -> None:
+def limit_result_check(out: Surface, new1: np.ndarray, new2: np.ndarray):
     """The result's self-intersection test made proportional to what the connection can
     break (``SurfaceFacts.limit_self_intersections``): the band's triangles (and the
     trimmed ones, ``new1``/``new2``) against everything, and surface 1 against surface 2
     (two inputs can cross: that test stays, on the grid cells both touch); a crossing
     inside one input is that input's.  ``out``: :func:`surface_connection`'s result
-    (surface 1's triangles, the band, surface 2's, in that order)."""
+    (surface 1's triangles, the band, surface 2's, in that order).  Returns the facts."""
     from ..validate import SurfaceFacts
 
     n1, n2 = len(new1), len(new2)
     groups = np.full(out.n_cells, 3, np.uint8)
     groups[:n1] = np.where(new1, 3, 1)
     groups[out.n_cells - n2:] = np.where(new2, 3, 2)
-    SurfaceFacts.of(out).limit_self_intersections(groups)
+    return SurfaceFacts.of(out).limit_self_intersections(groups)
 
 
 
-__all__ = ["connect_rings", "surface_connection", "regularise_ring", "ring2_reversed", "compact_unused",
+__all__ = ["connect_rings", "surface_connection", "seed_result_facts", "regularise_ring", "ring2_reversed", "compact_unused",
            "pair_rings", "connect_ring_pairs",
            "ring_mean_distance", "select_ring_pair",
            "DEFAULT_TAG_1", "DEFAULT_TAG_2"]
