@@ -275,6 +275,9 @@ def test_packed_edge_table_is_the_divmod_one(case, damage):
     for f in ("edges", "counts", "inconsistent", "halfedge_edge"):
         assert np.array_equal(getattr(got, f), getattr(want, f)), f
         assert getattr(got, f).dtype == getattr(want, f).dtype, f
+    # the boundary half-edges gathered alone = the rows of the whole half-edge table
+    bhe = topology.boundary_halfedges(T, got)
+    assert np.array_equal(bhe, topology.halfedges(T.astype(np.int64))[got.counts[got.halfedge_edge] == 1])
 
 
 def _tube(n_around, n_along, z0, z1, r, rng):

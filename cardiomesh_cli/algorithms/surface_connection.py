@@ -358,14 +358,6 @@ def _pair_up(h: np.ndarray, n: int) -> bool:
     return bool(not (even & 1).any() and np.array_equal(odd, even + 1))
 
 
-def _boundary_halfedges(s: Surface, info) -> np.ndarray:
-    """The half-edges (start, end) of ``s``'s triangles on its boundary edges."""
-    h = np.flatnonzero(info.counts[info.halfedge_edge] == 1)
-    t = np.asarray(s.triangles, np.int64)
-    i, k = np.divmod(h, 3)
-    return np.stack([t[i, k], t[i, (k + 1) % 3]], 1)
-
-
 def seed_result_facts(fo, f1, f2) -> None:
     """The facts (``fo``: its ``SurfaceFacts``) of the connected surface that follow from
     its inputs' (``f1``, ``f2``:
@@ -412,11 +404,11 @@ def seed_result_facts(fo, f1, f2) -> None:
     if any(len(e.counts) == 0 or e.counts.max() > 2 or e.inconsistent.any() for e in (e1, e2)):
         return
     hb = np.stack([band, np.roll(band, -1, axis=1)], 2).reshape(-1, 2)
-    b2 = _boundary_halfedges(s2, e2)
+    b2 = topology.boundary_halfedges(s2.triangles, e2)
     if flipped:
         b2 = b2[:, ::-1]
     n = out.n_points
-    ok = _pair_up(np.concatenate([_boundary_halfedges(s1, e1), b2 + p1, hb]), n)
+    ok = _pair_up(np.concatenate([topology.boundary_halfedges(s1.triangles, e1), b2 + p1, hb]), n)
     if ok:
         for e, lo, hi in ((e1, 0, p1), (e2, p1, n)):   # band edges on an input's interior edges
             on = hb[((hb >= lo) & (hb < hi)).all(1)] - lo

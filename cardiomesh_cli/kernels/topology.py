@@ -211,8 +211,11 @@ def is_watertight(tris: np.ndarray) -> bool:
 def boundary_halfedges(tris: np.ndarray, info: EdgeInfo | None = None) -> np.ndarray:
     """Directed half-edges on the boundary, oriented as in their triangle."""
     info = info or edge_info(tris)
-    he = halfedges(np.asarray(tris, np.int64))
-    return he[info.counts[info.halfedge_edge] == 1]
+    # the boundary ones only (not the (3m, 2) table of all half-edges): same rows, same order
+    h = np.flatnonzero(info.counts[info.halfedge_edge] == 1)
+    t = np.asarray(tris, np.int64).reshape(-1)
+    i, k = np.divmod(h, 3)
+    return np.stack([t[h], t[3 * i + (k + 1) % 3]], 1)
 
 
 def boundary_loops(tris: np.ndarray, info: EdgeInfo | None = None) -> list[np.ndarray]:
