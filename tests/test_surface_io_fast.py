@@ -270,6 +270,9 @@ def test_packed_edge_table_is_the_divmod_one(case, damage):
         T = T * 1000 + 3                          # large, sparse ids
     elif damage == "nonmanifold":
         T = np.vstack([T, np.c_[T[:6, :2], T[6:12, 2]]])
+    lazy = topology.edge_info(T)             # the boundary half-edges before halfedge_edge is built
+    bhe_lazy = topology.boundary_halfedges(T, lazy)
+    assert lazy._halfedge_edge is None
     got = topology.edge_info(T)
     want = topology._edge_info_divmod(T.astype(np.int64), int(T.max()) + 1)
     for f in ("edges", "counts", "inconsistent", "halfedge_edge"):
@@ -278,6 +281,7 @@ def test_packed_edge_table_is_the_divmod_one(case, damage):
     # the boundary half-edges gathered alone = the rows of the whole half-edge table
     bhe = topology.boundary_halfedges(T, got)
     assert np.array_equal(bhe, topology.halfedges(T.astype(np.int64))[got.counts[got.halfedge_edge] == 1])
+    assert np.array_equal(bhe_lazy, bhe)
 
 
 def _tube(n_around, n_along, z0, z1, r, rng):

@@ -67,7 +67,7 @@ def extract_rings(s: Surface, tris_mask: np.ndarray | None = None, info: topolog
         return []
     # tag along each ring: the tag of the triangle owning each boundary half-edge
     he = topology.boundary_halfedges(tris, info)      # the boundary rows only (same rows)
-    he_tri = np.flatnonzero(info.counts[info.halfedge_edge] == 1) // 3
+    he_tri = info.boundary_halfedge_ids() // 3
     NONE = np.iinfo(np.int64).min
     owner = np.full(int(tris.max()) + 1 if len(tris) else 0, NONE, np.int64)
     if tags is not None:

@@ -13,7 +13,32 @@ class EdgeInfo:
     edges: np.ndarray          # (E, 2) sorted vertex pairs
     counts: np.ndarray         # (E,) how many triangles use each edge
     inconsistent: np.ndarray   # (E,) bool: used twice in the same direction
-    halfedge_edge: np.ndarray  # (3m,) edge id of each half-edge (tri i: rows 3i..3i+2)
+    _halfedge_edge: np.ndarray | None = None   # (3m,) see halfedge_edge
+    #: (order of the half-edges sorted by edge, their edges' starts): halfedge_edge, built
+    #: when first asked for (the checks and the rings of a surface need none: at 1M
+    #: triangles its running count and scatter were 0.03 s of each edge table)
+    _sorted: tuple | None = None
+
+    @property
+    def halfedge_edge(self) -> np.ndarray:
+        """(3m,) edge id of each half-edge (tri i: rows 3i..3i+2)."""
+        if self._halfedge_edge is None:
+            order, starts = self._sorted
+            first = np.zeros(len(order), np.int64)
+            first[starts[1:]] = 1
+            inv = np.empty(len(order), np.int64)
+            inv[order] = np.cumsum(first)
+            self._halfedge_edge = inv
+        return self._halfedge_edge
+
+    def boundary_halfedge_ids(self) -> np.ndarray:
+        """Ids (ascending) of the half-edges on an edge of one triangle:
+        ``flatnonzero(counts[halfedge_edge] == 1)``, without ``halfedge_edge`` when it was
+        not built."""
+        if self._halfedge_edge is not None or self._sorted is None:
+            return np.flatnonzero(self.counts[self.halfedge_edge] == 1)
+        order, starts = self._sorted
+        return np.sort(order[starts[self.counts == 1]])
 
     @property
     def boundary(self) -> np.ndarray:
@@ -126,15 +151,13 @@ def _edge_info_packed(a: np.ndarray, nb: int, ib: int) -> EdgeInfo:
     uniq = key[starts]
     del key
     counts = np.diff(np.append(starts, E))
-    inv = np.empty(E, np.int64)
-    inv[order] = np.cumsum(first) - 1
-    del order, first
+    del first
     # an edge shared by two triangles is consistent iff they traverse it in opposite directions
     two = np.flatnonzero(counts == 2)
     inconsistent = np.zeros(len(starts), bool)
     inconsistent[two] = direction[starts[two]] == direction[starts[two] + 1]
     edges = np.stack([uniq >> nb, uniq & ((1 << nb) - 1)], 1)
-    return EdgeInfo(edges, counts, inconsistent, inv)
+    return EdgeInfo(edges, counts, inconsistent, _sorted=(order, starts))
 
 
 def _edge_info_divmod(a: np.ndarray, n: int) -> EdgeInfo:
@@ -212,7 +235,7 @@ def boundary_halfedges(tris: np.ndarray, info: EdgeInfo | None = None) -> np.nda
     """Directed half-edges on the boundary, oriented as in their triangle."""
     info = info or edge_info(tris)
     # the boundary ones only (not the (3m, 2) table of all half-edges): same rows, same order
-    h = np.flatnonzero(info.counts[info.halfedge_edge] == 1)
+    h = info.boundary_halfedge_ids()
     t = np.asarray(tris, np.int64).reshape(-1)
     i, k = np.divmod(h, 3)
     return np.stack([t[h], t[3 * i + (k + 1) % 3]], 1)
