@@ -60,25 +60,22 @@ def _qf_frame(nv: np.ndarray):
     return np.stack([u, v, nz]), ok
 
 
-def _qf_walk(F: np.ndarray, n: int, edges=None):
+def _qf_walk(F: np.ndarray, n: int, edges=None, watertight: bool = False):
     """The lazy random walk P = D⁻¹(A + I) on the vertex graph (row-stochastic CSR,
-    sorted columns).  ``edges``: the triangles' edge table (``topology.EdgeInfo``) when
-    known, e.g. from the input check: the graph is then its edges in both directions
-    and the diagonal, each once (no duplicates to sum), in an order that leaves the
-    columns of each row sorted — the same matrix."""
-    from scipy.sparse import csr_matrix, identity
+    sorted columns, no duplicates).  ``edges``: the triangles' edge table
+    (``topology.EdgeInfo``) when known, e.g. from the input check: the graph is then
+    its edges in both directions and the diagonal, in an order that leaves the columns
+    of each row sorted.  Without it, one sort of packed keys row·n + column: of the
+    half-edges and the diagonal where the triangles are known ``watertight`` (every
+    edge in two triangles, once each way: each directed neighbour pair is one
+    half-edge), else of the half-edges in both directions and the diagonal, repeats
+    dropped — the same matrix either way, without an edge table (its sort carries
+    the index and its inverse, 0.1 s at 1M triangles; these keys alone, 0.03 s)."""
+    from scipy.sparse import csr_matrix
 
-    if edges is None and len(F):
-        from ..kernels.topology import edge_info
-
-        # the edge table (one packed sort, 0.06 s at 1M triangles) and the matrix from it
-        # (0.02 s) cost less than the adjacency summed from every triangle's six entries
-        # (0.12-0.42 s): an input check that knew the surface watertight built none
-        edges = edge_info(F)
-    if edges is None or len(edges.edges) == 0:
-        p = (point_adjacency(n, F) + identity(n, format="csr")).tocsr()
-    else:
-        it = np.int32 if n < 2**31 - 1 else np.int64   # scipy's own index type for n
+    it = np.int32 if n < 2**31 - 1 else np.int64   # scipy's own index type for n
+    m3 = 3 * len(F)
+    if edges is not None and len(edges.edges):
         lo, hi = edges.edges[:, 0].astype(it), edges.edges[:, 1].astype(it)   # sorted by (lo, hi)
         d = np.arange(n, dtype=it)
         # row r: the lo < r of the edges (lo, r) by increasing lo, r, the hi > r of (r, hi)
@@ -87,9 +84,33 @@ def _qf_walk(F: np.ndarray, n: int, edges=None):
         cols = np.concatenate([lo, d, hi])
         p = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
         p.sum_duplicates()   # self-loops of degenerate triangles meet the diagonal
-    cnt = np.diff(p.indptr)
-    p.data = np.repeat(1.0 / cnt, cnt)
-    return p
+        cnt = np.diff(p.indptr)
+        p.data = np.repeat(1.0 / cnt, cnt)
+        return p
+    a = F if F.dtype == np.int64 else F.astype(np.int64)
+    both = not (watertight and m3)
+    key = np.empty(m3 * (1 + both) + n, np.int64)
+    if m3:
+        b = np.roll(a, -1, axis=1)                   # half-edge k of a triangle: (v_k, v_k+1)
+        for s, (u, v) in enumerate([(a, b), (b, a)][:1 + both]):
+            k = key[s * m3:(s + 1) * m3].reshape(-1, 3)
+            np.multiply(u, n, out=k)
+            k += v
+        del b
+    key[key.size - n:] = np.arange(n, dtype=np.int64) * (n + 1)
+    key.sort()
+    if both:                                         # each pair once (an interior edge has two)
+        keep = np.empty(key.size, bool)
+        keep[0] = True
+        np.not_equal(key[1:], key[:-1], out=keep[1:])
+        key = key[keep]
+    rows = key // n                                  # (a divisor constant over the array: fast)
+    key -= rows * n                                  # now the columns
+    cnt = np.bincount(rows, minlength=n)
+    del rows
+    indptr = np.zeros(n + 1, it)
+    np.cumsum(cnt, out=indptr[1:])
+    return csr_matrix((np.repeat(1.0 / cnt, cnt), key.astype(it), indptr), shape=(n, n))
 
 
 def _qf_diffuse(P, X: np.ndarray, Y: np.ndarray, steps: int) -> np.ndarray:
@@ -239,7 +260,8 @@ def _qf_chunk(Mt: np.ndarray, r: np.ndarray, frame: np.ndarray):
     return sol, ok
 
 
-def _quadric_curvatures(V: np.ndarray, F: np.ndarray, radius: int, *, chunk: int = 4096, edges=None):
+def _quadric_curvatures(V: np.ndarray, F: np.ndarray, radius: int, *, chunk: int = 4096, edges=None,
+                        watertight: bool = False):
     """(κ_max, κ_min, valid) from weighted quadric fits of the height over the tangent plane.
 
     Every vertex i fits h(x, y) = a x² + b xy + c y² + d x + e y to its neighbours j in
@@ -268,7 +290,7 @@ def _quadric_curvatures(V: np.ndarray, F: np.ndarray, radius: int, *, chunk: int
     for s in range(0, n, chunk):
         X[s:s + chunk, :_QF_NM] = _qf_moments(rt[:, s:s + chunk]).T
     _angle_normals_into(V, F, X[:, _QF_NM:], Y)
-    X = _qf_diffuse(_qf_walk(F, n, edges), X, Y, int(radius))
+    X = _qf_diffuse(_qf_walk(F, n, edges, watertight), X, Y, int(radius))
     kmax, kmin, valid = np.zeros(n), np.zeros(n), used.copy()
     for s in range(0, n, chunk):
         e = min(n, s + chunk)
@@ -325,12 +347,23 @@ def _discrete_curvatures(V: np.ndarray, F: np.ndarray):
     return H + root, H - root, K
 
 
+def _boundary_points(n: int, F: np.ndarray, edges, watertight: bool) -> np.ndarray:
+    """(n,) bool: the points on a boundary edge (none where the triangles are known
+    watertight; else from the edge table, built here when not given)."""
+    bnd = np.zeros(n, bool)
+    if not watertight:
+        from ..kernels import topology
+
+        bnd[(edges if edges is not None else topology.edge_info(F)).boundary.ravel()] = True
+    return bnd
+
+
 CURVATURE_METHODS = ("quadric", "libigl", "discrete")
 
 
 def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
               absolute: bool = False, radius: int = 5, smooth_iterations: int = 0,
-              method: str = "quadric", edges=None) -> np.ndarray:
+              method: str = "quadric", edges=None, watertight: bool = False) -> np.ndarray:
     """Point curvature of a triangle surface.
 
     ``method="quadric"`` (default): ``mean`` = (κ_max + κ_min)/2 and ``min``/``max`` =
@@ -353,7 +386,10 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
     defect; κ = H ± √(H² − K)) — noisier on irregular meshes; boundary vertices are
     filled from their neighbours.  ``edges``: the triangles' edge table
     (``topology.edge_info``) when it is already known, e.g. from the input check
-    (saves building the vertex graph and the boundary again; the same result).
+    (saves building the vertex graph and the boundary again; the same result);
+    ``watertight``: the caller knows every edge of the triangles in two of them, once
+    each way (``topology.is_watertight``: no boundary, and the vertex graph is the
+    half-edges; the same result, cheaper).
     """
     if kind not in CURVATURE_KINDS:
         raise InputError(f"unknown curvature kind {kind!r}", hint="one of " + ", ".join(CURVATURE_KINDS))
@@ -376,7 +412,7 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
             ok = np.ones(n, bool)
             ok[np.asarray(bad, np.int64)] = False
             return np.asarray(kmax, np.float64), np.asarray(kmin, np.float64), ok
-        return _quadric_curvatures(V, F, int(radius), edges=edges)
+        return _quadric_curvatures(V, F, int(radius), edges=edges, watertight=watertight)
 
     if method == "discrete":
         kmax, kmin, gauss = _discrete_curvatures(V, F)
@@ -385,11 +421,8 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
     if kind == "gaussian" and method == "discrete":
         val = gauss
     elif kind == "gaussian":
-        from ..kernels import topology
-
         val, _area = _angle_defect_curvature(V, F)
-        bnd = np.zeros(n, bool)
-        bnd[(edges if edges is not None else topology.edge_info(F)).boundary.ravel()] = True
+        bnd = _boundary_points(n, F, edges, watertight)
         fit_ok = np.ones(n, bool)
         if bnd.any():                      # the angle defect is no curvature there: the fit's κ_max κ_min
             kmax, kmin, ok = fit()
@@ -403,9 +436,7 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
         val = kmin
     valid = np.isfinite(val) & used
     if method == "discrete":
-        from ..kernels import topology
-
-        valid[(edges if edges is not None else topology.edge_info(F)).boundary.ravel()] = False
+        valid &= ~_boundary_points(n, F, edges, watertight)
     if fit_ok is not None:
         valid &= fit_ok
     val = fill_invalid(n, F, np.where(valid, val, 0.0), valid)
@@ -423,9 +454,11 @@ def surface_curvature(surface, kind: str = "mean", name: str | None = None, abso
     from ..validate import SurfaceFacts
 
     out = surface.copy()
-    # the edge table of the input check, when it ran (read only: nothing computed here)
-    edges = SurfaceFacts.of(surface)._cache.get("edges")
+    # the edge table and watertightness of the input check, when it ran (read only:
+    # nothing computed here)
+    cache = SurfaceFacts.of(surface)._cache
+    edges = cache.get("edges")
     out.point_data[name or f"{kind}_curvature"] = curvature(
         out.points, out.triangles, kind, absolute=absolute, radius=radius, smooth_iterations=smooth_iterations,
-        method=method, edges=edges)
+        method=method, edges=edges, watertight=cache.get("watertight") is True)
     return out
