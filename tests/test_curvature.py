@@ -350,6 +350,7 @@ def test_blocked_normals_walk_and_diffusion_are_the_plain_ones(data):
     W0, W1 = C._qf_walk(F, n), C._qf_walk(F, n, topology.edge_info(F))
     for a in ("indptr", "indices", "data"):
         assert np.array_equal(getattr(W0, a), getattr(W1, a))
+    assert W0.indices.dtype == W0.indptr.dtype == np.int32
     X = np.random.default_rng(0).normal(size=(n, 6))
     want = X
     for _ in range(3):
@@ -404,3 +405,135 @@ def test_unreferenced_points_after_the_last_used_one(kind, method):
     plain = curvature(s.points, s.triangles, kind, method=method)
     assert with_extra.shape == (len(P),)
     np.testing.assert_allclose(with_extra[:s.n_points], plain, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("make", [lambda: icosphere(1.0, 0), lambda: icosphere(3.0, 3), lambda: torus(nu=30, nv=12),
+                                  lambda: ellipsoid(nsub=2)])
+def test_walk_of_a_watertight_surface_from_its_half_edges(make):
+    """Every edge of a watertight surface is two half-edges, one each way: the walk
+    from the half-edges alone is the one from the edge table (same bits)."""
+    from cardiomesh_cli.algorithms import curvature as C
+    from cardiomesh_cli.kernels import topology
+
+    P, F = make()
+    F = F[np.random.default_rng(0).permutation(len(F))]
+    assert topology.is_watertight(F)
+    n = len(P) + 2                              # unreferenced points: rows of the diagonal alone
+    ref = C._qf_walk(F, n, topology.edge_info(F))
+    for W in (C._qf_walk(F, n, watertight=True), C._qf_walk(F, n)):
+        for a in ("indptr", "indices", "data"):
+            assert np.array_equal(getattr(W, a), getattr(ref, a))
+    assert np.array_equal(np.diff(ref.indptr)[-2:], [1, 1])
+    for kind in ("mean", "gaussian"):
+        for method in ("quadric", "discrete"):
+            assert np.array_equal(curvature(P, F, kind, method=method, watertight=True),
+                                  curvature(P, F, kind, method=method))
+
+
+# --------------------------------------------------------------------------- the numpy one-ring == libigl's
+
+def _libigl_discrete(V, F):
+    """The discrete method as it was, from libigl's sparse operators: (κ_max, κ_min, K, L V)."""
+    import igl
+
+    from cardiomesh_cli.kernels import topology
+
+    n = len(V)
+    pad = lambda v: np.concatenate([np.asarray(v, float).ravel(), np.zeros(n - np.asarray(v).size)])
+    area = pad(igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI).diagonal())
+    area = np.where(area > 0, area, np.nan)
+    K = pad(igl.gaussian_curvature(V, F)) / area
+    LV = igl.cotmatrix(V, F) @ V
+    hn = -LV / (2.0 * area[:, None])
+    H = np.sign(np.einsum("ij,ij->i", hn, topology.vertex_normals(V, F))) * np.linalg.norm(hn, axis=1)
+    root = np.sqrt(np.maximum(H * H - K, 0.0))
+    return H + root, H - root, K, LV
+
+
+def _exact_laplacian(V, F):
+    """Σ cot (p_j − p_i) of libigl's cotangents, summed in extended precision."""
+    import igl
+
+    C = igl.cotmatrix_entries(V, F).astype(np.longdouble)
+    Vl = V.astype(np.longdouble)
+    out = np.zeros((len(V), 3), np.longdouble)
+    for ax in range(3):
+        x = [Vl[F[:, k], ax] for k in range(3)]
+        for k in range(3):
+            k1, k2 = (k + 1) % 3, (k + 2) % 3
+            np.add.at(out[:, ax], F[:, k], C[:, k1] * (x[k2] - x[k]) + C[:, k2] * (x[k1] - x[k]))
+    return out
+
+
+@pytest.mark.parametrize("make", [lambda: torus(), lambda: ellipsoid(nsub=4), lambda: _needle_sphere(),
+                                  lambda: _tube(), lambda: _jittered_sphere()])
+def test_one_ring_operators_are_libigls(make):
+    """The numpy one-ring (per-triangle cotangents, np.bincount sums) against libigl's
+    cotmatrix, massmatrix and gaussian_curvature.  The Voronoi areas are libigl's bits;
+    the angle defects within 1e-13 (numpy's arctan is within an ulp of libm's); the
+    Laplacian is summed as differences p_j − p_i, so it is at least as close to the
+    extended-precision sum as libigl's ``L @ V`` (which cancels L_ii p_i against
+    Σ L_ij p_j) and within 1e-12 of that sum, relative, at every point."""
+    import igl
+
+    from cardiomesh_cli.algorithms import curvature as C
+
+    P, F = make()
+    LV, area, defect, nrm = C._one_ring(P, F)
+    assert np.array_equal(area, igl.massmatrix(P, F, igl.MASSMATRIX_TYPE_VORONOI).diagonal())
+    assert np.abs(defect - igl.gaussian_curvature(P, F)).max() < 1e-13
+    exact = _exact_laplacian(P, F)
+    size = np.linalg.norm(exact.astype(float), axis=1)
+    err_new = np.linalg.norm((LV - exact).astype(float), axis=1)
+    err_old = np.linalg.norm((igl.cotmatrix(P, F) @ P - exact).astype(float), axis=1)
+    assert np.all(err_new <= 1e-12 * size + 1e-15)
+    assert err_new.max() <= err_old.max() and np.median(err_new) <= np.median(err_old)
+    from cardiomesh_cli.kernels import topology
+
+    assert np.array_equal(nrm, topology.vertex_normals(P, F))
+
+
+def _jittered_sphere(seed=3):
+    """An icosphere jittered along the surface by 25 % of an edge: irregular angles and valences."""
+    P, F = icosphere(10.0, 4)
+    rng = np.random.default_rng(seed)
+    h = np.linalg.norm(P[F[:, 0]] - P[F[:, 1]], axis=1).mean()
+    P = P + rng.normal(0.0, 0.25 * h, P.shape)
+    return P / np.linalg.norm(P, axis=1, keepdims=True) * 10.0, F
+
+
+@pytest.mark.parametrize("make", [lambda: torus(), lambda: ellipsoid(nsub=4), lambda: _jittered_sphere()])
+def test_discrete_method_is_the_libigl_one(make):
+    """``method="discrete"`` gives libigl's operators' curvatures to within 1e-11 of the
+    field's largest value (measured: H ≤ 7.5e-13, K ≤ 4.3e-13, κ ≤ 2.7e-12): the
+    differences are libigl's rounding in ``L @ V`` and an ulp of arctan.  κ_max, κ_min
+    compared away from umbilics (there √(H² − K) amplifies any rounding)."""
+    from cardiomesh_cli.algorithms import curvature as C
+
+    P, F = make()
+    kmax, kmin, K = C._discrete_curvatures(P, F)
+    omax, omin, oK, _ = _libigl_discrete(P, F)
+    H, oH = 0.5 * (kmax + kmin), 0.5 * (omax + omin)
+    assert np.abs(H - oH).max() <= 1e-11 * np.abs(oH).max()
+    assert np.abs(K - oK).max() <= 1e-11 * np.abs(oK).max()
+    apart = (omax - omin) > 1e-2 * np.abs(oH).max()
+    assert apart.any()
+    for new, old in ((kmax, omax), (kmin, omin)):
+        assert np.abs(new - old)[apart].max() <= 1e-11 * np.abs(old).max()
+    # through curvature() (closed surfaces: every point valid, nothing filled)
+    assert np.array_equal(curvature(P, F, "mean", method="discrete"), 0.5 * (kmax + kmin))
+    assert np.array_equal(curvature(P, F, "gaussian", method="discrete"), K)
+    assert np.array_equal(curvature(P, F, "max", method="discrete"), kmax)
+
+
+def test_discrete_method_against_the_exact_torus():
+    """The discrete operators on the torus: H and K within 2 % of the exact ones
+    (measured), as libigl's were (same formulas)."""
+    P, F = torus()
+    kmax, kmin, H, K = torus_exact(P)
+    h = curvature(P, F, "mean", method="discrete")
+    g = curvature(P, F, "gaussian", method="discrete")
+    _omax, _omin, oK, _ = _libigl_discrete(P, F)
+    assert np.abs(h - H).max() < 0.02 * np.abs(H).max()
+    assert np.abs(g - K).max() < 0.02 * np.abs(K).max()
+    assert np.abs(g - oK).max() < 1e-12
