@@ -328,6 +328,23 @@ def _random_surface(data, extra_points: bool = True):
     return P, F
 
 
+def _walk_from_edge_table(F, n):
+    """The walk as it was built: scipy's CSR of the edge table's edges both ways and
+    the diagonal, duplicates summed, each row's entries 1 / (its count)."""
+    from scipy.sparse import csr_matrix
+
+    from cardiomesh_cli.kernels import topology
+
+    e = topology.edge_info(F).edges
+    d = np.arange(n)
+    p = csr_matrix((np.ones(2 * len(e) + n), (np.concatenate([e[:, 1], d, e[:, 0]]),
+                                              np.concatenate([e[:, 0], d, e[:, 1]]))), shape=(n, n))
+    p.sum_duplicates()
+    cnt = np.diff(p.indptr)
+    p.data = np.repeat(1.0 / cnt, cnt)
+    return p
+
+
 @settings(max_examples=30, deadline=None)
 @given(data=st.data())
 def test_blocked_normals_walk_and_diffusion_are_the_plain_ones(data):
@@ -348,13 +365,15 @@ def test_blocked_normals_walk_and_diffusion_are_the_plain_ones(data):
     C._angle_normals_into(P, F, out[:, 1:4], np.empty((1, 1)))   # no room in the scratch
     assert np.array_equal(out[:, 1:4], ref)
     W0, W1 = C._qf_walk(F, n), C._qf_walk(F, n, topology.edge_info(F))
-    for a in ("indptr", "indices", "data"):
-        assert np.array_equal(getattr(W0, a), getattr(W1, a))
+    ref = _walk_from_edge_table(F, n)
+    for W in (W0, W1):
+        for a in ("indptr", "indices", "data"):
+            assert np.array_equal(getattr(W, a), getattr(ref, a))
     assert W0.indices.dtype == W0.indptr.dtype == np.int32
     X = np.random.default_rng(0).normal(size=(n, 6))
     want = X
     for _ in range(3):
-        want = W0 @ want
+        want = ref @ want
     got = C._qf_diffuse(W1, X.copy(), np.empty_like(X), 3)
     assert np.array_equal(got, want)
 
@@ -419,8 +438,8 @@ def test_walk_of_a_watertight_surface_from_its_half_edges(make):
     F = F[np.random.default_rng(0).permutation(len(F))]
     assert topology.is_watertight(F)
     n = len(P) + 2                              # unreferenced points: rows of the diagonal alone
-    ref = C._qf_walk(F, n, topology.edge_info(F))
-    for W in (C._qf_walk(F, n, watertight=True), C._qf_walk(F, n)):
+    ref = _walk_from_edge_table(F, n)
+    for W in (C._qf_walk(F, n, watertight=True), C._qf_walk(F, n), C._qf_walk(F, n, topology.edge_info(F))):
         for a in ("indptr", "indices", "data"):
             assert np.array_equal(getattr(W, a), getattr(ref, a))
     assert np.array_equal(np.diff(ref.indptr)[-2:], [1, 1])
@@ -537,3 +556,39 @@ def test_discrete_method_against_the_exact_torus():
     assert np.abs(h - H).max() < 0.02 * np.abs(H).max()
     assert np.abs(g - K).max() < 0.02 * np.abs(K).max()
     assert np.abs(g - oK).max() < 1e-12
+
+
+def test_the_diffusion_kernel_without_scipy_sparse_import():
+    """The quadric fit loads scipy.sparse's compiled csr_matvecs from its file alone
+    (the package import is 0.06-0.18 s of a command): a fresh process computing the
+    curvature has no scipy.sparse module, and gets the values of scipy's own kernel."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np; sys.path.insert(0, {tests!r}); from test_curvature import icosphere; "
+            "from cardiomesh_cli.algorithms.curvature import curvature; P, F = icosphere(10.0, 3); "
+            "k = curvature(P, F, 'mean'); assert 'scipy.sparse' not in sys.modules, 'imported'; "
+            "np.save({out!r}, k)")
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        out = f"{d}/k.npy"
+        r = subprocess.run([sys.executable, "-c", code.format(tests=str(Path(__file__).parent), out=out)],
+                           capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        P, F = icosphere(10.0, 3)
+        assert np.array_equal(np.load(out), curvature(P, F, "mean"))
+
+
+def test_the_loaded_kernel_is_scipys():
+    from scipy.sparse import random as sprandom
+    from scipy.sparse._sparsetools import csr_matvecs
+
+    from cardiomesh_cli.algorithms.curvature import _csr_matvecs
+
+    A = sprandom(300, 300, density=0.03, format="csr", random_state=1)
+    X = np.random.default_rng(2).normal(size=(300, 7))
+    Y1, Y2 = np.zeros_like(X), np.zeros_like(X)
+    csr_matvecs(300, 300, 7, A.indptr, A.indices, A.data, X.ravel(), Y1.ravel())
+    _csr_matvecs()(300, 300, 7, A.indptr, A.indices, A.data, X.ravel(), Y2.ravel())
+    assert np.array_equal(Y1, Y2) and np.allclose(Y1, A @ X)

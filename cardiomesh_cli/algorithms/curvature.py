@@ -60,73 +60,130 @@ def _qf_frame(nv: np.ndarray):
     return np.stack([u, v, nz]), ok
 
 
-def _qf_walk(F: np.ndarray, n: int, edges=None, watertight: bool = False):
-    """The lazy random walk P = D⁻¹(A + I) on the vertex graph (row-stochastic CSR,
-    sorted columns, no duplicates).  ``edges``: the triangles' edge table
-    (``topology.EdgeInfo``) when known, e.g. from the input check: the graph is then
-    its edges in both directions and the diagonal, in an order that leaves the columns
-    of each row sorted.  Without it, one sort of packed keys row·n + column: of the
-    half-edges and the diagonal where the triangles are known ``watertight`` (every
-    edge in two triangles, once each way: each directed neighbour pair is one
-    half-edge), else of the half-edges in both directions and the diagonal, repeats
-    dropped — the same matrix either way, without an edge table (its sort carries
-    the index and its inverse, 0.1 s at 1M triangles; these keys alone, 0.03 s)."""
-    from scipy.sparse import csr_matrix
+class _Walk:
+    """A row-stochastic CSR matrix (n, n) as its three arrays (``scipy.sparse``'s
+    layout, int32 indices where n allows): the walk needs no ``scipy.sparse`` object."""
 
+    __slots__ = ("indptr", "indices", "data", "shape")
+
+    def __init__(self, indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, n: int):
+        self.indptr, self.indices, self.data, self.shape = indptr, indices, data, (n, n)
+
+    def tocsr(self):
+        from scipy.sparse import csr_matrix
+
+        return csr_matrix((self.data, self.indices, self.indptr), shape=self.shape)
+
+
+def _qf_walk(F: np.ndarray, n: int, edges=None, watertight: bool = False) -> _Walk:
+    """The lazy random walk P = D⁻¹(A + I) on the vertex graph (row-stochastic CSR,
+    sorted columns, no duplicates), from one sort of packed keys row·n + column: of
+    the edge table's edges in both directions and the diagonal when ``edges`` (a
+    ``topology.EdgeInfo``, e.g. from the input check) is given; else of the half-edges
+    and the diagonal where the triangles are known ``watertight`` (every edge in two
+    triangles, once each way: each directed neighbour pair is one half-edge); else of
+    the half-edges in both directions and the diagonal.  Repeats (an interior edge's
+    two half-edges, self-loops of degenerate triangles meeting the diagonal) are
+    dropped: the same matrix every way, without an edge table built here (its sort
+    carries the index and its inverse, 0.1 s at 1M triangles; these keys alone, 0.03 s)."""
     it = np.int32 if n < 2**31 - 1 else np.int64   # scipy's own index type for n
-    m3 = 3 * len(F)
     if edges is not None and len(edges.edges):
-        lo, hi = edges.edges[:, 0].astype(it), edges.edges[:, 1].astype(it)   # sorted by (lo, hi)
-        d = np.arange(n, dtype=it)
-        # row r: the lo < r of the edges (lo, r) by increasing lo, r, the hi > r of (r, hi)
-        # by increasing hi — a stable bucketing by row keeps that order
-        rows = np.concatenate([hi, d, lo])
-        cols = np.concatenate([lo, d, hi])
-        p = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-        p.sum_duplicates()   # self-loops of degenerate triangles meet the diagonal
-        cnt = np.diff(p.indptr)
-        p.data = np.repeat(1.0 / cnt, cnt)
-        return p
-    a = F if F.dtype == np.int64 else F.astype(np.int64)
-    both = not (watertight and m3)
-    key = np.empty(m3 * (1 + both) + n, np.int64)
-    if m3:
-        b = np.roll(a, -1, axis=1)                   # half-edge k of a triangle: (v_k, v_k+1)
-        for s, (u, v) in enumerate([(a, b), (b, a)][:1 + both]):
-            k = key[s * m3:(s + 1) * m3].reshape(-1, 3)
-            np.multiply(u, n, out=k)
-            k += v
-        del b
-    key[key.size - n:] = np.arange(n, dtype=np.int64) * (n + 1)
+        pairs = [(edges.edges[:, 0], edges.edges[:, 1])]
+        watertight = False                         # (two keys per edge: the repeats test stays)
+    else:
+        a = F if F.dtype == np.int64 else F.astype(np.int64)
+        b = np.roll(a, -1, axis=1)                 # half-edge k of a triangle: (v_k, v_k+1)
+        pairs = [(a, b)]
+        watertight = watertight and len(F) > 0
+    if not watertight:
+        pairs.append(pairs[0][::-1])
+    size = sum(u.size for u, _v in pairs)
+    key = np.empty(size + n, np.int64)
+    o = 0
+    for u, v in pairs:
+        k = key[o:o + u.size].reshape(u.shape)
+        np.multiply(u, n, out=k)
+        k += v
+        o += u.size
+    del pairs
+    key[size:] = np.arange(n, dtype=np.int64) * (n + 1)
     key.sort()
-    if both:                                         # each pair once (an interior edge has two)
+    if not watertight:                             # each pair once
         keep = np.empty(key.size, bool)
         keep[0] = True
         np.not_equal(key[1:], key[:-1], out=keep[1:])
         key = key[keep]
-    rows = key // n                                  # (a divisor constant over the array: fast)
-    key -= rows * n                                  # now the columns
+    rows = key // n                                # (a divisor constant over the array: fast)
+    key -= rows * n                                # now the columns
     cnt = np.bincount(rows, minlength=n)
     del rows
     indptr = np.zeros(n + 1, it)
     np.cumsum(cnt, out=indptr[1:])
-    return csr_matrix((np.repeat(1.0 / cnt, cnt), key.astype(it), indptr), shape=(n, n))
+    return _Walk(indptr, key.astype(it), np.repeat(1.0 / cnt, cnt), n)
 
 
-def _qf_diffuse(P, X: np.ndarray, Y: np.ndarray, steps: int) -> np.ndarray:
+_MATVECS: list = []
+
+
+def _csr_matvecs():
+    """``scipy.sparse``'s compiled kernel Y += A X of a CSR A and dense X, Y
+    (``_sparsetools.csr_matvecs``), or None where it cannot be had.
+
+    The kernel is one compiled module inside ``scipy.sparse``; importing it the usual
+    way runs the whole package's ``__init__`` (0.06-0.18 s of a 0.4 s command), so
+    it is loaded from its file alone unless ``scipy.sparse`` is imported already,
+    and from the package as usual if that fails."""
+    if _MATVECS:
+        return _MATVECS[0]
+    import sys
+
+    fn = None
+    mod = sys.modules.get("scipy.sparse._sparsetools")
+    if mod is None and "scipy.sparse" not in sys.modules:
+        try:
+            import importlib.machinery
+            import importlib.util
+            import os
+
+            spec = importlib.util.find_spec("scipy")   # locates the package, runs none of it
+            for root in (spec.submodule_search_locations or []) if spec else []:
+                folder = os.path.join(root, "sparse")
+                for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+                    path = os.path.join(folder, "_sparsetools" + suffix)
+                    if os.path.isfile(path):
+                        loader = importlib.machinery.ExtensionFileLoader("scipy.sparse._sparsetools", path)
+                        mspec = importlib.util.spec_from_file_location("scipy.sparse._sparsetools", path,
+                                                                       loader=loader)
+                        mod = importlib.util.module_from_spec(mspec)
+                        loader.exec_module(mod)
+                        break
+                if mod is not None:
+                    break
+        except Exception:  # noqa: BLE001 - any trouble: the package's own import below
+            mod = None
+    if mod is None:
+        try:
+            from scipy.sparse import _sparsetools as mod
+        except ImportError:  # pragma: no cover - a scipy without it
+            mod = None
+    fn = getattr(mod, "csr_matvecs", None)
+    _MATVECS.append(fn)
+    return fn
+
+
+def _qf_diffuse(P: _Walk, X: np.ndarray, Y: np.ndarray, steps: int) -> np.ndarray:
     """P^steps X for a CSR P and C-ordered X, Y (n, k), computed in the two buffers
     (``scipy.sparse``'s own kernel of ``P @ X`` into Y zeroed, then swapped: the same
     sums as ``P @ X``, without a fresh (n, k) array each step); returns the buffer
     holding the result."""
-    try:
-        from scipy.sparse._sparsetools import csr_matvecs
-    except ImportError:  # pragma: no cover - a scipy without it: P @ X
-        csr_matvecs = None
+    csr_matvecs = _csr_matvecs()
     n, k = X.shape
+    if csr_matvecs is None or P.indices.dtype != P.indptr.dtype:  # pragma: no cover
+        A = P.tocsr()
+        for _ in range(steps):
+            X = A @ X
+        return X
     for _ in range(steps):
-        if csr_matvecs is None or P.indices.dtype != P.indptr.dtype:  # pragma: no cover
-            X = P @ X
-            continue
         Y.fill(0.0)
         csr_matvecs(n, n, k, P.indptr, P.indices, P.data, X.ravel(), Y.ravel())
         X, Y = Y, X
