@@ -592,3 +592,21 @@ def test_the_loaded_kernel_is_scipys():
     csr_matvecs(300, 300, 7, A.indptr, A.indices, A.data, X.ravel(), Y1.ravel())
     _csr_matvecs()(300, 300, 7, A.indptr, A.indices, A.data, X.ravel(), Y2.ravel())
     assert np.array_equal(Y1, Y2) and np.allclose(Y1, A @ X)
+
+
+@pytest.mark.parametrize("workers", ["2", "3"])
+def test_fits_split_over_processes_are_the_same(monkeypatch, workers):
+    """Above ``FIT_SPLIT_POINTS`` vertices the fits run in forked processes, each on a
+    share of the vertices: the same bits as in one process, and no share failed."""
+    from cardiomesh_cli.algorithms import curvature as C
+    from cardiomesh_cli.kernels import parallel
+
+    P, F = _jittered_sphere()
+    one = C._quadric_curvatures(P, F, 5)
+    monkeypatch.setattr(C, "FIT_SPLIT_POINTS", 1000)
+    monkeypatch.setenv("CARDIOMESH_THREADS", workers)
+    assert C._fit_workers(len(P)) == int(workers)
+    split = C._quadric_curvatures(P, F, 5, chunk=512)
+    assert parallel.LAST_FAILED_SHARES == 0
+    for a, b in zip(one, split):
+        assert np.array_equal(a, b)

@@ -190,6 +190,21 @@ def _qf_diffuse(P: _Walk, X: np.ndarray, Y: np.ndarray, steps: int) -> np.ndarra
     return X
 
 
+#: from this many vertices the quadric fits are split over the idle cores (forked
+#: processes: the fits are numpy operations on blocks of 4096 vertices, which threads
+#: only slow down, the GIL taken at every one)
+FIT_SPLIT_POINTS = 100_000
+
+
+def _fit_workers(n: int) -> int:
+    """Processes for the fits of n vertices: 1 below ``FIT_SPLIT_POINTS``, else the idle cores."""
+    if n < FIT_SPLIT_POINTS:
+        return 1
+    from ..kernels.parallel import process_workers
+
+    return process_workers()
+
+
 #: triangles per block of the normals' corner weights
 _NORMAL_CHUNK = 1 << 15
 
@@ -348,25 +363,36 @@ def _quadric_curvatures(V: np.ndarray, F: np.ndarray, radius: int, *, chunk: int
         X[s:s + chunk, :_QF_NM] = _qf_moments(rt[:, s:s + chunk]).T
     _angle_normals_into(V, F, X[:, _QF_NM:], Y)
     X = _qf_diffuse(_qf_walk(F, n, edges, watertight), X, Y, int(radius))
-    kmax, kmin, valid = np.zeros(n), np.zeros(n), used.copy()
-    for s in range(0, n, chunk):
-        e = min(n, s + chunk)
-        Xc = X[s:e]
-        frame, ok = _qf_frame(np.ascontiguousarray(Xc[:, _QF_NM:].T))
-        (qa, qb, qc, qd, qe), fit = _qf_chunk(np.ascontiguousarray(Xc[:, :_QF_NM].T), rt[:, s:e], frame)
-        ok &= fit
-        # shape operator I⁻¹ II of the graph z = h(x, y) at the origin
-        E, Fm, G = 1.0 + qd * qd, qd * qe, 1.0 + qe * qe
-        w = 1.0 / np.sqrt(1.0 + qd * qd + qe * qe)
-        L, Mm, N = 2.0 * qa * w, qb * w, 2.0 * qc * w
-        det = E * G - Fm * Fm
-        H = -(E * N - 2.0 * Fm * Mm + G * L) / (2.0 * det)   # mean curvature, + bending away from n
-        K = (L * N - Mm * Mm) / det
-        root = np.sqrt(np.maximum(H * H - K, 0.0))
-        kmax[s:e] = np.where(ok, (H + root) / h, 0.0)
-        kmin[s:e] = np.where(ok, (H - root) / h, 0.0)
-        valid[s:e] &= ok
-    return kmax, kmin, valid
+    def fit(share, out) -> None:
+        """out[s:e] = (κ_max, κ_min, fit ok) of the vertices s..e of a share, by chunks."""
+        for s in range(share[0], share[1], chunk):
+            e = min(share[1], s + chunk)
+            Xc = X[s:e]
+            frame, ok = _qf_frame(np.ascontiguousarray(Xc[:, _QF_NM:].T))
+            (qa, qb, qc, qd, qe), fit = _qf_chunk(np.ascontiguousarray(Xc[:, :_QF_NM].T), rt[:, s:e], frame)
+            ok &= fit
+            # shape operator I⁻¹ II of the graph z = h(x, y) at the origin
+            E, Fm, G = 1.0 + qd * qd, qd * qe, 1.0 + qe * qe
+            w = 1.0 / np.sqrt(1.0 + qd * qd + qe * qe)
+            L, Mm, N = 2.0 * qa * w, qb * w, 2.0 * qc * w
+            det = E * G - Fm * Fm
+            H = -(E * N - 2.0 * Fm * Mm + G * L) / (2.0 * det)   # mean curvature, + bending away from n
+            K = (L * N - Mm * Mm) / det
+            root = np.sqrt(np.maximum(H * H - K, 0.0))
+            out[s:e, 0] = np.where(ok, (H + root) / h, 0.0)
+            out[s:e, 1] = np.where(ok, (H - root) / h, 0.0)
+            out[s:e, 2] = ok
+
+    workers = _fit_workers(n)
+    if workers > 1:   # each vertex's fit is independent: the same bits, split over forked processes
+        from ..kernels.parallel import forked_fill
+
+        cut = [min(n, -(-n * k // workers // chunk) * chunk) for k in range(workers + 1)]
+        res = forked_fill(n, 3, [(a, b) for a, b in zip(cut[:-1], cut[1:]) if b > a], fit)
+    else:
+        res = np.empty((n, 3))
+        fit((0, n), res)
+    return res[:, 0].copy(), res[:, 1].copy(), used & (res[:, 2] != 0.0)
 
 
 def _one_ring(V: np.ndarray, F: np.ndarray):
