@@ -531,14 +531,14 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
     Vectorised numpy (sparse products of a moment matrix, no neighbour lists).
     ``method="libigl"``: libigl's ``principal_curvature`` (unweighted quadric fit over
     the ``radius``-ring; ~5× slower, kept for comparison).  For both, ``gaussian`` =
-    the angle defect divided by the mixed Voronoi area (libigl), with κ_max κ_min on
+    the angle defect divided by the mixed Voronoi area (libigl's formulas, numpy), with κ_max κ_min on
     boundary vertices where the angle defect is not a curvature, and vertices where
     the fit is singular (too few or degenerate neighbours) are filled from their
     neighbours.  Signs follow the triangles' orientation: positive where the surface
     bends away from its normal (a sphere with outward normals has mean curvature
     +1/R).  Units: 1/length (gaussian: 1/length²).  ``method="discrete"``: the
     one-ring operators of Meyer et al. (cotangent mean-curvature normal, angle
-    defect; κ = H ± √(H² − K)) — noisier on irregular meshes; boundary vertices are
+    defect; κ = H ± √(H² − K); vectorised numpy, libigl's formulas) — noisier on irregular meshes; boundary vertices are
     filled from their neighbours.  ``edges``: the triangles' edge table
     (``topology.edge_info``) when it is already known, e.g. from the input check
     (saves building the vertex graph and the boundary again; the same result);
