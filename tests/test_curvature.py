@@ -610,3 +610,22 @@ def test_fits_split_over_processes_are_the_same(monkeypatch, workers):
     assert parallel.LAST_FAILED_SHARES == 0
     for a, b in zip(one, split):
         assert np.array_equal(a, b)
+
+
+def test_raise_by_runs_is_the_fancy_indexed_one():
+    """``_qf_raise`` adds its y- and z-terms over runs of consecutive positions: the bits
+    of the fancy-indexed form it replaced (out[:, up] += C · lin)."""
+    from cardiomesh_cli.algorithms import curvature as C
+
+    rng = np.random.default_rng(4)
+    for d in range(1, 5):
+        Cd = rng.normal(size=(3, len(C._QF_EXP[d - 1]), 257))
+        lin = rng.normal(size=(3, 257))
+        up = C._QF_UP[d - 1]
+        want = np.empty((3, len(C._QF_EXP[d]), 257))
+        m = Cd.shape[1]
+        np.multiply(Cd, lin[0], out=want[:, :m])
+        want[:, m:] = 0.0
+        want[:, up[1]] += Cd * lin[1]
+        want[:, up[2]] += Cd * lin[2]
+        assert np.array_equal(C._qf_raise(Cd, lin, d), want)

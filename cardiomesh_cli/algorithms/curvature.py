@@ -240,15 +240,35 @@ def _angle_normals_into(V: np.ndarray, F: np.ndarray, out: np.ndarray, scratch: 
     np.divide(vn, norm, out=out, where=(norm > 0) & np.isfinite(norm))
 
 
+def _runs(dst: np.ndarray, src: np.ndarray) -> list[tuple[slice, slice]]:
+    """(dst, src) index arrays as maximal runs where both step by one: slices."""
+    out, i = [], 0
+    while i < len(dst):
+        j = i + 1
+        while j < len(dst) and dst[j] == dst[j - 1] + 1 and src[j] == src[j - 1] + 1:
+            j += 1
+        out.append((slice(int(dst[i]), int(dst[j - 1]) + 1), slice(int(src[i]), int(src[j - 1]) + 1)))
+        i = j
+    return out
+
+
+#: _QF_RUNS[d][k]: the positions _QF_UP[d][k] as slices of degree d + 1 and of degree d
+_QF_RUNS = [[_runs(_QF_UP[d][k], np.arange(len(_QF_EXP[d]))) for k in range(3)] for d in range(4)]
+
+
 def _qf_raise(C: np.ndarray, lin: np.ndarray, d: int) -> np.ndarray:
-    """Coefficients of p(x)·(lin·x) for the stacked degree-(d−1) polynomials C (p, n_{d−1}, c)."""
-    up = _QF_UP[d - 1]
+    """Coefficients of p(x)·(lin·x) for the stacked degree-(d−1) polynomials C (p, n_{d−1}, c).
+    (Each output coefficient is (x-term + y-term) + z-term, zeros where a term is
+    absent, added in place over runs of consecutive positions.)"""
+    runs = _QF_RUNS[d - 1]
     m = C.shape[1]
     out = np.empty((C.shape[0], len(_QF_EXP[d]), C.shape[2]))
     np.multiply(C, lin[0], out=out[:, :m])          # x·(monomial) keeps the order: the leading m rows
     out[:, m:] = 0.0
-    out[:, up[1]] += C * lin[1]
-    out[:, up[2]] += C * lin[2]
+    for k in (1, 2):
+        t = C * lin[k]
+        for dst, src in runs[k]:
+            out[:, dst] += t[:, src]
     return out
 
 
