@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 from ..errors import InputError
-from ..kernels.point_fields import fill_invalid, point_adjacency, smooth_point_field
+from ..kernels.point_fields import fill_invalid, smooth_point_field
 
 
 CURVATURE_KINDS = ("mean", "gaussian", "min", "max")
@@ -383,6 +383,7 @@ def _quadric_curvatures(V: np.ndarray, F: np.ndarray, radius: int, *, chunk: int
         X[s:s + chunk, :_QF_NM] = _qf_moments(rt[:, s:s + chunk]).T
     _angle_normals_into(V, F, X[:, _QF_NM:], Y)
     X = _qf_diffuse(_qf_walk(F, n, edges, watertight), X, Y, int(radius))
+
     def fit(share, out) -> None:
         """out[s:e] = (κ_max, κ_min, fit ok) of the vertices s..e of a share, by chunks."""
         for s in range(share[0], share[1], chunk):
