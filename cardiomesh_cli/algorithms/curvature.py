@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 from ..errors import InputError
-from ..kernels.point_fields import fill_invalid, point_adjacency, smooth_point_field
+from ..kernels.point_fields import fill_invalid, smooth_point_field
 
 
 CURVATURE_KINDS = ("mean", "gaussian", "min", "max")
@@ -60,56 +60,149 @@ def _qf_frame(nv: np.ndarray):
     return np.stack([u, v, nz]), ok
 
 
-def _qf_walk(F: np.ndarray, n: int, edges=None):
+class _Walk:
+    """A row-stochastic CSR matrix (n, n) as its three arrays (``scipy.sparse``'s
+    layout, int32 indices where n allows): the walk needs no ``scipy.sparse`` object."""
+
+    __slots__ = ("indptr", "indices", "data", "shape")
+
+    def __init__(self, indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, n: int):
+        self.indptr, self.indices, self.data, self.shape = indptr, indices, data, (n, n)
+
+    def tocsr(self):
+        from scipy.sparse import csr_matrix
+
+        return csr_matrix((self.data, self.indices, self.indptr), shape=self.shape)
+
+
+def _qf_walk(F: np.ndarray, n: int, edges=None, watertight: bool = False) -> _Walk:
     """The lazy random walk P = D⁻¹(A + I) on the vertex graph (row-stochastic CSR,
-    sorted columns).  ``edges``: the triangles' edge table (``topology.EdgeInfo``) when
-    known, e.g. from the input check: the graph is then its edges in both directions
-    and the diagonal, each once (no duplicates to sum), in an order that leaves the
-    columns of each row sorted — the same matrix."""
-    from scipy.sparse import csr_matrix, identity
-
-    if edges is None and len(F):
-        from ..kernels.topology import edge_info
-
-        # the edge table (one packed sort, 0.06 s at 1M triangles) and the matrix from it
-        # (0.02 s) cost less than the adjacency summed from every triangle's six entries
-        # (0.12-0.42 s): an input check that knew the surface watertight built none
-        edges = edge_info(F)
-    if edges is None or len(edges.edges) == 0:
-        p = (point_adjacency(n, F) + identity(n, format="csr")).tocsr()
+    sorted columns, no duplicates), from one sort of packed keys row·n + column: of
+    the edge table's edges in both directions and the diagonal when ``edges`` (a
+    ``topology.EdgeInfo``, e.g. from the input check) is given; else of the half-edges
+    and the diagonal where the triangles are known ``watertight`` (every edge in two
+    triangles, once each way: each directed neighbour pair is one half-edge); else of
+    the half-edges in both directions and the diagonal.  Repeats (an interior edge's
+    two half-edges, self-loops of degenerate triangles meeting the diagonal) are
+    dropped: the same matrix every way, without an edge table built here (its sort
+    carries the index and its inverse, 0.1 s at 1M triangles; these keys alone, 0.03 s)."""
+    it = np.int32 if n < 2**31 - 1 else np.int64   # scipy's own index type for n
+    if edges is not None and len(edges.edges):
+        pairs = [(edges.edges[:, 0], edges.edges[:, 1])]
+        watertight = False                         # (two keys per edge: the repeats test stays)
     else:
-        it = np.int32 if n < 2**31 - 1 else np.int64   # scipy's own index type for n
-        lo, hi = edges.edges[:, 0].astype(it), edges.edges[:, 1].astype(it)   # sorted by (lo, hi)
-        d = np.arange(n, dtype=it)
-        # row r: the lo < r of the edges (lo, r) by increasing lo, r, the hi > r of (r, hi)
-        # by increasing hi — a stable bucketing by row keeps that order
-        rows = np.concatenate([hi, d, lo])
-        cols = np.concatenate([lo, d, hi])
-        p = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-        p.sum_duplicates()   # self-loops of degenerate triangles meet the diagonal
-    cnt = np.diff(p.indptr)
-    p.data = np.repeat(1.0 / cnt, cnt)
-    return p
+        a = F if F.dtype == np.int64 else F.astype(np.int64)
+        b = np.roll(a, -1, axis=1)                 # half-edge k of a triangle: (v_k, v_k+1)
+        pairs = [(a, b)]
+        watertight = watertight and len(F) > 0
+    if not watertight:
+        pairs.append(pairs[0][::-1])
+    size = sum(u.size for u, _v in pairs)
+    key = np.empty(size + n, np.int64)
+    o = 0
+    for u, v in pairs:
+        k = key[o:o + u.size].reshape(u.shape)
+        np.multiply(u, n, out=k)
+        k += v
+        o += u.size
+    del pairs
+    key[size:] = np.arange(n, dtype=np.int64) * (n + 1)
+    key.sort()
+    if not watertight:                             # each pair once
+        keep = np.empty(key.size, bool)
+        keep[0] = True
+        np.not_equal(key[1:], key[:-1], out=keep[1:])
+        key = key[keep]
+    rows = key // n                                # (a divisor constant over the array: fast)
+    key -= rows * n                                # now the columns
+    cnt = np.bincount(rows, minlength=n)
+    del rows
+    indptr = np.zeros(n + 1, it)
+    np.cumsum(cnt, out=indptr[1:])
+    return _Walk(indptr, key.astype(it), np.repeat(1.0 / cnt, cnt), n)
 
 
-def _qf_diffuse(P, X: np.ndarray, Y: np.ndarray, steps: int) -> np.ndarray:
+_MATVECS: list = []
+
+
+def _csr_matvecs():
+    """``scipy.sparse``'s compiled kernel Y += A X of a CSR A and dense X, Y
+    (``_sparsetools.csr_matvecs``), or None where it cannot be had.
+
+    The kernel is one compiled module inside ``scipy.sparse``; importing it the usual
+    way runs the whole package's ``__init__`` (0.06-0.18 s of a 0.4 s command), so
+    it is loaded from its file alone unless ``scipy.sparse`` is imported already,
+    and from the package as usual if that fails."""
+    if _MATVECS:
+        return _MATVECS[0]
+    import sys
+
+    fn = None
+    mod = sys.modules.get("scipy.sparse._sparsetools")
+    if mod is None and "scipy.sparse" not in sys.modules:
+        try:
+            import importlib.machinery
+            import importlib.util
+            import os
+
+            spec = importlib.util.find_spec("scipy")   # locates the package, runs none of it
+            for root in (spec.submodule_search_locations or []) if spec else []:
+                folder = os.path.join(root, "sparse")
+                for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+                    path = os.path.join(folder, "_sparsetools" + suffix)
+                    if os.path.isfile(path):
+                        loader = importlib.machinery.ExtensionFileLoader("scipy.sparse._sparsetools", path)
+                        mspec = importlib.util.spec_from_file_location("scipy.sparse._sparsetools", path,
+                                                                       loader=loader)
+                        mod = importlib.util.module_from_spec(mspec)
+                        loader.exec_module(mod)
+                        break
+                if mod is not None:
+                    break
+        except Exception:  # noqa: BLE001 - any trouble: the package's own import below
+            mod = None
+    if mod is None:
+        try:
+            from scipy.sparse import _sparsetools as mod
+        except ImportError:  # pragma: no cover - a scipy without it
+            mod = None
+    fn = getattr(mod, "csr_matvecs", None)
+    _MATVECS.append(fn)
+    return fn
+
+
+def _qf_diffuse(P: _Walk, X: np.ndarray, Y: np.ndarray, steps: int) -> np.ndarray:
     """P^steps X for a CSR P and C-ordered X, Y (n, k), computed in the two buffers
     (``scipy.sparse``'s own kernel of ``P @ X`` into Y zeroed, then swapped: the same
     sums as ``P @ X``, without a fresh (n, k) array each step); returns the buffer
     holding the result."""
-    try:
-        from scipy.sparse._sparsetools import csr_matvecs
-    except ImportError:  # pragma: no cover - a scipy without it: P @ X
-        csr_matvecs = None
+    csr_matvecs = _csr_matvecs()
     n, k = X.shape
+    if csr_matvecs is None or P.indices.dtype != P.indptr.dtype:  # pragma: no cover
+        A = P.tocsr()
+        for _ in range(steps):
+            X = A @ X
+        return X
     for _ in range(steps):
-        if csr_matvecs is None or P.indices.dtype != P.indptr.dtype:  # pragma: no cover
-            X = P @ X
-            continue
         Y.fill(0.0)
         csr_matvecs(n, n, k, P.indptr, P.indices, P.data, X.ravel(), Y.ravel())
         X, Y = Y, X
     return X
+
+
+#: from this many vertices the quadric fits are split over the idle cores (forked
+#: processes: the fits are numpy operations on blocks of 4096 vertices, which threads
+#: only slow down, the GIL taken at every one)
+FIT_SPLIT_POINTS = 100_000
+
+
+def _fit_workers(n: int) -> int:
+    """Processes for the fits of n vertices: 1 below ``FIT_SPLIT_POINTS``, else the idle cores."""
+    if n < FIT_SPLIT_POINTS:
+        return 1
+    from ..kernels.parallel import process_workers
+
+    return process_workers()
 
 
 #: triangles per block of the normals' corner weights
@@ -147,15 +240,35 @@ def _angle_normals_into(V: np.ndarray, F: np.ndarray, out: np.ndarray, scratch: 
     np.divide(vn, norm, out=out, where=(norm > 0) & np.isfinite(norm))
 
 
+def _runs(dst: np.ndarray, src: np.ndarray) -> list[tuple[slice, slice]]:
+    """(dst, src) index arrays as maximal runs where both step by one: slices."""
+    out, i = [], 0
+    while i < len(dst):
+        j = i + 1
+        while j < len(dst) and dst[j] == dst[j - 1] + 1 and src[j] == src[j - 1] + 1:
+            j += 1
+        out.append((slice(int(dst[i]), int(dst[j - 1]) + 1), slice(int(src[i]), int(src[j - 1]) + 1)))
+        i = j
+    return out
+
+
+#: _QF_RUNS[d][k]: the positions _QF_UP[d][k] as slices of degree d + 1 and of degree d
+_QF_RUNS = [[_runs(_QF_UP[d][k], np.arange(len(_QF_EXP[d]))) for k in range(3)] for d in range(4)]
+
+
 def _qf_raise(C: np.ndarray, lin: np.ndarray, d: int) -> np.ndarray:
-    """Coefficients of p(x)·(lin·x) for the stacked degree-(d−1) polynomials C (p, n_{d−1}, c)."""
-    up = _QF_UP[d - 1]
+    """Coefficients of p(x)·(lin·x) for the stacked degree-(d−1) polynomials C (p, n_{d−1}, c).
+    (Each output coefficient is (x-term + y-term) + z-term, zeros where a term is
+    absent, added in place over runs of consecutive positions.)"""
+    runs = _QF_RUNS[d - 1]
     m = C.shape[1]
     out = np.empty((C.shape[0], len(_QF_EXP[d]), C.shape[2]))
     np.multiply(C, lin[0], out=out[:, :m])          # x·(monomial) keeps the order: the leading m rows
     out[:, m:] = 0.0
-    out[:, up[1]] += C * lin[1]
-    out[:, up[2]] += C * lin[2]
+    for k in (1, 2):
+        t = C * lin[k]
+        for dst, src in runs[k]:
+            out[:, dst] += t[:, src]
     return out
 
 
@@ -239,7 +352,8 @@ def _qf_chunk(Mt: np.ndarray, r: np.ndarray, frame: np.ndarray):
     return sol, ok
 
 
-def _quadric_curvatures(V: np.ndarray, F: np.ndarray, radius: int, *, chunk: int = 4096, edges=None):
+def _quadric_curvatures(V: np.ndarray, F: np.ndarray, radius: int, *, chunk: int = 4096, edges=None,
+                        watertight: bool = False):
     """(κ_max, κ_min, valid) from weighted quadric fits of the height over the tangent plane.
 
     Every vertex i fits h(x, y) = a x² + b xy + c y² + d x + e y to its neighbours j in
@@ -268,61 +382,156 @@ def _quadric_curvatures(V: np.ndarray, F: np.ndarray, radius: int, *, chunk: int
     for s in range(0, n, chunk):
         X[s:s + chunk, :_QF_NM] = _qf_moments(rt[:, s:s + chunk]).T
     _angle_normals_into(V, F, X[:, _QF_NM:], Y)
-    X = _qf_diffuse(_qf_walk(F, n, edges), X, Y, int(radius))
-    kmax, kmin, valid = np.zeros(n), np.zeros(n), used.copy()
-    for s in range(0, n, chunk):
-        e = min(n, s + chunk)
-        Xc = X[s:e]
-        frame, ok = _qf_frame(np.ascontiguousarray(Xc[:, _QF_NM:].T))
-        (qa, qb, qc, qd, qe), fit = _qf_chunk(np.ascontiguousarray(Xc[:, :_QF_NM].T), rt[:, s:e], frame)
-        ok &= fit
-        # shape operator I⁻¹ II of the graph z = h(x, y) at the origin
-        E, Fm, G = 1.0 + qd * qd, qd * qe, 1.0 + qe * qe
-        w = 1.0 / np.sqrt(1.0 + qd * qd + qe * qe)
-        L, Mm, N = 2.0 * qa * w, qb * w, 2.0 * qc * w
-        det = E * G - Fm * Fm
-        H = -(E * N - 2.0 * Fm * Mm + G * L) / (2.0 * det)   # mean curvature, + bending away from n
-        K = (L * N - Mm * Mm) / det
-        root = np.sqrt(np.maximum(H * H - K, 0.0))
-        kmax[s:e] = np.where(ok, (H + root) / h, 0.0)
-        kmin[s:e] = np.where(ok, (H - root) / h, 0.0)
-        valid[s:e] &= ok
-    return kmax, kmin, valid
+    X = _qf_diffuse(_qf_walk(F, n, edges, watertight), X, Y, int(radius))
+
+    def fit(share, out) -> None:
+        """out[s:e] = (κ_max, κ_min, fit ok) of the vertices s..e of a share, by chunks."""
+        for s in range(share[0], share[1], chunk):
+            e = min(share[1], s + chunk)
+            Xc = X[s:e]
+            frame, ok = _qf_frame(np.ascontiguousarray(Xc[:, _QF_NM:].T))
+            (qa, qb, qc, qd, qe), fit = _qf_chunk(np.ascontiguousarray(Xc[:, :_QF_NM].T), rt[:, s:e], frame)
+            ok &= fit
+            # shape operator I⁻¹ II of the graph z = h(x, y) at the origin
+            E, Fm, G = 1.0 + qd * qd, qd * qe, 1.0 + qe * qe
+            w = 1.0 / np.sqrt(1.0 + qd * qd + qe * qe)
+            L, Mm, N = 2.0 * qa * w, qb * w, 2.0 * qc * w
+            det = E * G - Fm * Fm
+            H = -(E * N - 2.0 * Fm * Mm + G * L) / (2.0 * det)   # mean curvature, + bending away from n
+            K = (L * N - Mm * Mm) / det
+            root = np.sqrt(np.maximum(H * H - K, 0.0))
+            out[s:e, 0] = np.where(ok, (H + root) / h, 0.0)
+            out[s:e, 1] = np.where(ok, (H - root) / h, 0.0)
+            out[s:e, 2] = ok
+
+    workers = _fit_workers(n)
+    if workers > 1:   # each vertex's fit is independent: the same bits, split over forked processes
+        from ..kernels.parallel import forked_fill
+
+        cut = [min(n, -(-n * k // workers // chunk) * chunk) for k in range(workers + 1)]
+        res = forked_fill(n, 3, [(a, b) for a, b in zip(cut[:-1], cut[1:]) if b > a], fit)
+    else:
+        res = np.empty((n, 3))
+        fit((0, n), res)
+    return res[:, 0].copy(), res[:, 1].copy(), used & (res[:, 2] != 0.0)
 
 
-def _angle_defect_curvature(V: np.ndarray, F: np.ndarray):
+def _one_ring(V: np.ndarray, F: np.ndarray):
+    """The one-ring operators of Meyer et al., vectorised: per point (n rows)
+
+    * ``LV`` (n, 3): the cotangent Laplacian of the points, Σ_j ½(cot α + cot β)(p_j − p_i),
+    * ``area`` (n,): the mixed Voronoi area,
+    * ``defect`` (n,): the angle defect 2π − Σ θ (2π at unreferenced points),
+    * ``normals`` (n, 3): the unit area-weighted normals (``topology.vertex_normals``' bits).
+
+    libigl's formulas (``cotmatrix_entries``, ``massmatrix`` Voronoi, ``internal_angles``,
+    ``gaussian_curvature``) in the same order of operations: the cotangents and the
+    areas are libigl's bits, the angles within an ulp (numpy's arctan), the Laplacian
+    summed as differences p_j − p_i (libigl's ``L @ V`` sums L_ij p_j with L_ii p_i
+    and cancels: where the ring is nearly flat it loses digits the difference keeps).
+    Per-corner terms by blocks of triangles, summed by ``np.bincount``: 5-8× less
+    time than libigl's sparse matrices."""
+    n, m = len(V), len(F)
+    Pt = np.ascontiguousarray(V.T)
+    Tt = np.ascontiguousarray(F.T)
+    w_lap = np.empty((3, 3, m))     # (axis, corner, triangle)
+    w_area = np.empty((3, m))       # (corner, triangle): libigl's triplet order
+    w_ang = np.empty((m, 3))        # (triangle, corner): gaussian_curvature's loop order
+    w_nrm = np.empty((3, m))        # (axis, triangle): 2 × area × unit normal
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for lo in range(0, m, _NORMAL_CHUNK):
+            hi = min(m, lo + _NORMAL_CHUNK)
+            X = np.take(Pt, Tt[:, lo:hi], axis=1)                     # (axis, corner, triangle)
+            e = [X[:, (k + 1) % 3] - X[:, k] for k in range(3)]      # edge leaving corner k
+            l2 = [(e[k][0] * e[k][0] + e[k][1] * e[k][1]) + e[k][2] * e[k][2] for k in (1, 2, 0)]
+            ln = [np.sqrt(x) for x in l2]                           # ln[k]: the side opposite corner k
+            # doubled area by Kahan's Heron formula on the sorted sides a ≥ b ≥ c
+            a = np.maximum(np.maximum(ln[0], ln[1]), ln[2])
+            c = np.minimum(np.minimum(ln[0], ln[1]), ln[2])
+            b = np.maximum(np.minimum(ln[0], ln[1]), np.minimum(np.maximum(ln[0], ln[1]), ln[2]))
+            dbl = 2.0 * 0.25 * np.sqrt((a + (b + c)) * (c - (a - b)) * (c + (a - b)) * (a + (b - c)))
+            dbl[dbl != dbl] = 0.0
+            cot = [(l2[(k + 1) % 3] + l2[(k + 2) % 3] - l2[k]) / dbl / 4.0 for k in range(3)]
+            for k in range(3):        # Σ over the corner's two edges of cot · (p_j − p_i)
+                k1, k2 = (k + 1) % 3, (k + 2) % 3
+                for ax in range(3):
+                    np.add(cot[k1] * -e[k2][ax], cot[k2] * e[k][ax], out=w_lap[ax, k, lo:hi])
+            # mixed Voronoi area of each corner (libigl's massmatrix_intrinsic)
+            cs = [(ln[(k + 2) % 3] ** 2 + ln[(k + 1) % 3] ** 2 - ln[k] ** 2) / (ln[(k + 1) % 3] * ln[(k + 2) % 3] * 2.0)
+                  for k in range(3)]
+            bc = [cs[k] * ln[k] for k in range(3)]
+            tot = bc[0] + (bc[1] + bc[2])
+            half = dbl * 0.5
+            part = [(bc[k] / tot) * half for k in range(3)]
+            quad = [(part[(k + 1) % 3] + part[(k + 2) % 3]) * 0.5 for k in range(3)]
+            big, small = 0.25 * dbl, 0.125 * dbl
+            for j in range(3):        # an obtuse corner j: half the triangle to it, a quarter to the others
+                obt = cs[j] < 0
+                for k in range(3):
+                    quad[k] = np.where(obt, big if k == j else small, quad[k])
+            for k in range(3):
+                w_area[k, lo:hi] = quad[k]
+            # interior angles, 2 atan(|â − b̂| / |â + b̂|) of the unit edges at the corner
+            for k in range(3):
+                k1, k2 = (k + 1) % 3, (k + 2) % 3
+                ua = [e[k][ax] / ln[k2] for ax in range(3)]
+                ub = [-e[k2][ax] / ln[k1] for ax in range(3)]
+                dm = [ua[ax] - ub[ax] for ax in range(3)]
+                dp = [ua[ax] + ub[ax] for ax in range(3)]
+                num = np.sqrt((dm[0] * dm[0] + dm[1] * dm[1]) + dm[2] * dm[2])
+                den = np.sqrt((dp[0] * dp[0] + dp[1] * dp[1]) + dp[2] * dp[2])
+                w_ang[lo:hi, k] = 2.0 * np.arctan(num / den)
+            cc, dd = e[0], -e[2]
+            w_nrm[0, lo:hi] = cc[1] * dd[2] - cc[2] * dd[1]
+            w_nrm[1, lo:hi] = cc[2] * dd[0] - cc[0] * dd[2]
+            w_nrm[2, lo:hi] = cc[0] * dd[1] - cc[1] * dd[0]
+    idx = Tt.reshape(-1)                                             # corner-major
+    LV = np.empty((n, 3))
+    for ax in range(3):
+        LV[:, ax] = np.bincount(idx, w_lap[ax].reshape(-1), n)
+    area = np.bincount(idx, w_area.reshape(-1), n)
+    # 2π first, then the angles subtracted triangle by triangle: libigl's order
+    w_ang *= -1.0
+    defect = np.bincount(np.concatenate([np.arange(n), F.reshape(-1)]),
+                         np.concatenate([np.full(n, 2.0 * np.pi), w_ang.reshape(-1)]), n)
+    vn = np.empty((n, 3))
+    for ax in range(3):
+        vn[:, ax] = sum(np.bincount(Tt[k], w_nrm[ax], n) for k in range(3))
+    norm = np.sqrt(np.einsum("ij,ij->i", vn, vn))[:, None]
+    normals = np.divide(vn, norm, out=np.zeros_like(vn), where=(norm > 0) & np.isfinite(norm))
+    return LV, area, defect, normals
+
+
+def _angle_defect_curvature(V: np.ndarray, F: np.ndarray, ring=None):
     """(K, area): Gaussian curvature as the angle defect over the mixed Voronoi area
-    (libigl), and that area (NaN where not positive: K is then NaN, not a curvature)."""
-    import igl
-
-    n = len(V)
-    # libigl sizes some outputs by the largest referenced vertex: unreferenced points after it
-    # (a file may have them) get area 0, so NaN
-    area = _padded(igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI).diagonal(), n)
+    (libigl's formulas), and that area (NaN where not positive: K is then NaN, not a
+    curvature; so at unreferenced points)."""
+    _LV, area, defect, _nrm = ring if ring is not None else _one_ring(V, F)
     area = np.where(area > 0, area, np.nan)
-    return _padded(igl.gaussian_curvature(V, F), n) / area, area
-
-
-def _padded(values, n: int) -> np.ndarray:
-    """``values`` as n floats: libigl's per-vertex output, zeros for the trailing points it left out."""
-    v = np.asarray(values, np.float64).reshape(-1)
-    return v if len(v) >= n else np.concatenate([v, np.zeros(n - len(v))])
+    return defect / area, area
 
 
 def _discrete_curvatures(V: np.ndarray, F: np.ndarray):
     """(κ_max, κ_min, K) from the discrete operators of Meyer et al.: the cotangent
     mean-curvature normal and the angle defect, both over the mixed Voronoi area."""
-    import igl
-
-    from ..kernels import topology
-
-    L = igl.cotmatrix(V, F)
-    K, area = _angle_defect_curvature(V, F)
-    hn = -(L @ V) / (2.0 * area[:, None])                 # = H n (outward n: positive on a sphere)
-    nrm = topology.vertex_normals(V, F)
+    ring = _one_ring(V, F)
+    LV, _area, _defect, nrm = ring
+    K, area = _angle_defect_curvature(V, F, ring)
+    hn = -LV / (2.0 * area[:, None])                      # = H n (outward n: positive on a sphere)
     H = np.sign(np.einsum("ij,ij->i", hn, nrm)) * np.linalg.norm(hn, axis=1)
     root = np.sqrt(np.maximum(H * H - K, 0.0))
     return H + root, H - root, K
+
+
+def _boundary_points(n: int, F: np.ndarray, edges, watertight: bool) -> np.ndarray:
+    """(n,) bool: the points on a boundary edge (none where the triangles are known
+    watertight; else from the edge table, built here when not given)."""
+    bnd = np.zeros(n, bool)
+    if not watertight:
+        from ..kernels import topology
+
+        bnd[(edges if edges is not None else topology.edge_info(F)).boundary.ravel()] = True
+    return bnd
 
 
 CURVATURE_METHODS = ("quadric", "libigl", "discrete")
@@ -330,7 +539,7 @@ CURVATURE_METHODS = ("quadric", "libigl", "discrete")
 
 def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
               absolute: bool = False, radius: int = 5, smooth_iterations: int = 0,
-              method: str = "quadric", edges=None) -> np.ndarray:
+              method: str = "quadric", edges=None, watertight: bool = False) -> np.ndarray:
     """Point curvature of a triangle surface.
 
     ``method="quadric"`` (default): ``mean`` = (κ_max + κ_min)/2 and ``min``/``max`` =
@@ -343,17 +552,20 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
     Vectorised numpy (sparse products of a moment matrix, no neighbour lists).
     ``method="libigl"``: libigl's ``principal_curvature`` (unweighted quadric fit over
     the ``radius``-ring; ~5× slower, kept for comparison).  For both, ``gaussian`` =
-    the angle defect divided by the mixed Voronoi area (libigl), with κ_max κ_min on
+    the angle defect divided by the mixed Voronoi area (libigl's formulas, numpy), with κ_max κ_min on
     boundary vertices where the angle defect is not a curvature, and vertices where
     the fit is singular (too few or degenerate neighbours) are filled from their
     neighbours.  Signs follow the triangles' orientation: positive where the surface
     bends away from its normal (a sphere with outward normals has mean curvature
     +1/R).  Units: 1/length (gaussian: 1/length²).  ``method="discrete"``: the
     one-ring operators of Meyer et al. (cotangent mean-curvature normal, angle
-    defect; κ = H ± √(H² − K)) — noisier on irregular meshes; boundary vertices are
+    defect; κ = H ± √(H² − K); vectorised numpy, libigl's formulas) — noisier on irregular meshes; boundary vertices are
     filled from their neighbours.  ``edges``: the triangles' edge table
     (``topology.edge_info``) when it is already known, e.g. from the input check
-    (saves building the vertex graph and the boundary again; the same result).
+    (saves building the vertex graph and the boundary again; the same result);
+    ``watertight``: the caller knows every edge of the triangles in two of them, once
+    each way (``topology.is_watertight``: no boundary, and the vertex graph is the
+    half-edges; the same result, cheaper).
     """
     if kind not in CURVATURE_KINDS:
         raise InputError(f"unknown curvature kind {kind!r}", hint="one of " + ", ".join(CURVATURE_KINDS))
@@ -376,7 +588,7 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
             ok = np.ones(n, bool)
             ok[np.asarray(bad, np.int64)] = False
             return np.asarray(kmax, np.float64), np.asarray(kmin, np.float64), ok
-        return _quadric_curvatures(V, F, int(radius), edges=edges)
+        return _quadric_curvatures(V, F, int(radius), edges=edges, watertight=watertight)
 
     if method == "discrete":
         kmax, kmin, gauss = _discrete_curvatures(V, F)
@@ -385,11 +597,8 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
     if kind == "gaussian" and method == "discrete":
         val = gauss
     elif kind == "gaussian":
-        from ..kernels import topology
-
         val, _area = _angle_defect_curvature(V, F)
-        bnd = np.zeros(n, bool)
-        bnd[(edges if edges is not None else topology.edge_info(F)).boundary.ravel()] = True
+        bnd = _boundary_points(n, F, edges, watertight)
         fit_ok = np.ones(n, bool)
         if bnd.any():                      # the angle defect is no curvature there: the fit's κ_max κ_min
             kmax, kmin, ok = fit()
@@ -403,9 +612,7 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
         val = kmin
     valid = np.isfinite(val) & used
     if method == "discrete":
-        from ..kernels import topology
-
-        valid[(edges if edges is not None else topology.edge_info(F)).boundary.ravel()] = False
+        valid &= ~_boundary_points(n, F, edges, watertight)
     if fit_ok is not None:
         valid &= fit_ok
     val = fill_invalid(n, F, np.where(valid, val, 0.0), valid)
@@ -423,9 +630,11 @@ def surface_curvature(surface, kind: str = "mean", name: str | None = None, abso
     from ..validate import SurfaceFacts
 
     out = surface.copy()
-    # the edge table of the input check, when it ran (read only: nothing computed here)
-    edges = SurfaceFacts.of(surface)._cache.get("edges")
+    # the edge table and watertightness of the input check, when it ran (read only:
+    # nothing computed here)
+    cache = SurfaceFacts.of(surface)._cache
+    edges = cache.get("edges")
     out.point_data[name or f"{kind}_curvature"] = curvature(
         out.points, out.triangles, kind, absolute=absolute, radius=radius, smooth_iterations=smooth_iterations,
-        method=method, edges=edges)
+        method=method, edges=edges, watertight=cache.get("watertight") is True)
     return out
