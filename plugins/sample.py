@@ -53,7 +53,7 @@ def command(
     size: Annotated[Optional[float], typer.Option("--size", metavar="LENGTH", help="Target triangle edge length in mm (default: the geometry's own, listed below).")] = None,
     param: Annotated[Optional[list[str]], typer.Option("--param", "-p", metavar="KEY=VALUE", help="Shape parameter KEY=VALUE (lengths in mm, angles in degrees); repeat or comma-separate, e.g. -p r_epi_short=13,base=-5. The parameters of each geometry and their defaults are listed below.")] = None,
     staircase: Annotated[float, typer.Option("--staircase", metavar="VOXEL", help="Give a surface sample as a segmentation at this voxel size would (mm; 0 = off, else 0.2-4): its inside voxelised, the staircase surface by flying edges, Taubin-smoothed, tags from the nearest triangle (jagged tag borders; open rings come back jagged).")] = 0.0,
-    staircase_smoothing: Annotated[int, typer.Option("--staircase-smoothing", metavar="PASSES", help="Taubin smoothing passes of --staircase (count; 0 = the raw voxel staircase).")] = 5,
+    staircase_smoothing: Annotated[int, typer.Option("--staircase-smoothing", metavar="PASSES", help="Taubin smoothing passes of --staircase (count, 0 to 100; 0 = the raw voxel staircase).")] = 5,
     list_: Annotated[bool, typer.Option("--list", help="List the geometries with their tags and parameters, and exit.")] = False,
     max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: Annotated[Optional[str], typer.Option("--tags-array", help="Name of the cell array the tags are written to (default CellEntityIds).")] = None,

@@ -23,7 +23,7 @@ from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 Name = Annotated[str, typer.Option("--name", help="Name of the point array that receives the mesh size h (length units of the file, e.g. mm).")]
 Tags = Annotated[Optional[str], typer.Option("--tags", help="Comma-separated tags: compute h only on the points of these tags' triangles and keep the existing array --name elsewhere (it must exist).")]
 SmoothName = Annotated[Optional[str], typer.Option("--smooth-name", help="Also write a smoothed copy ĥ of h under this point-array name (local averaging; stays within [min h, max h]).")]
-SmoothIterations = Annotated[int, typer.Option("--smooth-iterations", help="Number of averaging passes for --smooth-name (each pass mixes every value with its neighbours' mean).")]
+SmoothIterations = Annotated[int, typer.Option("--smooth-iterations", min=0, max=1000, help="Number of averaging passes for --smooth-name (each pass mixes every value with its neighbours' mean; at most 1000).")]
 SmoothRelaxation = Annotated[float, typer.Option("--smooth-relaxation", help="Weight λ in (0, 1] of the neighbours' mean in each averaging pass (dimensionless).")]
 
 

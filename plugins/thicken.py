@@ -19,7 +19,7 @@ def command(
     alpha: Annotated[float, typer.Option("--alpha", help="Factor α of the warp w = ½ α (σ − τ) n (dimensionless; 2 with the other wall excluded moves one side by the whole gap).")] = 1.0,
     exclude_tags: Annotated[Optional[str], typer.Option("--exclude-tags", help="Comma-separated tags whose points do not move (e.g. the epicardium at an atrial septum).")] = None,
     invert: Annotated[bool, typer.Option("--invert", help="Make the wall thinner where τ > σ instead (eq. 3).")] = False,
-    iterations: Annotated[int, typer.Option("--iterations", help="Passes: after each, the thickness is recomputed from the wall tags and the warp re-applied where it is still below σ (needs --internal/--external). 1 = the paper's single warp.")] = 1,
+    iterations: Annotated[int, typer.Option("--iterations", min=1, max=100, help="Passes (1 to 100): after each, the thickness is recomputed from the wall tags and the warp re-applied where it is still below σ (needs --internal/--external). 1 = the paper's single warp.")] = 1,
     internal: Annotated[Optional[str], typer.Option("--internal", help="Tags of the internal wall, to recompute the thickness after the warp (as in 'cardiomesh thickness').")] = None,
     external: Annotated[Optional[str], typer.Option("--external", help="Tags of the external wall, to recompute the thickness after the warp.")] = None,
     internal2: Annotated[Optional[str], typer.Option("--internal2", help="Tags of the second internal wall (biventricular/biatrial), to recompute the thickness.")] = None,

@@ -309,6 +309,39 @@ def test_10_every_length_option_is_declared_a_length():
     assert not undeclared
 
 
+def test_10_every_pass_count_option_has_a_bound():
+    """An option counting passes over the surface (iterations, radius in rings, rounds) has an
+    upper bound: an unbounded count from a script or a pipeline file ran for hours
+    (curvature --smooth-iterations 100000000, tag harmonic-array --relax-iterations ...)."""
+    import re
+
+    counts = re.compile(r"iteration|radius|passes|rounds|smoothing|--rbs")
+    unbounded = []
+    for plugin, cmd in COMMANDS:
+        for p in cmd.params:
+            if getattr(p, "param_type_name", "") != "option" or not counts.search(" ".join(p.opts)):
+                continue
+            if "int" not in str(p.bare_type()):
+                continue
+            if getattr(p, "max", None) is None and "at most" not in (p.help or "") \
+                    and "0 to" not in (p.help or ""):
+                unbounded.append(f"{plugin.path} {p.opts[0]}")
+    assert not unbounded
+
+
+@pytest.mark.parametrize("args", [["curvature", "IN", "--smooth-iterations", "100000000"],
+                                  ["curvature", "IN", "--radius", "1000"],
+                                  ["tag", "harmonic-array", "IN", "--array", "f", "--value", "1",
+                                   "--relax-iterations", "100000000"],
+                                  ["tag", "harmonic-array", "IN", "--array", "f", "--value", "1",
+                                   "--smooth-iterations", "100000000"]])
+def test_10_huge_pass_counts_are_refused_at_once(cli, tmp_path, tube_vtp, args):
+    r = cli(*[str(tube_vtp) if a == "IN" else a for a in args], "-o", tmp_path / "x.vtp")
+    assert r.code == 2
+    assert "less than or equal" in _one_error_line(r.err, args[-2])
+    assert not (tmp_path / "x.vtp").exists()
+
+
 # ---------------------------------------------------------------- 17 usage errors
 
 

@@ -10,6 +10,11 @@ from ..kernels.point_fields import fill_invalid, smooth_point_field
 
 
 CURVATURE_KINDS = ("mean", "gaussian", "min", "max")
+#: bounds of the fit's neighbourhood (rings) and of the smoothing passes: each costs a pass over
+#: the whole surface, and a radius of 100 rings already spans a heart at 1 mm edges (an unbounded
+#: count from a script or a pipeline file would run for hours)
+MAX_RADIUS = 100
+MAX_SMOOTH_ITERATIONS = 1000
 
 
 
@@ -569,8 +574,10 @@ def curvature(points: np.ndarray, triangles: np.ndarray, kind: str = "mean", *,
     """
     if kind not in CURVATURE_KINDS:
         raise InputError(f"unknown curvature kind {kind!r}", hint="one of " + ", ".join(CURVATURE_KINDS))
-    if radius < 1:
-        raise InputError(f"curvature radius {radius} must be >= 1 (in average edge lengths)")
+    if not 1 <= radius <= MAX_RADIUS:
+        raise InputError(f"curvature radius {radius}: use 1 to {MAX_RADIUS} (rings ≈ average edge lengths)")
+    if not 0 <= smooth_iterations <= MAX_SMOOTH_ITERATIONS:
+        raise InputError(f"curvature smoothing {smooth_iterations}: use 0 to {MAX_SMOOTH_ITERATIONS} passes")
     if method not in CURVATURE_METHODS:
         raise InputError(f"unknown curvature method {method!r}", hint=", ".join(CURVATURE_METHODS))
     V = np.ascontiguousarray(points, np.float64)
