@@ -337,13 +337,7 @@ def test_sliver_cleanup_collapses_and_flips_keeping_the_tag_border():
     from cardiomesh_cli.kernels.sliver_cleanup import improve_worst
 
     k = 8
-    x, y = np.meshgrid(np.arange(k + 1.0), np.arange(k + 1.0), indexing="ij")
-    P = np.c_[x.ravel(), y.ravel(), np.zeros(x.size)]
-    idx = np.arange(P.shape[0]).reshape(k + 1, k + 1)
-    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
-    T = np.vstack([np.c_[a, b, c], np.c_[a, c, d]])
-    G = np.where(P[T].mean(1)[:, 0] < k / 2, 1, 2).astype(np.int32)
-    P = P.copy()
+    P, idx, T, G = _grid(k)
     P[idx[2, 3]] = P[idx[2, 4]] + [0.02, -0.05, 0.0]        # a needle inside tag 1
     P[idx[6, 5]] = P[idx[7, 5]] * 0.5 + P[idx[6, 6]] * 0.5 + [0.0, -0.03, 0.0]   # a flat cap in tag 2
     q0 = quality.triangle_quality(P, T)
