@@ -144,20 +144,23 @@ def _edge_info_packed(a: np.ndarray, nb: int, ib: int) -> EdgeInfo:
     key >>= ib
     direction = key & 1
     key >>= 1                     # the undirected edge: smaller id << nb | larger id
-    first = np.empty(E, bool)
-    first[0] = True
-    np.not_equal(key[1:], key[:-1], out=first[1:])
-    starts = np.flatnonzero(first)
-    uniq = key[starts]
-    del key
-    counts = np.diff(np.append(starts, E))
-    del first
+    first, starts, uniq, counts = _runs(key)
+    del key, first
     # an edge shared by two triangles is consistent iff they traverse it in opposite directions
     two = np.flatnonzero(counts == 2)
     inconsistent = np.zeros(len(starts), bool)
     inconsistent[two] = direction[starts[two]] == direction[starts[two] + 1]
     edges = np.stack([uniq >> nb, uniq & ((1 << nb) - 1)], 1)
     return EdgeInfo(edges, counts, inconsistent, _sorted=(order, starts))
+
+
+def _runs(xs: np.ndarray):
+    """(first of each run, run starts, run values, run lengths) of the sorted ``xs``."""
+    first = np.empty(len(xs), bool)
+    first[0] = True
+    np.not_equal(xs[1:], xs[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    return first, starts, xs[starts], np.diff(np.append(starts, len(xs)))
 
 
 def _edge_info_divmod(a: np.ndarray, n: int) -> EdgeInfo:
@@ -179,13 +182,8 @@ def _edge_info_divmod(a: np.ndarray, n: int) -> EdgeInfo:
         order = np.argsort(key, kind="stable")
         xs = key[order]
     del key
-    first = np.empty(E, bool)
-    first[0] = True
-    np.not_equal(xs[1:], xs[:-1], out=first[1:])
-    starts = np.flatnonzero(first)
-    uniq = xs[starts]
+    first, starts, uniq, counts = _runs(xs)
     del xs
-    counts = np.diff(np.append(starts, E))
     inv = np.empty(E, np.int64)
     inv[order] = np.cumsum(first) - 1
     # forward half-edges per edge: differences of a running count at the runs' ends
