@@ -119,7 +119,13 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
         big_all = ~small
         small &= asked
     wide = (sx_ == 2, sy_ == 2, sz_ == 2)
-    own, cx, cy, cz = [], [], [], []
+    # per box and axis its quantized box in its first and in its second cell on that axis
+    # (:func:`_box_quanta`); None with non-finite boxes
+    qrel = _box_quanta(lo, hi, ilo, origin, cell)
+    qcell = None if qrel is None else [[_packed_quanta(qrel, ax, d) for d in (0, 1)] for ax in range(3)]
+    # per entry: its box, its cell (x, y, z), its "starts in this cell" bits (bit ax: the
+    # cell is the box's first on axis ax: constant over an offset mask) and quantized box
+    own, cx, cy, cz, starts_here, qb = [], [], [], [], [], []
     for dx in (0, 1):
         for dy in (0, 1):
             for dz in (0, 1):
@@ -132,6 +138,12 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
                 cx.append(np.take(lx, sel) + dx)
                 cy.append(np.take(ly, sel) + dy)
                 cz.append(np.take(lz, sel) + dz)
+                starts_here.append(np.full(len(sel), (dx == 0) | (dy == 0) << 1 | (dz == 0) << 2, np.uint8))
+                if qcell is not None:
+                    q = np.take(qcell[0][dx], sel)
+                    q |= np.take(qcell[1][dy], sel)
+                    q |= np.take(qcell[2][dz], sel)
+                    qb.append(q)
     big = np.flatnonzero(~small if asked is None else big_all & asked)
     if len(big):
         count = span[big].prod(1)
@@ -142,95 +154,128 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
         by = ilo[o, 1] + (local // sx) % sy
         bz = ilo[o, 2] + local // (sx * sy)
         del local, sx, sy
-        if points is not None and tris is not None:
+        all_cells = points is not None and tris is not None
+        if all_cells:
             keep = _plane_meets_cells(points, tris, big, o, (bx, by, bz), cell, origin)
             o, bx, by, bz = o[keep], bx[keep], by[keep], bz[keep]
         own.append(o)
         cx.append(bx)
         cy.append(by)
         cz.append(bz)
+        d = [b - ilo[o, ax] for ax, b in enumerate((bx, by, bz))]     # cells after the box's first
+        # met in every cell with points and triangles (repeats removed), else as the others
+        starts_here.append(np.full(len(o), 7, np.uint8) if all_cells else
+                           ((d[0] == 0) | (d[1] == 0) << 1 | (d[2] == 0) << 2).astype(np.uint8))
+        if qcell is not None:
+            qb.append(_big_quanta(qrel, o, d))
     owner = np.concatenate(own)
     key = (np.concatenate(cx) * dims[1] + np.concatenate(cy)) * dims[2] + np.concatenate(cz)
-    del own, cx, cy, cz
+    fl = np.concatenate(starts_here)
+    qbox = np.concatenate(qb) if qcell is not None else None
+    del own, cx, cy, cz, starts_here, qb
     gbits = None
     if groups is not None:
         g = np.asarray(groups, np.uint8)
         if (g != ALL_PAIRS).any():
             ge = np.take(g, owner)
             keep = _cells_asked(key, ge, int(dims.prod()))
-            owner, key, ge = owner[keep], key[keep], ge[keep]
+            owner, key, ge, fl = owner[keep], key[keep], ge[keep], fl[keep]
+            if qbox is not None:
+                qbox = qbox[keep]
             gbits = ge
     key, order = sort_with_order(key)
     owner = np.take(owner, order)
-    if gbits is not None:
-        gbits = np.take(gbits, order)
-    del order
+    # bits 0-2: the box starts in this cell on axis 0, 1, 2.  Both boxes of a pair met in
+    # this cell start in it or before, so the cell holds the overlap's lower corner
+    # exactly when, on every axis, one of them starts here; bits 3-4: the box's group.
+    # A pair is kept when (flags_i | flags_j) == PAIR_FLAGS
+    flags = np.take(fl, order)
+    flags |= np.uint8(ALL_PAIRS << 3) if gbits is None else (np.take(gbits, order) << 3).astype(np.uint8)
+    if qbox is not None:
+        qbox = np.take(qbox, order)
+    del order, fl, gbits
     first = np.empty(len(key), bool)
     first[:1] = True
     np.not_equal(key[1:], key[:-1], out=first[1:])
     starts = np.flatnonzero(first)
     sizes = np.diff(np.append(starts, len(key)))
-    cz_, rest = key % dims[2], key // dims[2]
-    ccell = (rest // dims[1], rest % dims[1], cz_)            # the entry's cell, per axis
-    elo = [np.take(lo[:, ax], owner) for ax in range(3)]
-    ehi = [np.take(hi[:, ax], owner) for ax in range(3)]
-    # bit ax set: the box starts in this cell on axis ax.  Both boxes of a pair met in
-    # this cell start in it or before, so the cell holds the overlap's lower corner
-    # exactly when, on every axis, one of them starts here; bits 3-4: the box's group.
-    # A pair is kept when (flags_i | flags_j) == PAIR_FLAGS
-    flags = np.full(len(key), ALL_PAIRS << 3, np.uint8) if gbits is None else (gbits << 3).astype(np.uint8)
-    for ax in range(3):
-        flags |= (np.take(ilo[:, ax], owner) == ccell[ax]).astype(np.uint8) << ax
-    if len(big) and points is not None and tris is not None:
-        isbig = np.zeros(len(lo), bool)
-        isbig[big] = True
-        flags[np.take(isbig, owner)] |= 7                  # met in every cell (repeats removed)
-    qbox = _quantized_boxes(elo, ehi, ccell, origin, cell)
-    del ccell, cz_, rest
-    ev = None if tris is None else [np.take(np.ascontiguousarray(tris[:, p]), owner) for p in range(3)]
-    return {"owner": owner, "starts": starts, "sizes": sizes, "flags": flags, "elo": elo, "ehi": ehi,
-            "m": np.int64(len(lo)), "ev": ev, "qbox": qbox, "vpack": _packed_ids(ev)}
+    # the vertex ids packed per triangle, then gathered once per entry (the entries'
+    # separate id columns only when they do not fit in the packing)
+    ev = vpack = None
+    if tris is not None:
+        tcols = [np.ascontiguousarray(tris[:, p]) for p in range(3)]
+        tpack = _packed_ids(tcols)
+        if tpack is None:
+            ev = [np.take(x, owner) for x in tcols]
+        else:
+            vpack = np.take(tpack, owner)
+    return {"owner": owner, "starts": starts, "sizes": sizes, "flags": flags,
+            "lo": [np.ascontiguousarray(lo[:, ax]) for ax in range(3)],
+            "hi": [np.ascontiguousarray(hi[:, ax]) for ax in range(3)],
+            "m": np.int64(len(lo)), "ev": ev, "qbox": qbox, "vpack": vpack}
 
 
-#: :func:`_quantized_boxes`: 8 bits per axis, in fields of 9 (a guard bit above each)
+#: :func:`_box_quanta`: 8 bits per axis, in fields of 9 (a guard bit above each)
 QBOX_MAX = 255
 _QFIELD = 9
 _QGUARD = np.uint64(sum(256 << (_QFIELD * ax) for ax in range(3)))
 _LOW32 = np.uint64(0xFFFFFFFF)
 
 
-def _quantized_boxes(elo, ehi, ccell, origin, cell: float) -> np.ndarray | None:
-    """(entries,) uint64: each entry's box in its cell's coordinates, 8 bits per axis,
-    the lower ends rounded down, the upper ends up, both clipped to the cell (lower
-    bits: the lower ends; upper 32 bits: the upper ends with a guard bit above each).
-    The map x -> (x - cell start) × 255 / cell is the same for the two entries of a pair
-    (same cell) and non-decreasing, even rounded, so two boxes that overlap in the cell
-    overlap quantized: a test by one gather per side whose survivors contain the exact
-    test's (:func:`_quantized_overlap`).  None with non-finite boxes."""
-    if not all(np.isfinite(x).all() for x in (*elo, *ehi)):
+def _box_quanta(lo: np.ndarray, hi: np.ndarray, ilo: np.ndarray, origin, cell: float):
+    """Per box and axis, its ends on a fixed-point scale of 255 steps per grid cell,
+    counted from the start of the box's own lower cell ``ilo``: (3 lower, 3 upper)
+    int64 columns, the lower ends rounded down, the upper ones up.  The map x ->
+    ⌊(x − origin) × 255 / cell⌋ (⌈⌉ for the upper ends) is one non-decreasing map of the
+    whole grid (each rounding step is monotone), so in a given cell c the entry's ends
+    minus 255 c, clipped to [0, 255] (:func:`_packed_quanta`), are one non-decreasing map
+    for both entries of a pair: two boxes that overlap in the cell overlap quantized.
+    None with non-finite boxes."""
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
         return None
     scale = QBOX_MAX / cell
-    m = len(elo[0])
-    # the fields as integers in float64 (27 bits: exact), packed once at the end
-    L = np.zeros(m)
-    H = np.full(m, float(sum(256 << (_QFIELD * ax) for ax in range(3))))
-    c0 = np.empty(m)
-    q = np.empty(m)
-    for ax in range(3):
-        np.multiply(ccell[ax], cell, out=c0)
-        c0 += origin[ax]
-        for src, rnd, dst in ((elo[ax], np.floor, L), (ehi[ax], np.ceil, H)):
-            np.subtract(src, c0, out=q)
+    out = []
+    for src, rnd in ((lo, np.floor), (hi, np.ceil)):
+        for ax in range(3):
+            q = src[:, ax] - origin[ax]
             q *= scale
             rnd(q, out=q)
-            np.maximum(q, 0.0, out=q)
-            np.minimum(q, float(QBOX_MAX), out=q)
-            q *= float(1 << (_QFIELD * ax))
-            dst += q
-    out = H.astype(np.uint64)
-    out <<= np.uint64(32)
-    out |= L.astype(np.uint64)
+            q -= ilo[:, ax] * float(QBOX_MAX)   # (within rounding of [0, 255 × span])
+            out.append(q.astype(np.int64))
     return out
+
+
+def _field(q: np.ndarray, ax: int, guard: int) -> np.ndarray:
+    """Quanta relative to the entry's cell (any integer) as axis ``ax``'s packed field:
+    clipped to the cell, the guard bit added (upper ends), shifted into place."""
+    q = np.clip(q, 0, QBOX_MAX)
+    if guard:
+        q += guard
+    v = q.astype(np.uint64)
+    v <<= np.uint64(_QFIELD * ax)
+    return v
+
+
+def _packed_quanta(qrel, ax: int, d: int) -> np.ndarray:
+    """(m,) uint64: axis ``ax``'s lower and upper fields of each box's quantized box
+    (:func:`_box_quanta`) in the cell ``d`` after its first on that axis (0 or 1)."""
+    v = _field(qrel[3 + ax] - d * QBOX_MAX, ax, 256)
+    v <<= np.uint64(32)
+    v |= _field(qrel[ax] - d * QBOX_MAX, ax, 0)
+    return v
+
+
+def _big_quanta(qrel, o: np.ndarray, d) -> np.ndarray:
+    """(entries,) uint64: the quantized boxes of the entries of boxes ``o`` (one each),
+    ``d[ax]`` cells after the box's first on axis ``ax``."""
+    lo = np.zeros(len(o), np.uint64)
+    hi = np.zeros(len(o), np.uint64)
+    for ax in range(3):
+        hi |= _field(np.take(qrel[3 + ax], o) - d[ax] * QBOX_MAX, ax, 256)
+        lo |= _field(np.take(qrel[ax], o) - d[ax] * QBOX_MAX, ax, 0)
+    hi <<= np.uint64(32)
+    hi |= lo
+    return hi
 
 
 def _quantized_overlap(wi: np.ndarray, wj: np.ndarray) -> np.ndarray:
@@ -322,15 +367,19 @@ PAIR_CHUNK = 2_000_000
 def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] | None = None) -> np.ndarray:
     """Candidate pairs (i < j, sorted) met in the grid's cells (``cells``: a range of
     them; every pair is met in one cell only, so ranges give disjoint sets)."""
-    owner, flags, elo, ehi, m = E["owner"], E["flags"], E["elo"], E["ehi"], E["m"]
+    owner, flags, m = E["owner"], E["flags"], E["m"]
     starts, sizes = E["starts"], E["sizes"]
-    ev = E.get("ev")
-    if tris is not None and ev is None:
-        ev = [np.take(np.ascontiguousarray(tris[:, p]), owner) for p in range(3)]
+    blo, bhi = E["lo"], E["hi"]                            # per box, per axis
     qbox = E.get("qbox")
     vpack = E.get("vpack") if tris is not None else None
-    if vpack is None and qbox is not None and ev is not None:
-        vpack = _packed_ids(ev)
+    ev = elo = ehi = None
+    if qbox is None or vpack is None:
+        # the exact tests on every pair: the entries' own boxes and vertex ids
+        elo = [np.take(x, owner) for x in blo]
+        ehi = [np.take(x, owner) for x in bhi]
+        ev = E.get("ev")
+        if tris is not None and ev is None:
+            ev = [np.take(np.ascontiguousarray(tris[:, p]), owner) for p in range(3)]
     if cells is not None:
         starts, sizes = starts[cells[0]:cells[1]], sizes[cells[0]:cells[1]]
     keys = []
@@ -355,11 +404,10 @@ def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] 
                 ok = _quantized_overlap(qbox[i], qbox[j])
                 i, j = i[ok], j[ok]
                 ok = ~_share_vertex(vpack[i], vpack[j])
-                i, j = i[ok], j[ok]
-                for ax in range(3):
-                    ok = (elo[ax][i] <= ehi[ax][j]) & (elo[ax][j] <= ehi[ax][i])
+                i, j = owner[i[ok]], owner[j[ok]]
+                for ax in range(3):                        # the exact overlap, on the boxes
+                    ok = (blo[ax][i] <= bhi[ax][j]) & (blo[ax][j] <= bhi[ax][i])
                     i, j = i[ok], j[ok]
-                i, j = owner[i], owner[j]
                 keys.append(np.minimum(i, j) * m + np.maximum(i, j))
                 continue
             # box overlap axis by axis, each test on the survivors only
