@@ -192,6 +192,66 @@ def test_quantized_broad_phase_is_the_exact_one(seed, n, snap, grouped):
     assert np.array_equal(K._cell_pairs(E, T), K._cell_pairs(exact, T))
 
 
+@PROPERTY
+@given(st.integers(0, 2**31 - 1), st.integers(5, 120), st.integers(0, 6), st.booleans(), st.booleans())
+def test_quantized_broad_phase_with_long_triangles(seed, n, n_long, grouped, big_ids):
+    """Long triangles (boxes over many cells: their quantized boxes from the general
+    enumeration), groups, and vertex ids too large to pack (the entries' own id columns):
+    the quantized filter keeps the pairs of the exact tests, and the whole query finds the
+    crossings of a brute-force test of every pair."""
+    from cardiomesh_cli.kernels import intersect as K
+
+    rng = np.random.default_rng(seed)
+    P = rng.random((3 * n, 3)) * np.array([5.0, 5.0, 2.0])
+    P[1::3] = P[0::3] + rng.normal(scale=0.5, size=(n, 3))
+    P[2::3] = P[0::3] + rng.normal(scale=0.5, size=(n, 3))
+    for k in range(min(n_long, n)):                       # stretch some across the box
+        P[3 * k + 1] = P[3 * k] + rng.normal(scale=4.0, size=3)
+    T = np.arange(3 * n).reshape(n, 3)
+    T[1::4, 0] = T[0::4, 0][: len(T[1::4])]
+    if big_ids:                                            # unused points below: ids >= 2**21
+        P = np.vstack([np.zeros((1 << 21, 3)), P])
+        T = T + (1 << 21)
+    groups = rng.choice(np.array([1, 3], np.uint8), n) if grouped else None
+    lo, hi = K._boxes(P, T)
+    cell = K._cell_size(P, T)
+    E = K._grid_entries(lo, hi, cell, K._column_min(lo), groups, T, P)
+    assert E["qbox"] is not None and (E["vpack"] is None) == big_ids
+    exact = dict(E, qbox=None, vpack=None)
+    cand = K._cell_pairs(E, T)
+    assert np.array_equal(cand, K._cell_pairs(exact, T))
+    i, j = np.triu_indices(n, 1)
+    if groups is not None:
+        asked = (groups[i] | groups[j]) == 3
+        i, j = i[asked], j[asked]
+    brute = K.intersecting_pairs(P, T, np.stack([i, j], 1)[~(T[i][:, :, None] == T[j][:, None, :]).any((1, 2))])
+    assert np.array_equal(K.self_intersecting_pairs(P, T, groups=groups), brute)
+
+
+def test_box_quanta_keep_every_overlap_in_a_cell():
+    """Two boxes that overlap (touching included) overlap quantized in every cell both
+    are entered in, ends exactly on cell walls and a rounding apart included."""
+    from cardiomesh_cli.kernels import intersect as K
+
+    rng = np.random.default_rng(7)
+    cell, origin = 0.37, np.array([-1.3, 0.2, 5.0])
+    m = 4000
+    a = origin + rng.integers(0, 6, (m, 3)) * cell           # on cell walls
+    a += rng.choice([0.0, 1e-13, -1e-13, 0.5 * cell], (m, 3)) * rng.random((m, 1))
+    b = a + rng.choice([0.0, cell, 0.3 * cell, 1e-12], (m, 3)) * rng.random((m, 3))
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    lo = np.maximum(lo, origin)
+    hi = np.maximum(hi, lo)
+    P = np.vstack([lo, hi, np.stack([lo[:, 0], hi[:, 1], lo[:, 2]], 1)])    # triangles with these boxes
+    T = np.arange(3 * m).reshape(3, m).T
+    assert np.array_equal(K._boxes(P, T)[0], lo) and np.array_equal(K._boxes(P, T)[1], hi)
+    E = K._grid_entries(lo, hi, cell, origin, None, T)
+    assert E["qbox"] is not None and E["vpack"] is not None
+    got = K._cell_pairs(E, T)
+    want = K._cell_pairs(dict(E, qbox=None, vpack=None), T)
+    assert len(want) > 100 and np.array_equal(got, want)
+
+
 def test_packed_vertex_test_finds_every_shared_id():
     from cardiomesh_cli.kernels import intersect as K
 
