@@ -309,3 +309,34 @@ def test_moved_surface_areas_from_the_input(case, frac):
     assert np.array_equal(after.triangle_areas, fresh.triangle_areas)
     assert np.array_equal(after.degenerate, fresh.degenerate)
     assert np.array_equal(g, changed_groups(SurfaceFacts(Surface(P, T)), fresh, moving))
+
+
+def test_slab_split_finds_the_serial_pairs(monkeypatch):
+    """The split over cores by slabs of grid cells along x (each worker its own grid):
+    the crossing pairs of the one-process test, grouped or not, with long triangles met
+    in cells of several slabs, and with a worker's share over its report size."""
+    from cardiomesh_cli.kernels import intersect as K
+    from cardiomesh_cli.kernels import parallel
+
+    rng = np.random.default_rng(3)
+    n = 3000
+    P = rng.random((3 * n, 3)) * np.array([8.0, 3.0, 3.0])
+    P[1::3] = P[0::3] + rng.normal(scale=0.25, size=(n, 3))
+    P[2::3] = P[0::3] + rng.normal(scale=0.25, size=(n, 3))
+    for k in range(12):                                    # long triangles across slabs
+        P[3 * k + 1] = P[3 * k] + np.array([6.0, 0.5, 0.3]) * rng.normal(size=3)
+    T = np.arange(3 * n).reshape(n, 3)
+    groups = rng.choice(np.array([1, 3], np.uint8), n, p=[0.6, 0.4])
+    serial = {g is None: K.self_intersecting_pairs(P, T, groups=g) for g in (None, groups)}
+    assert len(serial[True]) > 100 and 0 < len(serial[False]) < len(serial[True])
+    lo, _ = K._boxes(P, T)
+    slabs = K._x_slabs(lo, K._cell_size(P, T), K._column_min(lo), 3)
+    assert len(slabs) == 3 and slabs[0][1] < -(1 << 40) and slabs[-1][2] > 1 << 40
+    assert all(a[2] == b[1] for a, b in zip(slabs, slabs[1:]))
+    monkeypatch.setattr(K, "SI_PARALLEL_MIN", 0)
+    for workers, share_pairs in (("2", 100_000), ("3", 100_000), ("4", 5)):
+        monkeypatch.setenv("CARDIOMESH_THREADS", workers)
+        monkeypatch.setattr(K, "SI_SHARE_PAIRS", share_pairs)
+        for g in (None, groups):
+            assert np.array_equal(K.self_intersecting_pairs(P, T, groups=g), serial[g is None])
+            assert parallel.LAST_FAILED_SHARES == 0

@@ -77,7 +77,7 @@ def _boxes_asked(lo: np.ndarray, hi: np.ndarray, g: np.ndarray, cell: float) -> 
 
 def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray,
                   groups: np.ndarray | None = None, tris: np.ndarray | None = None,
-                  points: np.ndarray | None = None) -> dict:
+                  points: np.ndarray | None = None, xcells: tuple[int, int] | None = None) -> dict:
     """The grid of :func:`_grid_candidates`: one entry per (box, cell it touches),
     sorted by cell (``starts``/``sizes`` per non-empty cell), with the per-entry data
     the pair tests read.
@@ -104,6 +104,9 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
     point, which this keeps, but not necessarily the overlap's lower-corner cell, so
     such a pair is kept in every cell it is met in and :func:`_cell_pairs` (and the
     split over cores) removes the repeats.
+
+    ``xcells``: (first, end) x index of the cells kept (a slab of the split over cores:
+    the entries in other cells are dropped before the sort).
     """
     ilo = np.floor((lo - origin) / cell).astype(np.int64)
     ihi = np.floor((hi - origin) / cell).astype(np.int64)
@@ -169,10 +172,17 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
         if qcell is not None:
             qb.append(_big_quanta(qrel, o, d))
     owner = np.concatenate(own)
-    key = (np.concatenate(cx) * dims[1] + np.concatenate(cy)) * dims[2] + np.concatenate(cz)
+    ex = np.concatenate(cx)
+    key = (ex * dims[1] + np.concatenate(cy)) * dims[2] + np.concatenate(cz)
     fl = np.concatenate(starts_here)
     qbox = np.concatenate(qb) if qcell is not None else None
     del own, cx, cy, cz, starts_here, qb
+    if xcells is not None:
+        keep = (ex >= xcells[0]) & (ex < xcells[1])
+        owner, key, fl = owner[keep], key[keep], fl[keep]
+        if qbox is not None:
+            qbox = qbox[keep]
+    del ex
     gbits = None
     if groups is not None:
         g = np.asarray(groups, np.uint8)
@@ -572,9 +582,10 @@ def _cell_shares(sizes: np.ndarray, workers: int) -> list[tuple[int, int, int]]:
 def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int | None = None,
                             groups: np.ndarray | None = None) -> np.ndarray:
     """(k, 2) pairs of triangle ids that cross each other (not merely touching
-    neighbours), sorted.  From ``SI_PARALLEL_MIN`` triangles the grid cells are
-    split over the cores that are idle now (``distance.process_workers``): each
-    pair is met in one cell only, so the ranges are independent.
+    neighbours), sorted.  From ``SI_PARALLEL_MIN`` triangles the grid is split into
+    slabs of cells along x over the cores that are idle now
+    (``parallel.process_workers``), each built and tested in its own worker: each
+    pair is met in one cell only, so the slabs are independent.
 
     ``groups``: (m,) values 1, 2 or 3 per triangle; only the pairs whose groups OR to
     3 are tested and reported (see :data:`ALL_PAIRS`): exactly the pairs of the
@@ -669,42 +680,77 @@ def _grid_origin(P: np.ndarray, T: np.ndarray) -> np.ndarray:
 
 
 def _self_pairs(P, T, lo, hi, cell, origin, groups) -> np.ndarray:
-    """:func:`self_intersecting_pairs` on the boxes ``lo``, ``hi`` of ``T``."""
-    E = _grid_entries(lo, hi, cell, origin, groups, T, P)
-    del lo, hi
+    """:func:`self_intersecting_pairs` on the boxes ``lo``, ``hi`` of ``T``.
+
+    Split over cores (from ``SI_PARALLEL_MIN`` triangles, :func:`_x_slabs`), each forked
+    worker builds the grid of one slab of cells along x (the boxes touching it, entered in
+    its cells only) and tests its pairs: every pair is met in the cell of its overlap's
+    lower corner, which lies in one slab and holds both boxes, so the slabs' pairs are
+    those of the whole grid (a pair with a large triangle, met in several cells, is
+    reported once: the repeats are removed here)."""
     workers = 1
-    # triangles the grid holds (all of them, or the neighbourhood the groups ask about)
-    n_met = len(T) if groups is None else int(np.count_nonzero(np.bincount(E["owner"], minlength=len(T))))
-    if n_met >= SI_PARALLEL_MIN:
+    if len(T) >= SI_PARALLEL_MIN:
         from .parallel import process_workers
 
         workers = process_workers()
-    if workers < 2:
+    shares = _x_slabs(lo, cell, origin, workers) if workers >= 2 else []
+    if len(shares) < 2:
+        E = _grid_entries(lo, hi, cell, origin, groups, T, P)
+        del lo, hi
         return _crossing_in_cells(P, T, E)
     from .parallel import forked_fill
 
-    shares = _cell_shares(E["sizes"], workers)
+    ilo_x = np.floor((lo[:, 0] - origin[0]) / cell)   # the grid's own cells (its arithmetic)
+    ihi_x = np.floor((hi[:, 0] - origin[0]) / cell)
     K = SI_SHARE_PAIRS
 
+    def slab(share) -> np.ndarray:
+        _, x0, x1 = share
+        sel = np.flatnonzero((ihi_x >= x0) & (ilo_x < x1))
+        if len(sel) < 2:
+            return np.zeros((0, 2), np.int64)
+        Ts = T[sel]
+        E = _grid_entries(lo[sel], hi[sel], cell, origin, None if groups is None else groups[sel], Ts, P,
+                          xcells=(x0, x1))
+        hits = _crossing_in_cells(P, Ts, E)
+        return sel[hits] if len(hits) else hits             # (sel increases: i < j kept)
+
     def run(share, out):
-        s, c0, c1 = share
-        hits = _crossing_in_cells(P, T, E, (c0, c1))
-        block = out[s * (K + 1):(s + 1) * (K + 1)]
+        hits = slab(share)
+        block = out[share[0] * (K + 1):(share[0] + 1) * (K + 1)]
         block[0, 0] = len(hits) if len(hits) <= K else -1
         if len(hits) <= K:
             block[1:1 + len(hits)] = hits
 
     out = forked_fill(len(shares) * (K + 1), 2, shares, run)
     parts = []
-    for s, c0, c1 in shares:
-        block = out[s * (K + 1):(s + 1) * (K + 1)]
+    for share in shares:
+        block = out[share[0] * (K + 1):(share[0] + 1) * (K + 1)]
         cnt = int(block[0, 0])
-        parts.append(_crossing_in_cells(P, T, E, (c0, c1)) if cnt < 0 else block[1:1 + cnt].astype(np.int64))
+        parts.append(slab(share) if cnt < 0 else block[1:1 + cnt].astype(np.int64))
     hits = np.concatenate(parts)
     # sorted, and each pair once (a pair with a large triangle can be met in cells of
-    # two shares)
-    u = unique_sorted(hits[:, 0] * E["m"] + hits[:, 1])
-    return np.stack([u // E["m"], u % E["m"]], 1)
+    # two slabs)
+    m = np.int64(len(T))
+    u = unique_sorted(hits[:, 0] * m + hits[:, 1])
+    return np.stack([u // m, u % m], 1)
+
+
+def _x_slabs(lo: np.ndarray, cell: float, origin: np.ndarray, workers: int) -> list[tuple[int, int, int]]:
+    """(share, first x cell, end x cell): slabs of grid cells along x, each holding about as
+    many boxes' lower cells (the work of a slab is about its entries)."""
+    ix = np.floor((lo[:, 0] - origin[0]) / cell)
+    if not len(ix) or not np.isfinite(ix).all():
+        return []
+    ix = ix.astype(np.int64)
+    first, end = int(ix.min()), int(ix.max()) + 1
+    work = np.cumsum(np.bincount(ix - first))
+    cuts = first + np.searchsorted(work, work[-1] * np.arange(1, workers) / workers)
+    b = np.unique(np.r_[first, cuts, end]).astype(np.int64)
+    # the last slab also takes every cell beyond the boxes' lower cells (their upper ends)
+    b[-1] = np.iinfo(np.int64).max // 4
+    b[0] = np.iinfo(np.int64).min // 4
+    return [(s, int(b[s]), int(b[s + 1])) for s in range(len(b) - 1)]
 
 
 def surfaces_intersect(p1, t1, p2, t2) -> np.ndarray:
