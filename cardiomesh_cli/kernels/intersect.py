@@ -203,6 +203,7 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
     flags |= np.uint8(ALL_PAIRS << 3) if gbits is None else (np.take(gbits, order) << 3).astype(np.uint8)
     if qbox is not None:
         qbox = np.take(qbox, order)
+        qbox |= flags.astype(np.uint64) << _QFLAG_SHIFT     # the flags ride in the same word
     del order, fl, gbits
     first = np.empty(len(key), bool)
     first[:1] = True
@@ -229,7 +230,9 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
 QBOX_MAX = 255
 _QFIELD = 9
 _QGUARD = np.uint64(sum(256 << (_QFIELD * ax) for ax in range(3)))
-_LOW32 = np.uint64(0xFFFFFFFF)
+#: the lower ends' fields (bits 0-26); bits 27-31 hold the entry's flags (:data:`PAIR_FLAGS`)
+_QLOW = np.uint64((1 << 27) - 1)
+_QFLAG_SHIFT = np.uint64(27)
 
 
 def _box_quanta(lo: np.ndarray, hi: np.ndarray, ilo: np.ndarray, origin, cell: float):
@@ -292,9 +295,9 @@ def _quantized_overlap(wi: np.ndarray, wj: np.ndarray) -> np.ndarray:
     """The quantized boxes overlap on every axis: per 9-bit field, (hi + 256) − lo keeps
     its guard bit iff hi ≥ lo (no borrow crosses a field), both ways."""
     a = wj >> np.uint64(32)
-    a -= wi & _LOW32
+    a -= wi & _QLOW
     b = wi >> np.uint64(32)
-    b -= wj & _LOW32
+    b -= wj & _QLOW
     a &= b
     a &= _QGUARD
     return a == _QGUARD
@@ -367,6 +370,7 @@ def _plane_meets_cells(P, T, big, o, cells, cell: float, origin) -> np.ndarray:
 #: (flags_i | flags_j) of a pair to test: met in the cell of its overlap's lower corner
 #: (bits 0-2) and asked by the groups (bits 3-4)
 PAIR_FLAGS = 7 | (ALL_PAIRS << 3)
+_QFLAGS = np.uint64(PAIR_FLAGS) << _QFLAG_SHIFT
 
 
 #: raw pairs per block of :func:`_cell_pairs`: its index arrays (8 bytes a pair) stay
@@ -393,6 +397,7 @@ def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] 
     if cells is not None:
         starts, sizes = starts[cells[0]:cells[1]], sizes[cells[0]:cells[1]]
     keys = []
+    quantized = qbox is not None and vpack is not None
     for k in np.unique(sizes):
         if k < 2:
             continue
@@ -401,18 +406,27 @@ def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] 
         step = max(1, PAIR_CHUNK // len(a))
         for s0 in range(0, len(gs), step):
             g = gs[s0:s0 + step]
-            i = (g[:, None] + a[None, :]).ravel()             # entry indices (same cell)
-            j = (g[:, None] + b[None, :]).ravel()
-            # this cell holds the overlap's lower corner, and the groups ask for the
-            # pair (one byte per entry: cheap first)
-            ok = (flags[i] | flags[j]) == PAIR_FLAGS
-            i, j = i[ok], j[ok]
-            if qbox is not None and vpack is not None:
-                # the quantized boxes (one gather a side), then the neighbours (packed ids:
-                # one gather a side), then the exact overlap on the few left: the pairs of
-                # the tests below, in the same order
-                ok = _quantized_overlap(qbox[i], qbox[j])
-                i, j = i[ok], j[ok]
+            if quantized:
+                # per cell (a row) its k entries' words, then every pair of them: the flags
+                # (this cell holds the overlap's lower corner, the groups ask for the pair)
+                # and the quantized boxes, both from the one word a side (gathered from the
+                # row, not the whole grid), the entry indices of the survivors only; then the
+                # neighbours (packed ids), then the exact overlap on the few left: the pairs
+                # of the tests below
+                W = qbox[g[:, None] + np.arange(int(k))]
+                wi, wj = W[:, a], W[:, b]
+                del W
+                f = wi | wj
+                f &= _QFLAGS
+                ok = f == _QFLAGS
+                del f
+                ok &= _quantized_overlap(wi, wj)
+                del wi, wj
+                r, c = np.nonzero(ok)
+                i = np.take(g, r)
+                j = i + np.take(b, c)
+                i += np.take(a, c)
+                del r, c
                 ok = ~_share_vertex(vpack[i], vpack[j])
                 i, j = owner[i[ok]], owner[j[ok]]
                 for ax in range(3):                        # the exact overlap, on the boxes
@@ -420,6 +434,12 @@ def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] 
                     i, j = i[ok], j[ok]
                 keys.append(np.minimum(i, j) * m + np.maximum(i, j))
                 continue
+            i = (g[:, None] + a[None, :]).ravel()             # entry indices (same cell)
+            j = (g[:, None] + b[None, :]).ravel()
+            # this cell holds the overlap's lower corner, and the groups ask for the
+            # pair (one byte per entry: cheap first)
+            ok = (flags[i] | flags[j]) == PAIR_FLAGS
+            i, j = i[ok], j[ok]
             # box overlap axis by axis, each test on the survivors only
             for ax in range(3):
                 ok = (elo[ax][i] <= ehi[ax][j]) & (elo[ax][j] <= ehi[ax][i])
