@@ -329,8 +329,8 @@ def test_slab_split_finds_the_serial_pairs(monkeypatch):
     groups = rng.choice(np.array([1, 3], np.uint8), n, p=[0.6, 0.4])
     serial = {g is None: K.self_intersecting_pairs(P, T, groups=g) for g in (None, groups)}
     assert len(serial[True]) > 100 and 0 < len(serial[False]) < len(serial[True])
-    lo, _ = K._boxes(P, T)
-    slabs = K._x_slabs(lo, K._cell_size(P, T), K._column_min(lo), 3)
+    lo, hi = K._boxes(P, T)
+    slabs = K._x_slabs(lo, hi, K._cell_size(P, T), K._column_min(lo), 3)
     assert len(slabs) == 3 and slabs[0][1] < -(1 << 40) and slabs[-1][2] > 1 << 40
     assert all(a[2] == b[1] for a, b in zip(slabs, slabs[1:]))
     monkeypatch.setattr(K, "SI_PARALLEL_MIN", 0)

@@ -713,7 +713,7 @@ def _self_pairs(P, T, lo, hi, cell, origin, groups) -> np.ndarray:
         from .parallel import process_workers
 
         workers = process_workers()
-    shares = _x_slabs(lo, cell, origin, workers) if workers >= 2 else []
+    shares = _x_slabs(lo, hi, cell, origin, workers) if workers >= 2 else []
     if len(shares) < 2:
         E = _grid_entries(lo, hi, cell, origin, groups, T, P)
         del lo, hi
@@ -756,15 +756,20 @@ def _self_pairs(P, T, lo, hi, cell, origin, groups) -> np.ndarray:
     return np.stack([u // m, u % m], 1)
 
 
-def _x_slabs(lo: np.ndarray, cell: float, origin: np.ndarray, workers: int) -> list[tuple[int, int, int]]:
+def _x_slabs(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray,
+             workers: int) -> list[tuple[int, int, int]]:
     """(share, first x cell, end x cell): slabs of grid cells along x, each holding about as
-    many boxes' lower cells (the work of a slab is about its entries)."""
+    many entries (the work of a slab is about its entries: a box is counted, with the
+    cells it touches, in the slab of its lower cell)."""
     ix = np.floor((lo[:, 0] - origin[0]) / cell)
-    if not len(ix) or not np.isfinite(ix).all():
+    if not len(ix) or not np.isfinite(ix).all() or not np.isfinite(hi).all():
         return []
+    cells = np.ones(len(ix))
+    for ax in range(3):
+        cells *= np.floor((hi[:, ax] - origin[ax]) / cell) - np.floor((lo[:, ax] - origin[ax]) / cell) + 1
     ix = ix.astype(np.int64)
     first, end = int(ix.min()), int(ix.max()) + 1
-    work = np.cumsum(np.bincount(ix - first))
+    work = np.cumsum(np.bincount(ix - first, weights=cells))
     cuts = first + np.searchsorted(work, work[-1] * np.arange(1, workers) / workers)
     b = np.unique(np.r_[first, cuts, end]).astype(np.int64)
     # the last slab also takes every cell beyond the boxes' lower cells (their upper ends)
