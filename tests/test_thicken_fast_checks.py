@@ -340,3 +340,26 @@ def test_slab_split_finds_the_serial_pairs(monkeypatch):
         for g in (None, groups):
             assert np.array_equal(K.self_intersecting_pairs(P, T, groups=g), serial[g is None])
             assert parallel.LAST_FAILED_SHARES == 0
+
+
+def test_plane_data_and_pair_test_are_the_fancy_indexed_ones():
+    """The narrow phase's corners by ``np.take``: the same bits as ``P[T]`` and
+    ``topology.triangle_normals`` (degenerate triangles included), the same hits."""
+    from cardiomesh_cli.kernels import intersect as K
+
+    rng = np.random.default_rng(5)
+    P = rng.normal(size=(600, 3)) * 1e3
+    T = rng.integers(0, 600, (2000, 3))
+    T[:20, 1] = T[:20, 0]
+    tp = P[T]
+    want_long = np.sqrt(np.max([np.einsum("ij,ij->i", d, d) for d in (tp[:, 1] - tp[:, 0], tp[:, 2] - tp[:, 1],
+                                                                       tp[:, 0] - tp[:, 2])], axis=0))
+    n, longest = K._plane_data(P, T)
+    assert n.tobytes() == topology.triangle_normals(P, T).tobytes() and longest.tobytes() == want_long.tobytes()
+    assert not n[:20].any()
+    ta, tb = rng.integers(0, 2000, 50_000), rng.integers(0, 2000, 50_000)
+    want = np.zeros(len(ta), bool)
+    for X, Y in ((ta, tb), (tb, ta)):
+        for i, j in ((0, 1), (1, 2), (2, 0)):
+            want |= K._segments_hit_triangles(P[T[X, i]], P[T[X, j]], P[T[Y, 0]], P[T[Y, 1]], P[T[Y, 2]])
+    assert want.sum() > 100 and np.array_equal(K._pairs_intersect(P, T, ta, tb), want)

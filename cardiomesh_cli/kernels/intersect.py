@@ -352,7 +352,7 @@ def _plane_meets_cells(P, T, big, o, cells, cell: float, origin) -> np.ndarray:
     |n|₁ (the box's support in the direction n) plus rounding.  A degenerate triangle
     (n = 0) meets every cell."""
     tb = np.asarray(T)[big]
-    a, b, c = (np.asarray(P, np.float64)[tb[:, k]] for k in range(3))
+    a, b, c = (_rows(np.asarray(P, np.float64), tb[:, k]) for k in range(3))
     n = np.cross(b - a, c - a)
     n1 = np.abs(n).sum(1)
     pos = np.searchsorted(big, o)                       # o's row in big (big is sorted)
@@ -479,12 +479,24 @@ def _segments_hit_triangles(p0, p1, a, b, c, eps=1e-12):
     return ok & (u >= -tol) & (v >= -tol) & (u + v <= 1 + tol) & (t >= -tol) & (t <= 1 + tol)
 
 
+def _rows(P: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``P[idx]`` of an (n, 3) array: the same rows by ``np.take`` (3-10x faster than
+    the fancy index here)."""
+    return np.take(P, np.ascontiguousarray(idx), axis=0)
+
+
+def _corners(P: np.ndarray, T: np.ndarray, X: np.ndarray) -> list[np.ndarray]:
+    """The three corners (each (k, 3)) of the triangles ``X``: ``P[T[X, c]]``."""
+    return [_rows(P, np.take(T[:, c], X)) for c in range(3)]
+
+
 def _pairs_intersect(P: np.ndarray, T: np.ndarray, ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
     hit = np.zeros(len(ta), bool)
-    for X, Y in ((ta, tb), (tb, ta)):
-        A, B, C = P[T[Y, 0]], P[T[Y, 1]], P[T[Y, 2]]
+    ca, cb = _corners(P, T, ta), _corners(P, T, tb)
+    for (X, Y) in ((ca, cb), (cb, ca)):
+        A, B, C = Y
         for i, j in ((0, 1), (1, 2), (2, 0)):
-            hit |= _segments_hit_triangles(P[T[X, i]], P[T[X, j]], A, B, C)
+            hit |= _segments_hit_triangles(X[i], X[j], A, B, C)
     return hit
 
 
@@ -518,12 +530,12 @@ def _plane_separated(P: np.ndarray, T: np.ndarray, ta: np.ndarray, tb: np.ndarra
 
 def _plane_data(P: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(unit normal, longest edge) of every triangle, for :func:`_plane_separated`."""
-    from .topology import triangle_normals
-
-    tp = P[T]
-    longest = np.sqrt(np.max([np.einsum("ij,ij->i", d, d) for d in (tp[:, 1] - tp[:, 0], tp[:, 2] - tp[:, 1],
-                                                                  tp[:, 0] - tp[:, 2])], axis=0))
-    return np.ascontiguousarray(triangle_normals(P, T)), longest
+    p0, p1, p2 = (_rows(P, T[:, k]) for k in range(3))
+    longest = np.sqrt(np.max([np.einsum("ij,ij->i", d, d) for d in (p1 - p0, p2 - p1, p0 - p2)], axis=0))
+    # ``topology.triangle_normals``, its arithmetic on the corners gathered here
+    n = np.cross(p1 - p0, p2 - p0)
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0), longest
 
 
 def intersecting_pairs(P: np.ndarray, T: np.ndarray, candidates: np.ndarray, chunk: int = 2_000_000) -> np.ndarray:
@@ -574,7 +586,7 @@ def _cell_size(P, T) -> float:
     # the mean of one edge per triangle, on an evenly spaced sample of at most ~100k
     # triangles: the grid's cell only sets the cost, never the pairs found
     Ts = T[::max(1, len(T) // 100_000)]
-    e = P[Ts[:, 1]] - P[Ts[:, 0]]
+    e = _rows(P, Ts[:, 1]) - _rows(P, Ts[:, 0])
     mean_edge = float(np.sqrt(np.einsum("ij,ij->i", e, e)).mean()) if len(T) else 1.0
     return max(mean_edge * 1.5, 1e-12)
 
