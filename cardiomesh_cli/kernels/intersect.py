@@ -645,7 +645,7 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
         if sub is not None:
             if len(sub) < 2:
                 return np.zeros((0, 2), np.int64)
-            Ts = T[sub]
+            Ts = np.take(T, sub, axis=0)                  # (T[sub]: the same rows, faster)
             lo_s, hi_s = _boxes(P, Ts)
             pairs = _self_pairs(P, Ts, lo_s, hi_s, max(cell, _cell_size(P, Ts)), _grid_origin(P, T), groups[sub])
             return sub[pairs] if len(pairs) else pairs
@@ -660,8 +660,8 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
         if len(sub) < 0.75 * len(T):
             # the cell from the subset's own triangles: a band across a gap is a few long
             # triangles among small ones, each entered in thousands of the whole's cells
-            Ts = T[sub]
-            pairs = _self_pairs(P, Ts, lo[sub], hi[sub], max(cell, _cell_size(P, Ts)), origin, groups[sub])
+            Ts = np.take(T, sub, axis=0)
+            pairs = _self_pairs(P, Ts, np.take(lo, sub, axis=0), np.take(hi, sub, axis=0), max(cell, _cell_size(P, Ts)), origin, groups[sub])
             return sub[pairs] if len(pairs) else pairs
     return _self_pairs(P, T, lo, hi, cell, origin, groups)
 
@@ -686,8 +686,8 @@ def _near_changed(P: np.ndarray, T: np.ndarray, groups: np.ndarray, cell: float)
             pts = P
         else:
             used = np.zeros(len(P), bool)
-            used[T[partners].reshape(-1)] = True
-            pts = P[used]
+            used[np.compress(partners, T, axis=0).reshape(-1)] = True
+            pts = np.compress(used, P, axis=0)      # (P[used]: the same rows, faster)
         blo = _column_min(pts) - cell
         bhi = _column_max(pts) + cell
         for ax in range(3):
@@ -708,7 +708,7 @@ def _grid_origin(P: np.ndarray, T: np.ndarray) -> np.ndarray:
     """``_column_min`` of all the triangles' lower corners: of the points they use."""
     seen = np.zeros(len(P), bool)
     seen[T.reshape(-1)] = True
-    return _column_min(P if seen.all() else P[seen])
+    return _column_min(P if seen.all() else np.compress(seen, P, axis=0))
 
 
 def _self_pairs(P, T, lo, hi, cell, origin, groups) -> np.ndarray:
@@ -741,8 +741,8 @@ def _self_pairs(P, T, lo, hi, cell, origin, groups) -> np.ndarray:
         sel = np.flatnonzero((ihi_x >= x0) & (ilo_x < x1))
         if len(sel) < 2:
             return np.zeros((0, 2), np.int64)
-        Ts = T[sel]
-        E = _grid_entries(lo[sel], hi[sel], cell, origin, None if groups is None else groups[sel], Ts, P,
+        Ts = np.take(T, sel, axis=0)
+        E = _grid_entries(np.take(lo, sel, axis=0), np.take(hi, sel, axis=0), cell, origin, None if groups is None else groups[sel], Ts, P,
                           xcells=(x0, x1))
         hits = _crossing_in_cells(P, Ts, E)
         return sel[hits] if len(hits) else hits             # (sel increases: i < j kept)
