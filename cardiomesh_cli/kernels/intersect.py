@@ -77,7 +77,7 @@ def _boxes_asked(lo: np.ndarray, hi: np.ndarray, g: np.ndarray, cell: float) -> 
 
 def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray,
                   groups: np.ndarray | None = None, tris: np.ndarray | None = None,
-                  points: np.ndarray | None = None) -> dict:
+                  points: np.ndarray | None = None, xcells: tuple[int, int] | None = None) -> dict:
     """The grid of :func:`_grid_candidates`: one entry per (box, cell it touches),
     sorted by cell (``starts``/``sizes`` per non-empty cell), with the per-entry data
     the pair tests read.
@@ -104,6 +104,9 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
     point, which this keeps, but not necessarily the overlap's lower-corner cell, so
     such a pair is kept in every cell it is met in and :func:`_cell_pairs` (and the
     split over cores) removes the repeats.
+
+    ``xcells``: (first, end) x index of the cells kept (a slab of the split over cores:
+    the entries in other cells are dropped before the sort).
     """
     ilo = np.floor((lo - origin) / cell).astype(np.int64)
     ihi = np.floor((hi - origin) / cell).astype(np.int64)
@@ -119,7 +122,13 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
         big_all = ~small
         small &= asked
     wide = (sx_ == 2, sy_ == 2, sz_ == 2)
-    own, cx, cy, cz = [], [], [], []
+    # per box and axis its quantized box in its first and in its second cell on that axis
+    # (:func:`_box_quanta`); None with non-finite boxes
+    qrel = _box_quanta(lo, hi, ilo, origin, cell)
+    qcell = None if qrel is None else [[_packed_quanta(qrel, ax, d) for d in (0, 1)] for ax in range(3)]
+    # per entry: its box, its cell (x, y, z), its "starts in this cell" bits (bit ax: the
+    # cell is the box's first on axis ax: constant over an offset mask) and quantized box
+    own, cx, cy, cz, starts_here, qb = [], [], [], [], [], []
     for dx in (0, 1):
         for dy in (0, 1):
             for dz in (0, 1):
@@ -132,6 +141,12 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
                 cx.append(np.take(lx, sel) + dx)
                 cy.append(np.take(ly, sel) + dy)
                 cz.append(np.take(lz, sel) + dz)
+                starts_here.append(np.full(len(sel), (dx == 0) | (dy == 0) << 1 | (dz == 0) << 2, np.uint8))
+                if qcell is not None:
+                    q = np.take(qcell[0][dx], sel)
+                    q |= np.take(qcell[1][dy], sel)
+                    q |= np.take(qcell[2][dz], sel)
+                    qb.append(q)
     big = np.flatnonzero(~small if asked is None else big_all & asked)
     if len(big):
         count = span[big].prod(1)
@@ -142,104 +157,147 @@ def _grid_entries(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarra
         by = ilo[o, 1] + (local // sx) % sy
         bz = ilo[o, 2] + local // (sx * sy)
         del local, sx, sy
-        if points is not None and tris is not None:
+        all_cells = points is not None and tris is not None
+        if all_cells:
             keep = _plane_meets_cells(points, tris, big, o, (bx, by, bz), cell, origin)
             o, bx, by, bz = o[keep], bx[keep], by[keep], bz[keep]
         own.append(o)
         cx.append(bx)
         cy.append(by)
         cz.append(bz)
+        d = [b - ilo[o, ax] for ax, b in enumerate((bx, by, bz))]     # cells after the box's first
+        # met in every cell with points and triangles (repeats removed), else as the others
+        starts_here.append(np.full(len(o), 7, np.uint8) if all_cells else
+                           ((d[0] == 0) | (d[1] == 0) << 1 | (d[2] == 0) << 2).astype(np.uint8))
+        if qcell is not None:
+            qb.append(_big_quanta(qrel, o, d))
     owner = np.concatenate(own)
-    key = (np.concatenate(cx) * dims[1] + np.concatenate(cy)) * dims[2] + np.concatenate(cz)
-    del own, cx, cy, cz
+    ex = np.concatenate(cx)
+    key = (ex * dims[1] + np.concatenate(cy)) * dims[2] + np.concatenate(cz)
+    fl = np.concatenate(starts_here)
+    qbox = np.concatenate(qb) if qcell is not None else None
+    del own, cx, cy, cz, starts_here, qb
+    if xcells is not None:
+        keep = (ex >= xcells[0]) & (ex < xcells[1])
+        owner, key, fl = owner[keep], key[keep], fl[keep]
+        if qbox is not None:
+            qbox = qbox[keep]
+    del ex
     gbits = None
     if groups is not None:
         g = np.asarray(groups, np.uint8)
         if (g != ALL_PAIRS).any():
             ge = np.take(g, owner)
             keep = _cells_asked(key, ge, int(dims.prod()))
-            owner, key, ge = owner[keep], key[keep], ge[keep]
+            owner, key, ge, fl = owner[keep], key[keep], ge[keep], fl[keep]
+            if qbox is not None:
+                qbox = qbox[keep]
             gbits = ge
     key, order = sort_with_order(key)
     owner = np.take(owner, order)
-    if gbits is not None:
-        gbits = np.take(gbits, order)
-    del order
+    # bits 0-2: the box starts in this cell on axis 0, 1, 2.  Both boxes of a pair met in
+    # this cell start in it or before, so the cell holds the overlap's lower corner
+    # exactly when, on every axis, one of them starts here; bits 3-4: the box's group.
+    # A pair is kept when (flags_i | flags_j) == PAIR_FLAGS
+    flags = np.take(fl, order)
+    flags |= np.uint8(ALL_PAIRS << 3) if gbits is None else (np.take(gbits, order) << 3).astype(np.uint8)
+    if qbox is not None:
+        qbox = np.take(qbox, order)
+        qbox |= flags.astype(np.uint64) << _QFLAG_SHIFT     # the flags ride in the same word
+    del order, fl, gbits
     first = np.empty(len(key), bool)
     first[:1] = True
     np.not_equal(key[1:], key[:-1], out=first[1:])
     starts = np.flatnonzero(first)
     sizes = np.diff(np.append(starts, len(key)))
-    cz_, rest = key % dims[2], key // dims[2]
-    ccell = (rest // dims[1], rest % dims[1], cz_)            # the entry's cell, per axis
-    elo = [np.take(lo[:, ax], owner) for ax in range(3)]
-    ehi = [np.take(hi[:, ax], owner) for ax in range(3)]
-    # bit ax set: the box starts in this cell on axis ax.  Both boxes of a pair met in
-    # this cell start in it or before, so the cell holds the overlap's lower corner
-    # exactly when, on every axis, one of them starts here; bits 3-4: the box's group.
-    # A pair is kept when (flags_i | flags_j) == PAIR_FLAGS
-    flags = np.full(len(key), ALL_PAIRS << 3, np.uint8) if gbits is None else (gbits << 3).astype(np.uint8)
-    for ax in range(3):
-        flags |= (np.take(ilo[:, ax], owner) == ccell[ax]).astype(np.uint8) << ax
-    if len(big) and points is not None and tris is not None:
-        isbig = np.zeros(len(lo), bool)
-        isbig[big] = True
-        flags[np.take(isbig, owner)] |= 7                  # met in every cell (repeats removed)
-    qbox = _quantized_boxes(elo, ehi, ccell, origin, cell)
-    del ccell, cz_, rest
-    ev = None if tris is None else [np.take(np.ascontiguousarray(tris[:, p]), owner) for p in range(3)]
-    return {"owner": owner, "starts": starts, "sizes": sizes, "flags": flags, "elo": elo, "ehi": ehi,
-            "m": np.int64(len(lo)), "ev": ev, "qbox": qbox, "vpack": _packed_ids(ev)}
+    # the vertex ids packed per triangle, then gathered once per entry (the entries'
+    # separate id columns only when they do not fit in the packing)
+    ev = vpack = None
+    if tris is not None:
+        tcols = [np.ascontiguousarray(tris[:, p]) for p in range(3)]
+        tpack = _packed_ids(tcols)
+        if tpack is None:
+            ev = [np.take(x, owner) for x in tcols]
+        else:
+            vpack = np.take(tpack, owner)
+    return {"owner": owner, "starts": starts, "sizes": sizes, "flags": flags,
+            "lo": [np.ascontiguousarray(lo[:, ax]) for ax in range(3)],
+            "hi": [np.ascontiguousarray(hi[:, ax]) for ax in range(3)],
+            "m": np.int64(len(lo)), "ev": ev, "qbox": qbox, "vpack": vpack}
 
 
-#: :func:`_quantized_boxes`: 8 bits per axis, in fields of 9 (a guard bit above each)
+#: :func:`_box_quanta`: 8 bits per axis, in fields of 9 (a guard bit above each)
 QBOX_MAX = 255
 _QFIELD = 9
 _QGUARD = np.uint64(sum(256 << (_QFIELD * ax) for ax in range(3)))
-_LOW32 = np.uint64(0xFFFFFFFF)
+#: the lower ends' fields (bits 0-26); bits 27-31 hold the entry's flags (:data:`PAIR_FLAGS`)
+_QLOW = np.uint64((1 << 27) - 1)
+_QFLAG_SHIFT = np.uint64(27)
 
 
-def _quantized_boxes(elo, ehi, ccell, origin, cell: float) -> np.ndarray | None:
-    """(entries,) uint64: each entry's box in its cell's coordinates, 8 bits per axis,
-    the lower ends rounded down, the upper ends up, both clipped to the cell (lower
-    bits: the lower ends; upper 32 bits: the upper ends with a guard bit above each).
-    The map x -> (x - cell start) × 255 / cell is the same for the two entries of a pair
-    (same cell) and non-decreasing, even rounded, so two boxes that overlap in the cell
-    overlap quantized: a test by one gather per side whose survivors contain the exact
-    test's (:func:`_quantized_overlap`).  None with non-finite boxes."""
-    if not all(np.isfinite(x).all() for x in (*elo, *ehi)):
+def _box_quanta(lo: np.ndarray, hi: np.ndarray, ilo: np.ndarray, origin, cell: float):
+    """Per box and axis, its ends on a fixed-point scale of 255 steps per grid cell,
+    counted from the start of the box's own lower cell ``ilo``: (3 lower, 3 upper)
+    int64 columns, the lower ends rounded down, the upper ones up.  The map x ->
+    ⌊(x − origin) × 255 / cell⌋ (⌈⌉ for the upper ends) is one non-decreasing map of the
+    whole grid (each rounding step is monotone), so in a given cell c the entry's ends
+    minus 255 c, clipped to [0, 255] (:func:`_packed_quanta`), are one non-decreasing map
+    for both entries of a pair: two boxes that overlap in the cell overlap quantized.
+    None with non-finite boxes."""
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
         return None
     scale = QBOX_MAX / cell
-    m = len(elo[0])
-    # the fields as integers in float64 (27 bits: exact), packed once at the end
-    L = np.zeros(m)
-    H = np.full(m, float(sum(256 << (_QFIELD * ax) for ax in range(3))))
-    c0 = np.empty(m)
-    q = np.empty(m)
-    for ax in range(3):
-        np.multiply(ccell[ax], cell, out=c0)
-        c0 += origin[ax]
-        for src, rnd, dst in ((elo[ax], np.floor, L), (ehi[ax], np.ceil, H)):
-            np.subtract(src, c0, out=q)
+    out = []
+    for src, rnd in ((lo, np.floor), (hi, np.ceil)):
+        for ax in range(3):
+            q = src[:, ax] - origin[ax]
             q *= scale
             rnd(q, out=q)
-            np.maximum(q, 0.0, out=q)
-            np.minimum(q, float(QBOX_MAX), out=q)
-            q *= float(1 << (_QFIELD * ax))
-            dst += q
-    out = H.astype(np.uint64)
-    out <<= np.uint64(32)
-    out |= L.astype(np.uint64)
+            q -= ilo[:, ax] * float(QBOX_MAX)   # (within rounding of [0, 255 × span])
+            out.append(q.astype(np.int64))
     return out
+
+
+def _field(q: np.ndarray, ax: int, guard: int) -> np.ndarray:
+    """Quanta relative to the entry's cell (any integer) as axis ``ax``'s packed field:
+    clipped to the cell, the guard bit added (upper ends), shifted into place."""
+    q = np.clip(q, 0, QBOX_MAX)
+    if guard:
+        q += guard
+    v = q.astype(np.uint64)
+    v <<= np.uint64(_QFIELD * ax)
+    return v
+
+
+def _packed_quanta(qrel, ax: int, d: int) -> np.ndarray:
+    """(m,) uint64: axis ``ax``'s lower and upper fields of each box's quantized box
+    (:func:`_box_quanta`) in the cell ``d`` after its first on that axis (0 or 1)."""
+    v = _field(qrel[3 + ax] - d * QBOX_MAX, ax, 256)
+    v <<= np.uint64(32)
+    v |= _field(qrel[ax] - d * QBOX_MAX, ax, 0)
+    return v
+
+
+def _big_quanta(qrel, o: np.ndarray, d) -> np.ndarray:
+    """(entries,) uint64: the quantized boxes of the entries of boxes ``o`` (one each),
+    ``d[ax]`` cells after the box's first on axis ``ax``."""
+    lo = np.zeros(len(o), np.uint64)
+    hi = np.zeros(len(o), np.uint64)
+    for ax in range(3):
+        hi |= _field(np.take(qrel[3 + ax], o) - d[ax] * QBOX_MAX, ax, 256)
+        lo |= _field(np.take(qrel[ax], o) - d[ax] * QBOX_MAX, ax, 0)
+    hi <<= np.uint64(32)
+    hi |= lo
+    return hi
 
 
 def _quantized_overlap(wi: np.ndarray, wj: np.ndarray) -> np.ndarray:
     """The quantized boxes overlap on every axis: per 9-bit field, (hi + 256) − lo keeps
     its guard bit iff hi ≥ lo (no borrow crosses a field), both ways."""
     a = wj >> np.uint64(32)
-    a -= wi & _LOW32
+    a -= wi & _QLOW
     b = wi >> np.uint64(32)
-    b -= wj & _LOW32
+    b -= wj & _QLOW
     a &= b
     a &= _QGUARD
     return a == _QGUARD
@@ -294,7 +352,7 @@ def _plane_meets_cells(P, T, big, o, cells, cell: float, origin) -> np.ndarray:
     |n|₁ (the box's support in the direction n) plus rounding.  A degenerate triangle
     (n = 0) meets every cell."""
     tb = np.asarray(T)[big]
-    a, b, c = (np.asarray(P, np.float64)[tb[:, k]] for k in range(3))
+    a, b, c = (_rows(np.asarray(P, np.float64), tb[:, k]) for k in range(3))
     n = np.cross(b - a, c - a)
     n1 = np.abs(n).sum(1)
     pos = np.searchsorted(big, o)                       # o's row in big (big is sorted)
@@ -312,6 +370,7 @@ def _plane_meets_cells(P, T, big, o, cells, cell: float, origin) -> np.ndarray:
 #: (flags_i | flags_j) of a pair to test: met in the cell of its overlap's lower corner
 #: (bits 0-2) and asked by the groups (bits 3-4)
 PAIR_FLAGS = 7 | (ALL_PAIRS << 3)
+_QFLAGS = np.uint64(PAIR_FLAGS) << _QFLAG_SHIFT
 
 
 #: raw pairs per block of :func:`_cell_pairs`: its index arrays (8 bytes a pair) stay
@@ -322,18 +381,23 @@ PAIR_CHUNK = 2_000_000
 def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] | None = None) -> np.ndarray:
     """Candidate pairs (i < j, sorted) met in the grid's cells (``cells``: a range of
     them; every pair is met in one cell only, so ranges give disjoint sets)."""
-    owner, flags, elo, ehi, m = E["owner"], E["flags"], E["elo"], E["ehi"], E["m"]
+    owner, flags, m = E["owner"], E["flags"], E["m"]
     starts, sizes = E["starts"], E["sizes"]
-    ev = E.get("ev")
-    if tris is not None and ev is None:
-        ev = [np.take(np.ascontiguousarray(tris[:, p]), owner) for p in range(3)]
+    blo, bhi = E["lo"], E["hi"]                            # per box, per axis
     qbox = E.get("qbox")
     vpack = E.get("vpack") if tris is not None else None
-    if vpack is None and qbox is not None and ev is not None:
-        vpack = _packed_ids(ev)
+    ev = elo = ehi = None
+    if qbox is None or vpack is None:
+        # the exact tests on every pair: the entries' own boxes and vertex ids
+        elo = [np.take(x, owner) for x in blo]
+        ehi = [np.take(x, owner) for x in bhi]
+        ev = E.get("ev")
+        if tris is not None and ev is None:
+            ev = [np.take(np.ascontiguousarray(tris[:, p]), owner) for p in range(3)]
     if cells is not None:
         starts, sizes = starts[cells[0]:cells[1]], sizes[cells[0]:cells[1]]
     keys = []
+    quantized = qbox is not None and vpack is not None
     for k in np.unique(sizes):
         if k < 2:
             continue
@@ -342,26 +406,40 @@ def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] 
         step = max(1, PAIR_CHUNK // len(a))
         for s0 in range(0, len(gs), step):
             g = gs[s0:s0 + step]
+            if quantized:
+                # per cell (a row) its k entries' words, then every pair of them: the flags
+                # (this cell holds the overlap's lower corner, the groups ask for the pair)
+                # and the quantized boxes, both from the one word a side (gathered from the
+                # row, not the whole grid), the entry indices of the survivors only; then the
+                # neighbours (packed ids), then the exact overlap on the few left: the pairs
+                # of the tests below
+                W = qbox[g[:, None] + np.arange(int(k))]
+                wi, wj = W[:, a], W[:, b]
+                del W
+                f = wi | wj
+                f &= _QFLAGS
+                ok = f == _QFLAGS
+                del f
+                ok &= _quantized_overlap(wi, wj)
+                del wi, wj
+                r, c = np.nonzero(ok)
+                i = np.take(g, r)
+                j = i + np.take(b, c)
+                i += np.take(a, c)
+                del r, c
+                ok = ~_share_vertex(vpack[i], vpack[j])
+                i, j = owner[i[ok]], owner[j[ok]]
+                for ax in range(3):                        # the exact overlap, on the boxes
+                    ok = (blo[ax][i] <= bhi[ax][j]) & (blo[ax][j] <= bhi[ax][i])
+                    i, j = i[ok], j[ok]
+                keys.append(np.minimum(i, j) * m + np.maximum(i, j))
+                continue
             i = (g[:, None] + a[None, :]).ravel()             # entry indices (same cell)
             j = (g[:, None] + b[None, :]).ravel()
             # this cell holds the overlap's lower corner, and the groups ask for the
             # pair (one byte per entry: cheap first)
             ok = (flags[i] | flags[j]) == PAIR_FLAGS
             i, j = i[ok], j[ok]
-            if qbox is not None and vpack is not None:
-                # the quantized boxes (one gather a side), then the neighbours (packed ids:
-                # one gather a side), then the exact overlap on the few left: the pairs of
-                # the tests below, in the same order
-                ok = _quantized_overlap(qbox[i], qbox[j])
-                i, j = i[ok], j[ok]
-                ok = ~_share_vertex(vpack[i], vpack[j])
-                i, j = i[ok], j[ok]
-                for ax in range(3):
-                    ok = (elo[ax][i] <= ehi[ax][j]) & (elo[ax][j] <= ehi[ax][i])
-                    i, j = i[ok], j[ok]
-                i, j = owner[i], owner[j]
-                keys.append(np.minimum(i, j) * m + np.maximum(i, j))
-                continue
             # box overlap axis by axis, each test on the survivors only
             for ax in range(3):
                 ok = (elo[ax][i] <= ehi[ax][j]) & (elo[ax][j] <= ehi[ax][i])
@@ -401,12 +479,24 @@ def _segments_hit_triangles(p0, p1, a, b, c, eps=1e-12):
     return ok & (u >= -tol) & (v >= -tol) & (u + v <= 1 + tol) & (t >= -tol) & (t <= 1 + tol)
 
 
+def _rows(P: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``P[idx]`` of an (n, 3) array: the same rows by ``np.take`` (3-10x faster than
+    the fancy index here)."""
+    return np.take(P, np.ascontiguousarray(idx), axis=0)
+
+
+def _corners(P: np.ndarray, T: np.ndarray, X: np.ndarray) -> list[np.ndarray]:
+    """The three corners (each (k, 3)) of the triangles ``X``: ``P[T[X, c]]``."""
+    return [_rows(P, np.take(T[:, c], X)) for c in range(3)]
+
+
 def _pairs_intersect(P: np.ndarray, T: np.ndarray, ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
     hit = np.zeros(len(ta), bool)
-    for X, Y in ((ta, tb), (tb, ta)):
-        A, B, C = P[T[Y, 0]], P[T[Y, 1]], P[T[Y, 2]]
+    ca, cb = _corners(P, T, ta), _corners(P, T, tb)
+    for (X, Y) in ((ca, cb), (cb, ca)):
+        A, B, C = Y
         for i, j in ((0, 1), (1, 2), (2, 0)):
-            hit |= _segments_hit_triangles(P[T[X, i]], P[T[X, j]], A, B, C)
+            hit |= _segments_hit_triangles(X[i], X[j], A, B, C)
     return hit
 
 
@@ -440,12 +530,12 @@ def _plane_separated(P: np.ndarray, T: np.ndarray, ta: np.ndarray, tb: np.ndarra
 
 def _plane_data(P: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(unit normal, longest edge) of every triangle, for :func:`_plane_separated`."""
-    from .topology import triangle_normals
-
-    tp = P[T]
-    longest = np.sqrt(np.max([np.einsum("ij,ij->i", d, d) for d in (tp[:, 1] - tp[:, 0], tp[:, 2] - tp[:, 1],
-                                                                  tp[:, 0] - tp[:, 2])], axis=0))
-    return np.ascontiguousarray(triangle_normals(P, T)), longest
+    p0, p1, p2 = (_rows(P, T[:, k]) for k in range(3))
+    longest = np.sqrt(np.max([np.einsum("ij,ij->i", d, d) for d in (p1 - p0, p2 - p1, p0 - p2)], axis=0))
+    # ``topology.triangle_normals``, its arithmetic on the corners gathered here
+    n = np.cross(p1 - p0, p2 - p0)
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0), longest
 
 
 def intersecting_pairs(P: np.ndarray, T: np.ndarray, candidates: np.ndarray, chunk: int = 2_000_000) -> np.ndarray:
@@ -496,7 +586,7 @@ def _cell_size(P, T) -> float:
     # the mean of one edge per triangle, on an evenly spaced sample of at most ~100k
     # triangles: the grid's cell only sets the cost, never the pairs found
     Ts = T[::max(1, len(T) // 100_000)]
-    e = P[Ts[:, 1]] - P[Ts[:, 0]]
+    e = _rows(P, Ts[:, 1]) - _rows(P, Ts[:, 0])
     mean_edge = float(np.sqrt(np.einsum("ij,ij->i", e, e)).mean()) if len(T) else 1.0
     return max(mean_edge * 1.5, 1e-12)
 
@@ -524,9 +614,10 @@ def _cell_shares(sizes: np.ndarray, workers: int) -> list[tuple[int, int, int]]:
 def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int | None = None,
                             groups: np.ndarray | None = None) -> np.ndarray:
     """(k, 2) pairs of triangle ids that cross each other (not merely touching
-    neighbours), sorted.  From ``SI_PARALLEL_MIN`` triangles the grid cells are
-    split over the cores that are idle now (``distance.process_workers``): each
-    pair is met in one cell only, so the ranges are independent.
+    neighbours), sorted.  From ``SI_PARALLEL_MIN`` triangles the grid is split into
+    slabs of cells along x over the cores that are idle now
+    (``parallel.process_workers``), each built and tested in its own worker: each
+    pair is met in one cell only, so the slabs are independent.
 
     ``groups``: (m,) values 1, 2 or 3 per triangle; only the pairs whose groups OR to
     3 are tested and reported (see :data:`ALL_PAIRS`): exactly the pairs of the
@@ -554,7 +645,7 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
         if sub is not None:
             if len(sub) < 2:
                 return np.zeros((0, 2), np.int64)
-            Ts = T[sub]
+            Ts = np.take(T, sub, axis=0)                  # (T[sub]: the same rows, faster)
             lo_s, hi_s = _boxes(P, Ts)
             pairs = _self_pairs(P, Ts, lo_s, hi_s, max(cell, _cell_size(P, Ts)), _grid_origin(P, T), groups[sub])
             return sub[pairs] if len(pairs) else pairs
@@ -569,8 +660,8 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
         if len(sub) < 0.75 * len(T):
             # the cell from the subset's own triangles: a band across a gap is a few long
             # triangles among small ones, each entered in thousands of the whole's cells
-            Ts = T[sub]
-            pairs = _self_pairs(P, Ts, lo[sub], hi[sub], max(cell, _cell_size(P, Ts)), origin, groups[sub])
+            Ts = np.take(T, sub, axis=0)
+            pairs = _self_pairs(P, Ts, np.take(lo, sub, axis=0), np.take(hi, sub, axis=0), max(cell, _cell_size(P, Ts)), origin, groups[sub])
             return sub[pairs] if len(pairs) else pairs
     return _self_pairs(P, T, lo, hi, cell, origin, groups)
 
@@ -595,8 +686,8 @@ def _near_changed(P: np.ndarray, T: np.ndarray, groups: np.ndarray, cell: float)
             pts = P
         else:
             used = np.zeros(len(P), bool)
-            used[T[partners].reshape(-1)] = True
-            pts = P[used]
+            used[np.compress(partners, T, axis=0).reshape(-1)] = True
+            pts = np.compress(used, P, axis=0)      # (P[used]: the same rows, faster)
         blo = _column_min(pts) - cell
         bhi = _column_max(pts) + cell
         for ax in range(3):
@@ -617,46 +708,86 @@ def _grid_origin(P: np.ndarray, T: np.ndarray) -> np.ndarray:
     """``_column_min`` of all the triangles' lower corners: of the points they use."""
     seen = np.zeros(len(P), bool)
     seen[T.reshape(-1)] = True
-    return _column_min(P if seen.all() else P[seen])
+    return _column_min(P if seen.all() else np.compress(seen, P, axis=0))
 
 
 def _self_pairs(P, T, lo, hi, cell, origin, groups) -> np.ndarray:
-    """:func:`self_intersecting_pairs` on the boxes ``lo``, ``hi`` of ``T``."""
-    E = _grid_entries(lo, hi, cell, origin, groups, T, P)
-    del lo, hi
+    """:func:`self_intersecting_pairs` on the boxes ``lo``, ``hi`` of ``T``.
+
+    Split over cores (from ``SI_PARALLEL_MIN`` triangles, :func:`_x_slabs`), each forked
+    worker builds the grid of one slab of cells along x (the boxes touching it, entered in
+    its cells only) and tests its pairs: every pair is met in the cell of its overlap's
+    lower corner, which lies in one slab and holds both boxes, so the slabs' pairs are
+    those of the whole grid (a pair with a large triangle, met in several cells, is
+    reported once: the repeats are removed here)."""
     workers = 1
-    # triangles the grid holds (all of them, or the neighbourhood the groups ask about)
-    n_met = len(T) if groups is None else int(np.count_nonzero(np.bincount(E["owner"], minlength=len(T))))
-    if n_met >= SI_PARALLEL_MIN:
+    if len(T) >= SI_PARALLEL_MIN:
         from .parallel import process_workers
 
         workers = process_workers()
-    if workers < 2:
+    shares = _x_slabs(lo, hi, cell, origin, workers) if workers >= 2 else []
+    if len(shares) < 2:
+        E = _grid_entries(lo, hi, cell, origin, groups, T, P)
+        del lo, hi
         return _crossing_in_cells(P, T, E)
     from .parallel import forked_fill
 
-    shares = _cell_shares(E["sizes"], workers)
+    ilo_x = np.floor((lo[:, 0] - origin[0]) / cell)   # the grid's own cells (its arithmetic)
+    ihi_x = np.floor((hi[:, 0] - origin[0]) / cell)
     K = SI_SHARE_PAIRS
 
+    def slab(share) -> np.ndarray:
+        _, x0, x1 = share
+        sel = np.flatnonzero((ihi_x >= x0) & (ilo_x < x1))
+        if len(sel) < 2:
+            return np.zeros((0, 2), np.int64)
+        Ts = np.take(T, sel, axis=0)
+        E = _grid_entries(np.take(lo, sel, axis=0), np.take(hi, sel, axis=0), cell, origin, None if groups is None else groups[sel], Ts, P,
+                          xcells=(x0, x1))
+        hits = _crossing_in_cells(P, Ts, E)
+        return sel[hits] if len(hits) else hits             # (sel increases: i < j kept)
+
     def run(share, out):
-        s, c0, c1 = share
-        hits = _crossing_in_cells(P, T, E, (c0, c1))
-        block = out[s * (K + 1):(s + 1) * (K + 1)]
+        hits = slab(share)
+        block = out[share[0] * (K + 1):(share[0] + 1) * (K + 1)]
         block[0, 0] = len(hits) if len(hits) <= K else -1
         if len(hits) <= K:
             block[1:1 + len(hits)] = hits
 
     out = forked_fill(len(shares) * (K + 1), 2, shares, run)
     parts = []
-    for s, c0, c1 in shares:
-        block = out[s * (K + 1):(s + 1) * (K + 1)]
+    for share in shares:
+        block = out[share[0] * (K + 1):(share[0] + 1) * (K + 1)]
         cnt = int(block[0, 0])
-        parts.append(_crossing_in_cells(P, T, E, (c0, c1)) if cnt < 0 else block[1:1 + cnt].astype(np.int64))
+        parts.append(slab(share) if cnt < 0 else block[1:1 + cnt].astype(np.int64))
     hits = np.concatenate(parts)
     # sorted, and each pair once (a pair with a large triangle can be met in cells of
-    # two shares)
-    u = unique_sorted(hits[:, 0] * E["m"] + hits[:, 1])
-    return np.stack([u // E["m"], u % E["m"]], 1)
+    # two slabs)
+    m = np.int64(len(T))
+    u = unique_sorted(hits[:, 0] * m + hits[:, 1])
+    return np.stack([u // m, u % m], 1)
+
+
+def _x_slabs(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray,
+             workers: int) -> list[tuple[int, int, int]]:
+    """(share, first x cell, end x cell): slabs of grid cells along x, each holding about as
+    many entries (the work of a slab is about its entries: a box is counted, with the
+    cells it touches, in the slab of its lower cell)."""
+    ix = np.floor((lo[:, 0] - origin[0]) / cell)
+    if not len(ix) or not np.isfinite(ix).all() or not np.isfinite(hi).all():
+        return []
+    cells = np.ones(len(ix))
+    for ax in range(3):
+        cells *= np.floor((hi[:, ax] - origin[ax]) / cell) - np.floor((lo[:, ax] - origin[ax]) / cell) + 1
+    ix = ix.astype(np.int64)
+    first, end = int(ix.min()), int(ix.max()) + 1
+    work = np.cumsum(np.bincount(ix - first, weights=cells))
+    cuts = first + np.searchsorted(work, work[-1] * np.arange(1, workers) / workers)
+    b = np.unique(np.r_[first, cuts, end]).astype(np.int64)
+    # the last slab also takes every cell beyond the boxes' lower cells (their upper ends)
+    b[-1] = np.iinfo(np.int64).max // 4
+    b[0] = np.iinfo(np.int64).min // 4
+    return [(s, int(b[s]), int(b[s + 1])) for s in range(len(b) - 1)]
 
 
 def surfaces_intersect(p1, t1, p2, t2) -> np.ndarray:
