@@ -44,9 +44,9 @@ def command(
     parallel).
     """
     from cardiomesh_cli.console import info, warn
-    from cardiomesh_cli.options import load_surface, parse_int_list, reporting, save
+    from cardiomesh_cli.options import load_surface, parse_int_list, reporting, save, tune_process
 
-    _tune_process()
+    tune_process()  # nothing here multiplies matrices: one BLAS thread, freed memory kept
     s = load_surface(input, tags_array)
     with reporting(input, sigma="--min"):
         from cardiomesh_cli.algorithms.surface_thickening import thicken_surface
@@ -73,37 +73,6 @@ def command(
         reqs.append("no_self_intersections")
     save(out, output, inputs=[input], force=force, tags_array=tags_array, require=reqs,
          hint="lower --min or --alpha")
-
-
-def _tune_process() -> None:
-    """One BLAS thread (when numpy is not imported yet), and, with glibc, keep the memory
-    of freed arrays (up to 32 MB each) in the process for the next ones instead of
-    returning it to the system.  Every large temporary was fresh
-    memory, each page faulted in on first touch: at 1M triangles 277k page faults,
-    0.45 s of system time; with this, 100-150k (the peak's own pages) and 0.2 s.  The
-    peak is unchanged (freed blocks are reused, not added).  A no-op elsewhere."""
-    import ctypes
-    import os
-    import sys
-
-    if "numpy" not in sys.modules and "OPENBLAS_NUM_THREADS" not in os.environ:
-        # nothing here multiplies matrices: OpenBLAS's thread pool, started when numpy is
-        # imported (~0.05 s of the start), would only spin on the cores the split and the
-        # I/O threads use.  OpenBLAS reads the variable when it loads; the environment of
-        # anything started later is left as it was
-        os.environ["OPENBLAS_NUM_THREADS"] = "1"
-        try:
-            import numpy  # noqa: F401
-        finally:
-            del os.environ["OPENBLAS_NUM_THREADS"]
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-        libc.mallopt(-3, 32 << 20)    # M_MMAP_THRESHOLD: blocks below 32 MB from the heap
-        libc.mallopt(-1, 1 << 30)     # M_TRIM_THRESHOLD: do not give the heap's top back
-    except (OSError, AttributeError):
-        pass
 
 
 plugin = Plugin(path="thicken", summary="Thicken (or thin) a wall where its thickness is below (above) σ.",
