@@ -112,17 +112,23 @@ def _try_flip(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
     for k in np.argsort(-L):
         a, b, c = int(tri[k]), int(tri[(k + 1) % 3]), int(tri[(k + 2) % 3])
         et = m.edge_tris(a, b)
-        if m.is_feature(a, b, et):
-            continue
-        t2 = et[0] if et[1] == t else et[1]
-        d = [int(x) for x in m.T[t2] if x not in (a, b)][0]
-        if d in m.neighbours(c):
-            continue
-        new = np.array([[c, a, d], [d, b, c]], np.int64)
-        if _acceptable(m, [t, t2], new, max_turn, max_length):
-            m.replace([t, t2], new, np.array([m.G[t], m.G[t]]))
+        if not m.is_feature(a, b, et) and _flip(m, t, et, a, b, c, m.G[t], max_turn, max_length):
             return True
     return False
+
+
+def _flip(m: _Mesh, t: int, et: list, a: int, b: int, c: int, tag, max_turn: float, max_length: float) -> bool:
+    """Edge (a, b) of ``t`` = (a, b, c), shared with the other triangle of ``et``, flipped to
+    (c, d) when acceptable; both new triangles take ``tag``."""
+    t2 = et[0] if et[1] == t else et[1]
+    d = [int(x) for x in m.T[t2] if x not in (a, b)][0]
+    if d in m.neighbours(c):
+        return False
+    new = np.array([[c, a, d], [d, b, c]], np.int64)
+    if not _acceptable(m, [t, t2], new, max_turn, max_length):
+        return False
+    m.replace([t, t2], new, np.array([tag, tag]))
+    return True
 
 
 #: a cap (a triangle with an angle of at least this many degrees) whose longest edge is a tag
@@ -132,10 +138,6 @@ def _try_flip(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
 #: staircased lv-wall at size 1.2 kept one such cap, quality 0.003, where the base band's border
 #: met an endocardial ridge)
 CAP_ANGLE = 160.0
-#: a triangle whose shortest edge is below this share of its longest is a needle, collapsed
-#: before a flip is tried (measured: the 1.2 mm staircased biv-wall at size 1.2 kept two needles
-#: of quality 0.09 beside the base band, their 0.05 mm edge flipped on from one to the next)
-NEEDLE_RATIO = 0.2
 #: two points of two feature curves joined by an edge below this share of the triangle's longest
 #: are twins: one merges into the other (a ridge MMG found beside a tag border, 0.05 mm off it
 #: on the 1.2 mm staircased biv-wall at size 1.2, left two needles of quality 0.09; 0.01 before)
@@ -158,16 +160,11 @@ def _try_cap_flip(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
     if len(et) != 2 or not m.is_feature(a, b, et):
         return False
     t2 = et[0] if et[1] == t else et[1]
-    d = [int(x) for x in m.T[t2] if x not in (a, b)][0]
-    if d in m.neighbours(c):
-        return False
-    new = np.array([[c, a, d], [d, b, c]], np.int64)
-    if not _acceptable(m, [t, t2], new, max_turn, max_length):
+    if not _flip(m, t, et, a, b, c, m.G[t2], max_turn, max_length):
         return False
     if m.key(a, b) in m.features:
         m.features.discard(m.key(a, b))
         m.features |= {m.key(a, c), m.key(c, b)}
-    m.replace([t, t2], new, np.array([m.G[t2], m.G[t2]]))
     return True
 
 
@@ -178,6 +175,15 @@ def _cls(m: _Mesh, v: int) -> int:
     nb = m.neighbours(v)
     k = sum(1 for u in nb if m.is_feature(v, u))
     return 0 if k == 0 else (1 if k == 2 else 2)
+
+
+def _on_tag_border(m: _Mesh, v: int) -> bool:
+    """Whether an edge at ``v`` has triangles of two tags."""
+    for u in m.neighbours(v):
+        et = m.edge_tris(v, u)
+        if len(et) == 2 and m.G[et[0]] != m.G[et[1]]:
+            return True
+    return False
 
 
 def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
@@ -194,7 +200,10 @@ def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
         # two points of feature curves a hair apart (MMG leaves such pairs where two ridges
         # run side by side): the one merges into the other, nothing moves (``TWIN_RATIO``)
         twin = L[k] < TWIN_RATIO * L.max() and not feat and ca == 1 and cb == 1
-        for keep, gone, ck, cg in ((a, b, ca, cb), (b, a, cb, ca)):
+        order = ((a, b, ca, cb), (b, a, cb, ca))
+        if twin and _on_tag_border(m, b) and not _on_tag_border(m, a):
+            order = order[::-1]     # of twins, the point on a tag border stays (the tags' areas)
+        for keep, gone, ck, cg in order:
             # the vertex that goes: free, or on a feature curve sliding along this edge of it
             if cg == 2 or (cg == 1 and not feat and not twin) or (cg == 0 and feat):
                 continue
@@ -345,12 +354,7 @@ def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *
                 continue
             if _quality(m.P[m.T[[t]]])[0] >= min_quality:
                 continue
-            p = m.P[m.T[t]]
-            L = np.linalg.norm(p - np.roll(p, 1, axis=0), axis=1)
-            # a needle (one edge much shorter than the others) is collapsed first: flipped, it
-            # hands its short edge on to the next triangle (``NEEDLE_RATIO``)
-            ops = (_try_collapse, _try_flip) if L.min() < NEEDLE_RATIO * L.max() else (_try_flip, _try_collapse)
-            if any(op(m, int(t), max_turn, max_length) for op in (*ops, _try_move, _try_cap_flip)):
+            if any(op(m, int(t), max_turn, max_length) for op in (_try_flip, _try_collapse, _try_move, _try_cap_flip)):
                 changed = True
         if not changed:
             break
