@@ -193,6 +193,8 @@ def resolve(s: Surface, ch: Chambers, voxel: float, priority: list[int] | None =
     import igl
     from scipy import ndimage
 
+    from ..kernels import topology
+
     check_voxel(voxel)
     order = _order(ch, priority)
     axes = _grid_axes(s, voxel)
@@ -206,7 +208,7 @@ def resolve(s: Surface, ch: Chambers, voxel: float, priority: list[int] | None =
     # lowest priority painted first, the higher ones over it
     for i in order[::-1]:  # loop over chambers (few)
         F = np.ascontiguousarray(s.triangles[ch.triangles[i]], np.int64)
-        sign = 1.0 if _signed_volume(V, F) >= 0 else -1.0
+        sign = 1.0 if topology.signed_volume(V, F) >= 0 else -1.0
         lo, hi = V[np.unique(F)].min(0), V[np.unique(F)].max(0)
         # only the voxels in the chamber's bounding box
         sl = [slice(int(np.searchsorted(a, l - 1e-9 * (1 + abs(l)))), int(np.searchsorted(a, h, side="right")))
@@ -265,12 +267,6 @@ def resolve(s: Surface, ch: Chambers, voxel: float, priority: list[int] | None =
                         "chambers of higher priority)", hint="use a smaller `voxel`, or give the tag a higher "
                         "`priority`", param=("voxel", "priority"))
     return Resolution(labels, axes, float(voxel), order, inside, given, kept, dropped, filled)
-
-
-def _signed_volume(V, F) -> float:
-    from ..kernels import topology
-
-    return topology.signed_volume(V, F)
 
 
 def label_map_surface(res: Resolution, ch: Chambers, smoothing: int | None = None) -> Surface:
