@@ -427,7 +427,7 @@ def _one_ring(V: np.ndarray, F: np.ndarray):
     * ``LV`` (n, 3): the cotangent Laplacian of the points, Σ_j ½(cot α + cot β)(p_j − p_i),
     * ``area`` (n,): the mixed Voronoi area,
     * ``defect`` (n,): the angle defect 2π − Σ θ (2π at unreferenced points),
-    * ``normals`` (n, 3): the unit area-weighted normals (``topology.vertex_normals``' bits).
+    * ``normals`` (n, 3): the unit area-weighted normals (``topology.vertex_normals``).
 
     libigl's formulas (``cotmatrix_entries``, ``massmatrix`` Voronoi, ``internal_angles``,
     ``gaussian_curvature``) in the same order of operations: the cotangents and the
@@ -442,7 +442,6 @@ def _one_ring(V: np.ndarray, F: np.ndarray):
     w_lap = np.empty((3, 3, m))     # (axis, corner, triangle)
     w_area = np.empty((3, m))       # (corner, triangle): libigl's triplet order
     w_ang = np.empty((m, 3))        # (triangle, corner): gaussian_curvature's loop order
-    w_nrm = np.empty((3, m))        # (axis, triangle): 2 × area × unit normal
     with np.errstate(invalid="ignore", divide="ignore"):
         for lo in range(0, m, _NORMAL_CHUNK):
             hi = min(m, lo + _NORMAL_CHUNK)
@@ -486,10 +485,6 @@ def _one_ring(V: np.ndarray, F: np.ndarray):
                 num = np.sqrt((dm[0] * dm[0] + dm[1] * dm[1]) + dm[2] * dm[2])
                 den = np.sqrt((dp[0] * dp[0] + dp[1] * dp[1]) + dp[2] * dp[2])
                 w_ang[lo:hi, k] = 2.0 * np.arctan(num / den)
-            cc, dd = e[0], -e[2]
-            w_nrm[0, lo:hi] = cc[1] * dd[2] - cc[2] * dd[1]
-            w_nrm[1, lo:hi] = cc[2] * dd[0] - cc[0] * dd[2]
-            w_nrm[2, lo:hi] = cc[0] * dd[1] - cc[1] * dd[0]
     idx = Tt.reshape(-1)                                             # corner-major
     LV = np.empty((n, 3))
     for ax in range(3):
@@ -499,12 +494,9 @@ def _one_ring(V: np.ndarray, F: np.ndarray):
     w_ang *= -1.0
     defect = np.bincount(np.concatenate([np.arange(n), F.reshape(-1)]),
                          np.concatenate([np.full(n, 2.0 * np.pi), w_ang.reshape(-1)]), n)
-    vn = np.empty((n, 3))
-    for ax in range(3):
-        vn[:, ax] = sum(np.bincount(Tt[k], w_nrm[ax], n) for k in range(3))
-    norm = np.sqrt(np.einsum("ij,ij->i", vn, vn))[:, None]
-    normals = np.divide(vn, norm, out=np.zeros_like(vn), where=(norm > 0) & np.isfinite(norm))
-    return LV, area, defect, normals
+    from ..kernels import topology
+
+    return LV, area, defect, topology.vertex_normals(V, F)
 
 
 def _angle_defect_curvature(V: np.ndarray, F: np.ndarray, ring=None):
