@@ -299,5 +299,5 @@ def test_threaded_zlib_gives_the_bytes_of_one_thread_and_reads_back(tmp_path, mo
     blob[at + 400_000] ^= 0xFF  # inside a compressed block of the connectivity or points
     bad = tmp_path / "bad.vtp"
     bad.write_bytes(bytes(blob))
-    out = vtkxml.read(bad)
-    assert out is None or len(out.points) == n
+    # every zlib stream carries its Adler-32: a flipped byte is detected, never read as data
+    assert vtkxml.read(bad) is None
