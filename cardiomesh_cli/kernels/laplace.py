@@ -591,8 +591,7 @@ def amg_solver(n: int, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray, dia
             if norm == 0.0:
                 X[:, c] = 0.0
                 continue
-            res: list = []
-            x = ml.solve(bc, tol=ITERATIVE_RTOL, accel="cg", maxiter=ITERATIVE_MAXITER, residuals=res)
+            x = ml.solve(bc, tol=ITERATIVE_RTOL, accel="cg", maxiter=ITERATIVE_MAXITER)
             if not (np.all(np.isfinite(x)) and float(np.linalg.norm(bc - A @ x)) <= 10 * ITERATIVE_RTOL * norm):
                 if not exact:
                     exact.append(_cholesky(n, rows, cols, vals, diag))
