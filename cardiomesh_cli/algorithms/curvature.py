@@ -142,7 +142,6 @@ def _csr_matvecs():
         return _MATVECS[0]
     import sys
 
-    fn = None
     mod = sys.modules.get("scipy.sparse._sparsetools")
     if mod is None and "scipy.sparse" not in sys.modules:
         try:
