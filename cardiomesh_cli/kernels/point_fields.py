@@ -105,11 +105,3 @@ def dirichlet_solve(points: np.ndarray, triangles: np.ndarray, fixed_ids: np.nda
                         "touches no region with known values or Dirichlet ring: the solution is undefined there",
                         hint="add its tag to the known/zero tags or impose a ring value")
     return np.asarray(out, np.float64).reshape(len(points), -1)
-
-
-def vertex_normals_angle(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Unit angle-weighted vertex normals; 0 on unreferenced vertices (numpy: equal to
-    libigl's ``per_vertex_normals`` to 1e-15, without importing libigl)."""
-    from . import topology
-
-    return topology.vertex_normals(points, triangles, "angle")
