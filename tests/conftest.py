@@ -103,6 +103,22 @@ def icosphere(radius: float = 1.0, subdivisions: int = 2, center=(0.0, 0.0, 0.0)
     return v, f
 
 
+def assert_near_changed_is_boxes_asked(P, T, groups) -> None:
+    """``intersect._near_changed`` (the grouped test's subset by vertex flags) = the
+    triangles ``_boxes_asked`` keeps by their boxes, or None only when that subset is
+    three quarters of the triangles or more."""
+    from cardiomesh_cli.kernels import intersect as K
+
+    lo, hi = K._boxes(P, T)
+    cell = K._cell_size(P, T)
+    want = np.flatnonzero(K._boxes_asked(lo, hi, groups, cell))
+    got = K._near_changed(P, T, groups, cell)
+    if got is not None:
+        assert np.array_equal(got, want)
+    else:
+        assert len(want) >= 0.75 * len(T)
+
+
 def tube(r: float = 5.0, length: float = 30.0, nu: int = 40, nv: int = 61):
     """An open structured cylinder along z (rings at z = 0 and z = length), outward normals."""
     u = np.linspace(0, 2 * np.pi, nu, endpoint=False)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import icosphere
+from conftest import assert_near_changed_is_boxes_asked, icosphere
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -61,17 +61,8 @@ def crossing_spheres(draw):
 @PROPERTY
 @given(crossing_spheres())
 def test_near_changed_is_boxes_asked_with_two_inputs(case):
-    from cardiomesh_cli.kernels import intersect as K
-
     P, T, G = case
-    lo, hi = K._boxes(P, T)
-    cell = K._cell_size(P, T)
-    want = np.flatnonzero(K._boxes_asked(lo, hi, G, cell))
-    got = K._near_changed(P, T, G, cell)
-    if got is not None:
-        assert np.array_equal(got, want)
-    else:
-        assert len(want) >= 0.75 * len(T)
+    assert_near_changed_is_boxes_asked(P, T, G)
 
 
 @PROPERTY

@@ -12,7 +12,7 @@ on random small surfaces (hypothesis, derandomized by the conftest profile):
 from __future__ import annotations
 
 import numpy as np
-from conftest import icosphere
+from conftest import assert_near_changed_is_boxes_asked, icosphere
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -278,15 +278,8 @@ def test_near_changed_is_boxes_asked(case, frac, unused):
         P = np.vstack([P, rng.uniform(-20, 20, (5, 3))])
     groups = np.where(rng.random(len(T)) < frac, 3, 1).astype(np.uint8)
     groups[int(rng.integers(len(T)))] = 3
-    lo, hi = K._boxes(P, T)
-    cell = K._cell_size(P, T)
-    want = np.flatnonzero(K._boxes_asked(lo, hi, groups, cell))
-    got = K._near_changed(P, T, groups, cell)
-    if got is not None:
-        assert np.array_equal(got, want)
-    else:
-        assert len(want) >= 0.75 * len(T)
-    assert np.array_equal(K._grid_origin(P, T), K._column_min(lo))
+    assert_near_changed_is_boxes_asked(P, T, groups)
+    assert np.array_equal(K._grid_origin(P, T), K._column_min(K._boxes(P, T)[0]))
 
 
 @PROPERTY
