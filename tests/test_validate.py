@@ -231,9 +231,9 @@ def test_plane_separation_prefilter_keeps_every_hit(seed, gap):
 
 
 def test_self_intersection_split_over_workers_equals_serial(monkeypatch):
-    """The test split over forked workers (cell ranges) reports the same sorted pairs
-    as in one process, also when a worker has more crossings than it may report
-    (its cell range is then tested again in the parent)."""
+    """The test split over forked workers (slabs of cells along x) reports the same
+    sorted pairs as in one process, also when a worker has more crossings than it may
+    report (its slab is then tested again in the parent)."""
     from cardiomesh_cli.kernels import intersect
 
     p, f = icosphere(1.0, 3)
@@ -246,8 +246,8 @@ def test_self_intersection_split_over_workers_equals_serial(monkeypatch):
     for workers, share_pairs in (("2", 100_000), ("3", 100_000), ("2", 1)):
         monkeypatch.setenv("CARDIOMESH_THREADS", workers)
         monkeypatch.setattr(intersect, "SI_SHARE_PAIRS", share_pairs)
-        assert len(intersect._cell_shares(intersect._grid_entries(
-            P[T].min(1), P[T].max(1), intersect._cell_size(P, T), P.min(0))["sizes"], int(workers))) == int(workers)
+        lo, hi = intersect._boxes(P, T)
+        assert len(intersect._x_slabs(lo, hi, intersect._cell_size(P, T), lo.min(0), int(workers))) == int(workers)
         assert np.array_equal(self_intersecting_pairs(P, T), serial)
         from cardiomesh_cli.kernels import parallel
 

@@ -378,9 +378,9 @@ _QFLAGS = np.uint64(PAIR_FLAGS) << _QFLAG_SHIFT
 PAIR_CHUNK = 2_000_000
 
 
-def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] | None = None) -> np.ndarray:
-    """Candidate pairs (i < j, sorted) met in the grid's cells (``cells``: a range of
-    them; every pair is met in one cell only, so ranges give disjoint sets)."""
+def _cell_pairs(E: dict, tris: np.ndarray | None = None) -> np.ndarray:
+    """Candidate pairs (i < j, sorted) met in the grid's cells (every pair in one cell
+    only: that of its overlap's lower corner)."""
     owner, flags, m = E["owner"], E["flags"], E["m"]
     starts, sizes = E["starts"], E["sizes"]
     blo, bhi = E["lo"], E["hi"]                            # per box, per axis
@@ -394,8 +394,6 @@ def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] 
         ev = E.get("ev")
         if tris is not None and ev is None:
             ev = [np.take(np.ascontiguousarray(tris[:, p]), owner) for p in range(3)]
-    if cells is not None:
-        starts, sizes = starts[cells[0]:cells[1]], sizes[cells[0]:cells[1]]
     keys = []
     quantized = qbox is not None and vpack is not None
     for k in np.unique(sizes):
@@ -594,21 +592,13 @@ def _cell_size(P, T) -> float:
 #: triangles from which the self-intersection test is split over the idle cores
 #: (forked workers, each taking a range of grid cells: the fork costs ~10 ms)
 SI_PARALLEL_MIN = 200_000
-#: crossing pairs a forked worker reports; a range with more is tested again here
+#: crossing pairs a forked worker reports; a slab with more is tested again here
 SI_SHARE_PAIRS = 100_000
 
 
-def _crossing_in_cells(P, T, E, cells=None) -> np.ndarray:
-    cand = _cell_pairs(E, T, cells)
+def _crossing_in_cells(P, T, E) -> np.ndarray:
+    cand = _cell_pairs(E, T)
     return intersecting_pairs(P, T, cand) if len(cand) else cand
-
-
-def _cell_shares(sizes: np.ndarray, workers: int) -> list[tuple[int, int, int]]:
-    """(share, first cell, end cell): cell ranges with about equal numbers of raw pairs."""
-    work = np.cumsum(sizes.astype(np.float64) * (sizes - 1) / 2)
-    cuts = np.searchsorted(work, work[-1] * np.arange(1, workers) / workers) if len(work) else []
-    b = np.unique(np.r_[0, cuts, len(sizes)]).astype(np.int64)
-    return [(s, int(b[s]), int(b[s + 1])) for s in range(len(b) - 1)]
 
 
 def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int | None = None,
