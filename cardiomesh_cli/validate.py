@@ -102,11 +102,10 @@ def _finite_rows(points: np.ndarray, fill: float | None = None) -> np.ndarray:
 
 
 def _bbox_diagonal(pts: np.ndarray) -> float:
-    """``norm(pts.max(0) - pts.min(0))`` (the same bits), by columns: a reduction over
-    the rows of an (n, 3) array is ~30x slower than three over contiguous columns."""
+    """``norm(pts.max(0) - pts.min(0))`` (the same bits), by columns
+    (``topology.column_max``, ``column_min``)."""
     pts = np.asarray(pts)
-    ext = np.array([pts[:, k].max() - pts[:, k].min() for k in range(pts.shape[1])])
-    return float(np.linalg.norm(ext))
+    return float(np.linalg.norm(topology.column_max(pts) - topology.column_min(pts)))
 
 
 def nonfinite_rows(points: np.ndarray) -> np.ndarray:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .topology import sort_with_order, unique_sorted
+from .topology import column_max as _column_max, column_min as _column_min, sort_with_order, unique_sorted
 
 
 #: ``groups``: which pairs a query asks about.  Every triangle has a group 1, 2 or 3 and a
@@ -560,17 +560,6 @@ def intersecting_pairs(P: np.ndarray, T: np.ndarray, candidates: np.ndarray, chu
         c = c[~_plane_separated(P, T, c[:, 0], c[:, 1], normals, longest)]
         out.append(c[_pairs_intersect(P, T, c[:, 0], c[:, 1])])
     return np.concatenate(out)
-
-
-def _column_min(a: np.ndarray) -> np.ndarray:
-    """``a.min(0)`` of an (m, 3) array by columns (a reduction over the rows of a narrow
-    array is ~30x slower than over contiguous columns; the same values)."""
-    return np.array([a[:, k].min() for k in range(a.shape[1])], a.dtype)
-
-
-def _column_max(a: np.ndarray) -> np.ndarray:
-    """``a.max(0)``, as :func:`_column_min`."""
-    return np.array([a[:, k].max() for k in range(a.shape[1])], a.dtype)
 
 
 def _boxes(P: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -49,6 +49,17 @@ class EdgeInfo:
         return self.edges[self.counts > 2]
 
 
+def column_min(a: np.ndarray) -> np.ndarray:
+    """``a.min(0)`` of an (m, 3) array by columns (a reduction over the rows of a narrow
+    array is ~30x slower than over contiguous columns; the same values)."""
+    return np.array([a[:, k].min() for k in range(a.shape[1])], a.dtype)
+
+
+def column_max(a: np.ndarray) -> np.ndarray:
+    """``a.max(0)``, as :func:`column_min`."""
+    return np.array([a[:, k].max() for k in range(a.shape[1])], a.dtype)
+
+
 def sort_with_order(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(sorted keys, order)`` of a 1-D integer array, stable (equal keys keep their
     order).  Non-negative keys with (max + 1) × length < 2**62 (edge, face and cell
