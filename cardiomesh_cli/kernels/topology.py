@@ -105,12 +105,18 @@ def halfedges(tris: np.ndarray) -> np.ndarray:
     return tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
 
 
-def edge_keys(tris: np.ndarray) -> tuple[np.ndarray, int]:
+def edge_keys(tris: np.ndarray, n: int | None = None) -> tuple[np.ndarray, int]:
     """``(key, n)``: per half-edge of :func:`halfedges` (same order) the undirected
-    edge key min·n + max, n = largest vertex id + 1."""
-    he = halfedges(np.asarray(tris, np.int64))
-    n = int(he.max()) + 1 if len(he) else 1
-    return np.minimum(he[:, 0], he[:, 1]) * n + np.maximum(he[:, 0], he[:, 1]), n
+    edge key min·n + max, n = largest vertex id + 1 unless given (no (3m, 2)
+    half-edge table: the triangles against their rolled copy, in place)."""
+    a = np.asarray(tris).astype(np.int64, copy=False)
+    if n is None:
+        n = int(a.max()) + 1 if a.size else 1
+    b = np.roll(a, -1, axis=1)   # half-edge k of a triangle: (v_k, v_k+1), as halfedges()
+    key = np.minimum(a, b).ravel()
+    key *= n
+    key += np.maximum(a, b).ravel()
+    return key, n
 
 
 def edge_info(tris: np.ndarray) -> EdgeInfo:
@@ -773,12 +779,7 @@ def triangle_pairs(tris: np.ndarray, n_points: int):
     with the half-edge packed below them, :func:`sort_with_order`, ~3x cheaper than an
     argsort at 1M triangles; stable, so ``a`` is the triangle of the lower half-edge;
     which of two triangles comes first does not matter to the callers)."""
-    a = np.asarray(tris).astype(np.int64, copy=False)
-    b = np.roll(a, -1, axis=1)   # half-edge k of a triangle: (v_k, v_k+1), as halfedges()
-    key = np.minimum(a, b).ravel()
-    key *= n_points
-    key += np.maximum(a, b).ravel()
-    del b
+    key, _ = edge_keys(tris, n_points)
     ks, order = sort_with_order(key)
     same = np.flatnonzero(ks[1:] == ks[:-1])
     ts = order // 3
