@@ -103,6 +103,15 @@ def icosphere(radius: float = 1.0, subdivisions: int = 2, center=(0.0, 0.0, 0.0)
     return v, f
 
 
+def watertight_by_edges(T) -> bool:
+    """The watertight rule from the edge table (the oracle of ``is_watertight`` and
+    ``SurfaceFacts.watertight``): triangles, every edge in two, once each way."""
+    from cardiomesh_cli.kernels import topology
+
+    e = topology.edge_info(T)
+    return bool(len(T) > 0 and (e.counts == 2).all() and not e.inconsistent.any())
+
+
 def assert_near_changed_is_boxes_asked(P, T, groups) -> None:
     """``intersect._near_changed`` (the grouped test's subset by vertex flags) = the
     triangles ``_boxes_asked`` keeps by their boxes, or None only when that subset is

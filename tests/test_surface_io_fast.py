@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import assert_near_changed_is_boxes_asked, icosphere
+from conftest import assert_near_changed_is_boxes_asked, icosphere, watertight_by_edges
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -215,7 +215,6 @@ def test_band_walk_is_the_numpy_walk(seed, n1, n2, reverse2, grid):
 @given(crossing_spheres(), st.sampled_from(["closed", "holes", "flip", "unused"]))
 def test_open_guess_changes_no_answer(case, damage):
     from cardiomesh_cli import validate
-    from cardiomesh_cli.kernels.topology import edge_info
     from cardiomesh_cli.mesh import Surface
 
     P, T, _ = case
@@ -237,8 +236,7 @@ def test_open_guess_changes_no_answer(case, damage):
         finally:
             validate.LIKELY_OPEN = 64
     assert got[0] == got[1]
-    e = edge_info(T)
-    assert got[0][0] == bool((e.counts == 2).all() and not e.inconsistent.any())
+    assert got[0][0] == watertight_by_edges(T)
 
 
 @PROPERTY
@@ -326,6 +324,5 @@ def test_connected_surface_facts_from_the_inputs(seed, closed, flip, hole):
     fresh = SurfaceFacts(Surface(out.points.copy(), out.triangles.copy()))
     assert "areas" in seeded and np.array_equal(seeded["areas"], fresh.triangle_areas)
     assert "watertight" in seeded
-    e = fresh.edges
-    assert seeded["watertight"] == bool((e.counts == 2).all() and not e.inconsistent.any())
+    assert seeded["watertight"] == watertight_by_edges(out.triangles)
     assert seeded["watertight"] == (closed and not hole)

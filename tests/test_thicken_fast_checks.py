@@ -12,7 +12,7 @@ on random small surfaces (hypothesis, derandomized by the conftest profile):
 from __future__ import annotations
 
 import numpy as np
-from conftest import assert_near_changed_is_boxes_asked, icosphere
+from conftest import assert_near_changed_is_boxes_asked, icosphere, watertight_by_edges
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -52,11 +52,6 @@ def spheres(draw, structured: bool = False):
     return np.vstack(P), np.vstack(T).astype(np.int64), rng
 
 
-def _watertight_by_edges(T) -> bool:
-    e = topology.edge_info(T)
-    return bool(len(T) > 0 and (e.counts == 2).all() and not e.inconsistent.any())
-
-
 @PROPERTY
 @given(spheres(), st.sampled_from(["none", "flip", "drop", "dup", "repeat", "glue", "permute"]))
 def test_watertight_is_the_edge_table_rule(case, damage):
@@ -76,7 +71,7 @@ def test_watertight_is_the_edge_table_rule(case, damage):
     elif damage == "permute":
         perm = rng.permutation(len(P))
         T = perm[T]
-    assert topology.is_watertight(T) == _watertight_by_edges(T)
+    assert topology.is_watertight(T) == watertight_by_edges(T)
     s = Surface(P[: T.max() + 1] if damage != "permute" else P, T)
     reqs = ["manifold", "closed", "oriented", "outward", "no_self_intersections"]
     fast = SurfaceFacts(s)
