@@ -627,21 +627,16 @@ def winding_numbers(points: np.ndarray, triangles: np.ndarray, queries: np.ndarr
     return out / (2.0 * np.pi)
 
 
-#: the ray of :class:`RayFrame`: a direction no mesh is aligned with (a
-#: structured mesh's vertices and edges lie in axis planes), and two unit vectors across it
-RAY_FRAME = None
-
-
 def _ray_frame() -> np.ndarray:
-    global RAY_FRAME
-    if RAY_FRAME is None:
-        d = np.array([0.8090169943749475, 0.4817536741017153, 0.3368898533922201])
-        d /= np.linalg.norm(d)
-        e1 = np.cross(d, [0.0, 0.0, 1.0])
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(d, e1)
-        RAY_FRAME = np.stack([e1, e2, d])
-    return RAY_FRAME
+    """The ray of :class:`RayFrame`: a direction no mesh is aligned with (a structured
+    mesh's vertices and edges lie in axis planes), and two unit vectors across it (rows
+    e1, e2, d; a few microseconds, once per frame)."""
+    d = np.array([0.8090169943749475, 0.4817536741017153, 0.3368898533922201])
+    d /= np.linalg.norm(d)
+    e1 = np.cross(d, [0.0, 0.0, 1.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(d, e1)
+    return np.stack([e1, e2, d])
 
 
 #: relative size of a rounding-error bound, far above the error of the few operations of
