@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .topology import sort_with_order, unique_sorted
+from .topology import column_max as _column_max, column_min as _column_min, sort_with_order, unique_sorted
 
 
 #: ``groups``: which pairs a query asks about.  Every triangle has a group 1, 2 or 3 and a
@@ -378,9 +378,9 @@ _QFLAGS = np.uint64(PAIR_FLAGS) << _QFLAG_SHIFT
 PAIR_CHUNK = 2_000_000
 
 
-def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] | None = None) -> np.ndarray:
-    """Candidate pairs (i < j, sorted) met in the grid's cells (``cells``: a range of
-    them; every pair is met in one cell only, so ranges give disjoint sets)."""
+def _cell_pairs(E: dict, tris: np.ndarray | None = None) -> np.ndarray:
+    """Candidate pairs (i < j, sorted) met in the grid's cells (every pair in one cell
+    only: that of its overlap's lower corner)."""
     owner, flags, m = E["owner"], E["flags"], E["m"]
     starts, sizes = E["starts"], E["sizes"]
     blo, bhi = E["lo"], E["hi"]                            # per box, per axis
@@ -394,8 +394,6 @@ def _cell_pairs(E: dict, tris: np.ndarray | None = None, cells: tuple[int, int] 
         ev = E.get("ev")
         if tris is not None and ev is None:
             ev = [np.take(np.ascontiguousarray(tris[:, p]), owner) for p in range(3)]
-    if cells is not None:
-        starts, sizes = starts[cells[0]:cells[1]], sizes[cells[0]:cells[1]]
     keys = []
     quantized = qbox is not None and vpack is not None
     for k in np.unique(sizes):
@@ -564,17 +562,6 @@ def intersecting_pairs(P: np.ndarray, T: np.ndarray, candidates: np.ndarray, chu
     return np.concatenate(out)
 
 
-def _column_min(a: np.ndarray) -> np.ndarray:
-    """``a.min(0)`` of an (m, 3) array by columns (a reduction over the rows of a narrow
-    array is ~30x slower than over contiguous columns; the same values)."""
-    return np.array([a[:, k].min() for k in range(a.shape[1])], a.dtype)
-
-
-def _column_max(a: np.ndarray) -> np.ndarray:
-    """``a.max(0)``, as :func:`_column_min`."""
-    return np.array([a[:, k].max() for k in range(a.shape[1])], a.dtype)
-
-
 def _boxes(P: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(lower, upper) corners of the triangles' bounding boxes: by corner minima (a
     ``P[T].min(1)`` reduces over the middle axis, ~7x slower)."""
@@ -594,21 +581,13 @@ def _cell_size(P, T) -> float:
 #: triangles from which the self-intersection test is split over the idle cores
 #: (forked workers, each taking a range of grid cells: the fork costs ~10 ms)
 SI_PARALLEL_MIN = 200_000
-#: crossing pairs a forked worker reports; a range with more is tested again here
+#: crossing pairs a forked worker reports; a slab with more is tested again here
 SI_SHARE_PAIRS = 100_000
 
 
-def _crossing_in_cells(P, T, E, cells=None) -> np.ndarray:
-    cand = _cell_pairs(E, T, cells)
+def _crossing_in_cells(P, T, E) -> np.ndarray:
+    cand = _cell_pairs(E, T)
     return intersecting_pairs(P, T, cand) if len(cand) else cand
-
-
-def _cell_shares(sizes: np.ndarray, workers: int) -> list[tuple[int, int, int]]:
-    """(share, first cell, end cell): cell ranges with about equal numbers of raw pairs."""
-    work = np.cumsum(sizes.astype(np.float64) * (sizes - 1) / 2)
-    cuts = np.searchsorted(work, work[-1] * np.arange(1, workers) / workers) if len(work) else []
-    b = np.unique(np.r_[0, cuts, len(sizes)]).astype(np.int64)
-    return [(s, int(b[s]), int(b[s + 1])) for s in range(len(b) - 1)]
 
 
 def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int | None = None,

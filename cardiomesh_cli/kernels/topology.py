@@ -49,6 +49,17 @@ class EdgeInfo:
         return self.edges[self.counts > 2]
 
 
+def column_min(a: np.ndarray) -> np.ndarray:
+    """``a.min(0)`` of an (m, 3) array by columns (a reduction over the rows of a narrow
+    array is ~30x slower than over contiguous columns; the same values)."""
+    return np.array([a[:, k].min() for k in range(a.shape[1])], a.dtype)
+
+
+def column_max(a: np.ndarray) -> np.ndarray:
+    """``a.max(0)``, as :func:`column_min`."""
+    return np.array([a[:, k].max() for k in range(a.shape[1])], a.dtype)
+
+
 def sort_with_order(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(sorted keys, order)`` of a 1-D integer array, stable (equal keys keep their
     order).  Non-negative keys with (max + 1) × length < 2**62 (edge, face and cell
@@ -94,12 +105,18 @@ def halfedges(tris: np.ndarray) -> np.ndarray:
     return tris[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
 
 
-def edge_keys(tris: np.ndarray) -> tuple[np.ndarray, int]:
+def edge_keys(tris: np.ndarray, n: int | None = None) -> tuple[np.ndarray, int]:
     """``(key, n)``: per half-edge of :func:`halfedges` (same order) the undirected
-    edge key min·n + max, n = largest vertex id + 1."""
-    he = halfedges(np.asarray(tris, np.int64))
-    n = int(he.max()) + 1 if len(he) else 1
-    return np.minimum(he[:, 0], he[:, 1]) * n + np.maximum(he[:, 0], he[:, 1]), n
+    edge key min·n + max, n = largest vertex id + 1 unless given (no (3m, 2)
+    half-edge table: the triangles against their rolled copy, in place)."""
+    a = np.asarray(tris).astype(np.int64, copy=False)
+    if n is None:
+        n = int(a.max()) + 1 if a.size else 1
+    b = np.roll(a, -1, axis=1)   # half-edge k of a triangle: (v_k, v_k+1), as halfedges()
+    key = np.minimum(a, b).ravel()
+    key *= n
+    key += np.maximum(a, b).ravel()
+    return key, n
 
 
 def edge_info(tris: np.ndarray) -> EdgeInfo:
@@ -610,21 +627,16 @@ def winding_numbers(points: np.ndarray, triangles: np.ndarray, queries: np.ndarr
     return out / (2.0 * np.pi)
 
 
-#: the ray of :class:`RayFrame`: a direction no mesh is aligned with (a
-#: structured mesh's vertices and edges lie in axis planes), and two unit vectors across it
-RAY_FRAME = None
-
-
 def _ray_frame() -> np.ndarray:
-    global RAY_FRAME
-    if RAY_FRAME is None:
-        d = np.array([0.8090169943749475, 0.4817536741017153, 0.3368898533922201])
-        d /= np.linalg.norm(d)
-        e1 = np.cross(d, [0.0, 0.0, 1.0])
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(d, e1)
-        RAY_FRAME = np.stack([e1, e2, d])
-    return RAY_FRAME
+    """The ray of :class:`RayFrame`: a direction no mesh is aligned with (a structured
+    mesh's vertices and edges lie in axis planes), and two unit vectors across it (rows
+    e1, e2, d; a few microseconds, once per frame)."""
+    d = np.array([0.8090169943749475, 0.4817536741017153, 0.3368898533922201])
+    d /= np.linalg.norm(d)
+    e1 = np.cross(d, [0.0, 0.0, 1.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(d, e1)
+    return np.stack([e1, e2, d])
 
 
 #: relative size of a rounding-error bound, far above the error of the few operations of
@@ -762,12 +774,7 @@ def triangle_pairs(tris: np.ndarray, n_points: int):
     with the half-edge packed below them, :func:`sort_with_order`, ~3x cheaper than an
     argsort at 1M triangles; stable, so ``a`` is the triangle of the lower half-edge;
     which of two triangles comes first does not matter to the callers)."""
-    a = np.asarray(tris).astype(np.int64, copy=False)
-    b = np.roll(a, -1, axis=1)   # half-edge k of a triangle: (v_k, v_k+1), as halfedges()
-    key = np.minimum(a, b).ravel()
-    key *= n_points
-    key += np.maximum(a, b).ravel()
-    del b
+    key, _ = edge_keys(tris, n_points)
     ks, order = sort_with_order(key)
     same = np.flatnonzero(ks[1:] == ks[:-1])
     ts = order // 3
