@@ -406,6 +406,63 @@ def test_sliver_cleanup_merges_twin_points_of_two_feature_curves():
     assert not info.inconsistent.any() and (info.counts <= 2).all()
 
 
+#: a patch of the 1.2 mm staircased biv-wall remeshed at size 3 (MMG's output, before the
+#: cleanup; centred): where the 3.5 mm base band (tag 2) narrows at the septum, a 0.37 mm edge
+#: whose collapse the link condition refused: the point opposite it has three triangles folded
+#: back over the edge (a dihedral of 161 degrees), their third point a common neighbour of both ends
+POCKET_POINTS = np.array([
+    [-4.085, -2.016, -1.443], [-3.579, -2.346, 1.101], [-2.558, 2.073, 1.177],
+    [-1.595, -0.643, -4.251], [-0.926, -0.663, -1.233], [-0.127, -0.412, 0.745],
+    [-0.124, 0.953, 1.113], [-1.836, -1.403, 1.011], [0.538, -0.455, 0.941],
+    [1.649, 0.138, 0.837], [1.234, 0.137, -3.361], [2.056, 0.077, -0.757],
+    [3.627, 0.005, 1.181], [3.733, 2.5, 1.231], [4.139, 0.232, -2.961],
+    [4.503, 0.197, -0.627], [0.269, 2.866, 1.033], [-4.578, 0.05, 1.137],
+    [-2.18, -0.203, 1.199], [0.066, -0.57, 1.016], [-0.226, -0.516, 0.911],
+])
+POCKET_TRIANGLES = np.array([
+    [19, 8, 6], [20, 5, 6], [20, 8, 19], [5, 20, 7], [12, 13, 9], [18, 19, 6],
+    [2, 18, 6], [2, 17, 18], [6, 16, 2], [9, 11, 12], [12, 11, 15], [20, 6, 8],
+    [9, 6, 5], [5, 7, 4], [20, 19, 7], [4, 7, 0], [5, 11, 9], [4, 11, 5],
+    [10, 14, 11], [14, 15, 11], [10, 11, 4], [3, 4, 0], [3, 10, 4], [9, 13, 16],
+    [16, 6, 9], [18, 1, 7], [18, 17, 1], [18, 7, 19], [0, 7, 1],
+])
+POCKET_TAGS = np.array([2, 2, 2, 2, 2, 2, 2, 2, 2, 3, 3, 2, 2, 3, 2, 3, 3, 3, 3, 3, 3, 3, 3, 2, 2, 2, 2, 2, 3])
+POCKET_FEATURES = np.array([[1, 7], [5, 7], [5, 9], [9, 12]])
+
+
+def test_sliver_cleanup_collapses_an_edge_beside_a_folded_pocket(monkeypatch):
+    """The worst triangle (0.299) of the 1.2 mm biv-wall at size 3: its short edge collapses
+    together with the valence-3 pocket beside it (one operation); without it the cleanup
+    stops at 0.299."""
+    from cardiomesh_cli.kernels import sliver_cleanup
+    from cardiomesh_cli.kernels.sliver_cleanup import improve_worst
+
+    P, T, G = POCKET_POINTS, POCKET_TRIANGLES, POCKET_TAGS
+    assert quality.triangle_quality(P, T).min() < 0.15
+    V, F, FR = improve_worst(P, T, G, min_quality=0.4, feature_edges=POCKET_FEATURES, max_length=6.0)
+    assert quality.triangle_quality(V, F).min() >= 0.5
+    # the patch's open rim is fixed: its points are all still there, where they were
+    info0 = topology.edge_info(T)
+    rim = np.unique(info0.edges[info0.counts == 1])
+    for p in P[rim]:
+        assert np.isclose(np.linalg.norm(V - p, axis=1), 0).any()
+    info = topology.edge_info(F)
+    assert not info.inconsistent.any() and (info.counts <= 2).all()
+    assert (info.counts == 1).sum() == (info0.counts == 1).sum()
+    a0, a1 = topology.triangle_areas(P, T), topology.triangle_areas(V, F)
+    assert abs(a1[FR == 3].sum() / a0[G == 3].sum() - 1) < 0.01
+    # the band loses at most twice the pocket's area: the pocket, and the band it was folded
+    # back over (1.8 mm² here: 0.14 % of the whole band; every other tag is unchanged)
+    interior = np.setdiff1d(np.arange(len(P)), rim)
+    pocket = interior[np.bincount(T.ravel(), minlength=len(P))[interior] == 3]
+    assert len(pocket) == 1
+    lost = a0[G == 2].sum() - a1[FR == 2].sum()
+    assert 0 <= lost <= 2 * a0[(T == pocket[0]).any(1)].sum()
+    monkeypatch.setattr(sliver_cleanup, "_collapse_pocket", lambda *a: False)
+    V, F, FR = improve_worst(P, T, G, min_quality=0.4, feature_edges=POCKET_FEATURES, max_length=6.0)
+    assert quality.triangle_quality(V, F).min() < 0.3
+
+
 def test_touching_chambers_are_refused_and_each_remeshes(tmp_path, capsys):
     """The whole-heart label surface after repair: closed chambers a hair apart.  Remeshed
     together they would cross, so remesh refuses at once (exit 2, one line naming the

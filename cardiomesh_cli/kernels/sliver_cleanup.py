@@ -208,7 +208,12 @@ def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
             if cg == 2 or (cg == 1 and not feat and not twin) or (cg == 0 and feat):
                 continue
             opp = {int(x) for s in et for x in m.T[s]} - {a, b}
-            if m.neighbours(a) & m.neighbours(b) != opp:
+            extra = (m.neighbours(a) & m.neighbours(b)) - opp
+            if extra:
+                # the link condition fails; a free point of three triangles beside the edge
+                # (a pocket, folded back on itself) goes with the collapse (``_collapse_pocket``)
+                if _collapse_pocket(m, a, b, keep, gone, extra, max_turn, max_length):
+                    return True
                 continue
             pos = m.P[keep].copy()
             if cg == 0 and ck == 0:
@@ -228,6 +233,66 @@ def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
             m.replace(old, new_all, m.G[fan + moved])
             return True
     return False
+
+
+def _valence3_ring(m: _Mesh, w: int):
+    """The triangle that replaces the three of a point ``w`` of valence 3 (their edges
+    opposite w, chained, in the fan's orientation), or None."""
+    fan = sorted(m.tris_of(w))
+    if len(fan) != 3 or len(m.neighbours(w)) != 3:
+        return None
+    nxt = {}
+    for s in fan:
+        tri = [int(x) for x in m.T[s]]
+        i = tri.index(w)
+        nxt[tri[(i + 1) % 3]] = tri[(i + 2) % 3]   # the edge opposite w, as the triangle runs it
+    u = next(iter(nxt))
+    ring = [u, nxt[u], nxt[nxt[u]]]
+    if nxt.get(ring[2]) != u or len(set(ring)) != 3:
+        return None
+    return fan, ring
+
+
+def _collapse_pocket(m: _Mesh, a: int, b: int, keep: int, gone: int, extra: set, max_turn: float,
+                     max_length: float) -> bool:
+    """Collapse (a, b) into ``keep`` where the link condition fails only because of a free
+    point w of valence 3 opposite the edge (its neighbours a, b and the one extra common
+    neighbour x of a and b: its three triangles a pocket folded back over the edge): w's
+    triangles become one, (x, b, a), then the edge collapses; one operation, accepted as a
+    whole (measured: the 1.2 mm staircased biv-wall at size 3 kept a 0.37 mm edge, quality
+    0.299, where the 3.5 mm base band narrows at the septum)."""
+    if len(extra) != 1:
+        return False
+    x = int(next(iter(extra)))
+    opp = {int(v) for s in m.edge_tris(a, b) for v in m.T[s]} - {a, b}
+    # w: opposite the edge, of valence 3, its third neighbour the extra common one
+    cands = [w for w in opp if m.neighbours(w) == {a, b, x} and _cls(m, w) == 0]
+    if len(cands) != 1:
+        return False
+    r = _valence3_ring(m, cands[0])
+    if r is None:
+        return False
+    wfan, ring = r
+    # the triangles after w is removed: its fan replaced by the ring triangle
+    live = {s: [int(x) for x in m.T[s]] for s in (m.tris_of(gone) | m.tris_of(keep)) if s not in wfan}
+    live[-1] = ring
+    et = [s for s, tri in live.items() if a in tri and b in tri]
+    if len(et) != 2:
+        return False
+    nb = lambda v: {x for tri in live.values() if v in tri for x in tri} - {v}   # noqa: E731
+    opp = {x for s in et for x in live[s]} - {a, b}
+    if nb(a) & nb(b) != opp:
+        return False
+    fan = [s for s, tri in live.items() if gone in tri and s not in et]
+    if not fan:
+        return False
+    new = np.array([[keep if x == gone else x for x in live[s]] for s in fan], np.int64)
+    old = sorted(set(wfan) | {s for s in m.tris_of(gone)})
+    if not _acceptable(m, old, new, max_turn, max_length):
+        return False
+    tags = np.array([m.G[s] if s >= 0 else m.G[wfan[0]] for s in fan])
+    m.replace(old, new, tags)
+    return True
 
 
 def _try_move(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
