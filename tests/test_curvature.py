@@ -594,6 +594,34 @@ def test_the_loaded_kernel_is_scipys():
     assert np.array_equal(Y1, Y2) and np.allclose(Y1, A @ X)
 
 
+def test_a_changed_private_kernel_falls_back_to_scipys_product(monkeypatch):
+    """scipy's ``csr_matvecs`` is private: a kernel that fails the load-time trial (another
+    signature, or wrong sums) is not used; the diffusion then goes through ``A @ X``, and
+    the curvature is the same."""
+    import scipy.sparse  # noqa: F401 - loaded with its real kernel before the fake below
+
+    from cardiomesh_cli.algorithms import curvature as C
+
+    P, F = icosphere(10.0, 3)
+    want = C.curvature(P, F, "mean")
+    assert C._matvecs_works(C._csr_matvecs())
+
+    def wrong_sums(n_row, n_col, k, indptr, indices, data, x, y):
+        y += 1.0
+
+    def other_signature(*args):
+        raise TypeError("csr_matvecs() takes 9 arguments")
+
+    for broken in (wrong_sums, other_signature):
+        assert not C._matvecs_works(broken)
+        monkeypatch.setattr(C, "_MATVECS", [])
+        monkeypatch.setitem(__import__("sys").modules, "scipy.sparse._sparsetools",
+                            type("M", (), {"csr_matvecs": staticmethod(broken)}))
+        assert C._csr_matvecs() is None
+        assert np.allclose(C.curvature(P, F, "mean"), want, rtol=1e-12, atol=1e-12)
+    monkeypatch.setattr(C, "_MATVECS", [])
+
+
 @pytest.mark.parametrize("workers", ["2", "3"])
 def test_fits_split_over_processes_are_the_same(monkeypatch, workers):
     """Above ``FIT_SPLIT_POINTS`` vertices the fits run in forked processes, each on a

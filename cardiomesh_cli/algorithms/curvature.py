@@ -171,8 +171,27 @@ def _csr_matvecs():
         except ImportError:  # pragma: no cover - a scipy without it
             mod = None
     fn = getattr(mod, "csr_matvecs", None)
+    if fn is not None and not _matvecs_works(fn):
+        fn = None     # a private kernel whose signature or layout changed: scipy's product instead
     _MATVECS.append(fn)
     return fn
+
+
+def _matvecs_works(fn) -> bool:
+    """Whether ``fn`` computes Y += A X as the call in :func:`_qf_diffuse` expects (the
+    kernel is private to scipy: tried once on a 2 × 2 CSR A = [[1, 2], [0, 3]] and a
+    2 × 2 X, int32 and int64 indices)."""
+    X = np.array([1.0, 2.0, 3.0, 4.0])
+    want = np.array([1.0 + 2.0 * 3.0, 2.0 + 2.0 * 4.0, 3.0 * 3.0, 3.0 * 4.0])
+    try:
+        for it in (np.int32, np.int64):
+            Y = np.zeros(4)
+            fn(2, 2, 2, np.array([0, 2, 3], it), np.array([0, 1, 1], it), np.array([1.0, 2.0, 3.0]), X, Y)
+            if not np.array_equal(Y, want):
+                return False
+    except Exception:  # noqa: BLE001 - any failure: not usable
+        return False
+    return True
 
 
 def _qf_diffuse(P: _Walk, X: np.ndarray, Y: np.ndarray, steps: int) -> np.ndarray:

@@ -346,18 +346,6 @@ def connect_surfaces(s1, s2, ring1: str | None = None, ring2: str | None = None,
     return out, r1, r2
 
 
-def _pair_up(h: np.ndarray, n: int) -> bool:
-    """Whether the directed half-edges ``h`` (k, 2), ids below ``n``, come in pairs: every
-    undirected edge exactly twice, once each way (``topology.is_watertight``'s rule)."""
-    if len(h) % 2:
-        return False
-    a, b = h[:, 0], h[:, 1]
-    key = (np.minimum(a, b) * n + np.maximum(a, b)) * 2 + (a > b)
-    key.sort()
-    even, odd = key[0::2], key[1::2]
-    return bool(not (even & 1).any() and np.array_equal(odd, even + 1))
-
-
 def seed_result_facts(fo, f1, f2) -> None:
     """The facts (``fo``: its ``SurfaceFacts``) of the connected surface that follow from
     its inputs' (``f1``, ``f2``:
@@ -408,7 +396,8 @@ def seed_result_facts(fo, f1, f2) -> None:
     if flipped:
         b2 = b2[:, ::-1]
     n = out.n_points
-    ok = _pair_up(np.concatenate([topology.boundary_halfedges(s1.triangles, e1), b2 + p1, hb]), n)
+    h = np.concatenate([topology.boundary_halfedges(s1.triangles, e1), b2 + p1, hb]).astype(np.int64, copy=False)
+    ok = topology.halfedges_pair_up(h[:, 0], h[:, 1], n)
     if ok:
         for e, lo, hi in ((e1, 0, p1), (e2, p1, n)):   # band edges on an input's interior edges
             on = hb[((hb >= lo) & (hb < hi)).all(1)] - lo

@@ -622,27 +622,32 @@ def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int
         cell = _cell_size(P, T)
         sub = _near_changed(P, T, groups, cell)
         if sub is not None:
-            if len(sub) < 2:
-                return np.zeros((0, 2), np.int64)
-            Ts = np.take(T, sub, axis=0)                  # (T[sub]: the same rows, faster)
-            lo_s, hi_s = _boxes(P, Ts)
-            pairs = _self_pairs(P, Ts, lo_s, hi_s, max(cell, _cell_size(P, Ts)), _grid_origin(P, T), groups[sub])
-            return sub[pairs] if len(pairs) else pairs
+            return _subset_pairs(P, T, sub, None, cell, _grid_origin(P, T), groups)
     lo, hi = _boxes(P, T)
     cell, origin = _cell_size(P, T), _column_min(lo)
     if groups is not None:
-        # only the boxes that can meet an asked partner go on: on the subset, whose pairs
-        # are mapped back (``sub`` increases, so the order of the pairs is kept)
+        # only the boxes that can meet an asked partner go on
         sub = np.flatnonzero(_boxes_asked(lo, hi, groups, cell))
-        if len(sub) < 2:
-            return np.zeros((0, 2), np.int64)
-        if len(sub) < 0.75 * len(T):
-            # the cell from the subset's own triangles: a band across a gap is a few long
-            # triangles among small ones, each entered in thousands of the whole's cells
-            Ts = np.take(T, sub, axis=0)
-            pairs = _self_pairs(P, Ts, np.take(lo, sub, axis=0), np.take(hi, sub, axis=0), max(cell, _cell_size(P, Ts)), origin, groups[sub])
-            return sub[pairs] if len(pairs) else pairs
+        if len(sub) < 2 or len(sub) < 0.75 * len(T):
+            return _subset_pairs(P, T, sub, (lo, hi), cell, origin, groups)
     return _self_pairs(P, T, lo, hi, cell, origin, groups)
+
+
+def _subset_pairs(P, T, sub, boxes, cell, origin, groups) -> np.ndarray:
+    """The crossing pairs among the triangles ``sub`` (sorted ids), as ids of ``T`` (``sub``
+    increases, so the order of the pairs is kept).  ``boxes``: the boxes of all of ``T``
+    when known (else those of the subset are computed).  The cell from the subset's own
+    triangles when they are larger: a band across a gap is a few long triangles among
+    small ones, each entered in thousands of the whole's cells."""
+    if len(sub) < 2:
+        return np.zeros((0, 2), np.int64)
+    Ts = np.take(T, sub, axis=0)                          # (T[sub]: the same rows, faster)
+    if boxes is None:
+        lo_s, hi_s = _boxes(P, Ts)
+    else:
+        lo_s, hi_s = np.take(boxes[0], sub, axis=0), np.take(boxes[1], sub, axis=0)
+    pairs = _self_pairs(P, Ts, lo_s, hi_s, max(cell, _cell_size(P, Ts)), origin, groups[sub])
+    return sub[pairs] if len(pairs) else pairs
 
 
 def _near_changed(P: np.ndarray, T: np.ndarray, groups: np.ndarray, cell: float) -> np.ndarray | None:

@@ -225,10 +225,27 @@ def is_watertight(tris: np.ndarray) -> bool:
         return False   # 3m half-edges in pairs: m even
     a = a.astype(np.int64, copy=False)
     n = int(a.max()) + 1
-    if a.min() < 0 or 2.0 * n * n + 2.0 >= 2.0 ** 63:
+    if a.min() < 0:
         info = edge_info(a)
         return bool((info.counts == 2).all() and not info.inconsistent.any())
-    b = np.roll(a, -1, axis=1)            # half-edge k of a triangle: (v_k, v_k+1)
+    return halfedges_pair_up(a, np.roll(a, -1, axis=1), n)   # half-edge k of a triangle: (v_k, v_k+1)
+
+
+def halfedges_pair_up(a: np.ndarray, b: np.ndarray, n: int) -> bool:
+    """Whether the directed half-edges (a[i], b[i]) (int64 arrays of one shape, ids in
+    [0, n)) come in pairs: every undirected edge exactly twice, once each way (the rule
+    of :func:`is_watertight`).  One sort of a key per half-edge: the undirected edge and,
+    in the lowest bit, the direction; sorted, the keys must come as (2e, 2e + 1).  A
+    repeated vertex (half-edge (v, v), direction 0) never pairs."""
+    if a.size % 2:
+        return False
+    if 2.0 * n * n + 2.0 >= 2.0 ** 63:    # the key would overflow: sort the three columns
+        lo, hi = np.minimum(a, b).reshape(-1), np.maximum(a, b).reshape(-1)
+        d = (a > b).reshape(-1)
+        o = np.lexsort((d, hi, lo))
+        lo, hi, d = lo[o], hi[o], d[o]
+        return bool(np.array_equal(lo[0::2], lo[1::2]) and np.array_equal(hi[0::2], hi[1::2])
+                    and not d[0::2].any() and d[1::2].all())
     key = np.minimum(a, b)
     key *= n
     hi = np.maximum(a, b)
@@ -236,7 +253,7 @@ def is_watertight(tris: np.ndarray) -> bool:
     key <<= 1
     np.greater(a, b, out=hi)              # the direction bit
     key += hi
-    del b, hi
+    del hi
     key = key.reshape(-1)
     key.sort()
     even, odd = key[0::2], key[1::2]
@@ -732,7 +749,7 @@ def nesting_depths(points: np.ndarray, tris: np.ndarray, labels: np.ndarray, n: 
     ids = np.flatnonzero(closed)
     if len(ids) < 2:
         return depth
-    tri_sets = {c: tris[labels == c] for c in ids}
+    tri_sets = {c: np.compress(labels == c, tris, axis=0) for c in ids}   # (tris[mask]: the same rows, 3x faster)
     frame = RayFrame(points) if watertight else None
     spans = {}
 
