@@ -3,11 +3,12 @@ tetmesh auto on a repairable defective surface.
 
     .venv/bin/python benchmarks/bench_segmentation.py [--size 1.5] [--repeat 3] [--no-tetmesh]
         [--cases seg-lv-cavity,seg-lv-cavity-s5,lv-wall-stair,biv-wall-stair] [--tags-array tag]
-        [--stages] [--no-tips] [FILE.vtp ...]
+        [--stages] [--no-tips] [--sweep 1,1.2,1.5,2,3] [FILE.vtp ...]
 
 For each surface (the package samples: seg-lv-cavity at its 10 and at 5 Taubin
 passes, lv-wall and biv-wall as a 1 mm segmentation gives them (``--staircase 1``),
-biv-wall at 1.2 mm voxels (``biv-wall-stair12``, not in the default cases),
+biv-wall at 1.2 mm voxels (``biv-wall-stair12``) and lv-wall at 1.5 mm (``lv-wall-stair15``), not in
+the default cases,
 and each FILE) it remeshes at --size with MMG's defaults (``--surface-kind smooth``,
 what cardiomesh did before) and with the segmentation handling (``auto``), and
 prints the edge range (share of edges in [h/2, 2h]), the worst triangle, and per
@@ -20,6 +21,12 @@ whose cap is wound against its wall is repaired first.  vmtk is run side by side
 (vmtksurfaceremeshing, -edgelength h, the tags as -entityidsarray).  Then tetmesh
 auto meshes the sample remeshed at --size with a self-intersecting fold
 (seg-lv-defects' fold builder): repair, then the conforming engine.
+
+``--sweep 1,1.2,1.5,2,3``: instead, the segmentation handling alone at each of these sizes,
+one table row per case and size (edges in range, worst triangle, the largest per-tag
+area change against the truth where there is one, else the input, and the largest
+triangles/asked per tag): the sizes the tests do not cover (``--cases`` as above; the
+1.2 mm biv-wall included by default here).
 
 ``--stages``: per tag, the area after each stage of the segmentation handling (the
 staircase, the crease rebuild, the first 5 pre-smoothing passes, the tip rebuild when on,
@@ -139,8 +146,57 @@ CASES = {
     "lv-wall-stair": ("lv-wall", {"staircase": 1.0}),
     "biv-wall-stair": ("biv-wall", {"staircase": 1.0}),
     "biv-wall-stair12": ("biv-wall", {"staircase": 1.2}),
+    "lv-wall-stair15": ("lv-wall", {"staircase": 1.5}),
 }
 DEFAULT_CASES = ("seg-lv-cavity", "seg-lv-cavity-s5", "lv-wall-stair", "biv-wall-stair")
+
+
+#: the sweep's default cases: every staircased sample and the capped cavity
+SWEEP_CASES = ("biv-wall-stair12", "biv-wall-stair", "lv-wall-stair", "seg-lv-cavity", "lv-wall-stair15")
+
+
+def sweep(sizes, case_keys) -> int:
+    """The segmentation handling at each size: one row per case and size."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from cardiomesh_cli.algorithms.remeshing import remesh_surface
+    from cardiomesh_cli.kernels import quality
+    from cardiomesh_cli.samples import generate
+
+    load0 = os.getloadavg()
+    table = Table(title="remesh of segmentation-like surfaces (surface kind auto) by size")
+    for col in ("case", "h mm", "s", "edges in \\[h/2, 2h]", "worst triangle", "largest tag area change",
+                "largest tris / asked"):
+        table.add_column(col, justify="left" if col == "case" else "right")
+    worst_all = 1.0
+    for key in case_keys:
+        name, kw = CASES[key]
+        s = generate(name, **kw)
+        truth = generate(name) if "staircase" in kw else None
+        ref = _tag_areas(truth if truth is not None else s)
+        for h in sizes:
+            t0 = time.perf_counter()
+            out = remesh_surface(s, h)
+            dt = time.perf_counter() - t0
+            L = quality.edge_lengths(out.points, out.triangles)
+            q = float(quality.triangle_quality(out.points, out.triangles).min())
+            worst_all = min(worst_all, q)
+            a = _tag_areas(out)
+            tags = out.with_tags_or(0)
+            change, ct = max(((a[t] / ref[t] - 1, t) for t in a if t in ref), key=lambda x: abs(x[0]))
+            asked, at = max((int((tags == t).sum()) / (a[t] / (np.sqrt(3) / 4 * h * h)), t) for t in a)
+            inr = float(np.mean((L >= 0.5 * h) & (L <= 2 * h)))
+            table.add_row(key if h == sizes[0] else "", f"{h:g}", f"{dt:.2f}", f"{100 * inr:.2f} %",
+                          ("[red]" if q < 0.3 else "") + f"{q:.3f}",
+                          f"{100 * change:+.1f} % (tag {ct}, against the {'parametric' if truth is not None else 'input'})",
+                          f"{asked:.2f}× (tag {at})")
+    console = Console(width=max(150, Console().width))
+    console.print(table)
+    load1 = os.getloadavg()
+    console.print(f"worst triangle over the sweep {worst_all:.3f} (target ≥ 0.3); load average before "
+                  f"{load0[0]:.2f}, after {load1[0]:.2f}")
+    return 0
 
 
 def main(argv=None) -> int:
@@ -153,7 +209,11 @@ def main(argv=None) -> int:
     ap.add_argument("--no-tetmesh", action="store_true", help="skip the tetmesh row")
     ap.add_argument("--stages", action="store_true", help="per-tag area after each stage (staircases)")
     ap.add_argument("--no-tips", action="store_true", help="without the tip rebuild (STAIRCASE_TIPS)")
+    ap.add_argument("--sweep", default=None, help="comma-separated sizes (mm): the quality sweep table instead")
     args = ap.parse_args(argv)
+    if args.sweep:
+        cases = args.cases if args.cases != ",".join(DEFAULT_CASES) else ",".join(SWEEP_CASES)
+        return sweep([float(x) for x in args.sweep.split(",") if x.strip()], [c for c in cases.split(",") if c])
     if args.no_tips:
         from cardiomesh_cli.algorithms import remeshing
 
