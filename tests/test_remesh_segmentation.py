@@ -490,3 +490,21 @@ def test_touching_chambers_are_refused_and_each_remeshes(tmp_path, capsys):
     e = quality.edge_lengths(out.points, out.triangles)
     assert np.mean((e >= h / 2) & (e <= 2 * h)) >= 0.99
     assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3
+
+
+def test_the_benchmark_sweep_prints_a_row_per_case_and_size(capsys):
+    """``bench_segmentation.py --sweep``: one row per case and size, the worst triangle of
+    the sweep against the 0.3 target."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    try:
+        import bench_segmentation
+    finally:
+        sys.path.pop(0)
+    assert bench_segmentation.main(["--sweep", "3", "--cases", "seg-lv-cavity"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("seg-lv-cavity") == 1 and "%" in out
+    worst = float(out.split("worst triangle over the sweep")[1].split()[0])
+    assert worst >= 0.3
