@@ -508,3 +508,27 @@ def test_the_benchmark_sweep_prints_a_row_per_case_and_size(capsys):
     assert out.count("seg-lv-cavity") == 1 and "%" in out
     worst = float(out.split("worst triangle over the sweep")[1].split()[0])
     assert worst >= 0.3
+
+
+def test_a_curved_tag_that_loses_area_is_remeshed_again_closer(monkeypatch):
+    """lv-wall on 1.5 mm voxels at size 3: MMG's chords at 0.4 h from the surface cut inside
+    the small cavity, its endocardium (tag 6) lost 4.0 % against the parametric surface; the
+    pass is redone on that tag alone at half the Hausdorff distance: within 2.5 %, the other
+    figures kept."""
+    from cardiomesh_cli import samples
+    from cardiomesh_cli.algorithms import remeshing
+
+    h = 3.0
+    truth = tag_areas(samples.generate("lv-wall"))
+    wall = generate("lv-wall", staircase=1.5)
+    out = remesh_surface(wall, h)
+    after = tag_areas(out)
+    assert abs(after[6] / truth[6] - 1) < 0.025, after[6] / truth[6] - 1
+    assert abs(after[7] / truth[7] - 1) < 0.015
+    assert edge_share_in_range(out, h) >= 0.99
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3
+    info = topology.edge_info(out.triangles)
+    assert (info.counts == 2).all() and not info.inconsistent.any()
+    monkeypatch.setattr(remeshing, "STAIRCASE_AREA_RETRY", 0.0)
+    before = tag_areas(remesh_surface(wall, h))
+    assert before[6] / truth[6] - 1 < -0.03          # without the retry (measured -4.0 %)
