@@ -158,3 +158,27 @@ def test_required_gradation_reaches_mmg_on_every_path(monkeypatch, wall, how):
           "region": {"region": wall.tags == np.unique(wall.tags)[0]}}[how]
     remesh_surface(wall, 0.8, required_gradation=1.3, **kw)
     assert seen and all(g == 1.3 for g in seen)
+
+
+def test_the_smooth_path_mends_the_few_triangles_mmg_leaves_poor(monkeypatch):
+    """MMG on the (smooth, parametric) biv-wall at size 1 leaves a triangle of quality
+    0.464; the quality pass after it (``SMOOTH_MIN_QUALITY``) mends it locally: worst 0.552,
+    tag areas and the surface's topology kept; without the pass, the 0.464 stays."""
+    import numpy as np
+
+    from cardiomesh_cli.algorithms import remeshing
+    from cardiomesh_cli.kernels import quality, topology
+    from cardiomesh_cli.samples import generate
+
+    s = generate("biv-wall")
+    out = remeshing.remesh_surface(s, 1.0)
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.5
+    info = topology.edge_info(out.triangles)
+    assert (info.counts == 2).all() and not info.inconsistent.any()
+    a0, a1 = topology.triangle_areas(s.points, s.triangles), topology.triangle_areas(out.points, out.triangles)
+    for t in np.unique(s.tags):
+        assert abs(a1[out.tags == t].sum() / a0[s.tags == t].sum() - 1) < 0.01, t
+    monkeypatch.setattr(remeshing, "SMOOTH_MIN_QUALITY", 0.0)
+    plain = remeshing.remesh_surface(s, 1.0)
+    assert quality.triangle_quality(plain.points, plain.triangles).min() < 0.5
+    assert 0 <= len(plain.triangles) - len(out.triangles) < 10   # local: a few collapses at most

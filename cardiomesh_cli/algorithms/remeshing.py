@@ -360,6 +360,39 @@ def _boundary_edges(tris: np.ndarray) -> np.ndarray:
     return info.edges[info.counts == 1]
 
 
+#: after MMG on a smooth surface, flips, collapses and moves around the triangles below this
+#: quality (``kernels.sliver_cleanup``, the segmentation path's quality pass; 0 = none):
+#: MMG left a few (2 of 8,962 on a CT left-atrium blood pool at size 1.5: 0.366, 0.376, the
+#: next 0.617; vmtk's worst there 0.835)
+SMOOTH_MIN_QUALITY = 0.5
+#: MMG's default ridge angle (degrees): the smooth path's quality pass keeps these edges
+MMG_RIDGE_ANGLE = 45.0
+
+
+def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle):
+    """The quality pass on MMG's output of a smooth surface, where a triangle is below
+    :data:`SMOOTH_MIN_QUALITY`: tag borders, open rings and the edges sharper than MMG's
+    ridge angle are kept (points on them slide along them only); kept only when it makes
+    no crossing the input did not have.  Nothing to mend: the same arrays back."""
+    from ..kernels import quality
+
+    if not SMOOTH_MIN_QUALITY or not len(F) or quality.triangle_quality(V, F).min() >= SMOOTH_MIN_QUALITY:
+        return V, F, FR
+    from ..kernels.intersect import self_intersecting_pairs
+    from ..kernels.sliver_cleanup import improve_worst
+
+    ed, _t2, ang = edge_dihedrals(V, F)
+    ridges = ed[ang > (MMG_RIDGE_ANGLE if angle is None else float(angle))]
+    h_lo = float(np.min(sizes)) if np.ndim(sizes) else float(sizes)
+    V2, F2, FR2 = improve_worst(V, F, FR, min_quality=SMOOTH_MIN_QUALITY, feature_edges=ridges,
+                                max_length=2.0 * h_lo)
+    if len(F2) == len(F) and np.array_equal(F2, F) and np.array_equal(V2, V):
+        return V, F, FR
+    if len(self_intersecting_pairs(V2, F2, max_pairs=1)) and not len(self_intersecting_pairs(points, tris, max_pairs=1)):
+        return V, F, FR
+    return V2, F2, FR2
+
+
 def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradation, angle, verbose,
                        required_gradation, staircase, tol):
     """MMG on a smooth surface (one pass, MMG's own ridge detection) or on a
@@ -389,7 +422,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         V, F, FR, _ = mmgs_remesh(points, tris, refs, sizes, required_edges=required, hausdorff=hausdorff,
                                   gradation=gradation, angle=angle, verbose=verbose,
                                   required_gradation=required_gradation)
-        return V, F, FR
+        return _smooth_quality_pass(points, tris, V, F, FR, sizes, angle)
     from ..kernels.intersect import self_intersecting_pairs
 
     input_state: list[bool] = []
