@@ -496,8 +496,10 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
                                                 hausdorff=glob, gradation=gradation, verbose=verbose,
                                                 required_gradation=required_gradation, hmin=hmin, hmax=hmax,
                                                 local_hausdorff=local)
+            if shrunk:
+                break       # the area retry: kept below only if it loses less and does not cross
             if retry == 2 or not folded(V2, F2):
-                lost = _lost_area_tags(before, V2, F2, FR2, shrunk, hd) if before is not None and not shrunk else {}
+                lost = _lost_area_tags(before, V2, F2, FR2, shrunk, hd) if before is not None else {}
                 if not lost:
                     break
                 # a curved tag whose chords at this distance cut inside it (the small cavity of the
