@@ -162,8 +162,9 @@ def test_required_gradation_reaches_mmg_on_every_path(monkeypatch, wall, how):
 
 def test_the_smooth_path_mends_the_few_triangles_mmg_leaves_poor(monkeypatch):
     """MMG on the (smooth, parametric) biv-wall at size 1 leaves a triangle of quality
-    0.464; the quality pass after it (``SMOOTH_MIN_QUALITY``) mends it locally: worst 0.552,
-    tag areas and the surface's topology kept; without the pass, the 0.464 stays."""
+    0.464; the quality pass after it (``SMOOTH_MIN_QUALITY``) mends the ones below 0.7
+    locally: worst 0.635, tag areas and the surface's topology kept, 64 of 57k triangles
+    collapsed; without the pass, the 0.464 stays."""
     import numpy as np
 
     from cardiomesh_cli.algorithms import remeshing
@@ -172,7 +173,9 @@ def test_the_smooth_path_mends_the_few_triangles_mmg_leaves_poor(monkeypatch):
 
     s = generate("biv-wall")
     out = remeshing.remesh_surface(s, 1.0)
-    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.5
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.6
+    L = quality.edge_lengths(out.points, out.triangles)
+    assert ((L >= 0.5) & (L <= 2.0)).mean() >= 0.999
     info = topology.edge_info(out.triangles)
     assert (info.counts == 2).all() and not info.inconsistent.any()
     a0, a1 = topology.triangle_areas(s.points, s.triangles), topology.triangle_areas(out.points, out.triangles)
@@ -181,4 +184,4 @@ def test_the_smooth_path_mends_the_few_triangles_mmg_leaves_poor(monkeypatch):
     monkeypatch.setattr(remeshing, "SMOOTH_MIN_QUALITY", 0.0)
     plain = remeshing.remesh_surface(s, 1.0)
     assert quality.triangle_quality(plain.points, plain.triangles).min() < 0.5
-    assert 0 <= len(plain.triangles) - len(out.triangles) < 10   # local: a few collapses at most
+    assert 0 <= len(plain.triangles) - len(out.triangles) < 0.005 * len(plain.triangles)   # local: a few collapses
