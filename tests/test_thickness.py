@@ -341,11 +341,16 @@ steps:
 """
 
 
-def test_thickening_a_staircased_wall_does_not_cross_itself(cli, tmp_path):
+def test_thickening_a_staircased_wall_does_not_cross_itself(cli, tmp_path, monkeypatch):
+    from cardiomesh_cli.algorithms import remeshing
     from cardiomesh_cli.algorithms.surface_thickening import outward_check, thicken_surface
     from cardiomesh_cli.io import read_mesh
     from cardiomesh_cli.validate import self_intersections
 
+    # the wall as the boolean connection made it before its remesh had the smooth path's
+    # quality pass (a worse band, whose plain thickening crosses itself: the case guarded
+    # here; with the pass the plain warp no longer crosses at this σ)
+    monkeypatch.setattr(remeshing, "SMOOTH_MIN_QUALITY", 0.0)
     spec = tmp_path / "wall.yaml"
     spec.write_text(STAIRCASED_WALL)
     r = cli("run", spec, "-o", tmp_path)
