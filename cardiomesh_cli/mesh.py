@@ -88,7 +88,9 @@ class Surface(_Extent):
 
     def tag_values(self) -> np.ndarray:
         import numpy as np
-        return np.unique(self.tags) if self.tags is not None else np.zeros(0, np.int32)
+
+        from .kernels.topology import unique_sorted
+        return unique_sorted(self.tags) if self.tags is not None else np.zeros(0, np.int32)
 
     def copy(self) -> "Surface":
         return Surface(
@@ -122,7 +124,9 @@ class Surface(_Extent):
         if not compact:
             return Surface(self.points, tris, tags, dict(self.point_data), cell_data,
                            dict(self.field_data), self.tags_source)
-        used = np.unique(tris)
+        from .kernels.topology import unique_sorted
+
+        used = unique_sorted(tris)
         remap = np.full(self.n_points, -1, np.int64)
         remap[used] = np.arange(used.size)
         point_data = {k: v[used] for k, v in self.point_data.items()}

@@ -16,6 +16,7 @@ import numpy as np
 
 from .errors import InputError
 from .mesh import Surface, to_pyvista
+from .kernels.topology import unique_sorted
 
 #: categorical palette (Tableau 20 reordered so that neighbours differ strongly)
 PALETTE = [
@@ -306,7 +307,7 @@ def _fibre_glyphs(mesh, pieces, name: str):
     for poly, _, _ in pieces:
         if name in poly.point_data:
             faces = np.asarray(poly.faces).reshape(-1, 4)[:, 1:] if poly.n_cells else np.zeros((0, 3), np.int64)
-            used = np.unique(faces)
+            used = unique_sorted(faces)
             pos.append(np.asarray(poly.points)[used])
             vec.append(np.asarray(poly.point_data[name]).reshape(-1, 3)[used])
         elif name in poly.cell_data:

@@ -151,7 +151,7 @@ def mesh_section(mesh, path: Path, *, size_array: str | None = None, picture_siz
         areas = topology.triangle_areas(mesh.points, mesh.triangles)
         rows = []
         if mesh.tags is not None:
-            for t in np.unique(mesh.tags):
+            for t in topology.unique_sorted(mesh.tags):
                 sel = mesh.tags == t
                 rows.append({"tag": int(t), "kind": "surface", "cells": int(sel.sum()), "area": float(areas[sel].sum())})
         sec["tags"] = rows
@@ -173,7 +173,7 @@ def mesh_section(mesh, path: Path, *, size_array: str | None = None, picture_siz
             split = np.array([[0, 1, 3, 4], [1, 2, 3, 6], [1, 3, 4, 6], [3, 4, 6, 7], [1, 4, 5, 6], [2, 3, 6, 7]])
             vols = np.abs(topology.tet_volumes(mesh.points, c[:, split].reshape(-1, 4))).reshape(-1, 6)[:, :5].sum(1)
         if mesh.volume_tags is not None:
-            for t in np.unique(mesh.volume_tags):
+            for t in topology.unique_sorted(mesh.volume_tags):
                 sel = mesh.volume_tags == t
                 rows.append({"tag": int(t), "kind": "volume", "cells": int(sel.sum()), "volume": float(vols[sel].sum())})
         if mesh.n_faces and mesh.face_tags is not None:
@@ -182,7 +182,7 @@ def mesh_section(mesh, path: Path, *, size_array: str | None = None, picture_siz
             a = topology.triangle_areas(mesh.points, tri)
             if f.shape[1] == 4:
                 a = a[:len(f)] + a[len(f):]
-            for t in np.unique(mesh.face_tags):
+            for t in topology.unique_sorted(mesh.face_tags):
                 sel = mesh.face_tags == t
                 rows.append({"tag": int(t), "kind": "surface", "cells": int(sel.sum()), "area": float(a[sel].sum())})
         sec["tags"] = rows

@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
+from ..kernels.topology import unique_sorted
 from .fibers import TetLaplace, check_ldrb_input, face_nodes, laplace_fields
 
 
@@ -72,7 +73,8 @@ def ventricular_coordinates(mesh, base, endo, epi, rv_endo=(), *, apex_point=Non
         rv_free = rv_n[s[rv_n] <= 0.5]
         if len(rv_free) == 0:
             raise InputError("found no RV free wall: is `rv_endo` the RV endocardium?", path, param="rv_endo")
-        rv_free = np.setdiff1d(rv_free, np.concatenate([lv_n, epi_n]))
+        rv_free = np.setdiff1d(unique_sorted(rv_free), unique_sorted(np.concatenate([lv_n, epi_n])),
+                               assume_unique=True)
         rho = lap.solve(np.concatenate([lv_n, rv_free, epi_n, rv_sept]),
                         np.concatenate([np.zeros(len(lv_n) + len(rv_free)), np.ones(len(epi_n) + len(rv_sept))]))
         side = lap.solve(np.concatenate([lv_n, rv_sept, rv_free]),

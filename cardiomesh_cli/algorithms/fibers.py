@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError, MeshError
+from ..kernels.topology import unique_sorted
 
 DEFAULT_ANGLES = {"alpha_endo": 60.0, "alpha_epi": -60.0, "beta_endo": -65.0, "beta_epi": 25.0}
 
@@ -523,7 +524,7 @@ def check_ldrb_input(mesh, base, endo, epi, rv_endo=(), path=None) -> None:
     for opt, tags in groups[:3]:
         if not tags:
             raise InputError(f"give {opt}: the face tag(s) of that boundary", path)
-    present = set(map(int, np.unique(mesh.face_tags)))
+    present = set(map(int, unique_sorted(mesh.face_tags)))
     for opt, tags in groups:
         missing = [t for t in tags if t not in present]
         if missing:

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import InputError, MeshError
 from ..mesh import Surface
+from ..kernels.topology import unique_sorted
 
 #: width (× h) of the seam of the deformed input remeshed with the connecting band
 SEAM_WIDTH = 3.0
@@ -119,10 +120,10 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
         s_in.tags = np.full(s_in.n_cells, DEFAULT_TAG_1, np.int32)
     if s_ref.tags is None:
         s_ref.tags = np.full(s_ref.n_cells, DEFAULT_TAG_2, np.int32)
-    missing = sorted(set(fixed_tags) - set(np.unique(s_in.tags).tolist()))
+    missing = sorted(set(fixed_tags) - set(unique_sorted(s_in.tags).tolist()))
     if missing:
         raise InputError(f"fixed_tags {', '.join(map(str, missing))} not on the input surface", param=("fixed_tags", "s_in"),
-                         hint="tags present: " + ", ".join(map(str, np.unique(s_in.tags).tolist())))
+                         hint="tags present: " + ", ".join(map(str, unique_sorted(s_in.tags).tolist())))
     # 1. rings
     rings_in, rings_ref = extract_rings(s_in), extract_rings(s_ref)
     g_in, g_ref = select_ring_pair(rings_in, rings_ref, ring_in, ring_ref, "s_in", "s_ref", "ring_in", "ring_ref")
@@ -224,8 +225,6 @@ def harmonic_connection(s_in: Surface, s_ref: Surface, ring_in: str | None = Non
         region = (is_band | is_in) & ~frozen_in
     else:
         from scipy.spatial import cKDTree
-
-        from ..kernels.topology import unique_sorted
 
         bv = unique_sorted(merged.triangles[is_band])
         dd, _ = cKDTree(merged.points[bv]).query(merged.points, distance_upper_bound=1.5 * size)

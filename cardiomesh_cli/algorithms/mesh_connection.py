@@ -7,6 +7,7 @@ import numpy as np
 from ..errors import InputError, MeshError
 from ..mesh import Surface, VolumeMesh
 from .tetrahedral_meshing import CONFORMING_REQUIREMENTS, conforming_tetmesh
+from ..kernels.topology import unique_sorted
 
 
 # ----------------------------------------------------------------- mesh-connection (paper §2.4.1)
@@ -109,10 +110,10 @@ def connect_meshes(m1: VolumeMesh, m2: VolumeMesh, tags1: list[int], tags2: list
     for s, tags, name, k in ((s1, tags1, "m1", 1), (s2, tags2, "m2", 2)):
         if not tags:
             raise InputError(f"tags{k}: give the tags of the region to connect", param=(f"tags{k}", name))
-        missing = sorted(set(tags) - set(np.unique(s.tags).tolist()))
+        missing = sorted(set(tags) - set(unique_sorted(s.tags).tolist()))
         if missing:
             raise InputError(f"tags{k}: tag {', '.join(map(str, missing))} not on the boundary", param=(f"tags{k}", name),
-                             hint="boundary tags: " + ", ".join(map(str, np.unique(s.tags).tolist())))
+                             hint="boundary tags: " + ", ".join(map(str, unique_sorted(s.tags).tolist())))
     T1 = s1.select_cells(np.isin(s1.tags, tags1))
     T2 = s2.select_cells(np.isin(s2.tags, tags2))
     r1, r2 = extract_rings(T1), extract_rings(T2)
@@ -130,7 +131,7 @@ def connect_meshes(m1: VolumeMesh, m2: VolumeMesh, tags1: list[int], tags2: list
         pairs = parse_pairs(pair, r1, r2)
     n = len(pairs)
     # tags: walls after every surface tag, volumes: keep Ω1/Ω2's unless told
-    all_face = set(np.unique(s1.tags).tolist()) | set(np.unique(s2.tags).tolist())
+    all_face = set(unique_sorted(s1.tags).tolist()) | set(unique_sorted(s2.tags).tolist())
     if wall_tags is None or len(wall_tags) == 0:
         wall_tags = [max(all_face) + 1 + j for j in range(n)]
     if len(wall_tags) != n:
@@ -147,7 +148,7 @@ def connect_meshes(m1: VolumeMesh, m2: VolumeMesh, tags1: list[int], tags2: list
         vt2 = np.full(m2.n_cells, volume_tags[1], np.int32)
         vt3 = volume_tags[2]
     else:
-        if set(np.unique(vt1).tolist()) & set(np.unique(vt2).tolist()):
+        if set(unique_sorted(vt1).tolist()) & set(unique_sorted(vt2).tolist()):
             vt2 = np.full(m2.n_cells, int(vt1.max()) + 1, np.int32)
         vt3 = int(max(vt1.max(), vt2.max())) + 1
 
@@ -184,7 +185,7 @@ def connect_meshes(m1: VolumeMesh, m2: VolumeMesh, tags1: list[int], tags2: list
     sigma3 = _remesh_walls(sigma3, size, wall_tags)
     # the regions must be untouched (bit-identical) or the meshes would not conform
     keepmask = ~np.isin(sigma3.tags, wall_tags)
-    used = np.unique(sigma3.triangles[keepmask])
+    used = unique_sorted(sigma3.triangles[keepmask])
     ref = np.unique(np.vstack([T1.points, T2.points]), axis=0)
     got = np.unique(sigma3.points[used], axis=0)
     if len(got) != len(ref) or not np.array_equal(got, ref):

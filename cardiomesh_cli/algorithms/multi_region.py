@@ -25,6 +25,7 @@ import numpy as np
 
 from ..errors import MeshError
 from ..mesh import Surface, VolumeMesh
+from ..kernels.topology import unique_sorted
 
 
 @dataclass
@@ -56,7 +57,7 @@ def label_surfaces(s: Surface) -> LabelSurfaces | None:
     if not len(SurfaceFacts.of(s).edges.nonmanifold) or not len(label_interface_triangles(s)):
         return None
     tags = np.asarray(s.tags, np.int64)
-    labels = np.unique(tags)
+    labels = unique_sorted(tags)
     if labels.min() <= 0:
         return None  # 0 stands for the outside here
     for t in labels:  # loop over labels (few)
@@ -172,7 +173,7 @@ def pocket_flips(ls: LabelSurfaces, near: np.ndarray) -> tuple[LabelSurfaces, in
     from ..kernels.cells import keys_fit, tri_keys
 
     T, sides = ls.triangles, ls.sides
-    cand = np.unique(np.asarray(near, np.int64))
+    cand = unique_sorted(np.asarray(near, np.int64))
     if not len(cand) or not keys_fit(int(T.max(initial=0)) + 1):
         return ls, 0
     info = topology.edge_info(T)
@@ -371,7 +372,7 @@ def _shells(ls: LabelSurfaces, patch: np.ndarray, points: np.ndarray):
         mine = np.flatnonzero((ls.sides == t).any(axis=1))
         sub = Surface(points, ls.triangles[mine], None)
         lab, n_comp, parent, depth = surface_regions(sub)
-        comp_patches = [np.unique(patch[mine[lab == c]]).tolist() for c in range(n_comp)]
+        comp_patches = [unique_sorted(patch[mine[lab == c]]).tolist() for c in range(n_comp)]
         for c in range(n_comp):  # loop over shells (few)
             if depth[c] % 2 == 0:
                 holes = [comp_patches[j] for j in np.flatnonzero(parent == c)]

@@ -37,6 +37,7 @@ import numpy as np
 
 from ..errors import InputError, MeshError
 from ..mesh import Surface, VolumeMesh
+from ..kernels.topology import unique_sorted
 
 #: Taubin passes on the resolved labels' surfaces (as the seg-heart sample's default)
 SMOOTHING = 5
@@ -80,7 +81,7 @@ def chambers(s: Surface) -> Chambers:
         present = ", ".join(str(int(t)) for t in u[acc[c] > 0])
         notes.append(f"a closed component with tags {present} is taken as tag {int(major[c])} (most of its area)")
     out_tags, out_tris, vols = [], [], []
-    for t in np.unique(major):  # loop over chambers (few)
+    for t in unique_sorted(major):  # loop over chambers (few)
         comps = np.flatnonzero(major == t)
         out_tags.append(int(t))
         out_tris.append(np.flatnonzero(np.isin(lab, comps)))
@@ -209,7 +210,7 @@ def resolve(s: Surface, ch: Chambers, voxel: float, priority: list[int] | None =
     for i in order[::-1]:  # loop over chambers (few)
         F = np.ascontiguousarray(s.triangles[ch.triangles[i]], np.int64)
         sign = 1.0 if topology.signed_volume(V, F) >= 0 else -1.0
-        lo, hi = V[np.unique(F)].min(0), V[np.unique(F)].max(0)
+        lo, hi = V[unique_sorted(F)].min(0), V[unique_sorted(F)].max(0)
         # only the voxels in the chamber's bounding box
         sl = [slice(int(np.searchsorted(a, l - 1e-9 * (1 + abs(l)))), int(np.searchsorted(a, h, side="right")))
               for a, l, h in zip(axes, lo, hi)]
@@ -250,7 +251,7 @@ def resolve(s: Surface, ch: Chambers, voxel: float, priority: list[int] | None =
     # gaps: outside voxels enclosed by chambers (not connected to the grid's border) become
     # part of the nearest chamber; a mesher needs every enclosed region to be a volume
     bg, _ = ndimage.label(labels == 0)
-    border = np.unique(np.concatenate([bg[[0, -1]].ravel(), bg[:, [0, -1]].ravel(), bg[:, :, [0, -1]].ravel()]))
+    border = unique_sorted(np.concatenate([bg[[0, -1]].ravel(), bg[:, [0, -1]].ravel(), bg[:, :, [0, -1]].ravel()]))
     gap = (bg > 0) & ~np.isin(bg, border)
     filled = int(gap.sum())
     if filled:
@@ -340,7 +341,7 @@ def _tangles(surface: Surface, ls) -> np.ndarray:
         separate_labels(surface.points, ls)
     except MeshError:
         pairs = _crossings(surface.points, ls.triangles, ls.sides)
-        return surface.points[ls.triangles[np.unique(pairs)]].mean(axis=1)
+        return surface.points[ls.triangles[unique_sorted(pairs)]].mean(axis=1)
     return np.zeros((0, 3))
 
 
@@ -419,7 +420,7 @@ def overlap_tetmesh(s: Surface, voxel: float, size: float | None = None, size_va
             raise InputError(f"voxel: tag {t}'s surface is not closed ({open_edges} boundary edges): every chamber "
                              "must be a closed surface", hint="extract the closed chambers first ('cardiomesh "
                              "extract --tags ...'), or repair the surface", param="voxel")
-    extent = min(float(np.ptp(s.points[np.unique(s.triangles[t])], axis=0).min()) for t in ch.triangles)
+    extent = min(float(np.ptp(s.points[unique_sorted(s.triangles[t])], axis=0).min()) for t in ch.triangles)
     if voxel > extent / MIN_VOXELS_ACROSS:
         raise InputError(f"voxel {voxel:g} is too coarse: the smallest chamber is {extent:.3g} across (use at most "
                          f"1/{MIN_VOXELS_ACROSS} of it, {extent / MIN_VOXELS_ACROSS:.3g})", param="voxel")

@@ -28,6 +28,7 @@ import numpy as np
 
 from ..errors import InputError, MeshError
 from ..mesh import Surface
+from ..kernels.topology import unique_sorted
 
 #: default Hausdorff distance relative to the (median) target size
 HAUSDORFF_FACTOR = 0.1
@@ -347,9 +348,9 @@ def _tips_after(V0, tips, V, F, FR, mmg_edges, h) -> np.ndarray:
     a, b = V0[tips[:, 0]], V0[tips[:, 1]]
     t = np.linspace(0.0, 1.0, 5)
     samples = (a[:, None, :] * (1 - t)[None, :, None] + b[:, None, :] * t[None, :, None]).reshape(-1, 3)
-    d, _ = cKDTree(samples).query(V[np.unique(e)])
+    d, _ = cKDTree(samples).query(V[unique_sorted(e)])
     close = np.zeros(n, bool)
-    close[np.unique(e)[d <= 0.2 * h + 0.125 * float(np.linalg.norm(b - a, axis=1).max())]] = True
+    close[unique_sorted(e)[d <= 0.2 * h + 0.125 * float(np.linalg.norm(b - a, axis=1).max())]] = True
     return e[close[e[:, 0]] & close[e[:, 1]]]
 
 
@@ -439,7 +440,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     crease = CREASE_ANGLE if angle is None else float(angle)
     passes = [max(f * h, hausdorff or 0.0) for f in STAIRCASE_HAUSDORFF[:-1]]
     passes.append(hausdorff if hausdorff is not None else STAIRCASE_HAUSDORFF[-1] * h)
-    req_pts = points[np.unique(required)] if len(required) else np.zeros((0, 3))
+    req_pts = points[unique_sorted(required)] if len(required) else np.zeros((0, 3))
     h_lo = float(np.min(sizes)) if np.ndim(sizes) else float(sizes)
     h_hi = float(np.max(sizes)) if np.ndim(sizes) else float(sizes)
     hmin, hmax = STAIRCASE_HMIN_HMAX[0] * h_lo, STAIRCASE_HMIN_HMAX[1] * h_hi
@@ -510,7 +511,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
                 shrunk.update(lost)
                 continue
             pairs = self_intersecting_pairs(V2, F2, max_pairs=64)
-            crossing |= set(np.unique(FR2[np.asarray(pairs, np.int64).ravel()]).tolist())
+            crossing |= set(unique_sorted(FR2[np.asarray(pairs, np.int64).ravel()]).tolist())
             console.info(f"MMG pass {k + 1}: the surface crosses itself at Hausdorff {hd / 2 ** retry:.3g}; "
                          f"again at {hd / 2 ** (retry + 1):.3g}"
                          + (f" on tags {', '.join(map(str, sorted(crossing)))}" if STAIRCASE_LOCAL_RETRY else ""))
@@ -660,7 +661,7 @@ def touching_components(s: Surface, gap: float) -> tuple[int, int, float]:
     close = near < gap
     if not close.any():
         return 0, 0, float("inf")
-    return int(close.sum()), int(len(np.unique(plab[used][close]))), float(near[close].min())
+    return int(close.sum()), int(len(unique_sorted(plab[used][close]))), float(near[close].min())
 
 
 def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff: float | None = None,
@@ -744,7 +745,7 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
 def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle, verbose, tol,
                  required_gradation=None, surface_kind="auto") -> Surface:
 
-    present = set(np.unique(stags).tolist())
+    present = set(unique_sorted(stags).tolist())
     missing = [t for t in tags if t not in present]
     if missing:
         raise InputError(f"tag {', '.join(map(str, missing))} not on the surface",

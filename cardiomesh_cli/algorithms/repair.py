@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..mesh import Surface
+from ..kernels.topology import unique_sorted
 
 #: islands below this fraction of the total area are removed (unless an area is given)
 ISLAND_AREA_FRACTION = 0.01
@@ -337,7 +338,7 @@ def _split_by_patch(s: Surface, report: RepairReport, by_label: bool = False) ->
     src_pt = np.concatenate([np.arange(s.n_points), uv[extra]])
     out.point_data = {k: np.asarray(v)[src_pt] for k, v in s.point_data.items()}
     report.add("split_vertices", len(extra),
-               f"separated pieces meeting at non-manifold edges/vertices: split {len(np.unique(uv[extra]))} "
+               f"separated pieces meeting at non-manifold edges/vertices: split {len(unique_sorted(uv[extra]))} "
                f"vertices into {len(extra)} new ones")
     return out
 
@@ -483,7 +484,7 @@ def fix_self_intersections(s: Surface, report: RepairReport, max_fraction: float
     if not len(pairs):
         return s
     n_pairs = len(pairs)
-    crossing = np.unique(pairs)
+    crossing = unique_sorted(pairs)
     limit = min(MAX_LOCAL_TRIANGLES, max(8, int(max_fraction * s.n_cells)))
     work = s
     for rings in (1, 2, 3):

@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import numpy as np
 from ..errors import InputError
-from ..kernels.topology import vertex_normals
+from ..kernels.topology import unique_sorted, vertex_normals
 
 
 # --------------------------------------------------------------------------- thickening
@@ -104,7 +104,7 @@ def changed_groups(before, after, moving: np.ndarray) -> np.ndarray:
         after.areas_from(before, dirty)   # the unmoved triangles' areas are the input's
     d0, d1 = before.degenerate, after.degenerate
     if not np.array_equal(d0, d1):
-        dirty[np.setxor1d(d0, d1)] = True
+        dirty[np.setxor1d(unique_sorted(d0), unique_sorted(d1), assume_unique=True)] = True
     for lab in (before.vertex_groups, after.vertex_groups):
         if not _no_merge(lab):
             multi = np.bincount(lab, minlength=len(lab))[lab] > 1

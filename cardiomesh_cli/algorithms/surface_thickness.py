@@ -9,6 +9,7 @@ from typing import Sequence
 import numpy as np
 from ..errors import InputError, MeshError
 from ..kernels.point_fields import dirichlet_solve
+from ..kernels.topology import unique_sorted
 
 
 # --------------------------------------------------------------------------- thickness
@@ -148,8 +149,8 @@ def _boundary_edges_between(triangles: np.ndarray, in_t: np.ndarray) -> np.ndarr
     hi = np.maximum(he[:, 0], he[:, 1])
     n = int(triangles.max()) + 1 if len(triangles) else 1
     key = lo * n + hi
-    k_in = np.unique(key[owner_in])
-    k_out = np.unique(key[~owner_in])
+    k_in = unique_sorted(key[owner_in])
+    k_out = unique_sorted(key[~owner_in])
     common = np.intersect1d(k_in, k_out, assume_unique=True)
     return np.stack([common // n, common % n], 1)
 

@@ -15,6 +15,7 @@ from .gmsh_volume import (  # noqa: F401 - the names tetmesh's callers import fr
     SURFACE_SIZE_MATCH, GmshCrashed, _carry_surface_point_data, _gmsh_session, _set_sizes, gmsh_nodes, gmsh_stage,
     run_gmsh,
     size_background, surface_realises_sizes, surface_regions)
+from ..kernels.topology import unique_sorted
 
 
 
@@ -33,7 +34,7 @@ def _gmsh_tetrahedra(s, tags, lab, n_comp, parent, size, size_values, volume_tag
         for c in range(n_comp):  # loop over closed components (few)
             surfs = []
             in_c = lab == c
-            for t in np.unique(tags[in_c]):
+            for t in unique_sorted(tags[in_c]):
                 ent += 1
                 e = gmsh.model.addDiscreteEntity(2, ent)
                 if first_entity is None:
@@ -123,7 +124,7 @@ def conforming_tetmesh(s: Surface, size: float | None = None, size_values: np.nd
         if not up.any():
             break
         root[up] = parent[root[up]]
-    groups = [np.flatnonzero(root == r) for r in np.unique(root)]
+    groups = [np.flatnonzero(root == r) for r in unique_sorted(root)]
     if len(groups) == 1:
         tets, coords, vt = _mesh_group(s, tags, lab, n_comp, parent, size, size_values, optimize, algorithm,
                                        threads, size_field)
@@ -293,7 +294,7 @@ def tetwild_tetmesh(s: Surface, size: float | None = None, size_values: np.ndarr
             best[hit], best_depth[hit] = c, depth[c]
         vt = np.maximum(best, 0)
     vtags = (volume_tag + vt).astype(np.int32)
-    used = np.unique(T)
+    used = unique_sorted(T)
     remap = np.full(len(V), -1, np.int64)
     remap[used] = np.arange(len(used))
     V, T = V[used], remap[T]

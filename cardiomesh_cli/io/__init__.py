@@ -70,6 +70,7 @@ def _set_names(m, blocks, block_tags) -> dict[int, str]:
     """Names of Abaqus-style element sets (other than ``TAG_<id>``) that hold exactly
     the cells of one tag: cardiomesh writes ``TAG_5`` and ``BASE`` with the same cells."""
     import numpy as np
+    from ..kernels.topology import unique_sorted
     out: dict[int, str] = {}
     tags = [block_tags(i) for i in range(len(blocks))]
     if any(t is None for t in tags):
@@ -89,9 +90,9 @@ def _set_names(m, blocks, block_tags) -> dict[int, str]:
                 if ids.min() < 0 or ids.max() >= len(tags[i]):
                     vals = []
                     break
-                vals.append(np.unique(tags[i][ids]))
+                vals.append(unique_sorted(tags[i][ids]))
                 n += len(ids)
-        vals = np.unique(np.concatenate(vals)) if vals else np.zeros(0)
+        vals = unique_sorted(np.concatenate(vals)) if vals else np.zeros(0)
         if len(vals) == 1 and counts.get(int(vals[0])) == n and int(vals[0]) not in out:
             out[int(vals[0])] = k
     return out
@@ -126,6 +127,7 @@ def check_indices(conn: np.ndarray, n_points: int, path, what: str) -> None:
 def from_meshio(m, path: str | Path = "<memory>", tags_array: str | None = None) -> Surface | VolumeMesh:
     """Build a Surface or VolumeMesh from a meshio.Mesh, mapping tags back."""
     import numpy as np
+    from ..kernels.topology import unique_sorted
     from .. import console
 
     path = Path(path)
@@ -205,7 +207,7 @@ def from_meshio(m, path: str | Path = "<memory>", tags_array: str | None = None)
         names.update(_set_names(m, blocks, block_tags))
     if names:  # only names of tags the mesh has (a stray 2-integer field array is no name)
         parts = [block_tags(i) for i in range(len(blocks)) if blocks[i].type not in ("vertex", "line")]
-        present = set(np.unique(np.concatenate([p for p in parts if p is not None])).tolist()) \
+        present = set(unique_sorted(np.concatenate([p for p in parts if p is not None])).tolist()) \
             if any(p is not None for p in parts) else set()
         names = {t: n for t, n in names.items() if t in present}
     if names:
@@ -266,6 +268,7 @@ def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str 
     """Write atomically with the writer the format registry names for the extension.
     Returns the files written (CARP and XDMF write several)."""
     import numpy as np
+    from ..kernels.topology import unique_sorted
     from . import formats
 
     path = Path(path)
@@ -276,7 +279,7 @@ def write_mesh(mesh: Surface | VolumeMesh, path: str | Path, *, tags_array: str 
                          hint="use " + ", ".join(formats.volume_extensions()))
     if not fmt.keeps_tags and mesh.has_tags and not drop_tags:
         raise InputError(f"{ext[1:].upper()} cannot store tags; the mesh has tags "
-                         f"{', '.join(map(str, np.unique(mesh.tags)))}", path,
+                         f"{', '.join(map(str, unique_sorted(mesh.tags)))}", path,
                          hint="pass --drop-tags to write it without them, or use .vtp")
     prov_text = None
     if provenance is not None:

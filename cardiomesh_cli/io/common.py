@@ -172,8 +172,10 @@ def _cell_sets(mesh) -> dict[str, list[np.ndarray]]:
     """``TAG_<id>`` for every tag (the number), and the tag's name as a second set
     with the same elements when it has one."""
     import numpy as np
+
+    from ..kernels.topology import unique_sorted
     per_block = _tags_per_block(mesh)
-    values = np.unique(np.concatenate(per_block))
+    values = unique_sorted(np.concatenate(per_block))
     sets = {f"TAG_{int(v)}": [np.flatnonzero(t == v) for t in per_block] for v in values}
     for t, name in get_names(mesh).items():
         key = f"TAG_{int(t)}"

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..mesh import Surface, VolumeMesh
+from ..kernels.topology import unique_sorted
 
 GMSH_TYPE = {"triangle": 2, "quad": 3, "tetra": 4, "hexahedron": 5}
 
@@ -40,20 +41,20 @@ def write_msh(mesh: Surface | VolumeMesh, path: Path, version: str = "4.1", with
         entity = {}
         next_entity = {2: 1, 3: 1}
         for dim, _, conn, tags in blocks:
-            values = np.unique(tags) if tagged else np.array([0])
+            values = unique_sorted(tags) if tagged else np.array([0])
             for v in values:
                 e = next_entity[dim]
                 next_entity[dim] += 1
                 gmsh.model.addDiscreteEntity(dim, e)
                 entity[(dim, int(v))] = e
         top_dim = blocks[0][0]
-        first = entity[(top_dim, int(np.unique(blocks[0][3])[0]) if tagged else 0)]
+        first = entity[(top_dim, int(unique_sorted(blocks[0][3])[0]) if tagged else 0)]
         n = mesh.n_points
         gmsh.model.mesh.addNodes(top_dim, first, np.arange(1, n + 1, dtype=np.uint64),
                                  np.ascontiguousarray(mesh.points, np.float64).ravel())
         next_el = 1
         for dim, ctype, conn, tags in blocks:
-            values = np.unique(tags) if tagged else np.array([0])
+            values = unique_sorted(tags) if tagged else np.array([0])
             for v in values:
                 sel = conn[tags == v] if tagged else conn
                 k = len(sel)

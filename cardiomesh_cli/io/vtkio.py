@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..kernels.topology import unique_sorted
 
 # VTK cell type ids -> meshio names
 VTK_TO_MESHIO = {1: "vertex", 3: "line", 5: "triangle", 9: "quad", 10: "tetra", 12: "hexahedron",
@@ -199,7 +200,7 @@ def read_vtk(path: Path, shown: Path | None = None):
         types = np.array(vtk_to_numpy(_cell_types(data)), dtype=np.int64) if n_cells else np.zeros(0, np.int64)
         offsets, conn = _cell_array_blocks(data.GetCells()) if n_cells else (np.zeros(1, np.int64), np.zeros(0, np.int64))
         sizes = np.diff(offsets)
-        for t in np.unique(types):
+        for t in unique_sorted(types):
             sel = np.flatnonzero(types == t)
             name = VTK_TO_MESHIO.get(int(t), f"vtk_type_{int(t)}")
             width = {"vertex": 1, "line": 2, "triangle": 3, "quad": 4, "tetra": 4, "hexahedron": 8,

@@ -27,6 +27,7 @@ import zlib
 from pathlib import Path
 
 import numpy as np
+from ..kernels.topology import unique_sorted
 
 _TYPES = {"Float32": np.float32, "Float64": np.float64, "Int8": np.int8, "UInt8": np.uint8,
           "Int16": np.int16, "UInt16": np.uint16, "Int32": np.int32, "UInt32": np.uint32,
@@ -259,7 +260,7 @@ def _read(path: Path):
         offsets = array(arrays["offsets"], n_cells).astype(np.int64)
         conn = array(arrays["connectivity"], int(offsets[-1])).astype(np.int64)
         sizes = np.diff(offsets, prepend=0)
-        for t in np.unique(types):
+        for t in unique_sorted(types):
             if int(t) not in _FIXED:
                 raise _Unsupported("cell type")
             name, width = _FIXED[int(t)]

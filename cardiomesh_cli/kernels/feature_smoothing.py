@@ -8,6 +8,7 @@ as features (every turn of a jagged border becomes a corner MMG never removes)."
 from __future__ import annotations
 
 import numpy as np
+from .topology import unique_sorted
 
 #: Taubin weights (shrink, then inflate), as the segmentation samples use
 TAUBIN = (0.5, -0.53)
@@ -160,7 +161,7 @@ SHARP_ALREADY = 0.05
 def _touching_tags(n_points: int, triangles: np.ndarray, tags: np.ndarray):
     """(point, tag) pairs, unique, sorted by point; and the number of tags per point."""
     values, code = np.unique(np.asarray(tags, np.int64), return_inverse=True)
-    key = np.unique(np.asarray(triangles, np.int64).ravel() * len(values) + np.repeat(code.reshape(-1), 3))
+    key = unique_sorted(np.asarray(triangles, np.int64).ravel() * len(values) + np.repeat(code.reshape(-1), 3))
     pt = np.stack([key // len(values), values[key % len(values)]], 1)       # one 1-D sort, not a row sort
     return pt, np.bincount(pt[:, 0], minlength=n_points)
 
@@ -180,7 +181,7 @@ def planar_tags(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, spa
     unit = nrm / np.maximum(a2, 1e-300)[:, None]
     cen = points[tris].mean(1)
     out = {}
-    for t in np.unique(tags):
+    for t in unique_sorted(tags):
         m = tags == t
         area = float(a2[m].sum())
         if area <= 0:
@@ -260,7 +261,7 @@ def sharpen_planar_creases(points: np.ndarray, triangles: np.ndarray, tags: np.n
         p[own] -= ((p0[own] @ nt) - dt)[:, None] * nt
         moved |= own
         proj[own] = eye - np.outer(nt, nt)
-        for u in np.unique(pt[np.isin(pt[:, 0], np.flatnonzero(has_t)) & (pt[:, 1] != t), 1]):
+        for u in unique_sorted(pt[np.isin(pt[:, 0], np.flatnonzero(has_t)) & (pt[:, 1] != t), 1]):
             if int(u) in planes:
                 continue
             has_u = np.zeros(n, bool)
@@ -357,7 +358,7 @@ def _turned_over(p, tris, u0, moved):
     bad = np.einsum("ij,ij->i", _normals(p, tris), u0) <= 0.0
     if not bad.any():
         return None
-    back = np.unique(tris[bad].ravel())
+    back = unique_sorted(tris[bad].ravel())
     back = back[moved[back]]
     return back if len(back) else None
 
@@ -370,7 +371,7 @@ def _rounded_pairs(p0, tris, tags, planes, spacing) -> set:
     for t, (nt, dt) in planes.items():
         has_t = np.zeros(len(p0), bool)
         has_t[pt[pt[:, 1] == t, 0]] = True
-        for u in np.unique(pt[has_t[pt[:, 0]] & (pt[:, 1] != t), 1]):
+        for u in unique_sorted(pt[has_t[pt[:, 0]] & (pt[:, 1] != t), 1]):
             if int(u) in planes:
                 continue
             has_u = np.zeros(len(p0), bool)
@@ -660,7 +661,7 @@ def reopen_thin_tips(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray
         bad = np.einsum("ij,ij->i", _normals(p, tris), u0) <= 0.0
         if not bad.any():
             break
-        back = np.unique(tris[bad].ravel())
+        back = unique_sorted(tris[bad].ravel())
         back = back[np.any(onto[back] != before[back], 1)]
         if not len(back):
             break

@@ -13,6 +13,7 @@ import numpy as np
 from . import topology
 from ..errors import InputError
 from ..mesh import Surface
+from .topology import unique_sorted
 
 
 def edge_graph(points: np.ndarray, tris: np.ndarray, active: np.ndarray | None = None):
@@ -67,7 +68,7 @@ def trace_loop(s: Surface, control_points, active: np.ndarray | None = None) -> 
     ids = ids[keep]
     if len(ids) > 1 and ids[-1] == ids[0]:
         ids = ids[:-1]
-    if len(np.unique(ids)) < 3:
+    if len(unique_sorted(ids)) < 3:
         raise InputError("the control points snap to fewer than 3 distinct surface vertices")
     g = edge_graph(s.points, s.triangles, active)
     paths = shortest_paths(g, ids, np.roll(ids, -1))
@@ -86,7 +87,7 @@ def enclosed_region(s: Surface, loop: np.ndarray, inside_point=None, active: np.
     from .topology import triangle_pairs
 
     le = np.sort(np.stack([loop, np.roll(loop, -1)], 1), axis=1)
-    lkey = np.unique(le[:, 0] * n + le[:, 1])
+    lkey = unique_sorted(le[:, 0] * n + le[:, 1])
     a, b, key = triangle_pairs(s.triangles, n)
     on_loop = np.isin(key, lkey)
     ok = ~on_loop & act[a] & act[b]
@@ -94,7 +95,7 @@ def enclosed_region(s: Surface, loop: np.ndarray, inside_point=None, active: np.
     ncomp, lab = connected_components(g, directed=False)
     # components along the loop (both sides of its edges)
     sides = np.concatenate([a[on_loop][act[a[on_loop]]], b[on_loop][act[b[on_loop]]]])
-    touching = np.unique(lab[sides])
+    touching = unique_sorted(lab[sides])
     if len(touching) < 2:
         raise InputError("the traced loop does not enclose a region (it does not separate the surface)",
                          hint="give control points around the region, in order")

@@ -47,8 +47,8 @@ def _cells_asked(key: np.ndarray, g: np.ndarray, n_cells: int) -> np.ndarray:
         has[key[(g & 1) > 0]] = 1
         has[key[(g & 2) > 0]] |= 2
         return np.take(has, key) == 3
-    k1 = np.unique(key[(g & 1) > 0])
-    k2 = np.unique(key[(g & 2) > 0])
+    k1 = unique_sorted(key[(g & 1) > 0])
+    k2 = unique_sorted(key[(g & 2) > 0])
     both = np.intersect1d(k1, k2, assume_unique=True)
     i = np.searchsorted(both, key)
     i[i == len(both)] = 0
@@ -396,7 +396,7 @@ def _cell_pairs(E: dict, tris: np.ndarray | None = None) -> np.ndarray:
             ev = [np.take(np.ascontiguousarray(tris[:, p]), owner) for p in range(3)]
     keys = []
     quantized = qbox is not None and vpack is not None
-    for k in np.unique(sizes):
+    for k in unique_sorted(sizes):
         if k < 2:
             continue
         gs = starts[sizes == k]
@@ -767,7 +767,7 @@ def _x_slabs(lo: np.ndarray, hi: np.ndarray, cell: float, origin: np.ndarray,
     first, end = int(ix.min()), int(ix.max()) + 1
     work = np.cumsum(np.bincount(ix - first, weights=cells))
     cuts = first + np.searchsorted(work, work[-1] * np.arange(1, workers) / workers)
-    b = np.unique(np.r_[first, cuts, end]).astype(np.int64)
+    b = unique_sorted(np.r_[first, cuts, end]).astype(np.int64)
     # the last slab also takes every cell beyond the boxes' lower cells (their upper ends)
     b[-1] = np.iinfo(np.int64).max // 4
     b[0] = np.iinfo(np.int64).min // 4

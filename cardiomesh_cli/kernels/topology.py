@@ -74,9 +74,13 @@ def sort_with_order(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def unique_sorted(x: np.ndarray, return_inverse: bool = False, return_counts: bool = False):
-    """``np.unique`` of a 1-D integer array by one argsort (numpy 2.4's hash-based
-    unique is ~30x slower on millions of ids)."""
+    """``np.unique`` of an integer array (flattened) by one sort: numpy 2.4's unique, when
+    asked for the values only, inserts every element into a hash table (3M vertex ids,
+    500k distinct: 1.29 s instead of 0.036 s; 1M tags 25 ms instead of 3 ms).  Other
+    dtypes (floats, with their NaN rule) go to ``np.unique``."""
     x = np.asarray(x).ravel()
+    if x.dtype.kind not in "iub":
+        return np.unique(x, return_inverse=return_inverse, return_counts=return_counts)
     if x.size == 0:
         out = [x.copy()]
         if return_inverse:

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..errors import InputError, MeshError
 from ..mesh import Surface
+from ..kernels.topology import unique_sorted
 
 #: minimum triangle quality (``quality.triangle_quality``) every sample meets
 MIN_QUALITY = 0.3
@@ -154,7 +155,7 @@ def _extract(gmsh, classify: Callable[[np.ndarray], int | None] | None,
             tag = entity_tags[ent]
         else:
             inner, _, _ = gmsh.model.mesh.getNodes(2, ent, includeBoundary=False)
-            probe = coords[index[np.asarray(inner, np.int64)]] if len(inner) else coords[np.unique(f)]
+            probe = coords[index[np.asarray(inner, np.int64)]] if len(inner) else coords[unique_sorted(f)]
             tag = classify(probe)
         if tag is None:
             continue
@@ -208,7 +209,7 @@ def _orient(s: Surface, inward_components: Callable[[np.ndarray], bool] | None =
     for k in range(n):
         sel = lab == k
         vol = _fan_closed_volume(s.points, tris[sel])
-        want_inward = bool(inward_components and inward_components(s.points[np.unique(tris[sel])]))
+        want_inward = bool(inward_components and inward_components(s.points[unique_sorted(tris[sel])]))
         if (vol < 0) != want_inward:
             tris[sel] = tris[sel][:, [0, 2, 1]]
     s.triangles = tris

@@ -39,6 +39,7 @@ import numpy as np
 from ..errors import InputError, MeshError
 from ..mesh import Surface
 from .common import Sample
+from ..kernels.topology import unique_sorted
 
 # tags
 CAVITY_WALL, MITRAL_CAP, AORTIC_CAP = 1, 10, 11
@@ -434,7 +435,7 @@ def _add_fold(s: Surface, voxel: float) -> Surface:
     from ..kernels import topology
 
     p, t = s.points.copy(), s.triangles
-    wall = np.unique(t[s.tags == CAVITY_WALL])
+    wall = unique_sorted(t[s.tags == CAVITY_WALL])
     # the wall vertex closest to the equator point on -y (away from the caps)
     target = np.array([0.0, p[:, 1].min(), 0.0])
     v = int(wall[np.argmin(np.linalg.norm(p[wall] - target, axis=1))])
@@ -451,7 +452,7 @@ def _unmerge_cap(s: Surface, tag: int) -> Surface:
     vertices along the seam, which is open in the ids)."""
     p, t = s.points, s.triangles.copy()
     sel = s.tags == tag
-    ids = np.unique(t[sel])
+    ids = unique_sorted(t[sel])
     remap = np.full(len(p), -1, np.int64)
     remap[ids] = len(p) + np.arange(len(ids))
     t[sel] = remap[t[sel]]

@@ -28,7 +28,7 @@ def active_cells(s: Surface, exclude: Iterable[int] = ()) -> np.ndarray:
     missing = [t for t in exclude if not np.any(s.tags == t)]
     if missing:
         raise InputError(f"tag {', '.join(map(str, missing))} not on the surface",
-                         hint="tags present: " + ", ".join(map(str, np.unique(s.tags))))
+                         hint="tags present: " + ", ".join(map(str, unique_sorted(s.tags))))
     act = ~np.isin(s.tags, exclude)
     if not act.any():
         raise InputError("every triangle is excluded: nothing to tag")
@@ -299,7 +299,7 @@ def connectivity(s: Surface, offset: int | None = None, exclude: Iterable[int] =
     # the tags where two parts have the same (rounded) area
     groups = []
     need = np.zeros(ncomp, bool)
-    for t in np.unique(comp_tag[comp_act]):   # loop over tags and their parts (few)
+    for t in unique_sorted(comp_tag[comp_act]):   # loop over tags and their parts (few)
         comps = np.flatnonzero((comp_tag == t) & comp_act).tolist()
         rounded = [round(comp_area[c], 9) for c in comps]
         if len(set(rounded)) < len(rounded):
@@ -400,7 +400,7 @@ def tag_border_curves(s: Surface, t1: int, t2: int) -> list[Curve]:
         raise InputError("the curves between two tags need a tagged surface")
     for t in (t1, t2):
         if not np.any(s.tags == t):
-            raise InputError(f"tag {t} not on the surface", hint="tags present: " + ", ".join(map(str, np.unique(s.tags))))
+            raise InputError(f"tag {t} not on the surface", hint="tags present: " + ", ".join(map(str, unique_sorted(s.tags))))
     in1 = s.tags == t1
     in2 = s.tags == t2
     info = edge_info_sorted(s.triangles)

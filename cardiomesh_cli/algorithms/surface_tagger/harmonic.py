@@ -13,6 +13,7 @@ from ...kernels.levelset import edge_info_sorted, used_vertices
 from ...mesh import Surface
 from .arrays import (DEFAULT_INSIDE_TAG, active_cells, base_tags, cell_values, chain_edges, check_array, check_level,
                      inside_cells, tag_border_edges)
+from ...kernels.topology import unique_sorted
 
 
 # --------------------------------------------------------------------------- harmonic-array
@@ -150,7 +151,7 @@ def _relax_on_curve(target, ring, ring_edges, cpts, csegs, movable=None, iterati
             X[ok] = np.asarray(c)
             continue
         okid = np.flatnonzero(ok)
-        for cc in np.unique(ring_comp[okid]):   # a loop over components (few)
+        for cc in unique_sorted(ring_comp[okid]):   # a loop over components (few)
             q = ring_comp[okid] == cc
             es = E[seg_comp == cc]
             if len(es):
@@ -167,10 +168,10 @@ def _project(X, V, F, qlab=None, flab=None):
     import igl
 
     X = np.ascontiguousarray(X, np.float64)
-    if qlab is not None and flab is not None and len(np.unique(flab)) > 1:
+    if qlab is not None and flab is not None and len(unique_sorted(flab)) > 1:
         cp = np.empty_like(X)
         fi = np.empty(len(X), np.int64)
-        for lab in np.unique(qlab):   # a loop over the buffer's components (few)
+        for lab in unique_sorted(qlab):   # a loop over the buffer's components (few)
             qi = np.flatnonzero(qlab == lab)
             ti = np.flatnonzero(flab == lab)
             _sq, f_l, c_l = igl.point_mesh_squared_distance(np.ascontiguousarray(X[qi]), V, np.ascontiguousarray(F[ti]))
@@ -305,7 +306,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
         chains = chain_edges(delta_edges)
     if not len(delta_edges):
         raise InputError(f"value {sigma:g}: no tag boundary left after the fixing-point correction")
-    ring = np.unique(delta_edges)
+    ring = unique_sorted(delta_edges)
     info.ring_points, info.freed_points = int(ring.size), len(set(deleted))
     # step 1: Γ_CLIP; step 5: vector distance d_Δ from Γ_Δ to Γ_CLIP
     cpts, csegs, cvert = level_curve(s, f, sigma, act, return_vertex=True)
@@ -316,7 +317,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     _nc_all, comp = topology.vertex_components(n, T[act])
     seg_comp = comp[cvert]
     target = np.empty((ring.size, 3))
-    for c in np.unique(comp[ring]):   # a loop over components (few)
+    for c in unique_sorted(comp[ring]):   # a loop over components (few)
         rq = np.flatnonzero(comp[ring] == c)
         sc = np.flatnonzero(seg_comp == c)
         if sc.size == 0:
@@ -336,7 +337,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
         g = f - sigma
         ge = g[border_e]
         cr = np.sign(ge[:, 0]) * np.sign(ge[:, 1]) < 0
-        zero_v = np.unique(border_e[(ge == 0)])
+        zero_v = unique_sorted(border_e[(ge == 0)])
         tt = ge[cr, 0] / (ge[cr, 0] - ge[cr, 1])
         bpts = np.vstack([P0[border_e[cr, 0]] + tt[:, None] * (P0[border_e[cr, 1]] - P0[border_e[cr, 0]]), P0[zero_v]])
         if len(bpts):
@@ -372,7 +373,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     remap[used] = np.arange(used.size)
     loc_tris = remap[sub_tris]
     # Γ_0: the outer rings of Σ_* (its boundary, minus Γ_Δ) get φ = 0
-    bnd = np.unique(topology.edge_info(loc_tris).boundary)
+    bnd = unique_sorted(topology.edge_info(loc_tris).boundary)
     is_ring_loc = np.zeros(used.size, bool)
     is_ring_loc[remap[ring]] = True
     zero_loc = bnd[~is_ring_loc[bnd]]
@@ -388,7 +389,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     P = P0 + phi
     P[ring] = target
     moved = np.flatnonzero(np.linalg.norm(phi, axis=1) > 0)
-    free_moved = np.setdiff1d(moved, ring)
+    free_moved = np.setdiff1d(unique_sorted(moved), unique_sorted(ring), assume_unique=True)
     f_new = f.copy()
     V = np.ascontiguousarray(P0, np.float64)
     F = np.ascontiguousarray(sub_tris, np.int64)
@@ -403,7 +404,8 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
         free_loc = np.ones(used.size, bool)
         free_loc[fixed_loc] = False
         P = _smooth_buffer(P, used, loc_tris, free_loc, V, F, smooth, vlab=vlab, flab=flab)
-        free_moved = np.setdiff1d(used[(P[used] != P0[used]).any(1)], ring)
+        free_moved = np.setdiff1d(unique_sorted(used[(P[used] != P0[used]).any(1)]), unique_sorted(ring),
+                                  assume_unique=True)
     # step 8: update f: the input's piecewise-linear f evaluated where each moved
     # point lies on the input surface
     if free_moved.size:
@@ -434,12 +436,12 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     touched = np.flatnonzero(moved_mask[T].any(1))
     q_out = q_in.copy()
     q_out[touched] = triangle_quality(P, T[touched])
-    info.moved_points = int(moved.size + np.setdiff1d(ring, moved).size)
+    info.moved_points = int(moved.size + np.setdiff1d(unique_sorted(ring), unique_sorted(moved), assume_unique=True).size)
     info.max_displacement = float(np.linalg.norm(P[used] - P0[used], axis=1).max()) if used.size else 0.0
     info.min_quality_in = float(q_in.min())
     info.min_quality_out = float(q_out.min())
     bedges, _ = tag_border_edges(T, new_inside, act, info_all)
-    bv = np.unique(bedges)
+    bv = unique_sorted(bedges)
     info.max_level_error = float(np.abs(f_new[bv] - sigma).max()) if bv.size else 0.0
     info.extra["tag_boundary_points"] = int(bv.size)
     if info.min_quality_out <= 0:

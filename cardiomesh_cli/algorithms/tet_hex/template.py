@@ -42,6 +42,7 @@ from ...errors import InputError
 from ...mesh import VolumeMesh
 from ...kernels.topology import tet_volumes
 from ...kernels.cells import TET_EDGES, TET_FACES, decode_keys, keys_fit, tri_keys, hex_faces, unique_rows
+from ...kernels.topology import unique_sorted
 
 _TRI_EDGES = np.array([[0, 1], [0, 2], [1, 2]])  # = tet edges 0, 1, 3 of face (0, 1, 2)
 _PERMS = list(itertools.permutations(range(3)))
@@ -365,7 +366,7 @@ def split(mesh: VolumeMesh, n: int, check: bool = True) -> VolumeMesh:
             if (fids < 0).any():
                 raise InputError(f"{int((fids < 0).sum())} boundary triangles are not faces of a tetrahedron")
             fids = fids[:, None]
-        qpts = np.unique(tpl.quads)
+        qpts = unique_sorted(tpl.quads)
         remap = np.full(len(tpl.weights), -1, np.int64)
         remap[qpts] = np.arange(len(qpts))
         Lq = _local_ids(faces, eids, fids, None, tpl, num, qpts, _TRI_EDGES, TET_FACES[:1])
