@@ -192,7 +192,7 @@ def duplicate_cells(cells: np.ndarray) -> np.ndarray:
         if not _may_have_duplicates(cells):
             return np.zeros(0, np.int64)
         # three sorted ids packed 21 bits each into one int64 (+ the fourth as a second
-        # key): one stable 1-D sort instead of unique_sorted(axis=0) (~10x faster);
+        # key): one stable 1-D sort instead of np.unique(axis=0) (~10x faster);
         # stable, so the first occurrence of each cell is kept, as np.unique's
         c = [x.astype(np.int64) for x in _sorted_columns(cells)]
         key = (c[0] << 42) | (c[1] << 21) | c[2]
