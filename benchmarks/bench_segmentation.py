@@ -49,9 +49,7 @@ import numpy as np
 def _tag_areas(s):
     from cardiomesh_cli.kernels import topology
 
-    a = topology.triangle_areas(s.points, s.triangles)
-    tags = s.with_tags_or(0)
-    return {int(t): float(a[tags == t].sum()) for t in np.unique(tags)}
+    return topology.tag_areas(s.points, s.triangles, s.with_tags_or(0))
 
 
 def figures(s, h, ref=None, truth=None):

@@ -19,7 +19,6 @@ from .errors import InputError, MeshError
 from .kernels.cells import (HEX_FACES, TET_FACES, decode_keys, hex_faces, in_sorted, keys_fit, quad_keys,
                             tet_face_groups, tri_keys, unique_rows)
 from .mesh import Surface, VolumeMesh
-from .kernels.topology import unique_sorted
 
 DEFAULT_CHECK = ("nonempty", "finite", "no_degenerate", "no_duplicate_cells", "no_coincident_vertices",
                  "manifold", "oriented", "outward", "no_self_intersections", "no_inverted")
@@ -390,7 +389,7 @@ class SurfaceFacts:
             # the used points (sorted, as np.unique of the triangles, by one bincount)
             used = np.flatnonzero(np.bincount(np.asarray(self.s.triangles).ravel(), minlength=self.s.n_points))
             lab = coincident_vertex_groups(self.s.points[used])
-            return int(len(used) - len(unique_sorted(lab)))
+            return int(len(used) - len(topology.unique_sorted(lab)))
         return self._get("coincident", f)
 
     @property
@@ -511,7 +510,7 @@ def closed_components(tris, edges: topology.EdgeInfo, components) -> np.ndarray:
     closed = np.ones(n, bool)
     if (edges.counts == 1).any():
         bt = np.repeat(np.arange(len(tris)), 3)[edges.counts[edges.halfedge_edge] == 1]
-        closed[unique_sorted(lab[bt])] = False
+        closed[topology.unique_sorted(lab[bt])] = False
     return closed
 
 
@@ -799,10 +798,10 @@ def require_tags_exist(mesh, tags: Iterable[int], path, what: str = "tag") -> No
     if not tags:
         return
     # int() of the distinct values only (a Python loop over a million tags cost 0.07 s per call)
-    present = set(map(int, unique_sorted(mesh.tags if isinstance(mesh, Surface) else
+    present = set(map(int, topology.unique_sorted(mesh.tags if isinstance(mesh, Surface) else
                                      (mesh.face_tags if mesh.face_tags is not None else [])))) if mesh.has_tags else set()
     if isinstance(mesh, VolumeMesh) and mesh.volume_tags is not None:
-        present |= set(map(int, unique_sorted(mesh.volume_tags)))
+        present |= set(map(int, topology.unique_sorted(mesh.volume_tags)))
     missing = [t for t in tags if t not in present]
     if missing:
         raise InputError(f"{what} {', '.join(map(str, missing))} not on the mesh", path,

@@ -72,6 +72,10 @@ def test_watertight_is_the_edge_table_rule(case, damage):
         perm = rng.permutation(len(P))
         T = perm[T]
     assert topology.is_watertight(T) == watertight_by_edges(T)
+    # the same rule where the packed key would overflow int64 (ids said to run to 2**33):
+    # the three columns sorted instead
+    a = T.astype(np.int64)
+    assert topology.halfedges_pair_up(a, np.roll(a, -1, axis=1), 2 ** 33) == watertight_by_edges(T)
     s = Surface(P[: T.max() + 1] if damage != "permute" else P, T)
     reqs = ["manifold", "closed", "oriented", "outward", "no_self_intersections"]
     fast = SurfaceFacts(s)

@@ -178,20 +178,10 @@ STAIRCASE_MAX_DIHEDRAL = 150.0
 STAIRCASE_AREA_RETRY = 0.015
 
 
-def _ref_areas(V, F, FR) -> dict:
-    from ..kernels import topology
-
-    a = topology.triangle_areas(V, F)
-    tags, inv = np.unique(np.asarray(FR), return_inverse=True)
-    return dict(zip(tags.tolist(), np.bincount(inv.ravel(), weights=a, minlength=len(tags)).tolist()))
-
-
-def _lost_area_tags(before: dict, V, F, FR, shrunk: dict, hd: float) -> dict:
-    """{tag: hd / 2} for the tags of (V, F, FR) whose area is below ``before``'s by more
-    than :data:`STAIRCASE_AREA_RETRY`."""
-    after = _ref_areas(V, F, FR)
-    return {t: hd / 2 for t, a in before.items()
-            if a > 0 and t not in shrunk and after.get(t, 0.0) < (1.0 - STAIRCASE_AREA_RETRY) * a}
+def _lost_area_tags(before: dict, after: dict) -> list:
+    """The tags whose area in ``after`` is below ``before``'s by more than
+    :data:`STAIRCASE_AREA_RETRY` ({tag: area} each, ``topology.tag_areas``)."""
+    return [t for t, a in before.items() if a > 0 and after.get(t, 0.0) < (1.0 - STAIRCASE_AREA_RETRY) * a]
 
 
 def _umbrella(n_points: int, edges: np.ndarray):
@@ -484,47 +474,38 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             ridges = _with_tips(V, F, FR, ridges, tips)
         pass_sizes = sizes if k == 0 or np.ndim(sizes) == 0 else _interpolate_sizes(points, tris, sizes, V)
         crossing: set = set()
-        shrunk: dict = {}       # tag -> its Hausdorff distance, where the pass lost area
-        before = _ref_areas(V, F, FR) if STAIRCASE_AREA_RETRY else None
-        retry = 0
-        while True:
+        for retry in range(3):
             # again at half the Hausdorff distance (a quarter the third time) on the tags that crossed
             glob = hd if STAIRCASE_LOCAL_RETRY else hd / 2 ** retry
-            local = {t: hd / 2 ** retry for t in crossing} if STAIRCASE_LOCAL_RETRY and crossing else {}
-            for t, d in shrunk.items():
-                local[t] = min(local.get(t, d), d)
-            local = local or None
-            V2, F2, FR2, out_info = mmgs_remesh(V, F, FR, pass_sizes, required_edges=required, ridge_edges=ridges,
-                                                hausdorff=glob, gradation=gradation, verbose=verbose,
-                                                required_gradation=required_gradation, hmin=hmin, hmax=hmax,
-                                                local_hausdorff=local)
-            if shrunk:
-                break       # the area retry: kept below only if it loses less and does not cross
+            local = {t: hd / 2 ** retry for t in crossing} if STAIRCASE_LOCAL_RETRY and crossing else None
+            mmg = dict(required_edges=required, ridge_edges=ridges, hausdorff=glob, gradation=gradation,
+                       verbose=verbose, required_gradation=required_gradation, hmin=hmin, hmax=hmax)
+            V2, F2, FR2, out_info = mmgs_remesh(V, F, FR, pass_sizes, local_hausdorff=local, **mmg)
             if retry == 2 or not folded(V2, F2):
-                lost = _lost_area_tags(before, V2, F2, FR2, shrunk, hd) if before is not None else {}
-                if not lost:
-                    break
-                # a curved tag whose chords at this distance cut inside it (the small cavity of the
-                # staircased lv-wall at size 3 lost 4.8 % of its endocardium): that tag again at half
-                # the distance, kept only if it then loses less and does not cross
-                V1, F1, FR1, info1 = V2, F2, FR2, out_info
-                shrunk.update(lost)
-                continue
+                break
             pairs = self_intersecting_pairs(V2, F2, max_pairs=64)
             crossing |= set(unique_sorted(FR2[np.asarray(pairs, np.int64).ravel()]).tolist())
             console.info(f"MMG pass {k + 1}: the surface crosses itself at Hausdorff {hd / 2 ** retry:.3g}; "
                          f"again at {hd / 2 ** (retry + 1):.3g}"
                          + (f" on tags {', '.join(map(str, sorted(crossing)))}" if STAIRCASE_LOCAL_RETRY else ""))
-            retry += 1
-        if shrunk:
-            a1 = _ref_areas(V1, F1, FR1)
-            a2 = _ref_areas(V2, F2, FR2)
-            better = all(abs(a2.get(t, 0.0) / before[t] - 1) < abs(a1.get(t, 0.0) / before[t] - 1) for t in shrunk)
-            if not better or folded(V2, F2):
-                V2, F2, FR2, out_info = V1, F1, FR1, info1
-            else:
-                console.info(f"MMG pass {k + 1}: tags {', '.join(map(str, sorted(shrunk)))} lost area at Hausdorff "
-                             f"{hd:.3g}; again there at {hd / 2:.3g}")
+        if STAIRCASE_AREA_RETRY:
+            # a curved tag whose chords at this distance cut inside it (the small cavity of the
+            # staircased lv-wall at size 3 lost 4.8 % of its endocardium): that tag once more at half
+            # the distance, kept only if it then loses less and does not cross
+            from ..kernels.topology import tag_areas
+
+            before, after = tag_areas(V, F, FR), tag_areas(V2, F2, FR2)
+            lost = _lost_area_tags(before, after)
+            if lost:
+                local = dict(local or {})
+                local.update({t: min(local.get(t, hd / 2), hd / 2) for t in lost})
+                V3, F3, FR3, info3 = mmgs_remesh(V, F, FR, pass_sizes, local_hausdorff=local, **mmg)
+                again = tag_areas(V3, F3, FR3)
+                if (all(abs(again.get(t, 0.0) / before[t] - 1) < abs(after.get(t, 0.0) / before[t] - 1) for t in lost)
+                        and not folded(V3, F3)):
+                    console.info(f"MMG pass {k + 1}: tags {', '.join(map(str, sorted(lost)))} lost area at "
+                                 f"Hausdorff {hd:.3g}; again there at {hd / 2:.3g}")
+                    V2, F2, FR2, out_info = V3, F3, FR3, info3
         if len(tips):
             tips = _tips_after(V, tips, V2, F2, FR2, out_info.get("edges"), h)
         V, F, FR = V2, F2, FR2

@@ -15,7 +15,7 @@ from .gmsh_volume import (  # noqa: F401 - the names tetmesh's callers import fr
     SURFACE_SIZE_MATCH, GmshCrashed, _carry_surface_point_data, _gmsh_session, _set_sizes, gmsh_nodes, gmsh_stage,
     run_gmsh,
     size_background, surface_realises_sizes, surface_regions)
-from ..kernels.topology import unique_sorted
+from ..kernels.topology import tag_areas, unique_sorted  # noqa: F401 - tag_areas: callers import it from here
 
 
 
@@ -227,14 +227,6 @@ def transfer_face_tags(points: np.ndarray, faces: np.ndarray, s: Surface) -> tup
                                                   np.ascontiguousarray(s.triangles, np.int64))
     idx = np.asarray(idx, np.int64).reshape(-1)
     return s.with_tags_or(1)[idx], np.sqrt(np.asarray(sqd).reshape(-1))
-
-
-def tag_areas(points: np.ndarray, faces: np.ndarray, tags: np.ndarray) -> dict[int, float]:
-    from ..kernels import topology
-
-    a = topology.triangle_areas(points, faces)
-    u, inv = np.unique(tags, return_inverse=True)
-    return {int(t): float(v) for t, v in zip(u, np.bincount(inv, weights=a))}
 
 
 def tetwild_tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | None = None,

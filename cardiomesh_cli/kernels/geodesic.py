@@ -13,7 +13,6 @@ import numpy as np
 from . import topology
 from ..errors import InputError
 from ..mesh import Surface
-from .topology import unique_sorted
 
 
 def edge_graph(points: np.ndarray, tris: np.ndarray, active: np.ndarray | None = None):
@@ -21,11 +20,9 @@ def edge_graph(points: np.ndarray, tris: np.ndarray, active: np.ndarray | None =
     from scipy.sparse import coo_matrix
 
     t = tris if active is None else tris[active]
-    from .levelset import unique_sorted
-
     n = len(points)
     e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
-    key = unique_sorted(e[:, 0] * n + e[:, 1])
+    key = topology.unique_sorted(e[:, 0] * n + e[:, 1])
     e = np.stack([key // n, key % n], 1)
     w = np.linalg.norm(points[e[:, 0]] - points[e[:, 1]], axis=1)
     w = np.maximum(w, 1e-300)  # a zero weight would read as "no edge"
@@ -68,7 +65,7 @@ def trace_loop(s: Surface, control_points, active: np.ndarray | None = None) -> 
     ids = ids[keep]
     if len(ids) > 1 and ids[-1] == ids[0]:
         ids = ids[:-1]
-    if len(unique_sorted(ids)) < 3:
+    if len(topology.unique_sorted(ids)) < 3:
         raise InputError("the control points snap to fewer than 3 distinct surface vertices")
     g = edge_graph(s.points, s.triangles, active)
     paths = shortest_paths(g, ids, np.roll(ids, -1))
@@ -87,7 +84,7 @@ def enclosed_region(s: Surface, loop: np.ndarray, inside_point=None, active: np.
     from .topology import triangle_pairs
 
     le = np.sort(np.stack([loop, np.roll(loop, -1)], 1), axis=1)
-    lkey = unique_sorted(le[:, 0] * n + le[:, 1])
+    lkey = topology.unique_sorted(le[:, 0] * n + le[:, 1])
     a, b, key = triangle_pairs(s.triangles, n)
     on_loop = np.isin(key, lkey)
     ok = ~on_loop & act[a] & act[b]
@@ -95,7 +92,7 @@ def enclosed_region(s: Surface, loop: np.ndarray, inside_point=None, active: np.
     ncomp, lab = connected_components(g, directed=False)
     # components along the loop (both sides of its edges)
     sides = np.concatenate([a[on_loop][act[a[on_loop]]], b[on_loop][act[b[on_loop]]]])
-    touching = unique_sorted(lab[sides])
+    touching = topology.unique_sorted(lab[sides])
     if len(touching) < 2:
         raise InputError("the traced loop does not enclose a region (it does not separate the surface)",
                          hint="give control points around the region, in order")

@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .topology import column_max as _column_max, column_min as _column_min, sort_with_order, unique_sorted
+from .topology import (column_max as _column_max, column_min as _column_min, corner_normals, sort_with_order,
+                       unique_sorted)
 
 
 #: ``groups``: which pairs a query asks about.  Every triangle has a group 1, 2 or 3 and a
@@ -530,10 +531,7 @@ def _plane_data(P: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(unit normal, longest edge) of every triangle, for :func:`_plane_separated`."""
     p0, p1, p2 = (_rows(P, T[:, k]) for k in range(3))
     longest = np.sqrt(np.max([np.einsum("ij,ij->i", d, d) for d in (p1 - p0, p2 - p1, p0 - p2)], axis=0))
-    # ``topology.triangle_normals``, its arithmetic on the corners gathered here
-    n = np.cross(p1 - p0, p2 - p0)
-    norm = np.linalg.norm(n, axis=1, keepdims=True)
-    return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0), longest
+    return corner_normals(p0, p1, p2), longest
 
 
 def intersecting_pairs(P: np.ndarray, T: np.ndarray, candidates: np.ndarray, chunk: int = 2_000_000) -> np.ndarray:

@@ -239,7 +239,7 @@ def _valence3_ring(m: _Mesh, w: int):
     """The triangle that replaces the three of a point ``w`` of valence 3 (their edges
     opposite w, chained, in the fan's orientation), or None."""
     fan = sorted(m.tris_of(w))
-    if len(fan) != 3 or len(m.neighbours(w)) != 3:
+    if len(fan) != 3:
         return None
     nxt = {}
     for s in fan:
@@ -290,8 +290,7 @@ def _collapse_pocket(m: _Mesh, a: int, b: int, keep: int, gone: int, extra: set,
     old = sorted(set(wfan) | {s for s in m.tris_of(gone)})
     if not _acceptable(m, old, new, max_turn, max_length):
         return False
-    tags = np.array([m.G[s] if s >= 0 else m.G[wfan[0]] for s in fan])
-    m.replace(old, new, tags)
+    m.replace(old, new, m.G[fan])     # (the ring triangle holds the edge: it is not in ``fan``)
     return True
 
 

@@ -491,9 +491,22 @@ def triangle_areas(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
 
 def triangle_normals(points: np.ndarray, tris: np.ndarray) -> np.ndarray:
     p = points[tris]
-    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    return corner_normals(p[:, 0], p[:, 1], p[:, 2])
+
+
+def corner_normals(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
+    """Unit normals of the triangles with corners ``p0``, ``p1``, ``p2`` (each (m, 3)), 0
+    where degenerate: :func:`triangle_normals` on corners a caller has gathered."""
+    n = np.cross(p1 - p0, p2 - p0)
     norm = np.linalg.norm(n, axis=1, keepdims=True)
     return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
+
+
+def tag_areas(points: np.ndarray, tris: np.ndarray, tags: np.ndarray) -> dict[int, float]:
+    """{tag: total area of its triangles}."""
+    a = triangle_areas(points, tris)
+    u, inv = unique_sorted(np.asarray(tags), return_inverse=True)
+    return {int(t): float(v) for t, v in zip(u, np.bincount(inv, weights=a, minlength=len(u)))}
 
 
 def vertex_normals(points: np.ndarray, tris: np.ndarray, weighting: str = "area",

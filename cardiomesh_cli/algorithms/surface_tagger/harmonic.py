@@ -13,7 +13,6 @@ from ...kernels.levelset import edge_info_sorted, used_vertices
 from ...mesh import Surface
 from .arrays import (DEFAULT_INSIDE_TAG, active_cells, base_tags, cell_values, chain_edges, check_array, check_level,
                      inside_cells, tag_border_edges)
-from ...kernels.topology import unique_sorted
 
 
 # --------------------------------------------------------------------------- harmonic-array
@@ -151,7 +150,7 @@ def _relax_on_curve(target, ring, ring_edges, cpts, csegs, movable=None, iterati
             X[ok] = np.asarray(c)
             continue
         okid = np.flatnonzero(ok)
-        for cc in unique_sorted(ring_comp[okid]):   # a loop over components (few)
+        for cc in topology.unique_sorted(ring_comp[okid]):   # a loop over components (few)
             q = ring_comp[okid] == cc
             es = E[seg_comp == cc]
             if len(es):
@@ -168,10 +167,10 @@ def _project(X, V, F, qlab=None, flab=None):
     import igl
 
     X = np.ascontiguousarray(X, np.float64)
-    if qlab is not None and flab is not None and len(unique_sorted(flab)) > 1:
+    if qlab is not None and flab is not None and len(topology.unique_sorted(flab)) > 1:
         cp = np.empty_like(X)
         fi = np.empty(len(X), np.int64)
-        for lab in unique_sorted(qlab):   # a loop over the buffer's components (few)
+        for lab in topology.unique_sorted(qlab):   # a loop over the buffer's components (few)
             qi = np.flatnonzero(qlab == lab)
             ti = np.flatnonzero(flab == lab)
             _sq, f_l, c_l = igl.point_mesh_squared_distance(np.ascontiguousarray(X[qi]), V, np.ascontiguousarray(F[ti]))
@@ -306,7 +305,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
         chains = chain_edges(delta_edges)
     if not len(delta_edges):
         raise InputError(f"value {sigma:g}: no tag boundary left after the fixing-point correction")
-    ring = unique_sorted(delta_edges)
+    ring = topology.unique_sorted(delta_edges)
     info.ring_points, info.freed_points = int(ring.size), len(set(deleted))
     # step 1: Γ_CLIP; step 5: vector distance d_Δ from Γ_Δ to Γ_CLIP
     cpts, csegs, cvert = level_curve(s, f, sigma, act, return_vertex=True)
@@ -317,7 +316,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     _nc_all, comp = topology.vertex_components(n, T[act])
     seg_comp = comp[cvert]
     target = np.empty((ring.size, 3))
-    for c in unique_sorted(comp[ring]):   # a loop over components (few)
+    for c in topology.unique_sorted(comp[ring]):   # a loop over components (few)
         rq = np.flatnonzero(comp[ring] == c)
         sc = np.flatnonzero(seg_comp == c)
         if sc.size == 0:
@@ -337,7 +336,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
         g = f - sigma
         ge = g[border_e]
         cr = np.sign(ge[:, 0]) * np.sign(ge[:, 1]) < 0
-        zero_v = unique_sorted(border_e[(ge == 0)])
+        zero_v = topology.unique_sorted(border_e[(ge == 0)])
         tt = ge[cr, 0] / (ge[cr, 0] - ge[cr, 1])
         bpts = np.vstack([P0[border_e[cr, 0]] + tt[:, None] * (P0[border_e[cr, 1]] - P0[border_e[cr, 0]]), P0[zero_v]])
         if len(bpts):
@@ -373,7 +372,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     remap[used] = np.arange(used.size)
     loc_tris = remap[sub_tris]
     # Γ_0: the outer rings of Σ_* (its boundary, minus Γ_Δ) get φ = 0
-    bnd = unique_sorted(topology.edge_info(loc_tris).boundary)
+    bnd = topology.unique_sorted(topology.edge_info(loc_tris).boundary)
     is_ring_loc = np.zeros(used.size, bool)
     is_ring_loc[remap[ring]] = True
     zero_loc = bnd[~is_ring_loc[bnd]]
@@ -389,7 +388,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     P = P0 + phi
     P[ring] = target
     moved = np.flatnonzero(np.linalg.norm(phi, axis=1) > 0)
-    free_moved = np.setdiff1d(unique_sorted(moved), unique_sorted(ring), assume_unique=True)
+    free_moved = np.setdiff1d(topology.unique_sorted(moved), topology.unique_sorted(ring), assume_unique=True)
     f_new = f.copy()
     V = np.ascontiguousarray(P0, np.float64)
     F = np.ascontiguousarray(sub_tris, np.int64)
@@ -404,7 +403,7 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
         free_loc = np.ones(used.size, bool)
         free_loc[fixed_loc] = False
         P = _smooth_buffer(P, used, loc_tris, free_loc, V, F, smooth, vlab=vlab, flab=flab)
-        free_moved = np.setdiff1d(unique_sorted(used[(P[used] != P0[used]).any(1)]), unique_sorted(ring),
+        free_moved = np.setdiff1d(topology.unique_sorted(used[(P[used] != P0[used]).any(1)]), topology.unique_sorted(ring),
                                   assume_unique=True)
     # step 8: update f: the input's piecewise-linear f evaluated where each moved
     # point lies on the input surface
@@ -436,12 +435,12 @@ def harmonic_array(s: Surface, f, sigma: float, *, radius: float | None = None, 
     touched = np.flatnonzero(moved_mask[T].any(1))
     q_out = q_in.copy()
     q_out[touched] = triangle_quality(P, T[touched])
-    info.moved_points = int(moved.size + np.setdiff1d(unique_sorted(ring), unique_sorted(moved), assume_unique=True).size)
+    info.moved_points = int(moved.size + np.setdiff1d(topology.unique_sorted(ring), topology.unique_sorted(moved), assume_unique=True).size)
     info.max_displacement = float(np.linalg.norm(P[used] - P0[used], axis=1).max()) if used.size else 0.0
     info.min_quality_in = float(q_in.min())
     info.min_quality_out = float(q_out.min())
     bedges, _ = tag_border_edges(T, new_inside, act, info_all)
-    bv = unique_sorted(bedges)
+    bv = topology.unique_sorted(bedges)
     info.max_level_error = float(np.abs(f_new[bv] - sigma).max()) if bv.size else 0.0
     info.extra["tag_boundary_points"] = int(bv.size)
     if info.min_quality_out <= 0:
