@@ -31,8 +31,9 @@ def command(
     from cardiomesh_cli.console import info
     from cardiomesh_cli.errors import InputError
     from cardiomesh_cli.algorithms.curvature import CURVATURE_KINDS, CURVATURE_METHODS
-    from cardiomesh_cli.options import load_surface, save
+    from cardiomesh_cli.options import load_surface, save, tune_process
 
+    tune_process()  # no BLAS products here: one BLAS thread, freed memory kept for the next arrays
     if kind not in CURVATURE_KINDS:
         raise InputError(f"--kind {kind!r}: not one of {', '.join(CURVATURE_KINDS)}")
     s = load_surface(input, tags_array)

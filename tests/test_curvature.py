@@ -640,6 +640,42 @@ def test_fits_split_over_processes_are_the_same(monkeypatch, workers):
         assert np.array_equal(a, b)
 
 
+@pytest.mark.parametrize("threads", ["2", "3"])
+def test_diffusion_on_threads_and_the_walk_beside_the_moments_are_the_same(monkeypatch, threads):
+    """Above ``DIFFUSE_SPLIT_POINTS`` vertices each diffusion step runs on row blocks, one
+    thread each, and above ``WALK_THREAD_POINTS`` the walk is built on a thread while the
+    moments are filled: the same bits as one call each, in order."""
+    from cardiomesh_cli.algorithms import curvature as C
+
+    P, F = _jittered_sphere()
+    n = len(P)
+    one = C._quadric_curvatures(P, F, 5)
+    W = C._qf_walk(F, n)
+    X = np.random.default_rng(1).normal(size=(n, 9))
+    plain = C._qf_diffuse(W, X.copy(), np.empty_like(X), 4)
+    monkeypatch.setattr(C, "DIFFUSE_SPLIT_POINTS", 0)
+    monkeypatch.setattr(C, "WALK_THREAD_POINTS", 0)
+    monkeypatch.setenv("CARDIOMESH_THREADS", threads)
+    split = C._qf_diffuse(W, X.copy(), np.empty_like(X), 4)
+    assert np.array_equal(split, plain)
+    assert np.array_equal(split, W.tocsr() @ (W.tocsr() @ (W.tocsr() @ (W.tocsr() @ X))))
+    for a, b in zip(one, C._quadric_curvatures(P, F, 5)):
+        assert np.array_equal(a, b)
+
+
+def test_background_result_is_the_value_or_the_error():
+    """The walk's thread hands back its value, or raises its exception where it is joined."""
+    from cardiomesh_cli.algorithms.curvature import _Background
+
+    assert _Background(lambda a, b: a + b, 2, 3).result() == 5
+
+    def fails():
+        raise MemoryError("no room for the walk")
+
+    with pytest.raises(MemoryError, match="no room"):
+        _Background(fails).result()
+
+
 def test_raise_by_runs_is_the_fancy_indexed_one():
     """``_qf_raise`` adds its y- and z-terms over runs of consecutive positions: the bits
     of the fancy-indexed form it replaced (out[:, up] += C · lin)."""
