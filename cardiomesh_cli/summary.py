@@ -107,7 +107,10 @@ def _describe_surface(s: Surface, finite: bool, self_intersections: bool) -> dic
         "consistently_oriented": n_inconsistent == 0, "inconsistent_edges": n_inconsistent,
         "components": int(ncomp),
         "signed_volume": f.signed_volume if finite else None,
-        "outward": (bool((f.component_volumes > 0).all()) if f.closed and finite and n_inconsistent == 0 else None),
+        # the validation's rule (a shell's inner wall, a cavity nested in a closed wall,
+        # faces inward: negative volume inside an odd number of closed components)
+        "outward": (len(f.misoriented_components) == 0
+                    if f.closed and finite and n_inconsistent == 0 and n_nonmanifold == 0 else None),
         "euler_characteristic": int(s.n_points - len(e.counts) + s.n_cells),
     }
     d["rings"] = [r.as_dict() for r in extract_rings(s)] if (e.counts == 1).any() and finite else []

@@ -177,6 +177,23 @@ def test_describe_surface_with_coincident_vertices():
     assert any("coincident vertices" in x for x in d2["defects"]) and d2["self_intersections"] == 0
 
 
+def test_describe_outward_follows_the_nesting_rule():
+    """A wall as two nested closed surfaces (the inner one facing into the cavity,
+    negative volume) is outward, as ``check`` says; the same wall with its outer
+    surface flipped, or with both facing out, is not; open surfaces get None."""
+    from cardiomesh_cli.validate import failures
+
+    p, t = icosphere(10, 2)
+    inner = Surface(np.vstack([p, 0.5 * p]), np.vstack([t, t[:, ::-1] + len(p)]))
+    assert describe(inner)["topology"]["outward"] is True and failures(inner, ["outward"]) == []
+    both_out = Surface(inner.points, np.vstack([t, t + len(p)]))
+    assert describe(both_out)["topology"]["outward"] is False and failures(both_out, ["outward"])
+    flipped = Surface(inner.points, np.vstack([t[:, ::-1], t + len(p)]))
+    assert describe(flipped)["topology"]["outward"] is False
+    assert describe(Surface(p, t))["topology"]["outward"] is True
+    assert describe(Surface(p, t[1:]))["topology"]["outward"] is None
+
+
 def test_info_plugin_prints_what_the_core_computes():
     from cardiomesh_cli.summary import describe as core_describe
     from cardiomesh_plugins import info
