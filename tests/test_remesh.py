@@ -162,9 +162,10 @@ def test_required_gradation_reaches_mmg_on_every_path(monkeypatch, wall, how):
 
 def test_the_smooth_path_mends_the_few_triangles_mmg_leaves_poor(monkeypatch):
     """MMG on the (smooth, parametric) biv-wall at size 1 leaves a triangle of quality
-    0.464; the quality pass after it (``SMOOTH_MIN_QUALITY``) mends the ones below 0.7
-    locally: worst 0.635, tag areas and the surface's topology kept, 64 of 57k triangles
-    collapsed; without the pass, the 0.464 stays."""
+    0.464 and 0.68 % of its triangles below 0.8; the quality pass after it
+    (``SMOOTH_MIN_QUALITY``) mends the ones below 0.8 locally: worst 0.635 (at the base
+    crease), 0.11 % below 0.8, tag areas and the surface's topology kept, 474 of 57k
+    triangles collapsed; without the pass, the 0.464 stays."""
     import numpy as np
 
     from cardiomesh_cli.algorithms import remeshing
@@ -173,7 +174,8 @@ def test_the_smooth_path_mends_the_few_triangles_mmg_leaves_poor(monkeypatch):
 
     s = generate("biv-wall")
     out = remeshing.remesh_surface(s, 1.0)
-    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.6
+    q = quality.triangle_quality(out.points, out.triangles)
+    assert q.min() >= 0.6 and (q < 0.8).mean() < 0.002
     L = quality.edge_lengths(out.points, out.triangles)
     assert ((L >= 0.5) & (L <= 2.0)).mean() >= 0.999
     info = topology.edge_info(out.triangles)
@@ -183,5 +185,6 @@ def test_the_smooth_path_mends_the_few_triangles_mmg_leaves_poor(monkeypatch):
         assert abs(a1[out.tags == t].sum() / a0[s.tags == t].sum() - 1) < 0.01, t
     monkeypatch.setattr(remeshing, "SMOOTH_MIN_QUALITY", 0.0)
     plain = remeshing.remesh_surface(s, 1.0)
-    assert quality.triangle_quality(plain.points, plain.triangles).min() < 0.5
-    assert 0 <= len(plain.triangles) - len(out.triangles) < 0.005 * len(plain.triangles)   # local: a few collapses
+    qp = quality.triangle_quality(plain.points, plain.triangles)
+    assert qp.min() < 0.5 and (qp < 0.8).mean() > 0.005
+    assert 0 <= len(plain.triangles) - len(out.triangles) < 0.015 * len(plain.triangles)   # local: a few collapses

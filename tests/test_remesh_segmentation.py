@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from cardiomesh_cli.kernels import quality, topology
 from cardiomesh_cli.mesh import Surface
@@ -461,6 +463,82 @@ def test_sliver_cleanup_collapses_an_edge_beside_a_folded_pocket(monkeypatch):
     monkeypatch.setattr(sliver_cleanup, "_collapse_pocket", lambda *a: False)
     V, F, FR = improve_worst(P, T, G, min_quality=0.4, feature_edges=POCKET_FEATURES, max_length=6.0)
     assert quality.triangle_quality(V, F).min() < 0.3
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(k=st.integers(1, 40), scale=st.integers(-6, 3), seed=st.integers(0, 2**32 - 1),
+       kind=st.sampled_from(["random", "degenerate", "point", "collinear"]))
+def test_sliver_cleanup_small_fans_on_python_floats_have_numpys_bits(k, scale, seed, kind):
+    """Below ``SMALL`` triangles the cleanup's quality and normals run on Python floats:
+    the bits of the numpy formulas (which decide every accept/refuse), degenerate
+    triangles included."""
+    from cardiomesh_cli.kernels import sliver_cleanup as S
+
+    p = np.random.default_rng(seed).normal(size=(k, 3, 3)) * 10.0 ** scale
+    if kind == "degenerate":
+        p[:, 2] = p[:, 1]
+    elif kind == "point":
+        p[:] = p[:, :1]
+    elif kind == "collinear":
+        p[:, 2] = 2 * p[:, 1] - p[:, 0]
+    fast_q, fast_n = S._quality(p), S._normal(p)
+    old = S.SMALL
+    try:
+        S.SMALL = 0
+        assert np.array_equal(fast_q, S._quality(p)) and np.array_equal(fast_n, S._normal(p))
+    finally:
+        S.SMALL = old
+
+
+def test_sliver_cleanup_fan_rows_follow_the_triangles():
+    """The cleanup's tuple copy of the triangles (its membership tests) stays the triangles
+    through the operations: after a run, every live row is its triangle."""
+    from cardiomesh_cli.kernels import sliver_cleanup as S
+
+    P, T, G = POCKET_POINTS, POCKET_TRIANGLES, POCKET_TAGS
+    info = topology.edge_info(T)
+    fixed = np.zeros(len(P), bool)
+    fixed[info.edges[info.counts != 2].ravel()] = True      # the open rim, as improve_worst fixes it
+    m = S._Mesh(P, T, G, fixed, list(map(tuple, np.sort(POCKET_FEATURES, 1).tolist())))
+    for _ in range(3):
+        for t in np.flatnonzero(m.alive):
+            if m.alive[t]:    # as improve_worst: the first operation that applies
+                any(op(m, int(t), 45.0, 6.0) for op in (S._try_flip, S._try_collapse, S._try_move))
+    assert len(m.rows) == len(m.T) > len(T)
+    assert [tuple(r) for r in m.T.tolist()] == m.rows
+    for t in np.flatnonzero(m.alive):
+        for v in m.T[t]:
+            assert t in m.tris_of(int(v))
+
+
+def test_sliver_cleanup_may_keep_an_edge_longer_than_the_limit_it_already_had():
+    """A flip of a too-long edge in a flat fan: its new edge is shorter, but the kept sides
+    are longer than ``max_length`` as they were before; the flip is allowed (MMG leaves a
+    few edges past 2 h, and the worst triangle of a CT blood pool sat on one), while a
+    move that would lengthen the longest edge past the limit is not."""
+    from cardiomesh_cli.kernels.sliver_cleanup import improve_worst
+
+    # a long thin rhombus split along its long diagonal: two flat needles; flipping gives
+    # two better triangles whose sides (length ~2.06) are past max_length 2
+    P = np.array([[0, 0, 0], [4, 0, 0], [2, 0.5, 0], [2, -0.5, 0]], float)
+    T = np.array([[0, 1, 2], [1, 0, 3]])
+    G = np.array([1, 1])
+    from cardiomesh_cli.kernels import sliver_cleanup as S
+
+    q0 = quality.triangle_quality(P, T).min()
+    V, F, _ = improve_worst(P, T, G, min_quality=0.8, max_length=2.0)
+    assert quality.triangle_quality(V, F).min() > q0 and sorted(map(sorted, F.tolist())) == [[0, 2, 3], [1, 2, 3]]
+    # the rule itself: new edges past the limit only up to the longest the old triangles had
+    m = S._Mesh(P, T, G, np.zeros(len(P), bool), [])
+    flipped = np.array([[2, 0, 3], [3, 1, 2]])
+    assert S._acceptable(m, [0, 1], flipped, 45.0, 2.0)          # sides 2.06 < the old 4
+    # a sliver beside a tall triangle: the flip mends the sliver (0.12 -> 0.28) but its new
+    # edge (3.05) is longer than any the two had (3.04): refused past a limit of 3, not of 4
+    P2 = np.array([[0, 0, 0], [1, 0, 0], [0.5, 0.05, 0], [0.5, -3, 0]], float)
+    m2 = S._Mesh(P2, T, G, np.zeros(len(P2), bool), [])
+    assert quality.triangle_quality(P2, flipped).min() > 2 * quality.triangle_quality(P2, T).min()
+    assert not S._acceptable(m2, [0, 1], flipped, 45.0, 3.0)
+    assert S._acceptable(m2, [0, 1], flipped, 45.0, 4.0)
 
 
 def test_touching_chambers_are_refused_and_each_remeshes(tmp_path, capsys):

@@ -5,24 +5,63 @@ open rings and fixed points.
 The work is local: a loop over the bad triangles only (tens on a remeshed
 surface), each looking at the fans of its corners.  Every operation must raise the
 worst quality of the triangles it replaces, keep each new triangle's normal within
-``max_turn`` degrees of the normals it replaces, and keep new edges no longer than
-``max_length``; a collapse must pass the link condition (the surface stays manifold).
+``max_turn`` degrees of the normals it replaces, and keep its edges no longer than
+``max_length`` or, where the replaced triangles already had a longer one (MMG leaves a
+few edges past 2 h), than that; a collapse must pass the link condition (the surface
+stays manifold).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
+#: below this many triangles :func:`_quality` and :func:`_normal` run on Python floats (the
+#: loop's calls are on a fan, 2-12 triangles, where numpy's per-call cost was 0.1 ms of each)
+SMALL = 32
+_Q = 4.0 * math.sqrt(3.0)
+
+
 def _quality(p: np.ndarray) -> np.ndarray:
-    """(k, 3, 3) corner coordinates -> quality 4·√3·area / Σ edge² (as kernels.quality)."""
+    """(k, 3, 3) corner coordinates -> quality 4·√3·area / Σ edge² (as kernels.quality).
+    Below :data:`SMALL` triangles the same operations in the same order on Python floats
+    (the same bits: each a single IEEE operation, sums left to right as numpy's over three)."""
+    if len(p) < SMALL:
+        return np.array([_quality1(*c) for c in p.tolist()], np.float64)
     e0, e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 1], p[:, 0] - p[:, 2]
     area = 0.5 * np.linalg.norm(np.cross(e0, -e2), axis=1)
     s = (e0 ** 2).sum(1) + (e1 ** 2).sum(1) + (e2 ** 2).sum(1)
-    return np.divide(4.0 * np.sqrt(3.0) * area, s, out=np.zeros_like(s), where=s > 0)
+    return np.divide(_Q * area, s, out=np.zeros_like(s), where=s > 0)
+
+
+def _quality1(a, b, c) -> float:
+    e0 = (b[0] - a[0], b[1] - a[1], b[2] - a[2])
+    e1 = (c[0] - b[0], c[1] - b[1], c[2] - b[2])
+    f = (a[0] - c[0], a[1] - c[1], a[2] - c[2])
+    e2 = (-f[0], -f[1], -f[2])       # -e2 of the array form
+    x = e0[1] * e2[2] - e0[2] * e2[1]
+    y = e0[2] * e2[0] - e0[0] * e2[2]
+    z = e0[0] * e2[1] - e0[1] * e2[0]
+    area = 0.5 * math.sqrt(x * x + y * y + z * z)
+    s = (e0[0] * e0[0] + e0[1] * e0[1] + e0[2] * e0[2]) + (e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]) \
+        + (f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+    return _Q * area / s if s > 0 else 0.0
 
 
 def _normal(p: np.ndarray) -> np.ndarray:
+    if len(p) < SMALL:
+        out = []
+        for a, b, c in p.tolist():
+            u = (b[0] - a[0], b[1] - a[1], b[2] - a[2])
+            v = (c[0] - a[0], c[1] - a[1], c[2] - a[2])
+            x = u[1] * v[2] - u[2] * v[1]
+            y = u[2] * v[0] - u[0] * v[2]
+            z = u[0] * v[1] - u[1] * v[0]
+            ln = max(math.sqrt(x * x + y * y + z * z), 1e-300)
+            out.append((x / ln, y / ln, z / ln))
+        return np.array(out, np.float64).reshape(-1, 3)
     n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
@@ -41,6 +80,9 @@ class _Mesh:
         self.ptr = np.r_[0, np.cumsum(counts)]
         self.v2t_flat = order // 3
         self.v2t_over: dict[int, set] = {}
+        # the triangles' corners as Python tuples, for the membership tests of the fans
+        # (``b in T[t]`` on a numpy row cost ~10 µs; on a tuple, 50 ns)
+        self.rows: list = list(map(tuple, self.T.tolist()))
 
     def key(self, a, b):
         return (min(a, b), max(a, b))
@@ -53,7 +95,8 @@ class _Mesh:
         return s
 
     def edge_tris(self, a, b):
-        return [t for t in self.tris_of(a) if b in self.T[t]]
+        rows = self.rows
+        return [t for t in self.tris_of(a) if b in rows[t]]
 
     def is_feature(self, a, b, tris=None):
         tris = self.edge_tris(a, b) if tris is None else tris
@@ -62,7 +105,8 @@ class _Mesh:
         return self.G[tris[0]] != self.G[tris[1]] or self.key(a, b) in self.features
 
     def neighbours(self, v):
-        return {int(x) for t in self.tris_of(v) for x in self.T[t]} - {v}
+        rows = self.rows
+        return {x for t in self.tris_of(v) for x in rows[t]} - {v}
 
     def replace(self, old: list, new_tris: np.ndarray, new_tags):
         for t in old:
@@ -70,6 +114,7 @@ class _Mesh:
             for v in self.T[t]:
                 self.tris_of(int(v)).discard(t)
         start = len(self.T)
+        self.rows.extend(map(tuple, np.asarray(new_tris, np.int64).tolist()))
         self.T = np.vstack([self.T, new_tris])
         self.G = np.concatenate([self.G, new_tags])
         self.alive = np.concatenate([self.alive, np.ones(len(new_tris), bool)])
@@ -94,8 +139,10 @@ def _acceptable(m: _Mesh, old: list, new: np.ndarray, max_turn: float, max_lengt
     if q_new.min() <= q_old + 1e-6:
         return False
     L = np.linalg.norm(pn - np.roll(pn, 1, axis=1), axis=2)
-    if L.max() > max_length:
-        return False
+    if L.max() > max_length:   # too long, unless the old triangles had a longer edge
+        po = m.P[m.T[old]]
+        if L.max() > np.linalg.norm(po - np.roll(po, 1, axis=1), axis=2).max():
+            return False
     n_old = _normal(m.P[m.T[old]])
     n_new = _normal(pn)
     # each new triangle close to every old one it overlaps: compare with the mean old normal
