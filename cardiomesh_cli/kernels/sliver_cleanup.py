@@ -83,6 +83,7 @@ class _Mesh:
         # the triangles' corners as Python tuples, for the membership tests of the fans
         # (``b in T[t]`` on a numpy row cost ~10 µs; on a tuple, 50 ns)
         self.rows: list = list(map(tuple, self.T.tolist()))
+        self.cls_cache: dict[int, int] = {}   # :func:`_cls` per point, while its fan is unchanged
 
     def key(self, a, b):
         return (min(a, b), max(a, b))
@@ -111,16 +112,18 @@ class _Mesh:
     def replace(self, old: list, new_tris: np.ndarray, new_tags):
         for t in old:
             self.alive[t] = False
-            for v in self.T[t]:
-                self.tris_of(int(v)).discard(t)
+            for v in self.rows[t]:
+                self.tris_of(v).discard(t)
+                self.cls_cache.pop(v, None)
         start = len(self.T)
         self.rows.extend(map(tuple, np.asarray(new_tris, np.int64).tolist()))
         self.T = np.vstack([self.T, new_tris])
         self.G = np.concatenate([self.G, new_tags])
         self.alive = np.concatenate([self.alive, np.ones(len(new_tris), bool)])
-        for k, tri in enumerate(new_tris):
+        for k, tri in enumerate(self.rows[start:]):
             for v in tri:
-                self.tris_of(int(v)).add(start + k)
+                self.tris_of(v).add(start + k)
+                self.cls_cache.pop(v, None)
 
 
 def _corners(m: _Mesh, tris: np.ndarray, moved=None) -> np.ndarray:
@@ -132,18 +135,31 @@ def _corners(m: _Mesh, tris: np.ndarray, moved=None) -> np.ndarray:
     return pn
 
 
+def _longest(p: np.ndarray) -> float:
+    """The longest edge of the (k, 3, 3) corners (``norm(p - roll(p, 1, axis=1), axis=2).max()``;
+    below :data:`SMALL` triangles on Python floats, the same bits)."""
+    if len(p) >= SMALL:
+        return float(np.linalg.norm(p - np.roll(p, 1, axis=1), axis=2).max())
+    best = -math.inf
+    for tri in p.tolist():
+        for k in range(3):
+            a, b = tri[k], tri[k - 1]
+            d0, d1, d2 = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+            best = max(best, math.sqrt(d0 * d0 + d1 * d1 + d2 * d2))
+    return best
+
+
 def _acceptable(m: _Mesh, old: list, new: np.ndarray, max_turn: float, max_length: float, moved=None) -> bool:
-    q_old = _quality(m.P[m.T[old]]).min()
+    po = m.P[m.T[old]]
+    q_old = _quality(po).min()
     pn = _corners(m, new, moved)
     q_new = _quality(pn)
     if q_new.min() <= q_old + 1e-6:
         return False
-    L = np.linalg.norm(pn - np.roll(pn, 1, axis=1), axis=2)
-    if L.max() > max_length:   # too long, unless the old triangles had a longer edge
-        po = m.P[m.T[old]]
-        if L.max() > np.linalg.norm(po - np.roll(po, 1, axis=1), axis=2).max():
-            return False
-    n_old = _normal(m.P[m.T[old]])
+    L = _longest(pn)
+    if L > max_length and L > _longest(po):   # too long, unless the old triangles had a longer edge
+        return False
+    n_old = _normal(po)
     n_new = _normal(pn)
     # each new triangle close to every old one it overlaps: compare with the mean old normal
     # and with the closest old normal
@@ -212,16 +228,23 @@ def _try_cap_flip(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
     if m.key(a, b) in m.features:
         m.features.discard(m.key(a, b))
         m.features |= {m.key(a, c), m.key(c, b)}
+        m.cls_cache.clear()
     return True
 
 
 def _cls(m: _Mesh, v: int) -> int:
-    """0 inside a tag (free), 1 on one feature curve (two feature edges), 2 fixed."""
-    if m.fixed[v]:
-        return 2
-    nb = m.neighbours(v)
-    k = sum(1 for u in nb if m.is_feature(v, u))
-    return 0 if k == 0 else (1 if k == 2 else 2)
+    """0 inside a tag (free), 1 on one feature curve (two feature edges), 2 fixed.
+    A function of v's fan (its edges' triangles and tags) and the feature set only: kept
+    until :meth:`_Mesh.replace` changes the fan or a cap flip the features."""
+    c = m.cls_cache.get(v)
+    if c is None:
+        if m.fixed[v]:
+            c = 2
+        else:
+            k = sum(1 for u in m.neighbours(v) if m.is_feature(v, u))
+            c = 0 if k == 0 else (1 if k == 2 else 2)
+        m.cls_cache[v] = c
+    return c
 
 
 def _on_tag_border(m: _Mesh, v: int) -> bool:
