@@ -5,24 +5,63 @@ open rings and fixed points.
 The work is local: a loop over the bad triangles only (tens on a remeshed
 surface), each looking at the fans of its corners.  Every operation must raise the
 worst quality of the triangles it replaces, keep each new triangle's normal within
-``max_turn`` degrees of the normals it replaces, and keep new edges no longer than
-``max_length``; a collapse must pass the link condition (the surface stays manifold).
+``max_turn`` degrees of the normals it replaces, and keep its edges no longer than
+``max_length`` or, where the replaced triangles already had a longer one (MMG leaves a
+few edges past 2 h), than that; a collapse must pass the link condition (the surface
+stays manifold).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
+#: below this many triangles :func:`_quality` and :func:`_normal` run on Python floats (the
+#: loop's calls are on a fan, 2-12 triangles, where numpy's per-call cost was 0.1 ms of each)
+SMALL = 32
+_Q = 4.0 * math.sqrt(3.0)
+
+
 def _quality(p: np.ndarray) -> np.ndarray:
-    """(k, 3, 3) corner coordinates -> quality 4·√3·area / Σ edge² (as kernels.quality)."""
+    """(k, 3, 3) corner coordinates -> quality 4·√3·area / Σ edge² (as kernels.quality).
+    Below :data:`SMALL` triangles the same operations in the same order on Python floats
+    (the same bits: each a single IEEE operation, sums left to right as numpy's over three)."""
+    if len(p) < SMALL:
+        return np.array([_quality1(*c) for c in p.tolist()], np.float64)
     e0, e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 1], p[:, 0] - p[:, 2]
     area = 0.5 * np.linalg.norm(np.cross(e0, -e2), axis=1)
     s = (e0 ** 2).sum(1) + (e1 ** 2).sum(1) + (e2 ** 2).sum(1)
-    return np.divide(4.0 * np.sqrt(3.0) * area, s, out=np.zeros_like(s), where=s > 0)
+    return np.divide(_Q * area, s, out=np.zeros_like(s), where=s > 0)
+
+
+def _quality1(a, b, c) -> float:
+    e0 = (b[0] - a[0], b[1] - a[1], b[2] - a[2])
+    e1 = (c[0] - b[0], c[1] - b[1], c[2] - b[2])
+    f = (a[0] - c[0], a[1] - c[1], a[2] - c[2])
+    e2 = (-f[0], -f[1], -f[2])       # -e2 of the array form
+    x = e0[1] * e2[2] - e0[2] * e2[1]
+    y = e0[2] * e2[0] - e0[0] * e2[2]
+    z = e0[0] * e2[1] - e0[1] * e2[0]
+    area = 0.5 * math.sqrt(x * x + y * y + z * z)
+    s = (e0[0] * e0[0] + e0[1] * e0[1] + e0[2] * e0[2]) + (e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]) \
+        + (f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+    return _Q * area / s if s > 0 else 0.0
 
 
 def _normal(p: np.ndarray) -> np.ndarray:
+    if len(p) < SMALL:
+        out = []
+        for a, b, c in p.tolist():
+            u = (b[0] - a[0], b[1] - a[1], b[2] - a[2])
+            v = (c[0] - a[0], c[1] - a[1], c[2] - a[2])
+            x = u[1] * v[2] - u[2] * v[1]
+            y = u[2] * v[0] - u[0] * v[2]
+            z = u[0] * v[1] - u[1] * v[0]
+            ln = max(math.sqrt(x * x + y * y + z * z), 1e-300)
+            out.append((x / ln, y / ln, z / ln))
+        return np.array(out, np.float64).reshape(-1, 3)
     n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
@@ -41,6 +80,10 @@ class _Mesh:
         self.ptr = np.r_[0, np.cumsum(counts)]
         self.v2t_flat = order // 3
         self.v2t_over: dict[int, set] = {}
+        # the triangles' corners as Python tuples, for the membership tests of the fans
+        # (``b in T[t]`` on a numpy row cost ~10 µs; on a tuple, 50 ns)
+        self.rows: list = list(map(tuple, self.T.tolist()))
+        self.cls_cache: dict[int, int] = {}   # :func:`_cls` per point, while its fan is unchanged
 
     def key(self, a, b):
         return (min(a, b), max(a, b))
@@ -53,7 +96,8 @@ class _Mesh:
         return s
 
     def edge_tris(self, a, b):
-        return [t for t in self.tris_of(a) if b in self.T[t]]
+        rows = self.rows
+        return [t for t in self.tris_of(a) if b in rows[t]]
 
     def is_feature(self, a, b, tris=None):
         tris = self.edge_tris(a, b) if tris is None else tris
@@ -62,20 +106,24 @@ class _Mesh:
         return self.G[tris[0]] != self.G[tris[1]] or self.key(a, b) in self.features
 
     def neighbours(self, v):
-        return {int(x) for t in self.tris_of(v) for x in self.T[t]} - {v}
+        rows = self.rows
+        return {x for t in self.tris_of(v) for x in rows[t]} - {v}
 
     def replace(self, old: list, new_tris: np.ndarray, new_tags):
         for t in old:
             self.alive[t] = False
-            for v in self.T[t]:
-                self.tris_of(int(v)).discard(t)
+            for v in self.rows[t]:
+                self.tris_of(v).discard(t)
+                self.cls_cache.pop(v, None)
         start = len(self.T)
+        self.rows.extend(map(tuple, np.asarray(new_tris, np.int64).tolist()))
         self.T = np.vstack([self.T, new_tris])
         self.G = np.concatenate([self.G, new_tags])
         self.alive = np.concatenate([self.alive, np.ones(len(new_tris), bool)])
-        for k, tri in enumerate(new_tris):
+        for k, tri in enumerate(self.rows[start:]):
             for v in tri:
-                self.tris_of(int(v)).add(start + k)
+                self.tris_of(v).add(start + k)
+                self.cls_cache.pop(v, None)
 
 
 def _corners(m: _Mesh, tris: np.ndarray, moved=None) -> np.ndarray:
@@ -87,16 +135,31 @@ def _corners(m: _Mesh, tris: np.ndarray, moved=None) -> np.ndarray:
     return pn
 
 
+def _longest(p: np.ndarray) -> float:
+    """The longest edge of the (k, 3, 3) corners (``norm(p - roll(p, 1, axis=1), axis=2).max()``;
+    below :data:`SMALL` triangles on Python floats, the same bits)."""
+    if len(p) >= SMALL:
+        return float(np.linalg.norm(p - np.roll(p, 1, axis=1), axis=2).max())
+    best = -math.inf
+    for tri in p.tolist():
+        for k in range(3):
+            a, b = tri[k], tri[k - 1]
+            d0, d1, d2 = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+            best = max(best, math.sqrt(d0 * d0 + d1 * d1 + d2 * d2))
+    return best
+
+
 def _acceptable(m: _Mesh, old: list, new: np.ndarray, max_turn: float, max_length: float, moved=None) -> bool:
-    q_old = _quality(m.P[m.T[old]]).min()
+    po = m.P[m.T[old]]
+    q_old = _quality(po).min()
     pn = _corners(m, new, moved)
     q_new = _quality(pn)
     if q_new.min() <= q_old + 1e-6:
         return False
-    L = np.linalg.norm(pn - np.roll(pn, 1, axis=1), axis=2)
-    if L.max() > max_length:
+    L = _longest(pn)
+    if L > max_length and L > _longest(po):   # too long, unless the old triangles had a longer edge
         return False
-    n_old = _normal(m.P[m.T[old]])
+    n_old = _normal(po)
     n_new = _normal(pn)
     # each new triangle close to every old one it overlaps: compare with the mean old normal
     # and with the closest old normal
@@ -165,16 +228,23 @@ def _try_cap_flip(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
     if m.key(a, b) in m.features:
         m.features.discard(m.key(a, b))
         m.features |= {m.key(a, c), m.key(c, b)}
+        m.cls_cache.clear()
     return True
 
 
 def _cls(m: _Mesh, v: int) -> int:
-    """0 inside a tag (free), 1 on one feature curve (two feature edges), 2 fixed."""
-    if m.fixed[v]:
-        return 2
-    nb = m.neighbours(v)
-    k = sum(1 for u in nb if m.is_feature(v, u))
-    return 0 if k == 0 else (1 if k == 2 else 2)
+    """0 inside a tag (free), 1 on one feature curve (two feature edges), 2 fixed.
+    A function of v's fan (its edges' triangles and tags) and the feature set only: kept
+    until :meth:`_Mesh.replace` changes the fan or a cap flip the features."""
+    c = m.cls_cache.get(v)
+    if c is None:
+        if m.fixed[v]:
+            c = 2
+        else:
+            k = sum(1 for u in m.neighbours(v) if m.is_feature(v, u))
+            c = 0 if k == 0 else (1 if k == 2 else 2)
+        m.cls_cache[v] = c
+    return c
 
 
 def _on_tag_border(m: _Mesh, v: int) -> bool:
