@@ -250,6 +250,35 @@ def test_cli_thicken(cli, tmp_path, biv, monkeypatch):
     assert r.code == 2 and "self-intersecting" in r.err and not bad.exists()
 
 
+def test_wall_rim_points_move_along_the_walls_normal():
+    """With the wall tags, a moving point where a wall meets another tag (the lv-wall's base
+    band, tag 5) goes along the normal of its wall's triangles only, not one tilted towards
+    the band; every other point along its usual normal (the same bits)."""
+    from cardiomesh_cli.algorithms.surface_thickening import thickening_displacement
+    from cardiomesh_cli.kernels.topology import vertex_normals
+    from cardiomesh_cli.samples import generate
+
+    s = generate("lv-wall")
+    P, T, G = s.points, s.triangles, s.tags
+    tau = thickness_field(P, T, G, [6], [7]).thickness
+    sigma = float(np.quantile(tau, 0.9))
+    wall = np.isin(G, [6, 7])
+    plain = thickening_displacement(P, T, tau, sigma)
+    w = thickening_displacement(P, T, tau, sigma, normal_triangles=wall)
+    on_band = np.zeros(len(P), bool)
+    on_band[T[~wall].ravel()] = True
+    rim = on_band & (tau < sigma) & np.isin(np.arange(len(P)), T[wall].ravel())
+    assert rim.sum() > 10
+    n_wall = vertex_normals(P, T[wall], "angle")
+    unit = w[rim] / np.linalg.norm(w[rim], axis=1, keepdims=True)
+    assert np.allclose(unit, n_wall[rim], atol=1e-12)
+    tilt = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", unit, plain[rim] / np.linalg.norm(plain[rim], axis=1,
+                                                                                              keepdims=True)), -1, 1)))
+    assert np.median(tilt) > 10            # the band's triangles tilted the plain normal
+    assert np.allclose(np.linalg.norm(w[rim], axis=1), np.linalg.norm(plain[rim], axis=1))   # the same length
+    assert np.array_equal(w[~rim], plain[~rim])
+
+
 def test_biventricular_thickening_never_thinner(biv):
     rec = lambda P: thickness_field(P, biv.triangles, biv.tags, [3], [1], [4]).thickness  # noqa: E731
     tau = rec(biv.points)
@@ -364,13 +393,19 @@ def test_thickening_a_staircased_wall_does_not_cross_itself(cli, tmp_path, monke
     plain = st.thicken_points(s.points, s.triangles, tau, sigma, iterations=3, unfold=False,
                               recompute=lambda P: thickness_field(P, s.triangles, s.tags, [2], [1]).thickness)
     assert len(self_intersections(plain.points, s.triangles)) > 0   # the failure this guards against
+    # the rim moving along the walls' own normals (WALL_NORMALS) no longer folds this band:
+    # σ reached with nothing smoothed; the guard is exercised with the tilted rim normals
+    out, res = thicken_surface(s, **kw)
+    walls = np.unique(s.triangles[np.isin(s.tags, [1, 2])])
+    assert res.smoothed == 0 and len(self_intersections(out.points, s.triangles)) == 0
+    assert out.point_data["thickness"][walls].min() >= 0.98 * sigma
+    monkeypatch.setattr(st, "WALL_NORMALS", False)
     out, res = thicken_surface(s, **kw)
     assert len(self_intersections(out.points, s.triangles)) == 0 and outward_check(out.points, s.triangles) == []
     assert 0 < res.smoothed < 50                                     # a local repair of the band only
     still = ~res.moved
     assert still.any() and np.array_equal(out.points[still], s.points[still])  # τ >= σ: untouched
     assert np.array_equal(res.moved, tau < sigma)
-    walls = np.unique(s.triangles[np.isin(s.tags, [1, 2])])
     assert out.point_data["thickness"][walls].min() >= 0.98 * sigma
     assert out.point_data["thickness"][res.moved].min() >= 0.95 * sigma  # the band's projected τ
 

@@ -31,13 +31,16 @@ def outward_check(points: np.ndarray, triangles: np.ndarray, *, topology_known: 
 def thickening_displacement(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray,
                             sigma: float, alpha: float = 1.0, *, invert: bool = False,
                             movable: np.ndarray | None = None,
-                            normals: np.ndarray | None = None) -> np.ndarray:
+                            normals: np.ndarray | None = None,
+                            normal_triangles: np.ndarray | None = None) -> np.ndarray:
     """Eqs. (2)–(3): ``w = ½ α (σ − τ) n`` where τ < σ (τ > σ with ``invert``), 0 elsewhere.
 
     ``n`` is the angle-weighted vertex normal: at a crease (an RV horn, a base
     edge) it bisects the sides, where an area-weighted normal leans towards the
     larger triangles; measured on the biventricular sample it lets the iteration
-    reach σ without thinning any point.
+    reach σ without thinning any point.  ``normal_triangles`` (a mask of the wall
+    triangles): a moving point on a wall that also touches other triangles (the rim
+    of a cut wall: its valve band) takes the normal of its wall triangles only.
     """
     tau = np.asarray(tau, np.float64)
     sel = (tau > sigma) if invert else (tau < sigma)
@@ -45,6 +48,19 @@ def thickening_displacement(points: np.ndarray, triangles: np.ndarray, tau: np.n
         sel &= np.asarray(movable, bool)
     # the normals of the points that move only (from their triangles: the same bits)
     nrm = vertex_normals(points, triangles, "angle", at=sel) if normals is None else normals
+    if normals is None and normal_triangles is not None:
+        # a point on a wall moves along the wall's normal: at a rim the cut face's triangles
+        # would tilt it towards the face, and the face (stretched by the warp) folds
+        T = np.asarray(triangles)
+        wt = np.asarray(normal_triangles, bool)
+        rim = np.zeros(len(points), bool)
+        rim[T[wt].ravel()] = True
+        other = np.zeros(len(points), bool)
+        other[T[~wt].ravel()] = True
+        rim &= other & sel                      # moving wall points that touch another tag
+        if rim.any():
+            nrm = nrm.copy()
+            nrm[rim] = vertex_normals(points, T[wt], "angle", at=rim)[rim]
     w = np.zeros_like(points)
     w[sel] = 0.5 * alpha * (sigma - tau[sel])[:, None] * nrm[sel]
     return w
@@ -64,6 +80,13 @@ class ThickeningResult:
     checked: object = None
 
 
+#: with the wall tags given (``internal``/``external``), the moving points where a wall meets
+#: another tag (the rim of a cut wall, its valve band) go along the wall's own normal, not one
+#: tilted towards the other tag's triangles: on the staircased lv-muscle pipeline's boolean
+#: wall the tilted rim normals folded the band, the crossing guard smoothed the warp there and
+#: the iteration stalled at 2.79-3.17 of 3.5 mm on some remeshes of it (3.47-3.48 in 2 passes
+#: with the wall's normals, every one measured)
+WALL_NORMALS = True
 #: rounds of the crossing guard per pass (each smooths on a region one ring wider)
 UNFOLD_ROUNDS = 12
 
@@ -213,7 +236,8 @@ def check_parameters(sigma: float, alpha: float = 1.0, iterations: int = 1) -> N
 def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, sigma: float,
                    alpha: float = 1.0, *, invert: bool = False, movable: np.ndarray | None = None,
                    iterations: int = 1, recompute=None, tolerance: float = 0.01,
-                   unfold: bool = True, input_facts=None) -> ThickeningResult:
+                   unfold: bool = True, input_facts=None,
+                   normal_triangles: np.ndarray | None = None) -> ThickeningResult:
     """Section 2.1.4 with optional iteration.
 
     One pass is the paper's algorithm.  With ``iterations > 1`` and a ``recompute``
@@ -229,6 +253,7 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
     undo is not applied (the iteration stops at the last pass that does not cross).
     ``input_facts``: the :class:`~cardiomesh_cli.validate.SurfaceFacts` of the input
     surface when the caller has them (the first pass's guard reuses them).
+    ``normal_triangles``: see :func:`thickening_displacement`.
     """
     check_parameters(sigma, alpha, iterations)
     if iterations > 1 and recompute is None:
@@ -244,7 +269,8 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
     checked = None
     gain = np.ones(len(P))  # per-point step multiplier learnt from the previous pass
     for k in range(int(iterations)):
-        w = thickening_displacement(P, triangles, tau, sigma, alpha, invert=invert, movable=movable)
+        w = thickening_displacement(P, triangles, tau, sigma, alpha, invert=invert, movable=movable,
+                                    normal_triangles=normal_triangles)
         w *= gain[:, None]
         active = _nonzero_rows(w)
         if not active.any():
@@ -341,7 +367,9 @@ def thicken_surface(surface, array: str = "thickness", sigma: float = 1.0, alpha
                          param=("iterations", "internal", "external"))
     res = thicken_points(surface.points, surface.triangles, tau, sigma, alpha, invert=invert,
                          movable=movable, iterations=iterations, recompute=recompute, tolerance=tolerance,
-                         unfold=unfold, input_facts=in_facts)
+                         unfold=unfold, input_facts=in_facts,
+                         normal_triangles=(np.isin(surface.tags, list(internal) + list(external) + list(internal2))
+                                           if walls and WALL_NORMALS else None))
     out = surface.copy()
     out.points = res.points
     if unfold and res.passes:
