@@ -164,8 +164,12 @@ STAIRCASE_TIPS = True
 #: left slivers on the base band (measured on the 1.2 mm biv-wall at 3.0: worst triangle 0.005)
 STAIRCASE_LOCAL_RETRY = True
 #: flips, collapses and moves around the triangles below this quality after MMG on
-#: segmentation-like surfaces (kernels.sliver_cleanup; 0 = none); above the 0.3 asked for, for a margin
-STAIRCASE_MIN_QUALITY = 0.4
+#: segmentation-like surfaces (kernels.sliver_cleanup; 0 = none).  Measured at 0.4 / 0.7 / 0.85
+#: (`bench_segmentation.py --sweep 1.5,3`): the rows' worst triangles 0.375-0.702 / 0.375-0.713
+#: / 0.375-0.831 (the 0.375 held by the base crease of the 1 mm biv-wall at 3), the published
+#: capped LV cavity at 1.5 0.576 / 0.723 / 0.746 (vmtk 1.5.2: 0.66); tag areas the same at 0.7,
+#: up to 0.8 points further off at 0.85, where the pass also doubled its time on the biv-walls
+STAIRCASE_MIN_QUALITY = 0.7
 #: MMG sharpens a cusp given as a ridge beyond what the surface has (the RV tips of the
 #: staircased biv-wall at size 3: 167°, the parametric biv-wall's 155°, the staircase's 112°),
 #: and a later remesh at a small Hausdorff distance folds there; the free points beside a
