@@ -491,8 +491,9 @@ def test_sliver_cleanup_small_fans_on_python_floats_have_numpys_bits(k, scale, s
 
 
 def test_sliver_cleanup_fan_rows_follow_the_triangles():
-    """The cleanup's tuple copy of the triangles (its membership tests) stays the triangles
-    through the operations: after a run, every live row is its triangle."""
+    """The cleanup's tuple copy of the triangles (its membership tests), its kept triangle
+    qualities and point classes stay true through the operations: after a run, every live
+    row is its triangle, every kept quality and class is the one computed afresh."""
     from cardiomesh_cli.kernels import sliver_cleanup as S
 
     P, T, G = POCKET_POINTS, POCKET_TRIANGLES, POCKET_TAGS
@@ -506,6 +507,13 @@ def test_sliver_cleanup_fan_rows_follow_the_triangles():
                 any(op(m, int(t), 45.0, 6.0) for op in (S._try_flip, S._try_collapse, S._try_move))
     assert len(m.rows) == len(m.T) > len(T)
     assert [tuple(r) for r in m.T.tolist()] == m.rows
+    # the kept qualities are those of the live triangles where they are now
+    live = [t for t in np.flatnonzero(m.alive) if t in m.q_cache]
+    assert live and all(m.q_cache[t] == S._quality(m.P[m.T[[t]]])[0] for t in live)
+    # and the kept classes those of the points' fans now
+    kept = dict(m.cls_cache)
+    m.cls_cache.clear()
+    assert kept and all(S._cls(m, v) == c for v, c in kept.items())
     for t in np.flatnonzero(m.alive):
         for v in m.T[t]:
             assert t in m.tris_of(int(v))

@@ -84,6 +84,28 @@ class _Mesh:
         # (``b in T[t]`` on a numpy row cost ~10 µs; on a tuple, 50 ns)
         self.rows: list = list(map(tuple, self.T.tolist()))
         self.cls_cache: dict[int, int] = {}   # :func:`_cls` per point, while its fan is unchanged
+        self.q_cache: dict[int, float] = {}   # each triangle's quality, while its corners stay put
+
+    def quality_min(self, tris) -> float:
+        """The smallest quality of the live triangles ``tris`` (``_quality(P[T[tris]]).min()``:
+        each triangle's value is kept until one of its corners moves)."""
+        q = self.q_cache
+        rows, P = self.rows, self.P
+        best = math.inf
+        for t in tris:
+            v = q.get(t)
+            if v is None:
+                a, b, c = rows[t]
+                v = q[t] = _quality1(P[a].tolist(), P[b].tolist(), P[c].tolist())
+            if v < best:
+                best = v
+        return best
+
+    def move(self, v: int, position) -> None:
+        """Point v to ``position``; the qualities of its triangles are measured again."""
+        self.P[v] = position
+        for t in self.tris_of(v):
+            self.q_cache.pop(t, None)
 
     def key(self, a, b):
         return (min(a, b), max(a, b))
@@ -150,13 +172,13 @@ def _longest(p: np.ndarray) -> float:
 
 
 def _acceptable(m: _Mesh, old: list, new: np.ndarray, max_turn: float, max_length: float, moved=None) -> bool:
-    po = m.P[m.T[old]]
-    q_old = _quality(po).min()
+    q_old = m.quality_min(old)
     pn = _corners(m, new, moved)
     q_new = _quality(pn)
     if q_new.min() <= q_old + 1e-6:
         return False
     L = _longest(pn)
+    po = m.P[m.T[old]]
     if L > max_length and L > _longest(po):   # too long, unless the old triangles had a longer edge
         return False
     n_old = _normal(po)
@@ -299,7 +321,7 @@ def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
             new_all = np.vstack([new, m.T[moved]]) if moved else new
             if not _acceptable(m, old, new_all, max_turn, max_length, (keep, pos) if moved else None):
                 continue
-            m.P[keep] = pos
+            m.move(keep, pos)
             m.replace(old, new_all, m.G[fan + moved])
             return True
     return False
@@ -381,7 +403,7 @@ def _try_move(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
             n /= max(np.linalg.norm(n), 1e-300)
             target = target - ((target - m.P[v]) @ n) * n
         if _acceptable(m, fan, m.T[fan], max_turn, max_length, (v, target)):
-            m.P[v] = target
+            m.move(v, target)
             return True
     return False
 
@@ -415,7 +437,7 @@ def _relieve_fold(m: _Mesh, a: int, b: int, min_quality: float) -> bool:
         before = max(_fan_dihedral_max(m, v) for v in (c, a, b))
         after = max(_fan_dihedral_max(m, v, trial) for v in (c, a, b))
         if after < before - 1.0:
-            m.P[c] = trial[1]
+            m.move(c, trial[1])
             return True
     return False
 
@@ -486,7 +508,7 @@ def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *
         for t in bad:       # the bad triangles only
             if not m.alive[t]:
                 continue
-            if _quality(m.P[m.T[[t]]])[0] >= min_quality:
+            if m.quality_min([int(t)]) >= min_quality:
                 continue
             if any(op(m, int(t), max_turn, max_length) for op in (_try_flip, _try_collapse, _try_move, _try_cap_flip)):
                 changed = True
