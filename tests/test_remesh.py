@@ -163,8 +163,8 @@ def test_required_gradation_reaches_mmg_on_every_path(monkeypatch, wall, how):
 def test_the_smooth_path_mends_the_few_triangles_mmg_leaves_poor(monkeypatch):
     """MMG on the (smooth, parametric) biv-wall at size 1 leaves a triangle of quality
     0.464 and 0.72 % of its triangles below 0.8; the quality pass after it
-    (``SMOOTH_MIN_QUALITY``) mends the ones below 0.85 locally: worst 0.635 (at the base
-    crease), 0.09 % below 0.8, tag areas and the surface's topology kept, 1154 of 57k
+    (``SMOOTH_MIN_QUALITY``) mends the ones below 0.8 locally: worst 0.635 (at the base
+    crease), 0.11 % below 0.8, tag areas and the surface's topology kept, 474 of 57k
     triangles collapsed; without the pass, the 0.464 stays."""
     import numpy as np
 

@@ -357,15 +357,14 @@ def _boundary_edges(tris: np.ndarray) -> np.ndarray:
 
 #: after MMG on a smooth surface, flips, collapses and moves around the triangles below this
 #: quality (``kernels.sliver_cleanup``, the segmentation path's quality pass; 0 = none).
-#: Measured at 0.5 / 0.7 / 0.85, worst triangle: CT blood pools of a whole-heart template at
-#: size 1.5, LA 0.366 -> 0.617 / 0.703 / 0.819, LV 0.494 -> 0.546 / 0.699 / 0.817 (vmtk 1.5.2:
-#: 0.835 / 0.798 with 1.47x the triangles asked); parametric biv-wall at 1.0 0.464 -> 0.552 /
-#: 0.635 / 0.635 (a triangle at the 97° base crease), lv-wall 0.656 / 0.705 / 0.824; at 0.85 no
-#: triangle of the blood pools below 0.8 (0.45-0.57 % at 0.7), tag areas within 0.1 point,
-#: 1-2 % fewer triangles, the pass ~1 ms per mended triangle (biv-wall: 1.2 s of 57k).  0.8
-#: was measured too: LA 0.780, LV 0.754, and the staircased lv-muscle pipeline's thickening
-#: then stalled at 2.79 of 3.5 mm on the boolean's rim (0.75 and 0.85 reach 3.5)
-SMOOTH_MIN_QUALITY = 0.85
+#: Measured at 0.5 / 0.7 / 0.8 / 0.85, worst triangle: CT blood pools of a whole-heart template
+#: at size 1.5, LA 0.366 -> 0.617 / 0.703 / 0.780 / 0.819, LV 0.494 -> 0.546 / 0.699 / 0.754 /
+#: 0.817 (vmtk 1.5.2: 0.835 / 0.798 with 1.47x the triangles asked); parametric lv-wall at 1.0
+#: 0.656 / 0.705 / 0.800 / 0.824, biv-wall 0.464 -> 0.552 / 0.635 (a triangle at its 97° base
+#: crease, at every value); below 0.8 after it: 0.45-0.72 % / 0.00-0.11 % / 0.00-0.09 % of the
+#: triangles.  The cost, ~1 ms of Python per mended triangle, is what decides: a 91k-triangle
+#: ellipsoid at its own edge length 1.33 / 1.57 / 2.68 s (MMG alone ~1.1 s)
+SMOOTH_MIN_QUALITY = 0.8
 #: MMG's default ridge angle (degrees): the smooth path's quality pass keeps these edges
 MMG_RIDGE_ANGLE = 45.0
 
