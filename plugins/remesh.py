@@ -12,7 +12,8 @@ from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
 def remesh(surface, size=None, size_array: str | None = None, tags: list[int] | None = None,
-           hausdorff: float | None = None, gradation: float | None = 1.3, surface_kind: str = "auto"):
+           hausdorff: float | None = None, gradation: float | None = 1.3, surface_kind: str = "auto",
+           min_quality: float | None = None):
     """Remesh a surface at a constant size or at the sizes of a point array."""
     from cardiomesh_cli.errors import InputError
     from cardiomesh_cli.algorithms.remeshing import remesh_surface
@@ -22,7 +23,7 @@ def remesh(surface, size=None, size_array: str | None = None, tags: list[int] | 
         raise InputError("give exactly one of `size` and `size_array`", param=("size", "size_array"))
     h = require_point_array(surface, size_array, None) if size_array is not None else size
     return remesh_surface(surface, h, tags=tags or None, hausdorff=hausdorff, gradation=gradation,
-                          surface_kind=surface_kind)
+                          surface_kind=surface_kind, min_quality=min_quality)
 
 def command(
     input: InputFile,
@@ -33,6 +34,7 @@ def command(
     hausdorff: Annotated[Optional[float], typer.Option("--hausdorff", metavar="LENGTH", help="Largest allowed distance between the new and the input surface (file units; default 0.1 × size). Smaller follows curvature more closely with more triangles.")] = None,
     gradation: Annotated[float, typer.Option("--gradation", help="Largest ratio between the lengths of neighbouring edges (MMG hgrad, ≥ 1; 0 switches gradation off).")] = 1.3,
     surface_kind: Annotated[str, typer.Option("--surface-kind", metavar="auto|smooth|segmentation", help="'segmentation': a staircase surface from a voxel mask (marching cubes): it is first smoothed with its tag borders and creases sharper than 60° (cap borders) kept as curves, so the voxel steps and the zig-zag of jagged borders are gone, then remeshed with the creases as ridges, edges kept within 0.6-1.6 × size and a Hausdorff distance of 0.4 × size, and the triangles left below quality 0.4 are improved by flips, collapses and point moves; 'smooth': MMG's defaults (ridges above 45°, Hausdorff 0.1 × size); 'auto' (default): segmentation when the curvature changes sign across more than 8 % of the edges.")] = "auto",
+    min_quality: Annotated[Optional[float], typer.Option("--min-quality", metavar="Q", help="Target of the local quality pass after MMG: flips, collapses and moves around every triangle whose quality (4√3·area / Σ edge², dimensionless, 1 = equilateral) is below Q, keeping tag borders, rings and creases. Default 0.8 on smooth surfaces, 0.7 on segmentation-like ones; 0 = no pass; at most 0.95. Higher mends more and costs ~1 ms per triangle below Q (0.85: about twice the time of a 100k-triangle remesh).", show_default=False)] = None,
     max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: TagsArray = None,
     force: Force = False,
@@ -67,6 +69,10 @@ def command(
         from cardiomesh_cli.errors import InputError
 
         raise InputError(f"--gradation {gradation} is below 1 (give ≥ 1, or 0 for none)")
+    if min_quality is not None and not 0 <= min_quality <= 0.95:
+        from cardiomesh_cli.errors import InputError
+
+        raise InputError(f"--min-quality {min_quality}: give 0 (no quality pass) to 0.95")
     if hausdorff is not None and hausdorff <= 0:
         from cardiomesh_cli.errors import InputError
 
@@ -100,7 +106,8 @@ def command(
     from cardiomesh_cli.options import reporting
 
     with console.step("remeshing"), reporting(input):
-        out = remesh(s, size, size_array, tag_list, hausdorff, None if gradation == 0 else gradation, surface_kind)
+        out = remesh(s, size, size_array, tag_list, hausdorff, None if gradation == 0 else gradation, surface_kind,
+                     min_quality)
     q = quality.triangle_quality(out.points, out.triangles)
     console.info(f"{s.n_cells} -> {out.n_cells} triangles, minimum quality {float(q.min()):.3f}")
     reqs = ["no_degenerate", "manifold", "no_self_intersections"]

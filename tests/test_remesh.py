@@ -188,3 +188,27 @@ def test_the_smooth_path_mends_the_few_triangles_mmg_leaves_poor(monkeypatch):
     qp = quality.triangle_quality(plain.points, plain.triangles)
     assert qp.min() < 0.5 and (qp < 0.8).mean() > 0.005
     assert 0 <= len(plain.triangles) - len(out.triangles) < 0.03 * len(plain.triangles)   # local: a few collapses
+
+
+def test_cli_min_quality_sets_the_quality_pass(cli, tmp_path):
+    """``remesh --min-quality Q``: the quality pass's target (0 = none); the worst triangle of
+    the lv-wall at size 1 follows it (below 0.7 with no pass, at least 0.7 at 0.7, higher
+    still at 0.9); out of range: exit 2, one line naming the option."""
+    from cardiomesh_cli.io import read_mesh
+    from cardiomesh_cli.kernels import quality
+    from cardiomesh_cli.samples import generate
+    from cardiomesh_cli.io import write_mesh
+
+    src = tmp_path / "lv.vtp"
+    write_mesh(generate("lv-wall"), src)
+    worst = {}
+    for q in ("0", "0.7", "0.9"):
+        out = tmp_path / f"r{q}.vtp"
+        r = cli("remesh", src, "--size", "1.0", "--min-quality", q, "-o", out)
+        assert r.code == 0, r.err
+        m = read_mesh(out)
+        worst[q] = float(quality.triangle_quality(m.points, m.triangles).min())
+    assert worst["0"] < 0.7 <= worst["0.7"] < worst["0.9"] and worst["0.9"] >= 0.8
+    for bad in ("1.5", "-0.1"):
+        r = cli("remesh", src, "--size", "1.0", "--min-quality", bad, "-o", tmp_path / "x.vtp")
+        assert r.code == 2 and r.err.count("error:") == 1 and "--min-quality" in r.err

@@ -365,18 +365,21 @@ def _boundary_edges(tris: np.ndarray) -> np.ndarray:
 #: triangles.  The cost, ~1 ms of Python per mended triangle, is what decides: a 91k-triangle
 #: ellipsoid at its own edge length 1.33 / 1.57 / 2.68 s (MMG alone ~1.1 s)
 SMOOTH_MIN_QUALITY = 0.8
+#: the largest quality target ``remesh_surface(min_quality=)`` accepts: the pass runs ~1 ms per
+#: triangle below it, and near 1 that is every triangle (an equilateral one is 1)
+MAX_MIN_QUALITY = 0.95
 #: MMG's default ridge angle (degrees): the smooth path's quality pass keeps these edges
 MMG_RIDGE_ANGLE = 45.0
 
 
-def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle):
+def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle, min_quality=SMOOTH_MIN_QUALITY):
     """The quality pass on MMG's output of a smooth surface, where a triangle is below
-    :data:`SMOOTH_MIN_QUALITY`: tag borders, open rings and the edges sharper than MMG's
+    ``min_quality`` (:data:`SMOOTH_MIN_QUALITY`): tag borders, open rings and the edges sharper than MMG's
     ridge angle are kept (points on them slide along them only); kept only when it makes
     no crossing the input did not have.  Nothing to mend: the same arrays back."""
     from ..kernels import quality
 
-    if not SMOOTH_MIN_QUALITY or not len(F) or quality.triangle_quality(V, F).min() >= SMOOTH_MIN_QUALITY:
+    if not min_quality or not len(F) or quality.triangle_quality(V, F).min() >= min_quality:
         return V, F, FR
     from ..kernels.intersect import self_intersecting_pairs
     from ..kernels.sliver_cleanup import improve_worst
@@ -384,7 +387,7 @@ def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle):
     ed, _t2, ang = edge_dihedrals(V, F)
     ridges = ed[ang > (MMG_RIDGE_ANGLE if angle is None else float(angle))]
     h_lo = float(np.min(sizes)) if np.ndim(sizes) else float(sizes)
-    V2, F2, FR2 = improve_worst(V, F, FR, min_quality=SMOOTH_MIN_QUALITY, feature_edges=ridges,
+    V2, F2, FR2 = improve_worst(V, F, FR, min_quality=min_quality, feature_edges=ridges,
                                 max_length=2.0 * h_lo)
     if len(F2) == len(F) and np.array_equal(F2, F) and np.array_equal(V2, V):
         return V, F, FR
@@ -394,7 +397,7 @@ def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle):
 
 
 def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradation, angle, verbose,
-                       required_gradation, staircase, tol):
+                       required_gradation, staircase, tol, min_quality=None):
     """MMG on a smooth surface (one pass, MMG's own ridge detection) or on a
     segmentation-like one (pre-smoothing, MMG with the creases given as ridges, a
     quality pass).
@@ -412,7 +415,9 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     ``STAIRCASE_HAUSDORFF`` × size; (3) an MMG optimisation pass and local flips and
     collapses around the triangles still below ``STAIRCASE_MIN_QUALITY``
     (``kernels.sliver_cleanup``).  A pass that makes the surface cross itself where
-    the input did not is redone (MMG) or dropped (the quality passes).
+    the input did not is redone (MMG) or dropped (the quality passes).  ``min_quality``:
+    the quality passes' target instead of :data:`SMOOTH_MIN_QUALITY` /
+    :data:`STAIRCASE_MIN_QUALITY` (0: no pass).
     """
     from .. import console
 
@@ -422,7 +427,8 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         V, F, FR, _ = mmgs_remesh(points, tris, refs, sizes, required_edges=required, hausdorff=hausdorff,
                                   gradation=gradation, angle=angle, verbose=verbose,
                                   required_gradation=required_gradation)
-        return _smooth_quality_pass(points, tris, V, F, FR, sizes, angle)
+        return _smooth_quality_pass(points, tris, V, F, FR, sizes, angle,
+                                    SMOOTH_MIN_QUALITY if min_quality is None else min_quality)
     from ..kernels.intersect import self_intersecting_pairs
 
     input_state: list[bool] = []
@@ -530,10 +536,11 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             if len(tips):
                 tips = _tips_after(V, tips, V2, F2, FR2, out_info.get("edges"), h)
             V, F, FR = V2, F2, FR2
-    if STAIRCASE_MIN_QUALITY:
+    mq = STAIRCASE_MIN_QUALITY if min_quality is None else min_quality
+    if mq:
         from ..kernels.sliver_cleanup import improve_worst
 
-        V2, F2, FR2 = improve_worst(V, F, FR, min_quality=STAIRCASE_MIN_QUALITY,
+        V2, F2, FR2 = improve_worst(V, F, FR, min_quality=mq,
                                     feature_edges=_with_tips(V, F, FR, crease_edges(V, F, FR, crease, 3.0 * h), tips),
                                     max_length=2.0 * h_lo)
         if not folded(V2, F2):
@@ -541,7 +548,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     if STAIRCASE_MAX_DIHEDRAL:
         from ..kernels.sliver_cleanup import relieve_folds
 
-        V2 = relieve_folds(V, F, STAIRCASE_MAX_DIHEDRAL, tags=FR, min_quality=STAIRCASE_MIN_QUALITY or 0.3)
+        V2 = relieve_folds(V, F, STAIRCASE_MAX_DIHEDRAL, tags=FR, min_quality=mq or 0.3)
         if not folded(V2, F):
             V = V2
     console.advance(1.0)
@@ -656,7 +663,8 @@ def touching_components(s: Surface, gap: float) -> tuple[int, int, float]:
 def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff: float | None = None,
                    gradation: float | None = 1.3, keep_rings: bool = True, angle: float | None = None,
                    verbose: int = -1, region: np.ndarray | None = None,
-                   required_gradation: float | None = None, surface_kind: str = "auto") -> Surface:
+                   required_gradation: float | None = None, surface_kind: str = "auto",
+                   min_quality: float | None = None) -> Surface:
     """Remesh ``s`` at edge length ``size`` (float, or one value per point).
 
     See the module docstring for what is kept.  ``tags``: remesh only those
@@ -672,8 +680,14 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
     size), ``"segmentation"`` (a staircase surface from a voxel mask: creases
     sharper than ``angle`` (default 60°) given as ridges after a feature-keeping
     pre-smoothing, then quality passes, see ``_mmg_remesh_passes``), or ``"auto"`` (segmentation when
-    ``staircase_fraction`` exceeds ``STAIRCASE_SIGN_CHANGE_FRACTION``).
+    ``staircase_fraction`` exceeds ``STAIRCASE_SIGN_CHANGE_FRACTION``).  ``min_quality``:
+    the target of the local quality pass after MMG (triangle quality 4√3·area / Σ edge²,
+    1 = equilateral; None: :data:`SMOOTH_MIN_QUALITY` on smooth surfaces,
+    :data:`STAIRCASE_MIN_QUALITY` on segmentation-like ones; 0: no pass).
     """
+    if min_quality is not None and not (0.0 <= float(min_quality) <= MAX_MIN_QUALITY):
+        raise InputError(f"minimum quality {min_quality}: use 0 (no quality pass) to {MAX_MIN_QUALITY:g}",
+                         param="min_quality")
     if surface_kind not in SURFACE_KINDS:
         raise InputError(f"surface kind {surface_kind!r} is not one of {', '.join(SURFACE_KINDS)}")
     if surface_kind == "auto" and s.n_cells:
@@ -696,10 +710,10 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
         if not mask.any():
             return s.copy()
         return _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol, "region",
-                            required_gradation, surface_kind)
+                            required_gradation, surface_kind, min_quality=min_quality)
     if tags is not None and len(tags):
         return _remesh_tags(s, sizes, [int(t) for t in tags], stags, hausdorff, gradation, keep_rings,
-                            angle, verbose, tol, required_gradation, surface_kind)
+                            angle, verbose, tol, required_gradation, surface_kind, min_quality)
     gap = 0.1 * float(np.min(sizes))
     close, parts, nearest = touching_components(s, gap)
     if close >= 10:
@@ -713,7 +727,8 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
     stair = _is_staircase(s, surface_kind)
     V, F, FR = _mmg_remesh_passes(s.points, s.triangles, stags, sizes, req, hausdorff=hausdorff,
                                   gradation=gradation, angle=angle, verbose=verbose,
-                                  required_gradation=required_gradation, staircase=stair, tol=tol)
+                                  required_gradation=required_gradation, staircase=stair, tol=tol,
+                                  min_quality=min_quality)
     # required ring vertices: restore the input coordinates exactly
     if len(req):
         bv = topology.unique_sorted(req)
@@ -732,7 +747,7 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
 
 
 def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle, verbose, tol,
-                 required_gradation=None, surface_kind="auto") -> Surface:
+                 required_gradation=None, surface_kind="auto", min_quality=None) -> Surface:
 
     present = set(unique_sorted(stags).tolist())
     missing = [t for t in tags if t not in present]
@@ -741,11 +756,11 @@ def _remesh_tags(s, sizes, tags, stags, hausdorff, gradation, keep_rings, angle,
                          hint="tags present: " + ", ".join(map(str, sorted(present))))
     mask = np.isin(stags, tags)
     return _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol,
-                        f"tags {tags}", required_gradation, surface_kind)
+                        f"tags {tags}", required_gradation, surface_kind, min_quality=min_quality)
 
 
 def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle, verbose, tol, what,
-                 required_gradation=None, surface_kind="auto", _retry: int = 0) -> Surface:
+                 required_gradation=None, surface_kind="auto", _retry: int = 0, min_quality=None) -> Surface:
     from ..kernels import topology
 
     sub_tris = s.triangles[mask]
@@ -768,7 +783,8 @@ def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle,
     stair = _is_staircase(Surface(P, T), surface_kind)  # "auto" only when called directly
     V, F, FR = _mmg_remesh_passes(P, T, stags[mask], sub_sizes, sub_boundary, hausdorff=hausdorff,
                                   gradation=gradation, angle=angle, verbose=verbose,
-                                  required_gradation=required_gradation, staircase=stair, tol=tol)
+                                  required_gradation=required_gradation, staircase=stair, tol=tol,
+                                  min_quality=min_quality)
     # stitch: required boundary vertices map back onto the untouched ids
     bv_local = topology.unique_sorted(sub_boundary)
     idx, _ = _match_points(V, P[bv_local], tol)
@@ -815,7 +831,7 @@ def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle,
 
             console.info(f"remeshing {what}: the surface crosses itself; again at Hausdorff {hd:.3g}")
             return _remesh_mask(s, sizes, mask, stags, hd, gradation, keep_rings, angle, verbose, tol, what,
-                                required_gradation, surface_kind, _retry=_retry + 1)
+                                required_gradation, surface_kind, _retry=_retry + 1, min_quality=min_quality)
     return out
 
 
