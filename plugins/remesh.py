@@ -69,15 +69,17 @@ def command(
         from cardiomesh_cli.errors import InputError
 
         raise InputError(f"--gradation {gradation} is below 1 (give ≥ 1, or 0 for none)")
-    if min_quality is not None and not 0 <= min_quality <= 0.95:
-        from cardiomesh_cli.errors import InputError
-
-        raise InputError(f"--min-quality {min_quality}: give 0 (no quality pass) to 0.95")
     if hausdorff is not None and hausdorff <= 0:
         from cardiomesh_cli.errors import InputError
 
         raise InputError(f"--hausdorff {hausdorff} must be a positive length")
-    from cardiomesh_cli.algorithms.remeshing import SURFACE_KINDS, STAIRCASE_SIGN_CHANGE_FRACTION, staircase_fraction
+    from cardiomesh_cli.algorithms.remeshing import (MAX_MIN_QUALITY, SURFACE_KINDS, STAIRCASE_SIGN_CHANGE_FRACTION,
+                                                     staircase_fraction)
+
+    if min_quality is not None and not 0 <= min_quality <= MAX_MIN_QUALITY:
+        from cardiomesh_cli.errors import InputError
+
+        raise InputError(f"--min-quality {min_quality}: give 0 (no quality pass) to {MAX_MIN_QUALITY:g}")
 
     if surface_kind not in SURFACE_KINDS:
         from cardiomesh_cli.errors import InputError

@@ -663,19 +663,6 @@ def test_diffusion_on_threads_and_the_walk_beside_the_moments_are_the_same(monke
         assert np.array_equal(a, b)
 
 
-def test_background_result_is_the_value_or_the_error():
-    """The walk's thread hands back its value, or raises its exception where it is joined."""
-    from cardiomesh_cli.algorithms.curvature import _Background
-
-    assert _Background(lambda a, b: a + b, 2, 3).result() == 5
-
-    def fails():
-        raise MemoryError("no room for the walk")
-
-    with pytest.raises(MemoryError, match="no room"):
-        _Background(fails).result()
-
-
 def test_raise_by_runs_is_the_fancy_indexed_one():
     """``_qf_raise`` adds its y- and z-terms over runs of consecutive positions: the bits
     of the fancy-indexed form it replaced (out[:, up] += C · lin)."""

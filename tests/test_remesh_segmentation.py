@@ -505,8 +505,15 @@ def test_sliver_cleanup_fan_rows_follow_the_triangles():
         for t in np.flatnonzero(m.alive):
             if m.alive[t]:    # as improve_worst: the first operation that applies
                 any(op(m, int(t), 45.0, 6.0) for op in (S._try_flip, S._try_collapse, S._try_move))
-    assert len(m.rows) == len(m.T) > len(T)
-    assert [tuple(r) for r in m.T.tolist()] == m.rows
+    assert len(m.T) > len(T) and len(m.rows) <= len(m.T)
+    assert all(m.rows[t] == tuple(m.T[t].tolist()) for t in list(m.rows))
+    # rows are made for the triangles the loop looks at only: one fan of a larger surface
+    big = generate("lv-wall")
+    mb = S._Mesh(big.points, big.triangles, big.tags, np.zeros(big.n_points, bool), [])
+    assert len(mb.rows) == 0
+    v = int(big.triangles[0, 0])
+    mb.neighbours(v)
+    assert set(mb.rows) == mb.tris_of(v) and all(v in mb.rows[t] for t in mb.rows)
     # the kept qualities are those of the live triangles where they are now
     live = [t for t in np.flatnonzero(m.alive) if t in m.q_cache]
     assert live and all(m.q_cache[t] == S._quality(m.P[m.T[[t]]])[0] for t in live)

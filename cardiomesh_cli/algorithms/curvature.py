@@ -206,7 +206,7 @@ def _qf_diffuse(P: _Walk, X: np.ndarray, Y: np.ndarray, steps: int) -> np.ndarra
         for _ in range(steps):
             X = A @ X
         return X
-    from ..kernels.parallel import n_workers
+    from ..kernels.parallel import n_workers, ranges
 
     parts = min(n_workers(), 4) if n >= DIFFUSE_SPLIT_POINTS else 1
     if parts < 2:
@@ -219,19 +219,18 @@ def _qf_diffuse(P: _Walk, X: np.ndarray, Y: np.ndarray, steps: int) -> np.ndarra
     # sum is the same sum in the same order, so the same bits as one call
     from concurrent.futures import ThreadPoolExecutor
 
-    cut = [n * p // parts for p in range(parts + 1)]
     blocks = [(r0, r1, P.indptr[r0:r1 + 1] - P.indptr[r0], slice(int(P.indptr[r0]), int(P.indptr[r1])))
-              for r0, r1 in zip(cut[:-1], cut[1:]) if r1 > r0]
-
-    def rows(block, X, Y):
-        r0, r1, ptr, nz = block
-        Yb = Y[r0:r1]
-        Yb.fill(0.0)
-        csr_matvecs(r1 - r0, n, k, ptr, P.indices[nz], P.data[nz], X.ravel(), Yb.ravel())
+              for r0, r1 in ranges(n, parts)]
 
     with ThreadPoolExecutor(len(blocks)) as ex:
         for _ in range(steps):
-            list(ex.map(rows, blocks, [X] * len(blocks), [Y] * len(blocks)))
+            def rows(block, X=X, Y=Y):
+                r0, r1, ptr, nz = block
+                Yb = Y[r0:r1]
+                Yb.fill(0.0)
+                csr_matvecs(r1 - r0, n, k, ptr, P.indices[nz], P.data[nz], X.ravel(), Yb.ravel())
+
+            list(ex.map(rows, blocks))
             X, Y = Y, X
     return X
 
@@ -240,31 +239,6 @@ def _qf_diffuse(P: _Walk, X: np.ndarray, Y: np.ndarray, steps: int) -> np.ndarra
 DIFFUSE_SPLIT_POINTS = 50_000
 #: from this many vertices the random walk is built on a thread beside the moments
 WALK_THREAD_POINTS = 50_000
-
-
-class _Background:
-    """``fn(*args)`` on a thread, started at once; :meth:`result` joins it and returns
-    its value (or raises its exception)."""
-
-    def __init__(self, fn, *args):
-        import threading
-
-        self._value = self._error = None
-
-        def target():
-            try:
-                self._value = fn(*args)
-            except BaseException as exc:  # noqa: BLE001 - re-raised in result()
-                self._error = exc
-
-        self._thread = threading.Thread(target=target, daemon=True)
-        self._thread.start()
-
-    def result(self):
-        self._thread.join()
-        if self._error is not None:
-            raise self._error
-        return self._value
 
 
 #: from this many vertices the quadric fits are split over the idle cores (forked
@@ -458,14 +432,17 @@ def _quadric_curvatures(V: np.ndarray, F: np.ndarray, radius: int, *, chunk: int
     Y = np.empty((n, _QF_NM + 3))
     # the walk (a sort and a few whole-array passes, numpy without the GIL) on a thread
     # while this one fills the moments and the normals: the same arrays either way
+    from concurrent.futures import ThreadPoolExecutor
+
     from ..kernels.parallel import n_workers
 
-    walk = (_Background(_qf_walk, F, n, edges, watertight) if n >= WALK_THREAD_POINTS and n_workers() > 1
-            else None)
-    for s in range(0, n, chunk):
-        X[s:s + chunk, :_QF_NM] = _qf_moments(rt[:, s:s + chunk]).T
-    _angle_normals_into(V, F, X[:, _QF_NM:], Y)
-    P = walk.result() if walk is not None else _qf_walk(F, n, edges, watertight)
+    threaded = n >= WALK_THREAD_POINTS and n_workers() > 1
+    with ThreadPoolExecutor(1) as ex:      # (its thread starts at the first submit only)
+        walk = ex.submit(_qf_walk, F, n, edges, watertight) if threaded else None
+        for s in range(0, n, chunk):
+            X[s:s + chunk, :_QF_NM] = _qf_moments(rt[:, s:s + chunk]).T
+        _angle_normals_into(V, F, X[:, _QF_NM:], Y)
+        P = walk.result() if walk is not None else _qf_walk(F, n, edges, watertight)
     X = _qf_diffuse(P, X, Y, int(radius))
 
     def fit(share, out) -> None:

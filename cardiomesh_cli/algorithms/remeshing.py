@@ -372,9 +372,9 @@ MAX_MIN_QUALITY = 0.95
 MMG_RIDGE_ANGLE = 45.0
 
 
-def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle, min_quality=SMOOTH_MIN_QUALITY):
+def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle, min_quality):
     """The quality pass on MMG's output of a smooth surface, where a triangle is below
-    ``min_quality`` (:data:`SMOOTH_MIN_QUALITY`): tag borders, open rings and the edges sharper than MMG's
+    ``min_quality`` (by default :data:`SMOOTH_MIN_QUALITY`; 0: none): tag borders, open rings and the edges sharper than MMG's
     ridge angle are kept (points on them slide along them only); kept only when it makes
     no crossing the input did not have.  Nothing to mend: the same arrays back."""
     from ..kernels import quality

@@ -36,17 +36,24 @@ def _quality(p: np.ndarray) -> np.ndarray:
     return np.divide(_Q * area, s, out=np.zeros_like(s), where=s > 0)
 
 
+def _cross1(a, b, c) -> tuple:
+    """(b − a) × (c − a) of three points given as Python floats, with the components and
+    their squared length as numpy's ``cross`` and ``norm`` make them (c − a is the
+    array form's −e2 exactly: IEEE subtraction is antisymmetric)."""
+    u0, u1, u2 = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    v0, v1, v2 = c[0] - a[0], c[1] - a[1], c[2] - a[2]
+    x = u1 * v2 - u2 * v1
+    y = u2 * v0 - u0 * v2
+    z = u0 * v1 - u1 * v0
+    return x, y, z, x * x + y * y + z * z
+
+
 def _quality1(a, b, c) -> float:
-    e0 = (b[0] - a[0], b[1] - a[1], b[2] - a[2])
-    e1 = (c[0] - b[0], c[1] - b[1], c[2] - b[2])
-    f = (a[0] - c[0], a[1] - c[1], a[2] - c[2])
-    e2 = (-f[0], -f[1], -f[2])       # -e2 of the array form
-    x = e0[1] * e2[2] - e0[2] * e2[1]
-    y = e0[2] * e2[0] - e0[0] * e2[2]
-    z = e0[0] * e2[1] - e0[1] * e2[0]
-    area = 0.5 * math.sqrt(x * x + y * y + z * z)
-    s = (e0[0] * e0[0] + e0[1] * e0[1] + e0[2] * e0[2]) + (e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2]) \
-        + (f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+    area = 0.5 * math.sqrt(_cross1(a, b, c)[3])
+    s = 0.0                                    # (0 + x is x: the array form's sum exactly)
+    for p, q in ((b, a), (c, b), (a, c)):      # the edges e0, e1, e2 of the array form
+        d0, d1, d2 = p[0] - q[0], p[1] - q[1], p[2] - q[2]
+        s += d0 * d0 + d1 * d1 + d2 * d2
     return _Q * area / s if s > 0 else 0.0
 
 
@@ -54,16 +61,24 @@ def _normal(p: np.ndarray) -> np.ndarray:
     if len(p) < SMALL:
         out = []
         for a, b, c in p.tolist():
-            u = (b[0] - a[0], b[1] - a[1], b[2] - a[2])
-            v = (c[0] - a[0], c[1] - a[1], c[2] - a[2])
-            x = u[1] * v[2] - u[2] * v[1]
-            y = u[2] * v[0] - u[0] * v[2]
-            z = u[0] * v[1] - u[1] * v[0]
-            ln = max(math.sqrt(x * x + y * y + z * z), 1e-300)
+            x, y, z, n2 = _cross1(a, b, c)
+            ln = max(math.sqrt(n2), 1e-300)
             out.append((x / ln, y / ln, z / ln))
         return np.array(out, np.float64).reshape(-1, 3)
     n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+
+class _Rows(dict):
+    """Triangle id -> its corners as a tuple of ints, made from the mesh's ``T`` on first use."""
+
+    def __init__(self, mesh):
+        super().__init__()
+        self.mesh = mesh
+
+    def __missing__(self, t):
+        row = self[t] = tuple(self.mesh.T[t].tolist())
+        return row
 
 
 class _Mesh:
@@ -81,8 +96,9 @@ class _Mesh:
         self.v2t_flat = order // 3
         self.v2t_over: dict[int, set] = {}
         # the triangles' corners as Python tuples, for the membership tests of the fans
-        # (``b in T[t]`` on a numpy row cost ~10 µs; on a tuple, 50 ns)
-        self.rows: list = list(map(tuple, self.T.tolist()))
+        # (``b in T[t]`` on a numpy row cost ~10 µs; on a tuple, 50 ns), made for the
+        # triangles the loop looks at only (all of them: 1.1 s at 1M triangles)
+        self.rows = _Rows(self)
         self.cls_cache: dict[int, int] = {}   # :func:`_cls` per point, while its fan is unchanged
         self.q_cache: dict[int, float] = {}   # each triangle's quality, while its corners stay put
 
@@ -138,11 +154,11 @@ class _Mesh:
                 self.tris_of(v).discard(t)
                 self.cls_cache.pop(v, None)
         start = len(self.T)
-        self.rows.extend(map(tuple, np.asarray(new_tris, np.int64).tolist()))
         self.T = np.vstack([self.T, new_tris])
         self.G = np.concatenate([self.G, new_tags])
         self.alive = np.concatenate([self.alive, np.ones(len(new_tris), bool)])
-        for k, tri in enumerate(self.rows[start:]):
+        for k, tri in enumerate(map(tuple, np.asarray(new_tris, np.int64).tolist())):
+            self.rows[start + k] = tri
             for v in tri:
                 self.tris_of(v).add(start + k)
                 self.cls_cache.pop(v, None)
