@@ -84,9 +84,18 @@ class _Rows(dict):
 class _Mesh:
     def __init__(self, points, tris, tags, fixed, feature_keys):
         self.P = np.array(points, np.float64, copy=True)
-        self.T = np.array(tris, np.int64, copy=True)
-        self.G = np.asarray(tags)
-        self.alive = np.ones(len(self.T), bool)
+        # triangles, tags and live flags in buffers with room to grow (appending by vstack copied
+        # the whole mesh at every operation: 5 ms each at 1M triangles)
+        T = np.asarray(tris, np.int64).reshape(-1, 3)
+        G = np.asarray(tags)
+        self.nt = len(T)
+        cap = self.nt + max(64, self.nt // 16)
+        self._T = np.empty((cap, 3), np.int64)
+        self._T[:self.nt] = T
+        self._G = np.empty(cap, G.dtype)
+        self._G[:self.nt] = G
+        self._alive = np.zeros(cap, bool)
+        self._alive[:self.nt] = True
         self.fixed = np.asarray(fixed, bool)
         self.n = len(self.P)
         self.features = set(feature_keys)
@@ -123,6 +132,18 @@ class _Mesh:
         for t in self.tris_of(v):
             self.q_cache.pop(t, None)
 
+    @property
+    def T(self) -> np.ndarray:
+        return self._T[:self.nt]
+
+    @property
+    def G(self) -> np.ndarray:
+        return self._G[:self.nt]
+
+    @property
+    def alive(self) -> np.ndarray:
+        return self._alive[:self.nt]
+
     def key(self, a, b):
         return (min(a, b), max(a, b))
 
@@ -153,10 +174,18 @@ class _Mesh:
             for v in self.rows[t]:
                 self.tris_of(v).discard(t)
                 self.cls_cache.pop(v, None)
-        start = len(self.T)
-        self.T = np.vstack([self.T, new_tris])
-        self.G = np.concatenate([self.G, new_tags])
-        self.alive = np.concatenate([self.alive, np.ones(len(new_tris), bool)])
+        start, k = self.nt, len(new_tris)
+        if start + k > len(self._T):              # grow the buffers by half
+            cap = (start + k) * 3 // 2 + 64
+            for name, width in (("_T", 3), ("_G", 0), ("_alive", 0)):
+                old_buf = getattr(self, name)
+                buf = np.zeros((cap, 3) if width else cap, old_buf.dtype)
+                buf[:start] = old_buf[:start]
+                setattr(self, name, buf)
+        self._T[start:start + k] = new_tris
+        self._G[start:start + k] = new_tags
+        self._alive[start:start + k] = True
+        self.nt = start + k
         for k, tri in enumerate(map(tuple, np.asarray(new_tris, np.int64).tolist())):
             self.rows[start + k] = tri
             for v in tri:
