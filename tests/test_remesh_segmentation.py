@@ -434,15 +434,15 @@ POCKET_FEATURES = np.array([[1, 7], [5, 7], [5, 9], [9, 12]])
 
 def test_sliver_cleanup_collapses_an_edge_beside_a_folded_pocket(monkeypatch):
     """The worst triangle (0.299) of the 1.2 mm biv-wall at size 3: its short edge collapses
-    together with the valence-3 pocket beside it (one operation); without it the cleanup
-    stops at 0.299."""
+    together with the valence-3 pocket beside it (one operation: 0.70); without it the
+    cleanup stops at 0.41 (flip and move together get that far; 0.299 without them too)."""
     from cardiomesh_cli.kernels import sliver_cleanup
     from cardiomesh_cli.kernels.sliver_cleanup import improve_worst
 
     P, T, G = POCKET_POINTS, POCKET_TRIANGLES, POCKET_TAGS
     assert quality.triangle_quality(P, T).min() < 0.15
     V, F, FR = improve_worst(P, T, G, min_quality=0.4, feature_edges=POCKET_FEATURES, max_length=6.0)
-    assert quality.triangle_quality(V, F).min() >= 0.5
+    assert quality.triangle_quality(V, F).min() >= 0.65
     # the patch's open rim is fixed: its points are all still there, where they were
     info0 = topology.edge_info(T)
     rim = np.unique(info0.edges[info0.counts == 1])
@@ -462,7 +462,146 @@ def test_sliver_cleanup_collapses_an_edge_beside_a_folded_pocket(monkeypatch):
     assert 0 <= lost <= 2 * a0[(T == pocket[0]).any(1)].sum()
     monkeypatch.setattr(sliver_cleanup, "_collapse_pocket", lambda *a: False)
     V, F, FR = improve_worst(P, T, G, min_quality=0.4, feature_edges=POCKET_FEATURES, max_length=6.0)
+    assert quality.triangle_quality(V, F).min() < 0.5
+    monkeypatch.setattr(sliver_cleanup, "_try_flip_relax", lambda *a: False)
+    V, F, FR = improve_worst(P, T, G, min_quality=0.4, feature_edges=POCKET_FEATURES, max_length=6.0)
     assert quality.triangle_quality(V, F).min() < 0.3
+
+
+# the 3 mm around the worst triangle (0.635) the quality pass left on the parametric biv-wall
+# at size 1.0 (``samples.generate("biv-wall")``, MMG's output before the pass): an obtuse
+# triangle at the base crease, its apex of valence 5 beside a point of valence 8
+CREASE_POINTS = np.array([
+    [-7.179920385613521, -15.925866275811632, 12.0],
+    [-9.810619226670216, -14.6122330894105, 12.0],
+    [-5.639291775914085, -16.472355070621745, 12.000000000000014],
+    [-8.521091106288619, -15.320718571355213, 12.0],
+    [-9.903901678350643, -14.850423188869918, 9.592447833215502],
+    [-5.330366703973947, -17.568310562097516, 12.000000000000057],
+    [-6.381713654766212, -17.384922427016132, 11.999999999999957],
+    [-8.559499263217639, -16.639620163728154, 11.99999999999995],
+    [-10.761112169923924, -17.795654052213813, 11.99999999999995],
+    [-9.388105437461624, -16.186498841961228, 12.000000000000007],
+    [-9.443342560769283, -15.021266785934342, 10.442506352884351],
+    [-7.529403699467373, -15.865836618863643, 11.290372745236162],
+    [-6.663331640118287, -16.217081043316174, 11.225705212203579],
+    [-5.6820842305810935, -16.540973338030675, 11.291840950209377],
+    [-10.313339713866704, -14.499349207142334, 10.437808376382549],
+    [-5.907356732006075, -18.605106520310123, 11.999999999999915],
+    [-9.97013340084804, -18.440048093076115, 11.999999999999957],
+    [-11.180144818386577, -15.898086586992413, 12.000000000000036],
+    [-7.856453228097564, -15.636481017277907, 12.0],
+    [-9.197432639291975, -15.249275230120334, 9.626201905066146],
+    [-8.521949303605524, -15.641885245273217, 9.18737756740154],
+    [-9.172856353105793, -14.979202973347064, 12.0],
+    [-6.659504230617369, -16.42288571851315, 9.301074927951973],
+    [-6.415519765170952, -16.215676414116984, 12.000000000000007],
+    [-8.181613869950699, -15.573514531118759, 11.289068801503227],
+    [-10.79196827434734, -14.083634121798298, 11.216792685576237],
+    [-8.061972119542375, -18.58973482068604, 12.000000000000028],
+    [-7.629841448123482, -17.402562178890637, 11.999999999999943],
+    [-10.468216784172416, -16.671148302697517, 11.99999999999995],
+    [-7.722130794495325, -15.95200774790753, 9.779250715444022],
+    [-8.53979689505783, -15.510822179281796, 10.349000565276647],
+    [-7.103628595700325, -16.13808042184918, 10.431273157393981],
+    [-7.840438046510982, -15.805452048244966, 10.645877524780985],
+    [-6.124438636155027, -16.49647021998873, 10.412955778849927],
+    [-7.558782039401038, -16.126067441487677, 8.687622209477922],
+    [-6.999474485766601, -18.29498944082971, 11.99999999999995],
+    [-9.490910293594773, -17.43216174210937, 11.99999999999995],
+    [-4.85222056912697, -16.696068119979472, 12.000000000000036],
+    [-5.197695254738047, -16.772511999965452, 10.475128376241472],
+    [-10.433211177284502, -14.219960606125445, 12.0],
+    [-7.840759190081016, -16.222509704740908, 11.99999999999995],
+    [-9.808855564484038, -14.697033341289368, 11.353006096098106],
+    [-10.159682166301254, -15.50757972889705, 11.999999999999957],
+    [-10.919998476287502, -14.794602258559577, 12.000000000000007],
+    [-8.963063261077433, -15.18490992044856, 11.266996695620314],
+    [-7.112294323398629, -16.600902800455618, 11.999999999999957],
+    [-9.062335773746632, -18.56814626009968, 11.999999999999957],
+    [-8.614084053258864, -17.699250965479976, 12.000000000000036],
+])
+CREASE_TRIANGLES = np.array([
+    [45, 0, 40], [19, 30, 20], [4, 10, 19], [32, 31, 29], [23, 2, 13], [2, 6, 5], [46, 36, 16], [7, 36, 47],
+    [27, 26, 35], [42, 9, 21], [3, 44, 21], [30, 24, 32], [11, 12, 31], [18, 0, 11], [12, 23, 13], [33, 13, 38],
+    [27, 35, 6], [14, 41, 10], [10, 41, 44], [18, 40, 0], [36, 8, 16], [17, 28, 42], [3, 18, 24], [19, 10, 30],
+    [12, 33, 31], [0, 23, 12], [9, 7, 3], [11, 32, 24], [2, 37, 13], [25, 41, 14], [2, 23, 6], [25, 39, 41],
+    [44, 41, 21], [6, 35, 15], [27, 47, 26], [7, 47, 27], [45, 40, 27], [9, 36, 7], [28, 9, 42], [28, 36, 9],
+    [40, 3, 7], [28, 8, 36], [4, 14, 10], [34, 29, 22], [44, 3, 24], [44, 24, 30], [29, 31, 22], [0, 12, 11],
+    [11, 31, 32], [12, 13, 33], [31, 33, 22], [10, 44, 30], [34, 20, 29], [41, 1, 21], [6, 45, 27], [41, 39, 1],
+    [18, 11, 24], [30, 29, 20], [18, 3, 40], [30, 32, 29], [27, 40, 7], [6, 23, 45], [17, 42, 43], [1, 42, 21],
+    [39, 43, 1], [43, 42, 1], [23, 0, 45], [47, 46, 26], [47, 36, 46], [21, 9, 3],
+])
+CREASE_TAGS = np.array([
+    2, 3, 3, 3, 3, 2, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 2, 3, 3, 2, 2, 2, 3, 3, 3, 3, 2, 3, 3, 3,
+    2, 3, 3, 2, 2, 2, 2, 2, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 2, 3, 3, 3, 2, 3,
+    2, 2, 2, 2, 2, 2, 2, 2, 2, 2,
+])
+CREASE_FEATURES = np.array([[0, 18], [0, 23], [1, 21], [1, 39], [2, 23], [2, 37], [3, 18], [3, 21]], np.int64).reshape(-1, 2)
+
+
+def test_sliver_cleanup_moves_to_ideal_points_and_flips_with_a_move():
+    """On the biv-wall's crease patch the neighbours' mean and the plain flip leave the
+    worst triangle at 0.635; the ideal-point moves raise it to 0.69, and a flip accepted
+    together with the moves of its four points to 0.80 (the pass's 0.8 target), with the
+    crease and tag border kept (tag areas within 0.1 %, nothing on the open rim moves)."""
+    from cardiomesh_cli.kernels import sliver_cleanup as S
+
+    P, T, G, fe = CREASE_POINTS, CREASE_TRIANGLES, CREASE_TAGS, CREASE_FEATURES
+
+    def run():
+        V, F, FR = S.improve_worst(P, T, G, min_quality=0.8, feature_edges=fe, max_length=2.0)
+        return V, F, FR, quality.triangle_quality(V, F).min()
+
+    V, F, FR, q = run()
+    assert quality.triangle_quality(P, T).min() < 0.62 and q >= 0.8
+    info0, info = topology.edge_info(T), topology.edge_info(F)
+    assert not info.inconsistent.any() and (info.counts <= 2).all()
+    assert (info.counts == 1).sum() == (info0.counts == 1).sum()
+    for p in P[np.unique(info0.edges[info0.counts == 1])]:
+        assert np.isclose(np.linalg.norm(V - p, axis=1), 0).any()
+    a0, a1 = topology.triangle_areas(P, T), topology.triangle_areas(V, F)
+    for g in (2, 3):
+        assert abs(a1[FR == g].sum() / a0[G == g].sum() - 1) < 1e-3
+    # the tag border keeps its length (its points slide along it only)
+    def border_length(X, F, FR):
+        e = topology.edge_info(F)
+        two = np.flatnonzero(e.counts == 2)
+        order = np.argsort(e.halfedge_edge, kind="stable")
+        start = np.r_[0, np.cumsum(e.counts)[:-1]]
+        t1, t2 = order[start[two]] // 3, order[start[two] + 1] // 3
+        b = e.edges[two[FR[t1] != FR[t2]]]
+        return np.linalg.norm(X[b[:, 0]] - X[b[:, 1]], axis=1).sum()
+    assert abs(border_length(V, F, FR) / border_length(P, T, G) - 1) < 1e-3
+    flip_relax, targets = S._try_flip_relax, S._free_targets
+    try:
+        S._try_flip_relax = lambda *a: False
+        q_moves = run()[3]
+        S._free_targets = lambda m, v, rows, moved=None: targets(m, v, rows, moved)[:1]   # the mean only
+        q_mean = run()[3]
+    finally:
+        S._try_flip_relax, S._free_targets = flip_relax, targets
+    assert 0.66 < q_moves < 0.75 and q_mean < 0.66
+
+
+def test_sliver_cleanup_never_ends_worse_than_its_first_stage(monkeypatch):
+    """The pass mends every triangle below its first stage (0.7) before it raises them to the
+    target asked: the worst triangle at 0.8 is never below the one at 0.7 (one pass straight
+    to 0.8 left 0.591 on the 1 mm staircased biv-wall at size 1.5 where 0.7 left 0.657)."""
+    from cardiomesh_cli.kernels import sliver_cleanup as S
+
+    assert S._stages(0.8) == [0.7, 0.8] and S._stages(0.7) == [0.7] and S._stages(0.5) == [0.5]
+    seen = []
+    sweep = S._sweep
+    monkeypatch.setattr(S, "_sweep", lambda m, q, *a: (seen.append(q), sweep(m, q, *a)))
+    for P, T, G, fe, L in ((CREASE_POINTS, CREASE_TRIANGLES, CREASE_TAGS, CREASE_FEATURES, 2.0),
+                           (POCKET_POINTS, POCKET_TRIANGLES, POCKET_TAGS, POCKET_FEATURES, 6.0)):
+        worst = {}
+        for q in (0.7, 0.8, 0.9):
+            V, F, _ = S.improve_worst(P, T, G, min_quality=q, feature_edges=fe, max_length=L)
+            worst[q] = quality.triangle_quality(V, F).min()
+        assert worst[0.8] >= worst[0.7] and worst[0.9] >= worst[0.7]
+    assert seen == [0.7, 0.7, 0.8, 0.7, 0.9] * 2
 
 
 @settings(max_examples=60, deadline=None, derandomize=True)
@@ -625,3 +764,33 @@ def test_a_curved_tag_that_loses_area_is_remeshed_again_closer(monkeypatch):
     monkeypatch.setattr(remeshing, "STAIRCASE_AREA_RETRY", 0.0)
     before = tag_areas(remesh_surface(wall, h))
     assert before[6] / truth[6] - 1 < -0.03          # without the retry (measured -4.0 %)
+
+
+def test_sliver_cleanup_collapse_along_a_crease_keeps_the_crease():
+    """A point that slides along a crease into its neighbour hands its other crease edge on:
+    (gone, u) becomes (keep, u), so the crease stays a feature past the collapse (it was
+    dropped: flippable, and its ends taken for fixed points)."""
+    from cardiomesh_cli.kernels import sliver_cleanup as S
+
+    # a flat strip, the crease along y = 0 with one short edge (1 -> 2) on it
+    xs = [0.0, 1.0, 1.08, 2.0, 3.0]
+    P = np.array([[x, 0.0, 0.0] for x in xs] + [[x, 1.0, 0.1] for x in (0.0, 1.0, 2.0, 3.0)]
+                 + [[x, -1.0, 0.1] for x in (0.0, 1.0, 2.0, 3.0)])
+
+    T = np.array([[0, 1, 5], [1, 6, 5], [1, 2, 6], [2, 3, 6], [3, 7, 6], [3, 4, 7], [4, 8, 7],
+                  [0, 9, 1], [1, 9, 10], [1, 10, 2], [2, 10, 3], [3, 10, 11], [3, 11, 4], [4, 11, 12]])
+    G = np.zeros(len(T), np.int32)
+    crease = [(0, 1), (1, 2), (2, 3), (3, 4)]
+    fixed = np.zeros(len(P), bool)
+    fixed[[0, 4, 5, 8, 9, 12]] = True
+    m = S._Mesh(P, T, G, fixed, crease)
+    assert S._cls(m, 3) == 1
+    bad = int(np.argmin(S._quality(P[T])))
+    assert 2 in T[bad] and 1 in T[bad]
+    assert S._try_collapse(m, bad, 45.0, np.inf)
+    gone = 2 if not any(2 in m.T[t] for t in np.flatnonzero(m.alive)) else 1
+    keep = 3 - gone
+    assert m.key(keep, 3) in m.features and m.key(keep, 0) in m.features
+    assert not any(gone in k for k in m.features)
+    # both ends of the crease's new edge are still points on one crease, free to slide
+    assert S._cls(m, 3) == 1 and S._cls(m, keep) == 1

@@ -168,8 +168,12 @@ STAIRCASE_LOCAL_RETRY = True
 #: (`bench_segmentation.py --sweep 1.5,3`): the rows' worst triangles 0.375-0.702 / 0.375-0.713
 #: / 0.375-0.831 (the 0.375 held by the base crease of the 1 mm biv-wall at 3), the published
 #: capped LV cavity at 1.5 0.576 / 0.723 / 0.746 (vmtk 1.5.2: 0.66); tag areas the same at 0.7,
-#: up to 0.8 points further off at 0.85, where the pass also doubled its time on the biv-walls
-STAIRCASE_MIN_QUALITY = 0.7
+#: up to 0.8 points further off at 0.85, where the pass also doubled its time on the biv-walls.
+#: With the ideal-point moves, the flip-and-move operation and the pass mending to 0.7 first
+#: (``sliver_cleanup.STAGES``), 0.8 costs what 0.7 did (``--sweep 1,1.2,1.5,2,3``: worst
+#: 0.375-0.764 -> 0.412-0.805, 15 of 25 rows higher and none lower, seg-lv-cavity 0.70 -> 0.80,
+#: lv-wall on 1.5 mm voxels 0.70 -> 0.76-0.80, capped LV 0.723 -> 0.772; tag areas the same)
+STAIRCASE_MIN_QUALITY = 0.8
 #: MMG sharpens a cusp given as a ridge beyond what the surface has (the RV tips of the
 #: staircased biv-wall at size 3: 167°, the parametric biv-wall's 155°, the staircase's 112°),
 #: and a later remesh at a small Hausdorff distance folds there; the free points beside a
@@ -363,7 +367,9 @@ def _boundary_edges(tris: np.ndarray) -> np.ndarray:
 #: 0.656 / 0.705 / 0.800 / 0.824, biv-wall 0.464 -> 0.552 / 0.635 (a triangle at its 97° base
 #: crease, at every value); below 0.8 after it: 0.45-0.72 % / 0.00-0.11 % / 0.00-0.09 % of the
 #: triangles.  The cost, ~1 ms of Python per mended triangle, is what decides: a 91k-triangle
-#: ellipsoid at its own edge length 1.33 / 1.57 / 2.68 s (MMG alone ~1.1 s)
+#: ellipsoid at its own edge length 1.33 / 1.57 / 2.68 s (MMG alone ~1.1 s).  With the
+#: ideal-point moves and the flip-and-move operation (``kernels.sliver_cleanup``) 0.8 reaches
+#: LA 0.800, LV 0.799, biv-wall 0.722, the 100k ellipsoid 0.798 (was 0.74) in the same time
 SMOOTH_MIN_QUALITY = 0.8
 #: the largest quality target ``remesh_surface(min_quality=)`` accepts: the pass runs ~1 ms per
 #: triangle below it, and near 1 that is every triangle (an equilateral one is 1)

@@ -1,6 +1,7 @@
 """Local repair of the few bad triangles a remesher leaves: edge flips, edge
-collapses and point moves around each triangle below a quality, keeping tag borders, creases,
-open rings and fixed points.
+collapses, point moves (to the best of a few trial positions: the neighbours' mean and the
+triangles' ideal points) and flips accepted together with the moves of their points, around
+each triangle below a quality, keeping tag borders, creases, open rings and fixed points.
 
 The work is local: a loop over the bad triangles only (tens on a remeshed
 surface), each looking at the fans of its corners.  Every operation must raise the
@@ -197,7 +198,11 @@ def _corners(m: _Mesh, tris: np.ndarray, moved=None) -> np.ndarray:
     """Corner coordinates (k, 3, 3) of ``tris``, with ``moved = (v, position)`` standing
     for point v at a trial position (a local change: no copy of all the points)."""
     pn = m.P[tris]
-    if moved is not None:
+    if isinstance(moved, dict):
+        tr = np.asarray(tris)
+        for v, pos in moved.items():
+            pn[tr == v] = pos
+    elif moved is not None:
         pn[np.asarray(tris) == moved[0]] = moved[1]
     return pn
 
@@ -367,9 +372,26 @@ def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
             if not _acceptable(m, old, new_all, max_turn, max_length, (keep, pos) if moved else None):
                 continue
             m.move(keep, pos)
+            _carry_features(m, gone, keep)
             m.replace(old, new_all, m.G[fan + moved])
             return True
     return False
+
+
+def _carry_features(m: _Mesh, gone: int, keep: int) -> None:
+    """Before ``gone`` collapses into ``keep``: its crease edges (gone, u) become (keep, u)
+    (without this the crease a point slid along was lost at its next edge: that edge could
+    be flipped, and its ends were taken for fixed points)."""
+    if not m.features:
+        return
+    for u in m.neighbours(gone):
+        k = m.key(gone, u)
+        if k in m.features:
+            m.features.discard(k)
+            if u != keep:
+                m.features.add(m.key(keep, u))
+                m.cls_cache.pop(u, None)
+    m.cls_cache.pop(keep, None)
 
 
 def _valence3_ring(m: _Mesh, w: int):
@@ -427,29 +449,111 @@ def _collapse_pocket(m: _Mesh, a: int, b: int, keep: int, gone: int, extra: set,
     old = sorted(set(wfan) | {s for s in m.tris_of(gone)})
     if not _acceptable(m, old, new, max_turn, max_length):
         return False
+    _carry_features(m, gone, keep)
     m.replace(old, new, m.G[fan])     # (the ring triangle holds the edge: it is not in ``fan``)
     return True
 
 
+_H = 0.5 * math.sqrt(3.0)
+
+
+def _free_targets(m: _Mesh, v: int, rows: np.ndarray, moved=None) -> list:
+    """Trial positions of a free point ``v`` in the tangent plane of its fan ``rows``
+    (k, 3) (``moved``: other points at trial positions, as in :func:`_corners`): the
+    mean of its neighbours; the mean of its ideal points, one per triangle (the apex
+    that makes the triangle equilateral over its edge opposite v), plain and weighted
+    by 1/q² (the worst triangles pull hardest); and the half-way points of these from v
+    (the neighbours' mean alone misses the pairs of valence 5 and 8-9 MMG leaves: an
+    obtuse triangle at the point of valence 5)."""
+    pn = _corners(m, rows, moved)
+    here = pn[rows == v][0]
+    nrm = _normal(pn)
+    n = nrm.sum(0)
+    n /= max(np.linalg.norm(n), 1e-300)
+    # the edge opposite v, in the triangle's order: v -> a -> b, so v lies left of a -> b
+    i = np.argmax(rows == v, axis=1)
+    k = np.arange(len(rows))
+    pa, pb = pn[k, (i + 1) % 3], pn[k, (i + 2) % 3]
+    e = pb - pa
+    side = np.cross(n, e)
+    side /= np.maximum(np.linalg.norm(side, axis=1, keepdims=True), 1e-300)
+    ideal = 0.5 * (pa + pb) + _H * np.linalg.norm(e, axis=1, keepdims=True) * side
+    q = np.maximum(_quality(pn), 1e-3)
+    w = 1.0 / (q * q)
+    lap = pa.mean(0)       # each neighbour is an ``a`` of exactly one triangle of a closed fan
+    out = [lap, ideal.mean(0), (w[:, None] * ideal).sum(0) / w.sum()]
+    out += [0.5 * (here + x) for x in out]
+    return [x - ((x - here) @ n) * n for x in out]
+
+
+def _best_move(m: _Mesh, v: int, rows: np.ndarray, moved=None):
+    """The trial position of free point ``v`` (:func:`_free_targets`) whose fan ``rows`` has
+    the highest worst quality, and that quality."""
+    mv = dict(moved or {})
+    best, at = -1.0, np.array(mv.get(v, m.P[v]), np.float64)     # (stays put unless a trial is better)
+    for x in _free_targets(m, v, rows, moved):
+        mv[v] = x
+        q = float(_quality(_corners(m, rows, mv)).min())
+        if q > best:
+            best, at = q, x
+    return at, best
+
+
 def _try_move(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
-    """Move a corner of ``t`` to the mean of its neighbours (in its tangent plane; a
-    point on a feature curve to the mean of its two neighbours along it)."""
+    """Move a corner of ``t``: a free point to the best of its trial positions
+    (:func:`_free_targets`), a point on a feature curve to the mean of its two neighbours
+    along it."""
     for v in (int(x) for x in m.T[t]):
         c = _cls(m, v)
         if c == 2:
             continue
-        nb = sorted(m.neighbours(v))
-        if c == 1:
-            nb = [u for u in nb if m.is_feature(v, u)]
         fan = sorted(m.tris_of(v))
-        target = m.P[nb].mean(0)
         if c == 0:
-            n = _normal(m.P[m.T[fan]]).sum(0)
-            n /= max(np.linalg.norm(n), 1e-300)
-            target = target - ((target - m.P[v]) @ n) * n
+            target, _ = _best_move(m, v, m.T[fan])
+        else:
+            nb = [u for u in sorted(m.neighbours(v)) if m.is_feature(v, u)]
+            target = m.P[nb].mean(0)
         if _acceptable(m, fan, m.T[fan], max_turn, max_length, (v, target)):
             m.move(v, target)
             return True
+    return False
+
+
+def _try_flip_relax(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
+    """Flip an edge of ``t`` and move the free points of the two triangles to their best
+    trial positions, accepted as one operation (what neither does alone: the flip that
+    evens out a valence-5 / valence-9 pair makes two poor triangles until the points
+    move)."""
+    tri = m.T[t]
+    p = m.P[tri]
+    L = np.linalg.norm(p - np.roll(p, -1, axis=0), axis=1)
+    for k in np.argsort(-L):
+        a, b, c = int(tri[k]), int(tri[(k + 1) % 3]), int(tri[(k + 2) % 3])
+        et = m.edge_tris(a, b)
+        if m.is_feature(a, b, et):
+            continue
+        t2 = et[0] if et[1] == t else et[1]
+        d = [int(x) for x in m.T[t2] if x not in (a, b)][0]
+        if d in m.neighbours(c):
+            continue
+        old = sorted(m.tris_of(a) | m.tris_of(b) | m.tris_of(c) | m.tris_of(d))
+        keep = [s for s in old if s != t and s != t2]
+        new = np.vstack([m.T[keep], np.array([[c, a, d], [d, b, c]], np.int64)])
+        moved = {}
+        for w in (c, d, a, b):
+            if _cls(m, w) != 0:
+                continue
+            rows = new[(new == w).any(1)]
+            before = float(_quality(_corners(m, rows, moved)).min())
+            at, q = _best_move(m, w, rows, moved)
+            if q > before:
+                moved[w] = at
+        if not _acceptable(m, old, new, max_turn, max_length, moved):
+            continue
+        m.replace([t, t2], new[-2:], np.array([m.G[t], m.G[t]]))
+        for w, at in moved.items():
+            m.move(w, at)
+        return True
     return False
 
 
@@ -521,6 +625,40 @@ def relieve_folds(points: np.ndarray, triangles: np.ndarray, max_dihedral: float
     return m.P
 
 
+#: the pass mends the triangles below a first target before it raises them to the one asked
+#: (:func:`improve_worst`): the worst triangles are mended while their neighbourhoods are as
+#: MMG left them (one pass straight to 0.8 left the 1 mm staircased biv-wall at size 1.5 with
+#: 0.591 where one to 0.7 left 0.657: the 0.7-0.8 triangles mended in its first sweep had
+#: changed the fans the 0.657 fix needed)
+STAGES = (0.7,)
+
+
+def _stages(min_quality: float) -> list:
+    return [q for q in STAGES if q < min_quality] + [min_quality]
+
+
+def _sweep(m: _Mesh, min_quality: float, max_turn: float, max_length: float, sweeps: int) -> None:
+    """Up to ``sweeps`` passes over the triangles below ``min_quality``, worst first, each
+    mended by the first operation that raises its neighbourhood's worst triangle."""
+    for _ in range(sweeps):
+        live = np.flatnonzero(m.alive)
+        q = _quality(m.P[m.T[live]])
+        bad = live[np.argsort(q)][: int((q < min_quality).sum())]
+        if not len(bad):
+            break
+        changed = False
+        for t in bad:       # the bad triangles only
+            if not m.alive[t]:
+                continue
+            if m.quality_min([int(t)]) >= min_quality:
+                continue
+            if any(op(m, int(t), max_turn, max_length) for op in (_try_flip, _try_collapse, _try_move, _try_cap_flip,
+                                                           _try_flip_relax)):
+                changed = True
+        if not changed:
+            break
+
+
 def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *, min_quality: float = 0.3,
                   fixed: np.ndarray | None = None, feature_edges: np.ndarray | None = None,
                   max_length: float = np.inf, max_turn: float = 45.0, sweeps: int = 4):
@@ -543,22 +681,8 @@ def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *
         fe = np.sort(np.asarray(feature_edges, np.int64).reshape(-1, 2), 1)
         keys = list(map(tuple, fe.tolist()))
     m = _Mesh(points, triangles, np.asarray(tags), fixed, keys)
-    for _ in range(sweeps):
-        live = np.flatnonzero(m.alive)
-        q = _quality(m.P[m.T[live]])
-        bad = live[np.argsort(q)][: int((q < min_quality).sum())]
-        if not len(bad):
-            break
-        changed = False
-        for t in bad:       # the bad triangles only
-            if not m.alive[t]:
-                continue
-            if m.quality_min([int(t)]) >= min_quality:
-                continue
-            if any(op(m, int(t), max_turn, max_length) for op in (_try_flip, _try_collapse, _try_move, _try_cap_flip)):
-                changed = True
-        if not changed:
-            break
+    for target in _stages(min_quality):
+        _sweep(m, target, max_turn, max_length, sweeps)
     T = m.T[m.alive]
     G = m.G[m.alive]
     used, inv = np.unique(T, return_inverse=True)
