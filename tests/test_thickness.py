@@ -370,6 +370,32 @@ steps:
 """
 
 
+def test_thickening_todays_staircased_wall_past_where_its_plain_warp_crosses(cli, tmp_path):
+    """The same wall as the remesher makes it now: its plain warp crosses itself at σ = 4.5
+    (16 pairs), and the thickening with the walls' rim normals reaches σ there with nothing
+    smoothed and nothing crossing."""
+    from cardiomesh_cli.algorithms import surface_thickening as st
+    from cardiomesh_cli.algorithms.surface_thickening import outward_check, thicken_surface
+    from cardiomesh_cli.io import read_mesh
+    from cardiomesh_cli.validate import self_intersections
+
+    spec = tmp_path / "wall.yaml"
+    spec.write_text(STAIRCASED_WALL)
+    r = cli("run", spec, "-o", tmp_path)
+    assert r.code == 0, r.err
+    s = read_mesh(tmp_path / "thick.vtp")
+    sigma = 4.5
+    tau = s.point_data["thickness"]
+    plain = st.thicken_points(s.points, s.triangles, tau, sigma, iterations=3, unfold=False,
+                              recompute=lambda P: thickness_field(P, s.triangles, s.tags, [2], [1]).thickness)
+    assert len(self_intersections(plain.points, s.triangles)) > 0
+    out, res = thicken_surface(s, array="thickness", sigma=sigma, iterations=6, internal=[2], external=[1])
+    walls = np.unique(s.triangles[np.isin(s.tags, [1, 2])])
+    assert res.smoothed == 0 and len(self_intersections(out.points, s.triangles)) == 0
+    assert outward_check(out.points, s.triangles) == []
+    assert out.point_data["thickness"][walls].min() >= 0.98 * sigma
+
+
 def test_thickening_a_staircased_wall_does_not_cross_itself(cli, tmp_path, monkeypatch):
     from cardiomesh_cli.algorithms import remeshing
     from cardiomesh_cli.algorithms.surface_thickening import outward_check, thicken_surface
@@ -377,9 +403,17 @@ def test_thickening_a_staircased_wall_does_not_cross_itself(cli, tmp_path, monke
     from cardiomesh_cli.validate import self_intersections
 
     # the wall as the boolean connection made it before its remesh had the smooth path's
-    # quality pass (a worse band, whose plain thickening crosses itself: the case guarded
-    # here; with the pass the plain warp no longer crosses at this σ)
+    # quality pass and the segmentation path its moves to ideal points, flips with moves and
+    # 0.8 target (a worse band, whose plain thickening crosses itself: the case guarded
+    # here; with the passes the plain warp no longer crosses at this σ, at 4.5 it does)
+    from cardiomesh_cli.kernels import sliver_cleanup
+
     monkeypatch.setattr(remeshing, "SMOOTH_MIN_QUALITY", 0.0)
+    monkeypatch.setattr(remeshing, "STAIRCASE_MIN_QUALITY", 0.7)
+    monkeypatch.setattr(sliver_cleanup, "STAGES", ())
+    monkeypatch.setattr(sliver_cleanup, "_try_flip_relax", lambda *a: False)
+    targets = sliver_cleanup._free_targets
+    monkeypatch.setattr(sliver_cleanup, "_free_targets", lambda m, v, rows, moved=None: targets(m, v, rows, moved)[:1])
     spec = tmp_path / "wall.yaml"
     spec.write_text(STAIRCASED_WALL)
     r = cli("run", spec, "-o", tmp_path)
