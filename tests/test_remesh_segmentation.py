@@ -794,3 +794,40 @@ def test_sliver_cleanup_collapse_along_a_crease_keeps_the_crease():
     assert not any(gone in k for k in m.features)
     # both ends of the crease's new edge are still points on one crease, free to slide
     assert S._cls(m, 3) == 1 and S._cls(m, keep) == 1
+
+
+def test_sliver_cleanup_worst_first_stage_is_bounded_and_raises_the_worst(monkeypatch):
+    """``worst_first = (q, k)``: after the target, the k worst triangles below q only, at
+    most once per sweep, and the stage ends when the worst one cannot be mended: the worst
+    triangle rises (crease patch 0.801 -> 0.844 with k = 2) at a bounded cost."""
+    from cardiomesh_cli.kernels import sliver_cleanup as S
+
+    P, T, G, fe = CREASE_POINTS, CREASE_TRIANGLES, CREASE_TAGS, CREASE_FEATURES
+    V, F, _ = S.improve_worst(P, T, G, min_quality=0.8, feature_edges=fe, max_length=2.0)
+    base = quality.triangle_quality(V, F).min()
+    tried = []
+    sweep = S._sweep
+
+    def counting(m, q, turn, length, sweeps, limit=None):
+        if limit is not None:
+            flip = S._try_flip
+            monkeypatch.setattr(S, "_try_flip", lambda m_, t, *a: (tried.append(t), flip(m_, t, *a))[1])
+        return sweep(m, q, turn, length, sweeps, limit)
+
+    monkeypatch.setattr(S, "_sweep", counting)
+    V, F, _ = S.improve_worst(P, T, G, min_quality=0.8, feature_edges=fe, max_length=2.0, worst_first=(0.9, 2))
+    q = quality.triangle_quality(V, F)
+    assert q.min() > base + 0.02
+    assert 0 < len(tried) <= 4 * 2              # sweeps x k: each a first operation tried
+    # remeshing asks for it with its default targets, not with one given
+    from cardiomesh_cli import samples
+    from cardiomesh_cli.algorithms import remeshing
+
+    asked = []
+    improve = S.improve_worst
+    monkeypatch.setattr(S, "improve_worst", lambda *a, **kw: (asked.append(kw.get("worst_first")),
+                                                                 improve(*a, **kw))[1])
+    surface = samples.generate("lv-endo")
+    remeshing.remesh_surface(surface, 2.0)
+    remeshing.remesh_surface(surface, 2.0, min_quality=0.85)
+    assert asked == [S.WORST_FIRST, None] and S.WORST_FIRST[0] > remeshing.SMOOTH_MIN_QUALITY

@@ -378,14 +378,24 @@ MAX_MIN_QUALITY = 0.95
 MMG_RIDGE_ANGLE = 45.0
 
 
-def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle, min_quality):
+def _worst_first():
+    """The quality pass's bounded last stage for the default targets
+    (``sliver_cleanup.WORST_FIRST``; an explicit ``min_quality`` is the target alone)."""
+    from ..kernels.sliver_cleanup import WORST_FIRST
+
+    return WORST_FIRST
+
+
+def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle, min_quality, worst_first=None):
     """The quality pass on MMG's output of a smooth surface, where a triangle is below
-    ``min_quality`` (by default :data:`SMOOTH_MIN_QUALITY`; 0: none): tag borders, open rings and the edges sharper than MMG's
+    ``min_quality`` (by default :data:`SMOOTH_MIN_QUALITY`; 0: none) and then, with
+    ``worst_first = (q, k)``, the k worst below q (``sliver_cleanup.improve_worst``): tag borders, open rings and the edges sharper than MMG's
     ridge angle are kept (points on them slide along them only); kept only when it makes
     no crossing the input did not have.  Nothing to mend: the same arrays back."""
     from ..kernels import quality
 
-    if not min_quality or not len(F) or quality.triangle_quality(V, F).min() >= min_quality:
+    goal = max(min_quality, worst_first[0]) if worst_first and min_quality else min_quality
+    if not min_quality or not len(F) or quality.triangle_quality(V, F).min() >= goal:
         return V, F, FR
     from ..kernels.intersect import self_intersecting_pairs
     from ..kernels.sliver_cleanup import improve_worst
@@ -394,7 +404,7 @@ def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle, min_quality):
     ridges = ed[ang > (MMG_RIDGE_ANGLE if angle is None else float(angle))]
     h_lo = float(np.min(sizes)) if np.ndim(sizes) else float(sizes)
     V2, F2, FR2 = improve_worst(V, F, FR, min_quality=min_quality, feature_edges=ridges,
-                                max_length=2.0 * h_lo)
+                                max_length=2.0 * h_lo, worst_first=worst_first)
     if len(F2) == len(F) and np.array_equal(F2, F) and np.array_equal(V2, V):
         return V, F, FR
     if len(self_intersecting_pairs(V2, F2, max_pairs=1)) and not len(self_intersecting_pairs(points, tris, max_pairs=1)):
@@ -434,7 +444,8 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
                                   gradation=gradation, angle=angle, verbose=verbose,
                                   required_gradation=required_gradation)
         return _smooth_quality_pass(points, tris, V, F, FR, sizes, angle,
-                                    SMOOTH_MIN_QUALITY if min_quality is None else min_quality)
+                                    SMOOTH_MIN_QUALITY if min_quality is None else min_quality,
+                                    _worst_first() if min_quality is None else None)
     from ..kernels.intersect import self_intersecting_pairs
 
     input_state: list[bool] = []
@@ -548,7 +559,8 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
 
         V2, F2, FR2 = improve_worst(V, F, FR, min_quality=mq,
                                     feature_edges=_with_tips(V, F, FR, crease_edges(V, F, FR, crease, 3.0 * h), tips),
-                                    max_length=2.0 * h_lo)
+                                    max_length=2.0 * h_lo,
+                                    worst_first=_worst_first() if min_quality is None else None)
         if not folded(V2, F2):
             V, F, FR = V2, F2, FR2
     if STAIRCASE_MAX_DIHEDRAL:

@@ -111,6 +111,7 @@ class _Mesh:
         self.rows = _Rows(self)
         self.cls_cache: dict[int, int] = {}   # :func:`_cls` per point, while its fan is unchanged
         self.q_cache: dict[int, float] = {}   # each triangle's quality, while its corners stay put
+        self.frozen = False   # the points of feature curves fixed too (``improve_worst(worst_first=)``)
 
     def quality_min(self, tris) -> float:
         """The smallest quality of the live triangles ``tris`` (``_quality(P[T[tris]]).min()``:
@@ -305,7 +306,8 @@ def _try_cap_flip(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
 
 
 def _cls(m: _Mesh, v: int) -> int:
-    """0 inside a tag (free), 1 on one feature curve (two feature edges), 2 fixed.
+    """0 inside a tag (free), 1 on one feature curve (two feature edges), 2 fixed (also every
+    point of a feature curve while the mesh's features are ``frozen``).
     A function of v's fan (its edges' triangles and tags) and the feature set only: kept
     until :meth:`_Mesh.replace` changes the fan or a cap flip the features."""
     c = m.cls_cache.get(v)
@@ -314,7 +316,7 @@ def _cls(m: _Mesh, v: int) -> int:
             c = 2
         else:
             k = sum(1 for u in m.neighbours(v) if m.is_feature(v, u))
-            c = 0 if k == 0 else (1 if k == 2 else 2)
+            c = 0 if k == 0 else (1 if k == 2 and not m.frozen else 2)
         m.cls_cache[v] = c
     return c
 
@@ -631,23 +633,35 @@ def relieve_folds(points: np.ndarray, triangles: np.ndarray, max_dihedral: float
 #: 0.591 where one to 0.7 left 0.657: the 0.7-0.8 triangles mended in its first sweep had
 #: changed the fans the 0.657 fix needed)
 STAGES = (0.7,)
+#: what remeshing asks after its default target (``improve_worst(worst_first=)``): the 32
+#: worst triangles below 0.9, for up to 4 more sweeps, until the worst one cannot be mended.
+#: The worst triangle is what the remaining ones are judged by, and raising it costs a few
+#: dozen operations, not one per triangle below the threshold (a whole pass to 0.85 doubled
+#: the time of a 100k remesh).  Measured at size 1.5: CT blood pools LV 0.800 -> 0.822, LA
+#: 0.800 -> 0.851 (vmtk 1.5.2: 0.798 / 0.835; +0.1 s), parametric lv-wall at 1.0 0.800 ->
+#: 0.841; where a crease or a stuck pair holds the worst triangle (the 100k ellipsoid's 0.798,
+#: the staircased biv-walls) nothing changes and it costs one failed attempt
+WORST_FIRST = (0.9, 32)
 
 
 def _stages(min_quality: float) -> list:
     return [q for q in STAGES if q < min_quality] + [min_quality]
 
 
-def _sweep(m: _Mesh, min_quality: float, max_turn: float, max_length: float, sweeps: int) -> None:
+def _sweep(m: _Mesh, min_quality: float, max_turn: float, max_length: float, sweeps: int,
+           limit: int | None = None) -> None:
     """Up to ``sweeps`` passes over the triangles below ``min_quality``, worst first, each
-    mended by the first operation that raises its neighbourhood's worst triangle."""
+    mended by the first operation that raises its neighbourhood's worst triangle
+    (``limit``: the worst so many of them only, and none once no operation mends the
+    worst triangle of the surface: what this stage is for cannot rise any more)."""
     for _ in range(sweeps):
         live = np.flatnonzero(m.alive)
         q = _quality(m.P[m.T[live]])
-        bad = live[np.argsort(q)][: int((q < min_quality).sum())]
+        bad = live[np.argsort(q)][: min(int((q < min_quality).sum()), limit or len(q))]
         if not len(bad):
             break
         changed = False
-        for t in bad:       # the bad triangles only
+        for i, t in enumerate(bad):       # the bad triangles only
             if not m.alive[t]:
                 continue
             if m.quality_min([int(t)]) >= min_quality:
@@ -655,18 +669,23 @@ def _sweep(m: _Mesh, min_quality: float, max_turn: float, max_length: float, swe
             if any(op(m, int(t), max_turn, max_length) for op in (_try_flip, _try_collapse, _try_move, _try_cap_flip,
                                                            _try_flip_relax)):
                 changed = True
+            elif limit is not None and i == 0:
+                return
         if not changed:
             break
 
 
 def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *, min_quality: float = 0.3,
                   fixed: np.ndarray | None = None, feature_edges: np.ndarray | None = None,
-                  max_length: float = np.inf, max_turn: float = 45.0, sweeps: int = 4):
+                  max_length: float = np.inf, max_turn: float = 45.0, sweeps: int = 4,
+                  worst_first: tuple | None = None):
     """Flip, collapse and move around the triangles of quality below ``min_quality``.
 
     ``fixed``: a boolean per point (never moved nor removed; the points of open
     boundary rings are fixed too); tag borders, open boundary edges and ``feature_edges`` (k, 2) are never
-    flipped, and a point on one of them only slides along it.  Returns
+    flipped, and a point on one of them only slides along it.  ``worst_first = (q, k)``:
+    then up to ``sweeps`` more passes over the ``k`` worst triangles below ``q`` only (a
+    bounded cost: at most ``sweeps·k`` mended triangles, the worst ones).  Returns
     (points, triangles, tags) with unused points removed; the order of the untouched
     triangles is kept.
     """
@@ -683,6 +702,13 @@ def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *
     m = _Mesh(points, triangles, np.asarray(tags), fixed, keys)
     for target in _stages(min_quality):
         _sweep(m, target, max_turn, max_length, sweeps)
+    if worst_first is not None and worst_first[0] > min_quality:
+        # tag borders and creases stay where they are: sliding their points mended triangles
+        # at 0.8-0.9 by cutting chords across the borders (seg-lv-cavity at size 3: its mitral
+        # cap -1.2 % -> -3.6 %; lv-wall on 1.5 mm voxels, its base band -1.6 -> -2.5 %)
+        m.frozen = True
+        m.cls_cache.clear()
+        _sweep(m, worst_first[0], max_turn, max_length, sweeps, int(worst_first[1]))
     T = m.T[m.alive]
     G = m.G[m.alive]
     used, inv = np.unique(T, return_inverse=True)
