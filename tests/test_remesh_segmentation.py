@@ -803,8 +803,8 @@ def test_sliver_cleanup_worst_first_stage_is_bounded_and_raises_the_worst(monkey
     from cardiomesh_cli.kernels import sliver_cleanup as S
 
     P, T, G, fe = CREASE_POINTS, CREASE_TRIANGLES, CREASE_TAGS, CREASE_FEATURES
-    V, F, _ = S.improve_worst(P, T, G, min_quality=0.8, feature_edges=fe, max_length=2.0)
-    base = quality.triangle_quality(V, F).min()
+    V0, F0, G0 = S.improve_worst(P, T, G, min_quality=0.8, feature_edges=fe, max_length=2.0)
+    base = quality.triangle_quality(V0, F0).min()
     tried = []
     sweep = S._sweep
 
@@ -815,10 +815,20 @@ def test_sliver_cleanup_worst_first_stage_is_bounded_and_raises_the_worst(monkey
         return sweep(m, q, turn, length, sweeps, limit)
 
     monkeypatch.setattr(S, "_sweep", counting)
-    V, F, _ = S.improve_worst(P, T, G, min_quality=0.8, feature_edges=fe, max_length=2.0, worst_first=(0.9, 2))
+    V, F, G1 = S.improve_worst(P, T, G, min_quality=0.8, feature_edges=fe, max_length=2.0, worst_first=(0.9, 2))
     q = quality.triangle_quality(V, F)
     assert q.min() > base + 0.02
     assert 0 < len(tried) <= 4 * 2              # sweeps x k: each a first operation tried
+
+    # the tag border and the creases stay where the target's stages left them
+    def border_points(X, F, FR):
+        e = topology.edge_info(F)
+        two = np.flatnonzero(e.counts == 2)
+        order = np.argsort(e.halfedge_edge, kind="stable")
+        start = np.r_[0, np.cumsum(e.counts)[:-1]]
+        t1, t2 = order[start[two]] // 3, order[start[two] + 1] // 3
+        return {tuple(p) for p in X[np.unique(e.edges[two[FR[t1] != FR[t2]]])].round(12).tolist()}
+    assert border_points(V, F, G1) == border_points(V0, F0, G0)
     # remeshing asks for it with its default targets, not with one given
     from cardiomesh_cli import samples
     from cardiomesh_cli.algorithms import remeshing
