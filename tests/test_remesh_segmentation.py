@@ -841,3 +841,62 @@ def test_sliver_cleanup_worst_first_stage_is_bounded_and_raises_the_worst(monkey
     remeshing.remesh_surface(surface, 2.0)
     remeshing.remesh_surface(surface, 2.0, min_quality=0.85)
     assert asked == [S.WORST_FIRST, None] and S.WORST_FIRST[0] > remeshing.SMOOTH_MIN_QUALITY
+
+
+def _jittered_sphere(levels: int, jitter: float, seed: int):
+    """A unit sphere from an octahedron split ``levels`` times, its points moved by up to
+    ``jitter`` edge lengths in random directions and put back on the sphere (slivers, caps
+    and needles where the jitter is large), tagged 1 / 2 by the side of a random plane."""
+    P = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], np.float64)
+    T = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+    for _ in range(levels):
+        e = np.sort(np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]]), 1)
+        uniq, inv = np.unique(e, axis=0, return_inverse=True)
+        mid = len(P) + inv.reshape(3, -1).T          # the midpoints of edges 01, 12, 20
+        P = np.vstack([P, 0.5 * (P[uniq[:, 0]] + P[uniq[:, 1]])])
+        a, b, c = T.T
+        m01, m12, m20 = mid.T
+        T = np.concatenate([np.stack([a, m01, m20], 1), np.stack([m01, b, m12], 1),
+                            np.stack([m20, m12, c], 1), np.stack([m01, m12, m20], 1)])
+    P /= np.linalg.norm(P, axis=1, keepdims=True)
+    rng = np.random.default_rng(seed)
+    h = np.linalg.norm(P[T[:, 0]] - P[T[:, 1]], axis=1).mean()
+    P = P + jitter * h * rng.uniform(-1, 1, P.shape)
+    P /= np.linalg.norm(P, axis=1, keepdims=True)
+    n = rng.normal(size=3)
+    tags = np.where(P[T].mean(1) @ n > 0.2, 2, 1).astype(np.int32)
+    return P, T, tags
+
+
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2**32 - 1), jitter=st.sampled_from([0.1, 0.25, 0.4]),
+       target=st.sampled_from([0.3, 0.6, 0.8, 0.9]), worst_first=st.booleans(), creases=st.booleans())
+def test_sliver_cleanup_invariants_on_jittered_spheres(seed, jitter, target, worst_first, creases):
+    """Whatever the pass does on a closed, tagged, jittered sphere: the result is closed,
+    manifold and consistently oriented with the same Euler characteristic, no triangle is
+    worse than the input's worst, every point is used, tags stay the input's, and the area
+    moves by less than 3 % overall and 5 % per tag (a 512-triangle unit sphere, 42 % of it
+    below 0.8 at the largest jitter: collapses remove up to a third of its points, and every
+    chord of the coarser polyhedron cuts inside the sphere: -1.2 % there)."""
+    from cardiomesh_cli.kernels.sliver_cleanup import improve_worst
+
+    P, T, G = _jittered_sphere(3, jitter, seed)
+    fe = None
+    if creases:   # a great circle of edges as a crease inside the tags
+        info = topology.edge_info(T)
+        mid = 0.5 * (P[info.edges[:, 0]] + P[info.edges[:, 1]])
+        fe = info.edges[np.abs(mid[:, 2]) < 0.05]
+    q0 = quality.triangle_quality(P, T).min()
+    V, F, FR = improve_worst(P, T, G, min_quality=target, feature_edges=fe,
+                             worst_first=(0.9, 8) if worst_first else None)
+    info = topology.edge_info(F)
+    assert (info.counts == 2).all() and not info.inconsistent.any()
+    assert len(V) - len(info.edges) + len(F) == 2                      # still a sphere
+    assert np.array_equal(np.unique(F), np.arange(len(V)))
+    assert quality.triangle_quality(V, F).min() >= q0 - 1e-12
+    assert set(np.unique(FR)) <= set(np.unique(G))
+    a0, a1 = topology.triangle_areas(P, T), topology.triangle_areas(V, F)
+    assert abs(a1.sum() / a0.sum() - 1) < 0.03
+    for g in np.unique(G):
+        assert abs(a1[FR == g].sum() / a0[G == g].sum() - 1) < 0.05
+    assert topology.signed_volume(V, F) > 0                             # still outward
