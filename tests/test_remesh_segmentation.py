@@ -540,6 +540,16 @@ CREASE_TAGS = np.array([
 CREASE_FEATURES = np.array([[0, 18], [0, 23], [1, 21], [1, 39], [2, 23], [2, 37], [3, 18], [3, 21]], np.int64).reshape(-1, 2)
 
 
+def _tag_border_edges(F, FR) -> np.ndarray:
+    """(k, 2) the edges whose two triangles have different tags."""
+    e = topology.edge_info(F)
+    two = np.flatnonzero(e.counts == 2)
+    order = np.argsort(e.halfedge_edge, kind="stable")
+    start = np.r_[0, np.cumsum(e.counts)[:-1]]
+    t1, t2 = order[start[two]] // 3, order[start[two] + 1] // 3
+    return e.edges[two[FR[t1] != FR[t2]]]
+
+
 def test_sliver_cleanup_moves_to_ideal_points_and_flips_with_a_move():
     """On the biv-wall's crease patch the neighbours' mean and the plain flip leave the
     worst triangle at 0.635; the ideal-point moves raise it to 0.69, and a flip accepted
@@ -565,12 +575,7 @@ def test_sliver_cleanup_moves_to_ideal_points_and_flips_with_a_move():
         assert abs(a1[FR == g].sum() / a0[G == g].sum() - 1) < 1e-3
     # the tag border keeps its length (its points slide along it only)
     def border_length(X, F, FR):
-        e = topology.edge_info(F)
-        two = np.flatnonzero(e.counts == 2)
-        order = np.argsort(e.halfedge_edge, kind="stable")
-        start = np.r_[0, np.cumsum(e.counts)[:-1]]
-        t1, t2 = order[start[two]] // 3, order[start[two] + 1] // 3
-        b = e.edges[two[FR[t1] != FR[t2]]]
+        b = _tag_border_edges(F, FR)
         return np.linalg.norm(X[b[:, 0]] - X[b[:, 1]], axis=1).sum()
     assert abs(border_length(V, F, FR) / border_length(P, T, G) - 1) < 1e-3
     flip_relax, targets = S._try_flip_relax, S._free_targets
@@ -822,12 +827,7 @@ def test_sliver_cleanup_worst_first_stage_is_bounded_and_raises_the_worst(monkey
 
     # the tag border and the creases stay where the target's stages left them
     def border_points(X, F, FR):
-        e = topology.edge_info(F)
-        two = np.flatnonzero(e.counts == 2)
-        order = np.argsort(e.halfedge_edge, kind="stable")
-        start = np.r_[0, np.cumsum(e.counts)[:-1]]
-        t1, t2 = order[start[two]] // 3, order[start[two] + 1] // 3
-        return {tuple(p) for p in X[np.unique(e.edges[two[FR[t1] != FR[t2]]])].round(12).tolist()}
+        return {tuple(p) for p in X[np.unique(_tag_border_edges(F, FR))].round(12).tolist()}
     assert border_points(V, F, G1) == border_points(V0, F0, G0)
     # remeshing asks for it with its default targets, not with one given
     from cardiomesh_cli import samples

@@ -370,24 +370,31 @@ steps:
 """
 
 
-def test_thickening_todays_staircased_wall_past_where_its_plain_warp_crosses(cli, tmp_path):
-    """The same wall as the remesher makes it now: its plain warp crosses itself at σ = 4.5
-    (16 pairs), and the thickening with the walls' rim normals reaches σ there with nothing
-    smoothed and nothing crossing."""
+def _staircased_wall(cli, tmp_path, sigma):
+    """The wall of STAIRCASED_WALL with its thickness, and its plain warp to ``sigma`` (no
+    unfolding: what the guard is measured against)."""
     from cardiomesh_cli.algorithms import surface_thickening as st
-    from cardiomesh_cli.algorithms.surface_thickening import outward_check, thicken_surface
     from cardiomesh_cli.io import read_mesh
-    from cardiomesh_cli.validate import self_intersections
 
     spec = tmp_path / "wall.yaml"
     spec.write_text(STAIRCASED_WALL)
     r = cli("run", spec, "-o", tmp_path)
     assert r.code == 0, r.err
     s = read_mesh(tmp_path / "thick.vtp")
-    sigma = 4.5
-    tau = s.point_data["thickness"]
-    plain = st.thicken_points(s.points, s.triangles, tau, sigma, iterations=3, unfold=False,
+    plain = st.thicken_points(s.points, s.triangles, s.point_data["thickness"], sigma, iterations=3, unfold=False,
                               recompute=lambda P: thickness_field(P, s.triangles, s.tags, [2], [1]).thickness)
+    return s, plain
+
+
+def test_thickening_todays_staircased_wall_past_where_its_plain_warp_crosses(cli, tmp_path):
+    """The same wall as the remesher makes it now: its plain warp crosses itself at σ = 4.5
+    (16 pairs), and the thickening with the walls' rim normals reaches σ there with nothing
+    smoothed and nothing crossing."""
+    from cardiomesh_cli.algorithms.surface_thickening import outward_check, thicken_surface
+    from cardiomesh_cli.validate import self_intersections
+
+    sigma = 4.5
+    s, plain = _staircased_wall(cli, tmp_path, sigma)
     assert len(self_intersections(plain.points, s.triangles)) > 0
     out, res = thicken_surface(s, array="thickness", sigma=sigma, iterations=6, internal=[2], external=[1])
     walls = np.unique(s.triangles[np.isin(s.tags, [1, 2])])
@@ -399,7 +406,6 @@ def test_thickening_todays_staircased_wall_past_where_its_plain_warp_crosses(cli
 def test_thickening_a_staircased_wall_does_not_cross_itself(cli, tmp_path, monkeypatch):
     from cardiomesh_cli.algorithms import remeshing
     from cardiomesh_cli.algorithms.surface_thickening import outward_check, thicken_surface
-    from cardiomesh_cli.io import read_mesh
     from cardiomesh_cli.validate import self_intersections
 
     # the wall as the boolean connection made it before its remesh had the smooth path's
@@ -415,18 +421,12 @@ def test_thickening_a_staircased_wall_does_not_cross_itself(cli, tmp_path, monke
     monkeypatch.setattr(sliver_cleanup, "_try_flip_relax", lambda *a: False)
     targets = sliver_cleanup._free_targets
     monkeypatch.setattr(sliver_cleanup, "_free_targets", lambda m, v, rows, moved=None: targets(m, v, rows, moved)[:1])
-    spec = tmp_path / "wall.yaml"
-    spec.write_text(STAIRCASED_WALL)
-    r = cli("run", spec, "-o", tmp_path)
-    assert r.code == 0, r.err
-    s = read_mesh(tmp_path / "thick.vtp")
     sigma = 3.5
+    s, plain = _staircased_wall(cli, tmp_path, sigma)
     tau = s.point_data["thickness"]
     kw = dict(array="thickness", sigma=sigma, iterations=6, internal=[2], external=[1])
     from cardiomesh_cli.algorithms import surface_thickening as st
 
-    plain = st.thicken_points(s.points, s.triangles, tau, sigma, iterations=3, unfold=False,
-                              recompute=lambda P: thickness_field(P, s.triangles, s.tags, [2], [1]).thickness)
     assert len(self_intersections(plain.points, s.triangles)) > 0   # the failure this guards against
     # the rim moving along the walls' own normals (WALL_NORMALS) no longer folds this band:
     # σ reached with nothing smoothed; the guard is exercised with the tilted rim normals
