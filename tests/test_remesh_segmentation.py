@@ -645,11 +645,16 @@ def test_sliver_cleanup_fan_rows_follow_the_triangles():
     fixed = np.zeros(len(P), bool)
     fixed[info.edges[info.counts != 2].ravel()] = True      # the open rim, as improve_worst fixes it
     m = S._Mesh(P, T, G, fixed, list(map(tuple, np.sort(POCKET_FEATURES, 1).tolist())))
+    m.qualities()          # measured once, then kept up to date through the operations
     for _ in range(3):
         for t in np.flatnonzero(m.alive):
             if m.alive[t]:    # as improve_worst: the first operation that applies
-                any(op(m, int(t), 45.0, 6.0) for op in (S._try_flip, S._try_collapse, S._try_move))
+                any(op(m, int(t), 45.0, 6.0) for op in (S._try_flip, S._try_collapse, S._try_move,
+                                                         S._try_flip_relax))
     assert len(m.T) > len(T) and len(m.rows) <= len(m.T)
+    # every live triangle's kept quality for the sweeps is the one measured afresh, bit for bit
+    alive = m.alive
+    assert np.array_equal(m.qualities()[alive], S._quality(m.P[m.T[alive]]))
     assert all(m.rows[t] == tuple(m.T[t].tolist()) for t in list(m.rows))
     # rows are made for the triangles the loop looks at only: one fan of a larger surface
     big = generate("lv-wall")

@@ -112,6 +112,11 @@ class _Mesh:
         self.cls_cache: dict[int, int] = {}   # :func:`_cls` per point, while its fan is unchanged
         self.q_cache: dict[int, float] = {}   # each triangle's quality, while its corners stay put
         self.frozen = False   # the points of feature curves fixed too (``improve_worst(worst_first=)``)
+        # every triangle's quality for the sweeps' selection, measured again only where a
+        # triangle is new or a corner moved (a whole-surface pass was 0.3-0.5 s a sweep at 1M)
+        self._q = np.empty(cap)
+        self.q_known = False
+        self.q_dirty: set[int] = set()
 
     def quality_min(self, tris) -> float:
         """The smallest quality of the live triangles ``tris`` (``_quality(P[T[tris]]).min()``:
@@ -133,6 +138,18 @@ class _Mesh:
         self.P[v] = position
         for t in self.tris_of(v):
             self.q_cache.pop(t, None)
+            self.q_dirty.add(t)
+
+    def qualities(self) -> np.ndarray:
+        """The quality of every triangle (dead ones too: mask with :attr:`alive`)."""
+        if not self.q_known:
+            self._q[:self.nt] = _quality(self.P[self.T])
+            self.q_known = True
+        elif self.q_dirty:
+            ids = np.fromiter(sorted(self.q_dirty), np.int64, len(self.q_dirty))
+            self._q[ids] = _quality(self.P[self.T[ids]])
+        self.q_dirty.clear()
+        return self._q[:self.nt]
 
     @property
     def T(self) -> np.ndarray:
@@ -179,7 +196,7 @@ class _Mesh:
         start, k = self.nt, len(new_tris)
         if start + k > len(self._T):              # grow the buffers by half
             cap = (start + k) * 3 // 2 + 64
-            for name, width in (("_T", 3), ("_G", 0), ("_alive", 0)):
+            for name, width in (("_T", 3), ("_G", 0), ("_alive", 0), ("_q", 0)):
                 old_buf = getattr(self, name)
                 buf = np.zeros((cap, 3) if width else cap, old_buf.dtype)
                 buf[:start] = old_buf[:start]
@@ -190,6 +207,7 @@ class _Mesh:
         self.nt = start + k
         for k, tri in enumerate(map(tuple, np.asarray(new_tris, np.int64).tolist())):
             self.rows[start + k] = tri
+            self.q_dirty.add(start + k)
             for v in tri:
                 self.tris_of(v).add(start + k)
                 self.cls_cache.pop(v, None)
@@ -491,14 +509,16 @@ def _free_targets(m: _Mesh, v: int, rows: np.ndarray, moved=None) -> list:
 def _best_move(m: _Mesh, v: int, rows: np.ndarray, moved=None):
     """The trial position of free point ``v`` (:func:`_free_targets`) whose fan ``rows`` has
     the highest worst quality, and that quality."""
-    mv = dict(moved or {})
-    best, at = -1.0, np.array(mv.get(v, m.P[v]), np.float64)     # (stays put unless a trial is better)
-    for x in _free_targets(m, v, rows, moved):
-        mv[v] = x
-        q = float(_quality(_corners(m, rows, mv)).min())
-        if q > best:
-            best, at = q, x
-    return at, best
+    trials = np.asarray(_free_targets(m, v, rows, moved))
+    # every trial's fan at once (one quality call on 6k triangles: the same bits as six)
+    fans = np.repeat(_corners(m, rows, moved)[None], len(trials), axis=0)
+    at_v = np.asarray(rows) == v
+    fans[:, at_v] = trials[:, None, :]
+    worst = _quality(fans.reshape(-1, 3, 3)).reshape(len(trials), -1).min(1)
+    k = int(np.argmax(worst))
+    if not worst[k] > -1.0:         # (no trial to take: stay put)
+        return np.array((moved or {}).get(v, m.P[v]), np.float64), -1.0
+    return trials[k], float(worst[k])
 
 
 def _try_move(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
@@ -655,19 +675,21 @@ def _sweep(m: _Mesh, min_quality: float, max_turn: float, max_length: float, swe
     (``limit``: the worst so many of them only, and none once no operation mends the
     worst triangle of the surface: what this stage is for cannot rise any more)."""
     for _ in range(sweeps):
-        live = np.flatnonzero(m.alive)
-        q = _quality(m.P[m.T[live]])
-        bad = live[np.argsort(q)][: min(int((q < min_quality).sum()), limit or len(q))]
+        q = m.qualities()
+        bad = np.flatnonzero(m.alive & (q < min_quality))
+        # worst first, ties in triangle order (the live triangles' stable sort, cut after the bad ones)
+        bad = bad[np.argsort(q[bad], kind="stable")][:limit or len(bad)]
         if not len(bad):
             break
         changed = False
         for i, t in enumerate(bad):       # the bad triangles only
+            t = int(t)
             if not m.alive[t]:
                 continue
-            if m.quality_min([int(t)]) >= min_quality:
+            if m.quality_min([t]) >= min_quality:
                 continue
-            if any(op(m, int(t), max_turn, max_length) for op in (_try_flip, _try_collapse, _try_move, _try_cap_flip,
-                                                           _try_flip_relax)):
+            if any(op(m, t, max_turn, max_length) for op in (_try_flip, _try_collapse, _try_move, _try_cap_flip,
+                                                      _try_flip_relax)):
                 changed = True
             elif limit is not None and i == 0:
                 return
