@@ -163,9 +163,9 @@ def test_required_gradation_reaches_mmg_on_every_path(monkeypatch, wall, how):
 def test_the_smooth_path_mends_the_few_triangles_mmg_leaves_poor(monkeypatch):
     """MMG on the (smooth, parametric) biv-wall at size 1 leaves a triangle of quality
     0.464 and 0.72 % of its triangles below 0.8; the quality pass after it
-    (``SMOOTH_MIN_QUALITY``) mends the ones below 0.8 locally: worst 0.635 (at the base
-    crease), 0.11 % below 0.8, tag areas and the surface's topology kept, 474 of 57k
-    triangles collapsed; without the pass, the 0.464 stays."""
+    (``SMOOTH_MIN_QUALITY``, then the worst-first stage) mends the ones below 0.8 locally:
+    worst 0.722, 0.04 % below 0.8, tag areas and the surface's topology kept, a few hundred of
+    57k triangles collapsed; without the pass, the 0.464 stays."""
     import numpy as np
 
     from cardiomesh_cli.algorithms import remeshing
@@ -175,7 +175,7 @@ def test_the_smooth_path_mends_the_few_triangles_mmg_leaves_poor(monkeypatch):
     s = generate("biv-wall")
     out = remeshing.remesh_surface(s, 1.0)
     q = quality.triangle_quality(out.points, out.triangles)
-    assert q.min() >= 0.6 and (q < 0.8).mean() < 0.002
+    assert q.min() >= 0.7 and (q < 0.8).mean() < 0.002
     L = quality.edge_lengths(out.points, out.triangles)
     assert ((L >= 0.5) & (L <= 2.0)).mean() >= 0.999
     info = topology.edge_info(out.triangles)

@@ -663,9 +663,9 @@ def test_sliver_cleanup_fan_rows_follow_the_triangles():
     v = int(big.triangles[0, 0])
     mb.neighbours(v)
     assert set(mb.rows) == mb.tris_of(v) and all(v in mb.rows[t] for t in mb.rows)
-    # the kept qualities are those of the live triangles where they are now
-    live = [t for t in np.flatnonzero(m.alive) if t in m.q_cache]
-    assert live and all(m.q_cache[t] == S._quality(m.P[m.T[[t]]])[0] for t in live)
+    # the kept qualities the operations read are those of the live triangles where they are now
+    live = [t for t in np.flatnonzero(m.alive) if t not in m.q_dirty]
+    assert live and all(m.quality_min([t]) == S._quality(m.P[m.T[[t]]])[0] for t in live)
     # and the kept classes those of the points' fans now
     kept = dict(m.cls_cache)
     m.cls_cache.clear()

@@ -417,7 +417,7 @@ def test_thickening_a_staircased_wall_does_not_cross_itself(cli, tmp_path, monke
     monkeypatch.setattr(remeshing, "SMOOTH_MIN_QUALITY", 0.0)
     monkeypatch.setattr(remeshing, "STAIRCASE_MIN_QUALITY", 0.7)
     monkeypatch.setattr(sliver_cleanup, "STAGES", ())
-    monkeypatch.setattr(remeshing, "_worst_first", lambda: None)
+    monkeypatch.setattr(sliver_cleanup, "WORST_FIRST", None)
     monkeypatch.setattr(sliver_cleanup, "_try_flip_relax", lambda *a: False)
     targets = sliver_cleanup._free_targets
     monkeypatch.setattr(sliver_cleanup, "_free_targets", lambda m, v, rows, moved=None: targets(m, v, rows, moved)[:1])

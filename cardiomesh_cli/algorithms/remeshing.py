@@ -378,14 +378,6 @@ MAX_MIN_QUALITY = 0.95
 MMG_RIDGE_ANGLE = 45.0
 
 
-def _worst_first():
-    """The quality pass's bounded last stage for the default targets
-    (``sliver_cleanup.WORST_FIRST``; an explicit ``min_quality`` is the target alone)."""
-    from ..kernels.sliver_cleanup import WORST_FIRST
-
-    return WORST_FIRST
-
-
 def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle, min_quality, worst_first=None):
     """The quality pass on MMG's output of a smooth surface, where a triangle is below
     ``min_quality`` (by default :data:`SMOOTH_MIN_QUALITY`; 0: none) and then, with
@@ -436,7 +428,10 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     :data:`STAIRCASE_MIN_QUALITY` (0: no pass).
     """
     from .. import console
+    from ..kernels import sliver_cleanup
 
+    # the quality passes' bounded worst-first stage comes with the default targets only
+    worst_first = sliver_cleanup.WORST_FIRST if min_quality is None else None
     h = float(np.median(sizes)) if np.ndim(sizes) else float(sizes)
     if not staircase:
         console.advance(stage="MMG")
@@ -444,8 +439,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
                                   gradation=gradation, angle=angle, verbose=verbose,
                                   required_gradation=required_gradation)
         return _smooth_quality_pass(points, tris, V, F, FR, sizes, angle,
-                                    SMOOTH_MIN_QUALITY if min_quality is None else min_quality,
-                                    _worst_first() if min_quality is None else None)
+                                    SMOOTH_MIN_QUALITY if min_quality is None else min_quality, worst_first)
     from ..kernels.intersect import self_intersecting_pairs
 
     input_state: list[bool] = []
@@ -559,8 +553,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
 
         V2, F2, FR2 = improve_worst(V, F, FR, min_quality=mq,
                                     feature_edges=_with_tips(V, F, FR, crease_edges(V, F, FR, crease, 3.0 * h), tips),
-                                    max_length=2.0 * h_lo,
-                                    worst_first=_worst_first() if min_quality is None else None)
+                                    max_length=2.0 * h_lo, worst_first=worst_first)
         if not folded(V2, F2):
             V, F, FR = V2, F2, FR2
     if STAIRCASE_MAX_DIHEDRAL:

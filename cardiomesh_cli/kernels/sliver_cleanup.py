@@ -110,25 +110,30 @@ class _Mesh:
         # triangles the loop looks at only (all of them: 1.1 s at 1M triangles)
         self.rows = _Rows(self)
         self.cls_cache: dict[int, int] = {}   # :func:`_cls` per point, while its fan is unchanged
-        self.q_cache: dict[int, float] = {}   # each triangle's quality, while its corners stay put
         self.frozen = False   # the points of feature curves fixed too (``improve_worst(worst_first=)``)
-        # every triangle's quality for the sweeps' selection, measured again only where a
-        # triangle is new or a corner moved (a whole-surface pass was 0.3-0.5 s a sweep at 1M)
+        # every triangle's quality (the sweeps' selection and the operations' "before"),
+        # measured again only where a triangle is new or a corner moved (a whole-surface pass
+        # was 0.3-0.5 s a sweep at 1M); ``q_dirty``: the ids whose value is not current
         self._q = np.empty(cap)
         self.q_known = False
         self.q_dirty: set[int] = set()
 
     def quality_min(self, tris) -> float:
-        """The smallest quality of the live triangles ``tris`` (``_quality(P[T[tris]]).min()``:
-        each triangle's value is kept until one of its corners moves)."""
-        q = self.q_cache
-        rows, P = self.rows, self.P
+        """The smallest quality of the live triangles ``tris`` (``_quality(P[T[tris]]).min()``,
+        from the kept values; a triangle whose value is not current is measured, on Python
+        floats: the same bits)."""
+        if not self.q_known:
+            self.qualities()
+        q, dirty, rows, P = self._q, self.q_dirty, self.rows, self.P
         best = math.inf
         for t in tris:
-            v = q.get(t)
-            if v is None:
+            if t in dirty:
                 a, b, c = rows[t]
-                v = q[t] = _quality1(P[a].tolist(), P[b].tolist(), P[c].tolist())
+                v = _quality1(P[a].tolist(), P[b].tolist(), P[c].tolist())
+                q[t] = v
+                dirty.discard(t)
+            else:
+                v = float(q[t])
             if v < best:
                 best = v
         return best
@@ -136,9 +141,7 @@ class _Mesh:
     def move(self, v: int, position) -> None:
         """Point v to ``position``; the qualities of its triangles are measured again."""
         self.P[v] = position
-        for t in self.tris_of(v):
-            self.q_cache.pop(t, None)
-            self.q_dirty.add(t)
+        self.q_dirty.update(self.tris_of(v))
 
     def qualities(self) -> np.ndarray:
         """The quality of every triangle (dead ones too: mask with :attr:`alive`)."""
@@ -259,25 +262,38 @@ def _acceptable(m: _Mesh, old: list, new: np.ndarray, max_turn: float, max_lengt
     return bool((best >= c).all())
 
 
-def _try_flip(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
+def _free_edges(m: _Mesh, t: int):
+    """The edges (a, b) of ``t`` = (a, b, c) that are no tag border nor crease, longest first,
+    with the triangles on them: (a, b, c, et)."""
     tri = m.T[t]
     p = m.P[tri]
     L = np.linalg.norm(p - np.roll(p, -1, axis=0), axis=1)   # edge k: corner k -> k+1
     for k in np.argsort(-L):
         a, b, c = int(tri[k]), int(tri[(k + 1) % 3]), int(tri[(k + 2) % 3])
         et = m.edge_tris(a, b)
-        if not m.is_feature(a, b, et) and _flip(m, t, et, a, b, c, m.G[t], max_turn, max_length):
-            return True
-    return False
+        if not m.is_feature(a, b, et):
+            yield a, b, c, et
+
+
+def _across(m: _Mesh, t: int, et: list, a: int, b: int, c: int):
+    """The triangle t2 across edge (a, b) of ``t`` = (a, b, c) and its third corner d, or
+    None where the flipped edge (c, d) exists already."""
+    t2 = et[0] if et[1] == t else et[1]
+    d = [int(x) for x in m.T[t2] if x not in (a, b)][0]
+    return None if d in m.neighbours(c) else (t2, d)
+
+
+def _try_flip(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
+    return any(_flip(m, t, et, a, b, c, m.G[t], max_turn, max_length) for a, b, c, et in _free_edges(m, t))
 
 
 def _flip(m: _Mesh, t: int, et: list, a: int, b: int, c: int, tag, max_turn: float, max_length: float) -> bool:
     """Edge (a, b) of ``t`` = (a, b, c), shared with the other triangle of ``et``, flipped to
     (c, d) when acceptable; both new triangles take ``tag``."""
-    t2 = et[0] if et[1] == t else et[1]
-    d = [int(x) for x in m.T[t2] if x not in (a, b)][0]
-    if d in m.neighbours(c):
+    across = _across(m, t, et, a, b, c)
+    if across is None:
         return False
+    t2, d = across
     new = np.array([[c, a, d], [d, b, c]], np.int64)
     if not _acceptable(m, [t, t2], new, max_turn, max_length):
         return False
@@ -516,7 +532,7 @@ def _best_move(m: _Mesh, v: int, rows: np.ndarray, moved=None):
     fans[:, at_v] = trials[:, None, :]
     worst = _quality(fans.reshape(-1, 3, 3)).reshape(len(trials), -1).min(1)
     k = int(np.argmax(worst))
-    if not worst[k] > -1.0:         # (no trial to take: stay put)
+    if np.isnan(worst[k]):          # (non-finite trials: stay put)
         return np.array((moved or {}).get(v, m.P[v]), np.float64), -1.0
     return trials[k], float(worst[k])
 
@@ -546,18 +562,11 @@ def _try_flip_relax(m: _Mesh, t: int, max_turn: float, max_length: float) -> boo
     trial positions, accepted as one operation (what neither does alone: the flip that
     evens out a valence-5 / valence-9 pair makes two poor triangles until the points
     move)."""
-    tri = m.T[t]
-    p = m.P[tri]
-    L = np.linalg.norm(p - np.roll(p, -1, axis=0), axis=1)
-    for k in np.argsort(-L):
-        a, b, c = int(tri[k]), int(tri[(k + 1) % 3]), int(tri[(k + 2) % 3])
-        et = m.edge_tris(a, b)
-        if m.is_feature(a, b, et):
+    for a, b, c, et in _free_edges(m, t):
+        across = _across(m, t, et, a, b, c)
+        if across is None:
             continue
-        t2 = et[0] if et[1] == t else et[1]
-        d = [int(x) for x in m.T[t2] if x not in (a, b)][0]
-        if d in m.neighbours(c):
-            continue
+        t2, d = across
         old = sorted(m.tris_of(a) | m.tris_of(b) | m.tris_of(c) | m.tris_of(d))
         keep = [s for s in old if s != t and s != t2]
         new = np.vstack([m.T[keep], np.array([[c, a, d], [d, b, c]], np.int64)])
