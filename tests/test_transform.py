@@ -149,7 +149,7 @@ def test_cap_closes_the_tube_reusing_its_rings():
     # the input is kept as it is: same points first, same triangles; one centre per cap
     assert out.n_points == t.n_points + 2 and np.array_equal(out.points[:t.n_points], t.points)
     assert np.array_equal(out.triangles[:t.n_cells], t.triangles)
-    for r, (_, tag, k) in zip(rings, report):
+    for r, (_, tag, k, _how) in zip(rings, report):
         fan = out.triangles[out.tags == tag]
         assert k == r.n_points == len(fan)
         assert set(np.unique(fan)) == set(r.vertices.tolist()) | {int(fan[:, 2].max())}

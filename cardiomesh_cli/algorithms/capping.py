@@ -4,19 +4,114 @@ along the ring."""
 
 from __future__ import annotations
 
+import numpy as np
 
-def cap_rings(surface, rings: list[str] | None = None, tag: int | None = None):
-    """Close the chosen boundary rings (all when None) by a fan of triangles from
-    the ring's centroid: the ring's own vertices and edges are reused, one point is
-    added per cap, the caps are oriented with the surface.  Each cap gets ``tag``,
-    or its own tag (one above the largest, in ring order) when None.
-    Returns (surface, [(ring label, cap tag, triangles)])."""
-    import numpy as np
+#: how a ring is filled: ``fan`` (triangles from the ring's centroid to each ring edge), ``mesh``
+#: (the ring's polygon meshed by MMG2D in its best-fit plane, interior points added), ``auto``
+#: (the fan unless it would fold)
+CAP_FILLS = ("auto", "fan", "mesh")
+#: a fan triangle whose area in the ring's plane is below this share of the cap's mean folds
+#: (turned over, or a needle of no area lying on its neighbours)
+FAN_MIN_AREA = 1e-3
 
+
+def _plane_coords(r):
+    """(n, 2) coordinates of the ring's points in its best-fit plane (u, v, normal right-handed,
+    so the ring runs counter-clockwise), and the axes (u, v)."""
+    nrm = np.asarray(r.normal, np.float64)
+    u = np.cross(nrm, [1.0, 0.0, 0.0] if abs(nrm[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(nrm, u)
+    d = r.points - r.centroid
+    return np.c_[d @ u, d @ v], u, v
+
+
+def fan_folds(r) -> bool:
+    """Whether the fan from the ring's centroid would fold: a triangle turned over or of no
+    area in the ring's plane (a jagged ring, e.g. a segmentation's cut, is not star-shaped
+    about its centroid)."""
+    q, _u, _v = _plane_coords(r)
+    a = q[:, 0] * np.roll(q[:, 1], -1) - np.roll(q[:, 0], -1) * q[:, 1]    # 2 × signed area, per ring edge
+    total = float(a.sum())
+    if not total > 0:
+        return True
+    return bool((a < FAN_MIN_AREA * total / len(a)).any())
+
+
+#: MMG2D's gradation away from the ring's edges (which a segmentation's cut makes short)
+CAP_GRADATION = 1.3
+
+
+def _mesh_cap(r, size: float):
+    """The ring's polygon meshed by MMG2D in its best-fit plane, the ring's edges required,
+    with edges up to ``size`` (the surface's median edge), graded by ``CAP_GRADATION`` from
+    the ring's own; the interior points lifted off the plane by the
+    harmonic interpolation of the ring's heights (flat for a planar ring, a smooth saddle
+    for a saddle-shaped one).  Returns (interior points (k, 3), triangles (m, 3) over
+    ring positions 0..n-1 and interior points n.., wound against the ring's direction), or
+    None where MMG2D cannot mesh the polygon (its projection crosses itself)."""
+    import mmgpy
+
+    from ..kernels import topology
+
+    q, u, v = _plane_coords(r)
+    n = len(q)
+    m = mmgpy.MmgMesh2D()
+    m.set_mesh_size(vertices=n, triangles=0, edges=n)
+    m.set_vertices(np.ascontiguousarray(q, np.float64))
+    m.set_edges(np.ascontiguousarray(np.c_[np.arange(n), (np.arange(n) + 1) % n], np.int32))
+    m.set_required_edges(np.arange(n, dtype=np.int32))
+    try:
+        info = m.remesh(verbose=-1, hmax=float(size), hgradreq=CAP_GRADATION, hgrad=CAP_GRADATION)
+    except Exception:  # noqa: BLE001 - MMG2D refuses a polygon it cannot mesh: the caller falls back
+        return None
+    if int(info.get("return_code", 0)) != 0:
+        return None
+    V = np.asarray(m.get_vertices(), np.float64).reshape(-1, 2)
+    T = np.asarray(m.get_triangles(), np.int64).reshape(-1, 3)
+    if len(V) < n or not np.allclose(V[:n], q, rtol=0.0, atol=1e-9 * (1.0 + float(np.abs(q).max()))):
+        return None          # the ring's points must come back first, as given
+    d = V[T]
+    a = (d[:, 1, 0] - d[:, 0, 0]) * (d[:, 2, 1] - d[:, 0, 1]) - (d[:, 1, 1] - d[:, 0, 1]) * (d[:, 2, 0] - d[:, 0, 0])
+    if (a <= 0).any() or not np.isclose(0.5 * a.sum(), 0.5 * float(np.sum(
+            q[:, 0] * np.roll(q[:, 1], -1) - np.roll(q[:, 0], -1) * q[:, 1])), rtol=1e-6):
+        return None          # turned over or not the polygon: not a cap
+    # heights: harmonic in the interior (uniform weights), the ring's own on the ring
+    h = np.zeros(len(V))
+    h[:n] = (r.points - r.centroid) @ np.asarray(r.normal, np.float64)
+    if len(V) > n and np.abs(h[:n]).max() > 0:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.linalg import spsolve
+
+        e = topology.edge_info(T).edges
+        k = len(V)
+        A = coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(k, k)).tocsr()
+        deg = np.asarray(A.sum(1)).ravel()
+        inner = np.arange(n, k)
+        L = (coo_matrix((deg, (np.arange(k), np.arange(k))), shape=(k, k)).tocsr() - A)
+        h[inner] = spsolve(L[inner][:, inner].tocsc(), -(L[inner][:, :n] @ h[:n]))
+    inner = V[n:]
+    pts = r.centroid + inner[:, :1] * u + inner[:, 1:2] * v + h[n:, None] * np.asarray(r.normal, np.float64)
+    # MMG2D's triangles run counter-clockwise, as the ring does: reversed, as the cap must
+    return pts, T[:, ::-1].copy()
+
+
+def cap_rings(surface, rings: list[str] | None = None, tag: int | None = None, fill: str = "auto"):
+    """Close the chosen boundary rings (all when None).  ``fill="fan"``: a fan of
+    triangles from the ring's centroid (one point added per cap); ``"mesh"``: the ring's
+    polygon meshed in its best-fit plane by MMG2D at the ring's edge length (regular
+    triangles, interior points added, lifted to a harmonic surface through a ring that is
+    not planar); ``"auto"`` (default): the fan, unless it would fold (a jagged ring not
+    star-shaped about its centroid, as segmentations' cuts are), then the mesh.  The
+    ring's own vertices and edges are reused and the caps oriented with the surface.
+    Each cap gets ``tag``, or its own tag (one above the largest, in ring order) when None.
+    Returns (surface, [(ring label, cap tag, triangles, fill used)])."""
     from ..errors import InputError
     from ..mesh import Surface
     from ..kernels.rings import extract_rings, select_ring
 
+    if fill not in CAP_FILLS:
+        raise InputError(f"cap fill {fill!r}: use one of {', '.join(CAP_FILLS)}", param="fill")
     all_rings = extract_rings(surface)
     if not all_rings:
         raise InputError("the surface is closed: no ring to cap")
@@ -28,21 +123,37 @@ def cap_rings(surface, rings: list[str] | None = None, tag: int | None = None):
     next_tag = int(tags.max()) + 1 if len(tags) else 1
     pts, tris, ctags, report = [surface.points], [surface.triangles], [tags], []
     n = surface.n_points
+    added: list[tuple[np.ndarray, int]] = []          # (ring vertices, points added) per cap
+    size = 0.0
+    if fill != "fan" and surface.n_cells:
+        from ..kernels.quality import edge_lengths
+
+        size = float(np.median(edge_lengths(surface.points, surface.triangles[:: max(1, surface.n_cells // 65536)])))
     for i, r in enumerate(chosen):
         v = np.asarray(r.vertices)
-        c = n
-        n += 1
-        pts.append(r.points.mean(0)[None, :])
-        # the ring runs along the triangles' orientation: the cap uses each edge reversed
-        fan = np.stack([np.roll(v, -1), v, np.full(len(v), c)], axis=1)
         t = tag if tag is not None else next_tag + i
-        tris.append(fan)
-        ctags.append(np.full(len(fan), t, np.int32))
-        report.append((r.label, int(t), len(fan)))
+        how = "fan"
+        meshed = _mesh_cap(r, size) if size > 0 and (fill == "mesh" or (fill == "auto" and fan_folds(r))) else None
+        if meshed is not None:
+            inner, T = meshed
+            ids = np.concatenate([v, n + np.arange(len(inner))])
+            cap = ids[T]
+            pts.append(inner)
+            how = "mesh"
+        else:
+            # the ring runs along the triangles' orientation: the cap uses each edge reversed
+            inner = r.points.mean(0)[None, :]
+            cap = np.stack([np.roll(v, -1), v, np.full(len(v), n)], axis=1)
+            pts.append(inner)
+        n += len(inner)
+        added.append((v, len(inner)))
+        tris.append(cap)
+        ctags.append(np.full(len(cap), t, np.int32))
+        report.append((r.label, int(t), len(cap), how))
     P = np.vstack(pts)
     out = Surface(P, np.vstack(tris).astype(np.int64), np.concatenate(ctags).astype(np.int32))
-    for k, a in surface.point_data.items():  # the centre takes the ring's mean value
+    for k, a in surface.point_data.items():  # the added points take the ring's mean value
         a = np.asarray(a)
-        extra = [a[np.asarray(r.vertices)].mean(0, keepdims=True) for r in chosen]
+        extra = [np.repeat(a[ring].mean(0, keepdims=True), cnt, axis=0) for ring, cnt in added]
         out.point_data[k] = np.concatenate([a] + [e.astype(a.dtype) for e in extra])
     return out, report

@@ -181,6 +181,23 @@ STAIRCASE_MIN_QUALITY = 0.8
 STAIRCASE_MAX_DIHEDRAL = 150.0
 
 
+#: on segmentation-like surfaces, interior edges longer than this many times the size (and than
+#: three times the median edge: a uniformly coarse input is MMG's to refine along its curvature)
+#: are bisected on the input's own triangles before MMG (``topology.split_long_edges``, after the
+#: pre-smoothing; 0 = never).  A valve cap made as a fan from the centroid of its ring (hand
+#: capping, ``cardiomesh cap``) has spokes of 10-25 mm: MMG rebuilds such long triangles as
+#: curved patches from its normals and the cap bulges (measured at size 1.5: the published capped
+#: LV cavity's cap +2.44 %, split first -1.22 %; seg-lv-cavity's ear-clipped caps +0.58 / +0.43 %
+#: -> -0.34 / -0.30 %; the fans of ``cone_caps=3`` +3.7 / +2.3 % -> -0.3 / -2.1 %)
+STAIRCASE_SPLIT_LONG = 2.0
+#: an edge inside a tag counts as evidence of a crease only where both its triangles have at
+#: least this quality: a needle's normal is set by its short edge, not by the surface (the fan
+#: cap's triangles have quality 0.01-0.09 over a jagged ring, and their spokes' dihedrals of
+#: 65-180° became ridges that MMG kept, meeting at the apex: worst triangle 0.07-0.12).  Tag
+#: borders are judged by their median angle and keep every edge.
+CREASE_MIN_QUALITY = 0.1
+
+
 #: a tag that loses more than this share of its area in a staircase MMG pass is remeshed again
 #: with half the Hausdorff distance on it alone (its chords cut inside a curved cavity); 0 = never
 STAIRCASE_AREA_RETRY = 0.015
@@ -254,7 +271,8 @@ def crease_edges(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, an
       around the true crease angle, and a crease with gaps would make corners.
     * Inside a tag, edges sharper than ``angle`` are a crease when they form a
       connected curve at least ``min_length`` long (the steps of a voxel staircase
-      are short).
+      are short), counting only edges whose two triangles have a quality of at least
+      ``CREASE_MIN_QUALITY`` (a needle's normal says nothing about the surface).
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
@@ -266,6 +284,11 @@ def crease_edges(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, an
     ta, tb = tags[tri2[:, 0]], tags[tri2[:, 1]]
     border = ta != tb
     sharp = (~border) & (ang > angle)
+    if CREASE_MIN_QUALITY and sharp.any():
+        from ..kernels.quality import triangle_quality
+
+        q = triangle_quality(points, triangles)
+        sharp &= np.minimum(q[tri2[:, 0]], q[tri2[:, 1]]) >= CREASE_MIN_QUALITY
     cand = border | sharp
     idx = np.flatnonzero(cand)
     if not len(idx):
@@ -484,6 +507,9 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         V = smooth_keeping_features(V, tris, refs, STAIRCASE_PRESMOOTH - first, fixed=fixed,
                                     feature_edges=_with_tips(V, tris, refs, crease_edges(V, tris, refs, crease, 3.0 * h),
                                                              tips))
+    first_sizes = sizes
+    if STAIRCASE_SPLIT_LONG:
+        V, F, FR, first_sizes = _split_long(V, F, FR, sizes, tips)
     # a loose pass may fold a thin wall onto its other side (measured: the 3.5 mm RV wall of
     # a staircased biv-wall at size 3): redone with half the Hausdorff distance, twice at most
     for k, hd in enumerate(passes):
@@ -497,7 +523,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         if k == 0 and len(tips):
             # the rebuilt tips' edges (the input's numbering still holds in the first pass)
             ridges = _with_tips(V, F, FR, ridges, tips)
-        pass_sizes = sizes if k == 0 or np.ndim(sizes) == 0 else _interpolate_sizes(points, tris, sizes, V)
+        pass_sizes = first_sizes if k == 0 or np.ndim(sizes) == 0 else _interpolate_sizes(points, tris, sizes, V)
         crossing: set = set()
         for retry in range(3):
             # again at half the Hausdorff distance (a quarter the third time) on the tags that crossed
@@ -564,6 +590,27 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             V = V2
     console.advance(1.0)
     return V, F, FR
+
+
+def _split_long(V, F, FR, sizes, tips):
+    """``topology.split_long_edges`` of the edges longer than ``STAIRCASE_SPLIT_LONG`` × the
+    size and three times the median edge (the rebuilt tips' edges kept whole); a size
+    field is extended to the new points.  Returns (V, F, FR, sizes)."""
+    from ..kernels.topology import split_long_edges
+
+    sample = F[:: max(1, len(F) // 65536)]
+    median = float(np.median(np.linalg.norm(V[sample] - V[np.roll(sample, -1, axis=1)], axis=2)))
+    field = np.ndim(sizes) > 0
+    limit = np.maximum(STAIRCASE_SPLIT_LONG * np.asarray(sizes, np.float64), 3.0 * median)
+    V2, F2, FR2, vals = split_long_edges(V, F, FR, limit, frozen_edges=tips,
+                                         point_values=(np.asarray(sizes, np.float64),) if field else ())
+    if len(F2) == len(F):
+        return V, F, FR, sizes
+    from .. import console
+
+    console.info(f"edges over {STAIRCASE_SPLIT_LONG:g}x the size split on the input's triangles before MMG "
+                 f"(+{len(F2) - len(F)} triangles): MMG would rebuild such long triangles (a fan cap's) as curved patches")
+    return V2, F2, FR2, (vals[0] if field else sizes)
 
 
 def _interpolate_sizes(points, tris, sizes, query):

@@ -69,6 +69,7 @@ def smooth_keeping_features(points: np.ndarray, triangles: np.ndarray, tags: np.
     cls, border, edges = feature_classes(n, triangles, tags, feature_edges)
     if fixed is not None:
         cls = np.where(np.asarray(fixed, bool), 2, cls)
+    cls = np.where(_apexes(n, cls, edges), 2, cls)
     w_all, _ = _mean_operator(n, edges)
     w_border, _ = _mean_operator(n, border)
     inner = (cls == 0)[:, None].astype(np.float64)
@@ -80,6 +81,22 @@ def smooth_keeping_features(points: np.ndarray, triangles: np.ndarray, tags: np.
     for _ in range(int(passes)):
         p = _guarded_pass(p, tris, n0, pairs, inner, on_border, w_all, w_border)
     return p
+
+
+#: an inner point with at least this many neighbours, none of them inner, is the apex of a fan
+#: (a cap made from the centroid of its ring): the smoothing leaves it where it is
+APEX_MIN_VALENCE = 12
+
+
+def _apexes(n: int, cls: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """(n,) bool: the inner points (class 0) with ``APEX_MIN_VALENCE`` neighbours or more, all
+    on borders or fixed.  Their Taubin step goes to the mean of their ring alone: a fan's apex
+    off its ring went down onto it (a cone-shaped cap 3 mm high lost 8 % of its area in the
+    first 5 passes), and there is no voxel noise to remove between a point and curves."""
+    inner = cls == 0
+    deg = np.bincount(edges.ravel(), minlength=n)
+    inner_nb = np.bincount(edges[:, 0], inner[edges[:, 1]], n) + np.bincount(edges[:, 1], inner[edges[:, 0]], n)
+    return inner & (deg >= APEX_MIN_VALENCE) & (inner_nb == 0)
 
 
 def _normals(p: np.ndarray, tris: np.ndarray) -> np.ndarray:
@@ -156,6 +173,12 @@ SHARPEN_RADIUS = 1.25
 #: a border whose points lie in the planar tag's plane (median distance below this, relative
 #: to the median edge length) is a crease that is sharp already (seg-lv-cavity's caps): left alone
 SHARP_ALREADY = 0.05
+#: the corners of a planar tag's triangles may spread this much further than their centroids
+#: (relative to the median edge length): a staircase's corners lie a little beyond its
+#: triangles' centroids (measured: +0.04-0.10 edges), a fan's apex far from its ring while all
+#: its triangles' centroids lie at a third of the apex's height (a cone-shaped cap, 4 mm high:
+#: centroids within 0.05 mm, corners 4.0 mm)
+PLANAR_CORNER_SLACK = 0.5
 
 
 def _touching_tags(n_points: int, triangles: np.ndarray, tags: np.ndarray):
@@ -170,7 +193,9 @@ def planar_tags(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, spa
     """{tag: (unit normal, offset)} of the tags that are planes up to voxel steps: the
     area-weighted mean normal at least ``PLANAR_FLATNESS`` long, and the triangles facing
     within 30° of it lying within a slab of ``min(2 spacing, 0.1 sqrt(area))`` (5-95 %;
-    ``spacing``: the input's typical edge length).  The normal is the mean of the normals
+    ``spacing``: the input's typical edge length), their corners within
+    ``PLANAR_CORNER_SLACK`` spacings more (a fan from a point off the ring is a cone,
+    though its triangles' centroids share one height).  The normal is the mean of the normals
     facing within 10° of it (found in three rounds: the fillets and risers tilt the mean of
     all), the offset the area-weighted mean height of those within 30° (a staircase's
     levels either side of the plane, in proportion to where it lies between them)."""
@@ -203,7 +228,14 @@ def planar_tags(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, spa
         o = np.argsort(hc)
         cw = np.cumsum(w[o]) / w.sum()
         lo, hi = hc[o][np.searchsorted(cw, [0.05, 0.95]).clip(0, len(o) - 1)]
-        if hi - lo > min(2.0 * spacing, 0.1 * np.sqrt(0.5 * area)):
+        slab = min(2.0 * spacing, 0.1 * np.sqrt(0.5 * area))
+        if hi - lo > slab:
+            continue
+        hv = (points[tris[core]] @ nt).ravel()        # the corners, a third of the weight each
+        o = np.argsort(hv)
+        cw = np.cumsum(np.repeat(w, 3)[o]) / (3.0 * w.sum())
+        lo, hi = hv[o][np.searchsorted(cw, [0.05, 0.95]).clip(0, len(o) - 1)]
+        if hi - lo > slab + PLANAR_CORNER_SLACK * spacing:
             continue
         out[int(t)] = (nt, float((hc * w).sum() / w.sum()))
     return out
@@ -222,7 +254,8 @@ def sharpen_planar_creases(points: np.ndarray, triangles: np.ndarray, tags: np.n
     tangent plane further out (the area-weighted plane of its 8 nearest triangles between
     ``radius`` and ``2 radius`` from the border), and the border points onto the line where
     both planes meet (when they meet at more than ``SHARPEN_MIN_ANGLE``, the move at most
-    1.5 ``radius``).  Junctions of three tags, open rings and ``fixed`` points stay; a point
+    1.5 ``radius``).  A tag whose whole border lies in one plane (a cap on a cut ring) goes
+    onto that plane and its border stays.  Junctions of three tags, open rings and ``fixed`` points stay; a point
     whose move would turn a triangle over stays too.  ``radius`` defaults to twice the
     median edge length.  The teeth of a jagged border go first (``_retag_teeth``).
     Returns the new points (a copy) and tags."""
@@ -256,6 +289,13 @@ def sharpen_planar_creases(points: np.ndarray, triangles: np.ndarray, tags: np.n
     for t, (nt, dt) in planes.items():
         has_t = np.zeros(n, bool)
         has_t[pt[pt[:, 1] == t, 0]] = True
+        ring = np.flatnonzero(has_t & (ntags == 2))
+        if len(ring):
+            hr = p0[ring] @ nt
+            if float(hr.max() - hr.min()) < SHARP_ALREADY * spacing:
+                # its whole border in one plane: a cap put on a cut ring, whose plane is the
+                # ring's (a fan's apex off it lowers its triangles' mean plane towards it)
+                dt = float(hr.mean())
         # the planar tag's own points onto its plane
         own = has_t & (ntags == 1) & ~frozen
         p[own] -= ((p0[own] @ nt) - dt)[:, None] * nt

@@ -813,3 +813,80 @@ def triangle_pairs(tris: np.ndarray, n_points: int):
     same = np.flatnonzero(ks[1:] == ks[:-1])
     ts = order // 3
     return ts[same], ts[same + 1], ks[same]
+
+
+#: rounds of :func:`split_long_edges` at most (each halves the longest edges it can; a
+#: 13 mm fan spoke split down to 3 mm needs 3, its neighbours' bisections a few more)
+SPLIT_MAX_ROUNDS = 100
+
+
+def split_long_edges(points: np.ndarray, tris: np.ndarray, tags: np.ndarray, max_length,
+                     frozen_edges: np.ndarray | None = None, point_values=()):
+    """Bisect the interior manifold edges longer than ``max_length`` at their midpoints
+    until none is left (longest-edge bisection: each round splits every edge that is the
+    longest long edge of both its triangles, each triangle in two): the surface is the
+    same point set, only with more triangles, each child keeping its parent's tag and
+    orientation.  ``max_length``: a length, or one per point (an edge's limit is the
+    mean of its ends'; a new point's is the mean of its edge's).  Boundary, non-manifold
+    and inconsistently oriented edges, and ``frozen_edges`` (k, 2), are never split (a
+    triangle whose longest edge is one still has its other edges split).  The original
+    points keep their ids; new points are appended.  ``point_values``: arrays of one
+    value (or row) per point, extended the same way (the mean of the edge's ends).
+
+    Returns ``(points, triangles, tags, values)``."""
+    P = np.asarray(points, np.float64)
+    F = np.asarray(tris, np.int64).reshape(-1, 3)
+    G = np.asarray(tags)
+    vals = [np.asarray(v) for v in point_values]
+    per_point = np.ndim(max_length) > 0
+    lim = np.asarray(max_length, np.float64)
+    frozen_key = None
+    if frozen_edges is not None and len(frozen_edges):
+        fe = np.sort(np.asarray(frozen_edges, np.int64).reshape(-1, 2), 1)
+        frozen_key = unique_sorted(fe[:, 0] * np.int64(len(P)) + fe[:, 1])
+    n0 = len(P)   # the frozen keys are of original points, which keep their ids
+    copied = False
+    for _ in range(SPLIT_MAX_ROUNDS):
+        b = np.roll(F, -1, axis=1)                      # half-edge k of a triangle: (F[k], F[k+1])
+        d = P[b] - P[F]
+        L = np.sqrt(np.einsum("tki,tki->tk", d, d))
+        thr = 0.5 * (lim[F] + lim[b]) if per_point else lim
+        act = np.flatnonzero((L > thr).any(1))
+        if not len(act):
+            break
+        sub = F[act]
+        info = edge_info(sub)
+        he = info.halfedge_edge.reshape(-1, 3)
+        ok = (L[act] > (thr[act] if per_point else thr)) & (info.counts[he] == 2) & ~info.inconsistent[he]
+        if frozen_key is not None:
+            e = info.edges[he]
+            old = (e < n0).all(-1)
+            ok &= ~(old & np.isin(e[..., 0] * np.int64(n0) + e[..., 1], frozen_key))
+        if not ok.any():
+            break
+        # each triangle's pick: its longest splittable edge, ties broken by edge id (a global
+        # order, so the longest edge of all is the pick of both its triangles: every round splits)
+        cand = np.flatnonzero(ok.ravel())
+        rank = np.full(ok.size, -1, np.int64)
+        order = np.lexsort((he.ravel()[cand], L[act].ravel()[cand]))
+        rank[cand[order]] = np.arange(len(cand))
+        k = np.argmax(rank.reshape(-1, 3), axis=1)
+        has = ok[np.arange(len(act)), k]
+        t, k = np.flatnonzero(has), k[has]
+        ce = he[t, k]
+        chosen = np.bincount(ce, minlength=len(info.edges))[ce] == 2
+        t, k, ce = act[t[chosen]], k[chosen], ce[chosen]
+        ids, inv = unique_sorted(ce, return_inverse=True)
+        ends = info.edges[ids]
+        mid = len(P) + inv
+        P = np.vstack([P, 0.5 * (P[ends[:, 0]] + P[ends[:, 1]])])
+        if per_point:
+            lim = np.concatenate([lim, 0.5 * (lim[ends[:, 0]] + lim[ends[:, 1]])])
+        vals = [np.concatenate([v, 0.5 * (v[ends[:, 0]] + v[ends[:, 1]])]) for v in vals]
+        A, B, C = F[t, k], F[t, (k + 1) % 3], F[t, (k + 2) % 3]
+        if not copied:
+            F, G, copied = F.copy(), G.copy(), True
+        F[t] = np.stack([A, mid, C], 1)
+        F = np.vstack([F, np.stack([mid, B, C], 1)])
+        G = np.concatenate([G, G[t]])
+    return P, F, G, vals

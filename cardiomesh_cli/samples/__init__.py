@@ -126,7 +126,7 @@ _CATALOG: dict[str, str] = {
     'shell':
         'thick spherical shell, two components (inner normals inward); closed; tags 1 internal, 2 external; parameters size=1.5, inner_radius=10.0, outer_radius=12.0, offset=0.0',
     'seg-lv-cavity':
-        'segmentation-like LV cavity: voxel-mask ellipsoid (apex -z) by flying edges, staircase partly smoothed, mitral and aortic orifices closed by planar caps with jagged borders (sharp crease); closed; tags 1 cavity wall, 10 mitral cap, 11 aortic cap; parameters voxel=1.0, smoothing=10, semi_axis_x=18.0, semi_axis_y=16.0, semi_axis_z=28.0',
+        'segmentation-like LV cavity: voxel-mask ellipsoid (apex -z) by flying edges, staircase partly smoothed, mitral and aortic orifices closed by planar caps with jagged borders (sharp crease); closed; tags 1 cavity wall, 10 mitral cap, 11 aortic cap; parameters voxel=1.0, smoothing=10, semi_axis_x=18.0, semi_axis_y=16.0, semi_axis_z=28.0, cone_caps=0.0',
     'seg-heart':
         'segmentation-like heart: label mask of ellipsoids, one flying-edges surface per label; touching chambers share triangles (duplicates, non-manifold edges); closed; tags 1 LV myocardium, 2 LA, 3 LV, 4 RA, 5 RV; defects on purpose: no_duplicate_cells, manifold; parameters voxel=1.0, smoothing=5',
     'seg-lv-defects':
@@ -140,6 +140,7 @@ _SEGMENTATION_PARAMETER_HELP: dict[str, str] = {
     'semi_axis_x': 'seg-lv-cavity ellipsoid semi-axis along x (mm)',
     'semi_axis_y': 'seg-lv-cavity ellipsoid semi-axis along y (mm)',
     'semi_axis_z': 'seg-lv-cavity ellipsoid semi-axis along z, the long axis (mm)',
+    'cone_caps': "seg-lv-cavity: 0 = planar caps; > 0 = each orifice closed by a fan from a point this far outside its ring's centroid, as capping by hand makes them (mm, at most 8 voxels)",
     'defects': 'seg-lv-defects bit mask (integer, sum of): 1 coincident vertices, 2 flipped mitral cap, 4 islands, 8 self-intersecting fold, 16 zero-area triangles; 31 = all',
     'seed': 'seg-lv-defects random seed for the island positions (integer)',
     'islands': 'seg-lv-defects number of voxel-noise islands (count, 1-50)',

@@ -249,8 +249,22 @@ def _triangulate_polygon(points: np.ndarray, loop: np.ndarray, normal: np.ndarra
     return loop[np.asarray(tris, np.int64)]
 
 
-def _cut_and_cap(points, tris, planes, snap):
-    """Cut by each (normal, offset, cap tag) plane and close each orifice by a planar cap."""
+def _fan(points: np.ndarray, loop: np.ndarray, normal: np.ndarray, lift: float):
+    """A cap as hand capping makes one: a fan of triangles from a new point ``lift`` along
+    ``normal`` (outward) from the centroid of the ring ``loop`` to each of its edges, each
+    wound so that it faces ``normal``.  Returns (points with the apex, triangles)."""
+    apex = len(points)
+    points = np.vstack([points, points[loop].mean(0) + lift * normal])
+    fan = np.stack([loop, np.roll(loop, -1), np.full(len(loop), apex)], 1)
+    d1, d2 = points[fan[:, 1]] - points[fan[:, 0]], points[fan[:, 2]] - points[fan[:, 0]]
+    if float(np.cross(d1, d2).sum(0) @ normal) < 0:
+        fan = fan[:, ::-1]
+    return points, fan
+
+
+def _cut_and_cap(points, tris, planes, snap, cone: float = 0.0):
+    """Cut by each (normal, offset, cap tag) plane and close each orifice by a planar cap
+    (``cone`` > 0: by a fan from a point ``cone`` mm outside the ring's centroid)."""
     from ..kernels import topology
 
     for normal, offset, cap_tag in planes:
@@ -265,7 +279,10 @@ def _cut_and_cap(points, tris, planes, snap):
         if d[k] > 1e-9 * max(1.0, float(np.abs(points).max())):
             raise MeshError("sample: a boundary loop of the cut cavity is not on a valve plane")
         normal, _, cap_tag = planes[k]
-        c = _triangulate_polygon(points, loop, normal)
+        if cone > 0:
+            points, c = _fan(points, loop, normal, cone)
+        else:
+            c = _triangulate_polygon(points, loop, normal)
         caps.append(c)
         cap_tags.append(np.full(len(c), cap_tag, np.int32))
     tris = np.vstack([wall, *caps])
@@ -317,9 +334,16 @@ def _cavity_mask(voxel, semi, islands: int = 0, seed: int = 0):
     return axes, mask
 
 
-def _cavity(name, voxel, smoothing, semi_axis_x, semi_axis_y, semi_axis_z, islands=0, seed=0):
+#: the apex of a cone-shaped cap lies at most this many times the voxel outside its ring
+MAX_CONE_CAPS = 8.0
+
+
+def _cavity(name, voxel, smoothing, semi_axis_x, semi_axis_y, semi_axis_z, islands=0, seed=0, cone_caps=0.0):
     semi = np.array([semi_axis_x, semi_axis_y, semi_axis_z], float)
     _check_params(name, voxel, smoothing, semi)
+    if not (np.isfinite(cone_caps) and 0.0 <= cone_caps <= MAX_CONE_CAPS * voxel):
+        raise InputError(f"sample {name}: cone_caps must be between 0 and {MAX_CONE_CAPS:g} voxels "
+                         f"({MAX_CONE_CAPS * voxel:g} mm; got {cone_caps})")
     axes, mask = _cavity_mask(voxel, semi, islands, seed)
     p, t = _flying_edges(mask, axes, voxel, 1)
     origin = np.array([a[0] for a in axes])
@@ -334,7 +358,7 @@ def _cavity(name, voxel, smoothing, semi_axis_x, semi_axis_y, semi_axis_z, islan
     island_tris = t[lab != main]
     cav_p, cav_t = _compact(p, t[lab == main])
     planes = [(*_plane(g, c, semi), tag) for (g, c), tag in ((_MITRAL, MITRAL_CAP), (_AORTIC, AORTIC_CAP))]
-    cp, ct, tags = _cut_and_cap(cav_p, cav_t, planes, snap=0.05 * voxel)
+    cp, ct, tags = _cut_and_cap(cav_p, cav_t, planes, snap=0.05 * voxel, cone=cone_caps)
     s = Surface(cp, ct, tags)
     s.field_data["sample"] = name
     islands = None
@@ -352,11 +376,12 @@ def _append(s: Surface, extra: Surface) -> Surface:
 # ------------------------------------------------------------------ the samples
 
 def seg_lv_cavity(voxel: float = 1.0, smoothing: int = 10, semi_axis_x: float = 18.0, semi_axis_y: float = 16.0,
-                  semi_axis_z: float = 28.0) -> Surface:
+                  semi_axis_z: float = 28.0, cone_caps: float = 0.0) -> Surface:
     """LV blood pool from a voxel mask (ellipsoid, apex −z), mitral and aortic
-    orifices closed by planar caps with jagged borders.  Tags 1 wall, 10 mitral
-    cap, 11 aortic cap."""
-    s, _ = _cavity("seg-lv-cavity", voxel, smoothing, semi_axis_x, semi_axis_y, semi_axis_z)
+    orifices closed by planar caps with jagged borders (``cone_caps`` > 0: each by a
+    fan from a point that far outside its ring's centroid, as capping by hand makes
+    them: needles over the jagged ring).  Tags 1 wall, 10 mitral cap, 11 aortic cap."""
+    s, _ = _cavity("seg-lv-cavity", voxel, smoothing, semi_axis_x, semi_axis_y, semi_axis_z, cone_caps=cone_caps)
     return s
 
 
@@ -681,6 +706,8 @@ SEGMENTATION_PARAMETER_HELP: dict[str, str] = {
     "semi_axis_x": "seg-lv-cavity ellipsoid semi-axis along x (mm)",
     "semi_axis_y": "seg-lv-cavity ellipsoid semi-axis along y (mm)",
     "semi_axis_z": "seg-lv-cavity ellipsoid semi-axis along z, the long axis (mm)",
+    "cone_caps": "seg-lv-cavity: 0 = planar caps; > 0 = each orifice closed by a fan from a point this far "
+                 "outside its ring's centroid, as capping by hand makes them (mm, at most 8 voxels)",
     "defects": "seg-lv-defects bit mask (integer, sum of): 1 coincident vertices, 2 flipped mitral cap, "
                "4 islands, 8 self-intersecting fold, 16 zero-area triangles; 31 = all",
     "seed": "seg-lv-defects random seed for the island positions (integer)",
