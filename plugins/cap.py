@@ -39,7 +39,12 @@ def command(
         from cardiomesh_cli.algorithms.capping import cap_rings
         out, report = cap_rings(s, sels, tag, fill)
     for label, t, k, how in report:
-        why = " (its fan from the centroid would fold)" if how == "mesh" and fill == "auto" else ""
+        if how == "fan, folded":
+            console.warn(f"capped {label}: {k} triangles, tag {t}: its fan from the centroid folds and its polygon "
+                         "could not be meshed in its plane (the ring crosses itself seen along its normal); "
+                         "'cardiomesh check' will report the crossing")
+            continue
+        why = " (its fan from the centroid would fold)" if how in ("mesh", "ears") and fill == "auto" else ""
         console.info(f"capped {label}: {k} triangles, tag {t}, {how}{why}")
     reqs = ["manifold", "oriented"] + (["closed"] if require_closed else [])
     save(out, output, inputs=[input], force=force, tags_array=tags_array, require=reqs)

@@ -287,3 +287,89 @@ def test_cli_cap_fill(cli, tmp_path):
     r = cli("cap", src, "-o", tmp_path / "bad.vtp", "--fill", "spiral")
     assert r.code == 2 and r.err.count("error:") == 1 and "spiral" in r.err
     assert not (tmp_path / "bad.vtp").exists()
+
+
+def _stair_tube(n: int, R: float, step: float, seed: int) -> Surface:
+    """An open tube whose top ring is a polar staircase (radial and tangential steps in turn,
+    as a voxel cut gives): not star-shaped where a radial step points at the centre."""
+    rng = np.random.Generator(np.random.PCG64(seed))
+    gaps = 0.2 + rng.random(n)
+    th = np.cumsum(gaps) / gaps.sum() * 2 * np.pi
+    r = R + step * rng.integers(0, 3, n)
+    top = []
+    for k in range(n):                     # (r_k, θ_k) then (r_{k+1}, θ_k + a little): a radial step
+        top.append((r[k], th[k]))
+        top.append((r[(k + 1) % n], th[k] + 0.05 * gaps[(k + 1) % n] / gaps.sum() * 2 * np.pi))
+    top = np.array(top)
+    m = len(top)
+    ring_top = np.c_[top[:, 0] * np.cos(top[:, 1]), top[:, 0] * np.sin(top[:, 1]), np.full(m, 10.0)]
+    ring_bot = np.c_[top[:, 0] * np.cos(top[:, 1]), top[:, 0] * np.sin(top[:, 1]), np.zeros(m)]
+    P = np.vstack([ring_bot, ring_top])
+    j = np.arange(m)
+    a, b, c, d = j, (j + 1) % m, m + j, m + (j + 1) % m
+    T = np.vstack([np.c_[a, b, d], np.c_[a, d, c]])
+    return Surface(P, T, np.ones(len(T), np.int32))
+
+
+@settings(max_examples=15, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(n=st.integers(8, 60), R=st.floats(3.0, 20.0), step=st.floats(0.05, 0.8), seed=st.integers(0, 1000))
+def test_cap_auto_is_always_clean_over_staircase_rings(n, R, step, seed):
+    from cardiomesh_cli.algorithms.capping import cap_rings
+
+    tube = _stair_tube(n, R, step * R / 10.0, seed)
+    assert failures(tube, ["manifold", "oriented", "no_self_intersections"]) == []
+    out, report = cap_rings(tube)
+    assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
+    assert np.array_equal(out.points[:tube.n_points], tube.points)
+    for (_l, t, _k, how), z in zip(report, (0.0, 10.0)):
+        cap = out.triangles[out.tags == t]
+        assert np.allclose(out.points[np.unique(cap)][:, 2], z)     # flat rings: flat caps
+        assert how in ("fan", "mesh", "ears")
+
+
+def test_simple_polygon_and_mmg2d_isolated():
+    import time
+
+    from cardiomesh_cli.algorithms import capping
+    from cardiomesh_cli.kernels.parallel import ChildCrashed, run_isolated
+
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    bowtie = np.array([[0, 0], [1, 1], [1, 0], [0, 1]], float)
+    assert capping.simple_polygon(square) and not capping.simple_polygon(bowtie)
+    th = np.linspace(0, 2 * np.pi, 2000, endpoint=False)
+    assert capping.simple_polygon(np.c_[np.cos(th), np.sin(th)] * (1 + 0.01 * (np.arange(2000) % 2))[:, None])
+    # MMG2D on a polygon that crosses itself ran for ever: the forked child is stopped at the alarm
+    t = time.perf_counter()
+    capping.MMG2D_TIMEOUT, old = 2, capping.MMG2D_TIMEOUT
+    try:
+        try:
+            res = run_isolated(capping._mmg2d, np.array([[0, 0], [4, 4], [4, 0], [0, 4], [-1, 2]], float), 0.5)
+        except ChildCrashed:
+            res = None
+    finally:
+        capping.MMG2D_TIMEOUT = old
+    assert res is None or len(res[1]) > 0
+    assert time.perf_counter() - t < 20
+
+
+def test_cap_falls_back_to_ears_then_to_the_folded_fan(monkeypatch, cli, tmp_path):
+    from cardiomesh_cli.algorithms import capping
+    from cardiomesh_cli.io import write_mesh
+
+    _full, wall = _open_cavity()
+    monkeypatch.setattr(capping, "_mesh_cap", lambda r, size: None)     # MMG2D failing
+    out, report = capping.cap_rings(wall)
+    assert "ears" in [how for *_, how in report]
+    assert out.n_points == wall.n_points + sum(1 for *_, how in report if how == "fan")
+    assert failures(out, CLEAN) == []
+    # a ring that crosses itself seen along its normal: neither meshed nor clipped; the fan, said
+    P, T = _stair_tube(12, 5.0, 0.5, 1).points, _stair_tube(12, 5.0, 0.5, 1).triangles
+    top = P[:, 2] > 5
+    i0, i1 = np.flatnonzero(top)[[2, 5]]
+    P = P.copy()
+    P[[i0, i1]] = P[[i1, i0]]                    # two ring points swapped: the ring crosses itself
+    src = tmp_path / "crossed.vtp"
+    write_mesh(Surface(P, T, np.ones(len(T), np.int32)), src)
+    r = cli("cap", src, "-o", tmp_path / "c.vtp")
+    assert r.code == 0 and "error:" not in r.err, r.err
+    assert r.err.count("warning:") == 1 and "R2" in r.err and "folds" in r.err and "crosses itself" in r.err

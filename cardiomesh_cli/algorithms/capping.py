@@ -15,6 +15,56 @@ CAP_FILLS = ("auto", "fan", "mesh")
 FAN_MIN_AREA = 1e-3
 
 
+def _orient2d(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    return (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
+
+
+def ear_clip(points: np.ndarray, loop: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """Triangles (point ids) of the planar polygon ``loop``, boundary points only
+    (as a hole filler caps an orifice), each wound so that its normal is ``normal``.
+
+    Ear clipping in the plane: at each step the ear of best shape among the
+    convex corners whose triangle holds no other polygon vertex (on its border
+    counts: no T-junctions); collinear corners of the staircase are never ears."""
+    u = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    q = np.c_[points[loop] @ u, points[loop] @ v]
+    if float(np.sum(q[:, 0] * np.roll(q[:, 1], -1) - np.roll(q[:, 0], -1) * q[:, 1])) < 0:
+        loop, q = loop[::-1], q[::-1]
+    tiny = 1e-10 * float(np.ptp(q, 0).max()) ** 2
+    idx = np.arange(len(loop))
+    tris = []
+    while len(idx) > 3:      # one cap ring: O(n) steps of O(n^2) array work
+        p, prev, nxt = q[idx], q[np.roll(idx, 1)], q[np.roll(idx, -1)]
+        convex = _orient2d(prev, p, nxt) > tiny
+        cand = np.flatnonzero(convex)
+        a, b, c = prev[cand][:, None], p[cand][:, None], nxt[cand][:, None]
+        x = p[None, :, :]
+        inside = (_orient2d(a, b, x) >= 0) & (_orient2d(b, c, x) >= 0) & (_orient2d(c, a, x) >= 0)
+        k = len(idx)
+        own = (np.arange(k)[None, :] == cand[:, None]) | (np.arange(k)[None, :] == ((cand - 1) % k)[:, None]) \
+            | (np.arange(k)[None, :] == ((cand + 1) % k)[:, None])
+        ears = cand[~(inside & ~own).any(1)]
+        if len(ears) == 0:
+            from ..errors import MeshError
+
+            raise MeshError("the ring is not a simple polygon in its plane: no ear to cut")
+        pa, pb, pc = q[idx[(ears - 1) % k]], q[idx[ears]], q[idx[(ears + 1) % k]]
+        area = 0.5 * _orient2d(pa, pb, pc)
+        l2 = ((pb - pa) ** 2).sum(1) + ((pc - pb) ** 2).sum(1) + ((pa - pc) ** 2).sum(1)
+        best = int(ears[np.argmax(area / l2)])
+        tris.append([idx[(best - 1) % k], idx[best], idx[(best + 1) % k]])
+        idx = np.delete(idx, best)
+    tris.append(list(idx))
+    return loop[np.asarray(tris, np.int64)]
+
+
+#: rings up to this many points are ear-clipped where MMG2D cannot mesh them (the clipping is
+#: O(n³) numpy work: 1,000 points take ~2 s)
+EAR_CLIP_MAX_POINTS = 1000
+
+
 def _plane_coords(r):
     """(n, 2) coordinates of the ring's points in its best-fit plane (u, v, normal right-handed,
     so the ring runs counter-clockwise), and the axes (u, v)."""
@@ -42,6 +92,72 @@ def fan_folds(r) -> bool:
 CAP_GRADATION = 1.3
 
 
+#: seconds MMG2D may take on one cap (a few milliseconds normally; on a polygon that crosses
+#: itself it ran for ever, so the polygon is tested first and the child stopped after this)
+MMG2D_TIMEOUT = 60
+
+
+def simple_polygon(q: np.ndarray) -> bool:
+    """Whether the closed polygon ``q`` (n, 2) is simple: no two of its edges that are not
+    neighbours meet (a vectorised test of all pairs, by blocks)."""
+    n = len(q)
+    if n < 3:
+        return False
+    a, b = q, np.roll(q, -1, axis=0)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    idx = np.arange(n)
+    for s in range(0, n, 512):
+        i = idx[s:s + 512, None]
+        # bounding boxes first, then the orientations of each edge's ends against the other
+        box = ((lo[i, 0] <= hi[None, :, 0]) & (lo[None, :, 0] <= hi[i, 0])
+               & (lo[i, 1] <= hi[None, :, 1]) & (lo[None, :, 1] <= hi[i, 1]))
+        near = (idx[None, :] == i) | (idx[None, :] == (i + 1) % n) | (idx[None, :] == (i - 1) % n)
+        ii, jj = np.nonzero(box & ~near)
+        if not len(ii):
+            continue
+        ii = ii + s
+        p, r = a[ii], b[ii] - a[ii]
+        qq, t = a[jj], b[jj] - a[jj]
+
+        def orient(o, d, x):
+            return d[:, 0] * (x[:, 1] - o[:, 1]) - d[:, 1] * (x[:, 0] - o[:, 0])
+
+        d1, d2 = orient(p, r, qq), orient(p, r, qq + t)
+        d3, d4 = orient(qq, t, p), orient(qq, t, p + r)
+        if ((d1 * d2 <= 0) & (d3 * d4 <= 0)).any():
+            return False
+    return True
+
+
+def _mmg2d(q: np.ndarray, size: float):
+    """MMG2D on the polygon ``q`` (n, 2) (its edges required): (vertices, triangles), or None
+    where MMG2D says it failed.  Run in a forked child (:func:`_mesh_cap`): on some polygons
+    MMG2D crashes, and its signal handler ends the process (measured on a polar staircase ring
+    of 106 points); its messages go nowhere."""
+    import os
+
+    import mmgpy
+
+    import signal
+
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.dup2(devnull, 2)
+    signal.signal(signal.SIGALRM, signal.SIG_DFL)    # the child ends at the alarm, a crash to the parent
+    signal.alarm(MMG2D_TIMEOUT)
+    n = len(q)
+    m = mmgpy.MmgMesh2D()
+    m.set_mesh_size(vertices=n, triangles=0, edges=n)
+    m.set_vertices(np.ascontiguousarray(q, np.float64))
+    m.set_edges(np.ascontiguousarray(np.c_[np.arange(n), (np.arange(n) + 1) % n], np.int32))
+    m.set_required_edges(np.arange(n, dtype=np.int32))
+    info = m.remesh(verbose=-1, hmax=float(size), hgradreq=CAP_GRADATION, hgrad=CAP_GRADATION)
+    if int(info.get("return_code", 0)) != 0:
+        return None
+    return (np.asarray(m.get_vertices(), np.float64).reshape(-1, 2),
+            np.asarray(m.get_triangles(), np.int64).reshape(-1, 3))
+
+
 def _mesh_cap(r, size: float):
     """The ring's polygon meshed by MMG2D in its best-fit plane, the ring's edges required,
     with edges up to ``size`` (the surface's median edge), graded by ``CAP_GRADATION`` from
@@ -49,26 +165,21 @@ def _mesh_cap(r, size: float):
     harmonic interpolation of the ring's heights (flat for a planar ring, a smooth saddle
     for a saddle-shaped one).  Returns (interior points (k, 3), triangles (m, 3) over
     ring positions 0..n-1 and interior points n.., wound against the ring's direction), or
-    None where MMG2D cannot mesh the polygon (its projection crosses itself)."""
-    import mmgpy
-
+    None where MMG2D cannot mesh the polygon (its projection crosses itself) or crashes."""
     from ..kernels import topology
+    from ..kernels.parallel import run_isolated
 
     q, u, v = _plane_coords(r)
     n = len(q)
-    m = mmgpy.MmgMesh2D()
-    m.set_mesh_size(vertices=n, triangles=0, edges=n)
-    m.set_vertices(np.ascontiguousarray(q, np.float64))
-    m.set_edges(np.ascontiguousarray(np.c_[np.arange(n), (np.arange(n) + 1) % n], np.int32))
-    m.set_required_edges(np.arange(n, dtype=np.int32))
+    if not simple_polygon(q):
+        return None
     try:
-        info = m.remesh(verbose=-1, hmax=float(size), hgradreq=CAP_GRADATION, hgrad=CAP_GRADATION)
-    except Exception:  # noqa: BLE001 - MMG2D refuses a polygon it cannot mesh: the caller falls back
+        res = run_isolated(_mmg2d, q, size)
+    except Exception:  # noqa: BLE001 - MMG2D refused or crashed (ChildCrashed): the caller falls back
         return None
-    if int(info.get("return_code", 0)) != 0:
+    if res is None:
         return None
-    V = np.asarray(m.get_vertices(), np.float64).reshape(-1, 2)
-    T = np.asarray(m.get_triangles(), np.int64).reshape(-1, 3)
+    V, T = res
     if len(V) < n or not np.allclose(V[:n], q, rtol=0.0, atol=1e-9 * (1.0 + float(np.abs(q).max()))):
         return None          # the ring's points must come back first, as given
     d = V[T]
@@ -102,11 +213,14 @@ def cap_rings(surface, rings: list[str] | None = None, tag: int | None = None, f
     polygon meshed in its best-fit plane by MMG2D at the ring's edge length (regular
     triangles, interior points added, lifted to a harmonic surface through a ring that is
     not planar); ``"auto"`` (default): the fan, unless it would fold (a jagged ring not
-    star-shaped about its centroid, as segmentations' cuts are), then the mesh.  The
+    star-shaped about its centroid, as segmentations' cuts are), then the mesh (or, where
+    MMG2D cannot mesh the polygon, its ears: ``ear_clip``, no point added; failing that the
+    fan, reported as folded).  The
     ring's own vertices and edges are reused and the caps oriented with the surface.
     Each cap gets ``tag``, or its own tag (one above the largest, in ring order) when None.
-    Returns (surface, [(ring label, cap tag, triangles, fill used)])."""
-    from ..errors import InputError
+    Returns (surface, [(ring label, cap tag, triangles, fill used: "fan", "mesh", "ears" or
+    "fan, folded")])."""
+    from ..errors import InputError, MeshError
     from ..mesh import Surface
     from ..kernels.rings import extract_rings, select_ring
 
@@ -133,14 +247,24 @@ def cap_rings(surface, rings: list[str] | None = None, tag: int | None = None, f
         v = np.asarray(r.vertices)
         t = tag if tag is not None else next_tag + i
         how = "fan"
-        meshed = _mesh_cap(r, size) if size > 0 and (fill == "mesh" or (fill == "auto" and fan_folds(r))) else None
+        folds = fill != "fan" and fan_folds(r)
+        meshed = _mesh_cap(r, size) if size > 0 and (fill == "mesh" or folds) else None
+        if meshed is None and folds and r.n_points <= EAR_CLIP_MAX_POINTS and simple_polygon(_plane_coords(r)[0]):
+            try:       # no point added: the ring's polygon cut into ears in its plane
+                q, _u, _v = _plane_coords(r)
+                meshed = (np.zeros((0, 3)), ear_clip(np.c_[q, np.zeros(len(q))], np.arange(r.n_points),
+                                                      -np.array([0.0, 0.0, 1.0])))
+                how = "ears"
+            except MeshError:
+                meshed = None
         if meshed is not None:
             inner, T = meshed
             ids = np.concatenate([v, n + np.arange(len(inner))])
             cap = ids[T]
             pts.append(inner)
-            how = "mesh"
+            how = "mesh" if how == "fan" else how
         else:
+            how = "fan, folded" if folds else "fan"
             # the ring runs along the triangles' orientation: the cap uses each edge reversed
             inner = r.points.mean(0)[None, :]
             cap = np.stack([np.roll(v, -1), v, np.full(len(v), n)], axis=1)

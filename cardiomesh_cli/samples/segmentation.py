@@ -40,6 +40,7 @@ from ..errors import InputError, MeshError
 from ..mesh import Surface
 from .common import Sample
 from ..kernels.topology import unique_sorted
+from ..algorithms.capping import ear_clip
 
 # tags
 CAVITY_WALL, MITRAL_CAP, AORTIC_CAP = 1, 10, 11
@@ -206,49 +207,6 @@ def _largest_component(points, tris):
     return _compact(points, tris)
 
 
-def _orient2d(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    return (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
-
-
-def _triangulate_polygon(points: np.ndarray, loop: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """Triangles (point ids) of the planar polygon ``loop``, boundary points only
-    (as a hole filler caps an orifice), each wound so that its normal is ``normal``.
-
-    Ear clipping in the plane: at each step the ear of best shape among the
-    convex corners whose triangle holds no other polygon vertex (on its border
-    counts: no T-junctions); collinear corners of the staircase are never ears."""
-    u = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
-    u /= np.linalg.norm(u)
-    v = np.cross(normal, u)
-    q = np.c_[points[loop] @ u, points[loop] @ v]
-    if float(np.sum(q[:, 0] * np.roll(q[:, 1], -1) - np.roll(q[:, 0], -1) * q[:, 1])) < 0:
-        loop, q = loop[::-1], q[::-1]
-    tiny = 1e-10 * float(np.ptp(q, 0).max()) ** 2
-    idx = np.arange(len(loop))
-    tris = []
-    while len(idx) > 3:      # one cap ring: O(n) steps of O(n^2) array work
-        p, prev, nxt = q[idx], q[np.roll(idx, 1)], q[np.roll(idx, -1)]
-        convex = _orient2d(prev, p, nxt) > tiny
-        cand = np.flatnonzero(convex)
-        a, b, c = prev[cand][:, None], p[cand][:, None], nxt[cand][:, None]
-        x = p[None, :, :]
-        inside = (_orient2d(a, b, x) >= 0) & (_orient2d(b, c, x) >= 0) & (_orient2d(c, a, x) >= 0)
-        k = len(idx)
-        own = (np.arange(k)[None, :] == cand[:, None]) | (np.arange(k)[None, :] == ((cand - 1) % k)[:, None]) \
-            | (np.arange(k)[None, :] == ((cand + 1) % k)[:, None])
-        ears = cand[~(inside & ~own).any(1)]
-        if len(ears) == 0:
-            raise MeshError("sample: the valve cut is not a simple polygon", hint="try another voxel or smoothing")
-        pa, pb, pc = q[idx[(ears - 1) % k]], q[idx[ears]], q[idx[(ears + 1) % k]]
-        area = 0.5 * _orient2d(pa, pb, pc)
-        l2 = ((pb - pa) ** 2).sum(1) + ((pc - pb) ** 2).sum(1) + ((pa - pc) ** 2).sum(1)
-        best = int(ears[np.argmax(area / l2)])
-        tris.append([idx[(best - 1) % k], idx[best], idx[(best + 1) % k]])
-        idx = np.delete(idx, best)
-    tris.append(list(idx))
-    return loop[np.asarray(tris, np.int64)]
-
-
 def _fan(points: np.ndarray, loop: np.ndarray, normal: np.ndarray, lift: float):
     """A cap as hand capping makes one: a fan of triangles from a new point ``lift`` along
     ``normal`` (outward) from the centroid of the ring ``loop`` to each of its edges, each
@@ -282,7 +240,7 @@ def _cut_and_cap(points, tris, planes, snap, cone: float = 0.0):
         if cone > 0:
             points, c = _fan(points, loop, normal, cone)
         else:
-            c = _triangulate_polygon(points, loop, normal)
+            c = ear_clip(points, loop, normal)
         caps.append(c)
         cap_tags.append(np.full(len(c), cap_tag, np.int32))
     tris = np.vstack([wall, *caps])
