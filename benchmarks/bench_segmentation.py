@@ -24,8 +24,9 @@ auto meshes the sample remeshed at --size with a self-intersecting fold
 
 ``--sweep 1,1.2,1.5,2,3``: instead, the segmentation handling alone at each of these sizes,
 one table row per case and size (edges in range, worst triangle, the largest per-tag
-area change against the truth where there is one, else the input, and the largest
-triangles/asked per tag): the sizes the tests do not cover (``--cases`` as above; the
+area change against the truth where there is one, else the input, the largest
+triangles/asked per tag, and whether the result is closed, manifold, oriented and free of
+crossings, as `remesh` checks before writing; exit 1 if one is not): the sizes the tests do not cover (``--cases`` as above; the
 1.2 mm biv-wall included by default here).
 
 ``--stages``: per tag, the area after each stage of the segmentation handling (the
@@ -164,10 +165,13 @@ def sweep(sizes, case_keys) -> int:
 
     load0 = os.getloadavg()
     table = Table(title="remesh of segmentation-like surfaces (surface kind auto) by size")
+    from cardiomesh_cli.validate import failures
+
     for col in ("case", "h mm", "s", "edges in \\[h/2, 2h]", "worst triangle", "largest tag area change",
-                "largest tris / asked"):
+                "largest tris / asked", "valid"):
         table.add_column(col, justify="left" if col == "case" else "right")
     worst_all = 1.0
+    invalid = 0
     for key in case_keys:
         name, kw = CASES[key]
         s = generate(name, **kw)
@@ -185,16 +189,19 @@ def sweep(sizes, case_keys) -> int:
             change, ct = max(((a[t] / ref[t] - 1, t) for t in a if t in ref), key=lambda x: abs(x[0]))
             asked, at = max((int((tags == t).sum()) / (a[t] / (np.sqrt(3) / 4 * h * h)), t) for t in a)
             inr = float(np.mean((L >= 0.5 * h) & (L <= 2 * h)))
+            # what `remesh` checks before it writes (the command refuses its result otherwise)
+            bad = failures(out, ["closed", "manifold", "oriented", "no_self_intersections"])
+            invalid += bool(bad)
             table.add_row(key if h == sizes[0] else "", f"{h:g}", f"{dt:.2f}", f"{100 * inr:.2f} %",
                           ("[red]" if q < 0.3 else "") + f"{q:.3f}",
                           f"{100 * change:+.1f} % (tag {ct}, against the {'parametric' if truth is not None else 'input'})",
-                          f"{asked:.2f}× (tag {at})")
+                          f"{asked:.2f}× (tag {at})", f"[red]{bad[0][:40]}" if bad else "yes")
     console = Console(width=max(150, Console().width))
     console.print(table)
     load1 = os.getloadavg()
-    console.print(f"worst triangle over the sweep {worst_all:.3f} (target ≥ 0.3); load average before "
-                  f"{load0[0]:.2f}, after {load1[0]:.2f}")
-    return 0
+    console.print(f"worst triangle over the sweep {worst_all:.3f} (target ≥ 0.3); {invalid} result(s) `remesh` "
+                  f"would refuse; load average before {load0[0]:.2f}, after {load1[0]:.2f}")
+    return 1 if invalid else 0
 
 
 def main(argv=None) -> int:

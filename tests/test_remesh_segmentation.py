@@ -905,3 +905,44 @@ def test_sliver_cleanup_invariants_on_jittered_spheres(seed, jitter, target, wor
     for g in np.unique(G):
         assert abs(a1[FR == g].sum() / a0[G == g].sum() - 1) < 0.05
     assert topology.signed_volume(V, F) > 0                             # still outward
+
+
+def test_an_mmg_pocket_is_remeshed_again_and_a_flap_dropped(monkeypatch):
+    """MMG glued a tiny closed pocket onto an edge of the 1.2 mm biv-wall at size 1.5 (two
+    points 0.1 mm apart, four triangles), which the quality pass then collapsed to a flap (two
+    triangles on the same points, wound opposite ways): the command refused its own result
+    as non-manifold.  Now the pass is redone at half the Hausdorff distance on the pocket's
+    tags, and any flap left is dropped."""
+    from cardiomesh_cli import samples
+    from cardiomesh_cli.algorithms import remeshing
+    from cardiomesh_cli.validate import failures
+
+    seen = []
+    real = remeshing._new_nonmanifold
+
+    def spy(F_in, F_out):
+        out = real(F_in, F_out)
+        seen.append(len(out))
+        return out
+
+    monkeypatch.setattr(remeshing, "_new_nonmanifold", spy)
+    s = samples.generate("biv-wall", staircase=1.2)
+    out = remesh_surface(s, 1.5)
+    assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
+    assert seen[0] > 0 and seen[-1] == 0                   # found in the first try, gone in the retry
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.5   # measured 0.762 (the flap: 0.494)
+    # a flap on a closed surface: both triangles dropped, their lone point too
+    from conftest import icosphere
+
+    P, T = icosphere(5.0, 1)
+    a, b = T[0, 0], T[0, 1]
+    v = len(P)
+    P2 = np.vstack([P, 0.5 * (P[a] + P[b]) + 0.01])
+    T2 = np.vstack([T, [[v, a, b], [a, v, b]]])
+    R2 = np.ones(len(T2), np.int32)
+    V3, F3, FR3, _ = remeshing._drop_flaps(P2, T2, R2, {})
+    assert np.array_equal(V3, P) and np.array_equal(F3, T) and len(FR3) == len(T)
+    # nothing to drop, or a pair whose removal would open the surface: unchanged
+    assert remeshing._drop_flaps(P, T, np.ones(len(T), np.int32), {})[1] is T
+    twice = np.vstack([T, T[:1, ::-1]])                     # a triangle doubled the other way
+    assert len(remeshing._drop_flaps(P, twice, np.ones(len(twice), np.int32), {})[1]) == len(twice)

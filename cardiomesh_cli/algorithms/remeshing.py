@@ -117,6 +117,56 @@ def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges
     return V, F, FR, info
 
 
+def _drop_flaps(V, F, FR, info):
+    """The remeshed surface without flaps: two triangles on the same three points, wound
+    opposite ways (a zero-volume pocket hinged on one edge, which that edge's other two
+    triangles make non-manifold; measured: biv-wall staircased on 1.2 mm voxels at size 1.5,
+    where MMG left a tiny closed pocket on an edge and the quality pass collapsed it to a
+    flap, and the command refused its own result).  Both triangles go, and their third point when nothing else
+    uses it (the feature edges in ``info`` renumbered); nothing changes where removing them would
+    open the surface."""
+    from ..kernels import topology
+
+    if len(F) < 2:
+        return V, F, FR, info
+    key = np.sort(F, 1)
+    n = np.int64(len(V))
+    k = (key[:, 0] * n + key[:, 1]) * n + key[:, 2]
+    ks, order = topology.sort_with_order(k)
+    dup = np.flatnonzero(ks[1:] == ks[:-1])
+    if not len(dup):
+        return V, F, FR, info
+    a, b = order[dup], order[dup + 1]
+    # opposite windings: the same cyclic order reversed (rotate b to start at a's first point)
+    rot = np.argmax(F[b] == F[a, :1], axis=1)
+    fb = np.take_along_axis(F[b], (rot[:, None] + np.arange(3)[None, :]) % 3, 1)
+    opposite = (fb[:, 1] == F[a, 2]) & (fb[:, 2] == F[a, 1])
+    # pairs only (a triple of one key is something else)
+    single = np.ones(len(dup), bool)
+    if len(dup) > 1:
+        single[1:] &= dup[1:] != dup[:-1] + 1
+        single[:-1] &= dup[:-1] + 1 != dup[1:]
+    drop = np.concatenate([a[opposite & single], b[opposite & single]])
+    if not len(drop):
+        return V, F, FR, info
+    keep = np.ones(len(F), bool)
+    keep[drop] = False
+    F2, FR2 = F[keep], FR[keep]
+    before, after = topology.edge_info(F), topology.edge_info(F2)
+    if int((after.counts == 1).sum()) != int((before.counts == 1).sum()):
+        return V, F, FR, info
+    used = np.zeros(len(V), bool)
+    used[F2.ravel()] = True
+    if used.all():
+        return V, F2, FR2, info
+    new = np.cumsum(used) - 1
+    info = dict(info)
+    if "edges" in info:
+        e = np.asarray(info["edges"], np.int64)
+        info["edges"] = new[e[used[e].all(1)]]
+    return V[used], new[F2], FR2, info
+
+
 #: a surface whose mean curvature changes sign across more than this fraction of
 #: its edges is a staircase (voxel/marching-cubes) surface; measured: segmentation-like
 #: surfaces 0.14-0.23, smooth parametric and remeshed surfaces 0.00-0.04
@@ -461,8 +511,9 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         V, F, FR, _ = mmgs_remesh(points, tris, refs, sizes, required_edges=required, hausdorff=hausdorff,
                                   gradation=gradation, angle=angle, verbose=verbose,
                                   required_gradation=required_gradation)
-        return _smooth_quality_pass(points, tris, V, F, FR, sizes, angle,
-                                    SMOOTH_MIN_QUALITY if min_quality is None else min_quality, worst_first)
+        V, F, FR = _smooth_quality_pass(points, tris, V, F, FR, sizes, angle,
+                                        SMOOTH_MIN_QUALITY if min_quality is None else min_quality, worst_first)
+        return _drop_flaps(V, F, FR, {})[:3]
     from ..kernels.intersect import self_intersecting_pairs
 
     input_state: list[bool] = []
@@ -532,8 +583,15 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             mmg = dict(required_edges=required, ridge_edges=ridges, hausdorff=glob, gradation=gradation,
                        verbose=verbose, required_gradation=required_gradation, hmin=hmin, hmax=hmax)
             V2, F2, FR2, out_info = mmgs_remesh(V, F, FR, pass_sizes, local_hausdorff=local, **mmg)
-            if retry == 2 or not folded(V2, F2):
+            pocket = _new_nonmanifold(F, F2)
+            if retry == 2 or not (len(pocket) or folded(V2, F2)):
                 break
+            if len(pocket):
+                # MMG glued a tiny closed pocket onto an edge (biv-wall on 1.2 mm voxels at 1.5)
+                crossing |= set(unique_sorted(FR2[pocket]).tolist())
+                console.info(f"MMG pass {k + 1}: non-manifold edges at Hausdorff {hd / 2 ** retry:.3g}; "
+                             f"again at {hd / 2 ** (retry + 1):.3g} on tags {', '.join(map(str, sorted(crossing)))}")
+                continue
             pairs = self_intersecting_pairs(V2, F2, max_pairs=64)
             crossing |= set(unique_sorted(FR2[np.asarray(pairs, np.int64).ravel()]).tolist())
             console.info(f"MMG pass {k + 1}: the surface crosses itself at Hausdorff {hd / 2 ** retry:.3g}; "
@@ -589,7 +647,20 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         if not folded(V2, F):
             V = V2
     console.advance(1.0)
+    V, F, FR, _ = _drop_flaps(V, F, FR, {})
     return V, F, FR
+
+
+def _new_nonmanifold(F_in: np.ndarray, F_out: np.ndarray) -> np.ndarray:
+    """The triangles of ``F_out`` on an edge of more than two triangles, where ``F_in`` had
+    no such edge (none otherwise: a non-manifold input is not MMG's doing)."""
+    from ..kernels import topology
+
+    e = topology.edge_info(F_out)
+    bad = e.counts > 2
+    if not bad.any() or (topology.edge_info(F_in).counts > 2).any():
+        return np.zeros(0, np.int64)
+    return unique_sorted(np.flatnonzero(bad[e.halfedge_edge]) // 3)
 
 
 def _split_long(V, F, FR, sizes, tips):
