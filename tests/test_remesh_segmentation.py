@@ -946,3 +946,25 @@ def test_an_mmg_pocket_is_remeshed_again_and_a_flap_dropped(monkeypatch):
     assert remeshing._drop_flaps(P, T, np.ones(len(T), np.int32), {})[1] is T
     twice = np.vstack([T, T[:1, ::-1]])                     # a triangle doubled the other way
     assert len(remeshing._drop_flaps(P, twice, np.ones(len(twice), np.int32), {})[1]) == len(twice)
+
+
+def test_a_quality_pass_that_crosses_is_redone_around_the_crossing(monkeypatch):
+    """On biv-wall staircased at 1.5 mm voxels, size 1.0, the quality pass made the thin RV
+    wall cross itself and was dropped whole, leaving MMG's worst triangle (0.000).  Now it runs
+    again with the points near the crossing kept as MMG made them."""
+    from cardiomesh_cli import samples
+    from cardiomesh_cli.kernels import sliver_cleanup
+    from cardiomesh_cli.validate import failures
+
+    calls = []
+    real = sliver_cleanup.improve_worst
+
+    def spy(*a, **k):
+        calls.append(k.get("fixed"))
+        return real(*a, **k)
+
+    monkeypatch.setattr(sliver_cleanup, "improve_worst", spy)
+    out = remesh_surface(samples.generate("biv-wall", staircase=1.5), 1.0)
+    assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
+    assert len(calls) >= 2 and calls[0] is None and calls[-1] is not None and calls[-1].any()
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3    # measured 0.392

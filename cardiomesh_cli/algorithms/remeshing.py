@@ -635,11 +635,18 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     if mq:
         from ..kernels.sliver_cleanup import improve_worst
 
-        V2, F2, FR2 = improve_worst(V, F, FR, min_quality=mq,
-                                    feature_edges=_with_tips(V, F, FR, crease_edges(V, F, FR, crease, 3.0 * h), tips),
-                                    max_length=2.0 * h_lo, worst_first=worst_first)
-        if not folded(V2, F2):
-            V, F, FR = V2, F2, FR2
+        features = _with_tips(V, F, FR, crease_edges(V, F, FR, crease, 3.0 * h), tips)
+        keep = None
+        for _attempt in range(1 + QUALITY_PASS_RETRIES):
+            V2, F2, FR2 = improve_worst(V, F, FR, min_quality=mq, feature_edges=features, max_length=2.0 * h_lo,
+                                        worst_first=worst_first, fixed=keep)
+            if not folded(V2, F2):
+                V, F, FR = V2, F2, FR2
+                break
+            # the pass made the surface cross itself somewhere: again, with the points within
+            # 2 h of the crossing left as MMG made them (before, the whole pass was dropped:
+            # biv-wall on 1.5 mm voxels at size 1.0 kept MMG's worst triangle, 0.000)
+            keep = _near_crossings(V, V2, F2, 2.0 * h, keep)
     if STAIRCASE_MAX_DIHEDRAL:
         from ..kernels.sliver_cleanup import relieve_folds
 
@@ -649,6 +656,27 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     console.advance(1.0)
     V, F, FR, _ = _drop_flaps(V, F, FR, {})
     return V, F, FR
+
+
+#: times the segmentation path's quality pass is run again, each time with the points near
+#: the crossings it made kept, before it is dropped
+QUALITY_PASS_RETRIES = 2
+
+
+def _near_crossings(V, V2, F2, radius: float, keep):
+    """(len(V),) bool: ``keep`` (or none) and the points of ``V`` within ``radius`` of a
+    triangle of (``V2``, ``F2``) that crosses another."""
+    from scipy.spatial import cKDTree
+
+    from ..kernels.intersect import self_intersecting_pairs
+
+    pairs = np.asarray(self_intersecting_pairs(V2, F2, max_pairs=512), np.int64).reshape(-1)
+    near = np.zeros(len(V), bool) if keep is None else keep.copy()
+    if len(pairs):
+        c = V2[F2[unique_sorted(pairs)]].mean(1)
+        d, _ = cKDTree(c).query(V, distance_upper_bound=radius)
+        near |= np.isfinite(d)
+    return near
 
 
 def _new_nonmanifold(F_in: np.ndarray, F_out: np.ndarray) -> np.ndarray:
