@@ -408,6 +408,32 @@ def test_sliver_cleanup_merges_twin_points_of_two_feature_curves():
     assert not info.inconsistent.any() and (info.counts <= 2).all()
 
 
+
+def test_sliver_cleanup_merges_the_twin_ends_of_two_feature_curves(monkeypatch):
+    """Two creases inside a tag that end 0.05 apart (the rebuilt tips of the staircased RV
+    cavity left such pairs: worst triangle 0.044 on biv-rv-endo on 1.2 mm voxels at 1.5): an
+    end of a curve was fixed, so nothing mended the needles between them; now the one end
+    merges into the other and the two curves are one."""
+    from cardiomesh_cli.kernels import sliver_cleanup
+    from cardiomesh_cli.kernels.sliver_cleanup import improve_worst
+
+    P, idx, T, _G = _grid()
+    G = np.ones(len(T), np.int32)
+    feat = np.array([[idx[1, 4], idx[2, 4]], [idx[2, 4], idx[3, 4]],
+                     [idx[4, 4], idx[5, 4]], [idx[5, 4], idx[6, 4]]])
+    P[idx[4, 4]] = P[idx[3, 4]] + [0.05, 0.0, 0.0]
+    assert quality.triangle_quality(P, T).min() < 0.05
+    V, F, FR = improve_worst(P, T, G, min_quality=0.3, max_length=3.0, feature_edges=feat)
+    assert quality.triangle_quality(V, F).min() >= 0.3
+    assert len(V) <= len(P) - 1
+    assert np.isclose(topology.triangle_areas(V, F).sum(), 64.0)
+    info = topology.edge_info(F)
+    assert not info.inconsistent.any() and (info.counts <= 2).all()
+    # without the ends as twins, the needles stay
+    monkeypatch.setattr(sliver_cleanup, "_is_end", lambda m, v: False)
+    V2, F2, _ = improve_worst(P, T, G, min_quality=0.3, max_length=3.0, feature_edges=feat)
+    assert quality.triangle_quality(V2, F2).min() < 0.3
+
 #: a patch of the 1.2 mm staircased biv-wall remeshed at size 3 (MMG's output, before the
 #: cleanup; centred): where the 3.5 mm base band (tag 2) narrows at the septum, a 0.37 mm edge
 #: whose collapse the link condition refused: the point opposite it has three triangles folded

@@ -355,6 +355,13 @@ def _cls(m: _Mesh, v: int) -> int:
     return c
 
 
+def _is_end(m: _Mesh, v: int) -> bool:
+    """Whether ``v`` ends a feature curve: one feature edge, not fixed, features not frozen."""
+    if m.fixed[v] or m.frozen:
+        return False
+    return sum(1 for u in m.neighbours(v) if m.is_feature(v, u)) == 1
+
+
 def _on_tag_border(m: _Mesh, v: int) -> bool:
     """Whether an edge at ``v`` has triangles of two tags."""
     for u in m.neighbours(v):
@@ -376,14 +383,18 @@ def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
         ca, cb = _cls(m, a), _cls(m, b)
         feat = m.is_feature(a, b, et)
         # two points of feature curves a hair apart (MMG leaves such pairs where two ridges
-        # run side by side): the one merges into the other, nothing moves (``TWIN_RATIO``)
-        twin = L[k] < TWIN_RATIO * L.max() and not feat and ca == 1 and cb == 1
-        order = ((a, b, ca, cb), (b, a, cb, ca))
+        # run side by side, and the ends of two curves that stop side by side): the one merges
+        # into the other, nothing moves (``TWIN_RATIO``); two ends so joined make one curve
+        close = bool(L[k] < TWIN_RATIO * L.max()) and not feat
+        ea, eb = close and _is_end(m, a), close and _is_end(m, b)
+        twin = close and (ca == 1 or ea) and (cb == 1 or eb)
+        order = ((a, b, ca, cb, eb), (b, a, cb, ca, ea))
         if twin and _on_tag_border(m, b) and not _on_tag_border(m, a):
             order = order[::-1]     # of twins, the point on a tag border stays (the tags' areas)
-        for keep, gone, ck, cg in order:
-            # the vertex that goes: free, or on a feature curve sliding along this edge of it
-            if cg == 2 or (cg == 1 and not feat and not twin) or (cg == 0 and feat):
+        for keep, gone, ck, cg, end in order:
+            # the vertex that goes: free, or on a feature curve sliding along this edge of it,
+            # or a twin (an end of a curve too)
+            if (cg == 2 and not (twin and end)) or (cg == 1 and not feat and not twin) or (cg == 0 and feat):
                 continue
             opp = {int(x) for s in et for x in m.T[s]} - {a, b}
             extra = (m.neighbours(a) & m.neighbours(b)) - opp
