@@ -61,7 +61,7 @@ def ear_clip(points: np.ndarray, loop: np.ndarray, normal: np.ndarray) -> np.nda
 
 
 #: rings up to this many points are ear-clipped where MMG2D cannot mesh them (the clipping is
-#: O(n³) numpy work: 1,000 points take ~2 s)
+#: O(n³) numpy work; measured on a zig-zag circle: 250 points 0.07 s, 500 0.5 s, 1,000 3.4 s)
 EAR_CLIP_MAX_POINTS = 1000
 
 
@@ -106,8 +106,9 @@ def simple_polygon(q: np.ndarray) -> bool:
     a, b = q, np.roll(q, -1, axis=0)
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     idx = np.arange(n)
-    for s in range(0, n, 512):
-        i = idx[s:s + 512, None]
+    rows = max(1, (1 << 22) // n)             # blocks of ~4M pairs (bounded memory for any ring)
+    for s in range(0, n, rows):
+        i = idx[s:s + rows, None]
         # bounding boxes first, then the orientations of each edge's ends against the other
         box = ((lo[i, 0] <= hi[None, :, 0]) & (lo[None, :, 0] <= hi[i, 0])
                & (lo[i, 1] <= hi[None, :, 1]) & (lo[None, :, 1] <= hi[i, 1]))
