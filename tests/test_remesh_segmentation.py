@@ -434,6 +434,28 @@ def test_sliver_cleanup_merges_the_twin_ends_of_two_feature_curves(monkeypatch):
     V2, F2, _ = improve_worst(P, T, G, min_quality=0.3, max_length=3.0, feature_edges=feat)
     assert quality.triangle_quality(V2, F2).min() < 0.3
 
+
+def test_sliver_cleanup_shortens_a_curve_whose_last_edge_is_a_hair(monkeypatch):
+    """The RV cavity staircased on 1.2 mm voxels at 1.5: a crease ending in a 0.23 mm edge beside
+    a point of three triangles (145°); an end of a curve was fixed, and the needles there stayed
+    (worst 0.174).  The end now collapses along that edge (``END_RATIO``), the curve one edge
+    shorter."""
+    from cardiomesh_cli import samples
+    from cardiomesh_cli.kernels import sliver_cleanup
+    from cardiomesh_cli.validate import failures
+
+    s = samples.generate("biv-rv-endo", staircase=1.2)
+    out = remesh_surface(s, 1.5)
+    assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.45      # measured 0.495
+    monkeypatch.setattr(sliver_cleanup, "END_RATIO", 0.0)
+    out0 = remesh_surface(s, 1.5)
+    assert quality.triangle_quality(out0.points, out0.triangles).min() < 0.3      # measured 0.174
+    # the areas as without the rule (the thin crescent's own -3 % / +3 % against the staircase)
+    a, a0 = tag_areas(out), tag_areas(out0)
+    assert all(abs(a[t] / a0[t] - 1) < 0.002 for t in a0)
+
+
 #: a patch of the 1.2 mm staircased biv-wall remeshed at size 3 (MMG's output, before the
 #: cleanup; centred): where the 3.5 mm base band (tag 2) narrows at the septum, a 0.37 mm edge
 #: whose collapse the link condition refused: the point opposite it has three triangles folded

@@ -312,6 +312,10 @@ CAP_ANGLE = 160.0
 #: are twins: one merges into the other (a ridge MMG found beside a tag border, 0.05 mm off it
 #: on the 1.2 mm staircased biv-wall at size 1.2, left two needles of quality 0.09; 0.01 before)
 TWIN_RATIO = 0.1
+#: the end of a feature curve collapses along its last edge when that edge is below this share of
+#: the triangle's longest (the curve one short edge shorter); an end was fixed, and the needle it
+#: made with a point beside it stayed
+END_RATIO = 0.25
 
 
 def _try_cap_flip(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
@@ -388,13 +392,18 @@ def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
         close = bool(L[k] < TWIN_RATIO * L.max()) and not feat
         ea, eb = close and _is_end(m, a), close and _is_end(m, b)
         twin = close and (ca == 1 or ea) and (cb == 1 or eb)
+        # an end of a curve whose last edge is this short one: the curve loses that edge
+        short_end = feat and bool(L[k] < END_RATIO * L.max())
+        if short_end:
+            ea, eb = _is_end(m, a), _is_end(m, b)
         order = ((a, b, ca, cb, eb), (b, a, cb, ca, ea))
         if twin and _on_tag_border(m, b) and not _on_tag_border(m, a):
             order = order[::-1]     # of twins, the point on a tag border stays (the tags' areas)
         for keep, gone, ck, cg, end in order:
             # the vertex that goes: free, or on a feature curve sliding along this edge of it,
             # or a twin (an end of a curve too)
-            if (cg == 2 and not (twin and end)) or (cg == 1 and not feat and not twin) or (cg == 0 and feat):
+            if (cg == 2 and not ((twin or short_end) and end)) or (cg == 1 and not feat and not twin) \
+                    or (cg == 0 and feat):
                 continue
             opp = {int(x) for s in et for x in m.T[s]} - {a, b}
             extra = (m.neighbours(a) & m.neighbours(b)) - opp
