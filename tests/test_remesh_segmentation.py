@@ -1016,3 +1016,21 @@ def test_a_quality_pass_that_crosses_is_redone_around_the_crossing(monkeypatch):
     assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
     assert len(calls) >= 2 and calls[0] is None and calls[-1] is not None and calls[-1].any()
     assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3    # measured 0.392
+
+
+def test_caps_of_three_feature_edges_are_flipped_from_140_degrees(monkeypatch):
+    """The RV cavity staircased on 1.2 mm voxels at 1.0: caps of 148-154° whose three edges are
+    all features (the rebuilt crescent tips), which the cap flip took only from 160°."""
+    from cardiomesh_cli import samples
+    from cardiomesh_cli.kernels import sliver_cleanup
+    from cardiomesh_cli.validate import failures
+
+    s = samples.generate("biv-rv-endo", staircase=1.2)
+    out = remesh_surface(s, 1.0)
+    assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.5       # measured 0.624
+    monkeypatch.setattr(sliver_cleanup, "CAP_ANGLE", 160.0)
+    out0 = remesh_surface(s, 1.0)
+    assert quality.triangle_quality(out0.points, out0.triangles).min() < 0.3      # measured 0.263
+    a, a0 = tag_areas(out), tag_areas(out0)
+    assert all(abs(a[t] / a0[t] - 1) < 0.002 for t in a0)

@@ -306,8 +306,11 @@ def _flip(m: _Mesh, t: int, et: list, a: int, b: int, c: int, tag, max_turn: flo
 #: curves; flipping a free edge inverts a triangle), so that edge is flipped and the feature runs
 #: through the cap's apex instead, a hair off its old line (``_try_cap_flip``; measured: the 1 mm
 #: staircased lv-wall at size 1.2 kept one such cap, quality 0.003, where the base band's border
-#: met an endocardial ridge)
-CAP_ANGLE = 160.0
+#: met an endocardial ridge).  140° rather than 160°: the rebuilt RV crescent tips leave caps of
+#: 148-154° whose three edges are all features (biv-rv-endo on 1.2 mm voxels at 1.0: 0.263 ->
+#: 0.624; five rows of a 100-remesh scan higher, one lower, 0.302 -> 0.262, where a pass that
+#: crossed itself was redone with points kept; the 25-row sweep unchanged)
+CAP_ANGLE = 140.0
 #: two points of two feature curves joined by an edge below this share of the triangle's longest
 #: are twins: one merges into the other (a ridge MMG found beside a tag border, 0.05 mm off it
 #: on the 1.2 mm staircased biv-wall at size 1.2, left two needles of quality 0.09; 0.01 before)
