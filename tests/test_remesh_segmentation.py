@@ -440,18 +440,25 @@ def test_sliver_cleanup_shortens_a_curve_whose_last_edge_is_a_hair(monkeypatch):
     a point of three triangles (145°); an end of a curve was fixed, and the needles there stayed
     (worst 0.174).  The end now collapses along that edge (``END_RATIO``), the curve one edge
     shorter."""
+    _assert_rule_mends(monkeypatch, "biv-rv-endo", 1.2, 1.5, "END_RATIO", 0.0, 0.45)   # measured 0.495 / 0.174
+
+
+def _assert_rule_mends(monkeypatch, name, voxel, h, constant, off, floor):
+    """``name`` staircased on ``voxel`` mm voxels, remeshed at ``h``: valid, worst triangle at
+    least ``floor``; with ``sliver_cleanup.<constant>`` set to ``off`` (the rule switched off)
+    below 0.3, and the tag areas as with it (within 0.2 %; the thin RV crescent's own -3 / +3 %
+    against the staircase are the same either way)."""
     from cardiomesh_cli import samples
     from cardiomesh_cli.kernels import sliver_cleanup
     from cardiomesh_cli.validate import failures
 
-    s = samples.generate("biv-rv-endo", staircase=1.2)
-    out = remesh_surface(s, 1.5)
+    s = samples.generate(name, staircase=voxel)
+    out = remesh_surface(s, h)
     assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
-    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.45      # measured 0.495
-    monkeypatch.setattr(sliver_cleanup, "END_RATIO", 0.0)
-    out0 = remesh_surface(s, 1.5)
-    assert quality.triangle_quality(out0.points, out0.triangles).min() < 0.3      # measured 0.174
-    # the areas as without the rule (the thin crescent's own -3 % / +3 % against the staircase)
+    assert quality.triangle_quality(out.points, out.triangles).min() >= floor
+    monkeypatch.setattr(sliver_cleanup, constant, off)
+    out0 = remesh_surface(s, h)
+    assert quality.triangle_quality(out0.points, out0.triangles).min() < 0.3
     a, a0 = tag_areas(out), tag_areas(out0)
     assert all(abs(a[t] / a0[t] - 1) < 0.002 for t in a0)
 
@@ -1021,16 +1028,4 @@ def test_a_quality_pass_that_crosses_is_redone_around_the_crossing(monkeypatch):
 def test_caps_of_three_feature_edges_are_flipped_from_140_degrees(monkeypatch):
     """The RV cavity staircased on 1.2 mm voxels at 1.0: caps of 148-154° whose three edges are
     all features (the rebuilt crescent tips), which the cap flip took only from 160°."""
-    from cardiomesh_cli import samples
-    from cardiomesh_cli.kernels import sliver_cleanup
-    from cardiomesh_cli.validate import failures
-
-    s = samples.generate("biv-rv-endo", staircase=1.2)
-    out = remesh_surface(s, 1.0)
-    assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
-    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.5       # measured 0.624
-    monkeypatch.setattr(sliver_cleanup, "CAP_ANGLE", 160.0)
-    out0 = remesh_surface(s, 1.0)
-    assert quality.triangle_quality(out0.points, out0.triangles).min() < 0.3      # measured 0.263
-    a, a0 = tag_areas(out), tag_areas(out0)
-    assert all(abs(a[t] / a0[t] - 1) < 0.002 for t in a0)
+    _assert_rule_mends(monkeypatch, "biv-rv-endo", 1.2, 1.0, "CAP_ANGLE", 160.0, 0.5)  # measured 0.624 / 0.263
