@@ -53,9 +53,15 @@ def test_cone_caps_sample_is_clean_and_made_of_needles(cone3):
         apex = np.bincount(fan.ravel()).argmax()
         assert (fan == apex).any(1).all()                          # one fan per cap
         assert np.percentile(q[cone3.tags == cap], 95) < 0.15      # needles
-    # the planar caps are still the default, and the height is bounded
+    # the planar caps are still the default (ear-clipped: no point of a cap's own), and the
+    # height is bounded
     flat = generate("seg-lv-cavity")
-    assert not np.array_equal(flat.triangles.shape, cone3.triangles.shape)
+    walls = set(np.unique(flat.triangles[flat.tags == CAVITY_WALL]).tolist())
+    for cap in CAPS:
+        assert set(np.unique(flat.triangles[flat.tags == cap]).tolist()) <= walls
+        own = set(np.unique(cone3.triangles[cone3.tags == cap]).tolist()) - set(
+            np.unique(cone3.triangles[cone3.tags == CAVITY_WALL]).tolist())
+        assert len(own) == 1                                       # the apex
     from cardiomesh_cli.errors import InputError
 
     with pytest.raises(InputError, match="cone_caps"):
@@ -357,7 +363,7 @@ def test_cap_falls_back_to_ears_then_to_the_folded_fan(monkeypatch, cli, tmp_pat
     from cardiomesh_cli.io import write_mesh
 
     _full, wall = _open_cavity()
-    monkeypatch.setattr(capping, "_mesh_cap", lambda r, size: None)     # MMG2D failing
+    monkeypatch.setattr(capping, "_mesh_cap", lambda *a: None)     # MMG2D failing
     out, report = capping.cap_rings(wall)
     assert "ears" in [how for *_, how in report]
     assert out.n_points == wall.n_points + sum(1 for *_, how in report if how == "fan")

@@ -995,12 +995,12 @@ def test_an_mmg_pocket_is_remeshed_again_and_a_flap_dropped(monkeypatch):
     P2 = np.vstack([P, 0.5 * (P[a] + P[b]) + 0.01])
     T2 = np.vstack([T, [[v, a, b], [a, v, b]]])
     R2 = np.ones(len(T2), np.int32)
-    V3, F3, FR3, _ = remeshing._drop_flaps(P2, T2, R2, {})
+    V3, F3, FR3 = remeshing._drop_flaps(P2, T2, R2)
     assert np.array_equal(V3, P) and np.array_equal(F3, T) and len(FR3) == len(T)
     # nothing to drop, or a pair whose removal would open the surface: unchanged
-    assert remeshing._drop_flaps(P, T, np.ones(len(T), np.int32), {})[1] is T
+    assert remeshing._drop_flaps(P, T, np.ones(len(T), np.int32))[1] is T
     twice = np.vstack([T, T[:1, ::-1]])                     # a triangle doubled the other way
-    assert len(remeshing._drop_flaps(P, twice, np.ones(len(twice), np.int32), {})[1]) == len(twice)
+    assert len(remeshing._drop_flaps(P, twice, np.ones(len(twice), np.int32))[1]) == len(twice)
 
 
 def test_a_quality_pass_that_crosses_is_redone_around_the_crossing(monkeypatch):

@@ -26,9 +26,7 @@ def ear_clip(points: np.ndarray, loop: np.ndarray, normal: np.ndarray) -> np.nda
     Ear clipping in the plane: at each step the ear of best shape among the
     convex corners whose triangle holds no other polygon vertex (on its border
     counts: no T-junctions); collinear corners of the staircase are never ears."""
-    u = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
-    u /= np.linalg.norm(u)
-    v = np.cross(normal, u)
+    u, v = _axes(normal)
     q = np.c_[points[loop] @ u, points[loop] @ v]
     if float(np.sum(q[:, 0] * np.roll(q[:, 1], -1) - np.roll(q[:, 0], -1) * q[:, 1])) < 0:
         loop, q = loop[::-1], q[::-1]
@@ -65,22 +63,28 @@ def ear_clip(points: np.ndarray, loop: np.ndarray, normal: np.ndarray) -> np.nda
 EAR_CLIP_MAX_POINTS = 1000
 
 
+def _axes(normal) -> tuple[np.ndarray, np.ndarray]:
+    """Unit axes (u, v) of the plane of ``normal``, (u, v, normal) right-handed."""
+    normal = np.asarray(normal, np.float64)
+    u = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    return u, np.cross(normal, u)
+
+
 def _plane_coords(r):
     """(n, 2) coordinates of the ring's points in its best-fit plane (u, v, normal right-handed,
     so the ring runs counter-clockwise), and the axes (u, v)."""
-    nrm = np.asarray(r.normal, np.float64)
-    u = np.cross(nrm, [1.0, 0.0, 0.0] if abs(nrm[0]) < 0.9 else [0.0, 1.0, 0.0])
-    u /= np.linalg.norm(u)
-    v = np.cross(nrm, u)
+    u, v = _axes(r.normal)
     d = r.points - r.centroid
     return np.c_[d @ u, d @ v], u, v
 
 
-def fan_folds(r) -> bool:
+def fan_folds(r, q: np.ndarray | None = None) -> bool:
     """Whether the fan from the ring's centroid would fold: a triangle turned over or of no
     area in the ring's plane (a jagged ring, e.g. a segmentation's cut, is not star-shaped
-    about its centroid)."""
-    q, _u, _v = _plane_coords(r)
+    about its centroid).  ``q``: the ring's plane coordinates when known."""
+    if q is None:
+        q = _plane_coords(r)[0]
     a = q[:, 0] * np.roll(q[:, 1], -1) - np.roll(q[:, 0], -1) * q[:, 1]    # 2 × signed area, per ring edge
     total = float(a.sum())
     if not total > 0:
@@ -159,21 +163,18 @@ def _mmg2d(q: np.ndarray, size: float):
             np.asarray(m.get_triangles(), np.int64).reshape(-1, 3))
 
 
-def _mesh_cap(r, size: float):
-    """The ring's polygon meshed by MMG2D in its best-fit plane, the ring's edges required,
-    with edges up to ``size`` (the surface's median edge), graded by ``CAP_GRADATION`` from
-    the ring's own; the interior points lifted off the plane by the
-    harmonic interpolation of the ring's heights (flat for a planar ring, a smooth saddle
-    for a saddle-shaped one).  Returns (interior points (k, 3), triangles (m, 3) over
-    ring positions 0..n-1 and interior points n.., wound against the ring's direction), or
-    None where MMG2D cannot mesh the polygon (its projection crosses itself) or crashes."""
-    from ..kernels import topology
+def _mesh_cap(r, size: float, q: np.ndarray, u: np.ndarray, v: np.ndarray):
+    """The ring's polygon, ``q`` in its best-fit plane (axes ``u``, ``v``; a simple polygon:
+    the caller tests it), meshed by MMG2D, the ring's edges required, with edges up to
+    ``size`` (the surface's median edge), graded by ``CAP_GRADATION`` from the ring's own; the
+    interior points lifted off the plane by the harmonic extension of the ring's heights
+    (``point_fields.dirichlet_solve``: flat for a planar ring, a smooth saddle for a
+    saddle-shaped one).  Returns (interior points (k, 3), triangles (m, 3) over ring positions
+    0..n-1 and interior points n.., wound against the ring's direction), or None where MMG2D
+    fails or crashes, or its mesh is not the polygon."""
     from ..kernels.parallel import run_isolated
 
-    q, u, v = _plane_coords(r)
     n = len(q)
-    if not simple_polygon(q):
-        return None
     try:
         res = run_isolated(_mmg2d, q, size)
     except Exception:  # noqa: BLE001 - MMG2D refused or crashed (ChildCrashed): the caller falls back
@@ -188,22 +189,15 @@ def _mesh_cap(r, size: float):
     if (a <= 0).any() or not np.isclose(0.5 * a.sum(), 0.5 * float(np.sum(
             q[:, 0] * np.roll(q[:, 1], -1) - np.roll(q[:, 0], -1) * q[:, 1])), rtol=1e-6):
         return None          # turned over or not the polygon: not a cap
-    # heights: harmonic in the interior (uniform weights), the ring's own on the ring
+    nrm = np.asarray(r.normal, np.float64)
     h = np.zeros(len(V))
-    h[:n] = (r.points - r.centroid) @ np.asarray(r.normal, np.float64)
-    if len(V) > n and np.abs(h[:n]).max() > 0:
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.linalg import spsolve
+    ring_h = (r.points - r.centroid) @ nrm
+    if len(V) > n and np.abs(ring_h).max() > 0:
+        from ..kernels.point_fields import dirichlet_solve
 
-        e = topology.edge_info(T).edges
-        k = len(V)
-        A = coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(k, k)).tocsr()
-        deg = np.asarray(A.sum(1)).ravel()
-        inner = np.arange(n, k)
-        L = (coo_matrix((deg, (np.arange(k), np.arange(k))), shape=(k, k)).tocsr() - A)
-        h[inner] = spsolve(L[inner][:, inner].tocsc(), -(L[inner][:, :n] @ h[:n]))
+        h = dirichlet_solve(np.c_[V, np.zeros(len(V))], T, np.arange(n), ring_h, what="cap heights")[:, 0]
     inner = V[n:]
-    pts = r.centroid + inner[:, :1] * u + inner[:, 1:2] * v + h[n:, None] * np.asarray(r.normal, np.float64)
+    pts = r.centroid + inner[:, :1] * u + inner[:, 1:2] * v + h[n:, None] * nrm
     # MMG2D's triangles run counter-clockwise, as the ring does: reversed, as the cap must
     return pts, T[:, ::-1].copy()
 
@@ -240,24 +234,26 @@ def cap_rings(surface, rings: list[str] | None = None, tag: int | None = None, f
     n = surface.n_points
     added: list[tuple[np.ndarray, int]] = []          # (ring vertices, points added) per cap
     size = 0.0
-    if fill != "fan" and surface.n_cells:
-        from ..kernels.quality import edge_lengths
+    if fill != "fan":
+        from ..kernels.quality import median_edge_length
 
-        size = float(np.median(edge_lengths(surface.points, surface.triangles[:: max(1, surface.n_cells // 65536)])))
+        size = median_edge_length(surface.points, surface.triangles)
     for i, r in enumerate(chosen):
         v = np.asarray(r.vertices)
         t = tag if tag is not None else next_tag + i
         how = "fan"
-        folds = fill != "fan" and fan_folds(r)
-        meshed = _mesh_cap(r, size) if size > 0 and (fill == "mesh" or folds) else None
-        if meshed is None and folds and r.n_points <= EAR_CLIP_MAX_POINTS and simple_polygon(_plane_coords(r)[0]):
-            try:       # no point added: the ring's polygon cut into ears in its plane
-                q, _u, _v = _plane_coords(r)
-                meshed = (np.zeros((0, 3)), ear_clip(np.c_[q, np.zeros(len(q))], np.arange(r.n_points),
-                                                      -np.array([0.0, 0.0, 1.0])))
-                how = "ears"
-            except MeshError:
-                meshed = None
+        q, u, w = _plane_coords(r)
+        folds = fill != "fan" and fan_folds(r, q)
+        meshed = None
+        if (fill == "mesh" or folds) and simple_polygon(q):
+            meshed = _mesh_cap(r, size, q, u, w) if size > 0 else None
+            if meshed is None and folds and r.n_points <= EAR_CLIP_MAX_POINTS:
+                try:       # no point added: the ring's polygon cut into ears in its plane
+                    meshed = (np.zeros((0, 3)), ear_clip(np.c_[q, np.zeros(len(q))], np.arange(r.n_points),
+                                                          -np.array([0.0, 0.0, 1.0])))
+                    how = "ears"
+                except MeshError:
+                    meshed = None
         if meshed is not None:
             inner, T = meshed
             ids = np.concatenate([v, n + np.arange(len(inner))])

@@ -117,54 +117,43 @@ def mmgs_remesh(points, triangles, refs, size, *, required_edges=None, ref_edges
     return V, F, FR, info
 
 
-def _drop_flaps(V, F, FR, info):
+def _drop_flaps(V, F, FR):
     """The remeshed surface without flaps: two triangles on the same three points, wound
     opposite ways (a zero-volume pocket hinged on one edge, which that edge's other two
     triangles make non-manifold; measured: biv-wall staircased on 1.2 mm voxels at size 1.5,
     where MMG left a tiny closed pocket on an edge and the quality pass collapsed it to a
-    flap, and the command refused its own result).  Both triangles go, and their third point when nothing else
-    uses it (the feature edges in ``info`` renumbered); nothing changes where removing them would
-    open the surface."""
+    flap, and the command refused its own result).  Both triangles go, and their third point
+    when nothing else uses it; nothing changes where removing them would open the surface.
+    No repeated triangle (every remesh): one sort of a key per triangle
+    (``validate.duplicate_cells``), the same arrays back."""
     from ..kernels import topology
+    from ..validate import duplicate_cells
 
-    if len(F) < 2:
-        return V, F, FR, info
-    key = np.sort(F, 1)
-    n = np.int64(len(V))
-    k = (key[:, 0] * n + key[:, 1]) * n + key[:, 2]
-    ks, order = topology.sort_with_order(k)
-    dup = np.flatnonzero(ks[1:] == ks[:-1])
+    dup = duplicate_cells(F)
     if not len(dup):
-        return V, F, FR, info
-    a, b = order[dup], order[dup + 1]
-    # opposite windings: the same cyclic order reversed (rotate b to start at a's first point)
+        return V, F, FR
+    # the rows of the repeated vertex sets (rare: a few), grouped; pairs only
+    S = np.sort(F, 1)
+    _, inv, cnt = np.unique(S, axis=0, return_inverse=True, return_counts=True)
+    rows = np.flatnonzero(cnt[inv] == 2)
+    rows = rows[np.argsort(inv[rows], kind="stable")]
+    a, b = rows[0::2], rows[1::2]
+    # opposite windings: the same cyclic order reversed (b rotated to start at a's first point)
     rot = np.argmax(F[b] == F[a, :1], axis=1)
     fb = np.take_along_axis(F[b], (rot[:, None] + np.arange(3)[None, :]) % 3, 1)
     opposite = (fb[:, 1] == F[a, 2]) & (fb[:, 2] == F[a, 1])
-    # pairs only (a triple of one key is something else)
-    single = np.ones(len(dup), bool)
-    if len(dup) > 1:
-        single[1:] &= dup[1:] != dup[:-1] + 1
-        single[:-1] &= dup[:-1] + 1 != dup[1:]
-    drop = np.concatenate([a[opposite & single], b[opposite & single]])
-    if not len(drop):
-        return V, F, FR, info
+    if not opposite.any():
+        return V, F, FR
     keep = np.ones(len(F), bool)
-    keep[drop] = False
+    keep[a[opposite]] = keep[b[opposite]] = False
     F2, FR2 = F[keep], FR[keep]
-    before, after = topology.edge_info(F), topology.edge_info(F2)
-    if int((after.counts == 1).sum()) != int((before.counts == 1).sum()):
-        return V, F, FR, info
+    if int((topology.edge_info(F2).counts == 1).sum()) != int((topology.edge_info(F).counts == 1).sum()):
+        return V, F, FR
     used = np.zeros(len(V), bool)
     used[F2.ravel()] = True
     if used.all():
-        return V, F2, FR2, info
-    new = np.cumsum(used) - 1
-    info = dict(info)
-    if "edges" in info:
-        e = np.asarray(info["edges"], np.int64)
-        info["edges"] = new[e[used[e].all(1)]]
-    return V[used], new[F2], FR2, info
+        return V, F2, FR2
+    return V[used], (np.cumsum(used) - 1)[F2], FR2
 
 
 #: a surface whose mean curvature changes sign across more than this fraction of
@@ -337,8 +326,9 @@ def crease_edges(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, an
     if CREASE_MIN_QUALITY and sharp.any():
         from ..kernels.quality import triangle_quality
 
-        q = triangle_quality(points, triangles)
-        sharp &= np.minimum(q[tri2[:, 0]], q[tri2[:, 1]]) >= CREASE_MIN_QUALITY
+        s = np.flatnonzero(sharp)          # the sharp edges' triangles only
+        q = np.minimum(triangle_quality(points, triangles[tri2[s, 0]]), triangle_quality(points, triangles[tri2[s, 1]]))
+        sharp[s[q < CREASE_MIN_QUALITY]] = False
     cand = border | sharp
     idx = np.flatnonzero(cand)
     if not len(idx):
@@ -513,7 +503,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
                                   required_gradation=required_gradation)
         V, F, FR = _smooth_quality_pass(points, tris, V, F, FR, sizes, angle,
                                         SMOOTH_MIN_QUALITY if min_quality is None else min_quality, worst_first)
-        return _drop_flaps(V, F, FR, {})[:3]
+        return _drop_flaps(V, F, FR)
     from ..kernels.intersect import self_intersecting_pairs
 
     input_state: list[bool] = []
@@ -654,7 +644,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         if not folded(V2, F):
             V = V2
     console.advance(1.0)
-    V, F, FR, _ = _drop_flaps(V, F, FR, {})
+    V, F, FR = _drop_flaps(V, F, FR)
     return V, F, FR
 
 
@@ -695,12 +685,11 @@ def _split_long(V, F, FR, sizes, tips):
     """``topology.split_long_edges`` of the edges longer than ``STAIRCASE_SPLIT_LONG`` × the
     size and three times the median edge (the rebuilt tips' edges kept whole); a size
     field is extended to the new points.  Returns (V, F, FR, sizes)."""
+    from ..kernels.quality import median_edge_length
     from ..kernels.topology import split_long_edges
 
-    sample = F[:: max(1, len(F) // 65536)]
-    median = float(np.median(np.linalg.norm(V[sample] - V[np.roll(sample, -1, axis=1)], axis=2)))
     field = np.ndim(sizes) > 0
-    limit = np.maximum(STAIRCASE_SPLIT_LONG * np.asarray(sizes, np.float64), 3.0 * median)
+    limit = np.maximum(STAIRCASE_SPLIT_LONG * np.asarray(sizes, np.float64), 3.0 * median_edge_length(V, F))
     V2, F2, FR2, vals = split_long_edges(V, F, FR, limit, frozen_edges=tips,
                                          point_values=(np.asarray(sizes, np.float64),) if field else ())
     if len(F2) == len(F):

@@ -125,6 +125,16 @@ def edge_lengths(points: np.ndarray, cells: np.ndarray) -> np.ndarray:
     return np.linalg.norm(points[e[:, 0]] - points[e[:, 1]], axis=1)
 
 
+def median_edge_length(points: np.ndarray, tris: np.ndarray, sample: int = 65536) -> float:
+    """The median edge length of a triangle surface, from its edges of about ``sample``
+    triangles evenly spread (a typical length, not a statistic: 1M triangles cost what 65k
+    do); 0 without triangles."""
+    tris = np.asarray(tris)
+    if not len(tris):
+        return 0.0
+    return float(np.median(edge_lengths(points, tris[:: max(1, len(tris) // sample)])))
+
+
 def hex_scaled_jacobian(points: np.ndarray, hexes: np.ndarray) -> np.ndarray:
     """Minimum scaled Jacobian over the 8 corners of each hexahedron (VTK ordering).
 

@@ -356,17 +356,21 @@ def _cls(m: _Mesh, v: int) -> int:
         if m.fixed[v]:
             c = 2
         else:
-            k = sum(1 for u in m.neighbours(v) if m.is_feature(v, u))
+            k = _feature_degree(m, v)
             c = 0 if k == 0 else (1 if k == 2 and not m.frozen else 2)
         m.cls_cache[v] = c
     return c
 
 
+def _feature_degree(m: _Mesh, v: int) -> int:
+    """How many feature edges (tag borders, creases, open boundary edges) meet at ``v``."""
+    return sum(1 for u in m.neighbours(v) if m.is_feature(v, u))
+
+
 def _is_end(m: _Mesh, v: int) -> bool:
-    """Whether ``v`` ends a feature curve: one feature edge, not fixed, features not frozen."""
-    if m.fixed[v] or m.frozen:
-        return False
-    return sum(1 for u in m.neighbours(v) if m.is_feature(v, u)) == 1
+    """Whether ``v`` ends a feature curve: one feature edge, not fixed, features not frozen
+    (a class-2 point of :func:`_cls` that may still go in a collapse along its curve)."""
+    return not (m.fixed[v] or m.frozen) and _feature_degree(m, v) == 1
 
 
 def _on_tag_border(m: _Mesh, v: int) -> bool:
@@ -392,20 +396,18 @@ def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
         # two points of feature curves a hair apart (MMG leaves such pairs where two ridges
         # run side by side, and the ends of two curves that stop side by side): the one merges
         # into the other, nothing moves (``TWIN_RATIO``); two ends so joined make one curve
+        # ... and an end of a curve whose last edge is this short one: the curve loses that edge
         close = bool(L[k] < TWIN_RATIO * L.max()) and not feat
-        ea, eb = close and _is_end(m, a), close and _is_end(m, b)
-        twin = close and (ca == 1 or ea) and (cb == 1 or eb)
-        # an end of a curve whose last edge is this short one: the curve loses that edge
         short_end = feat and bool(L[k] < END_RATIO * L.max())
-        if short_end:
-            ea, eb = _is_end(m, a), _is_end(m, b)
+        ea, eb = (close or short_end) and _is_end(m, a), (close or short_end) and _is_end(m, b)
+        twin = close and (ca == 1 or ea) and (cb == 1 or eb)
         order = ((a, b, ca, cb, eb), (b, a, cb, ca, ea))
         if twin and _on_tag_border(m, b) and not _on_tag_border(m, a):
             order = order[::-1]     # of twins, the point on a tag border stays (the tags' areas)
         for keep, gone, ck, cg, end in order:
             # the vertex that goes: free, or on a feature curve sliding along this edge of it,
-            # or a twin (an end of a curve too)
-            if (cg == 2 and not ((twin or short_end) and end)) or (cg == 1 and not feat and not twin) \
+            # or a twin, or an end going along its last edge
+            if (cg == 2 and not (end and (twin or short_end))) or (cg == 1 and not feat and not twin) \
                     or (cg == 0 and feat):
                 continue
             opp = {int(x) for s in et for x in m.T[s]} - {a, b}
