@@ -440,12 +440,14 @@ def test_sliver_cleanup_shortens_a_curve_whose_last_edge_is_a_hair(monkeypatch):
     a point of three triangles (145°); an end of a curve was fixed, and the needles there stayed
     (worst 0.174).  The end now collapses along that edge (``END_RATIO``), the curve one edge
     shorter."""
-    _assert_rule_mends(monkeypatch, "biv-rv-endo", 1.2, 1.5, "END_RATIO", 0.0, 0.45)   # measured 0.495 / 0.174
+    # (the corner merge, ``CORNER_RATIO``, mends it too from the other end of that edge: both off)
+    _assert_rule_mends(monkeypatch, "biv-rv-endo", 1.2, 1.5, {"END_RATIO": 0.0, "CORNER_RATIO": 0.0},
+                       0.45)   # measured 0.495 / 0.174
 
 
-def _assert_rule_mends(monkeypatch, name, voxel, h, constant, off, floor):
+def _assert_rule_mends(monkeypatch, name, voxel, h, off: dict, floor):
     """``name`` staircased on ``voxel`` mm voxels, remeshed at ``h``: valid, worst triangle at
-    least ``floor``; with ``sliver_cleanup.<constant>`` set to ``off`` (the rule switched off)
+    least ``floor``; with the ``sliver_cleanup`` constants ``off`` set so (the rule switched off)
     below 0.3, and the tag areas as with it (within 0.2 %; the thin RV crescent's own -3 / +3 %
     against the staircase are the same either way)."""
     from cardiomesh_cli import samples
@@ -456,7 +458,8 @@ def _assert_rule_mends(monkeypatch, name, voxel, h, constant, off, floor):
     out = remesh_surface(s, h)
     assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
     assert quality.triangle_quality(out.points, out.triangles).min() >= floor
-    monkeypatch.setattr(sliver_cleanup, constant, off)
+    for constant, value in off.items():
+        monkeypatch.setattr(sliver_cleanup, constant, value)
     out0 = remesh_surface(s, h)
     assert quality.triangle_quality(out0.points, out0.triangles).min() < 0.3
     a, a0 = tag_areas(out), tag_areas(out0)
@@ -1028,4 +1031,11 @@ def test_a_quality_pass_that_crosses_is_redone_around_the_crossing(monkeypatch):
 def test_caps_of_three_feature_edges_are_flipped_from_140_degrees(monkeypatch):
     """The RV cavity staircased on 1.2 mm voxels at 1.0: caps of 148-154° whose three edges are
     all features (the rebuilt crescent tips), which the cap flip took only from 160°."""
-    _assert_rule_mends(monkeypatch, "biv-rv-endo", 1.2, 1.0, "CAP_ANGLE", 160.0, 0.5)  # measured 0.624 / 0.263
+    _assert_rule_mends(monkeypatch, "biv-rv-endo", 1.2, 1.0, {"CAP_ANGLE": 160.0}, 0.5)  # measured 0.624 / 0.263
+
+
+def test_corners_a_hair_apart_merge(monkeypatch):
+    """The biventricular wall staircased on 1.5 mm voxels at 2: triangles of three feature edges,
+    one of them 0.09 mm between two corners (where feature curves meet), stayed needles of quality
+    0.15-0.17 until a corner may merge into the point across a short feature edge."""
+    _assert_rule_mends(monkeypatch, "biv-wall", 1.5, 2.0, {"CORNER_RATIO": 0.0}, 0.4)  # measured 0.448 / 0.173

@@ -319,6 +319,11 @@ TWIN_RATIO = 0.1
 #: the triangle's longest (the curve one short edge shorter); an end was fixed, and the needle it
 #: made with a point beside it stayed
 END_RATIO = 0.25
+#: a corner (three or more feature curves meet) merges into the feature point at the other end
+#: of one of its feature edges when that edge is below this share of the triangle's longest:
+#: a triangle of three feature edges, one of them 0.09 mm, stayed a needle of quality 0.15
+#: (biv-wall on 1.5 mm voxels at size 2: 0.173 -> 0.448; biv-rv-endo on 1 mm at 3: 0.294 -> 0.380)
+CORNER_RATIO = 0.25
 
 
 def _try_cap_flip(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
@@ -373,6 +378,12 @@ def _is_end(m: _Mesh, v: int) -> bool:
     return not (m.fixed[v] or m.frozen) and _feature_degree(m, v) == 1
 
 
+def _is_corner(m: _Mesh, v: int) -> bool:
+    """Whether ``v`` is where three or more feature curves meet, not fixed, features not
+    frozen (a class-2 point of :func:`_cls` that may still merge into a corner beside it)."""
+    return not (m.fixed[v] or m.frozen) and _feature_degree(m, v) >= 3
+
+
 def _on_tag_border(m: _Mesh, v: int) -> bool:
     """Whether an edge at ``v`` has triangles of two tags."""
     for u in m.neighbours(v):
@@ -401,12 +412,19 @@ def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
         short_end = feat and bool(L[k] < END_RATIO * L.max())
         ea, eb = (close or short_end) and _is_end(m, a), (close or short_end) and _is_end(m, b)
         twin = close and (ca == 1 or ea) and (cb == 1 or eb)
+        # ... and a corner joined to a feature point by a short feature edge: two corners (or a
+        # corner and a curve) a hair apart merge, the short curve piece between them gone
+        # (``CORNER_RATIO``)
+        corner = feat and not (ea or eb) and bool(L[k] < CORNER_RATIO * L.max())
+        if corner:
+            ea, eb = _is_corner(m, a), _is_corner(m, b)
+            short_end = corner = ea or eb
         order = ((a, b, ca, cb, eb), (b, a, cb, ca, ea))
-        if twin and _on_tag_border(m, b) and not _on_tag_border(m, a):
+        if (twin or corner) and _on_tag_border(m, b) and not _on_tag_border(m, a):
             order = order[::-1]     # of twins, the point on a tag border stays (the tags' areas)
         for keep, gone, ck, cg, end in order:
             # the vertex that goes: free, or on a feature curve sliding along this edge of it,
-            # or a twin, or an end going along its last edge
+            # or a twin, or an end (or a corner) going along its last (its short) edge
             if (cg == 2 and not (end and (twin or short_end))) or (cg == 1 and not feat and not twin) \
                     or (cg == 0 and feat):
                 continue
