@@ -80,12 +80,15 @@ def test_remesh_cone_caps_meets_the_figures(cone3, h):
     # measured: worst 0.79-0.83 (0.074 before: the needles' ridges)
     assert quality.triangle_quality(out.points, out.triangles).min() >= 0.7
     before, after = tag_areas(cone3), tag_areas(out)
-    # measured: wall -0.7 to -1.1 %, mitral -0.07 to -1.1 %, aortic -1.97 to -2.73 % (a cone's
-    # apex region is rounded by MMG, on top of the ring's smoothing and, at 2.5, the chords of a
-    # 57 mm ring: 0.76 %); before: +3.7 % / +2.3 % at 1.5 (the long triangles' curved patches)
+    # measured: wall -0.7 to -1.2 %, mitral +0.05 to -0.24 %, aortic -1.75 to -2.40 % (-1.97 to
+    # -2.73 % before the ring's chords were given their area back, ``STAIRCASE_RING_AREA``; what is
+    # left is the jagged ring's: at 1.5 the fan from the same apex over the remeshed ring, which
+    # encloses the same plane area, has 1.6 % less area than over the input's wiggles, and MMG's
+    # rounding of the apex region 0.2 %); before: +3.7 % / +2.3 % at 1.5 (the long triangles'
+    # curved patches)
     assert abs(after[CAVITY_WALL] / before[CAVITY_WALL] - 1) < 0.02
-    assert abs(after[MITRAL_CAP] / before[MITRAL_CAP] - 1) < 0.02
-    assert abs(after[AORTIC_CAP] / before[AORTIC_CAP] - 1) < (0.025 if h < 2 else 0.033)
+    assert abs(after[MITRAL_CAP] / before[MITRAL_CAP] - 1) < 0.005
+    assert abs(after[AORTIC_CAP] / before[AORTIC_CAP] - 1) < (0.02 if h < 2 else 0.025)
     for t, a in after.items():
         assert (out.tags == t).sum() <= 1.5 * asked(a, h), t
 

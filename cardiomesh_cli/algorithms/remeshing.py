@@ -240,6 +240,12 @@ CREASE_MIN_QUALITY = 0.1
 #: a tag that loses more than this share of its area in a staircase MMG pass is remeshed again
 #: with half the Hausdorff distance on it alone (its chords cut inside a curved cavity); 0 = never
 STAIRCASE_AREA_RETRY = 0.015
+#: after the MMG passes, the points of each planar ring a cap (a tag lying in the ring's plane)
+#: borders are moved across it in its plane by the area MMG's chords cut off the ring it was
+#: given (``kernels.ring_area.restore_ring_areas``): a chord of a curved ring lies inside it,
+#: and on a segmentation's jagged ring the chords cut across its wiggles (measured at size 1.5:
+#: seg-lv-cavity's ear-clipped caps -0.34 / -0.30 %, its cone caps down to -2.25 %)
+STAIRCASE_RING_AREA = True
 
 
 def _lost_area_tags(before: dict, after: dict) -> list:
@@ -551,6 +557,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     first_sizes = sizes
     if STAIRCASE_SPLIT_LONG:
         V, F, FR, first_sizes = _split_long(V, F, FR, sizes, tips)
+    mmg_input = (V, F, FR)
     # a loose pass may fold a thin wall onto its other side (measured: the 3.5 mm RV wall of
     # a staircased biv-wall at size 3): redone with half the Hausdorff distance, twice at most
     for k, hd in enumerate(passes):
@@ -621,6 +628,18 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             if len(tips):
                 tips = _tips_after(V, tips, V2, F2, FR2, out_info.get("edges"), h)
             V, F, FR = V2, F2, FR2
+    if STAIRCASE_RING_AREA:
+        from ..kernels.ring_area import restore_ring_areas
+
+        keep = None
+        if len(req_pts):
+            keep = _match_points(V, req_pts, tol)[0] >= 0     # the required points stay
+        # (no triangle below the quality pass's target that was above it: the pass cannot flip
+        # or collapse a ring's edges back)
+        V2, moved = restore_ring_areas(*mmg_input, V, F, FR, fixed=keep,
+                                       keep_quality=STAIRCASE_MIN_QUALITY if min_quality is None else min_quality)
+        if moved and not folded(V2, F):
+            V = V2
     mq = STAIRCASE_MIN_QUALITY if min_quality is None else min_quality
     if mq:
         from ..kernels.sliver_cleanup import improve_worst
