@@ -1039,3 +1039,23 @@ def test_corners_a_hair_apart_merge(monkeypatch):
     one of them 0.09 mm between two corners (where feature curves meet), stayed needles of quality
     0.15-0.17 until a corner may merge into the point across a short feature edge."""
     _assert_rule_mends(monkeypatch, "biv-wall", 1.5, 2.0, {"CORNER_RATIO": 0.0}, 0.4)  # measured 0.448 / 0.173
+
+
+def test_a_presmoothing_that_crosses_is_redone_with_the_points_there_kept(monkeypatch):
+    """The RV cavity staircased on 1.3 mm voxels at 4: the pre-smoothing drew the crescent's two
+    sheets through each other (2 crossing pairs before MMG, which no Hausdorff distance undid:
+    ``remesh`` refused its own result, 3 pairs).  When MMG's first pass cannot undo it, all runs
+    again with the input's 43 points near the crossing kept."""
+    from cardiomesh_cli import samples
+    from cardiomesh_cli.algorithms import remeshing
+    from cardiomesh_cli.validate import failures
+
+    s = samples.generate("biv-rv-endo", staircase=1.3)
+    clean = ["closed", "manifold", "oriented", "no_self_intersections"]
+    out = remesh_surface(s, 4.0)
+    assert failures(out, clean) == []
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.5     # measured 0.697
+    monkeypatch.setattr(remeshing, "PRESMOOTH_RETRIES", 0)
+    before = remesh_surface(s, 4.0)
+    assert any("self-intersecting" in f for f in failures(before, clean))
+

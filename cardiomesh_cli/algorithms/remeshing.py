@@ -474,7 +474,7 @@ def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle, min_quality, wors
 
 
 def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradation, angle, verbose,
-                       required_gradation, staircase, tol, min_quality=None):
+                       required_gradation, staircase, tol, min_quality=None, hold=None, attempt=0):
     """MMG on a smooth surface (one pass, MMG's own ridge detection) or on a
     segmentation-like one (pre-smoothing, MMG with the creases given as ridges, a
     quality pass).
@@ -494,7 +494,9 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     (``kernels.sliver_cleanup``).  A pass that makes the surface cross itself where
     the input did not is redone (MMG) or dropped (the quality passes).  ``min_quality``:
     the quality passes' target instead of :data:`SMOOTH_MIN_QUALITY` /
-    :data:`STAIRCASE_MIN_QUALITY` (0: no pass).
+    :data:`STAIRCASE_MIN_QUALITY` (0: no pass).  Where MMG cannot undo a crossing the
+    pre-smoothing made, all of it runs again with the input's points near that crossing
+    (``hold``) left where they were (``attempt``: how many times so far).
     """
     from .. import console
     from ..kernels import sliver_cleanup
@@ -538,22 +540,10 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
 
         V, refs = sharpen_planar_creases(V, tris, refs, fixed=fixed)
         FR = refs
+    smoothed = None
     if STAIRCASE_PRESMOOTH:
-        from ..kernels.feature_smoothing import smooth_keeping_features
-
-        # the steps of a raw staircase are long straight creases: interior creases are
-        # found after a few passes, when the steps have gone and true creases have not
-        first = min(STAIRCASE_PRESMOOTH, 5)
-        V = smooth_keeping_features(V, tris, refs, first, fixed=fixed)
-        if STAIRCASE_TIPS:
-            # (after the first passes: the normals of a raw staircase are too noisy to tell a
-            # thin gap's two sheets; the rebuilt tips are kept as curves from here on)
-            from ..kernels.feature_smoothing import reopen_thin_tips
-
-            V, tips = reopen_thin_tips(V, tris, refs, fixed=fixed)
-        V = smooth_keeping_features(V, tris, refs, STAIRCASE_PRESMOOTH - first, fixed=fixed,
-                                    feature_edges=_with_tips(V, tris, refs, crease_edges(V, tris, refs, crease, 3.0 * h),
-                                                             tips))
+        V, tips = _presmooth(V, tris, refs, fixed if hold is None else fixed | hold, crease, h)
+        smoothed = V
     first_sizes = sizes
     if STAIRCASE_SPLIT_LONG:
         V, F, FR, first_sizes = _split_long(V, F, FR, sizes, tips)
@@ -581,7 +571,23 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
                        verbose=verbose, required_gradation=required_gradation, hmin=hmin, hmax=hmax)
             V2, F2, FR2, out_info = mmgs_remesh(V, F, FR, pass_sizes, local_hausdorff=local, **mmg)
             pocket = _new_nonmanifold(F, F2)
-            if retry == 2 or not (len(pocket) or folded(V2, F2)):
+            if retry == 2:
+                if (k == 0 and not len(pocket) and smoothed is not None and attempt < PRESMOOTH_RETRIES
+                        and folded(V2, F2) and folded(smoothed, tris)):
+                    # the pre-smoothing drew a thin cavity's two sheets through each other, which
+                    # no Hausdorff distance undoes: all again, the input's points near it kept
+                    from ..kernels.quality import median_edge_length
+
+                    near = _near_crossings(points, smoothed, tris,
+                                           3.0 * median_edge_length(points, tris) * 2 ** attempt, hold)
+                    console.info(f"the pre-smoothing made the surface cross itself; again with "
+                                 f"{int((near & ~fixed).sum())} points near the crossing kept")
+                    return _mmg_remesh_passes(points, tris, refs, sizes, required, hausdorff=hausdorff,
+                                              gradation=gradation, angle=angle, verbose=verbose,
+                                              required_gradation=required_gradation, staircase=staircase,
+                                              tol=tol, min_quality=min_quality, hold=near, attempt=attempt + 1)
+                break
+            if not (len(pocket) or folded(V2, F2)):
                 break
             if len(pocket):
                 # MMG glued a tiny closed pocket onto an edge (biv-wall on 1.2 mm voxels at 1.5)
@@ -670,6 +676,34 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
 #: times the segmentation path's quality pass is run again, each time with the points near
 #: the crossings it made kept, before it is dropped
 QUALITY_PASS_RETRIES = 2
+
+
+#: times the segmentation path runs again, each time with the input's points near a crossing
+#: the pre-smoothing made kept (within 3, then 6 median edges), when MMG's first pass could not
+#: undo it at any Hausdorff distance
+PRESMOOTH_RETRIES = 2
+
+
+def _presmooth(V, tris, refs, fixed, crease: float, h: float):
+    """The ``STAIRCASE_PRESMOOTH`` passes that keep tag borders and creases (and the rebuilt thin
+    tips) as curves; returns the points and the tips' edges."""
+    from ..kernels.feature_smoothing import smooth_keeping_features
+
+    tips = np.zeros((0, 2), np.int64)
+    # the steps of a raw staircase are long straight creases: interior creases are
+    # found after a few passes, when the steps have gone and true creases have not
+    first = min(STAIRCASE_PRESMOOTH, 5)
+    V = smooth_keeping_features(V, tris, refs, first, fixed=fixed)
+    if STAIRCASE_TIPS:
+        # (after the first passes: the normals of a raw staircase are too noisy to tell a
+        # thin gap's two sheets; the rebuilt tips are kept as curves from here on)
+        from ..kernels.feature_smoothing import reopen_thin_tips
+
+        V, tips = reopen_thin_tips(V, tris, refs, fixed=fixed)
+    V = smooth_keeping_features(V, tris, refs, STAIRCASE_PRESMOOTH - first, fixed=fixed,
+                                feature_edges=_with_tips(V, tris, refs, crease_edges(V, tris, refs, crease, 3.0 * h),
+                                                         tips))
+    return V, tips
 
 
 def _near_crossings(V, V2, F2, radius: float, keep):
