@@ -11,19 +11,50 @@ from cardiomesh_cli.budget import DEFAULT_MAX_ELEMENTS, MaxElements
 from cardiomesh_cli.options import Force, InputFile, Output, TagsArray
 
 
+#: what ``--rings`` can do with the open boundary rings
+RING_MODES = ("keep", "remesh")
+
+
 def remesh(surface, size=None, size_array: str | None = None, tags: list[int] | None = None,
            hausdorff: float | None = None, gradation: float | None = 1.3, surface_kind: str = "auto",
-           min_quality: float | None = None):
-    """Remesh a surface at a constant size or at the sizes of a point array."""
+           min_quality: float | None = None, rings: str = "keep"):
+    """Remesh a surface at a constant size or at the sizes of a point array; ``rings``: keep the
+    open boundary rings' vertices exactly, or remesh them along their curves."""
     from cardiomesh_cli.errors import InputError
     from cardiomesh_cli.algorithms.remeshing import remesh_surface
     from cardiomesh_cli.validate import require_point_array
 
     if (size is None) == (size_array is None):
         raise InputError("give exactly one of `size` and `size_array`", param=("size", "size_array"))
+    if rings not in RING_MODES:
+        raise InputError(f"rings {rings!r} is not one of {', '.join(RING_MODES)}", param="rings")
     h = require_point_array(surface, size_array, None) if size_array is not None else size
+    if rings == "keep":
+        _warn_fine_rings(surface, h)
     return remesh_surface(surface, h, tags=tags or None, hausdorff=hausdorff, gradation=gradation,
-                          surface_kind=surface_kind, min_quality=min_quality)
+                          surface_kind=surface_kind, min_quality=min_quality, keep_rings=rings == "keep")
+
+
+def _warn_fine_rings(surface, h) -> None:
+    """A warning when the open boundary rings, kept exactly, have edges under half the size asked
+    there: the triangles beside them stay small (a segmentation's jagged cut at --size 4: 5x the
+    triangles asked, a quarter of the edges in [h/2, 2h])."""
+    import numpy as np
+
+    from cardiomesh_cli import console
+    from cardiomesh_cli.kernels.topology import boundary_halfedges
+
+    be = boundary_halfedges(surface.triangles)
+    if not len(be):
+        return
+    L = np.linalg.norm(surface.points[be[:, 0]] - surface.points[be[:, 1]], axis=1)
+    want = np.asarray(h, np.float64)
+    want = want[be[:, 0]] if want.ndim else float(want)
+    ratio = float(np.median(L / want))
+    if ratio < 0.5:
+        console.warn(f"the open boundary rings are kept exactly: their edges are {ratio:.2f} × the size there "
+                     f"(median {float(np.median(L)):.3g}), so the triangles beside them stay small; "
+                     "--rings remesh resamples them along their curves (for a surface not yet connected to another)")
 
 def command(
     input: InputFile,
@@ -35,6 +66,7 @@ def command(
     gradation: Annotated[float, typer.Option("--gradation", help="Largest ratio between the lengths of neighbouring edges (MMG hgrad, ≥ 1; 0 switches gradation off).")] = 1.3,
     surface_kind: Annotated[str, typer.Option("--surface-kind", metavar="auto|smooth|segmentation", help="'segmentation': a staircase surface from a voxel mask (marching cubes): it is first smoothed with its tag borders and creases sharper than 60° (cap borders) kept as curves, so the voxel steps and the zig-zag of jagged borders are gone, then remeshed with the creases as ridges, edges kept within 0.6-1.6 × size and a Hausdorff distance of 0.4 × size, and the triangles left below quality 0.8 are improved by flips, collapses and point moves (see --min-quality); 'smooth': MMG's defaults (ridges above 45°, Hausdorff 0.1 × size); 'auto' (default): segmentation when the curvature changes sign across more than 8 % of the edges.")] = "auto",
     min_quality: Annotated[Optional[float], typer.Option("--min-quality", metavar="Q", help="Target of the local quality pass after MMG: flips, collapses and moves around every triangle whose quality (4√3·area / Σ edge², dimensionless, 1 = equilateral) is below Q, keeping tag borders, rings and creases. Default 0.8, then the 32 worst triangles below 0.9 (a bounded last stage that a given Q leaves out); 0 = no pass; at most 0.95. Higher mends more and costs ~1 ms per triangle below Q.", show_default=False)] = None,
+    rings: Annotated[str, typer.Option("--rings", metavar="keep|remesh", help="Open boundary rings: 'keep' (default) keeps their vertices exactly, so the result still fits a surface it was or will be connected along them; 'remesh' resamples them along their curves at the size like any tag border (a segmentation's jagged cut, whose short edges would otherwise keep small triangles beside them).")] = "keep",
     max_elements: MaxElements = DEFAULT_MAX_ELEMENTS,
     tags_array: TagsArray = None,
     force: Force = False,
@@ -45,7 +77,7 @@ def command(
     Each triangle keeps the tag of the region it lies in; borders between tags
     stay curves on the input (within --hausdorff); open boundary rings are kept
     exactly (same vertices), so the result still fits a surface it was or will
-    be connected to.  Point arrays are interpolated onto the new points.  The
+    be connected to (--rings remesh resamples them instead).  Point arrays are interpolated onto the new points.  The
     result is checked (manifold, consistently oriented, no degenerate
     triangles, no self-intersections, closed if the input was) before it is
     written.
@@ -81,6 +113,10 @@ def command(
 
         raise InputError(f"--min-quality {min_quality}: give 0 (no quality pass) to {MAX_MIN_QUALITY:g}")
 
+    if rings not in RING_MODES:
+        from cardiomesh_cli.errors import InputError
+
+        raise InputError(f"--rings {rings!r} is not one of {', '.join(RING_MODES)}")
     if surface_kind not in SURFACE_KINDS:
         from cardiomesh_cli.errors import InputError
 
@@ -109,7 +145,7 @@ def command(
 
     with console.step("remeshing"), reporting(input):
         out = remesh(s, size, size_array, tag_list, hausdorff, None if gradation == 0 else gradation, surface_kind,
-                     min_quality)
+                     min_quality, rings)
     q = quality.triangle_quality(out.points, out.triangles)
     console.info(f"{s.n_cells} -> {out.n_cells} triangles, minimum quality {float(q.min()):.3f}")
     reqs = ["no_degenerate", "manifold", "no_self_intersections"]

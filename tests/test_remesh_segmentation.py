@@ -1059,3 +1059,30 @@ def test_a_presmoothing_that_crosses_is_redone_with_the_points_there_kept(monkey
     before = remesh_surface(s, 4.0)
     assert any("self-intersecting" in f for f in failures(before, clean))
 
+
+def test_rings_remesh_resamples_a_jagged_open_ring(cli, tmp_path):
+    """The tube staircased on 0.8 mm voxels at size 4: its two jagged rings kept exactly (the
+    default) keep their 0.8 mm edges and the triangles beside them small (1,587 triangles, a
+    quarter of the edges in [h/2, 2h]), with a warning that says so; ``--rings remesh`` resamples
+    them: >= 99 % of the edges in range, <= 1.5x the triangles asked, still two rings."""
+    from cardiomesh_cli.io import read_mesh, write_mesh
+    from cardiomesh_cli.kernels.topology import boundary_loops
+
+    src = tmp_path / "tube.vtp"
+    write_mesh(generate("tube", staircase=0.8), src)
+    s = read_mesh(src)
+    ring_points = np.unique(np.concatenate(boundary_loops(s.triangles)))
+    r = cli("remesh", src, "--size", 4, "-o", tmp_path / "keep.vtp")
+    assert r.code == 0 and "--rings remesh" in r.err
+    kept = read_mesh(tmp_path / "keep.vtp")
+    kept_ring = np.concatenate(boundary_loops(kept.triangles))
+    assert np.allclose(np.sort(kept.points[kept_ring], axis=0), np.sort(s.points[ring_points], axis=0))
+    r = cli("remesh", src, "--size", 4, "--rings", "remesh", "-o", tmp_path / "re.vtp")
+    assert r.code == 0 and "--rings remesh" not in r.err
+    out = read_mesh(tmp_path / "re.vtp")
+    L = quality.edge_lengths(out.points, out.triangles)
+    assert np.mean((L >= 2.0) & (L <= 8.0)) >= 0.99                       # measured 99.8 %
+    area = topology.triangle_areas(out.points, out.triangles).sum()
+    assert out.n_cells <= 1.5 * area / (np.sqrt(3) / 4 * 16)               # measured 323 (~1.0x)
+    assert len(boundary_loops(out.triangles)) == 2
+    assert cli("remesh", src, "--size", 4, "--rings", "cut", "-o", tmp_path / "x.vtp").code == 2
