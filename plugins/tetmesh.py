@@ -122,6 +122,8 @@ def command(
         # auto remeshes such a surface first (tetrahedral_meshing.SLIVER_QUALITY)
         console.warn(f"{input}: the surface has sliver triangles (worst quality {worst:.3f}); the conforming "
                      "engine keeps them and may take minutes: remesh it first ('cardiomesh remesh --size H')")
+    elif s.n_cells and engine != "tetwild" and resolve_overlaps is None:
+        _warn_staircase(s, input, size)
     with console.step(f"tetrahedral meshing of {s.n_cells} triangles"):
         with reporting(input, area_tolerance="--allow-tag-area-change", voxel="--resolve-overlaps",
                        priority="--overlap-priority"):
@@ -135,6 +137,23 @@ def command(
     console.info(f"{m.n_cells} tetrahedra, {m.n_points} points, {m.n_faces} tagged triangles; volume tags {vt}")
     save(m, output, inputs=[input], force=force, tags_array=tags_array,
          extra={"engine": used, "deterministic": used != "tetwild" and threads == 1})
+
+
+def _warn_staircase(s, input, size) -> None:
+    """A warning when the surface is a segmentation's staircase (as ``remesh --surface-kind auto``
+    tells it): the conforming engine keeps its triangles, voxel steps and all, so a coarser
+    --size changes only the interior (the 1 mm staircased lv-wall: 18,400 tetrahedra at --size
+    1.5 and 18,415 at 3, its steps on the boundary)."""
+    from cardiomesh_cli import console
+    from cardiomesh_cli.algorithms.remeshing import STAIRCASE_SIGN_CHANGE_FRACTION, staircase_fraction
+
+    frac = staircase_fraction(s.points, s.triangles)
+    if frac > STAIRCASE_SIGN_CHANGE_FRACTION:
+        h = f" --size {size:g}" if size is not None else " --size H"
+        console.warn(f"{input}: a segmentation-like (staircase) surface (curvature changes sign across "
+                     f"{100 * frac:.0f} % of the edges): the conforming engine keeps its triangles, voxel steps "
+                     f"and all, so the boundary stays as fine as they are; for a smooth boundary at the size, "
+                     f"remesh it first ('cardiomesh remesh IN{h}')")
 
 
 plugin = Plugin(path="tetmesh", summary="Tetrahedral mesh of a closed tagged surface (gmsh conforming or fTetWild).",

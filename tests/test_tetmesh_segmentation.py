@@ -141,3 +141,19 @@ def test_conforming_refuses_flat_tetrahedra_with_a_hint():
         tetmesh(s, size=2.0, engine="conforming")
     assert "flat tetrahedra" in exc.value.message and "remesh" in (exc.value.hint or "")
     assert exc.value.param == "engine"
+
+
+def test_cli_warns_that_a_staircase_surface_is_kept(tmp_path, cli):
+    """The conforming engine keeps a staircased surface's triangles, voxel steps and all: the 1 mm
+    staircased lv-wall gave 18,400 tetrahedra at --size 1.5 and 18,415 at 3.  tetmesh says so and
+    names the remesh that gives a smooth boundary; the smooth sample meshes without the warning."""
+    from cardiomesh_cli.io import read_mesh, write_mesh
+
+    for name, kw, warned in (("stair", {"staircase": 1.0}, True), ("smooth", {}, False)):
+        src = tmp_path / f"{name}.vtp"
+        write_mesh(generate("lv-wall", **kw), src)
+        r = cli("tetmesh", src, "--size", 3, "-o", tmp_path / f"{name}.vtu")
+        assert r.code == 0, r.err
+        assert ("staircase" in r.err and "cardiomesh remesh IN --size 3" in r.err) == warned
+        m = read_mesh(tmp_path / f"{name}.vtu")
+        assert tet_mesh_problems(m) == []
