@@ -240,9 +240,9 @@ CREASE_MIN_QUALITY = 0.1
 #: a tag that loses more than this share of its area in a staircase MMG pass is remeshed again
 #: with half the Hausdorff distance on it alone (its chords cut inside a curved cavity); 0 = never
 STAIRCASE_AREA_RETRY = 0.015
-#: after the MMG passes, the points of each planar ring a cap (a tag lying in the ring's plane)
-#: borders are moved across it in its plane by the area MMG's chords cut off the ring it was
-#: given (``kernels.ring_area.restore_ring_areas``): a chord of a curved ring lies inside it,
+#: after the MMG passes (and its optimisation pass), the points of each planar ring a cap (a tag
+#: lying in the ring's plane) borders are moved across it in its plane by the area MMG's chords
+#: cut off the ring it was given (``kernels.ring_area.restore_ring_areas``): a chord of a curved ring lies inside it,
 #: and on a segmentation's jagged ring the chords cut across its wiggles (measured at size 1.5:
 #: seg-lv-cavity's ear-clipped caps -0.34 / -0.30 %, its cone caps down to -2.25 %)
 STAIRCASE_RING_AREA = True
@@ -640,8 +640,8 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         keep = None
         if len(req_pts):
             keep = _match_points(V, req_pts, tol)[0] >= 0     # the required points stay
-        # (no triangle below the quality pass's target that was above it: the pass cannot flip
-        # or collapse a ring's edges back)
+        # (a point stays where its move would take a triangle below the quality pass's target:
+        # that pass neither flips nor collapses a ring's edges, so it could not mend it)
         V2, moved = restore_ring_areas(*mmg_input, V, F, FR, fixed=keep,
                                        keep_quality=STAIRCASE_MIN_QUALITY if min_quality is None else min_quality)
         if moved and not folded(V2, F):

@@ -3,11 +3,11 @@
 A remesher keeps a border curve as a polyline through some of its points: on a curved
 border every new edge is a chord, inside the curve where it bends, so a planar cap (a
 valve plane, a cut) loses the segments between its chords and its ring (on a
-segmentation's jagged ring, whose wiggles the chords cut across, 0.3-0.6 % of the cap;
-the pre-smoothing of the ring takes as much again).  :func:`restore_ring_areas` moves
-each point of such a ring, in the ring's plane and across the ring, by the area its two
-chords lost against the input's ring over their length: the ring then encloses the
-input ring's area, chord by chord.
+segmentation's jagged ring, whose wiggles the chords cut across: 0.3-0.6 % of the cap in
+MMG's pass on seg-lv-cavity's caps at size 1.5).  :func:`restore_ring_areas` moves each
+point of such a ring, in the ring's plane and across the ring, by the area its two chords
+lost against the ring the remesher was given, over their length: the ring then encloses
+that ring's area, chord by chord.
 """
 
 from __future__ import annotations
