@@ -49,8 +49,11 @@ def _warn_fine_rings(surface, h) -> None:
         return
     L = np.linalg.norm(surface.points[be[:, 0]] - surface.points[be[:, 1]], axis=1)
     want = np.asarray(h, np.float64)
-    want = want[be[:, 0]] if want.ndim else float(want)
-    ratio = float(np.median(L / want))
+    want = want[be[:, 0]] if want.ndim else np.full(len(be), float(want))
+    ok = np.isfinite(want) & (want > 0) & np.isfinite(L)     # (bad sizes are refused afterwards)
+    if not ok.any():
+        return
+    ratio = float(np.median(L[ok] / want[ok]))
     if ratio < 0.5:
         console.warn(f"the open boundary rings are kept exactly: their edges are {ratio:.2f} × the size there "
                      f"(median {float(np.median(L)):.3g}), so the triangles beside them stay small; "
