@@ -179,3 +179,28 @@ def test_cli_difference_and_rejections(tmp_path, capsys, pair):
 def test_unknown_op_function_level(pair):
     with pytest.raises(InputError):
         boolean_connection(pair[0], pair[1], "xor", 1.0, 1.0)
+
+
+@pytest.mark.parametrize("voxel", [None, 1.0])
+def test_band_remesh_keeps_edges_in_range(voxel, monkeypatch):
+    """The LV wall as epi − endo at size 2 (smooth pair and staircased on 1 mm voxels): the
+    connecting band, a half-tube of ~2 mm radius round the rim, is remeshed with a Hausdorff
+    distance of 0.3 × size (``BAND_HAUSDORFF``): >= 99 % of all edges in [h/2, 2h] (measured
+    99.93 / 99.96 %), valid, worst >= 0.7; with MMG's default 0.1 × size the band's chords stay
+    short (97.5 / 89.4 %)."""
+    from cardiomesh_cli.algorithms import boolean_connection as bc
+    from cardiomesh_cli.samples import generate
+
+    kw = {} if voxel is None else {"staircase": voxel}
+    epi, endo = generate("lv-epi", **kw), generate("lv-endo", **kw)
+
+    def in_range(m, h=2.0):
+        L = quality.edge_lengths(m.points, m.triangles)
+        return float(np.mean((L >= h / 2) & (L <= 2 * h)))
+
+    out = boolean_connection(epi, endo, "difference", 2.0, 2.0)
+    assert failures(out, ["closed", "manifold", "outward", "no_self_intersections"]) == []
+    assert in_range(out) >= 0.99
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.7
+    monkeypatch.setattr(bc, "BAND_HAUSDORFF", 0.1)
+    assert in_range(boolean_connection(epi, endo, "difference", 2.0, 2.0)) < 0.98

@@ -410,9 +410,13 @@ def test_thickening_a_staircased_wall_does_not_cross_itself(cli, tmp_path, monke
 
     # the wall as the boolean connection made it before its remesh had the smooth path's
     # quality pass and the segmentation path its moves to ideal points, flips with moves and
-    # 0.8 target (a worse band, whose plain thickening crosses itself: the case guarded
-    # here; with the passes the plain warp no longer crosses at this σ, at 4.5 it does)
+    # 0.8 target, and before its bands were remeshed at a Hausdorff distance of 0.3 × size
+    # (a worse band, whose plain thickening crosses itself: the case guarded here; with the
+    # passes the plain warp no longer crosses at this σ, at 4.5 it does)
+    from cardiomesh_cli.algorithms import boolean_connection
     from cardiomesh_cli.kernels import sliver_cleanup
+
+    monkeypatch.setattr(boolean_connection, "BAND_HAUSDORFF", 0.1)
 
     monkeypatch.setattr(remeshing, "SMOOTH_MIN_QUALITY", 0.0)
     monkeypatch.setattr(remeshing, "STAIRCASE_MIN_QUALITY", 0.7)

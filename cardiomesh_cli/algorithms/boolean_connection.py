@@ -71,6 +71,14 @@ def _remesh_part(s: Surface, h: float, band_only: bool, tag: int) -> Surface:
     return out
 
 
+#: the Hausdorff distance of the connecting bands' remesh, × size: a band is a smooth bridge the
+#: connection made (a half-tube of about the clip distance's radius round a wall's rim), not data
+#: to follow within MMG's default 0.1 × size, which asked for chords of ~1.2 mm on the 2 mm rim of
+#: the lv-epi / lv-endo difference at size 2: 89-92 % of the edges in [h/2, 2h] (staircased pair,
+#: 97.5 % smooth); at 0.3, 99.9 % at sizes 1 and 2, worst triangle 0.73-0.82, band areas within 0.5 %
+BAND_HAUSDORFF = 0.3
+
+
 def band_zone(s: Surface, band_tags, size: float, width: float = 1.5) -> np.ndarray:
     """Triangles of the bands plus those with a vertex within ``width`` × size of a band."""
     from scipy.spatial import cKDTree
@@ -202,7 +210,7 @@ def boolean_connection(s1: Surface, s2: Surface, op: str, clip_distance: float, 
         for i, j, c in pairs if c < 0.5 * size]
     # 8. remesh the connecting bands together with a seam of their neighbours (the
     # band is only ~2ε wide: with its rings frozen its triangles cannot become regular)
-    out = remesh_surface(merged, size, region=band_zone(merged, band_tags, size))
+    out = remesh_surface(merged, size, region=band_zone(merged, band_tags, size), hausdorff=BAND_HAUSDORFF * size)
     if "input_tag" in out.cell_data:
         out.cell_data["input_tag"] = np.where(np.isin(out.tags, band_tags), 0, out.cell_data["input_tag"]).astype(np.int32)
     return out
