@@ -43,8 +43,12 @@ def _warn_fine_rings(surface, h) -> None:
 
     from cardiomesh_cli import console
     from cardiomesh_cli.kernels.topology import boundary_halfedges
+    from cardiomesh_cli.validate import SurfaceFacts
 
-    be = boundary_halfedges(surface.triangles)
+    facts = SurfaceFacts.of(surface)      # the input check's edge table (or watertightness)
+    if facts.closed:
+        return
+    be = boundary_halfedges(surface.triangles, facts.edges)
     if not len(be):
         return
     L = np.linalg.norm(surface.points[be[:, 0]] - surface.points[be[:, 1]], axis=1)

@@ -430,7 +430,7 @@ def test_sliver_cleanup_merges_the_twin_ends_of_two_feature_curves(monkeypatch):
     info = topology.edge_info(F)
     assert not info.inconsistent.any() and (info.counts <= 2).all()
     # without the ends as twins, the needles stay
-    monkeypatch.setattr(sliver_cleanup, "_is_end", lambda m, v: False)
+    monkeypatch.setattr(sliver_cleanup, "_movable_degree", lambda m, v: 0)
     V2, F2, _ = improve_worst(P, T, G, min_quality=0.3, max_length=3.0, feature_edges=feat)
     assert quality.triangle_quality(V2, F2).min() < 0.3
 
@@ -978,8 +978,8 @@ def test_an_mmg_pocket_is_remeshed_again_and_a_flap_dropped(monkeypatch):
     seen = []
     real = remeshing._new_nonmanifold
 
-    def spy(F_in, F_out):
-        out = real(F_in, F_out)
+    def spy(F_out, input_nonmanifold):
+        out = real(F_out, input_nonmanifold)
         seen.append(len(out))
         return out
 

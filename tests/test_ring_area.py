@@ -115,14 +115,14 @@ def test_the_borders_of_a_band_and_a_hole():
 @given(k=st.integers(2, 6), amp=st.floats(0.0, 0.4), waves=st.integers(3, 25), rx=st.floats(6.0, 14.0),
        ry=st.floats(6.0, 14.0))
 def test_property_ring_area_restored_and_cap_stays_planar(k, amp, waves, rx, ry):
-    """Elliptic, jagged rings of 360 points kept as every k-th: the cap's area after is within
+    """Elliptic, jagged rings of 360 points resampled at 360 // k: the cap's area after is within
     0.5 % of the input's and closer to it than before (or as close), every point stays in the
     ring's plane, and no point moves more than 0.15 of its shorter ring edge."""
     def radius(th):
         base = rx * ry / np.sqrt((ry * np.cos(th)) ** 2 + (rx * np.sin(th)) ** 2)
         return base + amp * np.sin(waves * th)
     V0, F0, G0 = cup(radius, 360)
-    V, F, G = cup(radius, 360 // k if 360 % k == 0 else 360 // k)
+    V, F, G = cup(radius, 360 // k)
     a0 = tag_areas(V0, F0, G0)[CAP]
     before = abs(tag_areas(V, F, G)[CAP] / a0 - 1)
     V2, _ = restore_ring_areas(V0, F0, G0, V, F, G)

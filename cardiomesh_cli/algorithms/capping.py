@@ -28,7 +28,9 @@ def ear_clip(points: np.ndarray, loop: np.ndarray, normal: np.ndarray) -> np.nda
     counts: no T-junctions); collinear corners of the staircase are never ears."""
     u, v = _axes(normal)
     q = np.c_[points[loop] @ u, points[loop] @ v]
-    if float(np.sum(q[:, 0] * np.roll(q[:, 1], -1) - np.roll(q[:, 0], -1) * q[:, 1])) < 0:
+    from ..kernels.topology import polygon_signed_area
+
+    if polygon_signed_area(q) < 0:
         loop, q = loop[::-1], q[::-1]
     tiny = 1e-10 * float(np.ptp(q, 0).max()) ** 2
     idx = np.arange(len(loop))
@@ -186,8 +188,9 @@ def _mesh_cap(r, size: float, q: np.ndarray, u: np.ndarray, v: np.ndarray):
         return None          # the ring's points must come back first, as given
     d = V[T]
     a = (d[:, 1, 0] - d[:, 0, 0]) * (d[:, 2, 1] - d[:, 0, 1]) - (d[:, 1, 1] - d[:, 0, 1]) * (d[:, 2, 0] - d[:, 0, 0])
-    if (a <= 0).any() or not np.isclose(0.5 * a.sum(), 0.5 * float(np.sum(
-            q[:, 0] * np.roll(q[:, 1], -1) - np.roll(q[:, 0], -1) * q[:, 1])), rtol=1e-6):
+    from ..kernels.topology import polygon_signed_area
+
+    if (a <= 0).any() or not np.isclose(0.5 * a.sum(), polygon_signed_area(q), rtol=1e-6):
         return None          # turned over or not the polygon: not a cap
     nrm = np.asarray(r.normal, np.float64)
     h = np.zeros(len(V))

@@ -563,6 +563,14 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             ridges = _with_tips(V, F, FR, ridges, tips)
         pass_sizes = first_sizes if k == 0 or np.ndim(sizes) == 0 else _interpolate_sizes(points, tris, sizes, V)
         crossing: set = set()
+        known: list[bool] = []
+
+        def input_nonmanifold(F=F, known=known) -> bool:
+            """Whether MMG's input of this pass has non-manifold edges (found once, when asked)."""
+            if not known:
+                known.append(_nonmanifold(F))
+            return known[0]
+
         for retry in range(3):
             # again at half the Hausdorff distance (a quarter the third time) on the tags that crossed
             glob = hd if STAIRCASE_LOCAL_RETRY else hd / 2 ** retry
@@ -570,7 +578,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             mmg = dict(required_edges=required, ridge_edges=ridges, hausdorff=glob, gradation=gradation,
                        verbose=verbose, required_gradation=required_gradation, hmin=hmin, hmax=hmax)
             V2, F2, FR2, out_info = mmgs_remesh(V, F, FR, pass_sizes, local_hausdorff=local, **mmg)
-            pocket = _new_nonmanifold(F, F2)
+            pocket = _new_nonmanifold(F2, input_nonmanifold)
             if retry == 2:
                 if (k == 0 and not len(pocket) and smoothed is not None and attempt < PRESMOOTH_RETRIES
                         and folded(V2, F2) and folded(smoothed, tris)):
@@ -722,14 +730,23 @@ def _near_crossings(V, V2, F2, radius: float, keep):
     return near
 
 
-def _new_nonmanifold(F_in: np.ndarray, F_out: np.ndarray) -> np.ndarray:
-    """The triangles of ``F_out`` on an edge of more than two triangles, where ``F_in`` had
-    no such edge (none otherwise: a non-manifold input is not MMG's doing)."""
+def _nonmanifold(F: np.ndarray) -> bool:
+    """Whether an edge of ``F`` is in more than two triangles."""
+    from ..kernels import topology
+
+    return bool((topology.edge_info(F).counts > 2).any())
+
+
+def _new_nonmanifold(F_out: np.ndarray, input_nonmanifold) -> np.ndarray:
+    """The triangles of ``F_out`` on an edge of more than two triangles, where the input had
+    no such edge (``input_nonmanifold()``: whether it had, asked only when ``F_out`` has one,
+    and once per MMG pass however often it is retried; none otherwise: a non-manifold input
+    is not MMG's doing)."""
     from ..kernels import topology
 
     e = topology.edge_info(F_out)
     bad = e.counts > 2
-    if not bad.any() or (topology.edge_info(F_in).counts > 2).any():
+    if not bad.any() or input_nonmanifold():
         return np.zeros(0, np.int64)
     return unique_sorted(np.flatnonzero(bad[e.halfedge_edge]) // 3)
 

@@ -30,11 +30,6 @@ RING_INPUT_FLATNESS = 0.001
 RING_MAX_SHIFT = 0.15
 
 
-def _unit_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    return n / np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
-
-
 def _cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
@@ -92,23 +87,23 @@ def restore_ring_areas(V0: np.ndarray, F0: np.ndarray, FR0: np.ndarray, V: np.nd
     after, the input ring's area, largest shift).  ``keep_quality``: a point does not move
     where that would take a triangle of its fan below this quality (or below the quality it
     had, when lower): the ring keeps that chord's loss there."""
-    from .topology import boundary_loops, unique_sorted
+    from .topology import boundary_loops, polygon_signed_area, triangle_normals, unique_sorted
 
     V = np.array(V, np.float64, copy=True)
     V0 = np.asarray(V0, np.float64)
     F, F0 = np.asarray(F, np.int64), np.asarray(F0, np.int64)
     FR, FR0 = np.asarray(FR), np.asarray(FR0)
-    nrm = _unit_normals(V, F)
+    nrm = triangle_normals(V, F)
     align = np.cos(np.radians(RING_OWNER_ANGLE))
-    moves: dict[int, np.ndarray] = {}
+    moves: list = []            # (ring points, their steps) of the tags moved
     report = []
     for t in unique_sorted(FR):
         mine_tris = FR == t
         loops = boundary_loops(F[mine_tris])
         if not loops:
             continue
-        in_loops = boundary_loops(F0[FR0 == t])
-        tag_moves: dict[int, np.ndarray] = {}
+        in_loops = None            # the input's loops of the tag, once a ring of it qualifies
+        tag_moves: list = []
         tag_report = []
         for loop in loops:
             # every border ring of the tag, or none (a band whose one ring moved and the other
@@ -138,16 +133,18 @@ def restore_ring_areas(V0: np.ndarray, F0: np.ndarray, FR0: np.ndarray, V: np.nd
                 pn = -pn
             w = np.cross(pn, u)
             Q = np.c_[(P - c) @ u, (P - c) @ w]
-            a_out = 0.5 * _cross2(Q, np.roll(Q, -1, 0)).sum()
+            a_out = polygon_signed_area(Q)
             # the input ring: of the same tag's border loops about as far round (concentric rings:
             # a band's two borders), the one enclosing the most similar area, the same way round
             # (a hole's loops go the other way: both areas negative)
             best = None
+            if in_loops is None:
+                in_loops = boundary_loops(F0[FR0 == t])
             for l0 in in_loops:
                 if len(l0) < 3 or np.linalg.norm(V0[l0].mean(0) - c) > 0.2 * extent:
                     continue
                 R0 = np.c_[(V0[l0] - c) @ u, (V0[l0] - c) @ w]
-                a0 = 0.5 * _cross2(R0, np.roll(R0, -1, 0)).sum()
+                a0 = polygon_signed_area(R0)
                 off = (V0[l0] - c) @ pn
                 flat = float(np.sqrt(np.mean((off - off.mean()) ** 2))) <= RING_INPUT_FLATNESS * np.sqrt(abs(a0))
                 if flat and a0 * a_out > 0 and 0.8 < a_out / a0 < 1.25:
@@ -170,33 +167,31 @@ def restore_ring_areas(V0: np.ndarray, F0: np.ndarray, FR0: np.ndarray, V: np.nd
             if fixed is not None:
                 shift = np.where(np.asarray(fixed)[loop], 0.0, shift)
             step = shift[:, None] * (right[:, :1] * u + right[:, 1:] * w)
-            for v, d in zip(loop.tolist(), step):   # (the ring's points only)
-                tag_moves[v] = tag_moves.get(v, 0.0) + d
-            Qm = Q + shift[:, None] * right
-            tag_report[-1] = (int(t), len(loop), float(a_out), float(0.5 * _cross2(Qm, np.roll(Qm, -1, 0)).sum()),
+            tag_moves.append((loop, step))
+            tag_report[-1] = (int(t), len(loop), float(a_out), polygon_signed_area(Q + shift[:, None] * right),
                               float(a_in), float(np.abs(shift).max()))
         if all(r is not None for r in tag_report):
-            for v, d in tag_moves.items():
-                moves[v] = moves.get(v, 0.0) + d
+            moves.extend(tag_moves)
             report.extend(tag_report)
     if moves:
-        idx = np.fromiter(moves, np.int64, len(moves))
-        step = np.array([moves[i] for i in idx.tolist()])
+        total = np.zeros_like(V)          # (a point on two rings moves by both)
+        for loop, step in moves:
+            np.add.at(total, loop, step)
+        idx = unique_sorted(np.concatenate([loop for loop, _ in moves]))
+        step = total[idx]
         if keep_quality is not None:
             from .quality import triangle_quality
 
             go = np.zeros(len(V), bool)
             go[idx] = True
-            fan = np.flatnonzero(go[F].any(1))
-            q0 = triangle_quality(V, F[fan])
-            floor = np.minimum(q0, keep_quality)
+            Ff = F[go[F].any(1)]             # the triangles at the ring points
+            floor = np.minimum(triangle_quality(V, Ff), keep_quality)
             for _ in range(4):       # a point held back changes its neighbours' triangles: again
-                W = V.copy()
-                W[idx[go[idx]]] += step[go[idx]]
-                bad = triangle_quality(W, F[fan]) < floor - 1e-12
+                W = V[Ff] + np.where(go[Ff][..., None], total[Ff], 0.0)   # the fan's corners, moved
+                bad = triangle_quality(W.reshape(-1, 3), np.arange(3 * len(Ff)).reshape(-1, 3)) < floor - 1e-12
                 if not bad.any():
                     break
-                go[F[fan][bad].ravel()] = False
+                go[Ff[bad].ravel()] = False
             else:
                 go[:] = False
             keep = go[idx]

@@ -372,16 +372,11 @@ def _feature_degree(m: _Mesh, v: int) -> int:
     return sum(1 for u in m.neighbours(v) if m.is_feature(v, u))
 
 
-def _is_end(m: _Mesh, v: int) -> bool:
-    """Whether ``v`` ends a feature curve: one feature edge, not fixed, features not frozen
-    (a class-2 point of :func:`_cls` that may still go in a collapse along its curve)."""
-    return not (m.fixed[v] or m.frozen) and _feature_degree(m, v) == 1
-
-
-def _is_corner(m: _Mesh, v: int) -> bool:
-    """Whether ``v`` is where three or more feature curves meet, not fixed, features not
-    frozen (a class-2 point of :func:`_cls` that may still merge into a corner beside it)."""
-    return not (m.fixed[v] or m.frozen) and _feature_degree(m, v) >= 3
+def _movable_degree(m: _Mesh, v: int) -> int:
+    """:func:`_feature_degree` of a point the short-edge rules may move, 0 for one they may not
+    (fixed, or the features frozen): 1 ends a feature curve, 3 or more is a corner where curves
+    meet (class-2 points of :func:`_cls` that may still go along a short edge)."""
+    return 0 if (m.fixed[v] or m.frozen) else _feature_degree(m, v)
 
 
 def _on_tag_border(m: _Mesh, v: int) -> bool:
@@ -410,14 +405,16 @@ def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
         # ... and an end of a curve whose last edge is this short one: the curve loses that edge
         close = bool(L[k] < TWIN_RATIO * L.max()) and not feat
         short_end = feat and bool(L[k] < END_RATIO * L.max())
-        ea, eb = (close or short_end) and _is_end(m, a), (close or short_end) and _is_end(m, b)
+        short_corner = feat and bool(L[k] < CORNER_RATIO * L.max())
+        da, db = (_movable_degree(m, a), _movable_degree(m, b)) if close or short_end or short_corner else (0, 0)
+        ea, eb = (close or short_end) and da == 1, (close or short_end) and db == 1
         twin = close and (ca == 1 or ea) and (cb == 1 or eb)
         # ... and a corner joined to a feature point by a short feature edge: two corners (or a
         # corner and a curve) a hair apart merge, the short curve piece between them gone
         # (``CORNER_RATIO``)
-        corner = feat and not (ea or eb) and bool(L[k] < CORNER_RATIO * L.max())
+        corner = short_corner and not (ea or eb)
         if corner:
-            ea, eb = _is_corner(m, a), _is_corner(m, b)
+            ea, eb = da >= 3, db >= 3
             short_end = corner = ea or eb
         order = ((a, b, ca, cb, eb), (b, a, cb, ca, ea))
         if (twin or corner) and _on_tag_border(m, b) and not _on_tag_border(m, a):

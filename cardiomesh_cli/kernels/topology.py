@@ -474,6 +474,13 @@ def _double_area(cols):
     return np.sqrt(x0, out=x0)
 
 
+def polygon_signed_area(q: np.ndarray) -> float:
+    """Signed area of the closed polygon ``q`` (n, 2): positive when it runs counter-clockwise
+    (the shoelace sum)."""
+    q = np.asarray(q, np.float64)
+    return 0.5 * float(np.sum(q[:, 0] * np.roll(q[:, 1], -1) - np.roll(q[:, 0], -1) * q[:, 1]))
+
+
 def signed_volume(points: np.ndarray, tris: np.ndarray) -> float:
     return float(_triangle_blocks(points, tris, _triple).sum() / 6.0)
 
