@@ -204,6 +204,76 @@ def test_tip_rebuild_reopens_the_rv_crescent_tips_only():
         assert np.array_equal(P, s.points) and len(E) == 0
 
 
+def test_tip_rebuild_reopens_a_thin_cavitys_own_tips():
+    """The RV cavity's own surface (biv-rv-endo: its normals point out of the blood) is a thin
+    blade at the crescent's tips, not a gap: the two sheets face away from each other.  Its
+    voxels end it as early, and the rebuild now reopens it too (feature_smoothing.TIP_BLADES):
+    measured on this small RV cavity on 1 mm voxels, against the parametric surface, the
+    rebuild -5.7 -> -3.9 % and the remesh at 1.5 -8.4 -> -6.2 % (at 3: -10.6 -> -6.6 %); one
+    curve per tip line, no triangle turned over, the cap (another tag) untouched."""
+    from cardiomesh_cli import samples
+    from cardiomesh_cli.kernels import feature_smoothing as FS
+
+    truth = tag_areas(samples.generate("biv-rv-endo", **SMALL_BIV))
+    cav = generate("biv-rv-endo", staircase=1.0, **SMALL_BIV)
+    V = FS.smooth_keeping_features(cav.points, cav.triangles, cav.tags, 5)
+    V2, tips = FS.reopen_thin_tips(V, cav.triangles, cav.tags)
+    rebuilt = tag_areas(Surface(V2, cav.triangles, cav.tags))
+    deg = np.bincount(tips.ravel(), minlength=len(V))
+    assert len(tips) >= 20 and deg.max() == 2
+    moved = np.flatnonzero(np.linalg.norm(V2 - V, axis=1) > 0)
+    assert set(np.unique(cav.tags[np.isin(cav.triangles, moved).any(1)]).tolist()) == {4}
+    n0 = topology.triangle_normals(V, cav.triangles)
+    assert (np.einsum("ij,ij->i", topology.triangle_normals(V2, cav.triangles), n0) > 0).all()
+    out = remesh_surface(cav, 1.5)
+    old = FS.TIP_BLADES
+    try:
+        FS.TIP_BLADES = False
+        P, E = FS.reopen_thin_tips(V, cav.triangles, cav.tags)
+        assert len(E) == 0 and np.array_equal(P, V)       # a gap's test alone finds no tip here
+        plain = tag_areas(remesh_surface(cav, 1.5))
+    finally:
+        FS.TIP_BLADES = old
+    assert rebuilt[4] / truth[4] - 1 > -0.045            # measured -3.9 % (-5.7 % unrebuilt)
+    a, b = tag_areas(out)[4] / truth[4] - 1, plain[4] / truth[4] - 1
+    assert a > -0.07 and a - b > 0.015, (a, b)          # measured -6.2 % against -8.4 %
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3
+
+
+def test_a_tip_curve_follows_its_crest_round_a_bend():
+    """A tip line shaped like a U (the RV cavity's two tips meeting at its apex) came back as one
+    cheapest mesh path between its two ends, which cut across the sheet between the arms (on
+    the staircased RV cavity on 0.8 mm voxels for 88 median edges, kept by MMG as a crease where
+    there is none); through waypoints along its crest chain (``TIP_WAYPOINT``) it follows the U."""
+    from cardiomesh_cli.kernels import feature_smoothing as FS
+
+    m = 41
+    gx, gy = np.meshgrid(np.arange(m, dtype=float), np.arange(m, dtype=float), indexing="ij")
+    P = np.c_[gx.ravel(), gy.ravel(), np.zeros(m * m)]
+    idx = np.arange(m * m).reshape(m, m)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    T = np.r_[np.c_[a, b, c], np.c_[a, c, d]]
+    edges = topology.edge_info(T).edges
+    x, y = P[:, 0], P[:, 1]
+    crest = (((x == 14) | (x == 26)) & (y >= 2) & (y <= 38)) | ((y == 2) & (x >= 14) & (x <= 26))
+    allowed = np.ones(len(P), bool)
+    ptag = np.zeros(len(P), np.int64)
+    for wp, follows in ((FS.TIP_WAYPOINT, True), (1e9, False)):
+        old = FS.TIP_WAYPOINT
+        try:
+            FS.TIP_WAYPOINT = wp
+            tips = FS._tip_polylines(P.copy(), edges, crest, allowed, ptag, 1.0)
+        finally:
+            FS.TIP_WAYPOINT = old
+        on = crest[np.unique(tips)].mean()
+        deg = np.bincount(tips.ravel(), minlength=len(P))
+        assert deg.max() == 2 and (deg == 1).sum() == 2
+        if follows:
+            assert on > 0.95, on                          # along the U
+        else:
+            assert on < 0.8, on                           # the one cheapest path: across it
+
+
 def test_sharpening_rebuilds_the_rounded_base_crease_and_leaves_sharp_caps():
     from cardiomesh_cli import samples
     from cardiomesh_cli.kernels.feature_smoothing import planar_tags, sharpen_planar_creases
@@ -445,15 +515,29 @@ def test_sliver_cleanup_shortens_a_curve_whose_last_edge_is_a_hair(monkeypatch):
                        0.45)   # measured 0.495 / 0.174
 
 
+def _tips_as_found(monkeypatch):
+    """The thin tips rebuilt as before the blades' tips, the waypoints along the crest and the
+    rebuild's own crossing test (``feature_smoothing.TIP_BLADES``, ``TIP_WAYPOINT``,
+    ``TIP_UNCROSS_ROUNDS``): the surfaces some of the rules were found on, which these mend
+    before the rules are needed."""
+    from cardiomesh_cli.kernels import feature_smoothing
+
+    monkeypatch.setattr(feature_smoothing, "TIP_BLADES", False)
+    monkeypatch.setattr(feature_smoothing, "TIP_WAYPOINT", 1e9)
+    monkeypatch.setattr(feature_smoothing, "TIP_UNCROSS_ROUNDS", 0)
+
+
 def _assert_rule_mends(monkeypatch, name, voxel, h, off: dict, floor):
     """``name`` staircased on ``voxel`` mm voxels, remeshed at ``h``: valid, worst triangle at
     least ``floor``; with the ``sliver_cleanup`` constants ``off`` set so (the rule switched off)
     below 0.3, and the tag areas as with it (within 0.2 %; the thin RV crescent's own -3 / +3 %
-    against the staircase are the same either way)."""
+    against the staircase are the same either way).  The thin tips are rebuilt as when the rules
+    were found (``_tips_as_found``)."""
     from cardiomesh_cli import samples
     from cardiomesh_cli.kernels import sliver_cleanup
     from cardiomesh_cli.validate import failures
 
+    _tips_as_found(monkeypatch)
     s = samples.generate(name, staircase=voxel)
     out = remesh_surface(s, h)
     assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
@@ -1022,6 +1106,7 @@ def test_a_quality_pass_that_crosses_is_redone_around_the_crossing(monkeypatch):
         return real(*a, **k)
 
     monkeypatch.setattr(sliver_cleanup, "improve_worst", spy)
+    _tips_as_found(monkeypatch)
     out = remesh_surface(samples.generate("biv-wall", staircase=1.5), 1.0)
     assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
     assert len(calls) >= 2 and calls[0] is None and calls[-1] is not None and calls[-1].any()
@@ -1045,11 +1130,13 @@ def test_a_presmoothing_that_crosses_is_redone_with_the_points_there_kept(monkey
     """The RV cavity staircased on 1.3 mm voxels at 4: the pre-smoothing drew the crescent's two
     sheets through each other (2 crossing pairs before MMG, which no Hausdorff distance undid:
     ``remesh`` refused its own result, 3 pairs).  When MMG's first pass cannot undo it, all runs
-    again with the input's 43 points near the crossing kept."""
+    again with the input's 43 points near the crossing kept.  (The thin tips rebuilt as then: the
+    rebuild's own crossing test now puts back the 5 points that made it cross, worst 0.303.)"""
     from cardiomesh_cli import samples
     from cardiomesh_cli.algorithms import remeshing
     from cardiomesh_cli.validate import failures
 
+    _tips_as_found(monkeypatch)
     s = samples.generate("biv-rv-endo", staircase=1.3)
     clean = ["closed", "manifold", "oriented", "no_self_intersections"]
     out = remesh_surface(s, 4.0)
@@ -1057,6 +1144,24 @@ def test_a_presmoothing_that_crosses_is_redone_with_the_points_there_kept(monkey
     assert quality.triangle_quality(out.points, out.triangles).min() >= 0.5     # measured 0.697
     monkeypatch.setattr(remeshing, "PRESMOOTH_RETRIES", 0)
     before = remesh_surface(s, 4.0)
+    assert any("self-intersecting" in f for f in failures(before, clean))
+
+
+def test_rebuilt_tips_mmg_cannot_keep_apart_are_dropped(monkeypatch):
+    """The RV cavity staircased on 1 mm voxels at 2: its rebuilt thin tips (a blade) come so thin
+    that MMG's first pass crosses them at every Hausdorff distance (``remesh`` would refuse its
+    result: 7 pairs); then all runs again without the rebuild (STAIRCASE_TIPS_FALLBACK)."""
+    from cardiomesh_cli import samples
+    from cardiomesh_cli.algorithms import remeshing
+    from cardiomesh_cli.validate import failures
+
+    s = samples.generate("biv-rv-endo", staircase=1.0)
+    clean = ["closed", "manifold", "oriented", "no_self_intersections"]
+    out = remesh_surface(s, 2.0)
+    assert failures(out, clean) == []
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3     # measured 0.359
+    monkeypatch.setattr(remeshing, "STAIRCASE_TIPS_FALLBACK", False)
+    before = remesh_surface(s, 2.0)
     assert any("self-intersecting" in f for f in failures(before, clean))
 
 

@@ -197,6 +197,10 @@ STAIRCASE_SHARPEN = True
 #: points alone, as ridges, came in 16 pieces with 14 branch points: worst triangle 0.05-0.42,
 #: 98.7 % of the edges in range at 3.0.)
 STAIRCASE_TIPS = True
+#: when MMG's first pass still crosses at a quarter of the Hausdorff distance with rebuilt tips
+#: (and the pre-smoothing does not), all runs again without the rebuild: a thin blade's rebuilt
+#: tip (the staircased RV cavity on 1 mm voxels at size 2) was too thin for MMG at any distance
+STAIRCASE_TIPS_FALLBACK = True
 #: an MMG pass that makes a staircase surface cross itself is redone at half (then a quarter)
 #: the Hausdorff distance on the tags that crossed only (MMG's local parameters), not everywhere:
 #: the thin RV wedge at a rebuilt tip crossed at size 3, and a fifth of the size everywhere
@@ -474,7 +478,8 @@ def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle, min_quality, wors
 
 
 def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradation, angle, verbose,
-                       required_gradation, staircase, tol, min_quality=None, hold=None, attempt=0):
+                       required_gradation, staircase, tol, min_quality=None, hold=None, attempt=0,
+                       tips_rebuilt=True):
     """MMG on a smooth surface (one pass, MMG's own ridge detection) or on a
     segmentation-like one (pre-smoothing, MMG with the creases given as ridges, a
     quality pass).
@@ -542,7 +547,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         FR = refs
     smoothed = None
     if STAIRCASE_PRESMOOTH:
-        V, tips = _presmooth(V, tris, refs, fixed if hold is None else fixed | hold, crease, h)
+        V, tips = _presmooth(V, tris, refs, fixed if hold is None else fixed | hold, crease, h, tips_rebuilt)
         smoothed = V
     first_sizes = sizes
     if STAIRCASE_SPLIT_LONG:
@@ -593,7 +598,17 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
                     return _mmg_remesh_passes(points, tris, refs, sizes, required, hausdorff=hausdorff,
                                               gradation=gradation, angle=angle, verbose=verbose,
                                               required_gradation=required_gradation, staircase=staircase,
-                                              tol=tol, min_quality=min_quality, hold=near, attempt=attempt + 1)
+                                              tol=tol, min_quality=min_quality, hold=near, attempt=attempt + 1,
+                                              tips_rebuilt=tips_rebuilt)
+                if k == 0 and not len(pocket) and len(tips) and STAIRCASE_TIPS_FALLBACK and folded(V2, F2):
+                    # a rebuilt tip too thin for MMG at any Hausdorff distance: all again without
+                    # the rebuild (the tip as the voxels left it)
+                    console.info("MMG could not keep the rebuilt thin tips from crossing; again without them")
+                    return _mmg_remesh_passes(points, tris, refs, sizes, required, hausdorff=hausdorff,
+                                              gradation=gradation, angle=angle, verbose=verbose,
+                                              required_gradation=required_gradation, staircase=staircase,
+                                              tol=tol, min_quality=min_quality, hold=hold, attempt=attempt,
+                                              tips_rebuilt=False)
                 break
             if not (len(pocket) or folded(V2, F2)):
                 break
@@ -692,9 +707,9 @@ QUALITY_PASS_RETRIES = 2
 PRESMOOTH_RETRIES = 2
 
 
-def _presmooth(V, tris, refs, fixed, crease: float, h: float):
+def _presmooth(V, tris, refs, fixed, crease: float, h: float, rebuild_tips: bool = True):
     """The ``STAIRCASE_PRESMOOTH`` passes that keep tag borders and creases (and the rebuilt thin
-    tips) as curves; returns the points and the tips' edges."""
+    tips, unless ``rebuild_tips`` is False) as curves; returns the points and the tips' edges."""
     from ..kernels.feature_smoothing import smooth_keeping_features
 
     tips = np.zeros((0, 2), np.int64)
@@ -702,7 +717,7 @@ def _presmooth(V, tris, refs, fixed, crease: float, h: float):
     # found after a few passes, when the steps have gone and true creases have not
     first = min(STAIRCASE_PRESMOOTH, 5)
     V = smooth_keeping_features(V, tris, refs, first, fixed=fixed)
-    if STAIRCASE_TIPS:
+    if STAIRCASE_TIPS and rebuild_tips:
         # (after the first passes: the normals of a raw staircase are too noisy to tell a
         # thin gap's two sheets; the rebuilt tips are kept as curves from here on)
         from ..kernels.feature_smoothing import reopen_thin_tips

@@ -489,6 +489,10 @@ TIP_GAP = 3.0
 TIP_FACING = -0.5
 #: a wedge opening below this (degrees) is a parallel gap, not a tip: left alone
 TIP_MIN_OPENING = 10.0
+#: the same for a thin blade (two sheets of one tag facing away from each other: a thin
+#: cavity's own surface, the RV blood pool's crescent tips): its voxels end it as early
+#: (measured: the staircased RV cavity on 0.8 mm voxels up to 1.5 mm short along both tips)
+TIP_BLADES = True
 #: the normals are averaged over this many rings (a staircase's steps tilt them)
 TIP_NORMAL_RINGS = 1
 #: the sheets' planes come from up to this many of their points within TIP_PLANE_REACH median
@@ -573,20 +577,28 @@ def reopen_thin_tips(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray
     v = cand[:, None]
     dv = p0[jj] - p0[v]
     facing = (np.einsum("ij,ikj->ik", N[cand], N[jj]) < TIP_FACING)
-    ahead = (np.einsum("ikj,ij->ik", dv, N[cand]) > 0.25 * spacing) & (np.einsum("ikj,ikj->ik", -dv, N[jj]) > 0.25 * spacing)
-    pair = ok & facing & ahead & (ptag[jj] == ptag[v])
+    # across a gap each point lies ahead of the other's normal; across a blade (the thin
+    # wedge is the material: a cavity's own surface, normals out of it) behind it
+    ahead_c = np.einsum("ikj,ij->ik", dv, N[cand])
+    ahead_j = np.einsum("ikj,ikj->ik", -dv, N[jj])
+    gap = (ahead_c > 0.25 * spacing) & (ahead_j > 0.25 * spacing)
+    across = gap | ((ahead_c < -0.25 * spacing) & (ahead_j < -0.25 * spacing)) if TIP_BLADES else gap
+    pair = ok & facing & across & (ptag[jj] == ptag[v])
     has = pair.any(1)
     if not has.any():
         return p, none
     first = np.argmax(pair, 1)                       # the nearest facing point across the gap
     sheet = cand[has]
     partner = jj[has, first[has]]
-    # the wedge's opening and its axis (into the gap, away from the tip)
+    # +1 across a gap, -1 across a blade: the side of the wedge the normals point to
+    side = np.where(gap[has, first[has]], 1.0, -1.0)
+    # the wedge's opening and its axis (into the gap or the blade, away from the tip)
     nv, nu = N[sheet], N[partner]
-    axis = nv + nu
+    axis = (nv + nu) * side[:, None]
     opening = np.degrees(np.arccos(np.clip(-np.einsum("ij,ij->i", nv, nu), -1.0, 1.0)))
     wedge = opening > TIP_MIN_OPENING
-    sheet, partner, nv, nu, axis = sheet[wedge], partner[wedge], nv[wedge], nu[wedge], axis[wedge]
+    sheet, partner, nv, nu, axis, side = (sheet[wedge], partner[wedge], nv[wedge], nu[wedge], axis[wedge],
+                                          side[wedge])
     if len(sheet) < 4:
         return p, none
     axis /= np.maximum(_norm(axis), 1e-300)[:, None]
@@ -605,7 +617,8 @@ def reopen_thin_tips(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray
     j0 = js[:, 0]
     a = axis[j0]
     mid = 0.5 * (p0[sheet[j0]] + p0[partner[j0]])
-    cap = ((np.einsum("ij,ij->i", N[rest], a) > 0.5) & (np.einsum("ij,ij->i", p0[rest] - mid, a) < 0.0)
+    # (the rounded end faces away from the tip across a gap, towards it on a blade)
+    cap = ((side[j0] * np.einsum("ij,ij->i", N[rest], a) > 0.5) & (np.einsum("ij,ij->i", p0[rest] - mid, a) < 0.0)
            & (ptag[rest] == ptag[sheet[j0]]))
     rest, ds, js, a = rest[cap], ds[cap], js[cap], a[cap]
     if not len(rest):
@@ -709,6 +722,53 @@ def reopen_thin_tips(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray
         f = 0.5 ** shift[back]
         f[shift[back] >= 4] = 0.0
         p[back] = before[back] + f[:, None] * (onto[back] - before[back])
+    return _uncross(p0, p, tris, tip)
+
+
+#: rounds of :func:`_uncross` (each puts back the moved points of the triangles still crossing;
+#: 0: none), and the times a point goes half the way back before it goes all of it
+TIP_UNCROSS_ROUNDS = 5
+TIP_UNCROSS_HALVINGS = 3
+
+
+def _uncross(p0: np.ndarray, p: np.ndarray, tris: np.ndarray, tip: np.ndarray):
+    """The rebuild put back where it makes the surface cross itself: the moved points of the
+    triangles in new crossings (pairs with a moved triangle that ``p0`` does not have) go half
+    the way back to ``p0`` (a few times), then all of it; the tip edges at a point put back
+    all the way are dropped.  (A thin blade's rebuilt tip crossed its other sheet: the
+    staircased RV cavity on 1 mm voxels, 6 pairs left after MMG at size 2; 5 points rebuilt
+    without a tip line on 1.3 mm voxels made the pre-smoothing cross, which MMG could not undo.)"""
+    from .intersect import self_intersecting_pairs
+
+    base = None
+    back_all = np.zeros(len(p), bool)
+    halved = np.zeros(len(p), np.int64)
+    for _ in range(TIP_UNCROSS_ROUNDS):
+        moved = (p[:, 0] != p0[:, 0]) | (p[:, 1] != p0[:, 1]) | (p[:, 2] != p0[:, 2])
+        if not moved.any():
+            break
+        groups = np.where(moved[tris].any(1), 3, 1).astype(np.uint8)
+        pairs = self_intersecting_pairs(p, tris, groups=groups)
+        if not len(pairs):
+            break
+        m = np.int64(len(tris))
+        if base is None:          # the input's own crossings among the triangles that can move
+            b = self_intersecting_pairs(p0, tris, groups=groups)
+            base = b[:, 0] * m + b[:, 1]
+        pairs = pairs[~np.isin(pairs[:, 0] * m + pairs[:, 1], base)]
+        if not len(pairs):
+            break
+        back = np.zeros(len(p), bool)
+        back[tris[pairs.ravel()].ravel()] = True
+        back &= moved
+        # half the way back, then all of it
+        last = halved[back] >= TIP_UNCROSS_HALVINGS
+        idx = np.flatnonzero(back)
+        p[idx] = np.where(last[:, None], p0[idx], 0.5 * (p0[idx] + p[idx]))
+        halved[idx] += 1
+        back_all[idx[last]] = True
+    if back_all.any() and len(tip):
+        tip = tip[~(back_all[tip[:, 0]] | back_all[tip[:, 1]])]
     return p, tip
 
 
@@ -751,9 +811,57 @@ TIP_MIN_LENGTH = 4.0
 #: on the mesh path along a tip line, an edge not between two crest points costs this many
 #: times its length (the path follows the crest and bridges its gaps the short way)
 TIP_OFF_CREST_COST = 4.0
+#: the tip's mesh path runs through points of its crest chain (the spanning tree's longest path)
+#: this many median edge lengths apart: one cheapest path between the chain's two ends cut
+#: across the sheet where the crest bends (the RV cavity's two tips meeting at its apex: 88
+#: median edges off the crest, kept by MMG as a crease where there is none)
+TIP_WAYPOINT = 3.0
 #: a tip line's end within this many median edge lengths of a tag border (or a fixed point) is
 #: carried on to it: a corner MMG keeps just short of the border leaves short edges between
 TIP_END_SNAP = 3.0
+
+
+def _tree_path(pred: np.ndarray, a: int, b: int) -> np.ndarray:
+    """The nodes from ``a`` to ``b`` in a shortest-path tree from ``a`` (its predecessors)."""
+    out = [b]
+    while out[-1] != a:
+        out.append(int(pred[out[-1]]))
+    return np.array(out[::-1], np.int64)
+
+
+def _mesh_path_along(mesh, chain: np.ndarray, along: np.ndarray, spacing: float) -> np.ndarray | None:
+    """The cheapest mesh path through waypoints of ``chain`` (mesh nodes in order, ``along``
+    their distance along it), one every ``TIP_WAYPOINT`` median edge lengths, each leg the
+    cheapest path between two waypoints; loops where a leg turns back on the last one are
+    cut out.  None when a leg has no path within reach."""
+    from scipy.sparse.csgraph import dijkstra
+
+    pick = [0]
+    for k in range(1, len(chain)):
+        if along[k] - along[pick[-1]] >= TIP_WAYPOINT * spacing:
+            pick.append(k)
+    if pick[-1] != len(chain) - 1:
+        pick.append(len(chain) - 1)
+    way = chain[pick]
+    reach = 2.0 * TIP_OFF_CREST_COST * (TIP_WAYPOINT + TIP_LINK) * spacing
+    dist, pred = dijkstra(mesh, indices=way[:-1], return_predecessors=True, limit=reach)
+    path: list[int] = [int(way[0])]
+    at: dict[int, int] = {int(way[0]): 0}
+    for i in range(len(way) - 1):
+        if not np.isfinite(dist[i, way[i + 1]]):
+            return None
+        leg = [int(way[i + 1])]
+        while leg[-1] != way[i]:
+            leg.append(int(pred[i, leg[-1]]))
+        for v in leg[-2::-1]:
+            if v in at:                       # back on the path: the loop goes
+                for u in path[at[v] + 1:]:
+                    del at[u]
+                del path[at[v] + 1:]
+            else:
+                at[v] = len(path)
+                path.append(v)
+    return np.array(path, np.int64)
 
 
 def _tip_polylines(p: np.ndarray, edges: np.ndarray, crest: np.ndarray, allowed: np.ndarray,
@@ -821,18 +929,15 @@ def _tip_polylines(p: np.ndarray, edges: np.ndarray, crest: np.ndarray, allowed:
             continue
         d0 = dijkstra(tree, indices=mem[0])
         a = mem[np.argmax(np.where(np.isfinite(d0[mem]), d0[mem], -1.0))]
-        d1 = dijkstra(tree, indices=a)
+        d1, pred1 = dijkstra(tree, indices=a, return_predecessors=True)
         b = mem[np.argmax(np.where(np.isfinite(d1[mem]), d1[mem], -1.0))]
         if d1[b] < TIP_MIN_LENGTH * spacing:
             continue
-        dist, pred = dijkstra(mesh, indices=local[c[a]], return_predecessors=True)
-        j = int(local[c[b]])
-        if not np.isfinite(dist[j]):
+        chain = _tree_path(pred1, a, b)
+        path = _mesh_path_along(mesh, local[c[chain]], d1[chain], spacing)
+        if path is None:
             continue
-        path = [j]
-        while path[-1] != local[c[a]]:
-            path.append(int(pred[path[-1]]))
-        path = sub[np.array(path[::-1])]
+        path = sub[path]
         if TIP_FIT:
             _fit_along(p, path, crest[path], spacing)
         if len(snap):
