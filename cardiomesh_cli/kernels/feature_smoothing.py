@@ -534,6 +534,12 @@ def reopen_thin_tips(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray
     crest points' edges alone they came in 16 pieces with 14 branch points, each end and
     branch a corner MMG keeps (slivers and short edges at the tips).
 
+    With ``TIP_BLADES`` the same for a thin blade, two sheets facing away from each other (the
+    thin part is the material: a cavity's own surface, the RV blood pool): its rounded end faces
+    towards the tip instead of away.  The tip curve runs through waypoints along its crest
+    (``TIP_WAYPOINT``), and a rebuild that makes the surface cross itself is put back there
+    (:func:`_uncross`).
+
     Returns the new points (a copy) and the tip edges (k, 2): one path per tip line, with
     no branch (a crease to keep as a curve)."""
     from scipy.spatial import cKDTree
