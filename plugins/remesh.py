@@ -26,13 +26,19 @@ def remesh(surface, size=None, size_array: str | None = None, tags: list[int] | 
 
     if (size is None) == (size_array is None):
         raise InputError("give exactly one of `size` and `size_array`", param=("size", "size_array"))
-    if rings not in RING_MODES:
-        raise InputError(f"rings {rings!r} is not one of {', '.join(RING_MODES)}", param="rings")
+    _check_rings(rings)
     h = require_point_array(surface, size_array, None) if size_array is not None else size
     if rings == "keep":
         _warn_fine_rings(surface, h)
     return remesh_surface(surface, h, tags=tags or None, hausdorff=hausdorff, gradation=gradation,
                           surface_kind=surface_kind, min_quality=min_quality, keep_rings=rings == "keep")
+
+
+def _check_rings(rings: str) -> None:
+    from cardiomesh_cli.errors import InputError
+
+    if rings not in RING_MODES:
+        raise InputError(f"rings {rings!r} is not one of {', '.join(RING_MODES)}", param="rings")
 
 
 def _warn_fine_rings(surface, h) -> None:
@@ -120,10 +126,10 @@ def command(
 
         raise InputError(f"--min-quality {min_quality}: give 0 (no quality pass) to {MAX_MIN_QUALITY:g}")
 
-    if rings not in RING_MODES:
-        from cardiomesh_cli.errors import InputError
+    from cardiomesh_cli.options import reporting
 
-        raise InputError(f"--rings {rings!r} is not one of {', '.join(RING_MODES)}")
+    with reporting(input):
+        _check_rings(rings)        # (before the staircase test: the library's own message)
     if surface_kind not in SURFACE_KINDS:
         from cardiomesh_cli.errors import InputError
 
@@ -148,8 +154,6 @@ def command(
         check_budget(estimate_surface(s, size), max_elements, f"remeshing at --size {size:g}", input)
     state = failures_each(s, ("closed", "oriented"))
     closed_in, oriented_in = not state["closed"], not state["oriented"]
-    from cardiomesh_cli.options import reporting
-
     with console.step("remeshing"), reporting(input):
         out = remesh(s, size, size_array, tag_list, hausdorff, None if gradation == 0 else gradation, surface_kind,
                      min_quality, rings)

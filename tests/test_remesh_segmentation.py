@@ -240,6 +240,29 @@ def test_tip_rebuild_reopens_a_thin_cavitys_own_tips():
     assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3
 
 
+def test_a_tip_rebuild_that_crosses_is_put_back_there(monkeypatch):
+    """The RV cavity on 1 mm voxels: its rebuilt blade tip crossed the other sheet (3 pairs
+    right after the rebuild).  The rebuilt points of the crossing triangles go half the way back
+    (``_uncross``): 13 of the 254 moved points, each nearer where it was, no crossing, and the
+    tip curve whole (every edge kept: no point went all the way back)."""
+    from cardiomesh_cli import samples
+    from cardiomesh_cli.kernels import feature_smoothing as FS
+    from cardiomesh_cli.validate import failures
+
+    s = samples.generate("biv-rv-endo", staircase=1.0)
+    V = FS.smooth_keeping_features(s.points, s.triangles, s.tags, 5)
+    P, E = FS.reopen_thin_tips(V, s.triangles, s.tags)
+    monkeypatch.setattr(FS, "TIP_UNCROSS_ROUNDS", 0)
+    P0, E0 = FS.reopen_thin_tips(V, s.triangles, s.tags)
+    clean = ["no_self_intersections"]
+    assert failures(Surface(P, s.triangles, s.tags), clean) == []
+    assert failures(Surface(P0, s.triangles, s.tags), clean) != []
+    back = np.linalg.norm(P - P0, axis=1) > 0
+    assert 0 < back.sum() <= 30                                       # measured 13
+    assert (np.linalg.norm(P - V, axis=1)[back] < np.linalg.norm(P0 - V, axis=1)[back]).all()
+    assert np.array_equal(E, E0)
+
+
 def test_a_tip_curve_follows_its_crest_round_a_bend():
     """A tip line shaped like a U (the RV cavity's two tips meeting at its apex) came back as one
     cheapest mesh path between its two ends, which cut across the sheet between the arms (on
@@ -1159,7 +1182,7 @@ def test_rebuilt_tips_mmg_cannot_keep_apart_are_dropped(monkeypatch):
     clean = ["closed", "manifold", "oriented", "no_self_intersections"]
     out = remesh_surface(s, 2.0)
     assert failures(out, clean) == []
-    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3     # measured 0.359
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.3     # measured 0.449
     monkeypatch.setattr(remeshing, "STAIRCASE_TIPS_FALLBACK", False)
     before = remesh_surface(s, 2.0)
     assert any("self-intersecting" in f for f in failures(before, clean))

@@ -564,3 +564,19 @@ def test_retagging_commands_take_a_non_manifold_segmentation(tmp_path, cli):
     assert np.array_equal(a.triangles, s.triangles) and (a.tags == 2).any()
     r = cli("tag", "connectivity", src, "-o", tmp_path / "k.vtp")
     assert r.code == 2 and "non-manifold" in r.err
+
+
+def test_shortest_paths_say_which_targets_they_miss():
+    """``geodesic.shortest_paths``: None for a target on another piece or beyond ``limit``, and
+    the draw tagger's loop refuses control points on two pieces."""
+    from cardiomesh_cli.kernels.geodesic import edge_graph, shortest_paths, trace_loop
+
+    # two triangles apart: 0-1-2 and 3-4-5
+    P = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [5, 0, 0], [6, 0, 0], [5, 1, 0]], float)
+    T = np.array([[0, 1, 2], [3, 4, 5]])
+    g = edge_graph(P, T)
+    paths = shortest_paths(g, np.array([0, 0, 0]), np.array([2, 4, 1]))
+    assert paths[0].tolist() == [0, 2] and paths[1] is None and paths[2].tolist() == [0, 1]
+    assert shortest_paths(g, np.array([0]), np.array([1]), limit=0.5) == [None]
+    with pytest.raises(InputError, match="disconnected"):
+        trace_loop(Surface(P, T), [[0, 0, 0], [1, 0, 0], [5, 0, 0]])

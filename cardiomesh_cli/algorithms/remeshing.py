@@ -479,7 +479,7 @@ def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle, min_quality, wors
 
 def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradation, angle, verbose,
                        required_gradation, staircase, tol, min_quality=None, hold=None, attempt=0,
-                       tips_rebuilt=True):
+                       tips_rebuilt=True, _prepared=None):
     """MMG on a smooth surface (one pass, MMG's own ridge detection) or on a
     segmentation-like one (pre-smoothing, MMG with the creases given as ridges, a
     quality pass).
@@ -501,7 +501,9 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     the quality passes' target instead of :data:`SMOOTH_MIN_QUALITY` /
     :data:`STAIRCASE_MIN_QUALITY` (0: no pass).  Where MMG cannot undo a crossing the
     pre-smoothing made, all of it runs again with the input's points near that crossing
-    (``hold``) left where they were (``attempt``: how many times so far).
+    (``hold``) left where they were (``attempt``: how many times so far); where it cannot
+    keep the rebuilt thin tips apart, again without them (``tips_rebuilt``).  ``_prepared``:
+    what such a run shares with the first (the input's crossing test, the sharpened creases).
     """
     from .. import console
     from ..kernels import sliver_cleanup
@@ -519,7 +521,17 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         return _drop_flaps(V, F, FR)
     from ..kernels.intersect import self_intersecting_pairs
 
-    input_state: list[bool] = []
+    prepared = {} if _prepared is None else _prepared
+    input_state: list[bool] = prepared.setdefault("input_clean", [])
+
+    def again(**changes):
+        """All of the segmentation path once more, on the same input, with ``changes``."""
+        kw = dict(hausdorff=hausdorff, gradation=gradation, angle=angle, verbose=verbose,
+                  required_gradation=required_gradation, staircase=staircase, tol=tol, min_quality=min_quality,
+                  hold=hold, attempt=attempt, tips_rebuilt=tips_rebuilt, _prepared=prepared)
+        return _mmg_remesh_passes(points, tris, refs_in, sizes, required_in, **{**kw, **changes})
+
+    refs_in, required_in = refs, required
 
     def folded(V2, F2) -> bool:
         """The pass made a crossing the input does not have (the input is tested once, lazily)."""
@@ -543,7 +555,9 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     if STAIRCASE_SHARPEN:
         from ..kernels.feature_smoothing import sharpen_planar_creases
 
-        V, refs = sharpen_planar_creases(V, tris, refs, fixed=fixed)
+        if "sharpened" not in prepared:
+            prepared["sharpened"] = sharpen_planar_creases(V, tris, refs, fixed=fixed)
+        V, refs = prepared["sharpened"]
         FR = refs
     smoothed = None
     if STAIRCASE_PRESMOOTH:
@@ -595,20 +609,12 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
                                            3.0 * median_edge_length(points, tris) * 2 ** attempt, hold)
                     console.info(f"the pre-smoothing made the surface cross itself; again with "
                                  f"{int((near & ~fixed).sum())} points near the crossing kept")
-                    return _mmg_remesh_passes(points, tris, refs, sizes, required, hausdorff=hausdorff,
-                                              gradation=gradation, angle=angle, verbose=verbose,
-                                              required_gradation=required_gradation, staircase=staircase,
-                                              tol=tol, min_quality=min_quality, hold=near, attempt=attempt + 1,
-                                              tips_rebuilt=tips_rebuilt)
+                    return again(hold=near, attempt=attempt + 1)
                 if k == 0 and not len(pocket) and len(tips) and STAIRCASE_TIPS_FALLBACK and folded(V2, F2):
                     # a rebuilt tip too thin for MMG at any Hausdorff distance: all again without
                     # the rebuild (the tip as the voxels left it)
                     console.info("MMG could not keep the rebuilt thin tips from crossing; again without them")
-                    return _mmg_remesh_passes(points, tris, refs, sizes, required, hausdorff=hausdorff,
-                                              gradation=gradation, angle=angle, verbose=verbose,
-                                              required_gradation=required_gradation, staircase=staircase,
-                                              tol=tol, min_quality=min_quality, hold=hold, attempt=attempt,
-                                              tips_rebuilt=False)
+                    return again(tips_rebuilt=False)
                 break
             if not (len(pocket) or folded(V2, F2)):
                 break

@@ -827,20 +827,12 @@ TIP_WAYPOINT = 3.0
 TIP_END_SNAP = 3.0
 
 
-def _tree_path(pred: np.ndarray, a: int, b: int) -> np.ndarray:
-    """The nodes from ``a`` to ``b`` in a shortest-path tree from ``a`` (its predecessors)."""
-    out = [b]
-    while out[-1] != a:
-        out.append(int(pred[out[-1]]))
-    return np.array(out[::-1], np.int64)
-
-
 def _mesh_path_along(mesh, chain: np.ndarray, along: np.ndarray, spacing: float) -> np.ndarray | None:
     """The cheapest mesh path through waypoints of ``chain`` (mesh nodes in order, ``along``
     their distance along it), one every ``TIP_WAYPOINT`` median edge lengths, each leg the
     cheapest path between two waypoints; loops where a leg turns back on the last one are
     cut out.  None when a leg has no path within reach."""
-    from scipy.sparse.csgraph import dijkstra
+    from .geodesic import shortest_paths
 
     pick = [0]
     for k in range(1, len(chain)):
@@ -850,16 +842,13 @@ def _mesh_path_along(mesh, chain: np.ndarray, along: np.ndarray, spacing: float)
         pick.append(len(chain) - 1)
     way = chain[pick]
     reach = 2.0 * TIP_OFF_CREST_COST * (TIP_WAYPOINT + TIP_LINK) * spacing
-    dist, pred = dijkstra(mesh, indices=way[:-1], return_predecessors=True, limit=reach)
+    legs = shortest_paths(mesh, way[:-1], way[1:], limit=reach, directed=True)
+    if any(leg is None for leg in legs):
+        return None
     path: list[int] = [int(way[0])]
     at: dict[int, int] = {int(way[0]): 0}
-    for i in range(len(way) - 1):
-        if not np.isfinite(dist[i, way[i + 1]]):
-            return None
-        leg = [int(way[i + 1])]
-        while leg[-1] != way[i]:
-            leg.append(int(pred[i, leg[-1]]))
-        for v in leg[-2::-1]:
+    for leg in legs:
+        for v in leg[1:].tolist():
             if v in at:                       # back on the path: the loop goes
                 for u in path[at[v] + 1:]:
                     del at[u]
@@ -886,6 +875,8 @@ def _tip_polylines(p: np.ndarray, edges: np.ndarray, crest: np.ndarray, allowed:
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components, dijkstra, minimum_spanning_tree
     from scipy.spatial import cKDTree
+
+    from .geodesic import predecessor_path
 
     none = np.zeros((0, 2), np.int64)
     c = np.flatnonzero(crest)
@@ -939,7 +930,7 @@ def _tip_polylines(p: np.ndarray, edges: np.ndarray, crest: np.ndarray, allowed:
         b = mem[np.argmax(np.where(np.isfinite(d1[mem]), d1[mem], -1.0))]
         if d1[b] < TIP_MIN_LENGTH * spacing:
             continue
-        chain = _tree_path(pred1, a, b)
+        chain = predecessor_path(pred1, a, b)
         path = _mesh_path_along(mesh, local[c[chain]], d1[chain], spacing)
         if path is None:
             continue
@@ -958,10 +949,7 @@ def _tip_polylines(p: np.ndarray, edges: np.ndarray, crest: np.ndarray, allowed:
                 if _norm((p[sub[q]] - p[e])[None])[0] > TIP_END_SNAP * spacing:
                     ends.append(np.zeros(0, np.int64))
                     continue
-                ext = [q]
-                while ext[-1] != local[e]:
-                    ext.append(int(pe[ext[-1]]))
-                ends.append(sub[np.array(ext[:-1])])
+                ends.append(sub[predecessor_path(pe, local[e], q)[:0:-1]])   # from q, e left out
             path = np.r_[ends[0], path, ends[1][::-1]]
         out.append(np.stack([path[:-1], path[1:]], 1))
     return np.vstack(out) if out else none

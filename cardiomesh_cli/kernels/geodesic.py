@@ -40,22 +40,27 @@ def snap_to_vertices(s: Surface, pts: np.ndarray, active: np.ndarray | None = No
     return cand[i]
 
 
-def shortest_paths(graph, sources: np.ndarray, targets: np.ndarray) -> list[np.ndarray]:
-    """Vertex paths from each source to its target (one Dijkstra per distinct source)."""
+def predecessor_path(pred: np.ndarray, src: int, dst: int) -> np.ndarray:
+    """The vertices from ``src`` to ``dst`` in a shortest-path tree from ``src`` (``pred``: its
+    row of scipy's ``return_predecessors``; ``dst`` reachable)."""
+    path = [int(dst)]
+    while path[-1] != src:
+        path.append(int(pred[path[-1]]))
+    return np.array(path[::-1], np.int64)
+
+
+def shortest_paths(graph, sources: np.ndarray, targets: np.ndarray, limit: float = np.inf,
+                   directed: bool = False) -> list[np.ndarray | None]:
+    """Vertex paths from each source to its target (one Dijkstra per distinct source, as far
+    as ``limit``); None for a target not reached.  ``directed``: whether ``graph`` is
+    directed (False: its edges are taken both ways; a symmetric matrix is searched as is
+    with True, a little faster)."""
     from scipy.sparse.csgraph import dijkstra
 
     uniq, inv = np.unique(sources, return_inverse=True)
-    dist, pred = dijkstra(graph, directed=False, indices=uniq, return_predecessors=True)
-    paths = []
-    for k, (src, dst) in enumerate(zip(sources, targets)):   # loop over the control points
-        row = pred[inv[k]]
-        if not np.isfinite(dist[inv[k], dst]):
-            raise InputError("two consecutive control points lie on disconnected parts of the surface")
-        path = [int(dst)]
-        while path[-1] != src:
-            path.append(int(row[path[-1]]))
-        paths.append(np.array(path[::-1], np.int64))
-    return paths
+    dist, pred = dijkstra(graph, directed=directed, indices=uniq, return_predecessors=True, limit=limit)
+    return [predecessor_path(pred[inv[k]], src, dst) if np.isfinite(dist[inv[k], dst]) else None
+            for k, (src, dst) in enumerate(zip(sources, targets))]   # loop over the control points
 
 
 def trace_loop(s: Surface, control_points, active: np.ndarray | None = None) -> np.ndarray:
@@ -69,6 +74,8 @@ def trace_loop(s: Surface, control_points, active: np.ndarray | None = None) -> 
         raise InputError("the control points snap to fewer than 3 distinct surface vertices")
     g = edge_graph(s.points, s.triangles, active)
     paths = shortest_paths(g, ids, np.roll(ids, -1))
+    if any(p is None for p in paths):
+        raise InputError("two consecutive control points lie on disconnected parts of the surface")
     loop = np.concatenate([p[:-1] for p in paths])
     return loop
 
@@ -112,4 +119,4 @@ def enclosed_region(s: Surface, loop: np.ndarray, inside_point=None, active: np.
     return (lab == comp) & act, int(len(touching))
 
 
-__all__ = ["edge_graph", "snap_to_vertices", "shortest_paths", "trace_loop", "enclosed_region"]
+__all__ = ["edge_graph", "snap_to_vertices", "predecessor_path", "shortest_paths", "trace_loop", "enclosed_region"]
