@@ -4,6 +4,7 @@ session, see ``samplefiles.py``) and an in-process CLI runner."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import tempfile
 import time
@@ -18,8 +19,15 @@ _hsettings.register_profile("cardiomesh", derandomize=True, deadline=None)
 _hsettings.load_profile("cardiomesh")
 
 ROOT = Path(__file__).resolve().parents[1]
-#: the session's sample data: written by ``cardiomesh sample`` when the session starts
-DATA = Path(tempfile.mkdtemp(prefix="cardiomesh-test-data-"))
+#: the session's sample data: written by ``cardiomesh sample`` when the session starts.
+#: Processes the tests start (multiprocessing children importing a test module) inherit the
+#: folder through the environment instead of making, and leaking, an empty one of their own.
+_DATA_ENV = "CARDIOMESH_TEST_DATA_DIR"
+if os.environ.get(_DATA_ENV) and Path(os.environ[_DATA_ENV]).is_dir():
+    DATA, _OWN_DATA = Path(os.environ[_DATA_ENV]), False
+else:
+    DATA, _OWN_DATA = Path(tempfile.mkdtemp(prefix="cardiomesh-test-data-")), True
+    os.environ[_DATA_ENV] = str(DATA)
 #: malformed inputs, written by ``badfiles.make_bad_files`` into DATA/bad
 BAD = DATA / "bad"
 
@@ -43,7 +51,8 @@ def pytest_report_header(config):
 
 
 def pytest_sessionfinish(session, exitstatus):
-    shutil.rmtree(DATA, ignore_errors=True)
+    if _OWN_DATA:
+        shutil.rmtree(DATA, ignore_errors=True)
 
 
 # -- meta-check: every built-in command is really run by some test (tests/commandrecord.py)
