@@ -95,7 +95,9 @@ def test_remesh_cone_caps_meets_the_figures(cone3, h):
 
 def test_without_the_needle_rule_the_spokes_become_ridges(cone3, monkeypatch):
     """What CREASE_MIN_QUALITY does: the needles' spokes are no creases, and nothing else
-    on the cone-capped cavity is."""
+    on the cone-capped cavity is.  (With the branching rule off: a fan's spokes are a star,
+    which CREASE_MAX_BRANCHING leaves out as well.)"""
+    monkeypatch.setattr(remeshing, "CREASE_MAX_BRANCHING", 0.0)
     ridges = remeshing.crease_edges(cone3.points, cone3.triangles, cone3.tags, remeshing.CREASE_ANGLE, 4.5)
     monkeypatch.setattr(remeshing, "CREASE_MIN_QUALITY", 0.0)
     spurious = remeshing.crease_edges(cone3.points, cone3.triangles, cone3.tags, remeshing.CREASE_ANGLE, 4.5)

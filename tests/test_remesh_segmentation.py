@@ -538,29 +538,32 @@ def test_sliver_cleanup_shortens_a_curve_whose_last_edge_is_a_hair(monkeypatch):
                        0.45)   # measured 0.495 / 0.174
 
 
-def _tips_as_found(monkeypatch):
+def _as_found(monkeypatch):
     """The thin tips rebuilt as before the blades' tips, the waypoints along the crest and the
     rebuild's own crossing test (``feature_smoothing.TIP_BLADES``, ``TIP_WAYPOINT``,
-    ``TIP_UNCROSS_ROUNDS``): the surfaces some of the rules were found on, which these mend
-    before the rules are needed."""
+    ``TIP_UNCROSS_ROUNDS``), and the sharp networks inside the tags kept as creases
+    (``remeshing.CREASE_MAX_BRANCHING``): the surfaces some of the rules were found on, which
+    these mend before the rules are needed."""
+    from cardiomesh_cli.algorithms import remeshing
     from cardiomesh_cli.kernels import feature_smoothing
 
     monkeypatch.setattr(feature_smoothing, "TIP_BLADES", False)
     monkeypatch.setattr(feature_smoothing, "TIP_WAYPOINT", 1e9)
     monkeypatch.setattr(feature_smoothing, "TIP_UNCROSS_ROUNDS", 0)
+    monkeypatch.setattr(remeshing, "CREASE_MAX_BRANCHING", 0.0)
 
 
 def _assert_rule_mends(monkeypatch, name, voxel, h, off: dict, floor):
     """``name`` staircased on ``voxel`` mm voxels, remeshed at ``h``: valid, worst triangle at
     least ``floor``; with the ``sliver_cleanup`` constants ``off`` set so (the rule switched off)
     below 0.3, and the tag areas as with it (within 0.2 %; the thin RV crescent's own -3 / +3 %
-    against the staircase are the same either way).  The thin tips are rebuilt as when the rules
-    were found (``_tips_as_found``)."""
+    against the staircase are the same either way).  The thin tips are rebuilt, and the creases
+    found, as when the rules were found (``_as_found``)."""
     from cardiomesh_cli import samples
     from cardiomesh_cli.kernels import sliver_cleanup
     from cardiomesh_cli.validate import failures
 
-    _tips_as_found(monkeypatch)
+    _as_found(monkeypatch)
     s = samples.generate(name, staircase=voxel)
     out = remesh_surface(s, h)
     assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
@@ -1129,7 +1132,7 @@ def test_a_quality_pass_that_crosses_is_redone_around_the_crossing(monkeypatch):
         return real(*a, **k)
 
     monkeypatch.setattr(sliver_cleanup, "improve_worst", spy)
-    _tips_as_found(monkeypatch)
+    _as_found(monkeypatch)
     out = remesh_surface(samples.generate("biv-wall", staircase=1.5), 1.0)
     assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
     assert len(calls) >= 2 and calls[0] is None and calls[-1] is not None and calls[-1].any()
@@ -1159,7 +1162,7 @@ def test_a_presmoothing_that_crosses_is_redone_with_the_points_there_kept(monkey
     from cardiomesh_cli.algorithms import remeshing
     from cardiomesh_cli.validate import failures
 
-    _tips_as_found(monkeypatch)
+    _as_found(monkeypatch)
     s = samples.generate("biv-rv-endo", staircase=1.3)
     clean = ["closed", "manifold", "oriented", "no_self_intersections"]
     out = remesh_surface(s, 4.0)
@@ -1178,6 +1181,7 @@ def test_rebuilt_tips_mmg_cannot_keep_apart_are_dropped(monkeypatch):
     from cardiomesh_cli.algorithms import remeshing
     from cardiomesh_cli.validate import failures
 
+    monkeypatch.setattr(remeshing, "CREASE_MAX_BRANCHING", 0.0)   # the creases as then
     s = samples.generate("biv-rv-endo", staircase=1.0)
     clean = ["closed", "manifold", "oriented", "no_self_intersections"]
     out = remesh_surface(s, 2.0)
@@ -1186,6 +1190,80 @@ def test_rebuilt_tips_mmg_cannot_keep_apart_are_dropped(monkeypatch):
     monkeypatch.setattr(remeshing, "STAIRCASE_TIPS_FALLBACK", False)
     before = remesh_surface(s, 2.0)
     assert any("self-intersecting" in f for f in failures(before, clean))
+
+
+def test_the_teeth_of_a_thin_blades_end_are_not_a_crease(monkeypatch):
+    """The RV cavity staircased on 1.3 mm voxels at 4: near the apex the voxels cut the
+    crescent's blade short, and its end is sharp all over, a network of zig-zag steps (15-24 %
+    of its points join three or more sharp edges) that was kept as ridges through the
+    pre-smoothing and MMG: 6 % of the edges under h/2, worst triangle 0.30.  A curve of sharp
+    edges is a crease only as a chain (``CREASE_MAX_BRANCHING``), so the teeth are smoothed."""
+    from cardiomesh_cli import samples
+    from cardiomesh_cli.algorithms import remeshing
+    from cardiomesh_cli.algorithms.remeshing import edge_dihedrals
+    from cardiomesh_cli.validate import failures
+
+    h = 4.0
+    s = samples.generate("biv-rv-endo", staircase=1.3)
+
+    def figures(out):
+        assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
+        L = quality.edge_lengths(out.points, out.triangles)
+        return np.mean((L >= h / 2) & (L <= 2 * h)), quality.triangle_quality(out.points, out.triangles).min()
+
+    calls = []
+
+    def recorded(*args):
+        calls.append(args)
+        return crease_edges(*args)
+
+    monkeypatch.setattr(remeshing, "crease_edges", recorded)
+    inside, worst = figures(remesh_surface(s, h))
+    assert inside >= 0.99 and worst >= 0.6                   # measured 99.83 %, 0.780
+    monkeypatch.undo()
+    # what the rule drops, on the pre-smoothed points where the remesher first looks for
+    # creases: curves inside a tag that branch; none of the kept ones does
+    P, F, G, angle, min_length = calls[0][:5]
+    kept = crease_edges(P, F, G, angle, min_length)
+    monkeypatch.setattr(remeshing, "CREASE_MAX_BRANCHING", 0.0)
+    every = crease_edges(P, F, G, angle, min_length)
+    n = len(P)
+    key = lambda e: np.sort(e, 1)[:, 0] * n + np.sort(e, 1)[:, 1]  # noqa: E731
+    dropped = every[~np.isin(key(every), key(kept))]
+    assert len(dropped) > 50 and set(key(kept)) <= set(key(every))
+    deg = np.bincount(dropped.ravel(), minlength=n)
+    assert (deg >= 3).sum() > 0.1 * (deg > 0).sum()
+    edges, tri2, _ = edge_dihedrals(P, F)
+    inner = G[tri2[:, 0]] == G[tri2[:, 1]]
+    inner_kept = kept[np.isin(key(kept), key(edges[inner]))]
+    deg = np.bincount(inner_kept.ravel(), minlength=n)
+    assert (deg >= 3).sum() <= 0.1 * max((deg > 0).sum(), 1)
+    # without the rule: the teeth stay
+    inside, worst = figures(remesh_surface(s, h))
+    assert inside < 0.97 and worst < 0.45                    # measured 93.96 %, 0.303
+
+
+def test_a_result_worse_without_the_sharp_networks_is_made_again_with_them(monkeypatch, capsys):
+    """The RV cavity staircased on 1 mm voxels at 1.0: with its base's teeth smoothed (not
+    creases) MMG left a notch in the wall beside the cap that the quality pass could not flatten
+    without crossing the cap (worst 0.18); the segmentation path then runs again with the sharp
+    networks kept as creases and returns the better result (``CREASE_NETWORK_FLOOR``)."""
+    from cardiomesh_cli import console, samples
+    from cardiomesh_cli.algorithms import remeshing
+    from cardiomesh_cli.validate import failures
+
+    s = samples.generate("biv-rv-endo", staircase=1.0)
+    clean = ["closed", "manifold", "oriented", "no_self_intersections"]
+    monkeypatch.setitem(console._state, "quiet", False)
+    out = remesh_surface(s, 1.0)
+    err = capsys.readouterr().err
+    assert "again with them kept as creases" in err, err
+    assert failures(out, clean) == []
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.45     # measured 0.546
+    monkeypatch.setattr(remeshing, "CREASE_NETWORK_FLOOR", 0.0)
+    before = remesh_surface(s, 1.0)
+    assert failures(before, clean) == []
+    assert quality.triangle_quality(before.points, before.triangles).min() < 0.3  # measured 0.184
 
 
 def test_rings_remesh_resamples_a_jagged_open_ring(cli, tmp_path):

@@ -239,6 +239,13 @@ STAIRCASE_SPLIT_LONG = 2.0
 #: 65-180° became ridges that MMG kept, meeting at the apex: worst triangle 0.07-0.12).  Tag
 #: borders are judged by their median angle and keep every edge.
 CREASE_MIN_QUALITY = 0.1
+#: a curve of sharp edges inside a tag is a crease only where at most this fraction of its
+#: points join three or more of its edges: the end of a thin blade that the voxels cut short
+#: (the staircased RV cavity's crescent near its apex) is sharp all over, a network of short
+#: zig-zag steps 15-24 % of whose points branch, where a crease (the RV insertion, a rebuilt
+#: tip) is a chain.  Kept as ridges, its teeth stayed through the pre-smoothing and MMG (1.3 mm
+#: voxels at size 4: 6 % of the edges under h/2, worst triangle 0.30); 0 keeps every curve.
+CREASE_MAX_BRANCHING = 0.1
 
 
 #: a tag that loses more than this share of its area in a staircase MMG pass is remeshed again
@@ -311,7 +318,7 @@ def edge_dihedrals(points: np.ndarray, triangles: np.ndarray):
 
 
 def crease_edges(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, angle: float,
-                 min_length: float) -> np.ndarray:
+                 min_length: float, max_branching: float | None = None, dropped: list | None = None) -> np.ndarray:
     """The sharp creases of a (possibly jagged) surface, as edges (k, 2).
 
     * A tag border (a curve between two tags) is a crease as a whole when the
@@ -321,7 +328,11 @@ def crease_edges(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, an
     * Inside a tag, edges sharper than ``angle`` are a crease when they form a
       connected curve at least ``min_length`` long (the steps of a voxel staircase
       are short), counting only edges whose two triangles have a quality of at least
-      ``CREASE_MIN_QUALITY`` (a needle's normal says nothing about the surface).
+      ``CREASE_MIN_QUALITY`` (a needle's normal says nothing about the surface), and
+      when the curve is a chain, not a network: at most ``CREASE_MAX_BRANCHING`` of its
+      points join three or more of its edges (the voxels' teeth along a thin blade's end).
+      ``max_branching``: that fraction instead (0: every curve); ``dropped``, a list: the
+      number of edges the rule left out is appended to it.
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
@@ -370,6 +381,15 @@ def crease_edges(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, an
     is_border[comp[border[idx]]] = True
     keep[is_border] = median[is_border] > angle
     keep[~is_border] = total[~is_border] >= min_length
+    branching = CREASE_MAX_BRANCHING if max_branching is None else float(max_branching)
+    if branching:
+        # per curve, the share of its points (graph nodes) where three or more of its edges meet
+        branch = np.bincount(comp_node, np.bincount(inv, minlength=len(uniq)) >= 3, n_comp)
+        nodes_per = np.bincount(comp_node, minlength=n_comp)
+        network = keep & ~is_border & (branch > branching * nodes_per)
+        keep[network] = False
+        if dropped is not None:
+            dropped.append(int(network[comp].sum()))
     return edges[idx[keep[comp]]]
 
 
@@ -479,7 +499,7 @@ def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle, min_quality, wors
 
 def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradation, angle, verbose,
                        required_gradation, staircase, tol, min_quality=None, hold=None, attempt=0,
-                       tips_rebuilt=True, _prepared=None):
+                       tips_rebuilt=True, crease_networks=False, _prepared=None):
     """MMG on a smooth surface (one pass, MMG's own ridge detection) or on a
     segmentation-like one (pre-smoothing, MMG with the creases given as ridges, a
     quality pass).
@@ -528,7 +548,8 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         """All of the segmentation path once more, on the same input, with ``changes``."""
         kw = dict(hausdorff=hausdorff, gradation=gradation, angle=angle, verbose=verbose,
                   required_gradation=required_gradation, staircase=staircase, tol=tol, min_quality=min_quality,
-                  hold=hold, attempt=attempt, tips_rebuilt=tips_rebuilt, _prepared=prepared)
+                  hold=hold, attempt=attempt, tips_rebuilt=tips_rebuilt, crease_networks=crease_networks,
+                  _prepared=prepared)
         return _mmg_remesh_passes(points, tris, refs_in, sizes, required_in, **{**kw, **changes})
 
     refs_in, required_in = refs, required
@@ -542,6 +563,11 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         return input_state[0]
 
     crease = CREASE_ANGLE if angle is None else float(angle)
+    dropped: list[int] = []     # edges of branching sharp curves left out of the creases
+
+    def creases(V, F, FR):
+        return crease_edges(V, F, FR, crease, 3.0 * h, 0.0 if crease_networks else None, dropped)
+
     passes = [max(f * h, hausdorff or 0.0) for f in STAIRCASE_HAUSDORFF[:-1]]
     passes.append(hausdorff if hausdorff is not None else STAIRCASE_HAUSDORFF[-1] * h)
     req_pts = points[unique_sorted(required)] if len(required) else np.zeros((0, 3))
@@ -561,7 +587,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         FR = refs
     smoothed = None
     if STAIRCASE_PRESMOOTH:
-        V, tips = _presmooth(V, tris, refs, fixed if hold is None else fixed | hold, crease, h, tips_rebuilt)
+        V, tips = _presmooth(V, tris, refs, fixed if hold is None else fixed | hold, creases, tips_rebuilt)
         smoothed = V
     first_sizes = sizes
     if STAIRCASE_SPLIT_LONG:
@@ -576,7 +602,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             idx, _ = _match_points(V, req_pts, tol)
             required = be[(idx[be] >= 0).all(1)]
         console.advance(k / len(passes), f"MMG pass {k + 1}/{len(passes)}")
-        ridges = crease_edges(V, F, FR, crease, 3.0 * h)
+        ridges = creases(V, F, FR)
         if k == 0 and len(tips):
             # the rebuilt tips' edges (the input's numbering still holds in the first pass)
             ridges = _with_tips(V, F, FR, ridges, tips)
@@ -656,7 +682,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             idx, _ = _match_points(V, req_pts, tol)
             required = be[(idx[be] >= 0).all(1)]
         V2, F2, FR2, out_info = mmgs_remesh(V, F, FR, 1.0, required_edges=required,
-                                     ridge_edges=_with_tips(V, F, FR, crease_edges(V, F, FR, crease, 3.0 * h), tips),
+                                     ridge_edges=_with_tips(V, F, FR, creases(V, F, FR), tips),
                                      hausdorff=passes[-1], gradation=None, verbose=verbose,
                                      extra={"optim": 1, "noinsert": 1, "hsiz": None})
         if not folded(V2, F2):
@@ -679,7 +705,7 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     if mq:
         from ..kernels.sliver_cleanup import improve_worst
 
-        features = _with_tips(V, F, FR, crease_edges(V, F, FR, crease, 3.0 * h), tips)
+        features = _with_tips(V, F, FR, creases(V, F, FR), tips)
         keep = None
         for _attempt in range(1 + QUALITY_PASS_RETRIES):
             V2, F2, FR2 = improve_worst(V, F, FR, min_quality=mq, feature_edges=features, max_length=2.0 * h_lo,
@@ -699,7 +725,27 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             V = V2
     console.advance(1.0)
     V, F, FR = _drop_flaps(V, F, FR)
+    if any(dropped) and CREASE_NETWORK_FLOOR and len(F):
+        from ..kernels.quality import triangle_quality
+
+        worst = float(triangle_quality(V, F).min())
+        if worst < CREASE_NETWORK_FLOOR:
+            # smoothed, a blade's teeth left MMG a fold the quality pass could not flatten
+            # without crossing: all again with them kept as creases, and the better of the two
+            console.info(f"worst triangle {worst:.2f} with the sharp networks inside the tags smoothed; "
+                         "again with them kept as creases")
+            V2, F2, FR2 = again(crease_networks=True)
+            if len(F2) and float(triangle_quality(V2, F2).min()) > worst:
+                return V2, F2, FR2
     return V, F, FR
+
+
+#: a segmentation path whose result has a triangle below this quality, and which left sharp
+#: networks out of the creases (``CREASE_MAX_BRANCHING``), runs again with them kept and
+#: returns the better result (0: never).  The staircased RV cavity on 1 mm voxels at 1.0: its
+#: base's teeth smoothed, MMG left a notch in the wall beside the cap that the quality pass
+#: could not flatten without crossing the cap (worst 0.18; kept as creases: 0.55)
+CREASE_NETWORK_FLOOR = 0.3
 
 
 #: times the segmentation path's quality pass is run again, each time with the points near
@@ -713,9 +759,10 @@ QUALITY_PASS_RETRIES = 2
 PRESMOOTH_RETRIES = 2
 
 
-def _presmooth(V, tris, refs, fixed, crease: float, h: float, rebuild_tips: bool = True):
-    """The ``STAIRCASE_PRESMOOTH`` passes that keep tag borders and creases (and the rebuilt thin
-    tips, unless ``rebuild_tips`` is False) as curves; returns the points and the tips' edges."""
+def _presmooth(V, tris, refs, fixed, creases, rebuild_tips: bool = True):
+    """The ``STAIRCASE_PRESMOOTH`` passes that keep tag borders and creases (``creases(V, F,
+    FR)``: edges) and the rebuilt thin tips (unless ``rebuild_tips`` is False) as curves;
+    returns the points and the tips' edges."""
     from ..kernels.feature_smoothing import smooth_keeping_features
 
     tips = np.zeros((0, 2), np.int64)
@@ -730,7 +777,7 @@ def _presmooth(V, tris, refs, fixed, crease: float, h: float, rebuild_tips: bool
 
         V, tips = reopen_thin_tips(V, tris, refs, fixed=fixed)
     V = smooth_keeping_features(V, tris, refs, STAIRCASE_PRESMOOTH - first, fixed=fixed,
-                                feature_edges=_with_tips(V, tris, refs, crease_edges(V, tris, refs, crease, 3.0 * h),
+                                feature_edges=_with_tips(V, tris, refs, creases(V, tris, refs),
                                                          tips))
     return V, tips
 
