@@ -522,7 +522,9 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
     :data:`STAIRCASE_MIN_QUALITY` (0: no pass).  Where MMG cannot undo a crossing the
     pre-smoothing made, all of it runs again with the input's points near that crossing
     (``hold``) left where they were (``attempt``: how many times so far); where it cannot
-    keep the rebuilt thin tips apart, again without them (``tips_rebuilt``).  ``_prepared``:
+    keep the rebuilt thin tips apart, again without them (``tips_rebuilt``); where the result
+    has a triangle below :data:`CREASE_NETWORK_FLOOR` and sharp networks were left out of the
+    creases, again with them kept (``crease_networks``), the better result returned.  ``_prepared``:
     what such a run shares with the first (the input's crossing test, the sharpened creases).
     """
     from .. import console
