@@ -15,8 +15,13 @@ import sys as _sys
 # NumPy asks the kernel for transparent huge pages on every large array; where the
 # kernel then compacts memory on the first touch (THP defrag "madvise", the default on
 # many distributions) that makes allocating a few GB 3–10× slower (measured here:
-# 3.2 GB first touch 3.5–10 s with, 1.1 s without).  Off unless the user chose.
-_os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
+# 3.2 GB first touch 3.5–10 s with, 1.1 s without).  Off unless the user chose (an integer:
+# numpy's import reads it with int() and dies on anything else, which made every command an
+# internal error; such a value is replaced).
+try:
+    int(_os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0"))
+except ValueError:
+    _os.environ["NUMPY_MADVISE_HUGEPAGE"] = "0"
 # OpenMP threads (libgomp: gmsh, libigl, fTetWild) sleep while they wait instead of
 # spinning: on a 2-core machine spinning threads left by one step took the cores the
 # next needs (the paper-scale biventricular pipeline: remesh 13.9 -> 7.5 s, tetmesh

@@ -51,3 +51,20 @@ def test_console_script_entry_point():
     r = subprocess.run([sys.executable, "-m", "cardiomesh_cli", "check", str(DATA / "lv_ellipsoid_wall.vtp")],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
+
+
+def test_a_value_numpy_cannot_read_in_its_environment_is_no_internal_error(tmp_path):
+    """NUMPY_MADVISE_HUGEPAGE=yes made numpy's import raise (it reads the variable with int()):
+    every command ended in an internal error (exit 1).  cardiomesh replaces such a value with
+    its own default (0) and keeps an integer the user gave."""
+    import os
+
+    for value in ("yes", "", "1"):
+        env = {**os.environ, "NUMPY_MADVISE_HUGEPAGE": value}
+        out = tmp_path / f"s{len(value)}.vtp"
+        probe = "import cardiomesh_cli, os, numpy; print(os.environ['NUMPY_MADVISE_HUGEPAGE'])"
+        r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env)
+        assert r.returncode == 0 and r.stdout.strip() == (value if value == "1" else "0"), (value, r.stderr)
+        r = subprocess.run([sys.executable, "-m", "cardiomesh_cli", "sample", "lv-wall", "-o", str(out)],
+                           capture_output=True, text=True, env=env)
+        assert r.returncode == 0 and out.exists(), (value, r.stderr)
