@@ -7,7 +7,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 import numpy as np
 from ..errors import InputError
-from ..kernels.topology import unique_sorted, vertex_normals
+from ..kernels.intersect import pair_keys
+from ..kernels.topology import nonzero_rows, unique_sorted, vertex_normals
 
 
 # --------------------------------------------------------------------------- thickening
@@ -91,17 +92,6 @@ WALL_NORMALS = True
 UNFOLD_ROUNDS = 12
 
 
-def _nonzero_rows(w: np.ndarray) -> np.ndarray:
-    """``np.any(w != 0, axis=1)`` of an (n, 3) array, by columns (a reduction along the
-    rows of a narrow array is several times slower)."""
-    return (w[:, 0] != 0) | (w[:, 1] != 0) | (w[:, 2] != 0)
-
-
-def _pair_keys(pairs: np.ndarray, n_tris: int) -> np.ndarray:
-    p = np.sort(np.asarray(pairs, np.int64).reshape(-1, 2), axis=1)
-    return p[:, 0] * n_tris + p[:, 1]
-
-
 def changed_groups(before, after, moving: np.ndarray) -> np.ndarray:
     """(m,) groups for the self-intersection test of a surface whose points ``moving``
     moved (``before``/``after``: the :class:`~cardiomesh_cli.validate.SurfaceFacts` of
@@ -170,11 +160,11 @@ def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray
     from ..validate import SurfaceFacts, self_intersections
 
     n_t = len(triangles)
-    base = None if baseline is None else _pair_keys(baseline, n_t)
+    base = None if baseline is None else pair_keys(baseline, n_t)
     w = np.asarray(w, np.float64).copy()
     free = np.asarray(free, bool)
     # the points the warp can move in any round (w changes on free points only)
-    moving = _nonzero_rows(w) | free
+    moving = nonzero_rows(w) | free
     if before is None:
         before = SurfaceFacts.of(Surface(points, triangles))   # the input's, found by digest
     base_groups = None
@@ -192,10 +182,10 @@ def unfold_displacement(points: np.ndarray, triangles: np.ndarray, w: np.ndarray
         if len(pairs):
             if baseline is None and (base is None or not np.array_equal(groups, base_groups)):
                 # the input's crossings among the same pairs (the others are the same on both)
-                base = _pair_keys(self_intersections(points, triangles, before.vertex_groups, before.degenerate,
+                base = pair_keys(self_intersections(points, triangles, before.vertex_groups, before.degenerate,
                                                      groups), n_t)
                 base_groups = groups
-            keys = _pair_keys(pairs, n_t)
+            keys = pair_keys(pairs, n_t)
             pairs = np.asarray(pairs).reshape(-1, 2)[~np.isin(keys, base)]
         if len(pairs) == 0:
             return w, changed, True, tested
@@ -272,7 +262,7 @@ def thicken_points(points: np.ndarray, triangles: np.ndarray, tau: np.ndarray, s
         w = thickening_displacement(P, triangles, tau, sigma, alpha, invert=invert, movable=movable,
                                     normal_triangles=normal_triangles)
         w *= gain[:, None]
-        active = _nonzero_rows(w)
+        active = nonzero_rows(w)
         if not active.any():
             break
         if unfold:

@@ -744,24 +744,23 @@ def _uncross(p0: np.ndarray, p: np.ndarray, tris: np.ndarray, tip: np.ndarray):
     all the way are dropped.  (A thin blade's rebuilt tip crossed its other sheet: the
     staircased RV cavity on 1 mm voxels, 6 pairs left after MMG at size 2; 5 points rebuilt
     without a tip line on 1.3 mm voxels made the pre-smoothing cross, which MMG could not undo.)"""
-    from .intersect import self_intersecting_pairs
+    from .intersect import pair_keys, self_intersecting_pairs
+    from .topology import nonzero_rows
 
     base = None
     back_all = np.zeros(len(p), bool)
     halved = np.zeros(len(p), np.int64)
     for _ in range(TIP_UNCROSS_ROUNDS):
-        moved = (p[:, 0] != p0[:, 0]) | (p[:, 1] != p0[:, 1]) | (p[:, 2] != p0[:, 2])
+        moved = nonzero_rows(p - p0)
         if not moved.any():
             break
         groups = np.where(moved[tris].any(1), 3, 1).astype(np.uint8)
         pairs = self_intersecting_pairs(p, tris, groups=groups)
         if not len(pairs):
             break
-        m = np.int64(len(tris))
         if base is None:          # the input's own crossings among the triangles that can move
-            b = self_intersecting_pairs(p0, tris, groups=groups)
-            base = b[:, 0] * m + b[:, 1]
-        pairs = pairs[~np.isin(pairs[:, 0] * m + pairs[:, 1], base)]
+            base = pair_keys(self_intersecting_pairs(p0, tris, groups=groups), len(tris))
+        pairs = pairs[~np.isin(pair_keys(pairs, len(tris)), base)]
         if not len(pairs):
             break
         back = np.zeros(len(p), bool)

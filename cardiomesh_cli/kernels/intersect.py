@@ -588,6 +588,13 @@ def _crossing_in_cells(P, T, E) -> np.ndarray:
     return intersecting_pairs(P, T, cand) if len(cand) else cand
 
 
+def pair_keys(pairs: np.ndarray, n_tris: int) -> np.ndarray:
+    """One int64 key per pair of triangle ids (either order), ``min * n_tris + max``: to tell
+    which crossing pairs of a moved surface its input already had (``np.isin`` of the keys)."""
+    p = np.sort(np.asarray(pairs, np.int64).reshape(-1, 2), axis=1)
+    return p[:, 0] * np.int64(n_tris) + p[:, 1]
+
+
 def self_intersecting_pairs(points: np.ndarray, tris: np.ndarray, max_pairs: int | None = None,
                             groups: np.ndarray | None = None) -> np.ndarray:
     """(k, 2) pairs of triangle ids that cross each other (not merely touching

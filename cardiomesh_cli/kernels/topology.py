@@ -474,6 +474,12 @@ def _double_area(cols):
     return np.sqrt(x0, out=x0)
 
 
+def nonzero_rows(w: np.ndarray) -> np.ndarray:
+    """``np.any(w != 0, axis=1)`` of an (n, 3) array, by columns (a reduction along the
+    rows of a narrow array is several times slower): the points a displacement moves."""
+    return (w[:, 0] != 0) | (w[:, 1] != 0) | (w[:, 2] != 0)
+
+
 def polygon_signed_area(q: np.ndarray) -> float:
     """Signed area of the closed polygon ``q`` (n, 2): positive when it runs counter-clockwise
     (the shoelace sum)."""
