@@ -1079,8 +1079,8 @@ def test_an_mmg_pocket_is_remeshed_again_and_a_flap_dropped(monkeypatch):
     """MMG glued a tiny closed pocket onto an edge of the 1.2 mm biv-wall at size 1.5 (two
     points 0.1 mm apart, four triangles), which the quality pass then collapsed to a flap (two
     triangles on the same points, wound opposite ways): the command refused its own result
-    as non-manifold.  Now the pass is redone at half the Hausdorff distance on the pocket's
-    tags, and any flap left is dropped."""
+    as non-manifold.  Now the pass is redone (with a smaller size around the pocket), and
+    any flap left is dropped."""
     from cardiomesh_cli import samples
     from cardiomesh_cli.algorithms import remeshing
     from cardiomesh_cli.validate import failures
@@ -1114,6 +1114,51 @@ def test_an_mmg_pocket_is_remeshed_again_and_a_flap_dropped(monkeypatch):
     assert remeshing._drop_flaps(P, T, np.ones(len(T), np.int32))[1] is T
     twice = np.vstack([T, T[:1, ::-1]])                     # a triangle doubled the other way
     assert len(remeshing._drop_flaps(P, twice, np.ones(len(twice), np.int32))[1]) == len(twice)
+
+
+def test_a_glued_thin_blade_is_remeshed_again_finer_there_only(monkeypatch):
+    """The staircased RV cavity on 1.5 mm voxels at size 1.5: MMG glued the two sheets of its
+    thin crescent blade onto one edge (four triangles).  The pass was redone at half, then a
+    quarter of the Hausdorff distance on the whole cavity tag, which refined every curved part
+    of it: 97.4 % of the edges in [h/2, 2h].  Now it is redone with 0.7 × the size within 3
+    sizes of the glued edge: the edge gone, 99.5 %."""
+    from cardiomesh_cli.algorithms import remeshing
+    from cardiomesh_cli.validate import failures
+
+    seen, hmins = [], []
+    real, real_mmg = remeshing._new_nonmanifold, remeshing.mmgs_remesh
+
+    def spy(F_out, input_nonmanifold):
+        out = real(F_out, input_nonmanifold)
+        seen.append(len(out))
+        return out
+
+    def mmg(*a, **k):
+        hmins.append((k.get("hmin"), k.get("local_hausdorff")))
+        return real_mmg(*a, **k)
+
+    monkeypatch.setattr(remeshing, "_new_nonmanifold", spy)
+    monkeypatch.setattr(remeshing, "mmgs_remesh", mmg)
+    h = 1.5
+    s = generate("biv-rv-endo", staircase=1.5)
+
+    def in_range(o):
+        e = topology.edge_info(o.triangles).edges
+        L = np.linalg.norm(o.points[e[:, 0]] - o.points[e[:, 1]], axis=1)
+        return float(np.mean((L >= 0.5 * h) & (L <= 2 * h)))
+
+    out = remesh_surface(s, h)
+    assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
+    assert seen[0] > 0 and seen[1] == 0                    # glued in the first try, not in the second
+    assert hmins[1][1] is None                             # no Hausdorff distance lowered on a tag
+    assert hmins[1][0] < hmins[0][0]                       # the hmin that lets the finer size be met
+    assert in_range(out) >= 0.99                           # measured 99.47 %
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.5   # measured 0.756
+    a0, a1 = topology.tag_areas(s.points, s.triangles, s.tags), topology.tag_areas(out.points, out.triangles, out.tags)
+    assert all(abs(a1[t] / a0[t] - 1) < 0.02 for t in a0)  # measured -1.0 % / +1.7 %
+    # the way before: the whole tag at a lower Hausdorff distance
+    monkeypatch.setattr(remeshing, "POCKET_SIZE_FACTOR", 0.0)
+    assert in_range(remesh_surface(s, h)) < 0.98           # measured 97.43 %
 
 
 def test_a_quality_pass_that_crosses_is_redone_around_the_crossing(monkeypatch):

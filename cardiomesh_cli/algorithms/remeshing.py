@@ -618,13 +618,18 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
                 known.append(_nonmanifold(F))
             return known[0]
 
+        pockets: list = []      # where MMG glued two sheets on an edge, per retry
         for retry in range(3):
             # again at half the Hausdorff distance (a quarter the third time) on the tags that crossed
             glob = hd if STAIRCASE_LOCAL_RETRY else hd / 2 ** retry
             local = {t: hd / 2 ** retry for t in crossing} if STAIRCASE_LOCAL_RETRY and crossing else None
+            try_sizes, try_hmin = pass_sizes, hmin
+            if pockets and POCKET_SIZE_FACTOR:
+                try_sizes, try_hmin = _pocket_sizes(V, pass_sizes, np.vstack(pockets), h, len(pockets))
+                try_hmin = min(hmin, try_hmin)
             mmg = dict(required_edges=required, ridge_edges=ridges, hausdorff=glob, gradation=gradation,
-                       verbose=verbose, required_gradation=required_gradation, hmin=hmin, hmax=hmax)
-            V2, F2, FR2, out_info = mmgs_remesh(V, F, FR, pass_sizes, local_hausdorff=local, **mmg)
+                       verbose=verbose, required_gradation=required_gradation, hmin=try_hmin, hmax=hmax)
+            V2, F2, FR2, out_info = mmgs_remesh(V, F, FR, try_sizes, local_hausdorff=local, **mmg)
             pocket = _new_nonmanifold(F2, input_nonmanifold)
             if retry == 2:
                 if (k == 0 and not len(pocket) and smoothed is not None and attempt < PRESMOOTH_RETRIES
@@ -646,6 +651,15 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
                 break
             if not (len(pocket) or folded(V2, F2)):
                 break
+            if len(pocket) and POCKET_SIZE_FACTOR:
+                # MMG glued two sheets onto an edge where a thin blade is thinner than the size:
+                # again with a smaller size around there (a lower Hausdorff distance on the whole
+                # tag refined all of its curved parts)
+                pockets.append(V2[F2[pocket]].mean(axis=1))
+                console.info(f"MMG pass {k + 1}: a thin part glued onto itself (non-manifold edges) at "
+                             f"size {h:.3g}; again with size {h * POCKET_SIZE_FACTOR ** len(pockets):.3g} "
+                             f"within {POCKET_RADIUS * h:.3g} of it")
+                continue
             if len(pocket):
                 # MMG glued a tiny closed pocket onto an edge (biv-wall on 1.2 mm voxels at 1.5)
                 crossing |= set(unique_sorted(FR2[pocket]).tolist())
@@ -819,6 +833,26 @@ def _new_nonmanifold(F_out: np.ndarray, input_nonmanifold) -> np.ndarray:
     if not bad.any() or input_nonmanifold():
         return np.zeros(0, np.int64)
     return unique_sorted(np.flatnonzero(bad[e.halfedge_edge]) // 3)
+
+
+#: where MMG glues two sheets of a thin blade on an edge (a non-manifold edge the input did
+#: not have), the pass runs again with the size times this factor (squared the second time)
+#: within :data:`POCKET_RADIUS` sizes of it, graded out (0: lower the Hausdorff distance on the
+#: tag instead, which refines every curved part of it)
+POCKET_SIZE_FACTOR = 0.7
+POCKET_RADIUS = 3.0
+
+
+def _pocket_sizes(V, sizes, centres, h, times):
+    """Per point of ``V``: ``sizes`` with those within ``POCKET_RADIUS`` × h of ``centres``
+    times ``POCKET_SIZE_FACTOR ** times``; and the MMG hmin that lets them be met."""
+    from scipy.spatial import cKDTree
+
+    out = np.array(np.broadcast_to(np.asarray(sizes, np.float64), (len(V),)), copy=True)
+    d, _ = cKDTree(centres).query(V, distance_upper_bound=POCKET_RADIUS * h)
+    f = POCKET_SIZE_FACTOR ** times
+    out[np.isfinite(d)] *= f
+    return out, STAIRCASE_HMIN_HMAX[0] * float(out.min())
 
 
 def _split_long(V, F, FR, sizes, tips):
