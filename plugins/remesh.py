@@ -118,8 +118,7 @@ def command(
         from cardiomesh_cli.errors import InputError
 
         raise InputError(f"--hausdorff {hausdorff} must be a positive length")
-    from cardiomesh_cli.algorithms.remeshing import (MAX_MIN_QUALITY, SURFACE_KINDS, STAIRCASE_SIGN_CHANGE_FRACTION,
-                                                     staircase_fraction)
+    from cardiomesh_cli.algorithms.remeshing import MAX_MIN_QUALITY, SURFACE_KINDS, staircase_cue
 
     if min_quality is not None and not 0 <= min_quality <= MAX_MIN_QUALITY:
         from cardiomesh_cli.errors import InputError
@@ -135,11 +134,11 @@ def command(
 
         raise InputError(f"--surface-kind {surface_kind!r} is not one of {', '.join(SURFACE_KINDS)}")
     if surface_kind == "auto":
-        frac = staircase_fraction(s.points, s.triangles)
-        surface_kind = "segmentation" if frac > STAIRCASE_SIGN_CHANGE_FRACTION else "smooth"
+        stair, why = staircase_cue(s.points, s.triangles)
+        surface_kind = "segmentation" if stair else "smooth"
         if surface_kind == "segmentation":
-            console.info(f"segmentation-like (staircase) surface: curvature changes sign across {100 * frac:.0f} % "
-                         "of the edges; smoothed keeping tag borders and creases, creases kept as ridges (--surface-kind smooth to override)")
+            console.info(f"segmentation-like (staircase) surface: {why}; smoothed keeping tag borders and "
+                         "creases, creases kept as ridges (--surface-kind smooth to override)")
     from cardiomesh_cli.budget import check_budget, estimate_surface
     from cardiomesh_cli.options import require_point_array
 

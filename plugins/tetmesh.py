@@ -145,15 +145,14 @@ def _warn_staircase(s, input, size) -> None:
     --size changes only the interior (the 1 mm staircased lv-wall: 18,400 tetrahedra at --size
     1.5 and 18,415 at 3, its steps on the boundary)."""
     from cardiomesh_cli import console
-    from cardiomesh_cli.algorithms.remeshing import STAIRCASE_SIGN_CHANGE_FRACTION, staircase_fraction
+    from cardiomesh_cli.algorithms.remeshing import staircase_cue
 
-    frac = staircase_fraction(s.points, s.triangles)
-    if frac > STAIRCASE_SIGN_CHANGE_FRACTION:
+    stair, why = staircase_cue(s.points, s.triangles)
+    if stair:
         h = f" --size {size:g}" if size is not None else " --size H"
-        console.warn(f"{input}: a segmentation-like (staircase) surface (curvature changes sign across "
-                     f"{100 * frac:.0f} % of the edges): the conforming engine keeps its triangles, voxel steps "
-                     f"and all, so the boundary stays as fine as they are; for a smooth boundary at the size, "
-                     f"remesh it first ('cardiomesh remesh IN{h}')")
+        console.warn(f"{input}: a segmentation-like (staircase) surface ({why}): the conforming engine keeps "
+                     f"its triangles, voxel steps and all, so the boundary stays as fine as they are; for a "
+                     f"smooth boundary at the size, remesh it first ('cardiomesh remesh IN{h}')")
 
 
 plugin = Plugin(path="tetmesh", summary="Tetrahedral mesh of a closed tagged surface (gmsh conforming or fTetWild).",

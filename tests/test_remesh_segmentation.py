@@ -352,6 +352,38 @@ def test_staircase_is_told_from_smooth_surfaces(cavity, smooth_reference):
     assert staircase_fraction(wall.points, wall.triangles) < STAIRCASE_SIGN_CHANGE_FRACTION
 
 
+def test_a_staircased_tube_along_the_voxel_axis_is_told_as_a_staircase():
+    """A vessel along the scanner's axis: its voxel columns are straight, flat between the
+    steps, so the curvature changes sign across few of its edges (4.3 % / 3.3 % at 1.2 / 1.8 mm
+    voxels, below the 8 % of the first test) and `remesh` took it for a smooth surface: MMG kept
+    the ridges, 84.7 % of the edges in [h/2, 2h] at size 2 with three times the triangles asked.
+    The second test (the share among the curved edges, and the bent edges) tells it; no
+    smooth sample is taken for one."""
+    from conftest import icosphere, tube
+
+    from cardiomesh_cli.algorithms.remeshing import staircase_cue
+    from cardiomesh_cli import samples
+
+    for voxel in (1.2, 1.8):
+        s = samples.generate("tube", staircase=voxel)
+        assert staircase_fraction(s.points, s.triangles) < STAIRCASE_SIGN_CHANGE_FRACTION
+        stair, why = staircase_cue(s.points, s.triangles)
+        assert stair and "bend by more than" in why
+    smooth = [icosphere(10.0, 3), tube()] + [(g.points, g.triangles) for g in map(
+        samples.generate, ("tube", "lv-wall", "lv-endo", "biv-wall", "biv-rv-endo", "biv-epi"))]
+    for P, F in smooth:
+        assert not staircase_cue(P, F)[0]
+    s = samples.generate("tube", staircase=1.2)
+    h = 2.0
+    out = remesh_surface(s, h)
+    e = topology.edge_info(out.triangles).edges
+    L = np.linalg.norm(out.points[e[:, 0]] - out.points[e[:, 1]], axis=1)
+    assert np.mean((L >= 0.5 * h) & (L <= 2 * h)) >= 0.99           # measured 99.95 % (before 84.68 %)
+    asked = topology.triangle_areas(out.points, out.triangles).sum() / (np.sqrt(3) / 4 * h * h)
+    assert len(out.triangles) < 1.5 * asked                          # measured 1.0× (before 3.0×)
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.5
+
+
 def test_crease_edges_are_the_cap_border_not_the_steps(cavity):
     """The sample's caps meet the wall at shallow creases (their angular radii on the unit
     sphere are 37° and 32°; the borders' median dihedral angles are about 45° for the

@@ -160,6 +160,16 @@ def _drop_flaps(V, F, FR):
 #: its edges is a staircase (voxel/marching-cubes) surface; measured: segmentation-like
 #: surfaces 0.14-0.23, smooth parametric and remeshed surfaces 0.00-0.04
 STAIRCASE_SIGN_CHANGE_FRACTION = 0.08
+#: :func:`staircase_cue`'s second test, for steps in long straight ridges: the share of the
+#: curved edges (both ends' curvature clear of zero) across which it changes sign, and the
+#: share of the edges bent by more than the angle (degrees).  Measured: an open tube along
+#: the voxel axis staircased at 1.2 / 1.8 mm changes sign across 4.3 / 3.3 % of all its edges
+#: (below the first test) but 10.4 / 6.6 % of its curved ones, 16 / 11 % of its edges bent by
+#: more than 15°; the smooth samples and the CT surfaces: at most 4.2 % of the curved edges
+#: (the RV cavity's crescent tips), and where that share is highest at most 2.8 % bent edges
+STAIRCASE_CURVED_SIGN_CHANGE = 0.05
+STAIRCASE_BENT_FRACTION = 0.08
+STAIRCASE_BENT_ANGLE = 15.0
 #: default crease angle (degrees) on segmentation-like surfaces; measured: the steps of
 #: voxel staircases reach 59°, valve-plane caps meet the wall at 80° (median)
 CREASE_ANGLE = 60.0
@@ -274,17 +284,11 @@ def _umbrella(n_points: int, edges: np.ndarray):
     return sp.diags(1.0 / np.maximum(deg, 1.0)) @ A
 
 
-def staircase_fraction(points: np.ndarray, triangles: np.ndarray) -> float:
-    """Fraction of edges across which the (umbrella) mean curvature changes sign.
-
-    A smooth surface changes sign along a few curves (saddles), a voxel staircase
-    at almost every step: this is how ``remesh_surface`` tells segmentation output
-    from smooth input.
-    """
+def _sign_changes(points: np.ndarray, triangles: np.ndarray) -> tuple[int, int, int]:
+    """(edges across which the umbrella mean curvature changes sign, edges whose two ends
+    both have a curvature clear of zero, all edges)."""
     from ..kernels import topology
 
-    if len(triangles) == 0:
-        return 0.0
     e = topology.edge_info(triangles).edges
     W = _umbrella(len(points), e)
     u = np.einsum("ij,ij->i", W @ points - points, topology.vertex_normals(points, triangles))
@@ -293,7 +297,49 @@ def staircase_fraction(points: np.ndarray, triangles: np.ndarray) -> float:
     ue = u[e]
     counted = (np.abs(ue) > tiny).all(1)
     opposite = counted & (np.sign(ue[:, 0]) != np.sign(ue[:, 1]))
-    return float(opposite.sum()) / max(len(e), 1)
+    return int(opposite.sum()), int(counted.sum()), len(e)
+
+
+def staircase_fraction(points: np.ndarray, triangles: np.ndarray) -> float:
+    """Fraction of edges across which the (umbrella) mean curvature changes sign.
+
+    A smooth surface changes sign along a few curves (saddles), a voxel staircase
+    at almost every step: this is how ``remesh_surface`` tells segmentation output
+    from smooth input (with :func:`staircase_cue`'s second test).
+    """
+    if len(triangles) == 0:
+        return 0.0
+    opposite, _, n = _sign_changes(points, triangles)
+    return opposite / max(n, 1)
+
+
+def staircase_cue(points: np.ndarray, triangles: np.ndarray) -> tuple[bool, str]:
+    """Whether the surface is a segmentation's staircase, and what says so (or not).
+
+    A staircase when the curvature changes sign across more than
+    :data:`STAIRCASE_SIGN_CHANGE_FRACTION` of the edges; or, where the steps run in long
+    straight ridges with flat strips between them (a vessel along the scanner's axis: its
+    voxel columns are straight, and the curvature is zero on the strips), when it changes
+    sign across more than :data:`STAIRCASE_CURVED_SIGN_CHANGE` of the edges where it is not
+    zero and more than :data:`STAIRCASE_BENT_FRACTION` of the edges bend by more than
+    :data:`STAIRCASE_BENT_ANGLE`.  The second test costs one more edge pass, and only where
+    the first falls short with a high share on the curved edges.
+    """
+    if len(triangles) == 0:
+        return False, "no triangles"
+    opposite, counted, n = _sign_changes(points, triangles)
+    frac = opposite / max(n, 1)
+    said = f"curvature changes sign across {100 * frac:.0f} % of the edges"
+    if frac > STAIRCASE_SIGN_CHANGE_FRACTION:
+        return True, said
+    curved = opposite / max(counted, 1)
+    if curved > STAIRCASE_CURVED_SIGN_CHANGE:
+        _, _, ang = edge_dihedrals(points, triangles)
+        bent = float(np.mean(ang > STAIRCASE_BENT_ANGLE)) if len(ang) else 0.0
+        if bent > STAIRCASE_BENT_FRACTION:
+            return True, (f"curvature changes sign across {100 * curved:.0f} % of the edges where it is not zero, "
+                          f"and {100 * bent:.0f} % of the edges bend by more than {STAIRCASE_BENT_ANGLE:g}°")
+    return False, said
 
 
 def edge_dihedrals(points: np.ndarray, triangles: np.ndarray):
@@ -950,7 +996,7 @@ SURFACE_KINDS = ("auto", "smooth", "segmentation")
 def _is_staircase(s: Surface, surface_kind: str) -> bool:
     if surface_kind != "auto":
         return surface_kind == "segmentation"
-    return staircase_fraction(s.points, s.triangles) > STAIRCASE_SIGN_CHANGE_FRACTION
+    return staircase_cue(s.points, s.triangles)[0]
 
 
 def touching_components(s: Surface, gap: float) -> tuple[int, int, float]:
@@ -1000,7 +1046,7 @@ def remesh_surface(s: Surface, size, *, tags: list[int] | None = None, hausdorff
     size), ``"segmentation"`` (a staircase surface from a voxel mask: creases
     sharper than ``angle`` (default 60°) given as ridges after a feature-keeping
     pre-smoothing, then quality passes, see ``_mmg_remesh_passes``), or ``"auto"`` (segmentation when
-    ``staircase_fraction`` exceeds ``STAIRCASE_SIGN_CHANGE_FRACTION``).  ``min_quality``:
+    :func:`staircase_cue` says so).  ``min_quality``:
     the target of the local quality pass after MMG (triangle quality 4√3·area / Σ edge²,
     1 = equilateral; None: :data:`SMOOTH_MIN_QUALITY` on smooth surfaces,
     :data:`STAIRCASE_MIN_QUALITY` on segmentation-like ones; 0: no pass).
@@ -1156,4 +1202,4 @@ def _remesh_mask(s, sizes, mask, stags, hausdorff, gradation, keep_rings, angle,
 
 
 __all__ = ["remesh_surface", "mmgs_remesh", "HAUSDORFF_FACTOR", "SURFACE_KINDS", "crease_edges",
-           "staircase_fraction", "edge_dihedrals"]
+           "staircase_fraction", "staircase_cue", "edge_dihedrals"]
