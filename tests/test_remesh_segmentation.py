@@ -326,6 +326,35 @@ def test_sharpening_rebuilds_the_rounded_base_crease_and_leaves_sharp_caps():
         assert abs(a1[cap] / a0[cap] - 1) < 0.005, cap
 
 
+def test_sharpening_never_shrinks_a_planar_tag(monkeypatch):
+    """The lv-endo sample's 157 mm² cap staircased on 1.5 mm voxels: the cavity is small (8 mm
+    radius), so the wall's tangent plane a few voxels from the cap is tilted by the wall's own
+    curvature, and the line where it meets the cap's plane lay inside the cap: the rebuild took
+    the cap from 151 to 120 mm² (-21 %), and every remesh kept the loss (-19 % at sizes 1.2 to 4).
+    A rebuild gives a planar tag back the rim a rounded crease took; one that shrinks it is put
+    back.  Where it rebuilds (the same cavity on 1.3 mm voxels), the cap still grows back."""
+    from cardiomesh_cli.kernels import feature_smoothing
+    from cardiomesh_cli.kernels.feature_smoothing import sharpen_planar_creases
+
+    truth = tag_areas(generate("lv-endo"))
+    for voxel, grows in ((1.5, False), (1.3, True)):
+        s = generate("lv-endo", staircase=voxel)
+        V, G = sharpen_planar_creases(s.points, s.triangles, s.tags)
+        before, after = tag_areas(s), tag_areas(Surface(V, s.triangles, G))
+        assert after[101] >= (1 - feature_smoothing.SHARPEN_MAX_LOSS) * before[101]
+        if grows:
+            assert after[101] > 1.1 * before[101]                          # 136.7 -> 154.2 mm²
+            assert abs(after[101] / truth[101] - 1) < 0.03
+        else:
+            assert abs(after[101] / before[101] - 1) < 0.005               # left as it was
+    s = generate("lv-endo", staircase=1.5)
+    out = remesh_surface(s, 1.2)
+    assert abs(tag_areas(out)[101] / tag_areas(s)[101] - 1) < 0.02         # measured -1.0 % (before -19 %)
+    monkeypatch.setattr(feature_smoothing, "SHARPEN_MAX_LOSS", 0.0)
+    V, G = sharpen_planar_creases(s.points, s.triangles, s.tags)
+    assert tag_areas(Surface(V, s.triangles, G))[101] < 0.85 * tag_areas(s)[101]   # the way before
+
+
 def test_mmg_defaults_overrefine_the_cap(cavity):
     """What the crease handling fixes: with MMG's defaults the jagged cap borders are
     refined to a tenth of the size and graded into the caps."""

@@ -387,13 +387,14 @@ def _staircased_wall(cli, tmp_path, sigma):
 
 
 def test_thickening_todays_staircased_wall_past_where_its_plain_warp_crosses(cli, tmp_path):
-    """The same wall as the remesher makes it now: its plain warp crosses itself at σ = 4.5
-    (16 pairs), and the thickening with the walls' rim normals reaches σ there with nothing
+    """The same wall as the remesher makes it now: its plain warp crosses itself at σ = 5.5
+    (9 pairs; at 4.5, 16 pairs, before a crease rebuild that shrinks the endocardium's cap was
+    put back), and the thickening with the walls' rim normals reaches σ there with nothing
     smoothed and nothing crossing."""
     from cardiomesh_cli.algorithms.surface_thickening import outward_check, thicken_surface
     from cardiomesh_cli.validate import self_intersections
 
-    sigma = 4.5
+    sigma = 5.5
     s, plain = _staircased_wall(cli, tmp_path, sigma)
     assert len(self_intersections(plain.points, s.triangles)) > 0
     out, res = thicken_surface(s, array="thickness", sigma=sigma, iterations=6, internal=[2], external=[1])
@@ -412,11 +413,13 @@ def test_thickening_a_staircased_wall_does_not_cross_itself(cli, tmp_path, monke
     # quality pass and the segmentation path its moves to ideal points, flips with moves and
     # 0.8 target, and before its bands were remeshed at a Hausdorff distance of 0.3 × size
     # (a worse band, whose plain thickening crosses itself: the case guarded here; with the
-    # passes the plain warp no longer crosses at this σ, at 4.5 it does)
+    # passes the plain warp no longer crosses at this σ, at 5.5 it does), and before a crease
+    # rebuild that shrinks a cap (the endocardium's, on these 1.5 mm voxels) was put back
     from cardiomesh_cli.algorithms import boolean_connection
-    from cardiomesh_cli.kernels import sliver_cleanup
+    from cardiomesh_cli.kernels import feature_smoothing, sliver_cleanup
 
     monkeypatch.setattr(boolean_connection, "BAND_HAUSDORFF", 0.1)
+    monkeypatch.setattr(feature_smoothing, "SHARPEN_MAX_LOSS", 0.0)
 
     monkeypatch.setattr(remeshing, "SMOOTH_MIN_QUALITY", 0.0)
     monkeypatch.setattr(remeshing, "STAIRCASE_MIN_QUALITY", 0.7)

@@ -173,6 +173,16 @@ SHARPEN_RADIUS = 1.25
 #: a border whose points lie in the planar tag's plane (median distance below this, relative
 #: to the median edge length) is a crease that is sharp already (seg-lv-cavity's caps): left alone
 SHARP_ALREADY = 0.05
+#: a planar tag whose area the rebuild would lower by more than this fraction keeps its
+#: points (and the other tags' points moved for it) where they were: rebuilding a rounded
+#: crease gives the planar tag back the rim the fillet took, it does not shrink it.  On a small
+#: cavity the other tag's tangent plane a few voxels out is tilted by the wall's own curvature,
+#: and the line where it meets the cap's plane lies inside the cap (measured: the lv-endo
+#: sample's 157 mm² cap, staircased on 1.5 mm voxels, 151 -> 120 mm², -21 %, every size after;
+#: on 0.8 mm voxels -2.4 %, where the rebuilt crease still serves MMG better: at 0.02 it was
+#: put back, and at size 4 the result had 1.46× the triangles asked and 97.7 % of its edges in
+#: [h/2, 2h], against 0.96× and 99.7 % rebuilt)
+SHARPEN_MAX_LOSS = 0.05
 #: the corners of a planar tag's triangles may spread this much further than their centroids
 #: (relative to the median edge length): a staircase's corners lie a little beyond its
 #: triangles' centroids (measured: +0.04-0.10 edges), a fan's apex far from its ring while all
@@ -284,6 +294,7 @@ def sharpen_planar_creases(points: np.ndarray, triangles: np.ndarray, tags: np.n
     nrm = _normals(p0, tris)
     cen = p0[tris].mean(1)
     moved = np.zeros(n, bool)
+    owner = np.full(n, -1, np.int64)           # the planar tag each point was moved for
     proj = np.zeros((n, 3, 3))                 # the directions each moved point may still slide in
     eye = np.eye(3)
     for t, (nt, dt) in planes.items():
@@ -300,6 +311,7 @@ def sharpen_planar_creases(points: np.ndarray, triangles: np.ndarray, tags: np.n
         own = has_t & (ntags == 1) & ~frozen
         p[own] -= ((p0[own] @ nt) - dt)[:, None] * nt
         moved |= own
+        owner[own] = t
         proj[own] = eye - np.outer(nt, nt)
         for u in unique_sorted(pt[np.isin(pt[:, 0], np.flatnonzero(has_t)) & (pt[:, 1] != t), 1]):
             if int(u) in planes:
@@ -341,6 +353,7 @@ def sharpen_planar_creases(points: np.ndarray, triangles: np.ndarray, tags: np.n
                 zone, nu, du = zone[ok], nu[ok], du[ok]
                 p[zone] = p0[zone] - (np.einsum("ij,ij->i", p0[zone], nu) - du)[:, None] * nu
                 moved[zone] = True
+                owner[zone] = t
                 proj[zone] = eye - nu[:, :, None] * nu[:, None, :]
             # the border onto the line where the two planes meet
             b = border[~frozen[border]]
@@ -366,6 +379,7 @@ def sharpen_planar_creases(points: np.ndarray, triangles: np.ndarray, tags: np.n
                 p[rest] = p0[rest] - ((p0[rest] @ nt) - dt)[:, None] * nt
                 moved[rest] = True
                 proj[rest] = 0.0
+                owner[b] = t
     # the projections crowd points together where the fillet was and put a jagged border's
     # points out of order along the crease: relax the moved points within their plane or
     # along their crease line (borders among border neighbours)
@@ -376,6 +390,16 @@ def sharpen_planar_creases(points: np.ndarray, triangles: np.ndarray, tags: np.n
     for _ in range(RELAX_ITERATIONS):
         target = np.where(on_b, w_border @ p, w_all @ p)
         p[sel] += 0.5 * np.einsum("ijk,ik->ij", proj[sel], target[sel] - p[sel])
+    if SHARPEN_MAX_LOSS:
+        # a planar tag the rebuild shrank: its points, and those moved for it, put back
+        from .topology import tag_areas
+
+        before, after = tag_areas(p0, tris, tags), tag_areas(p, tris, tags)
+        shrunk = [t for t in planes if after.get(t, 0.0) < (1.0 - SHARPEN_MAX_LOSS) * before.get(t, 0.0)]
+        if shrunk:
+            back = np.isin(owner, shrunk)
+            p[back] = p0[back]
+            moved &= ~back
     # no triangle turned over (against the input's normals averaged over its corners' fans:
     # a riser of a step flattened into the plane may face either way): the points of one
     # that would be keep their place
