@@ -511,6 +511,62 @@ def test_sliver_cleanup_collapses_and_flips_keeping_the_tag_border():
     assert not info.inconsistent.any() and (info.counts <= 2).all()
 
 
+def test_collapse_short_removes_short_edges_inside_and_along_a_tag_border():
+    """``sliver_cleanup.collapse_short``: edges below the length go (one inside a tag, one on the
+    tag border, which slides along the border), no triangle falls below the floor, the border
+    and the open boundary stay where they were."""
+    from cardiomesh_cli.kernels.sliver_cleanup import SHORT_FLOOR, collapse_short
+
+    k = 8
+    P, idx, T, G = _grid(k)
+    P[idx[2, 3]] = P[idx[2, 3]] * 0.3 + P[idx[2, 4]] * 0.7       # 0.3 long, inside tag 1
+    P[idx[4, 3]] = P[idx[4, 3]] * 0.4 + P[idx[4, 4]] * 0.6       # 0.4 long, on the border x = 4
+    q0 = quality.triangle_quality(P, T).min()
+    V, F, FR, feat = collapse_short(P, T, G, 0.5, max_length=3.0)
+    assert len(F) == len(T) - 4                                   # two collapses, two triangles each
+    L = quality.edge_lengths(V, F)
+    assert L.min() >= 0.5
+    assert quality.triangle_quality(V, F).min() >= min(SHORT_FLOOR, q0)
+    area = topology.triangle_areas(V, F)
+    for t in (1, 2):
+        assert np.isclose(area[FR == t].sum(), k * k / 2)       # the border straight, where it was
+    outer = (P[:, 0] == 0) | (P[:, 0] == k) | (P[:, 1] == 0) | (P[:, 1] == k)
+    for p in P[outer]:
+        assert np.isclose(np.linalg.norm(V - p, axis=1), 0).any()
+    info = topology.edge_info(F)
+    assert not info.inconsistent.any() and (info.counts <= 2).all()
+    # good triangles only (the plain grid) and a floor above what any collapse leaves: every
+    # edge is below the length, none goes
+    P0, _, _, _ = _grid(k)
+    V2, F2, _, _ = collapse_short(P0, T, G, 1.1, floor=0.99, max_length=3.0)
+    assert len(F2) == len(T)
+
+
+def test_short_edges_mmg_left_by_zigzag_ridges_are_collapsed(monkeypatch):
+    """The staircased RV cavity on 1 mm voxels at size 3: MMG kept the corners of the ridges it
+    was given where they zig-zag, and 98.76 % of the edges lay in [h/2, 2h] (short ones, in good
+    triangles the quality pass leaves alone).  Collapsed before the quality pass: 99.71 %, the
+    worst triangle unchanged (0.798)."""
+    from cardiomesh_cli.algorithms import remeshing
+    from cardiomesh_cli.validate import failures
+
+    h = 3.0
+    s = generate("biv-rv-endo", staircase=1.0)
+
+    def in_range(o):
+        L = quality.edge_lengths(o.points, o.triangles)
+        return float(np.mean((L >= 0.5 * h) & (L <= 2 * h)))
+
+    out = remesh_surface(s, h)
+    assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
+    assert in_range(out) >= 0.99
+    assert quality.triangle_quality(out.points, out.triangles).min() >= 0.75
+    a0, a1 = tag_areas(s), tag_areas(out)
+    assert all(abs(a1[t] / a0[t] - 1) < 0.03 for t in a0)       # measured -2.8 % / +0.3 %
+    monkeypatch.setattr(remeshing, "STAIRCASE_SHORT_COLLAPSE", 0.0)
+    assert in_range(remesh_surface(s, h)) < 0.99                 # measured 98.76 %
+
+
 def _grid(k=8):
     x, y = np.meshgrid(np.arange(k + 1.0), np.arange(k + 1.0), indexing="ij")
     P = np.c_[x.ravel(), y.ravel(), np.zeros(x.size)]
@@ -602,9 +658,10 @@ def test_sliver_cleanup_shortens_a_curve_whose_last_edge_is_a_hair(monkeypatch):
 def _as_found(monkeypatch):
     """The thin tips rebuilt as before the blades' tips, the waypoints along the crest and the
     rebuild's own crossing test (``feature_smoothing.TIP_BLADES``, ``TIP_WAYPOINT``,
-    ``TIP_UNCROSS_ROUNDS``), and the sharp networks inside the tags kept as creases
-    (``remeshing.CREASE_MAX_BRANCHING``): the surfaces some of the rules were found on, which
-    these mend before the rules are needed."""
+    ``TIP_UNCROSS_ROUNDS``), the sharp networks inside the tags kept as creases
+    (``remeshing.CREASE_MAX_BRANCHING``) and no short edge collapsed before the quality pass
+    (``remeshing.STAIRCASE_SHORT_COLLAPSE``): the surfaces some of the rules were found on,
+    which these mend before the rules are needed."""
     from cardiomesh_cli.algorithms import remeshing
     from cardiomesh_cli.kernels import feature_smoothing
 
@@ -612,6 +669,7 @@ def _as_found(monkeypatch):
     monkeypatch.setattr(feature_smoothing, "TIP_WAYPOINT", 1e9)
     monkeypatch.setattr(feature_smoothing, "TIP_UNCROSS_ROUNDS", 0)
     monkeypatch.setattr(remeshing, "CREASE_MAX_BRANCHING", 0.0)
+    monkeypatch.setattr(remeshing, "STAIRCASE_SHORT_COLLAPSE", 0.0)
 
 
 def _assert_rule_mends(monkeypatch, name, voxel, h, off: dict, floor):
@@ -1182,7 +1240,7 @@ def test_a_glued_thin_blade_is_remeshed_again_finer_there_only(monkeypatch):
     thin crescent blade onto one edge (four triangles).  The pass was redone at half, then a
     quarter of the Hausdorff distance on the whole cavity tag, which refined every curved part
     of it: 97.4 % of the edges in [h/2, 2h].  Now it is redone with 0.7 × the size within 3
-    sizes of the glued edge: the edge gone, 99.5 %."""
+    sizes of the glued edge: the edge gone, 99.5 % (99.8 % with the short edges collapsed)."""
     from cardiomesh_cli.algorithms import remeshing
     from cardiomesh_cli.validate import failures
 
@@ -1213,12 +1271,13 @@ def test_a_glued_thin_blade_is_remeshed_again_finer_there_only(monkeypatch):
     assert seen[0] > 0 and seen[1] == 0                    # glued in the first try, not in the second
     assert hmins[1][1] is None                             # no Hausdorff distance lowered on a tag
     assert hmins[1][0] < hmins[0][0]                       # the hmin that lets the finer size be met
-    assert in_range(out) >= 0.99                           # measured 99.47 %
+    assert in_range(out) >= 0.99                           # measured 99.79 %
     assert quality.triangle_quality(out.points, out.triangles).min() >= 0.5   # measured 0.756
     a0, a1 = topology.tag_areas(s.points, s.triangles, s.tags), topology.tag_areas(out.points, out.triangles, out.tags)
     assert all(abs(a1[t] / a0[t] - 1) < 0.02 for t in a0)  # measured -1.0 % / +1.7 %
     # the way before: the whole tag at a lower Hausdorff distance
     monkeypatch.setattr(remeshing, "POCKET_SIZE_FACTOR", 0.0)
+    monkeypatch.setattr(remeshing, "STAIRCASE_SHORT_COLLAPSE", 0.0)
     assert in_range(remesh_surface(s, h)) < 0.98           # measured 97.43 %
 
 
@@ -1344,7 +1403,8 @@ def test_the_teeth_of_a_thin_blades_end_are_not_a_crease(monkeypatch):
     inner_kept = kept[np.isin(key(kept), key(edges[inner]))]
     deg = np.bincount(inner_kept.ravel(), minlength=n)
     assert (deg >= 3).sum() <= 0.1 * max((deg > 0).sum(), 1)
-    # without the rule: the teeth stay
+    # without the rule (and without the short edges' collapse, which mends part of it): the teeth stay
+    monkeypatch.setattr(remeshing, "STAIRCASE_SHORT_COLLAPSE", 0.0)
     inside, worst = figures(remesh_surface(s, h))
     assert inside < 0.97 and worst < 0.45                    # measured 93.96 %, 0.303
 
@@ -1353,11 +1413,14 @@ def test_a_result_worse_without_the_sharp_networks_is_made_again_with_them(monke
     """The RV cavity staircased on 1 mm voxels at 1.0: with its base's teeth smoothed (not
     creases) MMG left a notch in the wall beside the cap that the quality pass could not flatten
     without crossing the cap (worst 0.18); the segmentation path then runs again with the sharp
-    networks kept as creases and returns the better result (``CREASE_NETWORK_FLOOR``)."""
+    networks kept as creases and returns the better result (``CREASE_NETWORK_FLOOR``).  (With
+    the short edges collapsed before the quality pass the notch is gone before the rerun is
+    needed, 0.556: the mechanism is tested without it.)"""
     from cardiomesh_cli import console, samples
     from cardiomesh_cli.algorithms import remeshing
     from cardiomesh_cli.validate import failures
 
+    monkeypatch.setattr(remeshing, "STAIRCASE_SHORT_COLLAPSE", 0.0)
     s = samples.generate("biv-rv-endo", staircase=1.0)
     clean = ["closed", "manifold", "oriented", "no_self_intersections"]
     monkeypatch.setitem(console._state, "quiet", False)

@@ -413,13 +413,15 @@ def test_thickening_a_staircased_wall_does_not_cross_itself(cli, tmp_path, monke
     # quality pass and the segmentation path its moves to ideal points, flips with moves and
     # 0.8 target, and before its bands were remeshed at a Hausdorff distance of 0.3 × size
     # (a worse band, whose plain thickening crosses itself: the case guarded here; with the
-    # passes the plain warp no longer crosses at this σ, at 5.5 it does), and before a crease
-    # rebuild that shrinks a cap (the endocardium's, on these 1.5 mm voxels) was put back
+    # passes the plain warp no longer crosses at this σ, at 5.5 it does), before a crease
+    # rebuild that shrinks a cap (the endocardium's, on these 1.5 mm voxels) was put back, and
+    # before the short edges beside zig-zag ridges were collapsed
     from cardiomesh_cli.algorithms import boolean_connection
     from cardiomesh_cli.kernels import feature_smoothing, sliver_cleanup
 
     monkeypatch.setattr(boolean_connection, "BAND_HAUSDORFF", 0.1)
     monkeypatch.setattr(feature_smoothing, "SHARPEN_MAX_LOSS", 0.0)
+    monkeypatch.setattr(remeshing, "STAIRCASE_SHORT_COLLAPSE", 0.0)
 
     monkeypatch.setattr(remeshing, "SMOOTH_MIN_QUALITY", 0.0)
     monkeypatch.setattr(remeshing, "STAIRCASE_MIN_QUALITY", 0.7)

@@ -768,6 +768,13 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
         from ..kernels.sliver_cleanup import improve_worst
 
         features = _with_tips(V, F, FR, creases(V, F, FR), tips)
+        if STAIRCASE_SHORT_COLLAPSE:
+            from ..kernels.sliver_cleanup import collapse_short
+
+            lim = STAIRCASE_SHORT_COLLAPSE * (sizes if np.ndim(sizes) == 0 else _interpolate_sizes(points, tris, sizes, V))
+            V2, F2, FR2, f2 = collapse_short(V, F, FR, lim, feature_edges=features, max_length=2.0 * h_lo)
+            if len(F2) != len(F) and not folded(V2, F2):
+                V, F, FR, features = V2, F2, FR2, f2
         keep = None
         for _attempt in range(1 + QUALITY_PASS_RETRIES):
             V2, F2, FR2 = improve_worst(V, F, FR, min_quality=mq, feature_edges=features, max_length=2.0 * h_lo,
@@ -800,6 +807,11 @@ def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradat
             if len(F2) and float(triangle_quality(V2, F2).min()) > worst:
                 return V2, F2, FR2
     return V, F, FR
+
+
+#: before the quality pass of the segmentation path, the edges shorter than this fraction of the
+#: size are collapsed where the triangles stay at or above ``sliver_cleanup.SHORT_FLOOR`` (0: none)
+STAIRCASE_SHORT_COLLAPSE = 0.5
 
 
 #: a segmentation path whose result has a triangle below this quality, and which left sharp

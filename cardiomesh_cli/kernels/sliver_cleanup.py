@@ -111,6 +111,13 @@ class _Mesh:
         self.rows = _Rows(self)
         self.cls_cache: dict[int, int] = {}   # :func:`_cls` per point, while its fan is unchanged
         self.frozen = False   # the points of feature curves fixed too (``improve_worst(worst_first=)``)
+        # :func:`_acceptable`'s rule: None, an operation must raise its neighbourhood's worst
+        # triangle; a quality, it may lower it down to that (:func:`collapse_short`)
+        self.floor = None
+        # (:func:`collapse_short`) per tag, the area change its operations may still make
+        # (None: any), and the function that spends it
+        self.area_budget: dict | None = None
+        self.area_spent: dict = {}
         # every triangle's quality (the sweeps' selection and the operations' "before"),
         # measured again only where a triangle is new or a corner moved (a whole-surface pass
         # was 0.3-0.5 s a sweep at 1M); ``q_dirty``: the ids whose value is not current
@@ -247,7 +254,11 @@ def _acceptable(m: _Mesh, old: list, new: np.ndarray, max_turn: float, max_lengt
     q_old = m.quality_min(old)
     pn = _corners(m, new, moved)
     q_new = _quality(pn)
-    if q_new.min() <= q_old + 1e-6:
+    floor = m.floor
+    if floor is None:
+        if q_new.min() <= q_old + 1e-6:
+            return False
+    elif q_new.min() < min(floor, q_old):     # (:func:`collapse_short`: no worse than the floor)
         return False
     L = _longest(pn)
     po = m.P[m.T[old]]
@@ -260,6 +271,30 @@ def _acceptable(m: _Mesh, old: list, new: np.ndarray, max_turn: float, max_lengt
     c = np.cos(np.radians(max_turn))
     best = (n_new @ n_old.T).max(1)
     return bool((best >= c).all())
+
+
+def _within_area_budget(m: _Mesh, old: list, new: np.ndarray, new_tags, moved=None) -> bool:
+    """Whether replacing the triangles ``old`` by ``new`` (tags ``new_tags``) keeps every tag's
+    area change within what :attr:`_Mesh.area_budget` has left, spending it if so (no budget:
+    always)."""
+    budget = m.area_budget
+    if budget is None:
+        return True
+    po = m.P[m.T[old]]
+    pn = _corners(m, new, moved)
+    a_old = 0.5 * np.linalg.norm(np.cross(po[:, 1] - po[:, 0], po[:, 2] - po[:, 0]), axis=1)
+    a_new = 0.5 * np.linalg.norm(np.cross(pn[:, 1] - pn[:, 0], pn[:, 2] - pn[:, 0]), axis=1)
+    delta: dict = {}
+    for g, a in zip(m.G[old].tolist(), a_old.tolist()):
+        delta[g] = delta.get(g, 0.0) - a
+    for g, a in zip(np.asarray(new_tags).tolist(), a_new.tolist()):
+        delta[g] = delta.get(g, 0.0) + a
+    spent = m.area_spent
+    if any(abs(spent.get(g, 0.0) + d) > budget.get(g, 0.0) for g, d in delta.items()):
+        return False
+    for g, d in delta.items():
+        spent[g] = spent.get(g, 0.0) + d
+    return True
 
 
 def _free_edges(m: _Mesh, t: int):
@@ -388,12 +423,16 @@ def _on_tag_border(m: _Mesh, v: int) -> bool:
     return False
 
 
-def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
+def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float, only=None) -> bool:
+    """Collapse an edge of triangle ``t`` (the shortest first that may go; ``only``: that
+    edge (a, b) of it)."""
     tri = m.T[t]
     p = m.P[tri]
     L = np.linalg.norm(p - np.roll(p, -1, axis=0), axis=1)
     for k in np.argsort(L):
         a, b = int(tri[k]), int(tri[(k + 1) % 3])
+        if only is not None and {a, b} != set(only):
+            continue
         et = m.edge_tris(a, b)
         if len(et) != 2:
             continue
@@ -446,6 +485,8 @@ def _try_collapse(m: _Mesh, t: int, max_turn: float, max_length: float) -> bool:
             old = list(et) + fan + moved
             new_all = np.vstack([new, m.T[moved]]) if moved else new
             if not _acceptable(m, old, new_all, max_turn, max_length, (keep, pos) if moved else None):
+                continue
+            if not _within_area_budget(m, old, new_all, m.G[fan + moved], (keep, pos) if moved else None):
                 continue
             m.move(keep, pos)
             _carry_features(m, gone, keep)
@@ -524,6 +565,8 @@ def _collapse_pocket(m: _Mesh, a: int, b: int, keep: int, gone: int, extra: set,
     new = np.array([[keep if x == gone else x for x in live[s]] for s in fan], np.int64)
     old = sorted(set(wfan) | {s for s in m.tris_of(gone)})
     if not _acceptable(m, old, new, max_turn, max_length):
+        return False
+    if not _within_area_budget(m, old, new, m.G[fan]):
         return False
     _carry_features(m, gone, keep)
     m.replace(old, new, m.G[fan])     # (the ring triangle holds the edge: it is not in ``fan``)
@@ -786,4 +829,84 @@ def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *
     return m.P[used], inv.reshape(-1, 3), G
 
 
-__all__ = ["improve_worst", "relieve_folds"]
+#: :func:`collapse_short`: a collapse may lower its neighbourhood's worst triangle down to this
+SHORT_FLOOR = 0.7
+#: :func:`collapse_short`: the net area change of each tag its collapses may make (fraction)
+SHORT_AREA_BUDGET = 0.002
+
+
+def collapse_short(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, min_length, *,
+                   floor: float = SHORT_FLOOR, fixed: np.ndarray | None = None,
+                   feature_edges: np.ndarray | None = None, max_length: float = np.inf,
+                   max_turn: float = 45.0, sweeps: int = 2, area_budget: float | None = SHORT_AREA_BUDGET):
+    """Collapse the edges shorter than ``min_length`` (a length, or one per point: an edge's is
+    the smaller of its two), shortest first, each where the triangles after it stay at or above
+    ``floor`` in quality (or above the worst they replace), no triangle turns by more than
+    ``max_turn`` degrees and no edge grows beyond ``max_length``; the rules of
+    :func:`improve_worst` for what may move (fixed points, open rings, tag borders and
+    ``feature_edges`` slid along only).  For the short edges MMG leaves where ridges given to it
+    zig-zag (its corners, kept): the quality pass mends bad triangles, and these are not bad.
+    ``area_budget``: the net area change all the collapses may make on each tag, as a fraction
+    of its area (a collapse on a tag border cuts a chord across the border).
+    Returns (points, triangles, tags, feature edges as the collapses carried them) with unused
+    points removed."""
+    from . import topology
+
+    n = len(points)
+    fixed = np.zeros(n, bool) if fixed is None else np.array(fixed, bool, copy=True)
+    info = topology.edge_info(triangles)
+    fixed[info.edges[info.counts != 2].ravel()] = True
+    e = info.edges[info.counts == 2]
+    L = np.linalg.norm(points[e[:, 0]] - points[e[:, 1]], axis=1)
+    lim = np.asarray(min_length, np.float64)
+    lim = np.minimum(lim[e[:, 0]], lim[e[:, 1]]) if lim.ndim else np.full(len(e), float(lim))
+    short = np.flatnonzero(L < lim)
+    fe = (np.zeros((0, 2), np.int64) if feature_edges is None
+          else np.asarray(feature_edges, np.int64).reshape(-1, 2))
+    if not len(short):
+        return points, triangles, tags, fe
+    keys = []
+    if feature_edges is not None and len(feature_edges):
+        keys = list(map(tuple, np.sort(np.asarray(feature_edges, np.int64).reshape(-1, 2), 1).tolist()))
+    m = _Mesh(points, triangles, np.asarray(tags), fixed, keys)
+    m.floor = float(floor)
+    if area_budget is not None:
+        tag_area = topology.tag_areas(points, triangles, np.asarray(tags))
+        m.area_budget = {g: float(area_budget) * a for g, a in tag_area.items()}
+        m.area_spent = {}
+    for _ in range(sweeps):
+        changed = False
+        for i in short[np.argsort(L[short], kind="stable")].tolist():
+            a, b = int(e[i, 0]), int(e[i, 1])
+            et = m.edge_tris(a, b)
+            if len(et) != 2:
+                continue                                 # gone with an earlier collapse
+            p = m.P
+            d = p[a] - p[b]
+            if math.sqrt(float(d @ d)) >= float(lim[i]):
+                continue                                 # no longer short (a point moved)
+            if _try_collapse(m, et[0], max_turn, max_length, only=(a, b)):
+                changed = True
+        if not changed:
+            break
+        # the edges still short, on the mesh as it is now
+        T = m.T[m.alive]
+        info = topology.edge_info(T)
+        e = info.edges[info.counts == 2]
+        L = np.linalg.norm(m.P[e[:, 0]] - m.P[e[:, 1]], axis=1)
+        lim_p = np.asarray(min_length, np.float64)
+        lim = np.minimum(lim_p[e[:, 0]], lim_p[e[:, 1]]) if lim_p.ndim else np.full(len(e), float(lim_p))
+        short = np.flatnonzero(L < lim)
+    T = m.T[m.alive]
+    G = m.G[m.alive]
+    used, inv = np.unique(T, return_inverse=True)
+    # the feature edges as the collapses carried them, in the new numbering
+    new_id = np.full(len(m.P), -1, np.int64)
+    new_id[used] = np.arange(len(used))
+    fk = np.array(sorted(m.features), np.int64).reshape(-1, 2)
+    fk = new_id[fk] if len(fk) else fk
+    fk = fk[(fk >= 0).all(1) & (fk[:, 0] != fk[:, 1])] if len(fk) else fk
+    return m.P[used], inv.reshape(-1, 3), G, fk
+
+
+__all__ = ["improve_worst", "relieve_folds", "collapse_short"]
