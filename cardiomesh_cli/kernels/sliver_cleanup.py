@@ -114,8 +114,8 @@ class _Mesh:
         # :func:`_acceptable`'s rule: None, an operation must raise its neighbourhood's worst
         # triangle; a quality, it may lower it down to that (:func:`collapse_short`)
         self.floor = None
-        # (:func:`collapse_short`) per tag, the area change its operations may still make
-        # (None: any), and the function that spends it
+        # (:func:`collapse_short`) per tag, the net area change its operations may make in all
+        # (None: any), and what they have made (:func:`_within_area_budget`)
         self.area_budget: dict | None = None
         self.area_spent: dict = {}
         # every triangle's quality (the sweeps' selection and the operations' "before"),
@@ -856,47 +856,42 @@ def collapse_short(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, 
     fixed = np.zeros(n, bool) if fixed is None else np.array(fixed, bool, copy=True)
     info = topology.edge_info(triangles)
     fixed[info.edges[info.counts != 2].ravel()] = True
-    e = info.edges[info.counts == 2]
-    L = np.linalg.norm(points[e[:, 0]] - points[e[:, 1]], axis=1)
-    lim = np.asarray(min_length, np.float64)
-    lim = np.minimum(lim[e[:, 0]], lim[e[:, 1]]) if lim.ndim else np.full(len(e), float(lim))
-    short = np.flatnonzero(L < lim)
+    lim_p = np.asarray(min_length, np.float64)
+
+    def short_edges(P, info):
+        """The interior edges shorter than their limit, shortest first: (edges, limits)."""
+        e = info.edges[info.counts == 2]
+        L = np.linalg.norm(P[e[:, 0]] - P[e[:, 1]], axis=1)
+        lim = np.minimum(lim_p[e[:, 0]], lim_p[e[:, 1]]) if lim_p.ndim else np.full(len(e), float(lim_p))
+        short = np.flatnonzero(L < lim)
+        short = short[np.argsort(L[short], kind="stable")]
+        return e[short], lim[short]
+
+    edges, lims = short_edges(np.asarray(points, np.float64), info)
     fe = (np.zeros((0, 2), np.int64) if feature_edges is None
           else np.asarray(feature_edges, np.int64).reshape(-1, 2))
-    if not len(short):
+    if not len(edges):
         return points, triangles, tags, fe
-    keys = []
-    if feature_edges is not None and len(feature_edges):
-        keys = list(map(tuple, np.sort(np.asarray(feature_edges, np.int64).reshape(-1, 2), 1).tolist()))
+    keys = list(map(tuple, np.sort(fe, 1).tolist()))
     m = _Mesh(points, triangles, np.asarray(tags), fixed, keys)
     m.floor = float(floor)
     if area_budget is not None:
         tag_area = topology.tag_areas(points, triangles, np.asarray(tags))
         m.area_budget = {g: float(area_budget) * a for g, a in tag_area.items()}
-        m.area_spent = {}
     for _ in range(sweeps):
         changed = False
-        for i in short[np.argsort(L[short], kind="stable")].tolist():
-            a, b = int(e[i, 0]), int(e[i, 1])
+        for (a, b), lim in zip(edges.tolist(), lims.tolist()):
             et = m.edge_tris(a, b)
             if len(et) != 2:
                 continue                                 # gone with an earlier collapse
-            p = m.P
-            d = p[a] - p[b]
-            if math.sqrt(float(d @ d)) >= float(lim[i]):
+            d = m.P[a] - m.P[b]
+            if math.sqrt(float(d @ d)) >= lim:
                 continue                                 # no longer short (a point moved)
             if _try_collapse(m, et[0], max_turn, max_length, only=(a, b)):
                 changed = True
         if not changed:
             break
-        # the edges still short, on the mesh as it is now
-        T = m.T[m.alive]
-        info = topology.edge_info(T)
-        e = info.edges[info.counts == 2]
-        L = np.linalg.norm(m.P[e[:, 0]] - m.P[e[:, 1]], axis=1)
-        lim_p = np.asarray(min_length, np.float64)
-        lim = np.minimum(lim_p[e[:, 0]], lim_p[e[:, 1]]) if lim_p.ndim else np.full(len(e), float(lim_p))
-        short = np.flatnonzero(L < lim)
+        edges, lims = short_edges(m.P, topology.edge_info(m.T[m.alive]))   # on the mesh as it is now
     T = m.T[m.alive]
     G = m.G[m.alive]
     used, inv = np.unique(T, return_inverse=True)
