@@ -7,8 +7,9 @@ tetmesh auto on a repairable defective surface.
 
 For each surface (the package samples: seg-lv-cavity at its 10 and at 5 Taubin
 passes, lv-wall and biv-wall as a 1 mm segmentation gives them (``--staircase 1``),
-biv-wall at 1.2 mm voxels (``biv-wall-stair12``) and lv-wall at 1.5 mm (``lv-wall-stair15``), not in
-the default cases,
+biv-wall at 1.2 mm voxels (``biv-wall-stair12``), lv-wall at 1.5 mm (``lv-wall-stair15``), the RV
+cavity and lv-endo at 1.5 mm (``rv-endo-stair15``, ``lv-endo-stair15``) and the open tube at 1.2 mm
+(``tube-stair12``), not in the default cases,
 and each FILE) it remeshes at --size with MMG's defaults (``--surface-kind smooth``,
 what cardiomesh did before) and with the segmentation handling (``auto``), and
 prints the edge range (share of edges in [h/2, 2h]), the worst triangle, and per
@@ -27,7 +28,7 @@ one table row per case and size (edges in range, worst triangle, the largest per
 area change against the truth where there is one, else the input, the largest
 triangles/asked per tag, and whether the result is closed, manifold, oriented and free of
 crossings, as `remesh` checks before writing; exit 1 if one is not): the sizes the tests do not cover (``--cases`` as above; the
-1.2 mm biv-wall included by default here).
+1.2 mm biv-wall, the 1.5 mm lv-wall, RV cavity and lv-endo and the 1.2 mm tube included by default here).
 
 ``--stages``: per tag, the area after each stage of the segmentation handling (the
 staircase, the crease rebuild, the first 5 pre-smoothing passes, the tip rebuild when on,
@@ -146,12 +147,19 @@ CASES = {
     "biv-wall-stair": ("biv-wall", {"staircase": 1.0}),
     "biv-wall-stair12": ("biv-wall", {"staircase": 1.2}),
     "lv-wall-stair15": ("lv-wall", {"staircase": 1.5}),
+    # the RV blood pool's thin blade (MMG glued its two sheets at 1.5), a small cavity's cap
+    # (the crease rebuild shrank it), a vessel along the voxel axis (told a staircase by the
+    # second test only)
+    "rv-endo-stair15": ("biv-rv-endo", {"staircase": 1.5}),
+    "lv-endo-stair15": ("lv-endo", {"staircase": 1.5}),
+    "tube-stair12": ("tube", {"staircase": 1.2}),
 }
 DEFAULT_CASES = ("seg-lv-cavity", "seg-lv-cavity-s5", "lv-wall-stair", "biv-wall-stair")
 
 
 #: the sweep's default cases: every staircased sample and the capped cavity
-SWEEP_CASES = ("biv-wall-stair12", "biv-wall-stair", "lv-wall-stair", "seg-lv-cavity", "lv-wall-stair15")
+SWEEP_CASES = ("biv-wall-stair12", "biv-wall-stair", "lv-wall-stair", "seg-lv-cavity", "lv-wall-stair15",
+               "rv-endo-stair15", "lv-endo-stair15", "tube-stair12")
 
 
 def sweep(sizes, case_keys) -> int:
@@ -177,6 +185,8 @@ def sweep(sizes, case_keys) -> int:
         s = generate(name, **kw)
         truth = generate(name) if "staircase" in kw else None
         ref = _tag_areas(truth if truth is not None else s)
+        # (an open surface, the tube, stays open: `remesh` asks closed only of a closed input)
+        closed_in = not failures(s, ["closed"])
         for h in sizes:
             t0 = time.perf_counter()
             out = remesh_surface(s, h)
@@ -190,7 +200,7 @@ def sweep(sizes, case_keys) -> int:
             asked, at = max((int((tags == t).sum()) / (a[t] / (np.sqrt(3) / 4 * h * h)), t) for t in a)
             inr = float(np.mean((L >= 0.5 * h) & (L <= 2 * h)))
             # what `remesh` checks before it writes (the command refuses its result otherwise)
-            bad = failures(out, ["closed", "manifold", "oriented", "no_self_intersections"])
+            bad = failures(out, (["closed"] if closed_in else []) + ["manifold", "oriented", "no_self_intersections"])
             invalid += bool(bad)
             table.add_row(key if h == sizes[0] else "", f"{h:g}", f"{dt:.2f}", f"{100 * inr:.2f} %",
                           ("[red]" if q < 0.3 else "") + f"{q:.3f}",
