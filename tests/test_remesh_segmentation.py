@@ -1037,6 +1037,9 @@ def test_the_benchmark_sweep_prints_a_row_per_case_and_size(capsys):
     assert out.count("seg-lv-cavity") == 1 and "%" in out
     worst = float(out.split("worst triangle over the sweep")[1].split()[0])
     assert worst >= 0.3
+    # an open surface stays open: valid, as `remesh` judges it (closed is asked of closed inputs)
+    assert bench_segmentation.main(["--sweep", "2", "--cases", "tube-stair12"]) == 0
+    assert "0 result(s) `remesh` would refuse" in capsys.readouterr().out
 
 
 def test_a_curved_tag_that_loses_area_is_remeshed_again_closer(monkeypatch):
