@@ -187,7 +187,8 @@ def test_band_remesh_keeps_edges_in_range(voxel, monkeypatch):
     connecting band, a half-tube of ~2 mm radius round the rim, is remeshed with a Hausdorff
     distance of 0.3 × size (``BAND_HAUSDORFF``): >= 99 % of all edges in [h/2, 2h] (measured
     99.93 / 99.96 %), valid, worst >= 0.7; with MMG's default 0.1 × size the band's chords stay
-    short (97.5 / 89.4 %)."""
+    short (97.5 / 89.4 %; the smooth pair's 99.6 % since the remesher collapses the short edges
+    MMG leaves: the comparison is made without that)."""
     from cardiomesh_cli.algorithms import boolean_connection as bc
     from cardiomesh_cli.samples import generate
 
@@ -202,5 +203,9 @@ def test_band_remesh_keeps_edges_in_range(voxel, monkeypatch):
     assert failures(out, ["closed", "manifold", "outward", "no_self_intersections"]) == []
     assert in_range(out) >= 0.99
     assert quality.triangle_quality(out.points, out.triangles).min() >= 0.7
+    from cardiomesh_cli.algorithms import remeshing
+
     monkeypatch.setattr(bc, "BAND_HAUSDORFF", 0.1)
+    monkeypatch.setattr(remeshing, "SMOOTH_SHORT_COLLAPSE", 0.0)
+    monkeypatch.setattr(remeshing, "STAIRCASE_SHORT_COLLAPSE", 0.0)
     assert in_range(boolean_connection(epi, endo, "difference", 2.0, 2.0)) < 0.98

@@ -212,3 +212,31 @@ def test_cli_min_quality_sets_the_quality_pass(cli, tmp_path):
     for bad in ("1.5", "-0.1"):
         r = cli("remesh", src, "--size", "1.0", "--min-quality", bad, "-o", tmp_path / "x.vtp")
         assert r.code == 2 and r.err.count("error:") == 1 and "--min-quality" in r.err
+
+
+def test_smooth_remesh_collapses_the_short_edges_mmg_keeps_at_ridge_corners(monkeypatch):
+    """The parametric lv-wall at size 4: MMG keeps the corners where the ridges it finds (the
+    base's borders) zig-zag, 98.81 % of the edges in [h/2, 2h]; collapsed before the quality
+    pass (``remeshing.SMOOTH_SHORT_COLLAPSE``): 99.81 %, the worst triangle unchanged.  (The CT
+    LV blood pool at size 3, not in the repository: 97.76 -> 99.95 %.)"""
+    from cardiomesh_cli.algorithms import remeshing
+    from cardiomesh_cli.samples import generate
+
+    h = 4.0
+    s = generate("lv-wall")
+
+    def figures(out):
+        assert failures(out, ["closed", "manifold", "oriented", "no_self_intersections"]) == []
+        L = quality.edge_lengths(out.points, out.triangles)
+        a0 = topology.tag_areas(s.points, s.triangles, s.tags)
+        a1 = topology.tag_areas(out.points, out.triangles, out.tags)
+        return (float(np.mean((L >= h / 2) & (L <= 2 * h))), quality.triangle_quality(out.points, out.triangles).min(),
+                max(abs(a1[t] / a0[t] - 1) for t in a0))
+
+    inside, worst, area = figures(remesh_surface(s, h))
+    assert inside >= 0.99 and worst >= 0.7                           # measured 99.81 %, 0.753
+    monkeypatch.setattr(remeshing, "SMOOTH_SHORT_COLLAPSE", 0.0)
+    before, worst0, area0 = figures(remesh_surface(s, h))
+    assert before < 0.99 and worst >= worst0                         # measured 98.81 %, 0.753
+    # (the base band's chords at h = 4 cost it 4.4 % either way; the collapses add at most 0.2 %)
+    assert area <= area0 + 0.002

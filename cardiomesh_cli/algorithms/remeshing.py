@@ -518,29 +518,51 @@ MMG_RIDGE_ANGLE = 45.0
 
 
 def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle, min_quality, worst_first=None):
-    """The quality pass on MMG's output of a smooth surface, where a triangle is below
-    ``min_quality`` (by default :data:`SMOOTH_MIN_QUALITY`; 0: none) and then, with
-    ``worst_first = (q, k)``, the k worst below q (``sliver_cleanup.improve_worst``): tag borders, open rings and the edges sharper than MMG's
-    ridge angle are kept (points on them slide along them only); kept only when it makes
-    no crossing the input did not have.  Nothing to mend: the same arrays back."""
+    """The quality pass on MMG's output of a smooth surface: first the edges shorter than
+    :data:`SMOOTH_SHORT_COLLAPSE` × the size collapsed (``sliver_cleanup.collapse_short``: MMG
+    keeps the corners where the ridges it found zig-zag, e.g. along a CT cavity's valve caps),
+    then, where a triangle is below ``min_quality`` (by default :data:`SMOOTH_MIN_QUALITY`; 0:
+    none) and, with ``worst_first = (q, k)``, the k worst below q
+    (``sliver_cleanup.improve_worst``): tag borders, open rings and the edges sharper than
+    MMG's ridge angle are kept (points on them slide along them only); kept only when it
+    makes no crossing the input did not have.  Nothing to mend: the same arrays back."""
     from ..kernels import quality
 
-    goal = max(min_quality, worst_first[0]) if worst_first and min_quality else min_quality
-    if not min_quality or not len(F) or quality.triangle_quality(V, F).min() >= goal:
+    if not len(F):
         return V, F, FR
-    from ..kernels.intersect import self_intersecting_pairs
-    from ..kernels.sliver_cleanup import improve_worst
-
-    ed, _t2, ang = edge_dihedrals(V, F)
-    ridges = ed[ang > (MMG_RIDGE_ANGLE if angle is None else float(angle))]
+    mmg = (V, F, FR)
     h_lo = float(np.min(sizes)) if np.ndim(sizes) else float(sizes)
-    V2, F2, FR2 = improve_worst(V, F, FR, min_quality=min_quality, feature_edges=ridges,
-                                max_length=2.0 * h_lo, worst_first=worst_first)
-    if len(F2) == len(F) and np.array_equal(F2, F) and np.array_equal(V2, V):
-        return V, F, FR
-    if len(self_intersecting_pairs(V2, F2, max_pairs=1)) and not len(self_intersecting_pairs(points, tris, max_pairs=1)):
-        return V, F, FR
-    return V2, F2, FR2
+    ridges = None
+    if SMOOTH_SHORT_COLLAPSE:
+        from ..kernels.sliver_cleanup import collapse_short
+
+        lim = SMOOTH_SHORT_COLLAPSE * (sizes if np.ndim(sizes) == 0 else _interpolate_sizes(points, tris, sizes, V))
+        if quality.edge_lengths(V, F).min() < float(np.min(lim)):
+            ed, _t2, ang = edge_dihedrals(V, F)
+            ridges = ed[ang > (MMG_RIDGE_ANGLE if angle is None else float(angle))]
+            V, F, FR, ridges = collapse_short(V, F, FR, lim, feature_edges=ridges, max_length=2.0 * h_lo)
+    goal = max(min_quality, worst_first[0]) if worst_first and min_quality else min_quality
+    if min_quality and quality.triangle_quality(V, F).min() < goal:
+        from ..kernels.sliver_cleanup import improve_worst
+
+        if ridges is None:
+            ed, _t2, ang = edge_dihedrals(V, F)
+            ridges = ed[ang > (MMG_RIDGE_ANGLE if angle is None else float(angle))]
+        V, F, FR = improve_worst(V, F, FR, min_quality=min_quality, feature_edges=ridges,
+                                 max_length=2.0 * h_lo, worst_first=worst_first)
+    if len(F) == len(mmg[1]) and np.array_equal(F, mmg[1]) and np.array_equal(V, mmg[0]):
+        return mmg
+    from ..kernels.intersect import self_intersecting_pairs
+
+    if len(self_intersecting_pairs(V, F, max_pairs=1)) and not len(self_intersecting_pairs(points, tris, max_pairs=1)):
+        return mmg
+    return V, F, FR
+
+
+#: (:func:`_smooth_quality_pass`) MMG's edges shorter than this fraction of the size are
+#: collapsed first (0: none).  Measured at size 3: the CT LV blood pool 97.76 -> 99.93 % of
+#: its edges in [h/2, 2h] (worst triangle 0.838 -> 0.847), the LA 99.56 -> 99.93 %
+SMOOTH_SHORT_COLLAPSE = 0.5
 
 
 def _mmg_remesh_passes(points, tris, refs, sizes, required, *, hausdorff, gradation, angle, verbose,
