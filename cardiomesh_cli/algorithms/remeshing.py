@@ -538,16 +538,14 @@ def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle, min_quality, wors
 
         lim = SMOOTH_SHORT_COLLAPSE * (sizes if np.ndim(sizes) == 0 else _interpolate_sizes(points, tris, sizes, V))
         if quality.edge_lengths(V, F).min() < float(np.min(lim)):
-            ed, _t2, ang = edge_dihedrals(V, F)
-            ridges = ed[ang > (MMG_RIDGE_ANGLE if angle is None else float(angle))]
-            V, F, FR, ridges = collapse_short(V, F, FR, lim, feature_edges=ridges, max_length=2.0 * h_lo)
+            V, F, FR, ridges = collapse_short(V, F, FR, lim, feature_edges=_mmg_ridges(V, F, angle),
+                                              max_length=2.0 * h_lo)
     goal = max(min_quality, worst_first[0]) if worst_first and min_quality else min_quality
     if min_quality and quality.triangle_quality(V, F).min() < goal:
         from ..kernels.sliver_cleanup import improve_worst
 
         if ridges is None:
-            ed, _t2, ang = edge_dihedrals(V, F)
-            ridges = ed[ang > (MMG_RIDGE_ANGLE if angle is None else float(angle))]
+            ridges = _mmg_ridges(V, F, angle)
         V, F, FR = improve_worst(V, F, FR, min_quality=min_quality, feature_edges=ridges,
                                  max_length=2.0 * h_lo, worst_first=worst_first)
     if len(F) == len(mmg[1]) and np.array_equal(F, mmg[1]) and np.array_equal(V, mmg[0]):
@@ -557,6 +555,12 @@ def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle, min_quality, wors
     if len(self_intersecting_pairs(V, F, max_pairs=1)) and not len(self_intersecting_pairs(points, tris, max_pairs=1)):
         return mmg
     return V, F, FR
+
+
+def _mmg_ridges(V, F, angle) -> np.ndarray:
+    """The edges sharper than MMG's ridge angle (``angle``, default :data:`MMG_RIDGE_ANGLE`)."""
+    ed, _t2, ang = edge_dihedrals(V, F)
+    return ed[ang > (MMG_RIDGE_ANGLE if angle is None else float(angle))]
 
 
 #: (:func:`_smooth_quality_pass`) MMG's edges shorter than this fraction of the size are
