@@ -4,13 +4,16 @@ machine: on a shared VM the speed of both drifts by up to 2× from one minute to
 (steal time), and medians taken minutes apart give ratios off by as much.
 
     CARDIOMESH_VMTK_PYTHON=.venv-vmtk/bin/python .venv/bin/python benchmarks/bench_interleaved.py \
-        [--sizes 100k,1M] [--rounds 5] [--only simple-array,clip-array,connectivity,thicken,curvature,surfaces]
+        [--sizes 100k,1M] [--rounds 5] [--only simple-array,clip-array,connectivity,thicken,curvature,curvature-discrete,surfaces]
 
 Prints, per command and size, the median wall time of each over the rounds, the median
 of the per-round ratios (vmtk / cardiomesh) and its range, the CPU times (user + system,
 steadier under load) and cardiomesh's peak memory, with the load average before and after.
 Inputs are those of bench_tag.py (simple-array, clip-array, connectivity), bench_size.py
 (thicken, curvature) and bench_connect.py (surfaces), generated into a scratch folder.
+``curvature`` is cardiomesh's default (a weighted quadric fit over 5 rings), ``curvature-discrete``
+its one-ring operators (``--method discrete``), the same kind as vmtk's vtkCurvatures: both
+against the same vmtk run.
 Without vmtk only cardiomesh's times are printed.
 """
 
@@ -31,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchlib import parse_size, vmtk_python  # noqa: E402
 
 CARDIOMESH = [sys.executable, "-m", "cardiomesh_cli"]
-ALL = ("simple-array", "clip-array", "connectivity", "thicken", "curvature", "surfaces")
+ALL = ("simple-array", "clip-array", "connectivity", "thicken", "curvature", "curvature-discrete", "surfaces")
 
 
 def _run(cmd, cwd=None, timeout=600.0):
@@ -85,11 +88,14 @@ def _inputs(n: int, d: Path, only):
         cases["thicken"] = (["thicken", str(d / "shell.vtp"), "--min", "1.5", "-o", str(d / "o_k.vtp")],
                             ["vmtksurfacethickening", "-ifile", str(d / "shell.vtp"), "-thicknessarray", "thickness",
                              "-threshold", "1.5", "-ofile", str(d / "v_k.vtp")])
-    if "curvature" in only:
+    if {"curvature", "curvature-discrete"} & set(only):
         write_mesh(bench_size.make_cap_sphere(n), d / "cap.vtp")
+        vcurv = ["vmtksurfacecurvature", "-ifile", str(d / "cap.vtp"), "-type", "mean", "-ofile", str(d / "v_v.vtp")]
         cases["curvature"] = (["curvature", str(d / "cap.vtp"), "--kind", "mean", "--name", "c", "-o", str(d / "o_v.vtp")],
-                              ["vmtksurfacecurvature", "-ifile", str(d / "cap.vtp"), "-type", "mean",
-                               "-ofile", str(d / "v_v.vtp")])
+                              vcurv)
+        # the same kind of operator as vtkCurvatures (vmtk's): one ring, no fit
+        cases["curvature-discrete"] = (["curvature", str(d / "cap.vtp"), "--kind", "mean", "--method", "discrete",
+                                        "--name", "c", "-o", str(d / "o_w.vtp")], vcurv)
     if "surfaces" in only:
         a = bench_connect.half(bench_connect.ellipsoid(n, (24, 12, 12)), True, 0.0, 1)
         b = bench_connect.half(bench_connect.ellipsoid(n, (14, 11, 11), (-3.0, 0, 0)), False, -3.0, 2)
