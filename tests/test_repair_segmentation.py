@@ -172,6 +172,28 @@ def test_a_large_self_intersection_is_named_not_fixed(clean):
     assert r.unfixed and "too large" in r.unfixed[0]
 
 
+def test_overlapping_closed_chambers_are_named_with_what_resolves_them(clean):
+    """Two closed chambers that overlap (a whole-heart template's): no local repair undoes
+    that, and the refusal says that the crossings are between pieces and that tetmesh
+    resolves them; a fold within one piece (the test above) gets no such hint."""
+    other = clean.copy()
+    other.points = other.points + np.array([0.45 * np.ptp(clean.points[:, 0]), 0.0, 0.0])
+    two = clean.copy()
+    two.points = np.vstack([clean.points, other.points])
+    two.triangles = np.vstack([clean.triangles, other.triangles + clean.n_points])
+    two.tags = np.concatenate([clean.tags, clean.tags + 100]).astype(np.int32)
+    assert topology.triangle_components(two.n_points, two.triangles)[0] == 2
+    fixed, r = repair_surface(two)
+    assert r.unfixed and "too large" in r.unfixed[0]
+    assert "between 2 different connected pieces that overlap" in r.unfixed[0]
+    assert "tetmesh" in r.unfixed[0]
+    bad = clean.copy()
+    side = bad.points[:, 0] > 0.3 * bad.points[:, 0].max()
+    bad.points[side, 0] -= 1.6 * bad.points[:, 0].max()
+    _, r1 = repair_surface(bad)
+    assert r1.unfixed and "connected pieces" not in r1.unfixed[0]
+
+
 def test_cli_repair_reports_and_check_accepts(tmp_path, cli):
     from cardiomesh_cli.io import write_mesh
 

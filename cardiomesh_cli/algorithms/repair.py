@@ -475,6 +475,22 @@ def _fill_loop(points: np.ndarray, loop: np.ndarray) -> np.ndarray | None:
     return T[:, [0, 2, 1]] if first in he else T
 
 
+def _overlap_hint(s: Surface, pairs: np.ndarray) -> str:
+    """Where most crossing pairs join two different connected pieces of the surface (a
+    whole-heart template's chambers, each closed, overlapping), what resolves them: a
+    local repair cannot, as the crossing is no fold of one surface.  Empty otherwise."""
+    from ..kernels import topology
+
+    n, lab = topology.triangle_components(s.n_points, s.triangles)
+    between = lab[pairs[:, 0]] != lab[pairs[:, 1]]
+    if n < 2 or 2 * int(between.sum()) <= len(pairs):
+        return ""
+    pieces = len(unique_sorted(lab[pairs[between]].ravel()))
+    return (f"; {int(between.sum())} of them between {pieces} different connected pieces that overlap "
+            f"(`tetmesh` resolves overlapping closed chambers; `extract --tags` and `repair` each piece "
+            f"for a crossing within one)")
+
+
 def fix_self_intersections(s: Surface, report: RepairReport, max_fraction: float = SELF_INTERSECTION_FRACTION,
                            remesh: bool = True) -> Surface:
     from ..kernels import topology
@@ -496,7 +512,8 @@ def fix_self_intersections(s: Surface, report: RepairReport, max_fraction: float
             bad = vs[work.triangles].any(1)
         if bad.sum() > limit:
             report.unfixed.append(f"self-intersections too large to fix locally: {n_pairs} crossing pairs, "
-                                  f"{int(bad.sum())} triangles to replace (limit {limit})")
+                                  f"{int(bad.sum())} triangles to replace (limit {limit})"
+                                  + _overlap_hint(s, np.asarray(pairs, np.int64).reshape(-1, 2)))
             return s
         filled = _remove_and_fill(work, bad)
         if filled is None:
