@@ -18,12 +18,14 @@ from .errors import InputError
 from .mesh import Surface, to_pyvista
 from .kernels.topology import unique_sorted
 
-#: categorical palette (Tableau 20 reordered so that neighbours differ strongly)
+#: categorical palette: Tableau 20, its ten strong colours first, then the ten light ones
+#: turned by four places, so that tag k + 10 is not the light shade of tag k's hue (a cavity
+#: wall 1 and its valve caps 10 and 11 were orange, light blue and light orange)
 PALETTE = [
     (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
     (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207),
-    (174, 199, 232), (255, 187, 120), (152, 223, 138), (255, 152, 150), (197, 176, 213),
-    (196, 156, 148), (247, 182, 210), (199, 199, 199), (219, 219, 141), (158, 218, 229),
+    (197, 176, 213), (196, 156, 148), (247, 182, 210), (199, 199, 199), (219, 219, 141),
+    (158, 218, 229), (174, 199, 232), (255, 187, 120), (152, 223, 138), (255, 152, 150),
 ]
 BACKGROUND = (255, 255, 255)
 VIEWS = ("iso", "front", "back", "left", "right", "top", "bottom")
