@@ -275,13 +275,19 @@ def _lost_area_tags(before: dict, after: dict) -> list:
     return [t for t, a in before.items() if a > 0 and after.get(t, 0.0) < (1.0 - STAIRCASE_AREA_RETRY) * a]
 
 
-def _umbrella(n_points: int, edges: np.ndarray):
-    import scipy.sparse as sp
-
-    A = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n_points, n_points))
-    A = (A + A.T).tocsr()
-    deg = np.asarray(A.sum(1)).ravel()
-    return sp.diags(1.0 / np.maximum(deg, 1.0)) @ A
+def _umbrella_delta(points: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """(n, 3): the mean of each point's edge neighbours minus the point (−the point where it
+    is on no edge), the umbrella Laplacian, by bincounts over the edges: no sparse matrix to
+    build, no scipy to import (the staircase test of a 1M-triangle surface 0.62 → 0.46 s)."""
+    n = len(points)
+    i, j = edges[:, 0], edges[:, 1]
+    deg = np.maximum(np.bincount(i, minlength=n) + np.bincount(j, minlength=n), 1).astype(np.float64)
+    out = np.empty((n, 3))
+    for ax in range(3):
+        x = points[:, ax]
+        out[:, ax] = (np.bincount(i, x[j], n) + np.bincount(j, x[i], n)) / deg
+    out -= points
+    return out
 
 
 def _sign_changes(points: np.ndarray, triangles: np.ndarray) -> tuple[int, int, int]:
@@ -290,8 +296,7 @@ def _sign_changes(points: np.ndarray, triangles: np.ndarray) -> tuple[int, int, 
     from ..kernels import topology
 
     e = topology.edge_info(triangles).edges
-    W = _umbrella(len(points), e)
-    u = np.einsum("ij,ij->i", W @ points - points, topology.vertex_normals(points, triangles))
+    u = np.einsum("ij,ij->i", _umbrella_delta(points, e), topology.vertex_normals(points, triangles))
     L = np.linalg.norm(points[e[:, 0]] - points[e[:, 1]], axis=1)
     tiny = 0.01 * float(np.median(L))
     ue = u[e]
