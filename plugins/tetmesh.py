@@ -122,15 +122,15 @@ def command(
         # auto remeshes such a surface first (tetrahedral_meshing.SLIVER_QUALITY)
         console.warn(f"{input}: the surface has sliver triangles (worst quality {worst:.3f}); the conforming "
                      "engine keeps them and may take minutes: remesh it first ('cardiomesh remesh --size H')")
-    elif s.n_cells and engine != "tetwild" and resolve_overlaps is None:
-        _warn_staircase(s, input, size)
     with console.step(f"tetrahedral meshing of {s.n_cells} triangles"):
         with reporting(input, area_tolerance="--allow-tag-area-change", voxel="--resolve-overlaps",
                        priority="--overlap-priority"):
             m, used, notes = tetmesh_surface(s, size, size_array, engine, volume_tag, threads,
                                              area_tolerance=tolerance, epsilon=envelope,
                                              max_opt_iter=optimize_rounds, overlap_voxel=resolve_overlaps,
-                                             overlap_priority=priority, max_elements=max_elements)
+                                             overlap_priority=priority, max_elements=max_elements,
+                                             on_conforming=None if worst < SLIVER_QUALITY else
+                                             (lambda kept: _warn_staircase(kept, input, size)))
     for note in notes:
         console.info(note)
     vt = ", ".join(str(int(t)) for t in sorted(set(m.volume_tags.tolist())))

@@ -157,3 +157,10 @@ def test_cli_warns_that_a_staircase_surface_is_kept(tmp_path, cli):
         assert ("staircase" in r.err and "cardiomesh remesh IN --size 3" in r.err) == warned
         m = read_mesh(tmp_path / f"{name}.vtu")
         assert tet_mesh_problems(m) == []
+    # a staircase that auto remeshes first (its slivers) keeps no staircase: no warning (it
+    # was said, and the staircase test run, on the input before the engine was known)
+    src = tmp_path / "defects.vtp"
+    write_mesh(generate("seg-lv-defects"), src)
+    r = cli("tetmesh", src, "--size", 3, "-o", tmp_path / "defects.vtu")
+    assert r.code == 0, r.err
+    assert "remeshed first" in r.err and "staircase" not in r.err

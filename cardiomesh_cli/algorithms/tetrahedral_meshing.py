@@ -425,7 +425,8 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
             engine: str = "auto", volume_tag: int | None = None, optimize: bool = True,
             threads: int = 1, area_tolerance: float | None = TAG_AREA_TOLERANCE, repair: bool = True,
             overlap_voxel: float | None = None, overlap_priority: list[int] | None = None,
-            max_elements: int | None = None, **tetwild_options) -> tuple[VolumeMesh, str, list[str]]:
+            max_elements: int | None = None, on_conforming=None,
+            **tetwild_options) -> tuple[VolumeMesh, str, list[str]]:
     """Tetrahedral mesh of a closed tagged surface.  Returns (mesh, engine used, notes).
 
     ``auto`` uses the conforming engine when the surface is closed, manifold and free
@@ -444,7 +445,10 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
     by auto instead of the fall-back to fTetWild, and always when ``overlap_voxel`` is
     given; the notes say which and why.  Every input tag must then be found on the boundary
     with an area within ``area_tolerance`` (relative; None: only report) of the
-    input's, else MeshError (exit 2) and nothing is written."""
+    input's, else MeshError (exit 2) and nothing is written.  ``on_conforming``: called with
+    the surface just before the conforming engine meshes it keeping its triangles (the input,
+    or its repair; not a surface remeshed first, nor one fTetWild or the overlap resolution
+    re-makes): the CLI's staircase warning, said only where it holds."""
     from ..validate import failures
 
     if engine not in ("auto", "conforming", "tetwild"):
@@ -477,6 +481,8 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
         if ls is not None:
             # a label map's surfaces (touching labels share faces): one volume per label
             try:
+                if on_conforming is not None:
+                    on_conforming(s)
                 m, notes = label_tetmesh(s, ls, size, size_values, volume_tag, optimize, threads)
                 return m, "conforming", notes
             except MeshError as exc:
@@ -525,12 +531,15 @@ def tetmesh(s: Surface, size: float | None = None, size_values: np.ndarray | Non
                         hint="repair it ('cardiomesh repair'), or use `engine` auto or tetwild", param="engine")
     from ..console import advance
 
+    note = None
     if engine == "conforming" and auto:
         src, size_values, note = _remesh_slivers(src, size, size_values)
         if note:
             notes = ["engine: conforming (gmsh, on the remeshed surface)" if n.startswith("engine: conforming (gmsh;")
                      else n for n in notes] + [note]
     if engine == "conforming":
+        if on_conforming is not None and not note:
+            on_conforming(src)
         advance(stage="gmsh (conforming)")
         try:
             m = conforming_tetmesh(src, size, size_values, volume_tag, optimize, threads=threads)
