@@ -803,16 +803,7 @@ def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *
     (points, triangles, tags) with unused points removed; the order of the untouched
     triangles is kept.
     """
-    from . import topology
-
-    n = len(points)
-    fixed = np.zeros(n, bool) if fixed is None else np.array(fixed, bool, copy=True)
-    info = topology.edge_info(triangles)
-    fixed[info.edges[info.counts != 2].ravel()] = True     # open rings and non-manifold edges stay
-    keys = []
-    if feature_edges is not None and len(feature_edges):
-        fe = np.sort(np.asarray(feature_edges, np.int64).reshape(-1, 2), 1)
-        keys = list(map(tuple, fe.tolist()))
+    _info, fixed, keys = _setup(points, triangles, fixed, feature_edges)
     m = _Mesh(points, triangles, np.asarray(tags), fixed, keys)
     for target in _stages(min_quality):
         _sweep(m, target, max_turn, max_length, sweeps)
@@ -823,10 +814,32 @@ def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *
         m.frozen = True
         m.cls_cache.clear()
         _sweep(m, worst_first[0], max_turn, max_length, sweeps, int(worst_first[1]))
+    return _compacted(m)[:3]
+
+
+def _setup(points, triangles, fixed, feature_edges):
+    """What :func:`improve_worst` and :func:`collapse_short` start from: the edge table, the
+    fixed points (those given, and the points of open rings and non-manifold edges, which
+    stay) and the feature edges as sorted keys."""
+    from . import topology
+
+    fixed = np.zeros(len(points), bool) if fixed is None else np.array(fixed, bool, copy=True)
+    info = topology.edge_info(triangles)
+    fixed[info.edges[info.counts != 2].ravel()] = True
+    keys = []
+    if feature_edges is not None and len(feature_edges):
+        fe = np.sort(np.asarray(feature_edges, np.int64).reshape(-1, 2), 1)
+        keys = list(map(tuple, fe.tolist()))
+    return info, fixed, keys
+
+
+def _compacted(m: _Mesh):
+    """(points, triangles, tags, the used old point ids) of ``m``'s live triangles, the unused
+    points removed (the untouched triangles in their order)."""
     T = m.T[m.alive]
     G = m.G[m.alive]
     used, inv = np.unique(T, return_inverse=True)
-    return m.P[used], inv.reshape(-1, 3), G
+    return m.P[used], inv.reshape(-1, 3), G, used
 
 
 #: :func:`collapse_short`: a collapse may lower its neighbourhood's worst triangle down to this
@@ -852,10 +865,7 @@ def collapse_short(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, 
     points removed."""
     from . import topology
 
-    n = len(points)
-    fixed = np.zeros(n, bool) if fixed is None else np.array(fixed, bool, copy=True)
-    info = topology.edge_info(triangles)
-    fixed[info.edges[info.counts != 2].ravel()] = True
+    info, fixed, keys = _setup(points, triangles, fixed, feature_edges)
     lim_p = np.asarray(min_length, np.float64)
 
     def short_edges(P, info):
@@ -872,7 +882,6 @@ def collapse_short(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, 
           else np.asarray(feature_edges, np.int64).reshape(-1, 2))
     if not len(edges):
         return points, triangles, tags, fe
-    keys = list(map(tuple, np.sort(fe, 1).tolist()))
     m = _Mesh(points, triangles, np.asarray(tags), fixed, keys)
     m.floor = float(floor)
     if area_budget is not None:
@@ -892,16 +901,14 @@ def collapse_short(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, 
         if not changed:
             break
         edges, lims = short_edges(m.P, topology.edge_info(m.T[m.alive]))   # on the mesh as it is now
-    T = m.T[m.alive]
-    G = m.G[m.alive]
-    used, inv = np.unique(T, return_inverse=True)
+    P, T, G, used = _compacted(m)
     # the feature edges as the collapses carried them, in the new numbering
     new_id = np.full(len(m.P), -1, np.int64)
     new_id[used] = np.arange(len(used))
     fk = np.array(sorted(m.features), np.int64).reshape(-1, 2)
     fk = new_id[fk] if len(fk) else fk
     fk = fk[(fk >= 0).all(1) & (fk[:, 0] != fk[:, 1])] if len(fk) else fk
-    return m.P[used], inv.reshape(-1, 3), G, fk
+    return P, T, G, fk
 
 
 __all__ = ["improve_worst", "relieve_folds", "collapse_short"]
