@@ -26,8 +26,9 @@ auto meshes the sample remeshed at --size with a self-intersecting fold
 ``--sweep 1,1.2,1.5,2,3``: instead, the segmentation handling alone at each of these sizes,
 one table row per case and size (edges in range, worst triangle, the largest per-tag
 area change against the truth where there is one, else the input, the largest
-triangles/asked per tag, and whether the result is closed, manifold, oriented and free of
-crossings, as `remesh` checks before writing; exit 1 if one is not): the sizes the tests do not cover (``--cases`` as above; the
+triangles/asked per tag, and whether the result is what `remesh` checks before writing
+(``remeshing.result_requirements``: manifold, no degenerate triangle nor crossing, oriented and
+closed where the input is); exit 1 if one is not): the sizes the tests do not cover (``--cases`` as above; the
 1.2 mm biv-wall, the 1.5 mm lv-wall, RV cavity and lv-endo and the 1.2 mm tube included by default here).
 
 ``--stages``: per tag, the area after each stage of the segmentation handling (the
@@ -167,7 +168,7 @@ def sweep(sizes, case_keys) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from cardiomesh_cli.algorithms.remeshing import remesh_surface
+    from cardiomesh_cli.algorithms.remeshing import remesh_surface, result_requirements
     from cardiomesh_cli.kernels import quality
     from cardiomesh_cli.samples import generate
 
@@ -185,8 +186,9 @@ def sweep(sizes, case_keys) -> int:
         s = generate(name, **kw)
         truth = generate(name) if "staircase" in kw else None
         ref = _tag_areas(truth if truth is not None else s)
-        # (an open surface, the tube, stays open: `remesh` asks closed only of a closed input)
-        closed_in = not failures(s, ["closed"])
+        # what `remesh` checks before it writes (the command refuses its result otherwise; an
+        # open surface, the tube, stays open)
+        reqs = result_requirements(s)
         for h in sizes:
             t0 = time.perf_counter()
             out = remesh_surface(s, h)
@@ -199,8 +201,7 @@ def sweep(sizes, case_keys) -> int:
             change, ct = max(((a[t] / ref[t] - 1, t) for t in a if t in ref), key=lambda x: abs(x[0]))
             asked, at = max((int((tags == t).sum()) / (a[t] / (np.sqrt(3) / 4 * h * h)), t) for t in a)
             inr = float(np.mean((L >= 0.5 * h) & (L <= 2 * h)))
-            # what `remesh` checks before it writes (the command refuses its result otherwise)
-            bad = failures(out, (["closed"] if closed_in else []) + ["manifold", "oriented", "no_self_intersections"])
+            bad = failures(out, reqs)
             invalid += bool(bad)
             table.add_row(key if h == sizes[0] else "", f"{h:g}", f"{dt:.2f}", f"{100 * inr:.2f} %",
                           ("[red]" if q < 0.3 else "") + f"{q:.3f}",

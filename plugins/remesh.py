@@ -98,7 +98,6 @@ def command(
     from cardiomesh_cli import console
     from cardiomesh_cli.kernels import quality
     from cardiomesh_cli.options import load_surface, parse_int_list, require_tags_exist, save
-    from cardiomesh_cli.validate import failures_each
 
     # MMG aborts on zero-area triangles ("Remeshing failed in MMGS_mmgslib"): refuse them first
     s = load_surface(input, tags_array)
@@ -151,18 +150,14 @@ def command(
         check_budget(estimate_surface(s, size_values=values), max_elements, f"remeshing at the sizes of {size_array!r}", input)
     elif size is not None and size_array is None:
         check_budget(estimate_surface(s, size), max_elements, f"remeshing at --size {size:g}", input)
-    state = failures_each(s, ("closed", "oriented"))
-    closed_in, oriented_in = not state["closed"], not state["oriented"]
+    from cardiomesh_cli.algorithms.remeshing import result_requirements
+
+    reqs = result_requirements(s)
     with console.step("remeshing"), reporting(input):
         out = remesh(s, size, size_array, tag_list, hausdorff, None if gradation == 0 else gradation, surface_kind,
                      min_quality, rings)
     q = quality.triangle_quality(out.points, out.triangles)
     console.info(f"{s.n_cells} -> {out.n_cells} triangles, minimum quality {float(q.min()):.3f}")
-    reqs = ["no_degenerate", "manifold", "no_self_intersections"]
-    if oriented_in:
-        reqs.append("oriented")
-    if closed_in:
-        reqs.append("closed")
     save(out, output, inputs=[input], force=force, tags_array=tags_array, require=reqs)
 
 

@@ -1042,6 +1042,17 @@ def _is_staircase(s: Surface, surface_kind: str) -> bool:
     return staircase_cue(s.points, s.triangles)[0]
 
 
+def result_requirements(s: Surface) -> list[str]:
+    """What a remesh of ``s`` must be before it is written (``remesh`` refuses it otherwise):
+    no degenerate triangle, manifold, no crossing, and consistently oriented and closed where
+    ``s`` is (an open surface stays open, an inconsistent one is not re-oriented here)."""
+    from ..validate import failures_each
+
+    state = failures_each(s, ("closed", "oriented"))
+    return (["no_degenerate", "manifold", "no_self_intersections"]
+            + (["oriented"] if not state["oriented"] else []) + (["closed"] if not state["closed"] else []))
+
+
 def touching_components(s: Surface, gap: float) -> tuple[int, int, float]:
     """(points closer than ``gap`` to another component, components involved, the
     smallest distance between components) of a surface of several components: the
