@@ -240,3 +240,54 @@ def test_smooth_remesh_collapses_the_short_edges_mmg_keeps_at_ridge_corners(monk
     assert before < 0.99 and worst >= worst0                         # measured 98.81 %, 0.753
     # (the base band's chords at h = 4 cost it 4.4 % either way; the collapses add at most 0.2 %)
     assert area <= area0 + 0.002
+
+
+def test_the_passes_report_the_triangles_they_left_unchanged():
+    """``improve_worst(return_kept=True)`` / ``collapse_short(return_kept=True)``: per output
+    triangle the input triangle it is, unchanged (same corners, in order), else -1, exactly: the
+    smooth quality pass tests only the pairs with a changed triangle for crossings."""
+    from conftest import icosphere
+
+    from cardiomesh_cli.kernels.sliver_cleanup import collapse_short, improve_worst
+
+    P, T = icosphere(10.0, 3)
+    P = P.copy()
+    P[T[5, 0]] = 0.3 * P[T[5, 0]] + 0.7 * P[T[5, 1]]          # a short edge and poorer triangles
+    P[T[400, 2]] = 0.4 * P[T[400, 2]] + 0.6 * P[T[400, 0]]
+    G = np.ones(len(T), np.int32)
+    h = float(np.median(quality.edge_lengths(P, T)))
+    runs = [improve_worst(P, T, G, min_quality=0.85, return_kept=True),
+            collapse_short(P, T, G, 0.6 * h, return_kept=True)]
+    for r in runs:
+        V, F, kept = r[0], r[1], r[-1]
+        assert len(kept) == len(F) and (kept >= 0).any() and (kept < 0).any()
+        same = {tuple(map(tuple, P[t].tolist())): i for i, t in enumerate(T)}
+        found = np.array([same.get(tuple(map(tuple, V[f].tolist())), -1) for f in F])
+        assert np.array_equal(kept, found)
+
+
+def test_the_smooth_quality_pass_drops_a_crossing_made_in_a_changed_triangle(monkeypatch):
+    """The crossing test after the smooth path's passes looks at the changed triangles only; a
+    pass that pushes a point through the surface is still dropped (MMG's result returned)."""
+    from conftest import icosphere
+
+    from cardiomesh_cli.algorithms import remeshing
+    from cardiomesh_cli.kernels import sliver_cleanup
+
+    P, T = icosphere(10.0, 3)
+    G = np.ones(len(T), np.int32)
+
+    def through(V, F, FR, **kw):
+        V2 = V.copy()
+        V2[0] = -1.5 * V2[0]                                  # through to the other side
+        kept = np.where((F == 0).any(1), -1, np.arange(len(F)))
+        return V2, F, FR, kept
+
+    monkeypatch.setattr(remeshing, "SMOOTH_SHORT_COLLAPSE", 0.0)
+    monkeypatch.setattr(sliver_cleanup, "improve_worst", through)
+    V, F, FR = remeshing._smooth_quality_pass(P, T, P, T, G, 2.0, None, 0.99)
+    assert V is P                                               # MMG's result, the pass dropped
+    # the same move reported as no change is not looked at: the test is the changed triangles'
+    monkeypatch.setattr(sliver_cleanup, "improve_worst", lambda V, F, FR, **kw: through(V, F, FR)[:3] + (np.arange(len(F)),))
+    V, F, FR = remeshing._smooth_quality_pass(P, T, P, T, G, 2.0, None, 0.99)
+    assert V is not P

@@ -538,26 +538,32 @@ def _smooth_quality_pass(points, tris, V, F, FR, sizes, angle, min_quality, wors
     mmg = (V, F, FR)
     h_lo = float(np.min(sizes)) if np.ndim(sizes) else float(sizes)
     ridges = None
+    kept = np.arange(len(F))      # per triangle, MMG's triangle it is unchanged, else -1
     if SMOOTH_SHORT_COLLAPSE:
         from ..kernels.sliver_cleanup import collapse_short
 
         lim = SMOOTH_SHORT_COLLAPSE * (sizes if np.ndim(sizes) == 0 else _interpolate_sizes(points, tris, sizes, V))
         if quality.edge_lengths(V, F).min() < float(np.min(lim)):
-            V, F, FR, ridges = collapse_short(V, F, FR, lim, feature_edges=_mmg_ridges(V, F, angle),
-                                              max_length=2.0 * h_lo)
+            V, F, FR, ridges, kept = collapse_short(V, F, FR, lim, feature_edges=_mmg_ridges(V, F, angle),
+                                                    max_length=2.0 * h_lo, return_kept=True)
     goal = max(min_quality, worst_first[0]) if worst_first and min_quality else min_quality
     if min_quality and quality.triangle_quality(V, F).min() < goal:
         from ..kernels.sliver_cleanup import improve_worst
 
         if ridges is None:
             ridges = _mmg_ridges(V, F, angle)
-        V, F, FR = improve_worst(V, F, FR, min_quality=min_quality, feature_edges=ridges,
-                                 max_length=2.0 * h_lo, worst_first=worst_first)
+        V, F, FR, k2 = improve_worst(V, F, FR, min_quality=min_quality, feature_edges=ridges,
+                                     max_length=2.0 * h_lo, worst_first=worst_first, return_kept=True)
+        kept = np.where(k2 >= 0, kept[np.maximum(k2, 0)], -1)
     if len(F) == len(mmg[1]) and np.array_equal(F, mmg[1]) and np.array_equal(V, mmg[0]):
         return mmg
     from ..kernels.intersect import self_intersecting_pairs
 
-    if len(self_intersecting_pairs(V, F, max_pairs=1)) and not len(self_intersecting_pairs(points, tris, max_pairs=1)):
+    # a crossing the passes made has a triangle they changed: only those pairs are tested (a
+    # whole-surface test was 1.2 s at 1M triangles; MMG's unchanged triangles are as MMG left them)
+    changed = np.where(kept < 0, 3, 1).astype(np.uint8)
+    if (len(self_intersecting_pairs(V, F, max_pairs=1, groups=changed))
+            and not len(self_intersecting_pairs(points, tris, max_pairs=1))):
         return mmg
     return V, F, FR
 

@@ -85,11 +85,13 @@ class _Rows(dict):
 class _Mesh:
     def __init__(self, points, tris, tags, fixed, feature_keys):
         self.P = np.array(points, np.float64, copy=True)
+        self.moved = np.zeros(len(self.P), bool)   # the points :meth:`move` moved
         # triangles, tags and live flags in buffers with room to grow (appending by vstack copied
         # the whole mesh at every operation: 5 ms each at 1M triangles)
         T = np.asarray(tris, np.int64).reshape(-1, 3)
         G = np.asarray(tags)
         self.nt = len(T)
+        self.nt0 = self.nt                     # the input's triangles are the first nt0
         cap = self.nt + max(64, self.nt // 16)
         self._T = np.empty((cap, 3), np.int64)
         self._T[:self.nt] = T
@@ -148,6 +150,7 @@ class _Mesh:
     def move(self, v: int, position) -> None:
         """Point v to ``position``; the qualities of its triangles are measured again."""
         self.P[v] = position
+        self.moved[v] = True
         self.q_dirty.update(self.tris_of(v))
 
     def qualities(self) -> np.ndarray:
@@ -792,7 +795,7 @@ def _sweep(m: _Mesh, min_quality: float, max_turn: float, max_length: float, swe
 def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *, min_quality: float = 0.3,
                   fixed: np.ndarray | None = None, feature_edges: np.ndarray | None = None,
                   max_length: float = np.inf, max_turn: float = 45.0, sweeps: int = 4,
-                  worst_first: tuple | None = None):
+                  worst_first: tuple | None = None, return_kept: bool = False):
     """Flip, collapse and move around the triangles of quality below ``min_quality``.
 
     ``fixed``: a boolean per point (never moved nor removed; the points of open
@@ -801,7 +804,8 @@ def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *
     then up to ``sweeps`` more passes over the ``k`` worst triangles below ``q`` only (a
     bounded cost: at most ``sweeps·k`` mended triangles, the worst ones).  Returns
     (points, triangles, tags) with unused points removed; the order of the untouched
-    triangles is kept.
+    triangles is kept.  ``return_kept``: also, per triangle, the index of the input triangle it
+    is unchanged, else -1 (what a check after the pass needs to look at: the others).
     """
     _info, fixed, keys = _setup(points, triangles, fixed, feature_edges)
     m = _Mesh(points, triangles, np.asarray(tags), fixed, keys)
@@ -814,7 +818,8 @@ def improve_worst(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, *
         m.frozen = True
         m.cls_cache.clear()
         _sweep(m, worst_first[0], max_turn, max_length, sweeps, int(worst_first[1]))
-    return _compacted(m)[:3]
+    P, T, G, _used, kept = _compacted(m)
+    return (P, T, G, kept) if return_kept else (P, T, G)
 
 
 def _setup(points, triangles, fixed, feature_edges):
@@ -834,12 +839,15 @@ def _setup(points, triangles, fixed, feature_edges):
 
 
 def _compacted(m: _Mesh):
-    """(points, triangles, tags, the used old point ids) of ``m``'s live triangles, the unused
-    points removed (the untouched triangles in their order)."""
-    T = m.T[m.alive]
-    G = m.G[m.alive]
+    """(points, triangles, tags, the used old point ids, kept) of ``m``'s live triangles, the
+    unused points removed (the untouched triangles in their order); ``kept``: per triangle, the
+    index of the input triangle it is, unchanged (the same corners, none moved), else -1."""
+    idx = np.flatnonzero(m.alive)
+    T = m.T[idx]
+    G = m.G[idx]
+    kept = np.where((idx < m.nt0) & ~m.moved[T].any(1), idx, -1)
     used, inv = np.unique(T, return_inverse=True)
-    return m.P[used], inv.reshape(-1, 3), G, used
+    return m.P[used], inv.reshape(-1, 3), G, used, kept
 
 
 #: :func:`collapse_short`: a collapse may lower its neighbourhood's worst triangle down to this
@@ -851,7 +859,8 @@ SHORT_AREA_BUDGET = 0.002
 def collapse_short(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, min_length, *,
                    floor: float = SHORT_FLOOR, fixed: np.ndarray | None = None,
                    feature_edges: np.ndarray | None = None, max_length: float = np.inf,
-                   max_turn: float = 45.0, sweeps: int = 2, area_budget: float | None = SHORT_AREA_BUDGET):
+                   max_turn: float = 45.0, sweeps: int = 2, area_budget: float | None = SHORT_AREA_BUDGET,
+                   return_kept: bool = False):
     """Collapse the edges shorter than ``min_length`` (a length, or one per point: an edge's is
     the smaller of its two), shortest first, each where the triangles after it stay at or above
     ``floor`` in quality (or above the worst they replace), no triangle turns by more than
@@ -862,7 +871,8 @@ def collapse_short(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, 
     ``area_budget``: the net area change all the collapses may make on each tag, as a fraction
     of its area (a collapse on a tag border cuts a chord across the border).
     Returns (points, triangles, tags, feature edges as the collapses carried them) with unused
-    points removed."""
+    points removed, and with ``return_kept`` the input triangle each is unchanged, else -1
+    (as :func:`improve_worst`)."""
     from . import topology
 
     info, fixed, keys = _setup(points, triangles, fixed, feature_edges)
@@ -881,7 +891,7 @@ def collapse_short(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, 
     fe = (np.zeros((0, 2), np.int64) if feature_edges is None
           else np.asarray(feature_edges, np.int64).reshape(-1, 2))
     if not len(edges):
-        return points, triangles, tags, fe
+        return (points, triangles, tags, fe) + ((np.arange(len(triangles)),) if return_kept else ())
     m = _Mesh(points, triangles, np.asarray(tags), fixed, keys)
     m.floor = float(floor)
     if area_budget is not None:
@@ -901,14 +911,14 @@ def collapse_short(points: np.ndarray, triangles: np.ndarray, tags: np.ndarray, 
         if not changed:
             break
         edges, lims = short_edges(m.P, topology.edge_info(m.T[m.alive]))   # on the mesh as it is now
-    P, T, G, used = _compacted(m)
+    P, T, G, used, kept = _compacted(m)
     # the feature edges as the collapses carried them, in the new numbering
     new_id = np.full(len(m.P), -1, np.int64)
     new_id[used] = np.arange(len(used))
     fk = np.array(sorted(m.features), np.int64).reshape(-1, 2)
     fk = new_id[fk] if len(fk) else fk
     fk = fk[(fk >= 0).all(1) & (fk[:, 0] != fk[:, 1])] if len(fk) else fk
-    return P, T, G, fk
+    return (P, T, G, fk, kept) if return_kept else (P, T, G, fk)
 
 
 __all__ = ["improve_worst", "relieve_folds", "collapse_short"]
